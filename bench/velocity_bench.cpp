@@ -68,10 +68,12 @@ std::vector<Problem> make_problems(OmegaConstraint omega, int n) {
   return problems;
 }
 
-void BM_Ours(benchmark::State& state, OmegaConstraint omega) {
+// closed_forms false: the simplex alone, on the same problems (docs/velocity.md, "Closed forms").
+void BM_Ours(benchmark::State& state, OmegaConstraint omega, bool closed_forms) {
   const int n = static_cast<int>(state.range(0));
   const std::vector<Problem> problems = make_problems(omega, n);
   VelocitySolver solver;
+  solver.use_closed_forms(closed_forms);
   std::size_t k = 0;
   double iterations = 0.0;
   for (auto _ : state) {
@@ -187,13 +189,14 @@ class RatioReporter : public benchmark::ConsoleReporter {
   }
   void Finalize() override {
     ConsoleReporter::Finalize();
-    std::printf("\nCPU ns per solve                     ours     SLSQP   SLSQP / ours\n");
+    std::printf("\nCPU ns per solve                     ours   simplex     SLSQP   SLSQP / ours\n");
     for (const auto& [name, ours] : ns_) {
       if (name.rfind("ours/", 0) != 0) continue;
       const auto it = ns_.find("slsqp/" + name.substr(5));
       if (it == ns_.end()) continue;
-      std::printf("%-32s %9.0f %9.0f %12.0fx\n", name.substr(5).c_str(), ours, it->second,
-                  it->second / ours);
+      const auto simplex = ns_.find("simplex/" + name.substr(5));
+      std::printf("%-32s %9.0f %9.0f %9.0f %12.0fx\n", name.substr(5).c_str(), ours,
+                  simplex == ns_.end() ? 0.0 : simplex->second, it->second, it->second / ours);
     }
   }
 
@@ -210,13 +213,17 @@ int main(int argc, char** argv) {
   for (int n : {6, 7}) {
     for (auto [name, omega] : {std::pair{"omega_zero", OmegaConstraint::kZero},
                                std::pair{"omega_free", OmegaConstraint::kFree}}) {
-      benchmark::RegisterBenchmark(("ours/" + std::string(name)).c_str(), safetymap::BM_Ours, omega)
+      benchmark::RegisterBenchmark(("ours/" + std::string(name)).c_str(), safetymap::BM_Ours, omega,
+                                   true)
+          ->Arg(n);
+      benchmark::RegisterBenchmark(("simplex/" + std::string(name)).c_str(), safetymap::BM_Ours,
+                                   omega, false)
           ->Arg(n);
       benchmark::RegisterBenchmark(("slsqp/" + std::string(name)).c_str(), safetymap::BM_Slsqp,
                                    omega)
           ->Arg(n);
     }
-    benchmark::RegisterBenchmark("ours/omega_axis", safetymap::BM_Ours, OmegaConstraint::kAxis)
+    benchmark::RegisterBenchmark("ours/omega_axis", safetymap::BM_Ours, OmegaConstraint::kAxis, true)
         ->Arg(n);
     benchmark::RegisterBenchmark("ours/all_modes", safetymap::BM_AllModes)->Arg(n);
     benchmark::RegisterBenchmark("ours/pseudo_inverse", safetymap::BM_PseudoInverse)->Arg(n);

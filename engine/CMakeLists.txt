@@ -3,4 +3,6 @@
 add_library(safetymap_engine query.cpp robot_source.cpp json_value.cpp service.cpp)
 target_link_libraries(safetymap_engine PUBLIC safetymap_core safetymap_storage)
 safetymap_warnings(safetymap_engine)
-target_compile_definitions(safetymap_engine PUBLIC SAFETYMAP_DEFAULT_ROBOTS_DIR="${PROJECT_SOURCE_DIR}/robots")
+# Only robot_source.cpp needs the path (kept off other files so their compiles cache across trees).
+set_source_files_properties(robot_source.cpp PROPERTIES
+  COMPILE_DEFINITIONS SAFETYMAP_DEFAULT_ROBOTS_DIR="${PROJECT_SOURCE_DIR}/robots")

@@ -165,6 +165,28 @@ ReflectedMass ExactPayloadUpdate::mass(const Vec3& u, const Vec3& r_W) const {
   return {1.0 / denominator, true};
 }
 
+Mat3 ExactPayloadUpdate::point_block(const Vec3& r_W) const {
+  // Rows of the point's translational velocity: W^T [v; w] with W = [I; hat(r_W)], so
+  // X*_PP = W^T X W - Z^T Z with Z = L^-1 G X W.
+  const Mat3 R = hat(r_W);
+  Eigen::Matrix<double, 6, 3> Z = GX_.leftCols<3>() + GX_.rightCols<3>() * R;
+  for (int i = 0; i < 6; ++i) {
+    for (int k = 0; k < i; ++k) Z.row(i) -= S_chol_(i, k) * Z.row(k);
+    Z.row(i) *= S_chol_(i, i);
+  }
+  const Mat3 XW_v = X_.topLeftCorner<3, 3>() + X_.topRightCorner<3, 3>() * R;
+  const Mat3 XW_w = X_.bottomLeftCorner<3, 3>() + X_.bottomRightCorner<3, 3>() * R;
+  return XW_v + R.transpose() * XW_w - Z.transpose() * Z;
+}
+
+ReflectedMass ExactPayloadUpdate::mass_along(const Mat3& X_PP, const Vec3& u) const {
+  const double denominator = u.dot(X_PP * u);
+  if (!(scale_vv_ > 0.0) || denominator <= kUnreachableRelTol * scale_vv_) {
+    return {std::numeric_limits<double>::infinity(), false};
+  }
+  return {1.0 / denominator, true};
+}
+
 Mat6 ExactPayloadUpdate::X_star() const {
   Mat6 L = S_chol_;  // restore the diagonal, then Z = L^-1 G X
   for (int i = 0; i < 6; ++i) L(i, i) = 1.0 / S_chol_(i, i);

@@ -55,6 +55,13 @@ class ExactPayloadUpdate {
   /// Reflected mass along unit u at the point offset r_W (W axes) from the tip origin.
   ReflectedMass mass(const Vec3& u, const Vec3& r_W = Vec3::Zero()) const;
 
+  /// X*_PP: the translational 3x3 block of X* at the point offset r_W from the tip origin.
+  /// For many directions at one point: one block, then mass_along() per direction.
+  Mat3 point_block(const Vec3& r_W = Vec3::Zero()) const;
+
+  /// Reflected mass along unit u from a block returned by point_block().
+  ReflectedMass mass_along(const Mat3& X_PP, const Vec3& u) const;
+
   /// The whole X* (6x6), for callers that need it.
   Mat6 X_star() const;
 

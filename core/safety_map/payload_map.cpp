@@ -113,7 +113,7 @@ PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const P
       ExactPayloadUpdate update = prototype;
       Workspace ws(model);
       VelocitySolver solver;
-      Mat6X J_WP(6, model.dof());
+      std::vector<Mat6X> J_points(static_cast<std::size_t>(P), Mat6X(6, model.dof()));
       std::vector<VelocityResult> tip_free(static_cast<std::size_t>(Ds));
       constexpr std::size_t kChunk = 512;
       for (std::size_t begin = next.fetch_add(kChunk); begin < S; begin = next.fetch_add(kChunk)) {
@@ -127,10 +127,10 @@ PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const P
             tip_jacobian(model, ws);
           }
           for (int p = 0; p < P; ++p) {
-            const Vec3 r_W = X_WE.R * points[static_cast<std::size_t>(p)].p_EP;
+            const Mat3 X_PP = update.point_block(X_WE.R * points[static_cast<std::size_t>(p)].p_EP);
             for (int j = 0; j < Ds; ++j) {
               const Vec3& u = map.params.directions[static_cast<std::size_t>(directions[static_cast<std::size_t>(j)])];
-              mass[s * stride + static_cast<std::size_t>(j * P + p)] = update.mass(u, r_W).mass_kg;
+              mass[s * stride + static_cast<std::size_t>(j * P + p)] = update.mass_along(X_PP, u).mass_kg;
             }
           }
           if (!options.velocities) continue;
@@ -141,6 +141,9 @@ PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const P
           // lever arm need a linear program.
           forward_kinematics(model, ws, map.configuration(static_cast<std::int64_t>(k)));
           tip_jacobian(model, ws);
+          for (int p = 1; p < P; ++p) {
+            point_jacobian(ws, points[static_cast<std::size_t>(p)].p_EP, J_points[static_cast<std::size_t>(p)]);
+          }
           for (int j = 0; j < Ds; ++j) {
             const int d = directions[static_cast<std::size_t>(j)];
             const Vec3& u = map.params.directions[static_cast<std::size_t>(d)];
@@ -153,7 +156,7 @@ PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const P
             free[at] = reference_is_tip ? map.omega_free_mps[stored] : tip.velocity_mps;
             lever[at] = free[at];
             for (int p = 1; p < P; ++p) {
-              point_jacobian(ws, points[static_cast<std::size_t>(p)].p_EP, J_WP);
+              const Mat6X& J_WP = J_points[static_cast<std::size_t>(p)];
               zero[at + static_cast<std::size_t>(p)] = zero[at];
               free[at + static_cast<std::size_t>(p)] = solver.omega_free(J_WP, qd_max, u).velocity_mps;
               lever[at + static_cast<std::size_t>(p)] = lever_arm(J_WP, tip, u).velocity_mps;

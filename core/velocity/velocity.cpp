@@ -1,6 +1,7 @@
 #include "core/velocity/velocity.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <string>
@@ -111,6 +112,140 @@ void finish(const Eigen::Ref<const Mat6X>& J_WP, const Eigen::Ref<const Eigen::V
       result.saturated_joints[result.num_saturated++] = static_cast<int>(i);
     }
   }
+}
+
+// Closed forms for the two common cases (docs/velocity.md, "Closed forms"). Each returns false
+// whenever its preconditions are not met clearly; the caller then runs the simplex, so both
+// paths solve the same linear program.
+constexpr double kSquarePivotTol = 1e-8;  // omega_zero, n = 6: smallest |U_ii| / largest
+constexpr double kGramRankTol = 1e-15;    // omega_free: det(A A^T) / (tr / 3)^3, A = J_P,v diag(qd_max)
+constexpr double kDegenerateTol = 1e-9;   // omega_free: |a_k . lambda| / (|a_k| |lambda|) ties
+constexpr double kPrimalTol = 1e-9;       // omega_free: recovered |x| and residual slack
+constexpr int kDualVertexMaxDof = 12;     // beyond this the simplex is cheaper
+
+// omega_zero with six joints: J qd = [v u; 0] fixes the direction of qd, qd = v J^-1 [u; 0], and
+// v is the largest scale that keeps every joint within its limit.
+bool omega_zero_square(const Eigen::Ref<const Mat6X>& J_WP,
+                       const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
+                       double v_scale, VelocityResult& result) {
+  if (J_WP.cols() != 6) return false;
+  // Gaussian elimination with partial pivoting on [A | u; 0], A = J diag(qd_max).
+  double M[6][7];
+  for (int i = 0; i < 6; ++i) {
+    for (int j = 0; j < 6; ++j) M[i][j] = J_WP(i, j) * qd_max[j];
+    M[i][6] = i < 3 ? u[i] : 0.0;
+  }
+  double largest_pivot = 0.0, smallest_pivot = kInf;
+  for (int c = 0; c < 6; ++c) {
+    int p = c;
+    for (int r = c + 1; r < 6; ++r) {
+      if (std::abs(M[r][c]) > std::abs(M[p][c])) p = r;
+    }
+    if (p != c) {
+      for (int j = c; j < 7; ++j) std::swap(M[c][j], M[p][j]);
+    }
+    const double pivot = std::abs(M[c][c]);
+    largest_pivot = std::max(largest_pivot, pivot);
+    smallest_pivot = std::min(smallest_pivot, pivot);
+    if (!(pivot > 0.0)) return false;
+    const double inv = 1.0 / M[c][c];
+    for (int r = c + 1; r < 6; ++r) {
+      const double f = M[r][c] * inv;
+      for (int j = c + 1; j < 7; ++j) M[r][j] -= f * M[c][j];
+    }
+  }
+  if (!(smallest_pivot > kSquarePivotTol * largest_pivot)) return false;
+  Vec6 y;  // scaled joint velocities per unit speed
+  for (int i = 5; i >= 0; --i) {
+    double v = M[i][6];
+    for (int j = i + 1; j < 6; ++j) v -= M[i][j] * y[j];
+    y[i] = v / M[i][i];
+  }
+  const double largest = y.cwiseAbs().maxCoeff();
+  if (!std::isfinite(largest) || !(largest > 0.0)) return false;
+  const double v = 1.0 / largest;
+  for (int j = 0; j < 6; ++j) result.joint_velocity[j] = std::clamp(v * y[j], -1.0, 1.0) * qd_max[j];
+  finish(J_WP, qd_max, u, v, v_scale, result);
+  return true;
+}
+
+// omega_free when A = J_P,v diag(qd_max) has rank 3, by its dual: v = min sum_k |a_k . lambda|
+// over u . lambda = 1. The dual is a convex piecewise-linear function on a plane, coercive for
+// rank 3, so its minimum lies where two of the lines a_k . lambda = 0 cross:
+// lambda = (a_i x a_j) / (u . (a_i x a_j)). The primal follows by complementary slackness.
+bool omega_free_dual_vertices(const Eigen::Ref<const Mat6X>& J_WP,
+                              const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
+                              double v_scale, VelocityResult& result) {
+  const int n = static_cast<int>(J_WP.cols());
+  if (n < 3 || n > kDualVertexMaxDof) return false;
+  std::array<Vec3, kDualVertexMaxDof> a;
+  Mat3 gram = Mat3::Zero();
+  for (int k = 0; k < n; ++k) {
+    a[k] = J_WP.col(k).head<3>() * qd_max[k];
+    gram.noalias() += a[k] * a[k].transpose();
+  }
+  const double mean_eigenvalue = gram.trace() / 3.0;
+  const double rank_floor = kGramRankTol * mean_eigenvalue * mean_eigenvalue * mean_eigenvalue;
+  if (!(gram.determinant() > rank_floor)) return false;
+
+  // Each triple's |det(a_i, a_j, a_k)| counts once for each of its three pairs.
+  std::array<std::array<Vec3, kDualVertexMaxDof>, kDualVertexMaxDof> normal;
+  std::array<std::array<double, kDualVertexMaxDof>, kDualVertexMaxDof> sum{};
+  for (int i = 0; i < n; ++i) {
+    for (int j = i + 1; j < n; ++j) normal[i][j] = a[i].cross(a[j]);
+  }
+  for (int i = 0; i < n; ++i) {
+    for (int j = i + 1; j < n; ++j) {
+      for (int k = j + 1; k < n; ++k) {
+        const double d = std::abs(normal[i][j].dot(a[k]));
+        sum[i][j] += d;
+        sum[i][k] += d;
+        sum[j][k] += d;
+      }
+    }
+  }
+  double best = kInf;
+  int best_i = -1, best_j = -1;
+  for (int i = 0; i < n; ++i) {
+    for (int j = i + 1; j < n; ++j) {
+      const double denominator = std::abs(u.dot(normal[i][j]));
+      if (!(denominator > 0.0)) continue;  // the two lines are parallel on the plane
+      if (sum[i][j] < best * denominator) {
+        best = sum[i][j] / denominator;
+        best_i = i;
+        best_j = j;
+      }
+    }
+  }
+  if (best_i < 0 || !std::isfinite(best)) return false;
+  const double v = best;
+  const Vec3& best_normal = normal[best_i][best_j];
+  const Vec3 lambda = best_normal / u.dot(best_normal);
+
+  // Every other joint saturates with the sign of a_k . lambda; a zero there is a tie.
+  JointVector x(n);
+  Vec3 rest = v * u;
+  for (int k = 0; k < n; ++k) {
+    if (k == best_i || k == best_j) continue;
+    const double slope = a[k].dot(lambda);
+    if (!(std::abs(slope) > kDegenerateTol * a[k].norm() * lambda.norm())) return false;
+    x[k] = slope > 0.0 ? 1.0 : -1.0;
+    rest -= a[k] * x[k];
+  }
+  // a_i x_i + a_j x_j = rest, in the least-squares sense (consistent at the optimum).
+  const Vec3& ai = a[best_i];
+  const Vec3& aj = a[best_j];
+  const double g11 = ai.squaredNorm(), g12 = ai.dot(aj), g22 = aj.squaredNorm();
+  const double det = g11 * g22 - g12 * g12;
+  if (!(det > kPrimalTol * g11 * g22)) return false;
+  const double r1 = ai.dot(rest), r2 = aj.dot(rest);
+  x[best_i] = (g22 * r1 - g12 * r2) / det;
+  x[best_j] = (g11 * r2 - g12 * r1) / det;
+  if (std::abs(x[best_i]) > 1.0 + kPrimalTol || std::abs(x[best_j]) > 1.0 + kPrimalTol) return false;
+  if ((ai * x[best_i] + aj * x[best_j] - rest).norm() > kPrimalTol * v_scale) return false;
+  for (int k = 0; k < n; ++k) result.joint_velocity[k] = std::clamp(x[k], -1.0, 1.0) * qd_max[k];
+  finish(J_WP, qd_max, u, v, v_scale, result);
+  return true;
 }
 
 VelocityResult worst_case_unchecked(const Eigen::Ref<const Mat6X>& J_WP,
@@ -281,6 +416,15 @@ VelocityResult VelocitySolver::solve_unchecked(OmegaConstraint omega,
   if (v_scale == 0.0) {  // P does not move at all
     finish(J_WP, qd_max, u, 0.0, v_scale, result);
     return result;
+  }
+  if (closed_forms_) {
+    if (omega == OmegaConstraint::kZero && omega_zero_square(J_WP, qd_max, u, v_scale, result)) {
+      return result;
+    }
+    if (omega == OmegaConstraint::kFree &&
+        omega_free_dual_vertices(J_WP, qd_max, u, v_scale, result)) {
+      return result;
+    }
   }
   lp_.reset(n + 1);
   for (int i = 0; i < 3; ++i) {

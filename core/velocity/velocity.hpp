@@ -81,6 +81,10 @@ class VelocitySolver {
  public:
   VelocitySolver() = default;
 
+  /// Closed forms on (default): omega_zero with six well-conditioned joints and omega_free with
+  /// a rank-3 J_P,v skip the simplex (docs/velocity.md). Off: always the simplex (tests, benches).
+  void use_closed_forms(bool enabled) { closed_forms_ = enabled; }
+
   /// Exact maximum of v for one angular constraint (axis is used only by kAxis).
   VelocityResult solve(OmegaConstraint omega, const Eigen::Ref<const Mat6X>& J_WP,
                        const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
@@ -112,6 +116,7 @@ class VelocitySolver {
                                  const Vec3& axis);
 
   detail::BoxLp lp_;
+  bool closed_forms_ = true;
 };
 
 /// Exact maximum of v (convenience wrapper around a stack VelocitySolver; no heap allocation).

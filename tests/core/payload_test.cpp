@@ -67,6 +67,8 @@ void check_against_scratch(const Model& model, const VecX& q, const Payload& pay
     if (!reference.reachable) continue;
     EXPECT_NEAR(exact.method_mass.mass_kg, reference.mass_kg, 1e-10 * reference.mass_kg);
     EXPECT_NEAR(factored.mass(u).mass_kg, reference.mass_kg, 1e-10 * reference.mass_kg);
+    EXPECT_NEAR(factored.mass_along(factored.point_block(), u).mass_kg, reference.mass_kg,
+                1e-10 * reference.mass_kg);
     for (const PointOfInterest& poi : payload.points) {
       const Vec3 r_W = ws.X_WE.R * poi.p_EP;
       const ReflectedMass at_poi = reflected_mass(shift_pseudo_kinetic_energy(X_star, r_W), u);
@@ -74,6 +76,8 @@ void check_against_scratch(const Model& model, const VecX& q, const Payload& pay
       if (ref_poi.reachable) {
         EXPECT_NEAR(at_poi.mass_kg, ref_poi.mass_kg, 1e-10 * ref_poi.mass_kg);
         EXPECT_NEAR(factored.mass(u, r_W).mass_kg, ref_poi.mass_kg, 1e-10 * ref_poi.mass_kg);
+        EXPECT_NEAR(factored.mass_along(factored.point_block(r_W), u).mass_kg, ref_poi.mass_kg,
+                    1e-10 * ref_poi.mass_kg);
       }
     }
     if (model.dof() >= 6) {

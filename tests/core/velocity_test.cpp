@@ -787,5 +787,64 @@ TEST(VelocityInput, MessagesNameTheFieldAndValue) {
   EXPECT_THAT(message(lever_arm(J_nan, tip, u)), HasSubstr("J_P(2, 1) = nan is not finite"));
 }
 
+
+// ---- closed forms against the simplex -----------------------------------------------------
+
+// omega_zero with six joints and omega_free with a rank-3 J_P,v have closed forms; the solver
+// with them off runs the simplex on the same problem. Same velocity to 1e-10 relative, both
+// feasible, and the closed forms are taken on well-conditioned problems (iterations == 0).
+TEST(VelocityClosedForms, AgreeWithTheSimplex) {
+  std::mt19937 rng(4242);
+  VelocitySolver closed, simplex;
+  simplex.use_closed_forms(false);
+  int closed_zero = 0, closed_free = 0, cases = 0;
+  for (int trial = 0; trial < 400; ++trial) {
+    const int n = 3 + trial % 10;  // 3..12
+    const Mat6X J = random_chain_jacobian(rng, n);
+    const Eigen::VectorXd qd_max = random_limits(rng, n);
+    const Vec3 u = random_unit(rng);
+    for (OmegaConstraint omega : {OmegaConstraint::kZero, OmegaConstraint::kFree}) {
+      SCOPED_TRACE(::testing::Message() << "trial=" << trial << " n=" << n << " "
+                                        << to_string(omega));
+      const VelocityResult a = closed.solve(omega, J, qd_max, u);
+      const VelocityResult b = simplex.solve(omega, J, qd_max, u);
+      ASSERT_EQ(a.status, b.status) << a.message << b.message;
+      expect_rel_near(a.velocity_mps, b.velocity_mps, 1e-10, "v");
+      expect_feasible(omega, J, qd_max, u, Vec3::UnitZ(), a);
+      ++cases;
+      if (a.iterations == 0 && b.iterations > 0) {
+        (omega == OmegaConstraint::kZero ? closed_zero : closed_free)++;
+      }
+    }
+  }
+  EXPECT_EQ(cases, 800);
+  EXPECT_GT(closed_zero, 30);   // of 40 six-joint cases
+  EXPECT_GT(closed_free, 350);  // of 400
+}
+
+// Rank-deficient and tied problems leave the closed forms for the simplex: the integer
+// Jacobians above, here compared path against path.
+TEST(VelocityClosedForms, DegenerateProblemsFallBackToTheSimplex) {
+  std::mt19937 rng(99);
+  std::uniform_int_distribution<int> entry(-1, 1);
+  VelocitySolver closed, simplex;
+  simplex.use_closed_forms(false);
+  for (int trial = 0; trial < 300; ++trial) {
+    const int n = 3 + trial % 5;
+    Mat6X J(6, n);
+    for (Eigen::Index i = 0; i < J.size(); ++i) J.data()[i] = entry(rng);
+    const Eigen::VectorXd qd_max = Eigen::VectorXd::Ones(n);
+    const Vec3 u = trial % 2 ? Vec3::UnitX() : Vec3(1.0, -1.0, 1.0).normalized();
+    for (OmegaConstraint omega : {OmegaConstraint::kZero, OmegaConstraint::kFree}) {
+      SCOPED_TRACE(::testing::Message() << "trial=" << trial << " " << to_string(omega));
+      const VelocityResult a = closed.solve(omega, J, qd_max, u);
+      const VelocityResult b = simplex.solve(omega, J, qd_max, u);
+      ASSERT_EQ(a.status, b.status);
+      EXPECT_NEAR(a.velocity_mps, b.velocity_mps, 1e-10 * std::max(1.0, b.velocity_mps));
+      expect_feasible(omega, J, qd_max, u, Vec3::UnitZ(), a);
+    }
+  }
+}
+
 }  // namespace
 }  // namespace safetymap
