@@ -11,6 +11,7 @@
 #include "core/safety_map/codec.hpp"
 #include "engine/json_value.hpp"
 #include "engine/robot_source.hpp"
+#include "engine/stored_refinement.hpp"
 #include "storage/sha256.hpp"
 
 namespace safetymap::engine {
@@ -86,11 +87,12 @@ std::map<std::string, JointOverride> Service::parse_overrides_json(const std::st
   return out;
 }
 
-std::string Service::params_hash(const MapParams& params, int dof) {
-  return storage::sha256_hex(encode_params(params, dof));
+std::string Service::params_hash(const MapParams& params, int dof,
+                                 const BuildRefinement& refine) {
+  return storage::sha256_hex(encode_params(params, dof) + refinement_identity(refine));
 }
 
-std::string Service::params_json(const MapParams& p) {
+std::string Service::params_json(const MapParams& p, const BuildRefinement& refine) {
   std::string out = "{\"cuboid_side_m\":" + num(p.cuboid_side_m) +
                     ",\"samples\":" + std::to_string(p.samples) +
                     ",\"seed\":" + std::to_string(p.seed) + ",\"reference_point_m\":" + vec_json(p.p_ER) +
@@ -100,6 +102,7 @@ std::string Service::params_json(const MapParams& p) {
   if (p.bounds) {
     out += ",\"bounds_min_m\":" + vec_json(p.bounds->min()) + ",\"bounds_max_m\":" + vec_json(p.bounds->max());
   }
+  if (refine.enabled) out += ",\"refine\":" + refinement_json(refine);
   return out + "}";
 }
 
@@ -207,26 +210,26 @@ void Service::delete_robot(std::int64_t id) {
   forget_robot(id);
 }
 
-std::shared_ptr<const SafetyMap> Service::cached(std::int64_t map_id) {
+std::optional<Service::Cached> Service::cached(std::int64_t map_id) {
   std::lock_guard lock(mutex_);
   for (auto it = lru_.begin(); it != lru_.end(); ++it) {
     if (it->map_id == map_id) {
       lru_.splice(lru_.begin(), lru_, it);
       ++stats_.hits;
-      return lru_.front().map;
+      return lru_.front().value;
     }
   }
   ++stats_.misses;
-  return nullptr;
+  return std::nullopt;
 }
 
-void Service::remember(std::int64_t map_id, std::shared_ptr<const SafetyMap> map) {
-  const std::size_t bytes = map_memory_bytes(*map);
+void Service::remember(std::int64_t map_id, Cached entry) {
+  const std::size_t bytes = map_memory_bytes(*entry.map);
   std::lock_guard lock(mutex_);
   for (const CacheEntry& e : lru_) {
     if (e.map_id == map_id) return;
   }
-  lru_.push_front({map_id, std::move(map), bytes});
+  lru_.push_front({map_id, std::move(entry), bytes});
   stats_.bytes += bytes;
   while (stats_.bytes > limits_.map_cache_bytes && lru_.size() > 1) {
     stats_.bytes -= lru_.back().bytes;
@@ -240,10 +243,12 @@ CacheStats Service::cache_stats() const {
   return stats_;
 }
 
-std::optional<MapHandle> Service::find_map(std::int64_t robot_id, const MapParams& params_in) {
+std::optional<MapHandle> Service::find_map(std::int64_t robot_id, const MapParams& params_in,
+                                           const BuildRefinement& refine_in) {
   const Robot r = robot(robot_id);
   const MapParams params = validated(params_in, limits_.map);
-  const auto record = store_.find_map(robot_id, params_hash(params, r.model->dof()));
+  const BuildRefinement refine = validated(refine_in);
+  const auto record = store_.find_map(robot_id, params_hash(params, r.model->dof(), refine));
   if (!record) return std::nullopt;
   MapHandle handle = get_map(record->id);
   handle.existed = true;
@@ -251,29 +256,46 @@ std::optional<MapHandle> Service::find_map(std::int64_t robot_id, const MapParam
 }
 
 MapHandle Service::build_map(std::int64_t robot_id, const MapParams& params_in,
-                             const BuildControl& control) {
+                             const BuildControl& control, const BuildRefinement& refine_in) {
   const Robot r = robot(robot_id);
   const MapParams params = validated(params_in, limits_.map);
-  const std::string hash = params_hash(params, r.model->dof());
+  const BuildRefinement refine = validated(refine_in);
+  const std::string hash = params_hash(params, r.model->dof(), refine);
   if (const auto record = store_.find_map(robot_id, hash)) {
     MapHandle handle = get_map(record->id);
     handle.existed = true;
-    if (control.progress) control.progress(1.0);
+    if (control.progress) control.progress(BuildPhase::kSampling, 1.0);
     return handle;
   }
   auto map = std::make_shared<SafetyMap>(safetymap::build_map(*r.model, params, control));
+  std::shared_ptr<const MapRefinement> refinement;
+  if (refine.enabled) {
+    check_cuboids(refine, *map);
+    RefineOptions options;
+    options.starts = refine.starts;
+    options.cuboids = refine.cuboids;
+    options.threads = control.threads;
+    options.cancel = control.cancel;
+    if (control.progress) {
+      options.progress = [&](double f) { control.progress(BuildPhase::kRefining, f); };
+    }
+    refinement = std::make_shared<const MapRefinement>(refine_map(*r.model, *map, options));
+  }
   storage::NewMap row;
   row.robot_id = robot_id;
-  row.params_json = params_json(params);
+  row.params_json = params_json(params, refine);
   row.params_hash = hash;
   row.sample_count = map->size();
   row.blobs.push_back({kParamsBlob, 0, encode_params(params, r.model->dof())});
   std::int64_t seq = 0;
   for (std::string& block : encode_samples(*map)) row.blobs.push_back({kSamplesBlob, seq++, std::move(block)});
+  if (refinement) row.refined = refinement_rows(*refinement);
   MapHandle handle;
   handle.record = store_.put_map(row);
   handle.map = map;
-  remember(handle.record.id, map);
+  handle.refine = refine;
+  handle.refinement = refinement;
+  remember(handle.record.id, {map, refinement});
   return handle;
 }
 
@@ -283,8 +305,10 @@ MapHandle Service::get_map(std::int64_t map_id) {
   MapHandle handle;
   handle.record = *record;
   handle.existed = true;
-  if (auto map = cached(map_id)) {
-    handle.map = map;
+  handle.refine = refinement_from_params_json(record->params_json);
+  if (auto entry = cached(map_id)) {
+    handle.map = entry->map;
+    handle.refinement = entry->refinement;
     return handle;
   }
   const Robot r = robot(record->robot_id);
@@ -308,7 +332,11 @@ MapHandle Service::get_map(std::int64_t map_id) {
                                     std::to_string(record->sample_count));
   }
   handle.map = map;
-  remember(map_id, map);
+  if (handle.refine.enabled) {
+    handle.refinement = std::make_shared<const MapRefinement>(
+        refinement_from_rows(store_.read_refined(map_id), *map, map_id));
+  }
+  remember(map_id, {map, handle.refinement});
   return handle;
 }
 

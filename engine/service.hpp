@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "core/model/urdf_loader.hpp"
+#include "core/refine/refine.hpp"
 #include "core/safety_map/payload_map.hpp"
 #include "engine/query.hpp"
 #include "storage/store.hpp"
@@ -47,6 +48,8 @@ struct Robot {
 struct MapHandle {
   storage::MapRecord record;
   std::shared_ptr<const SafetyMap> map;
+  BuildRefinement refine;                          // how the map was built (off: no refinement)
+  std::shared_ptr<const MapRefinement> refinement;  // its refined cells; null when off
   bool existed = false;  // true when found in the store rather than built now
 };
 
@@ -70,11 +73,14 @@ class Service {
   /// Removes the robot and its maps; throws NotFound.
   void delete_robot(std::int64_t id);
 
-  /// The stored map for these parameters, or a new one built (with progress/cancel) and stored.
+  /// The stored map for these parameters and refinement, or a new one built (progress/cancel
+  /// for the sampling, then the refining phase) and stored with its refined extremes in one
+  /// transaction. A refined and an unrefined map of the same parameters are different maps.
   MapHandle build_map(std::int64_t robot_id, const MapParams& params,
-                      const BuildControl& control = {});
+                      const BuildControl& control = {}, const BuildRefinement& refine = {});
   /// The map without building; nullopt when it was never built.
-  std::optional<MapHandle> find_map(std::int64_t robot_id, const MapParams& params);
+  std::optional<MapHandle> find_map(std::int64_t robot_id, const MapParams& params,
+                                    const BuildRefinement& refine = {});
   MapHandle get_map(std::int64_t map_id);
   std::vector<storage::MapRecord> list_maps(std::optional<std::int64_t> robot_id) const;
 
@@ -87,16 +93,23 @@ class Service {
   CacheStats cache_stats() const;
   const ServiceLimits& limits() const { return limits_; }
 
-  /// The identity of a map's parameters for a robot (sha256 of their fixed encoding).
-  static std::string params_hash(const MapParams& params, int dof);
-  static std::string params_json(const MapParams& params);
+  /// The identity of a map's parameters for a robot (sha256 of their fixed encoding, with the
+  /// refinement's when it is on).
+  static std::string params_hash(const MapParams& params, int dof,
+                                 const BuildRefinement& refine = {});
+  static std::string params_json(const MapParams& params, const BuildRefinement& refine = {});
   static std::string overrides_json(const std::map<std::string, JointOverride>& overrides);
   static std::map<std::string, JointOverride> parse_overrides_json(const std::string& json);
 
  private:
   std::shared_ptr<const Model> model_for(const storage::RobotRecord& record);
-  std::shared_ptr<const SafetyMap> cached(std::int64_t map_id);
-  void remember(std::int64_t map_id, std::shared_ptr<const SafetyMap> map);
+  // The map and its refinement (null when off) from the in-memory cache.
+  struct Cached {
+    std::shared_ptr<const SafetyMap> map;
+    std::shared_ptr<const MapRefinement> refinement;
+  };
+  std::optional<Cached> cached(std::int64_t map_id);
+  void remember(std::int64_t map_id, Cached entry);
   void forget_robot(std::int64_t robot_id);
 
   storage::Store& store_;
@@ -106,7 +119,7 @@ class Service {
   std::map<std::int64_t, storage::RobotRecord> records_;  // robots looked up before (by id)
   struct CacheEntry {
     std::int64_t map_id;
-    std::shared_ptr<const SafetyMap> map;
+    Cached value;
     std::size_t bytes;
   };
   std::list<CacheEntry> lru_;  // most recent first

@@ -82,6 +82,32 @@ ALTER TABLE maps ADD COLUMN checksum TEXT NOT NULL DEFAULT '';
   }
 }
 
+// Version 3: the refined extremes of a map (one row per cuboid, direction and figure), written
+// in the map's transaction. Version-2 code may still read and write (it ignores the table, and a
+// map it stores has no refined rows), so compatible_version stays 2.
+void migrate_to_v3(Database& db) {
+  db.execute(R"sql(
+CREATE TABLE map_refined_extremes (
+  map_id INTEGER NOT NULL REFERENCES maps(id) ON DELETE CASCADE,
+  cuboid INTEGER NOT NULL CHECK (cuboid >= 0),
+  direction INTEGER NOT NULL CHECK (direction >= 0),
+  figure TEXT NOT NULL
+    CHECK (figure IN ('mass_max', 'mass_min', 'omega_zero_max', 'omega_free_max')),
+  sampled REAL,
+  sampled_sample INTEGER NOT NULL,
+  refined REAL,
+  q BLOB NOT NULL,
+  reference_point_x REAL NOT NULL,
+  reference_point_y REAL NOT NULL,
+  reference_point_z REAL NOT NULL,
+  improved INTEGER NOT NULL CHECK (improved IN (0, 1)),
+  evaluations INTEGER NOT NULL,
+  PRIMARY KEY (map_id, cuboid, direction, figure)
+);
+)sql",
+             "migrate schema to version 3");
+}
+
 struct Migration {
   int to_version;
   int compatible_version;  // recorded once the database is at to_version
@@ -93,6 +119,7 @@ struct Migration {
 constexpr Migration kMigrations[] = {
     {1, 1, migrate_to_v1},
     {2, 2, migrate_to_v2},
+    {3, 2, migrate_to_v3},
 };
 static_assert(std::size(kMigrations) == kCurrentVersion);
 

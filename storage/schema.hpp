@@ -7,7 +7,7 @@
 namespace safetymap::storage::schema {
 
 /// The schema version this build writes. Bump it together with a new entry in schema.cpp.
-inline constexpr int kCurrentVersion = 2;
+inline constexpr int kCurrentVersion = 3;
 
 struct Versions {
   int schema_version = 0;      // the version the database is at

@@ -1,7 +1,10 @@
 #include "storage/sqlite_store.hpp"
 
 #include <algorithm>
+#include <bit>
+#include <cmath>
 #include <condition_variable>
+#include <limits>
 #include <mutex>
 #include <optional>
 #include <tuple>
@@ -129,6 +132,61 @@ void validate(const NewMap& map) {
       order.begin(), order.end(), [&](const Blob* a, const Blob* b) { return key(a) == key(b); });
   if (duplicate != order.end()) {
     throw_invalid(kOperation, "duplicate " + describe_blob((*duplicate)->kind, (*duplicate)->seq));
+  }
+}
+
+std::string encode_doubles(const std::vector<double>& values) {
+  std::string out;
+  out.reserve(values.size() * 8);
+  for (double v : values) {
+    const auto bits = std::bit_cast<std::uint64_t>(v);
+    for (int b = 0; b < 8; ++b) out.push_back(static_cast<char>((bits >> (8 * b)) & 0xff));
+  }
+  return out;
+}
+
+std::vector<double> decode_doubles(const std::string& bytes, std::string_view where) {
+  if (bytes.size() % 8 != 0) {
+    throw StorageError(ErrorKind::kCorrupt, SQLITE_CORRUPT,
+                       std::string(where) + ": q has " + std::to_string(bytes.size()) +
+                           " bytes, not a multiple of 8");
+  }
+  std::vector<double> out(bytes.size() / 8);
+  for (std::size_t i = 0; i < out.size(); ++i) {
+    std::uint64_t bits = 0;
+    for (int b = 0; b < 8; ++b) {
+      bits |= std::uint64_t{static_cast<unsigned char>(bytes[8 * i + b])} << (8 * b);
+    }
+    out[i] = std::bit_cast<double>(bits);
+  }
+  return out;
+}
+
+// SQLite stores a bound NaN as NULL; NULL reads back as NaN.
+void bind_real(Statement& statement, int index, double value) {
+  if (std::isnan(value)) {
+    statement.bind_null(index);
+  } else {
+    statement.bind(index, value);
+  }
+}
+
+double column_real(const Statement& statement, int column) {
+  return statement.column_is_null(column) ? std::numeric_limits<double>::quiet_NaN()
+                                          : statement.column_double(column);
+}
+
+void validate_refined(const NewMap& map) {
+  for (const RefinedExtremeRow& row : map.refined) {
+    if (row.figure != "mass_max" && row.figure != "mass_min" && row.figure != "omega_zero_max" &&
+        row.figure != "omega_free_max") {
+      throw_invalid("put map", "refined extreme figure '" + row.figure + "' is unknown");
+    }
+    if (row.cuboid < 0 || row.direction < 0) {
+      throw_invalid("put map", "refined extreme of cuboid " + std::to_string(row.cuboid) +
+                                   ", direction " + std::to_string(row.direction) +
+                                   ": indices must not be negative");
+    }
   }
 }
 
@@ -376,6 +434,7 @@ bool SqliteStore::delete_robot(std::int64_t id) {
 
 MapRecord SqliteStore::put_map(const NewMap& map) {
   validate(map);
+  validate_refined(map);
   // Cheap path for a map that already exists; hashing megabytes is then unnecessary.
   if (auto existing = find_map(map.robot_id, map.params_hash)) return *existing;
 
@@ -424,6 +483,22 @@ MapRecord SqliteStore::put_map(const NewMap& map) {
       insert_blob.bind_blob(5, blob.data).run();
       insert_blob.reset();
       if (impl_->options.test_after_blob_insert) impl_->options.test_after_blob_insert(i + 1);
+    }
+    Statement insert_refined(db,
+                             "INSERT INTO map_refined_extremes(map_id, cuboid, direction, figure, "
+                             "sampled, sampled_sample, refined, q, reference_point_x, "
+                             "reference_point_y, reference_point_z, improved, evaluations) "
+                             "VALUES(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                             "insert refined extreme");
+    for (const RefinedExtremeRow& row : map.refined) {
+      bind_all(insert_refined, record.id, row.cuboid, row.direction, row.figure);
+      bind_real(insert_refined, 5, row.sampled);
+      insert_refined.bind(6, row.sampled_sample);
+      bind_real(insert_refined, 7, row.refined);
+      insert_refined.bind_blob(8, encode_doubles(row.q));
+      for (int i = 0; i < 3; ++i) bind_real(insert_refined, 9 + i, row.reference_point_m[i]);
+      insert_refined.bind(12, row.improved ? 1 : 0).bind(13, row.evaluations).run();
+      insert_refined.reset();
     }
     return record;  // visible to readers only once the transaction commits
   });
@@ -497,6 +572,41 @@ std::vector<Blob> SqliteStore::read_blobs(std::int64_t map_id, std::string_view 
     blobs.push_back(std::move(row.blob));
   }
   return blobs;
+}
+
+std::vector<RefinedExtremeRow> SqliteStore::read_refined(std::int64_t map_id) const {
+  constexpr std::string_view kOperation = "read refined extremes";
+  return impl_->read(kOperation, [&](Database& db) {
+    Statement exists(db, "SELECT 1 FROM maps WHERE id = ?", kOperation);
+    if (!exists.bind(1, map_id).step()) {
+      throw StorageError(ErrorKind::kNotFound, 0,
+                         std::string(kOperation) + ": map " + std::to_string(map_id) +
+                             " not found");
+    }
+    Statement select(db,
+                     "SELECT cuboid, direction, figure, sampled, sampled_sample, refined, q, "
+                     "reference_point_x, reference_point_y, reference_point_z, improved, "
+                     "evaluations FROM map_refined_extremes WHERE map_id = ? "
+                     "ORDER BY cuboid, direction, figure",
+                     kOperation);
+    select.bind(1, map_id);
+    std::vector<RefinedExtremeRow> rows;
+    while (select.step()) {
+      RefinedExtremeRow row;
+      row.cuboid = static_cast<std::int32_t>(select.column_int64(0));
+      row.direction = static_cast<std::int32_t>(select.column_int64(1));
+      row.figure = select.column_text(2);
+      row.sampled = column_real(select, 3);
+      row.sampled_sample = select.column_int64(4);
+      row.refined = column_real(select, 5);
+      row.q = decode_doubles(select.column_blob(6), kOperation);
+      for (int i = 0; i < 3; ++i) row.reference_point_m[i] = column_real(select, 7 + i);
+      row.improved = select.column_int64(10) != 0;
+      row.evaluations = select.column_int64(11);
+      rows.push_back(std::move(row));
+    }
+    return rows;
+  });
 }
 
 void SqliteStore::verify_map(std::int64_t map_id) const {

@@ -65,6 +65,7 @@ class SqliteStore final : public Store {
   bool delete_map(std::int64_t id) override;
 
   std::vector<Blob> read_blobs(std::int64_t map_id, std::string_view kind) const override;
+  std::vector<RefinedExtremeRow> read_refined(std::int64_t map_id) const override;
   void verify_map(std::int64_t map_id) const override;
 
  private:

@@ -2,6 +2,7 @@
 // The storage interface of the Safety Map service: robots and their computed maps.
 // Backends: SqliteStore (storage/sqlite_store.hpp); a shared database server backend can
 // implement the same interface later. Every failure throws StorageError (storage/error.hpp).
+#include <array>
 #include <cstdint>
 #include <optional>
 #include <string>
@@ -44,12 +45,28 @@ struct Blob {
   bool operator==(const Blob&) const = default;
 };
 
+/// One refined extreme of a map: per cuboid, direction and figure, the sampled and the refined
+/// value and the configuration attaining the refined one (schema version 3).
+struct RefinedExtremeRow {
+  std::int32_t cuboid = 0;
+  std::int32_t direction = 0;
+  std::string figure;  // "mass_max", "mass_min", "omega_zero_max" or "omega_free_max"
+  double sampled = 0.0;             // NaN is stored as NULL and read back as NaN
+  std::int64_t sampled_sample = -1;
+  double refined = 0.0;
+  std::vector<double> q;            // stored as little-endian binary64
+  std::array<double, 3> reference_point_m{};
+  bool improved = false;
+  std::int64_t evaluations = 0;
+};
+
 struct NewMap {
   std::int64_t robot_id = 0;
   std::string params_json;
   std::string params_hash;  // caller-defined identity of the parameters
   std::int64_t sample_count = 0;
   std::vector<Blob> blobs;
+  std::vector<RefinedExtremeRow> refined;  // stored in the same transaction as the blobs
 };
 
 inline constexpr std::string_view kMapStatusComplete = "complete";
@@ -114,6 +131,9 @@ class Store {
   /// The blobs of one kind in seq order (empty if the map has none of that kind), each verified
   /// against its stored SHA-256. Throws kNotFound for an unknown map, kCorrupt on a mismatch.
   virtual std::vector<Blob> read_blobs(std::int64_t map_id, std::string_view kind) const = 0;
+  /// The refined extremes of a map, ordered by cuboid, direction, figure (empty for a map built
+  /// without refinement). Throws kNotFound for an unknown map.
+  virtual std::vector<RefinedExtremeRow> read_refined(std::int64_t map_id) const = 0;
   /// Re-verifies every blob of a map and the map checksum; throws kCorrupt or kNotFound.
   virtual void verify_map(std::int64_t map_id) const = 0;
 };

@@ -654,4 +654,55 @@ std::vector<RefinedRegion> refined_iso_summaries(const CuboidRefinement& cell,
   return out;
 }
 
+BuildRefinement validated(const BuildRefinement& refinement) {
+  BuildRefinement out = refinement;
+  if (out.starts < 1 || out.starts > kMaxRefineStarts) {
+    throw InvalidInput("refine_starts = " + std::to_string(out.starts) + " must be 1 to " +
+                       std::to_string(kMaxRefineStarts));
+  }
+  for (std::size_t i = 0; i < out.cuboids.size(); ++i) {
+    if (out.cuboids[i] < 0) {
+      throw InvalidInput("refine_cuboids[" + std::to_string(i) + "] = " +
+                         std::to_string(out.cuboids[i]) + " must be >= 0");
+    }
+  }
+  std::sort(out.cuboids.begin(), out.cuboids.end());
+  out.cuboids.erase(std::unique(out.cuboids.begin(), out.cuboids.end()), out.cuboids.end());
+  if (!out.enabled) out = BuildRefinement{};  // off has a single identity
+  return out;
+}
+
+void check_cuboids(const BuildRefinement& refinement, const SafetyMap& map) {
+  for (int c : refinement.cuboids) {
+    if (c >= static_cast<int>(map.cuboids.size())) {
+      throw InvalidInput("refine_cuboids: cuboid " + std::to_string(c) +
+                         " does not exist; the map has " + std::to_string(map.cuboids.size()) +
+                         " cuboids");
+    }
+  }
+}
+
+const CuboidRefinement* find_cell(const MapRefinement& refinement, int cuboid, int direction) {
+  for (const CuboidRefinement& cell : refinement.cells) {
+    if (cell.cuboid == cuboid && cell.direction == direction) return &cell;
+  }
+  return nullptr;
+}
+
+std::vector<RegionSummary> map_iso_summaries(const SafetyMap& map, int cuboid, int direction,
+                                             const IsoOptions& iso, const CuboidRefinement* cell) {
+  std::vector<RegionSummary> regions = map_iso_summaries(map, cuboid, direction, iso);
+  if (!cell) return regions;
+  const std::vector<RefinedRegion> refined = refined_iso_summaries(*cell, iso);
+  for (std::size_t i = 0; i < regions.size(); ++i) {
+    RegionSummary& r = regions[i];
+    r.refined = true;
+    r.safe_velocity_mps.min = refined[i].safe_velocity_min_mps;
+    r.safe_velocity_mps.max = refined[i].safe_velocity_max_mps;
+    r.robot_velocity_max_mps = refined[i].robot_velocity_max_mps;
+    r.robot_may_be_faster = refined[i].robot_may_be_faster;
+  }
+  return regions;
+}
+
 }  // namespace safetymap

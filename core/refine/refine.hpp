@@ -112,4 +112,29 @@ struct RefinedRegion {
 std::vector<RefinedRegion> refined_iso_summaries(const CuboidRefinement& cell,
                                                  const IsoOptions& iso);
 
+/// Refinement as an option of a map build; part of the map's identity (docs/refine.md).
+struct BuildRefinement {
+  bool enabled = false;
+  std::vector<int> cuboids;  // cuboid ids to refine (sorted, unique); empty: every cuboid
+  int starts = 4;            // k: RefineOptions::starts
+
+  bool operator==(const BuildRefinement&) const = default;
+};
+inline constexpr int kMaxRefineStarts = 64;
+
+/// Sorts and deduplicates the cuboid ids; throws InvalidInput naming refine_starts (1 to
+/// kMaxRefineStarts) or a negative refine_cuboids entry.
+BuildRefinement validated(const BuildRefinement& refinement);
+
+/// Throws InvalidInput for a refine_cuboids id the map does not have.
+void check_cuboids(const BuildRefinement& refinement, const SafetyMap& map);
+
+/// The refined cell of (cuboid, direction), or nullptr when that cell was not refined.
+const CuboidRefinement* find_cell(const MapRefinement& refinement, int cuboid, int direction);
+
+/// The map's ISO/TS 15066 figures of one cell (map_iso_summaries), with the refined envelope
+/// (RegionSummary::refined) when `cell` is given.
+std::vector<RegionSummary> map_iso_summaries(const SafetyMap& map, int cuboid, int direction,
+                                             const IsoOptions& iso, const CuboidRefinement* cell);
+
 }  // namespace safetymap

@@ -18,6 +18,12 @@ struct RegionSummary {
   double fraction_faster = 0.0;   // share of samples with robot max velocity > safe velocity
   Stats safe_velocity_mps;        // v_safe(m_u) over the samples
   Stats allowed_velocity_mps;     // min(robot max velocity, v_safe) over the samples
+  // Set from refined extremes (core/refine): safe_velocity_mps.min / .max are then
+  // v_safe(refined mass max / min), and the robot's refined omega_free max is compared with the
+  // lowest safe velocity. The percentiles and fraction_faster stay those of the samples.
+  bool refined = false;
+  double robot_velocity_max_mps = 0.0;
+  bool robot_may_be_faster = false;
 };
 
 struct IsoOptions {

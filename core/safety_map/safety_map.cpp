@@ -41,6 +41,14 @@ double percentile(std::vector<double>& values, double fraction) {
 
 }  // namespace
 
+const char* to_string(BuildPhase phase) {
+  switch (phase) {
+    case BuildPhase::kSampling: return "sampling";
+    case BuildPhase::kRefining: return "refining";
+  }
+  return "unknown";
+}
+
 std::vector<Vec3> MapParams::default_directions() {
   return {Vec3::UnitX(), -Vec3::UnitX(), Vec3::UnitY(), -Vec3::UnitY(), Vec3::UnitZ(),
           -Vec3::UnitZ()};
@@ -234,7 +242,8 @@ SafetyMap build_map(const Model& model, const MapParams& params_in, const BuildC
     // The calling thread reports progress while the pool works; one worker runs here at the end.
     std::thread last(worker);
     while (done.load() < chunks && !failed && !(control.cancel && control.cancel->load())) {
-      control.progress(static_cast<double>(done.load()) / static_cast<double>(chunks));
+      control.progress(BuildPhase::kSampling,
+                       static_cast<double>(done.load()) / static_cast<double>(chunks));
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }
     last.join();
@@ -244,7 +253,7 @@ SafetyMap build_map(const Model& model, const MapParams& params_in, const BuildC
   for (std::thread& t : pool) t.join();
   if (error) std::rethrow_exception(error);
   if (control.cancel && control.cancel->load()) throw Cancelled();
-  if (control.progress) control.progress(1.0);
+  if (control.progress) control.progress(BuildPhase::kSampling, 1.0);
 
   // Keep the samples inside the bounds, in draw order.
   SafetyMap map;

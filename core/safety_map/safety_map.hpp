@@ -75,9 +75,15 @@ struct SafetyMap {
   }
 };
 
+/// The phases of a map build, in order: drawing and binning samples, then (when asked for) the
+/// refinement of the sampled extremes (core/refine).
+enum class BuildPhase { kSampling, kRefining };
+const char* to_string(BuildPhase phase);
+
 struct BuildControl {
-  int threads = 0;                              // 0: every core
-  std::function<void(double fraction)> progress;  // called from the calling thread
+  int threads = 0;  // 0: every core
+  // Called from the calling thread; the fraction runs from 0 to 1 within each phase.
+  std::function<void(BuildPhase phase, double fraction)> progress;
   const std::atomic<bool>* cancel = nullptr;    // set to true to stop; build throws Cancelled
 };
 

@@ -178,7 +178,10 @@ TEST(SafetyMap, ProgressAndCancellation) {
   params.samples = 20000;
   std::vector<double> seen;
   BuildControl control;
-  control.progress = [&](double f) { seen.push_back(f); };
+  control.progress = [&](BuildPhase phase, double f) {
+    EXPECT_EQ(phase, BuildPhase::kSampling);  // a core build only samples
+    seen.push_back(f);
+  };
   build_map(puma(), params, control);
   ASSERT_FALSE(seen.empty());
   EXPECT_EQ(seen.back(), 1.0);
@@ -187,7 +190,7 @@ TEST(SafetyMap, ProgressAndCancellation) {
   std::atomic<bool> cancel{false};
   BuildControl cancelling;
   cancelling.cancel = &cancel;
-  cancelling.progress = [&](double f) {
+  cancelling.progress = [&](BuildPhase, double f) {
     if (f > 0.0) cancel = true;
   };
   params.samples = 200000;

@@ -1,5 +1,8 @@
 // Versioned schema: migration of a version-1 database (the fixture), refusal of newer schemas
 // without touching the file, and opening of newer but compatible ones.
+#include <cmath>
+#include <limits>
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -57,7 +60,7 @@ std::string bytes_0_to_63() {
   return bytes;
 }
 
-TEST(StorageMigration, Version1FixtureMigratesToVersion2KeepingEveryRow) {
+TEST(StorageMigration, Version1FixtureMigratesToTheCurrentVersionKeepingEveryRow) {
   TempDir dir;
   const std::string path = dir.file("v1.db");
   load_sql(path, kFixture);
@@ -100,20 +103,77 @@ TEST(StorageMigration, Version1FixtureMigratesToVersion2KeepingEveryRow) {
     EXPECT_EQ(added.id, 3);
     EXPECT_GT(added.created_unix_ms, 0);
   }
-  EXPECT_EQ(meta(path, "schema_version"), 2);
+  EXPECT_EQ(meta(path, "schema_version"), 3);
   EXPECT_EQ(meta(path, "compatible_version"), 2);
   EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM map_blobs"), 4 + 2);
+  EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM map_refined_extremes"), 0);
 
   // Identical schema to a database created by this build.
   const std::string fresh = dir.file("fresh.db");
   { SqliteStore store(fresh); }
   EXPECT_EQ(schema_of(path), schema_of(fresh));
-  EXPECT_EQ(meta(fresh, "schema_version"), 2);
+  EXPECT_EQ(meta(fresh, "schema_version"), 3);
 
   // Opening again does not migrate again.
   const std::vector<std::string> before = schema_of(path);
   { SqliteStore store(path); }
   EXPECT_EQ(schema_of(path), before);
+}
+
+// Version 3 only adds map_refined_extremes: a version-2 database (here made by dropping it)
+// keeps its maps and gains the table; refined rows go and come with their map.
+TEST(StorageMigration, Version2GainsTheRefinedExtremesTable) {
+  TempDir dir;
+  const std::string path = dir.file("v2.db");
+  RobotRecord robot;
+  MapRecord plain;
+  {
+    SqliteStore store(path);
+    robot = store.put_robot(test::make_robot("arm"));
+    plain = store.put_map(test::make_map(robot.id, "plain", 1, 10, 1));
+  }
+  {
+    Database db(path, SQLITE_OPEN_READWRITE);
+    db.execute("DROP TABLE map_refined_extremes", "make a version-2 database");
+  }
+  set_versions(path, 2, 2);
+  {
+    SqliteStore store(path);
+    EXPECT_THAT(store.list_maps(robot.id), ElementsAre(plain));
+    EXPECT_THAT(store.read_refined(plain.id), IsEmpty());
+    NewMap map = test::make_map(robot.id, "refined", 1, 10, 1);
+    RefinedExtremeRow row;
+    row.cuboid = 2;
+    row.direction = 1;
+    row.figure = "mass_max";
+    row.sampled = 3.5;
+    row.sampled_sample = 7;
+    row.refined = std::numeric_limits<double>::infinity();
+    row.q = {0.1, -0.2, 1e-300};
+    row.reference_point_m = {0.5, 0.25, -0.125};
+    row.improved = true;
+    row.evaluations = 42;
+    RefinedExtremeRow unknown = row;
+    unknown.figure = "omega_free_max";
+    unknown.sampled = std::numeric_limits<double>::quiet_NaN();
+    map.refined = {row, unknown};
+    const MapRecord stored = store.put_map(map);
+    const std::vector<RefinedExtremeRow> back = store.read_refined(stored.id);
+    ASSERT_EQ(back.size(), 2u);
+    EXPECT_EQ(back[0].figure, "mass_max");
+    EXPECT_EQ(back[0].sampled, 3.5);
+    EXPECT_EQ(back[0].refined, row.refined);
+    EXPECT_EQ(back[0].q, row.q);
+    EXPECT_EQ(back[0].reference_point_m, row.reference_point_m);
+    EXPECT_TRUE(back[0].improved);
+    EXPECT_EQ(back[0].evaluations, 42);
+    EXPECT_TRUE(std::isnan(back[1].sampled));
+    EXPECT_TRUE(store.delete_map(stored.id));
+    EXPECT_STORAGE_ERROR(store.read_refined(stored.id), ErrorKind::kNotFound,
+                         "read refined extremes: map " + std::to_string(stored.id) + " not found");
+  }
+  EXPECT_EQ(meta(path, "schema_version"), 3);
+  EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM map_refined_extremes"), 0);
 }
 
 TEST(StorageMigration, NewerSchemaIsRefusedAndTheFileIsUntouched) {
@@ -131,7 +191,7 @@ TEST(StorageMigration, NewerSchemaIsRefusedAndTheFileIsUntouched) {
   ASSERT_EQ(entries(), 1);
 
   const std::string message = "open " + path +
-                              ": database schema version 7 is newer than this build supports (2); "
+                              ": database schema version 7 is newer than this build supports (3); "
                               "upgrade safetymapd";
   EXPECT_STORAGE_ERROR(SqliteStore store(path), ErrorKind::kSchemaTooNew, message);
   EXPECT_EQ(test::file_sha256(path), before);
@@ -154,13 +214,13 @@ TEST(StorageMigration, NewerButCompatibleSchemaOpensUnchanged) {
     SqliteStore store(path);
     robot = store.put_robot(test::make_robot("arm"));
   }
-  set_versions(path, 3, 2);  // a future additive version that this build may still use
+  set_versions(path, 4, 2);  // a future additive version that this build may still use
   {
     SqliteStore store(path);
     EXPECT_THAT(store.list_robots(), ElementsAre(robot));
     store.put_map(test::make_map(robot.id, "p", 1, 10, 1));
   }
-  EXPECT_EQ(meta(path, "schema_version"), 3);  // never downgraded
+  EXPECT_EQ(meta(path, "schema_version"), 4);  // never downgraded
   EXPECT_EQ(meta(path, "compatible_version"), 2);
 }
 
@@ -173,7 +233,7 @@ TEST(StorageMigration, ReadOnlyStoreDoesNotMigrate) {
   options.read_only = true;
   EXPECT_STORAGE_ERROR(SqliteStore store(path, options), ErrorKind::kIncompatibleSchema,
                        "open " + path +
-                           ": database schema version 1 is older than this build (2) and the "
+                           ": database schema version 1 is older than this build (3) and the "
                            "store is read-only; open it read-write once to migrate");
   EXPECT_EQ(test::file_sha256(path), before);
 }
