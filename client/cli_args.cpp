@@ -97,6 +97,51 @@ Eigen::VectorXd parse_numbers(const std::string& text, const std::string& what, 
   return Eigen::Map<const Eigen::VectorXd>(items.data(), static_cast<Eigen::Index>(items.size()));
 }
 
+const std::vector<FlagSpec>& refine_flags() {
+  static const std::vector<FlagSpec> list = {
+      {"refine", true, false,
+       "refine the sampled extremes with NLopt: all, off (default) or cuboid ids 3,7,..."},
+      {"refine-starts", true, false, "starts per cuboid, direction and figure (default 4)"},
+  };
+  return list;
+}
+
+BuildRefinement refinement_from(const Args& args) {
+  BuildRefinement out;
+  const std::string mode = args.get("refine").value_or("off");
+  if (mode == "all") {
+    out.enabled = true;
+  } else if (mode != "off") {
+    out.enabled = true;
+    std::stringstream items(mode);
+    std::string item;
+    while (std::getline(items, item, ',')) {
+      char* end = nullptr;
+      errno = 0;
+      const long id = std::strtol(item.c_str(), &end, 10);
+      if (item.empty() || *end != '\0' || errno != 0 || id < 0 || id > 1'000'000'000) {
+        throw UsageError("--refine: '" + mode + "' must be all, off or comma-separated cuboid ids");
+      }
+      out.cuboids.push_back(static_cast<int>(id));
+    }
+    if (out.cuboids.empty() || mode.back() == ',') {
+      throw UsageError("--refine: '" + mode + "' must be all, off or comma-separated cuboid ids");
+    }
+  }
+  if (const auto starts = args.get("refine-starts")) {
+    if (!out.enabled) throw UsageError("--refine-starts needs --refine all or cuboid ids");
+    char* end = nullptr;
+    errno = 0;
+    const long k = std::strtol(starts->c_str(), &end, 10);
+    if (starts->empty() || *end != '\0' || errno != 0 || k < 1 || k > kMaxRefineStarts) {
+      throw UsageError("--refine-starts: '" + *starts + "' must be an integer from 1 to " +
+                       std::to_string(kMaxRefineStarts));
+    }
+    out.starts = static_cast<int>(k);
+  }
+  return out;
+}
+
 std::string usage(const std::string& command, const std::vector<FlagSpec>& specs) {
   std::string out = "usage: " + command + " [flags]\n";
   for (const FlagSpec& s : specs) {

@@ -7,6 +7,8 @@
 
 #include <Eigen/Core>
 
+#include "core/refine/refine.hpp"
+
 namespace safetymap::client {
 
 struct FlagSpec {
@@ -42,6 +44,11 @@ class UsageError : public std::runtime_error {
 /// Strict parse of "1.5,-2,3e-3" (every item a full finite-or-not number).
 Eigen::VectorXd parse_numbers(const std::string& text, const std::string& what, int count = 0);
 double parse_number(const std::string& text, const std::string& what);
+
+/// --refine all|off|ID,ID,... and --refine-starts K (map builds and map lookups).
+const std::vector<FlagSpec>& refine_flags();
+/// Throws UsageError naming the flag and its value.
+BuildRefinement refinement_from(const Args& args);
 
 /// Usage text for a command's flags.
 std::string usage(const std::string& command, const std::vector<FlagSpec>& specs);

@@ -246,6 +246,7 @@ std::vector<FlagSpec> map_build_flags() {
       {"reference-point", true, false, "x,y,z: binned point, tip axes (default the tip origin)"},
       {"bounds", true, false, "xmin,ymin,zmin,xmax,ymax,zmax: workspace bounds in m"},
   });
+  for (const FlagSpec& f : refine_flags()) flags.push_back(f);
   for (const FlagSpec& f : output_flags()) flags.push_back(f);
   return flags;
 }
@@ -345,19 +346,25 @@ int build_map_command(const Args& args, std::ostream& out, std::ostream& err) {
   if (const auto b = args.numbers("bounds", 6)) {
     params.bounds = Eigen::AlignedBox3d(Vec3(b->head<3>()), Vec3(b->tail<3>()));
   }
+  const BuildRefinement refine = refinement_from(args);
   BuildControl control;
   if (args.has("threads")) control.threads = int_flag(*args.get("threads"), "threads");
-  control.progress = [&err](double f) {
-    err << "\rbuilding map: " << std::setw(3) << static_cast<int>(100 * f) << " %" << std::flush;
+  control.progress = [&err](BuildPhase phase, double f) {
+    err << "\r" << (phase == BuildPhase::kSampling ? "building map: " : "refining map: ")
+        << std::setw(3) << static_cast<int>(100 * f) << " %" << std::flush;
   };
-  const engine::MapHandle handle = service.build_map(robot.record.id, params, control);
+  const engine::MapHandle handle = service.build_map(robot.record.id, params, control, refine);
   err << "\rmap " << handle.record.id << " of robot '" << robot.record.name << "': "
       << handle.map->size() << " samples in " << handle.map->cuboids.size() << " cuboids"
+      << (handle.refinement ? ", " + std::to_string(handle.refinement->cells.size()) + " cells refined" : "")
       << (handle.existed ? " (already stored)" : " (built and stored)") << "\n";
   IsoOptions iso{args.all("region"), contact_from(args)};
-  emit(out, args, exporting::cuboid_summary_table(*handle.map, iso),
-       {"cuboid_id", "ix", "iy", "iz", "direction_index", "count", "reflected_mass_kg_median",
-        "omega_zero_mps_median", "omega_free_mps_median"});
+  std::vector<std::string> columns = {"cuboid_id", "ix", "iy", "iz", "direction_index", "count",
+                                      "reflected_mass_kg_median", "omega_zero_mps_median", "omega_free_mps_median"};
+  if (handle.refinement) {
+    columns.insert(columns.end(), {"reflected_mass_kg_max", "reflected_mass_kg_refined_max", "omega_free_mps_refined_max"});
+  }
+  emit(out, args, exporting::cuboid_summary_table(*handle.map, iso, handle.refinement.get()), columns);
   return 0;
 }
 
@@ -448,8 +455,11 @@ int plot_command(const Args& args, std::ostream& /*out*/, std::ostream& err) {
   } else {
     if (!args.has("cuboid")) throw UsageError("flag --cuboid is required (or use --grid)");
     const int cuboid = int_flag(args.all("cuboid").front(), "cuboid");
-    exporting::SafetyMapPlot plot;
-    plot.series.push_back(exporting::map_series(map, cuboid, direction));
+    exporting::CuboidFigure figure;
+    figure.robot_name = robot_name;
+    figure.cuboid = cuboid;
+    figure.direction_label = u_label;
+    figure.payload_free = exporting::map_series(map, cuboid, direction);
     if (payload) {
       payload->points = points_from(args);
       PayloadMapOptions options = payload_map_options(args);
@@ -458,15 +468,14 @@ int plot_command(const Args& args, std::ostream& /*out*/, std::ostream& err) {
       options.keep_samples = true;
       const PayloadMapResult result = service.payload_on_map(map_id, *payload, options);
       for (const PointSummary& p : result.cells.front().points) {
-        plot.series.push_back({(p.name == "tip" ? std::string("payload tip") : p.name),
-                               p.sample_mass_kg, p.sample_velocity_mps});
+        figure.payload_points.push_back({p.name, p.sample_mass_kg, p.sample_velocity_mps});
       }
+      figure.payload_mass_kg = payload->mass_kg;
     }
-    plot.iso_regions = args.all("region");
-    plot.contact = contact_from(args);
-    plot.title = "Safety Map, cuboid " + std::to_string(cuboid) + ", u = " + u_label;
-    plot.subtitle = robot_name + (payload ? ", with a " + exporting::format_number(payload->mass_kg) + " kg payload" : "") +
-                    (args.has("velocities") ? "; omega free at each point" : "; omega free at the tip");
+    figure.velocities_at_points = args.has("velocities");
+    figure.iso_regions = args.all("region");
+    figure.contact = contact_from(args);
+    const exporting::SafetyMapPlot plot = exporting::cuboid_plot(figure);
     svg = exporting::safety_map_svg(plot);
   }
   const std::string path = args.required("out");

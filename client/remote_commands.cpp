@@ -14,6 +14,7 @@
 #include "client/result_json.hpp"
 #include "core/common/error.hpp"
 #include "engine/robot_source.hpp"
+#include "export/svg.hpp"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "safetymap/v1/safetymap.grpc.pb.h"
 #include "server/convert.hpp"
@@ -145,7 +146,12 @@ const std::vector<FlagSpec>& map_param_flags() {
       {"bounds-min", true, false, "x,y,z: drop samples below (m, base axes; with --bounds-max)"},
       {"bounds-max", true, false, "x,y,z: drop samples above (m, base axes)"},
   };
-  return list;
+  static const std::vector<FlagSpec> with_refine = [] {
+    std::vector<FlagSpec> all = list;
+    all.insert(all.end(), refine_flags().begin(), refine_flags().end());
+    return all;
+  }();
+  return with_refine;
 }
 
 std::vector<FlagSpec> concat(std::vector<FlagSpec> a, const std::vector<FlagSpec>& b) {
@@ -185,6 +191,8 @@ pb::MapParameters map_params(const Args& args) {
     set_vec3(args.required("bounds-min"), "bounds-min", p.mutable_bounds_m()->mutable_min_m());
     set_vec3(args.required("bounds-max"), "bounds-max", p.mutable_bounds_m()->mutable_max_m());
   }
+  const BuildRefinement refine = refinement_from(args);
+  if (refine.enabled) convert::to_proto(refine, p.mutable_refine());
   return p;
 }
 
@@ -218,10 +226,14 @@ std::optional<Payload> payload_from(const Args& args) {
   return payload;
 }
 
+// --poi x,y,z or --poi NAME=x,y,z (as in the local commands); unnamed points are poi0, poi1, ...
 std::vector<PointOfInterest> points_from(const Args& args) {
   std::vector<PointOfInterest> points;
   for (const std::string& text : args.all("poi")) {
-    points.push_back({"poi" + std::to_string(points.size()), parse_numbers(text, "--poi", 3)});
+    const auto eq = text.find('=');
+    const std::string name = eq == std::string::npos ? "poi" + std::to_string(points.size()) : text.substr(0, eq);
+    const std::string xyz = eq == std::string::npos ? text : text.substr(eq + 1);
+    points.push_back({name, parse_numbers(xyz, "--poi", 3)});
   }
   return points;
 }
@@ -231,7 +243,7 @@ const std::vector<FlagSpec>& payload_flags() {
       {"payload-mass", true, false, "payload mass (kg)"},
       {"payload-com", true, false, "payload centre of mass x,y,z (m, tip axes)"},
       {"payload-inertia", true, false, "ixx,iyy,izz,ixy,ixz,iyz about the centre of mass (kg m^2)"},
-      {"poi", true, true, "point of interest x,y,z (m, tip axes)"},
+      {"poi", true, true, "[NAME=]x,y,z: point of interest (m, tip axes)"},
   };
   return list;
 }
@@ -370,11 +382,12 @@ int delete_robot(const Args& args, std::ostream& out) {
 
 // ---- build-map, map, payload -------------------------------------------------------------
 
-void progress_bar(std::ostream& err, double fraction, double elapsed_s) {
+void progress_bar(std::ostream& err, pb::BuildPhase phase, double fraction, double elapsed_s) {
   constexpr int kWidth = 30;
   const int filled = static_cast<int>(std::lround(fraction * kWidth));
   char line[96];
-  std::snprintf(line, sizeof(line), "\rbuilding [%s%s] %3d%%  %.1f s",
+  std::snprintf(line, sizeof(line), "\r%s [%s%s] %3d%%  %.1f s",
+                phase == pb::BUILD_PHASE_REFINING ? "refining" : "building",
                 std::string(static_cast<std::size_t>(filled), '#').c_str(),
                 std::string(static_cast<std::size_t>(kWidth - filled), '.').c_str(),
                 static_cast<int>(std::lround(fraction * 100)), elapsed_s);
@@ -394,10 +407,12 @@ int build_map(const Args& args, std::ostream& out, std::ostream& err) {
   auto reader = stub(c)->BuildMap(&context, request);
   pb::BuildMapResponse message;
   std::optional<pb::BuildResult> result;
-  bool drew = false;
+  bool drew = false, refining = false;
   while (reader->Read(&message)) {
     if (message.has_progress() && show) {
-      progress_bar(err, message.progress().fraction(), message.progress().elapsed_s());
+      if (drew && message.progress().phase() == pb::BUILD_PHASE_REFINING && !refining) err << "\n";
+      refining = message.progress().phase() == pb::BUILD_PHASE_REFINING;
+      progress_bar(err, message.progress().phase(), message.progress().fraction(), message.progress().elapsed_s());
       drew = true;
     }
     if (message.has_result()) result = message.result();
@@ -412,7 +427,8 @@ int build_map(const Args& args, std::ostream& out, std::ostream& err) {
   const pb::MapInfo& m = result->map();
   out << "map " << m.map_id() << ": " << m.sample_count() << " samples in " << m.cuboid_count()
       << " cuboids of " << num(m.params().cuboid_side_m(), false) << " m, "
-      << m.params().directions_size() << " directions ("
+      << m.params().directions_size() << " directions"
+      << (m.params().has_refine() ? std::string(", refined") : std::string()) << " ("
       << (result->from_cache() ? "from the store" : "built in " + num(result->build_time_s(), false) + " s")
       << ")\n";
   return 0;
@@ -474,7 +490,17 @@ int map(const Args& args, std::ostream& out) {
   const bool full = o.csv;
   std::vector<std::string> header = {"cuboid", "index", "direction", "samples", "mass_min_kg", "mass_median_kg",
                                      "mass_max_kg", "omega_zero_median_mps", "omega_free_median_mps"};
+  const bool refined = response.map().params().has_refine();
+  if (refined) {
+    for (const char* h : {"refined", "refined_mass_min_kg", "refined_mass_max_kg", "refined_omega_zero_max_mps",
+                          "refined_omega_free_max_mps"}) {
+      header.push_back(h);
+    }
+  }
   for (std::string& h : region_header(request.regions())) header.push_back(std::move(h));
+  if (refined) {
+    for (const std::string& r : request.regions()) header.push_back(r + "_safe_min_mps");
+  }
   Table t(header);
   const auto& directions = response.map().params().directions();
   for (const pb::Cuboid& cuboid : response.cuboids()) {
@@ -486,7 +512,21 @@ int map(const Args& args, std::ostream& out) {
                                       std::to_string(cell.count()), num(cell.reflected_mass_kg().min(), full),
                                       num(cell.reflected_mass_kg().median(), full), num(cell.reflected_mass_kg().max(), full),
                                       num(cell.omega_zero_mps().median(), full), num(cell.omega_free_mps().median(), full)};
+      if (refined) {
+        const pb::RefinedRanges& r = cell.refined();
+        const bool has = cell.has_refined();
+        row.push_back(has ? "yes" : "no");
+        for (const pb::RefinedExtreme* e : {&r.reflected_mass_min_kg(), &r.reflected_mass_max_kg(),
+                                            &r.omega_zero_max_mps(), &r.omega_free_max_mps()}) {
+          row.push_back(has ? num(e->refined(), full) : "");
+        }
+      }
       region_cells(row, cell.regions(), full);
+      if (refined) {
+        for (const pb::RegionFigures& r : cell.regions()) {
+          row.push_back(r.permitted() ? num(r.safe_velocity_mps().min(), full) : "refused");
+        }
+      }
       t.row(std::move(row));
     }
   }
@@ -548,6 +588,90 @@ int payload(const Args& args, std::ostream& out, std::ostream& err) {
     }
   }
   t.print(out, o.csv);
+  return 0;
+}
+
+// ---- plot --------------------------------------------------------------------------------
+
+// The most samples a plot asks the server for (its cell times the points).
+constexpr std::int64_t kPlotSeriesLimit = 2'000'000;
+
+std::vector<double> values(const google::protobuf::RepeatedField<double>& field) {
+  return {field.begin(), field.end()};
+}
+
+// The Safety Map picture of one cuboid and direction from server data: the same figure (and
+// bytes) as `safetymap local plot` on the server's database.
+int plot(const Args& args, std::ostream& err) {
+  const Connection c = connection_from(args, kDefaultDeadlineS);
+  if (!args.has("cuboid")) throw UsageError("flag --cuboid is required");
+  if (args.all("cuboid").size() > 1) throw UsageError("flag --cuboid: give one cuboid to plot");
+  if (args.all("direction-index").size() > 1) throw UsageError("flag --direction-index: give one direction to plot");
+  const std::string path = args.required("out");
+  const int cuboid = static_cast<int>(integer(args, "cuboid", 0));
+  const int direction = static_cast<int>(integer(args, "direction-index", 0));
+  const std::optional<Payload> payload = payload_from(args);
+  const auto service = stub(c);
+
+  pb::GetMapRequest get;
+  map_selector(args, get.mutable_map());
+  get.add_cuboids(cuboid);
+  get.add_directions(direction);
+  get.set_series_limit(kPlotSeriesLimit);
+  pb::GetMapResponse map;
+  {
+    grpc::ClientContext context;
+    apply_deadline(c, context);
+    check(service->GetMap(&context, get, &map));
+  }
+  const pb::MapInfo& info = map.map();
+  const pb::DirectionCell& cell = map.cuboids(0).directions(0);
+
+  pb::GetRobotRequest robot_request;
+  robot_request.set_robot(std::to_string(info.robot_id()));
+  pb::GetRobotResponse robot;
+  {
+    grpc::ClientContext context;
+    apply_deadline(c, context);
+    check(service->GetRobot(&context, robot_request, &robot));
+  }
+
+  exporting::CuboidFigure figure;
+  figure.robot_name = robot.robot().name();
+  figure.cuboid = cuboid;
+  figure.direction_label = exporting::direction_label(convert::from_proto(info.params().directions(direction)));
+  figure.payload_free = {"payload-free tip", values(cell.sample_reflected_mass_kg()), values(cell.sample_omega_free_mps())};
+  if (payload) {
+    pb::UpdatePayloadRequest update;
+    update.mutable_map()->set_map_id(info.map_id());
+    convert::to_proto(*payload, update.mutable_payload());
+    for (const PointOfInterest& poi : points_from(args)) {
+      pb::PointOfInterest* q = update.add_points();
+      q->set_name(poi.name);
+      convert::to_proto(poi.p_EP, q->mutable_position_m());
+    }
+    update.add_cuboids(cuboid);
+    update.add_directions(direction);
+    update.set_velocities(args.has("velocities"));
+    update.set_series_limit(kPlotSeriesLimit);
+    pb::UpdatePayloadResponse response;
+    grpc::ClientContext context;
+    apply_deadline(c, context);
+    check(service->UpdatePayload(&context, update, &response));
+    print_warnings(response.warnings(), err);
+    for (const pb::PointFigures& point : response.cells(0).points()) {
+      figure.payload_points.push_back({point.name(), values(point.sample_mass_kg()), values(point.sample_velocity_mps())});
+    }
+    figure.payload_mass_kg = payload->mass_kg;
+  }
+  figure.velocities_at_points = args.has("velocities");
+  figure.iso_regions = args.all("region");
+  figure.contact = convert::from_proto(contact(args));
+  const std::string svg = exporting::safety_map_svg(exporting::cuboid_plot(figure));
+  std::ofstream file(path, std::ios::binary);
+  if (!file) throw UsageError("--out: cannot write '" + path + "'");
+  file << svg;
+  err << "wrote " << path << " (" << svg.size() << " bytes)\n";
   return 0;
 }
 
@@ -751,7 +875,12 @@ const std::vector<Command>& commands() {
       {"health", "check the server's grpc.health.v1 status (exit 0 when SERVING)",
        flags({{"service", true, false, "service name (default: the whole server)"}}, false),
        [](const Args& a, std::ostream& o, std::ostream&) { return health_check(a, o); }},
-      // `plot` (SVG pictures from server data) goes here.
+      {"plot", "draw the Safety Map picture of one cuboid (SVG) from server data, as local plot does",
+       concat(concat(concat(selection_flags(), map_param_flags()),
+                     concat(payload_flags(), {{"velocities", false, false, "payload series: omega_free at each point"},
+                                              {"out", true, false, "SVG file to write (required)"}})),
+              connection_flags()),
+       [](const Args& a, std::ostream&, std::ostream& e) { return plot(a, e); }},
   };
   return list;
 }

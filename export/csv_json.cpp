@@ -129,7 +129,8 @@ std::string json_string(std::string_view text) {
   return out + '"';
 }
 
-Table cuboid_summary_table(const SafetyMap& map, const IsoOptions& iso) {
+Table cuboid_summary_table(const SafetyMap& map, const IsoOptions& iso,
+                           const MapRefinement* refinement) {
   for (const std::string& r : iso.regions) body_region(r);  // validates names
   Table t;
   t.name = "cuboid_summaries";
@@ -137,18 +138,36 @@ Table cuboid_summary_table(const SafetyMap& map, const IsoOptions& iso) {
   for (const char* f : {"reflected_mass_kg", "omega_zero_mps", "omega_free_mps"}) {
     add_stats_columns(t.columns, f);
   }
+  if (refinement) {
+    for (const char* c : {"refined", "reflected_mass_kg_refined_min", "reflected_mass_kg_refined_max",
+                          "omega_zero_mps_refined_max", "omega_free_mps_refined_max"}) {
+      t.columns.emplace_back(c);
+    }
+  }
   for (const std::string& r : iso.regions) add_region_columns(t.columns, r);
   const int D = map.num_directions();
   t.rows = static_cast<std::int64_t>(map.cuboids.size()) * D;
-  t.row = [&map, iso, D](std::int64_t i, std::vector<Value>& out) {
+  t.row = [&map, iso, D, refinement](std::int64_t i, std::vector<Value>& out) {
     const int c = static_cast<int>(i / D), d = static_cast<int>(i % D);
     const DirectionSummary& s = map.summaries[static_cast<std::size_t>(i)];
     add_cuboid(out, map, c, d, s.count);
     add_stats(out, s.reflected_mass_kg);
     add_stats(out, s.omega_zero_mps);
     add_stats(out, s.omega_free_mps);
+    const CuboidRefinement* cell = refinement ? find_cell(*refinement, c, d) : nullptr;
+    if (refinement) {
+      out.emplace_back(cell != nullptr);
+      if (cell) {
+        for (double v : {cell->mass_min.refined, cell->mass_max.refined,
+                         cell->omega_zero_max.refined, cell->omega_free_max.refined}) {
+          out.emplace_back(v);
+        }
+      } else {
+        for (int k = 0; k < 4; ++k) out.emplace_back(std::monostate{});
+      }
+    }
     if (iso.regions.empty()) return;
-    for (const RegionSummary& r : map_iso_summaries(map, c, d, iso)) add_region(out, r);
+    for (const RegionSummary& r : map_iso_summaries(map, c, d, iso, cell)) add_region(out, r);
   };
   return t;
 }

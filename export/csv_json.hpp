@@ -10,6 +10,7 @@
 #include <variant>
 #include <vector>
 
+#include "core/refine/refine.hpp"
 #include "core/safety_map/payload_map.hpp"
 
 namespace safetymap {
@@ -36,7 +37,10 @@ struct Table {
 /// One row per cuboid x direction of the payload-free map: cuboid, bounds, direction, count,
 /// Stats of reflected mass, omega_zero and omega_free, and for every region of `iso` (none by
 /// default) the map's ISO/TS 15066 figures (robot velocity omega_free, map_iso_summaries).
-Table cuboid_summary_table(const SafetyMap& map, const IsoOptions& iso = {});
+/// With a refinement: a `refined` column and the refined extremes (null for cells not refined),
+/// and the region figures of refined cells use them (RegionSummary::refined).
+Table cuboid_summary_table(const SafetyMap& map, const IsoOptions& iso = {},
+                           const MapRefinement* refinement = nullptr);
 
 /// One row per sample x direction: sample, cuboid, q, tip position, direction, reflected mass,
 /// omega_zero, omega_free. With a model the joint columns carry units (q0_rad, q2_m), without

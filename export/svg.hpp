@@ -45,6 +45,22 @@ struct SafetyMapPlot {
 /// Points with a non-finite or non-positive mass or velocity are skipped and counted in a note.
 std::string safety_map_svg(const SafetyMapPlot& plot);
 
+/// What `safetymap plot --cuboid` draws, locally or from server data alike.
+struct CuboidFigure {
+  std::string robot_name;
+  int cuboid = 0;
+  std::string direction_label;          // direction_label(u)
+  Series payload_free;                  // map_series(map, cuboid, direction)
+  std::optional<double> payload_mass_kg;
+  std::vector<Series> payload_points;   // "tip" first, then each point of interest
+  bool velocities_at_points = false;    // the payload series use omega_free at each point
+  std::vector<std::string> iso_regions;
+  ContactType contact = ContactType::kTransient;
+};
+
+/// Title, subtitle and series (the payload tip is named "payload tip") of that figure.
+SafetyMapPlot cuboid_plot(const CuboidFigure& figure);
+
 /// One figure per cuboid, indexed like map.cuboids (NaN: no data).
 struct CuboidValues {
   std::vector<double> values;

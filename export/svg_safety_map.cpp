@@ -5,6 +5,7 @@
 
 #include "core/common/error.hpp"
 #include "export/svg.hpp"
+#include "export/csv_json.hpp"
 #include "export/svg_util.hpp"
 
 namespace safetymap::exporting {
@@ -106,6 +107,25 @@ std::string direction_label(const Vec3& u) {
   }
   return "(" + detail::short_number(u.x()) + ", " + detail::short_number(u.y()) + ", " +
          detail::short_number(u.z()) + ")";
+}
+
+SafetyMapPlot cuboid_plot(const CuboidFigure& figure) {
+  SafetyMapPlot plot;
+  plot.series.push_back(figure.payload_free);
+  for (const Series& point : figure.payload_points) {
+    plot.series.push_back(point);
+    if (plot.series.back().name == "tip") plot.series.back().name = "payload tip";
+  }
+  plot.iso_regions = figure.iso_regions;
+  plot.contact = figure.contact;
+  plot.title = "Safety Map, cuboid " + std::to_string(figure.cuboid) + ", u = " + figure.direction_label;
+  plot.subtitle = figure.robot_name +
+                  (figure.payload_mass_kg
+                       ? ", with a " + format_number(*figure.payload_mass_kg) + " kg payload"
+                       : "") +
+                  (figure.velocities_at_points ? "; omega free at each point"
+                                               : "; omega free at the tip");
+  return plot;
 }
 
 Series map_series(const SafetyMap& map, int cuboid, int direction, OmegaConstraint velocity,

@@ -5,6 +5,7 @@
 
 #include "core/common/error.hpp"
 #include "engine/json_value.hpp"
+#include "engine/stored_refinement.hpp"
 
 namespace safetymap::convert {
 
@@ -104,6 +105,54 @@ void to_proto(const MapParams& params, pb::MapParameters* out) {
     to_proto(params.bounds->min(), out->mutable_bounds_m()->mutable_min_m());
     to_proto(params.bounds->max(), out->mutable_bounds_m()->mutable_max_m());
   }
+}
+
+BuildRefinement refinement_from_proto(const pb::MapParameters& params) {
+  BuildRefinement out;
+  if (!params.has_refine()) return out;
+  const pb::Refinement& refine = params.refine();
+  if (!refine.enabled() && (refine.cuboids_size() > 0 || refine.has_starts())) {
+    throw InvalidInput("refine: cuboids or starts given but refine.enabled is false");
+  }
+  out.enabled = refine.enabled();
+  out.cuboids.assign(refine.cuboids().begin(), refine.cuboids().end());
+  if (refine.has_starts()) out.starts = refine.starts();
+  return out;
+}
+
+void to_proto(const BuildRefinement& refine, pb::Refinement* out) {
+  out->set_enabled(refine.enabled);
+  out->clear_cuboids();
+  for (int c : refine.cuboids) out->add_cuboids(c);
+  out->set_starts(refine.starts);
+}
+
+namespace {
+
+void extreme_to_proto(const RefinedExtreme& e, pb::RefinedExtreme* out) {
+  out->set_sampled(e.sampled);
+  out->set_sampled_sample(e.sampled_sample);
+  out->set_refined(e.refined);
+  for (Eigen::Index i = 0; i < e.q.size(); ++i) out->add_joint_positions_rad(e.q[i]);
+  to_proto(e.p_WR, out->mutable_reference_point_m());
+  out->set_improved(e.improved);
+}
+
+}  // namespace
+
+void to_proto(const CuboidRefinement& cell, pb::RefinedRanges* out) {
+  extreme_to_proto(cell.mass_max, out->mutable_reflected_mass_max_kg());
+  extreme_to_proto(cell.mass_min, out->mutable_reflected_mass_min_kg());
+  extreme_to_proto(cell.omega_zero_max, out->mutable_omega_zero_max_mps());
+  extreme_to_proto(cell.omega_free_max, out->mutable_omega_free_max_mps());
+}
+
+pb::BuildPhase to_proto(BuildPhase phase) {
+  switch (phase) {
+    case BuildPhase::kSampling: return pb::BUILD_PHASE_SAMPLING;
+    case BuildPhase::kRefining: return pb::BUILD_PHASE_REFINING;
+  }
+  return pb::BUILD_PHASE_UNSPECIFIED;
 }
 
 Payload from_proto(const pb::Payload& payload) {
@@ -222,6 +271,8 @@ void to_proto(const storage::MapRecord& record, const SafetyMap* map, pb::MapInf
     to_proto(params, out->mutable_params());
     out->set_drawn(params.samples);
   }
+  const BuildRefinement refine = engine::refinement_from_params_json(record.params_json);
+  if (refine.enabled) to_proto(refine, out->mutable_params()->mutable_refine());
 }
 
 void to_proto(const RegionSummary& region, pb::RegionFigures* out) {
@@ -230,6 +281,9 @@ void to_proto(const RegionSummary& region, pb::RegionFigures* out) {
   out->set_fraction_faster(region.fraction_faster);
   to_proto(region.safe_velocity_mps, out->mutable_safe_velocity_mps());
   to_proto(region.allowed_velocity_mps, out->mutable_allowed_velocity_mps());
+  out->set_refined(region.refined);
+  out->set_robot_velocity_max_mps(region.robot_velocity_max_mps);
+  out->set_robot_may_be_faster(region.robot_may_be_faster);
 }
 
 engine::QueryRequest from_proto(const pb::QueryPointRequest& request) {

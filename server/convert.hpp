@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "core/refine/refine.hpp"
 #include "core/safety_map/payload_map.hpp"
 #include "engine/query.hpp"
 #include "engine/service.hpp"
@@ -30,6 +31,13 @@ VelocityStatus from_proto(pb::VelocityStatus status);
 MapParams from_proto(const pb::MapParameters& params);
 void to_proto(const MapParams& params, pb::MapParameters* out);
 
+// Refinement of a map build (unset or disabled: off). Throws InvalidInput for cuboids or starts
+// given with refinement disabled.
+BuildRefinement refinement_from_proto(const pb::MapParameters& params);
+void to_proto(const BuildRefinement& refine, pb::Refinement* out);
+void to_proto(const CuboidRefinement& cell, pb::RefinedRanges* out);
+pb::BuildPhase to_proto(BuildPhase phase);
+
 // Payload and points (empty point names become "poi<index>").
 Payload from_proto(const pb::Payload& payload);
 void to_proto(const Payload& payload, pb::Payload* out);
@@ -41,7 +49,7 @@ void to_proto(const engine::Robot& robot, int map_count, pb::Robot* out);
 std::map<std::string, JointOverride> from_proto(
     const google::protobuf::RepeatedPtrField<pb::JointOverride>& overrides);
 /// A stored map's identity; `map` may be null (lists), then cuboid_count is 0 and params are
-/// read from the record's params_json.
+/// read from the record's params_json (the refinement always is).
 void to_proto(const storage::MapRecord& record, const SafetyMap* map, pb::MapInfo* out);
 void to_proto(const RegionSummary& region, pb::RegionFigures* out);
 

@@ -4,6 +4,7 @@
 #include <optional>
 
 #include "core/safety_map/safety_map.hpp"
+#include "server/convert.hpp"
 #include "server/logging.hpp"
 #include "server/status.hpp"
 
@@ -183,13 +184,16 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
     pb::BuildResult result;
     const grpc::Status status = run_guarded(
         state_, in_flight_, context_, cancel_, [&](Handlers& handlers, const std::atomic<bool>& cancel) {
-          auto progress = [&](double fraction) {
+          auto progress = [&](BuildPhase phase, double fraction) {
             std::lock_guard lock(mutex_);
+            if (phase != last_phase_) last_fraction_ = -1.0;  // each phase runs from 0 to 1
             if (fraction < 1.0 && fraction - last_fraction_ < 0.01) return;  // 1 % steps
+            last_phase_ = phase;
             last_fraction_ = fraction;
-            pending_progress_ = std::pair{fraction, std::chrono::duration<double>(Clock::now() - start).count()};
+            pending_progress_ = Progress{phase, fraction, std::chrono::duration<double>(Clock::now() - start).count()};
           };
-          handlers.build_map(*request_, [&](double fraction) { progress(fraction); pump(); }, cancel, result);
+          handlers.build_map(*request_, [&](BuildPhase phase, double fraction) { progress(phase, fraction); pump(); },
+                             cancel, result);
         });
     state_.remove_build(&cancel_);
     complete(status, status.ok() ? std::optional(result) : std::nullopt);
@@ -216,8 +220,9 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
       if (writing_ || finished_) return;
       if (!cancel_ && pending_progress_) {
         out_.Clear();
-        out_.mutable_progress()->set_fraction(pending_progress_->first);
-        out_.mutable_progress()->set_elapsed_s(pending_progress_->second);
+        out_.mutable_progress()->set_fraction(pending_progress_->fraction);
+        out_.mutable_progress()->set_elapsed_s(pending_progress_->elapsed_s);
+        out_.mutable_progress()->set_phase(convert::to_proto(pending_progress_->phase));
         pending_progress_.reset();
         action = kWrite;
       } else if (!cancel_ && pending_result_) {
@@ -251,8 +256,13 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
   std::mutex mutex_;
   bool writing_ = false;
   bool finished_ = false;
+  BuildPhase last_phase_ = BuildPhase::kSampling;
   double last_fraction_ = -1.0;
-  std::optional<std::pair<double, double>> pending_progress_;  // fraction, elapsed seconds
+  struct Progress {
+    BuildPhase phase;
+    double fraction, elapsed_s;
+  };
+  std::optional<Progress> pending_progress_;
   std::optional<pb::BuildResult> pending_result_;
   std::optional<grpc::Status> final_status_;
   pb::BuildMapResponse out_;  // the message being written

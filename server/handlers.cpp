@@ -69,6 +69,23 @@ void Handlers::check_count(std::size_t count, std::size_t limit, const char* wha
   }
 }
 
+// series_limit bounds the samples of the selected cells (0: no series).
+void Handlers::check_series(std::int64_t series_limit, std::int64_t samples) const {
+  if (series_limit < 0) {
+    throw InvalidInput("series_limit = " + std::to_string(series_limit) + " must be >= 0");
+  }
+  if (series_limit > limits_.max_series_limit) {
+    throw LimitExceeded("series_limit = " + std::to_string(series_limit) +
+                        " is more than the server's limit " +
+                        std::to_string(limits_.max_series_limit));
+  }
+  if (series_limit > 0 && samples > series_limit) {
+    throw LimitExceeded("series: the selected cells hold " + std::to_string(samples) +
+                        " samples, more than series_limit = " + std::to_string(series_limit) +
+                        "; choose fewer cuboids or directions");
+  }
+}
+
 void Handlers::check_map_limits(const MapParams& params) const {
   const MapLimits& map = service_.limits().map;
   if (params.samples > map.max_samples) {
@@ -119,12 +136,13 @@ void Handlers::delete_robot(const pb::DeleteRobotRequest& request,
 }
 
 void Handlers::build_map(const pb::BuildMapRequest& request,
-                         const std::function<void(double)>& progress,
+                         const std::function<void(BuildPhase, double)>& progress,
                          const std::atomic<bool>& cancel, pb::BuildResult& result) {
   const auto start = std::chrono::steady_clock::now();
   if (request.threads() < 0) throw InvalidInput("threads = " + std::to_string(request.threads()) + " must be >= 0");
   const engine::Robot robot = service_.robot(required_robot(request.robot()));
   const MapParams params = from_proto(request.params());
+  const BuildRefinement refine = convert::refinement_from_proto(request.params());
   check_map_limits(params);
   BuildControl control;
   const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
@@ -132,7 +150,7 @@ void Handlers::build_map(const pb::BuildMapRequest& request,
   control.progress = progress;
   control.cancel = &cancel;
   check_cancel(cancel);
-  const engine::MapHandle handle = service_.build_map(robot.record.id, params, control);
+  const engine::MapHandle handle = service_.build_map(robot.record.id, params, control, refine);
   result.set_from_cache(handle.existed);
   to_proto(handle.record, handle.map.get(), result.mutable_map());
   result.set_build_time_s(seconds_since(start));
@@ -144,8 +162,9 @@ engine::MapHandle Handlers::select_map(const pb::MapSelector& selector) {
     case pb::MapSelector::kLookup: {
       const engine::Robot robot = service_.robot(required_robot(selector.lookup().robot()));
       const MapParams params = from_proto(selector.lookup().params());
+      const BuildRefinement refine = convert::refinement_from_proto(selector.lookup().params());
       check_map_limits(params);
-      auto handle = service_.find_map(robot.record.id, params);
+      auto handle = service_.find_map(robot.record.id, params, refine);
       if (!handle) {
         throw NotApplicable("robot '" + robot.record.name +
                             "' has no map with these parameters yet; build it with BuildMap");
@@ -168,6 +187,12 @@ void Handlers::get_map(const pb::GetMapRequest& request, pb::GetMapResponse& res
   const std::vector<int> cuboids =
       select_indices(request.cuboids(), static_cast<int>(map.cuboids.size()), "cuboids");
   const std::vector<int> directions = select_indices(request.directions(), D, "directions");
+  std::int64_t series_samples = 0;
+  for (int c : cuboids) {
+    series_samples += static_cast<std::int64_t>(map.cuboids[static_cast<std::size_t>(c)].samples.size() *
+                                                directions.size());
+  }
+  check_series(request.series_limit(), series_samples);
   for (int c : cuboids) {
     check_cancel(cancel);
     const Cuboid& cuboid = map.cuboids[static_cast<std::size_t>(c)];
@@ -187,8 +212,17 @@ void Handlers::get_map(const pb::GetMapRequest& request, pb::GetMapResponse& res
       to_proto(s.reflected_mass_kg, cell->mutable_reflected_mass_kg());
       to_proto(s.omega_zero_mps, cell->mutable_omega_zero_mps());
       to_proto(s.omega_free_mps, cell->mutable_omega_free_mps());
+      const CuboidRefinement* refined = handle.refinement ? find_cell(*handle.refinement, c, d) : nullptr;
+      if (refined) to_proto(*refined, cell->mutable_refined());
       if (!iso.regions.empty()) {
-        for (const RegionSummary& r : map_iso_summaries(map, c, d, iso)) to_proto(r, cell->add_regions());
+        for (const RegionSummary& r : map_iso_summaries(map, c, d, iso, refined)) to_proto(r, cell->add_regions());
+      }
+      if (request.series_limit() > 0) {
+        for (std::int32_t k : cuboid.samples) {
+          const std::size_t at = static_cast<std::size_t>(k) * static_cast<std::size_t>(D) + static_cast<std::size_t>(d);
+          cell->add_sample_reflected_mass_kg(map.reflected_mass_kg[at]);
+          cell->add_sample_omega_free_mps(map.omega_free_mps[at]);
+        }
       }
     }
   }
@@ -216,7 +250,17 @@ void Handlers::update_payload(const pb::UpdatePayloadRequest& request,
   options.iso = iso_options(request.regions(), request.contact());
   options.threads = limits_.payload_threads;
   options.cancel = &cancel;
+  options.keep_samples = request.series_limit() > 0;
   const engine::MapHandle handle = select_map(request.map());
+  if (request.series_limit() != 0) {
+    const SafetyMap& map = *handle.map;
+    const std::vector<int> cuboids = select_indices(request.cuboids(), static_cast<int>(map.cuboids.size()), "cuboids");
+    const std::vector<int> directions = select_indices(request.directions(), map.num_directions(), "directions");
+    std::int64_t samples = 0;
+    for (int c : cuboids) samples += static_cast<std::int64_t>(map.cuboids[static_cast<std::size_t>(c)].samples.size());
+    check_series(request.series_limit(),
+                 samples * static_cast<std::int64_t>(directions.size()) * (1 + request.points_size()));
+  }
   to_proto(handle.record, handle.map.get(), response.mutable_map());
   const PayloadMapResult result = service_.payload_on_map(handle.record.id, payload, options);
   response.set_mass_matrix_evaluations(result.mass_matrix_evaluations);
@@ -236,6 +280,8 @@ void Handlers::update_payload(const pb::UpdatePayloadRequest& request,
         to_proto(p.lever_arm_mps, point->mutable_lever_arm_mps());
       }
       for (const RegionSummary& r : p.regions) to_proto(r, point->add_regions());
+      point->mutable_sample_mass_kg()->Add(p.sample_mass_kg.begin(), p.sample_mass_kg.end());
+      point->mutable_sample_velocity_mps()->Add(p.sample_velocity_mps.begin(), p.sample_velocity_mps.end());
     }
   }
 }

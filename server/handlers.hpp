@@ -4,6 +4,7 @@
 // layer (server/grpc_service.cpp) maps exceptions to status codes in one place.
 #include <atomic>
 #include <cstddef>
+#include <cstdint>
 #include <functional>
 
 #include "engine/service.hpp"
@@ -21,6 +22,7 @@ struct RequestLimits {
   std::size_t max_regions = 64;     // body regions per request (--max-regions)
   int build_threads = 0;            // threads per map build; 0: every core (--build-threads)
   int payload_threads = 0;          // threads per UpdatePayload; 0: every core
+  std::int64_t max_series_limit = 2'000'000;  // largest series_limit a request may ask for
 };
 
 class Handlers {
@@ -32,9 +34,10 @@ class Handlers {
   void get_robot(const pb::GetRobotRequest& request, pb::GetRobotResponse& response);
   void delete_robot(const pb::DeleteRobotRequest& request, pb::DeleteRobotResponse& response);
 
-  /// Builds or fetches a map; `progress(fraction)` is called from this thread. Throws Cancelled
-  /// (nothing stored) once `cancel` is set.
-  void build_map(const pb::BuildMapRequest& request, const std::function<void(double)>& progress,
+  /// Builds or fetches a map; `progress(phase, fraction)` is called from this thread. Throws
+  /// Cancelled (nothing stored) once `cancel` is set.
+  void build_map(const pb::BuildMapRequest& request,
+                 const std::function<void(BuildPhase, double)>& progress,
                  const std::atomic<bool>& cancel, pb::BuildResult& result);
   void get_map(const pb::GetMapRequest& request, pb::GetMapResponse& response,
                const std::atomic<bool>& cancel);
@@ -50,6 +53,7 @@ class Handlers {
   engine::MapHandle select_map(const pb::MapSelector& selector);
   void check_map_limits(const MapParams& params) const;
   void check_count(std::size_t count, std::size_t limit, const char* what, const char* flag) const;
+  void check_series(std::int64_t series_limit, std::int64_t samples) const;
 
   engine::Service& service_;
   RequestLimits limits_;
