@@ -495,7 +495,8 @@ MapRecord SqliteStore::put_map(const NewMap& map) {
       bind_real(insert_refined, 5, row.sampled);
       insert_refined.bind(6, row.sampled_sample);
       bind_real(insert_refined, 7, row.refined);
-      insert_refined.bind_blob(8, encode_doubles(row.q));
+      const std::string q = encode_doubles(row.q);  // bound without a copy: outlives run()
+      insert_refined.bind_blob(8, q);
       for (int i = 0; i < 3; ++i) bind_real(insert_refined, 9 + i, row.reference_point_m[i]);
       insert_refined.bind(12, row.improved ? 1 : 0).bind(13, row.evaluations).run();
       insert_refined.reset();

@@ -66,7 +66,7 @@ struct NewMap {
   std::string params_hash;  // caller-defined identity of the parameters
   std::int64_t sample_count = 0;
   std::vector<Blob> blobs;
-  std::vector<RefinedExtremeRow> refined;  // stored in the same transaction as the blobs
+  std::vector<RefinedExtremeRow> refined = {};  // stored in the same transaction as the blobs
 };
 
 inline constexpr std::string_view kMapStatusComplete = "complete";
