@@ -322,6 +322,60 @@ TEST(Refine, IsoFiguresUseTheRefinedExtremes) {
                InvalidInput);
 }
 
+TEST(Refine, MapIsoFiguresTakeTheRefinedEnvelopeWhereItExists) {
+  const SafetyMap& map = puma_map();
+  RefineOptions options;
+  options.starts = 2;
+  const int c = populated(map, 1)[0];
+  const CuboidRefinement cell = refine_cuboid(puma(), map, c, 0, options);
+  ASSERT_TRUE(cell.mass_max.improved);  // else this test could not tell the two apart
+  IsoOptions iso;
+  iso.regions = {"chest", "hand_fingers"};
+  const std::vector<RegionSummary> sampled = map_iso_summaries(map, c, 0, iso);
+  const std::vector<RegionSummary> refined = map_iso_summaries(map, c, 0, iso, &cell);
+  const std::vector<RegionSummary> none = map_iso_summaries(map, c, 0, iso, nullptr);
+  ASSERT_EQ(refined.size(), 2u);
+  for (std::size_t r = 0; r < refined.size(); ++r) {
+    SCOPED_TRACE(iso.regions[r]);
+    EXPECT_FALSE(sampled[r].refined);
+    EXPECT_FALSE(none[r].refined);
+    EXPECT_EQ(none[r].safe_velocity_mps.min, sampled[r].safe_velocity_mps.min);
+    EXPECT_TRUE(refined[r].refined);
+    const double low = safe_velocity(cell.mass_max.refined, iso.regions[r], iso.contact).v_max_m_per_s;
+    const double high = safe_velocity(cell.mass_min.refined, iso.regions[r], iso.contact).v_max_m_per_s;
+    EXPECT_EQ(refined[r].safe_velocity_mps.min, low);
+    EXPECT_EQ(refined[r].safe_velocity_mps.max, high);
+    EXPECT_LT(refined[r].safe_velocity_mps.min, sampled[r].safe_velocity_mps.min);  // mass max grew
+    EXPECT_GE(refined[r].safe_velocity_mps.max, sampled[r].safe_velocity_mps.max);
+    // The samples' percentiles and share stay.
+    EXPECT_EQ(refined[r].safe_velocity_mps.median, sampled[r].safe_velocity_mps.median);
+    EXPECT_EQ(refined[r].fraction_faster, sampled[r].fraction_faster);
+    EXPECT_EQ(refined[r].robot_velocity_max_mps, cell.omega_free_max.refined);
+    EXPECT_EQ(refined[r].robot_may_be_faster, cell.omega_free_max.refined > low);
+  }
+}
+
+TEST(Refine, BuildRefinementIsValidatedAndCanonical) {
+  BuildRefinement r;
+  r.enabled = true;
+  r.cuboids = {5, 1, 5, 3};
+  EXPECT_EQ(validated(r).cuboids, (std::vector<int>{1, 3, 5}));
+  BuildRefinement off;
+  off.cuboids = {2};
+  off.starts = 9;
+  EXPECT_EQ(validated(off), BuildRefinement{});  // off has one identity
+  r.starts = 65;
+  EXPECT_THAT([&] { validated(r); }, ::testing::ThrowsMessage<InvalidInput>("refine_starts = 65 must be 1 to 64"));
+  r.starts = 4;
+  r.cuboids = {1, -1};
+  EXPECT_THAT([&] { validated(r); }, ::testing::ThrowsMessage<InvalidInput>("refine_cuboids[1] = -1 must be >= 0"));
+  r.cuboids = {static_cast<int>(puma_map().cuboids.size())};
+  EXPECT_THAT([&] { check_cuboids(r, puma_map()); },
+              ::testing::ThrowsMessage<InvalidInput>(::testing::HasSubstr("refine_cuboids: cuboid " +
+                                                                           std::to_string(r.cuboids[0]) +
+                                                                           " does not exist")));
+}
+
 // ------------------------------------------------------------ progress, cancel, bad input
 
 TEST(Refine, ProgressAndCancellation) {
