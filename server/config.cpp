@@ -54,6 +54,7 @@ const std::vector<Option>& options() {
   static const std::vector<Option> list = {
       {"listen", "host:port to listen on (default 127.0.0.1:50051; port 0: any free port)", false, SM_STRING(listen)},
       {"db", "SQLite database file (default ./safetymap.db)", false, SM_STRING(db)},
+      {"db-max-bytes", "size limit of the database; writes beyond it get RESOURCE_EXHAUSTED (default 0: none)", false, SM_INT(db_max_bytes, "db-max-bytes", 0)},
       {"port-file", "write the bound port to this file once listening", false, SM_STRING(port_file)},
       {"threads", "worker threads for blocking calls (default 0: 2 x cores, at least 4)", false,
        [](ServerConfig& c, const std::string& v) { c.threads = static_cast<int>(parse_int("threads", v, 0)); }},
@@ -79,6 +80,8 @@ const std::vector<Option>& options() {
        [](ServerConfig& c, const std::string& v) { c.reflection = parse_bool("reflection", v); }},
       {"no-shipped-robots", "do not register robots/ in a new database", true,
        [](ServerConfig& c, const std::string& v) { c.shipped_robots = !parse_bool("no-shipped-robots", v); }},
+      {"testing-fault-injection", "TESTING ONLY: die by SIGKILL after $SAFETYMAPD_TESTING_KILL_AFTER_WRITES database writes", true,
+       [](ServerConfig& c, const std::string& v) { c.testing_fault_injection = parse_bool("testing-fault-injection", v); }},
   };
   return list;
 }

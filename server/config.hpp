@@ -12,6 +12,7 @@ namespace safetymap::server {
 struct ServerConfig {
   std::string listen = "127.0.0.1:50051";  // host:port; port 0 picks a free port
   std::string db = "safetymap.db";          // SQLite file (":memory:" for a throwaway store)
+  std::int64_t db_max_bytes = 0;            // size limit of the database file; 0: none
   std::string port_file;                    // when set: the bound port is written here
   int threads = 0;                          // worker pool for blocking calls; 0: 2 x cores (>= 4)
   int build_threads = 0;                    // threads per map build; 0: every core
@@ -30,7 +31,12 @@ struct ServerConfig {
   std::string log_format = "text";          // text or json
   bool reflection = false;                  // gRPC server reflection
   bool shipped_robots = true;               // register robots/ when the database is new
+  bool testing_fault_injection = false;     // TESTING ONLY: honour kKillAfterWritesVariable
 };
+
+/// TESTING ONLY, read only with --testing-fault-injection: the server kills itself with SIGKILL
+/// right after this many database writes (docs/reliability.md).
+inline constexpr const char* kKillAfterWritesVariable = "SAFETYMAPD_TESTING_KILL_AFTER_WRITES";
 
 class ConfigError : public std::runtime_error {
  public:

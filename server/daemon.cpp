@@ -1,6 +1,8 @@
 #include "server/daemon.hpp"
 
+#include <atomic>
 #include <csignal>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <memory>
@@ -79,6 +81,45 @@ RequestLimits request_limits(const ServerConfig& config) {
   return limits;
 }
 
+// TESTING ONLY: a write hook that kills the process right after the k-th database write.
+std::function<void(std::string_view)> kill_after_writes_hook() {
+  const char* text = std::getenv(kKillAfterWritesVariable);
+  if (text == nullptr) return {};
+  char* end = nullptr;
+  const long long k = std::strtoll(text, &end, 10);
+  if (*text == '\0' || *end != '\0' || k < 1) {
+    throw std::runtime_error(std::string(kKillAfterWritesVariable) + ": '" + text +
+                             "' must be an integer >= 1");
+  }
+  log_event(spdlog::level::warn, "testing_fault_injection",
+            {LogField::integer("kill_after_writes", k)});
+  auto writes = std::make_shared<std::atomic<long long>>(0);
+  return [writes, k](std::string_view step) {
+    if (++*writes != k) return;
+    log_event(spdlog::level::warn, "testing_fault_kill",
+              {LogField::integer("write", k), LogField::text("step", std::string(step))});
+    std::raise(SIGKILL);
+  };
+}
+
+// Opens the database read-write; a file this process may not write is served read-only.
+std::unique_ptr<storage::SqliteStore> open_store(const ServerConfig& config) {
+  storage::SqliteStoreOptions options;
+  options.max_size_bytes = config.db_max_bytes;
+  options.max_size_name = "--db-max-bytes";
+  if (config.testing_fault_injection) options.test_after_write = kill_after_writes_hook();
+  try {
+    return std::make_unique<storage::SqliteStore>(config.db, options);
+  } catch (const storage::StorageError& e) {
+    if (e.kind() != storage::ErrorKind::kReadOnly) throw;
+    log_event(spdlog::level::warn, "database_read_only",
+              {LogField::text("db", config.db), LogField::text("error", e.what()),
+               LogField::text("mode", "serving reads; writes get FAILED_PRECONDITION")});
+  }
+  options.read_only = true;
+  return std::make_unique<storage::SqliteStore>(config.db, options);
+}
+
 int wait_for_signal(const sigset_t& signals) {
   int signal = 0;
   while (sigwait(&signals, &signal) != 0) {
@@ -137,7 +178,7 @@ int run_daemon(const ServerConfig& config) {
   std::unique_ptr<Handlers> handlers;
   try {
     const bool is_new = config.db == ":memory:" || !std::filesystem::exists(config.db);
-    store = std::make_unique<storage::SqliteStore>(config.db);
+    store = open_store(config);
     engine = std::make_unique<engine::Service>(*store, service_limits(config));
     if (is_new && config.shipped_robots) {
       std::string names;

@@ -22,7 +22,7 @@ grpc::StatusCode storage_code(storage::ErrorKind kind) {
     case K::kSchemaTooNew:
     case K::kIncompatibleSchema: return grpc::StatusCode::FAILED_PRECONDITION;
     case K::kCorrupt: return grpc::StatusCode::DATA_LOSS;
-    case K::kIo:
+    case K::kIo: return grpc::StatusCode::UNAVAILABLE;  // the disk may recover; retry later
     case K::kInternal: return grpc::StatusCode::INTERNAL;
   }
   return grpc::StatusCode::INTERNAL;

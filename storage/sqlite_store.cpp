@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <condition_variable>
+#include <filesystem>
 #include <mutex>
 #include <optional>
 #include <tuple>
@@ -186,15 +187,36 @@ struct SqliteStore::Impl {
     return in_transaction(lease.db, Transaction::Mode::kDeferred, operation, body);
   }
 
-  // Runs body(Database&) in a BEGIN IMMEDIATE transaction on the writer connection.
+  // Runs body(Database&) in a BEGIN IMMEDIATE transaction on the writer connection. A full,
+  // read-only or failing file is named in the error, with the size limit when one is set.
   template <typename Body>
   auto write(std::string_view operation, Body&& body) {
     if (!writer) {
-      throw StorageError(ErrorKind::kReadOnly, SQLITE_READONLY,
-                         std::string(operation) + ": the store was opened read-only");
+      throw StorageError(
+          ErrorKind::kReadOnly, SQLITE_READONLY,
+          std::string(operation) + ": the database " + path + " is read-only (opened read-only)");
     }
     std::lock_guard lock(writer_mutex);
-    return in_transaction(*writer, Transaction::Mode::kImmediate, operation, body);
+    try {
+      return in_transaction(*writer, Transaction::Mode::kImmediate, operation, body);
+    } catch (const StorageError& error) {
+      rethrow_with_file(error);
+    }
+  }
+
+  [[noreturn]] void rethrow_with_file(const StorageError& error) const {
+    const ErrorKind kind = error.kind();
+    if (kind != ErrorKind::kFull && kind != ErrorKind::kReadOnly && kind != ErrorKind::kIo) throw;
+    std::string message = std::string(error.what()) + " (database " + path + ")";
+    if (kind == ErrorKind::kFull && options.max_size_bytes > 0) {
+      message += "; the database may not grow beyond " + std::to_string(options.max_size_bytes) +
+                 " bytes (" + options.max_size_name + ")";
+    }
+    throw StorageError(kind, error.sqlite_code(), message);
+  }
+
+  void after_write(std::string_view step) const {
+    if (options.test_after_write) options.test_after_write(step);
   }
 };
 
@@ -241,7 +263,18 @@ void SqliteStore::Impl::open_read_only() {
   const std::string where = "open " + path;
   if (in_memory) throw_invalid(where, "an in-memory store cannot be read-only");
   Database db = open_connection(SQLITE_OPEN_READONLY);
-  const std::optional<schema::Versions> versions = schema::read_versions(db);
+  std::optional<schema::Versions> versions;
+  try {
+    versions = schema::read_versions(db);
+  } catch (const StorageError& error) {
+    // A read-only reader of a WAL file still needs its -shm file (SQLITE_READONLY_CANTINIT).
+    if (error.kind() != ErrorKind::kReadOnly || std::filesystem::exists(path + "-shm")) throw;
+    throw StorageError(error.kind(), error.sqlite_code(),
+                       where + ": cannot read it read-only: " + path +
+                           "-shm does not exist and cannot be created (the directory is not "
+                           "writable); SQLite needs it to read a WAL database (" +
+                           error.what() + ")");
+  }
   schema::check_supported(db, versions);
   if (!versions || versions->schema_version < schema::kCurrentVersion) {
     throw StorageError(ErrorKind::kIncompatibleSchema, 0,
@@ -314,6 +347,8 @@ const std::string& SqliteStore::path() const {
 RobotRecord SqliteStore::put_robot(const NewRobot& robot) {
   validate(robot);
   const std::string hash = robot_content_hash(robot);
+  // Same content stored already: answered by a read, so it also works on a read-only store.
+  if (auto existing = find_robot_by_hash(hash)) return *existing;
   return impl_->write("put robot", [&](Database& db) {
     if (auto existing = first(select_robots(db, "put robot", "WHERE content_hash = ?", hash))) {
       return *existing;  // same content: the same robot, whatever name it was given
@@ -339,6 +374,7 @@ RobotRecord SqliteStore::put_robot(const NewRobot& robot) {
              record.tip_link, record.overrides_json, record.created_unix_ms);
     insert.run();
     record.id = db.last_insert_rowid();
+    impl_->after_write("insert robot");
     return record;
   });
 }
@@ -370,7 +406,9 @@ bool SqliteStore::delete_robot(std::int64_t id) {
   return impl_->write("delete robot", [&](Database& db) {
     Statement statement(db, "DELETE FROM robots WHERE id = ?", "delete robot");  // cascades
     statement.bind(1, id).run();
-    return db.changes() > 0;
+    const bool deleted = db.changes() > 0;
+    impl_->after_write("delete robot");
+    return deleted;
   });
 }
 
@@ -413,6 +451,7 @@ MapRecord SqliteStore::put_map(const NewMap& map) {
              record.sample_count, record.created_unix_ms, record.checksum);
     insert_map.run();
     record.id = db.last_insert_rowid();
+    impl_->after_write("insert map");
 
     Statement insert_blob(db,
                           "INSERT INTO map_blobs(map_id, kind, seq, sha256, data) "
@@ -424,6 +463,7 @@ MapRecord SqliteStore::put_map(const NewMap& map) {
       insert_blob.bind_blob(5, blob.data).run();
       insert_blob.reset();
       if (impl_->options.test_after_blob_insert) impl_->options.test_after_blob_insert(i + 1);
+      impl_->after_write("insert map blob");
     }
     return record;  // visible to readers only once the transaction commits
   });
@@ -454,7 +494,9 @@ bool SqliteStore::delete_map(std::int64_t id) {
   return impl_->write("delete map", [&](Database& db) {
     Statement statement(db, "DELETE FROM maps WHERE id = ?", "delete map");  // cascades
     statement.bind(1, id).run();
-    return db.changes() > 0;
+    const bool deleted = db.changes() > 0;
+    impl_->after_write("delete map");
+    return deleted;
   });
 }
 

@@ -13,6 +13,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <string_view>
 
 #include "storage/store.hpp"
 
@@ -28,12 +29,19 @@ struct SqliteStoreOptions {
   /// Upper bound on pooled read connections (= concurrent reads); more readers wait.
   std::size_t max_read_connections = 8;
   /// When > 0, the database may not grow beyond about this many bytes: writes fail with kFull.
+  /// A file already bigger keeps its size as the limit (SQLite cannot lower max_page_count).
   std::int64_t max_size_bytes = 0;
+  /// How kFull messages name max_size_bytes (a server passes the flag that set it).
+  std::string max_size_name = "max_size_bytes";
   /// Run PRAGMA integrity_check at open and refuse a damaged file. Reads the whole file.
   bool check_integrity = true;
   /// TEST ONLY. Called inside put_map's transaction after each blob insert, with the number of
   /// blobs inserted so far (1-based). It may throw (the map is rolled back) or kill the process.
   std::function<void(std::size_t blobs_inserted)> test_after_blob_insert;
+  /// TEST ONLY. Called inside every write transaction, before its commit, after each statement
+  /// that changes rows: "insert robot", "insert map", "insert map blob", "delete robot",
+  /// "delete map". It may throw (the transaction is rolled back) or kill the process.
+  std::function<void(std::string_view step)> test_after_write;
 };
 
 class SqliteStore final : public Store {

@@ -130,6 +130,9 @@ TEST_F(StorageFailures, FullDatabaseFailsCleanlyAndStaysUsable) {
     EXPECT_EQ(error.kind(), ErrorKind::kFull);
     EXPECT_EQ(error.sqlite_code(), SQLITE_FULL);
     EXPECT_THAT(error.what(), HasSubstr("insert map blob: database or disk is full"));
+    EXPECT_THAT(error.what(), HasSubstr("(database " + path_ +
+                                        "); the database may not grow "
+                                        "beyond 1048576 bytes (max_size_bytes)"));
   }
   EXPECT_EQ(store.find_map(robot_.id, "too-big"), std::nullopt);
   EXPECT_THAT(store.list_maps(std::nullopt), ElementsAre(first));
@@ -157,15 +160,17 @@ TEST_F(StorageFailures, ReadOnlyFileServesReadsAndRefusesWrites) {
     EXPECT_NO_THROW(store.verify_map(record.id));
 
     EXPECT_STORAGE_ERROR(store.put_robot(make_robot("other", 9)), ErrorKind::kReadOnly,
-                         "put robot: the store was opened read-only");
+                         "put robot: the database " + path_ + " is read-only (opened read-only)");
     EXPECT_STORAGE_ERROR(store.put_map(make_map(robot_.id, "q", 1, 10, 5)), ErrorKind::kReadOnly,
-                         "put map: the store was opened read-only");
+                         "put map: the database " + path_ + " is read-only (opened read-only)");
     EXPECT_STORAGE_ERROR(store.delete_map(record.id), ErrorKind::kReadOnly,
-                         "delete map: the store was opened read-only");
-    EXPECT_STORAGE_ERROR(store.delete_robot(robot_.id), ErrorKind::kReadOnly,
-                         "delete robot: the store was opened read-only");
-    // An existing map is still found without writing anything.
+                         "delete map: the database " + path_ + " is read-only (opened read-only)");
+    EXPECT_STORAGE_ERROR(
+        store.delete_robot(robot_.id), ErrorKind::kReadOnly,
+        "delete robot: the database " + path_ + " is read-only (opened read-only)");
+    // An existing map or robot is still found without writing anything.
     EXPECT_EQ(store.put_map(map_), record);
+    EXPECT_EQ(store.put_robot(make_robot("arm")), robot_);
   }
   EXPECT_EQ(test::file_sha256(path_), before);
   ASSERT_EQ(chmod(path_.c_str(), 0644), 0);
@@ -196,6 +201,37 @@ TEST_F(StorageFailures, ReadWriteOpenOfAnUnwritableFileIsRefused) {
   ASSERT_EQ(waitpid(pid, &status, 0), pid);
   ASSERT_TRUE(WIFEXITED(status));
   if (WEXITSTATUS(status) == 3) GTEST_SKIP() << "cannot switch to user nobody";
+  EXPECT_EQ(WEXITSTATUS(status), 0) << "1: wrong error, 2: opened without error";
+}
+
+// A read-only reader of a WAL database needs the -shm file. Without it, in a directory it may not
+// write, the open fails and says why. Runs in a child switched to user "nobody".
+TEST_F(StorageFailures, ReadOnlyOpenWithoutAWritableDirectoryExplainsTheShmFile) {
+  populate();
+  ASSERT_FALSE(std::filesystem::exists(path_ + "-shm"));
+  ASSERT_EQ(chmod(dir_.path().c_str(), 0755), 0);
+  const pid_t pid = fork();
+  if (pid == 0) {
+    if (getuid() != 0 || setgid(65534) != 0 || setuid(65534) != 0) _exit(3);
+    try {
+      SqliteStoreOptions options;
+      options.read_only = true;
+      SqliteStore store(path_, options);
+    } catch (const StorageError& error) {
+      const bool expected =
+          error.kind() == ErrorKind::kReadOnly &&
+          std::string_view(error.what())
+              .starts_with("open " + path_ + ": cannot read it read-only: " + path_ +
+                           "-shm does not exist and cannot be created");
+      if (!expected) std::fprintf(stderr, "unexpected error: %s\n", error.what());
+      _exit(expected ? 0 : 1);
+    }
+    _exit(2);
+  }
+  int status = 0;
+  ASSERT_EQ(waitpid(pid, &status, 0), pid);
+  ASSERT_TRUE(WIFEXITED(status));
+  if (WEXITSTATUS(status) == 3) GTEST_SKIP() << "needs root to switch to user nobody";
   EXPECT_EQ(WEXITSTATUS(status), 0) << "1: wrong error, 2: opened without error";
 }
 
