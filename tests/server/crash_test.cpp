@@ -82,6 +82,7 @@ class Crash : public ::testing::Test {
     const grpc::Status status = run_scenario(*stub);
     scenario_ms_ = std::chrono::duration<double, std::milli>(Clock::now() - begin).count();
     ASSERT_TRUE(status.ok()) << status.error_message();
+    std::printf("uninterrupted scenario: %.0f ms\n", scenario_ms_);
     reference_ = new std::map<std::string, ListedMap>(listed_maps(*stub));
     reference_robots_ = new std::map<std::int64_t, std::string>(listed_robots(*stub));
   }
@@ -251,8 +252,9 @@ TEST_F(Crash, BadFaultInjectionValueRefusesToStart) {
         dir_, path, std::vector<std::string>{"--testing-fault-injection"}, WaitFor::kNothing);
     EXPECT_EQ(server->wait(30.0), 1);
   }
-  EXPECT_THAT(server->log(),
-              ::testing::HasSubstr("SAFETYMAPD_TESTING_KILL_AFTER_WRITES: '0' must be an integer >= 1"));
+  EXPECT_THAT(
+      server->log(),
+      ::testing::HasSubstr("SAFETYMAPD_TESTING_KILL_AFTER_WRITES: '0' must be an integer >= 1"));
 }
 
 }  // namespace

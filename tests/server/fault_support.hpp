@@ -62,7 +62,8 @@ inline std::string integrity_check(const std::string& path) {
 
 /// Re-verifies every blob digest and the checksum of each map, reading the file directly (a
 /// second process on the same WAL database). Returns the failures, empty when all verify.
-inline std::string verify_maps(const std::string& path, const std::map<std::string, ListedMap>& maps) {
+inline std::string verify_maps(const std::string& path,
+                               const std::map<std::string, ListedMap>& maps) {
   storage::SqliteStoreOptions options;
   options.read_only = true;
   storage::SqliteStore store(path, options);
@@ -82,7 +83,8 @@ inline std::string verify_maps(const std::string& path, const std::map<std::stri
 }
 
 /// GetMap of every listed map: each must decode completely (the server checks the sample count).
-inline std::string read_maps(pb::SafetyMap::Stub& stub, const std::map<std::string, ListedMap>& maps) {
+inline std::string read_maps(pb::SafetyMap::Stub& stub,
+                             const std::map<std::string, ListedMap>& maps) {
   std::string failures;
   for (const auto& [key, map] : maps) {
     pb::GetMapRequest request;
@@ -90,8 +92,10 @@ inline std::string read_maps(pb::SafetyMap::Stub& stub, const std::map<std::stri
     request.add_cuboids(0);
     pb::GetMapResponse response;
     const grpc::Status status = stub.GetMap(context().get(), request, &response);
-    if (!status.ok()) failures += key + ": GetMap " + status.error_message() + "; ";
-    else if (response.map().checksum() != map.checksum) failures += key + ": GetMap checksum; ";
+    if (!status.ok())
+      failures += key + ": GetMap " + status.error_message() + "; ";
+    else if (response.map().checksum() != map.checksum)
+      failures += key + ": GetMap checksum; ";
   }
   return failures;
 }

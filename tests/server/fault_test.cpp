@@ -39,7 +39,8 @@ TEST(DiskFull, WritesOverTheLimitAreResourceExhaustedAndNothingIsDamaged) {
     ASSERT_EQ(server.stop(), 0);
   }
   // Room for small rows, not for another map of 1500 samples (about 0.5 MB).
-  const std::int64_t limit = static_cast<std::int64_t>(std::filesystem::file_size(db)) + (128 << 10);
+  const std::int64_t limit =
+      static_cast<std::int64_t>(std::filesystem::file_size(db)) + (128 << 10);
   ServerProcess server(dir, db, {"--db-max-bytes", std::to_string(limit)});
   auto stub = server.stub();
   const auto before = listed_maps(*stub);
@@ -47,15 +48,15 @@ TEST(DiskFull, WritesOverTheLimitAreResourceExhaustedAndNothingIsDamaged) {
 
   const BuildRun too_big = build(*stub, "puma560", small_map(1500, 3));
   EXPECT_EQ(too_big.status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
-  const std::string limit_text = "the database may not grow beyond " + std::to_string(limit) +
-                                 " bytes (--db-max-bytes)";
+  const std::string limit_text =
+      "the database may not grow beyond " + std::to_string(limit) + " bytes (--db-max-bytes)";
   EXPECT_THAT(too_big.status.error_message(),
-              AllOf(HasSubstr("storage (full): put map"), HasSubstr("database or disk is full"),
+              AllOf(HasSubstr("storage (full): insert map"), HasSubstr("database or disk is full"),
                     HasSubstr("(database " + db + ")"), HasSubstr(limit_text)));
   const grpc::Status big_robot = register_robot(*stub, "big", padded_urdf(400 << 10));
   EXPECT_EQ(big_robot.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
   EXPECT_THAT(big_robot.error_message(),
-              AllOf(HasSubstr("storage (full): put robot"), HasSubstr(limit_text)));
+              AllOf(HasSubstr("storage (full): insert robot"), HasSubstr(limit_text)));
 
   // Still up: it serves reads, small writes fit, and the stored maps verify unchanged.
   EXPECT_EQ(server.health_status(), health::HealthCheckResponse::SERVING);
@@ -127,7 +128,8 @@ class UnprivilegedServer {
   bool wait_serving() {
     const auto until = Clock::now() + std::chrono::seconds(30);
     while (Clock::now() < until && exited() < 0) {
-      if (port_ == 0 && std::filesystem::exists(port_file_)) port_ = std::stoi(read_text(port_file_));
+      if (port_ == 0 && std::filesystem::exists(port_file_))
+        port_ = std::stoi(read_text(port_file_));
       if (port_ != 0 && health_status() == health::HealthCheckResponse::SERVING) return true;
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
@@ -146,13 +148,15 @@ class UnprivilegedServer {
   int stop() {
     ::kill(pid_, SIGTERM);
     const auto until = Clock::now() + std::chrono::seconds(20);
-    while (exited() < 0 && Clock::now() < until) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    while (exited() < 0 && Clock::now() < until)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
     return exited();
   }
 
   int wait_exit() {
     const auto until = Clock::now() + std::chrono::seconds(30);
-    while (exited() < 0 && Clock::now() < until) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    while (exited() < 0 && Clock::now() < until)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
     return exited();
   }
 
@@ -161,10 +165,11 @@ class UnprivilegedServer {
                                                       grpc::InsecureChannelCredentials()));
   }
   health::HealthCheckResponse::ServingStatus health_status() const {
-    auto s = health::Health::NewStub(
-        grpc::CreateChannel("127.0.0.1:" + std::to_string(port_), grpc::InsecureChannelCredentials()));
+    auto s = health::Health::NewStub(grpc::CreateChannel("127.0.0.1:" + std::to_string(port_),
+                                                         grpc::InsecureChannelCredentials()));
     health::HealthCheckResponse response;
-    if (!s->Check(context(1.0).get(), {}, &response).ok()) return health::HealthCheckResponse::UNKNOWN;
+    if (!s->Check(context(1.0).get(), {}, &response).ok())
+      return health::HealthCheckResponse::UNKNOWN;
     return response.status();
   }
   std::string log() const { return read_text(log_path_); }
@@ -229,18 +234,20 @@ TEST_F(ReadOnly, UnwritableFileIsServedReadOnly) {
   one.mutable_direction()->set_x(1.0);
   pb::QueryPointResponse answer;
   EXPECT_TRUE(stub->QueryPoint(context().get(), one, &answer).ok());
-  EXPECT_TRUE(register_robot(*stub, "puma_again", read_text(std::string(SAFETYMAP_SOURCE_DIR) +
-                                                            "/robots/puma560.urdf"))
+  EXPECT_TRUE(register_robot(*stub, "puma_again",
+                             read_text(std::string(SAFETYMAP_SOURCE_DIR) + "/robots/puma560.urdf"))
                   .ok());  // the same content: the stored robot, nothing written
 
   // Writes are refused with the file named.
   const std::string named = "is read-only (opened read-only)";
   const grpc::Status reg = register_robot(*stub, "new", planar_urdf(1));
   EXPECT_EQ(reg.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
-  EXPECT_THAT(reg.error_message(), AllOf(HasSubstr("put robot: the database " + db_), HasSubstr(named)));
+  EXPECT_THAT(reg.error_message(),
+              AllOf(HasSubstr("put robot: the database " + db_), HasSubstr(named)));
   const BuildRun fresh = build(*stub, "puma560", small_map(500, 2));
   EXPECT_EQ(fresh.status.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
-  EXPECT_THAT(fresh.status.error_message(), AllOf(HasSubstr("put map: the database " + db_), HasSubstr(named)));
+  EXPECT_THAT(fresh.status.error_message(),
+              AllOf(HasSubstr("put map: the database " + db_), HasSubstr(named)));
   const grpc::Status del = delete_robot(*stub, "ur5e");
   EXPECT_EQ(del.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
   EXPECT_THAT(del.error_message(), HasSubstr("delete robot: the database " + db_));
@@ -260,7 +267,7 @@ TEST_F(ReadOnly, UnreadableWithoutItsSharedMemoryFileRefusesToStart) {
   UnprivilegedServer server(dir_, db_, "nodir");
   EXPECT_EQ(server.wait_exit(), 1) << server.log();
   EXPECT_THAT(server.log(), AllOf(HasSubstr("database_failed"), HasSubstr("db=" + db_),
-                                  HasSubstr(db_ + "-shm")));
+                                  HasSubstr(db_ + "-shm does not exist and cannot be created")));
   EXPECT_EQ(storage::sha256_hex(read_text(db_)), file_before_);
 }
 

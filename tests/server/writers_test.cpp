@@ -1,8 +1,8 @@
 // Many readers and several writers at once against the real server, plus a second process
 // (this test) writing to the same database file: no call fails (in particular no SQLITE_BUSY /
 // "database is locked" reaches a client), and every answer equals the single-client answer.
-#include <google/protobuf/util/message_differencer.h>
 #include <gmock/gmock.h>
+#include <google/protobuf/util/message_differencer.h>
 
 #include <mutex>
 
@@ -16,7 +16,7 @@ using google::protobuf::util::MessageDifferencer;
 
 constexpr int kReaders = 16;
 constexpr int kWriters = 4;
-constexpr int kRounds = 3;            // register, build, delete per writer and round
+constexpr int kRounds = 3;  // register, build, delete per writer and round
 constexpr int kMinReadsPerReader = 24;
 constexpr std::int64_t kWriterSamples = 1500;
 
@@ -30,7 +30,9 @@ std::shared_ptr<grpc::Channel> own_connection(const ServerProcess& server) {
 std::string writer_robot(int writer, int round) {
   return "writer" + std::to_string(writer) + "_round" + std::to_string(round);
 }
-std::uint64_t writer_seed(int writer, int round) { return 100 + 10 * writer + round; }
+std::uint64_t writer_seed(int writer, int round) {
+  return 100 + 10 * writer + round;
+}
 
 // The read requests and their single-client answers.
 struct Reads {
@@ -42,7 +44,8 @@ struct Reads {
   pb::QueryPointResponse query_answer;
   pb::GetRobotRequest get_robot;
   pb::GetRobotResponse get_robot_answer;
-  pb::ListRobotsResponse shipped;  // ListRobots before any writer: the shipped robots
+  pb::ListMapsRequest list_maps;
+  pb::ListMapsResponse list_maps_answer;
 };
 
 Reads reference_reads(pb::SafetyMap::Stub& stub, std::int64_t map_id) {
@@ -68,7 +71,8 @@ Reads reference_reads(pb::SafetyMap::Stub& stub, std::int64_t map_id) {
 
   r.get_robot.set_robot("puma560");
   EXPECT_TRUE(stub.GetRobot(context().get(), r.get_robot, &r.get_robot_answer).ok());
-  EXPECT_TRUE(stub.ListRobots(context().get(), {}, &r.shipped).ok());
+  r.list_maps.set_robot("puma560");
+  EXPECT_TRUE(stub.ListMaps(context().get(), r.list_maps, &r.list_maps_answer).ok());
   return r;
 }
 
@@ -104,16 +108,9 @@ std::string read_once(pb::SafetyMap::Stub& stub, const Reads& r, int n) {
                    r.get_robot_answer);
     }
     default: {
-      // Writers' robots come and go; the shipped ones must be listed unchanged.
-      pb::ListRobotsResponse got;
-      const grpc::Status status = stub.ListRobots(context().get(), {}, &got);
-      pb::ListRobotsResponse shipped;
-      for (const pb::Robot& robot : got.robots()) {
-        if (robot.id() <= r.shipped.robots(r.shipped.robots_size() - 1).id()) {
-          *shipped.add_robots() = robot;
-        }
-      }
-      return check("ListRobots", status, shipped, r.shipped);
+      pb::ListMapsResponse got;
+      return check("ListMaps", stub.ListMaps(context().get(), r.list_maps, &got), got,
+                   r.list_maps_answer);
     }
   }
 }
@@ -173,8 +170,10 @@ TEST(Writers, ReadersAndWritersAtOnceSeeNoBusyErrorAndCorrectAnswers) {
         request.set_robot(name);
         pb::DeleteRobotResponse deleted;
         status = stub->DeleteRobot(context().get(), request, &deleted);
-        if (!status.ok()) fail("DeleteRobot " + name + ": " + status.error_message());
-        else if (deleted.maps_deleted() != 1) fail("DeleteRobot " + name + ": maps_deleted");
+        if (!status.ok())
+          fail("DeleteRobot " + name + ": " + status.error_message());
+        else if (deleted.maps_deleted() != 1)
+          fail("DeleteRobot " + name + ": maps_deleted");
         writes_done += 3;
       }
       --writers_left;
@@ -191,13 +190,20 @@ TEST(Writers, ReadersAndWritersAtOnceSeeNoBusyErrorAndCorrectAnswers) {
     });
   }
   // This process writes to the same file meanwhile, so the server's writes queue on SQLite's
-  // file lock too (BEGIN IMMEDIATE with the busy timeout), not only on its own mutex.
+  // file lock too (BEGIN IMMEDIATE with the busy timeout), not only on its own mutex. It pauses
+  // after each write: SQLite's lock is not fair, and a process that takes it back at once, over
+  // and over, can starve other processes past any busy timeout (docs/reliability.md).
   threads.emplace_back([&] {
     storage::SqliteStore other(db);
+    const auto pause = [] { std::this_thread::sleep_for(std::chrono::milliseconds(25)); };
     for (int k = 0; writers_left > 0; ++k) {
       try {
-        storage::NewRobot robot{"external" + std::to_string(k), planar_urdf(100 + k), "b", "l2", "{}"};
-        other.delete_robot(other.put_robot(robot).id);
+        storage::NewRobot robot{"external" + std::to_string(k), planar_urdf(100 + k), "b", "l2",
+                                "{}"};
+        const std::int64_t id = other.put_robot(robot).id;
+        pause();
+        other.delete_robot(id);
+        pause();
         external_writes += 2;
       } catch (const std::exception& e) {
         fail(std::string("external writer: ") + e.what());
@@ -216,7 +222,7 @@ TEST(Writers, ReadersAndWritersAtOnceSeeNoBusyErrorAndCorrectAnswers) {
   EXPECT_EQ(maps.size(), 1u);
   EXPECT_EQ(verify_maps(db, maps), "");
   EXPECT_EQ(integrity_check(db), "ok");
-  for (const std::string& line : {"database is locked", "SQLITE_BUSY", "storage (busy)"}) {
+  for (const char* line : {"database is locked", "SQLITE_BUSY", "storage (busy)"}) {
     EXPECT_THAT(server.log(), ::testing::Not(::testing::HasSubstr(line)));
   }
   std::printf("reads %d, server writes %d, external writes %d\n", reads_done.load(),
