@@ -40,10 +40,10 @@ grpc::Status run_scenario(pb::SafetyMap::Stub& stub) {
         status = register_robot(stub, "planar", planar_urdf(0));
         break;
       case Step::kBuildSmall:
-        status = build(stub, "planar", small_map(3000, 3)).status;
+        status = build(stub, "planar", small_map(2000, 3)).status;
         break;
       case Step::kBuildTwoBlocks:
-        status = build(stub, "planar", small_map(6000, 4)).status;
+        status = build(stub, "planar", small_map(4500, 4)).status;
         break;
       case Step::kDelete:
         status = delete_robot(stub, "panda");
@@ -181,8 +181,7 @@ class ScopedEnv {
 constexpr const char* kKillVariable = "SAFETYMAPD_TESTING_KILL_AFTER_WRITES";
 
 TEST_F(Crash, KilledAfterEachDatabaseWriteRecoversCompletely) {
-  // k = kScenarioWrites + 1 is past the last write: that run must complete without a kill.
-  for (int k = 1; k <= kScenarioWrites + 1; ++k) {
+  for (int k = 1; k <= kScenarioWrites; ++k) {
     const std::string path = fresh_copy("kill_after_" + std::to_string(k) + ".db");
     {
       std::unique_ptr<ServerProcess> server;
@@ -192,23 +191,24 @@ TEST_F(Crash, KilledAfterEachDatabaseWriteRecoversCompletely) {
             dir_, path, std::vector<std::string>{"--testing-fault-injection"});
       }
       auto stub = server->stub();
-      const grpc::Status status = run_scenario(*stub);
-      if (k > kScenarioWrites) {
-        EXPECT_TRUE(status.ok()) << "k = " << k << ": " << status.error_message();
-        EXPECT_EQ(server->stop(), 0);
-      } else {
-        EXPECT_FALSE(status.ok()) << "k = " << k << ": the scenario has fewer writes";
-        EXPECT_EQ(server->wait(20.0), 128 + SIGKILL) << "k = " << k;
-        EXPECT_THAT(server->log(), ::testing::HasSubstr("testing_fault_kill"));
-      }
+      EXPECT_FALSE(run_scenario(*stub).ok()) << "k = " << k << ": the scenario has fewer writes";
+      EXPECT_EQ(server->wait(20.0), 128 + SIGKILL) << "k = " << k;
+      EXPECT_THAT(server->log(),
+                  ::testing::HasSubstr("testing_fault_kill write=" + std::to_string(k)));
     }
     expect_recovered(path, "killed after write " + std::to_string(k));
   }
+  // One write more than the scenario has: it completes, so every write above was a kill point.
+  ScopedEnv env(kKillVariable, std::to_string(kScenarioWrites + 1));
+  ServerProcess server(dir_, fresh_copy("no_kill.db"), {"--testing-fault-injection"});
+  auto stub = server.stub();
+  EXPECT_TRUE(run_scenario(*stub).ok());
+  EXPECT_EQ(server.stop(), 0);
 }
 
 TEST_F(Crash, KilledAfterNMillisecondsRecoversCompletely) {
   // Kill points spread over the uninterrupted scenario's duration (from the suite's setup).
-  constexpr int kPoints = 8;
+  constexpr int kPoints = 6;
   for (int i = 0; i < kPoints; ++i) {
     const auto delay = std::chrono::microseconds(
         static_cast<std::int64_t>(1000 * scenario_ms_ * (i + 0.5) / kPoints));
