@@ -1,6 +1,7 @@
 #include "client/grpc_channel.hpp"
 
 #include <chrono>
+#include <cstdlib>
 #include <fstream>
 #include <sstream>
 
@@ -19,6 +20,14 @@ std::string read_pem(const std::string& path, const std::string& flag) {
   return text.str();
 }
 
+// RFC 6750 b64token characters; anything else cannot travel in the metadata.
+bool is_bearer_token(const std::string& token) {
+  const std::size_t body = token.find_first_not_of(
+      "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789-._~+/");
+  if (body == 0) return false;
+  return body == std::string::npos || token.find_first_not_of('=', body) == std::string::npos;
+}
+
 }  // namespace
 
 std::vector<FlagSpec> connection_flags() {
@@ -30,6 +39,9 @@ std::vector<FlagSpec> connection_flags() {
       {"tls-cert", true, false, "PEM client certificate for mutual TLS (implies --tls)"},
       {"tls-key", true, false, "PEM client private key for mutual TLS"},
       {"tls-server-name", true, false, "expected server name in its certificate"},
+      {"token", true, false,
+       "bearer token for a server with --tokens-file (default: $SAFETYMAP_TOKEN, which other "
+       "users cannot see in the process list)"},
   };
 }
 
@@ -47,6 +59,12 @@ Connection connection_from(const Args& args, std::optional<double> default_deadl
   c.tls_server_name = args.get("tls-server-name").value_or("");
   c.tls = args.has("tls") || !c.tls_ca.empty() || !c.tls_cert.empty();
   if (c.tls_cert.empty() != c.tls_key.empty()) throw UsageError("give --tls-cert and --tls-key together");
+  const char* from_env = std::getenv("SAFETYMAP_TOKEN");
+  c.token = args.get("token").value_or(from_env ? from_env : "");
+  if (!c.token.empty() && !is_bearer_token(c.token)) {
+    throw UsageError(std::string(args.has("token") ? "--token" : "SAFETYMAP_TOKEN") +
+                     ": not a bearer token (letters, digits and -._~+/, then any '=')");
+  }
   return c;
 }
 
@@ -68,11 +86,12 @@ std::shared_ptr<grpc::Channel> make_channel(const Connection& c) {
   return grpc::CreateCustomChannel(c.server, credentials, arguments);
 }
 
-void apply_deadline(const Connection& c, grpc::ClientContext& context) {
+void prepare_context(const Connection& c, grpc::ClientContext& context) {
   if (c.deadline_s) {
     context.set_deadline(std::chrono::system_clock::now() +
                          std::chrono::microseconds(static_cast<std::int64_t>(*c.deadline_s * 1e6)));
   }
+  if (!c.token.empty()) context.AddMetadata("authorization", "Bearer " + c.token);
 }
 
 }  // namespace safetymap::client

@@ -1,5 +1,6 @@
 #pragma once
-// Connection flags shared by every remote command: --server, --deadline and TLS.
+// Connection flags shared by every remote command: --server, --deadline, TLS and the bearer
+// token (--token or SAFETYMAP_TOKEN).
 #include <memory>
 #include <optional>
 #include <string>
@@ -17,6 +18,7 @@ struct Connection {
   std::optional<double> deadline_s;  // none: wait as long as it takes
   bool tls = false;
   std::string tls_ca, tls_cert, tls_key, tls_server_name;
+  std::string token;  // sent as `authorization: Bearer <token>`; never printed
 };
 
 /// The flags Connection reads (append them to a command's flags).
@@ -28,7 +30,7 @@ Connection connection_from(const Args& args, std::optional<double> default_deadl
 
 std::shared_ptr<grpc::Channel> make_channel(const Connection& connection);
 
-/// Sets the call's deadline (if any).
-void apply_deadline(const Connection& connection, grpc::ClientContext& context);
+/// Sets the call's deadline (if any) and its authorization metadata (if a token is given).
+void prepare_context(const Connection& connection, grpc::ClientContext& context);
 
 }  // namespace safetymap::client

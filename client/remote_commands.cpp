@@ -254,7 +254,7 @@ int robots(const Args& args, std::ostream& out) {
   const Connection c = connection_from(args, kDefaultDeadlineS);
   auto s = stub(c);
   grpc::ClientContext context;
-  apply_deadline(c, context);
+  prepare_context(c, context);
   if (const auto name = args.get("robot")) {
     pb::GetRobotRequest request;
     request.set_robot(*name);
@@ -337,7 +337,7 @@ int register_robot(const Args& args, std::ostream& out, std::ostream& err) {
     *request.add_overrides() = o2;
   }
   grpc::ClientContext context;
-  apply_deadline(c, context);
+  prepare_context(c, context);
   pb::RegisterRobotResponse response;
   check(stub(c)->RegisterRobot(&context, request, &response));
   print_warnings(response.robot().warnings(), err);
@@ -357,7 +357,7 @@ int delete_robot(const Args& args, std::ostream& out) {
   pb::DeleteRobotRequest request;
   request.set_robot(args.required("robot"));
   grpc::ClientContext context;
-  apply_deadline(c, context);
+  prepare_context(c, context);
   pb::DeleteRobotResponse response;
   check(stub(c)->DeleteRobot(&context, request, &response));
   if (o.json) {
@@ -390,7 +390,7 @@ int build_map(const Args& args, std::ostream& out, std::ostream& err) {
   request.set_threads(static_cast<std::int32_t>(integer(args, "threads", 0)));
   const bool show = !args.has("no-progress");
   grpc::ClientContext context;
-  apply_deadline(c, context);
+  prepare_context(c, context);
   auto reader = stub(c)->BuildMap(&context, request);
   pb::BuildMapResponse message;
   std::optional<pb::BuildResult> result;
@@ -464,7 +464,7 @@ int map(const Args& args, std::ostream& out) {
   pb::GetMapRequest request;
   add_selection(args, request);
   grpc::ClientContext context;
-  apply_deadline(c, context);
+  prepare_context(c, context);
   pb::GetMapResponse response;
   check(stub(c)->GetMap(&context, request, &response));
   if (o.json) {
@@ -514,7 +514,7 @@ int payload(const Args& args, std::ostream& out, std::ostream& err) {
   }
   request.set_velocities(args.has("velocities"));
   grpc::ClientContext context;
-  apply_deadline(c, context);
+  prepare_context(c, context);
   pb::UpdatePayloadResponse response;
   check(stub(c)->UpdatePayload(&context, request, &response));
   print_warnings(response.warnings(), err);
@@ -637,7 +637,7 @@ int query(const Args& args, std::ostream& out, std::ostream& err) {
       request.add_configurations()->mutable_joint_positions_rad()->Add(qs[i].begin(), qs[i].end());
     }
     grpc::ClientContext context;
-    apply_deadline(c, context);
+    prepare_context(c, context);
     pb::QueryPointResponse response;
     check(s->QueryPoint(&context, request, &response));
     if (!warned) print_warnings(response.warnings(), err);
@@ -692,7 +692,7 @@ int health_check(const Args& args, std::ostream& out) {
   health::HealthCheckRequest request;
   request.set_service(args.get("service").value_or(""));
   grpc::ClientContext context;
-  apply_deadline(c, context);
+  prepare_context(c, context);
   health::HealthCheckResponse response;
   check(s->Check(&context, request, &response));
   const std::string status = health::HealthCheckResponse::ServingStatus_Name(response.status());

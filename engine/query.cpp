@@ -30,6 +30,10 @@ void validate_query(const Model& model, const QueryRequest& request) {
     if (!request.points[i].p_EP.allFinite()) {
       throw InvalidInput("poi[" + std::to_string(i) + "] has a non-finite coordinate");
     }
+    if (request.points[i].p_EP.cwiseAbs().maxCoeff() > kMaxLengthM) {
+      throw InvalidInput("poi[" + std::to_string(i) + "] is more than " + format_number(kMaxLengthM) +
+                         " m from the tip");
+    }
   }
   if (request.method == UpdateMethod::kFromScratch) {
     throw InvalidInput("method 'from_scratch' is a test reference, not a query method; use "

@@ -23,9 +23,14 @@ struct ServerConfig {
   std::int64_t max_samples = 2'000'000;     // samples per map
   std::int64_t max_directions = 64;         // directions per map
   std::int64_t max_urdf_bytes = 4 << 20;
+  std::int64_t max_links = 1000;            // <link> elements per URDF
+  std::int64_t max_joints = 1000;           // <joint> elements per URDF
+  std::int64_t max_xml_depth = 64;          // URDF element nesting
+  std::int64_t max_name_bytes = 256;        // every string field of a request but the URDF
   std::int64_t map_cache_bytes = std::int64_t{1} << 30;
   double shutdown_grace_s = 10.0;           // in-flight calls may finish within this time
   std::string tls_cert, tls_key, tls_client_ca;  // PEM files; client CA turns on mutual TLS
+  std::string tokens_file;                  // "role token" lines; see server/auth.hpp
   std::string log_level = "info";
   std::string log_format = "text";          // text or json
   bool reflection = false;                  // gRPC server reflection

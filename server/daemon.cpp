@@ -66,6 +66,10 @@ engine::ServiceLimits service_limits(const ServerConfig& config) {
   limits.map.max_samples = config.max_samples;
   limits.map.max_directions = static_cast<int>(config.max_directions);
   limits.max_urdf_bytes = static_cast<std::size_t>(config.max_urdf_bytes);
+  const auto as_int = [](std::int64_t v) { return static_cast<int>(std::min<std::int64_t>(v, INT32_MAX)); };
+  limits.model.max_links = as_int(config.max_links);
+  limits.model.max_joints = as_int(config.max_joints);
+  limits.model.max_xml_depth = as_int(config.max_xml_depth);
   limits.map_cache_bytes = static_cast<std::size_t>(config.map_cache_bytes);
   return limits;
 }
@@ -75,6 +79,8 @@ RequestLimits request_limits(const ServerConfig& config) {
   limits.max_batch = static_cast<std::size_t>(config.max_batch);
   limits.max_points = static_cast<std::size_t>(config.max_points);
   limits.max_regions = static_cast<std::size_t>(config.max_regions);
+  limits.max_name_bytes = static_cast<std::size_t>(config.max_name_bytes);
+  limits.max_message_bytes = static_cast<std::size_t>(config.max_message_bytes);
   limits.build_threads = config.build_threads;
   return limits;
 }
@@ -102,6 +108,7 @@ int run_daemon(const ServerConfig& config) {
   std::unique_ptr<grpc::Server> server;
   int port = 0;
   try {
+    state.tokens = TokenTable::load(config.tokens_file);
     grpc::EnableDefaultHealthCheckService(true);
     if (config.reflection) grpc::reflection::InitProtoReflectionServerBuilderPlugin();
     grpc::ServerBuilder builder;
@@ -129,6 +136,21 @@ int run_daemon(const ServerConfig& config) {
              LogField::text("tls", config.tls_cert.empty() ? "off" : config.tls_client_ca.empty() ? "on" : "mutual"),
              LogField::text("reflection", config.reflection ? "on" : "off"),
              LogField::integer("workers", static_cast<long long>(state.pool.threads()))});
+  if (state.tokens.enabled()) {
+    log_event(spdlog::level::info, "auth",
+              {LogField::text("mode", "token"),
+               LogField::integer("admin_tokens", static_cast<long long>(state.tokens.count(Role::kAdmin))),
+               LogField::integer("reader_tokens", static_cast<long long>(state.tokens.count(Role::kReader)))});
+    if (config.tls_cert.empty()) {
+      log_event(spdlog::level::warn, "auth_without_tls",
+                {LogField::text("note", "bearer tokens cross the network in plaintext; use --tls-cert and --tls-key")});
+    }
+  } else {
+    log_event(spdlog::level::warn, "auth",
+              {LogField::text("mode", "off"),
+               LogField::text("note", std::string("no tokens configured (--tokens-file, ") + kAdminTokensEnv + ", " +
+                                          kReaderTokensEnv + "); every caller may register, delete and build")});
+  }
   if (!config.port_file.empty()) write_port_file(config.port_file, port);
 
   // Open the store and the engine while health says NOT_SERVING.

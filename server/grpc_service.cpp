@@ -93,14 +93,17 @@ class InFlight {
   bool admitted_;
 };
 
-// Runs one handler; every exception becomes a status here.
+// Runs one handler after checking the caller's token and role; every exception becomes a
+// status here.
 template <typename Work>
-grpc::Status run_guarded(ServerState& state, const InFlight& in_flight,
+grpc::Status run_guarded(ServerState& state, const char* method, const InFlight& in_flight,
                          grpc::CallbackServerContext* context, const std::atomic<bool>& cancel,
                          const Work& work) {
   try {
     if (!in_flight.admitted()) throw Unavailable("safetymapd is shutting down; retry elsewhere or later");
-    // Authentication and roles, when added, are checked here (one place for every method).
+    if (grpc::Status denied = state.tokens.authorize(context->client_metadata(), method); !denied.ok()) {
+      return denied;
+    }
     Handlers* handlers = state.handlers.load();
     if (!handlers) throw Unavailable("safetymapd is starting (opening the database); retry");
     if (cancel) throw Cancelled();
@@ -123,14 +126,14 @@ grpc::Status busy_status(const ServerState& state) {
 class UnaryCall final : public grpc::ServerUnaryReactor {
  public:
   UnaryCall(ServerState& state, const char* method, grpc::CallbackServerContext* context)
-      : state_(state), in_flight_(state), context_(context), log_(method, context) {}
+      : state_(state), method_(method), in_flight_(state), context_(context), log_(method, context) {}
 
   template <typename Work>
   void run(bool blocking, Work work) {
     if (!blocking) {
-      finish(run_guarded(state_, in_flight_, context_, cancel_, work));
+      finish(run_guarded(state_, method_, in_flight_, context_, cancel_, work));
     } else if (!state_.pool.submit(
-                   [this, work] { finish(run_guarded(state_, in_flight_, context_, cancel_, work)); })) {
+                   [this, work] { finish(run_guarded(state_, method_, in_flight_, context_, cancel_, work)); })) {
       finish(busy_status(state_));
     }
   }
@@ -146,6 +149,7 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
   }
 
   ServerState& state_;
+  const char* method_;
   InFlight in_flight_;
   grpc::CallbackServerContext* context_;
   CallLog log_;
@@ -182,7 +186,7 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
     state_.add_build(&cancel_);
     pb::BuildResult result;
     const grpc::Status status = run_guarded(
-        state_, in_flight_, context_, cancel_, [&](Handlers& handlers, const std::atomic<bool>& cancel) {
+        state_, "BuildMap", in_flight_, context_, cancel_, [&](Handlers& handlers, const std::atomic<bool>& cancel) {
           auto progress = [&](double fraction) {
             std::lock_guard lock(mutex_);
             if (fraction < 1.0 && fraction - last_fraction_ < 0.01) return;  // 1 % steps

@@ -8,18 +8,21 @@
 #include <set>
 
 #include "safetymap/v1/safetymap.grpc.pb.h"
+#include "server/auth.hpp"
 #include "server/handlers.hpp"
 #include "server/worker_pool.hpp"
 
 namespace safetymap::server {
 
-/// What every reactor shares: the handlers (null until the store is open), the pool and the
-/// cancel flags of running map builds (cancelled on shutdown).
+/// What every reactor shares: the handlers (null until the store is open), the tokens (set
+/// before the server starts), the pool and the cancel flags of running map builds (cancelled
+/// on shutdown).
 class ServerState {
  public:
   explicit ServerState(std::size_t threads, std::size_t max_queue) : pool(threads, max_queue) {}
 
   std::atomic<Handlers*> handlers{nullptr};
+  TokenTable tokens;
   std::atomic<bool> shutting_down{false};
   std::atomic<int> calls_in_flight{0};  // admitted calls whose reactor is not done
   WorkerPool pool;

@@ -2,9 +2,11 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <thread>
 
 #include "core/common/error.hpp"
+#include "core/dynamics/dynamics.hpp"
 #include "server/convert.hpp"
 #include "server/status.hpp"
 
@@ -56,6 +58,64 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
+// Checks every field of a request by reflection: a double must be finite (no request field
+// gives NaN or infinity a meaning) and a string short, except the URDF text, which has its own
+// limits. The message names the field path, e.g. "payload.com_m.x".
+class FieldCheck {
+ public:
+  explicit FieldCheck(std::size_t max_name_bytes) : max_name_bytes_(max_name_bytes) {}
+
+  void message(const google::protobuf::Message& m, const std::string& path) const {
+    const google::protobuf::Reflection* reflection = m.GetReflection();
+    std::vector<const google::protobuf::FieldDescriptor*> fields;
+    reflection->ListFields(m, &fields);
+    for (const google::protobuf::FieldDescriptor* f : fields) {
+      const std::string name = path.empty() ? f->name() : path + "." + f->name();
+      if (!f->is_repeated()) {
+        value(m, f, -1, name);
+        continue;
+      }
+      for (int i = 0, n = reflection->FieldSize(m, f); i < n; ++i) {
+        value(m, f, i, name + "[" + std::to_string(i) + "]");
+      }
+    }
+  }
+
+ private:
+  using Field = google::protobuf::FieldDescriptor;
+
+  void value(const google::protobuf::Message& m, const Field* f, int index, const std::string& name) const {
+    const google::protobuf::Reflection* r = m.GetReflection();
+    switch (f->cpp_type()) {
+      case Field::CPPTYPE_DOUBLE: {
+        const double v = index < 0 ? r->GetDouble(m, f) : r->GetRepeatedDouble(m, f, index);
+        if (!std::isfinite(v)) throw InvalidInput(name + " = " + format_number(v) + " must be finite");
+        break;
+      }
+      case Field::CPPTYPE_STRING: {
+        if (f->full_name() == "safetymap.v1.RegisterRobotRequest.urdf") break;
+        std::string scratch;
+        const std::string& v =
+            index < 0 ? r->GetStringReference(m, f, &scratch) : r->GetRepeatedStringReference(m, f, index, &scratch);
+        if (v.size() > max_name_bytes_) {
+          throw LimitExceeded(name + ": " + std::to_string(v.size()) + " bytes, more than the limit " +
+                              std::to_string(max_name_bytes_) + " (--max-name-bytes)");
+        }
+        break;
+      }
+      case Field::CPPTYPE_MESSAGE:
+        message(index < 0 ? r->GetMessage(m, f) : r->GetRepeatedMessage(m, f, index), name);
+        break;
+      default: break;
+    }
+  }
+
+  std::size_t max_name_bytes_;
+};
+
+// A direction or axis of a request, by its proto field name.
+void check_direction(const pb::Vec3& v, const char* field) { unit_direction(from_proto(v), field); }
+
 }  // namespace
 
 Handlers::Handlers(engine::Service& service, RequestLimits limits)
@@ -66,6 +126,19 @@ void Handlers::check_count(std::size_t count, std::size_t limit, const char* wha
   if (count > limit) {
     throw LimitExceeded(std::string(what) + ": " + std::to_string(count) +
                         " given, more than the limit " + std::to_string(limit) + " (" + flag + ")");
+  }
+}
+
+void Handlers::check_request(const google::protobuf::Message& request) const {
+  FieldCheck(limits_.max_name_bytes).message(request, "");
+}
+
+void Handlers::check_reply(const google::protobuf::Message& reply) const {
+  const std::size_t bytes = reply.ByteSizeLong();
+  if (bytes > limits_.max_message_bytes) {
+    throw LimitExceeded("reply: " + std::to_string(bytes) + " bytes, more than the limit " +
+                        std::to_string(limits_.max_message_bytes) +
+                        " (--max-message-bytes); ask for fewer cuboids, directions, points or configurations");
   }
 }
 
@@ -84,13 +157,21 @@ void Handlers::register_robot(const pb::RegisterRobotRequest& request,
                               pb::RegisterRobotResponse& response) {
   check_count(request.urdf().size(), service_.limits().max_urdf_bytes, "urdf bytes",
               "--max-urdf-bytes");
+  check_request(request);
   engine::RobotSpec spec;
   spec.name = request.name();
   spec.urdf = request.urdf();
   spec.base_link = request.base_link();
   spec.tip_link = request.tip_link();
   spec.overrides = from_proto(request.overrides());
-  const engine::Robot robot = service_.register_robot(spec);
+  engine::Robot robot;
+  try {
+    robot = service_.register_robot(spec);
+  } catch (const UrdfLimitExceeded& e) {
+    std::string flag = "--" + e.limit();
+    std::replace(flag.begin(), flag.end(), '_', '-');
+    throw LimitExceeded(std::string(e.what()) + " (" + flag + ")");
+  }
   const int maps = static_cast<int>(service_.list_maps(robot.record.id).size());
   to_proto(robot, maps, response.mutable_robot());
 }
@@ -103,15 +184,18 @@ void Handlers::list_robots(const pb::ListRobotsRequest&, pb::ListRobotsResponse&
 }
 
 void Handlers::get_robot(const pb::GetRobotRequest& request, pb::GetRobotResponse& response) {
+  check_request(request);
   const engine::Robot robot = service_.robot(required_robot(request.robot()));
   const auto maps = service_.list_maps(robot.record.id);
   to_proto(robot, static_cast<int>(maps.size()), response.mutable_robot());
   for (const storage::MapRecord& m : maps) to_proto(m, nullptr, response.add_maps());
   if (request.include_urdf()) response.set_urdf(robot.record.urdf);
+  check_reply(response);
 }
 
 void Handlers::delete_robot(const pb::DeleteRobotRequest& request,
                             pb::DeleteRobotResponse& response) {
+  check_request(request);
   const engine::Robot robot = service_.robot(required_robot(request.robot()));
   response.set_robot_id(robot.record.id);
   response.set_maps_deleted(static_cast<int>(service_.list_maps(robot.record.id).size()));
@@ -122,6 +206,7 @@ void Handlers::build_map(const pb::BuildMapRequest& request,
                          const std::function<void(double)>& progress,
                          const std::atomic<bool>& cancel, pb::BuildResult& result) {
   const auto start = std::chrono::steady_clock::now();
+  check_request(request);
   if (request.threads() < 0) throw InvalidInput("threads = " + std::to_string(request.threads()) + " must be >= 0");
   const engine::Robot robot = service_.robot(required_robot(request.robot()));
   const MapParams params = from_proto(request.params());
@@ -159,6 +244,7 @@ engine::MapHandle Handlers::select_map(const pb::MapSelector& selector) {
 
 void Handlers::get_map(const pb::GetMapRequest& request, pb::GetMapResponse& response,
                        const std::atomic<bool>& cancel) {
+  check_request(request);
   check_count(static_cast<std::size_t>(request.regions_size()), limits_.max_regions, "regions", "--max-regions");
   const IsoOptions iso = iso_options(request.regions(), request.contact());
   const engine::MapHandle handle = select_map(request.map());
@@ -192,9 +278,11 @@ void Handlers::get_map(const pb::GetMapRequest& request, pb::GetMapResponse& res
       }
     }
   }
+  check_reply(response);
 }
 
 void Handlers::list_maps(const pb::ListMapsRequest& request, pb::ListMapsResponse& response) {
+  check_request(request);
   std::optional<std::int64_t> robot_id;
   if (!request.robot().empty()) robot_id = service_.robot(required_robot(request.robot())).record.id;
   for (const storage::MapRecord& m : service_.list_maps(robot_id)) to_proto(m, nullptr, response.add_maps());
@@ -203,6 +291,7 @@ void Handlers::list_maps(const pb::ListMapsRequest& request, pb::ListMapsRespons
 void Handlers::update_payload(const pb::UpdatePayloadRequest& request,
                               pb::UpdatePayloadResponse& response,
                               const std::atomic<bool>& cancel) {
+  check_request(request);
   check_count(static_cast<std::size_t>(request.points_size()), limits_.max_points, "points", "--max-points");
   check_count(static_cast<std::size_t>(request.regions_size()), limits_.max_regions, "regions", "--max-regions");
   if (!request.has_payload()) throw InvalidInput("payload: required");
@@ -238,6 +327,7 @@ void Handlers::update_payload(const pb::UpdatePayloadRequest& request,
       for (const RegionSummary& r : p.regions) to_proto(r, point->add_regions());
     }
   }
+  check_reply(response);
 }
 
 namespace {
@@ -266,10 +356,13 @@ void Handlers::query_point(const pb::QueryPointRequest& request, pb::QueryPointR
                            const std::atomic<bool>& cancel) {
   check_count(static_cast<std::size_t>(request.configurations_size()), limits_.max_batch,
               "configurations", "--max-batch");
+  check_request(request);
   check_count(static_cast<std::size_t>(request.points_size()), limits_.max_points, "points", "--max-points");
   check_count(static_cast<std::size_t>(request.regions_size()), limits_.max_regions, "regions", "--max-regions");
   if (request.configurations_size() == 0) throw InvalidInput("configurations: at least one is needed");
   if (!request.has_direction()) throw InvalidInput("direction: required (the motion direction u)");
+  check_direction(request.direction(), "direction");
+  if (request.has_axis()) check_direction(request.axis(), "axis");
   const engine::QueryRequest query = from_proto(request);
   const IsoOptions iso = iso_options(request.regions(), request.contact());
   if (query.payload) {
@@ -298,6 +391,7 @@ void Handlers::query_point(const pb::QueryPointRequest& request, pb::QueryPointR
                       out->mutable_points(static_cast<int>(p)));
     }
   }
+  check_reply(response);
 }
 
 }  // namespace safetymap::server

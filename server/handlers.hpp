@@ -19,6 +19,8 @@ struct RequestLimits {
   std::size_t max_batch = 1000;     // configurations per QueryPoint (--max-batch)
   std::size_t max_points = 64;      // points of interest per request (--max-points)
   std::size_t max_regions = 64;     // body regions per request (--max-regions)
+  std::size_t max_name_bytes = 256; // every string field but the URDF (--max-name-bytes)
+  std::size_t max_message_bytes = 64 << 20;  // a reply (--max-message-bytes)
   int build_threads = 0;            // threads per map build; 0: every core (--build-threads)
   int payload_threads = 0;          // threads per UpdatePayload; 0: every core
 };
@@ -50,6 +52,8 @@ class Handlers {
   engine::MapHandle select_map(const pb::MapSelector& selector);
   void check_map_limits(const MapParams& params) const;
   void check_count(std::size_t count, std::size_t limit, const char* what, const char* flag) const;
+  void check_request(const google::protobuf::Message& request) const;
+  void check_reply(const google::protobuf::Message& reply) const;
 
   engine::Service& service_;
   RequestLimits limits_;

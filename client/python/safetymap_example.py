@@ -6,10 +6,14 @@ stubs generated at build time (build/proto/python):
     PYTHONPATH=build/proto/python /usr/bin/python3 client/python/safetymap_example.py \
         --server 127.0.0.1:50051
 
+A server with --tokens-file wants a bearer token: SAFETYMAP_TOKEN (or --token, which other users
+can see in the process list). Building the map needs an admin token.
+
 The last line printed is a JSON summary (for scripts and tests).
 """
 import argparse
 import json
+import os
 import sys
 
 import grpc
@@ -37,21 +41,25 @@ def main():
     parser.add_argument("--robot", default="puma560")
     parser.add_argument("--samples", type=int, default=2000)
     parser.add_argument("--timeout", type=float, default=60.0, help="seconds per call")
+    parser.add_argument("--token", default=os.environ.get("SAFETYMAP_TOKEN", ""),
+                        help="bearer token (default: $SAFETYMAP_TOKEN)")
     args = parser.parse_args()
+    # Sent with every call as "authorization: Bearer <token>".
+    metadata = [("authorization", "Bearer " + args.token)] if args.token else None
 
     with grpc.insecure_channel(args.server) as channel:
         if health(channel, args.timeout) != SERVING:
             sys.exit("safetymap_example: the server is not SERVING")
         stub = rpc.SafetyMapStub(channel)
 
-        robots = stub.ListRobots(pb.ListRobotsRequest(), timeout=args.timeout).robots
+        robots = stub.ListRobots(pb.ListRobotsRequest(), timeout=args.timeout, metadata=metadata).robots
         for r in robots:
             print(f"robot {r.id} {r.name}: {r.dof} joints, {r.base_link} -> {r.tip_link}")
 
         # Build (or fetch) the payload-free map, following its progress.
         result = None
         request = pb.BuildMapRequest(robot=args.robot, params=pb.MapParameters(samples=args.samples))
-        for message in stub.BuildMap(request, timeout=args.timeout):
+        for message in stub.BuildMap(request, timeout=args.timeout, metadata=metadata):
             if message.HasField("progress"):
                 print(f"\rbuilding {100 * message.progress.fraction:3.0f}%", end="", file=sys.stderr)
             else:
@@ -66,7 +74,7 @@ def main():
         tool = pb.PointOfInterest(name="tool", position_m=pb.Vec3(z=0.1))
         update = stub.UpdatePayload(pb.UpdatePayloadRequest(
             map=pb.MapSelector(map_id=result.map.map_id), payload=payload, points=[tool],
-            cuboids=[0], regions=["hand_fingers"]), timeout=args.timeout)
+            cuboids=[0], regions=["hand_fingers"]), timeout=args.timeout, metadata=metadata)
         for cell in update.cells:
             tip = cell.points[0]
             print(f"cuboid {cell.cuboid_id} direction {cell.direction}: tip mass median "
@@ -78,7 +86,7 @@ def main():
             robot=args.robot,
             configurations=[pb.Configuration(joint_positions_rad=[0.3, 0.8, -1.2, 0.4, 0.9, 0.2])],
             direction=pb.Vec3(x=1.0), payload=payload, points=[tool], regions=["hand_fingers"]),
-            timeout=args.timeout)
+            timeout=args.timeout, metadata=metadata)
         r = query.results[0]
         print(f"reflected mass at the tip {r.tip.reflected_mass.mass_kg:.4f} kg, at the tool "
               f"{r.points[0].reflected_mass.mass_kg:.4f} kg; max velocity omega_free "
@@ -97,4 +105,7 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except grpc.RpcError as error:
+        sys.exit(f"safetymap_example: {error.code().name}: {error.details()}")

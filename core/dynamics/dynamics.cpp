@@ -127,7 +127,7 @@ void compute_dynamics(const Model& model, Workspace& ws, const Eigen::Ref<const 
 }
 
 Vec3 unit_direction(const Vec3& u, const char* field) {
-  const double norm = u.norm();
+  const double norm = u.stableNorm();  // no overflow for components near 1e300
   if (!u.allFinite() || !(norm > 1e-12)) {
     throw InvalidInput(std::string(field) + " = (" + format_number(u.x()) + ", " +
                        format_number(u.y()) + ", " + format_number(u.z()) +

@@ -33,9 +33,19 @@ struct Dof {
   RigidInertia body;            // in the body frame
 };
 
-/// Limits on model construction (see ModelOptions::max_*).
+/// Magnitudes beyond any robot or payload, refused as input so that no product of them can
+/// overflow (a 1e300 kg link would otherwise yield infinite masses that look like results).
+inline constexpr double kMaxMassKg = 1e6;
+inline constexpr double kMaxLengthM = 1e3;           // positions, offsets, points
+inline constexpr double kMaxInertiaKgm2 = 1e9;       // each rotational inertia entry
+inline constexpr double kMaxJointVelocity = 1e6;     // rad/s or m/s
+
+/// Limits on model construction. Links, joints and XML depth are checked on the text before
+/// it is parsed (the XML parser recurses once per nesting level).
 struct ModelLimits {
-  int max_links = 1000;
+  int max_links = 1000;     // <link> elements
+  int max_joints = 1000;    // <joint> elements (fixed ones included)
+  int max_xml_depth = 64;   // element nesting; <robot> is depth 1
   int max_dof = 32;
 };
 

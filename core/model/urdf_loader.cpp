@@ -1,10 +1,13 @@
 #include "core/model/urdf_loader.hpp"
 
+#include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <fstream>
 #include <mutex>
 #include <set>
 #include <sstream>
+#include <string_view>
 
 #include <Eigen/Eigenvalues>
 #include <console_bridge/console.h>
@@ -49,6 +52,79 @@ urdf::ModelInterfaceSharedPtr parse_capturing(const std::string& xml, std::strin
   return errors.empty() ? model : nullptr;
 }
 
+// Element nesting and counts of XML text, found without parsing it: TinyXML (under urdfdom)
+// recurses once per nesting level, so a deep document must be refused before it gets there.
+// Where the scan and the parser could disagree, the scan counts more.
+struct XmlShape {
+  int depth = 0;   // deepest element nesting (the root element is 1)
+  int links = 0;   // <link> children of the root element
+  int joints = 0;  // <joint> children of the root element
+};
+
+XmlShape xml_shape(const std::string& xml) {
+  XmlShape shape;
+  const std::size_t n = xml.size();
+  std::size_t i = 0;
+  int depth = 0;
+  auto skip_past = [&](std::string_view end) {
+    const std::size_t at = xml.find(end, i);
+    i = at == std::string::npos ? n : at + end.size();
+  };
+  while ((i = xml.find('<', i)) != std::string::npos) {
+    ++i;
+    if (xml.compare(i, 3, "!--") == 0) {
+      skip_past("-->");
+    } else if (xml.compare(i, 8, "![CDATA[") == 0) {
+      skip_past("]]>");
+    } else if (i < n && (xml[i] == '!' || xml[i] == '?')) {
+      skip_past(">");
+    } else if (i < n && xml[i] == '/') {
+      depth = std::max(0, depth - 1);
+      skip_past(">");
+    } else {
+      const std::size_t name_start = i;
+      while (i < n && !std::isspace(static_cast<unsigned char>(xml[i])) && xml[i] != '>' &&
+             xml[i] != '/') {
+        ++i;
+      }
+      const std::string_view name(xml.data() + name_start, i - name_start);
+      shape.depth = std::max(shape.depth, ++depth);
+      if (depth == 2 && name == "link") ++shape.links;
+      if (depth == 2 && name == "joint") ++shape.joints;
+      char quote = 0;  // attribute values may hold '>'
+      for (; i < n; ++i) {
+        if (quote) {
+          if (xml[i] == quote) quote = 0;
+        } else if (xml[i] == '"' || xml[i] == '\'') {
+          quote = xml[i];
+        } else if (xml[i] == '>') {
+          if (xml[i - 1] == '/') --depth;  // <name ... />
+          ++i;
+          break;
+        }
+      }
+    }
+  }
+  return shape;
+}
+
+// Refuses text over the limits before it is parsed.
+void check_shape(const std::string& xml, const ModelLimits& limits) {
+  const XmlShape shape = xml_shape(xml);
+  auto check = [](int value, int limit, const char* limit_name, const std::string& what) {
+    if (value > limit) {
+      throw UrdfLimitExceeded("the URDF " + what + ", more than the limit " + limit_name + " = " +
+                                  std::to_string(limit),
+                              limit_name);
+    }
+  };
+  check(shape.depth, limits.max_xml_depth, "max_xml_depth",
+        "nests elements " + std::to_string(shape.depth) + " deep");
+  check(shape.links, limits.max_links, "max_links", "has " + std::to_string(shape.links) + " links");
+  check(shape.joints, limits.max_joints, "max_joints",
+        "has " + std::to_string(shape.joints) + " joints");
+}
+
 Pose to_pose(const urdf::Pose& pose) {
   Pose X;
   const Eigen::Quaterniond quat(pose.rotation.w, pose.rotation.x, pose.rotation.y, pose.rotation.z);
@@ -80,12 +156,24 @@ RigidInertia link_inertia(const urdf::Link& link, bool strict, std::vector<std::
     throw InvalidInput(who + ": mass " + format_number(in.mass) +
                        " must be non-negative and finite");
   }
+  if (in.mass > kMaxMassKg) {
+    throw InvalidInput(who + ": mass " + format_number(in.mass) + " kg is more than " +
+                       format_number(kMaxMassKg) + " kg");
+  }
   Mat3 I;
   I << in.ixx, in.ixy, in.ixz, in.ixy, in.iyy, in.iyz, in.ixz, in.iyz, in.izz;
   if (!I.allFinite()) throw InvalidInput(who + ": inertia has a non-finite entry");
+  if (I.cwiseAbs().maxCoeff() > kMaxInertiaKgm2) {
+    throw InvalidInput(who + ": inertia has an entry beyond " + format_number(kMaxInertiaKgm2) +
+                       " kg m^2");
+  }
   const Pose X_link_com = to_pose(in.origin);
   if (!X_link_com.R.allFinite() || !X_link_com.p.allFinite()) {
     throw InvalidInput(who + ": inertial origin has a non-finite value");
+  }
+  if (X_link_com.p.cwiseAbs().maxCoeff() > kMaxLengthM) {
+    throw InvalidInput(who + ": inertial origin " + vec_text(X_link_com.p) + " is more than " +
+                       format_number(kMaxLengthM) + " m away");
   }
   const Eigen::SelfAdjointEigenSolver<Mat3> eig(I);
   const Vec3 moments = eig.eigenvalues();
@@ -129,6 +217,10 @@ void check_joint_origin(const urdf::Joint& joint) {
   const Pose X = to_pose(joint.parent_to_joint_origin_transform);
   if (!X.R.allFinite() || !X.p.allFinite()) {
     throw InvalidInput("joint '" + joint.name + "': origin has a non-finite value");
+  }
+  if (X.p.cwiseAbs().maxCoeff() > kMaxLengthM) {
+    throw InvalidInput("joint '" + joint.name + "': origin " + vec_text(X.p) + " is more than " +
+                       format_number(kMaxLengthM) + " m away");
   }
 }
 
@@ -266,10 +358,6 @@ class ChainBuilder {
   }
 
   void validate_subtree(const urdf::Link& link) {
-    if (++links_seen_ > options_.limits.max_links) {
-      throw InvalidInput("the URDF has more than max_links = " +
-                         std::to_string(options_.limits.max_links) + " links");
-    }
     std::vector<std::string> ignored;  // warnings are reported for moving links only
     link_inertia(link, /*strict=*/false, ignored);
     for (const auto& joint : link.child_joints) {
@@ -324,11 +412,19 @@ class ChainBuilder {
       }
       d.velocity_limit = v;
     }
+    if (d.velocity_limit > kMaxJointVelocity) {
+      throw InvalidInput(who + ": velocity limit " + format_number(d.velocity_limit) +
+                         " is more than " + format_number(kMaxJointVelocity));
+    }
     if (over && over->armature) {
       d.armature = *over->armature;
       if (!std::isfinite(d.armature) || d.armature < 0.0) {
         throw InvalidInput(who + ": armature override " + format_number(d.armature) +
                            " must be non-negative and finite");
+      }
+      if (d.armature > kMaxInertiaKgm2) {
+        throw InvalidInput(who + ": armature override " + format_number(d.armature) +
+                           " is more than " + format_number(kMaxInertiaKgm2));
       }
     }
     return d;
@@ -368,20 +464,15 @@ class ChainBuilder {
   const urdf::ModelInterface& urdf_;
   const UrdfOptions& options_;
   std::vector<std::string> warnings_;
-  int links_seen_ = 0;
 };
 
 }  // namespace
 
 Model load_urdf_string(const std::string& urdf_xml, const UrdfOptions& options) {
+  check_shape(urdf_xml, options.limits);
   std::string errors;
   const urdf::ModelInterfaceSharedPtr urdf = parse_capturing(urdf_xml, errors);
   if (!urdf) throw InvalidInput("URDF could not be parsed: " + errors);
-  if (static_cast<int>(urdf->links_.size()) > options.limits.max_links) {
-    throw InvalidInput("the URDF has " + std::to_string(urdf->links_.size()) +
-                       " links, more than the limit max_links = " +
-                       std::to_string(options.limits.max_links));
-  }
   return ChainBuilder(*urdf, options).build();
 }
 

@@ -3,10 +3,23 @@
 #include <map>
 #include <optional>
 #include <string>
+#include <utility>
 
+#include "core/common/error.hpp"
 #include "core/model/model.hpp"
 
 namespace safetymap {
+
+/// A URDF over one of the ModelLimits; `limit()` is the field's name (e.g. "max_links").
+class UrdfLimitExceeded : public InvalidInput {
+ public:
+  UrdfLimitExceeded(const std::string& message, std::string limit)
+      : InvalidInput(message), limit_(std::move(limit)) {}
+  const std::string& limit() const { return limit_; }
+
+ private:
+  std::string limit_;
+};
 
 struct JointOverride {
   std::optional<double> velocity_limit;  // replaces <limit velocity>, rad/s or m/s
@@ -21,7 +34,8 @@ struct UrdfOptions {
   ModelLimits limits;
 };
 
-/// Parses URDF text. Throws InvalidInput with a message naming the link/joint and bad value.
+/// Parses URDF text. Throws InvalidInput with a message naming the link/joint and bad value,
+/// UrdfLimitExceeded (before parsing) for text over options.limits.
 Model load_urdf_string(const std::string& urdf_xml, const UrdfOptions& options = {});
 /// Reads and parses a URDF file.
 Model load_urdf_file(const std::string& path, const UrdfOptions& options = {});

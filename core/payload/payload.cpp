@@ -53,6 +53,17 @@ std::vector<std::string> validate_payload(const Payload& payload) {
   if (!payload.I_Cm_E.allFinite()) {
     throw InvalidInput("payload.inertia_kgm2 has a non-finite value");
   }
+  // Bounds beyond any payload (model.hpp), so that no product of them overflows.
+  if (payload.mass_kg > kMaxMassKg) {
+    throw InvalidInput("payload.mass_kg = " + format_number(payload.mass_kg) + " is more than " +
+                       format_number(kMaxMassKg));
+  }
+  if (payload.p_ECm.cwiseAbs().maxCoeff() > kMaxLengthM) {
+    throw InvalidInput("payload.com_m is more than " + format_number(kMaxLengthM) + " m from the tip");
+  }
+  if (payload.I_Cm_E.cwiseAbs().maxCoeff() > kMaxInertiaKgm2) {
+    throw InvalidInput("payload.inertia_kgm2 has an entry beyond " + format_number(kMaxInertiaKgm2));
+  }
   const double asymmetry = (payload.I_Cm_E - payload.I_Cm_E.transpose()).cwiseAbs().maxCoeff();
   if (asymmetry > 1e-12 * std::max(1e-300, payload.I_Cm_E.cwiseAbs().maxCoeff())) {
     throw InvalidInput("payload.inertia_kgm2 is not symmetric");
@@ -68,6 +79,10 @@ std::vector<std::string> validate_payload(const Payload& payload) {
     if (!payload.points[i].p_EP.allFinite()) {
       throw InvalidInput("payload.points[" + std::to_string(i) + "] ('" +
                          payload.points[i].name + "') has a non-finite coordinate");
+    }
+    if (payload.points[i].p_EP.cwiseAbs().maxCoeff() > kMaxLengthM) {
+      throw InvalidInput("payload.points[" + std::to_string(i) + "] ('" + payload.points[i].name +
+                         "') is more than " + format_number(kMaxLengthM) + " m from the tip");
     }
   }
   std::vector<std::string> warnings;

@@ -110,8 +110,13 @@ void index_and_summarize(SafetyMap& map) {
   std::map<Eigen::Vector3i, std::vector<std::int32_t>, decltype(less)> bins(less);
   for (std::int64_t k = 0; k < map.size(); ++k) {
     const Vec3 p = map.X_WE[static_cast<std::size_t>(k)].apply(map.params.p_ER);
-    const Eigen::Vector3i index = ((p - origin) / side).array().floor().cast<int>();
-    bins[index].push_back(static_cast<std::int32_t>(k));
+    const Eigen::Array3d cell = ((p - origin) / side).array().floor();
+    if (!(cell.abs() < 2147483647.0).all()) {  // also NaN; the int cast below would be undefined
+      throw InvalidInput("cuboid_side_m = " + format_number(side) + ": sample " + std::to_string(k) +
+                         " at " + vec_text(p) + " m is more than 2^31 cuboids from the origin " +
+                         vec_text(origin) + "; choose a larger side or nearer bounds");
+    }
+    bins[cell.cast<int>().matrix()].push_back(static_cast<std::int32_t>(k));
   }
   map.cuboids.clear();
   map.cuboid.assign(static_cast<std::size_t>(map.size()), -1);

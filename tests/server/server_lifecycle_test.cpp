@@ -5,6 +5,7 @@
 
 #include "engine/json_value.hpp"
 #include "server_harness.hpp"
+#include "test_certificates.hpp"
 
 namespace safetymap::testing {
 namespace {
@@ -220,21 +221,6 @@ TEST(Lifecycle, BadSettingsAndAnUnopenableDatabaseExitNonZero) {
   ServerProcess bad_flag(dir, dir.file("x.db"), {"--log-format", "xml"}, WaitFor::kNothing);
   EXPECT_EQ(bad_flag.wait(20.0), 2);
   EXPECT_THAT(bad_flag.log(), HasSubstr("log-format: 'xml' must be text or json"));
-}
-
-// Certificates made at test time: a CA, a server certificate for 127.0.0.1, a client one.
-bool make_certificates(const TempDir& dir) {
-  const std::string d = dir.path();
-  const std::string ec = " -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes ";
-  const std::string script =
-      "cd " + d + " && openssl req -x509" + ec + "-keyout ca.key -out ca.pem -days 1 -subj /CN=test-ca &&"
-      " openssl req" + ec + "-keyout server.key -out server.csr -subj /CN=localhost &&"
-      " printf 'subjectAltName=IP:127.0.0.1,DNS:localhost' > san.ext &&"
-      " openssl x509 -req -in server.csr -CA ca.pem -CAkey ca.key -CAcreateserial -out server.pem"
-      " -days 1 -extfile san.ext &&"
-      " openssl req" + ec + "-keyout client.key -out client.csr -subj /CN=test-client &&"
-      " openssl x509 -req -in client.csr -CA ca.pem -CAkey ca.key -CAcreateserial -out client.pem -days 1";
-  return std::system(("(" + script + ") >/dev/null 2>&1").c_str()) == 0;
 }
 
 TEST(Lifecycle, MutualTls) {

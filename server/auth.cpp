@@ -1,0 +1,188 @@
+#include "server/auth.hpp"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cctype>
+#include <cstdio>
+#include <cstdlib>
+#include <sstream>
+#include <stdexcept>
+
+#include "storage/sha256.hpp"
+
+namespace safetymap::server {
+namespace {
+
+constexpr std::size_t kMinTokenLength = 16;
+constexpr std::size_t kMaxTokenLength = 4096;
+
+// RFC 6750 b64token: 1*( ALPHA / DIGIT / "-" / "." / "_" / "~" / "+" / "/" ) *"="
+bool is_b64token(std::string_view token) {
+  std::size_t i = 0;
+  auto body = [](unsigned char c) {
+    return std::isalnum(c) || c == '-' || c == '.' || c == '_' || c == '~' || c == '+' || c == '/';
+  };
+  while (i < token.size() && body(static_cast<unsigned char>(token[i]))) ++i;
+  if (i == 0) return false;
+  while (i < token.size() && token[i] == '=') ++i;
+  return i == token.size();
+}
+
+std::string_view trim(std::string_view text) {
+  const auto space = [](char c) { return std::isspace(static_cast<unsigned char>(c)) != 0; };
+  while (!text.empty() && space(text.front())) text.remove_prefix(1);
+  while (!text.empty() && space(text.back())) text.remove_suffix(1);
+  return text;
+}
+
+struct FileCloser {
+  int fd;
+  ~FileCloser() { ::close(fd); }
+};
+
+// Reads the file through one descriptor, so that the mode checked is the mode of what is read.
+std::string read_private_file(const std::string& path) {
+  const std::string flag = "--tokens-file '" + path + "'";
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throw std::runtime_error(flag + ": cannot open it");
+  const FileCloser closer{fd};
+  struct stat info {};
+  if (::fstat(fd, &info) != 0 || !S_ISREG(info.st_mode)) {
+    throw std::runtime_error(flag + ": not a regular file");
+  }
+  if ((info.st_mode & (S_IRWXG | S_IRWXO)) != 0) {
+    char mode[8];
+    std::snprintf(mode, sizeof(mode), "%04o", static_cast<unsigned>(info.st_mode & 07777));
+    throw std::runtime_error(flag + ": mode " + mode +
+                             " lets group or others access it; it holds secrets (chmod 600)");
+  }
+  std::string text;
+  char buffer[4096];
+  ssize_t n = 0;
+  while ((n = ::read(fd, buffer, sizeof(buffer))) > 0) text.append(buffer, static_cast<std::size_t>(n));
+  if (n < 0) throw std::runtime_error(flag + ": cannot read it");
+  return text;
+}
+
+Role parse_role(std::string_view word, const std::string& where) {
+  if (word == "admin") return Role::kAdmin;
+  if (word == "reader") return Role::kReader;
+  throw std::runtime_error(where + ": role '" + std::string(word) + "' must be admin or reader");
+}
+
+}  // namespace
+
+const char* role_name(Role role) { return role == Role::kAdmin ? "admin" : "reader"; }
+
+Role required_role(std::string_view method) {
+  for (const char* reader : {"ListRobots", "GetRobot", "ListMaps", "GetMap", "UpdatePayload", "QueryPoint"}) {
+    if (method == reader) return Role::kReader;
+  }
+  return Role::kAdmin;  // RegisterRobot, DeleteRobot, BuildMap, and anything added later
+}
+
+void TokenTable::add(Role role, std::string_view token, const std::string& where) {
+  if (!is_b64token(token) || token.size() > kMaxTokenLength) {
+    throw std::runtime_error(where + ": a token must be letters, digits and -._~+/ (then any '='), at most " +
+                             std::to_string(kMaxTokenLength) + " characters");
+  }
+  if (token.size() < kMinTokenLength) {
+    throw std::runtime_error(where + ": a token must have at least " + std::to_string(kMinTokenLength) +
+                             " characters (e.g. `openssl rand -hex 32`)");
+  }
+  Role existing = Role::kReader;
+  if (find(token, existing)) throw std::runtime_error(where + ": this token is given twice");
+  storage::Sha256 sha;
+  entries_.push_back({sha.update(token).finish(), role});
+}
+
+TokenTable TokenTable::load(const std::string& tokens_file) {
+  TokenTable table;
+  if (!tokens_file.empty()) {
+    std::istringstream lines(read_private_file(tokens_file));
+    std::string line;
+    for (int number = 1; std::getline(lines, line); ++number) {
+      const std::string_view content = trim(line);
+      if (content.empty() || content.front() == '#') continue;
+      const std::string where = "--tokens-file '" + tokens_file + "' line " + std::to_string(number);
+      const std::size_t gap = content.find_first_of(" \t");
+      if (gap == std::string_view::npos) throw std::runtime_error(where + ": expected 'ROLE TOKEN'");
+      const std::string_view token = trim(content.substr(gap));
+      if (token.find_first_of(" \t") != std::string_view::npos) {
+        throw std::runtime_error(where + ": expected 'ROLE TOKEN' (two words)");
+      }
+      table.add(parse_role(content.substr(0, gap), where), token, where);
+    }
+    if (!table.enabled()) {
+      throw std::runtime_error("--tokens-file '" + tokens_file + "': no token in it (lines 'admin TOKEN' or 'reader TOKEN')");
+    }
+  }
+  for (const auto& [variable, role] :
+       {std::pair{kAdminTokensEnv, Role::kAdmin}, std::pair{kReaderTokensEnv, Role::kReader}}) {
+    const char* value = std::getenv(variable);
+    const std::string_view list = trim(value ? value : "");
+    for (std::size_t start = 0, index = 1; !list.empty(); ++index) {
+      const std::size_t comma = list.find(',', start);
+      table.add(role, trim(list.substr(start, comma - start)),
+                std::string(variable) + " item " + std::to_string(index));
+      if (comma == std::string_view::npos) break;
+      start = comma + 1;
+    }
+  }
+  return table;
+}
+
+std::size_t TokenTable::count(Role role) const {
+  std::size_t n = 0;
+  for (const Entry& e : entries_) n += e.role == role;
+  return n;
+}
+
+bool TokenTable::find(std::string_view token, Role& role) const {
+  storage::Sha256 sha;
+  const Digest digest = sha.update(token).finish();
+  unsigned found = 0, admin = 0;
+  for (const Entry& e : entries_) {
+    unsigned diff = 0;
+    for (std::size_t i = 0; i < digest.size(); ++i) diff |= static_cast<unsigned>(digest[i] ^ e.digest[i]);
+    const unsigned match = 1u & ((diff - 1u) >> 8);  // 1 when diff == 0 (diff < 256)
+    found |= match;
+    admin |= match & static_cast<unsigned>(e.role == Role::kAdmin);
+  }
+  role = admin ? Role::kAdmin : Role::kReader;
+  return found != 0;
+}
+
+grpc::Status TokenTable::authorize(const std::multimap<grpc::string_ref, grpc::string_ref>& metadata,
+                                   std::string_view method) const {
+  if (!enabled()) return grpc::Status::OK;
+  const auto [first, last] = metadata.equal_range("authorization");
+  if (first == last) {
+    return {grpc::StatusCode::UNAUTHENTICATED,
+            "missing credentials: send the metadata 'authorization: Bearer <token>'"};
+  }
+  if (std::next(first) != last) {
+    return {grpc::StatusCode::UNAUTHENTICATED, "authorization: given more than once"};
+  }
+  const std::string_view value(first->second.data(), first->second.size());
+  constexpr std::string_view kScheme = "bearer ";
+  bool bearer = value.size() > kScheme.size();
+  for (std::size_t i = 0; bearer && i < kScheme.size(); ++i) {
+    bearer = std::tolower(static_cast<unsigned char>(value[i])) == kScheme[i];
+  }
+  if (!bearer) return {grpc::StatusCode::UNAUTHENTICATED, "authorization: expected 'Bearer <token>'"};
+  Role role = Role::kReader;
+  if (!find(trim(value.substr(kScheme.size())), role)) {
+    return {grpc::StatusCode::UNAUTHENTICATED, "authorization: the bearer token is not known to this server"};
+  }
+  const Role needed = required_role(method);
+  if (needed == Role::kAdmin && role != Role::kAdmin) {
+    return {grpc::StatusCode::PERMISSION_DENIED, std::string(method) + " needs the admin role; the token has the " +
+                                                     role_name(role) + " role"};
+  }
+  return grpc::Status::OK;
+}
+
+}  // namespace safetymap::server
