@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <charconv>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -182,7 +183,14 @@ Robot Service::robot(std::int64_t id) {
 }
 
 Robot Service::robot(const std::string& name_or_id) {
-  if (all_digits(name_or_id)) return robot(std::stoll(name_or_id));
+  if (all_digits(name_or_id)) {
+    std::int64_t id = 0;
+    const char* end = name_or_id.data() + name_or_id.size();
+    if (std::from_chars(name_or_id.data(), end, id).ptr != end) {  // beyond 64 bits
+      throw NotFound("robot " + name_or_id + " does not exist");
+    }
+    return robot(id);
+  }
   const auto record = store_.find_robot_by_name(name_or_id);
   if (!record) {
     std::string names;

@@ -226,8 +226,10 @@ TEST_F(Auth, TheCliSendsTheTokenFromItsFlagOrTheEnvironmentAndNeverPrintsIt) {
   EXPECT_THAT(r.err, HasSubstr("--token: not a bearer token"));
   EXPECT_THAT(r.err, Not(HasSubstr("has space")));
 
+  const std::string urdf = dir_->file("env_arm.urdf");
+  std::ofstream(urdf) << kPlanarUrdf << "<!-- env_arm -->";
   ::setenv("SAFETYMAP_TOKEN", admin_->c_str(), 1);
-  r = run_cli("register --urdf " + std::string(SAFETYMAP_SOURCE_DIR) + "/robots/ur5e.urdf --name ur5e_env" + to);
+  r = run_cli("register --urdf " + urdf + " --name ur5e_env" + to);
   const CliRun deleted = run_cli("delete --robot ur5e_env" + to);
   ::unsetenv("SAFETYMAP_TOKEN");
   EXPECT_EQ(r.status, 0) << r.err;
