@@ -11,3 +11,8 @@ safetymap_warnings(safetymap_cli_remote)
 add_executable(safetymap main.cpp)
 target_link_libraries(safetymap PRIVATE safetymap_cli safetymap_cli_remote)
 safetymap_warnings(safetymap)
+
+# safetymap-load, the load generator (needs the generated gRPC code).
+if(TARGET safetymap_proto)
+  add_subdirectory(load)
+endif()

@@ -1,7 +1,9 @@
 #include "client/grpc_channel.hpp"
 
 #include <chrono>
+#include <cstdio>
 #include <fstream>
+#include <random>
 #include <sstream>
 
 #include <grpcpp/create_channel.h>
@@ -25,6 +27,7 @@ std::vector<FlagSpec> connection_flags() {
   return {
       {"server", true, false, "host:port of safetymapd (default 127.0.0.1:50051)"},
       {"deadline", true, false, "seconds the call may take (0: none)"},
+      {"request-id", true, false, "x-request-id sent with every call (default: a fresh random id per call)"},
       {"tls", false, false, "connect with TLS (system roots unless --tls-ca)"},
       {"tls-ca", true, false, "PEM CA bundle that signed the server certificate (implies --tls)"},
       {"tls-cert", true, false, "PEM client certificate for mutual TLS (implies --tls)"},
@@ -40,6 +43,10 @@ Connection connection_from(const Args& args, std::optional<double> default_deadl
   if (const auto d = args.number("deadline")) {
     if (!(*d >= 0)) throw UsageError("--deadline: must be a number of seconds >= 0");
     c.deadline_s = *d > 0 ? std::optional(*d) : std::nullopt;
+  }
+  c.request_id = args.get("request-id").value_or("");
+  if (c.request_id.size() > 128 || c.request_id.find_first_of("\r\n") != std::string::npos) {
+    throw UsageError("--request-id: '" + c.request_id + "' must be at most 128 characters on one line");
   }
   c.tls_ca = args.get("tls-ca").value_or("");
   c.tls_cert = args.get("tls-cert").value_or("");
@@ -68,11 +75,22 @@ std::shared_ptr<grpc::Channel> make_channel(const Connection& c) {
   return grpc::CreateCustomChannel(c.server, credentials, arguments);
 }
 
-void apply_deadline(const Connection& c, grpc::ClientContext& context) {
+std::string new_request_id() {
+  thread_local std::mt19937_64 random{std::random_device{}()};
+  char buffer[33];
+  std::snprintf(buffer, sizeof(buffer), "%016llx%016llx", static_cast<unsigned long long>(random()),
+                static_cast<unsigned long long>(random()));
+  return buffer;
+}
+
+std::string prepare_call(const Connection& c, grpc::ClientContext& context) {
   if (c.deadline_s) {
     context.set_deadline(std::chrono::system_clock::now() +
                          std::chrono::microseconds(static_cast<std::int64_t>(*c.deadline_s * 1e6)));
   }
+  std::string id = c.request_id.empty() ? new_request_id() : c.request_id;
+  context.AddMetadata("x-request-id", id);
+  return id;
 }
 
 }  // namespace safetymap::client

@@ -1,5 +1,5 @@
 #pragma once
-// Connection flags shared by every remote command: --server, --deadline and TLS.
+// Connection flags shared by every remote command: --server, --deadline, --request-id and TLS.
 #include <memory>
 #include <optional>
 #include <string>
@@ -15,6 +15,7 @@ namespace safetymap::client {
 struct Connection {
   std::string server = "127.0.0.1:50051";
   std::optional<double> deadline_s;  // none: wait as long as it takes
+  std::string request_id;            // sent as x-request-id; empty: a fresh one per call
   bool tls = false;
   std::string tls_ca, tls_cert, tls_key, tls_server_name;
 };
@@ -28,7 +29,10 @@ Connection connection_from(const Args& args, std::optional<double> default_deadl
 
 std::shared_ptr<grpc::Channel> make_channel(const Connection& connection);
 
-/// Sets the call's deadline (if any).
-void apply_deadline(const Connection& connection, grpc::ClientContext& context);
+/// Sets the call's deadline (if any) and its x-request-id metadata; returns the id sent.
+std::string prepare_call(const Connection& connection, grpc::ClientContext& context);
+
+/// A fresh request id: 32 random hex digits.
+std::string new_request_id();
 
 }  // namespace safetymap::client

@@ -25,16 +25,17 @@ namespace {
 namespace pb = ::safetymap::v1;
 namespace health = ::grpc::health::v1;
 
-// A failed call: printed as "<CODE>: <server message>".
+// A failed call: printed as "<CODE>: <server message> (request id <id>)"; the id is the
+// x-request-id of the call, which the server's log line shows too.
 class RpcError : public std::runtime_error {
  public:
-  explicit RpcError(const grpc::Status& status)
+  RpcError(const grpc::Status& status, const std::string& request_id)
       : std::runtime_error(std::string(server::status_code_name(status.error_code())) + ": " +
-                           status.error_message()) {}
+                           status.error_message() + " (request id " + request_id + ")") {}
 };
 
-void check(const grpc::Status& status) {
-  if (!status.ok()) throw RpcError(status);
+void check(const grpc::Status& status, const std::string& request_id) {
+  if (!status.ok()) throw RpcError(status, request_id);
 }
 
 constexpr double kDefaultDeadlineS = 30.0;  // every command but build-map
@@ -254,12 +255,12 @@ int robots(const Args& args, std::ostream& out) {
   const Connection c = connection_from(args, kDefaultDeadlineS);
   auto s = stub(c);
   grpc::ClientContext context;
-  apply_deadline(c, context);
+  const std::string request_id = prepare_call(c, context);
   if (const auto name = args.get("robot")) {
     pb::GetRobotRequest request;
     request.set_robot(*name);
     pb::GetRobotResponse response;
-    check(s->GetRobot(&context, request, &response));
+    check(s->GetRobot(&context, request, &response), request_id);
     if (o.json) {
       out << proto_json(response) << "\n";
       return 0;
@@ -290,7 +291,7 @@ int robots(const Args& args, std::ostream& out) {
     return 0;
   }
   pb::ListRobotsResponse response;
-  check(s->ListRobots(&context, pb::ListRobotsRequest(), &response));
+  check(s->ListRobots(&context, pb::ListRobotsRequest(), &response), request_id);
   if (o.json) {
     for (const pb::Robot& r : response.robots()) out << proto_json(r) << "\n";
     return 0;
@@ -337,9 +338,9 @@ int register_robot(const Args& args, std::ostream& out, std::ostream& err) {
     *request.add_overrides() = o2;
   }
   grpc::ClientContext context;
-  apply_deadline(c, context);
+  const std::string request_id = prepare_call(c, context);
   pb::RegisterRobotResponse response;
-  check(stub(c)->RegisterRobot(&context, request, &response));
+  check(stub(c)->RegisterRobot(&context, request, &response), request_id);
   print_warnings(response.robot().warnings(), err);
   const pb::Robot& r = response.robot();
   if (o.json) {
@@ -357,9 +358,9 @@ int delete_robot(const Args& args, std::ostream& out) {
   pb::DeleteRobotRequest request;
   request.set_robot(args.required("robot"));
   grpc::ClientContext context;
-  apply_deadline(c, context);
+  const std::string request_id = prepare_call(c, context);
   pb::DeleteRobotResponse response;
-  check(stub(c)->DeleteRobot(&context, request, &response));
+  check(stub(c)->DeleteRobot(&context, request, &response), request_id);
   if (o.json) {
     out << proto_json(response) << "\n";
   } else {
@@ -390,7 +391,7 @@ int build_map(const Args& args, std::ostream& out, std::ostream& err) {
   request.set_threads(static_cast<std::int32_t>(integer(args, "threads", 0)));
   const bool show = !args.has("no-progress");
   grpc::ClientContext context;
-  apply_deadline(c, context);
+  const std::string request_id = prepare_call(c, context);
   auto reader = stub(c)->BuildMap(&context, request);
   pb::BuildMapResponse message;
   std::optional<pb::BuildResult> result;
@@ -403,7 +404,7 @@ int build_map(const Args& args, std::ostream& out, std::ostream& err) {
     if (message.has_result()) result = message.result();
   }
   if (drew) err << "\n";
-  check(reader->Finish());
+  check(reader->Finish(), request_id);
   if (!result) throw std::runtime_error("the server ended the stream without a result");
   if (o.json) {
     out << proto_json(*result) << "\n";
@@ -464,9 +465,9 @@ int map(const Args& args, std::ostream& out) {
   pb::GetMapRequest request;
   add_selection(args, request);
   grpc::ClientContext context;
-  apply_deadline(c, context);
+  const std::string request_id = prepare_call(c, context);
   pb::GetMapResponse response;
-  check(stub(c)->GetMap(&context, request, &response));
+  check(stub(c)->GetMap(&context, request, &response), request_id);
   if (o.json) {
     out << proto_json(response) << "\n";
     return 0;
@@ -514,9 +515,9 @@ int payload(const Args& args, std::ostream& out, std::ostream& err) {
   }
   request.set_velocities(args.has("velocities"));
   grpc::ClientContext context;
-  apply_deadline(c, context);
+  const std::string request_id = prepare_call(c, context);
   pb::UpdatePayloadResponse response;
-  check(stub(c)->UpdatePayload(&context, request, &response));
+  check(stub(c)->UpdatePayload(&context, request, &response), request_id);
   print_warnings(response.warnings(), err);
   if (o.json) {
     out << proto_json(response) << "\n";
@@ -637,9 +638,9 @@ int query(const Args& args, std::ostream& out, std::ostream& err) {
       request.add_configurations()->mutable_joint_positions_rad()->Add(qs[i].begin(), qs[i].end());
     }
     grpc::ClientContext context;
-    apply_deadline(c, context);
+    const std::string request_id = prepare_call(c, context);
     pb::QueryPointResponse response;
-    check(s->QueryPoint(&context, request, &response));
+    check(s->QueryPoint(&context, request, &response), request_id);
     if (!warned) print_warnings(response.warnings(), err);
     warned = true;
     for (const pb::ConfigurationResult& r : response.results()) {
@@ -692,9 +693,9 @@ int health_check(const Args& args, std::ostream& out) {
   health::HealthCheckRequest request;
   request.set_service(args.get("service").value_or(""));
   grpc::ClientContext context;
-  apply_deadline(c, context);
+  const std::string request_id = prepare_call(c, context);
   health::HealthCheckResponse response;
-  check(s->Check(&context, request, &response));
+  check(s->Check(&context, request, &response), request_id);
   const std::string status = health::HealthCheckResponse::ServingStatus_Name(response.status());
   if (args.has("json")) {
     out << "{\"status\":\"" << status << "\"}\n";

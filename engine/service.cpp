@@ -183,6 +183,13 @@ Robot Service::robot(std::int64_t id) {
 
 Robot Service::robot(const std::string& name_or_id) {
   if (all_digits(name_or_id)) return robot(std::stoll(name_or_id));
+  std::optional<std::int64_t> known;
+  {
+    // Names are as stable as the rows (see robot(id)); QueryPoint names its robot per call.
+    std::lock_guard lock(mutex_);
+    if (const auto it = ids_by_name_.find(name_or_id); it != ids_by_name_.end()) known = it->second;
+  }
+  if (known) return robot(*known);
   const auto record = store_.find_robot_by_name(name_or_id);
   if (!record) {
     std::string names;
@@ -190,13 +197,18 @@ Robot Service::robot(const std::string& name_or_id) {
     throw NotFound("robot '" + name_or_id + "' does not exist; robots: " +
                    (names.empty() ? std::string("none") : names));
   }
-  return {*record, model_for(*record)};
+  Robot robot{*record, model_for(*record)};
+  std::lock_guard lock(mutex_);
+  records_.emplace(record->id, *record);
+  ids_by_name_.emplace(record->name, record->id);
+  return robot;
 }
 
 void Service::forget_robot(std::int64_t robot_id) {
   std::lock_guard lock(mutex_);
   models_.erase(robot_id);
   records_.erase(robot_id);
+  std::erase_if(ids_by_name_, [&](const auto& entry) { return entry.second == robot_id; });
   lru_.clear();  // maps of the robot are gone; a full clear keeps this simple and safe
   stats_.bytes = 0;
   stats_.entries = 0;

@@ -104,6 +104,7 @@ class Service {
   mutable std::mutex mutex_;
   std::map<std::int64_t, std::shared_ptr<const Model>> models_;
   std::map<std::int64_t, storage::RobotRecord> records_;  // robots looked up before (by id)
+  std::map<std::string, std::int64_t, std::less<>> ids_by_name_;  // names looked up before
   struct CacheEntry {
     std::int64_t map_id;
     std::shared_ptr<const SafetyMap> map;

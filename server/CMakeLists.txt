@@ -1,13 +1,13 @@
 # server/: safetymapd, the gRPC server.
 #   safetymap_convert  proto <-> core conversions (also linked by the CLI's remote commands)
-#   safetymap_server   handlers, reactors, config, logging, lifecycle
+#   safetymap_server   handlers, reactors, config, logging, metrics, lifecycle
 #   safetymapd         the binary
 add_library(safetymap_convert convert.cpp)
 target_link_libraries(safetymap_convert PUBLIC safetymap_proto safetymap_engine)
 safetymap_warnings(safetymap_convert)
 
 add_library(safetymap_server status.cpp handlers.cpp worker_pool.cpp logging.cpp config.cpp
-            grpc_service.cpp daemon.cpp)
+            grpc_service.cpp daemon.cpp metrics.cpp metrics_http.cpp)
 target_link_libraries(safetymap_server PUBLIC safetymap_convert spdlog::spdlog gRPC::grpc++
                       gRPC::grpc++_reflection Threads::Threads)
 safetymap_warnings(safetymap_server)

@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "engine/json_value.hpp"
+#include "server/metrics_http.hpp"
 
 namespace safetymap::server {
 namespace {
@@ -79,6 +80,11 @@ const std::vector<Option>& options() {
        [](ServerConfig& c, const std::string& v) { c.reflection = parse_bool("reflection", v); }},
       {"no-shipped-robots", "do not register robots/ in a new database", true,
        [](ServerConfig& c, const std::string& v) { c.shipped_robots = !parse_bool("no-shipped-robots", v); }},
+      {"metrics-listen", "serve Prometheus metrics over HTTP at [HOST:]PORT/metrics (default: off; "
+       "loopback only unless --metrics-allow-remote)", false, SM_STRING(metrics_listen)},
+      {"metrics-allow-remote", "let --metrics-listen bind a non-loopback address (the endpoint has no "
+       "authentication)", true,
+       [](ServerConfig& c, const std::string& v) { c.metrics_allow_remote = parse_bool("metrics-allow-remote", v); }},
   };
   return list;
 }
@@ -125,6 +131,25 @@ void apply_file(ServerConfig& config, const std::string& path) {
   }
 }
 
+// The metrics endpoint has no authentication: loopback unless remote access is asked for.
+void check_metrics_listen(const ServerConfig& config) {
+  if (config.metrics_listen.empty()) {
+    if (config.metrics_allow_remote) throw ConfigError("metrics-allow-remote needs metrics-listen");
+    return;
+  }
+  HttpAddress address;
+  try {
+    address = parse_http_address(config.metrics_listen);
+  } catch (const std::invalid_argument& e) {
+    throw ConfigError("metrics-listen: '" + config.metrics_listen + "': " + e.what());
+  }
+  if (!config.metrics_allow_remote && !is_loopback_host(address.host)) {
+    throw ConfigError("metrics-listen: '" + config.metrics_listen +
+                      "' is not a loopback address (127.0.0.0/8, ::1, localhost); the metrics "
+                      "endpoint has no authentication, add --metrics-allow-remote to serve it there");
+  }
+}
+
 }  // namespace
 
 ServerConfig parse_config(int argc, char** argv, bool& help) {
@@ -167,6 +192,7 @@ ServerConfig parse_config(int argc, char** argv, bool& help) {
   if (!config.tls_client_ca.empty() && config.tls_cert.empty()) {
     throw ConfigError("tls-client-ca needs tls-cert and tls-key");
   }
+  check_metrics_listen(config);
   return config;
 }
 

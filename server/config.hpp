@@ -30,6 +30,8 @@ struct ServerConfig {
   std::string log_format = "text";          // text or json
   bool reflection = false;                  // gRPC server reflection
   bool shipped_robots = true;               // register robots/ when the database is new
+  std::string metrics_listen;               // Prometheus endpoint host:port; empty: none
+  bool metrics_allow_remote = false;        // let metrics_listen name a non-loopback host
 };
 
 class ConfigError : public std::runtime_error {

@@ -15,6 +15,7 @@
 
 #include "server/grpc_service.hpp"
 #include "server/logging.hpp"
+#include "server/metrics_http.hpp"
 #include "storage/sqlite_store.hpp"
 
 namespace safetymap::server {
@@ -135,6 +136,8 @@ int run_daemon(const ServerConfig& config) {
   std::unique_ptr<storage::SqliteStore> store;
   std::unique_ptr<engine::Service> engine;
   std::unique_ptr<Handlers> handlers;
+  std::unique_ptr<MetricsHttpServer> metrics_http;  // started once the engine is open
+  bool start_failed = false;
   try {
     const bool is_new = config.db == ":memory:" || !std::filesystem::exists(config.db);
     store = std::make_unique<storage::SqliteStore>(config.db);
@@ -148,6 +151,26 @@ int run_daemon(const ServerConfig& config) {
   } catch (const std::exception& e) {
     log_event(spdlog::level::critical, "database_failed",
               {LogField::text("db", config.db), LogField::text("error", e.what())});
+    start_failed = true;
+  }
+  if (!start_failed && !config.metrics_listen.empty()) {
+    try {
+      metrics_http = std::make_unique<MetricsHttpServer>(
+          parse_http_address(config.metrics_listen), [&state, &engine, &config] {
+            ScrapeInputs in;
+            in.cache = engine->cache_stats();
+            in.cache_capacity_bytes = engine->limits().map_cache_bytes;
+            in.calls_in_flight = state.calls_in_flight.load();
+            in.db_path = config.db;
+            return state.metrics.render(in);
+          });
+      log_event(spdlog::level::info, "metrics_listening", {LogField::text("address", metrics_http->address())});
+    } catch (const std::exception& e) {
+      log_event(spdlog::level::critical, "start_failed", {LogField::text("error", e.what())});
+      start_failed = true;
+    }
+  }
+  if (start_failed) {
     health->Shutdown();
     server->Shutdown(std::chrono::system_clock::now());
     state.pool.stop();
@@ -180,6 +203,7 @@ int run_daemon(const ServerConfig& config) {
   server->Shutdown(std::chrono::system_clock::now());
   server->Wait();
   state.pool.stop();
+  if (metrics_http) metrics_http->stop();
   state.handlers = nullptr;
   handlers.reset();
   engine.reset();

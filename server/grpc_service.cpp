@@ -31,12 +31,12 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-// The per-call log line: method, peer, status, latency (and the client's x-request-id). Every
-// call ends in write(), so per-method metrics belong there too.
+// The per-call log line: method, peer, status, latency (and the client's x-request-id), and
+// the method's metrics. Every call ends in write().
 class CallLog {
  public:
-  CallLog(const char* method, grpc::CallbackServerContext* context)
-      : method_(method), peer_(context->peer()), start_(Clock::now()) {
+  CallLog(ServerState& state, const char* method, grpc::CallbackServerContext* context)
+      : method_(method), metrics_(state.metrics.method(method)), peer_(context->peer()), start_(Clock::now()) {
     const auto& metadata = context->client_metadata();
     if (const auto it = metadata.find("x-request-id"); it != metadata.end()) {
       request_id_.assign(it->second.data(), std::min<std::size_t>(it->second.size(), 128));
@@ -44,8 +44,10 @@ class CallLog {
   }
 
   void write(const grpc::Status& status) const {
-    const double ms = std::chrono::duration<double, std::milli>(Clock::now() - start_).count();
+    const Clock::duration latency = Clock::now() - start_;
+    const double ms = std::chrono::duration<double, std::milli>(latency).count();
     const grpc::StatusCode code = status.error_code();
+    if (metrics_) metrics_->record(code, latency);
     const bool fault = code == grpc::StatusCode::INTERNAL || code == grpc::StatusCode::DATA_LOSS ||
                        code == grpc::StatusCode::UNKNOWN;
     log_event(fault ? spdlog::level::err : spdlog::level::info, "call",
@@ -57,6 +59,7 @@ class CallLog {
 
  private:
   const char* method_;
+  MethodMetrics* metrics_;
   std::string peer_;
   std::string request_id_;
   Clock::time_point start_;
@@ -123,7 +126,7 @@ grpc::Status busy_status(const ServerState& state) {
 class UnaryCall final : public grpc::ServerUnaryReactor {
  public:
   UnaryCall(ServerState& state, const char* method, grpc::CallbackServerContext* context)
-      : state_(state), in_flight_(state), context_(context), log_(method, context) {}
+      : state_(state), in_flight_(state), context_(context), log_(state, method, context) {}
 
   template <typename Work>
   void run(bool blocking, Work work) {
@@ -159,7 +162,7 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
  public:
   BuildMapCall(ServerState& state, grpc::CallbackServerContext* context,
                const pb::BuildMapRequest* request)
-      : state_(state), in_flight_(state), context_(context), request_(request), log_("BuildMap", context) {}
+      : state_(state), in_flight_(state), context_(context), request_(request), log_(state, "BuildMap", context) {}
 
   void start() {
     if (!state_.pool.submit([this] { build(); })) complete(busy_status(state_), std::nullopt);
@@ -180,6 +183,7 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
   void build() {
     const auto start = Clock::now();
     state_.add_build(&cancel_);
+    const std::int64_t tracked = state_.metrics.builds().start(request_->robot());
     pb::BuildResult result;
     const grpc::Status status = run_guarded(
         state_, in_flight_, context_, cancel_, [&](Handlers& handlers, const std::atomic<bool>& cancel) {
@@ -187,10 +191,12 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
             std::lock_guard lock(mutex_);
             if (fraction < 1.0 && fraction - last_fraction_ < 0.01) return;  // 1 % steps
             last_fraction_ = fraction;
+            state_.metrics.builds().progress(tracked, fraction);
             pending_progress_ = std::pair{fraction, std::chrono::duration<double>(Clock::now() - start).count()};
           };
           handlers.build_map(*request_, [&](double fraction) { progress(fraction); pump(); }, cancel, result);
         });
+    state_.metrics.builds().finish(tracked);
     state_.remove_build(&cancel_);
     complete(status, status.ok() ? std::optional(result) : std::nullopt);
   }

@@ -9,12 +9,13 @@
 
 #include "safetymap/v1/safetymap.grpc.pb.h"
 #include "server/handlers.hpp"
+#include "server/metrics.hpp"
 #include "server/worker_pool.hpp"
 
 namespace safetymap::server {
 
-/// What every reactor shares: the handlers (null until the store is open), the pool and the
-/// cancel flags of running map builds (cancelled on shutdown).
+/// What every reactor shares: the handlers (null until the store is open), the pool, the
+/// metrics and the cancel flags of running map builds (cancelled on shutdown).
 class ServerState {
  public:
   explicit ServerState(std::size_t threads, std::size_t max_queue) : pool(threads, max_queue) {}
@@ -23,6 +24,7 @@ class ServerState {
   std::atomic<bool> shutting_down{false};
   std::atomic<int> calls_in_flight{0};  // admitted calls whose reactor is not done
   WorkerPool pool;
+  Metrics metrics;
 
   void add_build(std::atomic<bool>* cancel);
   void remove_build(std::atomic<bool>* cancel);

@@ -1,0 +1,69 @@
+#pragma once
+// safetymap-load's settings from its flags. Every bad value is a UsageError naming the flag.
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "client/cli_args.hpp"
+
+namespace safetymap::load {
+
+/// The kinds of call the generator makes.
+enum class Kind { kQuery, kPayload, kMap, kHealth };
+inline constexpr Kind kKinds[] = {Kind::kQuery, Kind::kPayload, Kind::kMap, Kind::kHealth};
+const char* kind_name(Kind kind);
+
+struct WeightedKind {
+  Kind kind;
+  int weight;
+};
+
+struct LoadOptions {
+  std::string server = "127.0.0.1:50051";
+  std::vector<WeightedKind> mix;        // one entry for a single workload
+  int connections = 1;
+  int in_flight = 1;                    // per connection (closed loop)
+  std::optional<double> rate;           // calls/s: open loop with Poisson arrivals
+  int max_in_flight = 10000;            // open loop: calls outstanding at most
+  double warmup_s = 1.0;
+  std::optional<double> duration_s;     // measured phase; with calls, whichever ends first
+  std::optional<std::int64_t> calls;
+  double deadline_s = 10.0;             // per call
+  bool allow_errors = false;
+  bool json = false;
+  bool progress = true;
+  std::string metrics;                  // the server's metrics endpoint host:port
+  std::optional<int> server_pid;        // a local server: CPU from /proc/PID/stat
+  std::uint64_t seed = 1;
+
+  // QueryPoint
+  std::string robot = "puma560";
+  int batch = 1;
+  std::optional<std::vector<double>> q;  // none: random configurations within the joint limits
+  std::vector<double> u = {1, 0, 0};
+  std::optional<std::vector<double>> axis;
+  std::string method = "exact";
+  // Payload (QueryPoint and UpdatePayload)
+  std::optional<double> payload_mass_kg;
+  std::vector<double> payload_com_m = {0, 0, 0};
+  std::vector<double> payload_inertia = {0, 0, 0, 0, 0, 0};  // ixx iyy izz ixy ixz iyz
+  std::vector<std::vector<double>> points;
+  std::vector<std::string> regions;
+  std::string contact = "transient";
+  // UpdatePayload and GetMap
+  std::optional<std::int64_t> map_id;
+  bool velocities = false;
+  // Check
+  std::string health_service;
+
+  bool uses(Kind kind) const;
+};
+
+/// The flags of safetymap-load.
+const std::vector<client::FlagSpec>& load_flags();
+
+/// Reads and checks the flags.
+LoadOptions load_options_from(const client::Args& args);
+
+}  // namespace safetymap::load

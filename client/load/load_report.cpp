@@ -1,0 +1,159 @@
+#include "client/load/load_report.hpp"
+
+#include <cstdio>
+#include <vector>
+
+#include "client/json_writer.hpp"
+
+namespace safetymap::load {
+namespace {
+
+struct Percentile {
+  const char* key;
+  double q;
+};
+constexpr Percentile kPercentiles[] = {{"p50", 0.5}, {"p90", 0.9}, {"p99", 0.99}, {"p999", 0.999}};
+
+double ms(std::uint64_t ns) { return 1e-6 * static_cast<double>(ns); }
+
+std::string fixed(double v, int digits) {
+  char buffer[48];
+  std::snprintf(buffer, sizeof(buffer), "%.*f", digits, v);
+  return buffer;
+}
+
+std::string mode_text(const LoadOptions& o) {
+  if (o.rate) {
+    return "open loop, Poisson arrivals at " + fixed(*o.rate, 0) + " calls/s over " + std::to_string(o.connections) +
+           " connection" + (o.connections > 1 ? "s" : "");
+  }
+  return "closed loop, " + std::to_string(o.connections) + " connection" + (o.connections > 1 ? "s" : "") + " x " +
+         std::to_string(o.in_flight) + " in flight";
+}
+
+std::string workload_text(const LoadOptions& o) {
+  std::string out;
+  for (const WeightedKind& w : o.mix) {
+    out += (out.empty() ? "" : ",") + std::string(kind_name(w.kind));
+    if (o.mix.size() > 1) out += "=" + std::to_string(w.weight);
+  }
+  return out;
+}
+
+void latency_json(client::JsonWriter& json, const LatencyHistogram& h) {
+  json.key("latency_ms").begin_object();
+  for (const Percentile& p : kPercentiles) json.key(p.key).value(ms(h.percentile_ns(p.q)));
+  json.key("max").value(ms(h.max_ns()));
+  json.key("mean").value(1e-6 * h.mean_ns());
+  json.end_object();
+}
+
+void status_json(client::JsonWriter& json, const std::map<std::string, std::uint64_t>& status) {
+  json.key("status").begin_object();
+  for (const auto& [code, n] : status) json.key(code).value(static_cast<long long>(n));
+  json.end_object();
+}
+
+double per_s(std::uint64_t calls, double seconds) { return seconds > 0 ? static_cast<double>(calls) / seconds : 0.0; }
+
+}  // namespace
+
+std::string report_json(const LoadOptions& o, const RunResult& r) {
+  client::JsonWriter json;
+  json.begin_object();
+  json.key("server").value(o.server);
+  json.key("workload").value(workload_text(o));
+  json.key("mode").value(o.rate ? "open" : "closed");
+  json.key("connections").value(o.connections);
+  if (o.rate) {
+    json.key("target_rate_per_s").value(*o.rate);
+    json.key("max_in_flight").value(o.max_in_flight);
+  } else {
+    json.key("in_flight_per_connection").value(o.in_flight);
+  }
+  json.key("batch").value(o.batch);
+  json.key("warmup_s").value(o.warmup_s);
+  json.key("measured_s").value(r.measured_s);
+  json.key("calls").value(static_cast<long long>(r.calls));
+  json.key("errors").value(static_cast<long long>(r.errors));
+  json.key("calls_per_s").value(per_s(r.calls, r.measured_s));
+  latency_json(json, *r.latency);
+  json.key("latency_resolution").value(LatencyHistogram::kRelativeResolution);
+  status_json(json, r.status);
+  json.key("first_error").begin_object();
+  for (const auto& [code, message] : r.first_error) json.key(code).value(message);
+  json.end_object();
+  json.key("client_cpu_s").value(r.client_cpu_s);
+  json.key("client_cpu_s_per_call").value(r.calls ? r.client_cpu_s / static_cast<double>(r.calls) : 0.0);
+  if (r.server_cpu_s) {
+    json.key("server_cpu_s").value(*r.server_cpu_s);
+    json.key("server_cpu_s_per_call").value(r.calls ? *r.server_cpu_s / static_cast<double>(r.calls) : 0.0);
+  } else {
+    json.key("server_cpu_s").null();
+    json.key("server_cpu_s_per_call").null();
+  }
+  json.key("kinds").begin_array();
+  for (const KindResult& k : r.kinds) {
+    json.begin_object();
+    json.key("kind").value(kind_name(k.kind));
+    json.key("calls").value(static_cast<long long>(k.calls));
+    json.key("calls_per_s").value(per_s(k.calls, r.measured_s));
+    latency_json(json, *k.latency);
+    status_json(json, k.status);
+    json.end_object();
+  }
+  json.end_array();
+  json.end_object();
+  return json.str() + "\n";
+}
+
+std::string report_table(const LoadOptions& o, const RunResult& r) {
+  std::string out = "safetymap-load " + o.server + ": " + workload_text(o) +
+                    (o.uses(Kind::kQuery) && o.batch > 1 ? " (batch " + std::to_string(o.batch) + ")" : "") + ", " +
+                    mode_text(o) + "; " + fixed(r.measured_s, 2) + " s measured after " + fixed(o.warmup_s, 1) +
+                    " s warm-up\n";
+  std::vector<std::vector<std::string>> rows = {
+      {"kind", "calls", "calls/s", "p50_ms", "p90_ms", "p99_ms", "p99.9_ms", "max_ms", "errors"}};
+  auto row = [&](const std::string& name, std::uint64_t calls, const LatencyHistogram& h,
+                 const std::map<std::string, std::uint64_t>& status) {
+    std::uint64_t errors = calls;
+    if (const auto ok = status.find("OK"); ok != status.end()) errors -= ok->second;
+    std::vector<std::string> cells = {name, std::to_string(calls), fixed(per_s(calls, r.measured_s), 0)};
+    for (const Percentile& p : kPercentiles) cells.push_back(fixed(ms(h.percentile_ns(p.q)), 3));
+    cells.push_back(fixed(ms(h.max_ns()), 3));
+    cells.push_back(std::to_string(errors));
+    rows.push_back(std::move(cells));
+  };
+  for (const KindResult& k : r.kinds) row(kind_name(k.kind), k.calls, *k.latency, k.status);
+  if (r.kinds.size() > 1) row("all", r.calls, *r.latency, r.status);
+  std::vector<std::size_t> width(rows.front().size(), 0);
+  for (const auto& cells : rows) {
+    for (std::size_t i = 0; i < cells.size(); ++i) width[i] = std::max(width[i], cells[i].size());
+  }
+  for (const auto& cells : rows) {
+    std::string line;
+    for (std::size_t i = 0; i < cells.size(); ++i) {
+      const std::string pad(width[i] - cells[i].size(), ' ');
+      line += i == 0 ? cells[i] + pad : "  " + pad + cells[i];
+    }
+    out += line + "\n";
+  }
+  out += "status:";
+  for (const auto& [code, n] : r.status) out += " " + code + "=" + std::to_string(n);
+  out += "\n";
+  for (const auto& [code, message] : r.first_error) out += "first " + code + ": " + message + "\n";
+  const double calls = static_cast<double>(std::max<std::uint64_t>(1, r.calls));
+  out += "cpu per call: client " + fixed(1e6 * r.client_cpu_s / calls, 1) + " us";
+  if (r.server_cpu_s) {
+    out += ", server " + fixed(1e6 * *r.server_cpu_s / calls, 1) + " us";
+  } else if (!r.server_cpu_error.empty()) {
+    out += ", server unknown (" + r.server_cpu_error + ")";
+  } else {
+    out += " (server: give --metrics HOST:PORT or --server-pid PID)";
+  }
+  out += "\nlatency percentiles are within " + fixed(100 * LatencyHistogram::kRelativeResolution, 1) +
+         " % above the true value" + (o.rate ? ", counted from each call's scheduled time" : "") + "\n";
+  return out;
+}
+
+}  // namespace safetymap::load

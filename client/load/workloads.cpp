@@ -1,0 +1,177 @@
+#include "client/load/workloads.hpp"
+
+#include <cmath>
+#include <numbers>
+#include <random>
+#include <stdexcept>
+
+#include "server/status_name.hpp"
+
+namespace safetymap::load {
+namespace {
+
+constexpr std::size_t kConfigurationPool = 256;  // random configurations cycled through
+
+void set_vec3(const std::vector<double>& v, pb::Vec3* out) {
+  out->set_x(v[0]);
+  out->set_y(v[1]);
+  out->set_z(v[2]);
+}
+
+void set_payload(const LoadOptions& o, pb::Payload* out) {
+  out->set_mass_kg(*o.payload_mass_kg);
+  set_vec3(o.payload_com_m, out->mutable_com_m());
+  pb::Inertia* I = out->mutable_inertia_kgm2();
+  I->set_ixx(o.payload_inertia[0]);
+  I->set_iyy(o.payload_inertia[1]);
+  I->set_izz(o.payload_inertia[2]);
+  I->set_ixy(o.payload_inertia[3]);
+  I->set_ixz(o.payload_inertia[4]);
+  I->set_iyz(o.payload_inertia[5]);
+}
+
+template <typename Request>
+void add_points(const LoadOptions& o, Request& request) {
+  for (std::size_t i = 0; i < o.points.size(); ++i) {
+    pb::PointOfInterest* p = request.add_points();
+    p->set_name("poi" + std::to_string(i));
+    set_vec3(o.points[i], p->mutable_position_m());
+  }
+}
+
+pb::UpdateMethod method(const std::string& name) {
+  if (name == "schur") return pb::UPDATE_METHOD_SCHUR;
+  if (name == "rotation_locked") return pb::UPDATE_METHOD_ROTATION_LOCKED;
+  if (name == "point_mass") return pb::UPDATE_METHOD_POINT_MASS;
+  return pb::UPDATE_METHOD_EXACT;
+}
+
+pb::ContactType contact(const std::string& name) {
+  return name == "quasi_static" ? pb::CONTACT_TYPE_QUASI_STATIC : pb::CONTACT_TYPE_TRANSIENT;
+}
+
+}  // namespace
+
+std::vector<std::shared_ptr<grpc::Channel>> open_connections(const std::string& server, int count,
+                                                             double connect_timeout_s) {
+  std::vector<std::shared_ptr<grpc::Channel>> channels;
+  const auto deadline = std::chrono::system_clock::now() +
+                        std::chrono::milliseconds(static_cast<std::int64_t>(connect_timeout_s * 1000));
+  for (int i = 0; i < count; ++i) {
+    grpc::ChannelArguments arguments;
+    arguments.SetMaxReceiveMessageSize(256 << 20);
+    arguments.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);  // no connection shared between channels
+    arguments.SetInt("safetymap.load.connection", i);
+    auto channel = grpc::CreateCustomChannel(server, grpc::InsecureChannelCredentials(), arguments);
+    if (!channel->WaitForConnected(deadline)) {
+      throw std::runtime_error("cannot connect to " + server + " within " + std::to_string(connect_timeout_s) +
+                               " s (connection " + std::to_string(i) + ")");
+    }
+    channels.push_back(std::move(channel));
+  }
+  return channels;
+}
+
+Workloads::Workloads(const LoadOptions& o, const std::vector<std::shared_ptr<grpc::Channel>>& channels) {
+  for (const auto& channel : channels) {
+    stubs_.push_back(pb::SafetyMap::NewStub(channel));
+    health_stubs_.push_back(health::Health::NewStub(channel));
+  }
+  if (o.uses(Kind::kQuery)) build_queries(o, *stubs_.front());
+  if (o.uses(Kind::kPayload)) {
+    payload_.mutable_map()->set_map_id(*o.map_id);
+    set_payload(o, payload_.mutable_payload());
+    add_points(o, payload_);
+    for (const std::string& r : o.regions) payload_.add_regions(r);
+    payload_.set_contact(contact(o.contact));
+    payload_.set_velocities(o.velocities);
+  }
+  if (o.uses(Kind::kMap)) {
+    map_.mutable_map()->set_map_id(*o.map_id);
+    for (const std::string& r : o.regions) map_.add_regions(r);
+    map_.set_contact(contact(o.contact));
+  }
+  health_.set_service(o.health_service);
+}
+
+void Workloads::build_queries(const LoadOptions& o, pb::SafetyMap::Stub& stub) {
+  pb::QueryPointRequest base;
+  base.set_robot(o.robot);
+  set_vec3(o.u, base.mutable_direction());
+  if (o.axis) set_vec3(*o.axis, base.mutable_axis());
+  if (o.payload_mass_kg) set_payload(o, base.mutable_payload());
+  add_points(o, base);
+  base.set_method(method(o.method));
+  for (const std::string& r : o.regions) base.add_regions(r);
+  base.set_contact(contact(o.contact));
+
+  if (o.q) {
+    pb::QueryPointRequest& request = queries_.emplace_back(base);
+    for (int b = 0; b < o.batch; ++b) {
+      request.add_configurations()->mutable_joint_positions_rad()->Add(o.q->begin(), o.q->end());
+    }
+    return;
+  }
+  // Random configurations, uniform within the joint limits (continuous joints: -pi..pi).
+  pb::GetRobotRequest get;
+  get.set_robot(o.robot);
+  pb::GetRobotResponse robot;
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+  const grpc::Status status = stub.GetRobot(&context, get, &robot);
+  if (!status.ok()) {
+    throw std::runtime_error("GetRobot '" + o.robot + "' for its joint limits: " +
+                             server::status_code_name(status.error_code()) + ": " + status.error_message());
+  }
+  std::mt19937_64 random(o.seed);
+  const std::size_t requests = std::max<std::size_t>(1, kConfigurationPool / static_cast<std::size_t>(o.batch));
+  for (std::size_t r = 0; r < requests; ++r) {
+    pb::QueryPointRequest& request = queries_.emplace_back(base);
+    for (int b = 0; b < o.batch; ++b) {
+      auto* q = request.add_configurations()->mutable_joint_positions_rad();
+      for (const pb::Joint& j : robot.robot().joints()) {
+        const double lower = std::isfinite(j.lower_limit_rad()) ? j.lower_limit_rad() : -std::numbers::pi;
+        const double upper = std::isfinite(j.upper_limit_rad()) ? j.upper_limit_rad() : std::numbers::pi;
+        q->Add(std::uniform_real_distribution<double>(lower, upper)(random));
+      }
+    }
+  }
+}
+
+void Workloads::start(Call& call, std::function<void(grpc::Status)> done) {
+  const auto c = static_cast<std::size_t>(call.connection);
+  switch (call.kind) {
+    case Kind::kQuery: {
+      const pb::QueryPointRequest& request =
+          queries_[next_query_.fetch_add(1, std::memory_order_relaxed) % queries_.size()];
+      auto response = std::make_unique<pb::QueryPointResponse>();
+      auto* out = response.get();
+      call.response = std::move(response);
+      stubs_[c]->async()->QueryPoint(&call.context, &request, out, std::move(done));
+      return;
+    }
+    case Kind::kPayload: {
+      auto response = std::make_unique<pb::UpdatePayloadResponse>();
+      auto* out = response.get();
+      call.response = std::move(response);
+      stubs_[c]->async()->UpdatePayload(&call.context, &payload_, out, std::move(done));
+      return;
+    }
+    case Kind::kMap: {
+      auto response = std::make_unique<pb::GetMapResponse>();
+      auto* out = response.get();
+      call.response = std::move(response);
+      stubs_[c]->async()->GetMap(&call.context, &map_, out, std::move(done));
+      return;
+    }
+    case Kind::kHealth: {
+      auto response = std::make_unique<health::HealthCheckResponse>();
+      auto* out = response.get();
+      call.response = std::move(response);
+      health_stubs_[c]->async()->Check(&call.context, &health_, out, std::move(done));
+      return;
+    }
+  }
+}
+
+}  // namespace safetymap::load

@@ -1,0 +1,303 @@
+// safetymapd's Prometheus endpoint (--metrics-listen) against the real server: the counters
+// move by exactly the calls made, histograms are consistent, cache, build and database gauges
+// are there, the HTTP answers, the flag's rules; and the CLI's x-request-id in the log.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+
+#include <map>
+#include <regex>
+
+#include <gmock/gmock.h>
+
+#include "server_harness.hpp"
+
+namespace safetymap::testing {
+namespace {
+
+using ::testing::HasSubstr;
+using ::testing::StartsWith;
+
+// A raw HTTP/1.1 exchange with 127.0.0.1:port; the whole reply.
+std::string http(int port, const std::string& request) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_port = htons(static_cast<std::uint16_t>(port));
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  std::string reply;
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)) == 0) {
+    ::send(fd, request.data(), request.size(), MSG_NOSIGNAL);
+    char buffer[8192];
+    while (true) {
+      const ssize_t n = ::recv(fd, buffer, sizeof(buffer), 0);
+      if (n <= 0) break;
+      reply.append(buffer, static_cast<std::size_t>(n));
+    }
+  }
+  ::close(fd);
+  return reply;
+}
+
+std::string get(int port, const std::string& path) {
+  return http(port, "GET " + path + " HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n");
+}
+
+// Every sample of an exposition: "name{labels}" -> value. Checks the line syntax on the way.
+std::map<std::string, double> parse_exposition(const std::string& text) {
+  std::map<std::string, double> samples;
+  std::istringstream lines(text);
+  std::string line;
+  const std::regex sample(R"(^([a-zA-Z_:][a-zA-Z0-9_:]*(\{[^}]*\})?) (\S+)$)");
+  while (std::getline(lines, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    std::smatch m;
+    EXPECT_TRUE(std::regex_match(line, m, sample)) << "bad sample line: " << line;
+    if (m.size() == 4) samples[m[1]] = m[3] == "+Inf" ? INFINITY : std::stod(m[3]);
+  }
+  return samples;
+}
+
+// The port of the metrics endpoint from the server's "metrics_listening" log line.
+int metrics_port(const std::string& log) {
+  std::smatch m;
+  const std::regex line(R"(metrics_listening address=127\.0\.0\.1:(\d+))");
+  if (!std::regex_search(log, m, line)) {
+    ADD_FAILURE() << "no metrics_listening line in:\n" << log;
+    return 0;
+  }
+  return std::stoi(m[1]);
+}
+
+std::map<std::string, double> scrape(int port) {
+  const std::string reply = get(port, "/metrics");
+  EXPECT_THAT(reply, StartsWith("HTTP/1.1 200 OK\r\n"));
+  EXPECT_THAT(reply, HasSubstr("Content-Type: text/plain; version=0.0.4"));
+  return parse_exposition(reply.substr(reply.find("\r\n\r\n") + 4));
+}
+
+double value(const std::map<std::string, double>& s, const std::string& key) {
+  const auto it = s.find(key);
+  return it == s.end() ? 0.0 : it->second;
+}
+
+std::string calls(const std::string& method, const std::string& code) {
+  return "safetymap_calls_total{method=\"" + method + "\",code=\"" + code + "\"}";
+}
+
+std::string histogram(const std::string& method, const std::string& part) {
+  return "safetymap_call_duration_seconds_" + part + "{method=\"" + method + "\"}";
+}
+
+pb::QueryPointRequest query(int joints) {
+  pb::QueryPointRequest request;
+  request.set_robot("puma560");
+  request.mutable_direction()->set_x(1);
+  auto* q = request.add_configurations()->mutable_joint_positions_rad();
+  for (int i = 0; i < joints; ++i) q->Add(0.1 * (i + 1));
+  return request;
+}
+
+class Metrics : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new TempDir();
+    server_ = new ServerProcess(*dir_, dir_->file("metrics.db"), {"--metrics-listen", "127.0.0.1:0"});
+    port_ = metrics_port(server_->log());
+  }
+  static void TearDownTestSuite() {
+    delete server_;
+    delete dir_;
+  }
+  static TempDir* dir_;
+  static ServerProcess* server_;
+  static int port_;
+};
+TempDir* Metrics::dir_ = nullptr;
+ServerProcess* Metrics::server_ = nullptr;
+int Metrics::port_ = 0;
+
+TEST_F(Metrics, CountersMoveByExactlyTheCallsMade) {
+  const auto before = scrape(port_);
+  auto stub = server_->stub();
+  pb::QueryPointResponse response;
+  for (int i = 0; i < 3; ++i) ASSERT_TRUE(stub->QueryPoint(context().get(), query(6), &response).ok());
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_EQ(stub->QueryPoint(context().get(), query(5), &response).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  }
+  pb::GetRobotRequest get;
+  get.set_robot("nobody");
+  pb::GetRobotResponse robot;
+  EXPECT_EQ(stub->GetRobot(context().get(), get, &robot).error_code(), grpc::StatusCode::NOT_FOUND);
+  const auto after = scrape(port_);
+
+  EXPECT_EQ(value(after, calls("QueryPoint", "OK")) - value(before, calls("QueryPoint", "OK")), 3);
+  EXPECT_EQ(value(after, calls("QueryPoint", "INVALID_ARGUMENT")) - value(before, calls("QueryPoint", "INVALID_ARGUMENT")), 2);
+  EXPECT_EQ(value(after, calls("GetRobot", "NOT_FOUND")) - value(before, calls("GetRobot", "NOT_FOUND")), 1);
+  EXPECT_EQ(value(after, calls("GetRobot", "OK")), value(before, calls("GetRobot", "OK")));
+  EXPECT_EQ(value(after, histogram("QueryPoint", "count")) - value(before, histogram("QueryPoint", "count")), 5);
+  EXPECT_GT(value(after, histogram("QueryPoint", "sum")), value(before, histogram("QueryPoint", "sum")));
+  // Every method has an OK series, even before its first call.
+  EXPECT_TRUE(after.count(calls("DeleteRobot", "OK")));
+
+  // Buckets: cumulative, +Inf equal to the count.
+  double previous = 0;
+  for (const char* le : {"0.0001", "0.00025", "0.0005", "0.001", "0.0025", "0.005", "0.01", "0.025", "0.05",
+                         "0.1", "0.25", "0.5", "1", "2.5", "5", "10", "30", "60", "300", "+Inf"}) {
+    const std::string key = "safetymap_call_duration_seconds_bucket{method=\"QueryPoint\",le=\"" + std::string(le) + "\"}";
+    ASSERT_TRUE(after.count(key)) << key;
+    EXPECT_GE(after.at(key), previous) << key;
+    previous = after.at(key);
+  }
+  EXPECT_EQ(previous, value(after, histogram("QueryPoint", "count")));
+
+  EXPECT_GT(value(after, "process_cpu_seconds_total"), 0);
+  EXPECT_GE(value(after, "process_cpu_seconds_total"), value(before, "process_cpu_seconds_total"));
+  EXPECT_GT(value(after, "process_resident_memory_bytes"), 0);
+  EXPECT_GT(value(after, "safetymap_database_bytes{file=\"db\"}"), 0);
+  EXPECT_TRUE(after.count("safetymap_database_bytes{file=\"wal\"}"));
+  EXPECT_EQ(value(after, "safetymap_calls_in_flight"), 0);
+}
+
+TEST_F(Metrics, MapCacheHitsAndBytes) {
+  auto stub = server_->stub();
+  const BuildRun run = build(*stub, "puma560", small_map(1000, 7));
+  ASSERT_TRUE(run.status.ok()) << run.status.error_message();
+  const auto before = scrape(port_);
+  EXPECT_GT(value(before, "safetymap_map_cache_bytes"), 0);
+  EXPECT_GE(value(before, "safetymap_map_cache_entries"), 1);
+  EXPECT_EQ(value(before, "safetymap_map_cache_capacity_bytes"), 1 << 30);
+  pb::GetMapRequest request;
+  request.mutable_map()->set_map_id(run.result.map().map_id());
+  pb::GetMapResponse map;
+  for (int i = 0; i < 2; ++i) ASSERT_TRUE(stub->GetMap(context().get(), request, &map).ok());
+  const auto after = scrape(port_);
+  EXPECT_EQ(value(after, "safetymap_map_cache_hits_total") - value(before, "safetymap_map_cache_hits_total"), 2);
+  EXPECT_EQ(value(after, "safetymap_map_cache_misses_total"), value(before, "safetymap_map_cache_misses_total"));
+}
+
+TEST_F(Metrics, ARunningBuildAndItsProgress) {
+  auto stub = server_->stub();
+  pb::BuildMapRequest request;
+  request.set_robot("puma560");
+  *request.mutable_params() = small_map(2'000'000, 99);
+  request.set_threads(1);
+  grpc::ClientContext c;
+  auto reader = stub->BuildMap(&c, request);
+  pb::BuildMapResponse message;
+  ASSERT_TRUE(reader->Read(&message));  // the build has started
+  const auto during = scrape(port_);
+  c.TryCancel();
+  while (reader->Read(&message)) {
+  }
+  EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::CANCELLED);
+  EXPECT_EQ(value(during, "safetymap_map_builds_in_progress"), 1);
+  bool found = false;
+  for (const auto& [key, v] : during) {
+    if (key.rfind("safetymap_map_build_progress_ratio{", 0) == 0) {
+      EXPECT_THAT(key, HasSubstr("robot=\"puma560\""));
+      EXPECT_GE(v, 0);
+      EXPECT_LE(v, 1);
+      found = true;
+    }
+  }
+  EXPECT_TRUE(found);
+  // The cancelled build leaves the gauge (its call is logged, so it is finished by now).
+  const auto until = Clock::now() + std::chrono::seconds(20);
+  while (value(scrape(port_), "safetymap_map_builds_in_progress") != 0 && Clock::now() < until) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  const auto after = scrape(port_);
+  EXPECT_EQ(value(after, "safetymap_map_builds_in_progress"), 0);
+  EXPECT_GE(value(after, calls("BuildMap", "CANCELLED")), 1);
+}
+
+TEST_F(Metrics, HttpAnswers) {
+  EXPECT_THAT(get(port_, "/"), StartsWith("HTTP/1.1 404 Not Found\r\n"));
+  EXPECT_THAT(get(port_, "/metrics/x"), StartsWith("HTTP/1.1 404 Not Found\r\n"));
+  EXPECT_THAT(get(port_, "/metrics?name=x"), StartsWith("HTTP/1.1 200 OK\r\n"));
+  EXPECT_THAT(http(port_, "POST /metrics HTTP/1.1\r\nContent-Length: 0\r\n\r\n"),
+              StartsWith("HTTP/1.1 405 Method Not Allowed\r\n"));
+  EXPECT_THAT(http(port_, "nonsense\r\n\r\n"), StartsWith("HTTP/1.1 400 Bad Request\r\n"));
+  EXPECT_THAT(http(port_, "GET /metrics HTTP/1.1\r\n" + std::string(9000, 'x')),
+              StartsWith("HTTP/1.1 431 "));
+  const std::string head = http(port_, "HEAD /metrics HTTP/1.1\r\n\r\n");
+  EXPECT_THAT(head, StartsWith("HTTP/1.1 200 OK\r\n"));
+  EXPECT_EQ(head.substr(head.find("\r\n\r\n") + 4), "");
+  // The server still answers after all that.
+  EXPECT_THAT(get(port_, "/metrics"), HasSubstr("# TYPE safetymap_calls_total counter"));
+}
+
+// Runs safetymapd with flags that must be refused; returns its exit status and log.
+std::pair<int, std::string> refused(const std::vector<std::string>& flags) {
+  TempDir dir;
+  ServerProcess server(dir, dir.file("refused.db"), flags, WaitFor::kNothing);
+  const int status = server.wait(20);
+  return {status, server.log()};
+}
+
+TEST(MetricsFlag, NonLoopbackNeedsAllowRemote) {
+  auto [status, log] = refused({"--metrics-listen", "0.0.0.0:9464"});
+  EXPECT_EQ(status, 2);
+  EXPECT_THAT(log, HasSubstr("metrics-listen: '0.0.0.0:9464' is not a loopback address"));
+  EXPECT_THAT(log, HasSubstr("--metrics-allow-remote"));
+  std::tie(status, log) = refused({"--metrics-listen", "example.org:9464"});
+  EXPECT_EQ(status, 2);
+  EXPECT_THAT(log, HasSubstr("'example.org:9464' is not a loopback address"));
+  std::tie(status, log) = refused({"--metrics-listen", "127.0.0.1:http"});
+  EXPECT_EQ(status, 2);
+  EXPECT_THAT(log, HasSubstr("metrics-listen: '127.0.0.1:http': port 'http' must be a number from 0 to 65535"));
+  std::tie(status, log) = refused({"--metrics-listen", "::1:9464"});
+  EXPECT_EQ(status, 2);
+  EXPECT_THAT(log, HasSubstr("an IPv6 address must be written [ADDRESS]:PORT"));
+  std::tie(status, log) = refused({"--metrics-allow-remote"});
+  EXPECT_EQ(status, 2);
+  EXPECT_THAT(log, HasSubstr("metrics-allow-remote needs metrics-listen"));
+}
+
+TEST(MetricsFlag, PortInUseStopsTheStart) {
+  TempDir dir;
+  ServerProcess first(dir, dir.file("first.db"), {"--metrics-listen", "127.0.0.1:0"});
+  const int port = metrics_port(first.log());
+  TempDir other;
+  ServerProcess second(other, other.file("second.db"), {"--metrics-listen", "127.0.0.1:" + std::to_string(port)},
+                       WaitFor::kNothing);
+  EXPECT_EQ(second.wait(20), 1);
+  EXPECT_THAT(second.log(), HasSubstr("metrics-listen: cannot listen on 127.0.0.1:" + std::to_string(port)));
+}
+
+TEST(MetricsFlag, OffByDefault) {
+  TempDir dir;
+  ServerProcess server(dir, dir.file("plain.db"));
+  EXPECT_THAT(server.log(), ::testing::Not(HasSubstr("metrics_listening")));
+}
+
+// ---- request ids ------------------------------------------------------------------------
+
+TEST(RequestId, TheCliSendsAFreshIdThatTheServerLogs) {
+  TempDir dir;
+  ServerProcess server(dir, dir.file("ids.db"));
+  const std::regex shown(R"(\(request id ([0-9a-f]{32})\))");
+  std::vector<std::string> ids;
+  for (int i = 0; i < 2; ++i) {
+    const CliRun r = run_cli("robots --robot nobody --server " + server.address());
+    EXPECT_EQ(r.status, 1);
+    std::smatch m;
+    ASSERT_TRUE(std::regex_search(r.err, m, shown)) << r.err;
+    ids.push_back(m[1]);
+    EXPECT_THAT(server.log(), HasSubstr("status=NOT_FOUND"));
+    EXPECT_THAT(server.log(), HasSubstr("request_id=" + ids.back() + " message="));
+  }
+  EXPECT_NE(ids[0], ids[1]);
+
+  CliRun r = run_cli("robots --request-id cell-7-job-42 --server " + server.address());
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(server.log(), HasSubstr("call method=ListRobots"));
+  EXPECT_THAT(server.log(), HasSubstr("request_id=cell-7-job-42"));
+  r = run_cli("robots --request-id " + std::string(129, 'a') + " --server " + server.address());
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("--request-id: '" + std::string(129, 'a') + "' must be at most 128 characters"));
+}
+
+}  // namespace
+}  // namespace safetymap::testing
