@@ -97,7 +97,7 @@ const std::vector<client::FlagSpec>& load_flags() {
       {"warmup", true, false, "seconds of calls before measuring (default 1)"},
       {"duration", true, false, "seconds measured (default 10, or unbounded with --calls)"},
       {"calls", true, false, "calls measured at most (with --duration: whichever comes first)"},
-      {"deadline", true, false, "seconds each call may take (default 10)"},
+      {"deadline", true, false, "seconds each call (and connecting) may take (default 10)"},
       {"allow-errors", false, false, "exit 0 even when calls fail"},
       {"json", false, false, "print the report as one JSON object"},
       {"no-progress", false, false, "no progress lines on stderr"},

@@ -21,7 +21,7 @@ int main(int argc, char** argv) {
     return 2;
   }
   try {
-    const auto channels = load::open_connections(options.server, options.connections, 10.0);
+    const auto channels = load::open_connections(options.server, options.connections, options.deadline_s);
     load::Workloads workloads(options, channels);
     load::LoadRunner runner(options, workloads);
     const load::RunResult result = runner.run(options.progress ? &std::cerr : nullptr);

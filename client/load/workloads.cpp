@@ -1,6 +1,7 @@
 #include "client/load/workloads.hpp"
 
 #include <cmath>
+#include <cstdio>
 #include <numbers>
 #include <random>
 #include <stdexcept>
@@ -64,8 +65,10 @@ std::vector<std::shared_ptr<grpc::Channel>> open_connections(const std::string& 
     arguments.SetInt("safetymap.load.connection", i);
     auto channel = grpc::CreateCustomChannel(server, grpc::InsecureChannelCredentials(), arguments);
     if (!channel->WaitForConnected(deadline)) {
-      throw std::runtime_error("cannot connect to " + server + " within " + std::to_string(connect_timeout_s) +
-                               " s (connection " + std::to_string(i) + ")");
+      char within[32];
+      std::snprintf(within, sizeof(within), "%g", connect_timeout_s);
+      throw std::runtime_error("cannot connect to " + server + " within " + within + " s (--deadline; connection " +
+                               std::to_string(i) + ")");
     }
     channels.push_back(std::move(channel));
   }

@@ -180,7 +180,7 @@ TEST_F(Metrics, ARunningBuildAndItsProgress) {
   auto stub = server_->stub();
   pb::BuildMapRequest request;
   request.set_robot("puma560");
-  *request.mutable_params() = small_map(2'000'000, 99);
+  *request.mutable_params() = small_map(300000, 99);
   request.set_threads(1);
   grpc::ClientContext c;
   auto reader = stub->BuildMap(&c, request);

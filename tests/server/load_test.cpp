@@ -1,0 +1,294 @@
+// safetymap-load: its histogram against exact percentiles, and a short run of every workload
+// against the real safetymapd (bounded by call count and duration) that must end without an
+// error status and with a consistent --json report.
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <regex>
+
+#include <gmock/gmock.h>
+
+#include "client/load/cpu_usage.hpp"
+#include "client/load/latency_histogram.hpp"
+#include "engine/json_value.hpp"
+#include "server_harness.hpp"
+
+namespace safetymap::testing {
+namespace {
+
+using ::testing::HasSubstr;
+using load::LatencyHistogram;
+
+const std::string kLoadBinary = std::string(SAFETYMAP_BINARY_DIR) + "/client/safetymap-load";
+
+TEST(LatencyHistogram, BucketsCoverEveryValueOnce) {
+  std::mt19937_64 random(3);
+  for (int i = 0; i < 100000; ++i) {
+    const std::uint64_t v = random() >> (random() % 64);
+    const std::size_t b = LatencyHistogram::bucket_of(v);
+    const std::uint64_t clamped = std::min<std::uint64_t>(v, (std::uint64_t{1} << LatencyHistogram::kMaxBits) - 1);
+    ASSERT_GE(LatencyHistogram::upper_edge(b), clamped) << v;
+    if (b > 0) {
+      ASSERT_LT(LatencyHistogram::upper_edge(b - 1), clamped) << v;
+    }
+  }
+  for (std::uint64_t v = 0; v < 256; ++v) EXPECT_EQ(LatencyHistogram::upper_edge(LatencyHistogram::bucket_of(v)), v);
+}
+
+TEST(LatencyHistogram, PercentilesWithinTheStatedResolution) {
+  std::mt19937_64 random(5);
+  std::lognormal_distribution<double> latency(std::log(800e3), 1.0);  // around 0.8 ms
+  std::vector<std::uint64_t> values;
+  LatencyHistogram h;
+  for (int i = 0; i < 200000; ++i) {
+    values.push_back(static_cast<std::uint64_t>(latency(random)));
+    h.record(values.back());
+  }
+  std::sort(values.begin(), values.end());
+  EXPECT_EQ(h.count(), values.size());
+  EXPECT_EQ(h.max_ns(), values.back());
+  for (const double q : {0.0001, 0.1, 0.5, 0.9, 0.99, 0.999, 0.9999, 1.0}) {
+    const auto rank = static_cast<std::size_t>(std::ceil(q * static_cast<double>(values.size())));
+    const std::uint64_t exact = values[rank - 1];
+    const std::uint64_t reported = h.percentile_ns(q);
+    EXPECT_GE(reported, exact) << q;
+    EXPECT_LE(static_cast<double>(reported), static_cast<double>(exact) * (1 + LatencyHistogram::kRelativeResolution))
+        << q;
+  }
+  double sum = 0;
+  for (const std::uint64_t v : values) sum += static_cast<double>(v);
+  EXPECT_NEAR(h.mean_ns(), sum / static_cast<double>(values.size()), 1e-9 * sum);
+  LatencyHistogram empty;
+  EXPECT_EQ(empty.percentile_ns(0.5), 0u);
+}
+
+struct LoadRun {
+  int status = -1;
+  std::string out, err;
+};
+
+// Runs safetymap-load with `args` (shell words), capturing stdout and stderr.
+LoadRun run_load(const std::string& args) {
+  static int counter = 0;
+  const std::string err_path = ::testing::TempDir() + "load_stderr_" + std::to_string(getpid()) + "_" +
+                               std::to_string(counter++) + ".txt";
+  LoadRun run;
+  FILE* pipe = popen((kLoadBinary + " " + args + " 2>" + err_path).c_str(), "r");
+  char buffer[4096];
+  while (std::size_t n = fread(buffer, 1, sizeof(buffer), pipe)) run.out.append(buffer, n);
+  const int raw = pclose(pipe);
+  run.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
+  run.err = read_text(err_path);
+  std::filesystem::remove(err_path);
+  return run;
+}
+
+const engine::JsonValue& at(const engine::JsonValue& object, const std::string& key) {
+  static const engine::JsonValue missing;
+  const auto it = object.object().find(key);
+  if (it == object.object().end()) {
+    ADD_FAILURE() << "no key '" << key << "'";
+    return missing;
+  }
+  return it->second;
+}
+
+double number(const engine::JsonValue& object, const std::string& key) {
+  const engine::JsonValue& v = at(object, key);
+  return v.is_number() ? v.number() : NAN;
+}
+
+// Percentiles ordered and within the maximum; status counts summing to the calls.
+void expect_consistent_part(const engine::JsonValue& part, double calls) {
+  const engine::JsonValue& latency = at(part, "latency_ms");
+  const double p50 = number(latency, "p50"), p90 = number(latency, "p90"), p99 = number(latency, "p99"),
+               p999 = number(latency, "p999"), max = number(latency, "max");
+  EXPECT_GT(p50, 0);
+  EXPECT_LE(p50, p90);
+  EXPECT_LE(p90, p99);
+  EXPECT_LE(p99, p999);
+  EXPECT_LE(p999, max);
+  EXPECT_LE(number(latency, "mean"), max);
+  double by_status = 0;
+  for (const auto& [code, n] : at(part, "status").object()) by_status += n.number();
+  EXPECT_EQ(by_status, calls);
+}
+
+// The whole report: parts consistent, kinds summing to the total, no error.
+engine::JsonValue expect_consistent_report(const LoadRun& run) {
+  if (run.status != 0) {
+    ADD_FAILURE() << "safetymap-load exited " << run.status << ": " << run.err;
+    return engine::parse_json("{\"kinds\":[]}", "empty");
+  }
+  const engine::JsonValue report = engine::parse_json(run.out, "safetymap-load --json");
+  const double calls = number(report, "calls");
+  EXPECT_GT(calls, 0);
+  EXPECT_EQ(number(report, "errors"), 0);
+  EXPECT_EQ(number(at(report, "status"), "OK"), calls);
+  expect_consistent_part(report, calls);
+  double by_kind = 0;
+  for (const engine::JsonValue& kind : at(report, "kinds").array()) {
+    by_kind += number(kind, "calls");
+    expect_consistent_part(kind, number(kind, "calls"));
+  }
+  EXPECT_EQ(by_kind, calls);
+  EXPECT_NEAR(number(report, "calls_per_s"), calls / number(report, "measured_s"), 1e-9 * calls);
+  EXPECT_GT(number(report, "client_cpu_s_per_call"), 0);
+  EXPECT_GE(number(report, "server_cpu_s_per_call"), 0);  // NaN (null) fails
+  EXPECT_EQ(number(report, "latency_resolution"), LatencyHistogram::kRelativeResolution);
+  return report;
+}
+
+int metrics_port(const std::string& log) {
+  std::smatch m;
+  if (!std::regex_search(log, m, std::regex(R"(metrics_listening address=127\.0\.0\.1:(\d+))"))) return 0;
+  return std::stoi(m[1]);
+}
+
+const std::string kPaperQuery =
+    "--robot puma560 --payload-mass 2 --payload-com 0.05,0.01,0.015 --payload-inertia 0.2,0.3,0.4,0,0,0 "
+    "--poi 0,0,0.1 --axis 0,0,1";
+
+class Load : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new TempDir();
+    server_ = new ServerProcess(*dir_, dir_->file("load.db"), {"--metrics-listen", "127.0.0.1:0"});
+    metrics_ = "127.0.0.1:" + std::to_string(metrics_port(server_->log()));
+    const BuildRun run = build(*server_->stub(), "puma560", small_map(2000));
+    map_id_ = run.result.map().map_id();
+    ASSERT_TRUE(run.status.ok()) << run.status.error_message();
+  }
+  static void TearDownTestSuite() {
+    delete server_;
+    delete dir_;
+  }
+  // A short bounded closed-loop run with the server's CPU read from its metrics.
+  static LoadRun run(const std::string& args, int calls = 3000) {
+    return run_load("--server " + server_->address() + " --metrics " + metrics_ +
+                    " --json --no-progress --warmup 0.2 --duration 2 --connections 2 --in-flight 4 --calls " +
+                    std::to_string(calls) + " " + args);
+  }
+  static TempDir* dir_;
+  static ServerProcess* server_;
+  static std::string metrics_;
+  static std::int64_t map_id_;
+};
+TempDir* Load::dir_ = nullptr;
+ServerProcess* Load::server_ = nullptr;
+std::string Load::metrics_;
+std::int64_t Load::map_id_ = 0;
+
+TEST_F(Load, EveryWorkloadRunsWithoutErrors) {
+  const std::string map = " --map " + std::to_string(map_id_);
+  struct Case {
+    std::string kind, args;
+    int calls;
+  };
+  const std::vector<Case> workloads = {
+      {"health", "--workload health", 200000},
+      {"query", "--workload query " + kPaperQuery, 200000},
+      {"query", "--workload query --batch 16 " + kPaperQuery, 20000},
+      {"payload", "--workload payload --payload-mass 2 --payload-com 0.05,0.01,0.015 "
+                  "--payload-inertia 0.2,0.3,0.4,0,0,0" + map, 2000},
+      {"map", "--workload map --region hand_fingers" + map, 20000},
+  };
+  for (const auto& [kind, args, calls] : workloads) {
+    SCOPED_TRACE(args);
+    const engine::JsonValue report = expect_consistent_report(run(args, calls));
+    EXPECT_EQ(at(report, "workload").string(), kind);
+    EXPECT_EQ(at(report, "mode").string(), "closed");
+    ASSERT_EQ(at(report, "kinds").array().size(), 1u);
+  }
+  // The server logged the generator's request ids.
+  EXPECT_THAT(server_->log(), HasSubstr("request_id=load-"));
+}
+
+TEST_F(Load, WeightedMix) {
+  const engine::JsonValue report = expect_consistent_report(
+      run("--mix query=8,health=1,payload=1 --payload-mass 2 --map " + std::to_string(map_id_), 600));
+  const auto& kinds = at(report, "kinds").array();
+  ASSERT_EQ(kinds.size(), 3u);
+  EXPECT_EQ(at(kinds[0], "kind").string(), "query");
+  EXPECT_EQ(at(kinds[1], "kind").string(), "health");
+  EXPECT_EQ(at(kinds[2], "kind").string(), "payload");
+  // The mix is a shuffled fixed sequence: its shares hold to within one sequence length.
+  const double calls = number(report, "calls");
+  EXPECT_NEAR(number(kinds[0], "calls"), 0.8 * calls, 100);
+  EXPECT_NEAR(number(kinds[1], "calls"), 0.1 * calls, 100);
+}
+
+TEST_F(Load, WithoutWarmUpTheServerCountsExactlyTheMeasuredCalls) {
+  auto scrape_ok = [&] {
+    std::string error;
+    const std::string text = load::fetch_metrics(metrics_, error).value_or("");
+    std::smatch m;
+    std::regex_search(text, m, std::regex(R"(safetymap_calls_total\{method="QueryPoint",code="OK"\} (\d+))"));
+    return m.size() == 2 ? std::stod(m[1]) : -1.0;
+  };
+  const double ok_before = scrape_ok();
+  const LoadRun r = run_load("--server " + server_->address() + " --json --no-progress --warmup 0 --calls 500 "
+                             "--connections 1 --in-flight 4 " + kPaperQuery);
+  const engine::JsonValue report = engine::parse_json(r.out, "report");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(number(report, "calls"), 500);
+  EXPECT_EQ(scrape_ok() - ok_before, 500);
+  EXPECT_TRUE(at(report, "server_cpu_s_per_call").value.index() == 0);  // null: no source given
+}
+
+TEST_F(Load, OpenLoopPoissonArrivals) {
+  const LoadRun r = run_load("--server " + server_->address() + " --server-pid " + std::to_string(server_->pid()) +
+                             " --json --no-progress --warmup 0.2 --duration 1.5 --rate 400 --connections 2 "
+                             "--workload health");
+  const engine::JsonValue report = expect_consistent_report(r);
+  EXPECT_EQ(at(report, "mode").string(), "open");
+  EXPECT_EQ(number(report, "target_rate_per_s"), 400);
+  // Arrivals in 1.5 s: Poisson with mean 600, so within 5 standard deviations.
+  EXPECT_NEAR(number(report, "calls"), 600, 5 * std::sqrt(600.0));
+}
+
+TEST_F(Load, ErrorStatusesFailTheRunUnlessAllowed) {
+  const std::string args = "--server " + server_->address() + " --no-progress --warmup 0 --calls 20 --q 1,2,3";
+  LoadRun r = run_load(args);
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("20 of 20 calls failed (first INVALID_ARGUMENT: configurations[0]: q has 3 values"));
+  EXPECT_THAT(r.out, HasSubstr("status: INVALID_ARGUMENT=20"));
+  r = run_load(args + " --allow-errors --json");
+  EXPECT_EQ(r.status, 0) << r.err;
+  const engine::JsonValue report = engine::parse_json(r.out, "report");
+  EXPECT_EQ(number(at(report, "status"), "INVALID_ARGUMENT"), 20);
+  EXPECT_EQ(number(report, "errors"), 20);
+
+  r = run_load("--server " + server_->address() + " --no-progress --robot nobody --calls 5");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("GetRobot 'nobody' for its joint limits: NOT_FOUND"));
+}
+
+TEST(LoadFlags, UsageErrorsNameTheFlag) {
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"--mix query=0", "--mix: 'query=0' must be KIND=WEIGHT with an integer weight from 1"},
+      {"--mix query=2,bogus=1", "--mix: 'bogus' is not one of query, payload, map, health"},
+      {"--workload bogus", "--workload: 'bogus' is not one of query, payload, map, health"},
+      {"--workload health --mix health=1", "give --workload or --mix, not both"},
+      {"--workload payload --payload-mass 2", "the payload and map workloads need --map ID"},
+      {"--workload payload --map 1", "the payload workload needs --payload-mass"},
+      {"--rate 0", "--rate: '0' must be a number of calls per second > 0"},
+      {"--rate 100 --in-flight 4", "--in-flight is for the closed loop"},
+      {"--connections 0", "--connections: '0' must be an integer from 1 to 1000"},
+      {"--duration -1", "--duration: '-1' must be a number of seconds > 0"},
+      {"--method fast", "--method: 'fast' must be exact, schur, rotation_locked or point_mass"},
+      {"--server localhost", "--server: 'localhost' must be HOST:PORT"},
+      {"--bogus 1", "unknown flag --bogus"},
+  };
+  for (const auto& [args, message] : cases) {
+    const LoadRun r = run_load(args);
+    EXPECT_EQ(r.status, 2) << args;
+    EXPECT_THAT(r.err, HasSubstr(message)) << args;
+  }
+  const LoadRun r = run_load("--server 127.0.0.1:1 --calls 1 --no-progress --deadline 0.5");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("cannot connect to 127.0.0.1:1"));
+}
+
+}  // namespace
+}  // namespace safetymap::testing
