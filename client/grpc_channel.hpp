@@ -1,6 +1,6 @@
 #pragma once
-// Connection flags shared by every remote command: --server, --deadline, TLS and the bearer
-// token (--token or SAFETYMAP_TOKEN).
+// Connection flags shared by every remote command: --server, --deadline, --request-id, TLS and
+// the bearer token (--token or SAFETYMAP_TOKEN).
 #include <memory>
 #include <optional>
 #include <string>
@@ -16,6 +16,7 @@ namespace safetymap::client {
 struct Connection {
   std::string server = "127.0.0.1:50051";
   std::optional<double> deadline_s;  // none: wait as long as it takes
+  std::string request_id;            // sent as x-request-id; empty: a fresh one per call
   bool tls = false;
   std::string tls_ca, tls_cert, tls_key, tls_server_name;
   std::string token;  // sent as `authorization: Bearer <token>`; never printed
@@ -30,7 +31,11 @@ Connection connection_from(const Args& args, std::optional<double> default_deadl
 
 std::shared_ptr<grpc::Channel> make_channel(const Connection& connection);
 
-/// Sets the call's deadline (if any) and its authorization metadata (if a token is given).
-void prepare_context(const Connection& connection, grpc::ClientContext& context);
+/// Sets the call's deadline (if any), its authorization metadata (if a token is given) and its
+/// x-request-id; returns the id sent.
+std::string prepare_call(const Connection& connection, grpc::ClientContext& context);
+
+/// A fresh request id: 32 random hex digits.
+std::string new_request_id();
 
 }  // namespace safetymap::client

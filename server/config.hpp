@@ -37,6 +37,8 @@ struct ServerConfig {
   bool reflection = false;                  // gRPC server reflection
   bool shipped_robots = true;               // register robots/ when the database is new
   bool testing_fault_injection = false;     // TESTING ONLY: honour kKillAfterWritesVariable
+  std::string metrics_listen;               // Prometheus endpoint host:port; empty: none
+  bool metrics_allow_remote = false;        // let metrics_listen name a non-loopback host
 };
 
 /// TESTING ONLY, read only with --testing-fault-injection: the server kills itself with SIGKILL
