@@ -1,0 +1,29 @@
+# Sanitizer and fuzzing builds (see docs/ci.md).
+#   SAFETYMAP_SANITIZE  "" (default), "address,undefined" or "thread": every target, dependencies
+#                       excluded (Debian's libraries are not instrumented). Reports abort.
+#   SAFETYMAP_FUZZ      libFuzzer targets in fuzz/ (clang only); project code gets coverage
+#                       instrumentation (-fsanitize=fuzzer-no-link) so the fuzzers can see it.
+set(SAFETYMAP_SANITIZE "" CACHE STRING "Sanitizers for every target: address,undefined or thread")
+option(SAFETYMAP_FUZZ "Build the libFuzzer targets in fuzz/ (clang only)" OFF)
+
+if(SAFETYMAP_SANITIZE)
+  set(allowed "address,undefined" "address" "undefined" "thread")
+  if(NOT SAFETYMAP_SANITIZE IN_LIST allowed)
+    message(FATAL_ERROR "SAFETYMAP_SANITIZE: '${SAFETYMAP_SANITIZE}' is not one of: ${allowed}")
+  endif()
+  add_compile_options(-fsanitize=${SAFETYMAP_SANITIZE} -fno-sanitize-recover=all
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${SAFETYMAP_SANITIZE} -fno-sanitize-recover=all)
+endif()
+
+if(SAFETYMAP_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "SAFETYMAP_FUZZ needs clang (libFuzzer), not ${CMAKE_CXX_COMPILER_ID} "
+                        "${CMAKE_CXX_COMPILER}: configure with -DCMAKE_CXX_COMPILER=clang++ "
+                        "-DCMAKE_C_COMPILER=clang")
+  endif()
+  if(SAFETYMAP_SANITIZE STREQUAL "thread")
+    message(FATAL_ERROR "SAFETYMAP_FUZZ: use SAFETYMAP_SANITIZE=address,undefined (or none), not thread")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()

@@ -1,0 +1,38 @@
+# safetymapd container image (docs/deploy.md). Build from the repository root:
+#   docker build -f deploy/Dockerfile -t safetymap:0.1.0 .
+
+# ---- build: the README's install script, then a release build without tests or benchmarks ----
+FROM debian:bookworm AS build
+WORKDIR /src
+COPY scripts/install-deps.sh scripts/install-deps.sh
+RUN bash scripts/install-deps.sh && rm -rf /var/lib/apt/lists/*
+COPY . .
+RUN cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release \
+      -DSAFETYMAP_BUILD_TESTS=OFF -DSAFETYMAP_BUILD_BENCH=OFF \
+ && cmake --build build -j2 --target safetymapd safetymap \
+ && strip build/server/safetymapd build/client/safetymap
+
+# ---- runtime: only the shared libraries the two binaries load (ldd), a non-root user ----
+FROM debian:bookworm-slim AS runtime
+RUN apt-get update -q \
+ && apt-get install -y -q --no-install-recommends \
+      libgrpc++1.51 libgrpc29 libprotobuf32 libsqlite3-0 libspdlog1.10 libfmt9 \
+      liburdfdom-model3.0 libnlopt-cxx0 \
+ && rm -rf /var/lib/apt/lists/* \
+ && groupadd --system --gid 10001 safetymap \
+ && useradd --system --uid 10001 --gid safetymap --home-dir /data --no-create-home \
+      --shell /usr/sbin/nologin safetymap \
+ && mkdir /data && chown safetymap:safetymap /data
+COPY --from=build /src/build/server/safetymapd /usr/local/bin/safetymapd
+COPY --from=build /src/build/client/safetymap /usr/local/bin/safetymap
+COPY robots/ /opt/safetymap/robots/
+COPY deploy/safetymapd.json /etc/safetymap/safetymapd.json
+ENV SAFETYMAP_ROBOTS_DIR=/opt/safetymap/robots
+USER 10001:10001
+VOLUME ["/data"]
+WORKDIR /data
+EXPOSE 50051
+HEALTHCHECK --interval=10s --timeout=5s --start-period=20s --retries=3 \
+  CMD ["safetymap", "health", "--server", "127.0.0.1:50051", "--deadline", "3"]
+ENTRYPOINT ["safetymapd"]
+CMD ["--config", "/etc/safetymap/safetymapd.json"]

@@ -1,0 +1,803 @@
+#!/usr/bin/python3
+"""Static checks of deploy/ against the source tree and a build (no container engine needed).
+
+    deploy_check.py --source DIR --build DIR            check; exit 1 listing every problem
+    deploy_check.py --source DIR --build DIR --mutants  break copies of the files one way at a
+                                                        time; each break must be reported
+
+Checked: every file parses; every binary, flag, config key, port and path named exists in the
+build or the source tree and agrees between files; the runtime image installs exactly the Debian
+packages that hold the libraries the binaries load; the Dockerfile runs the README's install
+script; the Kubernetes securityContext and the systemd hardening are in place.
+"""
+import argparse
+import fnmatch
+import json
+import os
+import re
+import shlex
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+import yaml
+
+PORT = 50051
+HEALTH_SERVICE = "safetymap.v1.SafetyMap"
+# Packages of debian:bookworm-slim that hold libraries the binaries load (present in the image).
+SLIM_BASE = {"libc6", "libgcc-s1", "libstdc++6", "zlib1g", "libzstd1", "liblzma5", "libbz2-1.0",
+             "libcrypt1", "libselinux1", "libpcre2-8-0", "libsystemd0", "libgcrypt20",
+             "libgpg-error0", "liblz4-1", "libcap2"}
+DOCKER_INSTRUCTIONS = {"FROM", "RUN", "CMD", "LABEL", "EXPOSE", "ENV", "ADD", "COPY", "ENTRYPOINT",
+                       "VOLUME", "USER", "WORKDIR", "ARG", "ONBUILD", "STOPSIGNAL", "HEALTHCHECK",
+                       "SHELL"}
+SYSTEMD_KEYS = {
+    "Unit": {"Description", "Documentation", "After", "Wants", "Requires", "Before"},
+    "Service": {"Type", "ExecStart", "Environment", "KillSignal", "TimeoutStopSec", "Restart",
+                "RestartSec", "DynamicUser", "User", "Group", "StateDirectory",
+                "StateDirectoryMode", "WorkingDirectory", "UMask", "NoNewPrivileges",
+                "CapabilityBoundingSet", "AmbientCapabilities", "ProtectSystem", "ProtectHome",
+                "PrivateTmp", "PrivateDevices", "PrivateUsers", "ProtectHostname", "ProtectClock",
+                "ProtectKernelTunables", "ProtectKernelModules", "ProtectKernelLogs",
+                "ProtectControlGroups", "ProtectProc", "ProcSubset", "RestrictAddressFamilies",
+                "RestrictNamespaces", "RestrictRealtime", "RestrictSUIDSGID", "LockPersonality",
+                "MemoryDenyWriteExecute", "RemoveIPC", "SystemCallArchitectures",
+                "SystemCallFilter", "SystemCallErrorNumber", "LimitNOFILE", "MemoryMax",
+                "TasksMax"},
+    "Install": {"WantedBy"},
+}
+SYSTEMD_HARDENING = {"NoNewPrivileges": "yes", "ProtectSystem": "strict", "ProtectHome": "yes",
+                     "PrivateTmp": "yes", "PrivateDevices": "yes", "CapabilityBoundingSet": "",
+                     "RestrictSUIDSGID": "yes", "MemoryDenyWriteExecute": "yes",
+                     "SystemCallArchitectures": "native"}
+
+
+# The build does not change between mutants: its answers are asked once per process.
+_HELP, _CONFIG, _LIBRARIES = {}, {}, {}
+
+
+class Checker:
+    def __init__(self, source, build):
+        self.source = source
+        self.build = build
+        self.errors = []
+        self.ports = []  # (where, port)
+        self.help_cache = _HELP
+
+    def error(self, where, message):
+        self.errors.append(f"{where}: {message}")
+
+    def path(self, *parts):
+        return os.path.join(self.source, *parts)
+
+    def read(self, *parts):
+        with open(self.path(*parts), encoding="utf-8") as f:
+            return f.read()
+
+    def port(self, where, value):
+        try:
+            self.ports.append((where, int(value)))
+        except (TypeError, ValueError):
+            self.error(where, f"port '{value}' is not a number")
+
+    def address_port(self, where, address):
+        host, _, port = str(address).rpartition(":")
+        if not host:
+            self.error(where, f"address '{address}' must be HOST:PORT")
+            return None
+        self.port(where, port)
+        return host
+
+    # ---- binaries and flags (from the build's --help) ------------------------------------------
+
+    def binary(self, name):
+        return {"safetymapd": os.path.join(self.build, "server", "safetymapd"),
+                "safetymap": os.path.join(self.build, "client", "safetymap")}.get(name)
+
+    def flags_of(self, argv_prefix):
+        key = tuple(argv_prefix)
+        if key not in self.help_cache:
+            run = subprocess.run(list(argv_prefix) + ["--help"], capture_output=True, text=True,
+                                 timeout=30)
+            flags = {}
+            for m in re.finditer(r"^  --([a-z0-9-]+)( VALUE)?", run.stdout, re.M):
+                flags[m.group(1)] = bool(m.group(2))
+            self.help_cache[key] = (run.returncode, flags)
+        return self.help_cache[key]
+
+    def command(self, where, argv):
+        """Checks one command line of safetymapd or safetymap; returns {flag: value}."""
+        if not argv:
+            self.error(where, "empty command")
+            return {}
+        name = os.path.basename(argv[0])
+        exe = self.binary(name)
+        if exe is None:
+            self.error(where, f"command '{argv[0]}' is neither safetymapd nor safetymap")
+            return {}
+        if not os.access(exe, os.X_OK):
+            self.error(where, f"{name} is not built at {exe}")
+            return {}
+        prefix, rest = [exe], argv[1:]
+        if name == "safetymap":
+            if not rest or rest[0].startswith("-"):
+                self.error(where, "safetymap needs a command")
+                return {}
+            prefix, rest = [exe, rest[0]], rest[1:]
+        code, flags = self.flags_of(prefix)
+        if name == "safetymapd":
+            flags = dict(flags, config=True)
+        if code != 0 or not flags:
+            self.error(where, f"'{' '.join(argv[:len(prefix)])}' is not a command of {name}")
+            return {}
+        values = {}
+        i = 0
+        while i < len(rest):
+            arg = rest[i]
+            if not arg.startswith("--"):
+                self.error(where, f"unexpected argument '{arg}' for {name}")
+                i += 1
+                continue
+            flag, eq, value = arg[2:].partition("=")
+            if flag not in flags:
+                self.error(where, f"unknown flag --{flag} for {' '.join(argv[:len(prefix)])}")
+                i += 1
+                continue
+            if flags[flag] and not eq:
+                if i + 1 >= len(rest):
+                    self.error(where, f"--{flag} needs a value")
+                    break
+                value = rest[i + 1]
+                i += 1
+            values[flag] = value
+            i += 1
+        if "server" in values:
+            self.address_port(where + " --server", values["server"])
+        return values
+
+    # ---- config files: the real safetymapd must accept them ------------------------------------
+
+    def config(self, where, text):
+        try:
+            config = json.loads(text)
+        except json.JSONDecodeError as e:
+            self.error(where, f"JSON does not parse: {e}")
+            return {}
+        if not isinstance(config, dict):
+            self.error(where, "config must be a JSON object")
+            return {}
+        if "listen" in config:
+            self.address_port(where + " listen", config["listen"])
+        if text not in _CONFIG:
+            _CONFIG[text] = self.start_server(text)
+        if _CONFIG[text]:
+            self.error(where, _CONFIG[text])
+        return config
+
+    def start_server(self, text):
+        """Starts safetymapd with this config on a temporary db and a free port: '' or the error."""
+        exe = self.binary("safetymapd")
+        if not os.access(exe, os.X_OK):
+            return f"safetymapd is not built at {exe}"
+        with tempfile.TemporaryDirectory() as tmp:
+            config_file = os.path.join(tmp, "config.json")
+            with open(config_file, "w", encoding="utf-8") as f:
+                f.write(text)
+            port_file = os.path.join(tmp, "port")
+            # The file's keys and values as safetymapd parses them; only the place is local.
+            argv = [exe, "--config", config_file, "--db", os.path.join(tmp, "check.db"),
+                    "--listen", "127.0.0.1:0", "--port-file", port_file, "--no-shipped-robots"]
+            proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                    text=True)
+            deadline = time.monotonic() + 30
+            while proc.poll() is None and not os.path.exists(port_file) and time.monotonic() < deadline:
+                time.sleep(0.05)
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+                _, stderr = proc.communicate(timeout=60)
+                if not os.path.exists(port_file):
+                    return "safetymapd did not start listening within 30 s: " + stderr
+                return ""
+            return "safetymapd rejects the config: " + proc.stderr.read().strip()
+
+    # ---- Dockerfile -----------------------------------------------------------------------------
+
+    def dockerfile(self):
+        where = "deploy/Dockerfile"
+        lines, current = [], ""
+        for raw in self.read("deploy", "Dockerfile").splitlines():
+            stripped = raw.strip()
+            if not current and (not stripped or stripped.startswith("#")):
+                continue
+            if stripped.startswith("#"):
+                continue
+            current += " " + stripped.rstrip("\\").strip() if current else stripped.rstrip("\\").strip()
+            if not stripped.endswith("\\"):
+                lines.append(current)
+                current = ""
+        if current:
+            self.error(where, "ends inside a line continuation")
+        stages, stage = {}, None
+        for line in lines:
+            keyword, _, args = line.partition(" ")
+            if keyword.upper() not in DOCKER_INSTRUCTIONS or keyword != keyword.upper():
+                self.error(where, f"unknown instruction '{keyword}'")
+                continue
+            if keyword == "FROM":
+                m = re.fullmatch(r"(\S+)(?: AS (\S+))?", args.strip())
+                if not m:
+                    self.error(where, f"FROM '{args}' does not parse")
+                    continue
+                stage = {"image": m.group(1), "items": []}
+                stages[m.group(2) or str(len(stages))] = stage
+                continue
+            if stage is None:
+                self.error(where, f"{keyword} before FROM")
+                continue
+            stage["items"].append((keyword, args.strip()))
+        return stages
+
+    def exec_form(self, where, text):
+        try:
+            argv = json.loads(text)
+        except json.JSONDecodeError:
+            self.error(where, f"'{text}' is not the JSON exec form")
+            return []
+        if not isinstance(argv, list) or not all(isinstance(a, str) for a in argv):
+            self.error(where, f"'{text}' is not a list of strings")
+            return []
+        return argv
+
+    def check_dockerfile(self, readme_install):
+        where = "deploy/Dockerfile"
+        stages = self.dockerfile()
+        image = {"copies": {}, "env": {}, "volumes": [], "user": None, "entrypoint": [], "cmd": []}
+        if list(stages) != ["build", "runtime"]:
+            self.error(where, f"stages {list(stages)}: want 'build' then 'runtime'")
+            return image
+        build, runtime = stages["build"], stages["runtime"]
+        if build["image"] != "debian:bookworm":
+            self.error(where, f"build stage FROM {build['image']}: want debian:bookworm")
+        if runtime["image"] != "debian:bookworm-slim":
+            self.error(where, f"runtime stage FROM {runtime['image']}: want debian:bookworm-slim")
+
+        ignore = self.dockerignore()
+        workdir = "/"
+        build_copies = {}
+        runs_install = False
+        for keyword, args in build["items"]:
+            if keyword == "WORKDIR":
+                workdir = args
+            elif keyword == "COPY":
+                *sources, dest = shlex.split(args)
+                for s in sources:
+                    self.copy_source(where, s, ignore)
+                if len(sources) == 1 and sources[0] != ".":
+                    build_copies[os.path.normpath(os.path.join(workdir, dest))] = sources[0]
+            elif keyword == "RUN":
+                first = args.split("&&")[0].strip()
+                if first == readme_install:
+                    runs_install = True
+                    script = shlex.split(first)[1]
+                    target = os.path.normpath(os.path.join(workdir, script))
+                    if build_copies.get(target) != script:
+                        self.error(where, f"'{first}' runs {target}, which no COPY puts there")
+                if "cmake" in args:
+                    self.cmake_options(where, args)
+        if not runs_install:
+            self.error(where, f"the build stage never RUNs the README's install script "
+                              f"'{readme_install}'")
+
+        packages = []
+        for keyword, args in runtime["items"]:
+            if keyword == "RUN":
+                for m in re.finditer(r"apt-get install ([^&]*)", args):
+                    packages += [p for p in m.group(1).split() if not p.startswith("-")]
+            elif keyword == "COPY":
+                words = shlex.split(args)
+                from_stage = None
+                if words[0].startswith("--from="):
+                    from_stage = words.pop(0)[len("--from="):]
+                *sources, dest = words
+                for s in sources:
+                    if from_stage is None:
+                        self.copy_source(where, s, ignore)
+                        image["copies"][dest.rstrip("/")] = s.rstrip("/")
+                    elif from_stage != "build":
+                        self.error(where, f"COPY --from={from_stage}: no such stage")
+                    else:
+                        self.build_output(where, s, build)
+                        image["copies"][dest] = s
+            elif keyword == "ENV":
+                name, _, value = args.partition("=")
+                image["env"][name] = value
+            elif keyword == "VOLUME":
+                image["volumes"] += self.exec_form(where + " VOLUME", args)
+            elif keyword == "USER":
+                image["user"] = args
+            elif keyword == "EXPOSE":
+                for p in args.split():
+                    self.port(where + " EXPOSE", p.split("/")[0])
+            elif keyword == "HEALTHCHECK":
+                m = re.search(r"\bCMD (\[.*\])$", args)
+                if not m:
+                    self.error(where, "HEALTHCHECK needs CMD in exec form")
+                    continue
+                argv = self.exec_form(where + " HEALTHCHECK", m.group(1))
+                if argv[:2] != ["safetymap", "health"]:
+                    self.error(where, f"HEALTHCHECK command {argv[:2]}: want 'safetymap health' "
+                                      "(grpc.health.v1)")
+                self.command(where + " HEALTHCHECK", argv)
+            elif keyword == "ENTRYPOINT":
+                image["entrypoint"] = self.exec_form(where + " ENTRYPOINT", args)
+            elif keyword == "CMD":
+                image["cmd"] = self.exec_form(where + " CMD", args)
+        self.runtime_packages(where, packages)
+        self.image_paths(where, image)
+        return image
+
+    def dockerignore(self):
+        where = "deploy/Dockerfile.dockerignore"
+        patterns = []
+        for line in self.read("deploy", "Dockerfile.dockerignore").splitlines():
+            line = line.strip()
+            if line and not line.startswith("#"):
+                patterns.append(line.rstrip("/"))
+        if not patterns:
+            self.error(where, "no patterns")
+        for needed in ("build", ".git"):
+            if needed not in patterns:
+                self.error(where, f"'{needed}' is not excluded from the build context")
+        return patterns
+
+    def copy_source(self, where, source, ignore):
+        if source == ".":
+            return
+        if not os.path.exists(self.path(source)):
+            self.error(where, f"COPY source '{source}' does not exist in the source tree")
+        for pattern in ignore:
+            if fnmatch.fnmatch(source.rstrip("/"), pattern.lstrip("*/")):
+                self.error(where, f"COPY source '{source}' is excluded by the .dockerignore "
+                                  f"pattern '{pattern}'")
+
+    def build_output(self, where, source, build_stage):
+        m = re.fullmatch(r"/src/build/(.+)", source)
+        if not m:
+            self.error(where, f"COPY --from=build '{source}': not under /src/build")
+            return
+        if not os.path.exists(os.path.join(self.build, m.group(1))):
+            self.error(where, f"COPY --from=build '{source}': the build has no {m.group(1)}")
+            return
+        target = os.path.basename(m.group(1))
+        built = " ".join(a for k, a in build_stage["items"] if k == "RUN")
+        if not re.search(rf"--target [^&]*\b{re.escape(target)}\b", built):
+            self.error(where, f"COPY --from=build '{source}': the build stage does not build "
+                              f"target {target}")
+
+    def cmake_options(self, where, run):
+        cache = os.path.join(self.build, "CMakeCache.txt")
+        with open(cache, encoding="utf-8") as f:
+            known = {line.split(":")[0] for line in f if re.match(r"^[A-Za-z_]+:", line)}
+        for name, value in re.findall(r"-D([A-Za-z_]+)=(\S+)", run):
+            if name not in known:
+                self.error(where, f"cmake option -D{name} is not an option of this project")
+            if name in ("SAFETYMAP_BUILD_TESTS", "SAFETYMAP_BUILD_BENCH") and value != "OFF":
+                self.error(where, f"-D{name}={value}: the image builds without tests and benches")
+        for name in ("SAFETYMAP_BUILD_TESTS", "SAFETYMAP_BUILD_BENCH"):
+            if f"-D{name}=OFF" not in run:
+                self.error(where, f"the build stage must set -D{name}=OFF")
+
+    def libraries(self, name):
+        """{library path: Debian package or None} of what the binary loads (ldd, dpkg -S)."""
+        exe = self.binary(name)
+        if exe not in _LIBRARIES:
+            ldd = subprocess.run(["ldd", exe], capture_output=True, text=True, check=True).stdout
+            libs = re.findall(r"=> (/\S+)", ldd)
+            owners = {}
+            for lib in libs:
+                for candidate in (lib, os.path.realpath(lib)):
+                    owner = subprocess.run(["dpkg", "-S", candidate], capture_output=True,
+                                           text=True)
+                    if owner.returncode == 0:
+                        owners[lib] = owner.stdout.split(":")[0].strip()
+                        break
+                else:
+                    owners[lib] = None
+            _LIBRARIES[exe] = owners
+        return _LIBRARIES[exe]
+
+    def runtime_packages(self, where, packages):
+        needed = {}
+        for name in ("safetymapd", "safetymap"):
+            if not os.access(self.binary(name), os.X_OK):
+                self.error(where, f"{name} is not built at {self.binary(name)}")
+                continue
+            for lib, package in self.libraries(name).items():
+                if package is None:
+                    self.error(where, f"{name} loads {lib}, which no Debian package holds")
+                    continue
+                needed.setdefault(package, set()).add(os.path.basename(lib))
+        for package, libs in sorted(needed.items()):
+            if package not in packages and package not in SLIM_BASE:
+                self.error(where, f"runtime stage does not install {package} "
+                                  f"({', '.join(sorted(libs))})")
+        for package in packages:
+            if package not in needed:
+                self.error(where, f"runtime stage installs {package}, which holds no library "
+                                  "the binaries load")
+
+    def image_paths(self, where, image):
+        robots = image["env"].get("SAFETYMAP_ROBOTS_DIR")
+        if robots is None:
+            self.error(where, "ENV SAFETYMAP_ROBOTS_DIR is not set")
+        elif image["copies"].get(robots.rstrip("/")) != "robots":
+            self.error(where, f"SAFETYMAP_ROBOTS_DIR={robots} is not where COPY puts robots/")
+        if "SAFETYMAP_ROBOTS_DIR" not in self.read("engine", "robot_source.cpp"):
+            self.error(where, "engine/robot_source.cpp does not read SAFETYMAP_ROBOTS_DIR")
+        user = image["user"] or "root"
+        uid = user.split(":")[0]
+        if not uid.isdigit() or uid == "0":
+            self.error(where, f"USER {user}: want a numeric non-root uid (runAsNonRoot needs it)")
+        if image["volumes"] != ["/data"]:
+            self.error(where, f"VOLUME {image['volumes']}: want ['/data']")
+        argv = image["entrypoint"] + image["cmd"]
+        if image["entrypoint"] != ["safetymapd"]:
+            self.error(where, f"ENTRYPOINT {image['entrypoint']}: want ['safetymapd']")
+        if "safetymapd" not in [os.path.basename(d) for d in image["copies"]]:
+            self.error(where, "safetymapd is not copied into the runtime image")
+        values = self.command(where + " ENTRYPOINT/CMD", argv)
+        config_path = values.get("config")
+        source = image["copies"].get(config_path)
+        if config_path is None or source is None:
+            self.error(where, f"--config {config_path} is not a file the image copies")
+            return
+        config = self.config(where + f" ({source})", self.read(source))
+        self.db_on_volume(where + f" ({source})", config, "/data")
+        image["config_path"] = config_path
+
+    def db_on_volume(self, where, config, volume):
+        db = config.get("db", "")
+        if os.path.dirname(db) != volume:
+            self.error(where, f"db '{db}' is not on the volume {volume}")
+        host = str(config.get("listen", "")).rpartition(":")[0]
+        if host != "0.0.0.0":
+            self.error(where, f"listen host '{host}': a container must listen on 0.0.0.0")
+
+    # ---- compose --------------------------------------------------------------------------------
+
+    def check_compose(self, image):
+        where = "deploy/compose.yaml"
+        try:
+            doc = yaml.safe_load(self.read("deploy", "compose.yaml"))
+        except yaml.YAMLError as e:
+            self.error(where, f"YAML does not parse: {e}")
+            return
+        services = (doc or {}).get("services") or {}
+        server = services.get("safetymapd")
+        if not server:
+            self.error(where, "no service 'safetymapd'")
+            return
+        build = server.get("build") or {}
+        if build.get("dockerfile") != "deploy/Dockerfile" or \
+                os.path.normpath(os.path.join(self.source, "deploy", build.get("context", ""))) != \
+                os.path.normpath(self.source):
+            self.error(where, "safetymapd must build deploy/Dockerfile with the repository root "
+                              "as context")
+        self.command(where + " safetymapd.command", ["safetymapd"] + list(server.get("command", [])))
+        if server.get("command", [None])[-1] != image.get("config_path"):
+            self.error(where, "safetymapd.command --config is not the image's config file")
+        for mapping in server.get("ports", []):
+            self.port(where + " ports", str(mapping).split(":")[-1])
+        targets = [str(v).split(":")[1] for v in server.get("volumes", [])]
+        if targets != ["/data"]:
+            self.error(where, f"safetymapd volumes {targets}: want the image's /data")
+        test = (server.get("healthcheck") or {}).get("test", [])
+        if test[:3] != ["CMD", "safetymap", "health"]:
+            self.error(where, "safetymapd healthcheck must run 'safetymap health'")
+        self.command(where + " healthcheck", test[1:])
+        one_shots = [(n, s) for n, s in services.items() if n != "safetymapd"]
+        if len(one_shots) != 1:
+            self.error(where, "want exactly one one-shot CLI service besides safetymapd")
+            return
+        name, cli = one_shots[0]
+        if ((cli.get("depends_on") or {}).get("safetymapd") or {}).get("condition") != \
+                "service_healthy":
+            self.error(where, f"{name} must depend on safetymapd being healthy")
+        if cli.get("restart") != "no":
+            self.error(where, f"{name} is one-shot: restart must be \"no\"")
+        script = " ".join(cli.get("command", []))
+        steps = [shlex.split(step) for step in script.split("&&")]
+        if [s[1] if len(s) > 1 else None for s in steps] != ["register", "build-map"]:
+            self.error(where, f"{name} must run 'safetymap register' then 'safetymap build-map'")
+        robots = "/opt/safetymap/robots"
+        for step in steps:
+            values = self.command(f"{where} {name}", step)
+            if values.get("server", "").rpartition(":")[0] not in ("safetymapd", ""):
+                self.error(where, f"{name} --server must name the safetymapd service")
+            urdf = values.get("urdf")
+            if urdf is not None:
+                if not urdf.startswith(robots + "/") or \
+                        not os.path.isfile(self.path("robots", urdf[len(robots) + 1:])):
+                    self.error(where, f"{name} --urdf {urdf} is not a robot the image ships")
+
+    # ---- Kubernetes -----------------------------------------------------------------------------
+
+    def check_kubernetes(self, image):
+        folder = os.path.join("deploy", "kubernetes")
+        objects = {}
+        for file in sorted(os.listdir(self.path(folder))):
+            if not file.endswith(".yaml"):
+                continue
+            where = f"{folder}/{file}"
+            try:
+                docs = [d for d in yaml.safe_load_all(self.read(folder, file)) if d]
+            except yaml.YAMLError as e:
+                self.error(where, f"YAML does not parse: {e}")
+                continue
+            for d in docs:
+                if not isinstance(d, dict) or "kind" not in d or "apiVersion" not in d:
+                    self.error(where, "a document without kind and apiVersion")
+                    continue
+                objects[d["kind"]] = (where, d)
+        for kind in ("Deployment", "Service", "PersistentVolumeClaim", "ConfigMap"):
+            if kind not in objects:
+                self.error(folder, f"no {kind}")
+                return
+        kustomize = objects.get("Kustomization")
+        if kustomize:
+            listed = set(kustomize[1].get("resources", []))
+            present = {f for f in os.listdir(self.path(folder))
+                       if f.endswith(".yaml") and f != "kustomization.yaml"}
+            if listed != present:
+                self.error(kustomize[0], f"resources {sorted(listed)} != files {sorted(present)}")
+
+        where, deployment = objects["Deployment"]
+        pod = deployment["spec"]["template"]["spec"]
+        labels = deployment["spec"]["template"]["metadata"].get("labels", {})
+        if deployment["spec"].get("replicas") != 1:
+            self.error(where, "replicas must be 1 (one SQLite writer)")
+        containers = pod.get("containers", [])
+        if len(containers) != 1:
+            self.error(where, "want one container")
+            return
+        c = containers[0]
+        values = self.command(where + " args", ["safetymapd"] + c.get("args", []))
+        named_ports = {p.get("name"): p.get("containerPort") for p in c.get("ports", [])}
+        for p in named_ports.values():
+            self.port(where + " containerPort", p)
+        for probe in ("livenessProbe", "readinessProbe", "startupProbe"):
+            grpc_probe = (c.get(probe) or {}).get("grpc")
+            if grpc_probe is None:
+                self.error(where, f"{probe} must be a native gRPC probe")
+                continue
+            self.port(where + " " + probe, grpc_probe.get("port"))
+            service = grpc_probe.get("service")
+            if service is not None and service != HEALTH_SERVICE:
+                self.error(where, f"{probe} service '{service}': safetymapd reports "
+                                  f"'' and '{HEALTH_SERVICE}'")
+        if HEALTH_SERVICE not in self.read("server", "daemon.cpp"):
+            self.error(where, f"server/daemon.cpp does not report health for {HEALTH_SERVICE}")
+        resources = c.get("resources") or {}
+        for part in ("requests", "limits"):
+            for r in ("cpu", "memory"):
+                if r not in (resources.get(part) or {}):
+                    self.error(where, f"resources.{part}.{r} is not set")
+        security = dict(pod.get("securityContext") or {}, **(c.get("securityContext") or {}))
+        expected = {"runAsNonRoot": True, "readOnlyRootFilesystem": True,
+                    "allowPrivilegeEscalation": False}
+        for key, value in expected.items():
+            if security.get(key) is not value:
+                self.error(where, f"securityContext.{key} must be {str(value).lower()}")
+        if (security.get("capabilities") or {}).get("drop") != ["ALL"]:
+            self.error(where, "securityContext.capabilities.drop must be [ALL]")
+        if (security.get("seccompProfile") or {}).get("type") != "RuntimeDefault":
+            self.error(where, "securityContext.seccompProfile.type must be RuntimeDefault")
+        uid = str(image.get("user") or "").split(":")[0]
+        if str(security.get("runAsUser")) != uid:
+            self.error(where, f"runAsUser {security.get('runAsUser')} is not the image's USER {uid}")
+        env = {e["name"]: e.get("value") for e in c.get("env", [])}
+        if env.get("SAFETYMAP_ROBOTS_DIR", image["env"].get("SAFETYMAP_ROBOTS_DIR")) != \
+                image["env"].get("SAFETYMAP_ROBOTS_DIR"):
+            self.error(where, "SAFETYMAP_ROBOTS_DIR differs from the image's")
+
+        volumes = {v["name"]: v for v in pod.get("volumes", [])}
+        mounts = {m["mountPath"]: m["name"] for m in c.get("volumeMounts", [])}
+        pvc_where, pvc = objects["PersistentVolumeClaim"]
+        data = volumes.get(mounts.get("/data"), {})
+        if (data.get("persistentVolumeClaim") or {}).get("claimName") != pvc["metadata"]["name"]:
+            self.error(where, f"/data is not the PersistentVolumeClaim {pvc['metadata']['name']}")
+        cm_where, cm = objects["ConfigMap"]
+        config_path = values.get("config", "")
+        config_volume = volumes.get(mounts.get(os.path.dirname(config_path)), {})
+        if (config_volume.get("configMap") or {}).get("name") != cm["metadata"]["name"]:
+            self.error(where, f"--config {config_path} is not in the ConfigMap "
+                              f"{cm['metadata']['name']}")
+        key = os.path.basename(config_path)
+        if key not in cm.get("data", {}):
+            self.error(cm_where, f"data has no key '{key}' (the file --config names)")
+        else:
+            config = self.config(f"{cm_where} {key}", cm["data"][key])
+            self.db_on_volume(f"{cm_where} {key}", config, "/data")
+
+        svc_where, svc = objects["Service"]
+        if svc["spec"].get("selector") != {k: labels.get(k) for k in svc["spec"].get("selector", {})}:
+            self.error(svc_where, "selector does not match the Deployment's pod labels")
+        for p in svc["spec"].get("ports", []):
+            self.port(svc_where + " port", p.get("port"))
+            target = p.get("targetPort")
+            self.port(svc_where + " targetPort", named_ports.get(target, target))
+
+    # ---- systemd --------------------------------------------------------------------------------
+
+    def check_systemd(self):
+        where = "deploy/systemd/safetymapd.service"
+        section, entries = None, {}
+        for number, line in enumerate(self.read("deploy", "systemd", "safetymapd.service")
+                                      .splitlines(), 1):
+            line = line.strip()
+            if not line or line.startswith("#"):
+                continue
+            if re.fullmatch(r"\[[A-Za-z]+\]", line):
+                section = line[1:-1]
+                if section not in SYSTEMD_KEYS:
+                    self.error(where, f"line {number}: unknown section [{section}]")
+                continue
+            key, eq, value = line.partition("=")
+            if not eq or section is None:
+                self.error(where, f"line {number}: '{line}' is not KEY=VALUE in a section")
+                continue
+            if key not in SYSTEMD_KEYS.get(section, set()):
+                self.error(where, f"line {number}: unknown key {key} in [{section}]")
+            entries.setdefault(key, []).append(value)
+        for key, value in SYSTEMD_HARDENING.items():
+            if value not in entries.get(key, []):
+                self.error(where, f"hardening: want {key}={value}")
+        exec_start = shlex.split((entries.get("ExecStart") or [""])[0])
+        if not exec_start or exec_start[0] != "/usr/local/bin/safetymapd":
+            self.error(where, "ExecStart must run /usr/local/bin/safetymapd")
+        values = self.command(where + " ExecStart", exec_start)
+        config_path = values.get("config", "")
+        installed = self.read("deploy", "systemd", "safetymapd.service")
+        if f"deploy/systemd/safetymapd.json {config_path}" not in installed:
+            self.error(where, f"--config {config_path}: the install steps do not put "
+                              "deploy/systemd/safetymapd.json there")
+        config = self.config("deploy/systemd/safetymapd.json",
+                             self.read("deploy", "systemd", "safetymapd.json"))
+        state = (entries.get("StateDirectory") or [""])[0]
+        if os.path.dirname(config.get("db", "")) != f"/var/lib/{state}":
+            self.error("deploy/systemd/safetymapd.json",
+                       f"db '{config.get('db')}' is not in StateDirectory /var/lib/{state}")
+        for env in entries.get("Environment", []):
+            name, _, value = env.partition("=")
+            if name == "SAFETYMAP_ROBOTS_DIR" and f"{os.path.dirname(value)}/" not in installed:
+                self.error(where, f"SAFETYMAP_ROBOTS_DIR={value}: not where the install steps "
+                                  "copy robots/")
+
+    # ---- everything -----------------------------------------------------------------------------
+
+    def readme_install(self):
+        readme = self.read("README.md")
+        blocks = re.findall(r"```sh\n(.*?)```", readme, re.S)
+        commands = [b.strip() for b in blocks[:2]]
+        firsts = {c.split("&&")[0].strip() for c in commands}
+        if len(firsts) != 1:
+            self.error("README.md", "the two first commands do not start with the same install step")
+        return sorted(firsts)[0] if firsts else ""
+
+    def run(self):
+        image = self.check_dockerfile(self.readme_install())
+        self.check_compose(image)
+        self.check_kubernetes(image)
+        self.check_systemd()
+        values = {p for _, p in self.ports}
+        if values != {PORT}:
+            for where, p in self.ports:
+                if p != PORT:
+                    self.error(where, f"port {p} differs from {PORT} used elsewhere")
+        return self.errors
+
+
+# ---- mutants: each break of a copy must be reported with this text -----------------------------
+
+MUTANTS = [
+    ("deploy/kubernetes/service.yaml", "port: 50051", "port: 50052", "port 50052 differs"),
+    ("deploy/kubernetes/deployment.yaml", '"--config"', '"--confg"', "unknown flag --confg"),
+    ("deploy/kubernetes/configmap.yaml", '"threads"', '"worker-threads"',
+     "unknown setting 'worker-threads'"),
+    ("deploy/kubernetes/configmap.yaml", '"threads": 8', '"threads": -1', "rejects the config"),
+    ("deploy/kubernetes/deployment.yaml", "readOnlyRootFilesystem: true",
+     "readOnlyRootFilesystem: false", "readOnlyRootFilesystem must be true"),
+    ("deploy/kubernetes/deployment.yaml", "drop: [ALL]", "drop: [NET_RAW]",
+     "capabilities.drop must be [ALL]"),
+    ("deploy/kubernetes/deployment.yaml", "claimName: safetymap-data", "claimName: other",
+     "/data is not the PersistentVolumeClaim"),
+    ("deploy/kubernetes/deployment.yaml", "  replicas: 1", "  replicas: 1\n   bad: [", "does not parse"),
+    ("deploy/Dockerfile", "COPY robots/ ", "COPY robotz/ ", "COPY source 'robotz/' does not exist"),
+    ("deploy/Dockerfile", "RUN bash scripts/install-deps.sh",
+     "RUN apt-get update && apt-get install -y cmake", "never RUNs the README's install script"),
+    ("deploy/Dockerfile", "libsqlite3-0 ", "", "does not install libsqlite3-0"),
+    ("deploy/Dockerfile", "libfmt9", "libfmt9 libssl3", "installs libssl3, which holds no library"),
+    ("deploy/Dockerfile", '"health"', '"healthz"', "'safetymap health'"),
+    ("deploy/Dockerfile", "USER 10001:10001", "USER root", "non-root uid"),
+    ("deploy/Dockerfile", "EXPOSE 50051", "EXPOSE 8080", "port 8080 differs"),
+    ("deploy/Dockerfile", "-DSAFETYMAP_BUILD_BENCH=OFF", "-DSAFETYMAP_BUILD_BENCHES=OFF",
+     "-DSAFETYMAP_BUILD_BENCHES is not an option"),
+    ("deploy/Dockerfile", "build/client/safetymap /usr", "build/client/safetymapx /usr",
+     "the build has no client/safetymapx"),
+    ("deploy/Dockerfile.dockerignore", "**/__pycache__/", "robots", "excluded by the .dockerignore"),
+    ("deploy/safetymapd.json", '"/data/safetymap.db"', '"/var/safetymap.db"',
+     "is not on the volume /data"),
+    ("deploy/compose.yaml", "--no-progress", "--no-progres", "unknown flag --no-progres"),
+    ("deploy/compose.yaml", "robots/ur5e.urdf", "robots/ur10.urdf", "is not a robot the image ships"),
+    ("deploy/compose.yaml", "condition: service_healthy", "condition: service_started",
+     "must depend on safetymapd being healthy"),
+    ("deploy/compose.yaml", "services:", "services:\n\tbad", "does not parse"),
+    ("deploy/systemd/safetymapd.service", "ProtectSystem=strict", "ProtectSytem=strict",
+     "unknown key ProtectSytem"),
+    ("deploy/systemd/safetymapd.service", "NoNewPrivileges=yes", "NoNewPrivileges=no",
+     "want NoNewPrivileges=yes"),
+    ("deploy/systemd/safetymapd.json", '"/var/lib/safetymap/', '"/var/lib/other/',
+     "is not in StateDirectory"),
+    ("deploy/systemd/safetymapd.json", '"log-level": "info"', '"log-levl": "info"',
+     "unknown setting 'log-levl'"),
+]
+
+
+def copy_tree(source, dest):
+    for part in ("README.md", "deploy", "robots", "scripts", "engine/robot_source.cpp",
+                 "server/daemon.cpp"):
+        src, dst = os.path.join(source, part), os.path.join(dest, part)
+        os.makedirs(os.path.dirname(dst), exist_ok=True)
+        (shutil.copytree if os.path.isdir(src) else shutil.copy)(src, dst)
+
+
+def mutants(source, build):
+    failures = 0
+    with tempfile.TemporaryDirectory() as tmp:
+        pristine = os.path.join(tmp, "pristine")
+        copy_tree(source, pristine)
+        for file, old, new, expected in MUTANTS:
+            tree = os.path.join(tmp, "mutant")
+            shutil.rmtree(tree, ignore_errors=True)
+            shutil.copytree(pristine, tree)
+            path = os.path.join(tree, file)
+            with open(path, encoding="utf-8") as f:
+                text = f.read()
+            if text.count(old) != 1:
+                print(f"MUTANT SETUP {file}: '{old}' occurs {text.count(old)} times, want once")
+                failures += 1
+                continue
+            with open(path, "w", encoding="utf-8") as f:
+                f.write(text.replace(old, new))
+            errors = Checker(tree, build).run()
+            if any(expected in e for e in errors):
+                print(f"caught   {file}: '{old}' -> '{new}'")
+            else:
+                print(f"MISSED   {file}: '{old}' -> '{new}': want an error containing "
+                      f"'{expected}', got {errors}")
+                failures += 1
+    return failures
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--source", required=True)
+    parser.add_argument("--build", required=True)
+    parser.add_argument("--mutants", action="store_true")
+    args = parser.parse_args()
+    if args.mutants:
+        failures = mutants(args.source, args.build)
+        print(f"{len(MUTANTS) - failures} of {len(MUTANTS)} broken copies reported")
+        return 1 if failures else 0
+    errors = Checker(args.source, args.build).run()
+    for e in errors:
+        print(e)
+    print(f"deploy_check: {len(errors)} problem(s)")
+    return 1 if errors else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
