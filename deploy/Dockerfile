@@ -16,8 +16,9 @@ RUN cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release \
 FROM debian:bookworm-slim AS runtime
 RUN apt-get update -q \
  && apt-get install -y -q --no-install-recommends \
-      libgrpc++1.51 libgrpc29 libprotobuf32 libsqlite3-0 libspdlog1.10 libfmt9 \
-      liburdfdom-model3.0 libnlopt-cxx0 \
+      libgrpc++1.51 libgrpc29 libabsl20220623 libc-ares2 libre2-9 libssl3 libprotobuf32 \
+      libsqlite3-0 libspdlog1.10 libfmt9 \
+      liburdfdom-model3.0 libconsole-bridge1.0 libtinyxml2.6.2v5 libnlopt0 \
  && rm -rf /var/lib/apt/lists/* \
  && groupadd --system --gid 10001 safetymap \
  && useradd --system --uid 10001 --gid safetymap --home-dir /data --no-create-home \

@@ -8,7 +8,8 @@ services:
       context: ..
       dockerfile: deploy/Dockerfile
     image: safetymap:0.1.0
-    command: ["--config", "/etc/safetymap/safetymapd.json"]
+    # Only the cell's robot (below), not every shipped one.
+    command: ["--config", "/etc/safetymap/safetymapd.json", "--no-shipped-robots"]
     ports:
       - "127.0.0.1:50051:50051"
     volumes:

@@ -16,6 +16,11 @@ PACKAGES=(
   liborocos-kdl-dev libkdl-parser-dev
   # integration tests and the Python example client
   python3 python3-grpcio python3-protobuf openssl libxml2-utils
+  # deploy/ static check (tests/deploy parses the YAML)
+  python3-yaml
+  # sanitizer and fuzz builds in .ci/run: clang 14, its sanitizer and libFuzzer runtimes,
+  # llvm-symbolizer (llvm) for readable reports
+  clang libclang-rt-14-dev llvm
 )
 
 SUDO=""

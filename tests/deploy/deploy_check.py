@@ -395,18 +395,19 @@ class Checker:
         exe = self.binary(name)
         if exe not in _LIBRARIES:
             ldd = subprocess.run(["ldd", exe], capture_output=True, text=True, check=True).stdout
-            libs = re.findall(r"=> (/\S+)", ldd)
-            owners = {}
-            for lib in libs:
-                for candidate in (lib, os.path.realpath(lib)):
-                    owner = subprocess.run(["dpkg", "-S", candidate], capture_output=True,
-                                           text=True)
-                    if owner.returncode == 0:
-                        owners[lib] = owner.stdout.split(":")[0].strip()
-                        break
-                else:
-                    owners[lib] = None
-            _LIBRARIES[exe] = owners
+            candidates = {}
+            for lib in re.findall(r"=> (/\S+)", ldd):
+                real = os.path.realpath(lib)
+                # Merged /usr: dpkg knows each file under one of /lib and /usr/lib.
+                candidates[lib] = {lib, real, re.sub(r"^/usr/", "/", real), "/usr" + lib}
+            paths = sorted(set().union(*candidates.values())) if candidates else []
+            search = subprocess.run(["dpkg", "-S"] + paths, capture_output=True, text=True)
+            owner = {}
+            for line in search.stdout.splitlines():
+                package, _, path = line.partition(": ")
+                owner[path.strip()] = package.split(":")[0].strip()
+            _LIBRARIES[exe] = {lib: next((owner[c] for c in sorted(c_set) if c in owner), None)
+                               for lib, c_set in candidates.items()}
         return _LIBRARIES[exe]
 
     def runtime_packages(self, where, packages):
@@ -487,7 +488,7 @@ class Checker:
             self.error(where, "safetymapd must build deploy/Dockerfile with the repository root "
                               "as context")
         self.command(where + " safetymapd.command", ["safetymapd"] + list(server.get("command", [])))
-        if server.get("command", [None])[-1] != image.get("config_path"):
+        if server.get("command", [None, None])[1] != image.get("config_path"):
             self.error(where, "safetymapd.command --config is not the image's config file")
         for mapping in server.get("ports", []):
             self.port(where + " ports", str(mapping).split(":")[-1])
@@ -719,7 +720,8 @@ MUTANTS = [
     ("deploy/Dockerfile", "RUN bash scripts/install-deps.sh",
      "RUN apt-get update && apt-get install -y cmake", "never RUNs the README's install script"),
     ("deploy/Dockerfile", "libsqlite3-0 ", "", "does not install libsqlite3-0"),
-    ("deploy/Dockerfile", "libfmt9", "libfmt9 libssl3", "installs libssl3, which holds no library"),
+    ("deploy/Dockerfile", "libfmt9", "libfmt9 libnlopt-cxx0",
+     "installs libnlopt-cxx0, which holds no library"),
     ("deploy/Dockerfile", '"health"', '"healthz"', "'safetymap health'"),
     ("deploy/Dockerfile", "USER 10001:10001", "USER root", "non-root uid"),
     ("deploy/Dockerfile", "EXPOSE 50051", "EXPOSE 8080", "port 8080 differs"),
