@@ -23,8 +23,10 @@ if(SAFETYMAP_FUZZ)
                         "${CMAKE_CXX_COMPILER}: configure with -DCMAKE_CXX_COMPILER=clang++ "
                         "-DCMAKE_C_COMPILER=clang")
   endif()
-  if(SAFETYMAP_SANITIZE STREQUAL "thread")
-    message(FATAL_ERROR "SAFETYMAP_FUZZ: use SAFETYMAP_SANITIZE=address,undefined (or none), not thread")
+  # The coverage hooks of fuzzer-no-link live in the ASan/UBSan runtimes (the tests link them).
+  if(NOT SAFETYMAP_SANITIZE OR SAFETYMAP_SANITIZE STREQUAL "thread")
+    message(FATAL_ERROR "SAFETYMAP_FUZZ needs SAFETYMAP_SANITIZE=address,undefined (or address or "
+                        "undefined), not '${SAFETYMAP_SANITIZE}'")
   endif()
   add_compile_options(-fsanitize=fuzzer-no-link)
 endif()
