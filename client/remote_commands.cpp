@@ -622,8 +622,8 @@ int plot(const Args& args, std::ostream& err) {
   pb::GetMapResponse map;
   {
     grpc::ClientContext context;
-    apply_deadline(c, context);
-    check(service->GetMap(&context, get, &map));
+    const std::string request_id = prepare_call(c, context);
+    check(service->GetMap(&context, get, &map), request_id);
   }
   const pb::MapInfo& info = map.map();
   const pb::DirectionCell& cell = map.cuboids(0).directions(0);
@@ -633,8 +633,8 @@ int plot(const Args& args, std::ostream& err) {
   pb::GetRobotResponse robot;
   {
     grpc::ClientContext context;
-    apply_deadline(c, context);
-    check(service->GetRobot(&context, robot_request, &robot));
+    const std::string request_id = prepare_call(c, context);
+    check(service->GetRobot(&context, robot_request, &robot), request_id);
   }
 
   exporting::CuboidFigure figure;
@@ -657,8 +657,8 @@ int plot(const Args& args, std::ostream& err) {
     update.set_series_limit(kPlotSeriesLimit);
     pb::UpdatePayloadResponse response;
     grpc::ClientContext context;
-    apply_deadline(c, context);
-    check(service->UpdatePayload(&context, update, &response));
+    const std::string request_id = prepare_call(c, context);
+    check(service->UpdatePayload(&context, update, &response), request_id);
     print_warnings(response.warnings(), err);
     for (const pb::PointFigures& point : response.cells(0).points()) {
       figure.payload_points.push_back({point.name(), values(point.sample_mass_kg()), values(point.sample_velocity_mps())});
