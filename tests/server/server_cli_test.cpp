@@ -106,6 +106,87 @@ TEST_F(Cli, BuildMapShowsProgressThenMapAndPayload) {
   EXPECT_THAT(r.err, HasSubstr("FAILED_PRECONDITION: robot 'puma560' has no map with these parameters yet"));
 }
 
+TEST_F(Cli, RefinedBuildAndItsMapAsTableCsvAndJson) {
+  const std::string map_flags = "--robot puma560 --samples 1500 --seed 9 --direction 1,0,0 --refine 3,0 --refine-starts 2";
+  CliRun r = cli("build-map " + map_flags);
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("building ["));
+  EXPECT_THAT(r.err, HasSubstr("refining ["));
+  EXPECT_THAT(r.out, HasSubstr(" 1 directions, refined (built in"));
+  r = cli("map " + map_flags + " --cuboid 0 --cuboid 1 --region chest --csv");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, StartsWith("cuboid,index,direction,samples,mass_min_kg,mass_median_kg,mass_max_kg,"
+                                "omega_zero_median_mps,omega_free_median_mps,refined,refined_mass_min_kg,"
+                                "refined_mass_max_kg,refined_omega_zero_max_mps,refined_omega_free_max_mps,"
+                                "chest_safe_median_mps,chest_fraction_faster,chest_safe_min_mps\n"));
+  EXPECT_THAT(r.out, HasSubstr("\n0,"));
+  EXPECT_THAT(r.out, HasSubstr(",+x,"));
+  EXPECT_THAT(r.out, HasSubstr(",yes,"));  // cuboid 0
+  EXPECT_THAT(r.out, HasSubstr(",no,,,,,"));  // cuboid 1 is not refined
+  r = cli("map " + map_flags + " --cuboid 3");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("refined_mass_max_kg"));
+  r = cli("map " + map_flags + " --cuboid 3 --json");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("\"refine\":{\"enabled\":true,\"cuboids\":[0,3],\"starts\":2}"));
+  EXPECT_THAT(r.out, HasSubstr("\"reflected_mass_max_kg\":{\"sampled\":"));
+
+  r = cli("build-map --robot puma560 --refine 1,x");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("--refine: '1,x' must be all, off or comma-separated cuboid ids"));
+  r = cli("build-map --robot puma560 --refine-starts 3");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("--refine-starts needs --refine all or cuboid ids"));
+  r = cli("build-map --robot puma560 --refine all --refine-starts 0");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("--refine-starts: '0' must be an integer from 1 to 64"));
+}
+
+// `plot` from server data draws exactly what `local plot` draws from the server's database.
+TEST_F(Cli, PlotFromServerDataEqualsLocalPlot) {
+  CliRun r = cli("build-map --robot puma560 --samples 2500 --seed 13 --json --no-progress");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const std::string id_key = "\"map_id\":\"";
+  const std::size_t at = r.out.find(id_key);
+  ASSERT_NE(at, std::string::npos) << r.out;
+  const std::string map_id = r.out.substr(at + id_key.size(), r.out.find('"', at + id_key.size()) - at - id_key.size());
+  const std::vector<std::string> cases = {
+      "--cuboid 4",
+      "--cuboid 4 --direction-index 3 " + kPaperPayload + " --poi tool=0,0,0.1 --region chest --region hand_fingers",
+      "--cuboid 7 --direction-index 1 " + kPaperPayload + " --poi 0,0,0.1 --velocities --region chest --contact quasi_static",
+  };
+  for (std::size_t i = 0; i < cases.size(); ++i) {
+    SCOPED_TRACE(cases[i]);
+    const std::string remote_svg = dir_->file("remote" + std::to_string(i) + ".svg");
+    const std::string local_svg = dir_->file("local" + std::to_string(i) + ".svg");
+    const CliRun remote = cli("plot --map " + map_id + " " + cases[i] + " --out " + remote_svg);
+    ASSERT_EQ(remote.status, 0) << remote.err;
+    EXPECT_THAT(remote.err, HasSubstr("wrote " + remote_svg));
+    const CliRun local =
+        run_cli("local plot --db " + dir_->file("cli.db") + " --map " + map_id + " " + cases[i] + " --out " + local_svg);
+    ASSERT_EQ(local.status, 0) << local.err;
+    const std::string svg = read_text(remote_svg);
+    EXPECT_THAT(svg, StartsWith("<?xml"));
+    EXPECT_THAT(svg, HasSubstr("Safety Map, cuboid "));
+    if (i > 0) EXPECT_THAT(svg, HasSubstr("payload tip"));
+    EXPECT_EQ(svg, read_text(local_svg));
+  }
+  // By robot and parameters too.
+  r = cli("plot --robot puma560 --samples 2500 --seed 13 --cuboid 4 --out " + dir_->file("lookup.svg"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(read_text(dir_->file("lookup.svg")), read_text(dir_->file("remote0.svg")));
+
+  r = cli("plot --map " + map_id + " --out " + dir_->file("x.svg"));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("flag --cuboid is required"));
+  r = cli("plot --map " + map_id + " --cuboid 100000 --out " + dir_->file("x.svg"));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("INVALID_ARGUMENT: cuboids[0] = 100000 does not exist"));
+  r = cli("plot --map " + map_id + " --cuboid 1 --cuboid 2 --out " + dir_->file("x.svg"));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("flag --cuboid: give one cuboid to plot"));
+}
+
 TEST_F(Cli, QueryJsonEqualsLocalQueryJson) {
   const std::string q_file = dir_->file("qs.txt");
   std::ofstream(q_file) << "0.3,0.8,-1.2,0.4,0.9,0.2\n# comment\n0,0.5,-0.5,0.1,0.2,0.3\n1,1,-1,1,1,1\n";
