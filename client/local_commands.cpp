@@ -241,10 +241,13 @@ std::vector<FlagSpec> map_build_flags() {
   std::vector<FlagSpec> flags = with({
       {"samples", true, false, "configurations drawn (default 10000)"},
       {"seed", true, false, "random seed (default 1)"},
-      {"side", true, false, "cuboid side in m (default 0.25)"},
+      {"cuboid-side", true, false, "cuboid side in m (default 0.25)"},
+      {"side", true, false, "alias of --cuboid-side"},
       {"direction", true, true, "x,y,z: a motion direction (default +-x, +-y, +-z)"},
       {"reference-point", true, false, "x,y,z: binned point, tip axes (default the tip origin)"},
-      {"bounds", true, false, "xmin,ymin,zmin,xmax,ymax,zmax: workspace bounds in m"},
+      {"bounds-min", true, false, "x,y,z: drop samples below (m, base axes; with --bounds-max)"},
+      {"bounds-max", true, false, "x,y,z: drop samples above (m, base axes)"},
+      {"bounds", true, false, "xmin,ymin,zmin,xmax,ymax,zmax: alias of --bounds-min with --bounds-max"},
   });
   for (const FlagSpec& f : refine_flags()) flags.push_back(f);
   for (const FlagSpec& f : output_flags()) flags.push_back(f);
@@ -337,14 +340,21 @@ int build_map_command(const Args& args, std::ostream& out, std::ostream& err) {
   MapParams params;
   if (args.has("samples")) params.samples = int_flag(*args.get("samples"), "samples");
   if (args.has("seed")) params.seed = static_cast<std::uint64_t>(int_flag(*args.get("seed"), "seed"));
-  if (const auto side = args.number("side")) params.cuboid_side_m = *side;
+  if (args.has("cuboid-side") && args.has("side")) throw UsageError("give one of --cuboid-side and its alias --side");
+  if (const auto side = args.number(args.has("side") ? "side" : "cuboid-side")) params.cuboid_side_m = *side;
   if (args.has("direction")) {
     params.directions.clear();
     for (const std::string& d : args.all("direction")) params.directions.push_back(parse_numbers(d, "--direction", 3));
   }
   params.p_ER = vec3(args, "reference-point", Vec3::Zero());
+  if (args.has("bounds") && (args.has("bounds-min") || args.has("bounds-max"))) {
+    throw UsageError("give --bounds-min with --bounds-max, or their alias --bounds, not both");
+  }
+  if (args.has("bounds-min") != args.has("bounds-max")) throw UsageError("give --bounds-min and --bounds-max together");
   if (const auto b = args.numbers("bounds", 6)) {
     params.bounds = Eigen::AlignedBox3d(Vec3(b->head<3>()), Vec3(b->tail<3>()));
+  } else if (args.has("bounds-min")) {
+    params.bounds = Eigen::AlignedBox3d(vec3(args, "bounds-min", Vec3::Zero()), vec3(args, "bounds-max", Vec3::Zero()));
   }
   const BuildRefinement refine = refinement_from(args);
   BuildControl control;

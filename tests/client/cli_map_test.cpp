@@ -31,6 +31,53 @@ class CliMap : public ::testing::Test {
 const std::string kPayload =
     " --payload-mass 2 --payload-com 0.05,0.01,0.015 --payload-inertia 0.2,0.3,0.4,0,0,0";
 
+// One spelling for the local and the remote CLI (--cuboid-side, --bounds-min/--bounds-max); the
+// old local spelling (--side, --bounds) is an alias that names the same map.
+TEST_F(CliMap, MapFlagsShareTheRemoteSpellingAndKeepTheOldAlias) {
+  const std::string base = "local build-map --robot puma560 --db " + db_ + " --samples 800 ";
+  CliRun r = run(base + "--cuboid-side 0.3 --bounds-min -1,-1,-0.5 --bounds-max 1,1,1.5 --csv");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("map 1 of robot 'puma560'"));
+  EXPECT_THAT(r.err, HasSubstr("(built and stored)"));
+  r = run(base + "--side 0.3 --bounds -1,-1,-0.5,1,1,1.5 --csv");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("map 1 of robot 'puma560'"));
+  EXPECT_THAT(r.err, HasSubstr("(already stored)"));
+  r = run(base + "--side 0.2");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("map 2 of robot 'puma560'"));
+
+  r = run(base + "--side 0.3 --cuboid-side 0.3");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("give one of --cuboid-side and its alias --side"));
+  r = run(base + "--bounds -1,-1,-1,1,1,1 --bounds-min -1,-1,-1 --bounds-max 1,1,1");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("give --bounds-min with --bounds-max, or their alias --bounds, not both"));
+  r = run(base + "--bounds-min -1,-1,-1");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("give --bounds-min and --bounds-max together"));
+}
+
+TEST_F(CliMap, RefinedBuildAddsRefinedColumnsAndIsItsOwnMap) {
+  const std::string base = "local build-map --robot puma560 --db " + db_ + " --samples 800 --direction 0,0,1 ";
+  CliRun r = run(base + "--refine 2 --refine-starts 1 --region chest --csv");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("refining map: 100 %"));
+  EXPECT_THAT(r.err, HasSubstr("map 1 of robot 'puma560': 800 samples in "));
+  EXPECT_THAT(r.err, HasSubstr(" cuboids, 1 cells refined (built and stored)"));
+  EXPECT_THAT(r.out, HasSubstr(",omega_free_mps_max,refined,reflected_mass_kg_refined_min,"
+                               "reflected_mass_kg_refined_max,omega_zero_mps_refined_max,"
+                               "omega_free_mps_refined_max,chest_permitted,"));
+  EXPECT_THAT(r.out, HasSubstr("\r\n2,"));
+  r = run(base + "--csv");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("map 2 of robot 'puma560'"));  // unrefined: another map
+  EXPECT_THAT(r.out, ::testing::Not(HasSubstr("refined")));
+  r = run(base + "--refine none");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("--refine: 'none' must be all, off or comma-separated cuboid ids"));
+}
+
 TEST_F(CliMap, BuildOnceThenFromTheStoreAndApplyAPayload) {
   CliRun r = run("local build-map --robot puma560 --db " + db_ + " --samples 3000 --csv");
   ASSERT_EQ(r.status, 0) << r.err;
