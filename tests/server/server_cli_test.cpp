@@ -168,7 +168,9 @@ TEST_F(Cli, PlotFromServerDataEqualsLocalPlot) {
     const std::string svg = read_text(remote_svg);
     EXPECT_THAT(svg, StartsWith("<?xml"));
     EXPECT_THAT(svg, HasSubstr("Safety Map, cuboid "));
-    if (i > 0) EXPECT_THAT(svg, HasSubstr("payload tip"));
+    if (i > 0) {
+      EXPECT_THAT(svg, HasSubstr("payload tip"));
+    }
     EXPECT_EQ(svg, read_text(local_svg));
   }
   // By robot and parameters too.

@@ -207,8 +207,9 @@ TEST_F(StorageFailures, ReadOnlyStoreNeedsAnExistingCurrentSchema) {
   tamper("SELECT 1");  // creates an empty database file
   EXPECT_STORAGE_ERROR(SqliteStore store(path_, options), ErrorKind::kIncompatibleSchema,
                        "open " + path_ +
-                           ": database schema version 0 is older than this build (2) and the "
-                           "store is read-only; open it read-write once to migrate");
+                           ": database schema version 0 is older than this build (" +
+                           std::to_string(SqliteStore::schema_version()) +
+                           ") and the store is read-only; open it read-write once to migrate");
   EXPECT_STORAGE_ERROR(SqliteStore store(":memory:", options), ErrorKind::kInvalidArgument,
                        "open :memory:: an in-memory store cannot be read-only");
 }
