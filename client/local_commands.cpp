@@ -359,9 +359,13 @@ int build_map_command(const Args& args, std::ostream& out, std::ostream& err) {
   const BuildRefinement refine = refinement_from(args);
   BuildControl control;
   if (args.has("threads")) control.threads = int_flag(*args.get("threads"), "threads");
-  control.progress = [&err](BuildPhase phase, double f) {
+  int shown = -1;  // phase * 1000 + percent last printed
+  control.progress = [&err, &shown](BuildPhase phase, double f) {
+    const int percent = static_cast<int>(100 * f), key = static_cast<int>(phase) * 1000 + percent;
+    if (key == shown) return;
+    shown = key;
     err << "\r" << (phase == BuildPhase::kSampling ? "building map: " : "refining map: ")
-        << std::setw(3) << static_cast<int>(100 * f) << " %" << std::flush;
+        << std::setw(3) << percent << " %" << std::flush;
   };
   const engine::MapHandle handle = service.build_map(robot.record.id, params, control, refine);
   err << "\rmap " << handle.record.id << " of robot '" << robot.record.name << "': "
