@@ -247,7 +247,8 @@ std::vector<FlagSpec> map_build_flags() {
       {"reference-point", true, false, "x,y,z: binned point, tip axes (default the tip origin)"},
       {"bounds-min", true, false, "x,y,z: drop samples below (m, base axes; with --bounds-max)"},
       {"bounds-max", true, false, "x,y,z: drop samples above (m, base axes)"},
-      {"bounds", true, false, "xmin,ymin,zmin,xmax,ymax,zmax: alias of --bounds-min with --bounds-max"},
+      {"bounds", true, false,
+       "xmin,ymin,zmin,xmax,ymax,zmax: alias of --bounds-min with --bounds-max"},
   });
   for (const FlagSpec& f : refine_flags()) flags.push_back(f);
   for (const FlagSpec& f : output_flags()) flags.push_back(f);
@@ -340,8 +341,10 @@ int build_map_command(const Args& args, std::ostream& out, std::ostream& err) {
   MapParams params;
   if (args.has("samples")) params.samples = int_flag(*args.get("samples"), "samples");
   if (args.has("seed")) params.seed = static_cast<std::uint64_t>(int_flag(*args.get("seed"), "seed"));
-  if (args.has("cuboid-side") && args.has("side")) throw UsageError("give one of --cuboid-side and its alias --side");
-  if (const auto side = args.number(args.has("side") ? "side" : "cuboid-side")) params.cuboid_side_m = *side;
+  if (args.has("cuboid-side") && args.has("side"))
+    throw UsageError("give one of --cuboid-side and its alias --side");
+  if (const auto side = args.number(args.has("side") ? "side" : "cuboid-side"))
+    params.cuboid_side_m = *side;
   if (args.has("direction")) {
     params.directions.clear();
     for (const std::string& d : args.all("direction")) params.directions.push_back(parse_numbers(d, "--direction", 3));
@@ -350,11 +353,13 @@ int build_map_command(const Args& args, std::ostream& out, std::ostream& err) {
   if (args.has("bounds") && (args.has("bounds-min") || args.has("bounds-max"))) {
     throw UsageError("give --bounds-min with --bounds-max, or their alias --bounds, not both");
   }
-  if (args.has("bounds-min") != args.has("bounds-max")) throw UsageError("give --bounds-min and --bounds-max together");
+  if (args.has("bounds-min") != args.has("bounds-max"))
+    throw UsageError("give --bounds-min and --bounds-max together");
   if (const auto b = args.numbers("bounds", 6)) {
     params.bounds = Eigen::AlignedBox3d(Vec3(b->head<3>()), Vec3(b->tail<3>()));
   } else if (args.has("bounds-min")) {
-    params.bounds = Eigen::AlignedBox3d(vec3(args, "bounds-min", Vec3::Zero()), vec3(args, "bounds-max", Vec3::Zero()));
+    params.bounds = Eigen::AlignedBox3d(vec3(args, "bounds-min", Vec3::Zero()),
+                                        vec3(args, "bounds-max", Vec3::Zero()));
   }
   const BuildRefinement refine = refinement_from(args);
   BuildControl control;
@@ -368,17 +373,28 @@ int build_map_command(const Args& args, std::ostream& out, std::ostream& err) {
         << std::setw(3) << percent << " %" << std::flush;
   };
   const engine::MapHandle handle = service.build_map(robot.record.id, params, control, refine);
-  err << "\rmap " << handle.record.id << " of robot '" << robot.record.name << "': "
-      << handle.map->size() << " samples in " << handle.map->cuboids.size() << " cuboids"
-      << (handle.refinement ? ", " + std::to_string(handle.refinement->cells.size()) + " cells refined" : "")
+  err << "\rmap " << handle.record.id << " of robot '" << robot.record.name
+      << "': " << handle.map->size() << " samples in " << handle.map->cuboids.size() << " cuboids"
+      << (handle.refinement
+              ? ", " + std::to_string(handle.refinement->cells.size()) + " cells refined"
+              : "")
       << (handle.existed ? " (already stored)" : " (built and stored)") << "\n";
   IsoOptions iso{args.all("region"), contact_from(args)};
-  std::vector<std::string> columns = {"cuboid_id", "ix", "iy", "iz", "direction_index", "count",
-                                      "reflected_mass_kg_median", "omega_zero_mps_median", "omega_free_mps_median"};
+  std::vector<std::string> columns = {"cuboid_id",
+                                      "ix",
+                                      "iy",
+                                      "iz",
+                                      "direction_index",
+                                      "count",
+                                      "reflected_mass_kg_median",
+                                      "omega_zero_mps_median",
+                                      "omega_free_mps_median"};
   if (handle.refinement) {
-    columns.insert(columns.end(), {"reflected_mass_kg_max", "reflected_mass_kg_refined_max", "omega_free_mps_refined_max"});
+    columns.insert(columns.end(), {"reflected_mass_kg_max", "reflected_mass_kg_refined_max",
+                                   "omega_free_mps_refined_max"});
   }
-  emit(out, args, exporting::cuboid_summary_table(*handle.map, iso, handle.refinement.get()), columns);
+  emit(out, args, exporting::cuboid_summary_table(*handle.map, iso, handle.refinement.get()),
+       columns);
   return 0;
 }
 

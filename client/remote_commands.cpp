@@ -231,7 +231,8 @@ std::vector<PointOfInterest> points_from(const Args& args) {
   std::vector<PointOfInterest> points;
   for (const std::string& text : args.all("poi")) {
     const auto eq = text.find('=');
-    const std::string name = eq == std::string::npos ? "poi" + std::to_string(points.size()) : text.substr(0, eq);
+    const std::string name =
+        eq == std::string::npos ? "poi" + std::to_string(points.size()) : text.substr(0, eq);
     const std::string xyz = eq == std::string::npos ? text : text.substr(eq + 1);
     points.push_back({name, parse_numbers(xyz, "--poi", 3)});
   }
@@ -412,7 +413,8 @@ int build_map(const Args& args, std::ostream& out, std::ostream& err) {
     if (message.has_progress() && show) {
       if (drew && message.progress().phase() == pb::BUILD_PHASE_REFINING && !refining) err << "\n";
       refining = message.progress().phase() == pb::BUILD_PHASE_REFINING;
-      progress_bar(err, message.progress().phase(), message.progress().fraction(), message.progress().elapsed_s());
+      progress_bar(err, message.progress().phase(), message.progress().fraction(),
+                   message.progress().elapsed_s());
       drew = true;
     }
     if (message.has_result()) result = message.result();
@@ -429,7 +431,8 @@ int build_map(const Args& args, std::ostream& out, std::ostream& err) {
       << " cuboids of " << num(m.params().cuboid_side_m(), false) << " m, "
       << m.params().directions_size() << " directions"
       << (m.params().has_refine() ? std::string(", refined") : std::string()) << " ("
-      << (result->from_cache() ? "from the store" : "built in " + num(result->build_time_s(), false) + " s")
+      << (result->from_cache() ? "from the store"
+                               : "built in " + num(result->build_time_s(), false) + " s")
       << ")\n";
   return 0;
 }
@@ -492,8 +495,8 @@ int map(const Args& args, std::ostream& out) {
                                      "mass_max_kg", "omega_zero_median_mps", "omega_free_median_mps"};
   const bool refined = response.map().params().has_refine();
   if (refined) {
-    for (const char* h : {"refined", "refined_mass_min_kg", "refined_mass_max_kg", "refined_omega_zero_max_mps",
-                          "refined_omega_free_max_mps"}) {
+    for (const char* h : {"refined", "refined_mass_min_kg", "refined_mass_max_kg",
+                          "refined_omega_zero_max_mps", "refined_omega_free_max_mps"}) {
       header.push_back(h);
     }
   }
@@ -606,7 +609,8 @@ int plot(const Args& args, std::ostream& err) {
   const Connection c = connection_from(args, kDefaultDeadlineS);
   if (!args.has("cuboid")) throw UsageError("flag --cuboid is required");
   if (args.all("cuboid").size() > 1) throw UsageError("flag --cuboid: give one cuboid to plot");
-  if (args.all("direction-index").size() > 1) throw UsageError("flag --direction-index: give one direction to plot");
+  if (args.all("direction-index").size() > 1)
+    throw UsageError("flag --direction-index: give one direction to plot");
   const std::string path = args.required("out");
   const int cuboid = static_cast<int>(integer(args, "cuboid", 0));
   const int direction = static_cast<int>(integer(args, "direction-index", 0));
@@ -639,8 +643,10 @@ int plot(const Args& args, std::ostream& err) {
   exporting::CuboidFigure figure;
   figure.robot_name = robot.robot().name();
   figure.cuboid = cuboid;
-  figure.direction_label = exporting::direction_label(convert::from_proto(info.params().directions(direction)));
-  figure.payload_free = {"payload-free tip", values(cell.sample_reflected_mass_kg()), values(cell.sample_omega_free_mps())};
+  figure.direction_label =
+      exporting::direction_label(convert::from_proto(info.params().directions(direction)));
+  figure.payload_free = {"payload-free tip", values(cell.sample_reflected_mass_kg()),
+                         values(cell.sample_omega_free_mps())};
   if (payload) {
     pb::UpdatePayloadRequest update;
     update.mutable_map()->set_map_id(info.map_id());
@@ -660,7 +666,8 @@ int plot(const Args& args, std::ostream& err) {
     check(service->UpdatePayload(&context, update, &response));
     print_warnings(response.warnings(), err);
     for (const pb::PointFigures& point : response.cells(0).points()) {
-      figure.payload_points.push_back({point.name(), values(point.sample_mass_kg()), values(point.sample_velocity_mps())});
+      figure.payload_points.push_back(
+          {point.name(), values(point.sample_mass_kg()), values(point.sample_velocity_mps())});
     }
     figure.payload_mass_kg = payload->mass_kg;
   }
@@ -847,7 +854,8 @@ const std::vector<Command>& commands() {
               {"name", true, false, "robot name (required)"},
               {"base", true, false, "base link (default: the URDF root)"},
               {"tip", true, false, "tip link (default: the single leaf)"},
-              {"velocity-limit", true, true, "JOINT=VALUE: override a joint velocity limit (rad/s, m/s)"},
+              {"velocity-limit", true, true,
+               "JOINT=VALUE: override a joint velocity limit (rad/s, m/s)"},
               {"armature", true, true, "JOINT=VALUE: rotor inertia added to M_ii (kg m^2)"},
               {"armature-file", true, false, "JSON object of joint name to rotor inertia"}},
              false),
@@ -867,19 +875,24 @@ const std::vector<Command>& commands() {
        [](const Args& a, std::ostream& o, std::ostream&) { return map(a, o); }},
       {"payload", "apply a payload to a stored map",
        flags(concat(concat(selection_flags(), map_param_flags()),
-                    concat(payload_flags(), {{"velocities", false, false, "also omega_zero, omega_free and lever arm"}})),
+                    concat(payload_flags(), {{"velocities", false, false,
+                                              "also omega_zero, omega_free and lever arm"}})),
              true),
        payload},
-      {"query", "query configurations (same flags and JSON as local query, with --robot NAME_OR_ID)",
+      {"query",
+       "query configurations (same flags and JSON as local query, with --robot NAME_OR_ID)",
        query_flags(), query},
       {"health", "check the server's grpc.health.v1 status (exit 0 when SERVING)",
        flags({{"service", true, false, "service name (default: the whole server)"}}, false),
        [](const Args& a, std::ostream& o, std::ostream&) { return health_check(a, o); }},
-      {"plot", "draw the Safety Map picture of one cuboid (SVG) from server data, as local plot does",
-       concat(concat(concat(selection_flags(), map_param_flags()),
-                     concat(payload_flags(), {{"velocities", false, false, "payload series: omega_free at each point"},
-                                              {"out", true, false, "SVG file to write (required)"}})),
-              connection_flags()),
+      {"plot",
+       "draw the Safety Map picture of one cuboid (SVG) from server data, as local plot does",
+       concat(
+           concat(concat(selection_flags(), map_param_flags()),
+                  concat(payload_flags(),
+                         {{"velocities", false, false, "payload series: omega_free at each point"},
+                          {"out", true, false, "SVG file to write (required)"}})),
+           connection_flags()),
        [](const Args& a, std::ostream&, std::ostream& e) { return plot(a, e); }},
   };
   return list;

@@ -87,8 +87,7 @@ std::map<std::string, JointOverride> Service::parse_overrides_json(const std::st
   return out;
 }
 
-std::string Service::params_hash(const MapParams& params, int dof,
-                                 const BuildRefinement& refine) {
+std::string Service::params_hash(const MapParams& params, int dof, const BuildRefinement& refine) {
   return storage::sha256_hex(encode_params(params, dof) + refinement_identity(refine));
 }
 

@@ -48,7 +48,7 @@ struct Robot {
 struct MapHandle {
   storage::MapRecord record;
   std::shared_ptr<const SafetyMap> map;
-  BuildRefinement refine;                          // how the map was built (off: no refinement)
+  BuildRefinement refine;                           // how the map was built (off: no refinement)
   std::shared_ptr<const MapRefinement> refinement;  // its refined cells; null when off
   bool existed = false;  // true when found in the store rather than built now
 };

@@ -17,10 +17,14 @@ constexpr std::array<const char*, 4> kFigures = {"mass_max", "mass_min", "omega_
 template <typename Cell>
 auto& extreme(Cell& cell, int figure) {
   switch (figure) {
-    case 0: return cell.mass_max;
-    case 1: return cell.mass_min;
-    case 2: return cell.omega_zero_max;
-    default: return cell.omega_free_max;
+    case 0:
+      return cell.mass_max;
+    case 1:
+      return cell.mass_min;
+    case 2:
+      return cell.omega_zero_max;
+    default:
+      return cell.omega_free_max;
   }
 }
 
@@ -66,11 +70,13 @@ BuildRefinement refinement_from_params_json(const std::string& params_json) {
   if (it == doc.object().end() || !it->second.is_object()) return out;
   out.enabled = true;
   const JsonObject& refine = it->second.object();
-  if (const auto starts = refine.find("starts"); starts != refine.end() && starts->second.is_number()) {
+  if (const auto starts = refine.find("starts");
+      starts != refine.end() && starts->second.is_number()) {
     out.starts = static_cast<int>(starts->second.number());
   }
   if (const auto cuboids = refine.find("cuboids");
-      cuboids != refine.end() && std::holds_alternative<std::shared_ptr<JsonArray>>(cuboids->second.value)) {
+      cuboids != refine.end() &&
+      std::holds_alternative<std::shared_ptr<JsonArray>>(cuboids->second.value)) {
     for (const JsonValue& c : cuboids->second.array()) {
       if (c.is_number()) out.cuboids.push_back(static_cast<int>(c.number()));
     }

@@ -139,8 +139,9 @@ Table cuboid_summary_table(const SafetyMap& map, const IsoOptions& iso,
     add_stats_columns(t.columns, f);
   }
   if (refinement) {
-    for (const char* c : {"refined", "reflected_mass_kg_refined_min", "reflected_mass_kg_refined_max",
-                          "omega_zero_mps_refined_max", "omega_free_mps_refined_max"}) {
+    for (const char* c :
+         {"refined", "reflected_mass_kg_refined_min", "reflected_mass_kg_refined_max",
+          "omega_zero_mps_refined_max", "omega_free_mps_refined_max"}) {
       t.columns.emplace_back(c);
     }
   }

@@ -49,11 +49,11 @@ std::string safety_map_svg(const SafetyMapPlot& plot);
 struct CuboidFigure {
   std::string robot_name;
   int cuboid = 0;
-  std::string direction_label;          // direction_label(u)
-  Series payload_free;                  // map_series(map, cuboid, direction)
+  std::string direction_label;  // direction_label(u)
+  Series payload_free;          // map_series(map, cuboid, direction)
   std::optional<double> payload_mass_kg;
-  std::vector<Series> payload_points;   // "tip" first, then each point of interest
-  bool velocities_at_points = false;    // the payload series use omega_free at each point
+  std::vector<Series> payload_points;  // "tip" first, then each point of interest
+  bool velocities_at_points = false;   // the payload series use omega_free at each point
   std::vector<std::string> iso_regions;
   ContactType contact = ContactType::kTransient;
 };

@@ -4,8 +4,8 @@
 #include <limits>
 
 #include "core/common/error.hpp"
-#include "export/svg.hpp"
 #include "export/csv_json.hpp"
+#include "export/svg.hpp"
 #include "export/svg_util.hpp"
 
 namespace safetymap::exporting {
@@ -118,13 +118,13 @@ SafetyMapPlot cuboid_plot(const CuboidFigure& figure) {
   }
   plot.iso_regions = figure.iso_regions;
   plot.contact = figure.contact;
-  plot.title = "Safety Map, cuboid " + std::to_string(figure.cuboid) + ", u = " + figure.direction_label;
-  plot.subtitle = figure.robot_name +
-                  (figure.payload_mass_kg
-                       ? ", with a " + format_number(*figure.payload_mass_kg) + " kg payload"
-                       : "") +
-                  (figure.velocities_at_points ? "; omega free at each point"
-                                               : "; omega free at the tip");
+  plot.title =
+      "Safety Map, cuboid " + std::to_string(figure.cuboid) + ", u = " + figure.direction_label;
+  plot.subtitle =
+      figure.robot_name +
+      (figure.payload_mass_kg ? ", with a " + format_number(*figure.payload_mass_kg) + " kg payload"
+                              : "") +
+      (figure.velocities_at_points ? "; omega free at each point" : "; omega free at the tip");
   return plot;
 }
 

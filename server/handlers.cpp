@@ -189,8 +189,8 @@ void Handlers::get_map(const pb::GetMapRequest& request, pb::GetMapResponse& res
   const std::vector<int> directions = select_indices(request.directions(), D, "directions");
   std::int64_t series_samples = 0;
   for (int c : cuboids) {
-    series_samples += static_cast<std::int64_t>(map.cuboids[static_cast<std::size_t>(c)].samples.size() *
-                                                directions.size());
+    series_samples += static_cast<std::int64_t>(
+        map.cuboids[static_cast<std::size_t>(c)].samples.size() * directions.size());
   }
   check_series(request.series_limit(), series_samples);
   for (int c : cuboids) {
@@ -212,14 +212,17 @@ void Handlers::get_map(const pb::GetMapRequest& request, pb::GetMapResponse& res
       to_proto(s.reflected_mass_kg, cell->mutable_reflected_mass_kg());
       to_proto(s.omega_zero_mps, cell->mutable_omega_zero_mps());
       to_proto(s.omega_free_mps, cell->mutable_omega_free_mps());
-      const CuboidRefinement* refined = handle.refinement ? find_cell(*handle.refinement, c, d) : nullptr;
+      const CuboidRefinement* refined =
+          handle.refinement ? find_cell(*handle.refinement, c, d) : nullptr;
       if (refined) to_proto(*refined, cell->mutable_refined());
       if (!iso.regions.empty()) {
-        for (const RegionSummary& r : map_iso_summaries(map, c, d, iso, refined)) to_proto(r, cell->add_regions());
+        for (const RegionSummary& r : map_iso_summaries(map, c, d, iso, refined))
+          to_proto(r, cell->add_regions());
       }
       if (request.series_limit() > 0) {
         for (std::int32_t k : cuboid.samples) {
-          const std::size_t at = static_cast<std::size_t>(k) * static_cast<std::size_t>(D) + static_cast<std::size_t>(d);
+          const std::size_t at = static_cast<std::size_t>(k) * static_cast<std::size_t>(D) +
+                                 static_cast<std::size_t>(d);
           cell->add_sample_reflected_mass_kg(map.reflected_mass_kg[at]);
           cell->add_sample_omega_free_mps(map.omega_free_mps[at]);
         }
@@ -254,12 +257,15 @@ void Handlers::update_payload(const pb::UpdatePayloadRequest& request,
   const engine::MapHandle handle = select_map(request.map());
   if (request.series_limit() != 0) {
     const SafetyMap& map = *handle.map;
-    const std::vector<int> cuboids = select_indices(request.cuboids(), static_cast<int>(map.cuboids.size()), "cuboids");
-    const std::vector<int> directions = select_indices(request.directions(), map.num_directions(), "directions");
+    const std::vector<int> cuboids =
+        select_indices(request.cuboids(), static_cast<int>(map.cuboids.size()), "cuboids");
+    const std::vector<int> directions =
+        select_indices(request.directions(), map.num_directions(), "directions");
     std::int64_t samples = 0;
-    for (int c : cuboids) samples += static_cast<std::int64_t>(map.cuboids[static_cast<std::size_t>(c)].samples.size());
-    check_series(request.series_limit(),
-                 samples * static_cast<std::int64_t>(directions.size()) * (1 + request.points_size()));
+    for (int c : cuboids)
+      samples += static_cast<std::int64_t>(map.cuboids[static_cast<std::size_t>(c)].samples.size());
+    check_series(request.series_limit(), samples * static_cast<std::int64_t>(directions.size()) *
+                                             (1 + request.points_size()));
   }
   to_proto(handle.record, handle.map.get(), response.mutable_map());
   const PayloadMapResult result = service_.payload_on_map(handle.record.id, payload, options);
@@ -281,7 +287,8 @@ void Handlers::update_payload(const pb::UpdatePayloadRequest& request,
       }
       for (const RegionSummary& r : p.regions) to_proto(r, point->add_regions());
       point->mutable_sample_mass_kg()->Add(p.sample_mass_kg.begin(), p.sample_mass_kg.end());
-      point->mutable_sample_velocity_mps()->Add(p.sample_velocity_mps.begin(), p.sample_velocity_mps.end());
+      point->mutable_sample_velocity_mps()->Add(p.sample_velocity_mps.begin(),
+                                                p.sample_velocity_mps.end());
     }
   }
 }

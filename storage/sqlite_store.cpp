@@ -580,9 +580,9 @@ std::vector<RefinedExtremeRow> SqliteStore::read_refined(std::int64_t map_id) co
   return impl_->read(kOperation, [&](Database& db) {
     Statement exists(db, "SELECT 1 FROM maps WHERE id = ?", kOperation);
     if (!exists.bind(1, map_id).step()) {
-      throw StorageError(ErrorKind::kNotFound, 0,
-                         std::string(kOperation) + ": map " + std::to_string(map_id) +
-                             " not found");
+      throw StorageError(
+          ErrorKind::kNotFound, 0,
+          std::string(kOperation) + ": map " + std::to_string(map_id) + " not found");
     }
     Statement select(db,
                      "SELECT cuboid, direction, figure, sampled, sampled_sample, refined, q, "

@@ -50,11 +50,11 @@ struct Blob {
 struct RefinedExtremeRow {
   std::int32_t cuboid = 0;
   std::int32_t direction = 0;
-  std::string figure;  // "mass_max", "mass_min", "omega_zero_max" or "omega_free_max"
-  double sampled = 0.0;             // NaN is stored as NULL and read back as NaN
+  std::string figure;    // "mass_max", "mass_min", "omega_zero_max" or "omega_free_max"
+  double sampled = 0.0;  // NaN is stored as NULL and read back as NaN
   std::int64_t sampled_sample = -1;
   double refined = 0.0;
-  std::vector<double> q;            // stored as little-endian binary64
+  std::vector<double> q;  // stored as little-endian binary64
   std::array<double, 3> reference_point_m{};
   bool improved = false;
   std::int64_t evaluations = 0;

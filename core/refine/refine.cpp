@@ -662,8 +662,8 @@ BuildRefinement validated(const BuildRefinement& refinement) {
   }
   for (std::size_t i = 0; i < out.cuboids.size(); ++i) {
     if (out.cuboids[i] < 0) {
-      throw InvalidInput("refine_cuboids[" + std::to_string(i) + "] = " +
-                         std::to_string(out.cuboids[i]) + " must be >= 0");
+      throw InvalidInput("refine_cuboids[" + std::to_string(i) +
+                         "] = " + std::to_string(out.cuboids[i]) + " must be >= 0");
     }
   }
   std::sort(out.cuboids.begin(), out.cuboids.end());

@@ -52,14 +52,16 @@ TEST_F(CliMap, MapFlagsShareTheRemoteSpellingAndKeepTheOldAlias) {
   EXPECT_THAT(r.err, HasSubstr("give one of --cuboid-side and its alias --side"));
   r = run(base + "--bounds -1,-1,-1,1,1,1 --bounds-min -1,-1,-1 --bounds-max 1,1,1");
   EXPECT_EQ(r.status, 2);
-  EXPECT_THAT(r.err, HasSubstr("give --bounds-min with --bounds-max, or their alias --bounds, not both"));
+  EXPECT_THAT(r.err,
+              HasSubstr("give --bounds-min with --bounds-max, or their alias --bounds, not both"));
   r = run(base + "--bounds-min -1,-1,-1");
   EXPECT_EQ(r.status, 2);
   EXPECT_THAT(r.err, HasSubstr("give --bounds-min and --bounds-max together"));
 }
 
 TEST_F(CliMap, RefinedBuildAddsRefinedColumnsAndIsItsOwnMap) {
-  const std::string base = "local build-map --robot puma560 --db " + db_ + " --samples 800 --direction 0,0,1 ";
+  const std::string base =
+      "local build-map --robot puma560 --db " + db_ + " --samples 800 --direction 0,0,1 ";
   CliRun r = run(base + "--refine 2 --refine-starts 1 --region chest --csv");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_THAT(r.err, HasSubstr("refining map: 100 %"));

@@ -341,8 +341,10 @@ TEST(Refine, MapIsoFiguresTakeTheRefinedEnvelopeWhereItExists) {
     EXPECT_FALSE(none[r].refined);
     EXPECT_EQ(none[r].safe_velocity_mps.min, sampled[r].safe_velocity_mps.min);
     EXPECT_TRUE(refined[r].refined);
-    const double low = safe_velocity(cell.mass_max.refined, iso.regions[r], iso.contact).v_max_m_per_s;
-    const double high = safe_velocity(cell.mass_min.refined, iso.regions[r], iso.contact).v_max_m_per_s;
+    const double low =
+        safe_velocity(cell.mass_max.refined, iso.regions[r], iso.contact).v_max_m_per_s;
+    const double high =
+        safe_velocity(cell.mass_min.refined, iso.regions[r], iso.contact).v_max_m_per_s;
     EXPECT_EQ(refined[r].safe_velocity_mps.min, low);
     EXPECT_EQ(refined[r].safe_velocity_mps.max, high);
     EXPECT_LT(refined[r].safe_velocity_mps.min, sampled[r].safe_velocity_mps.min);  // mass max grew
@@ -365,15 +367,16 @@ TEST(Refine, BuildRefinementIsValidatedAndCanonical) {
   off.starts = 9;
   EXPECT_EQ(validated(off), BuildRefinement{});  // off has one identity
   r.starts = 65;
-  EXPECT_THAT([&] { validated(r); }, ::testing::ThrowsMessage<InvalidInput>("refine_starts = 65 must be 1 to 64"));
+  EXPECT_THAT([&] { validated(r); },
+              ::testing::ThrowsMessage<InvalidInput>("refine_starts = 65 must be 1 to 64"));
   r.starts = 4;
   r.cuboids = {1, -1};
-  EXPECT_THAT([&] { validated(r); }, ::testing::ThrowsMessage<InvalidInput>("refine_cuboids[1] = -1 must be >= 0"));
+  EXPECT_THAT([&] { validated(r); },
+              ::testing::ThrowsMessage<InvalidInput>("refine_cuboids[1] = -1 must be >= 0"));
   r.cuboids = {static_cast<int>(puma_map().cuboids.size())};
   EXPECT_THAT([&] { check_cuboids(r, puma_map()); },
-              ::testing::ThrowsMessage<InvalidInput>(::testing::HasSubstr("refine_cuboids: cuboid " +
-                                                                           std::to_string(r.cuboids[0]) +
-                                                                           " does not exist")));
+              ::testing::ThrowsMessage<InvalidInput>(::testing::HasSubstr(
+                  "refine_cuboids: cuboid " + std::to_string(r.cuboids[0]) + " does not exist")));
 }
 
 // ------------------------------------------------------------ progress, cancel, bad input

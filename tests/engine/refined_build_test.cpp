@@ -3,8 +3,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include <filesystem>
 #include <unistd.h>
+#include <filesystem>
 
 #include "core/common/error.hpp"
 #include "engine/service.hpp"
@@ -87,8 +87,8 @@ TEST(RefinedBuild, IsItsOwnMapStoredWithItsExtremesAndReloadedBitExact) {
     ASSERT_FALSE(seen.empty());
     EXPECT_EQ(seen.front().first, BuildPhase::kSampling);
     EXPECT_EQ(seen.back(), std::pair(BuildPhase::kRefining, 1.0));
-    const auto first_refining = std::find_if(seen.begin(), seen.end(),
-                                             [](const auto& p) { return p.first == BuildPhase::kRefining; });
+    const auto first_refining = std::find_if(
+        seen.begin(), seen.end(), [](const auto& p) { return p.first == BuildPhase::kRefining; });
     ASSERT_NE(first_refining, seen.begin());
     EXPECT_EQ(std::prev(first_refining)->second, 1.0);
     EXPECT_TRUE(std::all_of(first_refining, seen.end(),
@@ -100,7 +100,8 @@ TEST(RefinedBuild, IsItsOwnMapStoredWithItsExtremesAndReloadedBitExact) {
     ASSERT_EQ(refined.refinement->cells.size(), 4u);
     const int D = refined.map->num_directions();
     for (const CuboidRefinement& cell : refined.refinement->cells) {
-      const DirectionSummary& s = refined.map->summaries[static_cast<std::size_t>(cell.cuboid * D + cell.direction)];
+      const DirectionSummary& s =
+          refined.map->summaries[static_cast<std::size_t>(cell.cuboid * D + cell.direction)];
       EXPECT_GE(cell.mass_max.refined, s.reflected_mass_kg.max);  // never below the samples
       EXPECT_EQ(cell.mass_max.sampled, s.reflected_mass_kg.max);
       EXPECT_LE(cell.mass_min.refined, s.reflected_mass_kg.min);
@@ -111,7 +112,8 @@ TEST(RefinedBuild, IsItsOwnMapStoredWithItsExtremesAndReloadedBitExact) {
     EXPECT_EQ(count_rows(path, "map_refined_extremes"), 4 * 4);
 
     // Found again under the same refinement (cuboid order does not matter), not under another.
-    EXPECT_EQ(service.find_map(puma, small_params(), refine_cuboids({1, 4}))->record.id, refined.record.id);
+    EXPECT_EQ(service.find_map(puma, small_params(), refine_cuboids({1, 4}))->record.id,
+              refined.record.id);
     EXPECT_EQ(service.find_map(puma, small_params())->record.id, plain.record.id);
     EXPECT_FALSE(service.find_map(puma, small_params(), refine_cuboids({1, 4}, 3)));
   }
@@ -132,8 +134,9 @@ TEST(RefinedBuild, SameResultWhateverTheThreadCount) {
     service.register_shipped_robots();
     BuildControl control;
     control.threads = threads;
-    results.push_back(*service.build_map(service.robot("puma560").record.id, small_params(), control,
-                                         refine_cuboids({0, 2, 5}))
+    results.push_back(*service
+                           .build_map(service.robot("puma560").record.id, small_params(), control,
+                                      refine_cuboids({0, 2, 5}))
                            .refinement);
   }
   expect_same(results[0], results[1]);
@@ -153,7 +156,8 @@ TEST(RefinedBuild, CancelledWhileRefiningStoresNothing) {
   };
   BuildRefinement all;
   all.enabled = true;
-  EXPECT_THROW(service.build_map(service.robot("puma560").record.id, small_params(), control, all), Cancelled);
+  EXPECT_THROW(service.build_map(service.robot("puma560").record.id, small_params(), control, all),
+               Cancelled);
   EXPECT_TRUE(service.list_maps(std::nullopt).empty());
   EXPECT_EQ(count_rows(path, "map_refined_extremes"), 0);
 }
@@ -168,7 +172,8 @@ TEST(RefinedBuild, AFailedStoreLeavesNeitherMapNorRefinedRows) {
     storage::SqliteStore store(path, options);
     Service service(store);
     service.register_shipped_robots();
-    EXPECT_THROW(service.build_map(service.robot("puma560").record.id, small_params(), {}, refine_cuboids({0})),
+    EXPECT_THROW(service.build_map(service.robot("puma560").record.id, small_params(), {},
+                                   refine_cuboids({0})),
                  std::runtime_error);
   }
   EXPECT_EQ(count_rows(path, "maps"), 0);
@@ -186,7 +191,8 @@ TEST(RefinedBuild, BadRefinementNamesTheField) {
   EXPECT_THAT([&] { service.build_map(puma, small_params(), {}, refine_cuboids({-2})); },
               ::testing::ThrowsMessage<InvalidInput>("refine_cuboids[0] = -2 must be >= 0"));
   EXPECT_THAT([&] { service.build_map(puma, small_params(), {}, refine_cuboids({100000})); },
-              ::testing::ThrowsMessage<InvalidInput>(HasSubstr("refine_cuboids: cuboid 100000 does not exist")));
+              ::testing::ThrowsMessage<InvalidInput>(
+                  HasSubstr("refine_cuboids: cuboid 100000 does not exist")));
   EXPECT_TRUE(service.list_maps(std::nullopt).empty());
 }
 

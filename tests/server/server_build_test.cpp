@@ -158,7 +158,8 @@ TEST_F(Build, RefinedMapHasARefiningPhaseItsOwnIdentityAndRefinedCells) {
       ASSERT_EQ(cell.regions_size(), 1);
       EXPECT_TRUE(cell.regions(0).refined());
       EXPECT_EQ(cell.regions(0).safe_velocity_mps().min(),
-                safe_velocity(r.reflected_mass_max_kg().refined(), "chest", ContactType::kTransient).v_max_m_per_s);
+                safe_velocity(r.reflected_mass_max_kg().refined(), "chest", ContactType::kTransient)
+                    .v_max_m_per_s);
     }
   }
   pb::GetMapRequest plain_get = get;
@@ -173,7 +174,8 @@ TEST_F(Build, RefinementAndSeriesErrorsNameTheField) {
   params.mutable_refine()->add_cuboids(1);
   BuildRun run = build(*stub_, "puma560", params);
   EXPECT_EQ(run.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_EQ(run.status.error_message(), "refine: cuboids or starts given but refine.enabled is false");
+  EXPECT_EQ(run.status.error_message(),
+            "refine: cuboids or starts given but refine.enabled is false");
   params.mutable_refine()->set_enabled(true);
   params.mutable_refine()->set_starts(0);
   run = build(*stub_, "puma560", params);
@@ -205,9 +207,10 @@ TEST_F(Build, RefinementAndSeriesErrorsNameTheField) {
   get.set_series_limit(499);
   grpc::Status status = stub_->GetMap(context().get(), get, &map);
   EXPECT_EQ(status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
-  EXPECT_EQ(status.error_message(),
-            "series: the selected cells hold 500 samples, more than series_limit = 499; choose fewer "
-            "cuboids or directions");
+  EXPECT_EQ(
+      status.error_message(),
+      "series: the selected cells hold 500 samples, more than series_limit = 499; choose fewer "
+      "cuboids or directions");
   get.set_series_limit(-1);
   status = stub_->GetMap(context().get(), get, &map);
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);

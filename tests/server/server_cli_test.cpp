@@ -107,7 +107,8 @@ TEST_F(Cli, BuildMapShowsProgressThenMapAndPayload) {
 }
 
 TEST_F(Cli, RefinedBuildAndItsMapAsTableCsvAndJson) {
-  const std::string map_flags = "--robot puma560 --samples 1500 --seed 9 --direction 1,0,0 --refine 3,0 --refine-starts 2";
+  const std::string map_flags =
+      "--robot puma560 --samples 1500 --seed 9 --direction 1,0,0 --refine 3,0 --refine-starts 2";
   CliRun r = cli("build-map " + map_flags);
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_THAT(r.err, HasSubstr("building ["));
@@ -115,13 +116,14 @@ TEST_F(Cli, RefinedBuildAndItsMapAsTableCsvAndJson) {
   EXPECT_THAT(r.out, HasSubstr(" 1 directions, refined (built in"));
   r = cli("map " + map_flags + " --cuboid 0 --cuboid 1 --region chest --csv");
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_THAT(r.out, StartsWith("cuboid,index,direction,samples,mass_min_kg,mass_median_kg,mass_max_kg,"
-                                "omega_zero_median_mps,omega_free_median_mps,refined,refined_mass_min_kg,"
-                                "refined_mass_max_kg,refined_omega_zero_max_mps,refined_omega_free_max_mps,"
-                                "chest_safe_median_mps,chest_fraction_faster,chest_safe_min_mps\n"));
+  EXPECT_THAT(
+      r.out, StartsWith("cuboid,index,direction,samples,mass_min_kg,mass_median_kg,mass_max_kg,"
+                        "omega_zero_median_mps,omega_free_median_mps,refined,refined_mass_min_kg,"
+                        "refined_mass_max_kg,refined_omega_zero_max_mps,refined_omega_free_max_mps,"
+                        "chest_safe_median_mps,chest_fraction_faster,chest_safe_min_mps\n"));
   EXPECT_THAT(r.out, HasSubstr("\n0,"));
   EXPECT_THAT(r.out, HasSubstr(",+x,"));
-  EXPECT_THAT(r.out, HasSubstr(",yes,"));  // cuboid 0
+  EXPECT_THAT(r.out, HasSubstr(",yes,"));     // cuboid 0
   EXPECT_THAT(r.out, HasSubstr(",no,,,,,"));  // cuboid 1 is not refined
   r = cli("map " + map_flags + " --cuboid 3");
   ASSERT_EQ(r.status, 0) << r.err;
@@ -149,11 +151,14 @@ TEST_F(Cli, PlotFromServerDataEqualsLocalPlot) {
   const std::string id_key = "\"map_id\":\"";
   const std::size_t at = r.out.find(id_key);
   ASSERT_NE(at, std::string::npos) << r.out;
-  const std::string map_id = r.out.substr(at + id_key.size(), r.out.find('"', at + id_key.size()) - at - id_key.size());
+  const std::string map_id =
+      r.out.substr(at + id_key.size(), r.out.find('"', at + id_key.size()) - at - id_key.size());
   const std::vector<std::string> cases = {
       "--cuboid 4",
-      "--cuboid 4 --direction-index 3 " + kPaperPayload + " --poi tool=0,0,0.1 --region chest --region hand_fingers",
-      "--cuboid 7 --direction-index 1 " + kPaperPayload + " --poi 0,0,0.1 --velocities --region chest --contact quasi_static",
+      "--cuboid 4 --direction-index 3 " + kPaperPayload +
+          " --poi tool=0,0,0.1 --region chest --region hand_fingers",
+      "--cuboid 7 --direction-index 1 " + kPaperPayload +
+          " --poi 0,0,0.1 --velocities --region chest --contact quasi_static",
   };
   for (std::size_t i = 0; i < cases.size(); ++i) {
     SCOPED_TRACE(cases[i]);
@@ -162,8 +167,8 @@ TEST_F(Cli, PlotFromServerDataEqualsLocalPlot) {
     const CliRun remote = cli("plot --map " + map_id + " " + cases[i] + " --out " + remote_svg);
     ASSERT_EQ(remote.status, 0) << remote.err;
     EXPECT_THAT(remote.err, HasSubstr("wrote " + remote_svg));
-    const CliRun local =
-        run_cli("local plot --db " + dir_->file("cli.db") + " --map " + map_id + " " + cases[i] + " --out " + local_svg);
+    const CliRun local = run_cli("local plot --db " + dir_->file("cli.db") + " --map " + map_id +
+                                 " " + cases[i] + " --out " + local_svg);
     ASSERT_EQ(local.status, 0) << local.err;
     const std::string svg = read_text(remote_svg);
     EXPECT_THAT(svg, StartsWith("<?xml"));
@@ -174,7 +179,8 @@ TEST_F(Cli, PlotFromServerDataEqualsLocalPlot) {
     EXPECT_EQ(svg, read_text(local_svg));
   }
   // By robot and parameters too.
-  r = cli("plot --robot puma560 --samples 2500 --seed 13 --cuboid 4 --out " + dir_->file("lookup.svg"));
+  r = cli("plot --robot puma560 --samples 2500 --seed 13 --cuboid 4 --out " +
+          dir_->file("lookup.svg"));
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_EQ(read_text(dir_->file("lookup.svg")), read_text(dir_->file("remote0.svg")));
 

@@ -206,8 +206,7 @@ TEST_F(StorageFailures, ReadOnlyStoreNeedsAnExistingCurrentSchema) {
                        "open " + path_ + ": unable to open database file");
   tamper("SELECT 1");  // creates an empty database file
   EXPECT_STORAGE_ERROR(SqliteStore store(path_, options), ErrorKind::kIncompatibleSchema,
-                       "open " + path_ +
-                           ": database schema version 0 is older than this build (" +
+                       "open " + path_ + ": database schema version 0 is older than this build (" +
                            std::to_string(SqliteStore::schema_version()) +
                            ") and the store is read-only; open it read-write once to migrate");
   EXPECT_STORAGE_ERROR(SqliteStore store(":memory:", options), ErrorKind::kInvalidArgument,
