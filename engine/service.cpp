@@ -261,6 +261,7 @@ MapHandle Service::build_map(std::int64_t robot_id, const MapParams& params_in,
     if (control.progress) control.progress(1.0);
     return handle;
   }
+  store_.check_writable("put map");  // before computing a map that could not be stored
   auto map = std::make_shared<SafetyMap>(safetymap::build_map(*r.model, params, control));
   storage::NewMap row;
   row.robot_id = robot_id;

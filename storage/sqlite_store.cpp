@@ -191,11 +191,7 @@ struct SqliteStore::Impl {
   // read-only or failing file is named in the error, with the size limit when one is set.
   template <typename Body>
   auto write(std::string_view operation, Body&& body) {
-    if (!writer) {
-      throw StorageError(
-          ErrorKind::kReadOnly, SQLITE_READONLY,
-          std::string(operation) + ": the database " + path + " is read-only (opened read-only)");
-    }
+    check_writable(operation);
     std::lock_guard lock(writer_mutex);
     try {
       return in_transaction(*writer, Transaction::Mode::kImmediate, operation, body);
@@ -213,6 +209,14 @@ struct SqliteStore::Impl {
                  " bytes (" + options.max_size_name + ")";
     }
     throw StorageError(kind, error.sqlite_code(), message);
+  }
+
+  void check_writable(std::string_view operation) const {
+    if (!writer) {
+      throw StorageError(
+          ErrorKind::kReadOnly, SQLITE_READONLY,
+          std::string(operation) + ": the database " + path + " is read-only (opened read-only)");
+    }
   }
 
   void after_write(std::string_view step) const {
@@ -569,6 +573,10 @@ void SqliteStore::verify_map(std::int64_t map_id) const {
                              ", computed " + computed + ")");
     }
   });
+}
+
+void SqliteStore::check_writable(std::string_view operation) const {
+  impl_->check_writable(operation);
 }
 
 }  // namespace safetymap::storage

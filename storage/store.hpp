@@ -116,6 +116,10 @@ class Store {
   virtual std::vector<Blob> read_blobs(std::int64_t map_id, std::string_view kind) const = 0;
   /// Re-verifies every blob of a map and the map checksum; throws kCorrupt or kNotFound.
   virtual void verify_map(std::int64_t map_id) const = 0;
+
+  /// Throws the kReadOnly error that `operation` would throw on a store opened read-only, so
+  /// that a caller can refuse work whose result it could not store.
+  virtual void check_writable(std::string_view operation) const = 0;
 };
 
 }  // namespace safetymap::storage

@@ -244,8 +244,10 @@ TEST_F(ReadOnly, UnwritableFileIsServedReadOnly) {
   EXPECT_EQ(reg.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
   EXPECT_THAT(reg.error_message(),
               AllOf(HasSubstr("put robot: the database " + db_), HasSubstr(named)));
-  const BuildRun fresh = build(*stub, "puma560", small_map(500, 2));
+  // Refused before computing: not one progress message for a map of many seconds.
+  const BuildRun fresh = build(*stub, "puma560", small_map(200000, 2));
   EXPECT_EQ(fresh.status.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_THAT(fresh.messages, ::testing::IsEmpty());
   EXPECT_THAT(fresh.status.error_message(),
               AllOf(HasSubstr("put map: the database " + db_), HasSubstr(named)));
   const grpc::Status del = delete_robot(*stub, "ur5e");

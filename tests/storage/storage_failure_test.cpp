@@ -168,6 +168,8 @@ TEST_F(StorageFailures, ReadOnlyFileServesReadsAndRefusesWrites) {
     EXPECT_STORAGE_ERROR(
         store.delete_robot(robot_.id), ErrorKind::kReadOnly,
         "delete robot: the database " + path_ + " is read-only (opened read-only)");
+    EXPECT_STORAGE_ERROR(store.check_writable("build map"), ErrorKind::kReadOnly,
+                         "build map: the database " + path_ + " is read-only (opened read-only)");
     // An existing map or robot is still found without writing anything.
     EXPECT_EQ(store.put_map(map_), record);
     EXPECT_EQ(store.put_robot(make_robot("arm")), robot_);

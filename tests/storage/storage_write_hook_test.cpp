@@ -35,6 +35,7 @@ class StorageWriteHook : public ::testing::Test {
 
 TEST_F(StorageWriteHook, NamesEveryChangingStatementInOrder) {
   SqliteStore store(path_, options_);
+  EXPECT_NO_THROW(store.check_writable("put map"));
   const RobotRecord robot = store.put_robot(make_robot("arm"));
   const MapRecord map = store.put_map(make_map(robot.id, "p", 2, 100, 1));
   EXPECT_TRUE(store.delete_map(map.id));
