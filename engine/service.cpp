@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 #include "core/common/error.hpp"
@@ -104,7 +105,17 @@ std::string Service::params_json(const MapParams& p) {
   return out + "}";
 }
 
-Robot Service::register_robot(const RobotSpec& spec) {
+// Robots already stored or shipped were accepted once: their URDF size limits (links,
+// joints, XML depth) may have been higher then, so only the chain limit applies to them.
+ModelLimits Service::trusted_limits() const {
+  ModelLimits limits = limits_.model;
+  limits.max_links = limits.max_joints = limits.max_xml_depth = std::numeric_limits<int>::max();
+  return limits;
+}
+
+Robot Service::register_robot(const RobotSpec& spec) { return register_robot(spec, limits_.model); }
+
+Robot Service::register_robot(const RobotSpec& spec, const ModelLimits& model_limits) {
   if (spec.name.empty()) throw InvalidInput("name: a robot needs a name");
   if (all_digits(spec.name)) {
     throw InvalidInput("name '" + spec.name + "' is all digits; names must not look like ids");
@@ -118,7 +129,7 @@ Robot Service::register_robot(const RobotSpec& spec) {
   options.base_link = spec.base_link;
   options.tip_link = spec.tip_link;
   options.overrides = spec.overrides;
-  options.limits = limits_.model;
+  options.limits = model_limits;
   auto model = std::make_shared<const Model>(load_urdf_string(spec.urdf, options));
   storage::NewRobot row;
   row.name = spec.name;
@@ -141,7 +152,7 @@ std::vector<std::string> Service::register_shipped_robots() {
     RobotSpec spec;
     spec.name = name;
     spec.urdf = text.str();
-    register_robot(spec);
+    register_robot(spec, trusted_limits());
     names.push_back(name);
   }
   return names;
@@ -158,7 +169,7 @@ std::shared_ptr<const Model> Service::model_for(const storage::RobotRecord& reco
   options.base_link = record.base_link;
   options.tip_link = record.tip_link;
   options.overrides = parse_overrides_json(record.overrides_json);
-  options.limits = limits_.model;
+  options.limits = trusted_limits();
   auto model = std::make_shared<const Model>(load_urdf_string(record.urdf, options));
   std::lock_guard lock(mutex_);
   return models_.emplace(record.id, model).first->second;

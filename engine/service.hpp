@@ -59,7 +59,7 @@ class Service {
  public:
   Service(storage::Store& store, ServiceLimits limits = {});
 
-  /// Validates by loading the model; same content returns the stored robot.
+  /// Validates by loading the model (with limits.model); same content returns the stored robot.
   Robot register_robot(const RobotSpec& spec);
   /// Registers the robots shipped in robots/ under their file stems; returns their names.
   std::vector<std::string> register_shipped_robots();
@@ -94,6 +94,8 @@ class Service {
   static std::map<std::string, JointOverride> parse_overrides_json(const std::string& json);
 
  private:
+  Robot register_robot(const RobotSpec& spec, const ModelLimits& model_limits);
+  ModelLimits trusted_limits() const;
   std::shared_ptr<const Model> model_for(const storage::RobotRecord& record);
   std::shared_ptr<const SafetyMap> cached(std::int64_t map_id);
   void remember(std::int64_t map_id, std::shared_ptr<const SafetyMap> map);

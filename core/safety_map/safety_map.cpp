@@ -69,6 +69,10 @@ MapParams validated(const MapParams& params, const MapLimits& limits) {
   if (!params.p_ER.allFinite()) {
     throw InvalidInput("reference_point_m = " + vec_text(params.p_ER) + " is not finite");
   }
+  if (params.p_ER.cwiseAbs().maxCoeff() > kMaxLengthM) {
+    throw InvalidInput("reference_point_m = " + vec_text(params.p_ER) + " is more than " +
+                       format_number(kMaxLengthM) + " m from the tip");
+  }
   if (params.bounds) {
     const Eigen::AlignedBox3d& b = *params.bounds;
     if (!b.min().allFinite() || !b.max().allFinite() || (b.min().array() >= b.max().array()).any()) {

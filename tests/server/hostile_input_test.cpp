@@ -352,13 +352,13 @@ TEST_F(Hostile, NegativeZeroAndHugeMassesAndNonPsdInertia) {
   // Magnitudes whose products would overflow to infinite masses that look like results.
   q = base_query();
   *q.mutable_payload()->mutable_com_m() = vec(1e10, 0, 0);
-  expect_invalid("far centre of mass", q, "payload.com_m is more than 1000 m from the tip");
+  expect_invalid("far centre of mass", q, "payload.com_m is more than 1e+03 m from the tip");
   q = base_query();
   q.mutable_payload()->mutable_inertia_kgm2()->set_izz(1e308);
   expect_invalid("huge inertia", q, "payload.inertia_kgm2 has an entry beyond 1e+09");
   q = base_query();
   *q.mutable_points(0)->mutable_position_m() = vec(0, 1e300, 0);
-  expect_invalid("far point", q, "is more than 1000 m from the tip");
+  expect_invalid("far point", q, "poi[0] is more than 1e+03 m from the tip");
   q = base_query();
   q.mutable_payload()->mutable_inertia_kgm2()->set_ixx(-1);
   expect_invalid("negative moment", q, "payload.inertia_kgm2 is not positive semi-definite");
@@ -383,7 +383,7 @@ TEST_F(Hostile, NegativeZeroAndHugeMassesAndNonPsdInertia) {
                  robot_with_urdf("<robot name='m'><link name='a'/>" + urdf_link("b") +
                                  "<joint name='j' type='revolute'><parent link='a'/><child link='b'/><origin xyz='1e300 0 0'/>"
                                  "<axis xyz='0 0 1'/><limit lower='-1' upper='1' effort='1' velocity='1'/></joint></robot>"),
-                 "joint 'j': origin (1e+300, 0, 0) is more than 1000 m away");
+                 "joint 'j': origin (1e+300, 0, 0) is more than 1e+03 m away");
   expect_invalid("non-PSD link inertia",
                  robot_with_link("<inertial><mass value='1'/><inertia ixx='1' ixy='5' ixz='0' iyy='1' iyz='0' izz='1'/></inertial>"),
                  "link 'b': inertia is not positive semi-definite");
@@ -415,7 +415,7 @@ TEST_F(Hostile, IntegersAndEnumsOutOfRange) {
   expect_invalid("tiny side", b, "cuboid_side_m = 1e-300");
   b = base_build();
   *b.mutable_params()->mutable_reference_point_m() = vec(1e300, 0, 0);
-  expect_invalid("far reference point", b, "more than 2^31 cuboids");
+  expect_invalid("far reference point", b, "reference_point_m = (1e+300, 0, 0) is more than 1e+03 m");
   b = base_build();
   *b.mutable_params()->mutable_bounds_m()->mutable_min_m() = vec(4, 4, 4);
   expect_invalid("inverted bounds", b, "bounds: min (4, 4, 4) must be finite and below max");
@@ -436,7 +436,7 @@ TEST_F(Hostile, IntegersAndEnumsOutOfRange) {
   expect_invalid("contact enum", g, "contact: unknown value 99");
   pb::UpdatePayloadRequest u = base_update_payload();
   u.set_cuboids(0, -7);
-  expect_invalid("payload cuboid", u, "cuboids");
+  expect_invalid("payload cuboid", u, "-7");
   pb::QueryPointRequest q = base_query();
   q.set_method(static_cast<pb::UpdateMethod>(-3));
   expect_invalid("method enum", q, "method: unknown value -3");
@@ -495,7 +495,7 @@ TEST_F(Hostile, BrokenUrdfs) {
                  "(--max-urdf-bytes)");
   // Deep nesting would overflow the parser's stack: refused before parsing.
   expect_refused("100 000 levels", robot_with_urdf(chain_urdf(2, "revolute", nested_elements(100000))),
-                 grpc::StatusCode::RESOURCE_EXHAUSTED, "nests elements 100002 deep, more than the limit max_xml_depth = 64");
+                 grpc::StatusCode::RESOURCE_EXHAUSTED, "nests elements 100001 deep, more than the limit max_xml_depth = 64");
   expect_refused("500 000 levels, no robot", robot_with_urdf(nested_elements(500000)),
                  grpc::StatusCode::RESOURCE_EXHAUSTED, "(--max-xml-depth)");
   std::string many_links = "<robot name='many'>";
