@@ -63,7 +63,8 @@ std::string read_private_file(const std::string& path) {
   std::string text;
   char buffer[4096];
   ssize_t n = 0;
-  while ((n = ::read(fd, buffer, sizeof(buffer))) > 0) text.append(buffer, static_cast<std::size_t>(n));
+  while ((n = ::read(fd, buffer, sizeof(buffer))) > 0)
+    text.append(buffer, static_cast<std::size_t>(n));
   if (n < 0) throw std::runtime_error(flag + ": cannot read it");
   return text;
 }
@@ -76,10 +77,13 @@ Role parse_role(std::string_view word, const std::string& where) {
 
 }  // namespace
 
-const char* role_name(Role role) { return role == Role::kAdmin ? "admin" : "reader"; }
+const char* role_name(Role role) {
+  return role == Role::kAdmin ? "admin" : "reader";
+}
 
 Role required_role(std::string_view method) {
-  for (const char* reader : {"ListRobots", "GetRobot", "ListMaps", "GetMap", "UpdatePayload", "QueryPoint"}) {
+  for (const char* reader :
+       {"ListRobots", "GetRobot", "ListMaps", "GetMap", "UpdatePayload", "QueryPoint"}) {
     if (method == reader) return Role::kReader;
   }
   return Role::kAdmin;  // RegisterRobot, DeleteRobot, BuildMap, and anything added later
@@ -87,11 +91,13 @@ Role required_role(std::string_view method) {
 
 void TokenTable::add(Role role, std::string_view token, const std::string& where) {
   if (!is_b64token(token) || token.size() > kMaxTokenLength) {
-    throw std::runtime_error(where + ": a token must be letters, digits and -._~+/ (then any '='), at most " +
-                             std::to_string(kMaxTokenLength) + " characters");
+    throw std::runtime_error(
+        where + ": a token must be letters, digits and -._~+/ (then any '='), at most " +
+        std::to_string(kMaxTokenLength) + " characters");
   }
   if (token.size() < kMinTokenLength) {
-    throw std::runtime_error(where + ": a token must have at least " + std::to_string(kMinTokenLength) +
+    throw std::runtime_error(where + ": a token must have at least " +
+                             std::to_string(kMinTokenLength) +
                              " characters (e.g. `openssl rand -hex 32`)");
   }
   Role existing = Role::kReader;
@@ -108,9 +114,11 @@ TokenTable TokenTable::load(const std::string& tokens_file) {
     for (int number = 1; std::getline(lines, line); ++number) {
       const std::string_view content = trim(line);
       if (content.empty() || content.front() == '#') continue;
-      const std::string where = "--tokens-file '" + tokens_file + "' line " + std::to_string(number);
+      const std::string where =
+          "--tokens-file '" + tokens_file + "' line " + std::to_string(number);
       const std::size_t gap = content.find_first_of(" \t");
-      if (gap == std::string_view::npos) throw std::runtime_error(where + ": expected 'ROLE TOKEN'");
+      if (gap == std::string_view::npos)
+        throw std::runtime_error(where + ": expected 'ROLE TOKEN'");
       const std::string_view token = trim(content.substr(gap));
       if (token.find_first_of(" \t") != std::string_view::npos) {
         throw std::runtime_error(where + ": expected 'ROLE TOKEN' (two words)");
@@ -118,7 +126,8 @@ TokenTable TokenTable::load(const std::string& tokens_file) {
       table.add(parse_role(content.substr(0, gap), where), token, where);
     }
     if (!table.enabled()) {
-      throw std::runtime_error("--tokens-file '" + tokens_file + "': no token in it (lines 'admin TOKEN' or 'reader TOKEN')");
+      throw std::runtime_error("--tokens-file '" + tokens_file +
+                               "': no token in it (lines 'admin TOKEN' or 'reader TOKEN')");
     }
   }
   for (const auto& [variable, role] :
@@ -148,7 +157,8 @@ bool TokenTable::find(std::string_view token, Role& role) const {
   unsigned found = 0, admin = 0;
   for (const Entry& e : entries_) {
     unsigned diff = 0;
-    for (std::size_t i = 0; i < digest.size(); ++i) diff |= static_cast<unsigned>(digest[i] ^ e.digest[i]);
+    for (std::size_t i = 0; i < digest.size(); ++i)
+      diff |= static_cast<unsigned>(digest[i] ^ e.digest[i]);
     const unsigned match = 1u & ((diff - 1u) >> 8);  // 1 when diff == 0 (diff < 256)
     found |= match;
     admin |= match & static_cast<unsigned>(e.role == Role::kAdmin);
@@ -157,8 +167,9 @@ bool TokenTable::find(std::string_view token, Role& role) const {
   return found != 0;
 }
 
-grpc::Status TokenTable::authorize(const std::multimap<grpc::string_ref, grpc::string_ref>& metadata,
-                                   std::string_view method) const {
+grpc::Status TokenTable::authorize(
+    const std::multimap<grpc::string_ref, grpc::string_ref>& metadata,
+    std::string_view method) const {
   if (!enabled()) return grpc::Status::OK;
   const auto [first, last] = metadata.equal_range("authorization");
   if (first == last) {
@@ -174,14 +185,17 @@ grpc::Status TokenTable::authorize(const std::multimap<grpc::string_ref, grpc::s
   for (std::size_t i = 0; bearer && i < kScheme.size(); ++i) {
     bearer = std::tolower(static_cast<unsigned char>(value[i])) == kScheme[i];
   }
-  if (!bearer) return {grpc::StatusCode::UNAUTHENTICATED, "authorization: expected 'Bearer <token>'"};
+  if (!bearer)
+    return {grpc::StatusCode::UNAUTHENTICATED, "authorization: expected 'Bearer <token>'"};
   Role role = Role::kReader;
   if (!find(trim(value.substr(kScheme.size())), role)) {
-    return {grpc::StatusCode::UNAUTHENTICATED, "authorization: the bearer token is not known to this server"};
+    return {grpc::StatusCode::UNAUTHENTICATED,
+            "authorization: the bearer token is not known to this server"};
   }
   const Role needed = required_role(method);
   if (needed == Role::kAdmin && role != Role::kAdmin) {
-    return {grpc::StatusCode::PERMISSION_DENIED, std::string(method) + " needs the admin role; the token has the " +
+    return {grpc::StatusCode::PERMISSION_DENIED, std::string(method) +
+                                                     " needs the admin role; the token has the " +
                                                      role_name(role) + " role"};
   }
   return grpc::Status::OK;

@@ -30,7 +30,8 @@ std::string random_token(const std::string& prefix) {
   return prefix + hex;
 }
 
-std::string write_file(const TempDir& dir, const std::string& name, const std::string& text, mode_t mode) {
+std::string write_file(const TempDir& dir, const std::string& name, const std::string& text,
+                       mode_t mode) {
   const std::string path = dir.file(name);
   std::ofstream(path) << text;
   ::chmod(path.c_str(), mode);
@@ -64,7 +65,8 @@ std::vector<std::pair<std::string, std::unique_ptr<google::protobuf::Message>>> 
 }
 
 // The admin methods, each acting on its own robot `name` (registered by the first).
-std::vector<std::pair<std::string, std::unique_ptr<google::protobuf::Message>>> admin_requests(const std::string& name) {
+std::vector<std::pair<std::string, std::unique_ptr<google::protobuf::Message>>> admin_requests(
+    const std::string& name) {
   std::vector<std::pair<std::string, std::unique_ptr<google::protobuf::Message>>> out;
   auto reg = std::make_unique<pb::RegisterRobotRequest>();
   reg->set_name(name);
@@ -92,9 +94,11 @@ class Auth : public ::testing::Test {
     dir_ = new TempDir;
     admin_ = new std::string(random_token("adm-"));
     reader_ = new std::string(random_token("rdr-"));
-    const std::string file = write_file(*dir_, "tokens", "# role token\nadmin " + *admin_ + "\n\n  reader\t" + *reader_ + "  \n",
-                                        0600);
-    server_ = new ServerProcess(*dir_, dir_->file("auth.db"), {"--tokens-file", file, "--log-level", "debug"});
+    const std::string file =
+        write_file(*dir_, "tokens",
+                   "# role token\nadmin " + *admin_ + "\n\n  reader\t" + *reader_ + "  \n", 0600);
+    server_ = new ServerProcess(*dir_, dir_->file("auth.db"),
+                                {"--tokens-file", file, "--log-level", "debug"});
     // The fixture's robot and map (map 1) for the reader calls.
     auto stub = server_->stub();
     pb::RegisterRobotRequest reg;
@@ -155,7 +159,8 @@ TEST_F(Auth, EveryMethodRefusesAMissingMalformedOrUnknownToken) {
   twice->AddMetadata("authorization", "Bearer " + *admin_);
   twice->AddMetadata("authorization", "Bearer " + *reader_);
   pb::ListRobotsResponse robots;
-  expect_code(stub_->ListRobots(twice.get(), {}, &robots), grpc::StatusCode::UNAUTHENTICATED, "more than once");
+  expect_code(stub_->ListRobots(twice.get(), {}, &robots), grpc::StatusCode::UNAUTHENTICATED,
+              "more than once");
   // Nothing was registered.
   auto listing = context();
   listing->AddMetadata("authorization", "Bearer " + *reader_);
@@ -248,7 +253,8 @@ TEST_F(Auth, TokensNeverReachTheLog) {
   const std::string log = server_->log();
   EXPECT_THAT(log, HasSubstr("status=UNAUTHENTICATED"));
   EXPECT_THAT(log, HasSubstr("status=NOT_FOUND"));
-  for (const std::string& token : {*admin_, *reader_, unknown}) EXPECT_THAT(log, Not(HasSubstr(token)));
+  for (const std::string& token : {*admin_, *reader_, unknown})
+    EXPECT_THAT(log, Not(HasSubstr(token)));
 }
 
 TEST(AuthOff, WithoutTokensEveryCallIsAllowedAndTheLogSaysSo) {
@@ -273,12 +279,14 @@ TEST(AuthEnvironment, TokensFromTheEnvironment) {
   auto stub = server.stub();
   pb::DeleteRobotRequest del;
   del.set_robot("ur5e");
-  expect_code(call(*stub, del, reader), grpc::StatusCode::PERMISSION_DENIED, "needs the admin role");
+  expect_code(call(*stub, del, reader), grpc::StatusCode::PERMISSION_DENIED,
+              "needs the admin role");
   EXPECT_TRUE(call(*stub, del, admin2).ok());
   del.set_robot("panda");
   EXPECT_TRUE(call(*stub, del, admin1).ok());
   EXPECT_TRUE(call(*stub, pb::ListRobotsRequest(), reader).ok());
-  expect_code(call(*stub, pb::ListRobotsRequest()), grpc::StatusCode::UNAUTHENTICATED, "missing credentials");
+  expect_code(call(*stub, pb::ListRobotsRequest()), grpc::StatusCode::UNAUTHENTICATED,
+              "missing credentials");
 }
 
 TEST(AuthRefusals, BadTokenSourcesStopTheServerWithoutShowingTheToken) {
@@ -290,12 +298,14 @@ TEST(AuthRefusals, BadTokenSourcesStopTheServerWithoutShowingTheToken) {
     std::string message;
   };
   const std::vector<Case> cases = {
-      {"admin " + token + "\n", 0640, "mode 0640 lets group or others access it; it holds secrets (chmod 600)"},
+      {"admin " + token + "\n", 0640,
+       "mode 0640 lets group or others access it; it holds secrets (chmod 600)"},
       {"admin " + token + "\n", 0604, "mode 0604"},
       {"writer " + token + "\n", 0600, "line 1: role 'writer' must be admin or reader"},
       {"# tokens\nadmin\n", 0600, "line 2: expected 'ROLE TOKEN'"},
       {"admin " + token + " extra\n", 0600, "line 1: expected 'ROLE TOKEN' (two words)"},
-      {"reader short-" + token.substr(0, 2) + "\n", 0600, "line 1: a token must have at least 16 characters"},
+      {"reader short-" + token.substr(0, 2) + "\n", 0600,
+       "line 1: a token must have at least 16 characters"},
       {"reader " + token + "\"\n", 0600, "line 1: a token must be letters, digits and -._~+/"},
       {"admin " + token + "\nreader " + token + "\n", 0600, "line 2: this token is given twice"},
       {"# nothing here\n\n", 0600, "no token in it"},
@@ -309,7 +319,8 @@ TEST(AuthRefusals, BadTokenSourcesStopTheServerWithoutShowingTheToken) {
     EXPECT_THAT(server.log(), HasSubstr(c.message));
     EXPECT_THAT(server.log(), Not(HasSubstr(token.substr(7))));
   }
-  ServerProcess missing(dir, dir.file("refused.db"), {"--tokens-file", dir.file("absent")}, WaitFor::kNothing);
+  ServerProcess missing(dir, dir.file("refused.db"), {"--tokens-file", dir.file("absent")},
+                        WaitFor::kNothing);
   EXPECT_EQ(missing.wait(20.0), 1);
   EXPECT_THAT(missing.log(), HasSubstr("absent': cannot open it"));
   ::setenv("SAFETYMAPD_READER_TOKENS", (token + ",,").c_str(), 1);
@@ -326,13 +337,16 @@ bool wait_serving(const std::shared_ptr<grpc::Channel>& channel) {
   for (int i = 0; i < 300; ++i) {
     health::HealthCheckResponse response;
     auto c = context(1.0);
-    if (stub->Check(c.get(), {}, &response).ok() && response.status() == health::HealthCheckResponse::SERVING) return true;
+    if (stub->Check(c.get(), {}, &response).ok() &&
+        response.status() == health::HealthCheckResponse::SERVING)
+      return true;
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   return false;
 }
 
-std::shared_ptr<grpc::Channel> tls_channel(const ServerProcess& server, const std::string& d, bool client_certificate) {
+std::shared_ptr<grpc::Channel> tls_channel(const ServerProcess& server, const std::string& d,
+                                           bool client_certificate) {
   grpc::SslCredentialsOptions options;
   options.pem_root_certs = read_text(d + "/ca.pem");
   if (client_certificate) {
@@ -347,22 +361,27 @@ TEST(AuthTls, TokensOverTls) {
   if (!make_certificates(dir)) GTEST_SKIP() << "openssl is not available";
   const std::string d = dir.path();
   const std::string admin = random_token("tls-admin-"), reader = random_token("tls-reader-");
-  const std::string file = write_file(dir, "tokens", "admin " + admin + "\nreader " + reader + "\n", 0600);
-  ServerProcess server(dir, dir.file("tls.db"),
-                       {"--tls-cert", d + "/server.pem", "--tls-key", d + "/server.key", "--tokens-file", file},
-                       WaitFor::kPort);
+  const std::string file =
+      write_file(dir, "tokens", "admin " + admin + "\nreader " + reader + "\n", 0600);
+  ServerProcess server(
+      dir, dir.file("tls.db"),
+      {"--tls-cert", d + "/server.pem", "--tls-key", d + "/server.key", "--tokens-file", file},
+      WaitFor::kPort);
   const auto channel = tls_channel(server, d, false);
   ASSERT_TRUE(wait_serving(channel)) << server.log();
   auto stub = pb::SafetyMap::NewStub(channel);
-  expect_code(call(*stub, pb::ListRobotsRequest()), grpc::StatusCode::UNAUTHENTICATED, "missing credentials");
+  expect_code(call(*stub, pb::ListRobotsRequest()), grpc::StatusCode::UNAUTHENTICATED,
+              "missing credentials");
   EXPECT_TRUE(call(*stub, pb::ListRobotsRequest(), reader).ok());
   pb::DeleteRobotRequest del;
   del.set_robot("ur5e");
-  expect_code(call(*stub, del, reader), grpc::StatusCode::PERMISSION_DENIED, "needs the admin role");
+  expect_code(call(*stub, del, reader), grpc::StatusCode::PERMISSION_DENIED,
+              "needs the admin role");
   EXPECT_TRUE(call(*stub, del, admin).ok());
   // A plaintext client cannot talk to the TLS port at all.
   EXPECT_EQ(server.health_status(), health::HealthCheckResponse::UNKNOWN);
-  EXPECT_EQ(call(*server.stub(), pb::ListRobotsRequest(), admin).error_code(), grpc::StatusCode::UNAVAILABLE);
+  EXPECT_EQ(call(*server.stub(), pb::ListRobotsRequest(), admin).error_code(),
+            grpc::StatusCode::UNAVAILABLE);
   // The CLI over TLS.
   const std::string to = " --server " + server.address() + " --tls-ca " + d + "/ca.pem";
   CliRun r = run_cli("robots --csv" + to + " --token " + reader);
@@ -385,30 +404,36 @@ TEST(AuthTls, MutualTlsNeedsTheCertificateAndTheToken) {
   const std::string admin = random_token("mtls-admin-");
   const std::string file = write_file(dir, "tokens", "admin " + admin + "\n", 0600);
   ServerProcess server(dir, dir.file("mtls.db"),
-                       {"--tls-cert", d + "/server.pem", "--tls-key", d + "/server.key", "--tls-client-ca",
-                        d + "/ca.pem", "--tokens-file", file},
+                       {"--tls-cert", d + "/server.pem", "--tls-key", d + "/server.key",
+                        "--tls-client-ca", d + "/ca.pem", "--tokens-file", file},
                        WaitFor::kPort);
   const auto with_certificate = tls_channel(server, d, true);
   ASSERT_TRUE(wait_serving(with_certificate)) << server.log();
   auto stub = pb::SafetyMap::NewStub(with_certificate);
-  expect_code(call(*stub, pb::ListRobotsRequest()), grpc::StatusCode::UNAUTHENTICATED, "missing credentials");
+  expect_code(call(*stub, pb::ListRobotsRequest()), grpc::StatusCode::UNAUTHENTICATED,
+              "missing credentials");
   EXPECT_TRUE(call(*stub, pb::ListRobotsRequest(), admin).ok());
   // Without a client certificate the handshake fails, whatever the token.
   auto without = pb::SafetyMap::NewStub(tls_channel(server, d, false));
-  EXPECT_EQ(call(*without, pb::ListRobotsRequest(), admin).error_code(), grpc::StatusCode::UNAVAILABLE);
+  EXPECT_EQ(call(*without, pb::ListRobotsRequest(), admin).error_code(),
+            grpc::StatusCode::UNAVAILABLE);
   EXPECT_THAT(server.log(), HasSubstr("tls=mutual"));
 }
 
 TEST(AuthPython, TheExampleClientSendsSafetymapToken) {
-  const std::string python = std::filesystem::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
-  const std::string run = "PYTHONPATH=" + std::string(SAFETYMAP_PYTHON_STUBS_DIR) + " " + python + " ";
-  if (std::system((run + "-c 'import grpc' 2>/dev/null").c_str()) != 0) GTEST_SKIP() << "python3-grpcio is missing";
+  const std::string python =
+      std::filesystem::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
+  const std::string run =
+      "PYTHONPATH=" + std::string(SAFETYMAP_PYTHON_STUBS_DIR) + " " + python + " ";
+  if (std::system((run + "-c 'import grpc' 2>/dev/null").c_str()) != 0)
+    GTEST_SKIP() << "python3-grpcio is missing";
   TempDir dir;
   const std::string admin = random_token("py-admin-");
   const std::string file = write_file(dir, "tokens", "admin " + admin + "\n", 0600);
   ServerProcess server(dir, dir.file("python.db"), {"--tokens-file", file});
-  const std::string example = std::string(SAFETYMAP_SOURCE_DIR) + "/client/python/safetymap_example.py --server " +
-                              server.address() + " --samples 500";
+  const std::string example = std::string(SAFETYMAP_SOURCE_DIR) +
+                              "/client/python/safetymap_example.py --server " + server.address() +
+                              " --samples 500";
   const std::string err = dir.file("python.err");
   EXPECT_NE(std::system((run + example + " >/dev/null 2>" + err).c_str()), 0);
   EXPECT_THAT(read_text(err), HasSubstr("safetymap_example: UNAUTHENTICATED: missing credentials"));

@@ -15,10 +15,10 @@
 namespace safetymap::testing {
 namespace {
 
-using ::testing::HasSubstr;
 using google::protobuf::Descriptor;
 using google::protobuf::FieldDescriptor;
 using google::protobuf::Message;
+using ::testing::HasSubstr;
 
 // Valid requests with every numeric field non-zero, so that each is present on the wire. The
 // map of base_params() is built before the tests and the planar robot registered, so that every
@@ -70,7 +70,8 @@ pb::RegisterRobotRequest base_register() {
   pb::RegisterRobotRequest r;
   r.set_name("planar_hostile");
   r.set_urdf(kPlanarUrdf);
-  for (const auto& [joint, velocity, armature] : {std::tuple{"j1", 1.5, 0.01}, std::tuple{"j2", 2.5, 0.02}}) {
+  for (const auto& [joint, velocity, armature] :
+       {std::tuple{"j1", 1.5, 0.01}, std::tuple{"j2", 2.5, 0.02}}) {
     pb::JointOverride* o = r.add_overrides();
     o->set_joint(joint);
     o->set_velocity_limit_radps(velocity);
@@ -157,7 +158,8 @@ void present_doubles(const Message& m, FieldPath& prefix, std::vector<FieldPath>
       if (f->cpp_type() == FieldDescriptor::CPPTYPE_DOUBLE) {
         out.push_back(prefix);
       } else if (f->cpp_type() == FieldDescriptor::CPPTYPE_MESSAGE) {
-        present_doubles(f->is_repeated() ? reflection->GetRepeatedMessage(m, f, i) : reflection->GetMessage(m, f),
+        present_doubles(f->is_repeated() ? reflection->GetRepeatedMessage(m, f, i)
+                                         : reflection->GetMessage(m, f),
                         prefix, out);
       }
       prefix.pop_back();
@@ -169,9 +171,11 @@ void present_doubles(const Message& m, FieldPath& prefix, std::vector<FieldPath>
 void declared_doubles(const Descriptor* d, const std::string& prefix, std::set<std::string>& out) {
   for (int i = 0; i < d->field_count(); ++i) {
     const FieldDescriptor* f = d->field(i);
-    const std::string name = (prefix.empty() ? "" : prefix + ".") + f->name() + (f->is_repeated() ? "[0]" : "");
+    const std::string name =
+        (prefix.empty() ? "" : prefix + ".") + f->name() + (f->is_repeated() ? "[0]" : "");
     if (f->cpp_type() == FieldDescriptor::CPPTYPE_DOUBLE) out.insert(name);
-    if (f->cpp_type() == FieldDescriptor::CPPTYPE_MESSAGE) declared_doubles(f->message_type(), name, out);
+    if (f->cpp_type() == FieldDescriptor::CPPTYPE_MESSAGE)
+      declared_doubles(f->message_type(), name, out);
   }
 }
 
@@ -180,7 +184,8 @@ void set_double(Message& m, const FieldPath& path, double value) {
   for (std::size_t k = 0; k + 1 < path.size(); ++k) {
     const auto [field, index] = path[k];
     const auto* r = current->GetReflection();
-    current = index < 0 ? r->MutableMessage(current, field) : r->MutableRepeatedMessage(current, field, index);
+    current = index < 0 ? r->MutableMessage(current, field)
+                        : r->MutableRepeatedMessage(current, field, index);
   }
   const auto [field, index] = path.back();
   if (index < 0) {
@@ -297,7 +302,8 @@ TEST_F(Hostile, NanAndInfinityInEveryNumericField) {
         request->CopyFrom(*base);
         set_double(*request, path, value);
         const std::string name = path_name(path);
-        expect_invalid(base->GetTypeName() + " " + name + " = " + text, *request, name + " = " + text + " must be finite");
+        expect_invalid(base->GetTypeName() + " " + name + " = " + text, *request,
+                       name + " = " + text + " must be finite");
         ++calls;
       }
     }
@@ -374,24 +380,31 @@ TEST_F(Hostile, NegativeZeroAndHugeMassesAndNonPsdInertia) {
                            "</link>" + urdf_joint("j", "a", "b") + "</robot>");
   };
   expect_invalid("negative link mass",
-                 robot_with_link("<inertial><mass value='-1'/><inertia ixx='1' ixy='0' ixz='0' iyy='1' iyz='0' izz='1'/></inertial>"),
+                 robot_with_link("<inertial><mass value='-1'/><inertia ixx='1' ixy='0' ixz='0' "
+                                 "iyy='1' iyz='0' izz='1'/></inertial>"),
                  "link 'b': mass -1 must be non-negative");
   expect_invalid("huge link mass",
-                 robot_with_link("<inertial><mass value='1e300'/><inertia ixx='1' ixy='0' ixz='0' iyy='1' iyz='0' izz='1'/></inertial>"),
+                 robot_with_link("<inertial><mass value='1e300'/><inertia ixx='1' ixy='0' ixz='0' "
+                                 "iyy='1' iyz='0' izz='1'/></inertial>"),
                  "link 'b': mass 1e+300");
   expect_invalid("far joint origin",
                  robot_with_urdf("<robot name='m'><link name='a'/>" + urdf_link("b") +
-                                 "<joint name='j' type='revolute'><parent link='a'/><child link='b'/><origin xyz='1e300 0 0'/>"
-                                 "<axis xyz='0 0 1'/><limit lower='-1' upper='1' effort='1' velocity='1'/></joint></robot>"),
+                                 "<joint name='j' type='revolute'><parent link='a'/><child "
+                                 "link='b'/><origin xyz='1e300 0 0'/>"
+                                 "<axis xyz='0 0 1'/><limit lower='-1' upper='1' effort='1' "
+                                 "velocity='1'/></joint></robot>"),
                  "joint 'j': origin (1e+300, 0, 0) is more than 1e+03 m away");
   expect_invalid("non-PSD link inertia",
-                 robot_with_link("<inertial><mass value='1'/><inertia ixx='1' ixy='5' ixz='0' iyy='1' iyz='0' izz='1'/></inertial>"),
+                 robot_with_link("<inertial><mass value='1'/><inertia ixx='1' ixy='5' ixz='0' "
+                                 "iyy='1' iyz='0' izz='1'/></inertial>"),
                  "link 'b': inertia is not positive semi-definite");
   expect_invalid("NaN link mass",
-                 robot_with_link("<inertial><mass value='nan'/><inertia ixx='1' ixy='0' ixz='0' iyy='1' iyz='0' izz='1'/></inertial>"),
+                 robot_with_link("<inertial><mass value='nan'/><inertia ixx='1' ixy='0' ixz='0' "
+                                 "iyy='1' iyz='0' izz='1'/></inertial>"),
                  "mass");
   expect_invalid("infinite inertia",
-                 robot_with_link("<inertial><mass value='1'/><inertia ixx='inf' ixy='0' ixz='0' iyy='1' iyz='0' izz='1'/></inertial>"),
+                 robot_with_link("<inertial><mass value='1'/><inertia ixx='inf' ixy='0' ixz='0' "
+                                 "iyy='1' iyz='0' izz='1'/></inertial>"),
                  "inertia");
 }
 
@@ -415,13 +428,15 @@ TEST_F(Hostile, IntegersAndEnumsOutOfRange) {
   expect_invalid("tiny side", b, "cuboid_side_m = 1e-300");
   b = base_build();
   *b.mutable_params()->mutable_reference_point_m() = vec(1e300, 0, 0);
-  expect_invalid("far reference point", b, "reference_point_m = (1e+300, 0, 0) is more than 1e+03 m");
+  expect_invalid("far reference point", b,
+                 "reference_point_m = (1e+300, 0, 0) is more than 1e+03 m");
   b = base_build();
   *b.mutable_params()->mutable_bounds_m()->mutable_min_m() = vec(4, 4, 4);
   expect_invalid("inverted bounds", b, "bounds: min (4, 4, 4) must be finite and below max");
   b = base_build();
   for (int i = 0; i < 65; ++i) *b.mutable_params()->add_directions() = vec(1, 0, 0);
-  expect_refused("too many directions", b, grpc::StatusCode::RESOURCE_EXHAUSTED, "(--max-directions)");
+  expect_refused("too many directions", b, grpc::StatusCode::RESOURCE_EXHAUSTED,
+                 "(--max-directions)");
 
   pb::GetMapRequest g = base_get_map();
   g.set_cuboids(0, -1);
@@ -451,56 +466,76 @@ TEST_F(Hostile, IntegersAndEnumsOutOfRange) {
 TEST_F(Hostile, BrokenUrdfs) {
   const std::string a = urdf_link("a"), b = urdf_link("b");
   expect_invalid("cycle",
-                 robot_with_urdf("<robot name='c'>" + a + b + urdf_joint("ab", "a", "b") + urdf_joint("ba", "b", "a") +
-                                 "</robot>"),
+                 robot_with_urdf("<robot name='c'>" + a + b + urdf_joint("ab", "a", "b") +
+                                 urdf_joint("ba", "b", "a") + "</robot>"),
                  "URDF");
-  expect_invalid("missing child link", robot_with_urdf("<robot name='c'>" + a + urdf_joint("j", "a", "nowhere") + "</robot>"),
-                 "nowhere");
-  expect_invalid("missing parent link", robot_with_urdf("<robot name='c'>" + b + urdf_joint("j", "nowhere", "b") + "</robot>"),
-                 "nowhere");
-  expect_invalid("duplicate link", robot_with_urdf("<robot name='c'>" + a + a + b + urdf_joint("j", "a", "b") + "</robot>"),
-                 "'a'");
-  expect_invalid("duplicate joint",
-                 robot_with_urdf("<robot name='c'>" + a + b + urdf_link("c") + urdf_joint("j", "a", "b") +
-                                 urdf_joint("j", "b", "c") + "</robot>"),
-                 "'j'");
-  expect_invalid("no joints", robot_with_urdf("<robot name='c'>" + a + "</robot>"), "no movable joint");
+  expect_invalid(
+      "missing child link",
+      robot_with_urdf("<robot name='c'>" + a + urdf_joint("j", "a", "nowhere") + "</robot>"),
+      "nowhere");
+  expect_invalid(
+      "missing parent link",
+      robot_with_urdf("<robot name='c'>" + b + urdf_joint("j", "nowhere", "b") + "</robot>"),
+      "nowhere");
+  expect_invalid(
+      "duplicate link",
+      robot_with_urdf("<robot name='c'>" + a + a + b + urdf_joint("j", "a", "b") + "</robot>"),
+      "'a'");
+  expect_invalid(
+      "duplicate joint",
+      robot_with_urdf("<robot name='c'>" + a + b + urdf_link("c") + urdf_joint("j", "a", "b") +
+                      urdf_joint("j", "b", "c") + "</robot>"),
+      "'j'");
+  expect_invalid("no joints", robot_with_urdf("<robot name='c'>" + a + "</robot>"),
+                 "no movable joint");
   expect_invalid("no links", robot_with_urdf("<robot name='c'/>"), "URDF");
-  expect_invalid("zero axis",
-                 robot_with_urdf("<robot name='c'>" + a + b +
-                                 "<joint name='j' type='revolute'><parent link='a'/><child link='b'/><axis xyz='0 0 0'/>"
-                                 "<limit lower='-1' upper='1' effort='1' velocity='1'/></joint></robot>"),
-                 "axis");
+  expect_invalid(
+      "zero axis",
+      robot_with_urdf(
+          "<robot name='c'>" + a + b +
+          "<joint name='j' type='revolute'><parent link='a'/><child link='b'/><axis xyz='0 0 0'/>"
+          "<limit lower='-1' upper='1' effort='1' velocity='1'/></joint></robot>"),
+      "axis");
   expect_invalid("NaN origin",
                  robot_with_urdf("<robot name='c'>" + a + b +
-                                 "<joint name='j' type='revolute'><parent link='a'/><child link='b'/><origin xyz='nan 0 0'/>"
-                                 "<axis xyz='0 0 1'/><limit lower='-1' upper='1' effort='1' velocity='1'/></joint></robot>"),
+                                 "<joint name='j' type='revolute'><parent link='a'/><child "
+                                 "link='b'/><origin xyz='nan 0 0'/>"
+                                 "<axis xyz='0 0 1'/><limit lower='-1' upper='1' effort='1' "
+                                 "velocity='1'/></joint></robot>"),
                  "j");
-  expect_invalid("inverted joint limits",
-                 robot_with_urdf("<robot name='c'>" + a + b +
-                                 "<joint name='j' type='revolute'><parent link='a'/><child link='b'/><axis xyz='0 0 1'/>"
-                                 "<limit lower='1' upper='-1' effort='1' velocity='1'/></joint></robot>"),
-                 "joint 'j'");
+  expect_invalid(
+      "inverted joint limits",
+      robot_with_urdf(
+          "<robot name='c'>" + a + b +
+          "<joint name='j' type='revolute'><parent link='a'/><child link='b'/><axis xyz='0 0 1'/>"
+          "<limit lower='1' upper='-1' effort='1' velocity='1'/></joint></robot>"),
+      "joint 'j'");
   expect_invalid("not XML", robot_with_urdf("this is not a robot"), "URDF could not be parsed");
   expect_invalid("empty", robot_with_urdf(""), "URDF could not be parsed");
   expect_invalid("unclosed", robot_with_urdf("<robot name='c'>" + a), "URDF could not be parsed");
-  expect_invalid("entity expansion",
-                 robot_with_urdf("<?xml version='1.0'?><!DOCTYPE r [<!ENTITY a 'aaaaaaaaaa'><!ENTITY b '&a;&a;&a;&a;&a;"
-                                 "&a;&a;&a;&a;&a;'><!ENTITY c '&b;&b;&b;&b;&b;&b;&b;&b;&b;&b;'>]><robot name='&c;'>" +
-                                 a + "</robot>"),
-                 "");
+  expect_invalid(
+      "entity expansion",
+      robot_with_urdf(
+          "<?xml version='1.0'?><!DOCTYPE r [<!ENTITY a 'aaaaaaaaaa'><!ENTITY b '&a;&a;&a;&a;&a;"
+          "&a;&a;&a;&a;&a;'><!ENTITY c '&b;&b;&b;&b;&b;&b;&b;&b;&b;&b;'>]><robot name='&c;'>" +
+          a + "</robot>"),
+      "");
   // Megabytes of text: under the byte limit it is parsed and refused, over it never parsed.
-  expect_invalid("3 MB of text", robot_with_urdf(std::string(3 << 20, 'x')), "URDF could not be parsed");
-  expect_refused("5 MB of text", robot_with_urdf(std::string(5 << 20, 'x')), grpc::StatusCode::RESOURCE_EXHAUSTED,
-                 "(--max-urdf-bytes)");
+  expect_invalid("3 MB of text", robot_with_urdf(std::string(3 << 20, 'x')),
+                 "URDF could not be parsed");
+  expect_refused("5 MB of text", robot_with_urdf(std::string(5 << 20, 'x')),
+                 grpc::StatusCode::RESOURCE_EXHAUSTED, "(--max-urdf-bytes)");
   // Deep nesting would overflow the parser's stack: refused before parsing.
-  expect_refused("100 000 levels", robot_with_urdf(chain_urdf(2, "revolute", nested_elements(100000))),
-                 grpc::StatusCode::RESOURCE_EXHAUSTED, "nests elements 100001 deep, more than the limit max_xml_depth = 64");
+  expect_refused("100 000 levels",
+                 robot_with_urdf(chain_urdf(2, "revolute", nested_elements(100000))),
+                 grpc::StatusCode::RESOURCE_EXHAUSTED,
+                 "nests elements 100001 deep, more than the limit max_xml_depth = 64");
   expect_refused("500 000 levels, no robot", robot_with_urdf(nested_elements(500000)),
                  grpc::StatusCode::RESOURCE_EXHAUSTED, "(--max-xml-depth)");
   std::string many_links = "<robot name='many'>";
   for (int i = 0; i < 10000; ++i) many_links += "<link name='l" + std::to_string(i) + "'/>";
-  expect_refused("10 000 links", robot_with_urdf(many_links + "</robot>"), grpc::StatusCode::RESOURCE_EXHAUSTED,
+  expect_refused("10 000 links", robot_with_urdf(many_links + "</robot>"),
+                 grpc::StatusCode::RESOURCE_EXHAUSTED,
                  "the URDF has 10000 links, more than the limit max_links = 1000 (--max-links)");
 }
 
@@ -540,9 +575,12 @@ TEST_F(Hostile, RegistrationFields) {
 }
 
 TEST_F(Hostile, UnknownIdsAndNames) {
-  expect_refused("robot name", get_robot("nobody"), grpc::StatusCode::NOT_FOUND, "robot 'nobody' does not exist");
-  expect_refused("robot id", get_robot("999999"), grpc::StatusCode::NOT_FOUND, "robot 999999 does not exist");
-  expect_refused("huge robot id", get_robot("99999999999999999999999"), grpc::StatusCode::NOT_FOUND, "robot");
+  expect_refused("robot name", get_robot("nobody"), grpc::StatusCode::NOT_FOUND,
+                 "robot 'nobody' does not exist");
+  expect_refused("robot id", get_robot("999999"), grpc::StatusCode::NOT_FOUND,
+                 "robot 999999 does not exist");
+  expect_refused("huge robot id", get_robot("99999999999999999999999"), grpc::StatusCode::NOT_FOUND,
+                 "robot");
   expect_invalid("no robot", get_robot(""), "robot: required");
   pb::DeleteRobotRequest d;
   d.set_robot("nobody");
@@ -556,13 +594,15 @@ TEST_F(Hostile, UnknownIdsAndNames) {
   pb::QueryPointRequest q = base_query();
   q.set_robot("nobody");
   expect_refused("query", q, grpc::StatusCode::NOT_FOUND, "robot 'nobody'");
-  for (const std::int64_t id : {std::int64_t{999999}, std::int64_t{-5}, std::numeric_limits<std::int64_t>::max()}) {
+  for (const std::int64_t id :
+       {std::int64_t{999999}, std::int64_t{-5}, std::numeric_limits<std::int64_t>::max()}) {
     pb::GetMapRequest g;
     g.mutable_map()->set_map_id(id);
     expect_refused("map " + std::to_string(id), g, grpc::StatusCode::NOT_FOUND, std::to_string(id));
     pb::UpdatePayloadRequest u = base_update_payload();
     u.mutable_map()->set_map_id(id);
-    expect_refused("payload map " + std::to_string(id), u, grpc::StatusCode::NOT_FOUND, std::to_string(id));
+    expect_refused("payload map " + std::to_string(id), u, grpc::StatusCode::NOT_FOUND,
+                   std::to_string(id));
   }
   pb::GetMapRequest g;
   expect_invalid("no map selector", g, "map: give a map_id or a lookup");
@@ -574,10 +614,12 @@ TEST_F(Hostile, UnknownIdsAndNames) {
   expect_invalid("query region", q, "tentacle");
   q = base_query();
   q.set_regions(0, std::string(1 << 20, 'r'));
-  expect_refused("1 MB region", q, grpc::StatusCode::RESOURCE_EXHAUSTED, "regions[0]: 1048576 bytes");
+  expect_refused("1 MB region", q, grpc::StatusCode::RESOURCE_EXHAUSTED,
+                 "regions[0]: 1048576 bytes");
   q = base_query();
   q.mutable_points(0)->set_name(std::string(1 << 20, 'p'));
-  expect_refused("1 MB point name", q, grpc::StatusCode::RESOURCE_EXHAUSTED, "points[0].name: 1048576 bytes");
+  expect_refused("1 MB point name", q, grpc::StatusCode::RESOURCE_EXHAUSTED,
+                 "points[0].name: 1048576 bytes");
 }
 
 }  // namespace

@@ -35,11 +35,12 @@ class Limits : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new TempDir;
-    server_ = new ServerProcess(*dir_, dir_->file("limits.db"),
-                                {"--max-urdf-bytes", "20000", "--max-links", "5", "--max-joints", "3",
-                                 "--max-xml-depth", "8", "--max-samples", "5000", "--max-directions", "3",
-                                 "--max-points", "2", "--max-regions", "2", "--max-batch", "3",
-                                 "--max-name-bytes", "32"});
+    server_ = new ServerProcess(
+        *dir_, dir_->file("limits.db"),
+        {"--max-urdf-bytes", "20000", "--max-links",   "5",    "--max-joints",     "3",
+         "--max-xml-depth",  "8",     "--max-samples", "5000", "--max-directions", "3",
+         "--max-points",     "2",     "--max-regions", "2",    "--max-batch",      "3",
+         "--max-name-bytes", "32"});
   }
   static void TearDownTestSuite() {
     delete server_;
@@ -77,18 +78,23 @@ TEST_F(Limits, LinksAndJoints) {
   EXPECT_TRUE(register_robot("three_joints", chain_urdf(4)).ok());
   // Elements named link or joint below other elements (a transmission's <joint>) do not count.
   const std::string transmission =
-      "<transmission name='t'><joint name='j1'/><joint name='j2'/><joint name='j3'/></transmission>";
+      "<transmission name='t'><joint name='j1'/><joint name='j2'/><joint "
+      "name='j3'/></transmission>";
   EXPECT_TRUE(register_robot("with_transmission", chain_urdf(4, "revolute", transmission)).ok());
 }
 
 TEST_F(Limits, XmlDepthIsCheckedBeforeParsing) {
   // <robot> is depth 1 and its <gazebo> child depth 2: 6 more levels reach the limit of 8.
-  const auto urdf = [](int levels) { return chain_urdf(2, "revolute", "<gazebo>" + nested_elements(levels) + "</gazebo>"); };
-  expect_limit(register_robot("nine_deep", urdf(7)),
-               "the URDF nests elements 9 deep, more than the limit max_xml_depth = 8 (--max-xml-depth)");
+  const auto urdf = [](int levels) {
+    return chain_urdf(2, "revolute", "<gazebo>" + nested_elements(levels) + "</gazebo>");
+  };
+  expect_limit(
+      register_robot("nine_deep", urdf(7)),
+      "the URDF nests elements 9 deep, more than the limit max_xml_depth = 8 (--max-xml-depth)");
   EXPECT_TRUE(register_robot("eight_deep", urdf(6)).ok());
   // Markup inside comments, CDATA and attribute values is not nesting.
-  const std::string quoted = "<gazebo><!--" + nested_elements(20) + "--><![CDATA[" + nested_elements(20) +
+  const std::string quoted = "<gazebo><!--" + nested_elements(20) + "--><![CDATA[" +
+                             nested_elements(20) +
                              "]]><plugin filename='<a><b><c><d><e><f><g>'/></gazebo>";
   EXPECT_TRUE(register_robot("quoted_markup", chain_urdf(3, "revolute", quoted)).ok());
 }
@@ -122,7 +128,8 @@ TEST_F(Limits, PointsRegionsAndBatch) {
                "points: 3 given, more than the limit 2 (--max-points)");
 
   request = puma_query();
-  for (const char* region : {"chest", "hand_fingers", "skull_forehead"}) request.add_regions(region);
+  for (const char* region : {"chest", "hand_fingers", "skull_forehead"})
+    request.add_regions(region);
   expect_limit(stub_->QueryPoint(context().get(), request, &response),
                "regions: 3 given, more than the limit 2 (--max-regions)");
 
@@ -130,12 +137,14 @@ TEST_F(Limits, PointsRegionsAndBatch) {
   get.mutable_map()->set_map_id(1);
   for (const char* region : {"chest", "hand_fingers", "skull_forehead"}) get.add_regions(region);
   pb::GetMapResponse map;
-  expect_limit(stub_->GetMap(context().get(), get, &map), "regions: 3 given, more than the limit 2 (--max-regions)");
+  expect_limit(stub_->GetMap(context().get(), get, &map),
+               "regions: 3 given, more than the limit 2 (--max-regions)");
 }
 
 TEST_F(Limits, NameBytes) {
   const std::string long_name(33, 'n');
-  expect_limit(register_robot(long_name, chain_urdf(2)), "name: 33 bytes, more than the limit 32 (--max-name-bytes)");
+  expect_limit(register_robot(long_name, chain_urdf(2)),
+               "name: 33 bytes, more than the limit 32 (--max-name-bytes)");
   pb::QueryPointRequest request = puma_query();
   request.add_points()->set_name(long_name);
   pb::QueryPointResponse response;
@@ -166,7 +175,8 @@ TEST(LimitsOfMessages, RequestAndReplyBytes) {
   pb::GetMapRequest get;
   get.mutable_map()->set_map_id(run.result.map().map_id());
   pb::GetMapResponse map;
-  expect_limit(stub->GetMap(context().get(), get, &map), "more than the limit 8192 (--max-message-bytes)");
+  expect_limit(stub->GetMap(context().get(), get, &map),
+               "more than the limit 8192 (--max-message-bytes)");
   get.add_cuboids(0);
   get.add_directions(0);
   EXPECT_TRUE(stub->GetMap(context().get(), get, &map).ok());
@@ -175,8 +185,9 @@ TEST(LimitsOfMessages, RequestAndReplyBytes) {
 
 TEST(LimitsOfModels, TenThousandLinksUnderARaisedLimitAreRefusedCleanly) {
   TempDir dir;
-  ServerProcess server(dir, dir.file("links.db"),
-                       {"--max-links", "20000", "--max-joints", "20000", "--max-urdf-bytes", "16000000"});
+  ServerProcess server(
+      dir, dir.file("links.db"),
+      {"--max-links", "20000", "--max-joints", "20000", "--max-urdf-bytes", "16000000"});
   pb::RegisterRobotRequest request;
   request.set_name("long_chain");
   request.set_urdf(chain_urdf(10000));
