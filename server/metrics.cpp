@@ -45,7 +45,8 @@ void header(std::string& out, const char* name, const char* type, const char* he
   out += std::string("# HELP ") + name + " " + help + "\n# TYPE " + name + " " + type + "\n";
 }
 
-void sample(std::string& out, const std::string& name, const std::string& labels, const std::string& value) {
+void sample(std::string& out, const std::string& name, const std::string& labels,
+            const std::string& value) {
   out += name;
   if (!labels.empty()) out += "{" + labels + "}";
   out += " " + value + "\n";
@@ -54,7 +55,9 @@ void sample(std::string& out, const std::string& name, const std::string& labels
 double process_cpu_s() {
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
-  auto seconds = [](const timeval& t) { return static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_usec); };
+  auto seconds = [](const timeval& t) {
+    return static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_usec);
+  };
   return seconds(usage.ru_utime) + seconds(usage.ru_stime);
 }
 
@@ -82,7 +85,8 @@ void MethodMetrics::record(grpc::StatusCode code, std::chrono::nanoseconds laten
   by_code_[c >= 0 && c < kStatusCodes ? c : kStatusCodes].fetch_add(1, std::memory_order_relaxed);
   const double s = std::chrono::duration<double>(latency).count();
   const auto it = std::lower_bound(kLatencyBucketsS.begin(), kLatencyBucketsS.end(), s);
-  buckets_[static_cast<std::size_t>(it - kLatencyBucketsS.begin())].fetch_add(1, std::memory_order_relaxed);
+  buckets_[static_cast<std::size_t>(it - kLatencyBucketsS.begin())].fetch_add(
+      1, std::memory_order_relaxed);
   latency_sum_ns_.fetch_add(static_cast<std::uint64_t>(std::max<std::int64_t>(0, latency.count())),
                             std::memory_order_relaxed);
 }
@@ -148,7 +152,8 @@ std::string Metrics::render(const ScrapeInputs& in) const {
       if (n == 0 && c != 0) continue;  // OK always, other codes once seen
       const char* name = c < kStatusCodes ? status_code_name(code) : "UNKNOWN";
       sample(out, "safetymap_calls_total",
-             std::string("method=\"") + kMetricMethods[m] + "\",code=\"" + name + "\"", std::to_string(n));
+             std::string("method=\"") + kMetricMethods[m] + "\",code=\"" + name + "\"",
+             std::to_string(n));
     }
   }
 
@@ -161,7 +166,8 @@ std::string Metrics::render(const ScrapeInputs& in) const {
     for (std::size_t b = 0; b < buckets.size(); ++b) {
       cumulative += buckets[b];
       const std::string le = b < kLatencyBucketsS.size() ? bound(kLatencyBucketsS[b]) : "+Inf";
-      sample(out, "safetymap_call_duration_seconds_bucket", method + ",le=\"" + le + "\"", std::to_string(cumulative));
+      sample(out, "safetymap_call_duration_seconds_bucket", method + ",le=\"" + le + "\"",
+             std::to_string(cumulative));
     }
     sample(out, "safetymap_call_duration_seconds_sum", method, number(methods_[m].latency_sum_s()));
     sample(out, "safetymap_call_duration_seconds_count", method, std::to_string(cumulative));
@@ -173,29 +179,36 @@ std::string Metrics::render(const ScrapeInputs& in) const {
   if (in.cache) {
     header(out, "safetymap_map_cache_hits_total", "counter", "Map lookups answered from memory.");
     sample(out, "safetymap_map_cache_hits_total", "", std::to_string(in.cache->hits));
-    header(out, "safetymap_map_cache_misses_total", "counter", "Map lookups that read the database.");
+    header(out, "safetymap_map_cache_misses_total", "counter",
+           "Map lookups that read the database.");
     sample(out, "safetymap_map_cache_misses_total", "", std::to_string(in.cache->misses));
-    header(out, "safetymap_map_cache_bytes", "gauge", "Approximate bytes of the decoded maps held in memory.");
+    header(out, "safetymap_map_cache_bytes", "gauge",
+           "Approximate bytes of the decoded maps held in memory.");
     sample(out, "safetymap_map_cache_bytes", "", std::to_string(in.cache->bytes));
     header(out, "safetymap_map_cache_entries", "gauge", "Maps held in memory.");
     sample(out, "safetymap_map_cache_entries", "", std::to_string(in.cache->entries));
-    header(out, "safetymap_map_cache_capacity_bytes", "gauge", "The cache's limit (--map-cache-bytes).");
+    header(out, "safetymap_map_cache_capacity_bytes", "gauge",
+           "The cache's limit (--map-cache-bytes).");
     sample(out, "safetymap_map_cache_capacity_bytes", "", std::to_string(in.cache_capacity_bytes));
   }
 
   const std::vector<BuildTracker::Build> builds = builds_.running();
   header(out, "safetymap_map_builds_in_progress", "gauge", "Map builds running now.");
   sample(out, "safetymap_map_builds_in_progress", "", std::to_string(builds.size()));
-  header(out, "safetymap_map_build_progress_ratio", "gauge", "Fraction done of each running map build.");
+  header(out, "safetymap_map_build_progress_ratio", "gauge",
+         "Fraction done of each running map build.");
   for (const BuildTracker::Build& b : builds) {
     sample(out, "safetymap_map_build_progress_ratio",
-           "build=\"" + std::to_string(b.id) + "\",robot=\"" + label(b.robot) + "\"", number(b.fraction));
+           "build=\"" + std::to_string(b.id) + "\",robot=\"" + label(b.robot) + "\"",
+           number(b.fraction));
   }
 
   if (in.db_path != ":memory:" && !in.db_path.empty()) {
-    header(out, "safetymap_database_bytes", "gauge", "Size of the SQLite database file and of its write-ahead log.");
+    header(out, "safetymap_database_bytes", "gauge",
+           "Size of the SQLite database file and of its write-ahead log.");
     sample(out, "safetymap_database_bytes", "file=\"db\"", std::to_string(file_bytes(in.db_path)));
-    sample(out, "safetymap_database_bytes", "file=\"wal\"", std::to_string(file_bytes(in.db_path + "-wal")));
+    sample(out, "safetymap_database_bytes", "file=\"wal\"",
+           std::to_string(file_bytes(in.db_path + "-wal")));
   }
 
   header(out, "process_cpu_seconds_total", "counter", "User and system CPU time of safetymapd.");

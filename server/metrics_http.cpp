@@ -21,11 +21,13 @@ constexpr auto kClientTimeout = std::chrono::seconds(5);  // a slow client canno
 constexpr std::size_t kMaxRequestBytes = 8192;
 
 int parse_port(const std::string& text) {
-  if (text.empty() || text.size() > 5 || text.find_first_not_of("0123456789") != std::string::npos) {
+  if (text.empty() || text.size() > 5 ||
+      text.find_first_not_of("0123456789") != std::string::npos) {
     throw std::invalid_argument("port '" + text + "' must be a number from 0 to 65535");
   }
   const int port = std::stoi(text);
-  if (port > 65535) throw std::invalid_argument("port '" + text + "' must be a number from 0 to 65535");
+  if (port > 65535)
+    throw std::invalid_argument("port '" + text + "' must be a number from 0 to 65535");
   return port;
 }
 
@@ -44,7 +46,8 @@ std::string format_address(const sockaddr_storage& address) {
 // Waits until fd is ready for `events` or the deadline passes or stop() wakes us.
 bool wait_ready(int fd, short events, int wake_fd, Clock::time_point deadline) {
   while (true) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now()).count();
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now()).count();
     if (left <= 0) return false;
     pollfd fds[2] = {{fd, events, 0}, {wake_fd, POLLIN, 0}};
     const int n = ::poll(fds, 2, static_cast<int>(left));
@@ -56,7 +59,8 @@ bool wait_ready(int fd, short events, int wake_fd, Clock::time_point deadline) {
 
 std::string response(int code, const char* reason, const std::string& content_type,
                      const std::string& body, bool head, const char* extra_header = "") {
-  std::string out = "HTTP/1.1 " + std::to_string(code) + " " + reason + "\r\nContent-Type: " + content_type +
+  std::string out = "HTTP/1.1 " + std::to_string(code) + " " + reason +
+                    "\r\nContent-Type: " + content_type +
                     "\r\nContent-Length: " + std::to_string(body.size()) + "\r\n" + extra_header +
                     "Connection: close\r\n\r\n";
   if (!head) out += body;
@@ -102,7 +106,8 @@ bool is_loopback_host(const std::string& host) {
   return false;  // any other name: it may resolve to a public interface
 }
 
-MetricsHttpServer::MetricsHttpServer(const HttpAddress& address, std::function<std::string()> render)
+MetricsHttpServer::MetricsHttpServer(const HttpAddress& address,
+                                     std::function<std::string()> render)
     : render_(std::move(render)) {
   const std::string host = address.host.empty() ? "127.0.0.1" : address.host;
   const std::string shown = (host.find(':') != std::string::npos ? "[" + host + "]" : host) + ":" +
@@ -118,7 +123,8 @@ MetricsHttpServer::MetricsHttpServer(const HttpAddress& address, std::function<s
   }
   std::string error = "no address";
   for (addrinfo* a = found; a && listen_fd_ < 0; a = a->ai_next) {
-    const int fd = ::socket(a->ai_family, a->ai_socktype | SOCK_CLOEXEC | SOCK_NONBLOCK, a->ai_protocol);
+    const int fd =
+        ::socket(a->ai_family, a->ai_socktype | SOCK_CLOEXEC | SOCK_NONBLOCK, a->ai_protocol);
     if (fd < 0) continue;
     const int one = 1;
     setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof(one));
@@ -130,7 +136,8 @@ MetricsHttpServer::MetricsHttpServer(const HttpAddress& address, std::function<s
     }
   }
   freeaddrinfo(found);
-  if (listen_fd_ < 0) throw std::runtime_error("metrics-listen: cannot listen on " + shown + ": " + error);
+  if (listen_fd_ < 0)
+    throw std::runtime_error("metrics-listen: cannot listen on " + shown + ": " + error);
   sockaddr_storage bound{};
   socklen_t length = sizeof(bound);
   getsockname(listen_fd_, reinterpret_cast<sockaddr*>(&bound), &length);
@@ -145,7 +152,9 @@ MetricsHttpServer::MetricsHttpServer(const HttpAddress& address, std::function<s
   thread_ = std::thread([this] { serve(); });
 }
 
-MetricsHttpServer::~MetricsHttpServer() { stop(); }
+MetricsHttpServer::~MetricsHttpServer() {
+  stop();
+}
 
 void MetricsHttpServer::stop() {
   if (!thread_.joinable()) return;
@@ -194,7 +203,8 @@ void MetricsHttpServer::answer(int client) {
   const auto sp2 = sp1 == std::string::npos ? sp1 : line.find(' ', sp1 + 1);
   std::string reply;
   if (request.find("\r\n\r\n") == std::string::npos) {
-    reply = response(431, "Request Header Fields Too Large", "text/plain", "request too large\n", false);
+    reply = response(431, "Request Header Fields Too Large", "text/plain", "request too large\n",
+                     false);
   } else if (sp2 == std::string::npos || line.compare(sp2 + 1, 5, "HTTP/") != 0) {
     reply = response(400, "Bad Request", "text/plain", "malformed request line\n", false);
   } else {
@@ -203,14 +213,17 @@ void MetricsHttpServer::answer(int client) {
     target = target.substr(0, target.find('?'));
     const bool head = method == "HEAD";
     if (method != "GET" && !head) {
-      reply = response(405, "Method Not Allowed", "text/plain", "only GET and HEAD\n", false, "Allow: GET, HEAD\r\n");
+      reply = response(405, "Method Not Allowed", "text/plain", "only GET and HEAD\n", false,
+                       "Allow: GET, HEAD\r\n");
     } else if (target != "/metrics") {
-      reply = response(404, "Not Found", "text/plain", "not found; metrics are at /metrics\n", head);
+      reply =
+          response(404, "Not Found", "text/plain", "not found; metrics are at /metrics\n", head);
     } else {
       try {
         reply = response(200, "OK", "text/plain; version=0.0.4; charset=utf-8", render_(), head);
       } catch (const std::exception& e) {
-        reply = response(500, "Internal Server Error", "text/plain", std::string(e.what()) + "\n", head);
+        reply = response(500, "Internal Server Error", "text/plain", std::string(e.what()) + "\n",
+                         head);
       }
     }
   }

@@ -14,7 +14,9 @@
 namespace safetymap::load {
 namespace {
 
-double seconds(const timeval& t) { return static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_usec); }
+double seconds(const timeval& t) {
+  return static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_usec);
+}
 
 std::optional<double> proc_stat_cpu_s(int pid, std::string& error) {
   const std::string path = "/proc/" + std::to_string(pid) + "/stat";
@@ -47,7 +49,8 @@ double client_cpu_s() {
 std::optional<std::string> fetch_metrics(const std::string& host_port, std::string& error) {
   const auto colon = host_port.rfind(':');
   std::string host = host_port.substr(0, colon);
-  if (host.size() > 1 && host.front() == '[' && host.back() == ']') host = host.substr(1, host.size() - 2);
+  if (host.size() > 1 && host.front() == '[' && host.back() == ']')
+    host = host.substr(1, host.size() - 2);
   const std::string port = host_port.substr(colon + 1);
   addrinfo hints{};
   hints.ai_family = AF_UNSPEC;
@@ -72,8 +75,10 @@ std::optional<std::string> fetch_metrics(const std::string& host_port, std::stri
   }
   freeaddrinfo(found);
   if (fd < 0) return std::nullopt;
-  const std::string request = "GET /metrics HTTP/1.1\r\nHost: " + host_port + "\r\nConnection: close\r\n\r\n";
-  if (::send(fd, request.data(), request.size(), MSG_NOSIGNAL) != static_cast<ssize_t>(request.size())) {
+  const std::string request =
+      "GET /metrics HTTP/1.1\r\nHost: " + host_port + "\r\nConnection: close\r\n\r\n";
+  if (::send(fd, request.data(), request.size(), MSG_NOSIGNAL) !=
+      static_cast<ssize_t>(request.size())) {
     error = "--metrics " + host_port + ": cannot send the request";
     ::close(fd);
     return std::nullopt;
@@ -89,7 +94,8 @@ std::optional<std::string> fetch_metrics(const std::string& host_port, std::stri
   ::close(fd);
   const auto body = reply.find("\r\n\r\n");
   if (reply.rfind("HTTP/1.1 200", 0) != 0 || body == std::string::npos) {
-    error = "--metrics " + host_port + ": unexpected reply '" + reply.substr(0, reply.find('\r')) + "'";
+    error =
+        "--metrics " + host_port + ": unexpected reply '" + reply.substr(0, reply.find('\r')) + "'";
     return std::nullopt;
   }
   return reply.substr(body + 4);
@@ -99,7 +105,8 @@ std::optional<double> metric_value(const std::string& text, const std::string& n
   std::istringstream lines(text);
   std::string line;
   while (std::getline(lines, line)) {
-    if (line.size() > name.size() && line.compare(0, name.size(), name) == 0 && line[name.size()] == ' ') {
+    if (line.size() > name.size() && line.compare(0, name.size(), name) == 0 &&
+        line[name.size()] == ' ') {
       return std::strtod(line.c_str() + name.size() + 1, nullptr);
     }
   }

@@ -13,7 +13,8 @@ double client_cpu_s();
 class ServerCpu {
  public:
   /// metrics: host:port of the server's --metrics-listen; pid: a local server. Neither: none.
-  ServerCpu(std::string metrics, std::optional<int> pid) : metrics_(std::move(metrics)), pid_(pid) {}
+  ServerCpu(std::string metrics, std::optional<int> pid)
+      : metrics_(std::move(metrics)), pid_(pid) {}
 
   bool available() const { return !metrics_.empty() || pid_.has_value(); }
   /// The reading, or nullopt with `error` set.

@@ -9,7 +9,8 @@ namespace {
 
 constexpr std::uint64_t kSubBuckets = std::uint64_t{1} << LatencyHistogram::kSubBucketBits;
 constexpr std::uint64_t kLargest = (std::uint64_t{1} << LatencyHistogram::kMaxBits) - 1;
-constexpr std::size_t kBuckets = (LatencyHistogram::kMaxBits - LatencyHistogram::kSubBucketBits + 1) * kSubBuckets;
+constexpr std::size_t kBuckets =
+    (LatencyHistogram::kMaxBits - LatencyHistogram::kSubBucketBits + 1) * kSubBuckets;
 
 }  // namespace
 
@@ -39,7 +40,8 @@ void LatencyHistogram::record(std::uint64_t ns) {
 
 void LatencyHistogram::add(const LatencyHistogram& other) {
   for (std::size_t i = 0; i < counts_.size(); ++i) {
-    counts_[i].fetch_add(other.counts_[i].load(std::memory_order_relaxed), std::memory_order_relaxed);
+    counts_[i].fetch_add(other.counts_[i].load(std::memory_order_relaxed),
+                         std::memory_order_relaxed);
   }
   sum_ns_.fetch_add(other.sum_ns_.load(std::memory_order_relaxed), std::memory_order_relaxed);
   max_ns_.store(std::max(max_ns(), other.max_ns()), std::memory_order_relaxed);
@@ -53,13 +55,15 @@ std::uint64_t LatencyHistogram::count() const {
 
 double LatencyHistogram::mean_ns() const {
   const std::uint64_t n = count();
-  return n ? static_cast<double>(sum_ns_.load(std::memory_order_relaxed)) / static_cast<double>(n) : 0.0;
+  return n ? static_cast<double>(sum_ns_.load(std::memory_order_relaxed)) / static_cast<double>(n)
+           : 0.0;
 }
 
 std::uint64_t LatencyHistogram::percentile_ns(double q) const {
   const std::uint64_t n = count();
   if (n == 0) return 0;
-  const auto rank = std::max<std::uint64_t>(1, static_cast<std::uint64_t>(std::ceil(q * static_cast<double>(n))));
+  const auto rank =
+      std::max<std::uint64_t>(1, static_cast<std::uint64_t>(std::ceil(q * static_cast<double>(n))));
   std::uint64_t cumulative = 0;
   for (std::size_t i = 0; i < counts_.size(); ++i) {
     cumulative += counts_[i].load(std::memory_order_relaxed);

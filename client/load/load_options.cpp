@@ -8,19 +8,20 @@ namespace {
 
 using client::UsageError;
 
-std::optional<std::int64_t> integer_flag(const client::Args& args, const std::string& name, std::int64_t min,
-                                         std::int64_t max) {
+std::optional<std::int64_t> integer_flag(const client::Args& args, const std::string& name,
+                                         std::int64_t min, std::int64_t max) {
   const auto text = args.get(name);
   if (!text) return std::nullopt;
   const double v = client::parse_number(*text, "--" + name);
   if (v != std::floor(v) || v < static_cast<double>(min) || v > static_cast<double>(max)) {
-    throw UsageError("--" + name + ": '" + *text + "' must be an integer from " + std::to_string(min) + " to " +
-                     std::to_string(max));
+    throw UsageError("--" + name + ": '" + *text + "' must be an integer from " +
+                     std::to_string(min) + " to " + std::to_string(max));
   }
   return static_cast<std::int64_t>(v);
 }
 
-std::optional<double> seconds_flag(const client::Args& args, const std::string& name, bool zero_allowed) {
+std::optional<double> seconds_flag(const client::Args& args, const std::string& name,
+                                   bool zero_allowed) {
   const auto v = args.number(name);
   if (!v) return std::nullopt;
   if (!std::isfinite(*v) || *v < 0 || (*v == 0 && !zero_allowed)) {
@@ -52,16 +53,18 @@ std::vector<WeightedKind> parse_mix(const std::string& text) {
     const auto kind = kind_from(name);
     if (!kind) throw UsageError("--mix: '" + name + "' is not one of query, payload, map, health");
     const std::string weight = eq == std::string::npos ? "" : item.substr(eq + 1);
-    if (weight.empty() || weight.size() > 6 || weight.find_first_not_of("0123456789") != std::string::npos ||
-        std::stoi(weight) < 1) {
-      throw UsageError("--mix: '" + item + "' must be KIND=WEIGHT with an integer weight from 1 to 999999");
+    if (weight.empty() || weight.size() > 6 ||
+        weight.find_first_not_of("0123456789") != std::string::npos || std::stoi(weight) < 1) {
+      throw UsageError("--mix: '" + item +
+                       "' must be KIND=WEIGHT with an integer weight from 1 to 999999");
     }
     for (const WeightedKind& w : mix) {
       if (w.kind == *kind) throw UsageError("--mix: '" + name + "' is given twice");
     }
     mix.push_back({*kind, std::stoi(weight)});
   }
-  if (mix.empty()) throw UsageError("--mix: give KIND=WEIGHT items, e.g. query=8,health=1,payload=1");
+  if (mix.empty())
+    throw UsageError("--mix: give KIND=WEIGHT items, e.g. query=8,health=1,payload=1");
   return mix;
 }
 
@@ -69,10 +72,14 @@ std::vector<WeightedKind> parse_mix(const std::string& text) {
 
 const char* kind_name(Kind kind) {
   switch (kind) {
-    case Kind::kQuery: return "query";
-    case Kind::kPayload: return "payload";
-    case Kind::kMap: return "map";
-    case Kind::kHealth: return "health";
+    case Kind::kQuery:
+      return "query";
+    case Kind::kPayload:
+      return "payload";
+    case Kind::kMap:
+      return "map";
+    case Kind::kHealth:
+      return "health";
   }
   return "?";
 }
@@ -86,14 +93,18 @@ bool LoadOptions::uses(Kind kind) const {
 
 const std::vector<client::FlagSpec>& load_flags() {
   static const std::vector<client::FlagSpec> list = {
-      {"server", true, false, "host:port of safetymapd (default 127.0.0.1:50051; other hosts only when given here)"},
-      {"workload", true, false, "query (default; QueryPoint), payload (UpdatePayload), map (GetMap) or health "
-                                "(grpc.health.v1 Check, the empty baseline)"},
+      {"server", true, false,
+       "host:port of safetymapd (default 127.0.0.1:50051; other hosts only when given here)"},
+      {"workload", true, false,
+       "query (default; QueryPoint), payload (UpdatePayload), map (GetMap) or health "
+       "(grpc.health.v1 Check, the empty baseline)"},
       {"mix", true, false, "weighted mix instead of --workload, e.g. query=8,health=1,payload=1"},
       {"connections", true, false, "TCP connections (default 1)"},
       {"in-flight", true, false, "closed loop: calls in flight per connection (default 1)"},
-      {"rate", true, false, "open loop: Poisson arrivals at this many calls/s; latency counts from the scheduled time"},
-      {"max-in-flight", true, false, "open loop: calls outstanding at most (default 10000); later arrivals wait"},
+      {"rate", true, false,
+       "open loop: Poisson arrivals at this many calls/s; latency counts from the scheduled time"},
+      {"max-in-flight", true, false,
+       "open loop: calls outstanding at most (default 10000); later arrivals wait"},
       {"warmup", true, false, "seconds of calls before measuring (default 1)"},
       {"duration", true, false, "seconds measured (default 10, or unbounded with --calls)"},
       {"calls", true, false, "calls measured at most (with --duration: whichever comes first)"},
@@ -101,12 +112,15 @@ const std::vector<client::FlagSpec>& load_flags() {
       {"allow-errors", false, false, "exit 0 even when calls fail"},
       {"json", false, false, "print the report as one JSON object"},
       {"no-progress", false, false, "no progress lines on stderr"},
-      {"metrics", true, false, "host:port of the server's --metrics-listen endpoint: server CPU per call"},
-      {"server-pid", true, false, "pid of a local safetymapd: server CPU per call from /proc/PID/stat"},
+      {"metrics", true, false,
+       "host:port of the server's --metrics-listen endpoint: server CPU per call"},
+      {"server-pid", true, false,
+       "pid of a local safetymapd: server CPU per call from /proc/PID/stat"},
       {"seed", true, false, "seed of the random configurations, arrivals and mix (default 1)"},
       {"robot", true, false, "query: robot name or id (default puma560)"},
       {"batch", true, false, "query: configurations per QueryPoint (default 1)"},
-      {"q", true, false, "query: one configuration for every call (default: random ones within the joint limits)"},
+      {"q", true, false,
+       "query: one configuration for every call (default: random ones within the joint limits)"},
       {"u", true, false, "query: motion direction x,y,z (default 1,0,0)"},
       {"axis", true, false, "query: x,y,z axis for omega_axis"},
       {"method", true, false, "query: exact (default), schur, rotation_locked or point_mass"},
@@ -114,11 +128,13 @@ const std::vector<client::FlagSpec>& load_flags() {
       {"payload-com", true, false, "payload centre of mass x,y,z (m, tip axes)"},
       {"payload-inertia", true, false, "ixx,iyy,izz,ixy,ixz,iyz about the centre of mass (kg m^2)"},
       {"poi", true, true, "point of interest x,y,z (m, tip axes)"},
-      {"region", true, true, "ISO/TS 15066 body region (query: safe velocity; payload, map: figures)"},
+      {"region", true, true,
+       "ISO/TS 15066 body region (query: safe velocity; payload, map: figures)"},
       {"contact", true, false, "transient (default) or quasi_static"},
       {"map", true, false, "payload, map: the stored map's id (required for them)"},
       {"velocities", false, false, "payload: also omega_zero, omega_free and the lever arm"},
-      {"health-service", true, false, "health: the service name checked (default: the whole server)"},
+      {"health-service", true, false,
+       "health: the service name checked (default: the whole server)"},
   };
   return list;
 }
@@ -129,26 +145,32 @@ LoadOptions load_options_from(const client::Args& args) {
   if (o.server.empty() || o.server.find(':') == std::string::npos) {
     throw UsageError("--server: '" + o.server + "' must be HOST:PORT");
   }
-  if (args.has("workload") && args.has("mix")) throw UsageError("give --workload or --mix, not both");
+  if (args.has("workload") && args.has("mix"))
+    throw UsageError("give --workload or --mix, not both");
   if (const auto mix = args.get("mix")) {
     o.mix = parse_mix(*mix);
   } else {
     const std::string name = args.get("workload").value_or("query");
     const auto kind = kind_from(name);
-    if (!kind) throw UsageError("--workload: '" + name + "' is not one of query, payload, map, health");
+    if (!kind)
+      throw UsageError("--workload: '" + name + "' is not one of query, payload, map, health");
     o.mix = {{*kind, 1}};
   }
   o.connections = static_cast<int>(integer_flag(args, "connections", 1, 1000).value_or(1));
   o.rate = args.number("rate");
   if (o.rate && !(std::isfinite(*o.rate) && *o.rate > 0)) {
-    throw UsageError("--rate: '" + *args.get("rate") + "' must be a number of calls per second > 0");
+    throw UsageError("--rate: '" + *args.get("rate") +
+                     "' must be a number of calls per second > 0");
   }
   if (o.rate && args.has("in-flight")) {
-    throw UsageError("--in-flight is for the closed loop; with --rate (open loop) use --max-in-flight");
+    throw UsageError(
+        "--in-flight is for the closed loop; with --rate (open loop) use --max-in-flight");
   }
-  if (!o.rate && args.has("max-in-flight")) throw UsageError("--max-in-flight needs --rate (open loop)");
+  if (!o.rate && args.has("max-in-flight"))
+    throw UsageError("--max-in-flight needs --rate (open loop)");
   o.in_flight = static_cast<int>(integer_flag(args, "in-flight", 1, 100000).value_or(1));
-  o.max_in_flight = static_cast<int>(integer_flag(args, "max-in-flight", 1, 1000000).value_or(o.max_in_flight));
+  o.max_in_flight =
+      static_cast<int>(integer_flag(args, "max-in-flight", 1, 1000000).value_or(o.max_in_flight));
   o.warmup_s = seconds_flag(args, "warmup", true).value_or(o.warmup_s);
   o.duration_s = seconds_flag(args, "duration", false);
   o.calls = integer_flag(args, "calls", 1, std::int64_t{1} << 50);
@@ -159,11 +181,15 @@ LoadOptions load_options_from(const client::Args& args) {
   o.progress = !args.has("no-progress");
   o.metrics = args.get("metrics").value_or("");
   if (args.has("metrics") && o.metrics.find(':') == std::string::npos) {
-    throw UsageError("--metrics: '" + o.metrics + "' must be HOST:PORT of the server's --metrics-listen");
+    throw UsageError("--metrics: '" + o.metrics +
+                     "' must be HOST:PORT of the server's --metrics-listen");
   }
-  if (const auto pid = integer_flag(args, "server-pid", 1, 1 << 30)) o.server_pid = static_cast<int>(*pid);
-  if (args.has("metrics") && o.server_pid) throw UsageError("give --metrics or --server-pid, not both");
-  if (const auto seed = integer_flag(args, "seed", 0, std::int64_t{1} << 52)) o.seed = static_cast<std::uint64_t>(*seed);
+  if (const auto pid = integer_flag(args, "server-pid", 1, 1 << 30))
+    o.server_pid = static_cast<int>(*pid);
+  if (args.has("metrics") && o.server_pid)
+    throw UsageError("give --metrics or --server-pid, not both");
+  if (const auto seed = integer_flag(args, "seed", 0, std::int64_t{1} << 52))
+    o.seed = static_cast<std::uint64_t>(*seed);
 
   o.robot = args.get("robot").value_or(o.robot);
   o.batch = static_cast<int>(integer_flag(args, "batch", 1, 1000000).value_or(1));
@@ -171,8 +197,10 @@ LoadOptions load_options_from(const client::Args& args) {
   if (args.has("u")) o.u = numbers(args, "u", 3);
   if (args.has("axis")) o.axis = numbers(args, "axis", 3);
   o.method = args.get("method").value_or(o.method);
-  if (o.method != "exact" && o.method != "schur" && o.method != "rotation_locked" && o.method != "point_mass") {
-    throw UsageError("--method: '" + o.method + "' must be exact, schur, rotation_locked or point_mass");
+  if (o.method != "exact" && o.method != "schur" && o.method != "rotation_locked" &&
+      o.method != "point_mass") {
+    throw UsageError("--method: '" + o.method +
+                     "' must be exact, schur, rotation_locked or point_mass");
   }
   o.payload_mass_kg = args.number("payload-mass");
   if (!o.payload_mass_kg && (args.has("payload-com") || args.has("payload-inertia"))) {
@@ -194,9 +222,11 @@ LoadOptions load_options_from(const client::Args& args) {
   o.health_service = args.get("health-service").value_or("");
 
   if ((o.uses(Kind::kPayload) || o.uses(Kind::kMap)) && !o.map_id) {
-    throw UsageError("the payload and map workloads need --map ID (a stored map; see safetymap build-map)");
+    throw UsageError(
+        "the payload and map workloads need --map ID (a stored map; see safetymap build-map)");
   }
-  if (o.uses(Kind::kPayload) && !o.payload_mass_kg) throw UsageError("the payload workload needs --payload-mass");
+  if (o.uses(Kind::kPayload) && !o.payload_mass_kg)
+    throw UsageError("the payload workload needs --payload-mass");
   return o;
 }
 

@@ -21,20 +21,20 @@ struct WeightedKind {
 
 struct LoadOptions {
   std::string server = "127.0.0.1:50051";
-  std::vector<WeightedKind> mix;        // one entry for a single workload
+  std::vector<WeightedKind> mix;  // one entry for a single workload
   int connections = 1;
-  int in_flight = 1;                    // per connection (closed loop)
-  std::optional<double> rate;           // calls/s: open loop with Poisson arrivals
-  int max_in_flight = 10000;            // open loop: calls outstanding at most
+  int in_flight = 1;           // per connection (closed loop)
+  std::optional<double> rate;  // calls/s: open loop with Poisson arrivals
+  int max_in_flight = 10000;   // open loop: calls outstanding at most
   double warmup_s = 1.0;
-  std::optional<double> duration_s;     // measured phase; with calls, whichever ends first
+  std::optional<double> duration_s;  // measured phase; with calls, whichever ends first
   std::optional<std::int64_t> calls;
-  double deadline_s = 10.0;             // per call
+  double deadline_s = 10.0;  // per call
   bool allow_errors = false;
   bool json = false;
   bool progress = true;
-  std::string metrics;                  // the server's metrics endpoint host:port
-  std::optional<int> server_pid;        // a local server: CPU from /proc/PID/stat
+  std::string metrics;            // the server's metrics endpoint host:port
+  std::optional<int> server_pid;  // a local server: CPU from /proc/PID/stat
   std::uint64_t seed = 1;
 
   // QueryPoint

@@ -14,7 +14,9 @@ struct Percentile {
 };
 constexpr Percentile kPercentiles[] = {{"p50", 0.5}, {"p90", 0.9}, {"p99", 0.99}, {"p999", 0.999}};
 
-double ms(std::uint64_t ns) { return 1e-6 * static_cast<double>(ns); }
+double ms(std::uint64_t ns) {
+  return 1e-6 * static_cast<double>(ns);
+}
 
 std::string fixed(double v, int digits) {
   char buffer[48];
@@ -24,11 +26,11 @@ std::string fixed(double v, int digits) {
 
 std::string mode_text(const LoadOptions& o) {
   if (o.rate) {
-    return "open loop, Poisson arrivals at " + fixed(*o.rate, 0) + " calls/s over " + std::to_string(o.connections) +
-           " connection" + (o.connections > 1 ? "s" : "");
+    return "open loop, Poisson arrivals at " + fixed(*o.rate, 0) + " calls/s over " +
+           std::to_string(o.connections) + " connection" + (o.connections > 1 ? "s" : "");
   }
-  return "closed loop, " + std::to_string(o.connections) + " connection" + (o.connections > 1 ? "s" : "") + " x " +
-         std::to_string(o.in_flight) + " in flight";
+  return "closed loop, " + std::to_string(o.connections) + " connection" +
+         (o.connections > 1 ? "s" : "") + " x " + std::to_string(o.in_flight) + " in flight";
 }
 
 std::string workload_text(const LoadOptions& o) {
@@ -54,7 +56,9 @@ void status_json(client::JsonWriter& json, const std::map<std::string, std::uint
   json.end_object();
 }
 
-double per_s(std::uint64_t calls, double seconds) { return seconds > 0 ? static_cast<double>(calls) / seconds : 0.0; }
+double per_s(std::uint64_t calls, double seconds) {
+  return seconds > 0 ? static_cast<double>(calls) / seconds : 0.0;
+}
 
 }  // namespace
 
@@ -84,10 +88,12 @@ std::string report_json(const LoadOptions& o, const RunResult& r) {
   for (const auto& [code, message] : r.first_error) json.key(code).value(message);
   json.end_object();
   json.key("client_cpu_s").value(r.client_cpu_s);
-  json.key("client_cpu_s_per_call").value(r.calls ? r.client_cpu_s / static_cast<double>(r.calls) : 0.0);
+  json.key("client_cpu_s_per_call")
+      .value(r.calls ? r.client_cpu_s / static_cast<double>(r.calls) : 0.0);
   if (r.server_cpu_s) {
     json.key("server_cpu_s").value(*r.server_cpu_s);
-    json.key("server_cpu_s_per_call").value(r.calls ? *r.server_cpu_s / static_cast<double>(r.calls) : 0.0);
+    json.key("server_cpu_s_per_call")
+        .value(r.calls ? *r.server_cpu_s / static_cast<double>(r.calls) : 0.0);
   } else {
     json.key("server_cpu_s").null();
     json.key("server_cpu_s_per_call").null();
@@ -108,17 +114,19 @@ std::string report_json(const LoadOptions& o, const RunResult& r) {
 }
 
 std::string report_table(const LoadOptions& o, const RunResult& r) {
-  std::string out = "safetymap-load " + o.server + ": " + workload_text(o) +
-                    (o.uses(Kind::kQuery) && o.batch > 1 ? " (batch " + std::to_string(o.batch) + ")" : "") + ", " +
-                    mode_text(o) + "; " + fixed(r.measured_s, 2) + " s measured after " + fixed(o.warmup_s, 1) +
-                    " s warm-up\n";
+  std::string out =
+      "safetymap-load " + o.server + ": " + workload_text(o) +
+      (o.uses(Kind::kQuery) && o.batch > 1 ? " (batch " + std::to_string(o.batch) + ")" : "") +
+      ", " + mode_text(o) + "; " + fixed(r.measured_s, 2) + " s measured after " +
+      fixed(o.warmup_s, 1) + " s warm-up\n";
   std::vector<std::vector<std::string>> rows = {
       {"kind", "calls", "calls/s", "p50_ms", "p90_ms", "p99_ms", "p99.9_ms", "max_ms", "errors"}};
   auto row = [&](const std::string& name, std::uint64_t calls, const LatencyHistogram& h,
                  const std::map<std::string, std::uint64_t>& status) {
     std::uint64_t errors = calls;
     if (const auto ok = status.find("OK"); ok != status.end()) errors -= ok->second;
-    std::vector<std::string> cells = {name, std::to_string(calls), fixed(per_s(calls, r.measured_s), 0)};
+    std::vector<std::string> cells = {name, std::to_string(calls),
+                                      fixed(per_s(calls, r.measured_s), 0)};
     for (const Percentile& p : kPercentiles) cells.push_back(fixed(ms(h.percentile_ns(p.q)), 3));
     cells.push_back(fixed(ms(h.max_ns()), 3));
     cells.push_back(std::to_string(errors));
@@ -151,8 +159,9 @@ std::string report_table(const LoadOptions& o, const RunResult& r) {
   } else {
     out += " (server: give --metrics HOST:PORT or --server-pid PID)";
   }
-  out += "\nlatency percentiles are within " + fixed(100 * LatencyHistogram::kRelativeResolution, 1) +
-         " % above the true value" + (o.rate ? ", counted from each call's scheduled time" : "") + "\n";
+  out += "\nlatency percentiles are within " +
+         fixed(100 * LatencyHistogram::kRelativeResolution, 1) + " % above the true value" +
+         (o.rate ? ", counted from each call's scheduled time" : "") + "\n";
   return out;
 }
 

@@ -26,7 +26,8 @@ int code_index(grpc::StatusCode code) {
 }
 
 const char* code_name(int index) {
-  return index < kStatusCodes ? server::status_code_name(static_cast<grpc::StatusCode>(index)) : "UNKNOWN";
+  return index < kStatusCodes ? server::status_code_name(static_cast<grpc::StatusCode>(index))
+                              : "UNKNOWN";
 }
 
 }  // namespace
@@ -41,7 +42,8 @@ LoadRunner::LoadRunner(const LoadOptions& options, Workloads& workloads)
   }
   const int copies = std::max(1, (100 + total - 1) / total);  // at least 100 entries
   for (int c = 0; c < copies; ++c) {
-    for (const WeightedKind& w : options.mix) sequence_.insert(sequence_.end(), static_cast<std::size_t>(w.weight), w.kind);
+    for (const WeightedKind& w : options.mix)
+      sequence_.insert(sequence_.end(), static_cast<std::size_t>(w.weight), w.kind);
   }
   std::mt19937_64 random(options.seed);
   std::shuffle(sequence_.begin(), sequence_.end(), random);
@@ -55,7 +57,9 @@ Kind LoadRunner::next_kind() {
   return sequence_[next_kind_.fetch_add(1, std::memory_order_relaxed) % sequence_.size()];
 }
 
-bool LoadRunner::past_end(Clock::time_point t) const { return measure_end_ && t >= *measure_end_; }
+bool LoadRunner::past_end(Clock::time_point t) const {
+  return measure_end_ && t >= *measure_end_;
+}
 
 bool LoadRunner::issue(int connection, Clock::time_point intended) {
   if (stopping_) return false;
@@ -69,7 +73,8 @@ bool LoadRunner::issue(int connection, Clock::time_point intended) {
   call->connection = connection;
   call->intended = intended;
   call->context.set_deadline(std::chrono::system_clock::now() + seconds(options_.deadline_s));
-  call->context.AddMetadata("x-request-id", id_prefix_ + std::to_string(next_id_.fetch_add(1, std::memory_order_relaxed)));
+  call->context.AddMetadata("x-request-id", id_prefix_ + std::to_string(next_id_.fetch_add(
+                                                             1, std::memory_order_relaxed)));
   outstanding_.fetch_add(1);
   workloads_.start(*call, [this, call](grpc::Status status) { complete(call, status); });
   return true;
@@ -78,12 +83,16 @@ bool LoadRunner::issue(int connection, Clock::time_point intended) {
 void LoadRunner::complete(Call* call, const grpc::Status& status) {
   const Clock::time_point now = Clock::now();
   if (call->intended >= measure_start_) {
-    KindCounters& k = *counters_[static_cast<std::size_t>(mix_index_[static_cast<std::size_t>(call->kind)])];
-    k.latency.record(static_cast<std::uint64_t>(std::max<std::int64_t>(0, ns_between(call->intended, now))));
-    k.by_code[static_cast<std::size_t>(code_index(status.error_code()))].fetch_add(1, std::memory_order_relaxed);
+    KindCounters& k =
+        *counters_[static_cast<std::size_t>(mix_index_[static_cast<std::size_t>(call->kind)])];
+    k.latency.record(
+        static_cast<std::uint64_t>(std::max<std::int64_t>(0, ns_between(call->intended, now))));
+    k.by_code[static_cast<std::size_t>(code_index(status.error_code()))].fetch_add(
+        1, std::memory_order_relaxed);
     const std::int64_t end = ns_between(measure_start_, now);
     std::int64_t seen = last_measured_end_ns_.load(std::memory_order_relaxed);
-    while (end > seen && !last_measured_end_ns_.compare_exchange_weak(seen, end, std::memory_order_relaxed)) {
+    while (end > seen &&
+           !last_measured_end_ns_.compare_exchange_weak(seen, end, std::memory_order_relaxed)) {
     }
   }
   completed_.fetch_add(1, std::memory_order_relaxed);
@@ -157,10 +166,14 @@ void LoadRunner::monitor(std::ostream* progress) {
       const std::uint64_t completed = completed_.load();
       if (progress) {
         char line[200];
-        std::snprintf(line, sizeof(line), "safetymap-load: %5.1f s %-9s %10llu calls %9.0f calls/s %6llu errors %6lld in flight\n",
+        std::snprintf(line, sizeof(line),
+                      "safetymap-load: %5.1f s %-9s %10llu calls %9.0f calls/s %6llu errors %6lld "
+                      "in flight\n",
                       std::chrono::duration<double>(now - start_).count(),
-                      now < measure_start_ ? "warm-up" : "measuring", static_cast<unsigned long long>(completed),
-                      static_cast<double>(completed - last_completed), static_cast<unsigned long long>(failed_.load()),
+                      now < measure_start_ ? "warm-up" : "measuring",
+                      static_cast<unsigned long long>(completed),
+                      static_cast<double>(completed - last_completed),
+                      static_cast<unsigned long long>(failed_.load()),
                       static_cast<long long>(outstanding_.load()));
         *progress << line << std::flush;
       }
@@ -197,11 +210,13 @@ RunResult LoadRunner::run(std::ostream* progress) {
       result.server_cpu_error = error;
     }
   } else if (server_cpu_.available()) {
-    result.server_cpu_error = server_cpu_error_.empty() ? "the run ended before the measured phase" : server_cpu_error_;
+    result.server_cpu_error =
+        server_cpu_error_.empty() ? "the run ended before the measured phase" : server_cpu_error_;
   }
   const std::int64_t last = last_measured_end_ns_.load();
-  result.measured_s = last > 0 ? 1e-9 * static_cast<double>(last)
-                               : std::max(0.0, std::chrono::duration<double>(end - measure_start_).count());
+  result.measured_s =
+      last > 0 ? 1e-9 * static_cast<double>(last)
+               : std::max(0.0, std::chrono::duration<double>(end - measure_start_).count());
   for (std::size_t i = 0; i < options_.mix.size(); ++i) {
     KindResult k;
     k.kind = options_.mix[i].kind;

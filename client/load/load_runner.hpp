@@ -29,8 +29,8 @@ struct KindResult {
 };
 
 struct RunResult {
-  double measured_s = 0;           // measure start to the last measured call's end
-  std::vector<KindResult> kinds;   // in the order of the mix
+  double measured_s = 0;          // measure start to the last measured call's end
+  std::vector<KindResult> kinds;  // in the order of the mix
   std::unique_ptr<LatencyHistogram> latency = std::make_unique<LatencyHistogram>();  // all kinds
   std::uint64_t calls = 0;
   std::uint64_t errors = 0;

@@ -21,11 +21,13 @@ int main(int argc, char** argv) {
     return 2;
   }
   try {
-    const auto channels = load::open_connections(options.server, options.connections, options.deadline_s);
+    const auto channels =
+        load::open_connections(options.server, options.connections, options.deadline_s);
     load::Workloads workloads(options, channels);
     load::LoadRunner runner(options, workloads);
     const load::RunResult result = runner.run(options.progress ? &std::cerr : nullptr);
-    std::cout << (options.json ? load::report_json(options, result) : load::report_table(options, result));
+    std::cout << (options.json ? load::report_json(options, result)
+                               : load::report_table(options, result));
     if (result.calls == 0) {
       std::cerr << "safetymap-load: no call was measured\n";
       return 1;
@@ -33,7 +35,8 @@ int main(int argc, char** argv) {
     if (result.errors > 0 && !options.allow_errors) {
       std::cerr << "safetymap-load: " << result.errors << " of " << result.calls << " calls failed";
       if (!result.first_error.empty()) {
-        std::cerr << " (first " << result.first_error.begin()->first << ": " << result.first_error.begin()->second << ")";
+        std::cerr << " (first " << result.first_error.begin()->first << ": "
+                  << result.first_error.begin()->second << ")";
       }
       std::cerr << "; --allow-errors to exit 0 anyway\n";
       return 1;

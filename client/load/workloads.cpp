@@ -56,26 +56,29 @@ pb::ContactType contact(const std::string& name) {
 std::vector<std::shared_ptr<grpc::Channel>> open_connections(const std::string& server, int count,
                                                              double connect_timeout_s) {
   std::vector<std::shared_ptr<grpc::Channel>> channels;
-  const auto deadline = std::chrono::system_clock::now() +
-                        std::chrono::milliseconds(static_cast<std::int64_t>(connect_timeout_s * 1000));
+  const auto deadline =
+      std::chrono::system_clock::now() +
+      std::chrono::milliseconds(static_cast<std::int64_t>(connect_timeout_s * 1000));
   for (int i = 0; i < count; ++i) {
     grpc::ChannelArguments arguments;
     arguments.SetMaxReceiveMessageSize(256 << 20);
-    arguments.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);  // no connection shared between channels
+    arguments.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL,
+                     1);  // no connection shared between channels
     arguments.SetInt("safetymap.load.connection", i);
     auto channel = grpc::CreateCustomChannel(server, grpc::InsecureChannelCredentials(), arguments);
     if (!channel->WaitForConnected(deadline)) {
       char within[32];
       std::snprintf(within, sizeof(within), "%g", connect_timeout_s);
-      throw std::runtime_error("cannot connect to " + server + " within " + within + " s (--deadline; connection " +
-                               std::to_string(i) + ")");
+      throw std::runtime_error("cannot connect to " + server + " within " + within +
+                               " s (--deadline; connection " + std::to_string(i) + ")");
     }
     channels.push_back(std::move(channel));
   }
   return channels;
 }
 
-Workloads::Workloads(const LoadOptions& o, const std::vector<std::shared_ptr<grpc::Channel>>& channels) {
+Workloads::Workloads(const LoadOptions& o,
+                     const std::vector<std::shared_ptr<grpc::Channel>>& channels) {
   for (const auto& channel : channels) {
     stubs_.push_back(pb::SafetyMap::NewStub(channel));
     health_stubs_.push_back(health::Health::NewStub(channel));
@@ -124,17 +127,21 @@ void Workloads::build_queries(const LoadOptions& o, pb::SafetyMap::Stub& stub) {
   const grpc::Status status = stub.GetRobot(&context, get, &robot);
   if (!status.ok()) {
     throw std::runtime_error("GetRobot '" + o.robot + "' for its joint limits: " +
-                             server::status_code_name(status.error_code()) + ": " + status.error_message());
+                             server::status_code_name(status.error_code()) + ": " +
+                             status.error_message());
   }
   std::mt19937_64 random(o.seed);
-  const std::size_t requests = std::max<std::size_t>(1, kConfigurationPool / static_cast<std::size_t>(o.batch));
+  const std::size_t requests =
+      std::max<std::size_t>(1, kConfigurationPool / static_cast<std::size_t>(o.batch));
   for (std::size_t r = 0; r < requests; ++r) {
     pb::QueryPointRequest& request = queries_.emplace_back(base);
     for (int b = 0; b < o.batch; ++b) {
       auto* q = request.add_configurations()->mutable_joint_positions_rad();
       for (const pb::Joint& j : robot.robot().joints()) {
-        const double lower = std::isfinite(j.lower_limit_rad()) ? j.lower_limit_rad() : -std::numbers::pi;
-        const double upper = std::isfinite(j.upper_limit_rad()) ? j.upper_limit_rad() : std::numbers::pi;
+        const double lower =
+            std::isfinite(j.lower_limit_rad()) ? j.lower_limit_rad() : -std::numbers::pi;
+        const double upper =
+            std::isfinite(j.upper_limit_rad()) ? j.upper_limit_rad() : std::numbers::pi;
         q->Add(std::uniform_real_distribution<double>(lower, upper)(random));
       }
     }

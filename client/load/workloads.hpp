@@ -37,7 +37,8 @@ class Workloads {
  public:
   /// Builds every request the options need; the query workload asks GetRobot for the joint
   /// limits of its random configurations. Throws std::runtime_error when that call fails.
-  Workloads(const LoadOptions& options, const std::vector<std::shared_ptr<grpc::Channel>>& channels);
+  Workloads(const LoadOptions& options,
+            const std::vector<std::shared_ptr<grpc::Channel>>& channels);
 
   /// Starts `call` (its kind and connection set); `done` runs on a gRPC thread at its end.
   void start(Call& call, std::function<void(grpc::Status)> done);

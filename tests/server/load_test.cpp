@@ -16,8 +16,8 @@
 namespace safetymap::testing {
 namespace {
 
-using ::testing::HasSubstr;
 using load::LatencyHistogram;
+using ::testing::HasSubstr;
 
 const std::string kLoadBinary = std::string(SAFETYMAP_BINARY_DIR) + "/client/safetymap-load";
 
@@ -26,13 +26,15 @@ TEST(LatencyHistogram, BucketsCoverEveryValueOnce) {
   for (int i = 0; i < 100000; ++i) {
     const std::uint64_t v = random() >> (random() % 64);
     const std::size_t b = LatencyHistogram::bucket_of(v);
-    const std::uint64_t clamped = std::min<std::uint64_t>(v, (std::uint64_t{1} << LatencyHistogram::kMaxBits) - 1);
+    const std::uint64_t clamped =
+        std::min<std::uint64_t>(v, (std::uint64_t{1} << LatencyHistogram::kMaxBits) - 1);
     ASSERT_GE(LatencyHistogram::upper_edge(b), clamped) << v;
     if (b > 0) {
       ASSERT_LT(LatencyHistogram::upper_edge(b - 1), clamped) << v;
     }
   }
-  for (std::uint64_t v = 0; v < 256; ++v) EXPECT_EQ(LatencyHistogram::upper_edge(LatencyHistogram::bucket_of(v)), v);
+  for (std::uint64_t v = 0; v < 256; ++v)
+    EXPECT_EQ(LatencyHistogram::upper_edge(LatencyHistogram::bucket_of(v)), v);
 }
 
 TEST(LatencyHistogram, PercentilesWithinTheStatedResolution) {
@@ -52,7 +54,8 @@ TEST(LatencyHistogram, PercentilesWithinTheStatedResolution) {
     const std::uint64_t exact = values[rank - 1];
     const std::uint64_t reported = h.percentile_ns(q);
     EXPECT_GE(reported, exact) << q;
-    EXPECT_LE(static_cast<double>(reported), static_cast<double>(exact) * (1 + LatencyHistogram::kRelativeResolution))
+    EXPECT_LE(static_cast<double>(reported),
+              static_cast<double>(exact) * (1 + LatencyHistogram::kRelativeResolution))
         << q;
   }
   double sum = 0;
@@ -70,8 +73,8 @@ struct LoadRun {
 // Runs safetymap-load with `args` (shell words), capturing stdout and stderr.
 LoadRun run_load(const std::string& args) {
   static int counter = 0;
-  const std::string err_path = ::testing::TempDir() + "load_stderr_" + std::to_string(getpid()) + "_" +
-                               std::to_string(counter++) + ".txt";
+  const std::string err_path = ::testing::TempDir() + "load_stderr_" + std::to_string(getpid()) +
+                               "_" + std::to_string(counter++) + ".txt";
   LoadRun run;
   FILE* pipe = popen((kLoadBinary + " " + args + " 2>" + err_path).c_str(), "r");
   char buffer[4096];
@@ -101,8 +104,9 @@ double number(const engine::JsonValue& object, const std::string& key) {
 // Percentiles ordered and within the maximum; status counts summing to the calls.
 void expect_consistent_part(const engine::JsonValue& part, double calls) {
   const engine::JsonValue& latency = at(part, "latency_ms");
-  const double p50 = number(latency, "p50"), p90 = number(latency, "p90"), p99 = number(latency, "p99"),
-               p999 = number(latency, "p999"), max = number(latency, "max");
+  const double p50 = number(latency, "p50"), p90 = number(latency, "p90"),
+               p99 = number(latency, "p99"), p999 = number(latency, "p999"),
+               max = number(latency, "max");
   EXPECT_GT(p50, 0);
   EXPECT_LE(p50, p90);
   EXPECT_LE(p90, p99);
@@ -141,12 +145,14 @@ engine::JsonValue expect_consistent_report(const LoadRun& run) {
 
 int metrics_port(const std::string& log) {
   std::smatch m;
-  if (!std::regex_search(log, m, std::regex(R"(metrics_listening address=127\.0\.0\.1:(\d+))"))) return 0;
+  if (!std::regex_search(log, m, std::regex(R"(metrics_listening address=127\.0\.0\.1:(\d+))")))
+    return 0;
   return std::stoi(m[1]);
 }
 
 const std::string kPaperQuery =
-    "--robot puma560 --payload-mass 2 --payload-com 0.05,0.01,0.015 --payload-inertia 0.2,0.3,0.4,0,0,0 "
+    "--robot puma560 --payload-mass 2 --payload-com 0.05,0.01,0.015 --payload-inertia "
+    "0.2,0.3,0.4,0,0,0 "
     "--poi 0,0,0.1 --axis 0,0,1";
 
 class Load : public ::testing::Test {
@@ -165,9 +171,10 @@ class Load : public ::testing::Test {
   }
   // A short bounded closed-loop run with the server's CPU read from its metrics.
   static LoadRun run(const std::string& args, int calls = 3000) {
-    return run_load("--server " + server_->address() + " --metrics " + metrics_ +
-                    " --json --no-progress --warmup 0.2 --duration 2 --connections 2 --in-flight 4 --calls " +
-                    std::to_string(calls) + " " + args);
+    return run_load(
+        "--server " + server_->address() + " --metrics " + metrics_ +
+        " --json --no-progress --warmup 0.2 --duration 2 --connections 2 --in-flight 4 --calls " +
+        std::to_string(calls) + " " + args);
   }
   static TempDir* dir_;
   static ServerProcess* server_;
@@ -189,8 +196,11 @@ TEST_F(Load, EveryWorkloadRunsWithoutErrors) {
       {"health", "--workload health", 200000},
       {"query", "--workload query " + kPaperQuery, 200000},
       {"query", "--workload query --batch 16 " + kPaperQuery, 20000},
-      {"payload", "--workload payload --payload-mass 2 --payload-com 0.05,0.01,0.015 "
-                  "--payload-inertia 0.2,0.3,0.4,0,0,0" + map, 2000},
+      {"payload",
+       "--workload payload --payload-mass 2 --payload-com 0.05,0.01,0.015 "
+       "--payload-inertia 0.2,0.3,0.4,0,0,0" +
+           map,
+       2000},
       {"map", "--workload map --region hand_fingers" + map, 20000},
   };
   for (const auto& [kind, args, calls] : workloads) {
@@ -205,8 +215,8 @@ TEST_F(Load, EveryWorkloadRunsWithoutErrors) {
 }
 
 TEST_F(Load, WeightedMix) {
-  const engine::JsonValue report = expect_consistent_report(
-      run("--mix query=8,health=1,payload=1 --payload-mass 2 --map " + std::to_string(map_id_), 600));
+  const engine::JsonValue report = expect_consistent_report(run(
+      "--mix query=8,health=1,payload=1 --payload-mass 2 --map " + std::to_string(map_id_), 600));
   const auto& kinds = at(report, "kinds").array();
   ASSERT_EQ(kinds.size(), 3u);
   EXPECT_EQ(at(kinds[0], "kind").string(), "query");
@@ -223,12 +233,15 @@ TEST_F(Load, WithoutWarmUpTheServerCountsExactlyTheMeasuredCalls) {
     std::string error;
     const std::string text = load::fetch_metrics(metrics_, error).value_or("");
     std::smatch m;
-    std::regex_search(text, m, std::regex(R"(safetymap_calls_total\{method="QueryPoint",code="OK"\} (\d+))"));
+    std::regex_search(
+        text, m, std::regex(R"(safetymap_calls_total\{method="QueryPoint",code="OK"\} (\d+))"));
     return m.size() == 2 ? std::stod(m[1]) : -1.0;
   };
   const double ok_before = scrape_ok();
-  const LoadRun r = run_load("--server " + server_->address() + " --json --no-progress --warmup 0 --calls 500 "
-                             "--connections 1 --in-flight 4 " + kPaperQuery);
+  const LoadRun r = run_load("--server " + server_->address() +
+                             " --json --no-progress --warmup 0 --calls 500 "
+                             "--connections 1 --in-flight 4 " +
+                             kPaperQuery);
   const engine::JsonValue report = engine::parse_json(r.out, "report");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_EQ(number(report, "calls"), 500);
@@ -237,9 +250,10 @@ TEST_F(Load, WithoutWarmUpTheServerCountsExactlyTheMeasuredCalls) {
 }
 
 TEST_F(Load, OpenLoopPoissonArrivals) {
-  const LoadRun r = run_load("--server " + server_->address() + " --server-pid " + std::to_string(server_->pid()) +
-                             " --json --no-progress --warmup 0.2 --duration 1.5 --rate 400 --connections 2 "
-                             "--workload health");
+  const LoadRun r = run_load(
+      "--server " + server_->address() + " --server-pid " + std::to_string(server_->pid()) +
+      " --json --no-progress --warmup 0.2 --duration 1.5 --rate 400 --connections 2 "
+      "--workload health");
   const engine::JsonValue report = expect_consistent_report(r);
   EXPECT_EQ(at(report, "mode").string(), "open");
   EXPECT_EQ(number(report, "target_rate_per_s"), 400);
@@ -248,10 +262,14 @@ TEST_F(Load, OpenLoopPoissonArrivals) {
 }
 
 TEST_F(Load, ErrorStatusesFailTheRunUnlessAllowed) {
-  const std::string args = "--server " + server_->address() + " --no-progress --warmup 0 --calls 20 --q 1,2,3";
+  const std::string args =
+      "--server " + server_->address() + " --no-progress --warmup 0 --calls 20 --q 1,2,3";
   LoadRun r = run_load(args);
   EXPECT_EQ(r.status, 1);
-  EXPECT_THAT(r.err, HasSubstr("20 of 20 calls failed (first INVALID_ARGUMENT: configurations[0]: q has 3 values"));
+  EXPECT_THAT(
+      r.err,
+      HasSubstr(
+          "20 of 20 calls failed (first INVALID_ARGUMENT: configurations[0]: q has 3 values"));
   EXPECT_THAT(r.out, HasSubstr("status: INVALID_ARGUMENT=20"));
   r = run_load(args + " --allow-errors --json");
   EXPECT_EQ(r.status, 0) << r.err;

@@ -102,7 +102,8 @@ class Metrics : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new TempDir();
-    server_ = new ServerProcess(*dir_, dir_->file("metrics.db"), {"--metrics-listen", "127.0.0.1:0"});
+    server_ =
+        new ServerProcess(*dir_, dir_->file("metrics.db"), {"--metrics-listen", "127.0.0.1:0"});
     port_ = metrics_port(server_->log());
   }
   static void TearDownTestSuite() {
@@ -121,9 +122,11 @@ TEST_F(Metrics, CountersMoveByExactlyTheCallsMade) {
   const auto before = scrape(port_);
   auto stub = server_->stub();
   pb::QueryPointResponse response;
-  for (int i = 0; i < 3; ++i) ASSERT_TRUE(stub->QueryPoint(context().get(), query(6), &response).ok());
+  for (int i = 0; i < 3; ++i)
+    ASSERT_TRUE(stub->QueryPoint(context().get(), query(6), &response).ok());
   for (int i = 0; i < 2; ++i) {
-    EXPECT_EQ(stub->QueryPoint(context().get(), query(5), &response).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_EQ(stub->QueryPoint(context().get(), query(5), &response).error_code(),
+              grpc::StatusCode::INVALID_ARGUMENT);
   }
   pb::GetRobotRequest get;
   get.set_robot("nobody");
@@ -132,19 +135,28 @@ TEST_F(Metrics, CountersMoveByExactlyTheCallsMade) {
   const auto after = scrape(port_);
 
   EXPECT_EQ(value(after, calls("QueryPoint", "OK")) - value(before, calls("QueryPoint", "OK")), 3);
-  EXPECT_EQ(value(after, calls("QueryPoint", "INVALID_ARGUMENT")) - value(before, calls("QueryPoint", "INVALID_ARGUMENT")), 2);
-  EXPECT_EQ(value(after, calls("GetRobot", "NOT_FOUND")) - value(before, calls("GetRobot", "NOT_FOUND")), 1);
+  EXPECT_EQ(value(after, calls("QueryPoint", "INVALID_ARGUMENT")) -
+                value(before, calls("QueryPoint", "INVALID_ARGUMENT")),
+            2);
+  EXPECT_EQ(
+      value(after, calls("GetRobot", "NOT_FOUND")) - value(before, calls("GetRobot", "NOT_FOUND")),
+      1);
   EXPECT_EQ(value(after, calls("GetRobot", "OK")), value(before, calls("GetRobot", "OK")));
-  EXPECT_EQ(value(after, histogram("QueryPoint", "count")) - value(before, histogram("QueryPoint", "count")), 5);
-  EXPECT_GT(value(after, histogram("QueryPoint", "sum")), value(before, histogram("QueryPoint", "sum")));
+  EXPECT_EQ(value(after, histogram("QueryPoint", "count")) -
+                value(before, histogram("QueryPoint", "count")),
+            5);
+  EXPECT_GT(value(after, histogram("QueryPoint", "sum")),
+            value(before, histogram("QueryPoint", "sum")));
   // Every method has an OK series, even before its first call.
   EXPECT_TRUE(after.count(calls("DeleteRobot", "OK")));
 
   // Buckets: cumulative, +Inf equal to the count.
   double previous = 0;
-  for (const char* le : {"0.0001", "0.00025", "0.0005", "0.001", "0.0025", "0.005", "0.01", "0.025", "0.05",
-                         "0.1", "0.25", "0.5", "1", "2.5", "5", "10", "30", "60", "300", "+Inf"}) {
-    const std::string key = "safetymap_call_duration_seconds_bucket{method=\"QueryPoint\",le=\"" + std::string(le) + "\"}";
+  for (const char* le : {"0.0001", "0.00025", "0.0005", "0.001", "0.0025", "0.005", "0.01",
+                         "0.025",  "0.05",    "0.1",    "0.25",  "0.5",    "1",     "2.5",
+                         "5",      "10",      "30",     "60",    "300",    "+Inf"}) {
+    const std::string key = "safetymap_call_duration_seconds_bucket{method=\"QueryPoint\",le=\"" +
+                            std::string(le) + "\"}";
     ASSERT_TRUE(after.count(key)) << key;
     EXPECT_GE(after.at(key), previous) << key;
     previous = after.at(key);
@@ -172,8 +184,11 @@ TEST_F(Metrics, MapCacheHitsAndBytes) {
   pb::GetMapResponse map;
   for (int i = 0; i < 2; ++i) ASSERT_TRUE(stub->GetMap(context().get(), request, &map).ok());
   const auto after = scrape(port_);
-  EXPECT_EQ(value(after, "safetymap_map_cache_hits_total") - value(before, "safetymap_map_cache_hits_total"), 2);
-  EXPECT_EQ(value(after, "safetymap_map_cache_misses_total"), value(before, "safetymap_map_cache_misses_total"));
+  EXPECT_EQ(value(after, "safetymap_map_cache_hits_total") -
+                value(before, "safetymap_map_cache_hits_total"),
+            2);
+  EXPECT_EQ(value(after, "safetymap_map_cache_misses_total"),
+            value(before, "safetymap_map_cache_misses_total"));
 }
 
 TEST_F(Metrics, ARunningBuildAndItsProgress) {
@@ -246,7 +261,9 @@ TEST(MetricsFlag, NonLoopbackNeedsAllowRemote) {
   EXPECT_THAT(log, HasSubstr("'example.org:9464' is not a loopback address"));
   std::tie(status, log) = refused({"--metrics-listen", "127.0.0.1:http"});
   EXPECT_EQ(status, 2);
-  EXPECT_THAT(log, HasSubstr("metrics-listen: '127.0.0.1:http': port 'http' must be a number from 0 to 65535"));
+  EXPECT_THAT(
+      log,
+      HasSubstr("metrics-listen: '127.0.0.1:http': port 'http' must be a number from 0 to 65535"));
   std::tie(status, log) = refused({"--metrics-listen", "::1:9464"});
   EXPECT_EQ(status, 2);
   EXPECT_THAT(log, HasSubstr("an IPv6 address must be written [ADDRESS]:PORT"));
@@ -260,10 +277,12 @@ TEST(MetricsFlag, PortInUseStopsTheStart) {
   ServerProcess first(dir, dir.file("first.db"), {"--metrics-listen", "127.0.0.1:0"});
   const int port = metrics_port(first.log());
   TempDir other;
-  ServerProcess second(other, other.file("second.db"), {"--metrics-listen", "127.0.0.1:" + std::to_string(port)},
+  ServerProcess second(other, other.file("second.db"),
+                       {"--metrics-listen", "127.0.0.1:" + std::to_string(port)},
                        WaitFor::kNothing);
   EXPECT_EQ(second.wait(20), 1);
-  EXPECT_THAT(second.log(), HasSubstr("metrics-listen: cannot listen on 127.0.0.1:" + std::to_string(port)));
+  EXPECT_THAT(second.log(),
+              HasSubstr("metrics-listen: cannot listen on 127.0.0.1:" + std::to_string(port)));
 }
 
 TEST(MetricsFlag, OffByDefault) {
@@ -296,7 +315,8 @@ TEST(RequestId, TheCliSendsAFreshIdThatTheServerLogs) {
   EXPECT_THAT(server.log(), HasSubstr("request_id=cell-7-job-42"));
   r = run_cli("robots --request-id " + std::string(129, 'a') + " --server " + server.address());
   EXPECT_EQ(r.status, 2);
-  EXPECT_THAT(r.err, HasSubstr("--request-id: '" + std::string(129, 'a') + "' must be at most 128 characters"));
+  EXPECT_THAT(r.err, HasSubstr("--request-id: '" + std::string(129, 'a') +
+                               "' must be at most 128 characters"));
 }
 
 }  // namespace
