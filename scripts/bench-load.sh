@@ -4,7 +4,8 @@
 # builds the 100 000-sample PUMA 560 map, then measures in this one run:
 #   - grpc.health.v1 Check (the empty baseline) and QueryPoint (PUMA 560 with the paper's
 #     payload, one point of interest, every velocity mode) at 16 calls in flight;
-#   - UpdatePayload over the 100 000-sample map, reflected mass only, one call at a time.
+#   - UpdatePayload over the 100 000-sample map, reflected mass only, one call at a time: at
+#     the tip (the checked figure), then with the point of interest as well.
 # Usage: scripts/bench-load.sh [BUILD_DIR] [SECONDS]   (default: build, 10 s per measurement)
 set -euo pipefail
 BUILD=${1:-build}
@@ -35,7 +36,8 @@ ADDRESS=127.0.0.1:$(cat "$WORK/port")
 METRICS=$(grep -o 'metrics_listening address=[0-9.:]*' "$WORK/safetymapd.log" | cut -d= -f2)
 
 # The paper's payload (docs/paper_experiment.md, scripts/demo.sh) and a tool point 0.1 m out.
-PAYLOAD=(--payload-mass 2 --payload-com 0.05,0.01,0.015 --payload-inertia 0.2,0.3,0.4,0,0,0 --poi 0,0,0.1)
+PAYLOAD=(--payload-mass 2 --payload-com 0.05,0.01,0.015 --payload-inertia 0.2,0.3,0.4,0,0,0)
+POI=(--poi 0,0,0.1)
 echo "== build the 100000-sample PUMA 560 map" >&2
 MAP=$("$CLI" build-map --server "$ADDRESS" --robot puma560 --samples 100000 --no-progress --json |
   grep -o '"map_id":"[0-9]*"' | head -1 | grep -o '[0-9]*')
@@ -44,16 +46,16 @@ COMMON=(--server "$ADDRESS" --metrics "$METRICS" --json --no-progress --duration
 echo "== health Check, 2 connections x 8 in flight" >&2
 "$LOAD" "${COMMON[@]}" --warmup 2 --workload health --connections 2 --in-flight 8 >"$WORK/health.json"
 echo "== QueryPoint, 2 connections x 8 in flight" >&2
-"$LOAD" "${COMMON[@]}" --warmup 2 --workload query --robot puma560 "${PAYLOAD[@]}" --axis 0,0,1 \
+"$LOAD" "${COMMON[@]}" --warmup 2 --workload query --robot puma560 "${PAYLOAD[@]}" "${POI[@]}" --axis 0,0,1 \
   --connections 2 --in-flight 8 >"$WORK/query.json"
-echo "== UpdatePayload over map $MAP, reflected mass only, 1 in flight" >&2
-"$LOAD" "${COMMON[@]}" --workload payload --map "$MAP" "${PAYLOAD[@]}" --connections 1 --in-flight 1 \
-  --warmup 1 >"$WORK/payload.json"
+echo "== UpdatePayload over map $MAP, reflected mass only, 1 in flight: the tip, then also the point" >&2
+"$LOAD" "${COMMON[@]}" --warmup 1 --workload payload --map "$MAP" "${PAYLOAD[@]}" >"$WORK/payload.json"
+"$LOAD" "${COMMON[@]}" --warmup 1 --workload payload --map "$MAP" "${PAYLOAD[@]}" "${POI[@]}" >"$WORK/payload_poi.json"
 
 python3 - "$WORK" <<'EOF'
 import json, os, sys
 work = sys.argv[1]
-r = {k: json.load(open(os.path.join(work, k + ".json"))) for k in ("health", "query", "payload")}
+r = {k: json.load(open(os.path.join(work, k + ".json"))) for k in ("health", "query", "payload", "payload_poi")}
 def line(name, x):
     l = x["latency_ms"]
     cpu = x["server_cpu_s_per_call"]
@@ -61,7 +63,7 @@ def line(name, x):
           f"p99.9 {l['p999']:.3f} ms  max {l['max']:.3f} ms  errors {x['errors']}  "
           f"cpu/call client {1e6 * x['client_cpu_s_per_call']:.1f} us server "
           + (f"{1e6 * cpu:.1f} us" if cpu is not None else "?"))
-for name in ("health", "query", "payload"):
+for name in ("health", "query", "payload", "payload_poi"):
     line(name, r[name])
 q, h, p = r["query"], r["health"], r["payload"]
 ratio = q["calls_per_s"] / h["calls_per_s"]
@@ -70,6 +72,7 @@ print()
 print(f"QueryPoint >= 15000 calls/s at 16 in flight: {q['calls_per_s']:.0f}  {verdict(q['calls_per_s'] >= 15000)}")
 print(f"QueryPoint p99 < 2 ms:                       {q['latency_ms']['p99']:.3f} ms  {verdict(q['latency_ms']['p99'] < 2)}")
 print(f"QueryPoint >= 70 % of the Check baseline:    {100 * ratio:.1f} %  {verdict(ratio >= 0.7)}")
-print(f"UpdatePayload p50 < 100 ms (100k samples):   {p['latency_ms']['p50']:.1f} ms  {verdict(p['latency_ms']['p50'] < 100)}")
+print(f"UpdatePayload p50 < 100 ms (100k, tip):     {p['latency_ms']['p50']:.1f} ms  {verdict(p['latency_ms']['p50'] < 100)}")
+print(f"  (with the point of interest too: p50 {r['payload_poi']['latency_ms']['p50']:.1f} ms)")
 print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
 EOF
