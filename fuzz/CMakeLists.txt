@@ -19,5 +19,6 @@ if(SAFETYMAP_BUILD_TESTS)
   add_test(NAME fuzz_corpus_urdf COMMAND urdf_fuzzer -runs=0 ${CMAKE_CURRENT_SOURCE_DIR}/corpus/urdf)
   add_test(NAME fuzz_corpus_requests
            COMMAND request_fuzzer -runs=0 ${CMAKE_CURRENT_SOURCE_DIR}/corpus/requests)
-  set_tests_properties(fuzz_corpus_urdf fuzz_corpus_requests PROPERTIES TIMEOUT 300 LABELS fuzz)
+  set_tests_properties(fuzz_corpus_urdf fuzz_corpus_requests PROPERTIES TIMEOUT 300 LABELS fuzz
+                       ENVIRONMENT "LSAN_OPTIONS=suppressions=${PROJECT_SOURCE_DIR}/cmake/lsan.supp")
 endif()
