@@ -11,6 +11,8 @@
 #include <memory>
 #include <string>
 
+#include <google/protobuf/stubs/logging.h>
+
 #include "engine/robot_source.hpp"
 #include "engine/service.hpp"
 #include "server/handlers.hpp"
@@ -153,6 +155,12 @@ void handle(std::uint8_t selector, const std::uint8_t* data, std::size_t size) {
 }
 
 }  // namespace
+
+extern "C" int LLVMFuzzerInitialize(int*, char***) {
+  // protobuf logs every string field with invalid UTF-8 it refuses to parse.
+  google::protobuf::SetLogHandler(nullptr);
+  return 0;
+}
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   if (size == 0) return 0;
