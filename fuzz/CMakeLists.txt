@@ -20,5 +20,5 @@ if(SAFETYMAP_BUILD_TESTS)
   add_test(NAME fuzz_corpus_requests
            COMMAND request_fuzzer -runs=0 ${CMAKE_CURRENT_SOURCE_DIR}/corpus/requests)
   set_tests_properties(fuzz_corpus_urdf fuzz_corpus_requests PROPERTIES TIMEOUT 300 LABELS fuzz
-                       ENVIRONMENT "LSAN_OPTIONS=suppressions=${PROJECT_SOURCE_DIR}/cmake/lsan.supp")
+                       ENVIRONMENT "LSAN_OPTIONS=suppressions=${PROJECT_SOURCE_DIR}/cmake/lsan.supp:print_suppressions=0")
 endif()
