@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <optional>
 #include <thread>
 
 #include "core/common/error.hpp"
@@ -195,8 +196,14 @@ void Handlers::register_robot(const pb::RegisterRobotRequest& request,
 
 void Handlers::list_robots(const pb::ListRobotsRequest&, pb::ListRobotsResponse& response) {
   for (const storage::RobotRecord& record : service_.list_robots()) {
-    const engine::Robot robot = service_.robot(record.id);
-    to_proto(robot, static_cast<int>(service_.list_maps(record.id).size()), response.add_robots());
+    std::optional<engine::Robot> robot;
+    try {
+      robot = service_.robot(record.id);
+    } catch (const engine::NotFound&) {
+      continue;  // deleted since the listing: not part of the answer
+    }
+    const int maps = static_cast<int>(service_.list_maps(record.id).size());
+    to_proto(*robot, maps, response.add_robots());
   }
 }
 

@@ -46,7 +46,16 @@ struct Reads {
   pb::GetRobotResponse get_robot_answer;
   pb::ListMapsRequest list_maps;
   pb::ListMapsResponse list_maps_answer;
+  pb::Robot puma_listed;  // puma560's ListRobots entry (writers never touch it)
 };
+
+// puma560's entry in a ListRobots answer, or nullptr.
+const pb::Robot* find_puma(const pb::ListRobotsResponse& answer) {
+  for (const pb::Robot& robot : answer.robots()) {
+    if (robot.name() == "puma560") return &robot;
+  }
+  return nullptr;
+}
 
 Reads reference_reads(pb::SafetyMap::Stub& stub, std::int64_t map_id) {
   Reads r;
@@ -73,6 +82,9 @@ Reads reference_reads(pb::SafetyMap::Stub& stub, std::int64_t map_id) {
   EXPECT_TRUE(stub.GetRobot(context().get(), r.get_robot, &r.get_robot_answer).ok());
   r.list_maps.set_robot("puma560");
   EXPECT_TRUE(stub.ListMaps(context().get(), r.list_maps, &r.list_maps_answer).ok());
+  pb::ListRobotsResponse robots;
+  EXPECT_TRUE(stub.ListRobots(context().get(), pb::ListRobotsRequest(), &robots).ok());
+  if (const pb::Robot* puma = find_puma(robots)) r.puma_listed = *puma;
   return r;
 }
 
@@ -87,7 +99,7 @@ std::string read_once(pb::SafetyMap::Stub& stub, const Reads& r, int n) {
     }
     return MessageDifferencer::Equals(got, want) ? "" : std::string(rpc) + ": wrong answer";
   };
-  switch (n % 5) {
+  switch (n % 6) {
     case 0: {
       pb::GetMapResponse got;
       return check("GetMap", stub.GetMap(context().get(), r.get_map, &got), got, r.get_map_answer);
@@ -107,10 +119,17 @@ std::string read_once(pb::SafetyMap::Stub& stub, const Reads& r, int n) {
       return check("GetRobot", stub.GetRobot(context().get(), r.get_robot, &got), got,
                    r.get_robot_answer);
     }
-    default: {
+    case 4: {
       pb::ListMapsResponse got;
       return check("ListMaps", stub.ListMaps(context().get(), r.list_maps, &got), got,
                    r.list_maps_answer);
+    }
+    default: {  // robots are registered and deleted meanwhile: puma560's entry must not change
+      pb::ListRobotsResponse got;
+      const grpc::Status status = stub.ListRobots(context().get(), pb::ListRobotsRequest(), &got);
+      const pb::Robot* puma = find_puma(got);
+      if (status.ok() && puma == nullptr) return "ListRobots: puma560 missing";
+      return check("ListRobots", status, status.ok() ? *puma : r.puma_listed, r.puma_listed);
     }
   }
 }
