@@ -222,13 +222,25 @@ bool omega_free_dual_vertices(const Eigen::Ref<const Mat6X>& J_WP,
   const Vec3& best_normal = normal[best_i][best_j];
   const Vec3 lambda = best_normal / u.dot(best_normal);
 
-  // Every other joint saturates with the sign of a_k . lambda; a zero there is a tie.
+  // Every joint whose line misses the vertex saturates with the sign of a_k . lambda. A third
+  // line through the vertex (a tie) is a third free joint: three lines meet only where their
+  // a_k are coplanar, as the translational columns of a spherical wrist always are.
   JointVector x(n);
   Vec3 rest = v * u;
+  int tied = -1;
+  double largest_column = 0.0;
+  for (int k = 0; k < n; ++k) largest_column = std::max(largest_column, a[k].norm());
   for (int k = 0; k < n; ++k) {
+    x[k] = 0.0;
     if (k == best_i || k == best_j) continue;
+    // A joint that does not move P (a wrist joint at the wrist centre) takes no part.
+    if (!(a[k].norm() > kZeroRowTol * largest_column)) continue;
     const double slope = a[k].dot(lambda);
-    if (!(std::abs(slope) > kDegenerateTol * a[k].norm() * lambda.norm())) return false;
+    if (!(std::abs(slope) > kDegenerateTol * a[k].norm() * lambda.norm())) {
+      if (tied >= 0) return false;  // four lines through one vertex: the simplex decides
+      tied = k;
+      continue;
+    }
     x[k] = slope > 0.0 ? 1.0 : -1.0;
     rest -= a[k] * x[k];
   }
@@ -241,8 +253,30 @@ bool omega_free_dual_vertices(const Eigen::Ref<const Mat6X>& J_WP,
   const double r1 = ai.dot(rest), r2 = aj.dot(rest);
   x[best_i] = (g22 * r1 - g12 * r2) / det;
   x[best_j] = (g11 * r2 - g12 * r1) / det;
+  if (tied >= 0) {
+    // The solutions form a line x + t w with w the plane relation of a_i, a_j, a_t:
+    // [a_j, a_t] a_i + [a_t, a_i] a_j + [a_i, a_j] a_t = 0, [b, c] = (b x c) . normal.
+    const Vec3& at = a[tied];
+    const Vec3 normal = ai.cross(aj);
+    const double w[3] = {aj.cross(at).dot(normal), at.cross(ai).dot(normal), normal.squaredNorm()};
+    const int joints[3] = {best_i, best_j, tied};
+    double lo = -kInf, hi = kInf;
+    for (int f = 0; f < 3; ++f) {
+      const double xf = x[joints[f]];
+      if (w[f] == 0.0) continue;
+      const double t1 = (-1.0 - xf) / w[f], t2 = (1.0 - xf) / w[f];
+      lo = std::max(lo, std::min(t1, t2));
+      hi = std::min(hi, std::max(t1, t2));
+    }
+    if (!(lo <= hi)) return false;
+    const double t = std::clamp(0.0, lo, hi);
+    for (int f = 0; f < 3; ++f) x[joints[f]] += t * w[f];
+    if (std::abs(x[tied]) > 1.0 + kPrimalTol) return false;
+  }
   if (std::abs(x[best_i]) > 1.0 + kPrimalTol || std::abs(x[best_j]) > 1.0 + kPrimalTol) return false;
-  if ((ai * x[best_i] + aj * x[best_j] - rest).norm() > kPrimalTol * v_scale) return false;
+  Vec3 residual = -v * u;
+  for (int k = 0; k < n; ++k) residual += a[k] * x[k];
+  if (residual.norm() > kPrimalTol * v_scale) return false;
   for (int k = 0; k < n; ++k) result.joint_velocity[k] = std::clamp(x[k], -1.0, 1.0) * qd_max[k];
   finish(J_WP, qd_max, u, v, v_scale, result);
   return true;

@@ -846,5 +846,55 @@ TEST(VelocityClosedForms, DegenerateProblemsFallBackToTheSimplex) {
   }
 }
 
+// A spherical wrist: the last three axes meet at one point, so their translational columns at
+// any point P are coplanar and three dual lines share a vertex. The closed form resolves that
+// tie (its free line through the box) instead of leaving it to the simplex; same optimum.
+TEST(VelocityClosedForms, SphericalWristTiesAgreeWithTheSimplex) {
+  std::mt19937 rng(515);
+  VelocitySolver closed, simplex;
+  simplex.use_closed_forms(false);
+  int closed_form = 0;
+  const int trials = 300;
+  for (int trial = 0; trial < trials; ++trial) {
+    const int n = 6 + trial % 2;  // 6 or 7 joints, the last three a spherical wrist
+    Mat6X J = random_chain_jacobian(rng, n);
+    // Wrist centre to P; every third trial P is the wrist centre (zero wrist columns).
+    const Vec3 r_CP = trial % 3 == 0 ? Vec3::Zero() : Vec3(0.2 * random_unit(rng));
+    for (int k = n - 3; k < n; ++k) {
+      const Vec3 z = random_unit(rng);
+      J.col(k) << z.cross(r_CP), z;
+    }
+    const Eigen::VectorXd qd_max = random_limits(rng, n);
+    const Vec3 u = random_unit(rng);
+    SCOPED_TRACE(::testing::Message() << "trial=" << trial << " n=" << n);
+    const VelocityResult a = closed.omega_free(J, qd_max, u);
+    const VelocityResult b = simplex.omega_free(J, qd_max, u);
+    ASSERT_EQ(a.status, b.status);
+    expect_rel_near(a.velocity_mps, b.velocity_mps, 1e-10, "v");
+    expect_feasible(OmegaConstraint::kFree, J, qd_max, u, Vec3::UnitZ(), a);
+    if (a.iterations == 0) ++closed_form;
+  }
+  EXPECT_GT(closed_form, trials * 9 / 10);
+}
+
+// Three coplanar columns whose dual lines meet at the optimal vertex: only joint 0 moves P
+// along z, so v = 0.1 sqrt(2) with joint 0 saturated and joints 1-3 on a line of solutions.
+TEST(VelocityClosedForms, ThreeLinesThroughTheOptimalVertex) {
+  Mat6X J = Mat6X::Zero(6, 4);
+  J.col(0).head<3>() = Vec3(1.0, 0.0, 0.1);
+  J.col(1).head<3>() = Vec3(1.0, 0.0, 0.0);
+  J.col(2).head<3>() = Vec3(0.0, 1.0, 0.0);
+  J.col(3).head<3>() = Vec3(1.0, 1.0, 0.0).normalized();
+  const Eigen::VectorXd qd_max = Eigen::VectorXd::Ones(4);
+  const Vec3 u = Vec3(1.0, 0.0, 1.0).normalized();
+  VelocitySolver solver;
+  const VelocityResult result = solver.omega_free(J, qd_max, u);
+  ASSERT_EQ(result.status, VelocityStatus::kOptimal);
+  EXPECT_EQ(result.iterations, 0);  // the closed form resolved the tie
+  expect_rel_near(result.velocity_mps, 0.1 * std::sqrt(2.0), 1e-12, "v");
+  expect_feasible(OmegaConstraint::kFree, J, qd_max, u, Vec3::UnitZ(), result);
+  EXPECT_THAT(result.saturated(), ::testing::Contains(0));
+}
+
 }  // namespace
 }  // namespace safetymap
