@@ -58,7 +58,7 @@ struct Context {
       request.mutable_params()->set_samples(16);
       pb::BuildResult result;
       const std::atomic<bool> cancel{false};
-      handlers.build_map(request, [](double) {}, cancel, result);
+      handlers.build_map(request, [](safetymap::BuildPhase, double) {}, cancel, result);
     }
   }
 
@@ -124,7 +124,7 @@ void handle(std::uint8_t selector, const std::uint8_t* data, std::size_t size) {
       pb::BuildResult result;
       if (!parse(data, size, request)) return;
       Context fresh(false);
-      fresh.handlers.build_map(request, [](double) {}, cancel, result);
+      fresh.handlers.build_map(request, [](safetymap::BuildPhase, double) {}, cancel, result);
       return;
     }
     case 5: {

@@ -107,7 +107,8 @@ struct Json {
   bool boolean = false;
   std::string text;  // number literal or string value
   std::vector<Json> items;
-  std::vector<std::pair<std::string, Json>> members;
+  std::vector<std::string> keys;  // object member names, in order
+  std::vector<Json> members;      // object member values (a pair with Json is incomplete here)
   double number() const { return std::strtod(text.c_str(), nullptr); }
 };
 
@@ -189,7 +190,8 @@ class JsonParser {
           std::string key = string();
           space();
           if (s_[i_++] != ':') fail("expected ':'");
-          v.members.emplace_back(std::move(key), value());
+          v.keys.push_back(std::move(key));
+          v.members.push_back(value());
         } else {
           v.items.push_back(value());
         }
@@ -267,10 +269,10 @@ void expect_json_matches_csv(const Table& table) {
   const Json doc = JsonParser(json).document();
   ASSERT_EQ(doc.kind, Json::kObject);
   ASSERT_EQ(doc.members.size(), 3u);
-  EXPECT_EQ(doc.members[0].first, "table");
-  EXPECT_EQ(doc.members[0].second.text, table.name);
-  const Json& columns = doc.members[1].second;
-  const Json& rows = doc.members[2].second;
+  EXPECT_EQ(doc.keys[0], "table");
+  EXPECT_EQ(doc.members[0].text, table.name);
+  const Json& columns = doc.members[1];
+  const Json& rows = doc.members[2];
   ASSERT_EQ(columns.items.size(), csv.records[0].size());
   for (std::size_t c = 0; c < columns.items.size(); ++c) {
     EXPECT_EQ(columns.items[c].text, csv.records[0][c]);
@@ -367,7 +369,7 @@ TEST(ExportTables, NonFiniteIsEmptyInCsvAndNullInJson) {
   EXPECT_EQ(csv.records[1][column(header, "reflected_mass_kg_p95")], "");
   EXPECT_NE(csv.records[1][column(header, "reflected_mass_kg_median")], "");
   const Json doc = JsonParser(to_string(table, Format::kJson)).document();
-  const Json& row = doc.members[2].second.items[0];
+  const Json& row = doc.members[2].items[0];
   EXPECT_EQ(row.items[column(header, "reflected_mass_kg_max")].kind, Json::kNull);
   EXPECT_EQ(row.items[column(header, "reflected_mass_kg_p95")].kind, Json::kNull);
   expect_json_matches_csv(table);
@@ -443,7 +445,7 @@ TEST(ExportTables, PayloadResultWithQuotedPointNames) {
   }
   expect_json_matches_csv(table);
   const Json doc = JsonParser(to_string(table, Format::kJson)).document();
-  EXPECT_EQ(doc.members[2].second.items[1].items[15].text, "tool \"A\", tip");
+  EXPECT_EQ(doc.members[2].items[1].items[15].text, "tool \"A\", tip");
 
   // Without velocities the velocity columns are empty; a cell outside the map is refused.
   PayloadMapOptions options;
@@ -463,7 +465,7 @@ TEST(ExportTables, EmptyTablesAreValid) {
   const Table table = cuboid_summary_table(empty);
   EXPECT_EQ(to_string(table, Format::kCsv).find("\r\n"), to_string(table, Format::kCsv).size() - 2);
   EXPECT_TRUE(python_accepts(to_string(table, Format::kJson)));
-  EXPECT_EQ(JsonParser(to_string(table, Format::kJson)).document().members[2].second.items.size(), 0u);
+  EXPECT_EQ(JsonParser(to_string(table, Format::kJson)).document().members[2].items.size(), 0u);
 }
 
 }  // namespace
