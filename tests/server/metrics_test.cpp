@@ -168,7 +168,14 @@ TEST_F(Metrics, CountersMoveByExactlyTheCallsMade) {
   EXPECT_GT(value(after, "process_resident_memory_bytes"), 0);
   EXPECT_GT(value(after, "safetymap_database_bytes{file=\"db\"}"), 0);
   EXPECT_TRUE(after.count("safetymap_database_bytes{file=\"wal\"}"));
-  EXPECT_EQ(value(after, "safetymap_calls_in_flight"), 0);
+  // A reactor leaves the in-flight count only after its client has the answer: wait for that.
+  auto settled = after;
+  const auto until = Clock::now() + std::chrono::seconds(10);
+  while (value(settled, "safetymap_calls_in_flight") != 0 && Clock::now() < until) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    settled = scrape(port_);
+  }
+  EXPECT_EQ(value(settled, "safetymap_calls_in_flight"), 0);
 }
 
 TEST_F(Metrics, MapCacheHitsAndBytes) {
