@@ -46,8 +46,11 @@ if(SAFETYMAP_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
-  # Static checks of deploy/ (Dockerfile, compose, Kubernetes, systemd) against the build.
-  add_subdirectory(tests/deploy)
+  # Static checks of deploy/ (Dockerfile, compose, Kubernetes, systemd) against the build; they
+  # check the release packaging, so a sanitizer build (other runtime libraries) skips them.
+  if(NOT SAFETYMAP_SANITIZE)
+    add_subdirectory(tests/deploy)
+  endif()
 endif()
 if(SAFETYMAP_FUZZ)
   add_subdirectory(fuzz)

@@ -294,11 +294,19 @@ class ChainBuilder {
     }
   }
 
-  void check_acyclic(const urdf::Link& link, std::set<std::string>& visited) const {
-    if (!visited.insert(link.name).second) {
-      throw InvalidInput("the URDF has a cycle through link '" + link.name + "'");
+  // Depth first, in document order, with an explicit stack (no recursion on deep chains).
+  void check_acyclic(const urdf::Link& root, std::set<std::string>& visited) const {
+    std::vector<const urdf::Link*> pending{&root};
+    while (!pending.empty()) {
+      const urdf::Link& link = *pending.back();
+      pending.pop_back();
+      if (!visited.insert(link.name).second) {
+        throw InvalidInput("the URDF has a cycle through link '" + link.name + "'");
+      }
+      for (auto child = link.child_links.rbegin(); child != link.child_links.rend(); ++child) {
+        pending.push_back(child->get());
+      }
     }
-    for (const auto& child : link.child_links) check_acyclic(*child, visited);
   }
 
   urdf::LinkConstSharedPtr find_base() const {
@@ -330,9 +338,16 @@ class ChainBuilder {
     return urdf_.getLink(leaves.front());
   }
 
-  void collect_leaves(const urdf::Link& link, std::vector<std::string>& leaves) const {
-    if (link.child_links.empty()) leaves.push_back(link.name);
-    for (const auto& child : link.child_links) collect_leaves(*child, leaves);
+  void collect_leaves(const urdf::Link& root, std::vector<std::string>& leaves) const {
+    std::vector<const urdf::Link*> pending{&root};
+    while (!pending.empty()) {
+      const urdf::Link& link = *pending.back();
+      pending.pop_back();
+      if (link.child_links.empty()) leaves.push_back(link.name);
+      for (auto child = link.child_links.rbegin(); child != link.child_links.rend(); ++child) {
+        pending.push_back(child->get());
+      }
+    }
   }
 
   std::vector<std::string> all_links() const {
@@ -357,17 +372,25 @@ class ChainBuilder {
     return {reversed.rbegin(), reversed.rend()};
   }
 
-  void validate_subtree(const urdf::Link& link) {
+  // Iterative (an explicit stack): a 10 000-link chain must not exhaust a worker's stack.
+  void validate_subtree(const urdf::Link& root) {
+    std::vector<const urdf::Link*> pending{&root};
     std::vector<std::string> ignored;  // warnings are reported for moving links only
-    link_inertia(link, /*strict=*/false, ignored);
-    for (const auto& joint : link.child_joints) {
-      check_joint_origin(*joint);
-      if (is_movable(joint->type) && joint->type != urdf::Joint::PRISMATIC) {
-        const Vec3 axis(joint->axis.x, joint->axis.y, joint->axis.z);
-        if (!axis.allFinite()) throw InvalidInput("joint '" + joint->name + "': axis is not finite");
+    while (!pending.empty()) {
+      const urdf::Link& link = *pending.back();
+      pending.pop_back();
+      link_inertia(link, /*strict=*/false, ignored);
+      for (const auto& joint : link.child_joints) {
+        check_joint_origin(*joint);
+        if (is_movable(joint->type) && joint->type != urdf::Joint::PRISMATIC) {
+          const Vec3 axis(joint->axis.x, joint->axis.y, joint->axis.z);
+          if (!axis.allFinite()) throw InvalidInput("joint '" + joint->name + "': axis is not finite");
+        }
+      }
+      for (auto child = link.child_links.rbegin(); child != link.child_links.rend(); ++child) {
+        pending.push_back(child->get());
       }
     }
-    for (const auto& child : link.child_links) validate_subtree(*child);
   }
 
   Dof make_dof(const urdf::Joint& joint, const Pose& X_parent_joint) const {
