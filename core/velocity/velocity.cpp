@@ -180,9 +180,11 @@ bool omega_free_dual_vertices(const Eigen::Ref<const Mat6X>& J_WP,
   if (n < 3 || n > kDualVertexMaxDof) return false;
   std::array<Vec3, kDualVertexMaxDof> a;
   Mat3 gram = Mat3::Zero();
+  double largest_column = 0.0;
   for (int k = 0; k < n; ++k) {
     a[k] = J_WP.col(k).head<3>() * qd_max[k];
     gram.noalias() += a[k] * a[k].transpose();
+    largest_column = std::max(largest_column, a[k].norm());
   }
   const double mean_eigenvalue = gram.trace() / 3.0;
   const double rank_floor = kGramRankTol * mean_eigenvalue * mean_eigenvalue * mean_eigenvalue;
@@ -228,8 +230,6 @@ bool omega_free_dual_vertices(const Eigen::Ref<const Mat6X>& J_WP,
   JointVector x(n);
   Vec3 rest = v * u;
   int tied = -1;
-  double largest_column = 0.0;
-  for (int k = 0; k < n; ++k) largest_column = std::max(largest_column, a[k].norm());
   for (int k = 0; k < n; ++k) {
     x[k] = 0.0;
     if (k == best_i || k == best_j) continue;

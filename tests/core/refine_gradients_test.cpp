@@ -15,6 +15,7 @@
 #include "core/model/urdf_loader.hpp"
 #include "core/refine/gradients.hpp"
 #include "tests/support/random_robot.hpp"
+#include "tests/support/shipped_robots.hpp"
 
 namespace safetymap {
 namespace {
@@ -22,16 +23,7 @@ namespace {
 constexpr double kStep = 1e-5;
 constexpr double kTol = 1e-7;
 
-const Model& robot(const std::string& name) {
-  static std::map<std::string, Model> cache;
-  auto it = cache.find(name);
-  if (it == cache.end()) {
-    it = cache.emplace(name, load_urdf_file(std::string(SAFETYMAP_SOURCE_DIR) + "/robots/" + name +
-                                            ".urdf"))
-             .first;
-  }
-  return it->second;
-}
+const Model& robot(const std::string& name) { return testing::shipped_model(name); }
 
 VecX random_configuration(const Model& model, std::mt19937& rng) {
   VecX q(model.dof());

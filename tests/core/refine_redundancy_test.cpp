@@ -10,22 +10,14 @@
 #include "core/common/error.hpp"
 #include "core/model/urdf_loader.hpp"
 #include "core/refine/redundancy.hpp"
+#include "tests/support/shipped_robots.hpp"
 
 namespace safetymap {
 namespace {
 
 using ::testing::HasSubstr;
 
-const Model& load(const std::string& name) {
-  static std::map<std::string, Model> cache;
-  auto it = cache.find(name);
-  if (it == cache.end()) {
-    it = cache.emplace(name, load_urdf_file(std::string(SAFETYMAP_SOURCE_DIR) + "/robots/" + name +
-                                            ".urdf"))
-             .first;
-  }
-  return it->second;
-}
+const Model& load(const std::string& name) { return testing::shipped_model(name); }
 
 const Model& panda() { return load("panda"); }
 

@@ -14,15 +14,12 @@
 #include "core/common/error.hpp"
 #include "core/model/urdf_loader.hpp"
 #include "export/csv_json.hpp"
+#include "tests/support/shipped_robots.hpp"
 
 namespace safetymap::exporting {
 namespace {
 
-const Model& puma() {
-  static const Model model =
-      load_urdf_file(std::string(SAFETYMAP_SOURCE_DIR) + "/robots/puma560.urdf");
-  return model;
-}
+const Model& puma() { return testing::shipped_model("puma560"); }
 
 const SafetyMap& small_map() {
   static const SafetyMap map = [] {
@@ -34,14 +31,7 @@ const SafetyMap& small_map() {
 }
 
 // The paper's payload; the point of interest's name needs CSV quoting.
-Payload paper_payload() {
-  Payload p;
-  p.mass_kg = 2.0;
-  p.p_ECm = Vec3(0.05, 0.01, 0.015);
-  p.I_Cm_E = Vec3(0.2, 0.3, 0.4).asDiagonal();
-  p.points.push_back({"tool \"A\", tip", Vec3(0.0, 0.0, 0.1)});
-  return p;
-}
+Payload paper_payload() { return testing::paper_payload("tool \"A\", tip"); }
 
 const PayloadMapResult& payload_result() {
   static const PayloadMapResult result = [] {
