@@ -455,19 +455,28 @@ class ChainBuilder {
 
   // Adds `link` (at X_body_link in the body frame) and everything rigidly or off-path attached to
   // it; stops at movable joints of the path. Off-path movable joints are held at position 0.
-  void add_rigid_subtree(const urdf::Link& link, const Pose& X_body_link,
+  // Pre-order, in document order, with an explicit stack: the same summation order as a
+  // recursive walk, without recursion on deep side branches.
+  void add_rigid_subtree(const urdf::Link& root, const Pose& X_body_root,
                          const std::set<std::string>& on_path, RigidInertia& body) {
-    body = body + link_inertia(link, options_.strict, warnings_).transformed(X_body_link);
-    for (const auto& joint : link.child_joints) {
-      if (on_path.count(joint->name)) continue;  // handled by the path walk
-      if (joint->type == urdf::Joint::FLOATING || joint->type == urdf::Joint::PLANAR) {
-        throw InvalidInput("joint '" + joint->name + "' is " + type_name(joint->type) +
-                           "; a body hanging off the chain must be attached by fixed, revolute, "
-                           "continuous or prismatic joints");
+    std::vector<std::pair<const urdf::Link*, Pose>> pending{{&root, X_body_root}};
+    while (!pending.empty()) {
+      const auto [link, X_body_link] = pending.back();
+      pending.pop_back();
+      body = body + link_inertia(*link, options_.strict, warnings_).transformed(X_body_link);
+      for (const auto& joint : link->child_joints) {
+        if (!on_path.count(joint->name) &&
+            (joint->type == urdf::Joint::FLOATING || joint->type == urdf::Joint::PLANAR)) {
+          throw InvalidInput("joint '" + joint->name + "' is " + type_name(joint->type) +
+                             "; a body hanging off the chain must be attached by fixed, "
+                             "revolute, continuous or prismatic joints");
+        }
       }
-      const urdf::LinkConstSharedPtr child = urdf_.getLink(joint->child_link_name);
-      add_rigid_subtree(*child, X_body_link * to_pose(joint->parent_to_joint_origin_transform),
-                        on_path, body);
+      for (auto joint = link->child_joints.rbegin(); joint != link->child_joints.rend(); ++joint) {
+        if (on_path.count((*joint)->name)) continue;  // handled by the path walk
+        const urdf::LinkConstSharedPtr child = urdf_.getLink((*joint)->child_link_name);
+        pending.emplace_back(child.get(), X_body_link * to_pose((*joint)->parent_to_joint_origin_transform));
+      }
     }
   }
 

@@ -82,6 +82,31 @@ TEST(UrdfLoader, OffPathBodiesAreMergedIntoTheirParent) {
   EXPECT_NEAR(model.dof_at(0).body.p_BCm.y(), 0.1 * 0.5 / 2.5, 1e-15);
 }
 
+// A side branch 10 000 links deep (each 1 g, 1 mm further along y) merges into link1 without
+// recursion; mass and centre of mass in closed form.
+TEST(UrdfLoader, DeepOffPathBranchIsMergedWithoutRecursion) {
+  constexpr int kLinks = 10000;
+  ArmText arm;
+  std::string parent = "link1";
+  for (int i = 0; i < kLinks; ++i) {
+    const std::string name = "side" + std::to_string(i);
+    arm.extra += "<link name='" + name + "'><inertial><mass value='0.001'/><inertia ixx='0' "
+                 "ixy='0' ixz='0' iyy='0' iyz='0' izz='0'/></inertial></link><joint name='" +
+                 name + "_joint' type='fixed'><parent link='" + parent + "'/><child link='" +
+                 name + "'/><origin xyz='0 0.001 0'/></joint>";
+    parent = name;
+  }
+  UrdfOptions options;
+  options.tip_link = "flange";
+  options.limits.max_links = kLinks + 10;
+  options.limits.max_joints = kLinks + 10;
+  const Model model = load_urdf_string(arm.str(), options);
+  const double branch_mass = 0.001 * kLinks;
+  const double branch_com_y = 0.001 * (kLinks + 1) / 2.0;  // mean of 1..N mm
+  EXPECT_NEAR(model.dof_at(0).body.mass_kg, 2.0 + branch_mass, 1e-9);
+  EXPECT_NEAR(model.dof_at(0).body.p_BCm.y(), branch_mass * branch_com_y / (2.0 + branch_mass), 1e-9);
+}
+
 TEST(UrdfLoader, ContinuousJointGetsFullTurn) {
   ArmText arm;
   arm.joint1_type = "continuous";

@@ -5,6 +5,7 @@
 
 #include "engine/json_value.hpp"
 #include "server_harness.hpp"
+#include "tests/support/sanitized_build.hpp"
 #include "test_certificates.hpp"
 
 namespace safetymap::testing {
@@ -74,11 +75,14 @@ TEST(Lifecycle, RestartFindsEveryRobotAndMap) {
 
 TEST(Lifecycle, GracefulShutdownWithCallsInFlight) {
   TempDir dir;
-  ServerProcess server(dir, dir.file("shutdown.db"), {"--build-threads", "1", "--shutdown-grace", "5"});
+  // The payload call below should take about a second: instrumented builds get a smaller map,
+  // and the grace period leaves room for a loaded machine.
+  const int payload_map_samples = kAddressSanitizedBuild ? 4000 : 50000;
+  ServerProcess server(dir, dir.file("shutdown.db"), {"--build-threads", "1", "--shutdown-grace", "30"});
   auto stub = server.stub();
   pb::BuildMapRequest prebuild;
   prebuild.set_robot("puma560");
-  *prebuild.mutable_params() = small_map(50000, 30);
+  *prebuild.mutable_params() = small_map(payload_map_samples, 30);
   prebuild.set_threads(2);
   pb::BuildMapResponse message;
   {
@@ -137,13 +141,15 @@ TEST(Lifecycle, GracefulShutdownWithCallsInFlight) {
 
   pb::UpdatePayloadResponse payload_response;
   grpc::Status payload_status;
+  Clock::time_point payload_done;
   std::thread payload_client([&] {
     pb::UpdatePayloadRequest request;
     request.mutable_map()->set_map_id(map_id);
     request.mutable_payload()->set_mass_kg(2);
     request.add_points()->mutable_position_m()->set_z(0.1);
     request.set_velocities(true);
-    payload_status = server.stub()->UpdatePayload(context(20).get(), request, &payload_response);
+    payload_status = server.stub()->UpdatePayload(context(60).get(), request, &payload_response);
+    payload_done = Clock::now();
   });
   std::this_thread::sleep_for(std::chrono::milliseconds(150));  // the payload call is running
 
@@ -164,8 +170,12 @@ TEST(Lifecycle, GracefulShutdownWithCallsInFlight) {
   EXPECT_TRUE(payload_status.ok()) << payload_status.error_message();
   EXPECT_GT(payload_response.cells_size(), 100);
 
-  EXPECT_EQ(server.wait(10.0), 0) << server.log();
-  EXPECT_LT(std::chrono::duration<double>(Clock::now() - stopped_at).count(), 6.0);
+  EXPECT_EQ(server.wait(40.0), 0) << server.log();
+  // It exits once the last call is done, not at the end of the grace period.
+  const auto exited_at = Clock::now();
+  EXPECT_GT(payload_done, stopped_at) << "the payload call was not in flight at SIGTERM";
+  EXPECT_LT(std::chrono::duration<double>(exited_at - stopped_at).count(), 31.0);
+  EXPECT_LT(std::chrono::duration<double>(exited_at - payload_done).count(), 3.0);
   stop = true;
   for (std::thread& t : clients) t.join();
   EXPECT_EQ(wrong, 0) << wrong_codes;
