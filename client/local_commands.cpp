@@ -10,6 +10,7 @@
 #include "client/cli_args.hpp"
 #include "client/json_writer.hpp"
 #include "client/result_json.hpp"
+#include "client/shared_flags.hpp"
 #include "core/common/error.hpp"
 #include "core/refine/redundancy.hpp"
 #include "engine/robot_source.hpp"
@@ -91,28 +92,6 @@ Model load_robot(const Args& args) {
   return load_urdf_string(spec.urdf, options);
 }
 
-std::vector<VecX> configurations(const Args& args, const Model& model) {
-  std::vector<VecX> qs;
-  if (args.has("q") == args.has("q-file")) {
-    throw UsageError("give exactly one of --q v1,v2,... and --q-file FILE");
-  }
-  if (const auto q = args.get("q")) {
-    qs.push_back(parse_numbers(*q, "--q", model.dof()));
-    return qs;
-  }
-  const std::string path = args.required("q-file");
-  std::ifstream file(path);
-  if (!file) throw UsageError("--q-file: cannot read '" + path + "'");
-  std::string line;
-  int number = 0;
-  while (std::getline(file, line)) {
-    ++number;
-    if (line.find_first_not_of(" \t\r") == std::string::npos || line[0] == '#') continue;
-    qs.push_back(parse_numbers(line, path + " line " + std::to_string(number), model.dof()));
-  }
-  if (qs.empty()) throw UsageError("--q-file: '" + path + "' holds no configuration");
-  return qs;
-}
 
 Vec3 vec3(const Args& args, const std::string& name, const Vec3& fallback) {
   const auto v = args.numbers(name, 3);
@@ -131,7 +110,7 @@ int inspect(const Args& args, std::ostream& out, std::ostream& err) {
   if (args.has("u")) u = vec3(args, "u", Vec3::UnitX());
   Workspace ws(model);
   const std::vector<std::string> names = model.joint_names();
-  for (const VecX& q : configurations(args, model)) {
+  for (const VecX& q : configurations_from(args, model.dof())) {
     const engine::InspectResult result = engine::inspect(model, ws, q, point, u);
     if (args.has("json")) {
       out << inspect_json(names, result) << "\n";
@@ -146,33 +125,6 @@ int inspect(const Args& args, std::ostream& out, std::ostream& err) {
     }
   }
   return 0;
-}
-
-std::optional<Payload> payload_from(const Args& args) {
-  const bool any_payload = args.has("payload-mass") || args.has("payload-com") ||
-                           args.has("payload-inertia");
-  if (!any_payload) return std::nullopt;
-  if (!args.has("payload-mass")) throw UsageError("--payload-mass is required with a payload");
-  Payload payload;
-  payload.mass_kg = *args.number("payload-mass");
-  payload.p_ECm = vec3(args, "payload-com", Vec3::Zero());
-  if (const auto I = args.numbers("payload-inertia", 6)) {
-    payload.I_Cm_E = inertia_from_components((*I)[0], (*I)[1], (*I)[2], (*I)[3], (*I)[4], (*I)[5]);
-  }
-  return payload;
-}
-
-// --poi x,y,z or --poi NAME=x,y,z (tip axes); unnamed points are poi0, poi1, ...
-std::vector<PointOfInterest> points_from(const Args& args) {
-  std::vector<PointOfInterest> points;
-  for (const std::string& text : args.all("poi")) {
-    const auto eq = text.find('=');
-    const std::string name = eq == std::string::npos ? "poi" + std::to_string(points.size())
-                                                      : text.substr(0, eq);
-    const std::string xyz = eq == std::string::npos ? text : text.substr(eq + 1);
-    points.push_back({name, parse_numbers(xyz, "--poi", 3)});
-  }
-  return points;
 }
 
 engine::QueryRequest query_request(const Args& args) {
@@ -196,7 +148,7 @@ int query(const Args& args, std::ostream& out, std::ostream& err) {
   }
   Workspace ws(model);
   VelocitySolver solver;
-  for (const VecX& q : configurations(args, model)) {
+  for (const VecX& q : configurations_from(args, model.dof())) {
     const engine::QueryResult result = engine::query(model, ws, solver, q, request);
     if (args.has("json")) {
       out << query_json(q, request, result) << "\n";
@@ -211,18 +163,15 @@ int query(const Args& args, std::ostream& out, std::ostream& err) {
 }
 
 const std::vector<FlagSpec>& query_flags() {
-  static const std::vector<FlagSpec> flags = with({
-      {"u", true, false, "motion direction x,y,z (base axes), required"},
-      {"axis", true, false, "x,y,z: unit axis for omega_axis (base axes)"},
-      {"payload-mass", true, false, "payload mass (kg)"},
-      {"payload-com", true, false, "payload centre of mass x,y,z (m, tip axes)"},
-      {"payload-inertia", true, false, "ixx,iyy,izz,ixy,ixz,iyz about the centre of mass (kg m^2)"},
-      {"poi", true, true, "point of interest x,y,z (m, tip axes)"},
-      {"method", true, false, "exact (default), schur, rotation_locked or point_mass"},
-  });
+  static const std::vector<FlagSpec> flags = with(concat(
+      {
+          {"u", true, false, "motion direction x,y,z (base axes), required"},
+          {"axis", true, false, "x,y,z: unit axis for omega_axis (base axes)"},
+          {"method", true, false, "exact (default), schur, rotation_locked or point_mass"},
+      },
+      payload_flags()));
   return flags;
 }
-
 
 // ---- Safety Maps in a local SQLite file ----
 
@@ -238,44 +187,25 @@ const std::vector<FlagSpec>& output_flags() {
 }
 
 std::vector<FlagSpec> map_build_flags() {
-  std::vector<FlagSpec> flags = with({
-      {"samples", true, false, "configurations drawn (default 10000)"},
-      {"seed", true, false, "random seed (default 1)"},
-      {"cuboid-side", true, false, "cuboid side in m (default 0.25)"},
-      {"side", true, false, "alias of --cuboid-side"},
-      {"direction", true, true, "x,y,z: a motion direction (default +-x, +-y, +-z)"},
-      {"reference-point", true, false, "x,y,z: binned point, tip axes (default the tip origin)"},
-      {"bounds-min", true, false, "x,y,z: drop samples below (m, base axes; with --bounds-max)"},
-      {"bounds-max", true, false, "x,y,z: drop samples above (m, base axes)"},
-      {"bounds", true, false,
-       "xmin,ymin,zmin,xmax,ymax,zmax: alias of --bounds-min with --bounds-max"},
-  });
-  for (const FlagSpec& f : refine_flags()) flags.push_back(f);
-  for (const FlagSpec& f : output_flags()) flags.push_back(f);
-  return flags;
+  return concat(with(concat(map_param_flags(),
+                            {
+                                {"side", true, false, "alias of --cuboid-side"},
+                                {"bounds", true, false,
+                                 "xmin,ymin,zmin,xmax,ymax,zmax: alias of --bounds-min with --bounds-max"},
+                            })),
+                output_flags());
 }
 
 std::vector<FlagSpec> payload_map_flags() {
-  std::vector<FlagSpec> flags = {
-      {"map", true, false, "map id (see build-map)"},
-      {"payload-mass", true, false, "payload mass (kg)"},
-      {"payload-com", true, false, "payload centre of mass x,y,z (m, tip axes)"},
-      {"payload-inertia", true, false, "ixx,iyy,izz,ixy,ixz,iyz about the centre of mass (kg m^2)"},
-      {"poi", true, true, "[NAME=]x,y,z: point of interest on the payload (m, tip axes)"},
-      {"velocities", false, false, "also optimise omega_zero / omega_free at every point"},
-      {"cuboid", true, true, "restrict to this cuboid id"},
-      {"direction-index", true, true, "restrict to this direction index of the map"},
-      {"json", false, false, "print JSON instead of a table"},
-  };
-  for (const FlagSpec& f : output_flags()) flags.push_back(f);
-  return flags;
-}
-
-ContactType contact_from(const Args& args) {
-  const std::string contact = args.get("contact").value_or("transient");
-  if (contact == "transient") return ContactType::kTransient;
-  if (contact == "quasi_static") return ContactType::kQuasiStatic;
-  throw UsageError("--contact: '" + contact + "' must be transient or quasi_static");
+  return concat(concat({{"map", true, false, "map id (see build-map)"}}, payload_flags()),
+                concat(
+                    {
+                        {"velocities", false, false, "also optimise omega_zero / omega_free at every point"},
+                        {"cuboid", true, true, "restrict to this cuboid id"},
+                        {"direction-index", true, true, "restrict to this direction index of the map"},
+                        {"json", false, false, "print JSON instead of a table"},
+                    },
+                    output_flags()));
 }
 
 int int_flag(const std::string& text, const std::string& flag) {
@@ -541,7 +471,7 @@ int minimize_mass_command(const Args& args, std::ostream& out, std::ostream& err
   MassReductionOptions options;
   if (const auto tol = args.number("position-tol")) options.position_tolerance_m = *tol;
   if (const auto tol = args.number("orientation-tol")) options.orientation_tolerance_rad = *tol;
-  for (const VecX& q : configurations(args, model)) {
+  for (const VecX& q : configurations_from(args, model.dof())) {
     request.q0 = q;
     const MassReduction r = minimize_reflected_mass(model, request, options);
     JsonWriter json;

@@ -12,6 +12,7 @@
 #include "client/grpc_channel.hpp"
 #include "client/json_writer.hpp"
 #include "client/result_json.hpp"
+#include "client/shared_flags.hpp"
 #include "core/common/error.hpp"
 #include "engine/robot_source.hpp"
 #include "export/svg.hpp"
@@ -137,29 +138,6 @@ std::vector<FlagSpec> flags(std::vector<FlagSpec> own, bool tabular) {
   return own;
 }
 
-const std::vector<FlagSpec>& map_param_flags() {
-  static const std::vector<FlagSpec> list = {
-      {"samples", true, false, "configurations drawn (default 10000)"},
-      {"cuboid-side", true, false, "cuboid edge (m, default 0.25)"},
-      {"seed", true, false, "random seed (default 1)"},
-      {"direction", true, true, "x,y,z: a motion direction (base axes; default +-x, +-y, +-z)"},
-      {"reference-point", true, false, "x,y,z: the binned point (m, tip axes; default the tip)"},
-      {"bounds-min", true, false, "x,y,z: drop samples below (m, base axes; with --bounds-max)"},
-      {"bounds-max", true, false, "x,y,z: drop samples above (m, base axes)"},
-  };
-  static const std::vector<FlagSpec> with_refine = [] {
-    std::vector<FlagSpec> all = list;
-    all.insert(all.end(), refine_flags().begin(), refine_flags().end());
-    return all;
-  }();
-  return with_refine;
-}
-
-std::vector<FlagSpec> concat(std::vector<FlagSpec> a, const std::vector<FlagSpec>& b) {
-  a.insert(a.end(), b.begin(), b.end());
-  return a;
-}
-
 std::int64_t integer(const Args& args, const std::string& name, std::int64_t fallback) {
   const auto text = args.get(name);
   if (!text) return fallback;
@@ -208,46 +186,7 @@ void map_selector(const Args& args, pb::MapSelector* out) {
 }
 
 pb::ContactType contact(const Args& args) {
-  const std::string c = args.get("contact").value_or("transient");
-  if (c == "transient") return pb::CONTACT_TYPE_TRANSIENT;
-  if (c == "quasi_static") return pb::CONTACT_TYPE_QUASI_STATIC;
-  throw UsageError("--contact: '" + c + "' must be transient or quasi_static");
-}
-
-std::optional<Payload> payload_from(const Args& args) {
-  const bool any = args.has("payload-mass") || args.has("payload-com") || args.has("payload-inertia");
-  if (!any) return std::nullopt;
-  if (!args.has("payload-mass")) throw UsageError("--payload-mass is required with a payload");
-  Payload payload;
-  payload.mass_kg = *args.number("payload-mass");
-  if (const auto c = args.numbers("payload-com", 3)) payload.p_ECm = *c;
-  if (const auto I = args.numbers("payload-inertia", 6)) {
-    payload.I_Cm_E = inertia_from_components((*I)[0], (*I)[1], (*I)[2], (*I)[3], (*I)[4], (*I)[5]);
-  }
-  return payload;
-}
-
-// --poi x,y,z or --poi NAME=x,y,z (as in the local commands); unnamed points are poi0, poi1, ...
-std::vector<PointOfInterest> points_from(const Args& args) {
-  std::vector<PointOfInterest> points;
-  for (const std::string& text : args.all("poi")) {
-    const auto eq = text.find('=');
-    const std::string name =
-        eq == std::string::npos ? "poi" + std::to_string(points.size()) : text.substr(0, eq);
-    const std::string xyz = eq == std::string::npos ? text : text.substr(eq + 1);
-    points.push_back({name, parse_numbers(xyz, "--poi", 3)});
-  }
-  return points;
-}
-
-const std::vector<FlagSpec>& payload_flags() {
-  static const std::vector<FlagSpec> list = {
-      {"payload-mass", true, false, "payload mass (kg)"},
-      {"payload-com", true, false, "payload centre of mass x,y,z (m, tip axes)"},
-      {"payload-inertia", true, false, "ixx,iyy,izz,ixy,ixz,iyz about the centre of mass (kg m^2)"},
-      {"poi", true, true, "[NAME=]x,y,z: point of interest (m, tip axes)"},
-  };
-  return list;
+  return contact_from(args) == ContactType::kQuasiStatic ? pb::CONTACT_TYPE_QUASI_STATIC : pb::CONTACT_TYPE_TRANSIENT;
 }
 
 void print_warnings(const google::protobuf::RepeatedPtrField<std::string>& warnings, std::ostream& err) {
@@ -686,24 +625,8 @@ int plot(const Args& args, std::ostream& err) {
 // ---- query -------------------------------------------------------------------------------
 
 std::vector<std::vector<double>> configurations(const Args& args) {
-  if (args.has("q") == args.has("q-file")) throw UsageError("give exactly one of --q v1,v2,... and --q-file FILE");
-  auto as_vector = [](const Eigen::VectorXd& v) { return std::vector<double>(v.data(), v.data() + v.size()); };
   std::vector<std::vector<double>> qs;
-  if (const auto q = args.get("q")) {
-    qs.push_back(as_vector(parse_numbers(*q, "--q")));
-    return qs;
-  }
-  const std::string path = args.required("q-file");
-  std::ifstream file(path);
-  if (!file) throw UsageError("--q-file: cannot read '" + path + "'");
-  std::string line;
-  int number = 0;
-  while (std::getline(file, line)) {
-    ++number;
-    if (line.find_first_not_of(" \t\r") == std::string::npos || line[0] == '#') continue;
-    qs.push_back(as_vector(parse_numbers(line, path + " line " + std::to_string(number))));
-  }
-  if (qs.empty()) throw UsageError("--q-file: '" + path + "' holds no configuration");
+  for (const VecX& q : configurations_from(args)) qs.emplace_back(q.data(), q.data() + q.size());
   return qs;
 }
 

@@ -1,0 +1,39 @@
+#pragma once
+// Flags that local and remote commands share, with one spelling, one help text and one parser:
+// the payload and its points of interest, the contact type and the map parameters.
+#include <optional>
+#include <vector>
+
+#include "client/cli_args.hpp"
+#include "core/biomech/iso_ts_15066.hpp"
+#include "core/payload/payload.hpp"
+
+namespace safetymap::client {
+
+/// --payload-mass, --payload-com, --payload-inertia and the repeatable --poi [NAME=]x,y,z.
+const std::vector<FlagSpec>& payload_flags();
+
+/// The payload of --payload-mass/--payload-com/--payload-inertia, none when no flag is given.
+/// Throws UsageError when --payload-com or --payload-inertia come without --payload-mass, or a
+/// value is malformed (naming the flag). Points are not included: see points_from.
+std::optional<Payload> payload_from(const Args& args);
+
+/// --poi x,y,z or --poi NAME=x,y,z (tip axes); unnamed points are poi0, poi1, ...
+std::vector<PointOfInterest> points_from(const Args& args);
+
+/// The configurations of --q v1,v2,... or of --q-file FILE (one per line; blank lines and
+/// lines starting with '#' skipped), each with `dof` values (any number when dof is 0).
+/// Throws UsageError naming the flag, or the file and line.
+std::vector<VecX> configurations_from(const Args& args, int dof = 0);
+
+/// --contact transient (default) | quasi_static.
+ContactType contact_from(const Args& args);
+
+/// --samples, --seed, --cuboid-side, --direction, --reference-point, --bounds-min/--bounds-max
+/// and the refinement flags: the parameters that identify a map.
+const std::vector<FlagSpec>& map_param_flags();
+
+/// Appends `more` to `flags`.
+std::vector<FlagSpec> concat(std::vector<FlagSpec> flags, const std::vector<FlagSpec>& more);
+
+}  // namespace safetymap::client
