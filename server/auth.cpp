@@ -167,9 +167,21 @@ bool TokenTable::find(std::string_view token, Role& role) const {
   return found != 0;
 }
 
+std::string token_id(std::string_view token) {
+  storage::Sha256 sha;
+  const auto digest = sha.update(token).finish();
+  static constexpr char kHex[] = "0123456789abcdef";
+  std::string id = "sha256:";
+  for (std::size_t i = 0; i < 6; ++i) {
+    id += kHex[digest[i] >> 4];
+    id += kHex[digest[i] & 0xf];
+  }
+  return id;
+}
+
 grpc::Status TokenTable::authorize(
     const std::multimap<grpc::string_ref, grpc::string_ref>& metadata,
-    std::string_view method) const {
+    std::string_view method, CallIdentity* identity) const {
   if (!enabled()) return grpc::Status::OK;
   const auto [first, last] = metadata.equal_range("authorization");
   if (first == last) {
@@ -188,10 +200,12 @@ grpc::Status TokenTable::authorize(
   if (!bearer)
     return {grpc::StatusCode::UNAUTHENTICATED, "authorization: expected 'Bearer <token>'"};
   Role role = Role::kReader;
-  if (!find(trim(value.substr(kScheme.size())), role)) {
+  const std::string_view token = trim(value.substr(kScheme.size()));
+  if (!find(token, role)) {
     return {grpc::StatusCode::UNAUTHENTICATED,
             "authorization: the bearer token is not known to this server"};
   }
+  if (identity) *identity = {role_name(role), token_id(token)};
   const Role needed = required_role(method);
   if (needed == Role::kAdmin && role != Role::kAdmin) {
     return {grpc::StatusCode::PERMISSION_DENIED, std::string(method) +

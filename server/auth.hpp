@@ -29,6 +29,15 @@ Role required_role(std::string_view method);
 inline constexpr const char* kAdminTokensEnv = "SAFETYMAPD_ADMIN_TOKENS";
 inline constexpr const char* kReaderTokensEnv = "SAFETYMAPD_READER_TOKENS";
 
+/// Who made a call, for the audit fields of the call log: never the token itself.
+struct CallIdentity {
+  std::string role;      // "admin", "reader", or "" when authentication is off or failed
+  std::string token_id;  // "sha256:" + the first 12 hex digits of the token's SHA-256, or ""
+};
+
+/// The token_id of a token: `printf %s TOKEN | sha256sum | cut -c1-12` gives the same digits.
+std::string token_id(std::string_view token);
+
 class TokenTable {
  public:
   /// No tokens: authentication off.
@@ -49,8 +58,10 @@ class TokenTable {
   /// OK when authentication is off or the call's `authorization: Bearer <token>` metadata
   /// names a token whose role may call `method`; else UNAUTHENTICATED (missing, malformed or
   /// unknown token) or PERMISSION_DENIED (a reader calling an admin method).
+  /// `identity`, when given, receives the caller's role and token id as soon as the token is
+  /// known (also for PERMISSION_DENIED, so a refused admin call is attributed).
   grpc::Status authorize(const std::multimap<grpc::string_ref, grpc::string_ref>& metadata,
-                         std::string_view method) const;
+                         std::string_view method, CallIdentity* identity = nullptr) const;
 
  private:
   using Digest = std::array<std::uint8_t, 32>;

@@ -54,15 +54,19 @@ class CallLog {
     log_event(fault ? spdlog::level::err : spdlog::level::info, "call",
               {LogField::text("method", method_), LogField::text("peer", peer_),
                LogField::text("status", status_code_name(code)), LogField::number("latency_ms", ms),
-               LogField::text("request_id", request_id_),
-               LogField::text("message", status.error_message())});
+               LogField::text("request_id", request_id_), LogField::text("role", identity_.role),
+               LogField::text("token", identity_.token_id), LogField::text("message", status.error_message())});
   }
+
+  /// The caller, once its token is known ("-" until then, and with authentication off).
+  void identify(CallIdentity identity) { identity_ = std::move(identity); }
 
  private:
   const char* method_;
   MethodMetrics* metrics_;
   std::string peer_;
   std::string request_id_;
+  CallIdentity identity_{"-", "-"};
   Clock::time_point start_;
 };
 
@@ -97,17 +101,24 @@ class InFlight {
   bool admitted_;
 };
 
-// Runs one handler after checking the caller's token and role; every exception becomes a
-// status here.
+// The checks that need no worker, run before a call is queued so that calls refused for
+// shutdown or their token never take a queue slot: admission, then the caller's token and role.
+grpc::Status admit(const ServerState& state, const char* method, const InFlight& in_flight,
+                   grpc::CallbackServerContext* context, CallLog& log) {
+  if (!in_flight.admitted()) {
+    return {grpc::StatusCode::UNAVAILABLE, "safetymapd is shutting down; retry elsewhere or later"};
+  }
+  CallIdentity identity;
+  const grpc::Status status = state.tokens.authorize(context->client_metadata(), method, &identity);
+  if (!identity.role.empty()) log.identify(std::move(identity));
+  return status;
+}
+
+// Runs one admitted handler; every exception becomes a status here.
 template <typename Work>
-grpc::Status run_guarded(ServerState& state, const char* method, const InFlight& in_flight,
-                         grpc::CallbackServerContext* context, const std::atomic<bool>& cancel,
-                         const Work& work) {
+grpc::Status run_guarded(ServerState& state, grpc::CallbackServerContext* context,
+                         const std::atomic<bool>& cancel, const Work& work) {
   try {
-    if (!in_flight.admitted()) throw Unavailable("safetymapd is shutting down; retry elsewhere or later");
-    if (grpc::Status denied = state.tokens.authorize(context->client_metadata(), method); !denied.ok()) {
-      return denied;
-    }
     Handlers* handlers = state.handlers.load();
     if (!handlers) throw Unavailable("safetymapd is starting (opening the database); retry");
     if (cancel) throw Cancelled();
@@ -134,10 +145,11 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
 
   template <typename Work>
   void run(bool blocking, Work work) {
-    if (!blocking) {
-      finish(run_guarded(state_, method_, in_flight_, context_, cancel_, work));
-    } else if (!state_.pool.submit(
-                   [this, work] { finish(run_guarded(state_, method_, in_flight_, context_, cancel_, work)); })) {
+    if (grpc::Status refused = admit(state_, method_, in_flight_, context_, log_); !refused.ok()) {
+      finish(refused);
+    } else if (!blocking) {
+      finish(run_guarded(state_, context_, cancel_, work));
+    } else if (!state_.pool.submit([this, work] { finish(run_guarded(state_, context_, cancel_, work)); })) {
       finish(busy_status(state_));
     }
   }
@@ -170,7 +182,11 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
       : state_(state), in_flight_(state), context_(context), request_(request), log_(state, "BuildMap", context) {}
 
   void start() {
-    if (!state_.pool.submit([this] { build(); })) complete(busy_status(state_), std::nullopt);
+    if (grpc::Status refused = admit(state_, "BuildMap", in_flight_, context_, log_); !refused.ok()) {
+      complete(refused, std::nullopt);
+    } else if (!state_.pool.submit([this] { build(); })) {
+      complete(busy_status(state_), std::nullopt);
+    }
   }
 
   void OnWriteDone(bool ok) override {
@@ -191,7 +207,7 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
     const std::int64_t tracked = state_.metrics.builds().start(request_->robot());
     pb::BuildResult result;
     const grpc::Status status = run_guarded(
-        state_, "BuildMap", in_flight_, context_, cancel_, [&](Handlers& handlers, const std::atomic<bool>& cancel) {
+        state_, context_, cancel_, [&](Handlers& handlers, const std::atomic<bool>& cancel) {
           auto progress = [&](BuildPhase phase, double fraction) {
             std::lock_guard lock(mutex_);
             if (phase != last_phase_) last_fraction_ = -1.0;  // each phase runs from 0 to 1

@@ -7,6 +7,8 @@
 
 #include <cstdlib>
 #include <random>
+#include <sstream>
+#include <thread>
 
 #include <gmock/gmock.h>
 #include <grpcpp/security/credentials.h>
@@ -255,6 +257,107 @@ TEST_F(Auth, TokensNeverReachTheLog) {
   EXPECT_THAT(log, HasSubstr("status=NOT_FOUND"));
   for (const std::string& token : {*admin_, *reader_, unknown})
     EXPECT_THAT(log, Not(HasSubstr(token)));
+}
+
+// The token id docs/security.md gives: `printf %s TOKEN | sha256sum | cut -c1-12`.
+std::string documented_token_id(const std::string& token) {
+  const std::string command = "printf %s '" + token + "' | sha256sum | cut -c1-12";
+  FILE* pipe = ::popen(command.c_str(), "r");
+  char digits[13] = {};
+  const std::size_t n = pipe ? std::fread(digits, 1, 12, pipe) : 0;
+  if (pipe) ::pclose(pipe);
+  return "sha256:" + std::string(digits, n);
+}
+
+// The log line of the call `method` that ended with `status` (the last one).
+std::string call_line(const std::string& log, const std::string& method, const std::string& status) {
+  std::istringstream lines(log);
+  std::string line, found;
+  while (std::getline(lines, line)) {
+    if (line.find("method=" + method) != std::string::npos &&
+        line.find("status=" + status) != std::string::npos) {
+      found = line;
+    }
+  }
+  return found;
+}
+
+TEST_F(Auth, CallsAreAttributedToTheRoleAndTokenId) {
+  pb::DeleteRobotRequest del;
+  del.set_robot("nobody-" + random_token(""));
+  expect_code(call(*stub_, del, *admin_), grpc::StatusCode::NOT_FOUND, "nobody");
+  pb::RegisterRobotRequest reg;
+  reg.set_name("refused");
+  reg.set_urdf(kPlanarUrdf);
+  expect_code(call(*stub_, reg, *reader_), grpc::StatusCode::PERMISSION_DENIED, "reader role");
+  pb::ListMapsRequest list;
+  expect_code(call(*stub_, list, random_token("unknown-")), grpc::StatusCode::UNAUTHENTICATED, "not known");
+
+  const std::string admin_id = documented_token_id(*admin_), reader_id = documented_token_id(*reader_);
+  ASSERT_EQ(admin_id.size(), 19u);
+  ASSERT_NE(admin_id, reader_id);
+  std::string log;
+  for (int i = 0; i < 100 && call_line(log = server_->log(), "ListMaps", "UNAUTHENTICATED").empty(); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  const std::string deleted = call_line(log, "DeleteRobot", "NOT_FOUND");
+  EXPECT_THAT(deleted, HasSubstr("role=admin"));
+  EXPECT_THAT(deleted, HasSubstr("token=" + admin_id));
+  const std::string refused = call_line(log, "RegisterRobot", "PERMISSION_DENIED");
+  EXPECT_THAT(refused, HasSubstr("role=reader"));
+  EXPECT_THAT(refused, HasSubstr("token=" + reader_id));
+  const std::string unknown = call_line(log, "ListMaps", "UNAUTHENTICATED");
+  EXPECT_THAT(unknown, HasSubstr("role=-"));
+  EXPECT_THAT(unknown, HasSubstr("token=-"));
+}
+
+// Tokens are checked before a call waits for a worker: with the one worker busy and the queue
+// full, a call without a valid token is still UNAUTHENTICATED, not RESOURCE_EXHAUSTED.
+TEST(AuthQueue, RefusedCallsNeverTakeAQueueSlot) {
+  TempDir dir;
+  const std::string admin = random_token("adm-"), reader = random_token("rdr-");
+  const std::string file = write_file(dir, "tokens", "admin " + admin + "\nreader " + reader + "\n", 0600);
+  ServerProcess server(dir, dir.file("queue.db"),
+                       {"--tokens-file", file, "--threads", "1", "--max-queue", "1", "--build-threads", "1"});
+  auto stub = server.stub();
+  auto build_request = [](int seed) {
+    pb::BuildMapRequest request;
+    request.set_robot("puma560");
+    *request.mutable_params() = small_map(400000, seed);
+    return request;
+  };
+  grpc::ClientContext running_context, queued_context;
+  running_context.AddMetadata("authorization", "Bearer " + admin);
+  queued_context.AddMetadata("authorization", "Bearer " + admin);
+  auto running = stub->BuildMap(&running_context, build_request(41));
+  pb::BuildMapResponse progress;
+  ASSERT_TRUE(running->Read(&progress));  // the worker is busy
+  auto queued = stub->BuildMap(&queued_context, build_request(42));
+  pb::UpdatePayloadRequest payload;
+  payload.mutable_map()->set_map_id(1);
+  payload.mutable_payload()->set_mass_kg(1);
+  // A valid call is refused as busy once the queue is full: by the second build, or by an
+  // earlier probe that arrived first (it stays queued after its short deadline).
+  grpc::Status busy;
+  for (int i = 0; i < 50 && busy.error_code() != grpc::StatusCode::RESOURCE_EXHAUSTED; ++i) {
+    auto probe = context(0.3);
+    probe->AddMetadata("authorization", "Bearer " + reader);
+    pb::UpdatePayloadResponse ignored;
+    busy = stub->UpdatePayload(probe.get(), payload, &ignored);
+  }
+  expect_code(busy, grpc::StatusCode::RESOURCE_EXHAUSTED, "--max-queue");
+  // ...while calls without a good token are answered at once, as unauthenticated.
+  expect_code(call(*stub, payload), grpc::StatusCode::UNAUTHENTICATED, "missing credentials");
+  expect_code(call(*stub, payload, random_token("unknown-")), grpc::StatusCode::UNAUTHENTICATED, "not known");
+  expect_code(call(*stub, build_request(43), reader), grpc::StatusCode::PERMISSION_DENIED, "admin role");
+  running_context.TryCancel();
+  queued_context.TryCancel();
+  while (running->Read(&progress)) {
+  }
+  while (queued->Read(&progress)) {
+  }
+  running->Finish();
+  queued->Finish();
 }
 
 TEST(AuthOff, WithoutTokensEveryCallIsAllowedAndTheLogSaysSo) {

@@ -312,7 +312,7 @@ TEST(RequestId, TheCliSendsAFreshIdThatTheServerLogs) {
     ASSERT_TRUE(std::regex_search(r.err, m, shown)) << r.err;
     ids.push_back(m[1]);
     EXPECT_THAT(server.log(), HasSubstr("status=NOT_FOUND"));
-    EXPECT_THAT(server.log(), HasSubstr("request_id=" + ids.back() + " message="));
+    EXPECT_THAT(server.log(), HasSubstr("request_id=" + ids.back() + " role=- token=- message="));
   }
   EXPECT_NE(ids[0], ids[1]);
 

@@ -395,7 +395,7 @@ TEST_F(Rpc, HealthAndTheLogLine) {
   const std::string log = server_->log();
   EXPECT_THAT(log, HasSubstr("call method=GetRobot peer=ipv4:127.0.0.1:"));
   EXPECT_THAT(log, HasSubstr("status=NOT_FOUND latency_ms="));
-  EXPECT_THAT(log, HasSubstr("request_id=req-42 message=\"robot 'logged_robot' does not exist"));
+  EXPECT_THAT(log, HasSubstr("request_id=req-42 role=- token=- message=\"robot 'logged_robot' does not exist"));
 }
 
 }  // namespace
