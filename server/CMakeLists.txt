@@ -9,7 +9,7 @@ safetymap_warnings(safetymap_convert)
 add_library(safetymap_server status.cpp auth.cpp handlers.cpp worker_pool.cpp logging.cpp config.cpp
             grpc_service.cpp daemon.cpp metrics.cpp metrics_http.cpp)
 target_link_libraries(safetymap_server PUBLIC safetymap_convert spdlog::spdlog gRPC::grpc++
-                      gRPC::grpc++_reflection Threads::Threads)
+                      gRPC::grpc++_reflection absl::synchronization Threads::Threads)
 safetymap_warnings(safetymap_server)
 
 add_executable(safetymapd main.cpp)

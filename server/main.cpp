@@ -3,10 +3,12 @@
 
 #include "server/config.hpp"
 #include "server/daemon.hpp"
+#include "server/grpc_runtime.hpp"
 #include "server/logging.hpp"
 
 int main(int argc, char** argv) {
   using namespace safetymap::server;
+  configure_grpc_runtime();
   ServerConfig config;
   bool help = false;
   try {

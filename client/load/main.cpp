@@ -4,9 +4,11 @@
 
 #include "client/load/load_report.hpp"
 #include "client/load/load_runner.hpp"
+#include "server/grpc_runtime.hpp"
 
 int main(int argc, char** argv) {
   using namespace safetymap;
+  server::configure_grpc_runtime();
   for (int i = 1; i < argc; ++i) {
     if (std::string(argv[i]) == "--help") {
       std::cout << client::usage("safetymap-load", load::load_flags());
