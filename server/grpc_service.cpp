@@ -144,6 +144,10 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
 
   void OnCancel() override { cancel_ = true; }
   void OnDone() override { delete this; }
+  // Both reactions above are trivial and never block, so gRPC may run them on the thread that
+  // completes the call instead of handing them to its executor thread (a thread switch per
+  // call otherwise). gRPC marks this hook as meant for such trivial reactors.
+  bool InternalInlineable() override { return true; }
 
  private:
   // The last thing a call does: after Finish the reactor may be deleted at any time.
@@ -284,6 +288,64 @@ constexpr bool kPool = true;
 constexpr int kInlineBatch = 8;  // QueryPoint batches up to this size run inline
 
 }  // namespace
+
+// One call's messages. The request and reply of one configuration (tip and one point, every
+// velocity mode, a body region) take about 4.5 KiB, so the first block holds them; larger
+// batches make the arena take more blocks from the heap (given back when it is reset).
+class QueryPointArenas::Holder final
+    : public grpc::MessageHolder<pb::QueryPointRequest, pb::QueryPointResponse> {
+ public:
+  explicit Holder(QueryPointArenas& owner) : owner_(owner), arena_(options(first_block_, sizeof(first_block_))) {}
+
+  void create_messages() {
+    set_request(google::protobuf::Arena::CreateMessage<pb::QueryPointRequest>(&arena_));
+    set_response(google::protobuf::Arena::CreateMessage<pb::QueryPointResponse>(&arena_));
+  }
+  void reset() { arena_.Reset(); }  // destroys the messages
+  void Release() override { owner_.recycle(this); }
+
+ private:
+  static google::protobuf::ArenaOptions options(char* block, std::size_t size) {
+    google::protobuf::ArenaOptions o;
+    o.initial_block = block;
+    o.initial_block_size = size;
+    return o;
+  }
+
+  QueryPointArenas& owner_;
+  alignas(std::max_align_t) char first_block_[8 << 10];  // before arena_, which uses it
+  google::protobuf::Arena arena_;
+};
+
+QueryPointArenas::~QueryPointArenas() {
+  for (Holder* holder : spare_) delete holder;
+}
+
+grpc::MessageHolder<pb::QueryPointRequest, pb::QueryPointResponse>* QueryPointArenas::AllocateMessages() {
+  Holder* holder = nullptr;
+  {
+    std::lock_guard lock(mutex_);
+    if (!spare_.empty()) {
+      holder = spare_.back();
+      spare_.pop_back();
+    }
+  }
+  if (!holder) holder = new Holder(*this);
+  holder->create_messages();
+  return holder;
+}
+
+void QueryPointArenas::recycle(Holder* holder) {
+  holder->reset();
+  {
+    std::lock_guard lock(mutex_);
+    if (spare_.size() < kSpare) {
+      spare_.push_back(holder);
+      return;
+    }
+  }
+  delete holder;
+}
 
 grpc::ServerUnaryReactor* GrpcService::RegisterRobot(grpc::CallbackServerContext* context,
                                                      const pb::RegisterRobotRequest* request,

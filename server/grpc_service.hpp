@@ -6,6 +6,9 @@
 #include <atomic>
 #include <mutex>
 #include <set>
+#include <vector>
+
+#include <grpcpp/support/message_allocator.h>
 
 #include "safetymap/v1/safetymap.grpc.pb.h"
 #include "server/auth.hpp"
@@ -39,9 +42,32 @@ class ServerState {
   std::set<std::atomic<bool>*> builds_;
 };
 
+/// QueryPoint's request and reply on one protobuf arena per call: the reply's few dozen
+/// sub-messages are carved from a block that comes with the arena and freed all at once,
+/// instead of a heap allocation and a free each. A finished call's arena is reset and kept
+/// for a later call (up to kSpare of them), so a call allocates nothing for its messages.
+class QueryPointArenas final
+    : public grpc::MessageAllocator<pb::QueryPointRequest, pb::QueryPointResponse> {
+ public:
+  QueryPointArenas() = default;
+  QueryPointArenas(const QueryPointArenas&) = delete;
+  QueryPointArenas& operator=(const QueryPointArenas&) = delete;
+  ~QueryPointArenas() override;
+
+  grpc::MessageHolder<pb::QueryPointRequest, pb::QueryPointResponse>* AllocateMessages() override;
+
+ private:
+  class Holder;
+  void recycle(Holder* holder);
+
+  static constexpr std::size_t kSpare = 64;
+  std::mutex mutex_;
+  std::vector<Holder*> spare_;
+};
+
 class GrpcService final : public ::safetymap::v1::SafetyMap::CallbackService {
  public:
-  explicit GrpcService(ServerState& state) : state_(state) {}
+  explicit GrpcService(ServerState& state) : state_(state) { SetMessageAllocatorFor_QueryPoint(&query_arenas_); }
 
   grpc::ServerUnaryReactor* RegisterRobot(grpc::CallbackServerContext* context,
                                           const pb::RegisterRobotRequest* request,
@@ -72,6 +98,7 @@ class GrpcService final : public ::safetymap::v1::SafetyMap::CallbackService {
 
  private:
   ServerState& state_;
+  QueryPointArenas query_arenas_;
 };
 
 }  // namespace safetymap::server
