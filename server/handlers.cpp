@@ -9,6 +9,7 @@
 #include "core/common/error.hpp"
 #include "core/dynamics/dynamics.hpp"
 #include "server/convert.hpp"
+#include "server/field_check.hpp"
 #include "server/status.hpp"
 
 namespace safetymap::server {
@@ -59,68 +60,15 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
-// Checks every field of a request by reflection: a double must be finite (no request field
-// gives NaN or infinity a meaning) and a string short, except the URDF text, which has its own
-// limits. The message names the field path, e.g. "payload.com_m.x".
-class FieldCheck {
- public:
-  explicit FieldCheck(std::size_t max_name_bytes) : max_name_bytes_(max_name_bytes) {}
-
-  void message(const google::protobuf::Message& m, const std::string& path) const {
-    const google::protobuf::Reflection* reflection = m.GetReflection();
-    std::vector<const google::protobuf::FieldDescriptor*> fields;
-    reflection->ListFields(m, &fields);
-    for (const google::protobuf::FieldDescriptor* f : fields) {
-      const std::string name = path.empty() ? f->name() : path + "." + f->name();
-      if (!f->is_repeated()) {
-        value(m, f, -1, name);
-        continue;
-      }
-      for (int i = 0, n = reflection->FieldSize(m, f); i < n; ++i) {
-        value(m, f, i, name + "[" + std::to_string(i) + "]");
-      }
-    }
-  }
-
- private:
-  using Field = google::protobuf::FieldDescriptor;
-
-  void value(const google::protobuf::Message& m, const Field* f, int index, const std::string& name) const {
-    const google::protobuf::Reflection* r = m.GetReflection();
-    switch (f->cpp_type()) {
-      case Field::CPPTYPE_DOUBLE: {
-        const double v = index < 0 ? r->GetDouble(m, f) : r->GetRepeatedDouble(m, f, index);
-        if (!std::isfinite(v)) throw InvalidInput(name + " = " + format_number(v) + " must be finite");
-        break;
-      }
-      case Field::CPPTYPE_STRING: {
-        if (f->full_name() == "safetymap.v1.RegisterRobotRequest.urdf") break;
-        std::string scratch;
-        const std::string& v =
-            index < 0 ? r->GetStringReference(m, f, &scratch) : r->GetRepeatedStringReference(m, f, index, &scratch);
-        if (v.size() > max_name_bytes_) {
-          throw LimitExceeded(name + ": " + std::to_string(v.size()) + " bytes, more than the limit " +
-                              std::to_string(max_name_bytes_) + " (--max-name-bytes)");
-        }
-        break;
-      }
-      case Field::CPPTYPE_MESSAGE:
-        message(index < 0 ? r->GetMessage(m, f) : r->GetRepeatedMessage(m, f, index), name);
-        break;
-      default: break;
-    }
-  }
-
-  std::size_t max_name_bytes_;
-};
-
 // A direction or axis of a request, by its proto field name.
 void check_direction(const pb::Vec3& v, const char* field) { unit_direction(from_proto(v), field); }
 
 }  // namespace
 
 Handlers::Handlers(engine::Service& service, RequestLimits limits)
-    : service_(service), limits_(limits) {}
+    : service_(service),
+      limits_(limits),
+      field_check_(limits.max_name_bytes, {pb::QueryPointRequest::descriptor()->file()}) {}
 
 void Handlers::check_count(std::size_t count, std::size_t limit, const char* what,
                            const char* flag) const {
@@ -147,9 +95,7 @@ void Handlers::check_series(std::int64_t series_limit, std::int64_t samples) con
   }
 }
 
-void Handlers::check_request(const google::protobuf::Message& request) const {
-  FieldCheck(limits_.max_name_bytes).message(request, "");
-}
+void Handlers::check_request(const google::protobuf::Message& request) const { field_check_.check(request); }
 
 void Handlers::check_reply(const google::protobuf::Message& reply) const {
   const std::size_t bytes = reply.ByteSizeLong();

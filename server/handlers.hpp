@@ -9,6 +9,7 @@
 
 #include "engine/service.hpp"
 #include "safetymap/v1/safetymap.pb.h"
+#include "server/field_check.hpp"
 
 namespace safetymap::server {
 
@@ -61,6 +62,7 @@ class Handlers {
 
   engine::Service& service_;
   RequestLimits limits_;
+  FieldCheck field_check_;  // finite numbers and short strings in every request
 };
 
 }  // namespace safetymap::server
