@@ -225,6 +225,25 @@ Robot Service::robot(const std::string& name_or_id) {
   return robot;
 }
 
+Service::ModelRef Service::robot_model(const std::string& name_or_id) {
+  {
+    std::lock_guard lock(mutex_);
+    std::optional<std::int64_t> id;
+    if (all_digits(name_or_id)) {
+      std::int64_t parsed = 0;
+      const char* end = name_or_id.data() + name_or_id.size();
+      if (std::from_chars(name_or_id.data(), end, parsed).ptr == end) id = parsed;
+    } else if (const auto it = ids_by_name_.find(name_or_id); it != ids_by_name_.end()) {
+      id = it->second;
+    }
+    if (id && records_.count(*id)) {
+      if (const auto model = models_.find(*id); model != models_.end()) return {*id, model->second};
+    }
+  }
+  Robot robot = this->robot(name_or_id);  // not looked up before: reads the store, caches both
+  return {robot.record.id, std::move(robot.model)};
+}
+
 void Service::forget_robot(std::int64_t robot_id) {
   std::lock_guard lock(mutex_);
   models_.erase(robot_id);
@@ -386,11 +405,25 @@ QueryResult Service::query(std::int64_t robot_id, const Eigen::Ref<const VecX>& 
                            const QueryRequest& request) {
   const Robot r = robot(robot_id);
   validate_query(*r.model, request);
-  thread_local std::map<const Model*, std::unique_ptr<Workspace>> workspaces;
+  return query(r.model, q, request);
+}
+
+QueryResult Service::query(const std::shared_ptr<const Model>& model, const Eigen::Ref<const VecX>& q,
+                           const QueryRequest& request) {
+  // One workspace per model and thread. The weak pointer tells a model that is gone (a robot
+  // deleted) from a new one that happens to get the same address.
+  struct ThreadWorkspace {
+    std::weak_ptr<const Model> model;
+    std::unique_ptr<Workspace> workspace;
+  };
+  thread_local std::map<const Model*, ThreadWorkspace> workspaces;
   thread_local VelocitySolver solver;
-  auto& ws = workspaces[r.model.get()];
-  if (!ws) ws = std::make_unique<Workspace>(*r.model);
-  return engine::query(*r.model, *ws, solver, q, request);
+  auto it = workspaces.find(model.get());
+  if (it == workspaces.end() || it->second.model.expired()) {
+    std::erase_if(workspaces, [](const auto& entry) { return entry.second.model.expired(); });
+    it = workspaces.emplace(model.get(), ThreadWorkspace{model, std::make_unique<Workspace>(*model)}).first;
+  }
+  return engine::query(*model, *it->second.workspace, solver, q, request);
 }
 
 }  // namespace safetymap::engine

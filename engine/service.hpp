@@ -70,6 +70,13 @@ class Service {
   /// By decimal id or by name; throws NotFound.
   Robot robot(const std::string& name_or_id);
   Robot robot(std::int64_t id);
+  /// A robot's id and model by decimal id or name, without copying its stored record (the
+  /// URDF text): the per-call lookup of QueryPoint. Throws NotFound like robot().
+  struct ModelRef {
+    std::int64_t id = 0;
+    std::shared_ptr<const Model> model;
+  };
+  ModelRef robot_model(const std::string& name_or_id);
   /// Removes the robot and its maps; throws NotFound.
   void delete_robot(std::int64_t id);
 
@@ -89,6 +96,9 @@ class Service {
 
   QueryResult query(std::int64_t robot_id, const Eigen::Ref<const VecX>& q,
                     const QueryRequest& request);
+  /// The same on a model from robot_model(); `request` must have passed validate_query.
+  static QueryResult query(const std::shared_ptr<const Model>& model, const Eigen::Ref<const VecX>& q,
+                           const QueryRequest& request);
 
   CacheStats cache_stats() const;
   const ServiceLimits& limits() const { return limits_; }

@@ -374,16 +374,15 @@ void Handlers::query_point(const pb::QueryPointRequest& request, pb::QueryPointR
   if (query.payload) {
     for (const std::string& w : validate_payload(*query.payload)) response.add_warnings(w);
   }
-  const engine::Robot robot = service_.robot(required_robot(request.robot()));
+  const engine::Service::ModelRef robot = service_.robot_model(required_robot(request.robot()));
   engine::validate_query(*robot.model, query);  // once, so that errors below are about q
-  const std::int64_t robot_id = robot.record.id;
   for (int i = 0; i < request.configurations_size(); ++i) {
     check_cancel(cancel);
     const auto& positions = request.configurations(i).joint_positions_rad();
     const VecX q = Eigen::Map<const VecX>(positions.data(), positions.size());
     engine::QueryResult result;
     try {
-      result = service_.query(robot_id, q, query);
+      result = engine::Service::query(robot.model, q, query);
     } catch (const InvalidInput& e) {
       throw InvalidInput("configurations[" + std::to_string(i) + "]: " + e.what());
     }
