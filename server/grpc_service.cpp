@@ -51,11 +51,14 @@ class CallLog {
     if (metrics_) metrics_->record(code, latency);
     const bool fault = code == grpc::StatusCode::INTERNAL || code == grpc::StatusCode::DATA_LOSS ||
                        code == grpc::StatusCode::UNKNOWN;
+    // A failed call's line is written before its status is sent; successful calls' lines are
+    // batched (server/logging.hpp).
     log_event(fault ? spdlog::level::err : spdlog::level::info, "call",
               {LogField::text("method", method_), LogField::text("peer", peer_),
                LogField::text("status", status_code_name(code)), LogField::number("latency_ms", ms),
                LogField::text("request_id", request_id_),
-               LogField::text("message", status.error_message())});
+               LogField::text("message", status.error_message())},
+              status.ok() ? LogWrite::kBatched : LogWrite::kNow);
   }
 
  private:

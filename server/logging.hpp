@@ -25,8 +25,13 @@ struct LogField {
   static LogField integer(std::string key, long long value);
 };
 
+/// kNow: the line is on stderr when log_event returns. kBatched (the line of a successful
+/// call): a background thread writes it, within 10 ms, together with the lines that arrive
+/// meanwhile; any later kNow line and the end of the process write it first.
+enum class LogWrite { kNow, kBatched };
+
 /// Logs an event with fields (empty values are left out).
 void log_event(spdlog::level::level_enum level, std::string_view event,
-               std::initializer_list<LogField> fields = {});
+               std::initializer_list<LogField> fields = {}, LogWrite write = LogWrite::kNow);
 
 }  // namespace safetymap::server

@@ -7,6 +7,7 @@
 
 #include <map>
 #include <regex>
+#include <thread>
 
 #include <gmock/gmock.h>
 
@@ -324,6 +325,45 @@ TEST(RequestId, TheCliSendsAFreshIdThatTheServerLogs) {
   EXPECT_EQ(r.status, 2);
   EXPECT_THAT(r.err, HasSubstr("--request-id: '" + std::string(129, 'a') +
                                "' must be at most 128 characters"));
+}
+
+// Successful calls' lines are batched (docs/observability.md): a burst of calls from many
+// threads still leaves one line per call, each after the failed call's line that preceded it
+// on its thread, and all of them are out once the server has stopped.
+TEST(RequestId, EveryCallOfABurstIsLoggedInOrder) {
+  TempDir dir;
+  ServerProcess server(dir, dir.file("burst.db"));
+  constexpr int kThreads = 4, kCalls = 200;
+  std::vector<std::thread> threads;
+  for (int t = 0; t < kThreads; ++t) {
+    threads.emplace_back([&server, t] {
+      auto stub = server.stub();
+      for (int i = 0; i < kCalls; ++i) {
+        pb::GetRobotRequest get;
+        get.set_robot(i % 10 == 0 ? "nobody" : "puma560");  // every tenth call fails
+        pb::GetRobotResponse robot;
+        grpc::ClientContext c;
+        c.AddMetadata("x-request-id", "burst-" + std::to_string(t) + "-" + std::to_string(i));
+        stub->GetRobot(&c, get, &robot);
+      }
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  ASSERT_EQ(server.stop(), 0);
+  const std::string log = server.log();
+  for (int t = 0; t < kThreads; ++t) {
+    std::size_t previous = 0;
+    for (int i = 0; i < kCalls; ++i) {
+      // The id ends the line of a successful call and is followed by the message otherwise.
+      const std::string id = "request_id=burst-" + std::to_string(t) + "-" + std::to_string(i);
+      const std::string field = id + (i % 10 == 0 ? " " : "\n");
+      const std::size_t at = log.find(field);
+      ASSERT_NE(at, std::string::npos) << id;
+      EXPECT_EQ(log.find(field, at + 1), std::string::npos) << id << " twice";
+      EXPECT_GT(at, previous) << id << " before the call made ahead of it";
+      previous = at;
+    }
+  }
 }
 
 }  // namespace
