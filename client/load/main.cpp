@@ -1,5 +1,7 @@
 // safetymap-load: load generator for safetymapd (docs/load.md). Exit 0 when every call
 // succeeded (or --allow-errors), 1 on failed calls or a setup failure, 2 on a usage error.
+#include <malloc.h>
+
 #include <iostream>
 
 #include "client/load/load_report.hpp"
@@ -9,6 +11,11 @@
 int main(int argc, char** argv) {
   using namespace safetymap;
   server::configure_grpc_runtime();
+  // glibc gives the top of a thread's heap back to the kernel whenever a free leaves more than
+  // the trim threshold there, and gRPC's per-call arenas made that happen on most calls: an
+  // madvise, then page faults to get the memory back, a sixth of this process's CPU. Keep up
+  // to 64 MiB instead.
+  mallopt(M_TRIM_THRESHOLD, 64 << 20);
   for (int i = 1; i < argc; ++i) {
     if (std::string(argv[i]) == "--help") {
       std::cout << client::usage("safetymap-load", load::load_flags());

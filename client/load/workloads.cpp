@@ -154,30 +154,22 @@ void Workloads::start(Call& call, std::function<void(grpc::Status)> done) {
     case Kind::kQuery: {
       const pb::QueryPointRequest& request =
           queries_[next_query_.fetch_add(1, std::memory_order_relaxed) % queries_.size()];
-      auto response = std::make_unique<pb::QueryPointResponse>();
-      auto* out = response.get();
-      call.response = std::move(response);
+      auto* out = google::protobuf::Arena::CreateMessage<pb::QueryPointResponse>(&call.arena);
       stubs_[c]->async()->QueryPoint(&call.context, &request, out, std::move(done));
       return;
     }
     case Kind::kPayload: {
-      auto response = std::make_unique<pb::UpdatePayloadResponse>();
-      auto* out = response.get();
-      call.response = std::move(response);
+      auto* out = google::protobuf::Arena::CreateMessage<pb::UpdatePayloadResponse>(&call.arena);
       stubs_[c]->async()->UpdatePayload(&call.context, &payload_, out, std::move(done));
       return;
     }
     case Kind::kMap: {
-      auto response = std::make_unique<pb::GetMapResponse>();
-      auto* out = response.get();
-      call.response = std::move(response);
+      auto* out = google::protobuf::Arena::CreateMessage<pb::GetMapResponse>(&call.arena);
       stubs_[c]->async()->GetMap(&call.context, &map_, out, std::move(done));
       return;
     }
     case Kind::kHealth: {
-      auto response = std::make_unique<health::HealthCheckResponse>();
-      auto* out = response.get();
-      call.response = std::move(response);
+      auto* out = google::protobuf::Arena::CreateMessage<health::HealthCheckResponse>(&call.arena);
       health_stubs_[c]->async()->Check(&call.context, &health_, out, std::move(done));
       return;
     }
