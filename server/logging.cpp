@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <csignal>
@@ -168,8 +169,9 @@ void setup_logging(const std::string& level, LogFormat format) {
 LogField LogField::number(std::string key, double value) {
   if (!std::isfinite(value)) return {std::move(key), std::to_string(value), true};
   char buffer[32];
-  std::snprintf(buffer, sizeof(buffer), "%.6g", value);
-  return {std::move(key), buffer, false};
+  // As printf's %.6g, without its locale and format parsing (one per call line).
+  const auto end = std::to_chars(buffer, buffer + sizeof(buffer), value, std::chars_format::general, 6).ptr;
+  return {std::move(key), std::string(buffer, end), false};
 }
 
 LogField LogField::integer(std::string key, long long value) {
