@@ -41,9 +41,11 @@ Mat6 exact_update(const Mat6& X, const Mat6& C);
 ///
 /// With C = G^T G, G = [[a I, -a H], [0, B^T]] (a = sqrt(m), H = hat(c_W), B B^T = I_W), the
 /// push-through identity gives X* = (I + X C)^-1 X = X - X G^T S^-1 G X with S = I + G X G^T,
-/// which is symmetric positive definite with eigenvalues >= 1, so its Cholesky factor always
-/// exists and is well conditioned. Preparing costs one 6x6 Cholesky; each (point, direction)
-/// then costs a few 6-vector operations. No allocation.
+/// which is symmetric positive definite with eigenvalues >= 1, so its LDL^T factorisation
+/// (no pivoting, no square roots) always exists and is backward stable. Preparing forms S from
+/// 3x3 blocks and factors it; each (point, direction) then costs z = G X w (a few 3x3 times
+/// 3-vector products) and one 6x6 triangular solve. Straight-line code, no allocation
+/// (docs/payload.md).
 class ExactPayloadUpdate {
  public:
   /// Validates the payload (InvalidInput) and factors its rotational inertia.
@@ -68,11 +70,16 @@ class ExactPayloadUpdate {
  private:
   double sqrt_mass_;
   Vec3 p_ECm_;
-  Mat3 L_E_;        // I_Cm_E = L_E L_E^T
-  Mat6 X_;          // payload-free X of the prepared configuration
-  Mat6 GX_;         // G X
-  Mat6 S_chol_;     // lower Cholesky factor of S = I + G X G^T, reciprocal diagonal
-  double scale_vv_; // max |X_vv|, for the unreachable threshold
+  Mat3 L_E_;         // I_Cm_E = L_E L_E^T
+  // The prepared configuration.
+  Mat6 X_;           // payload-free X
+  Vec3 c_W_;         // centre of mass offset in W (H = hat(c_W))
+  Mat3 B_;           // R_WE L_E (B B^T = I_W)
+  Mat3 Q_;           // X_vw - H X_ww
+  Mat3 K_;           // B^T X_ww
+  Mat6 S_L_;         // S = L D L^T, rows and columns ordered [w; v]: unit lower L
+  Vec6 S_d_inv_;     // 1 / D
+  double scale_vv_;  // max |X_vv| (its largest diagonal entry), for the unreachable threshold
 };
 
 enum class UpdateMethod { kExact, kSchur, kRotationLocked, kPointMass, kFromScratch };
