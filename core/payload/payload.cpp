@@ -361,14 +361,6 @@ Mat3 ExactPayloadUpdate::point_block(const Vec3& r_W) const {
   return X_PP;
 }
 
-ReflectedMass ExactPayloadUpdate::mass_along(const Mat3& X_PP, const Vec3& u) const {
-  const double denominator = u.dot(apply3(X_PP, u));
-  if (!(scale_vv_ > 0.0) || denominator <= kUnreachableRelTol * scale_vv_) {
-    return {std::numeric_limits<double>::infinity(), false};
-  }
-  return {1.0 / denominator, true};
-}
-
 Mat6 ExactPayloadUpdate::X_star() const {
   // G X (rows w, v) = [[B^T X_wv, K], [a (X_vv - H X_wv), a Q]]; Y = L^-1 G X.
   Mat6 Y;

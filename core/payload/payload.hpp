@@ -1,6 +1,7 @@
 #pragma once
 // A rigid payload on the tip and the laws that update the pseudo kinetic energy matrix X for it
 // (math.md sections 4 and 5, paper section III).
+#include <limits>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -62,7 +63,15 @@ class ExactPayloadUpdate {
   Mat3 point_block(const Vec3& r_W = Vec3::Zero()) const;
 
   /// Reflected mass along unit u from a block returned by point_block().
-  ReflectedMass mass_along(const Mat3& X_PP, const Vec3& u) const;
+  ReflectedMass mass_along(const Mat3& X_PP, const Vec3& u) const {
+    // Column by column: Eigen's 3x3 product is a call at -O2.
+    const double denominator =
+        u.dot(X_PP.col(0) * u[0] + X_PP.col(1) * u[1] + X_PP.col(2) * u[2]);
+    if (!(scale_vv_ > 0.0) || denominator <= kUnreachableRelTol * scale_vv_) {
+      return {std::numeric_limits<double>::infinity(), false};
+    }
+    return {1.0 / denominator, true};
+  }
 
   /// The whole X* (6x6), for callers that need it.
   Mat6 X_star() const;

@@ -9,6 +9,29 @@
 #include "core/velocity/velocity.hpp"
 
 namespace safetymap {
+namespace {
+
+// Runs fn on `threads` threads (the caller is one of them); rethrows the first exception.
+template <class Fn>
+void run_parallel(int threads, Fn& fn) {
+  std::exception_ptr error;
+  std::mutex error_mutex;
+  auto guarded = [&] {
+    try {
+      fn();
+    } catch (...) {
+      std::lock_guard lock(error_mutex);
+      if (!error) error = std::current_exception();
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads; ++t) pool.emplace_back(guarded);
+  guarded();
+  for (std::thread& t : pool) t.join();
+  if (error) std::rethrow_exception(error);
+}
+
+}  // namespace
 
 std::vector<RegionSummary> iso_summaries(const std::vector<double>& mass_kg,
                                          const std::vector<double>& velocity_mps,
@@ -84,155 +107,170 @@ PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const P
   const int P = static_cast<int>(points.size());
   const int Ds = static_cast<int>(directions.size());
 
-  // The samples to evaluate, cuboid by cuboid.
+  // The samples of the chosen cuboids, cuboid by cuboid. slot_of[k] is sample k's row in the
+  // per-sample results: its first position in that order, so that the summaries read each
+  // cuboid's rows contiguously; -1 when sample k is not chosen. The evaluation visits the chosen
+  // samples in storage order instead, so that the sample arrays are read as a stream (a cuboid's
+  // samples are scattered over the whole map).
   std::vector<std::int32_t> samples;
   std::vector<std::size_t> first_of_cuboid;
+  std::vector<std::int32_t> slot_of(static_cast<std::size_t>(map.size()), -1);
   for (int c : cuboids) {
     first_of_cuboid.push_back(samples.size());
-    const auto& ks = map.cuboids[static_cast<std::size_t>(c)].samples;
-    samples.insert(samples.end(), ks.begin(), ks.end());
+    for (std::int32_t k : map.cuboids[static_cast<std::size_t>(c)].samples) {
+      std::int32_t& slot = slot_of[static_cast<std::size_t>(k)];
+      if (slot < 0) slot = static_cast<std::int32_t>(samples.size());
+      samples.push_back(k);
+    }
   }
   first_of_cuboid.push_back(samples.size());
-  const std::size_t S = samples.size();
+  std::vector<std::int32_t> order;  // the chosen samples once each, ascending
+  order.reserve(samples.size());
+  for (std::size_t k = 0; k < slot_of.size(); ++k) {
+    if (slot_of[k] >= 0) order.push_back(static_cast<std::int32_t>(k));
+  }
+  const std::size_t S = order.size();
   const bool reference_is_tip = map.params.p_ER.isZero(0.0);
   const std::size_t stride = static_cast<std::size_t>(Ds * P);
-  std::vector<double> mass(S * stride), zero, free, lever;
+  std::vector<double> mass(samples.size() * stride), zero, free, lever;
   if (options.velocities) {
-    zero.resize(S * stride);
-    free.resize(S * stride);
-    lever.resize(S * stride);
+    zero.resize(samples.size() * stride);
+    free.resize(samples.size() * stride);
+    lever.resize(samples.size() * stride);
   }
+  std::vector<Vec3> u_of(static_cast<std::size_t>(Ds));  // the chosen directions
+  for (int j = 0; j < Ds; ++j) {
+    u_of[static_cast<std::size_t>(j)] = map.params.directions[static_cast<std::size_t>(directions[static_cast<std::size_t>(j)])];
+  }
+  const int threads = options.threads > 0
+                          ? options.threads
+                          : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  auto cancelled = [&] { return options.cancel && options.cancel->load(); };
 
+  // Phase 1: every chosen sample, in storage order.
   std::atomic<std::size_t> next{0};
   std::atomic<std::uint64_t> mass_matrix_evaluations{0};
-  std::exception_ptr error;
-  std::mutex error_mutex;
   const VecX qd_max = model.velocity_limits();
-  auto worker = [&] {
-    try {
-      ExactPayloadUpdate update = prototype;
-      Workspace ws(model);
-      VelocitySolver solver;
-      std::vector<Mat6X> J_points(static_cast<std::size_t>(P), Mat6X(6, model.dof()));
-      std::vector<VelocityResult> tip_free(static_cast<std::size_t>(Ds));
-      constexpr std::size_t kChunk = 512;
-      for (std::size_t begin = next.fetch_add(kChunk); begin < S; begin = next.fetch_add(kChunk)) {
-        if (options.cancel && options.cancel->load()) break;
-        for (std::size_t s = begin; s < std::min(S, begin + kChunk); ++s) {
-          const std::size_t k = static_cast<std::size_t>(samples[s]);
-          const Pose& X_WE = map.X_WE[k];
-          update.prepare(map.X[k], X_WE.R);
-          if (options.velocities) {
-            forward_kinematics(model, ws, map.configuration(static_cast<std::int64_t>(k)));
-            tip_jacobian(model, ws);
+  auto evaluate = [&] {
+    ExactPayloadUpdate update = prototype;
+    Workspace ws(model);
+    VelocitySolver solver;
+    std::vector<Mat6X> J_points(static_cast<std::size_t>(P), Mat6X(6, model.dof()));
+    VelocityResult tip;
+    const bool tip_needed = P > 1 || !reference_is_tip;
+    constexpr std::size_t kChunk = 512;
+    for (std::size_t begin = next.fetch_add(kChunk); begin < S; begin = next.fetch_add(kChunk)) {
+      if (cancelled()) break;
+      for (std::size_t i = begin; i < std::min(S, begin + kChunk); ++i) {
+        const std::size_t k = static_cast<std::size_t>(order[i]);
+        const std::size_t row = static_cast<std::size_t>(slot_of[k]) * stride;
+        const Mat3& R_WE = map.X_WE[k].R;
+        update.prepare(map.X[k], R_WE);
+        for (int p = 0; p < P; ++p) {
+          const Mat3 X_PP = update.point_block(R_WE * points[static_cast<std::size_t>(p)].p_EP);
+          for (int j = 0; j < Ds; ++j) {
+            mass[row + static_cast<std::size_t>(j * P + p)] =
+                update.mass_along(X_PP, u_of[static_cast<std::size_t>(j)]).mass_kg;
           }
-          for (int p = 0; p < P; ++p) {
-            const Mat3 X_PP = update.point_block(X_WE.R * points[static_cast<std::size_t>(p)].p_EP);
-            for (int j = 0; j < Ds; ++j) {
-              const Vec3& u = map.params.directions[static_cast<std::size_t>(directions[static_cast<std::size_t>(j)])];
-              mass[s * stride + static_cast<std::size_t>(j * P + p)] = update.mass_along(X_PP, u).mass_kg;
-            }
-          }
-          if (!options.velocities) continue;
-          // Velocities are kinematic: the payload changes none of them, only where the point is.
-          // With omega = 0 every point of the tip body moves as fast as the tip (math.md
-          // section 6), and when the map's reference point is the tip its stored figures are
-          // the tip's; only omega_free at each point of interest and the tip optimum for the
-          // lever arm need a linear program.
+        }
+        if (!options.velocities) continue;
+        // Velocities are kinematic: the payload changes none of them, only where the point is.
+        // With omega = 0 every point of the tip body moves as fast as the tip (math.md
+        // section 6), and when the map's reference point is the tip its stored figures are
+        // the tip's; only omega_free at each point of interest and the tip optimum for the
+        // lever arm need a linear program.
+        if (tip_needed) {
           forward_kinematics(model, ws, map.configuration(static_cast<std::int64_t>(k)));
           tip_jacobian(model, ws);
           for (int p = 1; p < P; ++p) {
             point_jacobian(ws, points[static_cast<std::size_t>(p)].p_EP, J_points[static_cast<std::size_t>(p)]);
           }
-          for (int j = 0; j < Ds; ++j) {
-            const int d = directions[static_cast<std::size_t>(j)];
-            const Vec3& u = map.params.directions[static_cast<std::size_t>(d)];
-            const std::size_t stored = k * static_cast<std::size_t>(D) + static_cast<std::size_t>(d);
-            const std::size_t at = s * stride + static_cast<std::size_t>(j * P);
-            VelocityResult& tip = tip_free[static_cast<std::size_t>(j)];
-            if (P > 1 || !reference_is_tip) tip = solver.omega_free(ws.J_WE, qd_max, u);
-            zero[at] = reference_is_tip ? map.omega_zero_mps[stored]
-                                        : solver.omega_zero(ws.J_WE, qd_max, u).velocity_mps;
-            free[at] = reference_is_tip ? map.omega_free_mps[stored] : tip.velocity_mps;
-            lever[at] = free[at];
-            for (int p = 1; p < P; ++p) {
-              const Mat6X& J_WP = J_points[static_cast<std::size_t>(p)];
-              zero[at + static_cast<std::size_t>(p)] = zero[at];
-              free[at + static_cast<std::size_t>(p)] = solver.omega_free(J_WP, qd_max, u).velocity_mps;
-              lever[at + static_cast<std::size_t>(p)] = lever_arm(J_WP, tip, u).velocity_mps;
-            }
+        }
+        for (int j = 0; j < Ds; ++j) {
+          const int d = directions[static_cast<std::size_t>(j)];
+          const Vec3& u = u_of[static_cast<std::size_t>(j)];
+          const std::size_t stored = k * static_cast<std::size_t>(D) + static_cast<std::size_t>(d);
+          const std::size_t at = row + static_cast<std::size_t>(j * P);
+          if (tip_needed) tip = solver.omega_free(ws.J_WE, qd_max, u);
+          zero[at] = reference_is_tip ? map.omega_zero_mps[stored]
+                                      : solver.omega_zero(ws.J_WE, qd_max, u).velocity_mps;
+          free[at] = reference_is_tip ? map.omega_free_mps[stored] : tip.velocity_mps;
+          lever[at] = free[at];
+          for (int p = 1; p < P; ++p) {
+            const Mat6X& J_WP = J_points[static_cast<std::size_t>(p)];
+            zero[at + static_cast<std::size_t>(p)] = zero[at];
+            free[at + static_cast<std::size_t>(p)] = solver.omega_free(J_WP, qd_max, u).velocity_mps;
+            lever[at + static_cast<std::size_t>(p)] = lever_arm(J_WP, tip, u).velocity_mps;
           }
         }
       }
-      mass_matrix_evaluations += ws.mass_matrix_evaluations;
-    } catch (...) {
-      std::lock_guard lock(error_mutex);
-      if (!error) error = std::current_exception();
     }
+    mass_matrix_evaluations += ws.mass_matrix_evaluations;
   };
-  const int threads = options.threads > 0
-                          ? options.threads
-                          : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  std::vector<std::thread> pool;
-  for (int t = 1; t < std::min<int>(threads, static_cast<int>(S / 1024 + 1)); ++t) {
-    pool.emplace_back(worker);
-  }
-  worker();
-  for (std::thread& t : pool) t.join();
-  if (error) std::rethrow_exception(error);
-  if (options.cancel && options.cancel->load()) throw Cancelled();
+  run_parallel(std::min<int>(threads, static_cast<int>(S / 1024 + 1)), evaluate);
+  if (cancelled()) throw Cancelled();
 
+  // Phase 2: the summaries, cuboid by cuboid.
   PayloadMapResult result;
   result.mass_matrix_evaluations = mass_matrix_evaluations.load();
-  std::vector<double> values, robot_velocity, masses;
-  auto gather = [&](const std::vector<double>& from, std::size_t lo, std::size_t hi, int j, int p) {
-    values.clear();
-    for (std::size_t s = lo; s < hi; ++s) values.push_back(from[s * stride + static_cast<std::size_t>(j * P + p)]);
-    return std::move(values);
-  };
-  for (std::size_t ci = 0; ci < cuboids.size(); ++ci) {
-    const std::size_t lo = first_of_cuboid[ci], hi = first_of_cuboid[ci + 1];
-    for (int j = 0; j < Ds; ++j) {
-      PayloadCell cell;
-      cell.cuboid = cuboids[ci];
-      cell.direction = directions[static_cast<std::size_t>(j)];
-      cell.count = static_cast<std::int64_t>(hi - lo);
-      for (int p = 0; p < P; ++p) {
-        PointSummary ps;
-        ps.name = points[static_cast<std::size_t>(p)].name;
-        masses = gather(mass, lo, hi, j, p);
-        const bool need_series = !options.iso.regions.empty() || options.keep_samples;
-        if (need_series) {
-          std::vector<double> sorted = masses;
-          ps.reflected_mass_kg = summarize(sorted);
-        } else {
-          ps.reflected_mass_kg = summarize(masses);  // sorts in place: not needed afterwards
+  result.cells.resize(cuboids.size() * static_cast<std::size_t>(Ds));
+  const bool need_series = !options.iso.regions.empty() || options.keep_samples;
+  std::atomic<std::size_t> next_cuboid{0};
+  auto summarize_cuboids = [&] {
+    std::vector<double> robot_velocity, masses, sorted, v;
+    for (std::size_t ci = next_cuboid++; ci < cuboids.size(); ci = next_cuboid++) {
+      if (cancelled()) break;
+      const std::size_t lo = first_of_cuboid[ci], hi = first_of_cuboid[ci + 1];
+      // Column (direction j, point p) of this cuboid's rows into out (capacity reused).
+      auto gather = [&](const std::vector<double>& from, int j, int p, std::vector<double>& out) {
+        out.resize(hi - lo);
+        const std::size_t column = static_cast<std::size_t>(j * P + p);
+        for (std::size_t s = lo; s < hi; ++s) {
+          out[s - lo] = from[static_cast<std::size_t>(slot_of[static_cast<std::size_t>(samples[s])]) * stride + column];
         }
-        if (options.velocities) {
-          ps.has_velocities = true;
-          std::vector<double> v = gather(zero, lo, hi, j, p);
-          ps.omega_zero_mps = summarize(v);
-          robot_velocity = gather(free, lo, hi, j, p);
-          v = robot_velocity;
-          ps.omega_free_mps = summarize(v);
-          v = gather(lever, lo, hi, j, p);
-          ps.lever_arm_mps = summarize(v);
-        } else if (need_series) {
-          robot_velocity.clear();
-          for (std::size_t s = lo; s < hi; ++s) {
-            robot_velocity.push_back(map.omega_free_mps[static_cast<std::size_t>(samples[s]) * D + cell.direction]);
+      };
+      for (int j = 0; j < Ds; ++j) {
+        PayloadCell& cell = result.cells[ci * static_cast<std::size_t>(Ds) + static_cast<std::size_t>(j)];
+        cell.cuboid = cuboids[ci];
+        cell.direction = directions[static_cast<std::size_t>(j)];
+        cell.count = static_cast<std::int64_t>(hi - lo);
+        for (int p = 0; p < P; ++p) {
+          PointSummary ps;
+          ps.name = points[static_cast<std::size_t>(p)].name;
+          gather(mass, j, p, masses);
+          if (need_series) {
+            sorted = masses;
+            ps.reflected_mass_kg = summarize(sorted);
+          } else {
+            ps.reflected_mass_kg = summarize(masses);  // reorders: not needed afterwards
           }
+          if (options.velocities) {
+            ps.has_velocities = true;
+            gather(zero, j, p, v);
+            ps.omega_zero_mps = summarize(v);
+            gather(free, j, p, robot_velocity);
+            v = robot_velocity;
+            ps.omega_free_mps = summarize(v);
+            gather(lever, j, p, v);
+            ps.lever_arm_mps = summarize(v);
+          } else if (need_series) {
+            robot_velocity.clear();
+            for (std::size_t s = lo; s < hi; ++s) {
+              robot_velocity.push_back(map.omega_free_mps[static_cast<std::size_t>(samples[s]) * D + cell.direction]);
+            }
+          }
+          if (!options.iso.regions.empty()) ps.regions = iso_summaries(masses, robot_velocity, options.iso);
+          if (options.keep_samples) {
+            ps.sample_mass_kg = masses;
+            ps.sample_velocity_mps = robot_velocity;
+          }
+          cell.points.push_back(std::move(ps));
         }
-        if (!options.iso.regions.empty()) ps.regions = iso_summaries(masses, robot_velocity, options.iso);
-        if (options.keep_samples) {
-          ps.sample_mass_kg = masses;
-          ps.sample_velocity_mps = robot_velocity;
-        }
-        cell.points.push_back(std::move(ps));
       }
-      result.cells.push_back(std::move(cell));
     }
-  }
+  };
+  run_parallel(std::min<int>(threads, static_cast<int>(samples.size() / 4096 + 1)), summarize_cuboids);
+  if (cancelled()) throw Cancelled();
   return result;
 }
 

@@ -26,17 +26,25 @@ std::string vec_text(const Vec3& v) {
          ")";
 }
 
-// Linear interpolation between the order statistics around fraction * (n - 1), by selection
-// (O(n) per call) instead of a full sort; reorders values.
-double percentile(std::vector<double>& values, double fraction) {
-  const double position = fraction * static_cast<double>(values.size() - 1);
+// Where the percentile at fraction lies: between order statistics lower and lower + 1 of n
+// values, at weight (linear interpolation).
+struct Rank {
+  std::size_t lower;
+  double weight;
+};
+
+Rank rank_of(double fraction, std::size_t n) {
+  const double position = fraction * static_cast<double>(n - 1);
   const std::size_t lower = static_cast<std::size_t>(std::floor(position));
-  const double weight = position - static_cast<double>(lower);
-  std::nth_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(lower), values.end());
-  const double a = values[lower];
-  if (weight == 0.0 || lower + 1 >= values.size()) return a;
-  const double b = *std::min_element(values.begin() + static_cast<std::ptrdiff_t>(lower) + 1, values.end());
-  return a == b ? a : a + weight * (b - a);
+  return {lower, position - static_cast<double>(lower)};
+}
+
+// a = order statistic r.lower, b() = the next one (evaluated only when needed).
+template <class Next>
+double interpolate(const Rank& r, std::size_t n, double a, Next b) {
+  if (r.weight == 0.0 || r.lower + 1 >= n) return a;
+  const double next = b();
+  return a == next ? a : a + r.weight * (next - a);
 }
 
 }  // namespace
@@ -96,11 +104,37 @@ Stats summarize(std::vector<double>& values) {
     const double nan = std::numeric_limits<double>::quiet_NaN();
     return {nan, nan, nan, nan, nan};
   }
-  const auto [low, high] = std::minmax_element(values.begin(), values.end());
-  const double min = *low, max = *high;
-  const double p05 = percentile(values, 0.05);
-  const double median = percentile(values, 0.5);
-  const double p95 = percentile(values, 0.95);
+  // Selection, not a full sort: the median first, then p05 among the values below it and p95
+  // among those above (the same order statistics as three selections over all values).
+  const std::size_t n = values.size();
+  const auto first = values.begin();
+  const auto at = [&](std::size_t i) { return first + static_cast<std::ptrdiff_t>(i); };
+  const Rank m = rank_of(0.5, n), lo = rank_of(0.05, n), hi = rank_of(0.95, n);
+  std::nth_element(first, at(m.lower), values.end());
+  const double a_m = values[m.lower];
+  const auto next_m = [&] { return *std::min_element(at(m.lower + 1), values.end()); };
+  const double median = interpolate(m, n, a_m, next_m);
+
+  double p05 = median;
+  if (lo.lower < m.lower) {
+    std::nth_element(first, at(lo.lower), at(m.lower));
+    p05 = interpolate(lo, n, values[lo.lower], [&] {
+      return lo.lower + 1 < m.lower ? *std::min_element(at(lo.lower + 1), at(m.lower)) : a_m;
+    });
+  } else {
+    p05 = interpolate(lo, n, a_m, next_m);
+  }
+  const double min = *std::min_element(first, at(lo.lower + 1));  // all below are <= p05's
+
+  double p95 = median;
+  if (hi.lower > m.lower) {
+    std::nth_element(at(m.lower + 1), at(hi.lower), values.end());
+    p95 = interpolate(hi, n, values[hi.lower],
+                      [&] { return *std::min_element(at(hi.lower + 1), values.end()); });
+  } else {
+    p95 = interpolate(hi, n, a_m, next_m);
+  }
+  const double max = *std::max_element(at(hi.lower), values.end());
   return {min, p05, median, p95, max};
 }
 

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cstring>
+#include <random>
 
 #include "core/common/error.hpp"
 #include "core/model/urdf_loader.hpp"
@@ -129,6 +130,40 @@ TEST(SafetyMap, SummariesArePercentilesOfTheCuboidSamples) {
   const Stats s = summarize(four);
   EXPECT_DOUBLE_EQ(s.median, 2.5);           // linear interpolation between 2 and 3
   EXPECT_DOUBLE_EQ(s.p05, 1.0 + 0.05 * 3);   // position 0.15 between 1 and 2
+}
+
+TEST(SafetyMap, SummaryEqualsSortedOrderStatistics) {
+  // Against a full sort, bit for bit: sizes 1 to 300, many ties, +infinity (unreachable).
+  std::mt19937 rng(12);
+  for (std::size_t n = 1; n <= 300; n += (n < 40 ? 1 : 13)) {
+    for (int trial = 0; trial < 4; ++trial) {
+      std::vector<double> v(n);
+      for (double& x : v) {
+        const int pick = std::uniform_int_distribution<int>(0, 9)(rng);
+        x = pick == 0 ? std::numeric_limits<double>::infinity()
+                      : (trial % 2 == 0 ? std::uniform_real_distribution<double>(0, 5)(rng)
+                                        : static_cast<double>(pick));  // odd trials: ties
+      }
+      std::vector<double> sorted = v;
+      std::sort(sorted.begin(), sorted.end());
+      auto expected = [&](double fraction) {
+        const double position = fraction * static_cast<double>(n - 1);
+        const std::size_t lower = static_cast<std::size_t>(std::floor(position));
+        const double weight = position - static_cast<double>(lower);
+        const double a = sorted[lower];
+        if (weight == 0.0 || lower + 1 >= n) return a;
+        const double b = sorted[lower + 1];
+        return a == b ? a : a + weight * (b - a);
+      };
+      const Stats s = summarize(v);
+      SCOPED_TRACE("n = " + std::to_string(n));
+      EXPECT_EQ(s.min, sorted.front());
+      EXPECT_EQ(s.max, sorted.back());
+      EXPECT_EQ(s.p05, expected(0.05));
+      EXPECT_EQ(s.median, expected(0.5));
+      EXPECT_EQ(s.p95, expected(0.95));
+    }
+  }
 }
 
 TEST(SafetyMap, BoundsDropSamplesOutside) {
