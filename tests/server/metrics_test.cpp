@@ -354,9 +354,9 @@ TEST(RequestId, EveryCallOfABurstIsLoggedInOrder) {
   for (int t = 0; t < kThreads; ++t) {
     std::size_t previous = 0;
     for (int i = 0; i < kCalls; ++i) {
-      // The id ends the line of a successful call and is followed by the message otherwise.
+      // The id is followed by the caller's role (then the message, for a failed call).
       const std::string id = "request_id=burst-" + std::to_string(t) + "-" + std::to_string(i);
-      const std::string field = id + (i % 10 == 0 ? " " : "\n");
+      const std::string field = id + " role=";
       const std::size_t at = log.find(field);
       ASSERT_NE(at, std::string::npos) << id;
       EXPECT_EQ(log.find(field, at + 1), std::string::npos) << id << " twice";
