@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <string>
 
@@ -33,7 +34,13 @@ std::string check_jacobian(const Eigen::Ref<const Mat6X>& J_WP) {
     return "J_P has " + std::to_string(n) + " columns; need 1 to " +
            std::to_string(kVelocityMaxDof) + " joints";
   }
-  if (J_WP.allFinite()) return {};
+  // x * 0 is 0 for every finite x and NaN for inf and NaN: one branch for the whole matrix.
+  double poison = 0.0;
+  for (Eigen::Index j = 0; j < n; ++j) {
+    const auto x = J_WP.col(j);
+    poison += ((x[0] * 0.0 + x[1] * 0.0) + (x[2] * 0.0 + x[3] * 0.0)) + (x[4] * 0.0 + x[5] * 0.0);
+  }
+  if (poison == 0.0) return {};
   for (Eigen::Index j = 0; j < n; ++j) {
     for (Eigen::Index i = 0; i < 6; ++i) {
       if (!std::isfinite(J_WP(i, j))) {
@@ -106,68 +113,207 @@ void finish(const Eigen::Ref<const Mat6X>& J_WP, const Eigen::Ref<const Eigen::V
   Vec3 v_WP = Vec3::Zero();
   for (Eigen::Index j = 0; j < n; ++j) v_WP += J_WP.col(j).head<3>() * result.joint_velocity[j];
   result.off_axis_mps = (v_WP - v * u).norm();
-  result.num_saturated = 0;
+  int saturated = 0;  // branch-free: whether a joint saturates is unpredictable
   for (Eigen::Index i = 0; i < n; ++i) {
-    if (std::abs(result.joint_velocity[i]) >= qd_max[i] * (1.0 - kSaturationTol)) {
-      result.saturated_joints[result.num_saturated++] = static_cast<int>(i);
-    }
+    result.saturated_joints[saturated] = static_cast<int>(i);
+    saturated += std::abs(result.joint_velocity[i]) >= qd_max[i] * (1.0 - kSaturationTol);
   }
+  if (saturated < n) result.saturated_joints[saturated] = 0;  // the one slot written past the end
+  result.num_saturated = saturated;
 }
 
 // Closed forms for the two common cases (docs/velocity.md, "Closed forms"). Each returns false
 // whenever its preconditions are not met clearly; the caller then runs the simplex, so both
 // paths solve the same linear program.
-constexpr double kSquarePivotTol = 1e-8;  // omega_zero, n = 6: smallest |U_ii| / largest
+constexpr double kSquarePivotTol = 1e-8;  // omega_zero, n = 6, 7: smallest pivot / largest
 constexpr double kGramRankTol = 1e-15;    // omega_free: det(A A^T) / (tr / 3)^3, A = J_P,v diag(qd_max)
 constexpr double kDegenerateTol = 1e-9;   // omega_free: |a_k . lambda| / (|a_k| |lambda|) ties
-constexpr double kPrimalTol = 1e-9;       // omega_free: recovered |x| and residual slack
+constexpr double kPrimalTol = 1e-9;       // closed forms: recovered |x| and residual slack
 constexpr int kDualVertexMaxDof = 12;     // beyond this the simplex is cheaper
+constexpr double kClosedMinSpeed = 1e-6;  // omega_zero: v / v_scale below this: the simplex
+                                          // decides (near-unreachable, round-off dominated)
 
-// omega_zero with six joints: J qd = [v u; 0] fixes the direction of qd, qd = v J^-1 [u; 0], and
-// v is the largest scale that keeps every joint within its limit.
-bool omega_zero_square(const Eigen::Ref<const Mat6X>& J_WP,
-                       const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
-                       double v_scale, VelocityResult& result) {
-  if (J_WP.cols() != 6) return false;
-  // Gaussian elimination with partial pivoting on [A | u; 0], A = J diag(qd_max).
-  double M[6][7];
-  for (int i = 0; i < 6; ++i) {
-    for (int j = 0; j < 6; ++j) M[i][j] = J_WP(i, j) * qd_max[j];
-    M[i][6] = i < 3 ? u[i] : 0.0;
-  }
-  double largest_pivot = 0.0, smallest_pivot = kInf;
+#define SM_UNROLL _Pragma("GCC unroll 8")
+
+// Elimination with column pivoting on A = J diag(qd_max) (6 x N, N = 6 or 7) for A x = [u; 0].
+// The columns are the joints, stored transposed (column j of A is row j of T). Row c takes as
+// pivot its largest entry among the joints not yet pivoted, so the joint left over for N = 7 is
+// the one the others determine best. Gives a particular solution y (A y = [u; 0], the left-over
+// joint at 0) and for N = 7 the null vector b (A b = 0, b = 1 at the left-over joint). False when
+// a pivot is at most kSquarePivotTol times the largest (rank below 6 up to round-off): the
+// simplex decides then.
+//
+// Latency-bound, so: no row swaps (a pivoted joint is masked out of later searches by a +inf
+// penalty), and every update runs over all joints and all six rows (zero multipliers at and
+// above row c) as packed fixed-size vector operations. The extra products only
+// touch entries that are never read again (pivoted joints below their pivot row), and every
+// column is read and written as the same aligned pairs, so no load waits on a failed
+// store-to-load forward (which row swaps by 16-byte copies caused).
+template <int N>
+bool omega_zero_eliminate(const Eigen::Ref<const Mat6X>& J_WP,
+                          const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
+                          double (&y)[N], double (&b)[N]) {
+  // Column j of T is joint j's column of A; fixed-size 6-vector operations (packed, unrolled).
+  Eigen::Matrix<double, 6, N> T;
+  Vec6 e;
+  e << u, Vec3::Zero();
+  SM_UNROLL
+  for (int j = 0; j < N; ++j) T.col(j) = J_WP.col(j) * qd_max[j];
+  int joint[6];  // joint[c]: the joint pivoted on row c
+  double inv_pivot[6];
+  double penalty[N];  // 0 while joint j may still pivot, +inf after: masks it out of the search
+  SM_UNROLL
+  for (int j = 0; j < N; ++j) penalty[j] = 0.0;
+  double largest = 0.0, smallest = kInf;
+  SM_UNROLL
   for (int c = 0; c < 6; ++c) {
-    int p = c;
-    for (int r = c + 1; r < 6; ++r) {
-      if (std::abs(M[r][c]) > std::abs(M[p][c])) p = r;
+    // The largest |A(c, j)| over the joints not yet pivoted. The compiler makes this a tree of
+    // predicted branches, which measured faster than branch-free selections (bit masks, cmov):
+    // the division and the update then start on the predicted pivot.
+    int p = 0;
+    double best = -kInf;
+    SM_UNROLL
+    for (int j = 0; j < N; ++j) {
+      const double a = std::abs(T(c, j)) - penalty[j];
+      p = a > best ? j : p;
+      best = std::max(best, a);
     }
-    if (p != c) {
-      for (int j = c; j < 7; ++j) std::swap(M[c][j], M[p][j]);
+    penalty[p] = kInf;
+    joint[c] = p;
+    largest = std::max(largest, best);
+    smallest = std::min(smallest, best);
+    const double inv = 1.0 / T(c, p);
+    inv_pivot[c] = inv;
+    // Rows r > c: row_r -= (A(r, p) / A(c, p)) row_c, with zero multipliers at rows <= c.
+    Vec6 f = T.col(p) * inv;
+    SM_UNROLL
+    for (int r = 0; r <= c; ++r) f[r] = 0.0;
+    SM_UNROLL
+    for (int j = 0; j < N; ++j) T.col(j) -= f * T(c, j);
+    e -= f * e[c];
+  }
+  if (!(smallest > kSquarePivotTol * largest)) return false;  // also false for NaN
+  // Back substitution, U(r, c) = T(r, joint[c]): U y = e and, for N = 7, U b = -(the left-over
+  // joint's column).
+  int left_over = 0;  // the joint never pivoted (N = 7)
+  SM_UNROLL
+  for (int j = 0; j < N; ++j) left_over = penalty[j] == 0.0 ? j : left_over;
+  double yp[6], bp[6];
+  SM_UNROLL
+  for (int r = 5; r >= 0; --r) {
+    double vy = e[r], vb = N > 6 ? -T(r, left_over) : 0.0;
+    SM_UNROLL
+    for (int c = r + 1; c < 6; ++c) {
+      const double U_rc = T(r, joint[c]);
+      vy -= U_rc * yp[c];
+      vb -= U_rc * bp[c];
     }
-    const double pivot = std::abs(M[c][c]);
-    largest_pivot = std::max(largest_pivot, pivot);
-    smallest_pivot = std::min(smallest_pivot, pivot);
-    if (!(pivot > 0.0)) return false;
-    const double inv = 1.0 / M[c][c];
-    for (int r = c + 1; r < 6; ++r) {
-      const double f = M[r][c] * inv;
-      for (int j = c + 1; j < 7; ++j) M[r][j] -= f * M[c][j];
+    yp[r] = vy * inv_pivot[r];
+    bp[r] = vb * inv_pivot[r];
+  }
+  SM_UNROLL
+  for (int c = 0; c < 6; ++c) {
+    y[joint[c]] = yp[c];
+    b[joint[c]] = bp[c];
+  }
+  if constexpr (N > 6) {
+    y[left_over] = 0.0;
+    b[left_over] = 1.0;
+  }
+  return true;
+}
+
+// omega_zero with six or seven joints and J of rank 6 (docs/velocity.md, "Closed forms").
+// Six: J qd = [v u; 0] fixes the direction of x = qd / qd_max: x = v y, v = 1 / max_i |y_i|.
+// Seven: x = v y + t b, so the LP is max v subject to |v y_i + t b_i| <= 1 in (v, t). Its dual,
+// min |lambda|_1 subject to sum lambda_i y_i = 1 and sum lambda_i b_i = 0, has an optimal vertex
+// on two joints i, j: v = min over i < j of (|b_i| + |b_j|) / |y_i b_j - y_j b_i|. At that pair
+// both constraints are tight with the signs of lambda (complementary slackness), which gives
+// (v, t); the point is checked feasible (else, e.g. at a tie on an edge, the simplex decides).
+bool omega_zero_closed_form(const Eigen::Ref<const Mat6X>& J_WP,
+                            const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
+                            double v_scale, VelocityResult& result) {
+  const int n = static_cast<int>(J_WP.cols());
+  if (n == 6) {
+    double y[6], b[6];
+    if (!omega_zero_eliminate<6>(J_WP, qd_max, u, y, b)) return false;
+    double largest = 0.0;
+    SM_UNROLL
+    for (int i = 0; i < 6; ++i) largest = std::max(largest, std::abs(y[i]));
+    if (!std::isfinite(largest) || !(largest > 0.0)) return false;
+    const double v = 1.0 / largest;
+    if (!(v > kClosedMinSpeed * v_scale)) return false;
+    SM_UNROLL
+    for (int i = 0; i < 6; ++i) {
+      result.joint_velocity[i] = std::clamp(v * y[i], -1.0, 1.0) * qd_max[i];
+    }
+    finish(J_WP, qd_max, u, v, v_scale, result);
+    return true;
+  }
+  if (n != 7) return false;
+  double y[7], b[7];
+  if (!omega_zero_eliminate<7>(J_WP, qd_max, u, y, b)) return false;
+  // The best dual pair, compared without divisions (num / den < best_num / best_den), in three
+  // independent running minima (pairs by i mod 3) so that the comparisons overlap.
+  double best_num[3] = {1.0, 1.0, 1.0}, best_den[3] = {0.0, 0.0, 0.0};
+  int best_pair[3] = {-1, -1, -1};  // i * 7 + j
+  SM_UNROLL
+  for (int i = 0; i < 7; ++i) {
+    SM_UNROLL
+    for (int j = i + 1; j < 7; ++j) {
+      const int g = i % 3;
+      const double num = std::abs(b[i]) + std::abs(b[j]);
+      const double den = std::abs(y[i] * b[j] - y[j] * b[i]);
+      const bool better = num * best_den[g] < best_num[g] * den;
+      best_num[g] = better ? num : best_num[g];
+      best_den[g] = better ? den : best_den[g];
+      best_pair[g] = better ? i * 7 + j : best_pair[g];
     }
   }
-  if (!(smallest_pivot > kSquarePivotTol * largest_pivot)) return false;
-  Vec6 y;  // scaled joint velocities per unit speed
-  for (int i = 5; i >= 0; --i) {
-    double v = M[i][6];
-    for (int j = i + 1; j < 6; ++j) v -= M[i][j] * y[j];
-    y[i] = v / M[i][i];
+  SM_UNROLL
+  for (int g = 1; g < 3; ++g) {
+    if (best_num[g] * best_den[0] < best_num[0] * best_den[g]) {
+      best_num[0] = best_num[g];
+      best_den[0] = best_den[g];
+      best_pair[0] = best_pair[g];
+    }
   }
-  const double largest = y.cwiseAbs().maxCoeff();
-  if (!std::isfinite(largest) || !(largest > 0.0)) return false;
-  const double v = 1.0 / largest;
-  for (int j = 0; j < 6; ++j) result.joint_velocity[j] = std::clamp(v * y[j], -1.0, 1.0) * qd_max[j];
+  const int best_i = best_pair[0] < 0 ? -1 : best_pair[0] / 7;
+  const int best_j = best_pair[0] % 7;
+  if (best_i < 0 || !(best_den[0] > 0.0) || !std::isfinite(best_num[0])) return false;
+  const int i = best_i, j = best_j;
+  const double det = y[i] * b[j] - y[j] * b[i];
+  // lambda_i = b_j / det, lambda_j = -b_i / det; x_i = sign(lambda_i), x_j = sign(lambda_j).
+  const double s_i = b[j] / det >= 0.0 ? 1.0 : -1.0;
+  const double s_j = -b[i] / det >= 0.0 ? 1.0 : -1.0;
+  const double v = best_num[0] / best_den[0];
+  const double t = (y[i] * s_j - y[j] * s_i) / det;
+  double x[7];
+  bool feasible = std::isfinite(v) && v > kClosedMinSpeed * v_scale;
+  SM_UNROLL
+  for (int k = 0; k < 7; ++k) {
+    x[k] = v * y[k] + t * b[k];
+    feasible = feasible && std::abs(x[k]) <= 1.0 + kPrimalTol;
+  }
+  if (!feasible) return false;
+  x[i] = s_i;
+  x[j] = s_j;
+  // The residual of J qd = [v u; 0] against the speed scale (round-off of the elimination).
+  Vec6 residual;
+  residual << -v * u, Vec3::Zero();
+  SM_UNROLL
+  for (int k = 0; k < 7; ++k) {
+    x[k] = std::clamp(x[k], -1.0, 1.0);
+    residual += J_WP.col(k) * (x[k] * qd_max[k]);
+  }
+  if (!(residual.norm() <= kPrimalTol * v_scale)) return false;
+  SM_UNROLL
+  for (int k = 0; k < 7; ++k) result.joint_velocity[k] = x[k] * qd_max[k];
   finish(J_WP, qd_max, u, v, v_scale, result);
   return true;
 }
+
+#undef SM_UNROLL
 
 // omega_free when A = J_P,v diag(qd_max) has rank 3, by its dual: v = min sum_k |a_k . lambda|
 // over u . lambda = 1. The dual is a convex piecewise-linear function on a plane, coercive for
@@ -452,7 +598,8 @@ VelocityResult VelocitySolver::solve_unchecked(OmegaConstraint omega,
     return result;
   }
   if (closed_forms_) {
-    if (omega == OmegaConstraint::kZero && omega_zero_square(J_WP, qd_max, u, v_scale, result)) {
+    if (omega == OmegaConstraint::kZero &&
+        omega_zero_closed_form(J_WP, qd_max, u, v_scale, result)) {
       return result;
     }
     if (omega == OmegaConstraint::kFree &&
@@ -512,7 +659,8 @@ VelocityResult VelocitySolver::solve(OmegaConstraint omega, const Eigen::Ref<con
   if (std::string m = check_input(J_WP, qd_max, u, checked_axis); !m.empty()) {
     return invalid(std::move(m));
   }
-  return solve_unchecked(omega, J_WP, qd_max, u.normalized(), axis.normalized());
+  return solve_unchecked(omega, J_WP, qd_max, u.normalized(),
+                         omega == OmegaConstraint::kAxis ? axis.normalized() : axis);
 }
 
 VelocityModes VelocitySolver::all_modes(const Eigen::Ref<const Mat6X>& J_WP,

@@ -3,6 +3,9 @@
 // every invalid-input message. All random streams use fixed seeds.
 #include "core/velocity/velocity.hpp"
 
+#include "core/kinematics/kinematics.hpp"
+#include "tests/support/shipped_robots.hpp"
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -875,6 +878,152 @@ TEST(VelocityClosedForms, SphericalWristTiesAgreeWithTheSimplex) {
     if (a.iterations == 0) ++closed_form;
   }
   EXPECT_GT(closed_form, trials * 9 / 10);
+}
+
+// omega_zero with seven joints: the closed form (a two-variable LP in (v, t), solved by its
+// pair dual) against the simplex and brute-force vertex enumeration, on random chains and on the
+// Panda at random configurations. The closed form must be the path taken (iterations == 0) on
+// well-conditioned problems and return a vertex (at least two saturated joints).
+TEST(VelocityClosedForms, OmegaZeroSevenJoints) {
+  std::mt19937 rng(7007);
+  VelocitySolver closed, simplex;
+  simplex.use_closed_forms(false);
+  int closed_form = 0;
+  const int trials = 300;
+  for (int trial = 0; trial < trials; ++trial) {
+    const Mat6X J = random_chain_jacobian(rng, 7);
+    const Eigen::VectorXd qd_max = random_limits(rng, 7);
+    const Vec3 u = random_unit(rng);
+    SCOPED_TRACE(::testing::Message() << "trial=" << trial);
+    const VelocityResult a = closed.omega_zero(J, qd_max, u);
+    const VelocityResult b = simplex.omega_zero(J, qd_max, u);
+    ASSERT_EQ(a.status, b.status) << a.message << b.message;
+    expect_rel_near(a.velocity_mps, b.velocity_mps, 1e-10, "closed vs simplex");
+    if (trial % 3 == 0) {
+      const double expected =
+          brute_force(constraint_rows(OmegaConstraint::kZero, J, qd_max, u, Vec3::UnitZ()));
+      expect_rel_near(a.velocity_mps, expected, kRelTol, "closed vs brute force");
+    }
+    expect_feasible(OmegaConstraint::kZero, J, qd_max, u, Vec3::UnitZ(), a);
+    if (a.iterations == 0) {
+      ++closed_form;
+      EXPECT_GE(a.num_saturated, 2);
+    }
+  }
+  EXPECT_GT(closed_form, trials * 9 / 10);
+
+  const Model& panda = testing::shipped_model("panda");
+  ASSERT_EQ(panda.dof(), 7);
+  Workspace ws(panda);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  const Vec3 axes[] = {Vec3::UnitX(), -Vec3::UnitX(), Vec3::UnitY(), -Vec3::UnitY(),
+                       Vec3::UnitZ(), -Vec3::UnitZ()};
+  int panda_closed = 0, panda_cases = 0;
+  for (int k = 0; k < 100; ++k) {
+    VecX q(7);
+    for (int i = 0; i < 7; ++i) {
+      q[i] = panda.dof_at(i).lower + unit(rng) * (panda.dof_at(i).upper - panda.dof_at(i).lower);
+    }
+    forward_kinematics(panda, ws, q);
+    tip_jacobian(panda, ws);
+    for (const Vec3& u : axes) {
+      SCOPED_TRACE(::testing::Message() << "panda k=" << k);
+      const VelocityResult a = closed.omega_zero(ws.J_WE, panda.velocity_limits(), u);
+      const VelocityResult b = simplex.omega_zero(ws.J_WE, panda.velocity_limits(), u);
+      ASSERT_EQ(a.status, b.status);
+      expect_rel_near(a.velocity_mps, b.velocity_mps, 1e-10, "panda closed vs simplex");
+      expect_feasible(OmegaConstraint::kZero, ws.J_WE, panda.velocity_limits(), u,
+                      Vec3::UnitZ(), a);
+      panda_closed += a.iterations == 0;
+      ++panda_cases;
+    }
+  }
+  EXPECT_GT(panda_closed, panda_cases * 9 / 10);
+}
+
+// Near-singular Jacobians (n = 6 and 7): the angular z row is a combination of the other rows
+// plus eps times noise, so the six rows have rank 5 up to eps. The closed form either declines
+// (a pivot at most 1e-8 of the largest, or a speed below 1e-6 of the speed scale) or agrees
+// with the simplex (and, while eps >= 1e-4, with brute force). Near a singularity the optimum
+// itself moves by about 1e-15 / eps under round-off (measured for all three methods), so the
+// tolerance is 1e-10 + 1e-14 / eps relative.
+TEST(VelocityClosedForms, OmegaZeroNearSingular) {
+  std::mt19937 rng(606);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  VelocitySolver closed, simplex;
+  simplex.use_closed_forms(false);
+  int taken = 0, declined = 0;
+  for (double eps : {1e-2, 1e-4, 1e-6, 1e-7, 1e-8, 1e-9, 1e-11, 1e-14, 0.0}) {
+    for (int trial = 0; trial < 24; ++trial) {
+      const int n = 6 + trial % 2;
+      Mat6X J = random_chain_jacobian(rng, n);
+      Eigen::Matrix<double, 1, Eigen::Dynamic> row = Eigen::RowVectorXd::Zero(n);
+      for (int r = 0; r < 5; ++r) row += normal(rng) * J.row(r);
+      for (int j = 0; j < n; ++j) row[j] += eps * normal(rng);
+      J.row(5) = row;
+      const Eigen::VectorXd qd_max = random_limits(rng, n);
+      const Vec3 u = random_unit(rng);
+      SCOPED_TRACE(::testing::Message() << "eps=" << eps << " trial=" << trial << " n=" << n);
+      const VelocityResult a = closed.omega_zero(J, qd_max, u);
+      const VelocityResult b = simplex.omega_zero(J, qd_max, u);
+      ASSERT_NE(a.status, VelocityStatus::kNumericalFailure);
+      const double tol = 1e-10 + (eps > 0.0 ? 1e-14 / eps : 0.0);
+      const double expected =
+          eps >= 1e-4
+              ? brute_force(constraint_rows(OmegaConstraint::kZero, J, qd_max, u, Vec3::UnitZ()))
+              : 0.0;
+      // Both paths report the same status; a path that declined ran the same simplex.
+      ASSERT_EQ(a.status, b.status);
+      expect_rel_near(a.velocity_mps, b.velocity_mps, tol, "closed vs simplex");
+      // Brute force has its own round-off; it is a reference only while the rows are clearly
+      // independent (below, the speeds fall to the unreachable threshold of 1e-12 v_scale).
+      if (eps >= 1e-4) {
+        expect_rel_near(a.velocity_mps, expected, kRelTol, "closed vs brute force");
+      }
+      if (a.iterations > 0) {
+        ++declined;
+        EXPECT_EQ(a.velocity_mps, b.velocity_mps);
+      } else if (b.iterations > 0) {
+        ++taken;
+      }
+      if (eps == 0.0) {  // the dependent row forces (c . u) v = 0
+        EXPECT_EQ(a.status, VelocityStatus::kUnreachable);
+      }
+      expect_feasible(OmegaConstraint::kZero, J, qd_max, u, Vec3::UnitZ(), a);
+    }
+  }
+  RecordProperty("closed_form_taken", taken);
+  RecordProperty("closed_form_declined", declined);
+  EXPECT_GT(taken, 40);     // eps >= 1e-6 or so
+  EXPECT_GT(declined, 60);  // eps <= 1e-8
+}
+
+// Seven joints with one limit of 1e-9 and with two identical columns (so the null motion moves
+// only those two joints and the optimum is an edge of the (v, t) polygon, a tie in the dual):
+// closed form on and off agree with brute force.
+TEST(VelocityClosedForms, OmegaZeroSevenJointsTinyLimitsAndTies) {
+  std::mt19937 rng(77);
+  VelocitySolver closed, simplex;
+  simplex.use_closed_forms(false);
+  for (int trial = 0; trial < 60; ++trial) {
+    Mat6X J = random_chain_jacobian(rng, 7);
+    Eigen::VectorXd qd_max = random_limits(rng, 7);
+    if (trial % 2 == 0) {
+      qd_max[trial % 7] = 1e-9;
+    } else {
+      J.col(6) = J.col(trial % 6);
+    }
+    const Vec3 u = random_unit(rng);
+    SCOPED_TRACE(::testing::Message() << "trial=" << trial);
+    const VelocityResult a = closed.omega_zero(J, qd_max, u);
+    const VelocityResult b = simplex.omega_zero(J, qd_max, u);
+    const double expected =
+        brute_force(constraint_rows(OmegaConstraint::kZero, J, qd_max, u, Vec3::UnitZ()));
+    ASSERT_EQ(a.status, b.status);
+    expect_rel_near(a.velocity_mps, expected, kRelTol, "closed vs brute force");
+    expect_rel_near(b.velocity_mps, expected, kRelTol, "simplex vs brute force");
+    expect_feasible(OmegaConstraint::kZero, J, qd_max, u, Vec3::UnitZ(), a);
+  }
 }
 
 // Three coplanar columns whose dual lines meet at the optimal vertex: only joint 0 moves P
