@@ -75,6 +75,23 @@ void BM_Ours_Factored(benchmark::State& state, const char* name) {
   }
 }
 
+// Two configurations per pass (ExactPayloadUpdatePair), timed per configuration: every other
+// iteration prepares the next pair and takes both masses.
+void BM_Ours_FactoredPair(benchmark::State& state, const char* name) {
+  Case& c = fixture(name);
+  ExactPayloadUpdatePair update(c.payload);
+  std::size_t k = 0;
+  for (auto _ : state) {
+    const std::size_t i = k++ & 255;
+    if ((i & 1) == 0) {
+      update.prepare(c.X[i], c.R_WE[i], c.X[i + 1], c.R_WE[i + 1]);
+      const std::array<ReflectedMass, 2> m = update.mass(Vec3::UnitX());
+      benchmark::DoNotOptimize(m[0].mass_kg);
+      benchmark::DoNotOptimize(m[1].mass_kg);
+    }
+  }
+}
+
 void BM_Ours_Schur(benchmark::State& state, const char* name) {
   Case& c = fixture(name);
   std::size_t k = 0;
@@ -105,11 +122,15 @@ void BM_Scratch_Exact(benchmark::State& state, const char* name) {
 SM_BENCH(BM_Ours_Exact);
 SM_BENCH(BM_Ours_Schur);
 SM_BENCH(BM_Ours_Factored);
+SM_BENCH(BM_Ours_FactoredPair);
 SM_BENCH(BM_Scratch_Exact);
 
 }  // namespace
 
 int main(int argc, char** argv) {
   return safetymap::bench::run_with_ratios(argc, argv,
-                                           {{"Ours_Exact", "Scratch_Exact"}, {"Ours_Factored", "Scratch_Exact"}, {"Ours_Schur", "Scratch_Exact"}});
+                                           {{"Ours_Exact", "Scratch_Exact"},
+                                            {"Ours_Factored", "Scratch_Exact"},
+                                            {"Ours_FactoredPair", "Scratch_Exact"},
+                                            {"Ours_Schur", "Scratch_Exact"}});
 }

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <type_traits>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
@@ -113,21 +114,37 @@ Mat6 exact_update(const Mat6& X, const Mat6& C) {
   return 0.5 * (X_star + X_star.transpose());  // symmetric up to round-off
 }
 
-ExactPayloadUpdate::ExactPayloadUpdate(const Payload& payload) {
+namespace {
+
+detail::FactoredPayload factored_payload(const Payload& payload) {
   validate_payload(payload);
-  sqrt_mass_ = std::sqrt(payload.mass_kg);
-  p_ECm_ = payload.p_ECm;
+  detail::FactoredPayload out;
+  out.sqrt_mass = std::sqrt(payload.mass_kg);
+  out.p_ECm = payload.p_ECm;
   // I = V diag(l) V^T = (V sqrt(l)) (V sqrt(l))^T; clamps round-off negatives of a PSD matrix.
   const Eigen::SelfAdjointEigenSolver<Mat3> eig(payload.I_Cm_E);
-  L_E_ = eig.eigenvectors() * eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal();
-  X_.setZero();
-  c_W_.setZero();
-  B_.setZero();
-  Q_.setZero();
-  K_.setZero();
-  S_L_.setIdentity();
-  S_d_inv_.setOnes();
-  scale_vv_ = 0.0;
+  out.L_E = eig.eigenvectors() * eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal();
+  return out;
+}
+
+template <int L>
+void clear(detail::FactoredState<L>& state) {
+  std::memset(&state, 0, sizeof(state));
+  for (int i = 0; i < 6; ++i) {
+    for (int l = 0; l < L; ++l) state.S_d_inv[i][l] = 1.0;
+  }
+}
+
+}  // namespace
+
+ExactPayloadUpdate::ExactPayloadUpdate(const Payload& payload)
+    : payload_(factored_payload(payload)) {
+  clear(state_);
+}
+
+ExactPayloadUpdatePair::ExactPayloadUpdatePair(const Payload& payload)
+    : payload_(factored_payload(payload)) {
+  clear(state_);
 }
 
 // Every small fixed-length loop below is unrolled into straight-line code (GCC and Clang honour
@@ -136,122 +153,142 @@ ExactPayloadUpdate::ExactPayloadUpdate(const Payload& payload) {
 
 namespace {
 
-// 3x3 kernels on column-major Eigen storage (Eigen's 3x3 products are calls at -O2).
+// The kernels below run on one configuration (L = 1, T = double) or two at once (L = 2,
+// T = Lanes2: two doubles in one SSE register, the GCC/Clang vector extension). Every operation
+// is lane-wise and in the same order for both, so each lane's result is bit-identical to the
+// single path. Locals throughout: state members could alias the inputs, forcing reloads.
+using Lanes2 = double __attribute__((vector_size(16)));
 
-// A x.
-inline Vec3 apply3(const Mat3& A, const Vec3& x) {
-  return {A(0, 0) * x[0] + A(0, 1) * x[1] + A(0, 2) * x[2],
-          A(1, 0) * x[0] + A(1, 1) * x[1] + A(1, 2) * x[2],
-          A(2, 0) * x[0] + A(2, 1) * x[1] + A(2, 2) * x[2]};
+template <int L>
+using Lane = std::conditional_t<L == 1, double, Lanes2>;
+
+template <int L>
+inline Lane<L> get(const double (&v)[L]) {
+  if constexpr (L == 1) {
+    return v[0];
+  } else {
+    Lanes2 t;
+    std::memcpy(&t, v, sizeof(t));
+    return t;
+  }
 }
 
-// A^T x.
-inline Vec3 apply3_t(const Mat3& A, const Vec3& x) {
-  return {A(0, 0) * x[0] + A(1, 0) * x[1] + A(2, 0) * x[2],
-          A(0, 1) * x[0] + A(1, 1) * x[1] + A(2, 1) * x[2],
-          A(0, 2) * x[0] + A(1, 2) * x[1] + A(2, 2) * x[2]};
+template <int L>
+inline void put(double (&v)[L], const Lane<L>& t) {
+  if constexpr (L == 1) {
+    v[0] = t;
+  } else {
+    std::memcpy(v, &t, sizeof(t));
+  }
 }
 
-// The 3x3 block of a 6x6 at (row r, column c) times x.
-inline Vec3 apply_block(const Mat6& A, int r, int c, const Vec3& x) {
-  return {A(r, c) * x[0] + A(r, c + 1) * x[1] + A(r, c + 2) * x[2],
-          A(r + 1, c) * x[0] + A(r + 1, c + 1) * x[1] + A(r + 1, c + 2) * x[2],
-          A(r + 2, c) * x[0] + A(r + 2, c + 1) * x[1] + A(r + 2, c + 2) * x[2]};
+// Entry (i, j) of the L matrices m[0..L-1] as one value.
+template <int L, class M>
+inline Lane<L> gather(const M* const* m, int i, int j) {
+  if constexpr (L == 1) {
+    return (*m[0])(i, j);
+  } else {
+    return Lanes2{(*m[0])(i, j), (*m[1])(i, j)};
+  }
 }
 
-// Part of S = L D L^T for a symmetric positive definite 6x6 S (lower triangle read), left-
-// looking: columns First..Last-1, rows RowBegin..RowEnd-1 below the diagonal (and the diagonal
-// if Diagonal), with every entry they need already factored. Unit lower L (strictly lower part written), reciprocal diagonal d_inv,
-// W(i, k) = L(i, k) D(k). Called on locals of the caller only (no aliasing).
-template <int First, int Last, int RowBegin, int RowEnd, bool Diagonal>
-inline void ldl6_part(const Mat6& S, Mat6& L, Mat6& W, Vec6& d_inv) {
+template <int L>
+inline Lane<L> gather(const Vec3* r, int i) {
+  if constexpr (L == 1) {
+    return r[0][i];
+  } else {
+    return Lanes2{r[0][i], r[1][i]};
+  }
+}
+
+template <int L>
+inline Lane<L> zero() {
+  if constexpr (L == 1) {
+    return 0.0;
+  } else {
+    return Lanes2{0.0, 0.0};
+  }
+}
+
+// Part of S = L D L^T (left-looking, lower triangle of S read): columns First..Last-1, rows
+// RowBegin..RowEnd-1 below the diagonal (and the diagonal if Diagonal), with every entry they
+// need already factored. W(i, k) = L(i, k) D(k).
+template <int First, int Last, int RowBegin, int RowEnd, bool Diagonal, class T>
+inline void ldl6_part(const T (&S)[6][6], T (&Lf)[6][6], T (&W)[6][6], T (&d_inv)[6]) {
   SM_UNROLL
   for (int j = First; j < Last; ++j) {
     if constexpr (Diagonal) {
-      double d = S(j, j);
+      T d = S[j][j];
       SM_UNROLL
-      for (int k = 0; k < j; ++k) d -= L(j, k) * W(j, k);
+      for (int k = 0; k < j; ++k) d -= Lf[j][k] * W[j][k];
       d_inv[j] = 1.0 / d;
     }
-    const double inv = d_inv[j];
     SM_UNROLL
     for (int i = std::max(j + 1, RowBegin); i < RowEnd; ++i) {
-      double w = S(i, j);
+      T w = S[i][j];
       SM_UNROLL
-      for (int k = 0; k < j; ++k) w -= L(i, k) * W(j, k);
-      W(i, j) = w;
-      L(i, j) = w * inv;
+      for (int k = 0; k < j; ++k) w -= Lf[i][k] * W[j][k];
+      W[i][j] = w;
+      Lf[i][j] = w * d_inv[j];
     }
   }
 }
 
-// z^T S^-1 z = |D^-1/2 L^-1 z|^2 for S = L D L^T.
-inline double ldl6_form(const Mat6& L, const Vec6& d_inv, const double (&z)[6]) {
-  double y[6];
-  double sum = 0.0;
-  SM_UNROLL
-  for (int i = 0; i < 6; ++i) {
-    double v = z[i];
-    SM_UNROLL
-    for (int k = 0; k < i; ++k) v -= L(i, k) * y[k];
-    y[i] = v;
-    sum += v * v * d_inv[i];
-  }
-  return sum;
-}
-
-}  // namespace
-
-// S is ordered [w; v] here: rows 0-2 of G are B^T [0, I] and rows 3-5 a [I, -H]. S_ww depends
-// only on B and X_ww, so its three columns are formed and factored first and their divisions
-// overlap with forming the rest.
-void ExactPayloadUpdate::prepare(const Mat6& X, const Mat3& R_WE) {
-  // Locals throughout: the members could alias X and R_WE, which would force reloads.
-  const double a = sqrt_mass_;
+// S is ordered [w; v]: rows 0-2 of G are [0, B^T] and rows 3-5 a [I, -H]. S_ww depends only on
+// B and X_ww, so its three columns are formed and factored first and their divisions overlap
+// with forming the rest.
+template <int L>
+void prepare_kernel(const detail::FactoredPayload& pl, const Mat6* const* X, const Mat3* const* R,
+                    detail::FactoredState<L>& st) {
+  using T = Lane<L>;
+  const double a = pl.sqrt_mass;
   const double m = a * a;
-  Mat3 B, Q, K;
+  T B[3][3], K[3][3], Q[3][3], c[3];
   SM_UNROLL
-  for (int j = 0; j < 3; ++j) {
-    const Vec3 b = apply3(R_WE, Vec3(L_E_(0, j), L_E_(1, j), L_E_(2, j)));
-    B(0, j) = b[0];
-    B(1, j) = b[1];
-    B(2, j) = b[2];
+  for (int i = 0; i < 3; ++i) {
+    const T r0 = gather<L>(R, i, 0), r1 = gather<L>(R, i, 1), r2 = gather<L>(R, i, 2);
+    SM_UNROLL
+    for (int j = 0; j < 3; ++j) B[i][j] = r0 * pl.L_E(0, j) + r1 * pl.L_E(1, j) + r2 * pl.L_E(2, j);
+    c[i] = r0 * pl.p_ECm[0] + r1 * pl.p_ECm[1] + r2 * pl.p_ECm[2];
   }
-  // K = B^T X_ww; S_ww = I + K B.
+  T X_ww[3][3];
   SM_UNROLL
-  for (int j = 0; j < 3; ++j) {
-    const Vec3 k = apply3_t(B, Vec3(X(3, j + 3), X(4, j + 3), X(5, j + 3)));
-    K(0, j) = k[0];
-    K(1, j) = k[1];
-    K(2, j) = k[2];
+  for (int i = 0; i < 3; ++i) {
+    SM_UNROLL
+    for (int j = 0; j < 3; ++j) X_ww[i][j] = gather<L>(X, 3 + i, 3 + j);
   }
-  Mat6 S, L, W;
-  Vec6 d_inv;
+  // K = B^T X_ww; S_ww = I + K B (lower triangle).
+  SM_UNROLL
+  for (int i = 0; i < 3; ++i) {
+    SM_UNROLL
+    for (int j = 0; j < 3; ++j) {
+      K[i][j] = B[0][i] * X_ww[0][j] + B[1][i] * X_ww[1][j] + B[2][i] * X_ww[2][j];
+    }
+  }
+  T S[6][6], Lf[6][6], W[6][6], d_inv[6];
   SM_UNROLL
   for (int j = 0; j < 3; ++j) {
     SM_UNROLL
     for (int i = j; i < 3; ++i) {
-      S(i, j) = (i == j ? 1.0 : 0.0) + K(i, 0) * B(0, j) + K(i, 1) * B(1, j) + K(i, 2) * B(2, j);
+      S[i][j] = (i == j ? 1.0 : 0.0) + K[i][0] * B[0][j] + K[i][1] * B[1][j] + K[i][2] * B[2][j];
     }
   }
-  ldl6_part<0, 3, 0, 3, true>(S, L, W, d_inv);  // the w block alone
-  // Q = X_vw - H X_ww column by column ((H x) = c x x); S_vw = a Q B (row block v, columns w).
-  const Vec3 c = apply3(R_WE, p_ECm_);
+  ldl6_part<0, 3, 0, 3, true>(S, Lf, W, d_inv);  // the w block alone
+  // Q = X_vw - H X_ww column by column ((H x) = c x x); S_vw = a Q B (rows v, columns w).
   SM_UNROLL
   for (int j = 0; j < 3; ++j) {
-    const Vec3 q = Vec3(X(0, j + 3), X(1, j + 3), X(2, j + 3)) -
-                   c.cross(Vec3(X(3, j + 3), X(4, j + 3), X(5, j + 3)));
-    Q(0, j) = q[0];
-    Q(1, j) = q[1];
-    Q(2, j) = q[2];
+    SM_UNROLL
+    for (int i = 0; i < 3; ++i) {
+      const int i1 = (i + 1) % 3, i2 = (i + 2) % 3;
+      Q[i][j] = gather<L>(X, i, 3 + j) - (c[i1] * X_ww[i2][j] - c[i2] * X_ww[i1][j]);
+    }
   }
   SM_UNROLL
   for (int j = 0; j < 3; ++j) {
-    const Vec3 b_j(B(0, j), B(1, j), B(2, j));
-    const Vec3 s = a * apply3(Q, b_j);  // column j of S_vw
-    S(3, j) = s[0];
-    S(4, j) = s[1];
-    S(5, j) = s[2];
+    SM_UNROLL
+    for (int i = 0; i < 3; ++i) {
+      S[3 + i][j] = a * (Q[i][0] * B[0][j] + Q[i][1] * B[1][j] + Q[i][2] * B[2][j]);
+    }
   }
   // S_vv = I + m (P + Q H), P = X_vv - H X_wv: X at the centre of mass (translation, symmetric).
   // Lower triangle: P(i, j) = X(i, j) - (c x X_wv e_j)_i, (Q H)(i, j) = (q_i x c)_j.
@@ -261,117 +298,283 @@ void ExactPayloadUpdate::prepare(const Mat6& X, const Mat3& R_WE) {
     SM_UNROLL
     for (int i = j; i < 3; ++i) {
       const int i1 = (i + 1) % 3, i2 = (i + 2) % 3;
-      const double p = X(i, j) - (c[i1] * X(3 + i2, j) - c[i2] * X(3 + i1, j));
-      const double qh = Q(i, j1) * c[j2] - Q(i, j2) * c[j1];
-      S(3 + i, 3 + j) = (i == j ? 1.0 : 0.0) + m * (p + qh);
+      const T p = gather<L>(X, i, j) - (c[i1] * gather<L>(X, 3 + i2, j) - c[i2] * gather<L>(X, 3 + i1, j));
+      const T qh = Q[i][j1] * c[j2] - Q[i][j2] * c[j1];
+      S[3 + i][3 + j] = (i == j ? 1.0 : 0.0) + m * (p + qh);
     }
   }
-  ldl6_part<0, 3, 3, 6, false>(S, L, W, d_inv);  // rows v of columns w
-  ldl6_part<3, 6, 0, 6, true>(S, L, W, d_inv);
-  // X_vv is PSD, so its largest entry is on the diagonal.
-  const double scale_vv = std::max(std::max(std::abs(X(0, 0)), std::abs(X(1, 1))), std::abs(X(2, 2)));
+  ldl6_part<0, 3, 3, 6, false>(S, Lf, W, d_inv);  // rows v of columns w
+  ldl6_part<3, 6, 0, 6, true>(S, Lf, W, d_inv);
 
-  std::memcpy(X_.data(), X.data(), sizeof(Mat6));  // Eigen's 6x6 assignment is a call at -O2
-  c_W_ = c;
-  B_ = B;
-  Q_ = Q;
-  K_ = K;
   SM_UNROLL
-  for (int j = 0; j < 5; ++j) {
+  for (int i = 0; i < 6; ++i) {
     SM_UNROLL
-    for (int i = j + 1; i < 6; ++i) S_L_(i, j) = L(i, j);
+    for (int j = 0; j < 6; ++j) put<L>(st.X[i][j], gather<L>(X, i, j));
   }
-  S_d_inv_ = d_inv;
-  scale_vv_ = scale_vv;
+  SM_UNROLL
+  for (int i = 0; i < 3; ++i) {
+    put<L>(st.c[i], c[i]);
+    SM_UNROLL
+    for (int j = 0; j < 3; ++j) {
+      put<L>(st.B[i][j], B[i][j]);
+      put<L>(st.Q[i][j], Q[i][j]);
+      put<L>(st.K[i][j], K[i][j]);
+    }
+  }
+  SM_UNROLL
+  for (int i = 1; i < 6; ++i) {
+    SM_UNROLL
+    for (int k = 0; k < i; ++k) put<L>(st.S_L[i][k], Lf[i][k]);
+  }
+  SM_UNROLL
+  for (int i = 0; i < 6; ++i) put<L>(st.S_d_inv[i], d_inv[i]);
+  // X_vv is PSD, so its largest entry is on the diagonal.
+  for (int l = 0; l < L; ++l) {
+    st.scale_vv[l] = std::max(std::max(std::abs((*X[l])(0, 0)), std::abs((*X[l])(1, 1))),
+                              std::abs((*X[l])(2, 2)));
+  }
 }
 
-ReflectedMass ExactPayloadUpdate::mass(const Vec3& u, const Vec3& r_W) const {
-  // The point's translational row is w^T [v; w] with w = [u; rho], rho = r_W x u (math.md
-  // section 1); z = G X w = [B^T (X w)_w; a ((X w)_v - c x (X w)_w)] (order [w; v]).
-  const Vec3 xw_w0 = apply_block(X_, 3, 0, u);
-  const Vec3 xw_v = apply_block(X_, 0, 0, u);
-  double wXw = u.dot(xw_v);
-  Vec3 z_w = apply3_t(B_, xw_w0);
-  Vec3 z_v = xw_v - c_W_.cross(xw_w0);
-  if (!r_W.isZero(0.0)) {
+// The denominator u^T X*_PP u of the reflected mass at the point offsets r (nullptr: the tip).
+// The point's translational row is w^T [v; w] with w = [u; rho], rho = r x u (math.md section 1);
+// z = G X w = [B^T (X w)_w; a ((X w)_v - c x (X w)_w)] (order [w; v]); u^T X* u = w^T X w -
+// z^T S^-1 z with z^T S^-1 z = |D^-1/2 L^-1 z|^2.
+template <int L>
+Lane<L> mass_kernel(const detail::FactoredPayload& pl, const detail::FactoredState<L>& st,
+                    const Vec3& u, const Vec3* r) {
+  using T = Lane<L>;
+  T xv[3], xw[3];
+  SM_UNROLL
+  for (int i = 0; i < 3; ++i) {
+    xv[i] = get<L>(st.X[i][0]) * u[0] + get<L>(st.X[i][1]) * u[1] + get<L>(st.X[i][2]) * u[2];
+    xw[i] = get<L>(st.X[3 + i][0]) * u[0] + get<L>(st.X[3 + i][1]) * u[1] + get<L>(st.X[3 + i][2]) * u[2];
+  }
+  T wXw = u[0] * xv[0] + u[1] * xv[1] + u[2] * xv[2];
+  T z[6];
+  SM_UNROLL
+  for (int i = 0; i < 3; ++i) {
+    const int i1 = (i + 1) % 3, i2 = (i + 2) % 3;
+    z[i] = get<L>(st.B[0][i]) * xw[0] + get<L>(st.B[1][i]) * xw[1] + get<L>(st.B[2][i]) * xw[2];
+    z[3 + i] = xv[i] - (get<L>(st.c[i1]) * xw[i2] - get<L>(st.c[i2]) * xw[i1]);
+  }
+  if (r != nullptr) {
     // With rho: (X w)_v += X_vw rho, (X w)_w += X_ww rho; z_v += Q rho, z_w += K rho.
-    const Vec3 rho = r_W.cross(u);
-    wXw += 2.0 * rho.dot(xw_w0) + rho.dot(apply_block(X_, 3, 3, rho));  // u^T X_vw rho = rho^T X_wv u
-    z_w += apply3(K_, rho);
-    z_v += apply3(Q_, rho);
+    T rho[3];
+    SM_UNROLL
+    for (int i = 0; i < 3; ++i) {
+      const int i1 = (i + 1) % 3, i2 = (i + 2) % 3;
+      rho[i] = gather<L>(r, i1) * u[i2] - gather<L>(r, i2) * u[i1];
+    }
+    T x_ww_rho[3];
+    SM_UNROLL
+    for (int i = 0; i < 3; ++i) {
+      x_ww_rho[i] = get<L>(st.X[3 + i][3]) * rho[0] + get<L>(st.X[3 + i][4]) * rho[1] +
+                    get<L>(st.X[3 + i][5]) * rho[2];
+      z[i] += get<L>(st.K[i][0]) * rho[0] + get<L>(st.K[i][1]) * rho[1] + get<L>(st.K[i][2]) * rho[2];
+      z[3 + i] += get<L>(st.Q[i][0]) * rho[0] + get<L>(st.Q[i][1]) * rho[1] + get<L>(st.Q[i][2]) * rho[2];
+    }
+    // u^T X_vw rho = rho^T X_wv u.
+    wXw += 2.0 * (rho[0] * xw[0] + rho[1] * xw[1] + rho[2] * xw[2]) +
+           (rho[0] * x_ww_rho[0] + rho[1] * x_ww_rho[1] + rho[2] * x_ww_rho[2]);
   }
-  const double a = sqrt_mass_;
-  const double z[6] = {z_w[0], z_w[1], z_w[2], a * z_v[0], a * z_v[1], a * z_v[2]};
-  const double denominator = wXw - ldl6_form(S_L_, S_d_inv_, z);
-  if (!(scale_vv_ > 0.0) || denominator <= kUnreachableRelTol * scale_vv_) {
-    return {std::numeric_limits<double>::infinity(), false};
+  SM_UNROLL
+  for (int i = 3; i < 6; ++i) z[i] *= pl.sqrt_mass;
+  T y[6];
+  T sum = zero<L>();
+  SM_UNROLL
+  for (int i = 0; i < 6; ++i) {
+    T v = z[i];
+    SM_UNROLL
+    for (int k = 0; k < i; ++k) v -= get<L>(st.S_L[i][k]) * y[k];
+    y[i] = v;
+    sum += v * v * get<L>(st.S_d_inv[i]);
   }
-  return {1.0 / denominator, true};
+  return wXw - sum;
 }
 
-Mat3 ExactPayloadUpdate::point_block(const Vec3& r_W) const {
-  // Rows of the point's translational velocity: W^T [v; w] with W = [I; hat(r_W)], so
-  // X*_PP = W^T X W - Z^T S^-1 Z with Z = G X W (6 x 3), column k from w = W e_k.
-  const Mat3 R = hat(r_W);
-  const bool at_tip = r_W.isZero(0.0);
-  Eigen::Matrix<double, 6, 3> Y;  // Z (rows w, v), then L^-1 Z
-  Mat3 XW;                        // W^T X W
+// X*_PP at the offsets r (nullptr: the tip). Rows of the point's translational velocity:
+// W^T [v; w] with W = [I; hat(r)], so X*_PP = W^T X W - Z^T S^-1 Z with Z = G X W (6 x 3),
+// column k from w = W e_k.
+template <int L>
+void point_block_kernel(const detail::FactoredPayload& pl, const detail::FactoredState<L>& st,
+                        const Vec3* r, Lane<L> (&X_PP)[3][3]) {
+  using T = Lane<L>;
+  T Y[6][3];   // Z (rows w, v), then L^-1 Z
+  T XW[3][3];  // W^T X W
   SM_UNROLL
   for (int k = 0; k < 3; ++k) {
-    Vec3 xw_v(X_(0, k), X_(1, k), X_(2, k)), xw_w(X_(3, k), X_(4, k), X_(5, k));
-    Vec3 z_w = apply3_t(B_, xw_w);
-    Vec3 z_v = xw_v - c_W_.cross(xw_w);
-    if (!at_tip) {
-      const Vec3 rho(R(0, k), R(1, k), R(2, k));
-      xw_v += apply_block(X_, 0, 3, rho);
-      xw_w += apply_block(X_, 3, 3, rho);
-      z_w += apply3(K_, rho);
-      z_v += apply3(Q_, rho);
-      xw_v += apply3_t(R, xw_w);  // W^T X w = (X w)_v + R^T (X w)_w
+    T xv[3], xw[3];
+    SM_UNROLL
+    for (int i = 0; i < 3; ++i) {
+      xv[i] = get<L>(st.X[i][k]);
+      xw[i] = get<L>(st.X[3 + i][k]);
+    }
+    T z_w[3], z_v[3];
+    SM_UNROLL
+    for (int i = 0; i < 3; ++i) {
+      const int i1 = (i + 1) % 3, i2 = (i + 2) % 3;
+      z_w[i] = get<L>(st.B[0][i]) * xw[0] + get<L>(st.B[1][i]) * xw[1] + get<L>(st.B[2][i]) * xw[2];
+      z_v[i] = xv[i] - (get<L>(st.c[i1]) * xw[i2] - get<L>(st.c[i2]) * xw[i1]);
+    }
+    if (r != nullptr) {
+      // rho = hat(r) e_k: column k of hat(r).
+      T rho[3];
+      SM_UNROLL
+      for (int i = 0; i < 3; ++i) {
+        const int i1 = (i + 1) % 3, i2 = (i + 2) % 3;
+        rho[i] = i1 == k ? -gather<L>(r, i2) : (i2 == k ? gather<L>(r, i1) : zero<L>());  // r x e_k
+      }
+      T dxv[3], dxw[3];
+      SM_UNROLL
+      for (int i = 0; i < 3; ++i) {
+        dxv[i] = get<L>(st.X[i][3]) * rho[0] + get<L>(st.X[i][4]) * rho[1] + get<L>(st.X[i][5]) * rho[2];
+        dxw[i] = get<L>(st.X[3 + i][3]) * rho[0] + get<L>(st.X[3 + i][4]) * rho[1] + get<L>(st.X[3 + i][5]) * rho[2];
+        z_w[i] += get<L>(st.K[i][0]) * rho[0] + get<L>(st.K[i][1]) * rho[1] + get<L>(st.K[i][2]) * rho[2];
+        z_v[i] += get<L>(st.Q[i][0]) * rho[0] + get<L>(st.Q[i][1]) * rho[1] + get<L>(st.Q[i][2]) * rho[2];
+      }
+      SM_UNROLL
+      for (int i = 0; i < 3; ++i) {
+        xv[i] += dxv[i];
+        xw[i] += dxw[i];
+      }
+      // W^T X w = (X w)_v + hat(r)^T (X w)_w = (X w)_v - r x (X w)_w.
+      SM_UNROLL
+      for (int i = 0; i < 3; ++i) {
+        const int i1 = (i + 1) % 3, i2 = (i + 2) % 3;
+        xv[i] -= gather<L>(r, i1) * xw[i2] - gather<L>(r, i2) * xw[i1];
+      }
     }
     SM_UNROLL
     for (int i = 0; i < 3; ++i) {
-      XW(i, k) = xw_v[i];
-      Y(i, k) = z_w[i];
-      Y(3 + i, k) = sqrt_mass_ * z_v[i];
+      XW[i][k] = xv[i];
+      Y[i][k] = z_w[i];
+      Y[3 + i][k] = pl.sqrt_mass * z_v[i];
     }
   }
   SM_UNROLL
   for (int i = 1; i < 6; ++i) {
     SM_UNROLL
     for (int k = 0; k < i; ++k) {
-      Y(i, 0) -= S_L_(i, k) * Y(k, 0);
-      Y(i, 1) -= S_L_(i, k) * Y(k, 1);
-      Y(i, 2) -= S_L_(i, k) * Y(k, 2);
+      const T l_ik = get<L>(st.S_L[i][k]);
+      Y[i][0] -= l_ik * Y[k][0];
+      Y[i][1] -= l_ik * Y[k][1];
+      Y[i][2] -= l_ik * Y[k][2];
     }
   }
   // X*_PP = W^T X W - Y^T D^-1 Y (symmetric).
-  Mat3 X_PP;
   SM_UNROLL
   for (int j = 0; j < 3; ++j) {
     SM_UNROLL
     for (int i = 0; i <= j; ++i) {
-      double correction = 0.0;
+      T correction = Y[0][i] * get<L>(st.S_d_inv[0]) * Y[0][j];
       SM_UNROLL
-      for (int k = 0; k < 6; ++k) correction += Y(k, i) * S_d_inv_[k] * Y(k, j);
-      X_PP(i, j) = 0.5 * (XW(i, j) + XW(j, i)) - correction;
-      X_PP(j, i) = X_PP(i, j);
+      for (int k = 1; k < 6; ++k) correction += Y[k][i] * get<L>(st.S_d_inv[k]) * Y[k][j];
+      X_PP[i][j] = 0.5 * (XW[i][j] + XW[j][i]) - correction;
+      X_PP[j][i] = X_PP[i][j];
+    }
+  }
+}
+
+ReflectedMass from_denominator(double denominator, double scale_vv) {
+  if (!(scale_vv > 0.0) || denominator <= kUnreachableRelTol * scale_vv) {
+    return {std::numeric_limits<double>::infinity(), false};
+  }
+  return {1.0 / denominator, true};
+}
+
+}  // namespace
+
+void ExactPayloadUpdate::prepare(const Mat6& X, const Mat3& R_WE) {
+  const Mat6* Xs[1] = {&X};
+  const Mat3* Rs[1] = {&R_WE};
+  prepare_kernel<1>(payload_, Xs, Rs, state_);
+}
+
+ReflectedMass ExactPayloadUpdate::mass(const Vec3& u, const Vec3& r_W) const {
+  const double denominator = mass_kernel<1>(payload_, state_, u, r_W.isZero(0.0) ? nullptr : &r_W);
+  return from_denominator(denominator, state_.scale_vv[0]);
+}
+
+Mat3 ExactPayloadUpdate::point_block(const Vec3& r_W) const {
+  double block[3][3];
+  point_block_kernel<1>(payload_, state_, r_W.isZero(0.0) ? nullptr : &r_W, block);
+  Mat3 X_PP;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) X_PP(i, j) = block[i][j];
+  }
+  return X_PP;
+}
+
+ReflectedMass ExactPayloadUpdate::mass_along(const Mat3& X_PP, const Vec3& u) const {
+  // Column by column: Eigen's 3x3 product is a call at -O2.
+  const double denominator = u.dot(X_PP.col(0) * u[0] + X_PP.col(1) * u[1] + X_PP.col(2) * u[2]);
+  return from_denominator(denominator, state_.scale_vv[0]);
+}
+
+Mat6 ExactPayloadUpdate::X_star() const {
+  // G X (rows w, v) = [[B^T X_wv, K], [a (X_vv - H X_wv), a Q]]; Y = L^-1 G X.
+  Mat6 X, L = Mat6::Identity();
+  Mat3 B, Q, K;
+  Vec3 c;
+  Vec6 d_inv;
+  for (int i = 0; i < 6; ++i) {
+    for (int j = 0; j < 6; ++j) X(i, j) = state_.X[i][j][0];
+    for (int k = 0; k < i; ++k) L(i, k) = state_.S_L[i][k][0];
+    d_inv[i] = state_.S_d_inv[i][0];
+  }
+  for (int i = 0; i < 3; ++i) {
+    c[i] = state_.c[i][0];
+    for (int j = 0; j < 3; ++j) {
+      B(i, j) = state_.B[i][j][0];
+      Q(i, j) = state_.Q[i][j][0];
+      K(i, j) = state_.K[i][j][0];
+    }
+  }
+  const double a = payload_.sqrt_mass;
+  Mat6 Y;
+  Y.topLeftCorner<3, 3>() = B.transpose() * X.bottomLeftCorner<3, 3>();
+  Y.topRightCorner<3, 3>() = K;
+  Y.bottomLeftCorner<3, 3>() = a * (X.topLeftCorner<3, 3>() - hat(c) * X.bottomLeftCorner<3, 3>());
+  Y.bottomRightCorner<3, 3>() = a * Q;
+  L.triangularView<Eigen::UnitLower>().solveInPlace(Y);
+  const Mat6 X_star = X - Y.transpose() * d_inv.asDiagonal() * Y;
+  return 0.5 * (X_star + X_star.transpose());
+}
+
+void ExactPayloadUpdatePair::prepare(const Mat6& X0, const Mat3& R_WE0, const Mat6& X1,
+                                     const Mat3& R_WE1) {
+  const Mat6* Xs[2] = {&X0, &X1};
+  const Mat3* Rs[2] = {&R_WE0, &R_WE1};
+  prepare_kernel<2>(payload_, Xs, Rs, state_);
+}
+
+std::array<ReflectedMass, 2> ExactPayloadUpdatePair::mass(const Vec3& u, const Vec3& r_W0,
+                                                          const Vec3& r_W1) const {
+  const Vec3 r[2] = {r_W0, r_W1};
+  const bool at_tip = r_W0.isZero(0.0) && r_W1.isZero(0.0);
+  const Lanes2 denominator = mass_kernel<2>(payload_, state_, u, at_tip ? nullptr : r);
+  return {from_denominator(denominator[0], state_.scale_vv[0]),
+          from_denominator(denominator[1], state_.scale_vv[1])};
+}
+
+std::array<Mat3, 2> ExactPayloadUpdatePair::point_block(const Vec3& r_W0, const Vec3& r_W1) const {
+  const Vec3 r[2] = {r_W0, r_W1};
+  const bool at_tip = r_W0.isZero(0.0) && r_W1.isZero(0.0);
+  Lanes2 block[3][3];
+  point_block_kernel<2>(payload_, state_, at_tip ? nullptr : r, block);
+  std::array<Mat3, 2> X_PP;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) {
+      X_PP[0](i, j) = block[i][j][0];
+      X_PP[1](i, j) = block[i][j][1];
     }
   }
   return X_PP;
 }
 
-Mat6 ExactPayloadUpdate::X_star() const {
-  // G X (rows w, v) = [[B^T X_wv, K], [a (X_vv - H X_wv), a Q]]; Y = L^-1 G X.
-  Mat6 Y;
-  Y.topLeftCorner<3, 3>() = B_.transpose() * X_.bottomLeftCorner<3, 3>();
-  Y.topRightCorner<3, 3>() = K_;
-  Y.bottomLeftCorner<3, 3>() =
-      sqrt_mass_ * (X_.topLeftCorner<3, 3>() - hat(c_W_) * X_.bottomLeftCorner<3, 3>());
-  Y.bottomRightCorner<3, 3>() = sqrt_mass_ * Q_;
-  S_L_.triangularView<Eigen::UnitLower>().solveInPlace(Y);
-  const Mat6 X_star = X_ - Y.transpose() * S_d_inv_.asDiagonal() * Y;
-  return 0.5 * (X_star + X_star.transpose());
+ReflectedMass ExactPayloadUpdatePair::mass_along(int k, const Mat3& X_PP, const Vec3& u) const {
+  const double denominator = u.dot(X_PP.col(0) * u[0] + X_PP.col(1) * u[1] + X_PP.col(2) * u[2]);
+  return from_denominator(denominator, state_.scale_vv[k]);
 }
 
 #undef SM_UNROLL

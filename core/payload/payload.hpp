@@ -1,6 +1,7 @@
 #pragma once
 // A rigid payload on the tip and the laws that update the pseudo kinetic energy matrix X for it
 // (math.md sections 4 and 5, paper section III).
+#include <array>
 #include <limits>
 #include <optional>
 #include <string>
@@ -38,6 +39,32 @@ Mat6 payload_spatial_inertia(const Payload& payload, const Mat3& R_WE);
 /// Exact update X* = (I + X C)^-1 X; equals J (M + J^T C J)^-1 J^T for every n.
 Mat6 exact_update(const Mat6& X, const Mat6& C);
 
+namespace detail {
+
+/// The payload constants of the factored update.
+struct FactoredPayload {
+  double sqrt_mass = 0.0;
+  Vec3 p_ECm = Vec3::Zero();
+  Mat3 L_E = Mat3::Zero();  // I_Cm_E = L_E L_E^T
+};
+
+/// The prepared state of the factored update for L configurations at once, lane-minor
+/// (v[...][l] belongs to configuration l), so that payload.cpp loads a value's L lanes as one
+/// vector register. Plain arrays; [row][column].
+template <int L>
+struct FactoredState {
+  double X[6][6][L];      // payload-free X
+  double c[3][L];         // centre of mass offset in W (H = hat(c_W))
+  double B[3][3][L];      // R_WE L_E (B B^T = I_W)
+  double Q[3][3][L];      // X_vw - H X_ww
+  double K[3][3][L];      // B^T X_ww
+  double S_L[6][6][L];    // S = L D L^T, rows and columns ordered [w; v]: strictly lower L
+  double S_d_inv[6][L];   // 1 / D
+  double scale_vv[L];     // max |X_vv| (its largest diagonal entry): unreachable threshold
+};
+
+}  // namespace detail
+
 /// The exact update in factored form, for many configurations and points with one payload.
 ///
 /// With C = G^T G, G = [[a I, -a H], [0, B^T]] (a = sqrt(m), H = hat(c_W), B B^T = I_W), the
@@ -46,7 +73,7 @@ Mat6 exact_update(const Mat6& X, const Mat6& C);
 /// (no pivoting, no square roots) always exists and is backward stable. Preparing forms S from
 /// 3x3 blocks and factors it; each (point, direction) then costs z = G X w (a few 3x3 times
 /// 3-vector products) and one 6x6 triangular solve. Straight-line code, no allocation
-/// (docs/payload.md).
+/// (docs/payload.md). ExactPayloadUpdatePair does the same for two configurations at once.
 class ExactPayloadUpdate {
  public:
   /// Validates the payload (InvalidInput) and factors its rotational inertia.
@@ -63,32 +90,41 @@ class ExactPayloadUpdate {
   Mat3 point_block(const Vec3& r_W = Vec3::Zero()) const;
 
   /// Reflected mass along unit u from a block returned by point_block().
-  ReflectedMass mass_along(const Mat3& X_PP, const Vec3& u) const {
-    // Column by column: Eigen's 3x3 product is a call at -O2.
-    const double denominator =
-        u.dot(X_PP.col(0) * u[0] + X_PP.col(1) * u[1] + X_PP.col(2) * u[2]);
-    if (!(scale_vv_ > 0.0) || denominator <= kUnreachableRelTol * scale_vv_) {
-      return {std::numeric_limits<double>::infinity(), false};
-    }
-    return {1.0 / denominator, true};
-  }
+  ReflectedMass mass_along(const Mat3& X_PP, const Vec3& u) const;
 
   /// The whole X* (6x6), for callers that need it.
   Mat6 X_star() const;
 
  private:
-  double sqrt_mass_;
-  Vec3 p_ECm_;
-  Mat3 L_E_;         // I_Cm_E = L_E L_E^T
-  // The prepared configuration.
-  Mat6 X_;           // payload-free X
-  Vec3 c_W_;         // centre of mass offset in W (H = hat(c_W))
-  Mat3 B_;           // R_WE L_E (B B^T = I_W)
-  Mat3 Q_;           // X_vw - H X_ww
-  Mat3 K_;           // B^T X_ww
-  Mat6 S_L_;         // S = L D L^T, rows and columns ordered [w; v]: unit lower L
-  Vec6 S_d_inv_;     // 1 / D
-  double scale_vv_;  // max |X_vv| (its largest diagonal entry), for the unreachable threshold
+  detail::FactoredPayload payload_;
+  detail::FactoredState<1> state_;
+};
+
+/// ExactPayloadUpdate for two configurations at once (0 and 1): the same arithmetic in two-lane
+/// vector code (one SSE register holds both configurations' values), so each result is bit for
+/// bit the single update's, at about 2.5 times its throughput. For batches such as whole-map
+/// updates. No allocation.
+class ExactPayloadUpdatePair {
+ public:
+  explicit ExactPayloadUpdatePair(const Payload& payload);
+
+  /// Sets both configurations (cached X and tip orientation of each).
+  void prepare(const Mat6& X0, const Mat3& R_WE0, const Mat6& X1, const Mat3& R_WE1);
+
+  /// Reflected masses along unit u at the offsets r_W0 (configuration 0) and r_W1 (1), W axes.
+  std::array<ReflectedMass, 2> mass(const Vec3& u, const Vec3& r_W0 = Vec3::Zero(),
+                                    const Vec3& r_W1 = Vec3::Zero()) const;
+
+  /// X*_PP of both configurations at the offsets r_W0 and r_W1.
+  std::array<Mat3, 2> point_block(const Vec3& r_W0 = Vec3::Zero(),
+                                  const Vec3& r_W1 = Vec3::Zero()) const;
+
+  /// Reflected mass along unit u from configuration k's block (k = 0 or 1).
+  ReflectedMass mass_along(int k, const Mat3& X_PP, const Vec3& u) const;
+
+ private:
+  detail::FactoredPayload payload_;
+  detail::FactoredState<2> state_;
 };
 
 enum class UpdateMethod { kExact, kSchur, kRotationLocked, kPointMass, kFromScratch };

@@ -73,7 +73,8 @@ std::vector<RegionSummary> map_iso_summaries(const SafetyMap& map, int cuboid, i
 
 PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const Payload& payload,
                                const PayloadMapOptions& options) {
-  const ExactPayloadUpdate prototype(payload);  // validates the payload
+  const ExactPayloadUpdatePair pair_prototype(payload);  // validates the payload
+  const ExactPayloadUpdate prototype(payload);
   for (const std::string& name : options.iso.regions) body_region(name);  // validates names
   if (map.dof != model.dof()) {
     throw InvalidInput("the map has " + std::to_string(map.dof) + " joints but the robot has " +
@@ -152,28 +153,52 @@ PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const P
   std::atomic<std::uint64_t> mass_matrix_evaluations{0};
   const VecX qd_max = model.velocity_limits();
   auto evaluate = [&] {
+    ExactPayloadUpdatePair pair = pair_prototype;
     ExactPayloadUpdate update = prototype;
     Workspace ws(model);
     VelocitySolver solver;
     std::vector<Mat6X> J_points(static_cast<std::size_t>(P), Mat6X(6, model.dof()));
     VelocityResult tip;
     const bool tip_needed = P > 1 || !reference_is_tip;
-    constexpr std::size_t kChunk = 512;
+    constexpr std::size_t kChunk = 512;  // even: samples go in pairs
     for (std::size_t begin = next.fetch_add(kChunk); begin < S; begin = next.fetch_add(kChunk)) {
       if (cancelled()) break;
-      for (std::size_t i = begin; i < std::min(S, begin + kChunk); ++i) {
+      const std::size_t end = std::min(S, begin + kChunk);
+      // Reflected masses: two samples per pass of the pair update, then any single one left.
+      std::size_t i = begin;
+      for (; i + 1 < end; i += 2) {
+        const std::size_t k0 = static_cast<std::size_t>(order[i]), k1 = static_cast<std::size_t>(order[i + 1]);
+        const Mat3& R0 = map.X_WE[k0].R;
+        const Mat3& R1 = map.X_WE[k1].R;
+        pair.prepare(map.X[k0], R0, map.X[k1], R1);
+        double* row0 = mass.data() + static_cast<std::size_t>(slot_of[k0]) * stride;
+        double* row1 = mass.data() + static_cast<std::size_t>(slot_of[k1]) * stride;
+        for (int p = 0; p < P; ++p) {
+          const Vec3& p_EP = points[static_cast<std::size_t>(p)].p_EP;
+          const std::array<Mat3, 2> X_PP = pair.point_block(R0 * p_EP, R1 * p_EP);
+          for (int j = 0; j < Ds; ++j) {
+            const Vec3& u = u_of[static_cast<std::size_t>(j)];
+            row0[j * P + p] = pair.mass_along(0, X_PP[0], u).mass_kg;
+            row1[j * P + p] = pair.mass_along(1, X_PP[1], u).mass_kg;
+          }
+        }
+      }
+      for (; i < end; ++i) {
         const std::size_t k = static_cast<std::size_t>(order[i]);
-        const std::size_t row = static_cast<std::size_t>(slot_of[k]) * stride;
         const Mat3& R_WE = map.X_WE[k].R;
         update.prepare(map.X[k], R_WE);
+        double* row = mass.data() + static_cast<std::size_t>(slot_of[k]) * stride;
         for (int p = 0; p < P; ++p) {
           const Mat3 X_PP = update.point_block(R_WE * points[static_cast<std::size_t>(p)].p_EP);
           for (int j = 0; j < Ds; ++j) {
-            mass[row + static_cast<std::size_t>(j * P + p)] =
-                update.mass_along(X_PP, u_of[static_cast<std::size_t>(j)]).mass_kg;
+            row[j * P + p] = update.mass_along(X_PP, u_of[static_cast<std::size_t>(j)]).mass_kg;
           }
         }
-        if (!options.velocities) continue;
+      }
+      if (!options.velocities) continue;
+      for (std::size_t i = begin; i < end; ++i) {
+        const std::size_t k = static_cast<std::size_t>(order[i]);
+        const std::size_t row = static_cast<std::size_t>(slot_of[k]) * stride;
         // Velocities are kinematic: the payload changes none of them, only where the point is.
         // With omega = 0 every point of the tip body moves as fast as the tip (math.md
         // section 6), and when the map's reference point is the tip its stored figures are

@@ -325,12 +325,14 @@ bool omega_free_dual_vertices(const Eigen::Ref<const Mat6X>& J_WP,
   const int n = static_cast<int>(J_WP.cols());
   if (n < 3 || n > kDualVertexMaxDof) return false;
   std::array<Vec3, kDualVertexMaxDof> a;
+  std::array<double, kDualVertexMaxDof> a_norm;
   Mat3 gram = Mat3::Zero();
   double largest_column = 0.0;
   for (int k = 0; k < n; ++k) {
     a[k] = J_WP.col(k).head<3>() * qd_max[k];
     gram.noalias() += a[k] * a[k].transpose();
-    largest_column = std::max(largest_column, a[k].norm());
+    a_norm[k] = a[k].norm();
+    largest_column = std::max(largest_column, a_norm[k]);
   }
   const double mean_eigenvalue = gram.trace() / 3.0;
   const double rank_floor = kGramRankTol * mean_eigenvalue * mean_eigenvalue * mean_eigenvalue;
@@ -338,9 +340,12 @@ bool omega_free_dual_vertices(const Eigen::Ref<const Mat6X>& J_WP,
 
   // Each triple's |det(a_i, a_j, a_k)| counts once for each of its three pairs.
   std::array<std::array<Vec3, kDualVertexMaxDof>, kDualVertexMaxDof> normal;
-  std::array<std::array<double, kDualVertexMaxDof>, kDualVertexMaxDof> sum{};
+  std::array<std::array<double, kDualVertexMaxDof>, kDualVertexMaxDof> sum;  // i < j used
   for (int i = 0; i < n; ++i) {
-    for (int j = i + 1; j < n; ++j) normal[i][j] = a[i].cross(a[j]);
+    for (int j = i + 1; j < n; ++j) {
+      normal[i][j] = a[i].cross(a[j]);
+      sum[i][j] = 0.0;
+    }
   }
   for (int i = 0; i < n; ++i) {
     for (int j = i + 1; j < n; ++j) {
@@ -369,6 +374,7 @@ bool omega_free_dual_vertices(const Eigen::Ref<const Mat6X>& J_WP,
   const double v = best;
   const Vec3& best_normal = normal[best_i][best_j];
   const Vec3 lambda = best_normal / u.dot(best_normal);
+  const double lambda_norm = lambda.norm();
 
   // Every joint whose line misses the vertex saturates with the sign of a_k . lambda. A third
   // line through the vertex (a tie) is a third free joint: three lines meet only where their
@@ -380,9 +386,9 @@ bool omega_free_dual_vertices(const Eigen::Ref<const Mat6X>& J_WP,
     x[k] = 0.0;
     if (k == best_i || k == best_j) continue;
     // A joint that does not move P (a wrist joint at the wrist centre) takes no part.
-    if (!(a[k].norm() > kZeroRowTol * largest_column)) continue;
+    if (!(a_norm[k] > kZeroRowTol * largest_column)) continue;
     const double slope = a[k].dot(lambda);
-    if (!(std::abs(slope) > kDegenerateTol * a[k].norm() * lambda.norm())) {
+    if (!(std::abs(slope) > kDegenerateTol * a_norm[k] * lambda_norm)) {
       if (tied >= 0) return false;  // four lines through one vertex: the simplex decides
       tied = k;
       continue;

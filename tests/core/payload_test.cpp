@@ -148,6 +148,49 @@ TEST(Payload, UpdateLawsMatchRecomputationOnShippedRobots) {
   EXPECT_GT(checked.schur_cases, 200);
 }
 
+// ExactPayloadUpdatePair (two configurations in one pass of two-lane vector code) gives bit for
+// bit what ExactPayloadUpdate gives for each configuration: masses at the tip and at points
+// (each configuration its own offset), point blocks; on random chains of 2 to 8 joints (singular
+// X included) with random payloads (point masses too).
+TEST(Payload, PairUpdateIsBitIdenticalToSingleUpdates) {
+  testing::RandomRobotGenerator gen(4711);
+  int pairs = 0;
+  for (int trial = 0; trial < 40; ++trial) {
+    testing::RandomRobotOptions options;
+    options.dof = 2 + trial % 7;
+    const testing::RandomRobot robot = gen.make(options);
+    UrdfOptions load;
+    load.tip_link = robot.tip_link;
+    const Model model = load_urdf_string(robot.urdf, load);
+    const Payload payload = random_payload(gen);
+    Workspace ws0(model), ws1(model);
+    compute_dynamics(model, ws0, random_configuration(model, gen));
+    compute_dynamics(model, ws1, random_configuration(model, gen));
+    ExactPayloadUpdate single0(payload), single1(payload);
+    ExactPayloadUpdatePair pair(payload);
+    single0.prepare(ws0.X, ws0.X_WE.R);
+    single1.prepare(ws1.X, ws1.X_WE.R);
+    pair.prepare(ws0.X, ws0.X_WE.R, ws1.X, ws1.X_WE.R);
+    const Vec3 r0 = ws0.X_WE.R * payload.points[0].p_EP, r1 = ws1.X_WE.R * payload.points[0].p_EP;
+    const std::array<Mat3, 2> tip = pair.point_block(), at_point = pair.point_block(r0, r1);
+    EXPECT_EQ(tip[0], single0.point_block());
+    EXPECT_EQ(tip[1], single1.point_block());
+    EXPECT_EQ(at_point[0], single0.point_block(r0));
+    EXPECT_EQ(at_point[1], single1.point_block(r1));
+    for (const Vec3& u : {Vec3(Vec3::UnitX()), Vec3(Vec3(1, -2, 0.5).normalized())}) {
+      const std::array<ReflectedMass, 2> m_tip = pair.mass(u), m_point = pair.mass(u, r0, r1);
+      EXPECT_EQ(m_tip[0].mass_kg, single0.mass(u).mass_kg);
+      EXPECT_EQ(m_tip[1].mass_kg, single1.mass(u).mass_kg);
+      EXPECT_EQ(m_point[0].mass_kg, single0.mass(u, r0).mass_kg);
+      EXPECT_EQ(m_point[1].mass_kg, single1.mass(u, r1).mass_kg);
+      EXPECT_EQ(pair.mass_along(1, at_point[1], u).mass_kg,
+                single1.mass_along(single1.point_block(r1), u).mass_kg);
+    }
+    ++pairs;
+  }
+  EXPECT_EQ(pairs, 40);
+}
+
 TEST(Payload, PointMassLimitIsExactForACentredPointMass) {
   testing::RandomRobotGenerator gen(8);
   const testing::RandomRobot robot = gen.make({});
