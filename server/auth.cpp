@@ -101,9 +101,9 @@ void TokenTable::add(Role role, std::string_view token, const std::string& where
                              " characters (e.g. `openssl rand -hex 32`)");
   }
   Role existing = Role::kReader;
-  if (find(token, existing)) throw std::runtime_error(where + ": this token is given twice");
-  storage::Sha256 sha;
-  entries_.push_back({sha.update(token).finish(), role});
+  const Digest digest = digest_of(token);
+  if (find(digest, existing)) throw std::runtime_error(where + ": this token is given twice");
+  entries_.push_back({digest, role});
 }
 
 TokenTable TokenTable::load(const std::string& tokens_file) {
@@ -151,9 +151,12 @@ std::size_t TokenTable::count(Role role) const {
   return n;
 }
 
-bool TokenTable::find(std::string_view token, Role& role) const {
+TokenTable::Digest TokenTable::digest_of(std::string_view token) {
   storage::Sha256 sha;
-  const Digest digest = sha.update(token).finish();
+  return sha.update(token).finish();
+}
+
+bool TokenTable::find(const Digest& digest, Role& role) const {
   unsigned found = 0, admin = 0;
   for (const Entry& e : entries_) {
     unsigned diff = 0;
@@ -167,9 +170,8 @@ bool TokenTable::find(std::string_view token, Role& role) const {
   return found != 0;
 }
 
-std::string token_id(std::string_view token) {
-  storage::Sha256 sha;
-  const auto digest = sha.update(token).finish();
+namespace {
+std::string token_id_of(const std::array<std::uint8_t, 32>& digest) {
   static constexpr char kHex[] = "0123456789abcdef";
   std::string id = "sha256:";
   for (std::size_t i = 0; i < 6; ++i) {
@@ -178,6 +180,7 @@ std::string token_id(std::string_view token) {
   }
   return id;
 }
+}  // namespace
 
 grpc::Status TokenTable::authorize(
     const std::multimap<grpc::string_ref, grpc::string_ref>& metadata,
@@ -200,12 +203,12 @@ grpc::Status TokenTable::authorize(
   if (!bearer)
     return {grpc::StatusCode::UNAUTHENTICATED, "authorization: expected 'Bearer <token>'"};
   Role role = Role::kReader;
-  const std::string_view token = trim(value.substr(kScheme.size()));
-  if (!find(token, role)) {
+  const Digest digest = digest_of(trim(value.substr(kScheme.size())));
+  if (!find(digest, role)) {
     return {grpc::StatusCode::UNAUTHENTICATED,
             "authorization: the bearer token is not known to this server"};
   }
-  if (identity) *identity = {role_name(role), token_id(token)};
+  if (identity) *identity = {role_name(role), token_id_of(digest)};
   const Role needed = required_role(method);
   if (needed == Role::kAdmin && role != Role::kAdmin) {
     return {grpc::StatusCode::PERMISSION_DENIED, std::string(method) +

@@ -32,11 +32,9 @@ inline constexpr const char* kReaderTokensEnv = "SAFETYMAPD_READER_TOKENS";
 /// Who made a call, for the audit fields of the call log: never the token itself.
 struct CallIdentity {
   std::string role;      // "admin", "reader", or "" when authentication is off or failed
-  std::string token_id;  // "sha256:" + the first 12 hex digits of the token's SHA-256, or ""
+  std::string token_id;  // "sha256:" + the first 12 hex digits of the token's SHA-256
+                         // (`printf %s TOKEN | sha256sum | cut -c1-12`), or ""
 };
-
-/// The token_id of a token: `printf %s TOKEN | sha256sum | cut -c1-12` gives the same digits.
-std::string token_id(std::string_view token);
 
 class TokenTable {
  public:
@@ -69,8 +67,9 @@ class TokenTable {
     Digest digest;
     Role role;
   };
-  /// The role of a token, looked up in time independent of the token and of the match.
-  bool find(std::string_view token, Role& role) const;
+  static Digest digest_of(std::string_view token);
+  /// The role of a token's digest, looked up in time independent of the token and of the match.
+  bool find(const Digest& digest, Role& role) const;
 
   std::vector<Entry> entries_;
 };
