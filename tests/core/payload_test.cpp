@@ -115,16 +115,21 @@ void check_against_scratch(const Model& model, const VecX& q, const Payload& pay
   }
 }
 
+// A random chain of `dof` joints (with off-path bodies), loaded to its tip.
+Model random_chain_model(testing::RandomRobotGenerator& gen, int dof) {
+  testing::RandomRobotOptions options;
+  options.dof = dof;
+  const testing::RandomRobot robot = gen.make(options);
+  UrdfOptions load;
+  load.tip_link = robot.tip_link;
+  return load_urdf_string(robot.urdf, load);
+}
+
 TEST(Payload, UpdateLawsMatchRecomputationOnRandomChains) {
   testing::RandomRobotGenerator gen(314159);
   Checked checked;
   for (int trial = 0; trial < 70; ++trial) {
-    testing::RandomRobotOptions options;
-    options.dof = 2 + trial % 7;
-    const testing::RandomRobot robot = gen.make(options);
-    UrdfOptions load;
-    load.tip_link = robot.tip_link;
-    const Model model = load_urdf_string(robot.urdf, load);
+    const Model model = random_chain_model(gen, 2 + trial % 7);
     for (int k = 0; k < 4; ++k) {
       check_against_scratch(model, random_configuration(model, gen), random_payload(gen), checked);
     }
@@ -156,12 +161,7 @@ TEST(Payload, PairUpdateIsBitIdenticalToSingleUpdates) {
   testing::RandomRobotGenerator gen(4711);
   int pairs = 0;
   for (int trial = 0; trial < 40; ++trial) {
-    testing::RandomRobotOptions options;
-    options.dof = 2 + trial % 7;
-    const testing::RandomRobot robot = gen.make(options);
-    UrdfOptions load;
-    load.tip_link = robot.tip_link;
-    const Model model = load_urdf_string(robot.urdf, load);
+    const Model model = random_chain_model(gen, 2 + trial % 7);
     const Payload payload = random_payload(gen);
     Workspace ws0(model), ws1(model);
     compute_dynamics(model, ws0, random_configuration(model, gen));
@@ -224,12 +224,7 @@ TEST(Payload, ReflectedMassDependsOnThePoint) {
 
 TEST(Payload, SchurRefusesWhereLambdaDoesNotExist) {
   testing::RandomRobotGenerator gen(1);
-  testing::RandomRobotOptions options;
-  options.dof = 4;
-  const testing::RandomRobot robot = gen.make(options);
-  UrdfOptions load;
-  load.tip_link = robot.tip_link;
-  const Model model = load_urdf_string(robot.urdf, load);
+  const Model model = random_chain_model(gen, 4);
   Workspace ws(model);
   compute_dynamics(model, ws, VecX::Zero(4));
   try {
