@@ -505,12 +505,6 @@ Mat3 ExactPayloadUpdate::point_block(const Vec3& r_W) const {
   return X_PP;
 }
 
-ReflectedMass ExactPayloadUpdate::mass_along(const Mat3& X_PP, const Vec3& u) const {
-  // Column by column: Eigen's 3x3 product is a call at -O2.
-  const double denominator = u.dot(X_PP.col(0) * u[0] + X_PP.col(1) * u[1] + X_PP.col(2) * u[2]);
-  return from_denominator(denominator, state_.scale_vv[0]);
-}
-
 Mat6 ExactPayloadUpdate::X_star() const {
   // G X (rows w, v) = [[B^T X_wv, K], [a (X_vv - H X_wv), a Q]]; Y = L^-1 G X.
   Mat6 X, L = Mat6::Identity();
@@ -570,11 +564,6 @@ std::array<Mat3, 2> ExactPayloadUpdatePair::point_block(const Vec3& r_W0, const 
     }
   }
   return X_PP;
-}
-
-ReflectedMass ExactPayloadUpdatePair::mass_along(int k, const Mat3& X_PP, const Vec3& u) const {
-  const double denominator = u.dot(X_PP.col(0) * u[0] + X_PP.col(1) * u[1] + X_PP.col(2) * u[2]);
-  return from_denominator(denominator, state_.scale_vv[k]);
 }
 
 #undef SM_UNROLL

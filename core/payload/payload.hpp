@@ -48,6 +48,16 @@ struct FactoredPayload {
   Mat3 L_E = Mat3::Zero();  // I_Cm_E = L_E L_E^T
 };
 
+/// 1 / (u^T X_PP u), or unreachable (infinity) at or below kUnreachableRelTol * scale_vv.
+inline ReflectedMass mass_from_block(const Mat3& X_PP, const Vec3& u, double scale_vv) {
+  // Column by column: Eigen's 3x3 product is a call at -O2.
+  const double denominator = u.dot(X_PP.col(0) * u[0] + X_PP.col(1) * u[1] + X_PP.col(2) * u[2]);
+  if (!(scale_vv > 0.0) || denominator <= kUnreachableRelTol * scale_vv) {
+    return {std::numeric_limits<double>::infinity(), false};
+  }
+  return {1.0 / denominator, true};
+}
+
 /// The prepared state of the factored update for L configurations at once, lane-minor
 /// (v[...][l] belongs to configuration l), so that payload.cpp loads a value's L lanes as one
 /// vector register. Plain arrays; [row][column].
@@ -90,7 +100,9 @@ class ExactPayloadUpdate {
   Mat3 point_block(const Vec3& r_W = Vec3::Zero()) const;
 
   /// Reflected mass along unit u from a block returned by point_block().
-  ReflectedMass mass_along(const Mat3& X_PP, const Vec3& u) const;
+  ReflectedMass mass_along(const Mat3& X_PP, const Vec3& u) const {
+    return detail::mass_from_block(X_PP, u, state_.scale_vv[0]);
+  }
 
   /// The whole X* (6x6), for callers that need it.
   Mat6 X_star() const;
@@ -102,8 +114,8 @@ class ExactPayloadUpdate {
 
 /// ExactPayloadUpdate for two configurations at once (0 and 1): the same arithmetic in two-lane
 /// vector code (one SSE register holds both configurations' values), so each result is bit for
-/// bit the single update's, at about 2.5 times its throughput. For batches such as whole-map
-/// updates. No allocation.
+/// bit the single update's, at about 1.6 times its throughput (docs/payload.md). For batches
+/// such as whole-map updates. No allocation.
 class ExactPayloadUpdatePair {
  public:
   explicit ExactPayloadUpdatePair(const Payload& payload);
@@ -120,7 +132,9 @@ class ExactPayloadUpdatePair {
                                   const Vec3& r_W1 = Vec3::Zero()) const;
 
   /// Reflected mass along unit u from configuration k's block (k = 0 or 1).
-  ReflectedMass mass_along(int k, const Mat3& X_PP, const Vec3& u) const;
+  ReflectedMass mass_along(int k, const Mat3& X_PP, const Vec3& u) const {
+    return detail::mass_from_block(X_PP, u, state_.scale_vv[k]);
+  }
 
  private:
   detail::FactoredPayload payload_;

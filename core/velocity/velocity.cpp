@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <cstring>
 #include <limits>
 #include <string>
 
@@ -135,20 +134,19 @@ constexpr double kClosedMinSpeed = 1e-6;  // omega_zero: v / v_scale below this:
 
 #define SM_UNROLL _Pragma("GCC unroll 8")
 
-// Elimination with column pivoting on A = J diag(qd_max) (6 x N, N = 6 or 7) for A x = [u; 0].
-// The columns are the joints, stored transposed (column j of A is row j of T). Row c takes as
-// pivot its largest entry among the joints not yet pivoted, so the joint left over for N = 7 is
-// the one the others determine best. Gives a particular solution y (A y = [u; 0], the left-over
-// joint at 0) and for N = 7 the null vector b (A b = 0, b = 1 at the left-over joint). False when
-// a pivot is at most kSquarePivotTol times the largest (rank below 6 up to round-off): the
-// simplex decides then.
+// Elimination with column pivoting on A = J diag(qd_max) (6 x N, N = 6 or 7) for A x = [u; 0]
+// (the columns are the joints). Row c takes as pivot its largest entry among the joints not yet
+// pivoted, so the joint left over for N = 7 is the one the others determine best. Gives a
+// particular solution y (A y = [u; 0], the left-over joint at 0) and for N = 7 the null vector b
+// (A b = 0, b = 1 at the left-over joint). False when a pivot is at most kSquarePivotTol times
+// the largest (rank below 6 up to round-off): the simplex decides then.
 //
 // Latency-bound, so: no row swaps (a pivoted joint is masked out of later searches by a +inf
 // penalty), and every update runs over all joints and all six rows (zero multipliers at and
-// above row c) as packed fixed-size vector operations. The extra products only
-// touch entries that are never read again (pivoted joints below their pivot row), and every
-// column is read and written as the same aligned pairs, so no load waits on a failed
-// store-to-load forward (which row swaps by 16-byte copies caused).
+// above row c) as packed fixed-size vector operations. The extra products only touch entries
+// that are never read again (pivoted joints below their pivot row), and every column is read
+// and written as the same aligned pairs, so no load waits on a failed store-to-load forward
+// (which row swaps by 16-byte copies caused).
 template <int N>
 bool omega_zero_eliminate(const Eigen::Ref<const Mat6X>& J_WP,
                           const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,

@@ -311,6 +311,44 @@ TEST(PayloadMap, MatchesPerSampleComputationWithoutDynamics) {
             cell.points[1].omega_free_mps.max + 1e-15);
 }
 
+// Chosen cuboids (out of order, one repeated) and directions give, bit for bit, the whole-map
+// update's cells: samples are evaluated once each in storage order (paired differently than in
+// the whole map) and summarised per chosen cuboid.
+TEST(PayloadMap, CuboidSelectionsEqualTheWholeMap) {
+  MapParams params;
+  params.samples = 1500;
+  const SafetyMap map = build_map(puma(), params);
+  ASSERT_GT(map.cuboids.size(), 4u);
+  PayloadMapOptions all;
+  all.velocities = true;
+  const PayloadMapResult whole = apply_payload(puma(), map, paper_payload(), all);
+  PayloadMapOptions some = all;
+  some.cuboids = {3, 1, 3};
+  some.directions = {4, 0};
+  const PayloadMapResult part = apply_payload(puma(), map, paper_payload(), some);
+  ASSERT_EQ(part.cells.size(), 6u);
+  auto same = [](const Stats& a, const Stats& b) {
+    EXPECT_EQ(a.min, b.min);
+    EXPECT_EQ(a.p05, b.p05);
+    EXPECT_EQ(a.median, b.median);
+    EXPECT_EQ(a.p95, b.p95);
+    EXPECT_EQ(a.max, b.max);
+  };
+  for (const PayloadCell& cell : part.cells) {
+    SCOPED_TRACE(::testing::Message() << "cuboid " << cell.cuboid << " direction " << cell.direction);
+    const PayloadCell& reference = whole.cells[static_cast<std::size_t>(cell.cuboid * 6 + cell.direction)];
+    ASSERT_EQ(reference.cuboid, cell.cuboid);
+    ASSERT_EQ(reference.direction, cell.direction);
+    EXPECT_EQ(cell.count, reference.count);
+    ASSERT_EQ(cell.points.size(), reference.points.size());
+    for (std::size_t p = 0; p < cell.points.size(); ++p) {
+      same(cell.points[p].reflected_mass_kg, reference.points[p].reflected_mass_kg);
+      same(cell.points[p].omega_free_mps, reference.points[p].omega_free_mps);
+      same(cell.points[p].lever_arm_mps, reference.points[p].lever_arm_mps);
+    }
+  }
+}
+
 TEST(PayloadMap, ReferencePointAwayFromTheTipRecomputesTipVelocities) {
   MapParams params;
   params.samples = 300;
