@@ -182,13 +182,15 @@ inline void put(double (&v)[L], const Lane<L>& t) {
   }
 }
 
-// Entry (i, j) of the L matrices m[0..L-1] as one value.
+// Entry (i, j) of the matrices of the L lanes (m1 unused when L = 1) as one value. The lanes'
+// matrices are passed by value (pointers in registers, not reloaded from memory).
 template <int L, class M>
-inline Lane<L> gather(const M* const* m, int i, int j) {
+inline Lane<L> gather(const M* m0, const M* m1, int i, int j) {
   if constexpr (L == 1) {
-    return (*m[0])(i, j);
+    (void)m1;
+    return (*m0)(i, j);
   } else {
-    return Lanes2{(*m[0])(i, j), (*m[1])(i, j)};
+    return Lanes2{(*m0)(i, j), (*m1)(i, j)};
   }
 }
 
@@ -238,15 +240,15 @@ inline void ldl6_part(const T (&S)[6][6], T (&Lf)[6][6], T (&W)[6][6], T (&d_inv
 // B and X_ww, so its three columns are formed and factored first and their divisions overlap
 // with forming the rest.
 template <int L>
-void prepare_kernel(const detail::FactoredPayload& pl, const Mat6* const* X, const Mat3* const* R,
-                    detail::FactoredState<L>& st) {
+void prepare_kernel(const detail::FactoredPayload& pl, const Mat6* X0, const Mat3* R0,
+                    const Mat6* X1, const Mat3* R1, detail::FactoredState<L>& st) {
   using T = Lane<L>;
   const double a = pl.sqrt_mass;
   const double m = a * a;
   T B[3][3], K[3][3], Q[3][3], c[3];
   SM_UNROLL
   for (int i = 0; i < 3; ++i) {
-    const T r0 = gather<L>(R, i, 0), r1 = gather<L>(R, i, 1), r2 = gather<L>(R, i, 2);
+    const T r0 = gather<L>(R0, R1, i, 0), r1 = gather<L>(R0, R1, i, 1), r2 = gather<L>(R0, R1, i, 2);
     SM_UNROLL
     for (int j = 0; j < 3; ++j) B[i][j] = r0 * pl.L_E(0, j) + r1 * pl.L_E(1, j) + r2 * pl.L_E(2, j);
     c[i] = r0 * pl.p_ECm[0] + r1 * pl.p_ECm[1] + r2 * pl.p_ECm[2];
@@ -255,7 +257,7 @@ void prepare_kernel(const detail::FactoredPayload& pl, const Mat6* const* X, con
   SM_UNROLL
   for (int i = 0; i < 3; ++i) {
     SM_UNROLL
-    for (int j = 0; j < 3; ++j) X_ww[i][j] = gather<L>(X, 3 + i, 3 + j);
+    for (int j = 0; j < 3; ++j) X_ww[i][j] = gather<L>(X0, X1, 3 + i, 3 + j);
   }
   // K = B^T X_ww; S_ww = I + K B (lower triangle).
   SM_UNROLL
@@ -280,7 +282,7 @@ void prepare_kernel(const detail::FactoredPayload& pl, const Mat6* const* X, con
     SM_UNROLL
     for (int i = 0; i < 3; ++i) {
       const int i1 = (i + 1) % 3, i2 = (i + 2) % 3;
-      Q[i][j] = gather<L>(X, i, 3 + j) - (c[i1] * X_ww[i2][j] - c[i2] * X_ww[i1][j]);
+      Q[i][j] = gather<L>(X0, X1, i, 3 + j) - (c[i1] * X_ww[i2][j] - c[i2] * X_ww[i1][j]);
     }
   }
   SM_UNROLL
@@ -298,7 +300,7 @@ void prepare_kernel(const detail::FactoredPayload& pl, const Mat6* const* X, con
     SM_UNROLL
     for (int i = j; i < 3; ++i) {
       const int i1 = (i + 1) % 3, i2 = (i + 2) % 3;
-      const T p = gather<L>(X, i, j) - (c[i1] * gather<L>(X, 3 + i2, j) - c[i2] * gather<L>(X, 3 + i1, j));
+      const T p = gather<L>(X0, X1, i, j) - (c[i1] * gather<L>(X0, X1, 3 + i2, j) - c[i2] * gather<L>(X0, X1, 3 + i1, j));
       const T qh = Q[i][j1] * c[j2] - Q[i][j2] * c[j1];
       S[3 + i][3 + j] = (i == j ? 1.0 : 0.0) + m * (p + qh);
     }
@@ -309,7 +311,7 @@ void prepare_kernel(const detail::FactoredPayload& pl, const Mat6* const* X, con
   SM_UNROLL
   for (int i = 0; i < 6; ++i) {
     SM_UNROLL
-    for (int j = 0; j < 6; ++j) put<L>(st.X[i][j], gather<L>(X, i, j));
+    for (int j = 0; j < 6; ++j) put<L>(st.X[i][j], gather<L>(X0, X1, i, j));
   }
   SM_UNROLL
   for (int i = 0; i < 3; ++i) {
@@ -330,8 +332,8 @@ void prepare_kernel(const detail::FactoredPayload& pl, const Mat6* const* X, con
   for (int i = 0; i < 6; ++i) put<L>(st.S_d_inv[i], d_inv[i]);
   // X_vv is PSD, so its largest entry is on the diagonal.
   for (int l = 0; l < L; ++l) {
-    st.scale_vv[l] = std::max(std::max(std::abs((*X[l])(0, 0)), std::abs((*X[l])(1, 1))),
-                              std::abs((*X[l])(2, 2)));
+    const Mat6& X_l = l == 0 ? *X0 : *X1;
+    st.scale_vv[l] = std::max(std::max(std::abs(X_l(0, 0)), std::abs(X_l(1, 1))), std::abs(X_l(2, 2)));
   }
 }
 
@@ -485,9 +487,7 @@ ReflectedMass from_denominator(double denominator, double scale_vv) {
 }  // namespace
 
 void ExactPayloadUpdate::prepare(const Mat6& X, const Mat3& R_WE) {
-  const Mat6* Xs[1] = {&X};
-  const Mat3* Rs[1] = {&R_WE};
-  prepare_kernel<1>(payload_, Xs, Rs, state_);
+  prepare_kernel<1>(payload_, &X, &R_WE, nullptr, nullptr, state_);
 }
 
 ReflectedMass ExactPayloadUpdate::mass(const Vec3& u, const Vec3& r_W) const {
@@ -537,9 +537,7 @@ Mat6 ExactPayloadUpdate::X_star() const {
 
 void ExactPayloadUpdatePair::prepare(const Mat6& X0, const Mat3& R_WE0, const Mat6& X1,
                                      const Mat3& R_WE1) {
-  const Mat6* Xs[2] = {&X0, &X1};
-  const Mat3* Rs[2] = {&R_WE0, &R_WE1};
-  prepare_kernel<2>(payload_, Xs, Rs, state_);
+  prepare_kernel<2>(payload_, &X0, &R_WE0, &X1, &R_WE1, state_);
 }
 
 std::array<ReflectedMass, 2> ExactPayloadUpdatePair::mass(const Vec3& u, const Vec3& r_W0,
