@@ -143,6 +143,19 @@ PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const P
   for (int j = 0; j < Ds; ++j) {
     u_of[static_cast<std::size_t>(j)] = map.params.directions[static_cast<std::size_t>(directions[static_cast<std::size_t>(j)])];
   }
+  // Every velocity LP is symmetric under qd -> -qd, so along -u it has the optimum it has along
+  // u (with -qd*), and the lever arm of -qd* along -u is that of qd* along u. mirror_of[j] is an
+  // earlier chosen direction exactly opposite to direction j (-1 if none): its velocities are
+  // reused (the default directions +-x, +-y, +-z halve the linear programs).
+  std::vector<int> mirror_of(static_cast<std::size_t>(Ds), -1);
+  for (int j = 0; j < Ds; ++j) {
+    for (int i = 0; i < j && mirror_of[static_cast<std::size_t>(j)] < 0; ++i) {
+      if (u_of[static_cast<std::size_t>(i)] == -u_of[static_cast<std::size_t>(j)] &&
+          mirror_of[static_cast<std::size_t>(i)] < 0) {
+        mirror_of[static_cast<std::size_t>(j)] = i;
+      }
+    }
+  }
   const int threads = options.threads > 0
                           ? options.threads
                           : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
@@ -216,6 +229,21 @@ PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const P
           const Vec3& u = u_of[static_cast<std::size_t>(j)];
           const std::size_t stored = k * static_cast<std::size_t>(D) + static_cast<std::size_t>(d);
           const std::size_t at = row + static_cast<std::size_t>(j * P);
+          if (const int mirror = mirror_of[static_cast<std::size_t>(j)]; mirror >= 0) {
+            const std::size_t from = row + static_cast<std::size_t>(mirror * P);
+            for (int p = 0; p < P; ++p) {
+              zero[at + static_cast<std::size_t>(p)] = zero[from + static_cast<std::size_t>(p)];
+              free[at + static_cast<std::size_t>(p)] = free[from + static_cast<std::size_t>(p)];
+              lever[at + static_cast<std::size_t>(p)] = lever[from + static_cast<std::size_t>(p)];
+            }
+            if (reference_is_tip) {  // the stored tip figures of this direction itself
+              zero[at] = map.omega_zero_mps[stored];
+              free[at] = map.omega_free_mps[stored];
+              lever[at] = free[at];
+              for (int p = 1; p < P; ++p) zero[at + static_cast<std::size_t>(p)] = zero[at];
+            }
+            continue;
+          }
           if (tip_needed) tip = solver.omega_free(ws.J_WE, qd_max, u);
           zero[at] = reference_is_tip ? map.omega_zero_mps[stored]
                                       : solver.omega_zero(ws.J_WE, qd_max, u).velocity_mps;

@@ -349,6 +349,41 @@ TEST(PayloadMap, CuboidSelectionsEqualTheWholeMap) {
   }
 }
 
+// Opposite directions share their velocity LPs (the LPs are symmetric under qd -> -qd): -x
+// chosen together with +x gives what -x alone gives, to LP round-off (1e-12 m/s), and the same
+// masses bit for bit. Also with a reference point away from the tip (tip LPs recomputed).
+TEST(PayloadMap, OppositeDirectionsShareTheirLinearPrograms) {
+  for (const Vec3& p_ER : {Vec3(Vec3::Zero()), Vec3(0.0, 0.0, 0.2)}) {
+    MapParams params;
+    params.samples = 400;
+    params.p_ER = p_ER;
+    const SafetyMap map = build_map(puma(), params);
+    PayloadMapOptions both, alone;
+    both.velocities = alone.velocities = true;
+    both.directions = {0, 1};  // +x, -x
+    alone.directions = {1};
+    const PayloadMapResult a = apply_payload(puma(), map, paper_payload(), both);
+    const PayloadMapResult b = apply_payload(puma(), map, paper_payload(), alone);
+    ASSERT_EQ(a.cells.size(), 2 * b.cells.size());
+    for (std::size_t c = 0; c < b.cells.size(); ++c) {
+      const PayloadCell& mirrored = a.cells[2 * c + 1];
+      const PayloadCell& direct = b.cells[c];
+      ASSERT_EQ(mirrored.direction, 1);
+      for (std::size_t p = 0; p < direct.points.size(); ++p) {
+        SCOPED_TRACE(::testing::Message() << "cell " << c << " point " << p);
+        const PointSummary& m = mirrored.points[p];
+        const PointSummary& d = direct.points[p];
+        EXPECT_EQ(m.reflected_mass_kg.median, d.reflected_mass_kg.median);
+        EXPECT_NEAR(m.omega_zero_mps.median, d.omega_zero_mps.median, 1e-12);
+        EXPECT_NEAR(m.omega_free_mps.min, d.omega_free_mps.min, 1e-12);
+        EXPECT_NEAR(m.omega_free_mps.max, d.omega_free_mps.max, 1e-12);
+        EXPECT_NEAR(m.lever_arm_mps.median, d.lever_arm_mps.median, 1e-12);
+        EXPECT_NEAR(m.lever_arm_mps.min, d.lever_arm_mps.min, 1e-12);
+      }
+    }
+  }
+}
+
 TEST(PayloadMap, ReferencePointAwayFromTheTipRecomputesTipVelocities) {
   MapParams params;
   params.samples = 300;
