@@ -114,7 +114,7 @@ class ExactPayloadUpdate {
 
 /// ExactPayloadUpdate for two configurations at once (0 and 1): the same arithmetic in two-lane
 /// vector code (one SSE register holds both configurations' values), so each result is bit for
-/// bit the single update's, at about 1.6 times its throughput (docs/payload.md). For batches
+/// bit the single update's, at about 1.7 times its throughput (docs/payload.md). For batches
 /// such as whole-map updates. No allocation.
 class ExactPayloadUpdatePair {
  public:
