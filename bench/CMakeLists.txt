@@ -10,3 +10,5 @@ foreach(source IN LISTS sources)
   target_compile_definitions(${name} PRIVATE SAFETYMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   safetymap_warnings(${name})
 endforeach()
+# QueryPoint's handler without gRPC needs the server library.
+target_link_libraries(query_bench PRIVATE safetymap_server)

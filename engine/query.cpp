@@ -79,7 +79,7 @@ QueryResult query(const Model& model, Workspace& ws, VelocitySolver& solver,
   Mat6 X_star = ws.X;
   if (request.payload) {
     X_star = exact_update(ws.X, payload_spatial_inertia(*request.payload, ws.X_WE.R));
-    out.method = payload_tip_mass(ws.X, model.dof(), *request.payload, ws.X_WE.R, u,
+    out.method = payload_tip_mass(ws.X, X_star, model.dof(), *request.payload, ws.X_WE.R, u,
                                   request.method);
   } else {
     out.method.method = request.method;

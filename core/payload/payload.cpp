@@ -617,9 +617,14 @@ Mat3 point_mass_update_vv(const Mat6& X, double mass_kg) {
 
 MethodMass payload_tip_mass(const Mat6& X, int dof, const Payload& payload, const Mat3& R_WE,
                             const Vec3& u, UpdateMethod method) {
+  return payload_tip_mass(X, exact_update(X, payload_spatial_inertia(payload, R_WE)), dof, payload,
+                          R_WE, u, method);
+}
+
+MethodMass payload_tip_mass(const Mat6& X, const Mat6& X_star, int dof, const Payload& payload,
+                            const Mat3& R_WE, const Vec3& u, UpdateMethod method) {
   MethodMass out;
   out.method = method;
-  const Mat6 X_star = exact_update(X, payload_spatial_inertia(payload, R_WE));
   out.exact_mass = reflected_mass(X_star, u);
   switch (method) {
     case UpdateMethod::kExact: out.method_mass = out.exact_mass; break;

@@ -167,6 +167,9 @@ struct MethodMass {
 /// (kFromScratch is not a closed-form law: use attach_payload instead).
 MethodMass payload_tip_mass(const Mat6& X, int dof, const Payload& payload, const Mat3& R_WE,
                             const Vec3& u, UpdateMethod method);
+/// The same with X* = exact_update(X, C) already at hand (its exact law is not evaluated again).
+MethodMass payload_tip_mass(const Mat6& X, const Mat6& X_star, int dof, const Payload& payload,
+                            const Mat3& R_WE, const Vec3& u, UpdateMethod method);
 
 /// A new model with the payload rigidly fixed to the tip body (reference for from_scratch).
 Model attach_payload(const Model& model, const Payload& payload);
