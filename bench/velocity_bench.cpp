@@ -57,6 +57,13 @@ std::vector<Problem> make_problems(OmegaConstraint omega, int n) {
     p.u = Vec3(normal(rng), normal(rng), normal(rng)).normalized();
     p.axis = Vec3(normal(rng), normal(rng), normal(rng)).normalized();
     MatX rows = omega == OmegaConstraint::kZero ? MatX(p.J) : MatX(p.J.topRows<3>());
+    if (omega == OmegaConstraint::kAxis) {  // angular velocity along the axis: none along e1, e2
+      const Vec3 e1 = p.axis.unitOrthogonal();
+      const Vec3 e2 = p.axis.cross(e1);
+      rows.conservativeResize(5, Eigen::NoChange);
+      rows.row(3) = e1.transpose() * p.J.bottomRows<3>();
+      rows.row(4) = e2.transpose() * p.J.bottomRows<3>();
+    }
     Eigen::VectorXd b = Eigen::VectorXd::Zero(rows.rows());
     b.head<3>() = p.u;
     MatX C(rows.rows(), n + 1);
@@ -212,7 +219,8 @@ int main(int argc, char** argv) {
   using safetymap::OmegaConstraint;
   for (int n : {6, 7}) {
     for (auto [name, omega] : {std::pair{"omega_zero", OmegaConstraint::kZero},
-                               std::pair{"omega_free", OmegaConstraint::kFree}}) {
+                               std::pair{"omega_free", OmegaConstraint::kFree},
+                               std::pair{"omega_axis", OmegaConstraint::kAxis}}) {
       benchmark::RegisterBenchmark(("ours/" + std::string(name)).c_str(), safetymap::BM_Ours, omega,
                                    true)
           ->Arg(n);
@@ -223,8 +231,6 @@ int main(int argc, char** argv) {
                                    omega)
           ->Arg(n);
     }
-    benchmark::RegisterBenchmark("ours/omega_axis", safetymap::BM_Ours, OmegaConstraint::kAxis, true)
-        ->Arg(n);
     benchmark::RegisterBenchmark("ours/all_modes", safetymap::BM_AllModes)->Arg(n);
     benchmark::RegisterBenchmark("ours/pseudo_inverse", safetymap::BM_PseudoInverse)->Arg(n);
     benchmark::RegisterBenchmark("ours/worst_case", safetymap::BM_WorstCase)->Arg(n);

@@ -125,46 +125,48 @@ void finish(const Eigen::Ref<const Mat6X>& J_WP, const Eigen::Ref<const Eigen::V
 // whenever its preconditions are not met clearly; the caller then runs the simplex, so both
 // paths solve the same linear program.
 constexpr double kSquarePivotTol = 1e-8;  // omega_zero, n = 6, 7: smallest pivot / largest
-constexpr double kGramRankTol = 1e-15;    // omega_free: det(A A^T) / (tr / 3)^3, A = J_P,v diag(qd_max)
+constexpr double kGramRankTol =
+    1e-15;  // omega_free: det(A A^T) / (tr / 3)^3, A = J_P,v diag(qd_max)
 constexpr double kDegenerateTol = 1e-9;   // omega_free: |a_k . lambda| / (|a_k| |lambda|) ties
 constexpr double kPrimalTol = 1e-9;       // closed forms: recovered |x| and residual slack
 constexpr int kDualVertexMaxDof = 12;     // beyond this the simplex is cheaper
+constexpr double kNullRoundOff = 1e-12;   // pair dual: |b_k| / max |b| below this is zero
 constexpr double kClosedMinSpeed = 1e-6;  // omega_zero: v / v_scale below this: the simplex
                                           // decides (near-unreachable, round-off dominated)
 
 #define SM_UNROLL _Pragma("GCC unroll 8")
 
-// Elimination with column pivoting on A = J diag(qd_max) (6 x N, N = 6 or 7) for A x = [u; 0]
-// (the columns are the joints). Row c takes as pivot its largest entry among the joints not yet
-// pivoted, so the joint left over for N = 7 is the one the others determine best. Gives a
-// particular solution y (A y = [u; 0], the left-over joint at 0) and for N = 7 the null vector b
-// (A b = 0, b = 1 at the left-over joint). False when a pivot is at most kSquarePivotTol times
-// the largest (rank below 6 up to round-off): the simplex decides then.
+// Elimination with column pivoting on the M x N constraint matrix A (the columns are the
+// joints, scaled by their limits: omega_zero A = J diag(qd_max), M = 6; omega_axis the rows
+// J_P,v, e1^T J_w, e2^T J_w, M = 5) for A x = e (e = [u; 0]). Row c takes as pivot its largest
+// entry among the joints not yet pivoted, so the joint left over for N = M + 1 is the one the
+// others determine best. Gives a particular solution y (A y = e, the left-over joint at 0) and
+// for N = M + 1 the null vector b (A b = 0, b = 1 at the left-over joint). False when a pivot is
+// at most kSquarePivotTol times the largest (rank below M up to round-off): the simplex decides.
 //
 // Latency-bound, so: no row swaps (a pivoted joint is masked out of later searches by a +inf
-// penalty), and every update runs over all joints and all six rows (zero multipliers at and
+// penalty), and every update runs over all joints and all M rows (zero multipliers at and
 // above row c) as packed fixed-size vector operations. The extra products only touch entries
 // that are never read again (pivoted joints below their pivot row), and every column is read
 // and written as the same aligned pairs, so no load waits on a failed store-to-load forward
-// (which row swaps by 16-byte copies caused).
-template <int N>
-bool omega_zero_eliminate(const Eigen::Ref<const Mat6X>& J_WP,
-                          const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
-                          double (&y)[N], double (&b)[N]) {
-  // Column j of T is joint j's column of A; fixed-size 6-vector operations (packed, unrolled).
+// (which row swaps by 16-byte copies caused). fill(T) writes A into the local T.
+// Stored as six rows: rows M..5 of A are zero (never pivoted, their updates stay zero), so every
+// column op is on packed 6-vectors; e = [u; 0].
+template <int M, int N, class Fill>
+bool eliminate(const Fill& fill, const Vec3& u, double (&y)[N], double (&b)[N]) {
+  static_assert(M <= 6 && (N == M || N == M + 1));
   Eigen::Matrix<double, 6, N> T;
+  fill(T);
   Vec6 e;
   e << u, Vec3::Zero();
-  SM_UNROLL
-  for (int j = 0; j < N; ++j) T.col(j) = J_WP.col(j) * qd_max[j];
-  int joint[6];  // joint[c]: the joint pivoted on row c
-  double inv_pivot[6];
+  int joint[M];  // joint[c]: the joint pivoted on row c
+  double inv_pivot[M];
   double penalty[N];  // 0 while joint j may still pivot, +inf after: masks it out of the search
   SM_UNROLL
   for (int j = 0; j < N; ++j) penalty[j] = 0.0;
   double largest = 0.0, smallest = kInf;
   SM_UNROLL
-  for (int c = 0; c < 6; ++c) {
+  for (int c = 0; c < M; ++c) {
     // The largest |A(c, j)| over the joints not yet pivoted. The compiler makes this a tree of
     // predicted branches, which measured faster than branch-free selections (bit masks, cmov):
     // the division and the update then start on the predicted pivot.
@@ -191,17 +193,17 @@ bool omega_zero_eliminate(const Eigen::Ref<const Mat6X>& J_WP,
     e -= f * e[c];
   }
   if (!(smallest > kSquarePivotTol * largest)) return false;  // also false for NaN
-  // Back substitution, U(r, c) = T(r, joint[c]): U y = e and, for N = 7, U b = -(the left-over
-  // joint's column).
-  int left_over = 0;  // the joint never pivoted (N = 7)
+  // Back substitution, U(r, c) = T(r, joint[c]): U y = e and, for N = M + 1, U b = -(the left-
+  // over joint's column).
+  int left_over = 0;  // the joint never pivoted (N = M + 1)
   SM_UNROLL
   for (int j = 0; j < N; ++j) left_over = penalty[j] == 0.0 ? j : left_over;
-  double yp[6], bp[6];
+  double yp[M], bp[M];
   SM_UNROLL
-  for (int r = 5; r >= 0; --r) {
-    double vy = e[r], vb = N > 6 ? -T(r, left_over) : 0.0;
+  for (int r = M - 1; r >= 0; --r) {
+    double vy = e[r], vb = N > M ? -T(r, left_over) : 0.0;
     SM_UNROLL
-    for (int c = r + 1; c < 6; ++c) {
+    for (int c = r + 1; c < M; ++c) {
       const double U_rc = T(r, joint[c]);
       vy -= U_rc * yp[c];
       vb -= U_rc * bp[c];
@@ -210,31 +212,124 @@ bool omega_zero_eliminate(const Eigen::Ref<const Mat6X>& J_WP,
     bp[r] = vb * inv_pivot[r];
   }
   SM_UNROLL
-  for (int c = 0; c < 6; ++c) {
+  for (int c = 0; c < M; ++c) {
     y[joint[c]] = yp[c];
     b[joint[c]] = bp[c];
   }
-  if constexpr (N > 6) {
+  if constexpr (N > M) {
     y[left_over] = 0.0;
     b[left_over] = 1.0;
   }
   return true;
 }
 
-// omega_zero with six or seven joints and J of rank 6 (docs/velocity.md, "Closed forms").
-// Six: J qd = [v u; 0] fixes the direction of x = qd / qd_max: x = v y, v = 1 / max_i |y_i|.
-// Seven: x = v y + t b, so the LP is max v subject to |v y_i + t b_i| <= 1 in (v, t). Its dual,
+// Fills A = J diag(qd_max): joint j's column scaled by its limit.
+template <int N>
+auto scaled_columns(const Eigen::Ref<const Mat6X>& J_WP,
+                    const Eigen::Ref<const Eigen::VectorXd>& qd_max) {
+  return [&](Eigen::Matrix<double, 6, N>& A) {
+    SM_UNROLL
+    for (int j = 0; j < N; ++j) A.col(j) = J_WP.col(j) * qd_max[j];
+  };
+}
+
+// The LP max v subject to |v y_i + t b_i| <= 1 in (v, t), for x = v y + t b. Its dual,
 // min |lambda|_1 subject to sum lambda_i y_i = 1 and sum lambda_i b_i = 0, has an optimal vertex
 // on two joints i, j: v = min over i < j of (|b_i| + |b_j|) / |y_i b_j - y_j b_i|. At that pair
 // both constraints are tight with the signs of lambda (complementary slackness), which gives
-// (v, t); the point is checked feasible (else, e.g. at a tie on an edge, the simplex decides).
+// (v, t); at a tie (an optimal edge) any t of the feasible interval at that v. Returns x (within
+// 1e-9 of the box: the caller clamps it) and v, or false when no point is clearly feasible or v
+// is below kClosedMinSpeed v_scale: the simplex decides then.
+template <int N>
+bool best_pair_point(const double (&y)[N], const double (&b_in)[N], double v_scale, double& v,
+                     double (&x)[N]) {
+  // Entries of b at round-off level (at most kNullRoundOff of its largest, which is >= 1) are
+  // zero: a joint the null motion does not move (e.g. a wrist-partitioned arm's first three) must
+  // not pair with another such joint (0 / 0 in the ratio). The residual check covers the change.
+  double b[N], b_largest = 0.0;
+  SM_UNROLL
+  for (int k = 0; k < N; ++k) b_largest = std::max(b_largest, std::abs(b_in[k]));
+  SM_UNROLL
+  for (int k = 0; k < N; ++k) b[k] = std::abs(b_in[k]) <= kNullRoundOff * b_largest ? 0.0 : b_in[k];
+  // The best dual pair, compared without divisions (num / den < best_num / best_den), in three
+  // independent running minima (pairs by i mod 3) so that the comparisons overlap.
+  double best_num[3] = {1.0, 1.0, 1.0}, best_den[3] = {0.0, 0.0, 0.0};
+  int best_pair[3] = {-1, -1, -1};  // i * N + j
+  SM_UNROLL
+  for (int i = 0; i < N; ++i) {
+    SM_UNROLL
+    for (int j = i + 1; j < N; ++j) {
+      const int g = i % 3;
+      const double num = std::abs(b[i]) + std::abs(b[j]);
+      const double den = std::abs(y[i] * b[j] - y[j] * b[i]);
+      const bool better = num * best_den[g] < best_num[g] * den;
+      best_num[g] = better ? num : best_num[g];
+      best_den[g] = better ? den : best_den[g];
+      best_pair[g] = better ? i * N + j : best_pair[g];
+    }
+  }
+  SM_UNROLL
+  for (int g = 1; g < 3; ++g) {
+    if (best_num[g] * best_den[0] < best_num[0] * best_den[g]) {
+      best_num[0] = best_num[g];
+      best_den[0] = best_den[g];
+      best_pair[0] = best_pair[g];
+    }
+  }
+  const int best_i = best_pair[0] < 0 ? -1 : best_pair[0] / N;
+  const int best_j = best_pair[0] % N;
+  if (best_i < 0 || !(best_den[0] > 0.0) || !std::isfinite(best_num[0])) return false;
+  const int i = best_i, j = best_j;
+  const double det = y[i] * b[j] - y[j] * b[i];
+  // lambda_i = b_j / det, lambda_j = -b_i / det; x_i = sign(lambda_i), x_j = sign(lambda_j).
+  const double s_i = b[j] / det >= 0.0 ? 1.0 : -1.0;
+  const double s_j = -b[i] / det >= 0.0 ? 1.0 : -1.0;
+  v = best_num[0] / best_den[0];
+  const double t = (y[i] * s_j - y[j] * s_i) / det;
+  if (!(std::isfinite(v) && v > kClosedMinSpeed * v_scale)) return false;
+  bool feasible = true;
+  SM_UNROLL
+  for (int k = 0; k < N; ++k) {
+    x[k] = v * y[k] + t * b[k];
+    feasible = feasible && std::abs(x[k]) <= 1.0 + kPrimalTol;
+  }
+  if (feasible) {
+    x[i] = s_i;
+    x[j] = s_j;
+    return true;
+  }
+  // A tie: lambda_j = 0 (b_i = 0) or an optimal edge, so the pair's signs do not fix t. At the
+  // optimal v every t in the intersection of |v y_k + t b_k| <= 1 is optimal: take its lower end
+  // (a vertex: that joint saturates too), or its middle if round-off emptied it.
+  double t_lo = -kInf, t_hi = kInf;
+  SM_UNROLL
+  for (int k = 0; k < N; ++k) {
+    if (b[k] == 0.0) continue;
+    const double a = (-1.0 - v * y[k]) / b[k], c = (1.0 - v * y[k]) / b[k];
+    t_lo = std::max(t_lo, std::min(a, c));
+    t_hi = std::min(t_hi, std::max(a, c));
+  }
+  const double t_edge = t_lo <= t_hi ? t_lo : 0.5 * (t_lo + t_hi);
+  if (!std::isfinite(t_edge)) return false;
+  feasible = true;
+  SM_UNROLL
+  for (int k = 0; k < N; ++k) {
+    x[k] = v * y[k] + t_edge * b[k];
+    feasible = feasible && std::abs(x[k]) <= 1.0 + kPrimalTol;
+  }
+  return feasible;
+}
+
+// omega_zero with six or seven joints and J of rank 6 (docs/velocity.md, "Closed forms").
+// Six: J qd = [v u; 0] fixes the direction of x = qd / qd_max: x = v y, v = 1 / max_i |y_i|.
+// Seven: x = v y + t b, a two-variable LP (best_pair_point); the point is checked feasible.
 bool omega_zero_closed_form(const Eigen::Ref<const Mat6X>& J_WP,
                             const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
                             double v_scale, VelocityResult& result) {
   const int n = static_cast<int>(J_WP.cols());
   if (n == 6) {
     double y[6], b[6];
-    if (!omega_zero_eliminate<6>(J_WP, qd_max, u, y, b)) return false;
+    if (!eliminate<6, 6>(scaled_columns<6>(J_WP, qd_max), u, y, b)) return false;
     double largest = 0.0;
     SM_UNROLL
     for (int i = 0; i < 6; ++i) largest = std::max(largest, std::abs(y[i]));
@@ -249,53 +344,9 @@ bool omega_zero_closed_form(const Eigen::Ref<const Mat6X>& J_WP,
     return true;
   }
   if (n != 7) return false;
-  double y[7], b[7];
-  if (!omega_zero_eliminate<7>(J_WP, qd_max, u, y, b)) return false;
-  // The best dual pair, compared without divisions (num / den < best_num / best_den), in three
-  // independent running minima (pairs by i mod 3) so that the comparisons overlap.
-  double best_num[3] = {1.0, 1.0, 1.0}, best_den[3] = {0.0, 0.0, 0.0};
-  int best_pair[3] = {-1, -1, -1};  // i * 7 + j
-  SM_UNROLL
-  for (int i = 0; i < 7; ++i) {
-    SM_UNROLL
-    for (int j = i + 1; j < 7; ++j) {
-      const int g = i % 3;
-      const double num = std::abs(b[i]) + std::abs(b[j]);
-      const double den = std::abs(y[i] * b[j] - y[j] * b[i]);
-      const bool better = num * best_den[g] < best_num[g] * den;
-      best_num[g] = better ? num : best_num[g];
-      best_den[g] = better ? den : best_den[g];
-      best_pair[g] = better ? i * 7 + j : best_pair[g];
-    }
-  }
-  SM_UNROLL
-  for (int g = 1; g < 3; ++g) {
-    if (best_num[g] * best_den[0] < best_num[0] * best_den[g]) {
-      best_num[0] = best_num[g];
-      best_den[0] = best_den[g];
-      best_pair[0] = best_pair[g];
-    }
-  }
-  const int best_i = best_pair[0] < 0 ? -1 : best_pair[0] / 7;
-  const int best_j = best_pair[0] % 7;
-  if (best_i < 0 || !(best_den[0] > 0.0) || !std::isfinite(best_num[0])) return false;
-  const int i = best_i, j = best_j;
-  const double det = y[i] * b[j] - y[j] * b[i];
-  // lambda_i = b_j / det, lambda_j = -b_i / det; x_i = sign(lambda_i), x_j = sign(lambda_j).
-  const double s_i = b[j] / det >= 0.0 ? 1.0 : -1.0;
-  const double s_j = -b[i] / det >= 0.0 ? 1.0 : -1.0;
-  const double v = best_num[0] / best_den[0];
-  const double t = (y[i] * s_j - y[j] * s_i) / det;
-  double x[7];
-  bool feasible = std::isfinite(v) && v > kClosedMinSpeed * v_scale;
-  SM_UNROLL
-  for (int k = 0; k < 7; ++k) {
-    x[k] = v * y[k] + t * b[k];
-    feasible = feasible && std::abs(x[k]) <= 1.0 + kPrimalTol;
-  }
-  if (!feasible) return false;
-  x[i] = s_i;
-  x[j] = s_j;
+  double y[7], b[7], x[7], v = 0.0;
+  if (!eliminate<6, 7>(scaled_columns<7>(J_WP, qd_max), u, y, b)) return false;
+  if (!best_pair_point<7>(y, b, v_scale, v, x)) return false;
   // The residual of J qd = [v u; 0] against the speed scale (round-off of the elimination).
   Vec6 residual;
   residual << -v * u, Vec3::Zero();
@@ -307,6 +358,50 @@ bool omega_zero_closed_form(const Eigen::Ref<const Mat6X>& J_WP,
   if (!(residual.norm() <= kPrimalTol * v_scale)) return false;
   SM_UNROLL
   for (int k = 0; k < 7; ++k) result.joint_velocity[k] = x[k] * qd_max[k];
+  finish(J_WP, qd_max, u, v, v_scale, result);
+  return true;
+}
+
+// omega_axis with six joints and rank-5 constraints: the rows J_P,v, e1^T J_w, e2^T J_w (e1, e2
+// orthonormal, both orthogonal to the axis, as in the simplex) leave x = v y + t b, the same
+// two-variable LP as omega_zero with seven joints. The point is checked against both residuals:
+// the linear rows to kPrimalTol v_scale, the angular ones to kPrimalTol w_scale.
+bool omega_axis_closed_form(const Eigen::Ref<const Mat6X>& J_WP,
+                            const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
+                            const Vec3& axis, double v_scale, VelocityResult& result) {
+  if (J_WP.cols() != 6) return false;
+  const Vec3 e1 = axis.unitOrthogonal();
+  const Vec3 e2 = axis.cross(e1);
+  Eigen::Matrix<double, 6, 6> A;  // rows: J_P,v, e1^T J_w, e2^T J_w, 0 (scaled by qd_max)
+  double w_scale = 0.0;           // sum_j |J_w column j|_1 qd_max_j, the scale of the angular rows
+  SM_UNROLL
+  for (int j = 0; j < 6; ++j) {
+    const double q = qd_max[j];
+    const Vec3 w = J_WP.col(j).tail<3>() * q;
+    A(0, j) = J_WP(0, j) * q;
+    A(1, j) = J_WP(1, j) * q;
+    A(2, j) = J_WP(2, j) * q;
+    A(3, j) = e1.dot(w);
+    A(4, j) = e2.dot(w);
+    A(5, j) = 0.0;
+    w_scale += std::abs(w[0]) + std::abs(w[1]) + std::abs(w[2]);
+  }
+  double y[6], b[6], x[6], v = 0.0;
+  if (!eliminate<5, 6>([&](Eigen::Matrix<double, 6, 6>& T) { T = A; }, u, y, b)) return false;
+  if (!best_pair_point<6>(y, b, v_scale, v, x)) return false;
+  Vec6 residual;
+  residual << -v * u, Vec3::Zero();
+  SM_UNROLL
+  for (int k = 0; k < 6; ++k) {
+    x[k] = std::clamp(x[k], -1.0, 1.0);
+    residual += A.col(k) * x[k];
+  }
+  if (!(residual.head<3>().norm() <= kPrimalTol * v_scale) ||
+      !(residual.segment<2>(3).norm() <= kPrimalTol * w_scale)) {
+    return false;
+  }
+  SM_UNROLL
+  for (int k = 0; k < 6; ++k) result.joint_velocity[k] = x[k] * qd_max[k];
   finish(J_WP, qd_max, u, v, v_scale, result);
   return true;
 }
@@ -423,7 +518,8 @@ bool omega_free_dual_vertices(const Eigen::Ref<const Mat6X>& J_WP,
     for (int f = 0; f < 3; ++f) x[joints[f]] += t * w[f];
     if (std::abs(x[tied]) > 1.0 + kPrimalTol) return false;
   }
-  if (std::abs(x[best_i]) > 1.0 + kPrimalTol || std::abs(x[best_j]) > 1.0 + kPrimalTol) return false;
+  if (std::abs(x[best_i]) > 1.0 + kPrimalTol || std::abs(x[best_j]) > 1.0 + kPrimalTol)
+    return false;
   Vec3 residual = -v * u;
   for (int k = 0; k < n; ++k) residual += a[k] * x[k];
   if (residual.norm() > kPrimalTol * v_scale) return false;
@@ -608,6 +704,10 @@ VelocityResult VelocitySolver::solve_unchecked(OmegaConstraint omega,
     }
     if (omega == OmegaConstraint::kFree &&
         omega_free_dual_vertices(J_WP, qd_max, u, v_scale, result)) {
+      return result;
+    }
+    if (omega == OmegaConstraint::kAxis &&
+        omega_axis_closed_form(J_WP, qd_max, u, axis, v_scale, result)) {
       return result;
     }
   }

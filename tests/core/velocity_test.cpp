@@ -790,7 +790,6 @@ TEST(VelocityInput, MessagesNameTheFieldAndValue) {
   EXPECT_THAT(message(lever_arm(J_nan, tip, u)), HasSubstr("J_P(2, 1) = nan is not finite"));
 }
 
-
 // ---- closed forms against the simplex -----------------------------------------------------
 
 // omega_zero with six joints and omega_free with a rank-3 J_P,v have closed forms; the solver
@@ -800,29 +799,33 @@ TEST(VelocityClosedForms, AgreeWithTheSimplex) {
   std::mt19937 rng(4242);
   VelocitySolver closed, simplex;
   simplex.use_closed_forms(false);
-  int closed_zero = 0, closed_free = 0, cases = 0;
+  int closed_zero = 0, closed_free = 0, closed_axis = 0, cases = 0;
   for (int trial = 0; trial < 400; ++trial) {
     const int n = 3 + trial % 10;  // 3..12
     const Mat6X J = random_chain_jacobian(rng, n);
     const Eigen::VectorXd qd_max = random_limits(rng, n);
     const Vec3 u = random_unit(rng);
-    for (OmegaConstraint omega : {OmegaConstraint::kZero, OmegaConstraint::kFree}) {
-      SCOPED_TRACE(::testing::Message() << "trial=" << trial << " n=" << n << " "
-                                        << to_string(omega));
-      const VelocityResult a = closed.solve(omega, J, qd_max, u);
-      const VelocityResult b = simplex.solve(omega, J, qd_max, u);
+    const Vec3 axis = random_unit(rng);
+    for (OmegaConstraint omega : kModes) {
+      SCOPED_TRACE(::testing::Message()
+                   << "trial=" << trial << " n=" << n << " " << to_string(omega));
+      const VelocityResult a = closed.solve(omega, J, qd_max, u, axis);
+      const VelocityResult b = simplex.solve(omega, J, qd_max, u, axis);
       ASSERT_EQ(a.status, b.status) << a.message << b.message;
       expect_rel_near(a.velocity_mps, b.velocity_mps, 1e-10, "v");
-      expect_feasible(omega, J, qd_max, u, Vec3::UnitZ(), a);
+      expect_feasible(omega, J, qd_max, u, axis, a);
       ++cases;
       if (a.iterations == 0 && b.iterations > 0) {
-        (omega == OmegaConstraint::kZero ? closed_zero : closed_free)++;
+        (omega == OmegaConstraint::kZero   ? closed_zero
+         : omega == OmegaConstraint::kFree ? closed_free
+                                           : closed_axis)++;
       }
     }
   }
-  EXPECT_EQ(cases, 800);
+  EXPECT_EQ(cases, 1200);
   EXPECT_GT(closed_zero, 30);   // of 40 six-joint cases
   EXPECT_GT(closed_free, 350);  // of 400
+  EXPECT_GT(closed_axis, 30);   // of 40 six-joint cases
 }
 
 // Rank-deficient and tied problems leave the closed forms for the simplex: the integer
@@ -833,18 +836,19 @@ TEST(VelocityClosedForms, DegenerateProblemsFallBackToTheSimplex) {
   VelocitySolver closed, simplex;
   simplex.use_closed_forms(false);
   for (int trial = 0; trial < 300; ++trial) {
-    const int n = 3 + trial % 5;
+    const int n = 3 + trial % 5;  // 3..7: six joints every fifth trial
     Mat6X J(6, n);
     for (Eigen::Index i = 0; i < J.size(); ++i) J.data()[i] = entry(rng);
     const Eigen::VectorXd qd_max = Eigen::VectorXd::Ones(n);
     const Vec3 u = trial % 2 ? Vec3::UnitX() : Vec3(1.0, -1.0, 1.0).normalized();
-    for (OmegaConstraint omega : {OmegaConstraint::kZero, OmegaConstraint::kFree}) {
+    const Vec3 axis = trial % 3 ? Vec3::UnitZ() : Vec3(1.0, 1.0, 0.0).normalized();
+    for (OmegaConstraint omega : kModes) {
       SCOPED_TRACE(::testing::Message() << "trial=" << trial << " " << to_string(omega));
-      const VelocityResult a = closed.solve(omega, J, qd_max, u);
-      const VelocityResult b = simplex.solve(omega, J, qd_max, u);
+      const VelocityResult a = closed.solve(omega, J, qd_max, u, axis);
+      const VelocityResult b = simplex.solve(omega, J, qd_max, u, axis);
       ASSERT_EQ(a.status, b.status);
       EXPECT_NEAR(a.velocity_mps, b.velocity_mps, 1e-10 * std::max(1.0, b.velocity_mps));
-      expect_feasible(omega, J, qd_max, u, Vec3::UnitZ(), a);
+      expect_feasible(omega, J, qd_max, u, axis, a);
     }
   }
 }
@@ -916,8 +920,8 @@ TEST(VelocityClosedForms, OmegaZeroSevenJoints) {
   ASSERT_EQ(panda.dof(), 7);
   Workspace ws(panda);
   std::uniform_real_distribution<double> unit(0.0, 1.0);
-  const Vec3 axes[] = {Vec3::UnitX(), -Vec3::UnitX(), Vec3::UnitY(), -Vec3::UnitY(),
-                       Vec3::UnitZ(), -Vec3::UnitZ()};
+  const Vec3 axes[] = {Vec3::UnitX(),  -Vec3::UnitX(), Vec3::UnitY(),
+                       -Vec3::UnitY(), Vec3::UnitZ(),  -Vec3::UnitZ()};
   int panda_closed = 0, panda_cases = 0;
   for (int k = 0; k < 100; ++k) {
     VecX q(7);
@@ -932,13 +936,78 @@ TEST(VelocityClosedForms, OmegaZeroSevenJoints) {
       const VelocityResult b = simplex.omega_zero(ws.J_WE, panda.velocity_limits(), u);
       ASSERT_EQ(a.status, b.status);
       expect_rel_near(a.velocity_mps, b.velocity_mps, 1e-10, "panda closed vs simplex");
-      expect_feasible(OmegaConstraint::kZero, ws.J_WE, panda.velocity_limits(), u,
-                      Vec3::UnitZ(), a);
+      expect_feasible(OmegaConstraint::kZero, ws.J_WE, panda.velocity_limits(), u, Vec3::UnitZ(),
+                      a);
       panda_closed += a.iterations == 0;
       ++panda_cases;
     }
   }
   EXPECT_GT(panda_closed, panda_cases * 9 / 10);
+}
+
+// omega_axis with six joints: the closed form (rows J_P,v, e1^T J_w, e2^T J_w leave the same
+// two-variable LP in (v, t) as omega_zero with seven joints) against the simplex and brute-force
+// vertex enumeration, on random chains with random axes and on the PUMA 560 at random
+// configurations (axis z and random axes). The closed form must be the path taken on more than
+// 90 % of the well-conditioned problems and return a vertex (at least two saturated joints).
+TEST(VelocityClosedForms, OmegaAxisSixJoints) {
+  std::mt19937 rng(6006);
+  VelocitySolver closed, simplex;
+  simplex.use_closed_forms(false);
+  int closed_form = 0;
+  const int trials = 300;
+  for (int trial = 0; trial < trials; ++trial) {
+    const Mat6X J = random_chain_jacobian(rng, 6);
+    const Eigen::VectorXd qd_max = random_limits(rng, 6);
+    const Vec3 u = random_unit(rng);
+    const Vec3 axis = random_unit(rng);
+    SCOPED_TRACE(::testing::Message() << "trial=" << trial);
+    const VelocityResult a = closed.solve(OmegaConstraint::kAxis, J, qd_max, u, axis);
+    const VelocityResult b = simplex.solve(OmegaConstraint::kAxis, J, qd_max, u, axis);
+    ASSERT_EQ(a.status, b.status) << a.message << b.message;
+    expect_rel_near(a.velocity_mps, b.velocity_mps, 1e-10, "closed vs simplex");
+    if (trial % 3 == 0) {
+      const double expected =
+          brute_force(constraint_rows(OmegaConstraint::kAxis, J, qd_max, u, axis));
+      expect_rel_near(a.velocity_mps, expected, kRelTol, "closed vs brute force");
+    }
+    expect_feasible(OmegaConstraint::kAxis, J, qd_max, u, axis, a);
+    if (a.iterations == 0) {
+      ++closed_form;
+      EXPECT_GE(a.num_saturated, 2);
+    }
+  }
+  EXPECT_GT(closed_form, trials * 9 / 10);
+
+  const Model& puma = testing::shipped_model("puma560");
+  ASSERT_EQ(puma.dof(), 6);
+  Workspace ws(puma);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  const Vec3 directions[] = {Vec3::UnitX(),  -Vec3::UnitX(), Vec3::UnitY(),
+                             -Vec3::UnitY(), Vec3::UnitZ(),  -Vec3::UnitZ()};
+  int puma_closed = 0, puma_cases = 0;
+  for (int k = 0; k < 100; ++k) {
+    VecX q(6);
+    for (int i = 0; i < 6; ++i) {
+      q[i] = puma.dof_at(i).lower + unit(rng) * (puma.dof_at(i).upper - puma.dof_at(i).lower);
+    }
+    forward_kinematics(puma, ws, q);
+    tip_jacobian(puma, ws);
+    const Vec3 axis = k % 2 ? Vec3::UnitZ() : random_unit(rng);
+    for (const Vec3& u : directions) {
+      SCOPED_TRACE(::testing::Message() << "puma k=" << k);
+      const VelocityResult a =
+          closed.solve(OmegaConstraint::kAxis, ws.J_WE, puma.velocity_limits(), u, axis);
+      const VelocityResult b =
+          simplex.solve(OmegaConstraint::kAxis, ws.J_WE, puma.velocity_limits(), u, axis);
+      ASSERT_EQ(a.status, b.status);
+      expect_rel_near(a.velocity_mps, b.velocity_mps, 1e-10, "puma closed vs simplex");
+      expect_feasible(OmegaConstraint::kAxis, ws.J_WE, puma.velocity_limits(), u, axis, a);
+      puma_closed += a.iterations == 0;
+      ++puma_cases;
+    }
+  }
+  EXPECT_GT(puma_closed, puma_cases * 9 / 10);
 }
 
 // Near-singular Jacobians (n = 6 and 7): the angular z row is a combination of the other rows
