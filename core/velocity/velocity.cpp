@@ -152,9 +152,14 @@ constexpr double kClosedMinSpeed = 1e-6;  // omega_zero: v / v_scale below this:
 // (which row swaps by 16-byte copies caused). fill(T) writes A into the local T.
 // Stored as six rows: rows M..5 of A are zero (never pivoted, their updates stay zero), so every
 // column op is on packed 6-vectors; e = [u; 0].
+template <int M, int N>
+constexpr int kNullVectors = N > M ? N - M : 1;  // rows of b (one unused row when N = M)
+
 template <int M, int N, class Fill>
-bool eliminate(const Fill& fill, const Vec3& u, double (&y)[N], double (&b)[N]) {
-  static_assert(M <= 6 && (N == M || N == M + 1));
+bool eliminate(const Fill& fill, const Vec3& u, double (&y)[N],
+               double (&b)[kNullVectors<M, N>][N]) {
+  static_assert(M <= 6 && N >= M && N <= M + 2);
+  constexpr int K = kNullVectors<M, N>;
   Eigen::Matrix<double, 6, N> T;
   fill(T);
   Vec6 e;
@@ -193,32 +198,44 @@ bool eliminate(const Fill& fill, const Vec3& u, double (&y)[N], double (&b)[N]) 
     e -= f * e[c];
   }
   if (!(smallest > kSquarePivotTol * largest)) return false;  // also false for NaN
-  // Back substitution, U(r, c) = T(r, joint[c]): U y = e and, for N = M + 1, U b = -(the left-
-  // over joint's column).
-  int left_over = 0;  // the joint never pivoted (N = M + 1)
+  // Back substitution, U(r, c) = T(r, joint[c]): U y = e and, for N > M, U b_l = -(left-over
+  // joint l's column).
+  int left_over[K] = {};  // the joints never pivoted, ascending (N > M: exactly K of them)
+  int found = 0;
   SM_UNROLL
-  for (int j = 0; j < N; ++j) left_over = penalty[j] == 0.0 ? j : left_over;
-  double yp[M], bp[M];
+  for (int j = 0; j < N; ++j) {
+    if (penalty[j] == 0.0) left_over[found++] = j;
+  }
+  double yp[M], bp[K][M];
   SM_UNROLL
   for (int r = M - 1; r >= 0; --r) {
-    double vy = e[r], vb = N > M ? -T(r, left_over) : 0.0;
+    double vy = e[r], vb[K];
+    SM_UNROLL
+    for (int l = 0; l < K; ++l) vb[l] = N > M ? -T(r, left_over[l]) : 0.0;
     SM_UNROLL
     for (int c = r + 1; c < M; ++c) {
       const double U_rc = T(r, joint[c]);
       vy -= U_rc * yp[c];
-      vb -= U_rc * bp[c];
+      SM_UNROLL
+      for (int l = 0; l < K; ++l) vb[l] -= U_rc * bp[l][c];
     }
     yp[r] = vy * inv_pivot[r];
-    bp[r] = vb * inv_pivot[r];
+    SM_UNROLL
+    for (int l = 0; l < K; ++l) bp[l][r] = vb[l] * inv_pivot[r];
   }
   SM_UNROLL
   for (int c = 0; c < M; ++c) {
     y[joint[c]] = yp[c];
-    b[joint[c]] = bp[c];
+    SM_UNROLL
+    for (int l = 0; l < K; ++l) b[l][joint[c]] = bp[l][c];
   }
   if constexpr (N > M) {
-    y[left_over] = 0.0;
-    b[left_over] = 1.0;
+    SM_UNROLL
+    for (int l = 0; l < K; ++l) {
+      y[left_over[l]] = 0.0;
+      SM_UNROLL
+      for (int m = 0; m < K; ++m) b[l][left_over[m]] = l == m ? 1.0 : 0.0;
+    }
   }
   return true;
 }
@@ -328,7 +345,7 @@ bool omega_zero_closed_form(const Eigen::Ref<const Mat6X>& J_WP,
                             double v_scale, VelocityResult& result) {
   const int n = static_cast<int>(J_WP.cols());
   if (n == 6) {
-    double y[6], b[6];
+    double y[6], b[1][6];
     if (!eliminate<6, 6>(scaled_columns<6>(J_WP, qd_max), u, y, b)) return false;
     double largest = 0.0;
     SM_UNROLL
@@ -344,9 +361,9 @@ bool omega_zero_closed_form(const Eigen::Ref<const Mat6X>& J_WP,
     return true;
   }
   if (n != 7) return false;
-  double y[7], b[7], x[7], v = 0.0;
+  double y[7], b[1][7], x[7], v = 0.0;
   if (!eliminate<6, 7>(scaled_columns<7>(J_WP, qd_max), u, y, b)) return false;
-  if (!best_pair_point<7>(y, b, v_scale, v, x)) return false;
+  if (!best_pair_point<7>(y, b[0], v_scale, v, x)) return false;
   // The residual of J qd = [v u; 0] against the speed scale (round-off of the elimination).
   Vec6 residual;
   residual << -v * u, Vec3::Zero();
@@ -362,20 +379,114 @@ bool omega_zero_closed_form(const Eigen::Ref<const Mat6X>& J_WP,
   return true;
 }
 
-// omega_axis with six joints and rank-5 constraints: the rows J_P,v, e1^T J_w, e2^T J_w (e1, e2
-// orthonormal, both orthogonal to the axis, as in the simplex) leave x = v y + t b, the same
-// two-variable LP as omega_zero with seven joints. The point is checked against both residuals:
-// the linear rows to kPrimalTol v_scale, the angular ones to kPrimalTol w_scale.
+// The LP max v subject to |v y_k + t_1 b1_k + t_2 b2_k| <= 1 in (v, t_1, t_2). Its dual,
+// min |lambda|_1 subject to lambda . y = 1, lambda . b1 = lambda . b2 = 0, has an optimal vertex
+// on three joints i, j, k: with the 2x2 minors P_pq = b1_p b2_q - b1_q b2_p, lambda = (P_jk,
+// -P_ik, P_ij) / det, det = y_i P_jk - y_j P_ik + y_k P_ij, so v = min over the 35 triples of
+// (|P_jk| + |P_ik| + |P_ij|) / |det|. Minors at round-off level (kNullRoundOff of the largest)
+// are zero. The three box constraints are then tight with the signs of lambda, which gives
+// (v, t_1, t_2) by Cramer's rule. Returns x (within 1e-9 of the box: the caller clamps it) and v,
+// or false when that point is not clearly feasible (a tie: some lambda_p = 0, or an optimal edge)
+// or v is below kClosedMinSpeed v_scale: the simplex decides then.
+bool best_triple_point(const double (&y)[7], const double (&b)[2][7], double v_scale, double& v,
+                       double (&x)[7]) {
+  double P[7][7];
+  double P_largest = 0.0;
+  SM_UNROLL
+  for (int p = 0; p < 7; ++p) {
+    SM_UNROLL
+    for (int q = p + 1; q < 7; ++q) {
+      P[p][q] = b[0][p] * b[1][q] - b[0][q] * b[1][p];
+      P_largest = std::max(P_largest, std::abs(P[p][q]));
+    }
+  }
+  SM_UNROLL
+  for (int p = 0; p < 7; ++p) {
+    SM_UNROLL
+    for (int q = p + 1; q < 7; ++q) {
+      P[p][q] = std::abs(P[p][q]) <= kNullRoundOff * P_largest ? 0.0 : P[p][q];
+    }
+  }
+  // Three independent running minima (triples by i mod 3), compared without divisions.
+  double best_num[3] = {1.0, 1.0, 1.0}, best_den[3] = {0.0, 0.0, 0.0};
+  int best_triple[3] = {-1, -1, -1};  // (i * 7 + j) * 7 + k
+  SM_UNROLL
+  for (int i = 0; i < 7; ++i) {
+    SM_UNROLL
+    for (int j = i + 1; j < 7; ++j) {
+      SM_UNROLL
+      for (int k = j + 1; k < 7; ++k) {
+        const int g = i % 3;
+        const double num = std::abs(P[j][k]) + std::abs(P[i][k]) + std::abs(P[i][j]);
+        const double den = std::abs(y[i] * P[j][k] - y[j] * P[i][k] + y[k] * P[i][j]);
+        const bool better = num * best_den[g] < best_num[g] * den;
+        best_num[g] = better ? num : best_num[g];
+        best_den[g] = better ? den : best_den[g];
+        best_triple[g] = better ? (i * 7 + j) * 7 + k : best_triple[g];
+      }
+    }
+  }
+  SM_UNROLL
+  for (int g = 1; g < 3; ++g) {
+    if (best_num[g] * best_den[0] < best_num[0] * best_den[g]) {
+      best_num[0] = best_num[g];
+      best_den[0] = best_den[g];
+      best_triple[0] = best_triple[g];
+    }
+  }
+  if (best_triple[0] < 0 || !(best_den[0] > 0.0) || !std::isfinite(best_num[0])) return false;
+  const int i = best_triple[0] / 49, j = best_triple[0] / 7 % 7, k = best_triple[0] % 7;
+  const double m[3] = {P[j][k], -P[i][k], P[i][j]};
+  const double det = y[i] * m[0] + y[j] * m[1] + y[k] * m[2];
+  const int tight[3] = {i, j, k};
+  double sign[3];
+  SM_UNROLL
+  for (int p = 0; p < 3; ++p) sign[p] = m[p] / det >= 0.0 ? 1.0 : -1.0;
+  v = best_num[0] / best_den[0];
+  if (!(std::isfinite(v) && v > kClosedMinSpeed * v_scale)) return false;
+  // Cramer's rule for v y_p + t_1 b1_p + t_2 b2_p = sign_p, p in the triple: t_1 and t_2 replace
+  // the b1 and b2 columns by the signs.
+  const auto det3 = [&](const double(&c0)[3], const double(&c1)[3], const double(&c2)[3]) {
+    return c0[0] * (c1[1] * c2[2] - c1[2] * c2[1]) - c0[1] * (c1[0] * c2[2] - c1[2] * c2[0]) +
+           c0[2] * (c1[0] * c2[1] - c1[1] * c2[0]);
+  };
+  double cy[3], c1[3], c2[3];
+  SM_UNROLL
+  for (int p = 0; p < 3; ++p) {
+    cy[p] = y[tight[p]];
+    c1[p] = b[0][tight[p]];
+    c2[p] = b[1][tight[p]];
+  }
+  const double D = det3(cy, c1, c2);
+  const double t1 = det3(cy, sign, c2) / D;
+  const double t2 = det3(cy, c1, sign) / D;
+  bool feasible = std::isfinite(t1) && std::isfinite(t2);
+  SM_UNROLL
+  for (int q = 0; q < 7; ++q) {
+    x[q] = v * y[q] + t1 * b[0][q] + t2 * b[1][q];
+    feasible = feasible && std::abs(x[q]) <= 1.0 + kPrimalTol;
+  }
+  if (!feasible) return false;
+  SM_UNROLL
+  for (int p = 0; p < 3; ++p) x[tight[p]] = sign[p];
+  return true;
+}
+
+// omega_axis with six or seven joints and rank-5 constraints: the rows J_P,v, e1^T J_w, e2^T J_w
+// (e1, e2 orthonormal, both orthogonal to the axis, as in the simplex) leave x = v y + t b (six
+// joints: the two-variable LP of omega_zero with seven, best_pair_point) or x = v y + t_1 b1 +
+// t_2 b2 (seven: best_triple_point). The point is checked against both residuals: the linear
+// rows to kPrimalTol v_scale, the angular ones to kPrimalTol w_scale.
+template <int N>
 bool omega_axis_closed_form(const Eigen::Ref<const Mat6X>& J_WP,
                             const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
                             const Vec3& axis, double v_scale, VelocityResult& result) {
-  if (J_WP.cols() != 6) return false;
   const Vec3 e1 = axis.unitOrthogonal();
   const Vec3 e2 = axis.cross(e1);
-  Eigen::Matrix<double, 6, 6> A;  // rows: J_P,v, e1^T J_w, e2^T J_w, 0 (scaled by qd_max)
+  Eigen::Matrix<double, 6, N> A;  // rows: J_P,v, e1^T J_w, e2^T J_w, 0 (scaled by qd_max)
   double w_scale = 0.0;           // sum_j |J_w column j|_1 qd_max_j, the scale of the angular rows
   SM_UNROLL
-  for (int j = 0; j < 6; ++j) {
+  for (int j = 0; j < N; ++j) {
     const double q = qd_max[j];
     const Vec3 w = J_WP.col(j).tail<3>() * q;
     A(0, j) = J_WP(0, j) * q;
@@ -386,13 +497,17 @@ bool omega_axis_closed_form(const Eigen::Ref<const Mat6X>& J_WP,
     A(5, j) = 0.0;
     w_scale += std::abs(w[0]) + std::abs(w[1]) + std::abs(w[2]);
   }
-  double y[6], b[6], x[6], v = 0.0;
-  if (!eliminate<5, 6>([&](Eigen::Matrix<double, 6, 6>& T) { T = A; }, u, y, b)) return false;
-  if (!best_pair_point<6>(y, b, v_scale, v, x)) return false;
+  double y[N], b[kNullVectors<5, N>][N], x[N], v = 0.0;
+  if (!eliminate<5, N>([&](Eigen::Matrix<double, 6, N>& T) { T = A; }, u, y, b)) return false;
+  if constexpr (N == 6) {
+    if (!best_pair_point<6>(y, b[0], v_scale, v, x)) return false;
+  } else {
+    if (!best_triple_point(y, b, v_scale, v, x)) return false;
+  }
   Vec6 residual;
   residual << -v * u, Vec3::Zero();
   SM_UNROLL
-  for (int k = 0; k < 6; ++k) {
+  for (int k = 0; k < N; ++k) {
     x[k] = std::clamp(x[k], -1.0, 1.0);
     residual += A.col(k) * x[k];
   }
@@ -401,7 +516,7 @@ bool omega_axis_closed_form(const Eigen::Ref<const Mat6X>& J_WP,
     return false;
   }
   SM_UNROLL
-  for (int k = 0; k < 6; ++k) result.joint_velocity[k] = x[k] * qd_max[k];
+  for (int k = 0; k < N; ++k) result.joint_velocity[k] = x[k] * qd_max[k];
   finish(J_WP, qd_max, u, v, v_scale, result);
   return true;
 }
@@ -707,7 +822,9 @@ VelocityResult VelocitySolver::solve_unchecked(OmegaConstraint omega,
       return result;
     }
     if (omega == OmegaConstraint::kAxis &&
-        omega_axis_closed_form(J_WP, qd_max, u, axis, v_scale, result)) {
+        (n == 6   ? omega_axis_closed_form<6>(J_WP, qd_max, u, axis, v_scale, result)
+         : n == 7 ? omega_axis_closed_form<7>(J_WP, qd_max, u, axis, v_scale, result)
+                  : false)) {
       return result;
     }
   }

@@ -945,69 +945,75 @@ TEST(VelocityClosedForms, OmegaZeroSevenJoints) {
   EXPECT_GT(panda_closed, panda_cases * 9 / 10);
 }
 
-// omega_axis with six joints: the closed form (rows J_P,v, e1^T J_w, e2^T J_w leave the same
-// two-variable LP in (v, t) as omega_zero with seven joints) against the simplex and brute-force
-// vertex enumeration, on random chains with random axes and on the PUMA 560 at random
-// configurations (axis z and random axes). The closed form must be the path taken on more than
-// 90 % of the well-conditioned problems and return a vertex (at least two saturated joints).
-TEST(VelocityClosedForms, OmegaAxisSixJoints) {
+// omega_axis with six and seven joints: the closed forms (rows J_P,v, e1^T J_w, e2^T J_w leave
+// x = v y + t b for six joints, the two-variable LP of omega_zero with seven, and x = v y +
+// t_1 b1 + t_2 b2 for seven, a three-joint dual vertex) against the simplex and brute-force
+// vertex enumeration, on random chains with random axes and on the PUMA 560 (six) and the Panda
+// (seven) at random configurations, axis z or random. The closed form must be the path taken on
+// more than 90 % of the random chains and of the shipped robots' problems (the PUMA's
+// wrist-partitioned ties included) and return a vertex: at least n - 4 saturated joints.
+TEST(VelocityClosedForms, OmegaAxisSixAndSevenJoints) {
   std::mt19937 rng(6006);
   VelocitySolver closed, simplex;
   simplex.use_closed_forms(false);
-  int closed_form = 0;
   const int trials = 300;
-  for (int trial = 0; trial < trials; ++trial) {
-    const Mat6X J = random_chain_jacobian(rng, 6);
-    const Eigen::VectorXd qd_max = random_limits(rng, 6);
-    const Vec3 u = random_unit(rng);
-    const Vec3 axis = random_unit(rng);
-    SCOPED_TRACE(::testing::Message() << "trial=" << trial);
-    const VelocityResult a = closed.solve(OmegaConstraint::kAxis, J, qd_max, u, axis);
-    const VelocityResult b = simplex.solve(OmegaConstraint::kAxis, J, qd_max, u, axis);
-    ASSERT_EQ(a.status, b.status) << a.message << b.message;
-    expect_rel_near(a.velocity_mps, b.velocity_mps, 1e-10, "closed vs simplex");
-    if (trial % 3 == 0) {
-      const double expected =
-          brute_force(constraint_rows(OmegaConstraint::kAxis, J, qd_max, u, axis));
-      expect_rel_near(a.velocity_mps, expected, kRelTol, "closed vs brute force");
+  for (int n : {6, 7}) {
+    int closed_form = 0;
+    for (int trial = 0; trial < trials; ++trial) {
+      const Mat6X J = random_chain_jacobian(rng, n);
+      const Eigen::VectorXd qd_max = random_limits(rng, n);
+      const Vec3 u = random_unit(rng);
+      const Vec3 axis = random_unit(rng);
+      SCOPED_TRACE(::testing::Message() << "n=" << n << " trial=" << trial);
+      const VelocityResult a = closed.solve(OmegaConstraint::kAxis, J, qd_max, u, axis);
+      const VelocityResult b = simplex.solve(OmegaConstraint::kAxis, J, qd_max, u, axis);
+      ASSERT_EQ(a.status, b.status) << a.message << b.message;
+      expect_rel_near(a.velocity_mps, b.velocity_mps, 1e-10, "closed vs simplex");
+      if (trial % 3 == 0) {
+        const double expected =
+            brute_force(constraint_rows(OmegaConstraint::kAxis, J, qd_max, u, axis));
+        expect_rel_near(a.velocity_mps, expected, kRelTol, "closed vs brute force");
+      }
+      expect_feasible(OmegaConstraint::kAxis, J, qd_max, u, axis, a);
+      if (a.iterations == 0) {
+        ++closed_form;
+        EXPECT_GE(a.num_saturated, n - 4);
+      }
     }
-    expect_feasible(OmegaConstraint::kAxis, J, qd_max, u, axis, a);
-    if (a.iterations == 0) {
-      ++closed_form;
-      EXPECT_GE(a.num_saturated, 2);
-    }
+    EXPECT_GT(closed_form, trials * 9 / 10) << "n=" << n;
   }
-  EXPECT_GT(closed_form, trials * 9 / 10);
 
-  const Model& puma = testing::shipped_model("puma560");
-  ASSERT_EQ(puma.dof(), 6);
-  Workspace ws(puma);
   std::uniform_real_distribution<double> unit(0.0, 1.0);
   const Vec3 directions[] = {Vec3::UnitX(),  -Vec3::UnitX(), Vec3::UnitY(),
                              -Vec3::UnitY(), Vec3::UnitZ(),  -Vec3::UnitZ()};
-  int puma_closed = 0, puma_cases = 0;
-  for (int k = 0; k < 100; ++k) {
-    VecX q(6);
-    for (int i = 0; i < 6; ++i) {
-      q[i] = puma.dof_at(i).lower + unit(rng) * (puma.dof_at(i).upper - puma.dof_at(i).lower);
+  for (const char* name : {"puma560", "panda"}) {
+    const Model& robot = testing::shipped_model(name);
+    const int n = robot.dof();
+    Workspace ws(robot);
+    int robot_closed = 0, robot_cases = 0;
+    for (int k = 0; k < 100; ++k) {
+      VecX q(n);
+      for (int i = 0; i < n; ++i) {
+        q[i] = robot.dof_at(i).lower + unit(rng) * (robot.dof_at(i).upper - robot.dof_at(i).lower);
+      }
+      forward_kinematics(robot, ws, q);
+      tip_jacobian(robot, ws);
+      const Vec3 axis = k % 2 ? Vec3::UnitZ() : random_unit(rng);
+      for (const Vec3& u : directions) {
+        SCOPED_TRACE(::testing::Message() << name << " k=" << k);
+        const VelocityResult a =
+            closed.solve(OmegaConstraint::kAxis, ws.J_WE, robot.velocity_limits(), u, axis);
+        const VelocityResult b =
+            simplex.solve(OmegaConstraint::kAxis, ws.J_WE, robot.velocity_limits(), u, axis);
+        ASSERT_EQ(a.status, b.status);
+        expect_rel_near(a.velocity_mps, b.velocity_mps, 1e-10, "closed vs simplex");
+        expect_feasible(OmegaConstraint::kAxis, ws.J_WE, robot.velocity_limits(), u, axis, a);
+        robot_closed += a.iterations == 0;
+        ++robot_cases;
+      }
     }
-    forward_kinematics(puma, ws, q);
-    tip_jacobian(puma, ws);
-    const Vec3 axis = k % 2 ? Vec3::UnitZ() : random_unit(rng);
-    for (const Vec3& u : directions) {
-      SCOPED_TRACE(::testing::Message() << "puma k=" << k);
-      const VelocityResult a =
-          closed.solve(OmegaConstraint::kAxis, ws.J_WE, puma.velocity_limits(), u, axis);
-      const VelocityResult b =
-          simplex.solve(OmegaConstraint::kAxis, ws.J_WE, puma.velocity_limits(), u, axis);
-      ASSERT_EQ(a.status, b.status);
-      expect_rel_near(a.velocity_mps, b.velocity_mps, 1e-10, "puma closed vs simplex");
-      expect_feasible(OmegaConstraint::kAxis, ws.J_WE, puma.velocity_limits(), u, axis, a);
-      puma_closed += a.iterations == 0;
-      ++puma_cases;
-    }
+    EXPECT_GT(robot_closed, robot_cases * 9 / 10) << name;
   }
-  EXPECT_GT(puma_closed, puma_cases * 9 / 10);
 }
 
 // Near-singular Jacobians (n = 6 and 7): the angular z row is a combination of the other rows
