@@ -825,7 +825,7 @@ TEST(VelocityClosedForms, AgreeWithTheSimplex) {
   EXPECT_EQ(cases, 1200);
   EXPECT_GT(closed_zero, 30);   // of 40 six-joint cases
   EXPECT_GT(closed_free, 350);  // of 400
-  EXPECT_GT(closed_axis, 30);   // of 40 six-joint cases
+  EXPECT_GT(closed_axis, 60);   // of 80 six- and seven-joint cases
 }
 
 // Rank-deficient and tied problems leave the closed forms for the simplex: the integer
