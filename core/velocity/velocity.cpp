@@ -250,6 +250,17 @@ auto scaled_columns(const Eigen::Ref<const Mat6X>& J_WP,
   };
 }
 
+// The smallest of three running minima num / den (compared without divisions) into slot 0.
+void merge_running_minima(double (&num)[3], double (&den)[3], int (&index)[3]) {
+  for (int g = 1; g < 3; ++g) {
+    if (num[g] * den[0] < num[0] * den[g]) {
+      num[0] = num[g];
+      den[0] = den[g];
+      index[0] = index[g];
+    }
+  }
+}
+
 // The LP max v subject to |v y_i + t b_i| <= 1 in (v, t), for x = v y + t b. Its dual,
 // min |lambda|_1 subject to sum lambda_i y_i = 1 and sum lambda_i b_i = 0, has an optimal vertex
 // on two joints i, j: v = min over i < j of (|b_i| + |b_j|) / |y_i b_j - y_j b_i|. At that pair
@@ -285,14 +296,7 @@ bool best_pair_point(const double (&y)[N], const double (&b_in)[N], double v_sca
       best_pair[g] = better ? i * N + j : best_pair[g];
     }
   }
-  SM_UNROLL
-  for (int g = 1; g < 3; ++g) {
-    if (best_num[g] * best_den[0] < best_num[0] * best_den[g]) {
-      best_num[0] = best_num[g];
-      best_den[0] = best_den[g];
-      best_pair[0] = best_pair[g];
-    }
-  }
+  merge_running_minima(best_num, best_den, best_pair);
   const int best_i = best_pair[0] < 0 ? -1 : best_pair[0] / N;
   const int best_j = best_pair[0] % N;
   if (best_i < 0 || !(best_den[0] > 0.0) || !std::isfinite(best_num[0])) return false;
@@ -426,14 +430,7 @@ bool best_triple_point(const double (&y)[7], const double (&b)[2][7], double v_s
       }
     }
   }
-  SM_UNROLL
-  for (int g = 1; g < 3; ++g) {
-    if (best_num[g] * best_den[0] < best_num[0] * best_den[g]) {
-      best_num[0] = best_num[g];
-      best_den[0] = best_den[g];
-      best_triple[0] = best_triple[g];
-    }
-  }
+  merge_running_minima(best_num, best_den, best_triple);
   if (best_triple[0] < 0 || !(best_den[0] > 0.0) || !std::isfinite(best_num[0])) return false;
   const int i = best_triple[0] / 49, j = best_triple[0] / 7 % 7, k = best_triple[0] % 7;
   const double m[3] = {P[j][k], -P[i][k], P[i][j]};
