@@ -85,7 +85,7 @@ QueryResult query(const Model& model, Workspace& ws, VelocitySolver& solver,
     out.method.method = request.method;
     out.method.exact_mass = out.method.method_mass = reflected_mass(ws.X, u);
   }
-  out.tip_mass = reflected_mass(X_star, u);
+  out.tip_mass = out.method.exact_mass;  // reflected_mass(X_star, u)
 
   const VecX qd_max = model.velocity_limits();
   out.tip = velocities_at(solver, ws.J_WE, qd_max, u, axis, nullptr);

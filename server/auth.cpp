@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <iterator>
+#include <span>
 #include <sstream>
 #include <stdexcept>
 #include <utility>
@@ -171,14 +172,9 @@ bool TokenTable::find(const Digest& digest, Role& role) const {
 }
 
 namespace {
+// "sha256:" and the first 12 hex digits (6 bytes) of the token's digest.
 std::string token_id_of(const std::array<std::uint8_t, 32>& digest) {
-  static constexpr char kHex[] = "0123456789abcdef";
-  std::string id = "sha256:";
-  for (std::size_t i = 0; i < 6; ++i) {
-    id += kHex[digest[i] >> 4];
-    id += kHex[digest[i] & 0xf];
-  }
-  return id;
+  return "sha256:" + storage::to_hex(std::span(digest).first<6>());
 }
 }  // namespace
 

@@ -183,7 +183,7 @@ inline void put(double (&v)[L], const Lane<L>& t) {
 }
 
 // Entry (i, j) of the matrices of the L lanes (m1 unused when L = 1) as one value. The lanes'
-// matrices are passed by value (pointers in registers, not reloaded from memory).
+// matrices come as pointers passed by value (kept in registers, not reloaded from memory).
 template <int L, class M>
 inline Lane<L> gather(const M* m0, const M* m1, int i, int j) {
   if constexpr (L == 1) {
@@ -613,12 +613,6 @@ Mat3 point_mass_update_vv(const Mat6& X, double mass_kg) {
   const Mat3 result = (Mat3::Identity() + mass_kg * X_vv).transpose().partialPivLu()
                           .solve(X_vv.transpose()).transpose();
   return 0.5 * (result + result.transpose());
-}
-
-MethodMass payload_tip_mass(const Mat6& X, int dof, const Payload& payload, const Mat3& R_WE,
-                            const Vec3& u, UpdateMethod method) {
-  return payload_tip_mass(X, exact_update(X, payload_spatial_inertia(payload, R_WE)), dof, payload,
-                          R_WE, u, method);
 }
 
 MethodMass payload_tip_mass(const Mat6& X, const Mat6& X_star, int dof, const Payload& payload,

@@ -165,9 +165,8 @@ struct MethodMass {
 
 /// Reflected mass at the tip along unit u after attaching the payload, by `method`
 /// (kFromScratch is not a closed-form law: use attach_payload instead).
-MethodMass payload_tip_mass(const Mat6& X, int dof, const Payload& payload, const Mat3& R_WE,
-                            const Vec3& u, UpdateMethod method);
-/// The same with X* = exact_update(X, C) already at hand (its exact law is not evaluated again).
+/// X_star = exact_update(X, payload_spatial_inertia(payload, R_WE)) is the caller's (it needs it
+/// for other points too), so the exact law is evaluated once.
 MethodMass payload_tip_mass(const Mat6& X, const Mat6& X_star, int dof, const Payload& payload,
                             const Mat3& R_WE, const Vec3& u, UpdateMethod method);
 

@@ -74,7 +74,6 @@ std::vector<RegionSummary> map_iso_summaries(const SafetyMap& map, int cuboid, i
 PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const Payload& payload,
                                const PayloadMapOptions& options) {
   const ExactPayloadUpdatePair pair_prototype(payload);  // validates the payload
-  const ExactPayloadUpdate prototype(payload);
   for (const std::string& name : options.iso.regions) body_region(name);  // validates names
   if (map.dof != model.dof()) {
     throw InvalidInput("the map has " + std::to_string(map.dof) + " joints but the robot has " +
@@ -167,7 +166,6 @@ PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const P
   const VecX qd_max = model.velocity_limits();
   auto evaluate = [&] {
     ExactPayloadUpdatePair pair = pair_prototype;
-    ExactPayloadUpdate update = prototype;
     Workspace ws(model);
     VelocitySolver solver;
     std::vector<Mat6X> J_points(static_cast<std::size_t>(P), Mat6X(6, model.dof()));
@@ -177,10 +175,11 @@ PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const P
     for (std::size_t begin = next.fetch_add(kChunk); begin < S; begin = next.fetch_add(kChunk)) {
       if (cancelled()) break;
       const std::size_t end = std::min(S, begin + kChunk);
-      // Reflected masses: two samples per pass of the pair update, then any single one left.
-      std::size_t i = begin;
-      for (; i + 1 < end; i += 2) {
-        const std::size_t k0 = static_cast<std::size_t>(order[i]), k1 = static_cast<std::size_t>(order[i + 1]);
+      // Reflected masses: two samples per pass of the pair update; a last single sample takes
+      // both lanes (each lane is bit for bit the single update, so both rows get its values).
+      for (std::size_t i = begin; i < end; i += 2) {
+        const std::size_t k0 = static_cast<std::size_t>(order[i]);
+        const std::size_t k1 = static_cast<std::size_t>(order[i + 1 < end ? i + 1 : i]);
         const Mat3& R0 = map.X_WE[k0].R;
         const Mat3& R1 = map.X_WE[k1].R;
         pair.prepare(map.X[k0], R0, map.X[k1], R1);
@@ -193,18 +192,6 @@ PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const P
             const Vec3& u = u_of[static_cast<std::size_t>(j)];
             row0[j * P + p] = pair.mass_along(0, X_PP[0], u).mass_kg;
             row1[j * P + p] = pair.mass_along(1, X_PP[1], u).mass_kg;
-          }
-        }
-      }
-      for (; i < end; ++i) {
-        const std::size_t k = static_cast<std::size_t>(order[i]);
-        const Mat3& R_WE = map.X_WE[k].R;
-        update.prepare(map.X[k], R_WE);
-        double* row = mass.data() + static_cast<std::size_t>(slot_of[k]) * stride;
-        for (int p = 0; p < P; ++p) {
-          const Mat3 X_PP = update.point_block(R_WE * points[static_cast<std::size_t>(p)].p_EP);
-          for (int j = 0; j < Ds; ++j) {
-            row[j * P + p] = update.mass_along(X_PP, u_of[static_cast<std::size_t>(j)]).mass_kg;
           }
         }
       }
@@ -287,6 +274,12 @@ PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const P
         cell.cuboid = cuboids[ci];
         cell.direction = directions[static_cast<std::size_t>(j)];
         cell.count = static_cast<std::int64_t>(hi - lo);
+        if (!options.velocities && need_series) {  // the stored payload-free velocities
+          robot_velocity.clear();
+          for (std::size_t s = lo; s < hi; ++s) {
+            robot_velocity.push_back(map.omega_free_mps[static_cast<std::size_t>(samples[s]) * D + cell.direction]);
+          }
+        }
         for (int p = 0; p < P; ++p) {
           PointSummary ps;
           ps.name = points[static_cast<std::size_t>(p)].name;
@@ -306,11 +299,6 @@ PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const P
             ps.omega_free_mps = summarize(v);
             gather(lever, j, p, v);
             ps.lever_arm_mps = summarize(v);
-          } else if (need_series) {
-            robot_velocity.clear();
-            for (std::size_t s = lo; s < hi; ++s) {
-              robot_velocity.push_back(map.omega_free_mps[static_cast<std::size_t>(samples[s]) * D + cell.direction]);
-            }
           }
           if (!options.iso.regions.empty()) ps.regions = iso_summaries(masses, robot_velocity, options.iso);
           if (options.keep_samples) {

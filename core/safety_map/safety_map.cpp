@@ -115,7 +115,7 @@ Stats summarize(std::vector<double>& values) {
   const auto next_m = [&] { return *std::min_element(at(m.lower + 1), values.end()); };
   const double median = interpolate(m, n, a_m, next_m);
 
-  double p05 = median;
+  double p05;
   if (lo.lower < m.lower) {
     std::nth_element(first, at(lo.lower), at(m.lower));
     p05 = interpolate(lo, n, values[lo.lower], [&] {
@@ -126,7 +126,7 @@ Stats summarize(std::vector<double>& values) {
   }
   const double min = *std::min_element(first, at(lo.lower + 1));  // all below are <= p05's
 
-  double p95 = median;
+  double p95;
   if (hi.lower > m.lower) {
     std::nth_element(at(m.lower + 1), at(hi.lower), values.end());
     p95 = interpolate(hi, n, values[hi.lower],

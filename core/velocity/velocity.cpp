@@ -121,40 +121,40 @@ void finish(const Eigen::Ref<const Mat6X>& J_WP, const Eigen::Ref<const Eigen::V
   result.num_saturated = saturated;
 }
 
-// Closed forms for the two common cases (docs/velocity.md, "Closed forms"). Each returns false
+// Closed forms for the common cases (docs/velocity.md, "Closed forms"): omega_zero with six or
+// seven joints, omega_axis with six or seven, omega_free with a rank-3 J_P,v. Each returns false
 // whenever its preconditions are not met clearly; the caller then runs the simplex, so both
 // paths solve the same linear program.
-constexpr double kSquarePivotTol = 1e-8;  // omega_zero, n = 6, 7: smallest pivot / largest
-constexpr double kGramRankTol =
-    1e-15;  // omega_free: det(A A^T) / (tr / 3)^3, A = J_P,v diag(qd_max)
+constexpr double kPivotTol = 1e-8;        // eliminate: smallest pivot / largest
+constexpr double kGramRankTol = 1e-15;    // omega_free: det(A A^T) / (tr / 3)^3
 constexpr double kDegenerateTol = 1e-9;   // omega_free: |a_k . lambda| / (|a_k| |lambda|) ties
 constexpr double kPrimalTol = 1e-9;       // closed forms: recovered |x| and residual slack
 constexpr int kDualVertexMaxDof = 12;     // beyond this the simplex is cheaper
-constexpr double kNullRoundOff = 1e-12;   // pair dual: |b_k| / max |b| below this is zero
-constexpr double kClosedMinSpeed = 1e-6;  // omega_zero: v / v_scale below this: the simplex
-                                          // decides (near-unreachable, round-off dominated)
+constexpr double kNullRoundOff = 1e-12;   // pair / triple duals: b entries or minors below this
+                                          // fraction of the largest are zero
+constexpr double kClosedMinSpeed = 1e-6;  // omega_zero, omega_axis: v / v_scale below this: the
+                                          // simplex decides (near-unreachable, round-off)
 
 #define SM_UNROLL _Pragma("GCC unroll 8")
 
-// Elimination with column pivoting on the M x N constraint matrix A (the columns are the
-// joints, scaled by their limits: omega_zero A = J diag(qd_max), M = 6; omega_axis the rows
-// J_P,v, e1^T J_w, e2^T J_w, M = 5) for A x = e (e = [u; 0]). Row c takes as pivot its largest
-// entry among the joints not yet pivoted, so the joint left over for N = M + 1 is the one the
-// others determine best. Gives a particular solution y (A y = e, the left-over joint at 0) and
-// for N = M + 1 the null vector b (A b = 0, b = 1 at the left-over joint). False when a pivot is
-// at most kSquarePivotTol times the largest (rank below M up to round-off): the simplex decides.
-//
-// Latency-bound, so: no row swaps (a pivoted joint is masked out of later searches by a +inf
-// penalty), and every update runs over all joints and all M rows (zero multipliers at and
-// above row c) as packed fixed-size vector operations. The extra products only touch entries
-// that are never read again (pivoted joints below their pivot row), and every column is read
-// and written as the same aligned pairs, so no load waits on a failed store-to-load forward
-// (which row swaps by 16-byte copies caused). fill(T) writes A into the local T.
-// Stored as six rows: rows M..5 of A are zero (never pivoted, their updates stay zero), so every
-// column op is on packed 6-vectors; e = [u; 0].
 template <int M, int N>
 constexpr int kNullVectors = N > M ? N - M : 1;  // rows of b (one unused row when N = M)
 
+// Elimination with column pivoting on the M x N constraint matrix A (the columns are the
+// joints, scaled by their limits: omega_zero A = J diag(qd_max), M = 6; omega_axis the rows
+// J_P,v, e1^T J_w, e2^T J_w, M = 5) for A x = e (e = [u; 0]); N = M, M + 1 or M + 2. Row c takes
+// as pivot its largest entry among the joints not yet pivoted, so the joints left over are the
+// ones the others determine best. Gives a particular solution y (A y = e, the left-over joints
+// at 0) and for N > M the null vectors b_l (A b_l = 0, 1 at left-over joint l, 0 at the others).
+// False when a pivot is at most kPivotTol times the largest (rank below M up to round-off): the
+// simplex decides then. fill(T) writes A into the local T, stored as six rows: rows M..5 are
+// zero (never pivoted, their updates stay zero), so every column op is on packed 6-vectors.
+//
+// Latency-bound, so: no row swaps (a pivoted joint is masked out of later searches by a +inf
+// penalty), and every update runs over all joints and all rows (zero multipliers at and above
+// row c) as packed fixed-size vector operations. The extra products only touch entries that are
+// never read again (pivoted joints below their pivot row), and every column is read and written
+// as the same aligned pairs, so no load waits on a failed store-to-load forward.
 template <int M, int N, class Fill>
 bool eliminate(const Fill& fill, const Vec3& u, double (&y)[N],
                double (&b)[kNullVectors<M, N>][N]) {
@@ -197,7 +197,7 @@ bool eliminate(const Fill& fill, const Vec3& u, double (&y)[N],
     for (int j = 0; j < N; ++j) T.col(j) -= f * T(c, j);
     e -= f * e[c];
   }
-  if (!(smallest > kSquarePivotTol * largest)) return false;  // also false for NaN
+  if (!(smallest > kPivotTol * largest)) return false;  // also false for NaN
   // Back substitution, U(r, c) = T(r, joint[c]): U y = e and, for N > M, U b_l = -(left-over
   // joint l's column).
   int left_over[K] = {};  // the joints never pivoted, ascending (N > M: exactly K of them)

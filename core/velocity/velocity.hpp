@@ -81,8 +81,9 @@ class VelocitySolver {
  public:
   VelocitySolver() = default;
 
-  /// Closed forms on (default): omega_zero with six well-conditioned joints and omega_free with
-  /// a rank-3 J_P,v skip the simplex (docs/velocity.md). Off: always the simplex (tests, benches).
+  /// Closed forms on (default): omega_zero and omega_axis with six or seven well-conditioned
+  /// joints and omega_free with a rank-3 J_P,v skip the simplex (docs/velocity.md). Off: always
+  /// the simplex (tests, benches).
   void use_closed_forms(bool enabled) { closed_forms_ = enabled; }
 
   /// Exact maximum of v for one angular constraint (axis is used only by kAxis).

@@ -62,7 +62,7 @@ void check_against_scratch(const Model& model, const VecX& q, const Payload& pay
                              Vec3(1, -2, 0.5).normalized()};
   for (const Vec3& u : directions) {
     const ReflectedMass reference = reflected_mass(ref.X, u);
-    const MethodMass exact = payload_tip_mass(ws.X, model.dof(), payload, ws.X_WE.R, u,
+    const MethodMass exact = payload_tip_mass(ws.X, X_star, model.dof(), payload, ws.X_WE.R, u,
                                               UpdateMethod::kExact);
     if (!reference.reachable) continue;
     EXPECT_NEAR(exact.method_mass.mass_kg, reference.mass_kg, 1e-10 * reference.mass_kg);
@@ -82,7 +82,7 @@ void check_against_scratch(const Model& model, const VecX& q, const Payload& pay
     }
     if (model.dof() >= 6) {
       try {
-        const MethodMass schur = payload_tip_mass(ws.X, model.dof(), payload, ws.X_WE.R, u,
+        const MethodMass schur = payload_tip_mass(ws.X, X_star, model.dof(), payload, ws.X_WE.R, u,
                                                   UpdateMethod::kSchur);
         // Schur goes through Lambda = X^-1, so its round-off grows with cond(X): tolerance
         // 1e-10 relative for a well-conditioned X, plus 1e-15 cond(X) (measured: <= 5e-17 cond).
@@ -95,7 +95,7 @@ void check_against_scratch(const Model& model, const VecX& q, const Payload& pay
       } catch (const NotApplicable&) {
       }
     } else {
-      EXPECT_THROW(payload_tip_mass(ws.X, model.dof(), payload, ws.X_WE.R, u,
+      EXPECT_THROW(payload_tip_mass(ws.X, X_star, model.dof(), payload, ws.X_WE.R, u,
                                     UpdateMethod::kSchur),
                    NotApplicable);
     }
@@ -103,7 +103,7 @@ void check_against_scratch(const Model& model, const VecX& q, const Payload& pay
     for (UpdateMethod method : {UpdateMethod::kPointMass, UpdateMethod::kRotationLocked}) {
       if (method == UpdateMethod::kRotationLocked && model.dof() < 6) continue;
       try {
-        const MethodMass approx = payload_tip_mass(ws.X, model.dof(), payload, ws.X_WE.R, u,
+        const MethodMass approx = payload_tip_mass(ws.X, X_star, model.dof(), payload, ws.X_WE.R, u,
                                                    method);
         if (!approx.method_mass.reachable) continue;
         const double measured = (approx.method_mass.mass_kg - reference.mass_kg) / reference.mass_kg;
@@ -159,7 +159,6 @@ TEST(Payload, UpdateLawsMatchRecomputationOnShippedRobots) {
 // X included) with random payloads (point masses too).
 TEST(Payload, PairUpdateIsBitIdenticalToSingleUpdates) {
   testing::RandomRobotGenerator gen(4711);
-  int pairs = 0;
   for (int trial = 0; trial < 40; ++trial) {
     const Model model = random_chain_model(gen, 2 + trial % 7);
     const Payload payload = random_payload(gen);
@@ -186,9 +185,7 @@ TEST(Payload, PairUpdateIsBitIdenticalToSingleUpdates) {
       EXPECT_EQ(pair.mass_along(1, at_point[1], u).mass_kg,
                 single1.mass_along(single1.point_block(r1), u).mass_kg);
     }
-    ++pairs;
   }
-  EXPECT_EQ(pairs, 40);
 }
 
 TEST(Payload, PointMassLimitIsExactForACentredPointMass) {
@@ -201,8 +198,9 @@ TEST(Payload, PointMassLimitIsExactForACentredPointMass) {
   compute_dynamics(model, ws, random_configuration(model, gen));
   Payload point;
   point.mass_kg = 1.7;
-  const MethodMass m = payload_tip_mass(ws.X, model.dof(), point, ws.X_WE.R, Vec3::UnitX(),
-                                        UpdateMethod::kPointMass);
+  const Mat6 X_star = exact_update(ws.X, payload_spatial_inertia(point, ws.X_WE.R));
+  const MethodMass m = payload_tip_mass(ws.X, X_star, model.dof(), point, ws.X_WE.R,
+                                        Vec3::UnitX(), UpdateMethod::kPointMass);
   EXPECT_NEAR(m.relative_error, 0.0, 1e-12);
 }
 

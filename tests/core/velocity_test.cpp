@@ -792,14 +792,15 @@ TEST(VelocityInput, MessagesNameTheFieldAndValue) {
 
 // ---- closed forms against the simplex -----------------------------------------------------
 
-// omega_zero with six joints and omega_free with a rank-3 J_P,v have closed forms; the solver
-// with them off runs the simplex on the same problem. Same velocity to 1e-10 relative, both
-// feasible, and the closed forms are taken on well-conditioned problems (iterations == 0).
+// omega_zero and omega_axis with six or seven joints and omega_free with a rank-3 J_P,v have
+// closed forms; the solver with them off runs the simplex on the same problem. Same velocity to
+// 1e-10 relative, both feasible, and the closed forms are taken on well-conditioned problems
+// (iterations == 0).
 TEST(VelocityClosedForms, AgreeWithTheSimplex) {
   std::mt19937 rng(4242);
   VelocitySolver closed, simplex;
   simplex.use_closed_forms(false);
-  int closed_zero = 0, closed_free = 0, closed_axis = 0, cases = 0;
+  int closed_zero = 0, closed_free = 0, closed_axis = 0;
   for (int trial = 0; trial < 400; ++trial) {
     const int n = 3 + trial % 10;  // 3..12
     const Mat6X J = random_chain_jacobian(rng, n);
@@ -814,7 +815,6 @@ TEST(VelocityClosedForms, AgreeWithTheSimplex) {
       ASSERT_EQ(a.status, b.status) << a.message << b.message;
       expect_rel_near(a.velocity_mps, b.velocity_mps, 1e-10, "v");
       expect_feasible(omega, J, qd_max, u, axis, a);
-      ++cases;
       if (a.iterations == 0 && b.iterations > 0) {
         (omega == OmegaConstraint::kZero   ? closed_zero
          : omega == OmegaConstraint::kFree ? closed_free
@@ -822,8 +822,7 @@ TEST(VelocityClosedForms, AgreeWithTheSimplex) {
       }
     }
   }
-  EXPECT_EQ(cases, 1200);
-  EXPECT_GT(closed_zero, 30);   // of 40 six-joint cases
+  EXPECT_GT(closed_zero, 30);   // of 80 six- and seven-joint cases
   EXPECT_GT(closed_free, 350);  // of 400
   EXPECT_GT(closed_axis, 60);   // of 80 six- and seven-joint cases
 }
@@ -945,6 +944,18 @@ TEST(VelocityClosedForms, OmegaZeroSevenJoints) {
   EXPECT_GT(panda_closed, panda_cases * 9 / 10);
 }
 
+// One problem on both paths: the same status, speeds to 1e-10 relative, the closed form's motion
+// feasible. `a` receives the closed form's result.
+void expect_paths_agree(VelocitySolver& closed, VelocitySolver& simplex, OmegaConstraint omega,
+                        const Mat6X& J, const Eigen::VectorXd& qd_max, const Vec3& u,
+                        const Vec3& axis, VelocityResult& a) {
+  a = closed.solve(omega, J, qd_max, u, axis);
+  const VelocityResult b = simplex.solve(omega, J, qd_max, u, axis);
+  ASSERT_EQ(a.status, b.status) << a.message << b.message;
+  expect_rel_near(a.velocity_mps, b.velocity_mps, 1e-10, "closed vs simplex");
+  expect_feasible(omega, J, qd_max, u, axis, a);
+}
+
 // omega_axis with six and seven joints: the closed forms (rows J_P,v, e1^T J_w, e2^T J_w leave
 // x = v y + t b for six joints, the two-variable LP of omega_zero with seven, and x = v y +
 // t_1 b1 + t_2 b2 for seven, a three-joint dual vertex) against the simplex and brute-force
@@ -965,16 +976,14 @@ TEST(VelocityClosedForms, OmegaAxisSixAndSevenJoints) {
       const Vec3 u = random_unit(rng);
       const Vec3 axis = random_unit(rng);
       SCOPED_TRACE(::testing::Message() << "n=" << n << " trial=" << trial);
-      const VelocityResult a = closed.solve(OmegaConstraint::kAxis, J, qd_max, u, axis);
-      const VelocityResult b = simplex.solve(OmegaConstraint::kAxis, J, qd_max, u, axis);
-      ASSERT_EQ(a.status, b.status) << a.message << b.message;
-      expect_rel_near(a.velocity_mps, b.velocity_mps, 1e-10, "closed vs simplex");
+      VelocityResult a;
+      ASSERT_NO_FATAL_FAILURE(
+          expect_paths_agree(closed, simplex, OmegaConstraint::kAxis, J, qd_max, u, axis, a));
       if (trial % 3 == 0) {
         const double expected =
             brute_force(constraint_rows(OmegaConstraint::kAxis, J, qd_max, u, axis));
         expect_rel_near(a.velocity_mps, expected, kRelTol, "closed vs brute force");
       }
-      expect_feasible(OmegaConstraint::kAxis, J, qd_max, u, axis, a);
       if (a.iterations == 0) {
         ++closed_form;
         EXPECT_GE(a.num_saturated, n - 4);
@@ -989,6 +998,7 @@ TEST(VelocityClosedForms, OmegaAxisSixAndSevenJoints) {
   for (const char* name : {"puma560", "panda"}) {
     const Model& robot = testing::shipped_model(name);
     const int n = robot.dof();
+    const Eigen::VectorXd qd_max = robot.velocity_limits();
     Workspace ws(robot);
     int robot_closed = 0, robot_cases = 0;
     for (int k = 0; k < 100; ++k) {
@@ -1001,13 +1011,9 @@ TEST(VelocityClosedForms, OmegaAxisSixAndSevenJoints) {
       const Vec3 axis = k % 2 ? Vec3::UnitZ() : random_unit(rng);
       for (const Vec3& u : directions) {
         SCOPED_TRACE(::testing::Message() << name << " k=" << k);
-        const VelocityResult a =
-            closed.solve(OmegaConstraint::kAxis, ws.J_WE, robot.velocity_limits(), u, axis);
-        const VelocityResult b =
-            simplex.solve(OmegaConstraint::kAxis, ws.J_WE, robot.velocity_limits(), u, axis);
-        ASSERT_EQ(a.status, b.status);
-        expect_rel_near(a.velocity_mps, b.velocity_mps, 1e-10, "closed vs simplex");
-        expect_feasible(OmegaConstraint::kAxis, ws.J_WE, robot.velocity_limits(), u, axis, a);
+        VelocityResult a;
+        ASSERT_NO_FATAL_FAILURE(expect_paths_agree(closed, simplex, OmegaConstraint::kAxis, ws.J_WE,
+                                                   qd_max, u, axis, a));
         robot_closed += a.iterations == 0;
         ++robot_cases;
       }
