@@ -9,6 +9,16 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE RelWithDebInfo)
 endif()
 
+# Instruction set for everything built here (one ISA for all code, so no inline function is
+# compiled twice for different CPUs): x86-64-v2 (SSE4.2 and POPCNT, every x86-64 CPU since 2011)
+# by default. Its blend instructions make the velocity closed forms' compare-and-select steps one
+# instruction each (8-19 % per solve, bench/velocity_bench). Without FMA every result is bit for
+# bit that of baseline x86-64. Set SAFETYMAP_MARCH empty for the compiler's default.
+set(SAFETYMAP_MARCH "x86-64-v2" CACHE STRING "-march for project code (empty: compiler default)")
+if(SAFETYMAP_MARCH AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  add_compile_options(-march=${SAFETYMAP_MARCH})
+endif()
+
 option(SAFETYMAP_BUILD_TESTS "Build the test suite" ON)
 option(SAFETYMAP_BUILD_BENCH "Build the benchmarks" ON)
 include(cmake/sanitizers.cmake)

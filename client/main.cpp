@@ -4,10 +4,18 @@
 #include <iostream>
 #include <string>
 
+#include "core/common/cpu.hpp"
+
 #include "client/local_commands.hpp"
 #include "client/remote_commands.hpp"
 
 int main(int argc, char** argv) {
+  if (const std::string missing = safetymap::missing_cpu_features(); !missing.empty()) {
+    std::cerr << "safetymap: this CPU lacks " << missing
+              << ", which this build uses (SAFETYMAP_MARCH; rebuild with -DSAFETYMAP_MARCH= "
+                 "for the compiler's default)\n";
+    return 2;
+  }
   const std::string group = argc > 1 ? argv[1] : "";
   if (group == "local") return safetymap::client::run_local(argc, argv, 2, std::cout, std::cerr);
   if (safetymap::client::is_remote_command(group)) {

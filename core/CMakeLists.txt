@@ -1,6 +1,6 @@
 # The physics: one small library per concept, each depending only on those below it.
 
-add_library(safetymap_common common/error.cpp)
+add_library(safetymap_common common/error.cpp common/cpu.cpp)
 target_include_directories(safetymap_common PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(safetymap_common PUBLIC Eigen3::Eigen)
 safetymap_warnings(safetymap_common)

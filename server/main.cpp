@@ -1,5 +1,8 @@
 // safetymapd: the Safety Map gRPC server. See docs/api.md and `safetymapd --help`.
 #include <iostream>
+#include <string>
+
+#include "core/common/cpu.hpp"
 
 #include "server/config.hpp"
 #include "server/daemon.hpp"
@@ -7,6 +10,12 @@
 #include "server/logging.hpp"
 
 int main(int argc, char** argv) {
+  if (const std::string missing = safetymap::missing_cpu_features(); !missing.empty()) {
+    std::cerr << "safetymapd: this CPU lacks " << missing
+              << ", which this build uses (SAFETYMAP_MARCH; rebuild with -DSAFETYMAP_MARCH= "
+                 "for the compiler's default)\n";
+    return 2;
+  }
   using namespace safetymap::server;
   configure_grpc_runtime();
   ServerConfig config;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <string>
 
@@ -78,6 +79,26 @@ std::string check_input(const Eigen::Ref<const Mat6X>& J_WP,
   return {};
 }
 
+// True only when check_input would find nothing: one pass, no strings, no square roots (the
+// common case). It is stricter than check_input on |u|, so the detailed check decides whenever
+// this returns false.
+bool input_surely_valid(const Eigen::Ref<const Mat6X>& J_WP,
+                        const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
+                        const Vec3* axis) {
+  const auto n = J_WP.cols();
+  if (n < 1 || n > kVelocityMaxDof || qd_max.size() != n) return false;
+  double poison = 0.0, smallest_limit = kInf;  // x * 0 is NaN for inf and NaN
+  for (Eigen::Index j = 0; j < n; ++j) {
+    const auto x = J_WP.col(j);
+    poison += ((x[0] * 0.0 + x[1] * 0.0) + (x[2] * 0.0 + x[3] * 0.0)) + (x[4] * 0.0 + x[5] * 0.0);
+    poison += qd_max[j] * 0.0;
+    smallest_limit = std::min(smallest_limit, qd_max[j]);
+  }
+  // | |a|^2 - 1 | <= kUnitTol implies | |a| - 1 | <= kUnitTol.
+  const auto unit = [](const Vec3& a) { return std::abs(a.squaredNorm() - 1.0) <= kUnitTol; };
+  return poison == 0.0 && smallest_limit > 0.0 && unit(u) && (axis == nullptr || unit(*axis));
+}
+
 VelocityResult invalid(std::string message) {
   VelocityResult result;
   result.status = VelocityStatus::kInvalidInput;
@@ -95,10 +116,11 @@ double speed_scale(const Eigen::Ref<const Mat6X>& J_WP,
   return scale;
 }
 
-// Fills velocity, joint velocity (already in result), off-axis part, saturated set and status.
-void finish(const Eigen::Ref<const Mat6X>& J_WP, const Eigen::Ref<const Eigen::VectorXd>& qd_max,
-            const Vec3& u, double v, double v_scale, VelocityResult& result) {
-  const auto n = J_WP.cols();
+// Fills velocity, off-axis part (given), saturated set and status; the joint velocities are
+// already in result.
+void finish_with_off_axis(const Eigen::Ref<const Eigen::VectorXd>& qd_max, double v,
+                          double v_scale, double off_axis, VelocityResult& result) {
+  const auto n = qd_max.size();
   if (!(v > kUnreachableTol * v_scale)) {
     result.status = VelocityStatus::kUnreachable;
     result.velocity_mps = 0.0;
@@ -109,9 +131,7 @@ void finish(const Eigen::Ref<const Mat6X>& J_WP, const Eigen::Ref<const Eigen::V
   }
   result.status = VelocityStatus::kOptimal;
   result.velocity_mps = v;
-  Vec3 v_WP = Vec3::Zero();
-  for (Eigen::Index j = 0; j < n; ++j) v_WP += J_WP.col(j).head<3>() * result.joint_velocity[j];
-  result.off_axis_mps = (v_WP - v * u).norm();
+  result.off_axis_mps = off_axis;
   int saturated = 0;  // branch-free: whether a joint saturates is unpredictable
   for (Eigen::Index i = 0; i < n; ++i) {
     result.saturated_joints[saturated] = static_cast<int>(i);
@@ -119,6 +139,16 @@ void finish(const Eigen::Ref<const Mat6X>& J_WP, const Eigen::Ref<const Eigen::V
   }
   if (saturated < n) result.saturated_joints[saturated] = 0;  // the one slot written past the end
   result.num_saturated = saturated;
+}
+
+// finish_with_off_axis with the off-axis part |J_P,v qd - v u| computed here.
+void finish(const Eigen::Ref<const Mat6X>& J_WP, const Eigen::Ref<const Eigen::VectorXd>& qd_max,
+            const Vec3& u, double v, double v_scale, VelocityResult& result) {
+  Vec3 v_WP = Vec3::Zero();
+  for (Eigen::Index j = 0; j < J_WP.cols(); ++j) {
+    v_WP += J_WP.col(j).head<3>() * result.joint_velocity[j];
+  }
+  finish_with_off_axis(qd_max, v, v_scale, (v_WP - v * u).norm(), result);
 }
 
 // Closed forms for the common cases (docs/velocity.md, "Closed forms"): omega_zero with six or
@@ -137,6 +167,16 @@ constexpr double kClosedMinSpeed = 1e-6;  // omega_zero, omega_axis: v / v_scale
 
 #define SM_UNROLL _Pragma("GCC unroll 8")
 
+// Two doubles in one SSE register (the GCC/Clang vector extension): the elimination's row
+// pairs, loaded and stored whole.
+using Pair = double __attribute__((vector_size(16)));
+inline Pair load_pair(const double* p) {
+  Pair v;
+  std::memcpy(&v, p, sizeof(v));
+  return v;
+}
+inline void store_pair(double* p, const Pair& v) { std::memcpy(p, &v, sizeof(v)); }
+
 template <int M, int N>
 constexpr int kNullVectors = N > M ? N - M : 1;  // rows of b (one unused row when N = M)
 
@@ -150,11 +190,16 @@ constexpr int kNullVectors = N > M ? N - M : 1;  // rows of b (one unused row wh
 // simplex decides then. fill(T) writes A into the local T, stored as six rows: rows M..5 are
 // zero (never pivoted, their updates stay zero), so every column op is on packed 6-vectors.
 //
-// Latency-bound, so: no row swaps (a pivoted joint is masked out of later searches by a +inf
-// penalty), and every update runs over all joints and all rows (zero multipliers at and above
-// row c) as packed fixed-size vector operations. The extra products only touch entries that are
-// never read again (pivoted joints below their pivot row), and every column is read and written
-// as the same aligned pairs, so no load waits on a failed store-to-load forward.
+// Latency-bound, so: no division in the pivot chain (fraction-free steps with the previous
+// pivot's reciprocal as scale: rows r > c become (pi_c row_r - A(r, p) row_c) / pi_{c-1}, a
+// multiple of the usual eliminated row, so the pivot choice and the solution are the usual ones,
+// and row c's pivot pi_c is the usual pivot times pi_{c-1}, which keeps every entry of the size
+// of a c x c minor; each reciprocal is ready one step after its pivot), and no row swaps (a
+// pivoted joint is masked out of later searches by a +inf penalty). Each step updates the row
+// pairs below its pivot for all joints, as packed pairs whose factors are built in registers;
+// the extra products only touch entries that are never read again (pivoted joints below their
+// pivot row), and every column is read and written as the same aligned pairs, so no load waits
+// on a failed store-to-load forward.
 template <int M, int N, class Fill>
 bool eliminate(const Fill& fill, const Vec3& u, double (&y)[N],
                double (&b)[kNullVectors<M, N>][N]) {
@@ -162,19 +207,20 @@ bool eliminate(const Fill& fill, const Vec3& u, double (&y)[N],
   constexpr int K = kNullVectors<M, N>;
   Eigen::Matrix<double, 6, N> T;
   fill(T);
-  Vec6 e;
-  e << u, Vec3::Zero();
+  Vec6 e = Vec6::Zero();  // not a comma initializer: that is an out-of-line call at -O2
+  e.head<3>() = u;
   int joint[M];  // joint[c]: the joint pivoted on row c
   double inv_pivot[M];
   double penalty[N];  // 0 while joint j may still pivot, +inf after: masks it out of the search
   SM_UNROLL
   for (int j = 0; j < N; ++j) penalty[j] = 0.0;
-  double largest = 0.0, smallest = kInf;
+  double largest = 0.0, smallest = kInf, inv_previous = 1.0;
   SM_UNROLL
   for (int c = 0; c < M; ++c) {
-    // The largest |A(c, j)| over the joints not yet pivoted. The compiler makes this a tree of
-    // predicted branches, which measured faster than branch-free selections (bit masks, cmov):
-    // the division and the update then start on the predicted pivot.
+    // The largest |A(c, j)| over the joints not yet pivoted (row c carries one scale, so the
+    // choice is the usual elimination's). The compiler makes this a chain of predicted
+    // branches, which measured faster than a balanced tree of selections or branch-free code
+    // (bit masks, cmov): the load of the pivot column then starts on the predicted pivot.
     int p = 0;
     double best = -kInf;
     SM_UNROLL
@@ -185,17 +231,30 @@ bool eliminate(const Fill& fill, const Vec3& u, double (&y)[N],
     }
     penalty[p] = kInf;
     joint[c] = p;
-    largest = std::max(largest, best);
-    smallest = std::min(smallest, best);
-    const double inv = 1.0 / T(c, p);
-    inv_pivot[c] = inv;
-    // Rows r > c: row_r -= (A(r, p) / A(c, p)) row_c, with zero multipliers at rows <= c.
-    Vec6 f = T.col(p) * inv;
+    const double pi = T(c, p);
+    const double size = best * std::abs(inv_previous);  // the usual pivot's size
+    largest = std::max(largest, size);
+    smallest = std::min(smallest, size);
+    // Rows r > c: row_r = (pi row_r - A(r, p) row_c) / pi_{c-1}; rows r <= c unchanged. Only
+    // the row pairs holding rows c + 1 .. M - 1 change (none after the last pivot); the pair
+    // split by c gets scale 1 and multiplier 0 in its upper row. Each pair's factors are built
+    // in registers (a scalar store into a vector read back as a pair stalls the forwarding).
+    const double scale = pi * inv_previous;
     SM_UNROLL
-    for (int r = 0; r <= c; ++r) f[r] = 0.0;
-    SM_UNROLL
-    for (int j = 0; j < N; ++j) T.col(j) -= f * T(c, j);
-    e -= f * e[c];
+    for (int k = 0; k < 3; ++k) {
+      if (2 * k + 1 <= c || c + 1 == M) continue;  // constants once unrolled
+      const bool split = 2 * k == c;
+      const Pair p_k = load_pair(&T(2 * k, p)) * inv_previous;
+      const Pair scale_k = {split ? 1.0 : scale, scale};
+      const Pair f_k = {split ? 0.0 : p_k[0], p_k[1]};
+      SM_UNROLL
+      for (int j = 0; j < N; ++j) {
+        store_pair(&T(2 * k, j), scale_k * load_pair(&T(2 * k, j)) - f_k * T(c, j));
+      }
+      store_pair(&e[2 * k], scale_k * load_pair(&e[2 * k]) - f_k * e[c]);
+    }
+    inv_previous = 1.0 / pi;
+    inv_pivot[c] = inv_previous;
   }
   if (!(smallest > kPivotTol * largest)) return false;  // also false for NaN
   // Back substitution, U(r, c) = T(r, joint[c]): U y = e and, for N > M, U b_l = -(left-over
@@ -223,6 +282,15 @@ bool eliminate(const Fill& fill, const Vec3& u, double (&y)[N],
     SM_UNROLL
     for (int l = 0; l < K; ++l) bp[l][r] = vb[l] * inv_pivot[r];
   }
+  // Overflow or NaN anywhere (the pivot tests above compare sizes only): the simplex decides.
+  double poison = 0.0;
+  SM_UNROLL
+  for (int r = 0; r < M; ++r) {
+    poison += yp[r] * 0.0;
+    SM_UNROLL
+    for (int l = 0; l < K; ++l) poison += bp[l][r] * 0.0;
+  }
+  if (poison != 0.0) return false;
   SM_UNROLL
   for (int c = 0; c < M; ++c) {
     y[joint[c]] = yp[c];
@@ -250,16 +318,39 @@ auto scaled_columns(const Eigen::Ref<const Mat6X>& J_WP,
   };
 }
 
-// The smallest of three running minima num / den (compared without divisions) into slot 0.
-void merge_running_minima(double (&num)[3], double (&den)[3], int (&index)[3]) {
-  for (int g = 1; g < 3; ++g) {
-    if (num[g] * den[0] < num[0] * den[g]) {
-      num[0] = num[g];
-      den[0] = den[g];
-      index[0] = index[g];
+// The smallest ratio num / den of many candidates, compared without divisions, in G
+// independent running minima (candidate t goes to lane t mod G, so the lanes' dependent
+// compare-and-select chains are of equal length and overlap). Starts at +inf (1 / 0).
+template <int G>
+struct RunningMinima {
+  double num[G], den[G];
+  int index[G];
+
+  RunningMinima() {
+    for (int g = 0; g < G; ++g) {
+      num[g] = 1.0;
+      den[g] = 0.0;
+      index[g] = -1;
     }
   }
-}
+  void offer(int t, double candidate_num, double candidate_den, int candidate_index) {
+    const int g = t % G;
+    const bool better = candidate_num * den[g] < num[g] * candidate_den;
+    num[g] = better ? candidate_num : num[g];
+    den[g] = better ? candidate_den : den[g];
+    index[g] = better ? candidate_index : index[g];
+  }
+  // The smallest of the lanes into lane 0 (the lower lane on a tie).
+  void merge() {
+    for (int g = 1; g < G; ++g) {
+      if (num[g] * den[0] < num[0] * den[g]) {
+        num[0] = num[g];
+        den[0] = den[g];
+        index[0] = index[g];
+      }
+    }
+  }
+};
 
 // The LP max v subject to |v y_i + t b_i| <= 1 in (v, t), for x = v y + t b. Its dual,
 // min |lambda|_1 subject to sum lambda_i y_i = 1 and sum lambda_i b_i = 0, has an optimal vertex
@@ -279,33 +370,29 @@ bool best_pair_point(const double (&y)[N], const double (&b_in)[N], double v_sca
   for (int k = 0; k < N; ++k) b_largest = std::max(b_largest, std::abs(b_in[k]));
   SM_UNROLL
   for (int k = 0; k < N; ++k) b[k] = std::abs(b_in[k]) <= kNullRoundOff * b_largest ? 0.0 : b_in[k];
-  // The best dual pair, compared without divisions (num / den < best_num / best_den), in three
-  // independent running minima (pairs by i mod 3) so that the comparisons overlap.
-  double best_num[3] = {1.0, 1.0, 1.0}, best_den[3] = {0.0, 0.0, 0.0};
-  int best_pair[3] = {-1, -1, -1};  // i * N + j
+  // The best dual pair (index i * N + j).
+  RunningMinima<3> best;
+  int ordinal = 0;  // a constant once unrolled
   SM_UNROLL
   for (int i = 0; i < N; ++i) {
     SM_UNROLL
     for (int j = i + 1; j < N; ++j) {
-      const int g = i % 3;
-      const double num = std::abs(b[i]) + std::abs(b[j]);
-      const double den = std::abs(y[i] * b[j] - y[j] * b[i]);
-      const bool better = num * best_den[g] < best_num[g] * den;
-      best_num[g] = better ? num : best_num[g];
-      best_den[g] = better ? den : best_den[g];
-      best_pair[g] = better ? i * N + j : best_pair[g];
+      best.offer(ordinal++, std::abs(b[i]) + std::abs(b[j]), std::abs(y[i] * b[j] - y[j] * b[i]),
+                 i * N + j);
     }
   }
-  merge_running_minima(best_num, best_den, best_pair);
-  const int best_i = best_pair[0] < 0 ? -1 : best_pair[0] / N;
-  const int best_j = best_pair[0] % N;
-  if (best_i < 0 || !(best_den[0] > 0.0) || !std::isfinite(best_num[0])) return false;
+  best.merge();
+  const double best_num = best.num[0], best_den = best.den[0];
+  const int best_pair = best.index[0];
+  const int best_i = best_pair < 0 ? -1 : best_pair / N;
+  const int best_j = best_pair % N;
+  if (best_i < 0 || !(best_den > 0.0) || !std::isfinite(best_num)) return false;
   const int i = best_i, j = best_j;
   const double det = y[i] * b[j] - y[j] * b[i];
   // lambda_i = b_j / det, lambda_j = -b_i / det; x_i = sign(lambda_i), x_j = sign(lambda_j).
   const double s_i = b[j] / det >= 0.0 ? 1.0 : -1.0;
   const double s_j = -b[i] / det >= 0.0 ? 1.0 : -1.0;
-  v = best_num[0] / best_den[0];
+  v = best_num / best_den;
   const double t = (y[i] * s_j - y[j] * s_i) / det;
   if (!(std::isfinite(v) && v > kClosedMinSpeed * v_scale)) return false;
   bool feasible = true;
@@ -369,8 +456,8 @@ bool omega_zero_closed_form(const Eigen::Ref<const Mat6X>& J_WP,
   if (!eliminate<6, 7>(scaled_columns<7>(J_WP, qd_max), u, y, b)) return false;
   if (!best_pair_point<7>(y, b[0], v_scale, v, x)) return false;
   // The residual of J qd = [v u; 0] against the speed scale (round-off of the elimination).
-  Vec6 residual;
-  residual << -v * u, Vec3::Zero();
+  Vec6 residual = Vec6::Zero();
+  residual.head<3>() = -v * u;
   SM_UNROLL
   for (int k = 0; k < 7; ++k) {
     x[k] = std::clamp(x[k], -1.0, 1.0);
@@ -379,7 +466,7 @@ bool omega_zero_closed_form(const Eigen::Ref<const Mat6X>& J_WP,
   if (!(residual.norm() <= kPrimalTol * v_scale)) return false;
   SM_UNROLL
   for (int k = 0; k < 7; ++k) result.joint_velocity[k] = x[k] * qd_max[k];
-  finish(J_WP, qd_max, u, v, v_scale, result);
+  finish_with_off_axis(qd_max, v, v_scale, residual.head<3>().norm(), result);
   return true;
 }
 
@@ -411,35 +498,32 @@ bool best_triple_point(const double (&y)[7], const double (&b)[2][7], double v_s
       P[p][q] = std::abs(P[p][q]) <= kNullRoundOff * P_largest ? 0.0 : P[p][q];
     }
   }
-  // Three independent running minima (triples by i mod 3), compared without divisions.
-  double best_num[3] = {1.0, 1.0, 1.0}, best_den[3] = {0.0, 0.0, 0.0};
-  int best_triple[3] = {-1, -1, -1};  // (i * 7 + j) * 7 + k
+  // The best dual triple (index (i * 7 + j) * 7 + k).
+  RunningMinima<4> best;
+  int ordinal = 0;  // a constant once unrolled
   SM_UNROLL
   for (int i = 0; i < 7; ++i) {
     SM_UNROLL
     for (int j = i + 1; j < 7; ++j) {
       SM_UNROLL
       for (int k = j + 1; k < 7; ++k) {
-        const int g = i % 3;
-        const double num = std::abs(P[j][k]) + std::abs(P[i][k]) + std::abs(P[i][j]);
-        const double den = std::abs(y[i] * P[j][k] - y[j] * P[i][k] + y[k] * P[i][j]);
-        const bool better = num * best_den[g] < best_num[g] * den;
-        best_num[g] = better ? num : best_num[g];
-        best_den[g] = better ? den : best_den[g];
-        best_triple[g] = better ? (i * 7 + j) * 7 + k : best_triple[g];
+        best.offer(ordinal++, std::abs(P[j][k]) + std::abs(P[i][k]) + std::abs(P[i][j]),
+                   std::abs(y[i] * P[j][k] - y[j] * P[i][k] + y[k] * P[i][j]), (i * 7 + j) * 7 + k);
       }
     }
   }
-  merge_running_minima(best_num, best_den, best_triple);
-  if (best_triple[0] < 0 || !(best_den[0] > 0.0) || !std::isfinite(best_num[0])) return false;
-  const int i = best_triple[0] / 49, j = best_triple[0] / 7 % 7, k = best_triple[0] % 7;
+  best.merge();
+  const double best_num = best.num[0], best_den = best.den[0];
+  const int best_triple = best.index[0];
+  if (best_triple < 0 || !(best_den > 0.0) || !std::isfinite(best_num)) return false;
+  const int i = best_triple / 49, j = best_triple / 7 % 7, k = best_triple % 7;
   const double m[3] = {P[j][k], -P[i][k], P[i][j]};
   const double det = y[i] * m[0] + y[j] * m[1] + y[k] * m[2];
   const int tight[3] = {i, j, k};
   double sign[3];
   SM_UNROLL
   for (int p = 0; p < 3; ++p) sign[p] = m[p] / det >= 0.0 ? 1.0 : -1.0;
-  v = best_num[0] / best_den[0];
+  v = best_num / best_den;
   if (!(std::isfinite(v) && v > kClosedMinSpeed * v_scale)) return false;
   // Cramer's rule for v y_p + t_1 b1_p + t_2 b2_p = sign_p, p in the triple: t_1 and t_2 replace
   // the b1 and b2 columns by the signs.
@@ -486,12 +570,10 @@ bool omega_axis_closed_form(const Eigen::Ref<const Mat6X>& J_WP,
   for (int j = 0; j < N; ++j) {
     const double q = qd_max[j];
     const Vec3 w = J_WP.col(j).tail<3>() * q;
-    A(0, j) = J_WP(0, j) * q;
-    A(1, j) = J_WP(1, j) * q;
-    A(2, j) = J_WP(2, j) * q;
-    A(3, j) = e1.dot(w);
-    A(4, j) = e2.dot(w);
-    A(5, j) = 0.0;
+    // Whole pairs, as the elimination reads them (no scalar stores read back as a pair).
+    store_pair(&A(0, j), Pair{J_WP(0, j), J_WP(1, j)} * q);
+    store_pair(&A(2, j), Pair{J_WP(2, j) * q, e1.dot(w)});
+    store_pair(&A(4, j), Pair{e2.dot(w), 0.0});
     w_scale += std::abs(w[0]) + std::abs(w[1]) + std::abs(w[2]);
   }
   double y[N], b[kNullVectors<5, N>][N], x[N], v = 0.0;
@@ -501,8 +583,8 @@ bool omega_axis_closed_form(const Eigen::Ref<const Mat6X>& J_WP,
   } else {
     if (!best_triple_point(y, b, v_scale, v, x)) return false;
   }
-  Vec6 residual;
-  residual << -v * u, Vec3::Zero();
+  Vec6 residual = Vec6::Zero();
+  residual.head<3>() = -v * u;
   SM_UNROLL
   for (int k = 0; k < N; ++k) {
     x[k] = std::clamp(x[k], -1.0, 1.0);
@@ -514,7 +596,7 @@ bool omega_axis_closed_form(const Eigen::Ref<const Mat6X>& J_WP,
   }
   SM_UNROLL
   for (int k = 0; k < N; ++k) result.joint_velocity[k] = x[k] * qd_max[k];
-  finish(J_WP, qd_max, u, v, v_scale, result);
+  finish_with_off_axis(qd_max, v, v_scale, residual.head<3>().norm(), result);
   return true;
 }
 
@@ -874,8 +956,10 @@ VelocityResult VelocitySolver::solve(OmegaConstraint omega, const Eigen::Ref<con
                                      const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
                                      const Vec3& axis) {
   const Vec3* checked_axis = omega == OmegaConstraint::kAxis ? &axis : nullptr;
-  if (std::string m = check_input(J_WP, qd_max, u, checked_axis); !m.empty()) {
-    return invalid(std::move(m));
+  if (!input_surely_valid(J_WP, qd_max, u, checked_axis)) {
+    if (std::string m = check_input(J_WP, qd_max, u, checked_axis); !m.empty()) {
+      return invalid(std::move(m));
+    }
   }
   return solve_unchecked(omega, J_WP, qd_max, u.normalized(),
                          omega == OmegaConstraint::kAxis ? axis.normalized() : axis);
@@ -885,7 +969,11 @@ VelocityModes VelocitySolver::all_modes(const Eigen::Ref<const Mat6X>& J_WP,
                                         const Eigen::Ref<const Eigen::VectorXd>& qd_max,
                                         const Vec3& u, const std::optional<Vec3>& axis) {
   VelocityModes modes;
-  if (std::string m = check_input(J_WP, qd_max, u, axis ? &*axis : nullptr); !m.empty()) {
+  const Vec3* checked_axis = axis ? &*axis : nullptr;
+  if (std::string m = input_surely_valid(J_WP, qd_max, u, checked_axis)
+                          ? std::string()
+                          : check_input(J_WP, qd_max, u, checked_axis);
+      !m.empty()) {
     modes.omega_zero = invalid(m);
     modes.omega_free = modes.omega_zero;
     if (axis) modes.omega_axis = modes.omega_zero;
