@@ -717,6 +717,42 @@ TEST(VelocityEstimates, PseudoInverseMatchesEigenForEveryRank) {
   }
 }
 
+// Scaling J by sj and qd_max by sq scales every speed by sj * sq and keeps every status, across
+// the range the model admits (lengths up to 1e3 m, joint limits 1e-9 to 1e6): this guards the
+// closed forms' fraction-free elimination, whose entries grow like minors of J diag(qd_max).
+TEST(VelocityLp, ScaleInvariantOverTheModelsRange) {
+  std::mt19937 rng(9);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  int compared = 0;
+  for (int n : {3, 6, 7, 9}) {
+    for (int trial = 0; trial < 60; ++trial) {
+      Mat6X J(6, n);
+      for (Eigen::Index i = 0; i < J.size(); ++i) J.data()[i] = normal(rng);
+      Eigen::VectorXd qd_max(n);
+      for (int i = 0; i < n; ++i) qd_max[i] = 0.5 + std::abs(normal(rng));
+      const Vec3 u = Vec3(normal(rng), normal(rng), normal(rng)).normalized();
+      const Vec3 axis = Vec3(normal(rng), normal(rng), normal(rng)).normalized();
+      for (const OmegaConstraint omega :
+           {OmegaConstraint::kZero, OmegaConstraint::kFree, OmegaConstraint::kAxis}) {
+        const VelocityResult base = max_velocity(omega, J, qd_max, u, axis);
+        ASSERT_TRUE(base.status == VelocityStatus::kOptimal ||
+                    base.status == VelocityStatus::kUnreachable);
+        for (const double sj : {1e-8, 1e8}) {
+          for (const double sq : {1e-9, 1e6}) {
+            const VelocityResult r = max_velocity(omega, J * sj, qd_max * sq, u, axis);
+            ASSERT_EQ(r.status, base.status) << to_string(omega) << " n " << n << " sj " << sj
+                                             << " sq " << sq << " " << r.message;
+            EXPECT_NEAR(r.velocity_mps / (sj * sq), base.velocity_mps, 1e-9 * base.velocity_mps)
+                << to_string(omega) << " n " << n << " sj " << sj << " sq " << sq;
+            ++compared;
+          }
+        }
+      }
+    }
+  }
+  EXPECT_EQ(compared, 4 * 60 * 3 * 4);
+}
+
 TEST(VelocityLp, AcceptsNearlyUnitDirections) {
   const Mat6X J = planar_2r();
   const Eigen::Vector2d qd_max(1.0, 2.0);
