@@ -10,10 +10,8 @@
 #include "client/remote_commands.hpp"
 
 int main(int argc, char** argv) {
-  if (const std::string missing = safetymap::missing_cpu_features(); !missing.empty()) {
-    std::cerr << "safetymap: this CPU lacks " << missing
-              << ", which this build uses (SAFETYMAP_MARCH; rebuild with -DSAFETYMAP_MARCH= "
-                 "for the compiler's default)\n";
+  if (const std::string cpu = safetymap::unsupported_cpu_message("safetymap"); !cpu.empty()) {
+    std::cerr << cpu << "\n";
     return 2;
   }
   const std::string group = argc > 1 ? argv[1] : "";

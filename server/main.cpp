@@ -10,10 +10,8 @@
 #include "server/logging.hpp"
 
 int main(int argc, char** argv) {
-  if (const std::string missing = safetymap::missing_cpu_features(); !missing.empty()) {
-    std::cerr << "safetymapd: this CPU lacks " << missing
-              << ", which this build uses (SAFETYMAP_MARCH; rebuild with -DSAFETYMAP_MARCH= "
-                 "for the compiler's default)\n";
+  if (const std::string cpu = safetymap::unsupported_cpu_message("safetymapd"); !cpu.empty()) {
+    std::cerr << cpu << "\n";
     return 2;
   }
   using namespace safetymap::server;

@@ -39,4 +39,12 @@ std::string missing_cpu_features() {
   return missing;
 }
 
+std::string unsupported_cpu_message(const std::string& program) {
+  const std::string missing = missing_cpu_features();
+  if (missing.empty()) return {};
+  return program + ": this CPU lacks " + missing +
+         ", which this build uses (SAFETYMAP_MARCH; rebuild with -DSAFETYMAP_MARCH= for the "
+         "compiler's default)";
+}
+
 }  // namespace safetymap

@@ -9,4 +9,8 @@ namespace safetymap {
 /// comma-separated. Called first thing in main(), so an older CPU gets a message, not SIGILL.
 std::string missing_cpu_features();
 
+/// Empty when missing_cpu_features() is, otherwise the message `program` prints before it exits:
+/// the missing extensions and how to build for this CPU.
+std::string unsupported_cpu_message(const std::string& program);
+
 }  // namespace safetymap

@@ -27,6 +27,17 @@ std::string format_vec3(const Vec3& a) {
          ")";
 }
 
+// 0 when every entry of J_WP is finite, else NaN: x * 0 is 0 for every finite x and NaN for inf
+// and NaN, so the whole matrix costs one branch.
+double nonfinite_poison(const Eigen::Ref<const Mat6X>& J_WP) {
+  double poison = 0.0;
+  for (Eigen::Index j = 0; j < J_WP.cols(); ++j) {
+    const auto x = J_WP.col(j);
+    poison += ((x[0] * 0.0 + x[1] * 0.0) + (x[2] * 0.0 + x[3] * 0.0)) + (x[4] * 0.0 + x[5] * 0.0);
+  }
+  return poison;
+}
+
 // Empty string when the input is valid, otherwise a message naming the field and value.
 std::string check_jacobian(const Eigen::Ref<const Mat6X>& J_WP) {
   const auto n = J_WP.cols();
@@ -34,13 +45,7 @@ std::string check_jacobian(const Eigen::Ref<const Mat6X>& J_WP) {
     return "J_P has " + std::to_string(n) + " columns; need 1 to " +
            std::to_string(kVelocityMaxDof) + " joints";
   }
-  // x * 0 is 0 for every finite x and NaN for inf and NaN: one branch for the whole matrix.
-  double poison = 0.0;
-  for (Eigen::Index j = 0; j < n; ++j) {
-    const auto x = J_WP.col(j);
-    poison += ((x[0] * 0.0 + x[1] * 0.0) + (x[2] * 0.0 + x[3] * 0.0)) + (x[4] * 0.0 + x[5] * 0.0);
-  }
-  if (poison == 0.0) return {};
+  if (nonfinite_poison(J_WP) == 0.0) return {};
   for (Eigen::Index j = 0; j < n; ++j) {
     for (Eigen::Index i = 0; i < 6; ++i) {
       if (!std::isfinite(J_WP(i, j))) {
@@ -60,9 +65,28 @@ std::string check_unit(const char* name, const Vec3& a) {
   return {};
 }
 
+// True only when the detailed checks below would find nothing: one pass, no strings, no square
+// roots (the common case). It is stricter than they are on |u|, so they decide whenever this
+// returns false.
+bool input_surely_valid(const Eigen::Ref<const Mat6X>& J_WP,
+                        const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
+                        const Vec3* axis) {
+  const auto n = J_WP.cols();
+  if (n < 1 || n > kVelocityMaxDof || qd_max.size() != n) return false;
+  double poison = nonfinite_poison(J_WP), smallest_limit = kInf;
+  for (Eigen::Index j = 0; j < n; ++j) {
+    poison += qd_max[j] * 0.0;
+    smallest_limit = std::min(smallest_limit, qd_max[j]);
+  }
+  // | |a|^2 - 1 | <= kUnitTol implies | |a| - 1 | <= kUnitTol.
+  const auto unit = [](const Vec3& a) { return std::abs(a.squaredNorm() - 1.0) <= kUnitTol; };
+  return poison == 0.0 && smallest_limit > 0.0 && unit(u) && (axis == nullptr || unit(*axis));
+}
+
 std::string check_input(const Eigen::Ref<const Mat6X>& J_WP,
                         const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
                         const Vec3* axis) {
+  if (input_surely_valid(J_WP, qd_max, u, axis)) return {};
   if (std::string m = check_jacobian(J_WP); !m.empty()) return m;
   if (qd_max.size() != J_WP.cols()) {
     return "qd_max has " + std::to_string(qd_max.size()) + " entries but J_P has " +
@@ -77,26 +101,6 @@ std::string check_input(const Eigen::Ref<const Mat6X>& J_WP,
   if (std::string m = check_unit("u", u); !m.empty()) return m;
   if (axis != nullptr) return check_unit("axis", *axis);
   return {};
-}
-
-// True only when check_input would find nothing: one pass, no strings, no square roots (the
-// common case). It is stricter than check_input on |u|, so the detailed check decides whenever
-// this returns false.
-bool input_surely_valid(const Eigen::Ref<const Mat6X>& J_WP,
-                        const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
-                        const Vec3* axis) {
-  const auto n = J_WP.cols();
-  if (n < 1 || n > kVelocityMaxDof || qd_max.size() != n) return false;
-  double poison = 0.0, smallest_limit = kInf;  // x * 0 is NaN for inf and NaN
-  for (Eigen::Index j = 0; j < n; ++j) {
-    const auto x = J_WP.col(j);
-    poison += ((x[0] * 0.0 + x[1] * 0.0) + (x[2] * 0.0 + x[3] * 0.0)) + (x[4] * 0.0 + x[5] * 0.0);
-    poison += qd_max[j] * 0.0;
-    smallest_limit = std::min(smallest_limit, qd_max[j]);
-  }
-  // | |a|^2 - 1 | <= kUnitTol implies | |a| - 1 | <= kUnitTol.
-  const auto unit = [](const Vec3& a) { return std::abs(a.squaredNorm() - 1.0) <= kUnitTol; };
-  return poison == 0.0 && smallest_limit > 0.0 && unit(u) && (axis == nullptr || unit(*axis));
 }
 
 VelocityResult invalid(std::string message) {
@@ -956,10 +960,8 @@ VelocityResult VelocitySolver::solve(OmegaConstraint omega, const Eigen::Ref<con
                                      const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
                                      const Vec3& axis) {
   const Vec3* checked_axis = omega == OmegaConstraint::kAxis ? &axis : nullptr;
-  if (!input_surely_valid(J_WP, qd_max, u, checked_axis)) {
-    if (std::string m = check_input(J_WP, qd_max, u, checked_axis); !m.empty()) {
-      return invalid(std::move(m));
-    }
+  if (std::string m = check_input(J_WP, qd_max, u, checked_axis); !m.empty()) {
+    return invalid(std::move(m));
   }
   return solve_unchecked(omega, J_WP, qd_max, u.normalized(),
                          omega == OmegaConstraint::kAxis ? axis.normalized() : axis);
@@ -969,11 +971,7 @@ VelocityModes VelocitySolver::all_modes(const Eigen::Ref<const Mat6X>& J_WP,
                                         const Eigen::Ref<const Eigen::VectorXd>& qd_max,
                                         const Vec3& u, const std::optional<Vec3>& axis) {
   VelocityModes modes;
-  const Vec3* checked_axis = axis ? &*axis : nullptr;
-  if (std::string m = input_surely_valid(J_WP, qd_max, u, checked_axis)
-                          ? std::string()
-                          : check_input(J_WP, qd_max, u, checked_axis);
-      !m.empty()) {
+  if (std::string m = check_input(J_WP, qd_max, u, axis ? &*axis : nullptr); !m.empty()) {
     modes.omega_zero = invalid(m);
     modes.omega_free = modes.omega_zero;
     if (axis) modes.omega_axis = modes.omega_zero;

@@ -8,6 +8,7 @@ namespace {
 
 TEST(CpuFeatures, ThisMachineHasEveryExtensionTheBuildUses) {
   EXPECT_EQ(missing_cpu_features(), "");
+  EXPECT_EQ(unsupported_cpu_message("safetymapd"), "");
 }
 
 }  // namespace
