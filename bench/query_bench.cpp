@@ -72,6 +72,12 @@ VecX positions(const pb::QueryPointRequest& request) {
   return Eigen::Map<const VecX>(q.data(), q.size());
 }
 
+// The server's default budget; each call holds a ticket as in safetymapd.
+server::Admission& admission() {
+  static server::Admission instance{server::AdmissionLimits{}};
+  return instance;
+}
+
 void BM_Ours_Handler(benchmark::State& state) {
   Fixture& f = fixture();
   const std::atomic<bool> cancel{false};
@@ -83,7 +89,9 @@ void BM_Ours_Handler(benchmark::State& state) {
   for (auto _ : state) {
     google::protobuf::Arena arena(options);
     auto* response = google::protobuf::Arena::CreateMessage<pb::QueryPointResponse>(&arena);
-    f.handlers.query_point(f.requests[k++ & 255], *response, cancel);
+    server::Admission::Ticket ticket;
+    admission().open(ticket, "bench");
+    f.handlers.query_point(f.requests[k++ & 255], *response, cancel, ticket);
     benchmark::DoNotOptimize(response);
   }
 }
@@ -103,7 +111,11 @@ void BM_Wire_Handler(benchmark::State& state) {
   Fixture& f = fixture();
   const std::atomic<bool> cancel{false};
   std::vector<pb::QueryPointResponse> replies(256);
-  for (int k = 0; k < 256; ++k) f.handlers.query_point(f.requests[k], replies[k], cancel);
+  for (int k = 0; k < 256; ++k) {
+    server::Admission::Ticket ticket;
+    admission().open(ticket, "bench");
+    f.handlers.query_point(f.requests[k], replies[k], cancel, ticket);
+  }
   std::string bytes;
   pb::QueryPointRequest request;
   pb::QueryPointResponse reply;

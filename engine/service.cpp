@@ -36,6 +36,11 @@ bool all_digits(const std::string& s) {
 
 }  // namespace
 
+std::size_t map_memory_bytes_per_sample(int dof, int directions) {
+  return static_cast<std::size_t>(dof) * sizeof(double) + sizeof(Mat6) + sizeof(Pose) +
+         2 * sizeof(std::int32_t) + 3 * static_cast<std::size_t>(directions) * sizeof(double);
+}
+
 std::size_t map_memory_bytes(const SafetyMap& map) {
   return map.q.size() * sizeof(double) + map.X.size() * sizeof(Mat6) +
          map.X_WE.size() * sizeof(Pose) + map.cuboid.size() * sizeof(std::int32_t) +

@@ -141,5 +141,7 @@ class Service {
 
 /// Approximate bytes a decoded map occupies in memory.
 std::size_t map_memory_bytes(const SafetyMap& map);
+/// The same per sample, without the per-cuboid summaries (far fewer cuboids than samples).
+std::size_t map_memory_bytes_per_sample(int dof, int directions);
 
 }  // namespace safetymap::engine

@@ -22,7 +22,14 @@
 namespace {
 
 namespace pb = ::safetymap::v1;
+using safetymap::server::Admission;
 using safetymap::server::Handlers;
+
+// The server's default budget for calls; each call holds a ticket as in safetymapd.
+Admission& admission() {
+  static Admission instance{safetymap::server::AdmissionLimits{}};
+  return instance;
+}
 
 // Small limits keep every map build to a few milliseconds.
 safetymap::engine::ServiceLimits service_limits() {
@@ -58,7 +65,10 @@ struct Context {
       request.mutable_params()->set_samples(16);
       pb::BuildResult result;
       const std::atomic<bool> cancel{false};
-      handlers.build_map(request, [](safetymap::BuildPhase, double) {}, cancel, result);
+      Admission::Ticket ticket;
+      admission().open(ticket, "fuzz");
+      handlers.build_map(
+          request, [](safetymap::BuildPhase, double) {}, cancel, result, ticket);
     }
   }
 
@@ -90,13 +100,15 @@ bool parse(const std::uint8_t* data, std::size_t size, Request& request) {
 
 void handle(std::uint8_t selector, const std::uint8_t* data, std::size_t size) {
   const std::atomic<bool> cancel{false};
+  Admission::Ticket ticket;
+  admission().open(ticket, "fuzz");
   switch (selector % 9) {
     case 0: {
       pb::RegisterRobotRequest request;
       pb::RegisterRobotResponse response;
       if (!parse(data, size, request)) return;
       Context fresh(false);
-      fresh.handlers.register_robot(request, response);
+      fresh.handlers.register_robot(request, response, ticket);
       return;
     }
     case 1: {
@@ -124,13 +136,15 @@ void handle(std::uint8_t selector, const std::uint8_t* data, std::size_t size) {
       pb::BuildResult result;
       if (!parse(data, size, request)) return;
       Context fresh(false);
-      fresh.handlers.build_map(request, [](safetymap::BuildPhase, double) {}, cancel, result);
+      fresh.handlers.build_map(
+          request, [](safetymap::BuildPhase, double) {}, cancel, result, ticket);
       return;
     }
     case 5: {
       pb::GetMapRequest request;
       pb::GetMapResponse response;
-      if (parse(data, size, request)) read_context().handlers.get_map(request, response, cancel);
+      if (parse(data, size, request))
+        read_context().handlers.get_map(request, response, cancel, ticket);
       return;
     }
     case 6: {
@@ -142,13 +156,15 @@ void handle(std::uint8_t selector, const std::uint8_t* data, std::size_t size) {
     case 7: {
       pb::UpdatePayloadRequest request;
       pb::UpdatePayloadResponse response;
-      if (parse(data, size, request)) read_context().handlers.update_payload(request, response, cancel);
+      if (parse(data, size, request))
+        read_context().handlers.update_payload(request, response, cancel, ticket);
       return;
     }
     case 8: {
       pb::QueryPointRequest request;
       pb::QueryPointResponse response;
-      if (parse(data, size, request)) read_context().handlers.query_point(request, response, cancel);
+      if (parse(data, size, request))
+        read_context().handlers.query_point(request, response, cancel, ticket);
       return;
     }
   }

@@ -16,6 +16,8 @@ PACKAGES=(
   liborocos-kdl-dev libkdl-parser-dev
   # integration tests and the Python example client
   python3 python3-grpcio python3-protobuf openssl libxml2-utils
+  # the resource tests' client that never reads its replies (raw HTTP/2)
+  python3-h2
   # deploy/ static check (tests/deploy parses the YAML)
   python3-yaml
   # sanitizer and fuzz builds in .ci/run: clang 14, its sanitizer and libFuzzer runtimes,

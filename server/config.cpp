@@ -53,49 +53,121 @@ bool parse_bool(const std::string& name, const std::string& text) {
 
 const std::vector<Option>& options() {
   static const std::vector<Option> list = {
-      {"listen", "host:port to listen on (default 127.0.0.1:50051; port 0: any free port)", false, SM_STRING(listen)},
+      {"listen", "host:port to listen on (default 127.0.0.1:50051; port 0: any free port)", false,
+       SM_STRING(listen)},
       {"db", "SQLite database file (default ./safetymap.db)", false, SM_STRING(db)},
-      {"db-max-bytes", "size limit of the database; writes beyond it get RESOURCE_EXHAUSTED (default 0: none)", false, SM_INT(db_max_bytes, "db-max-bytes", 0)},
-      {"port-file", "write the bound port to this file once listening", false, SM_STRING(port_file)},
+      {"db-max-bytes",
+       "size limit of the database; writes beyond it get RESOURCE_EXHAUSTED (default 0: none)",
+       false, SM_INT(db_max_bytes, "db-max-bytes", 0)},
+      {"port-file", "write the bound port to this file once listening", false,
+       SM_STRING(port_file)},
       {"threads", "worker threads for blocking calls (default 0: 2 x cores, at least 4)", false,
-       [](ServerConfig& c, const std::string& v) { c.threads = static_cast<int>(parse_int("threads", v, 0)); }},
+       [](ServerConfig& c, const std::string& v) {
+         c.threads = static_cast<int>(parse_int("threads", v, 0));
+       }},
       {"build-threads", "threads per map build (default 0: every core)", false,
-       [](ServerConfig& c, const std::string& v) { c.build_threads = static_cast<int>(parse_int("build-threads", v, 0)); }},
-      {"max-message-bytes", "largest request or reply message (default 64 MiB)", false, SM_INT(max_message_bytes, "max-message-bytes", 1024)},
-      {"max-queue", "blocking calls waiting for a worker before RESOURCE_EXHAUSTED (default 1024)", false, SM_INT(max_queue, "max-queue", 1)},
-      {"max-batch", "configurations per QueryPoint (default 1000)", false, SM_INT(max_batch, "max-batch", 1)},
-      {"max-points", "points of interest per request (default 64)", false, SM_INT(max_points, "max-points", 0)},
-      {"max-regions", "body regions per request (default 64)", false, SM_INT(max_regions, "max-regions", 0)},
-      {"max-samples", "samples per map (default 2000000)", false, SM_INT(max_samples, "max-samples", 1)},
-      {"max-directions", "directions per map (default 64)", false, SM_INT(max_directions, "max-directions", 1)},
-      {"max-urdf-bytes", "URDF text size (default 4 MiB)", false, SM_INT(max_urdf_bytes, "max-urdf-bytes", 1)},
-      {"max-links", "<link> elements per URDF (default 1000)", false, SM_INT(max_links, "max-links", 1)},
-      {"max-joints", "<joint> elements per URDF (default 1000)", false, SM_INT(max_joints, "max-joints", 0)},
+       [](ServerConfig& c, const std::string& v) {
+         c.build_threads = static_cast<int>(parse_int("build-threads", v, 0));
+       }},
+      {"max-message-bytes", "largest reply message (default 64 MiB; requests: --max-request-bytes)",
+       false, SM_INT(max_message_bytes, "max-message-bytes", 1024)},
+      {"max-queue", "blocking calls waiting for a worker before RESOURCE_EXHAUSTED (default 1024)",
+       false, SM_INT(max_queue, "max-queue", 1)},
+      {"max-batch", "configurations per QueryPoint (default 1000)", false,
+       SM_INT(max_batch, "max-batch", 1)},
+      {"max-points", "points of interest per request (default 64)", false,
+       SM_INT(max_points, "max-points", 0)},
+      {"max-regions", "body regions per request (default 64)", false,
+       SM_INT(max_regions, "max-regions", 0)},
+      {"max-samples", "samples per map (default 2000000)", false,
+       SM_INT(max_samples, "max-samples", 1)},
+      {"max-directions", "directions per map (default 64)", false,
+       SM_INT(max_directions, "max-directions", 1)},
+      {"max-urdf-bytes", "URDF text size (default 4 MiB)", false,
+       SM_INT(max_urdf_bytes, "max-urdf-bytes", 1)},
+      {"max-links", "<link> elements per URDF (default 1000)", false,
+       SM_INT(max_links, "max-links", 1)},
+      {"max-joints", "<joint> elements per URDF (default 1000)", false,
+       SM_INT(max_joints, "max-joints", 0)},
       {"max-xml-depth", "URDF element nesting, checked before parsing (default 64)", false,
        SM_INT(max_xml_depth, "max-xml-depth", 2)},
-      {"max-name-bytes", "bytes of every string field of a request but the URDF (default 256)", false,
-       SM_INT(max_name_bytes, "max-name-bytes", 1)},
-      {"map-cache-bytes", "in-memory map cache (default 1 GiB)", false, SM_INT(map_cache_bytes, "map-cache-bytes", 0)},
-      {"shutdown-grace", "seconds in-flight calls may take to finish on SIGTERM (default 10)", false,
-       [](ServerConfig& c, const std::string& v) { c.shutdown_grace_s = parse_seconds("shutdown-grace", v); }},
-      {"tls-cert", "PEM server certificate chain (TLS when given with --tls-key)", false, SM_STRING(tls_cert)},
+      {"max-name-bytes", "bytes of every string field of a request but the URDF (default 256)",
+       false, SM_INT(max_name_bytes, "max-name-bytes", 1)},
+      {"map-cache-bytes", "in-memory map cache (default 1 GiB)", false,
+       SM_INT(map_cache_bytes, "map-cache-bytes", 0)},
+      {"shutdown-grace", "seconds in-flight calls may take to finish on SIGTERM (default 10)",
+       false,
+       [](ServerConfig& c, const std::string& v) {
+         c.shutdown_grace_s = parse_seconds("shutdown-grace", v);
+       }},
+      {"tls-cert", "PEM server certificate chain (TLS when given with --tls-key)", false,
+       SM_STRING(tls_cert)},
       {"tls-key", "PEM server private key", false, SM_STRING(tls_key)},
-      {"tls-client-ca", "PEM CA bundle; clients must present a certificate it signed (mTLS)", false, SM_STRING(tls_client_ca)},
-      {"tokens-file", "file of 'admin TOKEN' / 'reader TOKEN' lines, mode 0600 (see docs/security.md)", false,
+      {"tls-client-ca", "PEM CA bundle; clients must present a certificate it signed (mTLS)", false,
+       SM_STRING(tls_client_ca)},
+      {"tokens-file",
+       "file of 'admin TOKEN' / 'reader TOKEN' lines, mode 0600 (see docs/security.md)", false,
        SM_STRING(tokens_file)},
-      {"log-level", "trace, debug, info (default), warn, error, critical, off", false, SM_STRING(log_level)},
+      {"log-level", "trace, debug, info (default), warn, error, critical, off", false,
+       SM_STRING(log_level)},
       {"log-format", "text (default) or json", false, SM_STRING(log_format)},
       {"reflection", "enable gRPC server reflection", true,
        [](ServerConfig& c, const std::string& v) { c.reflection = parse_bool("reflection", v); }},
       {"no-shipped-robots", "do not register robots/ in a new database", true,
-       [](ServerConfig& c, const std::string& v) { c.shipped_robots = !parse_bool("no-shipped-robots", v); }},
-      {"testing-fault-injection", "TESTING ONLY: die by SIGKILL after $SAFETYMAPD_TESTING_KILL_AFTER_WRITES database writes", true,
-       [](ServerConfig& c, const std::string& v) { c.testing_fault_injection = parse_bool("testing-fault-injection", v); }},
-      {"metrics-listen", "serve Prometheus metrics over HTTP at [HOST:]PORT/metrics (default: off; "
-       "loopback only unless --metrics-allow-remote)", false, SM_STRING(metrics_listen)},
-      {"metrics-allow-remote", "let --metrics-listen bind a non-loopback address (the endpoint has no "
-       "authentication)", true,
-       [](ServerConfig& c, const std::string& v) { c.metrics_allow_remote = parse_bool("metrics-allow-remote", v); }},
+       [](ServerConfig& c, const std::string& v) {
+         c.shipped_robots = !parse_bool("no-shipped-robots", v);
+       }},
+      {"testing-fault-injection",
+       "TESTING ONLY: die by SIGKILL after $SAFETYMAPD_TESTING_KILL_AFTER_WRITES database writes",
+       true,
+       [](ServerConfig& c, const std::string& v) {
+         c.testing_fault_injection = parse_bool("testing-fault-injection", v);
+       }},
+      {"metrics-listen",
+       "serve Prometheus metrics over HTTP at [HOST:]PORT/metrics (default: off; "
+       "loopback only unless --metrics-allow-remote)",
+       false, SM_STRING(metrics_listen)},
+      {"metrics-allow-remote",
+       "let --metrics-listen bind a non-loopback address (the endpoint has no "
+       "authentication)",
+       true,
+       [](ServerConfig& c, const std::string& v) {
+         c.metrics_allow_remote = parse_bool("metrics-allow-remote", v);
+       }},
+      // Resource bounds (docs/reliability.md, "Memory and fairness").
+      {"max-memory",
+       "memory budget of the whole server: the map cache plus every call's request, scratch "
+       "space and unsent reply (default 4 GiB)",
+       false, SM_INT(max_memory, "max-memory", 64 << 20)},
+      {"max-caller-memory",
+       "share of the calls' budget one caller may hold (default 0: half of it)", false,
+       SM_INT(max_caller_memory, "max-caller-memory", 0)},
+      {"max-request-bytes",
+       "largest request message, after decompression (default 0: max-urdf-bytes + 4 MiB)", false,
+       SM_INT(max_request_bytes, "max-request-bytes", 0)},
+      {"heavy-threads",
+       "worker threads for map builds, GetMap and UpdatePayload, at a lower CPU priority "
+       "(default 0: the cores, at least 4)",
+       false,
+       [](ServerConfig& c, const std::string& v) {
+         c.heavy_threads = static_cast<int>(parse_int("heavy-threads", v, 0));
+       }},
+      {"max-heavy-calls-per-caller",
+       "map builds, GetMap and UpdatePayload calls of one caller that run at once; the others "
+       "wait their turn (default 2)",
+       false, SM_INT(max_heavy_calls_per_caller, "max-heavy-calls-per-caller", 1)},
+      {"max-queue-per-caller",
+       "calls of one caller waiting for a worker before RESOURCE_EXHAUSTED (default 64)", false,
+       SM_INT(max_queue_per_caller, "max-queue-per-caller", 1)},
+      {"stalled-reply-seconds",
+       "cancel a finished call whose client has not taken its reply after this many "
+       "seconds (default 30)",
+       false,
+       [](ServerConfig& c, const std::string& v) {
+         c.stalled_reply_s = parse_seconds("stalled-reply-seconds", v);
+       }},
+      {"max-streams-per-connection", "concurrent calls on one client connection (default 64)",
+       false, SM_INT(max_streams_per_connection, "max-streams-per-connection", 1)},
   };
   return list;
 }
@@ -161,6 +233,28 @@ void check_metrics_listen(const ServerConfig& config) {
   }
 }
 
+// The map cache lives inside the memory budget, and a request fits a URDF.
+void check_memory(const ServerConfig& config) {
+  constexpr std::int64_t kMinCallBytes = 64 << 20;
+  if (config.max_memory - config.map_cache_bytes < kMinCallBytes) {
+    throw ConfigError("max-memory: " + std::to_string(config.max_memory) +
+                      " must exceed map-cache-bytes (" + std::to_string(config.map_cache_bytes) +
+                      ") by at least 64 MiB, the calls' share");
+  }
+  if (config.max_caller_memory > config.max_memory - config.map_cache_bytes) {
+    throw ConfigError("max-caller-memory: " + std::to_string(config.max_caller_memory) +
+                      " is more than the calls' share of max-memory (" +
+                      std::to_string(config.max_memory - config.map_cache_bytes) + ")");
+  }
+  constexpr std::int64_t kRequestFraming = 64 << 10;  // the request's fields around the URDF
+  if (config.max_request_bytes != 0 &&
+      config.max_request_bytes < config.max_urdf_bytes + kRequestFraming) {
+    throw ConfigError("max-request-bytes: " + std::to_string(config.max_request_bytes) +
+                      " must be at least max-urdf-bytes (" + std::to_string(config.max_urdf_bytes) +
+                      ") + 64 KiB, so that a URDF of the largest size can be registered");
+  }
+}
+
 }  // namespace
 
 ServerConfig parse_config(int argc, char** argv, bool& help) {
@@ -204,6 +298,7 @@ ServerConfig parse_config(int argc, char** argv, bool& help) {
     throw ConfigError("tls-client-ca needs tls-cert and tls-key");
   }
   check_metrics_listen(config);
+  check_memory(config);
   return config;
 }
 

@@ -39,6 +39,18 @@ struct ServerConfig {
   bool testing_fault_injection = false;     // TESTING ONLY: honour kKillAfterWritesVariable
   std::string metrics_listen;               // Prometheus endpoint host:port; empty: none
   bool metrics_allow_remote = false;        // let metrics_listen name a non-loopback host
+  // Resource bounds (docs/reliability.md, "Memory and fairness").
+  std::int64_t max_memory = std::int64_t{4} << 30;  // map cache + every call's reservations
+  std::int64_t max_caller_memory = 0;               // one caller's share of the calls'; 0: half
+  std::int64_t max_request_bytes = 0;  // a request after decompression; 0: urdf + 4 MiB
+  std::int64_t request_limit() const {
+    return max_request_bytes > 0 ? max_request_bytes : max_urdf_bytes + (4 << 20);
+  }
+  int heavy_threads = 0;                        // builds, GetMap, UpdatePayload; 0: cores, >= 4
+  std::int64_t max_heavy_calls_per_caller = 2;  // running at once; the others wait
+  std::int64_t max_queue_per_caller = 64;       // calls of one caller waiting for a worker
+  double stalled_reply_s = 30.0;                // cancel a call whose reply is not taken by then
+  std::int64_t max_streams_per_connection = 64;
 };
 
 /// TESTING ONLY, read only with --testing-fault-injection: the server kills itself with SIGKILL

@@ -1,6 +1,8 @@
 #include "server/daemon.hpp"
 
+#include <malloc.h>
 #include <atomic>
+
 #include <csignal>
 #include <cstdlib>
 #include <filesystem>
@@ -59,9 +61,45 @@ void write_port_file(const std::string& path, int port) {
   std::filesystem::rename(temp, path);
 }
 
-std::size_t worker_threads(const ServerConfig& config) {
-  if (config.threads > 0) return static_cast<std::size_t>(config.threads);
-  return std::max<std::size_t>(4, 2 * std::max(1u, std::thread::hardware_concurrency()));
+WorkerPoolOptions pool_options(const ServerConfig& config) {
+  WorkerPoolOptions pool;
+  const std::size_t cores = std::max(1u, std::thread::hardware_concurrency());
+  pool.threads = config.threads > 0 ? static_cast<std::size_t>(config.threads)
+                                    : std::max<std::size_t>(4, 2 * cores);
+  pool.max_queue = static_cast<std::size_t>(config.max_queue);
+  pool.max_queue_per_caller = static_cast<std::size_t>(config.max_queue_per_caller);
+  return pool;
+}
+
+// Map builds and whole-map calls: a lower CPU priority, a limit of running calls per caller.
+WorkerPoolOptions heavy_pool_options(const ServerConfig& config) {
+  WorkerPoolOptions pool = pool_options(config);
+  const std::size_t cores = std::max(1u, std::thread::hardware_concurrency());
+  pool.threads = config.heavy_threads > 0 ? static_cast<std::size_t>(config.heavy_threads)
+                                          : std::max<std::size_t>(4, cores);
+  pool.max_running_per_caller = static_cast<std::size_t>(config.max_heavy_calls_per_caller);
+  pool.nice = 10;
+  return pool;
+}
+
+AdmissionLimits admission_limits(const ServerConfig& config) {
+  AdmissionLimits limits;
+  limits.call_bytes = static_cast<std::size_t>(config.max_memory - config.map_cache_bytes);
+  limits.caller_bytes = config.max_caller_memory > 0
+                            ? static_cast<std::size_t>(config.max_caller_memory)
+                            : limits.call_bytes / 2;
+  return limits;
+}
+
+// glibc keeps freed memory of large blocks for reuse, and raises its threshold for giving
+// them back each time one is freed; per thread arena that can keep gigabytes after a call.
+// A fixed threshold returns every block over it to the system when freed, and a bounded
+// number of arenas keeps the rest from multiplying with the threads.
+void bound_malloc_retention() {
+  constexpr int kMmapThreshold = 1 << 20;
+  mallopt(M_MMAP_THRESHOLD, kMmapThreshold);
+  mallopt(M_TRIM_THRESHOLD, 2 * kMmapThreshold);
+  mallopt(M_ARENA_MAX, static_cast<int>(2 * std::max(1u, std::thread::hardware_concurrency())));
 }
 
 engine::ServiceLimits service_limits(const ServerConfig& config) {
@@ -145,7 +183,8 @@ int run_daemon(const ServerConfig& config) {
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
   std::signal(SIGPIPE, SIG_IGN);
 
-  ServerState state(worker_threads(config), static_cast<std::size_t>(config.max_queue));
+  bound_malloc_retention();
+  ServerState state(pool_options(config), heavy_pool_options(config), admission_limits(config));
   GrpcService service(state);
   std::unique_ptr<grpc::Server> server;
   int port = 0;
@@ -156,8 +195,17 @@ int run_daemon(const ServerConfig& config) {
     grpc::ServerBuilder builder;
     if (!config.reflection) builder.SetOption(std::make_unique<WithoutReflection>());
     builder.AddListeningPort(config.listen, credentials(config), &port);
-    builder.SetMaxReceiveMessageSize(static_cast<int>(std::min<std::int64_t>(config.max_message_bytes, INT32_MAX)));
+    // gRPC checks the receive limit on the decompressed message, before it is parsed.
+    builder.SetMaxReceiveMessageSize(
+        static_cast<int>(std::min<std::int64_t>(config.request_limit(), INT32_MAX)));
     builder.SetMaxSendMessageSize(static_cast<int>(std::min<std::int64_t>(config.max_message_bytes, INT32_MAX)));
+    // A connection that takes nothing (not even pings) is closed after the stalled-reply time.
+    const int stalled_ms = static_cast<int>(std::min(config.stalled_reply_s * 1000, 2e9));
+    builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, std::max(stalled_ms, 1000));
+    builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, std::max(stalled_ms, 1000));
+    builder.AddChannelArgument(
+        GRPC_ARG_MAX_CONCURRENT_STREAMS,
+        static_cast<int>(std::min<std::int64_t>(config.max_streams_per_connection, INT32_MAX)));
     builder.RegisterService(&service);
     server = builder.BuildAndStart();
   } catch (const std::exception& e) {
@@ -175,9 +223,13 @@ int run_daemon(const ServerConfig& config) {
   const std::string host = config.listen.substr(0, config.listen.rfind(':'));
   log_event(spdlog::level::info, "listening",
             {LogField::text("address", host + ":" + std::to_string(port)),
-             LogField::text("tls", config.tls_cert.empty() ? "off" : config.tls_client_ca.empty() ? "on" : "mutual"),
+             LogField::text("tls", config.tls_cert.empty()        ? "off"
+                                   : config.tls_client_ca.empty() ? "on"
+                                                                  : "mutual"),
              LogField::text("reflection", config.reflection ? "on" : "off"),
-             LogField::integer("workers", static_cast<long long>(state.pool.threads()))});
+             LogField::integer("workers", static_cast<long long>(state.pool.threads())),
+             LogField::integer("heavy_workers", static_cast<long long>(state.heavy_pool.threads())),
+             LogField::integer("max_memory", static_cast<long long>(config.max_memory))});
   if (state.tokens.enabled()) {
     log_event(spdlog::level::info, "auth",
               {LogField::text("mode", "token"),
@@ -224,6 +276,12 @@ int run_daemon(const ServerConfig& config) {
             in.cache = engine->cache_stats();
             in.cache_capacity_bytes = engine->limits().map_cache_bytes;
             in.calls_in_flight = state.calls_in_flight.load();
+            in.memory_reserved_bytes = state.admission.in_use();
+            in.memory_budget_bytes = state.admission.limits().call_bytes;
+            in.unsent_replies = state.unsent.size();
+            const WorkerPool::Load blocking = state.pool.load(), heavy = state.heavy_pool.load();
+            in.pools = {{"blocking", blocking.running, blocking.queued},
+                        {"heavy", heavy.running, heavy.queued}};
             in.db_path = config.db;
             return state.metrics.render(in);
           });
@@ -237,6 +295,7 @@ int run_daemon(const ServerConfig& config) {
     health->Shutdown();
     server->Shutdown(std::chrono::system_clock::now());
     state.pool.stop();
+    state.heavy_pool.stop();
     return 1;
   }
   state.handlers = handlers.get();
@@ -246,6 +305,21 @@ int run_daemon(const ServerConfig& config) {
             {LogField::text("db", config.db),
              LogField::integer("robots", static_cast<long long>(engine->list_robots().size())),
              LogField::integer("maps", static_cast<long long>(engine->list_maps(std::nullopt).size()))});
+
+  // Replies that a client leaves unread are cancelled after --stalled-reply-seconds.
+  std::atomic<bool> stop_watchdog{false};
+  std::thread watchdog([&] {
+    const auto age = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+        std::chrono::duration<double>(config.stalled_reply_s));
+    while (!stop_watchdog) {
+      if (const std::size_t n = state.unsent.cancel_older_than(age); n > 0) {
+        log_event(spdlog::level::warn, "stalled_replies_cancelled",
+                  {LogField::integer("calls", static_cast<long long>(n)),
+                   LogField::number("waited_s", config.stalled_reply_s)});
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    }
+  });
 
   const int signal = wait_for_signal(signals);
   // Stop: NOT_SERVING, cancel builds, stop accepting, let the rest finish within the grace.
@@ -265,7 +339,10 @@ int run_daemon(const ServerConfig& config) {
   }
   server->Shutdown(std::chrono::system_clock::now());
   server->Wait();
+  stop_watchdog = true;
+  watchdog.join();
   state.pool.stop();
+  state.heavy_pool.stop();
   if (metrics_http) metrics_http->stop();
   state.handlers = nullptr;
   handlers.reset();

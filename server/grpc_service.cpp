@@ -1,5 +1,7 @@
 #include "server/grpc_service.hpp"
 
+#include <malloc.h>
+
 #include <chrono>
 #include <optional>
 
@@ -28,9 +30,61 @@ std::size_t ServerState::cancel_builds() {
   return builds_.size();
 }
 
+void UnsentReplies::add(Entry& entry, grpc::CallbackServerContext* context) {
+  entry.context = context;
+  entry.since = std::chrono::steady_clock::now();
+  std::lock_guard lock(mutex_);
+  entry.prev = newest_;
+  entry.next = nullptr;
+  (newest_ ? newest_->next : oldest_) = &entry;
+  newest_ = &entry;
+  entry.linked = true;
+  ++size_;
+}
+
+void UnsentReplies::unlink(Entry& entry) {
+  (entry.prev ? entry.prev->next : oldest_) = entry.next;
+  (entry.next ? entry.next->prev : newest_) = entry.prev;
+  entry.linked = false;
+  --size_;
+}
+
+void UnsentReplies::remove(Entry& entry) {
+  std::lock_guard lock(mutex_);
+  if (entry.linked) unlink(entry);
+}
+
+std::size_t UnsentReplies::cancel_older_than(std::chrono::steady_clock::duration age) {
+  const auto before = std::chrono::steady_clock::now() - age;
+  std::size_t cancelled = 0;
+  // Held while cancelling: an OnDone on another thread waits in remove(), so the context stays
+  // valid; each entry is unlinked before its TryCancel, the last use of it here.
+  std::lock_guard lock(mutex_);
+  while (oldest_ && oldest_->since < before) {
+    Entry& entry = *oldest_;
+    unlink(entry);
+    entry.context->TryCancel();
+    ++cancelled;
+  }
+  return cancelled;
+}
+
+std::size_t UnsentReplies::size() const {
+  std::lock_guard lock(mutex_);
+  return size_;
+}
+
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+// After a call that held this much, the memory it freed goes back to the system at once:
+// glibc's arenas otherwise keep the freed small blocks of large replies and scratch, per thread.
+constexpr std::size_t kTrimAfterBytes = 16 << 20;
+
+void release_after(std::size_t reserved_bytes) {
+  if (reserved_bytes >= kTrimAfterBytes) malloc_trim(0);
+}
 
 // The per-call log line: method, peer, status, latency (and the client's x-request-id), and
 // the method's metrics. Every call ends in write().
@@ -106,26 +160,42 @@ class InFlight {
 
 // The checks that need no worker, run before a call is queued so that calls refused for
 // shutdown or their token never take a queue slot: admission, then the caller's token and role.
-grpc::Status admit(const ServerState& state, const char* method, const InFlight& in_flight,
-                   grpc::CallbackServerContext* context, CallLog& log) {
+// Then the call's ticket is bound to its caller (the token, or the connection when tokens are
+// off) and holds the request's memory until the call is done.
+grpc::Status admit(ServerState& state, const char* method, const InFlight& in_flight,
+                   grpc::CallbackServerContext* context, const google::protobuf::Message& request,
+                   CallLog& log, Admission::Ticket& ticket) {
   if (!in_flight.admitted()) {
     return {grpc::StatusCode::UNAVAILABLE, "safetymapd is shutting down; retry elsewhere or later"};
   }
   CallIdentity identity;
   const grpc::Status status = state.tokens.authorize(context->client_metadata(), method, &identity);
+  if (!status.ok()) {
+    if (!identity.role.empty()) log.identify(std::move(identity));
+    return status;
+  }
+  state.admission.open(ticket, state.tokens.enabled() ? identity.token_id : context->peer());
   if (!identity.role.empty()) log.identify(std::move(identity));
-  return status;
+  try {
+    // The parsed request: its serialized size, about as much again for the objects.
+    ticket.reserve(2 * request.ByteSizeLong(),
+                   [method] { return std::string(method) + "'s request"; });
+  } catch (...) {
+    return status_from_current_exception();
+  }
+  return grpc::Status::OK;
 }
 
 // Runs one admitted handler; every exception becomes a status here.
 template <typename Work>
 grpc::Status run_guarded(ServerState& state, grpc::CallbackServerContext* context,
-                         const std::atomic<bool>& cancel, const Work& work) {
+                         const std::atomic<bool>& cancel, Admission::Ticket& ticket,
+                         const Work& work) {
   try {
     Handlers* handlers = state.handlers.load();
     if (!handlers) throw Unavailable("safetymapd is starting (opening the database); retry");
     if (cancel) throw Cancelled();
-    work(*handlers, cancel);
+    work(*handlers, cancel, ticket);
     return grpc::Status::OK;
   } catch (...) {
     const grpc::Status status = status_from_current_exception();
@@ -134,40 +204,72 @@ grpc::Status run_guarded(ServerState& state, grpc::CallbackServerContext* contex
   }
 }
 
-grpc::Status busy_status(const ServerState& state) {
-  return {grpc::StatusCode::RESOURCE_EXHAUSTED,
-          "server busy: " + std::to_string(state.pool.max_queue()) +
-              " calls are already waiting for a worker (--max-queue); retry later"};
+// Why a pool did not take a call.
+grpc::Status refused_status(const WorkerPool& pool, WorkerPool::Submitted why) {
+  switch (why) {
+    case WorkerPool::Submitted::kFull:
+      return {grpc::StatusCode::RESOURCE_EXHAUSTED,
+              "server busy: " + std::to_string(pool.options().max_queue) +
+                  " calls are already waiting for a worker (--max-queue); retry later"};
+    case WorkerPool::Submitted::kCallerFull:
+      return {grpc::StatusCode::RESOURCE_EXHAUSTED,
+              "this caller has " + std::to_string(pool.options().max_queue_per_caller) +
+                  " calls waiting for a worker already (--max-queue-per-caller); retry when one "
+                  "has finished"};
+    case WorkerPool::Submitted::kStopping:
+    case WorkerPool::Submitted::kQueued:
+      break;
+  }
+  return {grpc::StatusCode::UNAVAILABLE, "safetymapd is shutting down; retry elsewhere or later"};
 }
 
-// A unary call: its handler runs inline (short calls) or on the worker pool (blocking calls).
+// Where a call's handler runs: inline on gRPC's thread (short calls), on the pool for calls
+// that block on the database, or on the heavy pool (map builds and whole-map work: a lower CPU
+// priority, and a limit of such calls running per caller).
+enum class RunOn { kInline, kPool, kHeavyPool };
+
+// A unary call.
 class UnaryCall final : public grpc::ServerUnaryReactor {
  public:
   UnaryCall(ServerState& state, const char* method, grpc::CallbackServerContext* context)
       : state_(state), method_(method), in_flight_(state), context_(context), log_(state, method, context) {}
 
   template <typename Work>
-  void run(bool blocking, Work work) {
-    if (grpc::Status refused = admit(state_, method_, in_flight_, context_, log_); !refused.ok()) {
+  void run(RunOn where, const google::protobuf::Message& request, Work work) {
+    if (grpc::Status refused = admit(state_, method_, in_flight_, context_, request, log_, ticket_);
+        !refused.ok()) {
       finish(refused);
-    } else if (!blocking) {
-      finish(run_guarded(state_, context_, cancel_, work));
-    } else if (!state_.pool.submit([this, work] { finish(run_guarded(state_, context_, cancel_, work)); })) {
-      finish(busy_status(state_));
+      return;
     }
+    if (where == RunOn::kInline) {
+      finish(run_guarded(state_, context_, cancel_, ticket_, work));
+      return;
+    }
+    WorkerPool& pool = where == RunOn::kHeavyPool ? state_.heavy_pool : state_.pool;
+    const WorkerPool::Submitted submitted = pool.submit(ticket_.caller(), [this, work] {
+      finish(run_guarded(state_, context_, cancel_, ticket_, work));
+    });
+    if (submitted != WorkerPool::Submitted::kQueued) finish(refused_status(pool, submitted));
   }
 
   void OnCancel() override { cancel_ = true; }
-  void OnDone() override { delete this; }
+  void OnDone() override {
+    state_.unsent.remove(unsent_);
+    const std::size_t reserved = ticket_.bytes();
+    delete this;  // frees the reply
+    release_after(reserved);
+  }
   // Both reactions above are trivial and never block, so gRPC may run them on the thread that
   // completes the call instead of handing them to its executor thread (a thread switch per
   // call otherwise). gRPC marks this hook as meant for such trivial reactors.
   bool InternalInlineable() override { return true; }
 
  private:
-  // The last thing a call does: after Finish the reactor may be deleted at any time.
+  // The last thing a call does: after Finish the reactor may be deleted at any time. Until
+  // OnDone the reply waits for the client to take it, and counts as unsent.
   void finish(const grpc::Status& status) {
     log_.write(status);
+    state_.unsent.add(unsent_, context_);
     Finish(status);
   }
 
@@ -176,6 +278,8 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
   InFlight in_flight_;
   grpc::CallbackServerContext* context_;
   CallLog log_;
+  Admission::Ticket ticket_;  // released when the reactor is deleted, after the reply is sent
+  UnsentReplies::Entry unsent_;
   std::atomic<bool> cancel_{false};
 };
 
@@ -189,10 +293,16 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
       : state_(state), in_flight_(state), context_(context), request_(request), log_(state, "BuildMap", context) {}
 
   void start() {
-    if (grpc::Status refused = admit(state_, "BuildMap", in_flight_, context_, log_); !refused.ok()) {
+    if (grpc::Status refused =
+            admit(state_, "BuildMap", in_flight_, context_, *request_, log_, ticket_);
+        !refused.ok()) {
       complete(refused, std::nullopt);
-    } else if (!state_.pool.submit([this] { build(); })) {
-      complete(busy_status(state_), std::nullopt);
+      return;
+    }
+    const WorkerPool::Submitted submitted =
+        state_.heavy_pool.submit(ticket_.caller(), [this] { build(); });
+    if (submitted != WorkerPool::Submitted::kQueued) {
+      complete(refused_status(state_.heavy_pool, submitted), std::nullopt);
     }
   }
 
@@ -205,7 +315,12 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
     pump();
   }
   void OnCancel() override { cancel_ = true; }
-  void OnDone() override { delete this; }
+  void OnDone() override {
+    state_.unsent.remove(unsent_);
+    const std::size_t reserved = ticket_.bytes();
+    delete this;  // frees the reply
+    release_after(reserved);
+  }
 
  private:
   void build() {
@@ -214,7 +329,8 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
     const std::int64_t tracked = state_.metrics.builds().start(request_->robot());
     pb::BuildResult result;
     const grpc::Status status = run_guarded(
-        state_, context_, cancel_, [&](Handlers& handlers, const std::atomic<bool>& cancel) {
+        state_, context_, cancel_, ticket_,
+        [&](Handlers& handlers, const std::atomic<bool>& cancel, Admission::Ticket& ticket) {
           auto progress = [&](BuildPhase phase, double fraction) {
             std::lock_guard lock(mutex_);
             if (phase != last_phase_) last_fraction_ = -1.0;  // each phase runs from 0 to 1
@@ -224,8 +340,13 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
             state_.metrics.builds().progress(tracked, fraction);  // of the current phase
             pending_progress_ = Progress{phase, fraction, std::chrono::duration<double>(Clock::now() - start).count()};
           };
-          handlers.build_map(*request_, [&](BuildPhase phase, double fraction) { progress(phase, fraction); pump(); },
-                             cancel, result);
+          handlers.build_map(
+              *request_,
+              [&](BuildPhase phase, double fraction) {
+                progress(phase, fraction);
+                pump();
+              },
+              cancel, result, ticket);
         });
     state_.metrics.builds().finish(tracked);
     state_.remove_build(&cancel_);
@@ -275,6 +396,7 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
       StartWrite(&out_);
     } else if (action == kFinish) {
       log_.write(status);
+      state_.unsent.add(unsent_, context_);
       Finish(status);  // the last use of this object
     }
   }
@@ -284,6 +406,8 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
   grpc::CallbackServerContext* context_;
   const pb::BuildMapRequest* request_;
   CallLog log_;
+  Admission::Ticket ticket_;
+  UnsentReplies::Entry unsent_;
   std::atomic<bool> cancel_{false};
 
   std::mutex mutex_;
@@ -301,9 +425,6 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
   pb::BuildMapResponse out_;  // the message being written
 };
 
-// Short calls run inline on gRPC's thread; these may block on the database or compute long.
-constexpr bool kInline = false;
-constexpr bool kPool = true;
 constexpr int kInlineBatch = 8;  // QueryPoint batches up to this size run inline
 
 }  // namespace
@@ -370,7 +491,10 @@ grpc::ServerUnaryReactor* GrpcService::RegisterRobot(grpc::CallbackServerContext
                                                      const pb::RegisterRobotRequest* request,
                                                      pb::RegisterRobotResponse* response) {
   auto* call = new UnaryCall(state_, "RegisterRobot", context);
-  call->run(kPool, [=](Handlers& h, const std::atomic<bool>&) { h.register_robot(*request, *response); });
+  call->run(RunOn::kPool, *request,
+            [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket& t) {
+              h.register_robot(*request, *response, t);
+            });
   return call;
 }
 
@@ -378,7 +502,10 @@ grpc::ServerUnaryReactor* GrpcService::ListRobots(grpc::CallbackServerContext* c
                                                   const pb::ListRobotsRequest* request,
                                                   pb::ListRobotsResponse* response) {
   auto* call = new UnaryCall(state_, "ListRobots", context);
-  call->run(kInline, [=](Handlers& h, const std::atomic<bool>&) { h.list_robots(*request, *response); });
+  call->run(RunOn::kInline, *request,
+            [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
+              h.list_robots(*request, *response);
+            });
   return call;
 }
 
@@ -386,7 +513,10 @@ grpc::ServerUnaryReactor* GrpcService::GetRobot(grpc::CallbackServerContext* con
                                                 const pb::GetRobotRequest* request,
                                                 pb::GetRobotResponse* response) {
   auto* call = new UnaryCall(state_, "GetRobot", context);
-  call->run(kInline, [=](Handlers& h, const std::atomic<bool>&) { h.get_robot(*request, *response); });
+  call->run(RunOn::kInline, *request,
+            [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
+              h.get_robot(*request, *response);
+            });
   return call;
 }
 
@@ -394,7 +524,9 @@ grpc::ServerUnaryReactor* GrpcService::DeleteRobot(grpc::CallbackServerContext* 
                                                    const pb::DeleteRobotRequest* request,
                                                    pb::DeleteRobotResponse* response) {
   auto* call = new UnaryCall(state_, "DeleteRobot", context);
-  call->run(kPool, [=](Handlers& h, const std::atomic<bool>&) { h.delete_robot(*request, *response); });
+  call->run(RunOn::kPool, *request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
+    h.delete_robot(*request, *response);
+  });
   return call;
 }
 
@@ -409,7 +541,10 @@ grpc::ServerUnaryReactor* GrpcService::GetMap(grpc::CallbackServerContext* conte
                                               const pb::GetMapRequest* request,
                                               pb::GetMapResponse* response) {
   auto* call = new UnaryCall(state_, "GetMap", context);
-  call->run(kPool, [=](Handlers& h, const std::atomic<bool>& cancel) { h.get_map(*request, *response, cancel); });
+  call->run(RunOn::kHeavyPool, *request,
+            [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
+              h.get_map(*request, *response, cancel, t);
+            });
   return call;
 }
 
@@ -417,7 +552,10 @@ grpc::ServerUnaryReactor* GrpcService::ListMaps(grpc::CallbackServerContext* con
                                                 const pb::ListMapsRequest* request,
                                                 pb::ListMapsResponse* response) {
   auto* call = new UnaryCall(state_, "ListMaps", context);
-  call->run(kInline, [=](Handlers& h, const std::atomic<bool>&) { h.list_maps(*request, *response); });
+  call->run(RunOn::kInline, *request,
+            [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
+              h.list_maps(*request, *response);
+            });
   return call;
 }
 
@@ -425,9 +563,10 @@ grpc::ServerUnaryReactor* GrpcService::UpdatePayload(grpc::CallbackServerContext
                                                      const pb::UpdatePayloadRequest* request,
                                                      pb::UpdatePayloadResponse* response) {
   auto* call = new UnaryCall(state_, "UpdatePayload", context);
-  call->run(kPool, [=](Handlers& h, const std::atomic<bool>& cancel) {
-    h.update_payload(*request, *response, cancel);
-  });
+  call->run(RunOn::kHeavyPool, *request,
+            [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
+              h.update_payload(*request, *response, cancel, t);
+            });
   return call;
 }
 
@@ -435,8 +574,11 @@ grpc::ServerUnaryReactor* GrpcService::QueryPoint(grpc::CallbackServerContext* c
                                                   const pb::QueryPointRequest* request,
                                                   pb::QueryPointResponse* response) {
   auto* call = new UnaryCall(state_, "QueryPoint", context);
-  const bool where = request->configurations_size() > kInlineBatch ? kPool : kInline;
-  call->run(where, [=](Handlers& h, const std::atomic<bool>& cancel) { h.query_point(*request, *response, cancel); });
+  const RunOn where = request->configurations_size() > kInlineBatch ? RunOn::kPool : RunOn::kInline;
+  call->run(where, *request,
+            [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
+              h.query_point(*request, *response, cancel, t);
+            });
   return call;
 }
 

@@ -4,6 +4,7 @@
 // status, logs one line and finishes. Cancellation and deadlines reach the handler as an
 // atomic flag set from the reactor's OnCancel.
 #include <atomic>
+#include <chrono>
 #include <mutex>
 #include <set>
 #include <vector>
@@ -11,6 +12,7 @@
 #include <grpcpp/support/message_allocator.h>
 
 #include "safetymap/v1/safetymap.grpc.pb.h"
+#include "server/admission.hpp"
 #include "server/auth.hpp"
 #include "server/handlers.hpp"
 #include "server/metrics.hpp"
@@ -18,18 +20,53 @@
 
 namespace safetymap::server {
 
+/// Calls that have finished but whose reply the client has not taken yet (a client that stops
+/// reading holds its reply in the server). cancel_older_than() cancels those that waited too
+/// long, which frees their replies and the memory they reserved. Each call brings its own list
+/// entry: nothing is allocated per call.
+class UnsentReplies {
+ public:
+  struct Entry {
+    grpc::CallbackServerContext* context = nullptr;
+    std::chrono::steady_clock::time_point since;
+    Entry* prev = nullptr;
+    Entry* next = nullptr;
+    bool linked = false;
+  };
+
+  void add(Entry& entry, grpc::CallbackServerContext* context);
+  void remove(Entry& entry);
+  /// Cancels the calls whose reply has waited longer than `age`; returns how many.
+  std::size_t cancel_older_than(std::chrono::steady_clock::duration age);
+  std::size_t size() const;
+
+ private:
+  void unlink(Entry& entry);
+
+  // Recursive: TryCancel may run the call's OnDone (and so remove()) on the cancelling thread.
+  mutable std::recursive_mutex mutex_;
+  Entry* oldest_ = nullptr;
+  Entry* newest_ = nullptr;
+  std::size_t size_ = 0;
+};
+
 /// What every reactor shares: the handlers (null until the store is open), the tokens (set
-/// before the server starts), the pool, the metrics and the cancel flags of running map builds
-/// (cancelled on shutdown).
+/// before the server starts), the pools, admission, the metrics and the cancel flags of running
+/// map builds (cancelled on shutdown).
 class ServerState {
  public:
-  explicit ServerState(std::size_t threads, std::size_t max_queue) : pool(threads, max_queue) {}
+  ServerState(const WorkerPoolOptions& pool_options, const WorkerPoolOptions& heavy_options,
+              const AdmissionLimits& limits)
+      : pool(pool_options), heavy_pool(heavy_options), admission(limits) {}
 
   std::atomic<Handlers*> handlers{nullptr};
   TokenTable tokens;
   std::atomic<bool> shutting_down{false};
   std::atomic<int> calls_in_flight{0};  // admitted calls whose reactor is not done
-  WorkerPool pool;
+  WorkerPool pool;        // calls that block on the database, larger QueryPoint batches
+  WorkerPool heavy_pool;  // map builds, GetMap, UpdatePayload
+  Admission admission;
+  UnsentReplies unsent;
   Metrics metrics;
 
   void add_build(std::atomic<bool>* cancel);

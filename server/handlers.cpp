@@ -10,6 +10,7 @@
 #include "core/dynamics/dynamics.hpp"
 #include "server/convert.hpp"
 #include "server/field_check.hpp"
+#include "server/reply_size.hpp"
 #include "server/status.hpp"
 
 namespace safetymap::server {
@@ -27,18 +28,28 @@ std::vector<int> indices(const google::protobuf::RepeatedField<std::int32_t>& fi
 }
 
 // Validates requested cuboid ids or direction indices against a map (empty: all of them).
+// A repeated id would repeat its part of the reply: refused, naming both places.
 std::vector<int> select_indices(const google::protobuf::RepeatedField<std::int32_t>& field,
                                 int available, const char* what) {
   std::vector<int> out = indices(field);
   if (out.empty()) {
     for (int i = 0; i < available; ++i) out.push_back(i);
+    return out;
   }
+  std::vector<int> first_at(static_cast<std::size_t>(available), -1);
   for (std::size_t i = 0; i < out.size(); ++i) {
     if (out[i] < 0 || out[i] >= available) {
       throw InvalidInput(std::string(what) + "[" + std::to_string(i) + "] = " +
                          std::to_string(out[i]) + " does not exist; the map has " +
                          std::to_string(available) + " " + what);
     }
+    int& first = first_at[static_cast<std::size_t>(out[i])];
+    if (first >= 0) {
+      throw InvalidInput(std::string(what) + "[" + std::to_string(i) +
+                         "] = " + std::to_string(out[i]) + " repeats " + what + "[" +
+                         std::to_string(first) + "]; give each once");
+    }
+    first = static_cast<int>(i);
   }
   return out;
 }
@@ -47,8 +58,24 @@ IsoOptions iso_options(const google::protobuf::RepeatedPtrField<std::string>& re
                        pb::ContactType contact) {
   IsoOptions iso;
   iso.contact = from_proto(contact);
-  for (const std::string& r : regions) iso.regions.push_back(std::string(body_region(r).name));
+  for (int i = 0; i < regions.size(); ++i) {
+    std::string name(body_region(regions[i]).name);
+    const auto same = std::find(iso.regions.begin(), iso.regions.end(), name);
+    if (same != iso.regions.end()) {
+      throw InvalidInput("regions[" + std::to_string(i) + "] = '" + name + "' repeats regions[" +
+                         std::to_string(same - iso.regions.begin()) + "]; give each region once");
+    }
+    iso.regions.push_back(std::move(name));
+  }
   return iso;
+}
+
+// Samples of each selected cuboid, for the reply's size.
+std::vector<std::size_t> samples_per_cuboid(const SafetyMap& map, const std::vector<int>& cuboids) {
+  std::vector<std::size_t> out;
+  out.reserve(cuboids.size());
+  for (int c : cuboids) out.push_back(map.cuboids[static_cast<std::size_t>(c)].samples.size());
+  return out;
 }
 
 const std::string& required_robot(const std::string& name_or_id) {
@@ -97,6 +124,13 @@ void Handlers::check_series(std::int64_t series_limit, std::int64_t samples) con
 
 void Handlers::check_request(const google::protobuf::Message& request) const { field_check_.check(request); }
 
+void Handlers::reply_too_large(std::size_t bytes, const std::string& what) const {
+  throw LimitExceeded("reply: " + what + " take up to " + std::to_string(bytes) +
+                      " bytes, more than the limit " + std::to_string(limits_.max_message_bytes) +
+                      " (--max-message-bytes); ask for fewer cuboids, directions, points, regions "
+                      "or configurations");
+}
+
 void Handlers::check_reply(const google::protobuf::Message& reply) const {
   const std::size_t bytes = reply.ByteSizeLong();
   if (bytes > limits_.max_message_bytes) {
@@ -118,10 +152,13 @@ void Handlers::check_map_limits(const MapParams& params) const {
 }
 
 void Handlers::register_robot(const pb::RegisterRobotRequest& request,
-                              pb::RegisterRobotResponse& response) {
+                              pb::RegisterRobotResponse& response, Admission::Ticket& ticket) {
   check_count(request.urdf().size(), service_.limits().max_urdf_bytes, "urdf bytes",
               "--max-urdf-bytes");
   check_request(request);
+  // The parsed XML and the model take a few tens of times the text.
+  constexpr std::size_t kParsedUrdfFactor = 32;
+  ticket.reserve(request.urdf().size() * kParsedUrdfFactor, "RegisterRobot (parsing the URDF)");
   engine::RobotSpec spec;
   spec.name = request.name();
   spec.urdf = request.urdf();
@@ -174,7 +211,8 @@ void Handlers::delete_robot(const pb::DeleteRobotRequest& request,
 
 void Handlers::build_map(const pb::BuildMapRequest& request,
                          const std::function<void(BuildPhase, double)>& progress,
-                         const std::atomic<bool>& cancel, pb::BuildResult& result) {
+                         const std::atomic<bool>& cancel, pb::BuildResult& result,
+                         Admission::Ticket& ticket) {
   const auto start = std::chrono::steady_clock::now();
   check_request(request);
   if (request.threads() < 0) throw InvalidInput("threads = " + std::to_string(request.threads()) + " must be >= 0");
@@ -182,6 +220,12 @@ void Handlers::build_map(const pb::BuildMapRequest& request,
   const MapParams params = from_proto(request.params());
   const BuildRefinement refine = convert::refinement_from_proto(request.params());
   check_map_limits(params);
+  // The map being built and its stored encoding (about as large again).
+  const std::size_t per_sample = engine::map_memory_bytes_per_sample(
+      robot.model->dof(), static_cast<int>(params.directions.size()));
+  ticket.reserve(
+      2 * per_sample * static_cast<std::size_t>(std::max<std::int64_t>(params.samples, 0)),
+      [&] { return "BuildMap (" + std::to_string(params.samples) + " samples)"; });
   BuildControl control;
   const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   control.threads = request.threads() > 0 ? std::min(request.threads(), cores) : limits_.build_threads;
@@ -215,7 +259,7 @@ engine::MapHandle Handlers::select_map(const pb::MapSelector& selector) {
 }
 
 void Handlers::get_map(const pb::GetMapRequest& request, pb::GetMapResponse& response,
-                       const std::atomic<bool>& cancel) {
+                       const std::atomic<bool>& cancel, Admission::Ticket& ticket) {
   check_request(request);
   check_count(static_cast<std::size_t>(request.regions_size()), limits_.max_regions, "regions", "--max-regions");
   const IsoOptions iso = iso_options(request.regions(), request.contact());
@@ -232,6 +276,17 @@ void Handlers::get_map(const pb::GetMapRequest& request, pb::GetMapResponse& res
         map.cuboids[static_cast<std::size_t>(c)].samples.size() * directions.size());
   }
   check_series(request.series_limit(), series_samples);
+  ReplySize size =
+      get_map_reply_size(samples_per_cuboid(map, cuboids), directions.size(), iso.regions,
+                         request.series_limit() > 0, handle.refinement ? map.dof : 0);
+  size.wire += response.ByteSizeLong();
+  const auto what = [&] {
+    return std::to_string(cuboids.size()) + " cuboids x " + std::to_string(directions.size()) +
+           " directions x " + std::to_string(iso.regions.size()) + " regions" +
+           (request.series_limit() > 0 ? " with series" : "");
+  };
+  if (size.wire > limits_.max_message_bytes) reply_too_large(size.wire, what());
+  ticket.reserve(size.held_bytes(), [&] { return "GetMap's reply (" + what() + ")"; });
   for (int c : cuboids) {
     check_cancel(cancel);
     const Cuboid& cuboid = map.cuboids[static_cast<std::size_t>(c)];
@@ -244,6 +299,7 @@ void Handlers::get_map(const pb::GetMapRequest& request, pb::GetMapResponse& res
     to_proto(cuboid.bounds.max(), out->mutable_max_m());
     out->set_sample_count(static_cast<std::int64_t>(cuboid.samples.size()));
     for (int d : directions) {
+      check_cancel(cancel);
       const DirectionSummary& s = map.summaries[static_cast<std::size_t>(c * D + d)];
       pb::DirectionCell* cell = out->add_directions();
       cell->set_direction(d);
@@ -279,8 +335,8 @@ void Handlers::list_maps(const pb::ListMapsRequest& request, pb::ListMapsRespons
 }
 
 void Handlers::update_payload(const pb::UpdatePayloadRequest& request,
-                              pb::UpdatePayloadResponse& response,
-                              const std::atomic<bool>& cancel) {
+                              pb::UpdatePayloadResponse& response, const std::atomic<bool>& cancel,
+                              Admission::Ticket& ticket) {
   check_request(request);
   check_count(static_cast<std::size_t>(request.points_size()), limits_.max_points, "points", "--max-points");
   check_count(static_cast<std::size_t>(request.regions_size()), limits_.max_regions, "regions", "--max-regions");
@@ -297,22 +353,43 @@ void Handlers::update_payload(const pb::UpdatePayloadRequest& request,
   options.cancel = &cancel;
   options.keep_samples = request.series_limit() > 0;
   const engine::MapHandle handle = select_map(request.map());
+  const SafetyMap& map = *handle.map;
+  const std::vector<int> cuboids =
+      select_indices(request.cuboids(), static_cast<int>(map.cuboids.size()), "cuboids");
+  const std::vector<int> directions =
+      select_indices(request.directions(), map.num_directions(), "directions");
+  const std::vector<std::size_t> per_cuboid = samples_per_cuboid(map, cuboids);
+  std::size_t samples = 0;
+  for (std::size_t n : per_cuboid) samples += n;
   if (request.series_limit() != 0) {
-    const SafetyMap& map = *handle.map;
-    const std::vector<int> cuboids =
-        select_indices(request.cuboids(), static_cast<int>(map.cuboids.size()), "cuboids");
-    const std::vector<int> directions =
-        select_indices(request.directions(), map.num_directions(), "directions");
-    std::int64_t samples = 0;
-    for (int c : cuboids)
-      samples += static_cast<std::int64_t>(map.cuboids[static_cast<std::size_t>(c)].samples.size());
-    check_series(request.series_limit(), samples * static_cast<std::int64_t>(directions.size()) *
+    check_series(request.series_limit(), static_cast<std::int64_t>(samples * directions.size()) *
                                              (1 + request.points_size()));
   }
   to_proto(handle.record, handle.map.get(), response.mutable_map());
+  std::vector<std::string> names = {"tip"};
+  for (const PointOfInterest& p : payload.points)
+    names.push_back(p.name.empty() ? "poi00000" : p.name);
+  ReplySize size = update_payload_reply_size(per_cuboid, directions.size(), names,
+                                             options.iso.regions, options.keep_samples);
+  size.wire += response.ByteSizeLong();
+  const auto what = [&] {
+    return std::to_string(cuboids.size()) + " cuboids x " + std::to_string(directions.size()) +
+           " directions x " + std::to_string(names.size()) + " points x " +
+           std::to_string(options.iso.regions.size()) + " regions" +
+           (options.keep_samples ? " with series" : "");
+  };
+  if (size.wire > limits_.max_message_bytes) reply_too_large(size.wire, what());
+  // Scratch: a figure per selected sample, direction and point (four with velocities), the
+  // order of the map's samples, and the summaries as large as the reply.
+  const std::size_t figures = options.velocities ? 4 : 1;
+  const std::size_t scratch =
+      samples * directions.size() * names.size() * figures * sizeof(double) +
+      static_cast<std::size_t>(map.size()) * 2 * sizeof(std::int32_t) + size.memory;
+  ticket.reserve(size.held_bytes() + scratch, [&] { return "UpdatePayload (" + what() + ")"; });
   const PayloadMapResult result = service_.payload_on_map(handle.record.id, payload, options);
   response.set_mass_matrix_evaluations(result.mass_matrix_evaluations);
   for (const PayloadCell& cell : result.cells) {
+    check_cancel(cancel);
     pb::PayloadCell* out = response.add_cells();
     out->set_cuboid_id(cell.cuboid);
     out->set_direction(cell.direction);
@@ -359,7 +436,7 @@ void safe_velocities(const IsoOptions& iso, const ReflectedMass& mass, double om
 }  // namespace
 
 void Handlers::query_point(const pb::QueryPointRequest& request, pb::QueryPointResponse& response,
-                           const std::atomic<bool>& cancel) {
+                           const std::atomic<bool>& cancel, Admission::Ticket& ticket) {
   check_count(static_cast<std::size_t>(request.configurations_size()), limits_.max_batch,
               "configurations", "--max-batch");
   check_request(request);
@@ -376,6 +453,22 @@ void Handlers::query_point(const pb::QueryPointRequest& request, pb::QueryPointR
   }
   const engine::Service::ModelRef robot = service_.robot_model(required_robot(request.robot()));
   engine::validate_query(*robot.model, query);  // once, so that errors below are about q
+  std::size_t name_bytes = 0, region_text_bytes = 0;
+  for (const auto& p : request.points()) name_bytes += std::max<std::size_t>(p.name().size(), 8);
+  for (const std::string& r : iso.regions) {
+    region_text_bytes += r.size() + safe_velocity(1.0, r, iso.contact).note.size();
+  }
+  const ReplySize size =
+      query_point_reply_size(static_cast<std::size_t>(request.configurations_size()),
+                             static_cast<std::size_t>(request.points_size()), name_bytes,
+                             iso.regions.size(), region_text_bytes, robot.model->dof());
+  const auto what = [&] {
+    return std::to_string(request.configurations_size()) + " configurations x " +
+           std::to_string(request.points_size() + 1) + " points x " +
+           std::to_string(iso.regions.size()) + " regions";
+  };
+  if (size.wire > limits_.max_message_bytes) reply_too_large(size.wire, what());
+  ticket.reserve(size.held_bytes(), [&] { return "QueryPoint's reply (" + what() + ")"; });
   for (int i = 0; i < request.configurations_size(); ++i) {
     check_cancel(cancel);
     const auto& positions = request.configurations(i).joint_positions_rad();

@@ -9,7 +9,9 @@
 
 #include "engine/service.hpp"
 #include "safetymap/v1/safetymap.pb.h"
+#include "server/admission.hpp"
 #include "server/field_check.hpp"
+#include "server/reply_size.hpp"
 
 namespace safetymap::server {
 
@@ -32,7 +34,10 @@ class Handlers {
  public:
   Handlers(engine::Service& service, RequestLimits limits);
 
-  void register_robot(const pb::RegisterRobotRequest& request, pb::RegisterRobotResponse& response);
+  // Calls that may need much memory reserve it on their ticket before computing (LimitExceeded
+  // when it does not fit; server/admission.hpp).
+  void register_robot(const pb::RegisterRobotRequest& request, pb::RegisterRobotResponse& response,
+                      Admission::Ticket& ticket);
   void list_robots(const pb::ListRobotsRequest& request, pb::ListRobotsResponse& response);
   void get_robot(const pb::GetRobotRequest& request, pb::GetRobotResponse& response);
   void delete_robot(const pb::DeleteRobotRequest& request, pb::DeleteRobotResponse& response);
@@ -41,14 +46,15 @@ class Handlers {
   /// Cancelled (nothing stored) once `cancel` is set.
   void build_map(const pb::BuildMapRequest& request,
                  const std::function<void(BuildPhase, double)>& progress,
-                 const std::atomic<bool>& cancel, pb::BuildResult& result);
+                 const std::atomic<bool>& cancel, pb::BuildResult& result,
+                 Admission::Ticket& ticket);
   void get_map(const pb::GetMapRequest& request, pb::GetMapResponse& response,
-               const std::atomic<bool>& cancel);
+               const std::atomic<bool>& cancel, Admission::Ticket& ticket);
   void list_maps(const pb::ListMapsRequest& request, pb::ListMapsResponse& response);
   void update_payload(const pb::UpdatePayloadRequest& request, pb::UpdatePayloadResponse& response,
-                      const std::atomic<bool>& cancel);
+                      const std::atomic<bool>& cancel, Admission::Ticket& ticket);
   void query_point(const pb::QueryPointRequest& request, pb::QueryPointResponse& response,
-                   const std::atomic<bool>& cancel);
+                   const std::atomic<bool>& cancel, Admission::Ticket& ticket);
 
   const RequestLimits& limits() const { return limits_; }
 
@@ -59,6 +65,7 @@ class Handlers {
   void check_series(std::int64_t series_limit, std::int64_t samples) const;
   void check_request(const google::protobuf::Message& request) const;
   void check_reply(const google::protobuf::Message& reply) const;
+  [[noreturn]] void reply_too_large(std::size_t bytes, const std::string& what) const;
 
   engine::Service& service_;
   RequestLimits limits_;

@@ -175,6 +175,27 @@ std::string Metrics::render(const ScrapeInputs& in) const {
 
   header(out, "safetymap_calls_in_flight", "gauge", "Calls admitted and not finished yet.");
   sample(out, "safetymap_calls_in_flight", "", std::to_string(in.calls_in_flight));
+  header(out, "safetymap_memory_reserved_bytes", "gauge",
+         "Memory the calls have reserved: requests, scratch space and unsent replies.");
+  sample(out, "safetymap_memory_reserved_bytes", "", std::to_string(in.memory_reserved_bytes));
+  header(out, "safetymap_memory_budget_bytes", "gauge",
+         "The calls' memory budget (--max-memory less the map cache).");
+  sample(out, "safetymap_memory_budget_bytes", "", std::to_string(in.memory_budget_bytes));
+  header(out, "safetymap_unsent_replies", "gauge",
+         "Finished calls whose reply the client has not taken yet.");
+  sample(out, "safetymap_unsent_replies", "", std::to_string(in.unsent_replies));
+  header(
+      out, "safetymap_pool_running_calls", "gauge",
+      "Calls running on a worker pool (blocking: database calls, heavy: builds and whole maps).");
+  for (const ScrapeInputs::PoolLoad& p : in.pools) {
+    sample(out, "safetymap_pool_running_calls", std::string("pool=\"") + p.pool + "\"",
+           std::to_string(p.running));
+  }
+  header(out, "safetymap_pool_queued_calls", "gauge", "Calls waiting for a worker of a pool.");
+  for (const ScrapeInputs::PoolLoad& p : in.pools) {
+    sample(out, "safetymap_pool_queued_calls", std::string("pool=\"") + p.pool + "\"",
+           std::to_string(p.queued));
+  }
 
   if (in.cache) {
     header(out, "safetymap_map_cache_hits_total", "counter", "Map lookups answered from memory.");

@@ -72,6 +72,14 @@ struct ScrapeInputs {
   std::optional<engine::CacheStats> cache;  // unset before the engine is open
   std::size_t cache_capacity_bytes = 0;
   int calls_in_flight = 0;
+  std::size_t memory_reserved_bytes = 0;  // every call's admission reservations
+  std::size_t memory_budget_bytes = 0;    // their limit
+  std::size_t unsent_replies = 0;         // finished calls whose reply the client has not taken
+  struct PoolLoad {
+    const char* pool;
+    std::size_t running, queued;
+  };
+  std::vector<PoolLoad> pools;  // each worker pool's running and queued calls
   std::string db_path;  // its size and its -wal file's; ":memory:" has none
 };
 

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <exception>
+#include <memory>
 #include <mutex>
 #include <thread>
 
@@ -132,11 +133,15 @@ PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const P
   const std::size_t S = order.size();
   const bool reference_is_tip = map.params.p_ER.isZero(0.0);
   const std::size_t stride = static_cast<std::size_t>(Ds * P);
-  std::vector<double> mass(samples.size() * stride), zero, free, lever;
+  // Left uninitialised: every row that is read is written first, and a call cancelled early
+  // does not pay for touching memory it never uses.
+  const std::size_t figures = samples.size() * stride;
+  const auto mass = std::make_unique_for_overwrite<double[]>(figures);
+  std::unique_ptr<double[]> zero, free, lever;
   if (options.velocities) {
-    zero.resize(samples.size() * stride);
-    free.resize(samples.size() * stride);
-    lever.resize(samples.size() * stride);
+    zero = std::make_unique_for_overwrite<double[]>(figures);
+    free = std::make_unique_for_overwrite<double[]>(figures);
+    lever = std::make_unique_for_overwrite<double[]>(figures);
   }
   std::vector<Vec3> u_of(static_cast<std::size_t>(Ds));  // the chosen directions
   for (int j = 0; j < Ds; ++j) {
@@ -183,8 +188,8 @@ PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const P
         const Mat3& R0 = map.X_WE[k0].R;
         const Mat3& R1 = map.X_WE[k1].R;
         pair.prepare(map.X[k0], R0, map.X[k1], R1);
-        double* row0 = mass.data() + static_cast<std::size_t>(slot_of[k0]) * stride;
-        double* row1 = mass.data() + static_cast<std::size_t>(slot_of[k1]) * stride;
+        double* row0 = mass.get() + static_cast<std::size_t>(slot_of[k0]) * stride;
+        double* row1 = mass.get() + static_cast<std::size_t>(slot_of[k1]) * stride;
         for (int p = 0; p < P; ++p) {
           const Vec3& p_EP = points[static_cast<std::size_t>(p)].p_EP;
           const std::array<Mat3, 2> X_PP = pair.point_block(R0 * p_EP, R1 * p_EP);
@@ -197,6 +202,7 @@ PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const P
       }
       if (!options.velocities) continue;
       for (std::size_t i = begin; i < end; ++i) {
+        if (cancelled()) break;  // many points make one sample's linear programs long
         const std::size_t k = static_cast<std::size_t>(order[i]);
         const std::size_t row = static_cast<std::size_t>(slot_of[k]) * stride;
         // Velocities are kinematic: the payload changes none of them, only where the point is.
@@ -262,7 +268,8 @@ PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const P
       if (cancelled()) break;
       const std::size_t lo = first_of_cuboid[ci], hi = first_of_cuboid[ci + 1];
       // Column (direction j, point p) of this cuboid's rows into out (capacity reused).
-      auto gather = [&](const std::vector<double>& from, int j, int p, std::vector<double>& out) {
+      auto gather = [&](const std::unique_ptr<double[]>& from, int j, int p,
+                        std::vector<double>& out) {
         out.resize(hi - lo);
         const std::size_t column = static_cast<std::size_t>(j * P + p);
         for (std::size_t s = lo; s < hi; ++s) {
@@ -281,6 +288,7 @@ PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const P
           }
         }
         for (int p = 0; p < P; ++p) {
+          if (cancelled()) return;  // a large cuboid's summaries take seconds
           PointSummary ps;
           ps.name = points[static_cast<std::size_t>(p)].name;
           gather(mass, j, p, masses);

@@ -318,7 +318,8 @@ TEST(AuthQueue, RefusedCallsNeverTakeAQueueSlot) {
   const std::string admin = random_token("adm-"), reader = random_token("rdr-");
   const std::string file = write_file(dir, "tokens", "admin " + admin + "\nreader " + reader + "\n", 0600);
   ServerProcess server(dir, dir.file("queue.db"),
-                       {"--tokens-file", file, "--threads", "1", "--max-queue", "1", "--build-threads", "1"});
+                       {"--tokens-file", file, "--threads", "1", "--heavy-threads", "1",
+                        "--max-queue", "1", "--build-threads", "1"});
   auto stub = server.stub();
   auto build_request = [](int seed) {
     pb::BuildMapRequest request;

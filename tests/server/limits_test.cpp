@@ -158,16 +158,18 @@ TEST_F(Limits, NameBytes) {
 
 TEST(LimitsOfMessages, RequestAndReplyBytes) {
   TempDir dir;
-  ServerProcess server(dir, dir.file("message.db"), {"--max-message-bytes", "8192"});
+  ServerProcess server(dir, dir.file("message.db"),
+                       {"--max-message-bytes", "8192", "--max-urdf-bytes", "65536",
+                        "--max-request-bytes", "140000"});
   auto stub = server.stub();
   // A request over the limit is refused by gRPC before any handler runs.
   pb::RegisterRobotRequest big;
   big.set_name("big");
-  big.set_urdf(padded_urdf(9000));
+  big.set_urdf(padded_urdf(150000));
   pb::RegisterRobotResponse registered;
   const grpc::Status status = stub->RegisterRobot(context().get(), big, &registered);
   EXPECT_EQ(status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << status.error_message();
-  EXPECT_THAT(status.error_message(), HasSubstr("8192"));
+  EXPECT_THAT(status.error_message(), HasSubstr("140000"));
 
   // A reply over the limit is refused by the handler, with the flag named.
   const BuildRun run = build(*stub, "puma560", small_map(2000));

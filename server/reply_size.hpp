@@ -1,0 +1,43 @@
+#pragma once
+// Upper bounds of a reply's size, from the request alone, so that a call whose reply would be
+// too large is refused before anything is computed, and so that the memory budget can hold the
+// reply's worst case from admission until gRPC has sent it. Each bound adds up the wire and
+// in-memory sizes of the reply's parts, measured on parts filled with worst-case values (every
+// number set, varints at their longest) so that a proto change is followed automatically.
+#include <cstddef>
+#include <string>
+#include <vector>
+
+namespace safetymap::server {
+
+struct ReplySize {
+  std::size_t wire = 0;    // serialized bytes
+  std::size_t memory = 0;  // the parsed message's heap and object bytes
+
+  ReplySize& operator+=(const ReplySize& other) {
+    wire += other.wire;
+    memory += other.memory;
+    return *this;
+  }
+  /// What a reply takes from admission until it is sent: the message and its serialized copy.
+  std::size_t held_bytes() const { return wire + memory; }
+};
+
+/// GetMap: `samples_per_cuboid` of the selected cuboids; `series` when the request asks for the
+/// per-sample series; `refined_dof` > 0 when the map is refined (joint positions per extreme).
+ReplySize get_map_reply_size(const std::vector<std::size_t>& samples_per_cuboid,
+                             std::size_t directions, const std::vector<std::string>& regions,
+                             bool series, int refined_dof);
+
+/// UpdatePayload: `points` counts the tip too; `names` are the points' labels.
+ReplySize update_payload_reply_size(const std::vector<std::size_t>& samples_per_cuboid,
+                                    std::size_t directions, const std::vector<std::string>& names,
+                                    const std::vector<std::string>& regions, bool series);
+
+/// QueryPoint: `points` besides the tip, `dof` joints; `region_text_bytes` adds up, over the
+/// requested regions, each name and its longest note (set where a contact is not permitted).
+ReplySize query_point_reply_size(std::size_t configurations, std::size_t points,
+                                 std::size_t point_name_bytes, std::size_t regions,
+                                 std::size_t region_text_bytes, int dof);
+
+}  // namespace safetymap::server
