@@ -1,7 +1,10 @@
 #include "client/cli_args.hpp"
 
+#include <cctype>
 #include <cerrno>
+#include <charconv>
 #include <cstdlib>
+#include <limits>
 #include <sstream>
 
 namespace safetymap::client {
@@ -74,6 +77,49 @@ double parse_number(const std::string& text, const std::string& what) {
   const double value = std::strtod(start, &end);
   if (text.empty() || end != start + text.size() || errno == ERANGE) {
     throw UsageError(what + ": '" + text + "' is not a number");
+  }
+  return value;
+}
+
+namespace {
+
+// Strict decimal digits (a leading '-' only where negative values are allowed) into `value`;
+// false when they do not fit. Throws for text that is not an integer at all.
+template <typename Integer>
+bool parse_digits(const std::string& text, const std::string& what, const std::string& range,
+                  Integer& value) {
+  const char* begin = text.data();
+  const char* end = begin + text.size();
+  const auto [ptr, error] = std::from_chars(begin, end, value);
+  const bool digits =
+      !text.empty() && (std::isdigit(static_cast<unsigned char>(text[0])) || text[0] == '-');
+  if (!digits || ptr != end || error == std::errc::invalid_argument) {
+    throw UsageError(what + ": '" + text + "' is not an integer; it must be " + range);
+  }
+  return error == std::errc();
+}
+
+}  // namespace
+
+std::int64_t parse_integer(const std::string& text, const std::string& what, std::int64_t min,
+                           std::int64_t max) {
+  const std::string range = "an integer from " + std::to_string(min) + " to " + std::to_string(max);
+  std::int64_t value = 0;
+  if (!parse_digits(text, what, range, value) || value < min || value > max) {
+    throw UsageError(what + ": '" + text + "' is out of range; it must be " + range);
+  }
+  return value;
+}
+
+std::uint64_t parse_unsigned(const std::string& text, const std::string& what) {
+  const std::string range =
+      "an integer from 0 to " + std::to_string(std::numeric_limits<std::uint64_t>::max());
+  std::uint64_t value = 0;
+  if (!text.empty() && text[0] == '-') {
+    throw UsageError(what + ": '" + text + "' is out of range; it must be " + range);
+  }
+  if (!parse_digits(text, what, range, value)) {
+    throw UsageError(what + ": '" + text + "' is out of range; it must be " + range);
   }
   return value;
 }

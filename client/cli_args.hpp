@@ -1,5 +1,6 @@
 #pragma once
 // Command-line flags: --name value (or --name=value), repeatable where declared, and booleans.
+#include <cstdint>
 #include <map>
 #include <optional>
 #include <string>
@@ -44,6 +45,12 @@ class UsageError : public std::runtime_error {
 /// Strict parse of "1.5,-2,3e-3" (every item a full finite-or-not number).
 Eigen::VectorXd parse_numbers(const std::string& text, const std::string& what, int count = 0);
 double parse_number(const std::string& text, const std::string& what);
+/// Strict decimal integer from min to max, e.g. for --map; a value outside is refused naming
+/// `what` and the text as typed ("--map: '9223372036854775808' is out of range; ...").
+std::int64_t parse_integer(const std::string& text, const std::string& what, std::int64_t min,
+                           std::int64_t max);
+/// The same for a full unsigned 64-bit value (--seed).
+std::uint64_t parse_unsigned(const std::string& text, const std::string& what);
 
 /// --refine all|off|ID,ID,... and --refine-starts K (map builds and map lookups).
 const std::vector<FlagSpec>& refine_flags();

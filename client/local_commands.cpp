@@ -1,10 +1,11 @@
 #include "client/local_commands.hpp"
 
-#include <filesystem>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <iomanip>
 #include <iostream>
+#include <limits>
 #include <sstream>
 
 #include "client/cli_args.hpp"
@@ -209,9 +210,12 @@ std::vector<FlagSpec> payload_map_flags() {
 }
 
 int int_flag(const std::string& text, const std::string& flag) {
-  const double v = parse_number(text, "--" + flag);
-  if (v != std::floor(v) || v < 0 || v > 2e9) throw UsageError("--" + flag + ": '" + text + "' must be a non-negative integer");
-  return static_cast<int>(v);
+  return static_cast<int>(
+      parse_integer(text, "--" + flag, 0, std::numeric_limits<std::int32_t>::max()));
+}
+
+std::int64_t map_id_flag(const Args& args) {
+  return parse_integer(args.required("map"), "--map", 1, std::numeric_limits<std::int64_t>::max());
 }
 
 exporting::Format format_of(const Args& args) {
@@ -270,7 +274,7 @@ int build_map_command(const Args& args, std::ostream& out, std::ostream& err) {
   print_warnings(*robot.model, err);
   MapParams params;
   if (args.has("samples")) params.samples = int_flag(*args.get("samples"), "samples");
-  if (args.has("seed")) params.seed = static_cast<std::uint64_t>(int_flag(*args.get("seed"), "seed"));
+  if (args.has("seed")) params.seed = parse_unsigned(*args.get("seed"), "--seed");
   if (args.has("cuboid-side") && args.has("side"))
     throw UsageError("give one of --cuboid-side and its alias --side");
   if (const auto side = args.number(args.has("side") ? "side" : "cuboid-side"))
@@ -348,7 +352,7 @@ Payload required_payload(const Args& args) {
 int payload_map_command(const Args& args, std::ostream& out, std::ostream& err) {
   storage::SqliteStore store(args.required("db"));
   engine::Service service(store);
-  const std::int64_t map_id = int_flag(args.required("map"), "map");
+  const std::int64_t map_id = map_id_flag(args);
   const Payload payload = required_payload(args);
   for (const std::string& w : validate_payload(payload)) err << "warning: " << w << "\n";
   const engine::MapHandle handle = service.get_map(map_id);
@@ -372,7 +376,7 @@ std::vector<FlagSpec> plot_flags() {
 int plot_command(const Args& args, std::ostream& /*out*/, std::ostream& err) {
   storage::SqliteStore store(args.required("db"));
   engine::Service service(store);
-  const std::int64_t map_id = int_flag(args.required("map"), "map");
+  const std::int64_t map_id = map_id_flag(args);
   const engine::MapHandle handle = service.get_map(map_id);
   const SafetyMap& map = *handle.map;
   const std::string robot_name = service.robot(handle.record.robot_id).record.name;

@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <sstream>
 
@@ -138,12 +139,14 @@ std::vector<FlagSpec> flags(std::vector<FlagSpec> own, bool tabular) {
   return own;
 }
 
-std::int64_t integer(const Args& args, const std::string& name, std::int64_t fallback) {
+constexpr std::int64_t kMaxInt64 = std::numeric_limits<std::int64_t>::max();
+constexpr std::int64_t kMaxInt32 = std::numeric_limits<std::int32_t>::max();
+
+std::int64_t integer(const Args& args, const std::string& name, std::int64_t fallback,
+                     std::int64_t min, std::int64_t max) {
   const auto text = args.get(name);
   if (!text) return fallback;
-  const double v = parse_number(*text, "--" + name);
-  if (v != std::floor(v) || std::abs(v) > 9.0e15) throw UsageError("--" + name + ": '" + *text + "' is not an integer");
-  return static_cast<std::int64_t>(v);
+  return parse_integer(*text, "--" + name, min, max);
 }
 
 void set_vec3(const std::string& text, const std::string& flag, pb::Vec3* out) {
@@ -155,14 +158,9 @@ void set_vec3(const std::string& text, const std::string& flag, pb::Vec3* out) {
 
 pb::MapParameters map_params(const Args& args) {
   pb::MapParameters p;
-  if (args.has("samples")) p.set_samples(integer(args, "samples", 0));
+  if (args.has("samples")) p.set_samples(integer(args, "samples", 0, 1, kMaxInt64));
   if (const auto side = args.number("cuboid-side")) p.set_cuboid_side_m(*side);
-  if (const auto seed = args.get("seed")) {
-    char* end = nullptr;
-    const unsigned long long v = std::strtoull(seed->c_str(), &end, 10);
-    if (seed->empty() || *end != '\0' || (*seed)[0] == '-') throw UsageError("--seed: '" + *seed + "' is not an unsigned integer");
-    p.set_seed(v);
-  }
+  if (const auto seed = args.get("seed")) p.set_seed(parse_unsigned(*seed, "--seed"));
   for (const std::string& d : args.all("direction")) set_vec3(d, "direction", p.add_directions());
   if (const auto r = args.get("reference-point")) set_vec3(*r, "reference-point", p.mutable_reference_point_m());
   if (args.has("bounds-min") != args.has("bounds-max")) throw UsageError("give --bounds-min and --bounds-max together");
@@ -178,7 +176,7 @@ pb::MapParameters map_params(const Args& args) {
 void map_selector(const Args& args, pb::MapSelector* out) {
   if (args.has("map") == args.has("robot")) throw UsageError("give exactly one of --map ID and --robot NAME_OR_ID");
   if (args.has("map")) {
-    out->set_map_id(integer(args, "map", 0));
+    out->set_map_id(integer(args, "map", 0, 1, kMaxInt64));
   } else {
     out->mutable_lookup()->set_robot(args.required("robot"));
     *out->mutable_lookup()->mutable_params() = map_params(args);
@@ -341,7 +339,7 @@ int build_map(const Args& args, std::ostream& out, std::ostream& err) {
   pb::BuildMapRequest request;
   request.set_robot(args.required("robot"));
   *request.mutable_params() = map_params(args);
-  request.set_threads(static_cast<std::int32_t>(integer(args, "threads", 0)));
+  request.set_threads(static_cast<std::int32_t>(integer(args, "threads", 0, 0, kMaxInt32)));
   const bool show = !args.has("no-progress");
   grpc::ClientContext context;
   const std::string request_id = prepare_call(c, context);
@@ -409,9 +407,10 @@ void region_cells(std::vector<std::string>& row, const google::protobuf::Repeate
 template <typename Request>
 void add_selection(const Args& args, Request& request) {
   map_selector(args, request.mutable_map());
-  for (const std::string& c : args.all("cuboid")) request.add_cuboids(static_cast<int>(parse_number(c, "--cuboid")));
+  for (const std::string& c : args.all("cuboid"))
+    request.add_cuboids(static_cast<int>(parse_integer(c, "--cuboid", 0, kMaxInt32)));
   for (const std::string& d : args.all("direction-index")) {
-    request.add_directions(static_cast<int>(parse_number(d, "--direction-index")));
+    request.add_directions(static_cast<int>(parse_integer(d, "--direction-index", 0, kMaxInt32)));
   }
   for (const std::string& r : args.all("region")) request.add_regions(r);
   request.set_contact(contact(args));
@@ -552,8 +551,8 @@ int plot(const Args& args, std::ostream& err) {
   if (args.all("direction-index").size() > 1)
     throw UsageError("flag --direction-index: give one direction to plot");
   const std::string path = args.required("out");
-  const int cuboid = static_cast<int>(integer(args, "cuboid", 0));
-  const int direction = static_cast<int>(integer(args, "direction-index", 0));
+  const int cuboid = static_cast<int>(integer(args, "cuboid", 0, 0, kMaxInt32));
+  const int direction = static_cast<int>(integer(args, "direction-index", 0, 0, kMaxInt32));
   const std::optional<Payload> payload = payload_from(args);
   const auto service = stub(c);
 

@@ -12,6 +12,7 @@
 #include "core/common/error.hpp"
 #include "core/safety_map/codec.hpp"
 #include "engine/json_value.hpp"
+#include "engine/names.hpp"
 #include "engine/robot_source.hpp"
 #include "engine/stored_refinement.hpp"
 #include "storage/sha256.hpp"
@@ -33,6 +34,17 @@ std::string vec_json(const Vec3& v) { return "[" + num(v.x()) + "," + num(v.y())
 bool all_digits(const std::string& s) {
   return !s.empty() && std::all_of(s.begin(), s.end(), [](unsigned char c) { return std::isdigit(c); });
 }
+
+// A robot id given as decimal digits; nullopt beyond the 64-bit range.
+std::optional<std::int64_t> parse_id(const std::string& digits) {
+  std::int64_t id = 0;
+  const char* end = digits.data() + digits.size();
+  const auto [ptr, error] = std::from_chars(digits.data(), end, id);
+  if (error != std::errc() || ptr != end) return std::nullopt;
+  return id;
+}
+
+constexpr std::size_t kSuggestedNames = 3;
 
 }  // namespace
 
@@ -118,10 +130,7 @@ ModelLimits Service::trusted_limits() const {
 Robot Service::register_robot(const RobotSpec& spec) { return register_robot(spec, limits_.model); }
 
 Robot Service::register_robot(const RobotSpec& spec, const ModelLimits& model_limits) {
-  if (spec.name.empty()) throw InvalidInput("name: a robot needs a name");
-  if (all_digits(spec.name)) {
-    throw InvalidInput("name '" + spec.name + "' is all digits; names must not look like ids");
-  }
+  check_robot_name(spec.name, limits_.max_name_bytes);
   if (spec.urdf.size() > limits_.max_urdf_bytes) {
     throw InvalidInput("urdf: " + std::to_string(spec.urdf.size()) +
                        " bytes, more than the limit max_urdf_bytes = " +
@@ -162,6 +171,22 @@ std::vector<std::string> Service::register_shipped_robots() {
 
 std::vector<storage::RobotRecord> Service::list_robots() const { return store_.list_robots(); }
 
+std::vector<Service::NameIssue> Service::stored_name_issues() const {
+  std::vector<NameIssue> issues;
+  std::map<std::string, const storage::RobotRecord*> by_folded_name;
+  const std::vector<storage::RobotRecord> robots = store_.list_robots();
+  for (const storage::RobotRecord& r : robots) {
+    std::string problem = robot_name_problem(r.name, limits_.max_name_bytes);
+    const auto [earlier, first] = by_folded_name.emplace(case_folded(r.name), &r);
+    if (problem.empty() && !first) {
+      problem = "name " + quoted_text(r.name) + ": differs only in letter case from robot " +
+                std::to_string(earlier->second->id) + " " + quoted_text(earlier->second->name);
+    }
+    if (!problem.empty()) issues.push_back({r.id, r.name, std::move(problem)});
+  }
+  return issues;
+}
+
 std::shared_ptr<const Model> Service::model_for(const storage::RobotRecord& record) {
   {
     std::lock_guard lock(mutex_);
@@ -197,12 +222,13 @@ Robot Service::robot(std::int64_t id) {
 
 Robot Service::robot(const std::string& name_or_id) {
   if (all_digits(name_or_id)) {
-    std::int64_t id = 0;
-    const char* end = name_or_id.data() + name_or_id.size();
-    if (std::from_chars(name_or_id.data(), end, id).ptr != end) {  // beyond 64 bits
-      throw NotFound("robot " + name_or_id + " does not exist");
+    const std::optional<std::int64_t> id = parse_id(name_or_id);
+    if (!id) {
+      throw NotFound("robot " + quoted_text(name_or_id) +
+                     ": no robot has this name, and as an id it is out of range (1 to " +
+                     std::to_string(std::numeric_limits<std::int64_t>::max()) + ")");
     }
-    return robot(id);
+    return robot(*id);
   }
   std::optional<std::int64_t> known;
   {
@@ -213,10 +239,23 @@ Robot Service::robot(const std::string& name_or_id) {
   if (known) return robot(*known);
   const auto record = store_.find_robot_by_name(name_or_id);
   if (!record) {
-    std::string names;
-    for (const auto& r : store_.list_robots()) names += (names.empty() ? "" : ", ") + r.name;
-    throw NotFound("robot '" + name_or_id + "' does not exist; robots: " +
-                   (names.empty() ? std::string("none") : names));
+    std::vector<std::string> names;
+    for (const auto& r : store_.list_robots()) names.push_back(r.name);
+    std::string message = "robot " + quoted_text(name_or_id) + " does not exist";
+    const std::vector<std::string> close = close_names(name_or_id, names, kSuggestedNames);
+    if (names.empty()) {
+      message += "; no robot is registered";
+    } else if (close.empty()) {
+      message += "; no registered name is close to it (ListRobots lists all " +
+                 std::to_string(names.size()) + ")";
+    } else {
+      message += "; did you mean ";
+      for (std::size_t i = 0; i < close.size(); ++i) {
+        message += (i == 0 ? "" : i + 1 == close.size() ? " or " : ", ") + quoted_text(close[i]);
+      }
+      message += "?";
+    }
+    throw NotFound(message);
   }
   Robot robot{*record, model_for(*record)};
   std::lock_guard lock(mutex_);
@@ -230,9 +269,7 @@ Service::ModelRef Service::robot_model(const std::string& name_or_id) {
     std::lock_guard lock(mutex_);
     std::optional<std::int64_t> id;
     if (all_digits(name_or_id)) {
-      std::int64_t parsed = 0;
-      const char* end = name_or_id.data() + name_or_id.size();
-      if (std::from_chars(name_or_id.data(), end, parsed).ptr == end) id = parsed;
+      id = parse_id(name_or_id);
     } else if (const auto it = ids_by_name_.find(name_or_id); it != ids_by_name_.end()) {
       id = it->second;
     }

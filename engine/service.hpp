@@ -29,6 +29,7 @@ struct ServiceLimits {
   ModelLimits model;
   MapLimits map;
   std::size_t max_urdf_bytes = 4 << 20;
+  std::size_t max_name_bytes = 256;  // robot names (engine/names.hpp)
   std::size_t map_cache_bytes = std::size_t{1} << 30;
 };
 
@@ -62,12 +63,22 @@ class Service {
  public:
   Service(storage::Store& store, ServiceLimits limits = {});
 
-  /// Validates by loading the model (with limits.model); same content returns the stored robot.
+  /// Validates the name (check_robot_name) and the model (loading it with limits.model); same
+  /// content returns the stored robot.
   Robot register_robot(const RobotSpec& spec);
   /// Registers the robots shipped in robots/ under their file stems; returns their names.
   std::vector<std::string> register_shipped_robots();
   std::vector<storage::RobotRecord> list_robots() const;
-  /// By decimal id or by name; throws NotFound.
+  /// Stored robots whose names break the grammar (stored by older builds or under a larger
+  /// limits.max_name_bytes), or differ from an earlier robot's only in letter case. They stay
+  /// reachable by id and by their exact name; nothing renames them.
+  struct NameIssue {
+    std::int64_t robot_id = 0;
+    std::string name;
+    std::string problem;  // as robot_name_problem() says it
+  };
+  std::vector<NameIssue> stored_name_issues() const;
+  /// By decimal id or by name; throws NotFound (suggesting up to three close names).
   Robot robot(const std::string& name_or_id);
   Robot robot(std::int64_t id);
   /// A robot's id and model by decimal id or name, without copying its stored record (the

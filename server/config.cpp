@@ -1,6 +1,8 @@
 #include "server/config.hpp"
 
+#include <cctype>
 #include <cerrno>
+#include <climits>
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
@@ -22,22 +24,31 @@ struct Option {
   std::function<void(ServerConfig&, const std::string&)> set;
 };
 
-std::int64_t parse_int(const std::string& name, const std::string& text, std::int64_t min) {
+// Every numeric setting has a range; a value outside it is refused, naming it as given.
+std::int64_t parse_int(const std::string& name, const std::string& text, std::int64_t min,
+                       std::int64_t max) {
+  const std::string range = "an integer from " + std::to_string(min) + " to " + std::to_string(max);
   errno = 0;
   char* end = nullptr;
   const long long v = std::strtoll(text.c_str(), &end, 10);
-  if (text.empty() || *end != '\0' || errno == ERANGE || v < min) {
-    throw ConfigError(name + ": '" + text + "' must be an integer >= " + std::to_string(min));
+  if (text.empty() || *end != '\0' || std::isspace(static_cast<unsigned char>(text[0]))) {
+    throw ConfigError(name + ": '" + text + "' must be " + range);
+  }
+  if (errno == ERANGE || v < min || v > max) {
+    throw ConfigError(name + ": '" + text + "' is out of range; it must be " + range);
   }
   return v;
 }
 
-double parse_seconds(const std::string& name, const std::string& text) {
+double parse_seconds(const std::string& name, const std::string& text, double max) {
   char* end = nullptr;
   const double v = std::strtod(text.c_str(), &end);
-  if (text.empty() || *end != '\0' || !std::isfinite(v) || v < 0) {
-    throw ConfigError(name + ": '" + text + "' must be a number of seconds >= 0");
+  const std::string range = "a number of seconds from 0 to " + std::to_string(std::llround(max));
+  if (text.empty() || *end != '\0' || std::isspace(static_cast<unsigned char>(text[0]))) {
+    throw ConfigError(name + ": '" + text + "' must be " + range);
   }
+  if (!(v >= 0 && v <= max))
+    throw ConfigError(name + ": '" + text + "' is out of range; it must be " + range);
   return v;
 }
 
@@ -48,36 +59,41 @@ bool parse_bool(const std::string& name, const std::string& text) {
 }
 
 #define SM_STRING(field) [](ServerConfig& c, const std::string& v) { c.field = v; }
-#define SM_INT(field, key, min) \
-  [](ServerConfig& c, const std::string& v) { c.field = parse_int(key, v, min); }
+#define SM_INT(field, key, min, max) \
+  [](ServerConfig& c, const std::string& v) { c.field = parse_int(key, v, min, max); }
+
+constexpr std::int64_t kMaxBytes = std::int64_t{1} << 50;  // 1 PiB: database and cache sizes
+constexpr std::int64_t kMaxThreads = 1024;
+constexpr std::int64_t kMaxCount = 1'000'000;  // queue, batch, links, joints
+constexpr double kMaxShutdownGraceS = 3600;
 
 const std::vector<Option>& options() {
   static const std::vector<Option> list = {
       {"listen", "host:port to listen on (default 127.0.0.1:50051; port 0: any free port)", false, SM_STRING(listen)},
       {"db", "SQLite database file (default ./safetymap.db)", false, SM_STRING(db)},
-      {"db-max-bytes", "size limit of the database; writes beyond it get RESOURCE_EXHAUSTED (default 0: none)", false, SM_INT(db_max_bytes, "db-max-bytes", 0)},
+      {"db-max-bytes", "size limit of the database; writes beyond it get RESOURCE_EXHAUSTED (default 0: none)", false, SM_INT(db_max_bytes, "db-max-bytes", 0, kMaxBytes)},
       {"port-file", "write the bound port to this file once listening", false, SM_STRING(port_file)},
       {"threads", "worker threads for blocking calls (default 0: 2 x cores, at least 4)", false,
-       [](ServerConfig& c, const std::string& v) { c.threads = static_cast<int>(parse_int("threads", v, 0)); }},
+       [](ServerConfig& c, const std::string& v) { c.threads = static_cast<int>(parse_int("threads", v, 0, kMaxThreads)); }},
       {"build-threads", "threads per map build (default 0: every core)", false,
-       [](ServerConfig& c, const std::string& v) { c.build_threads = static_cast<int>(parse_int("build-threads", v, 0)); }},
-      {"max-message-bytes", "largest request or reply message (default 64 MiB)", false, SM_INT(max_message_bytes, "max-message-bytes", 1024)},
-      {"max-queue", "blocking calls waiting for a worker before RESOURCE_EXHAUSTED (default 1024)", false, SM_INT(max_queue, "max-queue", 1)},
-      {"max-batch", "configurations per QueryPoint (default 1000)", false, SM_INT(max_batch, "max-batch", 1)},
-      {"max-points", "points of interest per request (default 64)", false, SM_INT(max_points, "max-points", 0)},
-      {"max-regions", "body regions per request (default 64)", false, SM_INT(max_regions, "max-regions", 0)},
-      {"max-samples", "samples per map (default 2000000)", false, SM_INT(max_samples, "max-samples", 1)},
-      {"max-directions", "directions per map (default 64)", false, SM_INT(max_directions, "max-directions", 1)},
-      {"max-urdf-bytes", "URDF text size (default 4 MiB)", false, SM_INT(max_urdf_bytes, "max-urdf-bytes", 1)},
-      {"max-links", "<link> elements per URDF (default 1000)", false, SM_INT(max_links, "max-links", 1)},
-      {"max-joints", "<joint> elements per URDF (default 1000)", false, SM_INT(max_joints, "max-joints", 0)},
+       [](ServerConfig& c, const std::string& v) { c.build_threads = static_cast<int>(parse_int("build-threads", v, 0, kMaxThreads)); }},
+      {"max-message-bytes", "largest request or reply message (default 64 MiB)", false, SM_INT(max_message_bytes, "max-message-bytes", 1024, INT32_MAX)},
+      {"max-queue", "blocking calls waiting for a worker before RESOURCE_EXHAUSTED (default 1024)", false, SM_INT(max_queue, "max-queue", 1, kMaxCount)},
+      {"max-batch", "configurations per QueryPoint (default 1000)", false, SM_INT(max_batch, "max-batch", 1, kMaxCount)},
+      {"max-points", "points of interest per request (default 64)", false, SM_INT(max_points, "max-points", 0, 10000)},
+      {"max-regions", "body regions per request (default 64)", false, SM_INT(max_regions, "max-regions", 0, 10000)},
+      {"max-samples", "samples per map (default 2000000)", false, SM_INT(max_samples, "max-samples", 1, 1'000'000'000)},
+      {"max-directions", "directions per map (default 64)", false, SM_INT(max_directions, "max-directions", 1, 10000)},
+      {"max-urdf-bytes", "URDF text size (default 4 MiB)", false, SM_INT(max_urdf_bytes, "max-urdf-bytes", 1, std::int64_t{1} << 30)},
+      {"max-links", "<link> elements per URDF (default 1000)", false, SM_INT(max_links, "max-links", 1, kMaxCount)},
+      {"max-joints", "<joint> elements per URDF (default 1000)", false, SM_INT(max_joints, "max-joints", 0, kMaxCount)},
       {"max-xml-depth", "URDF element nesting, checked before parsing (default 64)", false,
-       SM_INT(max_xml_depth, "max-xml-depth", 2)},
+       SM_INT(max_xml_depth, "max-xml-depth", 2, 10000)},
       {"max-name-bytes", "bytes of every string field of a request but the URDF (default 256)", false,
-       SM_INT(max_name_bytes, "max-name-bytes", 1)},
-      {"map-cache-bytes", "in-memory map cache (default 1 GiB)", false, SM_INT(map_cache_bytes, "map-cache-bytes", 0)},
+       SM_INT(max_name_bytes, "max-name-bytes", 1, 65536)},
+      {"map-cache-bytes", "in-memory map cache (default 1 GiB)", false, SM_INT(map_cache_bytes, "map-cache-bytes", 0, kMaxBytes)},
       {"shutdown-grace", "seconds in-flight calls may take to finish on SIGTERM (default 10)", false,
-       [](ServerConfig& c, const std::string& v) { c.shutdown_grace_s = parse_seconds("shutdown-grace", v); }},
+       [](ServerConfig& c, const std::string& v) { c.shutdown_grace_s = parse_seconds("shutdown-grace", v, kMaxShutdownGraceS); }},
       {"tls-cert", "PEM server certificate chain (TLS when given with --tls-key)", false, SM_STRING(tls_cert)},
       {"tls-key", "PEM server private key", false, SM_STRING(tls_key)},
       {"tls-client-ca", "PEM CA bundle; clients must present a certificate it signed (mTLS)", false, SM_STRING(tls_client_ca)},

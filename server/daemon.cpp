@@ -69,6 +69,7 @@ engine::ServiceLimits service_limits(const ServerConfig& config) {
   limits.map.max_samples = config.max_samples;
   limits.map.max_directions = static_cast<int>(config.max_directions);
   limits.max_urdf_bytes = static_cast<std::size_t>(config.max_urdf_bytes);
+  limits.max_name_bytes = static_cast<std::size_t>(config.max_name_bytes);
   const auto as_int = [](std::int64_t v) { return static_cast<int>(std::min<std::int64_t>(v, INT32_MAX)); };
   limits.model.max_links = as_int(config.max_links);
   limits.model.max_joints = as_int(config.max_joints);
@@ -156,6 +157,8 @@ int run_daemon(const ServerConfig& config) {
     grpc::ServerBuilder builder;
     if (!config.reflection) builder.SetOption(std::make_unique<WithoutReflection>());
     builder.AddListeningPort(config.listen, credentials(config), &port);
+    // gRPC sets SO_REUSEPORT by default: a second server would then share a busy port.
+    builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
     builder.SetMaxReceiveMessageSize(static_cast<int>(std::min<std::int64_t>(config.max_message_bytes, INT32_MAX)));
     builder.SetMaxSendMessageSize(static_cast<int>(std::min<std::int64_t>(config.max_message_bytes, INT32_MAX)));
     builder.RegisterService(&service);
@@ -166,7 +169,9 @@ int run_daemon(const ServerConfig& config) {
   }
   if (!server || port == 0) {
     log_event(spdlog::level::critical, "start_failed",
-              {LogField::text("error", "cannot listen on " + config.listen)});
+              {LogField::text("error", "cannot listen on " + config.listen +
+                                           ": the address is in use (another server on this port?) "
+                                           "or cannot be bound here")});
     return 1;
   }
   grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
@@ -209,6 +214,13 @@ int run_daemon(const ServerConfig& config) {
       std::string names;
       for (const std::string& name : engine->register_shipped_robots()) names += (names.empty() ? "" : ",") + name;
       log_event(spdlog::level::info, "registered_shipped_robots", {LogField::text("robots", names)});
+    }
+    for (const engine::Service::NameIssue& issue : engine->stored_name_issues()) {
+      log_event(
+          spdlog::level::warn, "robot_name_nonconforming",
+          {LogField::integer("robot_id", issue.robot_id), LogField::text("problem", issue.problem),
+           LogField::text("note",
+                          "kept as stored; reach it by id, or delete and register it again")});
     }
     handlers = std::make_unique<Handlers>(*engine, request_limits(config));
   } catch (const std::exception& e) {

@@ -166,7 +166,8 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
 
  private:
   // The last thing a call does: after Finish the reactor may be deleted at any time.
-  void finish(const grpc::Status& status) {
+  void finish(const grpc::Status& unbounded) {
+    const grpc::Status status = bounded(unbounded);
     log_.write(status);
     Finish(status);
   }
@@ -264,7 +265,7 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
         pending_result_.reset();
         action = kWrite;
       } else if (final_status_) {
-        status = *final_status_;
+        status = bounded(*final_status_);
         if (status.ok() && pending_result_) status = cancelled_status(state_, context_);
         finished_ = true;
         action = kFinish;

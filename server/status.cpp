@@ -4,6 +4,7 @@
 
 #include "core/common/error.hpp"
 #include "core/safety_map/safety_map.hpp"
+#include "engine/names.hpp"
 #include "engine/service.hpp"
 #include "storage/error.hpp"
 
@@ -57,6 +58,13 @@ grpc::Status status_from_current_exception() {
   } catch (...) {
     return Status(StatusCode::INTERNAL, "internal error: unknown exception");
   }
+}
+
+grpc::Status bounded(const grpc::Status& status) {
+  if (status.ok()) return status;
+  return grpc::Status(status.error_code(),
+                      engine::bounded_message(status.error_message(), kMaxStatusMessageBytes),
+                      status.error_details());
 }
 
 }  // namespace safetymap::server

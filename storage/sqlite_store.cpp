@@ -415,10 +415,19 @@ RobotRecord SqliteStore::put_robot(const NewRobot& robot) {
     if (auto existing = first(select_robots(db, "put robot", "WHERE content_hash = ?", hash))) {
       return *existing;  // same content: the same robot, whatever name it was given
     }
-    if (auto clash = first(select_robots(db, "put robot", "WHERE name = ?", robot.name))) {
+    // Names are unique regardless of ASCII letter case (NOCASE folds A-Z only).
+    if (auto clash = first(select_robots(
+            db, "put robot", "WHERE name = ? COLLATE NOCASE ORDER BY id", robot.name))) {
+      if (clash->name == robot.name) {
+        throw StorageError(ErrorKind::kAlreadyExists, 0,
+                           "put robot: robot name '" + robot.name + "' is already used by robot " +
+                               std::to_string(clash->id) + " with different content");
+      }
       throw StorageError(ErrorKind::kAlreadyExists, 0,
-                         "put robot: robot name '" + robot.name + "' is already used by robot " +
-                             std::to_string(clash->id) + " with different content");
+                         "put robot: robot name '" + robot.name +
+                             "' differs only in letter case from robot " +
+                             std::to_string(clash->id) + " '" + clash->name +
+                             "'; names are unique regardless of case");
     }
     RobotRecord record{0,
                        robot.name,

@@ -127,11 +127,22 @@ void compute_dynamics(const Model& model, Workspace& ws, const Eigen::Ref<const 
 }
 
 Vec3 unit_direction(const Vec3& u, const char* field) {
-  const double norm = u.stableNorm();  // no overflow for components near 1e300
-  if (!u.allFinite() || !(norm > 1e-12)) {
-    throw InvalidInput(std::string(field) + " = (" + format_number(u.x()) + ", " +
-                       format_number(u.y()) + ", " + format_number(u.z()) +
-                       ") must be a finite non-zero vector");
+  const auto given = [&] {
+    return std::string(field) + " = (" + format_number(u.x()) + ", " + format_number(u.y()) + ", " +
+           format_number(u.z()) + ")";
+  };
+  if (!u.allFinite() || u.cwiseAbs().maxCoeff() == 0.0) {
+    throw InvalidInput(given() + " must be a finite non-zero vector");
+  }
+  const double norm = u.stableNorm();
+  if (std::isinf(norm)) {
+    // The length itself is beyond the largest double: scale by the largest component first.
+    const Vec3 scaled = u / u.cwiseAbs().maxCoeff();
+    return scaled / scaled.norm();
+  }
+  if (!(norm > kMinDirectionLength)) {
+    throw InvalidInput(given() + ": its length is below " + format_number(kMinDirectionLength) +
+                       ", too short to give a direction");
   }
   return u / norm;
 }

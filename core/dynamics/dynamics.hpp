@@ -23,7 +23,11 @@ struct ReflectedMass {
 /// Relative threshold under which u^T X_vv u counts as zero: denominator <= tol * max|X_vv|.
 inline constexpr double kUnreachableRelTol = 1e-12;
 
-/// Normalises u. Throws InvalidInput (naming `field`) for a zero or non-finite vector.
+/// The shortest vector unit_direction() accepts.
+inline constexpr double kMinDirectionLength = 1e-12;
+
+/// Normalises u (without overflow for any finite components). Throws InvalidInput naming
+/// `field` and u as given for a zero, non-finite or shorter than kMinDirectionLength vector.
 Vec3 unit_direction(const Vec3& u, const char* field = "u");
 
 /// X_P = T(r_W) X T(r_W)^T for a point at offset r_W (W axes) from the tip origin.

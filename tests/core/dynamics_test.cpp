@@ -214,6 +214,19 @@ TEST(Dynamics, UnitDirectionValidation) {
   }
   EXPECT_THROW(unit_direction(Vec3(std::nan(""), 0, 1)), InvalidInput);
   EXPECT_THROW(unit_direction(Vec3(INFINITY, 0, 1)), InvalidInput);
+  // A length beyond the largest double (2.4e308) still gives the direction, to 1 ulp.
+  const Vec3 huge = unit_direction(Vec3(1.7e308, 1.7e308, 0), "direction");
+  EXPECT_NEAR(huge.x(), std::sqrt(0.5), 2e-16);
+  EXPECT_NEAR(huge.y(), std::sqrt(0.5), 2e-16);
+  EXPECT_EQ(huge.z(), 0.0);
+  try {
+    unit_direction(Vec3(1e-300, 0, 0), "direction");
+    FAIL();
+  } catch (const InvalidInput& e) {
+    EXPECT_STREQ(
+        e.what(),
+        "direction = (1e-300, 0, 0): its length is below 1e-12, too short to give a direction");
+  }
 }
 
 TEST(Dynamics, MasslessChainIsReported) {

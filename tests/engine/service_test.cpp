@@ -57,7 +57,15 @@ TEST(Service, RegistersShippedRobotsOnceAndFindsThemByNameOrId) {
     service.robot("kuka");
     FAIL();
   } catch (const NotFound& e) {
-    EXPECT_STREQ(e.what(), "robot 'kuka' does not exist; robots: puma560, panda, ur5e");
+    EXPECT_STREQ(
+        e.what(),
+        "robot 'kuka' does not exist; no registered name is close to it (ListRobots lists all 3)");
+  }
+  try {
+    service.robot("Panda ");
+    FAIL();
+  } catch (const NotFound& e) {
+    EXPECT_STREQ(e.what(), "robot 'Panda ' does not exist; did you mean 'panda'?");
   }
   EXPECT_THROW(service.robot(std::int64_t{999}), NotFound);
 }

@@ -85,7 +85,10 @@ TEST(DiskFull, LimitFlagIsChecked) {
   TempDir dir;
   ServerProcess server(dir, dir.file("x.db"), {"--db-max-bytes", "-5"}, WaitFor::kNothing);
   EXPECT_EQ(server.wait(30.0), 2);
-  EXPECT_THAT(server.log(), HasSubstr("db-max-bytes: '-5' must be an integer >= 0"));
+  EXPECT_THAT(
+      server.log(),
+      HasSubstr(
+          "db-max-bytes: '-5' is out of range; it must be an integer from 0 to 1125899906842624"));
 }
 
 // safetymapd run as an unprivileged user (root ignores file modes), with setpriv from

@@ -203,10 +203,13 @@ TEST(LimitsOfModels, TenThousandLinksUnderARaisedLimitAreRefusedCleanly) {
 TEST(LimitsOfFlags, BadValuesStopTheServerNamingTheFlag) {
   TempDir dir;
   const std::vector<std::pair<std::vector<std::string>, std::string>> cases = {
-      {{"--max-xml-depth", "1"}, "max-xml-depth: '1' must be an integer >= 2"},
-      {{"--max-links", "0"}, "max-links: '0' must be an integer >= 1"},
-      {{"--max-joints", "-1"}, "max-joints: '-1' must be an integer >= 0"},
-      {{"--max-name-bytes", "many"}, "max-name-bytes: 'many' must be an integer >= 1"},
+      {{"--max-xml-depth", "1"},
+       "max-xml-depth: '1' is out of range; it must be an integer from 2 to 10000"},
+      {{"--max-links", "0"},
+       "max-links: '0' is out of range; it must be an integer from 1 to 1000000"},
+      {{"--max-joints", "-1"},
+       "max-joints: '-1' is out of range; it must be an integer from 0 to 1000000"},
+      {{"--max-name-bytes", "many"}, "max-name-bytes: 'many' must be an integer from 1 to 65536"},
   };
   for (const auto& [flags, message] : cases) {
     ServerProcess server(dir, dir.file("flags.db"), flags, WaitFor::kNothing);

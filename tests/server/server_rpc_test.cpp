@@ -78,7 +78,8 @@ TEST_F(Rpc, ListAndGetRobots) {
 
   request.set_robot("no_such_robot");
   expect_status(stub_->GetRobot(context().get(), request, &robot), grpc::StatusCode::NOT_FOUND,
-                "robot 'no_such_robot' does not exist; robots: puma560, panda, ur5e");
+                "robot 'no_such_robot' does not exist; no registered name is close to it "
+                "(ListRobots lists all 3)");
   request.set_robot("");
   expect_status(stub_->GetRobot(context().get(), request, &robot), grpc::StatusCode::INVALID_ARGUMENT,
                 "robot: required");
