@@ -178,6 +178,16 @@ TEST_F(Names, EveryHostileNameClassIsRefusedNamingTheFieldWithTheValueEscaped) {
   }
 }
 
+TEST_F(Names, TheCliLocalCommandsApplyTheSameGrammar) {
+  // `local build-map --urdf` names the robot after the file's stem.
+  const std::string urdf = dir_->file("arm .urdf");
+  std::ofstream(urdf) << planar_urdf("local");
+  const CliRun r = run_cli("local build-map --db " + dir_->file("local_names.db") + " --urdf '" +
+                           urdf + "' --samples 100");
+  EXPECT_NE(r.status, 0);
+  EXPECT_THAT(r.err, HasSubstr("name 'arm ': ends with whitespace"));
+}
+
 TEST_F(Names, NamesAreUniqueRegardlessOfLetterCase) {
   pb::RegisterRobotResponse first;
   ASSERT_TRUE(register_robot(*stub_, "Case_Arm", planar_urdf("case_a"), &first).ok());
