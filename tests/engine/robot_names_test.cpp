@@ -2,11 +2,14 @@
 // (engine/names.hpp), and the check of names stored before the grammar.
 #include <gmock/gmock.h>
 
+#include <unistd.h>
+#include <filesystem>
 #include <fstream>
 
 #include "core/common/error.hpp"
 #include "engine/names.hpp"
 #include "engine/service.hpp"
+#include "storage/sqlite.hpp"
 #include "storage/sqlite_store.hpp"
 
 namespace safetymap::engine {
@@ -93,6 +96,34 @@ TEST(RobotNames, StoredNamesThatBreakTheGrammarAreReportedNotChanged) {
   EXPECT_EQ(issues[0].problem, "name 'old\\narm': 7 bytes, more than the limit 4");
   EXPECT_EQ(service.robot(bad).record.name, "old\narm");
   EXPECT_EQ(service.robot("old\narm").record.id, bad);
+}
+
+TEST(RobotNames, StoredNamesThatDifferOnlyInCaseAreReportedOnTheLaterRobot) {
+  const std::string path = ::testing::TempDir() + "case_names_" + std::to_string(getpid()) + ".db";
+  std::filesystem::remove(path);
+  std::int64_t first = 0;
+  {
+    storage::SqliteStore store(path);
+    storage::NewRobot row;
+    row.name = "Arm";
+    row.urdf = "<robot name='a'/>";  // never loaded here
+    first = store.put_robot(row).id;
+  }
+  {
+    // An older build compared names byte-wise: write the case variant as it could have.
+    storage::Database db(path, SQLITE_OPEN_READWRITE);
+    db.execute(
+        "INSERT INTO robots(name, urdf, content_hash, base_link, tip_link, overrides_json) "
+        "VALUES('arm', '<robot name=''b''/>', 'other-hash', '', '', '{}')",
+        "insert case variant");
+  }
+  storage::SqliteStore store(path);
+  const std::vector<Service::NameIssue> issues = Service(store).stored_name_issues();
+  ASSERT_EQ(issues.size(), 1u);
+  EXPECT_EQ(issues[0].name, "arm");
+  EXPECT_EQ(issues[0].problem, "name 'arm': differs only in letter case from robot " +
+                                   std::to_string(first) + " 'Arm'");
+  std::filesystem::remove(path);
 }
 
 }  // namespace
