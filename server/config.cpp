@@ -1,6 +1,8 @@
 #include "server/config.hpp"
 
+#include <cctype>
 #include <cerrno>
+#include <climits>
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
@@ -22,22 +24,31 @@ struct Option {
   std::function<void(ServerConfig&, const std::string&)> set;
 };
 
-std::int64_t parse_int(const std::string& name, const std::string& text, std::int64_t min) {
+// Every numeric setting has a range; a value outside it is refused, naming it as given.
+std::int64_t parse_int(const std::string& name, const std::string& text, std::int64_t min,
+                       std::int64_t max) {
+  const std::string range = "an integer from " + std::to_string(min) + " to " + std::to_string(max);
   errno = 0;
   char* end = nullptr;
   const long long v = std::strtoll(text.c_str(), &end, 10);
-  if (text.empty() || *end != '\0' || errno == ERANGE || v < min) {
-    throw ConfigError(name + ": '" + text + "' must be an integer >= " + std::to_string(min));
+  if (text.empty() || *end != '\0' || std::isspace(static_cast<unsigned char>(text[0]))) {
+    throw ConfigError(name + ": '" + text + "' must be " + range);
+  }
+  if (errno == ERANGE || v < min || v > max) {
+    throw ConfigError(name + ": '" + text + "' is out of range; it must be " + range);
   }
   return v;
 }
 
-double parse_seconds(const std::string& name, const std::string& text) {
+double parse_seconds(const std::string& name, const std::string& text, double max) {
   char* end = nullptr;
   const double v = std::strtod(text.c_str(), &end);
-  if (text.empty() || *end != '\0' || !std::isfinite(v) || v < 0) {
-    throw ConfigError(name + ": '" + text + "' must be a number of seconds >= 0");
+  const std::string range = "a number of seconds from 0 to " + std::to_string(std::llround(max));
+  if (text.empty() || *end != '\0' || std::isspace(static_cast<unsigned char>(text[0]))) {
+    throw ConfigError(name + ": '" + text + "' must be " + range);
   }
+  if (!(v >= 0 && v <= max))
+    throw ConfigError(name + ": '" + text + "' is out of range; it must be " + range);
   return v;
 }
 
@@ -48,60 +59,43 @@ bool parse_bool(const std::string& name, const std::string& text) {
 }
 
 #define SM_STRING(field) [](ServerConfig& c, const std::string& v) { c.field = v; }
-#define SM_INT(field, key, min) \
-  [](ServerConfig& c, const std::string& v) { c.field = parse_int(key, v, min); }
+#define SM_INT(field, key, min, max) \
+  [](ServerConfig& c, const std::string& v) { c.field = parse_int(key, v, min, max); }
+
+constexpr std::int64_t kMaxBytes = std::int64_t{1} << 50;  // 1 PiB: database and cache sizes
+constexpr std::int64_t kMaxThreads = 1024;
+constexpr std::int64_t kMaxCount = 1'000'000;  // queue, batch, links, joints
+constexpr double kMaxShutdownGraceS = 3600;
 
 const std::vector<Option>& options() {
   static const std::vector<Option> list = {
       {"listen", "host:port to listen on (default 127.0.0.1:50051; port 0: any free port)", false,
        SM_STRING(listen)},
       {"db", "SQLite database file (default ./safetymap.db)", false, SM_STRING(db)},
-      {"db-max-bytes",
-       "size limit of the database; writes beyond it get RESOURCE_EXHAUSTED (default 0: none)",
-       false, SM_INT(db_max_bytes, "db-max-bytes", 0)},
-      {"port-file", "write the bound port to this file once listening", false,
-       SM_STRING(port_file)},
+      {"db-max-bytes", "size limit of the database; writes beyond it get RESOURCE_EXHAUSTED (default 0: none)", false, SM_INT(db_max_bytes, "db-max-bytes", 0, kMaxBytes)},
+      {"port-file", "write the bound port to this file once listening", false, SM_STRING(port_file)},
       {"threads", "worker threads for blocking calls (default 0: 2 x cores, at least 4)", false,
-       [](ServerConfig& c, const std::string& v) {
-         c.threads = static_cast<int>(parse_int("threads", v, 0));
-       }},
+       [](ServerConfig& c, const std::string& v) { c.threads = static_cast<int>(parse_int("threads", v, 0, kMaxThreads)); }},
       {"build-threads", "threads per map build (default 0: every core)", false,
-       [](ServerConfig& c, const std::string& v) {
-         c.build_threads = static_cast<int>(parse_int("build-threads", v, 0));
-       }},
-      {"max-message-bytes", "largest reply message (default 64 MiB; requests: --max-request-bytes)",
-       false, SM_INT(max_message_bytes, "max-message-bytes", 1024)},
-      {"max-queue", "blocking calls waiting for a worker before RESOURCE_EXHAUSTED (default 1024)",
-       false, SM_INT(max_queue, "max-queue", 1)},
-      {"max-batch", "configurations per QueryPoint (default 1000)", false,
-       SM_INT(max_batch, "max-batch", 1)},
-      {"max-points", "points of interest per request (default 64)", false,
-       SM_INT(max_points, "max-points", 0)},
-      {"max-regions", "body regions per request (default 64)", false,
-       SM_INT(max_regions, "max-regions", 0)},
-      {"max-samples", "samples per map (default 2000000)", false,
-       SM_INT(max_samples, "max-samples", 1)},
-      {"max-directions", "directions per map (default 64)", false,
-       SM_INT(max_directions, "max-directions", 1)},
-      {"max-urdf-bytes", "URDF text size (default 4 MiB)", false,
-       SM_INT(max_urdf_bytes, "max-urdf-bytes", 1)},
-      {"max-links", "<link> elements per URDF (default 1000)", false,
-       SM_INT(max_links, "max-links", 1)},
-      {"max-joints", "<joint> elements per URDF (default 1000)", false,
-       SM_INT(max_joints, "max-joints", 0)},
+       [](ServerConfig& c, const std::string& v) { c.build_threads = static_cast<int>(parse_int("build-threads", v, 0, kMaxThreads)); }},
+      {"max-message-bytes", "largest reply message (default 64 MiB; requests: --max-request-bytes)", false, SM_INT(max_message_bytes, "max-message-bytes", 1024, INT32_MAX)},
+      {"max-queue", "blocking calls waiting for a worker before RESOURCE_EXHAUSTED (default 1024)", false, SM_INT(max_queue, "max-queue", 1, kMaxCount)},
+      {"max-batch", "configurations per QueryPoint (default 1000)", false, SM_INT(max_batch, "max-batch", 1, kMaxCount)},
+      {"max-points", "points of interest per request (default 64)", false, SM_INT(max_points, "max-points", 0, 10000)},
+      {"max-regions", "body regions per request (default 64)", false, SM_INT(max_regions, "max-regions", 0, 10000)},
+      {"max-samples", "samples per map (default 2000000)", false, SM_INT(max_samples, "max-samples", 1, 1'000'000'000)},
+      {"max-directions", "directions per map (default 64)", false, SM_INT(max_directions, "max-directions", 1, 10000)},
+      {"max-urdf-bytes", "URDF text size (default 4 MiB)", false, SM_INT(max_urdf_bytes, "max-urdf-bytes", 1, std::int64_t{1} << 30)},
+      {"max-links", "<link> elements per URDF (default 1000)", false, SM_INT(max_links, "max-links", 1, kMaxCount)},
+      {"max-joints", "<joint> elements per URDF (default 1000)", false, SM_INT(max_joints, "max-joints", 0, kMaxCount)},
       {"max-xml-depth", "URDF element nesting, checked before parsing (default 64)", false,
-       SM_INT(max_xml_depth, "max-xml-depth", 2)},
-      {"max-name-bytes", "bytes of every string field of a request but the URDF (default 256)",
-       false, SM_INT(max_name_bytes, "max-name-bytes", 1)},
-      {"map-cache-bytes", "in-memory map cache (default 1 GiB)", false,
-       SM_INT(map_cache_bytes, "map-cache-bytes", 0)},
-      {"shutdown-grace", "seconds in-flight calls may take to finish on SIGTERM (default 10)",
-       false,
-       [](ServerConfig& c, const std::string& v) {
-         c.shutdown_grace_s = parse_seconds("shutdown-grace", v);
-       }},
-      {"tls-cert", "PEM server certificate chain (TLS when given with --tls-key)", false,
-       SM_STRING(tls_cert)},
+       SM_INT(max_xml_depth, "max-xml-depth", 2, 10000)},
+      {"max-name-bytes", "bytes of every string field of a request but the URDF (default 256)", false,
+       SM_INT(max_name_bytes, "max-name-bytes", 1, 65536)},
+      {"map-cache-bytes", "in-memory map cache (default 1 GiB)", false, SM_INT(map_cache_bytes, "map-cache-bytes", 0, kMaxBytes)},
+      {"shutdown-grace", "seconds in-flight calls may take to finish on SIGTERM (default 10)", false,
+       [](ServerConfig& c, const std::string& v) { c.shutdown_grace_s = parse_seconds("shutdown-grace", v, kMaxShutdownGraceS); }},
+      {"tls-cert", "PEM server certificate chain (TLS when given with --tls-key)", false, SM_STRING(tls_cert)},
       {"tls-key", "PEM server private key", false, SM_STRING(tls_key)},
       {"tls-client-ca", "PEM CA bundle; clients must present a certificate it signed (mTLS)", false,
        SM_STRING(tls_client_ca)},
@@ -138,36 +132,36 @@ const std::vector<Option>& options() {
       {"max-memory",
        "memory budget of the whole server: the map cache plus every call's request, scratch "
        "space and unsent reply (default 4 GiB)",
-       false, SM_INT(max_memory, "max-memory", 64 << 20)},
+       false, SM_INT(max_memory, "max-memory", 64 << 20, kMaxBytes)},
       {"max-caller-memory",
        "share of the calls' budget one caller may hold (default 0: half of it)", false,
-       SM_INT(max_caller_memory, "max-caller-memory", 0)},
+       SM_INT(max_caller_memory, "max-caller-memory", 0, kMaxBytes)},
       {"max-request-bytes",
        "largest request message, after decompression (default 0: max-urdf-bytes + 4 MiB)", false,
-       SM_INT(max_request_bytes, "max-request-bytes", 0)},
+       SM_INT(max_request_bytes, "max-request-bytes", 0, INT32_MAX)},
       {"heavy-threads",
        "worker threads for map builds, GetMap and UpdatePayload, at a lower CPU priority "
        "(default 0: the cores, at least 4)",
        false,
        [](ServerConfig& c, const std::string& v) {
-         c.heavy_threads = static_cast<int>(parse_int("heavy-threads", v, 0));
+         c.heavy_threads = static_cast<int>(parse_int("heavy-threads", v, 0, kMaxThreads));
        }},
       {"max-heavy-calls-per-caller",
        "map builds, GetMap and UpdatePayload calls of one caller that run at once; the others "
        "wait their turn (default 2)",
-       false, SM_INT(max_heavy_calls_per_caller, "max-heavy-calls-per-caller", 1)},
+       false, SM_INT(max_heavy_calls_per_caller, "max-heavy-calls-per-caller", 1, kMaxThreads)},
       {"max-queue-per-caller",
        "calls of one caller waiting for a worker before RESOURCE_EXHAUSTED (default 64)", false,
-       SM_INT(max_queue_per_caller, "max-queue-per-caller", 1)},
+       SM_INT(max_queue_per_caller, "max-queue-per-caller", 1, kMaxCount)},
       {"stalled-reply-seconds",
        "cancel a finished call whose client has not taken its reply after this many "
        "seconds (default 30)",
        false,
        [](ServerConfig& c, const std::string& v) {
-         c.stalled_reply_s = parse_seconds("stalled-reply-seconds", v);
+         c.stalled_reply_s = parse_seconds("stalled-reply-seconds", v, 86400);
        }},
       {"max-streams-per-connection", "concurrent calls on one client connection (default 64)",
-       false, SM_INT(max_streams_per_connection, "max-streams-per-connection", 1)},
+       false, SM_INT(max_streams_per_connection, "max-streams-per-connection", 1, 100000)},
   };
   return list;
 }
@@ -235,6 +229,10 @@ void check_metrics_listen(const ServerConfig& config) {
 
 // The map cache lives inside the memory budget, and a request fits a URDF.
 void check_memory(const ServerConfig& config) {
+  if (config.stalled_reply_s < 1) {
+    throw ConfigError("stalled-reply-seconds: " + std::to_string(config.stalled_reply_s) +
+                      " must be at least 1 (a reply needs time to reach its client)");
+  }
   constexpr std::int64_t kMinCallBytes = 64 << 20;
   if (config.max_memory - config.map_cache_bytes < kMinCallBytes) {
     throw ConfigError("max-memory: " + std::to_string(config.max_memory) +

@@ -267,7 +267,8 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
  private:
   // The last thing a call does: after Finish the reactor may be deleted at any time. Until
   // OnDone the reply waits for the client to take it, and counts as unsent.
-  void finish(const grpc::Status& status) {
+  void finish(const grpc::Status& unbounded) {
+    const grpc::Status status = bounded(unbounded);
     log_.write(status);
     state_.unsent.add(unsent_, context_);
     Finish(status);
@@ -385,7 +386,7 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
         pending_result_.reset();
         action = kWrite;
       } else if (final_status_) {
-        status = *final_status_;
+        status = bounded(*final_status_);
         if (status.ok() && pending_result_) status = cancelled_status(state_, context_);
         finished_ = true;
         action = kFinish;
