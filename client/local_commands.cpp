@@ -28,8 +28,15 @@ const std::vector<FlagSpec>& robot_flags() {
       {"robot", true, false, "a shipped robot by name (puma560, panda, ur5e) instead of --urdf"},
       {"base", true, false, "base link (default: the URDF root)"},
       {"tip", true, false, "tip link (default: the single leaf)"},
-      {"strict", false, false, "treat inertias violating the triangle inequality as errors"},
-      {"velocity-limit", true, true, "JOINT=VALUE: override a joint velocity limit (rad/s, m/s)"},
+      {"strict", false, false,
+       "treat physically impossible inertias (triangle inequality, mass 0 with a rotational "
+       "inertia) as errors"},
+      {"velocity-limit", true, true,
+       "JOINT=VALUE: override a joint velocity limit (rad/s, m/s); needed by query and maps "
+       "for joints without one"},
+      {"hold", true, true,
+       "JOINT=VALUE: hold a joint off the base-to-tip path (finger, head, linkage) at VALUE "
+       "(rad, m) instead of 0; its links are merged into the chain"},
       {"armature", true, true, "JOINT=VALUE: rotor inertia added to M_ii (kg m^2)"},
       {"armature-file", true, false, "JSON object of joint name to rotor inertia"},
       {"q", true, false, "one configuration: comma-separated joint positions (rad, m)"},
@@ -69,6 +76,10 @@ engine::RobotSpec robot_spec(const Args& args) {
   for (const std::string& item : args.all("velocity-limit")) {
     const auto [joint, value] = joint_value(item, "velocity-limit");
     spec.overrides[joint].velocity_limit = value;
+  }
+  for (const std::string& item : args.all("hold")) {
+    const auto [joint, value] = joint_value(item, "hold");
+    spec.overrides[joint].held = value;
   }
   if (args.has("urdf") == args.has("robot")) {
     throw UsageError("give exactly one of --urdf PATH and --robot NAME");

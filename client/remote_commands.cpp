@@ -285,6 +285,10 @@ int register_robot(const Args& args, std::ostream& out, std::ostream& err) {
     const auto [joint, value] = joint_value(item, "velocity-limit");
     overrides[joint].set_velocity_limit_radps(value);
   }
+  for (const std::string& item : args.all("hold")) {
+    const auto [joint, value] = joint_value(item, "hold");
+    overrides[joint].set_held_position_rad(value);
+  }
   for (auto& [joint, o2] : overrides) {
     o2.set_joint(joint);
     *request.add_overrides() = o2;
@@ -781,7 +785,10 @@ const std::vector<Command>& commands() {
               {"velocity-limit", true, true,
                "JOINT=VALUE: override a joint velocity limit (rad/s, m/s)"},
               {"armature", true, true, "JOINT=VALUE: rotor inertia added to M_ii (kg m^2)"},
-              {"armature-file", true, false, "JSON object of joint name to rotor inertia"}},
+              {"armature-file", true, false, "JSON object of joint name to rotor inertia"},
+              {"hold", true, true,
+               "JOINT=VALUE: hold a joint off the base-to-tip path (finger, head, linkage) at "
+               "VALUE (rad, m) instead of 0; its links are merged into the chain"}},
              false),
        register_robot},
       {"delete", "delete a robot and its maps",

@@ -9,6 +9,7 @@ InspectResult inspect(const Model& model, Workspace& ws, const Eigen::Ref<const 
   if (!p_EP.allFinite()) throw InvalidInput("point has a non-finite coordinate");
   std::optional<Vec3> unit;
   if (u) unit = unit_direction(*u, "u");
+  model.check_configuration_in_limits(q);
   compute_dynamics(model, ws, q);
   InspectResult out;
   out.dof = model.dof();
@@ -23,6 +24,7 @@ InspectResult inspect(const Model& model, Workspace& ws, const Eigen::Ref<const 
 }
 
 void validate_query(const Model& model, const QueryRequest& request) {
+  model.check_velocity_limits();
   unit_direction(request.u, "u");
   if (request.axis) unit_direction(*request.axis, "axis");
   if (request.payload) validate_payload(*request.payload);
@@ -73,6 +75,7 @@ QueryResult query(const Model& model, Workspace& ws, VelocitySolver& solver,
   const Vec3 u = unit_direction(request.u, "u");
   std::optional<Vec3> axis;
   if (request.axis) axis = unit_direction(*request.axis, "axis");
+  model.check_configuration_in_limits(q);
   compute_dynamics(model, ws, q);
 
   QueryResult out;

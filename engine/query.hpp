@@ -20,6 +20,7 @@ struct InspectResult {
 };
 
 /// Kinematics and dynamics at q; with u, the payload-free reflected mass at p_EP (tip axes).
+/// Throws InvalidInput for a q of the wrong size, not finite or outside the joint limits.
 InspectResult inspect(const Model& model, Workspace& ws, const Eigen::Ref<const VecX>& q,
                       const Vec3& p_EP, const std::optional<Vec3>& u);
 
@@ -45,11 +46,12 @@ struct QueryResult {
   std::vector<PointVelocities> points;
 };
 
-/// Throws InvalidInput for a bad direction, axis, payload or configuration, NotApplicable when
-/// the method does not apply here (e.g. schur with n < 6).
+/// Throws InvalidInput for a bad direction, axis, payload or configuration, or a robot without
+/// velocity limits; NotApplicable when the method does not apply here (e.g. schur with n < 6).
 void validate_query(const Model& model, const QueryRequest& request);
 
-/// Runs one query; `request` must have passed validate_query.
+/// Runs one query; `request` must have passed validate_query. Throws InvalidInput for a q of
+/// the wrong size, not finite or outside the joint limits.
 QueryResult query(const Model& model, Workspace& ws, VelocitySolver& solver,
                   const Eigen::Ref<const VecX>& q, const QueryRequest& request);
 

@@ -50,7 +50,7 @@ std::string Service::overrides_json(const std::map<std::string, JointOverride>& 
   std::string out = "{";
   bool first = true;
   for (const auto& [joint, o] : overrides) {
-    if (!o.velocity_limit && !o.armature) continue;
+    if (!o.velocity_limit && !o.armature && !o.held) continue;
     std::string escaped;
     for (char c : joint) {
       if (c == '"' || c == '\\') escaped += '\\';
@@ -61,6 +61,10 @@ std::string Service::overrides_json(const std::map<std::string, JointOverride>& 
     bool inner_first = true;
     if (o.armature) {
       out += "\"armature\":" + num(*o.armature);
+      inner_first = false;
+    }
+    if (o.held) {
+      out += std::string(inner_first ? "" : ",") + "\"held\":" + num(*o.held);
       inner_first = false;
     }
     if (o.velocity_limit) out += std::string(inner_first ? "" : ",") + "\"velocity_limit\":" + num(*o.velocity_limit);
@@ -81,6 +85,8 @@ std::map<std::string, JointOverride> Service::parse_overrides_json(const std::st
         out[joint].armature = v.number();
       } else if (key == "velocity_limit") {
         out[joint].velocity_limit = v.number();
+      } else if (key == "held") {
+        out[joint].held = v.number();
       } else {
         throw InvalidInput("overrides['" + joint + "']: unknown key '" + key + "'");
       }

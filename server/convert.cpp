@@ -195,6 +195,7 @@ std::map<std::string, JointOverride> from_proto(
     JointOverride& slot = out[o.joint()];
     if (o.has_velocity_limit_radps()) slot.velocity_limit = o.velocity_limit_radps();
     if (o.has_armature_kgm2()) slot.armature = o.armature_kgm2();
+    if (o.has_held_position_rad()) slot.held = o.held_position_rad();
   }
   return out;
 }
@@ -225,6 +226,7 @@ void to_proto(const engine::Robot& robot, int map_count, pb::Robot* out) {
     p->set_joint(joint);
     if (o.velocity_limit) p->set_velocity_limit_radps(*o.velocity_limit);
     if (o.armature) p->set_armature_kgm2(*o.armature);
+    if (o.held) p->set_held_position_rad(*o.held);
   }
   for (const std::string& w : model.warnings()) out->add_warnings(w);
 }

@@ -38,6 +38,7 @@ WorldInertia to_world(const RigidInertia& body, const Pose& X_WB) {
 }  // namespace
 
 void mass_matrix(const Model& model, Workspace& ws) {
+  check_workspace(model, ws);
   const int n = model.dof();
   ++ws.mass_matrix_evaluations;
   // Composite inertias from the tip inwards; F_j = Ic_j S_j with S_j the joint's motion
@@ -95,6 +96,7 @@ bool cholesky_lower(const MatX& M, MatX& L) {
 }
 
 void pseudo_kinetic_energy(const Model& model, Workspace& ws) {
+  check_workspace(model, ws);
   if (!cholesky_lower(ws.M, ws.L)) {
     throw NotApplicable("the mass matrix of '" + model.name() +
                         "' is not positive definite at this configuration (a joint moves no "

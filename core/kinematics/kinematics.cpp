@@ -1,6 +1,7 @@
 #include "core/kinematics/kinematics.hpp"
 
-#include <cassert>
+#include <stdexcept>
+#include <string>
 
 namespace safetymap {
 
@@ -16,9 +17,20 @@ Workspace::Workspace(const Model& model) {
   F.setZero(6, n);
 }
 
+void check_workspace(const Model& model, const Workspace& ws) {
+  const Eigen::Index n = model.dof();
+  if (static_cast<Eigen::Index>(ws.X_WB.size()) != n || ws.p_WJ.cols() != n ||
+      ws.a_WJ.cols() != n || ws.J_WE.cols() != n || ws.M.rows() != n || ws.M.cols() != n ||
+      ws.L.rows() != n || ws.L.cols() != n || ws.Yt.rows() != n || ws.F.cols() != n) {
+    throw std::logic_error("workspace sized for " + std::to_string(ws.X_WB.size()) +
+                           " joints used with model '" + model.name() + "' of " +
+                           std::to_string(n) + " joints (make one Workspace per model)");
+  }
+}
+
 void forward_kinematics(const Model& model, Workspace& ws, const Eigen::Ref<const VecX>& q) {
   model.check_configuration(q);
-  assert(static_cast<int>(ws.X_WB.size()) == model.dof());
+  check_workspace(model, ws);
   Pose X_WB;  // starts at the base
   for (int i = 0; i < model.dof(); ++i) {
     const Dof& d = model.dof_at(i);
@@ -37,6 +49,7 @@ void forward_kinematics(const Model& model, Workspace& ws, const Eigen::Ref<cons
 }
 
 void tip_jacobian(const Model& model, Workspace& ws) {
+  check_workspace(model, ws);
   const Vec3& p_WE = ws.X_WE.p;
   for (int i = 0; i < model.dof(); ++i) {
     const Vec3 a_W = ws.a_WJ.col(i);
@@ -57,6 +70,7 @@ Mat6 twist_shift(const Vec3& r_W) {
 }
 
 void point_jacobian(const Workspace& ws, const Vec3& p_EP, Mat6X& J_WP) {
+  // Sized from ws itself: J_WP is resized to ws.J_WE's columns, so no model can mismatch.
   const Vec3 r_W = ws.X_WE.R * p_EP;
   J_WP.resize(6, ws.J_WE.cols());
   // v_P = v_E + w x r = v_E - r x w

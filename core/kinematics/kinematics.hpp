@@ -25,6 +25,11 @@ struct Workspace {
   std::uint64_t mass_matrix_evaluations = 0;  // counts CRBA runs (for no-recompute proofs)
 };
 
+/// Throws std::logic_error unless ws was made for a model with model.dof() joints. Every
+/// function here and in core/dynamics checks it once on entry (a mismatch would write past
+/// the workspace's arrays).
+void check_workspace(const Model& model, const Workspace& ws);
+
 /// Poses of every body and the tip. q is checked (size, finite).
 void forward_kinematics(const Model& model, Workspace& ws, const Eigen::Ref<const VecX>& q);
 

@@ -19,7 +19,9 @@ void check_dof(const Dof& d) {
     throw InvalidInput(who + ": limits lower = " + format_number(d.lower) + ", upper = " +
                        format_number(d.upper) + " are not an interval");
   }
-  if (!std::isfinite(d.velocity_limit) || d.velocity_limit <= 0.0) {
+  const bool missing = d.missing_velocity_limit != MissingVelocityLimit::kNone;
+  if (missing ? d.velocity_limit != 0.0
+              : !std::isfinite(d.velocity_limit) || d.velocity_limit <= 0.0) {
     throw InvalidInput(who + ": velocity limit " + format_number(d.velocity_limit) +
                        " must be positive and finite");
   }
@@ -71,9 +73,40 @@ VecX Model::upper_limits() const {
 }
 
 VecX Model::velocity_limits() const {
+  check_velocity_limits();
   VecX v(dof());
   for (int i = 0; i < dof(); ++i) v[i] = dof_at(i).velocity_limit;
   return v;
+}
+
+void Model::check_velocity_limits() const {
+  std::string missing;
+  int count = 0;
+  for (const Dof& d : dofs_) {
+    if (d.missing_velocity_limit == MissingVelocityLimit::kNone) continue;
+    missing += std::string(count++ ? ", '" : "'") + d.joint_name +
+               (d.missing_velocity_limit == MissingVelocityLimit::kNoLimitElement
+                    ? "' (no <limit> element)"
+                    : "' (<limit velocity=\"0\">)");
+  }
+  if (count == 0) return;
+  throw InvalidInput("velocity limits are needed here, but " + std::to_string(count) +
+                     (count == 1 ? " joint has" : " joints have") + " none: " + missing +
+                     "; give one per joint with --velocity-limit JOINT=V (rad/s, m/s if "
+                     "prismatic; velocity_limit_radps of the API's joint overrides)");
+}
+
+void Model::check_configuration_in_limits(const Eigen::Ref<const VecX>& q,
+                                          const char* field) const {
+  check_configuration(q, field);
+  for (int i = 0; i < dof(); ++i) {
+    const Dof& d = dof_at(i);
+    if (d.continuous || (q[i] >= d.lower && q[i] <= d.upper)) continue;
+    throw InvalidInput(
+        std::string(field) + "[" + std::to_string(i) + "] = " + format_number(q[i]) +
+        " is outside the limits [" + format_number(d.lower) + ", " + format_number(d.upper) + "] " +
+        (d.type == JointType::kPrismatic ? "m" : "rad") + " of joint '" + d.joint_name + "'");
+  }
 }
 
 void Model::check_configuration(const Eigen::Ref<const VecX>& q, const char* field) const {

@@ -12,6 +12,10 @@ namespace safetymap {
 
 enum class JointType { kRevolute, kPrismatic };
 
+/// Why a joint has no velocity limit (velocity_limit is then 0). Only what uses the limits
+/// (velocities, maps) needs them; kinematics and dynamics do not.
+enum class MissingVelocityLimit { kNone, kNoLimitElement, kZeroInUrdf };
+
 /// One degree of freedom of the chain and the rigid body it moves.
 ///
 /// The body frame of dof i coincides with the URDF child-link frame of its joint. It is placed
@@ -28,7 +32,8 @@ struct Dof {
   Vec3 axis = Vec3::UnitZ();    // unit vector, joint frame
   double lower = -std::numeric_limits<double>::infinity();  // rad or m
   double upper = std::numeric_limits<double>::infinity();   // rad or m
-  double velocity_limit = 0.0;  // rad/s or m/s, > 0
+  double velocity_limit = 0.0;  // rad/s or m/s, > 0 (0 when missing_velocity_limit says why)
+  MissingVelocityLimit missing_velocity_limit = MissingVelocityLimit::kNone;
   double armature = 0.0;        // rotor inertia reflected to the joint, kg m^2 (or kg)
   RigidInertia body;            // in the body frame
 };
@@ -39,6 +44,10 @@ inline constexpr double kMaxMassKg = 1e6;
 inline constexpr double kMaxLengthM = 1e3;           // positions, offsets, points
 inline constexpr double kMaxInertiaKgm2 = 1e9;       // each rotational inertia entry
 inline constexpr double kMaxJointVelocity = 1e6;     // rad/s or m/s
+
+/// Beyond these a model is most likely in the wrong units (millimetres, grams): the loader warns.
+inline constexpr double kPlausibleReachM = 20.0;     // base to tip at the zero configuration
+inline constexpr double kPlausibleMassKg = 10000.0;  // every link the chain moves
 
 /// Limits on model construction. Links, joints and XML depth are checked on the text before
 /// it is parsed (the XML parser recurses once per nesting level).
@@ -69,10 +78,18 @@ class Model {
   std::vector<std::string> joint_names() const;
   VecX lower_limits() const;
   VecX upper_limits() const;
+  /// Throws InvalidInput (see check_velocity_limits) when a joint has none.
   VecX velocity_limits() const;
+  /// Throws InvalidInput listing every joint without a velocity limit, each with its reason (no
+  /// <limit> element, or velocity="0"), and naming the override that supplies one.
+  void check_velocity_limits() const;
 
   /// Throws InvalidInput unless q has dof() finite entries (named `field` in the message).
   void check_configuration(const Eigen::Ref<const VecX>& q, const char* field = "q") const;
+  /// check_configuration, and every entry within its joint's limits (continuous joints have
+  /// none; no tolerance). For configurations a user gives, checked once where a request enters.
+  void check_configuration_in_limits(const Eigen::Ref<const VecX>& q,
+                                     const char* field = "q") const;
 
  private:
   std::string name_;

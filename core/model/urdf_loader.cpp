@@ -190,6 +190,16 @@ RigidInertia link_inertia(const urdf::Link& link, bool strict, std::vector<std::
     if (strict) throw InvalidInput(text);
     warnings.push_back(text);
   }
+  if (in.mass == 0.0 && I.cwiseAbs().maxCoeff() > 0.0) {
+    const std::string text = who +
+                             ": mass 0 with a non-zero rotational inertia (principal "
+                             "moments " +
+                             vec_text(moments) +
+                             ") is physically impossible; the inertia is kept as given, "
+                             "without mass";
+    if (strict) throw InvalidInput(text);
+    warnings.push_back(text);
+  }
   body.mass_kg = in.mass;
   body.p_BCm = X_link_com.p;
   body.I_Cm_B = X_link_com.R * I * X_link_com.R.transpose();
@@ -259,7 +269,10 @@ class ChainBuilder {
       if (!is_movable(joint->type)) {
         throw InvalidInput("joint '" + joint->name + "' is " + type_name(joint->type) +
                            "; only revolute, continuous, prismatic and fixed joints are "
-                           "supported on the path from base to tip");
+                           "supported on the path from base to tip; to use the chain it "
+                           "carries, start there with --base " +
+                           joint->child_link_name + " (base_link = '" + joint->child_link_name +
+                           "' over the API)");
       }
       if (joint->mimic) {
         throw InvalidInput("joint '" + joint->name + "' mimics joint '" +
@@ -276,7 +289,9 @@ class ChainBuilder {
                          " movable joints, more than the limit max_dof = " +
                          std::to_string(options_.limits.max_dof));
     }
-    check_overrides(dofs);
+    check_overrides(dofs, on_path);
+    warn_held_joints();
+    warn_implausible_scale(dofs, X_body_next);
     return Model(urdf_.getName(), base->name, tip->name, std::move(dofs), X_body_next,
                  std::move(warnings_));
   }
@@ -426,12 +441,17 @@ class ChainBuilder {
         throw InvalidInput(who + ": velocity limit override " + format_number(d.velocity_limit) +
                            " must be positive and finite");
       }
+    } else if (!joint.limits) {
+      d.missing_velocity_limit = MissingVelocityLimit::kNoLimitElement;
+    } else if (joint.limits->velocity == 0.0) {
+      d.missing_velocity_limit = MissingVelocityLimit::kZeroInUrdf;
     } else {
-      const double v = joint.limits ? joint.limits->velocity : 0.0;
-      if (!std::isfinite(v) || v <= 0.0) {
+      const double v = joint.limits->velocity;
+      if (!std::isfinite(v) || v < 0.0) {
         throw InvalidInput(who + ": velocity limit " + format_number(v) +
-                           " is missing or not positive; give <limit velocity=...> or an "
-                           "override");
+                           " must be positive and finite; give <limit velocity=...> or "
+                           "--velocity-limit " +
+                           joint.name + "=V");
       }
       d.velocity_limit = v;
     }
@@ -454,15 +474,24 @@ class ChainBuilder {
   }
 
   // Adds `link` (at X_body_link in the body frame) and everything rigidly or off-path attached to
-  // it; stops at movable joints of the path. Off-path movable joints are held at position 0.
+  // it; stops at movable joints of the path. Off-path movable joints are held (see held_value).
   // Pre-order, in document order, with an explicit stack: the same summation order as a
   // recursive walk, without recursion on deep side branches.
   void add_rigid_subtree(const urdf::Link& root, const Pose& X_body_root,
                          const std::set<std::string>& on_path, RigidInertia& body) {
-    std::vector<std::pair<const urdf::Link*, Pose>> pending{{&root, X_body_root}};
+    struct Pending {
+      const urdf::Link* link;
+      Pose X_body_link;
+      const urdf::Joint* held_by;  // the nearest held joint above the link, if any
+    };
+    std::vector<Pending> pending{{&root, X_body_root, nullptr}};
     while (!pending.empty()) {
-      const auto [link, X_body_link] = pending.back();
+      const auto [link, X_body_link, held_by] = pending.back();
       pending.pop_back();
+      if (held_by) {
+        if (held_by->child_link_name == link->name) held_.push_back(held_by);
+        merged_links_.push_back(link->name);
+      }
       body = body + link_inertia(*link, options_.strict, warnings_).transformed(X_body_link);
       for (const auto& joint : link->child_joints) {
         if (!on_path.count(joint->name) &&
@@ -475,27 +504,154 @@ class ChainBuilder {
       for (auto joint = link->child_joints.rbegin(); joint != link->child_joints.rend(); ++joint) {
         if (on_path.count((*joint)->name)) continue;  // handled by the path walk
         const urdf::LinkConstSharedPtr child = urdf_.getLink((*joint)->child_link_name);
-        pending.emplace_back(child.get(), X_body_link * to_pose((*joint)->parent_to_joint_origin_transform));
+        Pose X_body_child = X_body_link * to_pose((*joint)->parent_to_joint_origin_transform);
+        const urdf::Joint* held = held_by;
+        if (is_movable((*joint)->type)) {
+          held = joint->get();
+          const double value = held_value(*held);
+          if (value != 0.0) X_body_child = X_body_child * joint_motion(*held, value);
+        }
+        pending.push_back({child.get(), X_body_child, held});
       }
     }
   }
 
-  void check_overrides(const std::vector<Dof>& dofs) const {
+  // The held position of an off-path movable joint: its override, else 0. Throws for an
+  // override that is not finite or outside the joint's limits.
+  double held_value(const urdf::Joint& joint) const {
+    const auto it = options_.overrides.find(joint.name);
+    if (it == options_.overrides.end() || !it->second.held) return 0.0;
+    const double value = *it->second.held;
+    const std::string who = "held position of joint '" + joint.name + "'";
+    if (!std::isfinite(value))
+      throw InvalidInput(who + ": " + format_number(value) + " is not finite");
+    if (joint.type != urdf::Joint::CONTINUOUS && joint.limits &&
+        (value < joint.limits->lower || value > joint.limits->upper)) {
+      throw InvalidInput(who + ": " + format_number(value) + " is outside its limits [" +
+                         format_number(joint.limits->lower) + ", " +
+                         format_number(joint.limits->upper) + "]");
+    }
+    if (joint.type == urdf::Joint::PRISMATIC && std::abs(value) > kMaxLengthM) {
+      throw InvalidInput(who + ": " + format_number(value) + " m is more than " +
+                         format_number(kMaxLengthM) + " m");
+    }
+    return value;
+  }
+
+  // The motion of a joint at position `value` (a rotation or a translation along its axis).
+  static Pose joint_motion(const urdf::Joint& joint, double value) {
+    const Vec3 axis(joint.axis.x, joint.axis.y, joint.axis.z);
+    if (!axis.allFinite() || axis.norm() < 1e-9) {
+      throw InvalidInput("joint '" + joint.name + "': axis " + vec_text(axis) +
+                         " must be a finite non-zero vector to hold it at " + format_number(value));
+    }
+    Pose X;
+    if (joint.type == urdf::Joint::PRISMATIC) {
+      X.p = axis.normalized() * value;
+    } else {
+      X.R = Eigen::AngleAxisd(value, axis.normalized()).toRotationMatrix();
+    }
+    return X;
+  }
+
+  // One warning for all held joints and the links merged with them, one per mimic joint held.
+  void warn_held_joints() {
+    if (held_.empty()) return;
+    std::string joints;
+    for (std::size_t i = 0; i < held_.size() && i < 20; ++i) {
+      const urdf::Joint& joint = *held_[i];
+      const double value = held_value(joint);
+      joints += (i ? ", '" : "'") + joint.name + "' = " + format_number(value);
+      if (joint.type != urdf::Joint::CONTINUOUS && joint.limits &&
+          (value < joint.limits->lower || value > joint.limits->upper)) {
+        joints += " (outside its limits [" + format_number(joint.limits->lower) + ", " +
+                  format_number(joint.limits->upper) + "])";
+      }
+    }
+    if (held_.size() > 20) joints += ", ... (" + std::to_string(held_.size()) + " in all)";
+    warnings_.push_back(
+        "bodies off the base-to-tip path are merged rigidly into the chain with their joints "
+        "held: joints " +
+        joints + "; links " + list_names(merged_links_) +
+        "; --hold JOINT=VALUE sets a held position (rad, m if prismatic)");
+    for (const urdf::Joint* joint : held_) {
+      if (!joint->mimic) continue;
+      warnings_.push_back("joint '" + joint->name + "' mimics joint '" + joint->mimic->joint_name +
+                          "' (multiplier " + format_number(joint->mimic->multiplier) + ", offset " +
+                          format_number(joint->mimic->offset) + "); it is held at " +
+                          format_number(held_value(*joint)) +
+                          " regardless of that joint: holding a linkage is an approximation");
+    }
+  }
+
+  // Reach and moving mass beyond any robot arm usually mean millimetres or grams.
+  void warn_implausible_scale(const std::vector<Dof>& dofs, const Pose& X_last_tip) {
+    Pose X_base_tip;  // at q = 0 every body frame is its joint frame
+    double mass = 0.0;
+    for (const Dof& d : dofs) {
+      X_base_tip = X_base_tip * d.X_parent_joint;
+      mass += d.body.mass_kg;
+    }
+    const double reach = (X_base_tip * X_last_tip).p.norm();
+    if (reach > kPlausibleReachM) {
+      warnings_.push_back("the tip is " + format_number(reach) +
+                          " m from the base at the zero configuration, more than " +
+                          std::to_string(static_cast<long>(kPlausibleReachM)) +
+                          " m: are the URDF's lengths in millimetres?");
+    }
+    if (mass > kPlausibleMassKg) {
+      warnings_.push_back("the links the chain moves weigh " + format_number(mass) +
+                          " kg in all, more than " +
+                          std::to_string(static_cast<long>(kPlausibleMassKg)) +
+                          " kg: are the URDF's masses in grams?");
+    }
+  }
+
+  void check_overrides(const std::vector<Dof>& dofs, const std::set<std::string>& on_path) const {
+    std::vector<std::string> names;
+    for (const Dof& d : dofs) names.push_back(d.joint_name);
     for (const auto& [name, value] : options_.overrides) {
-      bool found = false;
-      for (const Dof& d : dofs) found = found || d.joint_name == name;
-      if (!found) {
-        std::vector<std::string> names;
-        for (const Dof& d : dofs) names.push_back(d.joint_name);
+      if (value.held) check_held_joint(name, on_path);
+      if (value.held && !value.velocity_limit && !value.armature) continue;
+      if (std::find(names.begin(), names.end(), name) == names.end()) {
         throw InvalidInput("override for joint '" + name +
                            "' names no movable joint of the chain; joints: " + list_names(names));
       }
     }
   }
 
+  // A held position must name a movable joint off the path whose links the chain carries.
+  void check_held_joint(const std::string& name, const std::set<std::string>& on_path) const {
+    for (const urdf::Joint* joint : held_) {
+      if (joint->name == name) return;
+    }
+    std::vector<std::string> held_names;
+    for (const urdf::Joint* joint : held_) held_names.push_back(joint->name);
+    const std::string holdable =
+        held_names.empty() ? "this chain holds no joint" : "held joints: " + list_names(held_names);
+    const std::string who = "held position for joint '" + name + "'";
+    const urdf::JointConstSharedPtr joint = urdf_.getJoint(name);
+    if (!joint) throw InvalidInput(who + ": the URDF has no such joint; " + holdable);
+    if (on_path.count(name)) {
+      throw InvalidInput(who +
+                         ": it is on the chain from base to tip, so its position is part of "
+                         "each configuration, not held; " +
+                         holdable);
+    }
+    if (!is_movable(joint->type)) {
+      throw InvalidInput(who + ": it is " + std::string(type_name(joint->type)) + "; " + holdable);
+    }
+    throw InvalidInput(who +
+                       ": it moves no link of the chain (it is not below the chain's first "
+                       "movable joint); " +
+                       holdable);
+  }
+
   const urdf::ModelInterface& urdf_;
   const UrdfOptions& options_;
   std::vector<std::string> warnings_;
+  std::vector<const urdf::Joint*> held_;   // off-path movable joints merged, in walk order
+  std::vector<std::string> merged_links_;  // the links below them
 };
 
 }  // namespace

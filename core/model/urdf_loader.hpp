@@ -24,18 +24,25 @@ class UrdfLimitExceeded : public InvalidInput {
 struct JointOverride {
   std::optional<double> velocity_limit;  // replaces <limit velocity>, rad/s or m/s
   std::optional<double> armature;        // rotor inertia added to M_ii, kg m^2 (or kg)
+  /// Position (rad or m) at which a movable joint off the base-to-tip path is held while its
+  /// links are merged into the chain; 0 when not given. Only for such joints.
+  std::optional<double> held;
 };
 
 struct UrdfOptions {
   std::string base_link;  // empty: the URDF root link
   std::string tip_link;   // empty: the single leaf below the base (error if several)
   std::map<std::string, JointOverride> overrides;  // keyed by joint name
-  bool strict = false;    // triangle-inequality violations become errors instead of warnings
+  bool strict = false;    // physically impossible inertias (triangle inequality, mass 0 with
+                          // a rotational inertia) become errors instead of warnings
   ModelLimits limits;
 };
 
 /// Parses URDF text. Throws InvalidInput with a message naming the link/joint and bad value,
-/// UrdfLimitExceeded (before parsing) for text over options.limits.
+/// UrdfLimitExceeded (before parsing) for text over options.limits. Movable joints off the
+/// base-to-tip path (fingers, a head, a linkage's passive joints) are held (at 0 or at their
+/// `held` override) and their links merged into the body they hang from; Model::warnings()
+/// says so, as it does for impossible inertias and an implausible scale.
 Model load_urdf_string(const std::string& urdf_xml, const UrdfOptions& options = {});
 /// Reads and parses a URDF file.
 Model load_urdf_file(const std::string& path, const UrdfOptions& options = {});

@@ -4,6 +4,8 @@
 #include <Eigen/QR>
 #include <cassert>
 #include <cmath>
+#include <stdexcept>
+#include <string>
 
 #include "core/common/error.hpp"
 
@@ -57,6 +59,20 @@ void solve_mass(const Workspace& ws, const Eigen::Ref<const VecX>& b, VecX& y) {
   ws.L.triangularView<Eigen::Lower>().transpose().solveInPlace(y);
 }
 
+// Throws like check_workspace for a GradientWorkspace (or Workspace) of another model.
+void check_workspaces(const Model& model, const Workspace& ws, const GradientWorkspace& gws) {
+  check_workspace(model, ws);
+  const Eigen::Index n = model.dof();
+  if (gws.S.cols() != n || gws.F.cols() != n || static_cast<Eigen::Index>(gws.Ic.size()) != n ||
+      static_cast<Eigen::Index>(gws.dM_dq.size()) != n || gws.J_WP.cols() != n ||
+      static_cast<Eigen::Index>(gws.dJ_WP_dq.size()) != n || gws.Z.rows() != n ||
+      gws.g.size() != n || gws.y.size() != n) {
+    throw std::logic_error("gradient workspace sized for " + std::to_string(gws.S.cols()) +
+                           " joints used with model '" + model.name() + "' of " +
+                           std::to_string(n) + " joints");
+  }
+}
+
 }  // namespace
 
 GradientWorkspace::GradientWorkspace(const Model& model) {
@@ -73,8 +89,8 @@ GradientWorkspace::GradientWorkspace(const Model& model) {
 }
 
 void mass_matrix_derivative(const Model& model, const Workspace& ws, GradientWorkspace& gws) {
+  check_workspaces(model, ws, gws);
   const int n = model.dof();
-  assert(gws.S.cols() == n && static_cast<int>(gws.dM_dq.size()) == n);
   motion_subspaces(model, ws, gws);
   Mat6 composite = Mat6::Zero();
   for (int j = n - 1; j >= 0; --j) {
@@ -107,8 +123,8 @@ void mass_matrix_derivative(const Model& model, const Workspace& ws, GradientWor
 
 void point_jacobian_derivative(const Model& model, const Workspace& ws, const Vec3& p_EP,
                                GradientWorkspace& gws) {
+  check_workspaces(model, ws, gws);
   const int n = model.dof();
-  assert(gws.S.cols() == n && static_cast<int>(gws.dJ_WP_dq.size()) == n);
   motion_subspaces(model, ws, gws);
   const Vec3 p_WP = ws.X_WE.apply(p_EP);
   // Column i of J_WP is the twist S_i seen at P: [S_v + S_w x p_WP; S_w].

@@ -162,15 +162,7 @@ void check_request(const Model& model, const MassReductionRequest& request,
                         " joints, so a tool pose leaves no self-motion to lower the reflected "
                         "mass (more than 6 are needed)");
   }
-  model.check_configuration(request.q0, "q0");
-  for (int i = 0; i < model.dof(); ++i) {
-    const Dof& d = model.dof_at(i);
-    if (request.q0[i] < d.lower || request.q0[i] > d.upper) {
-      throw InvalidInput("q0[" + std::to_string(i) + "] = " + format_number(request.q0[i]) +
-                         " is outside the limits [" + format_number(d.lower) + ", " +
-                         format_number(d.upper) + "] of joint '" + d.joint_name + "'");
-    }
-  }
+  model.check_configuration_in_limits(request.q0, "q0");
   if (!request.p_EP.allFinite()) throw InvalidInput("p_EP (point of interest) is not finite");
   body_region(request.region);  // throws InvalidInput listing the valid names
   auto positive = [](double v, const char* field) {

@@ -2,11 +2,13 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
+#include <unistd.h>
 #include <cstdio>
 #include <fstream>
 #include <string>
-#include <sys/wait.h>
-#include <unistd.h>
+#include <tuple>
+#include <vector>
 
 #include "core/dynamics/dynamics.hpp"
 #include "tests/support/cli_run.hpp"
@@ -137,6 +139,188 @@ TEST(CliLocal, MinimizeMassOnTheRedundantPanda) {
   r = run("local minimize-mass --robot puma560 --q 0,0.5,-0.5,0,0.3,0 --u 1,0,0");
   EXPECT_EQ(r.status, 1);
   EXPECT_THAT(r.err, HasSubstr("no redundancy: 'puma560' has 6 joints"));
+}
+
+// ---- Robots as users bring them: public-style URDFs with their usual defects ----
+
+// An iiwa-like arm: iiwa_link_0..7 joined by iiwa_joint_1..7 (limits +-2.967, joint 2 +-2.094)
+// and a fixed iiwa_link_ee; `extra` is appended inside <robot>, `head` before the first link.
+std::string iiwa_like(const std::string& extra = "", const std::string& head = "",
+                      const std::string& velocity2 = "1.71") {
+  std::string text = "<robot name='iiwa'>" + head + "<link name='iiwa_link_0'/>";
+  for (int i = 1; i <= 7; ++i) {
+    const std::string n = std::to_string(i), parent = "iiwa_link_" + std::to_string(i - 1);
+    const std::string limit = i == 2 ? "2.094" : "2.967";
+    text += "<link name='iiwa_link_" + n + "'><inertial><origin xyz='0 0.03 0.1'/><mass value='" +
+            (i < 4 ? "3" : "1.5") +
+            "'/><inertia ixx='0.02' ixy='0' ixz='0' iyy='0.02' iyz='0' izz='0.01'/></inertial>"
+            "</link><joint name='iiwa_joint_" +
+            n + "' type='revolute'><parent link='" + parent + "'/><child link='iiwa_link_" + n +
+            "'/><origin xyz='0 0 0.17' rpy='" + (i % 2 ? "1.5708" : "-1.5708") +
+            " 0 0'/><axis xyz='0 0 1'/><limit lower='-" + limit + "' upper='" + limit +
+            "' effort='100' velocity='" + (i == 2 ? velocity2 : "1.71") + "'/></joint>";
+  }
+  return text +
+         "<link name='iiwa_link_ee'/><joint name='iiwa_joint_ee' type='fixed'><parent "
+         "link='iiwa_link_7'/><child link='iiwa_link_ee'/><origin xyz='0 0 0.126'/></joint>" +
+         extra + "</robot>";
+}
+
+// A gripper on iiwa_link_7 as the pybullet Panda has it: a massless link with an inertia and
+// two prismatic fingers, the second mimicking the first.
+const std::string kHand =
+    "<link name='hand'><inertial><mass value='0'/><inertia ixx='0.1' ixy='0' ixz='0' iyy='0.1' "
+    "iyz='0' izz='0.1'/></inertial></link><joint name='hand_joint' type='fixed'><parent "
+    "link='iiwa_link_7'/><child link='hand'/><origin xyz='0 0 0.1'/></joint>"
+    "<link name='finger_left'><inertial><origin xyz='0 0.01 0.02'/><mass value='0.1'/><inertia "
+    "ixx='1e-5' ixy='0' ixz='0' iyy='1e-5' iyz='0' izz='1e-5'/></inertial></link><joint "
+    "name='finger_joint1' type='prismatic'><parent link='hand'/><child link='finger_left'/><axis "
+    "xyz='0 1 0'/><limit lower='0' upper='0.04' effort='20' velocity='0.2'/></joint>"
+    "<link name='finger_right'><inertial><origin xyz='0 -0.01 0.02'/><mass value='0.1'/><inertia "
+    "ixx='1e-5' ixy='0' ixz='0' iyy='1e-5' iyz='0' izz='1e-5'/></inertial></link><joint "
+    "name='finger_joint2' type='prismatic'><parent link='hand'/><child link='finger_right'/>"
+    "<axis xyz='0 -1 0'/><limit lower='0' upper='0.04' effort='20' velocity='0.2'/><mimic "
+    "joint='finger_joint1'/></joint>";
+
+std::string write_urdf(const std::string& name, const std::string& text) {
+  const std::string path = ::testing::TempDir() + name + "_" + std::to_string(getpid()) + ".urdf";
+  std::ofstream(path) << text;
+  return path;
+}
+
+TEST(CliLocal, ConfigurationOutsideTheLimitsIsAnErrorEverywhere) {
+  const std::string urdf = write_urdf("iiwa_limits", iiwa_like());
+  const std::string q_out = " --q 5,0,0,0,0,0,0";
+  const std::string message =
+      "= 5 is outside the limits [-2.967, 2.967] rad of joint 'iiwa_joint_1'";
+  CliRun r = run("local inspect --urdf " + urdf + q_out);
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("invalid input: q[0] " + message));
+  EXPECT_EQ(r.out, "");
+  r = run("local query --urdf " + urdf + q_out + " --u 1,0,0");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("invalid input: q[0] " + message));
+  r = run("local minimize-mass --urdf " + urdf + q_out + " --u 1,0,0");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("invalid input: q0[0] " + message));
+  // The second line of a --q-file is out of the limits of joint 2 (+-2.094).
+  const std::string qs = ::testing::TempDir() + "iiwa_qs_" + std::to_string(getpid()) + ".txt";
+  std::ofstream(qs) << "0.5,0.5,0,0,0,0,0\n0,-2.1,0,0,0,0,0\n";
+  r = run("local inspect --urdf " + urdf + " --q-file " + qs + " --json");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("q[1] = -2.1 is outside the limits [-2.094, 2.094] rad of joint "
+                               "'iiwa_joint_2'"));
+  // At the limits themselves, and on a model without any defect: no warning at all.
+  r = run("local query --urdf " + urdf + " --q 2.967,-2.094,0,0,0,0,0 --u 1,0,0 --json");
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err, "");
+}
+
+TEST(CliLocal, GripperIsHeldMergedAndReported) {
+  const std::string urdf = write_urdf("iiwa_hand", iiwa_like(kHand));
+  const std::string args =
+      " --urdf " + urdf + " --tip iiwa_link_ee --q 0.1,0.2,0.3,0.4,0.5,0.6,0.7 --json";
+  const CliRun plain = run("local inspect" + args);
+  ASSERT_EQ(plain.status, 0) << plain.err;
+  EXPECT_THAT(plain.err,
+              HasSubstr("warning: link 'hand': mass 0 with a non-zero rotational inertia "
+                        "(principal moments (0.1, 0.1, 0.1)) is physically impossible"));
+  EXPECT_THAT(plain.err,
+              HasSubstr("warning: bodies off the base-to-tip path are merged rigidly into the "
+                        "chain with their joints held: joints 'finger_joint1' = 0, "
+                        "'finger_joint2' = 0; links 'finger_left', 'finger_right'; --hold "
+                        "JOINT=VALUE sets a held position (rad, m if prismatic)\n"));
+  EXPECT_THAT(plain.err, HasSubstr("warning: joint 'finger_joint2' mimics joint 'finger_joint1' "
+                                   "(multiplier 1, offset 0); it is held at 0 regardless of that "
+                                   "joint: holding a linkage is an approximation\n"));
+
+  CliRun r = run("local inspect --strict" + args);
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("invalid input: link 'hand': mass 0 with a non-zero rotational "
+                               "inertia"));
+
+  // Opening both fingers moves their mass: a different mass matrix.
+  const CliRun open =
+      run("local inspect" + args + " --hold finger_joint1=0.04 --hold finger_joint2=0.04");
+  ASSERT_EQ(open.status, 0) << open.err;
+  EXPECT_THAT(open.err, HasSubstr("joints 'finger_joint1' = 0.04, 'finger_joint2' = 0.04;"));
+  EXPECT_NE(open.out, plain.out);
+  // Holding them at 0 explicitly is the default.
+  const CliRun closed = run("local inspect" + args + " --hold finger_joint1=0");
+  EXPECT_EQ(closed.out, plain.out);
+
+  const std::vector<std::tuple<std::string, int, std::string>> refused = {
+      {"iiwa_joint_3=0.1", 1,
+       "held position for joint 'iiwa_joint_3': it is on the chain from base to tip"},
+      {"thumb=0.1", 1,
+       "held position for joint 'thumb': the URDF has no such joint; held joints: "
+       "'finger_joint1', 'finger_joint2'"},
+      {"finger_joint1=0.05", 1,
+       "held position of joint 'finger_joint1': 0.05 is outside its limits [0, 0.04]"},
+      {"finger_joint1", 2, "--hold: 'finger_joint1' must be JOINT=VALUE"},
+  };
+  for (const auto& [hold, status, message] : refused) {
+    r = run("local inspect" + args + " --hold " + hold);
+    EXPECT_EQ(r.status, status) << hold;
+    EXPECT_THAT(r.err, HasSubstr(message));
+  }
+}
+
+TEST(CliLocal, HelpDocumentsHeldJoints) {
+  const CliRun r = run("local");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("--hold VALUE (repeatable)\n      JOINT=VALUE: hold a joint off "
+                               "the base-to-tip path (finger, head, linkage) at VALUE (rad, m) "
+                               "instead of 0; its links are merged into the chain"));
+}
+
+TEST(CliLocal, VelocityLimitsAreNeededOnlyWhereUsed) {
+  const std::string urdf = write_urdf("iiwa_no_velocity", iiwa_like("", "", "0"));
+  const std::string q = " --q 0.1,0.2,0.3,0.4,0.5,0.6,0.7";
+  CliRun r = run("local inspect --urdf " + urdf + q + " --u 1,0,0");
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err, "");
+  r = run("local query --urdf " + urdf + q + " --u 1,0,0");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("invalid input: velocity limits are needed here, but 1 joint has "
+                               "none: 'iiwa_joint_2' (<limit velocity=\"0\">); give one per "
+                               "joint with --velocity-limit JOINT=V"));
+  r = run("local query --urdf " + urdf + q +
+          " --u 1,0,0 --velocity-limit iiwa_joint_2=1.71 --json");
+  EXPECT_EQ(r.status, 0) << r.err;
+  // The override gives what the limit in the URDF gives.
+  const CliRun given = run("local query --urdf " + write_urdf("iiwa_velocity", iiwa_like()) + q +
+                           " --u 1,0,0 --json");
+  EXPECT_EQ(r.out, given.out);
+}
+
+TEST(CliLocal, MillimetreModelIsWarnedAbout) {
+  std::string text = iiwa_like();
+  for (std::size_t at = 0; (at = text.find("xyz='0 0 0.17'", at)) != std::string::npos;) {
+    text.replace(at, 14, "xyz='0 0 170'");
+  }
+  const CliRun r =
+      run("local inspect --urdf " + write_urdf("iiwa_mm", text) + " --q 0,0,0,0,0,0,0");
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("warning: the tip is "));
+  EXPECT_THAT(r.err, HasSubstr(" m from the base at the zero configuration, more than 20 m: are "
+                               "the URDF's lengths in millimetres?"));
+}
+
+TEST(CliLocal, FloatingRootSuggestsTheBase) {
+  const std::string urdf =
+      write_urdf("iiwa_floating",
+                 iiwa_like("",
+                           "<link name='world'/><joint name='world_joint' type='floating'><parent "
+                           "link='world'/><child link='iiwa_link_0'/></joint>"));
+  CliRun r = run("local inspect --urdf " + urdf + " --q 0,0,0,0,0,0,0");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("joint 'world_joint' is floating; only revolute, continuous, "
+                               "prismatic and fixed joints are supported on the path from base "
+                               "to tip; to use the chain it carries, start there with --base "
+                               "iiwa_link_0"));
+  r = run("local inspect --urdf " + urdf + " --base iiwa_link_0 --q 0,0,0,0,0,0,0");
+  EXPECT_EQ(r.status, 0) << r.err;
 }
 
 }  // namespace

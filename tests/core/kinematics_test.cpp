@@ -1,9 +1,14 @@
 // Forward kinematics and Jacobians against central finite differences, on random chains.
 #include <gtest/gtest.h>
 
+#include <functional>
+#include <stdexcept>
+
 #include "core/common/error.hpp"
+#include "core/dynamics/dynamics.hpp"
 #include "core/kinematics/kinematics.hpp"
 #include "core/model/urdf_loader.hpp"
+#include "core/refine/gradients.hpp"
 #include "tests/support/random_robot.hpp"
 
 namespace safetymap {
@@ -94,6 +99,49 @@ TEST(Kinematics, RejectsBadConfiguration) {
   } catch (const InvalidInput& e) {
     EXPECT_STREQ(e.what(), "q[1] (joint 'joint2') = nan is not finite");
   }
+}
+
+// A Workspace made for another model is refused on entry to every function that writes it
+// (unchecked, the larger model would write past the smaller workspace's arrays).
+TEST(Kinematics, WorkspaceOfAnotherModelThrows) {
+  testing::RandomRobotGenerator gen(5);
+  testing::RandomRobotOptions options;
+  options.allow_off_path = false;
+  options.dof = 3;
+  const Model small = load_urdf_string(gen.make(options).urdf);
+  options.dof = 7;
+  const Model large = load_urdf_string(gen.make(options).urdf);
+  Workspace ws_small(small);
+  Workspace ws_large(large);
+  const VecX q = VecX::Zero(7);
+  const std::string message = "workspace sized for 3 joints used with model '" + large.name() +
+                              "' of 7 joints (make one Workspace per model)";
+  auto expect_refused = [&](const std::function<void()>& call) {
+    try {
+      call();
+      ADD_FAILURE() << "a mismatched workspace was accepted";
+    } catch (const std::logic_error& e) {
+      EXPECT_EQ(std::string(e.what()), message);
+    }
+  };
+  expect_refused([&] { forward_kinematics(large, ws_small, q); });
+  expect_refused([&] { tip_jacobian(large, ws_small); });
+  expect_refused([&] { mass_matrix(large, ws_small); });
+  expect_refused([&] { pseudo_kinetic_energy(large, ws_small); });
+  expect_refused([&] { compute_dynamics(large, ws_small, q); });
+  GradientWorkspace gws_small(small);
+  try {
+    mass_matrix_derivative(large, ws_large, gws_small);
+    ADD_FAILURE() << "a mismatched gradient workspace was accepted";
+  } catch (const std::logic_error& e) {
+    EXPECT_EQ(std::string(e.what()), "gradient workspace sized for 3 joints used with model '" +
+                                         large.name() + "' of 7 joints");
+  }
+  EXPECT_THROW(point_jacobian_derivative(large, ws_large, Vec3::Zero(), gws_small),
+               std::logic_error);
+  // The matching pair still works.
+  compute_dynamics(large, ws_large, q);
+  EXPECT_TRUE(ws_large.X.allFinite());
 }
 
 }  // namespace

@@ -1,4 +1,6 @@
 // URDF loading: chain selection, merging, overrides and every validation error with its message.
+#include <cmath>
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -118,10 +120,11 @@ TEST(UrdfLoader, ContinuousJointGetsFullTurn) {
 
 TEST(UrdfLoader, VelocityLimitAndArmatureOverrides) {
   ArmText arm;
-  arm.joint1_limit = "<limit lower='-2' upper='2' effort='10' velocity='0'/>";
+  arm.joint1_limit = "<limit lower='-2' upper='2' effort='10' velocity='-1'/>";
   EXPECT_EQ(load_error(arm.str()),
-            "joint 'joint1': velocity limit 0 is missing or not positive; give <limit "
-            "velocity=...> or an override");
+            "joint 'joint1': velocity limit -1 must be positive and finite; give <limit "
+            "velocity=...> or --velocity-limit joint1=V");
+  arm.joint1_limit = "<limit lower='-2' upper='2' effort='10' velocity='0'/>";
   UrdfOptions options;
   options.overrides["joint1"].velocity_limit = 3.0;
   options.overrides["joint2"].armature = 0.25;
@@ -141,6 +144,198 @@ TEST(UrdfLoader, VelocityLimitAndArmatureOverrides) {
   EXPECT_EQ(load_error(ArmText{}.str(), unknown),
             "override for joint 'elbow' names no movable joint of the chain; joints: 'joint1', "
             "'joint2'");
+}
+
+// Velocity limits are needed only by what uses them: the model loads without them, and
+// velocity_limits() names every joint lacking one and why.
+TEST(UrdfLoader, MissingVelocityLimitsAreRefusedOnlyWhereUsed) {
+  ArmText arm;
+  arm.joint1_type = "continuous";
+  arm.joint1_limit = "";  // a continuous joint may have no <limit> at all
+  arm.extra =
+      "<link name='tool'/><joint name='joint3' type='revolute'><parent link='flange'/><child "
+      "link='tool'/><axis xyz='0 0 1'/><limit lower='-1' upper='1' effort='1' "
+      "velocity='0'/></joint>";
+  const Model model = load_urdf_string(arm.str());
+  ASSERT_EQ(model.dof(), 3);
+  EXPECT_EQ(model.dof_at(0).missing_velocity_limit, MissingVelocityLimit::kNoLimitElement);
+  EXPECT_EQ(model.dof_at(2).missing_velocity_limit, MissingVelocityLimit::kZeroInUrdf);
+  const std::string expected =
+      "velocity limits are needed here, but 2 joints have none: 'joint1' (no <limit> element), "
+      "'joint3' (<limit velocity=\"0\">); give one per joint with --velocity-limit JOINT=V "
+      "(rad/s, m/s if prismatic; velocity_limit_radps of the API's joint overrides)";
+  try {
+    model.velocity_limits();
+    ADD_FAILURE() << "velocity_limits() accepted joints without limits";
+  } catch (const InvalidInput& e) {
+    EXPECT_EQ(std::string(e.what()), expected);
+  }
+  UrdfOptions options;
+  options.overrides["joint1"].velocity_limit = 2.0;
+  options.overrides["joint3"].velocity_limit = 1.0;
+  const Model overridden = load_urdf_string(arm.str(), options);
+  EXPECT_EQ(overridden.velocity_limits(), (VecX(3) << 2.0, 0.5, 1.0).finished());
+}
+
+TEST(UrdfLoader, ZeroMassWithRotationalInertiaWarnsOrFailsInStrictMode) {
+  ArmText arm;
+  arm.link1_inertial =
+      "<inertial><mass value='0'/><inertia ixx='0.1' ixy='0' ixz='0' iyy='0.1' iyz='0' "
+      "izz='0.1'/></inertial>";
+  const Model model = load_urdf_string(arm.str());
+  ASSERT_EQ(model.warnings().size(), 1u);
+  EXPECT_EQ(model.warnings()[0],
+            "link 'link1': mass 0 with a non-zero rotational inertia (principal moments (0.1, "
+            "0.1, 0.1)) is physically impossible; the inertia is kept as given, without mass");
+  // The default keeps what it computed before: the rotational inertia, no mass.
+  EXPECT_EQ(model.dof_at(0).body.mass_kg, 0.0);
+  EXPECT_EQ(model.dof_at(0).body.I_Cm_B, Mat3(0.1 * Mat3::Identity()));
+  UrdfOptions strict;
+  strict.strict = true;
+  EXPECT_EQ(load_error(arm.str(), strict), model.warnings()[0]);
+  // A massless link without inertia (a frame) is fine.
+  arm.link1_inertial =
+      "<inertial><mass value='0'/><inertia ixx='0' ixy='0' ixz='0' iyy='0' iyz='0' "
+      "izz='0'/></inertial>";
+  EXPECT_TRUE(load_urdf_string(arm.str(), strict).warnings().empty());
+}
+
+// A camera on link1 behind a revolute joint, and two mimicking fingers beyond the tip.
+std::string arm_with_side_bodies() {
+  ArmText arm;
+  arm.extra =
+      "<link name='camera'><inertial><origin xyz='0 0.1 0'/><mass value='0.5'/><inertia "
+      "ixx='0' ixy='0' ixz='0' iyy='0' iyz='0' izz='0'/></inertial></link><joint name='cam' "
+      "type='revolute'><parent link='link1'/><child link='camera'/><axis xyz='1 0 0'/><limit "
+      "lower='-1' upper='1' effort='1' velocity='1'/></joint>"
+      "<link name='lens'/><joint name='lens_joint' type='fixed'><parent link='camera'/><child "
+      "link='lens'/></joint>"
+      "<link name='finger1'><inertial><origin xyz='0 0 0.02'/><mass value='0.1'/><inertia "
+      "ixx='0' ixy='0' ixz='0' iyy='0' iyz='0' izz='0'/></inertial></link><joint "
+      "name='finger_joint1' type='prismatic'><parent link='flange'/><child link='finger1'/>"
+      "<axis xyz='0 1 0'/><limit lower='0' upper='0.04' effort='1' velocity='0.2'/></joint>"
+      "<link name='finger2'><inertial><origin xyz='0 0 0.02'/><mass value='0.1'/><inertia "
+      "ixx='0' ixy='0' ixz='0' iyy='0' iyz='0' izz='0'/></inertial></link><joint "
+      "name='finger_joint2' type='prismatic'><parent link='flange'/><child link='finger2'/>"
+      "<axis xyz='0 -1 0'/><limit lower='0' upper='0.04' effort='1' velocity='0.2'/>"
+      "<mimic joint='finger_joint1'/></joint>";
+  return arm.str();
+}
+
+TEST(UrdfLoader, HeldJointsOffThePathAreReportedAndSettable) {
+  UrdfOptions options;
+  options.tip_link = "flange";
+  const Model model = load_urdf_string(arm_with_side_bodies(), options);
+  ASSERT_EQ(model.warnings().size(), 2u);
+  EXPECT_EQ(model.warnings()[0],
+            "bodies off the base-to-tip path are merged rigidly into the chain with their "
+            "joints held: joints 'cam' = 0, 'finger_joint1' = 0, 'finger_joint2' = 0; links "
+            "'camera', 'lens', 'finger1', 'finger2'; --hold JOINT=VALUE sets a held position "
+            "(rad, m if prismatic)");
+  EXPECT_EQ(model.warnings()[1],
+            "joint 'finger_joint2' mimics joint 'finger_joint1' (multiplier 1, offset 0); it is "
+            "held at 0 regardless of that joint: holding a linkage is an approximation");
+  EXPECT_NEAR(model.dof_at(0).body.p_BCm.y(), 0.1 * 0.5 / 2.5, 1e-15);
+  EXPECT_EQ(model.dof_at(0).body.p_BCm.z(), 0.0);
+
+  // Camera held at 0.5 rad about x: its centre of mass moves to (0, 0.1 cos 0.5, 0.1 sin 0.5).
+  options.overrides["cam"].held = 0.5;
+  options.overrides["finger_joint1"].held = 0.03;
+  const Model held = load_urdf_string(arm_with_side_bodies(), options);
+  EXPECT_NEAR(held.dof_at(0).body.p_BCm.y(), 0.1 * std::cos(0.5) * 0.5 / 2.5, 1e-15);
+  EXPECT_NEAR(held.dof_at(0).body.p_BCm.z(), 0.1 * std::sin(0.5) * 0.5 / 2.5, 1e-15);
+  // finger1 0.03 m along +y, finger2 stays: the tip body's centre of mass y is 0.1*0.03/1.2.
+  EXPECT_NEAR(held.dof_at(1).body.p_BCm.y(), 0.1 * 0.03 / 1.2, 1e-15);
+  EXPECT_THAT(held.warnings()[0], HasSubstr("joints 'cam' = 0.5, 'finger_joint1' = 0.03, "
+                                            "'finger_joint2' = 0;"));
+
+  UrdfOptions bad;
+  bad.tip_link = "flange";
+  bad.overrides["joint1"].held = 0.1;
+  const std::string held_list = "held joints: 'cam', 'finger_joint1', 'finger_joint2'";
+  EXPECT_EQ(load_error(arm_with_side_bodies(), bad),
+            "held position for joint 'joint1': it is on the chain from base to tip, so its "
+            "position is part of each configuration, not held; " +
+                held_list);
+  bad.overrides.clear();
+  bad.overrides["elbow"].held = 0.1;
+  EXPECT_EQ(load_error(arm_with_side_bodies(), bad),
+            "held position for joint 'elbow': the URDF has no such joint; " + held_list);
+  bad.overrides.clear();
+  bad.overrides["lens_joint"].held = 0.1;
+  EXPECT_EQ(load_error(arm_with_side_bodies(), bad),
+            "held position for joint 'lens_joint': it is fixed; " + held_list);
+  bad.overrides.clear();
+  bad.overrides["cam"].held = 1.5;
+  EXPECT_EQ(load_error(arm_with_side_bodies(), bad),
+            "held position of joint 'cam': 1.5 is outside its limits [-1, 1]");
+  bad.overrides["cam"].held = NAN;
+  EXPECT_EQ(load_error(arm_with_side_bodies(), bad),
+            "held position of joint 'cam': nan is not finite");
+}
+
+TEST(UrdfLoader, FloatingRootSuggestsTheBaseLink) {
+  ArmText arm;
+  arm.joint1_type = "floating";
+  EXPECT_THAT(load_error(arm.str()),
+              HasSubstr("joint 'joint1' is floating; only revolute, continuous, prismatic and "
+                        "fixed joints are supported on the path from base to tip; to use the "
+                        "chain it carries, start there with --base link1 (base_link = 'link1' "
+                        "over the API)"));
+  UrdfOptions options;
+  options.base_link = "link1";
+  EXPECT_EQ(load_urdf_string(arm.str(), options).dof(), 1);
+}
+
+TEST(UrdfLoader, ImplausibleScaleIsWarnedAbout) {
+  // The arm in millimetres and grams: reach hypot(300, 150) mm read as metres.
+  ArmText arm;
+  arm.joint1_origin = "<origin xyz='0 0 100'/>";
+  arm.link1_inertial =
+      "<inertial><mass value='20000'/><inertia ixx='0.1' ixy='0' ixz='0' iyy='0.1' iyz='0' "
+      "izz='0.1'/></inertial>";
+  std::string text = arm.str();
+  for (const auto& [from, to] : std::vector<std::pair<std::string, std::string>>{
+           {"xyz='0.3 0 0'", "xyz='300 0 0'"}, {"xyz='0 0 0.05'", "xyz='0 0 50'"}}) {
+    text.replace(text.find(from), from.size(), to);
+  }
+  const Model model = load_urdf_string(text);
+  ASSERT_EQ(model.warnings().size(), 2u);
+  EXPECT_EQ(model.warnings()[0],
+            "the tip is " + format_number(std::sqrt(300.0 * 300.0 + 150.0 * 150.0)) +
+                " m from the base at the zero configuration, more than 20 m: are the URDF's "
+                "lengths in millimetres?");
+  EXPECT_EQ(model.warnings()[1],
+            "the links the chain moves weigh 20001 kg in all, more than 10000 kg: are the "
+            "URDF's masses in grams?");
+}
+
+TEST(Model, ConfigurationsOutsideTheLimitsNameJointValueAndLimits) {
+  ArmText arm;
+  arm.joint1_type = "continuous";
+  const Model model = load_urdf_string(arm.str());
+  auto error = [&](const VecX& q) -> std::string {
+    try {
+      model.check_configuration_in_limits(q, "q");
+    } catch (const InvalidInput& e) {
+      return e.what();
+    }
+    return "no error";
+  };
+  EXPECT_EQ(error((VecX(2) << 7.0, 0.5).finished()), "no error");  // continuous: no limits
+  EXPECT_EQ(error((VecX(2) << 0.0, 0.0).finished()), "no error");  // at a limit
+  EXPECT_EQ(error((VecX(2) << 0.0, 0.6).finished()),
+            "q[1] = 0.6 is outside the limits [0, 0.5] m of joint 'joint2'");
+  EXPECT_EQ(error((VecX(2) << 0.0, -1e-12).finished()),
+            "q[1] = -1e-12 is outside the limits [0, 0.5] m of joint 'joint2'");
+  EXPECT_EQ(error((VecX(1) << 0.0).finished()), "q has 1 values but the robot has 2 joints");
+  const Model revolute = load_urdf_string(ArmText{}.str());
+  try {
+    revolute.check_configuration_in_limits((VecX(2) << -2.5, 0.1).finished(), "q0");
+    ADD_FAILURE();
+  } catch (const InvalidInput& e) {
+    EXPECT_STREQ(e.what(), "q0[0] = -2.5 is outside the limits [-2, 2] rad of joint 'joint1'");
+  }
 }
 
 TEST(UrdfLoader, RejectsBadMass) {

@@ -69,7 +69,8 @@ pb::PointOfInterest base_point() {
 pb::RegisterRobotRequest base_register() {
   pb::RegisterRobotRequest r;
   r.set_name("planar_hostile");
-  r.set_urdf(kPlanarUrdf);
+  r.set_urdf(kPlanarFingerUrdf);
+  r.set_tip_link("l2");
   for (const auto& [joint, velocity, armature] :
        {std::tuple{"j1", 1.5, 0.01}, std::tuple{"j2", 2.5, 0.02}}) {
     pb::JointOverride* o = r.add_overrides();
@@ -77,6 +78,9 @@ pb::RegisterRobotRequest base_register() {
     o->set_velocity_limit_radps(velocity);
     o->set_armature_kgm2(armature);
   }
+  pb::JointOverride* held = r.add_overrides();
+  held->set_joint("finger_joint");
+  held->set_held_position_rad(0.25);
   return r;
 }
 
@@ -571,6 +575,7 @@ TEST_F(Hostile, RegistrationFields) {
   // The same name for other content.
   r = base_register();
   r.set_urdf(chain_urdf(3));
+  r.mutable_overrides()->RemoveLast();  // chain_urdf has no finger to hold
   expect_refused("name taken", r, grpc::StatusCode::ALREADY_EXISTS, "planar_hostile");
 }
 

@@ -68,6 +68,24 @@ TEST_F(Cli, RegisterAndDelete) {
   EXPECT_THAT(r.err, HasSubstr("safetymap delete: NOT_FOUND: robot 'planar_cli' does not exist"));
 }
 
+// --hold travels to the server, which stores it and returns the loader's warning.
+TEST_F(Cli, RegisterHoldsAJointOffThePath) {
+  const std::string path = dir_->file("planar_finger.urdf");
+  std::ofstream(path) << kPlanarFingerUrdf;
+  CliRun r =
+      cli("register --urdf " + path + " --name planar_held --tip l2 --hold finger_joint=0.3");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("joints 'finger_joint' = 0.3; links 'finger'"));
+  r = cli("robots --robot planar_held --json");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("\"joint\":\"finger_joint\""));
+  EXPECT_THAT(r.out, HasSubstr("\"held_position_rad\":0.3"));
+  r = cli("register --urdf " + path + " --name planar_held_bad --tip l2 --hold j2=0.3");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("INVALID_ARGUMENT: held position for joint 'j2': it is on the "
+                               "chain from base to tip"));
+}
+
 TEST_F(Cli, BuildMapShowsProgressThenMapAndPayload) {
   CliRun r = cli("build-map --robot puma560 --samples 3000 --seed 5");
   ASSERT_EQ(r.status, 0) << r.err;

@@ -261,4 +261,13 @@ inline const std::string kPlanarUrdf =
     "<origin xyz='0.3 0 0'/><mass value='1'/><inertia ixx='0.01' ixy='0' ixz='0' iyy='0.01' "
     "iyz='0' izz='0.01'/></inertial></link></robot>";
 
+/// kPlanarUrdf with a finger on l2 (a revolute joint off the path to the tip l2, held).
+inline const std::string kPlanarFingerUrdf =
+    kPlanarUrdf.substr(0, kPlanarUrdf.rfind("</robot>")) +
+    "<link name='finger'><inertial><origin xyz='0.05 0 0'/><mass value='0.2'/><inertia "
+    "ixx='1e-4' ixy='0' ixz='0' iyy='1e-4' iyz='0' izz='1e-4'/></inertial></link><joint "
+    "name='finger_joint' type='revolute'><parent link='l2'/><child link='finger'/><origin "
+    "xyz='0.3 0 0'/><axis xyz='0 0 1'/><limit lower='-1' upper='1' effort='1' "
+    "velocity='1'/></joint></robot>";
+
 }  // namespace safetymap::testing

@@ -368,6 +368,63 @@ TEST_F(Rpc, QueryPointErrors) {
                 "needs n >= 6 joints");
 }
 
+// The planar arm with a finger on l2 held by an override; limits checked on QueryPoint.
+TEST_F(Rpc, HeldJointsLimitsAndVelocityLimitsOverTheApi) {
+  pb::RegisterRobotRequest reg;
+  reg.set_name("planar_finger");
+  reg.set_urdf(kPlanarFingerUrdf);
+  reg.set_tip_link("l2");
+  pb::JointOverride* held = reg.add_overrides();
+  held->set_joint("finger_joint");
+  held->set_held_position_rad(0.5);
+  pb::RegisterRobotResponse registered;
+  ASSERT_TRUE(stub_->RegisterRobot(context().get(), reg, &registered).ok());
+  ASSERT_EQ(registered.robot().warnings_size(), 1);
+  EXPECT_EQ(registered.robot().warnings(0),
+            "bodies off the base-to-tip path are merged rigidly into the chain with their joints "
+            "held: joints 'finger_joint' = 0.5; links 'finger'; --hold JOINT=VALUE sets a held "
+            "position (rad, m if prismatic)");
+  pb::GetRobotRequest get;
+  get.set_robot("planar_finger");
+  pb::GetRobotResponse got;
+  ASSERT_TRUE(stub_->GetRobot(context().get(), get, &got).ok());
+  ASSERT_EQ(got.robot().overrides_size(), 1);
+  EXPECT_EQ(got.robot().overrides(0).joint(), "finger_joint");
+  EXPECT_EQ(got.robot().overrides(0).held_position_rad(), 0.5);
+  EXPECT_FALSE(got.robot().overrides(0).has_velocity_limit_radps());
+
+  held->set_joint("j1");
+  reg.set_name("planar_finger_bad");
+  expect_status(stub_->RegisterRobot(context().get(), reg, &registered),
+                grpc::StatusCode::INVALID_ARGUMENT,
+                "held position for joint 'j1': it is on the chain from base to tip");
+
+  pb::QueryPointRequest query;
+  query.set_robot("planar_finger");
+  query.mutable_direction()->set_x(1);
+  add_q(query, {0.1, 0.2});
+  add_q(query, {3.5, 0});
+  pb::QueryPointResponse response;
+  expect_status(stub_->QueryPoint(context().get(), query, &response),
+                grpc::StatusCode::INVALID_ARGUMENT,
+                "configurations[1]: q[0] = 3.5 is outside the limits [-3, 3] rad of joint 'j1'");
+
+  // No velocity limit on j2: it registers, and QueryPoint says what is missing.
+  std::string slow = kPlanarUrdf;
+  slow.replace(slow.find("velocity='2'"), 12, "velocity='0'");
+  pb::RegisterRobotRequest no_velocity;
+  no_velocity.set_name("planar_no_velocity");
+  no_velocity.set_urdf(slow);
+  ASSERT_TRUE(stub_->RegisterRobot(context().get(), no_velocity, &registered).ok());
+  query.set_robot("planar_no_velocity");
+  query.clear_configurations();
+  add_q(query, {0.1, 0.2});
+  expect_status(stub_->QueryPoint(context().get(), query, &response),
+                grpc::StatusCode::INVALID_ARGUMENT,
+                "velocity limits are needed here, but 1 joint has none: 'j2' (<limit "
+                "velocity=\"0\">); give one per joint with --velocity-limit JOINT=V");
+}
+
 TEST_F(Rpc, BuildMapLimits) {
   expect_status(build(*stub_, "puma560", small_map(50001)).status, grpc::StatusCode::RESOURCE_EXHAUSTED,
                 "samples = 50001 is more than the limit max_samples = 50000 (--max-samples)");
