@@ -8,10 +8,10 @@
 #include <sstream>
 
 #include "client/cli_args.hpp"
-#include "client/json_writer.hpp"
 #include "client/result_json.hpp"
 #include "client/shared_flags.hpp"
 #include "core/common/error.hpp"
+#include "core/common/json.hpp"
 #include "core/refine/redundancy.hpp"
 #include "engine/robot_source.hpp"
 #include "engine/service.hpp"

@@ -10,10 +10,10 @@
 #include <google/protobuf/util/json_util.h>
 
 #include "client/grpc_channel.hpp"
-#include "client/json_writer.hpp"
 #include "client/result_json.hpp"
 #include "client/shared_flags.hpp"
 #include "core/common/error.hpp"
+#include "core/common/json.hpp"
 #include "engine/robot_source.hpp"
 #include "export/svg.hpp"
 #include "grpc/health/v1/health.grpc.pb.h"

@@ -1,6 +1,6 @@
 #include "client/result_json.hpp"
 
-#include "client/json_writer.hpp"
+#include "core/common/json.hpp"
 
 namespace safetymap::client {
 namespace {

@@ -1,8 +1,8 @@
 # The physics: one small library per concept, each depending only on those below it.
 
-add_library(safetymap_common common/error.cpp common/cpu.cpp)
+add_library(safetymap_common common/error.cpp common/cpu.cpp common/number_text.cpp common/json.cpp)
 target_include_directories(safetymap_common PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(safetymap_common PUBLIC Eigen3::Eigen)
+target_link_libraries(safetymap_common PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json)
 safetymap_warnings(safetymap_common)
 
 add_library(safetymap_model model/model.cpp model/rigid_inertia.cpp model/urdf_loader.cpp)

@@ -1,7 +1,6 @@
 #include "engine/robot_source.hpp"
 
 #include <algorithm>
-#include <cctype>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -9,6 +8,7 @@
 #include <vector>
 
 #include "core/common/error.hpp"
+#include "core/common/json.hpp"
 
 namespace safetymap::engine {
 
@@ -17,45 +17,21 @@ std::map<std::string, double> read_joint_values_json(const std::string& path) {
   if (!file) throw InvalidInput("cannot read '" + path + "'");
   std::ostringstream buffer;
   buffer << file.rdbuf();
-  const std::string text = buffer.str();
-  std::size_t i = 0;
-  auto fail = [&](const std::string& what) {
-    throw InvalidInput("'" + path + "' at byte " + std::to_string(i) + ": " + what +
-                       " (expected a flat JSON object of joint names to numbers)");
-  };
-  auto skip = [&] {
-    while (i < text.size() && std::isspace(static_cast<unsigned char>(text[i]))) ++i;
-  };
+  const std::string expected = " (expected a flat JSON object of joint names to numbers)";
+  Json doc;
+  try {
+    doc = parse_json(buffer.str(), "'" + path + "'");
+  } catch (const InvalidInput& e) {
+    throw InvalidInput(e.what() + expected);
+  }
+  if (!doc.is_object()) throw InvalidInput("'" + path + "': not an object" + expected);
   std::map<std::string, double> values;
-  skip();
-  if (i >= text.size() || text[i] != '{') fail("missing '{'");
-  ++i;
-  skip();
-  if (i < text.size() && text[i] == '}') return values;
-  while (true) {
-    skip();
-    if (i >= text.size() || text[i] != '"') fail("missing joint name");
-    const std::size_t end = text.find('"', i + 1);
-    if (end == std::string::npos) fail("unterminated string");
-    const std::string name = text.substr(i + 1, end - i - 1);
-    i = end + 1;
-    skip();
-    if (i >= text.size() || text[i] != ':') fail("missing ':'");
-    ++i;
-    skip();
-    const char* start = text.c_str() + i;
-    char* stop = nullptr;
-    const double value = std::strtod(start, &stop);
-    if (stop == start) fail("missing number for '" + name + "'");
-    i += static_cast<std::size_t>(stop - start);
-    values[name] = value;
-    skip();
-    if (i < text.size() && text[i] == ',') {
-      ++i;
-      continue;
+  for (const auto& [name, value] : doc.items()) {
+    if (!value.is_number()) {
+      throw InvalidInput("'" + path + "': '" + name + "' is " + value.dump() + ", not a number" +
+                         expected);
     }
-    if (i < text.size() && text[i] == '}') break;
-    fail("missing ',' or '}'");
+    values[name] = value.get<double>();
   }
   return values;
 }

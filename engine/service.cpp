@@ -10,8 +10,9 @@
 #include <sstream>
 
 #include "core/common/error.hpp"
+#include "core/common/json.hpp"
 #include "core/safety_map/codec.hpp"
-#include "engine/json_value.hpp"
+#include "engine/map_params_json.hpp"
 #include "engine/robot_source.hpp"
 #include "engine/stored_refinement.hpp"
 #include "storage/sha256.hpp"
@@ -21,14 +22,6 @@ namespace {
 
 constexpr const char* kParamsBlob = "params";
 constexpr const char* kSamplesBlob = "samples";
-
-std::string num(double v) {
-  char buffer[32];
-  std::snprintf(buffer, sizeof(buffer), "%.17g", v);
-  return buffer;
-}
-
-std::string vec_json(const Vec3& v) { return "[" + num(v.x()) + "," + num(v.y()) + "," + num(v.z()) + "]"; }
 
 bool all_digits(const std::string& s) {
   return !s.empty() && std::all_of(s.begin(), s.end(), [](unsigned char c) { return std::isdigit(c); });
@@ -47,40 +40,28 @@ std::size_t map_memory_bytes(const SafetyMap& map) {
 Service::Service(storage::Store& store, ServiceLimits limits) : store_(store), limits_(limits) {}
 
 std::string Service::overrides_json(const std::map<std::string, JointOverride>& overrides) {
-  std::string out = "{";
-  bool first = true;
+  Json out = Json::object();
   for (const auto& [joint, o] : overrides) {
     if (!o.velocity_limit && !o.armature) continue;
-    std::string escaped;
-    for (char c : joint) {
-      if (c == '"' || c == '\\') escaped += '\\';
-      escaped += c;
-    }
-    out += (first ? "\"" : ",\"") + escaped + "\":{";
-    first = false;
-    bool inner_first = true;
-    if (o.armature) {
-      out += "\"armature\":" + num(*o.armature);
-      inner_first = false;
-    }
-    if (o.velocity_limit) out += std::string(inner_first ? "" : ",") + "\"velocity_limit\":" + num(*o.velocity_limit);
-    out += "}";
+    Json& entry = out[joint] = Json::object();
+    if (o.armature) entry["armature"] = *o.armature;
+    if (o.velocity_limit) entry["velocity_limit"] = *o.velocity_limit;
   }
-  return out + "}";
+  return json_text(out);
 }
 
 std::map<std::string, JointOverride> Service::parse_overrides_json(const std::string& json) {
   std::map<std::string, JointOverride> out;
-  const JsonValue doc = parse_json(json.empty() ? "{}" : json, "overrides");
+  const Json doc = parse_json(json.empty() ? "{}" : json, "overrides");
   if (!doc.is_object()) throw InvalidInput("overrides: expected an object");
-  for (const auto& [joint, value] : doc.object()) {
+  for (const auto& [joint, value] : doc.items()) {
     if (!value.is_object()) throw InvalidInput("overrides['" + joint + "']: expected an object");
-    for (const auto& [key, v] : value.object()) {
+    for (const auto& [key, v] : value.items()) {
       if (!v.is_number()) throw InvalidInput("overrides['" + joint + "']." + key + ": expected a number");
       if (key == "armature") {
-        out[joint].armature = v.number();
+        out[joint].armature = v.get<double>();
       } else if (key == "velocity_limit") {
-        out[joint].velocity_limit = v.number();
+        out[joint].velocity_limit = v.get<double>();
       } else {
         throw InvalidInput("overrides['" + joint + "']: unknown key '" + key + "'");
       }
@@ -91,20 +72,6 @@ std::map<std::string, JointOverride> Service::parse_overrides_json(const std::st
 
 std::string Service::params_hash(const MapParams& params, int dof, const BuildRefinement& refine) {
   return storage::sha256_hex(encode_params(params, dof) + refinement_identity(refine));
-}
-
-std::string Service::params_json(const MapParams& p, const BuildRefinement& refine) {
-  std::string out = "{\"cuboid_side_m\":" + num(p.cuboid_side_m) +
-                    ",\"samples\":" + std::to_string(p.samples) +
-                    ",\"seed\":" + std::to_string(p.seed) + ",\"reference_point_m\":" + vec_json(p.p_ER) +
-                    ",\"directions\":[";
-  for (std::size_t d = 0; d < p.directions.size(); ++d) out += (d ? "," : "") + vec_json(p.directions[d]);
-  out += "]";
-  if (p.bounds) {
-    out += ",\"bounds_min_m\":" + vec_json(p.bounds->min()) + ",\"bounds_max_m\":" + vec_json(p.bounds->max());
-  }
-  if (refine.enabled) out += ",\"refine\":" + refinement_json(refine);
-  return out + "}";
 }
 
 // Robots already stored or shipped were accepted once: their URDF size limits (links,
@@ -333,7 +300,7 @@ MapHandle Service::build_map(std::int64_t robot_id, const MapParams& params_in,
   }
   storage::NewMap row;
   row.robot_id = robot_id;
-  row.params_json = params_json(params, refine);
+  row.params_json = map_params_json(params, refine);
   row.params_hash = hash;
   row.sample_count = map->size();
   row.blobs.push_back({kParamsBlob, 0, encode_params(params, r.model->dof())});
@@ -355,7 +322,7 @@ MapHandle Service::get_map(std::int64_t map_id) {
   MapHandle handle;
   handle.record = *record;
   handle.existed = true;
-  handle.refine = refinement_from_params_json(record->params_json);
+  handle.refine = map_params_from_json(record->params_json).refine;
   if (auto entry = cached(map_id)) {
     handle.map = entry->map;
     handle.refinement = entry->refinement;

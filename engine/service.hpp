@@ -107,7 +107,8 @@ class Service {
   /// refinement's when it is on).
   static std::string params_hash(const MapParams& params, int dof,
                                  const BuildRefinement& refine = {});
-  static std::string params_json(const MapParams& params, const BuildRefinement& refine = {});
+  /// The stored joint overrides ({"joint":{"armature":..,"velocity_limit":..}}, joints sorted,
+  /// 17 significant digits: the bytes are part of the robot's content hash).
   static std::string overrides_json(const std::map<std::string, JointOverride>& overrides);
   static std::map<std::string, JointOverride> parse_overrides_json(const std::string& json);
 

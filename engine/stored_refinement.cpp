@@ -5,7 +5,6 @@
 #include <utility>
 
 #include "core/common/error.hpp"
-#include "engine/json_value.hpp"
 
 namespace safetymap::engine {
 namespace {
@@ -48,38 +47,6 @@ std::string refinement_identity(const BuildRefinement& refinement) {
   if (refinement.cuboids.empty()) return out + "all";
   for (std::size_t i = 0; i < refinement.cuboids.size(); ++i) {
     out += (i ? "," : "") + std::to_string(refinement.cuboids[i]);
-  }
-  return out;
-}
-
-std::string refinement_json(const BuildRefinement& refinement) {
-  std::string out = "{\"starts\":" + std::to_string(refinement.starts) + ",\"cuboids\":";
-  if (refinement.cuboids.empty()) return out + "\"all\"}";
-  out += "[";
-  for (std::size_t i = 0; i < refinement.cuboids.size(); ++i) {
-    out += (i ? "," : "") + std::to_string(refinement.cuboids[i]);
-  }
-  return out + "]}";
-}
-
-BuildRefinement refinement_from_params_json(const std::string& params_json) {
-  BuildRefinement out;
-  const JsonValue doc = parse_json(params_json, "params_json");
-  if (!doc.is_object()) return out;
-  const auto it = doc.object().find("refine");
-  if (it == doc.object().end() || !it->second.is_object()) return out;
-  out.enabled = true;
-  const JsonObject& refine = it->second.object();
-  if (const auto starts = refine.find("starts");
-      starts != refine.end() && starts->second.is_number()) {
-    out.starts = static_cast<int>(starts->second.number());
-  }
-  if (const auto cuboids = refine.find("cuboids");
-      cuboids != refine.end() &&
-      std::holds_alternative<std::shared_ptr<JsonArray>>(cuboids->second.value)) {
-    for (const JsonValue& c : cuboids->second.array()) {
-      if (c.is_number()) out.cuboids.push_back(static_cast<int>(c.number()));
-    }
   }
   return out;
 }

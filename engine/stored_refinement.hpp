@@ -1,6 +1,6 @@
 #pragma once
-// A map build's refinement in storage: its identity (hashed with the map parameters), its JSON
-// in params_json, and the refined extremes as rows of map_refined_extremes.
+// A map build's refinement in storage: its identity (hashed with the map parameters) and the
+// refined extremes as rows of map_refined_extremes (its JSON: engine/map_params_json.hpp).
 #include <string>
 #include <vector>
 
@@ -12,12 +12,6 @@ namespace safetymap::engine {
 /// Bytes appended to the encoded map parameters before hashing; empty when refinement is off,
 /// so an unrefined map keeps the identity it had before refinement existed.
 std::string refinement_identity(const BuildRefinement& refinement);
-
-/// {"starts":4,"cuboids":"all"} or {"starts":4,"cuboids":[1,5]}.
-std::string refinement_json(const BuildRefinement& refinement);
-
-/// The "refine" member of a stored params_json (refinement off when it has none).
-BuildRefinement refinement_from_params_json(const std::string& params_json);
 
 /// Four rows (one per figure) per refined cell.
 std::vector<storage::RefinedExtremeRow> refinement_rows(const MapRefinement& refinement);

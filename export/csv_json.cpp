@@ -1,14 +1,14 @@
 #include "export/csv_json.hpp"
 
-#include <charconv>
 #include <cmath>
-#include <cstdio>
 #include <memory>
 #include <ostream>
 #include <sstream>
 #include <stdexcept>
 
 #include "core/common/error.hpp"
+#include "core/common/json.hpp"
+#include "core/common/number_text.hpp"
 #include "core/model/model.hpp"
 
 namespace safetymap::exporting {
@@ -68,34 +68,44 @@ void add_region(std::vector<Value>& out, const RegionSummary& r) {
   }
 }
 
-std::string format_value(const Value& v, Format format) {
+// A CSV field: null and non-finite numbers empty, numbers shortest (number_text).
+std::string csv_value(const Value& v) {
   switch (v.index()) {
     case 0:
-      return format == Format::kJson ? "null" : "";
+      return "";
     case 1:
       return std::get<bool>(v) ? "true" : "false";
     case 2:
       return std::to_string(std::get<std::int64_t>(v));
     case 3: {
       const double x = std::get<double>(v);
-      if (!std::isfinite(x)) return format == Format::kJson ? "null" : "";
-      return format_number(x);
+      return std::isfinite(x) ? number_text(x) : "";
     }
-    default: {
-      const std::string& s = std::get<std::string>(v);
-      return format == Format::kJson ? json_string(s) : csv_field(s);
-    }
+    default:
+      return csv_field(std::get<std::string>(v));
+  }
+}
+
+void json_value(JsonWriter& json, const Value& v) {
+  switch (v.index()) {
+    case 0:
+      json.null();
+      break;
+    case 1:
+      json.value(std::get<bool>(v));
+      break;
+    case 2:
+      json.value(std::get<std::int64_t>(v));
+      break;
+    case 3:
+      json.value(std::get<double>(v));  // non-finite: null
+      break;
+    default:
+      json.value(std::get<std::string>(v));
   }
 }
 
 }  // namespace
-
-std::string format_number(double value) {
-  if (!std::isfinite(value)) return {};
-  char buffer[32];
-  const auto result = std::to_chars(buffer, buffer + sizeof(buffer), value);  // shortest
-  return std::string(buffer, result.ptr);
-}
 
 std::string csv_field(std::string_view text) {
   if (text.find_first_of(",\"\r\n") == std::string_view::npos) return std::string(text);
@@ -107,26 +117,9 @@ std::string csv_field(std::string_view text) {
   return out + '"';
 }
 
-std::string json_string(std::string_view text) {
-  std::string out = "\"";
-  for (char c : text) {
-    switch (c) {
-      case '"': out += "\\\""; break;
-      case '\\': out += "\\\\"; break;
-      case '\n': out += "\\n"; break;
-      case '\r': out += "\\r"; break;
-      case '\t': out += "\\t"; break;
-      default:
-        if (static_cast<unsigned char>(c) < 0x20) {
-          char buffer[8];
-          std::snprintf(buffer, sizeof(buffer), "\\u%04x", c);
-          out += buffer;
-        } else {
-          out += c;  // UTF-8 passes through
-        }
-    }
-  }
-  return out + '"';
+void write_csv_record(std::ostream& out, const std::vector<std::string>& fields) {
+  for (std::size_t c = 0; c < fields.size(); ++c) out << (c ? "," : "") << csv_field(fields[c]);
+  out << "\r\n";
 }
 
 Table cuboid_summary_table(const SafetyMap& map, const IsoOptions& iso,
@@ -277,7 +270,9 @@ void write(std::ostream& out, const Table& table, Format format) {
   const std::size_t n = table.columns.size();
   std::vector<Value> row;
   row.reserve(n);
-  auto check = [&](std::int64_t i) {
+  auto next_row = [&](std::int64_t i) {
+    row.clear();
+    table.row(i, row);
     if (row.size() != n) {
       throw std::logic_error("table " + table.name + " row " + std::to_string(i) + " has " +
                              std::to_string(row.size()) + " values for " + std::to_string(n) +
@@ -285,29 +280,29 @@ void write(std::ostream& out, const Table& table, Format format) {
     }
   };
   if (format == Format::kCsv) {
-    for (std::size_t c = 0; c < n; ++c) out << (c ? "," : "") << csv_field(table.columns[c]);
-    out << "\r\n";
+    write_csv_record(out, table.columns);
+    std::string line;
     for (std::int64_t i = 0; i < table.rows; ++i) {
-      row.clear();
-      table.row(i, row);
-      check(i);
-      for (std::size_t c = 0; c < n; ++c) out << (c ? "," : "") << format_value(row[c], format);
-      out << "\r\n";
+      next_row(i);
+      line.clear();
+      for (std::size_t c = 0; c < n; ++c) line += (c ? "," : "") + csv_value(row[c]);
+      out << line << "\r\n";
     }
     return;
   }
-  out << "{\"table\":" << json_string(table.name) << ",\n\"columns\":[";
-  for (std::size_t c = 0; c < n; ++c) out << (c ? "," : "") << json_string(table.columns[c]);
-  out << "],\n\"rows\":[";
+  JsonWriter json(0);  // shortest numbers, as in the CSV
+  json.begin_object().key("table").value(table.name).line_break().key("columns").begin_array();
+  for (const std::string& column : table.columns) json.value(column);
+  json.end_array().line_break().key("rows").begin_array();
   for (std::int64_t i = 0; i < table.rows; ++i) {
-    row.clear();
-    table.row(i, row);
-    check(i);
-    out << (i ? ",\n[" : "\n[");
-    for (std::size_t c = 0; c < n; ++c) out << (c ? "," : "") << format_value(row[c], format);
-    out << "]";
+    next_row(i);
+    json.line_break().begin_array();
+    for (const Value& v : row) json_value(json, v);
+    json.end_array();
+    out << json.take();
   }
-  out << "\n]}\n";
+  json.line_break().end_array().end_object();
+  out << json.take() << "\n";
 }
 
 std::string to_string(const Table& table, Format format) {

@@ -1,7 +1,7 @@
 #pragma once
 // CSV (RFC 4180) and JSON exports of a payload-free Safety Map and of a payload query.
 // Column lists: docs/exports.md. Numbers are written in the shortest form that parses back to
-// the same double; non-finite numbers become an empty CSV field or a JSON null.
+// the same double (number_text); non-finite numbers become an empty CSV field or a JSON null.
 #include <cstdint>
 #include <functional>
 #include <iosfwd>
@@ -57,11 +57,10 @@ Table payload_table(const SafetyMap& map, const PayloadMapResult& result);
 void write(std::ostream& out, const Table& table, Format format);
 std::string to_string(const Table& table, Format format);
 
-/// Shortest text that parses back (strtod) to exactly `value`; empty for NaN and infinities.
-std::string format_number(double value);
 /// `text` as an RFC 4180 field: unchanged, or quoted with inner quotes doubled.
 std::string csv_field(std::string_view text);
-/// `text` as a JSON string literal (quotes, backslashes and control characters escaped).
-std::string json_string(std::string_view text);
+/// One CSV record: the fields (csv_field), comma-separated, then CRLF. Every CSV the project
+/// writes (exports, the CLI's --csv) is written through this.
+void write_csv_record(std::ostream& out, const std::vector<std::string>& fields);
 
 }  // namespace safetymap::exporting

@@ -11,6 +11,8 @@ PACKAGES=(
   # service
   libgrpc++-dev libgrpc-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
   libsqlite3-dev sqlite3 libspdlog-dev libfmt-dev
+  # JSON documents (nlohmann/json) and SHA-256 (OpenSSL's libcrypto)
+  nlohmann-json3-dev libssl-dev
   # tests and benchmarks (KDL is an independent reference, never linked into the product)
   googletest libgtest-dev libgmock-dev libbenchmark-dev
   liborocos-kdl-dev libkdl-parser-dev

@@ -8,7 +8,7 @@
 #include <optional>
 #include <sstream>
 
-#include "engine/json_value.hpp"
+#include "core/common/json.hpp"
 #include "server/metrics_http.hpp"
 
 namespace safetymap::server {
@@ -116,25 +116,22 @@ void apply_file(ServerConfig& config, const std::string& path) {
   if (!file) throw ConfigError("--config: cannot read '" + path + "'");
   std::stringstream text;
   text << file.rdbuf();
-  engine::JsonValue doc;
+  Json doc;
   try {
-    doc = engine::parse_json(text.str(), path);
+    doc = parse_json(text.str(), path);
   } catch (const std::exception& e) {
     throw ConfigError(e.what());
   }
   if (!doc.is_object()) throw ConfigError(path + ": expected a JSON object");
-  for (const auto& [key, value] : doc.object()) {
+  for (const auto& [key, value] : doc.items()) {
     const Option& option = find_option(key);
     std::string v;
     if (value.is_string()) {
-      v = value.string();
-    } else if (value.is_bool()) {
-      v = value.boolean() ? "true" : "false";
+      v = value.get<std::string>();
+    } else if (value.is_boolean()) {
+      v = value.get<bool>() ? "true" : "false";
     } else if (value.is_number()) {
-      std::ostringstream s;
-      s.precision(17);
-      s << value.number();
-      v = s.str();
+      v = json_text(value);  // integers exactly, other numbers with 17 digits
     } else {
       throw ConfigError(path + ": '" + key + "' must be a string, number or boolean");
     }

@@ -1,11 +1,9 @@
 #include "server/convert.hpp"
 
 #include <cstdlib>
-#include <cstring>
 
 #include "core/common/error.hpp"
-#include "engine/json_value.hpp"
-#include "engine/stored_refinement.hpp"
+#include "engine/map_params_json.hpp"
 
 namespace safetymap::convert {
 
@@ -229,33 +227,6 @@ void to_proto(const engine::Robot& robot, int map_count, pb::Robot* out) {
   for (const std::string& w : model.warnings()) out->add_warnings(w);
 }
 
-namespace {
-
-Vec3 json_vec3(const engine::JsonValue& v) {
-  const engine::JsonArray& a = v.array();
-  return {a.at(0).number(), a.at(1).number(), a.at(2).number()};
-}
-
-// MapParams from Service::params_json (the seed is re-read as an integer: JSON numbers are
-// doubles here and a 64-bit seed does not fit one exactly).
-MapParams params_from_json(const std::string& text) {
-  const engine::JsonValue doc = engine::parse_json(text, "params_json");
-  const engine::JsonObject& o = doc.object();
-  MapParams p;
-  p.cuboid_side_m = o.at("cuboid_side_m").number();
-  p.samples = static_cast<std::int64_t>(o.at("samples").number());
-  if (const char* at = std::strstr(text.c_str(), "\"seed\":")) p.seed = std::strtoull(at + 7, nullptr, 10);
-  p.p_ER = json_vec3(o.at("reference_point_m"));
-  p.directions.clear();
-  for (const engine::JsonValue& d : o.at("directions").array()) p.directions.push_back(json_vec3(d));
-  if (o.count("bounds_min_m")) {
-    p.bounds = Eigen::AlignedBox3d(json_vec3(o.at("bounds_min_m")), json_vec3(o.at("bounds_max_m")));
-  }
-  return p;
-}
-
-}  // namespace
-
 void to_proto(const storage::MapRecord& record, const SafetyMap* map, pb::MapInfo* out) {
   out->set_map_id(record.id);
   out->set_robot_id(record.robot_id);
@@ -266,13 +237,13 @@ void to_proto(const storage::MapRecord& record, const SafetyMap* map, pb::MapInf
     to_proto(map->params, out->mutable_params());
     out->set_drawn(map->drawn);
     out->set_cuboid_count(static_cast<std::int32_t>(map->cuboids.size()));
-  } else {
-    const MapParams params = params_from_json(record.params_json);
-    to_proto(params, out->mutable_params());
-    out->set_drawn(params.samples);
   }
-  const BuildRefinement refine = engine::refinement_from_params_json(record.params_json);
-  if (refine.enabled) to_proto(refine, out->mutable_params()->mutable_refine());
+  const engine::StoredMapParams stored = engine::map_params_from_json(record.params_json);
+  if (!map) {
+    to_proto(stored.params, out->mutable_params());
+    out->set_drawn(stored.params.samples);
+  }
+  if (stored.refine.enabled) to_proto(stored.refine, out->mutable_params()->mutable_refine());
 }
 
 void to_proto(const RegionSummary& region, pb::RegionFigures* out) {

@@ -10,5 +10,5 @@ add_library(safetymap_storage
 target_include_directories(safetymap_storage PUBLIC ${PROJECT_SOURCE_DIR})
 # sqlite.hpp includes <sqlite3.h>, so SQLite is part of the public interface.
 target_link_libraries(safetymap_storage PUBLIC SQLite::SQLite3 Threads::Threads
-  PRIVATE spdlog::spdlog)
+  PRIVATE spdlog::spdlog OpenSSL::Crypto)
 safetymap_warnings(safetymap_storage)

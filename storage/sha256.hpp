@@ -1,11 +1,15 @@
 #pragma once
-// SHA-256 (FIPS 180-4), used for blob checksums and robot content hashes.
+// SHA-256 (FIPS 180-4) through OpenSSL's EVP interface, used for blob checksums and robot
+// content hashes.
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <span>
 #include <string>
 #include <string_view>
+
+struct evp_md_ctx_st;  // OpenSSL's EVP_MD_CTX
 
 namespace safetymap::storage {
 
@@ -14,7 +18,8 @@ class Sha256 {
  public:
   using Digest = std::array<std::uint8_t, 32>;
 
-  Sha256() { reset(); }
+  /// Throws std::runtime_error when OpenSSL cannot set up a SHA-256 context.
+  Sha256();
 
   void reset();
   Sha256& update(const void* data, std::size_t size);
@@ -23,12 +28,10 @@ class Sha256 {
   Digest finish();
 
  private:
-  void compress(const std::uint8_t* block);
-
-  std::array<std::uint32_t, 8> state_;
-  std::array<std::uint8_t, 64> buffer_;
-  std::size_t buffered_ = 0;  // bytes waiting in buffer_
-  std::uint64_t total_ = 0;   // message length in bytes so far
+  struct FreeContext {
+    void operator()(evp_md_ctx_st* context) const;
+  };
+  std::unique_ptr<evp_md_ctx_st, FreeContext> context_;
 };
 
 /// Lower-case hexadecimal of arbitrary bytes.

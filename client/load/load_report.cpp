@@ -3,7 +3,7 @@
 #include <cstdio>
 #include <vector>
 
-#include "client/json_writer.hpp"
+#include "core/common/json.hpp"
 
 namespace safetymap::load {
 namespace {
@@ -42,7 +42,7 @@ std::string workload_text(const LoadOptions& o) {
   return out;
 }
 
-void latency_json(client::JsonWriter& json, const LatencyHistogram& h) {
+void latency_json(JsonWriter& json, const LatencyHistogram& h) {
   json.key("latency_ms").begin_object();
   for (const Percentile& p : kPercentiles) json.key(p.key).value(ms(h.percentile_ns(p.q)));
   json.key("max").value(ms(h.max_ns()));
@@ -50,7 +50,7 @@ void latency_json(client::JsonWriter& json, const LatencyHistogram& h) {
   json.end_object();
 }
 
-void status_json(client::JsonWriter& json, const std::map<std::string, std::uint64_t>& status) {
+void status_json(JsonWriter& json, const std::map<std::string, std::uint64_t>& status) {
   json.key("status").begin_object();
   for (const auto& [code, n] : status) json.key(code).value(static_cast<long long>(n));
   json.end_object();
@@ -63,7 +63,7 @@ double per_s(std::uint64_t calls, double seconds) {
 }  // namespace
 
 std::string report_json(const LoadOptions& o, const RunResult& r) {
-  client::JsonWriter json;
+  JsonWriter json;
   json.begin_object();
   json.key("server").value(o.server);
   json.key("workload").value(workload_text(o));

@@ -1,23 +1,18 @@
 #include "core/common/error.hpp"
 
-#include <cmath>
-#include <cstdio>
 #include <cstdlib>
+
+#include "core/common/number_text.hpp"
 
 namespace safetymap {
 
 std::string format_number(double value) {
-  if (std::isnan(value)) return "nan";
-  if (std::isinf(value)) return value > 0 ? "inf" : "-inf";
-  char buffer[32];
-  std::snprintf(buffer, sizeof(buffer), "%.17g", value);
-  // Prefer the shortest representation that round-trips.
+  // The fewest significant digits that read back as exactly `value` (%g style).
   for (int precision = 1; precision < 17; ++precision) {
-    char shorter[32];
-    std::snprintf(shorter, sizeof(shorter), "%.*g", precision, value);
-    if (std::strtod(shorter, nullptr) == value) return shorter;
+    const std::string shorter = number_text(value, precision);
+    if (std::strtod(shorter.c_str(), nullptr) == value) return shorter;
   }
-  return buffer;
+  return number_text(value, 17);
 }
 
 }  // namespace safetymap

@@ -12,6 +12,8 @@
 #include <unistd.h>
 
 #include "core/common/error.hpp"
+#include "core/common/json.hpp"
+#include "core/common/number_text.hpp"
 #include "core/model/urdf_loader.hpp"
 #include "export/csv_json.hpp"
 #include "tests/support/shipped_robots.hpp"
@@ -288,20 +290,34 @@ void expect_json_matches_csv(const Table& table) {
 TEST(ExportNumbers, ShortestRoundTripAndNonFinite) {
   for (double v : {0.1, 1.0 / 3.0, -0.0, 5e-324, 2.2250738585072014e-308, 1.7976931348623157e308,
                    123456789.125, -2.5e-17, 1e21, 0.30000000000000004}) {
-    const std::string s = format_number(v);
+    const std::string s = number_text(v);
     EXPECT_EQ(std::strtod(s.c_str(), nullptr), v) << s;
     EXPECT_EQ(std::signbit(std::strtod(s.c_str(), nullptr)), std::signbit(v));
   }
-  EXPECT_EQ(format_number(0.1), "0.1");
-  EXPECT_EQ(format_number(2.0), "2");
-  EXPECT_EQ(format_number(std::numeric_limits<double>::quiet_NaN()), "");
-  EXPECT_EQ(format_number(std::numeric_limits<double>::infinity()), "");
-  EXPECT_EQ(format_number(-std::numeric_limits<double>::infinity()), "");
+  EXPECT_EQ(number_text(0.1), "0.1");
+  EXPECT_EQ(number_text(2.0), "2");
+  EXPECT_EQ(number_text(std::numeric_limits<double>::quiet_NaN()), "nan");
+  EXPECT_EQ(number_text(std::numeric_limits<double>::infinity()), "inf");
+  EXPECT_EQ(number_text(-std::numeric_limits<double>::infinity()), "-inf");
   EXPECT_EQ(csv_field("plain"), "plain");
   EXPECT_EQ(csv_field("a,b"), "\"a,b\"");
   EXPECT_EQ(csv_field("say \"hi\""), "\"say \"\"hi\"\"\"");
   EXPECT_EQ(csv_field("two\nlines"), "\"two\nlines\"");
   EXPECT_EQ(json_string("a\"b\\c\n\x01"), "\"a\\\"b\\\\c\\n\\u0001\"");
+}
+
+// With digits, number_text is printf's %.<n>g byte for byte (the CLI's tables and the stored
+// documents were written with snprintf before).
+TEST(ExportNumbers, SignificantDigitsAreThoseOfPrintf) {
+  for (double v : {0.1, 2.3, 1.0 / 3.0, -0.0, 5e-324, 1.7976931348623157e308, 123456789.125,
+                   -2.5e-17, 1e21, 1e-5, 100000.0, 0.30000000000000004, 6.02214076e23}) {
+    for (int digits : {4, 5, 17}) {
+      char buffer[64];
+      std::snprintf(buffer, sizeof(buffer), "%.*g", digits, v);
+      EXPECT_EQ(number_text(v, digits), buffer) << v << " with " << digits << " digits";
+    }
+  }
+  EXPECT_EQ(number_text(0.1, 17), "0.10000000000000001");
 }
 
 TEST(ExportTables, CuboidSummariesCsv) {

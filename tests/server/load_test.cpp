@@ -10,7 +10,7 @@
 
 #include "client/load/cpu_usage.hpp"
 #include "client/load/latency_histogram.hpp"
-#include "engine/json_value.hpp"
+#include "core/common/json.hpp"
 #include "server_harness.hpp"
 
 namespace safetymap::testing {
@@ -86,24 +86,24 @@ LoadRun run_load(const std::string& args) {
   return run;
 }
 
-const engine::JsonValue& at(const engine::JsonValue& object, const std::string& key) {
-  static const engine::JsonValue missing;
-  const auto it = object.object().find(key);
-  if (it == object.object().end()) {
+const Json& at(const Json& object, const std::string& key) {
+  static const Json missing;
+  const auto it = object.find(key);
+  if (it == object.end()) {
     ADD_FAILURE() << "no key '" << key << "'";
     return missing;
   }
-  return it->second;
+  return *it;
 }
 
-double number(const engine::JsonValue& object, const std::string& key) {
-  const engine::JsonValue& v = at(object, key);
-  return v.is_number() ? v.number() : NAN;
+double number(const Json& object, const std::string& key) {
+  const Json& v = at(object, key);
+  return v.is_number() ? v.get<double>() : NAN;
 }
 
 // Percentiles ordered and within the maximum; status counts summing to the calls.
-void expect_consistent_part(const engine::JsonValue& part, double calls) {
-  const engine::JsonValue& latency = at(part, "latency_ms");
+void expect_consistent_part(const Json& part, double calls) {
+  const Json& latency = at(part, "latency_ms");
   const double p50 = number(latency, "p50"), p90 = number(latency, "p90"),
                p99 = number(latency, "p99"), p999 = number(latency, "p999"),
                max = number(latency, "max");
@@ -114,24 +114,24 @@ void expect_consistent_part(const engine::JsonValue& part, double calls) {
   EXPECT_LE(p999, max);
   EXPECT_LE(number(latency, "mean"), max);
   double by_status = 0;
-  for (const auto& [code, n] : at(part, "status").object()) by_status += n.number();
+  for (const auto& [code, n] : at(part, "status").items()) by_status += n.get<double>();
   EXPECT_EQ(by_status, calls);
 }
 
 // The whole report: parts consistent, kinds summing to the total, no error.
-engine::JsonValue expect_consistent_report(const LoadRun& run) {
+Json expect_consistent_report(const LoadRun& run) {
   if (run.status != 0) {
     ADD_FAILURE() << "safetymap-load exited " << run.status << ": " << run.err;
-    return engine::parse_json("{\"kinds\":[]}", "empty");
+    return parse_json("{\"kinds\":[]}", "empty");
   }
-  const engine::JsonValue report = engine::parse_json(run.out, "safetymap-load --json");
+  const Json report = parse_json(run.out, "safetymap-load --json");
   const double calls = number(report, "calls");
   EXPECT_GT(calls, 0);
   EXPECT_EQ(number(report, "errors"), 0);
   EXPECT_EQ(number(at(report, "status"), "OK"), calls);
   expect_consistent_part(report, calls);
   double by_kind = 0;
-  for (const engine::JsonValue& kind : at(report, "kinds").array()) {
+  for (const Json& kind : at(report, "kinds")) {
     by_kind += number(kind, "calls");
     expect_consistent_part(kind, number(kind, "calls"));
   }
@@ -205,23 +205,23 @@ TEST_F(Load, EveryWorkloadRunsWithoutErrors) {
   };
   for (const auto& [kind, args, calls] : workloads) {
     SCOPED_TRACE(args);
-    const engine::JsonValue report = expect_consistent_report(run(args, calls));
-    EXPECT_EQ(at(report, "workload").string(), kind);
-    EXPECT_EQ(at(report, "mode").string(), "closed");
-    ASSERT_EQ(at(report, "kinds").array().size(), 1u);
+    const Json report = expect_consistent_report(run(args, calls));
+    EXPECT_EQ(at(report, "workload").get<std::string>(), kind);
+    EXPECT_EQ(at(report, "mode").get<std::string>(), "closed");
+    ASSERT_EQ(at(report, "kinds").size(), 1u);
   }
   // The server logged the generator's request ids.
   EXPECT_THAT(server_->log(), HasSubstr("request_id=load-"));
 }
 
 TEST_F(Load, WeightedMix) {
-  const engine::JsonValue report = expect_consistent_report(run(
+  const Json report = expect_consistent_report(run(
       "--mix query=8,health=1,payload=1 --payload-mass 2 --map " + std::to_string(map_id_), 600));
-  const auto& kinds = at(report, "kinds").array();
+  const auto& kinds = at(report, "kinds");
   ASSERT_EQ(kinds.size(), 3u);
-  EXPECT_EQ(at(kinds[0], "kind").string(), "query");
-  EXPECT_EQ(at(kinds[1], "kind").string(), "health");
-  EXPECT_EQ(at(kinds[2], "kind").string(), "payload");
+  EXPECT_EQ(at(kinds[0], "kind").get<std::string>(), "query");
+  EXPECT_EQ(at(kinds[1], "kind").get<std::string>(), "health");
+  EXPECT_EQ(at(kinds[2], "kind").get<std::string>(), "payload");
   // The mix is a shuffled fixed sequence: its shares hold to within one sequence length.
   const double calls = number(report, "calls");
   EXPECT_NEAR(number(kinds[0], "calls"), 0.8 * calls, 100);
@@ -242,11 +242,11 @@ TEST_F(Load, WithoutWarmUpTheServerCountsExactlyTheMeasuredCalls) {
                              " --json --no-progress --warmup 0 --calls 500 "
                              "--connections 1 --in-flight 4 " +
                              kPaperQuery);
-  const engine::JsonValue report = engine::parse_json(r.out, "report");
+  const Json report = parse_json(r.out, "report");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_EQ(number(report, "calls"), 500);
   EXPECT_EQ(scrape_ok() - ok_before, 500);
-  EXPECT_TRUE(at(report, "server_cpu_s_per_call").value.index() == 0);  // null: no source given
+  EXPECT_TRUE(at(report, "server_cpu_s_per_call").is_null());  // null: no source given
 }
 
 TEST_F(Load, OpenLoopPoissonArrivals) {
@@ -254,8 +254,8 @@ TEST_F(Load, OpenLoopPoissonArrivals) {
       "--server " + server_->address() + " --server-pid " + std::to_string(server_->pid()) +
       " --json --no-progress --warmup 0.2 --duration 1.5 --rate 400 --connections 2 "
       "--workload health");
-  const engine::JsonValue report = expect_consistent_report(r);
-  EXPECT_EQ(at(report, "mode").string(), "open");
+  const Json report = expect_consistent_report(r);
+  EXPECT_EQ(at(report, "mode").get<std::string>(), "open");
   EXPECT_EQ(number(report, "target_rate_per_s"), 400);
   // Arrivals in 1.5 s: Poisson with mean 600, so within 5 standard deviations.
   EXPECT_NEAR(number(report, "calls"), 600, 5 * std::sqrt(600.0));
@@ -273,7 +273,7 @@ TEST_F(Load, ErrorStatusesFailTheRunUnlessAllowed) {
   EXPECT_THAT(r.out, HasSubstr("status: INVALID_ARGUMENT=20"));
   r = run_load(args + " --allow-errors --json");
   EXPECT_EQ(r.status, 0) << r.err;
-  const engine::JsonValue report = engine::parse_json(r.out, "report");
+  const Json report = parse_json(r.out, "report");
   EXPECT_EQ(number(at(report, "status"), "INVALID_ARGUMENT"), 20);
   EXPECT_EQ(number(report, "errors"), 20);
 

@@ -3,10 +3,10 @@
 // certificates, and a database that cannot be opened.
 #include <gmock/gmock.h>
 
-#include "engine/json_value.hpp"
+#include "core/common/json.hpp"
 #include "server_harness.hpp"
-#include "tests/support/sanitized_build.hpp"
 #include "test_certificates.hpp"
+#include "tests/support/sanitized_build.hpp"
 
 namespace safetymap::testing {
 namespace {
@@ -209,15 +209,14 @@ TEST(Lifecycle, ConfigFileAndJsonLogs) {
   std::string line;
   int calls = 0;
   while (std::getline(lines, line)) {
-    const engine::JsonValue doc = engine::parse_json(line, "log line");  // every line is JSON
-    ASSERT_TRUE(doc.is_object()) << line;
-    const engine::JsonObject& o = doc.object();
-    ASSERT_TRUE(o.count("time") && o.count("level") && o.count("event")) << line;
-    if (o.at("event").string() != "call") continue;
+    const Json o = parse_json(line, "log line");  // every line is JSON
+    ASSERT_TRUE(o.is_object()) << line;
+    ASSERT_TRUE(o.contains("time") && o.contains("level") && o.contains("event")) << line;
+    if (o.at("event").get<std::string>() != "call") continue;
     ++calls;
-    EXPECT_EQ(o.at("method").string(), "QueryPoint");
-    EXPECT_THAT(o.at("peer").string(), HasSubstr("127.0.0.1"));
-    EXPECT_EQ(o.at("status").string(), "RESOURCE_EXHAUSTED");
+    EXPECT_EQ(o.at("method").get<std::string>(), "QueryPoint");
+    EXPECT_THAT(o.at("peer").get<std::string>(), HasSubstr("127.0.0.1"));
+    EXPECT_EQ(o.at("status").get<std::string>(), "RESOURCE_EXHAUSTED");
     EXPECT_TRUE(o.at("latency_ms").is_number());
   }
   EXPECT_EQ(calls, 1);

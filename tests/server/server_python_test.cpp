@@ -2,7 +2,7 @@
 // the real server, and server reflection on and off.
 #include <gmock/gmock.h>
 
-#include "engine/json_value.hpp"
+#include "core/common/json.hpp"
 #include "engine/service.hpp"
 #include "server_harness.hpp"
 #include "storage/sqlite_store.hpp"
@@ -44,7 +44,7 @@ TEST(Python, ExampleClientAgainstTheServer) {
 
   // The JSON summary matches the engine in-process.
   const std::string last = r.out.substr(r.out.rfind('{'));
-  const engine::JsonObject summary = engine::parse_json(last, "summary").object();
+  const Json summary = parse_json(last, "summary");
   storage::SqliteStore store(":memory:");
   engine::Service reference(store);
   reference.register_shipped_robots();
@@ -55,12 +55,14 @@ TEST(Python, ExampleClientAgainstTheServer) {
   VecX q(6);
   q << 0.3, 0.8, -1.2, 0.4, 0.9, 0.2;
   const engine::QueryResult want = reference.query(reference.robot("puma560").record.id, q, query);
-  EXPECT_EQ(summary.at("tip_reflected_mass_kg").number(), want.tip_mass.mass_kg);  // repr round-trips
-  EXPECT_EQ(summary.at("tool_reflected_mass_kg").number(), want.point_mass[0].mass_kg);
-  EXPECT_EQ(summary.at("omega_free_mps").number(), want.tip.modes.omega_free.velocity_mps);
-  EXPECT_EQ(summary.at("hand_safe_velocity_mps").number(),
-            safe_velocity(want.tip_mass.mass_kg, "hand_fingers", ContactType::kTransient).v_max_m_per_s);
-  EXPECT_EQ(summary.at("cells").number(), 6);
+  EXPECT_EQ(summary.at("tip_reflected_mass_kg").get<double>(),
+            want.tip_mass.mass_kg);  // repr round-trips
+  EXPECT_EQ(summary.at("tool_reflected_mass_kg").get<double>(), want.point_mass[0].mass_kg);
+  EXPECT_EQ(summary.at("omega_free_mps").get<double>(), want.tip.modes.omega_free.velocity_mps);
+  EXPECT_EQ(
+      summary.at("hand_safe_velocity_mps").get<double>(),
+      safe_velocity(want.tip_mass.mass_kg, "hand_fingers", ContactType::kTransient).v_max_m_per_s);
+  EXPECT_EQ(summary.at("cells").get<double>(), 6);
 }
 
 TEST(Python, ReflectionOnlyWhenAskedFor) {
