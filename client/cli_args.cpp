@@ -148,7 +148,7 @@ std::string usage(const std::string& command, const std::vector<FlagSpec>& specs
     out += "  --" + s.name + (s.takes_value ? " VALUE" : "") + (s.repeatable ? " (repeatable)" : "");
     out += "\n      " + s.help + "\n";
   }
-  return out;
+  return out + "  --help\n      print this help and exit\n";
 }
 
 }  // namespace safetymap::client

@@ -499,31 +499,70 @@ int minimize_mass_command(const Args& args, std::ostream& out, std::ostream& err
   return 0;
 }
 
+struct LocalCommand {
+  const char* name;
+  const char* summary;
+  std::vector<FlagSpec> specs;
+  int (*run)(const Args&, std::ostream&, std::ostream&);
+};
+
+const std::vector<LocalCommand>& local_commands() {
+  static const std::vector<LocalCommand> list = {
+      {"inspect", "kinematics, Jacobian, mass matrix and reflected mass of configurations",
+       with({
+           {"point", true, false, "x,y,z: point on the tip body for the reflected mass (tip axes)"},
+           {"u", true, false, "x,y,z: direction of the reflected mass (base axes)"},
+       }),
+       inspect},
+      {"query", "reflected mass and maximum velocities, with a payload and points of interest",
+       query_flags(), query},
+      {"build-map", "build (or fetch) a Safety Map in a SQLite file and print its cuboids",
+       map_build_flags(), build_map_command},
+      {"payload-map", "apply a payload to a stored map", payload_map_flags(), payload_map_command},
+      {"plot", "draw a stored map (SVG): one cuboid, or the grid projections", plot_flags(),
+       plot_command},
+      {"minimize-mass", "lowest reflected mass over the self-motion of a redundant arm",
+       minimize_mass_flags(), minimize_mass_command},
+  };
+  return list;
+}
+
+bool asks_for_help(int argc, char** argv, int first) {
+  for (int i = first; i < argc; ++i) {
+    if (std::string(argv[i]) == "--help") return true;
+  }
+  return false;
+}
+
 }  // namespace
+
+std::string local_usage() {
+  std::string out;
+  for (const LocalCommand& c : local_commands()) {
+    const std::string name = c.name;
+    out +=
+        "  " + name + std::string(name.size() < 15 ? 15 - name.size() : 1, ' ') + c.summary + "\n";
+  }
+  return out;
+}
 
 int run_local(int argc, char** argv, int first, std::ostream& out, std::ostream& err) {
   const std::string command = first < argc ? argv[first] : "";
-  const std::vector<FlagSpec> inspect_flags = with({
-      {"point", true, false, "x,y,z: point on the tip body for the reflected mass (tip axes)"},
-      {"u", true, false, "x,y,z: direction of the reflected mass (base axes)"},
-  });
   try {
-    if (command == "inspect") return inspect(Args(inspect_flags, argc, argv, first + 1), out, err);
-    if (command == "query") return query(Args(query_flags(), argc, argv, first + 1), out, err);
-    if (command == "build-map") {
-      return build_map_command(Args(map_build_flags(), argc, argv, first + 1), out, err);
+    for (const LocalCommand& c : local_commands()) {
+      if (command != c.name) continue;
+      if (asks_for_help(argc, argv, first + 1)) {
+        out << usage("safetymap local " + command, c.specs);
+        return 0;
+      }
+      return c.run(Args(c.specs, argc, argv, first + 1), out, err);
     }
-    if (command == "payload-map") {
-      return payload_map_command(Args(payload_map_flags(), argc, argv, first + 1), out, err);
-    }
-    if (command == "plot") return plot_command(Args(plot_flags(), argc, argv, first + 1), out, err);
-    if (command == "minimize-mass") {
-      return minimize_mass_command(Args(minimize_mass_flags(), argc, argv, first + 1), out, err);
-    }
-    err << "usage: safetymap local (inspect|query|build-map|payload-map|plot|minimize-mass) [flags]\n\n"
-        << usage("safetymap local inspect", inspect_flags) << "\n"
-        << usage("safetymap local query", query_flags());
-    return 2;
+    const bool help = command == "--help" || command == "help";
+    (help ? out : err) << "usage: safetymap local <command> [flags]   (safetymap local <command> "
+                          "--help for its flags)\n"
+                       << local_usage();
+    if (!help && !command.empty()) err << "safetymap local: unknown command '" << command << "'\n";
+    return help ? 0 : 2;
   } catch (const UsageError& e) {
     err << "safetymap local " << command << ": " << e.what() << "\n";
     return 2;

@@ -5,6 +5,7 @@
 #include <string>
 
 #include "core/common/cpu.hpp"
+#include "core/common/version.hpp"
 
 #include "client/local_commands.hpp"
 #include "client/remote_commands.hpp"
@@ -15,14 +16,23 @@ int main(int argc, char** argv) {
     return 2;
   }
   const std::string group = argc > 1 ? argv[1] : "";
+  if (group == "--version") {
+    std::cout << "safetymap " << safetymap::kVersion << "\n";
+    return 0;
+  }
   if (group == "local") return safetymap::client::run_local(argc, argv, 2, std::cout, std::cerr);
   if (safetymap::client::is_remote_command(group)) {
     return safetymap::client::run_remote(group, argc, argv, 2, std::cout, std::cerr);
   }
-  std::cerr << "usage: safetymap <command> [flags]   (safetymap <command> --help for its flags)\n"
-               "  local      (inspect|query|build-map|payload-map|plot): compute in-process from a URDF (no server)\n"
-            << safetymap::client::remote_usage()
-            << "  remote commands take --server HOST:PORT (default 127.0.0.1:50051), --deadline S\n"
-               "  and --tls, --tls-ca, --tls-cert, --tls-key, --tls-server-name\n";
-  return group == "--help" || group == "help" ? 0 : 2;
+  const bool help = group == "--help" || group == "help";
+  std::ostream& usage = help ? std::cout : std::cerr;
+  usage << "usage: safetymap <command> [flags]   (safetymap <command> --help for its flags)\n"
+           "       safetymap --version\n"
+           "local commands (safetymap local <command>): compute in-process from a URDF, no server\n"
+        << safetymap::client::local_usage() << "remote commands: call a safetymapd server\n"
+        << safetymap::client::remote_usage()
+        << "  remote commands take --server HOST:PORT (default 127.0.0.1:50051), --deadline S\n"
+           "  and --tls, --tls-ca, --tls-cert, --tls-key, --tls-server-name\n";
+  if (!help && !group.empty()) std::cerr << "safetymap: unknown command '" << group << "'\n";
+  return help ? 0 : 2;
 }

@@ -3,6 +3,7 @@
 #include <string>
 
 #include "core/common/cpu.hpp"
+#include "core/common/version.hpp"
 
 #include "server/config.hpp"
 #include "server/daemon.hpp"
@@ -15,13 +16,19 @@ int main(int argc, char** argv) {
     return 2;
   }
   using namespace safetymap::server;
+  for (int i = 1; i < argc; ++i) {
+    if (std::string(argv[i]) == "--version") {
+      std::cout << "safetymapd " << safetymap::kVersion << "\n";
+      return 0;
+    }
+  }
   configure_grpc_runtime();
   ServerConfig config;
   bool help = false;
   try {
     config = parse_config(argc, argv, help);
     if (help) {
-      std::cout << config_usage();
+      std::cout << config_usage() << "  --version\n      print the version and exit\n";
       return 0;
     }
     setup_logging(config.log_level, config.log_format == "json" ? LogFormat::kJson : LogFormat::kText);

@@ -202,12 +202,12 @@ struct CliRun {
   std::string err;
 };
 
-/// Runs the safetymap CLI with `args` (shell words), capturing stdout and stderr.
-inline CliRun run_cli(const std::string& args) {
+/// Runs the safetymap CLI (or `binary`) with `args` (shell words), capturing stdout and stderr.
+inline CliRun run_cli(const std::string& args, const std::string& binary = kCliBinary) {
   static std::atomic<int> counter{0};
   const std::string err_path = ::testing::TempDir() + "cli_stderr_" + std::to_string(getpid()) + "_" +
                                std::to_string(counter++) + ".txt";
-  const std::string command = kCliBinary + " " + args + " 2>" + err_path;
+  const std::string command = binary + " " + args + " 2>" + err_path;
   CliRun result;
   FILE* pipe = popen(command.c_str(), "r");
   char buffer[4096];

@@ -4,6 +4,7 @@
 #include <gmock/gmock.h>
 
 #include "core/common/json.hpp"
+#include "core/common/version.hpp"
 #include "server_harness.hpp"
 #include "test_certificates.hpp"
 #include "tests/support/sanitized_build.hpp"
@@ -230,6 +231,17 @@ TEST(Lifecycle, BadSettingsAndAnUnopenableDatabaseExitNonZero) {
   ServerProcess bad_flag(dir, dir.file("x.db"), {"--log-format", "xml"}, WaitFor::kNothing);
   EXPECT_EQ(bad_flag.wait(20.0), 2);
   EXPECT_THAT(bad_flag.log(), HasSubstr("log-format: 'xml' must be text or json"));
+}
+
+TEST(Lifecycle, VersionAndHelpExitZeroOnStdout) {
+  CliRun r = run_cli("--version", kServerBinary);
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out, std::string("safetymapd ") + kVersion + "\n");
+  r = run_cli("--help", kServerBinary);
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, ::testing::StartsWith("usage: safetymapd"));
+  EXPECT_THAT(r.out, HasSubstr("  --threads VALUE\n"));
+  EXPECT_THAT(r.out, HasSubstr("  --version\n"));
 }
 
 TEST(Lifecycle, MutualTls) {

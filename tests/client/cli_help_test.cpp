@@ -1,0 +1,105 @@
+// --help and --version through the real binary: every command and subcommand prints its flags
+// on stdout and exits 0; the version is the one of project(safetymap VERSION ...).
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <regex>
+#include <sstream>
+
+#include "core/common/version.hpp"
+#include "tests/support/cli_run.hpp"
+
+namespace safetymap::testing {
+namespace {
+
+using ::testing::HasSubstr;
+using ::testing::StartsWith;
+
+struct Expected {
+  std::string command;             // what follows `safetymap`
+  std::vector<std::string> flags;  // some flags its help must list
+};
+
+const std::vector<Expected>& every_command() {
+  static const std::vector<Expected> list = {
+      {"local inspect", {"--urdf", "--robot", "--q", "--point", "--u", "--json"}},
+      {"local query", {"--urdf", "--u", "--axis", "--method", "--payload-mass", "--poi"}},
+      {"local build-map", {"--db", "--samples", "--seed", "--refine", "--csv", "--threads"}},
+      {"local payload-map", {"--db", "--map", "--payload-mass", "--velocities", "--json"}},
+      {"local plot", {"--db", "--map", "--out", "--grid", "--figure"}},
+      {"local minimize-mass", {"--robot", "--u", "--position-tol", "--orientation-tol"}},
+      {"robots", {"--robot", "--json", "--csv", "--server"}},
+      {"register", {"--urdf", "--name", "--armature-file", "--server"}},
+      {"delete", {"--robot", "--server"}},
+      {"build-map", {"--robot", "--samples", "--seed", "--no-progress", "--server"}},
+      {"map", {"--map", "--robot", "--cuboid", "--region", "--csv", "--server"}},
+      {"payload", {"--map", "--payload-mass", "--poi", "--velocities", "--server"}},
+      {"query", {"--robot", "--q", "--u", "--region", "--server"}},
+      {"health", {"--service", "--server"}},
+      {"plot", {"--map", "--cuboid", "--out", "--server"}},
+  };
+  return list;
+}
+
+TEST(CliHelp, EveryCommandPrintsItsFlagsAndExitsZero) {
+  for (const Expected& e : every_command()) {
+    for (const std::string& args : {e.command + " --help", e.command + " --samples 5 --help"}) {
+      if (args.find("--samples") != std::string::npos && e.command != "local build-map") continue;
+      const CliRun r = run_cli(args);
+      EXPECT_EQ(r.status, 0) << args << ": " << r.err;
+      EXPECT_EQ(r.err, "") << args;
+      EXPECT_THAT(r.out, StartsWith("usage: safetymap " + e.command + " [flags]\n")) << args;
+      for (const std::string& flag : e.flags) {
+        const bool listed = r.out.find("\n  " + flag + " ") != std::string::npos ||
+                            r.out.find("\n  " + flag + "\n") != std::string::npos;
+        EXPECT_TRUE(listed) << args << " does not list " << flag << ":\n" << r.out;
+      }
+      EXPECT_THAT(r.out, HasSubstr("  --help\n")) << args;
+    }
+  }
+}
+
+TEST(CliHelp, TopLevelAndLocalHelpListEveryCommandOnStdout) {
+  for (const char* args : {"--help", "help"}) {
+    const CliRun r = run_cli(args);
+    EXPECT_EQ(r.status, 0) << r.err;
+    EXPECT_EQ(r.err, "");
+    EXPECT_THAT(r.out, StartsWith("usage: safetymap <command> [flags]"));
+    for (const Expected& e : every_command()) {
+      const std::string name = e.command.substr(e.command.rfind(' ') + 1);
+      EXPECT_THAT(r.out, HasSubstr("\n  " + name + " ")) << name;
+    }
+  }
+  CliRun r = run_cli("local --help");
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, StartsWith("usage: safetymap local <command> [flags]"));
+  EXPECT_THAT(r.out, HasSubstr("\n  minimize-mass "));
+  // Without a command, or with an unknown one: the usage on stderr, exit 2.
+  r = run_cli("");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_EQ(r.out, "");
+  EXPECT_THAT(r.err, StartsWith("usage: safetymap <command> [flags]"));
+  r = run_cli("frobnicate");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("safetymap: unknown command 'frobnicate'"));
+  r = run_cli("local frobnicate");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("safetymap local: unknown command 'frobnicate'"));
+}
+
+TEST(CliHelp, VersionIsTheProjectVersion) {
+  std::ifstream file(std::string(SAFETYMAP_SOURCE_DIR) + "/CMakeLists.txt");
+  std::stringstream text;
+  text << file.rdbuf();
+  std::smatch match;
+  const std::string cmake = text.str();
+  ASSERT_TRUE(std::regex_search(cmake, match, std::regex(R"(project\(safetymap VERSION (\S+))")));
+  EXPECT_EQ(std::string(kVersion), match[1].str());
+  const CliRun r = run_cli("--version");
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out, "safetymap " + match[1].str() + "\n");
+}
+
+}  // namespace
+}  // namespace safetymap::testing
