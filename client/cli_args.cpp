@@ -116,29 +116,20 @@ BuildRefinement refinement_from(const Args& args) {
     std::stringstream items(mode);
     std::string item;
     while (std::getline(items, item, ',')) {
-      char* end = nullptr;
-      errno = 0;
-      const long id = std::strtol(item.c_str(), &end, 10);
-      if (item.empty() || *end != '\0' || errno != 0 || id < 0 || id > 1'000'000'000) {
+      try {
+        out.cuboids.push_back(parse_integer(item, "--refine", 0, 1'000'000'000));
+      } catch (const UsageError&) {
         throw UsageError("--refine: '" + mode + "' must be all, off or comma-separated cuboid ids");
       }
-      out.cuboids.push_back(static_cast<int>(id));
     }
     if (out.cuboids.empty() || mode.back() == ',') {
       throw UsageError("--refine: '" + mode + "' must be all, off or comma-separated cuboid ids");
     }
   }
-  if (const auto starts = args.get("refine-starts")) {
-    if (!out.enabled) throw UsageError("--refine-starts needs --refine all or cuboid ids");
-    char* end = nullptr;
-    errno = 0;
-    const long k = std::strtol(starts->c_str(), &end, 10);
-    if (starts->empty() || *end != '\0' || errno != 0 || k < 1 || k > kMaxRefineStarts) {
-      throw UsageError("--refine-starts: '" + *starts + "' must be an integer from 1 to " +
-                       std::to_string(kMaxRefineStarts));
-    }
-    out.starts = static_cast<int>(k);
+  if (args.has("refine-starts") && !out.enabled) {
+    throw UsageError("--refine-starts needs --refine all or cuboid ids");
   }
+  if (const auto starts = args.integer("refine-starts", 1, kMaxRefineStarts)) out.starts = *starts;
   return out;
 }
 

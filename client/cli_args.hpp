@@ -1,5 +1,7 @@
 #pragma once
 // Command-line flags: --name value (or --name=value), repeatable where declared, and booleans.
+#include <charconv>
+#include <cstdint>
 #include <map>
 #include <optional>
 #include <string>
@@ -29,6 +31,9 @@ class Args {
   std::vector<std::string> all(const std::string& name) const;
 
   std::optional<double> number(const std::string& name) const;
+  /// parse_integer of the flag's value.
+  template <typename Integer>
+  std::optional<Integer> integer(const std::string& name, Integer min, Integer max) const;
   /// Comma-separated numbers, exactly `count` of them when count > 0.
   std::optional<Eigen::VectorXd> numbers(const std::string& name, int count = 0) const;
 
@@ -44,6 +49,28 @@ class UsageError : public std::runtime_error {
 /// Strict parse of "1.5,-2,3e-3" (every item a full finite-or-not number).
 Eigen::VectorXd parse_numbers(const std::string& text, const std::string& what, int count = 0);
 double parse_number(const std::string& text, const std::string& what);
+
+/// The one integer parser of the CLI: decimal digits with an optional '-', nothing else, from
+/// min to max (any integer type, so 64-bit seeds never pass through a double). Throws
+/// UsageError("<what>: '<text>' must be an integer from <min> to <max>").
+template <typename Integer>
+Integer parse_integer(const std::string& text, const std::string& what, Integer min, Integer max) {
+  Integer value{};
+  const char* end = text.data() + text.size();
+  const auto [stop, error] = std::from_chars(text.data(), end, value);
+  if (text.empty() || error != std::errc() || stop != end || value < min || value > max) {
+    throw UsageError(what + ": '" + text + "' must be an integer from " + std::to_string(min) +
+                     " to " + std::to_string(max));
+  }
+  return value;
+}
+
+template <typename Integer>
+std::optional<Integer> Args::integer(const std::string& name, Integer min, Integer max) const {
+  const auto value = get(name);
+  if (!value) return std::nullopt;
+  return parse_integer(*value, "--" + name, min, max);
+}
 
 /// --refine all|off|ID,ID,... and --refine-starts K (map builds and map lookups).
 const std::vector<FlagSpec>& refine_flags();

@@ -1,10 +1,11 @@
 #include "client/local_commands.hpp"
 
-#include <filesystem>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <iomanip>
 #include <iostream>
+#include <limits>
 #include <sstream>
 
 #include "client/cli_args.hpp"
@@ -208,10 +209,9 @@ std::vector<FlagSpec> payload_map_flags() {
                     output_flags()));
 }
 
+// Counts, ids and thread numbers: non-negative ints.
 int int_flag(const std::string& text, const std::string& flag) {
-  const double v = parse_number(text, "--" + flag);
-  if (v != std::floor(v) || v < 0 || v > 2e9) throw UsageError("--" + flag + ": '" + text + "' must be a non-negative integer");
-  return static_cast<int>(v);
+  return parse_integer(text, "--" + flag, 0, std::numeric_limits<int>::max());
 }
 
 exporting::Format format_of(const Args& args) {
@@ -270,7 +270,7 @@ int build_map_command(const Args& args, std::ostream& out, std::ostream& err) {
   print_warnings(*robot.model, err);
   MapParams params;
   if (args.has("samples")) params.samples = int_flag(*args.get("samples"), "samples");
-  if (args.has("seed")) params.seed = static_cast<std::uint64_t>(int_flag(*args.get("seed"), "seed"));
+  if (const auto seed = args.integer<std::uint64_t>("seed", 0, UINT64_MAX)) params.seed = *seed;
   if (args.has("cuboid-side") && args.has("side"))
     throw UsageError("give one of --cuboid-side and its alias --side");
   if (const auto side = args.number(args.has("side") ? "side" : "cuboid-side"))

@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <sstream>
 
@@ -138,12 +139,12 @@ std::vector<FlagSpec> flags(std::vector<FlagSpec> own, bool tabular) {
   return own;
 }
 
+// Counts and ids (the server bounds them further and says so).
 std::int64_t integer(const Args& args, const std::string& name, std::int64_t fallback) {
-  const auto text = args.get(name);
-  if (!text) return fallback;
-  const double v = parse_number(*text, "--" + name);
-  if (v != std::floor(v) || std::abs(v) > 9.0e15) throw UsageError("--" + name + ": '" + *text + "' is not an integer");
-  return static_cast<std::int64_t>(v);
+  const std::int64_t max = name == "samples" || name == "map"
+                               ? std::numeric_limits<std::int64_t>::max()
+                               : std::numeric_limits<std::int32_t>::max();
+  return args.integer<std::int64_t>(name, 0, max).value_or(fallback);
 }
 
 void set_vec3(const std::string& text, const std::string& flag, pb::Vec3* out) {
@@ -157,12 +158,7 @@ pb::MapParameters map_params(const Args& args) {
   pb::MapParameters p;
   if (args.has("samples")) p.set_samples(integer(args, "samples", 0));
   if (const auto side = args.number("cuboid-side")) p.set_cuboid_side_m(*side);
-  if (const auto seed = args.get("seed")) {
-    char* end = nullptr;
-    const unsigned long long v = std::strtoull(seed->c_str(), &end, 10);
-    if (seed->empty() || *end != '\0' || (*seed)[0] == '-') throw UsageError("--seed: '" + *seed + "' is not an unsigned integer");
-    p.set_seed(v);
-  }
+  if (const auto seed = args.integer<std::uint64_t>("seed", 0, UINT64_MAX)) p.set_seed(*seed);
   for (const std::string& d : args.all("direction")) set_vec3(d, "direction", p.add_directions());
   if (const auto r = args.get("reference-point")) set_vec3(*r, "reference-point", p.mutable_reference_point_m());
   if (args.has("bounds-min") != args.has("bounds-max")) throw UsageError("give --bounds-min and --bounds-max together");
@@ -409,9 +405,12 @@ void region_cells(std::vector<std::string>& row, const google::protobuf::Repeate
 template <typename Request>
 void add_selection(const Args& args, Request& request) {
   map_selector(args, request.mutable_map());
-  for (const std::string& c : args.all("cuboid")) request.add_cuboids(static_cast<int>(parse_number(c, "--cuboid")));
+  for (const std::string& c : args.all("cuboid")) {
+    request.add_cuboids(parse_integer(c, "--cuboid", 0, std::numeric_limits<std::int32_t>::max()));
+  }
   for (const std::string& d : args.all("direction-index")) {
-    request.add_directions(static_cast<int>(parse_number(d, "--direction-index")));
+    request.add_directions(
+        parse_integer(d, "--direction-index", 0, std::numeric_limits<std::int32_t>::max()));
   }
   for (const std::string& r : args.all("region")) request.add_regions(r);
   request.set_contact(contact(args));

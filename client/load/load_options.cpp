@@ -3,22 +3,12 @@
 #include <cmath>
 #include <sstream>
 
+#include "client/shared_flags.hpp"
+
 namespace safetymap::load {
 namespace {
 
 using client::UsageError;
-
-std::optional<std::int64_t> integer_flag(const client::Args& args, const std::string& name,
-                                         std::int64_t min, std::int64_t max) {
-  const auto text = args.get(name);
-  if (!text) return std::nullopt;
-  const double v = client::parse_number(*text, "--" + name);
-  if (v != std::floor(v) || v < static_cast<double>(min) || v > static_cast<double>(max)) {
-    throw UsageError("--" + name + ": '" + *text + "' must be an integer from " +
-                     std::to_string(min) + " to " + std::to_string(max));
-  }
-  return static_cast<std::int64_t>(v);
-}
 
 std::optional<double> seconds_flag(const client::Args& args, const std::string& name,
                                    bool zero_allowed) {
@@ -92,50 +82,53 @@ bool LoadOptions::uses(Kind kind) const {
 }
 
 const std::vector<client::FlagSpec>& load_flags() {
-  static const std::vector<client::FlagSpec> list = {
-      {"server", true, false,
-       "host:port of safetymapd (default 127.0.0.1:50051; other hosts only when given here)"},
-      {"workload", true, false,
-       "query (default; QueryPoint), payload (UpdatePayload), map (GetMap) or health "
-       "(grpc.health.v1 Check, the empty baseline)"},
-      {"mix", true, false, "weighted mix instead of --workload, e.g. query=8,health=1,payload=1"},
-      {"connections", true, false, "TCP connections (default 1)"},
-      {"in-flight", true, false, "closed loop: calls in flight per connection (default 1)"},
-      {"rate", true, false,
-       "open loop: Poisson arrivals at this many calls/s; latency counts from the scheduled time"},
-      {"max-in-flight", true, false,
-       "open loop: calls outstanding at most (default 10000); later arrivals wait"},
-      {"warmup", true, false, "seconds of calls before measuring (default 1)"},
-      {"duration", true, false, "seconds measured (default 10, or unbounded with --calls)"},
-      {"calls", true, false, "calls measured at most (with --duration: whichever comes first)"},
-      {"deadline", true, false, "seconds each call (and connecting) may take (default 10)"},
-      {"allow-errors", false, false, "exit 0 even when calls fail"},
-      {"json", false, false, "print the report as one JSON object"},
-      {"no-progress", false, false, "no progress lines on stderr"},
-      {"metrics", true, false,
-       "host:port of the server's --metrics-listen endpoint: server CPU per call"},
-      {"server-pid", true, false,
-       "pid of a local safetymapd: server CPU per call from /proc/PID/stat"},
-      {"seed", true, false, "seed of the random configurations, arrivals and mix (default 1)"},
-      {"robot", true, false, "query: robot name or id (default puma560)"},
-      {"batch", true, false, "query: configurations per QueryPoint (default 1)"},
-      {"q", true, false,
-       "query: one configuration for every call (default: random ones within the joint limits)"},
-      {"u", true, false, "query: motion direction x,y,z (default 1,0,0)"},
-      {"axis", true, false, "query: x,y,z axis for omega_axis"},
-      {"method", true, false, "query: exact (default), schur, rotation_locked or point_mass"},
-      {"payload-mass", true, false, "query, payload: payload mass (kg); required for payload"},
-      {"payload-com", true, false, "payload centre of mass x,y,z (m, tip axes)"},
-      {"payload-inertia", true, false, "ixx,iyy,izz,ixy,ixz,iyz about the centre of mass (kg m^2)"},
-      {"poi", true, true, "point of interest x,y,z (m, tip axes)"},
-      {"region", true, true,
-       "ISO/TS 15066 body region (query: safe velocity; payload, map: figures)"},
-      {"contact", true, false, "transient (default) or quasi_static"},
-      {"map", true, false, "payload, map: the stored map's id (required for them)"},
-      {"velocities", false, false, "payload: also omega_zero, omega_free and the lever arm"},
-      {"health-service", true, false,
-       "health: the service name checked (default: the whole server)"},
-  };
+  // The payload and its points of interest: the flags of `safetymap query` and `payload`
+  // (query: payload included; payload: --payload-mass required).
+  static const std::vector<client::FlagSpec> list = client::concat(
+      client::payload_flags(),
+      {
+          {"server", true, false,
+           "host:port of safetymapd (default 127.0.0.1:50051; other hosts only when given here)"},
+          {"workload", true, false,
+           "query (default; QueryPoint), payload (UpdatePayload), map (GetMap) or health "
+           "(grpc.health.v1 Check, the empty baseline)"},
+          {"mix", true, false,
+           "weighted mix instead of --workload, e.g. query=8,health=1,payload=1"},
+          {"connections", true, false, "TCP connections (default 1)"},
+          {"in-flight", true, false, "closed loop: calls in flight per connection (default 1)"},
+          {"rate", true, false,
+           "open loop: Poisson arrivals at this many calls/s; latency counts from the scheduled "
+           "time"},
+          {"max-in-flight", true, false,
+           "open loop: calls outstanding at most (default 10000); later arrivals wait"},
+          {"warmup", true, false, "seconds of calls before measuring (default 1)"},
+          {"duration", true, false, "seconds measured (default 10, or unbounded with --calls)"},
+          {"calls", true, false, "calls measured at most (with --duration: whichever comes first)"},
+          {"deadline", true, false, "seconds each call (and connecting) may take (default 10)"},
+          {"allow-errors", false, false, "exit 0 even when calls fail"},
+          {"json", false, false, "print the report as one JSON object"},
+          {"no-progress", false, false, "no progress lines on stderr"},
+          {"metrics", true, false,
+           "host:port of the server's --metrics-listen endpoint: server CPU per call"},
+          {"server-pid", true, false,
+           "pid of a local safetymapd: server CPU per call from /proc/PID/stat"},
+          {"seed", true, false, "seed of the random configurations, arrivals and mix (default 1)"},
+          {"robot", true, false, "query: robot name or id (default puma560)"},
+          {"batch", true, false, "query: configurations per QueryPoint (default 1)"},
+          {"q", true, false,
+           "query: one configuration for every call (default: random ones within the joint "
+           "limits)"},
+          {"u", true, false, "query: motion direction x,y,z (default 1,0,0)"},
+          {"axis", true, false, "query: x,y,z axis for omega_axis"},
+          {"method", true, false, "query: exact (default), schur, rotation_locked or point_mass"},
+          {"region", true, true,
+           "ISO/TS 15066 body region (query: safe velocity; payload, map: figures)"},
+          {"contact", true, false, "transient (default) or quasi_static"},
+          {"map", true, false, "payload, map: the stored map's id (required for them)"},
+          {"velocities", false, false, "payload: also omega_zero, omega_free and the lever arm"},
+          {"health-service", true, false,
+           "health: the service name checked (default: the whole server)"},
+      });
   return list;
 }
 
@@ -156,7 +149,7 @@ LoadOptions load_options_from(const client::Args& args) {
       throw UsageError("--workload: '" + name + "' is not one of query, payload, map, health");
     o.mix = {{*kind, 1}};
   }
-  o.connections = static_cast<int>(integer_flag(args, "connections", 1, 1000).value_or(1));
+  o.connections = static_cast<int>(args.integer<std::int64_t>("connections", 1, 1000).value_or(1));
   o.rate = args.number("rate");
   if (o.rate && !(std::isfinite(*o.rate) && *o.rate > 0)) {
     throw UsageError("--rate: '" + *args.get("rate") +
@@ -168,12 +161,12 @@ LoadOptions load_options_from(const client::Args& args) {
   }
   if (!o.rate && args.has("max-in-flight"))
     throw UsageError("--max-in-flight needs --rate (open loop)");
-  o.in_flight = static_cast<int>(integer_flag(args, "in-flight", 1, 100000).value_or(1));
-  o.max_in_flight =
-      static_cast<int>(integer_flag(args, "max-in-flight", 1, 1000000).value_or(o.max_in_flight));
+  o.in_flight = static_cast<int>(args.integer<std::int64_t>("in-flight", 1, 100000).value_or(1));
+  o.max_in_flight = static_cast<int>(
+      args.integer<std::int64_t>("max-in-flight", 1, 1000000).value_or(o.max_in_flight));
   o.warmup_s = seconds_flag(args, "warmup", true).value_or(o.warmup_s);
   o.duration_s = seconds_flag(args, "duration", false);
-  o.calls = integer_flag(args, "calls", 1, std::int64_t{1} << 50);
+  o.calls = args.integer<std::int64_t>("calls", 1, std::int64_t{1} << 50);
   if (!o.duration_s && !o.calls) o.duration_s = 10.0;
   o.deadline_s = seconds_flag(args, "deadline", false).value_or(o.deadline_s);
   o.allow_errors = args.has("allow-errors");
@@ -184,15 +177,15 @@ LoadOptions load_options_from(const client::Args& args) {
     throw UsageError("--metrics: '" + o.metrics +
                      "' must be HOST:PORT of the server's --metrics-listen");
   }
-  if (const auto pid = integer_flag(args, "server-pid", 1, 1 << 30))
+  if (const auto pid = args.integer<std::int64_t>("server-pid", 1, 1 << 30))
     o.server_pid = static_cast<int>(*pid);
   if (args.has("metrics") && o.server_pid)
     throw UsageError("give --metrics or --server-pid, not both");
-  if (const auto seed = integer_flag(args, "seed", 0, std::int64_t{1} << 52))
+  if (const auto seed = args.integer<std::int64_t>("seed", 0, std::int64_t{1} << 52))
     o.seed = static_cast<std::uint64_t>(*seed);
 
   o.robot = args.get("robot").value_or(o.robot);
-  o.batch = static_cast<int>(integer_flag(args, "batch", 1, 1000000).value_or(1));
+  o.batch = static_cast<int>(args.integer<std::int64_t>("batch", 1, 1000000).value_or(1));
   if (args.has("q")) o.q = numbers(args, "q", 0);
   if (args.has("u")) o.u = numbers(args, "u", 3);
   if (args.has("axis")) o.axis = numbers(args, "axis", 3);
@@ -202,22 +195,12 @@ LoadOptions load_options_from(const client::Args& args) {
     throw UsageError("--method: '" + o.method +
                      "' must be exact, schur, rotation_locked or point_mass");
   }
-  o.payload_mass_kg = args.number("payload-mass");
-  if (!o.payload_mass_kg && (args.has("payload-com") || args.has("payload-inertia"))) {
-    throw UsageError("--payload-com and --payload-inertia need --payload-mass");
-  }
-  if (args.has("payload-com")) o.payload_com_m = numbers(args, "payload-com", 3);
-  if (args.has("payload-inertia")) o.payload_inertia = numbers(args, "payload-inertia", 6);
-  for (const std::string& p : args.all("poi")) {
-    const Eigen::VectorXd v = client::parse_numbers(p, "--poi", 3);
-    o.points.push_back({v.data(), v.data() + 3});
-  }
+  o.payload = client::payload_from(args);
+  o.points = client::points_from(args);
   o.regions = args.all("region");
-  o.contact = args.get("contact").value_or(o.contact);
-  if (o.contact != "transient" && o.contact != "quasi_static") {
-    throw UsageError("--contact: '" + o.contact + "' must be transient or quasi_static");
-  }
-  o.map_id = integer_flag(args, "map", 1, std::int64_t{1} << 52);
+  o.contact =
+      client::contact_from(args) == ContactType::kQuasiStatic ? "quasi_static" : "transient";
+  o.map_id = args.integer<std::int64_t>("map", 1, std::int64_t{1} << 52);
   o.velocities = args.has("velocities");
   o.health_service = args.get("health-service").value_or("");
 
@@ -225,7 +208,7 @@ LoadOptions load_options_from(const client::Args& args) {
     throw UsageError(
         "the payload and map workloads need --map ID (a stored map; see safetymap build-map)");
   }
-  if (o.uses(Kind::kPayload) && !o.payload_mass_kg)
+  if (o.uses(Kind::kPayload) && !o.payload)
     throw UsageError("the payload workload needs --payload-mass");
   return o;
 }

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "client/cli_args.hpp"
+#include "core/payload/payload.hpp"
 
 namespace safetymap::load {
 
@@ -45,10 +46,8 @@ struct LoadOptions {
   std::optional<std::vector<double>> axis;
   std::string method = "exact";
   // Payload (QueryPoint and UpdatePayload)
-  std::optional<double> payload_mass_kg;
-  std::vector<double> payload_com_m = {0, 0, 0};
-  std::vector<double> payload_inertia = {0, 0, 0, 0, 0, 0};  // ixx iyy izz ixy ixz iyz
-  std::vector<std::vector<double>> points;
+  std::optional<Payload> payload;       // --payload-mass, --payload-com, --payload-inertia
+  std::vector<PointOfInterest> points;  // --poi [NAME=]x,y,z
   std::vector<std::string> regions;
   std::string contact = "transient";
   // UpdatePayload and GetMap

@@ -19,24 +19,31 @@ void set_vec3(const std::vector<double>& v, pb::Vec3* out) {
   out->set_z(v[2]);
 }
 
+void set_vec3(const Vec3& v, pb::Vec3* out) {
+  out->set_x(v.x());
+  out->set_y(v.y());
+  out->set_z(v.z());
+}
+
 void set_payload(const LoadOptions& o, pb::Payload* out) {
-  out->set_mass_kg(*o.payload_mass_kg);
-  set_vec3(o.payload_com_m, out->mutable_com_m());
+  out->set_mass_kg(o.payload->mass_kg);
+  set_vec3(o.payload->p_ECm, out->mutable_com_m());
+  const Mat3& inertia = o.payload->I_Cm_E;
   pb::Inertia* I = out->mutable_inertia_kgm2();
-  I->set_ixx(o.payload_inertia[0]);
-  I->set_iyy(o.payload_inertia[1]);
-  I->set_izz(o.payload_inertia[2]);
-  I->set_ixy(o.payload_inertia[3]);
-  I->set_ixz(o.payload_inertia[4]);
-  I->set_iyz(o.payload_inertia[5]);
+  I->set_ixx(inertia(0, 0));
+  I->set_iyy(inertia(1, 1));
+  I->set_izz(inertia(2, 2));
+  I->set_ixy(inertia(0, 1));
+  I->set_ixz(inertia(0, 2));
+  I->set_iyz(inertia(1, 2));
 }
 
 template <typename Request>
 void add_points(const LoadOptions& o, Request& request) {
-  for (std::size_t i = 0; i < o.points.size(); ++i) {
+  for (const PointOfInterest& point : o.points) {
     pb::PointOfInterest* p = request.add_points();
-    p->set_name("poi" + std::to_string(i));
-    set_vec3(o.points[i], p->mutable_position_m());
+    p->set_name(point.name);
+    set_vec3(point.p_EP, p->mutable_position_m());
   }
 }
 
@@ -105,7 +112,7 @@ void Workloads::build_queries(const LoadOptions& o, pb::SafetyMap::Stub& stub) {
   base.set_robot(o.robot);
   set_vec3(o.u, base.mutable_direction());
   if (o.axis) set_vec3(*o.axis, base.mutable_axis());
-  if (o.payload_mass_kg) set_payload(o, base.mutable_payload());
+  if (o.payload) set_payload(o, base.mutable_payload());
   add_points(o, base);
   base.set_method(method(o.method));
   for (const std::string& r : o.regions) base.add_regions(r);

@@ -31,6 +31,31 @@ class CliMap : public ::testing::Test {
 const std::string kPayload =
     " --payload-mass 2 --payload-com 0.05,0.01,0.015 --payload-inertia 0.2,0.3,0.4,0,0,0";
 
+// Integer flags: one strict parser; a 64-bit seed is taken exactly (no double on the way).
+TEST_F(CliMap, IntegerFlagsAreStrictAndSeedsKeepAll64Bits) {
+  const std::string base = "local build-map --robot puma560 --db " + db_ + " --samples 200 ";
+  CliRun r = run(base + "--seed 18446744073709551615 --csv");
+  ASSERT_EQ(r.status, 0) << r.err;
+  r = run(base + "--seed 18446744073709551614 --csv");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("map 2 of robot"));  // a different seed: a different map
+  r = run(base + "--seed 18446744073709551615 --csv");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("map 1 of robot 'puma560'"));
+  EXPECT_THAT(r.err, HasSubstr("(already stored)"));
+  for (const auto& [flags, message] : std::vector<std::pair<std::string, std::string>>{
+           {"--seed -1", "--seed: '-1' must be an integer from 0 to 18446744073709551615"},
+           {"--seed 18446744073709551616",
+            "--seed: '18446744073709551616' must be an integer from 0 to 18446744073709551615"},
+           {"--threads 1e3", "--threads: '1e3' must be an integer from 0 to 2147483647"},
+           {"--threads 2.0", "--threads: '2.0' must be an integer from 0 to 2147483647"},
+       }) {
+    r = run(base + flags);
+    EXPECT_EQ(r.status, 2) << flags;
+    EXPECT_THAT(r.err, HasSubstr(message)) << flags;
+  }
+}
+
 // One spelling for the local and the remote CLI (--cuboid-side, --bounds-min/--bounds-max); the
 // old local spelling (--side, --bounds) is an alias that names the same map.
 TEST_F(CliMap, MapFlagsShareTheRemoteSpellingAndKeepTheOldAlias) {

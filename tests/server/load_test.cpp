@@ -297,6 +297,11 @@ TEST(LoadFlags, UsageErrorsNameTheFlag) {
       {"--method fast", "--method: 'fast' must be exact, schur, rotation_locked or point_mass"},
       {"--server localhost", "--server: 'localhost' must be HOST:PORT"},
       {"--bogus 1", "unknown flag --bogus"},
+      // The payload and integer flags are those of the safetymap CLI, with its messages.
+      {"--payload-com 0,0,0.1", "--payload-mass is required with a payload"},
+      {"--payload-mass 2 --poi tool=0,0", "--poi: '0,0' must be 3 comma-separated numbers"},
+      {"--calls 1.5", "--calls: '1.5' must be an integer from 1 to 1125899906842624"},
+      {"--contact sideways", "--contact: 'sideways' must be transient or quasi_static"},
   };
   for (const auto& [args, message] : cases) {
     const LoadRun r = run_load(args);
