@@ -11,6 +11,7 @@
 #include "client/cli_args.hpp"
 #include "client/result_json.hpp"
 #include "client/shared_flags.hpp"
+#include "client/text_table.hpp"
 #include "core/common/error.hpp"
 #include "core/common/json.hpp"
 #include "core/refine/redundancy.hpp"
@@ -219,39 +220,42 @@ exporting::Format format_of(const Args& args) {
   return args.has("json") ? exporting::Format::kJson : exporting::Format::kCsv;
 }
 
-// Human output: a few columns of a table, aligned.
+// Human output: a few columns of a table, aligned (TextTable: headers in full).
 void print_columns(std::ostream& out, const exporting::Table& table,
                    const std::vector<std::string>& wanted) {
-  std::vector<int> index;
+  std::vector<std::size_t> index;
+  std::vector<std::string> header;
   for (const std::string& name : wanted) {
     for (std::size_t c = 0; c < table.columns.size(); ++c) {
-      if (table.columns[c] == name) index.push_back(static_cast<int>(c));
+      if (table.columns[c] == name) {
+        index.push_back(c);
+        header.push_back(name);
+      }
     }
   }
-  for (int c : index) out << std::setw(16) << table.columns[static_cast<std::size_t>(c)].substr(0, 15);
-  out << "\n";
+  TextTable text(header);
   std::vector<exporting::Value> row;
   for (std::int64_t r = 0; r < table.rows; ++r) {
     row.clear();
     table.row(r, row);
-    for (int c : index) {
-      const exporting::Value& v = row[static_cast<std::size_t>(c)];
-      std::ostringstream cell;
+    std::vector<std::string> cells;
+    for (std::size_t c : index) {
+      const exporting::Value& v = row[c];
       if (const double* d = std::get_if<double>(&v)) {
-        cell << std::setprecision(5) << *d;
+        cells.push_back(table_number(*d, false));
       } else if (const std::int64_t* i = std::get_if<std::int64_t>(&v)) {
-        cell << *i;
+        cells.push_back(std::to_string(*i));
       } else if (const std::string* t = std::get_if<std::string>(&v)) {
-        cell << t->substr(0, 15);
+        cells.push_back(*t);
       } else if (const bool* b = std::get_if<bool>(&v)) {
-        cell << (*b ? "yes" : "no");
+        cells.push_back(*b ? "yes" : "no");
       } else {
-        cell << "-";
+        cells.push_back("-");
       }
-      out << std::setw(16) << cell.str();
     }
-    out << "\n";
+    text.row(std::move(cells));
   }
+  text.print(out, false);
 }
 
 void emit(std::ostream& out, const Args& args, const exporting::Table& table,

@@ -13,6 +13,7 @@
 #include "client/grpc_channel.hpp"
 #include "client/result_json.hpp"
 #include "client/shared_flags.hpp"
+#include "client/text_table.hpp"
 #include "core/common/error.hpp"
 #include "core/common/json.hpp"
 #include "engine/robot_source.hpp"
@@ -56,52 +57,10 @@ std::string proto_json(const google::protobuf::Message& message) {
   return out;
 }
 
-// Human tables (aligned columns, 4 significant digits) or CSV (full precision).
-class Table {
- public:
-  explicit Table(std::vector<std::string> header) { rows_.push_back(std::move(header)); }
-  void row(std::vector<std::string> cells) { rows_.push_back(std::move(cells)); }
-  bool empty() const { return rows_.size() == 1; }
-
-  void print(std::ostream& out, bool csv) const {
-    if (csv) {
-      for (const auto& r : rows_) {
-        for (std::size_t i = 0; i < r.size(); ++i) out << (i ? "," : "") << csv_cell(r[i]);
-        out << "\n";
-      }
-      return;
-    }
-    std::vector<std::size_t> width;
-    for (const auto& r : rows_) {
-      width.resize(std::max(width.size(), r.size()));
-      for (std::size_t i = 0; i < r.size(); ++i) width[i] = std::max(width[i], r[i].size());
-    }
-    for (const auto& r : rows_) {
-      std::string line;
-      for (std::size_t i = 0; i < r.size(); ++i) {
-        line += r[i];
-        if (i + 1 < r.size()) line += std::string(width[i] - r[i].size() + 2, ' ');
-      }
-      out << line << "\n";
-    }
-  }
-
- private:
-  static std::string csv_cell(const std::string& s) {
-    if (s.find_first_of(",\"\n") == std::string::npos) return s;
-    std::string q = "\"";
-    for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
-    return q + "\"";
-  }
-  std::vector<std::vector<std::string>> rows_;
-};
+using Table = TextTable;
 
 std::string num(double v, bool full) {
-  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
-  if (std::isnan(v)) return "nan";
-  char buffer[32];
-  std::snprintf(buffer, sizeof(buffer), full ? "%.17g" : "%.4g", v);
-  return buffer;
+  return table_number(v, full);
 }
 
 std::string vec_text(const pb::Vec3& v, bool full) {
@@ -751,7 +710,7 @@ int health_check(const Args& args, std::ostream& out) {
   check(s->Check(&context, request, &response), request_id);
   const std::string status = health::HealthCheckResponse::ServingStatus_Name(response.status());
   if (args.has("json")) {
-    out << "{\"status\":\"" << status << "\"}\n";
+    out << JsonWriter().begin_object().key("status").value(status).end_object().str() << "\n";
   } else {
     out << status << "\n";
   }

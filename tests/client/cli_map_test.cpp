@@ -2,12 +2,14 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
+#include <unistd.h>
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <string>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include "tests/support/cli_run.hpp"
 
@@ -30,6 +32,29 @@ class CliMap : public ::testing::Test {
 
 const std::string kPayload =
     " --payload-mass 2 --payload-com 0.05,0.01,0.015 --payload-inertia 0.2,0.3,0.4,0,0,0";
+
+// The human table: every header in full (with its unit), each column as wide as its widest
+// cell, two spaces apart; --csv: CRLF records (the remote commands' CSV too, server_cli_test).
+TEST_F(CliMap, TableHeadersAreNeverCutOff) {
+  const std::string base = "local build-map --robot puma560 --db " + db_ + " --samples 300";
+  CliRun r = run(base);
+  ASSERT_EQ(r.status, 0) << r.err;
+  const std::string header =
+      "cuboid_id  ix  iy  iz  direction_index  count  reflected_mass_kg_median  "
+      "omega_zero_mps_median  omega_free_mps_median\n";
+  EXPECT_EQ(r.out.substr(0, r.out.find('\n') + 1), header);
+  std::istringstream lines(r.out);
+  std::string line;
+  while (std::getline(lines, line)) {
+    EXPECT_LE(line.size(), header.size() + 16) << line;  // cells fit under their header
+    EXPECT_NE(line.back(), ' ') << line;
+  }
+  r = run(base + " --csv");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out.substr(0, 10), "cuboid_id,");
+  EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'),
+            std::count(r.out.begin(), r.out.end(), '\r'));
+}
 
 // Integer flags: one strict parser; a 64-bit seed is taken exactly (no double on the way).
 TEST_F(CliMap, IntegerFlagsAreStrictAndSeedsKeepAll64Bits) {

@@ -43,7 +43,7 @@ TEST_F(Cli, RobotsAsTableJsonAndCsv) {
   EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 3);
   r = cli("robots --csv");
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_THAT(r.out, StartsWith("id,name,dof,base,tip,maps\n1,puma560,6,base,flange,"));
+  EXPECT_THAT(r.out, StartsWith("id,name,dof,base,tip,maps\r\n1,puma560,6,base,flange,"));
   r = cli("robots --robot ur5e");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_THAT(r.out, HasSubstr("robot 3 'ur5e': 6 joints, base -> tool0"));
@@ -58,7 +58,7 @@ TEST_F(Cli, RegisterAndDelete) {
   EXPECT_THAT(r.out, HasSubstr("'planar_cli': 2 joints, b -> l2"));
   r = cli("robots --robot planar_cli --csv");
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_THAT(r.out, HasSubstr("j1,revolute,-3,3,0.5,0\n"));
+  EXPECT_THAT(r.out, HasSubstr("j1,revolute,-3,3,0.5,0\r\n"));
   EXPECT_THAT(r.out, HasSubstr("j2,revolute,-3,3,2,0.01"));
   r = cli("delete --robot planar_cli");
   ASSERT_EQ(r.status, 0) << r.err;
@@ -93,8 +93,9 @@ TEST_F(Cli, BuildMapShowsProgressThenMapAndPayload) {
   r = cli("payload --robot puma560 --samples 3000 --seed 5 " + kPaperPayload +
           " --poi 0,0,0.1 --cuboid 1 --velocities --csv");
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_THAT(r.out, StartsWith("cuboid,direction,point,samples,mass_min_kg,mass_median_kg,mass_max_kg,"
-                                "omega_zero_median_mps,omega_free_median_mps,lever_arm_median_mps\n"));
+  EXPECT_THAT(r.out,
+              StartsWith("cuboid,direction,point,samples,mass_min_kg,mass_median_kg,mass_max_kg,"
+                         "omega_zero_median_mps,omega_free_median_mps,lever_arm_median_mps\r\n"));
   EXPECT_THAT(r.out, HasSubstr("1,+x,tip,"));
   EXPECT_THAT(r.out, HasSubstr("1,-z,poi0,"));
   r = cli("payload --robot puma560 --samples 3000 --seed 5 " + kPaperPayload + " --cuboid 1 --json");
@@ -120,7 +121,7 @@ TEST_F(Cli, RefinedBuildAndItsMapAsTableCsvAndJson) {
       r.out, StartsWith("cuboid,index,direction,samples,mass_min_kg,mass_median_kg,mass_max_kg,"
                         "omega_zero_median_mps,omega_free_median_mps,refined,refined_mass_min_kg,"
                         "refined_mass_max_kg,refined_omega_zero_max_mps,refined_omega_free_max_mps,"
-                        "chest_safe_median_mps,chest_fraction_faster,chest_safe_min_mps\n"));
+                        "chest_safe_median_mps,chest_fraction_faster,chest_safe_min_mps\r\n"));
   EXPECT_THAT(r.out, HasSubstr("\n0,"));
   EXPECT_THAT(r.out, HasSubstr(",+x,"));
   EXPECT_THAT(r.out, HasSubstr(",yes,"));     // cuboid 0
