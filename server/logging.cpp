@@ -17,6 +17,8 @@
 #include <spdlog/pattern_formatter.h>
 #include <spdlog/sinks/sink.h>
 
+#include "core/common/json.hpp"
+
 namespace safetymap::server {
 namespace {
 
@@ -113,26 +115,9 @@ class StderrSink final : public spdlog::sinks::sink {
 
 std::shared_ptr<StderrSink> g_sink;
 
+// Log lines never fail: text that is not UTF-8 is logged with U+FFFD in its place.
 void json_string(std::string& out, std::string_view text) {
-  out += '"';
-  for (const char c : text) {
-    switch (c) {
-      case '"': out += "\\\""; break;
-      case '\\': out += "\\\\"; break;
-      case '\n': out += "\\n"; break;
-      case '\r': out += "\\r"; break;
-      case '\t': out += "\\t"; break;
-      default:
-        if (static_cast<unsigned char>(c) < 0x20) {
-          char buffer[8];
-          std::snprintf(buffer, sizeof(buffer), "\\u%04x", c);
-          out += buffer;
-        } else {
-          out += c;
-        }
-    }
-  }
-  out += '"';
+  out += safetymap::json_string(text, InvalidUtf8::kReplace);
 }
 
 // Text values are quoted only when they hold spaces, quotes or '='.

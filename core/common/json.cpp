@@ -68,9 +68,12 @@ Json parse_json(std::string_view text, const std::string& what) {
   return document;
 }
 
-std::string json_string(std::string_view text) {
+std::string json_string(std::string_view text, InvalidUtf8 invalid) {
   try {
-    return Json(std::string(text)).dump();
+    return Json(std::string(text))
+        .dump(-1, ' ', false,
+              invalid == InvalidUtf8::kReplace ? Json::error_handler_t::replace
+                                               : Json::error_handler_t::strict);
   } catch (const Json::type_error&) {
     throw InvalidInput("text '" + std::string(text) + "' is not UTF-8, JSON cannot hold it");
   }

@@ -19,9 +19,13 @@ using Json = nlohmann::ordered_json;
 /// an object that repeats a key.
 Json parse_json(std::string_view text, const std::string& what);
 
+enum class InvalidUtf8 {
+  kReject,   // throw InvalidInput (documents that are read back: the text must survive)
+  kReplace,  // U+FFFD for each invalid sequence (logs, which must never fail)
+};
+
 /// `text` as a JSON string literal: quote, backslash and control characters escaped, UTF-8 kept.
-/// Throws InvalidInput for text that is not UTF-8.
-std::string json_string(std::string_view text);
+std::string json_string(std::string_view text, InvalidUtf8 invalid = InvalidUtf8::kReject);
 
 /// A streaming JSON writer: commas are placed automatically; non-finite numbers become null.
 /// Numbers have `significant_digits` digits (17 by default, so every double reads back exactly;

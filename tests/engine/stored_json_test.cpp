@@ -190,6 +190,16 @@ TEST(StoredJson, OverridesTextOfEarlierReleasesIsKeptByteForByte) {
   EXPECT_TRUE(Service::parse_overrides_json("").empty());
 }
 
+TEST(StoredJson, TextThatIsNotUtf8IsRefusedOrReplacedNeverWrittenRaw) {
+  EXPECT_EQ(json_string("j\xc3\xa9 \"1\"\n"), "\"j\xc3\xa9 \\\"1\\\"\\n\"");
+  EXPECT_THAT([] { json_string("joint\xff"); },
+              ::testing::ThrowsMessage<InvalidInput>(HasSubstr("is not UTF-8")));
+  EXPECT_EQ(json_string("joint\xff", InvalidUtf8::kReplace), "\"joint\xef\xbf\xbd\"");
+  std::map<std::string, JointOverride> overrides;
+  overrides["joint\xff"].armature = 1;
+  EXPECT_THROW(Service::overrides_json(overrides), InvalidInput);
+}
+
 TEST(StoredJson, JointValueFilesAreFlatObjectsOfNumbers) {
   const std::string path =
       ::testing::TempDir() + "joint_values_" + std::to_string(getpid()) + ".json";
