@@ -81,48 +81,7 @@ double parse_number(const std::string& text, const std::string& what) {
   return value;
 }
 
-namespace {
 
-// Strict decimal digits (a leading '-' only where negative values are allowed) into `value`;
-// false when they do not fit. Throws for text that is not an integer at all.
-template <typename Integer>
-bool parse_digits(const std::string& text, const std::string& what, const std::string& range,
-                  Integer& value) {
-  const char* begin = text.data();
-  const char* end = begin + text.size();
-  const auto [ptr, error] = std::from_chars(begin, end, value);
-  const bool digits =
-      !text.empty() && (std::isdigit(static_cast<unsigned char>(text[0])) || text[0] == '-');
-  if (!digits || ptr != end || error == std::errc::invalid_argument) {
-    throw UsageError(what + ": '" + text + "' is not an integer; it must be " + range);
-  }
-  return error == std::errc();
-}
-
-}  // namespace
-
-std::int64_t parse_integer(const std::string& text, const std::string& what, std::int64_t min,
-                           std::int64_t max) {
-  const std::string range = "an integer from " + std::to_string(min) + " to " + std::to_string(max);
-  std::int64_t value = 0;
-  if (!parse_digits(text, what, range, value) || value < min || value > max) {
-    throw UsageError(what + ": '" + text + "' is out of range; it must be " + range);
-  }
-  return value;
-}
-
-std::uint64_t parse_unsigned(const std::string& text, const std::string& what) {
-  const std::string range =
-      "an integer from 0 to " + std::to_string(std::numeric_limits<std::uint64_t>::max());
-  std::uint64_t value = 0;
-  if (!text.empty() && text[0] == '-') {
-    throw UsageError(what + ": '" + text + "' is out of range; it must be " + range);
-  }
-  if (!parse_digits(text, what, range, value)) {
-    throw UsageError(what + ": '" + text + "' is out of range; it must be " + range);
-  }
-  return value;
-}
 
 Eigen::VectorXd parse_numbers(const std::string& text, const std::string& what, int count) {
   std::vector<double> items;
@@ -162,29 +121,20 @@ BuildRefinement refinement_from(const Args& args) {
     std::stringstream items(mode);
     std::string item;
     while (std::getline(items, item, ',')) {
-      char* end = nullptr;
-      errno = 0;
-      const long id = std::strtol(item.c_str(), &end, 10);
-      if (item.empty() || *end != '\0' || errno != 0 || id < 0 || id > 1'000'000'000) {
+      try {
+        out.cuboids.push_back(parse_integer(item, "--refine", 0, 1'000'000'000));
+      } catch (const UsageError&) {
         throw UsageError("--refine: '" + mode + "' must be all, off or comma-separated cuboid ids");
       }
-      out.cuboids.push_back(static_cast<int>(id));
     }
     if (out.cuboids.empty() || mode.back() == ',') {
       throw UsageError("--refine: '" + mode + "' must be all, off or comma-separated cuboid ids");
     }
   }
-  if (const auto starts = args.get("refine-starts")) {
-    if (!out.enabled) throw UsageError("--refine-starts needs --refine all or cuboid ids");
-    char* end = nullptr;
-    errno = 0;
-    const long k = std::strtol(starts->c_str(), &end, 10);
-    if (starts->empty() || *end != '\0' || errno != 0 || k < 1 || k > kMaxRefineStarts) {
-      throw UsageError("--refine-starts: '" + *starts + "' must be an integer from 1 to " +
-                       std::to_string(kMaxRefineStarts));
-    }
-    out.starts = static_cast<int>(k);
+  if (args.has("refine-starts") && !out.enabled) {
+    throw UsageError("--refine-starts needs --refine all or cuboid ids");
   }
+  if (const auto starts = args.integer("refine-starts", 1, kMaxRefineStarts)) out.starts = *starts;
   return out;
 }
 
@@ -194,7 +144,7 @@ std::string usage(const std::string& command, const std::vector<FlagSpec>& specs
     out += "  --" + s.name + (s.takes_value ? " VALUE" : "") + (s.repeatable ? " (repeatable)" : "");
     out += "\n      " + s.help + "\n";
   }
-  return out;
+  return out + "  --help\n      print this help and exit\n";
 }
 
 }  // namespace safetymap::client

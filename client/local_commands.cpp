@@ -9,10 +9,11 @@
 #include <sstream>
 
 #include "client/cli_args.hpp"
-#include "client/json_writer.hpp"
 #include "client/result_json.hpp"
 #include "client/shared_flags.hpp"
+#include "client/text_table.hpp"
 #include "core/common/error.hpp"
+#include "core/common/json.hpp"
 #include "core/refine/redundancy.hpp"
 #include "engine/robot_source.hpp"
 #include "engine/service.hpp"
@@ -220,13 +221,14 @@ std::vector<FlagSpec> payload_map_flags() {
                     output_flags()));
 }
 
+// Counts, ids and thread numbers: non-negative ints.
 int int_flag(const std::string& text, const std::string& flag) {
-  return static_cast<int>(
-      parse_integer(text, "--" + flag, 0, std::numeric_limits<std::int32_t>::max()));
+  return parse_integer<int>(text, "--" + flag, 0, std::numeric_limits<int>::max());
 }
 
 std::int64_t map_id_flag(const Args& args) {
-  return parse_integer(args.required("map"), "--map", 1, std::numeric_limits<std::int64_t>::max());
+  return parse_integer<std::int64_t>(args.required("map"), "--map", 1,
+                                     std::numeric_limits<std::int64_t>::max());
 }
 
 exporting::Format format_of(const Args& args) {
@@ -234,39 +236,42 @@ exporting::Format format_of(const Args& args) {
   return args.has("json") ? exporting::Format::kJson : exporting::Format::kCsv;
 }
 
-// Human output: a few columns of a table, aligned.
+// Human output: a few columns of a table, aligned (TextTable: headers in full).
 void print_columns(std::ostream& out, const exporting::Table& table,
                    const std::vector<std::string>& wanted) {
-  std::vector<int> index;
+  std::vector<std::size_t> index;
+  std::vector<std::string> header;
   for (const std::string& name : wanted) {
     for (std::size_t c = 0; c < table.columns.size(); ++c) {
-      if (table.columns[c] == name) index.push_back(static_cast<int>(c));
+      if (table.columns[c] == name) {
+        index.push_back(c);
+        header.push_back(name);
+      }
     }
   }
-  for (int c : index) out << std::setw(16) << table.columns[static_cast<std::size_t>(c)].substr(0, 15);
-  out << "\n";
+  TextTable text(header);
   std::vector<exporting::Value> row;
   for (std::int64_t r = 0; r < table.rows; ++r) {
     row.clear();
     table.row(r, row);
-    for (int c : index) {
-      const exporting::Value& v = row[static_cast<std::size_t>(c)];
-      std::ostringstream cell;
+    std::vector<std::string> cells;
+    for (std::size_t c : index) {
+      const exporting::Value& v = row[c];
       if (const double* d = std::get_if<double>(&v)) {
-        cell << std::setprecision(5) << *d;
+        cells.push_back(table_number(*d, false));
       } else if (const std::int64_t* i = std::get_if<std::int64_t>(&v)) {
-        cell << *i;
+        cells.push_back(std::to_string(*i));
       } else if (const std::string* t = std::get_if<std::string>(&v)) {
-        cell << t->substr(0, 15);
+        cells.push_back(*t);
       } else if (const bool* b = std::get_if<bool>(&v)) {
-        cell << (*b ? "yes" : "no");
+        cells.push_back(*b ? "yes" : "no");
       } else {
-        cell << "-";
+        cells.push_back("-");
       }
-      out << std::setw(16) << cell.str();
     }
-    out << "\n";
+    text.row(std::move(cells));
   }
+  text.print(out, false);
 }
 
 void emit(std::ostream& out, const Args& args, const exporting::Table& table,
@@ -285,7 +290,7 @@ int build_map_command(const Args& args, std::ostream& out, std::ostream& err) {
   print_warnings(*robot.model, err);
   MapParams params;
   if (args.has("samples")) params.samples = int_flag(*args.get("samples"), "samples");
-  if (args.has("seed")) params.seed = parse_unsigned(*args.get("seed"), "--seed");
+  if (const auto seed = args.integer<std::uint64_t>("seed", 0, UINT64_MAX)) params.seed = *seed;
   if (args.has("cuboid-side") && args.has("side"))
     throw UsageError("give one of --cuboid-side and its alias --side");
   if (const auto side = args.number(args.has("side") ? "side" : "cuboid-side"))
@@ -514,31 +519,70 @@ int minimize_mass_command(const Args& args, std::ostream& out, std::ostream& err
   return 0;
 }
 
+struct LocalCommand {
+  const char* name;
+  const char* summary;
+  std::vector<FlagSpec> specs;
+  int (*run)(const Args&, std::ostream&, std::ostream&);
+};
+
+const std::vector<LocalCommand>& local_commands() {
+  static const std::vector<LocalCommand> list = {
+      {"inspect", "kinematics, Jacobian, mass matrix and reflected mass of configurations",
+       with({
+           {"point", true, false, "x,y,z: point on the tip body for the reflected mass (tip axes)"},
+           {"u", true, false, "x,y,z: direction of the reflected mass (base axes)"},
+       }),
+       inspect},
+      {"query", "reflected mass and maximum velocities, with a payload and points of interest",
+       query_flags(), query},
+      {"build-map", "build (or fetch) a Safety Map in a SQLite file and print its cuboids",
+       map_build_flags(), build_map_command},
+      {"payload-map", "apply a payload to a stored map", payload_map_flags(), payload_map_command},
+      {"plot", "draw a stored map (SVG): one cuboid, or the grid projections", plot_flags(),
+       plot_command},
+      {"minimize-mass", "lowest reflected mass over the self-motion of a redundant arm",
+       minimize_mass_flags(), minimize_mass_command},
+  };
+  return list;
+}
+
+bool asks_for_help(int argc, char** argv, int first) {
+  for (int i = first; i < argc; ++i) {
+    if (std::string(argv[i]) == "--help") return true;
+  }
+  return false;
+}
+
 }  // namespace
+
+std::string local_usage() {
+  std::string out;
+  for (const LocalCommand& c : local_commands()) {
+    const std::string name = c.name;
+    out +=
+        "  " + name + std::string(name.size() < 15 ? 15 - name.size() : 1, ' ') + c.summary + "\n";
+  }
+  return out;
+}
 
 int run_local(int argc, char** argv, int first, std::ostream& out, std::ostream& err) {
   const std::string command = first < argc ? argv[first] : "";
-  const std::vector<FlagSpec> inspect_flags = with({
-      {"point", true, false, "x,y,z: point on the tip body for the reflected mass (tip axes)"},
-      {"u", true, false, "x,y,z: direction of the reflected mass (base axes)"},
-  });
   try {
-    if (command == "inspect") return inspect(Args(inspect_flags, argc, argv, first + 1), out, err);
-    if (command == "query") return query(Args(query_flags(), argc, argv, first + 1), out, err);
-    if (command == "build-map") {
-      return build_map_command(Args(map_build_flags(), argc, argv, first + 1), out, err);
+    for (const LocalCommand& c : local_commands()) {
+      if (command != c.name) continue;
+      if (asks_for_help(argc, argv, first + 1)) {
+        out << usage("safetymap local " + command, c.specs);
+        return 0;
+      }
+      return c.run(Args(c.specs, argc, argv, first + 1), out, err);
     }
-    if (command == "payload-map") {
-      return payload_map_command(Args(payload_map_flags(), argc, argv, first + 1), out, err);
-    }
-    if (command == "plot") return plot_command(Args(plot_flags(), argc, argv, first + 1), out, err);
-    if (command == "minimize-mass") {
-      return minimize_mass_command(Args(minimize_mass_flags(), argc, argv, first + 1), out, err);
-    }
-    err << "usage: safetymap local (inspect|query|build-map|payload-map|plot|minimize-mass) [flags]\n\n"
-        << usage("safetymap local inspect", inspect_flags) << "\n"
-        << usage("safetymap local query", query_flags());
-    return 2;
+    const bool help = command == "--help" || command == "help";
+    (help ? out : err) << "usage: safetymap local <command> [flags]   (safetymap local <command> "
+                          "--help for its flags)\n"
+                       << local_usage();
+    if (!help && !command.empty()) err << "safetymap local: unknown command '" << command << "'\n";
+    return help ? 0 : 2;
   } catch (const UsageError& e) {
     err << "safetymap local " << command << ": " << e.what() << "\n";
     return 2;

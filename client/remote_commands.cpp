@@ -11,10 +11,11 @@
 #include <google/protobuf/util/json_util.h>
 
 #include "client/grpc_channel.hpp"
-#include "client/json_writer.hpp"
 #include "client/result_json.hpp"
 #include "client/shared_flags.hpp"
+#include "client/text_table.hpp"
 #include "core/common/error.hpp"
+#include "core/common/json.hpp"
 #include "engine/robot_source.hpp"
 #include "export/svg.hpp"
 #include "grpc/health/v1/health.grpc.pb.h"
@@ -56,52 +57,10 @@ std::string proto_json(const google::protobuf::Message& message) {
   return out;
 }
 
-// Human tables (aligned columns, 4 significant digits) or CSV (full precision).
-class Table {
- public:
-  explicit Table(std::vector<std::string> header) { rows_.push_back(std::move(header)); }
-  void row(std::vector<std::string> cells) { rows_.push_back(std::move(cells)); }
-  bool empty() const { return rows_.size() == 1; }
-
-  void print(std::ostream& out, bool csv) const {
-    if (csv) {
-      for (const auto& r : rows_) {
-        for (std::size_t i = 0; i < r.size(); ++i) out << (i ? "," : "") << csv_cell(r[i]);
-        out << "\n";
-      }
-      return;
-    }
-    std::vector<std::size_t> width;
-    for (const auto& r : rows_) {
-      width.resize(std::max(width.size(), r.size()));
-      for (std::size_t i = 0; i < r.size(); ++i) width[i] = std::max(width[i], r[i].size());
-    }
-    for (const auto& r : rows_) {
-      std::string line;
-      for (std::size_t i = 0; i < r.size(); ++i) {
-        line += r[i];
-        if (i + 1 < r.size()) line += std::string(width[i] - r[i].size() + 2, ' ');
-      }
-      out << line << "\n";
-    }
-  }
-
- private:
-  static std::string csv_cell(const std::string& s) {
-    if (s.find_first_of(",\"\n") == std::string::npos) return s;
-    std::string q = "\"";
-    for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
-    return q + "\"";
-  }
-  std::vector<std::vector<std::string>> rows_;
-};
+using Table = TextTable;
 
 std::string num(double v, bool full) {
-  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
-  if (std::isnan(v)) return "nan";
-  char buffer[32];
-  std::snprintf(buffer, sizeof(buffer), full ? "%.17g" : "%.4g", v);
-  return buffer;
+  return table_number(v, full);
 }
 
 std::string vec_text(const pb::Vec3& v, bool full) {
@@ -144,9 +103,7 @@ constexpr std::int64_t kMaxInt32 = std::numeric_limits<std::int32_t>::max();
 
 std::int64_t integer(const Args& args, const std::string& name, std::int64_t fallback,
                      std::int64_t min, std::int64_t max) {
-  const auto text = args.get(name);
-  if (!text) return fallback;
-  return parse_integer(*text, "--" + name, min, max);
+  return args.integer<std::int64_t>(name, min, max).value_or(fallback);
 }
 
 void set_vec3(const std::string& text, const std::string& flag, pb::Vec3* out) {
@@ -160,7 +117,7 @@ pb::MapParameters map_params(const Args& args) {
   pb::MapParameters p;
   if (args.has("samples")) p.set_samples(integer(args, "samples", 0, 1, kMaxInt64));
   if (const auto side = args.number("cuboid-side")) p.set_cuboid_side_m(*side);
-  if (const auto seed = args.get("seed")) p.set_seed(parse_unsigned(*seed, "--seed"));
+  if (const auto seed = args.integer<std::uint64_t>("seed", 0, UINT64_MAX)) p.set_seed(*seed);
   for (const std::string& d : args.all("direction")) set_vec3(d, "direction", p.add_directions());
   if (const auto r = args.get("reference-point")) set_vec3(*r, "reference-point", p.mutable_reference_point_m());
   if (args.has("bounds-min") != args.has("bounds-max")) throw UsageError("give --bounds-min and --bounds-max together");
@@ -411,10 +368,11 @@ void region_cells(std::vector<std::string>& row, const google::protobuf::Repeate
 template <typename Request>
 void add_selection(const Args& args, Request& request) {
   map_selector(args, request.mutable_map());
-  for (const std::string& c : args.all("cuboid"))
-    request.add_cuboids(static_cast<int>(parse_integer(c, "--cuboid", 0, kMaxInt32)));
+  for (const std::string& c : args.all("cuboid")) {
+    request.add_cuboids(parse_integer<std::int32_t>(c, "--cuboid", 0, kMaxInt32));
+  }
   for (const std::string& d : args.all("direction-index")) {
-    request.add_directions(static_cast<int>(parse_integer(d, "--direction-index", 0, kMaxInt32)));
+    request.add_directions(parse_integer<std::int32_t>(d, "--direction-index", 0, kMaxInt32));
   }
   for (const std::string& r : args.all("region")) request.add_regions(r);
   request.set_contact(contact(args));
@@ -755,7 +713,7 @@ int health_check(const Args& args, std::ostream& out) {
   check(s->Check(&context, request, &response), request_id);
   const std::string status = health::HealthCheckResponse::ServingStatus_Name(response.status());
   if (args.has("json")) {
-    out << "{\"status\":\"" << status << "\"}\n";
+    out << JsonWriter().begin_object().key("status").value(status).end_object().str() << "\n";
   } else {
     out << status << "\n";
   }

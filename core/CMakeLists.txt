@@ -1,8 +1,11 @@
 # The physics: one small library per concept, each depending only on those below it.
 
-add_library(safetymap_common common/error.cpp common/cpu.cpp)
-target_include_directories(safetymap_common PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(safetymap_common PUBLIC Eigen3::Eigen)
+add_library(safetymap_common common/error.cpp common/cpu.cpp common/number_text.cpp common/json.cpp)
+# core/common/version.hpp: the version of project(safetymap VERSION ...), for --version.
+configure_file(common/version.hpp.in ${PROJECT_BINARY_DIR}/generated/core/common/version.hpp @ONLY)
+target_include_directories(safetymap_common PUBLIC ${PROJECT_SOURCE_DIR}
+  ${PROJECT_BINARY_DIR}/generated)
+target_link_libraries(safetymap_common PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json)
 safetymap_warnings(safetymap_common)
 
 add_library(safetymap_model model/model.cpp model/rigid_inertia.cpp model/urdf_loader.cpp)

@@ -3,10 +3,11 @@
 // certificates, and a database that cannot be opened.
 #include <gmock/gmock.h>
 
-#include "engine/json_value.hpp"
+#include "core/common/json.hpp"
+#include "core/common/version.hpp"
 #include "server_harness.hpp"
-#include "tests/support/sanitized_build.hpp"
 #include "test_certificates.hpp"
+#include "tests/support/sanitized_build.hpp"
 
 namespace safetymap::testing {
 namespace {
@@ -209,15 +210,14 @@ TEST(Lifecycle, ConfigFileAndJsonLogs) {
   std::string line;
   int calls = 0;
   while (std::getline(lines, line)) {
-    const engine::JsonValue doc = engine::parse_json(line, "log line");  // every line is JSON
-    ASSERT_TRUE(doc.is_object()) << line;
-    const engine::JsonObject& o = doc.object();
-    ASSERT_TRUE(o.count("time") && o.count("level") && o.count("event")) << line;
-    if (o.at("event").string() != "call") continue;
+    const Json o = parse_json(line, "log line");  // every line is JSON
+    ASSERT_TRUE(o.is_object()) << line;
+    ASSERT_TRUE(o.contains("time") && o.contains("level") && o.contains("event")) << line;
+    if (o.at("event").get<std::string>() != "call") continue;
     ++calls;
-    EXPECT_EQ(o.at("method").string(), "QueryPoint");
-    EXPECT_THAT(o.at("peer").string(), HasSubstr("127.0.0.1"));
-    EXPECT_EQ(o.at("status").string(), "RESOURCE_EXHAUSTED");
+    EXPECT_EQ(o.at("method").get<std::string>(), "QueryPoint");
+    EXPECT_THAT(o.at("peer").get<std::string>(), HasSubstr("127.0.0.1"));
+    EXPECT_EQ(o.at("status").get<std::string>(), "RESOURCE_EXHAUSTED");
     EXPECT_TRUE(o.at("latency_ms").is_number());
   }
   EXPECT_EQ(calls, 1);
@@ -231,6 +231,17 @@ TEST(Lifecycle, BadSettingsAndAnUnopenableDatabaseExitNonZero) {
   ServerProcess bad_flag(dir, dir.file("x.db"), {"--log-format", "xml"}, WaitFor::kNothing);
   EXPECT_EQ(bad_flag.wait(20.0), 2);
   EXPECT_THAT(bad_flag.log(), HasSubstr("log-format: 'xml' must be text or json"));
+}
+
+TEST(Lifecycle, VersionAndHelpExitZeroOnStdout) {
+  CliRun r = run_cli("--version", kServerBinary);
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out, std::string("safetymapd ") + kVersion + "\n");
+  r = run_cli("--help", kServerBinary);
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, ::testing::StartsWith("usage: safetymapd"));
+  EXPECT_THAT(r.out, HasSubstr("  --threads VALUE\n"));
+  EXPECT_THAT(r.out, HasSubstr("  --version\n"));
 }
 
 TEST(Lifecycle, MutualTls) {
