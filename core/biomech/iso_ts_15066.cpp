@@ -14,7 +14,7 @@ namespace {
 //     area (N/cm^2) and quasi-static maximum permissible force F per body region (N);
 //     transient limits are 2 x these (footnote), none for skull/forehead and face (A.3.2).
 //   Table A.3 (body model): effective spring constant k (N/mm) and effective mass m_H (kg).
-// Checked against /work/shared/docs/math.md section 7 and public transcriptions of both tables
+// Checked against docs/physics.md section 7 and public transcriptions of both tables
 // (see docs/biomech.md). D / ND: dominant / non-dominant hand.
 constexpr std::array kSkull{
     BodyLocation{"forehead", "Middle of forehead", 130.0},

@@ -338,9 +338,9 @@ void prepare_kernel(const detail::FactoredPayload& pl, const Mat6* X0, const Mat
 }
 
 // The denominator u^T X*_PP u of the reflected mass at the point offsets r (nullptr: the tip).
-// The point's translational row is w^T [v; w] with w = [u; rho], rho = r x u (math.md section 1);
-// z = G X w = [B^T (X w)_w; a ((X w)_v - c x (X w)_w)] (order [w; v]); u^T X* u = w^T X w -
-// z^T S^-1 z with z^T S^-1 z = |D^-1/2 L^-1 z|^2.
+// The point's translational row is w^T [v; w] with w = [u; rho], rho = r x u
+// (docs/physics.md section 1); z = G X w = [B^T (X w)_w; a ((X w)_v - c x (X w)_w)] (order
+// [w; v]); u^T X* u = w^T X w - z^T S^-1 z with z^T S^-1 z = |D^-1/2 L^-1 z|^2.
 template <int L>
 Lane<L> mass_kernel(const detail::FactoredPayload& pl, const detail::FactoredState<L>& st,
                     const Vec3& u, const Vec3* r) {

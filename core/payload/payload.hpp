@@ -1,6 +1,6 @@
 #pragma once
 // A rigid payload on the tip and the laws that update the pseudo kinetic energy matrix X for it
-// (math.md sections 4 and 5, paper section III).
+// (docs/physics.md sections 4 and 5, paper section III).
 #include <array>
 #include <limits>
 #include <optional>

@@ -206,10 +206,10 @@ PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const P
         const std::size_t k = static_cast<std::size_t>(order[i]);
         const std::size_t row = static_cast<std::size_t>(slot_of[k]) * stride;
         // Velocities are kinematic: the payload changes none of them, only where the point is.
-        // With omega = 0 every point of the tip body moves as fast as the tip (math.md
-        // section 6), and when the map's reference point is the tip its stored figures are
-        // the tip's; only omega_free at each point of interest and the tip optimum for the
-        // lever arm need a linear program.
+        // With omega = 0 every point of the tip body moves as fast as the tip (docs/physics.md
+        // section 6), and when the map's reference point is the tip its stored figures are the
+        // tip's; only omega_free at each point of interest and the tip optimum for the lever arm
+        // need a linear program.
         if (tip_needed) {
           forward_kinematics(model, ws, map.configuration(static_cast<std::int64_t>(k)));
           tip_jacobian(model, ws);

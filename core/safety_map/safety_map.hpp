@@ -1,7 +1,7 @@
 #pragma once
-// The payload-free Safety Map (math.md section 8): configurations sampled within the joint
-// limits, binned by a reference point into workspace cuboids, with everything a later payload
-// query needs so that it never recomputes dynamics.
+// The payload-free Safety Map (docs/physics.md section 8): configurations sampled within the
+// joint limits, binned by a reference point into workspace cuboids, with everything a later
+// payload query needs so that it never recomputes dynamics.
 #include <atomic>
 #include <cstdint>
 #include <functional>

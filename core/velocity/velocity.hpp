@@ -1,6 +1,6 @@
 #pragma once
 // Maximum Cartesian velocity of a point P along a unit direction u under joint velocity limits
-// (paper section IV, docs/math.md section 6). The three linear programs are solved exactly
+// (paper section IV, docs/physics.md section 6). The three linear programs are solved exactly
 // (rank-revealing elimination, then a dense bounded-variable primal simplex: docs/velocity.md);
 // the estimates are closed form.
 //

@@ -205,7 +205,7 @@ TEST(Payload, PointMassLimitIsExactForACentredPointMass) {
 }
 
 TEST(Payload, ReflectedMassDependsOnThePoint) {
-  // Correction 1 of math.md: with a payload the reflected mass differs between points of one
+  // docs/physics.md section 9.1: with a payload the reflected mass differs between points of one
   // rigid body (the paper's eq. 10 would make them equal).
   const Model model = load_urdf_file(std::string(SAFETYMAP_SOURCE_DIR) + "/robots/puma560.urdf");
   Workspace ws(model);

@@ -1,5 +1,5 @@
 // Tests of core/velocity: the three maximum-velocity LPs against brute-force vertex enumeration
-// and NLopt SLSQP, the orderings of docs/math.md section 6, degenerate and analytic cases, and
+// and NLopt SLSQP, the orderings of docs/physics.md section 6, degenerate and analytic cases, and
 // every invalid-input message. All random streams use fixed seeds.
 #include "core/velocity/velocity.hpp"
 
