@@ -205,8 +205,8 @@ TEST(Payload, PointMassLimitIsExactForACentredPointMass) {
 }
 
 TEST(Payload, ReflectedMassDependsOnThePoint) {
-  // docs/physics.md section 9.1: with a payload the reflected mass differs between points of one
-  // rigid body (the paper's eq. 10 would make them equal).
+  // docs/physics.md section 9, item 1: with a payload the reflected mass differs between points
+  // of one rigid body (the paper's eq. 10 would make them equal).
   const Model model = load_urdf_file(std::string(SAFETYMAP_SOURCE_DIR) + "/robots/puma560.urdf");
   Workspace ws(model);
   VecX q(6);
