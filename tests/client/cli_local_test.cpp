@@ -267,9 +267,9 @@ TEST(CliLocal, GripperIsHeldMergedAndReported) {
 }
 
 TEST(CliLocal, HelpDocumentsHeldJoints) {
-  const CliRun r = run("local");
-  EXPECT_EQ(r.status, 2);
-  EXPECT_THAT(r.err, HasSubstr("--hold VALUE (repeatable)\n      JOINT=VALUE: hold a joint off "
+  const CliRun r = run("local inspect --help");
+  EXPECT_EQ(r.status, 0);
+  EXPECT_THAT(r.out, HasSubstr("--hold VALUE (repeatable)\n      JOINT=VALUE: hold a joint off "
                                "the base-to-tip path (finger, head, linkage) at VALUE (rad, m) "
                                "instead of 0; its links are merged into the chain"));
 }
