@@ -56,6 +56,7 @@ urdf::ModelInterfaceSharedPtr parse_capturing(const std::string& xml, std::strin
 // recurses once per nesting level, so a deep document must be refused before it gets there.
 // Where the scan and the parser could disagree, the scan counts more.
 struct XmlShape {
+  std::size_t doctype_at = std::string::npos;  // byte of a <!DOCTYPE declaration
   int depth = 0;   // deepest element nesting (the root element is 1)
   int links = 0;   // <link> children of the root element
   int joints = 0;  // <joint> children of the root element
@@ -77,6 +78,7 @@ XmlShape xml_shape(const std::string& xml) {
     } else if (xml.compare(i, 8, "![CDATA[") == 0) {
       skip_past("]]>");
     } else if (i < n && (xml[i] == '!' || xml[i] == '?')) {
+      if (xml.compare(i, 8, "!DOCTYPE") == 0 && shape.doctype_at == std::string::npos) shape.doctype_at = i - 1;
       skip_past(">");
     } else if (i < n && xml[i] == '/') {
       depth = std::max(0, depth - 1);
@@ -111,6 +113,14 @@ XmlShape xml_shape(const std::string& xml) {
 // Refuses text over the limits before it is parsed.
 void check_shape(const std::string& xml, const ModelLimits& limits) {
   const XmlShape shape = xml_shape(xml);
+  // A URDF needs no document type; its entities are how XML bombs (entity expansion) and
+  // external entities (XXE) work, and the parser would only misread them.
+  if (shape.doctype_at != std::string::npos) {
+    throw InvalidInput("the URDF has a document type declaration (<!DOCTYPE ...> at byte " +
+                       std::to_string(shape.doctype_at) +
+                       "), which is refused: a URDF needs none, and its entities are how entity "
+                       "expansion and external-entity (XXE) attacks work");
+  }
   auto check = [](int value, int limit, const char* limit_name, const std::string& what) {
     if (value > limit) {
       throw UrdfLimitExceeded("the URDF " + what + ", more than the limit " + limit_name + " = " +
