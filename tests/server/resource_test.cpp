@@ -6,6 +6,7 @@
 #include <gmock/gmock.h>
 
 #include <fstream>
+#include <iostream>
 #include <future>
 #include <regex>
 
@@ -229,6 +230,8 @@ TEST(Resources, CancelledAndExpiredHeavyCallsStopPromptly) {
   // docs/reliability.md); the whole call would take over 20 s.
   ASSERT_GE(expired_ms, 0) << server.log();
   ASSERT_GE(cancelled_ms, 0) << server.log();
+  std::cout << "server-side latency: expired after its 1 s deadline at " << expired_ms
+            << " ms, cancelled at 800 ms stopped at " << cancelled_ms << " ms\n";
   EXPECT_LT(expired_ms, 1000 + 3000);
   EXPECT_LT(cancelled_ms, 800 + 3000);
   expect_peak_within(server);
