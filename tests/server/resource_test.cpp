@@ -342,8 +342,13 @@ TEST(Resources, RepliesThatClientsNeverReadAreBoundedAndCancelled) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   ASSERT_THAT(read_text(out), HasSubstr("sent"));
-  std::this_thread::sleep_for(std::chrono::milliseconds(1000));  // the calls are answered
-  const auto during = scrape(metrics);
+  // The calls are answered; their replies wait for a client that does not read.
+  std::map<std::string, double> during;
+  const auto answered = Clock::now() + std::chrono::seconds(60);
+  do {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    during = scrape(metrics);
+  } while (value(during, "safetymap_unsent_replies") == 0 && Clock::now() < answered);
   EXPECT_GT(value(during, "safetymap_unsent_replies"), 0);
   EXPECT_LE(value(during, "safetymap_memory_reserved_bytes"),
             value(during, "safetymap_memory_budget_bytes"));
