@@ -259,8 +259,9 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
     delete this;  // frees the reply
     release_after(reserved);
   }
-  // Both reactions above are trivial and never block, so gRPC may run them on the thread that
-  // completes the call instead of handing them to its executor thread (a thread switch per
+  // Both reactions above are short and never wait on another call (only OnDone after a call
+  // of 16 MiB or more trims the heap, a millisecond or so), so gRPC may run them on the thread
+  // that completes the call instead of handing them to its executor thread (a thread switch per
   // call otherwise). gRPC marks this hook as meant for such trivial reactors.
   bool InternalInlineable() override { return true; }
 
