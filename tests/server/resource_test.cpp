@@ -68,6 +68,16 @@ std::int64_t build_map(const ServerProcess& server, std::int64_t samples, std::u
   return run.result.map().map_id();
 }
 
+// UpdatePayload of a 2 kg payload on map `map_id` with `points` points of interest `spacing_m`
+// apart along the tip's z axis.
+pb::UpdatePayloadRequest payload_with_points(std::int64_t map_id, int points, double spacing_m) {
+  pb::UpdatePayloadRequest request;
+  request.mutable_map()->set_map_id(map_id);
+  request.mutable_payload()->set_mass_kg(2);
+  for (int p = 0; p < points; ++p) request.add_points()->mutable_position_m()->set_z(spacing_m * p);
+  return request;
+}
+
 TEST(Resources, CompressedRequestBombsAreRefusedBeforeTheyAreParsed) {
   TempDir dir;
   ServerProcess server(dir, dir.file("bomb.db"), kSmallBudget);
@@ -195,11 +205,8 @@ TEST(Resources, CancelledAndExpiredHeavyCallsStopPromptly) {
   const std::int64_t map_id = build_map(server, 100000);
   auto stub = server.stub();
   // Velocities at 64 points over 100 000 samples: tens of seconds of work on this machine.
-  pb::UpdatePayloadRequest heavy;
-  heavy.mutable_map()->set_map_id(map_id);
-  heavy.mutable_payload()->set_mass_kg(2);
+  pb::UpdatePayloadRequest heavy = payload_with_points(map_id, 64, 0.002);
   heavy.set_velocities(true);
-  for (int p = 0; p < 64; ++p) heavy.add_points()->mutable_position_m()->set_z(0.002 * p);
   // The log line of each call, once the handler has returned.
   const auto logged = [&](const std::string& status) {
     const auto until = Clock::now() + std::chrono::seconds(60);
@@ -267,11 +274,8 @@ TEST(Resources, OneCallersHeavyCallsNeitherStarveOthersNorExceedItsLimit) {
   }
   ASSERT_TRUE(reader->Finish().ok());
 
-  pb::UpdatePayloadRequest heavy;
-  heavy.mutable_map()->set_map_id(map_id);
-  heavy.mutable_payload()->set_mass_kg(2);
+  pb::UpdatePayloadRequest heavy = payload_with_points(map_id, 32, 0.002);
   heavy.set_velocities(true);
-  for (int p = 0; p < 32; ++p) heavy.add_points()->mutable_position_m()->set_z(0.002 * p);
   // The greedy reader sends four at once: two run, two wait their turn.
   std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
   std::vector<std::future<grpc::Status>> calls;
@@ -384,10 +388,7 @@ TEST(Resources, MemoryGoesBackAfterLargeCalls) {
   ServerProcess server(dir, dir.file("retain.db"));
   const std::int64_t map_id = build_map(server, 100000);
   auto stub = server.stub();
-  pb::UpdatePayloadRequest large;
-  large.mutable_map()->set_map_id(map_id);
-  large.mutable_payload()->set_mass_kg(2);
-  for (int p = 0; p < 16; ++p) large.add_points()->mutable_position_m()->set_z(0.01 * p);
+  pb::UpdatePayloadRequest large = payload_with_points(map_id, 16, 0.01);
   large.add_directions(0);
   large.set_series_limit(2'000'000);  // 1.7 M figures: about 30 MB of reply, more of scratch
   std::vector<std::size_t> after;
