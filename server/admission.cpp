@@ -55,17 +55,20 @@ void Admission::Ticket::refuse(const std::string& what, const std::string& refus
   throw LimitExceeded(what + refusal);
 }
 
+void Admission::Ticket::shrink_to(std::size_t bytes) {
+  if (!owner_ || bytes_ <= bytes) return;
+  const std::size_t given_back = bytes_ - bytes;
+  Admission& a = *owner_;
+  std::lock_guard lock(a.mutex_);
+  a.in_use_ -= given_back;
+  const auto it = a.callers_.find(caller_);
+  it->second -= given_back;
+  a.drop_if_idle(it);
+  bytes_ = bytes;
+}
+
 void Admission::Ticket::close() {
-  if (!owner_) return;
-  if (bytes_ > 0) {
-    Admission& a = *owner_;
-    std::lock_guard lock(a.mutex_);
-    a.in_use_ -= bytes_;
-    const auto it = a.callers_.find(caller_);
-    it->second -= bytes_;
-    a.drop_if_idle(it);
-    bytes_ = 0;
-  }
+  shrink_to(0);
   owner_ = nullptr;
 }
 

@@ -45,6 +45,9 @@ class Admission {
     void reserve(std::size_t bytes, const char* what) {
       reserve(bytes, [what] { return std::string(what); });
     }
+    /// Gives back all but `bytes` of the reservation (no-op when it holds no more): a call that
+    /// ends in an error keeps only its request's share, since it has no reply to hold.
+    void shrink_to(std::size_t bytes);
     void close();
     std::size_t bytes() const { return bytes_; }
     const std::string& caller() const { return caller_; }

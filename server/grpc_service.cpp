@@ -162,6 +162,12 @@ class InFlight {
 // shutdown or their token never take a queue slot: admission, then the caller's token and role.
 // Then the call's ticket is bound to its caller (the token, or the connection when tokens are
 // off) and holds the request's memory until the call is done.
+// The request's share of a call's reservation: its serialized size, about as much again for
+// the parsed objects. Held until gRPC is done with the call, whatever the outcome.
+std::size_t request_reservation(const google::protobuf::Message& request) {
+  return 2 * request.ByteSizeLong();
+}
+
 grpc::Status admit(ServerState& state, const char* method, const InFlight& in_flight,
                    grpc::CallbackServerContext* context, const google::protobuf::Message& request,
                    CallLog& log, Admission::Ticket& ticket) {
@@ -177,8 +183,7 @@ grpc::Status admit(ServerState& state, const char* method, const InFlight& in_fl
   state.admission.open(ticket, state.tokens.enabled() ? identity.token_id : context->peer());
   if (!identity.role.empty()) log.identify(std::move(identity));
   try {
-    // The parsed request: its serialized size, about as much again for the objects.
-    ticket.reserve(2 * request.ByteSizeLong(),
+    ticket.reserve(request_reservation(request),
                    [method] { return std::string(method) + "'s request"; });
   } catch (...) {
     return status_from_current_exception();
@@ -236,6 +241,7 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
 
   template <typename Work>
   void run(RunOn where, const google::protobuf::Message& request, Work work) {
+    request_bytes_ = request_reservation(request);
     if (grpc::Status refused = admit(state_, method_, in_flight_, context_, request, log_, ticket_);
         !refused.ok()) {
       finish(refused);
@@ -270,6 +276,8 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
   // OnDone the reply waits for the client to take it, and counts as unsent.
   void finish(const grpc::Status& unbounded) {
     const grpc::Status status = bounded(unbounded);
+    // Before the log line, so that whoever sees the call ended sees its memory given back.
+    if (!status.ok()) ticket_.shrink_to(request_bytes_);
     log_.write(status);
     state_.unsent.add(unsent_, context_);
     Finish(status);
@@ -281,6 +289,7 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
   grpc::CallbackServerContext* context_;
   CallLog log_;
   Admission::Ticket ticket_;  // released when the reactor is deleted, after the reply is sent
+  std::size_t request_bytes_ = 0;
   UnsentReplies::Entry unsent_;
   std::atomic<bool> cancel_{false};
 };
@@ -397,6 +406,7 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
     if (action == kWrite) {
       StartWrite(&out_);
     } else if (action == kFinish) {
+      if (!status.ok()) ticket_.shrink_to(request_reservation(*request_));
       log_.write(status);
       state_.unsent.add(unsent_, context_);
       Finish(status);  // the last use of this object
