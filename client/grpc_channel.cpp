@@ -112,4 +112,21 @@ std::string prepare_call(const Connection& c, grpc::ClientContext& context) {
   return id;
 }
 
+std::string connection_hint(const Connection& c, const grpc::Status& status) {
+  if (status.error_code() != grpc::StatusCode::UNAVAILABLE) return {};
+  const std::string& message = status.error_message();
+  if (!c.tls && message.find("Socket closed") != std::string::npos) {
+    return "; hint: the server at " + c.server +
+           " closed the connection, as a TLS server does to a plain-text client: if it uses "
+           "TLS, add --tls (with --tls-ca for a private CA)";
+  }
+  if (c.tls && (message.find("andshake") != std::string::npos ||
+                message.find("WRONG_VERSION_NUMBER") != std::string::npos)) {
+    return "; hint: the TLS handshake with " + c.server +
+           " failed: if the server does not use TLS, drop --tls; otherwise check --tls-ca and "
+           "--tls-server-name against its certificate";
+  }
+  return {};
+}
+
 }  // namespace safetymap::client

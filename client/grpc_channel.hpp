@@ -35,6 +35,11 @@ std::shared_ptr<grpc::Channel> make_channel(const Connection& connection);
 /// x-request-id; returns the id sent.
 std::string prepare_call(const Connection& connection, grpc::ClientContext& context);
 
+/// For a call that failed on the connection rather than in the server: a hint at the likely
+/// cause, as "; hint: ..." (a plain-text client at a TLS server sees only "Socket closed"; a TLS
+/// client at a plain-text server sees a handshake failure). Empty otherwise.
+std::string connection_hint(const Connection& connection, const grpc::Status& status);
+
 /// A fresh request id: 32 random hex digits.
 std::string new_request_id();
 

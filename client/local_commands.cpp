@@ -3,12 +3,13 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
-#include <iomanip>
 #include <iostream>
 #include <limits>
 #include <sstream>
 
 #include "client/cli_args.hpp"
+#include "client/progress_bar.hpp"
+#include "client/query_output.hpp"
 #include "client/result_json.hpp"
 #include "client/shared_flags.hpp"
 #include "client/text_table.hpp"
@@ -144,7 +145,7 @@ engine::QueryRequest query_request(const Args& args) {
   engine::QueryRequest request;
   request.u = vec3(args, "u", Vec3::UnitX());
   if (args.has("axis")) request.axis = vec3(args, "axis", Vec3::UnitZ());
-  if (const auto method = args.get("method")) request.method = parse_update_method(*method);
+  request.method = query_method_from(args);
   request.payload = payload_from(args);
   request.points = points_from(args);
   return request;
@@ -161,17 +162,12 @@ int query(const Args& args, std::ostream& out, std::ostream& err) {
   }
   Workspace ws(model);
   VelocitySolver solver;
-  for (const VecX& q : configurations_from(args, model.dof())) {
-    const engine::QueryResult result = engine::query(model, ws, solver, q, request);
-    if (args.has("json")) {
-      out << query_json(q, request, result) << "\n";
-    } else {
-      out << "reflected mass at tip (kg): " << result.tip_mass.mass_kg
-          << "  max velocity omega_zero / omega_free (m/s): "
-          << result.tip.modes.omega_zero.velocity_mps << " / "
-          << result.tip.modes.omega_free.velocity_mps << "\n";
-    }
+  const std::vector<VecX> qs = configurations_from(args, model.dof());
+  QueryOutput output(out, output_format_from(args), request, qs.size());
+  for (std::size_t i = 0; i < qs.size(); ++i) {
+    output.add(i, qs[i], engine::query(model, ws, solver, qs[i], request));
   }
+  output.finish();
   return 0;
 }
 
@@ -181,6 +177,8 @@ const std::vector<FlagSpec>& query_flags() {
           {"u", true, false, "motion direction x,y,z (base axes), required"},
           {"axis", true, false, "x,y,z: unit axis for omega_axis (base axes)"},
           {"method", true, false, "exact (default), schur, rotation_locked or point_mass"},
+          {"csv", false, false,
+           "CSV: a record per configuration and point (index, point, figures)"},
       },
       payload_flags()));
   return flags;
@@ -200,13 +198,16 @@ const std::vector<FlagSpec>& output_flags() {
 }
 
 std::vector<FlagSpec> map_build_flags() {
-  return concat(with(concat(map_param_flags(),
-                            {
-                                {"side", true, false, "alias of --cuboid-side"},
-                                {"bounds", true, false,
-                                 "xmin,ymin,zmin,xmax,ymax,zmax: alias of --bounds-min with --bounds-max"},
-                            })),
-                output_flags());
+  return concat(
+      with(concat(map_param_flags(),
+                  {
+                      {"side", true, false, "alias of --cuboid-side"},
+                      {"bounds", true, false,
+                       "xmin,ymin,zmin,xmax,ymax,zmax: alias of --bounds-min with --bounds-max"},
+                      {"no-progress", false, false,
+                       "no progress bar (one is drawn on stderr only on a terminal)"},
+                  })),
+      output_flags());
 }
 
 std::vector<FlagSpec> payload_map_flags() {
@@ -232,8 +233,7 @@ std::int64_t map_id_flag(const Args& args) {
 }
 
 exporting::Format format_of(const Args& args) {
-  if (args.has("csv") && args.has("json")) throw UsageError("give at most one of --csv and --json");
-  return args.has("json") ? exporting::Format::kJson : exporting::Format::kCsv;
+  return output_format_from(args).json ? exporting::Format::kJson : exporting::Format::kCsv;
 }
 
 // Human output: a few columns of a table, aligned (TextTable: headers in full).
@@ -314,16 +314,15 @@ int build_map_command(const Args& args, std::ostream& out, std::ostream& err) {
   const BuildRefinement refine = refinement_from(args);
   BuildControl control;
   if (args.has("threads")) control.threads = int_flag(*args.get("threads"), "threads");
-  int shown = -1;  // phase * 1000 + percent last printed
-  control.progress = [&err, &shown](BuildPhase phase, double f) {
-    const int percent = static_cast<int>(100 * f), key = static_cast<int>(phase) * 1000 + percent;
-    if (key == shown) return;
-    shown = key;
-    err << "\r" << (phase == BuildPhase::kSampling ? "building map: " : "refining map: ")
-        << std::setw(3) << percent << " %" << std::flush;
-  };
+  ProgressBar bar(err, !args.has("no-progress"));
+  if (bar.drawing()) {
+    control.progress = [&bar](BuildPhase phase, double f) {
+      bar.draw(phase == BuildPhase::kSampling ? "building" : "refining", f);
+    };
+  }
   const engine::MapHandle handle = service.build_map(robot.record.id, params, control, refine);
-  err << "\rmap " << handle.record.id << " of robot '" << robot.record.name
+  bar.end_line();
+  err << "map " << handle.record.id << " of robot '" << robot.record.name
       << "': " << handle.map->size() << " samples in " << handle.map->cuboids.size() << " cuboids"
       << (handle.refinement
               ? ", " + std::to_string(handle.refinement->cells.size()) + " cells refined"
@@ -376,6 +375,37 @@ int payload_map_command(const Args& args, std::ostream& out, std::ostream& err) 
   emit(out, args, exporting::payload_table(*handle.map, result),
        {"cuboid_id", "direction_index", "point", "count", "reflected_mass_kg_median",
         "omega_free_mps_median", "lever_arm_mps_median"});
+  return 0;
+}
+
+// Every sample of a stored map, streamed row by row (millions of rows are never held as text).
+std::vector<FlagSpec> samples_flags() {
+  return {
+      {"db", true, false, "SQLite file holding robots and maps"},
+      {"map", true, false, "map id (see build-map)"},
+      {"csv", false, false, "CSV (the default)"},
+      {"json", false, false, "one JSON document: {\"table\", \"columns\", \"rows\"}"},
+      {"out", true, false, "file to write (default: stdout)"},
+  };
+}
+
+int samples_command(const Args& args, std::ostream& out, std::ostream& err) {
+  storage::SqliteStore store(args.required("db"));
+  engine::Service service(store);
+  const engine::MapHandle handle = service.get_map(map_id_flag(args));
+  const engine::Robot robot = service.robot(handle.record.robot_id);
+  const exporting::Table table = exporting::sample_table(*handle.map, robot.model.get());
+  if (const auto path = args.get("out")) {
+    std::ofstream file(*path, std::ios::binary);
+    if (!file) throw InvalidInput("--out: cannot write '" + *path + "'");
+    exporting::write(file, table, format_of(args));
+    file.close();
+    if (!file) throw InvalidInput("--out: writing '" + *path + "' failed");
+    err << "wrote " << table.rows << " rows (" << handle.map->size() << " samples x "
+        << handle.map->num_directions() << " directions) to " << *path << "\n";
+  } else {
+    exporting::write(out, table, format_of(args));
+  }
   return 0;
 }
 
@@ -539,6 +569,10 @@ const std::vector<LocalCommand>& local_commands() {
       {"build-map", "build (or fetch) a Safety Map in a SQLite file and print its cuboids",
        map_build_flags(), build_map_command},
       {"payload-map", "apply a payload to a stored map", payload_map_flags(), payload_map_command},
+      {"samples",
+       "every sample of a stored map: q, tip position, and per direction the reflected "
+       "mass, omega_zero and omega_free (CSV or JSON, streamed)",
+       samples_flags(), samples_command},
       {"plot", "draw a stored map (SVG): one cuboid, or the grid projections", plot_flags(),
        plot_command},
       {"minimize-mass", "lowest reflected mass over the self-motion of a redundant arm",

@@ -11,6 +11,8 @@
 #include <google/protobuf/util/json_util.h>
 
 #include "client/grpc_channel.hpp"
+#include "client/progress_bar.hpp"
+#include "client/query_output.hpp"
 #include "client/result_json.hpp"
 #include "client/shared_flags.hpp"
 #include "client/text_table.hpp"
@@ -31,15 +33,17 @@ namespace health = ::grpc::health::v1;
 
 // A failed call: printed as "<CODE>: <server message> (request id <id>)"; the id is the
 // x-request-id of the call, which the server's log line shows too.
+// A hint where the failure is the connection's rather than the call's, e.g. "; hint: ...".
 class RpcError : public std::runtime_error {
  public:
-  RpcError(const grpc::Status& status, const std::string& request_id)
+  RpcError(const grpc::Status& status, const std::string& request_id, const Connection& c)
       : std::runtime_error(std::string(server::status_code_name(status.error_code())) + ": " +
-                           status.error_message() + " (request id " + request_id + ")") {}
+                           status.error_message() + " (request id " + request_id + ")" +
+                           connection_hint(c, status)) {}
 };
 
-void check(const grpc::Status& status, const std::string& request_id) {
-  if (!status.ok()) throw RpcError(status, request_id);
+void check(const grpc::Status& status, const std::string& request_id, const Connection& c) {
+  if (!status.ok()) throw RpcError(status, request_id, c);
 }
 
 constexpr double kDefaultDeadlineS = 30.0;  // every command but build-map
@@ -76,17 +80,6 @@ std::string direction_label(const pb::Vec3& v, bool full) {
     }
   }
   return vec_text(v, full);
-}
-
-struct Output {
-  bool json = false;
-  bool csv = false;
-};
-
-Output output_from(const Args& args) {
-  Output o{args.has("json"), args.has("csv")};
-  if (o.json && o.csv) throw UsageError("give at most one of --json and --csv");
-  return o;
 }
 
 // ---- flags -------------------------------------------------------------------------------
@@ -158,7 +151,7 @@ void robot_row(Table& t, const pb::Robot& r) {
 }
 
 int robots(const Args& args, std::ostream& out) {
-  const Output o = output_from(args);
+  const OutputFormat o = output_format_from(args);
   const Connection c = connection_from(args, kDefaultDeadlineS);
   auto s = stub(c);
   grpc::ClientContext context;
@@ -167,7 +160,7 @@ int robots(const Args& args, std::ostream& out) {
     pb::GetRobotRequest request;
     request.set_robot(*name);
     pb::GetRobotResponse response;
-    check(s->GetRobot(&context, request, &response), request_id);
+    check(s->GetRobot(&context, request, &response), request_id, c);
     if (o.json) {
       out << proto_json(response) << "\n";
       return 0;
@@ -198,7 +191,7 @@ int robots(const Args& args, std::ostream& out) {
     return 0;
   }
   pb::ListRobotsResponse response;
-  check(s->ListRobots(&context, pb::ListRobotsRequest(), &response), request_id);
+  check(s->ListRobots(&context, pb::ListRobotsRequest(), &response), request_id, c);
   if (o.json) {
     for (const pb::Robot& r : response.robots()) out << proto_json(r) << "\n";
     return 0;
@@ -216,7 +209,7 @@ std::pair<std::string, double> joint_value(const std::string& text, const std::s
 }
 
 int register_robot(const Args& args, std::ostream& out, std::ostream& err) {
-  const Output o = output_from(args);
+  const OutputFormat o = output_format_from(args);
   const Connection c = connection_from(args, kDefaultDeadlineS);
   pb::RegisterRobotRequest request;
   const std::string path = args.required("urdf");
@@ -251,7 +244,7 @@ int register_robot(const Args& args, std::ostream& out, std::ostream& err) {
   grpc::ClientContext context;
   const std::string request_id = prepare_call(c, context);
   pb::RegisterRobotResponse response;
-  check(stub(c)->RegisterRobot(&context, request, &response), request_id);
+  check(stub(c)->RegisterRobot(&context, request, &response), request_id, c);
   print_warnings(response.robot().warnings(), err);
   const pb::Robot& r = response.robot();
   if (o.json) {
@@ -264,14 +257,14 @@ int register_robot(const Args& args, std::ostream& out, std::ostream& err) {
 }
 
 int delete_robot(const Args& args, std::ostream& out) {
-  const Output o = output_from(args);
+  const OutputFormat o = output_format_from(args);
   const Connection c = connection_from(args, kDefaultDeadlineS);
   pb::DeleteRobotRequest request;
   request.set_robot(args.required("robot"));
   grpc::ClientContext context;
   const std::string request_id = prepare_call(c, context);
   pb::DeleteRobotResponse response;
-  check(stub(c)->DeleteRobot(&context, request, &response), request_id);
+  check(stub(c)->DeleteRobot(&context, request, &response), request_id, c);
   if (o.json) {
     out << proto_json(response) << "\n";
   } else {
@@ -282,44 +275,28 @@ int delete_robot(const Args& args, std::ostream& out) {
 
 // ---- build-map, map, payload -------------------------------------------------------------
 
-void progress_bar(std::ostream& err, pb::BuildPhase phase, double fraction, double elapsed_s) {
-  constexpr int kWidth = 30;
-  const int filled = static_cast<int>(std::lround(fraction * kWidth));
-  char line[96];
-  std::snprintf(line, sizeof(line), "\r%s [%s%s] %3d%%  %.1f s",
-                phase == pb::BUILD_PHASE_REFINING ? "refining" : "building",
-                std::string(static_cast<std::size_t>(filled), '#').c_str(),
-                std::string(static_cast<std::size_t>(kWidth - filled), '.').c_str(),
-                static_cast<int>(std::lround(fraction * 100)), elapsed_s);
-  err << line << std::flush;
-}
-
 int build_map(const Args& args, std::ostream& out, std::ostream& err) {
-  const Output o = output_from(args);
+  const OutputFormat o = output_format_from(args);
   const Connection c = connection_from(args, std::nullopt);
   pb::BuildMapRequest request;
   request.set_robot(args.required("robot"));
   *request.mutable_params() = map_params(args);
   request.set_threads(static_cast<std::int32_t>(integer(args, "threads", 0, 0, kMaxInt32)));
-  const bool show = !args.has("no-progress");
+  ProgressBar bar(err, !args.has("no-progress"));
   grpc::ClientContext context;
   const std::string request_id = prepare_call(c, context);
   auto reader = stub(c)->BuildMap(&context, request);
   pb::BuildMapResponse message;
   std::optional<pb::BuildResult> result;
-  bool drew = false, refining = false;
   while (reader->Read(&message)) {
-    if (message.has_progress() && show) {
-      if (drew && message.progress().phase() == pb::BUILD_PHASE_REFINING && !refining) err << "\n";
-      refining = message.progress().phase() == pb::BUILD_PHASE_REFINING;
-      progress_bar(err, message.progress().phase(), message.progress().fraction(),
-                   message.progress().elapsed_s());
-      drew = true;
+    if (message.has_progress()) {
+      bar.draw(message.progress().phase() == pb::BUILD_PHASE_REFINING ? "refining" : "building",
+               message.progress().fraction());
     }
     if (message.has_result()) result = message.result();
   }
-  if (drew) err << "\n";
-  check(reader->Finish(), request_id);
+  bar.end_line();
+  check(reader->Finish(), request_id, c);
   if (!result) throw std::runtime_error("the server ended the stream without a result");
   if (o.json) {
     out << proto_json(*result) << "\n";
@@ -379,14 +356,14 @@ void add_selection(const Args& args, Request& request) {
 }
 
 int map(const Args& args, std::ostream& out) {
-  const Output o = output_from(args);
+  const OutputFormat o = output_format_from(args);
   const Connection c = connection_from(args, kDefaultDeadlineS);
   pb::GetMapRequest request;
   add_selection(args, request);
   grpc::ClientContext context;
   const std::string request_id = prepare_call(c, context);
   pb::GetMapResponse response;
-  check(stub(c)->GetMap(&context, request, &response), request_id);
+  check(stub(c)->GetMap(&context, request, &response), request_id, c);
   if (o.json) {
     out << proto_json(response) << "\n";
     return 0;
@@ -444,7 +421,7 @@ int map(const Args& args, std::ostream& out) {
 }
 
 int payload(const Args& args, std::ostream& out, std::ostream& err) {
-  const Output o = output_from(args);
+  const OutputFormat o = output_format_from(args);
   const Connection c = connection_from(args, kDefaultDeadlineS);
   pb::UpdatePayloadRequest request;
   add_selection(args, request);
@@ -460,7 +437,7 @@ int payload(const Args& args, std::ostream& out, std::ostream& err) {
   grpc::ClientContext context;
   const std::string request_id = prepare_call(c, context);
   pb::UpdatePayloadResponse response;
-  check(stub(c)->UpdatePayload(&context, request, &response), request_id);
+  check(stub(c)->UpdatePayload(&context, request, &response), request_id, c);
   print_warnings(response.warnings(), err);
   if (o.json) {
     out << proto_json(response) << "\n";
@@ -527,7 +504,7 @@ int plot(const Args& args, std::ostream& err) {
   {
     grpc::ClientContext context;
     const std::string request_id = prepare_call(c, context);
-    check(service->GetMap(&context, get, &map), request_id);
+    check(service->GetMap(&context, get, &map), request_id, c);
   }
   const pb::MapInfo& info = map.map();
   const pb::DirectionCell& cell = map.cuboids(0).directions(0);
@@ -538,7 +515,7 @@ int plot(const Args& args, std::ostream& err) {
   {
     grpc::ClientContext context;
     const std::string request_id = prepare_call(c, context);
-    check(service->GetRobot(&context, robot_request, &robot), request_id);
+    check(service->GetRobot(&context, robot_request, &robot), request_id, c);
   }
 
   exporting::CuboidFigure figure;
@@ -564,7 +541,7 @@ int plot(const Args& args, std::ostream& err) {
     pb::UpdatePayloadResponse response;
     grpc::ClientContext context;
     const std::string request_id = prepare_call(c, context);
-    check(service->UpdatePayload(&context, update, &response), request_id);
+    check(service->UpdatePayload(&context, update, &response), request_id, c);
     print_warnings(response.warnings(), err);
     for (const pb::PointFigures& point : response.cells(0).points()) {
       figure.payload_points.push_back(
@@ -623,11 +600,7 @@ int query(const Args& args, std::ostream& out, std::ostream& err) {
   engine::QueryRequest local;
   local.u = Vec3(*args.numbers("u", 3));
   if (const auto axis = args.numbers("axis", 3)) local.axis = Vec3(*axis);
-  if (const auto method = args.get("method")) local.method = parse_update_method(*method);
-  if (local.method == UpdateMethod::kFromScratch) {
-    throw UsageError("--method from_scratch is a test reference, not a query method; use exact, schur, "
-                     "rotation_locked or point_mass");
-  }
+  local.method = query_method_from(args);
   local.payload = payload_from(args);
   local.points = points_from(args);
   pb::QueryPointRequest request;
@@ -646,6 +619,8 @@ int query(const Args& args, std::ostream& out, std::ostream& err) {
 
   auto s = stub(c);
   const std::vector<std::vector<double>> qs = configurations(args);
+  const OutputFormat format = output_format_from(args);
+  QueryOutput output(out, format, local, qs.size());
   bool warned = false;
   for (std::size_t begin = 0; begin < qs.size(); begin += kQueryBatch) {
     request.clear_configurations();
@@ -655,21 +630,20 @@ int query(const Args& args, std::ostream& out, std::ostream& err) {
     grpc::ClientContext context;
     const std::string request_id = prepare_call(c, context);
     pb::QueryPointResponse response;
-    check(s->QueryPoint(&context, request, &response), request_id);
+    check(s->QueryPoint(&context, request, &response), request_id, c);
     if (!warned) print_warnings(response.warnings(), err);
     warned = true;
-    for (const pb::ConfigurationResult& r : response.results()) {
+    for (int k = 0; k < response.results_size(); ++k) {
+      const pb::ConfigurationResult& r = response.results(k);
       const auto& positions = r.joint_positions_rad();
       const VecX q = Eigen::Map<const VecX>(positions.data(), positions.size());
       const engine::QueryResult result = convert::from_proto(r);
-      if (args.has("json")) {
-        const std::string line = query_json(q, local, result);
-        out << (request.regions_size() ? with_safe_velocities(line, r) : line) << "\n";
+      if (format.json && request.regions_size()) {
+        out << with_safe_velocities(query_json(q, local, result), r) << "\n";
         continue;
       }
-      out << "reflected mass at tip (kg): " << result.tip_mass.mass_kg
-          << "  max velocity omega_zero / omega_free (m/s): " << result.tip.modes.omega_zero.velocity_mps
-          << " / " << result.tip.modes.omega_free.velocity_mps << "\n";
+      output.add(begin + static_cast<std::size_t>(k), q, result);
+      if (format.json || format.csv || qs.size() > 1) continue;
       auto safe = [&](const pb::PointResult& p) {
         for (const pb::SafeVelocity& v : p.safe_velocity()) {
           out << "  " << p.name() << " " << v.region() << ": "
@@ -682,6 +656,7 @@ int query(const Args& args, std::ostream& out, std::ostream& err) {
       for (const pb::PointResult& p : r.points()) safe(p);
     }
   }
+  output.finish();
   return 0;
 }
 
@@ -693,10 +668,11 @@ const std::vector<FlagSpec>& query_flags() {
               {"u", true, false, "motion direction x,y,z (base axes), required"},
               {"axis", true, false, "x,y,z: unit axis for omega_axis (base axes)"},
               {"method", true, false, "exact (default), schur, rotation_locked or point_mass"},
-              {"region", true, true, "ISO/TS 15066 body region for a safe velocity (adds key safe_velocity)"},
+              {"region", true, true,
+               "ISO/TS 15066 body region for a safe velocity (adds key safe_velocity)"},
               {"contact", true, false, "transient (default) or quasi_static"}},
              payload_flags()),
-      false);
+      true);
   return list;
 }
 
@@ -710,7 +686,7 @@ int health_check(const Args& args, std::ostream& out) {
   grpc::ClientContext context;
   const std::string request_id = prepare_call(c, context);
   health::HealthCheckResponse response;
-  check(s->Check(&context, request, &response), request_id);
+  check(s->Check(&context, request, &response), request_id, c);
   const std::string status = health::HealthCheckResponse::ServingStatus_Name(response.status());
   if (args.has("json")) {
     out << JsonWriter().begin_object().key("status").value(status).end_object().str() << "\n";
@@ -754,7 +730,8 @@ const std::vector<Command>& commands() {
       {"build-map", "build (or fetch) a robot's Safety Map, with a progress bar on stderr",
        flags(concat({{"robot", true, false, "robot name or id (required)"},
                      {"threads", true, false, "threads for this build (default: the server's)"},
-                     {"no-progress", false, false, "no progress bar"}},
+                     {"no-progress", false, false,
+                      "no progress bar (one is drawn on stderr only on a terminal)"}},
                     map_param_flags()),
              false),
        build_map},

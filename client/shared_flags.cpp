@@ -2,6 +2,9 @@
 
 #include <fstream>
 
+#include "core/common/error.hpp"
+#include "engine/query.hpp"
+
 namespace safetymap::client {
 
 const std::vector<FlagSpec>& payload_flags() {
@@ -59,11 +62,27 @@ std::vector<VecX> configurations_from(const Args& args, int dof) {
   return qs;
 }
 
+OutputFormat output_format_from(const Args& args) {
+  const OutputFormat format{args.has("json"), args.has("csv")};
+  if (format.json && format.csv) throw UsageError("give at most one of --json and --csv");
+  return format;
+}
+
 ContactType contact_from(const Args& args) {
   const std::string contact = args.get("contact").value_or("transient");
   if (contact == "transient") return ContactType::kTransient;
   if (contact == "quasi_static") return ContactType::kQuasiStatic;
   throw UsageError("--contact: '" + contact + "' must be transient or quasi_static");
+}
+
+UpdateMethod query_method_from(const Args& args) {
+  const std::optional<std::string> method = args.get("method");
+  if (!method) return UpdateMethod::kExact;
+  try {
+    return engine::parse_query_method(*method);
+  } catch (const InvalidInput& e) {
+    throw UsageError(std::string("--") + e.what());
+  }
 }
 
 const std::vector<FlagSpec>& map_param_flags() {

@@ -26,8 +26,17 @@ std::vector<PointOfInterest> points_from(const Args& args);
 /// Throws UsageError naming the flag, or the file and line.
 std::vector<VecX> configurations_from(const Args& args, int dof = 0);
 
+/// --json / --csv: at most one of them.
+struct OutputFormat {
+  bool json = false;
+  bool csv = false;
+};
+OutputFormat output_format_from(const Args& args);
+
 /// --contact transient (default) | quasi_static.
 ContactType contact_from(const Args& args);
+/// --method of a query (default exact): only the methods a query accepts.
+UpdateMethod query_method_from(const Args& args);
 
 /// --samples, --seed, --cuboid-side, --direction, --reference-point, --bounds-min/--bounds-max
 /// and the refinement flags: the parameters that identify a map.

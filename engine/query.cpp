@@ -1,8 +1,14 @@
 #include "engine/query.hpp"
 
 #include "core/common/error.hpp"
+#include "engine/names.hpp"
 
 namespace safetymap::engine {
+namespace {
+
+constexpr std::string_view kQueryMethods = "exact, schur, rotation_locked or point_mass";
+
+}  // namespace
 
 InspectResult inspect(const Model& model, Workspace& ws, const Eigen::Ref<const VecX>& q,
                       const Vec3& p_EP, const std::optional<Vec3>& u) {
@@ -23,6 +29,19 @@ InspectResult inspect(const Model& model, Workspace& ws, const Eigen::Ref<const 
   return out;
 }
 
+UpdateMethod parse_query_method(std::string_view name) {
+  for (const UpdateMethod method : {UpdateMethod::kExact, UpdateMethod::kSchur,
+                                    UpdateMethod::kRotationLocked, UpdateMethod::kPointMass}) {
+    if (name == to_string(method)) return method;
+  }
+  if (name == to_string(UpdateMethod::kFromScratch)) {
+    throw InvalidInput("method 'from_scratch' is a test reference, not a query method; use " +
+                       std::string(kQueryMethods));
+  }
+  throw InvalidInput("method " + quoted_text(name.substr(0, 64)) + " is unknown; use " +
+                     std::string(kQueryMethods));
+}
+
 void validate_query(const Model& model, const QueryRequest& request) {
   model.check_velocity_limits();
   unit_direction(request.u, "u");
@@ -38,8 +57,8 @@ void validate_query(const Model& model, const QueryRequest& request) {
     }
   }
   if (request.method == UpdateMethod::kFromScratch) {
-    throw InvalidInput("method 'from_scratch' is a test reference, not a query method; use "
-                       "exact, schur, rotation_locked or point_mass");
+    throw InvalidInput("method 'from_scratch' is a test reference, not a query method; use " +
+                       std::string(kQueryMethods));
   }
   if ((request.method == UpdateMethod::kSchur || request.method == UpdateMethod::kRotationLocked) &&
       model.dof() < 6) {

@@ -46,6 +46,11 @@ struct QueryResult {
   std::vector<PointVelocities> points;
 };
 
+/// The methods a query accepts, as a user spells them: exact, schur, rotation_locked, point_mass.
+/// Throws InvalidInput naming the value and listing only these (from_scratch, the test
+/// reference, is refused with its reason).
+UpdateMethod parse_query_method(std::string_view name);
+
 /// Throws InvalidInput for a bad direction, axis, payload or configuration, or a robot without
 /// velocity limits; NotApplicable when the method does not apply here (e.g. schur with n < 6).
 void validate_query(const Model& model, const QueryRequest& request);

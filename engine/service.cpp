@@ -11,6 +11,7 @@
 
 #include "core/common/error.hpp"
 #include "core/common/json.hpp"
+#include "core/common/number_text.hpp"
 #include "core/safety_map/codec.hpp"
 #include "engine/map_params_json.hpp"
 #include "engine/names.hpp"
@@ -316,6 +317,33 @@ std::optional<MapHandle> Service::find_map(std::int64_t robot_id, const MapParam
   return handle;
 }
 
+MapHandle Service::require_map(std::int64_t robot_id, const MapParams& params,
+                               const BuildRefinement& refine) {
+  if (std::optional<MapHandle> handle = find_map(robot_id, params, refine)) return *handle;
+  const Robot r = robot(robot_id);
+  std::string message = "robot " + quoted_text(r.record.name) +
+                        " has no map with these parameters yet; build it with BuildMap";
+  std::vector<storage::MapRecord> maps = store_.list_maps(robot_id);
+  if (maps.empty()) throw NotApplicable(message + " (it has no maps)");
+  std::sort(maps.begin(), maps.end(), [](const auto& a, const auto& b) { return a.id > b.id; });
+  message += ", or select one of its " + std::to_string(maps.size()) +
+             (maps.size() == 1 ? " map" : " maps") + " by id (map_id; CLI: --map ID): ";
+  for (std::size_t i = 0; i < std::min(maps.size(), kListedMaps); ++i) {
+    const StoredMapParams stored = map_params_from_json(maps[i].params_json);
+    message += (i ? "; map " : "map ") + std::to_string(maps[i].id) + " (" +
+               std::to_string(stored.params.samples) + " samples, seed " +
+               std::to_string(stored.params.seed) + ", cuboid side " +
+               number_text(stored.params.cuboid_side_m) + " m, " +
+               std::to_string(stored.params.directions.size()) + " directions" +
+               (stored.refine.enabled ? ", refined" : "") + ")";
+  }
+  if (maps.size() > kListedMaps) {
+    message += "; and " + std::to_string(maps.size() - kListedMaps) +
+               " more (safetymap robots --robot NAME lists them)";
+  }
+  throw NotApplicable(message);
+}
+
 MapHandle Service::build_map(std::int64_t robot_id, const MapParams& params_in,
                              const BuildControl& control, const BuildRefinement& refine_in) {
   const Robot r = robot(robot_id);
@@ -324,8 +352,7 @@ MapHandle Service::build_map(std::int64_t robot_id, const MapParams& params_in,
   const std::string hash = params_hash(params, r.model->dof(), refine);
   if (const auto record = store_.find_map(robot_id, hash)) {
     MapHandle handle = get_map(record->id);
-    handle.existed = true;
-    if (control.progress) control.progress(BuildPhase::kSampling, 1.0);
+    handle.existed = true;  // no progress: nothing is built
     return handle;
   }
   store_.check_writable("put map");  // before computing a map that could not be stored

@@ -99,6 +99,11 @@ class Service {
   /// The map without building; nullopt when it was never built.
   std::optional<MapHandle> find_map(std::int64_t robot_id, const MapParams& params,
                                     const BuildRefinement& refine = {});
+  /// find_map, or NotApplicable naming the robot and listing the maps it does have (up to
+  /// kListedMaps, newest first) with their parameters and how to select one by id.
+  MapHandle require_map(std::int64_t robot_id, const MapParams& params,
+                        const BuildRefinement& refine = {});
+  static constexpr std::size_t kListedMaps = 8;
   MapHandle get_map(std::int64_t map_id);
   std::vector<storage::MapRecord> list_maps(std::optional<std::int64_t> robot_id) const;
 

@@ -246,12 +246,7 @@ engine::MapHandle Handlers::select_map(const pb::MapSelector& selector) {
       const MapParams params = from_proto(selector.lookup().params());
       const BuildRefinement refine = convert::refinement_from_proto(selector.lookup().params());
       check_map_limits(params);
-      auto handle = service_.find_map(robot.record.id, params, refine);
-      if (!handle) {
-        throw NotApplicable("robot '" + robot.record.name +
-                            "' has no map with these parameters yet; build it with BuildMap");
-      }
-      return *handle;
+      return service_.require_map(robot.record.id, params, refine);
     }
     case pb::MapSelector::SELECTOR_NOT_SET: break;
   }

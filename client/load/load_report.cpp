@@ -1,9 +1,9 @@
 #include "client/load/load_report.hpp"
 
-#include <cstdio>
 #include <vector>
 
 #include "core/common/json.hpp"
+#include "core/common/number_text.hpp"
 
 namespace safetymap::load {
 namespace {
@@ -18,15 +18,9 @@ double ms(std::uint64_t ns) {
   return 1e-6 * static_cast<double>(ns);
 }
 
-std::string fixed(double v, int digits) {
-  char buffer[48];
-  std::snprintf(buffer, sizeof(buffer), "%.*f", digits, v);
-  return buffer;
-}
-
 std::string mode_text(const LoadOptions& o) {
   if (o.rate) {
-    return "open loop, Poisson arrivals at " + fixed(*o.rate, 0) + " calls/s over " +
+    return "open loop, Poisson arrivals at " + fixed_text(*o.rate, 0) + " calls/s over " +
            std::to_string(o.connections) + " connection" + (o.connections > 1 ? "s" : "");
   }
   return "closed loop, " + std::to_string(o.connections) + " connection" +
@@ -117,8 +111,8 @@ std::string report_table(const LoadOptions& o, const RunResult& r) {
   std::string out =
       "safetymap-load " + o.server + ": " + workload_text(o) +
       (o.uses(Kind::kQuery) && o.batch > 1 ? " (batch " + std::to_string(o.batch) + ")" : "") +
-      ", " + mode_text(o) + "; " + fixed(r.measured_s, 2) + " s measured after " +
-      fixed(o.warmup_s, 1) + " s warm-up\n";
+      ", " + mode_text(o) + "; " + fixed_text(r.measured_s, 2) + " s measured after " +
+      fixed_text(o.warmup_s, 1) + " s warm-up\n";
   std::vector<std::vector<std::string>> rows = {
       {"kind", "calls", "calls/s", "p50_ms", "p90_ms", "p99_ms", "p99.9_ms", "max_ms", "errors"}};
   auto row = [&](const std::string& name, std::uint64_t calls, const LatencyHistogram& h,
@@ -126,9 +120,10 @@ std::string report_table(const LoadOptions& o, const RunResult& r) {
     std::uint64_t errors = calls;
     if (const auto ok = status.find("OK"); ok != status.end()) errors -= ok->second;
     std::vector<std::string> cells = {name, std::to_string(calls),
-                                      fixed(per_s(calls, r.measured_s), 0)};
-    for (const Percentile& p : kPercentiles) cells.push_back(fixed(ms(h.percentile_ns(p.q)), 3));
-    cells.push_back(fixed(ms(h.max_ns()), 3));
+                                      fixed_text(per_s(calls, r.measured_s), 0)};
+    for (const Percentile& p : kPercentiles)
+      cells.push_back(fixed_text(ms(h.percentile_ns(p.q)), 3));
+    cells.push_back(fixed_text(ms(h.max_ns()), 3));
     cells.push_back(std::to_string(errors));
     rows.push_back(std::move(cells));
   };
@@ -151,16 +146,16 @@ std::string report_table(const LoadOptions& o, const RunResult& r) {
   out += "\n";
   for (const auto& [code, message] : r.first_error) out += "first " + code + ": " + message + "\n";
   const double calls = static_cast<double>(std::max<std::uint64_t>(1, r.calls));
-  out += "cpu per call: client " + fixed(1e6 * r.client_cpu_s / calls, 1) + " us";
+  out += "cpu per call: client " + fixed_text(1e6 * r.client_cpu_s / calls, 1) + " us";
   if (r.server_cpu_s) {
-    out += ", server " + fixed(1e6 * *r.server_cpu_s / calls, 1) + " us";
+    out += ", server " + fixed_text(1e6 * *r.server_cpu_s / calls, 1) + " us";
   } else if (!r.server_cpu_error.empty()) {
     out += ", server unknown (" + r.server_cpu_error + ")";
   } else {
     out += " (server: give --metrics HOST:PORT or --server-pid PID)";
   }
   out += "\nlatency percentiles are within " +
-         fixed(100 * LatencyHistogram::kRelativeResolution, 1) + " % above the true value" +
+         fixed_text(100 * LatencyHistogram::kRelativeResolution, 1) + " % above the true value" +
          (o.rate ? ", counted from each call's scheduled time" : "") + "\n";
   return out;
 }

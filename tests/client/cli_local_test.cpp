@@ -6,6 +6,7 @@
 #include <unistd.h>
 #include <cstdio>
 #include <fstream>
+#include <sstream>
 #include <string>
 #include <tuple>
 #include <vector>
@@ -53,6 +54,41 @@ TEST(CliLocal, QFileGivesOneLinePerConfiguration) {
   const CliRun r = run("local inspect --robot puma560 --q-file " + path + " --json");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 3);
+}
+
+// A batch for people: one table, a row per configuration and point, with the configuration's
+// index; --csv the same records in full precision, equal to the JSON figures.
+TEST(CliLocal, BatchQueryIsATableWithTheConfigurationIndex) {
+  const std::string path = ::testing::TempDir() + "cli_local_batch_" + std::to_string(getpid());
+  std::ofstream(path) << "0.1,0.5,-0.5,0.2,0.3,0.4\n0,0.2,0.1,0,0.4,0\n0.3,0.8,-1.2,0.4,0.9,0.2\n";
+  const std::string query = "local query --robot puma560 --u 1,0,0 --q-file " + path +
+                            " --payload-mass 2 --poi tool=0,0,0.1";
+  CliRun r = run(query);
+  ASSERT_EQ(r.status, 0) << r.err;
+  std::vector<std::string> lines;
+  {
+    std::istringstream in(r.out);
+    for (std::string line; std::getline(in, line);) lines.push_back(line);
+  }
+  ASSERT_EQ(lines.size(), 1u + 3u * 2u);
+  EXPECT_EQ(lines[0], "index  point  reflected_mass_kg  omega_zero_mps  omega_free_mps");
+  EXPECT_THAT(lines[1], StartsWith("0      tip    "));
+  EXPECT_THAT(lines[2], StartsWith("0      tool   "));
+  EXPECT_THAT(lines[5], StartsWith("2      tip    "));
+  r = run(query + " --csv");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, StartsWith("index,point,reflected_mass_kg,omega_zero_mps,omega_free_mps\r\n"));
+  const CliRun json = run(query + " --json");
+  ASSERT_EQ(json.status, 0) << json.err;
+  // The third configuration's tip mass, in both: the CSV cell is the JSON number's text.
+  const std::string third = json.out.substr(json.out.rfind("{\"q\""));
+  const std::string key = "\"reflected_mass_kg\":";
+  const std::string mass = third.substr(third.find(key) + key.size());
+  EXPECT_THAT(r.out, HasSubstr("\r\n2,tip," + mass.substr(0, mass.find(',')) + ","));
+  // One configuration keeps its sentence.
+  r = run("local query --robot puma560 --u 1,0,0 --q 0.1,0.5,-0.5,0.2,0.3,0.4");
+  EXPECT_THAT(r.out, StartsWith("reflected mass at tip (kg): "));
+  std::remove(path.c_str());
 }
 
 TEST(CliLocal, UnreachableDirectionIsNull) {
@@ -106,7 +142,12 @@ TEST(CliLocal, ErrorsNameTheInput) {
   r = run("local query --robot puma560 --q 0,0,0,0,0,0 --u 1,0,0 --payload-mass -1");
   EXPECT_THAT(r.err, HasSubstr("payload.mass_kg = -1 must be positive and finite"));
   r = run("local query --robot puma560 --q 0,0,0,0,0,0 --u 1,0,0 --method magic");
-  EXPECT_THAT(r.err, HasSubstr("method 'magic' is unknown"));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("--method 'magic' is unknown; use exact, schur, rotation_locked or "
+                               "point_mass\n"));  // only what a query accepts
+  r = run("local query --robot puma560 --q 0,0,0,0,0,0 --u 1,0,0 --method from_scratch");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("--method 'from_scratch' is a test reference, not a query method"));
   r = run("local inspect --robot puma560 --q 0,0,0,0,0,0 --frobnicate 1");
   EXPECT_EQ(r.status, 2);
   EXPECT_THAT(r.err, HasSubstr("unknown flag --frobnicate"));

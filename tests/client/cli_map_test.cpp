@@ -10,6 +10,7 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "tests/support/cli_run.hpp"
 
@@ -54,6 +55,90 @@ TEST_F(CliMap, TableHeadersAreNeverCutOff) {
   EXPECT_EQ(r.out.substr(0, 10), "cuboid_id,");
   EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'),
             std::count(r.out.begin(), r.out.end(), '\r'));
+}
+
+// The progress bar: on a terminal only (a pseudo-terminal from util-linux `script`), never as
+// carriage-return frames in a pipe or log, and not for a map that is already stored.
+TEST_F(CliMap, ProgressBarDrawsOnlyOnATerminalAndOnlyForABuild) {
+  const std::string build = "local build-map --robot puma560 --samples 4000 --db " + db_;
+  CliRun r = safetymap::testing::run_cli_on_terminal(build);
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("\rbuilding ["));
+  EXPECT_THAT(r.err, HasSubstr("100%"));
+  EXPECT_THAT(r.err, HasSubstr("(built and stored)"));
+  r = safetymap::testing::run_cli_on_terminal(build);
+  EXPECT_THAT(r.err, HasSubstr("(already stored)"));
+  EXPECT_THAT(r.err, ::testing::Not(HasSubstr("building [")));
+  // Into a pipe, as in a log: no frames at all, only the summary line.
+  std::filesystem::remove(db_);
+  r = run(build);
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err.find('\r'), std::string::npos) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("(built and stored)"));
+  // --no-progress on a terminal: no bar either.
+  std::filesystem::remove(db_);
+  r = safetymap::testing::run_cli_on_terminal(build + " --no-progress");
+  EXPECT_THAT(r.err, HasSubstr("(built and stored)"));
+  EXPECT_THAT(r.err, ::testing::Not(HasSubstr("building [")));
+}
+
+// Every sample of a stored map, as CSV and JSON; one row checked against `local query` at the
+// same configuration and direction (an independent path through the engine): the map stores
+// the same reflected mass and velocities, to 1e-12 relative.
+TEST_F(CliMap, SamplesExportEveryRowAndAgreeWithAQuery) {
+  CliRun r = run("local build-map --robot puma560 --samples 200 --db " + db_);
+  ASSERT_EQ(r.status, 0) << r.err;
+  r = run("local samples --db " + db_ + " --map 1");
+  ASSERT_EQ(r.status, 0) << r.err;
+  std::istringstream lines(r.out);
+  std::string header, row;
+  std::getline(lines, header);
+  EXPECT_EQ(header,
+            "sample,cuboid_id,q0_rad,q1_rad,q2_rad,q3_rad,q4_rad,q5_rad,tip_x_m,tip_y_m,tip_z_m,"
+            "direction_index,direction_x,direction_y,direction_z,reflected_mass_kg,"
+            "omega_zero_mps,omega_free_mps\r");
+  std::vector<std::string> rows;
+  while (std::getline(lines, row)) rows.push_back(row);
+  ASSERT_EQ(rows.size(), 200u * 6u);  // every sample x every direction
+  // Row 7 * 6 + 3: sample 7, direction 3 (-y).
+  std::vector<std::string> cells;
+  {
+    std::istringstream fields(rows[7 * 6 + 3]);
+    std::string cell;
+    while (std::getline(fields, cell, ',')) cells.push_back(cell);
+  }
+  ASSERT_EQ(cells.size(), 18u);
+  EXPECT_EQ(cells[0], "7");
+  EXPECT_EQ(cells[11], "3");
+  const std::string q =
+      cells[2] + "," + cells[3] + "," + cells[4] + "," + cells[5] + "," + cells[6] + "," + cells[7];
+  const std::string u = cells[12] + "," + cells[13] + "," + cells[14];
+  CliRun query = run("local query --robot puma560 --json --q " + q + " --u " + u);
+  ASSERT_EQ(query.status, 0) << query.err;
+  const auto number_after = [&](const std::string& key) {
+    const std::size_t at = query.out.find("\"" + key + "\":");
+    EXPECT_NE(at, std::string::npos) << key;
+    return std::stod(query.out.substr(at + key.size() + 3));
+  };
+  const double mass = std::stod(cells[15]), omega_zero = std::stod(cells[16]),
+               omega_free = std::stod(cells[17]);
+  EXPECT_NEAR(mass, number_after("reflected_mass_kg"), 1e-12 * mass);
+  EXPECT_NEAR(omega_zero, number_after("omega_zero"), 1e-12 * omega_zero);
+  EXPECT_NEAR(omega_free, number_after("omega_free"), 1e-12 * omega_free);
+  // JSON, into a file.
+  const std::string path = db_ + ".samples.json";
+  r = run("local samples --db " + db_ + " --map 1 --json --out " + path);
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("wrote 1200 rows (200 samples x 6 directions) to " + path));
+  std::ifstream in(path);
+  const std::string json((std::istreambuf_iterator<char>(in)), {});
+  EXPECT_THAT(json, ::testing::StartsWith("{\"table\":\"samples\",\n\"columns\":[\"sample\","));
+  EXPECT_EQ(std::count(json.begin(), json.end(), '\n'),
+            1200 + 4);  // rows, 3 framing lines, the end
+  std::filesystem::remove(path);
+  r = run("local samples --db " + db_ + " --map 9");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("map 9"));
 }
 
 // Integer flags: one strict parser; a 64-bit seed is taken exactly (no double on the way).
@@ -114,7 +199,6 @@ TEST_F(CliMap, RefinedBuildAddsRefinedColumnsAndIsItsOwnMap) {
       "local build-map --robot puma560 --db " + db_ + " --samples 800 --direction 0,0,1 ";
   CliRun r = run(base + "--refine 2 --refine-starts 1 --region chest --csv");
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_THAT(r.err, HasSubstr("refining map: 100 %"));
   EXPECT_THAT(r.err, HasSubstr("map 1 of robot 'puma560': 800 samples in "));
   EXPECT_THAT(r.err, HasSubstr(" cuboids, 1 cells refined (built and stored)"));
   EXPECT_THAT(r.out, HasSubstr(",omega_free_mps_max,refined,reflected_mass_kg_refined_min,"

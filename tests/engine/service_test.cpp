@@ -99,6 +99,45 @@ TEST(Service, RegistrationValidatesAndKeepsOverrides) {
   EXPECT_THROW(Service::parse_overrides_json("{\"j\":{\"spin\":1}}"), InvalidInput);
 }
 
+// A map looked up by parameters that no stored map has: the message lists what the robot has.
+TEST(Service, AMissingMapListsTheMapsTheRobotHas) {
+  storage::SqliteStore store(temp_db("service_missing_map"));
+  Service service(store);
+  service.register_shipped_robots();
+  const std::int64_t robot_id = service.robot("puma560").record.id;
+  const auto message = [&](const MapParams& params) {
+    try {
+      service.require_map(robot_id, params);
+    } catch (const NotApplicable& e) {
+      return std::string(e.what());
+    }
+    return std::string("found");
+  };
+  EXPECT_EQ(message(small_params(100)),
+            "robot 'puma560' has no map with these parameters yet; build it with BuildMap (it "
+            "has no maps)");
+  const std::int64_t first = service.build_map(robot_id, small_params(100)).record.id;
+  EXPECT_EQ(service.require_map(robot_id, small_params(100)).record.id, first);
+  MapParams other = small_params(101);
+  other.cuboid_side_m = 0.5;
+  other.directions.resize(2);
+  const std::int64_t second = service.build_map(robot_id, other).record.id;
+  EXPECT_EQ(message(small_params(102)),
+            "robot 'puma560' has no map with these parameters yet; build it with BuildMap, or "
+            "select one of its 2 maps by id (map_id; CLI: --map ID): map " +
+                std::to_string(second) +
+                " (101 samples, seed 5, cuboid side 0.5 m, 2 directions); map " +
+                std::to_string(first) + " (100 samples, seed 5, cuboid side 0.25 m, 6 directions)");
+  // Past kListedMaps, the rest are counted, not listed.
+  for (int i = 0; i < static_cast<int>(Service::kListedMaps); ++i) {
+    service.build_map(robot_id, small_params(110 + i));
+  }
+  const std::string many = message(small_params(102));
+  EXPECT_THAT(many, ::testing::HasSubstr("select one of its 10 maps by id"));
+  EXPECT_THAT(many, ::testing::EndsWith("; and 2 more (safetymap robots --robot NAME lists them)"));
+  EXPECT_THAT(many, ::testing::Not(::testing::HasSubstr("(100 samples")));  // oldest not listed
+}
+
 TEST(Service, BuildsOnceThenServesTheStoredMapBitForBit) {
   const std::string path = temp_db("service_map");
   std::int64_t map_id = 0, robot_id = 0;
@@ -113,8 +152,12 @@ TEST(Service, BuildsOnceThenServesTheStoredMapBitForBit) {
     EXPECT_EQ(built.record.sample_count, 1500);
     map_id = built.record.id;
     encoded = encode_samples(*built.map);
-    const MapHandle again = service.build_map(robot_id, small_params());
+    BuildControl control;
+    int progress_calls = 0;
+    control.progress = [&](BuildPhase, double) { ++progress_calls; };
+    const MapHandle again = service.build_map(robot_id, small_params(), control);
     EXPECT_TRUE(again.existed);
+    EXPECT_EQ(progress_calls, 0);  // nothing was built
     EXPECT_EQ(again.record.id, map_id);
     EXPECT_EQ(service.list_maps(robot_id).size(), 1u);
     ASSERT_TRUE(service.find_map(robot_id, small_params()).has_value());

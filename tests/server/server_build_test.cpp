@@ -61,16 +61,14 @@ TEST_F(Build, StreamsProgressThenTheResultAndAnswersFromTheStoreNext) {
   EXPECT_EQ(first.result.map().params().seed(), 3u);
   EXPECT_EQ(first.result.map().params().directions_size(), 6);
 
-  const auto start = Clock::now();
   const BuildRun second = build(*stub_, "puma560", params);
-  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
   ASSERT_TRUE(second.status.ok());
   EXPECT_TRUE(second.result.from_cache());
-  EXPECT_LE(second.messages.size(), 2u);
+  // A stored map is answered with its result alone: no progress for work that is not done.
+  ASSERT_EQ(second.messages.size(), 1u);
   EXPECT_TRUE(second.messages.back().has_result());
   EXPECT_EQ(second.result.map().map_id(), first.result.map().map_id());
   EXPECT_EQ(second.result.map().checksum(), first.result.map().checksum());
-  EXPECT_LT(seconds, 1.0);
 }
 
 TEST_F(Build, CancellingTheCallStopsTheBuildAndStoresNothing) {

@@ -87,12 +87,17 @@ TEST_F(Cli, RegisterHoldsAJointOffThePath) {
 }
 
 TEST_F(Cli, BuildMapShowsProgressThenMapAndPayload) {
-  CliRun r = cli("build-map --robot puma560 --samples 3000 --seed 5");
+  // The bar on a terminal; in a pipe (below) none.
+  CliRun r = run_cli_on_terminal("build-map --robot puma560 --samples 3000 --seed 5 --server " +
+                                 server_->address());
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_THAT(r.err, HasSubstr("building ["));
+  EXPECT_THAT(r.err, HasSubstr("\rbuilding ["));
   EXPECT_THAT(r.err, HasSubstr("100%"));
+  r = cli("build-map --robot puma560 --samples 3000 --seed 5");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err, "");  // a stored map: no progress
   EXPECT_THAT(r.out, HasSubstr(": 3000 samples in "));
-  EXPECT_THAT(r.out, HasSubstr("built in"));
+  EXPECT_THAT(r.out, HasSubstr("(from the store)"));
   r = cli("build-map --robot puma560 --samples 3000 --seed 5 --json --no-progress");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_THAT(r.out, HasSubstr("\"from_cache\":true"));
@@ -123,16 +128,21 @@ TEST_F(Cli, BuildMapShowsProgressThenMapAndPayload) {
   r = cli("map --robot puma560 --samples 3001");
   EXPECT_EQ(r.status, 1);
   EXPECT_THAT(r.err, HasSubstr("FAILED_PRECONDITION: robot 'puma560' has no map with these parameters yet"));
+  // ... and lists the maps it does have, with how to select one.
+  EXPECT_THAT(r.err, HasSubstr(" by id (map_id; CLI: --map ID): map "));
+  EXPECT_THAT(r.err, HasSubstr(" (3000 samples, seed 5, cuboid side 0.25 m, 6 directions)"));
 }
 
 TEST_F(Cli, RefinedBuildAndItsMapAsTableCsvAndJson) {
   const std::string map_flags =
       "--robot puma560 --samples 1500 --seed 9 --direction 1,0,0 --refine 3,0 --refine-starts 2";
-  CliRun r = cli("build-map " + map_flags);
+  CliRun r = run_cli_on_terminal("build-map " + map_flags + " --server " + server_->address());
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_THAT(r.err, HasSubstr("building ["));
+  EXPECT_THAT(r.err, HasSubstr("\rbuilding ["));
   EXPECT_THAT(r.err, HasSubstr("refining ["));
-  EXPECT_THAT(r.out, HasSubstr(" 1 directions, refined (built in"));
+  r = cli("build-map " + map_flags);
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr(" 1 directions, refined (from the store)"));
   r = cli("map " + map_flags + " --cuboid 0 --cuboid 1 --region chest --csv");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_THAT(

@@ -22,6 +22,7 @@
 
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "safetymap/v1/safetymap.grpc.pb.h"
+#include "tests/support/cli_run.hpp"
 
 namespace safetymap::testing {
 
@@ -30,7 +31,6 @@ namespace health = ::grpc::health::v1;
 using Clock = std::chrono::steady_clock;
 
 inline const std::string kServerBinary = std::string(SAFETYMAP_BINARY_DIR) + "/server/safetymapd";
-inline const std::string kCliBinary = std::string(SAFETYMAP_BINARY_DIR) + "/client/safetymap";
 
 /// A fresh directory under the test temp dir, removed at destruction.
 class TempDir {
@@ -195,29 +195,6 @@ class ServerProcess {
   bool exited_ = false;
   int exit_status_ = -1;
 };
-
-struct CliRun {
-  int status = -1;
-  std::string out;
-  std::string err;
-};
-
-/// Runs the safetymap CLI (or `binary`) with `args` (shell words), capturing stdout and stderr.
-inline CliRun run_cli(const std::string& args, const std::string& binary = kCliBinary) {
-  static std::atomic<int> counter{0};
-  const std::string err_path = ::testing::TempDir() + "cli_stderr_" + std::to_string(getpid()) + "_" +
-                               std::to_string(counter++) + ".txt";
-  const std::string command = binary + " " + args + " 2>" + err_path;
-  CliRun result;
-  FILE* pipe = popen(command.c_str(), "r");
-  char buffer[4096];
-  while (std::size_t n = fread(buffer, 1, sizeof(buffer), pipe)) result.out.append(buffer, n);
-  const int raw = pclose(pipe);
-  result.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-  result.err = read_text(err_path);
-  std::filesystem::remove(err_path);
-  return result;
-}
 
 /// The map parameters of the tests' small maps.
 inline pb::MapParameters small_map(std::int64_t samples = 2000, std::uint64_t seed = 1) {

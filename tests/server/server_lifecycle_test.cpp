@@ -270,7 +270,21 @@ TEST(Lifecycle, MutualTls) {
   EXPECT_EQ(r.status, 1);
   r = run_cli("health" + to);  // plaintext
   EXPECT_EQ(r.status, 1);
+  r = run_cli("robots" + to);  // plaintext: gRPC says only "Socket closed"; the CLI hints at TLS
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("UNAVAILABLE: "));
+  EXPECT_THAT(r.err, HasSubstr("; hint: the server at " + server.address() +
+                               " closed the connection, as a TLS server does to a plain-text "
+                               "client: if it uses TLS, add --tls"));
   EXPECT_THAT(server.log(), HasSubstr("tls=mutual"));
+  // And the other way round: TLS at a plain-text server.
+  TempDir plain_dir;
+  ServerProcess plain(plain_dir, plain_dir.file("plain.db"));
+  r = run_cli("robots --server " + plain.address() + " --deadline 5 --tls-ca " + d + "/ca.pem");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("; hint: the TLS handshake with " + plain.address() +
+                               " failed: if the server does not use TLS, drop --tls"))
+      << r.err;
 }
 
 }  // namespace
