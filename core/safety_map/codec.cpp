@@ -148,6 +148,37 @@ std::vector<std::string> encode_samples(const SafetyMap& map, int samples_per_bl
   return blocks;
 }
 
+namespace {
+
+// Room for every sample of `blocks` at once, from the counts in their headers (the decoding
+// checks each header and reports what is wrong), so that a large map is decoded without
+// regrowing its arrays.
+void reserve_samples(const std::vector<std::string>& blocks, SafetyMap& map) {
+  std::size_t total = 0;
+  for (const std::string& block : blocks) {
+    if (block.size() < 16 || std::memcmp(block.data(), "SMS1", 4) != 0) return;  // reported below
+    Reader header(block, "sample block");
+    header.u32();  // the tag
+    header.u32();  // joints
+    header.u32();  // directions
+    total += header.u32();
+  }
+  const std::size_t n = static_cast<std::size_t>(map.dof);
+  const std::size_t D = static_cast<std::size_t>(map.num_directions());
+  // Bounded by the bytes the blocks hold: a corrupt count cannot reserve more than they could.
+  std::size_t bytes = 0;
+  for (const std::string& block : blocks) bytes += block.size();
+  if (total > bytes / encoded_sample_bytes(map.dof, map.num_directions())) return;
+  map.q.reserve(total * n);
+  map.X.reserve(total);
+  map.X_WE.reserve(total);
+  map.reflected_mass_kg.reserve(total * D);
+  map.omega_zero_mps.reserve(total * D);
+  map.omega_free_mps.reserve(total * D);
+}
+
+}  // namespace
+
 void decode_samples(const std::vector<std::string>& blocks, SafetyMap& map) {
   const int n = map.dof;
   const int D = map.num_directions();
@@ -157,6 +188,7 @@ void decode_samples(const std::vector<std::string>& blocks, SafetyMap& map) {
   map.reflected_mass_kg.clear();
   map.omega_zero_mps.clear();
   map.omega_free_mps.clear();
+  reserve_samples(blocks, map);
   for (std::size_t b = 0; b < blocks.size(); ++b) {
     const std::string what = "sample block " + std::to_string(b);
     Reader r(blocks[b], what.c_str());
