@@ -411,6 +411,7 @@ int samples_command(const Args& args, std::ostream& out, std::ostream& err) {
 
 std::vector<FlagSpec> plot_flags() {
   std::vector<FlagSpec> flags = payload_map_flags();
+  std::erase_if(flags, [](const FlagSpec& f) { return f.name == "csv" || f.name == "json"; });
   flags.push_back({"out", true, false, "SVG file to write"});
   flags.push_back({"grid", false, false, "draw the cuboid grid projections instead"});
   flags.push_back({"figure", true, false,
