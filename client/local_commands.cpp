@@ -10,6 +10,7 @@
 #include "client/cli_args.hpp"
 #include "client/progress_bar.hpp"
 #include "client/query_output.hpp"
+#include "client/table_output.hpp"
 #include "client/result_json.hpp"
 #include "client/shared_flags.hpp"
 #include "client/text_table.hpp"
@@ -148,6 +149,7 @@ engine::QueryRequest query_request(const Args& args) {
   request.method = query_method_from(args);
   request.payload = payload_from(args);
   request.points = points_from(args);
+  request.iso = IsoOptions{args.all("region"), contact_from(args)};
   return request;
 }
 
@@ -179,6 +181,9 @@ const std::vector<FlagSpec>& query_flags() {
           {"method", true, false, "exact (default), schur, rotation_locked or point_mass"},
           {"csv", false, false,
            "CSV: a record per configuration and point (index, point, figures)"},
+          {"region", true, true,
+           "ISO/TS 15066 body region for a safe velocity (adds key safe_velocity)"},
+          {"contact", true, false, "transient (default) or quasi_static"},
       },
       payload_flags()));
   return flags;
@@ -395,16 +400,11 @@ int samples_command(const Args& args, std::ostream& out, std::ostream& err) {
   const engine::MapHandle handle = service.get_map(map_id_flag(args));
   const engine::Robot robot = service.robot(handle.record.robot_id);
   const exporting::Table table = exporting::sample_table(*handle.map, robot.model.get());
-  if (const auto path = args.get("out")) {
-    std::ofstream file(*path, std::ios::binary);
-    if (!file) throw InvalidInput("--out: cannot write '" + *path + "'");
-    exporting::write(file, table, format_of(args));
-    file.close();
-    if (!file) throw InvalidInput("--out: writing '" + *path + "' failed");
+  const std::optional<std::string> path = args.get("out");
+  write_table_output(out, table, format_of(args), path);
+  if (path) {
     err << "wrote " << table.rows << " rows (" << handle.map->size() << " samples x "
         << handle.map->num_directions() << " directions) to " << *path << "\n";
-  } else {
-    exporting::write(out, table, format_of(args));
   }
   return 0;
 }

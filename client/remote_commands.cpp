@@ -13,6 +13,7 @@
 #include "client/grpc_channel.hpp"
 #include "client/progress_bar.hpp"
 #include "client/query_output.hpp"
+#include "client/table_output.hpp"
 #include "client/result_json.hpp"
 #include "client/shared_flags.hpp"
 #include "client/text_table.hpp"
@@ -560,6 +561,84 @@ int plot(const Args& args, std::ostream& err) {
   return 0;
 }
 
+// ---- samples -----------------------------------------------------------------------------
+
+// Every sample of a stored map, streamed from ExportSamples into the same table as `local
+// samples` writes (the server names the columns); the rows are written as the blocks arrive.
+int samples(const Args& args, std::ostream& out, std::ostream& err) {
+  const OutputFormat o = output_format_from(args);
+  const Connection c = connection_from(args, std::nullopt);  // a long stream: no default deadline
+  pb::ExportSamplesRequest request;
+  map_selector(args, request.mutable_map());
+  request.set_samples_per_block(
+      static_cast<std::int32_t>(integer(args, "samples-per-block", 0, 0, 65536)));
+  grpc::ClientContext context;
+  const std::string request_id = prepare_call(c, context);
+  auto reader = stub(c)->ExportSamples(&context, request);
+  pb::ExportSamplesResponse message;
+  // A stream that ends early: the server's status, or the stream's own fault.
+  const auto ended = [&](const std::string& where) {
+    check(reader->Finish(), request_id, c);
+    throw std::runtime_error("the server ended the ExportSamples stream " + where);
+  };
+  if (!reader->Read(&message) || !message.has_header()) ended("without its header");
+  const pb::SampleHeader header = message.header();
+  const pb::MapInfo& map = header.map();
+  const std::int64_t D = map.params().directions_size();
+  const std::int64_t dof = header.columns_size() - 12;  // sample, cuboid_id, q.., 10 more
+  if (D < 1 || dof < 1) ended("with a header of " + std::to_string(header.columns_size()) + " columns");
+  exporting::Table table;
+  table.name = "samples";
+  table.columns.assign(header.columns().begin(), header.columns().end());
+  table.rows = map.sample_count() * D;
+  pb::SampleBlock block;
+  std::int64_t next_sample = 0;  // first sample of the next block
+  table.row = [&](std::int64_t i, std::vector<exporting::Value>& row) {
+    const std::int64_t k = i / D, d = i % D;
+    while (k >= next_sample) {
+      if (!reader->Read(&message) || !message.has_block()) {
+        ended("at sample " + std::to_string(next_sample) + " of " + std::to_string(map.sample_count()));
+      }
+      block = std::move(*message.mutable_block());
+      const std::int64_t n = block.count();
+      if (block.first_sample() != next_sample || n < 1 || block.cuboid_id_size() != n ||
+          block.joint_positions_rad_size() != n * dof || block.tip_position_m_size() != n * 3 ||
+          block.reflected_mass_kg_size() != n * D || block.omega_zero_mps_size() != n * D ||
+          block.omega_free_mps_size() != n * D) {
+        context.TryCancel();
+        ended("with a malformed block at sample " + std::to_string(next_sample));
+      }
+      next_sample += n;
+    }
+    const int s = static_cast<int>(k - block.first_sample());
+    const int at = static_cast<int>(s * D + d);
+    const pb::Vec3& u = map.params().directions(static_cast<int>(d));
+    row.emplace_back(k);
+    row.emplace_back(std::int64_t{block.cuboid_id(s)});
+    for (std::int64_t j = 0; j < dof; ++j) {
+      row.emplace_back(block.joint_positions_rad(static_cast<int>(s * dof + j)));
+    }
+    for (int j = 0; j < 3; ++j) row.emplace_back(block.tip_position_m(s * 3 + j));
+    row.emplace_back(d);
+    for (double v : {u.x(), u.y(), u.z()}) row.emplace_back(v);
+    row.emplace_back(block.reflected_mass_kg(at));
+    row.emplace_back(block.omega_zero_mps(at));
+    row.emplace_back(block.omega_free_mps(at));
+  };
+  const std::optional<std::string> path = args.get("out");
+  write_table_output(out, table, o.json ? exporting::Format::kJson : exporting::Format::kCsv, path);
+  if (reader->Read(&message)) {
+    context.TryCancel();
+    ended("with more samples than its map has");
+  }
+  check(reader->Finish(), request_id, c);
+  if (path) {
+    err << "wrote " << table.rows << " rows (" << map.sample_count() << " samples x " << D
+        << " directions) to " << *path << "\n";
+  }
+  return 0;
+}
+
 // ---- query -------------------------------------------------------------------------------
 
 std::vector<std::vector<double>> configurations(const Args& args) {
@@ -738,6 +817,17 @@ const std::vector<Command>& commands() {
       {"map", "show a stored map: cuboids, directions and ISO/TS 15066 figures",
        flags(concat(selection_flags(), map_param_flags()), true),
        [](const Args& a, std::ostream& o, std::ostream&) { return map(a, o); }},
+      {"samples",
+       "every sample of a stored map: q, tip position, and per direction the reflected mass, "
+       "omega_zero and omega_free (CSV or JSON, streamed)",
+       flags(concat({{"map", true, false, "map id (or --robot with the map's parameters)"},
+                     {"robot", true, false, "robot name or id, with the map parameter flags"},
+                     {"out", true, false, "file to write (default: stdout)"},
+                     {"samples-per-block", true, false,
+                      "samples per streamed message (default 4096, at most 65536)"}},
+                    map_param_flags()),
+             true),
+       [](const Args& a, std::ostream& o, std::ostream& e) { return samples(a, o, e); }},
       {"payload", "apply a payload to a stored map",
        flags(concat(concat(selection_flags(), map_param_flags()),
                     concat(payload_flags(), {{"velocities", false, false,

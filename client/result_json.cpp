@@ -96,6 +96,26 @@ std::string query_json(const Eigen::Ref<const VecX>& q, const engine::QueryReque
     json.end_array();
   }
   json.end_object();
+  if (!request.iso.regions.empty()) {
+    json.key("safe_velocity").begin_array();
+    const auto point = [&](const std::string& name, const engine::PointVelocities& v) {
+      for (const engine::RegionVelocity& r : v.regions) {
+        json.begin_object();
+        json.key("point").value(name);
+        json.key("region").value(r.region);
+        json.key("permitted").value(r.limit.permitted);
+        json.key("v_max_mps").value(r.limit.v_max_m_per_s);
+        json.key("allowed_velocity_mps").value(r.allowed_velocity_mps);
+        json.key("robot_faster").value(r.robot_faster);
+        json.end_object();
+      }
+    };
+    point("tip", result.tip);
+    for (std::size_t p = 0; p < result.points.size(); ++p) {
+      point(request.points[p].name, result.points[p]);
+    }
+    json.end_array();
+  }
   json.end_object();
   return json.str();
 }

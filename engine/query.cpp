@@ -1,5 +1,7 @@
 #include "engine/query.hpp"
 
+#include <algorithm>
+
 #include "core/common/error.hpp"
 #include "engine/names.hpp"
 
@@ -27,6 +29,18 @@ InspectResult inspect(const Model& model, Workspace& ws, const Eigen::Ref<const 
     out.reflected = reflected_mass(shift_pseudo_kinetic_energy(ws.X, ws.X_WE.R * p_EP), *unit);
   }
   return out;
+}
+
+void check_regions(const IsoOptions& iso) {
+  for (std::size_t i = 0; i < iso.regions.size(); ++i) {
+    body_region(iso.regions[i]);  // throws naming the value and listing the regions
+    for (std::size_t j = 0; j < i; ++j) {
+      if (iso.regions[j] == iso.regions[i]) {
+        throw InvalidInput("regions[" + std::to_string(i) + "] = '" + iso.regions[i] +
+                           "' repeats regions[" + std::to_string(j) + "]; give each region once");
+      }
+    }
+  }
 }
 
 UpdateMethod parse_query_method(std::string_view name) {
@@ -60,6 +74,7 @@ void validate_query(const Model& model, const QueryRequest& request) {
     throw InvalidInput("method 'from_scratch' is a test reference, not a query method; use " +
                        std::string(kQueryMethods));
   }
+  check_regions(request.iso);
   if ((request.method == UpdateMethod::kSchur || request.method == UpdateMethod::kRotationLocked) &&
       model.dof() < 6) {
     throw NotApplicable(std::string(to_string(request.method)) + " needs n >= 6 joints; '" +
@@ -85,6 +100,18 @@ PointVelocities velocities_at(VelocitySolver& solver, const Mat6X& J_WP, const V
   const VelocityResult& free_at_tip = tip_omega_free ? *tip_omega_free : out.modes.omega_free;
   out.lever_arm = unwrap(lever_arm(J_WP, free_at_tip, u));
   return out;
+}
+
+// The safe velocity of every region for the point's exact mass, against its omega_free.
+void compare_with_regions(const IsoOptions& iso, const ReflectedMass& mass, PointVelocities& v) {
+  v.regions.clear();
+  const double omega_free_mps = v.modes.omega_free.velocity_mps;
+  for (const std::string& region : iso.regions) {
+    RegionVelocity r{region, safe_velocity(mass.mass_kg, region, iso.contact), 0.0, false};
+    r.allowed_velocity_mps = std::min(omega_free_mps, r.limit.v_max_m_per_s);
+    r.robot_faster = omega_free_mps > r.limit.v_max_m_per_s;
+    v.regions.push_back(std::move(r));
+  }
 }
 
 }  // namespace
@@ -117,6 +144,10 @@ QueryResult query(const Model& model, Workspace& ws, VelocitySolver& solver,
         reflected_mass(shift_pseudo_kinetic_energy(X_star, ws.X_WE.R * poi.p_EP), u));
     point_jacobian(ws, poi.p_EP, J_WP);
     out.points.push_back(velocities_at(solver, J_WP, qd_max, u, axis, &out.tip.modes.omega_free));
+  }
+  compare_with_regions(request.iso, out.tip_mass, out.tip);
+  for (std::size_t p = 0; p < out.points.size(); ++p) {
+    compare_with_regions(request.iso, out.point_mass[p], out.points[p]);
   }
   return out;
 }

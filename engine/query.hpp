@@ -5,7 +5,9 @@
 #include <string>
 #include <vector>
 
+#include "core/biomech/iso_ts_15066.hpp"
 #include "core/payload/payload.hpp"
+#include "core/safety_map/payload_map.hpp"
 #include "core/velocity/velocity.hpp"
 
 namespace safetymap::engine {
@@ -25,6 +27,7 @@ InspectResult inspect(const Model& model, Workspace& ws, const Eigen::Ref<const 
                       const Vec3& p_EP, const std::optional<Vec3>& u);
 
 struct QueryRequest {
+  IsoOptions iso;                       // body regions for a safe velocity at every point
   std::optional<Payload> payload;       // its points of interest are ignored: use `points`
   std::vector<PointOfInterest> points;  // tip axes
   Vec3 u = Vec3::UnitX();               // motion direction, W axes (normalised here)
@@ -33,9 +36,18 @@ struct QueryRequest {
 };
 
 /// Every velocity figure at one point. lever_arm maps the tip's omega_free optimum to the point.
+/// The ISO/TS 15066 comparison of one point with one body region.
+struct RegionVelocity {
+  std::string region;
+  SafeVelocity limit;             // for the point's exact reflected mass along u
+  double allowed_velocity_mps;    // min(omega_free, v_max)
+  bool robot_faster;              // omega_free > v_max: the robot must slow down
+};
+
 struct PointVelocities {
   VelocityModes modes;
   VelocityResult lever_arm;
+  std::vector<RegionVelocity> regions;  // one per region of the request's iso, in its order
 };
 
 struct QueryResult {
@@ -50,6 +62,10 @@ struct QueryResult {
 /// Throws InvalidInput naming the value and listing only these (from_scratch, the test
 /// reference, is refused with its reason).
 UpdateMethod parse_query_method(std::string_view name);
+
+/// Throws InvalidInput for a region that is not an ISO/TS 15066 body region (listing them) or
+/// is given twice.
+void check_regions(const IsoOptions& iso);
 
 /// Throws InvalidInput for a bad direction, axis, payload or configuration, or a robot without
 /// velocity limits; NotApplicable when the method does not apply here (e.g. schur with n < 6).
