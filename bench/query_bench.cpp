@@ -13,7 +13,7 @@
 
 #include "bench/ratio_reporter.hpp"
 #include "engine/service.hpp"
-#include "server/convert.hpp"
+#include "rpc/convert.hpp"
 #include "server/handlers.hpp"
 #include "storage/sqlite_store.hpp"
 
@@ -52,7 +52,7 @@ struct Fixture {
                                                       model->dof_at(i).upper)(random));
       }
     }
-    query = convert::from_proto(requests[0]);
+    query = rpc::from_proto(requests[0]);
   }
   storage::SqliteStore store;
   engine::Service service;

@@ -4,9 +4,9 @@ add_library(safetymap_cli cli_args.cpp shared_flags.cpp result_json.cpp text_tab
 target_link_libraries(safetymap_cli PUBLIC safetymap_engine safetymap_export)
 safetymap_warnings(safetymap_cli)
 
-# Remote commands: gRPC calls to safetymapd (conversions shared with the server).
+# Remote commands: gRPC calls to safetymapd (the wire layer rpc/ is shared with the server).
 add_library(safetymap_cli_remote remote_commands.cpp grpc_channel.cpp)
-target_link_libraries(safetymap_cli_remote PUBLIC safetymap_cli safetymap_convert gRPC::grpc++)
+target_link_libraries(safetymap_cli_remote PUBLIC safetymap_cli safetymap_rpc gRPC::grpc++)
 safetymap_warnings(safetymap_cli_remote)
 
 add_executable(safetymap main.cpp)

@@ -20,8 +20,8 @@
 #include "export/svg.hpp"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "safetymap/v1/safetymap.grpc.pb.h"
-#include "server/convert.hpp"
-#include "server/status_name.hpp"
+#include "rpc/convert.hpp"
+#include "rpc/status_name.hpp"
 
 namespace safetymap::client {
 namespace {
@@ -34,7 +34,7 @@ namespace health = ::grpc::health::v1;
 class RpcError : public std::runtime_error {
  public:
   RpcError(const grpc::Status& status, const std::string& request_id)
-      : std::runtime_error(std::string(server::status_code_name(status.error_code())) + ": " +
+      : std::runtime_error(std::string(rpc::status_code_name(status.error_code())) + ": " +
                            status.error_message() + " (request id " + request_id + ")") {}
 };
 
@@ -126,7 +126,7 @@ pb::MapParameters map_params(const Args& args) {
     set_vec3(args.required("bounds-max"), "bounds-max", p.mutable_bounds_m()->mutable_max_m());
   }
   const BuildRefinement refine = refinement_from(args);
-  if (refine.enabled) convert::to_proto(refine, p.mutable_refine());
+  if (refine.enabled) rpc::to_proto(refine, p.mutable_refine());
   return p;
 }
 
@@ -450,11 +450,11 @@ int payload(const Args& args, std::ostream& out, std::ostream& err) {
   add_selection(args, request);
   const auto p = payload_from(args);
   if (!p) throw UsageError("--payload-mass is required");
-  convert::to_proto(*p, request.mutable_payload());
+  rpc::to_proto(*p, request.mutable_payload());
   for (const PointOfInterest& poi : points_from(args)) {
     pb::PointOfInterest* q = request.add_points();
     q->set_name(poi.name);
-    convert::to_proto(poi.p_EP, q->mutable_position_m());
+    rpc::to_proto(poi.p_EP, q->mutable_position_m());
   }
   request.set_velocities(args.has("velocities"));
   grpc::ClientContext context;
@@ -545,17 +545,17 @@ int plot(const Args& args, std::ostream& err) {
   figure.robot_name = robot.robot().name();
   figure.cuboid = cuboid;
   figure.direction_label =
-      exporting::direction_label(convert::from_proto(info.params().directions(direction)));
+      exporting::direction_label(rpc::from_proto(info.params().directions(direction)));
   figure.payload_free = {"payload-free tip", values(cell.sample_reflected_mass_kg()),
                          values(cell.sample_omega_free_mps())};
   if (payload) {
     pb::UpdatePayloadRequest update;
     update.mutable_map()->set_map_id(info.map_id());
-    convert::to_proto(*payload, update.mutable_payload());
+    rpc::to_proto(*payload, update.mutable_payload());
     for (const PointOfInterest& poi : points_from(args)) {
       pb::PointOfInterest* q = update.add_points();
       q->set_name(poi.name);
-      convert::to_proto(poi.p_EP, q->mutable_position_m());
+      rpc::to_proto(poi.p_EP, q->mutable_position_m());
     }
     update.add_cuboids(cuboid);
     update.add_directions(direction);
@@ -574,7 +574,7 @@ int plot(const Args& args, std::ostream& err) {
   }
   figure.velocities_at_points = args.has("velocities");
   figure.iso_regions = args.all("region");
-  figure.contact = convert::from_proto(contact(args));
+  figure.contact = rpc::from_proto(contact(args));
   const std::string svg = exporting::safety_map_svg(exporting::cuboid_plot(figure));
   std::ofstream file(path, std::ios::binary);
   if (!file) throw UsageError("--out: cannot write '" + path + "'");
@@ -632,15 +632,15 @@ int query(const Args& args, std::ostream& out, std::ostream& err) {
   local.points = points_from(args);
   pb::QueryPointRequest request;
   request.set_robot(args.required("robot"));
-  convert::to_proto(local.u, request.mutable_direction());
-  if (local.axis) convert::to_proto(*local.axis, request.mutable_axis());
-  if (local.payload) convert::to_proto(*local.payload, request.mutable_payload());
+  rpc::to_proto(local.u, request.mutable_direction());
+  if (local.axis) rpc::to_proto(*local.axis, request.mutable_axis());
+  if (local.payload) rpc::to_proto(*local.payload, request.mutable_payload());
   for (const PointOfInterest& poi : local.points) {
     pb::PointOfInterest* p = request.add_points();
     p->set_name(poi.name);
-    convert::to_proto(poi.p_EP, p->mutable_position_m());
+    rpc::to_proto(poi.p_EP, p->mutable_position_m());
   }
-  request.set_method(convert::to_proto(local.method));
+  request.set_method(rpc::to_proto(local.method));
   for (const std::string& r : args.all("region")) request.add_regions(r);
   request.set_contact(contact(args));
 
@@ -661,7 +661,7 @@ int query(const Args& args, std::ostream& out, std::ostream& err) {
     for (const pb::ConfigurationResult& r : response.results()) {
       const auto& positions = r.joint_positions_rad();
       const VecX q = Eigen::Map<const VecX>(positions.data(), positions.size());
-      const engine::QueryResult result = convert::from_proto(r);
+      const engine::QueryResult result = rpc::from_proto(r);
       if (args.has("json")) {
         const std::string line = query_json(q, local, result);
         out << (request.regions_size() ? with_safe_velocities(line, r) : line) << "\n";

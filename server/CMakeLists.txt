@@ -1,14 +1,10 @@
 # server/: safetymapd, the gRPC server.
-#   safetymap_convert  proto <-> core conversions (also linked by the CLI's remote commands)
-#   safetymap_server   handlers, reactors, config, logging, metrics, lifecycle
+#   safetymap_server   handlers, reactors, config, logging, metrics, lifecycle (on rpc/)
 #   safetymapd         the binary
-add_library(safetymap_convert convert.cpp)
-target_link_libraries(safetymap_convert PUBLIC safetymap_proto safetymap_engine)
-safetymap_warnings(safetymap_convert)
 
 add_library(safetymap_server status.cpp auth.cpp field_check.cpp handlers.cpp admission.cpp reply_size.cpp worker_pool.cpp logging.cpp config.cpp
             grpc_service.cpp daemon.cpp metrics.cpp metrics_http.cpp)
-target_link_libraries(safetymap_server PUBLIC safetymap_convert spdlog::spdlog gRPC::grpc++
+target_link_libraries(safetymap_server PUBLIC safetymap_rpc spdlog::spdlog gRPC::grpc++
                       gRPC::grpc++_reflection absl::synchronization Threads::Threads)
 safetymap_warnings(safetymap_server)
 

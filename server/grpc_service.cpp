@@ -6,7 +6,7 @@
 #include <optional>
 
 #include "core/safety_map/safety_map.hpp"
-#include "server/convert.hpp"
+#include "rpc/convert.hpp"
 #include "server/logging.hpp"
 #include "server/status.hpp"
 
@@ -109,7 +109,7 @@ class CallLog {
     // batched (server/logging.hpp).
     log_event(fault ? spdlog::level::err : spdlog::level::info, "call",
               {LogField::text("method", method_), LogField::text("peer", peer_),
-               LogField::text("status", status_code_name(code)), LogField::number("latency_ms", ms),
+               LogField::text("status", rpc::status_code_name(code)), LogField::number("latency_ms", ms),
                LogField::text("request_id", request_id_), LogField::text("role", identity_.role),
                LogField::text("token", identity_.token_id), LogField::text("message", status.error_message())},
               status.ok() ? LogWrite::kBatched : LogWrite::kNow);
@@ -387,7 +387,7 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
         out_.Clear();
         out_.mutable_progress()->set_fraction(pending_progress_->fraction);
         out_.mutable_progress()->set_elapsed_s(pending_progress_->elapsed_s);
-        out_.mutable_progress()->set_phase(convert::to_proto(pending_progress_->phase));
+        out_.mutable_progress()->set_phase(rpc::to_proto(pending_progress_->phase));
         pending_progress_.reset();
         action = kWrite;
       } else if (!cancel_ && pending_result_) {

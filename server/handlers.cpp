@@ -8,7 +8,7 @@
 
 #include "core/common/error.hpp"
 #include "core/dynamics/dynamics.hpp"
-#include "server/convert.hpp"
+#include "rpc/convert.hpp"
 #include "server/field_check.hpp"
 #include "server/reply_size.hpp"
 #include "server/status.hpp"
@@ -16,8 +16,8 @@
 namespace safetymap::server {
 namespace {
 
-using convert::from_proto;
-using convert::to_proto;
+using rpc::from_proto;
+using rpc::to_proto;
 
 void check_cancel(const std::atomic<bool>& cancel) {
   if (cancel.load()) throw Cancelled();
@@ -218,7 +218,7 @@ void Handlers::build_map(const pb::BuildMapRequest& request,
   if (request.threads() < 0) throw InvalidInput("threads = " + std::to_string(request.threads()) + " must be >= 0");
   const engine::Robot robot = service_.robot(required_robot(request.robot()));
   const MapParams params = from_proto(request.params());
-  const BuildRefinement refine = convert::refinement_from_proto(request.params());
+  const BuildRefinement refine = rpc::refinement_from_proto(request.params());
   check_map_limits(params);
   // The map being built and its stored encoding (about as large again).
   const std::size_t per_sample = engine::map_memory_bytes_per_sample(
@@ -244,7 +244,7 @@ engine::MapHandle Handlers::select_map(const pb::MapSelector& selector) {
     case pb::MapSelector::kLookup: {
       const engine::Robot robot = service_.robot(required_robot(selector.lookup().robot()));
       const MapParams params = from_proto(selector.lookup().params());
-      const BuildRefinement refine = convert::refinement_from_proto(selector.lookup().params());
+      const BuildRefinement refine = rpc::refinement_from_proto(selector.lookup().params());
       check_map_limits(params);
       auto handle = service_.find_map(robot.record.id, params, refine);
       if (!handle) {

@@ -7,7 +7,7 @@
 
 #include "server/config.hpp"
 #include "server/daemon.hpp"
-#include "server/grpc_runtime.hpp"
+#include "rpc/grpc_runtime.hpp"
 #include "server/logging.hpp"
 
 int main(int argc, char** argv) {
@@ -22,7 +22,7 @@ int main(int argc, char** argv) {
       return 0;
     }
   }
-  configure_grpc_runtime();
+  safetymap::rpc::configure_grpc_runtime();
   ServerConfig config;
   bool help = false;
   try {

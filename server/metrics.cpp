@@ -8,7 +8,7 @@
 #include <filesystem>
 #include <fstream>
 
-#include "server/status_name.hpp"
+#include "rpc/status_name.hpp"
 
 namespace safetymap::server {
 namespace {
@@ -150,7 +150,7 @@ std::string Metrics::render(const ScrapeInputs& in) const {
       const auto code = static_cast<grpc::StatusCode>(c);
       const std::uint64_t n = methods_[m].calls(code);
       if (n == 0 && c != 0) continue;  // OK always, other codes once seen
-      const char* name = c < kStatusCodes ? status_code_name(code) : "UNKNOWN";
+      const char* name = c < kStatusCodes ? rpc::status_code_name(code) : "UNKNOWN";
       sample(out, "safetymap_calls_total",
              std::string("method=\"") + kMetricMethods[m] + "\",code=\"" + name + "\"",
              std::to_string(n));

@@ -6,7 +6,7 @@
 
 #include <grpcpp/support/status.h>
 
-#include "server/status_name.hpp"
+#include "rpc/status_name.hpp"
 
 namespace safetymap::server {
 

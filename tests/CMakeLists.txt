@@ -40,7 +40,7 @@ if(TARGET safetymap_storage)
 endif()
 if(TARGET safetymapd)
   # Integration tests against the real safetymapd and safetymap binaries.
-  safetymap_test_dir(server safetymap_convert)
+  safetymap_test_dir(server safetymap_rpc)
   file(GLOB server_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/*_test.cpp)
   foreach(source IN LISTS server_tests)
     get_filename_component(name ${source} NAME_WE)

@@ -7,7 +7,7 @@
 #include <random>
 #include <thread>
 
-#include "server/status_name.hpp"
+#include "rpc/status_name.hpp"
 
 namespace safetymap::load {
 namespace {
@@ -26,7 +26,7 @@ int code_index(grpc::StatusCode code) {
 }
 
 const char* code_name(int index) {
-  return index < kStatusCodes ? server::status_code_name(static_cast<grpc::StatusCode>(index))
+  return index < kStatusCodes ? rpc::status_code_name(static_cast<grpc::StatusCode>(index))
                               : "UNKNOWN";
 }
 

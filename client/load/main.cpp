@@ -6,11 +6,11 @@
 
 #include "client/load/load_report.hpp"
 #include "client/load/load_runner.hpp"
-#include "server/grpc_runtime.hpp"
+#include "rpc/grpc_runtime.hpp"
 
 int main(int argc, char** argv) {
   using namespace safetymap;
-  server::configure_grpc_runtime();
+  rpc::configure_grpc_runtime();
   // glibc gives the top of a thread's heap back to the kernel whenever a free leaves more than
   // the trim threshold there, and gRPC's per-call arenas made that happen on most calls: an
   // madvise, then page faults to get the memory back, a sixth of this process's CPU. Keep up

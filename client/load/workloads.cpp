@@ -6,7 +6,7 @@
 #include <random>
 #include <stdexcept>
 
-#include "server/status_name.hpp"
+#include "rpc/status_name.hpp"
 
 namespace safetymap::load {
 namespace {
@@ -134,7 +134,7 @@ void Workloads::build_queries(const LoadOptions& o, pb::SafetyMap::Stub& stub) {
   const grpc::Status status = stub.GetRobot(&context, get, &robot);
   if (!status.ok()) {
     throw std::runtime_error("GetRobot '" + o.robot + "' for its joint limits: " +
-                             server::status_code_name(status.error_code()) + ": " +
+                             rpc::status_code_name(status.error_code()) + ": " +
                              status.error_message());
   }
   std::mt19937_64 random(o.seed);

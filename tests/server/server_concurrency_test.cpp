@@ -6,7 +6,7 @@
 #include <mutex>
 
 #include "engine/service.hpp"
-#include "server/convert.hpp"
+#include "rpc/convert.hpp"
 #include "server_harness.hpp"
 #include "storage/sqlite_store.hpp"
 
@@ -87,7 +87,7 @@ TEST(Concurrency, SixteenAndMoreClientsMixingQueriesAndBuilds) {
         } else if (kind == 2) {
           pb::UpdatePayloadRequest request;
           request.mutable_map()->set_map_id(map_id);
-          convert::to_proto(*query.payload, request.mutable_payload());
+          rpc::to_proto(*query.payload, request.mutable_payload());
           request.add_cuboids(call % 10);
           pb::UpdatePayloadResponse response;
           const grpc::Status st = stub->UpdatePayload(context().get(), request, &response);
@@ -101,8 +101,8 @@ TEST(Concurrency, SixteenAndMoreClientsMixingQueriesAndBuilds) {
           pb::QueryPointRequest request;
           request.set_robot(call % 2 ? "puma560" : "1");
           request.add_configurations()->mutable_joint_positions_rad()->Add(qs[k].data(), qs[k].data() + 6);
-          convert::to_proto(query.u, request.mutable_direction());
-          convert::to_proto(*query.payload, request.mutable_payload());
+          rpc::to_proto(query.u, request.mutable_direction());
+          rpc::to_proto(*query.payload, request.mutable_payload());
           pb::QueryPointResponse response;
           const grpc::Status st = stub->QueryPoint(context().get(), request, &response);
           if (!st.ok()) {

@@ -4,7 +4,7 @@
 
 #include "core/biomech/iso_ts_15066.hpp"
 #include "engine/service.hpp"
-#include "server/convert.hpp"
+#include "rpc/convert.hpp"
 #include "server_harness.hpp"
 #include "storage/sqlite_store.hpp"
 
@@ -221,7 +221,7 @@ TEST_F(Rpc, UpdatePayloadMatchesTheEngine) {
   payload.mass_kg = 2;
   payload.p_ECm = Vec3(0.05, 0.01, 0.015);
   payload.I_Cm_E = Vec3(0.2, 0.3, 0.4).asDiagonal();
-  convert::to_proto(payload, request.mutable_payload());
+  rpc::to_proto(payload, request.mutable_payload());
   auto* poi = request.add_points();
   poi->set_name("tool");
   poi->mutable_position_m()->set_z(0.1);
@@ -284,7 +284,7 @@ TEST_F(Rpc, QueryPointMatchesTheEngine) {
   payload.mass_kg = 2;
   payload.p_ECm = Vec3(0.05, 0.01, 0.015);
   payload.I_Cm_E = Vec3(0.2, 0.3, 0.4).asDiagonal();
-  convert::to_proto(payload, request.mutable_payload());
+  rpc::to_proto(payload, request.mutable_payload());
   auto* poi = request.add_points();
   poi->mutable_position_m()->set_z(0.1);
   request.set_method(pb::UPDATE_METHOD_ROTATION_LOCKED);
@@ -323,7 +323,7 @@ TEST_F(Rpc, QueryPointMatchesTheEngine) {
               std::min(hand.v_max_m_per_s, want.tip.modes.omega_free.velocity_mps));
     EXPECT_FALSE(got.tip().safe_velocity(1).permitted());  // no transient contact with the face
     // The reply converts back to the engine's result.
-    const engine::QueryResult back = convert::from_proto(got);
+    const engine::QueryResult back = rpc::from_proto(got);
     EXPECT_EQ(back.tip.modes.omega_free.num_saturated, want.tip.modes.omega_free.num_saturated);
   }
 }

@@ -7,7 +7,7 @@
 #include <mutex>
 
 #include "fault_support.hpp"
-#include "server/status_name.hpp"
+#include "rpc/status_name.hpp"
 
 namespace safetymap::testing {
 namespace {
@@ -90,14 +90,14 @@ Reads reference_reads(pb::SafetyMap::Stub& stub, std::int64_t map_id) {
 
 // One read (chosen by n) compared with the reference; returns "" or what went wrong.
 std::string read_once(pb::SafetyMap::Stub& stub, const Reads& r, int n) {
-  const auto check = [](const char* rpc, const grpc::Status& status,
+  const auto check = [](const char* method, const grpc::Status& status,
                         const google::protobuf::Message& got,
                         const google::protobuf::Message& want) -> std::string {
     if (!status.ok()) {
-      return std::string(rpc) + ": " + server::status_code_name(status.error_code()) + " " +
+      return std::string(method) + ": " + rpc::status_code_name(status.error_code()) + " " +
              status.error_message();
     }
-    return MessageDifferencer::Equals(got, want) ? "" : std::string(rpc) + ": wrong answer";
+    return MessageDifferencer::Equals(got, want) ? "" : std::string(method) + ": wrong answer";
   };
   switch (n % 6) {
     case 0: {

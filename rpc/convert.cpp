@@ -1,11 +1,11 @@
-#include "server/convert.hpp"
+#include "rpc/convert.hpp"
 
 #include <cstdlib>
 
 #include "core/common/error.hpp"
 #include "engine/map_params_json.hpp"
 
-namespace safetymap::convert {
+namespace safetymap::rpc {
 
 Vec3 from_proto(const pb::Vec3& v) { return {v.x(), v.y(), v.z()}; }
 
@@ -362,4 +362,4 @@ engine::QueryResult from_proto(const pb::ConfigurationResult& result) {
   return out;
 }
 
-}  // namespace safetymap::convert
+}  // namespace safetymap::rpc

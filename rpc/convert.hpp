@@ -11,7 +11,7 @@
 #include "engine/service.hpp"
 #include "safetymap/v1/safetymap.pb.h"
 
-namespace safetymap::convert {
+namespace safetymap::rpc {
 
 namespace pb = ::safetymap::v1;
 
@@ -65,4 +65,4 @@ void to_proto(const engine::QueryResult& result, const engine::QueryRequest& req
 /// The inverse of to_proto above.
 engine::QueryResult from_proto(const pb::ConfigurationResult& result);
 
-}  // namespace safetymap::convert
+}  // namespace safetymap::rpc

@@ -1,9 +1,9 @@
 #pragma once
-// Names of gRPC status codes ("OK", "INVALID_ARGUMENT", ...) for logs and the CLI; header-only
-// so that clients need not link the server.
+// Names of gRPC status codes ("OK", "INVALID_ARGUMENT", ...) for the server's logs and metrics
+// and the clients' messages.
 #include <grpcpp/support/status.h>
 
-namespace safetymap::server {
+namespace safetymap::rpc {
 
 inline const char* status_code_name(grpc::StatusCode code) {
   switch (code) {
@@ -28,4 +28,4 @@ inline const char* status_code_name(grpc::StatusCode code) {
   }
 }
 
-}  // namespace safetymap::server
+}  // namespace safetymap::rpc

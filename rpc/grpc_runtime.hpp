@@ -3,7 +3,7 @@
 // safetymap-load, before gRPC creates any thread or mutex.
 #include <absl/synchronization/mutex.h>
 
-namespace safetymap::server {
+namespace safetymap::rpc {
 
 /// Debian builds Abseil without NDEBUG, which leaves absl::Mutex deadlock detection on: every
 /// lock of one of gRPC's mutexes then updates a process-wide lock graph under a global lock
@@ -13,4 +13,4 @@ inline void configure_grpc_runtime() {
   absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
 }
 
-}  // namespace safetymap::server
+}  // namespace safetymap::rpc
