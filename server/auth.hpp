@@ -8,10 +8,12 @@
 #include <array>
 #include <cstdint>
 #include <map>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
 
+#include <google/protobuf/descriptor.h>
 #include <grpcpp/support/status.h>
 #include <grpcpp/support/string_ref.h>
 
@@ -21,9 +23,16 @@ enum class Role { kReader, kAdmin };
 
 const char* role_name(Role role);
 
-/// The role a SafetyMap method needs: admin for RegisterRobot, DeleteRobot and BuildMap, reader
-/// for the queries; admin for a name not known here (closed by default).
+/// The role a SafetyMap method needs, from the role table: admin for RegisterRobot, DeleteRobot
+/// and BuildMap, reader for the queries; admin for a name not in the table (closed by default).
 Role required_role(std::string_view method);
+
+/// The role table's entry for a method; unset for a name not in it.
+std::optional<Role> table_role(std::string_view method);
+
+/// Throws std::logic_error naming every method of `service` without a role in the table and
+/// every table entry that `service` does not have. safetymapd checks its service at startup.
+void check_role_table(const google::protobuf::ServiceDescriptor& service);
 
 /// Environment variables read by TokenTable::load.
 inline constexpr const char* kAdminTokensEnv = "SAFETYMAPD_ADMIN_TOKENS";

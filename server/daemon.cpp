@@ -17,6 +17,7 @@
 #include <grpcpp/impl/server_builder_option.h>
 #include <grpcpp/impl/server_builder_plugin.h>
 
+#include "rpc/methods.hpp"
 #include "server/grpc_service.hpp"
 #include "server/logging.hpp"
 #include "server/metrics_http.hpp"
@@ -25,7 +26,7 @@
 namespace safetymap::server {
 namespace {
 
-constexpr const char* kServiceName = "safetymap.v1.SafetyMap";
+constexpr const char* kServiceName = ::safetymap::v1::SafetyMap::service_full_name();
 
 // Keeps reflection off unless asked for, even if linking registered its plugin.
 class WithoutReflection final : public grpc::ServerBuilderOption {
@@ -190,6 +191,7 @@ int run_daemon(const ServerConfig& config) {
   std::unique_ptr<grpc::Server> server;
   int port = 0;
   try {
+    check_role_table(rpc::service_descriptor());  // a method without a role stops the start
     state.tokens = TokenTable::load(config.tokens_file);
     grpc::EnableDefaultHealthCheckService(true);
     if (config.reflection) grpc::reflection::InitProtoReflectionServerBuilderPlugin();

@@ -7,6 +7,7 @@
 
 #include "core/safety_map/safety_map.hpp"
 #include "rpc/convert.hpp"
+#include "rpc/methods.hpp"
 #include "server/logging.hpp"
 #include "server/status.hpp"
 
@@ -90,8 +91,12 @@ void release_after(std::size_t reserved_bytes) {
 // the method's metrics. Every call ends in write().
 class CallLog {
  public:
-  CallLog(ServerState& state, const char* method, grpc::CallbackServerContext* context)
-      : method_(method), metrics_(state.metrics.method(method)), peer_(context->peer()), start_(Clock::now()) {
+  CallLog(ServerState& state, const google::protobuf::MethodDescriptor& method,
+          grpc::CallbackServerContext* context)
+      : method_(method.name()),
+        metrics_(state.metrics.method(method)),
+        peer_(context->peer()),
+        start_(Clock::now()) {
     const auto& metadata = context->client_metadata();
     if (const auto it = metadata.find("x-request-id"); it != metadata.end()) {
       request_id_.assign(it->second.data(), std::min<std::size_t>(it->second.size(), 128));
@@ -102,7 +107,7 @@ class CallLog {
     const Clock::duration latency = Clock::now() - start_;
     const double ms = std::chrono::duration<double, std::milli>(latency).count();
     const grpc::StatusCode code = status.error_code();
-    if (metrics_) metrics_->record(code, latency);
+    metrics_.record(code, latency);
     const bool fault = code == grpc::StatusCode::INTERNAL || code == grpc::StatusCode::DATA_LOSS ||
                        code == grpc::StatusCode::UNKNOWN;
     // A failed call's line is written before its status is sent; successful calls' lines are
@@ -119,8 +124,8 @@ class CallLog {
   void identify(CallIdentity identity) { identity_ = std::move(identity); }
 
  private:
-  const char* method_;
-  MethodMetrics* metrics_;
+  const std::string& method_;  // the descriptor's, which lives as long as the process
+  MethodMetrics& metrics_;
   std::string peer_;
   std::string request_id_;
   CallIdentity identity_{"-", "-"};
@@ -168,7 +173,7 @@ std::size_t request_reservation(const google::protobuf::Message& request) {
   return 2 * request.ByteSizeLong();
 }
 
-grpc::Status admit(ServerState& state, const char* method, const InFlight& in_flight,
+grpc::Status admit(ServerState& state, const std::string& method, const InFlight& in_flight,
                    grpc::CallbackServerContext* context, const google::protobuf::Message& request,
                    CallLog& log, Admission::Ticket& ticket) {
   if (!in_flight.admitted()) {
@@ -183,8 +188,7 @@ grpc::Status admit(ServerState& state, const char* method, const InFlight& in_fl
   state.admission.open(ticket, state.tokens.enabled() ? identity.token_id : context->peer());
   if (!identity.role.empty()) log.identify(std::move(identity));
   try {
-    ticket.reserve(request_reservation(request),
-                   [method] { return std::string(method) + "'s request"; });
+    ticket.reserve(request_reservation(request), [&method] { return method + "'s request"; });
   } catch (...) {
     return status_from_current_exception();
   }
@@ -236,8 +240,13 @@ enum class RunOn { kInline, kPool, kHeavyPool };
 // A unary call.
 class UnaryCall final : public grpc::ServerUnaryReactor {
  public:
-  UnaryCall(ServerState& state, const char* method, grpc::CallbackServerContext* context)
-      : state_(state), method_(method), in_flight_(state), context_(context), log_(state, method, context) {}
+  UnaryCall(ServerState& state, const google::protobuf::MethodDescriptor& method,
+            grpc::CallbackServerContext* context)
+      : state_(state),
+        method_(method.name()),
+        in_flight_(state),
+        context_(context),
+        log_(state, method, context) {}
 
   template <typename Work>
   void run(RunOn where, const google::protobuf::Message& request, Work work) {
@@ -284,7 +293,7 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
   }
 
   ServerState& state_;
-  const char* method_;
+  const std::string& method_;  // the descriptor's
   InFlight in_flight_;
   grpc::CallbackServerContext* context_;
   CallLog log_;
@@ -301,11 +310,15 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
  public:
   BuildMapCall(ServerState& state, grpc::CallbackServerContext* context,
                const pb::BuildMapRequest* request)
-      : state_(state), in_flight_(state), context_(context), request_(request), log_(state, "BuildMap", context) {}
+      : state_(state),
+        in_flight_(state),
+        context_(context),
+        request_(request),
+        log_(state, rpc::method_of<pb::BuildMapRequest>(), context) {}
 
   void start() {
-    if (grpc::Status refused =
-            admit(state_, "BuildMap", in_flight_, context_, *request_, log_, ticket_);
+    if (grpc::Status refused = admit(state_, rpc::method_of<pb::BuildMapRequest>().name(),
+                                     in_flight_, context_, *request_, log_, ticket_);
         !refused.ok()) {
       complete(refused, std::nullopt);
       return;
@@ -502,7 +515,7 @@ void QueryPointArenas::recycle(Holder* holder) {
 grpc::ServerUnaryReactor* GrpcService::RegisterRobot(grpc::CallbackServerContext* context,
                                                      const pb::RegisterRobotRequest* request,
                                                      pb::RegisterRobotResponse* response) {
-  auto* call = new UnaryCall(state_, "RegisterRobot", context);
+  auto* call = new UnaryCall(state_, rpc::method_of<pb::RegisterRobotRequest>(), context);
   call->run(RunOn::kPool, *request,
             [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket& t) {
               h.register_robot(*request, *response, t);
@@ -513,7 +526,7 @@ grpc::ServerUnaryReactor* GrpcService::RegisterRobot(grpc::CallbackServerContext
 grpc::ServerUnaryReactor* GrpcService::ListRobots(grpc::CallbackServerContext* context,
                                                   const pb::ListRobotsRequest* request,
                                                   pb::ListRobotsResponse* response) {
-  auto* call = new UnaryCall(state_, "ListRobots", context);
+  auto* call = new UnaryCall(state_, rpc::method_of<pb::ListRobotsRequest>(), context);
   call->run(RunOn::kInline, *request,
             [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
               h.list_robots(*request, *response);
@@ -524,7 +537,7 @@ grpc::ServerUnaryReactor* GrpcService::ListRobots(grpc::CallbackServerContext* c
 grpc::ServerUnaryReactor* GrpcService::GetRobot(grpc::CallbackServerContext* context,
                                                 const pb::GetRobotRequest* request,
                                                 pb::GetRobotResponse* response) {
-  auto* call = new UnaryCall(state_, "GetRobot", context);
+  auto* call = new UnaryCall(state_, rpc::method_of<pb::GetRobotRequest>(), context);
   call->run(RunOn::kInline, *request,
             [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
               h.get_robot(*request, *response);
@@ -535,7 +548,7 @@ grpc::ServerUnaryReactor* GrpcService::GetRobot(grpc::CallbackServerContext* con
 grpc::ServerUnaryReactor* GrpcService::DeleteRobot(grpc::CallbackServerContext* context,
                                                    const pb::DeleteRobotRequest* request,
                                                    pb::DeleteRobotResponse* response) {
-  auto* call = new UnaryCall(state_, "DeleteRobot", context);
+  auto* call = new UnaryCall(state_, rpc::method_of<pb::DeleteRobotRequest>(), context);
   call->run(RunOn::kPool, *request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
     h.delete_robot(*request, *response);
   });
@@ -552,7 +565,7 @@ grpc::ServerWriteReactor<pb::BuildMapResponse>* GrpcService::BuildMap(
 grpc::ServerUnaryReactor* GrpcService::GetMap(grpc::CallbackServerContext* context,
                                               const pb::GetMapRequest* request,
                                               pb::GetMapResponse* response) {
-  auto* call = new UnaryCall(state_, "GetMap", context);
+  auto* call = new UnaryCall(state_, rpc::method_of<pb::GetMapRequest>(), context);
   call->run(RunOn::kHeavyPool, *request,
             [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
               h.get_map(*request, *response, cancel, t);
@@ -563,7 +576,7 @@ grpc::ServerUnaryReactor* GrpcService::GetMap(grpc::CallbackServerContext* conte
 grpc::ServerUnaryReactor* GrpcService::ListMaps(grpc::CallbackServerContext* context,
                                                 const pb::ListMapsRequest* request,
                                                 pb::ListMapsResponse* response) {
-  auto* call = new UnaryCall(state_, "ListMaps", context);
+  auto* call = new UnaryCall(state_, rpc::method_of<pb::ListMapsRequest>(), context);
   call->run(RunOn::kInline, *request,
             [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
               h.list_maps(*request, *response);
@@ -574,7 +587,7 @@ grpc::ServerUnaryReactor* GrpcService::ListMaps(grpc::CallbackServerContext* con
 grpc::ServerUnaryReactor* GrpcService::UpdatePayload(grpc::CallbackServerContext* context,
                                                      const pb::UpdatePayloadRequest* request,
                                                      pb::UpdatePayloadResponse* response) {
-  auto* call = new UnaryCall(state_, "UpdatePayload", context);
+  auto* call = new UnaryCall(state_, rpc::method_of<pb::UpdatePayloadRequest>(), context);
   call->run(RunOn::kHeavyPool, *request,
             [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
               h.update_payload(*request, *response, cancel, t);
@@ -585,7 +598,7 @@ grpc::ServerUnaryReactor* GrpcService::UpdatePayload(grpc::CallbackServerContext
 grpc::ServerUnaryReactor* GrpcService::QueryPoint(grpc::CallbackServerContext* context,
                                                   const pb::QueryPointRequest* request,
                                                   pb::QueryPointResponse* response) {
-  auto* call = new UnaryCall(state_, "QueryPoint", context);
+  auto* call = new UnaryCall(state_, rpc::method_of<pb::QueryPointRequest>(), context);
   const RunOn where = request->configurations_size() > kInlineBatch ? RunOn::kPool : RunOn::kInline;
   call->run(where, *request,
             [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {

@@ -7,7 +7,9 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <stdexcept>
 
+#include "rpc/methods.hpp"
 #include "rpc/status_name.hpp"
 
 namespace safetymap::server {
@@ -130,13 +132,19 @@ std::vector<BuildTracker::Build> BuildTracker::running() const {
   return out;
 }
 
-Metrics::Metrics() : start_time_s_(unix_now_s()) {}
+Metrics::Metrics() : Metrics(rpc::service_descriptor()) {}
 
-MethodMetrics* Metrics::method(std::string_view name) {
-  for (std::size_t i = 0; i < kMetricMethods.size(); ++i) {
-    if (name == kMetricMethods[i]) return &methods_[i];
+Metrics::Metrics(const google::protobuf::ServiceDescriptor& service)
+    : service_(service),
+      methods_(std::make_unique<MethodMetrics[]>(static_cast<std::size_t>(service.method_count()))),
+      start_time_s_(unix_now_s()) {}
+
+MethodMetrics& Metrics::method(const google::protobuf::MethodDescriptor& method) {
+  if (method.service() != &service_) {
+    throw std::logic_error("metrics: " + method.full_name() + " is not a method of " +
+                           service_.full_name());
   }
-  return nullptr;
+  return methods_[static_cast<std::size_t>(method.index())];
 }
 
 std::string Metrics::render(const ScrapeInputs& in) const {
@@ -145,22 +153,23 @@ std::string Metrics::render(const ScrapeInputs& in) const {
 
   header(out, "safetymap_calls_total", "counter",
          "Calls of safetymap.v1.SafetyMap finished, by method and status code.");
-  for (std::size_t m = 0; m < kMetricMethods.size(); ++m) {
+  const auto method_count = static_cast<std::size_t>(service_.method_count());
+  for (std::size_t m = 0; m < method_count; ++m) {
+    const std::string& method = service_.method(static_cast<int>(m))->name();
     for (int c = 0; c <= kStatusCodes; ++c) {
       const auto code = static_cast<grpc::StatusCode>(c);
       const std::uint64_t n = methods_[m].calls(code);
       if (n == 0 && c != 0) continue;  // OK always, other codes once seen
       const char* name = c < kStatusCodes ? rpc::status_code_name(code) : "UNKNOWN";
-      sample(out, "safetymap_calls_total",
-             std::string("method=\"") + kMetricMethods[m] + "\",code=\"" + name + "\"",
+      sample(out, "safetymap_calls_total", "method=\"" + method + "\",code=\"" + name + "\"",
              std::to_string(n));
     }
   }
 
   header(out, "safetymap_call_duration_seconds", "histogram",
          "Time from a call's arrival to its status, by method.");
-  for (std::size_t m = 0; m < kMetricMethods.size(); ++m) {
-    const std::string method = std::string("method=\"") + kMetricMethods[m] + "\"";
+  for (std::size_t m = 0; m < method_count; ++m) {
+    const std::string method = "method=\"" + service_.method(static_cast<int>(m))->name() + "\"";
     const auto buckets = methods_[m].buckets();
     std::uint64_t cumulative = 0;
     for (std::size_t b = 0; b < buckets.size(); ++b) {

@@ -7,22 +7,19 @@
 #include <chrono>
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
 
+#include <google/protobuf/descriptor.h>
 #include <grpcpp/support/status.h>
 
 #include "engine/service.hpp"
 
 namespace safetymap::server {
-
-/// The methods counted: those of safetymap.v1.SafetyMap (grpc.health.v1 is served by gRPC).
-inline constexpr std::array<const char*, 9> kMetricMethods = {
-    "RegisterRobot", "ListRobots", "GetRobot",      "DeleteRobot", "BuildMap",
-    "GetMap",        "ListMaps",   "UpdatePayload", "QueryPoint"};
 
 /// Upper bounds (seconds) of the latency histogram buckets; +Inf follows the last.
 inline constexpr std::array<double, 19> kLatencyBucketsS = {
@@ -83,19 +80,23 @@ struct ScrapeInputs {
   std::string db_path;  // its size and its -wal file's; ":memory:" has none
 };
 
+/// Counters for every method of a service, in the descriptor's order: safetymap.v1.SafetyMap
+/// by default (grpc.health.v1 is served by gRPC and not counted).
 class Metrics {
  public:
   Metrics();
+  explicit Metrics(const google::protobuf::ServiceDescriptor& service);
 
-  /// The counters of a method by name; nullptr for a name not in kMetricMethods.
-  MethodMetrics* method(std::string_view name);
+  /// The counters of one of the service's methods.
+  MethodMetrics& method(const google::protobuf::MethodDescriptor& method);
   BuildTracker& builds() { return builds_; }
 
   /// The Prometheus text exposition of everything.
   std::string render(const ScrapeInputs& inputs) const;
 
  private:
-  std::array<MethodMetrics, kMetricMethods.size()> methods_;
+  const google::protobuf::ServiceDescriptor& service_;
+  std::unique_ptr<MethodMetrics[]> methods_;  // one per method of service_, by its index
   BuildTracker builds_;
   double start_time_s_;  // Unix time of construction
 };

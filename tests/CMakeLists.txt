@@ -50,7 +50,7 @@ if(TARGET safetymapd)
   if(TARGET names_test)
     target_link_libraries(names_test PRIVATE safetymap_storage)  # writes an older build's names
   endif()
-  foreach(in_process IN ITEMS admission_test field_check_test reply_size_test)
+  foreach(in_process IN ITEMS admission_test field_check_test method_table_test reply_size_test)
     if(TARGET ${in_process})
       target_link_libraries(${in_process} PRIVATE safetymap_server)
     endif()

@@ -77,6 +77,19 @@ class Checker:
         with open(self.path(*parts), encoding="utf-8") as f:
             return f.read()
 
+    def daemon_reports_health_of_service(self):
+        """server/daemon.cpp sets the health of HEALTH_SERVICE: by that name, or by the generated
+        name of the proto's SafetyMap service when the proto's package makes it HEALTH_SERVICE."""
+        daemon = self.read("server", "daemon.cpp")
+        if HEALTH_SERVICE in daemon:
+            return True
+        proto = self.read("proto", "safetymap", "v1", "safetymap.proto")
+        package = re.search(r"^package\s+([\w.]+)\s*;", proto, re.M)
+        service = re.search(r"^service\s+SafetyMap\s*\{", proto, re.M)
+        return (package is not None and service is not None
+                and f"{package.group(1)}.SafetyMap" == HEALTH_SERVICE
+                and "SafetyMap::service_full_name()" in daemon)
+
     def port(self, where, value):
         try:
             self.ports.append((where, int(value)))
@@ -579,7 +592,7 @@ class Checker:
             if service is not None and service != HEALTH_SERVICE:
                 self.error(where, f"{probe} service '{service}': safetymapd reports "
                                   f"'' and '{HEALTH_SERVICE}'")
-        if HEALTH_SERVICE not in self.read("server", "daemon.cpp"):
+        if not self.daemon_reports_health_of_service():
             self.error(where, f"server/daemon.cpp does not report health for {HEALTH_SERVICE}")
         resources = c.get("resources") or {}
         for part in ("requests", "limits"):
@@ -705,6 +718,10 @@ class Checker:
 
 MUTANTS = [
     ("deploy/kubernetes/service.yaml", "port: 50051", "port: 50052", "port 50052 differs"),
+    ("server/daemon.cpp", "SafetyMap::service_full_name()", "SafetyMap::Stub::name()",
+     "does not report health for safetymap.v1.SafetyMap"),
+    ("proto/safetymap/v1/safetymap.proto", "package safetymap.v1;", "package safetymap.v2;",
+     "does not report health for safetymap.v1.SafetyMap"),
     ("deploy/kubernetes/deployment.yaml", '"--config"', '"--confg"', "unknown flag --confg"),
     ("deploy/kubernetes/configmap.yaml", '"threads"', '"worker-threads"',
      "unknown setting 'worker-threads'"),
@@ -750,7 +767,7 @@ MUTANTS = [
 
 def copy_tree(source, dest):
     for part in ("README.md", "deploy", "robots", "scripts", "engine/robot_source.cpp",
-                 "server/daemon.cpp"):
+                 "server/daemon.cpp", "proto/safetymap/v1/safetymap.proto"):
         src, dst = os.path.join(source, part), os.path.join(dest, part)
         os.makedirs(os.path.dirname(dst), exist_ok=True)
         (shutil.copytree if os.path.isdir(src) else shutil.copy)(src, dst)

@@ -13,6 +13,7 @@
 #include <gmock/gmock.h>
 #include <grpcpp/security/credentials.h>
 
+#include "rpc/methods.hpp"
 #include "rpc_call.hpp"
 #include "server_harness.hpp"
 #include "test_certificates.hpp"
@@ -140,7 +141,14 @@ TEST_F(Auth, TheStartupLogCountsTheTokensAndWarnsWithoutTls) {
 TEST_F(Auth, EveryMethodRefusesAMissingMalformedOrUnknownToken) {
   auto requests = reader_requests();
   for (auto& request : admin_requests("never_registered")) requests.push_back(std::move(request));
-  ASSERT_EQ(requests.size(), 9u);  // every method of the service
+  // Every method of the service's descriptor, each with a request of its own input type.
+  const google::protobuf::ServiceDescriptor& service = rpc::service_descriptor();
+  ASSERT_EQ(requests.size(), static_cast<std::size_t>(service.method_count()));
+  for (const auto& [method, request] : requests) {
+    const google::protobuf::MethodDescriptor* described = service.FindMethodByName(method);
+    ASSERT_NE(described, nullptr) << method;
+    EXPECT_EQ(described->input_type(), request->GetDescriptor()) << method;
+  }
   for (const auto& [method, request] : requests) {
     SCOPED_TRACE(method);
     expect_code(call(*stub_, *request), grpc::StatusCode::UNAUTHENTICATED,

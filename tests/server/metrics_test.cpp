@@ -12,6 +12,7 @@
 #include <gmock/gmock.h>
 
 #include "metrics_scrape.hpp"
+#include "rpc/methods.hpp"
 #include "server_harness.hpp"
 
 namespace safetymap::testing {
@@ -115,6 +116,18 @@ TEST_F(Metrics, CountersMoveByExactlyTheCallsMade) {
     settled = scrape(port_);
   }
   EXPECT_EQ(value(settled, "safetymap_calls_in_flight"), 0);
+}
+
+// The series come from the service descriptor: a method added to the proto is counted too.
+TEST_F(Metrics, EveryMethodOfTheServiceHasASeries) {
+  const auto samples = scrape(port_);
+  const google::protobuf::ServiceDescriptor& service = rpc::service_descriptor();
+  for (int i = 0; i < service.method_count(); ++i) {
+    const std::string& name = service.method(i)->name();
+    EXPECT_TRUE(samples.count(calls(name, "OK"))) << name;
+    EXPECT_TRUE(samples.count(histogram(name, "count"))) << name;
+    EXPECT_TRUE(samples.count(histogram(name, "sum"))) << name;
+  }
 }
 
 TEST_F(Metrics, MapCacheHitsAndBytes) {
