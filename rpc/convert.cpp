@@ -1,5 +1,6 @@
 #include "rpc/convert.hpp"
 
+#include <algorithm>
 #include <cstdlib>
 
 #include "core/common/error.hpp"
@@ -198,6 +199,16 @@ std::map<std::string, JointOverride> from_proto(
   return out;
 }
 
+engine::RobotSpec from_proto(const pb::RegisterRobotRequest& request) {
+  engine::RobotSpec spec;
+  spec.name = request.name();
+  spec.urdf = request.urdf();
+  spec.base_link = request.base_link();
+  spec.tip_link = request.tip_link();
+  spec.overrides = from_proto(request.overrides());
+  return spec;
+}
+
 void to_proto(const engine::Robot& robot, int map_count, pb::Robot* out) {
   const storage::RobotRecord& r = robot.record;
   out->set_id(r.id);
@@ -257,6 +268,56 @@ void to_proto(const RegionSummary& region, pb::RegionFigures* out) {
   out->set_refined(region.refined);
   out->set_robot_velocity_max_mps(region.robot_velocity_max_mps);
   out->set_robot_may_be_faster(region.robot_may_be_faster);
+}
+
+void to_proto(const Cuboid& cuboid, int cuboid_id, pb::Cuboid* out) {
+  out->set_cuboid_id(cuboid_id);
+  out->set_index_x(cuboid.index.x());
+  out->set_index_y(cuboid.index.y());
+  out->set_index_z(cuboid.index.z());
+  to_proto(cuboid.bounds.min(), out->mutable_min_m());
+  to_proto(cuboid.bounds.max(), out->mutable_max_m());
+  out->set_sample_count(static_cast<std::int64_t>(cuboid.samples.size()));
+}
+
+void to_proto(const DirectionSummary& summary, int direction, pb::DirectionCell* out) {
+  out->set_direction(direction);
+  out->set_count(summary.count);
+  to_proto(summary.reflected_mass_kg, out->mutable_reflected_mass_kg());
+  to_proto(summary.omega_zero_mps, out->mutable_omega_zero_mps());
+  to_proto(summary.omega_free_mps, out->mutable_omega_free_mps());
+}
+
+void add_sample_series(const SafetyMap& map, const Cuboid& cuboid, int direction,
+                       pb::DirectionCell* out) {
+  const auto D = static_cast<std::size_t>(map.num_directions());
+  for (std::int32_t k : cuboid.samples) {
+    const std::size_t at = static_cast<std::size_t>(k) * D + static_cast<std::size_t>(direction);
+    out->add_sample_reflected_mass_kg(map.reflected_mass_kg[at]);
+    out->add_sample_omega_free_mps(map.omega_free_mps[at]);
+  }
+}
+
+void to_proto(const PointSummary& point, pb::PointFigures* out) {
+  out->set_name(point.name);
+  to_proto(point.reflected_mass_kg, out->mutable_reflected_mass_kg());
+  out->set_has_velocities(point.has_velocities);
+  if (point.has_velocities) {
+    to_proto(point.omega_zero_mps, out->mutable_omega_zero_mps());
+    to_proto(point.omega_free_mps, out->mutable_omega_free_mps());
+    to_proto(point.lever_arm_mps, out->mutable_lever_arm_mps());
+  }
+  for (const RegionSummary& r : point.regions) to_proto(r, out->add_regions());
+  out->mutable_sample_mass_kg()->Add(point.sample_mass_kg.begin(), point.sample_mass_kg.end());
+  out->mutable_sample_velocity_mps()->Add(point.sample_velocity_mps.begin(),
+                                          point.sample_velocity_mps.end());
+}
+
+void to_proto(const PayloadCell& cell, pb::PayloadCell* out) {
+  out->set_cuboid_id(cell.cuboid);
+  out->set_direction(cell.direction);
+  out->set_count(cell.count);
+  for (const PointSummary& p : cell.points) to_proto(p, out->add_points());
 }
 
 engine::QueryRequest from_proto(const pb::QueryPointRequest& request) {
@@ -360,6 +421,19 @@ engine::QueryResult from_proto(const pb::ConfigurationResult& result) {
   out.method.exact_mass = from_proto(result.method().exact_mass());
   out.method.relative_error = result.method().relative_error();
   return out;
+}
+
+void to_proto(const std::string& region, const SafeVelocity& safe, double robot_velocity_mps,
+              pb::SafeVelocity* out) {
+  out->set_region(region);
+  out->set_permitted(safe.permitted);
+  out->set_v_max_mps(safe.v_max_m_per_s);
+  out->set_reduced_mass_kg(safe.reduced_mass_kg);
+  out->set_force_limit_n(safe.force_limit_n);
+  out->set_energy_limit_j(safe.energy_limit_j);
+  out->set_allowed_velocity_mps(std::min(robot_velocity_mps, safe.v_max_m_per_s));
+  out->set_robot_faster(robot_velocity_mps > safe.v_max_m_per_s);
+  out->set_note(safe.note);
 }
 
 }  // namespace safetymap::rpc

@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "core/biomech/iso_ts_15066.hpp"
 #include "core/refine/refine.hpp"
 #include "core/safety_map/payload_map.hpp"
 #include "engine/query.hpp"
@@ -45,6 +46,8 @@ std::vector<PointOfInterest> from_proto(
     const google::protobuf::RepeatedPtrField<pb::PointOfInterest>& points);
 
 // Robots and maps.
+/// The robot a RegisterRobot request describes (overrides as from_proto below).
+engine::RobotSpec from_proto(const pb::RegisterRobotRequest& request);
 void to_proto(const engine::Robot& robot, int map_count, pb::Robot* out);
 std::map<std::string, JointOverride> from_proto(
     const google::protobuf::RepeatedPtrField<pb::JointOverride>& overrides);
@@ -52,6 +55,19 @@ std::map<std::string, JointOverride> from_proto(
 /// read from the record's params_json (the refinement always is).
 void to_proto(const storage::MapRecord& record, const SafetyMap* map, pb::MapInfo* out);
 void to_proto(const RegionSummary& region, pb::RegionFigures* out);
+
+// Map cells (GetMap).
+/// A cuboid's id, index, bounds and sample count (not its directions).
+void to_proto(const Cuboid& cuboid, int cuboid_id, pb::Cuboid* out);
+/// One direction's figures of a cell (not the refinement, regions or series).
+void to_proto(const DirectionSummary& summary, int direction, pb::DirectionCell* out);
+/// Appends the cell's per-sample reflected mass and omega_free in `direction` (the series).
+void add_sample_series(const SafetyMap& map, const Cuboid& cuboid, int direction,
+                       pb::DirectionCell* out);
+
+// A payload on a map (UpdatePayload).
+void to_proto(const PointSummary& point, pb::PointFigures* out);
+void to_proto(const PayloadCell& cell, pb::PayloadCell* out);
 
 // Queries.
 engine::QueryRequest from_proto(const pb::QueryPointRequest& request);
@@ -64,5 +80,9 @@ void to_proto(const engine::QueryResult& result, const engine::QueryRequest& req
               pb::ConfigurationResult* out);
 /// The inverse of to_proto above.
 engine::QueryResult from_proto(const pb::ConfigurationResult& result);
+/// A region's safe velocity for a point whose robot velocity is `robot_velocity_mps`: the
+/// allowed velocity is the smaller of the two, and the robot is faster when it exceeds v_max.
+void to_proto(const std::string& region, const SafeVelocity& safe, double robot_velocity_mps,
+              pb::SafeVelocity* out);
 
 }  // namespace safetymap::rpc

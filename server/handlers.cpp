@@ -159,12 +159,7 @@ void Handlers::register_robot(const pb::RegisterRobotRequest& request,
   // The parsed XML and the model take a few tens of times the text.
   constexpr std::size_t kParsedUrdfFactor = 32;
   ticket.reserve(request.urdf().size() * kParsedUrdfFactor, "RegisterRobot (parsing the URDF)");
-  engine::RobotSpec spec;
-  spec.name = request.name();
-  spec.urdf = request.urdf();
-  spec.base_link = request.base_link();
-  spec.tip_link = request.tip_link();
-  spec.overrides = from_proto(request.overrides());
+  const engine::RobotSpec spec = from_proto(request);
   engine::Robot robot;
   try {
     robot = service_.register_robot(spec);
@@ -291,22 +286,11 @@ void Handlers::get_map(const pb::GetMapRequest& request, pb::GetMapResponse& res
     check_cancel(cancel);
     const Cuboid& cuboid = map.cuboids[static_cast<std::size_t>(c)];
     pb::Cuboid* out = response.add_cuboids();
-    out->set_cuboid_id(c);
-    out->set_index_x(cuboid.index.x());
-    out->set_index_y(cuboid.index.y());
-    out->set_index_z(cuboid.index.z());
-    to_proto(cuboid.bounds.min(), out->mutable_min_m());
-    to_proto(cuboid.bounds.max(), out->mutable_max_m());
-    out->set_sample_count(static_cast<std::int64_t>(cuboid.samples.size()));
+    to_proto(cuboid, c, out);
     for (int d : directions) {
       check_cancel(cancel);
-      const DirectionSummary& s = map.summaries[static_cast<std::size_t>(c * D + d)];
       pb::DirectionCell* cell = out->add_directions();
-      cell->set_direction(d);
-      cell->set_count(s.count);
-      to_proto(s.reflected_mass_kg, cell->mutable_reflected_mass_kg());
-      to_proto(s.omega_zero_mps, cell->mutable_omega_zero_mps());
-      to_proto(s.omega_free_mps, cell->mutable_omega_free_mps());
+      to_proto(map.summaries[static_cast<std::size_t>(c * D + d)], d, cell);
       const CuboidRefinement* refined =
           handle.refinement ? find_cell(*handle.refinement, c, d) : nullptr;
       if (refined) to_proto(*refined, cell->mutable_refined());
@@ -314,14 +298,7 @@ void Handlers::get_map(const pb::GetMapRequest& request, pb::GetMapResponse& res
         for (const RegionSummary& r : map_iso_summaries(map, c, d, iso, refined))
           to_proto(r, cell->add_regions());
       }
-      if (request.series_limit() > 0) {
-        for (std::int32_t k : cuboid.samples) {
-          const std::size_t at = static_cast<std::size_t>(k) * static_cast<std::size_t>(D) +
-                                 static_cast<std::size_t>(d);
-          cell->add_sample_reflected_mass_kg(map.reflected_mass_kg[at]);
-          cell->add_sample_omega_free_mps(map.omega_free_mps[at]);
-        }
-      }
+      if (request.series_limit() > 0) rpc::add_sample_series(map, cuboid, d, cell);
     }
   }
   check_reply(response);
@@ -390,25 +367,7 @@ void Handlers::update_payload(const pb::UpdatePayloadRequest& request,
   response.set_mass_matrix_evaluations(result.mass_matrix_evaluations);
   for (const PayloadCell& cell : result.cells) {
     check_cancel(cancel);
-    pb::PayloadCell* out = response.add_cells();
-    out->set_cuboid_id(cell.cuboid);
-    out->set_direction(cell.direction);
-    out->set_count(cell.count);
-    for (const PointSummary& p : cell.points) {
-      pb::PointFigures* point = out->add_points();
-      point->set_name(p.name);
-      to_proto(p.reflected_mass_kg, point->mutable_reflected_mass_kg());
-      point->set_has_velocities(p.has_velocities);
-      if (p.has_velocities) {
-        to_proto(p.omega_zero_mps, point->mutable_omega_zero_mps());
-        to_proto(p.omega_free_mps, point->mutable_omega_free_mps());
-        to_proto(p.lever_arm_mps, point->mutable_lever_arm_mps());
-      }
-      for (const RegionSummary& r : p.regions) to_proto(r, point->add_regions());
-      point->mutable_sample_mass_kg()->Add(p.sample_mass_kg.begin(), p.sample_mass_kg.end());
-      point->mutable_sample_velocity_mps()->Add(p.sample_velocity_mps.begin(),
-                                                p.sample_velocity_mps.end());
-    }
+    to_proto(cell, response.add_cells());
   }
   check_reply(response);
 }
@@ -419,17 +378,8 @@ namespace {
 void safe_velocities(const IsoOptions& iso, const ReflectedMass& mass, double omega_free_mps,
                      pb::PointResult* out) {
   for (const std::string& region : iso.regions) {
-    const SafeVelocity s = safe_velocity(mass.mass_kg, region, iso.contact);
-    pb::SafeVelocity* v = out->add_safe_velocity();
-    v->set_region(region);
-    v->set_permitted(s.permitted);
-    v->set_v_max_mps(s.v_max_m_per_s);
-    v->set_reduced_mass_kg(s.reduced_mass_kg);
-    v->set_force_limit_n(s.force_limit_n);
-    v->set_energy_limit_j(s.energy_limit_j);
-    v->set_allowed_velocity_mps(std::min(omega_free_mps, s.v_max_m_per_s));
-    v->set_robot_faster(omega_free_mps > s.v_max_m_per_s);
-    v->set_note(s.note);
+    to_proto(region, safe_velocity(mass.mass_kg, region, iso.contact), omega_free_mps,
+             out->add_safe_velocity());
   }
 }
 
