@@ -174,22 +174,23 @@ int wait_for_signal(const sigset_t& signals) {
   return signal;
 }
 
-}  // namespace
-
-int run_daemon(const ServerConfig& config) {
-  // Block the stop signals in every thread (gRPC's included); this one waits for them.
+// Blocks the stop signals in every thread (gRPC's included, so start this first); the main
+// thread waits for them in wait_for_signal.
+sigset_t block_stop_signals() {
   sigset_t signals;
   sigemptyset(&signals);
   sigaddset(&signals, SIGTERM);
   sigaddset(&signals, SIGINT);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
   std::signal(SIGPIPE, SIG_IGN);
+  return signals;
+}
 
-  bound_malloc_retention();
-  ServerState state(pool_options(config), heavy_pool_options(config), admission_limits(config));
-  GrpcService service(state);
+// Loads the tokens, then builds and starts the gRPC server with `service`; sets `port`. Null
+// (after logging start_failed) when a token, a TLS file or the address is refused.
+std::unique_ptr<grpc::Server> start_grpc_server(const ServerConfig& config, ServerState& state,
+                                                GrpcService& service, int& port) {
   std::unique_ptr<grpc::Server> server;
-  int port = 0;
   try {
     check_role_table(rpc::service_descriptor());  // a method without a role stops the start
     state.tokens = TokenTable::load(config.tokens_file);
@@ -215,18 +216,27 @@ int run_daemon(const ServerConfig& config) {
     server = builder.BuildAndStart();
   } catch (const std::exception& e) {
     log_event(spdlog::level::critical, "start_failed", {LogField::text("error", e.what())});
-    return 1;
+    return nullptr;
   }
   if (!server || port == 0) {
     log_event(spdlog::level::critical, "start_failed",
               {LogField::text("error", "cannot listen on " + config.listen +
                                            ": the address is in use (another server on this port?) "
                                            "or cannot be bound here")});
-    return 1;
+    return nullptr;
   }
-  grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
-  health->SetServingStatus(false);
-  health->SetServingStatus(kServiceName, false);
+  return server;
+}
+
+// The overall health status and the service's.
+void set_serving(grpc::HealthCheckServiceInterface& health, bool serving) {
+  health.SetServingStatus(serving);
+  health.SetServingStatus(kServiceName, serving);
+}
+
+// The "listening" line, then how callers are authenticated (a warning when they are not, or
+// when tokens cross the network in plaintext).
+void log_listening(const ServerConfig& config, const ServerState& state, int port) {
   const std::string host = config.listen.substr(0, config.listen.rfind(':'));
   log_event(spdlog::level::info, "listening",
             {LogField::text("address", host + ":" + std::to_string(port)),
@@ -252,93 +262,121 @@ int run_daemon(const ServerConfig& config) {
                LogField::text("note", std::string("no tokens configured (--tokens-file, ") + kAdminTokensEnv + ", " +
                                           kReaderTokensEnv + "); every caller may register, delete and build")});
   }
-  if (!config.port_file.empty()) write_port_file(config.port_file, port);
+}
 
-  // Open the store and the engine while health says NOT_SERVING.
+// The database, the engine over it and the handlers over the engine; closed in that order's
+// reverse.
+struct Backend {
   std::unique_ptr<storage::SqliteStore> store;
   std::unique_ptr<engine::Service> engine;
   std::unique_ptr<Handlers> handlers;
-  std::unique_ptr<MetricsHttpServer> metrics_http;  // started once the engine is open
-  bool start_failed = false;
+
+  void close() {
+    handlers.reset();
+    engine.reset();
+    store.reset();  // closes the database
+  }
+};
+
+// Opens the backend (registering the shipped robots in a new database, warning of stored
+// names that break today's rules); false after logging database_failed.
+bool open_backend(const ServerConfig& config, Backend& backend) {
   try {
     const bool is_new = config.db == ":memory:" || !std::filesystem::exists(config.db);
-    store = open_store(config);
-    engine = std::make_unique<engine::Service>(*store, service_limits(config));
+    backend.store = open_store(config);
+    backend.engine = std::make_unique<engine::Service>(*backend.store, service_limits(config));
+    engine::Service& engine = *backend.engine;
     if (is_new && config.shipped_robots) {
       std::string names;
-      for (const std::string& name : engine->register_shipped_robots()) names += (names.empty() ? "" : ",") + name;
+      for (const std::string& name : engine.register_shipped_robots())
+        names += (names.empty() ? "" : ",") + name;
       log_event(spdlog::level::info, "registered_shipped_robots", {LogField::text("robots", names)});
     }
-    for (const engine::Service::NameIssue& issue : engine->stored_name_issues()) {
+    for (const engine::Service::NameIssue& issue : engine.stored_name_issues()) {
       log_event(
           spdlog::level::warn, "robot_name_nonconforming",
           {LogField::integer("robot_id", issue.robot_id), LogField::text("problem", issue.problem),
            LogField::text("note",
                           "kept as stored; reach it by id, or delete and register it again")});
     }
-    handlers = std::make_unique<Handlers>(*engine, request_limits(config));
+    backend.handlers = std::make_unique<Handlers>(engine, request_limits(config));
   } catch (const std::exception& e) {
     log_event(spdlog::level::critical, "database_failed",
               {LogField::text("db", config.db), LogField::text("error", e.what())});
-    start_failed = true;
+    return false;
   }
-  if (!start_failed && !config.metrics_listen.empty()) {
-    try {
-      metrics_http = std::make_unique<MetricsHttpServer>(
-          parse_http_address(config.metrics_listen), [&state, &engine, &config] {
-            ScrapeInputs in;
-            in.cache = engine->cache_stats();
-            in.cache_capacity_bytes = engine->limits().map_cache_bytes;
-            in.calls_in_flight = state.calls_in_flight.load();
-            in.memory_reserved_bytes = state.admission.in_use();
-            in.memory_budget_bytes = state.admission.limits().call_bytes;
-            in.unsent_replies = state.unsent.size();
-            const WorkerPool::Load blocking = state.pool.load(), heavy = state.heavy_pool.load();
-            in.pools = {{"blocking", blocking.running, blocking.queued},
-                        {"heavy", heavy.running, heavy.queued}};
-            in.db_path = config.db;
-            return state.metrics.render(in);
-          });
-      log_event(spdlog::level::info, "metrics_listening", {LogField::text("address", metrics_http->address())});
-    } catch (const std::exception& e) {
-      log_event(spdlog::level::critical, "start_failed", {LogField::text("error", e.what())});
-      start_failed = true;
-    }
-  }
-  if (start_failed) {
-    health->Shutdown();
-    server->Shutdown(std::chrono::system_clock::now());
-    state.pool.stop();
-    state.heavy_pool.stop();
-    return 1;
-  }
-  state.handlers = handlers.get();
-  health->SetServingStatus(true);
-  health->SetServingStatus(kServiceName, true);
-  log_event(spdlog::level::info, "serving",
-            {LogField::text("db", config.db),
-             LogField::integer("robots", static_cast<long long>(engine->list_robots().size())),
-             LogField::integer("maps", static_cast<long long>(engine->list_maps(std::nullopt).size()))});
+  return true;
+}
 
-  // Replies that a client leaves unread are cancelled after --stalled-reply-seconds.
-  std::atomic<bool> stop_watchdog{false};
-  std::thread watchdog([&] {
+// The Prometheus endpoint when --metrics-listen is set (else `out` stays null); false after
+// logging start_failed when it cannot listen.
+bool start_metrics_http(const ServerConfig& config, ServerState& state, engine::Service& engine,
+                        std::unique_ptr<MetricsHttpServer>& out) {
+  if (config.metrics_listen.empty()) return true;
+  try {
+    out = std::make_unique<MetricsHttpServer>(
+        parse_http_address(config.metrics_listen), [&state, &engine, &config] {
+          ScrapeInputs in;
+          in.cache = engine.cache_stats();
+          in.cache_capacity_bytes = engine.limits().map_cache_bytes;
+          in.calls_in_flight = state.calls_in_flight.load();
+          in.memory_reserved_bytes = state.admission.in_use();
+          in.memory_budget_bytes = state.admission.limits().call_bytes;
+          in.unsent_replies = state.unsent.size();
+          const WorkerPool::Load blocking = state.pool.load(), heavy = state.heavy_pool.load();
+          in.pools = {{"blocking", blocking.running, blocking.queued},
+                      {"heavy", heavy.running, heavy.queued}};
+          in.db_path = config.db;
+          return state.metrics.render(in);
+        });
+    log_event(spdlog::level::info, "metrics_listening",
+              {LogField::text("address", out->address())});
+  } catch (const std::exception& e) {
+    log_event(spdlog::level::critical, "start_failed", {LogField::text("error", e.what())});
+    return false;
+  }
+  return true;
+}
+
+// Cancels the replies that a client leaves unread for --stalled-reply-seconds, from its own
+// thread, until stop().
+class StalledReplyWatchdog {
+ public:
+  StalledReplyWatchdog(UnsentReplies& unsent, double stalled_reply_s)
+      : thread_([this, &unsent, stalled_reply_s] { watch(unsent, stalled_reply_s); }) {}
+  ~StalledReplyWatchdog() { stop(); }
+  StalledReplyWatchdog(const StalledReplyWatchdog&) = delete;
+  StalledReplyWatchdog& operator=(const StalledReplyWatchdog&) = delete;
+
+  void stop() {
+    stop_ = true;
+    if (thread_.joinable()) thread_.join();
+  }
+
+ private:
+  void watch(UnsentReplies& unsent, double stalled_reply_s) {
     const auto age = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-        std::chrono::duration<double>(config.stalled_reply_s));
-    while (!stop_watchdog) {
-      if (const std::size_t n = state.unsent.cancel_older_than(age); n > 0) {
+        std::chrono::duration<double>(stalled_reply_s));
+    while (!stop_) {
+      if (const std::size_t n = unsent.cancel_older_than(age); n > 0) {
         log_event(spdlog::level::warn, "stalled_replies_cancelled",
                   {LogField::integer("calls", static_cast<long long>(n)),
-                   LogField::number("waited_s", config.stalled_reply_s)});
+                   LogField::number("waited_s", stalled_reply_s)});
       }
       std::this_thread::sleep_for(std::chrono::milliseconds(200));
     }
-  });
+  }
 
-  const int signal = wait_for_signal(signals);
-  // Stop: NOT_SERVING, cancel builds, stop accepting, let the rest finish within the grace.
-  const auto begin = std::chrono::steady_clock::now();
-  health->Shutdown();  // every service NOT_SERVING from now on
+  std::atomic<bool> stop_{false};
+  std::thread thread_;  // last: starts once stop_ exists
+};
+
+// After a stop signal: NOT_SERVING, cancel builds, refuse new calls, give those in flight the
+// grace period, then cancel what is left and close every connection. Returns when the server
+// has stopped; `begin` is when the shutdown began.
+void drain_and_stop(const ServerConfig& config, ServerState& state, grpc::Server& server,
+                    int signal, std::chrono::steady_clock::time_point begin) {
+  server.GetHealthCheckService()->Shutdown();  // every service NOT_SERVING from now on
   const std::size_t builds = state.cancel_builds();
   log_event(spdlog::level::info, "shutting_down",
             {LogField::text("signal", signal == SIGTERM ? "SIGTERM" : "SIGINT"),
@@ -351,17 +389,55 @@ int run_daemon(const ServerConfig& config) {
   while (state.calls_in_flight > 0 && std::chrono::steady_clock::now() < grace_end) {
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
-  server->Shutdown(std::chrono::system_clock::now());
-  server->Wait();
-  stop_watchdog = true;
-  watchdog.join();
+  server.Shutdown(std::chrono::system_clock::now());
+  server.Wait();
+}
+
+}  // namespace
+
+int run_daemon(const ServerConfig& config) {
+  const sigset_t signals = block_stop_signals();
+  bound_malloc_retention();
+  ServerState state(pool_options(config), heavy_pool_options(config), admission_limits(config));
+  GrpcService service(state);
+  int port = 0;
+  const std::unique_ptr<grpc::Server> server = start_grpc_server(config, state, service, port);
+  if (!server) return 1;
+  grpc::HealthCheckServiceInterface& health = *server->GetHealthCheckService();
+  set_serving(health, false);
+  log_listening(config, state, port);
+  if (!config.port_file.empty()) write_port_file(config.port_file, port);
+
+  // Open the store and the engine while health says NOT_SERVING.
+  Backend backend;
+  std::unique_ptr<MetricsHttpServer> metrics_http;  // started once the engine is open
+  if (!open_backend(config, backend) ||
+      !start_metrics_http(config, state, *backend.engine, metrics_http)) {
+    health.Shutdown();
+    server->Shutdown(std::chrono::system_clock::now());
+    state.pool.stop();
+    state.heavy_pool.stop();
+    return 1;
+  }
+  state.handlers = backend.handlers.get();
+  set_serving(health, true);
+  log_event(
+      spdlog::level::info, "serving",
+      {LogField::text("db", config.db),
+       LogField::integer("robots", static_cast<long long>(backend.engine->list_robots().size())),
+       LogField::integer("maps",
+                         static_cast<long long>(backend.engine->list_maps(std::nullopt).size()))});
+
+  StalledReplyWatchdog watchdog(state.unsent, config.stalled_reply_s);
+  const int signal = wait_for_signal(signals);
+  const auto begin = std::chrono::steady_clock::now();
+  drain_and_stop(config, state, *server, signal, begin);
+  watchdog.stop();
   state.pool.stop();
   state.heavy_pool.stop();
   if (metrics_http) metrics_http->stop();
   state.handlers = nullptr;
-  handlers.reset();
-  engine.reset();
-  store.reset();  // closes the database
+  backend.close();
   log_event(spdlog::level::info, "stopped",
             {LogField::number("shutdown_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count())});
   return 0;
