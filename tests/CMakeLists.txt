@@ -63,3 +63,11 @@ if(TARGET safetymapd)
     target_link_libraries(load_test PRIVATE safetymap_load)
   endif()
 endif()
+
+# The layering rules of docs/architecture.md (section 2) on this source tree, and the check's
+# own test: upward includes and links injected into a copy are each reported.
+add_test(NAME layers_check COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/check-layers.sh
+                                   ${PROJECT_SOURCE_DIR})
+add_test(NAME layers_check_reports_violations
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/layers/check_layers_test.sh ${PROJECT_SOURCE_DIR})
+set_tests_properties(layers_check layers_check_reports_violations PROPERTIES TIMEOUT 120)

@@ -1,0 +1,137 @@
+#!/usr/bin/env bash
+# The layering rules of docs/architecture.md (section 2), checked on a source tree:
+#   - every #include in a layer folder names a folder that the layer may use;
+#   - every project target a layer's CMakeLists.txt links is defined in such a folder.
+# Generated proto headers ("safetymap/v1/...", "grpc/health/v1/...") count as the layer proto.
+# tests/, bench/ and fuzz/ may use every layer and are not checked.
+# Usage: scripts/check-layers.sh [SOURCE_DIR]   (default: the tree this script is in)
+# Prints one line per broken rule (file:line: what is wrong) and exits 1; exits 0 when clean.
+set -euo pipefail
+ROOT=${1:-$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)}
+[[ -d $ROOT/core && -d $ROOT/server ]] || {
+  echo "check-layers: '$ROOT' is not the Safety Map source tree (no core/ or server/)" >&2
+  exit 2
+}
+
+# What each layer may include or link, itself included (docs/architecture.md, section 2).
+declare -A MAY_USE=(
+  [core]="core"
+  [storage]="storage"
+  [engine]="core storage engine"
+  [export]="core export"
+  [rpc]="core engine proto rpc"
+  [server]="core storage engine export proto rpc server"
+  [client]="core storage engine export proto rpc client"
+)
+LAYERS=(core storage engine export rpc server client)
+RULES="docs/architecture.md, section 2"
+
+allowed() {  # allowed LAYER USED
+  local word
+  for word in ${MAY_USE[$1]}; do [[ $word == "$2" ]] && return 0; done
+  return 1
+}
+
+allowed_list() {  # the layer's allowed folders, for messages: "core/, storage/ and engine/"
+  local out="" word
+  for word in ${MAY_USE[$1]}; do
+    [[ $word == proto ]] && word="proto (generated headers)" || word="$word/"
+    out+="${out:+, }$word"
+  done
+  echo "$out"
+}
+
+# The layer an include path belongs to, or nothing for a path outside the layers.
+layer_of_include() {
+  local path=$1
+  case $path in
+    safetymap/* | grpc/health/*) echo proto ;;
+    */*)
+      local top=${path%%/*}
+      [[ -n ${MAY_USE[$top]+set} ]] && echo "$top"
+      ;;
+  esac
+  return 0
+}
+
+failures=0
+report() {
+  echo "$1"
+  failures=$((failures + 1))
+}
+
+# 1. Includes: one grep per layer, its hits judged by awk.
+for layer in "${LAYERS[@]}"; do
+  [[ -d $ROOT/$layer ]] || continue
+  while IFS= read -r problem; do
+    report "$problem"
+  done < <(grep -rnE --include='*.cpp' --include='*.hpp' --include='*.h' --include='*.cc' \
+             '^[[:space:]]*#[[:space:]]*include[[:space:]]*["<]' "$ROOT/$layer" |
+           awk -v root="$ROOT/" -v layer="$layer" -v may="${MAY_USE[$layer]}" \
+               -v layers="${LAYERS[*]}" -v listed="$(allowed_list "$layer")" -v rules="$RULES" '
+             BEGIN {
+               n = split(may, m, " "); for (i = 1; i <= n; ++i) ok[m[i]] = 1
+               n = split(layers, l, " "); for (i = 1; i <= n; ++i) known[l[i]] = 1
+             }
+             {
+               file = $0; sub(/:.*/, "", file)
+               rest = substr($0, length(file) + 2)
+               line = rest; sub(/:.*/, "", line)
+               path = rest
+               sub(/^[^#]*#[[:space:]]*include[[:space:]]*["<]/, "", path)
+               sub(/[">].*/, "", path)
+               used = ""
+               if (path ~ /^safetymap\// || path ~ /^grpc\/health\//) used = "proto"
+               else if (index(path, "/")) { top = path; sub(/\/.*/, "", top); if (top in known) used = top }
+               if (used == "" || used in ok) next
+               shown = used == "proto" ? "proto" : used "/"
+               if (index(file, root) == 1) file = substr(file, length(root) + 1)
+               printf "%s:%s: %s/ includes %s (\"%s\"); %s/ may include only %s (%s)\n",
+                      file, line, layer, shown, path, layer, listed, rules
+             }')
+done
+
+# 2. Links: which layer defines each project target, then what each layer's CMake links.
+declare -A TARGET_LAYER=()
+for layer in "${LAYERS[@]}" proto; do
+  [[ -d $ROOT/$layer ]] || continue
+  while IFS= read -r target; do
+    TARGET_LAYER[$target]=$layer
+  done < <(find "$ROOT/$layer" -name CMakeLists.txt -exec cat {} + 2>/dev/null |
+             sed -E 's/#.*//' |
+             grep -oE 'add_(library|executable|custom_target)\([[:space:]]*[A-Za-z0-9_.+-]+' |
+             sed -E 's/.*\([[:space:]]*//' || true)
+done
+for layer in "${LAYERS[@]}"; do
+  [[ -d $ROOT/$layer ]] || continue
+  while IFS= read -r cmake; do
+    # Each target_link_libraries(...) call on one line, with the line it starts on.
+    while IFS=$'\t' read -r line call; do
+      for word in $call; do
+        used=${TARGET_LAYER[$word]:-}
+        [[ -z $used ]] && continue
+        if ! allowed "$layer" "$used"; then
+          report "${cmake#"$ROOT"/}:$line: $layer/ links $word, a target of $used/; $layer/ may link only targets of $(allowed_list "$layer") ($RULES)"
+        fi
+      done
+    done < <(awk '
+      { sub(/#.*/, "") }
+      !open && /target_link_libraries[[:space:]]*\(/ { open = 1; start = NR; call = "" }
+      open {
+        call = call " " $0
+        if (index($0, ")")) {
+          sub(/.*target_link_libraries[[:space:]]*\(/, "", call)
+          sub(/\).*/, "", call)
+          gsub(/[()]/, " ", call)
+          print start "\t" call
+          open = 0
+        }
+      }' "$cmake")
+  done < <(find "$ROOT/$layer" -name CMakeLists.txt)
+done
+
+if ((failures > 0)); then
+  echo "check-layers: $failures layering rule(s) broken (see $RULES)" >&2
+  exit 1
+fi
+echo "check-layers: every include and link follows $RULES"

@@ -1,0 +1,49 @@
+#!/usr/bin/env bash
+# scripts/check-layers.sh on a copy of the source tree: the copy as it is passes; with an
+# upward include injected into each of several layers, and a client target linking a server
+# target, it fails and names every file:line and the rule broken.
+# Usage: tests/layers/check_layers_test.sh SOURCE_DIR
+set -euo pipefail
+SOURCE=${1:?usage: check_layers_test.sh SOURCE_DIR}
+CHECK=$SOURCE/scripts/check-layers.sh
+COPY=$(mktemp -d)
+trap 'rm -rf "$COPY"' EXIT
+for folder in core storage engine export rpc server client proto; do
+  cp -r "$SOURCE/$folder" "$COPY/"
+done
+
+fail() {
+  echo "FAIL: $1" >&2
+  exit 1
+}
+
+bash "$CHECK" "$COPY" >"$COPY/clean.out" 2>&1 || { cat "$COPY/clean.out"; fail "the unchanged copy does not pass"; }
+
+# insert FILE LINE TEXT: TEXT becomes line LINE of FILE.
+insert() { sed -i "$2i $3" "$COPY/$1"; }
+insert client/remote_commands.cpp 2 '#include "server/handlers.hpp"'
+insert core/common/error.hpp 2 '#include "engine/service.hpp"'
+insert storage/store.hpp 2 '#include <core/model/model.hpp>'
+insert rpc/convert.cpp 2 '  #  include "server/status.hpp"'
+insert server/handlers.cpp 2 '#include "client/text_table.hpp"'
+insert export/csv_json.cpp 2 '#include "safetymap/v1/safetymap.pb.h"'
+echo 'target_link_libraries(safetymap_cli PUBLIC safetymap_server)' >>"$COPY/client/CMakeLists.txt"
+link_line=$(wc -l <"$COPY/client/CMakeLists.txt")
+
+status=0
+bash "$CHECK" "$COPY" >"$COPY/bad.out" 2>&1 || status=$?
+cat "$COPY/bad.out"
+[[ $status == 1 ]] || fail "exit status $status, expected 1"
+
+expect() {
+  grep -qF -- "$1" "$COPY/bad.out" || fail "no line: $1"
+}
+expect 'client/remote_commands.cpp:2: client/ includes server/ ("server/handlers.hpp"); client/ may include only core/, storage/, engine/, export/, proto (generated headers), rpc/, client/ (docs/architecture.md, section 2)'
+expect 'core/common/error.hpp:2: core/ includes engine/ ("engine/service.hpp"); core/ may include only core/ (docs/architecture.md, section 2)'
+expect 'storage/store.hpp:2: storage/ includes core/ ("core/model/model.hpp"); storage/ may include only storage/'
+expect 'rpc/convert.cpp:2: rpc/ includes server/ ("server/status.hpp"); rpc/ may include only core/, engine/, proto (generated headers), rpc/'
+expect 'server/handlers.cpp:2: server/ includes client/ ("client/text_table.hpp")'
+expect 'export/csv_json.cpp:2: export/ includes proto ("safetymap/v1/safetymap.pb.h"); export/ may include only core/, export/'
+expect "client/CMakeLists.txt:$link_line: client/ links safetymap_server, a target of server/"
+expect 'check-layers: 7 layering rule(s) broken'
+echo "PASS: the clean copy passes; 7 injected violations are each reported"
