@@ -38,9 +38,12 @@ endif()
 if(TARGET safetymap_storage)
   safetymap_test_dir(storage safetymap_storage)
 endif()
+if(TARGET safetymap_rpc)
+  safetymap_test_dir(rpc safetymap_rpc)
+endif()
 if(TARGET safetymapd)
   # Integration tests against the real safetymapd and safetymap binaries.
-  safetymap_test_dir(server safetymap_convert)
+  safetymap_test_dir(server safetymap_rpc)
   file(GLOB server_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/*_test.cpp)
   foreach(source IN LISTS server_tests)
     get_filename_component(name ${source} NAME_WE)
@@ -50,7 +53,7 @@ if(TARGET safetymapd)
   if(TARGET names_test)
     target_link_libraries(names_test PRIVATE safetymap_storage)  # writes an older build's names
   endif()
-  foreach(in_process IN ITEMS admission_test field_check_test reply_size_test)
+  foreach(in_process IN ITEMS admission_test field_check_test method_table_test reply_size_test)
     if(TARGET ${in_process})
       target_link_libraries(${in_process} PRIVATE safetymap_server)
     endif()
@@ -60,3 +63,11 @@ if(TARGET safetymapd)
     target_link_libraries(load_test PRIVATE safetymap_load)
   endif()
 endif()
+
+# The layering rules of docs/architecture.md (section 2) on this source tree, and the check's
+# own test: upward includes and links injected into a copy are each reported.
+add_test(NAME layers_check COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/check-layers.sh
+                                   ${PROJECT_SOURCE_DIR})
+add_test(NAME layers_check_reports_violations
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/layers/check_layers_test.sh ${PROJECT_SOURCE_DIR})
+set_tests_properties(layers_check layers_check_reports_violations PROPERTIES TIMEOUT 120)

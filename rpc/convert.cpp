@@ -1,11 +1,12 @@
-#include "server/convert.hpp"
+#include "rpc/convert.hpp"
 
+#include <algorithm>
 #include <cstdlib>
 
 #include "core/common/error.hpp"
 #include "engine/map_params_json.hpp"
 
-namespace safetymap::convert {
+namespace safetymap::rpc {
 
 Vec3 from_proto(const pb::Vec3& v) { return {v.x(), v.y(), v.z()}; }
 
@@ -198,6 +199,16 @@ std::map<std::string, JointOverride> from_proto(
   return out;
 }
 
+engine::RobotSpec from_proto(const pb::RegisterRobotRequest& request) {
+  engine::RobotSpec spec;
+  spec.name = request.name();
+  spec.urdf = request.urdf();
+  spec.base_link = request.base_link();
+  spec.tip_link = request.tip_link();
+  spec.overrides = from_proto(request.overrides());
+  return spec;
+}
+
 void to_proto(const engine::Robot& robot, int map_count, pb::Robot* out) {
   const storage::RobotRecord& r = robot.record;
   out->set_id(r.id);
@@ -259,6 +270,56 @@ void to_proto(const RegionSummary& region, pb::RegionFigures* out) {
   out->set_robot_may_be_faster(region.robot_may_be_faster);
 }
 
+void to_proto(const Cuboid& cuboid, int cuboid_id, pb::Cuboid* out) {
+  out->set_cuboid_id(cuboid_id);
+  out->set_index_x(cuboid.index.x());
+  out->set_index_y(cuboid.index.y());
+  out->set_index_z(cuboid.index.z());
+  to_proto(cuboid.bounds.min(), out->mutable_min_m());
+  to_proto(cuboid.bounds.max(), out->mutable_max_m());
+  out->set_sample_count(static_cast<std::int64_t>(cuboid.samples.size()));
+}
+
+void to_proto(const DirectionSummary& summary, int direction, pb::DirectionCell* out) {
+  out->set_direction(direction);
+  out->set_count(summary.count);
+  to_proto(summary.reflected_mass_kg, out->mutable_reflected_mass_kg());
+  to_proto(summary.omega_zero_mps, out->mutable_omega_zero_mps());
+  to_proto(summary.omega_free_mps, out->mutable_omega_free_mps());
+}
+
+void add_sample_series(const SafetyMap& map, const Cuboid& cuboid, int direction,
+                       pb::DirectionCell* out) {
+  const auto D = static_cast<std::size_t>(map.num_directions());
+  for (std::int32_t k : cuboid.samples) {
+    const std::size_t at = static_cast<std::size_t>(k) * D + static_cast<std::size_t>(direction);
+    out->add_sample_reflected_mass_kg(map.reflected_mass_kg[at]);
+    out->add_sample_omega_free_mps(map.omega_free_mps[at]);
+  }
+}
+
+void to_proto(const PointSummary& point, pb::PointFigures* out) {
+  out->set_name(point.name);
+  to_proto(point.reflected_mass_kg, out->mutable_reflected_mass_kg());
+  out->set_has_velocities(point.has_velocities);
+  if (point.has_velocities) {
+    to_proto(point.omega_zero_mps, out->mutable_omega_zero_mps());
+    to_proto(point.omega_free_mps, out->mutable_omega_free_mps());
+    to_proto(point.lever_arm_mps, out->mutable_lever_arm_mps());
+  }
+  for (const RegionSummary& r : point.regions) to_proto(r, out->add_regions());
+  out->mutable_sample_mass_kg()->Add(point.sample_mass_kg.begin(), point.sample_mass_kg.end());
+  out->mutable_sample_velocity_mps()->Add(point.sample_velocity_mps.begin(),
+                                          point.sample_velocity_mps.end());
+}
+
+void to_proto(const PayloadCell& cell, pb::PayloadCell* out) {
+  out->set_cuboid_id(cell.cuboid);
+  out->set_direction(cell.direction);
+  out->set_count(cell.count);
+  for (const PointSummary& p : cell.points) to_proto(p, out->add_points());
+}
+
 engine::QueryRequest from_proto(const pb::QueryPointRequest& request) {
   engine::QueryRequest out;
   out.u = from_proto(request.direction());
@@ -306,6 +367,28 @@ ReflectedMass from_proto(const pb::ReflectedMass& m) { return {m.mass_kg(), m.re
 
 namespace {
 
+void regions_to_proto(const engine::PointVelocities& v, pb::PointResult* out) {
+  for (const engine::RegionVelocity& r : v.regions) {
+    to_proto(r.region, r.limit, v.modes.omega_free.velocity_mps, out->add_safe_velocity());
+  }
+}
+
+void regions_from_proto(const pb::PointResult& p, engine::PointVelocities& out) {
+  for (const pb::SafeVelocity& s : p.safe_velocity()) {
+    engine::RegionVelocity r;
+    r.region = s.region();
+    r.limit.permitted = s.permitted();
+    r.limit.v_max_m_per_s = s.v_max_mps();
+    r.limit.reduced_mass_kg = s.reduced_mass_kg();
+    r.limit.force_limit_n = s.force_limit_n();
+    r.limit.energy_limit_j = s.energy_limit_j();
+    r.limit.note = s.note();
+    r.allowed_velocity_mps = s.allowed_velocity_mps();
+    r.robot_faster = s.robot_faster();
+    out.regions.push_back(std::move(r));
+  }
+}
+
 void velocities_to_proto(const engine::PointVelocities& v, pb::Velocities* out) {
   to_proto(v.modes.omega_zero, out->mutable_omega_zero());
   to_proto(v.modes.omega_free, out->mutable_omega_free());
@@ -334,11 +417,13 @@ void to_proto(const engine::QueryResult& result, const engine::QueryRequest& req
   tip->set_name("tip");
   to_proto(result.tip_mass, tip->mutable_reflected_mass());
   velocities_to_proto(result.tip, tip->mutable_max_velocity());
+  regions_to_proto(result.tip, tip);
   for (std::size_t i = 0; i < result.points.size(); ++i) {
     pb::PointResult* p = out->add_points();
     p->set_name(request.points[i].name);
     to_proto(result.point_mass[i], p->mutable_reflected_mass());
     velocities_to_proto(result.points[i], p->mutable_max_velocity());
+    regions_to_proto(result.points[i], p);
   }
   pb::MethodMass* m = out->mutable_method();
   m->set_method(to_proto(result.method.method));
@@ -351,9 +436,11 @@ engine::QueryResult from_proto(const pb::ConfigurationResult& result) {
   engine::QueryResult out;
   out.tip_mass = from_proto(result.tip().reflected_mass());
   out.tip = velocities_from_proto(result.tip().max_velocity());
+  regions_from_proto(result.tip(), out.tip);
   for (const pb::PointResult& p : result.points()) {
     out.point_mass.push_back(from_proto(p.reflected_mass()));
     out.points.push_back(velocities_from_proto(p.max_velocity()));
+    regions_from_proto(p, out.points.back());
   }
   out.method.method = from_proto(result.method().method());
   out.method.method_mass = from_proto(result.method().method_mass());
@@ -362,4 +449,17 @@ engine::QueryResult from_proto(const pb::ConfigurationResult& result) {
   return out;
 }
 
-}  // namespace safetymap::convert
+void to_proto(const std::string& region, const SafeVelocity& safe, double robot_velocity_mps,
+              pb::SafeVelocity* out) {
+  out->set_region(region);
+  out->set_permitted(safe.permitted);
+  out->set_v_max_mps(safe.v_max_m_per_s);
+  out->set_reduced_mass_kg(safe.reduced_mass_kg);
+  out->set_force_limit_n(safe.force_limit_n);
+  out->set_energy_limit_j(safe.energy_limit_j);
+  out->set_allowed_velocity_mps(std::min(robot_velocity_mps, safe.v_max_m_per_s));
+  out->set_robot_faster(robot_velocity_mps > safe.v_max_m_per_s);
+  out->set_note(safe.note);
+}
+
+}  // namespace safetymap::rpc
