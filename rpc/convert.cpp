@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstdlib>
+#include <stdexcept>
 
 #include "core/common/error.hpp"
 #include "engine/map_params_json.hpp"
@@ -447,6 +448,36 @@ engine::QueryResult from_proto(const pb::ConfigurationResult& result) {
   out.method.exact_mass = from_proto(result.method().exact_mass());
   out.method.relative_error = result.method().relative_error();
   return out;
+}
+
+void to_proto(const SafetyMap& map, std::int64_t first, int count, pb::SampleBlock* out) {
+  if (first < 0 || count < 1 || first + count > map.size()) {
+    throw std::logic_error("sample block [" + std::to_string(first) + ", +" +
+                           std::to_string(count) + ") outside the map's " +
+                           std::to_string(map.size()) + " samples");
+  }
+  out->Clear();
+  out->set_first_sample(first);
+  out->set_count(count);
+  const auto k0 = static_cast<std::size_t>(first), n = static_cast<std::size_t>(count);
+  const auto dof = static_cast<std::size_t>(map.dof);
+  const auto D = static_cast<std::size_t>(map.num_directions());
+  out->mutable_cuboid_id()->Add(map.cuboid.begin() + static_cast<std::ptrdiff_t>(k0),
+                                map.cuboid.begin() + static_cast<std::ptrdiff_t>(k0 + n));
+  out->mutable_joint_positions_rad()->Add(map.q.begin() + static_cast<std::ptrdiff_t>(k0 * dof),
+                                          map.q.begin() + static_cast<std::ptrdiff_t>((k0 + n) * dof));
+  auto* tip = out->mutable_tip_position_m();
+  tip->Reserve(static_cast<int>(3 * n));
+  for (std::size_t k = k0; k < k0 + n; ++k) {
+    for (int j = 0; j < 3; ++j) tip->AddAlreadyReserved(map.X_WE[k].p[j]);
+  }
+  const auto range = [&](const std::vector<double>& v, google::protobuf::RepeatedField<double>* to) {
+    to->Add(v.begin() + static_cast<std::ptrdiff_t>(k0 * D),
+            v.begin() + static_cast<std::ptrdiff_t>((k0 + n) * D));
+  };
+  range(map.reflected_mass_kg, out->mutable_reflected_mass_kg());
+  range(map.omega_zero_mps, out->mutable_omega_zero_mps());
+  range(map.omega_free_mps, out->mutable_omega_free_mps());
 }
 
 void to_proto(const std::string& region, const SafeVelocity& safe, double robot_velocity_mps,

@@ -80,6 +80,9 @@ void to_proto(const engine::QueryResult& result, const engine::QueryRequest& req
               pb::ConfigurationResult* out);
 /// The inverse of to_proto above.
 engine::QueryResult from_proto(const pb::ConfigurationResult& result);
+
+/// Samples [first, first + count) of `map` (count > 0, within the map) as one block.
+void to_proto(const SafetyMap& map, std::int64_t first, int count, pb::SampleBlock* out);
 /// A region's safe velocity for a point whose robot velocity is `robot_velocity_mps`: the
 /// allowed velocity is the smaller of the two, and the robot is faster when it exceeds v_max.
 void to_proto(const std::string& region, const SafeVelocity& safe, double robot_velocity_mps,

@@ -4,7 +4,7 @@
 
 add_library(safetymap_server status.cpp auth.cpp field_check.cpp handlers.cpp admission.cpp reply_size.cpp worker_pool.cpp logging.cpp config.cpp
             grpc_service.cpp daemon.cpp metrics.cpp metrics_http.cpp)
-target_link_libraries(safetymap_server PUBLIC safetymap_rpc spdlog::spdlog gRPC::grpc++
+target_link_libraries(safetymap_server PUBLIC safetymap_rpc safetymap_export spdlog::spdlog gRPC::grpc++
                       gRPC::grpc++_reflection absl::synchronization Threads::Threads)
 safetymap_warnings(safetymap_server)
 

@@ -86,7 +86,7 @@ namespace {
 
 // The role each method of safetymap.v1.SafetyMap needs; check_role_table() holds it to the
 // service descriptor, so a new RPC without a role here stops safetymapd at startup.
-constexpr std::array<std::pair<std::string_view, Role>, 9> kMethodRoles = {{
+constexpr std::array<std::pair<std::string_view, Role>, 10> kMethodRoles = {{
     {"RegisterRobot", Role::kAdmin},
     {"ListRobots", Role::kReader},
     {"GetRobot", Role::kReader},
@@ -94,6 +94,7 @@ constexpr std::array<std::pair<std::string_view, Role>, 9> kMethodRoles = {{
     {"BuildMap", Role::kAdmin},
     {"GetMap", Role::kReader},
     {"ListMaps", Role::kReader},
+    {"ExportSamples", Role::kReader},
     {"UpdatePayload", Role::kReader},
     {"QueryPoint", Role::kReader},
 }};

@@ -450,6 +450,95 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
   pb::BuildMapResponse out_;  // the message being written
 };
 
+// ExportSamples: the header, then blocks of samples cut from the map one at a time, each when
+// the client has taken the one before, so that a stream of any length holds two blocks. The map
+// is opened on the pool (it may be decoded from the store); blocks are cut on gRPC's thread
+// (copies of contiguous arrays, a few milliseconds for the largest block). A write that waits
+// for the client longer than --stalled-reply-seconds counts as unsent and is cancelled.
+class ExportSamplesCall final : public grpc::ServerWriteReactor<pb::ExportSamplesResponse> {
+ public:
+  ExportSamplesCall(ServerState& state, grpc::CallbackServerContext* context,
+                    const pb::ExportSamplesRequest* request)
+      : state_(state),
+        in_flight_(state),
+        context_(context),
+        request_(request),
+        log_(state, rpc::method_of<pb::ExportSamplesRequest>(), context) {}
+
+  void start() {
+    if (grpc::Status refused = admit(state_, rpc::method_of<pb::ExportSamplesRequest>().name(),
+                                     in_flight_, context_, *request_, log_, ticket_);
+        !refused.ok()) {
+      finish(refused);
+      return;
+    }
+    const WorkerPool::Submitted submitted = state_.pool.submit(ticket_.caller(), [this] {
+      const grpc::Status status = run_guarded(
+          state_, context_, cancel_, ticket_,
+          [&](Handlers& handlers, const std::atomic<bool>&, Admission::Ticket& ticket) {
+            export_ = handlers.open_sample_export(*request_, *out_.mutable_header(), ticket);
+          });
+      if (!status.ok()) {
+        finish(status);
+        return;
+      }
+      write(&out_);
+    });
+    if (submitted != WorkerPool::Submitted::kQueued) finish(refused_status(state_.pool, submitted));
+  }
+
+  void OnWriteDone(bool ok) override {
+    state_.unsent.remove(unsent_);
+    if (!ok || cancel_) {
+      finish(cancelled_status(state_, context_));
+      return;
+    }
+    const SafetyMap& map = *export_.handle.map;
+    if (next_sample_ >= map.size()) {
+      finish(grpc::Status::OK);
+      return;
+    }
+    const int count = static_cast<int>(
+        std::min<std::int64_t>(export_.samples_per_block, map.size() - next_sample_));
+    rpc::to_proto(map, next_sample_, count, out_.mutable_block());
+    next_sample_ += count;
+    write(&out_);
+  }
+  void OnCancel() override { cancel_ = true; }
+  void OnDone() override {
+    state_.unsent.remove(unsent_);
+    const std::size_t reserved = ticket_.bytes();
+    delete this;  // frees the blocks and lets the map go
+    release_after(reserved);
+  }
+
+ private:
+  void write(const pb::ExportSamplesResponse* message) {
+    state_.unsent.add(unsent_, context_);  // until the client takes it (OnWriteDone)
+    StartWrite(message);
+  }
+  // The last thing the call does.
+  void finish(const grpc::Status& unbounded) {
+    const grpc::Status status = bounded(unbounded);
+    if (!status.ok()) ticket_.shrink_to(request_reservation(*request_));
+    log_.write(status);
+    state_.unsent.add(unsent_, context_);
+    Finish(status);
+  }
+
+  ServerState& state_;
+  InFlight in_flight_;
+  grpc::CallbackServerContext* context_;
+  const pb::ExportSamplesRequest* request_;
+  CallLog log_;
+  Admission::Ticket ticket_;
+  UnsentReplies::Entry unsent_;
+  std::atomic<bool> cancel_{false};
+  Handlers::SampleExport export_;
+  std::int64_t next_sample_ = 0;
+  pb::ExportSamplesResponse out_;  // the message being written
+};
+
 constexpr int kInlineBatch = 8;  // QueryPoint batches up to this size run inline
 
 }  // namespace
@@ -558,6 +647,13 @@ grpc::ServerUnaryReactor* GrpcService::DeleteRobot(grpc::CallbackServerContext* 
 grpc::ServerWriteReactor<pb::BuildMapResponse>* GrpcService::BuildMap(
     grpc::CallbackServerContext* context, const pb::BuildMapRequest* request) {
   auto* call = new BuildMapCall(state_, context, request);
+  call->start();
+  return call;
+}
+
+grpc::ServerWriteReactor<pb::ExportSamplesResponse>* GrpcService::ExportSamples(
+    grpc::CallbackServerContext* context, const pb::ExportSamplesRequest* request) {
+  auto* call = new ExportSamplesCall(state_, context, request);
   call->start();
   return call;
 }

@@ -120,6 +120,8 @@ class GrpcService final : public ::safetymap::v1::SafetyMap::CallbackService {
                                         pb::DeleteRobotResponse* response) override;
   grpc::ServerWriteReactor<pb::BuildMapResponse>* BuildMap(
       grpc::CallbackServerContext* context, const pb::BuildMapRequest* request) override;
+  grpc::ServerWriteReactor<pb::ExportSamplesResponse>* ExportSamples(
+      grpc::CallbackServerContext* context, const pb::ExportSamplesRequest* request) override;
   grpc::ServerUnaryReactor* GetMap(grpc::CallbackServerContext* context,
                                    const pb::GetMapRequest* request,
                                    pb::GetMapResponse* response) override;

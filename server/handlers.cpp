@@ -8,6 +8,7 @@
 
 #include "core/common/error.hpp"
 #include "core/dynamics/dynamics.hpp"
+#include "export/csv_json.hpp"
 #include "rpc/convert.hpp"
 #include "server/field_check.hpp"
 #include "server/reply_size.hpp"
@@ -246,6 +247,48 @@ engine::MapHandle Handlers::select_map(const pb::MapSelector& selector) {
     case pb::MapSelector::SELECTOR_NOT_SET: break;
   }
   throw InvalidInput("map: give a map_id or a lookup (robot and parameters)");
+}
+
+Handlers::SampleExport Handlers::open_sample_export(const pb::ExportSamplesRequest& request,
+                                                    pb::SampleHeader& header,
+                                                    Admission::Ticket& ticket) {
+  check_request(request);
+  const int per_block = request.samples_per_block();
+  if (per_block < 0 || per_block > kMaxSamplesPerBlock) {
+    throw InvalidInput("samples_per_block = " + std::to_string(per_block) +
+                       " must be 0 (the default, " + std::to_string(kDefaultSamplesPerBlock) +
+                       ") to " + std::to_string(kMaxSamplesPerBlock));
+  }
+  SampleExport out{select_map(request.map()), per_block ? per_block : kDefaultSamplesPerBlock};
+  const SafetyMap& map = *out.handle.map;
+  const engine::Robot robot = service_.robot(out.handle.record.robot_id);
+  to_proto(out.handle.record, &map, header.mutable_map());
+  for (std::string& column : exporting::sample_table(map, robot.model.get()).columns) {
+    header.add_columns(std::move(column));
+  }
+  // A block's arrays (and as much again for the message being serialized), twice.
+  const std::size_t per_sample = sizeof(std::int32_t) +
+                                 sizeof(double) * static_cast<std::size_t>(
+                                                      map.dof + 3 + 3 * map.num_directions());
+  // A block must fit in one message: the default shrinks to fit, an explicit size is refused.
+  const std::size_t fitting = std::max<std::size_t>(limits_.max_message_bytes / (per_sample + 16), 1);
+  if (static_cast<std::size_t>(out.samples_per_block) > fitting) {
+    if (per_block) {
+      throw InvalidInput("samples_per_block = " + std::to_string(per_block) + " makes blocks of " +
+                         format_bytes(per_block * (per_sample + 16)) + ", over the " +
+                         format_bytes(limits_.max_message_bytes) +
+                         " of --max-message-bytes; at most " + std::to_string(fitting) +
+                         " samples of this map fit in a block");
+    }
+    out.samples_per_block = static_cast<int>(fitting);
+  }
+  const std::size_t block_samples =
+      std::min<std::size_t>(static_cast<std::size_t>(out.samples_per_block),
+                            static_cast<std::size_t>(std::max<std::int64_t>(map.size(), 1)));
+  ticket.reserve(2 * 2 * per_sample * block_samples + 2 * header.ByteSizeLong(), [&] {
+    return "ExportSamples (" + std::to_string(block_samples) + " samples per block)";
+  });
+  return out;
 }
 
 void Handlers::get_map(const pb::GetMapRequest& request, pb::GetMapResponse& response,

@@ -56,6 +56,18 @@ class Handlers {
   void query_point(const pb::QueryPointRequest& request, pb::QueryPointResponse& response,
                    const std::atomic<bool>& cancel, Admission::Ticket& ticket);
 
+  /// ExportSamples: the selected map, its header and the block size; the stream's blocks are cut
+  /// from `export.handle.map` with rpc::to_proto(map, first, count, block). Reserves two blocks
+  /// (the one being written and the next) on the ticket.
+  struct SampleExport {
+    engine::MapHandle handle;
+    int samples_per_block = 0;
+  };
+  SampleExport open_sample_export(const pb::ExportSamplesRequest& request,
+                                  pb::SampleHeader& header, Admission::Ticket& ticket);
+  static constexpr int kDefaultSamplesPerBlock = 4096;
+  static constexpr int kMaxSamplesPerBlock = 65536;
+
   const RequestLimits& limits() const { return limits_; }
 
  private:

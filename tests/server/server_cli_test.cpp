@@ -3,6 +3,8 @@
 // `local query --json`.
 #include <gmock/gmock.h>
 
+#include <algorithm>
+
 #include "server_harness.hpp"
 
 namespace safetymap::testing {
@@ -222,6 +224,46 @@ TEST_F(Cli, PlotFromServerDataEqualsLocalPlot) {
   r = cli("plot --map " + map_id + " --cuboid 1 --cuboid 2 --out " + dir_->file("x.svg"));
   EXPECT_EQ(r.status, 2);
   EXPECT_THAT(r.err, HasSubstr("flag --cuboid: give one cuboid to plot"));
+}
+
+// `samples` streams from the server exactly what `local samples` writes from its database:
+// CSV and JSON byte for byte, in blocks of any size; by id or by robot and parameters.
+TEST_F(Cli, SamplesFromTheServerEqualLocalSamples) {
+  CliRun r = cli("build-map --robot puma560 --samples 1200 --seed 21 --json --no-progress");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const std::string id_key = "\"map_id\":\"";
+  const std::size_t at = r.out.find(id_key);
+  ASSERT_NE(at, std::string::npos) << r.out;
+  const std::string map_id =
+      r.out.substr(at + id_key.size(), r.out.find('"', at + id_key.size()) - at - id_key.size());
+  const CliRun local = run_cli("local samples --db " + dir_->file("cli.db") + " --map " + map_id);
+  ASSERT_EQ(local.status, 0) << local.err;
+  EXPECT_EQ(std::count(local.out.begin(), local.out.end(), '\n'), 1 + 1200 * 6);
+  // One block (the default), blocks of 7 (the last one short), and a lookup by parameters.
+  for (const std::string& how : {"--map " + map_id, "--map " + map_id + " --samples-per-block 7",
+                                 std::string("--robot puma560 --samples 1200 --seed 21")}) {
+    SCOPED_TRACE(how);
+    const CliRun remote = cli("samples " + how);
+    ASSERT_EQ(remote.status, 0) << remote.err;
+    EXPECT_EQ(remote.out, local.out);
+  }
+  const CliRun local_json =
+      run_cli("local samples --json --db " + dir_->file("cli.db") + " --map " + map_id);
+  const std::string file = dir_->file("samples.json");
+  r = cli("samples --json --samples-per-block 100 --map " + map_id + " --out " + file);
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("wrote 7200 rows (1200 samples x 6 directions) to " + file));
+  EXPECT_EQ(read_text(file), local_json.out);
+  // Errors name the field; a failed export leaves no file behind.
+  r = cli("samples --map " + map_id + " --samples-per-block 70000");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("--samples-per-block"));
+  r = cli("samples --map 99999 --out " + dir_->file("missing.csv"));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("NOT_FOUND: map 99999 does not exist"));
+  EXPECT_FALSE(std::filesystem::exists(dir_->file("missing.csv")));
+  EXPECT_FALSE(std::filesystem::exists(dir_->file("missing.csv.partial")));
+  EXPECT_THAT(server_->log(), HasSubstr("method=ExportSamples"));
 }
 
 TEST_F(Cli, QueryJsonEqualsLocalQueryJson) {
