@@ -9,14 +9,17 @@
 #include <Eigen/LU>
 
 #include "core/common/error.hpp"
+#include "core/common/simd.hpp"
 
 namespace safetymap {
 namespace {
 
 void require_invertible_X(const Mat6& X, int dof, const char* method) {
   if (dof < 6) {
-    throw NotApplicable(std::string(method) + " needs Lambda = X^-1, which does not exist for a "
-                        "robot with " + std::to_string(dof) + " joints (n < 6); use exact");
+    throw NotApplicable(std::string(method) +
+                        " needs Lambda = X^-1, which does not exist for a "
+                        "robot with " +
+                        std::to_string(dof) + " joints (n < 6); use exact");
   }
   const Eigen::SelfAdjointEigenSolver<Mat6> eig(X, Eigen::EigenvaluesOnly);
   const double largest = eig.eigenvalues().maxCoeff();
@@ -27,7 +30,9 @@ void require_invertible_X(const Mat6& X, int dof, const char* method) {
   }
 }
 
-Mat6 lambda_of(const Mat6& X) { return X.llt().solve(Mat6::Identity()); }
+Mat6 lambda_of(const Mat6& X) {
+  return X.llt().solve(Mat6::Identity());
+}
 
 ReflectedMass mass_from_vv(const Mat3& X_vv, const Vec3& u) {
   Mat6 X = Mat6::Zero();
@@ -61,10 +66,12 @@ std::vector<std::string> validate_payload(const Payload& payload) {
                        format_number(kMaxMassKg));
   }
   if (payload.p_ECm.cwiseAbs().maxCoeff() > kMaxLengthM) {
-    throw InvalidInput("payload.com_m is more than " + format_number(kMaxLengthM) + " m from the tip");
+    throw InvalidInput("payload.com_m is more than " + format_number(kMaxLengthM) +
+                       " m from the tip");
   }
   if (payload.I_Cm_E.cwiseAbs().maxCoeff() > kMaxInertiaKgm2) {
-    throw InvalidInput("payload.inertia_kgm2 has an entry beyond " + format_number(kMaxInertiaKgm2));
+    throw InvalidInput("payload.inertia_kgm2 has an entry beyond " +
+                       format_number(kMaxInertiaKgm2));
   }
   const double asymmetry = (payload.I_Cm_E - payload.I_Cm_E.transpose()).cwiseAbs().maxCoeff();
   if (asymmetry > 1e-12 * std::max(1e-300, payload.I_Cm_E.cwiseAbs().maxCoeff())) {
@@ -79,8 +86,8 @@ std::vector<std::string> validate_payload(const Payload& payload) {
   }
   for (std::size_t i = 0; i < payload.points.size(); ++i) {
     if (!payload.points[i].p_EP.allFinite()) {
-      throw InvalidInput("payload.points[" + std::to_string(i) + "] ('" +
-                         payload.points[i].name + "') has a non-finite coordinate");
+      throw InvalidInput("payload.points[" + std::to_string(i) + "] ('" + payload.points[i].name +
+                         "') has a non-finite coordinate");
     }
     if (payload.points[i].p_EP.cwiseAbs().maxCoeff() > kMaxLengthM) {
       throw InvalidInput("payload.points[" + std::to_string(i) + "] ('" + payload.points[i].name +
@@ -89,9 +96,11 @@ std::vector<std::string> validate_payload(const Payload& payload) {
   }
   std::vector<std::string> warnings;
   if (moments[0] + moments[1] < moments[2] - 1e-9 * scale) {
-    warnings.push_back("payload.inertia_kgm2 violates the triangle inequality (principal "
-                       "moments " + format_number(moments[0]) + ", " + format_number(moments[1]) +
-                       ", " + format_number(moments[2]) + ")");
+    warnings.push_back(
+        "payload.inertia_kgm2 violates the triangle inequality (principal "
+        "moments " +
+        format_number(moments[0]) + ", " + format_number(moments[1]) + ", " +
+        format_number(moments[2]) + ")");
   }
   return warnings;
 }
@@ -147,29 +156,23 @@ ExactPayloadUpdatePair::ExactPayloadUpdatePair(const Payload& payload)
   clear(state_);
 }
 
-// Every small fixed-length loop below is unrolled into straight-line code (GCC and Clang honour
-// this pragma; at -O2 GCC keeps most of them as loops otherwise).
-#define SM_UNROLL _Pragma("GCC unroll 8")
-
 namespace {
 
 // The kernels below run on one configuration (L = 1, T = double) or two at once (L = 2,
-// T = Lanes2: two doubles in one SSE register, the GCC/Clang vector extension). Every operation
-// is lane-wise and in the same order for both, so each lane's result is bit-identical to the
-// single path. Locals throughout: state members could alias the inputs, forcing reloads.
-using Lanes2 = double __attribute__((vector_size(16)));
+// T = DoublePair, core/common/simd.hpp). Every small fixed-length loop is unrolled (SM_UNROLL).
+// Every operation is lane-wise and in the same order for both, so each lane's result is
+// bit-identical to the single path. Locals throughout: state members could alias the inputs,
+// forcing reloads.
 
 template <int L>
-using Lane = std::conditional_t<L == 1, double, Lanes2>;
+using Lane = std::conditional_t<L == 1, double, DoublePair>;
 
 template <int L>
 inline Lane<L> get(const double (&v)[L]) {
   if constexpr (L == 1) {
     return v[0];
   } else {
-    Lanes2 t;
-    std::memcpy(&t, v, sizeof(t));
-    return t;
+    return load_pair(v);
   }
 }
 
@@ -178,7 +181,7 @@ inline void put(double (&v)[L], const Lane<L>& t) {
   if constexpr (L == 1) {
     v[0] = t;
   } else {
-    std::memcpy(v, &t, sizeof(t));
+    store_pair(v, t);
   }
 }
 
@@ -190,7 +193,7 @@ inline Lane<L> gather(const M* m0, const M* m1, int i, int j) {
     (void)m1;
     return (*m0)(i, j);
   } else {
-    return Lanes2{(*m0)(i, j), (*m1)(i, j)};
+    return DoublePair{(*m0)(i, j), (*m1)(i, j)};
   }
 }
 
@@ -199,7 +202,7 @@ inline Lane<L> gather(const Vec3* r, int i) {
   if constexpr (L == 1) {
     return r[0][i];
   } else {
-    return Lanes2{r[0][i], r[1][i]};
+    return DoublePair{r[0][i], r[1][i]};
   }
 }
 
@@ -208,7 +211,7 @@ inline Lane<L> zero() {
   if constexpr (L == 1) {
     return 0.0;
   } else {
-    return Lanes2{0.0, 0.0};
+    return DoublePair{0.0, 0.0};
   }
 }
 
@@ -248,7 +251,8 @@ void prepare_kernel(const detail::FactoredPayload& pl, const Mat6* X0, const Mat
   T B[3][3], K[3][3], Q[3][3], c[3];
   SM_UNROLL
   for (int i = 0; i < 3; ++i) {
-    const T r0 = gather<L>(R0, R1, i, 0), r1 = gather<L>(R0, R1, i, 1), r2 = gather<L>(R0, R1, i, 2);
+    const T r0 = gather<L>(R0, R1, i, 0), r1 = gather<L>(R0, R1, i, 1),
+            r2 = gather<L>(R0, R1, i, 2);
     SM_UNROLL
     for (int j = 0; j < 3; ++j) B[i][j] = r0 * pl.L_E(0, j) + r1 * pl.L_E(1, j) + r2 * pl.L_E(2, j);
     c[i] = r0 * pl.p_ECm[0] + r1 * pl.p_ECm[1] + r2 * pl.p_ECm[2];
@@ -300,7 +304,8 @@ void prepare_kernel(const detail::FactoredPayload& pl, const Mat6* X0, const Mat
     SM_UNROLL
     for (int i = j; i < 3; ++i) {
       const int i1 = (i + 1) % 3, i2 = (i + 2) % 3;
-      const T p = gather<L>(X0, X1, i, j) - (c[i1] * gather<L>(X0, X1, 3 + i2, j) - c[i2] * gather<L>(X0, X1, 3 + i1, j));
+      const T p = gather<L>(X0, X1, i, j) -
+                  (c[i1] * gather<L>(X0, X1, 3 + i2, j) - c[i2] * gather<L>(X0, X1, 3 + i1, j));
       const T qh = Q[i][j1] * c[j2] - Q[i][j2] * c[j1];
       S[3 + i][3 + j] = (i == j ? 1.0 : 0.0) + m * (p + qh);
     }
@@ -333,7 +338,8 @@ void prepare_kernel(const detail::FactoredPayload& pl, const Mat6* X0, const Mat
   // X_vv is PSD, so its largest entry is on the diagonal.
   for (int l = 0; l < L; ++l) {
     const Mat6& X_l = l == 0 ? *X0 : *X1;
-    st.scale_vv[l] = std::max(std::max(std::abs(X_l(0, 0)), std::abs(X_l(1, 1))), std::abs(X_l(2, 2)));
+    st.scale_vv[l] =
+        std::max(std::max(std::abs(X_l(0, 0)), std::abs(X_l(1, 1))), std::abs(X_l(2, 2)));
   }
 }
 
@@ -349,7 +355,8 @@ Lane<L> mass_kernel(const detail::FactoredPayload& pl, const detail::FactoredSta
   SM_UNROLL
   for (int i = 0; i < 3; ++i) {
     xv[i] = get<L>(st.X[i][0]) * u[0] + get<L>(st.X[i][1]) * u[1] + get<L>(st.X[i][2]) * u[2];
-    xw[i] = get<L>(st.X[3 + i][0]) * u[0] + get<L>(st.X[3 + i][1]) * u[1] + get<L>(st.X[3 + i][2]) * u[2];
+    xw[i] = get<L>(st.X[3 + i][0]) * u[0] + get<L>(st.X[3 + i][1]) * u[1] +
+            get<L>(st.X[3 + i][2]) * u[2];
   }
   T wXw = u[0] * xv[0] + u[1] * xv[1] + u[2] * xv[2];
   T z[6];
@@ -372,8 +379,10 @@ Lane<L> mass_kernel(const detail::FactoredPayload& pl, const detail::FactoredSta
     for (int i = 0; i < 3; ++i) {
       x_ww_rho[i] = get<L>(st.X[3 + i][3]) * rho[0] + get<L>(st.X[3 + i][4]) * rho[1] +
                     get<L>(st.X[3 + i][5]) * rho[2];
-      z[i] += get<L>(st.K[i][0]) * rho[0] + get<L>(st.K[i][1]) * rho[1] + get<L>(st.K[i][2]) * rho[2];
-      z[3 + i] += get<L>(st.Q[i][0]) * rho[0] + get<L>(st.Q[i][1]) * rho[1] + get<L>(st.Q[i][2]) * rho[2];
+      z[i] +=
+          get<L>(st.K[i][0]) * rho[0] + get<L>(st.K[i][1]) * rho[1] + get<L>(st.K[i][2]) * rho[2];
+      z[3 + i] +=
+          get<L>(st.Q[i][0]) * rho[0] + get<L>(st.Q[i][1]) * rho[1] + get<L>(st.Q[i][2]) * rho[2];
     }
     // u^T X_vw rho = rho^T X_wv u.
     wXw += 2.0 * (rho[0] * xw[0] + rho[1] * xw[1] + rho[2] * xw[2]) +
@@ -429,10 +438,14 @@ void point_block_kernel(const detail::FactoredPayload& pl, const detail::Factore
       T dxv[3], dxw[3];
       SM_UNROLL
       for (int i = 0; i < 3; ++i) {
-        dxv[i] = get<L>(st.X[i][3]) * rho[0] + get<L>(st.X[i][4]) * rho[1] + get<L>(st.X[i][5]) * rho[2];
-        dxw[i] = get<L>(st.X[3 + i][3]) * rho[0] + get<L>(st.X[3 + i][4]) * rho[1] + get<L>(st.X[3 + i][5]) * rho[2];
-        z_w[i] += get<L>(st.K[i][0]) * rho[0] + get<L>(st.K[i][1]) * rho[1] + get<L>(st.K[i][2]) * rho[2];
-        z_v[i] += get<L>(st.Q[i][0]) * rho[0] + get<L>(st.Q[i][1]) * rho[1] + get<L>(st.Q[i][2]) * rho[2];
+        dxv[i] =
+            get<L>(st.X[i][3]) * rho[0] + get<L>(st.X[i][4]) * rho[1] + get<L>(st.X[i][5]) * rho[2];
+        dxw[i] = get<L>(st.X[3 + i][3]) * rho[0] + get<L>(st.X[3 + i][4]) * rho[1] +
+                 get<L>(st.X[3 + i][5]) * rho[2];
+        z_w[i] +=
+            get<L>(st.K[i][0]) * rho[0] + get<L>(st.K[i][1]) * rho[1] + get<L>(st.K[i][2]) * rho[2];
+        z_v[i] +=
+            get<L>(st.Q[i][0]) * rho[0] + get<L>(st.Q[i][1]) * rho[1] + get<L>(st.Q[i][2]) * rho[2];
       }
       SM_UNROLL
       for (int i = 0; i < 3; ++i) {
@@ -544,7 +557,7 @@ std::array<ReflectedMass, 2> ExactPayloadUpdatePair::mass(const Vec3& u, const V
                                                           const Vec3& r_W1) const {
   const Vec3 r[2] = {r_W0, r_W1};
   const bool at_tip = r_W0.isZero(0.0) && r_W1.isZero(0.0);
-  const Lanes2 denominator = mass_kernel<2>(payload_, state_, u, at_tip ? nullptr : r);
+  const DoublePair denominator = mass_kernel<2>(payload_, state_, u, at_tip ? nullptr : r);
   return {from_denominator(denominator[0], state_.scale_vv[0]),
           from_denominator(denominator[1], state_.scale_vv[1])};
 }
@@ -552,7 +565,7 @@ std::array<ReflectedMass, 2> ExactPayloadUpdatePair::mass(const Vec3& u, const V
 std::array<Mat3, 2> ExactPayloadUpdatePair::point_block(const Vec3& r_W0, const Vec3& r_W1) const {
   const Vec3 r[2] = {r_W0, r_W1};
   const bool at_tip = r_W0.isZero(0.0) && r_W1.isZero(0.0);
-  Lanes2 block[3][3];
+  DoublePair block[3][3];
   point_block_kernel<2>(payload_, state_, at_tip ? nullptr : r, block);
   std::array<Mat3, 2> X_PP;
   for (int i = 0; i < 3; ++i) {
@@ -563,8 +576,6 @@ std::array<Mat3, 2> ExactPayloadUpdatePair::point_block(const Vec3& r_W0, const 
   }
   return X_PP;
 }
-
-#undef SM_UNROLL
 
 UpdateMethod parse_update_method(std::string_view name) {
   if (name == "exact") return UpdateMethod::kExact;
@@ -579,11 +590,16 @@ UpdateMethod parse_update_method(std::string_view name) {
 
 std::string_view to_string(UpdateMethod method) {
   switch (method) {
-    case UpdateMethod::kExact: return "exact";
-    case UpdateMethod::kSchur: return "schur";
-    case UpdateMethod::kRotationLocked: return "rotation_locked";
-    case UpdateMethod::kPointMass: return "point_mass";
-    case UpdateMethod::kFromScratch: return "from_scratch";
+    case UpdateMethod::kExact:
+      return "exact";
+    case UpdateMethod::kSchur:
+      return "schur";
+    case UpdateMethod::kRotationLocked:
+      return "rotation_locked";
+    case UpdateMethod::kPointMass:
+      return "point_mass";
+    case UpdateMethod::kFromScratch:
+      return "from_scratch";
   }
   return "exact";
 }
@@ -610,8 +626,11 @@ Mat3 rotation_locked_update_vv(const Mat6& X, int dof, double mass_kg) {
 Mat3 point_mass_update_vv(const Mat6& X, double mass_kg) {
   const Mat3 X_vv = X.topLeftCorner<3, 3>();
   // (I + m X_vv) is invertible for any PSD X_vv; X_vv (I + m X_vv)^-1 is symmetric.
-  const Mat3 result = (Mat3::Identity() + mass_kg * X_vv).transpose().partialPivLu()
-                          .solve(X_vv.transpose()).transpose();
+  const Mat3 result = (Mat3::Identity() + mass_kg * X_vv)
+                          .transpose()
+                          .partialPivLu()
+                          .solve(X_vv.transpose())
+                          .transpose();
   return 0.5 * (result + result.transpose());
 }
 
@@ -621,7 +640,9 @@ MethodMass payload_tip_mass(const Mat6& X, const Mat6& X_star, int dof, const Pa
   out.method = method;
   out.exact_mass = reflected_mass(X_star, u);
   switch (method) {
-    case UpdateMethod::kExact: out.method_mass = out.exact_mass; break;
+    case UpdateMethod::kExact:
+      out.method_mass = out.exact_mass;
+      break;
     case UpdateMethod::kSchur:
       out.method_mass = mass_from_vv(schur_update_vv(X, dof, payload, R_WE), u);
       break;

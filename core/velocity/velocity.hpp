@@ -9,6 +9,7 @@
 // is invalid (the message) or the caller passes a matrix that must be converted to Mat6X.
 #include <array>
 #include <cstddef>
+#include <cstdint>
 #include <optional>
 #include <span>
 #include <string>
@@ -86,61 +87,64 @@ class VelocitySolver {
   /// the simplex (tests, benches).
   void use_closed_forms(bool enabled) { closed_forms_ = enabled; }
 
+  /// Linear programs this solver has solved (one per solve(), three per all_modes() with an
+  /// axis, two without), by closed form or simplex: proof of work shared or avoided.
+  std::uint64_t linear_programs_solved() const { return linear_programs_solved_; }
+
   /// Exact maximum of v for one angular constraint (axis is used only by kAxis).
   VelocityResult solve(OmegaConstraint omega, const Eigen::Ref<const Mat6X>& J_WP,
-                       const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
+                       const Eigen::Ref<const VecX>& qd_max, const Vec3& u,
                        const Vec3& axis = Vec3::UnitZ());
 
   VelocityResult omega_zero(const Eigen::Ref<const Mat6X>& J_WP,
-                            const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u) {
+                            const Eigen::Ref<const VecX>& qd_max, const Vec3& u) {
     return solve(OmegaConstraint::kZero, J_WP, qd_max, u);
   }
   VelocityResult omega_free(const Eigen::Ref<const Mat6X>& J_WP,
-                            const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u) {
+                            const Eigen::Ref<const VecX>& qd_max, const Vec3& u) {
     return solve(OmegaConstraint::kFree, J_WP, qd_max, u);
   }
   VelocityResult omega_axis(const Eigen::Ref<const Mat6X>& J_WP,
-                            const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
-                            const Vec3& axis) {
+                            const Eigen::Ref<const VecX>& qd_max, const Vec3& u, const Vec3& axis) {
     return solve(OmegaConstraint::kAxis, J_WP, qd_max, u, axis);
   }
 
   /// omega_zero, omega_free, omega_axis (if axis is given), pseudo_inverse and
   /// worst_case_component at one point. Input is checked once.
-  VelocityModes all_modes(const Eigen::Ref<const Mat6X>& J_WP,
-                          const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
-                          const std::optional<Vec3>& axis = std::nullopt);
+  VelocityModes all_modes(const Eigen::Ref<const Mat6X>& J_WP, const Eigen::Ref<const VecX>& qd_max,
+                          const Vec3& u, const std::optional<Vec3>& axis = std::nullopt);
 
  private:
   VelocityResult solve_unchecked(OmegaConstraint omega, const Eigen::Ref<const Mat6X>& J_WP,
-                                 const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
+                                 const Eigen::Ref<const VecX>& qd_max, const Vec3& u,
                                  const Vec3& axis);
 
   detail::BoxLp lp_;
   bool closed_forms_ = true;
+  std::uint64_t linear_programs_solved_ = 0;
 };
 
 /// Exact maximum of v (convenience wrapper around a stack VelocitySolver; no heap allocation).
 VelocityResult max_velocity(OmegaConstraint omega, const Eigen::Ref<const Mat6X>& J_WP,
-                            const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
+                            const Eigen::Ref<const VecX>& qd_max, const Vec3& u,
                             const Vec3& axis = Vec3::UnitZ());
 
 /// One call for every figure at one point (convenience wrapper).
 VelocityModes max_velocity_all_modes(const Eigen::Ref<const Mat6X>& J_WP,
-                                     const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u,
+                                     const Eigen::Ref<const VecX>& qd_max, const Vec3& u,
                                      const std::optional<Vec3>& axis = std::nullopt);
 
 /// Upper bound over the joint box alone: v = sum_i |(u^T J_P,v)_i| qd_max_i, qd_i =
 /// sign((u^T J_P,v)_i) qd_max_i (0 where the coefficient is 0). Ignores where else P moves.
 VelocityResult worst_case_component(const Eigen::Ref<const Mat6X>& J_WP,
-                                    const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u);
+                                    const Eigen::Ref<const VecX>& qd_max, const Vec3& u);
 
 /// qd = J_P,v^+ u (minimum-norm least squares by a complete orthogonal decomposition; rank from
 /// a column-pivoted QR of J_P,v^T, |R_kk| <= 1e-10 |R_00| counted as zero), scaled
 /// so that the most loaded joint saturates; v = u^T J_P,v qd, off_axis = |J_P,v qd - v u|
 /// (non-zero only if u is outside the range of J_P,v).
 VelocityResult pseudo_inverse(const Eigen::Ref<const Mat6X>& J_WP,
-                              const Eigen::Ref<const Eigen::VectorXd>& qd_max, const Vec3& u);
+                              const Eigen::Ref<const VecX>& qd_max, const Vec3& u);
 
 /// Lever-arm estimate: maps the tip optimum qd*_E (tip_optimum, from omega_zero or omega_free at
 /// E) to P: v_lever = u^T J_P,v qd*_E, off_axis = |J_P,v qd*_E - v_lever u|. Keeps the tip's
