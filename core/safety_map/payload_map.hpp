@@ -14,10 +14,10 @@ namespace safetymap {
 /// Per body region: where the robot can move faster than the biomechanically safe velocity.
 struct RegionSummary {
   std::string region;
-  bool permitted = true;          // false: the standard permits no such contact at all
-  double fraction_faster = 0.0;   // share of samples with robot max velocity > safe velocity
-  Stats safe_velocity_mps;        // v_safe(m_u) over the samples
-  Stats allowed_velocity_mps;     // min(robot max velocity, v_safe) over the samples
+  bool permitted = true;         // false: the standard permits no such contact at all
+  double fraction_faster = 0.0;  // share of samples with robot max velocity > safe velocity
+  Stats safe_velocity_mps;       // v_safe(m_u) over the samples
+  Stats allowed_velocity_mps;    // min(robot max velocity, v_safe) over the samples
   // Set from refined extremes (core/refine): safe_velocity_mps.min / .max are then
   // v_safe(refined mass max / min), and the robot's refined omega_free max is compared with the
   // lowest safe velocity. The percentiles and fraction_faster stay those of the samples.
@@ -47,17 +47,17 @@ struct PayloadMapOptions {
   IsoOptions iso;               // empty regions: no comparison
   int threads = 0;              // 0: every core
   const std::atomic<bool>* cancel = nullptr;
-  bool keep_samples = false;    // also return per-sample values (for pictures)
+  bool keep_samples = false;  // also return per-sample values (for pictures)
 };
 
 /// One point (the tip first, then each point of interest) in one cuboid and direction.
 struct PointSummary {
-  std::string name;   // "tip" or the point of interest's name
+  std::string name;  // "tip" or the point of interest's name
   Stats reflected_mass_kg;
   bool has_velocities = false;
   Stats omega_zero_mps;
   Stats omega_free_mps;
-  Stats lever_arm_mps;            // the tip's omega_free optimum mapped to the point
+  Stats lever_arm_mps;                 // the tip's omega_free optimum mapped to the point
   std::vector<RegionSummary> regions;  // robot velocity: omega_free at the point (or, without
                                        // velocities, the map's stored omega_free at the tip)
   // With keep_samples: per sample of the cell, the mass and the robot velocity used above.
@@ -72,8 +72,9 @@ struct PayloadCell {
 };
 
 struct PayloadMapResult {
-  std::vector<PayloadCell> cells;  // cuboid-major, then direction
-  std::uint64_t mass_matrix_evaluations = 0;  // proof of no dynamics recomputation: stays 0
+  std::vector<PayloadCell> cells;              // cuboid-major, then direction
+  std::uint64_t mass_matrix_evaluations = 0;   // proof of no dynamics recomputation: stays 0
+  std::uint64_t velocity_linear_programs = 0;  // velocity LPs solved (opposite directions share)
 };
 
 /// Throws InvalidInput for a bad payload, cuboid id or direction index.

@@ -365,6 +365,13 @@ TEST(PayloadMap, OppositeDirectionsShareTheirLinearPrograms) {
     const PayloadMapResult a = apply_payload(puma(), map, paper_payload(), both);
     const PayloadMapResult b = apply_payload(puma(), map, paper_payload(), alone);
     ASSERT_EQ(a.cells.size(), 2 * b.cells.size());
+    // Per sample and solved direction: omega_free at the tip (for the lever arm) and at the
+    // tool tip, and omega_zero at the tip when the map's stored figures are not the tip's. -x
+    // mirrors +x, so both directions cost what -x alone does.
+    const std::uint64_t per_direction = p_ER.isZero() ? 2 : 3;
+    const std::uint64_t solved = static_cast<std::uint64_t>(map.size()) * per_direction;
+    EXPECT_EQ(a.velocity_linear_programs, solved);
+    EXPECT_EQ(b.velocity_linear_programs, solved);
     for (std::size_t c = 0; c < b.cells.size(); ++c) {
       const PayloadCell& mirrored = a.cells[2 * c + 1];
       const PayloadCell& direct = b.cells[c];
