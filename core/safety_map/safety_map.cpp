@@ -51,15 +51,17 @@ double interpolate(const Rank& r, std::size_t n, double a, Next b) {
 
 const char* to_string(BuildPhase phase) {
   switch (phase) {
-    case BuildPhase::kSampling: return "sampling";
-    case BuildPhase::kRefining: return "refining";
+    case BuildPhase::kSampling:
+      return "sampling";
+    case BuildPhase::kRefining:
+      return "refining";
   }
   return "unknown";
 }
 
 std::vector<Vec3> MapParams::default_directions() {
-  return {Vec3::UnitX(), -Vec3::UnitX(), Vec3::UnitY(), -Vec3::UnitY(), Vec3::UnitZ(),
-          -Vec3::UnitZ()};
+  return {Vec3::UnitX(),  -Vec3::UnitX(), Vec3::UnitY(),
+          -Vec3::UnitY(), Vec3::UnitZ(),  -Vec3::UnitZ()};
 }
 
 MapParams validated(const MapParams& params, const MapLimits& limits) {
@@ -74,9 +76,9 @@ MapParams validated(const MapParams& params, const MapLimits& limits) {
   }
   if (params.directions.empty()) throw InvalidInput("directions: at least one is needed");
   if (static_cast<int>(params.directions.size()) > limits.max_directions) {
-    throw InvalidInput("directions: " + std::to_string(params.directions.size()) +
-                       " given, more than the limit max_directions = " +
-                       std::to_string(limits.max_directions));
+    throw InvalidInput(
+        "directions: " + std::to_string(params.directions.size()) +
+        " given, more than the limit max_directions = " + std::to_string(limits.max_directions));
   }
   for (std::size_t d = 0; d < params.directions.size(); ++d) {
     const std::string field = "directions[" + std::to_string(d) + "]";
@@ -91,7 +93,8 @@ MapParams validated(const MapParams& params, const MapLimits& limits) {
   }
   if (params.bounds) {
     const Eigen::AlignedBox3d& b = *params.bounds;
-    if (!b.min().allFinite() || !b.max().allFinite() || (b.min().array() >= b.max().array()).any()) {
+    if (!b.min().allFinite() || !b.max().allFinite() ||
+        (b.min().array() >= b.max().array()).any()) {
       throw InvalidInput("bounds: min " + vec_text(b.min()) + " must be finite and below max " +
                          vec_text(b.max()));
     }
@@ -158,9 +161,10 @@ void index_and_summarize(SafetyMap& map) {
     const Vec3 p = map.X_WE[static_cast<std::size_t>(k)].apply(map.params.p_ER);
     const Eigen::Array3d cell = ((p - origin) / side).array().floor();
     if (!(cell.abs() < 2147483647.0).all()) {  // also NaN; the int cast below would be undefined
-      throw InvalidInput("cuboid_side_m = " + format_number(side) + ": sample " + std::to_string(k) +
-                         " at " + vec_text(p) + " m is more than 2^31 cuboids from the origin " +
-                         vec_text(origin) + "; choose a larger side or nearer bounds");
+      throw InvalidInput("cuboid_side_m = " + format_number(side) + ": sample " +
+                         std::to_string(k) + " at " + vec_text(p) +
+                         " m is more than 2^31 cuboids from the origin " + vec_text(origin) +
+                         "; choose a larger side or nearer bounds");
     }
     bins[cell.cast<int>().matrix()].push_back(static_cast<std::int32_t>(k));
   }
@@ -171,7 +175,8 @@ void index_and_summarize(SafetyMap& map) {
     c.index = index;
     const Vec3 low = origin + side * index.cast<double>();
     c.bounds = Eigen::AlignedBox3d(low, low + Vec3::Constant(side));
-    for (std::int32_t k : samples) map.cuboid[static_cast<std::size_t>(k)] = static_cast<std::int32_t>(map.cuboids.size());
+    for (std::int32_t k : samples)
+      map.cuboid[static_cast<std::size_t>(k)] = static_cast<std::int32_t>(map.cuboids.size());
     c.samples = std::move(samples);
     map.cuboids.push_back(std::move(c));
   }
@@ -198,13 +203,20 @@ void index_and_summarize(SafetyMap& map) {
   }
 }
 
-SafetyMap build_map(const Model& model, const MapParams& params_in, const BuildControl& control) {
-  const MapParams params = validated(params_in);
+namespace {
+
+// The drawn samples are computed in chunks of this many, shared among the threads.
+constexpr std::int64_t kSampleChunk = 256;
+
+bool cancel_requested(const BuildControl& control) {
+  return control.cancel && control.cancel->load();
+}
+
+// Room for every drawn sample (slot k for sample k); the samples outside the bounds are dropped
+// afterwards.
+SafetyMap allocate_drawn(const MapParams& params, int n) {
   const std::int64_t N = params.samples;
   const int D = static_cast<int>(params.directions.size());
-  const int n = model.dof();
-
-  // Every sample is computed into slot k; samples outside the bounds are dropped afterwards.
   SafetyMap all;
   all.params = params;
   all.dof = n;
@@ -215,78 +227,97 @@ SafetyMap build_map(const Model& model, const MapParams& params_in, const BuildC
   all.reflected_mass_kg.resize(static_cast<std::size_t>(N * D));
   all.omega_zero_mps.resize(static_cast<std::size_t>(N * D));
   all.omega_free_mps.resize(static_cast<std::size_t>(N * D));
-  std::vector<char> inside(static_cast<std::size_t>(N), 1);
+  return all;
+}
 
-  constexpr std::int64_t kChunk = 256;
-  const std::int64_t chunks = (N + kChunk - 1) / kChunk;
+// One sampling thread's tools, made once and reused for every sample.
+struct SampleWorkspace {
+  explicit SampleWorkspace(const Model& model) : ws(model), q(model.dof()), J_WR(6, model.dof()) {}
+
+  Workspace ws;
+  VelocitySolver solver;
+  VecX q;
+  Mat6X J_WR;  // point Jacobian of the reference point
+};
+
+// A velocity LP that did not solve makes the sample, and so the map, fail.
+void require_solved(const VelocityResult& result, std::int64_t k) {
+  if (result.status == VelocityStatus::kInvalidInput ||
+      result.status == VelocityStatus::kNumericalFailure) {
+    throw NotApplicable("sample " + std::to_string(k) + ": " + result.message);
+  }
+}
+
+// Sample k into slot k of all: configuration, tip pose, X and, at the reference point along
+// every direction, the reflected mass and the maximum velocities. False (nothing stored) when
+// the reference point lies outside the bounds.
+bool compute_sample(const Model& model, const VecX& qd_max, std::int64_t k, SampleWorkspace& w,
+                    SafetyMap& all) {
+  const MapParams& params = all.params;
+  const int n = all.dof;
+  const int D = static_cast<int>(params.directions.size());
+  Workspace& ws = w.ws;
+  sample_configuration(model, params.seed, k, w.q);
+  forward_kinematics(model, ws, w.q);
+  if (params.bounds && !params.bounds->contains(ws.X_WE.apply(params.p_ER))) return false;
+  tip_jacobian(model, ws);
+  mass_matrix(model, ws);
+  pseudo_kinetic_energy(model, ws);
+  std::copy(w.q.data(), w.q.data() + n, all.q.data() + k * n);
+  all.X[static_cast<std::size_t>(k)] = ws.X;
+  all.X_WE[static_cast<std::size_t>(k)] = ws.X_WE;
+  const Vec3 r_W = ws.X_WE.R * params.p_ER;
+  const Mat6 X_R = shift_pseudo_kinetic_energy(ws.X, r_W);
+  point_jacobian(ws, params.p_ER, w.J_WR);
+  for (int d = 0; d < D; ++d) {
+    const Vec3& u = params.directions[static_cast<std::size_t>(d)];
+    const std::size_t at = static_cast<std::size_t>(k * D + d);
+    all.reflected_mass_kg[at] = reflected_mass(X_R, u).mass_kg;
+    const VelocityResult zero = w.solver.omega_zero(w.J_WR, qd_max, u);
+    const VelocityResult free = w.solver.omega_free(w.J_WR, qd_max, u);
+    require_solved(zero, k);
+    require_solved(free, k);
+    all.omega_zero_mps[at] = zero.velocity_mps;
+    all.omega_free_mps[at] = free.velocity_mps;
+  }
+  return true;
+}
+
+// The shared state of the sampling threads: the next chunk, the chunks done, the first error.
+struct SamplingRun {
+  explicit SamplingRun(std::int64_t samples)
+      : chunks((samples + kSampleChunk - 1) / kSampleChunk) {}
+
+  void fail(std::exception_ptr e) {
+    std::lock_guard lock(error_mutex);
+    if (!error) error = e;
+    failed = true;
+  }
+
+  const std::int64_t chunks;
   std::atomic<std::int64_t> next_chunk{0}, done{0};
   std::atomic<bool> failed{false};
   std::exception_ptr error;
   std::mutex error_mutex;
-  const VecX qd_max = model.velocity_limits();
+};
 
-  auto worker = [&] {
-    Workspace ws(model);
-    VelocitySolver solver;
-    VecX q(n);
-    Mat6X J_WR(6, n);
-    try {
-      for (std::int64_t c = next_chunk++; c < chunks; c = next_chunk++) {
-        if (failed || (control.cancel && control.cancel->load())) return;
-        for (std::int64_t k = c * kChunk; k < std::min(N, (c + 1) * kChunk); ++k) {
-          sample_configuration(model, params.seed, k, q);
-          forward_kinematics(model, ws, q);
-          if (params.bounds && !params.bounds->contains(ws.X_WE.apply(params.p_ER))) {
-            inside[static_cast<std::size_t>(k)] = 0;
-            continue;
-          }
-          tip_jacobian(model, ws);
-          mass_matrix(model, ws);
-          pseudo_kinetic_energy(model, ws);
-          std::copy(q.data(), q.data() + n, all.q.data() + k * n);
-          all.X[static_cast<std::size_t>(k)] = ws.X;
-          all.X_WE[static_cast<std::size_t>(k)] = ws.X_WE;
-          const Vec3 r_W = ws.X_WE.R * params.p_ER;
-          const Mat6 X_R = shift_pseudo_kinetic_energy(ws.X, r_W);
-          point_jacobian(ws, params.p_ER, J_WR);
-          for (int d = 0; d < D; ++d) {
-            const Vec3& u = params.directions[static_cast<std::size_t>(d)];
-            const std::size_t at = static_cast<std::size_t>(k * D + d);
-            all.reflected_mass_kg[at] = reflected_mass(X_R, u).mass_kg;
-            const VelocityResult zero = solver.omega_zero(J_WR, qd_max, u);
-            const VelocityResult free = solver.omega_free(J_WR, qd_max, u);
-            if (zero.status == VelocityStatus::kInvalidInput ||
-                zero.status == VelocityStatus::kNumericalFailure) {
-              throw NotApplicable("sample " + std::to_string(k) + ": " + zero.message);
-            }
-            if (free.status == VelocityStatus::kInvalidInput ||
-                free.status == VelocityStatus::kNumericalFailure) {
-              throw NotApplicable("sample " + std::to_string(k) + ": " + free.message);
-            }
-            all.omega_zero_mps[at] = zero.velocity_mps;
-            all.omega_free_mps[at] = free.velocity_mps;
-          }
-        }
-        ++done;
-      }
-    } catch (...) {
-      std::lock_guard lock(error_mutex);
-      if (!error) error = std::current_exception();
-      failed = true;
-    }
-  };
-
-  int threads = control.threads > 0 ? control.threads
-                                    : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  threads = static_cast<int>(std::min<std::int64_t>(threads, chunks));
+// Runs worker on control.threads threads (every core when 0; at most one per chunk). With a
+// progress callback the calling thread reports progress while the pool works. Rethrows the first
+// error, then Cancelled if the build was cancelled.
+template <class Worker>
+void run_sampling(const BuildControl& control, SamplingRun& run, Worker& worker) {
+  int threads = control.threads > 0
+                    ? control.threads
+                    : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  threads = static_cast<int>(std::min<std::int64_t>(threads, run.chunks));
   std::vector<std::thread> pool;
   for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
   if (control.progress) {
-    // The calling thread reports progress while the pool works; one worker runs here at the end.
+    // One worker runs beside the reporting thread, instead of on it.
     std::thread last(worker);
-    while (done.load() < chunks && !failed && !(control.cancel && control.cancel->load())) {
+    while (run.done.load() < run.chunks && !run.failed && !cancel_requested(control)) {
       control.progress(BuildPhase::kSampling,
-                       static_cast<double>(done.load()) / static_cast<double>(chunks));
+                       static_cast<double>(run.done.load()) / static_cast<double>(run.chunks));
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }
     last.join();
@@ -294,16 +325,20 @@ SafetyMap build_map(const Model& model, const MapParams& params_in, const BuildC
     worker();
   }
   for (std::thread& t : pool) t.join();
-  if (error) std::rethrow_exception(error);
-  if (control.cancel && control.cancel->load()) throw Cancelled();
+  if (run.error) std::rethrow_exception(run.error);
+  if (cancel_requested(control)) throw Cancelled();
   if (control.progress) control.progress(BuildPhase::kSampling, 1.0);
+}
 
-  // Keep the samples inside the bounds, in draw order.
+// The samples inside the bounds, in draw order.
+SafetyMap keep_inside(const SafetyMap& all, const std::vector<char>& inside) {
+  const int n = all.dof;
+  const int D = all.num_directions();
   SafetyMap map;
-  map.params = params;
+  map.params = all.params;
   map.dof = n;
-  map.drawn = N;
-  for (std::int64_t k = 0; k < N; ++k) {
+  map.drawn = all.drawn;
+  for (std::int64_t k = 0; k < all.drawn; ++k) {
     if (!inside[static_cast<std::size_t>(k)]) continue;
     map.q.insert(map.q.end(), all.q.begin() + k * n, all.q.begin() + (k + 1) * n);
     map.X.push_back(all.X[static_cast<std::size_t>(k)]);
@@ -314,6 +349,34 @@ SafetyMap build_map(const Model& model, const MapParams& params_in, const BuildC
       to->insert(to->end(), from->begin() + k * D, from->begin() + (k + 1) * D);
     }
   }
+  return map;
+}
+
+}  // namespace
+
+SafetyMap build_map(const Model& model, const MapParams& params_in, const BuildControl& control) {
+  const MapParams params = validated(params_in);
+  const std::int64_t N = params.samples;
+  SafetyMap all = allocate_drawn(params, model.dof());
+  std::vector<char> inside(static_cast<std::size_t>(N), 1);
+  SamplingRun run(N);
+  const VecX qd_max = model.velocity_limits();
+  auto worker = [&] {
+    SampleWorkspace w(model);
+    try {
+      for (std::int64_t c = run.next_chunk++; c < run.chunks; c = run.next_chunk++) {
+        if (run.failed || cancel_requested(control)) return;
+        for (std::int64_t k = c * kSampleChunk; k < std::min(N, (c + 1) * kSampleChunk); ++k) {
+          if (!compute_sample(model, qd_max, k, w, all)) inside[static_cast<std::size_t>(k)] = 0;
+        }
+        ++run.done;
+      }
+    } catch (...) {
+      run.fail(std::current_exception());
+    }
+  };
+  run_sampling(control, run, worker);
+  SafetyMap map = keep_inside(all, inside);
   index_and_summarize(map);
   return map;
 }
