@@ -45,7 +45,9 @@ std::string marker(int shape, double x, double y, double r) {
   }
 }
 
-bool valid(double m, double v) { return std::isfinite(m) && std::isfinite(v) && m > 0 && v > 0; }
+bool valid(double m, double v) {
+  return std::isfinite(m) && std::isfinite(v) && m > 0 && v > 0;
+}
 
 void check_range(const std::optional<std::array<double, 2>>& r, const char* field) {
   if (r && !((*r)[0] > 0 && std::isfinite((*r)[1]) && (*r)[0] <= (*r)[1])) {
@@ -77,16 +79,18 @@ std::string log_axis(const detail::LogAxis& a, bool x, double other_lo, double o
         const double v = m * std::pow(10.0, k), p = a(v);
         out += line(p, other_lo, other_hi, "stroke=\"#eeeeee\"");
         if (span > 2 || (m != 2 && m != 5)) continue;  // short axes: label 2 and 5 as well
-        out += x ? text(p, other_lo + 17, detail::short_number(v), "text-anchor=\"middle\" fill=\"#555555\"")
-                 : text(other_lo - 8, p + 4, detail::short_number(v), "text-anchor=\"end\" fill=\"#555555\"");
+        out += x ? text(p, other_lo + 17, detail::short_number(v),
+                        "text-anchor=\"middle\" fill=\"#555555\"")
+                 : text(other_lo - 8, p + 4, detail::short_number(v),
+                        "text-anchor=\"end\" fill=\"#555555\"");
       }
     }
   }
   for (int k = a.lo; k <= a.hi; ++k) {
     const double p = a(std::pow(10.0, k));
     out += line(p, other_lo, other_hi, "stroke=\"#cccccc\"");
-    const std::string tick = "class=\"tick\" data-log10=\"" + std::to_string(k) +
-                             "\" stroke=\"#333333\"";
+    const std::string tick =
+        "class=\"tick\" data-log10=\"" + std::to_string(k) + "\" stroke=\"#333333\"";
     out += x ? line(p, other_lo, other_lo + 5, tick.c_str())
              : line(p, other_lo, other_lo - 5, tick.c_str());
     if ((k - a.lo) % step != 0) continue;
@@ -94,6 +98,303 @@ std::string log_axis(const detail::LogAxis& a, bool x, double other_lo, double o
              : text(other_lo - 8, p + 4, detail::decade_label(k), "text-anchor=\"end\"", true);
   }
   return out + "</g>\n";
+}
+
+// The plot area (pixels): x0..x1 left to right, y0..y1 top to bottom; the legend is on the right.
+struct Frame {
+  double W, H, x0, x1, y0, y1;
+};
+
+Frame frame_of(const SafetyMapPlot& plot) {
+  const double W = plot.width, H = plot.height;
+  return {W, H, 78, W - 232, 66, H - 74};
+}
+
+void check_plot(const SafetyMapPlot& plot) {
+  if (plot.width < 400 || plot.height < 300 || plot.width > 10000 || plot.height > 10000) {
+    throw InvalidInput("figure size " + std::to_string(plot.width) + " x " +
+                       std::to_string(plot.height) +
+                       " must be between 400 x 300 and 10000 x 10000");
+  }
+  for (const Series& s : plot.series) {
+    if (s.mass_kg.size() != s.velocity_mps.size()) {
+      throw InvalidInput("series '" + s.name + "' has " + std::to_string(s.mass_kg.size()) +
+                         " masses but " + std::to_string(s.velocity_mps.size()) + " velocities");
+    }
+  }
+  check_range(plot.mass_range_kg, "mass_range_kg");
+  check_range(plot.velocity_range_mps, "velocity_range_mps");
+}
+
+// The ranges of mass and velocity the axes must show.
+struct Extent {
+  double m_lo, m_hi, v_lo, v_hi;
+  bool have_data;  // some point a log-log plot can show
+};
+
+// The extent of the points that a log-log plot can show, the mass range replaced by the one
+// asked for (or a default without data).
+Extent data_extent(const SafetyMapPlot& plot) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  Extent e{kInf, 0, kInf, 0, false};
+  for (const Series& s : plot.series) {
+    for (std::size_t k = 0; k < s.mass_kg.size(); ++k) {
+      if (!valid(s.mass_kg[k], s.velocity_mps[k])) continue;
+      e.m_lo = std::min(e.m_lo, s.mass_kg[k]);
+      e.m_hi = std::max(e.m_hi, s.mass_kg[k]);
+      e.v_lo = std::min(e.v_lo, s.velocity_mps[k]);
+      e.v_hi = std::max(e.v_hi, s.velocity_mps[k]);
+    }
+  }
+  e.have_data = e.m_hi > 0;
+  if (plot.mass_range_kg) {
+    e.m_lo = (*plot.mass_range_kg)[0];
+    e.m_hi = (*plot.mass_range_kg)[1];
+  } else if (!e.have_data) {
+    e.m_lo = 0.1;
+    e.m_hi = 100;
+  }
+  return e;
+}
+
+// ISO/TS 15066 curves over the whole mass axis (log-spaced masses); without a velocity range
+// asked for, the velocity extent grows to take them in.
+std::vector<Curve> iso_curves(const SafetyMapPlot& plot, const detail::LogAxis& xa, Extent& e) {
+  std::vector<Curve> curves;
+  for (const std::string& name : plot.iso_regions) {
+    Curve c;
+    c.region = &body_region(name);
+    constexpr int kSteps = 160;
+    for (int i = 0; i <= kSteps; ++i) {
+      const double m = std::pow(10.0, xa.lo + (xa.hi - xa.lo) * i / double(kSteps));
+      const SafeVelocity sv = safe_velocity(m, name, plot.contact);
+      c.permitted = sv.permitted;
+      if (!sv.permitted) break;
+      c.points.push_back({m, sv.v_max_m_per_s});
+      if (!plot.velocity_range_mps) {
+        e.v_lo = std::min(e.v_lo, sv.v_max_m_per_s);
+        e.v_hi = std::max(e.v_hi, sv.v_max_m_per_s);
+      }
+    }
+    curves.push_back(std::move(c));
+  }
+  return curves;
+}
+
+// The velocity axis: the range asked for, else the extent (or a default when it is empty).
+detail::LogAxis velocity_axis(const SafetyMapPlot& plot, Extent e, const Frame& f) {
+  if (plot.velocity_range_mps) {
+    e.v_lo = (*plot.velocity_range_mps)[0];
+    e.v_hi = (*plot.velocity_range_mps)[1];
+  } else if (!(e.v_hi > 0)) {
+    e.v_lo = 0.01;
+    e.v_hi = 10;
+  }
+  return detail::decades(e.v_lo, e.v_hi, f.y1, f.y0);
+}
+
+std::string contact_name(const SafetyMapPlot& plot) {
+  return plot.contact == ContactType::kTransient ? "transient" : "quasi-static";
+}
+
+// The document's opening: description, clip path of the plot area, title and subtitle.
+std::string document_begin(const SafetyMapPlot& plot, const std::vector<Curve>& curves,
+                           const Frame& f) {
+  std::string desc =
+      "Safety Map: reflected mass (kg) against maximum velocity (m/s), log-log. Series:";
+  for (const Series& s : plot.series) desc += " " + s.name + ";";
+  desc += " ISO/TS 15066 " + contact_name(plot) + " limits:";
+  for (const Curve& c : curves) desc += " " + std::string(c.region->name) + ";";
+  std::string out = detail::svg_begin(plot.width, plot.height, plot.title, desc);
+  out += "<defs><clipPath id=\"sm-plot-area\"><rect x=\"" + px(f.x0) + "\" y=\"" + px(f.y0) +
+         "\" width=\"" + px(f.x1 - f.x0) + "\" height=\"" + px(f.y1 - f.y0) +
+         "\"/></clipPath></defs>\n";
+  out += text(f.x0, 26, plot.title, "font-size=\"16\" font-weight=\"bold\"");
+  out += text(f.x0, 46, plot.subtitle, "font-size=\"12\" fill=\"#444444\"");
+  return out;
+}
+
+// Both log axes, the frame of the plot area and the axis titles.
+std::string axes(const detail::LogAxis& xa, const detail::LogAxis& ya, const Frame& f) {
+  std::string out = log_axis(xa, true, f.y1, f.y0);
+  out += log_axis(ya, false, f.x0, f.x1);
+  out += "<rect x=\"" + px(f.x0) + "\" y=\"" + px(f.y0) + "\" width=\"" + px(f.x1 - f.x0) +
+         "\" height=\"" + px(f.y1 - f.y0) + "\" fill=\"none\" stroke=\"#333333\"/>\n";
+  out += text((f.x0 + f.x1) / 2, f.y1 + 40,
+              "Reflected mass m<tspan dy=\"3\" font-size=\"9\">u</tspan><tspan dy=\"-3\" "
+              "dx=\"4\">(kg)</tspan>",
+              "text-anchor=\"middle\" font-size=\"13\"", true);
+  out += text(0, 0,
+              "Maximum velocity v<tspan dy=\"3\" font-size=\"9\">u</tspan><tspan dy=\"-3\" "
+              "dx=\"4\">(m/s)</tspan>",
+              "text-anchor=\"middle\" font-size=\"13\" transform=\"translate(24," +
+                  px((f.y0 + f.y1) / 2) + ") rotate(-90)\"",
+              true);
+  return out;
+}
+
+// Per series: the points drawn, those that cannot be (non-finite or non-positive) and those
+// outside the axes.
+struct PointCounts {
+  std::vector<std::int64_t> shown, invalid, outside;
+};
+
+// One group of markers per series.
+std::string scatter_series(const SafetyMapPlot& plot, const detail::LogAxis& xa,
+                           const detail::LogAxis& ya, PointCounts& counts) {
+  counts.shown.assign(plot.series.size(), 0);
+  counts.invalid.assign(plot.series.size(), 0);
+  counts.outside.assign(plot.series.size(), 0);
+  std::string out;
+  for (std::size_t i = 0; i < plot.series.size(); ++i) {
+    const Series& s = plot.series[i];
+    const std::string colour = detail::series_colour(static_cast<int>(i));
+    out += "<g data-series=\"" + escape(s.name) + "\" data-kind=\"scatter\" fill=\"" + colour +
+           "\" stroke=\"" + colour + "\" fill-opacity=\"0.35\" stroke-width=\"0.8\">\n";
+    for (std::size_t k = 0; k < s.mass_kg.size(); ++k) {
+      const double m = s.mass_kg[k], v = s.velocity_mps[k];
+      if (!valid(m, v)) {
+        ++counts.invalid[i];
+      } else if (!xa.contains(m) || !ya.contains(v)) {
+        ++counts.outside[i];
+      } else {
+        ++counts.shown[i];
+        out += marker(static_cast<int>(i), xa(m), ya(v), 3.2) + "\n";
+      }
+    }
+    out += "</g>\n";
+  }
+  return out;
+}
+
+// A curve's label at its right end.
+struct CurveLabel {
+  double y;
+  std::string text, colour;
+};
+
+// The ISO curves, and their labels at their right ends (pushed apart so they do not overlap).
+std::string iso_curves_svg(const std::vector<Curve>& curves, const detail::LogAxis& xa,
+                           const detail::LogAxis& ya, const Frame& f) {
+  std::string out;
+  std::vector<CurveLabel> labels;
+  for (std::size_t i = 0; i < curves.size(); ++i) {
+    const Curve& c = curves[i];
+    const std::string colour = detail::curve_colour(static_cast<int>(i));
+    out += "<g data-series=\"iso:" + escape(c.region->name) + "\" data-kind=\"iso-curve\"" +
+           " data-permitted=\"" + (c.permitted ? "true" : "false") + "\">\n";
+    if (c.permitted && !c.points.empty()) {
+      std::string points;
+      for (const auto& [m, v] : c.points) points += px(xa(m)) + "," + px(ya(v)) + " ";
+      points.pop_back();
+      out += "<polyline clip-path=\"url(#sm-plot-area)\" fill=\"none\" stroke=\"" + colour +
+             "\" stroke-width=\"2\" stroke-dasharray=\"" + kDashes[i % 6] + "\" points=\"" +
+             points + "\"/>\n";
+      for (auto p = c.points.rbegin(); p != c.points.rend(); ++p) {
+        if (ya.contains((*p)[1])) {
+          labels.push_back({ya((*p)[1]) - 5, std::string(c.region->title), colour});
+          break;
+        }
+      }
+    }
+    out += "</g>\n";
+  }
+  std::sort(labels.begin(), labels.end(),
+            [](const CurveLabel& a, const CurveLabel& b) { return a.y < b.y; });
+  for (std::size_t i = 0; i < labels.size(); ++i) {
+    labels[i].y = std::max(labels[i].y, i ? labels[i - 1].y + 13 : f.y0 + 12);
+  }
+  const double overflow = labels.empty() ? 0 : labels.back().y - (f.y1 - 4);
+  out +=
+      "<g data-kind=\"curve-labels\" font-size=\"11\" text-anchor=\"end\" stroke=\"#ffffff\" "
+      "stroke-width=\"3\" paint-order=\"stroke\">\n";
+  for (const CurveLabel& l : labels) {
+    out += text(f.x1 - 5, l.y - std::max(0.0, overflow), l.text, "fill=\"" + l.colour + "\"");
+  }
+  out += "</g>\n";
+  return out;
+}
+
+// The legend: one line per series (with its count of points drawn), then per ISO curve; what
+// does not fit above the bottom of the plot area is summarised in one line.
+std::string legend(const SafetyMapPlot& plot, const std::vector<Curve>& curves,
+                   const PointCounts& counts, const Frame& f) {
+  const double lx = f.x1 + 18;
+  double ly = f.y0 + 8;
+  const double max_y = f.y1;
+  std::string legend = "<g data-kind=\"legend\">\n";
+  legend += text(lx, ly, "Robot (one mark per sample)", "font-weight=\"bold\"");
+  ly += 18;
+  std::size_t left_out = 0;
+  for (std::size_t i = 0; i < plot.series.size(); ++i) {
+    if (ly > max_y) {
+      ++left_out;
+      continue;
+    }
+    const std::string colour = detail::series_colour(static_cast<int>(i));
+    legend += "<g fill=\"" + colour + "\" stroke=\"" + colour + "\" fill-opacity=\"0.35\">" +
+              marker(static_cast<int>(i), lx + 8, ly - 4, 4) + "</g>\n";
+    const std::string count =
+        counts.shown[i] ? "(" + std::to_string(counts.shown[i]) + ")" : "(no data)";
+    legend += text(lx + 22, ly, detail::truncate(plot.series[i].name, 22) + " " + count);
+    ly += 17;
+  }
+  if (!curves.empty()) {
+    ly += 8;
+    legend +=
+        text(lx, ly,
+             "ISO/TS 15066 v<tspan dy=\"3\" font-size=\"8\">max</tspan><tspan dy=\"-3\">(m</tspan>"
+             "<tspan dy=\"3\" font-size=\"8\">R</tspan><tspan dy=\"-3\">)</tspan>",
+             "font-weight=\"bold\"", true);
+    ly += 14;
+    legend += text(lx, ly, contact_name(plot) + " contact", "fill=\"#444444\"");
+    ly += 18;
+  }
+  for (std::size_t i = 0; i < curves.size(); ++i) {
+    if (ly > max_y) {
+      ++left_out;
+      continue;
+    }
+    const std::string colour = detail::curve_colour(static_cast<int>(i));
+    const std::string title(curves[i].region->title);
+    if (curves[i].permitted) {
+      legend += "<line x1=\"" + px(lx) + "\" y1=\"" + px(ly - 4) + "\" x2=\"" + px(lx + 16) +
+                "\" y2=\"" + px(ly - 4) + "\" stroke=\"" + colour + "\" stroke-width=\"2\" " +
+                "stroke-dasharray=\"" + kDashes[i % 6] + "\"/>\n";
+      legend += text(lx + 22, ly, detail::truncate(title, 27));
+    } else {
+      legend +=
+          text(lx + 22, ly, detail::truncate(title, 14) + ": not permitted", "fill=\"#888888\"");
+    }
+    ly += 17;
+  }
+  if (left_out) legend += text(lx, ly, "+ " + std::to_string(left_out) + " more (see data)");
+  return legend + "</g>\n";
+}
+
+// The note under the plot: how many points are not shown, and why.
+std::string hidden_points_note(const SafetyMapPlot& plot, const PointCounts& counts,
+                               const Frame& f) {
+  std::int64_t n_invalid = 0, n_outside = 0;
+  std::string per_series;
+  for (std::size_t i = 0; i < plot.series.size(); ++i) {
+    n_invalid += counts.invalid[i];
+    n_outside += counts.outside[i];
+    if (counts.invalid[i] + counts.outside[i] > 0 && per_series.size() < 60) {
+      per_series += (per_series.empty() ? "" : ", ") + detail::truncate(plot.series[i].name, 16) +
+                    " " + std::to_string(counts.invalid[i] + counts.outside[i]);
+    }
+  }
+  std::string note;
+  if (n_invalid) {
+    note = "Not shown: " + std::to_string(n_invalid) +
+           " samples with a non-finite or non-positive value (e.g. an unreachable direction)";
+  }
+  if (n_outside) {
+    note += (note.empty() ? "Not shown: " : "; ") + std::to_string(n_outside) + " outside the axes";
+  }
+  if (!note.empty()) note += " [" + per_series + "].";
+  return text(f.x0, f.H - 10, note, "data-kind=\"note\" font-size=\"10\" fill=\"#444444\"");
 }
 
 }  // namespace
@@ -156,231 +457,24 @@ Series map_series(const SafetyMap& map, int cuboid, int direction, OmegaConstrai
 }
 
 std::string safety_map_svg(const SafetyMapPlot& plot) {
-  if (plot.width < 400 || plot.height < 300 || plot.width > 10000 || plot.height > 10000) {
-    throw InvalidInput("figure size " + std::to_string(plot.width) + " x " +
-                       std::to_string(plot.height) + " must be between 400 x 300 and 10000 x 10000");
-  }
-  for (const Series& s : plot.series) {
-    if (s.mass_kg.size() != s.velocity_mps.size()) {
-      throw InvalidInput("series '" + s.name + "' has " + std::to_string(s.mass_kg.size()) +
-                         " masses but " + std::to_string(s.velocity_mps.size()) + " velocities");
-    }
-  }
-  check_range(plot.mass_range_kg, "mass_range_kg");
-  check_range(plot.velocity_range_mps, "velocity_range_mps");
-  const double W = plot.width, H = plot.height;
-  const double x0 = 78, x1 = W - 232, y0 = 66, y1 = H - 74;  // plot area; legend on the right
+  check_plot(plot);
+  const Frame f = frame_of(plot);
+  Extent extent = data_extent(plot);
+  const detail::LogAxis xa = detail::decades(extent.m_lo, extent.m_hi, f.x0, f.x1);
+  const std::vector<Curve> curves = iso_curves(plot, xa, extent);
+  const detail::LogAxis ya = velocity_axis(plot, extent, f);
 
-  // Data extent over the points that a log-log plot can show.
-  constexpr double kInf = std::numeric_limits<double>::infinity();
-  double m_lo = kInf, m_hi = 0, v_lo = kInf, v_hi = 0;
-  for (const Series& s : plot.series) {
-    for (std::size_t k = 0; k < s.mass_kg.size(); ++k) {
-      if (!valid(s.mass_kg[k], s.velocity_mps[k])) continue;
-      m_lo = std::min(m_lo, s.mass_kg[k]);
-      m_hi = std::max(m_hi, s.mass_kg[k]);
-      v_lo = std::min(v_lo, s.velocity_mps[k]);
-      v_hi = std::max(v_hi, s.velocity_mps[k]);
-    }
+  std::string out = document_begin(plot, curves, f);
+  out += axes(xa, ya, f);
+  PointCounts counts;
+  out += scatter_series(plot, xa, ya, counts);
+  out += iso_curves_svg(curves, xa, ya, f);
+  if (!extent.have_data && curves.empty()) {
+    out += text((f.x0 + f.x1) / 2, (f.y0 + f.y1) / 2, "No data",
+                "text-anchor=\"middle\" font-size=\"14\" fill=\"#888888\"");
   }
-  const bool have_data = m_hi > 0;
-  if (plot.mass_range_kg) {
-    m_lo = (*plot.mass_range_kg)[0];
-    m_hi = (*plot.mass_range_kg)[1];
-  } else if (!have_data) {
-    m_lo = 0.1;
-    m_hi = 100;
-  }
-  const detail::LogAxis xa = detail::decades(m_lo, m_hi, x0, x1);
-
-  // ISO/TS 15066 curves over the whole mass axis (log-spaced masses).
-  std::vector<Curve> curves;
-  for (const std::string& name : plot.iso_regions) {
-    Curve c;
-    c.region = &body_region(name);
-    constexpr int kSteps = 160;
-    for (int i = 0; i <= kSteps; ++i) {
-      const double m = std::pow(10.0, xa.lo + (xa.hi - xa.lo) * i / double(kSteps));
-      const SafeVelocity sv = safe_velocity(m, name, plot.contact);
-      c.permitted = sv.permitted;
-      if (!sv.permitted) break;
-      c.points.push_back({m, sv.v_max_m_per_s});
-      if (!plot.velocity_range_mps) {
-        v_lo = std::min(v_lo, sv.v_max_m_per_s);
-        v_hi = std::max(v_hi, sv.v_max_m_per_s);
-      }
-    }
-    curves.push_back(std::move(c));
-  }
-  if (plot.velocity_range_mps) {
-    v_lo = (*plot.velocity_range_mps)[0];
-    v_hi = (*plot.velocity_range_mps)[1];
-  } else if (!(v_hi > 0)) {
-    v_lo = 0.01;
-    v_hi = 10;
-  }
-  const detail::LogAxis ya = detail::decades(v_lo, v_hi, y1, y0);
-
-  const std::string contact = plot.contact == ContactType::kTransient ? "transient" : "quasi-static";
-  std::string desc = "Safety Map: reflected mass (kg) against maximum velocity (m/s), log-log. Series:";
-  for (const Series& s : plot.series) desc += " " + s.name + ";";
-  desc += " ISO/TS 15066 " + contact + " limits:";
-  for (const Curve& c : curves) desc += " " + std::string(c.region->name) + ";";
-  std::string out = detail::svg_begin(plot.width, plot.height, plot.title, desc);
-  out += "<defs><clipPath id=\"sm-plot-area\"><rect x=\"" + px(x0) + "\" y=\"" + px(y0) +
-         "\" width=\"" + px(x1 - x0) + "\" height=\"" + px(y1 - y0) + "\"/></clipPath></defs>\n";
-  out += text(x0, 26, plot.title, "font-size=\"16\" font-weight=\"bold\"");
-  out += text(x0, 46, plot.subtitle, "font-size=\"12\" fill=\"#444444\"");
-
-  // Axes.
-  out += log_axis(xa, true, y1, y0);
-  out += log_axis(ya, false, x0, x1);
-  out += "<rect x=\"" + px(x0) + "\" y=\"" + px(y0) + "\" width=\"" + px(x1 - x0) +
-         "\" height=\"" + px(y1 - y0) + "\" fill=\"none\" stroke=\"#333333\"/>\n";
-  out += text((x0 + x1) / 2, y1 + 40,
-              "Reflected mass m<tspan dy=\"3\" font-size=\"9\">u</tspan><tspan dy=\"-3\" dx=\"4\">(kg)</tspan>",
-              "text-anchor=\"middle\" font-size=\"13\"", true);
-  out += text(0, 0,
-              "Maximum velocity v<tspan dy=\"3\" font-size=\"9\">u</tspan><tspan dy=\"-3\" dx=\"4\">(m/s)</tspan>",
-              "text-anchor=\"middle\" font-size=\"13\" transform=\"translate(24," +
-                  px((y0 + y1) / 2) + ") rotate(-90)\"",
-              true);
-
-  // Scatter series.
-  std::vector<std::int64_t> shown(plot.series.size()), invalid(plot.series.size()),
-      outside(plot.series.size());
-  for (std::size_t i = 0; i < plot.series.size(); ++i) {
-    const Series& s = plot.series[i];
-    const std::string colour = detail::series_colour(static_cast<int>(i));
-    out += "<g data-series=\"" + escape(s.name) + "\" data-kind=\"scatter\" fill=\"" + colour +
-           "\" stroke=\"" + colour + "\" fill-opacity=\"0.35\" stroke-width=\"0.8\">\n";
-    for (std::size_t k = 0; k < s.mass_kg.size(); ++k) {
-      const double m = s.mass_kg[k], v = s.velocity_mps[k];
-      if (!valid(m, v)) {
-        ++invalid[i];
-      } else if (!xa.contains(m) || !ya.contains(v)) {
-        ++outside[i];
-      } else {
-        ++shown[i];
-        out += marker(static_cast<int>(i), xa(m), ya(v), 3.2) + "\n";
-      }
-    }
-    out += "</g>\n";
-  }
-
-  // ISO curves with labels at their right end (pushed apart so they do not overlap).
-  struct Label {
-    double y;
-    std::string text, colour;
-  };
-  std::vector<Label> labels;
-  for (std::size_t i = 0; i < curves.size(); ++i) {
-    const Curve& c = curves[i];
-    const std::string colour = detail::curve_colour(static_cast<int>(i));
-    out += "<g data-series=\"iso:" + escape(c.region->name) + "\" data-kind=\"iso-curve\"" +
-           " data-permitted=\"" + (c.permitted ? "true" : "false") + "\">\n";
-    if (c.permitted && !c.points.empty()) {
-      std::string points;
-      for (const auto& [m, v] : c.points) points += px(xa(m)) + "," + px(ya(v)) + " ";
-      points.pop_back();
-      out += "<polyline clip-path=\"url(#sm-plot-area)\" fill=\"none\" stroke=\"" + colour +
-             "\" stroke-width=\"2\" stroke-dasharray=\"" + kDashes[i % 6] + "\" points=\"" +
-             points + "\"/>\n";
-      for (auto p = c.points.rbegin(); p != c.points.rend(); ++p) {
-        if (ya.contains((*p)[1])) {
-          labels.push_back({ya((*p)[1]) - 5, std::string(c.region->title), colour});
-          break;
-        }
-      }
-    }
-    out += "</g>\n";
-  }
-  std::sort(labels.begin(), labels.end(), [](const Label& a, const Label& b) { return a.y < b.y; });
-  for (std::size_t i = 0; i < labels.size(); ++i) {
-    labels[i].y = std::max(labels[i].y, i ? labels[i - 1].y + 13 : y0 + 12);
-  }
-  const double overflow = labels.empty() ? 0 : labels.back().y - (y1 - 4);
-  out += "<g data-kind=\"curve-labels\" font-size=\"11\" text-anchor=\"end\" stroke=\"#ffffff\" "
-         "stroke-width=\"3\" paint-order=\"stroke\">\n";
-  for (const Label& l : labels) {
-    out += text(x1 - 5, l.y - std::max(0.0, overflow), l.text, "fill=\"" + l.colour + "\"");
-  }
-  out += "</g>\n";
-  if (!have_data && curves.empty()) {
-    out += text((x0 + x1) / 2, (y0 + y1) / 2, "No data", "text-anchor=\"middle\" font-size=\"14\" fill=\"#888888\"");
-  }
-
-  // Legend.
-  const double lx = x1 + 18;
-  double ly = y0 + 8;
-  const double max_y = y1;
-  std::string legend = "<g data-kind=\"legend\">\n";
-  legend += text(lx, ly, "Robot (one mark per sample)", "font-weight=\"bold\"");
-  ly += 18;
-  std::size_t left_out = 0;
-  for (std::size_t i = 0; i < plot.series.size(); ++i) {
-    if (ly > max_y) {
-      ++left_out;
-      continue;
-    }
-    const std::string colour = detail::series_colour(static_cast<int>(i));
-    legend += "<g fill=\"" + colour + "\" stroke=\"" + colour + "\" fill-opacity=\"0.35\">" +
-              marker(static_cast<int>(i), lx + 8, ly - 4, 4) + "</g>\n";
-    const std::string count = shown[i] ? "(" + std::to_string(shown[i]) + ")" : "(no data)";
-    legend += text(lx + 22, ly, detail::truncate(plot.series[i].name, 22) + " " + count);
-    ly += 17;
-  }
-  if (!curves.empty()) {
-    ly += 8;
-    legend += text(lx, ly,
-                   "ISO/TS 15066 v<tspan dy=\"3\" font-size=\"8\">max</tspan><tspan dy=\"-3\">(m</tspan>"
-                   "<tspan dy=\"3\" font-size=\"8\">R</tspan><tspan dy=\"-3\">)</tspan>",
-                   "font-weight=\"bold\"", true);
-    ly += 14;
-    legend += text(lx, ly, contact + " contact", "fill=\"#444444\"");
-    ly += 18;
-  }
-  for (std::size_t i = 0; i < curves.size(); ++i) {
-    if (ly > max_y) {
-      ++left_out;
-      continue;
-    }
-    const std::string colour = detail::curve_colour(static_cast<int>(i));
-    const std::string title(curves[i].region->title);
-    if (curves[i].permitted) {
-      legend += "<line x1=\"" + px(lx) + "\" y1=\"" + px(ly - 4) + "\" x2=\"" + px(lx + 16) +
-                "\" y2=\"" + px(ly - 4) + "\" stroke=\"" + colour + "\" stroke-width=\"2\" " +
-                "stroke-dasharray=\"" + kDashes[i % 6] + "\"/>\n";
-      legend += text(lx + 22, ly, detail::truncate(title, 27));
-    } else {
-      legend += text(lx + 22, ly, detail::truncate(title, 14) + ": not permitted", "fill=\"#888888\"");
-    }
-    ly += 17;
-  }
-  if (left_out) legend += text(lx, ly, "+ " + std::to_string(left_out) + " more (see data)");
-  out += legend + "</g>\n";
-
-  // Note: what is not shown.
-  std::int64_t n_invalid = 0, n_outside = 0;
-  std::string per_series;
-  for (std::size_t i = 0; i < plot.series.size(); ++i) {
-    n_invalid += invalid[i];
-    n_outside += outside[i];
-    if (invalid[i] + outside[i] > 0 && per_series.size() < 60) {
-      per_series += (per_series.empty() ? "" : ", ") + detail::truncate(plot.series[i].name, 16) +
-                    " " + std::to_string(invalid[i] + outside[i]);
-    }
-  }
-  std::string note;
-  if (n_invalid) {
-    note = "Not shown: " + std::to_string(n_invalid) +
-           " samples with a non-finite or non-positive value (e.g. an unreachable direction)";
-  }
-  if (n_outside) {
-    note += (note.empty() ? "Not shown: " : "; ") + std::to_string(n_outside) + " outside the axes";
-  }
-  if (!note.empty()) note += " [" + per_series + "].";
-  out += text(x0, H - 10, note, "data-kind=\"note\" font-size=\"10\" fill=\"#444444\"");
+  out += legend(plot, curves, counts, f);
+  out += hidden_points_note(plot, counts, f);
   return out + "</svg>\n";
 }
 
