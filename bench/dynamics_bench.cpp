@@ -1,5 +1,5 @@
-// Per configuration: FK + Jacobian, CRBA and X = J M^-1 J^T, ours against Orocos KDL in the same
-// run (KDL: ChainJntToJacSolver, ChainDynParam::JntToMass, Eigen LLT for X).
+// Per configuration: FK + Jacobian, CRBA and K_pseudo = J M^-1 J^T, ours against Orocos KDL in the
+// same run (KDL: ChainJntToJacSolver, ChainDynParam::JntToMass, Eigen LLT for K_pseudo).
 #include <benchmark/benchmark.h>
 
 #include <Eigen/Cholesky>
@@ -82,7 +82,7 @@ void BM_Ours_X(benchmark::State& state, const char* name) {
   std::size_t k = 0;
   for (auto _ : state) {
     compute_dynamics(r.model, ws, r.qs[k++ & 255]);
-    benchmark::DoNotOptimize(ws.X.data());
+    benchmark::DoNotOptimize(ws.K_pseudo.data());
   }
 }
 
@@ -125,7 +125,7 @@ void BM_Kdl_X(benchmark::State& state, const char* name) {
   KDL::JntSpaceInertiaMatrix H(n);
   Eigen::LLT<Eigen::MatrixXd> llt(n);
   Eigen::MatrixXd Y(n, 6);
-  Mat6 X;
+  Mat6 K_pseudo;
   std::size_t k = 0;
   for (auto _ : state) {
     q.data = r.qs[k++ & 255];
@@ -133,8 +133,8 @@ void BM_Kdl_X(benchmark::State& state, const char* name) {
     dyn.JntToMass(q, H);
     llt.compute(H.data);
     Y = llt.matrixL().solve(J.data.transpose());
-    X.noalias() = Y.transpose() * Y;
-    benchmark::DoNotOptimize(X.data());
+    K_pseudo.noalias() = Y.transpose() * Y;
+    benchmark::DoNotOptimize(K_pseudo.data());
   }
 }
 

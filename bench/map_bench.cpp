@@ -60,7 +60,7 @@ void BM_Rebuild_Map(benchmark::State& state, const char* name) {
   const long before = peak_rss_kb();
   for (auto _ : state) {
     const SafetyMap map = build_map(robot(name), params());
-    benchmark::DoNotOptimize(map.X.data());
+    benchmark::DoNotOptimize(map.K_pseudo.data());
     state.counters["samples"] = static_cast<double>(map.size());
     state.counters["bytes_per_sample"] =
         static_cast<double>(encoded_sample_bytes(map.dof, map.num_directions()));

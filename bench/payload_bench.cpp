@@ -1,5 +1,5 @@
-// Per configuration: the payload update laws (from the cached X) against recomputation from
-// scratch (CRBA and X of the model with the payload fixed to the tip), in the same run.
+// Per configuration: the payload update laws (from the cached K_pseudo) against recomputation from
+// scratch (CRBA and K_pseudo of the model with the payload fixed to the tip), in the same run.
 #include <benchmark/benchmark.h>
 
 #include <map>
@@ -20,7 +20,7 @@ struct Case {
   Model loaded;
   Payload payload;
   std::vector<VecX> qs;
-  std::vector<Mat6> X;     // cached payload-free X per configuration
+  std::vector<Mat6> K_pseudo;  // cached payload-free K_pseudo per configuration
   std::vector<Mat3> R_WE;  // cached tip orientation
 };
 
@@ -37,7 +37,7 @@ Case& fixture(const std::string& name) {
     std::mt19937 rng(3);
     Workspace ws(model);
     std::vector<VecX> qs;
-    std::vector<Mat6> X;
+    std::vector<Mat6> K_pseudo;
     std::vector<Mat3> R;
     for (int k = 0; k < 256; ++k) {
       VecX q(model.dof());
@@ -46,10 +46,11 @@ Case& fixture(const std::string& name) {
       }
       compute_dynamics(model, ws, q);
       qs.push_back(q);
-      X.push_back(ws.X);
+      K_pseudo.push_back(ws.K_pseudo);
       R.push_back(ws.X_WE.R);
     }
-    slot = std::make_unique<Case>(Case{std::move(model), std::move(loaded), payload, qs, X, R});
+    slot =
+        std::make_unique<Case>(Case{std::move(model), std::move(loaded), payload, qs, K_pseudo, R});
   }
   return *slot;
 }
@@ -59,8 +60,9 @@ void BM_Ours_Exact(benchmark::State& state, const char* name) {
   std::size_t k = 0;
   for (auto _ : state) {
     const std::size_t i = k++ & 255;
-    const Mat6 X_star = exact_update(c.X[i], payload_spatial_inertia(c.payload, c.R_WE[i]));
-    benchmark::DoNotOptimize(reflected_mass(X_star, Vec3::UnitX()).mass_kg);
+    const Mat6 K_pseudo_star =
+        exact_update(c.K_pseudo[i], payload_spatial_inertia(c.payload, c.R_WE[i]));
+    benchmark::DoNotOptimize(reflected_mass(K_pseudo_star, Vec3::UnitX()).mass_kg);
   }
 }
 
@@ -70,7 +72,7 @@ void BM_Ours_Factored(benchmark::State& state, const char* name) {
   std::size_t k = 0;
   for (auto _ : state) {
     const std::size_t i = k++ & 255;
-    update.prepare(c.X[i], c.R_WE[i]);
+    update.prepare(c.K_pseudo[i], c.R_WE[i]);
     benchmark::DoNotOptimize(update.mass(Vec3::UnitX()).mass_kg);
   }
 }
@@ -84,7 +86,7 @@ void BM_Ours_FactoredPair(benchmark::State& state, const char* name) {
   for (auto _ : state) {
     const std::size_t i = k++ & 255;
     if ((i & 1) == 0) {
-      update.prepare(c.X[i], c.R_WE[i], c.X[i + 1], c.R_WE[i + 1]);
+      update.prepare(c.K_pseudo[i], c.R_WE[i], c.K_pseudo[i + 1], c.R_WE[i + 1]);
       const std::array<ReflectedMass, 2> m = update.mass(Vec3::UnitX());
       benchmark::DoNotOptimize(m[0].mass_kg);
       benchmark::DoNotOptimize(m[1].mass_kg);
@@ -98,8 +100,8 @@ void BM_Ours_Schur(benchmark::State& state, const char* name) {
   for (auto _ : state) {
     const std::size_t i = k++ & 255;
     try {
-      const Mat3 X_vv = schur_update_vv(c.X[i], c.model.dof(), c.payload, c.R_WE[i]);
-      benchmark::DoNotOptimize(X_vv.data());
+      const Mat3 K_pseudo_vv = schur_update_vv(c.K_pseudo[i], c.model.dof(), c.payload, c.R_WE[i]);
+      benchmark::DoNotOptimize(K_pseudo_vv.data());
     } catch (const NotApplicable&) {
     }
   }
@@ -111,7 +113,7 @@ void BM_Scratch_Exact(benchmark::State& state, const char* name) {
   std::size_t k = 0;
   for (auto _ : state) {
     compute_dynamics(c.loaded, ws, c.qs[k++ & 255]);
-    benchmark::DoNotOptimize(reflected_mass(ws.X, Vec3::UnitX()).mass_kg);
+    benchmark::DoNotOptimize(reflected_mass(ws.K_pseudo, Vec3::UnitX()).mass_kg);
   }
 }
 

@@ -53,7 +53,7 @@ std::string inspect_json(const std::vector<std::string>& joint_names,
   json.key("tip_rotation").matrix(result.X_WE.R);
   json.key("jacobian").matrix(result.J_WE);
   json.key("mass_matrix").matrix(result.M);
-  json.key("pseudo_kinetic_energy").matrix(result.X);
+  json.key("pseudo_kinetic_energy").matrix(result.K_pseudo);
   if (result.reflected) {
     json.key("reflected_mass_kg");
     mass_value(json, *result.reflected);

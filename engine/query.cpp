@@ -16,9 +16,10 @@ InspectResult inspect(const Model& model, Workspace& ws, const Eigen::Ref<const 
   out.X_WE = ws.X_WE;
   out.J_WE = ws.J_WE;
   out.M = ws.M;
-  out.X = ws.X;
+  out.K_pseudo = ws.K_pseudo;
   if (unit) {
-    out.reflected = reflected_mass(shift_pseudo_kinetic_energy(ws.X, ws.X_WE.R * p_EP), *unit);
+    out.reflected =
+        reflected_mass(shift_pseudo_kinetic_energy(ws.K_pseudo, ws.X_WE.R * p_EP), *unit);
   }
   return out;
 }
@@ -79,23 +80,23 @@ QueryResult query(const Model& model, Workspace& ws, VelocitySolver& solver,
   compute_dynamics(model, ws, q);
 
   QueryResult out;
-  Mat6 X_star = ws.X;
+  Mat6 K_pseudo_star = ws.K_pseudo;
   if (request.payload) {
-    X_star = exact_update(ws.X, payload_spatial_inertia(*request.payload, ws.X_WE.R));
-    out.method = payload_tip_mass(ws.X, X_star, model.dof(), *request.payload, ws.X_WE.R, u,
-                                  request.method);
+    K_pseudo_star = exact_update(ws.K_pseudo, payload_spatial_inertia(*request.payload, ws.X_WE.R));
+    out.method = payload_tip_mass(ws.K_pseudo, K_pseudo_star, model.dof(), *request.payload,
+                                  ws.X_WE.R, u, request.method);
   } else {
     out.method.method = request.method;
-    out.method.exact_mass = out.method.method_mass = reflected_mass(ws.X, u);
+    out.method.exact_mass = out.method.method_mass = reflected_mass(ws.K_pseudo, u);
   }
-  out.tip_mass = out.method.exact_mass;  // reflected_mass(X_star, u)
+  out.tip_mass = out.method.exact_mass;  // reflected_mass(K_pseudo_star, u)
 
   const VecX qd_max = model.velocity_limits();
   out.tip = velocities_at(solver, ws.J_WE, qd_max, u, axis, nullptr);
   Mat6X J_WP(6, model.dof());
   for (const PointOfInterest& poi : request.points) {
     out.point_mass.push_back(
-        reflected_mass(shift_pseudo_kinetic_energy(X_star, ws.X_WE.R * poi.p_EP), u));
+        reflected_mass(shift_pseudo_kinetic_energy(K_pseudo_star, ws.X_WE.R * poi.p_EP), u));
     point_jacobian(ws, poi.p_EP, J_WP);
     out.points.push_back(velocities_at(solver, J_WP, qd_max, u, axis, &out.tip.modes.omega_free));
   }

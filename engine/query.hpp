@@ -15,7 +15,7 @@ struct InspectResult {
   Pose X_WE;
   Mat6X J_WE;
   MatX M;
-  Mat6 X;
+  Mat6 K_pseudo;
   std::optional<ReflectedMass> reflected;  // at the point, when a direction was given
 };
 

@@ -47,7 +47,7 @@ std::size_t map_memory_bytes_per_sample(int dof, int directions) {
 }
 
 std::size_t map_memory_bytes(const SafetyMap& map) {
-  return map.q.size() * sizeof(double) + map.X.size() * sizeof(Mat6) +
+  return map.q.size() * sizeof(double) + map.K_pseudo.size() * sizeof(Mat6) +
          map.X_WE.size() * sizeof(Pose) + map.cuboid.size() * sizeof(std::int32_t) +
          3 * map.reflected_mass_kg.size() * sizeof(double) +
          map.cuboids.size() * sizeof(Cuboid) + map.cuboid.size() * sizeof(std::int32_t) +

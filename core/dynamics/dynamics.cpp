@@ -102,7 +102,7 @@ void pseudo_kinetic_energy(const Model& model, Workspace& ws) {
                         "' is not positive definite at this configuration (a joint moves no "
                         "inertia; add link inertials or an armature override)");
   }
-  // Yt = L^-1 J^T by forward substitution, then X = Yt^T Yt.
+  // Yt = L^-1 J^T by forward substitution, then K_pseudo = Yt^T Yt.
   const Eigen::Index n = ws.M.rows();
   for (int c = 0; c < 6; ++c) {
     for (Eigen::Index i = 0; i < n; ++i) {
@@ -115,8 +115,8 @@ void pseudo_kinetic_energy(const Model& model, Workspace& ws) {
     for (int b = a; b < 6; ++b) {
       double s = 0.0;
       for (Eigen::Index i = 0; i < n; ++i) s += ws.Yt(i, a) * ws.Yt(i, b);
-      ws.X(a, b) = s;
-      ws.X(b, a) = s;
+      ws.K_pseudo(a, b) = s;
+      ws.K_pseudo(b, a) = s;
     }
   }
 }
@@ -149,16 +149,16 @@ Vec3 unit_direction(const Vec3& u, const char* field) {
   return u / norm;
 }
 
-Mat6 shift_pseudo_kinetic_energy(const Mat6& X, const Vec3& r_W) {
+Mat6 shift_pseudo_kinetic_energy(const Mat6& K_pseudo, const Vec3& r_W) {
   const Mat6 T = twist_shift(r_W);
-  return T * X * T.transpose();
+  return T * K_pseudo * T.transpose();
 }
 
-ReflectedMass reflected_mass(const Mat6& X_P, const Vec3& u) {
+ReflectedMass reflected_mass(const Mat6& K_pseudo_P, const Vec3& u) {
   assert(std::abs(u.norm() - 1.0) < 1e-9);
-  const Mat3 X_vv = X_P.topLeftCorner<3, 3>();
-  const double denominator = u.dot(X_vv * u);
-  const double scale = X_vv.cwiseAbs().maxCoeff();
+  const Mat3 K_pseudo_vv = K_pseudo_P.topLeftCorner<3, 3>();
+  const double denominator = u.dot(K_pseudo_vv * u);
+  const double scale = K_pseudo_vv.cwiseAbs().maxCoeff();
   if (!(scale > 0.0) || denominator <= kUnreachableRelTol * scale) {
     return {std::numeric_limits<double>::infinity(), false};
   }

@@ -8,8 +8,8 @@ namespace safetymap {
 /// Needs forward_kinematics first.
 void mass_matrix(const Model& model, Workspace& ws);
 
-/// X = J M^-1 J^T by a Cholesky solve into ws.X. Needs tip_jacobian and mass_matrix first.
-/// Throws NotApplicable if M is not positive definite (a massless chain).
+/// K_pseudo = J M^-1 J^T by a Cholesky solve into ws.K_pseudo. Needs tip_jacobian and mass_matrix
+/// first. Throws NotApplicable if M is not positive definite (a massless chain).
 void pseudo_kinetic_energy(const Model& model, Workspace& ws);
 
 /// forward_kinematics + tip_jacobian + mass_matrix + pseudo_kinetic_energy.
@@ -17,10 +17,11 @@ void compute_dynamics(const Model& model, Workspace& ws, const Eigen::Ref<const 
 
 struct ReflectedMass {
   double mass_kg = 0.0;    // +infinity when the direction is not reachable
-  bool reachable = false;  // false when u^T X_vv u vanishes (relative to |X|)
+  bool reachable = false;  // false when u^T K_pseudo_vv u vanishes (relative to |K_pseudo|)
 };
 
-/// Relative threshold under which u^T X_vv u counts as zero: denominator <= tol * max|X_vv|.
+/// Relative threshold under which u^T K_pseudo_vv u counts as zero: denominator <= tol *
+/// max|K_pseudo_vv|.
 inline constexpr double kUnreachableRelTol = 1e-12;
 
 /// The shortest vector unit_direction() accepts.
@@ -30,11 +31,11 @@ inline constexpr double kMinDirectionLength = 1e-12;
 /// `field` and u as given for a zero, non-finite or shorter than kMinDirectionLength vector.
 Vec3 unit_direction(const Vec3& u, const char* field = "u");
 
-/// X_P = T(r_W) X T(r_W)^T for a point at offset r_W (W axes) from the tip origin.
-Mat6 shift_pseudo_kinetic_energy(const Mat6& X, const Vec3& r_W);
+/// K_pseudo_P = T(r_W) K_pseudo T(r_W)^T for a point at offset r_W (W axes) from the tip origin.
+Mat6 shift_pseudo_kinetic_energy(const Mat6& K_pseudo, const Vec3& r_W);
 
-/// m_u = 1 / (u^T X_vv u) for the translational block of X at the point of interest.
+/// m_u = 1 / (u^T K_pseudo_vv u) for the translational block of K_pseudo at the point of interest.
 /// u must be a unit vector (see unit_direction).
-ReflectedMass reflected_mass(const Mat6& X_P, const Vec3& u);
+ReflectedMass reflected_mass(const Mat6& K_pseudo_P, const Vec3& u);
 
 }  // namespace safetymap

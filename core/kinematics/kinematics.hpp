@@ -21,7 +21,7 @@ struct Workspace {
   MatX L;                      // Cholesky factor of M (lower)
   MatX Yt;                     // scratch: L^-1 J^T (n x 6)
   Mat6X F;                     // scratch: composite inertia times motion subspace (6 x n)
-  Mat6 X = Mat6::Zero();       // pseudo kinetic energy matrix J M^-1 J^T
+  Mat6 K_pseudo = Mat6::Zero();               // pseudo kinetic energy matrix J M^-1 J^T
   std::uint64_t mass_matrix_evaluations = 0;  // counts CRBA runs (for no-recompute proofs)
 };
 

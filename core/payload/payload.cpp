@@ -14,30 +14,31 @@
 namespace safetymap {
 namespace {
 
-void require_invertible_X(const Mat6& X, int dof, const char* method) {
+void require_invertible_K_pseudo(const Mat6& K_pseudo, int dof, const char* method) {
   if (dof < 6) {
     throw NotApplicable(std::string(method) +
-                        " needs Lambda = X^-1, which does not exist for a "
+                        " needs Lambda = K_pseudo^-1, which does not exist for a "
                         "robot with " +
                         std::to_string(dof) + " joints (n < 6); use exact");
   }
-  const Eigen::SelfAdjointEigenSolver<Mat6> eig(X, Eigen::EigenvaluesOnly);
+  const Eigen::SelfAdjointEigenSolver<Mat6> eig(K_pseudo, Eigen::EigenvaluesOnly);
   const double largest = eig.eigenvalues().maxCoeff();
   if (!(largest > 0.0) || eig.eigenvalues().minCoeff() <= 1e-12 * largest) {
-    throw NotApplicable(std::string(method) +
-                        " needs Lambda = X^-1, but X is singular at this configuration "
-                        "(condition number above 1e12); use exact");
+    throw NotApplicable(
+        std::string(method) +
+        " needs Lambda = K_pseudo^-1, but K_pseudo is singular at this configuration "
+        "(condition number above 1e12); use exact");
   }
 }
 
-Mat6 lambda_of(const Mat6& X) {
-  return X.llt().solve(Mat6::Identity());
+Mat6 lambda_of(const Mat6& K_pseudo) {
+  return K_pseudo.llt().solve(Mat6::Identity());
 }
 
-ReflectedMass mass_from_vv(const Mat3& X_vv, const Vec3& u) {
-  Mat6 X = Mat6::Zero();
-  X.topLeftCorner<3, 3>() = X_vv;
-  return reflected_mass(X, u);
+ReflectedMass mass_from_vv(const Mat3& K_pseudo_vv, const Vec3& u) {
+  Mat6 K_pseudo = Mat6::Zero();
+  K_pseudo.topLeftCorner<3, 3>() = K_pseudo_vv;
+  return reflected_mass(K_pseudo, u);
 }
 
 }  // namespace
@@ -117,10 +118,10 @@ Mat6 payload_spatial_inertia(const Payload& payload, const Mat3& R_WE) {
   return C;
 }
 
-Mat6 exact_update(const Mat6& X, const Mat6& C) {
-  const Mat6 A = Mat6::Identity() + X * C;
-  Mat6 X_star = A.partialPivLu().solve(X);
-  return 0.5 * (X_star + X_star.transpose());  // symmetric up to round-off
+Mat6 exact_update(const Mat6& K_pseudo, const Mat6& C) {
+  const Mat6 A = Mat6::Identity() + K_pseudo * C;
+  Mat6 K_pseudo_star = A.partialPivLu().solve(K_pseudo);
+  return 0.5 * (K_pseudo_star + K_pseudo_star.transpose());  // symmetric up to round-off
 }
 
 namespace {
@@ -240,15 +241,15 @@ inline void ldl6_part(const T (&S)[6][6], T (&Lf)[6][6], T (&W)[6][6], T (&d_inv
 }
 
 // S is ordered [w; v]: rows 0-2 of G are [0, B^T] and rows 3-5 a [I, -H]. S_ww depends only on
-// B and X_ww, so its three columns are formed and factored first and their divisions overlap
+// B and K_pseudo_ww, so its three columns are formed and factored first and their divisions overlap
 // with forming the rest.
 template <int L>
-void prepare_kernel(const detail::FactoredPayload& pl, const Mat6* X0, const Mat3* R0,
-                    const Mat6* X1, const Mat3* R1, detail::FactoredState<L>& st) {
+void prepare_kernel(const detail::FactoredPayload& pl, const Mat6* K_pseudo0, const Mat3* R0,
+                    const Mat6* K_pseudo1, const Mat3* R1, detail::FactoredState<L>& st) {
   using T = Lane<L>;
   const double a = pl.sqrt_mass;
   const double m = a * a;
-  T B[3][3], K[3][3], Q[3][3], c[3];
+  T B[3][3], BtKww[3][3], Q[3][3], c[3];
   SM_UNROLL
   for (int i = 0; i < 3; ++i) {
     const T r0 = gather<L>(R0, R1, i, 0), r1 = gather<L>(R0, R1, i, 1),
@@ -257,18 +258,19 @@ void prepare_kernel(const detail::FactoredPayload& pl, const Mat6* X0, const Mat
     for (int j = 0; j < 3; ++j) B[i][j] = r0 * pl.L_E(0, j) + r1 * pl.L_E(1, j) + r2 * pl.L_E(2, j);
     c[i] = r0 * pl.p_ECm[0] + r1 * pl.p_ECm[1] + r2 * pl.p_ECm[2];
   }
-  T X_ww[3][3];
+  T K_pseudo_ww[3][3];
   SM_UNROLL
   for (int i = 0; i < 3; ++i) {
     SM_UNROLL
-    for (int j = 0; j < 3; ++j) X_ww[i][j] = gather<L>(X0, X1, 3 + i, 3 + j);
+    for (int j = 0; j < 3; ++j) K_pseudo_ww[i][j] = gather<L>(K_pseudo0, K_pseudo1, 3 + i, 3 + j);
   }
-  // K = B^T X_ww; S_ww = I + K B (lower triangle).
+  // BtKww = B^T K_pseudo_ww; S_ww = I + BtKww B (lower triangle).
   SM_UNROLL
   for (int i = 0; i < 3; ++i) {
     SM_UNROLL
     for (int j = 0; j < 3; ++j) {
-      K[i][j] = B[0][i] * X_ww[0][j] + B[1][i] * X_ww[1][j] + B[2][i] * X_ww[2][j];
+      BtKww[i][j] =
+          B[0][i] * K_pseudo_ww[0][j] + B[1][i] * K_pseudo_ww[1][j] + B[2][i] * K_pseudo_ww[2][j];
     }
   }
   T S[6][6], Lf[6][6], W[6][6], d_inv[6];
@@ -276,17 +278,20 @@ void prepare_kernel(const detail::FactoredPayload& pl, const Mat6* X0, const Mat
   for (int j = 0; j < 3; ++j) {
     SM_UNROLL
     for (int i = j; i < 3; ++i) {
-      S[i][j] = (i == j ? 1.0 : 0.0) + K[i][0] * B[0][j] + K[i][1] * B[1][j] + K[i][2] * B[2][j];
+      S[i][j] = (i == j ? 1.0 : 0.0) + BtKww[i][0] * B[0][j] + BtKww[i][1] * B[1][j] +
+                BtKww[i][2] * B[2][j];
     }
   }
   ldl6_part<0, 3, 0, 3, true>(S, Lf, W, d_inv);  // the w block alone
-  // Q = X_vw - H X_ww column by column ((H x) = c x x); S_vw = a Q B (rows v, columns w).
+  // Q = K_pseudo_vw - H K_pseudo_ww column by column ((H x) = c x x); S_vw = a Q B (rows v, columns
+  // w).
   SM_UNROLL
   for (int j = 0; j < 3; ++j) {
     SM_UNROLL
     for (int i = 0; i < 3; ++i) {
       const int i1 = (i + 1) % 3, i2 = (i + 2) % 3;
-      Q[i][j] = gather<L>(X0, X1, i, 3 + j) - (c[i1] * X_ww[i2][j] - c[i2] * X_ww[i1][j]);
+      Q[i][j] = gather<L>(K_pseudo0, K_pseudo1, i, 3 + j) -
+                (c[i1] * K_pseudo_ww[i2][j] - c[i2] * K_pseudo_ww[i1][j]);
     }
   }
   SM_UNROLL
@@ -296,16 +301,18 @@ void prepare_kernel(const detail::FactoredPayload& pl, const Mat6* X0, const Mat
       S[3 + i][j] = a * (Q[i][0] * B[0][j] + Q[i][1] * B[1][j] + Q[i][2] * B[2][j]);
     }
   }
-  // S_vv = I + m (P + Q H), P = X_vv - H X_wv: X at the centre of mass (translation, symmetric).
-  // Lower triangle: P(i, j) = X(i, j) - (c x X_wv e_j)_i, (Q H)(i, j) = (q_i x c)_j.
+  // S_vv = I + m (P + Q H), P = K_pseudo_vv - H K_pseudo_wv: K_pseudo at the centre of mass
+  // (translation, symmetric). Lower triangle: P(i, j) = K_pseudo(i, j) - (c x K_pseudo_wv e_j)_i,
+  // (Q H)(i, j) = (q_i x c)_j.
   SM_UNROLL
   for (int j = 0; j < 3; ++j) {
     const int j1 = (j + 1) % 3, j2 = (j + 2) % 3;
     SM_UNROLL
     for (int i = j; i < 3; ++i) {
       const int i1 = (i + 1) % 3, i2 = (i + 2) % 3;
-      const T p = gather<L>(X0, X1, i, j) -
-                  (c[i1] * gather<L>(X0, X1, 3 + i2, j) - c[i2] * gather<L>(X0, X1, 3 + i1, j));
+      const T p = gather<L>(K_pseudo0, K_pseudo1, i, j) -
+                  (c[i1] * gather<L>(K_pseudo0, K_pseudo1, 3 + i2, j) -
+                   c[i2] * gather<L>(K_pseudo0, K_pseudo1, 3 + i1, j));
       const T qh = Q[i][j1] * c[j2] - Q[i][j2] * c[j1];
       S[3 + i][3 + j] = (i == j ? 1.0 : 0.0) + m * (p + qh);
     }
@@ -316,7 +323,7 @@ void prepare_kernel(const detail::FactoredPayload& pl, const Mat6* X0, const Mat
   SM_UNROLL
   for (int i = 0; i < 6; ++i) {
     SM_UNROLL
-    for (int j = 0; j < 6; ++j) put<L>(st.X[i][j], gather<L>(X0, X1, i, j));
+    for (int j = 0; j < 6; ++j) put<L>(st.K_pseudo[i][j], gather<L>(K_pseudo0, K_pseudo1, i, j));
   }
   SM_UNROLL
   for (int i = 0; i < 3; ++i) {
@@ -325,7 +332,7 @@ void prepare_kernel(const detail::FactoredPayload& pl, const Mat6* X0, const Mat
     for (int j = 0; j < 3; ++j) {
       put<L>(st.B[i][j], B[i][j]);
       put<L>(st.Q[i][j], Q[i][j]);
-      put<L>(st.K[i][j], K[i][j]);
+      put<L>(st.BtKww[i][j], BtKww[i][j]);
     }
   }
   SM_UNROLL
@@ -335,18 +342,19 @@ void prepare_kernel(const detail::FactoredPayload& pl, const Mat6* X0, const Mat
   }
   SM_UNROLL
   for (int i = 0; i < 6; ++i) put<L>(st.S_d_inv[i], d_inv[i]);
-  // X_vv is PSD, so its largest entry is on the diagonal.
+  // K_pseudo_vv is PSD, so its largest entry is on the diagonal.
   for (int l = 0; l < L; ++l) {
-    const Mat6& X_l = l == 0 ? *X0 : *X1;
-    st.scale_vv[l] =
-        std::max(std::max(std::abs(X_l(0, 0)), std::abs(X_l(1, 1))), std::abs(X_l(2, 2)));
+    const Mat6& K_pseudo_l = l == 0 ? *K_pseudo0 : *K_pseudo1;
+    st.scale_vv[l] = std::max(std::max(std::abs(K_pseudo_l(0, 0)), std::abs(K_pseudo_l(1, 1))),
+                              std::abs(K_pseudo_l(2, 2)));
   }
 }
 
-// The denominator u^T X*_PP u of the reflected mass at the point offsets r (nullptr: the tip).
-// The point's translational row is w^T [v; w] with w = [u; rho], rho = r x u
-// (docs/physics.md section 1); z = G X w = [B^T (X w)_w; a ((X w)_v - c x (X w)_w)] (order
-// [w; v]); u^T X* u = w^T X w - z^T S^-1 z with z^T S^-1 z = |D^-1/2 L^-1 z|^2.
+// The denominator u^T K_pseudo*_PP u of the reflected mass at the point offsets r (nullptr: the
+// tip). The point's translational row is w^T [v; w] with w = [u; rho], rho = r x u (docs/physics.md
+// section 1); z = G K_pseudo w = [B^T (K_pseudo w)_w; a ((K_pseudo w)_v - c x (K_pseudo w)_w)]
+// (order [w; v]); u^T K_pseudo* u = w^T K_pseudo w - z^T S^-1 z with z^T S^-1 z = |D^-1/2 L^-1
+// z|^2.
 template <int L>
 Lane<L> mass_kernel(const detail::FactoredPayload& pl, const detail::FactoredState<L>& st,
                     const Vec3& u, const Vec3* r) {
@@ -354,11 +362,12 @@ Lane<L> mass_kernel(const detail::FactoredPayload& pl, const detail::FactoredSta
   T xv[3], xw[3];
   SM_UNROLL
   for (int i = 0; i < 3; ++i) {
-    xv[i] = get<L>(st.X[i][0]) * u[0] + get<L>(st.X[i][1]) * u[1] + get<L>(st.X[i][2]) * u[2];
-    xw[i] = get<L>(st.X[3 + i][0]) * u[0] + get<L>(st.X[3 + i][1]) * u[1] +
-            get<L>(st.X[3 + i][2]) * u[2];
+    xv[i] = get<L>(st.K_pseudo[i][0]) * u[0] + get<L>(st.K_pseudo[i][1]) * u[1] +
+            get<L>(st.K_pseudo[i][2]) * u[2];
+    xw[i] = get<L>(st.K_pseudo[3 + i][0]) * u[0] + get<L>(st.K_pseudo[3 + i][1]) * u[1] +
+            get<L>(st.K_pseudo[3 + i][2]) * u[2];
   }
-  T wXw = u[0] * xv[0] + u[1] * xv[1] + u[2] * xv[2];
+  T wKw = u[0] * xv[0] + u[1] * xv[1] + u[2] * xv[2];
   T z[6];
   SM_UNROLL
   for (int i = 0; i < 3; ++i) {
@@ -367,7 +376,8 @@ Lane<L> mass_kernel(const detail::FactoredPayload& pl, const detail::FactoredSta
     z[3 + i] = xv[i] - (get<L>(st.c[i1]) * xw[i2] - get<L>(st.c[i2]) * xw[i1]);
   }
   if (r != nullptr) {
-    // With rho: (X w)_v += X_vw rho, (X w)_w += X_ww rho; z_v += Q rho, z_w += K rho.
+    // With rho: (K_pseudo w)_v += K_pseudo_vw rho, (K_pseudo w)_w += K_pseudo_ww rho; z_v += Q rho,
+    // z_w += BtKww rho.
     T rho[3];
     SM_UNROLL
     for (int i = 0; i < 3; ++i) {
@@ -377,15 +387,15 @@ Lane<L> mass_kernel(const detail::FactoredPayload& pl, const detail::FactoredSta
     T x_ww_rho[3];
     SM_UNROLL
     for (int i = 0; i < 3; ++i) {
-      x_ww_rho[i] = get<L>(st.X[3 + i][3]) * rho[0] + get<L>(st.X[3 + i][4]) * rho[1] +
-                    get<L>(st.X[3 + i][5]) * rho[2];
-      z[i] +=
-          get<L>(st.K[i][0]) * rho[0] + get<L>(st.K[i][1]) * rho[1] + get<L>(st.K[i][2]) * rho[2];
+      x_ww_rho[i] = get<L>(st.K_pseudo[3 + i][3]) * rho[0] +
+                    get<L>(st.K_pseudo[3 + i][4]) * rho[1] + get<L>(st.K_pseudo[3 + i][5]) * rho[2];
+      z[i] += get<L>(st.BtKww[i][0]) * rho[0] + get<L>(st.BtKww[i][1]) * rho[1] +
+              get<L>(st.BtKww[i][2]) * rho[2];
       z[3 + i] +=
           get<L>(st.Q[i][0]) * rho[0] + get<L>(st.Q[i][1]) * rho[1] + get<L>(st.Q[i][2]) * rho[2];
     }
-    // u^T X_vw rho = rho^T X_wv u.
-    wXw += 2.0 * (rho[0] * xw[0] + rho[1] * xw[1] + rho[2] * xw[2]) +
+    // u^T K_pseudo_vw rho = rho^T K_pseudo_wv u.
+    wKw += 2.0 * (rho[0] * xw[0] + rho[1] * xw[1] + rho[2] * xw[2]) +
            (rho[0] * x_ww_rho[0] + rho[1] * x_ww_rho[1] + rho[2] * x_ww_rho[2]);
   }
   SM_UNROLL
@@ -400,25 +410,25 @@ Lane<L> mass_kernel(const detail::FactoredPayload& pl, const detail::FactoredSta
     y[i] = v;
     sum += v * v * get<L>(st.S_d_inv[i]);
   }
-  return wXw - sum;
+  return wKw - sum;
 }
 
-// X*_PP at the offsets r (nullptr: the tip). Rows of the point's translational velocity:
-// W^T [v; w] with W = [I; hat(r)], so X*_PP = W^T X W - Z^T S^-1 Z with Z = G X W (6 x 3),
-// column k from w = W e_k.
+// K_pseudo*_PP at the offsets r (nullptr: the tip). Rows of the point's translational velocity:
+// W^T [v; w] with W = [I; hat(r)], so K_pseudo*_PP = W^T K_pseudo W - Z^T S^-1 Z with Z = G
+// K_pseudo W (6 x 3), column k from w = W e_k.
 template <int L>
 void point_block_kernel(const detail::FactoredPayload& pl, const detail::FactoredState<L>& st,
-                        const Vec3* r, Lane<L> (&X_PP)[3][3]) {
+                        const Vec3* r, Lane<L> (&K_pseudo_PP)[3][3]) {
   using T = Lane<L>;
   T Y[6][3];   // Z (rows w, v), then L^-1 Z
-  T XW[3][3];  // W^T X W
+  T WKW[3][3];  // W^T K_pseudo W
   SM_UNROLL
   for (int k = 0; k < 3; ++k) {
     T xv[3], xw[3];
     SM_UNROLL
     for (int i = 0; i < 3; ++i) {
-      xv[i] = get<L>(st.X[i][k]);
-      xw[i] = get<L>(st.X[3 + i][k]);
+      xv[i] = get<L>(st.K_pseudo[i][k]);
+      xw[i] = get<L>(st.K_pseudo[3 + i][k]);
     }
     T z_w[3], z_v[3];
     SM_UNROLL
@@ -438,12 +448,12 @@ void point_block_kernel(const detail::FactoredPayload& pl, const detail::Factore
       T dxv[3], dxw[3];
       SM_UNROLL
       for (int i = 0; i < 3; ++i) {
-        dxv[i] =
-            get<L>(st.X[i][3]) * rho[0] + get<L>(st.X[i][4]) * rho[1] + get<L>(st.X[i][5]) * rho[2];
-        dxw[i] = get<L>(st.X[3 + i][3]) * rho[0] + get<L>(st.X[3 + i][4]) * rho[1] +
-                 get<L>(st.X[3 + i][5]) * rho[2];
-        z_w[i] +=
-            get<L>(st.K[i][0]) * rho[0] + get<L>(st.K[i][1]) * rho[1] + get<L>(st.K[i][2]) * rho[2];
+        dxv[i] = get<L>(st.K_pseudo[i][3]) * rho[0] + get<L>(st.K_pseudo[i][4]) * rho[1] +
+                 get<L>(st.K_pseudo[i][5]) * rho[2];
+        dxw[i] = get<L>(st.K_pseudo[3 + i][3]) * rho[0] + get<L>(st.K_pseudo[3 + i][4]) * rho[1] +
+                 get<L>(st.K_pseudo[3 + i][5]) * rho[2];
+        z_w[i] += get<L>(st.BtKww[i][0]) * rho[0] + get<L>(st.BtKww[i][1]) * rho[1] +
+                  get<L>(st.BtKww[i][2]) * rho[2];
         z_v[i] +=
             get<L>(st.Q[i][0]) * rho[0] + get<L>(st.Q[i][1]) * rho[1] + get<L>(st.Q[i][2]) * rho[2];
       }
@@ -452,7 +462,8 @@ void point_block_kernel(const detail::FactoredPayload& pl, const detail::Factore
         xv[i] += dxv[i];
         xw[i] += dxw[i];
       }
-      // W^T X w = (X w)_v + hat(r)^T (X w)_w = (X w)_v - r x (X w)_w.
+      // W^T K_pseudo w = (K_pseudo w)_v + hat(r)^T (K_pseudo w)_w = (K_pseudo w)_v - r x (K_pseudo
+      // w)_w.
       SM_UNROLL
       for (int i = 0; i < 3; ++i) {
         const int i1 = (i + 1) % 3, i2 = (i + 2) % 3;
@@ -461,7 +472,7 @@ void point_block_kernel(const detail::FactoredPayload& pl, const detail::Factore
     }
     SM_UNROLL
     for (int i = 0; i < 3; ++i) {
-      XW[i][k] = xv[i];
+      WKW[i][k] = xv[i];
       Y[i][k] = z_w[i];
       Y[3 + i][k] = pl.sqrt_mass * z_v[i];
     }
@@ -476,7 +487,7 @@ void point_block_kernel(const detail::FactoredPayload& pl, const detail::Factore
       Y[i][2] -= l_ik * Y[k][2];
     }
   }
-  // X*_PP = W^T X W - Y^T D^-1 Y (symmetric).
+  // K_pseudo*_PP = W^T K_pseudo W - Y^T D^-1 Y (symmetric).
   SM_UNROLL
   for (int j = 0; j < 3; ++j) {
     SM_UNROLL
@@ -484,8 +495,8 @@ void point_block_kernel(const detail::FactoredPayload& pl, const detail::Factore
       T correction = Y[0][i] * get<L>(st.S_d_inv[0]) * Y[0][j];
       SM_UNROLL
       for (int k = 1; k < 6; ++k) correction += Y[k][i] * get<L>(st.S_d_inv[k]) * Y[k][j];
-      X_PP[i][j] = 0.5 * (XW[i][j] + XW[j][i]) - correction;
-      X_PP[j][i] = X_PP[i][j];
+      K_pseudo_PP[i][j] = 0.5 * (WKW[i][j] + WKW[j][i]) - correction;
+      K_pseudo_PP[j][i] = K_pseudo_PP[i][j];
     }
   }
 }
@@ -499,8 +510,8 @@ ReflectedMass from_denominator(double denominator, double scale_vv) {
 
 }  // namespace
 
-void ExactPayloadUpdate::prepare(const Mat6& X, const Mat3& R_WE) {
-  prepare_kernel<1>(payload_, &X, &R_WE, nullptr, nullptr, state_);
+void ExactPayloadUpdate::prepare(const Mat6& K_pseudo, const Mat3& R_WE) {
+  prepare_kernel<1>(payload_, &K_pseudo, &R_WE, nullptr, nullptr, state_);
 }
 
 ReflectedMass ExactPayloadUpdate::mass(const Vec3& u, const Vec3& r_W) const {
@@ -511,21 +522,22 @@ ReflectedMass ExactPayloadUpdate::mass(const Vec3& u, const Vec3& r_W) const {
 Mat3 ExactPayloadUpdate::point_block(const Vec3& r_W) const {
   double block[3][3];
   point_block_kernel<1>(payload_, state_, r_W.isZero(0.0) ? nullptr : &r_W, block);
-  Mat3 X_PP;
+  Mat3 K_pseudo_PP;
   for (int i = 0; i < 3; ++i) {
-    for (int j = 0; j < 3; ++j) X_PP(i, j) = block[i][j];
+    for (int j = 0; j < 3; ++j) K_pseudo_PP(i, j) = block[i][j];
   }
-  return X_PP;
+  return K_pseudo_PP;
 }
 
-Mat6 ExactPayloadUpdate::X_star() const {
-  // G X (rows w, v) = [[B^T X_wv, K], [a (X_vv - H X_wv), a Q]]; Y = L^-1 G X.
-  Mat6 X, L = Mat6::Identity();
-  Mat3 B, Q, K;
+Mat6 ExactPayloadUpdate::K_pseudo_star() const {
+  // G K_pseudo (rows w, v) = [[B^T K_pseudo_wv, BtKww], [a (K_pseudo_vv - H K_pseudo_wv), a Q]]; Y
+  // = L^-1 G K_pseudo.
+  Mat6 K_pseudo, L = Mat6::Identity();
+  Mat3 B, Q, BtKww;
   Vec3 c;
   Vec6 d_inv;
   for (int i = 0; i < 6; ++i) {
-    for (int j = 0; j < 6; ++j) X(i, j) = state_.X[i][j][0];
+    for (int j = 0; j < 6; ++j) K_pseudo(i, j) = state_.K_pseudo[i][j][0];
     for (int k = 0; k < i; ++k) L(i, k) = state_.S_L[i][k][0];
     d_inv[i] = state_.S_d_inv[i][0];
   }
@@ -534,23 +546,24 @@ Mat6 ExactPayloadUpdate::X_star() const {
     for (int j = 0; j < 3; ++j) {
       B(i, j) = state_.B[i][j][0];
       Q(i, j) = state_.Q[i][j][0];
-      K(i, j) = state_.K[i][j][0];
+      BtKww(i, j) = state_.BtKww[i][j][0];
     }
   }
   const double a = payload_.sqrt_mass;
   Mat6 Y;
-  Y.topLeftCorner<3, 3>() = B.transpose() * X.bottomLeftCorner<3, 3>();
-  Y.topRightCorner<3, 3>() = K;
-  Y.bottomLeftCorner<3, 3>() = a * (X.topLeftCorner<3, 3>() - hat(c) * X.bottomLeftCorner<3, 3>());
+  Y.topLeftCorner<3, 3>() = B.transpose() * K_pseudo.bottomLeftCorner<3, 3>();
+  Y.topRightCorner<3, 3>() = BtKww;
+  Y.bottomLeftCorner<3, 3>() =
+      a * (K_pseudo.topLeftCorner<3, 3>() - hat(c) * K_pseudo.bottomLeftCorner<3, 3>());
   Y.bottomRightCorner<3, 3>() = a * Q;
   L.triangularView<Eigen::UnitLower>().solveInPlace(Y);
-  const Mat6 X_star = X - Y.transpose() * d_inv.asDiagonal() * Y;
-  return 0.5 * (X_star + X_star.transpose());
+  const Mat6 K_pseudo_star = K_pseudo - Y.transpose() * d_inv.asDiagonal() * Y;
+  return 0.5 * (K_pseudo_star + K_pseudo_star.transpose());
 }
 
-void ExactPayloadUpdatePair::prepare(const Mat6& X0, const Mat3& R_WE0, const Mat6& X1,
-                                     const Mat3& R_WE1) {
-  prepare_kernel<2>(payload_, &X0, &R_WE0, &X1, &R_WE1, state_);
+void ExactPayloadUpdatePair::prepare(const Mat6& K_pseudo0, const Mat3& R_WE0,
+                                     const Mat6& K_pseudo1, const Mat3& R_WE1) {
+  prepare_kernel<2>(payload_, &K_pseudo0, &R_WE0, &K_pseudo1, &R_WE1, state_);
 }
 
 std::array<ReflectedMass, 2> ExactPayloadUpdatePair::mass(const Vec3& u, const Vec3& r_W0,
@@ -567,14 +580,14 @@ std::array<Mat3, 2> ExactPayloadUpdatePair::point_block(const Vec3& r_W0, const 
   const bool at_tip = r_W0.isZero(0.0) && r_W1.isZero(0.0);
   DoublePair block[3][3];
   point_block_kernel<2>(payload_, state_, at_tip ? nullptr : r, block);
-  std::array<Mat3, 2> X_PP;
+  std::array<Mat3, 2> K_pseudo_PP;
   for (int i = 0; i < 3; ++i) {
     for (int j = 0; j < 3; ++j) {
-      X_PP[0](i, j) = block[i][j][0];
-      X_PP[1](i, j) = block[i][j][1];
+      K_pseudo_PP[0](i, j) = block[i][j][0];
+      K_pseudo_PP[1](i, j) = block[i][j][1];
     }
   }
-  return X_PP;
+  return K_pseudo_PP;
 }
 
 UpdateMethod parse_update_method(std::string_view name) {
@@ -604,9 +617,9 @@ std::string_view to_string(UpdateMethod method) {
   return "exact";
 }
 
-Mat3 schur_update_vv(const Mat6& X, int dof, const Payload& payload, const Mat3& R_WE) {
-  require_invertible_X(X, dof, "schur");
-  const Mat6 Lambda = lambda_of(X);
+Mat3 schur_update_vv(const Mat6& K_pseudo, int dof, const Payload& payload, const Mat3& R_WE) {
+  require_invertible_K_pseudo(K_pseudo, dof, "schur");
+  const Mat6 Lambda = lambda_of(K_pseudo);
   const double m = payload.mass_kg;
   const Mat3 H = hat(R_WE * payload.p_ECm);
   const Mat3 I_W = R_WE * payload.I_Cm_E * R_WE.transpose();
@@ -617,40 +630,42 @@ Mat3 schur_update_vv(const Mat6& X, int dof, const Payload& payload, const Mat3&
   return schur.llt().solve(Mat3::Identity());
 }
 
-Mat3 rotation_locked_update_vv(const Mat6& X, int dof, double mass_kg) {
-  require_invertible_X(X, dof, "rotation_locked");
-  const Mat3 A = lambda_of(X).topLeftCorner<3, 3>() + mass_kg * Mat3::Identity();
+Mat3 rotation_locked_update_vv(const Mat6& K_pseudo, int dof, double mass_kg) {
+  require_invertible_K_pseudo(K_pseudo, dof, "rotation_locked");
+  const Mat3 A = lambda_of(K_pseudo).topLeftCorner<3, 3>() + mass_kg * Mat3::Identity();
   return A.llt().solve(Mat3::Identity());
 }
 
-Mat3 point_mass_update_vv(const Mat6& X, double mass_kg) {
-  const Mat3 X_vv = X.topLeftCorner<3, 3>();
-  // (I + m X_vv) is invertible for any PSD X_vv; X_vv (I + m X_vv)^-1 is symmetric.
-  const Mat3 result = (Mat3::Identity() + mass_kg * X_vv)
+Mat3 point_mass_update_vv(const Mat6& K_pseudo, double mass_kg) {
+  const Mat3 K_pseudo_vv = K_pseudo.topLeftCorner<3, 3>();
+  // (I + m K_pseudo_vv) is invertible for any PSD K_pseudo_vv; K_pseudo_vv (I + m K_pseudo_vv)^-1
+  // is symmetric.
+  const Mat3 result = (Mat3::Identity() + mass_kg * K_pseudo_vv)
                           .transpose()
                           .partialPivLu()
-                          .solve(X_vv.transpose())
+                          .solve(K_pseudo_vv.transpose())
                           .transpose();
   return 0.5 * (result + result.transpose());
 }
 
-MethodMass payload_tip_mass(const Mat6& X, const Mat6& X_star, int dof, const Payload& payload,
-                            const Mat3& R_WE, const Vec3& u, UpdateMethod method) {
+MethodMass payload_tip_mass(const Mat6& K_pseudo, const Mat6& K_pseudo_star, int dof,
+                            const Payload& payload, const Mat3& R_WE, const Vec3& u,
+                            UpdateMethod method) {
   MethodMass out;
   out.method = method;
-  out.exact_mass = reflected_mass(X_star, u);
+  out.exact_mass = reflected_mass(K_pseudo_star, u);
   switch (method) {
     case UpdateMethod::kExact:
       out.method_mass = out.exact_mass;
       break;
     case UpdateMethod::kSchur:
-      out.method_mass = mass_from_vv(schur_update_vv(X, dof, payload, R_WE), u);
+      out.method_mass = mass_from_vv(schur_update_vv(K_pseudo, dof, payload, R_WE), u);
       break;
     case UpdateMethod::kRotationLocked:
-      out.method_mass = mass_from_vv(rotation_locked_update_vv(X, dof, payload.mass_kg), u);
+      out.method_mass = mass_from_vv(rotation_locked_update_vv(K_pseudo, dof, payload.mass_kg), u);
       break;
     case UpdateMethod::kPointMass:
-      out.method_mass = mass_from_vv(point_mass_update_vv(X, payload.mass_kg), u);
+      out.method_mass = mass_from_vv(point_mass_update_vv(K_pseudo, payload.mass_kg), u);
       break;
     case UpdateMethod::kFromScratch:
       throw InvalidInput("from_scratch is not a closed-form update; use attach_payload");

@@ -147,20 +147,19 @@ void point_jacobian_derivative(const Model& model, const Workspace& ws, const Ve
 }
 
 void pseudo_kinetic_energy_derivative(const Model& model, Workspace& ws, GradientWorkspace& gws,
-                                      const Vec3& p_EP, std::vector<Mat6>& dX_dq) {
+                                      const Vec3& p_EP, std::vector<Mat6>& dK_pseudo_dq) {
   const int n = model.dof();
   mass_matrix_derivative(model, ws, gws);
   point_jacobian_derivative(model, ws, p_EP, gws);
   gws.Z = gws.J_WP.transpose();
   ws.L.triangularView<Eigen::Lower>().solveInPlace(gws.Z);
   ws.L.triangularView<Eigen::Lower>().transpose().solveInPlace(gws.Z);
-  dX_dq.resize(static_cast<std::size_t>(n));
+  dK_pseudo_dq.resize(static_cast<std::size_t>(n));
   for (int k = 0; k < n; ++k) {
     const Mat6X& dJ = gws.dJ_WP_dq[static_cast<std::size_t>(k)];
     const Mat6 A = dJ * gws.Z;
-    dX_dq[static_cast<std::size_t>(k)] =
-        A + A.transpose() -
-        gws.Z.transpose() * gws.dM_dq[static_cast<std::size_t>(k)] * gws.Z;
+    dK_pseudo_dq[static_cast<std::size_t>(k)] =
+        A + A.transpose() - gws.Z.transpose() * gws.dM_dq[static_cast<std::size_t>(k)] * gws.Z;
   }
 }
 
@@ -180,8 +179,8 @@ void reflected_mass_gradient(const Model& model, Workspace& ws, GradientWorkspac
     out.d_inverse_mass[k] = 2.0 * u.dot(dJ.topRows<3>() * gws.y) - gws.y.dot(dM * gws.y);
   }
   // The reported mass uses the map's own formula, so that it compares bit for bit.
-  const Mat6 X_P = shift_pseudo_kinetic_energy(ws.X, ws.X_WE.R * p_EP);
-  out.mass = reflected_mass(X_P, u);
+  const Mat6 K_pseudo_P = shift_pseudo_kinetic_energy(ws.K_pseudo, ws.X_WE.R * p_EP);
+  out.mass = reflected_mass(K_pseudo_P, u);
   if (out.mass.reachable) {
     out.d_mass = -out.d_inverse_mass / (out.inverse_mass * out.inverse_mass);
   } else {

@@ -1,7 +1,7 @@
 #pragma once
 // Analytic derivatives with respect to q of what the refinement optimises (docs/refine.md):
-// dM/dq by differentiating the CRBA, dJ_WP/dq of a point Jacobian, dX_P/dq, the inverse
-// reflected mass s = u^T X_P,vv u = 1 / m_u, the maximum velocities (through the LP's active
+// dM/dq by differentiating the CRBA, dJ_WP/dq of a point Jacobian, dK_pseudo_P/dq, the inverse
+// reflected mass s = u^T K_pseudo_P,vv u = 1 / m_u, the maximum velocities (through the LP's active
 // set and the envelope theorem) and the rotation-error vector of a tool pose.
 //
 // Spatial vectors are those of core/dynamics: twists [v; w] of the body point at the world
@@ -36,14 +36,14 @@ void mass_matrix_derivative(const Model& model, const Workspace& ws, GradientWor
 void point_jacobian_derivative(const Model& model, const Workspace& ws, const Vec3& p_EP,
                                GradientWorkspace& gws);
 
-/// dX_P/dq_k (n 6 x 6 matrices) for X_P = J_WP M^-1 J_WP^T:
-/// dX_P = dJ Z + Z^T dJ^T - Z^T dM Z with Z = M^-1 J_WP^T.
+/// dK_pseudo_P/dq_k (n 6 x 6 matrices) for K_pseudo_P = J_WP M^-1 J_WP^T:
+/// dK_pseudo_P = dJ Z + Z^T dJ^T - Z^T dM Z with Z = M^-1 J_WP^T.
 /// Needs compute_dynamics; runs mass_matrix_derivative and point_jacobian_derivative.
 void pseudo_kinetic_energy_derivative(const Model& model, Workspace& ws, GradientWorkspace& gws,
-                                      const Vec3& p_EP, std::vector<Mat6>& dX_dq);
+                                      const Vec3& p_EP, std::vector<Mat6>& dK_pseudo_dq);
 
 struct MassGradient {
-  double inverse_mass = 0.0;  // s = u^T X_P,vv u (1/kg), smooth in q, 0 where unreachable
+  double inverse_mass = 0.0;  // s = u^T K_pseudo_P,vv u (1/kg), smooth in q, 0 where unreachable
   VecX d_inverse_mass;        // ds/dq = 2 u^T dJ_P,v y - y^T dM y, y = M^-1 J_P,v^T u
   ReflectedMass mass;         // m_u exactly as core/dynamics computes it (map formula)
   VecX d_mass;                // dm_u/dq = -ds/dq / s^2 (zero where unreachable)

@@ -49,9 +49,9 @@ class SelfMotionSearch {
   /// Inverse mass s = 1 / m_u at P (map formula) and m_u; compute_dynamics at q.
   double inverse_mass(const VecX& q, double* mass_kg = nullptr) {
     compute_dynamics(model_, ws_, q);
-    const Mat6 X_P = shift_pseudo_kinetic_energy(ws_.X, ws_.X_WE.R * request_.p_EP);
-    if (mass_kg) *mass_kg = reflected_mass(X_P, u_).mass_kg;
-    return u_.dot(X_P.topLeftCorner<3, 3>() * u_);
+    const Mat6 K_pseudo_P = shift_pseudo_kinetic_energy(ws_.K_pseudo, ws_.X_WE.R * request_.p_EP);
+    if (mass_kg) *mass_kg = reflected_mass(K_pseudo_P, u_).mass_kg;
+    return u_.dot(K_pseudo_P.topLeftCorner<3, 3>() * u_);
   }
 
   /// One SLSQP (or COBYLA) run from q_start; returns the best feasible point seen.

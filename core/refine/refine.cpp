@@ -142,7 +142,7 @@ Figures CellRefiner::figures(const VecX& q) {
   Figures f;
   f.p_WR = ws_.X_WE.apply(map_.params.p_ER);
   const Vec3 r_W = ws_.X_WE.R * map_.params.p_ER;
-  f.mass_kg = reflected_mass(shift_pseudo_kinetic_energy(ws_.X, r_W), u_).mass_kg;
+  f.mass_kg = reflected_mass(shift_pseudo_kinetic_energy(ws_.K_pseudo, r_W), u_).mass_kg;
   point_jacobian(ws_, map_.params.p_ER, J_WR_);
   const VelocityResult zero = solver_.omega_zero(J_WR_, qd_max_, u_);
   const VelocityResult free = solver_.omega_free(J_WR_, qd_max_, u_);
@@ -181,11 +181,12 @@ void CellRefiner::evaluate(const double* x, bool need_gradient) {
   df_.setZero(nx);
   const Vec3& p_ER = map_.params.p_ER;
   if (!is_velocity(objective_)) {
-    // f = s = u^T X_R,vv u = 1 / m_u: minimised for the maximum mass, maximised for the minimum.
+    // f = s = u^T K_pseudo_R,vv u = 1 / m_u: minimised for the maximum mass, maximised for the
+    // minimum.
     compute_dynamics(model_, ws_, q_);
     const Vec3 r_W = ws_.X_WE.R * p_ER;
-    const Mat6 X_R = shift_pseudo_kinetic_energy(ws_.X, r_W);
-    f_ = u_.dot(X_R.topLeftCorner<3, 3>() * u_);
+    const Mat6 K_pseudo_R = shift_pseudo_kinetic_energy(ws_.K_pseudo, r_W);
+    f_ = u_.dot(K_pseudo_R.topLeftCorner<3, 3>() * u_);
     if (need_gradient) {
       reflected_mass_gradient(model_, ws_, gws_, p_ER, u_, mass_gradient_);
       df_.head(n) = mass_gradient_.d_inverse_mass;

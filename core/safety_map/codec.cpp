@@ -127,9 +127,9 @@ std::vector<std::string> encode_samples(const SafetyMap& map, int samples_per_bl
     w.u32(static_cast<std::uint32_t>(count));
     for (std::int64_t k = first; k < first + count; ++k) {
       for (int i = 0; i < n; ++i) w.f64(map.q[static_cast<std::size_t>(k * n + i)]);
-      const Mat6& X = map.X[static_cast<std::size_t>(k)];
+      const Mat6& K_pseudo = map.K_pseudo[static_cast<std::size_t>(k)];
       for (int a = 0; a < 6; ++a) {
-        for (int b = a; b < 6; ++b) w.f64(X(a, b));
+        for (int b = a; b < 6; ++b) w.f64(K_pseudo(a, b));
       }
       const Pose& T = map.X_WE[static_cast<std::size_t>(k)];
       for (int a = 0; a < 3; ++a) {
@@ -152,7 +152,7 @@ void decode_samples(const std::vector<std::string>& blocks, SafetyMap& map) {
   const int n = map.dof;
   const int D = map.num_directions();
   map.q.clear();
-  map.X.clear();
+  map.K_pseudo.clear();
   map.X_WE.clear();
   map.reflected_mass_kg.clear();
   map.omega_zero_mps.clear();
@@ -167,11 +167,11 @@ void decode_samples(const std::vector<std::string>& blocks, SafetyMap& map) {
     if (blocks[b].size() != 16 + count * encoded_sample_bytes(n, D)) r.fail("size mismatch");
     for (std::uint32_t s = 0; s < count; ++s) {
       for (int i = 0; i < n; ++i) map.q.push_back(r.f64());
-      Mat6 X;
+      Mat6 K_pseudo;
       for (int a = 0; a < 6; ++a) {
-        for (int c = a; c < 6; ++c) X(a, c) = X(c, a) = r.f64();
+        for (int c = a; c < 6; ++c) K_pseudo(a, c) = K_pseudo(c, a) = r.f64();
       }
-      map.X.push_back(X);
+      map.K_pseudo.push_back(K_pseudo);
       Pose T;
       for (int a = 0; a < 3; ++a) {
         for (int c = 0; c < 3; ++c) T.R(a, c) = r.f64();

@@ -4,7 +4,7 @@
 //
 // Parameters block: "SMP1", u32 dof, f64 side, i64 samples, u64 seed, f64 p_ER[3],
 //   u8 has_bounds, f64 min[3], f64 max[3], u32 D, f64 directions[D][3].
-// Sample block: "SMS1", u32 dof, u32 D, u32 count, then per sample: q[dof], X upper triangle
+// Sample block: "SMS1", u32 dof, u32 D, u32 count, then per sample: q[dof], K_pseudo upper triangle
 //   (21, row by row), R_WE (9, row-major), p_WE (3), then per direction: reflected mass,
 //   omega_zero, omega_free.
 #include <string>

@@ -190,16 +190,16 @@ void evaluate_masses(const SafetyMap& map, const PayloadPlan& plan, std::size_t 
     const std::size_t k1 = static_cast<std::size_t>(plan.order[i + 1 < end ? i + 1 : i]);
     const Mat3& R0 = map.X_WE[k0].R;
     const Mat3& R1 = map.X_WE[k1].R;
-    pair.prepare(map.X[k0], R0, map.X[k1], R1);
+    pair.prepare(map.K_pseudo[k0], R0, map.K_pseudo[k1], R1);
     double* row0 = mass + static_cast<std::size_t>(plan.slot_of[k0]) * plan.stride;
     double* row1 = mass + static_cast<std::size_t>(plan.slot_of[k1]) * plan.stride;
     for (int p = 0; p < plan.P; ++p) {
       const Vec3& p_EP = plan.points[static_cast<std::size_t>(p)].p_EP;
-      const std::array<Mat3, 2> X_PP = pair.point_block(R0 * p_EP, R1 * p_EP);
+      const std::array<Mat3, 2> K_pseudo_PP = pair.point_block(R0 * p_EP, R1 * p_EP);
       for (int j = 0; j < plan.Ds; ++j) {
         const Vec3& u = plan.u_of[static_cast<std::size_t>(j)];
-        row0[j * plan.P + p] = pair.mass_along(0, X_PP[0], u).mass_kg;
-        row1[j * plan.P + p] = pair.mass_along(1, X_PP[1], u).mass_kg;
+        row0[j * plan.P + p] = pair.mass_along(0, K_pseudo_PP[0], u).mass_kg;
+        row1[j * plan.P + p] = pair.mass_along(1, K_pseudo_PP[1], u).mass_kg;
       }
     }
   }

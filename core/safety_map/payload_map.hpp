@@ -1,7 +1,7 @@
 #pragma once
 // A payload applied to a stored payload-free map with the exact update (no dynamics are
-// recomputed: only the cached X and tip pose, plus kinematics from q for velocities), and the
-// ISO/TS 15066 comparison per cuboid, direction and body region.
+// recomputed: only the cached K_pseudo and tip pose, plus kinematics from q for velocities), and
+// the ISO/TS 15066 comparison per cuboid, direction and body region.
 #include <string>
 #include <vector>
 

@@ -222,7 +222,7 @@ SafetyMap allocate_drawn(const MapParams& params, int n) {
   all.dof = n;
   all.drawn = N;
   all.q.resize(static_cast<std::size_t>(N * n));
-  all.X.resize(static_cast<std::size_t>(N));
+  all.K_pseudo.resize(static_cast<std::size_t>(N));
   all.X_WE.resize(static_cast<std::size_t>(N));
   all.reflected_mass_kg.resize(static_cast<std::size_t>(N * D));
   all.omega_zero_mps.resize(static_cast<std::size_t>(N * D));
@@ -248,7 +248,7 @@ void require_solved(const VelocityResult& result, std::int64_t k) {
   }
 }
 
-// Sample k into slot k of all: configuration, tip pose, X and, at the reference point along
+// Sample k into slot k of all: configuration, tip pose, K_pseudo and, at the reference point along
 // every direction, the reflected mass and the maximum velocities. False (nothing stored) when
 // the reference point lies outside the bounds.
 bool compute_sample(const Model& model, const VecX& qd_max, std::int64_t k, SampleWorkspace& w,
@@ -264,15 +264,15 @@ bool compute_sample(const Model& model, const VecX& qd_max, std::int64_t k, Samp
   mass_matrix(model, ws);
   pseudo_kinetic_energy(model, ws);
   std::copy(w.q.data(), w.q.data() + n, all.q.data() + k * n);
-  all.X[static_cast<std::size_t>(k)] = ws.X;
+  all.K_pseudo[static_cast<std::size_t>(k)] = ws.K_pseudo;
   all.X_WE[static_cast<std::size_t>(k)] = ws.X_WE;
   const Vec3 r_W = ws.X_WE.R * params.p_ER;
-  const Mat6 X_R = shift_pseudo_kinetic_energy(ws.X, r_W);
+  const Mat6 K_pseudo_R = shift_pseudo_kinetic_energy(ws.K_pseudo, r_W);
   point_jacobian(ws, params.p_ER, w.J_WR);
   for (int d = 0; d < D; ++d) {
     const Vec3& u = params.directions[static_cast<std::size_t>(d)];
     const std::size_t at = static_cast<std::size_t>(k * D + d);
-    all.reflected_mass_kg[at] = reflected_mass(X_R, u).mass_kg;
+    all.reflected_mass_kg[at] = reflected_mass(K_pseudo_R, u).mass_kg;
     const VelocityResult zero = w.solver.omega_zero(w.J_WR, qd_max, u);
     const VelocityResult free = w.solver.omega_free(w.J_WR, qd_max, u);
     require_solved(zero, k);
@@ -341,7 +341,7 @@ SafetyMap keep_inside(const SafetyMap& all, const std::vector<char>& inside) {
   for (std::int64_t k = 0; k < all.drawn; ++k) {
     if (!inside[static_cast<std::size_t>(k)]) continue;
     map.q.insert(map.q.end(), all.q.begin() + k * n, all.q.begin() + (k + 1) * n);
-    map.X.push_back(all.X[static_cast<std::size_t>(k)]);
+    map.K_pseudo.push_back(all.K_pseudo[static_cast<std::size_t>(k)]);
     map.X_WE.push_back(all.X_WE[static_cast<std::size_t>(k)]);
     for (auto [to, from] : {std::pair{&map.reflected_mass_kg, &all.reflected_mass_kg},
                             std::pair{&map.omega_zero_mps, &all.omega_zero_mps},

@@ -59,7 +59,7 @@ struct SafetyMap {
   int dof = 0;
   std::int64_t drawn = 0;             // configurations drawn (== params.samples)
   std::vector<double> q;              // N x dof
-  std::vector<Mat6> X;                // pseudo kinetic energy matrix, payload-free
+  std::vector<Mat6> K_pseudo;         // pseudo kinetic energy matrix, payload-free
   std::vector<Pose> X_WE;             // tip pose
   std::vector<std::int32_t> cuboid;   // cuboid id of each sample
   std::vector<double> reflected_mass_kg;  // N x D, +infinity where unreachable
@@ -68,7 +68,7 @@ struct SafetyMap {
   std::vector<Cuboid> cuboids;            // sorted by index (x, then y, then z)
   std::vector<DirectionSummary> summaries;  // cuboid c, direction d at c * D + d
 
-  std::int64_t size() const { return static_cast<std::int64_t>(X.size()); }
+  std::int64_t size() const { return static_cast<std::int64_t>(K_pseudo.size()); }
   int num_directions() const { return static_cast<int>(params.directions.size()); }
   Eigen::Map<const VecX> configuration(std::int64_t k) const {
     return {q.data() + k * dof, dof};

@@ -42,7 +42,7 @@ TEST(CliLocal, InspectPrintsEveryKeyAndMatchesTheLibrary) {
   compute_dynamics(model, ws, q);
   char expected[64];
   std::snprintf(expected, sizeof(expected), "\"reflected_mass_kg\":%.17g",
-                reflected_mass(ws.X, Vec3::UnitY()).mass_kg);
+                reflected_mass(ws.K_pseudo, Vec3::UnitY()).mass_kg);
   EXPECT_THAT(r.out, HasSubstr(expected));
   EXPECT_THAT(r.err, HasSubstr("warning: link 'link1'"));
 }

@@ -41,8 +41,9 @@ TEST(Allocation, ComputeDynamicsAllocatesNothing) {
       q[0] = 0.01 * k;
       compute_dynamics(model, ws, q);
       point_jacobian(ws, Vec3(0.1, 0.0, 0.05), J_WP);
-      const Mat6 X_P = shift_pseudo_kinetic_energy(ws.X, ws.X_WE.R * Vec3(0.1, 0.0, 0.05));
-      const ReflectedMass m = reflected_mass(X_P, Vec3::UnitX());
+      const Mat6 K_pseudo_P =
+          shift_pseudo_kinetic_energy(ws.K_pseudo, ws.X_WE.R * Vec3(0.1, 0.0, 0.05));
+      const ReflectedMass m = reflected_mass(K_pseudo_P, Vec3::UnitX());
       ASSERT_GT(m.mass_kg, 0.0);
     }
     g_counting = false;

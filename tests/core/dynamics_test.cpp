@@ -131,8 +131,8 @@ TEST(Dynamics, PseudoKineticEnergyEqualsExplicitInverse) {
     Workspace ws(model);
     compute_dynamics(model, ws, random_configuration(model, gen));
     const Mat6 reference = ws.J_WE * ws.M.inverse() * ws.J_WE.transpose();
-    EXPECT_LT((ws.X - reference).norm(), 1e-10 * reference.norm()) << "trial " << trial;
-    EXPECT_LT((ws.X - ws.X.transpose()).norm(), 1e-14 * reference.norm());
+    EXPECT_LT((ws.K_pseudo - reference).norm(), 1e-10 * reference.norm()) << "trial " << trial;
+    EXPECT_LT((ws.K_pseudo - ws.K_pseudo.transpose()).norm(), 1e-14 * reference.norm());
   }
 }
 
@@ -155,15 +155,15 @@ TEST(Dynamics, PendulumReflectedMassClosedForm) {
   compute_dynamics(model, ws, VecX::Zero(1));
   EXPECT_NEAR(ws.M(0, 0), Ic + m * l * l, 1e-15);
   // Along the tangent the tip feels M / L^2; along the arm it cannot move at all.
-  const ReflectedMass tangent = reflected_mass(ws.X, Vec3::UnitY());
+  const ReflectedMass tangent = reflected_mass(ws.K_pseudo, Vec3::UnitY());
   EXPECT_TRUE(tangent.reachable);
   EXPECT_NEAR(tangent.mass_kg, (Ic + m * l * l) / (L * L), 1e-13);
-  const ReflectedMass radial = reflected_mass(ws.X, Vec3::UnitX());
+  const ReflectedMass radial = reflected_mass(ws.K_pseudo, Vec3::UnitX());
   EXPECT_FALSE(radial.reachable);
   EXPECT_TRUE(std::isinf(radial.mass_kg));
   // At a point r along the arm from the tip, the tangential mass is M / (L + r)^2.
-  const Mat6 X_P = shift_pseudo_kinetic_energy(ws.X, Vec3(0.1, 0, 0));
-  EXPECT_NEAR(reflected_mass(X_P, Vec3::UnitY()).mass_kg, (Ic + m * l * l) / (0.36), 1e-13);
+  const Mat6 K_pseudo_P = shift_pseudo_kinetic_energy(ws.K_pseudo, Vec3(0.1, 0, 0));
+  EXPECT_NEAR(reflected_mass(K_pseudo_P, Vec3::UnitY()).mass_kg, (Ic + m * l * l) / (0.36), 1e-13);
 }
 
 TEST(Dynamics, TwoLinkPlanarArmClosedForm) {
@@ -186,12 +186,12 @@ TEST(Dynamics, TwoLinkPlanarArmClosedForm) {
   const Model model = load_urdf_string(x.str());
   Workspace ws(model);
   compute_dynamics(model, ws, Eigen::Vector2d(0.0, M_PI / 2));
-  EXPECT_NEAR(reflected_mass(ws.X, Vec3::UnitX()).mass_kg, m2, 1e-12);
-  EXPECT_NEAR(reflected_mass(ws.X, Vec3::UnitY()).mass_kg, m1 + m2, 1e-12);
-  EXPECT_FALSE(reflected_mass(ws.X, Vec3::UnitZ()).reachable);
-  // A diagonal direction: 1 / (u^T X_vv u) with X_vv = diag(1/m2, 1/(m1+m2)) here.
+  EXPECT_NEAR(reflected_mass(ws.K_pseudo, Vec3::UnitX()).mass_kg, m2, 1e-12);
+  EXPECT_NEAR(reflected_mass(ws.K_pseudo, Vec3::UnitY()).mass_kg, m1 + m2, 1e-12);
+  EXPECT_FALSE(reflected_mass(ws.K_pseudo, Vec3::UnitZ()).reachable);
+  // A diagonal direction: 1 / (u^T K_pseudo_vv u) with K_pseudo_vv = diag(1/m2, 1/(m1+m2)) here.
   const Vec3 u = Vec3(1, 1, 0).normalized();
-  EXPECT_NEAR(reflected_mass(ws.X, u).mass_kg, 1.0 / (0.5 / m2 + 0.5 / (m1 + m2)), 1e-12);
+  EXPECT_NEAR(reflected_mass(ws.K_pseudo, u).mass_kg, 1.0 / (0.5 / m2 + 0.5 / (m1 + m2)), 1e-12);
 }
 
 TEST(Dynamics, ArmatureAddsToTheDiagonal) {

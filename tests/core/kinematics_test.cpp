@@ -141,7 +141,7 @@ TEST(Kinematics, WorkspaceOfAnotherModelThrows) {
                std::logic_error);
   // The matching pair still works.
   compute_dynamics(large, ws_large, q);
-  EXPECT_TRUE(ws_large.X.allFinite());
+  EXPECT_TRUE(ws_large.K_pseudo.allFinite());
 }
 
 }  // namespace

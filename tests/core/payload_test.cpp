@@ -1,5 +1,5 @@
 // Payload update laws against recomputation from scratch (a new model with the payload fixed to
-// the tip, then CRBA and X again), on shipped robots and random chains with fixed seeds.
+// the tip, then CRBA and K_pseudo again), on shipped robots and random chains with fixed seeds.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -40,7 +40,7 @@ Payload paper_payload() {
 struct Checked {
   int cases = 0;
   int schur_cases = 0;
-  double worst_schur_ratio = 0.0;  // max relative error / cond(X)
+  double worst_schur_ratio = 0.0;  // max relative error / cond(K_pseudo)
 };
 
 // Relative tolerance of 1e-10 on reflected masses; masses above 1e6 x the smallest direction
@@ -53,17 +53,17 @@ void check_against_scratch(const Model& model, const VecX& q, const Payload& pay
   Workspace ref(loaded);
   compute_dynamics(loaded, ref, q);
   const Mat6 C = payload_spatial_inertia(payload, ws.X_WE.R);
-  const Mat6 X_star = exact_update(ws.X, C);
-  EXPECT_LT((X_star - ref.X).norm(), 1e-10 * ref.X.norm());
+  const Mat6 K_pseudo_star = exact_update(ws.K_pseudo, C);
+  EXPECT_LT((K_pseudo_star - ref.K_pseudo).norm(), 1e-10 * ref.K_pseudo.norm());
   ExactPayloadUpdate factored(payload);
-  factored.prepare(ws.X, ws.X_WE.R);
-  EXPECT_LT((factored.X_star() - ref.X).norm(), 1e-10 * ref.X.norm());
+  factored.prepare(ws.K_pseudo, ws.X_WE.R);
+  EXPECT_LT((factored.K_pseudo_star() - ref.K_pseudo).norm(), 1e-10 * ref.K_pseudo.norm());
   const Vec3 directions[] = {Vec3::UnitX(), -Vec3::UnitY(), Vec3::UnitZ(),
                              Vec3(1, -2, 0.5).normalized()};
   for (const Vec3& u : directions) {
-    const ReflectedMass reference = reflected_mass(ref.X, u);
-    const MethodMass exact = payload_tip_mass(ws.X, X_star, model.dof(), payload, ws.X_WE.R, u,
-                                              UpdateMethod::kExact);
+    const ReflectedMass reference = reflected_mass(ref.K_pseudo, u);
+    const MethodMass exact = payload_tip_mass(ws.K_pseudo, K_pseudo_star, model.dof(), payload,
+                                              ws.X_WE.R, u, UpdateMethod::kExact);
     if (!reference.reachable) continue;
     EXPECT_NEAR(exact.method_mass.mass_kg, reference.mass_kg, 1e-10 * reference.mass_kg);
     EXPECT_NEAR(factored.mass(u).mass_kg, reference.mass_kg, 1e-10 * reference.mass_kg);
@@ -71,8 +71,10 @@ void check_against_scratch(const Model& model, const VecX& q, const Payload& pay
                 1e-10 * reference.mass_kg);
     for (const PointOfInterest& poi : payload.points) {
       const Vec3 r_W = ws.X_WE.R * poi.p_EP;
-      const ReflectedMass at_poi = reflected_mass(shift_pseudo_kinetic_energy(X_star, r_W), u);
-      const ReflectedMass ref_poi = reflected_mass(shift_pseudo_kinetic_energy(ref.X, r_W), u);
+      const ReflectedMass at_poi =
+          reflected_mass(shift_pseudo_kinetic_energy(K_pseudo_star, r_W), u);
+      const ReflectedMass ref_poi =
+          reflected_mass(shift_pseudo_kinetic_energy(ref.K_pseudo, r_W), u);
       if (ref_poi.reachable) {
         EXPECT_NEAR(at_poi.mass_kg, ref_poi.mass_kg, 1e-10 * ref_poi.mass_kg);
         EXPECT_NEAR(factored.mass(u, r_W).mass_kg, ref_poi.mass_kg, 1e-10 * ref_poi.mass_kg);
@@ -82,20 +84,21 @@ void check_against_scratch(const Model& model, const VecX& q, const Payload& pay
     }
     if (model.dof() >= 6) {
       try {
-        const MethodMass schur = payload_tip_mass(ws.X, X_star, model.dof(), payload, ws.X_WE.R, u,
-                                                  UpdateMethod::kSchur);
-        // Schur goes through Lambda = X^-1, so its round-off grows with cond(X): tolerance
-        // 1e-10 relative for a well-conditioned X, plus 1e-15 cond(X) (measured: <= 5e-17 cond).
-        const Eigen::SelfAdjointEigenSolver<Mat6> eig(ws.X);
+        const MethodMass schur = payload_tip_mass(ws.K_pseudo, K_pseudo_star, model.dof(), payload,
+                                                  ws.X_WE.R, u, UpdateMethod::kSchur);
+        // Schur goes through Lambda = K_pseudo^-1, so its round-off grows with cond(K_pseudo):
+        // tolerance 1e-10 relative for a well-conditioned K_pseudo, plus 1e-15 cond(K_pseudo)
+        // (measured: <= 5e-17 cond).
+        const Eigen::SelfAdjointEigenSolver<Mat6> eig(ws.K_pseudo);
         const double cond = eig.eigenvalues().maxCoeff() / eig.eigenvalues().minCoeff();
         const double rel = std::abs(schur.method_mass.mass_kg - reference.mass_kg) / reference.mass_kg;
         checked.worst_schur_ratio = std::max(checked.worst_schur_ratio, rel / cond);
-        EXPECT_LT(rel, 1e-10 + 1e-15 * cond) << "cond(X) = " << cond;
+        EXPECT_LT(rel, 1e-10 + 1e-15 * cond) << "cond(K_pseudo) = " << cond;
         ++checked.schur_cases;
       } catch (const NotApplicable&) {
       }
     } else {
-      EXPECT_THROW(payload_tip_mass(ws.X, X_star, model.dof(), payload, ws.X_WE.R, u,
+      EXPECT_THROW(payload_tip_mass(ws.K_pseudo, K_pseudo_star, model.dof(), payload, ws.X_WE.R, u,
                                     UpdateMethod::kSchur),
                    NotApplicable);
     }
@@ -103,8 +106,8 @@ void check_against_scratch(const Model& model, const VecX& q, const Payload& pay
     for (UpdateMethod method : {UpdateMethod::kPointMass, UpdateMethod::kRotationLocked}) {
       if (method == UpdateMethod::kRotationLocked && model.dof() < 6) continue;
       try {
-        const MethodMass approx = payload_tip_mass(ws.X, X_star, model.dof(), payload, ws.X_WE.R, u,
-                                                   method);
+        const MethodMass approx = payload_tip_mass(ws.K_pseudo, K_pseudo_star, model.dof(), payload,
+                                                   ws.X_WE.R, u, method);
         if (!approx.method_mass.reachable) continue;
         const double measured = (approx.method_mass.mass_kg - reference.mass_kg) / reference.mass_kg;
         EXPECT_NEAR(approx.relative_error, measured, 1e-9 * (1 + std::abs(measured)));
@@ -134,7 +137,7 @@ TEST(Payload, UpdateLawsMatchRecomputationOnRandomChains) {
       check_against_scratch(model, random_configuration(model, gen), random_payload(gen), checked);
     }
   }
-  std::printf("schur: worst relative error / cond(X) = %.3g\n", checked.worst_schur_ratio);
+  std::printf("schur: worst relative error / cond(K_pseudo) = %.3g\n", checked.worst_schur_ratio);
   EXPECT_GT(checked.cases, 800);
   EXPECT_GT(checked.schur_cases, 150);
 }
@@ -156,7 +159,7 @@ TEST(Payload, UpdateLawsMatchRecomputationOnShippedRobots) {
 // ExactPayloadUpdatePair (two configurations in one pass of two-lane vector code) gives bit for
 // bit what ExactPayloadUpdate gives for each configuration: masses at the tip and at points
 // (each configuration its own offset), point blocks; on random chains of 2 to 8 joints (singular
-// X included) with random payloads (point masses too).
+// K_pseudo included) with random payloads (point masses too).
 TEST(Payload, PairUpdateIsBitIdenticalToSingleUpdates) {
   testing::RandomRobotGenerator gen(4711);
   for (int trial = 0; trial < 40; ++trial) {
@@ -167,9 +170,9 @@ TEST(Payload, PairUpdateIsBitIdenticalToSingleUpdates) {
     compute_dynamics(model, ws1, random_configuration(model, gen));
     ExactPayloadUpdate single0(payload), single1(payload);
     ExactPayloadUpdatePair pair(payload);
-    single0.prepare(ws0.X, ws0.X_WE.R);
-    single1.prepare(ws1.X, ws1.X_WE.R);
-    pair.prepare(ws0.X, ws0.X_WE.R, ws1.X, ws1.X_WE.R);
+    single0.prepare(ws0.K_pseudo, ws0.X_WE.R);
+    single1.prepare(ws1.K_pseudo, ws1.X_WE.R);
+    pair.prepare(ws0.K_pseudo, ws0.X_WE.R, ws1.K_pseudo, ws1.X_WE.R);
     const Vec3 r0 = ws0.X_WE.R * payload.points[0].p_EP, r1 = ws1.X_WE.R * payload.points[0].p_EP;
     const std::array<Mat3, 2> tip = pair.point_block(), at_point = pair.point_block(r0, r1);
     EXPECT_EQ(tip[0], single0.point_block());
@@ -198,8 +201,8 @@ TEST(Payload, PointMassLimitIsExactForACentredPointMass) {
   compute_dynamics(model, ws, random_configuration(model, gen));
   Payload point;
   point.mass_kg = 1.7;
-  const Mat6 X_star = exact_update(ws.X, payload_spatial_inertia(point, ws.X_WE.R));
-  const MethodMass m = payload_tip_mass(ws.X, X_star, model.dof(), point, ws.X_WE.R,
+  const Mat6 K_pseudo_star = exact_update(ws.K_pseudo, payload_spatial_inertia(point, ws.X_WE.R));
+  const MethodMass m = payload_tip_mass(ws.K_pseudo, K_pseudo_star, model.dof(), point, ws.X_WE.R,
                                         Vec3::UnitX(), UpdateMethod::kPointMass);
   EXPECT_NEAR(m.relative_error, 0.0, 1e-12);
 }
@@ -213,10 +216,12 @@ TEST(Payload, ReflectedMassDependsOnThePoint) {
   q << 0.3, 0.8, -1.2, 0.4, 0.9, 0.2;
   compute_dynamics(model, ws, q);
   const Payload payload = paper_payload();
-  const Mat6 X_star = exact_update(ws.X, payload_spatial_inertia(payload, ws.X_WE.R));
-  const double at_tip = reflected_mass(X_star, Vec3::UnitX()).mass_kg;
-  const double at_poi = reflected_mass(
-      shift_pseudo_kinetic_energy(X_star, ws.X_WE.R * Vec3(0.0, 0.0, 0.2)), Vec3::UnitX()).mass_kg;
+  const Mat6 K_pseudo_star = exact_update(ws.K_pseudo, payload_spatial_inertia(payload, ws.X_WE.R));
+  const double at_tip = reflected_mass(K_pseudo_star, Vec3::UnitX()).mass_kg;
+  const double at_poi =
+      reflected_mass(shift_pseudo_kinetic_energy(K_pseudo_star, ws.X_WE.R * Vec3(0.0, 0.0, 0.2)),
+                     Vec3::UnitX())
+          .mass_kg;
   EXPECT_GT(std::abs(at_poi - at_tip) / at_tip, 0.01);
 }
 
@@ -226,27 +231,29 @@ TEST(Payload, SchurRefusesWhereLambdaDoesNotExist) {
   Workspace ws(model);
   compute_dynamics(model, ws, VecX::Zero(4));
   try {
-    schur_update_vv(ws.X, model.dof(), paper_payload(), ws.X_WE.R);
+    schur_update_vv(ws.K_pseudo, model.dof(), paper_payload(), ws.X_WE.R);
     FAIL();
   } catch (const NotApplicable& e) {
-    EXPECT_STREQ(e.what(),
-                 "schur needs Lambda = X^-1, which does not exist for a robot with 4 joints (n < "
-                 "6); use exact");
+    EXPECT_STREQ(
+        e.what(),
+        "schur needs Lambda = K_pseudo^-1, which does not exist for a robot with 4 joints (n < "
+        "6); use exact");
   }
-  // A PUMA at the wrist singularity (q5 = 0) has a singular X.
+  // A PUMA at the wrist singularity (q5 = 0) has a singular K_pseudo.
   const Model puma = load_urdf_file(std::string(SAFETYMAP_SOURCE_DIR) + "/robots/puma560.urdf");
   Workspace wp(puma);
   VecX q(6);
   q << 0, 0.5, -0.5, 0, 0, 0;
   compute_dynamics(puma, wp, q);
   try {
-    rotation_locked_update_vv(wp.X, 6, 2.0);
+    rotation_locked_update_vv(wp.K_pseudo, 6, 2.0);
     FAIL();
   } catch (const NotApplicable& e) {
-    EXPECT_THAT(e.what(), HasSubstr("X is singular at this configuration"));
+    EXPECT_THAT(e.what(), HasSubstr("K_pseudo is singular at this configuration"));
   }
   // The exact law still works there.
-  EXPECT_TRUE(exact_update(wp.X, payload_spatial_inertia(paper_payload(), wp.X_WE.R)).allFinite());
+  EXPECT_TRUE(
+      exact_update(wp.K_pseudo, payload_spatial_inertia(paper_payload(), wp.X_WE.R)).allFinite());
 }
 
 TEST(Payload, ValidationNamesTheField) {

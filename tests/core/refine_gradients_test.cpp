@@ -3,7 +3,7 @@
 //
 // Tolerance: central differences with h = 1e-5 have truncation error ~h^2 |f'''| ~ 1e-10 and
 // round-off ~cond(M) eps |f| / h relative to the scale of f; the light wrists of the shipped arms
-// give cond(M) up to ~1e4, so round-off reaches ~1e-8 for X = J M^-1 J^T (with h = 1e-6 it
+// give cond(M) up to ~1e4, so round-off reaches ~1e-8 for K_pseudo = J M^-1 J^T (with h = 1e-6 it
 // reached 1.8e-7 there). Every check is |analytic - FD| <= 1e-7 * scale, with scale the norm of
 // the differentiated quantity (times 1 rad^-1) or of its gradient, whichever is larger.
 #include <gtest/gtest.h>
@@ -48,8 +48,8 @@ void check_all_derivatives(const Model& model, const VecX& q, const Vec3& p_EP, 
   Workspace ws(model), fd_ws(model);
   GradientWorkspace gws(model);
   compute_dynamics(model, ws, q);
-  std::vector<Mat6> dX;
-  pseudo_kinetic_energy_derivative(model, ws, gws, p_EP, dX);
+  std::vector<Mat6> dK_pseudo;
+  pseudo_kinetic_energy_derivative(model, ws, gws, p_EP, dK_pseudo);
   MassGradient mg;
   reflected_mass_gradient(model, ws, gws, p_EP, u, mg);
 
@@ -63,16 +63,16 @@ void check_all_derivatives(const Model& model, const VecX& q, const Vec3& p_EP, 
     point_jacobian(fd_ws, p_EP, J);
     return J;
   };
-  auto X_of = [&](const VecX& x) -> MatX {
+  auto K_pseudo_of = [&](const VecX& x) -> MatX {
     compute_dynamics(model, fd_ws, x);
-    return shift_pseudo_kinetic_energy(fd_ws.X, fd_ws.X_WE.R * p_EP);
+    return shift_pseudo_kinetic_energy(fd_ws.K_pseudo, fd_ws.X_WE.R * p_EP);
   };
   auto s_of = [&](const VecX& x) -> MatX {
-    const Mat6 X = X_of(x);
-    return MatX::Constant(1, 1, u.dot(X.topLeftCorner<3, 3>() * u));
+    const Mat6 K_pseudo = K_pseudo_of(x);
+    return MatX::Constant(1, 1, u.dot(K_pseudo.topLeftCorner<3, 3>() * u));
   };
   auto m_of = [&](const VecX& x) -> MatX {
-    return MatX::Constant(1, 1, reflected_mass(X_of(x), u).mass_kg);
+    return MatX::Constant(1, 1, reflected_mass(K_pseudo_of(x), u).mass_kg);
   };
   auto p_of = [&](const VecX& x) -> MatX {
     forward_kinematics(model, fd_ws, x);
@@ -80,24 +80,27 @@ void check_all_derivatives(const Model& model, const VecX& q, const Vec3& p_EP, 
   };
   const MatX J_WP = J_of(q);
   EXPECT_LT((gws.J_WP - J_WP).norm(), 1e-13 * J_WP.norm()) << label;
-  const double M_scale = ws.M.norm(), J_scale = J_WP.norm(), X_scale = X_of(q).norm();
+  const double M_scale = ws.M.norm(), J_scale = J_WP.norm(), K_pseudo_scale = K_pseudo_of(q).norm();
   VecX ds_fd(n), dm_fd(n);
   for (int k = 0; k < n; ++k) {
     const std::string at = label + " joint " + std::to_string(k);
     const MatX dM_fd = central(q, k, M_of);
     const MatX dJ_fd = central(q, k, J_of);
-    const MatX dX_fd = central(q, k, X_of);
+    const MatX dK_pseudo_fd = central(q, k, K_pseudo_of);
     EXPECT_LT((gws.dM_dq[k] - dM_fd).norm(), kTol * std::max(M_scale, dM_fd.norm())) << at;
     EXPECT_LT((gws.dJ_WP_dq[k] - dJ_fd).norm(), kTol * std::max(J_scale, dJ_fd.norm())) << at;
-    EXPECT_LT((dX[k] - dX_fd).norm(), kTol * std::max(X_scale, dX_fd.norm())) << at;
+    EXPECT_LT((dK_pseudo[k] - dK_pseudo_fd).norm(),
+              kTol * std::max(K_pseudo_scale, dK_pseudo_fd.norm()))
+        << at;
     // d p_WP / dq = J_P,v: the gradient of the cuboid constraints.
     const MatX dp_fd = central(q, k, p_of);
     EXPECT_LT((J_WP.col(k).head<3>() - dp_fd).norm(), kTol * J_scale) << at;
     ds_fd[k] = central(q, k, s_of)(0, 0);
     dm_fd[k] = central(q, k, m_of)(0, 0);
   }
-  EXPECT_NEAR(mg.inverse_mass, s_of(q)(0, 0), 1e-13 * X_scale) << label;
-  EXPECT_LT((mg.d_inverse_mass - ds_fd).norm(), kTol * std::max(X_scale, ds_fd.norm())) << label;
+  EXPECT_NEAR(mg.inverse_mass, s_of(q)(0, 0), 1e-13 * K_pseudo_scale) << label;
+  EXPECT_LT((mg.d_inverse_mass - ds_fd).norm(), kTol * std::max(K_pseudo_scale, ds_fd.norm()))
+      << label;
   ASSERT_TRUE(mg.mass.reachable) << label;
   EXPECT_LT((mg.d_mass - dm_fd).norm(), 1e-6 * std::max(mg.mass.mass_kg, dm_fd.norm())) << label;
 }

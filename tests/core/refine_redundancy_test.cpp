@@ -36,7 +36,8 @@ VecX configuration(const Model& model, unsigned seed) {
 double mass_at(const Model& model, const VecX& q, const Vec3& p_EP, const Vec3& u) {
   Workspace ws(model);
   compute_dynamics(model, ws, q);
-  return reflected_mass(shift_pseudo_kinetic_energy(ws.X, ws.X_WE.R * p_EP), u.normalized()).mass_kg;
+  return reflected_mass(shift_pseudo_kinetic_energy(ws.K_pseudo, ws.X_WE.R * p_EP), u.normalized())
+      .mass_kg;
 }
 
 /// Position and orientation error of q against the target pose, by AngleAxis (independent of

@@ -64,7 +64,7 @@ Figures figures_at(const Model& model, const SafetyMap& map, const VecX& q, int 
   Mat6X J;
   point_jacobian(ws, map.params.p_ER, J);
   VelocitySolver solver;
-  return {reflected_mass(shift_pseudo_kinetic_energy(ws.X, r_W), u).mass_kg,
+  return {reflected_mass(shift_pseudo_kinetic_energy(ws.K_pseudo, r_W), u).mass_kg,
           solver.omega_zero(J, model.velocity_limits(), u).velocity_mps,
           solver.omega_free(J, model.velocity_limits(), u).velocity_mps,
           ws.X_WE.apply(map.params.p_ER)};
@@ -252,7 +252,7 @@ TEST(Refine, PlanarArmMatchesDenseBruteForceOverTheCuboid) {
         point_jacobian(ws, Vec3::Zero(), J);
         for (int d = 0; d < D; ++d) {
           const Vec3& u = p.directions[static_cast<std::size_t>(d)];
-          const double m = reflected_mass(ws.X, u).mass_kg;
+          const double m = reflected_mass(ws.K_pseudo, u).mass_kg;
           mass_max[d] = std::max(mass_max[d], m);
           mass_min[d] = std::min(mass_min[d], m);
           free_max[d] = std::max(free_max[d], solver.omega_free(J, model.velocity_limits(), u).velocity_mps);

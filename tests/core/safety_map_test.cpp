@@ -50,7 +50,7 @@ TEST(SafetyMap, SameMapWhateverTheThreadCount) {
   const SafetyMap c = build_map(puma(), params, three);
   for (const SafetyMap* m : {&b, &c}) {
     EXPECT_TRUE(same_bytes(a.q, m->q));
-    EXPECT_TRUE(same_bytes(a.X, m->X));
+    EXPECT_TRUE(same_bytes(a.K_pseudo, m->K_pseudo));
     EXPECT_TRUE(same_bytes(a.reflected_mass_kg, m->reflected_mass_kg));
     EXPECT_TRUE(same_bytes(a.omega_zero_mps, m->omega_zero_mps));
     EXPECT_TRUE(same_bytes(a.omega_free_mps, m->omega_free_mps));
@@ -80,13 +80,13 @@ TEST(SafetyMap, SamplesEqualSingleConfigurationFunctions) {
       EXPECT_LE(q[i], puma().dof_at(i).upper);
     }
     compute_dynamics(puma(), ws, q);
-    EXPECT_EQ(ws.X, map.X[static_cast<std::size_t>(k)]);
+    EXPECT_EQ(ws.K_pseudo, map.K_pseudo[static_cast<std::size_t>(k)]);
     point_jacobian(ws, params.p_ER, J_WR);
-    const Mat6 X_R = shift_pseudo_kinetic_energy(ws.X, ws.X_WE.R * params.p_ER);
+    const Mat6 K_pseudo_R = shift_pseudo_kinetic_energy(ws.K_pseudo, ws.X_WE.R * params.p_ER);
     for (int d = 0; d < map.num_directions(); ++d) {
       const Vec3 u = map.params.directions[static_cast<std::size_t>(d)];
       const std::size_t at = static_cast<std::size_t>(k * map.num_directions() + d);
-      EXPECT_EQ(map.reflected_mass_kg[at], reflected_mass(X_R, u).mass_kg);
+      EXPECT_EQ(map.reflected_mass_kg[at], reflected_mass(K_pseudo_R, u).mass_kg);
       EXPECT_EQ(map.omega_zero_mps[at], solver.omega_zero(J_WR, qd_max, u).velocity_mps);
       EXPECT_EQ(map.omega_free_mps[at], solver.omega_free(J_WR, qd_max, u).velocity_mps);
     }
@@ -174,7 +174,7 @@ TEST(SafetyMap, BoundsDropSamplesOutside) {
   EXPECT_GT(map.size(), 0);
   EXPECT_LT(map.size(), 2000);
   EXPECT_EQ(map.drawn, 2000);
-  for (const Pose& X : map.X_WE) EXPECT_TRUE(params.bounds->contains(X.p));
+  for (const Pose& X_WE : map.X_WE) EXPECT_TRUE(params.bounds->contains(X_WE.p));
   for (const Cuboid& c : map.cuboids) {
     EXPECT_TRUE(((c.bounds.min() - params.bounds->min()) / 0.25).array().round().isApprox(
         ((c.bounds.min() - params.bounds->min()) / 0.25).array()));
@@ -198,7 +198,7 @@ TEST(SafetyMap, CodecRoundTripIsBitExact) {
   decode_samples(blocks, back);
   EXPECT_EQ(encode_params(back.params, dof), encode_params(map.params, 6));
   EXPECT_TRUE(same_bytes(map.q, back.q));
-  EXPECT_TRUE(same_bytes(map.X, back.X));
+  EXPECT_TRUE(same_bytes(map.K_pseudo, back.K_pseudo));
   EXPECT_TRUE(same_bytes(map.reflected_mass_kg, back.reflected_mass_kg));
   EXPECT_TRUE(same_bytes(map.omega_free_mps, back.omega_free_mps));
   EXPECT_EQ(map.cuboid, back.cuboid);
@@ -270,7 +270,7 @@ TEST(PayloadMap, MatchesPerSampleComputationWithoutDynamics) {
   EXPECT_EQ(result.mass_matrix_evaluations, 0u);
   ASSERT_EQ(result.cells.size(), map.cuboids.size() * 6);
 
-  // Recompute one cell from scratch: the model with the payload attached, CRBA and X again.
+  // Recompute one cell from scratch: the model with the payload attached, CRBA and K_pseudo again.
   const PayloadCell& cell = result.cells[3];
   const Model loaded = attach_payload(puma(), payload);
   Workspace ws(loaded), ws_free(puma());
@@ -280,9 +280,9 @@ TEST(PayloadMap, MatchesPerSampleComputationWithoutDynamics) {
   std::vector<double> tip_mass, poi_mass, poi_free, poi_zero, poi_lever;
   for (std::int32_t k : map.cuboids[static_cast<std::size_t>(cell.cuboid)].samples) {
     compute_dynamics(loaded, ws, map.configuration(k));
-    tip_mass.push_back(reflected_mass(ws.X, u).mass_kg);
+    tip_mass.push_back(reflected_mass(ws.K_pseudo, u).mass_kg);
     const Vec3 r_W = ws.X_WE.R * payload.points[0].p_EP;
-    poi_mass.push_back(reflected_mass(shift_pseudo_kinetic_energy(ws.X, r_W), u).mass_kg);
+    poi_mass.push_back(reflected_mass(shift_pseudo_kinetic_energy(ws.K_pseudo, r_W), u).mass_kg);
     compute_dynamics(puma(), ws_free, map.configuration(k));
     point_jacobian(ws_free, payload.points[0].p_EP, J_WP);
     poi_free.push_back(solver.omega_free(J_WP, puma().velocity_limits(), u).velocity_mps);

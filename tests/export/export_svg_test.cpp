@@ -69,7 +69,7 @@ std::pair<Series, Series> payload_series(const SafetyMap& map, int c, int d) {
   Series tip{"payload-extended tip", {}, {}}, poi{"POI tool_tip", {}, {}};
   for (std::int32_t k : map.cuboids[static_cast<std::size_t>(c)].samples) {
     const std::size_t ks = static_cast<std::size_t>(k);
-    update.prepare(map.X[ks], map.X_WE[ks].R);
+    update.prepare(map.K_pseudo[ks], map.X_WE[ks].R);
     tip.mass_kg.push_back(update.mass(u).mass_kg);
     tip.velocity_mps.push_back(map.omega_free_mps[ks * 6 + static_cast<std::size_t>(d)]);
     poi.mass_kg.push_back(update.mass(u, map.X_WE[ks].R * payload.points[0].p_EP).mass_kg);
