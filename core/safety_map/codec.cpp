@@ -170,7 +170,7 @@ void reserve_samples(const std::vector<std::string>& blocks, SafetyMap& map) {
   for (const std::string& block : blocks) bytes += block.size();
   if (total > bytes / encoded_sample_bytes(map.dof, map.num_directions())) return;
   map.q.reserve(total * n);
-  map.X.reserve(total);
+  map.K_pseudo.reserve(total);
   map.X_WE.reserve(total);
   map.reflected_mass_kg.reserve(total * D);
   map.omega_zero_mps.reserve(total * D);
