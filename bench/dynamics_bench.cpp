@@ -3,11 +3,11 @@
 #include <benchmark/benchmark.h>
 
 #include <Eigen/Cholesky>
+#include <fstream>
 #include <kdl/chaindynparam.hpp>
 #include <kdl/chainfksolverpos_recursive.hpp>
 #include <kdl/chainjnttojacsolver.hpp>
 #include <kdl_parser/kdl_parser.hpp>
-#include <fstream>
 #include <map>
 #include <memory>
 #include <random>
@@ -45,7 +45,8 @@ Robot& robot(const std::string& name) {
     for (int k = 0; k < 256; ++k) {
       VecX q(model.dof());
       for (int i = 0; i < model.dof(); ++i) {
-        q[i] = std::uniform_real_distribution<double>(model.dof_at(i).lower, model.dof_at(i).upper)(rng);
+        q[i] = std::uniform_real_distribution<double>(model.dof_at(i).lower,
+                                                      model.dof_at(i).upper)(rng);
       }
       qs.push_back(q);
     }
@@ -153,5 +154,6 @@ SM_BENCH(BM_Kdl_X);
 
 int main(int argc, char** argv) {
   return safetymap::bench::run_with_ratios(
-      argc, argv, {{"Ours_FkJacobian", "Kdl_FkJacobian"}, {"Ours_Crba", "Kdl_Crba"}, {"Ours_X", "Kdl_X"}});
+      argc, argv,
+      {{"Ours_FkJacobian", "Kdl_FkJacobian"}, {"Ours_Crba", "Kdl_Crba"}, {"Ours_X", "Kdl_X"}});
 }

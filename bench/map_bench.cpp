@@ -2,10 +2,10 @@
 // a rebuild in the same run (PUMA 560 and Panda, 6 directions). --samples N (default 100000).
 #include <benchmark/benchmark.h>
 
+#include <sys/resource.h>
 #include <cstring>
 #include <map>
 #include <memory>
-#include <sys/resource.h>
 
 #include "bench/ratio_reporter.hpp"
 #include "core/model/urdf_loader.hpp"
@@ -72,7 +72,8 @@ void BM_Ours_PayloadMass(benchmark::State& state, const char* name) {
   const SafetyMap& map = built(name);
   PayloadMapOptions options;
   for (auto _ : state) {
-    benchmark::DoNotOptimize(apply_payload(robot(name), map, paper_payload(false), options).cells.size());
+    benchmark::DoNotOptimize(
+        apply_payload(robot(name), map, paper_payload(false), options).cells.size());
   }
 }
 
@@ -81,11 +82,12 @@ void BM_Ours_PayloadPointVelocities(benchmark::State& state, const char* name) {
   PayloadMapOptions options;
   options.velocities = true;
   for (auto _ : state) {
-    benchmark::DoNotOptimize(apply_payload(robot(name), map, paper_payload(true), options).cells.size());
+    benchmark::DoNotOptimize(
+        apply_payload(robot(name), map, paper_payload(true), options).cells.size());
   }
 }
 
-#define SM_BENCH(fn)                                                                \
+#define SM_BENCH(fn)                                                                       \
   BENCHMARK_CAPTURE(fn, puma560, "puma560")->Unit(benchmark::kMillisecond)->Iterations(3); \
   BENCHMARK_CAPTURE(fn, panda, "panda")->Unit(benchmark::kMillisecond)->Iterations(3)
 
@@ -100,5 +102,6 @@ int main(int argc, char** argv) {
     if (std::strncmp(argv[i], "--samples=", 10) == 0) g_samples = std::atoll(argv[i] + 10);
   }
   return safetymap::bench::run_with_ratios(
-      argc, argv, {{"Ours_PayloadMass", "Rebuild_Map"}, {"Ours_PayloadPointVelocities", "Rebuild_Map"}});
+      argc, argv,
+      {{"Ours_PayloadMass", "Rebuild_Map"}, {"Ours_PayloadPointVelocities", "Rebuild_Map"}});
 }

@@ -21,7 +21,7 @@ struct Case {
   Payload payload;
   std::vector<VecX> qs;
   std::vector<Mat6> K_pseudo;  // cached payload-free K_pseudo per configuration
-  std::vector<Mat3> R_WE;  // cached tip orientation
+  std::vector<Mat3> R_WE;      // cached tip orientation
 };
 
 Case& fixture(const std::string& name) {
@@ -42,7 +42,8 @@ Case& fixture(const std::string& name) {
     for (int k = 0; k < 256; ++k) {
       VecX q(model.dof());
       for (int i = 0; i < model.dof(); ++i) {
-        q[i] = std::uniform_real_distribution<double>(model.dof_at(i).lower, model.dof_at(i).upper)(rng);
+        q[i] = std::uniform_real_distribution<double>(model.dof_at(i).lower,
+                                                      model.dof_at(i).upper)(rng);
       }
       compute_dynamics(model, ws, q);
       qs.push_back(q);

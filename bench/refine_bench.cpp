@@ -14,9 +14,9 @@
 
 #include <algorithm>
 #include <cmath>
-#include <ctime>
 #include <cstdio>
 #include <cstring>
+#include <ctime>
 #include <map>
 #include <memory>
 #include <random>
@@ -30,7 +30,9 @@ namespace {
 using namespace safetymap;
 
 /// Process CPU seconds: the studies run on one thread, and the build machine is shared.
-double cpu_seconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }
+double cpu_seconds() {
+  return static_cast<double>(std::clock()) / CLOCKS_PER_SEC;
+}
 
 bool g_study = false, g_million = false;
 int g_cells = 10;
@@ -52,10 +54,14 @@ MapParams params(std::int64_t samples) {
   return p;
 }
 
-double seconds_since(double start) { return cpu_seconds() - start; }
+double seconds_since(double start) {
+  return cpu_seconds() - start;
+}
 
 const SafetyMap& built(const std::string& name, std::int64_t samples, double* seconds = nullptr) {
-  static std::map<std::pair<std::string, std::int64_t>, std::pair<std::unique_ptr<SafetyMap>, double>> cache;
+  static std::map<std::pair<std::string, std::int64_t>,
+                  std::pair<std::unique_ptr<SafetyMap>, double>>
+      cache;
   auto& slot = cache[{name, samples}];
   if (!slot.first) {
     BuildControl control;
@@ -120,8 +126,10 @@ Quality quality(const MapRefinement& r, RefinedExtreme CuboidRefinement::*field,
 void algorithm_study(const std::string& name) {
   const SafetyMap& map = built(name, 10000);
   const std::vector<int> cells = populated_cuboids(map, g_cells);
-  std::printf("\n== %s: algorithm choice, %zu most populated cuboids of a 10k map, %d directions,"
-              " starts 4 ==\n", name.c_str(), cells.size(), map.num_directions());
+  std::printf(
+      "\n== %s: algorithm choice, %zu most populated cuboids of a 10k map, %d directions,"
+      " starts 4 ==\n",
+      name.c_str(), cells.size(), map.num_directions());
   struct Variant {
     const char* label;
     bool mass;
@@ -137,7 +145,8 @@ void algorithm_study(const std::string& name) {
       {"velocity lifted cobyla", false, RefineAlgorithm::kCobyla, VelocityFormulation::kLifted},
       {"velocity value slsqp", false, RefineAlgorithm::kSlsqp, VelocityFormulation::kValueFunction},
       {"velocity value mma", false, RefineAlgorithm::kMma, VelocityFormulation::kValueFunction},
-      {"velocity value cobyla", false, RefineAlgorithm::kCobyla, VelocityFormulation::kValueFunction},
+      {"velocity value cobyla", false, RefineAlgorithm::kCobyla,
+       VelocityFormulation::kValueFunction},
   };
   std::vector<MapRefinement> results;
   std::vector<double> times;
@@ -146,8 +155,10 @@ void algorithm_study(const std::string& name) {
     o.cuboids = cells;
     o.mass = v.mass;
     o.velocities = !v.mass;
-    if (v.mass) o.mass_algorithm = v.algorithm;
-    else o.velocity_algorithm = v.algorithm;
+    if (v.mass)
+      o.mass_algorithm = v.algorithm;
+    else
+      o.velocity_algorithm = v.algorithm;
     o.velocity_formulation = v.formulation;
     const double start = cpu_seconds();
     results.push_back(refine_map(robot(name), map, o));
@@ -159,10 +170,11 @@ void algorithm_study(const std::string& name) {
     RefinedExtreme CuboidRefinement::*field;
     bool maximum, mass;
   };
-  const std::vector<Field> fields = {{"mass_max", &CuboidRefinement::mass_max, true, true},
-                                     {"mass_min", &CuboidRefinement::mass_min, false, true},
-                                     {"omega_zero_max", &CuboidRefinement::omega_zero_max, true, false},
-                                     {"omega_free_max", &CuboidRefinement::omega_free_max, true, false}};
+  const std::vector<Field> fields = {
+      {"mass_max", &CuboidRefinement::mass_max, true, true},
+      {"mass_min", &CuboidRefinement::mass_min, false, true},
+      {"omega_zero_max", &CuboidRefinement::omega_zero_max, true, false},
+      {"omega_free_max", &CuboidRefinement::omega_free_max, true, false}};
   std::printf("%-24s %9s %9s  %-16s %8s %9s %9s %7s\n", "variant", "ms/cuboid", "evals/cell",
               "objective", "improved", "median", "max gain", "best");
   for (std::size_t v = 0; v < variants.size(); ++v) {
@@ -182,13 +194,14 @@ void algorithm_study(const std::string& name) {
         best += f.maximum ? mine >= top * (1 - 1e-6) : mine <= top * (1 + 1e-6);
       }
       const Quality q = quality(r, f.field, f.maximum);
-      std::printf("%-24s %9.1f %9.0f  %-16s %4d/%-3d %8.2f%% %8.2f%% %3d/%-3d%s\n",
-                  first ? variants[v].label : "",
-                  first ? 1e3 * times[v] / static_cast<double>(cells.size()) : 0.0,
-                  first ? static_cast<double>(r.evaluations) / static_cast<double>(r.cells.size()) : 0.0,
-                  f.name, q.improved, q.cells, 100 * q.median, 100 * q.max, best,
-                  static_cast<int>(r.cells.size()),
-                  q.infinite ? (" (+inf in " + std::to_string(q.infinite) + ")").c_str() : "");
+      std::printf(
+          "%-24s %9.1f %9.0f  %-16s %4d/%-3d %8.2f%% %8.2f%% %3d/%-3d%s\n",
+          first ? variants[v].label : "",
+          first ? 1e3 * times[v] / static_cast<double>(cells.size()) : 0.0,
+          first ? static_cast<double>(r.evaluations) / static_cast<double>(r.cells.size()) : 0.0,
+          f.name, q.improved, q.cells, 100 * q.median, 100 * q.max, best,
+          static_cast<int>(r.cells.size()),
+          q.infinite ? (" (+inf in " + std::to_string(q.infinite) + ")").c_str() : "");
       first = false;
     }
   }
@@ -226,11 +239,12 @@ void sampling_study(const std::string& name) {
                 build_seconds[n], built(name, n).cuboids.size(),
                 n == same_cost ? "  <- same cost as build 10k + refine" : "");
   }
-  std::printf("  refine the 10k map:    %8.2f s (%zu cuboids x %d directions, %.1f ms per cuboid,"
-              " %lld evaluations)\n",
-              refine_seconds, small.cuboids.size(), small.num_directions(),
-              1e3 * refine_seconds / static_cast<double>(small.cuboids.size()),
-              static_cast<long long>(refined.evaluations));
+  std::printf(
+      "  refine the 10k map:    %8.2f s (%zu cuboids x %d directions, %.1f ms per cuboid,"
+      " %lld evaluations)\n",
+      refine_seconds, small.cuboids.size(), small.num_directions(),
+      1e3 * refine_seconds / static_cast<double>(small.cuboids.size()),
+      static_cast<long long>(refined.evaluations));
   struct Row {
     const char* name;
     RefinedExtreme CuboidRefinement::*field;
@@ -242,9 +256,10 @@ void sampling_study(const std::string& name) {
       {"mass_min", &CuboidRefinement::mass_min, &SafetyMap::reflected_mass_kg, false},
       {"omega_zero_max", &CuboidRefinement::omega_zero_max, &SafetyMap::omega_zero_mps, true},
       {"omega_free_max", &CuboidRefinement::omega_free_max, &SafetyMap::omega_free_mps, true}};
-  std::printf("  Per cell (cuboid x direction of the 10k map): how far the extreme moved beyond the"
-              " 10k sampled one\n  (median / max, finite cells), and in how many cells refined-10k"
-              " is at least as extreme as sampled-N ('beats').\n");
+  std::printf(
+      "  Per cell (cuboid x direction of the 10k map): how far the extreme moved beyond the"
+      " 10k sampled one\n  (median / max, finite cells), and in how many cells refined-10k"
+      " is at least as extreme as sampled-N ('beats').\n");
   for (const Row& row : rows) {
     const Quality q = quality(refined, row.field, row.maximum);
     std::printf("  %-15s refined-10k:    median %6.2f%% max %9.2f%% (+inf in %d)\n", row.name,
@@ -280,8 +295,7 @@ void sampling_study(const std::string& name) {
       std::sort(moves.begin(), moves.end());
       const std::string label = "sampled-" + std::to_string(n / 1000) + "k:";
       std::printf("  %-15s %-14s median %6.2f%% max %9.2f%%; refined-10k beats it in %d/%d cells\n",
-                  "", label.c_str(),
-                  moves.empty() ? 0 : 100 * moves[moves.size() / 2],
+                  "", label.c_str(), moves.empty() ? 0 : 100 * moves[moves.size() / 2],
                   moves.empty() ? 0 : 100 * moves.back(), beats, cells);
     }
   }
@@ -292,8 +306,10 @@ void sampling_study(const std::string& name) {
 void starts_study(const std::string& name) {
   const SafetyMap& map = built(name, 10000);
   const std::vector<int> cells = populated_cuboids(map, g_cells);
-  std::printf("\n== %s: starts k and their separation (SLSQP mass, lifted SLSQP velocity), %zu"
-              " cuboids ==\n", name.c_str(), cells.size());
+  std::printf(
+      "\n== %s: starts k and their separation (SLSQP mass, lifted SLSQP velocity), %zu"
+      " cuboids ==\n",
+      name.c_str(), cells.size());
   const std::vector<std::pair<int, double>> ks = {{1, 0.0}, {2, 0.0},  {4, 0.0}, {4, 0.25},
                                                   {4, 1.0}, {8, 0.25}, {8, 1.0}};
   std::vector<MapRefinement> results;
@@ -391,9 +407,15 @@ BENCHMARK_CAPTURE(BM_RefineCuboid, panda, "panda")->Unit(benchmark::kMillisecond
 BENCHMARK_CAPTURE(BM_Redundancy, panda_traced, true)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_Redundancy, panda_local_only, false)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_BuildMap, puma560, "puma560")
-    ->Arg(10000)->Arg(100000)->Unit(benchmark::kMillisecond)->Iterations(1);
+    ->Arg(10000)
+    ->Arg(100000)
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
 BENCHMARK_CAPTURE(BM_BuildMap, panda, "panda")
-    ->Arg(10000)->Arg(100000)->Unit(benchmark::kMillisecond)->Iterations(1);
+    ->Arg(10000)
+    ->Arg(100000)
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
 
 }  // namespace
 

@@ -81,8 +81,6 @@ double parse_number(const std::string& text, const std::string& what) {
   return value;
 }
 
-
-
 Eigen::VectorXd parse_numbers(const std::string& text, const std::string& what, int count) {
   std::vector<double> items;
   std::stringstream stream(text);
@@ -93,7 +91,8 @@ Eigen::VectorXd parse_numbers(const std::string& text, const std::string& what, 
     item = begin == std::string::npos ? "" : item.substr(begin, end - begin + 1);
     items.push_back(parse_number(item, what));
   }
-  if (!text.empty() && text.back() == ',') throw UsageError(what + ": '" + text + "' ends with ','");
+  if (!text.empty() && text.back() == ',')
+    throw UsageError(what + ": '" + text + "' ends with ','");
   if (count > 0 && static_cast<int>(items.size()) != count) {
     throw UsageError(what + ": '" + text + "' must be " + std::to_string(count) +
                      " comma-separated numbers");
@@ -141,7 +140,8 @@ BuildRefinement refinement_from(const Args& args) {
 std::string usage(const std::string& command, const std::vector<FlagSpec>& specs) {
   std::string out = "usage: " + command + " [flags]\n";
   for (const FlagSpec& s : specs) {
-    out += "  --" + s.name + (s.takes_value ? " VALUE" : "") + (s.repeatable ? " (repeatable)" : "");
+    out +=
+        "  --" + s.name + (s.takes_value ? " VALUE" : "") + (s.repeatable ? " (repeatable)" : "");
     out += "\n      " + s.help + "\n";
   }
   return out + "  --help\n      print this help and exit\n";

@@ -14,7 +14,7 @@
 namespace safetymap::client {
 
 struct FlagSpec {
-  std::string name;   // without the leading dashes
+  std::string name;  // without the leading dashes
   bool takes_value = true;
   bool repeatable = false;
   std::string help;
@@ -67,7 +67,8 @@ Integer parse_integer(const std::string& text, const std::string& what, Integer 
       (negative_digits && error == std::errc::invalid_argument)) {  // below an unsigned range
     throw UsageError(what + ": '" + text + "' is out of range; it must be " + range);
   }
-  if (!whole || error != std::errc()) throw UsageError(what + ": '" + text + "' is not an integer; it must be " + range);
+  if (!whole || error != std::errc())
+    throw UsageError(what + ": '" + text + "' is not an integer; it must be " + range);
   return value;
 }
 

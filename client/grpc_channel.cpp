@@ -1,8 +1,8 @@
 #include "client/grpc_channel.hpp"
 
 #include <chrono>
-#include <cstdlib>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <random>
 #include <sstream>
@@ -36,7 +36,8 @@ std::vector<FlagSpec> connection_flags() {
   return {
       {"server", true, false, "host:port of safetymapd (default 127.0.0.1:50051)"},
       {"deadline", true, false, "seconds the call may take (0: none)"},
-      {"request-id", true, false, "x-request-id sent with every call (default: a fresh random id per call)"},
+      {"request-id", true, false,
+       "x-request-id sent with every call (default: a fresh random id per call)"},
       {"tls", false, false, "connect with TLS (system roots unless --tls-ca)"},
       {"tls-ca", true, false, "PEM CA bundle that signed the server certificate (implies --tls)"},
       {"tls-cert", true, false, "PEM client certificate for mutual TLS (implies --tls)"},
@@ -58,14 +59,16 @@ Connection connection_from(const Args& args, std::optional<double> default_deadl
   }
   c.request_id = args.get("request-id").value_or("");
   if (c.request_id.size() > 128 || c.request_id.find_first_of("\r\n") != std::string::npos) {
-    throw UsageError("--request-id: '" + c.request_id + "' must be at most 128 characters on one line");
+    throw UsageError("--request-id: '" + c.request_id +
+                     "' must be at most 128 characters on one line");
   }
   c.tls_ca = args.get("tls-ca").value_or("");
   c.tls_cert = args.get("tls-cert").value_or("");
   c.tls_key = args.get("tls-key").value_or("");
   c.tls_server_name = args.get("tls-server-name").value_or("");
   c.tls = args.has("tls") || !c.tls_ca.empty() || !c.tls_cert.empty();
-  if (c.tls_cert.empty() != c.tls_key.empty()) throw UsageError("give --tls-cert and --tls-key together");
+  if (c.tls_cert.empty() != c.tls_key.empty())
+    throw UsageError("give --tls-cert and --tls-key together");
   const char* from_env = std::getenv("SAFETYMAP_TOKEN");
   c.token = args.get("token").value_or(from_env ? from_env : "");
   if (!c.token.empty() && !is_bearer_token(c.token)) {

@@ -10,9 +10,9 @@
 #include "client/cli_args.hpp"
 #include "client/progress_bar.hpp"
 #include "client/query_output.hpp"
-#include "client/table_output.hpp"
 #include "client/result_json.hpp"
 #include "client/shared_flags.hpp"
+#include "client/table_output.hpp"
 #include "client/text_table.hpp"
 #include "core/common/error.hpp"
 #include "core/common/json.hpp"
@@ -106,7 +106,6 @@ Model load_robot(const Args& args) {
   options.strict = args.has("strict");
   return load_urdf_string(spec.urdf, options);
 }
-
 
 Vec3 vec3(const Args& args, const std::string& name, const Vec3& fallback) {
   const auto v = args.numbers(name, 3);
@@ -216,15 +215,16 @@ std::vector<FlagSpec> map_build_flags() {
 }
 
 std::vector<FlagSpec> payload_map_flags() {
-  return concat(concat({{"map", true, false, "map id (see build-map)"}}, payload_flags()),
-                concat(
-                    {
-                        {"velocities", false, false, "also optimise omega_zero / omega_free at every point"},
-                        {"cuboid", true, true, "restrict to this cuboid id"},
-                        {"direction-index", true, true, "restrict to this direction index of the map"},
-                        {"json", false, false, "print JSON instead of a table"},
-                    },
-                    output_flags()));
+  return concat(
+      concat({{"map", true, false, "map id (see build-map)"}}, payload_flags()),
+      concat(
+          {
+              {"velocities", false, false, "also optimise omega_zero / omega_free at every point"},
+              {"cuboid", true, true, "restrict to this cuboid id"},
+              {"direction-index", true, true, "restrict to this direction index of the map"},
+              {"json", false, false, "print JSON instead of a table"},
+          },
+          output_flags()));
 }
 
 // Counts, ids and thread numbers: non-negative ints.
@@ -302,7 +302,8 @@ int build_map_command(const Args& args, std::ostream& out, std::ostream& err) {
     params.cuboid_side_m = *side;
   if (args.has("direction")) {
     params.directions.clear();
-    for (const std::string& d : args.all("direction")) params.directions.push_back(parse_numbers(d, "--direction", 3));
+    for (const std::string& d : args.all("direction"))
+      params.directions.push_back(parse_numbers(d, "--direction", 3));
   }
   params.p_ER = vec3(args, "reference-point", Vec3::Zero());
   if (args.has("bounds") && (args.has("bounds-min") || args.has("bounds-max"))) {
@@ -356,7 +357,8 @@ PayloadMapOptions payload_map_options(const Args& args) {
   PayloadMapOptions options;
   options.velocities = args.has("velocities");
   for (const std::string& c : args.all("cuboid")) options.cuboids.push_back(int_flag(c, "cuboid"));
-  for (const std::string& d : args.all("direction-index")) options.directions.push_back(int_flag(d, "direction-index"));
+  for (const std::string& d : args.all("direction-index"))
+    options.directions.push_back(int_flag(d, "direction-index"));
   options.iso = IsoOptions{args.all("region"), contact_from(args)};
   if (args.has("threads")) options.threads = int_flag(*args.get("threads"), "threads");
   return options;
@@ -376,7 +378,8 @@ int payload_map_command(const Args& args, std::ostream& out, std::ostream& err) 
   const Payload payload = required_payload(args);
   for (const std::string& w : validate_payload(payload)) err << "warning: " << w << "\n";
   const engine::MapHandle handle = service.get_map(map_id);
-  const PayloadMapResult result = service.payload_on_map(map_id, payload, payload_map_options(args));
+  const PayloadMapResult result =
+      service.payload_on_map(map_id, payload, payload_map_options(args));
   emit(out, args, exporting::payload_table(*handle.map, result),
        {"cuboid_id", "direction_index", "point", "count", "reflected_mass_kg_median",
         "omega_free_mps_median", "lever_arm_mps_median"});
@@ -427,12 +430,16 @@ int plot_command(const Args& args, std::ostream& /*out*/, std::ostream& err) {
   const engine::MapHandle handle = service.get_map(map_id);
   const SafetyMap& map = *handle.map;
   const std::string robot_name = service.robot(handle.record.robot_id).record.name;
-  const int direction = args.has("direction-index") ? int_flag(args.all("direction-index").front(), "direction-index") : 0;
+  const int direction = args.has("direction-index")
+                            ? int_flag(args.all("direction-index").front(), "direction-index")
+                            : 0;
   if (direction >= map.num_directions()) {
-    throw InvalidInput("direction-index " + std::to_string(direction) + " does not exist; the map has " +
-                       std::to_string(map.num_directions()) + " directions");
+    throw InvalidInput("direction-index " + std::to_string(direction) +
+                       " does not exist; the map has " + std::to_string(map.num_directions()) +
+                       " directions");
   }
-  const std::string u_label = exporting::direction_label(map.params.directions[static_cast<std::size_t>(direction)]);
+  const std::string u_label =
+      exporting::direction_label(map.params.directions[static_cast<std::size_t>(direction)]);
   std::optional<Payload> payload = payload_from(args);
   std::string svg;
   if (args.has("grid")) {
@@ -447,17 +454,18 @@ int plot_command(const Args& args, std::ostream& /*out*/, std::ostream& err) {
       options.cuboids.clear();
       options.directions = {direction};
       const PayloadMapResult result = service.payload_on_map(map_id, *payload, options);
-      plot.values = exporting::allowed_velocity_values(map, result, direction, "tip",
-                                                       args.all("region").front(),
-                                                       exporting::Statistic::kMedian);
+      plot.values = exporting::allowed_velocity_values(
+          map, result, direction, "tip", args.all("region").front(), exporting::Statistic::kMedian);
       plot.reduce = exporting::Reduce::kMin;
     } else {
-      const exporting::MapFigure f = figure == "reflected_mass" ? exporting::MapFigure::kReflectedMass
-                                     : figure == "omega_free"   ? exporting::MapFigure::kOmegaFree
-                                     : figure == "omega_zero"   ? exporting::MapFigure::kOmegaZero
-                                                                : throw UsageError("--figure: '" + figure + "' is unknown");
+      const exporting::MapFigure f =
+          figure == "reflected_mass" ? exporting::MapFigure::kReflectedMass
+          : figure == "omega_free"   ? exporting::MapFigure::kOmegaFree
+          : figure == "omega_zero"   ? exporting::MapFigure::kOmegaZero
+                                     : throw UsageError("--figure: '" + figure + "' is unknown");
       plot.values = exporting::map_cuboid_values(map, direction, f, exporting::Statistic::kMedian);
-      plot.reduce = f == exporting::MapFigure::kReflectedMass ? exporting::Reduce::kMax : exporting::Reduce::kMin;
+      plot.reduce = f == exporting::MapFigure::kReflectedMass ? exporting::Reduce::kMax
+                                                              : exporting::Reduce::kMin;
     }
     plot.title = plot.values.label;
     if (plot.title.find("u = ") == std::string::npos) plot.title += ", u = " + u_label;
@@ -496,7 +504,6 @@ int plot_command(const Args& args, std::ostream& /*out*/, std::ostream& err) {
   err << "wrote " << path << " (" << svg.size() << " bytes)\n";
   return 0;
 }
-
 
 std::vector<FlagSpec> minimize_mass_flags() {
   return with({

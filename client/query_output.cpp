@@ -56,7 +56,8 @@ void add_rows(TextTable& table, std::size_t index, const engine::QueryRequest& r
 QueryOutput::QueryOutput(std::ostream& out, OutputFormat format,
                          const engine::QueryRequest& request, std::size_t configurations)
     : out_(out), format_(format), request_(request) {
-  if (format_.csv || (!format_.json && configurations > 1)) table_.emplace(query_header(request.iso));
+  if (format_.csv || (!format_.json && configurations > 1))
+    table_.emplace(query_header(request.iso));
 }
 
 void QueryOutput::add(std::size_t index, const Eigen::Ref<const VecX>& q,

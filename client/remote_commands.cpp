@@ -13,18 +13,18 @@
 #include "client/grpc_channel.hpp"
 #include "client/progress_bar.hpp"
 #include "client/query_output.hpp"
-#include "client/table_output.hpp"
 #include "client/result_json.hpp"
 #include "client/shared_flags.hpp"
+#include "client/table_output.hpp"
 #include "client/text_table.hpp"
 #include "core/common/error.hpp"
 #include "core/common/json.hpp"
 #include "engine/robot_source.hpp"
 #include "export/svg.hpp"
 #include "grpc/health/v1/health.grpc.pb.h"
-#include "safetymap/v1/safetymap.grpc.pb.h"
 #include "rpc/convert.hpp"
 #include "rpc/status_name.hpp"
+#include "safetymap/v1/safetymap.grpc.pb.h"
 
 namespace safetymap::client {
 namespace {
@@ -113,8 +113,10 @@ pb::MapParameters map_params(const Args& args) {
   if (const auto side = args.number("cuboid-side")) p.set_cuboid_side_m(*side);
   if (const auto seed = args.integer<std::uint64_t>("seed", 0, UINT64_MAX)) p.set_seed(*seed);
   for (const std::string& d : args.all("direction")) set_vec3(d, "direction", p.add_directions());
-  if (const auto r = args.get("reference-point")) set_vec3(*r, "reference-point", p.mutable_reference_point_m());
-  if (args.has("bounds-min") != args.has("bounds-max")) throw UsageError("give --bounds-min and --bounds-max together");
+  if (const auto r = args.get("reference-point"))
+    set_vec3(*r, "reference-point", p.mutable_reference_point_m());
+  if (args.has("bounds-min") != args.has("bounds-max"))
+    throw UsageError("give --bounds-min and --bounds-max together");
   if (args.has("bounds-min")) {
     set_vec3(args.required("bounds-min"), "bounds-min", p.mutable_bounds_m()->mutable_min_m());
     set_vec3(args.required("bounds-max"), "bounds-max", p.mutable_bounds_m()->mutable_max_m());
@@ -125,7 +127,8 @@ pb::MapParameters map_params(const Args& args) {
 }
 
 void map_selector(const Args& args, pb::MapSelector* out) {
-  if (args.has("map") == args.has("robot")) throw UsageError("give exactly one of --map ID and --robot NAME_OR_ID");
+  if (args.has("map") == args.has("robot"))
+    throw UsageError("give exactly one of --map ID and --robot NAME_OR_ID");
   if (args.has("map")) {
     out->set_map_id(integer(args, "map", 0, 1, kMaxInt64));
   } else {
@@ -135,14 +138,18 @@ void map_selector(const Args& args, pb::MapSelector* out) {
 }
 
 pb::ContactType contact(const Args& args) {
-  return contact_from(args) == ContactType::kQuasiStatic ? pb::CONTACT_TYPE_QUASI_STATIC : pb::CONTACT_TYPE_TRANSIENT;
+  return contact_from(args) == ContactType::kQuasiStatic ? pb::CONTACT_TYPE_QUASI_STATIC
+                                                         : pb::CONTACT_TYPE_TRANSIENT;
 }
 
-void print_warnings(const google::protobuf::RepeatedPtrField<std::string>& warnings, std::ostream& err) {
+void print_warnings(const google::protobuf::RepeatedPtrField<std::string>& warnings,
+                    std::ostream& err) {
   for (const std::string& w : warnings) err << "warning: " << w << "\n";
 }
 
-std::unique_ptr<pb::SafetyMap::Stub> stub(const Connection& c) { return pb::SafetyMap::NewStub(make_channel(c)); }
+std::unique_ptr<pb::SafetyMap::Stub> stub(const Connection& c) {
+  return pb::SafetyMap::NewStub(make_channel(c));
+}
 
 // ---- robots, register, delete ------------------------------------------------------------
 
@@ -168,12 +175,16 @@ int robots(const Args& args, std::ostream& out) {
     }
     const pb::Robot& r = response.robot();
     if (!o.csv) {
-      out << "robot " << r.id() << " '" << r.name() << "': " << r.dof() << " joints, " << r.base_link()
-          << " -> " << r.tip_link() << ", " << r.map_count() << " maps\n";
+      out << "robot " << r.id() << " '" << r.name() << "': " << r.dof() << " joints, "
+          << r.base_link() << " -> " << r.tip_link() << ", " << r.map_count() << " maps\n";
     }
-    Table joints({"joint", "type", "lower_rad", "upper_rad", "velocity_limit_radps", "armature_kgm2"});
+    Table joints(
+        {"joint", "type", "lower_rad", "upper_rad", "velocity_limit_radps", "armature_kgm2"});
     for (const pb::Joint& j : r.joints()) {
-      joints.row({j.name(), j.prismatic() ? "prismatic" : j.continuous() ? "continuous" : "revolute",
+      joints.row({j.name(),
+                  j.prismatic()    ? "prismatic"
+                  : j.continuous() ? "continuous"
+                                   : "revolute",
                   num(j.lower_limit_rad(), o.csv), num(j.upper_limit_rad(), o.csv),
                   num(j.velocity_limit_radps(), o.csv), num(j.armature_kgm2(), o.csv)});
     }
@@ -181,9 +192,9 @@ int robots(const Args& args, std::ostream& out) {
     if (o.csv) return 0;
     Table maps({"map", "samples", "drawn", "cuboid_side_m", "seed", "directions"});
     for (const pb::MapInfo& m : response.maps()) {
-      maps.row({std::to_string(m.map_id()), std::to_string(m.sample_count()), std::to_string(m.drawn()),
-                num(m.params().cuboid_side_m(), false), std::to_string(m.params().seed()),
-                std::to_string(m.params().directions_size())});
+      maps.row({std::to_string(m.map_id()), std::to_string(m.sample_count()),
+                std::to_string(m.drawn()), num(m.params().cuboid_side_m(), false),
+                std::to_string(m.params().seed()), std::to_string(m.params().directions_size())});
     }
     if (!maps.empty()) {
       out << "\n";
@@ -205,7 +216,8 @@ int robots(const Args& args, std::ostream& out) {
 
 std::pair<std::string, double> joint_value(const std::string& text, const std::string& flag) {
   const auto eq = text.find('=');
-  if (eq == std::string::npos || eq == 0) throw UsageError("--" + flag + ": '" + text + "' must be JOINT=VALUE");
+  if (eq == std::string::npos || eq == 0)
+    throw UsageError("--" + flag + ": '" + text + "' must be JOINT=VALUE");
   return {text.substr(0, eq), parse_number(text.substr(eq + 1), "--" + flag)};
 }
 
@@ -224,7 +236,8 @@ int register_robot(const Args& args, std::ostream& out, std::ostream& err) {
   request.set_tip_link(args.get("tip").value_or(""));
   std::map<std::string, pb::JointOverride> overrides;
   if (const auto f = args.get("armature-file")) {
-    for (const auto& [joint, value] : engine::read_joint_values_json(*f)) overrides[joint].set_armature_kgm2(value);
+    for (const auto& [joint, value] : engine::read_joint_values_json(*f))
+      overrides[joint].set_armature_kgm2(value);
   }
   for (const std::string& item : args.all("armature")) {
     const auto [joint, value] = joint_value(item, "armature");
@@ -251,8 +264,8 @@ int register_robot(const Args& args, std::ostream& out, std::ostream& err) {
   if (o.json) {
     out << proto_json(r) << "\n";
   } else {
-    out << "robot " << r.id() << " '" << r.name() << "': " << r.dof() << " joints, " << r.base_link()
-        << " -> " << r.tip_link() << "\n";
+    out << "robot " << r.id() << " '" << r.name() << "': " << r.dof() << " joints, "
+        << r.base_link() << " -> " << r.tip_link() << "\n";
   }
   return 0;
 }
@@ -269,7 +282,8 @@ int delete_robot(const Args& args, std::ostream& out) {
   if (o.json) {
     out << proto_json(response) << "\n";
   } else {
-    out << "deleted robot " << response.robot_id() << " and its " << response.maps_deleted() << " maps\n";
+    out << "deleted robot " << response.robot_id() << " and its " << response.maps_deleted()
+        << " maps\n";
   }
   return 0;
 }
@@ -326,7 +340,8 @@ const std::vector<FlagSpec>& selection_flags() {
   return list;
 }
 
-std::vector<std::string> region_header(const google::protobuf::RepeatedPtrField<std::string>& regions) {
+std::vector<std::string> region_header(
+    const google::protobuf::RepeatedPtrField<std::string>& regions) {
   std::vector<std::string> h;
   for (const std::string& r : regions) {
     h.push_back(r + "_safe_median_mps");
@@ -335,8 +350,8 @@ std::vector<std::string> region_header(const google::protobuf::RepeatedPtrField<
   return h;
 }
 
-void region_cells(std::vector<std::string>& row, const google::protobuf::RepeatedPtrField<pb::RegionFigures>& regions,
-                  bool full) {
+void region_cells(std::vector<std::string>& row,
+                  const google::protobuf::RepeatedPtrField<pb::RegionFigures>& regions, bool full) {
   for (const pb::RegionFigures& r : regions) {
     row.push_back(r.permitted() ? num(r.safe_velocity_mps().median(), full) : "refused");
     row.push_back(num(r.fraction_faster(), full));
@@ -370,8 +385,15 @@ int map(const Args& args, std::ostream& out) {
     return 0;
   }
   const bool full = o.csv;
-  std::vector<std::string> header = {"cuboid", "index", "direction", "samples", "mass_min_kg", "mass_median_kg",
-                                     "mass_max_kg", "omega_zero_median_mps", "omega_free_median_mps"};
+  std::vector<std::string> header = {"cuboid",
+                                     "index",
+                                     "direction",
+                                     "samples",
+                                     "mass_min_kg",
+                                     "mass_median_kg",
+                                     "mass_max_kg",
+                                     "omega_zero_median_mps",
+                                     "omega_free_median_mps"};
   const bool refined = response.map().params().has_refine();
   if (refined) {
     for (const char* h : {"refined", "refined_mass_min_kg", "refined_mass_max_kg",
@@ -386,14 +408,19 @@ int map(const Args& args, std::ostream& out) {
   Table t(header);
   const auto& directions = response.map().params().directions();
   for (const pb::Cuboid& cuboid : response.cuboids()) {
-    const std::string index = std::to_string(cuboid.index_x()) + "," + std::to_string(cuboid.index_y()) + "," +
+    const std::string index = std::to_string(cuboid.index_x()) + "," +
+                              std::to_string(cuboid.index_y()) + "," +
                               std::to_string(cuboid.index_z());
     for (const pb::DirectionCell& cell : cuboid.directions()) {
-      std::vector<std::string> row = {std::to_string(cuboid.cuboid_id()), index,
+      std::vector<std::string> row = {std::to_string(cuboid.cuboid_id()),
+                                      index,
                                       direction_label(directions.Get(cell.direction()), full),
-                                      std::to_string(cell.count()), num(cell.reflected_mass_kg().min(), full),
-                                      num(cell.reflected_mass_kg().median(), full), num(cell.reflected_mass_kg().max(), full),
-                                      num(cell.omega_zero_mps().median(), full), num(cell.omega_free_mps().median(), full)};
+                                      std::to_string(cell.count()),
+                                      num(cell.reflected_mass_kg().min(), full),
+                                      num(cell.reflected_mass_kg().median(), full),
+                                      num(cell.reflected_mass_kg().max(), full),
+                                      num(cell.omega_zero_mps().median(), full),
+                                      num(cell.omega_free_mps().median(), full)};
       if (refined) {
         const pb::RefinedRanges& r = cell.refined();
         const bool has = cell.has_refined();
@@ -414,8 +441,9 @@ int map(const Args& args, std::ostream& out) {
   }
   if (!o.csv) {
     const pb::MapInfo& m = response.map();
-    out << "map " << m.map_id() << " of robot " << m.robot_id() << ": " << m.sample_count() << " samples, "
-        << m.cuboid_count() << " cuboids of " << num(m.params().cuboid_side_m(), false) << " m\n";
+    out << "map " << m.map_id() << " of robot " << m.robot_id() << ": " << m.sample_count()
+        << " samples, " << m.cuboid_count() << " cuboids of "
+        << num(m.params().cuboid_side_m(), false) << " m\n";
   }
   t.print(out, o.csv);
   return 0;
@@ -445,18 +473,21 @@ int payload(const Args& args, std::ostream& out, std::ostream& err) {
     return 0;
   }
   const bool full = o.csv;
-  std::vector<std::string> header = {"cuboid", "direction", "point", "samples", "mass_min_kg", "mass_median_kg",
-                                     "mass_max_kg"};
+  std::vector<std::string> header = {"cuboid",      "direction",      "point",      "samples",
+                                     "mass_min_kg", "mass_median_kg", "mass_max_kg"};
   if (request.velocities()) {
-    for (const char* h : {"omega_zero_median_mps", "omega_free_median_mps", "lever_arm_median_mps"}) header.push_back(h);
+    for (const char* h : {"omega_zero_median_mps", "omega_free_median_mps", "lever_arm_median_mps"})
+      header.push_back(h);
   }
   for (std::string& h : region_header(request.regions())) header.push_back(std::move(h));
   Table t(header);
   const auto& directions = response.map().params().directions();
   for (const pb::PayloadCell& cell : response.cells()) {
     for (const pb::PointFigures& point : cell.points()) {
-      std::vector<std::string> row = {std::to_string(cell.cuboid_id()), direction_label(directions.Get(cell.direction()), full),
-                                      point.name(), std::to_string(cell.count()),
+      std::vector<std::string> row = {std::to_string(cell.cuboid_id()),
+                                      direction_label(directions.Get(cell.direction()), full),
+                                      point.name(),
+                                      std::to_string(cell.count()),
                                       num(point.reflected_mass_kg().min(), full),
                                       num(point.reflected_mass_kg().median(), full),
                                       num(point.reflected_mass_kg().max(), full)};
@@ -586,7 +617,8 @@ int samples(const Args& args, std::ostream& out, std::ostream& err) {
   const pb::MapInfo& map = header.map();
   const std::int64_t D = map.params().directions_size();
   const std::int64_t dof = header.columns_size() - 12;  // sample, cuboid_id, q.., 10 more
-  if (D < 1 || dof < 1) ended("with a header of " + std::to_string(header.columns_size()) + " columns");
+  if (D < 1 || dof < 1)
+    ended("with a header of " + std::to_string(header.columns_size()) + " columns");
   exporting::Table table;
   table.name = "samples";
   table.columns.assign(header.columns().begin(), header.columns().end());
@@ -597,7 +629,8 @@ int samples(const Args& args, std::ostream& out, std::ostream& err) {
     const std::int64_t k = i / D, d = i % D;
     while (k >= next_sample) {
       if (!reader->Read(&message) || !message.has_block()) {
-        ended("at sample " + std::to_string(next_sample) + " of " + std::to_string(map.sample_count()));
+        ended("at sample " + std::to_string(next_sample) + " of " +
+              std::to_string(map.sample_count()));
       }
       block = std::move(*message.mutable_block());
       const std::int64_t n = block.count();
@@ -828,7 +861,8 @@ std::string remote_usage() {
   std::string out;
   for (const Command& c : commands()) {
     std::string name = c.name;
-    out += "  " + name + std::string(name.size() < 11 ? 11 - name.size() : 1, ' ') + c.summary + "\n";
+    out +=
+        "  " + name + std::string(name.size() < 11 ? 11 - name.size() : 1, ' ') + c.summary + "\n";
   }
   return out;
 }

@@ -18,7 +18,8 @@ const std::vector<FlagSpec>& payload_flags() {
 }
 
 std::optional<Payload> payload_from(const Args& args) {
-  const bool any = args.has("payload-mass") || args.has("payload-com") || args.has("payload-inertia");
+  const bool any =
+      args.has("payload-mass") || args.has("payload-com") || args.has("payload-inertia");
   if (!any) return std::nullopt;
   if (!args.has("payload-mass")) throw UsageError("--payload-mass is required with a payload");
   Payload payload;
@@ -34,7 +35,8 @@ std::vector<PointOfInterest> points_from(const Args& args) {
   std::vector<PointOfInterest> points;
   for (const std::string& text : args.all("poi")) {
     const auto eq = text.find('=');
-    const std::string name = eq == std::string::npos ? "poi" + std::to_string(points.size()) : text.substr(0, eq);
+    const std::string name =
+        eq == std::string::npos ? "poi" + std::to_string(points.size()) : text.substr(0, eq);
     const std::string xyz = eq == std::string::npos ? text : text.substr(eq + 1);
     points.push_back({name, parse_numbers(xyz, "--poi", 3)});
   }
@@ -42,7 +44,8 @@ std::vector<PointOfInterest> points_from(const Args& args) {
 }
 
 std::vector<VecX> configurations_from(const Args& args, int dof) {
-  if (args.has("q") == args.has("q-file")) throw UsageError("give exactly one of --q v1,v2,... and --q-file FILE");
+  if (args.has("q") == args.has("q-file"))
+    throw UsageError("give exactly one of --q v1,v2,... and --q-file FILE");
   std::vector<VecX> qs;
   if (const auto q = args.get("q")) {
     qs.push_back(parse_numbers(*q, "--q", dof));
@@ -92,8 +95,10 @@ const std::vector<FlagSpec>& map_param_flags() {
           {"seed", true, false, "random seed (default 1)"},
           {"cuboid-side", true, false, "cuboid edge (m, default 0.25)"},
           {"direction", true, true, "x,y,z: a motion direction (base axes; default +-x, +-y, +-z)"},
-          {"reference-point", true, false, "x,y,z: the binned point (m, tip axes; default the tip origin)"},
-          {"bounds-min", true, false, "x,y,z: drop samples below (m, base axes; with --bounds-max)"},
+          {"reference-point", true, false,
+           "x,y,z: the binned point (m, tip axes; default the tip origin)"},
+          {"bounds-min", true, false,
+           "x,y,z: drop samples below (m, base axes; with --bounds-max)"},
           {"bounds-max", true, false, "x,y,z: drop samples above (m, base axes)"},
       },
       refine_flags());

@@ -7,8 +7,8 @@
 
 namespace safetymap::client {
 
-void write_table_output(std::ostream& out, const exporting::Table& table,
-                        exporting::Format format, const std::optional<std::string>& path) {
+void write_table_output(std::ostream& out, const exporting::Table& table, exporting::Format format,
+                        const std::optional<std::string>& path) {
   if (!path) {
     exporting::write(out, table, format);
     return;

@@ -12,7 +12,7 @@ namespace safetymap::client {
 /// Writes `table` to `out`, or with `path` to `path`.partial renamed to `path` once every row is
 /// written; a failure (an exception from a row, a full disk) removes the partial file and
 /// leaves an existing `path` as it was.
-void write_table_output(std::ostream& out, const exporting::Table& table,
-                        exporting::Format format, const std::optional<std::string>& path);
+void write_table_output(std::ostream& out, const exporting::Table& table, exporting::Format format,
+                        const std::optional<std::string>& path);
 
 }  // namespace safetymap::client

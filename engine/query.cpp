@@ -67,8 +67,8 @@ void validate_query(const Model& model, const QueryRequest& request) {
       throw InvalidInput("poi[" + std::to_string(i) + "] has a non-finite coordinate");
     }
     if (request.points[i].p_EP.cwiseAbs().maxCoeff() > kMaxLengthM) {
-      throw InvalidInput("poi[" + std::to_string(i) + "] is more than " + format_number(kMaxLengthM) +
-                         " m from the tip");
+      throw InvalidInput("poi[" + std::to_string(i) + "] is more than " +
+                         format_number(kMaxLengthM) + " m from the tip");
     }
   }
   if (request.method == UpdateMethod::kFromScratch) {

@@ -39,9 +39,9 @@ struct QueryRequest {
 /// The ISO/TS 15066 comparison of one point with one body region.
 struct RegionVelocity {
   std::string region;
-  SafeVelocity limit;             // for the point's exact reflected mass along u
-  double allowed_velocity_mps;    // min(omega_free, v_max)
-  bool robot_faster;              // omega_free > v_max: the robot must slow down
+  SafeVelocity limit;           // for the point's exact reflected mass along u
+  double allowed_velocity_mps;  // min(omega_free, v_max)
+  bool robot_faster;            // omega_free > v_max: the robot must slow down
 };
 
 struct PointVelocities {

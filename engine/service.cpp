@@ -26,7 +26,8 @@ constexpr const char* kParamsBlob = "params";
 constexpr const char* kSamplesBlob = "samples";
 
 bool all_digits(const std::string& s) {
-  return !s.empty() && std::all_of(s.begin(), s.end(), [](unsigned char c) { return std::isdigit(c); });
+  return !s.empty() &&
+         std::all_of(s.begin(), s.end(), [](unsigned char c) { return std::isdigit(c); });
 }
 
 // A robot id given as decimal digits; nullopt beyond the 64-bit range.
@@ -50,9 +51,8 @@ std::size_t map_memory_bytes_per_sample(int dof, int directions) {
 std::size_t map_memory_bytes(const SafetyMap& map) {
   return map.q.size() * sizeof(double) + map.K_pseudo.size() * sizeof(Mat6) +
          map.X_WE.size() * sizeof(Pose) + map.cuboid.size() * sizeof(std::int32_t) +
-         3 * map.reflected_mass_kg.size() * sizeof(double) +
-         map.cuboids.size() * sizeof(Cuboid) + map.cuboid.size() * sizeof(std::int32_t) +
-         map.summaries.size() * sizeof(DirectionSummary);
+         3 * map.reflected_mass_kg.size() * sizeof(double) + map.cuboids.size() * sizeof(Cuboid) +
+         map.cuboid.size() * sizeof(std::int32_t) + map.summaries.size() * sizeof(DirectionSummary);
 }
 
 Service::Service(storage::Store& store, ServiceLimits limits) : store_(store), limits_(limits) {}
@@ -76,7 +76,8 @@ std::map<std::string, JointOverride> Service::parse_overrides_json(const std::st
   for (const auto& [joint, value] : doc.items()) {
     if (!value.is_object()) throw InvalidInput("overrides['" + joint + "']: expected an object");
     for (const auto& [key, v] : value.items()) {
-      if (!v.is_number()) throw InvalidInput("overrides['" + joint + "']." + key + ": expected a number");
+      if (!v.is_number())
+        throw InvalidInput("overrides['" + joint + "']." + key + ": expected a number");
       if (key == "armature") {
         out[joint].armature = v.get<double>();
       } else if (key == "velocity_limit") {
@@ -103,14 +104,16 @@ ModelLimits Service::trusted_limits() const {
   return limits;
 }
 
-Robot Service::register_robot(const RobotSpec& spec) { return register_robot(spec, limits_.model); }
+Robot Service::register_robot(const RobotSpec& spec) {
+  return register_robot(spec, limits_.model);
+}
 
 Robot Service::register_robot(const RobotSpec& spec, const ModelLimits& model_limits) {
   check_robot_name(spec.name, limits_.max_name_bytes);
   if (spec.urdf.size() > limits_.max_urdf_bytes) {
-    throw InvalidInput("urdf: " + std::to_string(spec.urdf.size()) +
-                       " bytes, more than the limit max_urdf_bytes = " +
-                       std::to_string(limits_.max_urdf_bytes));
+    throw InvalidInput(
+        "urdf: " + std::to_string(spec.urdf.size()) +
+        " bytes, more than the limit max_urdf_bytes = " + std::to_string(limits_.max_urdf_bytes));
   }
   UrdfOptions options;
   options.base_link = spec.base_link;
@@ -145,7 +148,9 @@ std::vector<std::string> Service::register_shipped_robots() {
   return names;
 }
 
-std::vector<storage::RobotRecord> Service::list_robots() const { return store_.list_robots(); }
+std::vector<storage::RobotRecord> Service::list_robots() const {
+  return store_.list_robots();
+}
 
 std::vector<Service::NameIssue> Service::stored_name_issues() const {
   std::vector<NameIssue> issues;
@@ -377,7 +382,8 @@ MapHandle Service::build_map(std::int64_t robot_id, const MapParams& params_in,
   row.sample_count = map->size();
   row.blobs.push_back({kParamsBlob, 0, encode_params(params, r.model->dof())});
   std::int64_t seq = 0;
-  for (std::string& block : encode_samples(*map)) row.blobs.push_back({kSamplesBlob, seq++, std::move(block)});
+  for (std::string& block : encode_samples(*map))
+    row.blobs.push_back({kSamplesBlob, seq++, std::move(block)});
   if (refinement) row.refined = refinement_rows(*refinement);
   MapHandle handle;
   handle.record = store_.put_map(row);
@@ -412,7 +418,8 @@ MapHandle Service::get_map(std::int64_t map_id) {
   map->dof = dof;
   map->drawn = map->params.samples;
   std::vector<std::string> blocks;
-  for (storage::Blob& b : store_.read_blobs(map_id, kSamplesBlob)) blocks.push_back(std::move(b.data));
+  for (storage::Blob& b : store_.read_blobs(map_id, kSamplesBlob))
+    blocks.push_back(std::move(b.data));
   decode_samples(blocks, *map);
   if (map->size() != record->sample_count || dof != r.model->dof()) {
     throw storage::StorageError(storage::ErrorKind::kCorrupt, 0,
@@ -447,8 +454,8 @@ QueryResult Service::query(std::int64_t robot_id, const Eigen::Ref<const VecX>& 
   return query(r.model, q, request);
 }
 
-QueryResult Service::query(const std::shared_ptr<const Model>& model, const Eigen::Ref<const VecX>& q,
-                           const QueryRequest& request) {
+QueryResult Service::query(const std::shared_ptr<const Model>& model,
+                           const Eigen::Ref<const VecX>& q, const QueryRequest& request) {
   // One workspace per model and thread. The weak pointer tells a model that is gone (a robot
   // deleted) from a new one that happens to get the same address.
   struct ThreadWorkspace {
@@ -460,7 +467,9 @@ QueryResult Service::query(const std::shared_ptr<const Model>& model, const Eige
   auto it = workspaces.find(model.get());
   if (it == workspaces.end() || it->second.model.expired()) {
     std::erase_if(workspaces, [](const auto& entry) { return entry.second.model.expired(); });
-    it = workspaces.emplace(model.get(), ThreadWorkspace{model, std::make_unique<Workspace>(*model)}).first;
+    it =
+        workspaces.emplace(model.get(), ThreadWorkspace{model, std::make_unique<Workspace>(*model)})
+            .first;
   }
   return engine::query(*model, *it->second.workspace, solver, q, request);
 }

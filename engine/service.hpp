@@ -113,8 +113,8 @@ class Service {
   QueryResult query(std::int64_t robot_id, const Eigen::Ref<const VecX>& q,
                     const QueryRequest& request);
   /// The same on a model from robot_model(); `request` must have passed validate_query.
-  static QueryResult query(const std::shared_ptr<const Model>& model, const Eigen::Ref<const VecX>& q,
-                           const QueryRequest& request);
+  static QueryResult query(const std::shared_ptr<const Model>& model,
+                           const Eigen::Ref<const VecX>& q, const QueryRequest& request);
 
   CacheStats cache_stats() const;
   const ServiceLimits& limits() const { return limits_; }
@@ -145,7 +145,7 @@ class Service {
   ServiceLimits limits_;
   mutable std::mutex mutex_;
   std::map<std::int64_t, std::shared_ptr<const Model>> models_;
-  std::map<std::int64_t, storage::RobotRecord> records_;  // robots looked up before (by id)
+  std::map<std::int64_t, storage::RobotRecord> records_;          // robots looked up before (by id)
   std::map<std::string, std::int64_t, std::less<>> ids_by_name_;  // names looked up before
   struct CacheEntry {
     std::int64_t map_id;

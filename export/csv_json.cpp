@@ -30,9 +30,9 @@ void add_nulls(std::vector<Value>& out, std::size_t n) {
 
 // Cuboid and direction blocks shared by the summary and payload tables.
 void add_cuboid_columns(std::vector<std::string>& columns) {
-  for (const char* c : {"cuboid_id", "ix", "iy", "iz", "min_x_m", "min_y_m", "min_z_m", "max_x_m",
-                        "max_y_m", "max_z_m", "direction_index", "direction_x", "direction_y",
-                        "direction_z", "count"}) {
+  for (const char* c :
+       {"cuboid_id", "ix", "iy", "iz", "min_x_m", "min_y_m", "min_z_m", "max_x_m", "max_y_m",
+        "max_z_m", "direction_index", "direction_x", "direction_y", "direction_z", "count"}) {
     columns.emplace_back(c);
   }
 }
@@ -179,9 +179,9 @@ Table sample_table(const SafetyMap& map, const Model* model) {
     if (model) name += model->dof_at(j).type == JointType::kPrismatic ? "_m" : "_rad";
     t.columns.push_back(name);
   }
-  for (const char* c : {"tip_x_m", "tip_y_m", "tip_z_m", "direction_index", "direction_x",
-                        "direction_y", "direction_z", "reflected_mass_kg", "omega_zero_mps",
-                        "omega_free_mps"}) {
+  for (const char* c :
+       {"tip_x_m", "tip_y_m", "tip_z_m", "direction_index", "direction_x", "direction_y",
+        "direction_z", "reflected_mass_kg", "omega_zero_mps", "omega_free_mps"}) {
     t.columns.emplace_back(c);
   }
   const int D = map.num_directions();
@@ -192,7 +192,8 @@ Table sample_table(const SafetyMap& map, const Model* model) {
     const std::size_t ks = static_cast<std::size_t>(k), at = static_cast<std::size_t>(i);
     out.emplace_back(k);
     out.emplace_back(std::int64_t{map.cuboid[ks]});
-    for (int j = 0; j < map.dof; ++j) out.emplace_back(map.q[ks * static_cast<std::size_t>(map.dof) + static_cast<std::size_t>(j)]);
+    for (int j = 0; j < map.dof; ++j)
+      out.emplace_back(map.q[ks * static_cast<std::size_t>(map.dof) + static_cast<std::size_t>(j)]);
     for (int j = 0; j < 3; ++j) out.emplace_back(map.X_WE[ks].p[j]);
     out.emplace_back(std::int64_t{d});
     const Vec3& u = map.params.directions[static_cast<std::size_t>(d)];

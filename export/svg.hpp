@@ -79,8 +79,8 @@ CuboidValues map_cuboid_values(const SafetyMap& map, int direction, MapFigure fi
 /// point of interest) in direction d of a payload query, per cuboid; NaN for cuboids the query
 /// did not evaluate. Throws InvalidInput if no cell has that point and region.
 CuboidValues allowed_velocity_values(const SafetyMap& map, const PayloadMapResult& result,
-                                     int direction, std::string_view point,
-                                     std::string_view region, Statistic stat);
+                                     int direction, std::string_view point, std::string_view region,
+                                     Statistic stat);
 
 /// How a projection collapses the hidden axis: several cuboids fall into one projected cell.
 enum class Reduce { kMin, kMax };

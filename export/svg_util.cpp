@@ -12,11 +12,21 @@ std::string escape(std::string_view text) {
   out.reserve(text.size());
   for (char c : text) {
     switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      case '\'': out += "&apos;"; break;
+      case '&':
+        out += "&amp;";
+        break;
+      case '<':
+        out += "&lt;";
+        break;
+      case '>':
+        out += "&gt;";
+        break;
+      case '"':
+        out += "&quot;";
+        break;
+      case '\'':
+        out += "&apos;";
+        break;
       default:
         // XML 1.0 forbids control characters other than tab, LF and CR.
         if (static_cast<unsigned char>(c) >= 0x20 || c == '\t' || c == '\n' || c == '\r') out += c;
@@ -98,7 +108,9 @@ std::string viridis(double t) {
   return buffer;
 }
 
-bool dark_text_on(double t) { return t > 0.55; }
+bool dark_text_on(double t) {
+  return t > 0.55;
+}
 
 double LogAxis::operator()(double value) const {
   const double f = (std::log10(value) - lo) / (hi - lo);
@@ -132,11 +144,14 @@ std::string decade_label(int k) {
 std::string svg_begin(int width, int height, std::string_view title, std::string_view desc) {
   const std::string w = std::to_string(width), h = std::to_string(height);
   return "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
-         "<svg xmlns=\"http://www.w3.org/2000/svg\" version=\"1.1\" width=\"" + w +
-         "\" height=\"" + h + "\" viewBox=\"0 0 " + w + " " + h +
+         "<svg xmlns=\"http://www.w3.org/2000/svg\" version=\"1.1\" width=\"" +
+         w + "\" height=\"" + h + "\" viewBox=\"0 0 " + w + " " + h +
          "\" font-family=\"DejaVu Sans, Helvetica, Arial, sans-serif\" font-size=\"11\">\n"
-         "<title>" + escape(title) + "</title>\n<desc>" + escape(desc) + "</desc>\n"
-         "<rect width=\"" + w + "\" height=\"" + h + "\" fill=\"#ffffff\"/>\n";
+         "<title>" +
+         escape(title) + "</title>\n<desc>" + escape(desc) +
+         "</desc>\n"
+         "<rect width=\"" +
+         w + "\" height=\"" + h + "\" fill=\"#ffffff\"/>\n";
 }
 
 std::string text(double x, double y, std::string_view content, std::string_view attributes,

@@ -9,7 +9,9 @@
 
 namespace safetymap::rpc {
 
-Vec3 from_proto(const pb::Vec3& v) { return {v.x(), v.y(), v.z()}; }
+Vec3 from_proto(const pb::Vec3& v) {
+  return {v.x(), v.y(), v.z()};
+}
 
 void to_proto(const Vec3& v, pb::Vec3* out) {
   out->set_x(v.x());
@@ -25,55 +27,78 @@ void to_proto(const Stats& s, pb::Stats* out) {
   out->set_max(s.max);
 }
 
-Stats from_proto(const pb::Stats& s) { return {s.min(), s.p05(), s.median(), s.p95(), s.max()}; }
+Stats from_proto(const pb::Stats& s) {
+  return {s.min(), s.p05(), s.median(), s.p95(), s.max()};
+}
 
 ContactType from_proto(pb::ContactType contact) {
   switch (contact) {
     case pb::CONTACT_TYPE_UNSPECIFIED:
-    case pb::CONTACT_TYPE_TRANSIENT: return ContactType::kTransient;
-    case pb::CONTACT_TYPE_QUASI_STATIC: return ContactType::kQuasiStatic;
-    default: throw InvalidInput("contact: unknown value " + std::to_string(contact));
+    case pb::CONTACT_TYPE_TRANSIENT:
+      return ContactType::kTransient;
+    case pb::CONTACT_TYPE_QUASI_STATIC:
+      return ContactType::kQuasiStatic;
+    default:
+      throw InvalidInput("contact: unknown value " + std::to_string(contact));
   }
 }
 
 UpdateMethod from_proto(pb::UpdateMethod method) {
   switch (method) {
     case pb::UPDATE_METHOD_UNSPECIFIED:
-    case pb::UPDATE_METHOD_EXACT: return UpdateMethod::kExact;
-    case pb::UPDATE_METHOD_SCHUR: return UpdateMethod::kSchur;
-    case pb::UPDATE_METHOD_ROTATION_LOCKED: return UpdateMethod::kRotationLocked;
-    case pb::UPDATE_METHOD_POINT_MASS: return UpdateMethod::kPointMass;
-    default: throw InvalidInput("method: unknown value " + std::to_string(method));
+    case pb::UPDATE_METHOD_EXACT:
+      return UpdateMethod::kExact;
+    case pb::UPDATE_METHOD_SCHUR:
+      return UpdateMethod::kSchur;
+    case pb::UPDATE_METHOD_ROTATION_LOCKED:
+      return UpdateMethod::kRotationLocked;
+    case pb::UPDATE_METHOD_POINT_MASS:
+      return UpdateMethod::kPointMass;
+    default:
+      throw InvalidInput("method: unknown value " + std::to_string(method));
   }
 }
 
 pb::UpdateMethod to_proto(UpdateMethod method) {
   switch (method) {
-    case UpdateMethod::kExact: return pb::UPDATE_METHOD_EXACT;
-    case UpdateMethod::kSchur: return pb::UPDATE_METHOD_SCHUR;
-    case UpdateMethod::kRotationLocked: return pb::UPDATE_METHOD_ROTATION_LOCKED;
-    case UpdateMethod::kPointMass: return pb::UPDATE_METHOD_POINT_MASS;
-    case UpdateMethod::kFromScratch: break;
+    case UpdateMethod::kExact:
+      return pb::UPDATE_METHOD_EXACT;
+    case UpdateMethod::kSchur:
+      return pb::UPDATE_METHOD_SCHUR;
+    case UpdateMethod::kRotationLocked:
+      return pb::UPDATE_METHOD_ROTATION_LOCKED;
+    case UpdateMethod::kPointMass:
+      return pb::UPDATE_METHOD_POINT_MASS;
+    case UpdateMethod::kFromScratch:
+      break;
   }
   return pb::UPDATE_METHOD_UNSPECIFIED;
 }
 
 pb::VelocityStatus to_proto(VelocityStatus status) {
   switch (status) {
-    case VelocityStatus::kOptimal: return pb::VELOCITY_STATUS_OPTIMAL;
-    case VelocityStatus::kUnreachable: return pb::VELOCITY_STATUS_UNREACHABLE;
-    case VelocityStatus::kInvalidInput: return pb::VELOCITY_STATUS_INVALID_INPUT;
-    case VelocityStatus::kNumericalFailure: return pb::VELOCITY_STATUS_NUMERICAL_FAILURE;
+    case VelocityStatus::kOptimal:
+      return pb::VELOCITY_STATUS_OPTIMAL;
+    case VelocityStatus::kUnreachable:
+      return pb::VELOCITY_STATUS_UNREACHABLE;
+    case VelocityStatus::kInvalidInput:
+      return pb::VELOCITY_STATUS_INVALID_INPUT;
+    case VelocityStatus::kNumericalFailure:
+      return pb::VELOCITY_STATUS_NUMERICAL_FAILURE;
   }
   return pb::VELOCITY_STATUS_UNSPECIFIED;
 }
 
 VelocityStatus from_proto(pb::VelocityStatus status) {
   switch (status) {
-    case pb::VELOCITY_STATUS_OPTIMAL: return VelocityStatus::kOptimal;
-    case pb::VELOCITY_STATUS_UNREACHABLE: return VelocityStatus::kUnreachable;
-    case pb::VELOCITY_STATUS_NUMERICAL_FAILURE: return VelocityStatus::kNumericalFailure;
-    default: return VelocityStatus::kInvalidInput;
+    case pb::VELOCITY_STATUS_OPTIMAL:
+      return VelocityStatus::kOptimal;
+    case pb::VELOCITY_STATUS_UNREACHABLE:
+      return VelocityStatus::kUnreachable;
+    case pb::VELOCITY_STATUS_NUMERICAL_FAILURE:
+      return VelocityStatus::kNumericalFailure;
+    default:
+      return VelocityStatus::kInvalidInput;
   }
 }
 
@@ -149,8 +174,10 @@ void to_proto(const CuboidRefinement& cell, pb::RefinedRanges* out) {
 
 pb::BuildPhase to_proto(BuildPhase phase) {
   switch (phase) {
-    case BuildPhase::kSampling: return pb::BUILD_PHASE_SAMPLING;
-    case BuildPhase::kRefining: return pb::BUILD_PHASE_REFINING;
+    case BuildPhase::kSampling:
+      return pb::BUILD_PHASE_SAMPLING;
+    case BuildPhase::kRefining:
+      return pb::BUILD_PHASE_REFINING;
   }
   return pb::BUILD_PHASE_UNSPECIFIED;
 }
@@ -191,7 +218,8 @@ std::map<std::string, JointOverride> from_proto(
   std::map<std::string, JointOverride> out;
   for (const pb::JointOverride& o : overrides) {
     if (o.joint().empty()) throw InvalidInput("overrides: a joint override needs a joint name");
-    if (out.count(o.joint())) throw InvalidInput("overrides: joint '" + o.joint() + "' given twice");
+    if (out.count(o.joint()))
+      throw InvalidInput("overrides: joint '" + o.joint() + "' given twice");
     JointOverride& slot = out[o.joint()];
     if (o.has_velocity_limit_radps()) slot.velocity_limit = o.velocity_limit_radps();
     if (o.has_armature_kgm2()) slot.armature = o.armature_kgm2();
@@ -335,7 +363,8 @@ void to_proto(const VelocityResult& v, pb::Velocity* out) {
   out->set_status(to_proto(v.status));
   out->set_velocity_mps(v.velocity_mps);
   out->set_off_axis_mps(v.off_axis_mps);
-  for (Eigen::Index i = 0; i < v.joint_velocity.size(); ++i) out->add_joint_velocity_radps(v.joint_velocity[i]);
+  for (Eigen::Index i = 0; i < v.joint_velocity.size(); ++i)
+    out->add_joint_velocity_radps(v.joint_velocity[i]);
   for (int j : v.saturated()) out->add_saturated_joints(j);
   out->set_iterations(v.iterations);
   out->set_message(v.message);
@@ -346,14 +375,17 @@ VelocityResult from_proto(const pb::Velocity& v) {
   out.status = from_proto(v.status());
   out.velocity_mps = v.velocity_mps();
   out.off_axis_mps = v.off_axis_mps();
-  if (v.joint_velocity_radps_size() > kVelocityMaxDof || v.saturated_joints_size() > kVelocityMaxDof) {
+  if (v.joint_velocity_radps_size() > kVelocityMaxDof ||
+      v.saturated_joints_size() > kVelocityMaxDof) {
     throw InvalidInput("velocity: more joints than this client supports (" +
                        std::to_string(kVelocityMaxDof) + ")");
   }
   out.joint_velocity.resize(v.joint_velocity_radps_size());
-  for (int i = 0; i < v.joint_velocity_radps_size(); ++i) out.joint_velocity[i] = v.joint_velocity_radps(i);
+  for (int i = 0; i < v.joint_velocity_radps_size(); ++i)
+    out.joint_velocity[i] = v.joint_velocity_radps(i);
   out.num_saturated = v.saturated_joints_size();
-  for (int i = 0; i < out.num_saturated; ++i) out.saturated_joints[static_cast<std::size_t>(i)] = v.saturated_joints(i);
+  for (int i = 0; i < out.num_saturated; ++i)
+    out.saturated_joints[static_cast<std::size_t>(i)] = v.saturated_joints(i);
   out.iterations = v.iterations();
   out.message = v.message();
   return out;
@@ -364,7 +396,9 @@ void to_proto(const ReflectedMass& m, pb::ReflectedMass* out) {
   out->set_reachable(m.reachable);
 }
 
-ReflectedMass from_proto(const pb::ReflectedMass& m) { return {m.mass_kg(), m.reachable()}; }
+ReflectedMass from_proto(const pb::ReflectedMass& m) {
+  return {m.mass_kg(), m.reachable()};
+}
 
 namespace {
 
@@ -464,14 +498,16 @@ void to_proto(const SafetyMap& map, std::int64_t first, int count, pb::SampleBlo
   const auto D = static_cast<std::size_t>(map.num_directions());
   out->mutable_cuboid_id()->Add(map.cuboid.begin() + static_cast<std::ptrdiff_t>(k0),
                                 map.cuboid.begin() + static_cast<std::ptrdiff_t>(k0 + n));
-  out->mutable_joint_positions_rad()->Add(map.q.begin() + static_cast<std::ptrdiff_t>(k0 * dof),
-                                          map.q.begin() + static_cast<std::ptrdiff_t>((k0 + n) * dof));
+  out->mutable_joint_positions_rad()->Add(
+      map.q.begin() + static_cast<std::ptrdiff_t>(k0 * dof),
+      map.q.begin() + static_cast<std::ptrdiff_t>((k0 + n) * dof));
   auto* tip = out->mutable_tip_position_m();
   tip->Reserve(static_cast<int>(3 * n));
   for (std::size_t k = k0; k < k0 + n; ++k) {
     for (int j = 0; j < 3; ++j) tip->AddAlreadyReserved(map.X_WE[k].p[j]);
   }
-  const auto range = [&](const std::vector<double>& v, google::protobuf::RepeatedField<double>* to) {
+  const auto range = [&](const std::vector<double>& v,
+                         google::protobuf::RepeatedField<double>* to) {
     to->Add(v.begin() + static_cast<std::ptrdiff_t>(k0 * D),
             v.begin() + static_cast<std::ptrdiff_t>((k0 + n) * D));
   };

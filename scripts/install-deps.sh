@@ -25,6 +25,8 @@ PACKAGES=(
   # sanitizer and fuzz builds in .ci/run: clang 14, its sanitizer and libFuzzer runtimes,
   # llvm-symbolizer (llvm) for readable reports
   clang libclang-rt-14-dev llvm
+  # the format check (ctest format_check: scripts/check-format.sh)
+  clang-format
 )
 
 SUDO=""

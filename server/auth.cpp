@@ -221,8 +221,8 @@ std::string token_id_of(const std::array<std::uint8_t, 32>& digest) {
 }  // namespace
 
 grpc::Status TokenTable::authorize(
-    const std::multimap<grpc::string_ref, grpc::string_ref>& metadata,
-    std::string_view method, CallIdentity* identity) const {
+    const std::multimap<grpc::string_ref, grpc::string_ref>& metadata, std::string_view method,
+    CallIdentity* identity) const {
   if (!enabled()) return grpc::Status::OK;
   const auto [first, last] = metadata.equal_range("authorization");
   if (first == last) {

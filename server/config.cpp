@@ -72,30 +72,52 @@ const std::vector<Option>& options() {
       {"listen", "host:port to listen on (default 127.0.0.1:50051; port 0: any free port)", false,
        SM_STRING(listen)},
       {"db", "SQLite database file (default ./safetymap.db)", false, SM_STRING(db)},
-      {"db-max-bytes", "size limit of the database; writes beyond it get RESOURCE_EXHAUSTED (default 0: none)", false, SM_INT(db_max_bytes, "db-max-bytes", 0, kMaxBytes)},
-      {"port-file", "write the bound port to this file once listening", false, SM_STRING(port_file)},
+      {"db-max-bytes",
+       "size limit of the database; writes beyond it get RESOURCE_EXHAUSTED (default 0: none)",
+       false, SM_INT(db_max_bytes, "db-max-bytes", 0, kMaxBytes)},
+      {"port-file", "write the bound port to this file once listening", false,
+       SM_STRING(port_file)},
       {"threads", "worker threads for blocking calls (default 0: 2 x cores, at least 4)", false,
-       [](ServerConfig& c, const std::string& v) { c.threads = static_cast<int>(parse_int("threads", v, 0, kMaxThreads)); }},
+       [](ServerConfig& c, const std::string& v) {
+         c.threads = static_cast<int>(parse_int("threads", v, 0, kMaxThreads));
+       }},
       {"build-threads", "threads per map build (default 0: every core)", false,
-       [](ServerConfig& c, const std::string& v) { c.build_threads = static_cast<int>(parse_int("build-threads", v, 0, kMaxThreads)); }},
-      {"max-message-bytes", "largest reply message (default 64 MiB; requests: --max-request-bytes)", false, SM_INT(max_message_bytes, "max-message-bytes", 1024, INT32_MAX)},
-      {"max-queue", "blocking calls waiting for a worker before RESOURCE_EXHAUSTED (default 1024)", false, SM_INT(max_queue, "max-queue", 1, kMaxCount)},
-      {"max-batch", "configurations per QueryPoint (default 1000)", false, SM_INT(max_batch, "max-batch", 1, kMaxCount)},
-      {"max-points", "points of interest per request (default 64)", false, SM_INT(max_points, "max-points", 0, 10000)},
-      {"max-regions", "body regions per request (default 64)", false, SM_INT(max_regions, "max-regions", 0, 10000)},
-      {"max-samples", "samples per map (default 2000000)", false, SM_INT(max_samples, "max-samples", 1, 1'000'000'000)},
-      {"max-directions", "directions per map (default 64)", false, SM_INT(max_directions, "max-directions", 1, 10000)},
-      {"max-urdf-bytes", "URDF text size (default 4 MiB)", false, SM_INT(max_urdf_bytes, "max-urdf-bytes", 1, std::int64_t{1} << 30)},
-      {"max-links", "<link> elements per URDF (default 1000)", false, SM_INT(max_links, "max-links", 1, kMaxCount)},
-      {"max-joints", "<joint> elements per URDF (default 1000)", false, SM_INT(max_joints, "max-joints", 0, kMaxCount)},
+       [](ServerConfig& c, const std::string& v) {
+         c.build_threads = static_cast<int>(parse_int("build-threads", v, 0, kMaxThreads));
+       }},
+      {"max-message-bytes", "largest reply message (default 64 MiB; requests: --max-request-bytes)",
+       false, SM_INT(max_message_bytes, "max-message-bytes", 1024, INT32_MAX)},
+      {"max-queue", "blocking calls waiting for a worker before RESOURCE_EXHAUSTED (default 1024)",
+       false, SM_INT(max_queue, "max-queue", 1, kMaxCount)},
+      {"max-batch", "configurations per QueryPoint (default 1000)", false,
+       SM_INT(max_batch, "max-batch", 1, kMaxCount)},
+      {"max-points", "points of interest per request (default 64)", false,
+       SM_INT(max_points, "max-points", 0, 10000)},
+      {"max-regions", "body regions per request (default 64)", false,
+       SM_INT(max_regions, "max-regions", 0, 10000)},
+      {"max-samples", "samples per map (default 2000000)", false,
+       SM_INT(max_samples, "max-samples", 1, 1'000'000'000)},
+      {"max-directions", "directions per map (default 64)", false,
+       SM_INT(max_directions, "max-directions", 1, 10000)},
+      {"max-urdf-bytes", "URDF text size (default 4 MiB)", false,
+       SM_INT(max_urdf_bytes, "max-urdf-bytes", 1, std::int64_t{1} << 30)},
+      {"max-links", "<link> elements per URDF (default 1000)", false,
+       SM_INT(max_links, "max-links", 1, kMaxCount)},
+      {"max-joints", "<joint> elements per URDF (default 1000)", false,
+       SM_INT(max_joints, "max-joints", 0, kMaxCount)},
       {"max-xml-depth", "URDF element nesting, checked before parsing (default 64)", false,
        SM_INT(max_xml_depth, "max-xml-depth", 2, 10000)},
-      {"max-name-bytes", "bytes of every string field of a request but the URDF (default 256)", false,
-       SM_INT(max_name_bytes, "max-name-bytes", 1, 65536)},
-      {"map-cache-bytes", "in-memory map cache (default 1 GiB)", false, SM_INT(map_cache_bytes, "map-cache-bytes", 0, kMaxBytes)},
-      {"shutdown-grace", "seconds in-flight calls may take to finish on SIGTERM (default 10)", false,
-       [](ServerConfig& c, const std::string& v) { c.shutdown_grace_s = parse_seconds("shutdown-grace", v, kMaxShutdownGraceS); }},
-      {"tls-cert", "PEM server certificate chain (TLS when given with --tls-key)", false, SM_STRING(tls_cert)},
+      {"max-name-bytes", "bytes of every string field of a request but the URDF (default 256)",
+       false, SM_INT(max_name_bytes, "max-name-bytes", 1, 65536)},
+      {"map-cache-bytes", "in-memory map cache (default 1 GiB)", false,
+       SM_INT(map_cache_bytes, "map-cache-bytes", 0, kMaxBytes)},
+      {"shutdown-grace", "seconds in-flight calls may take to finish on SIGTERM (default 10)",
+       false,
+       [](ServerConfig& c, const std::string& v) {
+         c.shutdown_grace_s = parse_seconds("shutdown-grace", v, kMaxShutdownGraceS);
+       }},
+      {"tls-cert", "PEM server certificate chain (TLS when given with --tls-key)", false,
+       SM_STRING(tls_cert)},
       {"tls-key", "PEM server private key", false, SM_STRING(tls_key)},
       {"tls-client-ca", "PEM CA bundle; clients must present a certificate it signed (mTLS)", false,
        SM_STRING(tls_client_ca)},
@@ -218,9 +240,10 @@ void check_metrics_listen(const ServerConfig& config) {
     throw ConfigError("metrics-listen: '" + config.metrics_listen + "': " + e.what());
   }
   if (!config.metrics_allow_remote && !is_loopback_host(address.host)) {
-    throw ConfigError("metrics-listen: '" + config.metrics_listen +
-                      "' is not a loopback address (127.0.0.0/8, ::1, localhost); the metrics "
-                      "endpoint has no authentication, add --metrics-allow-remote to serve it there");
+    throw ConfigError(
+        "metrics-listen: '" + config.metrics_listen +
+        "' is not a loopback address (127.0.0.0/8, ::1, localhost); the metrics "
+        "endpoint has no authentication, add --metrics-allow-remote to serve it there");
   }
 }
 

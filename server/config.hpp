@@ -11,34 +11,34 @@ namespace safetymap::server {
 
 struct ServerConfig {
   std::string listen = "127.0.0.1:50051";  // host:port; port 0 picks a free port
-  std::string db = "safetymap.db";          // SQLite file (":memory:" for a throwaway store)
-  std::int64_t db_max_bytes = 0;            // size limit of the database file; 0: none
-  std::string port_file;                    // when set: the bound port is written here
-  int threads = 0;                          // worker pool for blocking calls; 0: 2 x cores (>= 4)
-  int build_threads = 0;                    // threads per map build; 0: every core
+  std::string db = "safetymap.db";         // SQLite file (":memory:" for a throwaway store)
+  std::int64_t db_max_bytes = 0;           // size limit of the database file; 0: none
+  std::string port_file;                   // when set: the bound port is written here
+  int threads = 0;                         // worker pool for blocking calls; 0: 2 x cores (>= 4)
+  int build_threads = 0;                   // threads per map build; 0: every core
   std::int64_t max_message_bytes = 64 << 20;
-  std::int64_t max_queue = 1024;            // blocking calls waiting for a worker
-  std::int64_t max_batch = 1000;            // configurations per QueryPoint
-  std::int64_t max_points = 64;             // points of interest per request
-  std::int64_t max_regions = 64;            // body regions per request
-  std::int64_t max_samples = 2'000'000;     // samples per map
-  std::int64_t max_directions = 64;         // directions per map
+  std::int64_t max_queue = 1024;         // blocking calls waiting for a worker
+  std::int64_t max_batch = 1000;         // configurations per QueryPoint
+  std::int64_t max_points = 64;          // points of interest per request
+  std::int64_t max_regions = 64;         // body regions per request
+  std::int64_t max_samples = 2'000'000;  // samples per map
+  std::int64_t max_directions = 64;      // directions per map
   std::int64_t max_urdf_bytes = 4 << 20;
-  std::int64_t max_links = 1000;            // <link> elements per URDF
-  std::int64_t max_joints = 1000;           // <joint> elements per URDF
-  std::int64_t max_xml_depth = 64;          // URDF element nesting
-  std::int64_t max_name_bytes = 256;        // every string field of a request but the URDF
+  std::int64_t max_links = 1000;      // <link> elements per URDF
+  std::int64_t max_joints = 1000;     // <joint> elements per URDF
+  std::int64_t max_xml_depth = 64;    // URDF element nesting
+  std::int64_t max_name_bytes = 256;  // every string field of a request but the URDF
   std::int64_t map_cache_bytes = std::int64_t{1} << 30;
-  double shutdown_grace_s = 10.0;           // in-flight calls may finish within this time
+  double shutdown_grace_s = 10.0;                // in-flight calls may finish within this time
   std::string tls_cert, tls_key, tls_client_ca;  // PEM files; client CA turns on mutual TLS
-  std::string tokens_file;                  // "role token" lines; see server/auth.hpp
+  std::string tokens_file;                       // "role token" lines; see server/auth.hpp
   std::string log_level = "info";
-  std::string log_format = "text";          // text or json
-  bool reflection = false;                  // gRPC server reflection
-  bool shipped_robots = true;               // register robots/ when the database is new
-  bool testing_fault_injection = false;     // TESTING ONLY: honour kKillAfterWritesVariable
-  std::string metrics_listen;               // Prometheus endpoint host:port; empty: none
-  bool metrics_allow_remote = false;        // let metrics_listen name a non-loopback host
+  std::string log_format = "text";       // text or json
+  bool reflection = false;               // gRPC server reflection
+  bool shipped_robots = true;            // register robots/ when the database is new
+  bool testing_fault_injection = false;  // TESTING ONLY: honour kKillAfterWritesVariable
+  std::string metrics_listen;            // Prometheus endpoint host:port; empty: none
+  bool metrics_allow_remote = false;     // let metrics_listen name a non-loopback host
   // Resource bounds (docs/reliability.md, "Memory and fairness").
   std::int64_t max_memory = std::int64_t{4} << 30;  // map cache + every call's reservations
   std::int64_t max_caller_memory = 0;               // one caller's share of the calls'; 0: half

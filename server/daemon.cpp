@@ -52,7 +52,8 @@ std::shared_ptr<grpc::ServerCredentials> credentials(const ServerConfig& config)
                                    : GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY);
   options.pem_key_cert_pairs.push_back(
       {read_file(config.tls_key, "--tls-key"), read_file(config.tls_cert, "--tls-cert")});
-  if (!config.tls_client_ca.empty()) options.pem_root_certs = read_file(config.tls_client_ca, "--tls-client-ca");
+  if (!config.tls_client_ca.empty())
+    options.pem_root_certs = read_file(config.tls_client_ca, "--tls-client-ca");
   return grpc::SslServerCredentials(options);
 }
 
@@ -109,7 +110,9 @@ engine::ServiceLimits service_limits(const ServerConfig& config) {
   limits.map.max_directions = static_cast<int>(config.max_directions);
   limits.max_urdf_bytes = static_cast<std::size_t>(config.max_urdf_bytes);
   limits.max_name_bytes = static_cast<std::size_t>(config.max_name_bytes);
-  const auto as_int = [](std::int64_t v) { return static_cast<int>(std::min<std::int64_t>(v, INT32_MAX)); };
+  const auto as_int = [](std::int64_t v) {
+    return static_cast<int>(std::min<std::int64_t>(v, INT32_MAX));
+  };
   limits.model.max_links = as_int(config.max_links);
   limits.model.max_joints = as_int(config.max_joints);
   limits.model.max_xml_depth = as_int(config.max_xml_depth);
@@ -204,7 +207,8 @@ std::unique_ptr<grpc::Server> start_grpc_server(const ServerConfig& config, Serv
     // gRPC checks the receive limit on the decompressed message, before it is parsed.
     builder.SetMaxReceiveMessageSize(
         static_cast<int>(std::min<std::int64_t>(config.request_limit(), INT32_MAX)));
-    builder.SetMaxSendMessageSize(static_cast<int>(std::min<std::int64_t>(config.max_message_bytes, INT32_MAX)));
+    builder.SetMaxSendMessageSize(
+        static_cast<int>(std::min<std::int64_t>(config.max_message_bytes, INT32_MAX)));
     // A connection that takes nothing (not even pings) is closed after the stalled-reply time.
     const int stalled_ms = static_cast<int>(std::min(config.stalled_reply_s * 1000, 2e9));
     builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, std::max(stalled_ms, 1000));
@@ -250,17 +254,22 @@ void log_listening(const ServerConfig& config, const ServerState& state, int por
   if (state.tokens.enabled()) {
     log_event(spdlog::level::info, "auth",
               {LogField::text("mode", "token"),
-               LogField::integer("admin_tokens", static_cast<long long>(state.tokens.count(Role::kAdmin))),
-               LogField::integer("reader_tokens", static_cast<long long>(state.tokens.count(Role::kReader)))});
+               LogField::integer("admin_tokens",
+                                 static_cast<long long>(state.tokens.count(Role::kAdmin))),
+               LogField::integer("reader_tokens",
+                                 static_cast<long long>(state.tokens.count(Role::kReader)))});
     if (config.tls_cert.empty()) {
       log_event(spdlog::level::warn, "auth_without_tls",
-                {LogField::text("note", "bearer tokens cross the network in plaintext; use --tls-cert and --tls-key")});
+                {LogField::text(
+                    "note",
+                    "bearer tokens cross the network in plaintext; use --tls-cert and --tls-key")});
     }
   } else {
     log_event(spdlog::level::warn, "auth",
               {LogField::text("mode", "off"),
-               LogField::text("note", std::string("no tokens configured (--tokens-file, ") + kAdminTokensEnv + ", " +
-                                          kReaderTokensEnv + "); every caller may register, delete and build")});
+               LogField::text("note", std::string("no tokens configured (--tokens-file, ") +
+                                          kAdminTokensEnv + ", " + kReaderTokensEnv +
+                                          "); every caller may register, delete and build")});
   }
 }
 
@@ -290,7 +299,8 @@ bool open_backend(const ServerConfig& config, Backend& backend) {
       std::string names;
       for (const std::string& name : engine.register_shipped_robots())
         names += (names.empty() ? "" : ",") + name;
-      log_event(spdlog::level::info, "registered_shipped_robots", {LogField::text("robots", names)});
+      log_event(spdlog::level::info, "registered_shipped_robots",
+                {LogField::text("robots", names)});
     }
     for (const engine::Service::NameIssue& issue : engine.stored_name_issues()) {
       log_event(
@@ -385,7 +395,8 @@ void drain_and_stop(const ServerConfig& config, ServerState& state, grpc::Server
   // Calls that arrive from now on are refused (UNAVAILABLE); those in flight get the grace
   // period. Then Shutdown cancels what is left (a call racing with it may see CANCELLED) and
   // closes every connection at once (clients would otherwise keep idle ones open for seconds).
-  const auto grace_end = begin + std::chrono::milliseconds(static_cast<std::int64_t>(config.shutdown_grace_s * 1000));
+  const auto grace_end =
+      begin + std::chrono::milliseconds(static_cast<std::int64_t>(config.shutdown_grace_s * 1000));
   while (state.calls_in_flight > 0 && std::chrono::steady_clock::now() < grace_end) {
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
@@ -439,7 +450,9 @@ int run_daemon(const ServerConfig& config) {
   state.handlers = nullptr;
   backend.close();
   log_event(spdlog::level::info, "stopped",
-            {LogField::number("shutdown_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count())});
+            {LogField::number(
+                "shutdown_s",
+                std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count())});
   return 0;
 }
 

@@ -24,9 +24,12 @@ bool exempt(const FieldDescriptor* field) {
 bool checked_scalar(const FieldDescriptor* field) {
   switch (field->cpp_type()) {
     case FieldDescriptor::CPPTYPE_DOUBLE:
-    case FieldDescriptor::CPPTYPE_FLOAT: return true;
-    case FieldDescriptor::CPPTYPE_STRING: return !exempt(field);
-    default: return false;
+    case FieldDescriptor::CPPTYPE_FLOAT:
+      return true;
+    case FieldDescriptor::CPPTYPE_STRING:
+      return !exempt(field);
+    default:
+      return false;
   }
 }
 
@@ -48,7 +51,8 @@ struct FieldCheck::PathStep {
   int index;  // -1 for a singular field
 };
 
-FieldCheck::FieldCheck(std::size_t max_name_bytes, const std::vector<const google::protobuf::FileDescriptor*>& roots)
+FieldCheck::FieldCheck(std::size_t max_name_bytes,
+                       const std::vector<const google::protobuf::FileDescriptor*>& roots)
     : max_name_bytes_(max_name_bytes) {
   for (const google::protobuf::FileDescriptor* file : roots) {
     for (int i = 0; i < file->message_type_count(); ++i) build(file->message_type(i), plans_);
@@ -58,7 +62,8 @@ FieldCheck::FieldCheck(std::size_t max_name_bytes, const std::vector<const googl
 FieldCheck::~FieldCheck() = default;
 
 // Plans `type` and every type reachable from it (cycles allowed) into `plans`.
-void FieldCheck::build(const Descriptor* type, std::unordered_map<const Descriptor*, std::unique_ptr<Plan>>& plans) {
+void FieldCheck::build(const Descriptor* type,
+                       std::unordered_map<const Descriptor*, std::unique_ptr<Plan>>& plans) {
   if (plans.count(type)) return;
   std::vector<const Descriptor*> added, pending = {type};
   while (!pending.empty()) {
@@ -68,7 +73,8 @@ void FieldCheck::build(const Descriptor* type, std::unordered_map<const Descript
     added.push_back(d);
     for (int i = 0; i < d->nested_type_count(); ++i) pending.push_back(d->nested_type(i));
     for (int i = 0; i < d->field_count(); ++i) {
-      if (d->field(i)->cpp_type() == FieldDescriptor::CPPTYPE_MESSAGE) pending.push_back(d->field(i)->message_type());
+      if (d->field(i)->cpp_type() == FieldDescriptor::CPPTYPE_MESSAGE)
+        pending.push_back(d->field(i)->message_type());
     }
   }
   // Which of the new types hold a checked field, directly or through message fields: iterate
@@ -100,7 +106,9 @@ void FieldCheck::build(const Descriptor* type, std::unordered_map<const Descript
     }
     // Field-number order, as Reflection::ListFields gives: the first bad field is reported.
     std::sort(plan.entries.begin(), plan.entries.end(),
-              [](const Plan::Entry& a, const Plan::Entry& b) { return a.field->number() < b.field->number(); });
+              [](const Plan::Entry& a, const Plan::Entry& b) {
+                return a.field->number() < b.field->number();
+              });
   }
 }
 
@@ -156,16 +164,18 @@ void FieldCheck::walk(const Message& m, const Plan& plan, std::vector<PathStep>&
           } else {
             v = repeated ? r->GetRepeatedFloat(m, f, i) : r->GetFloat(m, f);
           }
-          if (!std::isfinite(v)) throw InvalidInput(name(f, index) + " = " + format_number(v) + " must be finite");
+          if (!std::isfinite(v))
+            throw InvalidInput(name(f, index) + " = " + format_number(v) + " must be finite");
           break;
         }
         case FieldDescriptor::CPPTYPE_STRING: {
           std::string scratch;
-          const std::string& v =
-              repeated ? r->GetRepeatedStringReference(m, f, i, &scratch) : r->GetStringReference(m, f, &scratch);
+          const std::string& v = repeated ? r->GetRepeatedStringReference(m, f, i, &scratch)
+                                          : r->GetStringReference(m, f, &scratch);
           if (v.size() > max_name_bytes_) {
-            throw LimitExceeded(name(f, index) + ": " + std::to_string(v.size()) + " bytes, more than the limit " +
-                                std::to_string(max_name_bytes_) + " (--max-name-bytes)");
+            throw LimitExceeded(name(f, index) + ": " + std::to_string(v.size()) +
+                                " bytes, more than the limit " + std::to_string(max_name_bytes_) +
+                                " (--max-name-bytes)");
           }
           break;
         }
@@ -174,7 +184,8 @@ void FieldCheck::walk(const Message& m, const Plan& plan, std::vector<PathStep>&
           walk(repeated ? r->GetRepeatedMessage(m, f, i) : r->GetMessage(m, f), *e.child, path);
           path.pop_back();
           break;
-        default: break;
+        default:
+          break;
       }
     }
   }

@@ -20,7 +20,8 @@ namespace safetymap::server {
 class FieldCheck {
  public:
   /// Plans every message type reachable from `roots`' files; other types are planned on use.
-  FieldCheck(std::size_t max_name_bytes, const std::vector<const google::protobuf::FileDescriptor*>& roots);
+  FieldCheck(std::size_t max_name_bytes,
+             const std::vector<const google::protobuf::FileDescriptor*>& roots);
   ~FieldCheck();
   FieldCheck(const FieldCheck&) = delete;
   FieldCheck& operator=(const FieldCheck&) = delete;
@@ -36,12 +37,15 @@ class FieldCheck {
   struct Plan;
   struct PathStep;
   const Plan& plan_for(const google::protobuf::Descriptor* type) const;
-  static void build(const google::protobuf::Descriptor* type,
-                    std::unordered_map<const google::protobuf::Descriptor*, std::unique_ptr<Plan>>& plans);
-  void walk(const google::protobuf::Message& message, const Plan& plan, std::vector<PathStep>& path) const;
+  static void build(
+      const google::protobuf::Descriptor* type,
+      std::unordered_map<const google::protobuf::Descriptor*, std::unique_ptr<Plan>>& plans);
+  void walk(const google::protobuf::Message& message, const Plan& plan,
+            std::vector<PathStep>& path) const;
 
   std::size_t max_name_bytes_;
-  std::unordered_map<const google::protobuf::Descriptor*, std::unique_ptr<Plan>> plans_;  // read-only after construction
+  std::unordered_map<const google::protobuf::Descriptor*, std::unique_ptr<Plan>>
+      plans_;  // read-only after construction
 };
 
 }  // namespace safetymap::server

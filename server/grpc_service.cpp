@@ -114,9 +114,10 @@ class CallLog {
     // batched (server/logging.hpp).
     log_event(fault ? spdlog::level::err : spdlog::level::info, "call",
               {LogField::text("method", method_), LogField::text("peer", peer_),
-               LogField::text("status", rpc::status_code_name(code)), LogField::number("latency_ms", ms),
-               LogField::text("request_id", request_id_), LogField::text("role", identity_.role),
-               LogField::text("token", identity_.token_id), LogField::text("message", status.error_message())},
+               LogField::text("status", rpc::status_code_name(code)),
+               LogField::number("latency_ms", ms), LogField::text("request_id", request_id_),
+               LogField::text("role", identity_.role), LogField::text("token", identity_.token_id),
+               LogField::text("message", status.error_message())},
               status.ok() ? LogWrite::kBatched : LogWrite::kNow);
   }
 
@@ -135,8 +136,9 @@ class CallLog {
 // Why a call stopped early: shutdown, its deadline, or the client.
 grpc::Status cancelled_status(const ServerState& state, grpc::CallbackServerContext* context) {
   if (state.shutting_down) {
-    return {grpc::StatusCode::UNAVAILABLE,
-            "safetymapd is shutting down; the call was cancelled (a map build stores nothing); retry"};
+    return {
+        grpc::StatusCode::UNAVAILABLE,
+        "safetymapd is shutting down; the call was cancelled (a map build stores nothing); retry"};
   }
   if (context->deadline() <= std::chrono::system_clock::now()) {
     return {grpc::StatusCode::DEADLINE_EXCEEDED, "deadline exceeded; the call was cancelled"};
@@ -362,7 +364,8 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
             last_phase_ = phase;
             last_fraction_ = fraction;
             state_.metrics.builds().progress(tracked, fraction);  // of the current phase
-            pending_progress_ = Progress{phase, fraction, std::chrono::duration<double>(Clock::now() - start).count()};
+            pending_progress_ = Progress{
+                phase, fraction, std::chrono::duration<double>(Clock::now() - start).count()};
           };
           handlers.build_map(
               *request_,
@@ -549,7 +552,8 @@ constexpr int kInlineBatch = 8;  // QueryPoint batches up to this size run inlin
 class QueryPointArenas::Holder final
     : public grpc::MessageHolder<pb::QueryPointRequest, pb::QueryPointResponse> {
  public:
-  explicit Holder(QueryPointArenas& owner) : owner_(owner), arena_(options(first_block_, sizeof(first_block_))) {}
+  explicit Holder(QueryPointArenas& owner)
+      : owner_(owner), arena_(options(first_block_, sizeof(first_block_))) {}
 
   void create_messages() {
     set_request(google::protobuf::Arena::CreateMessage<pb::QueryPointRequest>(&arena_));
@@ -575,7 +579,8 @@ QueryPointArenas::~QueryPointArenas() {
   for (Holder* holder : spare_) delete holder;
 }
 
-grpc::MessageHolder<pb::QueryPointRequest, pb::QueryPointResponse>* QueryPointArenas::AllocateMessages() {
+grpc::MessageHolder<pb::QueryPointRequest, pb::QueryPointResponse>*
+QueryPointArenas::AllocateMessages() {
   Holder* holder = nullptr;
   {
     std::lock_guard lock(mutex_);

@@ -104,7 +104,9 @@ class QueryPointArenas final
 
 class GrpcService final : public ::safetymap::v1::SafetyMap::CallbackService {
  public:
-  explicit GrpcService(ServerState& state) : state_(state) { SetMessageAllocatorFor_QueryPoint(&query_arenas_); }
+  explicit GrpcService(ServerState& state) : state_(state) {
+    SetMessageAllocatorFor_QueryPoint(&query_arenas_);
+  }
 
   grpc::ServerUnaryReactor* RegisterRobot(grpc::CallbackServerContext* context,
                                           const pb::RegisterRobotRequest* request,

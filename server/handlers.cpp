@@ -40,8 +40,8 @@ std::vector<int> select_indices(const google::protobuf::RepeatedField<std::int32
   std::vector<int> first_at(static_cast<std::size_t>(available), -1);
   for (std::size_t i = 0; i < out.size(); ++i) {
     if (out[i] < 0 || out[i] >= available) {
-      throw InvalidInput(std::string(what) + "[" + std::to_string(i) + "] = " +
-                         std::to_string(out[i]) + " does not exist; the map has " +
+      throw InvalidInput(std::string(what) + "[" + std::to_string(i) +
+                         "] = " + std::to_string(out[i]) + " does not exist; the map has " +
                          std::to_string(available) + " " + what);
     }
     int& first = first_at[static_cast<std::size_t>(out[i])];
@@ -89,7 +89,9 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
 }
 
 // A direction or axis of a request, by its proto field name.
-void check_direction(const pb::Vec3& v, const char* field) { unit_direction(from_proto(v), field); }
+void check_direction(const pb::Vec3& v, const char* field) {
+  unit_direction(from_proto(v), field);
+}
 
 }  // namespace
 
@@ -123,7 +125,9 @@ void Handlers::check_series(std::int64_t series_limit, std::int64_t samples) con
   }
 }
 
-void Handlers::check_request(const google::protobuf::Message& request) const { field_check_.check(request); }
+void Handlers::check_request(const google::protobuf::Message& request) const {
+  field_check_.check(request);
+}
 
 void Handlers::reply_too_large(std::size_t bytes, const std::string& what) const {
   throw LimitExceeded("reply: " + what + " take up to " + std::to_string(bytes) +
@@ -135,9 +139,10 @@ void Handlers::reply_too_large(std::size_t bytes, const std::string& what) const
 void Handlers::check_reply(const google::protobuf::Message& reply) const {
   const std::size_t bytes = reply.ByteSizeLong();
   if (bytes > limits_.max_message_bytes) {
-    throw LimitExceeded("reply: " + std::to_string(bytes) + " bytes, more than the limit " +
-                        std::to_string(limits_.max_message_bytes) +
-                        " (--max-message-bytes); ask for fewer cuboids, directions, points or configurations");
+    throw LimitExceeded(
+        "reply: " + std::to_string(bytes) + " bytes, more than the limit " +
+        std::to_string(limits_.max_message_bytes) +
+        " (--max-message-bytes); ask for fewer cuboids, directions, points or configurations");
   }
 }
 
@@ -211,7 +216,8 @@ void Handlers::build_map(const pb::BuildMapRequest& request,
                          Admission::Ticket& ticket) {
   const auto start = std::chrono::steady_clock::now();
   check_request(request);
-  if (request.threads() < 0) throw InvalidInput("threads = " + std::to_string(request.threads()) + " must be >= 0");
+  if (request.threads() < 0)
+    throw InvalidInput("threads = " + std::to_string(request.threads()) + " must be >= 0");
   const engine::Robot robot = service_.robot(required_robot(request.robot()));
   const MapParams params = from_proto(request.params());
   const BuildRefinement refine = rpc::refinement_from_proto(request.params());
@@ -224,7 +230,8 @@ void Handlers::build_map(const pb::BuildMapRequest& request,
       [&] { return "BuildMap (" + std::to_string(params.samples) + " samples)"; });
   BuildControl control;
   const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  control.threads = request.threads() > 0 ? std::min(request.threads(), cores) : limits_.build_threads;
+  control.threads =
+      request.threads() > 0 ? std::min(request.threads(), cores) : limits_.build_threads;
   control.progress = progress;
   control.cancel = &cancel;
   check_cancel(cancel);
@@ -236,7 +243,8 @@ void Handlers::build_map(const pb::BuildMapRequest& request,
 
 engine::MapHandle Handlers::select_map(const pb::MapSelector& selector) {
   switch (selector.selector_case()) {
-    case pb::MapSelector::kMapId: return service_.get_map(selector.map_id());
+    case pb::MapSelector::kMapId:
+      return service_.get_map(selector.map_id());
     case pb::MapSelector::kLookup: {
       const engine::Robot robot = service_.robot(required_robot(selector.lookup().robot()));
       const MapParams params = from_proto(selector.lookup().params());
@@ -244,7 +252,8 @@ engine::MapHandle Handlers::select_map(const pb::MapSelector& selector) {
       check_map_limits(params);
       return service_.require_map(robot.record.id, params, refine);
     }
-    case pb::MapSelector::SELECTOR_NOT_SET: break;
+    case pb::MapSelector::SELECTOR_NOT_SET:
+      break;
   }
   throw InvalidInput("map: give a map_id or a lookup (robot and parameters)");
 }
@@ -267,11 +276,12 @@ Handlers::SampleExport Handlers::open_sample_export(const pb::ExportSamplesReque
     header.add_columns(std::move(column));
   }
   // A block's arrays (and as much again for the message being serialized), twice.
-  const std::size_t per_sample = sizeof(std::int32_t) +
-                                 sizeof(double) * static_cast<std::size_t>(
-                                                      map.dof + 3 + 3 * map.num_directions());
+  const std::size_t per_sample =
+      sizeof(std::int32_t) +
+      sizeof(double) * static_cast<std::size_t>(map.dof + 3 + 3 * map.num_directions());
   // A block must fit in one message: the default shrinks to fit, an explicit size is refused.
-  const std::size_t fitting = std::max<std::size_t>(limits_.max_message_bytes / (per_sample + 16), 1);
+  const std::size_t fitting =
+      std::max<std::size_t>(limits_.max_message_bytes / (per_sample + 16), 1);
   if (static_cast<std::size_t>(out.samples_per_block) > fitting) {
     if (per_block) {
       throw InvalidInput("samples_per_block = " + std::to_string(per_block) + " makes blocks of " +
@@ -294,7 +304,8 @@ Handlers::SampleExport Handlers::open_sample_export(const pb::ExportSamplesReque
 void Handlers::get_map(const pb::GetMapRequest& request, pb::GetMapResponse& response,
                        const std::atomic<bool>& cancel, Admission::Ticket& ticket) {
   check_request(request);
-  check_count(static_cast<std::size_t>(request.regions_size()), limits_.max_regions, "regions", "--max-regions");
+  check_count(static_cast<std::size_t>(request.regions_size()), limits_.max_regions, "regions",
+              "--max-regions");
   const IsoOptions iso = iso_options(request.regions(), request.contact());
   const engine::MapHandle handle = select_map(request.map());
   const SafetyMap& map = *handle.map;
@@ -345,16 +356,20 @@ void Handlers::get_map(const pb::GetMapRequest& request, pb::GetMapResponse& res
 void Handlers::list_maps(const pb::ListMapsRequest& request, pb::ListMapsResponse& response) {
   check_request(request);
   std::optional<std::int64_t> robot_id;
-  if (!request.robot().empty()) robot_id = service_.robot(required_robot(request.robot())).record.id;
-  for (const storage::MapRecord& m : service_.list_maps(robot_id)) to_proto(m, nullptr, response.add_maps());
+  if (!request.robot().empty())
+    robot_id = service_.robot(required_robot(request.robot())).record.id;
+  for (const storage::MapRecord& m : service_.list_maps(robot_id))
+    to_proto(m, nullptr, response.add_maps());
 }
 
 void Handlers::update_payload(const pb::UpdatePayloadRequest& request,
                               pb::UpdatePayloadResponse& response, const std::atomic<bool>& cancel,
                               Admission::Ticket& ticket) {
   check_request(request);
-  check_count(static_cast<std::size_t>(request.points_size()), limits_.max_points, "points", "--max-points");
-  check_count(static_cast<std::size_t>(request.regions_size()), limits_.max_regions, "regions", "--max-regions");
+  check_count(static_cast<std::size_t>(request.points_size()), limits_.max_points, "points",
+              "--max-points");
+  check_count(static_cast<std::size_t>(request.regions_size()), limits_.max_regions, "regions",
+              "--max-regions");
   if (!request.has_payload()) throw InvalidInput("payload: required");
   Payload payload = from_proto(request.payload());
   payload.points = from_proto(request.points());
@@ -415,9 +430,12 @@ void Handlers::query_point(const pb::QueryPointRequest& request, pb::QueryPointR
   check_count(static_cast<std::size_t>(request.configurations_size()), limits_.max_batch,
               "configurations", "--max-batch");
   check_request(request);
-  check_count(static_cast<std::size_t>(request.points_size()), limits_.max_points, "points", "--max-points");
-  check_count(static_cast<std::size_t>(request.regions_size()), limits_.max_regions, "regions", "--max-regions");
-  if (request.configurations_size() == 0) throw InvalidInput("configurations: at least one is needed");
+  check_count(static_cast<std::size_t>(request.points_size()), limits_.max_points, "points",
+              "--max-points");
+  check_count(static_cast<std::size_t>(request.regions_size()), limits_.max_regions, "regions",
+              "--max-regions");
+  if (request.configurations_size() == 0)
+    throw InvalidInput("configurations: at least one is needed");
   if (!request.has_direction()) throw InvalidInput("direction: required (the motion direction u)");
   check_direction(request.direction(), "direction");
   if (request.has_axis()) check_direction(request.axis(), "axis");

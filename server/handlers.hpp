@@ -20,13 +20,13 @@ namespace pb = ::safetymap::v1;
 /// Per-request limits enforced here (map and URDF limits live in engine::ServiceLimits).
 /// Over a limit: LimitExceeded (RESOURCE_EXHAUSTED) naming the limit and its flag.
 struct RequestLimits {
-  std::size_t max_batch = 1000;     // configurations per QueryPoint (--max-batch)
-  std::size_t max_points = 64;      // points of interest per request (--max-points)
-  std::size_t max_regions = 64;     // body regions per request (--max-regions)
-  std::size_t max_name_bytes = 256; // every string field but the URDF (--max-name-bytes)
+  std::size_t max_batch = 1000;              // configurations per QueryPoint (--max-batch)
+  std::size_t max_points = 64;               // points of interest per request (--max-points)
+  std::size_t max_regions = 64;              // body regions per request (--max-regions)
+  std::size_t max_name_bytes = 256;          // every string field but the URDF (--max-name-bytes)
   std::size_t max_message_bytes = 64 << 20;  // a reply (--max-message-bytes)
-  int build_threads = 0;            // threads per map build; 0: every core (--build-threads)
-  int payload_threads = 0;          // threads per UpdatePayload; 0: every core
+  int build_threads = 0;    // threads per map build; 0: every core (--build-threads)
+  int payload_threads = 0;  // threads per UpdatePayload; 0: every core
   std::int64_t max_series_limit = 2'000'000;  // largest series_limit a request may ask for
 };
 
@@ -63,8 +63,8 @@ class Handlers {
     engine::MapHandle handle;
     int samples_per_block = 0;
   };
-  SampleExport open_sample_export(const pb::ExportSamplesRequest& request,
-                                  pb::SampleHeader& header, Admission::Ticket& ticket);
+  SampleExport open_sample_export(const pb::ExportSamplesRequest& request, pb::SampleHeader& header,
+                                  Admission::Ticket& ticket);
   static constexpr int kDefaultSamplesPerBlock = 4096;
   static constexpr int kMaxSamplesPerBlock = 65536;
 

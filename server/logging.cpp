@@ -7,8 +7,8 @@
 #include <charconv>
 #include <chrono>
 #include <cmath>
-#include <csignal>
 #include <condition_variable>
+#include <csignal>
 #include <cstdio>
 #include <mutex>
 #include <stdexcept>
@@ -155,7 +155,8 @@ LogField LogField::number(std::string key, double value) {
   if (!std::isfinite(value)) return {std::move(key), std::to_string(value), true};
   char buffer[32];
   // As printf's %.6g, without its locale and format parsing (one per call line).
-  const auto end = std::to_chars(buffer, buffer + sizeof(buffer), value, std::chars_format::general, 6).ptr;
+  const auto end =
+      std::to_chars(buffer, buffer + sizeof(buffer), value, std::chars_format::general, 6).ptr;
   return {std::move(key), std::string(buffer, end), false};
 }
 
@@ -190,7 +191,8 @@ void log_event(spdlog::level::level_enum level, std::string_view event,
     }
   }
   if (write == LogWrite::kBatched && g_sink) {
-    g_sink->log_batched(spdlog::details::log_msg(spdlog::default_logger_raw()->name(), level, line));
+    g_sink->log_batched(
+        spdlog::details::log_msg(spdlog::default_logger_raw()->name(), level, line));
   } else {
     spdlog::log(level, "{}", line);
   }

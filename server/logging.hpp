@@ -20,7 +20,9 @@ struct LogField {
   std::string value;
   bool quoted = true;
 
-  static LogField text(std::string key, std::string value) { return {std::move(key), std::move(value), true}; }
+  static LogField text(std::string key, std::string value) {
+    return {std::move(key), std::move(value), true};
+  }
   static LogField number(std::string key, double value);
   static LogField integer(std::string key, long long value);
 };

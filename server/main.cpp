@@ -5,9 +5,9 @@
 #include "core/common/cpu.hpp"
 #include "core/common/version.hpp"
 
+#include "rpc/grpc_runtime.hpp"
 #include "server/config.hpp"
 #include "server/daemon.hpp"
-#include "rpc/grpc_runtime.hpp"
 #include "server/logging.hpp"
 
 int main(int argc, char** argv) {
@@ -31,7 +31,8 @@ int main(int argc, char** argv) {
       std::cout << config_usage() << "  --version\n      print the version and exit\n";
       return 0;
     }
-    setup_logging(config.log_level, config.log_format == "json" ? LogFormat::kJson : LogFormat::kText);
+    setup_logging(config.log_level,
+                  config.log_format == "json" ? LogFormat::kJson : LogFormat::kText);
   } catch (const std::exception& e) {
     std::cerr << "safetymapd: " << e.what() << "\n";
     return 2;

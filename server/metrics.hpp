@@ -77,7 +77,7 @@ struct ScrapeInputs {
     std::size_t running, queued;
   };
   std::vector<PoolLoad> pools;  // each worker pool's running and queued calls
-  std::string db_path;  // its size and its -wal file's; ":memory:" has none
+  std::string db_path;          // its size and its -wal file's; ":memory:" has none
 };
 
 /// Counters for every method of a service, in the descriptor's order: safetymap.v1.SafetyMap

@@ -14,17 +14,27 @@ namespace {
 grpc::StatusCode storage_code(storage::ErrorKind kind) {
   using K = storage::ErrorKind;
   switch (kind) {
-    case K::kNotFound: return grpc::StatusCode::NOT_FOUND;
-    case K::kAlreadyExists: return grpc::StatusCode::ALREADY_EXISTS;
-    case K::kInvalidArgument: return grpc::StatusCode::INVALID_ARGUMENT;
-    case K::kBusy: return grpc::StatusCode::UNAVAILABLE;
-    case K::kFull: return grpc::StatusCode::RESOURCE_EXHAUSTED;
-    case K::kReadOnly: return grpc::StatusCode::FAILED_PRECONDITION;
+    case K::kNotFound:
+      return grpc::StatusCode::NOT_FOUND;
+    case K::kAlreadyExists:
+      return grpc::StatusCode::ALREADY_EXISTS;
+    case K::kInvalidArgument:
+      return grpc::StatusCode::INVALID_ARGUMENT;
+    case K::kBusy:
+      return grpc::StatusCode::UNAVAILABLE;
+    case K::kFull:
+      return grpc::StatusCode::RESOURCE_EXHAUSTED;
+    case K::kReadOnly:
+      return grpc::StatusCode::FAILED_PRECONDITION;
     case K::kSchemaTooNew:
-    case K::kIncompatibleSchema: return grpc::StatusCode::FAILED_PRECONDITION;
-    case K::kCorrupt: return grpc::StatusCode::DATA_LOSS;
-    case K::kIo: return grpc::StatusCode::UNAVAILABLE;  // the disk may recover; retry later
-    case K::kInternal: return grpc::StatusCode::INTERNAL;
+    case K::kIncompatibleSchema:
+      return grpc::StatusCode::FAILED_PRECONDITION;
+    case K::kCorrupt:
+      return grpc::StatusCode::DATA_LOSS;
+    case K::kIo:
+      return grpc::StatusCode::UNAVAILABLE;  // the disk may recover; retry later
+    case K::kInternal:
+      return grpc::StatusCode::INTERNAL;
   }
   return grpc::StatusCode::INTERNAL;
 }
@@ -49,8 +59,9 @@ grpc::Status status_from_current_exception() {
   } catch (const Unavailable& e) {
     return Status(StatusCode::UNAVAILABLE, e.what());
   } catch (const storage::StorageError& e) {
-    return Status(storage_code(e.kind()),
-                  std::string("storage (") + std::string(storage::to_string(e.kind())) + "): " + e.what());
+    return Status(
+        storage_code(e.kind()),
+        std::string("storage (") + std::string(storage::to_string(e.kind())) + "): " + e.what());
   } catch (const std::bad_alloc&) {
     return Status(StatusCode::RESOURCE_EXHAUSTED, "out of memory");
   } catch (const std::exception& e) {

@@ -12,7 +12,9 @@ WorkerPool::WorkerPool(const WorkerPoolOptions& options) : options_(options) {
   for (std::size_t i = 0; i < n; ++i) threads_.emplace_back([this] { run(); });
 }
 
-WorkerPool::~WorkerPool() { stop(); }
+WorkerPool::~WorkerPool() {
+  stop();
+}
 
 WorkerPool::Submitted WorkerPool::submit(const std::string& caller, std::function<void()> job) {
   {

@@ -71,3 +71,10 @@ add_test(NAME layers_check COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/check-laye
 add_test(NAME layers_check_reports_violations
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/layers/check_layers_test.sh ${PROJECT_SOURCE_DIR})
 set_tests_properties(layers_check layers_check_reports_violations PROPERTIES TIMEOUT 120)
+
+# Every C++ file formatted as .clang-format says, and the check's own test.
+add_test(NAME format_check COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/check-format.sh
+                                   ${PROJECT_SOURCE_DIR})
+add_test(NAME format_check_reports_unformatted_files
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/format/check_format_test.sh ${PROJECT_SOURCE_DIR})
+set_tests_properties(format_check format_check_reports_unformatted_files PROPERTIES TIMEOUT 300)

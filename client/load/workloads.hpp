@@ -23,7 +23,8 @@ using Clock = std::chrono::steady_clock;
 /// One call in flight.
 struct Call {
   grpc::ClientContext context;
-  google::protobuf::Arena arena;  // holds the reply: a few blocks instead of one allocation per sub-message
+  google::protobuf::Arena
+      arena;  // holds the reply: a few blocks instead of one allocation per sub-message
   Clock::time_point intended;  // the scheduled (open loop) or actual (closed loop) send time
   Kind kind = Kind::kQuery;
   int connection = 0;

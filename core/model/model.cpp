@@ -7,7 +7,9 @@
 namespace safetymap {
 namespace {
 
-bool all_finite(const Pose& X) { return X.R.allFinite() && X.p.allFinite(); }
+bool all_finite(const Pose& X) {
+  return X.R.allFinite() && X.p.allFinite();
+}
 
 void check_dof(const Dof& d) {
   const std::string who = "joint '" + d.joint_name + "'";
@@ -16,8 +18,8 @@ void check_dof(const Dof& d) {
     throw InvalidInput(who + ": axis must be a finite unit vector");
   }
   if (std::isnan(d.lower) || std::isnan(d.upper) || d.lower > d.upper) {
-    throw InvalidInput(who + ": limits lower = " + format_number(d.lower) + ", upper = " +
-                       format_number(d.upper) + " are not an interval");
+    throw InvalidInput(who + ": limits lower = " + format_number(d.lower) +
+                       ", upper = " + format_number(d.upper) + " are not an interval");
   }
   const bool missing = d.missing_velocity_limit != MissingVelocityLimit::kNone;
   if (missing ? d.velocity_limit != 0.0
@@ -117,8 +119,7 @@ void Model::check_configuration(const Eigen::Ref<const VecX>& q, const char* fie
   for (int i = 0; i < dof(); ++i) {
     if (!std::isfinite(q[i])) {
       throw InvalidInput(std::string(field) + "[" + std::to_string(i) + "] (joint '" +
-                         dof_at(i).joint_name + "') = " + format_number(q[i]) +
-                         " is not finite");
+                         dof_at(i).joint_name + "') = " + format_number(q[i]) + " is not finite");
     }
   }
 }

@@ -28,22 +28,22 @@ struct Dof {
   std::string child_link;
   JointType type = JointType::kRevolute;
   bool continuous = false;
-  Pose X_parent_joint;          // joint frame in the previous body frame, at q = 0
-  Vec3 axis = Vec3::UnitZ();    // unit vector, joint frame
+  Pose X_parent_joint;        // joint frame in the previous body frame, at q = 0
+  Vec3 axis = Vec3::UnitZ();  // unit vector, joint frame
   double lower = -std::numeric_limits<double>::infinity();  // rad or m
   double upper = std::numeric_limits<double>::infinity();   // rad or m
   double velocity_limit = 0.0;  // rad/s or m/s, > 0 (0 when missing_velocity_limit says why)
   MissingVelocityLimit missing_velocity_limit = MissingVelocityLimit::kNone;
-  double armature = 0.0;        // rotor inertia reflected to the joint, kg m^2 (or kg)
-  RigidInertia body;            // in the body frame
+  double armature = 0.0;  // rotor inertia reflected to the joint, kg m^2 (or kg)
+  RigidInertia body;      // in the body frame
 };
 
 /// Magnitudes beyond any robot or payload, refused as input so that no product of them can
 /// overflow (a 1e300 kg link would otherwise yield infinite masses that look like results).
 inline constexpr double kMaxMassKg = 1e6;
-inline constexpr double kMaxLengthM = 1e3;           // positions, offsets, points
-inline constexpr double kMaxInertiaKgm2 = 1e9;       // each rotational inertia entry
-inline constexpr double kMaxJointVelocity = 1e6;     // rad/s or m/s
+inline constexpr double kMaxLengthM = 1e3;        // positions, offsets, points
+inline constexpr double kMaxInertiaKgm2 = 1e9;    // each rotational inertia entry
+inline constexpr double kMaxJointVelocity = 1e6;  // rad/s or m/s
 
 /// Beyond these a model is most likely in the wrong units (millimetres, grams): the loader warns.
 inline constexpr double kPlausibleReachM = 20.0;     // base to tip at the zero configuration
@@ -52,9 +52,9 @@ inline constexpr double kPlausibleMassKg = 10000.0;  // every link the chain mov
 /// Limits on model construction. Links, joints and XML depth are checked on the text before
 /// it is parsed (the XML parser recurses once per nesting level).
 struct ModelLimits {
-  int max_links = 1000;     // <link> elements
-  int max_joints = 1000;    // <joint> elements (fixed ones included)
-  int max_xml_depth = 64;   // element nesting; <robot> is depth 1
+  int max_links = 1000;    // <link> elements
+  int max_joints = 1000;   // <joint> elements (fixed ones included)
+  int max_xml_depth = 64;  // element nesting; <robot> is depth 1
   int max_dof = 32;
 };
 

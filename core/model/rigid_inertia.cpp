@@ -15,7 +15,8 @@ RigidInertia RigidInertia::operator+(const RigidInertia& other) const {
   // Parallel-axis shift of each part to the common centre of mass.
   auto shifted = [&](const RigidInertia& part) {
     const Vec3 d = part.p_BCm - sum.p_BCm;
-    return Mat3(part.I_Cm_B + part.mass_kg * (d.squaredNorm() * Mat3::Identity() - d * d.transpose()));
+    return Mat3(part.I_Cm_B +
+                part.mass_kg * (d.squaredNorm() * Mat3::Identity() - d * d.transpose()));
   };
   sum.I_Cm_B = shifted(*this) + shifted(other);
   return sum;

@@ -9,9 +9,9 @@
 #include <sstream>
 #include <string_view>
 
-#include <Eigen/Eigenvalues>
 #include <console_bridge/console.h>
 #include <urdf_parser/urdf_parser.h>
+#include <Eigen/Eigenvalues>
 
 #include "core/common/error.hpp"
 
@@ -57,9 +57,9 @@ urdf::ModelInterfaceSharedPtr parse_capturing(const std::string& xml, std::strin
 // Where the scan and the parser could disagree, the scan counts more.
 struct XmlShape {
   std::size_t doctype_at = std::string::npos;  // byte of a <!DOCTYPE declaration
-  int depth = 0;   // deepest element nesting (the root element is 1)
-  int links = 0;   // <link> children of the root element
-  int joints = 0;  // <joint> children of the root element
+  int depth = 0;                               // deepest element nesting (the root element is 1)
+  int links = 0;                               // <link> children of the root element
+  int joints = 0;                              // <joint> children of the root element
 };
 
 XmlShape xml_shape(const std::string& xml) {
@@ -78,7 +78,8 @@ XmlShape xml_shape(const std::string& xml) {
     } else if (xml.compare(i, 8, "![CDATA[") == 0) {
       skip_past("]]>");
     } else if (i < n && (xml[i] == '!' || xml[i] == '?')) {
-      if (xml.compare(i, 8, "!DOCTYPE") == 0 && shape.doctype_at == std::string::npos) shape.doctype_at = i - 1;
+      if (xml.compare(i, 8, "!DOCTYPE") == 0 && shape.doctype_at == std::string::npos)
+        shape.doctype_at = i - 1;
       skip_past(">");
     } else if (i < n && xml[i] == '/') {
       depth = std::max(0, depth - 1);
@@ -130,7 +131,8 @@ void check_shape(const std::string& xml, const ModelLimits& limits) {
   };
   check(shape.depth, limits.max_xml_depth, "max_xml_depth",
         "nests elements " + std::to_string(shape.depth) + " deep");
-  check(shape.links, limits.max_links, "max_links", "has " + std::to_string(shape.links) + " links");
+  check(shape.links, limits.max_links, "max_links",
+        "has " + std::to_string(shape.links) + " links");
   check(shape.joints, limits.max_joints, "max_joints",
         "has " + std::to_string(shape.joints) + " joints");
 }
@@ -223,13 +225,20 @@ bool is_movable(int type) {
 
 const char* type_name(int type) {
   switch (type) {
-    case urdf::Joint::REVOLUTE: return "revolute";
-    case urdf::Joint::CONTINUOUS: return "continuous";
-    case urdf::Joint::PRISMATIC: return "prismatic";
-    case urdf::Joint::FLOATING: return "floating";
-    case urdf::Joint::PLANAR: return "planar";
-    case urdf::Joint::FIXED: return "fixed";
-    default: return "unknown";
+    case urdf::Joint::REVOLUTE:
+      return "revolute";
+    case urdf::Joint::CONTINUOUS:
+      return "continuous";
+    case urdf::Joint::PRISMATIC:
+      return "prismatic";
+    case urdf::Joint::FLOATING:
+      return "floating";
+    case urdf::Joint::PLANAR:
+      return "planar";
+    case urdf::Joint::FIXED:
+      return "fixed";
+    default:
+      return "unknown";
   }
 }
 
@@ -285,8 +294,7 @@ class ChainBuilder {
                            "' over the API)");
       }
       if (joint->mimic) {
-        throw InvalidInput("joint '" + joint->name + "' mimics joint '" +
-                           joint->mimic->joint_name +
+        throw InvalidInput("joint '" + joint->name + "' mimics joint '" + joint->mimic->joint_name +
                            "'; mimic joints on the path from base to tip are not supported");
       }
       dofs.push_back(make_dof(*joint, X_body_next * X_origin));
@@ -338,8 +346,8 @@ class ChainBuilder {
     if (options_.base_link.empty()) return urdf_.getRoot();
     urdf::LinkConstSharedPtr link = urdf_.getLink(options_.base_link);
     if (!link) {
-      throw InvalidInput("base link '" + options_.base_link + "' is not in the URDF; links: " +
-                         list_names(all_links()));
+      throw InvalidInput("base link '" + options_.base_link +
+                         "' is not in the URDF; links: " + list_names(all_links()));
     }
     return link;
   }
@@ -350,8 +358,8 @@ class ChainBuilder {
     if (!options_.tip_link.empty()) {
       urdf::LinkConstSharedPtr link = urdf_.getLink(options_.tip_link);
       if (!link) {
-        throw InvalidInput("tip link '" + options_.tip_link + "' is not in the URDF; leaf links: " +
-                           list_names(leaves));
+        throw InvalidInput("tip link '" + options_.tip_link +
+                           "' is not in the URDF; leaf links: " + list_names(leaves));
       }
       return link;
     }
@@ -409,7 +417,8 @@ class ChainBuilder {
         check_joint_origin(*joint);
         if (is_movable(joint->type) && joint->type != urdf::Joint::PRISMATIC) {
           const Vec3 axis(joint->axis.x, joint->axis.y, joint->axis.z);
-          if (!axis.allFinite()) throw InvalidInput("joint '" + joint->name + "': axis is not finite");
+          if (!axis.allFinite())
+            throw InvalidInput("joint '" + joint->name + "': axis is not finite");
         }
       }
       for (auto child = link.child_links.rbegin(); child != link.child_links.rend(); ++child) {
@@ -439,8 +448,8 @@ class ChainBuilder {
       d.lower = joint.limits->lower;
       d.upper = joint.limits->upper;
       if (!std::isfinite(d.lower) || !std::isfinite(d.upper) || d.lower > d.upper) {
-        throw InvalidInput(who + ": limit lower = " + format_number(d.lower) + ", upper = " +
-                           format_number(d.upper) + " is not a finite interval");
+        throw InvalidInput(who + ": limit lower = " + format_number(d.lower) +
+                           ", upper = " + format_number(d.upper) + " is not a finite interval");
       }
     }
     const auto ov = options_.overrides.find(joint.name);

@@ -33,8 +33,8 @@ struct UrdfOptions {
   std::string base_link;  // empty: the URDF root link
   std::string tip_link;   // empty: the single leaf below the base (error if several)
   std::map<std::string, JointOverride> overrides;  // keyed by joint name
-  bool strict = false;    // physically impossible inertias (triangle inequality, mass 0 with
-                          // a rotational inertia) become errors instead of warnings
+  bool strict = false;  // physically impossible inertias (triangle inequality, mass 0 with
+                        // a rotational inertia) become errors instead of warnings
   ModelLimits limits;
 };
 

@@ -420,7 +420,7 @@ template <int L>
 void point_block_kernel(const detail::FactoredPayload& pl, const detail::FactoredState<L>& st,
                         const Vec3* r, Lane<L> (&K_pseudo_PP)[3][3]) {
   using T = Lane<L>;
-  T Y[6][3];   // Z (rows w, v), then L^-1 Z
+  T Y[6][3];    // Z (rows w, v), then L^-1 Z
   T WKW[3][3];  // W^T K_pseudo W
   SM_UNROLL
   for (int k = 0; k < 3; ++k) {

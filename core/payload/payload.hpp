@@ -19,8 +19,8 @@ struct PointOfInterest {
 
 struct Payload {
   double mass_kg = 0.0;
-  Vec3 p_ECm = Vec3::Zero();  // centre of mass, tip axes, from the tip origin
-  Mat3 I_Cm_E = Mat3::Zero(); // rotational inertia about the centre of mass, tip axes
+  Vec3 p_ECm = Vec3::Zero();   // centre of mass, tip axes, from the tip origin
+  Mat3 I_Cm_E = Mat3::Zero();  // rotational inertia about the centre of mass, tip axes
   std::vector<PointOfInterest> points;
 };
 
@@ -66,13 +66,13 @@ inline ReflectedMass mass_from_block(const Mat3& K_pseudo_PP, const Vec3& u, dou
 template <int L>
 struct FactoredState {
   double K_pseudo[6][6][L];  // payload-free K_pseudo
-  double c[3][L];         // centre of mass offset in W (H = hat(c_W))
-  double B[3][3][L];      // R_WE L_E (B B^T = I_W)
-  double Q[3][3][L];      // K_pseudo_vw - H K_pseudo_ww
-  double BtKww[3][3][L];  // B^T K_pseudo_ww
-  double S_L[6][6][L];    // S = L D L^T, rows and columns ordered [w; v]: strictly lower L
-  double S_d_inv[6][L];   // 1 / D
-  double scale_vv[L];     // max |K_pseudo_vv| (its largest diagonal entry): unreachable threshold
+  double c[3][L];            // centre of mass offset in W (H = hat(c_W))
+  double B[3][3][L];         // R_WE L_E (B B^T = I_W)
+  double Q[3][3][L];         // K_pseudo_vw - H K_pseudo_ww
+  double BtKww[3][3][L];     // B^T K_pseudo_ww
+  double S_L[6][6][L];       // S = L D L^T, rows and columns ordered [w; v]: strictly lower L
+  double S_d_inv[6][L];      // 1 / D
+  double scale_vv[L];  // max |K_pseudo_vv| (its largest diagonal entry): unreachable threshold
 };
 
 }  // namespace detail
@@ -162,9 +162,9 @@ Mat3 point_mass_update_vv(const Mat6& K_pseudo, double mass_kg);
 /// The result of one update method at the tip, with the exact value beside it.
 struct MethodMass {
   UpdateMethod method = UpdateMethod::kExact;
-  ReflectedMass method_mass;   // by the chosen method
-  ReflectedMass exact_mass;    // by the exact law
-  double relative_error = 0.0; // (method - exact) / exact; 0 when both are unreachable
+  ReflectedMass method_mass;    // by the chosen method
+  ReflectedMass exact_mass;     // by the exact law
+  double relative_error = 0.0;  // (method - exact) / exact; 0 when both are unreachable
 };
 
 /// Reflected mass at the tip along unit u after attaching the payload, by `method`

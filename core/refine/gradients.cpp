@@ -215,7 +215,8 @@ void velocity_gradient(OmegaConstraint omega, const Model& model, const Workspac
   MatX B(rows, 1 + static_cast<int>(free.size()));
   B.col(0).setZero();
   B.col(0).head<3>() = u;
-  for (std::size_t c = 0; c < free.size(); ++c) B.col(1 + static_cast<int>(c)) = gws.J_WP.col(free[c]).head(rows);
+  for (std::size_t c = 0; c < free.size(); ++c)
+    B.col(1 + static_cast<int>(c)) = gws.J_WP.col(free[c]).head(rows);
   VecX e0 = VecX::Zero(B.cols());
   e0[0] = 1.0;
   const Eigen::CompleteOrthogonalDecomposition<MatX> cod(B.transpose());
@@ -243,10 +244,9 @@ Mat3 inverse_right_jacobian(const Vec3& e) {
   const double theta = e.norm();
   const Mat3 E = hat(e);
   // J_r^-1 = I + E/2 + (1/theta^2 - (1 + cos)/(2 theta sin)) E^2; the coefficient -> 1/12.
-  const double c = theta < 1e-4
-                       ? 1.0 / 12.0 + theta * theta / 720.0
-                       : 1.0 / (theta * theta) -
-                             (1.0 + std::cos(theta)) / (2.0 * theta * std::sin(theta));
+  const double c = theta < 1e-4 ? 1.0 / 12.0 + theta * theta / 720.0
+                                : 1.0 / (theta * theta) -
+                                      (1.0 + std::cos(theta)) / (2.0 * theta * std::sin(theta));
   return Mat3::Identity() + 0.5 * E + c * E * E;
 }
 

@@ -17,14 +17,14 @@ namespace safetymap {
 struct GradientWorkspace {
   explicit GradientWorkspace(const Model& model);
 
-  Mat6X S;                        // joint motion subspaces at the world origin (6 x n)
-  std::vector<Mat6> Ic;           // composite spatial inertia of bodies j..n-1 (W origin, W axes)
-  Mat6X F;                        // Ic_j S_j (6 x n)
-  std::vector<MatX> dM_dq;        // dM/dq_k, k = 0..n-1 (n x n each)
-  Mat6X J_WP;                     // point Jacobian of the last point_jacobian_derivative call
-  std::vector<Mat6X> dJ_WP_dq;    // dJ_WP/dq_k (6 x n each)
-  MatX Z;                         // scratch: M^-1 J_WP^T (n x 6)
-  VecX g, y;                      // scratch: J_P,v^T u and M^-1 g
+  Mat6X S;                      // joint motion subspaces at the world origin (6 x n)
+  std::vector<Mat6> Ic;         // composite spatial inertia of bodies j..n-1 (W origin, W axes)
+  Mat6X F;                      // Ic_j S_j (6 x n)
+  std::vector<MatX> dM_dq;      // dM/dq_k, k = 0..n-1 (n x n each)
+  Mat6X J_WP;                   // point Jacobian of the last point_jacobian_derivative call
+  std::vector<Mat6X> dJ_WP_dq;  // dJ_WP/dq_k (6 x n each)
+  MatX Z;                       // scratch: M^-1 J_WP^T (n x 6)
+  VecX g, y;                    // scratch: J_P,v^T u and M^-1 g
 };
 
 /// Motion subspaces S, composite inertias Ic and dM/dq into gws (armature is constant).

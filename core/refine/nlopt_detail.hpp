@@ -8,10 +8,14 @@ namespace safetymap::detail {
 
 inline nlopt::algorithm nlopt_algorithm(RefineAlgorithm algorithm) {
   switch (algorithm) {
-    case RefineAlgorithm::kSlsqp: return nlopt::LD_SLSQP;
-    case RefineAlgorithm::kMma: return nlopt::LD_MMA;
-    case RefineAlgorithm::kCcsaq: return nlopt::LD_CCSAQ;
-    case RefineAlgorithm::kCobyla: return nlopt::LN_COBYLA;
+    case RefineAlgorithm::kSlsqp:
+      return nlopt::LD_SLSQP;
+    case RefineAlgorithm::kMma:
+      return nlopt::LD_MMA;
+    case RefineAlgorithm::kCcsaq:
+      return nlopt::LD_CCSAQ;
+    case RefineAlgorithm::kCobyla:
+      return nlopt::LN_COBYLA;
   }
   return nlopt::LD_SLSQP;
 }

@@ -28,7 +28,8 @@ Vec6 pose_error(const Pose& X_WE, const Pose& target) {
 void pose_error_jacobian(const Workspace& ws, const Vec3& e_R, Mat6X& J_e) {
   J_e.resize(6, ws.J_WE.cols());
   J_e.topRows<3>() = ws.J_WE.topRows<3>();
-  J_e.bottomRows<3>() = inverse_right_jacobian(e_R) * ws.X_WE.R.transpose() * ws.J_WE.bottomRows<3>();
+  J_e.bottomRows<3>() =
+      inverse_right_jacobian(e_R) * ws.X_WE.R.transpose() * ws.J_WE.bottomRows<3>();
 }
 
 bool within(const Model& model, const VecX& q) {
@@ -43,8 +44,14 @@ class SelfMotionSearch {
  public:
   SelfMotionSearch(const Model& model, const MassReductionRequest& request, const Vec3& u,
                    const Pose& target, const MassReductionOptions& options)
-      : model_(model), request_(request), u_(u), target_(target), options_(options),
-        ws_(model), gws_(model), q_(model.dof()) {}
+      : model_(model),
+        request_(request),
+        u_(u),
+        target_(target),
+        options_(options),
+        ws_(model),
+        gws_(model),
+        q_(model.dof()) {}
 
   /// Inverse mass s = 1 / m_u at P (map formula) and m_u; compute_dynamics at q.
   double inverse_mass(const VecX& q, double* mass_kg = nullptr) {
@@ -111,7 +118,9 @@ class SelfMotionSearch {
     auto* self = static_cast<SelfMotionSearch*>(data);
     if (self->options_.cancel && self->options_.cancel->load()) throw nlopt::forced_stop();
     self->evaluate(x, grad != nullptr);
-    if (grad) std::copy(self->gradient_.d_inverse_mass.data(), self->gradient_.d_inverse_mass.data() + n, grad);
+    if (grad)
+      std::copy(self->gradient_.d_inverse_mass.data(), self->gradient_.d_inverse_mass.data() + n,
+                grad);
     ++self->run_evaluations_;
     if (self->e_.head<3>().norm() <= self->options_.position_tolerance_m &&
         self->e_.tail<3>().norm() <= self->options_.orientation_tolerance_rad &&
@@ -157,8 +166,7 @@ class SelfMotionSearch {
 void check_request(const Model& model, const MassReductionRequest& request,
                    const MassReductionOptions& options) {
   if (model.dof() <= 6) {
-    throw NotApplicable("no redundancy: '" + model.name() + "' has " +
-                        std::to_string(model.dof()) +
+    throw NotApplicable("no redundancy: '" + model.name() + "' has " + std::to_string(model.dof()) +
                         " joints, so a tool pose leaves no self-motion to lower the reflected "
                         "mass (more than 6 are needed)");
   }
@@ -177,7 +185,8 @@ void check_request(const Model& model, const MassReductionRequest& request,
   if (options.trace_steps < 0) throw InvalidInput("trace_steps must be >= 0");
   if (options.starts < 0) throw InvalidInput("starts must be >= 0");
   if (options.max_evaluations < 1) throw InvalidInput("max_evaluations must be >= 1");
-  if (options.algorithm != RefineAlgorithm::kSlsqp && options.algorithm != RefineAlgorithm::kCobyla) {
+  if (options.algorithm != RefineAlgorithm::kSlsqp &&
+      options.algorithm != RefineAlgorithm::kCobyla) {
     throw InvalidInput(std::string("algorithm = ") + to_string(options.algorithm) +
                        " has no equality constraints; use slsqp or cobyla");
   }
@@ -292,7 +301,8 @@ MassReduction minimize_reflected_mass(const Model& model, const MassReductionReq
 
   // 2. Local searches from q0 and the best seeds.
   std::vector<VecX> starts{request.q0};
-  for (std::size_t i = 0; i < seeds.size() && static_cast<int>(starts.size()) <= options.starts; ++i) {
+  for (std::size_t i = 0; i < seeds.size() && static_cast<int>(starts.size()) <= options.starts;
+       ++i) {
     starts.push_back(seeds[i].q);
   }
   for (const VecX& start : starts) {

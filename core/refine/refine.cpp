@@ -19,20 +19,28 @@ namespace safetymap {
 
 const char* to_string(RefineAlgorithm algorithm) {
   switch (algorithm) {
-    case RefineAlgorithm::kSlsqp: return "slsqp";
-    case RefineAlgorithm::kMma: return "mma";
-    case RefineAlgorithm::kCcsaq: return "ccsaq";
-    case RefineAlgorithm::kCobyla: return "cobyla";
+    case RefineAlgorithm::kSlsqp:
+      return "slsqp";
+    case RefineAlgorithm::kMma:
+      return "mma";
+    case RefineAlgorithm::kCcsaq:
+      return "ccsaq";
+    case RefineAlgorithm::kCobyla:
+      return "cobyla";
   }
   return "?";
 }
 
 const char* to_string(RefineObjective objective) {
   switch (objective) {
-    case RefineObjective::kMassMax: return "mass_max";
-    case RefineObjective::kMassMin: return "mass_min";
-    case RefineObjective::kOmegaZeroMax: return "omega_zero_max";
-    case RefineObjective::kOmegaFreeMax: return "omega_free_max";
+    case RefineObjective::kMassMax:
+      return "mass_max";
+    case RefineObjective::kMassMin:
+      return "mass_min";
+    case RefineObjective::kOmegaZeroMax:
+      return "omega_zero_max";
+    case RefineObjective::kOmegaFreeMax:
+      return "omega_free_max";
   }
   return "?";
 }
@@ -51,7 +59,9 @@ bool is_velocity(RefineObjective o) {
 }
 
 /// Larger is worse for a collision: every objective but kMassMin is a maximum.
-bool is_maximum(RefineObjective o) { return o != RefineObjective::kMassMin; }
+bool is_maximum(RefineObjective o) {
+  return o != RefineObjective::kMassMin;
+}
 
 /// The figures exactly as build_map computes them, so refined and sampled values compare bit
 /// for bit (the refinement never reports a value from a different formula).
@@ -110,20 +120,20 @@ class CellRefiner {
   int direction_ = 0;
   Vec3 u_ = Vec3::UnitX();
   Eigen::AlignedBox3d box_;
-  bool lifted_ = false;  // x = [q; w; v] with qd = w .* qd_max
-  int rows_ = 3;         // equality rows of the lifted problem
+  bool lifted_ = false;       // x = [q; w; v] with qd = w .* qd_max
+  int rows_ = 3;              // equality rows of the lifted problem
   std::vector<int> eq_rows_;  // rows of J_R kept (rows identically zero dropped)
 
   // Evaluation cache: NLopt asks for the objective and the constraints at the same x.
   std::vector<double> x_;
   bool cached_ = false, cached_gradient_ = false;
   double f_ = 0.0;
-  VecX df_;           // d f / d x
-  Vec3 p_WR_;         // reference point at q
-  Mat3X Jv_;          // d p_WR / d q
-  VecX eq_;           // lifted equality residuals
-  MatX deq_;          // their Jacobian (eq_rows_ x nx)
-  VecX q_;            // q of x, clamped into the joint limits
+  VecX df_;    // d f / d x
+  Vec3 p_WR_;  // reference point at q
+  Mat3X Jv_;   // d p_WR / d q
+  VecX eq_;    // lifted equality residuals
+  MatX deq_;   // their Jacobian (eq_rows_ x nx)
+  VecX q_;     // q of x, clamped into the joint limits
 
   // Best feasible point of the current run.
   std::optional<VecX> best_q_;
@@ -160,9 +170,12 @@ Figures CellRefiner::figures(const VecX& q) {
 double CellRefiner::figure(RefineObjective objective, const Figures& f) const {
   switch (objective) {
     case RefineObjective::kMassMax:
-    case RefineObjective::kMassMin: return f.mass_kg;
-    case RefineObjective::kOmegaZeroMax: return f.omega_zero_mps;
-    case RefineObjective::kOmegaFreeMax: return f.omega_free_mps;
+    case RefineObjective::kMassMin:
+      return f.mass_kg;
+    case RefineObjective::kOmegaZeroMax:
+      return f.omega_zero_mps;
+    case RefineObjective::kOmegaFreeMax:
+      return f.omega_free_mps;
   }
   return 0.0;
 }
@@ -226,8 +239,7 @@ void CellRefiner::evaluate(const double* x, bool need_gradient) {
       }
     } else {
       if (need_gradient) {
-        velocity_gradient(omega, model_, ws_, gws_, solver_, p_ER, u_, qd_max_,
-                          velocity_gradient_);
+        velocity_gradient(omega, model_, ws_, gws_, solver_, p_ER, u_, qd_max_, velocity_gradient_);
         J_WR_ = gws_.J_WP;
         f_ = velocity_gradient_.result.velocity_mps;
         df_.head(n) = velocity_gradient_.d_velocity;
@@ -266,8 +278,8 @@ double CellRefiner::objective_cb(unsigned nx, const double* x, double* grad, voi
   }
   if (feasible) {
     const bool minimise_f = self->objective_ == RefineObjective::kMassMax;
-    const bool better = !self->best_q_ || (minimise_f ? self->f_ < self->best_f_
-                                                      : self->f_ > self->best_f_);
+    const bool better =
+        !self->best_q_ || (minimise_f ? self->f_ < self->best_f_ : self->f_ > self->best_f_);
     if (better) {
       self->best_q_ = self->q_;
       self->best_f_ = self->f_;
@@ -325,8 +337,8 @@ std::optional<VecX> CellRefiner::local_run(RefineObjective objective, const VecX
     forward_kinematics(model_, ws_, q_start);
     tip_jacobian(model_, ws_);
     point_jacobian(ws_, map_.params.p_ER, J_WR_);
-    start_lp = solver_.solve(rows_ == 6 ? OmegaConstraint::kZero : OmegaConstraint::kFree,
-                             J_WR_, qd_max_, u_);
+    start_lp = solver_.solve(rows_ == 6 ? OmegaConstraint::kZero : OmegaConstraint::kFree, J_WR_,
+                             qd_max_, u_);
     // Rows of [J_R qd_max, u] that vanish at the start (a planar arm's z rows) would be 0 = 0
     // constraints with zero gradients, which SLSQP cannot handle: drop them. A row that is zero
     // here by coincidence only loses guidance: the candidate is re-evaluated by the exact LP.
@@ -395,7 +407,8 @@ std::optional<VecX> CellRefiner::local_run(RefineObjective objective, const VecX
   if (lifted_) {
     // The final configuration is a candidate too: its LP value is re-evaluated by the caller.
     VecX q_final(n);
-    for (int i = 0; i < n; ++i) q_final[i] = std::clamp(x[static_cast<std::size_t>(i)], lower_[i], upper_[i]);
+    for (int i = 0; i < n; ++i)
+      q_final[i] = std::clamp(x[static_cast<std::size_t>(i)], lower_[i], upper_[i]);
     if (!best_q_) return q_final;
   }
   return best_q_;
@@ -420,14 +433,16 @@ RefinedExtreme CellRefiner::extreme(RefineObjective objective, const Cuboid& cub
   // Starts: the most extreme sample, then the next most extreme at least start_separation_rad
   // from every start so far (other basins, e.g. the other elbow branch), then, if fewer than k
   // are that far apart, the most extreme of the rest.
-  const std::size_t k = std::min<std::size_t>(static_cast<std::size_t>(options_.starts), order.size());
+  const std::size_t k =
+      std::min<std::size_t>(static_cast<std::size_t>(options_.starts), order.size());
   std::vector<std::int32_t> starts{order.front()};
   std::vector<char> taken(order.size(), 0);
   taken[0] = 1;
   for (std::size_t i = 1; i < order.size() && starts.size() < k; ++i) {
     const VecX q = map_.configuration(order[i]);
     bool far = true;
-    for (std::int32_t s : starts) far = far && (q - map_.configuration(s)).norm() >= options_.start_separation_rad;
+    for (std::int32_t s : starts)
+      far = far && (q - map_.configuration(s)).norm() >= options_.start_separation_rad;
     if (far) {
       starts.push_back(order[i]);
       taken[i] = 1;
@@ -486,8 +501,8 @@ CuboidRefinement CellRefiner::refine(int cuboid, int direction) {
 
 void check_inputs(const Model& model, const SafetyMap& map, const RefineOptions& options) {
   if (map.dof != model.dof()) {
-    throw InvalidInput("map has " + std::to_string(map.dof) + " joints but model '" +
-                       model.name() + "' has " + std::to_string(model.dof()));
+    throw InvalidInput("map has " + std::to_string(map.dof) + " joints but model '" + model.name() +
+                       "' has " + std::to_string(model.dof()));
   }
   if (map.q.size() != static_cast<std::size_t>(map.size() * map.dof) ||
       map.reflected_mass_kg.size() != static_cast<std::size_t>(map.size() * map.num_directions())) {
@@ -520,9 +535,9 @@ void check_inputs(const Model& model, const SafetyMap& map, const RefineOptions&
   if (options.velocities && options.velocity_formulation == VelocityFormulation::kLifted &&
       (options.velocity_algorithm == RefineAlgorithm::kMma ||
        options.velocity_algorithm == RefineAlgorithm::kCcsaq)) {
-    throw InvalidInput(std::string("velocity_algorithm = ") +
-                       to_string(options.velocity_algorithm) +
-                       " has no equality constraints; the lifted formulation needs slsqp or cobyla");
+    throw InvalidInput(
+        std::string("velocity_algorithm = ") + to_string(options.velocity_algorithm) +
+        " has no equality constraints; the lifted formulation needs slsqp or cobyla");
   }
   for (int c : options.cuboids) {
     if (c < 0 || c >= static_cast<int>(map.cuboids.size())) {
@@ -540,8 +555,8 @@ void check_inputs(const Model& model, const SafetyMap& map, const RefineOptions&
 
 }  // namespace
 
-CuboidRefinement refine_cuboid(const Model& model, const SafetyMap& map, int cuboid,
-                               int direction, const RefineOptions& options) {
+CuboidRefinement refine_cuboid(const Model& model, const SafetyMap& map, int cuboid, int direction,
+                               const RefineOptions& options) {
   RefineOptions one = options;
   one.cuboids = {cuboid};
   one.directions = {direction};

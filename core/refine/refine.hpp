@@ -41,20 +41,20 @@ enum class VelocityFormulation {
 const char* to_string(VelocityFormulation formulation);
 
 struct RefineOptions {
-  int starts = 4;                 // k: most extreme samples each objective starts from
-  double start_separation_rad = 1.0;  // |q_a - q_b| between starts where possible (0: off)
-  int max_evaluations = 150;      // objective evaluations per start
+  int starts = 4;                      // k: most extreme samples each objective starts from
+  double start_separation_rad = 1.0;   // |q_a - q_b| between starts where possible (0: off)
+  int max_evaluations = 150;           // objective evaluations per start
   double position_tolerance_m = 1e-9;  // a point counts inside the cuboid up to this
   RefineAlgorithm mass_algorithm = RefineAlgorithm::kSlsqp;
   RefineAlgorithm velocity_algorithm = RefineAlgorithm::kSlsqp;
   VelocityFormulation velocity_formulation = VelocityFormulation::kLifted;
-  double xtol_rel = 1e-8;         // NLopt stopping tolerances (per start)
+  double xtol_rel = 1e-8;  // NLopt stopping tolerances (per start)
   double ftol_rel = 1e-10;
-  bool mass = true;               // refine mass_max and mass_min
-  bool velocities = true;         // refine omega_zero_max and omega_free_max
-  std::vector<int> cuboids;       // ids to refine; empty: all
-  std::vector<int> directions;    // indices into the map's directions; empty: all
-  int threads = 1;                // 0: every core; results do not depend on it
+  bool mass = true;                               // refine mass_max and mass_min
+  bool velocities = true;                         // refine omega_zero_max and omega_free_max
+  std::vector<int> cuboids;                       // ids to refine; empty: all
+  std::vector<int> directions;                    // indices into the map's directions; empty: all
+  int threads = 1;                                // 0: every core; results do not depend on it
   std::function<void(double fraction)> progress;  // called from the calling thread
   const std::atomic<bool>* cancel = nullptr;      // set to true: refine throws Cancelled
 };
@@ -64,19 +64,19 @@ struct RefinedExtreme {
   double sampled = std::numeric_limits<double>::quiet_NaN();  // extreme over the samples
   std::int32_t sampled_sample = -1;  // index (into the map's arrays) of the sample attaining it
   double refined = std::numeric_limits<double>::quiet_NaN();  // never worse than sampled
-  VecX q;                      // configuration attaining `refined` (the sample's if not improved)
-  Vec3 p_WR = Vec3::Zero();    // reference point at q
-  bool improved = false;       // refined strictly beyond sampled
-  bool refined_run = false;    // false: not requested (see RefineOptions::mass / velocities)
-  int evaluations = 0;         // objective evaluations spent over all starts
+  VecX q;                    // configuration attaining `refined` (the sample's if not improved)
+  Vec3 p_WR = Vec3::Zero();  // reference point at q
+  bool improved = false;     // refined strictly beyond sampled
+  bool refined_run = false;  // false: not requested (see RefineOptions::mass / velocities)
+  int evaluations = 0;       // objective evaluations spent over all starts
 };
 
 struct CuboidRefinement {
   int cuboid = 0;
   int direction = 0;
-  Eigen::AlignedBox3d box;     // the constraint: cuboid bounds within the map's bounds
-  RefinedExtreme mass_max;     // kg (+infinity: a configuration in the box cannot move along u)
-  RefinedExtreme mass_min;     // kg
+  Eigen::AlignedBox3d box;        // the constraint: cuboid bounds within the map's bounds
+  RefinedExtreme mass_max;        // kg (+infinity: a configuration in the box cannot move along u)
+  RefinedExtreme mass_min;        // kg
   RefinedExtreme omega_zero_max;  // m/s
   RefinedExtreme omega_free_max;  // m/s
 };
@@ -88,8 +88,8 @@ struct MapRefinement {
 
 /// Refines one cuboid and direction of a map built from `model`. Throws InvalidInput for a
 /// model/map mismatch, bad ids or options; Cancelled when options.cancel is set.
-CuboidRefinement refine_cuboid(const Model& model, const SafetyMap& map, int cuboid,
-                               int direction, const RefineOptions& options = {});
+CuboidRefinement refine_cuboid(const Model& model, const SafetyMap& map, int cuboid, int direction,
+                               const RefineOptions& options = {});
 
 /// Refines every requested cuboid and direction, in parallel over cells. Deterministic: the
 /// result depends only on the model, the map and the options (not on threads or timing).
@@ -100,9 +100,9 @@ MapRefinement refine_map(const Model& model, const SafetyMap& map,
 /// different configurations, so this is an envelope, not one configuration's pair).
 struct RefinedRegion {
   std::string region;
-  bool permitted = true;               // false: the standard permits no such contact
-  double safe_velocity_min_mps = 0.0;  // v_safe(mass_max.refined): the binding limit
-  double safe_velocity_max_mps = 0.0;  // v_safe(mass_min.refined)
+  bool permitted = true;                // false: the standard permits no such contact
+  double safe_velocity_min_mps = 0.0;   // v_safe(mass_max.refined): the binding limit
+  double safe_velocity_max_mps = 0.0;   // v_safe(mass_min.refined)
   double robot_velocity_max_mps = 0.0;  // omega_free_max.refined
   bool robot_may_be_faster = false;     // robot_velocity_max_mps > safe_velocity_min_mps
 };

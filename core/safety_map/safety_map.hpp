@@ -14,12 +14,12 @@
 namespace safetymap {
 
 struct MapParams {
-  double cuboid_side_m = 0.25;                 // the paper's 25 cm
-  std::int64_t samples = 10000;                // configurations drawn
+  double cuboid_side_m = 0.25;   // the paper's 25 cm
+  std::int64_t samples = 10000;  // configurations drawn
   std::uint64_t seed = 1;
   std::vector<Vec3> directions = default_directions();  // unit vectors, W axes
-  Vec3 p_ER = Vec3::Zero();                    // reference point, tip axes (tip origin default)
-  std::optional<Eigen::AlignedBox3d> bounds;   // samples whose reference point is outside drop
+  Vec3 p_ER = Vec3::Zero();                   // reference point, tip axes (tip origin default)
+  std::optional<Eigen::AlignedBox3d> bounds;  // samples whose reference point is outside drop
 
   static std::vector<Vec3> default_directions();  // +x, -x, +y, -y, +z, -z
 };
@@ -41,7 +41,7 @@ struct Stats {
 Stats summarize(std::vector<double>& values);  // reorders values; empty -> all NaN
 
 struct Cuboid {
-  Eigen::Vector3i index;           // integer cell: bounds = origin + side * [index, index + 1)
+  Eigen::Vector3i index;  // integer cell: bounds = origin + side * [index, index + 1)
   Eigen::AlignedBox3d bounds;
   std::vector<std::int32_t> samples;  // indices into the map's sample arrays
 };
@@ -57,22 +57,20 @@ struct DirectionSummary {
 struct SafetyMap {
   MapParams params;
   int dof = 0;
-  std::int64_t drawn = 0;             // configurations drawn (== params.samples)
-  std::vector<double> q;              // N x dof
-  std::vector<Mat6> K_pseudo;         // pseudo kinetic energy matrix, payload-free
-  std::vector<Pose> X_WE;             // tip pose
-  std::vector<std::int32_t> cuboid;   // cuboid id of each sample
-  std::vector<double> reflected_mass_kg;  // N x D, +infinity where unreachable
-  std::vector<double> omega_zero_mps;     // N x D
-  std::vector<double> omega_free_mps;     // N x D
-  std::vector<Cuboid> cuboids;            // sorted by index (x, then y, then z)
+  std::int64_t drawn = 0;                   // configurations drawn (== params.samples)
+  std::vector<double> q;                    // N x dof
+  std::vector<Mat6> K_pseudo;               // pseudo kinetic energy matrix, payload-free
+  std::vector<Pose> X_WE;                   // tip pose
+  std::vector<std::int32_t> cuboid;         // cuboid id of each sample
+  std::vector<double> reflected_mass_kg;    // N x D, +infinity where unreachable
+  std::vector<double> omega_zero_mps;       // N x D
+  std::vector<double> omega_free_mps;       // N x D
+  std::vector<Cuboid> cuboids;              // sorted by index (x, then y, then z)
   std::vector<DirectionSummary> summaries;  // cuboid c, direction d at c * D + d
 
   std::int64_t size() const { return static_cast<std::int64_t>(K_pseudo.size()); }
   int num_directions() const { return static_cast<int>(params.directions.size()); }
-  Eigen::Map<const VecX> configuration(std::int64_t k) const {
-    return {q.data() + k * dof, dof};
-  }
+  Eigen::Map<const VecX> configuration(std::int64_t k) const { return {q.data() + k * dof, dof}; }
 };
 
 /// The phases of a map build, in order: drawing and binning samples, then (when asked for) the
@@ -84,7 +82,7 @@ struct BuildControl {
   int threads = 0;  // 0: every core
   // Called from the calling thread; the fraction runs from 0 to 1 within each phase.
   std::function<void(BuildPhase phase, double fraction)> progress;
-  const std::atomic<bool>* cancel = nullptr;    // set to true to stop; build throws Cancelled
+  const std::atomic<bool>* cancel = nullptr;  // set to true to stop; build throws Cancelled
 };
 
 class Cancelled : public std::runtime_error {

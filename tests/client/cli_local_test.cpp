@@ -12,8 +12,8 @@
 #include <vector>
 
 #include "core/dynamics/dynamics.hpp"
-#include "tests/support/cli_run.hpp"
 #include "core/model/urdf_loader.hpp"
+#include "tests/support/cli_run.hpp"
 
 namespace {
 
@@ -22,17 +22,20 @@ using ::testing::StartsWith;
 
 using safetymap::testing::CliRun;
 
-CliRun run(const std::string& args) { return safetymap::testing::run_cli(args); }
+CliRun run(const std::string& args) {
+  return safetymap::testing::run_cli(args);
+}
 
 const std::string kPuma = std::string(SAFETYMAP_SOURCE_DIR) + "/robots/puma560.urdf";
 
 TEST(CliLocal, InspectPrintsEveryKeyAndMatchesTheLibrary) {
-  const CliRun r = run("local inspect --urdf " + kPuma + " --q 0.1,0.5,-0.5,0.2,0.3,0.4 --u 0,1,0 --json");
+  const CliRun r =
+      run("local inspect --urdf " + kPuma + " --q 0.1,0.5,-0.5,0.2,0.3,0.4 --u 0,1,0 --json");
   ASSERT_EQ(r.status, 0) << r.err;
-  for (const char* key : {"\"dof\":6", "\"joint_names\":[\"joint1\"", "\"tip_position_m\":[",
-                          "\"tip_rotation\":[[", "\"jacobian\":[[", "\"mass_matrix\":[[",
-                          "\"pseudo_kinetic_energy\":[[", "\"reflected_mass_kg\":",
-                          "\"direction_reachable\":true"}) {
+  for (const char* key :
+       {"\"dof\":6", "\"joint_names\":[\"joint1\"", "\"tip_position_m\":[", "\"tip_rotation\":[[",
+        "\"jacobian\":[[", "\"mass_matrix\":[[", "\"pseudo_kinetic_energy\":[[",
+        "\"reflected_mass_kg\":", "\"direction_reachable\":true"}) {
     EXPECT_THAT(r.out, HasSubstr(key));
   }
   using namespace safetymap;
@@ -110,10 +113,11 @@ TEST(CliLocal, UnreachableDirectionIsNull) {
 }
 
 TEST(CliLocal, QueryPrintsTheDocumentedKeys) {
-  const CliRun r = run("local query --robot puma560 --q 0.2,0.6,-0.8,0.3,0.5,0.1 --u 1,0,0 "
-                    "--payload-mass 2 --payload-com 0.05,0.01,0.015 --payload-inertia "
-                    "0.2,0.3,0.4,0,0,0 --poi 0.1,0,0.1 --poi 0,0,0.2 --axis 0,0,1 --method "
-                    "point_mass --json");
+  const CliRun r =
+      run("local query --robot puma560 --q 0.2,0.6,-0.8,0.3,0.5,0.1 --u 1,0,0 "
+          "--payload-mass 2 --payload-com 0.05,0.01,0.015 --payload-inertia "
+          "0.2,0.3,0.4,0,0,0 --poi 0.1,0,0.1 --poi 0,0,0.2 --axis 0,0,1 --method "
+          "point_mass --json");
   ASSERT_EQ(r.status, 0) << r.err;
   for (const char* key :
        {"\"reflected_mass_kg\":", "\"poi_reflected_mass_kg\":[", "\"method_reflected_mass_kg\":",
@@ -133,7 +137,8 @@ TEST(CliLocal, ErrorsNameTheInput) {
   EXPECT_THAT(r.err, HasSubstr("--q: 'abc' is not a number"));
   r = run("local inspect --robot nosuchbot --q 0");
   EXPECT_EQ(r.status, 1);
-  EXPECT_THAT(r.err, HasSubstr("robot 'nosuchbot' is not shipped; shipped robots: panda, puma560, ur5e"));
+  EXPECT_THAT(r.err,
+              HasSubstr("robot 'nosuchbot' is not shipped; shipped robots: panda, puma560, ur5e"));
   r = run("local inspect --urdf /no/such.urdf --q 0");
   EXPECT_THAT(r.err, HasSubstr("cannot read URDF file '/no/such.urdf'"));
   r = run("local query --robot puma560 --q 0,0,0,0,0,0 --u 0,0,0");
@@ -159,8 +164,9 @@ TEST(CliLocal, ErrorsNameTheInput) {
 
 TEST(CliLocal, ArmatureFileRaisesTheMassMatrixDiagonal) {
   const CliRun plain = run("local inspect --robot puma560 --q 0,0,0,0,0.3,0 --json");
-  const CliRun geared = run("local inspect --robot puma560 --q 0,0,0,0,0.3,0 --armature-file " +
-                         std::string(SAFETYMAP_SOURCE_DIR) + "/robots/puma560.armature.json --json");
+  const CliRun geared =
+      run("local inspect --robot puma560 --q 0,0,0,0,0.3,0 --armature-file " +
+          std::string(SAFETYMAP_SOURCE_DIR) + "/robots/puma560.armature.json --json");
   ASSERT_EQ(geared.status, 0) << geared.err;
   EXPECT_NE(plain.out, geared.out);
   EXPECT_THAT(geared.out, StartsWith("{\"dof\":6"));

@@ -20,7 +20,9 @@ using ::testing::HasSubstr;
 
 using safetymap::testing::CliRun;
 
-CliRun run(const std::string& args) { return safetymap::testing::run_cli(args); }
+CliRun run(const std::string& args) {
+  return safetymap::testing::run_cli(args);
+}
 
 class CliMap : public ::testing::Test {
  protected:
@@ -154,11 +156,15 @@ TEST_F(CliMap, IntegerFlagsAreStrictAndSeedsKeepAll64Bits) {
   EXPECT_THAT(r.err, HasSubstr("map 1 of robot 'puma560'"));
   EXPECT_THAT(r.err, HasSubstr("(already stored)"));
   for (const auto& [flags, message] : std::vector<std::pair<std::string, std::string>>{
-           {"--seed -1", "--seed: '-1' is out of range; it must be an integer from 0 to 18446744073709551615"},
+           {"--seed -1",
+            "--seed: '-1' is out of range; it must be an integer from 0 to 18446744073709551615"},
            {"--seed 18446744073709551616",
-            "--seed: '18446744073709551616' is out of range; it must be an integer from 0 to 18446744073709551615"},
-           {"--threads 1e3", "--threads: '1e3' is not an integer; it must be an integer from 0 to 2147483647"},
-           {"--threads 2.0", "--threads: '2.0' is not an integer; it must be an integer from 0 to 2147483647"},
+            "--seed: '18446744073709551616' is out of range; it must be an integer from 0 to "
+            "18446744073709551615"},
+           {"--threads 1e3",
+            "--threads: '1e3' is not an integer; it must be an integer from 0 to 2147483647"},
+           {"--threads 2.0",
+            "--threads: '2.0' is not an integer; it must be an integer from 0 to 2147483647"},
        }) {
     r = run(base + flags);
     EXPECT_EQ(r.status, 2) << flags;
@@ -238,7 +244,8 @@ TEST_F(CliMap, BuildOnceThenFromTheStoreAndApplyAPayload) {
   // Two points (tip, tool) per cuboid and direction.
   EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n') - 1, 2 * (lines - 1));
 
-  r = run("local payload-map --db " + db_ + " --map 1" + kPayload + " --cuboid 0 --direction-index 2 --json");
+  r = run("local payload-map --db " + db_ + " --map 1" + kPayload +
+          " --cuboid 0 --direction-index 2 --json");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_THAT(r.out, HasSubstr("\"table\":\"payload_result\""));
 }

@@ -3,9 +3,9 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <urdf_parser/urdf_parser.h>
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
-#include <urdf_parser/urdf_parser.h>
 
 #include "core/common/error.hpp"
 #include "core/dynamics/dynamics.hpp"
@@ -20,7 +20,9 @@ using ::testing::HasSubstr;
 
 using testing::random_configuration;
 
-double relative_error(const MatX& a, const MatX& b) { return (a - b).norm() / b.norm(); }
+double relative_error(const MatX& a, const MatX& b) {
+  return (a - b).norm() / b.norm();
+}
 
 TEST(Dynamics, MassMatrixEqualsKdlOnRandomChains) {
   testing::RandomRobotGenerator gen(42);
@@ -98,8 +100,8 @@ TEST(Dynamics, KineticEnergyIdentityWithOffPathBodies) {
       const Pose Xp = to_pose(F_plus), Xm = to_pose(F_minus);
       const urdf::Inertial& in = *link->inertial;
       const Vec3 c(in.origin.position.x, in.origin.position.y, in.origin.position.z);
-      const Eigen::Quaterniond rot(in.origin.rotation.w, in.origin.rotation.x,
-                                   in.origin.rotation.y, in.origin.rotation.z);
+      const Eigen::Quaterniond rot(in.origin.rotation.w, in.origin.rotation.x, in.origin.rotation.y,
+                                   in.origin.rotation.z);
       Mat3 I;
       I << in.ixx, in.ixy, in.ixz, in.ixy, in.iyy, in.iyz, in.ixz, in.iyz, in.izz;
       const Mat3 I_link = rot.toRotationMatrix() * I * rot.toRotationMatrix().transpose();
@@ -107,8 +109,8 @@ TEST(Dynamics, KineticEnergyIdentityWithOffPathBodies) {
       const Eigen::AngleAxisd aa(Xp.R * Xm.R.transpose());
       const Vec3 w = aa.axis() * aa.angle() / (2 * h);
       const Mat3 R_mid = to_pose(F_zero).R;
-      energy += 0.5 * in.mass * v_c.squaredNorm() +
-                0.5 * w.dot(R_mid * I_link * R_mid.transpose() * w);
+      energy +=
+          0.5 * in.mass * v_c.squaredNorm() + 0.5 * w.dot(R_mid * I_link * R_mid.transpose() * w);
     }
     Workspace ws(model);
     compute_dynamics(model, ws, q);
@@ -176,8 +178,8 @@ TEST(Dynamics, TwoLinkPlanarArmClosedForm) {
        "1'/><limit lower='-3' upper='3' effort='1' velocity='1'/></joint>"
     << "<link name='l1'><inertial><origin xyz='" << l1 << " 0 0'/><mass value='" << m1
     << "'/><inertia ixx='0' ixy='0' ixz='0' iyy='0' iyz='0' izz='0'/></inertial></link>"
-    << "<joint name='j2' type='revolute'><parent link='l1'/><child link='l2'/><origin xyz='"
-    << l1 << " 0 0'/><axis xyz='0 0 1'/><limit lower='-3' upper='3' effort='1' "
+    << "<joint name='j2' type='revolute'><parent link='l1'/><child link='l2'/><origin xyz='" << l1
+    << " 0 0'/><axis xyz='0 0 1'/><limit lower='-3' upper='3' effort='1' "
     << "velocity='1'/></joint><link name='l2'><inertial><origin xyz='" << l2
     << " 0 0'/><mass value='" << m2
     << "'/><inertia ixx='0' ixy='0' ixz='0' iyy='0' iyz='0' izz='0'/></inertial></link>"

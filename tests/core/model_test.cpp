@@ -25,16 +25,23 @@ struct ArmText {
 
   std::string str() const {
     return "<robot name='arm'><link name='base'/>"
-           "<link name='link1'>" + link1_inertial + "</link>"
-           "<joint name='joint1' type='" + joint1_type + "'><parent link='base'/><child "
-           "link='link1'/>" + joint1_origin + joint1_axis + joint1_limit + "</joint>"
+           "<link name='link1'>" +
+           link1_inertial +
+           "</link>"
+           "<joint name='joint1' type='" +
+           joint1_type +
+           "'><parent link='base'/><child "
+           "link='link1'/>" +
+           joint1_origin + joint1_axis + joint1_limit +
+           "</joint>"
            "<link name='link2'><inertial><mass value='1'/><inertia ixx='0.01' ixy='0' ixz='0' "
            "iyy='0.01' iyz='0' izz='0.01'/></inertial></link>"
            "<joint name='joint2' type='prismatic'><parent link='link1'/><child link='link2'/>"
            "<origin xyz='0.3 0 0'/><axis xyz='1 0 0'/><limit lower='0' upper='0.5' effort='10' "
            "velocity='0.5'/></joint>"
            "<link name='flange'/><joint name='flange_joint' type='fixed'><parent link='link2'/>"
-           "<child link='flange'/><origin xyz='0 0 0.05'/></joint>" + extra + "</robot>";
+           "<child link='flange'/><origin xyz='0 0 0.05'/></joint>" +
+           extra + "</robot>";
   }
 };
 
@@ -92,10 +99,11 @@ TEST(UrdfLoader, DeepOffPathBranchIsMergedWithoutRecursion) {
   std::string parent = "link1";
   for (int i = 0; i < kLinks; ++i) {
     const std::string name = "side" + std::to_string(i);
-    arm.extra += "<link name='" + name + "'><inertial><mass value='0.001'/><inertia ixx='0' "
+    arm.extra += "<link name='" + name +
+                 "'><inertial><mass value='0.001'/><inertia ixx='0' "
                  "ixy='0' ixz='0' iyy='0' iyz='0' izz='0'/></inertial></link><joint name='" +
-                 name + "_joint' type='fixed'><parent link='" + parent + "'/><child link='" +
-                 name + "'/><origin xyz='0 0.001 0'/></joint>";
+                 name + "_joint' type='fixed'><parent link='" + parent + "'/><child link='" + name +
+                 "'/><origin xyz='0 0.001 0'/></joint>";
     parent = name;
   }
   UrdfOptions options;
@@ -106,7 +114,8 @@ TEST(UrdfLoader, DeepOffPathBranchIsMergedWithoutRecursion) {
   const double branch_mass = 0.001 * kLinks;
   const double branch_com_y = 0.001 * (kLinks + 1) / 2.0;  // mean of 1..N mm
   EXPECT_NEAR(model.dof_at(0).body.mass_kg, 2.0 + branch_mass, 1e-9);
-  EXPECT_NEAR(model.dof_at(0).body.p_BCm.y(), branch_mass * branch_com_y / (2.0 + branch_mass), 1e-9);
+  EXPECT_NEAR(model.dof_at(0).body.p_BCm.y(), branch_mass * branch_com_y / (2.0 + branch_mass),
+              1e-9);
 }
 
 TEST(UrdfLoader, ContinuousJointGetsFullTurn) {
@@ -367,7 +376,8 @@ TEST(UrdfLoader, RejectsInertiaThatIsNotPositiveSemiDefinite) {
   arm.link1_inertial =
       "<inertial><mass value='2'/><inertia ixx='nan' ixy='0' ixz='0' iyy='0.1' iyz='0' "
       "izz='0.1'/></inertial>";
-  EXPECT_THAT(load_error(arm.str()), HasSubstr("Could not parse inertial element for Link [link1]"));
+  EXPECT_THAT(load_error(arm.str()),
+              HasSubstr("Could not parse inertial element for Link [link1]"));
 }
 
 TEST(UrdfLoader, TriangleInequalityWarnsOrFailsInStrictMode) {

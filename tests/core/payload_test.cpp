@@ -23,8 +23,8 @@ Payload random_payload(testing::RandomRobotGenerator& gen) {
   p.mass_kg = gen.uniform(0.1, 5.0);
   p.p_ECm = Vec3(gen.uniform(-0.2, 0.2), gen.uniform(-0.2, 0.2), gen.uniform(-0.2, 0.2));
   p.I_Cm_E = gen.chance(0.25) ? Mat3::Zero() : gen.random_inertia(gen.uniform(0.001, 0.5));
-  p.points.push_back({"poi", Vec3(gen.uniform(-0.3, 0.3), gen.uniform(-0.3, 0.3),
-                                  gen.uniform(-0.3, 0.3))});
+  p.points.push_back(
+      {"poi", Vec3(gen.uniform(-0.3, 0.3), gen.uniform(-0.3, 0.3), gen.uniform(-0.3, 0.3))});
   return p;
 }
 
@@ -91,7 +91,8 @@ void check_against_scratch(const Model& model, const VecX& q, const Payload& pay
         // (measured: <= 5e-17 cond).
         const Eigen::SelfAdjointEigenSolver<Mat6> eig(ws.K_pseudo);
         const double cond = eig.eigenvalues().maxCoeff() / eig.eigenvalues().minCoeff();
-        const double rel = std::abs(schur.method_mass.mass_kg - reference.mass_kg) / reference.mass_kg;
+        const double rel =
+            std::abs(schur.method_mass.mass_kg - reference.mass_kg) / reference.mass_kg;
         checked.worst_schur_ratio = std::max(checked.worst_schur_ratio, rel / cond);
         EXPECT_LT(rel, 1e-10 + 1e-15 * cond) << "cond(K_pseudo) = " << cond;
         ++checked.schur_cases;
@@ -109,7 +110,8 @@ void check_against_scratch(const Model& model, const VecX& q, const Payload& pay
         const MethodMass approx = payload_tip_mass(ws.K_pseudo, K_pseudo_star, model.dof(), payload,
                                                    ws.X_WE.R, u, method);
         if (!approx.method_mass.reachable) continue;
-        const double measured = (approx.method_mass.mass_kg - reference.mass_kg) / reference.mass_kg;
+        const double measured =
+            (approx.method_mass.mass_kg - reference.mass_kg) / reference.mass_kg;
         EXPECT_NEAR(approx.relative_error, measured, 1e-9 * (1 + std::abs(measured)));
       } catch (const NotApplicable&) {
       }
@@ -146,8 +148,8 @@ TEST(Payload, UpdateLawsMatchRecomputationOnShippedRobots) {
   testing::RandomRobotGenerator gen(2718);
   Checked checked;
   for (const char* name : {"puma560", "panda", "ur5e"}) {
-    const Model model = load_urdf_file(std::string(SAFETYMAP_SOURCE_DIR) + "/robots/" + name +
-                                       ".urdf");
+    const Model model =
+        load_urdf_file(std::string(SAFETYMAP_SOURCE_DIR) + "/robots/" + name + ".urdf");
     for (int k = 0; k < 30; ++k) {
       check_against_scratch(model, random_configuration(model, gen),
                             k == 0 ? paper_payload() : random_payload(gen), checked);

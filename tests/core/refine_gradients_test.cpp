@@ -23,12 +23,15 @@ namespace {
 constexpr double kStep = 1e-5;
 constexpr double kTol = 1e-7;
 
-const Model& robot(const std::string& name) { return testing::shipped_model(name); }
+const Model& robot(const std::string& name) {
+  return testing::shipped_model(name);
+}
 
 VecX random_configuration(const Model& model, std::mt19937& rng) {
   VecX q(model.dof());
   for (int i = 0; i < model.dof(); ++i) {
-    q[i] = std::uniform_real_distribution<double>(model.dof_at(i).lower, model.dof_at(i).upper)(rng);
+    q[i] =
+        std::uniform_real_distribution<double>(model.dof_at(i).lower, model.dof_at(i).upper)(rng);
   }
   return q;
 }
@@ -128,7 +131,8 @@ TEST(RefineGradients, RandomChainsWithPrismaticJointsAndOffPathBodies) {
     load.tip_link = r.tip_link;
     const Model model = load_urdf_string(r.urdf, load);
     VecX q(model.dof());
-    for (int i = 0; i < model.dof(); ++i) q[i] = gen.uniform(model.dof_at(i).lower, model.dof_at(i).upper);
+    for (int i = 0; i < model.dof(); ++i)
+      q[i] = gen.uniform(model.dof_at(i).lower, model.dof_at(i).upper);
     Workspace ws(model);
     compute_dynamics(model, ws, q);
     // Use a reachable direction for short chains: the one the tip moves in for qd = 1.
@@ -198,7 +202,8 @@ TEST(RefineGradients, RotationErrorJacobian) {
   for (int trial = 0; trial < 10; ++trial) {
     const VecX q = random_configuration(model, rng);
     VecX q_ref = q;
-    for (int i = 0; i < model.dof(); ++i) q_ref[i] += 0.15 * std::normal_distribution<double>()(rng);
+    for (int i = 0; i < model.dof(); ++i)
+      q_ref[i] += 0.15 * std::normal_distribution<double>()(rng);
     forward_kinematics(model, ws, q_ref);
     const Mat3 R0 = ws.X_WE.R;
     auto e_of = [&](const VecX& x) -> MatX {
@@ -208,8 +213,9 @@ TEST(RefineGradients, RotationErrorJacobian) {
     const Vec3 e = e_of(q);
     ASSERT_GT(e.norm(), 1e-3);
     // The error vector reproduces the rotation: R0 Exp(e) = R.
-    EXPECT_LT((R0 * Eigen::AngleAxisd(e.norm(), e.normalized()).toRotationMatrix() - ws.X_WE.R).norm(),
-              1e-13);
+    EXPECT_LT(
+        (R0 * Eigen::AngleAxisd(e.norm(), e.normalized()).toRotationMatrix() - ws.X_WE.R).norm(),
+        1e-13);
     tip_jacobian(model, ws);
     const MatX analytic =
         inverse_right_jacobian(e) * ws.X_WE.R.transpose() * ws.J_WE.bottomRows<3>();

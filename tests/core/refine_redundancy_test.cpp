@@ -17,9 +17,13 @@ namespace {
 
 using ::testing::HasSubstr;
 
-const Model& load(const std::string& name) { return testing::shipped_model(name); }
+const Model& load(const std::string& name) {
+  return testing::shipped_model(name);
+}
 
-const Model& panda() { return load("panda"); }
+const Model& panda() {
+  return load("panda");
+}
 
 /// Deterministic configurations well inside the limits.
 VecX configuration(const Model& model, unsigned seed) {
@@ -84,7 +88,8 @@ double random_self_motion_minimum(const Model& model, const VecX& q0, const Vec3
       x -= ws.J_WE.transpose() * A.ldlt().solve(e);
     }
     bool inside = true;
-    for (int i = 0; i < n; ++i) inside = inside && x[i] >= model.dof_at(i).lower && x[i] <= model.dof_at(i).upper;
+    for (int i = 0; i < n; ++i)
+      inside = inside && x[i] >= model.dof_at(i).lower && x[i] <= model.dof_at(i).upper;
     if (!ok || !inside) continue;
     q = x;
     best = std::min(best, mass_at(model, q, p_EP, u));
@@ -135,9 +140,11 @@ TEST(Redundancy, KeepsThePoseAndLowersTheMass) {
     EXPECT_EQ(m.mass_after_kg, mass_at(model, m.q, r.p_EP, r.u)) << label;
     EXPECT_LE(m.mass_after_kg, m.mass_before_kg) << label;
     lowered += m.mass_after_kg < 0.95 * m.mass_before_kg;
-    std::printf("%s: %.4g kg -> %.4g kg (pose error %.2g m, %.2g rad), chest transient "
-                "%.4g -> %.4g m/s\n", label.c_str(), m.mass_before_kg, m.mass_after_kg, dp, dr,
-                m.safe_before.v_max_m_per_s, m.safe_after.v_max_m_per_s);
+    std::printf(
+        "%s: %.4g kg -> %.4g kg (pose error %.2g m, %.2g rad), chest transient "
+        "%.4g -> %.4g m/s\n",
+        label.c_str(), m.mass_before_kg, m.mass_after_kg, dp, dr, m.safe_before.v_max_m_per_s,
+        m.safe_after.v_max_m_per_s);
     EXPECT_EQ(m.safe_before.v_max_m_per_s,
               safe_velocity(m.mass_before_kg, "chest", ContactType::kTransient).v_max_m_per_s);
     EXPECT_EQ(m.safe_after.v_max_m_per_s,
@@ -164,8 +171,10 @@ TEST(Redundancy, AtLeastAsGoodAsDenseSelfMotionSampling) {
     EXPECT_LE(m.mass_after_kg, sampled * (1 + 1e-9))
         << "seed " << seed << ": before " << m.mass_before_kg << ", optimised " << m.mass_after_kg
         << ", random self-motion " << sampled;
-    std::printf("seed %u: before %.6g kg, optimised %.6g kg, best of 20000 random self-motion "
-                "steps %.6g kg\n", seed, m.mass_before_kg, m.mass_after_kg, sampled);
+    std::printf(
+        "seed %u: before %.6g kg, optimised %.6g kg, best of 20000 random self-motion "
+        "steps %.6g kg\n",
+        seed, m.mass_before_kg, m.mass_after_kg, sampled);
   }
 }
 

@@ -110,8 +110,8 @@ void check_cell(const Model& model, const SafetyMap& map, const CuboidRefinement
   const std::string label =
       "cuboid " + std::to_string(cell.cuboid) + " direction " + std::to_string(cell.direction);
   EXPECT_TRUE(cell.box.isApprox(map.cuboids[static_cast<std::size_t>(cell.cuboid)].bounds));
-  check_extreme(model, map, cell, cell.mass_max, map.reflected_mass_kg, true, &Figures::mass,
-                tol_m, label + " mass_max");
+  check_extreme(model, map, cell, cell.mass_max, map.reflected_mass_kg, true, &Figures::mass, tol_m,
+                label + " mass_max");
   check_extreme(model, map, cell, cell.mass_min, map.reflected_mass_kg, false, &Figures::mass,
                 tol_m, label + " mass_min");
   check_extreme(model, map, cell, cell.omega_zero_max, map.omega_zero_mps, true,
@@ -202,8 +202,8 @@ std::string planar_urdf() {
        "1'/><limit lower='-3' upper='3' effort='1' velocity='1.5'/></joint>"
     << "<link name='l1'><inertial><origin xyz='0.2 0 0'/><mass value='3'/><inertia ixx='0.001' "
        "ixy='0' ixz='0' iyy='0.04' iyz='0' izz='0.04'/></inertial></link>"
-    << "<joint name='j2' type='revolute'><parent link='l1'/><child link='l2'/><origin xyz='"
-    << kL1 << " 0 0'/><axis xyz='0 0 1'/><limit lower='-3' upper='3' effort='1' "
+    << "<joint name='j2' type='revolute'><parent link='l1'/><child link='l2'/><origin xyz='" << kL1
+    << " 0 0'/><axis xyz='0 0 1'/><limit lower='-3' upper='3' effort='1' "
     << "velocity='2'/></joint><link name='l2'><inertial><origin xyz='0.25 0 0'/><mass value='1.5'/>"
     << "<inertia ixx='0.001' ixy='0' ixz='0' iyy='0.01' iyz='0' izz='0.01'/></inertial></link>"
     << "<joint name='jt' type='fixed'><parent link='l2'/><child link='tip'/><origin xyz='" << kL2
@@ -244,7 +244,8 @@ TEST(Refine, PlanarArmMatchesDenseBruteForceOverTheCuboid) {
       const double c2 = (x * x + y * y - kL1 * kL1 - kL2 * kL2) / (2 * kL1 * kL2);
       for (double branch : {1.0, -1.0}) {
         const double q2 = branch * std::acos(c2);
-        const double q1 = std::atan2(y, x) - std::atan2(kL2 * std::sin(q2), kL1 + kL2 * std::cos(q2));
+        const double q1 =
+            std::atan2(y, x) - std::atan2(kL2 * std::sin(q2), kL1 + kL2 * std::cos(q2));
         if (std::abs(q1) > 3 || std::abs(q2) > 3) continue;
         const Eigen::Vector2d q(q1, q2);
         compute_dynamics(model, ws, q);
@@ -255,7 +256,8 @@ TEST(Refine, PlanarArmMatchesDenseBruteForceOverTheCuboid) {
           const double m = reflected_mass(ws.K_pseudo, u).mass_kg;
           mass_max[d] = std::max(mass_max[d], m);
           mass_min[d] = std::min(mass_min[d], m);
-          free_max[d] = std::max(free_max[d], solver.omega_free(J, model.velocity_limits(), u).velocity_mps);
+          free_max[d] =
+              std::max(free_max[d], solver.omega_free(J, model.velocity_limits(), u).velocity_mps);
         }
       }
     }
@@ -285,11 +287,12 @@ TEST(Refine, PlanarArmMatchesDenseBruteForceOverTheCuboid) {
     EXPECT_LE(cell.omega_free_max.refined, free_max[d] * (1 + 2e-3)) << label;
     // Sampling alone is measurably off on at least one figure.
     EXPECT_TRUE(cell.mass_max.improved || cell.mass_min.improved || cell.omega_free_max.improved);
-    std::printf("planar direction %d: mass max %.9g (grid %.9g, sampled %.9g), min %.9g (grid "
-                "%.9g, sampled %.9g), omega_free max %.9g (grid %.9g, sampled %.9g)\n",
-                d, cell.mass_max.refined, mass_max[d], cell.mass_max.sampled,
-                cell.mass_min.refined, mass_min[d], cell.mass_min.sampled,
-                cell.omega_free_max.refined, free_max[d], cell.omega_free_max.sampled);
+    std::printf(
+        "planar direction %d: mass max %.9g (grid %.9g, sampled %.9g), min %.9g (grid "
+        "%.9g, sampled %.9g), omega_free max %.9g (grid %.9g, sampled %.9g)\n",
+        d, cell.mass_max.refined, mass_max[d], cell.mass_max.sampled, cell.mass_min.refined,
+        mass_min[d], cell.mass_min.sampled, cell.omega_free_max.refined, free_max[d],
+        cell.omega_free_max.sampled);
   }
 }
 
@@ -310,8 +313,7 @@ TEST(Refine, IsoFiguresUseTheRefinedExtremes) {
             safe_velocity(cell.mass_min.refined, "chest", ContactType::kTransient).v_max_m_per_s);
   EXPECT_LE(regions[0].safe_velocity_min_mps, regions[0].safe_velocity_max_mps);
   EXPECT_EQ(regions[0].robot_velocity_max_mps, cell.omega_free_max.refined);
-  EXPECT_EQ(regions[0].robot_may_be_faster,
-            cell.omega_free_max.refined > low.v_max_m_per_s);
+  EXPECT_EQ(regions[0].robot_may_be_faster, cell.omega_free_max.refined > low.v_max_m_per_s);
   // The refined envelope is never less strict than the sampled one.
   const std::vector<RegionSummary> sampled = map_iso_summaries(map, cell.cuboid, 0, iso);
   EXPECT_LE(regions[0].safe_velocity_min_mps, sampled[0].safe_velocity_mps.min);

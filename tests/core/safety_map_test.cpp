@@ -91,7 +91,8 @@ TEST(SafetyMap, SamplesEqualSingleConfigurationFunctions) {
       EXPECT_EQ(map.omega_free_mps[at], solver.omega_free(J_WR, qd_max, u).velocity_mps);
     }
     // Binned by the reference point into the cuboid that contains it.
-    const Cuboid& c = map.cuboids[static_cast<std::size_t>(map.cuboid[static_cast<std::size_t>(k)])];
+    const Cuboid& c =
+        map.cuboids[static_cast<std::size_t>(map.cuboid[static_cast<std::size_t>(k)])];
     const Vec3 p = map.X_WE[static_cast<std::size_t>(k)].apply(params.p_ER);
     EXPECT_TRUE((p.array() >= c.bounds.min().array()).all() &&
                 (p.array() < c.bounds.max().array()).all());
@@ -128,8 +129,8 @@ TEST(SafetyMap, SummariesArePercentilesOfTheCuboidSamples) {
   EXPECT_EQ(total, map.size());
   std::vector<double> four{4, 1, 3, 2};
   const Stats s = summarize(four);
-  EXPECT_DOUBLE_EQ(s.median, 2.5);           // linear interpolation between 2 and 3
-  EXPECT_DOUBLE_EQ(s.p05, 1.0 + 0.05 * 3);   // position 0.15 between 1 and 2
+  EXPECT_DOUBLE_EQ(s.median, 2.5);          // linear interpolation between 2 and 3
+  EXPECT_DOUBLE_EQ(s.p05, 1.0 + 0.05 * 3);  // position 0.15 between 1 and 2
 }
 
 TEST(SafetyMap, SummaryEqualsSortedOrderStatistics) {
@@ -176,8 +177,10 @@ TEST(SafetyMap, BoundsDropSamplesOutside) {
   EXPECT_EQ(map.drawn, 2000);
   for (const Pose& X_WE : map.X_WE) EXPECT_TRUE(params.bounds->contains(X_WE.p));
   for (const Cuboid& c : map.cuboids) {
-    EXPECT_TRUE(((c.bounds.min() - params.bounds->min()) / 0.25).array().round().isApprox(
-        ((c.bounds.min() - params.bounds->min()) / 0.25).array()));
+    EXPECT_TRUE(((c.bounds.min() - params.bounds->min()) / 0.25)
+                    .array()
+                    .round()
+                    .isApprox(((c.bounds.min() - params.bounds->min()) / 0.25).array()));
   }
 }
 
@@ -335,8 +338,10 @@ TEST(PayloadMap, CuboidSelectionsEqualTheWholeMap) {
     EXPECT_EQ(a.max, b.max);
   };
   for (const PayloadCell& cell : part.cells) {
-    SCOPED_TRACE(::testing::Message() << "cuboid " << cell.cuboid << " direction " << cell.direction);
-    const PayloadCell& reference = whole.cells[static_cast<std::size_t>(cell.cuboid * 6 + cell.direction)];
+    SCOPED_TRACE(::testing::Message()
+                 << "cuboid " << cell.cuboid << " direction " << cell.direction);
+    const PayloadCell& reference =
+        whole.cells[static_cast<std::size_t>(cell.cuboid * 6 + cell.direction)];
     ASSERT_EQ(reference.cuboid, cell.cuboid);
     ASSERT_EQ(reference.direction, cell.direction);
     EXPECT_EQ(cell.count, reference.count);
@@ -425,7 +430,8 @@ TEST(PayloadMap, IsoSummaryAgainstDirectEvaluation) {
   const RegionSummary r = iso_summaries(mass, velocity, iso)[0];
   int faster = 0;
   for (int k = 0; k < 3; ++k) {
-    faster += velocity[k] > safe_velocity(mass[k], "chest", ContactType::kQuasiStatic).v_max_m_per_s;
+    faster +=
+        velocity[k] > safe_velocity(mass[k], "chest", ContactType::kQuasiStatic).v_max_m_per_s;
   }
   EXPECT_DOUBLE_EQ(r.fraction_faster, faster / 3.0);
   // Heavier robots have lower safe speeds: the max safe speed belongs to the 2 kg sample.

@@ -762,15 +762,16 @@ TEST(VelocityLp, AcceptsNearlyUnitDirections) {
   const Vec3 edge(1.0 + 9e-7, 0.0, 0.0), beyond(1.0 + 1.1e-6, 0.0, 0.0);
   for (const OmegaConstraint omega :
        {OmegaConstraint::kZero, OmegaConstraint::kFree, OmegaConstraint::kAxis}) {
-    const VelocityResult at_edge = max_velocity(omega, J, qd_max, edge, Vec3(0.0, 0.0, 1.0) * (1.0 - 9e-7));
+    const VelocityResult at_edge =
+        max_velocity(omega, J, qd_max, edge, Vec3(0.0, 0.0, 1.0) * (1.0 - 9e-7));
     EXPECT_NE(at_edge.status, VelocityStatus::kInvalidInput) << to_string(omega) << at_edge.message;
     EXPECT_THAT(max_velocity(omega, J, qd_max, beyond).message,
                 AllOf(HasSubstr("u = (1.00000"), HasSubstr(", 0, 0) is not a unit vector")));
   }
   EXPECT_NEAR(max_velocity(OmegaConstraint::kFree, J, qd_max, edge).velocity_mps, 0.6, 1e-14);
-  EXPECT_THAT(max_velocity(OmegaConstraint::kAxis, J, qd_max, edge, Vec3(0.0, 0.0, 1.0 + 1.1e-6))
-                  .message,
-              AllOf(HasSubstr("axis = (0, 0, 1.00000"), HasSubstr(") is not a unit vector")));
+  EXPECT_THAT(
+      max_velocity(OmegaConstraint::kAxis, J, qd_max, edge, Vec3(0.0, 0.0, 1.0 + 1.1e-6)).message,
+      AllOf(HasSubstr("axis = (0, 0, 1.00000"), HasSubstr(") is not a unit vector")));
   const VelocityModes modes = max_velocity_all_modes(J, qd_max, edge, Vec3(0.0, 0.0, 1.0 + 9e-7));
   EXPECT_NEAR(modes.omega_free.velocity_mps, 0.6, 1e-14);
   EXPECT_NE(modes.omega_axis->status, VelocityStatus::kInvalidInput) << modes.omega_axis->message;

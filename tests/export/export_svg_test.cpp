@@ -24,7 +24,9 @@ namespace {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-const Model& puma() { return testing::shipped_model("puma560"); }
+const Model& puma() {
+  return testing::shipped_model("puma560");
+}
 
 const SafetyMap& small_map() {
   static const SafetyMap map = [] {
@@ -35,7 +37,9 @@ const SafetyMap& small_map() {
   return map;
 }
 
-Payload paper_payload() { return testing::paper_payload("tool_tip"); }
+Payload paper_payload() {
+  return testing::paper_payload("tool_tip");
+}
 
 const PayloadMapResult& payload_result() {
   static const PayloadMapResult result = [] {
@@ -83,8 +87,8 @@ std::pair<Series, Series> payload_series(const SafetyMap& map, int c, int d) {
 
 // xmllint --noout on a temporary file.
 bool xmllint_ok(const std::string& svg) {
-  const std::string path = std::string(SAFETYMAP_BINARY_DIR) + "/export_test_" +
-                           std::to_string(::getpid()) + ".svg";
+  const std::string path =
+      std::string(SAFETYMAP_BINARY_DIR) + "/export_test_" + std::to_string(::getpid()) + ".svg";
   std::ofstream(path) << svg;
   const int rc = std::system(("xmllint --noout " + path).c_str());
   std::remove(path.c_str());
@@ -101,7 +105,8 @@ std::string balanced(const std::string& svg) {
     if (end == std::string::npos) return "unterminated tag";
     std::string tag = svg.substr(i + 1, end - i - 1);
     if (tag[0] == '/') {
-      if (stack.empty() || stack.back() != tag.substr(1)) return "mismatched </" + tag.substr(1) + ">";
+      if (stack.empty() || stack.back() != tag.substr(1))
+        return "mismatched </" + tag.substr(1) + ">";
       stack.pop_back();
       continue;
     }
@@ -131,14 +136,16 @@ std::set<int> ticks(const std::string& svg, const std::string& axis) {
   const std::string group = svg.substr(start, svg.find("</g>", start) - start);
   std::set<int> out;
   const std::regex tick("data-log10=\"(-?[0-9]+)\"");
-  for (auto it = std::sregex_iterator(group.begin(), group.end(), tick); it != std::sregex_iterator(); ++it) {
+  for (auto it = std::sregex_iterator(group.begin(), group.end(), tick);
+       it != std::sregex_iterator(); ++it) {
     out.insert(std::stoi((*it)[1]));
   }
   return out;
 }
 
 void keep(const std::string& name, const std::string& svg) {
-  if (const char* dir = std::getenv("SAFETYMAP_EXPORT_SVG_DIR")) std::ofstream(std::string(dir) + "/" + name) << svg;
+  if (const char* dir = std::getenv("SAFETYMAP_EXPORT_SVG_DIR"))
+    std::ofstream(std::string(dir) + "/" + name) << svg;
 }
 
 void expect_well_formed(const std::string& svg) {
@@ -168,8 +175,8 @@ TEST(ExportSvg, SafetyMapLikeThePapersFigure2) {
   options.directions = {d};
   const PayloadMapResult kept = apply_payload(puma(), map, paper_payload(), options);
   ASSERT_EQ(kept.cells.size(), 1u);
-  for (const auto& [mine, theirs] : {std::pair{&tip, &kept.cells[0].points[0]},
-                                     std::pair{&poi, &kept.cells[0].points[1]}}) {
+  for (const auto& [mine, theirs] :
+       {std::pair{&tip, &kept.cells[0].points[0]}, std::pair{&poi, &kept.cells[0].points[1]}}) {
     ASSERT_EQ(theirs->sample_mass_kg.size(), mine->mass_kg.size());
     for (std::size_t k = 0; k < mine->mass_kg.size(); ++k) {
       EXPECT_NEAR(theirs->sample_mass_kg[k], mine->mass_kg[k], 1e-12 * mine->mass_kg[k]);
@@ -178,7 +185,8 @@ TEST(ExportSvg, SafetyMapLikeThePapersFigure2) {
   }
 
   SafetyMapPlot plot;
-  plot.title = "Safety Map, cuboid " + std::to_string(c) + ", u = " + direction_label(map.params.directions[0]);
+  plot.title = "Safety Map, cuboid " + std::to_string(c) +
+               ", u = " + direction_label(map.params.directions[0]);
   plot.subtitle = "PUMA 560, payload 2 kg, max velocity with free angular velocity";
   plot.series = {map_series(map, c, d), tip, poi};
   plot.iso_regions = {"chest", "hand_fingers", "lower_arm_wrist", "face"};
@@ -243,7 +251,8 @@ TEST(ExportSvg, EdgeCases) {
   keep("edge_mixed.svg", svg);
   expect_well_formed(svg);
   EXPECT_EQ(count(series_group(svg, "mixed"), "<circle"), 1u);
-  EXPECT_NE(svg.find("Not shown: 5 samples with a non-finite or non-positive value"), std::string::npos);
+  EXPECT_NE(svg.find("Not shown: 5 samples with a non-finite or non-positive value"),
+            std::string::npos);
 
   // A single point: its decade is widened to one on either side.
   plot.series = {{"single", {1.0}, {1.0}}};
@@ -297,10 +306,14 @@ std::vector<ProjectedCell> panel_cells(const std::string& svg, const std::string
   const std::size_t start = svg.find("<g data-panel=\"" + panel + "\">");
   EXPECT_NE(start, std::string::npos) << panel;
   const std::size_t end = svg.find("<g data-panel=", start + 1);
-  const std::string body = svg.substr(start, end == std::string::npos ? std::string::npos : end - start);
-  const std::regex cell("<g data-cell=\"[-0-9]+,[-0-9]+\" data-cuboids=\"([0-9 ]+)\">.*?<text[^>]*>([0-9]+)</text>\\s*</g>");
+  const std::string body =
+      svg.substr(start, end == std::string::npos ? std::string::npos : end - start);
+  const std::regex cell(
+      "<g data-cell=\"[-0-9]+,[-0-9]+\" data-cuboids=\"([0-9 "
+      "]+)\">.*?<text[^>]*>([0-9]+)</text>\\s*</g>");
   std::vector<ProjectedCell> out;
-  for (auto it = std::sregex_iterator(body.begin(), body.end(), cell); it != std::sregex_iterator(); ++it) {
+  for (auto it = std::sregex_iterator(body.begin(), body.end(), cell); it != std::sregex_iterator();
+       ++it) {
     ProjectedCell c;
     std::istringstream ids((*it)[1].str());
     for (int id; ids >> id;) c.ids.push_back(id);
@@ -316,7 +329,8 @@ TEST(ExportSvg, GridProjectionsShowEveryCuboid) {
   GridPlot plot;
   plot.title = "Allowed velocity, chest, u = +x";
   plot.subtitle = "PUMA 560 with the paper's 2 kg payload, tip";
-  plot.values = allowed_velocity_values(map, payload_result(), 0, "tip", "chest", Statistic::kMedian);
+  plot.values =
+      allowed_velocity_values(map, payload_result(), 0, "tip", "chest", Statistic::kMedian);
   plot.highlight = busiest_cuboid(map);
   const std::string svg = grid_projections_svg(map, plot);
   keep("grid_allowed_velocity.svg", svg);
@@ -330,7 +344,9 @@ TEST(ExportSvg, GridProjectionsShowEveryCuboid) {
       all.insert(all.end(), c.ids.begin(), c.ids.end());
       // The label is the cuboid with the smallest value of the cell.
       ASSERT_NE(std::find(c.ids.begin(), c.ids.end(), c.label), c.ids.end());
-      for (int id : c.ids) EXPECT_LE(plot.values.values[static_cast<std::size_t>(c.label)], plot.values.values[static_cast<std::size_t>(id)]);
+      for (int id : c.ids)
+        EXPECT_LE(plot.values.values[static_cast<std::size_t>(c.label)],
+                  plot.values.values[static_cast<std::size_t>(id)]);
     }
     std::sort(all.begin(), all.end());
     ASSERT_EQ(all.size(), static_cast<std::size_t>(N)) << panel;  // each cuboid exactly once
@@ -365,7 +381,8 @@ TEST(ExportSvg, GridProjectionsShowEveryCuboid) {
   wrong = plot;
   wrong.highlight = N;
   EXPECT_THROW(grid_projections_svg(map, wrong), InvalidInput);
-  EXPECT_THROW(allowed_velocity_values(map, payload_result(), 0, "tip", "neck", Statistic::kMin), InvalidInput);
+  EXPECT_THROW(allowed_velocity_values(map, payload_result(), 0, "tip", "neck", Statistic::kMin),
+               InvalidInput);
   GridPlot none;
   none.title = "Empty map";
   expect_well_formed(grid_projections_svg(SafetyMap{}, none));

@@ -21,7 +21,9 @@
 namespace safetymap::exporting {
 namespace {
 
-const Model& puma() { return testing::shipped_model("puma560"); }
+const Model& puma() {
+  return testing::shipped_model("puma560");
+}
 
 const SafetyMap& small_map() {
   static const SafetyMap map = [] {
@@ -33,7 +35,9 @@ const SafetyMap& small_map() {
 }
 
 // The paper's payload; the point of interest's name needs CSV quoting.
-Payload paper_payload() { return testing::paper_payload("tool \"A\", tip"); }
+Payload paper_payload() {
+  return testing::paper_payload("tool \"A\", tip");
+}
 
 const PayloadMapResult& payload_result() {
   static const PayloadMapResult result = [] {
@@ -119,7 +123,8 @@ class JsonParser {
     throw std::runtime_error("JSON at " + std::to_string(i_) + ": " + why);
   }
   void space() {
-    while (i_ < s_.size() && (s_[i_] == ' ' || s_[i_] == '\n' || s_[i_] == '\r' || s_[i_] == '\t')) ++i_;
+    while (i_ < s_.size() && (s_[i_] == ' ' || s_[i_] == '\n' || s_[i_] == '\r' || s_[i_] == '\t'))
+      ++i_;
   }
   bool digit() const { return i_ < s_.size() && s_[i_] >= '0' && s_[i_] <= '9'; }
   void literal(const char* word) {
@@ -234,7 +239,8 @@ bool python_accepts(const std::string& json) {
   const std::string command =
       "python3 -c \"import json,sys\n"
       "def bad(c): raise ValueError(c)\n"
-      "json.load(open(sys.argv[1]), parse_constant=bad)\" " + path + " 2>&1";
+      "json.load(open(sys.argv[1]), parse_constant=bad)\" " +
+      path + " 2>&1";
   const int rc = std::system(command.c_str());
   std::remove(path.c_str());
   return rc == 0;
@@ -276,11 +282,20 @@ void expect_json_matches_csv(const Table& table) {
     for (std::size_t c = 0; c < record.size(); ++c) {
       const Json& v = rows.items[r].items[c];
       switch (v.kind) {
-        case Json::kNull: EXPECT_EQ(record[c], ""); break;
-        case Json::kBool: EXPECT_EQ(record[c], v.boolean ? "true" : "false"); break;
-        case Json::kString: EXPECT_EQ(record[c], v.text); break;
-        case Json::kNumber: EXPECT_EQ(v.number(), cell(record[c])); break;
-        default: ADD_FAILURE() << "nested value in a row";
+        case Json::kNull:
+          EXPECT_EQ(record[c], "");
+          break;
+        case Json::kBool:
+          EXPECT_EQ(record[c], v.boolean ? "true" : "false");
+          break;
+        case Json::kString:
+          EXPECT_EQ(record[c], v.text);
+          break;
+        case Json::kNumber:
+          EXPECT_EQ(v.number(), cell(record[c]));
+          break;
+        default:
+          ADD_FAILURE() << "nested value in a row";
       }
     }
   }
@@ -347,7 +362,8 @@ TEST(ExportTables, CuboidSummariesCsv) {
     EXPECT_EQ(std::stoi(record[1]), cuboid.index.x());
     EXPECT_EQ(std::stoi(record[3]), cuboid.index.z());
     EXPECT_EQ(cell(record[column(header, "max_y_m")]), cuboid.bounds.max().y());
-    EXPECT_EQ(cell(record[column(header, "direction_x")]), map.params.directions[static_cast<std::size_t>(d)].x());
+    EXPECT_EQ(cell(record[column(header, "direction_x")]),
+              map.params.directions[static_cast<std::size_t>(d)].x());
     const DirectionSummary& s = map.summaries[r - 1];
     EXPECT_EQ(std::stoll(record[column(header, "count")]), s.count);
     EXPECT_EQ(cell(record[column(header, "reflected_mass_kg_median")]), s.reflected_mass_kg.median);
@@ -355,13 +371,15 @@ TEST(ExportTables, CuboidSummariesCsv) {
     EXPECT_EQ(cell(record[column(header, "omega_free_mps_p95")]), s.omega_free_mps.p95);
     if (r % 7 == 1) {
       const auto regions = map_iso_summaries(map, c, d, iso);
-      EXPECT_EQ(cell(record[column(header, "hand_fingers_fraction_faster")]), regions[1].fraction_faster);
+      EXPECT_EQ(cell(record[column(header, "hand_fingers_fraction_faster")]),
+                regions[1].fraction_faster);
       EXPECT_EQ(cell(record[column(header, "chest_allowed_velocity_mps_median")]),
                 regions[0].allowed_velocity_mps.median);
       EXPECT_EQ(record[column(header, "chest_permitted")], "true");
     }
   }
-  EXPECT_THROW(cuboid_summary_table(map, IsoOptions{{"elbowz"}, ContactType::kTransient}), InvalidInput);
+  EXPECT_THROW(cuboid_summary_table(map, IsoOptions{{"elbowz"}, ContactType::kTransient}),
+               InvalidInput);
 }
 
 TEST(ExportTables, NonFiniteIsEmptyInCsvAndNullInJson) {

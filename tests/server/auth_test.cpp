@@ -278,7 +278,8 @@ std::string documented_token_id(const std::string& token) {
 }
 
 // The log line of the call `method` that ended with `status` (the last one).
-std::string call_line(const std::string& log, const std::string& method, const std::string& status) {
+std::string call_line(const std::string& log, const std::string& method,
+                      const std::string& status) {
   std::istringstream lines(log);
   std::string line, found;
   while (std::getline(lines, line)) {
@@ -299,13 +300,16 @@ TEST_F(Auth, CallsAreAttributedToTheRoleAndTokenId) {
   reg.set_urdf(kPlanarUrdf);
   expect_code(call(*stub_, reg, *reader_), grpc::StatusCode::PERMISSION_DENIED, "reader role");
   pb::ListMapsRequest list;
-  expect_code(call(*stub_, list, random_token("unknown-")), grpc::StatusCode::UNAUTHENTICATED, "not known");
+  expect_code(call(*stub_, list, random_token("unknown-")), grpc::StatusCode::UNAUTHENTICATED,
+              "not known");
 
-  const std::string admin_id = documented_token_id(*admin_), reader_id = documented_token_id(*reader_);
+  const std::string admin_id = documented_token_id(*admin_),
+                    reader_id = documented_token_id(*reader_);
   ASSERT_EQ(admin_id.size(), 19u);
   ASSERT_NE(admin_id, reader_id);
   std::string log;
-  for (int i = 0; i < 100 && call_line(log = server_->log(), "ListMaps", "UNAUTHENTICATED").empty(); ++i) {
+  for (int i = 0; i < 100 && call_line(log = server_->log(), "ListMaps", "UNAUTHENTICATED").empty();
+       ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   const std::string deleted = call_line(log, "DeleteRobot", "NOT_FOUND");
@@ -324,7 +328,8 @@ TEST_F(Auth, CallsAreAttributedToTheRoleAndTokenId) {
 TEST(AuthQueue, RefusedCallsNeverTakeAQueueSlot) {
   TempDir dir;
   const std::string admin = random_token("adm-"), reader = random_token("rdr-");
-  const std::string file = write_file(dir, "tokens", "admin " + admin + "\nreader " + reader + "\n", 0600);
+  const std::string file =
+      write_file(dir, "tokens", "admin " + admin + "\nreader " + reader + "\n", 0600);
   ServerProcess server(dir, dir.file("queue.db"),
                        {"--tokens-file", file, "--threads", "1", "--heavy-threads", "1",
                         "--max-queue", "1", "--build-threads", "1"});
@@ -357,8 +362,10 @@ TEST(AuthQueue, RefusedCallsNeverTakeAQueueSlot) {
   expect_code(busy, grpc::StatusCode::RESOURCE_EXHAUSTED, "--max-queue");
   // ...while calls without a good token are answered at once, as unauthenticated.
   expect_code(call(*stub, payload), grpc::StatusCode::UNAUTHENTICATED, "missing credentials");
-  expect_code(call(*stub, payload, random_token("unknown-")), grpc::StatusCode::UNAUTHENTICATED, "not known");
-  expect_code(call(*stub, build_request(43), reader), grpc::StatusCode::PERMISSION_DENIED, "admin role");
+  expect_code(call(*stub, payload, random_token("unknown-")), grpc::StatusCode::UNAUTHENTICATED,
+              "not known");
+  expect_code(call(*stub, build_request(43), reader), grpc::StatusCode::PERMISSION_DENIED,
+              "admin role");
   running_context.TryCancel();
   queued_context.TryCancel();
   while (running->Read(&progress)) {

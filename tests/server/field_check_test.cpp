@@ -30,7 +30,9 @@ constexpr int kMaxDepth = 6;  // deep enough for every path of the schema, guard
 
 namespace pb = ::safetymap::v1;
 
-const google::protobuf::FileDescriptor* schema() { return pb::QueryPointRequest::descriptor()->file(); }
+const google::protobuf::FileDescriptor* schema() {
+  return pb::QueryPointRequest::descriptor()->file();
+}
 
 // One field to reach from a message's root: the field and the repeated index to use (-1
 // singular). A repeated field is reached at index 1, so that its path shows "[1]".
@@ -40,7 +42,8 @@ struct Step {
 };
 
 // Every path from `type` to a double, float or string field (depth-first, in field order).
-void leaf_paths(const Descriptor* type, std::vector<Step>& prefix, std::vector<std::vector<Step>>& out) {
+void leaf_paths(const Descriptor* type, std::vector<Step>& prefix,
+                std::vector<std::vector<Step>>& out) {
   if (static_cast<int>(prefix.size()) >= kMaxDepth) return;
   for (int i = 0; i < type->field_count(); ++i) {
     const FieldDescriptor* f = type->field(i);
@@ -48,9 +51,14 @@ void leaf_paths(const Descriptor* type, std::vector<Step>& prefix, std::vector<s
     switch (f->cpp_type()) {
       case FieldDescriptor::CPPTYPE_DOUBLE:
       case FieldDescriptor::CPPTYPE_FLOAT:
-      case FieldDescriptor::CPPTYPE_STRING: out.push_back(prefix); break;
-      case FieldDescriptor::CPPTYPE_MESSAGE: leaf_paths(f->message_type(), prefix, out); break;
-      default: break;
+      case FieldDescriptor::CPPTYPE_STRING:
+        out.push_back(prefix);
+        break;
+      case FieldDescriptor::CPPTYPE_MESSAGE:
+        leaf_paths(f->message_type(), prefix, out);
+        break;
+      default:
+        break;
     }
     prefix.pop_back();
   }
@@ -84,11 +92,20 @@ void set_leaf(Message& root, const std::vector<Step>& path,
     }
     while (r->FieldSize(*current, s.field) <= s.index) {
       switch (s.field->cpp_type()) {
-        case FieldDescriptor::CPPTYPE_DOUBLE: r->AddDouble(current, s.field, 1.0); break;
-        case FieldDescriptor::CPPTYPE_FLOAT: r->AddFloat(current, s.field, 1.0f); break;
-        case FieldDescriptor::CPPTYPE_STRING: r->AddString(current, s.field, "ok"); break;
-        case FieldDescriptor::CPPTYPE_MESSAGE: r->AddMessage(current, s.field); break;
-        default: break;
+        case FieldDescriptor::CPPTYPE_DOUBLE:
+          r->AddDouble(current, s.field, 1.0);
+          break;
+        case FieldDescriptor::CPPTYPE_FLOAT:
+          r->AddFloat(current, s.field, 1.0f);
+          break;
+        case FieldDescriptor::CPPTYPE_STRING:
+          r->AddString(current, s.field, "ok");
+          break;
+        case FieldDescriptor::CPPTYPE_MESSAGE:
+          r->AddMessage(current, s.field);
+          break;
+        default:
+          break;
       }
     }
     if (leaf) {
@@ -114,7 +131,9 @@ void set_string(Message& m, const FieldDescriptor* f, int index, const std::stri
   index < 0 ? r->SetString(&m, f, v) : r->SetRepeatedString(&m, f, index, v);
 }
 
-bool is_urdf(const FieldDescriptor* f) { return f->full_name() == "safetymap.v1.RegisterRobotRequest.urdf"; }
+bool is_urdf(const FieldDescriptor* f) {
+  return f->full_name() == "safetymap.v1.RegisterRobotRequest.urdf";
+}
 
 class FieldCheckTest : public ::testing::Test {
  protected:
@@ -132,10 +151,14 @@ TEST_F(FieldCheckTest, EveryNumberOfEveryMessageMustBeFinite) {
     for (const auto& path : paths) {
       if (path.back().field->cpp_type() == FieldDescriptor::CPPTYPE_STRING) continue;
       const std::string name = path_name(path);
-      for (const auto& [value, text] : {std::pair{std::nan(""), "nan"}, {inf, "inf"}, {-inf, "-inf"}}) {
+      for (const auto& [value, text] :
+           {std::pair{std::nan(""), "nan"}, {inf, "inf"}, {-inf, "-inf"}}) {
         SCOPED_TRACE(type->name() + " " + name + " = " + text);
-        std::unique_ptr<Message> m(google::protobuf::MessageFactory::generated_factory()->GetPrototype(type)->New());
-        set_leaf(*m, path, [v = value](Message& at, const FieldDescriptor* f, int i) { set_number(at, f, i, v); });
+        std::unique_ptr<Message> m(
+            google::protobuf::MessageFactory::generated_factory()->GetPrototype(type)->New());
+        set_leaf(*m, path, [v = value](Message& at, const FieldDescriptor* f, int i) {
+          set_number(at, f, i, v);
+        });
         try {
           check_.check(*m);
           ADD_FAILURE() << "not refused";
@@ -143,7 +166,8 @@ TEST_F(FieldCheckTest, EveryNumberOfEveryMessageMustBeFinite) {
           EXPECT_EQ(std::string(e.what()), name + " = " + text + " must be finite");
         }
         // The same message with a finite value passes.
-        set_leaf(*m, path, [](Message& at, const FieldDescriptor* f, int i) { set_number(at, f, i, -2.5); });
+        set_leaf(*m, path,
+                 [](Message& at, const FieldDescriptor* f, int i) { set_number(at, f, i, -2.5); });
         EXPECT_NO_THROW(check_.check(*m));
         ++checked;
       }
@@ -163,9 +187,12 @@ TEST_F(FieldCheckTest, EveryStringButTheUrdfHasTheNameLimit) {
       if (path.back().field->cpp_type() != FieldDescriptor::CPPTYPE_STRING) continue;
       const std::string name = path_name(path);
       SCOPED_TRACE(type->name() + " " + name);
-      std::unique_ptr<Message> m(google::protobuf::MessageFactory::generated_factory()->GetPrototype(type)->New());
+      std::unique_ptr<Message> m(
+          google::protobuf::MessageFactory::generated_factory()->GetPrototype(type)->New());
       const std::string long_text(kMaxNameBytes + 1, 'n');
-      set_leaf(*m, path, [&](Message& at, const FieldDescriptor* f, int i) { set_string(at, f, i, long_text); });
+      set_leaf(*m, path, [&](Message& at, const FieldDescriptor* f, int i) {
+        set_string(at, f, i, long_text);
+      });
       if (is_urdf(path.back().field)) {
         EXPECT_NO_THROW(check_.check(*m));  // the URDF has limits of its own
         continue;
@@ -174,7 +201,8 @@ TEST_F(FieldCheckTest, EveryStringButTheUrdfHasTheNameLimit) {
         check_.check(*m);
         ADD_FAILURE() << "not refused";
       } catch (const server::LimitExceeded& e) {
-        EXPECT_EQ(std::string(e.what()), name + ": 17 bytes, more than the limit 16 (--max-name-bytes)");
+        EXPECT_EQ(std::string(e.what()),
+                  name + ": 17 bytes, more than the limit 16 (--max-name-bytes)");
       }
       set_leaf(*m, path, [&](Message& at, const FieldDescriptor* f, int i) {
         set_string(at, f, i, std::string(kMaxNameBytes, 'n'));
@@ -198,7 +226,8 @@ TEST_F(FieldCheckTest, TheFirstBadFieldInFieldNumberOrderIsNamed) {
     check_.check(request);
     FAIL() << "not refused";
   } catch (const InvalidInput& e) {
-    EXPECT_EQ(std::string(e.what()), "configurations[1].joint_positions_rad[0] = -inf must be finite");
+    EXPECT_EQ(std::string(e.what()),
+              "configurations[1].joint_positions_rad[0] = -inf must be finite");
   }
 }
 

@@ -526,7 +526,8 @@ TEST_F(Hostile, BrokenUrdfs) {
       "the URDF has a document type declaration (<!DOCTYPE ...> at byte 21), which is refused");
   expect_invalid("external entity (XXE)",
                  robot_with_urdf("<?xml version='1.0'?>\n<!DOCTYPE robot [<!ENTITY x SYSTEM "
-                                 "'file:///etc/passwd'>]><robot name='&x;'>" + a + "</robot>"),
+                                 "'file:///etc/passwd'>]><robot name='&x;'>" +
+                                 a + "</robot>"),
                  "external-entity (XXE)");
   // Megabytes of text: under the byte limit it is parsed and refused, over it never parsed.
   expect_invalid("3 MB of text", robot_with_urdf(std::string(3 << 20, 'x')),

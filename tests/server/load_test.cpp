@@ -292,7 +292,8 @@ TEST(LoadFlags, UsageErrorsNameTheFlag) {
       {"--workload payload --map 1", "the payload workload needs --payload-mass"},
       {"--rate 0", "--rate: '0' must be a number of calls per second > 0"},
       {"--rate 100 --in-flight 4", "--in-flight is for the closed loop"},
-      {"--connections 0", "--connections: '0' is out of range; it must be an integer from 1 to 1000"},
+      {"--connections 0",
+       "--connections: '0' is out of range; it must be an integer from 1 to 1000"},
       {"--duration -1", "--duration: '-1' must be a number of seconds > 0"},
       {"--method fast", "--method: 'fast' must be exact, schur, rotation_locked or point_mass"},
       {"--server localhost", "--server: 'localhost' must be HOST:PORT"},
@@ -300,7 +301,8 @@ TEST(LoadFlags, UsageErrorsNameTheFlag) {
       // The payload and integer flags are those of the safetymap CLI, with its messages.
       {"--payload-com 0,0,0.1", "--payload-mass is required with a payload"},
       {"--payload-mass 2 --poi tool=0,0", "--poi: '0,0' must be 3 comma-separated numbers"},
-      {"--calls 1.5", "--calls: '1.5' is not an integer; it must be an integer from 1 to 1125899906842624"},
+      {"--calls 1.5",
+       "--calls: '1.5' is not an integer; it must be an integer from 1 to 1125899906842624"},
       {"--contact sideways", "--contact: 'sideways' must be transient or quasi_static"},
   };
   for (const auto& [args, message] : cases) {

@@ -128,7 +128,8 @@ TEST(ReplySize, QueryPointBoundsTheRealReply) {
   request.mutable_payload()->set_mass_kg(1);
   for (int k = 0; k < 20; ++k) {
     auto* q = request.add_configurations();
-    for (int j = 0; j < 6; ++j) q->add_joint_positions_rad(0.1 * (j + 1) - 0.03 * k);  // inside every joint's limits
+    for (int j = 0; j < 6; ++j)
+      q->add_joint_positions_rad(0.1 * (j + 1) - 0.03 * k);  // inside every joint's limits
   }
   std::size_t name_bytes = 0;
   for (int p = 0; p < 4; ++p) {

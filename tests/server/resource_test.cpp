@@ -6,8 +6,8 @@
 #include <gmock/gmock.h>
 
 #include <fstream>
-#include <iostream>
 #include <future>
+#include <iostream>
 #include <regex>
 
 #include "metrics_scrape.hpp"

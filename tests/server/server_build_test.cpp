@@ -33,7 +33,8 @@ class Build : public ::testing::Test {
 
   // Waits until the server's log holds `text` (the call's line is written when it ends).
   bool log_shows(const std::string& text, double seconds) {
-    const auto until = Clock::now() + std::chrono::milliseconds(static_cast<long long>(seconds * 1000));
+    const auto until =
+        Clock::now() + std::chrono::milliseconds(static_cast<long long>(seconds * 1000));
     while (Clock::now() < until) {
       if (server_.log().find(text) != std::string::npos) return true;
       std::this_thread::sleep_for(std::chrono::milliseconds(20));

@@ -24,7 +24,9 @@ class Cli : public ::testing::Test {
     delete server_;
     delete dir_;
   }
-  static CliRun cli(const std::string& args) { return run_cli(args + " --server " + server_->address()); }
+  static CliRun cli(const std::string& args) {
+    return run_cli(args + " --server " + server_->address());
+  }
   static TempDir* dir_;
   static ServerProcess* server_;
 };
@@ -55,7 +57,8 @@ TEST_F(Cli, RobotsAsTableJsonAndCsv) {
 TEST_F(Cli, RegisterAndDelete) {
   const std::string path = dir_->file("planar.urdf");
   std::ofstream(path) << kPlanarUrdf;
-  CliRun r = cli("register --urdf " + path + " --name planar_cli --velocity-limit j1=0.5 --armature j2=0.01");
+  CliRun r = cli("register --urdf " + path +
+                 " --name planar_cli --velocity-limit j1=0.5 --armature j2=0.01");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_THAT(r.out, HasSubstr("'planar_cli': 2 joints, b -> l2"));
   r = cli("robots --robot planar_cli --csv");
@@ -123,13 +126,16 @@ TEST_F(Cli, BuildMapShowsProgressThenMapAndPayload) {
                          "omega_zero_median_mps,omega_free_median_mps,lever_arm_median_mps\r\n"));
   EXPECT_THAT(r.out, HasSubstr("1,+x,tip,"));
   EXPECT_THAT(r.out, HasSubstr("1,-z,poi0,"));
-  r = cli("payload --robot puma560 --samples 3000 --seed 5 " + kPaperPayload + " --cuboid 1 --json");
+  r = cli("payload --robot puma560 --samples 3000 --seed 5 " + kPaperPayload +
+          " --cuboid 1 --json");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_THAT(r.out, HasSubstr("\"mass_matrix_evaluations\":\"0\""));
 
   r = cli("map --robot puma560 --samples 3001");
   EXPECT_EQ(r.status, 1);
-  EXPECT_THAT(r.err, HasSubstr("FAILED_PRECONDITION: robot 'puma560' has no map with these parameters yet"));
+  EXPECT_THAT(
+      r.err,
+      HasSubstr("FAILED_PRECONDITION: robot 'puma560' has no map with these parameters yet"));
   // ... and lists the maps it does have, with how to select one.
   EXPECT_THAT(r.err, HasSubstr(" by id (map_id; CLI: --map ID): map "));
   EXPECT_THAT(r.err, HasSubstr(" (3000 samples, seed 5, cuboid side 0.25 m, 6 directions)"));
@@ -172,7 +178,8 @@ TEST_F(Cli, RefinedBuildAndItsMapAsTableCsvAndJson) {
   EXPECT_THAT(r.err, HasSubstr("--refine-starts needs --refine all or cuboid ids"));
   r = cli("build-map --robot puma560 --refine all --refine-starts 0");
   EXPECT_EQ(r.status, 2);
-  EXPECT_THAT(r.err, HasSubstr("--refine-starts: '0' is out of range; it must be an integer from 1 to 64"));
+  EXPECT_THAT(
+      r.err, HasSubstr("--refine-starts: '0' is out of range; it must be an integer from 1 to 64"));
 }
 
 // `plot` from server data draws exactly what `local plot` draws from the server's database.
@@ -268,11 +275,14 @@ TEST_F(Cli, SamplesFromTheServerEqualLocalSamples) {
 
 TEST_F(Cli, QueryJsonEqualsLocalQueryJson) {
   const std::string q_file = dir_->file("qs.txt");
-  std::ofstream(q_file) << "0.3,0.8,-1.2,0.4,0.9,0.2\n# comment\n0,0.5,-0.5,0.1,0.2,0.3\n1,1,-1,1,1,1\n";
+  std::ofstream(q_file)
+      << "0.3,0.8,-1.2,0.4,0.9,0.2\n# comment\n0,0.5,-0.5,0.1,0.2,0.3\n1,1,-1,1,1,1\n";
   const std::vector<std::string> cases = {
       "--q 0.3,0.8,-1.2,0.4,0.9,0.2 --u 1,0,0",
-      "--q 0.3,0.8,-1.2,0.4,0.9,0.2 --u 0,1,0 " + kPaperPayload + " --poi 0,0,0.1 --poi 0.02,0,0.05",
-      "--q-file " + q_file + " --u 0,0,-1 " + kPaperPayload + " --axis 0,0,1 --method rotation_locked",
+      "--q 0.3,0.8,-1.2,0.4,0.9,0.2 --u 0,1,0 " + kPaperPayload +
+          " --poi 0,0,0.1 --poi 0.02,0,0.05",
+      "--q-file " + q_file + " --u 0,0,-1 " + kPaperPayload +
+          " --axis 0,0,1 --method rotation_locked",
       "--q-file " + q_file + " --u 1,1,0 --payload-mass 1.5 --method point_mass --poi 0,0,0.2",
   };
   for (const std::string& c : cases) {
@@ -284,20 +294,24 @@ TEST_F(Cli, QueryJsonEqualsLocalQueryJson) {
     EXPECT_THAT(remote.out, HasSubstr("\"reflected_mass_kg\":"));
   }
   // The human line, and the safe velocities with --region.
-  CliRun r = cli("query --robot 1 --q 0.3,0.8,-1.2,0.4,0.9,0.2 --u 1,0,0 --region hand_fingers --region face");
+  CliRun r = cli(
+      "query --robot 1 --q 0.3,0.8,-1.2,0.4,0.9,0.2 --u 1,0,0 --region hand_fingers --region face");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_THAT(r.out, HasSubstr("reflected mass at tip (kg): "));
   EXPECT_THAT(r.out, HasSubstr("tip hand_fingers: safe velocity "));
   EXPECT_THAT(r.out, HasSubstr("tip face: contact not permitted"));
   r = cli("query --robot 1 --q 0.3,0.8,-1.2,0.4,0.9,0.2 --u 1,0,0 --region chest --json");
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_THAT(r.out, HasSubstr(",\"safe_velocity\":[{\"point\":\"tip\",\"region\":\"chest\",\"permitted\":true"));
+  EXPECT_THAT(
+      r.out,
+      HasSubstr(",\"safe_velocity\":[{\"point\":\"tip\",\"region\":\"chest\",\"permitted\":true"));
 }
 
 TEST_F(Cli, FailuresExitNonZeroWithTheServersMessage) {
   CliRun r = cli("query --robot puma560 --q 0,0,0,0,0 --u 1,0,0");
   EXPECT_EQ(r.status, 1);
-  EXPECT_THAT(r.err, HasSubstr("safetymap query: INVALID_ARGUMENT: configurations[0]: q has 5 values"));
+  EXPECT_THAT(r.err,
+              HasSubstr("safetymap query: INVALID_ARGUMENT: configurations[0]: q has 5 values"));
   r = cli("query --robot nobody --q 0,0,0,0,0,0 --u 1,0,0");
   EXPECT_EQ(r.status, 1);
   EXPECT_THAT(r.err, HasSubstr("NOT_FOUND: robot 'nobody' does not exist"));

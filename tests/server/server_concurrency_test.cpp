@@ -71,7 +71,8 @@ TEST(Concurrency, SixteenAndMoreClientsMixingQueriesAndBuilds) {
           }
           if (run.result.map().sample_count() != 3000) ++wrong;
           std::lock_guard lock(mutex);
-          built[seed].insert(std::to_string(run.result.map().map_id()) + ":" + run.result.map().checksum());
+          built[seed].insert(std::to_string(run.result.map().map_id()) + ":" +
+                             run.result.map().checksum());
         } else if (kind == 1) {
           pb::GetMapRequest request;
           request.mutable_map()->set_map_id(map_id);
@@ -100,7 +101,8 @@ TEST(Concurrency, SixteenAndMoreClientsMixingQueriesAndBuilds) {
           const int k = (i * 7 + call) % 8;
           pb::QueryPointRequest request;
           request.set_robot(call % 2 ? "puma560" : "1");
-          request.add_configurations()->mutable_joint_positions_rad()->Add(qs[k].data(), qs[k].data() + 6);
+          request.add_configurations()->mutable_joint_positions_rad()->Add(qs[k].data(),
+                                                                           qs[k].data() + 6);
           rpc::to_proto(query.u, request.mutable_direction());
           rpc::to_proto(*query.payload, request.mutable_payload());
           pb::QueryPointResponse response;
@@ -119,7 +121,8 @@ TEST(Concurrency, SixteenAndMoreClientsMixingQueriesAndBuilds) {
   EXPECT_EQ(failed, 0) << ::testing::PrintToString(failures);
   EXPECT_EQ(wrong, 0);
   EXPECT_EQ(ok + failed, kClients * kCallsPerClient);
-  for (const auto& [seed, seen] : built) EXPECT_EQ(seen.size(), 1u) << "seed " << seed;  // one map each
+  for (const auto& [seed, seen] : built)
+    EXPECT_EQ(seen.size(), 1u) << "seed " << seed;  // one map each
   EXPECT_EQ(built.size(), 3u);
   pb::ListMapsResponse maps;
   ASSERT_TRUE(server.stub()->ListMaps(context().get(), {}, &maps).ok());

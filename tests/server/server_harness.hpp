@@ -145,7 +145,8 @@ class ServerProcess {
 
   /// Waits up to timeout_s for the process to end; returns its exit status (-1: still running).
   int wait(double timeout_s) {
-    const auto until = Clock::now() + std::chrono::milliseconds(static_cast<long long>(timeout_s * 1000));
+    const auto until =
+        Clock::now() + std::chrono::milliseconds(static_cast<long long>(timeout_s * 1000));
     while (running()) {
       if (Clock::now() > until) return -1;
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
@@ -211,8 +212,8 @@ struct BuildRun {
   pb::BuildResult result;
 };
 
-inline BuildRun build(pb::SafetyMap::Stub& stub, const std::string& robot, const pb::MapParameters& params,
-                      double deadline_s = 120) {
+inline BuildRun build(pb::SafetyMap::Stub& stub, const std::string& robot,
+                      const pb::MapParameters& params, double deadline_s = 120) {
   pb::BuildMapRequest request;
   request.set_robot(robot);
   *request.mutable_params() = params;

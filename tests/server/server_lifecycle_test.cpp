@@ -79,7 +79,8 @@ TEST(Lifecycle, GracefulShutdownWithCallsInFlight) {
   // The payload call below should take about a second: instrumented builds get a smaller map,
   // and the grace period leaves room for a loaded machine.
   const int payload_map_samples = kAddressSanitizedBuild ? 4000 : 50000;
-  ServerProcess server(dir, dir.file("shutdown.db"), {"--build-threads", "1", "--shutdown-grace", "30"});
+  ServerProcess server(dir, dir.file("shutdown.db"),
+                       {"--build-threads", "1", "--shutdown-grace", "30"});
   auto stub = server.stub();
   pb::BuildMapRequest prebuild;
   prebuild.set_robot("puma560");
@@ -127,7 +128,8 @@ TEST(Lifecycle, GracefulShutdownWithCallsInFlight) {
         const auto code = st.error_code();
         if (st.ok() && response.results_size() == 1) {
           ++ok;
-        } else if (signalled && (code == grpc::StatusCode::UNAVAILABLE || code == grpc::StatusCode::CANCELLED)) {
+        } else if (signalled &&
+                   (code == grpc::StatusCode::UNAVAILABLE || code == grpc::StatusCode::CANCELLED)) {
           ++refused;
           std::this_thread::sleep_for(std::chrono::milliseconds(20));
         } else {
@@ -195,7 +197,8 @@ TEST(Lifecycle, GracefulShutdownWithCallsInFlight) {
 TEST(Lifecycle, ConfigFileAndJsonLogs) {
   TempDir dir;
   const std::string config = dir.file("safetymapd.json");
-  std::ofstream(config) << R"({"log-format": "json", "max-batch": 2, "reflection": false, "threads": 2})";
+  std::ofstream(config)
+      << R"({"log-format": "json", "max-batch": 2, "reflection": false, "threads": 2})";
   ServerProcess server(dir, dir.file("config.db"), {"--config", config});
   pb::QueryPointRequest request = puma_query();
   request.add_configurations()->CopyFrom(request.configurations(0));
@@ -249,21 +252,21 @@ TEST(Lifecycle, MutualTls) {
   if (!make_certificates(dir)) GTEST_SKIP() << "openssl is not available";
   const std::string d = dir.path();
   ServerProcess server(dir, dir.file("tls.db"),
-                       {"--tls-cert", d + "/server.pem", "--tls-key", d + "/server.key", "--tls-client-ca",
-                        d + "/ca.pem"},
+                       {"--tls-cert", d + "/server.pem", "--tls-key", d + "/server.key",
+                        "--tls-client-ca", d + "/ca.pem"},
                        WaitFor::kPort);
   const std::string to = " --server " + server.address() + " --deadline 5";
   CliRun r;
   for (int i = 0; i < 100; ++i) {  // until the database is open
-    r = run_cli("health" + to + " --tls-ca " + d + "/ca.pem --tls-cert " + d + "/client.pem --tls-key " + d +
-                "/client.key");
+    r = run_cli("health" + to + " --tls-ca " + d + "/ca.pem --tls-cert " + d +
+                "/client.pem --tls-key " + d + "/client.key");
     if (r.status == 0) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   EXPECT_EQ(r.status, 0) << r.err;
   EXPECT_EQ(r.out, "SERVING\n");
-  r = run_cli("robots" + to + " --tls-ca " + d + "/ca.pem --tls-cert " + d + "/client.pem --tls-key " + d +
-              "/client.key --csv");
+  r = run_cli("robots" + to + " --tls-ca " + d + "/ca.pem --tls-cert " + d +
+              "/client.pem --tls-key " + d + "/client.key --csv");
   EXPECT_EQ(r.status, 0) << r.err;
   EXPECT_THAT(r.out, HasSubstr("puma560"));
   r = run_cli("health" + to + " --tls-ca " + d + "/ca.pem");  // no client certificate

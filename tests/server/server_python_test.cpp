@@ -13,12 +13,14 @@ namespace {
 using ::testing::HasSubstr;
 
 // Debian's interpreter: its dist-packages hold python3-grpcio (a PATH python may not).
-const std::string kPython = std::filesystem::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
+const std::string kPython =
+    std::filesystem::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
 
 CliRun run_python(const std::string& args) {
-  const std::string err = ::testing::TempDir() + "python_stderr_" + std::to_string(getpid()) + ".txt";
-  const std::string command = "PYTHONPATH=" + std::string(SAFETYMAP_PYTHON_STUBS_DIR) + " " + kPython + " " + args +
-                              " 2>" + err;
+  const std::string err =
+      ::testing::TempDir() + "python_stderr_" + std::to_string(getpid()) + ".txt";
+  const std::string command = "PYTHONPATH=" + std::string(SAFETYMAP_PYTHON_STUBS_DIR) + " " +
+                              kPython + " " + args + " 2>" + err;
   CliRun r;
   FILE* pipe = popen(command.c_str(), "r");
   char buffer[4096];
@@ -29,14 +31,16 @@ CliRun run_python(const std::string& args) {
   return r;
 }
 
-bool python_has_grpc() { return run_python("-c 'import grpc'").status == 0; }
+bool python_has_grpc() {
+  return run_python("-c 'import grpc'").status == 0;
+}
 
 TEST(Python, ExampleClientAgainstTheServer) {
   if (!python_has_grpc()) GTEST_SKIP() << "python3-grpcio is not installed";
   TempDir dir;
   ServerProcess server(dir, dir.file("python.db"));
-  const CliRun r = run_python(std::string(SAFETYMAP_SOURCE_DIR) + "/client/python/safetymap_example.py --server " +
-                              server.address());
+  const CliRun r = run_python(std::string(SAFETYMAP_SOURCE_DIR) +
+                              "/client/python/safetymap_example.py --server " + server.address());
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_THAT(r.out, HasSubstr("robot 1 puma560: 6 joints, base -> flange"));
   EXPECT_THAT(r.out, HasSubstr("samples in"));
@@ -67,7 +71,8 @@ TEST(Python, ExampleClientAgainstTheServer) {
 
 TEST(Python, ReflectionOnlyWhenAskedFor) {
   if (!python_has_grpc()) GTEST_SKIP() << "python3-grpcio is not installed";
-  const std::string script = std::string(SAFETYMAP_SOURCE_DIR) + "/tests/server/reflection_check.py ";
+  const std::string script =
+      std::string(SAFETYMAP_SOURCE_DIR) + "/tests/server/reflection_check.py ";
   TempDir dir;
   {
     ServerProcess server(dir, dir.file("reflection.db"));

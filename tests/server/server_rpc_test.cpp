@@ -24,8 +24,9 @@ class Rpc : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new TempDir();
-    server_ = new ServerProcess(*dir_, dir_->file("rpc.db"), {"--max-batch", "5", "--max-samples", "50000",
-                                                              "--max-urdf-bytes", "100000"});
+    server_ = new ServerProcess(
+        *dir_, dir_->file("rpc.db"),
+        {"--max-batch", "5", "--max-samples", "50000", "--max-urdf-bytes", "100000"});
   }
   static void TearDownTestSuite() {
     delete server_;
@@ -81,8 +82,8 @@ TEST_F(Rpc, ListAndGetRobots) {
                 "robot 'no_such_robot' does not exist; no registered name is close to it "
                 "(ListRobots lists all 3)");
   request.set_robot("");
-  expect_status(stub_->GetRobot(context().get(), request, &robot), grpc::StatusCode::INVALID_ARGUMENT,
-                "robot: required");
+  expect_status(stub_->GetRobot(context().get(), request, &robot),
+                grpc::StatusCode::INVALID_ARGUMENT, "robot: required");
 }
 
 TEST_F(Rpc, RegisterIsIdempotentAndDeleteRemovesMaps) {
@@ -103,18 +104,18 @@ TEST_F(Rpc, RegisterIsIdempotentAndDeleteRemovesMaps) {
 
   // The same name with other content.
   request.mutable_overrides(0)->set_velocity_limit_radps(1.7);
-  expect_status(stub_->RegisterRobot(context().get(), request, &second), grpc::StatusCode::ALREADY_EXISTS,
-                "planar_rpc");
+  expect_status(stub_->RegisterRobot(context().get(), request, &second),
+                grpc::StatusCode::ALREADY_EXISTS, "planar_rpc");
   request.set_name("12345");
-  expect_status(stub_->RegisterRobot(context().get(), request, &second), grpc::StatusCode::INVALID_ARGUMENT,
-                "all digits");
+  expect_status(stub_->RegisterRobot(context().get(), request, &second),
+                grpc::StatusCode::INVALID_ARGUMENT, "all digits");
   request.set_name("broken");
   request.set_urdf("<robot name='x'><link name='a'/></robot>");
   EXPECT_EQ(stub_->RegisterRobot(context().get(), request, &second).error_code(),
             grpc::StatusCode::INVALID_ARGUMENT);
   request.set_urdf(std::string(100001, ' '));
-  expect_status(stub_->RegisterRobot(context().get(), request, &second), grpc::StatusCode::RESOURCE_EXHAUSTED,
-                "--max-urdf-bytes");
+  expect_status(stub_->RegisterRobot(context().get(), request, &second),
+                grpc::StatusCode::RESOURCE_EXHAUSTED, "--max-urdf-bytes");
 
   // A map of the robot, then delete: the robot and its maps are gone.
   const BuildRun run = build(*stub_, "planar_rpc", small_map(500));
@@ -128,7 +129,8 @@ TEST_F(Rpc, RegisterIsIdempotentAndDeleteRemovesMaps) {
   pb::GetMapRequest get;
   get.mutable_map()->set_map_id(run.result.map().map_id());
   pb::GetMapResponse map;
-  expect_status(stub_->GetMap(context().get(), get, &map), grpc::StatusCode::NOT_FOUND, "does not exist");
+  expect_status(stub_->GetMap(context().get(), get, &map), grpc::StatusCode::NOT_FOUND,
+                "does not exist");
   expect_status(stub_->DeleteRobot(context().get(), del, &deleted), grpc::StatusCode::NOT_FOUND,
                 "robot 'planar_rpc' does not exist");
 }
@@ -138,7 +140,8 @@ TEST_F(Rpc, GetMapMatchesTheEngine) {
   request.mutable_map()->mutable_lookup()->set_robot("puma560");
   *request.mutable_map()->mutable_lookup()->mutable_params() = small_map(2000, 7);
   pb::GetMapResponse response;
-  expect_status(stub_->GetMap(context().get(), request, &response), grpc::StatusCode::FAILED_PRECONDITION,
+  expect_status(stub_->GetMap(context().get(), request, &response),
+                grpc::StatusCode::FAILED_PRECONDITION,
                 "has no map with these parameters yet; build it with BuildMap");
 
   const BuildRun run = build(*stub_, "puma560", small_map(2000, 7));
@@ -154,7 +157,8 @@ TEST_F(Rpc, GetMapMatchesTheEngine) {
   MapParams params;
   params.samples = 2000;
   params.seed = 7;
-  const engine::MapHandle local = ref.service.build_map(ref.service.robot("puma560").record.id, params);
+  const engine::MapHandle local =
+      ref.service.build_map(ref.service.robot("puma560").record.id, params);
   const SafetyMap& map = *local.map;
   ASSERT_EQ(response.cuboids_size(), static_cast<int>(map.cuboids.size()));
   EXPECT_EQ(response.map().checksum(), local.record.checksum);
@@ -185,14 +189,15 @@ TEST_F(Rpc, GetMapMatchesTheEngine) {
   EXPECT_EQ(response.cuboids(0).directions(0).direction(), 4);
 
   request.set_cuboids(0, 100000);
-  expect_status(stub_->GetMap(context().get(), request, &response), grpc::StatusCode::INVALID_ARGUMENT,
-                "cuboids[0] = 100000 does not exist");
+  expect_status(stub_->GetMap(context().get(), request, &response),
+                grpc::StatusCode::INVALID_ARGUMENT, "cuboids[0] = 100000 does not exist");
   request.set_cuboids(0, 3);
   request.add_regions("tail");
-  expect_status(stub_->GetMap(context().get(), request, &response), grpc::StatusCode::INVALID_ARGUMENT, "tail");
+  expect_status(stub_->GetMap(context().get(), request, &response),
+                grpc::StatusCode::INVALID_ARGUMENT, "tail");
   request.Clear();
-  expect_status(stub_->GetMap(context().get(), request, &response), grpc::StatusCode::INVALID_ARGUMENT,
-                "give a map_id or a lookup");
+  expect_status(stub_->GetMap(context().get(), request, &response),
+                grpc::StatusCode::INVALID_ARGUMENT, "give a map_id or a lookup");
   request.mutable_map()->set_map_id(987654);
   expect_status(stub_->GetMap(context().get(), request, &response), grpc::StatusCode::NOT_FOUND,
                 "map 987654 does not exist");
@@ -239,7 +244,8 @@ TEST_F(Rpc, UpdatePayloadMatchesTheEngine) {
   Reference ref;
   MapParams params;
   params.samples = 2000;
-  const engine::MapHandle local = ref.service.build_map(ref.service.robot("puma560").record.id, params);
+  const engine::MapHandle local =
+      ref.service.build_map(ref.service.robot("puma560").record.id, params);
   payload.points = {{"tool", Vec3(0, 0, 0.1)}};
   PayloadMapOptions options;
   options.cuboids = {5, 9};
@@ -263,11 +269,11 @@ TEST_F(Rpc, UpdatePayloadMatchesTheEngine) {
   }
 
   request.mutable_payload()->set_mass_kg(-1);
-  expect_status(stub_->UpdatePayload(context().get(), request, &response), grpc::StatusCode::INVALID_ARGUMENT,
-                "mass");
+  expect_status(stub_->UpdatePayload(context().get(), request, &response),
+                grpc::StatusCode::INVALID_ARGUMENT, "mass");
   request.clear_payload();
-  expect_status(stub_->UpdatePayload(context().get(), request, &response), grpc::StatusCode::INVALID_ARGUMENT,
-                "payload: required");
+  expect_status(stub_->UpdatePayload(context().get(), request, &response),
+                grpc::StatusCode::INVALID_ARGUMENT, "payload: required");
   for (int i = 0; i < 70; ++i) request.add_points();
   expect_status(stub_->UpdatePayload(context().get(), request, &response),
                 grpc::StatusCode::RESOURCE_EXHAUSTED, "--max-points");
@@ -276,8 +282,10 @@ TEST_F(Rpc, UpdatePayloadMatchesTheEngine) {
 TEST_F(Rpc, QueryPointMatchesTheEngine) {
   pb::QueryPointRequest request;
   request.set_robot("puma560");
-  const std::vector<std::vector<double>> qs = {{0.3, 0.8, -1.2, 0.4, 0.9, 0.2}, {0, 0.5, -0.5, 0.1, 0.2, 0.3}};
-  for (const auto& q : qs) request.add_configurations()->mutable_joint_positions_rad()->Add(q.begin(), q.end());
+  const std::vector<std::vector<double>> qs = {{0.3, 0.8, -1.2, 0.4, 0.9, 0.2},
+                                               {0, 0.5, -0.5, 0.1, 0.2, 0.3}};
+  for (const auto& q : qs)
+    request.add_configurations()->mutable_joint_positions_rad()->Add(q.begin(), q.end());
   request.mutable_direction()->set_x(1);
   request.mutable_axis()->set_z(1);
   Payload payload;
@@ -303,20 +311,25 @@ TEST_F(Rpc, QueryPointMatchesTheEngine) {
   local.method = UpdateMethod::kRotationLocked;
   const std::int64_t id = ref.service.robot("puma560").record.id;
   for (int i = 0; i < 2; ++i) {
-    const engine::QueryResult want = ref.service.query(id, Eigen::Map<const VecX>(qs[i].data(), 6), local);
+    const engine::QueryResult want =
+        ref.service.query(id, Eigen::Map<const VecX>(qs[i].data(), 6), local);
     const pb::ConfigurationResult& got = response.results(i);
     EXPECT_EQ(got.tip().reflected_mass().mass_kg(), want.tip_mass.mass_kg);
     EXPECT_EQ(got.points(0).name(), "poi0");
     EXPECT_EQ(got.points(0).reflected_mass().mass_kg(), want.point_mass[0].mass_kg);
     EXPECT_EQ(got.method().method_mass().mass_kg(), want.method.method_mass.mass_kg);
     EXPECT_EQ(got.method().relative_error(), want.method.relative_error);
-    EXPECT_EQ(got.tip().max_velocity().omega_zero().velocity_mps(), want.tip.modes.omega_zero.velocity_mps);
-    EXPECT_EQ(got.tip().max_velocity().omega_axis().velocity_mps(), want.tip.modes.omega_axis->velocity_mps);
-    EXPECT_EQ(got.points(0).max_velocity().lever_arm().velocity_mps(), want.points[0].lever_arm.velocity_mps);
+    EXPECT_EQ(got.tip().max_velocity().omega_zero().velocity_mps(),
+              want.tip.modes.omega_zero.velocity_mps);
+    EXPECT_EQ(got.tip().max_velocity().omega_axis().velocity_mps(),
+              want.tip.modes.omega_axis->velocity_mps);
+    EXPECT_EQ(got.points(0).max_velocity().lever_arm().velocity_mps(),
+              want.points[0].lever_arm.velocity_mps);
     EXPECT_EQ(got.points(0).max_velocity().worst_case_component().velocity_mps(),
               want.points[0].modes.worst_case_component.velocity_mps);
     ASSERT_EQ(got.tip().max_velocity().omega_free().joint_velocity_radps_size(), 6);
-    const SafeVelocity hand = safe_velocity(want.tip_mass.mass_kg, "hand_fingers", ContactType::kTransient);
+    const SafeVelocity hand =
+        safe_velocity(want.tip_mass.mass_kg, "hand_fingers", ContactType::kTransient);
     ASSERT_EQ(got.tip().safe_velocity_size(), 2);
     EXPECT_EQ(got.tip().safe_velocity(0).v_max_mps(), hand.v_max_m_per_s);
     EXPECT_EQ(got.tip().safe_velocity(0).allowed_velocity_mps(),
@@ -333,22 +346,26 @@ TEST_F(Rpc, QueryPointErrors) {
   request.set_robot("puma560");
   request.mutable_direction()->set_x(1);
   pb::QueryPointResponse response;
-  expect_status(stub_->QueryPoint(context().get(), request, &response), grpc::StatusCode::INVALID_ARGUMENT,
-                "configurations: at least one is needed");
+  expect_status(stub_->QueryPoint(context().get(), request, &response),
+                grpc::StatusCode::INVALID_ARGUMENT, "configurations: at least one is needed");
   add_q(request, {0, 0, 0, 0, 0, 0});
   add_q(request, {0, 0, 0, 0, 0});
-  expect_status(stub_->QueryPoint(context().get(), request, &response), grpc::StatusCode::INVALID_ARGUMENT,
+  expect_status(stub_->QueryPoint(context().get(), request, &response),
+                grpc::StatusCode::INVALID_ARGUMENT,
                 "configurations[1]: q has 5 values but the robot has 6 joints");
   for (int i = 0; i < 5; ++i) add_q(request, {0, 0, 0, 0, 0, 0});
-  expect_status(stub_->QueryPoint(context().get(), request, &response), grpc::StatusCode::RESOURCE_EXHAUSTED,
+  expect_status(stub_->QueryPoint(context().get(), request, &response),
+                grpc::StatusCode::RESOURCE_EXHAUSTED,
                 "configurations: 7 given, more than the limit 5 (--max-batch)");
   request.clear_configurations();
   add_q(request, {0, 0, 0, 0, 0, 0});
   request.mutable_direction()->set_x(0);
-  expect_status(stub_->QueryPoint(context().get(), request, &response), grpc::StatusCode::INVALID_ARGUMENT, "u");
+  expect_status(stub_->QueryPoint(context().get(), request, &response),
+                grpc::StatusCode::INVALID_ARGUMENT, "u");
   request.mutable_direction()->set_x(1);
   request.add_regions("tail");
-  expect_status(stub_->QueryPoint(context().get(), request, &response), grpc::StatusCode::INVALID_ARGUMENT, "tail");
+  expect_status(stub_->QueryPoint(context().get(), request, &response),
+                grpc::StatusCode::INVALID_ARGUMENT, "tail");
   request.clear_regions();
   request.set_robot("nobody");
   expect_status(stub_->QueryPoint(context().get(), request, &response), grpc::StatusCode::NOT_FOUND,
@@ -365,8 +382,8 @@ TEST_F(Rpc, QueryPointErrors) {
   add_q(request, {0.1, 0.2});
   request.mutable_payload()->set_mass_kg(1);
   request.set_method(pb::UPDATE_METHOD_SCHUR);
-  expect_status(stub_->QueryPoint(context().get(), request, &response), grpc::StatusCode::FAILED_PRECONDITION,
-                "needs n >= 6 joints");
+  expect_status(stub_->QueryPoint(context().get(), request, &response),
+                grpc::StatusCode::FAILED_PRECONDITION, "needs n >= 6 joints");
 }
 
 // The planar arm with a finger on l2 held by an override; limits checked on QueryPoint.
@@ -427,11 +444,13 @@ TEST_F(Rpc, HeldJointsLimitsAndVelocityLimitsOverTheApi) {
 }
 
 TEST_F(Rpc, BuildMapLimits) {
-  expect_status(build(*stub_, "puma560", small_map(50001)).status, grpc::StatusCode::RESOURCE_EXHAUSTED,
+  expect_status(build(*stub_, "puma560", small_map(50001)).status,
+                grpc::StatusCode::RESOURCE_EXHAUSTED,
                 "samples = 50001 is more than the limit max_samples = 50000 (--max-samples)");
   pb::MapParameters bad = small_map();
   bad.set_cuboid_side_m(-1);
-  expect_status(build(*stub_, "puma560", bad).status, grpc::StatusCode::INVALID_ARGUMENT, "cuboid_side_m");
+  expect_status(build(*stub_, "puma560", bad).status, grpc::StatusCode::INVALID_ARGUMENT,
+                "cuboid_side_m");
   expect_status(build(*stub_, "nobody", small_map()).status, grpc::StatusCode::NOT_FOUND, "nobody");
 }
 
@@ -442,7 +461,8 @@ TEST_F(Rpc, HealthAndTheLogLine) {
   health::HealthCheckRequest request;
   request.set_service("no.such.Service");
   health::HealthCheckResponse response;
-  EXPECT_EQ(s->Check(context().get(), request, &response).error_code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(s->Check(context().get(), request, &response).error_code(),
+            grpc::StatusCode::NOT_FOUND);
 
   pb::GetRobotRequest get;
   get.set_robot("logged_robot");
@@ -453,7 +473,9 @@ TEST_F(Rpc, HealthAndTheLogLine) {
   const std::string log = server_->log();
   EXPECT_THAT(log, HasSubstr("call method=GetRobot peer=ipv4:127.0.0.1:"));
   EXPECT_THAT(log, HasSubstr("status=NOT_FOUND latency_ms="));
-  EXPECT_THAT(log, HasSubstr("request_id=req-42 role=- token=- message=\"robot 'logged_robot' does not exist"));
+  EXPECT_THAT(
+      log,
+      HasSubstr("request_id=req-42 role=- token=- message=\"robot 'logged_robot' does not exist"));
 }
 
 }  // namespace

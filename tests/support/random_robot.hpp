@@ -14,8 +14,8 @@ namespace safetymap::testing {
 struct RandomRobotOptions {
   int dof = 6;
   bool allow_prismatic = true;
-  bool allow_fixed = true;      // fixed joints (with massive links) inside the chain
-  bool allow_off_path = true;   // bodies hanging off the chain (fixed or held revolute joints)
+  bool allow_fixed = true;     // fixed joints (with massive links) inside the chain
+  bool allow_off_path = true;  // bodies hanging off the chain (fixed or held revolute joints)
   bool axis_aligned_only = false;
 };
 
@@ -29,7 +29,9 @@ class RandomRobotGenerator {
  public:
   explicit RandomRobotGenerator(unsigned seed) : rng_(seed) {}
 
-  double uniform(double lo, double hi) { return std::uniform_real_distribution<double>(lo, hi)(rng_); }
+  double uniform(double lo, double hi) {
+    return std::uniform_real_distribution<double>(lo, hi)(rng_);
+  }
   bool chance(double p) { return uniform(0.0, 1.0) < p; }
   std::mt19937& rng() { return rng_; }
 
@@ -86,8 +88,8 @@ class RandomRobotGenerator {
       }
       parent = link;
     }
-    x << "<joint name='tip_joint' type='fixed'><parent link='" << parent
-      << "'/><child link='tip'/>" << origin() << "</joint>\n<link name='tip'/>\n</robot>\n";
+    x << "<joint name='tip_joint' type='fixed'><parent link='" << parent << "'/><child link='tip'/>"
+      << origin() << "</joint>\n<link name='tip'/>\n</robot>\n";
     robot.urdf = x.str();
     return robot;
   }
@@ -117,8 +119,8 @@ class RandomRobotGenerator {
     std::ostringstream o;
     o.precision(17);
     o << "<origin xyz='" << uniform(-0.3, 0.3) << " " << uniform(-0.3, 0.3) << " "
-      << uniform(-0.3, 0.3) << "' rpy='" << uniform(-M_PI, M_PI) << " " << uniform(-1.5, 1.5)
-      << " " << uniform(-M_PI, M_PI) << "'/>";
+      << uniform(-0.3, 0.3) << "' rpy='" << uniform(-M_PI, M_PI) << " " << uniform(-1.5, 1.5) << " "
+      << uniform(-M_PI, M_PI) << "'/>";
     return o.str();
   }
 
@@ -128,10 +130,10 @@ class RandomRobotGenerator {
     std::ostringstream o;
     o.precision(17);
     o << "<inertial><origin xyz='" << uniform(-0.1, 0.1) << " " << uniform(-0.1, 0.1) << " "
-      << uniform(-0.1, 0.1) << "' rpy='" << uniform(-M_PI, M_PI) << " " << uniform(-1.5, 1.5)
-      << " " << uniform(-M_PI, M_PI) << "'/><mass value='" << mass << "'/><inertia ixx='"
-      << I(0, 0) << "' ixy='" << I(0, 1) << "' ixz='" << I(0, 2) << "' iyy='" << I(1, 1)
-      << "' iyz='" << I(1, 2) << "' izz='" << I(2, 2) << "'/></inertial>";
+      << uniform(-0.1, 0.1) << "' rpy='" << uniform(-M_PI, M_PI) << " " << uniform(-1.5, 1.5) << " "
+      << uniform(-M_PI, M_PI) << "'/><mass value='" << mass << "'/><inertia ixx='" << I(0, 0)
+      << "' ixy='" << I(0, 1) << "' ixz='" << I(0, 2) << "' iyy='" << I(1, 1) << "' iyz='"
+      << I(1, 2) << "' izz='" << I(2, 2) << "'/></inertial>";
     return o.str();
   }
 
@@ -141,7 +143,8 @@ class RandomRobotGenerator {
 /// A configuration drawn uniformly within the model's joint limits.
 inline VecX random_configuration(const Model& model, RandomRobotGenerator& gen) {
   VecX q(model.dof());
-  for (int i = 0; i < model.dof(); ++i) q[i] = gen.uniform(model.dof_at(i).lower, model.dof_at(i).upper);
+  for (int i = 0; i < model.dof(); ++i)
+    q[i] = gen.uniform(model.dof_at(i).lower, model.dof_at(i).upper);
   return q;
 }
 

@@ -13,8 +13,9 @@ inline const Model& shipped_model(const std::string& name) {
   static std::map<std::string, Model> cache;
   auto it = cache.find(name);
   if (it == cache.end()) {
-    it = cache.emplace(name, load_urdf_file(std::string(SAFETYMAP_SOURCE_DIR) + "/robots/" + name +
-                                            ".urdf"))
+    it = cache
+             .emplace(name, load_urdf_file(std::string(SAFETYMAP_SOURCE_DIR) + "/robots/" + name +
+                                           ".urdf"))
              .first;
   }
   return it->second;
