@@ -49,6 +49,9 @@ std::vector<std::pair<std::string, std::unique_ptr<google::protobuf::Message>>> 
   get->set_robot("puma560");
   out.emplace_back("GetRobot", std::move(get));
   out.emplace_back("ListMaps", std::make_unique<pb::ListMapsRequest>());
+  auto samples = std::make_unique<pb::ExportSamplesRequest>();
+  samples->mutable_map()->set_map_id(1);
+  out.emplace_back("ExportSamples", std::move(samples));
   auto map = std::make_unique<pb::GetMapRequest>();
   map->mutable_map()->set_map_id(1);
   map->add_cuboids(0);

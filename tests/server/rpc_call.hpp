@@ -52,6 +52,13 @@ inline grpc::Status call(pb::SafetyMap::Stub& stub, const google::protobuf::Mess
     }
     return reader->Finish();
   }
+  if (const auto* r = dynamic_cast<const pb::ExportSamplesRequest*>(&request)) {
+    auto reader = stub.ExportSamples(c.get(), *r);
+    pb::ExportSamplesResponse message;
+    while (reader->Read(&message)) {
+    }
+    return reader->Finish();
+  }
   ADD_FAILURE() << "no method takes " << request.GetTypeName();
   return {grpc::StatusCode::UNIMPLEMENTED, "no such method"};
 }

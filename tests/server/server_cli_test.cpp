@@ -182,15 +182,20 @@ TEST_F(Cli, RefinedBuildAndItsMapAsTableCsvAndJson) {
       r.err, HasSubstr("--refine-starts: '0' is out of range; it must be an integer from 1 to 64"));
 }
 
+// The map id in the JSON that `build-map --json` prints (empty when there is none).
+std::string built_map_id(const std::string& json) {
+  const std::string key = "\"map_id\":\"";
+  const std::size_t at = json.find(key);
+  if (at == std::string::npos) return {};
+  return json.substr(at + key.size(), json.find('"', at + key.size()) - at - key.size());
+}
+
 // `plot` from server data draws exactly what `local plot` draws from the server's database.
 TEST_F(Cli, PlotFromServerDataEqualsLocalPlot) {
   CliRun r = cli("build-map --robot puma560 --samples 2500 --seed 13 --json --no-progress");
   ASSERT_EQ(r.status, 0) << r.err;
-  const std::string id_key = "\"map_id\":\"";
-  const std::size_t at = r.out.find(id_key);
-  ASSERT_NE(at, std::string::npos) << r.out;
-  const std::string map_id =
-      r.out.substr(at + id_key.size(), r.out.find('"', at + id_key.size()) - at - id_key.size());
+  const std::string map_id = built_map_id(r.out);
+  ASSERT_FALSE(map_id.empty()) << r.out;
   const std::vector<std::string> cases = {
       "--cuboid 4",
       "--cuboid 4 --direction-index 3 " + kPaperPayload +
@@ -238,11 +243,8 @@ TEST_F(Cli, PlotFromServerDataEqualsLocalPlot) {
 TEST_F(Cli, SamplesFromTheServerEqualLocalSamples) {
   CliRun r = cli("build-map --robot puma560 --samples 1200 --seed 21 --json --no-progress");
   ASSERT_EQ(r.status, 0) << r.err;
-  const std::string id_key = "\"map_id\":\"";
-  const std::size_t at = r.out.find(id_key);
-  ASSERT_NE(at, std::string::npos) << r.out;
-  const std::string map_id =
-      r.out.substr(at + id_key.size(), r.out.find('"', at + id_key.size()) - at - id_key.size());
+  const std::string map_id = built_map_id(r.out);
+  ASSERT_FALSE(map_id.empty()) << r.out;
   const CliRun local = run_cli("local samples --db " + dir_->file("cli.db") + " --map " + map_id);
   ASSERT_EQ(local.status, 0) << local.err;
   EXPECT_EQ(std::count(local.out.begin(), local.out.end(), '\n'), 1 + 1200 * 6);
