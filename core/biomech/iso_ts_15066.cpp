@@ -139,17 +139,31 @@ SafeVelocity safe_velocity(double robot_mass_kg, std::string_view region_name, C
 
   if (contact == ContactType::kTransient && !region.transient_permitted) {
     out.permitted = false;
+    if (location) out.pressure_form_v_max_m_per_s = out.pressure_force_n = 0.0;
     out.note = "ISO/TS 15066 permits no transient contact with region '" +
                std::string(region.name) + "' (A.3.2); v_max is 0";
     return out;
   }
   const double factor = contact == ContactType::kTransient ? kTransientFactor : 1.0;
   const double k_n_per_m = region.spring_constant_n_per_mm * 1000.0;
-  out.force_limit_n =
-      factor * (location ? location->max_pressure_n_per_cm2 * pressure->contact_area_cm2
-                         : region.max_force_n);
+  const double sqrt_mu_k = std::sqrt(out.reduced_mass_kg * k_n_per_m);
+  const double force_n = factor * region.max_force_n;
+  out.force_limit_n = force_n;
+  out.force_form_v_max_m_per_s = force_n / sqrt_mu_k;
+  out.v_max_m_per_s = out.force_form_v_max_m_per_s;
+  if (location) {
+    const double pressure_force_n =
+        factor * location->max_pressure_n_per_cm2 * pressure->contact_area_cm2;
+    out.pressure_force_n = pressure_force_n;
+    out.pressure_form_v_max_m_per_s = pressure_force_n / sqrt_mu_k;
+    // v_max is proportional to the force, so the smaller force is the stricter limit.
+    if (pressure_force_n < force_n) {
+      out.binding = BindingLimit::kPressure;
+      out.force_limit_n = pressure_force_n;
+      out.v_max_m_per_s = *out.pressure_form_v_max_m_per_s;
+    }
+  }
   out.energy_limit_j = out.force_limit_n * out.force_limit_n / (2.0 * k_n_per_m);
-  out.v_max_m_per_s = out.force_limit_n / std::sqrt(out.reduced_mass_kg * k_n_per_m);
   return out;
 }
 

@@ -28,20 +28,28 @@ struct BodyRegion {
 
 enum class ContactType { kQuasiStatic, kTransient };
 
-/// Chooses the pressure form F = p A: the body location whose pressure limit applies and the
-/// contact area A.
+/// The contact for the pressure form F = p A: the body location whose pressure limit applies and
+/// the contact area A.
 struct PressureContact {
   std::string location;  // a BodyLocation::name of the region
   double contact_area_cm2 = 0.0;
 };
 
+/// Which limit of Table A.2 sets v_max: the region's force F or the location's pressure p A.
+enum class BindingLimit { kForce, kPressure };
+
 struct SafeVelocity {
   bool permitted = true;         // false: the standard permits no such contact; v_max is 0
-  double v_max_m_per_s = 0.0;    // F / sqrt(mu k)
+  double v_max_m_per_s = 0.0;    // the binding limit's F / sqrt(mu k)
   double reduced_mass_kg = 0.0;  // mu = (1/m_H + 1/m_R)^-1
-  double force_limit_n = 0.0;    // F, or p A in the pressure form (transient values doubled)
-  double energy_limit_j = 0.0;   // F^2 / (2 k)
-  std::string note;              // why contact is refused, or empty
+  double force_limit_n = 0.0;    // the binding force: F, or p A when pressure binds
+  double energy_limit_j = 0.0;   // force_limit_n^2 / (2 k)
+  BindingLimit binding = BindingLimit::kForce;
+  double force_form_v_max_m_per_s = 0.0;  // F / sqrt(mu k) (transient F doubled)
+  // With a contact: p A / sqrt(mu k) (transient p doubled) and the force p A; without: empty.
+  std::optional<double> pressure_form_v_max_m_per_s;
+  std::optional<double> pressure_force_n;
+  std::string note;  // why contact is refused, or empty
 };
 
 /// The twelve body regions, in the order of the standard.
@@ -55,9 +63,12 @@ const BodyLocation& body_location(const BodyRegion& region, std::string_view nam
 
 /// Maximum permissible relative speed of a robot of reflected mass robot_mass_kg (> 0, or
 /// +infinity for a direction the robot cannot move in, giving mu = m_H) striking `region`.
-/// Transient contact uses twice the quasi-static force (or pressure); where the standard permits
-/// no transient contact (skull/forehead, face) the result has permitted = false and v_max = 0.
-/// Throws InvalidInput naming the field and value for a bad mass, region, location or area.
+/// Without a contact: the force form F. With one: the stricter (smaller v_max) of the force form
+/// F and the pressure form p A; `binding` says which, kForce on a tie, and both figures are
+/// reported. Transient contact uses twice the quasi-static force and pressure; where the standard
+/// permits no transient contact (skull/forehead, face) the result has permitted = false and every
+/// v_max 0. Throws InvalidInput naming the field and value for a bad mass, region, location or
+/// area.
 SafeVelocity safe_velocity(double robot_mass_kg, std::string_view region, ContactType contact,
                            const std::optional<PressureContact>& pressure = std::nullopt);
 

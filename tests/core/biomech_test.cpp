@@ -138,23 +138,74 @@ TEST(Biomech, TransientRefusedForSkullAndFace) {
       safe_velocity(4.0, "skull_forehead", ContactType::kTransient, PressureContact{"temple", 1.0});
   EXPECT_FALSE(v.permitted);
   EXPECT_EQ(v.v_max_m_per_s, 0.0);
+  EXPECT_EQ(v.force_form_v_max_m_per_s, 0.0);
+  EXPECT_EQ(v.pressure_form_v_max_m_per_s, 0.0);
 }
 
-TEST(Biomech, PressureForm) {
-  // hand_fingers, palm_dominant p = 260 N/cm^2, A = 0.5 cm^2: F = 130 N; m_R = 10 kg:
-  // sqrt(mu k) = 206.041 (as above), v = 130 / 206.041 = 0.63094 m/s; transient 1.26189 m/s.
+TEST(Biomech, PressureBindsForASmallArea) {
+  // hand_fingers (Table A.2: F = 140 N; palm_dominant p = 260 N/cm^2), A = 0.5 cm^2:
+  // p A = 130 N < F = 140 N, so pressure binds. m_R = 10 kg: sqrt(mu k) = 206.041 (as above),
+  // pressure form v = 130 / 206.041 = 0.63094 m/s, force form 140 / 206.041 = 0.67948 m/s;
+  // transient doubles both: 1.26189 and 1.35896 m/s. Tolerances: 1e-5 on the 5-digit hand
+  // values, 1e-14 against the closed form.
   const PressureContact palm{"palm_dominant", 0.5};
   SafeVelocity v = safe_velocity(10.0, "hand_fingers", ContactType::kQuasiStatic, palm);
+  EXPECT_EQ(v.binding, BindingLimit::kPressure);
   EXPECT_DOUBLE_EQ(v.force_limit_n, 130.0);
+  ASSERT_TRUE(v.pressure_force_n && v.pressure_form_v_max_m_per_s);
+  EXPECT_DOUBLE_EQ(*v.pressure_force_n, 130.0);
   EXPECT_NEAR(v.v_max_m_per_s, 0.63094, 1e-5);
   EXPECT_NEAR(v.v_max_m_per_s, 130.0 / std::sqrt(6.0 / 10.6 * 75000.0), 1e-14);
+  EXPECT_EQ(v.v_max_m_per_s, *v.pressure_form_v_max_m_per_s);
+  EXPECT_NEAR(v.force_form_v_max_m_per_s, 0.67948, 1e-5);
+  // E = (p A)^2 / (2 k) = 16 900 / 150 000 = 0.112667 J.
+  EXPECT_NEAR(v.energy_limit_j, 16900.0 / 150000.0, 1e-15);
   v = safe_velocity(10.0, "hand_fingers", ContactType::kTransient, palm);
+  EXPECT_EQ(v.binding, BindingLimit::kPressure);
   EXPECT_DOUBLE_EQ(v.force_limit_n, 260.0);
   EXPECT_NEAR(v.v_max_m_per_s, 1.26189, 1e-5);
+  EXPECT_NEAR(v.force_form_v_max_m_per_s, 1.35896, 1e-5);
+}
 
-  // chest sternum p = 120, A = 2 cm^2: F = 240 N; m_R = 40: v = 240 / 707.107 = 0.33941 m/s.
-  v = safe_velocity(40.0, "chest", ContactType::kQuasiStatic, PressureContact{"sternum", 2.0});
-  EXPECT_NEAR(v.v_max_m_per_s, 0.33941, 1e-5);
+TEST(Biomech, ForceBindsForALargeArea) {
+  // chest (Table A.2: F = 140 N; sternum p = 120 N/cm^2), A = 2 cm^2: p A = 240 N > F = 140 N,
+  // so the force binds. m_R = 40 kg: sqrt(mu k) = 707.107, force form v = 140 / 707.107 =
+  // 0.19799 m/s (the force form without a contact, bit for bit), pressure form 240 / 707.107 =
+  // 0.33941 m/s. Before the stricter rule the pressure form alone (0.33941) was answered.
+  // Tolerances: 1e-5 on the 5-digit hand values.
+  const PressureContact sternum{"sternum", 2.0};
+  SafeVelocity v = safe_velocity(40.0, "chest", ContactType::kQuasiStatic, sternum);
+  const SafeVelocity no_contact = safe_velocity(40.0, "chest", ContactType::kQuasiStatic);
+  EXPECT_EQ(v.binding, BindingLimit::kForce);
+  EXPECT_NEAR(v.v_max_m_per_s, 0.19799, 1e-5);
+  EXPECT_EQ(v.v_max_m_per_s, no_contact.v_max_m_per_s);
+  EXPECT_EQ(v.force_form_v_max_m_per_s, v.v_max_m_per_s);
+  EXPECT_EQ(v.force_limit_n, 140.0);
+  EXPECT_EQ(v.energy_limit_j, no_contact.energy_limit_j);
+  ASSERT_TRUE(v.pressure_force_n && v.pressure_form_v_max_m_per_s);
+  EXPECT_DOUBLE_EQ(*v.pressure_force_n, 240.0);
+  EXPECT_NEAR(*v.pressure_form_v_max_m_per_s, 0.33941, 1e-5);
+  // Transient: 2 F = 280 N against 2 p A = 480 N, force still binds: 280 / 707.107 = 0.39598.
+  v = safe_velocity(40.0, "chest", ContactType::kTransient, sternum);
+  EXPECT_EQ(v.binding, BindingLimit::kForce);
+  EXPECT_NEAR(v.v_max_m_per_s, 0.39598, 1e-5);
+  EXPECT_NEAR(*v.pressure_form_v_max_m_per_s, 0.67882, 1e-5);
+}
+
+TEST(Biomech, EqualLimitsReportForceAndNoContactReportsNoPressure) {
+  // back_shoulders: F = 210 N, fifth_lumbar_vertebra p = 210 N/cm^2, A = 1 cm^2: p A = F
+  // exactly. A tie reports kForce, with both figures equal (exact comparison).
+  const SafeVelocity tie = safe_velocity(5.0, "back_shoulders", ContactType::kQuasiStatic,
+                                         PressureContact{"fifth_lumbar_vertebra", 1.0});
+  EXPECT_EQ(tie.binding, BindingLimit::kForce);
+  EXPECT_EQ(tie.v_max_m_per_s, *tie.pressure_form_v_max_m_per_s);
+  // Without a contact: the force form, no pressure figures.
+  const SafeVelocity none = safe_velocity(5.0, "back_shoulders", ContactType::kQuasiStatic);
+  EXPECT_EQ(none.binding, BindingLimit::kForce);
+  EXPECT_EQ(none.v_max_m_per_s, none.force_form_v_max_m_per_s);
+  EXPECT_FALSE(none.pressure_form_v_max_m_per_s);
+  EXPECT_FALSE(none.pressure_force_n);
+  EXPECT_EQ(none.v_max_m_per_s, tie.v_max_m_per_s);
 }
 
 TEST(Biomech, InfiniteRobotMassGivesHumanMass) {
