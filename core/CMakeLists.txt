@@ -23,7 +23,7 @@ safetymap_warnings(safetymap_dynamics)
 add_subdirectory(velocity)
 add_subdirectory(biomech)
 
-add_library(safetymap_payload payload/payload.cpp)
+add_library(safetymap_payload payload/payload.cpp payload/payload_shape.cpp)
 target_link_libraries(safetymap_payload PUBLIC safetymap_dynamics)
 safetymap_warnings(safetymap_payload)
 

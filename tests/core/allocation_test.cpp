@@ -2,10 +2,12 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cmath>
 #include <cstdlib>
 
 #include "core/dynamics/dynamics.hpp"
 #include "core/model/urdf_loader.hpp"
+#include "core/payload/payload_shape.hpp"
 #include "tests/support/random_robot.hpp"
 
 namespace {
@@ -49,6 +51,27 @@ TEST(Allocation, ComputeDynamicsAllocatesNothing) {
     g_counting = false;
     EXPECT_EQ(g_allocations.load(), 0) << "dof " << dof;
   }
+}
+
+TEST(Allocation, LeadingPointAllocatesNothing) {
+  const PayloadShape shapes[] = {
+      {BoxShape{Vec3(0.1, 0.0, 0.05), Vec3(0.05, 0.02, 0.03), Mat3::Identity()}},
+      {CylinderShape{Vec3(0.0, 0.0, 0.1), Vec3::UnitZ(), 0.04, 0.06}},
+      {SphereShape{Vec3(0.01, 0.02, 0.03), 0.05}},
+      {HullShape{{Vec3::Zero(), Vec3(0.1, 0.0, 0.0), Vec3(0.0, 0.2, 0.0), Vec3(0.0, 0.0, 0.3)}}},
+  };
+  const Mat3 R_WE = Eigen::AngleAxisd(0.7, Vec3(1.0, 2.0, 3.0).normalized()).toRotationMatrix();
+  double sum = 0.0;
+  g_allocations = 0;
+  g_counting = true;
+  for (int k = 0; k < 100; ++k) {
+    for (const PayloadShape& shape : shapes) {
+      sum += leading_point(shape, R_WE, Vec3(1.0, 0.01 * k - 0.5, 0.3)).sum();
+    }
+  }
+  g_counting = false;
+  EXPECT_EQ(g_allocations.load(), 0);
+  EXPECT_TRUE(std::isfinite(sum));
 }
 
 TEST(Allocation, CounterSeesAllocations) {
