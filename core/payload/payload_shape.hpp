@@ -49,9 +49,10 @@ struct PayloadShape {
 /// points or more than kMaxHullPoints.
 void validate_payload_shape(const PayloadShape& shape);
 
-/// Ties: components of the unit direction (in box axes; along and across a cylinder's axis) at
-/// most this large count as zero, and hull vertices whose dot product with u is within this
-/// fraction of the hull points' largest coordinate of the largest count as equally far.
+/// Ties: a component of the unit direction (in box axes; along and across a cylinder's axis) of
+/// at most this size counts as zero; a hull vertex whose dot product with the unit u_E falls short
+/// of the largest by at most this times the largest |coordinate| of the hull's points counts as
+/// equally far.
 inline constexpr double kLeadingPointTieTolerance = 1e-12;
 
 /// The leading point p_EP (tip axes, from the tip origin) of a validated shape for motion along
@@ -63,7 +64,7 @@ inline constexpr double kLeadingPointTieTolerance = 1e-12;
 /// form a face, an edge or a rim (ties, see kLeadingPointTieTolerance), the tie is broken towards
 /// the shape's centre: a box gives the centre of that face or edge, a cylinder the centre of its
 /// end cap or the middle of its side line, a hull the mean of the tied vertices. Allocation-free.
-/// Throws InvalidInput for a zero or non-finite u_W.
+/// R_WE is taken to be a rotation (not checked). Throws InvalidInput for a zero or non-finite u_W.
 Vec3 leading_point(const PayloadShape& shape, const Mat3& R_WE, const Vec3& u_W);
 
 }  // namespace safetymap
