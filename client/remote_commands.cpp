@@ -64,12 +64,9 @@ std::string proto_json(const google::protobuf::Message& message) {
 
 using Table = TextTable;
 
-std::string num(double v, bool full) {
-  return table_number(v, full);
-}
-
 std::string vec_text(const pb::Vec3& v, bool full) {
-  return num(v.x(), full) + "," + num(v.y(), full) + "," + num(v.z(), full);
+  return table_number(v.x(), full) + "," + table_number(v.y(), full) + "," +
+         table_number(v.z(), full);
 }
 
 // "+x" for the unit axes, else the components.
@@ -181,19 +178,20 @@ int robots(const Args& args, std::ostream& out) {
     Table joints(
         {"joint", "type", "lower_rad", "upper_rad", "velocity_limit_radps", "armature_kgm2"});
     for (const pb::Joint& j : r.joints()) {
-      joints.row({j.name(),
-                  j.prismatic()    ? "prismatic"
-                  : j.continuous() ? "continuous"
-                                   : "revolute",
-                  num(j.lower_limit_rad(), o.csv), num(j.upper_limit_rad(), o.csv),
-                  num(j.velocity_limit_radps(), o.csv), num(j.armature_kgm2(), o.csv)});
+      joints.row(
+          {j.name(),
+           j.prismatic()    ? "prismatic"
+           : j.continuous() ? "continuous"
+                            : "revolute",
+           table_number(j.lower_limit_rad(), o.csv), table_number(j.upper_limit_rad(), o.csv),
+           table_number(j.velocity_limit_radps(), o.csv), table_number(j.armature_kgm2(), o.csv)});
     }
     joints.print(out, o.csv);
     if (o.csv) return 0;
     Table maps({"map", "samples", "drawn", "cuboid_side_m", "seed", "directions"});
     for (const pb::MapInfo& m : response.maps()) {
       maps.row({std::to_string(m.map_id()), std::to_string(m.sample_count()),
-                std::to_string(m.drawn()), num(m.params().cuboid_side_m(), false),
+                std::to_string(m.drawn()), table_number(m.params().cuboid_side_m(), false),
                 std::to_string(m.params().seed()), std::to_string(m.params().directions_size())});
     }
     if (!maps.empty()) {
@@ -319,11 +317,11 @@ int build_map(const Args& args, std::ostream& out, std::ostream& err) {
   }
   const pb::MapInfo& m = result->map();
   out << "map " << m.map_id() << ": " << m.sample_count() << " samples in " << m.cuboid_count()
-      << " cuboids of " << num(m.params().cuboid_side_m(), false) << " m, "
+      << " cuboids of " << table_number(m.params().cuboid_side_m(), false) << " m, "
       << m.params().directions_size() << " directions"
       << (m.params().has_refine() ? std::string(", refined") : std::string()) << " ("
       << (result->from_cache() ? "from the store"
-                               : "built in " + num(result->build_time_s(), false) + " s")
+                               : "built in " + table_number(result->build_time_s(), false) + " s")
       << ")\n";
   return 0;
 }
@@ -353,8 +351,8 @@ std::vector<std::string> region_header(
 void region_cells(std::vector<std::string>& row,
                   const google::protobuf::RepeatedPtrField<pb::RegionFigures>& regions, bool full) {
   for (const pb::RegionFigures& r : regions) {
-    row.push_back(r.permitted() ? num(r.safe_velocity_mps().median(), full) : "refused");
-    row.push_back(num(r.fraction_faster(), full));
+    row.push_back(r.permitted() ? table_number(r.safe_velocity_mps().median(), full) : "refused");
+    row.push_back(table_number(r.fraction_faster(), full));
   }
 }
 
@@ -416,24 +414,25 @@ int map(const Args& args, std::ostream& out) {
                                       index,
                                       direction_label(directions.Get(cell.direction()), full),
                                       std::to_string(cell.count()),
-                                      num(cell.reflected_mass_kg().min(), full),
-                                      num(cell.reflected_mass_kg().median(), full),
-                                      num(cell.reflected_mass_kg().max(), full),
-                                      num(cell.omega_zero_mps().median(), full),
-                                      num(cell.omega_free_mps().median(), full)};
+                                      table_number(cell.reflected_mass_kg().min(), full),
+                                      table_number(cell.reflected_mass_kg().median(), full),
+                                      table_number(cell.reflected_mass_kg().max(), full),
+                                      table_number(cell.omega_zero_mps().median(), full),
+                                      table_number(cell.omega_free_mps().median(), full)};
       if (refined) {
         const pb::RefinedRanges& r = cell.refined();
         const bool has = cell.has_refined();
         row.push_back(has ? "yes" : "no");
         for (const pb::RefinedExtreme* e : {&r.reflected_mass_min_kg(), &r.reflected_mass_max_kg(),
                                             &r.omega_zero_max_mps(), &r.omega_free_max_mps()}) {
-          row.push_back(has ? num(e->refined(), full) : "");
+          row.push_back(has ? table_number(e->refined(), full) : "");
         }
       }
       region_cells(row, cell.regions(), full);
       if (refined) {
         for (const pb::RegionFigures& r : cell.regions()) {
-          row.push_back(r.permitted() ? num(r.safe_velocity_mps().min(), full) : "refused");
+          row.push_back(r.permitted() ? table_number(r.safe_velocity_mps().min(), full)
+                                      : "refused");
         }
       }
       t.row(std::move(row));
@@ -443,7 +442,7 @@ int map(const Args& args, std::ostream& out) {
     const pb::MapInfo& m = response.map();
     out << "map " << m.map_id() << " of robot " << m.robot_id() << ": " << m.sample_count()
         << " samples, " << m.cuboid_count() << " cuboids of "
-        << num(m.params().cuboid_side_m(), false) << " m\n";
+        << table_number(m.params().cuboid_side_m(), false) << " m\n";
   }
   t.print(out, o.csv);
   return 0;
@@ -488,13 +487,13 @@ int payload(const Args& args, std::ostream& out, std::ostream& err) {
                                       direction_label(directions.Get(cell.direction()), full),
                                       point.name(),
                                       std::to_string(cell.count()),
-                                      num(point.reflected_mass_kg().min(), full),
-                                      num(point.reflected_mass_kg().median(), full),
-                                      num(point.reflected_mass_kg().max(), full)};
+                                      table_number(point.reflected_mass_kg().min(), full),
+                                      table_number(point.reflected_mass_kg().median(), full),
+                                      table_number(point.reflected_mass_kg().max(), full)};
       if (request.velocities()) {
-        row.push_back(num(point.omega_zero_mps().median(), full));
-        row.push_back(num(point.omega_free_mps().median(), full));
-        row.push_back(num(point.lever_arm_mps().median(), full));
+        row.push_back(table_number(point.omega_zero_mps().median(), full));
+        row.push_back(table_number(point.omega_free_mps().median(), full));
+        row.push_back(table_number(point.lever_arm_mps().median(), full));
       }
       region_cells(row, point.regions(), full);
       t.row(std::move(row));
@@ -646,17 +645,12 @@ int samples(const Args& args, std::ostream& out, std::ostream& err) {
     const int s = static_cast<int>(k - block.first_sample());
     const int at = static_cast<int>(s * D + d);
     const pb::Vec3& u = map.params().directions(static_cast<int>(d));
-    row.emplace_back(k);
-    row.emplace_back(std::int64_t{block.cuboid_id(s)});
-    for (std::int64_t j = 0; j < dof; ++j) {
-      row.emplace_back(block.joint_positions_rad(static_cast<int>(s * dof + j)));
-    }
-    for (int j = 0; j < 3; ++j) row.emplace_back(block.tip_position_m(s * 3 + j));
-    row.emplace_back(d);
-    for (double v : {u.x(), u.y(), u.z()}) row.emplace_back(v);
-    row.emplace_back(block.reflected_mass_kg(at));
-    row.emplace_back(block.omega_zero_mps(at));
-    row.emplace_back(block.omega_free_mps(at));
+    exporting::append_sample_row(
+        {k, block.cuboid_id(s), block.joint_positions_rad().data() + s * dof, static_cast<int>(dof),
+         Eigen::Map<const Vec3>(block.tip_position_m().data() + 3 * s), static_cast<int>(d),
+         Vec3(u.x(), u.y(), u.z()), block.reflected_mass_kg(at), block.omega_zero_mps(at),
+         block.omega_free_mps(at)},
+        row);
   };
   const std::optional<std::string> path = args.get("out");
   write_table_output(out, table, o.json ? exporting::Format::kJson : exporting::Format::kCsv, path);

@@ -190,19 +190,25 @@ Table sample_table(const SafetyMap& map, const Model* model) {
     const std::int64_t k = i / D;
     const int d = static_cast<int>(i % D);
     const std::size_t ks = static_cast<std::size_t>(k), at = static_cast<std::size_t>(i);
-    out.emplace_back(k);
-    out.emplace_back(std::int64_t{map.cuboid[ks]});
-    for (int j = 0; j < map.dof; ++j)
-      out.emplace_back(map.q[ks * static_cast<std::size_t>(map.dof) + static_cast<std::size_t>(j)]);
-    for (int j = 0; j < 3; ++j) out.emplace_back(map.X_WE[ks].p[j]);
-    out.emplace_back(std::int64_t{d});
-    const Vec3& u = map.params.directions[static_cast<std::size_t>(d)];
-    for (int j = 0; j < 3; ++j) out.emplace_back(u[j]);
-    out.emplace_back(map.reflected_mass_kg[at]);
-    out.emplace_back(map.omega_zero_mps[at]);
-    out.emplace_back(map.omega_free_mps[at]);
+    append_sample_row(
+        {k, map.cuboid[ks], map.q.data() + ks * static_cast<std::size_t>(map.dof), map.dof,
+         map.X_WE[ks].p, d, map.params.directions[static_cast<std::size_t>(d)],
+         map.reflected_mass_kg[at], map.omega_zero_mps[at], map.omega_free_mps[at]},
+        out);
   };
   return t;
+}
+
+void append_sample_row(const SampleRow& row, std::vector<Value>& out) {
+  out.emplace_back(row.sample);
+  out.emplace_back(std::int64_t{row.cuboid_id});
+  for (int j = 0; j < row.dof; ++j) out.emplace_back(row.q[j]);
+  for (int j = 0; j < 3; ++j) out.emplace_back(row.p_WE[j]);
+  out.emplace_back(std::int64_t{row.direction_index});
+  for (int j = 0; j < 3; ++j) out.emplace_back(row.u[j]);
+  out.emplace_back(row.reflected_mass_kg);
+  out.emplace_back(row.omega_zero_mps);
+  out.emplace_back(row.omega_free_mps);
 }
 
 Table payload_table(const SafetyMap& map, const PayloadMapResult& result) {

@@ -47,6 +47,21 @@ Table cuboid_summary_table(const SafetyMap& map, const IsoOptions& iso = {},
 /// they are named q0, q1, ... Throws InvalidInput if the model's dof differs from the map's.
 Table sample_table(const SafetyMap& map, const Model* model = nullptr);
 
+/// One sample x direction, for a `sample_table` row: the one row layout, shared with the
+/// clients that rebuild the table from ExportSamples blocks.
+struct SampleRow {
+  std::int64_t sample = 0;
+  std::int32_t cuboid_id = 0;
+  const double* q = nullptr;  // dof values
+  int dof = 0;
+  Vec3 p_WE = Vec3::Zero();  // tip position, base axes
+  int direction_index = 0;
+  Vec3 u = Vec3::Zero();
+  double reflected_mass_kg = 0, omega_zero_mps = 0, omega_free_mps = 0;
+};
+/// Appends the row's values in sample_table's column order.
+void append_sample_row(const SampleRow& row, std::vector<Value>& out);
+
 /// One row per cell x point (the tip, then each point of interest) of a payload query, with
 /// the ISO region figures. The map is the one the result was computed on (bounds, directions).
 /// Throws InvalidInput for a cell whose cuboid or direction the map does not have.

@@ -27,6 +27,8 @@ PACKAGES=(
   clang libclang-rt-14-dev llvm
   # the format check (ctest format_check: scripts/check-format.sh)
   clang-format
+  # `script`, the pseudo-terminal of the progress-bar tests (essential in Debian; named here)
+  bsdutils
 )
 
 SUDO=""

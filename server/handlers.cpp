@@ -57,17 +57,8 @@ std::vector<int> select_indices(const google::protobuf::RepeatedField<std::int32
 
 IsoOptions iso_options(const google::protobuf::RepeatedPtrField<std::string>& regions,
                        pb::ContactType contact) {
-  IsoOptions iso;
-  iso.contact = from_proto(contact);
-  for (int i = 0; i < regions.size(); ++i) {
-    std::string name(body_region(regions[i]).name);
-    const auto same = std::find(iso.regions.begin(), iso.regions.end(), name);
-    if (same != iso.regions.end()) {
-      throw InvalidInput("regions[" + std::to_string(i) + "] = '" + name + "' repeats regions[" +
-                         std::to_string(same - iso.regions.begin()) + "]; give each region once");
-    }
-    iso.regions.push_back(std::move(name));
-  }
+  IsoOptions iso{{regions.begin(), regions.end()}, from_proto(contact)};
+  engine::check_regions(iso);  // each a body region, each once
   return iso;
 }
 

@@ -10,6 +10,7 @@
 
 #include "core/biomech/iso_ts_15066.hpp"
 #include "core/common/error.hpp"
+#include "tests/support/error_of.hpp"
 
 namespace safetymap {
 namespace {
@@ -19,17 +20,7 @@ using ::testing::HasSubstr;
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-// Runs f, expects InvalidInput, and returns its message.
-template <typename F>
-std::string error_of(F&& f) {
-  try {
-    f();
-  } catch (const InvalidInput& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "no InvalidInput thrown";
-  return {};
-}
+using safetymap::testing::error_of;
 
 TEST(Biomech, TableHasTwelveRegionsWithStableNames) {
   const std::set<std::string> expected{

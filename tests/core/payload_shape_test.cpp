@@ -12,6 +12,7 @@
 
 #include "core/common/error.hpp"
 #include "core/payload/payload_shape.hpp"
+#include "tests/support/error_of.hpp"
 
 namespace safetymap {
 namespace {
@@ -34,16 +35,7 @@ void expect_near(const Vec3& got, const Vec3& want, double tol, const std::strin
       << label << ": got " << got.transpose() << ", want " << want.transpose();
 }
 
-template <typename F>
-std::string error_of(F&& f) {
-  try {
-    f();
-  } catch (const InvalidInput& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "no InvalidInput thrown";
-  return {};
-}
+using safetymap::testing::error_of;
 
 PayloadShape box(const Vec3& centre, const Vec3& half, const Mat3& R_EB = Mat3::Identity()) {
   return {BoxShape{centre, half, R_EB}};
