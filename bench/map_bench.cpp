@@ -1,5 +1,6 @@
 // Whole maps: build time, bytes stored per sample, and payload updates of the whole map against
-// a rebuild in the same run (PUMA 560 and Panda, 6 directions). --samples N (default 100000).
+// a rebuild in the same run, and a box payload's leading point against one fixed point of
+// interest (PUMA 560 and Panda, 6 directions). --samples N (default 100000).
 #include <benchmark/benchmark.h>
 
 #include <sys/resource.h>
@@ -87,6 +88,38 @@ void BM_Ours_PayloadPointVelocities(benchmark::State& state, const char* name) {
   }
 }
 
+// The price of the leading point: a box payload's leading point per sample and direction against
+// one fixed point of interest (the same payload otherwise), masses only and with velocities.
+Payload box_payload() {
+  Payload p = paper_payload(false);
+  p.shape = PayloadShape{BoxShape{Vec3(0.02, 0.0, 0.08), Vec3(0.04, 0.03, 0.06),
+                                  rotation_from_rpy(Vec3(0.1, -0.2, 0.3))}};
+  return p;
+}
+
+void update(benchmark::State& state, const char* name, const Payload& payload, bool velocities) {
+  const SafetyMap& map = built(name);
+  PayloadMapOptions options;
+  options.velocities = velocities;
+  options.iso.regions = {"chest"};
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(apply_payload(robot(name), map, payload, options).cells.size());
+  }
+}
+
+void BM_LeadingBox_Mass(benchmark::State& state, const char* name) {
+  update(state, name, box_payload(), false);
+}
+void BM_FixedPoint_Mass(benchmark::State& state, const char* name) {
+  update(state, name, paper_payload(true), false);
+}
+void BM_LeadingBox_Velocities(benchmark::State& state, const char* name) {
+  update(state, name, box_payload(), true);
+}
+void BM_FixedPoint_Velocities(benchmark::State& state, const char* name) {
+  update(state, name, paper_payload(true), true);
+}
+
 #define SM_BENCH(fn)                                                                       \
   BENCHMARK_CAPTURE(fn, puma560, "puma560")->Unit(benchmark::kMillisecond)->Iterations(3); \
   BENCHMARK_CAPTURE(fn, panda, "panda")->Unit(benchmark::kMillisecond)->Iterations(3)
@@ -94,6 +127,10 @@ void BM_Ours_PayloadPointVelocities(benchmark::State& state, const char* name) {
 SM_BENCH(BM_Rebuild_Map);
 SM_BENCH(BM_Ours_PayloadMass);
 SM_BENCH(BM_Ours_PayloadPointVelocities);
+SM_BENCH(BM_LeadingBox_Mass);
+SM_BENCH(BM_FixedPoint_Mass);
+SM_BENCH(BM_LeadingBox_Velocities);
+SM_BENCH(BM_FixedPoint_Velocities);
 
 }  // namespace
 
@@ -101,7 +138,9 @@ int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     if (std::strncmp(argv[i], "--samples=", 10) == 0) g_samples = std::atoll(argv[i] + 10);
   }
-  return safetymap::bench::run_with_ratios(
-      argc, argv,
-      {{"Ours_PayloadMass", "Rebuild_Map"}, {"Ours_PayloadPointVelocities", "Rebuild_Map"}});
+  return safetymap::bench::run_with_ratios(argc, argv,
+                                           {{"Ours_PayloadMass", "Rebuild_Map"},
+                                            {"Ours_PayloadPointVelocities", "Rebuild_Map"},
+                                            {"LeadingBox_Mass", "FixedPoint_Mass"},
+                                            {"LeadingBox_Velocities", "FixedPoint_Velocities"}});
 }

@@ -493,6 +493,7 @@ int plot_command(const Args& args, std::ostream& /*out*/, std::ostream& err) {
     }
     figure.velocities_at_points = args.has("velocities");
     figure.iso_regions = args.all("region");
+    figure.contacts = pressure_contacts_from(args);
     figure.contact = contact_from(args);
     const exporting::SafetyMapPlot plot = exporting::cuboid_plot(figure);
     svg = exporting::safety_map_svg(plot);

@@ -1,5 +1,6 @@
 #include "client/query_output.hpp"
 
+#include <algorithm>
 #include <ostream>
 
 #include "client/result_json.hpp"
@@ -7,11 +8,23 @@
 namespace safetymap::client {
 namespace {
 
-std::vector<std::string> query_header(const IsoOptions& iso) {
+// The table's regions: the request's, then each point's contact region not among them.
+std::vector<std::string> table_regions(const engine::QueryRequest& request) {
+  std::vector<std::string> regions = request.iso.regions;
+  const auto add = [&](const std::optional<PressureContact>& contact) {
+    regions = compared_regions(regions, contact);
+  };
+  for (const PointOfInterest& p : request.points) add(p.contact);
+  if (request.payload && request.payload->shape) add(request.payload->leading_contact);
+  return regions;
+}
+
+std::vector<std::string> query_header(const std::vector<std::string>& regions) {
   std::vector<std::string> header = {"index", "point", "reflected_mass_kg", "omega_zero_mps",
                                      "omega_free_mps"};
-  for (const std::string& region : iso.regions) {
+  for (const std::string& region : regions) {
     header.push_back(region + "_safe_velocity_mps");
+    header.push_back(region + "_binding");
     header.push_back(region + "_robot_faster");
   }
   return header;
@@ -25,23 +38,32 @@ void print_regions(std::ostream& out, const std::string& point, const engine::Po
       out << "contact not permitted\n";
       continue;
     }
-    out << "safe velocity " << table_number(r.limit.v_max_m_per_s, false) << " m/s"
-        << (r.robot_faster ? " (robot is faster: slow down)" : "") << "\n";
+    out << "safe velocity " << table_number(r.limit.v_max_m_per_s, false) << " m/s ("
+        << to_string(r.limit.binding) << " limit, " << table_number(r.limit.force_limit_n, false)
+        << " N)" << (r.robot_faster ? " (robot is faster: slow down)" : "") << "\n";
   }
 }
 
-void add_rows(TextTable& table, std::size_t index, const engine::QueryRequest& request,
-              const engine::QueryResult& result, bool exact) {
+void add_rows(TextTable& table, const std::vector<std::string>& regions, std::size_t index,
+              const engine::QueryRequest& request, const engine::QueryResult& result, bool exact) {
   const auto row = [&](const std::string& point, const ReflectedMass& mass,
                        const engine::PointVelocities& v) {
     std::vector<std::string> cells = {std::to_string(index), point,
                                       table_number(mass.mass_kg, exact),
                                       table_number(v.modes.omega_zero.velocity_mps, exact),
                                       table_number(v.modes.omega_free.velocity_mps, exact)};
-    for (const engine::RegionVelocity& r : v.regions) {
-      cells.push_back(r.limit.permitted ? table_number(r.limit.v_max_m_per_s, exact)
-                                        : "not permitted");
-      cells.push_back(r.robot_faster ? "yes" : "no");
+    for (const std::string& region : regions) {
+      const auto r =
+          std::find_if(v.regions.begin(), v.regions.end(),
+                       [&](const engine::RegionVelocity& c) { return c.region == region; });
+      if (r == v.regions.end()) {  // another point's contact region
+        cells.insert(cells.end(), {"-", "-", "-"});
+        continue;
+      }
+      cells.push_back(r->limit.permitted ? table_number(r->limit.v_max_m_per_s, exact)
+                                         : "not permitted");
+      cells.emplace_back(to_string(r->limit.binding));
+      cells.push_back(r->robot_faster ? "yes" : "no");
     }
     table.row(std::move(cells));
   };
@@ -49,21 +71,23 @@ void add_rows(TextTable& table, std::size_t index, const engine::QueryRequest& r
   for (std::size_t p = 0; p < result.points.size(); ++p) {
     row(request.points[p].name, result.point_mass[p], result.points[p]);
   }
+  if (result.leading) {
+    row(std::string(kLeadingPointName), result.leading->mass, result.leading->velocities);
+  }
 }
 
 }  // namespace
 
 QueryOutput::QueryOutput(std::ostream& out, OutputFormat format,
                          const engine::QueryRequest& request, std::size_t configurations)
-    : out_(out), format_(format), request_(request) {
-  if (format_.csv || (!format_.json && configurations > 1))
-    table_.emplace(query_header(request.iso));
+    : out_(out), format_(format), request_(request), regions_(table_regions(request)) {
+  if (format_.csv || (!format_.json && configurations > 1)) table_.emplace(query_header(regions_));
 }
 
 void QueryOutput::add(std::size_t index, const Eigen::Ref<const VecX>& q,
                       const engine::QueryResult& result) {
   if (table_) {
-    add_rows(*table_, index, request_, result, format_.csv);
+    add_rows(*table_, regions_, index, request_, result, format_.csv);
   } else if (format_.json) {
     out_ << query_json(q, request_, result) << "\n";
   } else {
@@ -74,6 +98,15 @@ void QueryOutput::add(std::size_t index, const Eigen::Ref<const VecX>& q,
     print_regions(out_, "tip", result.tip);
     for (std::size_t p = 0; p < result.points.size(); ++p) {
       print_regions(out_, request_.points[p].name, result.points[p]);
+    }
+    if (result.leading) {
+      const Vec3& p = result.leading->p_EP;
+      out_ << "leading point of the payload (m, tip axes): " << table_number(p.x(), false) << ", "
+           << table_number(p.y(), false) << ", " << table_number(p.z(), false)
+           << "  reflected mass (kg): " << table_number(result.leading->mass.mass_kg, false)
+           << "  omega_free (m/s): "
+           << table_number(result.leading->velocities.modes.omega_free.velocity_mps, false) << "\n";
+      print_regions(out_, std::string(kLeadingPointName), result.leading->velocities);
     }
   }
 }

@@ -26,6 +26,7 @@ class QueryOutput {
   std::ostream& out_;
   OutputFormat format_;
   const engine::QueryRequest& request_;
+  std::vector<std::string> regions_;  // the table's region columns
   std::optional<TextTable> table_;
 };
 

@@ -1,5 +1,6 @@
 #include "client/remote_commands.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -338,21 +339,30 @@ const std::vector<FlagSpec>& selection_flags() {
   return list;
 }
 
-std::vector<std::string> region_header(
-    const google::protobuf::RepeatedPtrField<std::string>& regions) {
+std::vector<std::string> region_header(const std::vector<std::string>& regions) {
   std::vector<std::string> h;
   for (const std::string& r : regions) {
     h.push_back(r + "_safe_median_mps");
+    h.push_back(r + "_binding");
     h.push_back(r + "_fraction_faster");
   }
   return h;
 }
 
-void region_cells(std::vector<std::string>& row,
+// The cells of the columns `names` from a point's regions ("-" for a region it was not compared
+// with: another point's contact region).
+void region_cells(std::vector<std::string>& row, const std::vector<std::string>& names,
                   const google::protobuf::RepeatedPtrField<pb::RegionFigures>& regions, bool full) {
-  for (const pb::RegionFigures& r : regions) {
-    row.push_back(r.permitted() ? table_number(r.safe_velocity_mps().median(), full) : "refused");
-    row.push_back(table_number(r.fraction_faster(), full));
+  for (const std::string& name : names) {
+    const auto r = std::find_if(regions.begin(), regions.end(),
+                                [&](const pb::RegionFigures& f) { return f.region() == name; });
+    if (r == regions.end()) {
+      row.insert(row.end(), {"-", "-", "-"});
+      continue;
+    }
+    row.push_back(r->permitted() ? table_number(r->safe_velocity_mps().median(), full) : "refused");
+    row.emplace_back(r->binding() == pb::BINDING_LIMIT_PRESSURE ? "pressure" : "force");
+    row.push_back(table_number(r->fraction_faster(), full));
   }
 }
 
@@ -399,7 +409,8 @@ int map(const Args& args, std::ostream& out) {
       header.push_back(h);
     }
   }
-  for (std::string& h : region_header(request.regions())) header.push_back(std::move(h));
+  const std::vector<std::string> regions(request.regions().begin(), request.regions().end());
+  for (std::string& h : region_header(regions)) header.push_back(std::move(h));
   if (refined) {
     for (const std::string& r : request.regions()) header.push_back(r + "_safe_min_mps");
   }
@@ -428,7 +439,7 @@ int map(const Args& args, std::ostream& out) {
           row.push_back(has ? table_number(e->refined(), full) : "");
         }
       }
-      region_cells(row, cell.regions(), full);
+      region_cells(row, regions, cell.regions(), full);
       if (refined) {
         for (const pb::RegionFigures& r : cell.regions()) {
           row.push_back(r.permitted() ? table_number(r.safe_velocity_mps().min(), full)
@@ -456,11 +467,7 @@ int payload(const Args& args, std::ostream& out, std::ostream& err) {
   const auto p = payload_from(args);
   if (!p) throw UsageError("--payload-mass is required");
   rpc::to_proto(*p, request.mutable_payload());
-  for (const PointOfInterest& poi : points_from(args)) {
-    pb::PointOfInterest* q = request.add_points();
-    q->set_name(poi.name);
-    rpc::to_proto(poi.p_EP, q->mutable_position_m());
-  }
+  rpc::to_proto(points_from(args), request.mutable_points());
   request.set_velocities(args.has("velocities"));
   grpc::ClientContext context;
   const std::string request_id = prepare_call(c, context);
@@ -478,7 +485,17 @@ int payload(const Args& args, std::ostream& out, std::ostream& err) {
     for (const char* h : {"omega_zero_median_mps", "omega_free_median_mps", "lever_arm_median_mps"})
       header.push_back(h);
   }
-  for (std::string& h : region_header(request.regions())) header.push_back(std::move(h));
+  // The regions of every point, in order of first appearance (a point's contact adds its own).
+  std::vector<std::string> regions;
+  if (response.cells_size() > 0) {
+    for (const pb::PointFigures& point : response.cells(0).points()) {
+      for (const pb::RegionFigures& r : point.regions()) {
+        if (std::find(regions.begin(), regions.end(), r.region()) == regions.end())
+          regions.push_back(r.region());
+      }
+    }
+  }
+  for (std::string& h : region_header(regions)) header.push_back(std::move(h));
   Table t(header);
   const auto& directions = response.map().params().directions();
   for (const pb::PayloadCell& cell : response.cells()) {
@@ -495,7 +512,7 @@ int payload(const Args& args, std::ostream& out, std::ostream& err) {
         row.push_back(table_number(point.omega_free_mps().median(), full));
         row.push_back(table_number(point.lever_arm_mps().median(), full));
       }
-      region_cells(row, point.regions(), full);
+      region_cells(row, regions, point.regions(), full);
       t.row(std::move(row));
     }
   }
@@ -560,11 +577,7 @@ int plot(const Args& args, std::ostream& err) {
     pb::UpdatePayloadRequest update;
     update.mutable_map()->set_map_id(info.map_id());
     rpc::to_proto(*payload, update.mutable_payload());
-    for (const PointOfInterest& poi : points_from(args)) {
-      pb::PointOfInterest* q = update.add_points();
-      q->set_name(poi.name);
-      rpc::to_proto(poi.p_EP, q->mutable_position_m());
-    }
+    rpc::to_proto(points_from(args), update.mutable_points());
     update.add_cuboids(cuboid);
     update.add_directions(direction);
     update.set_velocities(args.has("velocities"));
@@ -582,6 +595,7 @@ int plot(const Args& args, std::ostream& err) {
   }
   figure.velocities_at_points = args.has("velocities");
   figure.iso_regions = args.all("region");
+  figure.contacts = pressure_contacts_from(args);
   figure.contact = rpc::from_proto(contact(args));
   const std::string svg = exporting::safety_map_svg(exporting::cuboid_plot(figure));
   std::ofstream file(path, std::ios::binary);
@@ -692,11 +706,7 @@ int query(const Args& args, std::ostream& out, std::ostream& err) {
   rpc::to_proto(local.u, request.mutable_direction());
   if (local.axis) rpc::to_proto(*local.axis, request.mutable_axis());
   if (local.payload) rpc::to_proto(*local.payload, request.mutable_payload());
-  for (const PointOfInterest& poi : local.points) {
-    pb::PointOfInterest* p = request.add_points();
-    p->set_name(poi.name);
-    rpc::to_proto(poi.p_EP, p->mutable_position_m());
-  }
+  rpc::to_proto(local.points, request.mutable_points());
   request.set_method(rpc::to_proto(local.method));
   for (const std::string& r : local.iso.regions) request.add_regions(r);
   request.set_contact(contact(args));

@@ -84,6 +84,15 @@ std::string query_json(const Eigen::Ref<const VecX>& q, const engine::QueryReque
   json.key("poi_max_velocity_mps").begin_array();
   for (const engine::PointVelocities& v : result.points) velocity_object(json, v);
   json.end_array();
+  if (result.leading) {
+    json.key("leading").begin_object();
+    json.key("position_m").vector(result.leading->p_EP);
+    json.key("reflected_mass_kg");
+    mass_value(json, result.leading->mass);
+    json.key("max_velocity_mps");
+    velocity_object(json, result.leading->velocities);
+    json.end_object();
+  }
   json.key("joint_velocity_radps").begin_object();
   json.key("omega_zero").vector(result.tip.modes.omega_zero.joint_velocity);
   json.key("omega_free").vector(result.tip.modes.omega_free.joint_velocity);
@@ -96,7 +105,11 @@ std::string query_json(const Eigen::Ref<const VecX>& q, const engine::QueryReque
     json.end_array();
   }
   json.end_object();
-  if (!request.iso.regions.empty()) {
+  bool any_region = !result.tip.regions.empty() ||
+                    (result.leading && !result.leading->velocities.regions.empty());
+  for (const engine::PointVelocities& v : result.points)
+    any_region = any_region || !v.regions.empty();
+  if (any_region) {
     json.key("safe_velocity").begin_array();
     const auto point = [&](const std::string& name, const engine::PointVelocities& v) {
       for (const engine::RegionVelocity& r : v.regions) {
@@ -105,8 +118,12 @@ std::string query_json(const Eigen::Ref<const VecX>& q, const engine::QueryReque
         json.key("region").value(r.region);
         json.key("permitted").value(r.limit.permitted);
         json.key("v_max_mps").value(r.limit.v_max_m_per_s);
+        json.key("binding").value(std::string(to_string(r.limit.binding)));
+        json.key("force_limit_n").value(r.limit.force_limit_n);
+        if (r.limit.pressure_force_n) json.key("pressure_force_n").value(*r.limit.pressure_force_n);
         json.key("allowed_velocity_mps").value(r.allowed_velocity_mps);
         json.key("robot_faster").value(r.robot_faster);
+        if (!r.limit.note.empty()) json.key("note").value(r.limit.note);
         json.end_object();
       }
     };
@@ -114,6 +131,7 @@ std::string query_json(const Eigen::Ref<const VecX>& q, const engine::QueryReque
     for (std::size_t p = 0; p < result.points.size(); ++p) {
       point(request.points[p].name, result.points[p]);
     }
+    if (result.leading) point(std::string(kLeadingPointName), result.leading->velocities);
     json.end_array();
   }
   json.end_object();

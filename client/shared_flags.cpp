@@ -1,5 +1,6 @@
 #include "client/shared_flags.hpp"
 
+#include <array>
 #include <fstream>
 
 #include "core/common/error.hpp"
@@ -12,14 +13,84 @@ const std::vector<FlagSpec>& payload_flags() {
       {"payload-mass", true, false, "payload mass (kg)"},
       {"payload-com", true, false, "payload centre of mass x,y,z (m, tip axes)"},
       {"payload-inertia", true, false, "ixx,iyy,izz,ixy,ixz,iyz about the centre of mass (kg m^2)"},
-      {"poi", true, true, "[NAME=]x,y,z: point of interest on the payload (m, tip axes)"},
+      {"poi", true, true,
+       "[NAME=]x,y,z[@LOCATION:AREA_CM2]: point of interest on the payload (m, tip axes), with "
+       "the body location it may strike and the contact area (ISO/TS 15066 Table A.2)"},
+      {"payload-box", true, false,
+       "cx,cy,cz,hx,hy,hz[,roll,pitch,yaw]: the payload's shape, a box by centre and "
+       "half-extents (m, tip axes), rotated by URDF rpy (rad)"},
+      {"payload-cylinder", true, false,
+       "cx,cy,cz,ax,ay,az,radius,half_length: the payload's shape, a cylinder (m, tip axes)"},
+      {"payload-sphere", true, false,
+       "cx,cy,cz,radius: the payload's shape, a sphere (m, tip axes)"},
+      {"payload-hull", true, false,
+       "x1,y1,z1,x2,y2,z2,...: the payload's shape, the convex hull of points (m, tip axes)"},
+      {"payload-contact", true, false,
+       "LOCATION:AREA_CM2: the contact of the shape's leading point (needs a shape)"},
   };
   return flags;
 }
 
+namespace {
+
+constexpr std::array<const char*, 4> kShapeFlags = {"payload-box", "payload-cylinder",
+                                                    "payload-sphere", "payload-hull"};
+
+// LOCATION:AREA_CM2, e.g. sternum:2.5.
+PressureContact contact_from_text(const std::string& text, const std::string& flag) {
+  const auto colon = text.rfind(':');
+  if (colon == std::string::npos || colon == 0 || colon + 1 == text.size()) {
+    throw UsageError(flag + ": expected LOCATION:AREA_CM2 (e.g. sternum:2.5), got '" + text + "'");
+  }
+  // The location and the area are checked where every caller's are (validate_point).
+  return {text.substr(0, colon), parse_numbers(text.substr(colon + 1), flag, 1)[0]};
+}
+
+std::optional<PayloadShape> shape_from(const Args& args) {
+  std::vector<std::string> given;
+  for (const char* flag : kShapeFlags) {
+    if (args.has(flag)) given.push_back(std::string("--") + flag);
+  }
+  if (given.empty()) return std::nullopt;
+  if (given.size() > 1) {
+    throw UsageError("give one payload shape; got " + given[0] + " and " + given[1]);
+  }
+  PayloadShape shape;
+  if (const auto box = args.get("payload-box")) {
+    const VecX v = parse_numbers(*box, "--payload-box");
+    if (v.size() != 6 && v.size() != 9) {
+      throw UsageError(
+          "--payload-box: expected 6 numbers cx,cy,cz,hx,hy,hz or 9 with roll,pitch,"
+          "yaw; got " +
+          std::to_string(v.size()));
+    }
+    const Mat3 R_EB = v.size() == 9 ? rotation_from_rpy(v.tail<3>()) : Mat3::Identity();
+    shape.geometry = BoxShape{v.head<3>(), v.segment<3>(3), R_EB};
+  } else if (const auto cylinder = args.get("payload-cylinder")) {
+    const VecX v = parse_numbers(*cylinder, "--payload-cylinder", 8);
+    shape.geometry = CylinderShape{v.head<3>(), v.segment<3>(3), v[6], v[7]};
+  } else if (const auto sphere = args.get("payload-sphere")) {
+    const VecX v = parse_numbers(*sphere, "--payload-sphere", 4);
+    shape.geometry = SphereShape{v.head<3>(), v[3]};
+  } else {
+    const VecX v = parse_numbers(*args.get("payload-hull"), "--payload-hull");
+    if (v.size() == 0 || v.size() % 3 != 0) {
+      throw UsageError("--payload-hull: expected x,y,z triples; got " + std::to_string(v.size()) +
+                       " numbers");
+    }
+    HullShape hull;
+    for (Eigen::Index i = 0; i < v.size(); i += 3) hull.points_m.push_back(v.segment<3>(i));
+    shape.geometry = std::move(hull);
+  }
+  return shape;
+}
+
+}  // namespace
+
 std::optional<Payload> payload_from(const Args& args) {
-  const bool any =
-      args.has("payload-mass") || args.has("payload-com") || args.has("payload-inertia");
+  bool any = args.has("payload-mass") || args.has("payload-com") || args.has("payload-inertia") ||
+             args.has("payload-contact");
+  for (const char* flag : kShapeFlags) any = any || args.has(flag);
   if (!any) return std::nullopt;
   if (!args.has("payload-mass")) throw UsageError("--payload-mass is required with a payload");
   Payload payload;
@@ -27,6 +98,16 @@ std::optional<Payload> payload_from(const Args& args) {
   if (const auto c = args.numbers("payload-com", 3)) payload.p_ECm = *c;
   if (const auto I = args.numbers("payload-inertia", 6)) {
     payload.I_Cm_E = inertia_from_components((*I)[0], (*I)[1], (*I)[2], (*I)[3], (*I)[4], (*I)[5]);
+  }
+  payload.shape = shape_from(args);
+  if (const auto contact = args.get("payload-contact")) {
+    if (!payload.shape) {
+      throw UsageError(
+          "--payload-contact is the contact of the payload shape's leading point; "
+          "give a shape too (--payload-box, --payload-cylinder, --payload-sphere or "
+          "--payload-hull)");
+    }
+    payload.leading_contact = contact_from_text(*contact, "--payload-contact");
   }
   return payload;
 }
@@ -37,10 +118,26 @@ std::vector<PointOfInterest> points_from(const Args& args) {
     const auto eq = text.find('=');
     const std::string name =
         eq == std::string::npos ? "poi" + std::to_string(points.size()) : text.substr(0, eq);
-    const std::string xyz = eq == std::string::npos ? text : text.substr(eq + 1);
-    points.push_back({name, parse_numbers(xyz, "--poi", 3)});
+    std::string xyz = eq == std::string::npos ? text : text.substr(eq + 1);
+    std::optional<PressureContact> contact;
+    if (const auto at = xyz.find('@'); at != std::string::npos) {
+      contact = contact_from_text(xyz.substr(at + 1), "--poi " + name);
+      xyz.resize(at);
+    }
+    points.push_back({name, parse_numbers(xyz, "--poi", 3), contact});
   }
   return points;
+}
+
+std::vector<PressureContact> pressure_contacts_from(const Args& args) {
+  std::vector<PressureContact> contacts;
+  for (const PointOfInterest& p : points_from(args)) {
+    if (p.contact) contacts.push_back(*p.contact);
+  }
+  if (const auto payload = payload_from(args); payload && payload->leading_contact) {
+    contacts.push_back(*payload->leading_contact);
+  }
+  return contacts;
 }
 
 std::vector<VecX> configurations_from(const Args& args, int dof) {

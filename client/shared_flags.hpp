@@ -10,7 +10,9 @@
 
 namespace safetymap::client {
 
-/// --payload-mass, --payload-com, --payload-inertia and the repeatable --poi [NAME=]x,y,z.
+/// --payload-mass, --payload-com, --payload-inertia, one shape flag (--payload-box,
+/// --payload-cylinder, --payload-sphere, --payload-hull), --payload-contact and the repeatable
+/// --poi [NAME=]x,y,z[@LOCATION:AREA_CM2].
 const std::vector<FlagSpec>& payload_flags();
 
 /// The payload of --payload-mass/--payload-com/--payload-inertia, none when no flag is given.
@@ -18,8 +20,13 @@ const std::vector<FlagSpec>& payload_flags();
 /// value is malformed (naming the flag). Points are not included: see points_from.
 std::optional<Payload> payload_from(const Args& args);
 
-/// --poi x,y,z or --poi NAME=x,y,z (tip axes); unnamed points are poi0, poi1, ...
+/// --poi x,y,z or --poi NAME=x,y,z (tip axes), each optionally with @LOCATION:AREA_CM2; unnamed
+/// points are poi0, poi1, ...
 std::vector<PointOfInterest> points_from(const Args& args);
+
+/// The contacts of --poi ...@LOCATION:AREA_CM2 and --payload-contact, in that order (the curves a
+/// Safety Map picture draws besides the --region ones).
+std::vector<PressureContact> pressure_contacts_from(const Args& args);
 
 /// The configurations of --q v1,v2,... or of --q-file FILE (one per line; blank lines and
 /// lines starting with '#' skipped), each with `dof` values (any number when dof is 0).

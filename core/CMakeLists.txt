@@ -24,7 +24,7 @@ add_subdirectory(velocity)
 add_subdirectory(biomech)
 
 add_library(safetymap_payload payload/payload.cpp payload/payload_shape.cpp)
-target_link_libraries(safetymap_payload PUBLIC safetymap_dynamics)
+target_link_libraries(safetymap_payload PUBLIC safetymap_dynamics safetymap_biomech)
 safetymap_warnings(safetymap_payload)
 
 # Everything above, for applications.

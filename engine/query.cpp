@@ -63,13 +63,7 @@ void validate_query(const Model& model, const QueryRequest& request) {
   if (request.axis) unit_direction(*request.axis, "axis");
   if (request.payload) validate_payload(*request.payload);
   for (std::size_t i = 0; i < request.points.size(); ++i) {
-    if (!request.points[i].p_EP.allFinite()) {
-      throw InvalidInput("poi[" + std::to_string(i) + "] has a non-finite coordinate");
-    }
-    if (request.points[i].p_EP.cwiseAbs().maxCoeff() > kMaxLengthM) {
-      throw InvalidInput("poi[" + std::to_string(i) + "] is more than " +
-                         format_number(kMaxLengthM) + " m from the tip");
-    }
+    validate_point(request.points[i], "points[" + std::to_string(i) + "]");
   }
   if (request.method == UpdateMethod::kFromScratch) {
     throw InvalidInput("method 'from_scratch' is a test reference, not a query method; use " +
@@ -104,11 +98,13 @@ PointVelocities velocities_at(VelocitySolver& solver, const Mat6X& J_WP, const V
 }
 
 // The safe velocity of every region for the point's exact mass, against its omega_free.
-void compare_with_regions(const IsoOptions& iso, const ReflectedMass& mass, PointVelocities& v) {
+void compare_with_regions(const IsoOptions& iso, const std::optional<PressureContact>& contact,
+                          const ReflectedMass& mass, PointVelocities& v) {
   v.regions.clear();
   const double omega_free_mps = v.modes.omega_free.velocity_mps;
-  for (const std::string& region : iso.regions) {
-    RegionVelocity r{region, safe_velocity(mass.mass_kg, region, iso.contact), 0.0, false};
+  for (const std::string& region : compared_regions(iso.regions, contact)) {
+    RegionVelocity r{region, point_safe_velocity(mass.mass_kg, region, iso.contact, contact), 0.0,
+                     false};
     r.allowed_velocity_mps = std::min(omega_free_mps, r.limit.v_max_m_per_s);
     r.robot_faster = omega_free_mps > r.limit.v_max_m_per_s;
     v.regions.push_back(std::move(r));
@@ -146,9 +142,19 @@ QueryResult query(const Model& model, Workspace& ws, VelocitySolver& solver,
     point_jacobian(ws, poi.p_EP, J_WP);
     out.points.push_back(velocities_at(solver, J_WP, qd_max, u, axis, &out.tip.modes.omega_free));
   }
-  compare_with_regions(request.iso, out.tip_mass, out.tip);
+  if (request.payload && request.payload->shape) {
+    LeadingPointResult& leading = out.leading.emplace();
+    leading.p_EP = leading_point(*request.payload->shape, ws.X_WE.R, u);
+    leading.mass =
+        reflected_mass(shift_pseudo_kinetic_energy(K_pseudo_star, ws.X_WE.R * leading.p_EP), u);
+    point_jacobian(ws, leading.p_EP, J_WP);
+    leading.velocities = velocities_at(solver, J_WP, qd_max, u, axis, &out.tip.modes.omega_free);
+    compare_with_regions(request.iso, request.payload->leading_contact, leading.mass,
+                         leading.velocities);
+  }
+  compare_with_regions(request.iso, std::nullopt, out.tip_mass, out.tip);
   for (std::size_t p = 0; p < out.points.size(); ++p) {
-    compare_with_regions(request.iso, out.point_mass[p], out.points[p]);
+    compare_with_regions(request.iso, request.points[p].contact, out.point_mass[p], out.points[p]);
   }
   return out;
 }

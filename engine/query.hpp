@@ -28,7 +28,8 @@ InspectResult inspect(const Model& model, Workspace& ws, const Eigen::Ref<const 
 
 struct QueryRequest {
   IsoOptions iso;                       // body regions for a safe velocity at every point
-  std::optional<Payload> payload;       // its points of interest are ignored: use `points`
+  std::optional<Payload> payload;       // its points of interest are ignored: use `points`; its
+                                        // shape adds the leading point along u
   std::vector<PointOfInterest> points;  // tip axes
   Vec3 u = Vec3::UnitX();               // motion direction, W axes (normalised here)
   std::optional<Vec3> axis;             // for omega_axis, W axes
@@ -47,7 +48,15 @@ struct RegionVelocity {
 struct PointVelocities {
   VelocityModes modes;
   VelocityResult lever_arm;
-  std::vector<RegionVelocity> regions;  // one per region of the request's iso, in its order
+  // One per region of compared_regions(iso.regions, the point's contact), in that order.
+  std::vector<RegionVelocity> regions;
+};
+
+/// The payload shape's leading point along u at this configuration, and its figures.
+struct LeadingPointResult {
+  Vec3 p_EP = Vec3::Zero();  // tip axes, from the tip origin
+  ReflectedMass mass;        // exact, payload included
+  PointVelocities velocities;
 };
 
 struct QueryResult {
@@ -56,6 +65,7 @@ struct QueryResult {
   MethodMass method;                      // the chosen method at the tip, with its error
   PointVelocities tip;
   std::vector<PointVelocities> points;
+  std::optional<LeadingPointResult> leading;  // when the payload has a shape
 };
 
 /// The methods a query accepts, as a user spells them: exact, schur, rotation_locked, point_mass.

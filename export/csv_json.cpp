@@ -1,5 +1,6 @@
 #include "export/csv_json.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <ostream>
@@ -49,11 +50,13 @@ void add_cuboid(std::vector<Value>& out, const SafetyMap& map, int c, int d, std
   out.emplace_back(count);
 }
 
-// ISO block: per region, permitted, fraction faster, safe and allowed velocity min/median/max.
-constexpr std::size_t kRegionColumns = 8;
+// ISO block: per region, permitted, the binding limit (force or pressure), fraction faster,
+// safe and allowed velocity min/median/max.
+constexpr std::size_t kRegionColumns = 9;
 
 void add_region_columns(std::vector<std::string>& columns, const std::string& region) {
   columns.push_back(region + "_permitted");
+  columns.push_back(region + "_binding");
   columns.push_back(region + "_fraction_faster");
   for (const char* figure : {"_safe_velocity_mps_", "_allowed_velocity_mps_"}) {
     for (const char* s : {"min", "median", "max"}) columns.push_back(region + figure + s);
@@ -62,6 +65,7 @@ void add_region_columns(std::vector<std::string>& columns, const std::string& re
 
 void add_region(std::vector<Value>& out, const RegionSummary& r) {
   out.emplace_back(r.permitted);
+  out.emplace_back(std::string(to_string(r.binding)));
   out.emplace_back(r.fraction_faster);
   for (const Stats* s : {&r.safe_velocity_mps, &r.allowed_velocity_mps}) {
     for (double v : {s->min, s->median, s->max}) out.emplace_back(v);
@@ -212,7 +216,8 @@ void append_sample_row(const SampleRow& row, std::vector<Value>& out) {
 }
 
 Table payload_table(const SafetyMap& map, const PayloadMapResult& result) {
-  // Rows: every (cell, point); regions named by the first point that has any.
+  // Rows: every (cell, point); the regions of every point, in the order they first appear (a
+  // point's contact may add its region).
   struct Ref {
     std::uint32_t cell, point;
   };
@@ -228,8 +233,11 @@ Table payload_table(const SafetyMap& map, const PayloadMapResult& result) {
     }
     for (std::size_t p = 0; p < cell.points.size(); ++p) {
       refs->push_back({static_cast<std::uint32_t>(c), static_cast<std::uint32_t>(p)});
-      if (regions.empty()) {
-        for (const RegionSummary& r : cell.points[p].regions) regions.push_back(r.region);
+      if (c == 0) {
+        for (const RegionSummary& r : cell.points[p].regions) {
+          if (std::find(regions.begin(), regions.end(), r.region) == regions.end())
+            regions.push_back(r.region);
+        }
       }
     }
   }

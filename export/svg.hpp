@@ -28,12 +28,16 @@ Series map_series(const SafetyMap& map, int cuboid, int direction,
                   std::string name = "payload-free tip");
 
 /// The Safety Map figure: log-log axes, reflected mass (kg) against velocity (m/s); one scatter
-/// series per entry of `series` and one ISO/TS 15066 curve v_max(m_R) per region.
+/// series per entry of `series`, one ISO/TS 15066 curve v_max(m_R) per region (force limit), and
+/// one per contact on its location's region (the stricter of force and pressure). Each curve is
+/// labelled with the limit that binds (force F or pressure p A) and carries it as
+/// data-binding="force" or "pressure".
 struct SafetyMapPlot {
   std::string title;     // e.g. "Safety Map, cuboid 3, u = +x"
   std::string subtitle;  // e.g. "PUMA 560 with a 2 kg payload; omega free"
   std::vector<Series> series;
-  std::vector<std::string> iso_regions;  // body_regions() names
+  std::vector<std::string> iso_regions;   // body_regions() names
+  std::vector<PressureContact> contacts;  // the points' contacts
   ContactType contact = ContactType::kTransient;
   // Axis ranges; default: the data (and the curves over the mass range). Rounded out to whole
   // decades either way; points outside are clipped and counted in the note.
@@ -55,6 +59,7 @@ struct CuboidFigure {
   std::vector<Series> payload_points;  // "tip" first, then each point of interest
   bool velocities_at_points = false;   // the payload series use omega_free at each point
   std::vector<std::string> iso_regions;
+  std::vector<PressureContact> contacts;  // of the points of interest and the leading point
   ContactType contact = ContactType::kTransient;
 };
 

@@ -58,9 +58,23 @@ void check_range(const std::optional<std::array<double, 2>>& r, const char* fiel
 
 struct Curve {
   const BodyRegion* region = nullptr;
+  std::optional<PressureContact> contact;
   bool permitted = true;
+  BindingLimit binding = BindingLimit::kForce;
+  double force_n = 0.0;                       // the binding force: F or p A
   std::vector<std::array<double, 2>> points;  // (mass, velocity)
 };
+
+// "Chest: force 280 N" or "Chest, sternum 0.5 cm^2: pressure 120 N".
+std::string curve_label(const Curve& c) {
+  std::string label(c.region->title);
+  if (c.contact) {
+    label += ", " + c.contact->location + " " + detail::short_number(c.contact->contact_area_cm2) +
+             " cm^2";
+  }
+  return label + ": " + std::string(to_string(c.binding)) + " " + detail::short_number(c.force_n) +
+         " N";
+}
 
 // Decade grid lines, ticks and labels of one log axis (x: horizontal).
 std::string log_axis(const detail::LogAxis& a, bool x, double other_lo, double other_hi) {
@@ -161,13 +175,22 @@ Extent data_extent(const SafetyMapPlot& plot) {
 // asked for, the velocity extent grows to take them in.
 std::vector<Curve> iso_curves(const SafetyMapPlot& plot, const detail::LogAxis& xa, Extent& e) {
   std::vector<Curve> curves;
-  for (const std::string& name : plot.iso_regions) {
+  std::vector<std::pair<std::string, std::optional<PressureContact>>> wanted;
+  for (const std::string& name : plot.iso_regions) wanted.emplace_back(name, std::nullopt);
+  for (const PressureContact& contact : plot.contacts) {
+    wanted.emplace_back(region_of_location(contact.location).name, contact);
+  }
+  for (const auto& [name, contact] : wanted) {
     Curve c;
     c.region = &body_region(name);
+    c.contact = contact;
+    const SafeVelocity at_unit_mass = safe_velocity(1.0, name, plot.contact, contact);
+    c.binding = at_unit_mass.binding;  // the same for every mass
+    c.force_n = at_unit_mass.force_limit_n;
     constexpr int kSteps = 160;
     for (int i = 0; i <= kSteps; ++i) {
       const double m = std::pow(10.0, xa.lo + (xa.hi - xa.lo) * i / double(kSteps));
-      const SafeVelocity sv = safe_velocity(m, name, plot.contact);
+      const SafeVelocity sv = safe_velocity(m, name, plot.contact, contact);
       c.permitted = sv.permitted;
       if (!sv.permitted) break;
       c.points.push_back({m, sv.v_max_m_per_s});
@@ -281,8 +304,10 @@ std::string iso_curves_svg(const std::vector<Curve>& curves, const detail::LogAx
   for (std::size_t i = 0; i < curves.size(); ++i) {
     const Curve& c = curves[i];
     const std::string colour = detail::curve_colour(static_cast<int>(i));
-    out += "<g data-series=\"iso:" + escape(c.region->name) + "\" data-kind=\"iso-curve\"" +
-           " data-permitted=\"" + (c.permitted ? "true" : "false") + "\">\n";
+    out += "<g data-series=\"iso:" + escape(c.region->name) +
+           (c.contact ? ":" + escape(c.contact->location) : std::string()) +
+           "\" data-kind=\"iso-curve\" data-permitted=\"" + (c.permitted ? "true" : "false") +
+           "\" data-binding=\"" + std::string(to_string(c.binding)) + "\">\n";
     if (c.permitted && !c.points.empty()) {
       std::string points;
       for (const auto& [m, v] : c.points) points += px(xa(m)) + "," + px(ya(v)) + " ";
@@ -292,7 +317,7 @@ std::string iso_curves_svg(const std::vector<Curve>& curves, const detail::LogAx
              points + "\"/>\n";
       for (auto p = c.points.rbegin(); p != c.points.rend(); ++p) {
         if (ya.contains((*p)[1])) {
-          labels.push_back({ya((*p)[1]) - 5, std::string(c.region->title), colour});
+          labels.push_back({ya((*p)[1]) - 5, curve_label(c), colour});
           break;
         }
       }
@@ -356,15 +381,16 @@ std::string legend(const SafetyMapPlot& plot, const std::vector<Curve>& curves,
       continue;
     }
     const std::string colour = detail::curve_colour(static_cast<int>(i));
-    const std::string title(curves[i].region->title);
+    const std::string title = curve_label(curves[i]);
     if (curves[i].permitted) {
       legend += "<line x1=\"" + px(lx) + "\" y1=\"" + px(ly - 4) + "\" x2=\"" + px(lx + 16) +
                 "\" y2=\"" + px(ly - 4) + "\" stroke=\"" + colour + "\" stroke-width=\"2\" " +
                 "stroke-dasharray=\"" + kDashes[i % 6] + "\"/>\n";
-      legend += text(lx + 22, ly, detail::truncate(title, 27));
+      legend += text(lx + 22, ly, detail::truncate(title, 40));
     } else {
-      legend +=
-          text(lx + 22, ly, detail::truncate(title, 14) + ": not permitted", "fill=\"#888888\"");
+      legend += text(lx + 22, ly,
+                     detail::truncate(std::string(curves[i].region->title), 14) + ": not permitted",
+                     "fill=\"#888888\"");
     }
     ly += 17;
   }
@@ -418,6 +444,7 @@ SafetyMapPlot cuboid_plot(const CuboidFigure& figure) {
     if (plot.series.back().name == "tip") plot.series.back().name = "payload tip";
   }
   plot.iso_regions = figure.iso_regions;
+  plot.contacts = figure.contacts;
   plot.contact = figure.contact;
   plot.title =
       "Safety Map, cuboid " + std::to_string(figure.cuboid) + ", u = " + figure.direction_label;

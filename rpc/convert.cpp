@@ -182,12 +182,84 @@ pb::BuildPhase to_proto(BuildPhase phase) {
   return pb::BUILD_PHASE_UNSPECIFIED;
 }
 
+PressureContact from_proto(const pb::Contact& contact) {
+  return {contact.location(), contact.area_cm2()};
+}
+
+void to_proto(const PressureContact& contact, pb::Contact* out) {
+  out->set_location(contact.location);
+  out->set_area_cm2(contact.contact_area_cm2);
+}
+
+PayloadShape from_proto(const pb::PayloadShape& shape) {
+  switch (shape.geometry_case()) {
+    case pb::PayloadShape::kBox: {
+      const pb::BoxShape& b = shape.box();
+      return {BoxShape{from_proto(b.centre_m()), from_proto(b.half_extents_m()),
+                       rotation_from_rpy(from_proto(b.rpy_rad()))}};
+    }
+    case pb::PayloadShape::kCylinder: {
+      const pb::CylinderShape& c = shape.cylinder();
+      return {CylinderShape{from_proto(c.centre_m()),
+                            c.has_axis() ? from_proto(c.axis()) : Vec3::UnitZ(), c.radius_m(),
+                            c.half_length_m()}};
+    }
+    case pb::PayloadShape::kSphere:
+      return {SphereShape{from_proto(shape.sphere().centre_m()), shape.sphere().radius_m()}};
+    case pb::PayloadShape::kHull: {
+      const auto& points = shape.hull().points_m();
+      if (points.size() > static_cast<int>(kMaxHullPoints)) {
+        throw InvalidInput("payload.shape.hull.points_m has " + std::to_string(points.size()) +
+                           " points; at most " + std::to_string(kMaxHullPoints));
+      }
+      HullShape hull;
+      for (const pb::Vec3& p : points) hull.points_m.push_back(from_proto(p));
+      return {std::move(hull)};
+    }
+    case pb::PayloadShape::GEOMETRY_NOT_SET:
+      break;
+  }
+  throw InvalidInput(
+      "payload.shape is set but gives no geometry; set one of box, cylinder, "
+      "sphere or hull");
+}
+
+void to_proto(const PayloadShape& shape, pb::PayloadShape* out) {
+  struct Writer {
+    pb::PayloadShape* out;
+    void operator()(const BoxShape& b) const {
+      pb::BoxShape* box = out->mutable_box();
+      to_proto(b.centre_m, box->mutable_centre_m());
+      to_proto(b.half_extents_m, box->mutable_half_extents_m());
+      to_proto(rpy_from_rotation(b.R_EB), box->mutable_rpy_rad());
+    }
+    void operator()(const CylinderShape& c) const {
+      pb::CylinderShape* cylinder = out->mutable_cylinder();
+      to_proto(c.centre_m, cylinder->mutable_centre_m());
+      to_proto(c.axis, cylinder->mutable_axis());
+      cylinder->set_radius_m(c.radius_m);
+      cylinder->set_half_length_m(c.half_length_m);
+    }
+    void operator()(const SphereShape& s) const {
+      to_proto(s.centre_m, out->mutable_sphere()->mutable_centre_m());
+      out->mutable_sphere()->set_radius_m(s.radius_m);
+    }
+    void operator()(const HullShape& h) const {
+      pb::HullShape* hull = out->mutable_hull();
+      for (const Vec3& p : h.points_m) to_proto(p, hull->add_points_m());
+    }
+  };
+  std::visit(Writer{out}, shape.geometry);
+}
+
 Payload from_proto(const pb::Payload& payload) {
   Payload out;
   out.mass_kg = payload.mass_kg();
   out.p_ECm = from_proto(payload.com_m());
   const pb::Inertia& I = payload.inertia_kgm2();
   out.I_Cm_E = inertia_from_components(I.ixx(), I.iyy(), I.izz(), I.ixy(), I.ixz(), I.iyz());
+  if (payload.has_shape()) out.shape = from_proto(payload.shape());
+  if (payload.has_leading_contact()) out.leading_contact = from_proto(payload.leading_contact());
   return out;
 }
 
@@ -201,6 +273,18 @@ void to_proto(const Payload& payload, pb::Payload* out) {
   I->set_ixy(payload.I_Cm_E(0, 1));
   I->set_ixz(payload.I_Cm_E(0, 2));
   I->set_iyz(payload.I_Cm_E(1, 2));
+  if (payload.shape) to_proto(*payload.shape, out->mutable_shape());
+  if (payload.leading_contact) to_proto(*payload.leading_contact, out->mutable_leading_contact());
+}
+
+void to_proto(const std::vector<PointOfInterest>& points,
+              google::protobuf::RepeatedPtrField<pb::PointOfInterest>* out) {
+  for (const PointOfInterest& point : points) {
+    pb::PointOfInterest* p = out->Add();
+    p->set_name(point.name);
+    to_proto(point.p_EP, p->mutable_position_m());
+    if (point.contact) to_proto(*point.contact, p->mutable_contact());
+  }
 }
 
 std::vector<PointOfInterest> from_proto(
@@ -208,7 +292,8 @@ std::vector<PointOfInterest> from_proto(
   std::vector<PointOfInterest> out;
   for (const pb::PointOfInterest& p : points) {
     const std::string name = p.name().empty() ? "poi" + std::to_string(out.size()) : p.name();
-    out.push_back({name, from_proto(p.position_m())});
+    out.push_back({name, from_proto(p.position_m()), std::nullopt});
+    if (p.has_contact()) out.back().contact = from_proto(p.contact());
   }
   return out;
 }
@@ -297,6 +382,10 @@ void to_proto(const RegionSummary& region, pb::RegionFigures* out) {
   out->set_refined(region.refined);
   out->set_robot_velocity_max_mps(region.robot_velocity_max_mps);
   out->set_robot_may_be_faster(region.robot_may_be_faster);
+  out->set_binding(to_proto(region.binding));
+  out->set_limit_force_n(region.limit_force_n);
+  if (region.pressure_force_n) out->set_pressure_force_n(*region.pressure_force_n);
+  out->set_note(region.note);
 }
 
 void to_proto(const Cuboid& cuboid, int cuboid_id, pb::Cuboid* out) {
@@ -418,6 +507,11 @@ void regions_from_proto(const pb::PointResult& p, engine::PointVelocities& out) 
     r.limit.force_limit_n = s.force_limit_n();
     r.limit.energy_limit_j = s.energy_limit_j();
     r.limit.note = s.note();
+    r.limit.binding = from_proto(s.binding());
+    r.limit.force_form_v_max_m_per_s = s.force_form_v_max_mps();
+    if (s.has_pressure_form_v_max_mps())
+      r.limit.pressure_form_v_max_m_per_s = s.pressure_form_v_max_mps();
+    if (s.has_pressure_force_n()) r.limit.pressure_force_n = s.pressure_force_n();
     r.allowed_velocity_mps = s.allowed_velocity_mps();
     r.robot_faster = s.robot_faster();
     out.regions.push_back(std::move(r));
@@ -446,6 +540,14 @@ engine::PointVelocities velocities_from_proto(const pb::Velocities& v) {
 
 }  // namespace
 
+pb::BindingLimit to_proto(BindingLimit binding) {
+  return binding == BindingLimit::kPressure ? pb::BINDING_LIMIT_PRESSURE : pb::BINDING_LIMIT_FORCE;
+}
+
+BindingLimit from_proto(pb::BindingLimit binding) {
+  return binding == pb::BINDING_LIMIT_PRESSURE ? BindingLimit::kPressure : BindingLimit::kForce;
+}
+
 void to_proto(const engine::QueryResult& result, const engine::QueryRequest& request,
               pb::ConfigurationResult* out) {
   pb::PointResult* tip = out->mutable_tip();
@@ -453,12 +555,22 @@ void to_proto(const engine::QueryResult& result, const engine::QueryRequest& req
   to_proto(result.tip_mass, tip->mutable_reflected_mass());
   velocities_to_proto(result.tip, tip->mutable_max_velocity());
   regions_to_proto(result.tip, tip);
+  to_proto(Vec3::Zero().eval(), tip->mutable_position_m());
   for (std::size_t i = 0; i < result.points.size(); ++i) {
     pb::PointResult* p = out->add_points();
     p->set_name(request.points[i].name);
     to_proto(result.point_mass[i], p->mutable_reflected_mass());
     velocities_to_proto(result.points[i], p->mutable_max_velocity());
     regions_to_proto(result.points[i], p);
+    to_proto(request.points[i].p_EP, p->mutable_position_m());
+  }
+  if (result.leading) {
+    pb::PointResult* p = out->mutable_leading();
+    p->set_name(std::string(kLeadingPointName));
+    to_proto(result.leading->mass, p->mutable_reflected_mass());
+    velocities_to_proto(result.leading->velocities, p->mutable_max_velocity());
+    regions_to_proto(result.leading->velocities, p);
+    to_proto(result.leading->p_EP, p->mutable_position_m());
   }
   pb::MethodMass* m = out->mutable_method();
   m->set_method(to_proto(result.method.method));
@@ -476,6 +588,13 @@ engine::QueryResult from_proto(const pb::ConfigurationResult& result) {
     out.point_mass.push_back(from_proto(p.reflected_mass()));
     out.points.push_back(velocities_from_proto(p.max_velocity()));
     regions_from_proto(p, out.points.back());
+  }
+  if (result.has_leading()) {
+    engine::LeadingPointResult& leading = out.leading.emplace();
+    leading.p_EP = from_proto(result.leading().position_m());
+    leading.mass = from_proto(result.leading().reflected_mass());
+    leading.velocities = velocities_from_proto(result.leading().max_velocity());
+    regions_from_proto(result.leading(), leading.velocities);
   }
   out.method.method = from_proto(result.method().method());
   out.method.method_mass = from_proto(result.method().method_mass());
@@ -527,6 +646,11 @@ void to_proto(const std::string& region, const SafeVelocity& safe, double robot_
   out->set_allowed_velocity_mps(std::min(robot_velocity_mps, safe.v_max_m_per_s));
   out->set_robot_faster(robot_velocity_mps > safe.v_max_m_per_s);
   out->set_note(safe.note);
+  out->set_binding(to_proto(safe.binding));
+  out->set_force_form_v_max_mps(safe.force_form_v_max_m_per_s);
+  if (safe.pressure_form_v_max_m_per_s)
+    out->set_pressure_form_v_max_mps(*safe.pressure_form_v_max_m_per_s);
+  if (safe.pressure_force_n) out->set_pressure_force_n(*safe.pressure_force_n);
 }
 
 }  // namespace safetymap::rpc

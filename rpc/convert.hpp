@@ -39,11 +39,20 @@ void to_proto(const BuildRefinement& refine, pb::Refinement* out);
 void to_proto(const CuboidRefinement& cell, pb::RefinedRanges* out);
 pb::BuildPhase to_proto(BuildPhase phase);
 
-// Payload and points (empty point names become "poi<index>").
+// Payload, its shape, points and contacts (empty point names become "poi<index>"). A box's
+// rotation travels as URDF rpy (rotation_from_rpy / rpy_from_rotation).
 Payload from_proto(const pb::Payload& payload);
 void to_proto(const Payload& payload, pb::Payload* out);
+PayloadShape from_proto(const pb::PayloadShape& shape);
+void to_proto(const PayloadShape& shape, pb::PayloadShape* out);
+PressureContact from_proto(const pb::Contact& contact);
+void to_proto(const PressureContact& contact, pb::Contact* out);
 std::vector<PointOfInterest> from_proto(
     const google::protobuf::RepeatedPtrField<pb::PointOfInterest>& points);
+void to_proto(const std::vector<PointOfInterest>& points,
+              google::protobuf::RepeatedPtrField<pb::PointOfInterest>* out);
+pb::BindingLimit to_proto(BindingLimit binding);
+BindingLimit from_proto(pb::BindingLimit binding);
 
 // Robots and maps.
 /// The robot a RegisterRobot request describes (overrides as from_proto below).

@@ -384,19 +384,37 @@ void Handlers::update_payload(const pb::UpdatePayloadRequest& request,
   for (std::size_t n : per_cuboid) samples += n;
   if (request.series_limit() != 0) {
     check_series(request.series_limit(), static_cast<std::int64_t>(samples * directions.size()) *
-                                             (1 + request.points_size()));
+                                             (1 + request.points_size() + (payload.shape ? 1 : 0)));
   }
   to_proto(handle.record, handle.map.get(), response.mutable_map());
   std::vector<std::string> names = {"tip"};
-  for (const PointOfInterest& p : payload.points)
+  // Regions: the most any point is compared with (a point's contact may add its region).
+  std::vector<std::string> regions = options.iso.regions;
+  std::size_t note_bytes = 0;
+  const auto widen = [&](const std::optional<PressureContact>& contact) {
+    std::vector<std::string> compared = compared_regions(options.iso.regions, contact);
+    for (const std::string& r : compared) {  // a note only where a contact lies elsewhere
+      if (!contact) break;
+      note_bytes = std::max(note_bytes,
+                            point_safe_velocity(1.0, r, options.iso.contact, contact).note.size());
+    }
+    if (compared.size() > regions.size()) regions = std::move(compared);
+  };
+  for (const PointOfInterest& p : payload.points) {
     names.push_back(p.name.empty() ? "poi00000" : p.name);
-  ReplySize size = update_payload_reply_size(per_cuboid, directions.size(), names,
-                                             options.iso.regions, options.keep_samples);
+    widen(p.contact);
+  }
+  if (payload.shape) {
+    names.emplace_back(kLeadingPointName);
+    widen(payload.leading_contact);
+  }
+  ReplySize size = update_payload_reply_size(per_cuboid, directions.size(), names, regions,
+                                             options.keep_samples, note_bytes);
   size.wire += response.ByteSizeLong();
   const auto what = [&] {
     return std::to_string(cuboids.size()) + " cuboids x " + std::to_string(directions.size()) +
            " directions x " + std::to_string(names.size()) + " points x " +
-           std::to_string(options.iso.regions.size()) + " regions" +
+           std::to_string(regions.size()) + " regions" +
            (options.keep_samples ? " with series" : "");
   };
   if (size.wire > limits_.max_message_bytes) reply_too_large(size.wire, what());
@@ -438,19 +456,36 @@ void Handlers::query_point(const pb::QueryPointRequest& request, pb::QueryPointR
   }
   const engine::Service::ModelRef robot = service_.robot_model(required_robot(request.robot()));
   engine::validate_query(*robot.model, query);  // once, so that errors below are about q
-  std::size_t name_bytes = 0, region_text_bytes = 0;
-  for (const auto& p : request.points()) name_bytes += std::max<std::size_t>(p.name().size(), 8);
-  for (const std::string& r : iso.regions) {
-    region_text_bytes += r.size() + safe_velocity(1.0, r, iso.contact).note.size();
+  // Every point is bounded by the point compared with the most regions and region text (a
+  // point's contact may add its region, and a note where the contact lies elsewhere).
+  std::vector<std::optional<PressureContact>> contacts = {std::nullopt};  // the tip
+  std::size_t name_bytes = 0;
+  for (const PointOfInterest& p : query.points) {
+    name_bytes += std::max<std::size_t>(p.name.size(), 8);
+    contacts.push_back(p.contact);
   }
+  const bool leading = query.payload && query.payload->shape;
+  if (leading) {
+    name_bytes += kLeadingPointName.size();
+    contacts.push_back(query.payload->leading_contact);
+  }
+  std::size_t regions = 0, region_text_bytes = 0;
+  for (const std::optional<PressureContact>& contact : contacts) {
+    std::size_t text = 0;
+    const std::vector<std::string> compared = compared_regions(iso.regions, contact);
+    for (const std::string& r : compared) {
+      text += r.size() + point_safe_velocity(1.0, r, iso.contact, contact).note.size();
+    }
+    regions = std::max(regions, compared.size());
+    region_text_bytes = std::max(region_text_bytes, text);
+  }
+  const std::size_t points = query.points.size() + (leading ? 1 : 0);
   const ReplySize size =
-      query_point_reply_size(static_cast<std::size_t>(request.configurations_size()),
-                             static_cast<std::size_t>(request.points_size()), name_bytes,
-                             iso.regions.size(), region_text_bytes, robot.model->dof());
+      query_point_reply_size(static_cast<std::size_t>(request.configurations_size()), points,
+                             name_bytes, regions, region_text_bytes, robot.model->dof());
   const auto what = [&] {
     return std::to_string(request.configurations_size()) + " configurations x " +
-           std::to_string(request.points_size() + 1) + " points x " +
-           std::to_string(iso.regions.size()) + " regions";
+           std::to_string(points + 1) + " points x " + std::to_string(regions) + " regions";
   };
   if (size.wire > limits_.max_message_bytes) reply_too_large(size.wire, what());
   ticket.reserve(size.held_bytes(), [&] { return "QueryPoint's reply (" + what() + ")"; });

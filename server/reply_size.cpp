@@ -85,6 +85,9 @@ struct Parts {
     r.set_refined(true);
     r.set_robot_velocity_max_mps(kSet);
     r.set_robot_may_be_faster(true);
+    r.set_binding(pb::BINDING_LIMIT_PRESSURE);
+    r.set_limit_force_n(kSet);
+    r.set_pressure_force_n(kSet);
     region = measured(r);
 
     pb::DirectionCell c;
@@ -154,6 +157,7 @@ struct Parts {
       mode->set_off_axis_mps(kSet);
       mode->set_iterations(kLongInt32);
     }
+    fill(point.mutable_position_m());
     point_result_base = measured(point);
 
     pb::SafeVelocity s;
@@ -164,6 +168,10 @@ struct Parts {
     s.set_energy_limit_j(kSet);
     s.set_allowed_velocity_mps(kSet);
     s.set_robot_faster(true);
+    s.set_binding(pb::BINDING_LIMIT_PRESSURE);
+    s.set_force_form_v_max_mps(kSet);
+    s.set_pressure_form_v_max_mps(kSet);
+    s.set_pressure_force_n(kSet);
     safe_velocity = measured(s);
     // Per joint and point: a joint velocity and a saturated-joint index in each of six modes.
     per_joint = {6 * (8 + 1 + 2), 6 * 2 * (8 + 4)};
@@ -179,11 +187,12 @@ const Parts& parts() {
 // solvers' texts for it are shorter than this.
 constexpr std::size_t kMessageBytes = 64;
 
-ReplySize regions_part(const std::vector<std::string>& regions) {
+ReplySize regions_part(const std::vector<std::string>& regions, std::size_t note_bytes = 0) {
   ReplySize out;
   for (const std::string& r : regions) {
     out += parts().region;
     out += string_part(r.size());
+    if (note_bytes > 0) out += string_part(note_bytes);
   }
   return out;
 }
@@ -217,9 +226,10 @@ ReplySize get_map_reply_size(const std::vector<std::size_t>& samples_per_cuboid,
 
 ReplySize update_payload_reply_size(const std::vector<std::size_t>& samples_per_cuboid,
                                     std::size_t directions, const std::vector<std::string>& names,
-                                    const std::vector<std::string>& regions, bool series) {
+                                    const std::vector<std::string>& regions, bool series,
+                                    std::size_t region_note_bytes) {
   const Parts& p = parts();
-  const ReplySize per_region = regions_part(regions);
+  const ReplySize per_region = regions_part(regions, region_note_bytes);
   ReplySize out;
   for (std::size_t n : samples_per_cuboid) {
     for (std::size_t d = 0; d < directions; ++d) {

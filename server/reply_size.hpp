@@ -29,10 +29,12 @@ ReplySize get_map_reply_size(const std::vector<std::size_t>& samples_per_cuboid,
                              std::size_t directions, const std::vector<std::string>& regions,
                              bool series, int refined_dof);
 
-/// UpdatePayload: `points` counts the tip too; `names` are the points' labels.
+/// UpdatePayload: `names` are the points' labels (the tip's too); `regions` the most any point
+/// is compared with; `region_note_bytes` the longest note of a region (0: none has one).
 ReplySize update_payload_reply_size(const std::vector<std::size_t>& samples_per_cuboid,
                                     std::size_t directions, const std::vector<std::string>& names,
-                                    const std::vector<std::string>& regions, bool series);
+                                    const std::vector<std::string>& regions, bool series,
+                                    std::size_t region_note_bytes = 0);
 
 /// QueryPoint: `points` besides the tip, `dof` joints; `region_text_bytes` adds up, over the
 /// requested regions, each name and its longest note (set where a contact is not permitted).

@@ -6,46 +6,13 @@
 #include <random>
 #include <stdexcept>
 
+#include "rpc/convert.hpp"
 #include "rpc/status_name.hpp"
 
 namespace safetymap::load {
 namespace {
 
 constexpr std::size_t kConfigurationPool = 256;  // random configurations cycled through
-
-void set_vec3(const std::vector<double>& v, pb::Vec3* out) {
-  out->set_x(v[0]);
-  out->set_y(v[1]);
-  out->set_z(v[2]);
-}
-
-void set_vec3(const Vec3& v, pb::Vec3* out) {
-  out->set_x(v.x());
-  out->set_y(v.y());
-  out->set_z(v.z());
-}
-
-void set_payload(const LoadOptions& o, pb::Payload* out) {
-  out->set_mass_kg(o.payload->mass_kg);
-  set_vec3(o.payload->p_ECm, out->mutable_com_m());
-  const Mat3& inertia = o.payload->I_Cm_E;
-  pb::Inertia* I = out->mutable_inertia_kgm2();
-  I->set_ixx(inertia(0, 0));
-  I->set_iyy(inertia(1, 1));
-  I->set_izz(inertia(2, 2));
-  I->set_ixy(inertia(0, 1));
-  I->set_ixz(inertia(0, 2));
-  I->set_iyz(inertia(1, 2));
-}
-
-template <typename Request>
-void add_points(const LoadOptions& o, Request& request) {
-  for (const PointOfInterest& point : o.points) {
-    pb::PointOfInterest* p = request.add_points();
-    p->set_name(point.name);
-    set_vec3(point.p_EP, p->mutable_position_m());
-  }
-}
 
 pb::UpdateMethod method(const std::string& name) {
   if (name == "schur") return pb::UPDATE_METHOD_SCHUR;
@@ -93,8 +60,8 @@ Workloads::Workloads(const LoadOptions& o,
   if (o.uses(Kind::kQuery)) build_queries(o, *stubs_.front());
   if (o.uses(Kind::kPayload)) {
     payload_.mutable_map()->set_map_id(*o.map_id);
-    set_payload(o, payload_.mutable_payload());
-    add_points(o, payload_);
+    rpc::to_proto(*o.payload, payload_.mutable_payload());
+    rpc::to_proto(o.points, payload_.mutable_points());
     for (const std::string& r : o.regions) payload_.add_regions(r);
     payload_.set_contact(contact(o.contact));
     payload_.set_velocities(o.velocities);
@@ -110,10 +77,10 @@ Workloads::Workloads(const LoadOptions& o,
 void Workloads::build_queries(const LoadOptions& o, pb::SafetyMap::Stub& stub) {
   pb::QueryPointRequest base;
   base.set_robot(o.robot);
-  set_vec3(o.u, base.mutable_direction());
-  if (o.axis) set_vec3(*o.axis, base.mutable_axis());
-  if (o.payload) set_payload(o, base.mutable_payload());
-  add_points(o, base);
+  rpc::to_proto(Vec3(o.u[0], o.u[1], o.u[2]), base.mutable_direction());
+  if (o.axis) rpc::to_proto(Vec3((*o.axis)[0], (*o.axis)[1], (*o.axis)[2]), base.mutable_axis());
+  if (o.payload) rpc::to_proto(*o.payload, base.mutable_payload());
+  rpc::to_proto(o.points, base.mutable_points());
   base.set_method(method(o.method));
   for (const std::string& r : o.regions) base.add_regions(r);
   base.set_contact(contact(o.contact));

@@ -1,5 +1,6 @@
 #include "core/biomech/iso_ts_15066.hpp"
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <limits>
@@ -94,6 +95,10 @@ std::string quoted_names(const Range& items) {
 
 }  // namespace
 
+std::string_view to_string(BindingLimit binding) {
+  return binding == BindingLimit::kPressure ? "pressure" : "force";
+}
+
 std::span<const BodyRegion> body_regions() {
   return kRegions;
 }
@@ -113,6 +118,54 @@ const BodyLocation& body_location(const BodyRegion& region, std::string_view nam
   throw InvalidInput("location: unknown body location '" + std::string(name) + "' for region '" +
                      std::string(region.name) +
                      "'; valid locations: " + quoted_names(region.locations));
+}
+
+const BodyRegion& region_of_location(std::string_view location, std::string_view field) {
+  for (const BodyRegion& region : kRegions) {
+    for (const BodyLocation& candidate : region.locations) {
+      if (candidate.name == location) return region;
+    }
+  }
+  std::string all;
+  for (const BodyRegion& region : kRegions) {
+    if (!all.empty()) all += ", ";
+    all += quoted_names(region.locations);
+  }
+  throw InvalidInput(std::string(field) + " = '" + std::string(location.substr(0, 64)) +
+                     "' is not a body location of ISO/TS 15066 Table A.2; valid locations: " + all);
+}
+
+void validate_contact(const PressureContact& contact, std::string_view field) {
+  region_of_location(contact.location, std::string(field) + ".location");
+  const double area = contact.contact_area_cm2;
+  if (!(area > 0.0) || !std::isfinite(area) || area > kMaxContactAreaCm2) {
+    throw InvalidInput(std::string(field) + ".area_cm2 = " + format_number(area) +
+                       " must be positive, finite and at most " +
+                       format_number(kMaxContactAreaCm2));
+  }
+}
+
+std::vector<std::string> compared_regions(const std::vector<std::string>& regions,
+                                          const std::optional<PressureContact>& point_contact) {
+  std::vector<std::string> out = regions;
+  if (point_contact) {
+    const std::string_view own = region_of_location(point_contact->location).name;
+    if (std::find(out.begin(), out.end(), own) == out.end()) out.emplace_back(own);
+  }
+  return out;
+}
+
+SafeVelocity point_safe_velocity(double robot_mass_kg, std::string_view region, ContactType contact,
+                                 const std::optional<PressureContact>& point_contact) {
+  if (!point_contact) return safe_velocity(robot_mass_kg, region, contact);
+  const BodyRegion& own = region_of_location(point_contact->location);
+  if (own.name == region) return safe_velocity(robot_mass_kg, region, contact, point_contact);
+  SafeVelocity out = safe_velocity(robot_mass_kg, region, contact);
+  if (out.note.empty()) {
+    out.note = "force limit only: the point's contact is at '" + point_contact->location +
+               "' (region '" + std::string(own.name) + "')";
+  }
+  return out;
 }
 
 SafeVelocity safe_velocity(double robot_mass_kg, std::string_view region_name, ContactType contact,

@@ -5,6 +5,7 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <vector>
 
 namespace safetymap {
 
@@ -38,6 +39,9 @@ struct PressureContact {
 /// Which limit of Table A.2 sets v_max: the region's force F or the location's pressure p A.
 enum class BindingLimit { kForce, kPressure };
 
+/// "force" or "pressure".
+std::string_view to_string(BindingLimit binding);
+
 struct SafeVelocity {
   bool permitted = true;         // false: the standard permits no such contact; v_max is 0
   double v_max_m_per_s = 0.0;    // the binding limit's F / sqrt(mu k)
@@ -60,6 +64,29 @@ const BodyRegion& body_region(std::string_view name);
 
 /// Location of a region by snake_case name; throws InvalidInput listing the region's locations.
 const BodyLocation& body_location(const BodyRegion& region, std::string_view name);
+
+/// The region whose Table A.2 row lists `location`. Throws InvalidInput naming `field` and the
+/// value and listing every location.
+const BodyRegion& region_of_location(std::string_view location,
+                                     std::string_view field = "contact.location");
+
+/// Throws InvalidInput naming `field` ("points[2].contact") for an unknown location or an area
+/// that is not positive and finite, or above kMaxContactAreaCm2.
+void validate_contact(const PressureContact& contact, std::string_view field);
+
+/// A contact area beyond any payload surface (1 m^2).
+inline constexpr double kMaxContactAreaCm2 = 1e4;
+
+/// The regions a point is compared with: `regions`, then the region of its contact's location
+/// when that is not among them.
+std::vector<std::string> compared_regions(const std::vector<std::string>& regions,
+                                          const std::optional<PressureContact>& point_contact);
+
+/// safe_velocity of a point that may carry a contact: with the contact's pressure limit on the
+/// region of its location; on any other region the force form alone, with a note saying that the
+/// point's contact lies elsewhere.
+SafeVelocity point_safe_velocity(double robot_mass_kg, std::string_view region, ContactType contact,
+                                 const std::optional<PressureContact>& point_contact);
 
 /// Maximum permissible relative speed of a robot of reflected mass robot_mass_kg (> 0, or
 /// +infinity for a direction the robot cannot move in, giving mu = m_H) striking `region`.

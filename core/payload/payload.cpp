@@ -50,6 +50,15 @@ Mat3 inertia_from_components(double ixx, double iyy, double izz, double ixy, dou
   return I;
 }
 
+void validate_point(const PointOfInterest& point, std::string_view field) {
+  const std::string label = std::string(field) + " ('" + point.name.substr(0, 64) + "')";
+  if (!point.p_EP.allFinite()) throw InvalidInput(label + " has a non-finite coordinate");
+  if (point.p_EP.cwiseAbs().maxCoeff() > kMaxLengthM) {
+    throw InvalidInput(label + " is more than " + format_number(kMaxLengthM) + " m from the tip");
+  }
+  if (point.contact) validate_contact(*point.contact, std::string(field) + ".contact");
+}
+
 std::vector<std::string> validate_payload(const Payload& payload) {
   if (!std::isfinite(payload.mass_kg) || payload.mass_kg <= 0.0) {
     throw InvalidInput("payload.mass_kg = " + format_number(payload.mass_kg) +
@@ -86,14 +95,25 @@ std::vector<std::string> validate_payload(const Payload& payload) {
                        format_number(moments[2]) + ")");
   }
   for (std::size_t i = 0; i < payload.points.size(); ++i) {
-    if (!payload.points[i].p_EP.allFinite()) {
-      throw InvalidInput("payload.points[" + std::to_string(i) + "] ('" + payload.points[i].name +
-                         "') has a non-finite coordinate");
+    validate_point(payload.points[i], "payload.points[" + std::to_string(i) + "]");
+  }
+  if (payload.shape) {
+    validate_payload_shape(*payload.shape);
+    for (std::size_t i = 0; i < payload.points.size(); ++i) {
+      if (payload.points[i].name == kLeadingPointName) {
+        throw InvalidInput("payload.points[" + std::to_string(i) + "].name = '" +
+                           std::string(kLeadingPointName) +
+                           "' is the name of the shape's leading point; choose another name");
+      }
     }
-    if (payload.points[i].p_EP.cwiseAbs().maxCoeff() > kMaxLengthM) {
-      throw InvalidInput("payload.points[" + std::to_string(i) + "] ('" + payload.points[i].name +
-                         "') is more than " + format_number(kMaxLengthM) + " m from the tip");
+  }
+  if (payload.leading_contact) {
+    if (!payload.shape) {
+      throw InvalidInput(
+          "payload.leading_contact is given without payload.shape; the leading "
+          "point is a point of the shape");
     }
+    validate_contact(*payload.leading_contact, "payload.leading_contact");
   }
   std::vector<std::string> warnings;
   if (moments[0] + moments[1] < moments[2] - 1e-9 * scale) {
@@ -102,6 +122,13 @@ std::vector<std::string> validate_payload(const Payload& payload) {
         "moments " +
         format_number(moments[0]) + ", " + format_number(moments[1]) + ", " +
         format_number(moments[2]) + ")");
+  }
+  if (payload.shape) {
+    warnings.push_back(
+        "payload.shape: its leading point, the point of the shape farthest along the motion "
+        "direction, is evaluated per configuration and direction as point '" +
+        std::string(kLeadingPointName) +
+        "'; where a face or an edge leads, the centre of that face or edge is taken");
   }
   return warnings;
 }

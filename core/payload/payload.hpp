@@ -8,29 +8,47 @@
 #include <string_view>
 #include <vector>
 
+#include "core/biomech/iso_ts_15066.hpp"
 #include "core/dynamics/dynamics.hpp"
+#include "core/payload/payload_shape.hpp"
 
 namespace safetymap {
 
 struct PointOfInterest {
   std::string name;
   Vec3 p_EP = Vec3::Zero();  // tip axes, from the tip origin
+  // The body location it may strike and the contact area: adds the pressure limit p A on that
+  // location's region (docs/physics.md section 7).
+  std::optional<PressureContact> contact = std::nullopt;
 };
+
+/// The name under which results report a payload shape's leading point.
+inline constexpr std::string_view kLeadingPointName = "leading";
 
 struct Payload {
   double mass_kg = 0.0;
   Vec3 p_ECm = Vec3::Zero();   // centre of mass, tip axes, from the tip origin
   Mat3 I_Cm_E = Mat3::Zero();  // rotational inertia about the centre of mass, tip axes
   std::vector<PointOfInterest> points;
+  // With a shape, every configuration and direction also evaluates the shape's leading point
+  // along the direction (leading_point), with the contact `leading_contact` when given.
+  std::optional<PayloadShape> shape = std::nullopt;
+  std::optional<PressureContact> leading_contact = std::nullopt;
 };
 
 /// Builds I_Cm_E from the six numbers ixx, iyy, izz, ixy, ixz, iyz.
 Mat3 inertia_from_components(double ixx, double iyy, double izz, double ixy, double ixz,
                              double iyz);
 
+/// Throws InvalidInput naming the field ("points[2].position_m", "points[2].contact.area_cm2") for
+/// a non-finite point, one beyond kMaxLengthM, or a bad contact. `field` is the points' field name.
+void validate_point(const PointOfInterest& point, std::string_view field);
+
 /// Throws InvalidInput naming the field ("payload.mass_kg", "payload.inertia",
-/// "payload.points[2]") for a non-positive or non-finite mass, a non-finite or non-PSD
-/// inertia, or a non-finite point. Returns warnings (triangle inequality violated).
+/// "payload.points[2]", "payload.shape.box.half_extents_m[1]", "payload.leading_contact") for a
+/// non-positive or non-finite mass, a non-finite or non-PSD inertia, a bad point, shape or
+/// contact, or a leading contact without a shape. Returns warnings (triangle inequality
+/// violated) and, with a shape, the note on how the leading point is chosen.
 std::vector<std::string> validate_payload(const Payload& payload);
 
 /// Spatial inertia C of the payload at the tip origin in W axes, for twists [v; w].

@@ -135,6 +135,22 @@ Vec3 support(const HullShape& hull, const Vec3& u_E) {
 
 }  // namespace
 
+Mat3 rotation_from_rpy(const Vec3& rpy_rad) {
+  return (Eigen::AngleAxisd(rpy_rad.z(), Vec3::UnitZ()) *
+          Eigen::AngleAxisd(rpy_rad.y(), Vec3::UnitY()) *
+          Eigen::AngleAxisd(rpy_rad.x(), Vec3::UnitX()))
+      .toRotationMatrix();
+}
+
+Vec3 rpy_from_rotation(const Mat3& R) {
+  const double pitch = std::asin(std::clamp(-R(2, 0), -1.0, 1.0));
+  if (std::abs(R(2, 0)) < 1.0 - 1e-12) {
+    return {std::atan2(R(2, 1), R(2, 2)), pitch, std::atan2(R(1, 0), R(0, 0))};
+  }
+  // Gimbal lock: only roll - yaw (pitch = +pi/2) or roll + yaw (pitch = -pi/2) is determined.
+  return {std::atan2(-R(1, 2), R(1, 1)), pitch, 0.0};
+}
+
 void validate_payload_shape(const PayloadShape& shape) {
   std::visit([](const auto& geometry) { check(geometry); }, shape.geometry);
 }

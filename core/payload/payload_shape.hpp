@@ -43,6 +43,13 @@ struct PayloadShape {
   std::variant<BoxShape, CylinderShape, SphereShape, HullShape> geometry;
 };
 
+/// R = Rz(yaw) Ry(pitch) Rx(roll), the URDF rpy convention, from (roll, pitch, yaw).
+Mat3 rotation_from_rpy(const Vec3& rpy_rad);
+
+/// The inverse of rotation_from_rpy for a rotation: pitch in [-pi/2, pi/2], roll and yaw in
+/// (-pi, pi]. Identity gives exactly zero; other rotations round-trip to about 1e-15.
+Vec3 rpy_from_rotation(const Mat3& R);
+
 /// Throws InvalidInput naming the field and value ("payload.shape.box.half_extents_m[1] = -0.1
 /// must be positive and finite"): non-finite values, non-positive sizes, a box rotation that is
 /// not a rotation (to 1e-9), a zero cylinder axis, lengths beyond kMaxLengthM, a hull of no

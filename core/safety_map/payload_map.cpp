@@ -1,5 +1,6 @@
 #include "core/safety_map/payload_map.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <exception>
 #include <memory>
@@ -92,7 +93,9 @@ struct PayloadPlan {
   std::vector<int> cuboids, directions;
   std::vector<Vec3> u_of;               // the chosen directions
   std::vector<int> mirror_of;           // mirrored_directions(u_of)
-  std::vector<PointOfInterest> points;  // the tip, then every point of interest
+  std::vector<PointOfInterest> points;  // the tip, every point of interest, the leading point
+  const PayloadShape* shape = nullptr;  // the payload's, when it has one
+  int leading = -1;                     // index of the leading point in `points`, or -1
   int P = 0, Ds = 0;
   std::size_t stride = 0;
   bool reference_is_tip = true;
@@ -135,6 +138,11 @@ PayloadPlan make_plan(const SafetyMap& map, const Payload& payload,
   plan.directions = chosen_directions(map, options.directions);
   plan.points = {{"tip", Vec3::Zero()}};
   plan.points.insert(plan.points.end(), payload.points.begin(), payload.points.end());
+  if (payload.shape) {
+    plan.shape = &*payload.shape;
+    plan.leading = static_cast<int>(plan.points.size());
+    plan.points.push_back({std::string(kLeadingPointName), Vec3::Zero(), payload.leading_contact});
+  }
   plan.P = static_cast<int>(plan.points.size());
   plan.Ds = static_cast<int>(plan.directions.size());
   lay_out_samples(map, plan);
@@ -194,6 +202,7 @@ void evaluate_masses(const SafetyMap& map, const PayloadPlan& plan, std::size_t 
     double* row0 = mass + static_cast<std::size_t>(plan.slot_of[k0]) * plan.stride;
     double* row1 = mass + static_cast<std::size_t>(plan.slot_of[k1]) * plan.stride;
     for (int p = 0; p < plan.P; ++p) {
+      if (p == plan.leading) continue;
       const Vec3& p_EP = plan.points[static_cast<std::size_t>(p)].p_EP;
       const std::array<Mat3, 2> K_pseudo_PP = pair.point_block(R0 * p_EP, R1 * p_EP);
       for (int j = 0; j < plan.Ds; ++j) {
@@ -201,6 +210,14 @@ void evaluate_masses(const SafetyMap& map, const PayloadPlan& plan, std::size_t 
         row0[j * plan.P + p] = pair.mass_along(0, K_pseudo_PP[0], u).mass_kg;
         row1[j * plan.P + p] = pair.mass_along(1, K_pseudo_PP[1], u).mass_kg;
       }
+    }
+    if (plan.leading < 0) continue;
+    for (int j = 0; j < plan.Ds; ++j) {  // the leading point differs per sample and direction
+      const Vec3& u = plan.u_of[static_cast<std::size_t>(j)];
+      const Vec3 p0 = leading_point(*plan.shape, R0, u), p1 = leading_point(*plan.shape, R1, u);
+      const std::array<Mat3, 2> K_pseudo_PP = pair.point_block(R0 * p0, R1 * p1);
+      row0[j * plan.P + plan.leading] = pair.mass_along(0, K_pseudo_PP[0], u).mass_kg;
+      row1[j * plan.P + plan.leading] = pair.mass_along(1, K_pseudo_PP[1], u).mass_kg;
     }
   }
 }
@@ -233,11 +250,26 @@ void solve_velocities(const SafetyMap& map, const PayloadPlan& plan, const VecX&
   f.free[at] = plan.reference_is_tip ? map.omega_free_mps[stored] : e.tip.velocity_mps;
   f.lever[at] = f.free[at];
   for (int p = 1; p < plan.P; ++p) {
+    if (p == plan.leading) continue;  // leading_point_velocities
     const Mat6X& J_WP = e.J_points[static_cast<std::size_t>(p)];
     f.zero[at + static_cast<std::size_t>(p)] = f.zero[at];
     f.free[at + static_cast<std::size_t>(p)] = e.solver.omega_free(J_WP, qd_max, u).velocity_mps;
     f.lever[at + static_cast<std::size_t>(p)] = lever_arm(J_WP, e.tip, u).velocity_mps;
   }
+}
+
+// The velocities of the leading point along u (found from the stored tip orientation R_WE, as the
+// masses are). No mirror applies: along -u another point of the shape leads. `tip_solved` says
+// whether e.tip already holds the tip's omega_free optimum along u.
+void leading_point_velocities(const PayloadPlan& plan, const VecX& qd_max, const Mat3& R_WE,
+                              const Vec3& u, std::size_t at, bool tip_solved, SampleEvaluator& e,
+                              SampleFigures& f) {
+  const auto L = static_cast<std::size_t>(plan.leading);
+  point_jacobian(e.ws, leading_point(*plan.shape, R_WE, u), e.J_points[L]);
+  if (!tip_solved) e.tip = e.solver.omega_free(e.ws.J_WE, qd_max, u);
+  f.zero[at + L] = f.zero[at];
+  f.free[at + L] = e.solver.omega_free(e.J_points[L], qd_max, u).velocity_mps;
+  f.lever[at + L] = lever_arm(e.J_points[L], e.tip, u).velocity_mps;
 }
 
 // Velocities of sample k at every chosen direction and point. They are kinematic: the payload
@@ -252,6 +284,7 @@ void evaluate_velocities(const Model& model, const SafetyMap& map, const Payload
     forward_kinematics(model, e.ws, map.configuration(static_cast<std::int64_t>(k)));
     tip_jacobian(model, e.ws);
     for (int p = 1; p < plan.P; ++p) {
+      if (p == plan.leading) continue;
       point_jacobian(e.ws, plan.points[static_cast<std::size_t>(p)].p_EP,
                      e.J_points[static_cast<std::size_t>(p)]);
     }
@@ -261,11 +294,17 @@ void evaluate_velocities(const Model& model, const SafetyMap& map, const Payload
     const std::size_t stored =
         k * D + static_cast<std::size_t>(plan.directions[static_cast<std::size_t>(j)]);
     const std::size_t at = row + static_cast<std::size_t>(j * plan.P);
-    if (const int mirror = plan.mirror_of[static_cast<std::size_t>(j)]; mirror >= 0) {
+    const Vec3& u = plan.u_of[static_cast<std::size_t>(j)];
+    const int mirror = plan.mirror_of[static_cast<std::size_t>(j)];
+    if (mirror >= 0) {
       copy_mirrored_velocities(map, plan, at, row + static_cast<std::size_t>(mirror * plan.P),
                                stored, f);
     } else {
-      solve_velocities(map, plan, qd_max, plan.u_of[static_cast<std::size_t>(j)], at, stored, e, f);
+      solve_velocities(map, plan, qd_max, u, at, stored, e, f);
+    }
+    if (plan.leading >= 0) {
+      leading_point_velocities(plan, qd_max, map.X_WE[k].R, u, at, mirror < 0 && plan.tip_needed(),
+                               e, f);
     }
   }
 }
@@ -326,9 +365,11 @@ void gather_column(const PayloadPlan& plan, const std::unique_ptr<double[]>& fro
 PointSummary summarize_point(const PayloadPlan& plan, const SampleFigures& f,
                              const PayloadMapOptions& options, std::size_t lo, std::size_t hi,
                              int j, int p, SummaryBuffers& b) {
-  const bool need_series = !options.iso.regions.empty() || options.keep_samples;
+  const PointOfInterest& point = plan.points[static_cast<std::size_t>(p)];
+  const bool compare = !options.iso.regions.empty() || point.contact.has_value();
+  const bool need_series = compare || options.keep_samples;
   PointSummary ps;
-  ps.name = plan.points[static_cast<std::size_t>(p)].name;
+  ps.name = point.name;
   gather_column(plan, f.mass, lo, hi, j, p, b.masses);
   if (need_series) {
     b.sorted = b.masses;
@@ -346,9 +387,7 @@ PointSummary summarize_point(const PayloadPlan& plan, const SampleFigures& f,
     gather_column(plan, f.lever, lo, hi, j, p, b.v);
     ps.lever_arm_mps = summarize(b.v);
   }
-  if (!options.iso.regions.empty()) {
-    ps.regions = iso_summaries(b.masses, b.robot_velocity, options.iso);
-  }
+  if (compare) ps.regions = iso_summaries(b.masses, b.robot_velocity, options.iso, point.contact);
   if (options.keep_samples) {
     ps.sample_mass_kg = b.masses;
     ps.sample_velocity_mps = b.robot_velocity;
@@ -361,7 +400,10 @@ PointSummary summarize_point(const PayloadPlan& plan, const SampleFigures& f,
 bool summarize_cuboid(const SafetyMap& map, const PayloadPlan& plan, const SampleFigures& f,
                       const PayloadMapOptions& options, std::size_t ci, SummaryBuffers& b,
                       std::vector<PayloadCell>& cells) {
-  const bool need_series = !options.iso.regions.empty() || options.keep_samples;
+  const bool any_contact =
+      std::any_of(plan.points.begin(), plan.points.end(),
+                  [](const PointOfInterest& p) { return p.contact.has_value(); });
+  const bool need_series = !options.iso.regions.empty() || any_contact || options.keep_samples;
   const std::size_t D = static_cast<std::size_t>(map.num_directions());
   const std::size_t lo = plan.first_of_cuboid[ci], hi = plan.first_of_cuboid[ci + 1];
   for (int j = 0; j < plan.Ds; ++j) {
@@ -407,18 +449,26 @@ std::vector<PayloadCell> summarize_cells(const SafetyMap& map, const PayloadPlan
 
 std::vector<RegionSummary> iso_summaries(const std::vector<double>& mass_kg,
                                          const std::vector<double>& velocity_mps,
-                                         const IsoOptions& iso) {
+                                         const IsoOptions& iso,
+                                         const std::optional<PressureContact>& point_contact) {
   std::vector<RegionSummary> out;
   std::vector<double> safe, allowed;
-  for (const std::string& name : iso.regions) {
+  for (const std::string& name : compared_regions(iso.regions, point_contact)) {
     RegionSummary r;
     r.region = body_region(name).name;
+    // The binding limit does not depend on the mass (v_max is proportional to the force).
+    const SafeVelocity at_unit_mass = point_safe_velocity(1.0, name, iso.contact, point_contact);
+    r.permitted = at_unit_mass.permitted;
+    r.binding = at_unit_mass.binding;
+    r.limit_force_n = at_unit_mass.force_limit_n;
+    r.pressure_force_n = at_unit_mass.pressure_force_n;
+    if (at_unit_mass.pressure_force_n) r.contact = point_contact;
+    if (point_contact && !r.contact) r.note = at_unit_mass.note;  // the contact lies elsewhere
     safe.clear();
     allowed.clear();
     std::int64_t faster = 0;
     for (std::size_t k = 0; k < mass_kg.size(); ++k) {
-      const SafeVelocity s = safe_velocity(mass_kg[k], name, iso.contact);
-      r.permitted = s.permitted;
+      const SafeVelocity s = safe_velocity(mass_kg[k], name, iso.contact, r.contact);
       safe.push_back(s.v_max_m_per_s);
       allowed.push_back(std::min(velocity_mps[k], s.v_max_m_per_s));
       faster += velocity_mps[k] > s.v_max_m_per_s;

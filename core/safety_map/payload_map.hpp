@@ -2,6 +2,7 @@
 // A payload applied to a stored payload-free map with the exact update (no dynamics are
 // recomputed: only the cached K_pseudo and tip pose, plus kinematics from q for velocities), and
 // the ISO/TS 15066 comparison per cuboid, direction and body region.
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -24,6 +25,15 @@ struct RegionSummary {
   bool refined = false;
   double robot_velocity_max_mps = 0.0;
   bool robot_may_be_faster = false;
+  // The limit that sets the safe velocity: the region's force, or the pressure p A of the point's
+  // contact (then `contact` is set). v_max is proportional to the limiting force for every mass,
+  // so one limit binds for every sample. limit_force_n is the binding force (F or p A, transient
+  // contact doubled); pressure_force_n is p A when the contact lies on this region.
+  BindingLimit binding = BindingLimit::kForce;
+  double limit_force_n = 0.0;
+  std::optional<PressureContact> contact;
+  std::optional<double> pressure_force_n;
+  std::string note;  // for a point whose contact lies on another region: that it does
 };
 
 struct IsoOptions {
@@ -31,10 +41,11 @@ struct IsoOptions {
   ContactType contact = ContactType::kTransient;
 };
 
-/// Compares per-sample masses and robot velocities (both `count` long) with each region.
-std::vector<RegionSummary> iso_summaries(const std::vector<double>& mass_kg,
-                                         const std::vector<double>& velocity_mps,
-                                         const IsoOptions& iso);
+/// Compares per-sample masses and robot velocities (both `count` long) with each region of
+/// compared_regions(iso.regions, point_contact), the point's contact applied to its own region.
+std::vector<RegionSummary> iso_summaries(
+    const std::vector<double>& mass_kg, const std::vector<double>& velocity_mps,
+    const IsoOptions& iso, const std::optional<PressureContact>& point_contact = std::nullopt);
 
 /// ISO figures of the payload-free map for cuboid c and direction d (robot velocity: omega_free).
 std::vector<RegionSummary> map_iso_summaries(const SafetyMap& map, int cuboid, int direction,
@@ -50,7 +61,9 @@ struct PayloadMapOptions {
   bool keep_samples = false;  // also return per-sample values (for pictures)
 };
 
-/// One point (the tip first, then each point of interest) in one cuboid and direction.
+/// One point (the tip first, then each point of interest, then the shape's leading point named
+/// kLeadingPointName when the payload has a shape) in one cuboid and direction. The leading point
+/// is found per sample: the shape turns with the flange.
 struct PointSummary {
   std::string name;  // "tip" or the point of interest's name
   Stats reflected_mass_kg;

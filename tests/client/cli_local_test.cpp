@@ -162,6 +162,33 @@ TEST(CliLocal, ErrorsNameTheInput) {
   EXPECT_THAT(r.err, HasSubstr("flag --u is required"));
 }
 
+TEST(CliLocal, ShapeAndContactFlagErrorsNameTheFlag) {
+  const std::string q = "local query --robot puma560 --q 0.3,0.8,-1.2,0.4,0.9,0.2 --u 1,0,0 ";
+  CliRun r = run(q + "--payload-mass 1 --payload-box 0,0,0,1,1,1 --payload-sphere 0,0,0,1");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("give one payload shape; got --payload-box and --payload-sphere"));
+  r = run(q + "--payload-mass 1 --payload-contact sternum:1");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("--payload-contact is the contact of the payload shape's leading "
+                               "point; give a shape too"));
+  r = run(q + "--payload-box 0,0,0,0.1,0.1,0.1");
+  EXPECT_THAT(r.err, HasSubstr("--payload-mass is required with a payload"));
+  r = run(q + "--payload-mass 1 --payload-box 0,0,0,0.1,0.1");
+  EXPECT_THAT(r.err, HasSubstr("--payload-box: expected 6 numbers cx,cy,cz,hx,hy,hz or 9"));
+  r = run(q + "--payload-mass 1 --payload-hull 0,0,0,1");
+  EXPECT_THAT(r.err, HasSubstr("--payload-hull: expected x,y,z triples; got 4 numbers"));
+  r = run(q + "--poi edge=0,0,0.1@sternum");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_THAT(r.err, HasSubstr("--poi edge: expected LOCATION:AREA_CM2 (e.g. sternum:2.5), got "
+                               "'sternum'"));
+  r = run(q + "--poi edge=0,0,0.1@sternun:2");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("points[0].contact.location = 'sternun' is not a body location"));
+  r = run(q + "--payload-mass 1 --payload-sphere 0,0,0.1,-0.05");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("payload.shape.sphere.radius_m = -0.05"));
+}
+
 TEST(CliLocal, ArmatureFileRaisesTheMassMatrixDiagonal) {
   const CliRun plain = run("local inspect --robot puma560 --q 0,0,0,0,0.3,0 --json");
   const CliRun geared =

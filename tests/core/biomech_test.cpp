@@ -244,5 +244,44 @@ TEST(Biomech, Errors) {
                          HasSubstr("'sternum'"), HasSubstr("'pectoral_muscle'")));
 }
 
+// A point's contact: its pressure applies on its own location's region only, which is compared
+// whether asked for or not; other regions keep the force limit and say why.
+TEST(Biomech, PointContactAppliesOnItsOwnRegion) {
+  const std::optional<PressureContact> palm = PressureContact{"palm_dominant", 0.5};
+  EXPECT_EQ(region_of_location("palm_dominant").name, "hand_fingers");
+  EXPECT_EQ(region_of_location("sternum").name, "chest");
+  EXPECT_EQ(compared_regions({"chest"}, palm), (std::vector<std::string>{"chest", "hand_fingers"}));
+  EXPECT_EQ(compared_regions({"hand_fingers", "chest"}, palm),
+            (std::vector<std::string>{"hand_fingers", "chest"}));
+  EXPECT_EQ(compared_regions({"chest"}, std::nullopt), (std::vector<std::string>{"chest"}));
+
+  // Hand, quasi-static, 5 kg robot: F = 140 N; p A = 260 N/cm^2 x 0.5 cm^2 = 130 N binds.
+  const SafeVelocity hand =
+      point_safe_velocity(5.0, "hand_fingers", ContactType::kQuasiStatic, palm);
+  EXPECT_EQ(hand.binding, BindingLimit::kPressure);
+  EXPECT_DOUBLE_EQ(hand.force_limit_n, 130.0);
+  EXPECT_EQ(hand.v_max_m_per_s,
+            safe_velocity(5.0, "hand_fingers", ContactType::kQuasiStatic, palm).v_max_m_per_s);
+  const SafeVelocity chest = point_safe_velocity(5.0, "chest", ContactType::kQuasiStatic, palm);
+  EXPECT_EQ(chest.binding, BindingLimit::kForce);
+  EXPECT_DOUBLE_EQ(chest.force_limit_n, 140.0);
+  EXPECT_FALSE(chest.pressure_force_n.has_value());
+  EXPECT_EQ(chest.note,
+            "force limit only: the point's contact is at 'palm_dominant' (region 'hand_fingers')");
+  EXPECT_EQ(to_string(BindingLimit::kPressure), "pressure");
+  EXPECT_EQ(to_string(BindingLimit::kForce), "force");
+}
+
+TEST(Biomech, ContactErrorsNameTheField) {
+  std::string msg = error_of([] { validate_contact({"palm", 1.0}, "points[3].contact"); });
+  EXPECT_THAT(msg, AllOf(HasSubstr("points[3].contact.location = 'palm' is not a body location of "
+                                   "ISO/TS 15066 Table A.2; valid locations: 'forehead'"),
+                         HasSubstr("'palm_dominant'"), HasSubstr("'calf_muscle'")));
+  msg = error_of([] { validate_contact({"sternum", 0.0}, "payload.leading_contact"); });
+  EXPECT_EQ(msg, "payload.leading_contact.area_cm2 = 0 must be positive, finite and at most 1e+04");
+  msg = error_of([] { validate_contact({"sternum", 2e4}, "c"); });
+  EXPECT_THAT(msg, HasSubstr("c.area_cm2 = 2e+04"));
+}
+
 }  // namespace
 }  // namespace safetymap

@@ -3,6 +3,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstring>
 #include <random>
 
@@ -437,6 +438,135 @@ TEST(PayloadMap, IsoSummaryAgainstDirectEvaluation) {
   // Heavier robots have lower safe speeds: the max safe speed belongs to the 2 kg sample.
   EXPECT_DOUBLE_EQ(r.safe_velocity_mps.max,
                    safe_velocity(2.0, "chest", ContactType::kQuasiStatic).v_max_m_per_s);
+}
+
+// A box payload's leading point, per sample and direction, against recomputation from scratch:
+// the model with the payload attached, CRBA and K_pseudo again at every sample, the leading
+// point from that sample's tip orientation, its Jacobian and linear programs again.
+TEST(PayloadMap, BoxLeadingPointMatchesRecomputationPerSample) {
+  MapParams params;
+  params.samples = 800;
+  const SafetyMap map = build_map(puma(), params);
+  Payload payload = paper_payload();
+  payload.shape = PayloadShape{BoxShape{Vec3(0.02, 0.0, 0.08), Vec3(0.04, 0.03, 0.06),
+                                        rotation_from_rpy(Vec3(0.1, -0.2, 0.3))}};
+  payload.leading_contact = PressureContact{"sternum", 0.5};  // 60 N < F = 140 N: pressure binds
+  PayloadMapOptions options;
+  options.velocities = true;
+  options.iso.regions = {"chest"};
+  options.iso.contact = ContactType::kQuasiStatic;
+  const PayloadMapResult result = apply_payload(puma(), map, payload, options);
+  EXPECT_EQ(result.mass_matrix_evaluations, 0u);
+
+  const Model loaded = attach_payload(puma(), payload);
+  Workspace ws(loaded), ws_free(puma());
+  VelocitySolver solver;
+  Mat6X J_WP(6, 6);
+  const VecX qd_max = puma().velocity_limits();
+  int cells_checked = 0;
+  for (const PayloadCell& cell : result.cells) {
+    if (cell.count < 8) continue;
+    ASSERT_EQ(cell.points.size(), 3u);
+    const PointSummary& leading = cell.points[2];
+    EXPECT_EQ(leading.name, "leading");
+    const Vec3 u = map.params.directions[static_cast<std::size_t>(cell.direction)];
+    std::vector<double> mass, free, zero, lever, safe;
+    std::vector<Vec3> corners;
+    int faster = 0;
+    for (std::int32_t k : map.cuboids[static_cast<std::size_t>(cell.cuboid)].samples) {
+      compute_dynamics(loaded, ws, map.configuration(k));
+      const Vec3 p_EP = leading_point(*payload.shape, ws.X_WE.R, u);
+      if (std::find(corners.begin(), corners.end(), p_EP) == corners.end()) corners.push_back(p_EP);
+      mass.push_back(
+          reflected_mass(shift_pseudo_kinetic_energy(ws.K_pseudo, ws.X_WE.R * p_EP), u).mass_kg);
+      compute_dynamics(puma(), ws_free, map.configuration(k));
+      point_jacobian(ws_free, p_EP, J_WP);
+      free.push_back(solver.omega_free(J_WP, qd_max, u).velocity_mps);
+      zero.push_back(solver.omega_zero(J_WP, qd_max, u).velocity_mps);
+      lever.push_back(lever_arm(J_WP, solver.omega_free(ws_free.J_WE, qd_max, u), u).velocity_mps);
+      const SafeVelocity s =
+          safe_velocity(mass.back(), "chest", ContactType::kQuasiStatic, payload.leading_contact);
+      EXPECT_EQ(s.binding, BindingLimit::kPressure);
+      safe.push_back(s.v_max_m_per_s);
+      faster += free.back() > s.v_max_m_per_s;
+    }
+    // The leading corner changes within a cell as the flange turns.
+    EXPECT_GT(corners.size(), 1u) << "cuboid " << cell.cuboid << " direction " << cell.direction;
+    const Stats m = summarize(mass), f = summarize(free), z = summarize(zero), l = summarize(lever),
+                v = summarize(safe);
+    // Tolerances: masses relative 1e-10 (a different algorithm: the exact update against CRBA
+    // from scratch), LP optima 1e-12 m/s absolute.
+    EXPECT_NEAR(leading.reflected_mass_kg.min, m.min, 1e-10 * m.min);
+    EXPECT_NEAR(leading.reflected_mass_kg.median, m.median, 1e-10 * m.median);
+    EXPECT_NEAR(leading.reflected_mass_kg.max, m.max, 1e-10 * m.max);
+    EXPECT_NEAR(leading.omega_free_mps.median, f.median, 1e-12);
+    EXPECT_NEAR(leading.omega_free_mps.max, f.max, 1e-12);
+    EXPECT_NEAR(leading.omega_zero_mps.min, z.min, 1e-12);
+    EXPECT_NEAR(leading.lever_arm_mps.median, l.median, 1e-12);
+    ASSERT_EQ(leading.regions.size(), 1u);
+    const RegionSummary& chest = leading.regions[0];
+    EXPECT_EQ(chest.binding, BindingLimit::kPressure);
+    EXPECT_DOUBLE_EQ(chest.limit_force_n, 60.0);  // 120 N/cm^2 x 0.5 cm^2
+    EXPECT_NEAR(chest.safe_velocity_mps.median, v.median, 1e-10 * v.median);
+    EXPECT_NEAR(chest.fraction_faster, faster / static_cast<double>(cell.count), 1e-12);
+    // The tip and the tool point keep the force limit: the contact is the leading point's.
+    EXPECT_EQ(cell.points[0].regions[0].binding, BindingLimit::kForce);
+    EXPECT_DOUBLE_EQ(cell.points[0].regions[0].limit_force_n, 140.0);
+    ++cells_checked;
+  }
+  EXPECT_GT(cells_checked, 10);
+}
+
+// A point's contact adds its region and applies its pressure there only; the other requested
+// regions keep the force limit, with a note that says so.
+TEST(PayloadMap, PointContactAppliesToItsOwnRegion) {
+  MapParams params;
+  params.samples = 300;
+  const SafetyMap map = build_map(puma(), params);
+  Payload payload = paper_payload();
+  payload.points[0].contact = PressureContact{"palm_dominant", 0.25};  // 2 x 65 N < 2 x 140 N
+  PayloadMapOptions options;
+  options.iso.regions = {"chest"};
+  options.cuboids = {0};
+  const PayloadMapResult result = apply_payload(puma(), map, payload, options);
+  const PointSummary& tool = result.cells[0].points[1];
+  ASSERT_EQ(tool.regions.size(), 2u);
+  EXPECT_EQ(tool.regions[0].region, "chest");
+  EXPECT_EQ(tool.regions[0].binding, BindingLimit::kForce);
+  EXPECT_EQ(tool.regions[0].note,
+            "force limit only: the point's contact is at 'palm_dominant' (region 'hand_fingers')");
+  EXPECT_EQ(tool.regions[1].region, "hand_fingers");
+  EXPECT_EQ(tool.regions[1].binding, BindingLimit::kPressure);
+  EXPECT_DOUBLE_EQ(tool.regions[1].limit_force_n, 2 * 260.0 * 0.25);  // transient: doubled
+  EXPECT_DOUBLE_EQ(*tool.regions[1].pressure_force_n, 130.0);
+  ASSERT_EQ(result.cells[0].points[0].regions.size(), 1u);  // the tip: chest only
+}
+
+TEST(PayloadMap, ShapeAndContactErrorsNameTheField) {
+  MapParams params;
+  params.samples = 50;
+  const SafetyMap map = build_map(puma(), params);
+  Payload payload = paper_payload();
+  payload.leading_contact = PressureContact{"sternum", 1.0};
+  EXPECT_THAT([&] { apply_payload(puma(), map, payload, {}); },
+              ::testing::ThrowsMessage<InvalidInput>(
+                  HasSubstr("payload.leading_contact is given without payload.shape")));
+  payload.shape = PayloadShape{SphereShape{Vec3::Zero(), 0.05}};
+  payload.points[0].name = "leading";
+  EXPECT_THAT([&] { apply_payload(puma(), map, payload, {}); },
+              ::testing::ThrowsMessage<InvalidInput>(HasSubstr(
+                  "payload.points[0].name = 'leading' is the name of the shape's leading point")));
+  payload.points[0].name = "tool";
+  payload.points[0].contact = PressureContact{"elbow", 1.0};
+  EXPECT_THAT([&] { apply_payload(puma(), map, payload, {}); },
+              ::testing::ThrowsMessage<InvalidInput>(
+                  HasSubstr("payload.points[0].contact.location = 'elbow' is not a body location "
+                            "of ISO/TS 15066 Table A.2; valid locations: 'forehead'")));
+  payload.points[0].contact = PressureContact{"sternum", -2.0};
+  EXPECT_THAT([&] { apply_payload(puma(), map, payload, {}); },
+              ::testing::ThrowsMessage<InvalidInput>(HasSubstr(
+                  "payload.points[0].contact.area_cm2 = -2 must be positive, finite and at most "
+                  "1e+04")));
 }
 
 TEST(PayloadMap, BadSelectionsAreRejected) {

@@ -342,13 +342,14 @@ TEST(ExportTables, CuboidSummariesCsv) {
   const Table table = cuboid_summary_table(map, iso);
   const Csv csv = parse_csv(to_string(table, Format::kCsv));
   const std::vector<std::string>& header = csv.records.at(0);
-  EXPECT_EQ(header.size(), 15u + 15u + 2 * 8u);
+  EXPECT_EQ(header.size(), 15u + 15u + 2 * 9u);
   EXPECT_EQ(header[0], "cuboid_id");
   EXPECT_EQ(header[4], "min_x_m");
   EXPECT_EQ(header[15], "reflected_mass_kg_min");
   EXPECT_EQ(header[29], "omega_free_mps_max");
   EXPECT_EQ(header[30], "chest_permitted");
-  EXPECT_EQ(header[37], "chest_allowed_velocity_mps_max");
+  EXPECT_EQ(header[31], "chest_binding");
+  EXPECT_EQ(header[38], "chest_allowed_velocity_mps_max");
   EXPECT_EQ(header.back(), "hand_fingers_allowed_velocity_mps_max");
   ASSERT_EQ(csv.records.size(), 1 + map.cuboids.size() * 6);
   for (const auto& record : csv.records) ASSERT_EQ(record.size(), header.size());
@@ -376,6 +377,7 @@ TEST(ExportTables, CuboidSummariesCsv) {
       EXPECT_EQ(cell(record[column(header, "chest_allowed_velocity_mps_median")]),
                 regions[0].allowed_velocity_mps.median);
       EXPECT_EQ(record[column(header, "chest_permitted")], "true");
+      EXPECT_EQ(record[column(header, "chest_binding")], "force");  // no contact: force only
     }
   }
   EXPECT_THROW(cuboid_summary_table(map, IsoOptions{{"elbowz"}, ContactType::kTransient}),
@@ -447,7 +449,7 @@ TEST(ExportTables, PayloadResultWithQuotedPointNames) {
   EXPECT_NE(text.find(",\"tool \"\"A\"\", tip\","), std::string::npos);
   const Csv csv = parse_csv(text);
   const auto& header = csv.records[0];
-  EXPECT_EQ(header.size(), 15u + 2u + 20u + 2 * 8u);
+  EXPECT_EQ(header.size(), 15u + 2u + 20u + 2 * 9u);
   EXPECT_EQ(header[15], "point");
   EXPECT_EQ(header[column(header, "face_permitted")], "face_permitted");
   ASSERT_EQ(csv.records.size(), 1 + result.cells.size() * 2);

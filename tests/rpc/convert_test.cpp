@@ -184,5 +184,94 @@ TEST(Convert, RegisterRobotRequestBecomesTheRobotSpec) {
   }
 }
 
+// A payload's shape, its contacts and the points' contacts survive the wire: sizes, centres and
+// hull points exactly; a box's rotation through URDF rpy to 1e-15 (identity exactly).
+TEST(Convert, PayloadShapeAndContactsRoundTrip) {
+  Payload payload;
+  payload.mass_kg = 2.0;
+  payload.shape = PayloadShape{BoxShape{Vec3(0.01, 0.02, 0.08), Vec3(0.04, 0.03, 0.06),
+                                        rotation_from_rpy(Vec3(0.1, -0.2, 0.3))}};
+  payload.leading_contact = PressureContact{"sternum", 0.5};
+  pb::Payload wire;
+  to_proto(payload, &wire);
+  EXPECT_NEAR(wire.shape().box().rpy_rad().x(), 0.1, 1e-15);
+  EXPECT_NEAR(wire.shape().box().rpy_rad().y(), -0.2, 1e-15);
+  EXPECT_NEAR(wire.shape().box().rpy_rad().z(), 0.3, 1e-15);
+  EXPECT_EQ(wire.leading_contact().location(), "sternum");
+  EXPECT_EQ(wire.leading_contact().area_cm2(), 0.5);
+  Payload back = from_proto(wire);
+  const auto& box = std::get<BoxShape>(back.shape->geometry);
+  EXPECT_EQ(box.centre_m, Vec3(0.01, 0.02, 0.08));
+  EXPECT_EQ(box.half_extents_m, Vec3(0.04, 0.03, 0.06));
+  EXPECT_LT((box.R_EB - std::get<BoxShape>(payload.shape->geometry).R_EB).cwiseAbs().maxCoeff(),
+            1e-15);
+  ASSERT_TRUE(back.leading_contact.has_value());
+  EXPECT_EQ(back.leading_contact->location, "sternum");
+
+  payload.shape = PayloadShape{BoxShape{Vec3::Zero(), Vec3(0.1, 0.1, 0.1), Mat3::Identity()}};
+  to_proto(payload, &wire);
+  EXPECT_EQ(std::get<BoxShape>(from_proto(wire).shape->geometry).R_EB, Mat3::Identity());
+
+  payload.shape = PayloadShape{CylinderShape{Vec3(0, 0, 0.1), Vec3(0, 1, 1), 0.02, 0.05}};
+  wire.Clear();
+  to_proto(payload, &wire);
+  const auto cylinder = std::get<CylinderShape>(from_proto(wire).shape->geometry);
+  EXPECT_EQ(cylinder.axis, Vec3(0, 1, 1));
+  EXPECT_EQ(cylinder.radius_m, 0.02);
+  EXPECT_EQ(cylinder.half_length_m, 0.05);
+  wire.mutable_shape()->mutable_cylinder()->clear_axis();  // unset axis: the tip's z axis
+  EXPECT_EQ(std::get<CylinderShape>(from_proto(wire).shape->geometry).axis, Vec3::UnitZ());
+
+  payload.shape = PayloadShape{SphereShape{Vec3(0, 0, 0.1), 0.03}};
+  wire.Clear();
+  to_proto(payload, &wire);
+  EXPECT_EQ(std::get<SphereShape>(from_proto(wire).shape->geometry).radius_m, 0.03);
+
+  payload.shape = PayloadShape{HullShape{{Vec3(0, 0, 0), Vec3(0.1, 0, 0.2), Vec3(0, 0.1, 0.3)}}};
+  wire.Clear();
+  to_proto(payload, &wire);
+  EXPECT_EQ(std::get<HullShape>(from_proto(wire).shape->geometry).points_m,
+            std::get<HullShape>(payload.shape->geometry).points_m);
+
+  const std::vector<PointOfInterest> points = {
+      {"edge", Vec3(0, 0, 0.1), PressureContact{"palm_dominant", 1.5}},
+      {"plain", Vec3(0.1, 0, 0), std::nullopt}};
+  google::protobuf::RepeatedPtrField<pb::PointOfInterest> wire_points;
+  to_proto(points, &wire_points);
+  const std::vector<PointOfInterest> points_back = from_proto(wire_points);
+  ASSERT_EQ(points_back.size(), 2u);
+  EXPECT_EQ(points_back[0].contact->location, "palm_dominant");
+  EXPECT_EQ(points_back[0].contact->contact_area_cm2, 1.5);
+  EXPECT_FALSE(points_back[1].contact.has_value());
+}
+
+TEST(Convert, ShapeErrorsNameTheField) {
+  pb::Payload wire;
+  wire.mutable_shape();
+  EXPECT_THROW(
+      {
+        try {
+          from_proto(wire);
+        } catch (const InvalidInput& e) {
+          EXPECT_STREQ(e.what(),
+                       "payload.shape is set but gives no geometry; set one of box, cylinder, "
+                       "sphere or hull");
+          throw;
+        }
+      },
+      InvalidInput);
+  for (int i = 0; i < 1025; ++i) wire.mutable_shape()->mutable_hull()->add_points_m();
+  EXPECT_THROW(
+      {
+        try {
+          from_proto(wire);
+        } catch (const InvalidInput& e) {
+          EXPECT_STREQ(e.what(), "payload.shape.hull.points_m has 1025 points; at most 1024");
+          throw;
+        }
+      },
+      InvalidInput);
+}
+
 }  // namespace
 }  // namespace safetymap::rpc

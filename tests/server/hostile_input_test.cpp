@@ -4,6 +4,7 @@
 // robots and maps listings, with content hashes and checksums, are equal to those before).
 #include <cmath>
 #include <limits>
+#include <map>
 #include <set>
 
 #include <gmock/gmock.h>
@@ -59,10 +60,45 @@ pb::Payload base_payload() {
   return payload;
 }
 
+// The payload with one of its four shapes (every double of the shapes' oneof is then set by one
+// of the base requests) and the leading point's contact.
+enum class ShapeKind { kBox, kCylinder, kSphere, kHull };
+
+pb::Payload base_payload(ShapeKind kind) {
+  pb::Payload payload = base_payload();
+  pb::PayloadShape* shape = payload.mutable_shape();
+  switch (kind) {
+    case ShapeKind::kBox:
+      *shape->mutable_box()->mutable_centre_m() = vec(0.01, 0.005, 0.08);
+      *shape->mutable_box()->mutable_half_extents_m() = vec(0.04, 0.03, 0.06);
+      *shape->mutable_box()->mutable_rpy_rad() = vec(0.1, -0.2, 0.3);
+      break;
+    case ShapeKind::kCylinder:
+      *shape->mutable_cylinder()->mutable_centre_m() = vec(0.01, 0.02, 0.1);
+      *shape->mutable_cylinder()->mutable_axis() = vec(0.05, 0.1, 1.0);
+      shape->mutable_cylinder()->set_radius_m(0.03);
+      shape->mutable_cylinder()->set_half_length_m(0.05);
+      break;
+    case ShapeKind::kSphere:
+      *shape->mutable_sphere()->mutable_centre_m() = vec(0.02, 0.01, 0.1);
+      shape->mutable_sphere()->set_radius_m(0.04);
+      break;
+    case ShapeKind::kHull:
+      *shape->mutable_hull()->add_points_m() = vec(0.01, 0.02, 0.05);
+      *shape->mutable_hull()->add_points_m() = vec(0.05, -0.01, 0.1);
+      break;
+  }
+  payload.mutable_leading_contact()->set_location("sternum");
+  payload.mutable_leading_contact()->set_area_cm2(2.0);
+  return payload;
+}
+
 pb::PointOfInterest base_point() {
   pb::PointOfInterest point;
   point.set_name("tool");
   *point.mutable_position_m() = vec(0.01, 0.02, 0.1);
+  point.mutable_contact()->set_location("palm_dominant");
+  point.mutable_contact()->set_area_cm2(1.5);
   return point;
 }
 
@@ -107,10 +143,10 @@ pb::GetMapRequest base_get_map() {
   return r;
 }
 
-pb::UpdatePayloadRequest base_update_payload() {
+pb::UpdatePayloadRequest base_update_payload(ShapeKind shape = ShapeKind::kBox) {
   pb::UpdatePayloadRequest r;
   *r.mutable_map() = base_lookup();
-  *r.mutable_payload() = base_payload();
+  *r.mutable_payload() = base_payload(shape);
   *r.add_points() = base_point();
   r.add_cuboids(0);
   r.add_directions(0);
@@ -119,14 +155,14 @@ pb::UpdatePayloadRequest base_update_payload() {
   return r;
 }
 
-pb::QueryPointRequest base_query() {
+pb::QueryPointRequest base_query(ShapeKind shape = ShapeKind::kCylinder) {
   pb::QueryPointRequest r;
   r.set_robot("puma560");
   const std::vector<double> q = {0.3, 0.8, -1.2, 0.4, 0.9, 0.2};
   r.add_configurations()->mutable_joint_positions_rad()->Add(q.begin(), q.end());
   *r.mutable_direction() = vec(1, 0.2, 0.1);
   *r.mutable_axis() = vec(0.1, 0.2, 1);
-  *r.mutable_payload() = base_payload();
+  *r.mutable_payload() = base_payload(shape);
   *r.add_points() = base_point();
   r.add_regions("hand_fingers");
   return r;
@@ -267,8 +303,11 @@ std::vector<std::unique_ptr<Message>> base_requests() {
   out.push_back(std::make_unique<pb::RegisterRobotRequest>(base_register()));
   out.push_back(std::make_unique<pb::BuildMapRequest>(base_build()));
   out.push_back(std::make_unique<pb::GetMapRequest>(base_get_map()));
-  out.push_back(std::make_unique<pb::UpdatePayloadRequest>(base_update_payload()));
-  out.push_back(std::make_unique<pb::QueryPointRequest>(base_query()));
+  for (const ShapeKind shape :
+       {ShapeKind::kBox, ShapeKind::kCylinder, ShapeKind::kSphere, ShapeKind::kHull}) {
+    out.push_back(std::make_unique<pb::UpdatePayloadRequest>(base_update_payload(shape)));
+    out.push_back(std::make_unique<pb::QueryPointRequest>(base_query(shape)));
+  }
   return out;
 }
 
@@ -284,21 +323,18 @@ TEST_F(Hostile, NanAndInfinityInEveryNumericField) {
   const std::vector<std::pair<double, std::string>> values = {
       {std::nan(""), "nan"}, {inf, "inf"}, {-inf, "-inf"}};
   int calls = 0;
+  // Every double the schema declares is exercised: the base requests of a type set them all
+  // (one per branch of the payload shape's oneof).
+  std::map<std::string, std::set<std::string>> declared, covered;
   for (const auto& base : base_requests()) {
     std::vector<FieldPath> paths;
     FieldPath prefix;
     present_doubles(*base, prefix, paths);
-    // Every double the schema declares is exercised (the base requests set them all).
-    std::set<std::string> declared, covered;
-    declared_doubles(base->GetDescriptor(), "", declared);
+    declared_doubles(base->GetDescriptor(), "", declared[base->GetTypeName()]);
     for (const FieldPath& path : paths) {
       FieldPath first = path;
       for (auto& step : first) step.second = step.second < 0 ? -1 : 0;
-      covered.insert(path_name(first));
-    }
-    for (const std::string& name : declared) {
-      // The map selector's map_id branch holds no double; its lookup branch is covered.
-      EXPECT_TRUE(covered.count(name)) << base->GetTypeName() << " never sets " << name;
+      covered[base->GetTypeName()].insert(path_name(first));
     }
     for (const FieldPath& path : paths) {
       for (const auto& [value, text] : values) {
@@ -310,6 +346,12 @@ TEST_F(Hostile, NanAndInfinityInEveryNumericField) {
                        name + " = " + text + " must be finite");
         ++calls;
       }
+    }
+  }
+  for (const auto& [type, names] : declared) {
+    for (const std::string& name : names) {
+      // The map selector's map_id branch holds no double; its lookup branch is covered.
+      EXPECT_TRUE(covered[type].count(name)) << type << " never sets " << name;
     }
   }
   EXPECT_GT(calls, 200);
@@ -368,7 +410,7 @@ TEST_F(Hostile, NegativeZeroAndHugeMassesAndNonPsdInertia) {
   expect_invalid("huge inertia", q, "payload.inertia_kgm2 has an entry beyond 1e+09");
   q = base_query();
   *q.mutable_points(0)->mutable_position_m() = vec(0, 1e300, 0);
-  expect_invalid("far point", q, "poi[0] is more than 1e+03 m from the tip");
+  expect_invalid("far point", q, "points[0] ('tool') is more than 1e+03 m from the tip");
   q = base_query();
   q.mutable_payload()->mutable_inertia_kgm2()->set_ixx(-1);
   expect_invalid("negative moment", q, "payload.inertia_kgm2 is not positive semi-definite");

@@ -154,10 +154,12 @@ TEST_F(Cli, RefinedBuildAndItsMapAsTableCsvAndJson) {
   r = cli("map " + map_flags + " --cuboid 0 --cuboid 1 --region chest --csv");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_THAT(
-      r.out, StartsWith("cuboid,index,direction,samples,mass_min_kg,mass_median_kg,mass_max_kg,"
-                        "omega_zero_median_mps,omega_free_median_mps,refined,refined_mass_min_kg,"
-                        "refined_mass_max_kg,refined_omega_zero_max_mps,refined_omega_free_max_mps,"
-                        "chest_safe_median_mps,chest_fraction_faster,chest_safe_min_mps\r\n"));
+      r.out,
+      StartsWith(
+          "cuboid,index,direction,samples,mass_min_kg,mass_median_kg,mass_max_kg,"
+          "omega_zero_median_mps,omega_free_median_mps,refined,refined_mass_min_kg,"
+          "refined_mass_max_kg,refined_omega_zero_max_mps,refined_omega_free_max_mps,"
+          "chest_safe_median_mps,chest_binding,chest_fraction_faster,chest_safe_min_mps\r\n"));
   EXPECT_THAT(r.out, HasSubstr("\n0,"));
   EXPECT_THAT(r.out, HasSubstr(",+x,"));
   EXPECT_THAT(r.out, HasSubstr(",yes,"));     // cuboid 0
@@ -202,6 +204,9 @@ TEST_F(Cli, PlotFromServerDataEqualsLocalPlot) {
           " --poi tool=0,0,0.1 --region chest --region hand_fingers",
       "--cuboid 7 --direction-index 1 " + kPaperPayload +
           " --poi 0,0,0.1 --velocities --region chest --contact quasi_static",
+      "--cuboid 7 --direction-index 1 " + kPaperPayload +
+          " --payload-box 0.02,0,0.08,0.04,0.03,0.06 --payload-contact sternum:0.5"
+          " --poi tool=0,0,0.1@palm_dominant:0.25 --velocities --region chest",
   };
   for (std::size_t i = 0; i < cases.size(); ++i) {
     SCOPED_TRACE(cases[i]);
@@ -218,6 +223,16 @@ TEST_F(Cli, PlotFromServerDataEqualsLocalPlot) {
     EXPECT_THAT(svg, HasSubstr("Safety Map, cuboid "));
     if (i > 0) {
       EXPECT_THAT(svg, HasSubstr("payload tip"));
+    }
+    if (i == 3) {  // the leading point's series and curves marked with the limit that binds
+      EXPECT_THAT(svg, HasSubstr(">leading ("));
+      EXPECT_THAT(svg, HasSubstr("data-series=\"iso:chest\" data-kind=\"iso-curve\" "
+                                 "data-permitted=\"true\" data-binding=\"force\""));
+      EXPECT_THAT(svg, HasSubstr("data-series=\"iso:chest:sternum\" data-kind=\"iso-curve\" "
+                                 "data-permitted=\"true\" data-binding=\"pressure\""));
+      EXPECT_THAT(svg, HasSubstr("data-series=\"iso:hand_fingers:palm_dominant\""));
+      EXPECT_THAT(svg, HasSubstr("Chest, sternum 0.5 cm^2: pressure 120 N"));
+      EXPECT_THAT(svg, HasSubstr("Chest: force 280 N"));
     }
     EXPECT_EQ(svg, read_text(local_svg));
   }
@@ -286,6 +301,14 @@ TEST_F(Cli, QueryJsonEqualsLocalQueryJson) {
       "--q-file " + q_file + " --u 0,0,-1 " + kPaperPayload +
           " --axis 0,0,1 --method rotation_locked",
       "--q-file " + q_file + " --u 1,1,0 --payload-mass 1.5 --method point_mass --poi 0,0,0.2",
+      "--q-file " + q_file + " --u 0,1,0 " + kPaperPayload +
+          " --payload-box 0.02,0,0.08,0.04,0.03,0.06 --payload-contact sternum:0.5"
+          " --poi tool=0,0,0.1@palm_dominant:0.25 --region chest",
+      "--q-file " + q_file + " --u 1,0,1 --payload-mass 1 --payload-sphere 0,0,0.1,0.05",
+      "--q-file " + q_file +
+          " --u 1,0,1 --payload-mass 1 --payload-cylinder 0,0,0.1,0,0,1,0.03,0.05",
+      "--q-file " + q_file +
+          " --u 0,-1,0 --payload-mass 1 --payload-hull 0,0,0,0.1,0,0.1,0,0.1,0.2",
   };
   for (const std::string& c : cases) {
     const CliRun remote = cli("query --robot puma560 --json " + c);
@@ -307,6 +330,25 @@ TEST_F(Cli, QueryJsonEqualsLocalQueryJson) {
   EXPECT_THAT(
       r.out,
       HasSubstr(",\"safe_velocity\":[{\"point\":\"tip\",\"region\":\"chest\",\"permitted\":true"));
+  // The leading point and the binding limit, for people and as a table.
+  const std::string shaped = "query --robot 1 --q 0.3,0.8,-1.2,0.4,0.9,0.2 --u 1,0,0 " +
+                             kPaperPayload +
+                             " --payload-box 0.02,0,0.08,0.04,0.03,0.06 --payload-contact "
+                             "sternum:0.5 --region chest";
+  r = cli(shaped);
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("leading point of the payload (m, tip axes): 0.06, "));
+  EXPECT_THAT(r.out, HasSubstr("leading chest: safe velocity "));
+  EXPECT_THAT(r.out, HasSubstr(" m/s (pressure limit, 120 N)"));
+  EXPECT_THAT(r.out, HasSubstr("tip chest: safe velocity "));
+  EXPECT_THAT(r.out, HasSubstr(" m/s (force limit, 280 N)"));
+  EXPECT_THAT(r.err, HasSubstr("payload.shape: its leading point"));
+  r = cli(shaped + " --csv");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, StartsWith("index,point,reflected_mass_kg,omega_zero_mps,omega_free_mps,"
+                                "chest_safe_velocity_mps,chest_binding,chest_robot_faster\r\n"));
+  EXPECT_THAT(r.out, HasSubstr("\r\n0,leading,"));
+  EXPECT_THAT(r.out, HasSubstr(",pressure,"));
 }
 
 TEST_F(Cli, FailuresExitNonZeroWithTheServersMessage) {

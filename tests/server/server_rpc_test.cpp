@@ -341,6 +341,118 @@ TEST_F(Rpc, QueryPointMatchesTheEngine) {
   }
 }
 
+// The payload's shape and the points' contacts over the API: the leading point of QueryPoint and
+// UpdatePayload equals the engine's, bit for bit, with the stricter limit and which one binds.
+TEST_F(Rpc, ShapeAndContactsMatchTheEngine) {
+  Payload payload;
+  payload.mass_kg = 2;
+  payload.p_ECm = Vec3(0.05, 0.01, 0.015);
+  payload.I_Cm_E = Vec3(0.2, 0.3, 0.4).asDiagonal();
+  payload.shape =
+      PayloadShape{BoxShape{Vec3(0.02, 0, 0.08), Vec3(0.04, 0.03, 0.06), Mat3::Identity()}};
+  payload.leading_contact = PressureContact{"sternum", 0.5};
+  const std::vector<PointOfInterest> points = {
+      {"tool", Vec3(0, 0, 0.1), PressureContact{"palm_dominant", 0.25}}};
+
+  pb::QueryPointRequest query;
+  query.set_robot("puma560");
+  add_q(query, {0.3, 0.8, -1.2, 0.4, 0.9, 0.2});
+  query.mutable_direction()->set_y(1);
+  rpc::to_proto(payload, query.mutable_payload());
+  rpc::to_proto(points, query.mutable_points());
+  query.add_regions("chest");
+  pb::QueryPointResponse response;
+  ASSERT_TRUE(stub_->QueryPoint(context().get(), query, &response).ok());
+  EXPECT_THAT(response.warnings(),
+              ::testing::Contains(HasSubstr("payload.shape: its leading point")));
+
+  Reference ref;
+  engine::QueryRequest local;
+  local.u = Vec3::UnitY();
+  local.payload = payload;
+  local.points = points;
+  local.iso.regions = {"chest"};
+  const VecX q = (VecX(6) << 0.3, 0.8, -1.2, 0.4, 0.9, 0.2).finished();
+  const engine::QueryResult want =
+      ref.service.query(ref.service.robot("puma560").record.id, q, local);
+  ASSERT_TRUE(want.leading.has_value());
+  const pb::PointResult& leading = response.results(0).leading();
+  EXPECT_EQ(leading.name(), "leading");
+  EXPECT_EQ(rpc::from_proto(leading.position_m()), want.leading->p_EP);
+  EXPECT_EQ(leading.reflected_mass().mass_kg(), want.leading->mass.mass_kg);
+  EXPECT_EQ(leading.max_velocity().omega_free().velocity_mps(),
+            want.leading->velocities.modes.omega_free.velocity_mps);
+  ASSERT_EQ(leading.safe_velocity_size(), 1);
+  EXPECT_EQ(leading.safe_velocity(0).binding(), pb::BINDING_LIMIT_PRESSURE);  // 2 x 60 N < 280 N
+  EXPECT_EQ(leading.safe_velocity(0).force_limit_n(), 120.0);
+  EXPECT_EQ(leading.safe_velocity(0).pressure_force_n(), 120.0);
+  EXPECT_EQ(leading.safe_velocity(0).force_form_v_max_mps(),
+            want.leading->velocities.regions[0].limit.force_form_v_max_m_per_s);
+  EXPECT_EQ(leading.safe_velocity(0).v_max_mps(),
+            leading.safe_velocity(0).pressure_form_v_max_mps());
+  // The tool point: chest by force (its contact is on the hand), then its own region by pressure.
+  const pb::PointResult& tool = response.results(0).points(0);
+  ASSERT_EQ(tool.safe_velocity_size(), 2);
+  EXPECT_EQ(tool.safe_velocity(0).region(), "chest");
+  EXPECT_EQ(tool.safe_velocity(0).binding(), pb::BINDING_LIMIT_FORCE);
+  EXPECT_FALSE(tool.safe_velocity(0).has_pressure_force_n());
+  EXPECT_THAT(tool.safe_velocity(0).note(), HasSubstr("force limit only"));
+  EXPECT_EQ(tool.safe_velocity(1).region(), "hand_fingers");
+  EXPECT_EQ(tool.safe_velocity(1).binding(), pb::BINDING_LIMIT_PRESSURE);
+  EXPECT_EQ(tool.safe_velocity(1).v_max_mps(), want.points[0].regions[1].limit.v_max_m_per_s);
+
+  // UpdatePayload: the leading point is the last point of every cell.
+  const BuildRun run = build(*stub_, "puma560", small_map(2000, 1));
+  ASSERT_TRUE(run.status.ok()) << run.status.error_message();
+  pb::UpdatePayloadRequest update;
+  update.mutable_map()->set_map_id(run.result.map().map_id());
+  rpc::to_proto(payload, update.mutable_payload());
+  rpc::to_proto(points, update.mutable_points());
+  update.add_cuboids(5);
+  update.add_directions(1);
+  update.add_regions("chest");
+  update.set_velocities(true);
+  pb::UpdatePayloadResponse updated;
+  ASSERT_TRUE(stub_->UpdatePayload(context().get(), update, &updated).ok());
+  MapParams params;
+  params.samples = 2000;
+  const engine::MapHandle map =
+      ref.service.build_map(ref.service.robot("puma560").record.id, params);
+  Payload with_points = payload;
+  with_points.points = points;
+  PayloadMapOptions options;
+  options.cuboids = {5};
+  options.directions = {1};
+  options.velocities = true;
+  options.iso.regions = {"chest"};
+  const PayloadMapResult cells = ref.service.payload_on_map(map.record.id, with_points, options);
+  ASSERT_EQ(updated.cells(0).points_size(), 3);
+  const pb::PointFigures& lead = updated.cells(0).points(2);
+  EXPECT_EQ(lead.name(), "leading");
+  expect_stats(lead.reflected_mass_kg(), cells.cells[0].points[2].reflected_mass_kg);
+  expect_stats(lead.omega_free_mps(), cells.cells[0].points[2].omega_free_mps);
+  ASSERT_EQ(lead.regions_size(), 1);
+  EXPECT_EQ(lead.regions(0).binding(), pb::BINDING_LIMIT_PRESSURE);
+  EXPECT_EQ(lead.regions(0).limit_force_n(), 120.0);
+  ASSERT_EQ(updated.cells(0).points(1).regions_size(), 2);
+  EXPECT_EQ(updated.cells(0).points(1).regions(1).region(), "hand_fingers");
+
+  // Bad shapes and contacts name the field.
+  query.mutable_payload()->mutable_shape()->mutable_box()->mutable_half_extents_m()->set_y(-0.1);
+  expect_status(stub_->QueryPoint(context().get(), query, &response),
+                grpc::StatusCode::INVALID_ARGUMENT, "payload.shape.box.half_extents_m[1] = -0.1");
+  rpc::to_proto(payload, query.mutable_payload());
+  query.mutable_points(0)->mutable_contact()->set_location("elbow");
+  expect_status(stub_->QueryPoint(context().get(), query, &response),
+                grpc::StatusCode::INVALID_ARGUMENT,
+                "points[0].contact.location = 'elbow' is not a body location");
+  query.mutable_points(0)->clear_contact();
+  query.mutable_payload()->clear_shape();
+  expect_status(stub_->QueryPoint(context().get(), query, &response),
+                grpc::StatusCode::INVALID_ARGUMENT,
+                "payload.leading_contact is given without payload.shape");
+}
+
 TEST_F(Rpc, QueryPointErrors) {
   pb::QueryPointRequest request;
   request.set_robot("puma560");
