@@ -1,11 +1,21 @@
-# server/: safetymapd, the gRPC server.
-#   safetymap_server   handlers, reactors, config, logging, metrics, lifecycle (on rpc/)
+# server/: safetymapd, the gRPC server and its HTTP endpoint (dashboard and JSON API).
+#   safetymap_server   handlers, reactors, config, logging, metrics, lifecycle (on rpc/), HTTP
 #   safetymapd         the binary
 
+# cpp-httplib as Debian builds it: a shared library with OpenSSL, zlib and Brotli support,
+# whose pkg-config file carries the CPPHTTPLIB_*_SUPPORT definitions its ABI was built with.
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
+
 add_library(safetymap_server status.cpp auth.cpp field_check.cpp handlers.cpp admission.cpp reply_size.cpp worker_pool.cpp logging.cpp config.cpp
-            grpc_service.cpp daemon.cpp metrics.cpp metrics_http.cpp)
+            grpc_service.cpp call_gate.cpp daemon.cpp metrics.cpp metrics_http.cpp http_api.cpp
+            http_server.cpp)
 target_link_libraries(safetymap_server PUBLIC safetymap_rpc safetymap_export spdlog::spdlog gRPC::grpc++
-                      gRPC::grpc++_reflection absl::synchronization Threads::Threads)
+                      gRPC::grpc++_reflection absl::synchronization Threads::Threads
+                      PRIVATE PkgConfig::HTTPLIB)
+# The dashboard's files and the chart library: found as the shipped robots are (an environment
+# variable, else a path of this build).
+set_source_files_properties(http_server.cpp PROPERTIES COMPILE_DEFINITIONS
+  "SAFETYMAP_DEFAULT_WEB_DIR=\"${PROJECT_SOURCE_DIR}/web\";SAFETYMAP_DEFAULT_NODE_MODULES_DIR=\"${PROJECT_BINARY_DIR}/node_modules\"")
 safetymap_warnings(safetymap_server)
 
 add_executable(safetymapd main.cpp)

@@ -150,6 +150,17 @@ const std::vector<Option>& options() {
        [](ServerConfig& c, const std::string& v) {
          c.metrics_allow_remote = parse_bool("metrics-allow-remote", v);
        }},
+      {"http-listen",
+       "serve the dashboard and the JSON API (POST /v1/METHOD) over HTTP at [HOST:]PORT "
+       "(default: off; loopback only unless --http-allow-remote; TLS with --tls-cert/--tls-key)",
+       false, SM_STRING(http_listen)},
+      {"http-allow-remote",
+       "let --http-listen bind a non-loopback address (use tokens and TLS there)", true,
+       [](ServerConfig& c, const std::string& v) {
+         c.http_allow_remote = parse_bool("http-allow-remote", v);
+       }},
+      {"http-root", "directory of the dashboard's files (default: the shipped web/)", false,
+       SM_STRING(http_root)},
       // Resource bounds (docs/reliability.md, "Memory and fairness").
       {"max-memory",
        "memory budget of the whole server: the map cache plus every call's request, scratch "
@@ -227,23 +238,23 @@ void apply_file(ServerConfig& config, const std::string& path) {
   }
 }
 
-// The metrics endpoint has no authentication: loopback unless remote access is asked for.
-void check_metrics_listen(const ServerConfig& config) {
-  if (config.metrics_listen.empty()) {
-    if (config.metrics_allow_remote) throw ConfigError("metrics-allow-remote needs metrics-listen");
+// An HTTP endpoint binds loopback unless remote access is asked for with `allow_flag`.
+void check_http_listen(const std::string& flag, const std::string& listen, bool allow_remote,
+                       const std::string& allow_flag, const std::string& why) {
+  if (listen.empty()) {
+    if (allow_remote) throw ConfigError(allow_flag + " needs " + flag);
     return;
   }
   HttpAddress address;
   try {
-    address = parse_http_address(config.metrics_listen);
+    address = parse_http_address(listen);
   } catch (const std::invalid_argument& e) {
-    throw ConfigError("metrics-listen: '" + config.metrics_listen + "': " + e.what());
+    throw ConfigError(flag + ": '" + listen + "': " + e.what());
   }
-  if (!config.metrics_allow_remote && !is_loopback_host(address.host)) {
-    throw ConfigError(
-        "metrics-listen: '" + config.metrics_listen +
-        "' is not a loopback address (127.0.0.0/8, ::1, localhost); the metrics "
-        "endpoint has no authentication, add --metrics-allow-remote to serve it there");
+  if (!allow_remote && !is_loopback_host(address.host)) {
+    throw ConfigError(flag + ": '" + listen +
+                      "' is not a loopback address (127.0.0.0/8, ::1, localhost); " + why +
+                      ", add --" + allow_flag + " to serve it there");
   }
 }
 
@@ -315,7 +326,11 @@ ServerConfig parse_config(int argc, char** argv, bool& help) {
   if (!config.tls_client_ca.empty() && config.tls_cert.empty()) {
     throw ConfigError("tls-client-ca needs tls-cert and tls-key");
   }
-  check_metrics_listen(config);
+  check_http_listen("metrics-listen", config.metrics_listen, config.metrics_allow_remote,
+                    "metrics-allow-remote", "the metrics endpoint has no authentication");
+  check_http_listen("http-listen", config.http_listen, config.http_allow_remote,
+                    "http-allow-remote",
+                    "the dashboard answers every caller when no tokens are configured");
   check_memory(config);
   return config;
 }

@@ -39,6 +39,9 @@ struct ServerConfig {
   bool testing_fault_injection = false;  // TESTING ONLY: honour kKillAfterWritesVariable
   std::string metrics_listen;            // Prometheus endpoint host:port; empty: none
   bool metrics_allow_remote = false;     // let metrics_listen name a non-loopback host
+  std::string http_listen;               // dashboard and JSON API host:port; empty: none
+  bool http_allow_remote = false;        // let http_listen name a non-loopback host
+  std::string http_root;                 // the dashboard's files; empty: the shipped web/
   // Resource bounds (docs/reliability.md, "Memory and fairness").
   std::int64_t max_memory = std::int64_t{4} << 30;  // map cache + every call's reservations
   std::int64_t max_caller_memory = 0;               // one caller's share of the calls'; 0: half

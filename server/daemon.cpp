@@ -19,6 +19,7 @@
 
 #include "rpc/methods.hpp"
 #include "server/grpc_service.hpp"
+#include "server/http_server.hpp"
 #include "server/logging.hpp"
 #include "server/metrics_http.hpp"
 #include "storage/sqlite_store.hpp"
@@ -348,6 +349,22 @@ bool start_metrics_http(const ServerConfig& config, ServerState& state, engine::
   return true;
 }
 
+// The dashboard and JSON API when --http-listen is set (else `out` stays null); false after
+// logging start_failed when it cannot listen.
+bool start_http(const ServerConfig& config, ServerState& state, std::unique_ptr<HttpServer>& out) {
+  if (config.http_listen.empty()) return true;
+  try {
+    out = std::make_unique<HttpServer>(config, state);
+    log_event(spdlog::level::info, "http_listening",
+              {LogField::text("address", out->address()),
+               LogField::text("tls", out->tls() ? "on" : "off")});
+  } catch (const std::exception& e) {
+    log_event(spdlog::level::critical, "start_failed", {LogField::text("error", e.what())});
+    return false;
+  }
+  return true;
+}
+
 // Cancels the replies that a client leaves unread for --stalled-reply-seconds, from its own
 // thread, until stop().
 class StalledReplyWatchdog {
@@ -422,8 +439,10 @@ int run_daemon(const ServerConfig& config) {
   // Open the store and the engine while health says NOT_SERVING.
   Backend backend;
   std::unique_ptr<MetricsHttpServer> metrics_http;  // started once the engine is open
+  std::unique_ptr<HttpServer> http;
   if (!open_backend(config, backend) ||
-      !start_metrics_http(config, state, *backend.engine, metrics_http)) {
+      !start_metrics_http(config, state, *backend.engine, metrics_http) ||
+      !start_http(config, state, http)) {
     health.Shutdown();
     server->Shutdown(std::chrono::system_clock::now());
     state.pool.stop();
@@ -443,6 +462,7 @@ int run_daemon(const ServerConfig& config) {
   const int signal = wait_for_signal(signals);
   const auto begin = std::chrono::steady_clock::now();
   drain_and_stop(config, state, *server, signal, begin);
+  if (http) http->stop();
   watchdog.stop();
   state.pool.stop();
   state.heavy_pool.stop();

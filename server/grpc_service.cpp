@@ -8,6 +8,7 @@
 #include "core/safety_map/safety_map.hpp"
 #include "rpc/convert.hpp"
 #include "rpc/methods.hpp"
+#include "server/call_gate.hpp"
 #include "server/logging.hpp"
 #include "server/status.hpp"
 
@@ -146,40 +147,15 @@ grpc::Status cancelled_status(const ServerState& state, grpc::CallbackServerCont
   return {grpc::StatusCode::CANCELLED, "cancelled by the client"};
 }
 
-// Counts a call that arrived before the shutdown began as in flight for its reactor's whole
-// life; later calls are not counted and are refused with UNAVAILABLE.
-class InFlight {
- public:
-  explicit InFlight(ServerState& state) : state_(state) {
-    ++state_.calls_in_flight;  // before reading shutting_down: the daemon reads in the other order
-    admitted_ = !state_.shutting_down;
-    if (!admitted_) --state_.calls_in_flight;
-  }
-  ~InFlight() {
-    if (admitted_) --state_.calls_in_flight;
-  }
-  bool admitted() const { return admitted_; }
-
- private:
-  ServerState& state_;
-  bool admitted_;
-};
-
 // The checks that need no worker, run before a call is queued so that calls refused for
 // shutdown or their token never take a queue slot: admission, then the caller's token and role.
 // Then the call's ticket is bound to its caller (the token, or the connection when tokens are
 // off) and holds the request's memory until the call is done.
-// The request's share of a call's reservation: its serialized size, about as much again for
-// the parsed objects. Held until gRPC is done with the call, whatever the outcome.
-std::size_t request_reservation(const google::protobuf::Message& request) {
-  return 2 * request.ByteSizeLong();
-}
-
 grpc::Status admit(ServerState& state, const std::string& method, const InFlight& in_flight,
                    grpc::CallbackServerContext* context, const google::protobuf::Message& request,
                    CallLog& log, Admission::Ticket& ticket) {
   if (!in_flight.admitted()) {
-    return {grpc::StatusCode::UNAVAILABLE, "safetymapd is shutting down; retry elsewhere or later"};
+    return shutting_down_status();
   }
   CallIdentity identity;
   const grpc::Status status = state.tokens.authorize(context->client_metadata(), method, &identity);
@@ -213,25 +189,6 @@ grpc::Status run_guarded(ServerState& state, grpc::CallbackServerContext* contex
     if (status.error_code() == grpc::StatusCode::CANCELLED) return cancelled_status(state, context);
     return status;
   }
-}
-
-// Why a pool did not take a call.
-grpc::Status refused_status(const WorkerPool& pool, WorkerPool::Submitted why) {
-  switch (why) {
-    case WorkerPool::Submitted::kFull:
-      return {grpc::StatusCode::RESOURCE_EXHAUSTED,
-              "server busy: " + std::to_string(pool.options().max_queue) +
-                  " calls are already waiting for a worker (--max-queue); retry later"};
-    case WorkerPool::Submitted::kCallerFull:
-      return {grpc::StatusCode::RESOURCE_EXHAUSTED,
-              "this caller has " + std::to_string(pool.options().max_queue_per_caller) +
-                  " calls waiting for a worker already (--max-queue-per-caller); retry when one "
-                  "has finished"};
-    case WorkerPool::Submitted::kStopping:
-    case WorkerPool::Submitted::kQueued:
-      break;
-  }
-  return {grpc::StatusCode::UNAVAILABLE, "safetymapd is shutting down; retry elsewhere or later"};
 }
 
 // Where a call's handler runs: inline on gRPC's thread (short calls), on the pool for calls

@@ -7,6 +7,7 @@
 
 #include "rpc/methods.hpp"
 #include "server/auth.hpp"
+#include "server/http_api.hpp"
 #include "server/metrics.hpp"
 
 namespace safetymap::server {
@@ -81,6 +82,55 @@ TEST(MethodTable, ARoleForAMethodTheServiceLacksFailsTheCheckByName) {
   EXPECT_EQ(error,
             "the role table (server/auth.cpp) names QueryPoint, which test.v1.SafetyMap does not "
             "have");
+}
+
+std::string json_api_check_error(const google::protobuf::ServiceDescriptor& service) {
+  try {
+    check_json_api_table(service);
+  } catch (const std::logic_error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(MethodTable, EveryMethodOfTheServiceIsServedByTheJsonApi) {
+  const google::protobuf::ServiceDescriptor& service = rpc::service_descriptor();
+  EXPECT_EQ(json_api_check_error(service), "");
+  EXPECT_EQ(json_api_methods().size(), static_cast<std::size_t>(service.method_count()));
+  google::protobuf::DescriptorPool pool;
+  EXPECT_EQ(json_api_check_error(test_service(pool, "Frobnicate", "")),
+            "test.v1.SafetyMap.Frobnicate is not served by the JSON API (server/http_api.cpp)");
+  google::protobuf::DescriptorPool other;
+  EXPECT_EQ(json_api_check_error(test_service(other, "", "GetMap")),
+            "the JSON API (server/http_api.cpp) serves GetMap, which test.v1.SafetyMap does not "
+            "have");
+}
+
+// Google's API design guide's table (cloud.google.com/apis/design/errors).
+TEST(MethodTable, GrpcCodesMapToHttpAsGooglesGuideHasIt) {
+  using C = grpc::StatusCode;
+  const std::vector<std::pair<C, int>> table = {
+      {C::OK, 200},
+      {C::INVALID_ARGUMENT, 400},
+      {C::FAILED_PRECONDITION, 400},
+      {C::OUT_OF_RANGE, 400},
+      {C::UNAUTHENTICATED, 401},
+      {C::PERMISSION_DENIED, 403},
+      {C::NOT_FOUND, 404},
+      {C::ABORTED, 409},
+      {C::ALREADY_EXISTS, 409},
+      {C::RESOURCE_EXHAUSTED, 429},
+      {C::CANCELLED, 499},
+      {C::DATA_LOSS, 500},
+      {C::UNKNOWN, 500},
+      {C::INTERNAL, 500},
+      {C::UNIMPLEMENTED, 501},
+      {C::UNAVAILABLE, 503},
+      {C::DEADLINE_EXCEEDED, 504},
+  };
+  for (const auto& [code, http] : table) EXPECT_EQ(http_status_of(code), http) << code;
+  EXPECT_EQ(json_error_body({C::NOT_FOUND, "robot 'a<b>' \"x\" not found"}),
+            R"({"code":404,"status":"NOT_FOUND","message":"robot 'a<b>' \"x\" not found"})");
 }
 
 TEST(MethodTable, EveryMethodOfTheServiceHasAMetricSeries) {

@@ -1,0 +1,542 @@
+#include "server/http_api.hpp"
+
+#include <chrono>
+#include <condition_variable>
+#include <functional>
+#include <future>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <stdexcept>
+
+#include <google/protobuf/util/json_util.h>
+
+#include "core/common/json.hpp"
+#include "core/safety_map/safety_map.hpp"
+#include "rpc/convert.hpp"
+#include "rpc/methods.hpp"
+#include "server/call_gate.hpp"
+#include "server/grpc_service.hpp"
+#include "server/logging.hpp"
+#include "server/status.hpp"
+
+// Last: it includes <resolv.h>, whose _res macro is a parameter name in Eigen's headers.
+#include <httplib.h>
+
+namespace safetymap::server {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using google::protobuf::Message;
+using google::protobuf::MethodDescriptor;
+
+// Where a call's handler runs, as for gRPC: on the HTTP thread (short calls), on the pool
+// (calls that block on the database) or on the heavy pool (builds and whole-map work).
+enum class RunOn { kInline, kPool, kHeavyPool };
+constexpr int kInlineBatch = 8;  // QueryPoint batches up to this size run inline, as over gRPC
+
+google::protobuf::util::JsonPrintOptions print_options() {
+  google::protobuf::util::JsonPrintOptions options;
+  // Every field, zeros included: -0.0 (which proto3 JSON would leave out as a default) stays
+  // -0.0, and pages need no defaults of their own.
+  options.always_print_primitive_fields = true;
+  options.preserve_proto_field_names = false;  // lowerCamelCase keys
+  return options;
+}
+
+std::string to_json(const Message& message) {
+  std::string out;
+  const auto status = google::protobuf::util::MessageToJsonString(message, &out, print_options());
+  if (!status.ok()) {
+    throw std::runtime_error("cannot write " + message.GetDescriptor()->full_name() +
+                             " as JSON: " + std::string(status.message()));
+  }
+  return out;
+}
+
+void reply_error(httplib::Response& res, const grpc::Status& status) {
+  res.status = http_status_of(status.error_code());
+  res.set_content(json_error_body(status), "application/json");
+}
+
+// One HTTP call of the JSON API: its gate (shutdown, token and role, memory), its log line and
+// its metrics, as server/grpc_service.cpp's reactors have them.
+class HttpCall {
+ public:
+  HttpCall(ServerState& state, const MethodDescriptor& method, const httplib::Request& req)
+      : state_(state),
+        method_(method),
+        in_flight_(state),
+        metrics_(state.metrics.method(method)),
+        peer_("http:" + req.remote_addr + ":" + std::to_string(req.remote_port)),
+        start_(Clock::now()) {
+    request_id_ = req.get_header_value("X-Request-Id").substr(0, 128);
+  }
+
+  /// Shutdown gate and token, then `request` from the body, then the request's reservation.
+  grpc::Status admit(const httplib::Request& req, Message& request) {
+    if (!in_flight_.admitted()) return shutting_down_status();
+    std::vector<std::string> values;
+    for (std::size_t i = 0; i < req.get_header_value_count("Authorization"); ++i)
+      values.push_back(req.get_header_value("Authorization", i));
+    std::multimap<grpc::string_ref, grpc::string_ref> metadata;
+    for (const std::string& value : values) metadata.emplace("authorization", value);
+    CallIdentity identity;
+    const grpc::Status status = state_.tokens.authorize(metadata, method_.name(), &identity);
+    if (!identity.role.empty()) identity_ = identity;
+    if (!status.ok()) return status;
+    if (const grpc::Status parsed = parse(req, request); !parsed.ok()) return parsed;
+    state_.admission.open(ticket, state_.tokens.enabled() ? identity.token_id : peer_);
+    request_bytes_ = request_reservation(request);
+    try {
+      ticket.reserve(request_bytes_, [this] { return method_.name() + "'s request"; });
+    } catch (...) {
+      return status_from_current_exception();
+    }
+    return grpc::Status::OK;
+  }
+
+  /// Runs `work` where asked (waiting for it); every exception becomes a status.
+  template <typename Work>
+  grpc::Status run(RunOn where, Work work) {
+    const auto guarded = [this, &work] {
+      try {
+        Handlers* handlers = state_.handlers.load();
+        if (!handlers) throw Unavailable("safetymapd is starting (opening the database); retry");
+        if (cancel) throw Cancelled();
+        work(*handlers);
+        return grpc::Status::OK;
+      } catch (...) {
+        const grpc::Status status = status_from_current_exception();
+        if (status.error_code() == grpc::StatusCode::CANCELLED) return cancelled_status();
+        return status;
+      }
+    };
+    if (where == RunOn::kInline) return guarded();
+    WorkerPool& pool = where == RunOn::kHeavyPool ? state_.heavy_pool : state_.pool;
+    std::promise<grpc::Status> done;
+    std::future<grpc::Status> result = done.get_future();
+    const WorkerPool::Submitted submitted =
+        pool.submit(ticket.caller(), [&done, &guarded] { done.set_value(guarded()); });
+    if (submitted != WorkerPool::Submitted::kQueued) return refused_status(pool, submitted);
+    return result.get();  // a stopping pool still runs every queued job
+  }
+
+  grpc::Status cancelled_status() const {
+    if (state_.shutting_down) {
+      return {grpc::StatusCode::UNAVAILABLE,
+              "safetymapd is shutting down; the call was cancelled (a map build stores nothing); "
+              "retry"};
+    }
+    return {grpc::StatusCode::CANCELLED, "cancelled by the client"};
+  }
+
+  /// The call's end: its memory back but the request's share on failure, log line, metrics.
+  grpc::Status finish(const grpc::Status& unbounded) {
+    const grpc::Status status = bounded(unbounded);
+    if (!status.ok()) ticket.shrink_to(request_bytes_);
+    const Clock::duration latency = Clock::now() - start_;
+    metrics_.record(status.error_code(), latency);
+    const grpc::StatusCode code = status.error_code();
+    const bool fault = code == grpc::StatusCode::INTERNAL || code == grpc::StatusCode::DATA_LOSS ||
+                       code == grpc::StatusCode::UNKNOWN;
+    log_event(
+        fault ? spdlog::level::err : spdlog::level::info, "call",
+        {LogField::text("method", method_.name()), LogField::text("peer", peer_),
+         LogField::text("status", rpc::status_code_name(code)),
+         LogField::number("latency_ms", std::chrono::duration<double, std::milli>(latency).count()),
+         LogField::text("request_id", request_id_), LogField::text("role", identity_.role),
+         LogField::text("token", identity_.token_id),
+         LogField::text("message", status.error_message())},
+        status.ok() ? LogWrite::kBatched : LogWrite::kNow);
+    return status;
+  }
+
+  ServerState& state() { return state_; }
+
+  Admission::Ticket ticket;
+  std::atomic<bool> cancel{false};
+
+ private:
+  grpc::Status parse(const httplib::Request& req, Message& request) const {
+    const std::string type = req.get_header_value("Content-Type");
+    if (!req.body.empty() && type.rfind("application/json", 0) != 0) {
+      return {grpc::StatusCode::INVALID_ARGUMENT,
+              "Content-Type: '" + type + "' must be application/json"};
+    }
+    google::protobuf::util::JsonParseOptions options;
+    options.ignore_unknown_fields = false;
+    const auto status = google::protobuf::util::JsonStringToMessage(
+        req.body.empty() ? std::string("{}") : req.body, &request, options);
+    if (!status.ok()) {
+      return {grpc::StatusCode::INVALID_ARGUMENT,
+              "request body: not a " + request.GetDescriptor()->full_name() +
+                  " in proto3 JSON: " + std::string(status.message())};
+    }
+    return grpc::Status::OK;
+  }
+
+  ServerState& state_;
+  const MethodDescriptor& method_;
+  InFlight in_flight_;
+  MethodMetrics& metrics_;
+  std::string peer_;
+  std::string request_id_;
+  CallIdentity identity_{"-", "-"};
+  std::size_t request_bytes_ = 0;
+  Clock::time_point start_;
+};
+
+using Serve = std::function<void(ServerState&, const httplib::Request&, httplib::Response&)>;
+
+// A unary method: `where` picks the pool for a request, `work` calls its handler.
+template <typename Request, typename Response>
+Serve unary(std::function<RunOn(const Request&)> where,
+            std::function<void(Handlers&, const Request&, Response&, HttpCall&)> work) {
+  return [where, work](ServerState& state, const httplib::Request& req, httplib::Response& res) {
+    HttpCall call(state, rpc::method_of<Request>(), req);
+    Request request;
+    Response response;
+    grpc::Status status = call.admit(req, request);
+    if (status.ok()) {
+      status = call.run(where(request), [&](Handlers& h) { work(h, request, response, call); });
+    }
+    std::string body;
+    if (status.ok()) {
+      try {
+        body = to_json(response);
+      } catch (...) {
+        status = status_from_current_exception();
+      }
+    }
+    status = call.finish(status);
+    if (!status.ok()) {
+      reply_error(res, status);
+      return;
+    }
+    res.status = 200;
+    res.set_content(std::move(body), "application/json");
+  };
+}
+
+template <typename Request>
+std::function<RunOn(const Request&)> on(RunOn where) {
+  return [where](const Request&) { return where; };
+}
+
+// The events of one BuildMap call, from the build's thread to the HTTP stream: only the latest
+// progress is kept while the client reads, then the result, then the final status.
+struct BuildEvents {
+  std::mutex mutex;
+  std::condition_variable changed;
+  std::optional<pb::BuildProgress> progress;
+  std::optional<pb::BuildResult> result;
+  std::optional<grpc::Status> final_status;
+  bool closed = false;  // the stream ended before the build did (the client left)
+  bool logged = false;
+
+  // The call's end, once: from the stream, or from the build when the stream is gone.
+  grpc::Status finish_once(HttpCall& call, const grpc::Status& status) {
+    if (logged) return bounded(status);
+    logged = true;
+    return call.finish(status);
+  }
+};
+
+std::string sse_event(const char* name, const std::string& data) {
+  return std::string("event: ") + name + "\ndata: " + data + "\n\n";
+}
+
+// BuildMap as Server-Sent Events: "progress" events (BuildMapResponse with progress), one
+// "result" event (BuildMapResponse with result), or an "error" event with the error body. A
+// build refused before it starts (token, request, limits) answers a plain JSON error instead.
+void serve_build_map(ServerState& state, const httplib::Request& req, httplib::Response& res) {
+  auto call = std::make_shared<HttpCall>(state, rpc::method_of<pb::BuildMapRequest>(), req);
+  auto request = std::make_shared<pb::BuildMapRequest>();
+  auto events = std::make_shared<BuildEvents>();
+  if (grpc::Status status = call->admit(req, *request); !status.ok()) {
+    reply_error(res, call->finish(status));
+    return;
+  }
+  const auto build = [call, request, events] {
+    ServerState& s = call->state();
+    const auto start = Clock::now();
+    s.add_build(&call->cancel);
+    const std::int64_t tracked = s.metrics.builds().start(request->robot());
+    BuildPhase last_phase = BuildPhase::kSampling;
+    double last_fraction = -1.0;
+    pb::BuildResult result;
+    const grpc::Status status = call->run(RunOn::kInline, [&](Handlers& handlers) {
+      handlers.build_map(
+          *request,
+          [&](BuildPhase phase, double fraction) {
+            if (phase != last_phase) last_fraction = -1.0;  // each phase runs from 0 to 1
+            if (fraction < 1.0 && fraction - last_fraction < 0.01) return;  // 1 % steps
+            last_phase = phase;
+            last_fraction = fraction;
+            s.metrics.builds().progress(tracked, fraction);
+            pb::BuildProgress progress;
+            progress.set_fraction(fraction);
+            progress.set_elapsed_s(std::chrono::duration<double>(Clock::now() - start).count());
+            progress.set_phase(rpc::to_proto(phase));
+            std::lock_guard lock(events->mutex);
+            events->progress = progress;
+            events->changed.notify_all();
+          },
+          call->cancel, result, call->ticket);
+    });
+    s.metrics.builds().finish(tracked);
+    s.remove_build(&call->cancel);
+    std::lock_guard lock(events->mutex);
+    if (status.ok()) events->result = std::move(result);
+    events->final_status = status;
+    if (events->closed) events->finish_once(*call, call->cancelled_status());
+    events->changed.notify_all();
+  };
+  const WorkerPool::Submitted submitted = state.heavy_pool.submit(call->ticket.caller(), build);
+  if (submitted != WorkerPool::Submitted::kQueued) {
+    reply_error(res, call->finish(refused_status(state.heavy_pool, submitted)));
+    return;
+  }
+  {
+    // The first event decides: an error before any progress is a plain JSON error.
+    std::unique_lock lock(events->mutex);
+    events->changed.wait(lock, [&] { return events->progress || events->final_status; });
+    if (!events->progress && events->final_status && !events->final_status->ok()) {
+      const grpc::Status status = *events->final_status;
+      events->logged = true;
+      lock.unlock();
+      reply_error(res, call->finish(status));
+      return;
+    }
+  }
+  res.set_header("Cache-Control", "no-store");
+  res.set_chunked_content_provider(
+      "text/event-stream",
+      [call, events](std::size_t, httplib::DataSink& sink) {
+        std::string out;
+        bool done = false;
+        {
+          std::unique_lock lock(events->mutex);
+          const bool ready = events->changed.wait_for(lock, std::chrono::seconds(10), [&] {
+            return events->progress || events->result || events->final_status;
+          });
+          if (!ready) {
+            out = ": the build goes on\n\n";  // a comment keeps the stream alive
+          } else if (events->progress) {
+            pb::BuildMapResponse message;
+            *message.mutable_progress() = *events->progress;
+            events->progress.reset();
+            out = sse_event("progress", to_json(message));
+          } else if (events->result) {
+            pb::BuildMapResponse message;
+            *message.mutable_result() = std::move(*events->result);
+            events->result.reset();
+            out = sse_event("result", to_json(message));
+          } else {
+            const grpc::Status status = events->finish_once(*call, *events->final_status);
+            if (!status.ok()) out = sse_event("error", json_error_body(status));
+            done = true;
+          }
+        }
+        if (!out.empty() && !sink.write(out.data(), out.size())) {
+          call->cancel = true;  // the client is gone
+          return false;
+        }
+        if (done) sink.done();
+        return true;
+      },
+      [call, events](bool success) {
+        if (success) return;
+        call->cancel = true;  // the build's job sees it and stops
+        std::lock_guard lock(events->mutex);
+        events->closed = true;
+        if (events->final_status) events->finish_once(*call, call->cancelled_status());
+      });
+}
+
+// ExportSamples as newline-delimited JSON (application/x-ndjson): one ExportSamplesResponse per
+// line, the header first, then the blocks. The map is opened first, so a refused export
+// answers a plain JSON error.
+void serve_export_samples(ServerState& state, const httplib::Request& req, httplib::Response& res) {
+  struct Export {
+    std::shared_ptr<HttpCall> call;
+    pb::ExportSamplesRequest request;
+    Handlers::SampleExport samples;
+    pb::ExportSamplesResponse header;
+    std::int64_t next = -1;  // -1: the header is next
+  };
+  auto out = std::make_shared<Export>();
+  out->call = std::make_shared<HttpCall>(state, rpc::method_of<pb::ExportSamplesRequest>(), req);
+  HttpCall& call = *out->call;
+  grpc::Status status = call.admit(req, out->request);
+  if (status.ok()) {
+    status = call.run(RunOn::kPool, [&](Handlers& h) {
+      out->samples = h.open_sample_export(out->request, *out->header.mutable_header(), call.ticket);
+    });
+  }
+  if (!status.ok()) {
+    reply_error(res, call.finish(status));
+    return;
+  }
+  res.set_header("Cache-Control", "no-store");
+  res.set_chunked_content_provider(
+      "application/x-ndjson",
+      [out](std::size_t, httplib::DataSink& sink) {
+        std::string line;
+        const SafetyMap& map = *out->samples.handle.map;
+        if (out->next < 0) {
+          line = to_json(out->header);
+          out->next = 0;
+        } else if (out->next >= map.size()) {
+          out->call->finish(grpc::Status::OK);
+          sink.done();
+          return true;
+        } else {
+          const int count = static_cast<int>(
+              std::min<std::int64_t>(out->samples.samples_per_block, map.size() - out->next));
+          pb::ExportSamplesResponse block;
+          rpc::to_proto(map, out->next, count, block.mutable_block());
+          out->next += count;
+          line = to_json(block);
+        }
+        line += '\n';
+        return sink.write(line.data(), line.size());
+      },
+      [out](bool success) {
+        if (!success) out->call->finish(out->call->cancelled_status());
+      });
+}
+
+// Every method of the service and how the JSON API serves it.
+const std::map<std::string, Serve>& method_table() {
+  static const std::map<std::string, Serve> table = {
+      {"RegisterRobot", unary<pb::RegisterRobotRequest, pb::RegisterRobotResponse>(
+                            on<pb::RegisterRobotRequest>(RunOn::kPool),
+                            [](Handlers& h, const auto& q, auto& r, HttpCall& c) {
+                              h.register_robot(q, r, c.ticket);
+                            })},
+      {"ListRobots",
+       unary<pb::ListRobotsRequest, pb::ListRobotsResponse>(
+           on<pb::ListRobotsRequest>(RunOn::kInline),
+           [](Handlers& h, const auto& q, auto& r, HttpCall&) { h.list_robots(q, r); })},
+      {"GetRobot", unary<pb::GetRobotRequest, pb::GetRobotResponse>(
+                       on<pb::GetRobotRequest>(RunOn::kInline),
+                       [](Handlers& h, const auto& q, auto& r, HttpCall&) { h.get_robot(q, r); })},
+      {"DeleteRobot",
+       unary<pb::DeleteRobotRequest, pb::DeleteRobotResponse>(
+           on<pb::DeleteRobotRequest>(RunOn::kPool),
+           [](Handlers& h, const auto& q, auto& r, HttpCall&) { h.delete_robot(q, r); })},
+      {"BuildMap", serve_build_map},
+      {"GetMap", unary<pb::GetMapRequest, pb::GetMapResponse>(
+                     on<pb::GetMapRequest>(RunOn::kHeavyPool),
+                     [](Handlers& h, const auto& q, auto& r, HttpCall& c) {
+                       h.get_map(q, r, c.cancel, c.ticket);
+                     })},
+      {"ListMaps", unary<pb::ListMapsRequest, pb::ListMapsResponse>(
+                       on<pb::ListMapsRequest>(RunOn::kInline),
+                       [](Handlers& h, const auto& q, auto& r, HttpCall&) { h.list_maps(q, r); })},
+      {"ExportSamples", serve_export_samples},
+      {"UpdatePayload", unary<pb::UpdatePayloadRequest, pb::UpdatePayloadResponse>(
+                            on<pb::UpdatePayloadRequest>(RunOn::kHeavyPool),
+                            [](Handlers& h, const auto& q, auto& r, HttpCall& c) {
+                              h.update_payload(q, r, c.cancel, c.ticket);
+                            })},
+      {"QueryPoint", unary<pb::QueryPointRequest, pb::QueryPointResponse>(
+                         [](const pb::QueryPointRequest& q) {
+                           return q.configurations_size() > kInlineBatch ? RunOn::kPool
+                                                                         : RunOn::kInline;
+                         },
+                         [](Handlers& h, const auto& q, auto& r, HttpCall& c) {
+                           h.query_point(q, r, c.cancel, c.ticket);
+                         })},
+  };
+  return table;
+}
+
+}  // namespace
+
+int http_status_of(grpc::StatusCode code) {
+  using C = grpc::StatusCode;
+  switch (code) {
+    case C::OK:
+      return 200;
+    case C::CANCELLED:
+      return 499;
+    case C::INVALID_ARGUMENT:
+    case C::FAILED_PRECONDITION:
+    case C::OUT_OF_RANGE:
+      return 400;
+    case C::DEADLINE_EXCEEDED:
+      return 504;
+    case C::NOT_FOUND:
+      return 404;
+    case C::ALREADY_EXISTS:
+    case C::ABORTED:
+      return 409;
+    case C::PERMISSION_DENIED:
+      return 403;
+    case C::UNAUTHENTICATED:
+      return 401;
+    case C::RESOURCE_EXHAUSTED:
+      return 429;
+    case C::UNIMPLEMENTED:
+      return 501;
+    case C::UNAVAILABLE:
+      return 503;
+    case C::UNKNOWN:
+    case C::INTERNAL:
+    case C::DATA_LOSS:
+    default:
+      return 500;
+  }
+}
+
+std::string json_error_body(const grpc::Status& status) {
+  Json body;
+  body["code"] = http_status_of(status.error_code());
+  body["status"] = rpc::status_code_name(status.error_code());
+  body["message"] = status.error_message();
+  return body.dump(-1, ' ', false, nlohmann::ordered_json::error_handler_t::replace);
+}
+
+std::vector<std::string> json_api_methods() {
+  std::vector<std::string> names;
+  for (const auto& [name, serve] : method_table()) names.push_back(name);
+  return names;
+}
+
+void check_json_api_table(const google::protobuf::ServiceDescriptor& service) {
+  std::string problems;
+  const auto add = [&problems](const std::string& problem) {
+    problems += (problems.empty() ? "" : "; ") + problem;
+  };
+  for (int i = 0; i < service.method_count(); ++i) {
+    if (!method_table().count(service.method(i)->name())) {
+      add(service.method(i)->full_name() + " is not served by the JSON API (server/http_api.cpp)");
+    }
+  }
+  for (const auto& [name, serve] : method_table()) {
+    if (service.FindMethodByName(name) == nullptr) {
+      add("the JSON API (server/http_api.cpp) serves " + name + ", which " + service.full_name() +
+          " does not have");
+    }
+  }
+  if (!problems.empty()) throw std::logic_error(problems);
+}
+
+void add_json_api(httplib::Server& server, ServerState& state) {
+  check_json_api_table(rpc::service_descriptor());
+  const google::protobuf::ServiceDescriptor& service = rpc::service_descriptor();
+  for (int i = 0; i < service.method_count(); ++i) {
+    const std::string name = service.method(i)->name();
+    const Serve& serve = method_table().at(name);
+    server.Post("/v1/" + name,
+                [&state, &serve](const httplib::Request& req, httplib::Response& res) {
+                  serve(state, req, res);
+                });
+  }
+}
+
+}  // namespace safetymap::server

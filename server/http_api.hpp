@@ -1,0 +1,41 @@
+#pragma once
+// The JSON API: every method of safetymap.v1.SafetyMap at POST /v1/<Method>, its request and
+// reply in proto3's JSON mapping (docs/api.md, "JSON API"). Each call goes through the same
+// steps as a gRPC call: the shutdown gate, the caller's bearer token and role, the memory
+// reservation of server/admission.hpp, the same worker pools and the same handlers (and so the
+// same field checks and limits). A failed call answers the HTTP status that Google's API design
+// guide gives its gRPC code, with {"code": HTTP, "status": "GRPC_NAME", "message": "..."}.
+// BuildMap streams Server-Sent Events; ExportSamples streams newline-delimited JSON.
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <google/protobuf/descriptor.h>
+#include <grpcpp/support/status.h>
+
+namespace httplib {
+class Server;
+}
+
+namespace safetymap::server {
+
+class ServerState;
+
+/// The HTTP status for a gRPC code (Google's API design guide, "Handling errors").
+int http_status_of(grpc::StatusCode code);
+
+/// The JSON error body of a failed call: {"code": http, "status": "NAME", "message": "..."}.
+std::string json_error_body(const grpc::Status& status);
+
+/// The methods the JSON API serves, by name.
+std::vector<std::string> json_api_methods();
+
+/// Throws std::logic_error naming every method of `service` the JSON API does not serve and
+/// every method it serves that `service` lacks. safetymapd checks its service at startup.
+void check_json_api_table(const google::protobuf::ServiceDescriptor& service);
+
+/// Adds POST /v1/<Method> for every method to `server`; requests over `max_request_bytes` are
+/// refused by the server (413) before they are parsed.
+void add_json_api(httplib::Server& server, ServerState& state);
+
+}  // namespace safetymap::server
