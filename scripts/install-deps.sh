@@ -29,6 +29,11 @@ PACKAGES=(
   clang-format
   # `script`, the pseudo-terminal of the progress-bar tests (essential in Debian; named here)
   bsdutils
+  # the HTTP endpoint (dashboard and JSON API): cpp-httplib with its OpenSSL, zlib and Brotli
+  libcpp-httplib-dev libssl-dev zlib1g-dev libbrotli-dev
+  # the dashboard's chart library and browser tests: Node.js (npm below), and Debian's Chromium
+  # for playwright-core
+  nodejs chromium
 )
 
 SUDO=""
@@ -41,12 +46,25 @@ for p in "${PACKAGES[@]}"; do
   fi
 done
 
+# npm: Debian's package, unless the installed Node.js brings its own (as NodeSource's does).
+if ! command -v npm > /dev/null; then missing+=(npm); fi
+
 if [ "${#missing[@]}" -eq 0 ]; then
   echo "install-deps: all ${#PACKAGES[@]} packages already installed"
-  exit 0
+else
+  echo "install-deps: installing ${missing[*]}"
+  export DEBIAN_FRONTEND=noninteractive
+  $SUDO apt-get update -q
+  $SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"
 fi
 
-echo "install-deps: installing ${missing[*]}"
-export DEBIAN_FRONTEND=noninteractive
-$SUDO apt-get update -q
-$SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"
+# npm packages, exactly as package-lock.json pins them, into the build tree's node_modules/:
+# plotly.js-dist-min (served by safetymapd at /vendor/plotly.min.js) and playwright-core (the
+# browser tests drive /usr/bin/chromium; no browser is downloaded). SAFETYMAP_BUILD_DIR: the
+# build directory (default build/).
+ROOT=$(cd "$(dirname "$0")/.." && pwd)
+BUILD_DIR=${SAFETYMAP_BUILD_DIR:-$ROOT/build}
+mkdir -p "$BUILD_DIR"
+cp "$ROOT/package.json" "$ROOT/package-lock.json" "$BUILD_DIR/"
+(cd "$BUILD_DIR" && PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD=1 npm ci --ignore-scripts --no-audit --no-fund)
+echo "install-deps: npm packages in $BUILD_DIR/node_modules"

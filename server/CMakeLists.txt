@@ -5,13 +5,14 @@
 # cpp-httplib as Debian builds it: a shared library with OpenSSL, zlib and Brotli support,
 # whose pkg-config file carries the CPPHTTPLIB_*_SUPPORT definitions its ABI was built with.
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
+find_package(ZLIB REQUIRED)  # gzip of large answers (server/http_body.hpp)
 
 add_library(safetymap_server status.cpp auth.cpp field_check.cpp handlers.cpp admission.cpp reply_size.cpp worker_pool.cpp logging.cpp config.cpp
             grpc_service.cpp call_gate.cpp daemon.cpp metrics.cpp metrics_http.cpp http_api.cpp
-            http_server.cpp)
+            http_body.cpp http_server.cpp)
 target_link_libraries(safetymap_server PUBLIC safetymap_rpc safetymap_export spdlog::spdlog gRPC::grpc++
                       gRPC::grpc++_reflection absl::synchronization Threads::Threads
-                      PRIVATE PkgConfig::HTTPLIB)
+                      PRIVATE PkgConfig::HTTPLIB ZLIB::ZLIB)
 # The dashboard's files and the chart library: found as the shipped robots are (an environment
 # variable, else a path of this build).
 set_source_files_properties(http_server.cpp PROPERTIES COMPILE_DEFINITIONS

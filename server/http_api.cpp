@@ -18,6 +18,7 @@
 #include "rpc/methods.hpp"
 #include "server/call_gate.hpp"
 #include "server/grpc_service.hpp"
+#include "server/http_body.hpp"
 #include "server/logging.hpp"
 #include "server/status.hpp"
 
@@ -57,7 +58,7 @@ std::string to_json(const Message& message) {
 
 void reply_error(httplib::Response& res, const grpc::Status& status) {
   res.status = http_status_of(status.error_code());
-  res.set_content(json_error_body(status), "application/json");
+  res.set_content(json_error_body(status), kJsonType);
 }
 
 // One HTTP call of the JSON API: its gate (shutdown, token and role, memory), its log line and
@@ -216,7 +217,7 @@ Serve unary(std::function<RunOn(const Request&)> where,
       return;
     }
     res.status = 200;
-    res.set_content(std::move(body), "application/json");
+    set_body(req, res, std::move(body), kJsonType);
   };
 }
 

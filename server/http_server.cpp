@@ -11,6 +11,7 @@
 
 #include "server/config.hpp"
 #include "server/http_api.hpp"
+#include "server/http_body.hpp"
 #include "server/metrics_http.hpp"
 
 namespace safetymap::server {
@@ -32,9 +33,9 @@ constexpr const char* kPlotlyFile = "plotly.min.js";
 const char* content_type(const fs::path& file) {
   const std::string ext = file.extension().string();
   if (ext == ".html") return "text/html; charset=utf-8";
-  if (ext == ".js" || ext == ".mjs") return "text/javascript; charset=utf-8";
+  if (ext == ".js" || ext == ".mjs") return kJavaScriptType;
   if (ext == ".css") return "text/css; charset=utf-8";
-  if (ext == ".json") return "application/json";
+  if (ext == ".json") return kJsonType;
   if (ext == ".svg") return "image/svg+xml";
   if (ext == ".png") return "image/png";
   if (ext == ".ico") return "image/x-icon";
@@ -50,7 +51,8 @@ void not_found(httplib::Response& res) {
 // `relative` (a URL path, already percent-decoded, without its leading '/') under `root` (a
 // canonical directory): only a regular file whose real path, after every symbolic link, is
 // inside the root. Anything else, directories included, is 404.
-void serve_file(const fs::path& root, const std::string& relative, httplib::Response& res) {
+void serve_file(const fs::path& root, const std::string& relative, const httplib::Request& req,
+                httplib::Response& res) {
   if (relative.empty() || relative.find('\0') != std::string::npos ||
       relative.find('\\') != std::string::npos) {
     not_found(res);
@@ -80,7 +82,7 @@ void serve_file(const fs::path& root, const std::string& relative, httplib::Resp
     return;
   }
   res.status = 200;
-  res.set_content(text.str(), content_type(real));
+  set_body(req, res, text.str(), content_type(real));
 }
 
 fs::path canonical_dir(const std::string& dir, const std::string& flag) {
@@ -160,7 +162,7 @@ HttpServer::HttpServer(const ServerConfig& config, ServerState& state)
                 "malformed HTTP request (" + std::to_string(res.status) + ")"};
     }
     const int code = res.status;
-    res.set_content(json_error_body(status), "application/json");
+    res.set_content(json_error_body(status), kJsonType);
     res.status = code == 404 ? http_status_of(status.error_code()) : code;
   });
   server.set_exception_handler(
@@ -174,11 +176,11 @@ HttpServer::HttpServer(const ServerConfig& config, ServerState& state)
         }
         res.status = 500;
         res.set_content(json_error_body({grpc::StatusCode::INTERNAL, "internal error: " + what}),
-                        "application/json");
+                        kJsonType);
       });
 
   add_json_api(server, state);
-  server.Get(kPlotlyUrl, [plotly_dir](const httplib::Request&, httplib::Response& res) {
+  server.Get(kPlotlyUrl, [plotly_dir](const httplib::Request& req, httplib::Response& res) {
     std::error_code error;
     const fs::path real = fs::canonical(plotly_dir, error);
     if (error) {
@@ -187,11 +189,11 @@ HttpServer::HttpServer(const ServerConfig& config, ServerState& state)
                       "text/plain; charset=utf-8");
       return;
     }
-    serve_file(real, kPlotlyFile, res);
+    serve_file(real, kPlotlyFile, req, res);
   });
   server.Get(R"(/.*)", [root](const httplib::Request& req, httplib::Response& res) {
     const std::string relative = req.path == "/" ? "index.html" : req.path.substr(1);
-    serve_file(root, relative, res);
+    serve_file(root, relative, req, res);
   });
 
   HttpAddress address;

@@ -67,6 +67,15 @@ if(TARGET safetymapd)
   endif()
 endif()
 
+# The dashboard in headless Debian Chromium through playwright-core, against a real safetymapd
+# (tests/web). Default build only: it needs the npm packages that scripts/install-deps.sh
+# installs into this build tree (npm ci).
+if(TARGET safetymapd AND NOT SAFETYMAP_SANITIZE)
+  add_test(NAME dashboard_browser_test
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/web/run-dashboard-test.sh ${PROJECT_BINARY_DIR})
+  set_tests_properties(dashboard_browser_test PROPERTIES TIMEOUT 600)
+endif()
+
 # The layering rules of docs/architecture.md (section 2) on this source tree, and the check's
 # own test: upward includes and links injected into a copy are each reported.
 add_test(NAME layers_check COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/check-layers.sh

@@ -267,7 +267,7 @@ TEST_F(JsonApi, ErrorsMapToHttpWithTheGrpcMessage) {
   ASSERT_EQ(not_found.error_code(), grpc::StatusCode::NOT_FOUND);
   Reply reply = post(http, "GetRobot", to_json(get));
   EXPECT_EQ(reply.status, 404);
-  EXPECT_EQ(reply.content_type, "application/json");
+  EXPECT_EQ(reply.content_type, "application/json; charset=utf-8");
   EXPECT_EQ(error_of(reply)["code"], 404);
   EXPECT_EQ(error_of(reply)["status"], "NOT_FOUND");
   EXPECT_EQ(error_of(reply)["message"], not_found.error_message());
@@ -339,7 +339,7 @@ TEST_F(JsonApi, ABuildRefusedBeforeItStartsIsAJsonError) {
   request.set_robot("nobody");
   const Reply reply = post(http, "BuildMap", to_json(request));
   EXPECT_EQ(reply.status, 404);
-  EXPECT_EQ(reply.content_type, "application/json");
+  EXPECT_EQ(reply.content_type, "application/json; charset=utf-8");
   EXPECT_EQ(error_of(reply)["status"], "NOT_FOUND");
 }
 
@@ -423,7 +423,7 @@ TEST_F(StaticFiles, FilesWithTheirContentTypes) {
   EXPECT_THAT(reply, HasSubstr("\r\nContent-Type: text/html; charset=utf-8\r\n"));
   EXPECT_THAT(reply, HasSubstr("<title>index</title>"));
   reply = get_raw("/app.js");
-  EXPECT_THAT(reply, HasSubstr("\r\nContent-Type: text/javascript; charset=utf-8\r\n"));
+  EXPECT_THAT(reply, HasSubstr("\r\nContent-Type: application/javascript; charset=utf-8\r\n"));
   reply = get_raw("/style.css");
   EXPECT_THAT(reply, HasSubstr("\r\nContent-Type: text/css; charset=utf-8\r\n"));
   reply = get_raw("/sub/page.html");

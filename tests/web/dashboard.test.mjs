@@ -1,0 +1,347 @@
+// The dashboard in a real browser: headless Debian Chromium driven by playwright-core, against
+// the real safetymapd that run-dashboard-test.sh started (with an admin and a reader token).
+// Numbers on the page are compared exactly with the JSON API's and the CLI's answers; every
+// page's screenshot goes to $ARTIFACTS.
+import assert from 'node:assert/strict';
+import { execFileSync } from 'node:child_process';
+import path from 'node:path';
+import { after, before, test } from 'node:test';
+
+const { DASHBOARD_URL, GRPC_ADDRESS, ADMIN_TOKEN, READER_TOKEN, NODE_MODULES, CLI, ARTIFACTS } =
+  process.env;
+const { chromium } = await import(path.join(NODE_MODULES, 'playwright-core', 'index.mjs'));
+
+const WAIT_MS = 60_000;  // liveness bound of each wait, not a performance threshold
+let browser;
+
+before(async () => {
+  browser = await chromium.launch({ executablePath: '/usr/bin/chromium', headless: true });
+});
+after(async () => {
+  await browser?.close();
+});
+
+// The JSON API from the test itself (the reference numbers).
+async function api(method, request, token = ADMIN_TOKEN) {
+  const response = await fetch(`${DASHBOARD_URL}/v1/${method}`, {
+    method: 'POST', body: JSON.stringify(request),
+    headers: { 'Content-Type': 'application/json', Authorization: `Bearer ${token}` },
+  });
+  const text = await response.text();
+  if (!response.ok) throw new Error(`${method}: HTTP ${response.status} ${text}`);
+  if (method === 'BuildMap') {
+    const result = text.split('\n\n').find((e) => e.startsWith('event: result'));
+    return JSON.parse(result.slice(result.indexOf('data: ') + 6)).result;
+  }
+  return JSON.parse(text);
+}
+
+// A page in a fresh context that records console errors, page errors and dialogs. Plotly's
+// blocked inline styles (the policy allows none) are reported as console errors by Chromium;
+// they are kept apart from the others.
+async function open(token = ADMIN_TOKEN) {
+  const context = await browser.newContext({ viewport: { width: 1280, height: 1000 } });
+  const page = await context.newPage();
+  const seen = { errors: [], styleBlocks: 0, dialogs: [] };
+  page.on('console', (m) => {
+    if (m.type() !== 'error') return;
+    if (m.text().includes('Applying inline style violates')) seen.styleBlocks++;
+    else if (m.text().startsWith('Failed to load resource: the server responded')) seen.httpErrors = (seen.httpErrors || 0) + 1;
+    else seen.errors.push(m.text());
+  });
+  page.on('pageerror', (e) => seen.errors.push(`pageerror: ${e.message}`));
+  page.on('dialog', (d) => {
+    seen.dialogs.push(d.message());
+    d.dismiss();
+  });
+  page.token = token;
+  page.seen = seen;
+  return page;
+}
+
+// Navigates and answers the token prompt (the server answers 401 to the first call).
+async function go(page, hash) {
+  await page.goto('about:blank');  // a full navigation each time, not a change of fragment
+  await page.goto(`${DASHBOARD_URL}/${hash}`);
+  await page.waitForSelector('#token-form:not([hidden]), body[data-ready=true]', { timeout: WAIT_MS });
+  if (await page.isVisible('#token-form')) {
+    assert.match(await page.textContent('#token-reason'), /missing credentials/);
+    await page.fill('#token-input', page.token);
+    await page.click('#token-form button');
+  }
+  await page.waitForSelector('body[data-ready=true]', { timeout: WAIT_MS });
+}
+
+async function shot(page, name) {
+  await page.screenshot({ path: path.join(ARTIFACTS, `${name}.png`), fullPage: true });
+}
+
+let mapId = null;  // the 100 000-sample map built through the page
+
+test('the page lists the shipped robots with their joints', async () => {
+  const page = await open();
+  await go(page, '#/robots');
+  const robots = (await api('ListRobots', {})).robots;
+  for (const name of ['puma560', 'panda', 'ur5e']) {
+    const robot = robots.find((r) => r.name === name);
+    const section = page.locator(`section[data-robot="${name}"]`);
+    assert.equal(await section.locator('h3').textContent(), name);
+    assert.equal(await section.locator('code.base').textContent(), robot.baseLink);
+    assert.equal(await section.locator('code.tip').textContent(), robot.tipLink);
+    assert.match(await section.textContent(), new RegExp(`${robot.dof} degrees of freedom`));
+    assert.equal(await section.locator('table.joints tbody tr').count(), robot.joints.length);
+    const first = section.locator('table.joints tbody tr').first();
+    assert.equal(await first.locator('td').first().textContent(), robot.joints[0].name);
+  }
+  assert.deepEqual(page.seen.errors, []);
+  await shot(page, 'robots');
+  await page.context().close();
+});
+
+test('a map is built with progress seen moving, and can be cancelled', async () => {
+  const page = await open();
+  await go(page, '#/maps');
+  await page.selectOption('#build-robot', 'puma560');
+  await page.fill('#build-samples', '100000');
+  await page.fill('#build-seed', '11');
+  // Every progress the page shows, as it changes.
+  await page.evaluate(() => {
+    window.progressSeen = [];
+    const status = document.getElementById('build-status');
+    new MutationObserver(() => {
+      if (status.dataset.fraction) window.progressSeen.push(Number(status.dataset.fraction));
+    }).observe(status, { attributes: true, childList: true, characterData: true, subtree: true });
+  });
+  await page.click('#build-start');
+  await page.waitForSelector('#build-result', { timeout: WAIT_MS * 3 });
+  const seen = await page.evaluate(() => window.progressSeen);
+  const distinct = [...new Set(seen)];
+  assert.ok(distinct.length >= 3, `progress values seen: ${JSON.stringify(distinct)}`);
+  assert.ok(distinct.some((f) => f > 0 && f < 1), `no intermediate progress: ${distinct}`);
+  const link = await page.getAttribute('#build-result', 'href');
+  mapId = link.match(/#\/map\/(\d+)/)[1];
+  const maps = (await api('ListMaps', {})).maps;
+  assert.ok(maps.some((m) => m.mapId === mapId && m.sampleCount === '100000'));
+  await shot(page, 'build');
+
+  // A second build, cancelled from the page: the server stores nothing.
+  await page.fill('#build-seed', '12');
+  await page.fill('#build-samples', '500000');
+  await page.click('#build-start');
+  await page.waitForFunction(() => Number(document.getElementById('build-status').dataset.events || 0) > 0 &&
+    !document.getElementById('build-cancel').disabled, null, { timeout: WAIT_MS });
+  await page.click('#build-cancel');
+  await page.waitForFunction(() => /cancelled/.test(document.getElementById('build-status').textContent),
+    null, { timeout: WAIT_MS });
+  const after = (await api('ListMaps', {})).maps;
+  assert.equal(after.filter((m) => m.params.seed === '12').length, 0);
+  assert.deepEqual(page.seen.errors, []);
+  await page.context().close();
+});
+
+// The map view of the 100 000-sample map: time to interactive, the heatmap's numbers against
+// GetMap, hover and click.
+test('the heatmap shows GetMap\'s numbers; hover and click show a cuboid', async () => {
+  assert.ok(mapId, 'the build test made the map');
+  const page = await open();
+  await go(page, `#/map/${mapId}`);
+  await page.waitForSelector('#view[data-interactive-ms]', { timeout: WAIT_MS });
+  const ms = Number(await page.getAttribute('#view', 'data-interactive-ms'));
+  console.log(`measured: navigation to interactive map view (100 000 samples): ${ms.toFixed(0)} ms ` +
+    '(Performance API, includes the token prompt)');
+  // A fresh navigation with the token in the tab already: no prompt in the measurement.
+  await go(page, `#/map/${mapId}`);
+  await page.waitForSelector('#view[data-interactive-ms]', { timeout: WAIT_MS });
+  const fresh = Number(await page.getAttribute('#view', 'data-interactive-ms'));
+  const nav = await page.evaluate(() => performance.getEntriesByType('navigation')[0].toJSON());
+  console.log(`measured: navigation to interactive map view (100 000 samples): ${fresh.toFixed(0)} ms ` +
+    `(DOMContentLoaded ${nav.domContentLoadedEventEnd.toFixed(0)} ms); ${await page.textContent('#mv-size')}`);
+
+  const reference = await api('GetMap', { map: { mapId }, regions: ['hand_fingers'] });
+  const byId = new Map(reference.cuboids.map((c) => [c.cuboidId, c]));
+  const check = async (figure, stat, pick) => {
+    await page.selectOption('#mv-figure', figure);
+    await page.selectOption('#mv-stat', stat);
+    const zSlice = reference.cuboids[Math.floor(reference.cuboids.length / 2)].indexZ;
+    await page.selectOption('#mv-slice', String(zSlice));
+    const shown = await page.evaluate(() => {
+      const trace = document.getElementById('heatmap').data[0];
+      return { z: trace.z, ids: trace.customdata };
+    });
+    let compared = 0;
+    for (let j = 0; j < shown.ids.length; ++j) {
+      for (let i = 0; i < shown.ids[j].length; ++i) {
+        const id = shown.ids[j][i];
+        if (id === null) continue;
+        const cuboid = byId.get(id);
+        assert.equal(cuboid.indexZ, zSlice);
+        const cell = cuboid.directions.find((d) => d.direction === 0);
+        assert.equal(shown.z[j][i], pick(cell, stat), `${figure} ${stat} of cuboid ${id}`);
+        compared++;
+      }
+    }
+    assert.ok(compared >= 5, `only ${compared} cuboids in slice ${zSlice}`);
+  };
+  await check('mass', 'median', (c, s) => c.reflectedMassKg[s]);
+  await check('omegaFree', 'max', (c, s) => c.omegaFreeMps[s]);
+  await check('omegaZero', 'p05', (c, s) => c.omegaZeroMps[s]);
+  await check('permitted', 'min', (c, s) => c.regions[0].safeVelocityMps[s]);
+  await check('faster', 'median', (c) => c.regions[0].fractionFaster);
+  await page.selectOption('#mv-figure', 'mass');
+
+  // Hover then click the cuboid with the most samples of the slice, at its place on the chart.
+  const target = await page.evaluate(() => {
+    const gd = document.getElementById('heatmap');
+    const trace = gd.data[0];
+    const xa = gd._fullLayout.xaxis;
+    const ya = gd._fullLayout.yaxis;
+    for (let j = 0; j < trace.customdata.length; ++j) {
+      for (let i = 0; i < trace.customdata[j].length; ++i) {
+        if (trace.customdata[j][i] !== null) {
+          const box = gd.querySelector('.nsewdrag').getBoundingClientRect();
+          return { id: trace.customdata[j][i], x: box.left + xa.l2p(trace.x[i]), y: box.top + ya.l2p(trace.y[j]) };
+        }
+      }
+    }
+    return null;
+  });
+  assert.ok(target);
+  await page.mouse.move(target.x, target.y);
+  await page.waitForSelector(`#hover-table[data-cuboid="${target.id}"]`, { timeout: WAIT_MS });
+  const hoverMedian = await page.locator('#hover-table tbody tr').first().locator('td').nth(3).getAttribute('data-value');
+  const cell = byId.get(target.id).directions.find((d) => d.direction === 0);
+  assert.equal(Number(hoverMedian), cell.reflectedMassKg.median);
+  await page.mouse.click(target.x, target.y);
+  await page.waitForFunction((id) => /Safety Map of cuboid (\d+)/.exec(
+    document.querySelector('#cuboid-chart .gtitle')?.textContent ?? '')?.[1] === String(id),
+  target.id, { timeout: WAIT_MS });
+  const samples = await page.evaluate(() => document.getElementById('cuboid-chart').data[0].x.length);
+  assert.equal(samples, Number(byId.get(target.id).sampleCount));
+  assert.deepEqual(page.seen.errors, []);
+  await shot(page, 'map-view');
+  page.target = target;
+
+  // The paper's payload (prefilled): the page shows UpdatePayload's figures for the cuboid.
+  await page.click('#pl-apply');
+  await page.waitForSelector('#payload-table', { timeout: WAIT_MS * 3 });
+  const paper = {
+    massKg: 2, comM: { x: 0.05, y: 0.01, z: 0.015 },
+    inertiaKgm2: { ixx: 0.2, iyy: 0.3, izz: 0.4, ixy: 0, ixz: 0, iyz: 0 },
+  };
+  const reply = await api('UpdatePayload', {
+    map: { mapId }, payload: paper, points: [{ name: 'poi', positionM: { x: 0, y: 0, z: 0.1 } }],
+    cuboids: [target.id], directions: [0], regions: ['hand_fingers'],
+  });
+  const rows = await page.$$eval('#payload-table tbody tr', (trs) => trs.map((tr) =>
+    [...tr.querySelectorAll('td')].map((td) => td.dataset.value ?? td.textContent)));
+  const expected = [];
+  for (const p of reply.cells[0].points) {
+    expected.push([`${p.name}: reflected mass (kg)`, ...['min', 'p05', 'median', 'p95', 'max'].map((s) => String(p.reflectedMassKg[s]))]);
+    for (const r of p.regions) {
+      expected.push([`${p.name}: permitted, ${r.region} (m/s)`, ...['min', 'p05', 'median', 'p95', 'max'].map((s) => String(r.safeVelocityMps[s]))]);
+    }
+  }
+  assert.deepEqual(rows, expected);
+  assert.match(await page.textContent('#pl-status'), /mass matrix evaluations: 0/);
+  // The heatmap now shows the tip's mass with the payload, cell by cell.
+  const heat = await page.evaluate(() => ({ z: document.getElementById('heatmap').data[0].z,
+    ids: document.getElementById('heatmap').data[0].customdata }));
+  const tip = reply.cells[0].points[0];
+  const at = heat.ids.flatMap((row, j) => row.map((id, i) => [id, j, i])).find(([id]) => id === target.id);
+  assert.equal(heat.z[at[1]][at[2]], tip.reflectedMassKg.median);
+  await page.waitForFunction(() => document.getElementById('cuboid-chart').data.length === 4, null, { timeout: WAIT_MS });
+  assert.deepEqual(page.seen.errors, []);
+  await shot(page, 'payload');
+  await page.context().close();
+});
+
+test('a query shows the same numbers as the CLI', async () => {
+  const page = await open();
+  await go(page, '#/query');
+  await page.selectOption('#q-robot', 'puma560');
+  await page.fill('#q-q', '0.3,0.8,-1.2,0.4,0.9,0.2');
+  await page.fill('#q-u', '1,0,0');
+  await page.selectOption('#q-region', 'hand_fingers');
+  await page.click('#query button[type=submit]');
+  await page.waitForSelector('#q-velocities', { timeout: WAIT_MS });
+  const cli = JSON.parse(execFileSync(CLI, ['query', '--robot', 'puma560', '--q', '0.3,0.8,-1.2,0.4,0.9,0.2',
+    '--u', '1,0,0', '--region', 'hand_fingers', '--json', '--server', GRPC_ADDRESS,
+    '--token', ADMIN_TOKEN], { encoding: 'utf8' }));
+  const shown = async (selector) => Number(await page.getAttribute(selector, 'data-value'));
+  assert.equal(await shown('#q-mass-out'), cli.reflected_mass_kg);
+  for (const [mode, key] of [['omegaZero', 'omega_zero'], ['omegaFree', 'omega_free'],
+    ['pseudoInverse', 'pseudo_inverse'], ['worstCaseComponent', 'worst_case_component'],
+    ['leverArm', 'lever_arm']]) {
+    assert.equal(await shown(`#q-velocities td[data-mode=${mode}]`), cli.max_velocity_mps[key], mode);
+  }
+  const safe = cli.safe_velocity.find((s) => s.region === 'hand_fingers');
+  assert.equal(await shown('#q-safe td[data-region=hand_fingers]'), safe.v_max_mps);
+  assert.deepEqual(page.seen.errors, []);
+  await shot(page, 'query');
+  await page.context().close();
+});
+
+test('a server error is shown visibly, with the server\'s message as text', async () => {
+  const page = await open();
+  await go(page, '#/map/987654');
+  const expected = await fetch(`${DASHBOARD_URL}/v1/GetMap`, {
+    method: 'POST', body: JSON.stringify({ map: { mapId: '987654' }, regions: ['hand_fingers'] }),
+    headers: { 'Content-Type': 'application/json', Authorization: `Bearer ${ADMIN_TOKEN}` },
+  }).then((r) => r.json());
+  assert.equal(expected.status, 'NOT_FOUND');
+  assert.ok(await page.isVisible('#error'));
+  assert.equal(await page.textContent('#error'), `NOT_FOUND (HTTP 404): ${expected.message}`);
+  await shot(page, 'server-error');
+  await page.context().close();
+});
+
+test('a reader token cannot register a robot', async () => {
+  const page = await open(READER_TOKEN);
+  await go(page, '#/robots');
+  await page.fill('#reg-name', 'reader_robot');
+  await page.fill('#reg-urdf', '<robot name="r"><link name="a"/></robot>');
+  await page.click('#register button[type=submit]');
+  await page.waitForSelector('#error:not([hidden])', { timeout: WAIT_MS });
+  assert.equal(await page.textContent('#error'),
+    'PERMISSION_DENIED (HTTP 403): RegisterRobot needs the admin role; the token has the reader role');
+  const robots = (await api('ListRobots', {})).robots;
+  assert.ok(!robots.some((r) => r.name === 'reader_robot'));
+  await shot(page, 'reader-register');
+  await page.context().close();
+});
+
+test('names and messages with markup are shown as text', async () => {
+  const markup = '<img src=x onerror=window.__xss=1>';
+  const escaped = markup.replace(/</g, '&lt;').replace(/>/g, '&gt;');
+  const urdf = `<robot name="m"><link name="${escaped}"/><joint name="${escaped.replace('x ', 'y ')}" ` +
+    `type="revolute"><parent link="${escaped}"/><child link="l1"/><axis xyz="0 0 1"/><limit lower="-1" ` +
+    'upper="1" effort="1" velocity="1"/></joint><link name="l1"><inertial><origin xyz="0.3 0 0"/>' +
+    '<mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>' +
+    '</link></robot>';
+  await api('RegisterRobot', { name: 'markup_robot', urdf });
+  const page = await open();
+  await page.addInitScript(() => { window.__xss = undefined; });
+  await go(page, '#/robots');
+  const section = page.locator('section[data-robot="markup_robot"]');
+  assert.equal(await section.locator('code.base').textContent(), markup);
+  assert.equal(await section.locator('table.joints tbody td').first().textContent(), markup.replace('x ', 'y '));
+  // A server message that repeats a name with markup.
+  await go(page, '#/query');
+  await page.evaluate(() => {
+    const select = document.getElementById('q-robot');
+    const option = document.createElement('option');
+    option.value = '<img src=x onerror=window.__xss=2>';
+    option.textContent = 'markup';
+    select.appendChild(option);
+    select.value = option.value;
+  });
+  await page.click('#query button[type=submit]');
+  await page.waitForSelector('#error:not([hidden])', { timeout: WAIT_MS });
+  assert.match(await page.textContent('#error'), /<img src=x onerror=window.__xss=2>/);
+  assert.equal(await page.locator('img').count(), 0, 'an element was made from a name');
+  assert.equal(await page.evaluate(() => window.__xss), undefined);
+  assert.deepEqual(page.seen.dialogs, []);
+  assert.deepEqual(page.seen.errors, []);
+  await shot(page, 'markup');
+  await page.context().close();
+});

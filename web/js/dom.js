@@ -1,0 +1,80 @@
+// Building the page from data: every string goes in as text (textContent, text nodes), never as
+// markup, so names from a URDF and messages from the server cannot add elements or scripts.
+
+/** An element with attributes (set as attributes or, for on*, as listeners) and children. */
+export function el(tag, attributes = {}, ...children) {
+  const node = document.createElement(tag);
+  for (const [key, value] of Object.entries(attributes)) {
+    if (value === undefined || value === null || value === false) continue;
+    if (key.startsWith('on') && typeof value === 'function') {
+      node.addEventListener(key.slice(2), value);
+    } else if (key === 'text') {
+      node.textContent = String(value);
+    } else {
+      node.setAttribute(key, value === true ? '' : String(value));
+    }
+  }
+  append(node, ...children);
+  return node;
+}
+
+/** Appends children: nodes as they are, anything else as a text node. */
+export function append(node, ...children) {
+  for (const child of children.flat()) {
+    if (child === undefined || child === null || child === false) continue;
+    node.appendChild(child instanceof Node ? child : document.createTextNode(String(child)));
+  }
+  return node;
+}
+
+export function clear(node) {
+  while (node.firstChild) node.removeChild(node.firstChild);
+  return node;
+}
+
+/** A number for people (4 significant digits), the full value in data-value. */
+export function num(value, digits = 4) {
+  const v = Number(value);
+  const shown = Number.isFinite(v) ? Number(v.toPrecision(digits)).toString() : String(value);
+  return el('td', { class: 'num', 'data-value': String(value) }, shown);
+}
+
+/** A table from a header row and rows of cells (nodes or text). */
+export function table(headers, rows, attributes = {}) {
+  return el('table', attributes,
+    el('thead', {}, el('tr', {}, headers.map((h) => el('th', {}, h)))),
+    el('tbody', {}, rows.map((cells) => el('tr', {}, cells.map((c) =>
+      c instanceof Node && c.tagName === 'TD' ? c : el('td', {}, c))))));
+}
+
+const errorBox = () => document.getElementById('error');
+
+/** Shows an error visibly (its text as text). */
+export function showError(error) {
+  const box = errorBox();
+  const status = error && error.status ? `${error.status} (HTTP ${error.code}): ` : '';
+  box.textContent = status + (error && error.message ? error.message : String(error));
+  box.hidden = false;
+}
+
+export function clearError() {
+  const box = errorBox();
+  box.textContent = '';
+  box.hidden = true;
+}
+
+/** The ISO/TS 15066 body regions, by the names the server takes. */
+export const REGIONS = [
+  'skull_forehead', 'face', 'neck', 'back_shoulders', 'chest', 'abdomen', 'pelvis',
+  'upper_arm_elbow', 'lower_arm_wrist', 'hand_fingers', 'thigh_knee', 'lower_leg',
+];
+
+/** Runs an action, showing any error visibly; returns its value or undefined. */
+export async function guarded(action) {
+  try {
+    return await action();
+  } catch (error) {
+    showError(error instanceof Error ? error : new Error(String(error)));
+    return undefined;
+  }
+}
