@@ -190,6 +190,8 @@ HttpServer::HttpServer(const ServerConfig& config, ServerState& state)
       return;
     }
     serve_file(real, kPlotlyFile, req, res);
+    // Fixed by package-lock.json: browsers may keep it (and its compiled code) for an hour.
+    if (res.status == 200) res.set_header("Cache-Control", "public, max-age=3600");
   });
   server.Get(R"(/.*)", [root](const httplib::Request& req, httplib::Response& res) {
     const std::string relative = req.path == "/" ? "index.html" : req.path.substr(1);

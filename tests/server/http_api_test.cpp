@@ -392,6 +392,7 @@ class StaticFiles : public ::testing::Test {
     write(root + "/app.js", "export const x = 1;\n");
     write(root + "/style.css", "body { color: black; }\n");
     write(root + "/sub/page.html", "<p>sub</p>");
+    write(root + "/big.js", "export const text = '" + std::string(8000, 'a') + "';\n");
     write(dir_->file("secret.txt"), "SECRET-OUTSIDE-THE-ROOT");
     std::filesystem::create_symlink(dir_->file("secret.txt"), root + "/link.txt");
     std::filesystem::create_directory_symlink(dir_->path(), root + "/up");
@@ -429,6 +430,26 @@ TEST_F(StaticFiles, FilesWithTheirContentTypes) {
   reply = get_raw("/sub/page.html");
   EXPECT_THAT(reply, StartsWith("HTTP/1.1 200 OK\r\n"));
   EXPECT_THAT(reply, HasSubstr("<p>sub</p>"));
+}
+
+// Bodies of 1 KiB or more go gzip-compressed to a client that accepts it, as they are otherwise.
+TEST_F(StaticFiles, LargeBodiesAreGzippedWhenAccepted) {
+  const std::string plain = get_raw("/big.js");
+  EXPECT_THAT(plain, StartsWith("HTTP/1.1 200 OK\r\n"));
+  EXPECT_THAT(plain, Not(HasSubstr("Content-Encoding")));
+  EXPECT_THAT(plain, HasSubstr(std::string(8000, 'a')));
+  const std::string gzipped = http(port_,
+                                   "GET /big.js HTTP/1.1\r\nHost: x\r\nAccept-Encoding: gzip, "
+                                   "br\r\nConnection: close\r\n\r\n");
+  EXPECT_THAT(gzipped, HasSubstr("\r\nContent-Encoding: gzip\r\n"));
+  EXPECT_THAT(gzipped, HasSubstr("\r\nContent-Type: application/javascript; charset=utf-8\r\n"));
+  const std::string body = gzipped.substr(gzipped.find("\r\n\r\n") + 4);
+  EXPECT_LT(body.size(), 200u);
+  EXPECT_EQ(body.substr(0, 2), "\x1f\x8b");    // the gzip magic
+  httplib::Client client("127.0.0.1", port_);  // decompresses what it asked for
+  const auto res = client.Get("/big.js", {{"Accept-Encoding", "gzip"}});
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->body, "export const text = '" + std::string(8000, 'a') + "';\n");
 }
 
 TEST_F(StaticFiles, NoPathLeavesTheRoot) {

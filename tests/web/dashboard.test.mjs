@@ -153,13 +153,20 @@ test('the heatmap shows GetMap\'s numbers; hover and click show a cuboid', async
   await go(page, `#/map/${mapId}`);
   await page.waitForSelector('#view[data-interactive-ms]', { timeout: WAIT_MS });
   const fresh = Number(await page.getAttribute('#view', 'data-interactive-ms'));
+  const phase = async (name) => Number(await page.getAttribute('#view', `data-${name}-ms`)).toFixed(0);
   const nav = await page.evaluate(() => performance.getEntriesByType('navigation')[0].toJSON());
   console.log(`measured: navigation to interactive map view (100 000 samples): ${fresh.toFixed(0)} ms ` +
-    `(DOMContentLoaded ${nav.domContentLoadedEventEnd.toFixed(0)} ms); ${await page.textContent('#mv-size')}`);
+    `(DOMContentLoaded ${nav.domContentLoadedEventEnd.toFixed(0)} ms, summary received ` +
+    `${await phase('summary')} ms, chart library ready ${await phase('plotly')} ms); ` +
+    `${await page.textContent('#mv-size')}`);
 
   const reference = await api('GetMap', { map: { mapId }, regions: ['hand_fingers'] });
+
   const byId = new Map(reference.cuboids.map((c) => [c.cuboidId, c]));
-  const check = async (figure, stat, pick) => {
+  const check = async (figure, stat, pick, direction = 0) => {
+    // Another direction's summary is fetched when it is chosen.
+    await page.selectOption('#mv-direction', String(direction));
+    await page.waitForSelector(`#heatmap[data-direction="${direction}"]`, { timeout: WAIT_MS });
     await page.selectOption('#mv-figure', figure);
     await page.selectOption('#mv-stat', stat);
     const zSlice = reference.cuboids[Math.floor(reference.cuboids.length / 2)].indexZ;
@@ -175,8 +182,8 @@ test('the heatmap shows GetMap\'s numbers; hover and click show a cuboid', async
         if (id === null) continue;
         const cuboid = byId.get(id);
         assert.equal(cuboid.indexZ, zSlice);
-        const cell = cuboid.directions.find((d) => d.direction === 0);
-        assert.equal(shown.z[j][i], pick(cell, stat), `${figure} ${stat} of cuboid ${id}`);
+        const cell = cuboid.directions.find((d) => d.direction === direction);
+        assert.equal(shown.z[j][i], pick(cell, stat), `${figure} ${stat} of cuboid ${id}, direction ${direction}`);
         compared++;
       }
     }
@@ -187,6 +194,8 @@ test('the heatmap shows GetMap\'s numbers; hover and click show a cuboid', async
   await check('omegaZero', 'p05', (c, s) => c.omegaZeroMps[s]);
   await check('permitted', 'min', (c, s) => c.regions[0].safeVelocityMps[s]);
   await check('faster', 'median', (c) => c.regions[0].fractionFaster);
+  await check('mass', 'max', (c, s) => c.reflectedMassKg[s], 3);
+  await check('omegaFree', 'median', (c, s) => c.omegaFreeMps[s], 0);
   await page.selectOption('#mv-figure', 'mass');
 
   // Hover then click the cuboid with the most samples of the slice, at its place on the chart.

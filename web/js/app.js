@@ -1,7 +1,7 @@
 // The dashboard: robots, maps (list, build with live progress, cancel), the map view and the
 // query form, each a view chosen by the URL's fragment (#/robots, #/maps, #/map/ID, #/query).
 import { buildMap, call } from './api.js';
-import { REGIONS, append, clear, clearError, el, guarded, num, showError, table } from './dom.js';
+import { REGIONS, append, clear, clearError, el, guarded, num, plotly, showError, table } from './dom.js';
 import { showMap } from './mapview.js';
 
 const view = () => document.getElementById('view');
@@ -225,3 +225,4 @@ async function route() {
 
 window.addEventListener('hashchange', route);
 route();
+plotly().catch(() => {});  // the map view's library, fetched while the first view loads

@@ -78,3 +78,23 @@ export async function guarded(action) {
     return undefined;
   }
 }
+
+let plotlyLoading = null;
+
+/**
+ * The chart library, loaded when a view first needs it (served by safetymapd from the build
+ * tree), so that the page's first calls run while the browser compiles it.
+ */
+export function plotly() {
+  if (!plotlyLoading) {
+    plotlyLoading = new Promise((resolve, reject) => {
+      const script = document.createElement('script');
+      script.src = '/vendor/plotly.min.js';
+      script.addEventListener('load', () => resolve(window.Plotly));
+      script.addEventListener('error', () => reject(new Error(
+        'the chart library /vendor/plotly.min.js did not load (run scripts/install-deps.sh)')));
+      document.head.appendChild(script);
+    });
+  }
+  return plotlyLoading;
+}

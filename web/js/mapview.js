@@ -4,7 +4,7 @@
 // payload). The payload what-if sends UpdatePayload and redraws with before and after.
 // Summaries come first (GetMap without series); a cuboid's samples only when it is clicked.
 import { call, received } from './api.js';
-import { REGIONS, append, clear, el, guarded, num, table } from './dom.js';
+import { REGIONS, append, clear, el, guarded, num, plotly, table } from './dom.js';
 
 const STATS = ['min', 'p05', 'median', 'p95', 'max'];
 const FIGURES = {
@@ -53,11 +53,26 @@ export async function showMap(root, mapId) {
     contact: 'CONTACT_TYPE_TRANSIENT', slice: 'all', payload: null, payloadCells: null,
     selected: null };
   const before = received.total;
-  const summary = await call('GetMap', { map: { mapId }, regions: [state.region], contact: state.contact });
+  const loading = plotly();  // compiled by the browser while the server answers
+  // One direction's summaries at a time (a sixth of the map's), each fetched once.
+  const summaries = new Map();
+  const summaryOf = async (direction) => {
+    const key = `${direction}/${state.region}/${state.contact}`;
+    if (!summaries.has(key)) {
+      summaries.set(key, await call('GetMap', { map: { mapId }, directions: [direction],
+        regions: [state.region], contact: state.contact }));
+    }
+    return summaries.get(key);
+  };
+  const summary = await summaryOf(state.direction);
+  performance.mark('map-summary');
+  await loading;
+  performance.mark('map-plotly');
   state.map = summary;
   const bytes = received.total - before;
+  const directions = summary.map.params.directions;
 
-  const directionSelect = el('select', { id: 'mv-direction' }, summary.map.params.directions.map((d, i) =>
+  const directionSelect = el('select', { id: 'mv-direction' }, directions.map((d, i) =>
     el('option', { value: i }, `${i}: (${d.x}, ${d.y}, ${d.z})`)));
   const figureSelect = el('select', { id: 'mv-figure' },
     Object.entries(FIGURES).map(([k, f]) => el('option', { value: k }, f.label)));
@@ -79,7 +94,8 @@ export async function showMap(root, mapId) {
 
   append(root, el('h2', { id: 'mv-title' }, `Map ${mapId}`),
     el('p', { class: 'note', id: 'mv-size' },
-      `${summary.map.sampleCount} samples, ${summary.cuboids.length} cuboids; this view's summary: ${bytes} bytes of JSON`),
+      `${summary.map.sampleCount} samples, ${summary.cuboids.length} cuboids, ${directions.length} directions; ` +
+      `this view's summary (one direction): ${bytes} bytes of JSON`),
     el('div', {}, el('label', {}, 'Direction ', directionSelect), el('label', {}, 'Figure ', figureSelect),
       el('label', {}, 'Statistic ', statSelect), el('label', {}, 'Body region ', regionSelect),
       el('label', {}, 'Contact ', contactSelect), el('label', {}, 'Slice ', sliceSelect)),
@@ -129,6 +145,7 @@ export async function showMap(root, mapId) {
       xaxis: { title: { text: 'x (m)' }, scaleanchor: 'y' }, yaxis: { title: { text: 'y (m)' } },
       margin: { t: 40, l: 60, r: 20, b: 50 },
     }, { displaylogo: false, displayModeBar: false });
+    heatmap.dataset.direction = String(state.direction);
   }
 
   function statsRows(cuboid) {
@@ -200,26 +217,41 @@ export async function showMap(root, mapId) {
       y: pairs.map((p) => p[1]), line: { color, width: 3 } };
   }
 
-  directionSelect.addEventListener('change', () => { state.direction = Number(directionSelect.value); redraw(); });
+  directionSelect.addEventListener('change', () => guarded(async () => {
+    state.direction = Number(directionSelect.value);
+    state.map = await summaryOf(state.direction);
+    dropPayload();
+    redraw();
+  }));
   figureSelect.addEventListener('change', () => { state.figure = figureSelect.value; redraw(); });
   statSelect.addEventListener('change', () => { state.stat = statSelect.value; redraw(); });
   sliceSelect.addEventListener('change', () => { state.slice = sliceSelect.value; redraw(); });
   const refetch = () => guarded(async () => {
     state.region = regionSelect.value;
     state.contact = contactSelect.value;
-    state.map = await call('GetMap', { map: { mapId }, regions: [state.region], contact: state.contact });
-    state.payloadCells = null;
-    state.payload = null;
+    state.map = await summaryOf(state.direction);
+    dropPayload();
     redraw();
   });
   regionSelect.addEventListener('change', refetch);
   contactSelect.addEventListener('change', refetch);
 
+  // A new direction, region or contact: the payload's figures are for the old one.
+  function dropPayload() {
+    if (!state.payload) return;
+    state.payload = null;
+    state.payloadCells = null;
+    document.getElementById('pl-status').textContent = 'payload-free (apply again for this choice)';
+  }
+
   redraw();
   heatmap.on('plotly_hover', (event) => hover(event.points[0].customdata));
   heatmap.on('plotly_click', (event) => guarded(() => showCuboid(event.points[0].customdata)));
   performance.mark('map-interactive');
-  root.dataset.interactiveMs = String(performance.getEntriesByName('map-interactive').at(-1).startTime);
+  const at = (name) => performance.getEntriesByName(name).at(-1).startTime;
+  root.dataset.summaryMs = String(at('map-summary'));
+  root.dataset.plotlyMs = String(at('map-plotly'));
+  root.dataset.interactiveMs = String(at('map-interactive'));
 }
 
 function payloadTable(cell) {
