@@ -644,5 +644,45 @@ TEST(HttpTls, HttpsWithTheGrpcCertificate) {
   EXPECT_TRUE(!refused_plain || refused_plain->status != 200);
 }
 
+// SIGTERM during a build streamed over HTTP: the stream ends with an error event saying that the
+// server is shutting down (the build is cancelled, nothing stored), and the daemon exits 0.
+TEST(HttpLifecycle, ShutdownEndsAStreamedBuildWithAnErrorEvent) {
+  TempDir dir;
+  ServerProcess server(dir, dir.file("stop.db"), {"--http-listen", "127.0.0.1:0"});
+  httplib::Client client("127.0.0.1", http_port(server.log()));
+  client.set_read_timeout(60, 0);
+  pb::BuildMapRequest build_request;
+  build_request.set_robot("puma560");
+  *build_request.mutable_params() = small_map(1'000'000, 3);
+  build_request.set_threads(1);
+  httplib::Request req;
+  req.method = "POST";
+  req.path = "/v1/BuildMap";
+  req.body = to_json(build_request);
+  req.set_header("Content-Type", "application/json");
+  std::string body;
+  bool signalled = false;
+  req.content_receiver = [&](const char* data, std::size_t length, std::uint64_t, std::uint64_t) {
+    body.append(data, length);
+    if (!signalled && body.find("event: progress") != std::string::npos) {
+      signalled = true;
+      server.signal(SIGTERM);
+    }
+    return true;
+  };
+  const auto res = client.send(req);
+  ASSERT_TRUE(res) << httplib::to_string(res.error());
+  EXPECT_TRUE(signalled) << body.substr(0, 500);
+  const auto events = sse_events(body);
+  ASSERT_FALSE(events.empty());
+  EXPECT_EQ(events.back().first, "error");
+  const Json error = parse_json(events.back().second, "error event");
+  EXPECT_EQ(error["status"], "UNAVAILABLE");
+  EXPECT_EQ(error["code"], 503);
+  EXPECT_THAT(std::string(error["message"]), HasSubstr("safetymapd is shutting down"));
+  EXPECT_EQ(server.wait(30), 0);
+  EXPECT_THAT(server.log(), HasSubstr("call method=BuildMap peer=http:127.0.0.1:"));
+}
+
 }  // namespace
 }  // namespace safetymap::testing
