@@ -19,6 +19,7 @@ RUN apt-get update -q \
       libgrpc++1.51 libgrpc29 libabsl20220623 libc-ares2 libre2-9 libssl3 libprotobuf32 \
       libsqlite3-0 libspdlog1.10 libfmt9 \
       liburdfdom-model3.0 libconsole-bridge1.0 libtinyxml2.6.2v5 libnlopt0 \
+      libcpp-httplib0.11 libbrotli1 zlib1g \
  && rm -rf /var/lib/apt/lists/* \
  && groupadd --system --gid 10001 safetymap \
  && useradd --system --uid 10001 --gid safetymap --home-dir /data --no-create-home \
@@ -27,8 +28,10 @@ RUN apt-get update -q \
 COPY --from=build /src/build/server/safetymapd /usr/local/bin/safetymapd
 COPY --from=build /src/build/client/safetymap /usr/local/bin/safetymap
 COPY robots/ /opt/safetymap/robots/
+COPY web/ /opt/safetymap/web/
 COPY deploy/safetymapd.json /etc/safetymap/safetymapd.json
 ENV SAFETYMAP_ROBOTS_DIR=/opt/safetymap/robots
+ENV SAFETYMAP_WEB_DIR=/opt/safetymap/web
 USER 10001:10001
 VOLUME ["/data"]
 WORKDIR /data

@@ -62,9 +62,14 @@ fi
 # plotly.js-dist-min (served by safetymapd at /vendor/plotly.min.js) and playwright-core (the
 # browser tests drive /usr/bin/chromium; no browser is downloaded). SAFETYMAP_BUILD_DIR: the
 # build directory (default build/).
+# Skipped only where the script runs without the source tree (deploy/Dockerfile's first step).
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 BUILD_DIR=${SAFETYMAP_BUILD_DIR:-$ROOT/build}
-mkdir -p "$BUILD_DIR"
-cp "$ROOT/package.json" "$ROOT/package-lock.json" "$BUILD_DIR/"
-(cd "$BUILD_DIR" && PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD=1 npm ci --ignore-scripts --no-audit --no-fund)
-echo "install-deps: npm packages in $BUILD_DIR/node_modules"
+if [ -f "$ROOT/package-lock.json" ]; then
+  mkdir -p "$BUILD_DIR"
+  cp "$ROOT/package.json" "$ROOT/package-lock.json" "$BUILD_DIR/"
+  (cd "$BUILD_DIR" && PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD=1 npm ci --ignore-scripts --no-audit --no-fund)
+  echo "install-deps: npm packages in $BUILD_DIR/node_modules"
+else
+  echo "install-deps: no package-lock.json beside scripts/; npm packages not installed"
+fi

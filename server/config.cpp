@@ -331,6 +331,9 @@ ServerConfig parse_config(int argc, char** argv, bool& help) {
   check_http_listen("http-listen", config.http_listen, config.http_allow_remote,
                     "http-allow-remote",
                     "the dashboard answers every caller when no tokens are configured");
+  if (!config.http_root.empty() && config.http_listen.empty()) {
+    throw ConfigError("http-root needs http-listen");
+  }
   check_memory(config);
   return config;
 }

@@ -34,8 +34,9 @@ std::vector<std::string> json_api_methods();
 /// every method it serves that `service` lacks. safetymapd checks its service at startup.
 void check_json_api_table(const google::protobuf::ServiceDescriptor& service);
 
-/// Adds POST /v1/<Method> for every method to `server`; requests over `max_request_bytes` are
-/// refused by the server (413) before they are parsed.
+/// Adds POST /v1/<Method> for every method of the service to `server` (whose payload limit
+/// refuses a body over the request limit, 413, before it is read). Throws std::logic_error
+/// (check_json_api_table) when a method of the descriptor has no entry.
 void add_json_api(httplib::Server& server, ServerState& state);
 
 }  // namespace safetymap::server

@@ -29,6 +29,7 @@ namespace fs = std::filesystem;
 constexpr const char* kPlotlyUrl = "/vendor/plotly.min.js";
 constexpr const char* kPlotlyPackageDir = "plotly.js-dist-min";
 constexpr const char* kPlotlyFile = "plotly.min.js";
+constexpr std::size_t kHttpThreads = 32;
 
 const char* content_type(const fs::path& file) {
   const std::string ext = file.extension().string();
@@ -130,6 +131,9 @@ HttpServer::HttpServer(const ServerConfig& config, ServerState& state)
   const fs::path plotly_dir = fs::path(node_modules_dir()) / kPlotlyPackageDir;
 
   httplib::Server& server = *server_;
+  // Each connection holds a thread while it is open: a Server-Sent Events stream for its
+  // build's life, an idle keep-alive connection for at most 5 s.
+  server.new_task_queue = [] { return new httplib::ThreadPool(kHttpThreads); };
   server.set_default_headers({
       {"Content-Security-Policy", kContentSecurityPolicy},
       {"X-Content-Type-Options", "nosniff"},

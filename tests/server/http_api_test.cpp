@@ -520,6 +520,9 @@ TEST(HttpFlags, NonLoopbackNeedsAllowRemote) {
   std::tie(status, log) = refused({"--http-allow-remote"});
   EXPECT_EQ(status, 2);
   EXPECT_THAT(log, HasSubstr("http-allow-remote needs http-listen"));
+  std::tie(status, log) = refused({"--http-root", "/tmp"});
+  EXPECT_EQ(status, 2);
+  EXPECT_THAT(log, HasSubstr("http-root needs http-listen"));
   std::tie(status, log) = refused({"--http-listen", "127.0.0.1:0", "--http-root", "/nonexistent"});
   EXPECT_EQ(status, 1);
   EXPECT_THAT(log, HasSubstr("http-root: '/nonexistent' is not a directory"));
