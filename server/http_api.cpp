@@ -8,6 +8,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <stdexcept>
 
 #include <google/protobuf/util/json_util.h>
@@ -57,8 +58,36 @@ std::string to_json(const Message& message) {
 }
 
 void reply_error(httplib::Response& res, const grpc::Status& status) {
+  res.set_header("Cache-Control", "no-store");
   res.status = http_status_of(status.error_code());
   res.set_content(json_error_body(status), kJsonType);
+}
+
+// The cancel flags of the JSON API's calls that run on a pool, for cancel_json_api_calls().
+class RunningCalls {
+ public:
+  void add(std::atomic<bool>* cancel) {
+    std::lock_guard lock(mutex_);
+    calls_.insert(cancel);
+  }
+  void remove(std::atomic<bool>* cancel) {
+    std::lock_guard lock(mutex_);
+    calls_.erase(cancel);
+  }
+  std::size_t cancel_all() {
+    std::lock_guard lock(mutex_);
+    for (std::atomic<bool>* cancel : calls_) *cancel = true;
+    return calls_.size();
+  }
+
+ private:
+  std::mutex mutex_;
+  std::set<std::atomic<bool>*> calls_;
+};
+
+RunningCalls& running_calls() {
+  static RunningCalls calls;
+  return calls;
 }
 
 // One HTTP call of the JSON API: its gate (shutdown, token and role, memory), its log line and
@@ -118,10 +147,16 @@ class HttpCall {
     WorkerPool& pool = where == RunOn::kHeavyPool ? state_.heavy_pool : state_.pool;
     std::promise<grpc::Status> done;
     std::future<grpc::Status> result = done.get_future();
+    running_calls().add(&cancel);
     const WorkerPool::Submitted submitted =
         pool.submit(ticket.caller(), [&done, &guarded] { done.set_value(guarded()); });
-    if (submitted != WorkerPool::Submitted::kQueued) return refused_status(pool, submitted);
-    return result.get();  // a stopping pool still runs every queued job
+    if (submitted != WorkerPool::Submitted::kQueued) {
+      running_calls().remove(&cancel);
+      return refused_status(pool, submitted);
+    }
+    const grpc::Status status = result.get();  // a stopping pool still runs every queued job
+    running_calls().remove(&cancel);
+    return status;
   }
 
   grpc::Status cancelled_status() const {
@@ -217,6 +252,7 @@ Serve unary(std::function<RunOn(const Request&)> where,
       return;
     }
     res.status = 200;
+    res.set_header("Cache-Control", "no-store");  // answers are data, never kept by a cache
     set_body(req, res, std::move(body), kJsonType);
   };
 }
@@ -525,6 +561,10 @@ void check_json_api_table(const google::protobuf::ServiceDescriptor& service) {
     }
   }
   if (!problems.empty()) throw std::logic_error(problems);
+}
+
+std::size_t cancel_json_api_calls() {
+  return running_calls().cancel_all();
 }
 
 void add_json_api(httplib::Server& server, ServerState& state) {

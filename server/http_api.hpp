@@ -6,6 +6,7 @@
 // same field checks and limits). A failed call answers the HTTP status that Google's API design
 // guide gives its gRPC code, with {"code": HTTP, "status": "GRPC_NAME", "message": "..."}.
 // BuildMap streams Server-Sent Events; ExportSamples streams newline-delimited JSON.
+#include <cstddef>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -33,6 +34,12 @@ std::vector<std::string> json_api_methods();
 /// Throws std::logic_error naming every method of `service` the JSON API does not serve and
 /// every method it serves that `service` lacks. safetymapd checks its service at startup.
 void check_json_api_table(const google::protobuf::ServiceDescriptor& service);
+
+/// Cancels every JSON API call running on a worker pool (they end CANCELLED, or UNAVAILABLE
+/// once the shutdown began); the daemon calls it when the shutdown's grace period is over, as
+/// gRPC then cancels its calls. Returns how many were running. Builds are cancelled at the
+/// shutdown's start, as over gRPC (ServerState::cancel_builds).
+std::size_t cancel_json_api_calls();
 
 /// Adds POST /v1/<Method> for every method of the service to `server` (whose payload limit
 /// refuses a body over the request limit, 413, before it is read). Throws std::logic_error

@@ -232,6 +232,7 @@ HttpServer::~HttpServer() {
 
 void HttpServer::stop() {
   if (!thread_.joinable()) return;
+  cancel_json_api_calls();  // what the grace period left running
   server_->stop();
   thread_.join();
 }

@@ -40,7 +40,8 @@ class HttpServer {
   /// The bound address, e.g. "127.0.0.1:8080".
   const std::string& address() const { return address_; }
   bool tls() const { return tls_; }
-  /// Stops listening and waits for the answers being written. Idempotent.
+  /// Cancels the JSON API's calls still running, stops listening and waits for the answers
+  /// being written. Idempotent.
   void stop();
 
  private:

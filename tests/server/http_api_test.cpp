@@ -377,6 +377,9 @@ TEST_F(JsonApi, SecurityHeadersOnEveryAnswer) {
     EXPECT_THAT(reply, HasSubstr("\r\nX-Content-Type-Options: nosniff\r\n")) << request;
     EXPECT_THAT(reply, HasSubstr("\r\nReferrer-Policy: no-referrer\r\n")) << request;
     EXPECT_THAT(reply, Not(HasSubstr("Set-Cookie"))) << request;
+    if (request.rfind("POST", 0) == 0) {
+      EXPECT_THAT(reply, HasSubstr("\r\nCache-Control: no-store\r\n")) << request;
+    }
   }
 }
 
