@@ -58,10 +58,22 @@ if(TARGET safetymapd)
       target_link_libraries(${in_process} PRIVATE safetymap_server)
     endif()
   endforeach()
+  if(TARGET http_api_test)
+    target_link_libraries(http_api_test PRIVATE PkgConfig::HTTPLIB)  # its HTTP client
+  endif()
   if(TARGET safetymap-load AND TARGET load_test)
     add_dependencies(load_test safetymap-load)
     target_link_libraries(load_test PRIVATE safetymap_load)
   endif()
+endif()
+
+# The dashboard in headless Debian Chromium through playwright-core, against a real safetymapd
+# (tests/web). Default build only: it needs the npm packages that scripts/install-deps.sh
+# installs into this build tree (npm ci).
+if(TARGET safetymapd AND NOT SAFETYMAP_SANITIZE)
+  add_test(NAME dashboard_browser_test
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/web/run-dashboard-test.sh ${PROJECT_BINARY_DIR})
+  set_tests_properties(dashboard_browser_test PROPERTIES TIMEOUT 600)
 endif()
 
 # The layering rules of docs/architecture.md (section 2) on this source tree, and the check's

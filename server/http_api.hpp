@@ -1,0 +1,49 @@
+#pragma once
+// The JSON API: every method of safetymap.v1.SafetyMap at POST /v1/<Method>, its request and
+// reply in proto3's JSON mapping (docs/api.md, "JSON API"). Each call goes through the same
+// steps as a gRPC call: the shutdown gate, the caller's bearer token and role, the memory
+// reservation of server/admission.hpp, the same worker pools and the same handlers (and so the
+// same field checks and limits). A failed call answers the HTTP status that Google's API design
+// guide gives its gRPC code, with {"code": HTTP, "status": "GRPC_NAME", "message": "..."}.
+// BuildMap streams Server-Sent Events; ExportSamples streams newline-delimited JSON.
+#include <cstddef>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <google/protobuf/descriptor.h>
+#include <grpcpp/support/status.h>
+
+namespace httplib {
+class Server;
+}
+
+namespace safetymap::server {
+
+class ServerState;
+
+/// The HTTP status for a gRPC code (Google's API design guide, "Handling errors").
+int http_status_of(grpc::StatusCode code);
+
+/// The JSON error body of a failed call: {"code": http, "status": "NAME", "message": "..."}.
+std::string json_error_body(const grpc::Status& status);
+
+/// The methods the JSON API serves, by name.
+std::vector<std::string> json_api_methods();
+
+/// Throws std::logic_error naming every method of `service` the JSON API does not serve and
+/// every method it serves that `service` lacks. safetymapd checks its service at startup.
+void check_json_api_table(const google::protobuf::ServiceDescriptor& service);
+
+/// Cancels every JSON API call running on a worker pool (they end CANCELLED, or UNAVAILABLE
+/// once the shutdown began); the daemon calls it when the shutdown's grace period is over, as
+/// gRPC then cancels its calls. Returns how many were running. Builds are cancelled at the
+/// shutdown's start, as over gRPC (ServerState::cancel_builds).
+std::size_t cancel_json_api_calls();
+
+/// Adds POST /v1/<Method> for every method of the service to `server` (whose payload limit
+/// refuses a body over the request limit, 413, before it is read). Throws std::logic_error
+/// (check_json_api_table) when a method of the descriptor has no entry.
+void add_json_api(httplib::Server& server, ServerState& state);
+
+}  // namespace safetymap::server
