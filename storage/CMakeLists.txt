@@ -1,14 +1,19 @@
-# storage/: persistence of robots and Safety Maps (SQLite). Independent of the physics in core/:
-# map contents are opaque bytes here.
+# storage/: persistence of robots and Safety Maps (SQLite or PostgreSQL). Independent of the
+# physics in core/: map contents are opaque bytes here.
+pkg_check_modules(LIBPQ REQUIRED IMPORTED_TARGET libpq)
 add_library(safetymap_storage
   error.cpp
+  postgres.cpp
+  postgres_store.cpp
   schema.cpp
   sha256.cpp
   sqlite.cpp
   sqlite_store.cpp
-  store.cpp)
+  store.cpp
+  store_rules.cpp
+  store_url.cpp)
 target_include_directories(safetymap_storage PUBLIC ${PROJECT_SOURCE_DIR})
-# sqlite.hpp includes <sqlite3.h>, so SQLite is part of the public interface.
-target_link_libraries(safetymap_storage PUBLIC SQLite::SQLite3 Threads::Threads
+# sqlite.hpp includes <sqlite3.h> and postgres.hpp <libpq-fe.h>, so both are public.
+target_link_libraries(safetymap_storage PUBLIC SQLite::SQLite3 PkgConfig::LIBPQ Threads::Threads
   PRIVATE spdlog::spdlog OpenSSL::Crypto)
 safetymap_warnings(safetymap_storage)

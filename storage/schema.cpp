@@ -108,19 +108,8 @@ CREATE TABLE map_refined_extremes (
              "migrate schema to version 3");
 }
 
-struct Migration {
-  int to_version;
-  int compatible_version;  // recorded once the database is at to_version
-  void (*apply)(Database&);
-};
-
-// Version 2 is not safe for version-1 code to write (it would store maps without checksums),
-// so its compatible_version is 2.
-constexpr Migration kMigrations[] = {
-    {1, 1, migrate_to_v1},
-    {2, 2, migrate_to_v2},
-    {3, 2, migrate_to_v3},
-};
+// Entry i brings a database to version i + 1.
+constexpr void (*kMigrations[])(Database&) = {migrate_to_v1, migrate_to_v2, migrate_to_v3};
 static_assert(std::size(kMigrations) == kCurrentVersion);
 
 int read_meta_int(Database& db, std::string_view key) {
@@ -158,14 +147,29 @@ std::optional<Versions> read_versions(Database& db) {
   return Versions{read_meta_int(db, "schema_version"), read_meta_int(db, "compatible_version")};
 }
 
-void check_supported(const Database& db, const std::optional<Versions>& versions) {
+void check_supported(std::string_view where, const std::optional<Versions>& versions) {
   if (versions && versions->compatible_version > kCurrentVersion) {
     throw StorageError(ErrorKind::kSchemaTooNew, 0,
-                       "open " + db.path() + ": database schema version " +
+                       std::string(where) + ": database schema version " +
                            std::to_string(versions->schema_version) +
                            " is newer than this build supports (" +
                            std::to_string(kCurrentVersion) + "); upgrade safetymapd");
   }
+}
+
+void check_current_for_read_only(std::string_view where, const std::optional<Versions>& versions) {
+  check_supported(where, versions);
+  if (!versions || versions->schema_version < kCurrentVersion) {
+    throw StorageError(ErrorKind::kIncompatibleSchema, 0,
+                       std::string(where) + ": database schema version " +
+                           std::to_string(versions ? versions->schema_version : 0) +
+                           " is older than this build (" + std::to_string(kCurrentVersion) +
+                           ") and the store is read-only; open it read-write once to migrate");
+  }
+}
+
+void check_supported(const Database& db, const std::optional<Versions>& versions) {
+  check_supported("open " + db.path(), versions);
 }
 
 int migrate(Database& db) {
@@ -176,11 +180,11 @@ int migrate(Database& db) {
   const int from = versions ? versions->schema_version : 0;
   if (from >= kCurrentVersion) return from;  // current, or newer but compatible: leave it
 
-  for (const Migration& migration : kMigrations) {
-    if (migration.to_version > from) migration.apply(db);
+  for (int version = from + 1; version <= kCurrentVersion; ++version) {
+    kMigrations[version - 1](db);
   }
   write_meta_int(db, "schema_version", kCurrentVersion);
-  write_meta_int(db, "compatible_version", kMigrations[kCurrentVersion - 1].compatible_version);
+  write_meta_int(db, "compatible_version", kCurrentCompatibleVersion);
   transaction.commit();
   if (from > 0)
     spdlog::info("{}: migrated schema from version {} to {}", db.path(), from, kCurrentVersion);

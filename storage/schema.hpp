@@ -1,18 +1,38 @@
 #pragma once
-// Internal: the versioned schema of a SqliteStore database and its migrations.
+// Internal: the versioned schema shared by every backend (one list of versions and the checks
+// on them), and the SQLite dialect of its migrations. The PostgreSQL dialect of the same versions
+// is in postgres_store.cpp.
+#include <iterator>
 #include <optional>
+#include <string_view>
 
 #include "storage/sqlite.hpp"
 
 namespace safetymap::storage::schema {
 
-/// The schema version this build writes. Bump it together with a new entry in schema.cpp.
-inline constexpr int kCurrentVersion = 3;
+/// The compatible_version recorded once a database is at version i + 1: the oldest code version
+/// that can still read and write it. Version 2 is not safe for version-1 code to write (it would
+/// store maps without checksums); version-2 code may use a version-3 database (it ignores the
+/// refined extremes, and a map it stores has none). Append one entry per new version, and the
+/// migration of every backend with it.
+inline constexpr int kCompatibleVersions[] = {1, 2, 2};
+
+/// The schema version this build writes.
+inline constexpr int kCurrentVersion = static_cast<int>(std::size(kCompatibleVersions));
+inline constexpr int kCurrentCompatibleVersion = kCompatibleVersions[kCurrentVersion - 1];
 
 struct Versions {
   int schema_version = 0;      // the version the database is at
   int compatible_version = 0;  // the oldest code version that can still read and write it
 };
+
+/// Throws kSchemaTooNew if this build cannot use a database with these versions; `where` names
+/// the database ("open FILE").
+void check_supported(std::string_view where, const std::optional<Versions>& versions);
+
+/// Throws kIncompatibleSchema unless a read-only store can use the database as it is (at the
+/// current version or a newer compatible one: a read-only store cannot migrate).
+void check_current_for_read_only(std::string_view where, const std::optional<Versions>& versions);
 
 /// The versions recorded in schema_meta; std::nullopt for an empty database. Throws
 /// kIncompatibleSchema for a database with tables but no (valid) schema_meta.

@@ -16,28 +16,18 @@
 #include "storage/schema.hpp"
 #include "storage/sha256.hpp"
 #include "storage/sqlite.hpp"
+#include "storage/store_rules.hpp"
 
 namespace safetymap::storage {
 namespace {
+
+using rules::now_unix_ms;
 
 // Each connection is used by one thread at a time (the store guarantees it), so SQLite's own
 // per-connection mutex is unnecessary.
 constexpr int kConnectionFlags = SQLITE_OPEN_NOMUTEX;
 // After a checkpoint the WAL file is truncated back to at most this size.
 constexpr std::int64_t kJournalSizeLimit = 64 << 20;
-
-std::int64_t now_unix_ms() {
-  using namespace std::chrono;
-  return duration_cast<milliseconds>(system_clock::now().time_since_epoch()).count();
-}
-
-[[noreturn]] void throw_invalid(std::string_view operation, const std::string& what) {
-  throw StorageError(ErrorKind::kInvalidArgument, 0, std::string(operation) + ": " + what);
-}
-
-std::string describe_blob(std::string_view kind, std::int64_t seq) {
-  return "blob (kind '" + std::string(kind) + "', seq " + std::to_string(seq) + ")";
-}
 
 template <typename... Args>
 void bind_all(Statement& statement, const Args&... args) {
@@ -103,66 +93,6 @@ void check_integrity(Database& db) {
   }
 }
 
-void validate(const NewRobot& robot) {
-  if (robot.name.empty()) throw_invalid("put robot", "name must not be empty");
-  if (robot.urdf.empty()) throw_invalid("put robot", "urdf must not be empty");
-}
-
-void validate(const NewMap& map) {
-  constexpr std::string_view kOperation = "put map";
-  if (map.params_hash.empty()) throw_invalid(kOperation, "params_hash must not be empty");
-  if (map.sample_count < 0) {
-    throw_invalid(kOperation, "sample_count must not be negative (got " +
-                                  std::to_string(map.sample_count) + ")");
-  }
-  std::vector<const Blob*> order;
-  for (const Blob& blob : map.blobs) {
-    if (blob.kind.empty()) throw_invalid(kOperation, "blob kind must not be empty");
-    if (blob.kind.find('\0') != std::string::npos) {
-      throw_invalid(kOperation, "blob kind must not contain NUL bytes");
-    }
-    if (blob.seq < 0) {
-      throw_invalid(kOperation, describe_blob(blob.kind, blob.seq) + " has a negative seq");
-    }
-    order.push_back(&blob);
-  }
-  const auto key = [](const Blob* blob) { return std::tie(blob->kind, blob->seq); };
-  std::sort(order.begin(), order.end(),
-            [&](const Blob* a, const Blob* b) { return key(a) < key(b); });
-  const auto duplicate = std::adjacent_find(
-      order.begin(), order.end(), [&](const Blob* a, const Blob* b) { return key(a) == key(b); });
-  if (duplicate != order.end()) {
-    throw_invalid(kOperation, "duplicate " + describe_blob((*duplicate)->kind, (*duplicate)->seq));
-  }
-}
-
-std::string encode_doubles(const std::vector<double>& values) {
-  std::string out;
-  out.reserve(values.size() * 8);
-  for (double v : values) {
-    const auto bits = std::bit_cast<std::uint64_t>(v);
-    for (int b = 0; b < 8; ++b) out.push_back(static_cast<char>((bits >> (8 * b)) & 0xff));
-  }
-  return out;
-}
-
-std::vector<double> decode_doubles(const std::string& bytes, std::string_view where) {
-  if (bytes.size() % 8 != 0) {
-    throw StorageError(ErrorKind::kCorrupt, SQLITE_CORRUPT,
-                       std::string(where) + ": q has " + std::to_string(bytes.size()) +
-                           " bytes, not a multiple of 8");
-  }
-  std::vector<double> out(bytes.size() / 8);
-  for (std::size_t i = 0; i < out.size(); ++i) {
-    std::uint64_t bits = 0;
-    for (int b = 0; b < 8; ++b) {
-      bits |= std::uint64_t{static_cast<unsigned char>(bytes[8 * i + b])} << (8 * b);
-    }
-    out[i] = std::bit_cast<double>(bits);
-  }
-  return out;
-}
-
 // SQLite stores a bound NaN as NULL; NULL reads back as NaN.
 void bind_real(Statement& statement, int index, double value) {
   if (std::isnan(value)) {
@@ -175,20 +105,6 @@ void bind_real(Statement& statement, int index, double value) {
 double column_real(const Statement& statement, int column) {
   return statement.column_is_null(column) ? std::numeric_limits<double>::quiet_NaN()
                                           : statement.column_double(column);
-}
-
-void validate_refined(const NewMap& map) {
-  for (const RefinedExtremeRow& row : map.refined) {
-    if (row.figure != "mass_max" && row.figure != "mass_min" && row.figure != "omega_zero_max" &&
-        row.figure != "omega_free_max") {
-      throw_invalid("put map", "refined extreme figure '" + row.figure + "' is unknown");
-    }
-    if (row.cuboid < 0 || row.direction < 0) {
-      throw_invalid("put map", "refined extreme of cuboid " + std::to_string(row.cuboid) +
-                                   ", direction " + std::to_string(row.direction) +
-                                   ": indices must not be negative");
-    }
-  }
 }
 
 }  // namespace
@@ -323,7 +239,10 @@ void SqliteStore::Impl::open_read_write() {
 
 void SqliteStore::Impl::open_read_only() {
   const std::string where = "open " + path;
-  if (in_memory) throw_invalid(where, "an in-memory store cannot be read-only");
+  if (in_memory) {
+    throw StorageError(ErrorKind::kInvalidArgument, 0,
+                       where + ": an in-memory store cannot be read-only");
+  }
   Database db = open_connection(SQLITE_OPEN_READONLY);
   std::optional<schema::Versions> versions;
   try {
@@ -337,14 +256,7 @@ void SqliteStore::Impl::open_read_only() {
                            "writable); SQLite needs it to read a WAL database (" +
                            error.what() + ")");
   }
-  schema::check_supported(db, versions);
-  if (!versions || versions->schema_version < schema::kCurrentVersion) {
-    throw StorageError(ErrorKind::kIncompatibleSchema, 0,
-                       where + ": database schema version " +
-                           std::to_string(versions ? versions->schema_version : 0) +
-                           " is older than this build (" + std::to_string(schema::kCurrentVersion) +
-                           ") and the store is read-only; open it read-write once to migrate");
-  }
+  schema::check_current_for_read_only(where, versions);
   if (options.check_integrity) check_integrity(db);
   idle_readers.push_back(std::move(db));
   reader_count = 1;
@@ -407,7 +319,7 @@ const std::string& SqliteStore::path() const {
 }
 
 RobotRecord SqliteStore::put_robot(const NewRobot& robot) {
-  validate(robot);
+  rules::validate(robot);
   const std::string hash = robot_content_hash(robot);
   // Same content stored already: answered by a read, so it also works on a read-only store.
   if (auto existing = find_robot_by_hash(hash)) return *existing;
@@ -418,16 +330,7 @@ RobotRecord SqliteStore::put_robot(const NewRobot& robot) {
     // Names are unique regardless of ASCII letter case (NOCASE folds A-Z only).
     if (auto clash = first(select_robots(
             db, "put robot", "WHERE name = ? COLLATE NOCASE ORDER BY id", robot.name))) {
-      if (clash->name == robot.name) {
-        throw StorageError(ErrorKind::kAlreadyExists, 0,
-                           "put robot: robot name '" + robot.name + "' is already used by robot " +
-                               std::to_string(clash->id) + " with different content");
-      }
-      throw StorageError(ErrorKind::kAlreadyExists, 0,
-                         "put robot: robot name '" + robot.name +
-                             "' differs only in letter case from robot " +
-                             std::to_string(clash->id) + " '" + clash->name +
-                             "'; names are unique regardless of case");
+      rules::throw_name_clash(robot, *clash);
     }
     RobotRecord record{0,
                        robot.name,
@@ -484,8 +387,7 @@ bool SqliteStore::delete_robot(std::int64_t id) {
 }
 
 MapRecord SqliteStore::put_map(const NewMap& map) {
-  validate(map);
-  validate_refined(map);
+  rules::validate(map);
   // Cheap path for a map that already exists; hashing megabytes is then unnecessary.
   if (auto existing = find_map(map.robot_id, map.params_hash)) return *existing;
 
@@ -548,7 +450,7 @@ MapRecord SqliteStore::put_map(const NewMap& map) {
       bind_real(insert_refined, 5, row.sampled);
       insert_refined.bind(6, row.sampled_sample);
       bind_real(insert_refined, 7, row.refined);
-      const std::string q = encode_doubles(row.q);  // bound without a copy: outlives run()
+      const std::string q = rules::encode_doubles(row.q);  // bound without a copy: outlives run()
       insert_refined.bind_blob(8, q);
       for (int i = 0; i < 3; ++i) bind_real(insert_refined, 9 + i, row.reference_point_m[i]);
       insert_refined.bind(12, row.improved ? 1 : 0).bind(13, row.evaluations).run();
@@ -619,11 +521,9 @@ std::vector<Blob> SqliteStore::read_blobs(std::int64_t map_id, std::string_view 
   for (Row& row : rows) {
     const std::string computed = sha256_hex(row.blob.data);
     if (computed != row.sha256) {
-      throw StorageError(ErrorKind::kCorrupt, SQLITE_CORRUPT,
-                         "read blobs: map " + std::to_string(map_id) + " " +
-                             describe_blob(row.blob.kind, row.blob.seq) +
-                             " is corrupt: sha256 mismatch (stored " + row.sha256 + ", computed " +
-                             computed + ")");
+      rules::throw_blob_mismatch("read blobs: map " + std::to_string(map_id),
+                                 {row.blob.kind, row.blob.seq, row.sha256}, computed,
+                                 SQLITE_CORRUPT);
     }
     blobs.push_back(std::move(row.blob));
   }
@@ -655,7 +555,7 @@ std::vector<RefinedExtremeRow> SqliteStore::read_refined(std::int64_t map_id) co
       row.sampled = column_real(select, 3);
       row.sampled_sample = select.column_int64(4);
       row.refined = column_real(select, 5);
-      row.q = decode_doubles(select.column_blob(6), kOperation);
+      row.q = rules::decode_doubles(select.column_blob(6), kOperation, SQLITE_CORRUPT);
       for (int i = 0; i < 3; ++i) row.reference_point_m[i] = column_real(select, 7 + i);
       row.improved = select.column_int64(10) != 0;
       row.evaluations = select.column_int64(11);
@@ -678,20 +578,11 @@ void SqliteStore::verify_map(std::int64_t map_id) const {
     while (select.step()) {
       BlobDigest digest{select.column_text(0), select.column_int64(1), select.column_text(2)};
       const std::string computed = sha256_hex(select.column_blob(3));
-      if (computed != digest.sha256) {
-        throw StorageError(ErrorKind::kCorrupt, SQLITE_CORRUPT,
-                           where + " " + describe_blob(digest.kind, digest.seq) +
-                               " is corrupt: sha256 mismatch (stored " + digest.sha256 +
-                               ", computed " + computed + ")");
-      }
+      if (computed != digest.sha256)
+        rules::throw_blob_mismatch(where, digest, computed, SQLITE_CORRUPT);
       digests.push_back(std::move(digest));
     }
-    const std::string computed = map_checksum(std::move(digests));
-    if (computed != map->checksum) {
-      throw StorageError(ErrorKind::kCorrupt, SQLITE_CORRUPT,
-                         where + " is corrupt: map checksum mismatch (stored " + map->checksum +
-                             ", computed " + computed + ")");
-    }
+    rules::check_map_checksum(where, *map, std::move(digests), SQLITE_CORRUPT);
   });
 }
 

@@ -1,9 +1,14 @@
-// Maps: bit-exact round trips, deduplication, listing, deletion, validation and atomicity.
+// Maps: bit-exact round trips, deduplication, listing, deletion, validation and atomicity, on
+// every backend.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <bit>
+#include <cmath>
+#include <limits>
+
+#include "backends.hpp"
 #include "storage/sqlite_store.hpp"
-#include "test_util.hpp"
 
 namespace safetymap::storage {
 namespace {
@@ -12,7 +17,6 @@ using test::blobs_of_kind;
 using test::make_map;
 using test::make_robot;
 using test::random_bytes;
-using test::TempDir;
 using ::testing::ElementsAre;
 using ::testing::Field;
 using ::testing::IsEmpty;
@@ -37,8 +41,12 @@ void expect_map_contents(const Store& store, const MapRecord& record, const NewM
   EXPECT_NO_THROW(store.verify_map(record.id));
 }
 
-TEST(StorageMaps, RoundTripIsBitExact) {
-  SqliteStore store(":memory:");
+class StorageMaps : public test::BackendTest {};
+SAFETYMAP_ON_EVERY_BACKEND(StorageMaps);
+
+TEST_P(StorageMaps, RoundTripIsBitExact) {
+  const auto opened = db_->open();
+  Store& store = *opened;
   const RobotRecord robot = store.put_robot(make_robot("arm"));
   const NewMap map = big_map(robot.id);
   const MapRecord record = store.put_map(map);
@@ -56,28 +64,25 @@ TEST(StorageMaps, RoundTripIsBitExact) {
   EXPECT_THAT(store.read_blobs(record.id, "no-such-kind"), IsEmpty());
 }
 
-TEST(StorageMaps, ReopenedFileGivesTheSameData) {
-  TempDir dir;
-  const std::string path = dir.file("store.db");
+TEST_P(StorageMaps, ReopenedStoreGivesTheSameData) {
   RobotRecord robot;
   MapRecord record;
   const NewMap map = big_map(1);
   {
-    SqliteStore store(path);
-    robot = store.put_robot(make_robot("arm"));
+    const auto store = db_->open();
+    robot = store->put_robot(make_robot("arm"));
     ASSERT_EQ(robot.id, 1);
-    record = store.put_map(map);
+    record = store->put_map(map);
   }
-  SqliteStore store(path);
-  EXPECT_THAT(store.list_robots(), ElementsAre(robot));
-  EXPECT_THAT(store.list_maps(std::nullopt), ElementsAre(record));
-  expect_map_contents(store, record, map);
+  const auto store = db_->open();
+  EXPECT_THAT(store->list_robots(), ElementsAre(robot));
+  EXPECT_THAT(store->list_maps(std::nullopt), ElementsAre(record));
+  expect_map_contents(*store, record, map);
 }
 
-TEST(StorageMaps, SameRobotAndParamsHashReturnsTheExistingMap) {
-  TempDir dir;
-  const std::string path = dir.file("store.db");
-  SqliteStore store(path);
+TEST_P(StorageMaps, SameRobotAndParamsHashReturnsTheExistingMap) {
+  const auto opened = db_->open();
+  Store& store = *opened;
   const RobotRecord robot = store.put_robot(make_robot("arm"));
   const NewMap map = make_map(robot.id, "p", 3, 1000, 1);
   const MapRecord first = store.put_map(map);
@@ -86,11 +91,12 @@ TEST(StorageMaps, SameRobotAndParamsHashReturnsTheExistingMap) {
   EXPECT_EQ(store.put_map(again), first);
   EXPECT_EQ(store.read_blobs(first.id, "samples"), blobs_of_kind(map, "samples"));
   EXPECT_EQ(store.list_maps(robot.id).size(), 1u);
-  EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM map_blobs"), 4);
+  EXPECT_EQ(db_->query_int("SELECT count(*) FROM map_blobs"), 4);
 }
 
-TEST(StorageMaps, ParamsHashIsPerRobot) {
-  SqliteStore store(":memory:");
+TEST_P(StorageMaps, ParamsHashIsPerRobot) {
+  const auto opened = db_->open();
+  Store& store = *opened;
   const RobotRecord a = store.put_robot(make_robot("a", 1));
   const RobotRecord b = store.put_robot(make_robot("b", 2));
   const MapRecord on_a = store.put_map(make_map(a.id, "p", 1, 10, 1));
@@ -103,10 +109,9 @@ TEST(StorageMaps, ParamsHashIsPerRobot) {
   EXPECT_THAT(store.list_maps(std::nullopt), ElementsAre(on_a, on_b, second_on_a));
 }
 
-TEST(StorageMaps, DeleteRemovesTheMapAndItsBlobs) {
-  TempDir dir;
-  const std::string path = dir.file("store.db");
-  SqliteStore store(path);
+TEST_P(StorageMaps, DeleteRemovesTheMapAndItsBlobs) {
+  const auto opened = db_->open();
+  Store& store = *opened;
   const RobotRecord robot = store.put_robot(make_robot("arm"));
   const MapRecord doomed = store.put_map(make_map(robot.id, "p", 3, 100, 1));
   const MapRecord kept = store.put_map(make_map(robot.id, "q", 3, 100, 2));
@@ -118,19 +123,21 @@ TEST(StorageMaps, DeleteRemovesTheMapAndItsBlobs) {
                        "read blobs: map " + std::to_string(doomed.id) + " not found");
   EXPECT_STORAGE_ERROR(store.verify_map(doomed.id), ErrorKind::kNotFound,
                        "verify map: map " + std::to_string(doomed.id) + " not found");
-  EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM map_blobs"), 4);
+  EXPECT_EQ(db_->query_int("SELECT count(*) FROM map_blobs"), 4);
   EXPECT_TRUE(store.get_robot(robot.id).has_value());
 }
 
-TEST(StorageMaps, UnknownRobotIsNotFound) {
-  SqliteStore store(":memory:");
+TEST_P(StorageMaps, UnknownRobotIsNotFound) {
+  const auto opened = db_->open();
+  Store& store = *opened;
   EXPECT_STORAGE_ERROR(store.put_map(make_map(42, "p", 1, 10, 1)), ErrorKind::kNotFound,
                        "put map: robot 42 not found");
   EXPECT_THAT(store.list_maps(std::nullopt), IsEmpty());
 }
 
-TEST(StorageMaps, InvalidMapsAreRefused) {
-  SqliteStore store(":memory:");
+TEST_P(StorageMaps, InvalidMapsAreRefused) {
+  const auto opened = db_->open();
+  Store& store = *opened;
   const RobotRecord robot = store.put_robot(make_robot("arm"));
   const auto refused = [&](auto change, const std::string& message) {
     NewMap map = make_map(robot.id, "p", 2, 10, 1);
@@ -151,7 +158,7 @@ TEST(StorageMaps, InvalidMapsAreRefused) {
 
 // The documented formula, computed independently of map_checksum(): seq sorts numerically
 // (9 before 10) and kinds byte-wise ("B" before "a").
-TEST(StorageMaps, ChecksumFollowsTheDocumentedFormula) {
+TEST(StorageMapChecksum, ChecksumFollowsTheDocumentedFormula) {
   const std::vector<Blob> blobs = {{"a", 10, "x"}, {"a", 9, "y"}, {"B", 0, ""}};
   const std::string expected = sha256_hex(std::string("B\0"
                                                       "0\0",
@@ -170,23 +177,22 @@ TEST(StorageMaps, ChecksumFollowsTheDocumentedFormula) {
 }
 
 // A failure inside put_map's transaction (here the test hook throws) leaves nothing behind.
-TEST(StorageMaps, FailedPutLeavesNoPartialMap) {
-  TempDir dir;
-  const std::string path = dir.file("store.db");
+TEST_P(StorageMaps, FailedPutLeavesNoPartialMap) {
   std::vector<std::size_t> calls;
   std::size_t fail_at = 2;
-  SqliteStoreOptions options;
+  StoreOptions options;
   options.test_after_blob_insert = [&](std::size_t inserted) {
     calls.push_back(inserted);
     if (inserted == fail_at) throw std::runtime_error("injected failure");
   };
-  SqliteStore store(path, options);
+  const auto opened = db_->open(options);
+  Store& store = *opened;
   const RobotRecord robot = store.put_robot(make_robot("arm"));
   const NewMap map = make_map(robot.id, "p", 3, 1000, 1);
   EXPECT_THROW(store.put_map(map), std::runtime_error);
   EXPECT_THAT(calls, ElementsAre(1, 2));
   EXPECT_EQ(store.find_map(robot.id, "p"), std::nullopt);
-  EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM map_blobs"), 0);
+  EXPECT_EQ(db_->query_int("SELECT count(*) FROM map_blobs"), 0);
 
   fail_at = 0;
   calls.clear();
@@ -195,7 +201,59 @@ TEST(StorageMaps, FailedPutLeavesNoPartialMap) {
   EXPECT_EQ(store.read_blobs(record.id, "samples"), blobs_of_kind(map, "samples"));
 }
 
-TEST(StorageMaps, InMemoryStoresAreIndependent) {
+// Refined extremes keep every double bit for bit, NaN (stored as NULL) included.
+TEST_P(StorageMaps, RefinedExtremesRoundTrip) {
+  const auto opened = db_->open();
+  Store& store = *opened;
+  const RobotRecord robot = store.put_robot(make_robot("arm"));
+  NewMap map = make_map(robot.id, "refined", 1, 10, 1);
+  RefinedExtremeRow a;
+  a.cuboid = 2;
+  a.direction = 1;
+  a.figure = "mass_max";
+  a.sampled = 0.1 + 0.2;
+  a.sampled_sample = 17;
+  a.refined = std::numeric_limits<double>::quiet_NaN();
+  a.q = {1.0 / 3.0, -0.0, std::numeric_limits<double>::denorm_min(), 1e308};
+  a.reference_point_m = {0.5, -1.25, std::numeric_limits<double>::infinity()};
+  a.improved = true;
+  a.evaluations = 123456789012;
+  RefinedExtremeRow b = a;
+  b.cuboid = 0;
+  b.figure = "omega_free_max";
+  b.sampled = std::numeric_limits<double>::quiet_NaN();
+  b.refined = -2.5;
+  b.q = {};
+  b.improved = false;
+  map.refined = {a, b};
+  const MapRecord record = store.put_map(map);
+  const std::vector<RefinedExtremeRow> rows = store.read_refined(record.id);
+  ASSERT_EQ(rows.size(), 2u);
+  const auto same_bits = [](double x, double y) {
+    return std::bit_cast<std::uint64_t>(x) == std::bit_cast<std::uint64_t>(y) ||
+           (std::isnan(x) && std::isnan(y));
+  };
+  for (const auto& [got, want] : {std::pair{rows[0], b}, std::pair{rows[1], a}}) {
+    EXPECT_EQ(got.cuboid, want.cuboid);
+    EXPECT_EQ(got.direction, want.direction);
+    EXPECT_EQ(got.figure, want.figure);
+    EXPECT_TRUE(same_bits(got.sampled, want.sampled)) << got.sampled;
+    EXPECT_EQ(got.sampled_sample, want.sampled_sample);
+    EXPECT_TRUE(same_bits(got.refined, want.refined)) << got.refined;
+    ASSERT_EQ(got.q.size(), want.q.size());
+    for (std::size_t i = 0; i < got.q.size(); ++i) EXPECT_TRUE(same_bits(got.q[i], want.q[i]));
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_TRUE(same_bits(got.reference_point_m[i], want.reference_point_m[i]));
+    }
+    EXPECT_EQ(got.improved, want.improved);
+    EXPECT_EQ(got.evaluations, want.evaluations);
+  }
+  EXPECT_STORAGE_ERROR(
+      store.read_refined(record.id + 1), ErrorKind::kNotFound,
+      "read refined extremes: map " + std::to_string(record.id + 1) + " not found");
+}
+
+TEST(StorageSqliteMaps, InMemoryStoresAreIndependent) {
   SqliteStore a(":memory:");
   SqliteStore b(":memory:");
   a.put_robot(make_robot("arm"));

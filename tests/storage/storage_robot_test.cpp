@@ -1,21 +1,24 @@
-// Robots: put/get/find, content deduplication, name clashes and cascading deletes.
+// Robots: put/get/find, content deduplication, name clashes and cascading deletes, on every
+// backend.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "storage/sqlite_store.hpp"
-#include "test_util.hpp"
+#include "backends.hpp"
 
 namespace safetymap::storage {
 namespace {
 
 using test::make_map;
 using test::make_robot;
-using test::TempDir;
 using ::testing::ElementsAre;
 using ::testing::Field;
 
-TEST(StorageRobots, PutThenGetAndFind) {
-  SqliteStore store(":memory:");
+class StorageRobots : public test::BackendTest {};
+SAFETYMAP_ON_EVERY_BACKEND(StorageRobots);
+
+TEST_P(StorageRobots, PutThenGetAndFind) {
+  const auto opened = db_->open();
+  Store& store = *opened;
   const NewRobot robot = make_robot("ur5");
   const RobotRecord record = store.put_robot(robot);
   EXPECT_GT(record.id, 0);
@@ -36,7 +39,7 @@ TEST(StorageRobots, PutThenGetAndFind) {
   EXPECT_EQ(store.find_robot_by_hash("00"), std::nullopt);
 }
 
-TEST(StorageRobots, ContentHashCoversContentButNotTheName) {
+TEST(StorageRobotHash, ContentHashCoversContentButNotTheName) {
   const NewRobot robot = make_robot("a");
   NewRobot renamed = robot;
   renamed.name = "b";
@@ -54,8 +57,9 @@ TEST(StorageRobots, ContentHashCoversContentButNotTheName) {
   EXPECT_NE(robot_content_hash(shifted), robot_content_hash(robot));
 }
 
-TEST(StorageRobots, SameContentIsTheSameRobot) {
-  SqliteStore store(":memory:");
+TEST_P(StorageRobots, SameContentIsTheSameRobot) {
+  const auto opened = db_->open();
+  Store& store = *opened;
   const RobotRecord first = store.put_robot(make_robot("ur5"));
   EXPECT_EQ(store.put_robot(make_robot("ur5")), first);
   // A different name with the same content returns the robot under its original name.
@@ -63,8 +67,9 @@ TEST(StorageRobots, SameContentIsTheSameRobot) {
   EXPECT_EQ(store.list_robots().size(), 1u);
 }
 
-TEST(StorageRobots, NameClashWithDifferentContentIsRefused) {
-  SqliteStore store(":memory:");
+TEST_P(StorageRobots, NameClashWithDifferentContentIsRefused) {
+  const auto opened = db_->open();
+  Store& store = *opened;
   const RobotRecord first = store.put_robot(make_robot("ur5", 1));
   EXPECT_STORAGE_ERROR(store.put_robot(make_robot("ur5", 2)), ErrorKind::kAlreadyExists,
                        "put robot: robot name 'ur5' is already used by robot " +
@@ -72,8 +77,23 @@ TEST(StorageRobots, NameClashWithDifferentContentIsRefused) {
   EXPECT_EQ(store.list_robots().size(), 1u);
 }
 
-TEST(StorageRobots, InvalidRobotsAreRefused) {
-  SqliteStore store(":memory:");
+TEST_P(StorageRobots, NamesDifferingOnlyInAsciiLetterCaseClash) {
+  const auto opened = db_->open();
+  Store& store = *opened;
+  const RobotRecord first = store.put_robot(make_robot("Arm", 1));
+  EXPECT_STORAGE_ERROR(store.put_robot(make_robot("aRM", 2)), ErrorKind::kAlreadyExists,
+                       "put robot: robot name 'aRM' differs only in letter case from robot " +
+                           std::to_string(first.id) +
+                           " 'Arm'; names are unique regardless of case");
+  // Only A-Z fold: a non-ASCII letter in another case is another name.
+  EXPECT_NO_THROW(store.put_robot(make_robot("\xc3\xa4rm", 3)));
+  EXPECT_NO_THROW(store.put_robot(make_robot("\xc3\x84rm", 4)));
+  EXPECT_EQ(store.list_robots().size(), 3u);
+}
+
+TEST_P(StorageRobots, InvalidRobotsAreRefused) {
+  const auto opened = db_->open();
+  Store& store = *opened;
   NewRobot robot = make_robot("");
   EXPECT_STORAGE_ERROR(store.put_robot(robot), ErrorKind::kInvalidArgument,
                        "put robot: name must not be empty");
@@ -83,20 +103,20 @@ TEST(StorageRobots, InvalidRobotsAreRefused) {
                        "put robot: urdf must not be empty");
 }
 
-TEST(StorageRobots, ListsInIdOrder) {
-  SqliteStore store(":memory:");
+TEST_P(StorageRobots, ListsInIdOrder) {
+  const auto opened = db_->open();
+  Store& store = *opened;
   const RobotRecord a = store.put_robot(make_robot("a", 1));
   const RobotRecord b = store.put_robot(make_robot("b", 2));
   const RobotRecord c = store.put_robot(make_robot("c", 3));
   EXPECT_THAT(store.list_robots(), ElementsAre(a, b, c));
 }
 
-TEST(StorageRobots, DeleteCascadesToMapsAndBlobs) {
-  TempDir dir;
-  const std::string path = dir.file("store.db");
+TEST_P(StorageRobots, DeleteCascadesToMapsAndBlobs) {
   std::int64_t kept_map = 0;
   {
-    SqliteStore store(path);
+    const auto opened = db_->open();
+    Store& store = *opened;
     const RobotRecord doomed = store.put_robot(make_robot("doomed", 1));
     const RobotRecord kept = store.put_robot(make_robot("kept", 2));
     store.put_map(make_map(doomed.id, "p1", 2, 100, 1));
@@ -110,14 +130,15 @@ TEST(StorageRobots, DeleteCascadesToMapsAndBlobs) {
     EXPECT_TRUE(store.list_maps(doomed.id).empty());
   }
   // No orphaned blobs remain: only the kept map's three blobs.
-  EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM map_blobs"), 3);
-  EXPECT_EQ(test::query_int(
-                path, "SELECT count(*) FROM map_blobs WHERE map_id <> " + std::to_string(kept_map)),
-            0);
+  EXPECT_EQ(db_->query_int("SELECT count(*) FROM map_blobs"), 3);
+  EXPECT_EQ(
+      db_->query_int("SELECT count(*) FROM map_blobs WHERE map_id <> " + std::to_string(kept_map)),
+      0);
 }
 
-TEST(StorageRobots, IdsAreNotReusedAfterDelete) {
-  SqliteStore store(":memory:");
+TEST_P(StorageRobots, IdsAreNotReusedAfterDelete) {
+  const auto opened = db_->open();
+  Store& store = *opened;
   const RobotRecord first = store.put_robot(make_robot("a", 1));
   ASSERT_TRUE(store.delete_robot(first.id));
   EXPECT_GT(store.put_robot(make_robot("a", 1)).id, first.id);

@@ -1,0 +1,132 @@
+#include "storage/store_rules.hpp"
+
+#include <algorithm>
+#include <bit>
+#include <chrono>
+#include <tuple>
+
+namespace safetymap::storage::rules {
+namespace {
+
+[[noreturn]] void throw_invalid(std::string_view operation, const std::string& what) {
+  throw StorageError(ErrorKind::kInvalidArgument, 0, std::string(operation) + ": " + what);
+}
+
+void validate_refined(const NewMap& map) {
+  for (const RefinedExtremeRow& row : map.refined) {
+    if (row.figure != "mass_max" && row.figure != "mass_min" && row.figure != "omega_zero_max" &&
+        row.figure != "omega_free_max") {
+      throw_invalid("put map", "refined extreme figure '" + row.figure + "' is unknown");
+    }
+    if (row.cuboid < 0 || row.direction < 0) {
+      throw_invalid("put map", "refined extreme of cuboid " + std::to_string(row.cuboid) +
+                                   ", direction " + std::to_string(row.direction) +
+                                   ": indices must not be negative");
+    }
+  }
+}
+
+}  // namespace
+
+std::int64_t now_unix_ms() {
+  using namespace std::chrono;
+  return duration_cast<milliseconds>(system_clock::now().time_since_epoch()).count();
+}
+
+std::string describe_blob(std::string_view kind, std::int64_t seq) {
+  return "blob (kind '" + std::string(kind) + "', seq " + std::to_string(seq) + ")";
+}
+
+void validate(const NewRobot& robot) {
+  if (robot.name.empty()) throw_invalid("put robot", "name must not be empty");
+  if (robot.urdf.empty()) throw_invalid("put robot", "urdf must not be empty");
+}
+
+void validate(const NewMap& map) {
+  constexpr std::string_view kOperation = "put map";
+  if (map.params_hash.empty()) throw_invalid(kOperation, "params_hash must not be empty");
+  if (map.sample_count < 0) {
+    throw_invalid(kOperation, "sample_count must not be negative (got " +
+                                  std::to_string(map.sample_count) + ")");
+  }
+  std::vector<const Blob*> order;
+  for (const Blob& blob : map.blobs) {
+    if (blob.kind.empty()) throw_invalid(kOperation, "blob kind must not be empty");
+    if (blob.kind.find('\0') != std::string::npos) {
+      throw_invalid(kOperation, "blob kind must not contain NUL bytes");
+    }
+    if (blob.seq < 0) {
+      throw_invalid(kOperation, describe_blob(blob.kind, blob.seq) + " has a negative seq");
+    }
+    order.push_back(&blob);
+  }
+  const auto key = [](const Blob* blob) { return std::tie(blob->kind, blob->seq); };
+  std::sort(order.begin(), order.end(),
+            [&](const Blob* a, const Blob* b) { return key(a) < key(b); });
+  const auto duplicate = std::adjacent_find(
+      order.begin(), order.end(), [&](const Blob* a, const Blob* b) { return key(a) == key(b); });
+  if (duplicate != order.end()) {
+    throw_invalid(kOperation, "duplicate " + describe_blob((*duplicate)->kind, (*duplicate)->seq));
+  }
+  validate_refined(map);
+}
+
+void throw_name_clash(const NewRobot& robot, const RobotRecord& clash) {
+  if (clash.name == robot.name) {
+    throw StorageError(ErrorKind::kAlreadyExists, 0,
+                       "put robot: robot name '" + robot.name + "' is already used by robot " +
+                           std::to_string(clash.id) + " with different content");
+  }
+  throw StorageError(ErrorKind::kAlreadyExists, 0,
+                     "put robot: robot name '" + robot.name +
+                         "' differs only in letter case from robot " + std::to_string(clash.id) +
+                         " '" + clash.name + "'; names are unique regardless of case");
+}
+
+void throw_blob_mismatch(const std::string& where, const BlobDigest& stored,
+                         const std::string& computed, int sqlite_code) {
+  throw StorageError(ErrorKind::kCorrupt, sqlite_code,
+                     where + " " + describe_blob(stored.kind, stored.seq) +
+                         " is corrupt: sha256 mismatch (stored " + stored.sha256 + ", computed " +
+                         computed + ")");
+}
+
+void check_map_checksum(const std::string& where, const MapRecord& map,
+                        std::vector<BlobDigest> digests, int sqlite_code) {
+  const std::string computed = map_checksum(std::move(digests));
+  if (computed != map.checksum) {
+    throw StorageError(ErrorKind::kCorrupt, sqlite_code,
+                       where + " is corrupt: map checksum mismatch (stored " + map.checksum +
+                           ", computed " + computed + ")");
+  }
+}
+
+std::string encode_doubles(const std::vector<double>& values) {
+  std::string out;
+  out.reserve(values.size() * 8);
+  for (double v : values) {
+    const auto bits = std::bit_cast<std::uint64_t>(v);
+    for (int b = 0; b < 8; ++b) out.push_back(static_cast<char>((bits >> (8 * b)) & 0xff));
+  }
+  return out;
+}
+
+std::vector<double> decode_doubles(const std::string& bytes, std::string_view where,
+                                   int sqlite_code) {
+  if (bytes.size() % 8 != 0) {
+    throw StorageError(ErrorKind::kCorrupt, sqlite_code,
+                       std::string(where) + ": q has " + std::to_string(bytes.size()) +
+                           " bytes, not a multiple of 8");
+  }
+  std::vector<double> out(bytes.size() / 8);
+  for (std::size_t i = 0; i < out.size(); ++i) {
+    std::uint64_t bits = 0;
+    for (int b = 0; b < 8; ++b) {
+      bits |= std::uint64_t{static_cast<unsigned char>(bytes[8 * i + b])} << (8 * b);
+    }
+    out[i] = std::bit_cast<double>(bits);
+  }
+  return out;
+}
+
+}  // namespace safetymap::storage::rules

@@ -1,0 +1,38 @@
+#pragma once
+// Internal: what every backend checks and computes the same way (validation of what is stored,
+// the messages of refused writes and of corrupt data, the binary form of refined q vectors).
+#include <cstdint>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "storage/store.hpp"
+
+namespace safetymap::storage::rules {
+
+std::int64_t now_unix_ms();
+
+/// "blob (kind 'samples', seq 3)".
+std::string describe_blob(std::string_view kind, std::int64_t seq);
+
+/// Throw kInvalidArgument naming the field for what no backend may store.
+void validate(const NewRobot& robot);
+void validate(const NewMap& map);  // blobs and refined extremes
+
+/// The kAlreadyExists error for a name taken by `clash` (exactly, or regardless of ASCII case).
+[[noreturn]] void throw_name_clash(const NewRobot& robot, const RobotRecord& clash);
+
+/// The kCorrupt error of a blob whose bytes do not match its stored SHA-256.
+[[noreturn]] void throw_blob_mismatch(const std::string& where, const BlobDigest& stored,
+                                      const std::string& computed, int sqlite_code);
+
+/// Checks a map's blob digests (computed from the data read) against its stored checksum.
+void check_map_checksum(const std::string& where, const MapRecord& map,
+                        std::vector<BlobDigest> digests, int sqlite_code);
+
+/// q as little-endian binary64, and back (kCorrupt for a length that is not a multiple of 8).
+std::string encode_doubles(const std::vector<double>& values);
+std::vector<double> decode_doubles(const std::string& bytes, std::string_view where,
+                                   int sqlite_code);
+
+}  // namespace safetymap::storage::rules

@@ -1,0 +1,209 @@
+#include "storage/store_url.hpp"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cctype>
+#include <cstdio>
+#include <filesystem>
+#include <stdexcept>
+#include <utility>
+
+#include "storage/postgres_store.hpp"
+#include "storage/sqlite_store.hpp"
+
+namespace safetymap::storage {
+namespace {
+
+bool starts_with_keyword(std::string_view spec) {
+  std::size_t i = 0;
+  while (i < spec.size() && (std::isalpha(static_cast<unsigned char>(spec[i])) || spec[i] == '_'))
+    ++i;
+  if (i == 0) return false;
+  while (i < spec.size() && spec[i] == ' ') ++i;
+  return i < spec.size() && spec[i] == '=';
+}
+
+bool iequals(std::string_view a, std::string_view b) {
+  if (a.size() != b.size()) return false;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    if (std::tolower(static_cast<unsigned char>(a[i])) !=
+        std::tolower(static_cast<unsigned char>(b[i])))
+      return false;
+  }
+  return true;
+}
+
+// A URI: "scheme://user:PASSWORD@host/db?password=PASSWORD&...".
+std::string redact_uri(std::string_view uri) {
+  std::string out(uri);
+  const std::size_t authority = out.find("://") + 3;
+  const std::size_t authority_end = std::min(out.find_first_of("/?", authority), out.size());
+  const std::size_t at = out.rfind('@', authority_end);
+  if (at != std::string::npos && at >= authority) {
+    const std::size_t colon = out.find(':', authority);
+    if (colon != std::string::npos && colon < at) out.replace(colon + 1, at - colon - 1, "***");
+  }
+  const std::size_t query = out.find('?');
+  if (query == std::string::npos) return out;
+  std::size_t start = query + 1;
+  while (start <= out.size()) {
+    std::size_t end = out.find('&', start);
+    if (end == std::string::npos) end = out.size();
+    const std::size_t equals = out.find('=', start);
+    if (equals != std::string::npos && equals < end &&
+        iequals(std::string_view(out).substr(start, equals - start), "password")) {
+      out.replace(equals + 1, end - equals - 1, "***");
+      end = equals + 4;
+    }
+    start = end + 1;
+  }
+  return out;
+}
+
+// A keyword string: "host=h password = 'it''s' dbname=d" (values bare or single-quoted with
+// backslash escapes).
+std::string redact_keywords(std::string_view text) {
+  std::string out;
+  std::size_t i = 0;
+  const auto space = [&](std::size_t at) {
+    return at < text.size() && std::isspace(static_cast<unsigned char>(text[at]));
+  };
+  while (i < text.size()) {
+    while (space(i)) out.push_back(text[i++]);
+    const std::size_t key_start = i;
+    while (i < text.size() && text[i] != '=' && !space(i)) ++i;
+    const std::string_view key = text.substr(key_start, i - key_start);
+    out += key;
+    while (space(i)) out.push_back(text[i++]);
+    if (i >= text.size() || text[i] != '=') continue;
+    out.push_back(text[i++]);
+    while (space(i)) out.push_back(text[i++]);
+    std::string value;
+    if (i < text.size() && text[i] == '\'') {
+      value.push_back(text[i++]);
+      while (i < text.size() && text[i] != '\'') {
+        if (text[i] == '\\' && i + 1 < text.size()) value.push_back(text[i++]);
+        value.push_back(text[i++]);
+      }
+      if (i < text.size()) value.push_back(text[i++]);
+    } else {
+      while (i < text.size() && !space(i)) {
+        if (text[i] == '\\' && i + 1 < text.size()) value.push_back(text[i++]);
+        value.push_back(text[i++]);
+      }
+    }
+    out += iequals(key, "password") ? "***" : value;
+  }
+  return out;
+}
+
+struct FileCloser {
+  int fd;
+  ~FileCloser() { ::close(fd); }
+};
+
+}  // namespace
+
+StoreLocation parse_store_location(std::string_view spec, std::string_view flag) {
+  if (spec.empty()) {
+    throw StorageError(ErrorKind::kInvalidArgument, 0,
+                       std::string(flag) +
+                           ": must name a database (FILE, sqlite:FILE, "
+                           "postgresql://... or host=... dbname=...)");
+  }
+  if (spec.starts_with("sqlite:")) {
+    const std::string path(spec.substr(7));
+    if (path.empty()) {
+      throw StorageError(ErrorKind::kInvalidArgument, 0,
+                         std::string(flag) + ": 'sqlite:' must be followed by a file name");
+    }
+    return {Backend::kSqlite, path, path};
+  }
+  if (spec.starts_with("postgresql://") || spec.starts_with("postgres://") ||
+      starts_with_keyword(spec)) {
+    return {Backend::kPostgres, std::string(spec), redact_dsn(spec)};
+  }
+  return {Backend::kSqlite, std::string(spec), std::string(spec)};
+}
+
+std::string redact_dsn(std::string_view dsn) {
+  if (dsn.find("://") != std::string_view::npos) return redact_uri(dsn);
+  return redact_keywords(dsn);
+}
+
+std::string read_private_file(const std::string& path, const std::string& what) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throw std::runtime_error(what + ": cannot open it");
+  const FileCloser closer{fd};
+  struct stat info {};
+  if (::fstat(fd, &info) != 0 || !S_ISREG(info.st_mode)) {
+    throw std::runtime_error(what + ": not a regular file");
+  }
+  if ((info.st_mode & (S_IRWXG | S_IRWXO)) != 0) {
+    char mode[8];
+    std::snprintf(mode, sizeof(mode), "%04o", static_cast<unsigned>(info.st_mode & 07777));
+    throw std::runtime_error(what + ": mode " + mode +
+                             " lets group or others access it; it holds secrets (chmod 600)");
+  }
+  std::string text;
+  char buffer[4096];
+  ssize_t n = 0;
+  while ((n = ::read(fd, buffer, sizeof(buffer))) > 0)
+    text.append(buffer, static_cast<std::size_t>(n));
+  if (n < 0) throw std::runtime_error(what + ": cannot read it");
+  return text;
+}
+
+std::string read_password_file(const std::string& path) {
+  const std::string what = "--db-password-file '" + path + "'";
+  std::string text = read_private_file(path, what);
+  text.erase(std::min(text.find('\n'), text.size()));
+  if (!text.empty() && text.back() == '\r') text.pop_back();
+  if (text.empty())
+    throw std::runtime_error(what + ": the first line is empty; it holds the password");
+  return text;
+}
+
+OpenedStore open_store(std::string_view spec, StoreOptions options) {
+  OpenedStore opened;
+  opened.location = parse_store_location(spec);
+  const StoreLocation& location = opened.location;
+  if (location.backend == Backend::kSqlite) {
+    if (!options.password.empty()) {
+      throw StorageError(ErrorKind::kInvalidArgument, 0,
+                         "--db-password-file: the database " + location.display +
+                             " is an SQLite file, which has no password");
+    }
+    opened.created = location.target == ":memory:" || !std::filesystem::exists(location.target);
+    SqliteStoreOptions sqlite;
+    sqlite.read_only = options.read_only;
+    sqlite.busy_timeout = options.busy_timeout;
+    sqlite.max_size_bytes = options.max_size_bytes;
+    sqlite.max_size_name = std::move(options.max_size_name);
+    sqlite.test_after_blob_insert = std::move(options.test_after_blob_insert);
+    sqlite.test_after_write = std::move(options.test_after_write);
+    opened.store = std::make_unique<SqliteStore>(location.target, std::move(sqlite));
+    return opened;
+  }
+  if (options.max_size_bytes > 0) {
+    throw StorageError(ErrorKind::kInvalidArgument, 0,
+                       options.max_size_name +
+                           ": a size limit applies to SQLite files only, not "
+                           "to the PostgreSQL database " +
+                           location.display);
+  }
+  PostgresStoreOptions postgres;
+  postgres.read_only = options.read_only;
+  postgres.busy_timeout = options.busy_timeout;
+  postgres.password = std::move(options.password);
+  postgres.test_after_blob_insert = std::move(options.test_after_blob_insert);
+  postgres.test_after_write = std::move(options.test_after_write);
+  auto store = std::make_unique<PostgresStore>(location.target, std::move(postgres));
+  opened.created = store->created_schema();
+  opened.store = std::move(store);
+  return opened;
+}
+
+}  // namespace safetymap::storage

@@ -1,0 +1,200 @@
+#pragma once
+// A private PostgreSQL 15 cluster for tests: initdb in a fresh temporary directory (copied from a
+// template made once per machine, which is faster), no TCP (listen_addresses=''), a Unix socket
+// in that directory only, `pg_ctl start -w`. Run as the `postgres` user when the test runs as
+// root (initdb refuses root), with the directory owned by it. The destructor stops the cluster
+// (`pg_ctl stop -m fast`) and deletes the directory, also after a failed test.
+//
+// shared_postgres() starts one cluster per test binary, on first use; a gtest Environment stops
+// it after the last test. Each test takes a fresh database from create_database().
+#include <gtest/gtest.h>
+#include <libpq-fe.h>
+#include <pwd.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cstdint>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+
+namespace safetymap::test {
+
+inline const std::string kPostgresBinDir = "/usr/lib/postgresql/15/bin";
+
+class PostgresServer {
+ public:
+  static constexpr int kPort = 5432;  // names the socket file; no TCP port is opened
+
+  PostgresServer() {
+    std::string pattern = (std::filesystem::temp_directory_path() / "safetymap-pg-XXXXXX").string();
+    if (mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
+    dir_ = pattern;
+    try {
+      give_to_server_user(dir_);
+      copy_template();
+      start();
+    } catch (...) {
+      std::error_code ignored;
+      std::filesystem::remove_all(dir_, ignored);
+      throw;
+    }
+  }
+
+  ~PostgresServer() {
+    if (running_)
+      run(as_server_user() + bin("pg_ctl") + " -D " + data_dir() + " -m fast -w -s stop");
+    std::error_code ignored;
+    std::filesystem::remove_all(dir_, ignored);
+  }
+
+  PostgresServer(const PostgresServer&) = delete;
+  PostgresServer& operator=(const PostgresServer&) = delete;
+
+  /// The directory of the Unix socket (libpq's host).
+  const std::string& socket_dir() const { return dir_; }
+
+  /// Stops (mode "fast" or "immediate") and starts the cluster again, for outage tests.
+  void stop(const std::string& mode = "fast") {
+    run_or_throw(
+        as_server_user() + bin("pg_ctl") + " -D " + data_dir() + " -m " + mode + " -w -s stop",
+        "pg_ctl stop");
+    running_ = false;
+  }
+  void start() {
+    run_or_throw(as_server_user() + bin("pg_ctl") + " -D " + data_dir() + " -w -s -l " + dir_ +
+                     "/server.log -o \"-c listen_addresses='' -k " + dir_ + " -p " +
+                     std::to_string(kPort) +
+                     " -c fsync=off -c synchronous_commit=off -c full_page_writes=off\" start",
+                 "pg_ctl start");
+    running_ = true;
+  }
+
+  /// A new, empty database (CREATE DATABASE ... TEMPLATE template0); returns its name.
+  std::string create_database() {
+    static std::atomic<int> counter{0};
+    const std::string name = "test_" + std::to_string(getpid()) + "_" + std::to_string(counter++);
+    execute("postgres", "CREATE DATABASE " + name + " TEMPLATE template0");
+    return name;
+  }
+
+  /// A keyword DSN and a URI naming the database over the socket.
+  std::string dsn(const std::string& database) const {
+    return "host=" + dir_ + " port=" + std::to_string(kPort) + " dbname=" + database +
+           " user=postgres";
+  }
+  std::string uri(const std::string& database) const {
+    return "postgresql:///" + database + "?host=" + dir_ + "&port=" + std::to_string(kPort) +
+           "&user=postgres";
+  }
+
+  /// Runs SQL on a database outside any store, as an external tool (or bit rot) would.
+  void execute(const std::string& database, const std::string& sql) const {
+    Connection connection(dsn(database));
+    PGresult* result = PQexec(connection.get(), sql.c_str());
+    const ExecStatusType status = PQresultStatus(result);
+    const std::string error = PQresultErrorMessage(result);
+    PQclear(result);
+    if (status != PGRES_COMMAND_OK && status != PGRES_TUPLES_OK) {
+      throw std::runtime_error("test SQL failed: " + sql + ": " + error);
+    }
+  }
+  std::int64_t query_int(const std::string& database, const std::string& sql) const {
+    Connection connection(dsn(database));
+    PGresult* result = PQexec(connection.get(), sql.c_str());
+    const bool ok = PQresultStatus(result) == PGRES_TUPLES_OK && PQntuples(result) == 1;
+    const std::string value = ok ? PQgetvalue(result, 0, 0) : PQresultErrorMessage(result);
+    PQclear(result);
+    if (!ok) throw std::runtime_error("test query failed: " + sql + ": " + value);
+    return std::stoll(value);
+  }
+
+ private:
+  struct Connection {
+    explicit Connection(const std::string& dsn) : conn(PQconnectdb(dsn.c_str())) {
+      if (PQstatus(conn) != CONNECTION_OK) {
+        const std::string error = PQerrorMessage(conn);
+        PQfinish(conn);
+        throw std::runtime_error("test connection to " + dsn + " failed: " + error);
+      }
+    }
+    ~Connection() { PQfinish(conn); }
+    PGconn* get() const { return conn; }
+    PGconn* conn;
+  };
+
+  static std::string bin(const std::string& name) { return kPostgresBinDir + "/" + name; }
+  static std::string as_server_user() { return getuid() == 0 ? "runuser -u postgres -- " : ""; }
+  std::string data_dir() const { return dir_ + "/data"; }
+
+  static int run(const std::string& command) { return std::system(command.c_str()); }
+  void run_or_throw(const std::string& command, const std::string& what) const {
+    const int status = run(command + " >>" + dir_ + "/commands.log 2>&1");
+    if (status != 0) {
+      std::ifstream log(dir_ + "/commands.log"), server_log(dir_ + "/server.log");
+      std::stringstream text;
+      text << log.rdbuf() << server_log.rdbuf();
+      throw std::runtime_error(what + " failed (status " + std::to_string(status) +
+                               "): " + command + "\n" + text.str());
+    }
+  }
+
+  static void give_to_server_user(const std::string& path) {
+    if (getuid() != 0) return;
+    const passwd* user = getpwnam("postgres");
+    if (user == nullptr) throw std::runtime_error("no user 'postgres' (install postgresql-15)");
+    if (chown(path.c_str(), user->pw_uid, user->pw_gid) != 0) {
+      throw std::runtime_error("cannot chown " + path + " to postgres");
+    }
+  }
+
+  // initdb takes about a second; its result is kept once per machine and user as a template
+  // (made in a private directory, then renamed into place atomically) and copied.
+  void copy_template() const {
+    const std::string owner = getuid() == 0 ? "postgres" : std::to_string(getuid());
+    const std::string template_dir =
+        (std::filesystem::temp_directory_path() / ("safetymap-pg15-template-" + owner)).string();
+    if (!std::filesystem::exists(template_dir + "/PG_VERSION")) {
+      const std::string fresh = dir_ + "/initdb";
+      run_or_throw(as_server_user() + bin("initdb") + " -D " + fresh +
+                       " -U postgres -A trust -E UTF8 --locale=C --no-sync",
+                   "initdb");
+      std::error_code ignored;  // another test process may have been first: keep its template
+      std::filesystem::rename(fresh, template_dir, ignored);
+      std::filesystem::remove_all(fresh, ignored);
+    }
+    run_or_throw(as_server_user() + "cp -a " + template_dir + " " + data_dir(),
+                 "copy the cluster template");
+  }
+
+  std::string dir_;
+  bool running_ = false;
+};
+
+/// The cluster of this test binary, started on first use.
+inline std::unique_ptr<PostgresServer>& shared_postgres_slot() {
+  static std::unique_ptr<PostgresServer> server;
+  return server;
+}
+
+inline PostgresServer& shared_postgres() {
+  std::unique_ptr<PostgresServer>& server = shared_postgres_slot();
+  if (!server) server = std::make_unique<PostgresServer>();
+  return *server;
+}
+
+/// Stops the shared cluster after the last test of the binary.
+class PostgresEnvironment : public ::testing::Environment {
+ public:
+  void TearDown() override { shared_postgres_slot().reset(); }
+};
+
+inline ::testing::Environment* const kPostgresEnvironment =
+    ::testing::AddGlobalTestEnvironment(new PostgresEnvironment);
+
+}  // namespace safetymap::test
