@@ -180,6 +180,7 @@ OpenedStore open_store(std::string_view spec, StoreOptions options) {
     SqliteStoreOptions sqlite;
     sqlite.read_only = options.read_only;
     sqlite.busy_timeout = options.busy_timeout;
+    sqlite.max_read_connections = options.max_connections;
     sqlite.max_size_bytes = options.max_size_bytes;
     sqlite.max_size_name = std::move(options.max_size_name);
     sqlite.test_after_blob_insert = std::move(options.test_after_blob_insert);
@@ -197,6 +198,7 @@ OpenedStore open_store(std::string_view spec, StoreOptions options) {
   PostgresStoreOptions postgres;
   postgres.read_only = options.read_only;
   postgres.busy_timeout = options.busy_timeout;
+  postgres.max_connections = options.max_connections;
   postgres.password = std::move(options.password);
   postgres.test_after_blob_insert = std::move(options.test_after_blob_insert);
   postgres.test_after_write = std::move(options.test_after_write);

@@ -44,6 +44,8 @@ struct StoreOptions {
   bool read_only = false;
   /// How long a write waits for another writer before kBusy.
   std::chrono::milliseconds busy_timeout{5000};
+  /// Upper bound on pooled connections: SQLite's readers, PostgreSQL's connections.
+  std::size_t max_connections = 8;
   /// PostgreSQL only: the password (from --db-password-file); empty: libpq's own sources.
   std::string password;
   /// SQLite only: the size limit and how errors name it (PostgreSQL refuses a limit).

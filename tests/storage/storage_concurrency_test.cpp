@@ -1,6 +1,7 @@
 // StorageConcurrency: reader threads and writer threads (and writer processes) at once, for a fixed
-// amount of work. No operation may fail (in particular none may see SQLITE_BUSY), every read
-// must return exactly what was written, and a map is never visible without all of its blobs.
+// amount of work, on every backend. No operation may fail (in particular none may see a busy or
+// lock error), every read must return exactly what was written, and a map is never visible
+// without all of its blobs.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <sys/wait.h>
@@ -11,8 +12,8 @@
 #include <set>
 #include <thread>
 
+#include "backends.hpp"
 #include "storage/sqlite_store.hpp"
-#include "test_util.hpp"
 
 namespace safetymap::storage {
 namespace {
@@ -20,7 +21,6 @@ namespace {
 using test::blobs_of_kind;
 using test::make_map;
 using test::make_robot;
-using test::TempDir;
 using ::testing::IsEmpty;
 
 // Every map in these tests is derived from its seed, so any reader can check any map it sees.
@@ -140,56 +140,56 @@ void check_final_state(const Store& store, std::int64_t robot_id, int preloaded,
   EXPECT_EQ(store.list_robots().size(), 1u);
 }
 
-class StorageConcurrency : public ::testing::Test {
+class StorageConcurrency : public test::BackendTest {
  protected:
-  // A file with one robot and `preloaded` maps (seeds 1..preloaded).
+  // A database with one robot and `preloaded` maps (seeds 1..preloaded).
   std::int64_t prepare(int preloaded) {
-    SqliteStore store(path_);
-    const std::int64_t robot_id = store.put_robot(make_robot("arm")).id;
-    for (int seed = 1; seed <= preloaded; ++seed) store.put_map(seeded_map(robot_id, seed));
+    const auto store = db_->open();
+    const std::int64_t robot_id = store->put_robot(make_robot("arm")).id;
+    for (int seed = 1; seed <= preloaded; ++seed) store->put_map(seeded_map(robot_id, seed));
     return robot_id;
   }
 
-  TempDir dir_;
-  const std::string path_ = dir_.file("store.db");
   FailureLog failures_;
 };
+SAFETYMAP_ON_EVERY_BACKEND(StorageConcurrency);
 
-TEST_F(StorageConcurrency, ReadersAndWritersShareOneStore) {
+TEST_P(StorageConcurrency, ReadersAndWritersShareOneStore) {
   const std::int64_t robot_id = prepare(4);
-  SqliteStoreOptions options;
-  options.max_read_connections = 3;  // fewer than readers: some wait for a pooled connection
-  SqliteStore store(path_, options);
+  StoreOptions options;
+  options.max_connections = 3;  // fewer than readers: some wait for a pooled connection
+  const auto store = db_->open(options);
   const Workload load;
-  run_workload({&store}, {&store}, robot_id, load, failures_);
-  check_final_state(store, robot_id, 4, load, failures_);
+  run_workload({store.get()}, {store.get()}, robot_id, load, failures_);
+  check_final_state(*store, robot_id, 4, load, failures_);
   EXPECT_THAT(failures_.get(), IsEmpty());
 }
 
-// Two stores on one file contend for SQLite's write lock like two processes would; the busy
-// timeout absorbs the waiting.
-TEST_F(StorageConcurrency, ReadersAndWritersAcrossTwoStoresOnOneFile) {
+// Two stores on one database contend for its write lock like two processes (replicas) would;
+// the busy timeout absorbs the waiting.
+TEST_P(StorageConcurrency, ReadersAndWritersAcrossTwoStoresOnOneDatabase) {
   const std::int64_t robot_id = prepare(4);
-  SqliteStore first(path_);
-  SqliteStore second(path_);
+  const auto first = db_->open();
+  const auto second = db_->open();
   const Workload load{8, 20, 4, 5};
-  run_workload({&first, &second}, {&second, &first}, robot_id, load, failures_);
-  check_final_state(first, robot_id, 4, load, failures_);
+  run_workload({first.get(), second.get()}, {second.get(), first.get()}, robot_id, load, failures_);
+  check_final_state(*first, robot_id, 4, load, failures_);
   EXPECT_THAT(failures_.get(), IsEmpty());
 }
 
-TEST_F(StorageConcurrency, InMemoryStoreSerializesSafely) {
+TEST(StorageSqliteConcurrency, InMemoryStoreSerializesSafely) {
+  FailureLog failures;
   SqliteStore store(":memory:");
   const std::int64_t robot_id = store.put_robot(make_robot("arm")).id;
   store.put_map(seeded_map(robot_id, 1));
   const Workload load{4, 15, 3, 4};
-  run_workload({&store}, {&store}, robot_id, load, failures_);
-  check_final_state(store, robot_id, 1, load, failures_);
-  EXPECT_THAT(failures_.get(), IsEmpty());
+  run_workload({&store}, {&store}, robot_id, load, failures);
+  check_final_state(store, robot_id, 1, load, failures);
+  EXPECT_THAT(failures.get(), IsEmpty());
 }
 
-// Writer processes (forked before this process opens the file) and reader threads at once.
-TEST_F(StorageConcurrency, WriterProcessesAndReaderThreads) {
+// Writer processes (forked before this process opens the database) and reader threads at once.
+TEST_P(StorageConcurrency, WriterProcessesAndReaderThreads) {
   const std::int64_t robot_id = prepare(2);
   constexpr int kProcesses = 2;
   constexpr int kMapsPerProcess = 6;
@@ -199,9 +199,9 @@ TEST_F(StorageConcurrency, WriterProcessesAndReaderThreads) {
     if (pid == 0) {
       int code = 0;
       try {
-        SqliteStore store(path_);
+        const auto store = db_->open();
         for (int j = 0; j < kMapsPerProcess; ++j)
-          store.put_map(seeded_map(robot_id, 5000 + 100 * p + j));
+          store->put_map(seeded_map(robot_id, 5000 + 100 * p + j));
       } catch (const std::exception& error) {
         std::fprintf(stderr, "writer process %d: %s\n", p, error.what());
         code = 1;
@@ -212,7 +212,8 @@ TEST_F(StorageConcurrency, WriterProcessesAndReaderThreads) {
     children.push_back(pid);
   }
 
-  SqliteStore store(path_);
+  const auto opened = db_->open();
+  const Store& store = *opened;
   const Workload readers_only{6, 25, 0, 0};
   std::vector<std::thread> threads;
   for (int r = 0; r < readers_only.readers; ++r) {

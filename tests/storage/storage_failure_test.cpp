@@ -1,5 +1,5 @@
-// Damaged, full, read-only and foreign files: each failure is reported clearly and leaves the
-// stored data intact.
+// Tampered data (on every backend), and damaged, full, read-only and foreign SQLite files: each
+// failure is reported clearly and leaves the stored data intact.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <sys/stat.h>
@@ -9,8 +9,8 @@
 #include <cstdio>
 #include <fstream>
 
+#include "backends.hpp"
 #include "storage/sqlite_store.hpp"
-#include "test_util.hpp"
 
 namespace safetymap::storage {
 namespace {
@@ -22,7 +22,8 @@ using test::TempDir;
 using ::testing::ElementsAre;
 using ::testing::HasSubstr;
 
-class StorageFailures : public ::testing::Test {
+// SQLite files: damaged, full, read-only, foreign.
+class StorageSqliteFileFailures : public ::testing::Test {
  protected:
   // A store file with one robot and one map; returns the map.
   MapRecord populate() {
@@ -43,35 +44,51 @@ class StorageFailures : public ::testing::Test {
   const NewMap map_ = make_map(1, "p", 3, 5000, 1);
 };
 
-TEST_F(StorageFailures, TamperedBlobIsDetectedOnRead) {
+// Raw SQL changes the stored bytes behind the store's back, as an external tool or bit rot would.
+class StorageTampering : public test::BackendTest {
+ protected:
+  MapRecord populate() {
+    const auto store = db_->open();
+    store->put_robot(make_robot("arm"));
+    return store->put_map(map_);
+  }
+
+  const NewMap map_ = make_map(1, "p", 3, 5000, 1);
+};
+SAFETYMAP_ON_EVERY_BACKEND(StorageTampering);
+
+TEST_P(StorageTampering, TamperedBlobIsDetectedOnRead) {
   const MapRecord record = populate();
-  tamper("UPDATE map_blobs SET data = X'00112233' WHERE kind = 'samples' AND seq = 1");
-  SqliteStore store(path_);  // the file itself is still a healthy SQLite database
-  EXPECT_STORAGE_ERROR(store.read_blobs(record.id, "samples"), ErrorKind::kCorrupt,
+  const std::string tampered("\x00\x11\x22\x33", 4);
+  db_->execute("UPDATE map_blobs SET data = " + db_->blob_literal(tampered) +
+               " WHERE kind = 'samples' AND seq = 1");
+  const auto store = db_->open();  // the database itself is still healthy
+  EXPECT_STORAGE_ERROR(store->read_blobs(record.id, "samples"), ErrorKind::kCorrupt,
                        "read blobs: map " + std::to_string(record.id) +
                            " blob (kind 'samples', seq 1) is corrupt: sha256 mismatch (stored " +
-                           sha256_hex(map_.blobs[1].data) + ", computed " +
-                           sha256_hex(std::string("\x00\x11\x22\x33", 4)) + ")");
-  EXPECT_STORAGE_ERROR(store.verify_map(record.id), ErrorKind::kCorrupt,
+                           sha256_hex(map_.blobs[1].data) + ", computed " + sha256_hex(tampered) +
+                           ")");
+  EXPECT_STORAGE_ERROR(store->verify_map(record.id), ErrorKind::kCorrupt,
                        "verify map: map " + std::to_string(record.id) +
                            " blob (kind 'samples', seq 1) is corrupt: sha256 mismatch");
   // Other kinds of the same map are unaffected.
-  EXPECT_EQ(store.read_blobs(record.id, "summary"), blobs_of_kind(map_, "summary"));
+  EXPECT_EQ(store->read_blobs(record.id, "summary"), blobs_of_kind(map_, "summary"));
 }
 
-TEST_F(StorageFailures, TamperedMapChecksumIsDetectedByVerify) {
+TEST_P(StorageTampering, TamperedMapChecksumIsDetectedByVerify) {
   const MapRecord record = populate();
   // Consistently re-checksummed blob, but the map checksum no longer matches: a swapped blob.
-  tamper("UPDATE map_blobs SET data = X'00', sha256 = '" + sha256_hex(std::string(1, '\0')) +
-         "' WHERE kind = 'samples' AND seq = 2");
-  SqliteStore store(path_);
-  EXPECT_EQ(store.read_blobs(record.id, "samples").at(2).data, std::string(1, '\0'));
-  EXPECT_STORAGE_ERROR(store.verify_map(record.id), ErrorKind::kCorrupt,
+  db_->execute("UPDATE map_blobs SET data = " + db_->blob_literal(std::string(1, '\0')) +
+               ", sha256 = '" + sha256_hex(std::string(1, '\0')) +
+               "' WHERE kind = 'samples' AND seq = 2");
+  const auto store = db_->open();
+  EXPECT_EQ(store->read_blobs(record.id, "samples").at(2).data, std::string(1, '\0'));
+  EXPECT_STORAGE_ERROR(store->verify_map(record.id), ErrorKind::kCorrupt,
                        "verify map: map " + std::to_string(record.id) +
                            " is corrupt: map checksum mismatch (stored " + record.checksum);
 }
 
-TEST_F(StorageFailures, FailedIntegrityCheckRefusesToOpen) {
+TEST_F(StorageSqliteFileFailures, FailedIntegrityCheckRefusesToOpen) {
   populate();
   // Make an index disagree with its table, as corruption would: index robots.name, then make the
   // schema claim it indexes robots.urdf.
@@ -92,13 +109,13 @@ TEST_F(StorageFailures, FailedIntegrityCheckRefusesToOpen) {
                        "integrity check failed: ");
 }
 
-TEST_F(StorageFailures, GarbageFileIsRefused) {
+TEST_F(StorageSqliteFileFailures, GarbageFileIsRefused) {
   std::ofstream(path_, std::ios::binary) << std::string(8192, 'x');
   EXPECT_STORAGE_ERROR(SqliteStore store(path_), ErrorKind::kCorrupt,
                        "open " + path_ + ": read schema: file is not a database");
 }
 
-TEST_F(StorageFailures, ForeignDatabaseIsRefusedAndLeftAlone) {
+TEST_F(StorageSqliteFileFailures, ForeignDatabaseIsRefusedAndLeftAlone) {
   tamper("CREATE TABLE other_app (x INTEGER)");
   const std::string before = test::file_sha256(path_);
   EXPECT_STORAGE_ERROR(
@@ -107,7 +124,7 @@ TEST_F(StorageFailures, ForeignDatabaseIsRefusedAndLeftAlone) {
   EXPECT_EQ(test::file_sha256(path_), before);
 }
 
-TEST_F(StorageFailures, MissingFileWithoutCreateIsAnIoError) {
+TEST_F(StorageSqliteFileFailures, MissingFileWithoutCreateIsAnIoError) {
   SqliteStoreOptions options;
   options.create_if_missing = false;
   EXPECT_STORAGE_ERROR(SqliteStore store(path_, options), ErrorKind::kIo,
@@ -117,7 +134,7 @@ TEST_F(StorageFailures, MissingFileWithoutCreateIsAnIoError) {
 
 // A size cap (PRAGMA max_page_count) stands in for a full disk: SQLite reports SQLITE_FULL the
 // same way in both cases.
-TEST_F(StorageFailures, FullDatabaseFailsCleanlyAndStaysUsable) {
+TEST_F(StorageSqliteFileFailures, FullDatabaseFailsCleanlyAndStaysUsable) {
   const MapRecord first = populate();
   SqliteStoreOptions options;
   options.max_size_bytes = 1 << 20;
@@ -146,7 +163,7 @@ TEST_F(StorageFailures, FullDatabaseFailsCleanlyAndStaysUsable) {
 }
 
 // Root ignores file modes, so the store is also opened with read_only (SQLITE_OPEN_READONLY).
-TEST_F(StorageFailures, ReadOnlyFileServesReadsAndRefusesWrites) {
+TEST_F(StorageSqliteFileFailures, ReadOnlyFileServesReadsAndRefusesWrites) {
   const MapRecord record = populate();
   ASSERT_EQ(chmod(path_.c_str(), 0444), 0);
   const std::string before = test::file_sha256(path_);
@@ -180,7 +197,7 @@ TEST_F(StorageFailures, ReadOnlyFileServesReadsAndRefusesWrites) {
 
 // Without root, SQLite silently opens a 0444 file read-only; the store refuses that instead of
 // failing later on the first write. The check runs in a child switched to user "nobody".
-TEST_F(StorageFailures, ReadWriteOpenOfAnUnwritableFileIsRefused) {
+TEST_F(StorageSqliteFileFailures, ReadWriteOpenOfAnUnwritableFileIsRefused) {
   populate();
   ASSERT_EQ(chmod(path_.c_str(), 0444), 0);
   ASSERT_EQ(chmod(dir_.path().c_str(), 0755), 0);
@@ -208,7 +225,7 @@ TEST_F(StorageFailures, ReadWriteOpenOfAnUnwritableFileIsRefused) {
 
 // A read-only reader of a WAL database needs the -shm file. Without it, in a directory it may not
 // write, the open fails and says why. Runs in a child switched to user "nobody".
-TEST_F(StorageFailures, ReadOnlyOpenWithoutAWritableDirectoryExplainsTheShmFile) {
+TEST_F(StorageSqliteFileFailures, ReadOnlyOpenWithoutAWritableDirectoryExplainsTheShmFile) {
   populate();
   ASSERT_FALSE(std::filesystem::exists(path_ + "-shm"));
   ASSERT_EQ(chmod(dir_.path().c_str(), 0755), 0);
@@ -237,7 +254,7 @@ TEST_F(StorageFailures, ReadOnlyOpenWithoutAWritableDirectoryExplainsTheShmFile)
   EXPECT_EQ(WEXITSTATUS(status), 0) << "1: wrong error, 2: opened without error";
 }
 
-TEST_F(StorageFailures, ReadOnlyStoreNeedsAnExistingCurrentSchema) {
+TEST_F(StorageSqliteFileFailures, ReadOnlyStoreNeedsAnExistingCurrentSchema) {
   SqliteStoreOptions options;
   options.read_only = true;
   EXPECT_STORAGE_ERROR(SqliteStore store(path_, options), ErrorKind::kIo,

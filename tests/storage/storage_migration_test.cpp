@@ -1,13 +1,14 @@
-// Versioned schema: migration of a version-1 database (the fixture), refusal of newer schemas
-// without touching the file, and opening of newer but compatible ones.
+// Versioned schema: on every backend, creation at the current version, refusal of newer and of
+// foreign schemas, opening of newer but compatible ones; on SQLite files, migration of a
+// version-1 database (the fixture) and refusal without touching the file.
 #include <cmath>
 #include <limits>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "backends.hpp"
 #include "storage/sqlite_store.hpp"
-#include "test_util.hpp"
 
 namespace safetymap::storage {
 namespace {
@@ -60,7 +61,7 @@ std::string bytes_0_to_63() {
   return bytes;
 }
 
-TEST(StorageMigration, Version1FixtureMigratesToTheCurrentVersionKeepingEveryRow) {
+TEST(StorageSqliteMigration, Version1FixtureMigratesToTheCurrentVersionKeepingEveryRow) {
   TempDir dir;
   const std::string path = dir.file("v1.db");
   load_sql(path, kFixture);
@@ -122,7 +123,7 @@ TEST(StorageMigration, Version1FixtureMigratesToTheCurrentVersionKeepingEveryRow
 
 // Version 3 only adds map_refined_extremes: a version-2 database (here made by dropping it)
 // keeps its maps and gains the table; refined rows go and come with their map.
-TEST(StorageMigration, Version2GainsTheRefinedExtremesTable) {
+TEST(StorageSqliteMigration, Version2GainsTheRefinedExtremesTable) {
   TempDir dir;
   const std::string path = dir.file("v2.db");
   RobotRecord robot;
@@ -176,7 +177,7 @@ TEST(StorageMigration, Version2GainsTheRefinedExtremesTable) {
   EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM map_refined_extremes"), 0);
 }
 
-TEST(StorageMigration, NewerSchemaIsRefusedAndTheFileIsUntouched) {
+TEST(StorageSqliteMigration, NewerSchemaIsRefusedAndTheFileIsUntouched) {
   TempDir dir;
   const std::string path = dir.file("future.db");
   {
@@ -206,25 +207,7 @@ TEST(StorageMigration, NewerSchemaIsRefusedAndTheFileIsUntouched) {
   EXPECT_EQ(meta(path, "schema_version"), 7);
 }
 
-TEST(StorageMigration, NewerButCompatibleSchemaOpensUnchanged) {
-  TempDir dir;
-  const std::string path = dir.file("compatible.db");
-  RobotRecord robot;
-  {
-    SqliteStore store(path);
-    robot = store.put_robot(test::make_robot("arm"));
-  }
-  set_versions(path, 4, 2);  // a future additive version that this build may still use
-  {
-    SqliteStore store(path);
-    EXPECT_THAT(store.list_robots(), ElementsAre(robot));
-    store.put_map(test::make_map(robot.id, "p", 1, 10, 1));
-  }
-  EXPECT_EQ(meta(path, "schema_version"), 4);  // never downgraded
-  EXPECT_EQ(meta(path, "compatible_version"), 2);
-}
-
-TEST(StorageMigration, ReadOnlyStoreDoesNotMigrate) {
+TEST(StorageSqliteMigration, ReadOnlyStoreDoesNotMigrate) {
   TempDir dir;
   const std::string path = dir.file("v1.db");
   load_sql(path, kFixture);
@@ -239,7 +222,7 @@ TEST(StorageMigration, ReadOnlyStoreDoesNotMigrate) {
 }
 
 // A migration that fails half-way (here the column it adds already exists) rolls back entirely.
-TEST(StorageMigration, FailedMigrationLeavesTheDatabaseAtItsOldVersion) {
+TEST(StorageSqliteMigration, FailedMigrationLeavesTheDatabaseAtItsOldVersion) {
   TempDir dir;
   const std::string path = dir.file("v1.db");
   load_sql(path, kFixture);
@@ -258,19 +241,7 @@ TEST(StorageMigration, FailedMigrationLeavesTheDatabaseAtItsOldVersion) {
   EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM map_blobs"), 4);
 }
 
-TEST(StorageMigration, MissingVersionIsRefused) {
-  TempDir dir;
-  const std::string path = dir.file("broken.db");
-  load_sql(path, kFixture);
-  {
-    Database db(path, SQLITE_OPEN_READWRITE);
-    db.execute("DELETE FROM schema_meta WHERE key = 'compatible_version'", "tamper");
-  }
-  EXPECT_STORAGE_ERROR(SqliteStore store(path), ErrorKind::kIncompatibleSchema,
-                       "open " + path + ": schema_meta has no compatible_version");
-}
-
-TEST(StorageMigration, NewDatabaseStartsEmptyAtTheCurrentVersion) {
+TEST(StorageSqliteMigration, NewDatabaseStartsEmptyAtTheCurrentVersion) {
   TempDir dir;
   const std::string path = dir.file("new.db");
   {
@@ -280,6 +251,83 @@ TEST(StorageMigration, NewDatabaseStartsEmptyAtTheCurrentVersion) {
   EXPECT_EQ(meta(path, "schema_version"), SqliteStore::schema_version());
   Database db(path, SQLITE_OPEN_READONLY);
   EXPECT_EQ(db.query_text("PRAGMA journal_mode", "check"), "wal");
+}
+
+// The same versions and checks on every backend.
+class StorageSchemaVersions : public test::BackendTest {
+ protected:
+  std::int64_t meta(const std::string& key) const {
+    return db_->query_int("SELECT value FROM schema_meta WHERE key = '" + key + "'");
+  }
+  void set_versions(int schema_version, int compatible_version) const {
+    db_->execute("UPDATE schema_meta SET value = " + std::to_string(schema_version) +
+                 " WHERE key = 'schema_version'");
+    db_->execute("UPDATE schema_meta SET value = " + std::to_string(compatible_version) +
+                 " WHERE key = 'compatible_version'");
+  }
+  static StoreOptions read_only() {
+    StoreOptions options;
+    options.read_only = true;
+    return options;
+  }
+};
+SAFETYMAP_ON_EVERY_BACKEND(StorageSchemaVersions);
+
+TEST_P(StorageSchemaVersions, NewDatabaseStartsEmptyAtTheCurrentVersion) {
+  const OpenedStore opened = open_store(db_->spec(), {});
+  EXPECT_TRUE(opened.created);
+  EXPECT_THAT(opened.store->list_robots(), IsEmpty());
+  EXPECT_EQ(meta("schema_version"), 3);
+  EXPECT_EQ(meta("compatible_version"), 2);
+  EXPECT_FALSE(open_store(db_->spec(), {}).created);
+}
+
+TEST_P(StorageSchemaVersions, NewerSchemaIsRefusedAndLeftAlone) {
+  db_->open()->put_robot(test::make_robot("arm"));
+  set_versions(7, 7);
+  const std::string message = "open " + db_->where() +
+                              ": database schema version 7 is newer than this build supports (3); "
+                              "upgrade safetymapd";
+  EXPECT_STORAGE_ERROR(db_->open(), ErrorKind::kSchemaTooNew, message);
+  EXPECT_STORAGE_ERROR(db_->open(read_only()), ErrorKind::kSchemaTooNew, message);
+  EXPECT_EQ(meta("schema_version"), 7);
+  EXPECT_EQ(db_->query_int("SELECT count(*) FROM robots"), 1);
+}
+
+TEST_P(StorageSchemaVersions, NewerButCompatibleSchemaOpensUnchanged) {
+  const RobotRecord robot = db_->open()->put_robot(test::make_robot("arm"));
+  set_versions(4, 2);  // a future additive version that this build may still use
+  {
+    const auto store = db_->open();
+    EXPECT_THAT(store->list_robots(), ElementsAre(robot));
+    store->put_map(test::make_map(robot.id, "p", 1, 10, 1));
+  }
+  EXPECT_THAT(db_->open(read_only())->list_robots(), ElementsAre(robot));
+  EXPECT_EQ(meta("schema_version"), 4);  // never downgraded
+  EXPECT_EQ(meta("compatible_version"), 2);
+}
+
+TEST_P(StorageSchemaVersions, MissingVersionIsRefused) {
+  db_->open();
+  db_->execute("DELETE FROM schema_meta WHERE key = 'compatible_version'");
+  EXPECT_STORAGE_ERROR(db_->open(), ErrorKind::kIncompatibleSchema,
+                       "open " + db_->where() + ": schema_meta has no compatible_version");
+}
+
+TEST_P(StorageSchemaVersions, ForeignDatabaseIsRefusedAndLeftAlone) {
+  db_->execute("CREATE TABLE other_app (x INTEGER)");
+  EXPECT_STORAGE_ERROR(
+      db_->open(), ErrorKind::kIncompatibleSchema,
+      "open " + db_->where() + ": not a safetymap database (it has tables but no schema_meta)");
+  EXPECT_EQ(db_->query_int("SELECT count(*) FROM other_app"), 0);
+}
+
+TEST_P(StorageSchemaVersions, ReadOnlyStoreNeedsAnExistingCurrentSchema) {
+  db_->execute("SELECT 1");  // an empty database (SQLite: creates the file)
+  EXPECT_STORAGE_ERROR(db_->open(read_only()), ErrorKind::kIncompatibleSchema,
+                       "open " + db_->where() +
+                           ": database schema version 0 is older than this build (3) and the "
+                           "store is read-only; open it read-write once to migrate");
 }
 
 }  // namespace

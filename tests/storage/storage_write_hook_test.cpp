@@ -1,23 +1,22 @@
-// The test-only write hook (SqliteStoreOptions::test_after_write): called after every changing
-// statement, inside its transaction, so a failure there rolls the whole write back.
+// The test-only write hook (StoreOptions::test_after_write): called after every changing
+// statement, inside its transaction, so a failure there rolls the whole write back. On every
+// backend.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <stdexcept>
 
-#include "storage/sqlite_store.hpp"
-#include "test_util.hpp"
+#include "backends.hpp"
 
 namespace safetymap::storage {
 namespace {
 
 using test::make_map;
 using test::make_robot;
-using test::TempDir;
 using ::testing::ElementsAre;
 using ::testing::IsEmpty;
 
-class StorageWriteHook : public ::testing::Test {
+class StorageWriteHook : public test::BackendTest {
  protected:
   StorageWriteHook() {
     options_.test_after_write = [this](std::string_view step) {
@@ -26,15 +25,16 @@ class StorageWriteHook : public ::testing::Test {
     };
   }
 
-  TempDir dir_;
-  const std::string path_ = dir_.file("store.db");
-  SqliteStoreOptions options_;
+  StoreOptions options_;
   std::vector<std::string> steps_;
   std::size_t fail_at_ = 0;  // 0: never
 };
 
-TEST_F(StorageWriteHook, NamesEveryChangingStatementInOrder) {
-  SqliteStore store(path_, options_);
+SAFETYMAP_ON_EVERY_BACKEND(StorageWriteHook);
+
+TEST_P(StorageWriteHook, NamesEveryChangingStatementInOrder) {
+  const auto opened = db_->open(options_);
+  Store& store = *opened;
   EXPECT_NO_THROW(store.check_writable("put map"));
   const RobotRecord robot = store.put_robot(make_robot("arm"));
   const MapRecord map = store.put_map(make_map(robot.id, "p", 2, 100, 1));
@@ -53,12 +53,13 @@ TEST_F(StorageWriteHook, NamesEveryChangingStatementInOrder) {
   EXPECT_THAT(steps_, IsEmpty());
 }
 
-TEST_F(StorageWriteHook, AFailureAfterAnyStatementRollsTheWriteBack) {
+TEST_P(StorageWriteHook, AFailureAfterAnyStatementRollsTheWriteBack) {
   for (fail_at_ = 1; fail_at_ <= 4; ++fail_at_) {
     SCOPED_TRACE("fail at " + std::to_string(fail_at_));
-    TempDir dir;
+    const auto db = test::make_database(GetParam());
     steps_.clear();
-    SqliteStore store(dir.file("store.db"), options_);
+    const auto opened = db->open(options_);
+    Store& store = *opened;
     // Writes 1 (robot), 2 (map row), 3 and 4 (its two blobs).
     try {
       const RobotRecord robot = store.put_robot(make_robot("arm"));
@@ -69,7 +70,7 @@ TEST_F(StorageWriteHook, AFailureAfterAnyStatementRollsTheWriteBack) {
     }
     EXPECT_EQ(store.list_robots().size(), fail_at_ == 1 ? 0u : 1u);
     EXPECT_THAT(store.list_maps(std::nullopt), IsEmpty());
-    EXPECT_EQ(test::query_int(dir.file("store.db"), "SELECT count(*) FROM map_blobs"), 0);
+    EXPECT_EQ(db->query_int("SELECT count(*) FROM map_blobs"), 0);
   }
 }
 

@@ -75,11 +75,12 @@ class PostgresServer {
     running_ = true;
   }
 
-  /// A new, empty database (CREATE DATABASE ... TEMPLATE template0); returns its name.
+  /// A new, empty database (CREATE DATABASE ... TEMPLATE template0
+  /// STRATEGY FILE_COPY: about half the time of WAL_LOG for a small template); returns its name.
   std::string create_database() {
     static std::atomic<int> counter{0};
     const std::string name = "test_" + std::to_string(getpid()) + "_" + std::to_string(counter++);
-    execute("postgres", "CREATE DATABASE " + name + " TEMPLATE template0");
+    execute("postgres", "CREATE DATABASE " + name + " TEMPLATE template0 STRATEGY FILE_COPY");
     return name;
   }
 
