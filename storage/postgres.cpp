@@ -224,7 +224,7 @@ void Connection::fail(PGresult* result, std::string_view operation) const {
   const char* state = result != nullptr ? PQresultErrorField(result, PG_DIAG_SQLSTATE) : nullptr;
   std::string detail =
       one_line(result != nullptr ? PQresultErrorMessage(result) : PQerrorMessage(conn_.get()));
-  if (detail.starts_with("ERROR: ")) detail.erase(0, 7);
+  if (detail.starts_with("ERROR:")) detail.erase(0, detail.find_first_not_of(' ', 6));
   PQclear(result);
   if (PQstatus(conn_.get()) != CONNECTION_OK) {
     throw StorageError(ErrorKind::kIo, 0,

@@ -323,19 +323,26 @@ struct PostgresStore::Impl {
     }
   }
 
-  // Runs body(Connection&) in a write transaction under the write lock of the database.
+  // Runs body(Connection&) in a write transaction under the write lock of the database. A pooled
+  // connection found lost at BEGIN (nothing was written) is replaced once; a write cut off later
+  // fails with kIo, as it may or may not have committed.
   template <typename Body>
   auto write(std::string_view operation, Body&& body) {
     check_writable(operation);
-    Lease lease(*this);
-    try {
-      return in_transaction(*lease, kWriteMode, operation, [&](Connection& db) {
-        db.query("SELECT pg_advisory_xact_lock($1)", Params().add(kWriteLockKey),
-                 std::string(operation) + ": wait for the write lock");
-        return body(db);
-      });
-    } catch (const StorageError& error) {
-      rethrow_naming_database(error);
+    for (int attempt = 0;; ++attempt) {
+      Lease lease(*this);
+      bool begun = false;
+      try {
+        return in_transaction(*lease, kWriteMode, operation, [&](Connection& db) {
+          begun = true;
+          db.query("SELECT pg_advisory_xact_lock($1)", Params().add(kWriteLockKey),
+                   std::string(operation) + ": wait for the write lock");
+          return body(db);
+        });
+      } catch (const StorageError& error) {
+        const bool lost_at_begin = !begun && error.kind() == ErrorKind::kIo && !(*lease).healthy();
+        if (attempt > 0 || !lost_at_begin) rethrow_naming_database(error);
+      }
     }
   }
 

@@ -84,6 +84,27 @@ class PostgresServer {
     return name;
   }
 
+  /// From now on `role` logs in with its password (scram-sha-256); every other login stays
+  /// trusted. Returns once the server applies the rule (bounded wait).
+  void require_password_for(const std::string& role) {
+    const std::string hba = data_dir() + "/pg_hba.conf";
+    std::stringstream rules;
+    rules << std::ifstream(hba).rdbuf();
+    std::ofstream(hba, std::ios::trunc) << "local all " << role << " scram-sha-256\n"
+                                        << rules.str();
+    execute("postgres", "SELECT pg_reload_conf()");
+    const std::string probe = "host=" + dir_ + " port=" + std::to_string(kPort) +
+                              " dbname=postgres user=" + role + " password=";
+    for (int attempt = 0; attempt < 200; ++attempt) {
+      PGconn* conn = PQconnectdb(probe.c_str());
+      const bool refused = PQstatus(conn) != CONNECTION_OK;
+      PQfinish(conn);
+      if (refused) return;
+      usleep(50 * 1000);
+    }
+    throw std::runtime_error("the server did not apply the password rule for " + role);
+  }
+
   /// A keyword DSN and a URI naming the database over the socket.
   std::string dsn(const std::string& database) const {
     return "host=" + dir_ + " port=" + std::to_string(kPort) + " dbname=" + database +

@@ -1,0 +1,171 @@
+// What only the PostgreSQL store has: replicas opening one database at once, connections that
+// are lost and come back, a server that cannot be reached, sessions opened read-only.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <thread>
+
+#include "backends.hpp"
+#include "storage/postgres_store.hpp"
+
+namespace safetymap::storage {
+namespace {
+
+using test::make_map;
+using test::make_robot;
+using ::testing::ElementsAre;
+using ::testing::HasSubstr;
+using ::testing::Not;
+
+class StoragePostgres : public ::testing::Test {
+ protected:
+  test::PostgresServer& server_ = test::shared_postgres();
+  const std::string database_ = server_.create_database();
+  const std::string dsn_ = server_.dsn(database_);
+};
+
+// Replicas starting at once: every open succeeds, exactly one creates the schema.
+TEST_F(StoragePostgres, ConcurrentOpensOfAnEmptyDatabaseMigrateOnce) {
+  constexpr int kReplicas = 4;
+  std::atomic<int> created = 0;
+  std::atomic<int> failed = 0;
+  std::vector<std::thread> threads;
+  for (int i = 0; i < kReplicas; ++i) {
+    threads.emplace_back([&] {
+      try {
+        PostgresStore store(dsn_);
+        if (store.created_schema()) ++created;
+      } catch (const StorageError& error) {
+        ADD_FAILURE() << error.what();
+        ++failed;
+      }
+    });
+  }
+  for (std::thread& thread : threads) thread.join();
+  EXPECT_EQ(failed.load(), 0);
+  EXPECT_EQ(created.load(), 1);
+  EXPECT_EQ(server_.query_int(database_, "SELECT count(*) FROM schema_meta"), 2);
+}
+
+TEST_F(StoragePostgres, ErrorsNameTheDatabase) {
+  PostgresStore store(server_.uri(database_));
+  EXPECT_EQ(store.description(),
+            "PostgreSQL host " + server_.socket_dir() + " port 5432 dbname " + database_);
+}
+
+// An unreachable server: kIo naming host, port and database, never the password (given in the
+// DSN or apart).
+TEST_F(StoragePostgres, UnreachableDatabaseIsNamedButItsPasswordNeverShown) {
+  const std::string nowhere = server_.socket_dir() + "/nowhere";
+  PostgresStoreOptions options;
+  options.password = "hunter2";
+  for (const std::string& dsn :
+       {"host=" + nowhere + " port=5999 dbname=plant password=hunter2",
+        "postgresql://robot:hunter2@/plant?host=" + nowhere + "&port=5999"}) {
+    SCOPED_TRACE(dsn);
+    try {
+      PostgresStore store(dsn, options);
+      ADD_FAILURE() << "opened";
+    } catch (const StorageError& error) {
+      EXPECT_EQ(error.kind(), ErrorKind::kIo);
+      EXPECT_THAT(error.what(), HasSubstr("cannot connect to PostgreSQL host " + nowhere +
+                                          " port 5999 dbname plant: "));
+      EXPECT_THAT(error.what(), Not(HasSubstr("hunter2")));
+    }
+  }
+}
+
+// libpq quotes parts of a malformed string in its messages; none of them is shown.
+TEST_F(StoragePostgres, MalformedDsnIsRefusedWithoutEchoingIt) {
+  try {
+    PostgresStore store("host=/tmp password=hunter2 hunter3");
+    ADD_FAILURE() << "opened";
+  } catch (const StorageError& error) {
+    EXPECT_EQ(error.kind(), ErrorKind::kInvalidArgument);
+    EXPECT_THAT(error.what(), HasSubstr("PostgreSQL connection string: missing \"...\" after "
+                                        "\"...\" in connection info string"));
+    EXPECT_THAT(error.what(), Not(HasSubstr("hunter")));
+  }
+}
+
+TEST_F(StoragePostgres, ReadOnlyStoreServesReadsAndRefusesWrites) {
+  RobotRecord robot;
+  MapRecord map;
+  const NewMap new_map = make_map(1, "p", 2, 100, 1);
+  {
+    PostgresStore store(dsn_);
+    robot = store.put_robot(make_robot("arm"));
+    map = store.put_map(new_map);
+  }
+  PostgresStoreOptions options;
+  options.read_only = true;
+  PostgresStore store(dsn_, options);
+  EXPECT_THAT(store.list_robots(), ElementsAre(robot));
+  EXPECT_EQ(store.read_blobs(map.id, "samples"), test::blobs_of_kind(new_map, "samples"));
+  const std::string read_only =
+      "the database " + store.description() + " is read-only (opened read-only)";
+  EXPECT_STORAGE_ERROR(store.put_robot(make_robot("other", 2)), ErrorKind::kReadOnly,
+                       "put robot: " + read_only);
+  EXPECT_STORAGE_ERROR(store.delete_map(map.id), ErrorKind::kReadOnly, "delete map: " + read_only);
+  EXPECT_STORAGE_ERROR(store.check_writable("build map"), ErrorKind::kReadOnly,
+                       "build map: " + read_only);
+  EXPECT_EQ(store.put_map(new_map), map);  // an existing map is found without writing
+}
+
+// The server ends every session (as on a restart): reads and writes replace their pooled
+// connections by themselves. A write cut off inside its transaction fails with kIo naming the
+// database, stores nothing, and the next write succeeds.
+TEST_F(StoragePostgres, LostConnectionsAreReplaced) {
+  bool cut_off = false;
+  PostgresStoreOptions options;
+  // pg_terminate_backend with a timeout returns once the sessions are gone.
+  const auto end_sessions = [&] {
+    server_.execute(
+        "postgres",
+        "SELECT pg_terminate_backend(pid, 10000) FROM pg_stat_activity WHERE datname = '" +
+            database_ + "'");
+  };
+  options.test_after_write = [&](std::string_view) {
+    if (cut_off) end_sessions();
+  };
+  PostgresStore store(dsn_, options);
+  const RobotRecord robot = store.put_robot(make_robot("arm"));
+  end_sessions();
+  EXPECT_EQ(store.get_robot(robot.id), robot);
+  end_sessions();
+  EXPECT_TRUE(store.delete_robot(robot.id));  // a write first after the loss
+
+  cut_off = true;
+  try {
+    store.put_robot(make_robot("other", 2));
+    ADD_FAILURE() << "the write went through a terminated session";
+  } catch (const StorageError& error) {
+    EXPECT_EQ(error.kind(), ErrorKind::kIo);
+    EXPECT_THAT(error.what(), HasSubstr("lost the connection to " + store.description()));
+  }
+  cut_off = false;
+  EXPECT_TRUE(store.list_robots().empty());
+  EXPECT_EQ(store.put_robot(make_robot("other", 2)).name, "other");
+}
+
+// A writer waits for another replica's write lock (its advisory lock key, "SMAPWRIT") at most
+// busy_timeout, then kBusy.
+TEST_F(StoragePostgres, WriteLockHeldElsewhereGivesBusyAfterTheTimeout) {
+  PostgresStoreOptions options;
+  options.busy_timeout = std::chrono::milliseconds(200);
+  PostgresStore store(dsn_, options);
+  PGconn* holder = PQconnectdb(dsn_.c_str());
+  ASSERT_EQ(PQstatus(holder), CONNECTION_OK);
+  PQclear(PQexec(holder, "BEGIN"));
+  PQclear(PQexec(holder, "SELECT pg_advisory_xact_lock(6002525691672938836)"));
+  EXPECT_STORAGE_ERROR(store.put_robot(make_robot("arm")), ErrorKind::kBusy,
+                       "put robot: wait for the write lock: canceling statement due to lock "
+                       "timeout");
+  PQclear(PQexec(holder, "ROLLBACK"));
+  PQfinish(holder);
+  EXPECT_EQ(store.put_robot(make_robot("arm")).name, "arm");
+}
+
+}  // namespace
+}  // namespace safetymap::storage
