@@ -21,7 +21,7 @@
 #include "engine/service.hpp"
 #include "export/csv_json.hpp"
 #include "export/svg.hpp"
-#include "storage/sqlite_store.hpp"
+#include "storage/store_url.hpp"
 
 namespace safetymap::client {
 namespace {
@@ -188,11 +188,27 @@ const std::vector<FlagSpec>& query_flags() {
   return flags;
 }
 
-// ---- Safety Maps in a local SQLite file ----
+// ---- Safety Maps in a local database (an SQLite file or PostgreSQL) ----
+
+constexpr const char* kDbHelp =
+    "database holding robots and maps: an SQLite FILE (created if missing), or PostgreSQL as "
+    "postgresql://... or 'host=... dbname=...'";
+constexpr const char* kDbPasswordHelp =
+    "file whose first line is the PostgreSQL password, mode 0600 (else PGPASSFILE, PGPASSWORD)";
+
+// The store --db names, with the password of --db-password-file passed apart from the DSN.
+std::unique_ptr<storage::Store> open_db(const Args& args) {
+  storage::StoreOptions options;
+  if (const auto file = args.get("db-password-file")) {
+    options.password = storage::read_password_file(*file);
+  }
+  return storage::open_store(args.required("db"), std::move(options)).store;
+}
 
 const std::vector<FlagSpec>& output_flags() {
   static const std::vector<FlagSpec> flags = {
-      {"db", true, false, "SQLite file holding robots and maps (created if missing)"},
+      {"db", true, false, kDbHelp},
+      {"db-password-file", true, false, kDbPasswordHelp},
       {"csv", false, false, "print CSV instead of a table"},
       {"threads", true, false, "worker threads (default: every core)"},
       {"region", true, true, "ISO/TS 15066 body region for the comparison (e.g. chest)"},
@@ -289,8 +305,8 @@ void emit(std::ostream& out, const Args& args, const exporting::Table& table,
 }
 
 int build_map_command(const Args& args, std::ostream& out, std::ostream& err) {
-  storage::SqliteStore store(args.required("db"));
-  engine::Service service(store);
+  const std::unique_ptr<storage::Store> store = open_db(args);
+  engine::Service service(*store);
   const engine::Robot robot = service.register_robot(robot_spec(args));
   print_warnings(*robot.model, err);
   MapParams params;
@@ -372,8 +388,8 @@ Payload required_payload(const Args& args) {
 }
 
 int payload_map_command(const Args& args, std::ostream& out, std::ostream& err) {
-  storage::SqliteStore store(args.required("db"));
-  engine::Service service(store);
+  const std::unique_ptr<storage::Store> store = open_db(args);
+  engine::Service service(*store);
   const std::int64_t map_id = map_id_flag(args);
   const Payload payload = required_payload(args);
   for (const std::string& w : validate_payload(payload)) err << "warning: " << w << "\n";
@@ -389,7 +405,8 @@ int payload_map_command(const Args& args, std::ostream& out, std::ostream& err) 
 // Every sample of a stored map, streamed row by row (millions of rows are never held as text).
 std::vector<FlagSpec> samples_flags() {
   return {
-      {"db", true, false, "SQLite file holding robots and maps"},
+      {"db", true, false, kDbHelp},
+      {"db-password-file", true, false, kDbPasswordHelp},
       {"map", true, false, "map id (see build-map)"},
       {"csv", false, false, "CSV (the default)"},
       {"json", false, false, "one JSON document: {\"table\", \"columns\", \"rows\"}"},
@@ -398,8 +415,8 @@ std::vector<FlagSpec> samples_flags() {
 }
 
 int samples_command(const Args& args, std::ostream& out, std::ostream& err) {
-  storage::SqliteStore store(args.required("db"));
-  engine::Service service(store);
+  const std::unique_ptr<storage::Store> store = open_db(args);
+  engine::Service service(*store);
   const engine::MapHandle handle = service.get_map(map_id_flag(args));
   const engine::Robot robot = service.robot(handle.record.robot_id);
   const exporting::Table table = exporting::sample_table(*handle.map, robot.model.get());
@@ -424,8 +441,8 @@ std::vector<FlagSpec> plot_flags() {
 }
 
 int plot_command(const Args& args, std::ostream& /*out*/, std::ostream& err) {
-  storage::SqliteStore store(args.required("db"));
-  engine::Service service(store);
+  const std::unique_ptr<storage::Store> store = open_db(args);
+  engine::Service service(*store);
   const std::int64_t map_id = map_id_flag(args);
   const engine::MapHandle handle = service.get_map(map_id);
   const SafetyMap& map = *handle.map;

@@ -262,11 +262,17 @@ Service::ModelRef Service::robot_model(const std::string& name_or_id) {
   return {robot.record.id, std::move(robot.model)};
 }
 
-void Service::forget_robot(std::int64_t robot_id) {
+void Service::forget_robot(std::optional<std::int64_t> robot_id) {
   std::lock_guard lock(mutex_);
-  models_.erase(robot_id);
-  records_.erase(robot_id);
-  std::erase_if(ids_by_name_, [&](const auto& entry) { return entry.second == robot_id; });
+  if (robot_id) {
+    models_.erase(*robot_id);
+    records_.erase(*robot_id);
+    std::erase_if(ids_by_name_, [&](const auto& entry) { return entry.second == *robot_id; });
+  } else {
+    models_.clear();
+    records_.clear();
+    ids_by_name_.clear();
+  }
   lru_.clear();  // maps of the robot are gone; a full clear keeps this simple and safe
   stats_.bytes = 0;
   stats_.entries = 0;

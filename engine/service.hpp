@@ -118,6 +118,9 @@ class Service {
 
   CacheStats cache_stats() const;
   const ServiceLimits& limits() const { return limits_; }
+  /// Drops what the caches hold of a robot (its record, model and name) and every cached map;
+  /// of every robot for nullopt. For writes another replica made on a shared database.
+  void forget_robot(std::optional<std::int64_t> robot_id);
 
   /// The identity of a map's parameters for a robot (sha256 of their fixed encoding, with the
   /// refinement's when it is on).
@@ -139,7 +142,6 @@ class Service {
   };
   std::optional<Cached> cached(std::int64_t map_id);
   void remember(std::int64_t map_id, Cached entry);
-  void forget_robot(std::int64_t robot_id);
 
   storage::Store& store_;
   ServiceLimits limits_;

@@ -1,9 +1,5 @@
 #include "server/auth.hpp"
 
-#include <fcntl.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
 #include <cctype>
 #include <cstdio>
 #include <cstdlib>
@@ -14,6 +10,7 @@
 #include <utility>
 
 #include "storage/sha256.hpp"
+#include "storage/store_url.hpp"
 
 namespace safetymap::server {
 namespace {
@@ -37,36 +34,6 @@ std::string_view trim(std::string_view text) {
   const auto space = [](char c) { return std::isspace(static_cast<unsigned char>(c)) != 0; };
   while (!text.empty() && space(text.front())) text.remove_prefix(1);
   while (!text.empty() && space(text.back())) text.remove_suffix(1);
-  return text;
-}
-
-struct FileCloser {
-  int fd;
-  ~FileCloser() { ::close(fd); }
-};
-
-// Reads the file through one descriptor, so that the mode checked is the mode of what is read.
-std::string read_private_file(const std::string& path) {
-  const std::string flag = "--tokens-file '" + path + "'";
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) throw std::runtime_error(flag + ": cannot open it");
-  const FileCloser closer{fd};
-  struct stat info {};
-  if (::fstat(fd, &info) != 0 || !S_ISREG(info.st_mode)) {
-    throw std::runtime_error(flag + ": not a regular file");
-  }
-  if ((info.st_mode & (S_IRWXG | S_IRWXO)) != 0) {
-    char mode[8];
-    std::snprintf(mode, sizeof(mode), "%04o", static_cast<unsigned>(info.st_mode & 07777));
-    throw std::runtime_error(flag + ": mode " + mode +
-                             " lets group or others access it; it holds secrets (chmod 600)");
-  }
-  std::string text;
-  char buffer[4096];
-  ssize_t n = 0;
-  while ((n = ::read(fd, buffer, sizeof(buffer))) > 0)
-    text.append(buffer, static_cast<std::size_t>(n));
-  if (n < 0) throw std::runtime_error(flag + ": cannot read it");
   return text;
 }
 
@@ -152,7 +119,8 @@ void TokenTable::add(Role role, std::string_view token, const std::string& where
 TokenTable TokenTable::load(const std::string& tokens_file) {
   TokenTable table;
   if (!tokens_file.empty()) {
-    std::istringstream lines(read_private_file(tokens_file));
+    std::istringstream lines(
+        storage::read_private_file(tokens_file, "--tokens-file '" + tokens_file + "'"));
     std::string line;
     for (int number = 1; std::getline(lines, line); ++number) {
       const std::string_view content = trim(line);

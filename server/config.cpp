@@ -12,6 +12,7 @@
 
 #include "core/common/json.hpp"
 #include "server/metrics_http.hpp"
+#include "storage/store_url.hpp"
 
 namespace safetymap::server {
 namespace {
@@ -71,7 +72,14 @@ const std::vector<Option>& options() {
   static const std::vector<Option> list = {
       {"listen", "host:port to listen on (default 127.0.0.1:50051; port 0: any free port)", false,
        SM_STRING(listen)},
-      {"db", "SQLite database file (default ./safetymap.db)", false, SM_STRING(db)},
+      {"db",
+       "database: an SQLite FILE or sqlite:FILE (default ./safetymap.db), or PostgreSQL as "
+       "postgresql://... or 'host=... dbname=...' (see docs/storage.md)",
+       false, SM_STRING(db)},
+      {"db-password-file",
+       "file whose first line is the PostgreSQL password, mode 0600 (else libpq's PGPASSFILE, "
+       "PGPASSWORD)",
+       false, SM_STRING(db_password_file)},
       {"db-max-bytes",
        "size limit of the database; writes beyond it get RESOURCE_EXHAUSTED (default 0: none)",
        false, SM_INT(db_max_bytes, "db-max-bytes", 0, kMaxBytes)},
@@ -314,6 +322,11 @@ ServerConfig parse_config(int argc, char** argv, bool& help) {
   }
   if (!config.tls_client_ca.empty() && config.tls_cert.empty()) {
     throw ConfigError("tls-client-ca needs tls-cert and tls-key");
+  }
+  try {
+    storage::parse_store_location(config.db, "db");
+  } catch (const storage::StorageError& e) {
+    throw ConfigError(e.what());
   }
   check_metrics_listen(config);
   check_memory(config);

@@ -11,11 +11,12 @@ namespace safetymap::server {
 
 struct ServerConfig {
   std::string listen = "127.0.0.1:50051";  // host:port; port 0 picks a free port
-  std::string db = "safetymap.db";         // SQLite file (":memory:" for a throwaway store)
-  std::int64_t db_max_bytes = 0;           // size limit of the database file; 0: none
-  std::string port_file;                   // when set: the bound port is written here
-  int threads = 0;                         // worker pool for blocking calls; 0: 2 x cores (>= 4)
-  int build_threads = 0;                   // threads per map build; 0: every core
+  std::string db = "safetymap.db";         // SQLite file (":memory:": throwaway) or PostgreSQL DSN
+  std::string db_password_file;   // PostgreSQL password, passed to libpq apart from the DSN
+  std::int64_t db_max_bytes = 0;  // size limit of the SQLite file; 0: none
+  std::string port_file;          // when set: the bound port is written here
+  int threads = 0;                // worker pool for blocking calls; 0: 2 x cores (>= 4)
+  int build_threads = 0;          // threads per map build; 0: every core
   std::int64_t max_message_bytes = 64 << 20;
   std::int64_t max_queue = 1024;         // blocking calls waiting for a worker
   std::int64_t max_batch = 1000;         // configurations per QueryPoint

@@ -21,7 +21,7 @@
 #include "server/grpc_service.hpp"
 #include "server/logging.hpp"
 #include "server/metrics_http.hpp"
-#include "storage/sqlite_store.hpp"
+#include "storage/store_url.hpp"
 
 namespace safetymap::server {
 namespace {
@@ -36,6 +36,12 @@ class WithoutReflection final : public grpc::ServerBuilderOption {
     std::erase_if(*plugins, [](const auto& p) { return p->name() == "proto_server_reflection"; });
   }
 };
+
+// The database as logs show it: a file path, or a DSN with any password as *** (the config
+// check has parsed config.db already).
+std::string shown_db(const ServerConfig& config) {
+  return storage::parse_store_location(config.db).display;
+}
 
 std::string read_file(const std::string& path, const char* what) {
   std::ifstream file(path);
@@ -152,22 +158,26 @@ std::function<void(std::string_view)> kill_after_writes_hook() {
   };
 }
 
-// Opens the database read-write; a file this process may not write is served read-only.
-std::unique_ptr<storage::SqliteStore> open_store(const ServerConfig& config) {
-  storage::SqliteStoreOptions options;
+// Opens the database read-write; one this process may not write is served read-only. The
+// password of --db-password-file goes to libpq apart from the DSN; logs show the DSN redacted.
+storage::OpenedStore open_store(const ServerConfig& config) {
+  storage::StoreOptions options;
   options.max_size_bytes = config.db_max_bytes;
   options.max_size_name = "--db-max-bytes";
+  if (!config.db_password_file.empty()) {
+    options.password = storage::read_password_file(config.db_password_file);
+  }
   if (config.testing_fault_injection) options.test_after_write = kill_after_writes_hook();
   try {
-    return std::make_unique<storage::SqliteStore>(config.db, options);
+    return storage::open_store(config.db, options);
   } catch (const storage::StorageError& e) {
     if (e.kind() != storage::ErrorKind::kReadOnly) throw;
     log_event(spdlog::level::warn, "database_read_only",
-              {LogField::text("db", config.db), LogField::text("error", e.what()),
+              {LogField::text("db", shown_db(config)), LogField::text("error", e.what()),
                LogField::text("mode", "serving reads; writes get FAILED_PRECONDITION")});
   }
   options.read_only = true;
-  return std::make_unique<storage::SqliteStore>(config.db, options);
+  return storage::open_store(config.db, options);
 }
 
 int wait_for_signal(const sigset_t& signals) {
@@ -276,11 +286,12 @@ void log_listening(const ServerConfig& config, const ServerState& state, int por
 // The database, the engine over it and the handlers over the engine; closed in that order's
 // reverse.
 struct Backend {
-  std::unique_ptr<storage::SqliteStore> store;
+  std::unique_ptr<storage::Store> store;
   std::unique_ptr<engine::Service> engine;
   std::unique_ptr<Handlers> handlers;
 
   void close() {
+    if (store) store->watch_changes(nullptr);  // no notification may reach a closed engine
     handlers.reset();
     engine.reset();
     store.reset();  // closes the database
@@ -291,8 +302,9 @@ struct Backend {
 // names that break today's rules); false after logging database_failed.
 bool open_backend(const ServerConfig& config, Backend& backend) {
   try {
-    const bool is_new = config.db == ":memory:" || !std::filesystem::exists(config.db);
-    backend.store = open_store(config);
+    storage::OpenedStore opened = open_store(config);
+    const bool is_new = opened.created;
+    backend.store = std::move(opened.store);
     backend.engine = std::make_unique<engine::Service>(*backend.store, service_limits(config));
     engine::Service& engine = *backend.engine;
     if (is_new && config.shipped_robots) {
@@ -309,10 +321,19 @@ bool open_backend(const ServerConfig& config, Backend& backend) {
            LogField::text("note",
                           "kept as stored; reach it by id, or delete and register it again")});
     }
+    // Writes of other replicas on a shared database: their deletions leave this one's caches.
+    backend.store->watch_changes([&engine](const storage::StoreChange& change) {
+      using Kind = storage::StoreChange::Kind;
+      if (change.kind == Kind::kRobotDeleted || change.kind == Kind::kMapDeleted) {
+        engine.forget_robot(change.robot_id);
+      } else if (change.kind == Kind::kMissed) {
+        engine.forget_robot(std::nullopt);
+      }
+    });
     backend.handlers = std::make_unique<Handlers>(engine, request_limits(config));
   } catch (const std::exception& e) {
     log_event(spdlog::level::critical, "database_failed",
-              {LogField::text("db", config.db), LogField::text("error", e.what())});
+              {LogField::text("db", shown_db(config)), LogField::text("error", e.what())});
     return false;
   }
   return true;
@@ -336,7 +357,9 @@ bool start_metrics_http(const ServerConfig& config, ServerState& state, engine::
           const WorkerPool::Load blocking = state.pool.load(), heavy = state.heavy_pool.load();
           in.pools = {{"blocking", blocking.running, blocking.queued},
                       {"heavy", heavy.running, heavy.queued}};
-          in.db_path = config.db;
+          if (storage::parse_store_location(config.db).backend == storage::Backend::kSqlite) {
+            in.db_path = config.db;  // file sizes; a PostgreSQL database has none here
+          }
           return state.metrics.render(in);
         });
     log_event(spdlog::level::info, "metrics_listening",
@@ -434,7 +457,7 @@ int run_daemon(const ServerConfig& config) {
   set_serving(health, true);
   log_event(
       spdlog::level::info, "serving",
-      {LogField::text("db", config.db),
+      {LogField::text("db", shown_db(config)),
        LogField::integer("robots", static_cast<long long>(backend.engine->list_robots().size())),
        LogField::integer("maps",
                          static_cast<long long>(backend.engine->list_maps(std::nullopt).size()))});

@@ -1,5 +1,7 @@
 #include "storage/postgres.hpp"
 
+#include <spdlog/spdlog.h>
+
 #include <bit>
 #include <cmath>
 #include <cstring>
@@ -207,6 +209,13 @@ Connection::Connection(const ConnectionTarget& target) {
   keywords.push_back(nullptr);
   values.push_back(nullptr);
   conn_.reset(PQconnectdbParams(keywords.data(), values.data(), /*expand_dbname=*/1));
+  if (conn_ != nullptr) {
+    // Server notices (e.g. "terminating connection") go to the debug log, not to stderr.
+    PQsetNoticeProcessor(
+        conn_.get(),
+        [](void*, const char* message) { spdlog::debug("PostgreSQL: {}", one_line(message)); },
+        nullptr);
+  }
   description_ = describe(conn_.get());
   if (conn_ == nullptr || PQstatus(conn_.get()) != CONNECTION_OK) {
     const std::string detail =

@@ -2,10 +2,15 @@
 
 #include <spdlog/spdlog.h>
 
+#include <poll.h>
+
 #include <algorithm>
+#include <atomic>
 #include <condition_variable>
 #include <mutex>
 #include <optional>
+#include <sstream>
+#include <thread>
 #include <type_traits>
 #include <utility>
 #include <vector>
@@ -229,6 +234,48 @@ void require_map(Connection& db, std::string_view operation, std::int64_t map_id
   }
 }
 
+std::string_view kind_name(StoreChange::Kind kind) {
+  switch (kind) {
+    case StoreChange::Kind::kRobotStored:
+      return "robot_stored";
+    case StoreChange::Kind::kRobotDeleted:
+      return "robot_deleted";
+    case StoreChange::Kind::kMapStored:
+      return "map_stored";
+    case StoreChange::Kind::kMapDeleted:
+      return "map_deleted";
+    case StoreChange::Kind::kMissed:
+      break;
+  }
+  return "missed";
+}
+
+// Queued with the transaction: delivered to listeners only if it commits.
+void notify(Connection& db, const StoreChange& change) {
+  db.query("SELECT pg_notify($1, $2)",
+           Params()
+               .add(PostgresStore::kChangeChannel)
+               .add(std::string(kind_name(change.kind)) + " " + std::to_string(change.robot_id) +
+                    " " + std::to_string(change.map_id)),
+           "notify replicas");
+}
+
+// A payload of notify(); nullopt for anything else (another program on the channel).
+std::optional<StoreChange> parse_change(const std::string& payload) {
+  std::istringstream words(payload);
+  std::string kind;
+  StoreChange change;
+  if (!(words >> kind >> change.robot_id >> change.map_id)) return std::nullopt;
+  for (const auto candidate : {StoreChange::Kind::kRobotStored, StoreChange::Kind::kRobotDeleted,
+                               StoreChange::Kind::kMapStored, StoreChange::Kind::kMapDeleted}) {
+    if (kind == kind_name(candidate)) {
+      change.kind = candidate;
+      return change;
+    }
+  }
+  return std::nullopt;
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
@@ -368,6 +415,61 @@ struct PostgresStore::Impl {
   void after_write(std::string_view step) const {
     if (options.test_after_write) options.test_after_write(step);
   }
+
+  // The change listener (watch_changes).
+  std::mutex watch_mutex;
+  std::condition_variable watch_wakeup;
+  bool stop_watching = false;
+  std::function<void(const StoreChange&)> on_change;
+  std::thread watcher;
+
+  void stop_watcher() {
+    {
+      std::lock_guard lock(watch_mutex);
+      stop_watching = true;
+    }
+    watch_wakeup.notify_all();
+    if (watcher.joinable()) watcher.join();
+  }
+
+  bool stopping() {
+    std::lock_guard lock(watch_mutex);
+    return stop_watching;
+  }
+
+  // LISTENs on a connection of its own, reconnecting with backoff; reports kMissed once
+  // listening (changes before it are unknown), then every notification.
+  void watch_loop() {
+    std::chrono::milliseconds backoff(100);
+    while (!stopping()) {
+      try {
+        Connection connection(target);
+        connection.execute("LISTEN " + std::string(PostgresStore::kChangeChannel),
+                           "listen for changes");
+        on_change(StoreChange{});
+        backoff = std::chrono::milliseconds(100);
+        while (!stopping()) {
+          pollfd socket{PQsocket(connection.handle()), POLLIN, 0};
+          ::poll(&socket, 1, 100);  // wakes up to check stopping() at least every 0.1 s
+          if (PQconsumeInput(connection.handle()) == 0 ||
+              PQstatus(connection.handle()) != CONNECTION_OK) {
+            throw StorageError(ErrorKind::kIo, 0,
+                               "the change listener lost its connection to " + description);
+          }
+          while (PGnotify* notification = PQnotifies(connection.handle())) {
+            const std::optional<StoreChange> change = parse_change(notification->extra);
+            PQfreemem(notification);
+            if (change) on_change(*change);
+          }
+        }
+      } catch (const std::exception& error) {
+        spdlog::warn("{}; reconnecting in {} ms", error.what(), backoff.count());
+        std::unique_lock lock(watch_mutex);
+        watch_wakeup.wait_for(lock, backoff, [&] { return stop_watching; });
+        backoff = std::min(backoff * 2, std::chrono::milliseconds(5000));
+      }
+    }
+  }
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -398,7 +500,17 @@ PostgresStore::PostgresStore(const std::string& dsn, PostgresStoreOptions option
   impl_->connection_count = 1;
 }
 
-PostgresStore::~PostgresStore() = default;
+PostgresStore::~PostgresStore() {
+  impl_->stop_watcher();
+}
+
+void PostgresStore::watch_changes(std::function<void(const StoreChange&)> on_change) {
+  impl_->stop_watcher();
+  if (!on_change) return;
+  impl_->stop_watching = false;  // the watcher thread is joined: no other access
+  impl_->on_change = std::move(on_change);
+  impl_->watcher = std::thread([impl = impl_.get()] { impl->watch_loop(); });
+}
 
 const std::string& PostgresStore::description() const {
   return impl_->description;
@@ -447,6 +559,7 @@ RobotRecord PostgresStore::put_robot(const NewRobot& robot) {
         "insert robot");
     record.id = inserted.int64(0, 0);
     impl_->after_write("insert robot");
+    notify(db, {StoreChange::Kind::kRobotStored, record.id, 0});
     return record;
   });
 }
@@ -482,6 +595,7 @@ bool PostgresStore::delete_robot(std::int64_t id) {
                                   "delete robot")  // cascades
                              .changed_rows() > 0;
     impl_->after_write("delete robot");
+    if (deleted) notify(db, {StoreChange::Kind::kRobotDeleted, id, 0});
     return deleted;
   });
 }
@@ -567,6 +681,7 @@ MapRecord PostgresStore::put_map(const NewMap& map) {
               .add(row.evaluations),
           "insert refined extreme");
     }
+    notify(db, {StoreChange::Kind::kMapStored, record.robot_id, record.id});
     return record;  // visible to readers only once the transaction commits
   });
 }
@@ -595,11 +710,13 @@ std::vector<MapRecord> PostgresStore::list_maps(std::optional<std::int64_t> robo
 
 bool PostgresStore::delete_map(std::int64_t id) {
   return impl_->write("delete map", [&](Connection& db) {
-    const bool deleted =
-        db.query("DELETE FROM maps WHERE id = $1", Params().add(id), "delete map")  // cascades
-            .changed_rows() > 0;
+    const Result deleted = db.query("DELETE FROM maps WHERE id = $1 RETURNING robot_id",
+                                    Params().add(id), "delete map");  // cascades
     impl_->after_write("delete map");
-    return deleted;
+    if (deleted.rows() > 0) {
+      notify(db, {StoreChange::Kind::kMapDeleted, deleted.int64(0, 0), id});
+    }
+    return deleted.rows() > 0;
   });
 }
 

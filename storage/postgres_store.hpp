@@ -11,6 +11,10 @@
 // Migrations run under their own advisory lock, so replicas starting at once migrate once.
 // A connection that was lost is dropped from the pool; a read that lost its connection is retried
 // once on a new one.
+//
+// Replicas: every write transaction also sends NOTIFY on the channel kChangeChannel (delivered
+// only if it commits); watch_changes() runs a listener thread on a connection of its own, which
+// reconnects with backoff (0.1 s doubling to 5 s) and then reports kMissed.
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
@@ -49,6 +53,10 @@ class PostgresStore final : public Store {
   PostgresStore(const PostgresStore&) = delete;
   PostgresStore& operator=(const PostgresStore&) = delete;
 
+  /// The LISTEN/NOTIFY channel of committed writes. Payloads: "<kind> <robot_id> <map_id>" with
+  /// kind robot_stored, robot_deleted, map_stored or map_deleted.
+  static constexpr std::string_view kChangeChannel = "safetymap_changes";
+
   /// "PostgreSQL host H port P dbname D", as errors name the database.
   const std::string& description() const;
   /// True when this store found the database empty and created the schema.
@@ -72,6 +80,7 @@ class PostgresStore final : public Store {
   std::vector<RefinedExtremeRow> read_refined(std::int64_t map_id) const override;
   void verify_map(std::int64_t map_id) const override;
   void check_writable(std::string_view operation) const override;
+  void watch_changes(std::function<void(const StoreChange&)> on_change) override;
 
  private:
   struct Impl;

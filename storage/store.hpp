@@ -4,6 +4,7 @@
 // implement the same interface later. Every failure throws StorageError (storage/error.hpp).
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -100,6 +101,23 @@ struct BlobDigest {
 std::string map_checksum(std::vector<BlobDigest> digests);
 std::string map_checksum(const std::vector<Blob>& blobs);
 
+/// A write committed on a store's database, by this store or another one on the same database
+/// (another replica).
+struct StoreChange {
+  enum class Kind {
+    kRobotStored,
+    kRobotDeleted,  // with its maps
+    kMapStored,
+    kMapDeleted,
+    kMissed,  // changes may have gone unseen (the listener was reconnected): forget everything
+  };
+  Kind kind = Kind::kMissed;
+  std::int64_t robot_id = 0;  // the robot, or the map's robot
+  std::int64_t map_id = 0;    // 0 for robot changes
+
+  bool operator==(const StoreChange&) const = default;
+};
+
 /// Thread-safe storage of robots and maps. Reads see committed data only; a map and all its
 /// blobs become visible atomically.
 class Store {
@@ -140,6 +158,13 @@ class Store {
   /// Throws the kReadOnly error that `operation` would throw on a store opened read-only, so
   /// that a caller can refuse work whose result it could not store.
   virtual void check_writable(std::string_view operation) const = 0;
+
+  /// Calls on_change from a thread of the store for every write committed on the database (by
+  /// any store on it), and with kMissed whenever changes may have gone unseen (at the start, and
+  /// after each reconnect: notifications are not replayed). Replaces an earlier callback;
+  /// nullptr stops, and returns once no call is running. A backend whose database only this
+  /// process writes to (SQLite) never calls it.
+  virtual void watch_changes(std::function<void(const StoreChange&)> on_change) { (void)on_change; }
 };
 
 }  // namespace safetymap::storage

@@ -4,6 +4,8 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <condition_variable>
+#include <mutex>
 #include <thread>
 
 #include "backends.hpp"
@@ -165,6 +167,71 @@ TEST_F(StoragePostgres, WriteLockHeldElsewhereGivesBusyAfterTheTimeout) {
   PQclear(PQexec(holder, "ROLLBACK"));
   PQfinish(holder);
   EXPECT_EQ(store.put_robot(make_robot("arm")).name, "arm");
+}
+
+// Collects the changes a store reports, for bounded waits.
+class ChangeLog {
+ public:
+  void add(const StoreChange& change) {
+    std::lock_guard lock(mutex_);
+    changes_.push_back(change);
+    changed_.notify_all();
+  }
+  // Waits (at most 10 s) until `count` changes arrived; returns them all.
+  std::vector<StoreChange> wait_for(std::size_t count) {
+    std::unique_lock lock(mutex_);
+    changed_.wait_for(lock, std::chrono::seconds(10), [&] { return changes_.size() >= count; });
+    return changes_;
+  }
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable changed_;
+  std::vector<StoreChange> changes_;
+};
+
+// Every committed write of another store (replica) on the database reaches a watching store, in
+// commit order; a rolled-back one does not. After its listener is cut off, it reconnects by
+// itself and reports kMissed.
+TEST_F(StoragePostgres, WatchersLearnOfEveryCommittedWrite) {
+  using Kind = StoreChange::Kind;
+  PostgresStore watching(dsn_);
+  ChangeLog log;
+  watching.watch_changes([&](const StoreChange& change) { log.add(change); });
+  ASSERT_EQ(log.wait_for(1).size(), 1u);  // kMissed: listening from now on
+
+  PostgresStoreOptions failing;
+  failing.test_after_write = [](std::string_view step) {
+    if (step == "insert map") throw std::runtime_error("injected failure");
+  };
+  PostgresStore other(dsn_, failing);
+  const RobotRecord robot = other.put_robot(make_robot("arm"));
+  EXPECT_THROW(other.put_map(make_map(robot.id, "p", 1, 10, 1)), std::runtime_error);
+  const MapRecord map = watching.put_map(make_map(robot.id, "q", 1, 10, 2));
+  EXPECT_TRUE(watching.delete_map(map.id));
+  EXPECT_TRUE(other.delete_robot(robot.id));
+  EXPECT_THAT(log.wait_for(5), ElementsAre(StoreChange{Kind::kMissed, 0, 0},
+                                           StoreChange{Kind::kRobotStored, robot.id, 0},
+                                           StoreChange{Kind::kMapStored, robot.id, map.id},
+                                           StoreChange{Kind::kMapDeleted, robot.id, map.id},
+                                           StoreChange{Kind::kRobotDeleted, robot.id, 0}));
+
+  server_.execute("postgres",
+                  "SELECT pg_terminate_backend(pid, 10000) FROM pg_stat_activity WHERE query = "
+                  "'LISTEN safetymap_changes' AND datname = '" +
+                      database_ + "'");
+  const std::vector<StoreChange> after = log.wait_for(6);
+  ASSERT_EQ(after.size(), 6u);
+  EXPECT_EQ(after[5].kind, Kind::kMissed);
+  // Stopped: no more calls, while a third store still learns of the next write.
+  watching.watch_changes(nullptr);
+  PostgresStore third(dsn_);
+  ChangeLog third_log;
+  third.watch_changes([&](const StoreChange& change) { third_log.add(change); });
+  ASSERT_EQ(third_log.wait_for(1).size(), 1u);
+  other.put_robot(make_robot("late", 2));
+  EXPECT_EQ(third_log.wait_for(2).size(), 2u);
+  EXPECT_EQ(log.wait_for(6).size(), 6u);
 }
 
 }  // namespace
