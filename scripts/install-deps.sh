@@ -11,6 +11,9 @@ PACKAGES=(
   # service
   libgrpc++-dev libgrpc-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
   libsqlite3-dev sqlite3 libspdlog-dev libfmt-dev
+  # the PostgreSQL store (libpq), and the server its tests start (initdb, pg_ctl; run as the
+  # package's `postgres` user when the tests run as root, through util-linux `runuser`)
+  libpq-dev postgresql-15
   # JSON documents (nlohmann/json) and SHA-256 (OpenSSL's libcrypto)
   nlohmann-json3-dev libssl-dev
   # tests and benchmarks (KDL is an independent reference, never linked into the product)
