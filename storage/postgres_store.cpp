@@ -605,20 +605,8 @@ MapRecord PostgresStore::put_map(const NewMap& map) {
   // Cheap path for a map that already exists; hashing megabytes is then unnecessary.
   if (auto existing = find_map(map.robot_id, map.params_hash)) return *existing;
 
-  // Hash outside the write lock so concurrent writers overlap their CPU work.
-  std::vector<BlobDigest> digests;
-  digests.reserve(map.blobs.size());
-  for (const Blob& blob : map.blobs) {
-    digests.push_back({blob.kind, blob.seq, sha256_hex(blob.data)});
-  }
-  MapRecord record{0,
-                   map.robot_id,
-                   map.params_json,
-                   map.params_hash,
-                   std::string(kMapStatusComplete),
-                   map.sample_count,
-                   rules::now_unix_ms(),
-                   map_checksum(digests)};
+  const std::vector<BlobDigest> digests = rules::digest_blobs(map.blobs);
+  MapRecord record = rules::new_map_record(map, digests);
 
   return impl_->write("put map", [&](Connection& db) {
     // Re-check under the lock: another writer may have stored the same map meanwhile.

@@ -5,6 +5,8 @@
 #include <chrono>
 #include <tuple>
 
+#include "storage/sha256.hpp"
+
 namespace safetymap::storage::rules {
 namespace {
 
@@ -69,6 +71,24 @@ void validate(const NewMap& map) {
     throw_invalid(kOperation, "duplicate " + describe_blob((*duplicate)->kind, (*duplicate)->seq));
   }
   validate_refined(map);
+}
+
+std::vector<BlobDigest> digest_blobs(const std::vector<Blob>& blobs) {
+  std::vector<BlobDigest> digests;
+  digests.reserve(blobs.size());
+  for (const Blob& blob : blobs) digests.push_back({blob.kind, blob.seq, sha256_hex(blob.data)});
+  return digests;
+}
+
+MapRecord new_map_record(const NewMap& map, const std::vector<BlobDigest>& digests) {
+  return {0,
+          map.robot_id,
+          map.params_json,
+          map.params_hash,
+          std::string(kMapStatusComplete),
+          map.sample_count,
+          now_unix_ms(),
+          map_checksum(digests)};
 }
 
 void throw_name_clash(const NewRobot& robot, const RobotRecord& clash) {

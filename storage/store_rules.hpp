@@ -19,6 +19,13 @@ std::string describe_blob(std::string_view kind, std::int64_t seq);
 void validate(const NewRobot& robot);
 void validate(const NewMap& map);  // blobs and refined extremes
 
+/// The SHA-256 digest of every blob, in the order given (computed outside any lock, so that
+/// concurrent writers overlap their hashing).
+std::vector<BlobDigest> digest_blobs(const std::vector<Blob>& blobs);
+
+/// The record a new map gets (id 0 until inserted): complete, created now, with its checksum.
+MapRecord new_map_record(const NewMap& map, const std::vector<BlobDigest>& digests);
+
 /// The kAlreadyExists error for a name taken by `clash` (exactly, or regardless of ASCII case).
 [[noreturn]] void throw_name_clash(const NewRobot& robot, const RobotRecord& clash);
 

@@ -99,6 +99,17 @@ std::string redact_keywords(std::string_view text) {
   return out;
 }
 
+// The options both backends have, taken from `options`.
+template <typename BackendOptions>
+BackendOptions backend_options(StoreOptions& options) {
+  BackendOptions out;
+  out.read_only = options.read_only;
+  out.busy_timeout = options.busy_timeout;
+  out.test_after_blob_insert = std::move(options.test_after_blob_insert);
+  out.test_after_write = std::move(options.test_after_write);
+  return out;
+}
+
 struct FileCloser {
   int fd;
   ~FileCloser() { ::close(fd); }
@@ -177,14 +188,10 @@ OpenedStore open_store(std::string_view spec, StoreOptions options) {
                              " is an SQLite file, which has no password");
     }
     opened.created = location.target == ":memory:" || !std::filesystem::exists(location.target);
-    SqliteStoreOptions sqlite;
-    sqlite.read_only = options.read_only;
-    sqlite.busy_timeout = options.busy_timeout;
+    SqliteStoreOptions sqlite = backend_options<SqliteStoreOptions>(options);
     sqlite.max_read_connections = options.max_connections;
     sqlite.max_size_bytes = options.max_size_bytes;
     sqlite.max_size_name = std::move(options.max_size_name);
-    sqlite.test_after_blob_insert = std::move(options.test_after_blob_insert);
-    sqlite.test_after_write = std::move(options.test_after_write);
     opened.store = std::make_unique<SqliteStore>(location.target, std::move(sqlite));
     return opened;
   }
@@ -195,13 +202,9 @@ OpenedStore open_store(std::string_view spec, StoreOptions options) {
                            "to the PostgreSQL database " +
                            location.display);
   }
-  PostgresStoreOptions postgres;
-  postgres.read_only = options.read_only;
-  postgres.busy_timeout = options.busy_timeout;
+  PostgresStoreOptions postgres = backend_options<PostgresStoreOptions>(options);
   postgres.max_connections = options.max_connections;
   postgres.password = std::move(options.password);
-  postgres.test_after_blob_insert = std::move(options.test_after_blob_insert);
-  postgres.test_after_write = std::move(options.test_after_write);
   auto store = std::make_unique<PostgresStore>(location.target, std::move(postgres));
   opened.created = store->created_schema();
   opened.store = std::move(store);
