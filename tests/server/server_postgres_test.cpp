@@ -151,6 +151,30 @@ TEST_F(ServerPostgres, PasswordsNeverShow) {
   EXPECT_THAT(readable.log(), Not(HasSubstr("hunter")));
 }
 
+// A replica killed (SIGKILL, by its testing fault hook) after the first blob of a map leaves no
+// partial map: PostgreSQL rolls the transaction back; the next build stores it whole.
+TEST_F(ServerPostgres, ReplicaKilledMidBuildLeavesNoPartialMap) {
+  // Writes: 1 the robot; 2 the map row; 3 its first blob (the kill).
+  setenv("SAFETYMAPD_TESTING_KILL_AFTER_WRITES", "3", 1);
+  ServerProcess dying(dir_, uri_, {"--testing-fault-injection", "--no-shipped-robots"});
+  unsetenv("SAFETYMAPD_TESTING_KILL_AFTER_WRITES");
+  auto stub = dying.stub();
+  pb::RegisterRobotResponse registered;
+  ASSERT_TRUE(register_planar(*stub, "planar_pg", &registered).ok());
+  EXPECT_FALSE(build(*stub, "planar_pg", small_map(2000, 5)).status.ok());
+  EXPECT_EQ(dying.wait(20.0), 128 + SIGKILL);
+  EXPECT_THAT(dying.log(), HasSubstr("testing_fault_kill write=3 step=\"insert map blob\""));
+  EXPECT_EQ(postgres_.query_int(database_, "SELECT count(*) FROM maps"), 0);
+  EXPECT_EQ(postgres_.query_int(database_, "SELECT count(*) FROM map_blobs"), 0);
+
+  ServerProcess server(dir_, uri_, {"--no-shipped-robots"});
+  auto again = server.stub();
+  const BuildRun run = build(*again, "planar_pg", small_map(2000, 5));
+  ASSERT_TRUE(run.status.ok()) << run.status.error_message();
+  EXPECT_FALSE(run.result.from_cache());
+  EXPECT_EQ(postgres_.query_int(database_, "SELECT count(*) FROM maps"), 1);
+}
+
 TEST_F(ServerPostgres, SizeLimitIsRefusedForPostgres) {
   ServerProcess server(dir_, uri_, {"--db-max-bytes", "1000000"}, WaitFor::kNothing);
   EXPECT_EQ(server.wait(20.0), 1);

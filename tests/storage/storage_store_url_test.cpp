@@ -106,7 +106,7 @@ TEST(StorageStoreUrl, SqliteHasNoPasswordAndPostgresNoSizeLimit) {
 }
 
 // The password from a file reaches libpq as its password keyword: a login that requires it
-// succeeds with it and fails without it, and the failure does not show it.
+// succeeds with it and fails without it or with a wrong one, and the failure does not show it.
 TEST(StorageStoreUrl, PasswordReachesPostgresApartFromTheDsn) {
   test::PostgresServer& server = test::shared_postgres();
   const std::string database = server.create_database();
@@ -136,6 +136,18 @@ TEST(StorageStoreUrl, PasswordReachesPostgresApartFromTheDsn) {
   options.password = "hunter2-secret";
   const OpenedStore opened = open_store(dsn, options);
   EXPECT_EQ(opened.store->put_robot(test::make_robot("arm")).name, "arm");
+
+  // libpq's own sources work as well: PGPASSWORD, and a PGPASSFILE (mode 0600).
+  setenv("PGPASSWORD", "hunter2-secret", 1);
+  EXPECT_EQ(open_store(dsn, {}).store->list_robots().size(), 1u);
+  unsetenv("PGPASSWORD");
+  test::TempDir dir;
+  const std::string passfile = dir.file("pgpass");
+  std::ofstream(passfile) << "*:*:*:plant:hunter2-secret\n";
+  ASSERT_EQ(chmod(passfile.c_str(), 0600), 0);
+  setenv("PGPASSFILE", passfile.c_str(), 1);
+  EXPECT_EQ(open_store(dsn, {}).store->list_robots().size(), 1u);
+  unsetenv("PGPASSFILE");
 }
 
 }  // namespace
