@@ -81,7 +81,8 @@ const std::vector<Option>& options() {
        "PGPASSWORD)",
        false, SM_STRING(db_password_file)},
       {"db-max-bytes",
-       "size limit of the database; writes beyond it get RESOURCE_EXHAUSTED (default 0: none)",
+       "size limit of an SQLite database; writes beyond it get RESOURCE_EXHAUSTED (default 0: "
+       "none)",
        false, SM_INT(db_max_bytes, "db-max-bytes", 0, kMaxBytes)},
       {"port-file", "write the bound port to this file once listening", false,
        SM_STRING(port_file)},

@@ -357,8 +357,9 @@ bool start_metrics_http(const ServerConfig& config, ServerState& state, engine::
           const WorkerPool::Load blocking = state.pool.load(), heavy = state.heavy_pool.load();
           in.pools = {{"blocking", blocking.running, blocking.queued},
                       {"heavy", heavy.running, heavy.queued}};
-          if (storage::parse_store_location(config.db).backend == storage::Backend::kSqlite) {
-            in.db_path = config.db;  // file sizes; a PostgreSQL database has none here
+          const storage::StoreLocation db = storage::parse_store_location(config.db);
+          if (db.backend == storage::Backend::kSqlite) {
+            in.db_path = db.target;  // file sizes; a PostgreSQL database has none here
           }
           return state.metrics.render(in);
         });

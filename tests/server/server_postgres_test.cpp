@@ -1,6 +1,7 @@
 // safetymapd over PostgreSQL (--db postgresql://...), against the test binary's private cluster:
 // persistence across a restart, two replicas over one database seeing each other's writes, and
-// the password rules (never in a log, an error or /metrics).
+// the password rules (never in a log, an error or /metrics); and `sqlite:FILE`, the other
+// spelling of the default backend.
 #include <sys/stat.h>
 
 #include <fstream>
@@ -179,6 +180,19 @@ TEST_F(ServerPostgres, SizeLimitIsRefusedForPostgres) {
   ServerProcess server(dir_, uri_, {"--db-max-bytes", "1000000"}, WaitFor::kNothing);
   EXPECT_EQ(server.wait(20.0), 1);
   EXPECT_THAT(server.log(), HasSubstr("--db-max-bytes: a size limit applies to SQLite files only"));
+}
+
+TEST(ServerDbSelection, SqlitePrefixNamesAFile) {
+  TempDir dir;
+  const std::string file = dir.file("prefixed.db");
+  ServerProcess server(dir, "sqlite:" + file, {"--metrics-listen", "127.0.0.1:0"});
+  EXPECT_TRUE(std::filesystem::exists(file));
+  // The size of the file itself (the metric reads the path, not the --db value).
+  const auto samples = scrape(metrics_port(server.log()));
+  ASSERT_TRUE(samples.contains("safetymap_database_bytes{file=\"db\"}"));
+  EXPECT_GT(samples.at("safetymap_database_bytes{file=\"db\"}"), 0);
+  EXPECT_EQ(server.stop(SIGTERM), 0);
+  EXPECT_THAT(server.log(), HasSubstr("serving db=" + file + " robots=3"));
 }
 
 }  // namespace
