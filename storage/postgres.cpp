@@ -225,23 +225,24 @@ Connection::Connection(const ConnectionTarget& target) {
 }
 
 bool Connection::healthy() const {
-  return conn_ != nullptr && PQstatus(conn_.get()) == CONNECTION_OK &&
+  return conn_ != nullptr && !broken_ && PQstatus(conn_.get()) == CONNECTION_OK &&
          PQtransactionStatus(conn_.get()) == PQTRANS_IDLE;
 }
 
-void Connection::fail(PGresult* result, std::string_view operation) const {
+void Connection::fail(PGresult* result, std::string_view operation) {
   const char* state = result != nullptr ? PQresultErrorField(result, PG_DIAG_SQLSTATE) : nullptr;
   std::string detail =
       one_line(result != nullptr ? PQresultErrorMessage(result) : PQerrorMessage(conn_.get()));
   if (detail.starts_with("ERROR:")) detail.erase(0, detail.find_first_not_of(' ', 6));
   PQclear(result);
-  if (PQstatus(conn_.get()) != CONNECTION_OK) {
+  // Without a SQLSTATE the error is libpq's own: the connection broke (the server went away).
+  if (state == nullptr || PQstatus(conn_.get()) != CONNECTION_OK) {
+    broken_ = true;
     throw StorageError(ErrorKind::kIo, 0,
                        std::string(operation) + ": lost the connection to " + description_ +
                            (detail.empty() ? "" : ": " + detail));
   }
-  const ErrorKind kind = state != nullptr ? classify_sqlstate(state) : ErrorKind::kInternal;
-  throw StorageError(kind, 0, std::string(operation) + ": " + detail);
+  throw StorageError(classify_sqlstate(state), 0, std::string(operation) + ": " + detail);
 }
 
 void Connection::execute(std::string_view sql, std::string_view operation) {

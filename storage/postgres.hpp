@@ -97,10 +97,11 @@ class Connection {
   const std::string& description() const { return description_; }
 
  private:
-  [[noreturn]] void fail(PGresult* result, std::string_view operation) const;
+  [[noreturn]] void fail(PGresult* result, std::string_view operation);
 
   std::unique_ptr<PGconn, void (*)(PGconn*)> conn_{nullptr, &PQfinish};
   std::string description_;
+  bool broken_ = false;  // a failure without SQLSTATE: never reused
 };
 
 /// A transaction: BEGIN with the given mode ("ISOLATION LEVEL REPEATABLE READ READ ONLY" ...),

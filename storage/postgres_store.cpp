@@ -437,16 +437,23 @@ struct PostgresStore::Impl {
     return stop_watching;
   }
 
-  // LISTENs on a connection of its own, reconnecting with backoff; reports kMissed once
-  // listening (changes before it are unknown), then every notification.
-  void watch_loop() {
+  // Reports every notification on `listening`; when it is lost, LISTENs on a new connection,
+  // reconnecting with backoff.
+  // A connection LISTENing on the channel; kMissed is reported once it listens.
+  Connection listen() {
+    Connection connection(target);
+    connection.execute("LISTEN " + std::string(PostgresStore::kChangeChannel),
+                       "listen for changes");
+    on_change(StoreChange{});
+    return connection;
+  }
+
+  void watch_loop(std::optional<Connection> listening) {
     std::chrono::milliseconds backoff(100);
     while (!stopping()) {
       try {
-        Connection connection(target);
-        connection.execute("LISTEN " + std::string(PostgresStore::kChangeChannel),
-                           "listen for changes");
-        on_change(StoreChange{});
+        Connection connection = listening ? std::move(*listening) : listen();
+        listening.reset();
         backoff = std::chrono::milliseconds(100);
         while (!stopping()) {
           pollfd socket{PQsocket(connection.handle()), POLLIN, 0};
@@ -509,7 +516,17 @@ void PostgresStore::watch_changes(std::function<void(const StoreChange&)> on_cha
   if (!on_change) return;
   impl_->stop_watching = false;  // the watcher thread is joined: no other access
   impl_->on_change = std::move(on_change);
-  impl_->watcher = std::thread([impl = impl_.get()] { impl->watch_loop(); });
+  // The first LISTEN (and its kMissed) before returning, so that the caller knows from here on
+  // every change; if the database cannot be reached now, the thread keeps trying.
+  std::optional<Connection> listening;
+  try {
+    listening = impl_->listen();
+  } catch (const StorageError& error) {
+    spdlog::warn("{}; listening for changes from a thread", error.what());
+  }
+  impl_->watcher = std::thread([impl = impl_.get(), first = std::move(listening)]() mutable {
+    impl->watch_loop(std::move(first));
+  });
 }
 
 const std::string& PostgresStore::description() const {

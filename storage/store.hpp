@@ -160,8 +160,9 @@ class Store {
   virtual void check_writable(std::string_view operation) const = 0;
 
   /// Calls on_change from a thread of the store for every write committed on the database (by
-  /// any store on it), and with kMissed whenever changes may have gone unseen (at the start, and
-  /// after each reconnect: notifications are not replayed). Replaces an earlier callback;
+  /// any store on it), and with kMissed whenever changes may have gone unseen (at the start,
+  /// before watch_changes returns when the database is reachable, and after each reconnect:
+  /// notifications are not replayed). Replaces an earlier callback;
   /// nullptr stops, and returns once no call is running. A backend whose database only this
   /// process writes to (SQLite) never calls it.
   virtual void watch_changes(std::function<void(const StoreChange&)> on_change) { (void)on_change; }

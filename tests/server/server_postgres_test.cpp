@@ -29,10 +29,11 @@ class ServerPostgres : public ::testing::Test {
 };
 
 grpc::Status register_planar(pb::SafetyMap::Stub& stub, const std::string& name,
-                             pb::RegisterRobotResponse* registered) {
+                             pb::RegisterRobotResponse* registered,
+                             const std::string& urdf = kPlanarUrdf) {
   pb::RegisterRobotRequest request;
   request.set_name(name);
-  request.set_urdf(kPlanarUrdf);
+  request.set_urdf(urdf);
   return stub.RegisterRobot(context().get(), request, registered);
 }
 
@@ -64,8 +65,6 @@ TEST_F(ServerPostgres, RestartFindsTheRobotAndTheMapAgain) {
   EXPECT_EQ(postgres_.query_int(database_, "SELECT count(*) FROM maps"), 1);
   ServerProcess server(dir_, uri_);
   auto stub = server.stub();
-  EXPECT_THAT(server.log(), HasSubstr("robots=4 maps=1"));
-  EXPECT_THAT(server.log(), Not(HasSubstr("registered_shipped_robots")));  // not new any more
   pb::GetMapRequest get;
   get.mutable_map()->set_map_id(map_id);
   pb::GetMapResponse map;
@@ -76,6 +75,9 @@ TEST_F(ServerPostgres, RestartFindsTheRobotAndTheMapAgain) {
   EXPECT_TRUE(again.result.from_cache());
   EXPECT_EQ(again.result.map().map_id(), map_id);
   EXPECT_EQ(get_robot(*stub, std::to_string(robot_id)).error_code(), grpc::StatusCode::OK);
+  EXPECT_EQ(server.stop(SIGTERM), 0);  // the serving line follows SERVING: read the log after
+  EXPECT_THAT(server.log(), HasSubstr("robots=4 maps=1"));
+  EXPECT_THAT(server.log(), Not(HasSubstr("registered_shipped_robots")));  // not new any more
 }
 
 // Two replicas over one database (a keyword DSN for one, the URI for the other): a robot
@@ -174,6 +176,59 @@ TEST_F(ServerPostgres, ReplicaKilledMidBuildLeavesNoPartialMap) {
   ASSERT_TRUE(run.status.ok()) << run.status.error_message();
   EXPECT_FALSE(run.result.from_cache());
   EXPECT_EQ(postgres_.query_int(database_, "SELECT count(*) FROM maps"), 1);
+}
+
+pb::QueryPointRequest planar_query(const std::string& robot) {
+  pb::QueryPointRequest request;
+  request.set_robot(robot);
+  const std::vector<double> q = {0.3, 0.8};
+  request.add_configurations()->mutable_joint_positions_rad()->Add(q.begin(), q.end());
+  request.mutable_direction()->set_x(1);
+  return request;
+}
+
+// The database goes away (pg_ctl stop -m immediate) and comes back: queries of a robot the
+// replica has cached go on being answered, a write gets UNAVAILABLE naming the database, and
+// once the server is back the replica reconnects by itself.
+TEST_F(ServerPostgres, OutageKeepsCachedQueriesAndTheReplicaReconnects) {
+  ServerProcess server(dir_, uri_, {"--no-shipped-robots"});
+  auto stub = server.stub();
+  pb::RegisterRobotResponse registered;
+  ASSERT_TRUE(register_planar(*stub, "planar_pg", &registered).ok());
+  pb::QueryPointResponse answer;
+  ASSERT_TRUE(stub->QueryPoint(context().get(), planar_query("planar_pg"), &answer).ok());
+
+  struct Restart {  // the cluster comes back even when an assertion below fails
+    PostgresServer& postgres;
+    ~Restart() {
+      if (!running) postgres.start();
+    }
+    bool running = false;
+  } restart{postgres_};
+  postgres_.stop("immediate");
+  for (int i = 0; i < 3; ++i) {
+    const grpc::Status cached =
+        stub->QueryPoint(context().get(), planar_query("planar_pg"), &answer);
+    EXPECT_TRUE(cached.ok()) << cached.error_message();
+  }
+  pb::RegisterRobotResponse refused;
+  const grpc::Status write = register_planar(*stub, "other_pg", &refused, kPlanarFingerUrdf);
+  EXPECT_EQ(write.error_code(), grpc::StatusCode::UNAVAILABLE);
+  EXPECT_THAT(write.error_message(), HasSubstr("PostgreSQL host " + postgres_.socket_dir() +
+                                               " port 5432 dbname " + database_));
+  EXPECT_EQ(server.health_status(), health::HealthCheckResponse::SERVING);
+
+  postgres_.start();
+  restart.running = true;
+  grpc::Status again;
+  const auto until = Clock::now() + std::chrono::seconds(20);  // bounded wait
+  do {
+    pb::RegisterRobotResponse ok;
+    again = register_planar(*stub, "other_pg", &ok, kPlanarFingerUrdf);
+  } while (!again.ok() && Clock::now() < until);
+  EXPECT_TRUE(again.ok()) << again.error_message();
+  ASSERT_TRUE(stub->QueryPoint(context().get(), planar_query("planar_pg"), &answer).ok());
+  EXPECT_EQ(postgres_.query_int(database_, "SELECT count(*) FROM robots"), 2);
 }
 
 TEST_F(ServerPostgres, SizeLimitIsRefusedForPostgres) {

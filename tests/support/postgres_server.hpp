@@ -59,7 +59,9 @@ class PostgresServer {
   /// The directory of the Unix socket (libpq's host).
   const std::string& socket_dir() const { return dir_; }
 
-  /// Stops (mode "fast" or "immediate") and starts the cluster again, for outage tests.
+  /// Stops (mode "fast" or "immediate") and starts the cluster again, for outage tests. The
+  /// cluster skips fsync (a test survives no machine crash) but every commit reaches the WAL
+  /// at once (synchronous_commit stays on), so a commit survives `-m immediate`.
   void stop(const std::string& mode = "fast") {
     run_or_throw(
         as_server_user() + bin("pg_ctl") + " -D " + data_dir() + " -m " + mode + " -w -s stop",
@@ -69,8 +71,7 @@ class PostgresServer {
   void start() {
     run_or_throw(as_server_user() + bin("pg_ctl") + " -D " + data_dir() + " -w -s -l " + dir_ +
                      "/server.log -o \"-c listen_addresses='' -k " + dir_ + " -p " +
-                     std::to_string(kPort) +
-                     " -c fsync=off -c synchronous_commit=off -c full_page_writes=off\" start",
+                     std::to_string(kPort) + " -c fsync=off -c full_page_writes=off\" start",
                  "pg_ctl start");
     running_ = true;
   }
