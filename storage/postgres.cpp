@@ -5,6 +5,7 @@
 #include <bit>
 #include <cmath>
 #include <cstring>
+#include <optional>
 
 namespace safetymap::storage::pg {
 namespace {
@@ -230,19 +231,22 @@ bool Connection::healthy() const {
 }
 
 void Connection::fail(PGresult* result, std::string_view operation) {
-  const char* state = result != nullptr ? PQresultErrorField(result, PG_DIAG_SQLSTATE) : nullptr;
+  // Copied: the field lives in `result`, which is freed below.
+  const char* field = result != nullptr ? PQresultErrorField(result, PG_DIAG_SQLSTATE) : nullptr;
+  const std::optional<std::string> state =
+      field != nullptr ? std::optional<std::string>(field) : std::nullopt;
   std::string detail =
       one_line(result != nullptr ? PQresultErrorMessage(result) : PQerrorMessage(conn_.get()));
   if (detail.starts_with("ERROR:")) detail.erase(0, detail.find_first_not_of(' ', 6));
   PQclear(result);
   // Without a SQLSTATE the error is libpq's own: the connection broke (the server went away).
-  if (state == nullptr || PQstatus(conn_.get()) != CONNECTION_OK) {
+  if (!state || PQstatus(conn_.get()) != CONNECTION_OK) {
     broken_ = true;
     throw StorageError(ErrorKind::kIo, 0,
                        std::string(operation) + ": lost the connection to " + description_ +
                            (detail.empty() ? "" : ": " + detail));
   }
-  throw StorageError(classify_sqlstate(state), 0, std::string(operation) + ": " + detail);
+  throw StorageError(classify_sqlstate(*state), 0, std::string(operation) + ": " + detail);
 }
 
 void Connection::execute(std::string_view sql, std::string_view operation) {
