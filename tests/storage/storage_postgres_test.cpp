@@ -91,6 +91,26 @@ TEST_F(StoragePostgres, MalformedDsnIsRefusedWithoutEchoingIt) {
   }
 }
 
+// The DSN's keywords reach libpq as given: sslmode is checked by libpq (it ignores TLS on a Unix
+// socket, so the test cluster cannot show "require" refused), application_name reaches the
+// server.
+TEST_F(StoragePostgres, DsnKeywordsPassThroughToLibpq) {
+  EXPECT_NO_THROW(PostgresStore(dsn_ + " sslmode=disable"));
+  try {
+    PostgresStore store(dsn_ + " sslmode=sometimes");
+    ADD_FAILURE() << "libpq took an invalid sslmode";
+  } catch (const StorageError& error) {
+    EXPECT_EQ(error.kind(), ErrorKind::kIo);
+    EXPECT_THAT(error.what(), HasSubstr("invalid sslmode value: \"sometimes\""));
+  }
+  PostgresStore named(server_.uri(database_) + "&application_name=cell7");
+  named.list_robots();
+  EXPECT_GE(server_.query_int("postgres",
+                              "SELECT count(*) FROM pg_stat_activity WHERE application_name = "
+                              "'cell7'"),
+            1);
+}
+
 TEST_F(StoragePostgres, ReadOnlyStoreServesReadsAndRefusesWrites) {
   RobotRecord robot;
   MapRecord map;
