@@ -3,10 +3,12 @@
 // template made once per machine, which is faster), no TCP (listen_addresses=''), a Unix socket
 // in that directory only, `pg_ctl start -w`. Run as the `postgres` user when the test runs as
 // root (initdb refuses root), with the directory owned by it. The destructor stops the cluster
-// (`pg_ctl stop -m fast`) and deletes the directory, also after a failed test.
+// (`pg_ctl stop -m fast`) and deletes the directory, also after a failed test; a watchdog child
+// does it if the test process dies without running destructors.
 //
 // shared_postgres() starts one cluster per test binary, on first use; a gtest Environment stops
 // it after the last test. Each test takes a fresh database from create_database().
+#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <libpq-fe.h>
 #include <pwd.h>
@@ -38,10 +40,12 @@ class PostgresServer {
     try {
       give_to_server_user(dir_);
       copy_template();
+      start_watchdog();
       start();
     } catch (...) {
       std::error_code ignored;
       std::filesystem::remove_all(dir_, ignored);
+      stop_watchdog();
       throw;
     }
   }
@@ -51,6 +55,7 @@ class PostgresServer {
       run(as_server_user() + bin("pg_ctl") + " -D " + data_dir() + " -m fast -w -s stop");
     std::error_code ignored;
     std::filesystem::remove_all(dir_, ignored);
+    stop_watchdog();
   }
 
   PostgresServer(const PostgresServer&) = delete;
@@ -195,8 +200,43 @@ class PostgresServer {
                  "copy the cluster template");
   }
 
+  // A test process that dies without its destructors (a crash, a sanitizer's halt, SIGKILL) must
+  // not leave the cluster running: a child waits for the end of a pipe that only this process
+  // holds open (close-on-exec, so safetymapd and the CLI do not inherit it) and then stops the
+  // cluster and deletes its directory if they are still there.
+  void start_watchdog() {
+    const std::string cleanup = "test -d " + data_dir() + " || exit 0; " + as_server_user() +
+                                bin("pg_ctl") + " -D " + data_dir() +
+                                " -m immediate -w -s stop >/dev/null 2>&1; rm -rf " + dir_;
+    int fds[2];
+    if (pipe2(fds, O_CLOEXEC) != 0) throw std::runtime_error("pipe2 failed");
+    watchdog_ = fork();
+    if (watchdog_ == 0) {  // only async-signal-safe calls until exec
+      close(fds[1]);
+      char byte;
+      while (read(fds[0], &byte, 1) != 0) {
+      }
+      execl("/bin/sh", "sh", "-c", cleanup.c_str(), static_cast<char*>(nullptr));
+      _exit(127);
+    }
+    close(fds[0]);
+    if (watchdog_ < 0) {
+      close(fds[1]);
+      throw std::runtime_error("fork failed");
+    }
+    watchdog_pipe_ = fds[1];
+  }
+  void stop_watchdog() {
+    if (watchdog_pipe_ >= 0) close(watchdog_pipe_);
+    if (watchdog_ > 0) waitpid(watchdog_, nullptr, 0);  // finds the directory gone and exits
+    watchdog_pipe_ = -1;
+    watchdog_ = -1;
+  }
+
   std::string dir_;
   bool running_ = false;
+  pid_t watchdog_ = -1;
+  int watchdog_pipe_ = -1;
 };
 
 /// The cluster of this test binary, started on first use.
