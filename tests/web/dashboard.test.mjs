@@ -247,7 +247,7 @@ test('the heatmap shows GetMap\'s numbers; hover and click show a cuboid', async
   for (const p of reply.cells[0].points) {
     expected.push([`${p.name}: reflected mass (kg)`, ...['min', 'p05', 'median', 'p95', 'max'].map((s) => String(p.reflectedMassKg[s]))]);
     for (const r of p.regions) {
-      expected.push([`${p.name}: permitted, ${r.region} (m/s)`, ...['min', 'p05', 'median', 'p95', 'max'].map((s) => String(r.safeVelocityMps[s]))]);
+      expected.push([`${p.name}: permitted, ${r.region} (m/s, force limit)`, ...['min', 'p05', 'median', 'p95', 'max'].map((s) => String(r.safeVelocityMps[s]))]);
     }
   }
   assert.deepEqual(rows, expected);
@@ -261,6 +261,31 @@ test('the heatmap shows GetMap\'s numbers; hover and click show a cuboid', async
   await page.waitForFunction(() => document.getElementById('cuboid-chart').data.length === 4, null, { timeout: WAIT_MS });
   assert.deepEqual(page.seen.errors, []);
   await shot(page, 'payload');
+
+  // A box payload whose leading point strikes the palm with 0.25 cm^2: the page shows
+  // UpdatePayload's leading point, bound by the pressure limit.
+  await page.selectOption('#pl-shape', 'box');
+  await page.fill('#pl-shape-values', '0.02,0,0.08,0.04,0.03,0.06');
+  await page.fill('#pl-leading-contact', 'palm_dominant 0.25');
+  await page.click('#pl-apply');
+  await page.waitForFunction(() => /leading: /.test(document.getElementById('payload-table')?.textContent ?? ''),
+    null, { timeout: WAIT_MS * 3 });
+  const shaped = await api('UpdatePayload', {
+    map: { mapId },
+    payload: { ...paper, shape: { box: { centreM: { x: 0.02, y: 0, z: 0.08 }, halfExtentsM: { x: 0.04, y: 0.03, z: 0.06 },
+      rpyRad: { x: 0, y: 0, z: 0 } } }, leadingContact: { location: 'palm_dominant', areaCm2: 0.25 } },
+    points: [{ name: 'poi', positionM: { x: 0, y: 0, z: 0.1 } }],
+    cuboids: [target.id], directions: [0], regions: ['hand_fingers'],
+  });
+  const leading = shaped.cells[0].points.find((p) => p.name === 'leading');
+  assert.equal(leading.regions[0].binding, 'BINDING_LIMIT_PRESSURE');
+  const leadingRow = await page.$$eval('#payload-table tbody tr', (trs) => trs.map((tr) =>
+    [...tr.querySelectorAll('td')].map((td) => td.dataset.value ?? td.textContent))
+    .find((cells) => cells[0].startsWith('leading: permitted')));
+  assert.deepEqual(leadingRow, ['leading: permitted, hand_fingers (m/s, pressure limit)',
+    ...['min', 'p05', 'median', 'p95', 'max'].map((s) => String(leading.regions[0].safeVelocityMps[s]))]);
+  assert.deepEqual(page.seen.errors, []);
+  await shot(page, 'payload-shape');
   await page.context().close();
 });
 
@@ -284,9 +309,34 @@ test('a query shows the same numbers as the CLI', async () => {
     assert.equal(await shown(`#q-velocities td[data-mode=${mode}]`), cli.max_velocity_mps[key], mode);
   }
   const safe = cli.safe_velocity.find((s) => s.region === 'hand_fingers');
-  assert.equal(await shown('#q-safe td[data-region=hand_fingers]'), safe.v_max_mps);
+  assert.equal(await shown('#q-safe td[data-point=tip][data-region=hand_fingers]'), safe.v_max_mps);
   assert.deepEqual(page.seen.errors, []);
   await shot(page, 'query');
+
+  // The payload's shape and a point's contact: the leading point and the binding limit are the
+  // CLI's.
+  await page.fill('#q-mass', '2');
+  await page.selectOption('#q-shape', 'box');
+  await page.fill('#q-shape-values', '0.02,0,0.08,0.04,0.03,0.06');
+  await page.fill('#q-leading-contact', 'palm_dominant 0.25');
+  await page.fill('#q-points', 'tool 0 0 0.1 palm_dominant 0.5');
+  await page.click('#query button[type=submit]');
+  await page.waitForSelector('#q-leading', { timeout: WAIT_MS });
+  const shapedCli = JSON.parse(execFileSync(CLI, ['query', '--robot', 'puma560', '--q', '0.3,0.8,-1.2,0.4,0.9,0.2',
+    '--u', '1,0,0', '--region', 'hand_fingers', '--payload-mass', '2',
+    '--payload-box', '0.02,0,0.08,0.04,0.03,0.06', '--payload-contact', 'palm_dominant:0.25',
+    '--poi', 'tool=0,0,0.1@palm_dominant:0.5', '--json', '--server', GRPC_ADDRESS,
+    '--token', ADMIN_TOKEN], { encoding: 'utf8' }));
+  for (const point of ['tip', 'tool', 'leading']) {
+    const want = shapedCli.safe_velocity.find((s) => s.point === point && s.region === 'hand_fingers');
+    assert.equal(await shown(`#q-safe td[data-point=${point}][data-region=hand_fingers]`), want.v_max_mps, point);
+  }
+  assert.equal(shapedCli.safe_velocity.find((s) => s.point === 'leading').binding, 'pressure');
+  assert.match(await page.textContent('#q-safe'), /pressure \(130 N\)/);
+  assert.match(await page.textContent('#q-leading'),
+    new RegExp(`: ${shapedCli.leading.position_m.map(String).join(', ').replace(/\./g, '\\.')};`));
+  assert.deepEqual(page.seen.errors, []);
+  await shot(page, 'query-shape');
   await page.context().close();
 });
 

@@ -1,7 +1,10 @@
 // The dashboard: robots, maps (list, build with live progress, cancel), the map view and the
 // query form, each a view chosen by the URL's fragment (#/robots, #/maps, #/map/ID, #/query).
 import { buildMap, call } from './api.js';
-import { REGIONS, append, clear, clearError, el, guarded, num, plotly, showError, table } from './dom.js';
+import {
+  REGIONS, append, clear, clearError, el, guarded, num, numbers, plotly, showError, table,
+} from './dom.js';
+import { bindingName, parsePoints, shapeFields } from './payload.js';
 import { showMap } from './mapview.js';
 
 const view = () => document.getElementById('view');
@@ -136,12 +139,6 @@ function buildForm(robots) {
 
 // ---- query -------------------------------------------------------------------------------
 
-function vec(text, what) {
-  const parts = text.split(',').map((s) => s.trim()).filter((s) => s.length).map(Number);
-  if (parts.some((v) => !Number.isFinite(v))) throw new Error(`${what}: '${text}' is not a list of numbers`);
-  return parts;
-}
-
 async function showQuery() {
   const root = clear(view());
   const robots = await call('ListRobots', {});
@@ -151,6 +148,8 @@ async function showQuery() {
   const mass = el('input', { id: 'q-mass', type: 'number', step: 'any', placeholder: 'none' });
   const com = el('input', { id: 'q-com', value: '0,0,0' });
   const inertia = el('input', { id: 'q-inertia', value: '0,0,0,0,0,0', size: 24 });
+  const pois = el('textarea', { id: 'q-points', rows: 2, placeholder: 'name x y z [location area_cm2]' });
+  const shape = shapeFields('q');
   const region = el('select', { id: 'q-region' }, REGIONS.map((r) => el('option', { value: r }, r)));
   const contact = el('select', { id: 'q-contact' },
     el('option', { value: 'CONTACT_TYPE_TRANSIENT' }, 'transient'),
@@ -161,7 +160,8 @@ async function showQuery() {
     el('label', {}, 'Robot ', robot), el('label', {}, 'q (rad) ', q), el('label', {}, 'u ', u),
     el('fieldset', {}, el('legend', {}, 'Payload (optional)'), el('label', {}, 'mass (kg) ', mass),
       el('label', {}, 'centre of mass (m) ', com),
-      el('label', {}, 'inertia ixx,iyy,izz,ixy,ixz,iyz ', inertia)),
+      el('label', {}, 'inertia ixx,iyy,izz,ixy,ixz,iyz ', inertia), ...shape.elements),
+    el('label', {}, 'points of interest, one "name x y z [location area_cm2]" a line ', pois),
     el('label', {}, 'Body region ', region), el('label', {}, 'Contact ', contact),
     el('button', { type: 'submit' }, 'Query'), out);
   append(root, form);
@@ -170,19 +170,21 @@ async function showQuery() {
     clear(out);
     clearError();
     await guarded(async () => {
-      const [x, y, z] = vec(u.value, 'u');
+      const [x, y, z] = numbers(u.value, 3, 'u');
       const request = {
-        robot: robot.value, configurations: [{ jointPositionsRad: vec(q.value, 'q') }],
+        robot: robot.value, configurations: [{ jointPositionsRad: numbers(q.value, undefined, 'q') }],
         direction: { x, y, z }, regions: [region.value], contact: contact.value,
       };
       if (mass.value !== '') {
-        const c = vec(com.value, 'centre of mass');
-        const i = vec(inertia.value, 'inertia');
+        const c = numbers(com.value, 3, 'centre of mass');
+        const i = numbers(inertia.value, 6, 'inertia');
         request.payload = {
           massKg: Number(mass.value), comM: { x: c[0], y: c[1], z: c[2] },
           inertiaKgm2: { ixx: i[0], iyy: i[1], izz: i[2], ixy: i[3], ixz: i[4], iyz: i[5] },
+          ...shape.read(),
         };
       }
+      request.points = parsePoints(pois.value);
       const reply = await call('QueryPoint', request);
       append(out, queryResult(reply));
     });
@@ -190,8 +192,10 @@ async function showQuery() {
 }
 
 function queryResult(reply) {
-  const tip = reply.results[0].tip;
+  const result = reply.results[0];
+  const tip = result.tip;
   const modes = ['omegaZero', 'omegaFree', 'omegaAxis', 'pseudoInverse', 'worstCaseComponent', 'leverArm'];
+  const points = [tip, ...result.points, ...(result.leading ? [result.leading] : [])];
   return el('div', {},
     el('p', {}, 'Reflected mass at the tip (kg): ',
       el('span', { id: 'q-mass-out', 'data-value': String(tip.reflectedMass.massKg) },
@@ -201,11 +205,16 @@ function queryResult(reply) {
         el('td', { class: 'num', 'data-mode': m, 'data-value': String(tip.maxVelocity[m].velocityMps) },
           String(tip.maxVelocity[m].velocityMps)),
         tip.maxVelocity[m].saturatedJoints.join(', ')]), { id: 'q-velocities' }),
-    table(['region', 'permitted', 'safe velocity (m/s)', 'allowed (m/s)', 'robot faster'],
-      tip.safeVelocity.map((s) => [s.region, String(s.permitted),
-        el('td', { class: 'num', 'data-region': s.region, 'data-value': String(s.vMaxMps) }, String(s.vMaxMps)),
+    result.leading ? el('p', { id: 'q-leading' }, 'Leading point of the payload (m, tip axes): ',
+      ['x', 'y', 'z'].map((k) => String(result.leading.positionM[k])).join(', '),
+      '; reflected mass (kg): ', String(result.leading.reflectedMass.massKg)) : null,
+    table(['point', 'region', 'permitted', 'safe velocity (m/s)', 'binding limit', 'allowed (m/s)', 'robot faster'],
+      points.flatMap((p) => p.safeVelocity.map((s) => [p.name, s.region, String(s.permitted),
+        el('td', { class: 'num', 'data-point': p.name, 'data-region': s.region, 'data-value': String(s.vMaxMps) },
+          String(s.vMaxMps)),
+        `${bindingName(s.binding)} (${s.forceLimitN} N)`,
         el('td', { class: 'num', 'data-value': String(s.allowedVelocityMps) }, String(s.allowedVelocityMps)),
-        s.robotFaster ? el('td', { class: 'faster' }, 'yes') : 'no']), { id: 'q-safe' }),
+        s.robotFaster ? el('td', { class: 'faster' }, 'yes') : 'no'])), { id: 'q-safe' }),
     reply.warnings.length ? el('p', { class: 'note' }, `Warnings: ${reply.warnings.join('; ')}`) : null);
 }
 

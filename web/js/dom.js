@@ -32,6 +32,15 @@ export function clear(node) {
   return node;
 }
 
+/** Comma-separated numbers; `count` of them when given. Throws naming `what` and the text. */
+export function numbers(text, count, what) {
+  const v = text.split(',').map((s) => s.trim()).filter((s) => s.length).map(Number);
+  if (v.some((x) => !Number.isFinite(x)) || (count !== undefined && v.length !== count)) {
+    throw new Error(`${what}: '${text}' must be ${count ?? 'a list of'} numbers separated by commas`);
+  }
+  return v;
+}
+
 /** A number for people (4 significant digits), the full value in data-value. */
 export function num(value, digits = 4) {
   const v = Number(value);

@@ -4,7 +4,8 @@
 // payload). The payload what-if sends UpdatePayload and redraws with before and after.
 // Summaries come first (GetMap without series); a cuboid's samples only when it is clicked.
 import { call, received } from './api.js';
-import { REGIONS, append, clear, el, guarded, num, plotly, table } from './dom.js';
+import { REGIONS, append, clear, el, guarded, num, numbers, plotly, table } from './dom.js';
+import { bindingName, parsePoints, shapeFields } from './payload.js';
 
 const STATS = ['min', 'p05', 'median', 'p95', 'max'];
 const FIGURES = {
@@ -16,14 +17,6 @@ const FIGURES = {
 };
 // The paper's payload (docs/paper_experiment.md): 2 kg, flange axes.
 const PAPER_PAYLOAD = { mass: 2, com: '0.05,0.01,0.015', inertia: '0.2,0.3,0.4,0,0,0', poi: 'poi 0 0 0.1' };
-
-function numbers(text, count, what) {
-  const v = text.split(',').map((s) => Number(s.trim()));
-  if (v.length !== count || v.some((x) => !Number.isFinite(x))) {
-    throw new Error(`${what}: '${text}' must be ${count} numbers separated by commas`);
-  }
-  return v;
-}
 
 // A cell's value of a figure and statistic: payload-free (DirectionCell) or with the payload
 // (the tip's PointFigures).
@@ -185,8 +178,9 @@ export async function showMap(root, mapId) {
     }, isoCurve(cell.reflectedMassKg, cell.regions[0], `${state.region} limit, payload-free`, '#2ca02c')];
     let payloadCell = null;
     if (state.payload) {
-      // The series of every point: the tip's and each point of interest's.
-      const series = cuboid.sampleCount * (1 + state.payload.points.length);
+      // The series of every point: the tip's, each point of interest's and the leading point's.
+      const leading = state.payload.payload.shape ? 1 : 0;
+      const series = cuboid.sampleCount * (1 + state.payload.points.length + leading);
       const reply = await call('UpdatePayload', { ...request, payload: state.payload.payload,
         points: state.payload.points, velocities: state.payload.velocities,
         seriesLimit: String(series) });
@@ -259,7 +253,10 @@ function payloadTable(cell) {
   for (const p of cell.points) {
     rows.push([`${p.name}: reflected mass (kg)`, ...STATS.map((s) => num(p.reflectedMassKg[s]))]);
     if (p.hasVelocities) rows.push([`${p.name}: omega_free (m/s)`, ...STATS.map((s) => num(p.omegaFreeMps[s]))]);
-    for (const r of p.regions) rows.push([`${p.name}: permitted, ${r.region} (m/s)`, ...STATS.map((s) => num(r.safeVelocityMps[s]))]);
+    for (const r of p.regions) {
+      rows.push([`${p.name}: permitted, ${r.region} (m/s, ${bindingName(r.binding)} limit)`,
+        ...STATS.map((s) => num(r.safeVelocityMps[s]))]);
+    }
   }
   return table(['with payload', ...STATS], rows, { id: 'payload-table', 'data-cuboid': cell.cuboidId });
 }
@@ -269,13 +266,15 @@ function payloadForm(state, redraw, reselect) {
   const com = el('input', { id: 'pl-com', value: PAPER_PAYLOAD.com });
   const inertia = el('input', { id: 'pl-inertia', value: PAPER_PAYLOAD.inertia, size: 24 });
   const pois = el('textarea', { id: 'pl-points', rows: 2 }, PAPER_PAYLOAD.poi);
+  const shape = shapeFields('pl');
   const velocities = el('input', { id: 'pl-velocities', type: 'checkbox' });
   const status = el('p', { id: 'pl-status' });
   const form = el('form', { id: 'payload' },
     el('h3', {}, 'Payload what-if (UpdatePayload; tip axes)'),
     el('label', {}, 'mass (kg) ', mass), el('label', {}, 'centre of mass (m) ', com),
     el('label', {}, 'inertia ixx,iyy,izz,ixy,ixz,iyz (kg m^2) ', inertia),
-    el('label', {}, 'points of interest, one "name x y z" a line ', pois),
+    el('label', {}, 'points of interest, one "name x y z [location area_cm2]" a line ', pois),
+    ...shape.elements,
     el('label', {}, velocities, ' also velocities (slower)'),
     el('button', { type: 'submit', id: 'pl-apply' }, 'Apply'),
     el('button', { type: 'button', id: 'pl-clear' }, 'Payload-free'), status);
@@ -284,13 +283,10 @@ function payloadForm(state, redraw, reselect) {
     guarded(async () => {
       const c = numbers(com.value, 3, 'centre of mass');
       const i = numbers(inertia.value, 6, 'inertia');
-      const points = pois.value.split('\n').map((l) => l.trim()).filter((l) => l).map((line) => {
-        const [name, ...xyz] = line.split(/\s+/);
-        const [x, y, z] = numbers(xyz.join(','), 3, `point '${name}'`);
-        return { name, positionM: { x, y, z } };
-      });
+      const points = parsePoints(pois.value);
       const payload = { massKg: Number(mass.value), comM: { x: c[0], y: c[1], z: c[2] },
-        inertiaKgm2: { ixx: i[0], iyy: i[1], izz: i[2], ixy: i[3], ixz: i[4], iyz: i[5] } };
+        inertiaKgm2: { ixx: i[0], iyy: i[1], izz: i[2], ixy: i[3], ixz: i[4], iyz: i[5] },
+        ...shape.read() };
       status.textContent = 'computing';
       const reply = await call('UpdatePayload', { map: { mapId: state.mapId }, payload, points,
         directions: [state.direction], regions: [state.region], contact: state.contact,
