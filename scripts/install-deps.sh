@@ -62,7 +62,7 @@ else
 fi
 
 # npm packages, exactly as package-lock.json pins them, into the build tree's node_modules/:
-# plotly.js-dist-min (served by safetymapd at /vendor/plotly.min.js) and playwright-core (the
+# plotly.js-cartesian-dist-min (served by safetymapd at /vendor/plotly.min.js) and playwright-core (the
 # browser tests drive /usr/bin/chromium; no browser is downloaded). SAFETYMAP_BUILD_DIR: the
 # build directory (default build/).
 # Skipped only where the script runs without the source tree (deploy/Dockerfile's first step).

@@ -27,8 +27,8 @@ namespace fs = std::filesystem;
 
 // The URL path of the chart library, and where npm puts it under node_modules/.
 constexpr const char* kPlotlyUrl = "/vendor/plotly.min.js";
-constexpr const char* kPlotlyPackageDir = "plotly.js-dist-min";
-constexpr const char* kPlotlyFile = "plotly.min.js";
+constexpr const char* kPlotlyPackageDir = "plotly.js-cartesian-dist-min";
+constexpr const char* kPlotlyFile = "plotly-cartesian.min.js";
 constexpr std::size_t kHttpThreads = 32;
 
 const char* content_type(const fs::path& file) {

@@ -6,7 +6,7 @@ set -euo pipefail
 BUILD_DIR=$(cd "$1" && pwd)
 HERE=$(cd "$(dirname "$0")" && pwd)
 NODE_MODULES=${SAFETYMAP_NODE_MODULES_DIR:-$BUILD_DIR/node_modules}
-for need in "$NODE_MODULES/playwright-core" "$NODE_MODULES/plotly.js-dist-min"; do
+for need in "$NODE_MODULES/playwright-core" "$NODE_MODULES/plotly.js-cartesian-dist-min"; do
   if [ ! -d "$need" ]; then
     echo "dashboard test: $need is missing; run scripts/install-deps.sh (npm ci into the build dir)" >&2
     exit 1
