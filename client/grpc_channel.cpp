@@ -11,6 +11,8 @@
 #include <grpcpp/security/credentials.h>
 #include <grpcpp/support/channel_arguments.h>
 
+#include "rpc/grpc_runtime.hpp"
+
 namespace safetymap::client {
 namespace {
 
@@ -34,7 +36,9 @@ bool is_bearer_token(const std::string& token) {
 
 std::vector<FlagSpec> connection_flags() {
   return {
-      {"server", true, false, "host:port of safetymapd (default 127.0.0.1:50051)"},
+      {"server", true, false,
+       "host:port of safetymapd (default 127.0.0.1:50051); dns:///name:port or "
+       "ipv4:a:port,b:port spread the calls over every address (round robin)"},
       {"deadline", true, false, "seconds the call may take (0: none)"},
       {"request-id", true, false,
        "x-request-id sent with every call (default: a fresh random id per call)"},
@@ -82,6 +86,7 @@ std::shared_ptr<grpc::Channel> make_channel(const Connection& c) {
   grpc::ChannelArguments arguments;
   arguments.SetMaxReceiveMessageSize(256 << 20);
   arguments.SetMaxSendMessageSize(256 << 20);
+  rpc::set_balancing(c.server, arguments);
   std::shared_ptr<grpc::ChannelCredentials> credentials = grpc::InsecureChannelCredentials();
   if (c.tls) {
     grpc::SslCredentialsOptions options;

@@ -88,7 +88,8 @@ const std::vector<client::FlagSpec>& load_flags() {
       client::payload_flags(),
       {
           {"server", true, false,
-           "host:port of safetymapd (default 127.0.0.1:50051; other hosts only when given here)"},
+           "host:port of safetymapd (default 127.0.0.1:50051; other hosts only when given here); "
+           "dns:///name:port or ipv4:a:port,b:port spread the calls over every address"},
           {"workload", true, false,
            "query (default; QueryPoint), payload (UpdatePayload), map (GetMap) or health "
            "(grpc.health.v1 Check, the empty baseline)"},

@@ -7,6 +7,7 @@
 #include <stdexcept>
 
 #include "rpc/convert.hpp"
+#include "rpc/grpc_runtime.hpp"
 #include "rpc/status_name.hpp"
 
 namespace safetymap::load {
@@ -39,6 +40,7 @@ std::vector<std::shared_ptr<grpc::Channel>> open_connections(const std::string& 
     arguments.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL,
                      1);  // no connection shared between channels
     arguments.SetInt("safetymap.load.connection", i);
+    rpc::set_balancing(server, arguments);
     auto channel = grpc::CreateCustomChannel(server, grpc::InsecureChannelCredentials(), arguments);
     if (!channel->WaitForConnected(deadline)) {
       char within[32];

@@ -282,6 +282,43 @@ TEST_F(Load, ErrorStatusesFailTheRunUnlessAllowed) {
   EXPECT_THAT(r.err, HasSubstr("GetRobot 'nobody' for its joint limits: NOT_FOUND"));
 }
 
+// One target naming two replicas (an ipv4: list, resolved like a dns:/// name with several
+// addresses): safetymap-load and the CLI spread their calls over both, round robin.
+TEST(Balancing, OneTargetReachesEveryReplica) {
+  TempDir dir;
+  ServerProcess a(dir, dir.file("a.db")), b(dir, dir.file("b.db"));
+  const std::string target = "ipv4:" + a.address() + "," + b.address();
+  const auto calls_in = [](const ServerProcess& s) {
+    const std::string log = s.log();
+    std::size_t n = 0;
+    for (std::size_t at = log.find("method=QueryPoint"); at != std::string::npos;
+         at = log.find("method=QueryPoint", at + 1)) {
+      ++n;
+    }
+    return n;
+  };
+  const LoadRun r = run_load("--server " + target +
+                             " --json --no-progress --warmup 0 --calls 400 --connections 1 "
+                             "--in-flight 2 " +
+                             kPaperQuery);
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(number(parse_json(r.out, "report"), "calls"), 400);
+  // Round robin over two ready replicas: each takes about half (the first calls may go to the
+  // replica that connected first).
+  const std::size_t on_a = calls_in(a), on_b = calls_in(b);
+  EXPECT_EQ(on_a + on_b, 400u);
+  EXPECT_GT(on_a, 100u);
+  EXPECT_GT(on_b, 100u);
+
+  // The CLI: a plain host:port stays on that server; the list reaches both over several runs.
+  for (int i = 0; i < 6; ++i) {
+    const CliRun q =
+        run_cli("query --robot puma560 --q 0,0.5,-0.5,0.1,0.2,0.3 --u 1,0,0 --server " + target);
+    ASSERT_EQ(q.status, 0) << q.err;
+  }
+  EXPECT_EQ(calls_in(a) + calls_in(b), 406u);
+}
+
 TEST(LoadFlags, UsageErrorsNameTheFlag) {
   const std::vector<std::pair<std::string, std::string>> cases = {
       {"--mix query=0", "--mix: 'query=0' must be KIND=WEIGHT with an integer weight from 1"},
