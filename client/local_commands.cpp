@@ -19,6 +19,7 @@
 #include "core/refine/redundancy.hpp"
 #include "engine/robot_source.hpp"
 #include "engine/service.hpp"
+#include "engine/store_copy.hpp"
 #include "export/csv_json.hpp"
 #include "export/svg.hpp"
 #include "storage/store_url.hpp"
@@ -535,6 +536,28 @@ std::vector<FlagSpec> minimize_mass_flags() {
 }
 
 // Lowest reflected mass over the self-motion of a redundant arm, tool pose held.
+// Every robot and map of one database copied into another (e.g. an SQLite file into
+// PostgreSQL), each map's checksum verified; a second run copies nothing and verifies again.
+int migrate_command(const Args& args, std::ostream& out, std::ostream& err) {
+  const auto open = [&](const char* flag, const char* password_flag, bool read_only) {
+    storage::StoreOptions options;
+    options.read_only = read_only;
+    if (const auto file = args.get(password_flag)) {
+      options.password = storage::read_password_file(*file);
+    }
+    return storage::open_store(args.required(flag), std::move(options));
+  };
+  const storage::OpenedStore from = open("from", "from-password-file", true);
+  const storage::OpenedStore to = open("to", "to-password-file", false);
+  err << "copying " << from.location.display << " into " << to.location.display << "\n";
+  const engine::StoreCopyReport report = engine::copy_store(
+      *from.store, *to.store, [&](const std::string& line) { err << line << "\n"; });
+  out << "robots: " << report.robots_copied << " copied, " << report.robots_present
+      << " present; maps: " << report.maps_copied << " copied, " << report.maps_present
+      << " present; every map's checksum verified\n";
+  return 0;
+}
+
 int minimize_mass_command(const Args& args, std::ostream& out, std::ostream& err) {
   const Model model = load_robot(args);
   print_warnings(model, err);
@@ -603,6 +626,14 @@ const std::vector<LocalCommand>& local_commands() {
        plot_command},
       {"minimize-mass", "lowest reflected mass over the self-motion of a redundant arm",
        minimize_mass_flags(), minimize_mass_command},
+      {"migrate",
+       "copy every robot and map of one database into another, verifying each map's checksum "
+       "(also `safetymap migrate`)",
+       {{"from", true, false, "the source database (opened read-only): " + std::string(kDbHelp)},
+        {"to", true, false, "the target database: " + std::string(kDbHelp)},
+        {"from-password-file", true, false, kDbPasswordHelp},
+        {"to-password-file", true, false, kDbPasswordHelp}},
+       migrate_command},
   };
   return list;
 }

@@ -21,6 +21,8 @@ int main(int argc, char** argv) {
     return 0;
   }
   if (group == "local") return safetymap::client::run_local(argc, argv, 2, std::cout, std::cerr);
+  // A database-to-database copy: no server, so the local command.
+  if (group == "migrate") return safetymap::client::run_local(argc, argv, 1, std::cout, std::cerr);
   if (safetymap::client::is_remote_command(group)) {
     return safetymap::client::run_remote(group, argc, argv, 2, std::cout, std::cerr);
   }

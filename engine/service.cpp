@@ -17,13 +17,12 @@
 #include "engine/names.hpp"
 #include "engine/robot_source.hpp"
 #include "engine/stored_refinement.hpp"
+#include "engine/store_copy.hpp"
 #include "storage/sha256.hpp"
 
 namespace safetymap::engine {
 namespace {
 
-constexpr const char* kParamsBlob = "params";
-constexpr const char* kSamplesBlob = "samples";
 
 bool all_digits(const std::string& s) {
   return !s.empty() &&

@@ -66,4 +66,51 @@ TEST_F(CliPostgres, UnreachableDatabaseIsNamedWithoutItsPassword) {
   EXPECT_THAT(r.err, Not(HasSubstr("hunter2")));
 }
 
+// `safetymap migrate`: an SQLite file's robots and maps into PostgreSQL, every checksum verified;
+// run twice, the second copies nothing; the maps then answer the same from either database.
+TEST_F(CliPostgres, MigrateCopiesEveryMapOnceAndVerifiesItsChecksum) {
+  const std::string file = dir_ + "cli_migrate_" + std::to_string(getpid()) + ".db";
+  for (const char* build :
+       {"--samples 300", "--samples 400 --seed 3", "--samples 200 --refine all"}) {
+    const CliRun r =
+        run_cli("local build-map --robot puma560 --csv --db " + file + " " + std::string(build));
+    ASSERT_EQ(r.status, 0) << r.err;
+  }
+  const CliRun r = run_cli("local build-map --robot ur5e --samples 200 --csv --db " + file);
+  ASSERT_EQ(r.status, 0) << r.err;
+  const std::string uri = postgres_.uri(database_);
+
+  const CliRun first = run_cli("migrate --from " + file + " --to '" + uri + "'");
+  ASSERT_EQ(first.status, 0) << first.err;
+  EXPECT_THAT(first.out, HasSubstr("maps: 4 copied, 0 present; every map's checksum verified"));
+  EXPECT_THAT(first.err, HasSubstr("robot 'puma560': copied"));
+  EXPECT_THAT(first.err, HasSubstr("checksum verified"));
+  EXPECT_EQ(postgres_.query_int(database_, "SELECT count(*) FROM maps"), 4);
+  const CliRun second = run_cli("migrate --from " + file + " --to '" + uri + "'");
+  ASSERT_EQ(second.status, 0) << second.err;
+  EXPECT_THAT(second.out, HasSubstr("maps: 0 copied, 4 present; every map's checksum verified"));
+  EXPECT_EQ(postgres_.query_int(database_, "SELECT count(*) FROM maps"), 4);
+
+  // The same samples from both databases, byte for byte (the refined map too).
+  for (const char* map : {"1", "3"}) {
+    const CliRun a = run_cli("local samples --map " + std::string(map) + " --db " + file);
+    const CliRun b = run_cli("local samples --map " + std::string(map) + " --db '" + uri + "'");
+    ASSERT_EQ(a.status, 0) << a.err;
+    ASSERT_EQ(b.status, 0) << b.err;
+    EXPECT_EQ(a.out, b.out);
+  }
+  const CliRun refined_a =
+      run_cli("local build-map --robot puma560 --samples 200 --refine all --csv --db " + file);
+  const CliRun refined_b = run_cli(
+      "local build-map --robot puma560 --samples 200 --refine all --csv --db '" + uri + "'");
+  ASSERT_EQ(refined_b.status, 0) << refined_b.err;
+  EXPECT_EQ(refined_a.out, refined_b.out);  // found, not built: the refined extremes came along
+  EXPECT_EQ(postgres_.query_int(database_, "SELECT count(*) FROM maps"), 4);
+
+  const CliRun missing = run_cli("migrate --from " + dir_ + "no_such.db --to '" + uri + "'");
+  EXPECT_EQ(missing.status, 1);
+  EXPECT_THAT(missing.err, HasSubstr("no_such.db"));
+  for (const char* suffix : {"", "-wal", "-shm"}) std::remove((file + suffix).c_str());
+}
+
 }  // namespace

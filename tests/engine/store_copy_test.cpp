@@ -1,0 +1,76 @@
+// copy_store (`safetymap migrate`) between two in-memory stores: robots by content, maps by
+// parameters with every blob and refined extreme, checksums compared; a second copy is a no-op
+// and a target map of the same parameters with other data is refused, naming the map.
+#include "engine/store_copy.hpp"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "storage/sqlite_store.hpp"
+
+namespace safetymap::engine {
+namespace {
+
+using ::testing::HasSubstr;
+
+storage::NewRobot robot(const std::string& name) {
+  return {name, "<robot name='r'/>", "base", "tip", "{}"};
+}
+
+storage::NewMap map_of(std::int64_t robot_id, const std::string& samples) {
+  storage::NewMap m;
+  m.robot_id = robot_id;
+  m.params_json = "{\"samples\": 2}";
+  m.params_hash = "p1";
+  m.sample_count = 2;
+  m.blobs = {{kParamsBlob, 0, "params"}, {kSamplesBlob, 0, samples}, {kSamplesBlob, 1, "more"}};
+  storage::RefinedExtremeRow row;
+  row.figure = "mass_max";
+  row.q = {0.1, 0.2};
+  m.refined = {row};
+  return m;
+}
+
+TEST(StoreCopy, CopiesOnceAndComparesChecksums) {
+  storage::SqliteStore from(":memory:"), to(":memory:");
+  const storage::RobotRecord r = from.put_robot(robot("arm"));
+  const storage::MapRecord m = from.put_map(map_of(r.id, std::string("abc\0def", 7)));
+  std::vector<std::string> lines;
+  const auto log = [&](const std::string& line) { lines.push_back(line); };
+
+  StoreCopyReport report = copy_store(from, to, log);
+  EXPECT_EQ(report.robots_copied, 1);
+  EXPECT_EQ(report.maps_copied, 1);
+  const auto copied = to.find_robot_by_hash(r.content_hash);
+  ASSERT_TRUE(copied.has_value());
+  const auto there = to.find_map(copied->id, "p1");
+  ASSERT_TRUE(there.has_value());
+  EXPECT_EQ(there->checksum, m.checksum);
+  EXPECT_EQ(to.read_blobs(there->id, kSamplesBlob), from.read_blobs(m.id, kSamplesBlob));
+  ASSERT_EQ(to.read_refined(there->id).size(), 1u);
+  EXPECT_EQ(to.read_refined(there->id)[0].q, (std::vector<double>{0.1, 0.2}));
+  EXPECT_THAT(lines.back(), HasSubstr("map 1 of robot 'arm' (2 samples): copied as map 1"));
+
+  report = copy_store(from, to, log);
+  EXPECT_EQ(report.robots_present, 1);
+  EXPECT_EQ(report.maps_present, 1);
+  EXPECT_EQ(report.maps_copied, 0);
+
+  // A target whose map of the same parameters holds other samples: refused, nothing changed.
+  storage::SqliteStore other(":memory:");
+  const storage::RobotRecord o = other.put_robot(robot("arm"));
+  const storage::MapRecord different = other.put_map(map_of(o.id, "xyz"));
+  try {
+    copy_store(from, other, log);
+    ADD_FAILURE() << "no error";
+  } catch (const storage::StorageError& e) {
+    EXPECT_EQ(e.kind(), storage::ErrorKind::kCorrupt);
+    EXPECT_THAT(e.what(), HasSubstr("map 1 of robot 'arm' (2 samples): the target's map of the "
+                                    "same parameters has checksum " +
+                                    different.checksum + ", the source's " + m.checksum));
+  }
+  EXPECT_EQ(other.read_blobs(different.id, kSamplesBlob)[0].data, "xyz");
+}
+
+}  // namespace
+}  // namespace safetymap::engine
