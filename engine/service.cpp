@@ -16,13 +16,12 @@
 #include "engine/map_params_json.hpp"
 #include "engine/names.hpp"
 #include "engine/robot_source.hpp"
-#include "engine/stored_refinement.hpp"
 #include "engine/store_copy.hpp"
+#include "engine/stored_refinement.hpp"
 #include "storage/sha256.hpp"
 
 namespace safetymap::engine {
 namespace {
-
 
 bool all_digits(const std::string& s) {
   return !s.empty() &&
@@ -366,6 +365,16 @@ MapHandle Service::build_map(std::int64_t robot_id, const MapParams& params_in,
     return handle;
   }
   store_.check_writable("put map");  // before computing a map that could not be stored
+  // One build among the replicas sharing the database: the others wait for the claim, then find
+  // the map stored (PostgreSQL; a replica that dies releases its claim with its connection).
+  const std::unique_ptr<storage::BuildClaim> claim =
+      store_.claim_build(robot_id, hash, [&] { return control.cancel && control.cancel->load(); });
+  if (!claim) throw Cancelled();
+  if (const auto record = store_.find_map(robot_id, hash)) {
+    MapHandle handle = get_map(record->id);
+    handle.existed = true;  // built by another replica while this one waited
+    return handle;
+  }
   auto map = std::make_shared<SafetyMap>(safetymap::build_map(*r.model, params, control));
   std::shared_ptr<const MapRefinement> refinement;
   if (refine.enabled) {

@@ -31,6 +31,9 @@ using pg::Result;
 // the same in every replica ("SMAP" "MIGR" and "SMAP" "WRIT").
 constexpr std::int64_t kMigrationLockKey = 0x534d41504d494752;
 constexpr std::int64_t kWriteLockKey = 0x534d415057524954;
+// Build claims use the two-key form pg_try_advisory_lock(int4, int4), a separate key space from
+// the int8 locks above: ("SMAP" as int4, a hash of robot and parameters).
+constexpr std::int32_t kBuildClaimClass = 0x534d4150;
 
 constexpr std::string_view kReadMode = "ISOLATION LEVEL REPEATABLE READ READ ONLY";
 constexpr std::string_view kWriteMode = "ISOLATION LEVEL READ COMMITTED";
@@ -509,6 +512,53 @@ PostgresStore::PostgresStore(const std::string& dsn, PostgresStoreOptions option
 
 PostgresStore::~PostgresStore() {
   impl_->stop_watcher();
+}
+
+namespace {
+
+class PostgresBuildClaim final : public BuildClaim {
+ public:
+  PostgresBuildClaim(Connection connection, std::int32_t key)
+      : connection_(std::move(connection)), key_(key) {}
+  ~PostgresBuildClaim() override {
+    try {
+      connection_.query("SELECT pg_advisory_unlock($1::int4, $2::int4)",
+                        Params().add(kBuildClaimClass).add(key_), "release a build claim");
+    } catch (const StorageError&) {
+      // The connection is closed below either way, which releases the lock.
+    }
+  }
+
+ private:
+  Connection connection_;
+  std::int32_t key_;
+};
+
+// FNV-1a over "robot_id/params_hash", folded to 32 bits: a collision only serialises two
+// different builds.
+std::int32_t build_claim_key(std::int64_t robot_id, std::string_view params_hash) {
+  std::uint64_t h = 1469598103934665603ULL;
+  for (const char c : std::to_string(robot_id) + "/" + std::string(params_hash)) {
+    h = (h ^ static_cast<unsigned char>(c)) * 1099511628211ULL;
+  }
+  return static_cast<std::int32_t>(static_cast<std::uint32_t>(h ^ (h >> 32)));
+}
+
+}  // namespace
+
+std::unique_ptr<BuildClaim> PostgresStore::claim_build(std::int64_t robot_id,
+                                                       std::string_view params_hash,
+                                                       const std::function<bool()>& cancelled) {
+  const std::int32_t key = build_claim_key(robot_id, params_hash);
+  Connection connection = impl_->open_connection();
+  while (true) {
+    const Result got = connection.query("SELECT pg_try_advisory_lock($1::int4, $2::int4)",
+                                        Params().add(kBuildClaimClass).add(key),
+                                        "claim the build of a map on " + impl_->description);
+    if (got.boolean(0, 0)) return std::make_unique<PostgresBuildClaim>(std::move(connection), key);
+    if (cancelled && cancelled()) return nullptr;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
 }
 
 void PostgresStore::watch_changes(std::function<void(const StoreChange&)> on_change) {

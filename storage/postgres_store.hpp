@@ -81,6 +81,10 @@ class PostgresStore final : public Store {
   void verify_map(std::int64_t map_id) const override;
   void check_writable(std::string_view operation) const override;
   void watch_changes(std::function<void(const StoreChange&)> on_change) override;
+  /// A session-level advisory lock (pg_try_advisory_lock) on a connection of its own, keyed by
+  /// the robot and parameters: a replica that dies loses its connection and with it the claim.
+  std::unique_ptr<BuildClaim> claim_build(std::int64_t robot_id, std::string_view params_hash,
+                                          const std::function<bool()>& cancelled) override;
 
  private:
   struct Impl;

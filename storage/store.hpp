@@ -5,6 +5,7 @@
 #include <array>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -118,6 +119,13 @@ struct StoreChange {
   bool operator==(const StoreChange&) const = default;
 };
 
+/// Held while one process builds a map (Store::claim_build); released when destroyed, and by
+/// the database when the process holding it dies.
+class BuildClaim {
+ public:
+  virtual ~BuildClaim() = default;
+};
+
 /// Thread-safe storage of robots and maps. Reads see committed data only; a map and all its
 /// blobs become visible atomically.
 class Store {
@@ -166,6 +174,17 @@ class Store {
   /// nullptr stops, and returns once no call is running. A backend whose database only this
   /// process writes to (SQLite) never calls it.
   virtual void watch_changes(std::function<void(const StoreChange&)> on_change) { (void)on_change; }
+
+  /// Claims the build of the map (robot_id, params_hash) among every process sharing the
+  /// database: waits while another holds the claim, calling `cancelled` about every 50 ms, and
+  /// returns nullptr when it returns true. A backend that only this process writes to (SQLite)
+  /// returns a claim at once.
+  virtual std::unique_ptr<BuildClaim> claim_build(std::int64_t robot_id,
+                                                  std::string_view params_hash,
+                                                  const std::function<bool()>& cancelled) {
+    (void)robot_id, (void)params_hash, (void)cancelled;
+    return std::make_unique<BuildClaim>();
+  }
 };
 
 }  // namespace safetymap::storage

@@ -8,6 +8,8 @@
 
 #include <gmock/gmock.h>
 
+#include <thread>
+
 #include "metrics_scrape.hpp"
 #include "server_harness.hpp"
 #include "tests/support/postgres_server.hpp"
@@ -116,6 +118,28 @@ TEST_F(ServerPostgres, TwoReplicasSeeEachOthersWrites) {
   get.mutable_map()->set_map_id(built.result.map().map_id());
   pb::GetMapResponse map;
   EXPECT_EQ(on_b->GetMap(context().get(), get, &map).error_code(), grpc::StatusCode::NOT_FOUND);
+}
+
+// Two replicas asked for the same new map at once build it once: the one that claims it builds,
+// the other waits for the claim and answers from the store (from_cache). Without the claim both
+// would build and neither would say from_cache.
+TEST_F(ServerPostgres, ConcurrentIdenticalBuildsOnTwoReplicasBuildOnce) {
+  ServerProcess a(dir_, uri_);
+  ServerProcess b(dir_, uri_);
+  auto on_a = a.stub();
+  auto on_b = b.stub();
+  const pb::MapParameters params = small_map(60000, 11);  // about a second to build
+  BuildRun from_a, from_b;
+  std::thread ta([&] { from_a = build(*on_a, "puma560", params); });
+  std::thread tb([&] { from_b = build(*on_b, "puma560", params); });
+  ta.join();
+  tb.join();
+  ASSERT_TRUE(from_a.status.ok()) << from_a.status.error_message();
+  ASSERT_TRUE(from_b.status.ok()) << from_b.status.error_message();
+  EXPECT_EQ(from_a.result.map().map_id(), from_b.result.map().map_id());
+  EXPECT_EQ(from_a.result.map().checksum(), from_b.result.map().checksum());
+  EXPECT_NE(from_a.result.from_cache(), from_b.result.from_cache()) << "exactly one replica builds";
+  EXPECT_EQ(postgres_.query_int(database_, "SELECT count(*) FROM maps"), 1);
 }
 
 // A password in the DSN shows as *** in every log line and never in /metrics; one from
