@@ -1,0 +1,341 @@
+#include "engine/trajectory.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "core/common/error.hpp"
+#include "core/kinematics/kinematics.hpp"
+#include "engine/query.hpp"
+
+namespace safetymap::engine {
+namespace {
+
+constexpr int kMaxRetimePasses = 8;
+
+std::string waypoint_field(std::size_t k, const char* field) {
+  return "waypoints[" + std::to_string(k) + "]." + field;
+}
+
+// check_regions with the point's field in front of its message.
+void check_point_regions(const std::vector<std::string>& regions, const std::string& prefix) {
+  try {
+    check_regions(IsoOptions{regions, ContactType::kTransient});
+  } catch (const InvalidInput& e) {
+    throw InvalidInput(prefix + e.what());
+  }
+}
+
+bool has_given_velocities(const TrajectoryRequest& request) {
+  return request.waypoints.front().qd.has_value();
+}
+
+// One checked point: where it is on the tip body, its contact and the regions it is compared with.
+struct CheckedPoint {
+  Vec3 p_EP = Vec3::Zero();
+  std::optional<PressureContact> contact;
+  std::vector<std::string> regions;  // compared_regions(...)
+};
+
+PointSpeed no_motion(double speed_mps) {
+  PointSpeed out;
+  out.speed_mps = speed_mps;
+  return out;
+}
+
+// Speed of the point with velocity v, its exact mass along u from K_pseudo* and its binding limit.
+PointSpeed point_speed(const Vec3& v, const Mat6& K_pseudo_star, const Vec3& r_W,
+                       const CheckedPoint& point, ContactType contact_type) {
+  const double speed = v.norm();
+  if (!(speed > kNoMotionSpeedMps)) return no_motion(speed);
+  PointSpeed out;
+  out.speed_mps = speed;
+  out.u = v / speed;
+  out.mass = reflected_mass(shift_pseudo_kinetic_energy(K_pseudo_star, r_W), *out.u);
+  for (std::size_t r = 0; r < point.regions.size(); ++r) {
+    const SafeVelocity limit =
+        point_safe_velocity(out.mass->mass_kg, point.regions[r], contact_type, point.contact);
+    if (!out.permitted_mps || limit.v_max_m_per_s < *out.permitted_mps) {
+      out.permitted_mps = limit.v_max_m_per_s;
+      out.region = static_cast<int>(r);
+      out.binding = limit.binding;
+    }
+  }
+  out.ratio = *out.permitted_mps > 0.0 ? speed / *out.permitted_mps
+                                       : std::numeric_limits<double>::infinity();
+  return out;
+}
+
+// Joint velocity of segment `segment` at fraction s (see the header).
+VecX sample_velocity(const TrajectoryRequest& request, std::size_t segment, double s) {
+  const TrajectoryWaypoint& a = request.waypoints[segment];
+  const TrajectoryWaypoint& b = request.waypoints[segment + 1];
+  if (a.qd) return (1.0 - s) * *a.qd + s * *b.qd;
+  return (b.q - a.q) / (b.t_s - a.t_s);
+}
+
+}  // namespace
+
+void validate_trajectory(const Model& model, const TrajectoryRequest& request) {
+  model.check_velocity_limits();
+  const std::size_t count = request.waypoints.size();
+  if (count < 2) {
+    throw InvalidInput("waypoints has " + std::to_string(count) +
+                       (count == 1 ? " waypoint" : " waypoints") +
+                       "; a trajectory needs at least 2");
+  }
+  if (count > kMaxTrajectoryWaypoints) {
+    throw InvalidInput("waypoints has " + std::to_string(count) + " waypoints; at most " +
+                       std::to_string(kMaxTrajectoryWaypoints) + " are accepted");
+  }
+  if (request.resolution < 0 || request.resolution > kMaxTrajectoryResolution) {
+    throw InvalidInput("resolution = " + std::to_string(request.resolution) +
+                       " must be between 0 and " + std::to_string(kMaxTrajectoryResolution) +
+                       " samples between waypoints");
+  }
+  const std::size_t samples = (count - 1) * (static_cast<std::size_t>(request.resolution) + 2);
+  if (samples > kMaxTrajectorySamples) {
+    throw InvalidInput(std::to_string(count - 1) + " segments at resolution " +
+                       std::to_string(request.resolution) + " give " + std::to_string(samples) +
+                       " checked samples; at most " + std::to_string(kMaxTrajectorySamples) +
+                       " are accepted (lower the resolution)");
+  }
+  const bool given = has_given_velocities(request);
+  for (std::size_t k = 0; k < count; ++k) {
+    const TrajectoryWaypoint& w = request.waypoints[k];
+    if (!std::isfinite(w.t_s)) {
+      throw InvalidInput(waypoint_field(k, "t_s") + " = " + format_number(w.t_s) +
+                         " is not finite");
+    }
+    if (k > 0 && !(w.t_s > request.waypoints[k - 1].t_s)) {
+      throw InvalidInput(waypoint_field(k, "t_s") + " = " + format_number(w.t_s) +
+                         " is not after " + waypoint_field(k - 1, "t_s") + " = " +
+                         format_number(request.waypoints[k - 1].t_s));
+    }
+    model.check_configuration_in_limits(w.q, waypoint_field(k, "q").c_str());
+    if (w.qd.has_value() != given) {
+      throw InvalidInput(waypoint_field(k, "qd") + (given ? " is missing" : " is given") + " but " +
+                         waypoint_field(0, "qd") + (given ? " is given" : " is not") +
+                         "; give qd at every waypoint or at none");
+    }
+    if (w.qd) model.check_configuration(*w.qd, waypoint_field(k, "qd").c_str());
+  }
+  if (request.payload) validate_payload(*request.payload);
+  if (request.iso.regions.empty()) {
+    throw InvalidInput(
+        "regions is empty: give the default body region (for the tip, the leading point and "
+        "every point without its own regions)");
+  }
+  check_regions(request.iso);
+  for (std::size_t i = 0; i < request.points.size(); ++i) {
+    const std::string field = "points[" + std::to_string(i) + "]";
+    validate_point(request.points[i].point, field);
+    check_point_regions(request.points[i].regions, field + ".");
+  }
+}
+
+namespace {
+
+struct Setup {
+  std::vector<CheckedPoint> points;  // tip, points of interest, leading point
+  bool leading = false;
+};
+
+Setup setup_points(const TrajectoryRequest& request, TrajectoryCheck& out) {
+  Setup setup;
+  auto add = [&](const std::string& name, const Vec3& p_EP,
+                 const std::optional<PressureContact>& contact,
+                 const std::vector<std::string>& regions) {
+    setup.points.push_back({p_EP, contact, compared_regions(regions, contact)});
+    out.point_names.push_back(name);
+    out.regions.push_back(setup.points.back().regions);
+  };
+  add(std::string(kTipPointName), Vec3::Zero(), std::nullopt, request.iso.regions);
+  for (const TrajectoryPoint& p : request.points) {
+    add(p.point.name, p.point.p_EP, p.point.contact,
+        p.regions.empty() ? request.iso.regions : p.regions);
+  }
+  if (request.payload && request.payload->shape) {
+    setup.leading = true;
+    add(std::string(kLeadingPointName), Vec3::Zero(), request.payload->leading_contact,
+        request.iso.regions);
+  }
+  return setup;
+}
+
+void evaluate_sample(const Model& model, Workspace& ws, const TrajectoryRequest& request,
+                     const Setup& setup, const VecX& qd_max, Mat6X& J_WP,
+                     TrajectorySample& sample) {
+  compute_dynamics(model, ws, sample.q);
+  const Mat6 K_pseudo_star =
+      request.payload
+          ? exact_update(ws.K_pseudo, payload_spatial_inertia(*request.payload, ws.X_WE.R))
+          : ws.K_pseudo;
+  const ContactType contact_type = request.iso.contact;
+  const std::size_t points_of_interest = request.points.size();
+  sample.points.reserve(setup.points.size());
+  const Vec3 v_tip = ws.J_WE.topRows<3>() * sample.qd;
+  sample.points.push_back(
+      point_speed(v_tip, K_pseudo_star, Vec3::Zero(), setup.points[0], contact_type));
+  for (std::size_t p = 0; p < points_of_interest; ++p) {
+    const CheckedPoint& point = setup.points[p + 1];
+    point_jacobian(ws, point.p_EP, J_WP);
+    sample.points.push_back(point_speed(J_WP.topRows<3>() * sample.qd, K_pseudo_star,
+                                        ws.X_WE.R * point.p_EP, point, contact_type));
+  }
+  if (setup.leading) {
+    // The shape's point farthest along the tip's motion (the payload centre of mass's when the
+    // tip does not move).
+    Vec3 direction = v_tip;
+    if (!(direction.norm() > kNoMotionSpeedMps)) {
+      point_jacobian(ws, request.payload->p_ECm, J_WP);
+      direction = J_WP.topRows<3>() * sample.qd;
+    }
+    if (!(direction.norm() > kNoMotionSpeedMps)) {
+      sample.points.push_back(no_motion(0.0));
+    } else {
+      const Vec3 p_EP = leading_point(*request.payload->shape, ws.X_WE.R, direction);
+      point_jacobian(ws, p_EP, J_WP);
+      sample.points.push_back(point_speed(J_WP.topRows<3>() * sample.qd, K_pseudo_star,
+                                          ws.X_WE.R * p_EP, setup.points.back(), contact_type));
+    }
+  }
+  for (int i = 0; i < model.dof(); ++i) {
+    const double ratio = std::abs(sample.qd[i]) / qd_max[i];
+    if (i == 0 || ratio > sample.joint_velocity_ratio) {
+      sample.joint_velocity_ratio = ratio;
+      sample.joint = i;
+    }
+  }
+}
+
+}  // namespace
+
+TrajectoryCheck check_trajectory(const Model& model, Workspace& ws,
+                                 const TrajectoryRequest& request) {
+  validate_trajectory(model, request);
+  TrajectoryCheck out;
+  const Setup setup = setup_points(request, out);
+  const bool given = has_given_velocities(request);
+  out.notes.push_back(
+      given ? "joint velocities as given at the waypoints, interpolated linearly between them "
+              "(not checked against the time stamps)"
+            : "joint velocities from the time stamps: each segment moves at "
+              "(q[k+1] - q[k]) / (t[k+1] - t[k])");
+  out.notes.push_back("positions interpolated linearly in joint space; each segment checked at " +
+                      std::to_string(request.resolution + 2) + " samples, both ends included");
+  out.notes.push_back("a point slower than " + format_number(kNoMotionSpeedMps) +
+                      " m/s has no motion direction and is not compared");
+  if (setup.leading) {
+    out.notes.push_back(
+        "the leading point is the payload shape's point farthest along the tip's motion (along "
+        "the payload centre of mass's where the tip does not move; not evaluated where neither "
+        "moves)");
+  }
+
+  const VecX qd_max = model.velocity_limits();
+  Mat6X J_WP(6, model.dof());
+  const int steps = request.resolution + 1;
+  const std::size_t segments = request.waypoints.size() - 1;
+  out.samples.reserve(segments * static_cast<std::size_t>(steps + 1));
+  for (std::size_t k = 0; k < segments; ++k) {
+    const TrajectoryWaypoint& a = request.waypoints[k];
+    const TrajectoryWaypoint& b = request.waypoints[k + 1];
+    bool over_joint_limit = false;
+    for (int j = 0; j <= steps; ++j) {
+      const double s = static_cast<double>(j) / steps;
+      TrajectorySample& sample = out.samples.emplace_back();
+      sample.segment = static_cast<int>(k);
+      sample.step = j;
+      sample.t_s = j == steps ? b.t_s : a.t_s + s * (b.t_s - a.t_s);
+      sample.q = j == steps ? b.q : VecX((1.0 - s) * a.q + s * b.q);
+      sample.qd = sample_velocity(request, k, s);
+      evaluate_sample(model, ws, request, setup, qd_max, J_WP, sample);
+      const int index = static_cast<int>(out.samples.size() - 1);
+      for (std::size_t p = 0; p < sample.points.size(); ++p) {
+        const PointSpeed& ps = sample.points[p];
+        if (ps.permitted_mps && (!out.limiting || ps.ratio > out.max_ratio)) {
+          out.max_ratio = ps.ratio;
+          out.limiting = SpeedLimitLocation{index, static_cast<int>(p), ps.region};
+        }
+      }
+      if (index == 0 || sample.joint_velocity_ratio > out.joint_velocity_ratio) {
+        out.joint_velocity_ratio = sample.joint_velocity_ratio;
+        out.joint_limiting = JointLimitLocation{index, sample.joint};
+      }
+      over_joint_limit = over_joint_limit || sample.joint_velocity_ratio > 1.0;
+    }
+    if (over_joint_limit) out.segments_over_joint_limits.push_back(static_cast<int>(k));
+  }
+  out.iso_scaling = out.max_ratio > 1.0 ? 1.0 / out.max_ratio : 1.0;
+  out.joint_scaling = out.joint_velocity_ratio > 1.0 ? 1.0 / out.joint_velocity_ratio : 1.0;
+  return out;
+}
+
+namespace {
+
+// Per segment, the largest ratio of speed to permitted speed and of joint velocity to limit.
+std::vector<double> segment_ratios(const TrajectoryCheck& check, std::size_t segments) {
+  std::vector<double> ratios(segments, 0.0);
+  for (const TrajectorySample& sample : check.samples) {
+    double& r = ratios[static_cast<std::size_t>(sample.segment)];
+    r = std::max(r, sample.joint_velocity_ratio);
+    for (const PointSpeed& p : sample.points) r = std::max(r, p.ratio);
+  }
+  return ratios;
+}
+
+// The input's waypoints with segment k lasting factors[k] times as long.
+std::vector<TrajectoryWaypoint> stretched(const std::vector<TrajectoryWaypoint>& input,
+                                          const std::vector<double>& factors, bool given) {
+  std::vector<TrajectoryWaypoint> out = input;
+  double added = 0.0;
+  for (std::size_t k = 1; k < input.size(); ++k) {
+    // Unstretched segments add exactly nothing, so an already slow input keeps its time stamps.
+    if (factors[k - 1] != 1.0) added += (input[k].t_s - input[k - 1].t_s) * (factors[k - 1] - 1.0);
+    out[k].t_s = input[k].t_s + added;
+  }
+  if (given) {
+    for (std::size_t k = 0; k < input.size(); ++k) {
+      const double before = k > 0 ? factors[k - 1] : 1.0;
+      const double after = k + 1 < input.size() ? factors[k] : 1.0;
+      const double factor = std::max(before, after);
+      if (factor != 1.0) out[k].qd = *input[k].qd / factor;
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+std::optional<RetimedTrajectory> retime_trajectory(const Model& model, Workspace& ws,
+                                                   const TrajectoryRequest& request,
+                                                   const TrajectoryCheck& check) {
+  const std::size_t segments = request.waypoints.size() - 1;
+  std::vector<double> factors = segment_ratios(check, segments);
+  for (double& f : factors) {
+    if (!std::isfinite(f)) return std::nullopt;  // a region permits no contact
+    f = std::max(1.0, f);
+  }
+  const bool given = has_given_velocities(request);
+  RetimedTrajectory out;
+  TrajectoryRequest retimed = request;
+  for (out.passes = 1; out.passes <= kMaxRetimePasses; ++out.passes) {
+    retimed.waypoints = stretched(request.waypoints, factors, given);
+    const TrajectoryCheck again = check_trajectory(model, ws, retimed);
+    const std::vector<double> ratios = segment_ratios(again, segments);
+    out.max_ratio = again.max_ratio;
+    out.converged = *std::max_element(ratios.begin(), ratios.end()) <= 1.0;
+    if (out.converged || out.passes == kMaxRetimePasses) break;
+    for (std::size_t k = 0; k < segments; ++k) {
+      // A little beyond the ratio, so that rounding of the new time stamps cannot keep it above 1.
+      if (ratios[k] > 1.0) factors[k] *= ratios[k] * (1.0 + 1e-12);
+    }
+  }
+  out.waypoints = std::move(retimed.waypoints);
+  out.segment_factors = std::move(factors);
+  out.added_time_s = out.waypoints.back().t_s - request.waypoints.back().t_s;
+  return out;
+}
+
+}  // namespace safetymap::engine

@@ -1,0 +1,136 @@
+#pragma once
+// Checking a joint trajectory against ISO/TS 15066 and retiming it (docs/trajectory.md).
+//
+// The trajectory is the linear interpolation in joint space between waypoints (q_k, t_k).
+// Joint velocities:
+// - from the time stamps (no qd given): segment k moves at the constant
+//   qd = (q[k+1] - q[k]) / (t[k+1] - t[k]), the exact velocity of the interpolated path; a
+//   waypoint is checked twice, as the end of segment k-1 (with its velocity) and the start of
+//   segment k;
+// - given at every waypoint: interpolated linearly between the waypoints, like q; they are not
+//   checked against the time stamps.
+// Each segment is checked at resolution + 2 samples, both ends included.
+#include <cstddef>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/biomech/iso_ts_15066.hpp"
+#include "core/payload/payload.hpp"
+#include "core/safety_map/payload_map.hpp"
+
+namespace safetymap::engine {
+
+/// Limits on a request's size.
+inline constexpr std::size_t kMaxTrajectoryWaypoints = 100'000;
+inline constexpr int kMaxTrajectoryResolution = 1'000;         // samples between waypoints
+inline constexpr std::size_t kMaxTrajectorySamples = 200'000;  // checked samples in all
+/// A point slower than this has no motion direction: no u, no mass, ratio 0.
+inline constexpr double kNoMotionSpeedMps = 1e-9;
+/// The name under which results report the tip.
+inline constexpr std::string_view kTipPointName = "tip";
+
+struct TrajectoryWaypoint {
+  double t_s = 0.0;
+  VecX q;
+  std::optional<VecX> qd;  // give at every waypoint or at none (then from the time stamps)
+};
+
+struct TrajectoryPoint {
+  PointOfInterest point;             // tip axes; its contact adds its location's region
+  std::vector<std::string> regions;  // empty: the request's default regions
+};
+
+struct TrajectoryRequest {
+  std::vector<TrajectoryWaypoint> waypoints;
+  IsoOptions iso;                  // the default body regions (tip, leading point and every
+                                   // point without its own) and the contact type
+  std::optional<Payload> payload;  // its points are ignored: use `points`; with a shape, the
+                                   // leading point is checked too
+  std::vector<TrajectoryPoint> points;
+  int resolution = 0;  // samples checked strictly between two waypoints
+};
+
+/// One point at one sample.
+struct PointSpeed {
+  double speed_mps = 0.0;               // |J_P qd|, linear part
+  std::optional<Vec3> u;                // v / |v|, W axes; empty: no motion
+  std::optional<ReflectedMass> mass;    // exact along u, payload included; empty: no motion
+  std::optional<double> permitted_mps;  // the smallest over the point's regions; no motion: empty
+  int region = -1;                      // index into TrajectoryCheck::regions[point]; -1: none
+  BindingLimit binding = BindingLimit::kForce;  // of that region
+  double ratio = 0.0;                           // speed / permitted (0 with no motion)
+};
+
+struct TrajectorySample {
+  int segment = 0;  // between waypoints segment and segment + 1
+  int step = 0;     // 0 (at waypoint segment) to resolution + 1 (at waypoint segment + 1)
+  double t_s = 0.0;
+  VecX q;
+  VecX qd;
+  std::vector<PointSpeed> points;     // in TrajectoryCheck::point_names order
+  double joint_velocity_ratio = 0.0;  // max over joints of |qd_i| / qd_max_i
+  int joint = 0;                      // that joint
+};
+
+/// Where the speed limit binds: a sample, a point and a region.
+struct SpeedLimitLocation {
+  int sample = 0;
+  int point = 0;
+  int region = 0;
+};
+
+struct JointLimitLocation {
+  int sample = 0;
+  int joint = 0;
+};
+
+struct TrajectoryCheck {
+  std::vector<std::string> point_names;           // tip, points of interest, kLeadingPointName
+  std::vector<std::vector<std::string>> regions;  // compared regions, per point
+  std::vector<TrajectorySample> samples;
+  // ISO/TS 15066: the largest uniform velocity scaling s <= 1 with every checked speed at or
+  // below its permitted speed, min(1, 1 / max_ratio); 0 where a region permits no contact.
+  double max_ratio = 0.0;
+  double iso_scaling = 1.0;
+  std::optional<SpeedLimitLocation> limiting;  // the largest ratio; empty when nothing moves
+  // Joint velocity limits alone: min(1, 1 / joint_velocity_ratio).
+  double joint_velocity_ratio = 0.0;
+  double joint_scaling = 1.0;
+  JointLimitLocation joint_limiting;
+  std::vector<int> segments_over_joint_limits;  // where the input exceeds a joint limit
+  std::vector<std::string> notes;               // the modelling assumptions applied
+};
+
+struct RetimedTrajectory {
+  std::vector<TrajectoryWaypoint> waypoints;  // same q, new t_s (and qd, when given)
+  std::vector<double> segment_factors;        // each segment's duration multiplier (>= 1)
+  double added_time_s = 0.0;
+  double max_ratio = 0.0;  // of the retimed trajectory, checked again from scratch
+  int passes = 0;          // checks of the retimed trajectory (the last one gave max_ratio)
+  bool converged = false;  // max_ratio <= 1 and every joint velocity within its limit
+};
+
+/// Throws InvalidInput naming the waypoint and field: fewer than 2 or more than
+/// kMaxTrajectoryWaypoints waypoints, non-increasing or non-finite time stamps, a q or qd of the
+/// wrong size or not finite, a q outside the joint limits, qd at some waypoints only, a
+/// resolution outside [0, kMaxTrajectoryResolution], more than kMaxTrajectorySamples samples,
+/// a bad payload, point or region, no default region, or a robot without velocity limits.
+void validate_trajectory(const Model& model, const TrajectoryRequest& request);
+
+/// Validates and checks every sample (see the file comment).
+TrajectoryCheck check_trajectory(const Model& model, Workspace& ws,
+                                 const TrajectoryRequest& request);
+
+/// The same path with new time stamps: each segment's duration is multiplied by
+/// max(1, its largest ratio of speed to permitted speed and of joint velocity to limit), then the
+/// result is checked again and any segment still above 1 (rounding of the time stamps, or given
+/// joint velocities whose direction changes inside a segment) is stretched again, up to 8 passes.
+/// Segments within every limit keep their durations, so an already slow trajectory is returned
+/// unchanged. No retiming is possible (empty) where a moving point meets a region that permits no
+/// contact. `check` must be check_trajectory(model, ws, request).
+std::optional<RetimedTrajectory> retime_trajectory(const Model& model, Workspace& ws,
+                                                   const TrajectoryRequest& request,
+                                                   const TrajectoryCheck& check);
+
+}  // namespace safetymap::engine
