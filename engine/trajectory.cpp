@@ -12,6 +12,7 @@ namespace safetymap::engine {
 namespace {
 
 constexpr int kMaxRetimePasses = 8;
+constexpr double kRetimeRoundingUlps = 8.0;
 
 std::string waypoint_field(std::size_t k, const char* field) {
   return "waypoints[" + std::to_string(k) + "]." + field;
@@ -315,22 +316,36 @@ std::optional<RetimedTrajectory> retime_trajectory(const Model& model, Workspace
   std::vector<double> factors = segment_ratios(check, segments);
   for (double& f : factors) {
     if (!std::isfinite(f)) return std::nullopt;  // a region permits no contact
-    f = std::max(1.0, f);
   }
+  const std::vector<TrajectoryWaypoint>& input = request.waypoints;
+  // Stretch every segment above 1 by its ratio, plus a margin for the rounding of the new time
+  // stamps (a few ulps of the largest new time stamp, relative to the segment's duration).
+  auto stretch = [&](const std::vector<double>& ratios) {
+    double latest = std::abs(input.front().t_s);
+    for (std::size_t k = 0; k < segments; ++k) {
+      latest += (input[k + 1].t_s - input[k].t_s) * std::max(1.0, factors[k] * ratios[k]);
+    }
+    for (std::size_t k = 0; k < segments; ++k) {
+      if (ratios[k] <= 1.0) continue;
+      const double duration = input[k + 1].t_s - input[k].t_s;
+      factors[k] = factors[k] * ratios[k] +
+                   kRetimeRoundingUlps * std::numeric_limits<double>::epsilon() * latest / duration;
+    }
+  };
+  const std::vector<double> first = factors;
+  std::fill(factors.begin(), factors.end(), 1.0);
+  stretch(first);
   const bool given = has_given_velocities(request);
   RetimedTrajectory out;
   TrajectoryRequest retimed = request;
   for (out.passes = 1; out.passes <= kMaxRetimePasses; ++out.passes) {
-    retimed.waypoints = stretched(request.waypoints, factors, given);
+    retimed.waypoints = stretched(input, factors, given);
     const TrajectoryCheck again = check_trajectory(model, ws, retimed);
     const std::vector<double> ratios = segment_ratios(again, segments);
     out.max_ratio = again.max_ratio;
     out.converged = *std::max_element(ratios.begin(), ratios.end()) <= 1.0;
     if (out.converged || out.passes == kMaxRetimePasses) break;
-    for (std::size_t k = 0; k < segments; ++k) {
-      // A little beyond the ratio, so that rounding of the new time stamps cannot keep it above 1.
-      if (ratios[k] > 1.0) factors[k] *= ratios[k] * (1.0 + 1e-12);
-    }
+    stretch(ratios);
   }
   out.waypoints = std::move(retimed.waypoints);
   out.segment_factors = std::move(factors);

@@ -123,12 +123,16 @@ TrajectoryCheck check_trajectory(const Model& model, Workspace& ws,
                                  const TrajectoryRequest& request);
 
 /// The same path with new time stamps: each segment's duration is multiplied by
-/// max(1, its largest ratio of speed to permitted speed and of joint velocity to limit), then the
-/// result is checked again and any segment still above 1 (rounding of the time stamps, or given
-/// joint velocities whose direction changes inside a segment) is stretched again, up to 8 passes.
-/// Segments within every limit keep their durations, so an already slow trajectory is returned
-/// unchanged. No retiming is possible (empty) where a moving point meets a region that permits no
-/// contact. `check` must be check_trajectory(model, ws, request).
+/// max(1, its largest ratio of speed to permitted speed and of joint velocity to limit), plus a
+/// margin of 8 ulps of the last time stamp relative to the segment's duration so that rounding of
+/// the new time stamps cannot leave a ratio above 1. The result is checked again from scratch;
+/// a segment still above 1 (given joint velocities, whose direction changes inside a segment when
+/// its ends are scaled differently) is stretched again, up to 8 passes (`converged` says whether
+/// every ratio ended at or below 1). Segments within every limit keep their durations, so an
+/// already slow trajectory comes back unchanged. Given joint velocities are divided by the larger
+/// factor of the waypoint's two segments. Empty where a moving point meets a region that permits
+/// no contact (no retiming helps). `check` must be check_trajectory(model, ws, request).
+/// Accelerations are not bounded: see docs/trajectory.md.
 std::optional<RetimedTrajectory> retime_trajectory(const Model& model, Workspace& ws,
                                                    const TrajectoryRequest& request,
                                                    const TrajectoryCheck& check);

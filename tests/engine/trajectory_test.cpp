@@ -209,7 +209,7 @@ TEST(Trajectory, RetimedTrajectoryIsWithinEveryLimitWhenCheckedAgain) {
   TrajectoryRequest again = r;
   again.waypoints = retimed->waypoints;
   const TrajectoryCheck after = check(puma, again);
-  EXPECT_LE(after.max_ratio, 1.0 + 1e-12);
+  EXPECT_LE(after.max_ratio, 1.0);
   EXPECT_EQ(after.max_ratio, retimed->max_ratio);
   EXPECT_LE(max_joint_ratio(after), 1.0 + 1e-12);
   double added = 0.0;
@@ -250,6 +250,30 @@ TEST(Trajectory, RetimedTrajectoryIsWithinEveryLimitWhenCheckedAgain) {
   EXPECT_TRUE(some_stretched);
 }
 
+TEST(Trajectory, RetimingSurvivesRoundingOfLateTimeStamps) {
+  // Short segments late in time: a new time stamp's rounding (ulp(1000 s) = 1.1e-13 s) is 1e-10
+  // of a segment's 1 ms, far above a ratio's rounding.
+  const Model& puma = shipped_model("puma560");
+  TrajectoryRequest r;
+  r.iso.regions = {"chest"};
+  for (int k = 0; k < 500; ++k) {
+    const double s = k / 500.0;
+    r.waypoints.push_back({1000.0 + 1e-3 * k,
+                           vec({std::sin(3 * s), 0.3 + 0.4 * s, -0.5, std::cos(2 * s), 0.4, s}),
+                           std::nullopt});
+  }
+  const TrajectoryCheck c = check(puma, r);
+  ASSERT_GT(c.max_ratio, 1.0);
+  Workspace ws(puma);
+  const auto retimed = retime_trajectory(puma, ws, r, c);
+  ASSERT_TRUE(retimed.has_value());
+  EXPECT_TRUE(retimed->converged);
+  EXPECT_EQ(retimed->passes, 1);
+  TrajectoryRequest again = r;
+  again.waypoints = retimed->waypoints;
+  EXPECT_LE(check(puma, again).max_ratio, 1.0);
+}
+
 TEST(Trajectory, SlowTrajectoryIsUnchanged) {
   const Model& puma = shipped_model("puma560");
   const TrajectoryRequest r = scaled(puma_trajectory(), 0.1);
@@ -285,7 +309,7 @@ TEST(Trajectory, GivenJointVelocitiesAreInterpolatedAndRetimed) {
   EXPECT_TRUE(retimed->converged);
   TrajectoryRequest again = r;
   again.waypoints = retimed->waypoints;
-  EXPECT_LE(check(puma, again).max_ratio, 1.0 + 1e-12);
+  EXPECT_LE(check(puma, again).max_ratio, 1.0);
   // Waypoint 0 stands still (zero qd): nothing to scale, and it stays at rest.
   EXPECT_EQ(*retimed->waypoints[0].qd, qd[0]);
 }
