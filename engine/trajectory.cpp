@@ -48,7 +48,8 @@ PointSpeed no_motion(double speed_mps) {
 PointSpeed point_speed(const Vec3& v, const Mat6& K_pseudo_star, const Vec3& r_W,
                        const CheckedPoint& point, ContactType contact_type) {
   const double speed = v.norm();
-  if (!(speed > kNoMotionSpeedMps)) return no_motion(speed);
+  // Not finite (joint velocities near overflow): check_trajectory refuses the sample.
+  if (!(speed > kNoMotionSpeedMps) || !std::isfinite(speed)) return no_motion(speed);
   PointSpeed out;
   out.speed_mps = speed;
   out.u = v / speed;
@@ -120,6 +121,14 @@ void validate_trajectory(const Model& model, const TrajectoryRequest& request) {
                          "; give qd at every waypoint or at none");
     }
     if (w.qd) model.check_configuration(*w.qd, waypoint_field(k, "qd").c_str());
+    if (!given && k > 0) {
+      const TrajectoryWaypoint& previous = request.waypoints[k - 1];
+      if (!((w.q - previous.q) / (w.t_s - previous.t_s)).allFinite()) {
+        throw InvalidInput(waypoint_field(k, "t_s") + " - " + waypoint_field(k - 1, "t_s") + " = " +
+                           format_number(w.t_s - previous.t_s) +
+                           " s is too short: the joint velocity is not finite");
+      }
+    }
   }
   if (request.payload) validate_payload(*request.payload);
   if (request.iso.regions.empty()) {
@@ -252,6 +261,12 @@ TrajectoryCheck check_trajectory(const Model& model, Workspace& ws,
       sample.q = j == steps ? b.q : VecX((1.0 - s) * a.q + s * b.q);
       sample.qd = sample_velocity(request, k, s);
       evaluate_sample(model, ws, request, setup, qd_max, J_WP, sample);
+      for (std::size_t p = 0; p < sample.points.size(); ++p) {
+        if (std::isfinite(sample.points[p].speed_mps)) continue;
+        throw InvalidInput("the speed of point '" + out.point_names[p] + "' between " +
+                           waypoint_field(k, "qd") + " and " + waypoint_field(k + 1, "qd") +
+                           " is not finite");
+      }
       const int index = static_cast<int>(out.samples.size() - 1);
       for (std::size_t p = 0; p < sample.points.size(); ++p) {
         const PointSpeed& ps = sample.points[p];

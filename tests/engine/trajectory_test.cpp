@@ -367,6 +367,38 @@ TEST(Trajectory, PalmContactPressureBinds) {
   }
 }
 
+TEST(Trajectory, PointRegionsReplaceTheDefault) {
+  const Model& puma = shipped_model("puma560");
+  TrajectoryRequest r = puma_trajectory();
+  r.points[0].regions = {"hand_fingers"};
+  const TrajectoryCheck c = check(puma, r);
+  EXPECT_EQ(c.regions[0], (std::vector<std::string>{"chest", "abdomen"}));
+  EXPECT_EQ(c.regions[1], (std::vector<std::string>{"hand_fingers"}));
+  for (const TrajectorySample& s : c.samples) {
+    const PointSpeed& tool = s.points[1];
+    EXPECT_EQ(
+        *tool.permitted_mps,
+        safe_velocity(tool.mass->mass_kg, "hand_fingers", ContactType::kTransient).v_max_m_per_s);
+  }
+}
+
+TEST(Trajectory, RegionWithoutPermittedContactCannotBeRetimed) {
+  // ISO/TS 15066 permits no transient contact with the skull: any motion exceeds it.
+  const Model& puma = shipped_model("puma560");
+  TrajectoryRequest r = puma_trajectory();
+  r.iso.regions = {"skull_forehead"};
+  const TrajectoryCheck c = check(puma, r);
+  EXPECT_EQ(c.max_ratio, std::numeric_limits<double>::infinity());
+  EXPECT_EQ(c.iso_scaling, 0.0);
+  Workspace ws(puma);
+  EXPECT_FALSE(retime_trajectory(puma, ws, r, c).has_value());
+  // Quasi-static contact is permitted: a finite factor and a retiming.
+  r.iso.contact = ContactType::kQuasiStatic;
+  const TrajectoryCheck quasi_static = check(puma, r);
+  EXPECT_GT(quasi_static.iso_scaling, 0.0);
+  EXPECT_TRUE(retime_trajectory(puma, ws, r, quasi_static).has_value());
+}
+
 TEST(Trajectory, BoxPayloadLeadingPointIsChecked) {
   const Model& puma = shipped_model("puma560");
   TrajectoryRequest r = puma_trajectory();
@@ -448,6 +480,18 @@ TEST(Trajectory, BadInputIsNamed) {
   EXPECT_EQ(message(r),
             "1000 segments at resolution 1000 give 1002000 checked samples; at most 200000 are "
             "accepted (lower the resolution)");
+  r = good;
+  r.waypoints[1].t_s = 5e-324;
+  r.waypoints[0].t_s = 0.0;
+  EXPECT_EQ(
+      message(r),
+      "waypoints[1].t_s - waypoints[0].t_s = 5e-324 s is too short: the joint velocity is not "
+      "finite");
+  r = good;
+  for (TrajectoryWaypoint& w : r.waypoints) w.qd = vec({0, 0, 0, 0, 0, 0});
+  r.waypoints[2].qd = vec({1e308, 1e308, 0, 0, 0, 0});
+  EXPECT_EQ(message(r),
+            "the speed of point 'tip' between waypoints[1].qd and waypoints[2].qd is not finite");
   r = good;
   r.iso.regions.clear();
   EXPECT_EQ(message(r),
