@@ -428,6 +428,38 @@ TEST(Trajectory, BoxPayloadLeadingPointIsChecked) {
   }
 }
 
+TEST(Trajectory, LeadingPointFollowsThePayloadWhenTheTipTurnsInPlace) {
+  // Only joint 6 moves: its axis passes through the tip origin, so the tip has no motion, and the
+  // leading point is chosen along the payload centre of mass's velocity.
+  const Model& puma = shipped_model("puma560");
+  TrajectoryRequest r = request_of(
+      {{0.0, vec({0.0, 0.3, -0.5, 0.0, 0.4, 0.0})}, {1.0, vec({0.0, 0.3, -0.5, 0.0, 0.4, 1.0})}});
+  r.payload = paper_payload("ignored");
+  BoxShape box;
+  box.half_extents_m = Vec3(0.2, 0.05, 0.1);
+  r.payload->shape = PayloadShape{box};
+  const TrajectoryCheck c = check(puma, r);
+  const double h = 1e-6;
+  for (const TrajectorySample& s : c.samples) {
+    EXPECT_FALSE(s.points[0].u.has_value()) << "the tip turns in place";
+    Workspace ws(puma);
+    forward_kinematics(puma, ws, s.q);
+    const Vec3 v_com = (point_position(puma, s.q + h * s.qd, r.payload->p_ECm) -
+                        point_position(puma, s.q - h * s.qd, r.payload->p_ECm)) /
+                       (2 * h);
+    const Vec3 u_E = ws.X_WE.R.transpose() * v_com;
+    Vec3 corner = Vec3::Zero();
+    for (int i = 0; i < 3; ++i) corner[i] = std::copysign(box.half_extents_m[i], u_E[i]);
+    const Vec3 v = (point_position(puma, s.q + h * s.qd, corner) -
+                    point_position(puma, s.q - h * s.qd, corner)) /
+                   (2 * h);
+    const PointSpeed& leading = s.points.back();
+    ASSERT_TRUE(leading.u.has_value());
+    EXPECT_NEAR(leading.speed_mps, v.norm(), 1e-7);
+    EXPECT_GT(leading.ratio, 0.0);
+  }
+}
+
 TEST(Trajectory, BadInputIsNamed) {
   const Model& puma = shipped_model("puma560");
   const auto message = [&](const TrajectoryRequest& r) {
