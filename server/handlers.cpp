@@ -55,6 +55,32 @@ std::vector<int> select_indices(const google::protobuf::RepeatedField<std::int32
   return out;
 }
 
+// What a reply-size bound needs of the points' region comparisons (a point's contact may add
+// its region, and a note where the contact lies on another region).
+struct ComparedRegionsBound {
+  std::vector<std::string> regions;    // the longest compared_regions list of any point
+  std::size_t text_bytes = 0;          // the most, over one point's regions, of names and notes
+  std::size_t contact_note_bytes = 0;  // the longest note of a contact that lies elsewhere
+};
+
+ComparedRegionsBound compared_regions_bound(
+    const IsoOptions& iso, const std::vector<std::optional<PressureContact>>& contacts) {
+  ComparedRegionsBound out;
+  out.regions = iso.regions;
+  for (const std::optional<PressureContact>& contact : contacts) {
+    std::vector<std::string> compared = compared_regions(iso.regions, contact);
+    std::size_t text = 0;
+    for (const std::string& r : compared) {
+      const std::size_t note = point_safe_velocity(1.0, r, iso.contact, contact).note.size();
+      text += r.size() + note;
+      if (contact) out.contact_note_bytes = std::max(out.contact_note_bytes, note);
+    }
+    out.text_bytes = std::max(out.text_bytes, text);
+    if (compared.size() > out.regions.size()) out.regions = std::move(compared);
+  }
+  return out;
+}
+
 IsoOptions iso_options(const google::protobuf::RepeatedPtrField<std::string>& regions,
                        pb::ContactType contact) {
   IsoOptions iso{{regions.begin(), regions.end()}, from_proto(contact)};
@@ -388,28 +414,19 @@ void Handlers::update_payload(const pb::UpdatePayloadRequest& request,
   }
   to_proto(handle.record, handle.map.get(), response.mutable_map());
   std::vector<std::string> names = {"tip"};
-  // Regions: the most any point is compared with (a point's contact may add its region).
-  std::vector<std::string> regions = options.iso.regions;
-  std::size_t note_bytes = 0;
-  const auto widen = [&](const std::optional<PressureContact>& contact) {
-    std::vector<std::string> compared = compared_regions(options.iso.regions, contact);
-    for (const std::string& r : compared) {  // a note only where a contact lies elsewhere
-      if (!contact) break;
-      note_bytes = std::max(note_bytes,
-                            point_safe_velocity(1.0, r, options.iso.contact, contact).note.size());
-    }
-    if (compared.size() > regions.size()) regions = std::move(compared);
-  };
+  std::vector<std::optional<PressureContact>> contacts;
   for (const PointOfInterest& p : payload.points) {
     names.push_back(p.name.empty() ? "poi00000" : p.name);
-    widen(p.contact);
+    contacts.push_back(p.contact);
   }
   if (payload.shape) {
     names.emplace_back(kLeadingPointName);
-    widen(payload.leading_contact);
+    contacts.push_back(payload.leading_contact);
   }
+  const ComparedRegionsBound bound = compared_regions_bound(options.iso, contacts);
+  const std::vector<std::string>& regions = bound.regions;
   ReplySize size = update_payload_reply_size(per_cuboid, directions.size(), names, regions,
-                                             options.keep_samples, note_bytes);
+                                             options.keep_samples, bound.contact_note_bytes);
   size.wire += response.ByteSizeLong();
   const auto what = [&] {
     return std::to_string(cuboids.size()) + " cuboids x " + std::to_string(directions.size()) +
@@ -469,20 +486,12 @@ void Handlers::query_point(const pb::QueryPointRequest& request, pb::QueryPointR
     name_bytes += kLeadingPointName.size();
     contacts.push_back(query.payload->leading_contact);
   }
-  std::size_t regions = 0, region_text_bytes = 0;
-  for (const std::optional<PressureContact>& contact : contacts) {
-    std::size_t text = 0;
-    const std::vector<std::string> compared = compared_regions(iso.regions, contact);
-    for (const std::string& r : compared) {
-      text += r.size() + point_safe_velocity(1.0, r, iso.contact, contact).note.size();
-    }
-    regions = std::max(regions, compared.size());
-    region_text_bytes = std::max(region_text_bytes, text);
-  }
+  const ComparedRegionsBound bound = compared_regions_bound(iso, contacts);
+  const std::size_t regions = bound.regions.size();
   const std::size_t points = query.points.size() + (leading ? 1 : 0);
   const ReplySize size =
       query_point_reply_size(static_cast<std::size_t>(request.configurations_size()), points,
-                             name_bytes, regions, region_text_bytes, robot.model->dof());
+                             name_bytes, regions, bound.text_bytes, robot.model->dof());
   const auto what = [&] {
     return std::to_string(request.configurations_size()) + " configurations x " +
            std::to_string(points + 1) + " points x " + std::to_string(regions) + " regions";

@@ -96,6 +96,7 @@ struct PayloadPlan {
   std::vector<PointOfInterest> points;  // the tip, every point of interest, the leading point
   const PayloadShape* shape = nullptr;  // the payload's, when it has one
   int leading = -1;                     // index of the leading point in `points`, or -1
+  bool any_contact = false;             // some point carries a contact (its region is compared)
   int P = 0, Ds = 0;
   std::size_t stride = 0;
   bool reference_is_tip = true;
@@ -144,6 +145,8 @@ PayloadPlan make_plan(const SafetyMap& map, const Payload& payload,
     plan.points.push_back({std::string(kLeadingPointName), Vec3::Zero(), payload.leading_contact});
   }
   plan.P = static_cast<int>(plan.points.size());
+  plan.any_contact = std::any_of(plan.points.begin(), plan.points.end(),
+                                 [](const PointOfInterest& p) { return p.contact.has_value(); });
   plan.Ds = static_cast<int>(plan.directions.size());
   lay_out_samples(map, plan);
   plan.reference_is_tip = map.params.p_ER.isZero(0.0);
@@ -400,10 +403,7 @@ PointSummary summarize_point(const PayloadPlan& plan, const SampleFigures& f,
 bool summarize_cuboid(const SafetyMap& map, const PayloadPlan& plan, const SampleFigures& f,
                       const PayloadMapOptions& options, std::size_t ci, SummaryBuffers& b,
                       std::vector<PayloadCell>& cells) {
-  const bool any_contact =
-      std::any_of(plan.points.begin(), plan.points.end(),
-                  [](const PointOfInterest& p) { return p.contact.has_value(); });
-  const bool need_series = !options.iso.regions.empty() || any_contact || options.keep_samples;
+  const bool need_series = !options.iso.regions.empty() || plan.any_contact || options.keep_samples;
   const std::size_t D = static_cast<std::size_t>(map.num_directions());
   const std::size_t lo = plan.first_of_cuboid[ci], hi = plan.first_of_cuboid[ci + 1];
   for (int j = 0; j < plan.Ds; ++j) {
