@@ -468,8 +468,7 @@ QueryResult Service::query(std::int64_t robot_id, const Eigen::Ref<const VecX>& 
   return query(r.model, q, request);
 }
 
-QueryResult Service::query(const std::shared_ptr<const Model>& model,
-                           const Eigen::Ref<const VecX>& q, const QueryRequest& request) {
+Workspace& Service::thread_workspace(const std::shared_ptr<const Model>& model) {
   // One workspace per model and thread. The weak pointer tells a model that is gone (a robot
   // deleted) from a new one that happens to get the same address.
   struct ThreadWorkspace {
@@ -477,7 +476,6 @@ QueryResult Service::query(const std::shared_ptr<const Model>& model,
     std::unique_ptr<Workspace> workspace;
   };
   thread_local std::map<const Model*, ThreadWorkspace> workspaces;
-  thread_local VelocitySolver solver;
   auto it = workspaces.find(model.get());
   if (it == workspaces.end() || it->second.model.expired()) {
     std::erase_if(workspaces, [](const auto& entry) { return entry.second.model.expired(); });
@@ -485,7 +483,13 @@ QueryResult Service::query(const std::shared_ptr<const Model>& model,
         workspaces.emplace(model.get(), ThreadWorkspace{model, std::make_unique<Workspace>(*model)})
             .first;
   }
-  return engine::query(*model, *it->second.workspace, solver, q, request);
+  return *it->second.workspace;
+}
+
+QueryResult Service::query(const std::shared_ptr<const Model>& model,
+                           const Eigen::Ref<const VecX>& q, const QueryRequest& request) {
+  thread_local VelocitySolver solver;
+  return engine::query(*model, thread_workspace(model), solver, q, request);
 }
 
 }  // namespace safetymap::engine

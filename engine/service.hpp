@@ -115,6 +115,8 @@ class Service {
   /// The same on a model from robot_model(); `request` must have passed validate_query.
   static QueryResult query(const std::shared_ptr<const Model>& model,
                            const Eigen::Ref<const VecX>& q, const QueryRequest& request);
+  /// This thread's workspace for a model from robot_model() (one per model and thread).
+  static Workspace& thread_workspace(const std::shared_ptr<const Model>& model);
 
   CacheStats cache_stats() const;
   const ServiceLimits& limits() const { return limits_; }

@@ -31,13 +31,6 @@ bool has_given_velocities(const TrajectoryRequest& request) {
   return request.waypoints.front().qd.has_value();
 }
 
-// One checked point: where it is on the tip body, its contact and the regions it is compared with.
-struct CheckedPoint {
-  Vec3 p_EP = Vec3::Zero();
-  std::optional<PressureContact> contact;
-  std::vector<std::string> regions;  // compared_regions(...)
-};
-
 PointSpeed no_motion(double speed_mps) {
   PointSpeed out;
   out.speed_mps = speed_mps;
@@ -46,7 +39,7 @@ PointSpeed no_motion(double speed_mps) {
 
 // Speed of the point with velocity v, its exact mass along u from K_pseudo* and its binding limit.
 PointSpeed point_speed(const Vec3& v, const Mat6& K_pseudo_star, const Vec3& r_W,
-                       const CheckedPoint& point, ContactType contact_type) {
+                       const PlannedPoint& point, ContactType contact_type) {
   const double speed = v.norm();
   // Not finite (joint velocities near overflow): check_trajectory refuses the sample.
   if (!(speed > kNoMotionSpeedMps) || !std::isfinite(speed)) return no_motion(speed);
@@ -77,6 +70,22 @@ VecX sample_velocity(const TrajectoryRequest& request, std::size_t segment, doub
 }
 
 }  // namespace
+
+void validate_speed_limit_setup(const Model& model, const TrajectoryRequest& setup) {
+  model.check_velocity_limits();
+  if (setup.payload) validate_payload(*setup.payload);
+  if (setup.iso.regions.empty()) {
+    throw InvalidInput(
+        "regions is empty: give the default body region (for the tip, the leading point and "
+        "every point without its own regions)");
+  }
+  check_regions(setup.iso);
+  for (std::size_t i = 0; i < setup.points.size(); ++i) {
+    const std::string field = "points[" + std::to_string(i) + "]";
+    validate_point(setup.points[i].point, field);
+    check_point_regions(setup.points[i].regions, field + ".");
+  }
+}
 
 void validate_trajectory(const Model& model, const TrajectoryRequest& request) {
   model.check_velocity_limits();
@@ -130,35 +139,18 @@ void validate_trajectory(const Model& model, const TrajectoryRequest& request) {
       }
     }
   }
-  if (request.payload) validate_payload(*request.payload);
-  if (request.iso.regions.empty()) {
-    throw InvalidInput(
-        "regions is empty: give the default body region (for the tip, the leading point and "
-        "every point without its own regions)");
-  }
-  check_regions(request.iso);
-  for (std::size_t i = 0; i < request.points.size(); ++i) {
-    const std::string field = "points[" + std::to_string(i) + "]";
-    validate_point(request.points[i].point, field);
-    check_point_regions(request.points[i].regions, field + ".");
-  }
+  validate_speed_limit_setup(model, request);
 }
 
 namespace {
 
-struct Setup {
-  std::vector<CheckedPoint> points;  // tip, points of interest, leading point
-  bool leading = false;
-};
-
-Setup setup_points(const TrajectoryRequest& request, TrajectoryCheck& out) {
-  Setup setup;
+SpeedLimitPlan plan_points(const Model& model, const TrajectoryRequest& request) {
+  SpeedLimitPlan plan;
   auto add = [&](const std::string& name, const Vec3& p_EP,
                  const std::optional<PressureContact>& contact,
                  const std::vector<std::string>& regions) {
-    setup.points.push_back({p_EP, contact, compared_regions(regions, contact)});
-    out.point_names.push_back(name);
-    out.regions.push_back(setup.points.back().regions);
+    plan.points.push_back({p_EP, contact, compared_regions(regions, contact)});
+    plan.point_names.push_back(name);
   };
   add(std::string(kTipPointName), Vec3::Zero(), std::nullopt, request.iso.regions);
   for (const TrajectoryPoint& p : request.points) {
@@ -166,16 +158,25 @@ Setup setup_points(const TrajectoryRequest& request, TrajectoryCheck& out) {
         p.regions.empty() ? request.iso.regions : p.regions);
   }
   if (request.payload && request.payload->shape) {
-    setup.leading = true;
+    plan.leading = true;
     add(std::string(kLeadingPointName), Vec3::Zero(), request.payload->leading_contact,
         request.iso.regions);
   }
-  return setup;
+  plan.qd_max = model.velocity_limits();
+  plan.notes.push_back("a point slower than " + format_number(kNoMotionSpeedMps) +
+                       " m/s has no motion direction and is not compared");
+  if (plan.leading) {
+    plan.notes.push_back(
+        "the leading point is the payload shape's point farthest along the tip's motion (along "
+        "the payload centre of mass's where the tip does not move; not evaluated where neither "
+        "moves)");
+  }
+  return plan;
 }
 
 void evaluate_sample(const Model& model, Workspace& ws, const TrajectoryRequest& request,
-                     const Setup& setup, const VecX& qd_max, Mat6X& J_WP,
-                     TrajectorySample& sample) {
+                     const SpeedLimitPlan& setup, Mat6X& J_WP, TrajectorySample& sample) {
+  const VecX& qd_max = setup.qd_max;
   compute_dynamics(model, ws, sample.q);
   const Mat6 K_pseudo_star =
       request.payload
@@ -183,12 +184,14 @@ void evaluate_sample(const Model& model, Workspace& ws, const TrajectoryRequest&
           : ws.K_pseudo;
   const ContactType contact_type = request.iso.contact;
   const std::size_t points_of_interest = request.points.size();
-  sample.points.reserve(setup.points.size());
+  sample.points.clear();
+  sample.joint_velocity_ratio = 0.0;
+  sample.joint = 0;
   const Vec3 v_tip = ws.J_WE.topRows<3>() * sample.qd;
   sample.points.push_back(
       point_speed(v_tip, K_pseudo_star, Vec3::Zero(), setup.points[0], contact_type));
   for (std::size_t p = 0; p < points_of_interest; ++p) {
-    const CheckedPoint& point = setup.points[p + 1];
+    const PlannedPoint& point = setup.points[p + 1];
     point_jacobian(ws, point.p_EP, J_WP);
     sample.points.push_back(point_speed(J_WP.topRows<3>() * sample.qd, K_pseudo_star,
                                         ws.X_WE.R * point.p_EP, point, contact_type));
@@ -225,7 +228,9 @@ TrajectoryCheck check_trajectory(const Model& model, Workspace& ws,
                                  const TrajectoryRequest& request) {
   validate_trajectory(model, request);
   TrajectoryCheck out;
-  const Setup setup = setup_points(request, out);
+  const SpeedLimitPlan setup = plan_points(model, request);
+  out.point_names = setup.point_names;
+  for (const PlannedPoint& p : setup.points) out.regions.push_back(p.regions);
   const bool given = has_given_velocities(request);
   out.notes.push_back(
       given ? "joint velocities as given at the waypoints, interpolated linearly between them "
@@ -234,16 +239,8 @@ TrajectoryCheck check_trajectory(const Model& model, Workspace& ws,
               "(q[k+1] - q[k]) / (t[k+1] - t[k])");
   out.notes.push_back("positions interpolated linearly in joint space; each segment checked at " +
                       std::to_string(request.resolution + 2) + " samples, both ends included");
-  out.notes.push_back("a point slower than " + format_number(kNoMotionSpeedMps) +
-                      " m/s has no motion direction and is not compared");
-  if (setup.leading) {
-    out.notes.push_back(
-        "the leading point is the payload shape's point farthest along the tip's motion (along "
-        "the payload centre of mass's where the tip does not move; not evaluated where neither "
-        "moves)");
-  }
+  out.notes.insert(out.notes.end(), setup.notes.begin(), setup.notes.end());
 
-  const VecX qd_max = model.velocity_limits();
   Mat6X J_WP(6, model.dof());
   const int steps = request.resolution + 1;
   const std::size_t segments = request.waypoints.size() - 1;
@@ -260,7 +257,7 @@ TrajectoryCheck check_trajectory(const Model& model, Workspace& ws,
       sample.t_s = j == steps ? b.t_s : a.t_s + s * (b.t_s - a.t_s);
       sample.q = j == steps ? b.q : VecX((1.0 - s) * a.q + s * b.q);
       sample.qd = sample_velocity(request, k, s);
-      evaluate_sample(model, ws, request, setup, qd_max, J_WP, sample);
+      evaluate_sample(model, ws, request, setup, J_WP, sample);
       for (std::size_t p = 0; p < sample.points.size(); ++p) {
         if (std::isfinite(sample.points[p].speed_mps)) continue;
         throw InvalidInput("the speed of point '" + out.point_names[p] + "' between " +
@@ -286,6 +283,39 @@ TrajectoryCheck check_trajectory(const Model& model, Workspace& ws,
   out.iso_scaling = out.max_ratio > 1.0 ? 1.0 / out.max_ratio : 1.0;
   out.joint_scaling = out.joint_velocity_ratio > 1.0 ? 1.0 / out.joint_velocity_ratio : 1.0;
   return out;
+}
+
+SpeedLimitPlan plan_speed_limit(const Model& model, const TrajectoryRequest& setup) {
+  validate_speed_limit_setup(model, setup);
+  return plan_points(model, setup);
+}
+
+void speed_limit_at(const Model& model, Workspace& ws, const TrajectoryRequest& setup,
+                    const SpeedLimitPlan& plan, const Eigen::Ref<const VecX>& q,
+                    const Eigen::Ref<const VecX>& qd, StateSpeedLimit& out, const char* q_field,
+                    const char* qd_field) {
+  model.check_configuration_in_limits(q, q_field);
+  model.check_configuration(qd, qd_field);
+  TrajectorySample& sample = out.sample;
+  sample.q = q;
+  sample.qd = qd;
+  if (out.J_WP.cols() != model.dof()) out.J_WP.resize(6, model.dof());
+  evaluate_sample(model, ws, setup, plan, out.J_WP, sample);
+  out.max_ratio = 0.0;
+  out.limiting.reset();
+  for (std::size_t p = 0; p < sample.points.size(); ++p) {
+    const PointSpeed& ps = sample.points[p];
+    if (!std::isfinite(ps.speed_mps)) {
+      throw InvalidInput("the speed of point '" + plan.point_names[p] + "' at " + qd_field +
+                         " is not finite");
+    }
+    if (ps.permitted_mps && (!out.limiting || ps.ratio > out.max_ratio)) {
+      out.max_ratio = ps.ratio;
+      out.limiting = static_cast<int>(p);
+    }
+  }
+  out.scaling = out.max_ratio > 1.0 ? 1.0 / out.max_ratio : 1.0;
+  out.joint_scaling = sample.joint_velocity_ratio > 1.0 ? 1.0 / sample.joint_velocity_ratio : 1.0;
 }
 
 namespace {

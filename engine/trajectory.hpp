@@ -111,6 +111,50 @@ struct RetimedTrajectory {
   bool converged = false;  // max_ratio <= 1 and every joint velocity within its limit
 };
 
+/// A point as checked: where it is on the tip body, its contact and the regions it is compared
+/// with (compared_regions of its own or the default regions and its contact).
+struct PlannedPoint {
+  Vec3 p_EP = Vec3::Zero();
+  std::optional<PressureContact> contact;
+  std::vector<std::string> regions;
+};
+
+/// The points a request checks (tip, points of interest, leading point) with their names and
+/// regions, and the notes on the assumptions applied. Depends on the request's payload, points
+/// and regions only, not on its waypoints.
+struct SpeedLimitPlan {
+  std::vector<PlannedPoint> points;
+  std::vector<std::string> point_names;
+  bool leading = false;            // the last point is the payload shape's leading point
+  VecX qd_max;                     // the joint velocity limits
+  std::vector<std::string> notes;  // the assumptions applied to every state
+};
+
+/// One state's speed limit (a cell controller's): the request's points at (q, qd).
+struct StateSpeedLimit {
+  TrajectorySample sample;  // segment and step 0, t_s 0
+  double max_ratio = 0.0;
+  double scaling = 1.0;         // min(1, 1 / max_ratio); 0 where no contact is permitted
+  std::optional<int> limiting;  // the point with the largest ratio; empty: nothing moves
+  double joint_scaling = 1.0;   // min(1, 1 / sample.joint_velocity_ratio)
+  Mat6X J_WP;                   // scratch
+};
+
+/// Throws InvalidInput naming the field: a bad payload, point or region, no default region, or a
+/// robot without velocity limits (the parts of validate_trajectory that are not waypoints).
+void validate_speed_limit_setup(const Model& model, const TrajectoryRequest& setup);
+
+/// Validates the setup and plans its points.
+SpeedLimitPlan plan_speed_limit(const Model& model, const TrajectoryRequest& setup);
+
+/// The speed limit at (q, qd). Throws InvalidInput naming `q_field` or `qd_field` for a q of the
+/// wrong size, not finite or outside the joint limits, a qd of the wrong size or not finite, or
+/// a speed that is not finite. Reuses `out`'s storage: no allocation once `out` has been used.
+void speed_limit_at(const Model& model, Workspace& ws, const TrajectoryRequest& setup,
+                    const SpeedLimitPlan& plan, const Eigen::Ref<const VecX>& q,
+                    const Eigen::Ref<const VecX>& qd, StateSpeedLimit& out,
+                    const char* q_field = "q", const char* qd_field = "qd");
+
 /// Throws InvalidInput naming the waypoint and field: fewer than 2 or more than
 /// kMaxTrajectoryWaypoints waypoints, non-increasing or non-finite time stamps, a q or qd of the
 /// wrong size or not finite, a q outside the joint limits, qd at some waypoints only, a

@@ -53,7 +53,7 @@ namespace {
 
 // The role each method of safetymap.v1.SafetyMap needs; check_role_table() holds it to the
 // service descriptor, so a new RPC without a role here stops safetymapd at startup.
-constexpr std::array<std::pair<std::string_view, Role>, 10> kMethodRoles = {{
+constexpr std::array<std::pair<std::string_view, Role>, 12> kMethodRoles = {{
     {"RegisterRobot", Role::kAdmin},
     {"ListRobots", Role::kReader},
     {"GetRobot", Role::kReader},
@@ -64,6 +64,8 @@ constexpr std::array<std::pair<std::string_view, Role>, 10> kMethodRoles = {{
     {"ExportSamples", Role::kReader},
     {"UpdatePayload", Role::kReader},
     {"QueryPoint", Role::kReader},
+    {"CheckTrajectory", Role::kReader},
+    {"StreamSpeedLimit", Role::kReader},
 }};
 
 }  // namespace

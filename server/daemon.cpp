@@ -429,9 +429,11 @@ void drain_and_stop(const ServerConfig& config, ServerState& state, grpc::Server
                     int signal, std::chrono::steady_clock::time_point begin) {
   server.GetHealthCheckService()->Shutdown();  // every service NOT_SERVING from now on
   const std::size_t builds = state.cancel_builds();
+  const std::size_t streams = state.cancel_streams();
   log_event(spdlog::level::info, "shutting_down",
             {LogField::text("signal", signal == SIGTERM ? "SIGTERM" : "SIGINT"),
              LogField::integer("builds_cancelled", static_cast<long long>(builds)),
+             LogField::integer("streams_cancelled", static_cast<long long>(streams)),
              LogField::number("grace_s", config.shutdown_grace_s)});
   // Calls that arrive from now on are refused (UNAVAILABLE); those in flight get the grace
   // period. Then Shutdown cancels what is left (a call racing with it may see CANCELLED) and

@@ -10,6 +10,7 @@
 #include "rpc/methods.hpp"
 #include "server/call_gate.hpp"
 #include "server/logging.hpp"
+#include "server/speed_limit_session.hpp"
 #include "server/status.hpp"
 
 namespace safetymap::server {
@@ -30,6 +31,24 @@ std::size_t ServerState::cancel_builds() {
   shutting_down = true;
   for (std::atomic<bool>* cancel : builds_) *cancel = true;
   return builds_.size();
+}
+
+void ServerState::add_stream(grpc::CallbackServerContext* context) {
+  std::lock_guard lock(streams_mutex_);
+  streams_.insert(context);
+  if (shutting_down) context->TryCancel();
+}
+
+void ServerState::remove_stream(grpc::CallbackServerContext* context) {
+  std::lock_guard lock(streams_mutex_);
+  streams_.erase(context);
+}
+
+std::size_t ServerState::cancel_streams() {
+  // Held while cancelling, so that a stream's OnDone (which removes it first) waits.
+  std::lock_guard lock(streams_mutex_);
+  for (grpc::CallbackServerContext* context : streams_) context->TryCancel();
+  return streams_.size();
 }
 
 void UnsentReplies::add(Entry& entry, grpc::CallbackServerContext* context) {
@@ -499,6 +518,102 @@ class ExportSamplesCall final : public grpc::ServerWriteReactor<pb::ExportSample
   pb::ExportSamplesResponse out_;  // the message being written
 };
 
+// StreamSpeedLimit: one reply per message, in order. One read or write is outstanding at a time:
+// the next message is read once its reply is sent, so a client that stops reading stops the
+// stream (its write counts as unsent, and is cancelled after --stalled-reply-seconds). Messages
+// are answered on gRPC's thread (tens of microseconds), a setup on the pool (it may read the
+// store). The stream ends with OK when the client closes its side.
+class SpeedLimitCall final
+    : public grpc::ServerBidiReactor<pb::SpeedLimitRequest, pb::SpeedLimitResponse> {
+ public:
+  SpeedLimitCall(ServerState& state, grpc::CallbackServerContext* context)
+      : state_(state),
+        in_flight_(state),
+        context_(context),
+        log_(state, rpc::method_of<pb::SpeedLimitRequest>(), context) {}
+
+  void start() {
+    const pb::SpeedLimitRequest none;
+    if (grpc::Status refused = admit(state_, rpc::method_of<pb::SpeedLimitRequest>().name(),
+                                     in_flight_, context_, none, log_, ticket_);
+        !refused.ok()) {
+      finish(refused);
+      return;
+    }
+    try {
+      ticket_.reserve(kSessionBytes, [] { return std::string("StreamSpeedLimit's session"); });
+    } catch (...) {
+      finish(status_from_current_exception());
+      return;
+    }
+    state_.add_stream(context_);
+    StartRead(&in_);
+  }
+
+  void OnReadDone(bool ok) override {
+    if (!ok) {  // the client closed its side, or the call ended
+      finish(cancel_ ? cancelled_status(state_, context_) : grpc::Status::OK);
+      return;
+    }
+    if (!SpeedLimitSession::blocks(in_)) {
+      answer();
+      return;
+    }
+    const WorkerPool::Submitted submitted =
+        state_.pool.submit(ticket_.caller(), [this] { answer(); });
+    if (submitted != WorkerPool::Submitted::kQueued) finish(refused_status(state_.pool, submitted));
+  }
+  void OnWriteDone(bool ok) override {
+    state_.unsent.remove(unsent_);
+    if (!ok || cancel_) {
+      finish(cancelled_status(state_, context_));
+      return;
+    }
+    StartRead(&in_);
+  }
+  void OnCancel() override { cancel_ = true; }
+  void OnDone() override {
+    state_.unsent.remove(unsent_);
+    state_.remove_stream(context_);
+    delete this;
+  }
+
+ private:
+  // A session's plan, workspace and reply: a few kilobytes for the largest robots and requests.
+  static constexpr std::size_t kSessionBytes = 256 << 10;
+
+  void answer() {
+    const grpc::Status status =
+        run_guarded(state_, context_, cancel_, ticket_,
+                    [&](Handlers& handlers, const std::atomic<bool>&, Admission::Ticket&) {
+                      session_.answer(handlers, in_, out_);
+                    });
+    if (!status.ok()) {
+      finish(status);
+      return;
+    }
+    state_.unsent.add(unsent_, context_);  // until the client takes it (OnWriteDone)
+    StartWrite(&out_);
+  }
+  // The last thing the call does.
+  void finish(const grpc::Status& unbounded) {
+    const grpc::Status status = bounded(unbounded);
+    log_.write(status);
+    Finish(status);
+  }
+
+  ServerState& state_;
+  InFlight in_flight_;
+  grpc::CallbackServerContext* context_;
+  CallLog log_;
+  Admission::Ticket ticket_;
+  UnsentReplies::Entry unsent_;
+  std::atomic<bool> cancel_{false};
+  SpeedLimitSession session_;
+  pb::SpeedLimitRequest in_;
+  pb::SpeedLimitResponse out_;
+};
+
 constexpr int kInlineBatch = 8;  // QueryPoint batches up to this size run inline
 
 }  // namespace
@@ -662,6 +777,24 @@ grpc::ServerUnaryReactor* GrpcService::QueryPoint(grpc::CallbackServerContext* c
             [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
               h.query_point(*request, *response, cancel, t);
             });
+  return call;
+}
+
+grpc::ServerUnaryReactor* GrpcService::CheckTrajectory(grpc::CallbackServerContext* context,
+                                                       const pb::CheckTrajectoryRequest* request,
+                                                       pb::CheckTrajectoryResponse* response) {
+  auto* call = new UnaryCall(state_, rpc::method_of<pb::CheckTrajectoryRequest>(), context);
+  call->run(RunOn::kPool, *request,
+            [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
+              h.check_trajectory(*request, *response, cancel, t);
+            });
+  return call;
+}
+
+grpc::ServerBidiReactor<pb::SpeedLimitRequest, pb::SpeedLimitResponse>*
+GrpcService::StreamSpeedLimit(grpc::CallbackServerContext* context) {
+  auto* call = new SpeedLimitCall(state_, context);
+  call->start();
   return call;
 }
 

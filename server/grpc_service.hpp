@@ -73,10 +73,16 @@ class ServerState {
   void remove_build(std::atomic<bool>* cancel);
   /// Sets shutting_down and cancels every running build. Returns how many were running.
   std::size_t cancel_builds();
+  /// Open streams (StreamSpeedLimit), cancelled at shutdown: a controller's stream has no end.
+  void add_stream(grpc::CallbackServerContext* context);
+  void remove_stream(grpc::CallbackServerContext* context);
+  std::size_t cancel_streams();
 
  private:
   std::mutex builds_mutex_;
   std::set<std::atomic<bool>*> builds_;
+  std::mutex streams_mutex_;
+  std::set<grpc::CallbackServerContext*> streams_;
 };
 
 /// QueryPoint's request and reply on one protobuf arena per call: the reply's few dozen
@@ -136,6 +142,11 @@ class GrpcService final : public ::safetymap::v1::SafetyMap::CallbackService {
   grpc::ServerUnaryReactor* QueryPoint(grpc::CallbackServerContext* context,
                                        const pb::QueryPointRequest* request,
                                        pb::QueryPointResponse* response) override;
+  grpc::ServerUnaryReactor* CheckTrajectory(grpc::CallbackServerContext* context,
+                                            const pb::CheckTrajectoryRequest* request,
+                                            pb::CheckTrajectoryResponse* response) override;
+  grpc::ServerBidiReactor<pb::SpeedLimitRequest, pb::SpeedLimitResponse>* StreamSpeedLimit(
+      grpc::CallbackServerContext* context) override;
 
  private:
   ServerState& state_;

@@ -10,6 +10,7 @@
 #include "core/dynamics/dynamics.hpp"
 #include "export/csv_json.hpp"
 #include "rpc/convert.hpp"
+#include "rpc/convert_trajectory.hpp"
 #include "server/field_check.hpp"
 #include "server/reply_size.hpp"
 #include "server/status.hpp"
@@ -512,6 +513,105 @@ void Handlers::query_point(const pb::QueryPointRequest& request, pb::QueryPointR
     out->mutable_joint_positions_rad()->CopyFrom(positions);
     to_proto(result, query, out);
   }
+  check_reply(response);
+}
+
+engine::TrajectoryRequest Handlers::trajectory_setup(
+    const pb::Payload* payload,
+    const google::protobuf::RepeatedPtrField<pb::TrajectoryPoint>& points,
+    const google::protobuf::RepeatedPtrField<std::string>& regions, pb::ContactType contact,
+    engine::TrajectoryRequest request, google::protobuf::RepeatedPtrField<std::string>* warnings) {
+  check_count(static_cast<std::size_t>(points.size()), limits_.max_points, "points",
+              "--max-points");
+  check_count(static_cast<std::size_t>(regions.size()), limits_.max_regions, "regions",
+              "--max-regions");
+  for (int i = 0; i < points.size(); ++i) {
+    const std::string what = "points[" + std::to_string(i) + "].regions";
+    check_count(static_cast<std::size_t>(points[i].regions_size()), limits_.max_regions,
+                what.c_str(), "--max-regions");
+  }
+  request.iso = iso_options(regions, contact);
+  if (payload && request.payload) {
+    for (const std::string& w : validate_payload(*request.payload)) *warnings->Add() = w;
+  }
+  return request;
+}
+
+namespace {
+
+// The bytes of a plan's point names and regions (the reply's header lists them).
+std::size_t plan_text_bytes(const engine::SpeedLimitPlan& plan, std::size_t& longest_region) {
+  std::size_t bytes = 0;
+  for (std::size_t p = 0; p < plan.points.size(); ++p) {
+    bytes += plan.point_names[p].size() + 16;
+    for (const std::string& r : plan.points[p].regions) {
+      bytes += r.size() + 8;
+      longest_region = std::max(longest_region, r.size());
+    }
+  }
+  for (const std::string& note : plan.notes) bytes += note.size() + 8;
+  return bytes;
+}
+
+}  // namespace
+
+engine::Service::ModelRef Handlers::robot_model(const std::string& name_or_id) {
+  return service_.robot_model(required_robot(name_or_id));
+}
+
+void Handlers::check_trajectory(const pb::CheckTrajectoryRequest& request,
+                                pb::CheckTrajectoryResponse& response,
+                                const std::atomic<bool>& cancel, Admission::Ticket& ticket) {
+  check_request(request);
+  const engine::TrajectoryRequest trajectory = trajectory_setup(
+      request.has_payload() ? &request.payload() : nullptr, request.points(), request.regions(),
+      request.contact(), from_proto(request), response.mutable_warnings());
+  const engine::Service::ModelRef robot = service_.robot_model(required_robot(request.robot()));
+  const Model& model = *robot.model;
+  engine::validate_trajectory(model, trajectory);
+  const engine::SpeedLimitPlan plan = engine::plan_speed_limit(model, trajectory);
+
+  const std::size_t segments = trajectory.waypoints.size() - 1;
+  const std::size_t per_segment = static_cast<std::size_t>(trajectory.resolution) + 2;
+  const std::size_t samples = segments * per_segment;
+  std::size_t listed = 0;
+  switch (request.detail()) {
+    case pb::TRAJECTORY_DETAIL_UNSPECIFIED:
+    case pb::TRAJECTORY_DETAIL_WAYPOINTS:
+      listed = 2 * segments;
+      break;
+    case pb::TRAJECTORY_DETAIL_EVERY_SAMPLE:
+      listed = samples;
+      break;
+    case pb::TRAJECTORY_DETAIL_SUMMARY:
+      break;
+    default:
+      throw InvalidInput("detail: unknown value " + std::to_string(request.detail()));
+  }
+  std::size_t longest_region = 0;
+  const std::size_t header = plan_text_bytes(plan, longest_region) + 4096;
+  const std::size_t points = plan.points.size();
+  const ReplySize size = check_trajectory_reply_size(listed, trajectory.waypoints.size(), points,
+                                                     longest_region, header, model.dof());
+  const auto what = [&] {
+    return std::to_string(samples) + " samples x " + std::to_string(points) + " points";
+  };
+  if (size.wire > limits_.max_message_bytes) reply_too_large(size.wire, what());
+  // The check's samples, twice: the input's and the retimed trajectory's, checked again.
+  const std::size_t dof = static_cast<std::size_t>(model.dof());
+  const std::size_t per_sample = sizeof(engine::TrajectorySample) + 2 * dof * sizeof(double) +
+                                 points * sizeof(engine::PointSpeed);
+  const std::size_t scratch =
+      2 * samples * per_sample + 2 * trajectory.waypoints.size() * (2 * dof + 4) * sizeof(double);
+  ticket.reserve(size.held_bytes() + scratch, [&] { return "CheckTrajectory (" + what() + ")"; });
+
+  Workspace& ws = engine::Service::thread_workspace(robot.model);
+  const engine::TrajectoryCheck check = engine::check_trajectory(model, ws, trajectory);
+  check_cancel(cancel);
+  const std::optional<engine::RetimedTrajectory> retimed =
+      engine::retime_trajectory(model, ws, trajectory, check);
+  check_cancel(cancel);
+  to_proto(check, retimed, request.detail(), model.joint_names(), &response);
   check_reply(response);
 }
 

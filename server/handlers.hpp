@@ -8,6 +8,7 @@
 #include <functional>
 
 #include "engine/service.hpp"
+#include "engine/trajectory.hpp"
 #include "safetymap/v1/safetymap.pb.h"
 #include "server/admission.hpp"
 #include "server/field_check.hpp"
@@ -53,6 +54,23 @@ class Handlers {
   void list_maps(const pb::ListMapsRequest& request, pb::ListMapsResponse& response);
   void update_payload(const pb::UpdatePayloadRequest& request, pb::UpdatePayloadResponse& response,
                       const std::atomic<bool>& cancel, Admission::Ticket& ticket);
+  void check_trajectory(const pb::CheckTrajectoryRequest& request,
+                        pb::CheckTrajectoryResponse& response, const std::atomic<bool>& cancel,
+                        Admission::Ticket& ticket);
+  /// A trajectory's or speed-limit stream's payload, points and regions checked against the
+  /// limits, the regions and contact set on `request` (converted by rpc::from_proto), payload
+  /// warnings added to `warnings`.
+  engine::TrajectoryRequest trajectory_setup(
+      const pb::Payload* payload,
+      const google::protobuf::RepeatedPtrField<pb::TrajectoryPoint>& points,
+      const google::protobuf::RepeatedPtrField<std::string>& regions, pb::ContactType contact,
+      engine::TrajectoryRequest request, google::protobuf::RepeatedPtrField<std::string>* warnings);
+  /// A robot's model by name or id (required); throws NotFound.
+  engine::Service::ModelRef robot_model(const std::string& name_or_id);
+  /// The field checks of every request, on a speed-limit message with a setup.
+  void check_speed_limit_request(const pb::SpeedLimitRequest& request) const {
+    check_request(request);
+  }
   void query_point(const pb::QueryPointRequest& request, pb::QueryPointResponse& response,
                    const std::atomic<bool>& cancel, Admission::Ticket& ticket);
 

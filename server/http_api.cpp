@@ -21,6 +21,7 @@
 #include "server/grpc_service.hpp"
 #include "server/http_body.hpp"
 #include "server/logging.hpp"
+#include "server/speed_limit_session.hpp"
 #include "server/status.hpp"
 
 // Last: it includes <resolv.h>, whose _res macro is a parameter name in Eigen's headers.
@@ -106,25 +107,46 @@ class HttpCall {
 
   /// Shutdown gate and token, then `request` from the body, then the request's reservation.
   grpc::Status admit(const httplib::Request& req, Message& request) {
-    if (!in_flight_.admitted()) return shutting_down_status();
-    std::vector<std::string> values;
-    for (std::size_t i = 0; i < req.get_header_value_count("Authorization"); ++i)
-      values.push_back(req.get_header_value("Authorization", i));
-    std::multimap<grpc::string_ref, grpc::string_ref> metadata;
-    for (const std::string& value : values) metadata.emplace("authorization", value);
-    CallIdentity identity;
-    const grpc::Status status = state_.tokens.authorize(metadata, method_.name(), &identity);
-    if (!identity.role.empty()) identity_ = identity;
-    if (!status.ok()) return status;
+    if (grpc::Status status = authorize(req); !status.ok()) return status;
     if (const grpc::Status parsed = parse(req, request); !parsed.ok()) return parsed;
-    state_.admission.open(ticket, state_.tokens.enabled() ? identity.token_id : peer_);
-    request_bytes_ = request_reservation(request);
-    try {
-      ticket.reserve(request_bytes_, [this] { return method_.name() + "'s request"; });
-    } catch (...) {
-      return status_from_current_exception();
+    return reserve(request_reservation(request));
+  }
+
+  /// The same for a body of newline-delimited JSON messages (application/x-ndjson), each line
+  /// one `Request`, at most `max_lines` of them.
+  template <typename Request>
+  grpc::Status admit_lines(const httplib::Request& req, std::vector<Request>& requests,
+                           std::size_t max_lines) {
+    if (grpc::Status status = authorize(req); !status.ok()) return status;
+    const std::string type = req.get_header_value("Content-Type");
+    if (type.rfind("application/x-ndjson", 0) != 0) {
+      return {grpc::StatusCode::INVALID_ARGUMENT,
+              "Content-Type: '" + type + "' must be application/x-ndjson (one " +
+                  Request::descriptor()->full_name() + " per line)"};
     }
-    return grpc::Status::OK;
+    std::size_t bytes = 0;
+    std::size_t start = 0;
+    while (start < req.body.size()) {
+      std::size_t end = req.body.find('\n', start);
+      if (end == std::string::npos) end = req.body.size();
+      const std::string line = req.body.substr(start, end - start);
+      start = end + 1;
+      if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+      if (requests.size() == max_lines) {
+        return {grpc::StatusCode::RESOURCE_EXHAUSTED,
+                "request body: more than " + std::to_string(max_lines) + " lines"};
+      }
+      Request& request = requests.emplace_back();
+      const auto status = google::protobuf::util::JsonStringToMessage(line, &request);
+      if (!status.ok()) {
+        return {grpc::StatusCode::INVALID_ARGUMENT,
+                "request body, line " + std::to_string(requests.size()) + ": not a " +
+                    Request::descriptor()->full_name() +
+                    " in proto3 JSON: " + std::string(status.message())};
+      }
+      bytes += request_reservation(request);
+    }
+    return reserve(bytes);
   }
 
   /// Runs `work` where asked (waiting for it); every exception becomes a status.
@@ -195,6 +217,31 @@ class HttpCall {
   std::atomic<bool> cancel{false};
 
  private:
+  grpc::Status authorize(const httplib::Request& req) {
+    if (!in_flight_.admitted()) return shutting_down_status();
+    std::vector<std::string> values;
+    for (std::size_t i = 0; i < req.get_header_value_count("Authorization"); ++i)
+      values.push_back(req.get_header_value("Authorization", i));
+    std::multimap<grpc::string_ref, grpc::string_ref> metadata;
+    for (const std::string& value : values) metadata.emplace("authorization", value);
+    CallIdentity identity;
+    const grpc::Status status = state_.tokens.authorize(metadata, method_.name(), &identity);
+    if (!identity.role.empty()) identity_ = identity;
+    if (!status.ok()) return status;
+    state_.admission.open(ticket, state_.tokens.enabled() ? identity.token_id : peer_);
+    return grpc::Status::OK;
+  }
+
+  grpc::Status reserve(std::size_t request_bytes) {
+    request_bytes_ = request_bytes;
+    try {
+      ticket.reserve(request_bytes_, [this] { return method_.name() + "'s request"; });
+    } catch (...) {
+      return status_from_current_exception();
+    }
+    return grpc::Status::OK;
+  }
+
   grpc::Status parse(const httplib::Request& req, Message& request) const {
     const std::string type = req.get_header_value("Content-Type");
     if (!req.body.empty() && type.rfind("application/json", 0) != 0) {
@@ -446,6 +493,38 @@ void serve_export_samples(ServerState& state, const httplib::Request& req, httpl
       });
 }
 
+// StreamSpeedLimit as a batch: the request body is newline-delimited JSON, one
+// SpeedLimitRequest per line (the first with a setup), and the reply one SpeedLimitResponse per
+// line, in order; a bad message fails the whole call with its error, which names the message.
+constexpr std::size_t kMaxSpeedLimitLines = 100'000;
+
+void serve_speed_limits(ServerState& state, const httplib::Request& req, httplib::Response& res) {
+  HttpCall call(state, rpc::method_of<pb::SpeedLimitRequest>(), req);
+  std::vector<pb::SpeedLimitRequest> requests;
+  grpc::Status status = call.admit_lines(req, requests, kMaxSpeedLimitLines);
+  std::string body;
+  if (status.ok()) {
+    status = call.run(RunOn::kPool, [&](Handlers& h) {
+      SpeedLimitSession session;
+      pb::SpeedLimitResponse reply;
+      for (const pb::SpeedLimitRequest& request : requests) {
+        if (call.cancel) throw Cancelled();
+        session.answer(h, request, reply);
+        body += to_json(reply);
+        body += '\n';
+      }
+    });
+  }
+  status = call.finish(status);
+  if (!status.ok()) {
+    reply_error(res, status);
+    return;
+  }
+  res.status = 200;
+  res.set_header("Cache-Control", "no-store");
+  set_body(req, res, std::move(body), "application/x-ndjson");
+}
+
 // Every method of the service and how the JSON API serves it.
 const std::map<std::string, Serve>& method_table() {
   static const std::map<std::string, Serve> table = {
@@ -488,6 +567,12 @@ const std::map<std::string, Serve>& method_table() {
                          [](Handlers& h, const auto& q, auto& r, HttpCall& c) {
                            h.query_point(q, r, c.cancel, c.ticket);
                          })},
+      {"CheckTrajectory", unary<pb::CheckTrajectoryRequest, pb::CheckTrajectoryResponse>(
+                              on<pb::CheckTrajectoryRequest>(RunOn::kPool),
+                              [](Handlers& h, const auto& q, auto& r, HttpCall& c) {
+                                h.check_trajectory(q, r, c.cancel, c.ticket);
+                              })},
+      {"StreamSpeedLimit", serve_speed_limits},
   };
   return table;
 }

@@ -75,6 +75,7 @@ void fill(pb::Vec3* v) {
 struct Parts {
   ReplySize region, cell, cuboid, refined_base, refined_per_joint, point_figures, payload_cell;
   ReplySize query_config, point_result_base, safe_velocity, per_joint;
+  ReplySize point_speed, trajectory_sample, waypoint;
 
   Parts() {
     pb::RegionFigures r;
@@ -175,6 +176,28 @@ struct Parts {
     safe_velocity = measured(s);
     // Per joint and point: a joint velocity and a saturated-joint index in each of six modes.
     per_joint = {6 * (8 + 1 + 2), 6 * 2 * (8 + 4)};
+
+    pb::PointSpeed ps;
+    ps.set_speed_mps(kSet);
+    fill(ps.mutable_direction());
+    ps.mutable_reflected_mass()->set_mass_kg(kSet);
+    ps.mutable_reflected_mass()->set_reachable(true);
+    ps.set_permitted_mps(kSet);
+    ps.set_binding(pb::BINDING_LIMIT_PRESSURE);
+    ps.set_ratio(kSet);
+    point_speed = measured(ps);  // without its region's name
+
+    pb::TrajectorySample ts;
+    ts.set_segment(kLongInt32);
+    ts.set_step(kLongInt32);
+    ts.set_t_s(kSet);
+    ts.set_joint_velocity_ratio(kSet);
+    ts.set_joint(kLongInt32);
+    trajectory_sample = measured(ts);  // without joints and points
+
+    pb::TrajectoryWaypoint w;
+    w.set_t_s(kSet);
+    waypoint = measured(w);  // without joints
   }
 };
 
@@ -264,6 +287,27 @@ ReplySize query_point_reply_size(std::size_t configurations, std::size_t points,
   for (std::size_t k = 0; k < points + 1; ++k) per_config += per_point;
   per_config += string_part(point_name_bytes);  // the points' names, all of them
   return with_memory_slack({per_config.wire * configurations, per_config.memory * configurations});
+}
+
+ReplySize check_trajectory_reply_size(std::size_t listed_samples, std::size_t waypoints,
+                                      std::size_t points, std::size_t region_name_bytes,
+                                      std::size_t header_bytes, int dof) {
+  const Parts& p = parts();
+  const auto joints = static_cast<std::size_t>(dof);
+  ReplySize per_sample = p.trajectory_sample;
+  per_sample += doubles_part(joints);
+  per_sample += doubles_part(joints);
+  ReplySize per_point = p.point_speed;
+  per_point += string_part(region_name_bytes);
+  for (std::size_t k = 0; k < points; ++k) per_sample += per_point;
+  ReplySize per_waypoint = p.waypoint;  // of the retimed trajectory
+  per_waypoint += doubles_part(joints);
+  per_waypoint += doubles_part(joints);
+  ReplySize out = {per_sample.wire * listed_samples, per_sample.memory * listed_samples};
+  out += {per_waypoint.wire * waypoints, per_waypoint.memory * waypoints};
+  out += doubles_part(waypoints);  // segment factors
+  out += {header_bytes, 2 * header_bytes};
+  return with_memory_slack(out);
 }
 
 }  // namespace safetymap::server

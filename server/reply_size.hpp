@@ -42,4 +42,11 @@ ReplySize query_point_reply_size(std::size_t configurations, std::size_t points,
                                  std::size_t point_name_bytes, std::size_t regions,
                                  std::size_t region_text_bytes, int dof);
 
+/// CheckTrajectory: `listed_samples` in the reply, `waypoints` retimed, `points` per sample (the
+/// tip's too); `region_name_bytes` the longest region name; `header_bytes` the points' names and
+/// regions, the limiting locations and the warnings, added up.
+ReplySize check_trajectory_reply_size(std::size_t listed_samples, std::size_t waypoints,
+                                      std::size_t points, std::size_t region_name_bytes,
+                                      std::size_t header_bytes, int dof);
+
 }  // namespace safetymap::server

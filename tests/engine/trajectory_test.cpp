@@ -537,5 +537,84 @@ TEST(Trajectory, BadInputIsNamed) {
   EXPECT_EQ(message(r), "points[0] ('tool') has a non-finite coordinate");
 }
 
+TEST(SpeedLimit, EveryStateEqualsTheTrajectorysSample) {
+  // A controller's state (q, qd) gives bit for bit what the trajectory check gives at that
+  // sample: the same points, masses, permitted speeds and ratios, with one plan reused.
+  const Model& puma = shipped_model("puma560");
+  TrajectoryRequest r = puma_trajectory();
+  BoxShape box;
+  box.half_extents_m = Vec3(0.1, 0.05, 0.1);
+  r.payload->shape = PayloadShape{box};
+  r.points[0].point.contact = PressureContact{"palm_dominant", 2.0};
+  const TrajectoryCheck c = check(puma, r);
+  const SpeedLimitPlan plan = plan_speed_limit(puma, r);
+  EXPECT_EQ(plan.point_names, c.point_names);
+  Workspace ws(puma);
+  StateSpeedLimit state;
+  double largest = 0.0;
+  for (const TrajectorySample& s : c.samples) {
+    speed_limit_at(puma, ws, r, plan, s.q, s.qd, state);
+    ASSERT_EQ(state.sample.points.size(), s.points.size());
+    double max_ratio = 0.0;
+    for (std::size_t p = 0; p < s.points.size(); ++p) {
+      const PointSpeed& a = state.sample.points[p];
+      const PointSpeed& b = s.points[p];
+      EXPECT_EQ(a.speed_mps, b.speed_mps);
+      EXPECT_EQ(a.permitted_mps, b.permitted_mps);
+      EXPECT_EQ(a.ratio, b.ratio);
+      EXPECT_EQ(a.region, b.region);
+      ASSERT_EQ(a.mass.has_value(), b.mass.has_value());
+      if (a.mass) {
+        EXPECT_EQ(a.mass->mass_kg, b.mass->mass_kg);
+      }
+      max_ratio = std::max(max_ratio, b.ratio);
+    }
+    EXPECT_EQ(state.max_ratio, max_ratio);
+    EXPECT_EQ(state.scaling, max_ratio > 1.0 ? 1.0 / max_ratio : 1.0);
+    EXPECT_EQ(state.sample.joint_velocity_ratio, s.joint_velocity_ratio);
+    largest = std::max(largest, state.max_ratio);
+  }
+  EXPECT_EQ(largest, c.max_ratio);
+  EXPECT_GT(largest, 1.0) << "the trajectory must exceed a limit somewhere";
+}
+
+TEST(SpeedLimit, StandingStillHasNoLimitingPoint) {
+  const Model& puma = shipped_model("puma560");
+  const TrajectoryRequest r = puma_trajectory();
+  const SpeedLimitPlan plan = plan_speed_limit(puma, r);
+  Workspace ws(puma);
+  StateSpeedLimit state;
+  speed_limit_at(puma, ws, r, plan, r.waypoints[0].q, VecX::Zero(6), state);
+  EXPECT_FALSE(state.limiting.has_value());
+  EXPECT_EQ(state.scaling, 1.0);
+  EXPECT_EQ(state.max_ratio, 0.0);
+  for (const PointSpeed& p : state.sample.points) EXPECT_FALSE(p.u.has_value());
+}
+
+TEST(SpeedLimit, BadStateIsNamed) {
+  const Model& puma = shipped_model("puma560");
+  const TrajectoryRequest r = puma_trajectory();
+  const SpeedLimitPlan plan = plan_speed_limit(puma, r);
+  Workspace ws(puma);
+  StateSpeedLimit state;
+  const auto message = [&](const VecX& q, const VecX& qd) {
+    return error_of([&] {
+      speed_limit_at(puma, ws, r, plan, q, qd, state, "joint_positions_rad",
+                     "joint_velocities_radps");
+    });
+  };
+  EXPECT_EQ(message(vec({0, 0, 0}), VecX::Zero(6)),
+            "joint_positions_rad has 3 values but the robot has 6 joints");
+  EXPECT_EQ(message(r.waypoints[0].q, vec({0, 0, std::nan(""), 0, 0, 0})),
+            "joint_velocities_radps[2] (joint 'joint3') = nan is not finite");
+  EXPECT_EQ(message(r.waypoints[0].q, vec({1e308, 1e308, 0, 0, 0, 0})),
+            "the speed of point 'tip' at joint_velocities_radps is not finite");
+  TrajectoryRequest no_regions = r;
+  no_regions.iso.regions.clear();
+  EXPECT_EQ(error_of([&] { plan_speed_limit(puma, no_regions); }),
+            "regions is empty: give the default body region (for the tip, the leading point and "
+            "every point without its own regions)");
+}
+
 }  // namespace
 }  // namespace safetymap::engine

@@ -67,6 +67,23 @@ std::vector<std::pair<std::string, std::unique_ptr<google::protobuf::Message>>> 
   query->mutable_configurations(0)->add_joint_positions_rad(0.6);
   query->mutable_direction()->set_x(1);
   out.emplace_back("QueryPoint", std::move(query));
+  auto trajectory = std::make_unique<pb::CheckTrajectoryRequest>();
+  trajectory->set_robot("puma560");
+  trajectory->add_regions("chest");
+  for (double t : {0.0, 1.0}) {
+    pb::TrajectoryWaypoint* w = trajectory->add_waypoints();
+    w->set_t_s(t);
+    for (int j = 0; j < 6; ++j) w->add_joint_positions_rad(0.1 * t * j);
+  }
+  out.emplace_back("CheckTrajectory", std::move(trajectory));
+  auto limit = std::make_unique<pb::SpeedLimitRequest>();
+  limit->mutable_setup()->set_robot("puma560");
+  limit->mutable_setup()->add_regions("chest");
+  for (int j = 0; j < 6; ++j) {
+    limit->add_joint_positions_rad(0.1 * j);
+    limit->add_joint_velocities_radps(0.2);
+  }
+  out.emplace_back("StreamSpeedLimit", std::move(limit));
   return out;
 }
 

@@ -45,6 +45,19 @@ inline grpc::Status call(pb::SafetyMap::Stub& stub, const google::protobuf::Mess
     pb::QueryPointResponse out;
     return stub.QueryPoint(c.get(), *r, &out);
   }
+  if (const auto* r = dynamic_cast<const pb::CheckTrajectoryRequest*>(&request)) {
+    pb::CheckTrajectoryResponse out;
+    return stub.CheckTrajectory(c.get(), *r, &out);
+  }
+  if (const auto* r = dynamic_cast<const pb::SpeedLimitRequest*>(&request)) {
+    auto stream = stub.StreamSpeedLimit(c.get());
+    stream->Write(*r);
+    stream->WritesDone();
+    pb::SpeedLimitResponse message;
+    while (stream->Read(&message)) {
+    }
+    return stream->Finish();
+  }
   if (const auto* r = dynamic_cast<const pb::BuildMapRequest*>(&request)) {
     auto reader = stub.BuildMap(c.get(), *r);
     pb::BuildMapResponse message;

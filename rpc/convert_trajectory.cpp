@@ -1,0 +1,227 @@
+#include "rpc/convert_trajectory.hpp"
+
+#include "core/common/error.hpp"
+#include "rpc/convert.hpp"
+
+namespace safetymap::rpc {
+namespace {
+
+std::vector<engine::TrajectoryPoint> points_from_proto(
+    const google::protobuf::RepeatedPtrField<pb::TrajectoryPoint>& points) {
+  std::vector<engine::TrajectoryPoint> out;
+  out.reserve(static_cast<std::size_t>(points.size()));
+  for (const pb::TrajectoryPoint& p : points) {
+    google::protobuf::RepeatedPtrField<pb::PointOfInterest> one;
+    *one.Add() = p.point();
+    PointOfInterest point = from_proto(one).front();
+    // An unnamed point is numbered by its place in the request, as QueryPoint's are.
+    if (p.point().name().empty()) point.name = "poi" + std::to_string(out.size());
+    out.push_back({std::move(point), {p.regions().begin(), p.regions().end()}});
+  }
+  return out;
+}
+
+void points_to_proto(const std::vector<engine::TrajectoryPoint>& points,
+                     google::protobuf::RepeatedPtrField<pb::TrajectoryPoint>* out) {
+  for (const engine::TrajectoryPoint& p : points) {
+    pb::TrajectoryPoint* point = out->Add();
+    google::protobuf::RepeatedPtrField<pb::PointOfInterest> one;
+    to_proto(std::vector<PointOfInterest>{p.point}, &one);
+    *point->mutable_point() = one.Get(0);
+    for (const std::string& r : p.regions) point->add_regions(r);
+  }
+}
+
+engine::TrajectoryRequest setup_from(
+    const pb::Payload* payload,
+    const google::protobuf::RepeatedPtrField<pb::TrajectoryPoint>& points,
+    const google::protobuf::RepeatedPtrField<std::string>& regions, pb::ContactType contact) {
+  engine::TrajectoryRequest out;
+  if (payload) out.payload = from_proto(*payload);
+  out.points = points_from_proto(points);
+  out.iso.regions.assign(regions.begin(), regions.end());
+  out.iso.contact = from_proto(contact);
+  return out;
+}
+
+}  // namespace
+
+pb::ContactType to_proto(ContactType contact) {
+  return contact == ContactType::kQuasiStatic ? pb::CONTACT_TYPE_QUASI_STATIC
+                                              : pb::CONTACT_TYPE_TRANSIENT;
+}
+
+engine::TrajectoryWaypoint from_proto(const pb::TrajectoryWaypoint& waypoint) {
+  engine::TrajectoryWaypoint out;
+  out.t_s = waypoint.t_s();
+  const auto& q = waypoint.joint_positions_rad();
+  out.q = Eigen::Map<const VecX>(q.data(), q.size());
+  const auto& qd = waypoint.joint_velocities_radps();
+  if (!qd.empty()) out.qd = Eigen::Map<const VecX>(qd.data(), qd.size());
+  return out;
+}
+
+void to_proto(const engine::TrajectoryWaypoint& waypoint, pb::TrajectoryWaypoint* out) {
+  out->set_t_s(waypoint.t_s);
+  out->mutable_joint_positions_rad()->Add(waypoint.q.data(), waypoint.q.data() + waypoint.q.size());
+  if (waypoint.qd) {
+    out->mutable_joint_velocities_radps()->Add(waypoint.qd->data(),
+                                               waypoint.qd->data() + waypoint.qd->size());
+  }
+}
+
+engine::TrajectoryRequest from_proto(const pb::CheckTrajectoryRequest& request) {
+  engine::TrajectoryRequest out =
+      setup_from(request.has_payload() ? &request.payload() : nullptr, request.points(),
+                 request.regions(), request.contact());
+  out.waypoints.reserve(static_cast<std::size_t>(request.waypoints_size()));
+  for (const pb::TrajectoryWaypoint& w : request.waypoints())
+    out.waypoints.push_back(from_proto(w));
+  out.resolution = request.resolution();
+  return out;
+}
+
+void to_proto(const engine::TrajectoryRequest& request, pb::CheckTrajectoryRequest* out) {
+  for (const engine::TrajectoryWaypoint& w : request.waypoints) to_proto(w, out->add_waypoints());
+  if (request.payload) to_proto(*request.payload, out->mutable_payload());
+  points_to_proto(request.points, out->mutable_points());
+  for (const std::string& r : request.iso.regions) out->add_regions(r);
+  out->set_contact(to_proto(request.iso.contact));
+  out->set_resolution(request.resolution);
+}
+
+engine::TrajectoryRequest from_proto(const pb::SpeedLimitSetup& setup) {
+  return setup_from(setup.has_payload() ? &setup.payload() : nullptr, setup.points(),
+                    setup.regions(), setup.contact());
+}
+
+void to_proto(const engine::TrajectoryRequest& setup, pb::SpeedLimitSetup* out) {
+  if (setup.payload) to_proto(*setup.payload, out->mutable_payload());
+  points_to_proto(setup.points, out->mutable_points());
+  for (const std::string& r : setup.iso.regions) out->add_regions(r);
+  out->set_contact(to_proto(setup.iso.contact));
+}
+
+void to_proto(const engine::PointSpeed& speed, const std::vector<std::string>& regions,
+              pb::PointSpeed* out) {
+  out->set_speed_mps(speed.speed_mps);
+  if (speed.u) to_proto(*speed.u, out->mutable_direction());
+  if (speed.mass) to_proto(*speed.mass, out->mutable_reflected_mass());
+  if (speed.permitted_mps) {
+    out->set_permitted_mps(*speed.permitted_mps);
+    out->set_region(regions.at(static_cast<std::size_t>(speed.region)));
+    out->set_binding(to_proto(speed.binding));
+  }
+  out->set_ratio(speed.ratio);
+}
+
+void to_proto(const engine::TrajectorySample& sample, int point, const std::string& point_name,
+              const std::vector<std::string>& regions, pb::SpeedLimitLocation* out) {
+  const engine::PointSpeed& speed = sample.points.at(static_cast<std::size_t>(point));
+  out->set_segment(sample.segment);
+  out->set_step(sample.step);
+  out->set_t_s(sample.t_s);
+  out->set_point(point_name);
+  out->set_speed_mps(speed.speed_mps);
+  if (speed.permitted_mps) {
+    out->set_region(regions.at(static_cast<std::size_t>(speed.region)));
+    out->set_permitted_mps(*speed.permitted_mps);
+    out->set_binding(to_proto(speed.binding));
+  }
+}
+
+bool listed(const engine::TrajectorySample& sample, int resolution, pb::TrajectoryDetail detail) {
+  switch (detail) {
+    case pb::TRAJECTORY_DETAIL_UNSPECIFIED:
+    case pb::TRAJECTORY_DETAIL_WAYPOINTS:
+      return sample.step == 0 || sample.step == resolution + 1;
+    case pb::TRAJECTORY_DETAIL_EVERY_SAMPLE:
+      return true;
+    case pb::TRAJECTORY_DETAIL_SUMMARY:
+      return false;
+    default:
+      throw InvalidInput("detail: unknown value " + std::to_string(detail));
+  }
+}
+
+void to_proto(const engine::TrajectoryCheck& check,
+              const std::optional<engine::RetimedTrajectory>& retimed, pb::TrajectoryDetail detail,
+              const std::vector<std::string>& joint_names, pb::CheckTrajectoryResponse* out) {
+  for (std::size_t p = 0; p < check.point_names.size(); ++p) {
+    pb::CheckedPoint* point = out->add_points();
+    point->set_name(check.point_names[p]);
+    for (const std::string& r : check.regions[p]) point->add_regions(r);
+  }
+  // Every segment has the same number of samples: its last step is the largest.
+  int resolution = -1;
+  for (const engine::TrajectorySample& s : check.samples)
+    resolution = std::max(resolution, s.step - 1);
+  for (const engine::TrajectorySample& s : check.samples) {
+    if (!listed(s, resolution, detail)) continue;
+    pb::TrajectorySample* sample = out->add_samples();
+    sample->set_segment(s.segment);
+    sample->set_step(s.step);
+    sample->set_t_s(s.t_s);
+    sample->mutable_joint_positions_rad()->Add(s.q.data(), s.q.data() + s.q.size());
+    sample->mutable_joint_velocities_radps()->Add(s.qd.data(), s.qd.data() + s.qd.size());
+    for (std::size_t p = 0; p < s.points.size(); ++p) {
+      to_proto(s.points[p], check.regions[p], sample->add_points());
+    }
+    sample->set_joint_velocity_ratio(s.joint_velocity_ratio);
+    sample->set_joint(s.joint);
+  }
+  out->set_checked_samples(static_cast<int>(check.samples.size()));
+  out->set_max_ratio(check.max_ratio);
+  out->set_iso_scaling(check.iso_scaling);
+  if (check.limiting) {
+    const auto p = static_cast<std::size_t>(check.limiting->point);
+    to_proto(check.samples.at(static_cast<std::size_t>(check.limiting->sample)),
+             check.limiting->point, check.point_names.at(p), check.regions.at(p),
+             out->mutable_limiting());
+  }
+  out->set_joint_velocity_ratio(check.joint_velocity_ratio);
+  out->set_joint_scaling(check.joint_scaling);
+  const engine::TrajectorySample& joint_sample =
+      check.samples.at(static_cast<std::size_t>(check.joint_limiting.sample));
+  pb::JointLimitLocation* joint = out->mutable_joint_limiting();
+  joint->set_segment(joint_sample.segment);
+  joint->set_step(joint_sample.step);
+  joint->set_t_s(joint_sample.t_s);
+  joint->set_joint(joint_names.at(static_cast<std::size_t>(check.joint_limiting.joint)));
+  joint->set_ratio(joint_sample.joint_velocity_ratio);
+  for (int k : check.segments_over_joint_limits) out->add_segments_over_joint_limits(k);
+  if (retimed) {
+    pb::RetimedTrajectory* r = out->mutable_retimed();
+    for (const engine::TrajectoryWaypoint& w : retimed->waypoints) to_proto(w, r->add_waypoints());
+    r->mutable_segment_factors()->Add(retimed->segment_factors.begin(),
+                                      retimed->segment_factors.end());
+    r->set_added_time_s(retimed->added_time_s);
+    r->set_max_ratio(retimed->max_ratio);
+    r->set_passes(retimed->passes);
+    r->set_converged(retimed->converged);
+  }
+  for (const std::string& note : check.notes) out->add_warnings(note);
+}
+
+void to_proto(const engine::StateSpeedLimit& state, const engine::SpeedLimitPlan& plan,
+              pb::SpeedLimitResponse* out) {
+  out->set_scaling(state.scaling);
+  out->set_max_ratio(state.max_ratio);
+  if (state.limiting) {
+    const auto p = static_cast<std::size_t>(*state.limiting);
+    to_proto(state.sample, *state.limiting, plan.point_names.at(p), plan.points.at(p).regions,
+             out->mutable_limiting());
+  }
+  out->set_joint_scaling(state.joint_scaling);
+}
+
+void describe(const engine::SpeedLimitPlan& plan, pb::SpeedLimitResponse* out) {
+  for (std::size_t p = 0; p < plan.points.size(); ++p) {
+    pb::CheckedPoint* point = out->add_points();
+    point->set_name(plan.point_names[p]);
+    for (const std::string& r : plan.points[p].regions) point->add_regions(r);
+  }
+  for (const std::string& note : plan.notes) out->add_warnings(note);
+}
+
+}  // namespace safetymap::rpc
