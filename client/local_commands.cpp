@@ -14,6 +14,7 @@
 #include "client/shared_flags.hpp"
 #include "client/table_output.hpp"
 #include "client/text_table.hpp"
+#include "client/trajectory_command.hpp"
 #include "core/common/error.hpp"
 #include "core/common/json.hpp"
 #include "core/refine/redundancy.hpp"
@@ -22,6 +23,7 @@
 #include "engine/store_copy.hpp"
 #include "export/csv_json.hpp"
 #include "export/svg.hpp"
+#include "rpc/convert_trajectory.hpp"
 #include "storage/store_url.hpp"
 
 namespace safetymap::client {
@@ -187,6 +189,25 @@ const std::vector<FlagSpec>& query_flags() {
       },
       payload_flags()));
   return flags;
+}
+
+int check_trajectory_command(const Args& args, std::ostream& out, std::ostream& err) {
+  const Model model = load_robot(args);
+  print_warnings(model, err);
+  const engine::TrajectoryRequest request = trajectory_request_from(args, model.dof());
+  engine::validate_trajectory(model, request);
+  // As the server answers: payload warnings first, then the check's notes.
+  pb::CheckTrajectoryResponse reply;
+  if (request.payload) {
+    for (const std::string& w : validate_payload(*request.payload)) reply.add_warnings(w);
+  }
+  Workspace ws(model);
+  const engine::TrajectoryCheck check = engine::check_trajectory(model, ws, request);
+  const std::optional<engine::RetimedTrajectory> retimed =
+      engine::retime_trajectory(model, ws, request, check);
+  rpc::to_proto(check, retimed, trajectory_detail_from(args), model.joint_names(), &reply);
+  print_trajectory(args, model.name(), reply, out, err);
+  return 0;
 }
 
 // ---- Safety Maps in a local database (an SQLite file or PostgreSQL) ----
@@ -615,6 +636,12 @@ const std::vector<LocalCommand>& local_commands() {
        inspect},
       {"query", "reflected mass and maximum velocities, with a payload and points of interest",
        query_flags(), query},
+      {"check-trajectory",
+       "check a joint trajectory against ISO/TS 15066: per point speed against permitted speed, "
+       "the velocity scaling factor and the retimed trajectory",
+       with(concat(trajectory_flags(), {{"json", false, false, "print the reply as JSON"},
+                                        {"csv", false, false, "print the samples as CSV"}})),
+       check_trajectory_command},
       {"build-map", "build (or fetch) a Safety Map in a SQLite file and print its cuboids",
        map_build_flags(), build_map_command},
       {"payload-map", "apply a payload to a stored map", payload_map_flags(), payload_map_command},

@@ -18,12 +18,14 @@
 #include "client/shared_flags.hpp"
 #include "client/table_output.hpp"
 #include "client/text_table.hpp"
+#include "client/trajectory_command.hpp"
 #include "core/common/error.hpp"
 #include "core/common/json.hpp"
 #include "engine/robot_source.hpp"
 #include "export/svg.hpp"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "rpc/convert.hpp"
+#include "rpc/convert_trajectory.hpp"
 #include "rpc/status_name.hpp"
 #include "safetymap/v1/safetymap.grpc.pb.h"
 
@@ -51,17 +53,6 @@ void check(const grpc::Status& status, const std::string& request_id, const Conn
 constexpr double kDefaultDeadlineS = 30.0;  // every command but build-map
 
 // ---- output ------------------------------------------------------------------------------
-
-std::string proto_json(const google::protobuf::Message& message) {
-  google::protobuf::util::JsonPrintOptions options;
-  options.preserve_proto_field_names = true;
-  options.always_print_primitive_fields = true;
-  std::string out;
-  if (!google::protobuf::util::MessageToJsonString(message, &out, options).ok()) {
-    throw std::runtime_error("cannot print the reply as JSON");
-  }
-  return out;
-}
 
 using Table = TextTable;
 
@@ -754,6 +745,25 @@ const std::vector<FlagSpec>& query_flags() {
   return list;
 }
 
+// ---- check-trajectory --------------------------------------------------------------------
+
+int check_trajectory(const Args& args, std::ostream& out, std::ostream& err) {
+  const Connection c = connection_from(args, kDefaultDeadlineS);
+  // The same request as `local check-trajectory` builds, then its message.
+  const engine::TrajectoryRequest local = trajectory_request_from(args, 0);
+  pb::CheckTrajectoryRequest request;
+  rpc::to_proto(local, &request);
+  const std::string robot = args.required("robot");
+  request.set_robot(robot);
+  request.set_detail(trajectory_detail_from(args));
+  grpc::ClientContext context;
+  const std::string request_id = prepare_call(c, context);
+  pb::CheckTrajectoryResponse reply;
+  check(stub(c)->CheckTrajectory(&context, request, &reply), request_id, c);
+  print_trajectory(args, robot, reply, out, err);
+  return 0;
+}
+
 // ---- health ------------------------------------------------------------------------------
 
 int health_check(const Args& args, std::ostream& out) {
@@ -836,6 +846,12 @@ const std::vector<Command>& commands() {
       {"query",
        "query configurations (same flags and JSON as local query, with --robot NAME_OR_ID)",
        query_flags(), query},
+      {"check-trajectory",
+       "check a joint trajectory against ISO/TS 15066 (same flags and output as local "
+       "check-trajectory, with --robot NAME_OR_ID)",
+       flags(concat({{"robot", true, false, "robot name or id (required)"}}, trajectory_flags()),
+             true),
+       check_trajectory},
       {"health", "check the server's grpc.health.v1 status (exit 0 when SERVING)",
        flags({{"service", true, false, "service name (default: the whole server)"}}, false),
        [](const Args& a, std::ostream& o, std::ostream&) { return health_check(a, o); }},

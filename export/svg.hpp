@@ -111,3 +111,29 @@ std::string grid_projections_svg(const SafetyMap& map, const GridPlot& plot);
 std::string direction_label(const Vec3& u);
 
 }  // namespace safetymap::exporting
+
+namespace safetymap::exporting {
+
+/// One point's speed along a trajectory against its permitted speed (CheckTrajectory).
+struct SpeedCurve {
+  std::string point;    // "tip", a point of interest or "leading"
+  std::string regions;  // the regions it is compared with, for the label
+  std::vector<double> t_s, speed_mps;
+  std::vector<double> permitted_mps;  // NaN: no motion there (no permitted speed)
+};
+
+/// Speed against permitted speed along a trajectory: one panel per point, time on the x axis,
+/// the speed as a solid line, the permitted speed dashed (broken where the point does not
+/// move), and each sample above its permitted speed marked (a panel's data-over counts them).
+struct TrajectoryPlot {
+  std::string title;     // e.g. "Trajectory speeds, puma560"
+  std::string subtitle;  // e.g. "ISO/TS 15066 scaling 0.65, limited by tip on chest at 0.4 s"
+  std::vector<SpeedCurve> points;
+  int width = 800, panel_height = 180;
+};
+
+/// Throws InvalidInput for no points, curves of unequal lengths, fewer than 2 samples, times
+/// that are not increasing, a negative or non-finite speed, or a bad size.
+std::string trajectory_svg(const TrajectoryPlot& plot);
+
+}  // namespace safetymap::exporting

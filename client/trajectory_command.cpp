@@ -1,0 +1,281 @@
+#include "client/trajectory_command.hpp"
+
+#include <google/protobuf/util/json_util.h>
+
+#include <cmath>
+#include <fstream>
+#include <limits>
+#include <ostream>
+#include <sstream>
+#include <stdexcept>
+
+#include "client/shared_flags.hpp"
+#include "client/text_table.hpp"
+#include "core/common/error.hpp"
+#include "export/csv_json.hpp"
+#include "export/svg.hpp"
+
+namespace safetymap::client {
+namespace {
+
+std::vector<std::string> split_commas(const std::string& line) {
+  std::vector<std::string> out;
+  std::stringstream in(line);
+  std::string cell;
+  while (std::getline(in, cell, ',')) {
+    const auto first = cell.find_first_not_of(" \t\r");
+    const auto last = cell.find_last_not_of(" \t\r");
+    out.push_back(first == std::string::npos ? "" : cell.substr(first, last - first + 1));
+  }
+  if (!line.empty() && line.back() == ',') out.emplace_back();
+  return out;
+}
+
+// The columns of the header t,q1..qn[,qd1..qdn]: n, and whether velocities are given.
+std::pair<int, bool> header_columns(const std::vector<std::string>& header,
+                                    const std::string& where) {
+  if (header.empty() || header[0] != "t") {
+    throw UsageError(where + ": the header must start with t (then q1,...,qn)");
+  }
+  int n = 0;
+  while (1 + n < static_cast<int>(header.size()) &&
+         header[1 + static_cast<std::size_t>(n)] == "q" + std::to_string(n + 1)) {
+    ++n;
+  }
+  if (n == 0) throw UsageError(where + ": the header needs q1,...,qn after t");
+  const std::size_t rest = header.size() - 1 - static_cast<std::size_t>(n);
+  if (rest == 0) return {n, false};
+  for (int i = 0; i < n; ++i) {
+    const std::size_t c = 1 + static_cast<std::size_t>(n + i);
+    if (rest != static_cast<std::size_t>(n) || header[c] != "qd" + std::to_string(i + 1)) {
+      throw UsageError(where + ": column " + std::to_string(1 + n + i + 1) + " is '" +
+                       (c < header.size() ? header[c] : std::string()) + "'; after t,q1,...,q" +
+                       std::to_string(n) + " only qd1,...,qd" + std::to_string(n) + " may follow");
+    }
+  }
+  return {n, true};
+}
+
+std::string number(double v, bool exact) {
+  return table_number(v, exact);
+}
+
+std::string binding_name(pb::BindingLimit b) {
+  return b == pb::BINDING_LIMIT_PRESSURE ? "pressure" : "force";
+}
+
+void write_retimed_csv(const std::string& path, const pb::RetimedTrajectory& retimed) {
+  std::ofstream file(path, std::ios::binary);
+  if (!file) throw UsageError("--out: cannot write '" + path + "'");
+  const int n = retimed.waypoints(0).joint_positions_rad_size();
+  const bool given = retimed.waypoints(0).joint_velocities_radps_size() > 0;
+  std::vector<std::string> header = {"t"};
+  for (int i = 1; i <= n; ++i) header.push_back("q" + std::to_string(i));
+  if (given) {
+    for (int i = 1; i <= n; ++i) header.push_back("qd" + std::to_string(i));
+  }
+  // Plain LF lines, like the input format (not the RFC 4180 records of the --csv tables).
+  auto line = [&](const std::vector<std::string>& cells) {
+    for (std::size_t i = 0; i < cells.size(); ++i) file << (i ? "," : "") << cells[i];
+    file << "\n";
+  };
+  line(header);
+  for (const pb::TrajectoryWaypoint& w : retimed.waypoints()) {
+    std::vector<std::string> cells = {format_number(w.t_s())};
+    for (double q : w.joint_positions_rad()) cells.push_back(format_number(q));
+    for (double qd : w.joint_velocities_radps()) cells.push_back(format_number(qd));
+    line(cells);
+  }
+  if (!file.flush()) throw UsageError("--out: cannot write '" + path + "'");
+}
+
+void write_plot(const std::string& path, const std::string& robot_name,
+                const pb::CheckTrajectoryResponse& reply) {
+  exporting::TrajectoryPlot plot;
+  plot.title = "Trajectory speeds, " + robot_name;
+  std::ostringstream subtitle;
+  subtitle << "ISO/TS 15066 velocity scaling " << format_number(reply.iso_scaling());
+  if (reply.has_limiting()) {
+    subtitle << ", limited by " << reply.limiting().point() << " on " << reply.limiting().region()
+             << " at " << format_number(reply.limiting().t_s()) << " s";
+  }
+  plot.subtitle = subtitle.str();
+  for (int p = 0; p < reply.points_size(); ++p) {
+    exporting::SpeedCurve curve;
+    curve.point = reply.points(p).name();
+    for (int r = 0; r < reply.points(p).regions_size(); ++r) {
+      curve.regions += (r ? ", " : "") + reply.points(p).regions(r);
+    }
+    for (const pb::TrajectorySample& s : reply.samples()) {
+      const pb::PointSpeed& speed = s.points(p);
+      curve.t_s.push_back(s.t_s());
+      curve.speed_mps.push_back(speed.speed_mps());
+      curve.permitted_mps.push_back(speed.has_permitted_mps()
+                                        ? speed.permitted_mps()
+                                        : std::numeric_limits<double>::quiet_NaN());
+    }
+    plot.points.push_back(std::move(curve));
+  }
+  std::ofstream file(path, std::ios::binary);
+  if (!file) throw UsageError("--plot: cannot write '" + path + "'");
+  file << exporting::trajectory_svg(plot);
+  if (!file.flush()) throw UsageError("--plot: cannot write '" + path + "'");
+}
+
+}  // namespace
+
+std::string proto_json(const google::protobuf::Message& message) {
+  google::protobuf::util::JsonPrintOptions options;
+  options.preserve_proto_field_names = true;
+  options.always_print_primitive_fields = true;
+  std::string out;
+  if (!google::protobuf::util::MessageToJsonString(message, &out, options).ok()) {
+    throw std::runtime_error("cannot print the reply as JSON");
+  }
+  return out;
+}
+
+const std::vector<FlagSpec>& trajectory_flags() {
+  static const std::vector<FlagSpec> flags = concat(
+      {
+          {"trajectory", true, false,
+           "CSV file with the header t,q1,...,qn (optionally ,qd1,...,qdn): one waypoint per line "
+           "(required)"},
+          {"resolution", true, false, "samples checked between two waypoints (default 10)"},
+          {"every-sample", false, false, "list every checked sample (default: the waypoints)"},
+          {"region", true, true,
+           "ISO/TS 15066 body region of the tip, the leading point and every point (at least one)"},
+          {"contact", true, false, "transient (default) or quasi_static"},
+          {"out", true, false, "write the retimed trajectory to this CSV file (same columns)"},
+          {"plot", true, false, "draw speed against permitted speed per point (SVG file)"},
+      },
+      payload_flags());
+  return flags;
+}
+
+engine::TrajectoryRequest trajectory_request_from(const Args& args, int dof) {
+  engine::TrajectoryRequest request;
+  const std::string path = args.required("trajectory");
+  std::ifstream file(path);
+  if (!file) throw UsageError("--trajectory: cannot read '" + path + "'");
+  std::string line;
+  int number_of_line = 0;
+  int n = 0;
+  bool given = false;
+  while (std::getline(file, line)) {
+    ++number_of_line;
+    if (line.find_first_not_of(" \t\r") == std::string::npos || line[0] == '#') continue;
+    const std::string where = path + " line " + std::to_string(number_of_line);
+    const std::vector<std::string> cells = split_commas(line);
+    if (n == 0) {
+      std::tie(n, given) = header_columns(cells, where);
+      if (dof > 0 && n != dof) {
+        throw UsageError(where + ": the header has q1,...,q" + std::to_string(n) +
+                         " but the robot has " + std::to_string(dof) + " joints");
+      }
+      continue;
+    }
+    const std::size_t columns = 1 + static_cast<std::size_t>(given ? 2 * n : n);
+    if (cells.size() != columns) {
+      throw UsageError(where + ": " + std::to_string(cells.size()) + " values, the header has " +
+                       std::to_string(columns) + " columns");
+    }
+    engine::TrajectoryWaypoint w;
+    w.t_s = parse_number(cells[0], where + ", column t");
+    w.q.resize(n);
+    for (int i = 0; i < n; ++i) {
+      w.q[i] = parse_number(cells[1 + static_cast<std::size_t>(i)],
+                            where + ", column q" + std::to_string(i + 1));
+    }
+    if (given) {
+      VecX qd(n);
+      for (int i = 0; i < n; ++i) {
+        qd[i] = parse_number(cells[1 + static_cast<std::size_t>(n + i)],
+                             where + ", column qd" + std::to_string(i + 1));
+      }
+      w.qd = qd;
+    }
+    request.waypoints.push_back(std::move(w));
+  }
+  if (n == 0) throw UsageError("--trajectory: '" + path + "' has no header t,q1,...,qn");
+  request.resolution =
+      args.integer<int>("resolution", 0, engine::kMaxTrajectoryResolution).value_or(10);
+  request.payload = payload_from(args);
+  for (PointOfInterest& p : points_from(args)) request.points.push_back({std::move(p), {}});
+  request.iso = IsoOptions{args.all("region"), contact_from(args)};
+  return request;
+}
+
+pb::TrajectoryDetail trajectory_detail_from(const Args& args) {
+  return args.has("every-sample") || args.has("plot") ? pb::TRAJECTORY_DETAIL_EVERY_SAMPLE
+                                                      : pb::TRAJECTORY_DETAIL_WAYPOINTS;
+}
+
+void print_trajectory(const Args& args, const std::string& robot_name,
+                      const pb::CheckTrajectoryResponse& reply, std::ostream& out,
+                      std::ostream& err) {
+  for (const std::string& w : reply.warnings()) err << "note: " << w << "\n";
+  if (args.has("out")) {
+    if (!reply.has_retimed()) {
+      throw UsageError(
+          "--out: no retimed trajectory: a point moves against a region that "
+          "permits no contact, which no retiming helps");
+    }
+    write_retimed_csv(args.required("out"), reply.retimed());
+  }
+  if (args.has("plot")) write_plot(args.required("plot"), robot_name, reply);
+  const OutputFormat format = output_format_from(args);
+  if (format.json) {
+    out << proto_json(reply) << "\n";
+    return;
+  }
+  const bool exact = format.csv;
+  if (!format.csv) {
+    out << "ISO/TS 15066 velocity scaling " << number(reply.iso_scaling(), false)
+        << " (largest speed / permitted speed " << number(reply.max_ratio(), false) << ")\n";
+    if (reply.has_limiting()) {
+      const pb::SpeedLimitLocation& l = reply.limiting();
+      out << "  limited by " << l.point() << " on " << l.region()
+          << " at t = " << number(l.t_s(), false) << " s (segment " << l.segment() << ", step "
+          << l.step() << "): " << number(l.speed_mps(), false) << " m/s against "
+          << number(l.permitted_mps(), false) << " m/s (" << binding_name(l.binding())
+          << " limit)\n";
+    } else {
+      out << "  nothing moves\n";
+    }
+    const pb::JointLimitLocation& j = reply.joint_limiting();
+    out << "joint velocity scaling " << number(reply.joint_scaling(), false) << " (" << j.joint()
+        << " at t = " << number(j.t_s(), false) << " s, " << number(j.ratio(), false)
+        << " of its limit)\n";
+    if (reply.segments_over_joint_limits_size() > 0) {
+      out << "  the input exceeds a joint velocity limit in segments";
+      for (int k : reply.segments_over_joint_limits()) out << " " << k;
+      out << "\n";
+    }
+    if (reply.has_retimed()) {
+      const pb::RetimedTrajectory& r = reply.retimed();
+      out << "retimed: " << number(r.added_time_s(), false) << " s added, largest ratio "
+          << number(r.max_ratio(), false) << (r.converged() ? "" : " (NOT within every limit)")
+          << "\n";
+    } else {
+      out << "retimed: none (a point moves against a region that permits no contact)\n";
+    }
+    out << reply.checked_samples() << " samples checked\n\n";
+  }
+  TextTable table({"t_s", "segment", "step", "point", "speed_mps", "permitted_mps", "ratio",
+                   "region", "binding"});
+  for (const pb::TrajectorySample& s : reply.samples()) {
+    for (int p = 0; p < s.points_size(); ++p) {
+      const pb::PointSpeed& speed = s.points(p);
+      const bool moves = speed.has_permitted_mps();
+      table.row({number(s.t_s(), exact), std::to_string(s.segment()), std::to_string(s.step()),
+                 reply.points(p).name(), number(speed.speed_mps(), exact),
+                 moves ? number(speed.permitted_mps(), exact) : "no motion",
+                 number(speed.ratio(), exact), moves ? speed.region() : "",
+                 moves ? binding_name(speed.binding()) : ""});
+    }
+  }
+  table.print(out, format.csv);
+}
+
+}  // namespace safetymap::client
