@@ -22,11 +22,14 @@ import subprocess
 import sys
 import tempfile
 import time
+import urllib.parse
 
 import yaml
 
 PORT = 50051
 HEALTH_SERVICE = "safetymap.v1.SafetyMap"
+# Environment variables that would hold a database password in the clear.
+PASSWORD_VARIABLES = ("PGPASSWORD", "POSTGRES_PASSWORD")
 # Packages of debian:bookworm-slim that hold libraries the binaries load (present in the image).
 SLIM_BASE = {"libc6", "libgcc-s1", "libstdc++6", "zlib1g", "libzstd1", "liblzma5", "libbz2-1.0",
              "libcrypt1", "libselinux1", "libpcre2-8-0", "libsystemd0", "libgcrypt20",
@@ -537,7 +540,229 @@ class Checker:
                         not os.path.isfile(self.path("robots", urdf[len(robots) + 1:])):
                     self.error(where, f"{name} --urdf {urdf} is not a robot the image ships")
 
+    # ---- PostgreSQL replicas: DSNs and passwords ------------------------------------------------
+
+    def dsn_fields(self, where, dsn):
+        """The libpq fields of a DSN (a URI or a keyword string) as safetymapd's --db takes it."""
+        dsn = str(dsn)
+        if re.match(r"postgres(ql)?://", dsn):
+            parts = urllib.parse.urlsplit(dsn)
+            try:
+                port = parts.port
+            except ValueError:
+                self.error(where, f"DSN '{dsn}': the port is not a number")
+                port = None
+            fields = {"host": parts.hostname, "port": port, "user": parts.username,
+                      "dbname": parts.path.lstrip("/") or None}
+            if parts.password is not None:
+                fields["password"] = parts.password
+            fields.update(urllib.parse.parse_qsl(parts.query))
+        elif re.match(r"\s*[a-z_]+\s*=", dsn):
+            fields = {k: v.strip("'") for k, v in
+                      re.findall(r"([a-z_]+)\s*=\s*('(?:[^'\\]|\\.)*'|\S+)", dsn)}
+        else:
+            self.error(where, f"--db '{dsn}' is not a PostgreSQL DSN (postgresql://... or "
+                              "keyword=value)")
+            return {}
+        if "password" in fields:
+            self.error(where, "the DSN holds a password: it shows in the command line; use "
+                              "--db-password-file")
+        if fields.get("port") is not None:
+            fields["port"] = int(fields["port"]) if str(fields["port"]).isdigit() else None
+        return fields
+
+    def no_password_literal(self, where, words):
+        """No word of a command line (or environment value) carries a password."""
+        for word in words:
+            word = str(word)
+            if re.search(r"(?i)\bpassword\s*=", word) or \
+                    re.search(r"://[^/@\s:]+:[^/@\s]*@", word):
+                self.error(where, f"a password in a command line: '{word}' (use "
+                                  "--db-password-file)")
+
+    def no_password_variables(self, where, env):
+        for name in PASSWORD_VARIABLES:
+            if name in env:
+                self.error(where, f"environment {name}: a password literal (use a file: "
+                                  f"{name}_FILE, --db-password-file)")
+
+    # ---- compose: replicas with PostgreSQL ------------------------------------------------------
+
+    @staticmethod
+    def compose_env(service):
+        env = service.get("environment") or {}
+        if isinstance(env, list):
+            env = dict(e.partition("=")[::2] for e in env)
+        return {k: str(v) for k, v in env.items()}
+
+    @staticmethod
+    def compose_secret_paths(service):
+        """{secret name: path in the container} of a compose service."""
+        paths = {}
+        for s in service.get("secrets") or []:
+            name = s if isinstance(s, str) else s.get("source")
+            target = name if isinstance(s, str) else s.get("target", name)
+            paths[name] = target if str(target).startswith("/") else f"/run/secrets/{target}"
+        return paths
+
+    def check_compose_replicas(self, image):
+        where = "deploy/compose.replicas.yaml"
+        try:
+            doc = yaml.safe_load(self.read("deploy", "compose.replicas.yaml"))
+        except yaml.YAMLError as e:
+            self.error(where, f"YAML does not parse: {e}")
+            return
+        services = (doc or {}).get("services") or {}
+        secrets = (doc or {}).get("secrets") or {}
+        db, server = services.get("postgres"), services.get("safetymapd")
+        if not db or not server:
+            self.error(where, "want the services 'postgres' and 'safetymapd'")
+            return
+        for name, secret in secrets.items():
+            source = (secret or {}).get("file")
+            if source is None or not re.fullmatch(r"\$\{[A-Z_][A-Z0-9_]*:\?[^}]+\}", source):
+                self.error(where, f"secret {name}: want file: ${{VARIABLE:?message}}, a file "
+                                  f"outside the tree that the operator names, not '{source}'")
+
+        # PostgreSQL
+        if not re.fullmatch(r"postgres:15(-[a-z]+)?", str(db.get("image"))):
+            self.error(where, f"postgres image '{db.get('image')}': want postgres:15")
+        env = self.compose_env(db)
+        self.no_password_variables(where + " postgres", env)
+        db_secrets = self.compose_secret_paths(db)
+        password_file = env.get("POSTGRES_PASSWORD_FILE")
+        db_secret = next((n for n, p in db_secrets.items() if p == password_file), None)
+        if db_secret is None or db_secret not in secrets:
+            self.error(where, f"postgres POSTGRES_PASSWORD_FILE '{password_file}' is not a "
+                              "secret of the file")
+        user = env.get("POSTGRES_USER", "postgres")
+        dbname = env.get("POSTGRES_DB", user)
+        test = (db.get("healthcheck") or {}).get("test", [])
+        if test[:2] != ["CMD", "pg_isready"]:
+            self.error(where, "postgres healthcheck must run pg_isready")
+        elif "--host" not in test[:-1] or test[test.index("--host") + 1].startswith("/"):
+            self.error(where, "postgres healthcheck must ask over TCP (--host 127.0.0.1): the "
+                              "image's setup server listens on its socket only")
+        data = [str(v) for v in db.get("volumes", [])
+                if str(v).endswith(":/var/lib/postgresql/data")]
+        if len(data) != 1 or data[0].split(":")[0] not in ((doc or {}).get("volumes") or {}):
+            self.error(where, "postgres needs a named volume at /var/lib/postgresql/data")
+
+        # the replicas
+        build = server.get("build") or {}
+        if build.get("dockerfile") != "deploy/Dockerfile" or \
+                os.path.normpath(os.path.join(self.source, "deploy", build.get("context", ""))) != \
+                os.path.normpath(self.source):
+            self.error(where, "safetymapd must build deploy/Dockerfile with the repository root "
+                              "as context")
+        if (server.get("deploy") or {}).get("replicas") != 3:
+            self.error(where, f"safetymapd deploy.replicas "
+                              f"{(server.get('deploy') or {}).get('replicas')}: want 3 replicas")
+        command = list(server.get("command", []))
+        values = self.command(where + " safetymapd.command", ["safetymapd"] + command)
+        self.no_password_literal(where + " safetymapd.command", command)
+        self.no_password_variables(where + " safetymapd", self.compose_env(server))
+        if values.get("config") != image.get("config_path"):
+            self.error(where, "safetymapd.command --config is not the image's config file")
+        fields = self.dsn_fields(where + " safetymapd --db", values.get("db", ""))
+        expected = {"host": "postgres", "port": 5432, "user": user, "dbname": dbname}
+        for key, want in expected.items():
+            if fields and fields.get(key, want if key == "port" else None) != want:
+                self.error(where, f"safetymapd --db {key} '{fields.get(key)}' is not the "
+                                  f"postgres service's '{want}'")
+        server_secrets = self.compose_secret_paths(server)
+        if "db-password-file" not in values:
+            self.error(where, "safetymapd needs --db-password-file (the password is no DSN's)")
+        elif db_secret is None or server_secrets.get(db_secret) != values["db-password-file"]:
+            self.error(where, f"safetymapd --db-password-file {values['db-password-file']} is not "
+                              f"the secret PostgreSQL's password comes from ({db_secret})")
+        if ((server.get("depends_on") or {}).get("postgres") or {}).get("condition") != \
+                "service_healthy":
+            self.error(where, "safetymapd must depend on postgres being healthy")
+        for mapping in server.get("ports", []):
+            host_ip, _, rest = str(mapping).partition(":")
+            host_port, _, container_port = rest.rpartition(":")
+            self.port(where + " ports", container_port)
+            if host_ip != "127.0.0.1" or host_port:
+                self.error(where, f"safetymapd ports '{mapping}': want '127.0.0.1::PORT' (three "
+                                  "replicas cannot share one host port)")
+        test = (server.get("healthcheck") or {}).get("test", [])
+        if test[:3] != ["CMD", "safetymap", "health"]:
+            self.error(where, "safetymapd healthcheck must run 'safetymap health'")
+        self.command(where + " healthcheck", test[1:])
+
+        # the one-shot client: one name for every replica
+        one_shots = [(n, s) for n, s in services.items() if n not in ("postgres", "safetymapd")]
+        if len(one_shots) != 1:
+            self.error(where, "want exactly one one-shot CLI service besides postgres and "
+                              "safetymapd")
+            return
+        name, cli = one_shots[0]
+        if ((cli.get("depends_on") or {}).get("safetymapd") or {}).get("condition") != \
+                "service_healthy":
+            self.error(where, f"{name} must depend on safetymapd being healthy")
+        if cli.get("restart") != "no":
+            self.error(where, f"{name} is one-shot: restart must be \"no\"")
+        script = " ".join(cli.get("command", []))
+        for step in [shlex.split(step) for step in script.split("&&")]:
+            self.no_password_literal(f"{where} {name}", step)
+            values = self.command(f"{where} {name}", step)
+            if values.get("server", "").rpartition(":")[0] != "dns:///safetymapd":
+                self.error(where, f"{name} --server '{values.get('server')}' must reach every "
+                                  "replica (dns:///safetymapd:PORT)")
+
     # ---- Kubernetes -----------------------------------------------------------------------------
+
+    def container_security(self, where, pod, container, uid):
+        """The pod's and the container's securityContext together: non-root as `uid`, read-only
+        root file system, no privilege escalation, no capabilities, the runtime's seccomp."""
+        security = dict(pod.get("securityContext") or {},
+                        **(container.get("securityContext") or {}))
+        expected = {"runAsNonRoot": True, "readOnlyRootFilesystem": True,
+                    "allowPrivilegeEscalation": False}
+        for key, value in expected.items():
+            if security.get(key) is not value:
+                self.error(where, f"securityContext.{key} must be {str(value).lower()}")
+        if (security.get("capabilities") or {}).get("drop") != ["ALL"]:
+            self.error(where, "securityContext.capabilities.drop must be [ALL]")
+        if (security.get("seccompProfile") or {}).get("type") != "RuntimeDefault":
+            self.error(where, "securityContext.seccompProfile.type must be RuntimeDefault")
+        if str(security.get("runAsUser")) != str(uid):
+            self.error(where, f"runAsUser {security.get('runAsUser')} is not the image's "
+                              f"USER {uid}")
+
+    def resources_set(self, where, container):
+        resources = container.get("resources") or {}
+        for part in ("requests", "limits"):
+            for r in ("cpu", "memory"):
+                if r not in (resources.get(part) or {}):
+                    self.error(where, f"resources.{part}.{r} is not set")
+
+    def server_container(self, where, pod, c, image):
+        """Probes, resources, securityContext and environment of a safetymapd container; returns
+        its named ports."""
+        named_ports = {p.get("name"): p.get("containerPort") for p in c.get("ports", [])}
+        for p in named_ports.values():
+            self.port(where + " containerPort", p)
+        for probe in ("livenessProbe", "readinessProbe", "startupProbe"):
+            grpc_probe = (c.get(probe) or {}).get("grpc")
+            if grpc_probe is None:
+                self.error(where, f"{probe} must be a native gRPC probe")
+                continue
+            self.port(where + " " + probe, grpc_probe.get("port"))
+            service = grpc_probe.get("service")
+            if service is not None and service != HEALTH_SERVICE:
+                self.error(where, f"{probe} service '{service}': safetymapd reports "
+                                  f"'' and '{HEALTH_SERVICE}'")
+        if not self.daemon_reports_health_of_service():
+            self.error(where, f"server/daemon.cpp does not report health for {HEALTH_SERVICE}")
+        self.resources_set(where, c)
+        self.container_security(where, pod, c, str(image.get("user") or "").split(":")[0])
+        env = {e["name"]: e.get("value") for e in c.get("env", [])}
+        if env.get("SAFETYMAP_ROBOTS_DIR", image["env"].get("SAFETYMAP_ROBOTS_DIR")) != \
+                image["env"].get("SAFETYMAP_ROBOTS_DIR"):
+            self.error(where, "SAFETYMAP_ROBOTS_DIR differs from the image's")
+        return named_ports
 
     def check_kubernetes(self, image):
         folder = os.path.join("deploy", "kubernetes")
@@ -579,43 +804,7 @@ class Checker:
             return
         c = containers[0]
         values = self.command(where + " args", ["safetymapd"] + c.get("args", []))
-        named_ports = {p.get("name"): p.get("containerPort") for p in c.get("ports", [])}
-        for p in named_ports.values():
-            self.port(where + " containerPort", p)
-        for probe in ("livenessProbe", "readinessProbe", "startupProbe"):
-            grpc_probe = (c.get(probe) or {}).get("grpc")
-            if grpc_probe is None:
-                self.error(where, f"{probe} must be a native gRPC probe")
-                continue
-            self.port(where + " " + probe, grpc_probe.get("port"))
-            service = grpc_probe.get("service")
-            if service is not None and service != HEALTH_SERVICE:
-                self.error(where, f"{probe} service '{service}': safetymapd reports "
-                                  f"'' and '{HEALTH_SERVICE}'")
-        if not self.daemon_reports_health_of_service():
-            self.error(where, f"server/daemon.cpp does not report health for {HEALTH_SERVICE}")
-        resources = c.get("resources") or {}
-        for part in ("requests", "limits"):
-            for r in ("cpu", "memory"):
-                if r not in (resources.get(part) or {}):
-                    self.error(where, f"resources.{part}.{r} is not set")
-        security = dict(pod.get("securityContext") or {}, **(c.get("securityContext") or {}))
-        expected = {"runAsNonRoot": True, "readOnlyRootFilesystem": True,
-                    "allowPrivilegeEscalation": False}
-        for key, value in expected.items():
-            if security.get(key) is not value:
-                self.error(where, f"securityContext.{key} must be {str(value).lower()}")
-        if (security.get("capabilities") or {}).get("drop") != ["ALL"]:
-            self.error(where, "securityContext.capabilities.drop must be [ALL]")
-        if (security.get("seccompProfile") or {}).get("type") != "RuntimeDefault":
-            self.error(where, "securityContext.seccompProfile.type must be RuntimeDefault")
-        uid = str(image.get("user") or "").split(":")[0]
-        if str(security.get("runAsUser")) != uid:
-            self.error(where, f"runAsUser {security.get('runAsUser')} is not the image's USER {uid}")
-        env = {e["name"]: e.get("value") for e in c.get("env", [])}
-        if env.get("SAFETYMAP_ROBOTS_DIR", image["env"].get("SAFETYMAP_ROBOTS_DIR")) != \
-                image["env"].get("SAFETYMAP_ROBOTS_DIR"):
-            self.error(where, "SAFETYMAP_ROBOTS_DIR differs from the image's")
+        named_ports = self.server_container(where, pod, c, image)
 
         volumes = {v["name"]: v for v in pod.get("volumes", [])}
         mounts = {m["mountPath"]: m["name"] for m in c.get("volumeMounts", [])}
@@ -643,6 +832,264 @@ class Checker:
             self.port(svc_where + " port", p.get("port"))
             target = p.get("targetPort")
             self.port(svc_where + " targetPort", named_ports.get(target, target))
+
+    # ---- Kubernetes: replicas with PostgreSQL ---------------------------------------------------
+
+    def load_manifests(self, folder):
+        """{(kind, name): (file, object)} of every YAML document in the folder."""
+        objects = {}
+        for file in sorted(os.listdir(self.path(folder))):
+            if not file.endswith(".yaml"):
+                continue
+            where = f"{folder}/{file}"
+            try:
+                docs = [d for d in yaml.safe_load_all(self.read(folder, file)) if d]
+            except yaml.YAMLError as e:
+                self.error(where, f"YAML does not parse: {e}")
+                continue
+            for d in docs:
+                if not isinstance(d, dict) or "kind" not in d or "apiVersion" not in d:
+                    self.error(where, "a document without kind and apiVersion")
+                    continue
+                objects[(d["kind"], (d.get("metadata") or {}).get("name"))] = (where, d)
+        return objects
+
+    @staticmethod
+    def selects(selector, labels):
+        return bool(selector) and all(labels.get(k) == v for k, v in selector.items())
+
+    def generated_secrets(self, folder, kustomization):
+        """{secret name: {key: literal value, or None for a file}} of the secretGenerator, whose
+        files must be ignored by git (they hold the password)."""
+        where = f"{folder}/kustomization.yaml"
+        ignored = []
+        if os.path.isfile(self.path(folder, ".gitignore")):
+            ignored = [line.strip() for line in self.read(folder, ".gitignore").splitlines()
+                       if line.strip() and not line.startswith("#")]
+        secrets = {}
+        for generator in kustomization.get("secretGenerator") or []:
+            keys = {}
+            for literal in generator.get("literals") or []:
+                key, _, value = str(literal).partition("=")
+                keys[key] = value
+                self.no_password_literal(f"{where} secretGenerator {generator.get('name')}",
+                                         [value])
+            for file in generator.get("files") or []:
+                key, eq, path = str(file).partition("=")
+                path = path if eq else key
+                keys[os.path.basename(key)] = None
+                if not any(fnmatch.fnmatch(path, pattern) for pattern in ignored):
+                    self.error(where, f"secretGenerator file '{path}' holds a secret: "
+                                      f"{folder}/.gitignore must ignore it")
+            secrets[generator.get("name")] = keys
+        return secrets
+
+    def check_kubernetes_replicas(self, image):
+        folder = os.path.join("deploy", "kubernetes", "replicas")
+        objects = self.load_manifests(folder)
+        by_kind = {}
+        for (kind, _), value in objects.items():
+            by_kind.setdefault(kind, []).append(value)
+        for kind in ("Kustomization", "Deployment", "Service", "PodDisruptionBudget", "ConfigMap",
+                     "StatefulSet"):
+            if kind not in by_kind:
+                self.error(folder, f"no {kind}")
+                return
+        k_where, kustomization = by_kind["Kustomization"][0]
+        listed = set(kustomization.get("resources", []))
+        present = {f for f in os.listdir(self.path(folder))
+                   if f.endswith(".yaml") and f != "kustomization.yaml"}
+        if listed != present:
+            self.error(k_where, f"resources {sorted(listed)} != files {sorted(present)}")
+        secrets = self.generated_secrets(folder, kustomization)
+        for s_where, secret in by_kind.get("Secret", []):
+            values = dict(secret.get("stringData") or {}, **(secret.get("data") or {}))
+            for key, value in values.items():
+                if "REPLACE" not in str(value):
+                    self.error(s_where, f"Secret key '{key}' holds a value: an example Secret "
+                                        "must hold a placeholder marked REPLACE")
+            secrets[secret["metadata"]["name"]] = {k: None for k in values}
+
+        def secret_key(where, ref):
+            """The value of a secretKeyRef / Secret volume key (None: a file), checking it."""
+            name, key = ref.get("name"), ref.get("key")
+            if name not in secrets:
+                self.error(where, f"Secret '{name}' is neither generated nor in the folder")
+                return None
+            if key not in secrets[name]:
+                self.error(where, f"Secret '{name}' has no key '{key}'")
+                return None
+            return secrets[name][key]
+
+        def secret_volume_keys(where, volume):
+            secret = volume.get("secret") or {}
+            keys = [i.get("key") for i in secret.get("items") or []] or \
+                list(secrets.get(secret.get("secretName"), {}))
+            return {k: secret_key(where, {"name": secret.get("secretName"), "key": k})
+                    for k in keys}
+
+        # PostgreSQL: a StatefulSet with its claim template, password from a Secret file
+        p_where, statefulset = by_kind["StatefulSet"][0]
+        p_pod = statefulset["spec"]["template"]["spec"]
+        p_labels = statefulset["spec"]["template"]["metadata"].get("labels", {})
+        p_containers = p_pod.get("containers", [])
+        if len(p_containers) != 1:
+            self.error(p_where, "want one PostgreSQL container")
+            return
+        pg = p_containers[0]
+        if not re.fullmatch(r"postgres:15(-[a-z]+)?", str(pg.get("image"))):
+            self.error(p_where, f"image '{pg.get('image')}': want postgres:15")
+        p_env = {e["name"]: e for e in pg.get("env", [])}
+        self.no_password_variables(p_where, p_env)
+        claims = [t["metadata"]["name"]
+                  for t in statefulset["spec"].get("volumeClaimTemplates") or []]
+        p_mounts = {m["mountPath"]: m["name"] for m in pg.get("volumeMounts", [])}
+        if not claims or p_mounts.get("/var/lib/postgresql/data") not in claims:
+            self.error(p_where, "no volumeClaimTemplates claim mounted at /var/lib/postgresql/data")
+        p_volumes = {v["name"]: v for v in p_pod.get("volumes", [])}
+        password_file = (p_env.get("POSTGRES_PASSWORD_FILE") or {}).get("value", "")
+        volume = p_volumes.get(p_mounts.get(os.path.dirname(password_file)), {})
+        keys = secret_volume_keys(p_where, volume) if volume.get("secret") else {}
+        if os.path.basename(password_file) not in keys:
+            self.error(p_where, f"POSTGRES_PASSWORD_FILE '{password_file}' is not a file of a "
+                                "Secret volume")
+        self.resources_set(p_where, pg)
+        self.container_security(p_where, p_pod, pg, 999)
+        user = (p_env.get("POSTGRES_USER") or {}).get("value", "postgres")
+        dbname = (p_env.get("POSTGRES_DB") or {}).get("value", user)
+        pg_ports = {p.get("name"): p.get("containerPort") for p in pg.get("ports", [])}
+        pg_service = objects.get(("Service", statefulset["spec"].get("serviceName")))
+        if pg_service is None:
+            self.error(p_where, f"serviceName '{statefulset['spec'].get('serviceName')}' is no "
+                                "Service of the folder")
+            return
+        pg_service_port = None
+        for p in pg_service[1]["spec"].get("ports", []):
+            pg_service_port = p.get("port")
+            if pg_ports.get(p.get("targetPort"), p.get("targetPort")) != 5432:
+                self.error(pg_service[0], "targetPort is not PostgreSQL's port 5432")
+        if not self.selects(pg_service[1]["spec"].get("selector"), p_labels):
+            self.error(pg_service[0], "selector does not match the StatefulSet's pod labels")
+
+        # the replicas
+        where, deployment = by_kind["Deployment"][0]
+        pod = deployment["spec"]["template"]["spec"]
+        labels = deployment["spec"]["template"]["metadata"].get("labels", {})
+        if deployment["spec"].get("replicas") != 3:
+            self.error(where, f"replicas {deployment['spec'].get('replicas')}: want 3 replicas")
+        if (deployment["spec"].get("strategy") or {}).get("type") == "Recreate":
+            self.error(where, "strategy Recreate stops every replica at once")
+        if self.selects(deployment["spec"]["selector"].get("matchLabels"), p_labels):
+            self.error(where, "the Deployment's selector also selects the database pods")
+        containers = pod.get("containers", [])
+        if len(containers) != 1:
+            self.error(where, "want one container")
+            return
+        c = containers[0]
+        env = {e["name"]: e for e in c.get("env", [])}
+        self.no_password_variables(where, env)
+        args = []
+        for arg in c.get("args", []):
+            def expand(m):
+                variable = env.get(m.group(1))
+                if variable is None:
+                    self.error(where, f"args: $({m.group(1)}) is not in the container's env")
+                    return m.group(0)
+                if "value" in variable:
+                    return str(variable["value"])
+                ref = (variable.get("valueFrom") or {}).get("secretKeyRef")
+                value = secret_key(where + f" env {m.group(1)}", ref) if ref else None
+                return value if value is not None else m.group(0)
+            args.append(re.sub(r"\$\(([A-Za-z_][A-Za-z0-9_]*)\)", expand, str(arg)))
+        self.no_password_literal(where + " args", c.get("args", []))
+        self.no_password_literal(where + " args", args)
+        values = self.command(where + " args", ["safetymapd"] + args)
+        named_ports = self.server_container(where, pod, c, image)
+        fields = self.dsn_fields(where + " --db", values.get("db", ""))
+        expected = {"host": pg_service[1]["metadata"]["name"], "port": pg_service_port,
+                    "user": user, "dbname": dbname}
+        for key, want in expected.items():
+            if fields and fields.get(key, 5432 if key == "port" else None) != want:
+                self.error(where, f"--db {key} '{fields.get(key)}' is not the database's '{want}'")
+
+        volumes = {v["name"]: v for v in pod.get("volumes", [])}
+        mounts = {m["mountPath"]: m["name"] for m in c.get("volumeMounts", [])}
+        config_path = values.get("config", "")
+        config_volume = volumes.get(mounts.get(os.path.dirname(config_path)), {})
+        cm = objects.get(("ConfigMap", (config_volume.get("configMap") or {}).get("name")))
+        if cm is None:
+            self.error(where, f"--config {config_path} is not in a ConfigMap of the folder")
+        elif os.path.basename(config_path) not in cm[1].get("data", {}):
+            self.error(cm[0], f"data has no key '{os.path.basename(config_path)}'")
+        else:
+            config = self.config(f"{cm[0]} {os.path.basename(config_path)}",
+                                 cm[1]["data"][os.path.basename(config_path)])
+            if str(config.get("listen", "")).rpartition(":")[0] != "0.0.0.0":
+                self.error(cm[0], "listen host: a container must listen on 0.0.0.0")
+
+        # The password file: a Secret volume is group-readable under fsGroup (0440) and root's
+        # without it, and safetymapd refuses both; an initContainer copies it with mode 0600.
+        password_path = values.get("db-password-file")
+        if password_path is None:
+            self.error(where, "safetymapd needs --db-password-file (the password is no DSN's)")
+        else:
+            volume = volumes.get(mounts.get(os.path.dirname(password_path)), {})
+            copies = []
+            for init in pod.get("initContainers") or []:
+                i_where = f"{where} initContainer {init.get('name')}"
+                command = init.get("command", []) + init.get("args", [])
+                self.no_password_literal(i_where, command)
+                self.resources_set(i_where, init)
+                self.container_security(i_where, pod, init,
+                                        str(image.get("user") or "").split(":")[0])
+                if command[:3] not in (["install", "-m", "0600"], ["install", "-m", "0400"]) or \
+                        len(command) != 5:
+                    continue
+                source, dest = command[3], command[4]
+                i_mounts = {m["mountPath"]: m["name"] for m in init.get("volumeMounts", [])}
+                src_volume = volumes.get(i_mounts.get(os.path.dirname(source)), {})
+                if not src_volume.get("secret") or \
+                        os.path.basename(source) not in secret_volume_keys(i_where, src_volume):
+                    self.error(i_where, f"copies '{source}', which is no file of a Secret volume")
+                if i_mounts.get(os.path.dirname(dest)) == mounts.get(os.path.dirname(dest)):
+                    copies.append(dest)
+            if volume.get("secret"):
+                self.error(where, f"--db-password-file {password_path} is on a Secret volume, "
+                                  "which safetymapd refuses (group-readable under fsGroup); "
+                                  "copy it with an initContainer (install -m 0600)")
+            elif "emptyDir" not in volume or password_path not in copies:
+                self.error(where, f"--db-password-file {password_path}: no initContainer copies "
+                                  "the Secret's password there (install -m 0600 SECRET FILE)")
+
+        services = [v for (kind, name), v in objects.items()
+                    if kind == "Service" and name != pg_service[1]["metadata"]["name"]]
+        if len(services) != 1:
+            self.error(folder, "want one Service for the replicas besides the database's")
+            return
+        svc_where, svc = services[0]
+        if svc["spec"].get("clusterIP") != "None":
+            self.error(svc_where, "the replicas' Service must be headless (clusterIP: None): "
+                                  "dns:/// then resolves to every replica")
+        if not self.selects(svc["spec"].get("selector"), labels):
+            self.error(svc_where, "selector does not match the Deployment's pod labels")
+        if self.selects(svc["spec"].get("selector"), p_labels):
+            self.error(svc_where, "selector also selects the database pods")
+        for p in svc["spec"].get("ports", []):
+            self.port(svc_where + " port", p.get("port"))
+            target = p.get("targetPort")
+            self.port(svc_where + " targetPort", named_ports.get(target, target))
+
+        pdb_where, pdb = by_kind["PodDisruptionBudget"][0]
+        selector = (pdb["spec"].get("selector") or {}).get("matchLabels")
+        if not self.selects(selector, labels):
+            self.error(pdb_where, "selector selects no pod of the Deployment (its labels "
+                                  f"{labels})")
+        if self.selects(selector, p_labels):
+            self.error(pdb_where, "selector also selects the database pods")
+        min_available = pdb["spec"].get("minAvailable")
+        if not isinstance(min_available, int) or not 1 <= min_available < 3:
+            self.error(pdb_where, f"minAvailable {min_available}: want 1 or 2 of the 3 replicas "
+                                  "(3 blocks every eviction)")
 
     # ---- systemd --------------------------------------------------------------------------------
 
@@ -704,7 +1151,9 @@ class Checker:
     def run(self):
         image = self.check_dockerfile(self.readme_install())
         self.check_compose(image)
+        self.check_compose_replicas(image)
         self.check_kubernetes(image)
+        self.check_kubernetes_replicas(image)
         self.check_systemd()
         values = {p for _, p in self.ports}
         if values != {PORT}:
@@ -754,6 +1203,61 @@ MUTANTS = [
     ("deploy/compose.yaml", "condition: service_healthy", "condition: service_started",
      "must depend on safetymapd being healthy"),
     ("deploy/compose.yaml", "services:", "services:\n\tbad", "does not parse"),
+    ("deploy/compose.replicas.yaml", "      replicas: 3", "      replicas: 1", "want 3 replicas"),
+    ("deploy/compose.replicas.yaml", '"--db-password-file", "/run/secrets/db_password"',
+     '"--db-passwd-file", "/run/secrets/db_password"', "unknown flag --db-passwd-file"),
+    ("deploy/compose.replicas.yaml", '"--db-password-file", "/run/secrets/db_password"',
+     '"--db-password-file", "/run/secrets/other"', "is not the secret PostgreSQL's password"),
+    ("deploy/compose.replicas.yaml", '"postgresql://safetymap@postgres:5432',
+     '"postgresql://safetymap:hunter2@postgres:5432', "a password in a command line"),
+    ("deploy/compose.replicas.yaml", "POSTGRES_PASSWORD_FILE: /run/secrets/db_password",
+     "POSTGRES_PASSWORD: hunter2", "environment POSTGRES_PASSWORD: a password literal"),
+    ("deploy/compose.replicas.yaml", "postgres:5432/safetymap?", "postgres:5432/other?",
+     "--db dbname 'other' is not"),
+    ("deploy/compose.replicas.yaml", "safetymap register --server dns:///safetymapd:50051",
+     "safetymap register --server safetymapd:50051", "must reach every replica"),
+    ("deploy/compose.replicas.yaml", "file: ${SAFETYMAP_DB_PASSWORD_FILE:?",
+     "file: ./db-password #", "want file: ${VARIABLE:?message}"),
+    ("deploy/compose.replicas.yaml", '"--host", "127.0.0.1", "--username"',
+     '"--host", "/var/run/postgresql", "--username"', "must ask over TCP"),
+    ("deploy/compose.replicas.yaml", "postgres:\n        condition: service_healthy",
+     "postgres:\n        condition: service_started", "must depend on postgres being healthy"),
+    ("deploy/compose.replicas.yaml", '"127.0.0.1::50051"', '"127.0.0.1:50051:50051"',
+     "cannot share one host port"),
+    ("deploy/compose.replicas.yaml", "services:", "services:\n\tbad", "does not parse"),
+    ("deploy/kubernetes/replicas/deployment.yaml", "  replicas: 3", "  replicas: 2",
+     "want 3 replicas"),
+    ("deploy/kubernetes/replicas/deployment.yaml", '"$(SAFETYMAP_DB)"',
+     '"postgresql://safetymap:hunter2@safetymap-postgres/safetymap"',
+     "a password in a command line"),
+    ("deploy/kubernetes/replicas/deployment.yaml", '"$(SAFETYMAP_DB)"', '"$(SAFETYMAP_DSN)"',
+     "$(SAFETYMAP_DSN) is not in the container's env"),
+    ("deploy/kubernetes/replicas/deployment.yaml", "key: dsn", "key: url", "has no key 'url'"),
+    ("deploy/kubernetes/replicas/deployment.yaml", '"install", "-m", "0600"',
+     '"install", "-m", "0644"', "no initContainer copies the Secret's password"),
+    ("deploy/kubernetes/replicas/deployment.yaml", "service: safetymap.v1.SafetyMap",
+     "service: safetymap.v2.SafetyMap", "readinessProbe service 'safetymap.v2.SafetyMap'"),
+    ("deploy/kubernetes/replicas/deployment.yaml", '"--db-password-file"',
+     '"--db-password-fil"', "unknown flag --db-password-fil"),
+    ("deploy/kubernetes/replicas/service.yaml", "clusterIP: None", "clusterIP: 10.96.0.10",
+     "must be headless"),
+    ("deploy/kubernetes/replicas/service.yaml",
+     "    app.kubernetes.io/component: server\n  ports:", "  ports:",
+     "selector also selects the database pods"),
+    ("deploy/kubernetes/replicas/pdb.yaml", "      app.kubernetes.io/component: server",
+     "      app.kubernetes.io/component: database", "selects no pod of the Deployment"),
+    ("deploy/kubernetes/replicas/pdb.yaml", "minAvailable: 2", "minAvailable: 3",
+     "blocks every eviction"),
+    ("deploy/kubernetes/replicas/postgres.yaml", "volumeClaimTemplates:", "volumeClaimTemplatez:",
+     "no volumeClaimTemplates claim"),
+    ("deploy/kubernetes/replicas/postgres.yaml", "value: /etc/postgres-secret/password",
+     "value: /etc/other/password", "is not a file of a Secret volume"),
+    ("deploy/kubernetes/replicas/postgres.yaml", "runAsUser: 999", "runAsUser: 0",
+     "runAsUser 0 is not"),
+    ("deploy/kubernetes/replicas/kustomization.yaml", "  - pdb.yaml\n", "", "!= files"),
+    ("deploy/kubernetes/replicas/kustomization.yaml", "@safetymap-postgres:5432",
+     "@elsewhere:5432", "--db host 'elsewhere' is not the database's"),
+    ("deploy/kubernetes/replicas/.gitignore", "\ndb-password", "\ndb-passwd", "must ignore it"),
     ("deploy/systemd/safetymapd.service", "ProtectSystem=strict", "ProtectSytem=strict",
      "unknown key ProtectSytem"),
     ("deploy/systemd/safetymapd.service", "NoNewPrivileges=yes", "NoNewPrivileges=no",
@@ -766,7 +1270,7 @@ MUTANTS = [
 
 
 def copy_tree(source, dest):
-    for part in ("README.md", "deploy", "robots", "scripts", "engine/robot_source.cpp",
+    for part in ("README.md", "deploy", "robots", "scripts", "web", "engine/robot_source.cpp",
                  "server/daemon.cpp", "proto/safetymap/v1/safetymap.proto"):
         src, dst = os.path.join(source, part), os.path.join(dest, part)
         os.makedirs(os.path.dirname(dst), exist_ok=True)
@@ -778,6 +1282,11 @@ def mutants(source, build):
     with tempfile.TemporaryDirectory() as tmp:
         pristine = os.path.join(tmp, "pristine")
         copy_tree(source, pristine)
+        # The unbroken copy must pass, so that each break is what gets reported.
+        pristine_errors = Checker(pristine, build).run()
+        if pristine_errors:
+            print(f"PRISTINE COPY reports {pristine_errors}")
+            failures += 1
         for file, old, new, expected in MUTANTS:
             tree = os.path.join(tmp, "mutant")
             shutil.rmtree(tree, ignore_errors=True)
