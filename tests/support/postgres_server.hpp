@@ -33,7 +33,9 @@ class PostgresServer {
  public:
   static constexpr int kPort = 5432;  // names the socket file; no TCP port is opened
 
-  PostgresServer() {
+  /// durable: fsync and full-page writes on, as on a production server (the benchmarks); the
+  /// tests leave them off.
+  explicit PostgresServer(bool durable = false) : durable_(durable) {
     std::string pattern = (std::filesystem::temp_directory_path() / "safetymap-pg-XXXXXX").string();
     if (mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
     dir_ = pattern;
@@ -64,7 +66,7 @@ class PostgresServer {
   /// The directory of the Unix socket (libpq's host).
   const std::string& socket_dir() const { return dir_; }
 
-  /// Stops (mode "fast" or "immediate") and starts the cluster again, for outage tests. The
+  /// Stops (mode "fast" or "immediate") and starts the cluster again, for outage tests. A test
   /// cluster skips fsync (a test survives no machine crash) but every commit reaches the WAL
   /// at once (synchronous_commit stays on), so a commit survives `-m immediate`.
   void stop(const std::string& mode = "fast") {
@@ -76,7 +78,8 @@ class PostgresServer {
   void start() {
     run_or_throw(as_server_user() + bin("pg_ctl") + " -D " + data_dir() + " -w -s -l " + dir_ +
                      "/server.log -o \"-c listen_addresses='' -k " + dir_ + " -p " +
-                     std::to_string(kPort) + " -c fsync=off -c full_page_writes=off\" start",
+                     std::to_string(kPort) +
+                     (durable_ ? "" : " -c fsync=off -c full_page_writes=off") + "\" start",
                  "pg_ctl start");
     running_ = true;
   }
@@ -233,6 +236,7 @@ class PostgresServer {
     watchdog_ = -1;
   }
 
+  bool durable_ = false;
   std::string dir_;
   bool running_ = false;
   pid_t watchdog_ = -1;
