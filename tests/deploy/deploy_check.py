@@ -485,6 +485,36 @@ class Checker:
 
     # ---- compose --------------------------------------------------------------------------------
 
+    def compose_builds_image(self, where, server):
+        build = server.get("build") or {}
+        if build.get("dockerfile") != "deploy/Dockerfile" or \
+                os.path.normpath(os.path.join(self.source, "deploy", build.get("context", ""))) != \
+                os.path.normpath(self.source):
+            self.error(where, "safetymapd must build deploy/Dockerfile with the repository root "
+                              "as context")
+
+    def compose_health(self, where, server):
+        test = (server.get("healthcheck") or {}).get("test", [])
+        if test[:3] != ["CMD", "safetymap", "health"]:
+            self.error(where, "safetymapd healthcheck must run 'safetymap health'")
+        self.command(where + " healthcheck", test[1:])
+
+    def compose_one_shot(self, where, services, servers):
+        """The one service besides `servers`: a one-shot CLI container that waits for safetymapd
+        to be healthy. Returns (name, its shell steps split into words), or None."""
+        one_shots = [(n, s) for n, s in services.items() if n not in servers]
+        if len(one_shots) != 1:
+            self.error(where, f"want exactly one one-shot CLI service besides {', '.join(servers)}")
+            return None
+        name, cli = one_shots[0]
+        if ((cli.get("depends_on") or {}).get("safetymapd") or {}).get("condition") != \
+                "service_healthy":
+            self.error(where, f"{name} must depend on safetymapd being healthy")
+        if cli.get("restart") != "no":
+            self.error(where, f"{name} is one-shot: restart must be \"no\"")
+        script = " ".join(cli.get("command", []))
+        return name, [shlex.split(step) for step in script.split("&&")]
+
     def check_compose(self, image):
         where = "deploy/compose.yaml"
         try:
@@ -497,12 +527,7 @@ class Checker:
         if not server:
             self.error(where, "no service 'safetymapd'")
             return
-        build = server.get("build") or {}
-        if build.get("dockerfile") != "deploy/Dockerfile" or \
-                os.path.normpath(os.path.join(self.source, "deploy", build.get("context", ""))) != \
-                os.path.normpath(self.source):
-            self.error(where, "safetymapd must build deploy/Dockerfile with the repository root "
-                              "as context")
+        self.compose_builds_image(where, server)
         self.command(where + " safetymapd.command", ["safetymapd"] + list(server.get("command", [])))
         if server.get("command", [None, None])[1] != image.get("config_path"):
             self.error(where, "safetymapd.command --config is not the image's config file")
@@ -511,22 +536,11 @@ class Checker:
         targets = [str(v).split(":")[1] for v in server.get("volumes", [])]
         if targets != ["/data"]:
             self.error(where, f"safetymapd volumes {targets}: want the image's /data")
-        test = (server.get("healthcheck") or {}).get("test", [])
-        if test[:3] != ["CMD", "safetymap", "health"]:
-            self.error(where, "safetymapd healthcheck must run 'safetymap health'")
-        self.command(where + " healthcheck", test[1:])
-        one_shots = [(n, s) for n, s in services.items() if n != "safetymapd"]
-        if len(one_shots) != 1:
-            self.error(where, "want exactly one one-shot CLI service besides safetymapd")
+        self.compose_health(where, server)
+        one_shot = self.compose_one_shot(where, services, ("safetymapd",))
+        if one_shot is None:
             return
-        name, cli = one_shots[0]
-        if ((cli.get("depends_on") or {}).get("safetymapd") or {}).get("condition") != \
-                "service_healthy":
-            self.error(where, f"{name} must depend on safetymapd being healthy")
-        if cli.get("restart") != "no":
-            self.error(where, f"{name} is one-shot: restart must be \"no\"")
-        script = " ".join(cli.get("command", []))
-        steps = [shlex.split(step) for step in script.split("&&")]
+        name, steps = one_shot
         if [s[1] if len(s) > 1 else None for s in steps] != ["register", "build-map"]:
             self.error(where, f"{name} must run 'safetymap register' then 'safetymap build-map'")
         robots = "/opt/safetymap/robots"
@@ -649,12 +663,7 @@ class Checker:
             self.error(where, "postgres needs a named volume at /var/lib/postgresql/data")
 
         # the replicas
-        build = server.get("build") or {}
-        if build.get("dockerfile") != "deploy/Dockerfile" or \
-                os.path.normpath(os.path.join(self.source, "deploy", build.get("context", ""))) != \
-                os.path.normpath(self.source):
-            self.error(where, "safetymapd must build deploy/Dockerfile with the repository root "
-                              "as context")
+        self.compose_builds_image(where, server)
         if (server.get("deploy") or {}).get("replicas") != 3:
             self.error(where, f"safetymapd deploy.replicas "
                               f"{(server.get('deploy') or {}).get('replicas')}: want 3 replicas")
@@ -686,25 +695,14 @@ class Checker:
             if host_ip != "127.0.0.1" or host_port:
                 self.error(where, f"safetymapd ports '{mapping}': want '127.0.0.1::PORT' (three "
                                   "replicas cannot share one host port)")
-        test = (server.get("healthcheck") or {}).get("test", [])
-        if test[:3] != ["CMD", "safetymap", "health"]:
-            self.error(where, "safetymapd healthcheck must run 'safetymap health'")
-        self.command(where + " healthcheck", test[1:])
+        self.compose_health(where, server)
 
         # the one-shot client: one name for every replica
-        one_shots = [(n, s) for n, s in services.items() if n not in ("postgres", "safetymapd")]
-        if len(one_shots) != 1:
-            self.error(where, "want exactly one one-shot CLI service besides postgres and "
-                              "safetymapd")
+        one_shot = self.compose_one_shot(where, services, ("postgres", "safetymapd"))
+        if one_shot is None:
             return
-        name, cli = one_shots[0]
-        if ((cli.get("depends_on") or {}).get("safetymapd") or {}).get("condition") != \
-                "service_healthy":
-            self.error(where, f"{name} must depend on safetymapd being healthy")
-        if cli.get("restart") != "no":
-            self.error(where, f"{name} is one-shot: restart must be \"no\"")
-        script = " ".join(cli.get("command", []))
-        for step in [shlex.split(step) for step in script.split("&&")]:
+        name, steps = one_shot
+        for step in steps:
             self.no_password_literal(f"{where} {name}", step)
             values = self.command(f"{where} {name}", step)
             if values.get("server", "").rpartition(":")[0] != "dns:///safetymapd":
@@ -766,32 +764,14 @@ class Checker:
 
     def check_kubernetes(self, image):
         folder = os.path.join("deploy", "kubernetes")
-        objects = {}
-        for file in sorted(os.listdir(self.path(folder))):
-            if not file.endswith(".yaml"):
-                continue
-            where = f"{folder}/{file}"
-            try:
-                docs = [d for d in yaml.safe_load_all(self.read(folder, file)) if d]
-            except yaml.YAMLError as e:
-                self.error(where, f"YAML does not parse: {e}")
-                continue
-            for d in docs:
-                if not isinstance(d, dict) or "kind" not in d or "apiVersion" not in d:
-                    self.error(where, "a document without kind and apiVersion")
-                    continue
-                objects[d["kind"]] = (where, d)
+        objects = {kind: value for (kind, _), value in self.load_manifests(folder).items()}
         for kind in ("Deployment", "Service", "PersistentVolumeClaim", "ConfigMap"):
             if kind not in objects:
                 self.error(folder, f"no {kind}")
                 return
         kustomize = objects.get("Kustomization")
         if kustomize:
-            listed = set(kustomize[1].get("resources", []))
-            present = {f for f in os.listdir(self.path(folder))
-                       if f.endswith(".yaml") and f != "kustomization.yaml"}
-            if listed != present:
-                self.error(kustomize[0], f"resources {sorted(listed)} != files {sorted(present)}")
+            self.kustomization_resources(folder, *kustomize)
 
         where, deployment = objects["Deployment"]
         pod = deployment["spec"]["template"]["spec"]
@@ -854,6 +834,14 @@ class Checker:
                 objects[(d["kind"], (d.get("metadata") or {}).get("name"))] = (where, d)
         return objects
 
+    def kustomization_resources(self, folder, where, kustomization):
+        """The kustomization lists every other YAML file of its folder."""
+        listed = set(kustomization.get("resources", []))
+        present = {f for f in os.listdir(self.path(folder))
+                   if f.endswith(".yaml") and f != "kustomization.yaml"}
+        if listed != present:
+            self.error(where, f"resources {sorted(listed)} != files {sorted(present)}")
+
     @staticmethod
     def selects(selector, labels):
         return bool(selector) and all(labels.get(k) == v for k, v in selector.items())
@@ -896,11 +884,7 @@ class Checker:
                 self.error(folder, f"no {kind}")
                 return
         k_where, kustomization = by_kind["Kustomization"][0]
-        listed = set(kustomization.get("resources", []))
-        present = {f for f in os.listdir(self.path(folder))
-                   if f.endswith(".yaml") and f != "kustomization.yaml"}
-        if listed != present:
-            self.error(k_where, f"resources {sorted(listed)} != files {sorted(present)}")
+        self.kustomization_resources(folder, k_where, kustomization)
         secrets = self.generated_secrets(folder, kustomization)
         for s_where, secret in by_kind.get("Secret", []):
             values = dict(secret.get("stringData") or {}, **(secret.get("data") or {}))
