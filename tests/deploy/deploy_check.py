@@ -886,19 +886,15 @@ class Checker:
         k_where, kustomization = by_kind["Kustomization"][0]
         self.kustomization_resources(folder, k_where, kustomization)
         secrets = self.generated_secrets(folder, kustomization)
-        for s_where, secret in by_kind.get("Secret", []):
-            values = dict(secret.get("stringData") or {}, **(secret.get("data") or {}))
-            for key, value in values.items():
-                if "REPLACE" not in str(value):
-                    self.error(s_where, f"Secret key '{key}' holds a value: an example Secret "
-                                        "must hold a placeholder marked REPLACE")
-            secrets[secret["metadata"]["name"]] = {k: None for k in values}
+        if "Secret" in by_kind:
+            self.error(by_kind["Secret"][0][0], "a Secret manifest: the password belongs in the "
+                                                "secretGenerator's file, which git ignores")
 
         def secret_key(where, ref):
             """The value of a secretKeyRef / Secret volume key (None: a file), checking it."""
             name, key = ref.get("name"), ref.get("key")
             if name not in secrets:
-                self.error(where, f"Secret '{name}' is neither generated nor in the folder")
+                self.error(where, f"Secret '{name}' is not one the kustomization generates")
                 return None
             if key not in secrets[name]:
                 self.error(where, f"Secret '{name}' has no key '{key}'")
@@ -1242,6 +1238,12 @@ MUTANTS = [
     ("deploy/kubernetes/replicas/kustomization.yaml", "@safetymap-postgres:5432",
      "@elsewhere:5432", "--db host 'elsewhere' is not the database's"),
     ("deploy/kubernetes/replicas/.gitignore", "\ndb-password", "\ndb-passwd", "must ignore it"),
+    ("deploy/kubernetes/replicas/pdb.yaml", "apiVersion: policy/v1",
+     "apiVersion: v1\nkind: Secret\nmetadata:\n  name: safetymap-db\nstringData:\n"
+     "  password: hunter2\n---\napiVersion: policy/v1", "a Secret manifest"),
+    ("deploy/kubernetes/replicas/deployment.yaml", "name: safetymap-db\n                  key: dsn",
+     "name: safetymap-database\n                  key: dsn",
+     "Secret 'safetymap-database' is not one the kustomization generates"),
     ("deploy/systemd/safetymapd.service", "ProtectSystem=strict", "ProtectSytem=strict",
      "unknown key ProtectSytem"),
     ("deploy/systemd/safetymapd.service", "NoNewPrivileges=yes", "NoNewPrivileges=no",
