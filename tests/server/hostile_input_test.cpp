@@ -168,6 +168,41 @@ pb::QueryPointRequest base_query(ShapeKind shape = ShapeKind::kCylinder) {
   return r;
 }
 
+// A trajectory with joint velocities given at every waypoint, so that every double is set.
+pb::CheckTrajectoryRequest base_trajectory(ShapeKind shape = ShapeKind::kCylinder) {
+  pb::CheckTrajectoryRequest r;
+  r.set_robot("puma560");
+  for (int k = 0; k < 2; ++k) {
+    pb::TrajectoryWaypoint* w = r.add_waypoints();
+    w->set_t_s(0.5 + k);
+    const std::vector<double> q = {0.3 + 0.1 * k, 0.8, -1.2, 0.4, 0.9, 0.2};
+    w->mutable_joint_positions_rad()->Add(q.begin(), q.end());
+    const std::vector<double> qd = {0.1, 0.2, -0.1, 0.3, 0.1, 0.2};
+    w->mutable_joint_velocities_radps()->Add(qd.begin(), qd.end());
+  }
+  *r.mutable_payload() = base_payload(shape);
+  pb::TrajectoryPoint* point = r.add_points();
+  *point->mutable_point() = base_point();
+  point->add_regions("chest");
+  r.add_regions("hand_fingers");
+  r.set_resolution(2);
+  return r;
+}
+
+pb::SpeedLimitRequest base_speed_limit(ShapeKind shape = ShapeKind::kCylinder) {
+  pb::SpeedLimitRequest r;
+  const pb::CheckTrajectoryRequest t = base_trajectory(shape);
+  pb::SpeedLimitSetup* setup = r.mutable_setup();
+  setup->set_robot(t.robot());
+  *setup->mutable_payload() = t.payload();
+  *setup->mutable_points() = t.points();
+  *setup->mutable_regions() = t.regions();
+  r.set_sequence(7);
+  *r.mutable_joint_positions_rad() = t.waypoints(0).joint_positions_rad();
+  *r.mutable_joint_velocities_radps() = t.waypoints(0).joint_velocities_radps();
+  return r;
+}
+
 pb::GetRobotRequest get_robot(const std::string& robot) {
   pb::GetRobotRequest r;
   r.set_robot(robot);
@@ -307,6 +342,8 @@ std::vector<std::unique_ptr<Message>> base_requests() {
        {ShapeKind::kBox, ShapeKind::kCylinder, ShapeKind::kSphere, ShapeKind::kHull}) {
     out.push_back(std::make_unique<pb::UpdatePayloadRequest>(base_update_payload(shape)));
     out.push_back(std::make_unique<pb::QueryPointRequest>(base_query(shape)));
+    out.push_back(std::make_unique<pb::CheckTrajectoryRequest>(base_trajectory(shape)));
+    out.push_back(std::make_unique<pb::SpeedLimitRequest>(base_speed_limit(shape)));
   }
   return out;
 }
