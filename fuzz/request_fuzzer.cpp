@@ -16,6 +16,7 @@
 #include "engine/robot_source.hpp"
 #include "engine/service.hpp"
 #include "server/handlers.hpp"
+#include "server/speed_limit_session.hpp"
 #include "server/status.hpp"
 #include "storage/sqlite_store.hpp"
 
@@ -99,11 +100,13 @@ bool parse(const std::uint8_t* data, std::size_t size, Request& request) {
   return request.ParseFromArray(data, static_cast<int>(size));
 }
 
+constexpr int kMessages = 11;
+
 void handle(std::uint8_t selector, const std::uint8_t* data, std::size_t size) {
   const std::atomic<bool> cancel{false};
   Admission::Ticket ticket;
   admission().open(ticket, "fuzz");
-  switch (selector % 9) {
+  switch (selector % kMessages) {
     case 0: {
       pb::RegisterRobotRequest request;
       pb::RegisterRobotResponse response;
@@ -168,6 +171,24 @@ void handle(std::uint8_t selector, const std::uint8_t* data, std::size_t size) {
         read_context().handlers.query_point(request, response, cancel, ticket);
       return;
     }
+    case 9: {
+      pb::CheckTrajectoryRequest request;
+      pb::CheckTrajectoryResponse response;
+      if (parse(data, size, request))
+        read_context().handlers.check_trajectory(request, response, cancel, ticket);
+      return;
+    }
+    case 10: {
+      // A stream of two messages: this one, then the same state without its setup.
+      pb::SpeedLimitRequest request;
+      pb::SpeedLimitResponse response;
+      if (!parse(data, size, request)) return;
+      safetymap::server::SpeedLimitSession session;
+      session.answer(read_context().handlers, request, response);
+      request.clear_setup();
+      session.answer(read_context().handlers, request, response);
+      return;
+    }
   }
 }
 
@@ -187,7 +208,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     const grpc::Status status = safetymap::server::status_from_current_exception();
     if (status.error_code() == grpc::StatusCode::INTERNAL ||
         status.error_code() == grpc::StatusCode::UNKNOWN) {
-      std::fprintf(stderr, "request_fuzzer: message %d answered %d: %s\n", data[0] % 9,
+      std::fprintf(stderr, "request_fuzzer: message %d answered %d: %s\n", data[0] % kMessages,
                    static_cast<int>(status.error_code()), status.error_message().c_str());
       std::abort();
     }
