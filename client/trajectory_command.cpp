@@ -94,10 +94,10 @@ void write_plot(const std::string& path, const std::string& robot_name,
   exporting::TrajectoryPlot plot;
   plot.title = "Trajectory speeds, " + robot_name;
   std::ostringstream subtitle;
-  subtitle << "ISO/TS 15066 velocity scaling " << format_number(reply.iso_scaling());
+  subtitle << "ISO/TS 15066 velocity scaling " << number(reply.iso_scaling(), false);
   if (reply.has_limiting()) {
     subtitle << ", limited by " << reply.limiting().point() << " on " << reply.limiting().region()
-             << " at " << format_number(reply.limiting().t_s()) << " s";
+             << " at " << number(reply.limiting().t_s(), false) << " s";
   }
   plot.subtitle = subtitle.str();
   for (int p = 0; p < reply.points_size(); ++p) {

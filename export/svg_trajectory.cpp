@@ -140,8 +140,8 @@ std::string trajectory_svg(const TrajectoryPlot& plot) {
     out += text(x(t), axis_y + 16, short_number(t), "text-anchor=\"middle\"");
   }
   out += text(plot.width / 2.0, axis_y + 32, "time (s)", "text-anchor=\"middle\"");
-  out += text(plot.width - right - 230, 38, "speed (solid), permitted speed (dashed)",
-              "fill=\"#444444\"");
+  out += text(plot.width - right, 20, "speed (solid), permitted speed (dashed)",
+              "fill=\"#444444\" text-anchor=\"end\"");
   out += "</svg>\n";
   return out;
 }

@@ -16,6 +16,7 @@
 #include "core/kinematics/kinematics.hpp"
 #include "core/model/urdf_loader.hpp"
 #include "export/svg.hpp"
+#include "tests/support/error_of.hpp"
 #include "tests/support/shipped_robots.hpp"
 
 namespace safetymap::exporting {
@@ -386,6 +387,53 @@ TEST(ExportSvg, GridProjectionsShowEveryCuboid) {
   GridPlot none;
   none.title = "Empty map";
   expect_well_formed(grid_projections_svg(SafetyMap{}, none));
+}
+
+TEST(ExportSvg, TrajectorySpeedsMarkEverySampleAboveItsLimit) {
+  using safetymap::testing::error_of;
+  TrajectoryPlot plot;
+  plot.title = "Trajectory speeds";
+  plot.subtitle = "scaling 0.5";
+  SpeedCurve tip{"tip", "chest", {0.0, 0.5, 1.0, 1.5}, {0.2, 0.9, 1.2, 0.0}, {}};
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  tip.permitted_mps = {0.6, 0.6, 0.7, nan};  // the last sample does not move
+  // A user's point name is text, never markup.
+  SpeedCurve tool{"<script>alert(1)</script>",
+                  "hand_fingers",
+                  tip.t_s,
+                  {0.1, 0.1, 0.1, 0.1},
+                  {5.0, 5.0, 5.0, 5.0}};
+  plot.points = {tip, tool};
+  const std::string svg = trajectory_svg(plot);
+  EXPECT_NE(svg.find("<g data-point=\"tip\" data-over=\"2\">"), std::string::npos);
+  EXPECT_NE(svg.find("data-point=\"&lt;script&gt;alert(1)&lt;/script&gt;\" data-over=\"0\""),
+            std::string::npos);
+  EXPECT_EQ(svg.find("<script"), std::string::npos);
+  std::size_t circles = 0;
+  for (std::size_t at = svg.find("class=\"over\""); at != std::string::npos;
+       at = svg.find("class=\"over\"", at + 1)) {
+    ++circles;
+  }
+  EXPECT_EQ(circles, 2u);
+  // The permitted speed is broken where the point does not move: one stretch for the tip.
+  std::size_t permitted = 0;
+  for (std::size_t at = svg.find("class=\"permitted\""); at != std::string::npos;
+       at = svg.find("class=\"permitted\"", at + 1)) {
+    ++permitted;
+  }
+  EXPECT_EQ(permitted, 2u);  // the tip's one stretch and the tool's
+
+  TrajectoryPlot bad = plot;
+  bad.points[0].speed_mps.pop_back();
+  EXPECT_EQ(error_of([&] { trajectory_svg(bad); }),
+            "trajectory plot: point 'tip' has series of unequal lengths");
+  bad = plot;
+  bad.points[0].t_s[2] = 0.1;
+  EXPECT_EQ(error_of([&] { trajectory_svg(bad); }),
+            "trajectory plot: time 2 of point 'tip' is not finite or goes back");
+  bad = plot;
+  bad.points.clear();
+  EXPECT_EQ(error_of([&] { trajectory_svg(bad); }), "trajectory plot: no points to draw");
 }
 
 }  // namespace
