@@ -497,6 +497,7 @@ void serve_export_samples(ServerState& state, const httplib::Request& req, httpl
 // SpeedLimitRequest per line (the first with a setup), and the reply one SpeedLimitResponse per
 // line, in order; a bad message fails the whole call with its error, which names the message.
 constexpr std::size_t kMaxSpeedLimitLines = 100'000;
+constexpr std::size_t kSpeedLimitLineBytes = 1024;
 
 void serve_speed_limits(ServerState& state, const httplib::Request& req, httplib::Response& res) {
   HttpCall call(state, rpc::method_of<pb::SpeedLimitRequest>(), req);
@@ -505,6 +506,11 @@ void serve_speed_limits(ServerState& state, const httplib::Request& req, httplib
   std::string body;
   if (status.ok()) {
     status = call.run(RunOn::kPool, [&](Handlers& h) {
+      // Each reply line: a few hundred bytes of JSON, the first after a setup more (its points'
+      // names and regions and its notes, bounded by the request's own size).
+      call.ticket.reserve(requests.size() * kSpeedLimitLineBytes + req.body.size(), [&] {
+        return "StreamSpeedLimit's replies (" + std::to_string(requests.size()) + " lines)";
+      });
       SpeedLimitSession session;
       pb::SpeedLimitResponse reply;
       for (const pb::SpeedLimitRequest& request : requests) {

@@ -70,10 +70,10 @@ struct Reply {
 };
 
 Reply post(httplib::Client& client, const std::string& method, const std::string& body,
-           const std::string& token = "") {
+           const std::string& token = "", const std::string& type = "application/json") {
   httplib::Headers headers;
   if (!token.empty()) headers.emplace("Authorization", "Bearer " + token);
-  const auto res = client.Post(("/v1/" + method).c_str(), headers, body, "application/json");
+  const auto res = client.Post(("/v1/" + method).c_str(), headers, body, type.c_str());
   if (!res) {
     ADD_FAILURE() << method << ": no answer (" << httplib::to_string(res.error()) << ")";
     return {};
@@ -243,6 +243,68 @@ TEST_F(JsonApi, EveryMethodAnswersAsOverGrpc) {
   ASSERT_EQ(json_lines.size(), grpc_lines.size());
   ASSERT_EQ(json_lines.size(), 4u);  // the header and ceil(20000 / 7000) blocks
   for (std::size_t i = 0; i < json_lines.size(); ++i) same(json_lines[i], grpc_lines[i]);
+
+  pb::CheckTrajectoryRequest trajectory;
+  trajectory.set_robot("puma560");
+  trajectory.add_regions("chest");
+  trajectory.set_resolution(3);
+  for (int k = 0; k < 3; ++k) {
+    pb::TrajectoryWaypoint* w = trajectory.add_waypoints();
+    w->set_t_s(0.4 * k);
+    for (int i = 0; i < 6; ++i) w->add_joint_positions_rad(0.05 * (i + 1) + 0.2 * k);
+  }
+  pb::CheckTrajectoryResponse trajectory_grpc;
+  ASSERT_TRUE(stub->CheckTrajectory(context().get(), trajectory, &trajectory_grpc).ok());
+  EXPECT_TRUE(trajectory_grpc.has_retimed());
+  same(call("CheckTrajectory", trajectory).body, trajectory_grpc);
+
+  // StreamSpeedLimit: newline-delimited JSON in, one reply per line out, as the stream answers.
+  std::vector<pb::SpeedLimitRequest> states(3);
+  states[0].mutable_setup()->set_robot("puma560");
+  states[0].mutable_setup()->add_regions("chest");
+  for (std::size_t k = 0; k < states.size(); ++k) {
+    states[k].set_sequence(10 + k);
+    for (int i = 0; i < 6; ++i) {
+      states[k].add_joint_positions_rad(0.1 * (i + 1) + 0.2 * static_cast<double>(k));
+      states[k].add_joint_velocities_radps(0.8 * static_cast<double>(k));
+    }
+  }
+  std::string lines;
+  for (const auto& state : states) lines += to_json(state) + "\n";
+  called.insert("StreamSpeedLimit");
+  const Reply limits = post(http, "StreamSpeedLimit", lines, "", "application/x-ndjson");
+  ASSERT_EQ(limits.status, 200) << limits.body;
+  EXPECT_THAT(limits.content_type, HasSubstr("application/x-ndjson"));
+  grpc::ClientContext stream_context;
+  auto stream = stub->StreamSpeedLimit(&stream_context);
+  std::vector<pb::SpeedLimitResponse> grpc_limits;
+  for (const auto& state : states) {
+    ASSERT_TRUE(stream->Write(state));
+    ASSERT_TRUE(stream->Read(&grpc_limits.emplace_back()));
+  }
+  stream->WritesDone();
+  ASSERT_TRUE(stream->Finish().ok());
+  std::istringstream limit_lines(limits.body);
+  std::size_t line_count = 0;
+  for (std::string line; std::getline(limit_lines, line); ++line_count) {
+    ASSERT_LT(line_count, grpc_limits.size());
+    same(line, grpc_limits[line_count]);
+  }
+  EXPECT_EQ(line_count, states.size());
+  EXPECT_EQ(grpc_limits[1].sequence(), 11u);
+  EXPECT_FALSE(grpc_limits[0].has_limiting()) << "the first state stands still";
+  EXPECT_GT(grpc_limits[2].max_ratio(), 0.0);
+  EXPECT_EQ(grpc_limits[2].limiting().point(), "tip");
+  // A JSON body where lines are expected, and a bad line, are named.
+  const Reply wrong_type = post(http, "StreamSpeedLimit", lines);
+  EXPECT_EQ(wrong_type.status, 400);
+  EXPECT_THAT(error_of(wrong_type).at("message").get<std::string>(),
+              HasSubstr("must be application/x-ndjson"));
+  const Reply bad_line =
+      post(http, "StreamSpeedLimit", lines + "{\"sequence\": \"x\"}\n", "", "application/x-ndjson");
+  EXPECT_EQ(bad_line.status, 400);
+  EXPECT_THAT(error_of(bad_line).at("message").get<std::string>(),
+              HasSubstr("request body, line 4: not a safetymap.v1.SpeedLimitRequest"));
 
   pb::DeleteRobotRequest remove;
   remove.set_robot("planar_http");
