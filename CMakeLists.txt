@@ -53,6 +53,7 @@ if(SAFETYMAP_BUILD_EXPORT)
   add_subdirectory(export)
 endif()
 add_subdirectory(client)
+include(cmake/install.cmake)  # the installed package: SafetyMap::core, SafetyMap::client
 
 if(SAFETYMAP_BUILD_TESTS)
   enable_testing()

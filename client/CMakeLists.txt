@@ -5,9 +5,17 @@ add_library(safetymap_cli cli_args.cpp shared_flags.cpp result_json.cpp text_tab
 target_link_libraries(safetymap_cli PUBLIC safetymap_engine safetymap_export)
 safetymap_warnings(safetymap_cli)
 
+# The C++ client library (safetymap::Client over the generated stubs; installed as
+# SafetyMap::client, docs/clients.md). Only the generated proto code and gRPC below it.
+add_library(safetymap_client library/client.cpp)
+target_include_directories(safetymap_client PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(safetymap_client PUBLIC safetymap_proto gRPC::grpc++)
+safetymap_warnings(safetymap_client)
+
 # Remote commands: gRPC calls to safetymapd (the wire layer rpc/ is shared with the server).
 add_library(safetymap_cli_remote remote_commands.cpp grpc_channel.cpp)
-target_link_libraries(safetymap_cli_remote PUBLIC safetymap_cli safetymap_rpc gRPC::grpc++)
+target_link_libraries(safetymap_cli_remote PUBLIC safetymap_cli safetymap_rpc safetymap_client
+                      gRPC::grpc++)
 safetymap_warnings(safetymap_cli_remote)
 
 add_executable(safetymap main.cpp)

@@ -7,11 +7,7 @@
 #include <random>
 #include <sstream>
 
-#include <grpcpp/create_channel.h>
-#include <grpcpp/security/credentials.h>
-#include <grpcpp/support/channel_arguments.h>
-
-#include "rpc/grpc_runtime.hpp"
+#include "client/library/client.hpp"
 
 namespace safetymap::client {
 namespace {
@@ -22,14 +18,6 @@ std::string read_pem(const std::string& path, const std::string& flag) {
   std::stringstream text;
   text << file.rdbuf();
   return text.str();
-}
-
-// RFC 6750 b64token characters; anything else cannot travel in the metadata.
-bool is_bearer_token(const std::string& token) {
-  const std::size_t body = token.find_first_not_of(
-      "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789-._~+/");
-  if (body == 0) return false;
-  return body == std::string::npos || token.find_first_not_of('=', body) == std::string::npos;
 }
 
 }  // namespace
@@ -83,22 +71,17 @@ Connection connection_from(const Args& args, std::optional<double> default_deadl
 }
 
 std::shared_ptr<grpc::Channel> make_channel(const Connection& c) {
-  grpc::ChannelArguments arguments;
-  arguments.SetMaxReceiveMessageSize(256 << 20);
-  arguments.SetMaxSendMessageSize(256 << 20);
-  rpc::set_balancing(c.server, arguments);
-  std::shared_ptr<grpc::ChannelCredentials> credentials = grpc::InsecureChannelCredentials();
+  ChannelOptions options;
+  options.tls = c.tls;
   if (c.tls) {
-    grpc::SslCredentialsOptions options;
-    if (!c.tls_ca.empty()) options.pem_root_certs = read_pem(c.tls_ca, "--tls-ca");
+    if (!c.tls_ca.empty()) options.tls_root_certs_pem = read_pem(c.tls_ca, "--tls-ca");
     if (!c.tls_cert.empty()) {
-      options.pem_cert_chain = read_pem(c.tls_cert, "--tls-cert");
-      options.pem_private_key = read_pem(c.tls_key, "--tls-key");
+      options.tls_cert_chain_pem = read_pem(c.tls_cert, "--tls-cert");
+      options.tls_private_key_pem = read_pem(c.tls_key, "--tls-key");
     }
-    credentials = grpc::SslCredentials(options);
-    if (!c.tls_server_name.empty()) arguments.SetSslTargetNameOverride(c.tls_server_name);
+    options.tls_server_name = c.tls_server_name;
   }
-  return grpc::CreateCustomChannel(c.server, credentials, arguments);
+  return safetymap::make_channel(c.server, options);
 }
 
 std::string new_request_id() {

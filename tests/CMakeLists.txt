@@ -90,3 +90,20 @@ add_test(NAME format_check COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/check-form
 add_test(NAME format_check_reports_unformatted_files
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/format/check_format_test.sh ${PROJECT_SOURCE_DIR})
 set_tests_properties(format_check format_check_reports_unformatted_files PROPERTIES TIMEOUT 300)
+
+# The installed C++ package (cmake/install.cmake, docs/clients.md): installed into a prefix in
+# this build tree, the out-of-tree examples/cpp built with find_package, a program built with
+# pkg-config alone, both run (the client ones against a real safetymapd). Default build only:
+# a sanitizer build's archives need its runtime in every consumer.
+set(SAFETYMAP_TEST_PYTHON python3)
+if(EXISTS /usr/bin/python3)
+  set(SAFETYMAP_TEST_PYTHON /usr/bin/python3)  # Debian's, with python3-grpcio
+endif()
+if(TARGET safetymapd AND NOT SAFETYMAP_SANITIZE)
+  add_test(NAME install_package_test
+           COMMAND ${SAFETYMAP_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/install/run_install_test.py
+                   --source-dir ${PROJECT_SOURCE_DIR} --build-dir ${PROJECT_BINARY_DIR}
+                   --cmake ${CMAKE_COMMAND} --cxx ${CMAKE_CXX_COMPILER}
+                   --launcher "${CMAKE_CXX_COMPILER_LAUNCHER}")
+  set_tests_properties(install_package_test PROPERTIES TIMEOUT 600)
+endif()

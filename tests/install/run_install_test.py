@@ -1,0 +1,111 @@
+#!/usr/bin/env python3
+"""The installed C++ package used as a consumer would (docs/clients.md): `cmake --install` of the
+build into a prefix under the build tree, the out-of-tree examples/cpp project configured with
+find_package(SafetyMap) against it and built, a tiny program compiled with nothing but
+pkg-config, the control-loop example run, and the client programs run against a real
+safetymapd.
+
+  run_install_test.py --source-dir S --build-dir B --cmake CMAKE --cxx CXX [--launcher L]
+"""
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "support"))
+from safetymapd import Safetymapd  # noqa: E402
+
+
+def run(command, env=None, cwd=None):
+    """Runs a command; its output on failure, and returns its stdout."""
+    print("+ " + " ".join(command), flush=True)
+    result = subprocess.run(command, env=env, cwd=cwd, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    if result.returncode != 0:
+        print(result.stdout)
+        sys.exit(f"install test: exit status {result.returncode} of {command[0]}")
+    return result.stdout
+
+
+def expect(condition, what, output):
+    if not condition:
+        print(output)
+        sys.exit("install test: " + what)
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--source-dir", required=True)
+    parser.add_argument("--build-dir", required=True)
+    parser.add_argument("--cmake", required=True)
+    parser.add_argument("--cxx", required=True)
+    parser.add_argument("--launcher", default="")
+    args = parser.parse_args()
+    source = os.path.abspath(args.source_dir)
+    build = os.path.abspath(args.build_dir)
+    # Inside the build tree, at a fixed place: ccache (base_dir) then hits across runs.
+    work = os.path.join(build, "install-test")
+    prefix = os.path.join(work, "prefix")
+    shutil.rmtree(work, ignore_errors=True)
+    os.makedirs(work)
+
+    run([args.cmake, "--install", build, "--prefix", prefix])
+    for path in ["include/safetymap/core/dynamics/dynamics.hpp",
+                 "include/safetymap/core/common/version.hpp",
+                 "include/safetymap/safetymap/v1/safetymap.pb.h",
+                 "include/safetymap/safetymap/v1/safetymap.grpc.pb.h",
+                 "include/safetymap/client/library/client.hpp",
+                 "lib/libsafetymap-core.a", "lib/libsafetymap-client.a",
+                 "lib/cmake/SafetyMap/SafetyMapConfig.cmake",
+                 "lib/cmake/SafetyMap/SafetyMapConfigVersion.cmake",
+                 "lib/pkgconfig/safetymap-core.pc", "lib/pkgconfig/safetymap-client.pc",
+                 "share/safetymap/proto/safetymap/v1/safetymap.proto"]:
+        expect(os.path.exists(os.path.join(prefix, path)), "not installed: " + path, "")
+
+    # 1. find_package: the examples project, out of tree.
+    examples = os.path.join(work, "examples")
+    configure = [args.cmake, "-S", os.path.join(source, "examples", "cpp"), "-B", examples,
+                 "-G", "Ninja", "-DCMAKE_PREFIX_PATH=" + prefix, "-DCMAKE_CXX_COMPILER=" + args.cxx,
+                 "-DCMAKE_BUILD_TYPE=RelWithDebInfo"]
+    if args.launcher:
+        configure.append("-DCMAKE_CXX_COMPILER_LAUNCHER=" + args.launcher)
+    run(configure)
+    run([args.cmake, "--build", examples, "-j2"])
+
+    # 2. pkg-config alone: the flags it gives compile and link a program of both libraries.
+    env = dict(os.environ, PKG_CONFIG_PATH=os.path.join(prefix, "lib", "pkgconfig"))
+    version = run(["pkg-config", "--modversion", "safetymap-core", "safetymap-client"], env=env)
+    flags = run(["pkg-config", "--cflags", "--libs", "safetymap-client", "safetymap-core"],
+                env=env).split()
+    tiny = os.path.join(work, "pkg_config_client")
+    compiler = ([args.launcher] if args.launcher else []) + [args.cxx]
+    run(compiler + ["-std=c++20", "-O1", os.path.join(source, "tests", "install",
+                                                      "pkg_config_client.cpp"),
+                    "-o", tiny] + flags)
+
+    # 3. The control loop: no server, no allocation in the loop.
+    loop = run([os.path.join(examples, "control_loop"),
+                os.path.join(source, "robots", "ur5e.urdf"), "--states", "300"])
+    print(loop)
+    expect("robot ur5e: 6 joints" in loop, "control_loop: no robot line", loop)
+    expect("heap allocations in the loop: 0" in loop, "control_loop allocated", loop)
+    scaling = re.search(r"velocity scaling factor: ([0-9.]+)", loop)
+    expect(scaling and 0.0 < float(scaling.group(1)) <= 1.0, "control_loop: no scaling", loop)
+
+    # 4. Against a real safetymapd.
+    with Safetymapd(os.path.join(build, "server", "safetymapd"), os.path.join(work, "server")) \
+            as server:
+        out = run([tiny, server.address])
+        print(out)
+        for line in ["version " + version.split()[0], "health SERVING", "robots 3",
+                     "body regions 12", "error NOT_FOUND: "]:
+            expect(line in out, "pkg_config_client: no '" + line + "'", out)
+        expect("no_such_robot" in out, "the NOT_FOUND message does not name the robot", out)
+
+    print("install test: passed")
+
+
+if __name__ == "__main__":
+    main()
