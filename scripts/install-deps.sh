@@ -21,6 +21,10 @@ PACKAGES=(
   liborocos-kdl-dev libkdl-parser-dev
   # integration tests and the Python example client
   python3 python3-grpcio python3-protobuf openssl libxml2-utils
+  # the Python client package (client/python): installed with pip into a venv over the system
+  # packages, without a package index (stubs by protobuf-compiler-grpc's grpc_python_plugin),
+  # and its pytest suite
+  python3-venv python3-pip python3-setuptools python3-wheel python3-numpy python3-pytest
   # the resource tests' client that never reads its replies (raw HTTP/2)
   python3-h2
   # deploy/ static check (tests/deploy parses the YAML)

@@ -47,7 +47,7 @@ if(TARGET safetymapd)
   file(GLOB server_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/server/*_test.cpp)
   foreach(source IN LISTS server_tests)
     get_filename_component(name ${source} NAME_WE)
-    add_dependencies(${name} safetymapd safetymap safetymap_python_stubs)
+    add_dependencies(${name} safetymapd safetymap safetymap_python_package)
     target_compile_definitions(${name} PRIVATE SAFETYMAP_PYTHON_STUBS_DIR="${SAFETYMAP_PYTHON_STUBS_DIR}")
   endforeach()
   if(TARGET names_test)
@@ -106,4 +106,13 @@ if(TARGET safetymapd AND NOT SAFETYMAP_SANITIZE)
                    --cmake ${CMAKE_COMMAND} --cxx ${CMAKE_CXX_COMPILER}
                    --launcher "${CMAKE_CXX_COMPILER_LAUNCHER}")
   set_tests_properties(install_package_test PROPERTIES TIMEOUT 600)
+endif()
+
+# The Python client package (client/python, docs/clients.md): a venv in this build tree, pip
+# install without a package index, its pytest suite (tests/python) against a real safetymapd.
+if(TARGET safetymapd)
+  add_test(NAME python_client_test
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/python/run_python_client_test.sh
+                   ${SAFETYMAP_TEST_PYTHON} ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
+  set_tests_properties(python_client_test PROPERTIES TIMEOUT 600)
 endif()

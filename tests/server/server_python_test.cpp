@@ -1,5 +1,6 @@
-// The Python example client (client/python, Debian's python3-grpcio with generated stubs) against
-// the real server, and server reflection on and off.
+// The Python example client (client/python on the safetymap package of the build tree,
+// build/proto/python: Debian's python3-grpcio with generated stubs) against the real server, and
+// server reflection on and off.
 #include <gmock/gmock.h>
 
 #include "core/common/json.hpp"

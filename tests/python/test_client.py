@@ -1,0 +1,201 @@
+"""The installed safetymap package against a real safetymapd: typed results, the same numbers as
+the CLI's JSON (exactly: both print or carry the engine's doubles), errors with their status code
+and message, tokens."""
+import json
+import os
+import sys
+
+import grpc
+import numpy as np
+import pytest
+
+import safetymap
+from conftest import SAFETYMAPD, SOURCE_DIR, Safetymapd, run_cli
+
+Q = [0.3, 0.8, -1.2, 0.4, 0.9, 0.2]
+PAYLOAD = safetymap.Payload(mass_kg=2.0, com_m=(0.05, 0.01, 0.015), inertia_kgm2=(0.2, 0.3, 0.4))
+TOOL = safetymap.PointOfInterest("tool", (0.0, 0.0, 0.1))
+
+
+def test_the_installed_package_is_tested_with_its_generated_stubs():
+    from safetymap.v1 import safetymap_pb2
+    assert safetymap.__file__.startswith(sys.prefix), safetymap.__file__
+    assert os.path.dirname(safetymap_pb2.__file__) == os.path.join(
+        os.path.dirname(safetymap.__file__), "v1")
+    # The package's version is the project's (CMakeLists.txt, printed by the CLI).
+    assert run_cli("--version").stdout.split() == ["safetymap", safetymap.__version__]
+
+
+def test_health(client):
+    assert client.health() == safetymap.Health("serving")
+    assert client.health("safetymap.v1.SafetyMap").serving
+    with pytest.raises(safetymap.SafetyMapError) as error:
+        client.health("no.such.Service")
+    assert error.value.code == grpc.StatusCode.NOT_FOUND
+
+
+def test_robots(client):
+    robots = {r.name: r for r in client.robots()}
+    assert set(robots) == {"puma560", "panda", "ur5e"}
+    puma = robots["puma560"]
+    assert (puma.dof, puma.base_link, puma.tip_link) == (6, "base", "flange")
+    assert isinstance(puma.velocity_limits, np.ndarray) and puma.velocity_limits.shape == (6,)
+    assert np.all(puma.velocity_limits > 0)
+    assert np.all(puma.lower_limits < puma.upper_limits)
+    assert client.robot("puma560") == puma
+    assert client.robot(puma.id) == puma
+
+
+def test_query_gives_the_numbers_of_local_query_json(client):
+    result = client.query("puma560", Q, (1.0, 0.0, 0.0), payload=PAYLOAD, points=[TOOL],
+                          regions=["hand_fingers"])
+    cli = json.loads(run_cli(
+        "local", "query", "--robot", "puma560", "--q", ",".join(map(str, Q)), "--u", "1,0,0",
+        "--payload-mass", "2", "--payload-com", "0.05,0.01,0.015", "--payload-inertia",
+        "0.2,0.3,0.4,0,0,0", "--poi", "0,0,0.1", "--region", "hand_fingers", "--json").stdout)
+    assert len(result.results) == 1
+    r = result.results[0]
+    np.testing.assert_array_equal(r.joint_positions_rad, cli["q"])
+    # Exact equality: the CLI prints 17 significant digits, which round-trip a double.
+    assert r.tip.reflected_mass_kg == cli["reflected_mass_kg"]
+    assert r.tip.reachable == cli["direction_reachable"]
+    assert r.points[0].name == "tool"
+    assert r.points[0].reflected_mass_kg == cli["poi_reflected_mass_kg"][0]
+    v = r.tip.max_velocity
+    for mode in ["omega_zero", "omega_free", "lever_arm", "pseudo_inverse",
+                 "worst_case_component"]:
+        assert getattr(v, mode).velocity_mps == cli["max_velocity_mps"][mode], mode
+        assert (getattr(r.points[0].max_velocity, mode).velocity_mps
+                == cli["poi_max_velocity_mps"][0][mode]), mode
+    assert v.lever_arm.off_axis_mps == cli["max_velocity_mps"]["lever_arm_off_axis"]
+    for mode in ["omega_zero", "omega_free"]:
+        velocity = getattr(v, mode)
+        assert isinstance(velocity.joint_velocity_radps, np.ndarray)
+        np.testing.assert_array_equal(velocity.joint_velocity_radps,
+                                      cli["joint_velocity_radps"][mode])
+        assert list(velocity.saturated_joints) == cli["saturated_joints"][mode]
+        assert velocity.status == "optimal"
+    tip_safe, tool_safe = [s for s in cli["safe_velocity"]]
+    for point, safe in [(r.tip, tip_safe), (r.points[0], tool_safe)]:
+        (s,) = point.safe_velocity
+        assert (s.region, s.permitted, s.binding) == (safe["region"], safe["permitted"],
+                                                      safe["binding"])
+        assert s.v_max_mps == safe["v_max_mps"]
+        assert s.force_limit_n == safe["force_limit_n"]
+        assert s.allowed_velocity_mps == safe["allowed_velocity_mps"]
+        assert s.robot_faster == safe["robot_faster"]
+    assert r.method.method == "exact" and r.method.method_mass_kg == cli["reflected_mass_kg"]
+
+
+def test_a_batch_answers_in_order(client):
+    batch = np.array([Q, [0.0, 0.5, -0.5, 0.0, 0.7, 0.0]])
+    result = client.query("puma560", batch, (0.0, 1.0, 0.0))
+    assert [list(c.joint_positions_rad) for c in result.results] == batch.tolist()
+    single = client.query("puma560", batch[1], (0.0, 1.0, 0.0)).results[0]
+    assert single.tip.reflected_mass_kg == result.results[1].tip.reflected_mass_kg
+
+
+def test_errors_carry_the_status_code_and_the_servers_message(client):
+    with pytest.raises(safetymap.SafetyMapError) as error:
+        client.query("no_such_robot", Q, (1.0, 0.0, 0.0))
+    assert error.value.code == grpc.StatusCode.NOT_FOUND
+    assert "robot 'no_such_robot' does not exist" in error.value.message
+    assert str(error.value) == "NOT_FOUND: " + error.value.message
+
+    with pytest.raises(safetymap.SafetyMapError) as error:
+        client.query("puma560", Q[:5], (1.0, 0.0, 0.0))
+    assert error.value.code == grpc.StatusCode.INVALID_ARGUMENT
+    assert "configurations[0]" in error.value.message and "6" in error.value.message
+
+    with pytest.raises(safetymap.SafetyMapError) as error:
+        client.query("puma560", Q, (1.0, 0.0, 0.0), regions=["elbow"])
+    assert error.value.code == grpc.StatusCode.INVALID_ARGUMENT
+    assert "'elbow'" in error.value.message and "hand_fingers" in error.value.message
+
+    with pytest.raises(safetymap.SafetyMapError) as error:
+        client.update_payload(987654, PAYLOAD)
+    assert error.value.code == grpc.StatusCode.NOT_FOUND
+    assert "987654" in error.value.message
+
+
+def test_bad_arguments_are_refused_before_any_call(server):
+    with pytest.raises(ValueError, match="token: not a bearer token"):
+        safetymap.Client(server.address, token="two words")
+    with pytest.raises(ValueError, match="timeout: -1"):
+        safetymap.Client(server.address, timeout=-1)
+    with safetymap.Client(server.address) as c:
+        with pytest.raises(ValueError, match="contact: 'sideways'"):
+            c.query("puma560", Q, (1, 0, 0), contact="sideways")
+        with pytest.raises(ValueError, match="direction: .* 3 components"):
+            c.query("puma560", Q, (1, 0))
+
+
+def test_build_map_progress_and_payload_on_the_map(client):
+    seen = []
+    built = client.build_map("puma560", samples=500, seed=3, on_progress=seen.append)
+    assert built.map.sample_count == 500 and built.map.cuboid_count > 0
+    assert seen and all(p.phase == "sampling" for p in seen)
+    assert [p.fraction for p in seen] == sorted(p.fraction for p in seen)
+    again = client.build_map("puma560", samples=500, seed=3)
+    assert again.from_cache and again.map == built.map
+
+    update = client.update_payload(built.map.map_id, PAYLOAD, points=[TOOL], cuboids=[0],
+                                   regions=["hand_fingers"], velocities=True, series_limit=10000)
+    assert update.mass_matrix_evaluations == 0
+    assert len(update.cells) == 6  # the six default directions of cuboid 0
+    for cell in update.cells:
+        assert cell.cuboid_id == 0
+        tip, tool = cell.points
+        assert (tip.name, tool.name) == ("tip", "tool")
+        assert tip.sample_mass_kg.shape == (cell.count,)
+        assert tip.reflected_mass_kg.min == tip.sample_mass_kg.min()
+        assert tip.reflected_mass_kg.max == tip.sample_mass_kg.max()
+        assert tip.omega_free_mps is not None
+        assert tip.regions[0].region == "hand_fingers"
+
+
+def test_a_progress_callback_that_raises_ends_the_build_call(client):
+    class Stop(Exception):
+        pass
+
+    def stop(progress):
+        raise Stop()
+
+    with pytest.raises(Stop):
+        client.build_map("puma560", samples=5000, seed=11, on_progress=stop)
+    assert client.health().serving  # the client goes on
+
+
+def test_tokens(tmp_path):
+    admin, reader = "admin-" + "a" * 32, "reader-" + "b" * 32
+    tokens = tmp_path / "tokens"
+    tokens.write_text(f"admin {admin}\nreader {reader}\n")
+    tokens.chmod(0o600)
+    with Safetymapd(SAFETYMAPD, str(tmp_path), ["--tokens-file", str(tokens)]) as server:
+        with safetymap.Client(server.address) as anonymous:
+            with pytest.raises(safetymap.SafetyMapError) as error:
+                anonymous.robots()
+            assert error.value.code == grpc.StatusCode.UNAUTHENTICATED
+            assert "missing credentials" in error.value.message
+        with safetymap.Client(server.address, token=reader) as c:
+            assert len(c.robots()) == 3
+            with pytest.raises(safetymap.SafetyMapError) as error:
+                c.build_map("puma560", samples=100)
+            assert error.value.code == grpc.StatusCode.PERMISSION_DENIED
+            assert "BuildMap needs the admin role" in error.value.message
+        with safetymap.Client(server.address, token=admin) as c:
+            assert c.build_map("puma560", samples=100).map.sample_count == 100
+
+
+def test_the_example_client_runs_on_the_installed_package(server):
+    import subprocess
+    out = subprocess.run([sys.executable, os.path.join(SOURCE_DIR, "client", "python",
+                                                       "safetymap_example.py"),
+                          "--server", server.address, "--samples", "500"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, check=True)
+    summary = json.loads(out.stdout.splitlines()[-1])
+    with safetymap.Client(server.address) as c:
+        r = c.query("puma560", Q, (1.0, 0.0, 0.0), payload=PAYLOAD, points=[TOOL],
+                    regions=["hand_fingers"]).results[0]
+    assert summary["tip_reflected_mass_kg"] == r.tip.reflected_mass_kg
+    assert summary["hand_safe_velocity_mps"] == r.tip.safe_velocity[0].v_max_mps
