@@ -122,6 +122,12 @@ v1::UpdatePayloadResponse Client::update_payload(const v1::UpdatePayloadRequest&
   return reply;
 }
 
+v1::CheckTrajectoryResponse Client::check_trajectory(const v1::CheckTrajectoryRequest& request) {
+  v1::CheckTrajectoryResponse reply;
+  check_status(stub_->CheckTrajectory(new_context().get(), request, &reply));
+  return reply;
+}
+
 v1::BuildResult Client::build_map(const v1::BuildMapRequest& request,
                                   const ProgressCallback& on_progress) {
   const auto context = new_context();

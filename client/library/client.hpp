@@ -79,6 +79,9 @@ class Client {
   /// BuildMap to its end: `on_progress` sees every progress message; returns the result.
   v1::BuildResult build_map(const v1::BuildMapRequest& request,
                             const ProgressCallback& on_progress = {});
+  /// CheckTrajectory: a joint trajectory checked against ISO/TS 15066 (docs/trajectory.md);
+  /// iso_scaling is the planner's velocity scaling factor, retimed the path within every limit.
+  v1::CheckTrajectoryResponse check_trajectory(const v1::CheckTrajectoryRequest& request);
 
   /// For the calls without a method here: the channel, and a context with the client's
   /// deadline and token.

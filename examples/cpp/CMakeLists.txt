@@ -10,3 +10,7 @@ find_package(SafetyMap 0.1 CONFIG REQUIRED)
 # The physics in a control loop, no server.
 add_executable(control_loop control_loop.cpp)
 target_link_libraries(control_loop PRIVATE SafetyMap::core)
+
+# A trajectory checked through safetymapd (CheckTrajectory): the velocity scaling factor.
+add_executable(check_trajectory check_trajectory.cpp)
+target_link_libraries(check_trajectory PRIVATE SafetyMap::client)

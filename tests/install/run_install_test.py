@@ -2,8 +2,8 @@
 """The installed C++ package used as a consumer would (docs/clients.md): `cmake --install` of the
 build into a prefix under the build tree, the out-of-tree examples/cpp project configured with
 find_package(SafetyMap) against it and built, a tiny program compiled with nothing but
-pkg-config, the control-loop example run, and the client programs run against a real
-safetymapd.
+pkg-config, the control-loop example run, and the client programs (the pkg-config one, the
+trajectory example) run against a real safetymapd.
 
   run_install_test.py --source-dir S --build-dir B --cmake CMAKE --cxx CXX [--launcher L]
 """
@@ -103,6 +103,27 @@ def main():
                      "body regions 12", "error NOT_FOUND: "]:
             expect(line in out, "pkg_config_client: no '" + line + "'", out)
         expect("no_such_robot" in out, "the NOT_FOUND message does not name the robot", out)
+
+        # The trajectory example prints the server's scaling factor, all 17 digits: the same
+        # as the Python package of this build tree gets for the same waypoints.
+        csv = os.path.join(source, "examples", "trajectories", "ur5e_sweep.csv")
+        out = run([os.path.join(examples, "check_trajectory"), csv, "--robot", "ur5e",
+                   "--server", server.address, "--region", "hand_fingers", "--resolution", "4"])
+        print(out)
+        printed = re.search(r"velocity scaling factor \(ISO/TS 15066\): (\S+)", out)
+        expect(printed, "check_trajectory: no scaling factor", out)
+        sys.path.insert(0, os.path.join(build, "proto", "python"))
+        import safetymap
+        t, q = safetymap.read_trajectory_csv(csv)
+        with safetymap.Client(server.address, timeout=60) as client:
+            want = client.check_trajectory("ur5e", t, q, regions=["hand_fingers"], resolution=4,
+                                           detail="summary")
+        expect(float(printed.group(1)) == want.iso_scaling < 1,
+               f"check_trajectory printed {printed.group(1)}, the server says "
+               f"{want.iso_scaling!r}", out)
+        expect(f"{want.checked_samples} samples checked" in out, "no sample count", out)
+        expect("binding at t = 0.48 s (segment 5, step 5): tip on hand_fingers" in out,
+               "no binding location", out)
 
     print("install test: passed")
 

@@ -199,3 +199,97 @@ def test_the_example_client_runs_on_the_installed_package(server):
                     regions=["hand_fingers"]).results[0]
     assert summary["tip_reflected_mass_kg"] == r.tip.reflected_mass_kg
     assert summary["hand_safe_velocity_mps"] == r.tip.safe_velocity[0].v_max_mps
+
+
+TRAJECTORY_CSV = os.path.join(SOURCE_DIR, "examples", "trajectories", "ur5e_sweep.csv")
+
+
+def test_check_trajectory_gives_the_velocity_scaling_factor(client):
+    t, q = safetymap.read_trajectory_csv(TRAJECTORY_CSV)
+    assert t.shape == (11,) and q.shape == (11, 6)
+    check = client.check_trajectory("ur5e", t, q, regions=["hand_fingers"], resolution=4,
+                                    detail="every_sample")
+    assert [p.name for p in check.points] == ["tip"]
+    assert check.checked_samples == len(check.samples) == 10 * (4 + 2)
+    # The factor is min(1, 1 / the largest ratio over every sample and point), exactly.
+    ratios = [p.ratio for s in check.samples for p in s.points]
+    assert max(ratios) == check.max_ratio > 1  # this file is too fast for the hand
+    assert check.iso_scaling == min(1.0, 1.0 / check.max_ratio)
+    assert check.velocity_scaling == min(check.iso_scaling, check.joint_scaling)
+    at = check.limiting
+    assert (at.point, at.region, at.binding) == ("tip", "hand_fingers", "force")
+    assert at.speed_mps / at.permitted_mps == check.max_ratio
+
+    # The binding sample's mass and permitted speed are QueryPoint's along its direction
+    # (relative 1e-12: the query normalises the direction again).
+    (sample,) = [s for s in check.samples if (s.segment, s.step) == (at.segment, at.step)]
+    tip = sample.points[0]
+    assert isinstance(tip.direction, np.ndarray) and tip.direction.shape == (3,)
+    assert tip.speed_mps == at.speed_mps
+    r = client.query("ur5e", sample.joint_positions_rad, tip.direction,
+                     regions=["hand_fingers"]).results[0]
+    assert r.tip.reflected_mass_kg == pytest.approx(tip.reflected_mass_kg, rel=1e-12)
+    assert r.tip.safe_velocity[0].v_max_mps == pytest.approx(tip.permitted_mps, rel=1e-12)
+
+    # Slowed down uniformly by the factor, the trajectory just meets the limit: every joint
+    # velocity is scaled by iso_scaling, the masses and directions stay (relative 1e-12: the
+    # new time stamps are rounded).
+    slowed = client.check_trajectory("ur5e", t[0] + (t - t[0]) / check.iso_scaling, q,
+                                     regions=["hand_fingers"], resolution=4, detail="summary")
+    assert slowed.max_ratio == pytest.approx(1.0, rel=1e-12)
+    assert slowed.samples == ()
+    # The retimed trajectory keeps the path and is within every limit.
+    assert check.retimed.converged and check.retimed.max_ratio <= 1.0
+    np.testing.assert_array_equal(check.retimed.joint_positions_rad, q)
+    assert check.retimed.t_s[-1] - t[-1] == pytest.approx(check.retimed.added_time_s,
+                                                           rel=1e-9)
+    assert any("joint velocities from the time stamps" in w for w in check.warnings)
+
+
+def test_check_trajectory_errors_name_the_field(client):
+    t, q = safetymap.read_trajectory_csv(TRAJECTORY_CSV)
+    cases = [
+        ((t[:1], q[:1], ["hand_fingers"]), "waypoints has 1 waypoint; a trajectory needs at "
+                                           "least 2"),
+        ((t, q, []), "regions is empty"),
+        ((t[::-1].copy(), q, ["hand_fingers"]), "waypoints[1].t_s = 0.72 is not after "
+                                                "waypoints[0].t_s = 0.8"),
+        ((t, q[:, :5], ["hand_fingers"]), "waypoints[0].q has 5 values but the robot has 6 "
+                                          "joints"),
+        ((t, q, ["elbow"]), "unknown body region 'elbow'"),
+    ]
+    for (times, positions, regions), message in cases:
+        with pytest.raises(safetymap.SafetyMapError) as error:
+            client.check_trajectory("ur5e", times, positions, regions=regions)
+        assert error.value.code == grpc.StatusCode.INVALID_ARGUMENT, message
+        assert message in error.value.message
+    with pytest.raises(ValueError, match=r"q: shape \(11, 6\) must be \(len\(t\), joints\)"):
+        client.check_trajectory("ur5e", t[:5], q, regions=["hand_fingers"])
+    with pytest.raises(ValueError, match="detail: 'all'"):
+        client.check_trajectory("ur5e", t, q, regions=["hand_fingers"], detail="all")
+
+
+def test_read_trajectory_csv_names_the_bad_line(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,q1,q2\n0,0.1,0.2\n0.1,0.2\n")
+    with pytest.raises(ValueError, match=r"bad.csv:3: '0.1,0.2' has 1 joint positions, the "
+                                         r"first row 2"):
+        safetymap.read_trajectory_csv(str(bad))
+    bad.write_text("0,0.1\n0.1,x\n")
+    with pytest.raises(ValueError, match=r"bad.csv:2: '0.1,x' is not a row of numbers"):
+        safetymap.read_trajectory_csv(str(bad))
+
+
+def test_the_trajectory_example_prints_the_scaling_factor(client, server):
+    import subprocess
+    out = subprocess.run([sys.executable, os.path.join(SOURCE_DIR, "client", "python",
+                                                       "trajectory_scaling.py"),
+                          TRAJECTORY_CSV, "--robot", "ur5e", "--server", server.address],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, check=True)
+    summary = json.loads(out.stdout.splitlines()[-1])
+    t, q = safetymap.read_trajectory_csv(TRAJECTORY_CSV)
+    check = client.check_trajectory("ur5e", t, q, regions=["hand_fingers"], resolution=4)
+    assert summary["velocity_scaling"] == check.velocity_scaling
+    assert summary["iso_scaling"] == check.iso_scaling < 1
+    assert f"velocity scaling factor: {check.velocity_scaling:.6f}" in out.stdout
+    assert "binding at t = 0.4800 s: tip on hand_fingers" in out.stdout

@@ -7,7 +7,10 @@ from safetymap.client import Client, SafetyMapError, Tls, token_from_environment
 from safetymap.types import (BuildProgress, BuildResult, ConfigurationResult, Contact, Health,
                              Joint, MapInfo, MethodMass, Payload, PayloadCell, PayloadResult,
                              PointFigures, PointOfInterest, PointResult, QueryResult,
-                             RegionFigures, Robot, SafeVelocity, Stats, Velocities, Velocity)
+                             RegionFigures, Robot, SafeVelocity, Stats, Velocities, Velocity,
+                             CheckedPoint, JointLimitLocation, PointSpeed, RetimedTrajectory,
+                             SpeedLimitLocation, TrajectoryCheck, TrajectoryPoint,
+                             TrajectorySample, read_trajectory_csv)
 
 try:
     __version__ = version("safetymap")
@@ -18,4 +21,6 @@ __all__ = ["Client", "SafetyMapError", "Tls", "token_from_environment", "BuildPr
            "BuildResult", "ConfigurationResult", "Contact", "Health", "Joint", "MapInfo",
            "MethodMass", "Payload", "PayloadCell", "PayloadResult", "PointFigures",
            "PointOfInterest", "PointResult", "QueryResult", "RegionFigures", "Robot",
-           "SafeVelocity", "Stats", "Velocities", "Velocity"]
+           "SafeVelocity", "Stats", "Velocities", "Velocity", "CheckedPoint",
+           "JointLimitLocation", "PointSpeed", "RetimedTrajectory", "SpeedLimitLocation",
+           "TrajectoryCheck", "TrajectoryPoint", "TrajectorySample", "read_trajectory_csv"]

@@ -8,7 +8,9 @@ import grpc
 import numpy as np
 
 from safetymap.types import (BuildProgress, BuildResult, Health, MapInfo, PayloadResult,
-                             QueryResult, Robot, contact_type_pb, payload_pb, point_pb, vec3_pb)
+                             QueryResult, Robot, TrajectoryCheck, TrajectoryPoint,
+                             contact_type_pb, payload_pb, point_pb, trajectory_detail_pb,
+                             vec3_pb)
 from safetymap.v1 import safetymap_pb2 as pb
 from safetymap.v1 import safetymap_pb2_grpc as pb_grpc
 
@@ -200,6 +202,45 @@ class Client:
             directions=list(directions), regions=list(regions), contact=contact_type_pb(contact),
             velocities=velocities, series_limit=series_limit)
         return PayloadResult.from_pb(self.call(self.stub.UpdatePayload, request))
+
+    def check_trajectory(self, robot, t, q, *, regions, qd=None, payload=None, points=(),
+                         contact="transient", resolution=0, detail="waypoints"):
+        """CheckTrajectory: the joint trajectory through waypoints (t[k], q[k]) checked against
+        ISO/TS 15066 (docs/trajectory.md). Returns a TrajectoryCheck: iso_scaling (the velocity
+        scaling factor), where the limit binds, the joint-velocity factor, the retimed
+        trajectory and the assumptions applied (warnings).
+
+        t: (k,) s, strictly increasing; q: (k, n) rad; qd: (k, n) rad/s at every waypoint, or
+        None (each segment at the constant velocity of its linear interpolation); regions: the
+        default body regions (required: at least one must apply to every point); points:
+        PointOfInterest or TrajectoryPoint (with its own regions); resolution: samples checked
+        strictly between two waypoints; detail: which samples the result lists, "waypoints",
+        "every_sample" or "summary" (none).
+        """
+        times = np.asarray(t, dtype=float).reshape(-1)
+        positions = np.asarray(q, dtype=float)
+        if positions.ndim != 2 or positions.shape[0] != times.shape[0]:
+            raise ValueError(f"q: shape {positions.shape} must be (len(t), joints) = "
+                             f"({times.shape[0]}, n)")
+        velocities = None
+        if qd is not None:
+            velocities = np.asarray(qd, dtype=float)
+            if velocities.shape != positions.shape:
+                raise ValueError(f"qd: shape {velocities.shape} must be q's, {positions.shape}")
+        if isinstance(regions, str):
+            regions = [regions]
+        request = pb.CheckTrajectoryRequest(
+            robot=str(robot), regions=list(regions), contact=contact_type_pb(contact),
+            resolution=resolution, detail=trajectory_detail_pb(detail),
+            points=[(p if isinstance(p, TrajectoryPoint) else TrajectoryPoint(p)).to_pb()
+                    for p in points])
+        for k in range(times.shape[0]):
+            w = request.waypoints.add(t_s=times[k], joint_positions_rad=positions[k])
+            if velocities is not None:
+                w.joint_velocities_radps.extend(velocities[k])
+        if payload is not None:
+            request.payload.CopyFrom(payload_pb(payload))
+        return TrajectoryCheck.from_pb(self.call(self.stub.CheckTrajectory, request))
 
 
 def token_from_environment():

@@ -406,3 +406,199 @@ class Health:
     def serving(self):
         return self.status == "serving"
 
+
+
+# ---------------------------------------------------------------------------------------------
+# Trajectories (docs/trajectory.md)
+
+TRAJECTORY_DETAILS = {"waypoints": pb.TRAJECTORY_DETAIL_WAYPOINTS,
+                      "every_sample": pb.TRAJECTORY_DETAIL_EVERY_SAMPLE,
+                      "summary": pb.TRAJECTORY_DETAIL_SUMMARY}
+
+
+def trajectory_detail_pb(detail):
+    try:
+        return TRAJECTORY_DETAILS[detail]
+    except KeyError:
+        raise ValueError(f"detail: {detail!r} must be one of {sorted(TRAJECTORY_DETAILS)}") \
+            from None
+
+
+@dataclass(frozen=True)
+class TrajectoryPoint:
+    """A point checked along a trajectory, with its own body regions (empty: the request's)."""
+    point: PointOfInterest
+    regions: Tuple[str, ...] = ()
+
+    def to_pb(self):
+        return pb.TrajectoryPoint(point=point_pb(self.point), regions=list(self.regions))
+
+
+@dataclass(frozen=True)
+class PointSpeed:
+    """One point at one sample. Without motion (below 1e-9 m/s): direction, mass and permitted
+    speed are None and ratio is 0."""
+    speed_mps: float
+    direction: Optional[np.ndarray]
+    reflected_mass_kg: Optional[float]
+    reachable: Optional[bool]
+    permitted_mps: Optional[float]
+    region: str
+    binding: str
+    ratio: float  # speed / permitted (inf: no contact permitted)
+
+    @classmethod
+    def from_pb(cls, p):
+        mass = p.HasField("reflected_mass")
+        return cls(speed_mps=p.speed_mps,
+                   direction=_vec3(p.direction) if p.HasField("direction") else None,
+                   reflected_mass_kg=p.reflected_mass.mass_kg if mass else None,
+                   reachable=p.reflected_mass.reachable if mass else None,
+                   permitted_mps=p.permitted_mps if p.HasField("permitted_mps") else None,
+                   region=p.region, binding=_enum_name(pb.BindingLimit, p.binding,
+                                                       "BINDING_LIMIT_"),
+                   ratio=p.ratio)
+
+
+@dataclass(frozen=True)
+class TrajectorySample:
+    segment: int  # between waypoints segment and segment + 1
+    step: int  # 0 (at waypoint segment) to resolution + 1
+    t_s: float
+    joint_positions_rad: np.ndarray
+    joint_velocities_radps: np.ndarray
+    points: Tuple[PointSpeed, ...]  # in TrajectoryCheck.points order
+    joint_velocity_ratio: float
+    joint: int
+
+    @classmethod
+    def from_pb(cls, s):
+        return cls(s.segment, s.step, s.t_s, np.array(s.joint_positions_rad),
+                   np.array(s.joint_velocities_radps),
+                   tuple(PointSpeed.from_pb(p) for p in s.points), s.joint_velocity_ratio,
+                   s.joint)
+
+
+@dataclass(frozen=True)
+class CheckedPoint:
+    name: str  # "tip", the point of interest's, or "leading"
+    regions: Tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class SpeedLimitLocation:
+    """Where the ISO/TS 15066 speed limit binds."""
+    segment: int
+    step: int
+    t_s: float
+    point: str
+    region: str
+    speed_mps: float
+    permitted_mps: float
+    binding: str
+
+    @classmethod
+    def from_pb(cls, at):
+        return cls(at.segment, at.step, at.t_s, at.point, at.region, at.speed_mps,
+                   at.permitted_mps, _enum_name(pb.BindingLimit, at.binding, "BINDING_LIMIT_"))
+
+
+@dataclass(frozen=True)
+class JointLimitLocation:
+    segment: int
+    step: int
+    t_s: float
+    joint: str
+    ratio: float  # |qd| / qd_max there
+
+
+@dataclass(frozen=True)
+class RetimedTrajectory:
+    """The same path with new time stamps, within every limit when converged."""
+    t_s: np.ndarray
+    joint_positions_rad: np.ndarray  # (waypoints, joints), as given
+    joint_velocities_radps: Optional[np.ndarray]  # when given, scaled
+    segment_factors: np.ndarray  # each segment's duration multiplier (>= 1)
+    added_time_s: float
+    max_ratio: float
+    passes: int
+    converged: bool
+
+    @classmethod
+    def from_pb(cls, r):
+        given = len(r.waypoints) > 0 and len(r.waypoints[0].joint_velocities_radps) > 0
+        return cls(t_s=np.array([w.t_s for w in r.waypoints]),
+                   joint_positions_rad=np.array([list(w.joint_positions_rad)
+                                                 for w in r.waypoints]),
+                   joint_velocities_radps=np.array([list(w.joint_velocities_radps)
+                                                    for w in r.waypoints]) if given else None,
+                   segment_factors=np.array(r.segment_factors), added_time_s=r.added_time_s,
+                   max_ratio=r.max_ratio, passes=r.passes, converged=r.converged)
+
+
+@dataclass(frozen=True)
+class TrajectoryCheck:
+    """A trajectory checked against ISO/TS 15066. iso_scaling is the largest uniform velocity
+    scaling keeping every checked point at or below its permitted speed; velocity_scaling also
+    respects the joint velocity limits (the factor a planner applies)."""
+    points: Tuple[CheckedPoint, ...]
+    samples: Tuple[TrajectorySample, ...]  # as the request's detail says
+    checked_samples: int
+    max_ratio: float
+    iso_scaling: float
+    limiting: Optional[SpeedLimitLocation]  # None when nothing moves
+    joint_velocity_ratio: float
+    joint_scaling: float
+    joint_limiting: Optional[JointLimitLocation]
+    segments_over_joint_limits: Tuple[int, ...]
+    retimed: Optional[RetimedTrajectory]  # None when no retiming helps (iso_scaling 0)
+    warnings: Tuple[str, ...]
+
+    @property
+    def velocity_scaling(self):
+        return min(self.iso_scaling, self.joint_scaling)
+
+    @classmethod
+    def from_pb(cls, r):
+        j = r.joint_limiting
+        return cls(points=tuple(CheckedPoint(p.name, tuple(p.regions)) for p in r.points),
+                   samples=tuple(TrajectorySample.from_pb(s) for s in r.samples),
+                   checked_samples=r.checked_samples, max_ratio=r.max_ratio,
+                   iso_scaling=r.iso_scaling,
+                   limiting=SpeedLimitLocation.from_pb(r.limiting) if r.HasField("limiting")
+                   else None,
+                   joint_velocity_ratio=r.joint_velocity_ratio, joint_scaling=r.joint_scaling,
+                   joint_limiting=JointLimitLocation(j.segment, j.step, j.t_s, j.joint, j.ratio)
+                   if r.HasField("joint_limiting") else None,
+                   segments_over_joint_limits=tuple(r.segments_over_joint_limits),
+                   retimed=RetimedTrajectory.from_pb(r.retimed) if r.HasField("retimed")
+                   else None,
+                   warnings=tuple(r.warnings))
+
+
+def read_trajectory_csv(path):
+    """(t, q) of a CSV of waypoints `t,q1..qn`: t of shape (k,), q of shape (k, n). A first
+    line that is not numbers is a header."""
+    rows = []
+    with open(path) as f:
+        for number, line in enumerate(f, 1):
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                rows.append([float(v) for v in line.split(",")])
+            except ValueError:
+                if number == 1:
+                    continue  # header
+                raise ValueError(f"{path}:{number}: {line!r} is not a row of numbers "
+                                 "t,q1..qn") from None
+            if len(rows[-1]) < 2:
+                raise ValueError(f"{path}:{number}: {line!r} needs a time and at least one "
+                                 "joint position")
+            if len(rows[-1]) != len(rows[0]):
+                raise ValueError(f"{path}:{number}: {line!r} has {len(rows[-1]) - 1} joint "
+                                 f"positions, the first row {len(rows[0]) - 1}")
+    if not rows:
+        raise ValueError(f"{path}: no waypoints")
+    data = np.array(rows)
+    return data[:, 0], data[:, 1:]
