@@ -4,6 +4,7 @@ and message, tokens."""
 import json
 import os
 import sys
+import time
 
 import grpc
 import numpy as np
@@ -293,3 +294,47 @@ def test_the_trajectory_example_prints_the_scaling_factor(client, server):
     assert summary["iso_scaling"] == check.iso_scaling < 1
     assert f"velocity scaling factor: {check.velocity_scaling:.6f}" in out.stdout
     assert "binding at t = 0.4800 s: tip on hand_fingers" in out.stdout
+
+
+def make_certificates(directory):
+    """A CA and a server certificate for 127.0.0.1 signed by it (as
+    tests/server/test_certificates.hpp makes them); False without openssl."""
+    import shutil
+    import subprocess
+    if shutil.which("openssl") is None:
+        return False
+    ec = ["-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes"]
+    (directory / "san.ext").write_text("subjectAltName=IP:127.0.0.1,DNS:localhost")
+    for command in [
+            ["openssl", "req", "-x509", *ec, "-keyout", "ca.key", "-out", "ca.pem", "-days", "1",
+             "-subj", "/CN=test-ca"],
+            ["openssl", "req", *ec, "-keyout", "server.key", "-out", "server.csr", "-subj",
+             "/CN=localhost"],
+            ["openssl", "x509", "-req", "-in", "server.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
+             "-CAcreateserial", "-out", "server.pem", "-days", "1", "-extfile", "san.ext"]]:
+        if subprocess.run(command, cwd=directory, capture_output=True).returncode != 0:
+            return False
+    return True
+
+
+def test_tls_with_a_private_ca(tmp_path):
+    if not make_certificates(tmp_path):
+        pytest.skip("openssl is not available")
+    flags = ["--tls-cert", str(tmp_path / "server.pem"), "--tls-key", str(tmp_path / "server.key")]
+    # The harness's own health probe is plain text, so wait for the port file only.
+    server = Safetymapd(SAFETYMAPD, str(tmp_path), flags)
+    server.wait_for_health = False
+    with server:
+        tls = safetymap.Tls.from_files(ca=str(tmp_path / "ca.pem"))
+        with safetymap.Client(server.address, tls=tls, timeout=30) as c:
+            until = time.monotonic() + 30
+            while not c.health().serving and time.monotonic() < until:  # the port is open
+                time.sleep(0.02)
+            assert c.health().serving
+            assert {r.name for r in c.robots()} == {"puma560", "panda", "ur5e"}
+        with safetymap.Client(server.address, timeout=30) as plain:
+            with pytest.raises(safetymap.SafetyMapError) as error:
+                plain.robots()
+            assert error.value.code == grpc.StatusCode.UNAVAILABLE
+    with pytest.raises(ValueError, match="tls: give certificate_chain and private_key together"):
+        safetymap.Client("127.0.0.1:1", tls=safetymap.Tls(certificate_chain=b"x"))

@@ -36,6 +36,7 @@ class Safetymapd:
         self.port_file = os.path.join(directory, "port")
         self.process = None
         self.address = None
+        self.wait_for_health = True  # False: the port file is enough (a TLS-only server)
 
     def log(self):
         with open(self.log_path, encoding="utf-8", errors="replace") as f:
@@ -51,7 +52,8 @@ class Safetymapd:
                  self.port_file] + self.extra,
                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=log)
         until = time.monotonic() + 30
-        while self.address is None or health_status(self.address) != SERVING:
+        while self.address is None or (self.wait_for_health and
+                                       health_status(self.address) != SERVING):
             if self.process.poll() is not None or time.monotonic() > until:
                 self.stop()
                 raise RuntimeError("safetymapd did not start serving; log:\n" + self.log())
