@@ -74,6 +74,20 @@ def main():
     run(configure)
     run([args.cmake, "--build", examples, "-j2"])
 
+    # The version file: 0.x accepts the same minor version only.
+    probe = os.path.join(work, "version-probe")
+    os.makedirs(probe)
+    with open(os.path.join(probe, "CMakeLists.txt"), "w") as f:
+        f.write("cmake_minimum_required(VERSION 3.25)\nproject(probe LANGUAGES CXX)\n"
+                "find_package(SafetyMap 0.2 CONFIG QUIET)\n"
+                "message(STATUS \"0.2 found: ${SafetyMap_FOUND}\")\n"
+                "find_package(SafetyMap 0.1 CONFIG REQUIRED)\n"
+                "message(STATUS \"0.1 found: ${SafetyMap_FOUND} ${SafetyMap_VERSION}\")\n")
+    out = run([args.cmake, "-S", probe, "-B", os.path.join(probe, "build"),
+               "-DCMAKE_PREFIX_PATH=" + prefix, "-DCMAKE_CXX_COMPILER=" + args.cxx])
+    expect("0.2 found: 0" in out, "find_package(SafetyMap 0.2) accepted the 0.1 package", out)
+    expect("0.1 found: 1 0.1." in out, "find_package(SafetyMap 0.1) failed", out)
+
     # 2. pkg-config alone: the flags it gives compile and link a program of both libraries.
     env = dict(os.environ, PKG_CONFIG_PATH=os.path.join(prefix, "lib", "pkgconfig"))
     version = run(["pkg-config", "--modversion", "safetymap-core", "safetymap-client"], env=env)
