@@ -247,6 +247,25 @@ def test_check_trajectory_gives_the_velocity_scaling_factor(client):
     assert any("joint velocities from the time stamps" in w for w in check.warnings)
 
 
+def test_check_trajectory_gives_the_numbers_of_local_check_trajectory_json(client):
+    t, q = safetymap.read_trajectory_csv(TRAJECTORY_CSV)
+    check = client.check_trajectory("ur5e", t, q, regions=["hand_fingers"], resolution=4)
+    cli = json.loads(run_cli("local", "check-trajectory", "--robot", "ur5e", "--trajectory",
+                             TRAJECTORY_CSV, "--resolution", "4", "--region", "hand_fingers",
+                             "--json").stdout)
+    # Exact equality: the CLI's JSON carries the engine's doubles in round-trip form.
+    assert check.iso_scaling == cli["iso_scaling"]
+    assert check.max_ratio == cli["max_ratio"]
+    assert check.joint_scaling == cli["joint_scaling"]
+    assert check.checked_samples == cli["checked_samples"]
+    assert check.limiting.t_s == cli["limiting"]["t_s"]
+    assert check.limiting.speed_mps == cli["limiting"]["speed_mps"]
+    assert [[p.ratio for p in s.points] for s in check.samples] == [
+        [p["ratio"] for p in s["points"]] for s in cli["samples"]]
+    np.testing.assert_array_equal(check.retimed.t_s, [w["t_s"] for w in
+                                                      cli["retimed"]["waypoints"]])
+
+
 def test_check_trajectory_errors_name_the_field(client):
     t, q = safetymap.read_trajectory_csv(TRAJECTORY_CSV)
     cases = [
