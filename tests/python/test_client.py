@@ -129,6 +129,8 @@ def test_bad_arguments_are_refused_before_any_call(server):
             c.query("puma560", Q, (1, 0, 0), contact="sideways")
         with pytest.raises(ValueError, match="direction: .* 3 components"):
             c.query("puma560", Q, (1, 0))
+        with pytest.raises(ValueError, match="method: 'newton' must be one of"):
+            c.query("puma560", Q, (1, 0, 0), method="newton")
 
 
 def test_build_map_progress_and_payload_on_the_map(client):

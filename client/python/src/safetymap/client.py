@@ -157,6 +157,9 @@ class Client:
         if payload is not None:
             request.payload.CopyFrom(payload_pb(payload))
         if method is not None:
+            methods = ["exact", "schur", "rotation_locked", "point_mass"]
+            if method not in methods:
+                raise ValueError(f"method: {method!r} must be one of {methods}")
             request.method = pb.UpdateMethod.Value("UPDATE_METHOD_" + method.upper())
         return QueryResult.from_pb(self.call(self.stub.QueryPoint, request))
 
