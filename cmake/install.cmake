@@ -14,9 +14,10 @@ include(CMakePackageConfigHelpers)
 set(SAFETYMAP_INSTALL_INCLUDEDIR ${CMAKE_INSTALL_INCLUDEDIR}/safetymap)
 set(SAFETYMAP_INSTALL_CMAKEDIR ${CMAKE_INSTALL_LIBDIR}/cmake/SafetyMap)
 
-set(core_parts safetymap_common safetymap_model safetymap_kinematics safetymap_dynamics
-               safetymap_velocity safetymap_biomech safetymap_payload safetymap_safety_map
-               safetymap_refine)
+# The libraries that safetymap_core bundles (core/CMakeLists.txt), and safetymap_common below them.
+get_target_property(core_parts safetymap_core INTERFACE_LINK_LIBRARIES)
+list(PREPEND core_parts safetymap_common)
+list(REMOVE_DUPLICATES core_parts)
 set(core_objects)
 foreach(part IN LISTS core_parts)
   list(APPEND core_objects $<TARGET_OBJECTS:${part}>)
