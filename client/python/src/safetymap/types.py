@@ -1,0 +1,604 @@
+"""The typed results and inputs of safetymap.Client: dataclasses with numpy arrays, converted
+from and to the generated messages (safetymap.v1.safetymap_pb2). Units are in the field names
+(_m, _kg, _mps, _radps, _kgm2), as in the proto; directions are in base axes, points in tip
+axes."""
+from dataclasses import dataclass
+from typing import Optional, Sequence, Tuple
+
+import numpy as np
+
+from safetymap.v1 import safetymap_pb2 as pb
+
+CONTACT_TYPES = {"transient": pb.CONTACT_TYPE_TRANSIENT,
+                 "quasi_static": pb.CONTACT_TYPE_QUASI_STATIC}
+
+
+def _enum_name(enum, value, prefix):
+    """VELOCITY_STATUS_OPTIMAL -> "optimal"; UNSPECIFIED -> ""."""
+    name = enum.Name(value)[len(prefix):].lower()
+    return "" if name == "unspecified" else name
+
+
+def _vec3(v):
+    return np.array([v.x, v.y, v.z])
+
+
+def vec3_pb(values, name):
+    a = np.asarray(values, dtype=float).reshape(-1)
+    if a.shape != (3,):
+        raise ValueError(f"{name}: {values!r} must have 3 components")
+    return pb.Vec3(x=a[0], y=a[1], z=a[2])
+
+
+def contact_type_pb(contact):
+    try:
+        return CONTACT_TYPES[contact]
+    except KeyError:
+        raise ValueError(f"contact: {contact!r} must be one of {sorted(CONTACT_TYPES)}") from None
+
+
+# ---------------------------------------------------------------------------------------------
+# Inputs
+
+
+@dataclass(frozen=True)
+class Contact:
+    """The Table A.2 body location a point may strike and the contact area."""
+    location: str
+    area_cm2: float
+
+    def to_pb(self):
+        return pb.Contact(location=self.location, area_cm2=self.area_cm2)
+
+
+@dataclass(frozen=True)
+class PointOfInterest:
+    """A point on the tip body (tip axes, from the tip origin), e.g. a tool corner."""
+    name: str
+    position_m: Sequence[float]
+    contact: Optional[Contact] = None
+
+    def to_pb(self):
+        p = pb.PointOfInterest(name=self.name, position_m=vec3_pb(self.position_m,
+                                                                   f"{self.name}.position_m"))
+        if self.contact is not None:
+            p.contact.CopyFrom(self.contact.to_pb())
+        return p
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A rigid payload on the tip: mass, centre of mass (tip axes) and the rotational inertia
+    about it, as a 3x3 matrix or as (ixx, iyy, izz[, ixy, ixz, iyz])."""
+    mass_kg: float
+    com_m: Sequence[float] = (0.0, 0.0, 0.0)
+    inertia_kgm2: Sequence = (0.0, 0.0, 0.0)
+
+    def to_pb(self):
+        i = np.asarray(self.inertia_kgm2, dtype=float)
+        if i.shape == (3, 3):
+            i = np.array([i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]])
+        elif i.shape == (3,):
+            i = np.concatenate([i, np.zeros(3)])
+        elif i.shape != (6,):
+            raise ValueError(f"payload.inertia_kgm2: {self.inertia_kgm2!r} must be a 3x3 matrix "
+                             "or (ixx, iyy, izz[, ixy, ixz, iyz])")
+        return pb.Payload(mass_kg=self.mass_kg, com_m=vec3_pb(self.com_m, "payload.com_m"),
+                          inertia_kgm2=pb.Inertia(ixx=i[0], iyy=i[1], izz=i[2], ixy=i[3],
+                                                  ixz=i[4], iyz=i[5]))
+
+
+def payload_pb(payload):
+    """A Payload dataclass or a pb.Payload as the message."""
+    return payload if isinstance(payload, pb.Payload) else payload.to_pb()
+
+
+def point_pb(point):
+    return point if isinstance(point, pb.PointOfInterest) else point.to_pb()
+
+
+# ---------------------------------------------------------------------------------------------
+# Robots
+
+
+@dataclass(frozen=True)
+class Joint:
+    name: str
+    prismatic: bool
+    continuous: bool
+    lower_limit_rad: float
+    upper_limit_rad: float
+    velocity_limit_radps: float  # 0: none given
+    armature_kgm2: float
+
+
+@dataclass(frozen=True)
+class Robot:
+    id: int
+    name: str
+    base_link: str
+    tip_link: str
+    dof: int
+    joints: Tuple[Joint, ...]
+    content_hash: str
+    map_count: int
+    warnings: Tuple[str, ...]
+
+    @property
+    def lower_limits(self):
+        return np.array([j.lower_limit_rad for j in self.joints])
+
+    @property
+    def upper_limits(self):
+        return np.array([j.upper_limit_rad for j in self.joints])
+
+    @property
+    def velocity_limits(self):
+        return np.array([j.velocity_limit_radps for j in self.joints])
+
+    @classmethod
+    def from_pb(cls, r):
+        return cls(id=r.id, name=r.name, base_link=r.base_link, tip_link=r.tip_link, dof=r.dof,
+                   joints=tuple(Joint(j.name, j.prismatic, j.continuous, j.lower_limit_rad,
+                                      j.upper_limit_rad, j.velocity_limit_radps, j.armature_kgm2)
+                                for j in r.joints),
+                   content_hash=r.content_hash, map_count=r.map_count,
+                   warnings=tuple(r.warnings))
+
+
+# ---------------------------------------------------------------------------------------------
+# QueryPoint
+
+
+@dataclass(frozen=True)
+class Velocity:
+    """One maximum-velocity figure (docs/physics.md section 6)."""
+    status: str  # "optimal", "unreachable", "invalid_input", "numerical_failure"
+    velocity_mps: float
+    off_axis_mps: float
+    joint_velocity_radps: np.ndarray
+    saturated_joints: Tuple[int, ...]
+    iterations: int
+    message: str
+
+    @classmethod
+    def from_pb(cls, v):
+        return cls(status=_enum_name(pb.VelocityStatus, v.status, "VELOCITY_STATUS_"),
+                   velocity_mps=v.velocity_mps, off_axis_mps=v.off_axis_mps,
+                   joint_velocity_radps=np.array(v.joint_velocity_radps),
+                   saturated_joints=tuple(v.saturated_joints), iterations=v.iterations,
+                   message=v.message)
+
+
+@dataclass(frozen=True)
+class Velocities:
+    omega_zero: Velocity
+    omega_free: Velocity
+    omega_axis: Optional[Velocity]  # with an axis only
+    pseudo_inverse: Velocity
+    worst_case_component: Velocity
+    lever_arm: Velocity
+
+    @classmethod
+    def from_pb(cls, v):
+        return cls(omega_zero=Velocity.from_pb(v.omega_zero),
+                   omega_free=Velocity.from_pb(v.omega_free),
+                   omega_axis=Velocity.from_pb(v.omega_axis) if v.HasField("omega_axis")
+                   else None,
+                   pseudo_inverse=Velocity.from_pb(v.pseudo_inverse),
+                   worst_case_component=Velocity.from_pb(v.worst_case_component),
+                   lever_arm=Velocity.from_pb(v.lever_arm))
+
+
+@dataclass(frozen=True)
+class SafeVelocity:
+    """ISO/TS 15066 permitted speed of one body region for the point's reflected mass."""
+    region: str
+    permitted: bool
+    v_max_mps: float
+    reduced_mass_kg: float
+    force_limit_n: float
+    energy_limit_j: float
+    allowed_velocity_mps: float
+    robot_faster: bool
+    binding: str  # "force" or "pressure"
+    force_form_v_max_mps: float
+    pressure_form_v_max_mps: Optional[float]
+    pressure_force_n: Optional[float]
+    note: str
+
+    @classmethod
+    def from_pb(cls, s):
+        return cls(region=s.region, permitted=s.permitted, v_max_mps=s.v_max_mps,
+                   reduced_mass_kg=s.reduced_mass_kg, force_limit_n=s.force_limit_n,
+                   energy_limit_j=s.energy_limit_j, allowed_velocity_mps=s.allowed_velocity_mps,
+                   robot_faster=s.robot_faster,
+                   binding=_enum_name(pb.BindingLimit, s.binding, "BINDING_LIMIT_"),
+                   force_form_v_max_mps=s.force_form_v_max_mps,
+                   pressure_form_v_max_mps=s.pressure_form_v_max_mps
+                   if s.HasField("pressure_form_v_max_mps") else None,
+                   pressure_force_n=s.pressure_force_n if s.HasField("pressure_force_n")
+                   else None,
+                   note=s.note)
+
+
+@dataclass(frozen=True)
+class PointResult:
+    name: str  # "tip", the point of interest's, or "leading"
+    reflected_mass_kg: float  # exact, payload included; +inf when unreachable
+    reachable: bool
+    max_velocity: Velocities
+    safe_velocity: Tuple[SafeVelocity, ...]
+    position_m: np.ndarray
+
+    @classmethod
+    def from_pb(cls, p):
+        return cls(name=p.name, reflected_mass_kg=p.reflected_mass.mass_kg,
+                   reachable=p.reflected_mass.reachable,
+                   max_velocity=Velocities.from_pb(p.max_velocity),
+                   safe_velocity=tuple(SafeVelocity.from_pb(s) for s in p.safe_velocity),
+                   position_m=_vec3(p.position_m))
+
+
+@dataclass(frozen=True)
+class MethodMass:
+    method: str  # "exact", "schur", "rotation_locked", "point_mass"
+    method_mass_kg: float
+    exact_mass_kg: float
+    relative_error: float
+
+
+@dataclass(frozen=True)
+class ConfigurationResult:
+    joint_positions_rad: np.ndarray
+    tip: PointResult
+    points: Tuple[PointResult, ...]  # in request order
+    leading: Optional[PointResult]  # with a payload shape
+    method: Optional[MethodMass]
+
+    @classmethod
+    def from_pb(cls, c):
+        method = None
+        if c.HasField("method"):
+            m = c.method
+            method = MethodMass(_enum_name(pb.UpdateMethod, m.method, "UPDATE_METHOD_"),
+                                m.method_mass.mass_kg, m.exact_mass.mass_kg, m.relative_error)
+        return cls(joint_positions_rad=np.array(c.joint_positions_rad),
+                   tip=PointResult.from_pb(c.tip),
+                   points=tuple(PointResult.from_pb(p) for p in c.points),
+                   leading=PointResult.from_pb(c.leading) if c.HasField("leading") else None,
+                   method=method)
+
+
+@dataclass(frozen=True)
+class QueryResult:
+    results: Tuple[ConfigurationResult, ...]  # in request order
+    warnings: Tuple[str, ...]
+
+    @classmethod
+    def from_pb(cls, r):
+        return cls(results=tuple(ConfigurationResult.from_pb(c) for c in r.results),
+                   warnings=tuple(r.warnings))
+
+
+# ---------------------------------------------------------------------------------------------
+# Maps
+
+
+@dataclass(frozen=True)
+class Stats:
+    """Percentiles of one figure over a cell's samples."""
+    min: float
+    p05: float
+    median: float
+    p95: float
+    max: float
+
+    @classmethod
+    def from_pb(cls, s):
+        return cls(s.min, s.p05, s.median, s.p95, s.max)
+
+
+@dataclass(frozen=True)
+class BuildProgress:
+    phase: str  # "sampling" or "refining"
+    fraction: float  # 0 to 1 within the phase
+    elapsed_s: float
+
+
+@dataclass(frozen=True)
+class MapInfo:
+    map_id: int
+    robot_id: int
+    sample_count: int
+    cuboid_count: int
+    checksum: str
+
+    @classmethod
+    def from_pb(cls, m):
+        return cls(m.map_id, m.robot_id, m.sample_count, m.cuboid_count, m.checksum)
+
+
+@dataclass(frozen=True)
+class BuildResult:
+    map: MapInfo
+    from_cache: bool  # the map was stored already
+    build_time_s: float
+
+
+@dataclass(frozen=True)
+class RegionFigures:
+    region: str
+    permitted: bool
+    fraction_faster: float
+    safe_velocity_mps: Stats
+    allowed_velocity_mps: Stats
+    binding: str
+    limit_force_n: float
+    pressure_force_n: Optional[float]
+    note: str
+
+    @classmethod
+    def from_pb(cls, r):
+        return cls(region=r.region, permitted=r.permitted, fraction_faster=r.fraction_faster,
+                   safe_velocity_mps=Stats.from_pb(r.safe_velocity_mps),
+                   allowed_velocity_mps=Stats.from_pb(r.allowed_velocity_mps),
+                   binding=_enum_name(pb.BindingLimit, r.binding, "BINDING_LIMIT_"),
+                   limit_force_n=r.limit_force_n,
+                   pressure_force_n=r.pressure_force_n if r.HasField("pressure_force_n")
+                   else None,
+                   note=r.note)
+
+
+@dataclass(frozen=True)
+class PointFigures:
+    name: str
+    reflected_mass_kg: Stats
+    omega_zero_mps: Optional[Stats]  # with velocities=True only
+    omega_free_mps: Optional[Stats]
+    lever_arm_mps: Optional[Stats]
+    regions: Tuple[RegionFigures, ...]
+    sample_mass_kg: np.ndarray  # with series_limit only
+    sample_velocity_mps: np.ndarray
+
+    @classmethod
+    def from_pb(cls, p):
+        v = p.has_velocities
+        return cls(name=p.name, reflected_mass_kg=Stats.from_pb(p.reflected_mass_kg),
+                   omega_zero_mps=Stats.from_pb(p.omega_zero_mps) if v else None,
+                   omega_free_mps=Stats.from_pb(p.omega_free_mps) if v else None,
+                   lever_arm_mps=Stats.from_pb(p.lever_arm_mps) if v else None,
+                   regions=tuple(RegionFigures.from_pb(r) for r in p.regions),
+                   sample_mass_kg=np.array(p.sample_mass_kg),
+                   sample_velocity_mps=np.array(p.sample_velocity_mps))
+
+
+@dataclass(frozen=True)
+class PayloadCell:
+    cuboid_id: int
+    direction: int
+    count: int
+    points: Tuple[PointFigures, ...]  # "tip" first, then the points of interest
+
+
+@dataclass(frozen=True)
+class PayloadResult:
+    map: MapInfo
+    cells: Tuple[PayloadCell, ...]  # cuboid-major, then direction
+    mass_matrix_evaluations: int  # 0: no dynamics recomputed
+    warnings: Tuple[str, ...]
+
+    @classmethod
+    def from_pb(cls, r):
+        return cls(map=MapInfo.from_pb(r.map),
+                   cells=tuple(PayloadCell(c.cuboid_id, c.direction, c.count,
+                                           tuple(PointFigures.from_pb(p) for p in c.points))
+                               for c in r.cells),
+                   mass_matrix_evaluations=r.mass_matrix_evaluations,
+                   warnings=tuple(r.warnings))
+
+
+@dataclass(frozen=True)
+class Health:
+    status: str  # "serving", "not_serving", "service_unknown", "unknown"
+
+    @property
+    def serving(self):
+        return self.status == "serving"
+
+
+
+# ---------------------------------------------------------------------------------------------
+# Trajectories (docs/trajectory.md)
+
+TRAJECTORY_DETAILS = {"waypoints": pb.TRAJECTORY_DETAIL_WAYPOINTS,
+                      "every_sample": pb.TRAJECTORY_DETAIL_EVERY_SAMPLE,
+                      "summary": pb.TRAJECTORY_DETAIL_SUMMARY}
+
+
+def trajectory_detail_pb(detail):
+    try:
+        return TRAJECTORY_DETAILS[detail]
+    except KeyError:
+        raise ValueError(f"detail: {detail!r} must be one of {sorted(TRAJECTORY_DETAILS)}") \
+            from None
+
+
+@dataclass(frozen=True)
+class TrajectoryPoint:
+    """A point checked along a trajectory, with its own body regions (empty: the request's)."""
+    point: PointOfInterest
+    regions: Tuple[str, ...] = ()
+
+    def to_pb(self):
+        return pb.TrajectoryPoint(point=point_pb(self.point), regions=list(self.regions))
+
+
+@dataclass(frozen=True)
+class PointSpeed:
+    """One point at one sample. Without motion (below 1e-9 m/s): direction, mass and permitted
+    speed are None and ratio is 0."""
+    speed_mps: float
+    direction: Optional[np.ndarray]
+    reflected_mass_kg: Optional[float]
+    reachable: Optional[bool]
+    permitted_mps: Optional[float]
+    region: str
+    binding: str
+    ratio: float  # speed / permitted (inf: no contact permitted)
+
+    @classmethod
+    def from_pb(cls, p):
+        mass = p.HasField("reflected_mass")
+        return cls(speed_mps=p.speed_mps,
+                   direction=_vec3(p.direction) if p.HasField("direction") else None,
+                   reflected_mass_kg=p.reflected_mass.mass_kg if mass else None,
+                   reachable=p.reflected_mass.reachable if mass else None,
+                   permitted_mps=p.permitted_mps if p.HasField("permitted_mps") else None,
+                   region=p.region, binding=_enum_name(pb.BindingLimit, p.binding,
+                                                       "BINDING_LIMIT_"),
+                   ratio=p.ratio)
+
+
+@dataclass(frozen=True)
+class TrajectorySample:
+    segment: int  # between waypoints segment and segment + 1
+    step: int  # 0 (at waypoint segment) to resolution + 1
+    t_s: float
+    joint_positions_rad: np.ndarray
+    joint_velocities_radps: np.ndarray
+    points: Tuple[PointSpeed, ...]  # in TrajectoryCheck.points order
+    joint_velocity_ratio: float
+    joint: int
+
+    @classmethod
+    def from_pb(cls, s):
+        return cls(s.segment, s.step, s.t_s, np.array(s.joint_positions_rad),
+                   np.array(s.joint_velocities_radps),
+                   tuple(PointSpeed.from_pb(p) for p in s.points), s.joint_velocity_ratio,
+                   s.joint)
+
+
+@dataclass(frozen=True)
+class CheckedPoint:
+    name: str  # "tip", the point of interest's, or "leading"
+    regions: Tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class SpeedLimitLocation:
+    """Where the ISO/TS 15066 speed limit binds."""
+    segment: int
+    step: int
+    t_s: float
+    point: str
+    region: str
+    speed_mps: float
+    permitted_mps: float
+    binding: str
+
+    @classmethod
+    def from_pb(cls, at):
+        return cls(at.segment, at.step, at.t_s, at.point, at.region, at.speed_mps,
+                   at.permitted_mps, _enum_name(pb.BindingLimit, at.binding, "BINDING_LIMIT_"))
+
+
+@dataclass(frozen=True)
+class JointLimitLocation:
+    segment: int
+    step: int
+    t_s: float
+    joint: str
+    ratio: float  # |qd| / qd_max there
+
+
+@dataclass(frozen=True)
+class RetimedTrajectory:
+    """The same path with new time stamps, within every limit when converged."""
+    t_s: np.ndarray
+    joint_positions_rad: np.ndarray  # (waypoints, joints), as given
+    joint_velocities_radps: Optional[np.ndarray]  # when given, scaled
+    segment_factors: np.ndarray  # each segment's duration multiplier (>= 1)
+    added_time_s: float
+    max_ratio: float
+    passes: int
+    converged: bool
+
+    @classmethod
+    def from_pb(cls, r):
+        given = len(r.waypoints) > 0 and len(r.waypoints[0].joint_velocities_radps) > 0
+        return cls(t_s=np.array([w.t_s for w in r.waypoints]),
+                   joint_positions_rad=np.array([list(w.joint_positions_rad)
+                                                 for w in r.waypoints]),
+                   joint_velocities_radps=np.array([list(w.joint_velocities_radps)
+                                                    for w in r.waypoints]) if given else None,
+                   segment_factors=np.array(r.segment_factors), added_time_s=r.added_time_s,
+                   max_ratio=r.max_ratio, passes=r.passes, converged=r.converged)
+
+
+@dataclass(frozen=True)
+class TrajectoryCheck:
+    """A trajectory checked against ISO/TS 15066. iso_scaling is the largest uniform velocity
+    scaling keeping every checked point at or below its permitted speed; velocity_scaling also
+    respects the joint velocity limits (the factor a planner applies)."""
+    points: Tuple[CheckedPoint, ...]
+    samples: Tuple[TrajectorySample, ...]  # as the request's detail says
+    checked_samples: int
+    max_ratio: float
+    iso_scaling: float
+    limiting: Optional[SpeedLimitLocation]  # None when nothing moves
+    joint_velocity_ratio: float
+    joint_scaling: float
+    joint_limiting: Optional[JointLimitLocation]
+    segments_over_joint_limits: Tuple[int, ...]
+    retimed: Optional[RetimedTrajectory]  # None when no retiming helps (iso_scaling 0)
+    warnings: Tuple[str, ...]
+
+    @property
+    def velocity_scaling(self):
+        return min(self.iso_scaling, self.joint_scaling)
+
+    @classmethod
+    def from_pb(cls, r):
+        j = r.joint_limiting
+        return cls(points=tuple(CheckedPoint(p.name, tuple(p.regions)) for p in r.points),
+                   samples=tuple(TrajectorySample.from_pb(s) for s in r.samples),
+                   checked_samples=r.checked_samples, max_ratio=r.max_ratio,
+                   iso_scaling=r.iso_scaling,
+                   limiting=SpeedLimitLocation.from_pb(r.limiting) if r.HasField("limiting")
+                   else None,
+                   joint_velocity_ratio=r.joint_velocity_ratio, joint_scaling=r.joint_scaling,
+                   joint_limiting=JointLimitLocation(j.segment, j.step, j.t_s, j.joint, j.ratio)
+                   if r.HasField("joint_limiting") else None,
+                   segments_over_joint_limits=tuple(r.segments_over_joint_limits),
+                   retimed=RetimedTrajectory.from_pb(r.retimed) if r.HasField("retimed")
+                   else None,
+                   warnings=tuple(r.warnings))
+
+
+def read_trajectory_csv(path):
+    """(t, q) of a CSV of waypoints `t,q1..qn`: t of shape (k,), q of shape (k, n). A first
+    line that is not numbers is a header."""
+    rows = []
+    with open(path) as f:
+        for number, line in enumerate(f, 1):
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                rows.append([float(v) for v in line.split(",")])
+            except ValueError:
+                if number == 1:
+                    continue  # header
+                raise ValueError(f"{path}:{number}: {line!r} is not a row of numbers "
+                                 "t,q1..qn") from None
+            if len(rows[-1]) < 2:
+                raise ValueError(f"{path}:{number}: {line!r} needs a time and at least one "
+                                 "joint position")
+            if len(rows[-1]) != len(rows[0]):
+                raise ValueError(f"{path}:{number}: {line!r} has {len(rows[-1]) - 1} joint "
+                                 f"positions, the first row {len(rows[0]) - 1}")
+    if not rows:
+        raise ValueError(f"{path}: no waypoints")
+    data = np.array(rows)
+    return data[:, 0], data[:, 1:]
