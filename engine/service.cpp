@@ -195,6 +195,7 @@ Robot Service::robot(std::int64_t id) {
   if (!record) throw NotFound("robot " + std::to_string(id) + " does not exist");
   Robot robot{*record, model_for(*record)};
   std::lock_guard lock(mutex_);
+  ++stats_.robot_store_reads;
   records_.emplace(id, *record);
   return robot;
 }
@@ -238,6 +239,7 @@ Robot Service::robot(const std::string& name_or_id) {
   }
   Robot robot{*record, model_for(*record)};
   std::lock_guard lock(mutex_);
+  ++stats_.robot_store_reads;
   records_.emplace(record->id, *record);
   ids_by_name_.emplace(record->name, record->id);
   return robot;
@@ -271,9 +273,60 @@ void Service::forget_robot(std::optional<std::int64_t> robot_id) {
     records_.clear();
     ids_by_name_.clear();
   }
-  lru_.clear();  // maps of the robot are gone; a full clear keeps this simple and safe
-  stats_.bytes = 0;
-  stats_.entries = 0;
+  for (auto it = lru_.begin(); it != lru_.end();) {
+    if (!robot_id || it->value.record.robot_id == *robot_id) {
+      stats_.bytes -= it->bytes;
+      it = lru_.erase(it);
+    } else {
+      ++it;
+    }
+  }
+  stats_.entries = lru_.size();
+}
+
+CacheCheck Service::revalidate_cache() {
+  std::vector<std::int64_t> robot_ids, map_ids;
+  {
+    std::lock_guard lock(mutex_);
+    for (const auto& entry : models_) robot_ids.push_back(entry.first);
+    for (const auto& entry : records_) {
+      if (!models_.count(entry.first)) robot_ids.push_back(entry.first);
+    }
+    for (const CacheEntry& entry : lru_) map_ids.push_back(entry.map_id);
+  }
+  // Read outside the lock; a robot or map cached meanwhile was read after the change listener
+  // listened again, so its deletion is reported as a change.
+  const std::vector<std::int64_t> robots = store_.existing_robots(robot_ids);
+  const std::vector<std::int64_t> maps = store_.existing_maps(map_ids);
+  const auto kept = [](const std::vector<std::int64_t>& found, std::int64_t id) {
+    return std::find(found.begin(), found.end(), id) != found.end();
+  };
+  CacheCheck check;
+  check.robots_kept = robots.size();
+  check.maps_kept = maps.size();
+  for (const std::int64_t id : robot_ids) {
+    if (!kept(robots, id)) {
+      forget_robot(id);  // with its maps
+      ++check.robots_dropped;
+    }
+  }
+  std::lock_guard lock(mutex_);
+  for (auto it = lru_.begin(); it != lru_.end();) {
+    if (!kept(maps, it->map_id)) {
+      stats_.bytes -= it->bytes;
+      it = lru_.erase(it);
+    } else {
+      ++it;
+    }
+  }
+  stats_.entries = lru_.size();
+  check.maps_dropped = map_ids.size() - check.maps_kept;
+  return check;
+}
+
+bool Service::has_cached_answers() const {
+  std::lock_guard lock(mutex_);
+  return !records_.empty() || !lru_.empty();
 }
 
 void Service::delete_robot(std::int64_t id) {
@@ -294,7 +347,8 @@ std::optional<Service::Cached> Service::cached(std::int64_t map_id) {
   return std::nullopt;
 }
 
-void Service::remember(std::int64_t map_id, Cached entry) {
+void Service::remember(Cached entry) {
+  const std::int64_t map_id = entry.record.id;
   const std::size_t bytes = map_memory_bytes(*entry.map);
   std::lock_guard lock(mutex_);
   for (const CacheEntry& e : lru_) {
@@ -367,15 +421,29 @@ MapHandle Service::build_map(std::int64_t robot_id, const MapParams& params_in,
   store_.check_writable("put map");  // before computing a map that could not be stored
   // One build among the replicas sharing the database: the others wait for the claim, then find
   // the map stored (PostgreSQL; a replica that dies releases its claim with its connection).
-  const std::unique_ptr<storage::BuildClaim> claim =
-      store_.claim_build(robot_id, hash, [&] { return control.cancel && control.cancel->load(); });
+  // While another replica builds, its published progress is this call's.
+  const std::unique_ptr<storage::BuildClaim> claim = store_.claim_build(
+      robot_id, hash, [&] { return control.cancel && control.cancel->load(); },
+      [&](std::string_view phase, double fraction) {
+        if (!control.progress) return;
+        control.progress(phase == to_string(BuildPhase::kRefining) ? BuildPhase::kRefining
+                                                                   : BuildPhase::kSampling,
+                         fraction);
+      });
   if (!claim) throw Cancelled();
   if (const auto record = store_.find_map(robot_id, hash)) {
     MapHandle handle = get_map(record->id);
     handle.existed = true;  // built by another replica while this one waited
     return handle;
   }
-  auto map = std::make_shared<SafetyMap>(safetymap::build_map(*r.model, params, control));
+  BuildControl published = control;  // the progress goes to the waiting replicas too
+  if (control.progress) {
+    published.progress = [&](BuildPhase phase, double fraction) {
+      control.progress(phase, fraction);
+      claim->publish_progress(to_string(phase), fraction);
+    };
+  }
+  auto map = std::make_shared<SafetyMap>(safetymap::build_map(*r.model, params, published));
   std::shared_ptr<const MapRefinement> refinement;
   if (refine.enabled) {
     check_cuboids(refine, *map);
@@ -384,8 +452,8 @@ MapHandle Service::build_map(std::int64_t robot_id, const MapParams& params_in,
     options.cuboids = refine.cuboids;
     options.threads = control.threads;
     options.cancel = control.cancel;
-    if (control.progress) {
-      options.progress = [&](double f) { control.progress(BuildPhase::kRefining, f); };
+    if (published.progress) {
+      options.progress = [&](double f) { published.progress(BuildPhase::kRefining, f); };
     }
     refinement = std::make_shared<const MapRefinement>(refine_map(*r.model, *map, options));
   }
@@ -404,12 +472,25 @@ MapHandle Service::build_map(std::int64_t robot_id, const MapParams& params_in,
   handle.map = map;
   handle.refine = refine;
   handle.refinement = refinement;
-  remember(handle.record.id, {map, refinement});
+  remember({handle.record, map, refinement});
   return handle;
 }
 
+std::optional<storage::MapRecord> Service::map_record(std::int64_t map_id) {
+  try {
+    return store_.get_map(map_id);
+  } catch (const storage::StorageError& error) {
+    if (error.kind() != storage::ErrorKind::kIo) throw;
+    std::lock_guard lock(mutex_);
+    for (const CacheEntry& entry : lru_) {
+      if (entry.map_id == map_id) return entry.value.record;
+    }
+    throw;
+  }
+}
+
 MapHandle Service::get_map(std::int64_t map_id) {
-  const auto record = store_.get_map(map_id);
+  const auto record = map_record(map_id);
   if (!record) throw NotFound("map " + std::to_string(map_id) + " does not exist");
   MapHandle handle;
   handle.record = *record;
@@ -446,7 +527,7 @@ MapHandle Service::get_map(std::int64_t map_id) {
     handle.refinement = std::make_shared<const MapRefinement>(
         refinement_from_rows(store_.read_refined(map_id), *map, map_id));
   }
-  remember(map_id, {map, handle.refinement});
+  remember({*record, map, handle.refinement});
   return handle;
 }
 

@@ -57,6 +57,12 @@ struct MapHandle {
 struct CacheStats {
   std::uint64_t hits = 0, misses = 0;
   std::size_t bytes = 0, entries = 0;
+  std::uint64_t robot_store_reads = 0;  // robots read from the store (not cached before)
+};
+
+/// What Service::revalidate_cache kept and dropped.
+struct CacheCheck {
+  std::size_t robots_kept = 0, robots_dropped = 0, maps_kept = 0, maps_dropped = 0;
 };
 
 class Service {
@@ -121,6 +127,12 @@ class Service {
   /// Drops what the caches hold of a robot (its record, model and name) and every cached map;
   /// of every robot for nullopt. For writes another replica made on a shared database.
   void forget_robot(std::optional<std::int64_t> robot_id);
+  /// Keeps what the caches hold of robots and maps that are still stored and drops the rest:
+  /// after changes may have gone unseen (a replica reconnecting to a shared database). Rows
+  /// never change once stored and ids are never reused, so a row that exists is still valid.
+  CacheCheck revalidate_cache();
+  /// Whether anything could be answered without the store: a cached robot or map.
+  bool has_cached_answers() const;
 
   /// The identity of a map's parameters for a robot (sha256 of their fixed encoding, with the
   /// refinement's when it is on).
@@ -137,11 +149,14 @@ class Service {
   std::shared_ptr<const Model> model_for(const storage::RobotRecord& record);
   // The map and its refinement (null when off) from the in-memory cache.
   struct Cached {
+    storage::MapRecord record;
     std::shared_ptr<const SafetyMap> map;
     std::shared_ptr<const MapRefinement> refinement;
   };
   std::optional<Cached> cached(std::int64_t map_id);
-  void remember(std::int64_t map_id, Cached entry);
+  void remember(Cached entry);
+  // The store's record of a map; the cached one when the store cannot be reached (kIo).
+  std::optional<storage::MapRecord> map_record(std::int64_t map_id);
 
   storage::Store& store_;
   ServiceLimits limits_;

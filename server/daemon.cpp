@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <mutex>
 #include <sstream>
 #include <thread>
 
@@ -284,6 +285,71 @@ void log_listening(const ServerConfig& config, const ServerState& state, int por
   }
 }
 
+// Health: SERVING once started, unless the shared database is unreachable and the engine holds
+// nothing to answer from (no cached robot or map). Decided when the change listener loses the
+// database (kLost) and again once it is back (kMissed, after the cache was checked).
+class ServingState {
+ public:
+  explicit ServingState(grpc::HealthCheckServiceInterface& health) : health_(health) {}
+  void started() {
+    update([&] { started_ = true; });
+  }
+  void reachable(bool reachable, bool has_cached_answers) {
+    update([&] {
+      reachable_ = reachable;
+      cached_ = has_cached_answers;
+    });
+  }
+
+ private:
+  template <typename Change>
+  void update(Change&& change) {
+    std::lock_guard lock(mutex_);
+    change();
+    set_serving(health_, started_ && (reachable_ || cached_));
+  }
+  grpc::HealthCheckServiceInterface& health_;
+  std::mutex mutex_;
+  bool started_ = false, reachable_ = true, cached_ = false;
+};
+
+// A change another replica made on the shared database, or the listener losing or finding it
+// again: deletions leave the caches; on (re)connecting the cache keeps what is still stored.
+void on_store_change(const storage::StoreChange& change, engine::Service& engine,
+                     ServingState& serving, const std::string& db) {
+  using Kind = storage::StoreChange::Kind;
+  if (change.kind == Kind::kRobotDeleted || change.kind == Kind::kMapDeleted) {
+    engine.forget_robot(change.robot_id);
+  } else if (change.kind == Kind::kLost) {
+    const bool cached = engine.has_cached_answers();
+    serving.reachable(false, cached);
+    log_event(
+        spdlog::level::warn, "database_unreachable",
+        {LogField::text("db", db), LogField::text("health", cached ? "SERVING" : "NOT_SERVING"),
+         LogField::text("note", cached ? "answering what is cached; writes and cache misses "
+                                         "get UNAVAILABLE"
+                                       : "nothing cached to answer from")});
+  } else if (change.kind == Kind::kMissed) {
+    try {
+      const engine::CacheCheck check = engine.revalidate_cache();
+      if (check.robots_kept + check.robots_dropped + check.maps_kept + check.maps_dropped > 0) {
+        log_event(
+            spdlog::level::info, "cache_checked",
+            {LogField::integer("robots_kept", static_cast<long long>(check.robots_kept)),
+             LogField::integer("robots_dropped", static_cast<long long>(check.robots_dropped)),
+             LogField::integer("maps_kept", static_cast<long long>(check.maps_kept)),
+             LogField::integer("maps_dropped", static_cast<long long>(check.maps_dropped))});
+      }
+    } catch (const std::exception& e) {
+      engine.forget_robot(std::nullopt);
+      log_event(spdlog::level::warn, "cache_dropped",
+                {LogField::text("error", e.what()),
+                 LogField::text("note", "the cache could not be checked; it is read again")});
+    }
+    serving.reachable(true, engine.has_cached_answers());
+  }
+}
+
 // The database, the engine over it and the handlers over the engine; closed in that order's
 // reverse.
 struct Backend {
@@ -301,7 +367,7 @@ struct Backend {
 
 // Opens the backend (registering the shipped robots in a new database, warning of stored
 // names that break today's rules); false after logging database_failed.
-bool open_backend(const ServerConfig& config, Backend& backend) {
+bool open_backend(const ServerConfig& config, Backend& backend, ServingState& serving) {
   try {
     storage::OpenedStore opened = open_store(config);
     const bool is_new = opened.created;
@@ -323,14 +389,10 @@ bool open_backend(const ServerConfig& config, Backend& backend) {
                           "kept as stored; reach it by id, or delete and register it again")});
     }
     // Writes of other replicas on a shared database: their deletions leave this one's caches.
-    backend.store->watch_changes([&engine](const storage::StoreChange& change) {
-      using Kind = storage::StoreChange::Kind;
-      if (change.kind == Kind::kRobotDeleted || change.kind == Kind::kMapDeleted) {
-        engine.forget_robot(change.robot_id);
-      } else if (change.kind == Kind::kMissed) {
-        engine.forget_robot(std::nullopt);
-      }
-    });
+    backend.store->watch_changes(
+        [&engine, &serving, db = shown_db(config)](const storage::StoreChange& change) {
+          on_store_change(change, engine, serving, db);
+        });
     backend.handlers = std::make_unique<Handlers>(engine, request_limits(config));
   } catch (const std::exception& e) {
     log_event(spdlog::level::critical, "database_failed",
@@ -461,10 +523,11 @@ int run_daemon(const ServerConfig& config) {
   if (!config.port_file.empty()) write_port_file(config.port_file, port);
 
   // Open the store and the engine while health says NOT_SERVING.
+  ServingState serving(health);
   Backend backend;
   std::unique_ptr<MetricsHttpServer> metrics_http;  // started once the engine is open
   std::unique_ptr<HttpServer> http;
-  if (!open_backend(config, backend) ||
+  if (!open_backend(config, backend, serving) ||
       !start_metrics_http(config, state, *backend.engine, metrics_http) ||
       !start_http(config, state, http)) {
     health.Shutdown();
@@ -474,7 +537,7 @@ int run_daemon(const ServerConfig& config) {
     return 1;
   }
   state.handlers = backend.handlers.get();
-  set_serving(health, true);
+  serving.started();
   log_event(
       spdlog::level::info, "serving",
       {LogField::text("db", shown_db(config)),

@@ -220,6 +220,10 @@ std::string Metrics::render(const ScrapeInputs& in) const {
     header(out, "safetymap_map_cache_capacity_bytes", "gauge",
            "The cache's limit (--map-cache-bytes).");
     sample(out, "safetymap_map_cache_capacity_bytes", "", std::to_string(in.cache_capacity_bytes));
+    header(out, "safetymap_robot_store_reads_total", "counter",
+           "Robots read from the database because they were not cached.");
+    sample(out, "safetymap_robot_store_reads_total", "",
+           std::to_string(in.cache->robot_store_reads));
   }
 
   const std::vector<BuildTracker::Build> builds = builds_.running();

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <atomic>
 #include <condition_variable>
+#include <cstdio>
 #include <mutex>
 #include <optional>
 #include <sstream>
@@ -248,6 +249,7 @@ std::string_view kind_name(StoreChange::Kind kind) {
     case StoreChange::Kind::kMapDeleted:
       return "map_deleted";
     case StoreChange::Kind::kMissed:
+    case StoreChange::Kind::kLost:
       break;
   }
   return "missed";
@@ -453,10 +455,13 @@ struct PostgresStore::Impl {
 
   void watch_loop(std::optional<Connection> listening) {
     std::chrono::milliseconds backoff(100);
+    bool lost = !listening;  // kLost is reported once per outage
+    if (lost) on_change(StoreChange{StoreChange::Kind::kLost});
     while (!stopping()) {
       try {
         Connection connection = listening ? std::move(*listening) : listen();
         listening.reset();
+        lost = false;
         backoff = std::chrono::milliseconds(100);
         while (!stopping()) {
           pollfd socket{PQsocket(connection.handle()), POLLIN, 0};
@@ -474,6 +479,10 @@ struct PostgresStore::Impl {
         }
       } catch (const std::exception& error) {
         spdlog::warn("{}; reconnecting in {} ms", error.what(), backoff.count());
+        if (!lost) {
+          lost = true;
+          on_change(StoreChange{StoreChange::Kind::kLost});
+        }
         std::unique_lock lock(watch_mutex);
         watch_wakeup.wait_for(lock, backoff, [&] { return stop_watching; });
         backoff = std::min(backoff * 2, std::chrono::milliseconds(5000));
@@ -516,6 +525,16 @@ PostgresStore::~PostgresStore() {
 
 namespace {
 
+// A build claim's holder shows its progress to the waiting replicas as the application_name
+// of the claim's session (visible to every role in pg_stat_activity; gone with the session):
+// "safetymap build <phase> <fraction>".
+constexpr std::string_view kBuildProgressPrefix = "safetymap build ";
+
+void set_application_name(Connection& connection, const std::string& name) {
+  connection.query("SELECT set_config('application_name', $1, false)", Params().add(name),
+                   "publish build progress");
+}
+
 class PostgresBuildClaim final : public BuildClaim {
  public:
   PostgresBuildClaim(Connection connection, std::int32_t key)
@@ -529,9 +548,28 @@ class PostgresBuildClaim final : public BuildClaim {
     }
   }
 
+  // At most every 100 ms, and at every change of phase (builds report from several threads).
+  void publish_progress(std::string_view phase, double fraction) override {
+    std::lock_guard lock(mutex_);
+    const auto now = std::chrono::steady_clock::now();
+    if (phase == phase_ && now - published_ < std::chrono::milliseconds(100)) return;
+    phase_ = std::string(phase);
+    published_ = now;
+    char text[32];
+    std::snprintf(text, sizeof text, "%.4f", std::clamp(fraction, 0.0, 1.0));
+    try {
+      set_application_name(connection_, std::string(kBuildProgressPrefix) + phase_ + " " + text);
+    } catch (const StorageError&) {
+      // Best effort: a waiter then sees no progress, and the build goes on.
+    }
+  }
+
  private:
   Connection connection_;
   std::int32_t key_;
+  std::mutex mutex_;
+  std::string phase_;
+  std::chrono::steady_clock::time_point published_{};
 };
 
 // FNV-1a over "robot_id/params_hash", folded to 32 bits: a collision only serialises two
@@ -544,21 +582,88 @@ std::int32_t build_claim_key(std::int64_t robot_id, std::string_view params_hash
   return static_cast<std::int32_t>(static_cast<std::uint32_t>(h ^ (h >> 32)));
 }
 
+// "<phase> <fraction>" from a holder's application_name; nullopt for anything else.
+std::optional<std::pair<std::string, double>> parse_build_progress(const std::string& name) {
+  if (!name.starts_with(kBuildProgressPrefix)) return std::nullopt;
+  std::istringstream words(name.substr(kBuildProgressPrefix.size()));
+  std::string phase;
+  double fraction = 0;
+  if (!(words >> phase >> fraction)) return std::nullopt;
+  return std::pair{phase, fraction};
+}
+
+// An id list as a PostgreSQL array literal, for "= ANY($1::bigint[])".
+std::string id_array(const std::vector<std::int64_t>& ids) {
+  std::string text = "{";
+  for (std::size_t i = 0; i < ids.size(); ++i) text += (i ? "," : "") + std::to_string(ids[i]);
+  return text + "}";
+}
+
+// The ids of `ids` that `table` still has, in the order given.
+std::vector<std::int64_t> existing_ids(Connection& db, std::string_view table,
+                                       const std::vector<std::int64_t>& ids) {
+  const Result rows =
+      db.query("SELECT id FROM " + std::string(table) + " WHERE id = ANY($1::bigint[])",
+               Params().add(id_array(ids)), "check cached " + std::string(table));
+  std::vector<std::int64_t> stored;
+  for (int r = 0; r < rows.rows(); ++r) stored.push_back(rows.int64(r, 0));
+  std::vector<std::int64_t> found;
+  for (const std::int64_t id : ids) {
+    if (std::find(stored.begin(), stored.end(), id) != stored.end()) found.push_back(id);
+  }
+  return found;
+}
+
 }  // namespace
 
 std::unique_ptr<BuildClaim> PostgresStore::claim_build(std::int64_t robot_id,
                                                        std::string_view params_hash,
-                                                       const std::function<bool()>& cancelled) {
+                                                       const std::function<bool()>& cancelled,
+                                                       const BuilderProgress& builder_progress) {
   const std::int32_t key = build_claim_key(robot_id, params_hash);
   Connection connection = impl_->open_connection();
+  // The holder's session, found through its granted lock (pg_locks shows the two int4 keys as
+  // classid and objid, objsubid 2).
+  const std::string query =
+      "SELECT pg_try_advisory_lock($1::int4, $2::int4), (SELECT a.application_name FROM "
+      "pg_locks l JOIN pg_stat_activity a ON a.pid = l.pid WHERE l.locktype = 'advisory' AND "
+      "l.granted AND l.objsubid = 2 AND l.classid = $3::bigint::oid AND l.objid = $4::bigint::oid "
+      "AND l.database = (SELECT oid FROM pg_database WHERE datname = current_database()) "
+      "AND l.pid <> pg_backend_pid() LIMIT 1)";
+  std::string shown;  // the holder's progress last passed on
   while (true) {
-    const Result got = connection.query("SELECT pg_try_advisory_lock($1::int4, $2::int4)",
-                                        Params().add(kBuildClaimClass).add(key),
-                                        "claim the build of a map on " + impl_->description);
-    if (got.boolean(0, 0)) return std::make_unique<PostgresBuildClaim>(std::move(connection), key);
+    const Result got =
+        connection.query(query,
+                         Params()
+                             .add(kBuildClaimClass)
+                             .add(key)
+                             .add(std::int64_t{static_cast<std::uint32_t>(kBuildClaimClass)})
+                             .add(std::int64_t{static_cast<std::uint32_t>(key)}),
+                         "claim the build of a map on " + impl_->description);
+    if (got.boolean(0, 0)) {
+      set_application_name(connection, std::string(kBuildProgressPrefix) + "sampling 0");
+      return std::make_unique<PostgresBuildClaim>(std::move(connection), key);
+    }
     if (cancelled && cancelled()) return nullptr;
+    if (builder_progress && !got.is_null(0, 1) && got.bytes(0, 1) != shown) {
+      shown = got.bytes(0, 1);
+      if (const auto progress = parse_build_progress(shown)) {
+        builder_progress(progress->first, progress->second);
+      }
+    }
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
+}
+
+std::vector<std::int64_t> PostgresStore::existing_robots(
+    const std::vector<std::int64_t>& ids) const {
+  return impl_->read("check cached robots",
+                     [&](Connection& db) { return existing_ids(db, "robots", ids); });
+}
+
+std::vector<std::int64_t> PostgresStore::existing_maps(const std::vector<std::int64_t>& ids) const {
+  return impl_->read("check cached maps",
+                     [&](Connection& db) { return existing_ids(db, "maps", ids); });
 }
 
 void PostgresStore::watch_changes(std::function<void(const StoreChange&)> on_change) {

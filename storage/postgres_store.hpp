@@ -14,7 +14,8 @@
 //
 // Replicas: every write transaction also sends NOTIFY on the channel kChangeChannel (delivered
 // only if it commits); watch_changes() runs a listener thread on a connection of its own, which
-// reconnects with backoff (0.1 s doubling to 5 s) and then reports kMissed.
+// reconnects with backoff (0.1 s doubling to 5 s), reporting kLost once when the connection
+// is lost and kMissed once it listens again.
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
@@ -83,8 +84,14 @@ class PostgresStore final : public Store {
   void watch_changes(std::function<void(const StoreChange&)> on_change) override;
   /// A session-level advisory lock (pg_try_advisory_lock) on a connection of its own, keyed by
   /// the robot and parameters: a replica that dies loses its connection and with it the claim.
+  /// The holder publishes its progress as its session's application_name, which the waiters
+  /// read from pg_stat_activity.
   std::unique_ptr<BuildClaim> claim_build(std::int64_t robot_id, std::string_view params_hash,
-                                          const std::function<bool()>& cancelled) override;
+                                          const std::function<bool()>& cancelled,
+                                          const BuilderProgress& builder_progress) override;
+  /// One query each (id = ANY(...)).
+  std::vector<std::int64_t> existing_robots(const std::vector<std::int64_t>& ids) const override;
+  std::vector<std::int64_t> existing_maps(const std::vector<std::int64_t>& ids) const override;
 
  private:
   struct Impl;

@@ -110,7 +110,8 @@ struct StoreChange {
     kRobotDeleted,  // with its maps
     kMapStored,
     kMapDeleted,
-    kMissed,  // changes may have gone unseen (the listener was reconnected): forget everything
+    kMissed,  // changes may have gone unseen (the listener (re)connected): check what is cached
+    kLost,    // the listener lost the database (or cannot reach it); kMissed follows once back
   };
   Kind kind = Kind::kMissed;
   std::int64_t robot_id = 0;  // the robot, or the map's robot
@@ -124,7 +125,15 @@ struct StoreChange {
 class BuildClaim {
  public:
   virtual ~BuildClaim() = default;
+  /// Lets the processes waiting for this claim see how far the build is (phase: "sampling" or
+  /// "refining"; fraction 0 to 1 within it). Best effort: never throws.
+  virtual void publish_progress(std::string_view phase, double fraction) {
+    (void)phase, (void)fraction;
+  }
 };
+
+/// What a waiting claim_build learns of the build it waits for.
+using BuilderProgress = std::function<void(std::string_view phase, double fraction)>;
 
 /// Thread-safe storage of robots and maps. Reads see committed data only; a map and all its
 /// blobs become visible atomically.
@@ -170,20 +179,40 @@ class Store {
   /// Calls on_change from a thread of the store for every write committed on the database (by
   /// any store on it), and with kMissed whenever changes may have gone unseen (at the start,
   /// before watch_changes returns when the database is reachable, and after each reconnect:
-  /// notifications are not replayed). Replaces an earlier callback;
+  /// notifications are not replayed), and with kLost once when the database is lost (or cannot
+  /// be reached when watching starts) until kMissed says it is back. Replaces an earlier callback;
   /// nullptr stops, and returns once no call is running. A backend whose database only this
   /// process writes to (SQLite) never calls it.
   virtual void watch_changes(std::function<void(const StoreChange&)> on_change) { (void)on_change; }
 
   /// Claims the build of the map (robot_id, params_hash) among every process sharing the
   /// database: waits while another holds the claim, calling `cancelled` about every 50 ms, and
-  /// returns nullptr when it returns true. A backend that only this process writes to (SQLite)
-  /// returns a claim at once.
+  /// returns nullptr when it returns true; meanwhile `builder_progress` (may be empty) gets the
+  /// holder's published progress whenever it changed. A backend that only this process writes
+  /// to (SQLite) returns a claim at once.
   virtual std::unique_ptr<BuildClaim> claim_build(std::int64_t robot_id,
                                                   std::string_view params_hash,
-                                                  const std::function<bool()>& cancelled) {
-    (void)robot_id, (void)params_hash, (void)cancelled;
+                                                  const std::function<bool()>& cancelled,
+                                                  const BuilderProgress& builder_progress) {
+    (void)robot_id, (void)params_hash, (void)cancelled, (void)builder_progress;
     return std::make_unique<BuildClaim>();
+  }
+
+  /// Of these robot ids (maps ids), the ones still stored, in the order given. Rows never
+  /// change once stored and ids are never reused, so this tells which cached rows are valid.
+  virtual std::vector<std::int64_t> existing_robots(const std::vector<std::int64_t>& ids) const {
+    std::vector<std::int64_t> found;
+    for (const std::int64_t id : ids) {
+      if (get_robot(id)) found.push_back(id);
+    }
+    return found;
+  }
+  virtual std::vector<std::int64_t> existing_maps(const std::vector<std::int64_t>& ids) const {
+    std::vector<std::int64_t> found;
+    for (const std::int64_t id : ids) {
+      if (get_map(id)) found.push_back(id);
+    }
+    return found;
   }
 };
 

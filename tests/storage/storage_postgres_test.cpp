@@ -5,6 +5,7 @@
 
 #include <atomic>
 #include <condition_variable>
+#include <memory>
 #include <mutex>
 #include <thread>
 
@@ -240,9 +241,10 @@ TEST_F(StoragePostgres, WatchersLearnOfEveryCommittedWrite) {
                   "SELECT pg_terminate_backend(pid, 10000) FROM pg_stat_activity WHERE query = "
                   "'LISTEN safetymap_changes' AND datname = '" +
                       database_ + "'");
-  const std::vector<StoreChange> after = log.wait_for(6);
-  ASSERT_EQ(after.size(), 6u);
-  EXPECT_EQ(after[5].kind, Kind::kMissed);
+  const std::vector<StoreChange> after = log.wait_for(7);
+  ASSERT_EQ(after.size(), 7u);
+  EXPECT_EQ(after[5].kind, Kind::kLost);
+  EXPECT_EQ(after[6].kind, Kind::kMissed);
   // Stopped: no more calls, while a third store still learns of the next write.
   watching.watch_changes(nullptr);
   PostgresStore third(dsn_);
@@ -251,7 +253,46 @@ TEST_F(StoragePostgres, WatchersLearnOfEveryCommittedWrite) {
   ASSERT_EQ(third_log.wait_for(1).size(), 1u);
   other.put_robot(make_robot("late", 2));
   EXPECT_EQ(third_log.wait_for(2).size(), 2u);
-  EXPECT_EQ(log.wait_for(6).size(), 6u);
+  EXPECT_EQ(log.wait_for(7).size(), 7u);
+}
+
+// A waiting claim_build passes on the holder's published progress, then gets the claim once the
+// holder releases it.
+TEST_F(StoragePostgres, WaitingClaimSeesTheHoldersProgress) {
+  PostgresStore holder_store(dsn_), waiter_store(dsn_);
+  std::unique_ptr<BuildClaim> held = holder_store.claim_build(1, "hash", {}, {});
+  ASSERT_NE(held, nullptr);
+  held->publish_progress("refining", 0.25);
+  std::mutex mutex;
+  std::vector<std::pair<std::string, double>> seen;
+  std::atomic<bool> give_up{false};
+  std::unique_ptr<BuildClaim> waited;
+  std::thread waiter([&] {
+    waited = waiter_store.claim_build(
+        1, "hash", [&] { return give_up.load(); },
+        [&](std::string_view phase, double fraction) {
+          std::lock_guard lock(mutex);
+          seen.emplace_back(phase, fraction);
+        });
+  });
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  const auto seen_count = [&] {
+    std::lock_guard lock(mutex);
+    return seen.size();
+  };
+  while (seen_count() == 0 && std::chrono::steady_clock::now() < until) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  held.reset();  // released: the waiter takes the claim
+  waiter.join();
+  EXPECT_NE(waited, nullptr);
+  ASSERT_FALSE(seen.empty());
+  EXPECT_EQ(seen.front().first, "refining");
+  EXPECT_DOUBLE_EQ(seen.front().second, 0.25);
+  // Another map's claim is not held, and a cancelled wait returns no claim.
+  EXPECT_NE(holder_store.claim_build(1, "other", {}, {}), nullptr);
+  give_up = true;
+  EXPECT_EQ(holder_store.claim_build(1, "hash", [&] { return give_up.load(); }, {}), nullptr);
 }
 
 }  // namespace

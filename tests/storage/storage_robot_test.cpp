@@ -144,5 +144,20 @@ TEST_P(StorageRobots, IdsAreNotReusedAfterDelete) {
   EXPECT_GT(store.put_robot(make_robot("a", 1)).id, first.id);
 }
 
+// What a replica's cache check asks: which of the ids it caches are still stored.
+TEST_P(StorageRobots, ExistingIdsAreTheStoredOnesInTheOrderGiven) {
+  const auto opened = db_->open();
+  Store& store = *opened;
+  const RobotRecord a = store.put_robot(make_robot("a", 1));
+  const RobotRecord b = store.put_robot(make_robot("b", 2));
+  const std::int64_t map_a = store.put_map(make_map(a.id, "p1", 2, 100, 1)).id;
+  const std::int64_t map_b = store.put_map(make_map(b.id, "p1", 2, 100, 2)).id;
+  ASSERT_TRUE(store.delete_robot(a.id));
+  EXPECT_THAT(store.existing_robots({b.id, a.id, 999}), ElementsAre(b.id));
+  EXPECT_THAT(store.existing_maps({999, map_b, map_a}), ElementsAre(map_b));
+  EXPECT_TRUE(store.existing_robots({}).empty());
+  EXPECT_TRUE(store.existing_maps({}).empty());
+}
+
 }  // namespace
 }  // namespace safetymap::storage
