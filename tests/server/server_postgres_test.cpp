@@ -140,6 +140,18 @@ TEST_F(ServerPostgres, ConcurrentIdenticalBuildsOnTwoReplicasBuildOnce) {
   EXPECT_EQ(from_a.result.map().checksum(), from_b.result.map().checksum());
   EXPECT_NE(from_a.result.from_cache(), from_b.result.from_cache()) << "exactly one replica builds";
   EXPECT_EQ(postgres_.query_int(database_, "SELECT count(*) FROM maps"), 1);
+  // The waiting replica streamed the builder's progress (published with its claim) before the
+  // result: at least the claim's start, each fraction within 0 to 1.
+  const BuildRun& waiter = from_a.result.from_cache() ? from_a : from_b;
+  ASSERT_GE(waiter.messages.size(), 2u);
+  for (std::size_t i = 0; i + 1 < waiter.messages.size(); ++i) {
+    const pb::BuildMapResponse& message = waiter.messages[i];
+    ASSERT_TRUE(message.has_progress()) << i;
+    EXPECT_EQ(message.progress().phase(), pb::BUILD_PHASE_SAMPLING);
+    EXPECT_GE(message.progress().fraction(), 0.0);
+    EXPECT_LE(message.progress().fraction(), 1.0);
+  }
+  EXPECT_TRUE(waiter.messages.back().has_result());
 }
 
 // A password in the DSN shows as *** in every log line and never in /metrics; one from
@@ -253,6 +265,204 @@ TEST_F(ServerPostgres, OutageKeepsCachedQueriesAndTheReplicaReconnects) {
   EXPECT_TRUE(again.ok()) << again.error_message();
   ASSERT_TRUE(stub->QueryPoint(context().get(), planar_query("planar_pg"), &answer).ok());
   EXPECT_EQ(postgres_.query_int(database_, "SELECT count(*) FROM robots"), 2);
+}
+
+// Polls `done` every 10 ms for at most `seconds` (a bounded wait for liveness); its last answer.
+template <typename Done>
+bool eventually(Done&& done, double seconds = 20) {
+  const auto until =
+      Clock::now() + std::chrono::milliseconds(static_cast<long long>(seconds * 1e3));
+  while (!done()) {
+    if (Clock::now() > until) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return true;
+}
+
+std::size_t occurrences(const std::string& text, const std::string& word) {
+  std::size_t n = 0;
+  for (auto at = text.find(word); at != std::string::npos; at = text.find(word, at + 1)) ++n;
+  return n;
+}
+
+// The cluster comes back after a test that stopped it, even when an assertion fails.
+struct RestartOnExit {
+  PostgresServer& postgres;
+  bool running = true;
+  void stop() {
+    postgres.stop("immediate");
+    running = false;
+  }
+  void start() {
+    postgres.start();
+    running = true;
+  }
+  ~RestartOnExit() {
+    if (!running) postgres.start();
+  }
+};
+
+// While the database is unreachable, a replica with a cached robot stays SERVING (it answers
+// queries of it); one with nothing cached says NOT_SERVING, and SERVING again once reconnected.
+TEST_F(ServerPostgres, HealthIsNotServingOnlyWhenNothingCachedCanBeAnswered) {
+  ServerProcess cached(dir_, uri_, {"--no-shipped-robots"});
+  ServerProcess empty(dir_, uri_, {"--no-shipped-robots"});
+  auto on_cached = cached.stub();
+  auto on_empty = empty.stub();
+  pb::RegisterRobotResponse registered;
+  ASSERT_TRUE(register_planar(*on_cached, "planar_pg", &registered).ok());
+  pb::QueryPointResponse answer;
+  ASSERT_TRUE(on_cached->QueryPoint(context().get(), planar_query("planar_pg"), &answer).ok());
+
+  RestartOnExit outage{postgres_};
+  outage.stop();
+  EXPECT_TRUE(eventually([&] {
+    return empty.health_status() == health::HealthCheckResponse::NOT_SERVING;
+  })) << empty.log();
+  EXPECT_THAT(empty.log(), HasSubstr("database_unreachable db=\"" + uri_ +
+                                     "\" health=NOT_SERVING note=\"nothing cached"));
+  EXPECT_TRUE(
+      eventually([&] { return cached.log().find("database_unreachable") != std::string::npos; }));
+  EXPECT_THAT(cached.log(), HasSubstr("health=SERVING"));
+  EXPECT_EQ(cached.health_status(), health::HealthCheckResponse::SERVING);
+  EXPECT_TRUE(on_cached->QueryPoint(context().get(), planar_query("planar_pg"), &answer).ok());
+  const grpc::Status miss =
+      on_empty->QueryPoint(context().get(), planar_query("planar_pg"), &answer);
+  EXPECT_EQ(miss.error_code(), grpc::StatusCode::UNAVAILABLE) << miss.error_message();
+  EXPECT_THAT(miss.error_message(), HasSubstr("dbname " + database_));
+
+  outage.start();
+  EXPECT_TRUE(eventually([&] {
+    return empty.health_status() == health::HealthCheckResponse::SERVING;
+  })) << empty.log();
+  EXPECT_TRUE(on_empty->QueryPoint(context().get(), planar_query("planar_pg"), &answer).ok());
+  EXPECT_EQ(cached.health_status(), health::HealthCheckResponse::SERVING);
+}
+
+double robot_store_reads(const ServerProcess& server) {
+  const auto samples = scrape(metrics_port(server.log()));
+  const auto it = samples.find("safetymap_robot_store_reads_total");
+  return it == samples.end() ? -1 : it->second;
+}
+
+// Replica B caches robots X and Y and a map of X; its connections are cut and it cannot log in
+// while A deletes X and registers Z. Once B is back, it checks its cache against the database
+// (notifications are not replayed): X and its map are gone, Y answers from memory without a
+// store read, Z is found.
+TEST_F(ServerPostgres, AReconnectedReplicaDropsOnlyWhatChangedWhileAway) {
+  const std::string role = database_ + "_b";
+  postgres_.execute("postgres", "CREATE ROLE " + role + " LOGIN SUPERUSER");
+  ServerProcess a(dir_, uri_, {"--no-shipped-robots"});
+  ServerProcess b(
+      dir_, "host=" + postgres_.socket_dir() + " port=5432 dbname=" + database_ + " user=" + role,
+      {"--no-shipped-robots", "--metrics-listen", "127.0.0.1:0"});
+  auto on_a = a.stub();
+  auto on_b = b.stub();
+  pb::RegisterRobotResponse x, y;
+  ASSERT_TRUE(register_planar(*on_a, "arm_x", &x).ok());
+  ASSERT_TRUE(register_planar(*on_a, "arm_y", &y, kPlanarFingerUrdf).ok());
+  const BuildRun map_x = build(*on_a, "arm_x", small_map(1000, 3));
+  ASSERT_TRUE(map_x.status.ok()) << map_x.status.error_message();
+  pb::QueryPointResponse answer;
+  ASSERT_EQ(get_robot(*on_b, "arm_x").error_code(), grpc::StatusCode::OK);
+  pb::QueryPointRequest query_y = planar_query("arm_y");
+  query_y.mutable_configurations(0)->add_joint_positions_rad(0.1);  // the finger joint
+  ASSERT_TRUE(on_b->QueryPoint(context().get(), query_y, &answer).ok());
+  pb::GetMapRequest get_x;
+  get_x.mutable_map()->set_map_id(map_x.result.map().map_id());
+  pb::GetMapResponse got;
+  ASSERT_TRUE(on_b->GetMap(context().get(), get_x, &got).ok());
+  const double reads = robot_store_reads(b);
+  EXPECT_EQ(reads, 2);  // X and Y, once each
+
+  postgres_.execute("postgres", "ALTER ROLE " + role + " NOLOGIN");
+  postgres_.execute(
+      "postgres",
+      "SELECT pg_terminate_backend(pid, 10000) FROM pg_stat_activity WHERE usename = '" + role +
+          "'");
+  EXPECT_TRUE(eventually([&] { return b.log().find("database_unreachable") != std::string::npos; }))
+      << b.log();
+  pb::DeleteRobotRequest del;
+  del.set_robot("arm_x");
+  pb::DeleteRobotResponse deleted;
+  ASSERT_TRUE(on_a->DeleteRobot(context().get(), del, &deleted).ok());
+  pb::RegisterRobotResponse z;
+  pb::RegisterRobotRequest register_z;
+  register_z.set_name("arm_z");
+  register_z.set_urdf(kPlanarUrdf);
+  register_z.set_tip_link("l1");  // other content than X's
+  ASSERT_TRUE(on_a->RegisterRobot(context().get(), register_z, &z).ok());
+  const pb::QueryPointRequest query_x = planar_query("arm_x");
+  EXPECT_TRUE(on_b->QueryPoint(context().get(), query_x, &answer).ok());  // still cached
+
+  postgres_.execute("postgres", "ALTER ROLE " + role + " LOGIN");
+  EXPECT_TRUE(eventually([&] { return b.log().find("cache_checked") != std::string::npos; }))
+      << b.log();
+  EXPECT_THAT(b.log(),
+              HasSubstr("cache_checked robots_kept=1 robots_dropped=1 maps_kept=0 maps_dropped=1"));
+  EXPECT_EQ(on_b->QueryPoint(context().get(), query_x, &answer).error_code(),
+            grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(get_robot(*on_b, "arm_x").error_code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(on_b->GetMap(context().get(), get_x, &got).error_code(), grpc::StatusCode::NOT_FOUND);
+  ASSERT_TRUE(on_b->QueryPoint(context().get(), query_y, &answer).ok());
+  EXPECT_EQ(robot_store_reads(b), reads);  // Y from memory
+  EXPECT_EQ(get_robot(*on_b, "arm_z").error_code(), grpc::StatusCode::OK);
+  EXPECT_EQ(robot_store_reads(b), reads + 1);  // Z read now
+  EXPECT_EQ(b.health_status(), health::HealthCheckResponse::SERVING);
+}
+
+// The database stops (-m immediate) while a replica builds a map: queries of its cached robot
+// and map go on being answered, the build fails with UNAVAILABLE naming the database and stores
+// nothing, and once the database is back the replica reconnects by itself.
+TEST_F(ServerPostgres, AnOutageDuringABuildFailsItCleanly) {
+  ServerProcess server(dir_, uri_);
+  auto stub = server.stub();
+  const BuildRun small = build(*stub, "puma560", small_map(1000, 2));
+  ASSERT_TRUE(small.status.ok()) << small.status.error_message();
+  pb::QueryPointResponse answer;
+  pb::QueryPointRequest query;
+  query.set_robot("puma560");
+  const std::vector<double> q = {0.1, -0.5, 0.4, 0.2, 0.3, 0.1};
+  query.add_configurations()->mutable_joint_positions_rad()->Add(q.begin(), q.end());
+  query.mutable_direction()->set_x(1);
+  ASSERT_TRUE(stub->QueryPoint(context().get(), query, &answer).ok());
+  pb::GetMapRequest get_small;
+  get_small.mutable_map()->set_map_id(small.result.map().map_id());
+  pb::GetMapResponse got;
+
+  pb::BuildMapRequest request;
+  request.set_robot("puma560");
+  *request.mutable_params() = small_map(60000, 7);  // about a second to build
+  auto build_context = context(60);
+  auto reader = stub->BuildMap(build_context.get(), request);
+  pb::BuildMapResponse first;
+  ASSERT_TRUE(reader->Read(&first));
+  EXPECT_TRUE(first.has_progress());
+  RestartOnExit outage{postgres_};
+  outage.stop();
+  for (int i = 0; i < 3; ++i) {
+    const grpc::Status queried = stub->QueryPoint(context().get(), query, &answer);
+    EXPECT_TRUE(queried.ok()) << queried.error_message();
+    const grpc::Status map = stub->GetMap(context().get(), get_small, &got);
+    EXPECT_TRUE(map.ok()) << map.error_message();
+    EXPECT_EQ(got.map().checksum(), small.result.map().checksum());
+  }
+  pb::BuildMapResponse message;
+  while (reader->Read(&message)) EXPECT_FALSE(message.has_result());
+  const grpc::Status failed = reader->Finish();
+  EXPECT_EQ(failed.error_code(), grpc::StatusCode::UNAVAILABLE) << failed.error_message();
+  EXPECT_THAT(failed.error_message(), HasSubstr("PostgreSQL host " + postgres_.socket_dir() +
+                                                " port 5432 dbname " + database_));
+  EXPECT_EQ(server.health_status(), health::HealthCheckResponse::SERVING);
+
+  outage.start();
+  EXPECT_TRUE(eventually([&] { return occurrences(server.log(), "cache_checked") >= 1; }))
+      << server.log();
+  EXPECT_EQ(postgres_.query_int(database_, "SELECT count(*) FROM maps"), 1);
+  EXPECT_EQ(postgres_.query_int(database_, "SELECT count(*) FROM map_blobs WHERE map_id <> " +
+                                               std::to_string(small.result.map().map_id())),
+            0);
+  EXPECT_EQ(get_robot(*stub, "panda").error_code(), grpc::StatusCode::OK);  // reads the store
 }
 
 TEST_F(ServerPostgres, SizeLimitIsRefusedForPostgres) {
