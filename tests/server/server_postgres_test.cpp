@@ -4,7 +4,10 @@
 // spelling of the default backend.
 #include <sys/stat.h>
 
+#include <atomic>
 #include <fstream>
+#include <map>
+#include <mutex>
 
 #include <gmock/gmock.h>
 
@@ -463,6 +466,122 @@ TEST_F(ServerPostgres, AnOutageDuringABuildFailsItCleanly) {
                                                std::to_string(small.result.map().map_id())),
             0);
   EXPECT_EQ(get_robot(*stub, "panda").error_code(), grpc::StatusCode::OK);  // reads the store
+}
+
+// A channel that reconnects within 0.2 s (gRPC's default backoff starts at 1 s).
+std::unique_ptr<pb::SafetyMap::Stub> quickly_reconnecting_stub(const std::string& address) {
+  grpc::ChannelArguments arguments;
+  arguments.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+  arguments.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
+  arguments.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
+  arguments.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 200);
+  return pb::SafetyMap::NewStub(
+      grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), arguments));
+}
+
+// Two clients mix builds (each a new map), map reads, queries and listings over two replicas
+// while B is stopped (SIGTERM) and started again on its port: B's failures are UNAVAILABLE
+// only, A never fails, and every map a build acknowledged is stored with its checksum, the same
+// on both replicas afterwards.
+TEST_F(ServerPostgres, MixedLoadWhileAReplicaRestartsLosesNothing) {
+  ServerProcess a(dir_, uri_);
+  auto b = std::make_unique<ServerProcess>(dir_, uri_);
+  const std::string b_address = b->address();
+  const BuildRun base = build(*a.stub(), "puma560", small_map(1000, 1));
+  ASSERT_TRUE(base.status.ok()) << base.status.error_message();
+
+  std::mutex mutex;
+  std::vector<std::string> unexpected;
+  std::map<std::int64_t, std::string> built;  // map id -> checksum, as acknowledged
+  std::atomic<int> ok_on_a{0}, ok_on_b{0}, unavailable_on_b{0};
+  std::atomic<bool> stop{false};
+  std::atomic<std::uint64_t> next_seed{100};
+  const auto client = [&](int index) {
+    auto on_a = quickly_reconnecting_stub(a.address());
+    auto on_b = quickly_reconnecting_stub(b_address);
+    for (int call = index; !stop; ++call) {
+      const bool to_b = call % 2 == 1;
+      pb::SafetyMap::Stub& stub = to_b ? *on_b : *on_a;
+      grpc::Status status;
+      std::string what;
+      switch (call / 2 % 4) {
+        case 0: {
+          what = "BuildMap";
+          const BuildRun run = build(stub, "puma560", small_map(600, next_seed++), 30);
+          status = run.status;
+          if (status.ok()) {
+            std::lock_guard lock(mutex);
+            built[run.result.map().map_id()] = run.result.map().checksum();
+          }
+          break;
+        }
+        case 1: {
+          what = "GetMap";
+          pb::GetMapRequest request;
+          request.mutable_map()->set_map_id(base.result.map().map_id());
+          request.add_cuboids(call % 5);
+          pb::GetMapResponse response;
+          status = stub.GetMap(context(10).get(), request, &response);
+          break;
+        }
+        case 2: {
+          what = "QueryPoint";
+          pb::QueryPointRequest request;
+          request.set_robot("puma560");
+          const std::vector<double> q = {0.1 * (call % 7), -0.5, 0.4, 0.2, 0.3, 0.1};
+          request.add_configurations()->mutable_joint_positions_rad()->Add(q.begin(), q.end());
+          request.mutable_direction()->set_x(1);
+          pb::QueryPointResponse response;
+          status = stub.QueryPoint(context(10).get(), request, &response);
+          break;
+        }
+        default: {
+          what = "ListMaps";
+          pb::ListMapsResponse response;
+          status = stub.ListMaps(context(10).get(), {}, &response);
+          break;
+        }
+      }
+      if (status.ok()) {
+        ++(to_b ? ok_on_b : ok_on_a);
+      } else if (to_b && status.error_code() == grpc::StatusCode::UNAVAILABLE) {
+        ++unavailable_on_b;
+      } else {
+        std::lock_guard lock(mutex);
+        unexpected.push_back(what + (to_b ? " on B: " : " on A: ") +
+                             std::to_string(status.error_code()) + " " + status.error_message());
+      }
+    }
+  };
+  std::thread first(client, 0), second(client, 1);
+  EXPECT_TRUE(eventually([&] { return ok_on_a > 20 && ok_on_b > 20; }));
+  EXPECT_EQ(b->stop(SIGTERM), 0);
+  b = std::make_unique<ServerProcess>(dir_, uri_, std::vector<std::string>{"--listen", b_address});
+  const int b_before = ok_on_b;
+  EXPECT_TRUE(eventually([&] { return ok_on_b > b_before + 20; })) << b->log();
+  stop = true;
+  first.join();
+  second.join();
+  EXPECT_THAT(unexpected, ::testing::IsEmpty());
+
+  // Every acknowledged map is there, with its checksum, on both replicas.
+  auto on_a = a.stub();
+  auto on_b = b->stub();
+  EXPECT_GT(built.size(), 2u);
+  for (const auto& [map_id, checksum] : built) {
+    for (pb::SafetyMap::Stub* stub : {on_a.get(), on_b.get()}) {
+      pb::GetMapRequest request;
+      request.mutable_map()->set_map_id(map_id);
+      request.add_cuboids(0);
+      pb::GetMapResponse response;
+      ASSERT_TRUE(stub->GetMap(context().get(), request, &response).ok()) << map_id;
+      EXPECT_EQ(response.map().checksum(), checksum) << map_id;
+    }
+  }
+  EXPECT_GE(postgres_.query_int(database_, "SELECT count(*) FROM maps"),
+            static_cast<std::int64_t>(built.size()) + 1);
+  std::printf("calls answered: A %d, B %d; B unavailable while restarting: %d; maps built %zu\n",
+              ok_on_a.load(), ok_on_b.load(), unavailable_on_b.load(), built.size());
 }
 
 TEST_F(ServerPostgres, SizeLimitIsRefusedForPostgres) {
