@@ -1,7 +1,8 @@
 // Hostile input against the real server. Every call is refused with a clear status
 // (INVALID_ARGUMENT, NOT_FOUND or RESOURCE_EXHAUSTED, never UNKNOWN or INTERNAL) whose message
 // names the field at fault; after each the server is SERVING and the database unchanged (the
-// robots and maps listings, with content hashes and checksums, are equal to those before).
+// robots and maps listings, with content hashes and checksums, are equal to those before). On
+// SQLite and on PostgreSQL, one server each for the suite.
 #include <cmath>
 #include <limits>
 #include <map>
@@ -11,6 +12,7 @@
 
 #include "rpc_call.hpp"
 #include "server_harness.hpp"
+#include "tests/storage/backends.hpp"
 #include "urdf_text.hpp"
 
 namespace safetymap::testing {
@@ -235,23 +237,42 @@ void set_double(Message& m, const FieldPath& path, double value) {
   }
 }
 
-class Hostile : public ::testing::Test {
+// One server per backend (SQLite and PostgreSQL) for the whole suite, started on first use.
+class Hostile : public ::testing::TestWithParam<storage::test::BackendKind> {
  protected:
-  static void SetUpTestSuite() {
-    dir_ = new TempDir;
-    server_ = new ServerProcess(*dir_, dir_->file("hostile.db"), {"--max-samples", "50000"});
-    auto stub = server_->stub();
-    ASSERT_TRUE(call(*stub, base_register()).ok());
-    ASSERT_TRUE(call(*stub, base_build()).ok());
-    before_ = new std::string(snapshot(*stub));
-  }
+  struct Shared {
+    std::unique_ptr<storage::test::BackendDatabase> db;
+    TempDir dir;
+    std::unique_ptr<ServerProcess> server;
+    std::string before;  // the snapshot every test must leave unchanged
+  };
+  static void SetUpTestSuite() { shared_ = new std::map<storage::test::BackendKind, Shared>; }
   static void TearDownTestSuite() {
-    delete before_;
-    delete server_;
-    delete dir_;
+    delete shared_;
+    shared_ = nullptr;
   }
-  void SetUp() override { stub_ = server_->stub(); }
-  void TearDown() override { EXPECT_EQ(snapshot(*stub_), *before_); }
+  void SetUp() override {
+    auto [it, fresh] = shared_->try_emplace(GetParam());
+    Shared& shared = it->second;
+    if (fresh) {
+      shared.db = storage::test::make_database(GetParam());
+      shared.server = std::make_unique<ServerProcess>(
+          shared.dir, shared.db->spec(), std::vector<std::string>{"--max-samples", "50000"});
+      auto stub = shared.server->stub();
+      if (call(*stub, base_register()).ok() && call(*stub, base_build()).ok()) {
+        shared.before = snapshot(*stub);
+      }
+    }
+    ASSERT_FALSE(shared.before.empty()) << "the base robot and map are missing";
+    server_ = shared.server.get();
+    before_ = &shared.before;
+    stub_ = server_->stub();
+  }
+  void TearDown() override {
+    if (before_ != nullptr) {
+      EXPECT_EQ(snapshot(*stub_), *before_);
+    }
+  }
 
   // The robots and maps with their content hashes and checksums.
   static std::string snapshot(pb::SafetyMap::Stub& stub) {
@@ -288,15 +309,14 @@ class Hostile : public ::testing::Test {
     return r;
   }
 
-  static TempDir* dir_;
-  static ServerProcess* server_;
-  static std::string* before_;
+  static std::map<storage::test::BackendKind, Shared>* shared_;
+  ServerProcess* server_ = nullptr;
+  const std::string* before_ = nullptr;
   std::unique_ptr<pb::SafetyMap::Stub> stub_;
 };
 
-TempDir* Hostile::dir_ = nullptr;
-ServerProcess* Hostile::server_ = nullptr;
-std::string* Hostile::before_ = nullptr;
+std::map<storage::test::BackendKind, Hostile::Shared>* Hostile::shared_ = nullptr;
+SAFETYMAP_ON_EVERY_BACKEND(Hostile);
 
 std::vector<std::unique_ptr<Message>> base_requests() {
   std::vector<std::unique_ptr<Message>> out;
@@ -311,14 +331,20 @@ std::vector<std::unique_ptr<Message>> base_requests() {
   return out;
 }
 
-TEST_F(Hostile, TheBaseRequestsAreAcceptedWithoutChangingTheDatabase) {
+TEST_P(Hostile, TheBaseRequestsAreAcceptedWithoutChangingTheDatabase) {
   for (const auto& request : base_requests()) {
     const grpc::Status status = call(*stub_, *request);
     EXPECT_TRUE(status.ok()) << request->GetTypeName() << ": " << status.error_message();
   }
 }
 
-TEST_F(Hostile, NanAndInfinityInEveryNumericField) {
+// Request validation alone, hundreds of calls: on SQLite only (the database is only read).
+class HostileNumbers : public Hostile {};
+INSTANTIATE_TEST_SUITE_P(Backends, HostileNumbers,
+                         ::testing::Values(storage::test::BackendKind::kSqlite),
+                         storage::test::backend_name);
+
+TEST_P(HostileNumbers, NanAndInfinityInEveryNumericField) {
   const double inf = std::numeric_limits<double>::infinity();
   const std::vector<std::pair<double, std::string>> values = {
       {std::nan(""), "nan"}, {inf, "inf"}, {-inf, "-inf"}};
@@ -357,7 +383,7 @@ TEST_F(Hostile, NanAndInfinityInEveryNumericField) {
   EXPECT_GT(calls, 200);
 }
 
-TEST_F(Hostile, ZeroTinyAndNonUnitVectors) {
+TEST_P(Hostile, ZeroTinyAndNonUnitVectors) {
   pb::QueryPointRequest q = base_query();
   *q.mutable_direction() = vec(0, 0, 0);
   expect_invalid("zero direction", q, "direction = (0, 0, 0) must be a finite non-zero vector");
@@ -389,7 +415,7 @@ TEST_F(Hostile, ZeroTinyAndNonUnitVectors) {
   EXPECT_NEAR(tip_mass(vec(1e300, 2e299, 1e299)), unit, 1e-12 * unit);
 }
 
-TEST_F(Hostile, NegativeZeroAndHugeMassesAndNonPsdInertia) {
+TEST_P(Hostile, NegativeZeroAndHugeMassesAndNonPsdInertia) {
   for (const double mass : {-1.0, 0.0, -1e300}) {
     pb::QueryPointRequest q = base_query();
     q.mutable_payload()->set_mass_kg(mass);
@@ -454,7 +480,7 @@ TEST_F(Hostile, NegativeZeroAndHugeMassesAndNonPsdInertia) {
                  "inertia");
 }
 
-TEST_F(Hostile, IntegersAndEnumsOutOfRange) {
+TEST_P(Hostile, IntegersAndEnumsOutOfRange) {
   pb::BuildMapRequest b = base_build();
   b.mutable_params()->set_samples(-1);
   expect_invalid("negative samples", b, "samples = -1");
@@ -509,7 +535,7 @@ TEST_F(Hostile, IntegersAndEnumsOutOfRange) {
   expect_invalid("no configuration", q, "configurations: at least one");
 }
 
-TEST_F(Hostile, BrokenUrdfs) {
+TEST_P(Hostile, BrokenUrdfs) {
   const std::string a = urdf_link("a"), b = urdf_link("b");
   expect_invalid("cycle",
                  robot_with_urdf("<robot name='c'>" + a + b + urdf_joint("ab", "a", "b") +
@@ -590,7 +616,7 @@ TEST_F(Hostile, BrokenUrdfs) {
                  "the URDF has 10000 links, more than the limit max_links = 1000 (--max-links)");
 }
 
-TEST_F(Hostile, RegistrationFields) {
+TEST_P(Hostile, RegistrationFields) {
   pb::RegisterRobotRequest r = base_register();
   r.set_name("");
   expect_invalid("empty name", r, "name: a robot needs a name");
@@ -626,7 +652,7 @@ TEST_F(Hostile, RegistrationFields) {
   expect_refused("name taken", r, grpc::StatusCode::ALREADY_EXISTS, "planar_hostile");
 }
 
-TEST_F(Hostile, UnknownIdsAndNames) {
+TEST_P(Hostile, UnknownIdsAndNames) {
   expect_refused("robot name", get_robot("nobody"), grpc::StatusCode::NOT_FOUND,
                  "robot 'nobody' does not exist");
   expect_refused("robot id", get_robot("999999"), grpc::StatusCode::NOT_FOUND,

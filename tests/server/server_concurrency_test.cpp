@@ -1,5 +1,5 @@
 // Many clients at once, each on its own connection, mixing queries, map reads, payloads and
-// builds (several of the same map): every call answered, every answer right.
+// builds (several of the same map): every call answered, every answer right; on every backend.
 #include <gmock/gmock.h>
 
 #include <map>
@@ -9,6 +9,7 @@
 #include "rpc/convert.hpp"
 #include "server_harness.hpp"
 #include "storage/sqlite_store.hpp"
+#include "tests/storage/backends.hpp"
 
 namespace safetymap::testing {
 namespace {
@@ -22,9 +23,13 @@ std::shared_ptr<grpc::Channel> own_connection(const ServerProcess& server) {
   return grpc::CreateCustomChannel(server.address(), grpc::InsecureChannelCredentials(), arguments);
 }
 
-TEST(Concurrency, SixteenAndMoreClientsMixingQueriesAndBuilds) {
+// On SQLite and on PostgreSQL (where builds of the same map also take the build claim).
+class Concurrency : public storage::test::BackendTest {};
+SAFETYMAP_ON_EVERY_BACKEND(Concurrency);
+
+TEST_P(Concurrency, SixteenAndMoreClientsMixingQueriesAndBuilds) {
   TempDir dir;
-  ServerProcess server(dir, dir.file("concurrency.db"), {"--build-threads", "1"});
+  ServerProcess server(dir, db_->spec(), {"--build-threads", "1"});
   const BuildRun base = build(*server.stub(), "puma560", small_map(2000, 1));
   ASSERT_TRUE(base.status.ok());
   const std::int64_t map_id = base.result.map().map_id();
