@@ -3,12 +3,14 @@
 // and (b) after N ms for a range of N. After every kill the file passes integrity_check, every
 // listed map is complete (its checksum, sample count and blob digests verify), every map
 // stored before is intact, and running the same requests again gives the same state as a run
-// that was never interrupted (builds are deterministic: same checksums).
+// that was never interrupted (builds are deterministic: same checksums). On SQLite and (a
+// representative subset of the kill points) on PostgreSQL.
 #include <gmock/gmock.h>
 
 #include <cstdlib>
 
 #include "fault_support.hpp"
+#include "tests/storage/backends.hpp"
 
 namespace safetymap::testing {
 namespace {
@@ -58,74 +60,91 @@ grpc::Status run_scenario(pb::SafetyMap::Stub& stub) {
   return grpc::Status::OK;
 }
 
-class Crash : public ::testing::Test {
+using storage::test::BackendDatabase;
+using storage::test::BackendKind;
+
+// One base database per backend (its earlier maps) and the uninterrupted run's result, made on
+// first use and shared by the suite's tests on that backend.
+struct CrashBase {
+  std::unique_ptr<BackendDatabase> base;
+  std::unique_ptr<BackendDatabase> reference_db;
+  std::map<std::string, ListedMap> earlier, reference;
+  std::map<std::int64_t, std::string> reference_robots;
+  double scenario_ms = 0;
+  bool ready = false;
+};
+
+class Crash : public ::testing::TestWithParam<BackendKind> {
  protected:
-  // One base database and the uninterrupted run's result, shared by the tests of this suite.
-  static void SetUpTestSuite() {
-    base_dir_ = new TempDir;
-    const std::string base = base_dir_->file("base.db");
+  static void SetUpTestSuite() { bases_ = new std::map<BackendKind, CrashBase>; }
+  static void TearDownTestSuite() {
+    delete bases_;
+    bases_ = nullptr;
+  }
+
+  void SetUp() override {
+    auto [it, fresh] = bases_->try_emplace(GetParam());
+    base_ = &it->second;
+    if (fresh) make_base(*base_);
+    if (!base_->ready) GTEST_SKIP() << "no base database";
+  }
+
+  void make_base(CrashBase& made) {
+    made.base = storage::test::make_database(GetParam());
     {
-      ServerProcess server(*base_dir_, base);
+      ServerProcess server(dir_, made.base->spec());
       auto stub = server.stub();
       for (const MapSpec& m : kEarlierMaps) {
         ASSERT_TRUE(build(*stub, m.robot, small_map(m.samples, m.seed)).status.ok());
       }
-      earlier_ = new std::map<std::string, ListedMap>(listed_maps(*stub));
+      made.earlier = listed_maps(*stub);
       ASSERT_EQ(server.stop(), 0);
     }
     // The reference: the scenario run once without interruption, on a copy.
-    const std::string copy = base_dir_->file("reference.db");
-    std::filesystem::copy_file(base, copy);
-    ServerProcess server(*base_dir_, copy);
+    made.reference_db = made.base->copy();
+    ServerProcess server(dir_, made.reference_db->spec());
     auto stub = server.stub();
     const auto begin = Clock::now();
     const grpc::Status status = run_scenario(*stub);
-    scenario_ms_ = std::chrono::duration<double, std::milli>(Clock::now() - begin).count();
+    made.scenario_ms = std::chrono::duration<double, std::milli>(Clock::now() - begin).count();
     ASSERT_TRUE(status.ok()) << status.error_message();
-    std::printf("uninterrupted scenario: %.0f ms\n", scenario_ms_);
-    reference_ = new std::map<std::string, ListedMap>(listed_maps(*stub));
-    reference_robots_ = new std::map<std::int64_t, std::string>(listed_robots(*stub));
-  }
-
-  static void TearDownTestSuite() {
-    delete earlier_;
-    delete reference_;
-    delete reference_robots_;
-    delete base_dir_;
-  }
-
-  void SetUp() override {
-    if (base_dir_ == nullptr || reference_ == nullptr) GTEST_SKIP() << "no base database";
+    std::printf("uninterrupted scenario: %.0f ms\n", made.scenario_ms);
+    made.reference = listed_maps(*stub);
+    made.reference_robots = listed_robots(*stub);
+    made.ready = true;
   }
 
   // A fresh copy of the base database.
-  std::string fresh_copy(const std::string& name) {
-    const std::string path = dir_.file(name);
-    std::filesystem::copy_file(base_dir_->file("base.db"), path);
-    return path;
+  std::unique_ptr<BackendDatabase> fresh_copy() const { return base_->base->copy(); }
+
+  // SQLite's own check of the file; PostgreSQL has no such check of a database.
+  static void expect_integrity(const BackendDatabase& db) {
+    if (db.kind() == BackendKind::kSqlite) {
+      EXPECT_EQ(integrity_check(db.spec()), "ok");
+    }
   }
 
   // Everything that must hold after a kill; `what` names the kill point in failures.
-  void expect_recovered(const std::string& path, const std::string& what) {
+  void expect_recovered(const BackendDatabase& db, const std::string& what) {
     SCOPED_TRACE(what);
-    EXPECT_EQ(integrity_check(path), "ok");
-    ServerProcess server(dir_, path);
+    expect_integrity(db);
+    ServerProcess server(dir_, db.spec());
     auto stub = server.stub();
     const auto maps = listed_maps(*stub);
     const auto robots = listed_robots(*stub);
     for (const auto& [key, map] : maps) {
       // Complete: the same checksum and size as the uninterrupted build of the same request.
-      const auto* expected = reference_->contains(key) ? reference_ : earlier_;
+      const auto* expected = base_->reference.contains(key) ? &base_->reference : &base_->earlier;
       ASSERT_TRUE(expected->contains(key)) << "unexpected map " << key;
       EXPECT_EQ(map.checksum, expected->at(key).checksum) << key;
       EXPECT_EQ(map.sample_count, expected->at(key).sample_count) << key;
     }
-    EXPECT_EQ(verify_maps(path, maps), "");
+    EXPECT_EQ(verify_maps(db.spec(), maps), "");
     EXPECT_EQ(read_maps(*stub, maps), "");
     // Earlier maps are intact, panda's only while panda itself exists (deleted together).
     bool panda = false;
     for (const auto& [id, name] : robots) panda = panda || name == "panda";
-    for (const auto& [key, map] : *earlier_) {
+    for (const auto& [key, map] : base_->earlier) {
       if (key.starts_with("panda/") && !panda) {
         EXPECT_FALSE(maps.contains(key)) << key;
         continue;
@@ -140,29 +159,32 @@ class Crash : public ::testing::Test {
     const auto after = listed_maps(*stub);
     std::map<std::string, std::string> got, want;
     for (const auto& [key, map] : after) got[key] = map.checksum;
-    for (const auto& [key, map] : *reference_) want[key] = map.checksum;
+    for (const auto& [key, map] : base_->reference) want[key] = map.checksum;
     EXPECT_EQ(got, want);
     std::set<std::string> got_robots, want_robots;
     for (const auto& [id, name] : listed_robots(*stub)) got_robots.insert(name);
-    for (const auto& [id, name] : *reference_robots_) want_robots.insert(name);
+    for (const auto& [id, name] : base_->reference_robots) want_robots.insert(name);
     EXPECT_EQ(got_robots, want_robots);
     EXPECT_EQ(server.stop(), 0);
-    EXPECT_EQ(integrity_check(path), "ok");
+    expect_integrity(db);
   }
 
-  static TempDir* base_dir_;
-  static std::map<std::string, ListedMap>* earlier_;
-  static std::map<std::string, ListedMap>* reference_;
-  static std::map<std::int64_t, std::string>* reference_robots_;
-  static double scenario_ms_;
+  static std::map<BackendKind, CrashBase>* bases_;
+  CrashBase* base_ = nullptr;
   TempDir dir_;
 };
 
-TempDir* Crash::base_dir_ = nullptr;
-std::map<std::string, ListedMap>* Crash::earlier_ = nullptr;
-std::map<std::string, ListedMap>* Crash::reference_ = nullptr;
-std::map<std::int64_t, std::string>* Crash::reference_robots_ = nullptr;
-double Crash::scenario_ms_ = 0;
+std::map<BackendKind, CrashBase>* Crash::bases_ = nullptr;
+SAFETYMAP_ON_EVERY_BACKEND(Crash);
+
+// The fault hook's own rules (not the database's): on SQLite only, on a new database.
+class CrashHook : public Crash {
+ protected:
+  void SetUp() override {}
+  std::unique_ptr<BackendDatabase> db_ = storage::test::make_database(GetParam());
+};
+INSTANTIATE_TEST_SUITE_P(Backends, CrashHook, ::testing::Values(BackendKind::kSqlite),
+                         storage::test::backend_name);
 
 // Sets an environment variable for the servers started while it lives.
 class ScopedEnv {
@@ -180,15 +202,25 @@ class ScopedEnv {
 
 constexpr const char* kKillVariable = "SAFETYMAPD_TESTING_KILL_AFTER_WRITES";
 
-TEST_F(Crash, KilledAfterEachDatabaseWriteRecoversCompletely) {
-  for (int k = 1; k <= kScenarioWrites; ++k) {
-    const std::string path = fresh_copy("kill_after_" + std::to_string(k) + ".db");
+// Every write on SQLite; on PostgreSQL (which rolls back what a lost connection left open) a
+// representative subset: inside a map (after its parameter blob), after the last blob of the
+// two-block map (before its commit), and inside the delete.
+std::vector<int> kill_points(BackendKind kind) {
+  if (kind == BackendKind::kPostgres) return {3, 8, 9};
+  std::vector<int> all;
+  for (int k = 1; k <= kScenarioWrites; ++k) all.push_back(k);
+  return all;
+}
+
+TEST_P(Crash, KilledAfterEachDatabaseWriteRecoversCompletely) {
+  for (const int k : kill_points(GetParam())) {
+    const std::unique_ptr<BackendDatabase> db = fresh_copy();
     {
       std::unique_ptr<ServerProcess> server;
       {
         ScopedEnv env(kKillVariable, std::to_string(k));
         server = std::make_unique<ServerProcess>(
-            dir_, path, std::vector<std::string>{"--testing-fault-injection"});
+            dir_, db->spec(), std::vector<std::string>{"--testing-fault-injection"});
       }
       auto stub = server->stub();
       EXPECT_FALSE(run_scenario(*stub).ok()) << "k = " << k << ": the scenario has fewer writes";
@@ -196,25 +228,29 @@ TEST_F(Crash, KilledAfterEachDatabaseWriteRecoversCompletely) {
       EXPECT_THAT(server->log(),
                   ::testing::HasSubstr("testing_fault_kill write=" + std::to_string(k)));
     }
-    expect_recovered(path, "killed after write " + std::to_string(k));
+    expect_recovered(*db, "killed after write " + std::to_string(k));
   }
-  // One write more than the scenario has: it completes, so every write above was a kill point.
+  // One write more than the scenario has: it completes, so every write above was a kill point
+  // (the hook counts the same writes on both backends).
+  if (GetParam() != BackendKind::kSqlite) return;
   ScopedEnv env(kKillVariable, std::to_string(kScenarioWrites + 1));
-  ServerProcess server(dir_, fresh_copy("no_kill.db"), {"--testing-fault-injection"});
+  const std::unique_ptr<BackendDatabase> db = fresh_copy();
+  ServerProcess server(dir_, db->spec(), {"--testing-fault-injection"});
   auto stub = server.stub();
   EXPECT_TRUE(run_scenario(*stub).ok());
   EXPECT_EQ(server.stop(), 0);
 }
 
-TEST_F(Crash, KilledAfterNMillisecondsRecoversCompletely) {
-  // Kill points spread over the uninterrupted scenario's duration (from the suite's setup).
-  constexpr int kPoints = 6;
-  for (int i = 0; i < kPoints; ++i) {
+TEST_P(Crash, KilledAfterNMillisecondsRecoversCompletely) {
+  // Kill points spread over the uninterrupted scenario's duration (from the suite's setup): 6 on
+  // SQLite, 1 (halfway) on PostgreSQL.
+  const int points = GetParam() == BackendKind::kPostgres ? 1 : 6;
+  for (int i = 0; i < points; ++i) {
     const auto delay = std::chrono::microseconds(
-        static_cast<std::int64_t>(1000 * scenario_ms_ * (i + 0.5) / kPoints));
-    const std::string path = fresh_copy("kill_at_" + std::to_string(i) + ".db");
+        static_cast<std::int64_t>(1000 * base_->scenario_ms * (i + 0.5) / points));
+    const std::unique_ptr<BackendDatabase> db = fresh_copy();
     {
-      ServerProcess server(dir_, path);
+      ServerProcess server(dir_, db->spec());
       auto stub = server.stub();
       std::thread killer([&] {
         std::this_thread::sleep_for(delay);
@@ -224,17 +260,17 @@ TEST_F(Crash, KilledAfterNMillisecondsRecoversCompletely) {
       killer.join();
       EXPECT_EQ(server.wait(20.0), 128 + SIGKILL);
     }
-    expect_recovered(path, "killed after " + std::to_string(delay.count() / 1000) + " ms");
+    expect_recovered(*db, "killed after " + std::to_string(delay.count() / 1000) + " ms");
   }
 }
 
 // The hook needs both the testing flag and the variable: the variable alone does nothing.
-TEST_F(Crash, FaultInjectionNeedsTheTestingFlag) {
-  const std::string path = fresh_copy("no_flag.db");
+TEST_P(CrashHook, FaultInjectionNeedsTheTestingFlag) {
+  const std::unique_ptr<BackendDatabase>& db = db_;
   std::unique_ptr<ServerProcess> server;
   {
     ScopedEnv env(kKillVariable, "1");
-    server = std::make_unique<ServerProcess>(dir_, path);
+    server = std::make_unique<ServerProcess>(dir_, db->spec());
   }
   auto stub = server->stub();
   EXPECT_TRUE(run_scenario(*stub).ok());
@@ -243,13 +279,13 @@ TEST_F(Crash, FaultInjectionNeedsTheTestingFlag) {
   EXPECT_THAT(server->log(), ::testing::Not(::testing::HasSubstr("testing_fault")));
 }
 
-TEST_F(Crash, BadFaultInjectionValueRefusesToStart) {
-  const std::string path = fresh_copy("bad_value.db");
+TEST_P(CrashHook, BadFaultInjectionValueRefusesToStart) {
+  const std::unique_ptr<BackendDatabase>& db = db_;
   std::unique_ptr<ServerProcess> server;
   {
     ScopedEnv env(kKillVariable, "0");
     server = std::make_unique<ServerProcess>(
-        dir_, path, std::vector<std::string>{"--testing-fault-injection"}, WaitFor::kNothing);
+        dir_, db->spec(), std::vector<std::string>{"--testing-fault-injection"}, WaitFor::kNothing);
     EXPECT_EQ(server->wait(30.0), 1);
   }
   EXPECT_THAT(

@@ -8,6 +8,7 @@
 #include "server_harness.hpp"
 #include "storage/sqlite.hpp"
 #include "storage/sqlite_store.hpp"
+#include "storage/store_url.hpp"
 
 namespace safetymap::testing {
 
@@ -60,13 +61,15 @@ inline std::string integrity_check(const std::string& path) {
   return db.query_text("PRAGMA integrity_check", "integrity check");
 }
 
-/// Re-verifies every blob digest and the checksum of each map, reading the file directly (a
-/// second process on the same WAL database). Returns the failures, empty when all verify.
-inline std::string verify_maps(const std::string& path,
+/// Re-verifies every blob digest and the checksum of each map, reading the database (an SQLite
+/// file or a PostgreSQL DSN: a --db value) through a store of its own. Returns the failures,
+/// empty when all verify.
+inline std::string verify_maps(const std::string& db,
                                const std::map<std::string, ListedMap>& maps) {
-  storage::SqliteStoreOptions options;
+  storage::StoreOptions options;
   options.read_only = true;
-  storage::SqliteStore store(path, options);
+  const std::unique_ptr<storage::Store> opened = storage::open_store(db, options).store;
+  const storage::Store& store = *opened;
   std::string failures;
   for (const auto& [key, map] : maps) {
     try {

@@ -33,6 +33,10 @@ class BackendDatabase {
   /// A bytea/blob literal of these bytes in the backend's SQL dialect.
   virtual std::string blob_literal(std::string_view bytes) const = 0;
 
+  /// A new database with this one's content (nothing may be connected to this one).
+  virtual std::unique_ptr<BackendDatabase> copy() const = 0;
+  virtual BackendKind kind() const = 0;
+
   std::unique_ptr<Store> open(StoreOptions options = {}) const {
     return open_store(spec(), std::move(options)).store;
   }
@@ -62,6 +66,12 @@ class SqliteDatabase final : public BackendDatabase {
   std::string blob_literal(std::string_view bytes) const override {
     return "X'" + hex_of(bytes) + "'";
   }
+  std::unique_ptr<BackendDatabase> copy() const override {
+    auto copied = std::make_unique<SqliteDatabase>();
+    std::filesystem::copy_file(path_, copied->path_);
+    return copied;
+  }
+  BackendKind kind() const override { return BackendKind::kSqlite; }
 
  private:
   TempDir dir_;
@@ -82,8 +92,15 @@ class PostgresDatabase final : public BackendDatabase {
   std::string blob_literal(std::string_view bytes) const override {
     return "'\\x" + hex_of(bytes) + "'::bytea";
   }
+  std::unique_ptr<BackendDatabase> copy() const override {
+    return std::unique_ptr<PostgresDatabase>(new PostgresDatabase(server_.create_database(name_)));
+  }
+  BackendKind kind() const override { return BackendKind::kPostgres; }
+
+  PostgresDatabase() = default;
 
  private:
+  explicit PostgresDatabase(std::string name) : name_(std::move(name)) {}
   PostgresServer& server_ = shared_postgres();
   std::string name_ = server_.create_database();
 };

@@ -81,12 +81,13 @@ class PostgresServer {
     running_ = true;
   }
 
-  /// A new, empty database (CREATE DATABASE ... TEMPLATE template0
-  /// STRATEGY FILE_COPY: about half the time of WAL_LOG for a small template); returns its name.
-  std::string create_database() {
+  /// A new database, empty or a copy of `from` (CREATE DATABASE ... TEMPLATE template0 or
+  /// `from`, STRATEGY FILE_COPY: about half the time of WAL_LOG for a small template; nothing
+  /// may be connected to `from`); returns its name.
+  std::string create_database(const std::string& from = "template0") {
     static std::atomic<int> counter{0};
     const std::string name = "test_" + std::to_string(getpid()) + "_" + std::to_string(counter++);
-    execute("postgres", "CREATE DATABASE " + name + " TEMPLATE template0 STRATEGY FILE_COPY");
+    execute("postgres", "CREATE DATABASE " + name + " TEMPLATE " + from + " STRATEGY FILE_COPY");
     return name;
   }
 
