@@ -285,9 +285,11 @@ void log_listening(const ServerConfig& config, const ServerState& state, int por
   }
 }
 
-// Health: SERVING once started, unless the shared database is unreachable and the engine holds
-// nothing to answer from (no cached robot or map). Decided when the change listener loses the
-// database (kLost) and again once it is back (kMissed, after the cache was checked).
+// Health: SERVING once started. The service's status (readiness) is NOT_SERVING while the
+// shared database is unreachable and the engine holds nothing to answer from (no cached robot or
+// map); the server's overall status (liveness) stays SERVING then, since the replica reconnects
+// by itself and a restart could not even open the database. Decided when the change listener
+// loses the database (kLost) and again once it is back (kMissed, after the cache was checked).
 class ServingState {
  public:
   explicit ServingState(grpc::HealthCheckServiceInterface& health) : health_(health) {}
@@ -306,7 +308,8 @@ class ServingState {
   void update(Change&& change) {
     std::lock_guard lock(mutex_);
     change();
-    set_serving(health_, started_ && (reachable_ || cached_));
+    health_.SetServingStatus(started_);
+    health_.SetServingStatus(kServiceName, started_ && (reachable_ || cached_));
   }
   grpc::HealthCheckServiceInterface& health_;
   std::mutex mutex_;
@@ -323,12 +326,12 @@ void on_store_change(const storage::StoreChange& change, engine::Service& engine
   } else if (change.kind == Kind::kLost) {
     const bool cached = engine.has_cached_answers();
     serving.reachable(false, cached);
-    log_event(
-        spdlog::level::warn, "database_unreachable",
-        {LogField::text("db", db), LogField::text("health", cached ? "SERVING" : "NOT_SERVING"),
-         LogField::text("note", cached ? "answering what is cached; writes and cache misses "
-                                         "get UNAVAILABLE"
-                                       : "nothing cached to answer from")});
+    log_event(spdlog::level::warn, "database_unreachable",
+              {LogField::text("db", db),
+               LogField::text("service_health", cached ? "SERVING" : "NOT_SERVING"),
+               LogField::text("note", cached ? "answering what is cached; writes and cache misses "
+                                               "get UNAVAILABLE"
+                                             : "nothing cached to answer from")});
   } else if (change.kind == Kind::kMissed) {
     try {
       const engine::CacheCheck check = engine.revalidate_cache();

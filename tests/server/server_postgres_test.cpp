@@ -1,7 +1,8 @@
 // safetymapd over PostgreSQL (--db postgresql://...), against the test binary's private cluster:
-// persistence across a restart, two replicas over one database seeing each other's writes, and
-// the password rules (never in a log, an error or /metrics); and `sqlite:FILE`, the other
-// spelling of the default backend.
+// persistence across a restart, two replicas over one database seeing each other's writes and
+// building a map once, outages (health, cached answers, the cache check after a reconnect, a
+// build cut off), a replica restarting under load, and the password rules (never in a log, an
+// error or /metrics); and `sqlite:FILE`, the other spelling of the default backend.
 #include <sys/stat.h>
 
 #include <atomic>
@@ -306,8 +307,11 @@ struct RestartOnExit {
 };
 
 // While the database is unreachable, a replica with a cached robot stays SERVING (it answers
-// queries of it); one with nothing cached says NOT_SERVING, and SERVING again once reconnected.
+// queries of it); one with nothing cached says NOT_SERVING for the service (readiness) but
+// SERVING for the server as a whole (liveness: it is alive and reconnects by itself), and
+// SERVING again once reconnected.
 TEST_F(ServerPostgres, HealthIsNotServingOnlyWhenNothingCachedCanBeAnswered) {
+  const std::string service = "safetymap.v1.SafetyMap";
   ServerProcess cached(dir_, uri_, {"--no-shipped-robots"});
   ServerProcess empty(dir_, uri_, {"--no-shipped-robots"});
   auto on_cached = cached.stub();
@@ -320,14 +324,15 @@ TEST_F(ServerPostgres, HealthIsNotServingOnlyWhenNothingCachedCanBeAnswered) {
   RestartOnExit outage{postgres_};
   outage.stop();
   EXPECT_TRUE(eventually([&] {
-    return empty.health_status() == health::HealthCheckResponse::NOT_SERVING;
+    return empty.health_status(service) == health::HealthCheckResponse::NOT_SERVING;
   })) << empty.log();
+  EXPECT_EQ(empty.health_status(), health::HealthCheckResponse::SERVING);
   EXPECT_THAT(empty.log(), HasSubstr("database_unreachable db=\"" + uri_ +
-                                     "\" health=NOT_SERVING note=\"nothing cached"));
+                                     "\" service_health=NOT_SERVING note=\"nothing cached"));
   EXPECT_TRUE(
       eventually([&] { return cached.log().find("database_unreachable") != std::string::npos; }));
-  EXPECT_THAT(cached.log(), HasSubstr("health=SERVING"));
-  EXPECT_EQ(cached.health_status(), health::HealthCheckResponse::SERVING);
+  EXPECT_THAT(cached.log(), HasSubstr("service_health=SERVING"));
+  EXPECT_EQ(cached.health_status(service), health::HealthCheckResponse::SERVING);
   EXPECT_TRUE(on_cached->QueryPoint(context().get(), planar_query("planar_pg"), &answer).ok());
   const grpc::Status miss =
       on_empty->QueryPoint(context().get(), planar_query("planar_pg"), &answer);
@@ -336,10 +341,10 @@ TEST_F(ServerPostgres, HealthIsNotServingOnlyWhenNothingCachedCanBeAnswered) {
 
   outage.start();
   EXPECT_TRUE(eventually([&] {
-    return empty.health_status() == health::HealthCheckResponse::SERVING;
+    return empty.health_status(service) == health::HealthCheckResponse::SERVING;
   })) << empty.log();
   EXPECT_TRUE(on_empty->QueryPoint(context().get(), planar_query("planar_pg"), &answer).ok());
-  EXPECT_EQ(cached.health_status(), health::HealthCheckResponse::SERVING);
+  EXPECT_EQ(cached.health_status(service), health::HealthCheckResponse::SERVING);
 }
 
 double robot_store_reads(const ServerProcess& server) {
