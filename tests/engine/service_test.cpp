@@ -233,5 +233,37 @@ TEST(Service, KilledWhileStoringLeavesNoPartialMap) {
   EXPECT_EQ(service.build_map(robot_id, small_params(9000)).record.sample_count, 9000);
 }
 
+// After changes it did not see (another process on the same database), the cache keeps the
+// robots and maps still stored and drops the others with their maps; a robot it keeps is then
+// answered without a store read.
+TEST(Service, RevalidatedCacheKeepsWhatIsStillStored) {
+  const std::string path = temp_db("revalidate");
+  storage::SqliteStore store(path);
+  Service service(store);
+  service.register_shipped_robots();
+  const std::int64_t puma = service.robot("puma560").record.id;
+  const std::int64_t panda = service.robot("panda").record.id;
+  const std::int64_t map = service.build_map(panda, small_params(600)).record.id;
+  EXPECT_TRUE(service.has_cached_answers());
+  EXPECT_EQ(service.cache_stats().entries, 1u);
+  {
+    storage::SqliteStore other(path);  // another writer, unseen by the service
+    ASSERT_TRUE(other.delete_robot(panda));
+  }
+  const CacheCheck check = service.revalidate_cache();
+  EXPECT_EQ(check.robots_kept, 2u);  // puma560 and ur5e (its model, from the registration)
+  EXPECT_EQ(check.robots_dropped, 1u);
+  EXPECT_EQ(check.maps_kept, 0u);
+  EXPECT_EQ(check.maps_dropped, 1u);
+  EXPECT_EQ(service.cache_stats().entries, 0u);
+  const std::uint64_t reads = service.cache_stats().robot_store_reads;
+  EXPECT_EQ(service.robot("puma560").record.id, puma);
+  EXPECT_EQ(service.cache_stats().robot_store_reads, reads);  // from memory
+  EXPECT_THROW(service.robot("panda"), NotFound);
+  EXPECT_THROW(service.get_map(map), NotFound);
+  service.forget_robot(std::nullopt);
+  EXPECT_FALSE(service.has_cached_answers());
+}
+
 }  // namespace
 }  // namespace safetymap::engine
