@@ -124,8 +124,8 @@ class Service {
 
   CacheStats cache_stats() const;
   const ServiceLimits& limits() const { return limits_; }
-  /// Drops what the caches hold of a robot (its record, model and name) and every cached map;
-  /// of every robot for nullopt. For writes another replica made on a shared database.
+  /// Drops what the caches hold of a robot (its record, model, name and cached maps); of every
+  /// robot for nullopt. For writes another replica made on a shared database.
   void forget_robot(std::optional<std::int64_t> robot_id);
   /// Keeps what the caches hold of robots and maps that are still stored and drops the rest:
   /// after changes may have gone unseen (a replica reconnecting to a shared database). Rows

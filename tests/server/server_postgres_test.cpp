@@ -486,8 +486,11 @@ std::unique_ptr<pb::SafetyMap::Stub> quickly_reconnecting_stub(const std::string
 
 // Two clients mix builds (each a new map), map reads, queries and listings over two replicas
 // while B is stopped (SIGTERM) and started again on its port: B's failures are UNAVAILABLE
-// only, A never fails, and every map a build acknowledged is stored with its checksum, the same
-// on both replicas afterwards.
+// (refused while draining, or no connection), A never fails, and every map a build
+// acknowledged is stored with its checksum, the same on both replicas afterwards. A call that
+// reaches B as its final Shutdown cancels what is left sees CANCELLED (the known race of
+// drain_and_stop, also accepted by Lifecycle.GracefulShutdownWithCallsInFlight): counted apart,
+// and only while B restarts.
 TEST_F(ServerPostgres, MixedLoadWhileAReplicaRestartsLosesNothing) {
   ServerProcess a(dir_, uri_);
   auto b = std::make_unique<ServerProcess>(dir_, uri_);
@@ -498,8 +501,8 @@ TEST_F(ServerPostgres, MixedLoadWhileAReplicaRestartsLosesNothing) {
   std::mutex mutex;
   std::vector<std::string> unexpected;
   std::map<std::int64_t, std::string> built;  // map id -> checksum, as acknowledged
-  std::atomic<int> ok_on_a{0}, ok_on_b{0}, unavailable_on_b{0};
-  std::atomic<bool> stop{false};
+  std::atomic<int> ok_on_a{0}, ok_on_b{0}, unavailable_on_b{0}, cancelled_on_b{0};
+  std::atomic<bool> stop{false}, restarting{false};
   std::atomic<std::uint64_t> next_seed{100};
   const auto client = [&](int index) {
     auto on_a = quickly_reconnecting_stub(a.address());
@@ -551,6 +554,8 @@ TEST_F(ServerPostgres, MixedLoadWhileAReplicaRestartsLosesNothing) {
         ++(to_b ? ok_on_b : ok_on_a);
       } else if (to_b && status.error_code() == grpc::StatusCode::UNAVAILABLE) {
         ++unavailable_on_b;
+      } else if (to_b && restarting && status.error_code() == grpc::StatusCode::CANCELLED) {
+        ++cancelled_on_b;
       } else {
         std::lock_guard lock(mutex);
         unexpected.push_back(what + (to_b ? " on B: " : " on A: ") +
@@ -560,8 +565,10 @@ TEST_F(ServerPostgres, MixedLoadWhileAReplicaRestartsLosesNothing) {
   };
   std::thread first(client, 0), second(client, 1);
   EXPECT_TRUE(eventually([&] { return ok_on_a > 20 && ok_on_b > 20; }));
+  restarting = true;
   EXPECT_EQ(b->stop(SIGTERM), 0);
   b = std::make_unique<ServerProcess>(dir_, uri_, std::vector<std::string>{"--listen", b_address});
+  restarting = false;
   const int b_before = ok_on_b;
   EXPECT_TRUE(eventually([&] { return ok_on_b > b_before + 20; })) << b->log();
   stop = true;
@@ -585,8 +592,10 @@ TEST_F(ServerPostgres, MixedLoadWhileAReplicaRestartsLosesNothing) {
   }
   EXPECT_GE(postgres_.query_int(database_, "SELECT count(*) FROM maps"),
             static_cast<std::int64_t>(built.size()) + 1);
-  std::printf("calls answered: A %d, B %d; B unavailable while restarting: %d; maps built %zu\n",
-              ok_on_a.load(), ok_on_b.load(), unavailable_on_b.load(), built.size());
+  std::printf(
+      "calls answered: A %d, B %d; B while restarting: %d unavailable, %d cancelled; maps built "
+      "%zu\n",
+      ok_on_a.load(), ok_on_b.load(), unavailable_on_b.load(), cancelled_on_b.load(), built.size());
 }
 
 TEST_F(ServerPostgres, SizeLimitIsRefusedForPostgres) {
