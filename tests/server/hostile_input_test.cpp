@@ -2,7 +2,7 @@
 // (INVALID_ARGUMENT, NOT_FOUND or RESOURCE_EXHAUSTED, never UNKNOWN or INTERNAL) whose message
 // names the field at fault; after each the server is SERVING and the database unchanged (the
 // robots and maps listings, with content hashes and checksums, are equal to those before). On
-// SQLite and on PostgreSQL, one server each for the suite.
+// SQLite; the tests whose requests reach the store also on PostgreSQL (one server per backend).
 #include <cmath>
 #include <limits>
 #include <map>
@@ -338,13 +338,14 @@ TEST_P(Hostile, TheBaseRequestsAreAcceptedWithoutChangingTheDatabase) {
   }
 }
 
-// Request validation alone, hundreds of calls: on SQLite only (the database is only read).
-class HostileNumbers : public Hostile {};
-INSTANTIATE_TEST_SUITE_P(Backends, HostileNumbers,
+// Request validation alone (refused before the database is written or a robot looked up by
+// content): on SQLite only. The tests that reach the store run on both backends.
+class HostileRequests : public Hostile {};
+INSTANTIATE_TEST_SUITE_P(Backends, HostileRequests,
                          ::testing::Values(storage::test::BackendKind::kSqlite),
                          storage::test::backend_name);
 
-TEST_P(HostileNumbers, NanAndInfinityInEveryNumericField) {
+TEST_P(HostileRequests, NanAndInfinityInEveryNumericField) {
   const double inf = std::numeric_limits<double>::infinity();
   const std::vector<std::pair<double, std::string>> values = {
       {std::nan(""), "nan"}, {inf, "inf"}, {-inf, "-inf"}};
@@ -383,7 +384,7 @@ TEST_P(HostileNumbers, NanAndInfinityInEveryNumericField) {
   EXPECT_GT(calls, 200);
 }
 
-TEST_P(Hostile, ZeroTinyAndNonUnitVectors) {
+TEST_P(HostileRequests, ZeroTinyAndNonUnitVectors) {
   pb::QueryPointRequest q = base_query();
   *q.mutable_direction() = vec(0, 0, 0);
   expect_invalid("zero direction", q, "direction = (0, 0, 0) must be a finite non-zero vector");
@@ -415,7 +416,7 @@ TEST_P(Hostile, ZeroTinyAndNonUnitVectors) {
   EXPECT_NEAR(tip_mass(vec(1e300, 2e299, 1e299)), unit, 1e-12 * unit);
 }
 
-TEST_P(Hostile, NegativeZeroAndHugeMassesAndNonPsdInertia) {
+TEST_P(HostileRequests, NegativeZeroAndHugeMassesAndNonPsdInertia) {
   for (const double mass : {-1.0, 0.0, -1e300}) {
     pb::QueryPointRequest q = base_query();
     q.mutable_payload()->set_mass_kg(mass);
@@ -480,7 +481,7 @@ TEST_P(Hostile, NegativeZeroAndHugeMassesAndNonPsdInertia) {
                  "inertia");
 }
 
-TEST_P(Hostile, IntegersAndEnumsOutOfRange) {
+TEST_P(HostileRequests, IntegersAndEnumsOutOfRange) {
   pb::BuildMapRequest b = base_build();
   b.mutable_params()->set_samples(-1);
   expect_invalid("negative samples", b, "samples = -1");
@@ -535,7 +536,7 @@ TEST_P(Hostile, IntegersAndEnumsOutOfRange) {
   expect_invalid("no configuration", q, "configurations: at least one");
 }
 
-TEST_P(Hostile, BrokenUrdfs) {
+TEST_P(HostileRequests, BrokenUrdfs) {
   const std::string a = urdf_link("a"), b = urdf_link("b");
   expect_invalid("cycle",
                  robot_with_urdf("<robot name='c'>" + a + b + urdf_joint("ab", "a", "b") +
