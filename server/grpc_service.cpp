@@ -573,6 +573,12 @@ class SpeedLimitCall final
   }
   void OnCancel() override { cancel_ = true; }
   void OnDone() override {
+    // A cancellation (by the client, its deadline, the watchdog or shutdown) ends the read with
+    // !ok too, and its OnCancel may come after that OnReadDone: only here is it known.
+    grpc::Status status = finished_;
+    if (status.ok() && (cancel_ || context_->IsCancelled()))
+      status = cancelled_status(state_, context_);
+    log_.write(status);
     state_.unsent.remove(unsent_);
     state_.remove_stream(context_);
     delete this;
@@ -595,11 +601,10 @@ class SpeedLimitCall final
     state_.unsent.add(unsent_, context_);  // until the client takes it (OnWriteDone)
     StartWrite(&out_);
   }
-  // The last thing the call does.
+  // The last thing the call does; its log line is written in OnDone.
   void finish(const grpc::Status& unbounded) {
-    const grpc::Status status = bounded(unbounded);
-    log_.write(status);
-    Finish(status);
+    finished_ = bounded(unbounded);
+    Finish(finished_);
   }
 
   ServerState& state_;
@@ -612,6 +617,7 @@ class SpeedLimitCall final
   SpeedLimitSession session_;
   pb::SpeedLimitRequest in_;
   pb::SpeedLimitResponse out_;
+  grpc::Status finished_;
 };
 
 constexpr int kInlineBatch = 8;  // QueryPoint batches up to this size run inline

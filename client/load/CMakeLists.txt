@@ -1,6 +1,6 @@
 # client/load/: safetymap-load, the load generator (built next to the safetymap CLI).
 add_library(safetymap_load latency_histogram.cpp load_options.cpp workloads.cpp cpu_usage.cpp
-            load_runner.cpp load_report.cpp)
+            load_runner.cpp load_report.cpp speed_limit_stream.cpp)
 target_link_libraries(safetymap_load PUBLIC safetymap_cli safetymap_rpc gRPC::grpc++ absl::synchronization Threads::Threads)
 safetymap_warnings(safetymap_load)
 

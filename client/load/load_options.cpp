@@ -41,7 +41,11 @@ std::vector<WeightedKind> parse_mix(const std::string& text) {
     const auto eq = item.find('=');
     const std::string name = item.substr(0, eq);
     const auto kind = kind_from(name);
-    if (!kind) throw UsageError("--mix: '" + name + "' is not one of query, payload, map, health");
+    if (!kind || *kind == Kind::kSpeedLimit) {
+      throw UsageError(
+          "--mix: '" + name + "' is not one of query, payload, map, health" +
+          (kind ? " (speed-limit is a stream workload: give it with --workload)" : ""));
+    }
     const std::string weight = eq == std::string::npos ? "" : item.substr(eq + 1);
     if (weight.empty() || weight.size() > 6 ||
         weight.find_first_not_of("0123456789") != std::string::npos || std::stoi(weight) < 1) {
@@ -70,6 +74,8 @@ const char* kind_name(Kind kind) {
       return "map";
     case Kind::kHealth:
       return "health";
+    case Kind::kSpeedLimit:
+      return "speed-limit";
   }
   return "?";
 }
@@ -91,8 +97,9 @@ const std::vector<client::FlagSpec>& load_flags() {
            "host:port of safetymapd (default 127.0.0.1:50051; other hosts only when given here); "
            "dns:///name:port or ipv4:a:port,b:port spread the calls over every address"},
           {"workload", true, false,
-           "query (default; QueryPoint), payload (UpdatePayload), map (GetMap) or health "
-           "(grpc.health.v1 Check, the empty baseline)"},
+           "query (default; QueryPoint), payload (UpdatePayload), map (GetMap), health "
+           "(grpc.health.v1 Check, the empty baseline) or speed-limit (StreamSpeedLimit: one "
+           "stream per connection)"},
           {"mix", true, false,
            "weighted mix instead of --workload, e.g. query=8,health=1,payload=1"},
           {"connections", true, false, "TCP connections (default 1)"},
@@ -129,6 +136,9 @@ const std::vector<client::FlagSpec>& load_flags() {
           {"velocities", false, false, "payload: also omega_zero, omega_free and the lever arm"},
           {"health-service", true, false,
            "health: the service name checked (default: the whole server)"},
+          {"rate-hz", true, false,
+           "speed-limit: states sent per second on each stream (default: each as soon as the "
+           "reply to the one before it has come)"},
       });
   return list;
 }
@@ -147,7 +157,8 @@ LoadOptions load_options_from(const client::Args& args) {
     const std::string name = args.get("workload").value_or("query");
     const auto kind = kind_from(name);
     if (!kind)
-      throw UsageError("--workload: '" + name + "' is not one of query, payload, map, health");
+      throw UsageError("--workload: '" + name +
+                       "' is not one of query, payload, map, health, speed-limit");
     o.mix = {{*kind, 1}};
   }
   o.connections = static_cast<int>(args.integer<std::int64_t>("connections", 1, 1000).value_or(1));
@@ -211,6 +222,28 @@ LoadOptions load_options_from(const client::Args& args) {
   }
   if (o.uses(Kind::kPayload) && !o.payload)
     throw UsageError("the payload workload needs --payload-mass");
+  o.rate_hz = args.number("rate-hz");
+  if (o.rate_hz && !(std::isfinite(*o.rate_hz) && *o.rate_hz > 0 && *o.rate_hz <= 1e6)) {
+    throw UsageError("--rate-hz: '" + *args.get("rate-hz") +
+                     "' must be a number of messages per second from above 0 to 1000000");
+  }
+  if (o.streams()) {
+    for (const char* flag : {"rate", "in-flight", "max-in-flight", "batch", "q", "u", "axis",
+                             "method", "map", "velocities", "health-service"}) {
+      if (args.has(flag)) {
+        throw UsageError(std::string("--") + flag +
+                         " is not for the speed-limit workload (one stream per connection, "
+                         "one message at a time; --rate-hz for a fixed rate)");
+      }
+    }
+    if (o.regions.empty()) {
+      throw UsageError(
+          "the speed-limit workload needs --region (the body region that the points are "
+          "compared with)");
+    }
+  } else if (o.rate_hz) {
+    throw UsageError("--rate-hz is for the speed-limit workload; the others use --rate");
+  }
   return o;
 }
 

@@ -10,9 +10,11 @@
 
 namespace safetymap::load {
 
-/// The kinds of call the generator makes.
-enum class Kind { kQuery, kPayload, kMap, kHealth };
-inline constexpr Kind kKinds[] = {Kind::kQuery, Kind::kPayload, Kind::kMap, Kind::kHealth};
+/// The kinds of call the generator makes. kSpeedLimit is a stream workload (StreamSpeedLimit):
+/// one stream per connection, a "call" is one message and its reply; it is not part of a mix.
+enum class Kind { kQuery, kPayload, kMap, kHealth, kSpeedLimit };
+inline constexpr Kind kKinds[] = {Kind::kQuery, Kind::kPayload, Kind::kMap, Kind::kHealth,
+                                  Kind::kSpeedLimit};
 const char* kind_name(Kind kind);
 
 struct WeightedKind {
@@ -55,8 +57,12 @@ struct LoadOptions {
   bool velocities = false;
   // Check
   std::string health_service;
+  // StreamSpeedLimit: messages per second per stream; none: each message as soon as the reply
+  // to the one before it has come (saturation)
+  std::optional<double> rate_hz;
 
   bool uses(Kind kind) const;
+  bool streams() const { return uses(Kind::kSpeedLimit); }
 };
 
 /// The flags of safetymap-load.

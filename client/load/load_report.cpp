@@ -19,6 +19,12 @@ double ms(std::uint64_t ns) {
 }
 
 std::string mode_text(const LoadOptions& o) {
+  if (o.streams()) {
+    return std::to_string(o.connections) + " stream" + (o.connections > 1 ? "s" : "") +
+           " (one per connection), " +
+           (o.rate_hz ? fixed_text(*o.rate_hz, 0) + " messages/s each"
+                      : "each message sent when the reply to the one before it has come");
+  }
   if (o.rate) {
     return "open loop, Poisson arrivals at " + fixed_text(*o.rate, 0) + " calls/s over " +
            std::to_string(o.connections) + " connection" + (o.connections > 1 ? "s" : "");
@@ -36,8 +42,8 @@ std::string workload_text(const LoadOptions& o) {
   return out;
 }
 
-void latency_json(JsonWriter& json, const LatencyHistogram& h) {
-  json.key("latency_ms").begin_object();
+void latency_json(JsonWriter& json, const LatencyHistogram& h, const char* key = "latency_ms") {
+  json.key(key).begin_object();
   for (const Percentile& p : kPercentiles) json.key(p.key).value(ms(h.percentile_ns(p.q)));
   json.key("max").value(ms(h.max_ns()));
   json.key("mean").value(1e-6 * h.mean_ns());
@@ -61,9 +67,16 @@ std::string report_json(const LoadOptions& o, const RunResult& r) {
   json.begin_object();
   json.key("server").value(o.server);
   json.key("workload").value(workload_text(o));
-  json.key("mode").value(o.rate ? "open" : "closed");
+  json.key("mode").value(o.streams() ? "stream" : o.rate ? "open" : "closed");
   json.key("connections").value(o.connections);
-  if (o.rate) {
+  if (o.streams()) {
+    json.key("streams").value(o.connections);
+    if (o.rate_hz) {
+      json.key("rate_hz_per_stream").value(*o.rate_hz);
+    } else {
+      json.key("rate_hz_per_stream").null();  // saturation
+    }
+  } else if (o.rate) {
     json.key("target_rate_per_s").value(*o.rate);
     json.key("max_in_flight").value(o.max_in_flight);
   } else {
@@ -77,6 +90,7 @@ std::string report_json(const LoadOptions& o, const RunResult& r) {
   json.key("calls_per_s").value(per_s(r.calls, r.measured_s));
   latency_json(json, *r.latency);
   json.key("latency_resolution").value(LatencyHistogram::kRelativeResolution);
+  if (r.send_delay) latency_json(json, *r.send_delay, "send_delay_ms");
   status_json(json, r.status);
   json.key("first_error").begin_object();
   for (const auto& [code, message] : r.first_error) json.key(code).value(message);
@@ -141,12 +155,21 @@ std::string report_table(const LoadOptions& o, const RunResult& r) {
     }
     out += line + "\n";
   }
+  if (r.send_delay) {
+    const LatencyHistogram& d = *r.send_delay;
+    out += "sent after the scheduled time (part of the latency): p50 " +
+           fixed_text(ms(d.percentile_ns(0.5)), 3) + " ms, p99 " +
+           fixed_text(ms(d.percentile_ns(0.99)), 3) + " ms, p99.9 " +
+           fixed_text(ms(d.percentile_ns(0.999)), 3) + " ms, max " + fixed_text(ms(d.max_ns()), 3) +
+           " ms\n";
+  }
   out += "status:";
   for (const auto& [code, n] : r.status) out += " " + code + "=" + std::to_string(n);
   out += "\n";
   for (const auto& [code, message] : r.first_error) out += "first " + code + ": " + message + "\n";
   const double calls = static_cast<double>(std::max<std::uint64_t>(1, r.calls));
-  out += "cpu per call: client " + fixed_text(1e6 * r.client_cpu_s / calls, 1) + " us";
+  out += std::string(o.streams() ? "cpu per message" : "cpu per call") + ": client " +
+         fixed_text(1e6 * r.client_cpu_s / calls, 1) + " us";
   if (r.server_cpu_s) {
     out += ", server " + fixed_text(1e6 * *r.server_cpu_s / calls, 1) + " us";
   } else if (!r.server_cpu_error.empty()) {
@@ -156,7 +179,11 @@ std::string report_table(const LoadOptions& o, const RunResult& r) {
   }
   out += "\nlatency percentiles are within " +
          fixed_text(100 * LatencyHistogram::kRelativeResolution, 1) + " % above the true value" +
-         (o.rate ? ", counted from each call's scheduled time" : "") + "\n";
+         (o.rate ? ", counted from each call's scheduled time" : "") +
+         (o.streams() ? "; a call is one message and its reply" +
+                            std::string(o.rate_hz ? ", timed from its scheduled send time" : "")
+                      : "") +
+         "\n";
   return out;
 }
 

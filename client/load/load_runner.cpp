@@ -61,13 +61,18 @@ bool LoadRunner::past_end(Clock::time_point t) const {
   return measure_end_ && t >= *measure_end_;
 }
 
-bool LoadRunner::issue(int connection, Clock::time_point intended) {
+bool LoadRunner::admit(Clock::time_point intended) {
   if (stopping_) return false;
   if (intended >= measure_start_ && options_.calls &&
       measured_issued_.fetch_add(1, std::memory_order_relaxed) >= *options_.calls) {
     stopping_ = true;
     return false;
   }
+  return true;
+}
+
+bool LoadRunner::issue(int connection, Clock::time_point intended) {
+  if (!admit(intended)) return false;
   auto* call = new Call;
   call->kind = next_kind();
   call->connection = connection;
@@ -80,15 +85,17 @@ bool LoadRunner::issue(int connection, Clock::time_point intended) {
   return true;
 }
 
-void LoadRunner::complete(Call* call, const grpc::Status& status) {
-  const Clock::time_point now = Clock::now();
-  if (call->intended >= measure_start_) {
+void LoadRunner::record(Kind kind, std::optional<Clock::time_point> intended, Clock::time_point now,
+                        grpc::StatusCode code, const std::string& message) {
+  // A stream's error while no message was outstanding counts in the phase it happened in.
+  if (intended.value_or(now) >= measure_start_) {
     KindCounters& k =
-        *counters_[static_cast<std::size_t>(mix_index_[static_cast<std::size_t>(call->kind)])];
-    k.latency.record(
-        static_cast<std::uint64_t>(std::max<std::int64_t>(0, ns_between(call->intended, now))));
-    k.by_code[static_cast<std::size_t>(code_index(status.error_code()))].fetch_add(
-        1, std::memory_order_relaxed);
+        *counters_[static_cast<std::size_t>(mix_index_[static_cast<std::size_t>(kind)])];
+    if (intended) {
+      k.latency.record(
+          static_cast<std::uint64_t>(std::max<std::int64_t>(0, ns_between(*intended, now))));
+    }
+    k.by_code[static_cast<std::size_t>(code_index(code))].fetch_add(1, std::memory_order_relaxed);
     const std::int64_t end = ns_between(measure_start_, now);
     std::int64_t seen = last_measured_end_ns_.load(std::memory_order_relaxed);
     while (end > seen &&
@@ -96,11 +103,15 @@ void LoadRunner::complete(Call* call, const grpc::Status& status) {
     }
   }
   completed_.fetch_add(1, std::memory_order_relaxed);
-  if (!status.ok()) {
+  if (code != grpc::StatusCode::OK) {
     failed_.fetch_add(1, std::memory_order_relaxed);
     std::lock_guard lock(errors_mutex_);
-    first_error_.try_emplace(code_name(code_index(status.error_code())), status.error_message());
+    first_error_.try_emplace(code_name(code_index(code)), message);
   }
+}
+
+void LoadRunner::complete(Call* call, const grpc::Status& status) {
+  record(call->kind, call->intended, Clock::now(), status.error_code(), status.error_message());
   const int connection = call->connection;
   delete call;
   if (!options_.rate && !stopping_) closed_loop_next(connection);
@@ -130,6 +141,46 @@ void LoadRunner::closed_loop_next(int connection) {
     outstanding_.fetch_sub(1);
   }
   --depth;
+}
+
+// One stream per connection; the progress line's "in flight" counts the open streams.
+void LoadRunner::run_streams() {
+  const Kind kind = options_.mix.front().kind;
+  std::vector<std::unique_ptr<SpeedLimitStream>> streams;
+  for (int c = 0; c < options_.connections; ++c) {
+    StreamHooks hooks;
+    hooks.admit = [this](Clock::time_point intended) {
+      return !past_end(intended) && admit(intended);
+    };
+    hooks.record = [this, kind](std::optional<Clock::time_point> intended, Clock::time_point now,
+                                grpc::StatusCode code, const std::string& message) {
+      record(kind, intended, now, code, message);
+    };
+    hooks.sent = [this](Clock::time_point intended, Clock::time_point sent) {
+      if (intended >= measure_start_) {
+        send_delay_.record(
+            static_cast<std::uint64_t>(std::max<std::int64_t>(0, ns_between(intended, sent))));
+      }
+    };
+    // The streams start a second apart on the trajectory (a quarter of its period).
+    streams.push_back(workloads_.speed_limit_stream(
+        c, static_cast<double>(c), id_prefix_ + std::to_string(next_id_.fetch_add(1)),
+        std::move(hooks)));
+    outstanding_.fetch_add(1);
+  }
+  for (auto& stream : streams) stream->start();
+  const Clock::duration deadline = seconds(options_.deadline_s);
+  for (std::size_t open = streams.size(); open > 0;) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    const Clock::time_point now = Clock::now();
+    open = 0;
+    for (auto& stream : streams) {
+      if (stream->done()) continue;
+      ++open;
+      stream->cancel_if_waiting_longer(deadline, now);
+    }
+    outstanding_ = static_cast<std::int64_t>(open);
+  }
 }
 
 void LoadRunner::run_open_loop() {
@@ -187,7 +238,9 @@ RunResult LoadRunner::run(std::ostream* progress) {
   measure_start_ = start_ + seconds(options_.warmup_s);
   if (options_.duration_s) measure_end_ = measure_start_ + seconds(*options_.duration_s);
   std::thread monitor_thread([this, progress] { monitor(progress); });
-  if (options_.rate) {
+  if (options_.streams()) {
+    run_streams();
+  } else if (options_.rate) {
     run_open_loop();
   } else {
     for (int c = 0; c < options_.connections; ++c) {
@@ -232,6 +285,10 @@ RunResult LoadRunner::run(std::ostream* progress) {
     result.calls += k.calls;
     result.latency->add(*k.latency);
     result.kinds.push_back(std::move(k));
+  }
+  if (options_.streams() && options_.rate_hz) {
+    result.send_delay = std::make_unique<LatencyHistogram>();
+    result.send_delay->add(send_delay_);
   }
   std::lock_guard lock(errors_mutex_);
   result.first_error = first_error_;

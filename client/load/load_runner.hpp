@@ -3,6 +3,9 @@
 // one before it ends) or an open loop (Poisson arrivals at a rate; a call's latency counts
 // from its scheduled time, so a slow server shows as latency, not as fewer calls). Warm-up
 // calls are made and not counted; the measured phase ends after a duration or a call count.
+// The speed-limit workload runs one stream per connection instead (speed_limit_stream.hpp);
+// there a call is one message and its reply, timed from its intended send time, and a stream
+// that ends with an error counts as one failed call with its status.
 #include <array>
 #include <atomic>
 #include <map>
@@ -32,6 +35,9 @@ struct RunResult {
   double measured_s = 0;          // measure start to the last measured call's end
   std::vector<KindResult> kinds;  // in the order of the mix
   std::unique_ptr<LatencyHistogram> latency = std::make_unique<LatencyHistogram>();  // all kinds
+  // speed-limit at a fixed rate: how late each measured message was sent after its scheduled
+  // time (part of its latency)
+  std::unique_ptr<LatencyHistogram> send_delay;
   std::uint64_t calls = 0;
   std::uint64_t errors = 0;
   std::map<std::string, std::uint64_t> status;
@@ -55,9 +61,15 @@ class LoadRunner {
   };
 
   Kind next_kind();
+  // Whether a call intended at `intended` is made; false once the call count bound is reached.
+  bool admit(Clock::time_point intended);
   // Starts a call intended at `intended`; false once the call count bound is reached.
   bool issue(int connection, Clock::time_point intended);
   void complete(Call* call, const grpc::Status& status);
+  // Counts a call's end (its latency from `intended`, when given, if it is measured).
+  void record(Kind kind, std::optional<Clock::time_point> intended, Clock::time_point now,
+              grpc::StatusCode code, const std::string& message);
+  void run_streams();
   void closed_loop_next(int connection);
   void run_open_loop();
   void monitor(std::ostream* progress);
@@ -68,7 +80,7 @@ class LoadRunner {
   std::vector<Kind> sequence_;  // the mix, shuffled, used in turn
   std::atomic<std::uint64_t> next_kind_{0};
   std::vector<std::unique_ptr<KindCounters>> counters_;  // by mix index
-  std::array<int, 4> mix_index_{};                       // Kind -> index into counters_
+  std::array<int, std::size(kKinds)> mix_index_{};       // Kind -> index into counters_
   std::string id_prefix_;
   std::atomic<std::uint64_t> next_id_{0};
 
@@ -81,6 +93,7 @@ class LoadRunner {
   std::atomic<bool> stopping_{false};                    // no new calls
   std::atomic<bool> finished_{false};                    // everything done
 
+  LatencyHistogram send_delay_;  // speed-limit at a fixed rate
   std::mutex errors_mutex_;
   std::map<std::string, std::string> first_error_;
 

@@ -7,6 +7,7 @@
 #include <stdexcept>
 
 #include "rpc/convert.hpp"
+#include "rpc/convert_trajectory.hpp"
 #include "rpc/grpc_runtime.hpp"
 #include "rpc/status_name.hpp"
 
@@ -24,6 +25,23 @@ pb::UpdateMethod method(const std::string& name) {
 
 pb::ContactType contact(const std::string& name) {
   return name == "quasi_static" ? pb::CONTACT_TYPE_QUASI_STATIC : pb::CONTACT_TYPE_TRANSIENT;
+}
+
+// The robot's joints (their limits), from GetRobot.
+google::protobuf::RepeatedPtrField<pb::Joint> robot_joints(const std::string& robot,
+                                                           pb::SafetyMap::Stub& stub) {
+  pb::GetRobotRequest get;
+  get.set_robot(robot);
+  pb::GetRobotResponse response;
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+  const grpc::Status status = stub.GetRobot(&context, get, &response);
+  if (!status.ok()) {
+    throw std::runtime_error("GetRobot '" + robot + "' for its joint limits: " +
+                             rpc::status_code_name(status.error_code()) + ": " +
+                             status.error_message());
+  }
+  return response.robot().joints();
 }
 
 }  // namespace
@@ -60,6 +78,7 @@ Workloads::Workloads(const LoadOptions& o,
     health_stubs_.push_back(health::Health::NewStub(channel));
   }
   if (o.uses(Kind::kQuery)) build_queries(o, *stubs_.front());
+  if (o.uses(Kind::kSpeedLimit)) build_speed_limit(o, *stubs_.front());
   if (o.uses(Kind::kPayload)) {
     payload_.mutable_map()->set_map_id(*o.map_id);
     rpc::to_proto(*o.payload, payload_.mutable_payload());
@@ -95,17 +114,7 @@ void Workloads::build_queries(const LoadOptions& o, pb::SafetyMap::Stub& stub) {
     return;
   }
   // Random configurations, uniform within the joint limits (continuous joints: -pi..pi).
-  pb::GetRobotRequest get;
-  get.set_robot(o.robot);
-  pb::GetRobotResponse robot;
-  grpc::ClientContext context;
-  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
-  const grpc::Status status = stub.GetRobot(&context, get, &robot);
-  if (!status.ok()) {
-    throw std::runtime_error("GetRobot '" + o.robot + "' for its joint limits: " +
-                             rpc::status_code_name(status.error_code()) + ": " +
-                             status.error_message());
-  }
+  const auto joints = robot_joints(o.robot, stub);
   std::mt19937_64 random(o.seed);
   const std::size_t requests =
       std::max<std::size_t>(1, kConfigurationPool / static_cast<std::size_t>(o.batch));
@@ -113,7 +122,7 @@ void Workloads::build_queries(const LoadOptions& o, pb::SafetyMap::Stub& stub) {
     pb::QueryPointRequest& request = queries_.emplace_back(base);
     for (int b = 0; b < o.batch; ++b) {
       auto* q = request.add_configurations()->mutable_joint_positions_rad();
-      for (const pb::Joint& j : robot.robot().joints()) {
+      for (const pb::Joint& j : joints) {
         const double lower =
             std::isfinite(j.lower_limit_rad()) ? j.lower_limit_rad() : -std::numbers::pi;
         const double upper =
@@ -122,6 +131,27 @@ void Workloads::build_queries(const LoadOptions& o, pb::SafetyMap::Stub& stub) {
       }
     }
   }
+}
+
+void Workloads::build_speed_limit(const LoadOptions& o, pb::SafetyMap::Stub& stub) {
+  trajectory_ = std::make_unique<JointTrajectory>(robot_joints(o.robot, stub));
+  rate_hz_ = o.rate_hz;
+  engine::TrajectoryRequest setup;
+  setup.payload = o.payload;
+  for (const PointOfInterest& p : o.points) setup.points.push_back({p, {}});
+  setup.iso.regions = o.regions;
+  setup.iso.contact =
+      o.contact == "quasi_static" ? ContactType::kQuasiStatic : ContactType::kTransient;
+  rpc::to_proto(setup, &speed_limit_setup_);
+  speed_limit_setup_.set_robot(o.robot);
+}
+
+std::unique_ptr<SpeedLimitStream> Workloads::speed_limit_stream(int connection, double t_offset_s,
+                                                                const std::string& request_id,
+                                                                StreamHooks hooks) {
+  return std::make_unique<SpeedLimitStream>(*stubs_[static_cast<std::size_t>(connection)],
+                                            speed_limit_setup_, *trajectory_, rate_hz_, t_offset_s,
+                                            request_id, std::move(hooks));
 }
 
 void Workloads::start(Call& call, std::function<void(grpc::Status)> done) {
@@ -149,7 +179,11 @@ void Workloads::start(Call& call, std::function<void(grpc::Status)> done) {
       health_stubs_[c]->async()->Check(&call.context, &health_, out, std::move(done));
       return;
     }
+    case Kind::kSpeedLimit:
+      break;  // a stream: speed_limit_stream()
   }
+  throw std::logic_error(std::string("no unary call for the ") + kind_name(call.kind) +
+                         " workload");
 }
 
 }  // namespace safetymap::load

@@ -11,6 +11,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include "client/load/load_options.hpp"
+#include "client/load/speed_limit_stream.hpp"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "safetymap/v1/safetymap.grpc.pb.h"
 
@@ -46,8 +47,15 @@ class Workloads {
 
   std::size_t query_requests() const { return queries_.size(); }
 
+  /// The speed-limit workload's stream on `connection` (not started), its states along the
+  /// robot's trajectory starting `t_offset_s` into it.
+  std::unique_ptr<SpeedLimitStream> speed_limit_stream(int connection, double t_offset_s,
+                                                       const std::string& request_id,
+                                                       StreamHooks hooks);
+
  private:
   void build_queries(const LoadOptions& options, pb::SafetyMap::Stub& stub);
+  void build_speed_limit(const LoadOptions& options, pb::SafetyMap::Stub& stub);
 
   std::vector<std::unique_ptr<pb::SafetyMap::Stub>> stubs_;
   std::vector<std::unique_ptr<health::Health::Stub>> health_stubs_;
@@ -56,6 +64,9 @@ class Workloads {
   pb::UpdatePayloadRequest payload_;
   pb::GetMapRequest map_;
   health::HealthCheckRequest health_;
+  pb::SpeedLimitSetup speed_limit_setup_;
+  std::unique_ptr<JointTrajectory> trajectory_;
+  std::optional<double> rate_hz_;
 };
 
 }  // namespace safetymap::load

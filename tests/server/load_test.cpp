@@ -1,6 +1,6 @@
 // safetymap-load: its histogram against exact percentiles, and a short run of every workload
-// against the real safetymapd (bounded by call count and duration) that must end without an
-// error status and with a consistent --json report.
+// (the speed-limit streams included) against the real safetymapd (bounded by call count and
+// duration) that must end without an error status and with a consistent --json report.
 #include <algorithm>
 #include <cmath>
 #include <random>
@@ -282,6 +282,40 @@ TEST_F(Load, ErrorStatusesFailTheRunUnlessAllowed) {
   EXPECT_THAT(r.err, HasSubstr("GetRobot 'nobody' for its joint limits: NOT_FOUND"));
 }
 
+// The speed-limit workload: StreamSpeedLimit streams, at saturation over two connections and at a
+// fixed rate on one; a message and its reply count as a call, a failing stream as one failed call.
+TEST_F(Load, SpeedLimitStreams) {
+  const std::string base = "--server " + server_->address() + " --metrics " + metrics_ +
+                           " --json --no-progress --workload speed-limit --region chest "
+                           "--region hand_fingers --payload-mass 2 --poi tool=0,0,0.1 ";
+  Json report = expect_consistent_report(
+      run_load(base + "--warmup 0.2 --duration 1 --connections 2 --calls 100000"));
+  EXPECT_EQ(at(report, "workload").get<std::string>(), "speed-limit");
+  EXPECT_EQ(at(report, "mode").get<std::string>(), "stream");
+  EXPECT_EQ(number(report, "streams"), 2);
+  EXPECT_TRUE(at(report, "rate_hz_per_stream").is_null());  // saturation
+  EXPECT_FALSE(report.contains("send_delay_ms"));
+  ASSERT_EQ(at(report, "kinds").size(), 1u);
+  EXPECT_EQ(at(at(report, "kinds")[0], "kind").get<std::string>(), "speed-limit");
+
+  // A fixed rate: every scheduled message of the measured second is sent (late ones too), so
+  // the count is the rate times the duration, to within the one at the window's edge.
+  report = expect_consistent_report(run_load(base + "--warmup 0.2 --duration 1 --rate-hz 500"));
+  EXPECT_EQ(number(report, "rate_hz_per_stream"), 500);
+  EXPECT_NEAR(number(report, "calls"), 500, 1);
+  const Json& delay = at(report, "send_delay_ms");
+  EXPECT_LE(number(delay, "p50"), number(delay, "max"));
+  EXPECT_THAT(server_->log(), HasSubstr("method=StreamSpeedLimit"));
+
+  // The server refuses the setup: the stream's status is the one failed call.
+  const LoadRun bad =
+      run_load("--server " + server_->address() +
+               " --no-progress --warmup 0 --duration 1 --workload speed-limit --region elbow");
+  EXPECT_EQ(bad.status, 1);
+  EXPECT_THAT(bad.err, HasSubstr("1 of 1 calls failed (first INVALID_ARGUMENT: message 0: "));
+  EXPECT_THAT(bad.out, HasSubstr("status: INVALID_ARGUMENT=1"));
+}
+
 // One target naming two replicas (an ipv4: list, resolved like a dns:/// name with several
 // addresses): safetymap-load and the CLI spread their calls over both, round robin.
 TEST(Balancing, OneTargetReachesEveryReplica) {
@@ -341,6 +375,16 @@ TEST(LoadFlags, UsageErrorsNameTheFlag) {
       {"--calls 1.5",
        "--calls: '1.5' is not an integer; it must be an integer from 1 to 1125899906842624"},
       {"--contact sideways", "--contact: 'sideways' must be transient or quasi_static"},
+      {"--workload speed-limit", "the speed-limit workload needs --region"},
+      {"--workload speed-limit --region chest --in-flight 2",
+       "--in-flight is not for the speed-limit workload"},
+      {"--workload speed-limit --region chest --rate 100",
+       "--rate is not for the speed-limit workload"},
+      {"--mix query=1,speed-limit=1",
+       "(speed-limit is a stream workload: give it with --workload)"},
+      {"--rate-hz 100", "--rate-hz is for the speed-limit workload; the others use --rate"},
+      {"--workload speed-limit --region chest --rate-hz 0",
+       "--rate-hz: '0' must be a number of messages per second from above 0 to 1000000"},
   };
   for (const auto& [args, message] : cases) {
     const LoadRun r = run_load(args);
