@@ -91,6 +91,7 @@ std::string report_json(const LoadOptions& o, const RunResult& r) {
   latency_json(json, *r.latency);
   json.key("latency_resolution").value(LatencyHistogram::kRelativeResolution);
   if (r.send_delay) latency_json(json, *r.send_delay, "send_delay_ms");
+  if (r.round_trip) latency_json(json, *r.round_trip, "round_trip_ms");
   status_json(json, r.status);
   json.key("first_error").begin_object();
   for (const auto& [code, message] : r.first_error) json.key(code).value(message);
@@ -155,13 +156,15 @@ std::string report_table(const LoadOptions& o, const RunResult& r) {
     }
     out += line + "\n";
   }
-  if (r.send_delay) {
-    const LatencyHistogram& d = *r.send_delay;
-    out += "sent after the scheduled time (part of the latency): p50 " +
-           fixed_text(ms(d.percentile_ns(0.5)), 3) + " ms, p99 " +
-           fixed_text(ms(d.percentile_ns(0.99)), 3) + " ms, p99.9 " +
-           fixed_text(ms(d.percentile_ns(0.999)), 3) + " ms, max " + fixed_text(ms(d.max_ns()), 3) +
-           " ms\n";
+  if (r.send_delay && r.round_trip) {
+    auto line = [](const std::string& what, const LatencyHistogram& h) {
+      return what + ": p50 " + fixed_text(ms(h.percentile_ns(0.5)), 3) + " ms, p99 " +
+             fixed_text(ms(h.percentile_ns(0.99)), 3) + " ms, p99.9 " +
+             fixed_text(ms(h.percentile_ns(0.999)), 3) + " ms, max " +
+             fixed_text(ms(h.max_ns()), 3) + " ms\n";
+    };
+    out += line("of which sent after the scheduled time", *r.send_delay);
+    out += line("round trip from the send to the reply", *r.round_trip);
   }
   out += "status:";
   for (const auto& [code, n] : r.status) out += " " + code + "=" + std::to_string(n);

@@ -156,11 +156,13 @@ void LoadRunner::run_streams() {
                                 grpc::StatusCode code, const std::string& message) {
       record(kind, intended, now, code, message);
     };
-    hooks.sent = [this](Clock::time_point intended, Clock::time_point sent) {
-      if (intended >= measure_start_) {
-        send_delay_.record(
-            static_cast<std::uint64_t>(std::max<std::int64_t>(0, ns_between(intended, sent))));
-      }
+    hooks.timing = [this](Clock::time_point intended, Clock::time_point sent,
+                          Clock::time_point replied) {
+      if (intended < measure_start_) return;
+      send_delay_.record(
+          static_cast<std::uint64_t>(std::max<std::int64_t>(0, ns_between(intended, sent))));
+      round_trip_.record(
+          static_cast<std::uint64_t>(std::max<std::int64_t>(0, ns_between(sent, replied))));
     };
     // The streams start a second apart on the trajectory (a quarter of its period).
     streams.push_back(workloads_.speed_limit_stream(
@@ -289,6 +291,8 @@ RunResult LoadRunner::run(std::ostream* progress) {
   if (options_.streams() && options_.rate_hz) {
     result.send_delay = std::make_unique<LatencyHistogram>();
     result.send_delay->add(send_delay_);
+    result.round_trip = std::make_unique<LatencyHistogram>();
+    result.round_trip->add(round_trip_);
   }
   std::lock_guard lock(errors_mutex_);
   result.first_error = first_error_;

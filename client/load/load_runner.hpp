@@ -36,8 +36,8 @@ struct RunResult {
   std::vector<KindResult> kinds;  // in the order of the mix
   std::unique_ptr<LatencyHistogram> latency = std::make_unique<LatencyHistogram>();  // all kinds
   // speed-limit at a fixed rate: how late each measured message was sent after its scheduled
-  // time (part of its latency)
-  std::unique_ptr<LatencyHistogram> send_delay;
+  // time, and its round trip from then to its reply (the two make up its latency)
+  std::unique_ptr<LatencyHistogram> send_delay, round_trip;
   std::uint64_t calls = 0;
   std::uint64_t errors = 0;
   std::map<std::string, std::uint64_t> status;
@@ -93,7 +93,7 @@ class LoadRunner {
   std::atomic<bool> stopping_{false};                    // no new calls
   std::atomic<bool> finished_{false};                    // everything done
 
-  LatencyHistogram send_delay_;  // speed-limit at a fixed rate
+  LatencyHistogram send_delay_, round_trip_;  // speed-limit at a fixed rate
   std::mutex errors_mutex_;
   std::map<std::string, std::string> first_error_;
 

@@ -91,6 +91,7 @@ void SpeedLimitStream::send(std::uint64_t index, Clock::time_point intended) {
   intended_ = intended;
   pending_ = 2;
   waiting_since_ns_ = steady_ns(intended);
+  sent_ = Clock::now();
   StartWrite(&request_);
 }
 
@@ -125,6 +126,7 @@ void SpeedLimitStream::OnReadDone(bool ok) {
   }
   waiting_since_ns_ = 0;
   hooks_.record(intended_, now, grpc::StatusCode::OK, "");
+  if (rate_hz_) hooks_.timing(intended_, sent_, now);
   StartRead(&reply_);
   if (pending_.fetch_sub(1) == 1) message_complete();
 }
@@ -161,7 +163,6 @@ void SpeedLimitStream::pace() {
     pace_cv_.wait(lock, [&] { return completed_ == sent || ended_; });
     if (ended_) break;
     lock.unlock();
-    hooks_.sent(intended, Clock::now());
     send(sent, intended);
   }
   {

@@ -49,9 +49,10 @@ struct StreamHooks {
   std::function<void(std::optional<Clock::time_point> intended, Clock::time_point now,
                      grpc::StatusCode code, const std::string& message)>
       record;
-  /// Fixed rate: a message sent at `sent`, later than `intended` by the pacing thread's wake-up
-  /// and its wait for the reply before it.
-  std::function<void(Clock::time_point intended, Clock::time_point sent)> sent;
+  /// Fixed rate, at each reply: the message was sent at `sent`, later than `intended` by the
+  /// pacing thread's wake-up and its wait for the reply before it; its reply came at `replied`.
+  std::function<void(Clock::time_point intended, Clock::time_point sent, Clock::time_point replied)>
+      timing;
 };
 
 class SpeedLimitStream final
@@ -94,6 +95,7 @@ class SpeedLimitStream final
 
   std::uint64_t index_ = 0;                        // of the message outstanding (or last sent)
   Clock::time_point intended_;                     // its intended send time
+  Clock::time_point sent_;                         // when it was handed to gRPC
   std::atomic<int> pending_{0};                    // its write and its reply, until both are in
   std::atomic<std::int64_t> waiting_since_ns_{0};  // its intended time; 0: no reply awaited
   std::atomic<bool> ended_{false};                 // a write or read failed: the call is over

@@ -295,6 +295,7 @@ TEST_F(Load, SpeedLimitStreams) {
   EXPECT_EQ(number(report, "streams"), 2);
   EXPECT_TRUE(at(report, "rate_hz_per_stream").is_null());  // saturation
   EXPECT_FALSE(report.contains("send_delay_ms"));
+  EXPECT_FALSE(report.contains("round_trip_ms"));
   ASSERT_EQ(at(report, "kinds").size(), 1u);
   EXPECT_EQ(at(at(report, "kinds")[0], "kind").get<std::string>(), "speed-limit");
 
@@ -303,8 +304,11 @@ TEST_F(Load, SpeedLimitStreams) {
   report = expect_consistent_report(run_load(base + "--warmup 0.2 --duration 1 --rate-hz 500"));
   EXPECT_EQ(number(report, "rate_hz_per_stream"), 500);
   EXPECT_NEAR(number(report, "calls"), 500, 1);
-  const Json& delay = at(report, "send_delay_ms");
-  EXPECT_LE(number(delay, "p50"), number(delay, "max"));
+  for (const char* part : {"send_delay_ms", "round_trip_ms"}) {
+    const Json& h = at(report, part);
+    EXPECT_LE(number(h, "p50"), number(h, "max")) << part;
+    EXPECT_LE(number(h, "max"), number(at(report, "latency_ms"), "max")) << part;
+  }
   EXPECT_THAT(server_->log(), HasSubstr("method=StreamSpeedLimit"));
 
   // The server refuses the setup: the stream's status is the one failed call.
