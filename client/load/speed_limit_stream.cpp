@@ -95,14 +95,18 @@ void SpeedLimitStream::send(std::uint64_t index, Clock::time_point intended) {
   StartWrite(&request_);
 }
 
+void SpeedLimitStream::end_of_call() {
+  {
+    std::lock_guard lock(pace_mutex_);
+    ended_ = true;
+  }
+  pace_cv_.notify_all();
+  if (!rate_hz_) stop_issuing();  // at a fixed rate, the pacer does once it wakes
+}
+
 void SpeedLimitStream::OnWriteDone(bool ok) {
   if (!ok) {
-    {
-      std::lock_guard lock(pace_mutex_);
-      ended_ = true;
-    }
-    pace_cv_.notify_all();
-    if (!rate_hz_) stop_issuing();
+    end_of_call();
     return;
   }
   if (pending_.fetch_sub(1) == 1) message_complete();
@@ -110,18 +114,14 @@ void SpeedLimitStream::OnWriteDone(bool ok) {
 
 void SpeedLimitStream::OnReadDone(bool ok) {
   if (!ok) {  // the stream is over: its status follows in OnDone
-    {
-      std::lock_guard lock(pace_mutex_);
-      ended_ = true;
-    }
-    pace_cv_.notify_all();
-    if (!rate_hz_) stop_issuing();
+    end_of_call();
     return;
   }
   const Clock::time_point now = Clock::now();
   if (reply_.sequence() != index_) {
     fail(grpc::StatusCode::DATA_LOSS, "the reply to message " + std::to_string(index_) +
                                           " has sequence " + std::to_string(reply_.sequence()));
+    end_of_call();
     return;
   }
   waiting_since_ns_ = 0;

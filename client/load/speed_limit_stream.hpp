@@ -80,6 +80,8 @@ class SpeedLimitStream final
   // Both ends of a message (its write and its reply) are in: the next one may be sent.
   void message_complete();
   void pace();
+  // A write or read failed (or a reply was wrong): no more messages; the status follows.
+  void end_of_call();
   void stop_issuing();
   // A failure of our own (deadline, wrong reply): the stream is cancelled and ends with it.
   void fail(grpc::StatusCode code, const std::string& message);
