@@ -375,13 +375,14 @@ TEST_F(SpeedLimitStream, BadStateMidStreamNamesTheMessageAndTheField) {
   EXPECT_THAT(status.error_message(), HasSubstr("elbow"));
 }
 
-// SIGTERM with a stream open: the stream is cancelled at once (UNAVAILABLE, or CANCELLED when
-// the server's shutdown races with it) and the daemon exits long before its grace period ends.
+// SIGTERM with a stream open: the stream is cancelled at once (the client sees CANCELLED, or
+// UNAVAILABLE; the server logs UNAVAILABLE, shutting down) and the daemon exits long before its
+// grace period ends.
 TEST(SpeedLimitStreamShutdown, SigtermEndsAnOpenStreamAndTheDaemonExits) {
   TempDir dir;
   ServerProcess server(dir, dir.file("shutdown.db"), {"--shutdown-grace", "60"});
   auto stub = server.stub();
-  auto c = context(120);
+  auto c = stream_context("stream-sigterm", 120);
   auto stream = stub->StreamSpeedLimit(c.get());
   const std::vector<State> states = puma_states(3);
   for (std::size_t k = 0; k < states.size(); ++k) {
@@ -402,6 +403,7 @@ TEST(SpeedLimitStreamShutdown, SigtermEndsAnOpenStreamAndTheDaemonExits) {
   EXPECT_EQ(server.wait(30.0), 0) << server.log();
   const std::string log = server.log();
   EXPECT_THAT(log, HasSubstr("streams_cancelled=1"));
+  EXPECT_THAT(call_line(server, "stream-sigterm"), HasSubstr("status=UNAVAILABLE"));
   EXPECT_THAT(log, HasSubstr("stopped shutdown_s="));
 }
 
