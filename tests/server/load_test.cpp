@@ -5,6 +5,7 @@
 #include <cmath>
 #include <random>
 #include <regex>
+#include <thread>
 
 #include <gmock/gmock.h>
 
@@ -318,6 +319,32 @@ TEST_F(Load, SpeedLimitStreams) {
   EXPECT_EQ(bad.status, 1);
   EXPECT_THAT(bad.err, HasSubstr("1 of 1 calls failed (first INVALID_ARGUMENT: message 0: "));
   EXPECT_THAT(bad.out, HasSubstr("status: INVALID_ARGUMENT=1"));
+}
+
+// A server that stops answering mid-stream (SIGSTOP): the stream is cancelled once a reply has
+// been awaited for --deadline, and counts as one DEADLINE_EXCEEDED call.
+TEST(LoadStreams, AReplyLateByTheDeadlineEndsTheStream) {
+  TempDir dir;
+  ServerProcess server(dir, dir.file("stopped.db"));
+  LoadRun run;
+  std::thread load([&] {
+    run = run_load("--server " + server.address() +
+                   " --no-progress --warmup 0 --duration 20 --deadline 0.5 --workload speed-limit "
+                   "--region chest");
+  });
+  // The generator asks GetRobot for the joint limits before its stream starts.
+  const auto until = Clock::now() + std::chrono::seconds(20);
+  while (server.log().find("method=GetRobot") == std::string::npos && Clock::now() < until)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));  // messages are flowing
+  server.signal(SIGSTOP);
+  load.join();
+  server.signal(SIGCONT);
+  EXPECT_EQ(run.status, 1);
+  EXPECT_THAT(run.err, HasSubstr("calls failed (first DEADLINE_EXCEEDED: no reply within 0.500 s "
+                                 "(--deadline))"));
+  EXPECT_THAT(run.out, HasSubstr("DEADLINE_EXCEEDED=1"));
+  EXPECT_EQ(server.health_status(), health::HealthCheckResponse::SERVING);
 }
 
 // One target naming two replicas (an ipv4: list, resolved like a dns:/// name with several
