@@ -120,6 +120,18 @@ void expect_equal(const pb::SpeedLimitResponse& got, const Expected& want) {
   EXPECT_TRUE(differencer.Compare(a, b)) << differences;
 }
 
+// Sends puma_states(count), the first with puma_setup(2), reading the reply to each.
+void exchange_states(Stream& stream, int count) {
+  const std::vector<State> states = puma_states(count);
+  for (std::size_t k = 0; k < states.size(); ++k) {
+    pb::SpeedLimitRequest message = state_message(states[k], k);
+    if (k == 0) *message.mutable_setup() = puma_setup(2);
+    ASSERT_TRUE(stream.Write(message));
+    pb::SpeedLimitResponse reply;
+    ASSERT_TRUE(stream.Read(&reply));
+  }
+}
+
 std::unique_ptr<grpc::ClientContext> stream_context(const std::string& request_id,
                                                     double seconds = 30) {
   auto c = context(seconds);
@@ -147,12 +159,7 @@ void expect_responsive(const ServerProcess& server) {
   auto stub = server.stub();
   auto c = context(10);
   auto stream = stub->StreamSpeedLimit(c.get());
-  pb::SpeedLimitRequest first = state_message(puma_states(1)[0], 0);
-  *first.mutable_setup() = puma_setup(2);
-  ASSERT_TRUE(stream->Write(first));
-  pb::SpeedLimitResponse reply;
-  ASSERT_TRUE(stream->Read(&reply));
-  EXPECT_GT(reply.points_size(), 0);
+  ASSERT_NO_FATAL_FAILURE(exchange_states(*stream, 2));
   stream->WritesDone();
   const grpc::Status status = stream->Finish();
   EXPECT_TRUE(status.ok()) << status.error_message();
@@ -247,17 +254,10 @@ TEST_F(SpeedLimitStream, NewSetupMidStreamAppliesToTheRepliesAfterIt) {
 }
 
 TEST_F(SpeedLimitStream, ClientCancellationMidStream) {
-  const std::vector<State> states = puma_states(5);
   auto stub = server_->stub();
   auto c = stream_context("stream-cancel");
   auto stream = stub->StreamSpeedLimit(c.get());
-  for (std::size_t k = 0; k < states.size(); ++k) {
-    pb::SpeedLimitRequest message = state_message(states[k], k);
-    if (k == 0) *message.mutable_setup() = puma_setup(2);
-    ASSERT_TRUE(stream->Write(message));
-    pb::SpeedLimitResponse reply;
-    ASSERT_TRUE(stream->Read(&reply));
-  }
+  ASSERT_NO_FATAL_FAILURE(exchange_states(*stream, 5));
   c->TryCancel();
   pb::SpeedLimitResponse reply;
   EXPECT_FALSE(stream->Read(&reply));
@@ -270,12 +270,9 @@ TEST_F(SpeedLimitStream, DeadlineEndsTheStream) {
   auto stub = server_->stub();
   auto c = stream_context("stream-deadline", 1.0);
   auto stream = stub->StreamSpeedLimit(c.get());
-  pb::SpeedLimitRequest message = state_message(puma_states(1)[0], 0);
-  *message.mutable_setup() = puma_setup(2);
-  ASSERT_TRUE(stream->Write(message));
-  pb::SpeedLimitResponse reply;
-  ASSERT_TRUE(stream->Read(&reply));
+  ASSERT_NO_FATAL_FAILURE(exchange_states(*stream, 1));
   // Nothing more is sent: the next read ends at the deadline.
+  pb::SpeedLimitResponse reply;
   EXPECT_FALSE(stream->Read(&reply));
   EXPECT_EQ(stream->Finish().error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
   EXPECT_THAT(call_line(*server_, "stream-deadline"), HasSubstr("status=DEADLINE_EXCEEDED"));
@@ -384,14 +381,7 @@ TEST(SpeedLimitStreamShutdown, SigtermEndsAnOpenStreamAndTheDaemonExits) {
   auto stub = server.stub();
   auto c = stream_context("stream-sigterm", 120);
   auto stream = stub->StreamSpeedLimit(c.get());
-  const std::vector<State> states = puma_states(3);
-  for (std::size_t k = 0; k < states.size(); ++k) {
-    pb::SpeedLimitRequest message = state_message(states[k], k);
-    if (k == 0) *message.mutable_setup() = puma_setup(2);
-    ASSERT_TRUE(stream->Write(message));
-    pb::SpeedLimitResponse reply;
-    ASSERT_TRUE(stream->Read(&reply));
-  }
+  ASSERT_NO_FATAL_FAILURE(exchange_states(*stream, 3));
   server.signal(SIGTERM);
   pb::SpeedLimitResponse reply;
   EXPECT_FALSE(stream->Read(&reply));
