@@ -102,7 +102,8 @@ const std::vector<client::FlagSpec>& load_flags() {
            "stream per connection)"},
           {"mix", true, false,
            "weighted mix instead of --workload, e.g. query=8,health=1,payload=1"},
-          {"connections", true, false, "TCP connections (default 1)"},
+          {"connections", true, false,
+           "TCP connections (default 1); speed-limit: one stream on each"},
           {"in-flight", true, false, "closed loop: calls in flight per connection (default 1)"},
           {"rate", true, false,
            "open loop: Poisson arrivals at this many calls/s; latency counts from the scheduled "
@@ -111,8 +112,11 @@ const std::vector<client::FlagSpec>& load_flags() {
            "open loop: calls outstanding at most (default 10000); later arrivals wait"},
           {"warmup", true, false, "seconds of calls before measuring (default 1)"},
           {"duration", true, false, "seconds measured (default 10, or unbounded with --calls)"},
-          {"calls", true, false, "calls measured at most (with --duration: whichever comes first)"},
-          {"deadline", true, false, "seconds each call (and connecting) may take (default 10)"},
+          {"calls", true, false,
+           "calls measured at most (with --duration: whichever comes first); speed-limit: "
+           "messages"},
+          {"deadline", true, false,
+           "seconds each call (and connecting) may take (default 10); speed-limit: each reply"},
           {"allow-errors", false, false, "exit 0 even when calls fail"},
           {"json", false, false, "print the report as one JSON object"},
           {"no-progress", false, false, "no progress lines on stderr"},

@@ -289,8 +289,8 @@ TEST_F(Load, SpeedLimitStreams) {
   const std::string base = "--server " + server_->address() + " --metrics " + metrics_ +
                            " --json --no-progress --workload speed-limit --region chest "
                            "--region hand_fingers --payload-mass 2 --poi tool=0,0,0.1 ";
-  Json report = expect_consistent_report(
-      run_load(base + "--warmup 0.2 --duration 1 --connections 2 --calls 100000"));
+  Json report =
+      expect_consistent_report(run_load(base + "--warmup 0.2 --duration 1 --connections 2"));
   EXPECT_EQ(at(report, "workload").get<std::string>(), "speed-limit");
   EXPECT_EQ(at(report, "mode").get<std::string>(), "stream");
   EXPECT_EQ(number(report, "streams"), 2);
@@ -299,6 +299,10 @@ TEST_F(Load, SpeedLimitStreams) {
   EXPECT_FALSE(report.contains("round_trip_ms"));
   ASSERT_EQ(at(report, "kinds").size(), 1u);
   EXPECT_EQ(at(at(report, "kinds")[0], "kind").get<std::string>(), "speed-limit");
+
+  // A message count bounds the run exactly, over both streams.
+  report = expect_consistent_report(run_load(base + "--warmup 0 --calls 300 --connections 2"));
+  EXPECT_EQ(number(report, "calls"), 300);
 
   // A fixed rate: every scheduled message of the measured second is sent (late ones too), so
   // the count is the rate times the duration, to within the one at the window's edge.
