@@ -160,7 +160,11 @@ grpc::Status cancelled_status(const ServerState& state, grpc::CallbackServerCont
         grpc::StatusCode::UNAVAILABLE,
         "safetymapd is shutting down; the call was cancelled (a map build stores nothing); retry"};
   }
-  if (context->deadline() <= std::chrono::system_clock::now()) {
+  // A client whose deadline passes cancels the call itself, and its cancellation can arrive just
+  // before the server's own copy of the deadline (sent as a timeout, so a little later) fires:
+  // a cancellation this close to the deadline is the deadline's.
+  constexpr auto kDeadlineSlack = std::chrono::milliseconds(100);
+  if (context->deadline() <= std::chrono::system_clock::now() + kDeadlineSlack) {
     return {grpc::StatusCode::DEADLINE_EXCEEDED, "deadline exceeded; the call was cancelled"};
   }
   return {grpc::StatusCode::CANCELLED, "cancelled by the client"};
