@@ -1,5 +1,9 @@
 #include "client/result_json.hpp"
 
+#include <google/protobuf/util/json_util.h>
+
+#include <stdexcept>
+
 #include "core/common/json.hpp"
 
 namespace safetymap::client {
@@ -136,6 +140,17 @@ std::string query_json(const Eigen::Ref<const VecX>& q, const engine::QueryReque
   }
   json.end_object();
   return json.str();
+}
+
+std::string proto_json(const google::protobuf::Message& message) {
+  google::protobuf::util::JsonPrintOptions options;
+  options.preserve_proto_field_names = true;
+  options.always_print_primitive_fields = true;
+  std::string out;
+  if (!google::protobuf::util::MessageToJsonString(message, &out, options).ok()) {
+    throw std::runtime_error("cannot print the reply as JSON");
+  }
+  return out;
 }
 
 }  // namespace safetymap::client

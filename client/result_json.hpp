@@ -1,7 +1,9 @@
 #pragma once
-// JSON lines of the local (and, later, remote) inspect and query results.
+// JSON lines of the local inspect and query results, and of the remote commands' replies.
 #include <string>
 #include <vector>
+
+#include <google/protobuf/message.h>
 
 #include "engine/query.hpp"
 
@@ -12,5 +14,8 @@ std::string inspect_json(const std::vector<std::string>& joint_names,
 
 std::string query_json(const Eigen::Ref<const VecX>& q, const engine::QueryRequest& request,
                        const engine::QueryResult& result);
+
+/// The snake_case proto3 JSON of a message, every field printed (the CLI's --json of a reply).
+std::string proto_json(const google::protobuf::Message& message);
 
 }  // namespace safetymap::client

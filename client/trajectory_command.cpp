@@ -1,7 +1,5 @@
 #include "client/trajectory_command.hpp"
 
-#include <google/protobuf/util/json_util.h>
-
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -9,6 +7,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "client/result_json.hpp"
 #include "client/shared_flags.hpp"
 #include "client/text_table.hpp"
 #include "core/common/error.hpp"
@@ -123,17 +122,6 @@ void write_plot(const std::string& path, const std::string& robot_name,
 }
 
 }  // namespace
-
-std::string proto_json(const google::protobuf::Message& message) {
-  google::protobuf::util::JsonPrintOptions options;
-  options.preserve_proto_field_names = true;
-  options.always_print_primitive_fields = true;
-  std::string out;
-  if (!google::protobuf::util::MessageToJsonString(message, &out, options).ok()) {
-    throw std::runtime_error("cannot print the reply as JSON");
-  }
-  return out;
-}
 
 const std::vector<FlagSpec>& trajectory_flags() {
   static const std::vector<FlagSpec> flags = concat(

@@ -30,7 +30,4 @@ void print_trajectory(const Args& args, const std::string& robot_name,
                       const pb::CheckTrajectoryResponse& reply, std::ostream& out,
                       std::ostream& err);
 
-/// The snake_case proto3 JSON of a message, every field printed (the CLI's --json).
-std::string proto_json(const google::protobuf::Message& message);
-
 }  // namespace safetymap::client

@@ -277,24 +277,28 @@ void to_proto(const Payload& payload, pb::Payload* out) {
   if (payload.leading_contact) to_proto(*payload.leading_contact, out->mutable_leading_contact());
 }
 
+void to_proto(const PointOfInterest& point, pb::PointOfInterest* out) {
+  out->set_name(point.name);
+  to_proto(point.p_EP, out->mutable_position_m());
+  if (point.contact) to_proto(*point.contact, out->mutable_contact());
+}
+
 void to_proto(const std::vector<PointOfInterest>& points,
               google::protobuf::RepeatedPtrField<pb::PointOfInterest>* out) {
-  for (const PointOfInterest& point : points) {
-    pb::PointOfInterest* p = out->Add();
-    p->set_name(point.name);
-    to_proto(point.p_EP, p->mutable_position_m());
-    if (point.contact) to_proto(*point.contact, p->mutable_contact());
-  }
+  for (const PointOfInterest& point : points) to_proto(point, out->Add());
+}
+
+PointOfInterest from_proto(const pb::PointOfInterest& point, std::size_t index) {
+  PointOfInterest out{point.name().empty() ? "poi" + std::to_string(index) : point.name(),
+                      from_proto(point.position_m()), std::nullopt};
+  if (point.has_contact()) out.contact = from_proto(point.contact());
+  return out;
 }
 
 std::vector<PointOfInterest> from_proto(
     const google::protobuf::RepeatedPtrField<pb::PointOfInterest>& points) {
   std::vector<PointOfInterest> out;
-  for (const pb::PointOfInterest& p : points) {
-    const std::string name = p.name().empty() ? "poi" + std::to_string(out.size()) : p.name();
-    out.push_back({name, from_proto(p.position_m()), std::nullopt});
-    if (p.has_contact()) out.back().contact = from_proto(p.contact());
-  }
+  for (const pb::PointOfInterest& p : points) out.push_back(from_proto(p, out.size()));
   return out;
 }
 

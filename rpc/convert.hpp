@@ -47,6 +47,9 @@ PayloadShape from_proto(const pb::PayloadShape& shape);
 void to_proto(const PayloadShape& shape, pb::PayloadShape* out);
 PressureContact from_proto(const pb::Contact& contact);
 void to_proto(const PressureContact& contact, pb::Contact* out);
+/// One point; `index` numbers it when it has no name ("poi<index>").
+PointOfInterest from_proto(const pb::PointOfInterest& point, std::size_t index);
+void to_proto(const PointOfInterest& point, pb::PointOfInterest* out);
 std::vector<PointOfInterest> from_proto(
     const google::protobuf::RepeatedPtrField<pb::PointOfInterest>& points);
 void to_proto(const std::vector<PointOfInterest>& points,

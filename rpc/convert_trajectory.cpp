@@ -11,12 +11,7 @@ std::vector<engine::TrajectoryPoint> points_from_proto(
   std::vector<engine::TrajectoryPoint> out;
   out.reserve(static_cast<std::size_t>(points.size()));
   for (const pb::TrajectoryPoint& p : points) {
-    google::protobuf::RepeatedPtrField<pb::PointOfInterest> one;
-    *one.Add() = p.point();
-    PointOfInterest point = from_proto(one).front();
-    // An unnamed point is numbered by its place in the request, as QueryPoint's are.
-    if (p.point().name().empty()) point.name = "poi" + std::to_string(out.size());
-    out.push_back({std::move(point), {p.regions().begin(), p.regions().end()}});
+    out.push_back({from_proto(p.point(), out.size()), {p.regions().begin(), p.regions().end()}});
   }
   return out;
 }
@@ -25,10 +20,25 @@ void points_to_proto(const std::vector<engine::TrajectoryPoint>& points,
                      google::protobuf::RepeatedPtrField<pb::TrajectoryPoint>* out) {
   for (const engine::TrajectoryPoint& p : points) {
     pb::TrajectoryPoint* point = out->Add();
-    google::protobuf::RepeatedPtrField<pb::PointOfInterest> one;
-    to_proto(std::vector<PointOfInterest>{p.point}, &one);
-    *point->mutable_point() = one.Get(0);
+    to_proto(p.point, point->mutable_point());
     for (const std::string& r : p.regions) point->add_regions(r);
+  }
+}
+
+// Which samples of a check a detail lists.
+enum class Listing { kSegmentEnds, kEverySample, kNone };
+
+Listing listing_of(pb::TrajectoryDetail detail) {
+  switch (detail) {
+    case pb::TRAJECTORY_DETAIL_UNSPECIFIED:
+    case pb::TRAJECTORY_DETAIL_WAYPOINTS:
+      return Listing::kSegmentEnds;
+    case pb::TRAJECTORY_DETAIL_EVERY_SAMPLE:
+      return Listing::kEverySample;
+    case pb::TRAJECTORY_DETAIL_SUMMARY:
+      return Listing::kNone;
+    default:
+      throw InvalidInput("detail: unknown value " + std::to_string(detail));
   }
 }
 
@@ -130,18 +140,17 @@ void to_proto(const engine::TrajectorySample& sample, int point, const std::stri
   }
 }
 
-bool listed(const engine::TrajectorySample& sample, int resolution, pb::TrajectoryDetail detail) {
-  switch (detail) {
-    case pb::TRAJECTORY_DETAIL_UNSPECIFIED:
-    case pb::TRAJECTORY_DETAIL_WAYPOINTS:
-      return sample.step == 0 || sample.step == resolution + 1;
-    case pb::TRAJECTORY_DETAIL_EVERY_SAMPLE:
-      return true;
-    case pb::TRAJECTORY_DETAIL_SUMMARY:
-      return false;
-    default:
-      throw InvalidInput("detail: unknown value " + std::to_string(detail));
+std::size_t listed_samples(pb::TrajectoryDetail detail, std::size_t segments,
+                           std::size_t samples_per_segment) {
+  switch (listing_of(detail)) {
+    case Listing::kSegmentEnds:
+      return 2 * segments;
+    case Listing::kEverySample:
+      return segments * samples_per_segment;
+    case Listing::kNone:
+      break;
   }
+  return 0;
 }
 
 void to_proto(const engine::TrajectoryCheck& check,
@@ -152,12 +161,12 @@ void to_proto(const engine::TrajectoryCheck& check,
     point->set_name(check.point_names[p]);
     for (const std::string& r : check.regions[p]) point->add_regions(r);
   }
-  // Every segment has the same number of samples: its last step is the largest.
-  int resolution = -1;
-  for (const engine::TrajectorySample& s : check.samples)
-    resolution = std::max(resolution, s.step - 1);
-  for (const engine::TrajectorySample& s : check.samples) {
-    if (!listed(s, resolution, detail)) continue;
+  const Listing listing = listing_of(detail);
+  for (std::size_t k = 0; k < check.samples.size(); ++k) {
+    const engine::TrajectorySample& s = check.samples[k];
+    const bool segment_end =
+        s.step == 0 || k + 1 == check.samples.size() || check.samples[k + 1].segment != s.segment;
+    if (listing == Listing::kNone || (listing == Listing::kSegmentEnds && !segment_end)) continue;
     pb::TrajectorySample* sample = out->add_samples();
     sample->set_segment(s.segment);
     sample->set_step(s.step);

@@ -42,8 +42,10 @@ void to_proto(const engine::TrajectorySample& sample, int point, const std::stri
 void to_proto(const engine::TrajectoryCheck& check,
               const std::optional<engine::RetimedTrajectory>& retimed, pb::TrajectoryDetail detail,
               const std::vector<std::string>& joint_names, pb::CheckTrajectoryResponse* out);
-/// Whether a sample is listed under `detail`; throws InvalidInput for an unknown detail.
-bool listed(const engine::TrajectorySample& sample, int resolution, pb::TrajectoryDetail detail);
+/// How many samples a reply lists under `detail` (the first and last of every segment, all,
+/// or none) for a check of `segments` segments; throws InvalidInput for an unknown detail.
+std::size_t listed_samples(pb::TrajectoryDetail detail, std::size_t segments,
+                           std::size_t samples_per_segment);
 
 /// One state's reply (not its sequence, points or warnings).
 void to_proto(const engine::StateSpeedLimit& state, const engine::SpeedLimitPlan& plan,

@@ -517,7 +517,6 @@ void Handlers::query_point(const pb::QueryPointRequest& request, pb::QueryPointR
 }
 
 engine::TrajectoryRequest Handlers::trajectory_setup(
-    const pb::Payload* payload,
     const google::protobuf::RepeatedPtrField<pb::TrajectoryPoint>& points,
     const google::protobuf::RepeatedPtrField<std::string>& regions, pb::ContactType contact,
     engine::TrajectoryRequest request, google::protobuf::RepeatedPtrField<std::string>* warnings) {
@@ -531,7 +530,7 @@ engine::TrajectoryRequest Handlers::trajectory_setup(
                 what.c_str(), "--max-regions");
   }
   request.iso = iso_options(regions, contact);
-  if (payload && request.payload) {
+  if (request.payload) {
     for (const std::string& w : validate_payload(*request.payload)) *warnings->Add() = w;
   }
   return request;
@@ -563,9 +562,9 @@ void Handlers::check_trajectory(const pb::CheckTrajectoryRequest& request,
                                 pb::CheckTrajectoryResponse& response,
                                 const std::atomic<bool>& cancel, Admission::Ticket& ticket) {
   check_request(request);
-  const engine::TrajectoryRequest trajectory = trajectory_setup(
-      request.has_payload() ? &request.payload() : nullptr, request.points(), request.regions(),
-      request.contact(), from_proto(request), response.mutable_warnings());
+  const engine::TrajectoryRequest trajectory =
+      trajectory_setup(request.points(), request.regions(), request.contact(), from_proto(request),
+                       response.mutable_warnings());
   const engine::Service::ModelRef robot = service_.robot_model(required_robot(request.robot()));
   const Model& model = *robot.model;
   engine::validate_trajectory(model, trajectory);
@@ -574,20 +573,7 @@ void Handlers::check_trajectory(const pb::CheckTrajectoryRequest& request,
   const std::size_t segments = trajectory.waypoints.size() - 1;
   const std::size_t per_segment = static_cast<std::size_t>(trajectory.resolution) + 2;
   const std::size_t samples = segments * per_segment;
-  std::size_t listed = 0;
-  switch (request.detail()) {
-    case pb::TRAJECTORY_DETAIL_UNSPECIFIED:
-    case pb::TRAJECTORY_DETAIL_WAYPOINTS:
-      listed = 2 * segments;
-      break;
-    case pb::TRAJECTORY_DETAIL_EVERY_SAMPLE:
-      listed = samples;
-      break;
-    case pb::TRAJECTORY_DETAIL_SUMMARY:
-      break;
-    default:
-      throw InvalidInput("detail: unknown value " + std::to_string(request.detail()));
-  }
+  const std::size_t listed = rpc::listed_samples(request.detail(), segments, per_segment);
   std::size_t longest_region = 0;
   const std::size_t header = plan_text_bytes(plan, longest_region) + 4096;
   const std::size_t points = plan.points.size();

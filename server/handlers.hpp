@@ -57,11 +57,10 @@ class Handlers {
   void check_trajectory(const pb::CheckTrajectoryRequest& request,
                         pb::CheckTrajectoryResponse& response, const std::atomic<bool>& cancel,
                         Admission::Ticket& ticket);
-  /// A trajectory's or speed-limit stream's payload, points and regions checked against the
-  /// limits, the regions and contact set on `request` (converted by rpc::from_proto), payload
-  /// warnings added to `warnings`.
+  /// A trajectory's or speed-limit stream's points and regions checked against the limits, the
+  /// regions and contact set on `request` (converted by rpc::from_proto), its payload's warnings
+  /// added to `warnings`.
   engine::TrajectoryRequest trajectory_setup(
-      const pb::Payload* payload,
       const google::protobuf::RepeatedPtrField<pb::TrajectoryPoint>& points,
       const google::protobuf::RepeatedPtrField<std::string>& regions, pb::ContactType contact,
       engine::TrajectoryRequest request, google::protobuf::RepeatedPtrField<std::string>* warnings);

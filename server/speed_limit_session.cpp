@@ -8,9 +8,9 @@ namespace safetymap::server {
 
 void SpeedLimitSession::set_up(Handlers& handlers, const pb::SpeedLimitSetup& setup,
                                pb::SpeedLimitResponse& out) {
-  engine::TrajectoryRequest request = handlers.trajectory_setup(
-      setup.has_payload() ? &setup.payload() : nullptr, setup.points(), setup.regions(),
-      setup.contact(), rpc::from_proto(setup), out.mutable_warnings());
+  engine::TrajectoryRequest request =
+      handlers.trajectory_setup(setup.points(), setup.regions(), setup.contact(),
+                                rpc::from_proto(setup), out.mutable_warnings());
   engine::Service::ModelRef robot = handlers.robot_model(setup.robot());
   engine::SpeedLimitPlan plan = engine::plan_speed_limit(*robot.model, request);
   if (!ws_ || robot.model != robot_.model) ws_ = std::make_unique<Workspace>(*robot.model);

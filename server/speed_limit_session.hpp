@@ -21,8 +21,6 @@ class SpeedLimitSession {
   /// ("message 3: joint_positions_rad ..."); the first message must carry a setup.
   void answer(Handlers& handlers, const pb::SpeedLimitRequest& in, pb::SpeedLimitResponse& out);
 
-  std::uint64_t answered() const { return index_; }
-
  private:
   void set_up(Handlers& handlers, const pb::SpeedLimitSetup& setup, pb::SpeedLimitResponse& out);
 
