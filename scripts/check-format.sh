@@ -13,6 +13,14 @@ cd "$ROOT"
 [[ -f .clang-format ]] || { echo "check-format: no .clang-format in $ROOT" >&2; exit 2; }
 mapfile -t files < <(find . \( -path './build*' -o -path './node_modules' -o -path './.git' \) -prune \
   -o -type f \( -name '*.cpp' -o -name '*.hpp' -o -name '*.h' -o -name '*.cc' \) -print | sort)
+# One clang-format per 40 files, two at a time (a process per file took 22 s on this tree);
+# only when a batch fails is each of its files checked alone, for the report below.
+check_batch() { clang-format --dry-run --Werror "$@" >/dev/null 2>&1; }
+export -f check_batch
+if printf '%s\0' "${files[@]}" | xargs -0 -n 40 -P 2 bash -c 'check_batch "$@"' _; then
+  echo "check-format: ${#files[@]} files formatted"
+  exit 0
+fi
 bad=0
 for file in "${files[@]}"; do
   if ! report=$(clang-format --dry-run --Werror "$file" 2>&1); then
@@ -25,4 +33,5 @@ if ((bad > 0)); then
   echo "check-format: $bad of ${#files[@]} files are not formatted; run: clang-format -i FILE" >&2
   exit 1
 fi
-echo "check-format: ${#files[@]} files formatted"
+echo "check-format: clang-format failed on a batch, yet on no file alone" >&2
+exit 2
