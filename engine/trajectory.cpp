@@ -225,7 +225,8 @@ void evaluate_sample(const Model& model, Workspace& ws, const TrajectoryRequest&
 }  // namespace
 
 TrajectoryCheck check_trajectory(const Model& model, Workspace& ws,
-                                 const TrajectoryRequest& request) {
+                                 const TrajectoryRequest& request,
+                                 const std::atomic<bool>* cancel) {
   validate_trajectory(model, request);
   TrajectoryCheck out;
   const SpeedLimitPlan setup = plan_points(model, request);
@@ -250,6 +251,7 @@ TrajectoryCheck check_trajectory(const Model& model, Workspace& ws,
     const TrajectoryWaypoint& b = request.waypoints[k + 1];
     bool over_joint_limit = false;
     for (int j = 0; j <= steps; ++j) {
+      if (cancel && cancel->load(std::memory_order_relaxed)) throw Cancelled();
       const double s = static_cast<double>(j) / steps;
       TrajectorySample& sample = out.samples.emplace_back();
       sample.segment = static_cast<int>(k);
@@ -356,7 +358,8 @@ std::vector<TrajectoryWaypoint> stretched(const std::vector<TrajectoryWaypoint>&
 
 std::optional<RetimedTrajectory> retime_trajectory(const Model& model, Workspace& ws,
                                                    const TrajectoryRequest& request,
-                                                   const TrajectoryCheck& check) {
+                                                   const TrajectoryCheck& check,
+                                                   const std::atomic<bool>* cancel) {
   const std::size_t segments = request.waypoints.size() - 1;
   std::vector<double> factors = segment_ratios(check, segments);
   for (double& f : factors) {
@@ -385,7 +388,7 @@ std::optional<RetimedTrajectory> retime_trajectory(const Model& model, Workspace
   TrajectoryRequest retimed = request;
   for (out.passes = 1; out.passes <= kMaxRetimePasses; ++out.passes) {
     retimed.waypoints = stretched(input, factors, given);
-    const TrajectoryCheck again = check_trajectory(model, ws, retimed);
+    const TrajectoryCheck again = check_trajectory(model, ws, retimed, cancel);
     const std::vector<double> ratios = segment_ratios(again, segments);
     out.max_ratio = again.max_ratio;
     out.converged = *std::max_element(ratios.begin(), ratios.end()) <= 1.0;

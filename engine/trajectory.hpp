@@ -10,6 +10,7 @@
 // - given at every waypoint: interpolated linearly between the waypoints, like q; they are not
 //   checked against the time stamps.
 // Each segment is checked at resolution + 2 samples, both ends included.
+#include <atomic>
 #include <cstddef>
 #include <optional>
 #include <string>
@@ -162,9 +163,11 @@ void speed_limit_at(const Model& model, Workspace& ws, const TrajectoryRequest& 
 /// a bad payload, point or region, no default region, or a robot without velocity limits.
 void validate_trajectory(const Model& model, const TrajectoryRequest& request);
 
-/// Validates and checks every sample (see the file comment).
+/// Validates and checks every sample (see the file comment). Throws Cancelled once `cancel` is
+/// set (read at every sample).
 TrajectoryCheck check_trajectory(const Model& model, Workspace& ws,
-                                 const TrajectoryRequest& request);
+                                 const TrajectoryRequest& request,
+                                 const std::atomic<bool>* cancel = nullptr);
 
 /// The same path with new time stamps: each segment's duration is multiplied by
 /// max(1, its largest ratio of speed to permitted speed and of joint velocity to limit), plus a
@@ -176,9 +179,11 @@ TrajectoryCheck check_trajectory(const Model& model, Workspace& ws,
 /// already slow trajectory comes back unchanged. Given joint velocities are divided by the larger
 /// factor of the waypoint's two segments. Empty where a moving point meets a region that permits
 /// no contact (no retiming helps). `check` must be check_trajectory(model, ws, request).
-/// Accelerations are not bounded: see docs/trajectory.md.
+/// Accelerations are not bounded: see docs/trajectory.md. Throws Cancelled once `cancel` is set
+/// (read at every sample of every pass).
 std::optional<RetimedTrajectory> retime_trajectory(const Model& model, Workspace& ws,
                                                    const TrajectoryRequest& request,
-                                                   const TrajectoryCheck& check);
+                                                   const TrajectoryCheck& check,
+                                                   const std::atomic<bool>* cancel = nullptr);
 
 }  // namespace safetymap::engine

@@ -35,11 +35,12 @@ std::string Admission::Ticket::try_reserve(std::size_t bytes) {
     a.drop_if_idle(a.callers_.find(caller_));
     return text;
   };
-  // Large calls leave the last eighth of the budget to small ones (QueryPoint, robot calls).
-  const std::size_t limit =
-      bytes <= kSmallCallBytes ? limits.call_bytes : limits.call_bytes - limits.call_bytes / 8;
+  // Large calls and streams leave the last eighth of the budget to small calls (QueryPoint,
+  // robot calls).
+  const bool small = bytes <= kSmallCallBytes && !large_share_;
+  const std::size_t limit = small ? limits.call_bytes : limits.call_bytes - limits.call_bytes / 8;
   if (bytes > limit - std::min(a.in_use_, limit)) {
-    return refusal(a.in_use_, limit, bytes <= kSmallCallBytes ? "all calls" : "all large calls",
+    return refusal(a.in_use_, limit, small ? "all calls" : "all large calls and streams",
                    "--max-memory less --map-cache-bytes");
   }
   if (bytes > limits.caller_bytes - std::min(caller, limits.caller_bytes)) {

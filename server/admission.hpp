@@ -9,6 +9,8 @@
 // A call that does not fit is refused with RESOURCE_EXHAUSTED; nothing waits for memory.
 // Calls that reserve more than kSmallCallBytes may use seven eighths of the budget for calls:
 // the rest stays for small calls, so that short calls go on while large ones fill the budget.
+// Streams (StreamSpeedLimit) reserve from the large calls' share whatever their size: many small
+// streams would otherwise fill the share kept for small calls.
 //
 // The caller is the token when tokens are on, otherwise the client's connection (its address
 // and port).
@@ -49,6 +51,8 @@ class Admission {
     /// ends in an error keeps only its request's share, since it has no reply to hold.
     void shrink_to(std::size_t bytes);
     void close();
+    /// From now on this ticket reserves from the large calls' share only (a stream's).
+    void use_large_share() { large_share_ = true; }
     std::size_t bytes() const { return bytes_; }
     const std::string& caller() const { return caller_; }
 
@@ -61,6 +65,7 @@ class Admission {
     Admission* owner_ = nullptr;
     std::string caller_;
     std::size_t bytes_ = 0;
+    bool large_share_ = false;
   };
 
   explicit Admission(AdmissionLimits limits) : limits_(limits) {}

@@ -182,15 +182,15 @@ const std::vector<Option>& options() {
        "largest request message, after decompression (default 0: max-urdf-bytes + 4 MiB)", false,
        SM_INT(max_request_bytes, "max-request-bytes", 0, INT32_MAX)},
       {"heavy-threads",
-       "worker threads for map builds, GetMap and UpdatePayload, at a lower CPU priority "
-       "(default 0: the cores, at least 4)",
+       "worker threads for map builds, GetMap, UpdatePayload and CheckTrajectory, at a lower CPU "
+       "priority (default 0: the cores, at least 4)",
        false,
        [](ServerConfig& c, const std::string& v) {
          c.heavy_threads = static_cast<int>(parse_int("heavy-threads", v, 0, kMaxThreads));
        }},
       {"max-heavy-calls-per-caller",
-       "map builds, GetMap and UpdatePayload calls of one caller that run at once; the others "
-       "wait their turn (default 2)",
+       "map builds, GetMap, UpdatePayload and CheckTrajectory calls of one caller that run at "
+       "once; the others wait their turn (default 2)",
        false, SM_INT(max_heavy_calls_per_caller, "max-heavy-calls-per-caller", 1, kMaxThreads)},
       {"max-queue-per-caller",
        "calls of one caller waiting for a worker before RESOURCE_EXHAUSTED (default 64)", false,
@@ -204,6 +204,21 @@ const std::vector<Option>& options() {
        }},
       {"max-streams-per-connection", "concurrent calls on one client connection (default 64)",
        false, SM_INT(max_streams_per_connection, "max-streams-per-connection", 1, 100000)},
+      {"max-speed-limit-streams-per-caller",
+       "StreamSpeedLimit streams one caller may have open at once (default 256)", false,
+       SM_INT(max_speed_limit_streams_per_caller, "max-speed-limit-streams-per-caller", 1,
+              1000000)},
+      {"max-speed-limit-streams-per-connection",
+       "StreamSpeedLimit streams open at once on one client connection (default 32)", false,
+       SM_INT(max_speed_limit_streams_per_connection, "max-speed-limit-streams-per-connection", 1,
+              100000)},
+      {"stream-idle-seconds",
+       "end a StreamSpeedLimit stream whose first message has not come after this many seconds "
+       "(default 10)",
+       false,
+       [](ServerConfig& c, const std::string& v) {
+         c.stream_idle_s = parse_seconds("stream-idle-seconds", v, 3600);
+       }},
   };
   return list;
 }
@@ -272,6 +287,10 @@ void check_memory(const ServerConfig& config) {
   if (config.stalled_reply_s < 1) {
     throw ConfigError("stalled-reply-seconds: " + std::to_string(config.stalled_reply_s) +
                       " must be at least 1 (a reply needs time to reach its client)");
+  }
+  if (config.stream_idle_s < 0.1) {
+    throw ConfigError("stream-idle-seconds: " + std::to_string(config.stream_idle_s) +
+                      " must be at least 0.1 (a client needs time to send its first message)");
   }
   constexpr std::int64_t kMinCallBytes = 64 << 20;
   if (config.max_memory - config.map_cache_bytes < kMinCallBytes) {

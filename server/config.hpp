@@ -55,6 +55,9 @@ struct ServerConfig {
   std::int64_t max_queue_per_caller = 64;       // calls of one caller waiting for a worker
   double stalled_reply_s = 30.0;                // cancel a call whose reply is not taken by then
   std::int64_t max_streams_per_connection = 64;
+  std::int64_t max_speed_limit_streams_per_caller = 256;     // StreamSpeedLimit streams open
+  std::int64_t max_speed_limit_streams_per_connection = 32;  // at once
+  double stream_idle_s = 10.0;  // end a stream whose first message has not come by then
 };
 
 /// TESTING ONLY, read only with --testing-fault-injection: the server kills itself with SIGKILL

@@ -101,6 +101,14 @@ AdmissionLimits admission_limits(const ServerConfig& config) {
   return limits;
 }
 
+StreamLimits stream_limits(const ServerConfig& config) {
+  StreamLimits limits;
+  limits.per_caller = static_cast<std::size_t>(config.max_speed_limit_streams_per_caller);
+  limits.per_connection = static_cast<std::size_t>(config.max_speed_limit_streams_per_connection);
+  limits.idle_s = config.stream_idle_s;
+  return limits;
+}
+
 // glibc keeps freed memory of large blocks for reuse, and raises its threshold for giving
 // them back each time one is freed; per thread arena that can keep gigabytes after a call.
 // A fixed threshold returns every block over it to the system when freed, and a bounded
@@ -216,7 +224,12 @@ std::unique_ptr<grpc::Server> start_grpc_server(const ServerConfig& config, Serv
     builder.AddListeningPort(config.listen, credentials(config), &port);
     // gRPC sets SO_REUSEPORT by default: a second server would then share a busy port.
     builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
-    // gRPC checks the receive limit on the decompressed message, before it is parsed.
+    // Compressed requests are refused at their headers (UNIMPLEMENTED, "Compression algorithm
+    // 'gzip' is disabled"): gRPC inflates a message whole before it checks the receive limit.
+    // Replies stay uncompressed, as before.
+    builder.SetCompressionAlgorithmSupportStatus(GRPC_COMPRESS_DEFLATE, false);
+    builder.SetCompressionAlgorithmSupportStatus(GRPC_COMPRESS_GZIP, false);
+    // The receive limit, checked on the message's length before it is parsed.
     builder.SetMaxReceiveMessageSize(
         static_cast<int>(std::min<std::int64_t>(config.request_limit(), INT32_MAX)));
     builder.SetMaxSendMessageSize(
@@ -454,12 +467,12 @@ bool start_http(const ServerConfig& config, ServerState& state, std::unique_ptr<
   return true;
 }
 
-// Cancels the replies that a client leaves unread for --stalled-reply-seconds, from its own
-// thread, until stop().
+// Cancels the replies that a client leaves unread for --stalled-reply-seconds, and ends the
+// streams without a first message after --stream-idle-seconds, from its own thread, until stop().
 class StalledReplyWatchdog {
  public:
-  StalledReplyWatchdog(UnsentReplies& unsent, double stalled_reply_s)
-      : thread_([this, &unsent, stalled_reply_s] { watch(unsent, stalled_reply_s); }) {}
+  StalledReplyWatchdog(ServerState& state, double stalled_reply_s)
+      : thread_([this, &state, stalled_reply_s] { watch(state, stalled_reply_s); }) {}
   ~StalledReplyWatchdog() { stop(); }
   StalledReplyWatchdog(const StalledReplyWatchdog&) = delete;
   StalledReplyWatchdog& operator=(const StalledReplyWatchdog&) = delete;
@@ -470,14 +483,19 @@ class StalledReplyWatchdog {
   }
 
  private:
-  void watch(UnsentReplies& unsent, double stalled_reply_s) {
+  void watch(ServerState& state, double stalled_reply_s) {
     const auto age = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
         std::chrono::duration<double>(stalled_reply_s));
     while (!stop_) {
-      if (const std::size_t n = unsent.cancel_older_than(age); n > 0) {
+      if (const std::size_t n = state.unsent.cancel_older_than(age); n > 0) {
         log_event(spdlog::level::warn, "stalled_replies_cancelled",
                   {LogField::integer("calls", static_cast<long long>(n)),
                    LogField::number("waited_s", stalled_reply_s)});
+      }
+      if (const std::size_t n = state.end_idle_streams(); n > 0) {
+        log_event(spdlog::level::warn, "idle_streams_ended",
+                  {LogField::integer("streams", static_cast<long long>(n)),
+                   LogField::number("waited_s", state.stream_limits.idle_s)});
       }
       std::this_thread::sleep_for(std::chrono::milliseconds(200));
     }
@@ -518,6 +536,7 @@ int run_daemon(const ServerConfig& config) {
   const sigset_t signals = block_stop_signals();
   bound_malloc_retention();
   ServerState state(pool_options(config), heavy_pool_options(config), admission_limits(config));
+  state.stream_limits = stream_limits(config);
   GrpcService service(state);
   int port = 0;
   const std::unique_ptr<grpc::Server> server = start_grpc_server(config, state, service, port);
@@ -550,7 +569,7 @@ int run_daemon(const ServerConfig& config) {
        LogField::integer("maps",
                          static_cast<long long>(backend.engine->list_maps(std::nullopt).size()))});
 
-  StalledReplyWatchdog watchdog(state.unsent, config.stalled_reply_s);
+  StalledReplyWatchdog watchdog(state, config.stalled_reply_s);
   const int signal = wait_for_signal(signals);
   const auto begin = std::chrono::steady_clock::now();
   drain_and_stop(config, state, *server, signal, begin);

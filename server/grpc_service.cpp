@@ -33,22 +33,87 @@ std::size_t ServerState::cancel_builds() {
   return builds_.size();
 }
 
-void ServerState::add_stream(grpc::CallbackServerContext* context) {
+std::string ServerState::open_stream(TrackedStream& stream, grpc::CallbackServerContext* context,
+                                     const std::string& caller) {
   std::lock_guard lock(streams_mutex_);
-  streams_.insert(context);
+  std::size_t& of_caller = streams_per_caller_[caller];
+  std::size_t& on_connection = streams_per_connection_[context->peer()];
+  std::string refusal;
+  if (of_caller >= stream_limits.per_caller) {
+    refusal = "this caller has " + std::to_string(of_caller) +
+              " streams open already (--max-speed-limit-streams-per-caller); close one first";
+  } else if (on_connection >= stream_limits.per_connection) {
+    refusal = "this connection has " + std::to_string(on_connection) +
+              " streams open already (--max-speed-limit-streams-per-connection); close one "
+              "first, or open another connection";
+  }
+  if (!refusal.empty()) {
+    if (of_caller == 0) streams_per_caller_.erase(caller);
+    if (on_connection == 0) streams_per_connection_.erase(context->peer());
+    return refusal;
+  }
+  ++of_caller;
+  ++on_connection;
+  stream.context_ = context;
+  stream.caller_ = caller;
+  stream.connection_ = context->peer();
+  stream.opened_ = std::chrono::steady_clock::now();
+  stream.tracked_ = true;
+  stream.awaiting_first_ = true;
+  streams_.insert(&stream);
   if (shutting_down) context->TryCancel();
+  return {};
 }
 
-void ServerState::remove_stream(grpc::CallbackServerContext* context) {
+bool ServerState::first_message(TrackedStream& stream) {
   std::lock_guard lock(streams_mutex_);
-  streams_.erase(context);
+  if (!stream.tracked_) return false;
+  stream.awaiting_first_ = false;
+  return true;
+}
+
+void ServerState::uncount(TrackedStream& stream) {
+  const auto drop = [](std::map<std::string, std::size_t>& counts, const std::string& key) {
+    const auto it = counts.find(key);
+    if (--it->second == 0) counts.erase(it);
+  };
+  drop(streams_per_caller_, stream.caller_);
+  drop(streams_per_connection_, stream.connection_);
+  stream.tracked_ = false;
+}
+
+void ServerState::close_stream(TrackedStream& stream) {
+  std::lock_guard lock(streams_mutex_);
+  if (!stream.tracked_) return;
+  streams_.erase(&stream);
+  uncount(stream);
+}
+
+std::size_t ServerState::end_idle_streams() {
+  const auto opened_before = std::chrono::steady_clock::now() -
+                             std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                 std::chrono::duration<double>(stream_limits.idle_s));
+  // Held while ending them: an OnDone on another thread waits in close_stream, so each stays
+  // valid; each is uncounted before its end_idle, the last use of it here.
+  std::lock_guard lock(streams_mutex_);
+  std::vector<TrackedStream*> idle;
+  for (TrackedStream* stream : streams_) {
+    if (stream->awaiting_first_ && stream->opened_ < opened_before) idle.push_back(stream);
+  }
+  for (TrackedStream* stream : idle) {
+    streams_.erase(stream);
+    uncount(*stream);
+  }
+  for (TrackedStream* stream : idle) stream->end_idle();
+  return idle.size();
 }
 
 std::size_t ServerState::cancel_streams() {
   // Held while cancelling, so that a stream's OnDone (which removes it first) waits.
   std::lock_guard lock(streams_mutex_);
-  for (grpc::CallbackServerContext* context : streams_) context->TryCancel();
-  return streams_.size();
+  const std::vector<TrackedStream*> open(streams_.begin(), streams_.end());
+  for (TrackedStream* stream : open) stream->context_->TryCancel();
+  return open.size();
 }
 
 void UnsentReplies::add(Entry& entry, grpc::CallbackServerContext* context) {
@@ -215,8 +280,8 @@ grpc::Status run_guarded(ServerState& state, grpc::CallbackServerContext* contex
 }
 
 // Where a call's handler runs: inline on gRPC's thread (short calls), on the pool for calls
-// that block on the database, or on the heavy pool (map builds and whole-map work: a lower CPU
-// priority, and a limit of such calls running per caller).
+// that block on the database, or on the heavy pool (map builds, whole-map work and trajectory
+// checks: a lower CPU priority, and a limit of such calls running per caller).
 enum class RunOn { kInline, kPool, kHeavyPool };
 
 // A unary call.
@@ -527,8 +592,12 @@ class ExportSamplesCall final : public grpc::ServerWriteReactor<pb::ExportSample
 // stream (its write counts as unsent, and is cancelled after --stalled-reply-seconds). Messages
 // are answered on gRPC's thread (tens of microseconds), a setup on the pool (it may read the
 // store). The stream ends with OK when the client closes its side.
+// A stream counts against its caller's and its connection's caps from its start; it reserves
+// memory (its session and its largest message, from the large calls' share) once its first
+// message arrives, and is ended if that does not come within --stream-idle-seconds.
 class SpeedLimitCall final
-    : public grpc::ServerBidiReactor<pb::SpeedLimitRequest, pb::SpeedLimitResponse> {
+    : public grpc::ServerBidiReactor<pb::SpeedLimitRequest, pb::SpeedLimitResponse>,
+      public TrackedStream {
  public:
   SpeedLimitCall(ServerState& state, grpc::CallbackServerContext* context)
       : state_(state),
@@ -544,19 +613,26 @@ class SpeedLimitCall final
       finish(refused);
       return;
     }
-    try {
-      ticket_.reserve(kSessionBytes, [] { return std::string("StreamSpeedLimit's session"); });
-    } catch (...) {
-      finish(status_from_current_exception());
+    ticket_.use_large_share();
+    if (const std::string refusal = state_.open_stream(*this, context_, ticket_.caller());
+        !refusal.empty()) {
+      finish({grpc::StatusCode::RESOURCE_EXHAUSTED, "StreamSpeedLimit: " + refusal});
       return;
     }
-    state_.add_stream(context_);
     StartRead(&in_);
   }
 
   void OnReadDone(bool ok) override {
+    if (awaiting_first_message_) {
+      awaiting_first_message_ = false;
+      if (!state_.first_message(*this)) return;  // ended for idleness meanwhile
+    }
     if (!ok) {  // the client closed its side, or the call ended
       finish(cancel_ ? cancelled_status(state_, context_) : grpc::Status::OK);
+      return;
+    }
+    if (grpc::Status refused = reserve_for_message(); !refused.ok()) {
+      finish(refused);
       return;
     }
     if (!SpeedLimitSession::blocks(in_)) {
@@ -582,15 +658,39 @@ class SpeedLimitCall final
     grpc::Status status = finished_;
     if (status.ok() && (cancel_ || context_->IsCancelled()))
       status = cancelled_status(state_, context_);
+    // Before the log line, so that whoever sees the stream ended sees its place free.
+    state_.close_stream(*this);
     log_.write(status);
     state_.unsent.remove(unsent_);
-    state_.remove_stream(context_);
     delete this;
+  }
+  void end_idle() override {
+    std::string idle = std::to_string(state_.stream_limits.idle_s);
+    idle.erase(idle.find_last_not_of('0') + 1);
+    if (idle.back() == '.') idle.pop_back();
+    finish({grpc::StatusCode::DEADLINE_EXCEEDED,
+            "StreamSpeedLimit: no first message within " + idle +
+                " s of the stream's start (--stream-idle-seconds); send the setup as soon as the "
+                "stream is open"});
   }
 
  private:
   // A session's plan, workspace and reply: a few kilobytes for the largest robots and requests.
   static constexpr std::size_t kSessionBytes = 256 << 10;
+
+  // The session and the largest message so far: reserved with the first message, grown with a
+  // larger one.
+  grpc::Status reserve_for_message() {
+    const std::size_t needed = kSessionBytes + request_reservation(in_);
+    if (needed <= ticket_.bytes()) return grpc::Status::OK;
+    try {
+      ticket_.reserve(needed - ticket_.bytes(),
+                      [] { return std::string("StreamSpeedLimit's session and message"); });
+    } catch (...) {
+      return status_from_current_exception();
+    }
+    return grpc::Status::OK;
+  }
 
   void answer() {
     const grpc::Status status =
@@ -618,6 +718,7 @@ class SpeedLimitCall final
   Admission::Ticket ticket_;
   UnsentReplies::Entry unsent_;
   std::atomic<bool> cancel_{false};
+  bool awaiting_first_message_ = true;  // read and written by reactions only
   SpeedLimitSession session_;
   pb::SpeedLimitRequest in_;
   pb::SpeedLimitResponse out_;
@@ -794,7 +895,7 @@ grpc::ServerUnaryReactor* GrpcService::CheckTrajectory(grpc::CallbackServerConte
                                                        const pb::CheckTrajectoryRequest* request,
                                                        pb::CheckTrajectoryResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::CheckTrajectoryRequest>(), context);
-  call->run(RunOn::kPool, *request,
+  call->run(RunOn::kHeavyPool, *request,
             [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
               h.check_trajectory(*request, *response, cancel, t);
             });

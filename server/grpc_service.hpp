@@ -5,8 +5,10 @@
 // atomic flag set from the reactor's OnCancel.
 #include <atomic>
 #include <chrono>
+#include <map>
 #include <mutex>
 #include <set>
+#include <string>
 #include <vector>
 
 #include <grpcpp/support/message_allocator.h>
@@ -50,6 +52,34 @@ class UnsentReplies {
   std::size_t size_ = 0;
 };
 
+/// The bounds on StreamSpeedLimit streams (docs/reliability.md, "Memory and fairness").
+struct StreamLimits {
+  std::size_t per_caller = 256;     // open streams of one caller
+  std::size_t per_connection = 32;  // open streams on one connection
+  double idle_s = 10.0;             // from the stream's start to its first message
+};
+
+/// An open stream as ServerState tracks it (the stream's reactor derives from it): counted
+/// against its caller's and its connection's caps until it is done, and ended if its first
+/// message does not come within StreamLimits::idle_s.
+class TrackedStream {
+ public:
+  /// Ends the stream for want of a first message; called once, by ServerState, with its streams'
+  /// lock held (so that the reactor is not deleted meanwhile).
+  virtual void end_idle() = 0;
+
+ protected:
+  ~TrackedStream() = default;
+
+ private:
+  friend class ServerState;
+  grpc::CallbackServerContext* context_ = nullptr;
+  std::string caller_, connection_;
+  std::chrono::steady_clock::time_point opened_;
+  bool tracked_ = false;         // counted, guarded by the streams' lock
+  bool awaiting_first_ = false;  // no first message yet, guarded by the streams' lock
+};
+
 /// What every reactor shares: the handlers (null until the store is open), the tokens (set
 /// before the server starts), the pools, admission, the metrics and the cancel flags of running
 /// map builds (cancelled on shutdown).
@@ -74,15 +104,30 @@ class ServerState {
   /// Sets shutting_down and cancels every running build. Returns how many were running.
   std::size_t cancel_builds();
   /// Open streams (StreamSpeedLimit), cancelled at shutdown: a controller's stream has no end.
-  void add_stream(grpc::CallbackServerContext* context);
-  void remove_stream(grpc::CallbackServerContext* context);
+  /// open_stream counts a stream against its caller's and its connection's caps; it returns
+  /// why it is refused (a cap is reached), or an empty string.
+  StreamLimits stream_limits;  // set before the server starts
+  std::string open_stream(TrackedStream& stream, grpc::CallbackServerContext* context,
+                          const std::string& caller);
+  /// The stream's first message came (or the stream ended before it): false if the stream was
+  /// ended for idleness already, and must do nothing more.
+  bool first_message(TrackedStream& stream);
+  void close_stream(TrackedStream& stream);
+  /// Ends the streams whose first message has not come within StreamLimits::idle_s; returns
+  /// how many.
+  std::size_t end_idle_streams();
   std::size_t cancel_streams();
 
  private:
+  void uncount(TrackedStream& stream);
+
   std::mutex builds_mutex_;
   std::set<std::atomic<bool>*> builds_;
-  std::mutex streams_mutex_;
-  std::set<grpc::CallbackServerContext*> streams_;
+  // Recursive: ending a stream (Finish, TryCancel) may run its OnDone, and so close_stream, on
+  // the same thread.
+  std::recursive_mutex streams_mutex_;
+  std::set<TrackedStream*> streams_;
+  std::map<std::string, std::size_t> streams_per_caller_, streams_per_connection_;
 };
 
 /// QueryPoint's request and reply on one protobuf arena per call: the reply's few dozen

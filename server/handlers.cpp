@@ -1,6 +1,7 @@
 #include "server/handlers.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <chrono>
 #include <cmath>
 #include <optional>
@@ -552,6 +553,29 @@ std::size_t plan_text_bytes(const engine::SpeedLimitPlan& plan, std::size_t& lon
   return bytes;
 }
 
+// What glibc takes for a block of `bytes`: its header, rounded up to 16, at least 32.
+constexpr std::size_t heap_block(std::size_t bytes) {
+  return std::max<std::size_t>(32, (bytes + sizeof(std::size_t) + 15) / 16 * 16);
+}
+
+// CheckTrajectory's memory besides its request and reply: the samples of two checks at once (the
+// input's, and the retimed trajectory's checked again), each with its q and qd and its points
+// (a vector grown one point at a time, so up to twice their size), three copies of the
+// waypoints (the converted request, the retimed request and the stretched waypoints), and an
+// eighth more for the heap between those blocks. Measured: 200 000 samples x 6 points grew the
+// server by 390 MiB for 397 MiB of this estimate without the eighth.
+std::size_t trajectory_scratch_bytes(const engine::TrajectoryRequest& trajectory,
+                                     std::size_t samples, std::size_t points, int dof) {
+  const std::size_t joints = heap_block(static_cast<std::size_t>(dof) * sizeof(double));
+  const std::size_t per_sample = sizeof(engine::TrajectorySample) + 2 * joints +
+                                 heap_block(std::bit_ceil(points) * sizeof(engine::PointSpeed));
+  const bool given = !trajectory.waypoints.empty() && trajectory.waypoints.front().qd;
+  const std::size_t per_waypoint = sizeof(engine::TrajectoryWaypoint) + (given ? 2 : 1) * joints;
+  const std::size_t blocks =
+      2 * samples * per_sample + 3 * trajectory.waypoints.size() * per_waypoint;
+  return blocks + blocks / 8;
+}
+
 }  // namespace
 
 engine::Service::ModelRef Handlers::robot_model(const std::string& name_or_id) {
@@ -583,19 +607,14 @@ void Handlers::check_trajectory(const pb::CheckTrajectoryRequest& request,
     return std::to_string(samples) + " samples x " + std::to_string(points) + " points";
   };
   if (size.wire > limits_.max_message_bytes) reply_too_large(size.wire, what());
-  // The check's samples, twice: the input's and the retimed trajectory's, checked again.
-  const std::size_t dof = static_cast<std::size_t>(model.dof());
-  const std::size_t per_sample = sizeof(engine::TrajectorySample) + 2 * dof * sizeof(double) +
-                                 points * sizeof(engine::PointSpeed);
-  const std::size_t scratch =
-      2 * samples * per_sample + 2 * trajectory.waypoints.size() * (2 * dof + 4) * sizeof(double);
+  const std::size_t scratch = trajectory_scratch_bytes(trajectory, samples, points, model.dof());
   ticket.reserve(size.held_bytes() + scratch, [&] { return "CheckTrajectory (" + what() + ")"; });
 
   Workspace& ws = engine::Service::thread_workspace(robot.model);
-  const engine::TrajectoryCheck check = engine::check_trajectory(model, ws, trajectory);
+  const engine::TrajectoryCheck check = engine::check_trajectory(model, ws, trajectory, &cancel);
   check_cancel(cancel);
   const std::optional<engine::RetimedTrajectory> retimed =
-      engine::retime_trajectory(model, ws, trajectory, check);
+      engine::retime_trajectory(model, ws, trajectory, check, &cancel);
   check_cancel(cancel);
   to_proto(check, retimed, request.detail(), model.joint_names(), &response);
   check_reply(response);

@@ -63,5 +63,28 @@ TEST(Admission, LargeCallsLeaveTheLastEighthToSmallOnes) {
   EXPECT_EQ(admission.in_use(), 57 * kMiB);
 }
 
+// A stream's small reservations come from the large calls' share: streams cannot fill the last
+// eighth kept for small calls.
+TEST(Admission, StreamsReserveFromTheLargeCallsShare) {
+  Admission admission({.call_bytes = 64 * kMiB, .caller_bytes = 64 * kMiB});
+  Admission::Ticket large, stream, small;
+  admission.open(large, "a");
+  admission.open(stream, "b");
+  admission.open(small, "c");
+  large.reserve(56 * kMiB - 256 * 1024, "large");
+  stream.use_large_share();
+  stream.reserve(256 * 1024, "stream");  // the last of the seven eighths
+  try {
+    stream.reserve(256 * 1024, "StreamSpeedLimit's session");
+    ADD_FAILURE() << "a stream took the small calls' share";
+  } catch (const LimitExceeded& e) {
+    EXPECT_NE(std::string(e.what()).find("of the 56.0 MiB for all large calls and streams"),
+              std::string::npos)
+        << e.what();
+  }
+  small.reserve(kMiB, "small");
+  EXPECT_EQ(admission.in_use(), 57 * kMiB);
+}
+
 }  // namespace
 }  // namespace safetymap::server

@@ -1,8 +1,9 @@
 // No request can exhaust safetymapd: each class of resource attack against the real server,
 // with the server's resident memory read from /proc and held to the documented budget
-// (docs/reliability.md, "Memory and fairness"): compressed request bombs, replies amplified by
-// repeated ids or many points and regions, heavy calls that are cancelled, clients that never
-// read their replies, memory kept after calls, heavy calls of one caller against another's.
+// (docs/reliability.md, "Memory and fairness"): compressed requests and gzip bombs, replies
+// amplified by repeated ids or many points and regions, heavy calls that are cancelled, clients
+// that never read their replies, memory kept after calls, heavy calls of one caller against
+// another's.
 #include <gmock/gmock.h>
 
 #include <fstream>
@@ -11,6 +12,7 @@
 #include <regex>
 
 #include "metrics_scrape.hpp"
+#include "proc_memory.hpp"
 #include "server_harness.hpp"
 #include "tests/support/sanitized_build.hpp"
 
@@ -18,17 +20,6 @@ namespace safetymap::testing {
 namespace {
 
 using ::testing::HasSubstr;
-
-// A /proc/PID/status figure in bytes ("VmRSS", "VmHWM").
-std::size_t proc_bytes(pid_t pid, const std::string& field) {
-  std::ifstream status("/proc/" + std::to_string(pid) + "/status");
-  std::string line;
-  while (std::getline(status, line)) {
-    if (line.rfind(field + ":", 0) == 0) return std::stoull(line.substr(field.size() + 1)) * 1024;
-  }
-  ADD_FAILURE() << field << " not in /proc/" << pid << "/status";
-  return 0;
-}
 
 constexpr std::size_t kMiB = std::size_t{1} << 20;
 
@@ -78,43 +69,82 @@ pb::UpdatePayloadRequest payload_with_points(std::int64_t map_id, int points, do
   return request;
 }
 
-TEST(Resources, CompressedRequestBombsAreRefusedBeforeTheyAreParsed) {
+// Compressed requests are refused at their headers, before a byte of them is inflated: gzip and
+// deflate from gRPC's own client, a 48 MiB URDF packed into 48 KiB.
+TEST(Resources, CompressedRequestsAreRefusedBeforeTheyAreInflated) {
   TempDir dir;
   ServerProcess server(dir, dir.file("bomb.db"), kSmallBudget);
   auto stub = server.stub();
-  // 48 MiB of one byte: gzip packs it into about 48 KiB on the wire.
   pb::RegisterRobotRequest bomb;
   bomb.set_name("bomb");
   bomb.set_urdf(std::string(48 * kMiB, ' '));
   const std::size_t rss_before = proc_bytes(server.pid(), "VmRSS");
-  std::vector<std::future<grpc::Status>> calls;
-  for (int i = 0; i < 8; ++i) {
-    calls.push_back(std::async(std::launch::async, [&] {
-      grpc::Status last;
-      for (int k = 0; k < 2; ++k) {
-        auto c = context(60);
-        c->set_compression_algorithm(GRPC_COMPRESS_GZIP);
-        pb::RegisterRobotResponse response;
-        last = stub->RegisterRobot(c.get(), bomb, &response);
-        if (last.error_code() != grpc::StatusCode::RESOURCE_EXHAUSTED) return last;
-      }
-      return last;
-    }));
+  for (const auto& [algorithm, name] :
+       {std::pair{GRPC_COMPRESS_GZIP, "gzip"}, std::pair{GRPC_COMPRESS_DEFLATE, "deflate"}}) {
+    for (int k = 0; k < 4; ++k) {
+      auto c = context(60);
+      c->set_compression_algorithm(algorithm);
+      pb::RegisterRobotResponse response;
+      expect_code(stub->RegisterRobot(c.get(), bomb, &response), grpc::StatusCode::UNIMPLEMENTED,
+                  std::string("Compression algorithm '") + name + "' is disabled");
+    }
   }
-  for (auto& call : calls) {
-    const grpc::Status status = call.get();
-    EXPECT_EQ(status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << status.error_message();
-  }
-  // Sixteen bombs of 48 MiB each, eight at a time: none was unpacked beyond the request limit
-  // (8 MiB).
   const std::size_t peak = proc_bytes(server.pid(), "VmHWM");
   EXPECT_LT(peak, rss_before + kSlack)
       << "peak " << peak / kMiB << " MiB, before " << rss_before / kMiB;
+  // The same request uncompressed is over --max-request-bytes (8 MiB), refused before it is parsed.
+  auto plain = context(60);
+  pb::RegisterRobotResponse response;
+  expect_code(stub->RegisterRobot(plain.get(), bomb, &response),
+              grpc::StatusCode::RESOURCE_EXHAUSTED, "Received message larger than max");
   // The server still answers.
   pb::ListRobotsResponse robots;
   auto c = context(10);
   EXPECT_TRUE(stub->ListRobots(c.get(), pb::ListRobotsRequest(), &robots).ok());
   EXPECT_EQ(robots.robots_size(), 3);
+}
+
+// 20 requests of 1.9 MB of gzip that inflate to 2 GB each, sent without a token to a server that
+// has tokens on: each is refused at its headers (UNIMPLEMENTED), and the server does not grow.
+// tests/server/compressed_bomb.py stops at the first one refused otherwise (the server inflated
+// it: 2 GB).
+TEST(Resources, GzipBombsWithoutATokenDoNotGrowTheServer) {
+  TempDir dir;
+  const std::string tokens = dir.file("tokens");
+  { std::ofstream(tokens) << "reader reader-token-0123456789abcdef\n"; }
+  std::filesystem::permissions(
+      tokens, std::filesystem::perms::owner_read | std::filesystem::perms::owner_write);
+  ServerProcess server(dir, dir.file("gzip.db"), with(kSmallBudget, {"--tokens-file", tokens}));
+  const std::size_t rss_before = proc_bytes(server.pid(), "VmRSS");
+  const std::string out = dir.file("bomb.out");
+  const std::string command = "/usr/bin/python3 " + std::string(SAFETYMAP_SOURCE_DIR) +
+                              "/tests/server/compressed_bomb.py " + std::to_string(server.port()) +
+                              " 20 2000000000 >" + out + " 2>&1";
+  ASSERT_EQ(std::system(command.c_str()), 0) << read_text(out);
+  const std::string report = read_text(out);
+  std::cout << report;
+  const std::regex packed("packed=([0-9]+) inflated=2000000000");
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(report, m, packed)) << report;
+  const std::size_t packed_bytes = std::stoull(m[1]);
+  EXPECT_LT(packed_bytes, 2'000'000u);
+  const std::regex answer("status=([^ ]*) message=([^\n]*) wire=[0-9]+");
+  int refused = 0;
+  for (auto it = std::sregex_iterator(report.begin(), report.end(), answer);
+       it != std::sregex_iterator(); ++it) {
+    const std::smatch& line = *it;
+    EXPECT_EQ(line[1].str(), "12") << line.str();  // UNIMPLEMENTED
+    EXPECT_EQ(line[2].str(), "Compression algorithm 'gzip' is disabled.");
+    ++refused;
+  }
+  EXPECT_EQ(refused, 20) << report;
+  const std::size_t peak = proc_bytes(server.pid(), "VmHWM");
+  const std::size_t after = proc_bytes(server.pid(), "VmRSS");
+  std::cout << "RSS before " << rss_before / kMiB << " MiB, peak " << peak / kMiB << " MiB, after "
+            << after / kMiB << " MiB\n";
+  EXPECT_LT(peak, rss_before + kSlack);
+  EXPECT_LT(after, rss_before + kSlack);
+  EXPECT_EQ(server.health_status(), health::HealthCheckResponse::SERVING);
 }
 
 TEST(Resources, AmplifiedRepliesAreRefusedBeforeTheyAreComputed) {

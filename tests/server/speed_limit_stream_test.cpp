@@ -1,7 +1,11 @@
 // StreamSpeedLimit through the real safetymapd: every reply equals engine::speed_limit_at for the
 // same state, bit for bit; a new setup mid-stream; errors that name the message and the field;
-// a stream's end by client cancellation, deadline, a client that stops reading, and SIGTERM.
+// a stream's end by client cancellation, deadline, a client that stops reading, idleness and
+// SIGTERM; the caps on open streams, and thousands of idle streams that lock no one out.
 #include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
 #include <numbers>
 #include <regex>
 #include <thread>
@@ -10,9 +14,11 @@
 #include <google/protobuf/util/message_differencer.h>
 
 #include "engine/trajectory.hpp"
+#include "proc_memory.hpp"
 #include "rpc/convert.hpp"
 #include "rpc/convert_trajectory.hpp"
 #include "server_harness.hpp"
+#include "tests/support/sanitized_build.hpp"
 #include "tests/support/shipped_robots.hpp"
 
 namespace safetymap::testing {
@@ -169,7 +175,8 @@ class SpeedLimitStream : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new TempDir();
-    server_ = new ServerProcess(*dir_, dir_->file("stream.db"), {"--stalled-reply-seconds", "1"});
+    server_ = new ServerProcess(*dir_, dir_->file("stream.db"),
+                                {"--stalled-reply-seconds", "1", "--stream-idle-seconds", "1"});
   }
   static void TearDownTestSuite() {
     delete server_;
@@ -370,6 +377,180 @@ TEST_F(SpeedLimitStream, BadStateMidStreamNamesTheMessageAndTheField) {
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(status.error_message(), HasSubstr("message 1: "));
   EXPECT_THAT(status.error_message(), HasSubstr("elbow"));
+}
+
+// A stream that sends no first message is ended after --stream-idle-seconds (1 s here), with a
+// status that says why; a stream that has sent one may then pause for longer.
+TEST_F(SpeedLimitStream, StreamWithoutAFirstMessageIsEndedAfterTheIdleTime) {
+  auto stub = server_->stub();
+  auto idle = stream_context("stream-idle", 30);
+  auto silent = stub->StreamSpeedLimit(idle.get());
+  auto c = stream_context("stream-paused", 30);
+  auto paused = stub->StreamSpeedLimit(c.get());
+  ASSERT_NO_FATAL_FAILURE(exchange_states(*paused, 1));
+  pb::SpeedLimitResponse reply;
+  EXPECT_FALSE(silent->Read(&reply));
+  const grpc::Status status = silent->Finish();
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << status.error_message();
+  EXPECT_THAT(status.error_message(),
+              HasSubstr("StreamSpeedLimit: no first message within 1 s of the stream's start "
+                        "(--stream-idle-seconds)"));
+  EXPECT_THAT(call_line(*server_, "stream-idle"), HasSubstr("status=DEADLINE_EXCEEDED"));
+  EXPECT_THAT(server_->log(), HasSubstr("idle_streams_ended streams="));
+  // The stream with a first message was idle as long, and goes on.
+  ASSERT_NO_FATAL_FAILURE(exchange_states(*paused, 2));
+  paused->WritesDone();
+  const grpc::Status finished = paused->Finish();
+  EXPECT_TRUE(finished.ok()) << finished.error_message();
+}
+
+// A channel of its own: a connection that no other channel of the test shares.
+std::unique_ptr<pb::SafetyMap::Stub> own_connection(const ServerProcess& server) {
+  grpc::ChannelArguments arguments;
+  arguments.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+  return pb::SafetyMap::NewStub(
+      grpc::CreateCustomChannel(server.address(), grpc::InsecureChannelCredentials(), arguments));
+}
+
+// An open stream that has had its first reply.
+struct OpenStream {
+  std::unique_ptr<grpc::ClientContext> context;
+  std::unique_ptr<Stream> stream;
+};
+
+OpenStream open_stream(pb::SafetyMap::Stub& stub, const std::string& token,
+                       const std::string& request_id = "-") {
+  OpenStream s{stream_context(request_id, 60), nullptr};
+  s.context->AddMetadata("authorization", "Bearer " + token);
+  s.stream = stub.StreamSpeedLimit(s.context.get());
+  exchange_states(*s.stream, 1);
+  return s;
+}
+
+// A stream the server refuses at its start: its status.
+grpc::Status refused_stream(pb::SafetyMap::Stub& stub, const std::string& token) {
+  auto c = context(30);
+  c->AddMetadata("authorization", "Bearer " + token);
+  auto stream = stub.StreamSpeedLimit(c.get());
+  pb::SpeedLimitResponse reply;
+  EXPECT_FALSE(stream->Read(&reply));
+  return stream->Finish();
+}
+
+void close_stream(OpenStream& s) {
+  s.stream->WritesDone();
+  const grpc::Status status = s.stream->Finish();
+  EXPECT_TRUE(status.ok()) << status.error_message();
+}
+
+// The caps on open streams: --max-speed-limit-streams-per-connection (4 here) on one connection,
+// --max-speed-limit-streams-per-caller (6 here) over all of a caller's connections; another
+// caller's streams are not counted against either, and a closed stream frees its place.
+TEST(SpeedLimitStreamCaps, PerCallerAndPerConnectionCapsRefuseNamingTheFlag) {
+  TempDir dir;
+  const std::string greedy = "greedy-token-0123456789abcdef",
+                    other = "other-token-0123456789abcdef";
+  const std::string tokens = dir.file("tokens");
+  { std::ofstream(tokens) << "reader " << greedy << "\nreader " << other << "\n"; }
+  std::filesystem::permissions(
+      tokens, std::filesystem::perms::owner_read | std::filesystem::perms::owner_write);
+  ServerProcess server(dir, dir.file("caps.db"),
+                       {"--tokens-file", tokens, "--max-speed-limit-streams-per-connection", "4",
+                        "--max-speed-limit-streams-per-caller", "6"});
+  auto a = own_connection(server), b = own_connection(server);
+  std::vector<OpenStream> open;
+  for (int k = 0; k < 4; ++k) {
+    open.push_back(open_stream(*a, greedy, "capped-" + std::to_string(k)));
+    ASSERT_FALSE(::testing::Test::HasFatalFailure());
+  }
+  grpc::Status status = refused_stream(*a, greedy);
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << status.error_message();
+  EXPECT_THAT(status.error_message(),
+              HasSubstr("StreamSpeedLimit: this connection has 4 streams open already "
+                        "(--max-speed-limit-streams-per-connection)"));
+  for (int k = 0; k < 2; ++k) {
+    open.push_back(open_stream(*b, greedy));
+    ASSERT_FALSE(::testing::Test::HasFatalFailure());
+  }
+  status = refused_stream(*b, greedy);
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << status.error_message();
+  EXPECT_THAT(status.error_message(),
+              HasSubstr("StreamSpeedLimit: this caller has 6 streams open already "
+                        "(--max-speed-limit-streams-per-caller)"));
+  // Another caller on the same connection is not held to the greedy caller's cap.
+  OpenStream others = open_stream(*b, other);
+  ASSERT_FALSE(::testing::Test::HasFatalFailure());
+  close_stream(others);
+  // A closed stream gives its place back (once the server is done with it: its log line).
+  close_stream(open.front());
+  open.erase(open.begin());
+  EXPECT_THAT(call_line(server, "capped-0"), HasSubstr("status=OK"));
+  open.push_back(open_stream(*b, greedy));
+  ASSERT_FALSE(::testing::Test::HasFatalFailure());
+  for (OpenStream& s : open) close_stream(s);
+}
+
+// 2000 streams that never send a message, over 40 connections (50 each; gRPC allows 64 calls per
+// connection): each connection keeps 32 (--max-speed-limit-streams-per-connection) and the
+// rest are refused; those held reserve no memory, so another client's QueryPoint, GetMap and new
+// stream are answered while they stay open, on a small budget that 2000 streams of 256 KiB each
+// would fill twice over. tests/server/idle_streams.py is the attacker.
+TEST(SpeedLimitStreamCaps, ThousandsOfIdleStreamsLockNoOtherCallerOut) {
+  TempDir dir;
+  ServerProcess server(
+      dir, dir.file("idle.db"),
+      {"--max-memory", std::to_string(512 << 20), "--map-cache-bytes", std::to_string(256 << 20),
+       "--max-caller-memory", std::to_string(32 << 20), "--stream-idle-seconds", "120"});
+  auto stub = server.stub();
+  const BuildRun run = build(*stub, "puma560", small_map(5000, 1), 600);
+  ASSERT_TRUE(run.status.ok()) << run.status.error_message();
+  const std::size_t rss_before = proc_bytes(server.pid(), "VmRSS");
+  const std::string out = dir.file("idle.out");
+  const std::string command = "/usr/bin/python3 " + std::string(SAFETYMAP_SOURCE_DIR) +
+                              "/tests/server/idle_streams.py " + std::to_string(server.port()) +
+                              " 40 50 >" + out;
+  FILE* attacker = popen(command.c_str(), "w");
+  ASSERT_NE(attacker, nullptr);
+  const auto until = Clock::now() + std::chrono::seconds(60);
+  while (read_text(out).find("sent") == std::string::npos && Clock::now() < until) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  ASSERT_THAT(read_text(out), HasSubstr("sent"));
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the server takes them in
+  // Another client, each call three times.
+  for (int k = 0; k < 3; ++k) {
+    pb::QueryPointRequest query;
+    query.set_robot("puma560");
+    query.mutable_direction()->set_x(1);
+    auto* q = query.add_configurations();
+    for (int j = 0; j < 6; ++j) q->add_joint_positions_rad(0.2 * j);
+    pb::QueryPointResponse query_reply;
+    auto qc = context(10);
+    const grpc::Status answered = stub->QueryPoint(qc.get(), query, &query_reply);
+    EXPECT_TRUE(answered.ok()) << answered.error_message();
+    pb::GetMapRequest get;
+    get.mutable_map()->set_map_id(run.result.map().map_id());
+    get.add_cuboids(0);
+    pb::GetMapResponse map_reply;
+    auto gc = context(10);
+    const grpc::Status got = stub->GetMap(gc.get(), get, &map_reply);
+    EXPECT_TRUE(got.ok()) << got.error_message();
+    auto sc = context(10);
+    auto stream = stub->StreamSpeedLimit(sc.get());
+    ASSERT_NO_FATAL_FAILURE(exchange_states(*stream, 2));
+    stream->WritesDone();
+    const grpc::Status streamed = stream->Finish();
+    EXPECT_TRUE(streamed.ok()) << streamed.error_message();
+  }
+  const std::size_t peak = proc_bytes(server.pid(), "VmHWM");
+  pclose(attacker);  // closes its standard input: it reports and closes its connections
+  const std::string report = read_text(out);
+  std::cout << report << "RSS before " << rss_before / (1 << 20) << " MiB, peak "
+            << peak / (1 << 20) << " MiB\n";
+  EXPECT_THAT(report, HasSubstr("ended 8 720 StreamSpeedLimit: this connection has 32 streams "
+                                "open already (--max-speed-limit-streams-per-connection)"));
+  EXPECT_THAT(report, HasSubstr("open 1280"));
+  EXPECT_LT(peak, rss_before + (kAddressSanitizedBuild ? 512 : 64) * (std::size_t{1} << 20));
 }
 
 // SIGTERM with a stream open: the stream is cancelled at once (the client sees CANCELLED, or

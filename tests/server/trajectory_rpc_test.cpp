@@ -1,20 +1,28 @@
 // CheckTrajectory against the real safetymapd and the CLI's check-trajectory, local and remote:
 // the reply equals the engine's run in-process; the retimed trajectory's speeds recomputed by
 // finite differences of forward kinematics at its own time stamps stay within their permitted
-// speeds; the path is unchanged; every bad input is named.
+// speeds; the path is unchanged; every bad input is named. A large check stops at its deadline,
+// grows the server by no more than it reserves, and runs under the per-caller cap of heavy calls.
 #include <gmock/gmock.h>
 #include <google/protobuf/util/message_differencer.h>
 
 #include <cmath>
 #include <fstream>
+#include <future>
+#include <iostream>
+#include <regex>
 #include <sstream>
+#include <thread>
 
 #include "core/kinematics/kinematics.hpp"
 #include "engine/trajectory.hpp"
+#include "metrics_scrape.hpp"
+#include "proc_memory.hpp"
 #include "rpc/convert.hpp"
 #include "rpc/convert_trajectory.hpp"
 #include "server_harness.hpp"
 #include "tests/support/cli_run.hpp"
+#include "tests/support/sanitized_build.hpp"
 #include "tests/support/shipped_robots.hpp"
 
 namespace safetymap::testing {
@@ -114,6 +122,69 @@ std::string notes_of(const std::string& err) {
 void expect_status(const grpc::Status& status, grpc::StatusCode code, const std::string& text) {
   EXPECT_EQ(status.error_code(), code) << status.error_message();
   EXPECT_THAT(status.error_message(), HasSubstr(text));
+}
+
+// A long PUMA 560 trajectory: `waypoints` waypoints on a smooth path within the joint limits,
+// `resolution` samples between each two, puma_request()'s payload, regions and `points` tool
+// points (64 waypoints of each detail at most: a small reply).
+engine::TrajectoryRequest long_request(int waypoints, int resolution, int points) {
+  const Model& puma = shipped_model("puma560");
+  const VecX lower = puma.lower_limits(), upper = puma.upper_limits();
+  engine::TrajectoryRequest r = puma_request();
+  r.waypoints.clear();
+  for (int k = 0; k < waypoints; ++k) {
+    VecX q(puma.dof());
+    for (int i = 0; i < puma.dof(); ++i) {
+      q[i] = 0.5 * (lower[i] + upper[i]) +
+             0.3 * 0.5 * (upper[i] - lower[i]) * std::sin(0.01 * k + 0.7 * i);
+    }
+    r.waypoints.push_back({0.02 * k, q, std::nullopt});
+  }
+  r.points.clear();
+  for (int p = 0; p < points; ++p) {
+    r.points.push_back({PointOfInterest{"tool" + std::to_string(p), Vec3(0.0, 0.01 * p, 0.15),
+                                        PressureContact{"palm_dominant", 2.0}},
+                        {}});
+  }
+  r.resolution = resolution;
+  return r;
+}
+
+// The server's log line of the call with `request_id` (waited for: it comes when the handler
+// returns), or "" after 60 s.
+std::string logged_call(const ServerProcess& server, const std::string& request_id) {
+  const std::regex line("[^\\n]*method=CheckTrajectory[^\\n]*request_id=" + request_id + "\\b");
+  const auto until = Clock::now() + std::chrono::seconds(60);
+  while (Clock::now() < until) {
+    const std::string log = server.log();
+    std::smatch m;
+    if (std::regex_search(log, m, line)) return m.str();
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return "";
+}
+
+// The largest check (200 000 samples, 18 points each) with a 0.3 s deadline: the client sees
+// DEADLINE_EXCEEDED, and the server's handler stops soon after (its log line, written when the
+// handler returns, says so; the check alone takes over 5 s on this machine). The bound on the
+// server's latency is as loose as Resources.CancelledAndExpiredHeavyCallsStopPromptly's.
+TEST(TrajectoryDeadline, LargeCheckStopsAtItsDeadline) {
+  TempDir dir;
+  ServerProcess server(dir, dir.file("deadline.db"), {"--max-points", "16"});
+  auto stub = server.stub();
+  const pb::CheckTrajectoryRequest request =
+      message_of(long_request(2001, 98, 16), pb::TRAJECTORY_DETAIL_SUMMARY);
+  auto c = context(0.3);
+  c->AddMetadata("x-request-id", "trajectory-deadline");
+  pb::CheckTrajectoryResponse reply;
+  EXPECT_EQ(stub->CheckTrajectory(c.get(), request, &reply).error_code(),
+            grpc::StatusCode::DEADLINE_EXCEEDED);
+  const std::string line = logged_call(server, "trajectory-deadline");
+  ASSERT_THAT(line, HasSubstr("status=DEADLINE_EXCEEDED")) << server.log();
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(line, m, std::regex("latency_ms=([0-9.]+)"))) << line;
+  std::cout << "server-side latency of a 0.3 s deadline: " << m[1] << " ms\n";
+  EXPECT_LT(std::stod(m[1]), 300 + 3000);
 }
 
 TEST_F(TrajectoryRpc, ReplyEqualsTheEngineBitForBit) {
@@ -336,6 +407,113 @@ TEST_F(TrajectoryRpc, CliNamesTheFileLineAndColumn) {
   std::ofstream(csv) << "t,q1,q2,q3,q4,q5,q6\n0,0,0.3,-0.5,0,0.4,0\n0,0,0.3,-0.5,0,0.4,0\n";
   r = run_cli(base);
   EXPECT_THAT(r.err, HasSubstr("waypoints[1].t_s = 0 is not after waypoints[0].t_s = 0"));
+}
+
+// "12.3 MiB" (admission's format) in bytes.
+double bytes_of(const std::string& figure, const std::string& unit) {
+  const double value = std::stod(figure);
+  for (const auto& [name, scale] : {std::pair{"bytes", 1.0}, std::pair{"KiB", 1024.0},
+                                    std::pair{"MiB", 1048576.0}, std::pair{"GiB", 1073741824.0}}) {
+    if (unit == name) return value * scale;
+  }
+  ADD_FAILURE() << "unit " << unit;
+  return 0;
+}
+
+// A large check grows the server by no more than it reserves: the reservation as a server with a
+// small budget names it when it refuses the call, the growth as another server's peak resident
+// memory over its resident memory before the call.
+TEST(TrajectoryMemory, TheReservationBoundsTheGrowth) {
+  const pb::CheckTrajectoryRequest request =
+      message_of(long_request(10001, 8, 4), pb::TRAJECTORY_DETAIL_SUMMARY);
+  TempDir dir;
+  double reserved = 0;
+  {
+    ServerProcess small(
+        dir, dir.file("small.db"),
+        {"--max-memory", std::to_string(512 << 20), "--map-cache-bytes", std::to_string(256 << 20),
+         "--max-caller-memory", std::to_string(16 << 20)});
+    auto stub = small.stub();
+    pb::CheckTrajectoryResponse reply;
+    const grpc::Status refused = check(*stub, request, reply);
+    EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED)
+        << refused.error_message();
+    std::smatch m;
+    const std::string message = refused.error_message();
+    ASSERT_TRUE(std::regex_search(message, m,
+                                  std::regex("CheckTrajectory \\(100000 samples x 6 points\\) "
+                                             "needs up to ([0-9.]+) (bytes|KiB|MiB|GiB)")))
+        << message;
+    reserved = bytes_of(m[1], m[2]) + 2.0 * static_cast<double>(request.ByteSizeLong());
+  }
+  ServerProcess server(dir, dir.file("large.db"));
+  auto stub = server.stub();
+  pb::CheckTrajectoryResponse reply;
+  {  // the robot's model is loaded by a small call first: it is cached, outside the call's share
+    pb::CheckTrajectoryResponse small_reply;
+    ASSERT_TRUE(
+        check(*stub, message_of(puma_request(), pb::TRAJECTORY_DETAIL_SUMMARY), small_reply).ok());
+  }
+  const std::size_t before = proc_bytes(server.pid(), "VmRSS");
+  const grpc::Status status = check(*stub, request, reply);
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  EXPECT_EQ(reply.checked_samples(), 100000);
+  const std::size_t peak = proc_bytes(server.pid(), "VmHWM");
+  const double growth = static_cast<double>(peak) - static_cast<double>(before);
+  std::cout << "CheckTrajectory of 100 000 samples x 6 points: reserved " << reserved / 1048576
+            << " MiB, grew " << growth / 1048576 << " MiB\n";
+  // AddressSanitizer adds its redzones to every block and keeps freed ones in quarantine.
+  EXPECT_LE(growth, kAddressSanitizedBuild ? 3 * reserved + 512.0 * 1048576 : reserved);
+}
+
+// CheckTrajectory runs on the heavy pool under the per-caller cap of heavy calls: with
+// --max-heavy-calls-per-caller 1 and --max-queue-per-caller 1, a caller's second call waits
+// while its first runs, and its third is refused; another caller's call is answered meanwhile.
+TEST(TrajectoryHeavyCalls, OneCallersCallsOverItsCapAreRefused) {
+  TempDir dir;
+  ServerProcess server(dir, dir.file("heavy.db"),
+                       {"--max-heavy-calls-per-caller", "1", "--max-queue-per-caller", "1",
+                        "--metrics-listen", "127.0.0.1:0"});
+  const int metrics = metrics_port(server.log());
+  auto stub = server.stub();  // one connection: one caller, tokens being off
+  const pb::CheckTrajectoryRequest heavy =
+      message_of(long_request(2001, 98, 4), pb::TRAJECTORY_DETAIL_SUMMARY);
+  const auto wait_for = [&](const std::string& metric, double wanted) {
+    const auto until = Clock::now() + std::chrono::seconds(30);
+    double now = -1;
+    while ((now = value(scrape(metrics), metric)) != wanted && Clock::now() < until) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    return now;
+  };
+  std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
+  std::vector<std::future<grpc::Status>> calls;
+  for (int k = 0; k < 2; ++k) {
+    contexts.push_back(context(120));
+    calls.push_back(std::async(std::launch::async, [&stub, &heavy, c = contexts.back().get()] {
+      pb::CheckTrajectoryResponse reply;
+      return stub->CheckTrajectory(c, heavy, &reply);
+    }));
+    EXPECT_EQ(wait_for(k == 0 ? "safetymap_pool_running_calls{pool=\"heavy\"}"
+                              : "safetymap_pool_queued_calls{pool=\"heavy\"}",
+                       1),
+              1);
+  }
+  pb::CheckTrajectoryResponse reply;
+  const grpc::Status third = check(*stub, heavy, reply);
+  EXPECT_EQ(third.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << third.error_message();
+  EXPECT_THAT(third.error_message(), HasSubstr("--max-queue-per-caller"));
+  // Another caller (its own connection) is answered while the first caller's calls hold.
+  grpc::ChannelArguments arguments;
+  arguments.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+  auto other = pb::SafetyMap::NewStub(
+      grpc::CreateCustomChannel(server.address(), grpc::InsecureChannelCredentials(), arguments));
+  const grpc::Status answered =
+      check(*other, message_of(puma_request(), pb::TRAJECTORY_DETAIL_SUMMARY), reply);
+  EXPECT_TRUE(answered.ok()) << answered.error_message();
+  EXPECT_EQ(value(scrape(metrics), "safetymap_pool_running_calls{pool=\"heavy\"}"), 1);
+  for (auto& c : contexts) c->TryCancel();
+  for (auto& call : calls) EXPECT_EQ(call.get().error_code(), grpc::StatusCode::CANCELLED);
 }
 
 }  // namespace
