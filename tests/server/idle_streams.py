@@ -2,9 +2,9 @@
 """Idle streams: opens CONNECTIONS HTTP/2 connections to safetymapd on PORT and STREAMS
 StreamSpeedLimit calls on each, sending their headers only (with TOKEN as the bearer token when
 given), never a message. Prints "sent" once everything is written, then reads what the server
-answers until its standard input closes, and prints how the streams ended: one line
-"ended STATUS COUNT MESSAGE" per grpc-status and message, then "open N" for the streams the
-server still held. Needs Debian's python3-h2."""
+answers until its standard input closes (and a second after), and prints how the streams ended:
+one line "ended STATUS COUNT MESSAGE" per grpc-status and message, then "open N" for the streams
+the server still held. Needs Debian's python3-h2."""
 import select
 import socket
 import sys
@@ -37,10 +37,16 @@ def main():
     statuses = {}  # (connection, stream id) -> (status, message)
     done = set()  # (connection, stream id) of the streams that ended
     by_socket = {sock: (index, conn) for index, (sock, conn) in enumerate(held)}
+    closing = False
     while True:
-        readable, _, _ = select.select([sys.stdin] + [s for s, _ in held], [], [])
-        if sys.stdin in readable and not sys.stdin.readline():
+        # Once standard input has closed, what the server sent before is still read, until
+        # nothing more comes for a second.
+        inputs = [s for s, _ in held] + ([] if closing else [sys.stdin])
+        readable, _, _ = select.select(inputs, [], [], 1.0 if closing else None)
+        if not readable:
             break
+        if sys.stdin in readable and not sys.stdin.readline():
+            closing = True
         for sock in readable:
             if sock is sys.stdin:
                 continue

@@ -516,7 +516,18 @@ TEST(SpeedLimitStreamCaps, ThousandsOfIdleStreamsLockNoOtherCallerOut) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   ASSERT_THAT(read_text(out), HasSubstr("sent"));
-  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the server takes them in
+  // The server has taken them all in once it has refused the 720 over the caps (their log lines).
+  const std::regex refused_line("method=StreamSpeedLimit [^\n]*status=RESOURCE_EXHAUSTED");
+  const auto refused = [&] {
+    const std::string log = server.log();
+    return std::distance(std::sregex_iterator(log.begin(), log.end(), refused_line),
+                         std::sregex_iterator());
+  };
+  const auto taken = Clock::now() + std::chrono::seconds(60);
+  while (refused() < 720 && Clock::now() < taken) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  EXPECT_EQ(refused(), 720);
   // Another client, each call three times.
   for (int k = 0; k < 3; ++k) {
     pb::QueryPointRequest query;
