@@ -9,8 +9,8 @@
 // A call that does not fit is refused with RESOURCE_EXHAUSTED; nothing waits for memory.
 // Calls that reserve more than kSmallCallBytes may use seven eighths of the budget for calls:
 // the rest stays for small calls, so that short calls go on while large ones fill the budget.
-// Streams (StreamSpeedLimit) reserve from the large calls' share whatever their size: many small
-// streams would otherwise fill the share kept for small calls.
+// Streams (StreamSpeedLimit, BuildMap, ExportSamples) reserve from the large calls' share whatever
+// their size: many small streams would otherwise fill the share kept for small calls.
 //
 // The caller is the token when tokens are on, otherwise the client's connection (its address
 // and port).

@@ -370,6 +370,7 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
       complete(refused, std::nullopt);
       return;
     }
+    ticket_.use_large_share();  // a stream
     const WorkerPool::Submitted submitted =
         state_.heavy_pool.submit(ticket_.caller(), [this] { build(); });
     if (submitted != WorkerPool::Submitted::kQueued) {
@@ -520,6 +521,7 @@ class ExportSamplesCall final : public grpc::ServerWriteReactor<pb::ExportSample
       finish(refused);
       return;
     }
+    ticket_.use_large_share();  // a stream
     const WorkerPool::Submitted submitted = state_.pool.submit(ticket_.caller(), [this] {
       const grpc::Status status = run_guarded(
           state_, context_, cancel_, ticket_,
