@@ -1,5 +1,6 @@
 #include "server/config.hpp"
 
+#include <algorithm>
 #include <cctype>
 #include <cerrno>
 #include <climits>
@@ -57,6 +58,41 @@ bool parse_bool(const std::string& name, const std::string& text) {
   if (text == "true" || text == "1" || text.empty()) return true;
   if (text == "false" || text == "0") return false;
   throw ConfigError(name + ": '" + text + "' must be true or false");
+}
+
+std::string lowercase(std::string text) {
+  for (char& c : text) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return text;
+}
+
+// A Host header value: host[:port], no scheme, path, spaces or control characters.
+std::string checked_host(const std::string& name, const std::string& text) {
+  const bool bad_char = std::any_of(text.begin(), text.end(), [](char c) {
+    return std::isspace(static_cast<unsigned char>(c)) ||
+           std::iscntrl(static_cast<unsigned char>(c)) || c == '/' || c == '@' || c == ',';
+  });
+  if (text.empty() || bad_char) {
+    throw ConfigError(name + ": '" + text + "' must be a Host value, host[:port] (e.g. " +
+                      "safetymap.example:8080)");
+  }
+  return lowercase(text);
+}
+
+// An Origin: http:// or https:// and a host[:port], nothing after it.
+std::string checked_origin(const std::string& name, const std::string& text) {
+  const std::string origin = lowercase(text);
+  for (const char* scheme : {"http://", "https://"}) {
+    const std::string prefix = scheme;
+    if (origin.rfind(prefix, 0) != 0) continue;
+    try {
+      checked_host(name, origin.substr(prefix.size()));
+    } catch (const ConfigError&) {
+      break;
+    }
+    return origin;
+  }
+  throw ConfigError(name + ": '" + text +
+                    "' must be an origin, http://host[:port] or https://host[:port] (no path)");
 }
 
 #define SM_STRING(field) [](ServerConfig& c, const std::string& v) { c.field = v; }
@@ -170,6 +206,31 @@ const std::vector<Option>& options() {
        }},
       {"http-root", "directory of the dashboard's files (default: the shipped web/)", false,
        SM_STRING(http_root)},
+      {"http-allow-origin",
+       "an Origin (scheme://host[:port]) whose pages may call the JSON API besides the server's "
+       "own; repeatable (docs/security.md, \"Origin and Host\")",
+       false,
+       [](ServerConfig& c, const std::string& v) {
+         c.http_allow_origins.push_back(checked_origin("http-allow-origin", v));
+       }},
+      {"http-allow-host",
+       "a Host header value (host[:port]) accepted besides the listen address; repeatable", false,
+       [](ServerConfig& c, const std::string& v) {
+         c.http_allow_hosts.push_back(checked_host("http-allow-host", v));
+       }},
+      {"http-max-connections", "open HTTP connections at once; more get 503 (default 256)", false,
+       SM_INT(http_max_connections, "http-max-connections", 1, 100000)},
+      {"http-max-connections-per-peer",
+       "open HTTP connections of one client address; more get 503 (default 64)", false,
+       SM_INT(http_max_connections_per_peer, "http-max-connections-per-peer", 1, 100000)},
+      {"http-request-seconds",
+       "an HTTP request's head and body must arrive within this time, else 408 (default 10)", false,
+       [](ServerConfig& c, const std::string& v) {
+         c.http_request_s = parse_seconds("http-request-seconds", v, 3600);
+         if (c.http_request_s < 0.1) {
+           throw ConfigError("http-request-seconds: '" + v + "' must be at least 0.1");
+         }
+       }},
       // Resource bounds (docs/reliability.md, "Memory and fairness").
       {"max-memory",
        "memory budget of the whole server: the map cache plus every call's request, scratch "

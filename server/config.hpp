@@ -43,6 +43,12 @@ struct ServerConfig {
   std::string http_listen;               // dashboard and JSON API host:port; empty: none
   bool http_allow_remote = false;        // let http_listen name a non-loopback host
   std::string http_root;                 // the dashboard's files; empty: the shipped web/
+  std::vector<std::string>
+      http_allow_origins;  // Origins beside the server's own (scheme://host:port)
+  std::vector<std::string> http_allow_hosts;        // Host values beside the listen address
+  std::int64_t http_max_connections = 256;          // open HTTP connections, overall
+  std::int64_t http_max_connections_per_peer = 64;  // open HTTP connections of one address
+  double http_request_s = 10.0;  // a request's head and body must arrive within this time
   // Resource bounds (docs/reliability.md, "Memory and fairness").
   std::int64_t max_memory = std::int64_t{4} << 30;  // map cache + every call's reservations
   std::int64_t max_caller_memory = 0;               // one caller's share of the calls'; 0: half

@@ -440,6 +440,15 @@ void serve_build_map(ServerState& state, const httplib::Request& req, httplib::R
       });
 }
 
+// The most a block of `samples` samples of `map` takes as proto3 JSON text while it is written:
+// each number at most kJsonNumberBytes with its separator, three times over (a growing string
+// holds its old and new buffers at once, the new one up to twice the text).
+constexpr std::size_t kJsonNumberBytes = 25;  // "-1.2345678901234567e-308,"
+std::size_t json_block_text_bytes(const SafetyMap& map, std::int64_t samples) {
+  const auto values = static_cast<std::size_t>(1 + map.dof + 3 + 3 * map.num_directions());
+  return 3 * kJsonNumberBytes * values * static_cast<std::size_t>(samples);
+}
+
 // ExportSamples as newline-delimited JSON (application/x-ndjson): one ExportSamplesResponse per
 // line, the header first, then the blocks. The map is opened first, so a refused export
 // answers a plain JSON error.
@@ -458,6 +467,16 @@ void serve_export_samples(ServerState& state, const httplib::Request& req, httpl
   if (status.ok()) {
     status = call.run(RunOn::kPool, [&](Handlers& h) {
       out->samples = h.open_sample_export(out->request, *out->header.mutable_header(), call.ticket);
+      // The handler reserved a block's arrays and their serialized copy; a block's text is
+      // reserved on top of them (json_block_text_bytes).
+      const SafetyMap& map = *out->samples.handle.map;
+      const std::int64_t block_samples = std::min<std::int64_t>(
+          out->samples.samples_per_block, std::max<std::int64_t>(map.size(), 1));
+      const std::size_t text_bytes = json_block_text_bytes(map, block_samples);
+      call.ticket.reserve(text_bytes, [&] {
+        return "ExportSamples' JSON text (" + std::to_string(block_samples) +
+               " samples per block, " + std::to_string(text_bytes) + " bytes)";
+      });
     });
   }
   if (!status.ok()) {
@@ -485,8 +504,8 @@ void serve_export_samples(ServerState& state, const httplib::Request& req, httpl
           out->next += count;
           line = to_json(block);
         }
-        line += '\n';
-        return sink.write(line.data(), line.size());
+        // The newline apart: appending it could copy the whole text once more.
+        return sink.write(line.data(), line.size()) && sink.write("\n", 1);
       },
       [out](bool success) {
         if (!success) out->call->finish(out->call->cancelled_status());
@@ -507,8 +526,9 @@ void serve_speed_limits(ServerState& state, const httplib::Request& req, httplib
   if (status.ok()) {
     status = call.run(RunOn::kPool, [&](Handlers& h) {
       // Each reply line: a few hundred bytes of JSON, the first after a setup more (its points'
-      // names and regions and its notes, bounded by the request's own size).
-      call.ticket.reserve(requests.size() * kSpeedLimitLineBytes + req.body.size(), [&] {
+      // names and regions and its notes, bounded by the request's own size); twice, for the
+      // text's gzip copy (set_body).
+      call.ticket.reserve(2 * (requests.size() * kSpeedLimitLineBytes + req.body.size()), [&] {
         return "StreamSpeedLimit's replies (" + std::to_string(requests.size()) + " lines)";
       });
       SpeedLimitSession session;
@@ -658,17 +678,25 @@ std::size_t cancel_json_api_calls() {
   return running_calls().cancel_all();
 }
 
-void add_json_api(httplib::Server& server, ServerState& state) {
-  check_json_api_table(rpc::service_descriptor());
-  const google::protobuf::ServiceDescriptor& service = rpc::service_descriptor();
-  for (int i = 0; i < service.method_count(); ++i) {
-    const std::string name = service.method(i)->name();
-    const Serve& serve = method_table().at(name);
-    server.Post("/v1/" + name,
-                [&state, &serve](const httplib::Request& req, httplib::Response& res) {
-                  serve(state, req, res);
-                });
-  }
+namespace {
+constexpr std::string_view kApiPrefix = "/v1/";
+
+const Serve* method_of_path(const std::string& path) {
+  if (path.compare(0, kApiPrefix.size(), kApiPrefix) != 0) return nullptr;
+  const auto method = method_table().find(path.substr(kApiPrefix.size()));
+  return method == method_table().end() ? nullptr : &method->second;
+}
+}  // namespace
+
+bool json_api_serves(const std::string& path) {
+  return method_of_path(path) != nullptr;
+}
+
+bool serve_json_api(ServerState& state, const httplib::Request& req, httplib::Response& res) {
+  const Serve* serve = method_of_path(req.path);
+  if (!serve) return false;
+  (*serve)(state, req, res);
+  return true;
 }
 
 }  // namespace safetymap::server

@@ -15,8 +15,9 @@
 #include <grpcpp/support/status.h>
 
 namespace httplib {
-class Server;
-}
+struct Request;
+struct Response;
+}  // namespace httplib
 
 namespace safetymap::server {
 
@@ -41,9 +42,11 @@ void check_json_api_table(const google::protobuf::ServiceDescriptor& service);
 /// shutdown's start, as over gRPC (ServerState::cancel_builds).
 std::size_t cancel_json_api_calls();
 
-/// Adds POST /v1/<Method> for every method of the service to `server` (whose payload limit
-/// refuses a body over the request limit, 413, before it is read). Throws std::logic_error
-/// (check_json_api_table) when a method of the descriptor has no entry.
-void add_json_api(httplib::Server& server, ServerState& state);
+/// Whether `path` is "/v1/<Method>" for a method of the service.
+bool json_api_serves(const std::string& path);
+
+/// Answers POST /v1/<Method> for `path` once the request's body is in `req.body`; false, and
+/// nothing done, when the path names no method of the service.
+bool serve_json_api(ServerState& state, const httplib::Request& req, httplib::Response& res);
 
 }  // namespace safetymap::server

@@ -64,6 +64,11 @@ if(TARGET safetymapd)
   if(TARGET http_api_test)
     target_link_libraries(http_api_test PRIVATE PkgConfig::HTTPLIB)  # its HTTP client
   endif()
+  if(TARGET http_bounds_test)
+    # Its HTTP client, and the gzip and Brotli bodies it sends.
+    pkg_check_modules(BROTLIENC REQUIRED IMPORTED_TARGET libbrotlienc)
+    target_link_libraries(http_bounds_test PRIVATE PkgConfig::HTTPLIB ZLIB::ZLIB PkgConfig::BROTLIENC)
+  endif()
   if(TARGET safetymap-load AND TARGET load_test)
     add_dependencies(load_test safetymap-load)
     target_link_libraries(load_test PRIVATE safetymap_load)

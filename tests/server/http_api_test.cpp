@@ -26,6 +26,11 @@ namespace {
 using ::testing::HasSubstr;
 using ::testing::Not;
 
+// A Host header value the server takes as its own (docs/security.md, "Origin and Host").
+std::string host_of(int port) {
+  return "127.0.0.1:" + std::to_string(port);
+}
+
 // The port of the HTTP endpoint from the server's "http_listening" log line.
 int http_port(const std::string& log) {
   std::smatch m;
@@ -424,11 +429,14 @@ TEST_F(JsonApi, CallsAreLoggedAndCounted) {
 // Every answer, errors included, carries the security headers.
 TEST_F(JsonApi, SecurityHeadersOnEveryAnswer) {
   for (const std::string& request :
-       {std::string("GET / HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"),
-        std::string("GET /nothing-here HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"),
-        std::string("POST /v1/ListRobots HTTP/1.1\r\nHost: x\r\nContent-Type: "
+       {std::string("GET / HTTP/1.1\r\nHost: " + host_of(port_) + "\r\nConnection: close\r\n\r\n"),
+        std::string("GET /nothing-here HTTP/1.1\r\nHost: " + host_of(port_) +
+                    "\r\nConnection: close\r\n\r\n"),
+        std::string("POST /v1/ListRobots HTTP/1.1\r\nHost: " + host_of(port_) +
+                    "\r\nContent-Type: "
                     "application/json\r\nContent-Length: 2\r\nConnection: close\r\n\r\n{}"),
-        std::string("POST /v1/GetRobot HTTP/1.1\r\nHost: x\r\nContent-Type: "
+        std::string("POST /v1/GetRobot HTTP/1.1\r\nHost: " + host_of(port_) +
+                    "\r\nContent-Type: "
                     "application/json\r\nContent-Length: 2\r\nConnection: close\r\n\r\n{}")}) {
     const std::string reply = http(port_, request);
     EXPECT_THAT(reply, HasSubstr("\r\nContent-Security-Policy: default-src 'self'; script-src "
@@ -473,7 +481,8 @@ class StaticFiles : public ::testing::Test {
     std::ofstream(path) << text;
   }
   static std::string get_raw(const std::string& target) {
-    return http(port_, "GET " + target + " HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+    return http(port_, "GET " + target + " HTTP/1.1\r\nHost: " + host_of(port_) +
+                           "\r\nConnection: close\r\n\r\n");
   }
   static TempDir* dir_;
   static ServerProcess* server_;
@@ -503,9 +512,9 @@ TEST_F(StaticFiles, LargeBodiesAreGzippedWhenAccepted) {
   EXPECT_THAT(plain, StartsWith("HTTP/1.1 200 OK\r\n"));
   EXPECT_THAT(plain, Not(HasSubstr("Content-Encoding")));
   EXPECT_THAT(plain, HasSubstr(std::string(8000, 'a')));
-  const std::string gzipped = http(port_,
-                                   "GET /big.js HTTP/1.1\r\nHost: x\r\nAccept-Encoding: gzip, "
-                                   "br\r\nConnection: close\r\n\r\n");
+  const std::string gzipped = http(port_, "GET /big.js HTTP/1.1\r\nHost: " + host_of(port_) +
+                                              "\r\nAccept-Encoding: gzip, "
+                                              "br\r\nConnection: close\r\n\r\n");
   EXPECT_THAT(gzipped, HasSubstr("\r\nContent-Encoding: gzip\r\n"));
   EXPECT_THAT(gzipped, HasSubstr("\r\nContent-Type: application/javascript; charset=utf-8\r\n"));
   const std::string body = gzipped.substr(gzipped.find("\r\n\r\n") + 4);
@@ -558,9 +567,9 @@ TEST_F(StaticFiles, NoDirectoryListing) {
 }
 
 TEST_F(StaticFiles, OnlyGetAndHeadReachFiles) {
-  const std::string reply = http(port_,
-                                 "DELETE /app.js HTTP/1.1\r\nHost: x\r\nConnection: "
-                                 "close\r\n\r\n");
+  const std::string reply = http(port_, "DELETE /app.js HTTP/1.1\r\nHost: " + host_of(port_) +
+                                            "\r\nConnection: "
+                                            "close\r\n\r\n");
   EXPECT_THAT(reply, StartsWith("HTTP/1.1 4"));
   EXPECT_THAT(std::filesystem::exists(dir_->file("root/app.js")), true);
 }
