@@ -440,13 +440,58 @@ void serve_build_map(ServerState& state, const httplib::Request& req, httplib::R
       });
 }
 
-// The most a block of `samples` samples of `map` takes as proto3 JSON text while it is written:
-// each number at most kJsonNumberBytes with its separator, three times over (a growing string
-// holds its old and new buffers at once, the new one up to twice the text).
+// A sample block as to_json prints it, without the tree of every value that protobuf builds
+// to print fields with default values (about 270 bytes a number): the block's repeated fields
+// are printed one at a time without defaults (a repeated field's every element is printed
+// anyway), then put in place of their empty arrays in the block printed with every field.
+std::string block_to_json(pb::ExportSamplesResponse& message) {
+  pb::SampleBlock& block = *message.mutable_block();
+  const google::protobuf::Descriptor& descriptor = *block.GetDescriptor();
+  const google::protobuf::Reflection& reflection = *block.GetReflection();
+  google::protobuf::util::JsonPrintOptions options = print_options();
+  options.always_print_primitive_fields = false;
+  std::vector<std::pair<std::string, std::string>> arrays;  // "\"name\":[]" and "\"name\":[...]"
+  for (int i = 0; i < descriptor.field_count(); ++i) {
+    const google::protobuf::FieldDescriptor* field = descriptor.field(i);
+    if (!field->is_repeated()) continue;
+    pb::SampleBlock values;
+    reflection.SwapFields(&block, &values, {field});
+    if (reflection.FieldSize(values, field) == 0) continue;
+    std::string text;
+    const auto status = google::protobuf::util::MessageToJsonString(values, &text, options);
+    if (!status.ok() || text.size() < 2) {
+      throw std::runtime_error("cannot write a sample block's " + field->name() +
+                               " as JSON: " + std::string(status.message()));
+    }
+    text.pop_back();  // {"name":[...]} to "name":[...]
+    text.erase(0, 1);
+    arrays.emplace_back("\"" + field->json_name() + "\":[]", std::move(text));
+  }
+  std::string line = to_json(message);
+  std::size_t bytes = line.size();
+  for (const auto& [empty, array] : arrays) bytes += array.size() - empty.size();
+  std::string out;
+  out.reserve(bytes);
+  std::size_t at = 0;
+  for (const auto& [empty, array] : arrays) {
+    const std::size_t found = line.find(empty, at);
+    if (found == std::string::npos) throw std::logic_error("a sample block's JSON lacks " + empty);
+    out.append(line, at, found - at);
+    out += array;
+    at = found + empty.size();
+  }
+  out.append(line, at, std::string::npos);
+  return out;
+}
+
+// The most a block of `samples` samples of `map` takes as proto3 JSON while it is written
+// (block_to_json): each number at most kJsonNumberBytes with its separator, four times over
+// (a field's text while it grows, old and new buffer, and the line put together), and its
+// field's copy and serialized form.
 constexpr std::size_t kJsonNumberBytes = 25;  // "-1.2345678901234567e-308,"
 std::size_t json_block_text_bytes(const SafetyMap& map, std::int64_t samples) {
   const auto values = static_cast<std::size_t>(1 + map.dof + 3 + 3 * map.num_directions());
-  return 3 * kJsonNumberBytes * values * static_cast<std::size_t>(samples);
+  return (4 * kJsonNumberBytes + 2 * sizeof(double)) * values * static_cast<std::size_t>(samples);
 }
 
 // ExportSamples as newline-delimited JSON (application/x-ndjson): one ExportSamplesResponse per
@@ -502,7 +547,7 @@ void serve_export_samples(ServerState& state, const httplib::Request& req, httpl
           pb::ExportSamplesResponse block;
           rpc::to_proto(map, out->next, count, block.mutable_block());
           out->next += count;
-          line = to_json(block);
+          line = block_to_json(block);
         }
         // The newline apart: appending it could copy the whole text once more.
         return sink.write(line.data(), line.size()) && sink.write("\n", 1);

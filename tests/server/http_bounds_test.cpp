@@ -538,10 +538,11 @@ TEST(HttpBounds, JsonExportReservesItsText) {
   // Over gRPC the block's arrays fit the caller's 32 MiB.
   {
     grpc::ClientContext c;
-    auto reader = stub->ExportSamples(&c, request);
+    auto reader = server.stub()->ExportSamples(&c, request);  // a new connection: another caller
     int messages = 0;
     for (pb::ExportSamplesResponse m; reader->Read(&m);) ++messages;
-    ASSERT_TRUE(reader->Finish().ok());
+    const grpc::Status status = reader->Finish();
+    ASSERT_TRUE(status.ok()) << status.error_message();
     EXPECT_EQ(messages, 2);
   }
   const std::size_t base = proc_bytes(server.pid(), "VmHWM");
@@ -552,7 +553,8 @@ TEST(HttpBounds, JsonExportReservesItsText) {
   EXPECT_THAT(refused, HasSubstr("\"status\":\"RESOURCE_EXHAUSTED\""));
   EXPECT_THAT(refused, HasSubstr("ExportSamples' JSON text (20000 samples per block"));
 
-  // Blocks whose text fits: eight exports at once, each answered whole or refused.
+  // Blocks whose text fits: eight exports at once, each answered whole or refused; the server
+  // grows by less than their reservations (16.5 MiB each).
   request.set_samples_per_block(4000);
   body.clear();
   ASSERT_TRUE(google::protobuf::util::MessageToJsonString(request, &body).ok());
@@ -570,8 +572,7 @@ TEST(HttpBounds, JsonExportReservesItsText) {
   }
   EXPECT_GT(whole, 0);
   const std::size_t peak = proc_bytes(server.pid(), "VmHWM");
-  EXPECT_LT(peak, base + 256 * kMiB + kSlack)
-      << "peak " << peak / kMiB << " MiB, base " << base / kMiB;
+  EXPECT_LT(peak, base + kSlack) << "peak " << peak / kMiB << " MiB, base " << base / kMiB;
 }
 
 }  // namespace
