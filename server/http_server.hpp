@@ -4,7 +4,9 @@
 // from the build tree at /vendor/plotly.min.js. HTTPS with the gRPC certificate and key when
 // they are given (and client certificates with --tls-client-ca). Every answer carries a strict
 // Content-Security-Policy, X-Content-Type-Options: nosniff and Referrer-Policy: no-referrer
-// (docs/security.md, "HTTP").
+// (docs/security.md, "HTTP"). Each connection has a thread of its own, under caps overall and
+// per peer; each request is bounded while it is read (head lines and bytes, body against the
+// request limit, a whole-request deadline), and its Host and Origin must be the server's.
 #include <cstddef>
 #include <memory>
 #include <string>

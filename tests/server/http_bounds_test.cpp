@@ -463,6 +463,31 @@ TEST(HttpBounds, ThePortIsExclusive) {
       HasSubstr("http-listen: cannot listen on 127.0.0.1:" + std::to_string(port) + " (in use"));
 }
 
+TEST(HttpBounds, BadFlagsAreRefusedNamingThem) {
+  const std::vector<std::pair<std::vector<std::string>, std::string>> cases = {
+      {{"--http-allow-origin", "evil.example"},
+       "http-allow-origin: 'evil.example' must be an origin, http://host[:port] or "
+       "https://host[:port] (no path)"},
+      {{"--http-allow-origin", "https://ops.example/path"},
+       "http-allow-origin: 'https://ops.example/path' must be an origin"},
+      {{"--http-allow-host", "http://ops.example"},
+       "http-allow-host: 'http://ops.example' must be a Host value, host[:port]"},
+      {{"--http-request-seconds", "0"}, "http-request-seconds: '0' must be at least 0.1"},
+      {{"--http-max-connections", "0"},
+       "http-max-connections: '0' is out of range; it must be an integer from 1 to 100000"},
+      {{"--http-max-connections-per-peer", "x"},
+       "http-max-connections-per-peer: 'x' must be an integer from 1 to 100000"},
+  };
+  for (const auto& [flags, message] : cases) {
+    TempDir dir;
+    std::vector<std::string> all = {"--http-listen", "127.0.0.1:0"};
+    all.insert(all.end(), flags.begin(), flags.end());
+    ServerProcess server(dir, dir.file("flags.db"), all, WaitFor::kNothing);
+    EXPECT_EQ(server.wait(20), 2) << flags[0];
+    EXPECT_THAT(server.log(), HasSubstr(message));
+  }
+}
+
 TEST(HttpBounds, ForeignOriginsAndHostsAreRefused) {
   TempDir dir;
   ServerProcess server(dir, dir.file("origin.db"),
@@ -535,16 +560,21 @@ TEST(HttpBounds, JsonExportReservesItsText) {
   pb::ExportSamplesRequest request;
   request.mutable_map()->set_map_id(built.result.map().map_id());
   request.set_samples_per_block(20000);
-  // Over gRPC the block's arrays fit the caller's 32 MiB.
-  {
+  // Over gRPC the block's arrays fit the caller's 32 MiB (once the build's call, on the same
+  // connection, has given its reservation back).
+  grpc::Status status;
+  int messages = 0;
+  for (int attempt = 0; attempt < 50; ++attempt) {
     grpc::ClientContext c;
-    auto reader = server.stub()->ExportSamples(&c, request);  // a new connection: another caller
-    int messages = 0;
+    auto reader = stub->ExportSamples(&c, request);
+    messages = 0;
     for (pb::ExportSamplesResponse m; reader->Read(&m);) ++messages;
-    const grpc::Status status = reader->Finish();
-    ASSERT_TRUE(status.ok()) << status.error_message();
-    EXPECT_EQ(messages, 2);
+    status = reader->Finish();
+    if (status.error_code() != grpc::StatusCode::RESOURCE_EXHAUSTED) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  EXPECT_EQ(messages, 2);
   const std::size_t base = proc_bytes(server.pid(), "VmHWM");
   std::string body;
   ASSERT_TRUE(google::protobuf::util::MessageToJsonString(request, &body).ok());
