@@ -279,6 +279,12 @@ const Option& find_option(const std::string& name) {
   throw ConfigError("unknown setting '" + name + "' (see safetymapd --help)");
 }
 
+// Settings given any number of times, each adding a value (a list in the config file).
+bool repeatable(const Option& option) {
+  const std::string name = option.name;
+  return name == "http-allow-origin" || name == "http-allow-host";
+}
+
 // Config file values as text: strings as is, numbers in full, booleans as true/false.
 void apply_file(ServerConfig& config, const std::string& path) {
   std::ifstream file(path);
@@ -294,6 +300,13 @@ void apply_file(ServerConfig& config, const std::string& path) {
   if (!doc.is_object()) throw ConfigError(path + ": expected a JSON object");
   for (const auto& [key, value] : doc.items()) {
     const Option& option = find_option(key);
+    if (value.is_array() && repeatable(option)) {  // {"http-allow-host": ["a:80", "b:80"]}
+      for (const auto& item : value) {
+        if (!item.is_string()) throw ConfigError(path + ": '" + key + "' must list strings");
+        option.set(config, item.get<std::string>());
+      }
+      continue;
+    }
     std::string v;
     if (value.is_string()) {
       v = value.get<std::string>();

@@ -490,9 +490,12 @@ TEST(HttpBounds, BadFlagsAreRefusedNamingThem) {
 
 TEST(HttpBounds, ForeignOriginsAndHostsAreRefused) {
   TempDir dir;
+  // Listed origins and hosts: by flag, repeated, and as a list in the config file.
+  const std::string config = dir.file("http.json");
+  std::ofstream(config) << R"({"http-allow-host": ["other.internal", "safetymap.internal:8443"]})";
   ServerProcess server(dir, dir.file("origin.db"),
-                       {"--http-listen", "127.0.0.1:0", "--http-allow-origin",
-                        "https://Dash.example", "--http-allow-host", "safetymap.internal:8443"});
+                       {"--http-listen", "127.0.0.1:0", "--config", config, "--http-allow-origin",
+                        "https://ops.example", "--http-allow-origin", "https://Dash.example"});
   const int port = http_port(server.log());
   const std::string own = "http://" + host_of(port);
   pb::RegisterRobotRequest reg;
@@ -530,10 +533,14 @@ TEST(HttpBounds, ForeignOriginsAndHostsAreRefused) {
   // The server's own origin, a listed one, localhost and a listed Host pass.
   EXPECT_THAT(post_json(port, "ListRobots", "{}", "Origin: " + own + "\r\n"),
               StartsWith("HTTP/1.1 200"));
-  EXPECT_THAT(post_json(port, "ListRobots", "{}", "Origin: https://dash.example\r\n"),
-              StartsWith("HTTP/1.1 200"));
+  for (const std::string origin : {"https://dash.example", "https://ops.example"}) {
+    EXPECT_THAT(post_json(port, "ListRobots", "{}", "Origin: " + origin + "\r\n"),
+                StartsWith("HTTP/1.1 200"))
+        << origin;
+  }
   for (const std::string& host :
-       {"localhost:" + std::to_string(port), std::string("safetymap.internal:8443")}) {
+       {"localhost:" + std::to_string(port), std::string("safetymap.internal:8443"),
+        std::string("other.internal")}) {
     RawConnection connection(port);
     connection.send("POST /v1/ListRobots HTTP/1.1\r\nHost: " + host + "\r\nOrigin: http://" + host +
                     "\r\nContent-Type: application/json\r\nContent-Length: 2\r\nConnection: "
