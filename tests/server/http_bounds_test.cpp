@@ -22,6 +22,7 @@
 
 #include "core/common/json.hpp"
 #include "server_harness.hpp"
+#include "test_certificates.hpp"
 #include "tests/support/sanitized_build.hpp"
 
 // Last: it includes <resolv.h>, whose _res macro is a parameter name in Eigen's headers.
@@ -321,6 +322,37 @@ TEST(HttpBounds, ADeclaredLengthOverTheLimitIsRefusedAtOnce) {
   connection.send("POST /v1/GetRobot HTTP/1.1\r\nHost: " + host_of(port) +
                   "\r\nContent-Type: application/json\r\nContent-Length: 10000000000\r\n\r\n{");
   expect_413(connection.read_reply(), "Content-Length: 10000000000");
+}
+
+// Over HTTPS the same loop reads the requests: a gzip body over the limit is refused with 413.
+TEST(HttpBounds, HttpsBodiesAreBoundedToo) {
+  TempDir dir;
+  ASSERT_TRUE(make_certificates(dir));
+  const std::string d = dir.path();
+  ServerProcess server(dir, dir.file("tls.db"),
+                       {"--http-listen", "127.0.0.1:0", "--tls-cert", d + "/server.pem",
+                        "--tls-key", d + "/server.key"},
+                       WaitFor::kPort);
+  std::string log;
+  for (int i = 0; i < 1000 && (log = server.log()).find("http_listening") == std::string::npos;
+       ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  const std::size_t base = proc_bytes(server.pid(), "VmHWM");
+  httplib::SSLClient client("localhost", http_port(log));
+  client.set_ca_cert_path((d + "/ca.pem").c_str());
+  client.enable_server_certificate_verification(true);
+  client.set_read_timeout(30, 0);
+  const auto res = client.Post("/v1/QueryPoint", {{"Content-Encoding", "gzip"}},
+                               gzip_of_spaces(512 * kMiB), "application/json");
+  ASSERT_TRUE(res) << httplib::to_string(res.error());
+  EXPECT_EQ(res->status, 413) << res->body;
+  EXPECT_THAT(res->body, HasSubstr("--max-request-bytes"));
+  const std::size_t peak = proc_bytes(server.pid(), "VmHWM");
+  EXPECT_LT(peak, base + kSlack) << "peak " << peak / kMiB << " MiB, base " << base / kMiB;
+  const auto after = client.Post("/v1/ListRobots", "{}", "application/json");
+  ASSERT_TRUE(after) << httplib::to_string(after.error());
+  EXPECT_EQ(after->status, 200);
 }
 
 // A head of 100 000 lines of 1 KB, or one line of 16 MB: 431 after the first few, memory flat.
