@@ -639,7 +639,7 @@ const std::map<std::string, Serve>& method_table() {
                            h.query_point(q, r, c.cancel, c.ticket);
                          })},
       {"CheckTrajectory", unary<pb::CheckTrajectoryRequest, pb::CheckTrajectoryResponse>(
-                              on<pb::CheckTrajectoryRequest>(RunOn::kPool),
+                              on<pb::CheckTrajectoryRequest>(RunOn::kHeavyPool),
                               [](Handlers& h, const auto& q, auto& r, HttpCall& c) {
                                 h.check_trajectory(q, r, c.cancel, c.ticket);
                               })},

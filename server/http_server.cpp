@@ -26,10 +26,12 @@
 #include <vector>
 
 #include "rpc/methods.hpp"
+#include "server/admission.hpp"
 #include "server/config.hpp"
 #include "server/http_api.hpp"
 #include "server/http_body.hpp"
 #include "server/metrics_http.hpp"
+#include "server/status.hpp"
 
 namespace safetymap::server {
 
@@ -708,15 +710,38 @@ void serve_post(ServerState& state, std::size_t limit, const httplib::Request& r
     if (declares_body(req)) close_after_answer(res);
     return;
   }
+  // The body counts on the memory budget as it arrives (before the token is checked, so against
+  // the connection's share), for the memory it holds: the string's capacity.
+  Admission::Ticket body_ticket;
+  state.admission.open(body_ticket,
+                       "http:" + req.remote_addr + ":" + std::to_string(req.remote_port));
   std::string body;
+  std::string refusal;
   const bool complete = content([&](const char* data, std::size_t length) {
     if (body.size() + length > limit) {
       if (current_request) current_request->body_too_large = true;
       return false;
     }
+    if (body.size() + length > body.capacity()) {
+      const std::size_t capacity =
+          std::min(limit, std::max(2 * body.capacity(), body.size() + length));
+      try {
+        body_ticket.reserve(capacity - body.capacity(), "the request body as it arrives");
+      } catch (const LimitExceeded& e) {
+        refusal = e.what();
+        return false;
+      }
+      body.reserve(capacity);
+    }
     body.append(data, length);
     return true;
   });
+  if (!refusal.empty()) {
+    refuse(req, res, http_status_of(grpc::StatusCode::RESOURCE_EXHAUSTED),
+           grpc::StatusCode::RESOURCE_EXHAUSTED, refusal);
+    close_after_answer(res);
+    return;
+  }
   if (!complete) {  // httplib set the status; the error handler writes the answer
     close_after_answer(res);
     if (res.status < 400) res.status = 400;

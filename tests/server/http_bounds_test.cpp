@@ -21,6 +21,7 @@
 #include <google/protobuf/util/json_util.h>
 
 #include "core/common/json.hpp"
+#include "proc_memory.hpp"
 #include "server_harness.hpp"
 #include "test_certificates.hpp"
 #include "tests/support/sanitized_build.hpp"
@@ -38,18 +39,6 @@ constexpr std::size_t kMiB = std::size_t{1} << 20;
 // What a refused request may leave in the server's peak memory: a body up to the request limit
 // (8 MiB here), the decoder's window, glibc's free lists; under AddressSanitizer its quarantine.
 constexpr std::size_t kSlack = (kAddressSanitizedBuild ? 512 : 96) * kMiB;
-
-// A /proc/PID/status figure in bytes ("VmRSS", "VmHWM"), as tests/server/resource_test.cpp reads
-// it.
-std::size_t proc_bytes(pid_t pid, const std::string& field) {
-  std::ifstream status("/proc/" + std::to_string(pid) + "/status");
-  std::string line;
-  while (std::getline(status, line)) {
-    if (line.rfind(field + ":", 0) == 0) return std::stoull(line.substr(field.size() + 1)) * 1024;
-  }
-  ADD_FAILURE() << field << " not in /proc/" << pid << "/status";
-  return 0;
-}
 
 int http_port(const std::string& log) {
   std::smatch m;
@@ -311,6 +300,26 @@ TEST(HttpBounds, BodiesOverTheLimitAreRefusedAsTheyArrive) {
                   tokens ? "Authorization: Bearer " + reader + "\r\n" : std::string());
     EXPECT_THAT(after, StartsWith("HTTP/1.1 200")) << after.substr(0, 400);
   }
+}
+
+// A body within the request limit counts on the memory budget as it arrives, against the
+// connection's share before the token is known: over the caller's share, RESOURCE_EXHAUSTED.
+TEST(HttpBounds, BodiesCountOnTheMemoryBudgetAsTheyArrive) {
+  TempDir dir;
+  ServerProcess server(
+      dir, dir.file("budget.db"),
+      {"--http-listen", "127.0.0.1:0", "--max-caller-memory", std::to_string(2 * kMiB)});
+  const int port = http_port(server.log());
+  const std::string body = "{" + std::string(6 * kMiB, ' ') + "}";
+  const std::string refused = post_json(port, "ListRobots", body);
+  EXPECT_THAT(refused, StartsWith("HTTP/1.1 429")) << refused.substr(0, 400);
+  EXPECT_THAT(refused, HasSubstr("\"status\":\"RESOURCE_EXHAUSTED\""));
+  EXPECT_THAT(refused, HasSubstr("the request body as it arrives"));
+  EXPECT_THAT(refused, HasSubstr("--max-caller-memory"));
+  // A body within the share is taken, and the refused one left nothing reserved.
+  const std::string answered =
+      post_json(port, "ListRobots", "{" + std::string(256 << 10, ' ') + "}");
+  EXPECT_THAT(answered, StartsWith("HTTP/1.1 200")) << answered.substr(0, 400);
 }
 
 // A Content-Length over the limit is refused at once, without reading the body.
