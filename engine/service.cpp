@@ -245,19 +245,28 @@ Robot Service::robot(const std::string& name_or_id) {
   return robot;
 }
 
-Service::ModelRef Service::robot_model(const std::string& name_or_id) {
-  {
-    std::lock_guard lock(mutex_);
-    std::optional<std::int64_t> id;
-    if (all_digits(name_or_id)) {
-      id = parse_id(name_or_id);
-    } else if (const auto it = ids_by_name_.find(name_or_id); it != ids_by_name_.end()) {
-      id = it->second;
-    }
-    if (id && records_.count(*id)) {
-      if (const auto model = models_.find(*id); model != models_.end()) return {*id, model->second};
+std::optional<Service::ModelRef> Service::cached_model(const std::string& name_or_id) const {
+  std::lock_guard lock(mutex_);
+  std::optional<std::int64_t> id;
+  if (all_digits(name_or_id)) {
+    id = parse_id(name_or_id);
+  } else if (const auto it = ids_by_name_.find(name_or_id); it != ids_by_name_.end()) {
+    id = it->second;
+  }
+  if (id && records_.count(*id)) {
+    if (const auto model = models_.find(*id); model != models_.end()) {
+      return ModelRef{*id, model->second};
     }
   }
+  return std::nullopt;
+}
+
+bool Service::robot_cached(const std::string& name_or_id) const {
+  return cached_model(name_or_id).has_value();
+}
+
+Service::ModelRef Service::robot_model(const std::string& name_or_id) {
+  if (std::optional<ModelRef> cached = cached_model(name_or_id)) return *cached;
   Robot robot = this->robot(name_or_id);  // not looked up before: reads the store, caches both
   return {robot.record.id, std::move(robot.model)};
 }
@@ -335,16 +344,42 @@ void Service::delete_robot(std::int64_t id) {
 }
 
 std::optional<Service::Cached> Service::cached(std::int64_t map_id) {
+  return cached_where([&](const CacheEntry& entry) { return entry.map_id == map_id; }, true);
+}
+
+std::optional<Service::Cached> Service::cached(std::int64_t robot_id,
+                                               std::string_view params_hash) {
+  // A miss here is looked up by id next (and counted there), or built.
+  return cached_where(
+      [&](const CacheEntry& entry) {
+        return entry.value.record.robot_id == robot_id &&
+               entry.value.record.params_hash == params_hash;
+      },
+      false);
+}
+
+template <typename Match>
+std::optional<Service::Cached> Service::cached_where(const Match& match, bool count_miss) {
   std::lock_guard lock(mutex_);
   for (auto it = lru_.begin(); it != lru_.end(); ++it) {
-    if (it->map_id == map_id) {
+    if (match(*it)) {
       lru_.splice(lru_.begin(), lru_, it);
       ++stats_.hits;
       return lru_.front().value;
     }
   }
-  ++stats_.misses;
+  if (count_miss) ++stats_.misses;
   return std::nullopt;
+}
+
+MapHandle Service::handle_of(const Cached& entry) {
+  MapHandle handle;
+  handle.record = entry.record;
+  handle.existed = true;
+  handle.refine = map_params_from_json(entry.record.params_json).refine;
+  handle.map = entry.map;
+  handle.refinement = entry.refinement;
+  return handle;
 }
 
 void Service::remember(Cached entry) {
@@ -373,7 +408,9 @@ std::optional<MapHandle> Service::find_map(std::int64_t robot_id, const MapParam
   const Robot r = robot(robot_id);
   const MapParams params = validated(params_in, limits_.map);
   const BuildRefinement refine = validated(refine_in);
-  const auto record = store_.find_map(robot_id, params_hash(params, r.model->dof(), refine));
+  const std::string hash = params_hash(params, r.model->dof(), refine);
+  if (auto entry = cached(robot_id, hash)) return handle_of(*entry);
+  const auto record = store_.find_map(robot_id, hash);
   if (!record) return std::nullopt;
   MapHandle handle = get_map(record->id);
   handle.existed = true;
@@ -413,6 +450,7 @@ MapHandle Service::build_map(std::int64_t robot_id, const MapParams& params_in,
   const MapParams params = validated(params_in, limits_.map);
   const BuildRefinement refine = validated(refine_in);
   const std::string hash = params_hash(params, r.model->dof(), refine);
+  if (auto entry = cached(robot_id, hash)) return handle_of(*entry);  // nothing is built
   if (const auto record = store_.find_map(robot_id, hash)) {
     MapHandle handle = get_map(record->id);
     handle.existed = true;  // no progress: nothing is built
@@ -476,31 +514,16 @@ MapHandle Service::build_map(std::int64_t robot_id, const MapParams& params_in,
   return handle;
 }
 
-std::optional<storage::MapRecord> Service::map_record(std::int64_t map_id) {
-  try {
-    return store_.get_map(map_id);
-  } catch (const storage::StorageError& error) {
-    if (error.kind() != storage::ErrorKind::kIo) throw;
-    std::lock_guard lock(mutex_);
-    for (const CacheEntry& entry : lru_) {
-      if (entry.map_id == map_id) return entry.value.record;
-    }
-    throw;
-  }
-}
-
 MapHandle Service::get_map(std::int64_t map_id) {
-  const auto record = map_record(map_id);
+  // A cached map is answered without the store: stored rows never change and ids are never
+  // reused, and a deletion (here or, on a shared database, another replica's) leaves the cache.
+  if (auto entry = cached(map_id)) return handle_of(*entry);
+  const auto record = store_.get_map(map_id);
   if (!record) throw NotFound("map " + std::to_string(map_id) + " does not exist");
   MapHandle handle;
   handle.record = *record;
   handle.existed = true;
   handle.refine = map_params_from_json(record->params_json).refine;
-  if (auto entry = cached(map_id)) {
-    handle.map = entry->map;
-    handle.refinement = entry->refinement;
-    return handle;
-  }
   const Robot r = robot(record->robot_id);
   const auto params_blobs = store_.read_blobs(map_id, kParamsBlob);
   if (params_blobs.size() != 1) {

@@ -94,6 +94,8 @@ class Service {
     std::shared_ptr<const Model> model;
   };
   ModelRef robot_model(const std::string& name_or_id);
+  /// Whether robot_model() answers from memory (no store read) for this name or id.
+  bool robot_cached(const std::string& name_or_id) const;
   /// Removes the robot and its maps; throws NotFound.
   void delete_robot(std::int64_t id);
 
@@ -148,6 +150,7 @@ class Service {
  private:
   Robot register_robot(const RobotSpec& spec, const ModelLimits& model_limits);
   ModelLimits trusted_limits() const;
+  std::optional<ModelRef> cached_model(const std::string& name_or_id) const;
   std::shared_ptr<const Model> model_for(const storage::RobotRecord& record);
   // The map and its refinement (null when off) from the in-memory cache.
   struct Cached {
@@ -155,10 +158,13 @@ class Service {
     std::shared_ptr<const SafetyMap> map;
     std::shared_ptr<const MapRefinement> refinement;
   };
+  // A cached map by id (counting a hit or a miss), or by robot and parameters (a hit only).
   std::optional<Cached> cached(std::int64_t map_id);
+  std::optional<Cached> cached(std::int64_t robot_id, std::string_view params_hash);
+  template <typename Match>
+  std::optional<Cached> cached_where(const Match& match, bool count_miss);
+  static MapHandle handle_of(const Cached& entry);
   void remember(Cached entry);
-  // The store's record of a map; the cached one when the store cannot be reached (kIo).
-  std::optional<storage::MapRecord> map_record(std::int64_t map_id);
 
   storage::Store& store_;
   ServiceLimits limits_;

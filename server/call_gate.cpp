@@ -4,6 +4,15 @@
 
 namespace safetymap::server {
 
+std::optional<std::chrono::steady_clock::time_point> database_deadline(
+    const grpc::ServerContextBase& context) {
+  const auto deadline = context.deadline();
+  if (deadline == std::chrono::system_clock::time_point::max()) return std::nullopt;
+  const auto left = deadline - std::chrono::system_clock::now() - kReplyMargin;
+  return std::chrono::steady_clock::now() +
+         std::chrono::duration_cast<std::chrono::steady_clock::duration>(left);
+}
+
 grpc::Status shutting_down_status() {
   return {grpc::StatusCode::UNAVAILABLE, "safetymapd is shutting down; retry elsewhere or later"};
 }

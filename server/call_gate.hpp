@@ -2,9 +2,12 @@
 // What every call passes through, whichever transport brought it (gRPC reactors in
 // server/grpc_service.cpp, the JSON API in server/http_api.cpp): the in-flight count that the
 // shutdown waits for, the request's share of the memory reservation, and why a pool refused it.
+#include <chrono>
 #include <cstddef>
+#include <optional>
 
 #include <google/protobuf/message.h>
+#include <grpcpp/server_context.h>
 #include <grpcpp/support/status.h>
 
 #include "server/grpc_service.hpp"
@@ -37,6 +40,13 @@ class InFlight {
 inline std::size_t request_reservation(const google::protobuf::Message& request) {
   return 2 * request.ByteSizeLong();
 }
+
+/// The deadline of a call's database work (storage::DatabaseDeadline): the call's deadline less
+/// kReplyMargin, so that a database that does not answer fails the call (UNAVAILABLE) while its
+/// client still waits for the reply; nullopt for a call without a deadline.
+inline constexpr std::chrono::milliseconds kReplyMargin{100};
+std::optional<std::chrono::steady_clock::time_point> database_deadline(
+    const grpc::ServerContextBase& context);
 
 /// Why a pool did not take a call.
 grpc::Status refused_status(const WorkerPool& pool, WorkerPool::Submitted why);

@@ -84,6 +84,14 @@ const std::vector<Option>& options() {
        "size limit of an SQLite database; writes beyond it get RESOURCE_EXHAUSTED (default 0: "
        "none)",
        false, SM_INT(db_max_bytes, "db-max-bytes", 0, kMaxBytes)},
+      {"db-timeout-seconds",
+       "PostgreSQL: how long database work of a call without a deadline (and of the server's "
+       "own checks) may wait for the database before UNAVAILABLE; a call's deadline bounds "
+       "its own (default 30)",
+       false,
+       [](ServerConfig& c, const std::string& v) {
+         c.db_timeout_s = parse_seconds("db-timeout-seconds", v, 86400);
+       }},
       {"port-file", "write the bound port to this file once listening", false,
        SM_STRING(port_file)},
       {"threads", "worker threads for blocking calls (default 0: 2 x cores, at least 4)", false,
@@ -269,6 +277,10 @@ void check_http_listen(const std::string& flag, const std::string& listen, bool 
 
 // The map cache lives inside the memory budget, and a request fits a URDF.
 void check_memory(const ServerConfig& config) {
+  if (config.db_timeout_s < 0.1) {
+    throw ConfigError("db-timeout-seconds: " + std::to_string(config.db_timeout_s) +
+                      " must be at least 0.1 (a statement needs time to be answered)");
+  }
   if (config.stalled_reply_s < 1) {
     throw ConfigError("stalled-reply-seconds: " + std::to_string(config.stalled_reply_s) +
                       " must be at least 1 (a reply needs time to reach its client)");

@@ -2,6 +2,7 @@
 
 #include <malloc.h>
 #include <atomic>
+#include <cmath>
 
 #include <csignal>
 #include <cstdlib>
@@ -160,6 +161,22 @@ std::function<void(std::string_view)> kill_after_writes_hook() {
   };
 }
 
+// A database that stopped answering in time, once per stall, and once it answers again.
+void log_database_stall(const storage::DatabaseStall& stall) {
+  if (stall.stalled) {
+    log_event(spdlog::level::warn, "database_stalled",
+              {LogField::text("db", stall.database), LogField::text("operation", stall.operation),
+               LogField::number("silent_s", stall.duration.count() / 1000.0),
+               LogField::text("note",
+                              "no answer within the call's deadline; calls that need the database "
+                              "get UNAVAILABLE, cached answers go on")});
+  } else {
+    log_event(spdlog::level::info, "database_answering",
+              {LogField::text("db", stall.database),
+               LogField::number("stalled_s", stall.duration.count() / 1000.0)});
+  }
+}
+
 // Opens the database read-write; one this process may not write is served read-only. The
 // password of --db-password-file goes to libpq apart from the DSN; logs show the DSN redacted.
 storage::OpenedStore open_store(const ServerConfig& config) {
@@ -170,6 +187,8 @@ storage::OpenedStore open_store(const ServerConfig& config) {
     options.password = storage::read_password_file(config.db_password_file);
   }
   if (config.testing_fault_injection) options.test_after_write = kill_after_writes_hook();
+  options.timeout = std::chrono::milliseconds(std::llround(config.db_timeout_s * 1000));
+  options.on_stall = log_database_stall;
   try {
     return storage::open_store(config.db, options);
   } catch (const storage::StorageError& e) {

@@ -12,6 +12,7 @@
 #include "server/logging.hpp"
 #include "server/speed_limit_session.hpp"
 #include "server/status.hpp"
+#include "storage/deadline.hpp"
 
 namespace safetymap::server {
 
@@ -202,6 +203,7 @@ grpc::Status run_guarded(ServerState& state, grpc::CallbackServerContext* contex
                          const std::atomic<bool>& cancel, Admission::Ticket& ticket,
                          const Work& work) {
   try {
+    const storage::DatabaseDeadline database_bound(database_deadline(*context));
     Handlers* handlers = state.handlers.load();
     if (!handlers) throw Unavailable("safetymapd is starting (opening the database); retry");
     if (cancel) throw Cancelled();
@@ -214,9 +216,9 @@ grpc::Status run_guarded(ServerState& state, grpc::CallbackServerContext* contex
   }
 }
 
-// Where a call's handler runs: inline on gRPC's thread (short calls), on the pool for calls
-// that block on the database, or on the heavy pool (map builds and whole-map work: a lower CPU
-// priority, and a limit of such calls running per caller).
+// Where a call's handler runs: inline on gRPC's thread (short calls that never reach the
+// database), on the pool for calls that may wait on the database, or on the heavy pool (map builds
+// and whole-map work: a lower CPU priority, and a limit of such calls running per caller).
 enum class RunOn { kInline, kPool, kHeavyPool };
 
 // A unary call.
@@ -266,7 +268,10 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
   // The last thing a call does: after Finish the reactor may be deleted at any time. Until
   // OnDone the reply waits for the client to take it, and counts as unsent.
   void finish(const grpc::Status& unbounded) {
-    const grpc::Status status = bounded(unbounded);
+    // A call that outlived its deadline, or that its client cancelled, is logged with the
+    // status its client saw, whatever the handler ended with.
+    const bool gone = cancel_ || context_->deadline() <= std::chrono::system_clock::now();
+    const grpc::Status status = gone ? cancelled_status(state_, context_) : bounded(unbounded);
     // Before the log line, so that whoever sees the call ended sees its memory given back.
     if (!status.ok()) ticket_.shrink_to(request_bytes_);
     log_.write(status);
@@ -703,10 +708,9 @@ grpc::ServerUnaryReactor* GrpcService::ListRobots(grpc::CallbackServerContext* c
                                                   const pb::ListRobotsRequest* request,
                                                   pb::ListRobotsResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::ListRobotsRequest>(), context);
-  call->run(RunOn::kInline, *request,
-            [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
-              h.list_robots(*request, *response);
-            });
+  call->run(RunOn::kPool, *request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
+    h.list_robots(*request, *response);
+  });
   return call;
 }
 
@@ -714,10 +718,9 @@ grpc::ServerUnaryReactor* GrpcService::GetRobot(grpc::CallbackServerContext* con
                                                 const pb::GetRobotRequest* request,
                                                 pb::GetRobotResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::GetRobotRequest>(), context);
-  call->run(RunOn::kInline, *request,
-            [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
-              h.get_robot(*request, *response);
-            });
+  call->run(RunOn::kPool, *request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
+    h.get_robot(*request, *response);
+  });
   return call;
 }
 
@@ -760,10 +763,9 @@ grpc::ServerUnaryReactor* GrpcService::ListMaps(grpc::CallbackServerContext* con
                                                 const pb::ListMapsRequest* request,
                                                 pb::ListMapsResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::ListMapsRequest>(), context);
-  call->run(RunOn::kInline, *request,
-            [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
-              h.list_maps(*request, *response);
-            });
+  call->run(RunOn::kPool, *request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
+    h.list_maps(*request, *response);
+  });
   return call;
 }
 
@@ -782,7 +784,12 @@ grpc::ServerUnaryReactor* GrpcService::QueryPoint(grpc::CallbackServerContext* c
                                                   const pb::QueryPointRequest* request,
                                                   pb::QueryPointResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::QueryPointRequest>(), context);
-  const RunOn where = request->configurations_size() > kInlineBatch ? RunOn::kPool : RunOn::kInline;
+  // Inline only when nothing can wait: a small batch of a cached robot (else the store is read).
+  const Handlers* handlers = state_.handlers.load();
+  const bool small = request->configurations_size() <= kInlineBatch;
+  const RunOn where = small && (!handlers || handlers->robot_cached(request->robot()))
+                          ? RunOn::kInline
+                          : RunOn::kPool;
   call->run(where, *request,
             [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
               h.query_point(*request, *response, cancel, t);

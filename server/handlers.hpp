@@ -72,6 +72,10 @@ class Handlers {
   }
   void query_point(const pb::QueryPointRequest& request, pb::QueryPointResponse& response,
                    const std::atomic<bool>& cancel, Admission::Ticket& ticket);
+  /// Whether the robot is cached, so that its QueryPoint needs no database.
+  bool robot_cached(const std::string& name_or_id) const {
+    return service_.robot_cached(name_or_id);
+  }
 
   /// ExportSamples: the selected map, its header and the block size; the stream's blocks are cut
   /// from `export.handle.map` with rpc::to_proto(map, first, count, block). Reserves two blocks

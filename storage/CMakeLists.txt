@@ -2,6 +2,7 @@
 # physics in core/: map contents are opaque bytes here.
 pkg_check_modules(LIBPQ REQUIRED IMPORTED_TARGET libpq)
 add_library(safetymap_storage
+  deadline.cpp
   error.cpp
   postgres.cpp
   postgres_store.cpp

@@ -2,13 +2,23 @@
 
 #include <spdlog/spdlog.h>
 
+#include <poll.h>
+
+#include <algorithm>
 #include <bit>
+#include <cerrno>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <optional>
 
+#include "storage/deadline.hpp"
+
 namespace safetymap::storage::pg {
 namespace {
+
+using Clock = std::chrono::steady_clock;
 
 // Type OIDs of the parameters this layer sends (pg_type.dat).
 constexpr Oid kBoolOid = 16;
@@ -184,7 +194,7 @@ std::int64_t Result::changed_rows() const {
 // ---------------------------------------------------------------------------------------------
 // Connection
 
-Connection::Connection(const ConnectionTarget& target) {
+Connection::Connection(const ConnectionTarget& target) : timeout_(target.timeout) {
   char* parse_error = nullptr;
   PQconninfoOption* parsed = PQconninfoParse(target.dsn.c_str(), &parse_error);
   std::vector<std::string> secrets = {target.password};
@@ -194,22 +204,38 @@ Connection::Connection(const ConnectionTarget& target) {
     throw StorageError(ErrorKind::kInvalidArgument, 0,
                        "PostgreSQL connection string: " + without_quoted_parts(detail));
   }
+  std::chrono::milliseconds connect_timeout = kConnectTimeout;
   for (PQconninfoOption* option = parsed; option->keyword != nullptr; ++option) {
-    if (std::strcmp(option->keyword, "password") == 0 && option->val != nullptr) {
-      secrets.emplace_back(option->val);
+    if (option->val == nullptr) continue;
+    if (std::strcmp(option->keyword, "password") == 0) secrets.emplace_back(option->val);
+    if (std::strcmp(option->keyword, "connect_timeout") == 0) {
+      const int seconds = std::atoi(option->val);  // as libpq reads it; <= 0: no limit of its own
+      if (seconds > 0) connect_timeout = std::chrono::seconds(std::max(seconds, 2));
     }
   }
   PQconninfoFree(parsed);
 
-  std::vector<const char*> keywords = {"dbname", "fallback_application_name", "client_encoding"};
-  std::vector<const char*> values = {target.dsn.c_str(), "safetymapd", "UTF8"};
+  // Before dbname, which expands the DSN: what the DSN sets overrides these.
+  const std::string connect_seconds =
+      std::to_string(std::chrono::duration_cast<std::chrono::seconds>(connect_timeout).count());
+  std::vector<const char*> keywords = {"connect_timeout"};
+  std::vector<const char*> values = {connect_seconds.c_str()};
+  for (const auto& [keyword, value] : kKeepaliveKeywords) {
+    keywords.push_back(keyword);
+    values.push_back(value);
+  }
+  for (const char* keyword : {"dbname", "fallback_application_name", "client_encoding"})
+    keywords.push_back(keyword);
+  for (const char* value : {target.dsn.c_str(), "safetymapd", "UTF8"}) values.push_back(value);
   if (!target.password.empty()) {
     keywords.push_back("password");
     values.push_back(target.password.c_str());
   }
   keywords.push_back(nullptr);
   values.push_back(nullptr);
-  conn_.reset(PQconnectdbParams(keywords.data(), values.data(), /*expand_dbname=*/1));
+  const Clock::time_point started = Clock::now();
+  const Clock::time_point deadline = std::min(this->deadline(), started + connect_timeout);
+  conn_.reset(PQconnectStartParams(keywords.data(), values.data(), /*expand_dbname=*/1));
   if (conn_ != nullptr) {
     // Server notices (e.g. "terminating connection") go to the debug log, not to stderr.
     PQsetNoticeProcessor(
@@ -218,16 +244,33 @@ Connection::Connection(const ConnectionTarget& target) {
         nullptr);
   }
   description_ = describe(conn_.get());
-  if (conn_ == nullptr || PQstatus(conn_.get()) != CONNECTION_OK) {
+  const auto refused = [&] {
     const std::string detail =
         conn_ != nullptr ? scrub(one_line(PQerrorMessage(conn_.get())), secrets) : "out of memory";
     throw StorageError(ErrorKind::kIo, 0, "cannot connect to " + description_ + ": " + detail);
+  };
+  if (conn_ == nullptr || PQstatus(conn_.get()) == CONNECTION_BAD) refused();
+  // The socket may change between polls (several hosts, SSL retries): PQsocket each time.
+  for (PostgresPollingStatusType polled = PGRES_POLLING_WRITING; polled != PGRES_POLLING_OK;
+       polled = PQconnectPoll(conn_.get())) {
+    if (polled == PGRES_POLLING_FAILED) refused();
+    description_ = describe(conn_.get());  // the host being tried
+    wait_for(polled == PGRES_POLLING_READING ? POLLIN : POLLOUT, deadline, started, "connect");
   }
+  description_ = describe(conn_.get());
+  if (PQsetnonblocking(conn_.get(), 1) != 0) refused();
+}
+
+bool Connection::usable() const {
+  return conn_ != nullptr && !broken_ && PQstatus(conn_.get()) == CONNECTION_OK;
 }
 
 bool Connection::healthy() const {
-  return conn_ != nullptr && !broken_ && PQstatus(conn_.get()) == CONNECTION_OK &&
-         PQtransactionStatus(conn_.get()) == PQTRANS_IDLE;
+  return usable() && PQtransactionStatus(conn_.get()) == PQTRANS_IDLE;
+}
+
+Clock::time_point Connection::deadline() const {
+  return DatabaseDeadline::current().value_or(Clock::now() + timeout_);
 }
 
 void Connection::fail(PGresult* result, std::string_view operation) {
@@ -249,21 +292,100 @@ void Connection::fail(PGresult* result, std::string_view operation) {
   throw StorageError(classify_sqlstate(*state), 0, std::string(operation) + ": " + detail);
 }
 
+void Connection::wait_for(short events, Clock::time_point deadline, Clock::time_point sent,
+                          std::string_view operation) {
+  while (true) {
+    const Clock::time_point now = Clock::now();
+    if (now >= deadline) {
+      broken_ = true;  // what was sent may still run, or never have arrived: not reused
+      const auto silence = std::chrono::duration_cast<std::chrono::milliseconds>(now - sent);
+      char waited[32];
+      std::snprintf(waited, sizeof waited, "%.2f", silence.count() / 1000.0);
+      throw Stalled(std::string(operation) + ": no answer from " + description_ + " within " +
+                        waited +
+                        " s (the call's deadline, or --db-timeout-seconds); the database is "
+                        "stalled or unreachable",
+                    silence);
+    }
+    pollfd socket{PQsocket(conn_.get()), events, 0};
+    if (socket.fd < 0) return;  // libpq reports the broken connection
+    const auto left = std::chrono::ceil<std::chrono::milliseconds>(deadline - now).count();
+    const int ready = ::poll(&socket, 1, static_cast<int>(std::min<long long>(left, 60'000)));
+    if (ready > 0 || (ready < 0 && errno != EINTR)) return;  // ready, or an error libpq reports
+  }
+}
+
+PGresult* Connection::exchange(std::string_view operation, Clock::time_point deadline) {
+  const Clock::time_point sent = Clock::now();
+  // A large statement (a blob) is sent as the server takes it (non-blocking mode).
+  while (true) {
+    const int flushed = PQflush(conn_.get());
+    if (flushed == 0) break;
+    if (flushed < 0) fail(nullptr, operation);
+    wait_for(POLLIN | POLLOUT, deadline, sent, operation);
+    if (PQconsumeInput(conn_.get()) == 0) fail(nullptr, operation);
+  }
+  // Every result until the end, keeping the last one or the first failure.
+  PGresult* kept = nullptr;
+  bool kept_failure = false;
+  while (true) {
+    while (PQisBusy(conn_.get()) != 0) {
+      try {
+        wait_for(POLLIN, deadline, sent, operation);
+      } catch (...) {
+        PQclear(kept);
+        throw;
+      }
+      if (PQconsumeInput(conn_.get()) == 0) {
+        PQclear(kept);
+        fail(nullptr, operation);
+      }
+    }
+    PGresult* result = PQgetResult(conn_.get());
+    if (result == nullptr) break;
+    const ExecStatusType status = PQresultStatus(result);
+    const bool failed = status != PGRES_COMMAND_OK && status != PGRES_TUPLES_OK;
+    if (kept_failure) {
+      PQclear(result);
+    } else {
+      PQclear(kept);
+      kept = result;
+      kept_failure = failed;
+    }
+  }
+  if (kept == nullptr || kept_failure) fail(kept, operation);
+  return kept;
+}
+
+namespace {
+
+// Before sending: a deadline already passed fails without touching the connection.
+void check_time_left(Clock::time_point deadline, std::string_view operation,
+                     const std::string& description) {
+  if (Clock::now() < deadline) return;
+  throw StorageError(ErrorKind::kIo, 0,
+                     std::string(operation) + ": no time left to ask " + description +
+                         " (the call's deadline has passed)");
+}
+
+}  // namespace
+
 void Connection::execute(std::string_view sql, std::string_view operation) {
-  PGresult* result = PQexec(conn_.get(), std::string(sql).c_str());
-  const ExecStatusType status = result != nullptr ? PQresultStatus(result) : PGRES_FATAL_ERROR;
-  if (status != PGRES_COMMAND_OK && status != PGRES_TUPLES_OK) fail(result, operation);
-  PQclear(result);
+  const Clock::time_point deadline = this->deadline();
+  check_time_left(deadline, operation, description_);
+  if (PQsendQuery(conn_.get(), std::string(sql).c_str()) == 0) fail(nullptr, operation);
+  PQclear(exchange(operation, deadline));
 }
 
 Result Connection::query(std::string_view sql, const Params& params, std::string_view operation) {
+  const Clock::time_point deadline = this->deadline();
+  check_time_left(deadline, operation, description_);
   const std::vector<const char*> values = params.pointers();
-  PGresult* result =
-      PQexecParams(conn_.get(), std::string(sql).c_str(), params.size(), params.types(),
-                   values.data(), params.lengths(), params.formats(), kBinary);
-  const ExecStatusType status = result != nullptr ? PQresultStatus(result) : PGRES_FATAL_ERROR;
-  if (status != PGRES_COMMAND_OK && status != PGRES_TUPLES_OK) fail(result, operation);
-  return Result(result);
+  if (PQsendQueryParams(conn_.get(), std::string(sql).c_str(), params.size(), params.types(),
+                        values.data(), params.lengths(), params.formats(), kBinary) == 0) {
+    fail(nullptr, operation);
+  }
+  return Result(exchange(operation, deadline));
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -271,14 +393,23 @@ Result Connection::query(std::string_view sql, const Params& params, std::string
 
 Transaction::Transaction(Connection& connection, std::string_view mode, std::string_view operation)
     : connection_(connection), operation_(operation) {
-  connection_.execute("BEGIN " + std::string(mode), operation_ + ": begin");
+  // The server stops a statement a little before the client gives up on it, so that a slow
+  // but live server answers (57014, kBusy) rather than leaving the connection to be dropped.
+  constexpr auto kServerMargin = std::chrono::milliseconds(100);
+  const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+      connection_.deadline() - Clock::now() - kServerMargin);
+  connection_.execute("BEGIN " + std::string(mode) + "; SET LOCAL statement_timeout = " +
+                          std::to_string(std::max<long long>(1, left.count())),
+                      operation_ + ": begin");
 }
 
 Transaction::~Transaction() {
-  if (done_) return;
-  // Best effort: on a lost connection the server has rolled back already.
-  PGresult* result = PQexec(connection_.handle(), "ROLLBACK");
-  PQclear(result);
+  if (done_ || !connection_.usable()) return;  // a lost connection was rolled back already
+  try {
+    connection_.execute("ROLLBACK", operation_ + ": roll back");
+  } catch (const StorageError&) {
+    // The connection is broken now and is dropped, which ends the transaction.
+  }
 }
 
 void Transaction::commit() {

@@ -1,9 +1,15 @@
 #pragma once
-// A thin RAII layer over libpq. Statements are always parameterised (PQexecParams, binary
-// parameters and results), never built from values; every failure becomes a StorageError with
+// A thin RAII layer over libpq. Statements are always parameterised (binary parameters and
+// results), never built from values; every failure becomes a StorageError with
 // "<operation>: <server message>". A Connection and its Results are used by one thread at a time.
+//
+// No wait is unbounded: connecting and every statement use libpq's asynchronous API and poll the
+// socket until the thread's DatabaseDeadline (storage/deadline.hpp), or the target's timeout
+// when none is set. A connection that missed its deadline is broken (never reused): its server
+// may still be working on, or never have seen, what was sent.
 #include <libpq-fe.h>
 
+#include <chrono>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -20,6 +26,29 @@ namespace safetymap::storage::pg {
 struct ConnectionTarget {
   std::string dsn;
   std::string password;  // empty: libpq's own sources (the DSN, PGPASSWORD, PGPASSFILE)
+  /// How long connecting or a statement may wait when the thread has no DatabaseDeadline.
+  std::chrono::milliseconds timeout{30000};
+};
+
+/// Connecting waits at most this long (or the DSN's connect_timeout), whatever the deadline.
+inline constexpr std::chrono::seconds kConnectTimeout{10};
+/// TCP keepalives and the user timeout libpq gets unless the DSN sets them: a peer that is gone
+/// (a host down, a network cut) is noticed within about a minute even between statements.
+inline constexpr const char* kKeepaliveKeywords[][2] = {
+    {"keepalives", "1"},       {"keepalives_idle", "30"},     {"keepalives_interval", "10"},
+    {"keepalives_count", "3"}, {"tcp_user_timeout", "60000"},
+};
+
+/// The database did not answer before the deadline (kIo): it is stalled or unreachable.
+/// silence() is how long this wait went without a reply.
+class Stalled : public StorageError {
+ public:
+  Stalled(const std::string& message, std::chrono::milliseconds silence)
+      : StorageError(ErrorKind::kIo, 0, message), silence_(silence) {}
+  std::chrono::milliseconds silence() const { return silence_; }
+
+ private:
+  std::chrono::milliseconds silence_;
 };
 
 /// Maps a SQLSTATE (e.g. "23505") to the error kind a caller acts on.
@@ -75,7 +104,7 @@ class Result {
 };
 
 /// One connection. Throws kIo (naming target.description, never the password) when the server
-/// cannot be reached or refuses the login.
+/// cannot be reached or refuses the login, Stalled when it does not answer in time.
 class Connection {
  public:
   explicit Connection(const ConnectionTarget& target);
@@ -90,22 +119,35 @@ class Connection {
     return query(sql, Params{}, operation);
   }
 
-  /// False once the connection is lost (the pool then drops it).
+  /// False once the connection is lost or missed a deadline (the pool then drops it), or while
+  /// a transaction is open.
   bool healthy() const;
+  /// False once the connection is lost or missed a deadline: nothing more is sent on it.
+  bool usable() const;
+  /// The deadline of the next statement: the thread's DatabaseDeadline, else the target's
+  /// timeout from now.
+  std::chrono::steady_clock::time_point deadline() const;
   PGconn* handle() const { return conn_.get(); }
   /// "host H port P dbname D" as libpq resolved them (never a password).
   const std::string& description() const { return description_; }
 
  private:
   [[noreturn]] void fail(PGresult* result, std::string_view operation);
+  // Sends what `send` queued and returns the last result (the first failed one fails).
+  PGresult* exchange(std::string_view operation, std::chrono::steady_clock::time_point deadline);
+  // Waits for the socket until the deadline; throws Stalled (breaking the connection) after it.
+  void wait_for(short events, std::chrono::steady_clock::time_point deadline,
+                std::chrono::steady_clock::time_point sent, std::string_view operation);
 
   std::unique_ptr<PGconn, void (*)(PGconn*)> conn_{nullptr, &PQfinish};
   std::string description_;
-  bool broken_ = false;  // a failure without SQLSTATE: never reused
+  std::chrono::milliseconds timeout_{30000};
+  bool broken_ = false;  // lost (a failure without SQLSTATE) or past a deadline: never reused
 };
 
-/// A transaction: BEGIN with the given mode ("ISOLATION LEVEL REPEATABLE READ READ ONLY" ...),
-/// rolled back in the destructor unless committed.
+/// A transaction: BEGIN with the given mode ("ISOLATION LEVEL REPEATABLE READ READ ONLY" ...)
+/// and a statement_timeout of the time left before the connection's deadline (so that a live but
+/// slow server stops the statement itself), rolled back in the destructor unless committed.
 class Transaction {
  public:
   Transaction(Connection& connection, std::string_view mode, std::string_view operation);

@@ -24,6 +24,7 @@
 namespace safetymap::storage {
 namespace {
 
+using Clock = std::chrono::steady_clock;
 using pg::Connection;
 using pg::Params;
 using pg::Result;
@@ -305,10 +306,18 @@ struct PostgresStore::Impl {
     return connection;
   }
 
-  Connection acquire() {
+  // A pooled connection, or a new one; waits for a free slot until the thread's deadline.
+  Connection acquire(std::string_view operation) {
     std::unique_lock lock(pool_mutex);
-    pool_changed.wait(lock,
-                      [&] { return !idle.empty() || connection_count < options.max_connections; });
+    const auto free = [&] { return !idle.empty() || connection_count < options.max_connections; };
+    const auto deadline = DatabaseDeadline::current().value_or(Clock::now() + options.timeout);
+    if (!pool_changed.wait_until(lock, deadline, free)) {
+      throw StorageError(ErrorKind::kIo, 0,
+                         std::string(operation) + ": all " +
+                             std::to_string(options.max_connections) + " connections to " +
+                             description +
+                             " stayed busy until the call's deadline (is the database stalled?)");
+    }
     if (!idle.empty()) {
       Connection connection = std::move(idle.back());
       idle.pop_back();
@@ -317,7 +326,11 @@ struct PostgresStore::Impl {
     ++connection_count;  // reserve a slot, then connect outside the lock
     lock.unlock();
     try {
-      return open_connection();
+      try {
+        return open_connection();
+      } catch (const pg::Stalled& stalled) {
+        throw pg::Stalled(std::string(operation) + ": " + stalled.what(), stalled.silence());
+      }
     } catch (...) {
       lock.lock();
       --connection_count;
@@ -342,7 +355,8 @@ struct PostgresStore::Impl {
   struct Lease {
     Impl& impl;
     std::optional<Connection> connection;
-    explicit Lease(Impl& owner) : impl(owner), connection(owner.acquire()) {}
+    Lease(Impl& owner, std::string_view operation)
+        : impl(owner), connection(owner.acquire(operation)) {}
     ~Lease() { impl.release(std::move(*connection)); }
     Connection& operator*() { return *connection; }
   };
@@ -365,12 +379,22 @@ struct PostgresStore::Impl {
   // one turns out to be lost (e.g. the server restarted since it was last used).
   template <typename Body>
   auto read(std::string_view operation, Body&& body) {
+    const Bounded bounded(*this, operation);
     for (int attempt = 0;; ++attempt) {
-      Lease lease(*this);
       try {
-        return in_transaction(*lease, kReadMode, operation, body);
+        Lease lease(*this, operation);
+        try {
+          return bounded.answered(
+              [&] { return in_transaction(*lease, kReadMode, operation, body); });
+        } catch (const pg::Stalled&) {
+          throw;
+        } catch (const StorageError& error) {
+          if (attempt > 0 || error.kind() != ErrorKind::kIo || (*lease).healthy()) throw;
+        }
+      } catch (const pg::Stalled& stalled) {
+        bounded.stalled(stalled);
       } catch (const StorageError& error) {
-        if (attempt > 0 || error.kind() != ErrorKind::kIo || (*lease).healthy()) throw;
+        bounded.answered_with(error);
       }
     }
   }
@@ -381,21 +405,103 @@ struct PostgresStore::Impl {
   template <typename Body>
   auto write(std::string_view operation, Body&& body) {
     check_writable(operation);
+    const Bounded bounded(*this, operation);
     for (int attempt = 0;; ++attempt) {
-      Lease lease(*this);
-      bool begun = false;
       try {
-        return in_transaction(*lease, kWriteMode, operation, [&](Connection& db) {
-          begun = true;
-          db.query("SELECT pg_advisory_xact_lock($1)", Params().add(kWriteLockKey),
-                   std::string(operation) + ": wait for the write lock");
-          return body(db);
-        });
+        Lease lease(*this, operation);
+        bool begun = false;
+        try {
+          return bounded.answered([&] {
+            return in_transaction(*lease, kWriteMode, operation, [&](Connection& db) {
+              begun = true;
+              db.query("SELECT pg_advisory_xact_lock($1)", Params().add(kWriteLockKey),
+                       std::string(operation) + ": wait for the write lock");
+              return body(db);
+            });
+          });
+        } catch (const pg::Stalled&) {
+          throw;
+        } catch (const StorageError& error) {
+          const bool lost_at_begin =
+              !begun && error.kind() == ErrorKind::kIo && !(*lease).healthy();
+          if (attempt > 0 || !lost_at_begin) rethrow_naming_database(error);
+        }
+      } catch (const pg::Stalled& stalled) {
+        bounded.stalled(stalled);
       } catch (const StorageError& error) {
-        const bool lost_at_begin = !begun && error.kind() == ErrorKind::kIo && !(*lease).healthy();
-        if (attempt > 0 || !lost_at_begin) rethrow_naming_database(error);
+        bounded.answered_with(error);
       }
     }
+  }
+
+  // One read or write: its deadline (the thread's, else options.timeout from now) for every
+  // wait inside, and what it tells of the database's answering.
+  class Bounded {
+   public:
+    Bounded(Impl& impl, std::string_view operation)
+        : impl_(impl),
+          operation_(operation),
+          started_(Clock::now()),
+          deadline_(DatabaseDeadline::current().value_or(started_ + impl.options.timeout)) {}
+
+    // run()'s result, noting the answer.
+    template <typename Run>
+    auto answered(Run&& run) const {
+      if constexpr (std::is_void_v<decltype(run())>) {
+        run();
+        impl_.answered_since(started_);
+      } else {
+        auto result = run();
+        impl_.answered_since(started_);
+        return result;
+      }
+    }
+    [[noreturn]] void stalled(const pg::Stalled& error) const {
+      impl_.noticed_stall(operation_, error.silence());
+      throw;
+    }
+    // An error the server sent (not a lost connection) is an answer too; rethrown.
+    [[noreturn]] void answered_with(const StorageError& error) const {
+      if (error.kind() != ErrorKind::kIo) impl_.answered_since(started_);
+      throw;
+    }
+
+   private:
+    Impl& impl_;
+    std::string_view operation_;
+    Clock::time_point started_;
+    Clock::time_point deadline_;
+    DatabaseDeadline scope_{deadline_};
+  };
+
+  // Stalls: reported once when an operation gets no answer in time, and once when an operation
+  // begun after that gets one.
+  std::atomic<bool> stalled{false};
+  std::mutex stall_mutex;
+  Clock::time_point stall_noticed{};
+  Clock::time_point stall_began{};
+
+  void noticed_stall(std::string_view operation, std::chrono::milliseconds silence) {
+    {
+      std::lock_guard lock(stall_mutex);
+      if (stalled) return;
+      stalled = true;
+      stall_noticed = Clock::now();
+      stall_began = stall_noticed - silence;
+    }
+    if (options.on_stall) options.on_stall({true, description, std::string(operation), silence});
+  }
+
+  void answered_since(Clock::time_point started) {
+    if (!stalled.load(std::memory_order_relaxed)) return;
+    std::chrono::milliseconds lasted{};
+    {
+      std::lock_guard lock(stall_mutex);
+      if (!stalled || started < stall_noticed) return;  // asked before the stall was noticed
+      stalled = false;
+      lasted = std::chrono::duration_cast<std::chrono::milliseconds>(Clock::now() - stall_began);
+    }
+    if (options.on_stall) options.on_stall({false, description, "", lasted});
   }
 
   [[noreturn]] void rethrow_naming_database(const StorageError& error) const {
@@ -496,11 +602,14 @@ struct PostgresStore::Impl {
 
 PostgresStore::PostgresStore(const std::string& dsn, PostgresStoreOptions options)
     : impl_(std::make_unique<Impl>()) {
-  impl_->target = {dsn, std::move(options.password)};
+  impl_->target = {dsn, std::move(options.password), options.timeout};
   options.password.clear();
   impl_->options = std::move(options);
   impl_->options.max_connections = std::max<std::size_t>(1, impl_->options.max_connections);
 
+  // Connecting waits at most pg::kConnectTimeout; the schema's statements get an hour (a large
+  // migration), more than any call's bound.
+  const DatabaseDeadline opening(Clock::now() + std::chrono::hours(1));
   Connection first = impl_->open_connection();
   impl_->description = first.description();
   const std::string where = "open " + impl_->description;

@@ -12,6 +12,11 @@
 // A connection that was lost is dropped from the pool; a read that lost its connection is retried
 // once on a new one.
 //
+// Timeouts: every call waits (for a pooled connection, to connect, for each statement) at most
+// until the thread's DatabaseDeadline (storage/deadline.hpp), or `timeout` from its start when
+// none is set, then fails kIo naming the database; the connection that missed it is dropped.
+// The first such miss is reported to on_stall, and so is the next answer after it.
+//
 // Replicas: every write transaction also sends NOTIFY on the channel kChangeChannel (delivered
 // only if it commits); watch_changes() runs a listener thread on a connection of its own, which
 // reconnects with backoff (0.1 s doubling to 5 s), reporting kLost once when the connection
@@ -24,6 +29,7 @@
 #include <string>
 #include <string_view>
 
+#include "storage/deadline.hpp"
 #include "storage/store.hpp"
 
 namespace safetymap::storage {
@@ -38,6 +44,11 @@ struct PostgresStoreOptions {
   std::chrono::milliseconds busy_timeout{5000};
   /// Upper bound on pooled connections (= concurrent calls); more callers wait.
   std::size_t max_connections = 8;
+  /// The bound of a call without a DatabaseDeadline (the change listener, the CLI).
+  std::chrono::milliseconds timeout{30000};
+  /// Told when the database stops answering in time and when it answers again; may be empty.
+  /// Called on the thread that noticed, never with a lock of the store held.
+  StallObserver on_stall;
   /// TEST ONLY. As in SqliteStoreOptions: called inside put_map's transaction after each blob
   /// insert, and inside every write transaction after each statement that changes rows.
   std::function<void(std::size_t blobs_inserted)> test_after_blob_insert;

@@ -205,6 +205,8 @@ OpenedStore open_store(std::string_view spec, StoreOptions options) {
   PostgresStoreOptions postgres = backend_options<PostgresStoreOptions>(options);
   postgres.max_connections = options.max_connections;
   postgres.password = std::move(options.password);
+  postgres.timeout = options.timeout;
+  postgres.on_stall = std::move(options.on_stall);
   auto store = std::make_unique<PostgresStore>(location.target, std::move(postgres));
   opened.created = store->created_schema();
   opened.store = std::move(store);

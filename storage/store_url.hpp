@@ -13,6 +13,7 @@
 #include <string>
 #include <string_view>
 
+#include "storage/deadline.hpp"
 #include "storage/store.hpp"
 
 namespace safetymap::storage {
@@ -48,6 +49,10 @@ struct StoreOptions {
   std::size_t max_connections = 8;
   /// PostgreSQL only: the password (from --db-password-file); empty: libpq's own sources.
   std::string password;
+  /// PostgreSQL only: the bound of a call without a DatabaseDeadline, and who hears of stalls
+  /// (PostgresStoreOptions).
+  std::chrono::milliseconds timeout{30000};
+  StallObserver on_stall;
   /// SQLite only: the size limit and how errors name it (PostgreSQL refuses a limit).
   std::int64_t max_size_bytes = 0;
   std::string max_size_name = "max_size_bytes";

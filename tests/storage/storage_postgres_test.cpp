@@ -5,11 +5,13 @@
 
 #include <atomic>
 #include <condition_variable>
+#include <future>
 #include <memory>
 #include <mutex>
 #include <thread>
 
 #include "backends.hpp"
+#include "storage/deadline.hpp"
 #include "storage/postgres_store.hpp"
 
 namespace safetymap::storage {
@@ -188,6 +190,124 @@ TEST_F(StoragePostgres, WriteLockHeldElsewhereGivesBusyAfterTheTimeout) {
   PQclear(PQexec(holder, "ROLLBACK"));
   PQfinish(holder);
   EXPECT_EQ(store.put_robot(make_robot("arm")).name, "arm");
+}
+
+// A live server that is slow (here: a table locked by another session) stops the statement
+// itself at the deadline (statement_timeout, kBusy): the connection stays in the pool, and no
+// stall is reported, since the server answered.
+TEST_F(StoragePostgres, SlowStatementIsStoppedByTheServerAtTheDeadline) {
+  std::atomic<int> stalls{0};
+  PostgresStoreOptions options;
+  options.on_stall = [&](const DatabaseStall&) { ++stalls; };
+  PostgresStore store(dsn_, options);
+  store.list_robots();
+  PGconn* holder = PQconnectdb(dsn_.c_str());
+  ASSERT_EQ(PQstatus(holder), CONNECTION_OK);
+  PQclear(PQexec(holder, "BEGIN"));
+  PQclear(PQexec(holder, "LOCK TABLE robots IN ACCESS EXCLUSIVE MODE"));
+  {
+    const DatabaseDeadline deadline(std::chrono::steady_clock::now() + std::chrono::seconds(1));
+    EXPECT_STORAGE_ERROR(store.list_robots(), ErrorKind::kBusy,
+                         "list robots: canceling statement due to statement timeout");
+  }
+  PQclear(PQexec(holder, "ROLLBACK"));
+  PQfinish(holder);
+  EXPECT_TRUE(store.list_robots().empty());
+  EXPECT_EQ(
+      server_.query_int("postgres", "SELECT count(*) FROM pg_stat_activity WHERE datname = '" +
+                                        database_ + "' AND application_name = 'safetymapd'"),
+      1);  // the one connection, reused
+  EXPECT_EQ(stalls.load(), 0);
+}
+
+// Resumes the cluster at the end of a test that froze it, also after a failed assertion.
+struct Thaw {
+  test::PostgresServer& server;
+  ~Thaw() { server.thaw(); }
+};
+
+// A store call runs on its own thread; the test thaws the cluster after `seconds` if it has not
+// returned (a hang then fails the test instead of blocking it).
+template <typename Call>
+auto bounded_call(test::PostgresServer& server, double seconds, Call call) {
+  auto result = std::async(std::launch::async, call);
+  if (result.wait_for(std::chrono::duration<double>(seconds)) != std::future_status::ready) {
+    ADD_FAILURE() << "the store call did not return in " << seconds << " s";
+    server.thaw();
+  }
+  return result.get();
+}
+
+// A server that answers nothing (its processes stopped): a read fails kIo naming the database at
+// the thread's deadline, or after `timeout` without one; the stall is reported once, and once
+// when the database answers again.
+TEST_F(StoragePostgres, StalledServerFailsCallsAtTheirDeadlineAndIsReportedOnce) {
+  std::mutex mutex;
+  std::vector<DatabaseStall> reports;
+  PostgresStoreOptions options;
+  options.timeout = std::chrono::milliseconds(500);
+  options.on_stall = [&](const DatabaseStall& stall) {
+    std::lock_guard lock(mutex);
+    reports.push_back(stall);
+  };
+  PostgresStore store(dsn_, options);
+  const RobotRecord robot = store.put_robot(make_robot("arm"));
+  const Thaw thaw{server_};
+  server_.freeze();
+  const std::string failure = bounded_call(server_, 10, [&] {
+    const DatabaseDeadline deadline(std::chrono::steady_clock::now() +
+                                    std::chrono::milliseconds(300));
+    try {
+      store.get_robot(robot.id);
+      return std::string("answered");
+    } catch (const StorageError& error) {
+      return std::string(to_string(error.kind())) + ": " + error.what();
+    }
+  });
+  EXPECT_THAT(failure, HasSubstr("io: get robot: begin: no answer from " + store.description()));
+  const std::string without_deadline = bounded_call(server_, 10, [&] {
+    try {
+      store.list_maps(std::nullopt);  // a new connection: the pooled one was dropped
+      return std::string("answered");
+    } catch (const StorageError& error) {
+      return std::string(to_string(error.kind())) + ": " + error.what();
+    }
+  });
+  EXPECT_THAT(without_deadline,
+              HasSubstr("io: list maps: connect: no answer from " + store.description()));
+  server_.thaw();
+  EXPECT_EQ(store.get_robot(robot.id), robot);
+  std::lock_guard lock(mutex);
+  ASSERT_EQ(reports.size(), 2u);
+  EXPECT_TRUE(reports[0].stalled);
+  EXPECT_EQ(reports[0].database, store.description());
+  EXPECT_EQ(reports[0].operation, "get robot");
+  EXPECT_GE(reports[0].duration, std::chrono::milliseconds(300));
+  EXPECT_FALSE(reports[1].stalled);
+}
+
+// A server that stops answering while a large blob is being sent: the send stops at the deadline
+// too (non-blocking), the write fails kIo, and nothing of the map is stored.
+TEST_F(StoragePostgres, WriteToAStalledServerStopsSendingAtTheDeadline) {
+  PostgresStoreOptions options;
+  options.timeout = std::chrono::milliseconds(500);
+  options.test_after_blob_insert = [&](std::size_t blobs) {
+    if (blobs == 1) server_.freeze();
+  };
+  PostgresStore store(dsn_, options);
+  const RobotRecord robot = store.put_robot(make_robot("arm"));
+  const Thaw thaw{server_};
+  const std::string failure = bounded_call(server_, 10, [&] {
+    try {
+      store.put_map(make_map(robot.id, "big", 2, 16 << 20, 7));  // two blobs of 16 MiB
+      return std::string("stored");
+    } catch (const StorageError& error) {
+      return std::string(to_string(error.kind())) + ": " + error.what();
+    }
+  });
+  EXPECT_THAT(failure, HasSubstr("io: insert map blob: no answer from " + store.description()));
+  server_.thaw();
+  EXPECT_TRUE(store.list_maps(std::nullopt).empty());
 }
 
 // Collects the changes a store reports, for bounded waits.

@@ -15,15 +15,19 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <csignal>
+
 #include <atomic>
 #include <cstdint>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <memory>
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace safetymap::test {
 
@@ -53,6 +57,7 @@ class PostgresServer {
   }
 
   ~PostgresServer() {
+    thaw();
     if (running_)
       run(as_server_user() + bin("pg_ctl") + " -D " + data_dir() + " -m fast -w -s stop");
     std::error_code ignored;
@@ -83,6 +88,31 @@ class PostgresServer {
                  "pg_ctl start");
     running_ = true;
   }
+
+  /// Stops the postmaster and every backend (SIGSTOP), as a hung host would: connections stay
+  /// open, nothing answers (not even a statement_timeout fires). thaw() resumes them (SIGCONT);
+  /// a Freeze guard thaws on destruction, also after a failed assertion.
+  void freeze() {
+    const pid_t postmaster = postmaster_pid();
+    if (::kill(postmaster, SIGSTOP) != 0) throw std::runtime_error("cannot SIGSTOP the postmaster");
+    frozen_ = {postmaster};
+    for (const pid_t child : children_of(postmaster)) {  // it forks no more while stopped
+      if (::kill(child, SIGSTOP) == 0) frozen_.push_back(child);
+    }
+  }
+  void thaw() {
+    for (auto it = frozen_.rbegin(); it != frozen_.rend(); ++it) ::kill(*it, SIGCONT);
+    frozen_.clear();
+  }
+  struct Freeze {
+    explicit Freeze(PostgresServer& server) : server(server) { server.freeze(); }
+    ~Freeze() { server.thaw(); }
+    Freeze(const Freeze&) = delete;
+    Freeze& operator=(const Freeze&) = delete;
+    PostgresServer& server;
+  };
+  /// How many processes freeze() stopped (the postmaster and its children).
+  std::size_t frozen_processes() const { return frozen_.size(); }
 
   /// A new database, empty or a copy of `from` (CREATE DATABASE ... TEMPLATE template0 or
   /// `from`, STRATEGY FILE_COPY: about half the time of WAL_LOG for a small template; nothing
@@ -161,6 +191,31 @@ class PostgresServer {
   };
 
   static std::string bin(const std::string& name) { return kPostgresBinDir + "/" + name; }
+
+  // The first line of postmaster.pid.
+  pid_t postmaster_pid() const {
+    std::ifstream file(data_dir() + "/postmaster.pid");
+    long pid = 0;
+    if (!(file >> pid) || pid <= 0) throw std::runtime_error("no postmaster.pid in " + data_dir());
+    return static_cast<pid_t>(pid);
+  }
+  // Every process whose parent is `parent` (field 4 of /proc/PID/stat, after the name).
+  static std::vector<pid_t> children_of(pid_t parent) {
+    std::vector<pid_t> children;
+    for (const auto& entry : std::filesystem::directory_iterator("/proc")) {
+      const std::string name = entry.path().filename().string();
+      if (name.find_first_not_of("0123456789") != std::string::npos) continue;
+      std::ifstream stat(entry.path() / "stat");
+      std::string text((std::istreambuf_iterator<char>(stat)), std::istreambuf_iterator<char>());
+      const std::size_t name_end = text.rfind(')');
+      if (name_end == std::string::npos) continue;
+      std::istringstream fields(text.substr(name_end + 1));
+      std::string state;
+      long ppid = 0;
+      if (fields >> state >> ppid && ppid == parent) children.push_back(std::stoi(name));
+    }
+    return children;
+  }
   static std::string as_server_user() { return getuid() == 0 ? "runuser -u postgres -- " : ""; }
   std::string data_dir() const { return dir_ + "/data"; }
 
@@ -238,6 +293,7 @@ class PostgresServer {
   }
 
   bool durable_ = false;
+  std::vector<pid_t> frozen_;  // stopped by freeze(), postmaster first
   std::string dir_;
   bool running_ = false;
   pid_t watchdog_ = -1;
