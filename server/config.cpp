@@ -85,9 +85,9 @@ const std::vector<Option>& options() {
        "none)",
        false, SM_INT(db_max_bytes, "db-max-bytes", 0, kMaxBytes)},
       {"db-timeout-seconds",
-       "PostgreSQL: how long database work of a call without a deadline (and of the server's "
-       "own checks) may wait for the database before UNAVAILABLE; a call's deadline bounds "
-       "its own (default 30)",
+       "PostgreSQL: how long each wait for the database (a statement, connecting) of a call "
+       "without a deadline, and of the server's own checks, may last before UNAVAILABLE; a "
+       "call's deadline bounds its own (default 30)",
        false,
        [](ServerConfig& c, const std::string& v) {
          c.db_timeout_s = parse_seconds("db-timeout-seconds", v, 86400);

@@ -302,9 +302,7 @@ void Connection::wait_for(short events, Clock::time_point deadline, Clock::time_
       char waited[32];
       std::snprintf(waited, sizeof waited, "%.2f", silence.count() / 1000.0);
       throw Stalled(std::string(operation) + ": no answer from " + description_ + " within " +
-                        waited +
-                        " s (the call's deadline, or --db-timeout-seconds); the database is "
-                        "stalled or unreachable",
+                        waited + " s; the database is stalled or unreachable",
                     silence);
     }
     pollfd socket{PQsocket(conn_.get()), events, 0};
@@ -357,29 +355,29 @@ PGresult* Connection::exchange(std::string_view operation, Clock::time_point dea
   return kept;
 }
 
-namespace {
-
-// Before sending: a deadline already passed fails without touching the connection.
-void check_time_left(Clock::time_point deadline, std::string_view operation,
-                     const std::string& description) {
-  if (Clock::now() < deadline) return;
-  throw StorageError(ErrorKind::kIo, 0,
-                     std::string(operation) + ": no time left to ask " + description +
-                         " (the call's deadline has passed)");
+void Connection::check_sendable(Clock::time_point deadline, std::string_view operation) const {
+  if (broken_) {
+    throw StorageError(ErrorKind::kIo, 0,
+                       std::string(operation) + ": lost the connection to " + description_ +
+                           " (it missed a deadline or broke)");
+  }
+  if (Clock::now() >= deadline) {  // nothing sent: the connection stays usable
+    throw StorageError(ErrorKind::kIo, 0,
+                       std::string(operation) + ": no time left to ask " + description_ +
+                           " (the call's deadline has passed)");
+  }
 }
-
-}  // namespace
 
 void Connection::execute(std::string_view sql, std::string_view operation) {
   const Clock::time_point deadline = this->deadline();
-  check_time_left(deadline, operation, description_);
+  check_sendable(deadline, operation);
   if (PQsendQuery(conn_.get(), std::string(sql).c_str()) == 0) fail(nullptr, operation);
   PQclear(exchange(operation, deadline));
 }
 
 Result Connection::query(std::string_view sql, const Params& params, std::string_view operation) {
   const Clock::time_point deadline = this->deadline();
-  check_time_left(deadline, operation, description_);
+  check_sendable(deadline, operation);
   const std::vector<const char*> values = params.pointers();
   if (PQsendQueryParams(conn_.get(), std::string(sql).c_str(), params.size(), params.types(),
                         values.data(), params.lengths(), params.formats(), kBinary) == 0) {

@@ -133,8 +133,11 @@ class Connection {
 
  private:
   [[noreturn]] void fail(PGresult* result, std::string_view operation);
-  // Sends what `send` queued and returns the last result (the first failed one fails).
+  // Flushes the statement just queued and returns its last result (a failed one throws).
   PGresult* exchange(std::string_view operation, std::chrono::steady_clock::time_point deadline);
+  // Throws kIo without sending when the connection is broken or the deadline has passed.
+  void check_sendable(std::chrono::steady_clock::time_point deadline,
+                      std::string_view operation) const;
   // Waits for the socket until the deadline; throws Stalled (breaking the connection) after it.
   void wait_for(short events, std::chrono::steady_clock::time_point deadline,
                 std::chrono::steady_clock::time_point sent, std::string_view operation);

@@ -434,15 +434,12 @@ struct PostgresStore::Impl {
     }
   }
 
-  // One read or write: its deadline (the thread's, else options.timeout from now) for every
-  // wait inside, and what it tells of the database's answering.
+  // What one read or write tells of the database's answering. Its waits are bounded by the
+  // thread's deadline, else each by options.timeout (a large write may take many statements).
   class Bounded {
    public:
     Bounded(Impl& impl, std::string_view operation)
-        : impl_(impl),
-          operation_(operation),
-          started_(Clock::now()),
-          deadline_(DatabaseDeadline::current().value_or(started_ + impl.options.timeout)) {}
+        : impl_(impl), operation_(operation), started_(Clock::now()) {}
 
     // run()'s result, noting the answer.
     template <typename Run>
@@ -470,8 +467,6 @@ struct PostgresStore::Impl {
     Impl& impl_;
     std::string_view operation_;
     Clock::time_point started_;
-    Clock::time_point deadline_;
-    DatabaseDeadline scope_{deadline_};
   };
 
   // Stalls: reported once when an operation gets no answer in time, and once when an operation

@@ -12,9 +12,9 @@
 // A connection that was lost is dropped from the pool; a read that lost its connection is retried
 // once on a new one.
 //
-// Timeouts: every call waits (for a pooled connection, to connect, for each statement) at most
-// until the thread's DatabaseDeadline (storage/deadline.hpp), or `timeout` from its start when
-// none is set, then fails kIo naming the database; the connection that missed it is dropped.
+// Timeouts: every wait (for a pooled connection, to connect, for each statement) lasts at most
+// until the thread's DatabaseDeadline (storage/deadline.hpp), or `timeout` when none is set,
+// then the call fails kIo naming the database; the connection that missed it is dropped.
 // The first such miss is reported to on_stall, and so is the next answer after it.
 //
 // Replicas: every write transaction also sends NOTIFY on the channel kChangeChannel (delivered
@@ -44,7 +44,7 @@ struct PostgresStoreOptions {
   std::chrono::milliseconds busy_timeout{5000};
   /// Upper bound on pooled connections (= concurrent calls); more callers wait.
   std::size_t max_connections = 8;
-  /// The bound of a call without a DatabaseDeadline (the change listener, the CLI).
+  /// The bound of each wait of a call without a DatabaseDeadline (the change listener, the CLI).
   std::chrono::milliseconds timeout{30000};
   /// Told when the database stops answering in time and when it answers again; may be empty.
   /// Called on the thread that noticed, never with a lock of the store held.

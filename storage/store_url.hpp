@@ -49,7 +49,7 @@ struct StoreOptions {
   std::size_t max_connections = 8;
   /// PostgreSQL only: the password (from --db-password-file); empty: libpq's own sources.
   std::string password;
-  /// PostgreSQL only: the bound of a call without a DatabaseDeadline, and who hears of stalls
+  /// PostgreSQL only: the bound of each wait without a DatabaseDeadline, and who hears of stalls
   /// (PostgresStoreOptions).
   std::chrono::milliseconds timeout{30000};
   StallObserver on_stall;

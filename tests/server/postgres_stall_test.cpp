@@ -84,7 +84,7 @@ std::string call_line(const std::string& log, const std::string& request_id) {
 // it within their deadline (logged as such), the stall is logged once, and after SIGCONT the
 // database answers again.
 TEST_F(PostgresStall, CachedAnswersAndHealthGoOnAndDatabaseCallsFailInTime) {
-  ServerProcess server(dir_, uri_, {"--no-shipped-robots"});
+  ServerProcess server(dir_, uri_, {"--no-shipped-robots", "--threads", "8"});
   auto stub = server.stub();
   pb::RegisterRobotRequest registration;
   registration.set_name("planar_pg");

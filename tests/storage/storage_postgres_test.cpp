@@ -287,10 +287,11 @@ TEST_F(StoragePostgres, StalledServerFailsCallsAtTheirDeadlineAndIsReportedOnce)
 }
 
 // A server that stops answering while a large blob is being sent: the send stops at the deadline
-// too (non-blocking), the write fails kIo, and nothing of the map is stored.
+// too (non-blocking; the socket's buffer holds far less than the blob), the write fails kIo, and
+// nothing of the map is stored.
 TEST_F(StoragePostgres, WriteToAStalledServerStopsSendingAtTheDeadline) {
   PostgresStoreOptions options;
-  options.timeout = std::chrono::milliseconds(500);
+  options.timeout = std::chrono::seconds(2);  // the first blob is stored before the stall
   options.test_after_blob_insert = [&](std::size_t blobs) {
     if (blobs == 1) server_.freeze();
   };
@@ -299,7 +300,7 @@ TEST_F(StoragePostgres, WriteToAStalledServerStopsSendingAtTheDeadline) {
   const Thaw thaw{server_};
   const std::string failure = bounded_call(server_, 10, [&] {
     try {
-      store.put_map(make_map(robot.id, "big", 2, 16 << 20, 7));  // two blobs of 16 MiB
+      store.put_map(make_map(robot.id, "big", 2, 4 << 20, 7));  // 4 MiB: more than a socket holds
       return std::string("stored");
     } catch (const StorageError& error) {
       return std::string(to_string(error.kind())) + ": " + error.what();
