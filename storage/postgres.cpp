@@ -394,10 +394,11 @@ Transaction::Transaction(Connection& connection, std::string_view mode, std::str
   // The server stops a statement a little before the client gives up on it, so that a slow
   // but live server answers (57014, kBusy) rather than leaving the connection to be dropped.
   constexpr auto kServerMargin = std::chrono::milliseconds(100);
+  constexpr long long kMaxTimeoutMs = 2147483647;  // statement_timeout's largest value
   const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
       connection_.deadline() - Clock::now() - kServerMargin);
   connection_.execute("BEGIN " + std::string(mode) + "; SET LOCAL statement_timeout = " +
-                          std::to_string(std::max<long long>(1, left.count())),
+                          std::to_string(std::clamp<long long>(left.count(), 1, kMaxTimeoutMs)),
                       operation_ + ": begin");
 }
 

@@ -100,6 +100,9 @@ TEST_F(PostgresStall, CachedAnswersAndHealthGoOnAndDatabaseCallsFailInTime) {
   pb::GetMapResponse map;
   ASSERT_TRUE(stub->GetMap(context().get(), get, &map).ok());
   ASSERT_TRUE(list_maps(*stub, 5).ok());
+  // A deadline beyond statement_timeout's range (24.8 days) is clamped, not refused.
+  const grpc::Status far = list_maps(*stub, 100 * 86400.0);
+  ASSERT_TRUE(far.ok()) << far.error_message();
 
   std::optional<PostgresServer::Freeze> frozen(postgres_);
   ASSERT_GE(postgres_.frozen_processes(), 2u);  // the postmaster and at least one backend
