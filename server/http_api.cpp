@@ -93,6 +93,11 @@ RunningCalls& running_calls() {
 
 // One HTTP call of the JSON API: its gate (shutdown, token and role, memory), its log line and
 // its metrics, as server/grpc_service.cpp's reactors have them.
+// The caller a connection is without a token: "http:ADDRESS:PORT".
+std::string connection_caller(const httplib::Request& req) {
+  return "http:" + req.remote_addr + ":" + std::to_string(req.remote_port);
+}
+
 class HttpCall {
  public:
   HttpCall(ServerState& state, const MethodDescriptor& method, const httplib::Request& req)
@@ -100,7 +105,7 @@ class HttpCall {
         method_(method),
         in_flight_(state),
         metrics_(state.metrics.method(method)),
-        peer_("http:" + req.remote_addr + ":" + std::to_string(req.remote_port)),
+        peer_(connection_caller(req)),
         start_(Clock::now()) {
     request_id_ = req.get_header_value("X-Request-Id").substr(0, 128);
   }
@@ -735,6 +740,10 @@ const Serve* method_of_path(const std::string& path) {
 
 bool json_api_serves(const std::string& path) {
   return method_of_path(path) != nullptr;
+}
+
+void open_body_ticket(ServerState& state, const httplib::Request& req, Admission::Ticket& ticket) {
+  state.admission.open(ticket, connection_caller(req));
 }
 
 bool serve_json_api(ServerState& state, const httplib::Request& req, httplib::Response& res) {

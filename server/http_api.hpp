@@ -14,6 +14,8 @@
 #include <google/protobuf/descriptor.h>
 #include <grpcpp/support/status.h>
 
+#include "server/admission.hpp"
+
 namespace httplib {
 struct Request;
 struct Response;
@@ -41,6 +43,10 @@ void check_json_api_table(const google::protobuf::ServiceDescriptor& service);
 /// gRPC then cancels its calls. Returns how many were running. Builds are cancelled at the
 /// shutdown's start, as over gRPC (ServerState::cancel_builds).
 std::size_t cancel_json_api_calls();
+
+/// Binds `ticket` to the memory budget of `req`'s connection (its address and port: the token is
+/// not checked yet), for the request's body as it arrives.
+void open_body_ticket(ServerState& state, const httplib::Request& req, Admission::Ticket& ticket);
 
 /// Whether `path` is "/v1/<Method>" for a method of the service.
 bool json_api_serves(const std::string& path);

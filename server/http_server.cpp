@@ -26,7 +26,6 @@
 #include <vector>
 
 #include "rpc/methods.hpp"
-#include "server/admission.hpp"
 #include "server/config.hpp"
 #include "server/http_api.hpp"
 #include "server/http_body.hpp"
@@ -713,8 +712,7 @@ void serve_post(ServerState& state, std::size_t limit, const httplib::Request& r
   // The body counts on the memory budget as it arrives (before the token is checked, so against
   // the connection's share), for the memory it holds: the string's capacity.
   Admission::Ticket body_ticket;
-  state.admission.open(body_ticket,
-                       "http:" + req.remote_addr + ":" + std::to_string(req.remote_port));
+  open_body_ticket(state, req, body_ticket);
   std::string body;
   std::string refusal;
   const bool complete = content([&](const char* data, std::size_t length) {
