@@ -276,6 +276,12 @@ class HttpCall {
   Clock::time_point start_;
 };
 
+// What protobuf holds while it prints a message with every field (always_print_primitive_fields:
+// a tree of every value, measured 108 to 110 times the message's binary size), and the text
+// (3.3 times) with its growing and final copies.
+constexpr std::size_t kJsonTreeFactor = 112;
+constexpr std::size_t kJsonTextFactor = 8;
+
 using Serve = std::function<void(ServerState&, const httplib::Request&, httplib::Response&)>;
 
 // A unary method: `where` picks the pool for a request, `work` calls its handler.
@@ -293,7 +299,9 @@ Serve unary(std::function<RunOn(const Request&)> where,
     std::string body;
     if (status.ok()) {
       try {
-        body = to_json(response);
+        body = reply_to_json(response, [&call](std::size_t bytes) {
+          call.ticket.reserve(bytes, "the reply's JSON text");
+        });
       } catch (...) {
         status = status_from_current_exception();
       }
@@ -740,6 +748,71 @@ const Serve* method_of_path(const std::string& path) {
 
 bool json_api_serves(const std::string& path) {
   return method_of_path(path) != nullptr;
+}
+
+namespace {
+
+bool occurs_once(const std::string& text, const std::string& needle) {
+  const std::size_t first = text.find(needle);
+  return first != std::string::npos && text.find(needle, first + 1) == std::string::npos;
+}
+
+}  // namespace
+
+std::string reply_to_json(google::protobuf::Message& message,
+                          const std::function<void(std::size_t)>& reserve) {
+  const google::protobuf::Descriptor& descriptor = *message.GetDescriptor();
+  const google::protobuf::Reflection& reflection = *message.GetReflection();
+  std::vector<const google::protobuf::FieldDescriptor*> fields;
+  for (int i = 0; i < descriptor.field_count(); ++i) {
+    const google::protobuf::FieldDescriptor* field = descriptor.field(i);
+    if (field->is_repeated() &&
+        field->cpp_type() == google::protobuf::FieldDescriptor::CPPTYPE_MESSAGE &&
+        !field->is_map() && reflection.FieldSize(message, field) > 0) {
+      fields.push_back(field);
+    }
+  }
+  const std::size_t total = message.ByteSizeLong();
+  reserve(kJsonTextFactor * total);
+  const auto whole = [&] {
+    reserve(kJsonTreeFactor * total);
+    return to_json(message);
+  };
+  if (fields.empty()) return whole();
+  std::unique_ptr<google::protobuf::Message> elements(message.New());
+  reflection.SwapFields(&message, elements.get(), fields);
+  reserve(kJsonTreeFactor * message.ByteSizeLong());
+  const std::string rest = to_json(message);
+  reflection.SwapFields(&message, elements.get(), fields);  // the message as it was
+  std::size_t largest = 0;
+  for (const google::protobuf::FieldDescriptor* field : fields) {
+    if (!occurs_once(rest, "\"" + field->json_name() + "\":[]")) return whole();
+    for (int k = 0; k < reflection.FieldSize(message, field); ++k)
+      largest = std::max(largest, reflection.GetRepeatedMessage(message, field, k).ByteSizeLong());
+  }
+  reserve(kJsonTreeFactor * largest);
+  // Fields are printed in the order of their numbers, as the empty arrays stand in `rest`.
+  std::sort(fields.begin(), fields.end(),
+            [](const auto* a, const auto* b) { return a->number() < b->number(); });
+  std::string out;
+  out.reserve(rest.size() + 4 * message.ByteSizeLong());
+  std::size_t at = 0;
+  for (const google::protobuf::FieldDescriptor* field : fields) {
+    const std::string empty = "\"" + field->json_name() + "\":[]";
+    const std::size_t found = rest.find(empty, at);
+    if (found == std::string::npos) return whole();
+    out.append(rest, at, found - at);
+    out += "\"" + field->json_name() + "\":[";
+    const int count = reflection.FieldSize(message, field);
+    for (int k = 0; k < count; ++k) {
+      if (k > 0) out += ',';
+      out += to_json(reflection.GetRepeatedMessage(message, field, k));
+    }
+    out += ']';
+    at = found + empty.size();
+  }
+  out.append(rest, at, std::string::npos);
+  return out;
 }
 
 void open_body_ticket(ServerState& state, const httplib::Request& req, Admission::Ticket& ticket) {

@@ -7,11 +7,13 @@
 // guide gives its gRPC code, with {"code": HTTP, "status": "GRPC_NAME", "message": "..."}.
 // BuildMap streams Server-Sent Events; ExportSamples streams newline-delimited JSON.
 #include <cstddef>
+#include <functional>
 #include <string>
 #include <string_view>
 #include <vector>
 
 #include <google/protobuf/descriptor.h>
+#include <google/protobuf/message.h>
 #include <grpcpp/support/status.h>
 
 #include "server/admission.hpp"
@@ -30,6 +32,14 @@ int http_status_of(grpc::StatusCode code);
 
 /// The JSON error body of a failed call: {"code": http, "status": "NAME", "message": "..."}.
 std::string json_error_body(const grpc::Status& status);
+
+/// A reply as proto3 JSON with every field (the JSON API's printing), each element of a top-level
+/// repeated message field printed alone, so that protobuf's tree of every value (about 110 times
+/// the binary size) is built per element, not for the whole reply: the same bytes as printing
+/// the message at once. `reserve(bytes)` is called before each step with what it will hold (it
+/// may throw to refuse). `message` is left as it was.
+std::string reply_to_json(google::protobuf::Message& message,
+                          const std::function<void(std::size_t)>& reserve);
 
 /// The methods the JSON API serves, by name.
 std::vector<std::string> json_api_methods();

@@ -4,6 +4,8 @@
 // to its method.
 #include <gmock/gmock.h>
 #include <google/protobuf/descriptor.pb.h>
+#include <google/protobuf/dynamic_message.h>
+#include <google/protobuf/util/json_util.h>
 
 #include "rpc/methods.hpp"
 #include "server/auth.hpp"
@@ -174,6 +176,127 @@ TEST(MethodTable, EachRequestLeadsToItsMethod) {
   } catch (const std::logic_error& e) {
     EXPECT_STREQ(e.what(), "safetymap.v1.SafetyMap: no method takes safetymap.v1.Vec3");
   }
+}
+
+}  // namespace
+}  // namespace safetymap::server
+
+namespace safetymap::server {
+namespace {
+
+std::string printed_at_once(const google::protobuf::Message& message) {
+  google::protobuf::util::JsonPrintOptions options;
+  options.always_print_primitive_fields = true;
+  std::string out;
+  EXPECT_TRUE(google::protobuf::util::MessageToJsonString(message, &out, options).ok());
+  return out;
+}
+
+pb::CheckTrajectoryResponse large_trajectory_reply(int samples) {
+  pb::CheckTrajectoryResponse reply;
+  for (const char* name : {"tip", "poi0"}) {
+    pb::CheckedPoint& point = *reply.add_points();
+    point.set_name(name);
+    point.add_regions("chest");
+  }
+  for (int i = 0; i < samples; ++i) {
+    pb::TrajectorySample& sample = *reply.add_samples();
+    sample.set_segment(i / 10);
+    sample.set_step(i % 10);
+    sample.set_t_s(0.001 * i);
+    for (int j = 0; j < 6; ++j) sample.add_joint_positions_rad(-0.0 + 0.1 * j * i);
+    sample.add_joint_velocities_radps(-0.0);  // a negative zero stays -0
+    sample.add_points()->set_speed_mps(0.25 * i);
+    sample.add_points();  // every field at its default
+  }
+  reply.set_checked_samples(samples);
+  reply.set_max_ratio(0.5);
+  reply.add_warnings("a \"quoted\" \"points\":[] warning");
+  reply.mutable_retimed()->set_converged(true);
+  return reply;
+}
+
+// The JSON API prints replies element by element: the same bytes as protobuf printing the
+// whole message, with a reservation that follows the largest element, not the whole reply.
+TEST(ReplyJson, ElementByElementGivesTheBytesOfPrintingAtOnce) {
+  pb::CheckTrajectoryResponse reply = large_trajectory_reply(2000);
+  const std::string expected = printed_at_once(reply);
+  std::size_t reserved = 0;
+  const std::string json = reply_to_json(reply, [&](std::size_t bytes) { reserved += bytes; });
+  EXPECT_EQ(json, expected);
+  EXPECT_EQ(printed_at_once(reply), expected);  // the message is as it was
+  // Text (8x) and one element's tree, not the whole reply's (112x).
+  EXPECT_LT(reserved, 12 * reply.ByteSizeLong());
+  EXPECT_GT(reserved, 8 * reply.ByteSizeLong());
+
+  pb::QueryPointResponse query;
+  for (int i = 0; i < 50; ++i) {
+    pb::ConfigurationResult& result = *query.add_results();
+    result.add_joint_positions_rad(0.1 * i);
+  }
+  query.add_warnings("w");
+  EXPECT_EQ(reply_to_json(query, [](std::size_t) {}), printed_at_once(query));
+  pb::ListRobotsResponse none;
+  EXPECT_EQ(reply_to_json(none, [](std::size_t) {}), printed_at_once(none));
+}
+
+// An empty array of the same name elsewhere in the reply ({"inner":{"items":[]},"items":[...]}):
+// printed at once, with the whole reply's tree reserved.
+TEST(ReplyJson, AnArrayNameThatOccursTwiceIsPrintedAtOnce) {
+  google::protobuf::FileDescriptorProto file;
+  file.set_name("test/v1/arrays.proto");
+  file.set_package("test.v1");
+  file.set_syntax("proto3");
+  const auto add_field = [](google::protobuf::DescriptorProto& message, const char* name,
+                            int number, const char* type, bool repeated) {
+    google::protobuf::FieldDescriptorProto& field = *message.add_field();
+    field.set_name(name);
+    field.set_json_name(name);
+    field.set_number(number);
+    field.set_label(repeated ? google::protobuf::FieldDescriptorProto::LABEL_REPEATED
+                             : google::protobuf::FieldDescriptorProto::LABEL_OPTIONAL);
+    if (type) {
+      field.set_type(google::protobuf::FieldDescriptorProto::TYPE_MESSAGE);
+      field.set_type_name(type);
+    } else {
+      field.set_type(google::protobuf::FieldDescriptorProto::TYPE_DOUBLE);
+    }
+  };
+  google::protobuf::DescriptorProto& item = *file.add_message_type();
+  item.set_name("Item");
+  add_field(item, "x", 1, nullptr, false);
+  google::protobuf::DescriptorProto& inner = *file.add_message_type();
+  inner.set_name("Inner");
+  add_field(inner, "items", 1, ".test.v1.Item", true);
+  google::protobuf::DescriptorProto& outer = *file.add_message_type();
+  outer.set_name("Outer");
+  add_field(outer, "inner", 1, ".test.v1.Inner", false);
+  add_field(outer, "items", 2, ".test.v1.Item", true);
+  google::protobuf::DescriptorPool pool;
+  ASSERT_NE(pool.BuildFile(file), nullptr);
+  google::protobuf::DynamicMessageFactory factory(&pool);
+  const google::protobuf::Descriptor& type = *pool.FindMessageTypeByName("test.v1.Outer");
+  std::unique_ptr<google::protobuf::Message> reply(factory.GetPrototype(&type)->New());
+  const google::protobuf::Reflection& reflection = *reply->GetReflection();
+  reflection.MutableMessage(reply.get(), type.FindFieldByName("inner"));
+  for (int i = 0; i < 3; ++i) {
+    google::protobuf::Message& element =
+        *reflection.AddMessage(reply.get(), type.FindFieldByName("items"));
+    element.GetReflection()->SetDouble(&element, element.GetDescriptor()->FindFieldByName("x"),
+                                       0.5 * i);
+  }
+  std::size_t reserved = 0;
+  const std::string json = reply_to_json(*reply, [&](std::size_t bytes) { reserved += bytes; });
+  EXPECT_EQ(json, R"({"inner":{"items":[]},"items":[{"x":0},{"x":0.5},{"x":1}]})");
+  EXPECT_EQ(json, printed_at_once(*reply));
+  EXPECT_GE(reserved, 112 * reply->ByteSizeLong());
+}
+
+// A refusal from `reserve` is the call's: it propagates.
+TEST(ReplyJson, ARefusedReservationStopsThePrinting) {
+  pb::CheckTrajectoryResponse reply = large_trajectory_reply(10);
+  EXPECT_THROW(reply_to_json(reply, [](std::size_t) { throw std::runtime_error("no room"); }),
+               std::runtime_error);
 }
 
 }  // namespace
