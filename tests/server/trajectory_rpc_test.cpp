@@ -424,8 +424,12 @@ double bytes_of(const std::string& figure, const std::string& unit) {
 // small budget names it when it refuses the call, the growth as another server's peak resident
 // memory over its resident memory before the call.
 TEST(TrajectoryMemory, TheReservationBoundsTheGrowth) {
+  // 100 000 samples (20 000 under AddressSanitizer, whose bound below is loose anyway: a tenth of
+  // the time).
+  const int waypoints = kAddressSanitizedBuild ? 2001 : 10001;
+  const int samples = 10 * (waypoints - 1);
   const pb::CheckTrajectoryRequest request =
-      message_of(long_request(10001, 8, 4), pb::TRAJECTORY_DETAIL_SUMMARY);
+      message_of(long_request(waypoints, 8, 4), pb::TRAJECTORY_DETAIL_SUMMARY);
   TempDir dir;
   double reserved = 0;
   {
@@ -441,7 +445,8 @@ TEST(TrajectoryMemory, TheReservationBoundsTheGrowth) {
     std::smatch m;
     const std::string message = refused.error_message();
     ASSERT_TRUE(std::regex_search(message, m,
-                                  std::regex("CheckTrajectory \\(100000 samples x 6 points\\) "
+                                  std::regex("CheckTrajectory \\(" + std::to_string(samples) +
+                                             " samples x 6 points\\) "
                                              "needs up to ([0-9.]+) (bytes|KiB|MiB|GiB)")))
         << message;
     reserved = bytes_of(m[1], m[2]) + 2.0 * static_cast<double>(request.ByteSizeLong());
@@ -457,11 +462,11 @@ TEST(TrajectoryMemory, TheReservationBoundsTheGrowth) {
   const std::size_t before = proc_bytes(server.pid(), "VmRSS");
   const grpc::Status status = check(*stub, request, reply);
   ASSERT_TRUE(status.ok()) << status.error_message();
-  EXPECT_EQ(reply.checked_samples(), 100000);
+  EXPECT_EQ(reply.checked_samples(), samples);
   const std::size_t peak = proc_bytes(server.pid(), "VmHWM");
   const double growth = static_cast<double>(peak) - static_cast<double>(before);
-  std::cout << "CheckTrajectory of 100 000 samples x 6 points: reserved " << reserved / 1048576
-            << " MiB, grew " << growth / 1048576 << " MiB\n";
+  std::cout << "CheckTrajectory of " << samples << " samples x 6 points: reserved "
+            << reserved / 1048576 << " MiB, grew " << growth / 1048576 << " MiB\n";
   // AddressSanitizer adds its redzones to every block and keeps freed ones in quarantine.
   EXPECT_LE(growth, kAddressSanitizedBuild ? 3 * reserved + 512.0 * 1048576 : reserved);
 }
@@ -511,7 +516,9 @@ TEST(TrajectoryHeavyCalls, OneCallersCallsOverItsCapAreRefused) {
   const grpc::Status answered =
       check(*other, message_of(puma_request(), pb::TRAJECTORY_DETAIL_SUMMARY), reply);
   EXPECT_TRUE(answered.ok()) << answered.error_message();
-  EXPECT_EQ(value(scrape(metrics), "safetymap_pool_running_calls{pool=\"heavy\"}"), 1);
+  // The other caller's job leaves the pool just after its reply is sent: then only the first
+  // caller's first call runs.
+  EXPECT_EQ(wait_for("safetymap_pool_running_calls{pool=\"heavy\"}", 1), 1);
   for (auto& c : contexts) c->TryCancel();
   for (auto& call : calls) EXPECT_EQ(call.get().error_code(), grpc::StatusCode::CANCELLED);
 }
