@@ -3,11 +3,11 @@
 #include <Eigen/Cholesky>
 #include <Eigen/SVD>
 #include <algorithm>
-#include <cassert>
 #include <cmath>
 #include <cstring>
 #include <optional>
 
+#include "core/common/demand.hpp"
 #include "core/common/error.hpp"
 #include "core/refine/gradients.hpp"
 #include "core/refine/nlopt_detail.hpp"
@@ -133,7 +133,7 @@ class SelfMotionSearch {
 
   static void pose_cb(unsigned m, double* c, unsigned n, const double* x, double* grad,
                       void* data) {
-    assert(m == 6);
+    SM_DEMAND(m == 6);
     auto* self = static_cast<SelfMotionSearch*>(data);
     self->evaluate(x, grad != nullptr);
     for (unsigned i = 0; i < m; ++i) {

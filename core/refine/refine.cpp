@@ -1,7 +1,6 @@
 #include "core/refine/refine.hpp"
 
 #include <algorithm>
-#include <cassert>
 #include <cmath>
 #include <condition_variable>
 #include <cstring>
@@ -10,6 +9,7 @@
 #include <optional>
 #include <thread>
 
+#include "core/common/demand.hpp"
 #include "core/common/error.hpp"
 #include "core/refine/gradients.hpp"
 #include "core/refine/nlopt_detail.hpp"
@@ -290,7 +290,7 @@ double CellRefiner::objective_cb(unsigned nx, const double* x, double* grad, voi
 
 void CellRefiner::box_cb(unsigned m, double* c, unsigned nx, const double* x, double* grad,
                          void* data) {
-  assert(m == 6);
+  SM_DEMAND(m == 6);
   auto* self = static_cast<CellRefiner*>(data);
   self->evaluate(x, grad != nullptr);
   const int n = self->model_.dof();
@@ -313,7 +313,7 @@ void CellRefiner::box_cb(unsigned m, double* c, unsigned nx, const double* x, do
 void CellRefiner::lifted_cb(unsigned m, double* c, unsigned nx, const double* x, double* grad,
                             void* data) {
   auto* self = static_cast<CellRefiner*>(data);
-  assert(m == self->eq_rows_.size());
+  SM_DEMAND(m == self->eq_rows_.size());
   self->evaluate(x, grad != nullptr);
   for (unsigned i = 0; i < m; ++i) {
     c[i] = self->eq_[i];
@@ -463,7 +463,7 @@ RefinedExtreme CellRefiner::extreme(RefineObjective objective, const Cuboid& cub
     const VecX q_start = map_.configuration(start);
     const std::optional<VecX> candidate = local_run(objective, q_start, out.evaluations);
     if (!candidate) continue;
-    assert(candidate->size() == model_.dof());
+    SM_DEMAND(candidate->size() == model_.dof());
     const Figures f = figures(*candidate);
     if (!inside(f.p_WR)) continue;
     const double v = figure(objective, f);

@@ -6,6 +6,8 @@
 #include <limits>
 #include <utility>
 
+#include "core/common/demand.hpp"
+
 namespace safetymap::detail {
 namespace {
 
@@ -23,7 +25,7 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 }  // namespace
 
 bool BoxLp::commit_row(double zero_tol) {
-  assert(num_rows_ < kMaxRows);
+  SM_DEMAND(num_rows_ < kMaxRows);
   auto& row = T_[num_rows_];
   double norm2 = 0.0;
   double max_abs = 0.0;
@@ -252,7 +254,7 @@ BoxLp::Outcome BoxLp::iterate() {
           leave = i;
         }
       }
-      assert(leave >= 0);
+      SM_DEMAND(leave >= 0);
       theta = ratio[leave];
     }
     degenerate = theta <= kDegenerateStep ? degenerate + 1 : 0;
@@ -286,7 +288,7 @@ void BoxLp::basic_values() {
 }
 
 BoxLp::Outcome BoxLp::solve() {
-  assert(num_vars_ >= 1 && num_vars_ <= kMaxVars);
+  SM_DEMAND(num_vars_ >= 1 && num_vars_ <= kMaxVars);
   factorize();
   const Outcome outcome = iterate();
   if (outcome == Outcome::kOptimal) basic_values();
