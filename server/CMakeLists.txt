@@ -1,6 +1,7 @@
 # server/: safetymapd, the gRPC server and its HTTP endpoint (dashboard and JSON API).
 #   safetymap_server   handlers, reactors, config, logging, metrics, lifecycle (on rpc/), HTTP
 #   safetymapd         the binary
+#   safetymapd-testing the binary with the crash tests' fault injection (tests only, not installed)
 
 # cpp-httplib as Debian builds it: a shared library with OpenSSL, zlib and Brotli support,
 # whose pkg-config file carries the CPPHTTPLIB_*_SUPPORT definitions its ABI was built with.
@@ -22,3 +23,9 @@ safetymap_warnings(safetymap_server)
 add_executable(safetymapd main.cpp)
 target_link_libraries(safetymapd PRIVATE safetymap_server)
 safetymap_warnings(safetymapd)
+
+if(SAFETYMAP_BUILD_TESTS)
+  add_executable(safetymapd-testing testing_main.cpp)
+  target_link_libraries(safetymapd-testing PRIVATE safetymap_server)
+  safetymap_warnings(safetymapd-testing)
+endif()

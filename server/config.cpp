@@ -186,12 +186,6 @@ const std::vector<Option>& options() {
        [](ServerConfig& c, const std::string& v) {
          c.shipped_robots = !parse_bool("no-shipped-robots", v);
        }},
-      {"testing-fault-injection",
-       "TESTING ONLY: die by SIGKILL after $SAFETYMAPD_TESTING_KILL_AFTER_WRITES database writes",
-       true,
-       [](ServerConfig& c, const std::string& v) {
-         c.testing_fault_injection = parse_bool("testing-fault-injection", v);
-       }},
       {"metrics-listen",
        "serve Prometheus metrics over HTTP at [HOST:]PORT/metrics (default: off; "
        "loopback only unless --metrics-allow-remote)",

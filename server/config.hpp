@@ -35,15 +35,14 @@ struct ServerConfig {
   std::string tls_cert, tls_key, tls_client_ca;  // PEM files; client CA turns on mutual TLS
   std::string tokens_file;                       // "role token" lines; see server/auth.hpp
   std::string log_level = "info";
-  std::string log_format = "text";       // text or json
-  bool reflection = false;               // gRPC server reflection
-  bool shipped_robots = true;            // register robots/ when the database is new
-  bool testing_fault_injection = false;  // TESTING ONLY: honour kKillAfterWritesVariable
-  std::string metrics_listen;            // Prometheus endpoint host:port; empty: none
-  bool metrics_allow_remote = false;     // let metrics_listen name a non-loopback host
-  std::string http_listen;               // dashboard and JSON API host:port; empty: none
-  bool http_allow_remote = false;        // let http_listen name a non-loopback host
-  std::string http_root;                 // the dashboard's files; empty: the shipped web/
+  std::string log_format = "text";    // text or json
+  bool reflection = false;            // gRPC server reflection
+  bool shipped_robots = true;         // register robots/ when the database is new
+  std::string metrics_listen;         // Prometheus endpoint host:port; empty: none
+  bool metrics_allow_remote = false;  // let metrics_listen name a non-loopback host
+  std::string http_listen;            // dashboard and JSON API host:port; empty: none
+  bool http_allow_remote = false;     // let http_listen name a non-loopback host
+  std::string http_root;              // the dashboard's files; empty: the shipped web/
   std::vector<std::string>
       http_allow_origins;  // Origins beside the server's own (scheme://host:port)
   std::vector<std::string> http_allow_hosts;        // Host values beside the listen address
@@ -66,10 +65,6 @@ struct ServerConfig {
   std::int64_t max_speed_limit_streams_per_connection = 32;  // at once
   double stream_idle_s = 10.0;  // end a stream whose first message has not come by then
 };
-
-/// TESTING ONLY, read only with --testing-fault-injection: the server kills itself with SIGKILL
-/// right after this many database writes (docs/reliability.md).
-inline constexpr const char* kKillAfterWritesVariable = "SAFETYMAPD_TESTING_KILL_AFTER_WRITES";
 
 class ConfigError : public std::runtime_error {
  public:

@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <memory>
 #include <mutex>
 #include <sstream>
@@ -19,6 +20,9 @@
 #include <grpcpp/impl/server_builder_option.h>
 #include <grpcpp/impl/server_builder_plugin.h>
 
+#include "core/common/cpu.hpp"
+#include "core/common/version.hpp"
+#include "rpc/grpc_runtime.hpp"
 #include "rpc/methods.hpp"
 #include "server/grpc_service.hpp"
 #include "server/http_server.hpp"
@@ -148,27 +152,6 @@ RequestLimits request_limits(const ServerConfig& config) {
   return limits;
 }
 
-// TESTING ONLY: a write hook that kills the process right after the k-th database write.
-std::function<void(std::string_view)> kill_after_writes_hook() {
-  const char* text = std::getenv(kKillAfterWritesVariable);
-  if (text == nullptr) return {};
-  char* end = nullptr;
-  const long long k = std::strtoll(text, &end, 10);
-  if (*text == '\0' || *end != '\0' || k < 1) {
-    throw std::runtime_error(std::string(kKillAfterWritesVariable) + ": '" + text +
-                             "' must be an integer >= 1");
-  }
-  log_event(spdlog::level::warn, "testing_fault_injection",
-            {LogField::integer("kill_after_writes", k)});
-  auto writes = std::make_shared<std::atomic<long long>>(0);
-  return [writes, k](std::string_view step) {
-    if (++*writes != k) return;
-    log_event(spdlog::level::warn, "testing_fault_kill",
-              {LogField::integer("write", k), LogField::text("step", std::string(step))});
-    std::raise(SIGKILL);
-  };
-}
-
 // A database that stopped answering in time, once per stall, and once it answers again.
 void log_database_stall(const storage::DatabaseStall& stall) {
   if (stall.stalled) {
@@ -187,14 +170,14 @@ void log_database_stall(const storage::DatabaseStall& stall) {
 
 // Opens the database read-write; one this process may not write is served read-only. The
 // password of --db-password-file goes to libpq apart from the DSN; logs show the DSN redacted.
-storage::OpenedStore open_store(const ServerConfig& config) {
+storage::OpenedStore open_store(const ServerConfig& config, const DaemonHooks& hooks) {
   storage::StoreOptions options;
   options.max_size_bytes = config.db_max_bytes;
   options.max_size_name = "--db-max-bytes";
   if (!config.db_password_file.empty()) {
     options.password = storage::read_password_file(config.db_password_file);
   }
-  if (config.testing_fault_injection) options.test_after_write = kill_after_writes_hook();
+  options.test_after_write = hooks.after_write;
   options.timeout = std::chrono::milliseconds(std::llround(config.db_timeout_s * 1000));
   options.on_stall = log_database_stall;
   try {
@@ -402,9 +385,10 @@ struct Backend {
 
 // Opens the backend (registering the shipped robots in a new database, warning of stored
 // names that break today's rules); false after logging database_failed.
-bool open_backend(const ServerConfig& config, Backend& backend, ServingState& serving) {
+bool open_backend(const ServerConfig& config, const DaemonHooks& hooks, Backend& backend,
+                  ServingState& serving) {
   try {
-    storage::OpenedStore opened = open_store(config);
+    storage::OpenedStore opened = open_store(config, hooks);
     const bool is_new = opened.created;
     backend.store = std::move(opened.store);
     backend.engine = std::make_unique<engine::Service>(*backend.store, service_limits(config));
@@ -551,7 +535,7 @@ void drain_and_stop(const ServerConfig& config, ServerState& state, grpc::Server
 
 }  // namespace
 
-int run_daemon(const ServerConfig& config) {
+int run_daemon(const ServerConfig& config, const DaemonHooks& hooks) {
   const sigset_t signals = block_stop_signals();
   bound_malloc_retention();
   ServerState state(pool_options(config), heavy_pool_options(config), admission_limits(config));
@@ -570,7 +554,7 @@ int run_daemon(const ServerConfig& config) {
   Backend backend;
   std::unique_ptr<MetricsHttpServer> metrics_http;  // started once the engine is open
   std::unique_ptr<HttpServer> http;
-  if (!open_backend(config, backend, serving) ||
+  if (!open_backend(config, hooks, backend, serving) ||
       !start_metrics_http(config, state, *backend.engine, metrics_http) ||
       !start_http(config, state, http)) {
     health.Shutdown();
@@ -604,6 +588,35 @@ int run_daemon(const ServerConfig& config) {
                 "shutdown_s",
                 std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count())});
   return 0;
+}
+
+int daemon_main(int argc, char** argv, const DaemonHooks& hooks) {
+  if (const std::string cpu = safetymap::unsupported_cpu_message("safetymapd"); !cpu.empty()) {
+    std::cerr << cpu << "\n";
+    return 2;
+  }
+  for (int i = 1; i < argc; ++i) {
+    if (std::string(argv[i]) == "--version") {
+      std::cout << "safetymapd " << safetymap::kVersion << "\n";
+      return 0;
+    }
+  }
+  rpc::configure_grpc_runtime();
+  ServerConfig config;
+  bool help = false;
+  try {
+    config = parse_config(argc, argv, help);
+    if (help) {
+      std::cout << config_usage() << "  --version\n      print the version and exit\n";
+      return 0;
+    }
+    setup_logging(config.log_level,
+                  config.log_format == "json" ? LogFormat::kJson : LogFormat::kText);
+  } catch (const std::exception& e) {
+    std::cerr << "safetymapd: " << e.what() << "\n";
+    return 2;
+  }
+  return run_daemon(config, hooks);
 }
 
 }  // namespace safetymap::server

@@ -293,5 +293,22 @@ TEST_P(CrashHook, BadFaultInjectionValueRefusesToStart) {
       ::testing::HasSubstr("SAFETYMAPD_TESTING_KILL_AFTER_WRITES: '0' must be an integer >= 1"));
 }
 
+// The shipped safetymapd has no fault injection: the flag is unknown to it, and the hook's
+// variable is not even in the binary (only safetymapd-testing, built with the tests, has both).
+TEST(ShippedDaemon, HasNoFaultInjection) {
+  TempDir dir;
+  const CliRun started =
+      run_cli("--db " + dir.file("shipped.db") + " --listen 127.0.0.1:0 " + kFaultInjectionFlag,
+              kServerBinary);
+  EXPECT_EQ(started.status, 2);
+  EXPECT_THAT(started.err, ::testing::HasSubstr("unknown setting 'testing-fault-injection'"));
+  std::ifstream binary(kServerBinary, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(binary)),
+                          std::istreambuf_iterator<char>());
+  ASSERT_GT(bytes.size(), 1000u);
+  EXPECT_EQ(bytes.find(kKillVariable), std::string::npos);
+  EXPECT_EQ(bytes.find("testing_fault_kill"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace safetymap::testing

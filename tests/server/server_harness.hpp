@@ -6,6 +6,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -31,6 +32,11 @@ namespace health = ::grpc::health::v1;
 using Clock = std::chrono::steady_clock;
 
 inline const std::string kServerBinary = std::string(SAFETYMAP_BINARY_DIR) + "/server/safetymapd";
+/// safetymapd with the crash tests' fault injection (server/testing_main.cpp): started instead
+/// of kServerBinary when the flags ask for it, as only it has the flag.
+inline const std::string kTestingServerBinary =
+    std::string(SAFETYMAP_BINARY_DIR) + "/server/safetymapd-testing";
+inline constexpr const char* kFaultInjectionFlag = "--testing-fault-injection";
 
 /// A fresh directory under the test temp dir, removed at destruction.
 class TempDir {
@@ -76,8 +82,14 @@ class ServerProcess {
       : log_path_(dir.file("safetymapd." + std::to_string(starts()++) + ".log")) {
     const std::string port_file = dir.file("port");
     std::filesystem::remove(port_file);
-    std::vector<std::string> args = {kServerBinary, "--listen", "127.0.0.1:0", "--db", db,
-                                     "--port-file", port_file};
+    const bool testing = std::find(extra.begin(), extra.end(), kFaultInjectionFlag) != extra.end();
+    std::vector<std::string> args = {testing ? kTestingServerBinary : kServerBinary,
+                                     "--listen",
+                                     "127.0.0.1:0",
+                                     "--db",
+                                     db,
+                                     "--port-file",
+                                     port_file};
     args.insert(args.end(), extra.begin(), extra.end());
     spawn(args);
     if (wait == WaitFor::kNothing) return;
