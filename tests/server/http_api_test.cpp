@@ -26,22 +26,6 @@ namespace {
 using ::testing::HasSubstr;
 using ::testing::Not;
 
-// A Host header value the server takes as its own (docs/security.md, "Origin and Host").
-std::string host_of(int port) {
-  return "127.0.0.1:" + std::to_string(port);
-}
-
-// The port of the HTTP endpoint from the server's "http_listening" log line.
-int http_port(const std::string& log) {
-  std::smatch m;
-  const std::regex line(R"(http_listening address=127\.0\.0\.1:(\d+))");
-  if (!std::regex_search(log, m, line)) {
-    ADD_FAILURE() << "no http_listening line in:\n" << log;
-    return 0;
-  }
-  return std::stoi(m[1]);
-}
-
 std::string to_json(const google::protobuf::Message& message) {
   std::string out;
   EXPECT_TRUE(google::protobuf::util::MessageToJsonString(message, &out).ok());

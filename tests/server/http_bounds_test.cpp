@@ -40,19 +40,6 @@ constexpr std::size_t kMiB = std::size_t{1} << 20;
 // (8 MiB here), the decoder's window, glibc's free lists; under AddressSanitizer its quarantine.
 constexpr std::size_t kSlack = (kAddressSanitizedBuild ? 512 : 96) * kMiB;
 
-int http_port(const std::string& log) {
-  std::smatch m;
-  if (!std::regex_search(log, m, std::regex(R"(http_listening address=127\.0\.0\.1:(\d+))"))) {
-    ADD_FAILURE() << "no http_listening line in:\n" << log;
-    return 0;
-  }
-  return std::stoi(m[1]);
-}
-
-std::string host_of(int port) {
-  return "127.0.0.1:" + std::to_string(port);
-}
-
 // A TCP connection to 127.0.0.1:port, from `source` (another loopback address) when given.
 class RawConnection {
  public:

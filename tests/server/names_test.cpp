@@ -43,15 +43,6 @@ grpc::Status get_robot(pb::SafetyMap::Stub& stub, const std::string& robot,
   return stub.GetRobot(context().get(), request, out ? out : &response);
 }
 
-// Counts non-overlapping occurrences of `part` in `text`.
-std::size_t occurrences(const std::string& text, const std::string& part) {
-  std::size_t n = 0;
-  for (std::size_t at = text.find(part); at != std::string::npos;
-       at = text.find(part, at + part.size()))
-    ++n;
-  return n;
-}
-
 bool has_control_byte(const std::string& text) {
   for (const char c : text) {
     if (static_cast<unsigned char>(c) < 0x20 || c == 0x7F) return true;

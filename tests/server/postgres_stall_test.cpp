@@ -49,24 +49,6 @@ grpc::Status list_maps(pb::SafetyMap::Stub& stub, double deadline_s,
   return stub.ListMaps(c.get(), request, &response);
 }
 
-// Polls `done` every 10 ms for at most `seconds` (a bounded wait).
-template <typename Done>
-bool eventually(Done&& done, double seconds = 20) {
-  const auto until =
-      Clock::now() + std::chrono::milliseconds(static_cast<long long>(seconds * 1e3));
-  while (!done()) {
-    if (Clock::now() > until) return false;
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  return true;
-}
-
-std::size_t occurrences(const std::string& text, const std::string& word) {
-  std::size_t n = 0;
-  for (auto at = text.find(word); at != std::string::npos; at = text.find(word, at + 1)) ++n;
-  return n;
-}
-
 // The log's call line of the call with this x-request-id; empty until it is written.
 std::string call_line(const std::string& log, const std::string& request_id) {
   std::istringstream lines(log);

@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <regex>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -69,6 +70,42 @@ inline std::unique_ptr<grpc::ClientContext> context(double seconds = 30) {
   c->set_deadline(std::chrono::system_clock::now() +
                   std::chrono::milliseconds(static_cast<long long>(seconds * 1000)));
   return c;
+}
+
+/// Polls `done` every 10 ms for at most `seconds` (a bounded wait); whether it came true.
+template <typename Done>
+bool eventually(Done&& done, double seconds = 20) {
+  const auto until =
+      Clock::now() + std::chrono::milliseconds(static_cast<long long>(seconds * 1e3));
+  while (!done()) {
+    if (Clock::now() > until) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return true;
+}
+
+/// Counts non-overlapping occurrences of `part` in `text` (log lines, messages).
+inline std::size_t occurrences(const std::string& text, const std::string& part) {
+  std::size_t n = 0;
+  for (std::size_t at = text.find(part); at != std::string::npos;
+       at = text.find(part, at + part.size()))
+    ++n;
+  return n;
+}
+
+/// The port of the HTTP endpoint (--http-listen 127.0.0.1:0) from the server's log line.
+inline int http_port(const std::string& log) {
+  std::smatch m;
+  if (!std::regex_search(log, m, std::regex(R"(http_listening address=127\.0\.0\.1:(\d+))"))) {
+    ADD_FAILURE() << "no http_listening line in:\n" << log;
+    return 0;
+  }
+  return std::stoi(m[1]);
+}
+
+/// The Host of a request to the HTTP endpoint on `port`.
+inline std::string host_of(int port) {
+  return "127.0.0.1:" + std::to_string(port);
 }
 
 /// How long the constructor waits: for health SERVING, for the port file, or not at all.

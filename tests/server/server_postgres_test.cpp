@@ -271,24 +271,6 @@ TEST_F(ServerPostgres, OutageKeepsCachedQueriesAndTheReplicaReconnects) {
   EXPECT_EQ(postgres_.query_int(database_, "SELECT count(*) FROM robots"), 2);
 }
 
-// Polls `done` every 10 ms for at most `seconds` (a bounded wait for liveness); its last answer.
-template <typename Done>
-bool eventually(Done&& done, double seconds = 20) {
-  const auto until =
-      Clock::now() + std::chrono::milliseconds(static_cast<long long>(seconds * 1e3));
-  while (!done()) {
-    if (Clock::now() > until) return false;
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  return true;
-}
-
-std::size_t occurrences(const std::string& text, const std::string& word) {
-  std::size_t n = 0;
-  for (auto at = text.find(word); at != std::string::npos; at = text.find(word, at + 1)) ++n;
-  return n;
-}
-
 // The cluster comes back after a test that stopped it, even when an assertion fails.
 struct RestartOnExit {
   PostgresServer& postgres;
