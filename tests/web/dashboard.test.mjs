@@ -92,6 +92,18 @@ test('the page lists the shipped robots with their joints', async () => {
     assert.equal(await section.locator('table.joints tbody tr').count(), robot.joints.length);
     const first = section.locator('table.joints tbody tr').first();
     assert.equal(await first.locator('td').first().textContent(), robot.joints[0].name);
+    // Counts read as words: "0 stored maps", never "1 maps".
+    const text = await section.textContent();
+    assert.match(text, robot.mapCount === 1 ? /, 1 stored map[^s]/ : new RegExp(`, ${robot.mapCount} stored maps`));
+    // Each warning is an item; the inertia note is there once when an inertia is flagged.
+    assert.equal(await section.locator('.warnings li').count(), robot.warnings.length);
+    const flagged = robot.warnings.some((w) => w.includes('physically impossible'));
+    assert.equal(await section.locator('.inertia-note').count(), flagged ? 1 : 0);
+    if (name === 'puma560') {
+      assert.ok(flagged, 'the shipped PUMA 560 is flagged by the loader');
+      assert.match(await section.locator('.inertia-note').textContent(),
+        /kept and used exactly as given.*PUMA 560.*Corke and Armstrong-Helouvry, ICRA 1994.*--strict/);
+    }
   }
   assert.deepEqual(page.seen.errors, []);
   await shot(page, 'robots');
@@ -158,7 +170,13 @@ test('the heatmap shows GetMap\'s numbers; hover and click show a cuboid', async
   console.log(`measured: navigation to interactive map view (100 000 samples): ${fresh.toFixed(0)} ms ` +
     `(DOMContentLoaded ${nav.domContentLoadedEventEnd.toFixed(0)} ms, summary received ` +
     `${await phase('summary')} ms, chart library ready ${await phase('plotly')} ms); ` +
-    `${await page.textContent('#mv-size')}`);
+    `${await page.textContent('#mv-size')}; ${await page.textContent('#mv-transfer')}`);
+
+  // A person's summary first; the transfer size only in the details.
+  assert.match(await page.textContent('#mv-size'),
+    /^100000 samples in \d+ cuboids of 0\.25 m, 6 directions of motion$/);
+  assert.match(await page.textContent('#mv-transfer'), /^this view's summary \(one direction\) arrived as \d+ bytes of JSON$/);
+  assert.equal(await page.isVisible('#mv-transfer'), false);
 
   const reference = await api('GetMap', { map: { mapId }, regions: ['hand_fingers'] });
 
@@ -251,7 +269,7 @@ test('the heatmap shows GetMap\'s numbers; hover and click show a cuboid', async
     }
   }
   assert.deepEqual(rows, expected);
-  assert.match(await page.textContent('#pl-status'), /mass matrix evaluations: 0/);
+  assert.match(await page.textContent('#pl-details'), /mass matrix evaluations for this update: 0 /);
   // The heatmap now shows the tip's mass with the payload, cell by cell.
   const heat = await page.evaluate(() => ({ z: document.getElementById('heatmap').data[0].z,
     ids: document.getElementById('heatmap').data[0].customdata }));

@@ -2,7 +2,8 @@
 // query form, each a view chosen by the URL's fragment (#/robots, #/maps, #/map/ID, #/query).
 import { buildMap, call } from './api.js';
 import {
-  REGIONS, append, clear, clearError, el, guarded, num, numbers, plotly, showError, table,
+  REGIONS, append, clear, clearError, count, el, guarded, num, numbers, plotly, showError, table,
+  warningList,
 } from './dom.js';
 import { bindingName, parsePoints, shapeFields } from './payload.js';
 import { showMap } from './mapview.js';
@@ -27,11 +28,12 @@ async function showRobots() {
     ]);
     append(root, el('section', { class: 'robot', 'data-robot': robot.name },
       el('h3', {}, robot.name),
-      el('p', {}, `id ${robot.id}, ${robot.dof} degrees of freedom, base `,
+      el('p', {}, `id ${robot.id}, ${count(robot.dof, 'degree of freedom', 'degrees of freedom')}, base `,
         el('code', { class: 'base' }, robot.baseLink), ', tip ',
-        el('code', { class: 'tip' }, robot.tipLink), `, ${robot.mapCount} maps`),
-      robot.warnings.length ? el('p', { class: 'note' }, `Warnings: ${robot.warnings.join('; ')}`) : null,
-      table(['joint', 'type', 'lower (rad or m)', 'upper', 'velocity limit', 'armature'], joints,
+        el('code', { class: 'tip' }, robot.tipLink), `, ${count(robot.mapCount, 'stored map')}`),
+      warningList(robot.warnings),
+      table(['joint', 'type', 'lower limit (rad or m)', 'upper limit (rad or m)', 'velocity limit (rad/s or m/s)',
+        'armature (kg m^2 or kg)'], joints,
         { class: 'joints' })));
   }
   append(root, registerForm());
@@ -215,7 +217,7 @@ function queryResult(reply) {
         `${bindingName(s.binding)} (${s.forceLimitN} N)`,
         el('td', { class: 'num', 'data-value': String(s.allowedVelocityMps) }, String(s.allowedVelocityMps)),
         s.robotFaster ? el('td', { class: 'faster' }, 'yes') : 'no'])), { id: 'q-safe' }),
-    reply.warnings.length ? el('p', { class: 'note' }, `Warnings: ${reply.warnings.join('; ')}`) : null);
+    warningList(reply.warnings));
 }
 
 // ---- routing -----------------------------------------------------------------------------

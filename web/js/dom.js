@@ -48,6 +48,33 @@ export function num(value, digits = 4) {
   return el('td', { class: 'num', 'data-value': String(value) }, shown);
 }
 
+/** "1 map", "2 maps": a count with its noun, singular or plural. */
+export function count(n, singular, plural = `${singular}s`) {
+  return `${n} ${Number(n) === 1 ? singular : plural}`;
+}
+
+/**
+ * What the loader says about a model (`Robot.warnings`, a reply's warnings), as a list. Where
+ * inertias are flagged as physically impossible, one note beside them says why that is expected
+ * of published identified parameters and that they are used as given.
+ */
+export function warningList(warnings, attributes = {}) {
+  if (!warnings.length) return null;
+  const inertia = warnings.some((w) => w.includes('physically impossible'));
+  return el('div', { class: 'warnings', ...attributes },
+    el('p', { class: 'note' }, warnings.length === 1 ? 'Warning:' : 'Warnings:'),
+    el('ul', {}, warnings.map((w) => el('li', {}, w))),
+    inertia ? el('p', { class: 'note inertia-note' }, INERTIA_NOTE) : null);
+}
+
+/** Shown once beside inertia warnings (the same words as `safetymap local inspect` and the README). */
+export const INERTIA_NOTE =
+  'About the inertia warnings: these parameters are kept and used exactly as given. Inertial ' +
+  'parameters identified from measured joint torques often break the triangle inequality, and ' +
+  'the published PUMA 560 set shipped with the service (Corke and Armstrong-Helouvry, ICRA 1994, ' +
+  'through the Robotics Toolbox model mdl_puma560) does so for two links, so these warnings are ' +
+  'expected for it. Register with --strict to refuse such a model.';
+
 /** A table from a header row and rows of cells (nodes or text). */
 export function table(headers, rows, attributes = {}) {
   return el('table', attributes,

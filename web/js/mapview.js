@@ -4,7 +4,7 @@
 // payload). The payload what-if sends UpdatePayload and redraws with before and after.
 // Summaries come first (GetMap without series); a cuboid's samples only when it is clicked.
 import { call, received } from './api.js';
-import { REGIONS, append, clear, el, guarded, num, numbers, plotly, table } from './dom.js';
+import { REGIONS, append, clear, count, el, guarded, num, numbers, plotly, table, warningList } from './dom.js';
 import { bindingName, parsePoints, shapeFields } from './payload.js';
 
 const STATS = ['min', 'p05', 'median', 'p95', 'max'];
@@ -13,7 +13,7 @@ const FIGURES = {
   omegaZero: { label: 'omega_zero: max velocity, no rotation (m/s)', unit: 'm/s' },
   omegaFree: { label: 'omega_free: max velocity, rotation free (m/s)', unit: 'm/s' },
   permitted: { label: 'ISO/TS 15066 permitted speed for the region (m/s)', unit: 'm/s' },
-  faster: { label: 'share of samples faster than permitted', unit: '' },
+  faster: { label: 'share of samples faster than permitted (0 to 1)', unit: 'share' },
 };
 // The paper's payload (docs/paper_experiment.md): 2 kg, flange axes.
 const PAPER_PAYLOAD = { mass: 2, com: '0.05,0.01,0.015', inertia: '0.2,0.3,0.4,0,0,0', poi: 'poi 0 0 0.1' };
@@ -87,8 +87,11 @@ export async function showMap(root, mapId) {
 
   append(root, el('h2', { id: 'mv-title' }, `Map ${mapId}`),
     el('p', { class: 'note', id: 'mv-size' },
-      `${summary.map.sampleCount} samples, ${summary.cuboids.length} cuboids, ${directions.length} directions; ` +
-      `this view's summary (one direction): ${bytes} bytes of JSON`),
+      `${count(summary.map.sampleCount, 'sample')} in ${count(summary.cuboids.length, 'cuboid')} of ` +
+      `${num(summary.map.params.cuboidSideM).textContent} m, ${count(directions.length, 'direction')} of motion`),
+    el('details', { id: 'mv-details' }, el('summary', {}, 'Transfer details'),
+      el('p', { class: 'note', id: 'mv-transfer' },
+        `this view's summary (one direction) arrived as ${bytes} bytes of JSON`)),
     el('div', {}, el('label', {}, 'Direction ', directionSelect), el('label', {}, 'Figure ', figureSelect),
       el('label', {}, 'Statistic ', statSelect), el('label', {}, 'Body region ', regionSelect),
       el('label', {}, 'Contact ', contactSelect), el('label', {}, 'Slice ', sliceSelect)),
@@ -158,7 +161,7 @@ export async function showMap(root, mapId) {
     const { cell, rows } = statsRows(cuboid);
     clear(hoverStats);
     append(hoverStats, el('h3', {}, `Cuboid ${cuboidId}`),
-      el('p', {}, `indices (${cuboid.indexX}, ${cuboid.indexY}, ${cuboid.indexZ}), ${cell.count} samples`),
+      el('p', {}, `indices (${cuboid.indexX}, ${cuboid.indexY}, ${cuboid.indexZ}), ${count(cell.count, 'sample')}`),
       table(['figure', ...STATS], rows, { id: 'hover-table', 'data-cuboid': cuboidId }),
       cell.regions.map((r) => el('p', { class: r.fractionFaster > 0 ? 'faster' : '' },
         `${r.region}: ${(100 * r.fractionFaster).toFixed(1)} % of samples faster than permitted`)));
@@ -236,6 +239,7 @@ export async function showMap(root, mapId) {
     state.payload = null;
     state.payloadCells = null;
     document.getElementById('pl-status').textContent = 'payload-free (apply again for this choice)';
+    clear(document.getElementById('pl-warnings'));
   }
 
   redraw();
@@ -269,15 +273,18 @@ function payloadForm(state, redraw, reselect) {
   const shape = shapeFields('pl');
   const velocities = el('input', { id: 'pl-velocities', type: 'checkbox' });
   const status = el('p', { id: 'pl-status' });
+  const warnings = el('div', { id: 'pl-warnings' });
+  const details = el('p', { class: 'note', id: 'pl-details' });
   const form = el('form', { id: 'payload' },
-    el('h3', {}, 'Payload what-if (UpdatePayload; tip axes)'),
+    el('h3', {}, 'Payload what-if (positions in tip axes)'),
     el('label', {}, 'mass (kg) ', mass), el('label', {}, 'centre of mass (m) ', com),
     el('label', {}, 'inertia ixx,iyy,izz,ixy,ixz,iyz (kg m^2) ', inertia),
     el('label', {}, 'points of interest, one "name x y z [location area_cm2]" a line ', pois),
     ...shape.elements,
     el('label', {}, velocities, ' also velocities (slower)'),
     el('button', { type: 'submit', id: 'pl-apply' }, 'Apply'),
-    el('button', { type: 'button', id: 'pl-clear' }, 'Payload-free'), status);
+    el('button', { type: 'button', id: 'pl-clear' }, 'Payload-free'), status, warnings,
+    el('details', {}, el('summary', {}, 'Computation details'), details));
   form.addEventListener('submit', (event) => {
     event.preventDefault();
     guarded(async () => {
@@ -293,8 +300,11 @@ function payloadForm(state, redraw, reselect) {
         velocities: velocities.checked });
       state.payload = { payload, points, velocities: velocities.checked };
       state.payloadCells = new Map(reply.cells.map((cell) => [`${cell.cuboidId}/${cell.direction}`, cell]));
-      status.textContent = `applied to ${reply.cells.length} cells; mass matrix evaluations: ` +
-        `${reply.massMatrixEvaluations}` + (reply.warnings.length ? `; warnings: ${reply.warnings.join('; ')}` : '');
+      status.textContent = `applied to ${count(reply.cells.length, 'cell')}`;
+      details.textContent = `mass matrix evaluations for this update: ${reply.massMatrixEvaluations}` +
+        ' (0: every figure came from the stored map)';
+      clear(warnings);
+      append(warnings, warningList(reply.warnings));
       redraw();
       if (state.selected !== null) await reselect(state.selected);
     });
@@ -303,6 +313,8 @@ function payloadForm(state, redraw, reselect) {
     state.payload = null;
     state.payloadCells = null;
     status.textContent = 'payload-free';
+    clear(warnings);
+    details.textContent = '';
     redraw();
     if (state.selected !== null) guarded(() => reselect(state.selected));
   });
