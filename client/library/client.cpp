@@ -76,14 +76,19 @@ Client::Client(std::string target, ClientOptions options)
   stub_ = v1::SafetyMap::NewStub(channel_);
 }
 
-std::unique_ptr<grpc::ClientContext> Client::new_context() const {
+std::unique_ptr<grpc::ClientContext> Client::new_stream_context() const {
   auto context = std::make_unique<grpc::ClientContext>();
+  if (!options_.token.empty()) context->AddMetadata("authorization", "Bearer " + options_.token);
+  return context;
+}
+
+std::unique_ptr<grpc::ClientContext> Client::new_context() const {
+  auto context = new_stream_context();
   if (options_.deadline_s) {
     context->set_deadline(
         std::chrono::system_clock::now() +
         std::chrono::microseconds(static_cast<std::int64_t>(*options_.deadline_s * 1e6)));
   }
-  if (!options_.token.empty()) context->AddMetadata("authorization", "Bearer " + options_.token);
   return context;
 }
 
@@ -126,6 +131,71 @@ v1::CheckTrajectoryResponse Client::check_trajectory(const v1::CheckTrajectoryRe
   v1::CheckTrajectoryResponse reply;
   check_status(stub_->CheckTrajectory(new_context().get(), request, &reply));
   return reply;
+}
+
+std::unique_ptr<SpeedLimitStream> Client::stream_speed_limit(const v1::SpeedLimitSetup& setup) {
+  if (setup.robot().empty()) {
+    throw ClientError(grpc::StatusCode::INVALID_ARGUMENT,
+                      "setup.robot: empty; give the robot's name or id");
+  }
+  return std::unique_ptr<SpeedLimitStream>(
+      new SpeedLimitStream(new_stream_context(), *stub_, setup));
+}
+
+SpeedLimitStream::SpeedLimitStream(std::unique_ptr<grpc::ClientContext> context,
+                                   v1::SafetyMap::Stub& stub, const v1::SpeedLimitSetup& setup)
+    : context_(std::move(context)), stream_(stub.StreamSpeedLimit(context_.get())) {
+  *request_.mutable_setup() = setup;
+}
+
+SpeedLimitStream::~SpeedLimitStream() {
+  if (!open_) return;
+  context_->TryCancel();
+  stream_->Finish();  // CANCELLED, by us
+}
+
+void SpeedLimitStream::change_setup(const v1::SpeedLimitSetup& setup) {
+  *request_.mutable_setup() = setup;
+}
+
+const v1::SpeedLimitResponse& SpeedLimitStream::next(std::span<const double> q_rad,
+                                                     std::span<const double> qd_radps) {
+  if (!open_) {
+    throw ClientError(grpc::StatusCode::FAILED_PRECONDITION,
+                      "the speed-limit stream is closed; open a new one");
+  }
+  request_.set_sequence(sequence_ + 1);
+  request_.mutable_joint_positions_rad()->Assign(q_rad.begin(), q_rad.end());
+  request_.mutable_joint_velocities_radps()->Assign(qd_radps.begin(), qd_radps.end());
+  if (!stream_->Write(request_)) fail();
+  ++sequence_;
+  request_.clear_setup();
+  if (!stream_->Read(&reply_)) fail();
+  if (reply_.sequence() != sequence_) {
+    open_ = false;
+    context_->TryCancel();
+    stream_->Finish();
+    throw ClientError(grpc::StatusCode::INTERNAL,
+                      "the speed-limit stream answered state " + std::to_string(reply_.sequence()) +
+                          " where state " + std::to_string(sequence_) + " was sent");
+  }
+  return reply_;
+}
+
+void SpeedLimitStream::fail() {
+  open_ = false;
+  const grpc::Status status = stream_->Finish();
+  if (!status.ok()) throw ClientError(status.error_code(), status.error_message());
+  throw ClientError(
+      grpc::StatusCode::INTERNAL,
+      "the speed-limit stream ended without an answer to state " + std::to_string(sequence_));
+}
+
+void SpeedLimitStream::close() {
+  if (!open_) return;
+  open_ = false;
+  stream_->WritesDone();
+  check_status(stream_->Finish());
 }
 
 v1::BuildResult Client::build_map(const v1::BuildMapRequest& request,

@@ -2,9 +2,11 @@
 // safetymap::Client, the C++ client library of safetymapd (installed as SafetyMap::client,
 // docs/clients.md): a channel with optional TLS and bearer token, one method per RPC returning
 // the reply message, and every failed call thrown as a ClientError with its status code.
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <optional>
+#include <span>
 #include <stdexcept>
 #include <string>
 #include <string_view>
@@ -58,6 +60,46 @@ bool is_bearer_token(std::string_view token);
 std::shared_ptr<grpc::Channel> make_channel(const std::string& target,
                                             const ChannelOptions& options);
 
+/// StreamSpeedLimit for a controller's loop (docs/clients.md): one state in, its speed limit
+/// out, in lockstep. The request and reply messages are reused, so a state costs no allocation
+/// once the first has sized them. Made by Client::stream_speed_limit; not thread-safe (one
+/// loop per stream). The stream has no deadline (it lives as long as the loop); the server ends
+/// it after its --stream-idle-seconds without a message.
+class SpeedLimitStream {
+ public:
+  SpeedLimitStream(const SpeedLimitStream&) = delete;
+  SpeedLimitStream& operator=(const SpeedLimitStream&) = delete;
+  ~SpeedLimitStream();  // a stream still open is cancelled
+
+  /// The speed limit at joint positions `q_rad` and velocities `qd_radps` (the robot's units:
+  /// m and m/s for prismatic joints). The reply stays valid until the next call. Throws
+  /// ClientError with the server's status when it ended the stream (a bad state is
+  /// INVALID_ARGUMENT naming the message and the field), and FAILED_PRECONDITION once closed.
+  const v1::SpeedLimitResponse& next(std::span<const double> q_rad,
+                                     std::span<const double> qd_radps);
+  /// A new setup (robot, payload, points, regions) for the states after it; sent with the
+  /// next state, whose reply lists the new points and warnings.
+  void change_setup(const v1::SpeedLimitSetup& setup);
+  /// Ends the stream: half-closes it and throws ClientError unless the server ends it OK.
+  void close();
+  /// States sent so far (each reply echoes its state's number).
+  std::uint64_t sent() const { return sequence_; }
+
+ private:
+  friend class Client;
+  using Stream = grpc::ClientReaderWriter<v1::SpeedLimitRequest, v1::SpeedLimitResponse>;
+  SpeedLimitStream(std::unique_ptr<grpc::ClientContext> context, v1::SafetyMap::Stub& stub,
+                   const v1::SpeedLimitSetup& setup);
+  [[noreturn]] void fail();  // the server's status, after the stream broke
+
+  std::unique_ptr<grpc::ClientContext> context_;
+  std::unique_ptr<Stream> stream_;
+  v1::SpeedLimitRequest request_;
+  v1::SpeedLimitResponse reply_;
+  std::uint64_t sequence_ = 0;
+  bool open_ = true;
+};
+
 class Client {
  public:
   using HealthStatus = grpc::health::v1::HealthCheckResponse::ServingStatus;
@@ -82,12 +124,19 @@ class Client {
   /// CheckTrajectory: a joint trajectory checked against ISO/TS 15066 (docs/trajectory.md);
   /// iso_scaling is the planner's velocity scaling factor, retimed the path within every limit.
   v1::CheckTrajectoryResponse check_trajectory(const v1::CheckTrajectoryRequest& request);
+  /// StreamSpeedLimit: a stream of states, each answered with its speed limit (scaling, the
+  /// limiting point, joint_scaling), under `setup` (docs/api.md, StreamSpeedLimit). Throws
+  /// ClientError(INVALID_ARGUMENT) for a setup without a robot; the server checks the rest at
+  /// the first state.
+  std::unique_ptr<SpeedLimitStream> stream_speed_limit(const v1::SpeedLimitSetup& setup);
 
   /// For the calls without a method here: the channel, and a context with the client's
   /// deadline and token.
   const std::shared_ptr<grpc::Channel>& channel() const { return channel_; }
   v1::SafetyMap::Stub& stub() { return *stub_; }
   std::unique_ptr<grpc::ClientContext> new_context() const;
+  /// The same without the deadline (streams that live as long as their caller).
+  std::unique_ptr<grpc::ClientContext> new_stream_context() const;
   const std::string& target() const { return target_; }
 
  private:

@@ -359,3 +359,92 @@ def test_tls_with_a_private_ca(tmp_path):
             assert error.value.code == grpc.StatusCode.UNAVAILABLE
     with pytest.raises(ValueError, match="tls: give certificate_chain and private_key together"):
         safetymap.Client("127.0.0.1:1", tls=safetymap.Tls(certificate_chain=b"x"))
+
+
+def puma_states(count):
+    """Smooth PUMA 560 states within its joint limits, some faster than its velocity limits,
+    the fourth standing still."""
+    states = []
+    for k in range(count):
+        angle = 0.37 * k + 2 * np.pi * np.arange(6) / 6
+        q = np.array([0.0, 1.57, -1.57, 0.0, 0.0, 0.0]) + 0.4 * np.sin(angle)
+        qd = np.zeros(6) if k == 3 else 2.0 * np.cos(angle)
+        states.append((q, qd))
+    return states
+
+
+def test_speed_limits_are_the_raw_stubs_replies(client):
+    states = puma_states(25)
+    limits = list(client.speed_limits("puma560", states, regions=["chest", "hand_fingers"],
+                                      payload=PAYLOAD, points=[TOOL]))
+    from safetymap.types import payload_pb
+    from safetymap.v1 import safetymap_pb2 as pb
+    setup = pb.SpeedLimitSetup(robot="puma560", regions=["chest", "hand_fingers"])
+    setup.payload.CopyFrom(payload_pb(PAYLOAD))
+    setup.points.append(safetymap.TrajectoryPoint(TOOL).to_pb())
+    requests = []
+    for k, (q, qd) in enumerate(states):
+        m = pb.SpeedLimitRequest(
+            sequence=k + 1, joint_positions_rad=q, joint_velocities_radps=qd)
+        if k == 0:
+            m.setup.CopyFrom(setup)
+        requests.append(m)
+    raw = list(client.stub.StreamSpeedLimit(iter(requests), timeout=60))
+    assert len(limits) == len(raw) == len(states)
+    for got, want in zip(limits, raw):
+        assert got.sequence == want.sequence
+        assert got.scaling == want.scaling and got.max_ratio == want.max_ratio
+        assert got.joint_scaling == want.joint_scaling
+        assert got.velocity_scaling == min(want.scaling, want.joint_scaling)
+        if want.HasField("limiting"):
+            at = want.limiting
+            assert (got.limiting.point, got.limiting.region, got.limiting.speed_mps,
+                    got.limiting.permitted_mps) == (at.point, at.region, at.speed_mps,
+                                                    at.permitted_mps)
+        else:
+            assert got.limiting is None
+        assert [p.name for p in got.points] == [p.name for p in want.points]
+        assert got.warnings == tuple(want.warnings)
+    assert [p.name for p in limits[0].points] == ["tip", "tool"]
+    assert limits[3].limiting is None  # standing still
+    assert any(s.scaling < 1 for s in limits)  # the states do reach the limit
+
+
+def test_speed_limits_follow_a_generator_and_stop_when_the_loop_does(client):
+    sent = []
+
+    def controller():  # the robot's state each cycle, for as long as the loop asks
+        for q, qd in puma_states(1000):
+            sent.append(q)
+            yield q, qd
+
+    seen = 0
+    for limit in client.speed_limits("puma560", controller(), regions="hand_fingers"):
+        seen += 1
+        assert limit.sequence == seen
+        if seen == 5:
+            break  # cancels the stream
+    assert seen == 5 and len(sent) < 1000
+    assert client.health().serving
+
+
+def test_speed_limits_errors_name_the_state_and_the_field(client):
+    states = puma_states(4)
+    states[2] = (states[2][0][:5], states[2][1])
+    replies = []
+    with pytest.raises(safetymap.SafetyMapError) as error:
+        for limit in client.speed_limits("puma560", states, regions="hand_fingers"):
+            replies.append(limit)
+    assert error.value.code == grpc.StatusCode.INVALID_ARGUMENT
+    assert "message 2: joint_positions_rad" in error.value.message
+    assert len(replies) == 2
+    with pytest.raises(safetymap.SafetyMapError) as error:
+        list(client.speed_limits("no_such_robot", puma_states(1), regions="hand_fingers"))
+    assert error.value.code == grpc.StatusCode.NOT_FOUND
+    # A state that is not (q, qd): the states before it are answered, then ValueError.
+    replies = []
+    with pytest.raises(ValueError, match=r"states\[1\]: .*each state is \(q, qd\)"):
+        for limit in client.speed_limits("puma560", [puma_states(1)[0], "q"],
+                                         regions="hand_fingers"):
+            replies.append(limit)
+    assert len(replies) == 1

@@ -2,6 +2,9 @@
 // every method returns the server's reply unchanged (the same bytes as a plain stub call),
 // failures are ClientErrors with the status code and the server's message, build progress
 // reaches the callback, bad options are refused by name, TLS and tokens.
+#include <numbers>
+#include <utility>
+
 #include <gmock/gmock.h>
 
 #include "client/library/client.hpp"
@@ -173,6 +176,114 @@ TEST(ClientLibrary, BadOptionsAreRefusedByName) {
   EXPECT_TRUE(is_bearer_token("abc-._~+/=="));
   EXPECT_FALSE(is_bearer_token("=abc"));
   EXPECT_FALSE(is_bearer_token("a=b"));
+}
+
+// The PUMA 560 with the paper's 2 kg payload and a tool point, against chest and hands.
+pb::SpeedLimitSetup puma_stream_setup() {
+  pb::SpeedLimitSetup setup;
+  setup.set_robot("puma560");
+  *setup.mutable_payload() = puma_query().payload();
+  pb::TrajectoryPoint* tool = setup.add_points();
+  tool->mutable_point()->set_name("tool");
+  tool->mutable_point()->mutable_position_m()->set_z(0.1);
+  setup.add_regions("chest");
+  setup.add_regions("hand_fingers");
+  return setup;
+}
+
+// Smooth PUMA 560 states within its joint limits (joints 2 and 3 in their middle), some faster
+// than its velocity limits, the fourth standing still.
+std::pair<std::vector<double>, std::vector<double>> puma_state(int k) {
+  std::vector<double> q(6), qd(6);
+  for (int i = 0; i < 6; ++i) {
+    const double angle = 0.37 * k + 2 * std::numbers::pi * i / 6;
+    q[i] = (i == 1 ? 1.57 : i == 2 ? -1.57 : 0.0) + 0.4 * std::sin(angle);
+    qd[i] = k == 3 ? 0.0 : 2.0 * std::cos(angle);
+  }
+  return {q, qd};
+}
+
+TEST(ClientLibrary, SpeedLimitStreamRepliesAreTheRawStubs) {
+  TempDir dir;
+  ServerProcess server(dir, dir.file("client.db"));
+  Client client(server.address(), with_deadline());
+  const auto stub = server.stub();
+  auto raw_context = context(60);
+  auto raw = stub->StreamSpeedLimit(raw_context.get());
+  const std::unique_ptr<SpeedLimitStream> stream = client.stream_speed_limit(puma_stream_setup());
+  pb::SpeedLimitSetup hands = puma_stream_setup();
+  hands.clear_regions();
+  hands.add_regions("hand_fingers");
+  int limited = 0;
+  for (int k = 0; k < 30; ++k) {
+    SCOPED_TRACE("state " + std::to_string(k));
+    const auto [q, qd] = puma_state(k);
+    pb::SpeedLimitRequest message;
+    message.set_sequence(k + 1);
+    message.mutable_joint_positions_rad()->Add(q.begin(), q.end());
+    message.mutable_joint_velocities_radps()->Add(qd.begin(), qd.end());
+    if (k == 0) *message.mutable_setup() = puma_stream_setup();
+    if (k == 20) {  // a new setup mid-stream, on both
+      *message.mutable_setup() = hands;
+      stream->change_setup(hands);
+    }
+    ASSERT_TRUE(raw->Write(message));
+    pb::SpeedLimitResponse want;
+    ASSERT_TRUE(raw->Read(&want));
+    const pb::SpeedLimitResponse& got = stream->next(q, qd);
+    EXPECT_EQ(got.sequence(), static_cast<std::uint64_t>(k + 1));
+    EXPECT_EQ(got.SerializeAsString(), want.SerializeAsString());
+    if (k == 0 || k == 20) {
+      EXPECT_GE(got.points_size(), 2);  // the points of each setup
+    }
+    limited += got.scaling() < 1;
+  }
+  EXPECT_GT(limited, 0);  // the states do reach the limit
+  EXPECT_EQ(stream->sent(), 30u);
+  stream->close();
+  stream->close();  // once is enough; again is nothing
+  const auto [q, qd] = puma_state(0);
+  const ClientError closed = error_of([&] { stream->next(q, qd); });
+  EXPECT_EQ(closed.code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_THAT(closed.message(), HasSubstr("the speed-limit stream is closed"));
+  raw->WritesDone();
+  EXPECT_TRUE(raw->Finish().ok());
+}
+
+TEST(ClientLibrary, SpeedLimitStreamFailuresCarryTheServersStatus) {
+  TempDir dir;
+  ServerProcess server(dir, dir.file("client.db"));
+  Client client(server.address(), with_deadline());
+  {  // a bad state: the server's message names the message and the field
+    const auto stream = client.stream_speed_limit(puma_stream_setup());
+    auto [q, qd] = puma_state(1);
+    EXPECT_LE(stream->next(q, qd).scaling(), 1.0);
+    q.pop_back();
+    const ClientError bad = error_of([&] { stream->next(q, qd); });
+    EXPECT_EQ(bad.code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_THAT(bad.message(), HasSubstr("message 1: joint_positions_rad"));
+    q.push_back(0.0);
+    EXPECT_EQ(error_of([&] { stream->next(q, qd); }).code(), grpc::StatusCode::FAILED_PRECONDITION);
+  }
+  {  // an unknown robot, at the first state
+    pb::SpeedLimitSetup setup = puma_stream_setup();
+    setup.set_robot("no_such_robot");
+    const auto stream = client.stream_speed_limit(setup);
+    const auto [q, qd] = puma_state(1);
+    const ClientError missing = error_of([&] { stream->next(q, qd); });
+    EXPECT_EQ(missing.code(), grpc::StatusCode::NOT_FOUND);
+    EXPECT_THAT(missing.message(), HasSubstr("robot 'no_such_robot' does not exist"));
+  }
+  pb::SpeedLimitSetup unnamed = puma_stream_setup();
+  unnamed.clear_robot();
+  EXPECT_THAT(error_of([&] { client.stream_speed_limit(unnamed); }).message(),
+              StartsWith("setup.robot: empty"));
+  {  // a stream dropped while open is cancelled; the server goes on
+    const auto stream = client.stream_speed_limit(puma_stream_setup());
+    const auto [q, qd] = puma_state(2);
+    stream->next(q, qd);
+  }
+  EXPECT_EQ(client.health(), health::HealthCheckResponse::SERVING);
 }
 
 TEST(ClientLibrary, TlsAndTokens) {

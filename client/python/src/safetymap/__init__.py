@@ -9,7 +9,7 @@ from safetymap.types import (BuildProgress, BuildResult, ConfigurationResult, Co
                              PointFigures, PointOfInterest, PointResult, QueryResult,
                              RegionFigures, Robot, SafeVelocity, Stats, Velocities, Velocity,
                              CheckedPoint, JointLimitLocation, PointSpeed, RetimedTrajectory,
-                             SpeedLimitLocation, TrajectoryCheck, TrajectoryPoint,
+                             SpeedLimit, SpeedLimitLocation, TrajectoryCheck, TrajectoryPoint,
                              TrajectorySample, read_trajectory_csv)
 
 try:
@@ -22,5 +22,6 @@ __all__ = ["Client", "SafetyMapError", "Tls", "token_from_environment", "BuildPr
            "MethodMass", "Payload", "PayloadCell", "PayloadResult", "PointFigures",
            "PointOfInterest", "PointResult", "QueryResult", "RegionFigures", "Robot",
            "SafeVelocity", "Stats", "Velocities", "Velocity", "CheckedPoint",
-           "JointLimitLocation", "PointSpeed", "RetimedTrajectory", "SpeedLimitLocation",
+           "JointLimitLocation", "PointSpeed", "RetimedTrajectory", "SpeedLimit",
+           "SpeedLimitLocation",
            "TrajectoryCheck", "TrajectoryPoint", "TrajectorySample", "read_trajectory_csv"]

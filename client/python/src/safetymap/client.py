@@ -8,7 +8,7 @@ import grpc
 import numpy as np
 
 from safetymap.types import (BuildProgress, BuildResult, Health, MapInfo, PayloadResult,
-                             QueryResult, Robot, TrajectoryCheck, TrajectoryPoint,
+                             QueryResult, Robot, SpeedLimit, TrajectoryCheck, TrajectoryPoint,
                              contact_type_pb, payload_pb, point_pb, trajectory_detail_pb,
                              vec3_pb)
 from safetymap.v1 import safetymap_pb2 as pb
@@ -244,6 +244,58 @@ class Client:
         if payload is not None:
             request.payload.CopyFrom(payload_pb(payload))
         return TrajectoryCheck.from_pb(self.call(self.stub.CheckTrajectory, request))
+
+    def speed_limits(self, robot, states, *, regions, payload=None, points=(),
+                     contact="transient"):
+        """StreamSpeedLimit for a controller's loop: an iterator of SpeedLimit, one per state
+        of `states` and in its order, each as soon as the server answers it.
+
+        states: an iterable of (q, qd) pairs, rad and rad/s (m, m/s for prismatic joints),
+        typically a generator that yields the robot's state each cycle; the stream ends when
+        it ends. regions, payload, points, contact: as check_trajectory's. The stream has no
+        deadline (the client's timeout is per call); the server ends it after its
+        --stream-idle-seconds without a state. A state the server refuses raises
+        SafetyMapError naming the message and the field; a state that is not two sequences of
+        numbers raises ValueError after the replies to the states before it. Leaving the loop
+        early cancels the stream.
+        """
+        if isinstance(regions, str):
+            regions = [regions]
+        setup = pb.SpeedLimitSetup(
+            robot=str(robot), regions=list(regions), contact=contact_type_pb(contact),
+            points=[(p if isinstance(p, TrajectoryPoint) else TrajectoryPoint(p)).to_pb()
+                    for p in points])
+        if payload is not None:
+            setup.payload.CopyFrom(payload_pb(payload))
+        refused = []  # a state that could not be sent: raised once its predecessors are answered
+
+        def requests():
+            for k, state in enumerate(states):
+                try:
+                    q, qd = state
+                    message = pb.SpeedLimitRequest(
+                        sequence=k + 1,
+                        joint_positions_rad=np.asarray(q, dtype=float).reshape(-1),
+                        joint_velocities_radps=np.asarray(qd, dtype=float).reshape(-1))
+                except (TypeError, ValueError) as error:
+                    refused.append(ValueError(f"states[{k}]: {error}; each state is (q, qd), "
+                                              "two sequences of numbers"))
+                    return
+                if k == 0:
+                    message.setup.CopyFrom(setup)
+                yield message
+
+        stream = self.stub.StreamSpeedLimit(requests(), metadata=self.metadata)
+        try:
+            for reply in stream:
+                yield SpeedLimit.from_pb(reply)
+        except grpc.RpcError as error:
+            raise SafetyMapError(error.code(), error.details()) from None
+        except BaseException:
+            stream.cancel()  # the caller left the loop: the server ends the stream
+            raise
+        if refused:
+            raise refused[0]
 
 
 def token_from_environment():

@@ -576,6 +576,34 @@ class TrajectoryCheck:
                    warnings=tuple(r.warnings))
 
 
+@dataclass(frozen=True)
+class SpeedLimit:
+    """The speed limit at one state of a stream (StreamSpeedLimit). scaling is the largest
+    uniform velocity scaling keeping every point within its permitted speed at this state;
+    velocity_scaling also respects the joint velocity limits (the factor a controller applies).
+    points and warnings come with the first reply after each setup, empty otherwise."""
+    sequence: int  # the state's number, from 1
+    scaling: float
+    max_ratio: float
+    limiting: Optional[SpeedLimitLocation]  # None when nothing moves; segment, step, t_s unset
+    joint_scaling: float
+    points: Tuple[CheckedPoint, ...]
+    warnings: Tuple[str, ...]
+
+    @property
+    def velocity_scaling(self):
+        return min(self.scaling, self.joint_scaling)
+
+    @classmethod
+    def from_pb(cls, r):
+        return cls(sequence=r.sequence, scaling=r.scaling, max_ratio=r.max_ratio,
+                   limiting=SpeedLimitLocation.from_pb(r.limiting) if r.HasField("limiting")
+                   else None,
+                   joint_scaling=r.joint_scaling,
+                   points=tuple(CheckedPoint(p.name, tuple(p.regions)) for p in r.points),
+                   warnings=tuple(r.warnings))
+
+
 def read_trajectory_csv(path):
     """(t, q) of a CSV of waypoints `t,q1..qn`: t of shape (k,), q of shape (k, n). A first
     line that is not numbers is a header."""
