@@ -7,6 +7,9 @@
 //   QueryPoint/...    safetymap-load's QueryPoint through one replica and through two behind one
 //                     ipv4: target (round robin); per call: wall time, server and client CPU
 //   Visibility/...    a robot registered on replica A found on B; a delete on A reaching B
+//   StoreLookups/...  the small reads of every call (a map by id, its robot by name and id, the
+//                     map by robot and parameters) on the SQLite file of the 10 maps, with each
+//                     connection's prepared statements cached (the default) and without
 // The ratios printed at the end are SQLite's time over PostgreSQL's, and one replica's time per
 // call over two replicas'; the load average is printed before and after.
 #include <benchmark/benchmark.h>
@@ -26,6 +29,7 @@
 #include "bench/ratio_reporter.hpp"
 #include "client/load/cpu_usage.hpp"
 #include "engine/store_copy.hpp"
+#include "storage/sqlite_store.hpp"
 #include "storage/store_url.hpp"
 #include "tests/server/server_harness.hpp"
 #include "tests/support/postgres_server.hpp"
@@ -164,6 +168,25 @@ void load_big_map(benchmark::State& state, bool postgres) {
     state.SetIterationTime(seconds_since(start));
   }
   state.counters["MB"] = static_cast<double>(setup->big_map_bytes()) / 1e6;
+}
+
+// Every map's record, its robot by name and by id, and the map again by robot and parameters:
+// the reads a call makes before its work, 4 statements per map.
+void lookups(benchmark::State& state, bool cached) {
+  storage::SqliteStoreOptions options;
+  options.statement_cache = cached ? storage::SqliteStoreOptions{}.statement_cache : 0;
+  options.check_integrity = false;
+  const storage::SqliteStore store(setup->sqlite_maps, options);
+  for (auto _ : state) {
+    for (std::int64_t id : setup->map_ids) {
+      const auto map = store.get_map(id);
+      const auto robot = store.get_robot(map->robot_id);
+      benchmark::DoNotOptimize(store.find_robot_by_name(robot->name));
+      benchmark::DoNotOptimize(store.find_map(map->robot_id, map->params_hash));
+    }
+  }
+  state.counters["reads"] = benchmark::Counter(4.0 * static_cast<double>(setup->map_ids.size()),
+                                               benchmark::Counter::kIsIterationInvariantRate);
 }
 
 // From exec to health SERVING (polled every millisecond once the port is known; the port file
@@ -356,6 +379,12 @@ void register_benchmarks() {
         ->Iterations(1)
         ->Unit(benchmark::kMicrosecond);
   }
+  for (const bool cached : {true, false}) {
+    benchmark::RegisterBenchmark(cached ? "StoreLookups/Cached" : "StoreLookups/Uncached", lookups,
+                                 cached)
+        ->MinTime(1.0)
+        ->Unit(benchmark::kMicrosecond);
+  }
   benchmark::RegisterBenchmark("Visibility/ReplicaAToB", visibility)
       ->UseManualTime()
       ->Iterations(1)
@@ -373,7 +402,7 @@ int main(int argc, char** argv) {
               load_average().c_str());
   register_benchmarks();
   const int status = safetymap::bench::run_with_ratios(
-      argc, argv, {{"Postgres", "Sqlite"}, {"TwoReplicas", "OneReplica"}});
+      argc, argv, {{"Postgres", "Sqlite"}, {"TwoReplicas", "OneReplica"}, {"Cached", "Uncached"}});
   std::printf("load average at the end: %s (whole run %.0f s)\n", load_average().c_str(),
               seconds_since(start));
   setup = nullptr;

@@ -527,7 +527,7 @@ MapHandle Service::get_map(std::int64_t map_id) {
   const Robot r = robot(record->robot_id);
   const auto params_blobs = store_.read_blobs(map_id, kParamsBlob);
   if (params_blobs.size() != 1) {
-    throw storage::StorageError(storage::ErrorKind::kCorrupt, 0,
+    throw storage::StorageError(storage::ErrorKind::kCorrupt,
                                 "map " + std::to_string(map_id) + " has no parameter blob");
   }
   auto map = std::make_shared<SafetyMap>();
@@ -540,7 +540,7 @@ MapHandle Service::get_map(std::int64_t map_id) {
     blocks.push_back(std::move(b.data));
   decode_samples(blocks, *map);
   if (map->size() != record->sample_count || dof != r.model->dof()) {
-    throw storage::StorageError(storage::ErrorKind::kCorrupt, 0,
+    throw storage::StorageError(storage::ErrorKind::kCorrupt,
                                 "map " + std::to_string(map_id) + " holds " +
                                     std::to_string(map->size()) + " samples, its record says " +
                                     std::to_string(record->sample_count));

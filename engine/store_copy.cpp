@@ -43,7 +43,7 @@ StoreCopyReport copy_store(const storage::Store& from, storage::Store& to,
       }
       if (there->checksum != map.checksum) {
         throw storage::StorageError(
-            storage::ErrorKind::kCorrupt, 0,
+            storage::ErrorKind::kCorrupt,
             label + ": the target's map of the same parameters has checksum " + there->checksum +
                 ", the source's " + map.checksum + "; nothing of this map was changed");
       }

@@ -35,7 +35,7 @@ int figure_index(const std::string& name) {
 }
 
 [[noreturn]] void corrupt(std::int64_t map_id, const std::string& what) {
-  throw storage::StorageError(storage::ErrorKind::kCorrupt, 0,
+  throw storage::StorageError(storage::ErrorKind::kCorrupt,
                               "map " + std::to_string(map_id) + " refined extremes: " + what);
 }
 

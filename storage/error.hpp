@@ -26,16 +26,13 @@ std::string_view to_string(ErrorKind kind);
 
 class StorageError : public std::runtime_error {
  public:
-  /// sqlite_code is the SQLite extended result code, or 0 when SQLite reported no error.
-  StorageError(ErrorKind kind, int sqlite_code, const std::string& message)
-      : std::runtime_error(message), kind_(kind), sqlite_code_(sqlite_code) {}
+  StorageError(ErrorKind kind, const std::string& message)
+      : std::runtime_error(message), kind_(kind) {}
 
   ErrorKind kind() const noexcept { return kind_; }
-  int sqlite_code() const noexcept { return sqlite_code_; }
 
  private:
   ErrorKind kind_;
-  int sqlite_code_;
 };
 
 }  // namespace safetymap::storage

@@ -158,9 +158,9 @@ bool Result::is_null(int row, int column) const {
 std::int64_t Result::int64(int row, int column) const {
   const int length = PQgetlength(result_.get(), row, column);
   if (length != 2 && length != 4 && length != 8) {
-    throw StorageError(ErrorKind::kInternal, 0,
-                       "column " + std::to_string(column) + " is not an integer (" +
-                           std::to_string(length) + " bytes)");
+    throw StorageError(ErrorKind::kInternal, "column " + std::to_string(column) +
+                                                 " is not an integer (" + std::to_string(length) +
+                                                 " bytes)");
   }
   const std::uint64_t bits = from_big_endian(PQgetvalue(result_.get(), row, column), length);
   const int shift = 64 - 8 * length;  // sign-extend int2 and int4
@@ -170,7 +170,7 @@ std::int64_t Result::int64(int row, int column) const {
 double Result::real(int row, int column) const {
   if (is_null(row, column)) return std::nan("");
   if (PQftype(result_.get(), column) != kFloat8Oid) {
-    throw StorageError(ErrorKind::kInternal, 0,
+    throw StorageError(ErrorKind::kInternal,
                        "column " + std::to_string(column) + " is not double precision");
   }
   return std::bit_cast<double>(from_big_endian(PQgetvalue(result_.get(), row, column), 8));
@@ -201,7 +201,7 @@ Connection::Connection(const ConnectionTarget& target) : timeout_(target.timeout
   if (parsed == nullptr) {
     std::string detail = parse_error != nullptr ? one_line(parse_error) : "out of memory";
     PQfreemem(parse_error);
-    throw StorageError(ErrorKind::kInvalidArgument, 0,
+    throw StorageError(ErrorKind::kInvalidArgument,
                        "PostgreSQL connection string: " + without_quoted_parts(detail));
   }
   std::chrono::milliseconds connect_timeout = kConnectTimeout;
@@ -247,7 +247,7 @@ Connection::Connection(const ConnectionTarget& target) : timeout_(target.timeout
   const auto refused = [&] {
     const std::string detail =
         conn_ != nullptr ? scrub(one_line(PQerrorMessage(conn_.get())), secrets) : "out of memory";
-    throw StorageError(ErrorKind::kIo, 0, "cannot connect to " + description_ + ": " + detail);
+    throw StorageError(ErrorKind::kIo, "cannot connect to " + description_ + ": " + detail);
   };
   if (conn_ == nullptr || PQstatus(conn_.get()) == CONNECTION_BAD) refused();
   // The socket may change between polls (several hosts, SSL retries): PQsocket each time.
@@ -285,11 +285,10 @@ void Connection::fail(PGresult* result, std::string_view operation) {
   // Without a SQLSTATE the error is libpq's own: the connection broke (the server went away).
   if (!state || PQstatus(conn_.get()) != CONNECTION_OK) {
     broken_ = true;
-    throw StorageError(ErrorKind::kIo, 0,
-                       std::string(operation) + ": lost the connection to " + description_ +
-                           (detail.empty() ? "" : ": " + detail));
+    throw StorageError(ErrorKind::kIo, std::string(operation) + ": lost the connection to " +
+                                           description_ + (detail.empty() ? "" : ": " + detail));
   }
-  throw StorageError(classify_sqlstate(*state), 0, std::string(operation) + ": " + detail);
+  throw StorageError(classify_sqlstate(*state), std::string(operation) + ": " + detail);
 }
 
 void Connection::wait_for(short events, Clock::time_point deadline, Clock::time_point sent,
@@ -357,14 +356,12 @@ PGresult* Connection::exchange(std::string_view operation, Clock::time_point dea
 
 void Connection::check_sendable(Clock::time_point deadline, std::string_view operation) const {
   if (broken_) {
-    throw StorageError(ErrorKind::kIo, 0,
-                       std::string(operation) + ": lost the connection to " + description_ +
-                           " (it missed a deadline or broke)");
+    throw StorageError(ErrorKind::kIo, std::string(operation) + ": lost the connection to " +
+                                           description_ + " (it missed a deadline or broke)");
   }
   if (Clock::now() >= deadline) {  // nothing sent: the connection stays usable
-    throw StorageError(ErrorKind::kIo, 0,
-                       std::string(operation) + ": no time left to ask " + description_ +
-                           " (the call's deadline has passed)");
+    throw StorageError(ErrorKind::kIo, std::string(operation) + ": no time left to ask " +
+                                           description_ + " (the call's deadline has passed)");
   }
 }
 

@@ -44,7 +44,7 @@ inline constexpr const char* kKeepaliveKeywords[][2] = {
 class Stalled : public StorageError {
  public:
   Stalled(const std::string& message, std::chrono::milliseconds silence)
-      : StorageError(ErrorKind::kIo, 0, message), silence_(silence) {}
+      : StorageError(ErrorKind::kIo, message), silence_(silence) {}
   std::chrono::milliseconds silence() const { return silence_; }
 
  private:

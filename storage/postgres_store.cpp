@@ -137,7 +137,7 @@ int read_meta_int(Connection& db, const std::string& where, std::string_view key
   const Result row = db.query("SELECT value FROM schema_meta WHERE key = $1", Params().add(key),
                               "read schema version");
   if (row.rows() == 0 || row.is_null(0, 0)) {
-    throw StorageError(ErrorKind::kIncompatibleSchema, 0,
+    throw StorageError(ErrorKind::kIncompatibleSchema,
                        where + ": schema_meta has no " + std::string(key));
   }
   return static_cast<int>(row.int64(0, 0));
@@ -151,7 +151,7 @@ std::optional<schema::Versions> read_versions(Connection& db, const std::string&
       where + ": read schema");
   if (tables.int64(0, 0) == 0) return std::nullopt;
   if (tables.int64(0, 1) == 0) {
-    throw StorageError(ErrorKind::kIncompatibleSchema, 0,
+    throw StorageError(ErrorKind::kIncompatibleSchema,
                        where + ": not a safetymap database (it has tables but no schema_meta)");
   }
   return schema::Versions{read_meta_int(db, where, "schema_version"),
@@ -234,7 +234,7 @@ std::optional<T> first(std::vector<T> rows) {
 
 void require_map(Connection& db, std::string_view operation, std::int64_t map_id) {
   if (db.query("SELECT 1 FROM maps WHERE id = $1", Params().add(map_id), operation).rows() == 0) {
-    throw StorageError(ErrorKind::kNotFound, 0,
+    throw StorageError(ErrorKind::kNotFound,
                        std::string(operation) + ": map " + std::to_string(map_id) + " not found");
   }
 }
@@ -312,7 +312,7 @@ struct PostgresStore::Impl {
     const auto free = [&] { return !idle.empty() || connection_count < options.max_connections; };
     const auto deadline = DatabaseDeadline::current().value_or(Clock::now() + options.timeout);
     if (!pool_changed.wait_until(lock, deadline, free)) {
-      throw StorageError(ErrorKind::kIo, 0,
+      throw StorageError(ErrorKind::kIo,
                          std::string(operation) + ": all " +
                              std::to_string(options.max_connections) + " connections to " +
                              description +
@@ -507,14 +507,14 @@ struct PostgresStore::Impl {
         message.find(description) != std::string::npos) {
       throw;
     }
-    throw StorageError(kind, 0, message + " (database " + description + ")");
+    throw StorageError(kind, message + " (database " + description + ")");
   }
 
   void check_writable(std::string_view operation) const {
     if (options.read_only) {
-      throw StorageError(ErrorKind::kReadOnly, 0,
-                         std::string(operation) + ": the database " + description +
-                             " is read-only (opened read-only)");
+      throw StorageError(ErrorKind::kReadOnly, std::string(operation) + ": the database " +
+                                                   description +
+                                                   " is read-only (opened read-only)");
     }
   }
 
@@ -569,7 +569,7 @@ struct PostgresStore::Impl {
           ::poll(&socket, 1, 100);  // wakes up to check stopping() at least every 0.1 s
           if (PQconsumeInput(connection.handle()) == 0 ||
               PQstatus(connection.handle()) != CONNECTION_OK) {
-            throw StorageError(ErrorKind::kIo, 0,
+            throw StorageError(ErrorKind::kIo,
                                "the change listener lost its connection to " + description);
           }
           while (PGnotify* notification = PQnotifies(connection.handle())) {
@@ -892,7 +892,7 @@ MapRecord PostgresStore::put_map(const NewMap& map) {
     }
     if (db.query("SELECT 1 FROM robots WHERE id = $1", Params().add(map.robot_id), "put map")
             .rows() == 0) {
-      throw StorageError(ErrorKind::kNotFound, 0,
+      throw StorageError(ErrorKind::kNotFound,
                          "put map: robot " + std::to_string(map.robot_id) + " not found");
     }
     record.id = db.query(
@@ -1010,7 +1010,7 @@ std::vector<Blob> PostgresStore::read_blobs(std::int64_t map_id, std::string_vie
     const std::string computed = sha256_hex(row.blob.data);
     if (computed != row.sha256) {
       rules::throw_blob_mismatch("read blobs: map " + std::to_string(map_id),
-                                 {row.blob.kind, row.blob.seq, row.sha256}, computed, 0);
+                                 {row.blob.kind, row.blob.seq, row.sha256}, computed);
     }
     blobs.push_back(std::move(row.blob));
   }
@@ -1035,7 +1035,7 @@ std::vector<RefinedExtremeRow> PostgresStore::read_refined(std::int64_t map_id) 
       row.sampled = found.real(r, 3);
       row.sampled_sample = found.int64(r, 4);
       row.refined = found.real(r, 5);
-      row.q = rules::decode_doubles(found.bytes(r, 6), kOperation, 0);
+      row.q = rules::decode_doubles(found.bytes(r, 6), kOperation);
       for (int i = 0; i < 3; ++i) row.reference_point_m[i] = found.real(r, 7 + i);
       row.improved = found.int64(r, 10) != 0;
       row.evaluations = found.int64(r, 11);
@@ -1049,7 +1049,7 @@ void PostgresStore::verify_map(std::int64_t map_id) const {
   impl_->read("verify map", [&](Connection& db) {
     const std::string where = "verify map: map " + std::to_string(map_id);
     const auto map = first(select_maps(db, "verify map", "WHERE id = $1", Params().add(map_id)));
-    if (!map) throw StorageError(ErrorKind::kNotFound, 0, where + " not found");
+    if (!map) throw StorageError(ErrorKind::kNotFound, where + " not found");
     const Result listed =
         db.query("SELECT kind, seq, sha256 FROM map_blobs WHERE map_id = $1 ORDER BY kind, seq",
                  Params().add(map_id), "verify map");
@@ -1061,10 +1061,10 @@ void PostgresStore::verify_map(std::int64_t map_id) const {
           db.query("SELECT data FROM map_blobs WHERE map_id = $1 AND kind = $2 AND seq = $3",
                    Params().add(map_id).add(digest.kind).add(digest.seq), "verify map");
       const std::string computed = sha256_hex(data.bytes(0, 0));
-      if (computed != digest.sha256) rules::throw_blob_mismatch(where, digest, computed, 0);
+      if (computed != digest.sha256) rules::throw_blob_mismatch(where, digest, computed);
       digests.push_back(std::move(digest));
     }
-    rules::check_map_checksum(where, *map, std::move(digests), 0);
+    rules::check_map_checksum(where, *map, std::move(digests));
   });
 }
 

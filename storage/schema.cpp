@@ -116,7 +116,7 @@ int read_meta_int(Database& db, std::string_view key) {
   Statement statement(db, "SELECT value FROM schema_meta WHERE key = ?", "read schema version");
   statement.bind(1, key);
   if (!statement.step() || statement.column_is_null(0)) {
-    throw StorageError(ErrorKind::kIncompatibleSchema, 0,
+    throw StorageError(ErrorKind::kIncompatibleSchema,
                        "open " + db.path() + ": schema_meta has no " + std::string(key));
   }
   return static_cast<int>(statement.column_int64(0));
@@ -141,7 +141,7 @@ std::optional<Versions> read_versions(Database& db) {
   if (tables.column_int64(0) == 0) return std::nullopt;  // a new, empty database
   if (tables.column_int64(1) == 0) {
     throw StorageError(
-        ErrorKind::kIncompatibleSchema, 0,
+        ErrorKind::kIncompatibleSchema,
         "open " + db.path() + ": not a safetymap database (it has tables but no schema_meta)");
   }
   return Versions{read_meta_int(db, "schema_version"), read_meta_int(db, "compatible_version")};
@@ -149,18 +149,18 @@ std::optional<Versions> read_versions(Database& db) {
 
 void check_supported(std::string_view where, const std::optional<Versions>& versions) {
   if (versions && versions->compatible_version > kCurrentVersion) {
-    throw StorageError(ErrorKind::kSchemaTooNew, 0,
-                       std::string(where) + ": database schema version " +
-                           std::to_string(versions->schema_version) +
-                           " is newer than this build supports (" +
-                           std::to_string(kCurrentVersion) + "); upgrade safetymapd");
+    throw StorageError(ErrorKind::kSchemaTooNew, std::string(where) + ": database schema version " +
+                                                     std::to_string(versions->schema_version) +
+                                                     " is newer than this build supports (" +
+                                                     std::to_string(kCurrentVersion) +
+                                                     "); upgrade safetymapd");
   }
 }
 
 void check_current_for_read_only(std::string_view where, const std::optional<Versions>& versions) {
   check_supported(where, versions);
   if (!versions || versions->schema_version < kCurrentVersion) {
-    throw StorageError(ErrorKind::kIncompatibleSchema, 0,
+    throw StorageError(ErrorKind::kIncompatibleSchema,
                        std::string(where) + ": database schema version " +
                            std::to_string(versions ? versions->schema_version : 0) +
                            " is older than this build (" + std::to_string(kCurrentVersion) +

@@ -48,13 +48,21 @@ void throw_sqlite_error(sqlite3* db, int rc, std::string_view operation) {
   std::string message(operation);
   message += ": ";
   message += detail;
-  throw StorageError(classify_sqlite_code(rc), rc, message);
+  throw SqliteError(rc, message);
+}
+
+void rethrow_with_message(const StorageError& error, const std::string& message) {
+  if (const auto* sqlite = dynamic_cast<const SqliteError*>(&error)) {
+    throw SqliteError(sqlite->extended_code(), message);
+  }
+  throw StorageError(error.kind(), message);
 }
 
 // ---------------------------------------------------------------------------------------------
 // Database
 
-Database::Database(const std::string& path, int flags) : path_(path) {
+Database::Database(const std::string& path, int flags, std::size_t statement_cache)
+    : path_(path), statement_cache_(statement_cache) {
   sqlite3* db = nullptr;
   const int rc = sqlite3_open_v2(path.c_str(), &db, flags, nullptr);
   if (rc != SQLITE_OK) {
@@ -62,27 +70,45 @@ Database::Database(const std::string& path, int flags) : path_(path) {
     std::string detail = db != nullptr ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
     const int code = db != nullptr ? sqlite3_extended_errcode(db) : rc;
     sqlite3_close(db);
-    throw StorageError(classify_sqlite_code(code), code, "open " + path + ": " + detail);
+    throw SqliteError(code, "open " + path + ": " + detail);
   }
   db_ = db;
   sqlite3_extended_result_codes(db_, 1);
 }
 
 Database::~Database() {
-  // Every Statement is finalized before its Database goes away, so close cannot be busy.
+  // Every Statement ends before its Database goes away, so close cannot be busy once the cached
+  // statements are finalized.
+  finalize_cache();
   if (db_ != nullptr) sqlite3_close(db_);
 }
 
 Database::Database(Database&& other) noexcept
-    : db_(std::exchange(other.db_, nullptr)), path_(std::move(other.path_)) {}
+    : db_(std::exchange(other.db_, nullptr)),
+      path_(std::move(other.path_)),
+      statement_cache_(other.statement_cache_),
+      cache_(std::move(other.cache_)),
+      prepared_(other.prepared_) {
+  other.cache_.clear();
+}
 
 Database& Database::operator=(Database&& other) noexcept {
   if (this != &other) {
+    finalize_cache();
     if (db_ != nullptr) sqlite3_close(db_);
     db_ = std::exchange(other.db_, nullptr);
     path_ = std::move(other.path_);
+    statement_cache_ = other.statement_cache_;
+    cache_ = std::move(other.cache_);
+    other.cache_.clear();
+    prepared_ = other.prepared_;
   }
   return *this;
+}
+
+void Database::finalize_cache() noexcept {
+  for (auto& [sql, cached] : cache_) sqlite3_finalize(cached.stmt);
+  cache_.clear();
 }
 
 bool Database::read_only() const {
@@ -108,6 +134,7 @@ void Database::execute(std::string_view sql, std::string_view operation) {
     const char* tail = nullptr;
     int rc = sqlite3_prepare_v2(db_, cursor, static_cast<int>(end - cursor), &raw, &tail);
     if (rc != SQLITE_OK) throw_sqlite_error(db_, rc, operation);
+    ++prepared_;
     cursor = tail;
     if (raw == nullptr) continue;  // whitespace or a comment
     // Finalized on scope exit, i.e. after an error message has been captured.
@@ -136,28 +163,48 @@ std::int64_t Database::changes() const {
 
 Statement::Statement(Database& db, std::string_view sql, std::string_view operation)
     : db_(db.handle()), operation_(operation) {
+  auto cached = db.cache_.find(std::string(sql));
+  if (cached != db.cache_.end() && !cached->second.in_use) {
+    stmt_ = cached->second.stmt;
+    cached->second.in_use = true;
+    borrowed_ = &cached->second.in_use;
+    return;
+  }
   const char* tail = nullptr;
   const int rc = sqlite3_prepare_v2(db_, sql.data(), static_cast<int>(sql.size()), &stmt_, &tail);
   if (rc != SQLITE_OK) throw_sqlite_error(db_, rc, operation_);
+  ++db.prepared_;
   if (stmt_ == nullptr) {
-    throw StorageError(ErrorKind::kInternal, SQLITE_MISUSE, operation_ + ": empty SQL statement");
+    throw SqliteError(SQLITE_MISUSE, operation_ + ": empty SQL statement");
+  }
+  if (cached == db.cache_.end() && db.cache_.size() < db.statement_cache_) {
+    auto [entry, inserted] =
+        db.cache_.emplace(std::string(sql), Database::CachedStatement{stmt_, true});
+    borrowed_ = &entry->second.in_use;
   }
 }
 
 Statement::~Statement() {
-  if (stmt_ != nullptr) sqlite3_finalize(stmt_);
+  if (stmt_ == nullptr) return;
+  if (borrowed_ != nullptr) {  // back to the cache, ready for the next use
+    sqlite3_reset(stmt_);
+    sqlite3_clear_bindings(stmt_);
+    *borrowed_ = false;
+  } else {
+    sqlite3_finalize(stmt_);
+  }
 }
 
 Statement::Statement(Statement&& other) noexcept
     : db_(other.db_),
       stmt_(std::exchange(other.stmt_, nullptr)),
+      borrowed_(std::exchange(other.borrowed_, nullptr)),
       operation_(std::move(other.operation_)) {}
 
 int Statement::parameter_index(std::string_view name) const {
   const int index = sqlite3_bind_parameter_index(stmt_, std::string(name).c_str());
   if (index == 0) {
-    throw StorageError(ErrorKind::kInvalidArgument, SQLITE_RANGE,
-                       operation_ + ": no SQL parameter named " + std::string(name));
+    throw SqliteError(SQLITE_RANGE, operation_ + ": no SQL parameter named " + std::string(name));
   }
   return index;
 }

@@ -1,6 +1,6 @@
 #pragma once
 // A thin RAII layer over the SQLite C API. Only prepared statements; every failure becomes a
-// StorageError carrying the extended result code and "<operation>: <sqlite message>".
+// SqliteError carrying the extended result code and "<operation>: <sqlite message>".
 // A Database and its Statements must be used by one thread at a time.
 #include <sqlite3.h>
 
@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <string>
 #include <string_view>
+#include <unordered_map>
 
 #include "storage/error.hpp"
 
@@ -16,14 +17,34 @@ namespace safetymap::storage {
 /// Maps an SQLite (extended) result code to the error kind a caller acts on.
 ErrorKind classify_sqlite_code(int code);
 
+/// A StorageError that SQLite reported, with its extended result code (tests and logs; callers
+/// act on the kind).
+class SqliteError : public StorageError {
+ public:
+  SqliteError(int extended_code, const std::string& message)
+      : StorageError(classify_sqlite_code(extended_code), message), extended_code_(extended_code) {}
+  int extended_code() const noexcept { return extended_code_; }
+
+ private:
+  int extended_code_;
+};
+
+/// `error` again with another message: a SqliteError keeps its result code.
+[[noreturn]] void rethrow_with_message(const StorageError& error, const std::string& message);
+
 /// Throws StorageError for rc, using db's error message when db is not null.
 [[noreturn]] void throw_sqlite_error(sqlite3* db, int rc, std::string_view operation);
 
 /// One connection. flags are SQLITE_OPEN_* (e.g. SQLITE_OPEN_READONLY); extended result codes are
-/// always enabled.
+/// always enabled. The connection keeps up to `statement_cache` prepared statements (by SQL
+/// text) for reuse: a Statement of the same text borrows the cached one instead of preparing it
+/// again, and hands it back reset. Beyond the cap, or while the cached one is in use (a nested
+/// statement of the same text), a Statement prepares its own.
 class Database {
  public:
-  Database(const std::string& path, int flags);
+  static constexpr std::size_t kDefaultStatementCache = 64;
+  Database(const std::string& path, int flags,
+           std::size_t statement_cache = kDefaultStatementCache);
   ~Database();
   Database(Database&& other) noexcept;
   Database& operator=(Database&& other) noexcept;
@@ -45,14 +66,29 @@ class Database {
   std::int64_t last_insert_rowid() const;
   /// Rows changed by the last INSERT/UPDATE/DELETE.
   std::int64_t changes() const;
+  /// Statements prepared on this connection so far (the statement cache's misses and the
+  /// statements run by execute).
+  std::int64_t statements_prepared() const noexcept { return prepared_; }
 
  private:
+  friend class Statement;
+  struct CachedStatement {
+    sqlite3_stmt* stmt = nullptr;
+    bool in_use = false;
+  };
+  void finalize_cache() noexcept;
+
   sqlite3* db_ = nullptr;
   std::string path_;
+  std::size_t statement_cache_ = kDefaultStatementCache;
+  // Node-based, so an entry's address survives rehashing and moves of the Database.
+  std::unordered_map<std::string, CachedStatement> cache_;
+  std::int64_t prepared_ = 0;
 };
 
 /// A prepared statement. Parameters are 1-based, columns 0-based (as in SQLite).
 /// Text is copied on bind; blob bytes are NOT copied and must outlive the next step()/reset().
+/// The statement may be its connection's cached one (Database): it must not outlive it.
 class Statement {
  public:
   Statement(Database& db, std::string_view sql, std::string_view operation);
@@ -100,6 +136,7 @@ class Statement {
 
   sqlite3* db_ = nullptr;
   sqlite3_stmt* stmt_ = nullptr;
+  bool* borrowed_ = nullptr;  // the cache entry's in_use flag when stmt_ is the cached one
   std::string operation_;
 };
 

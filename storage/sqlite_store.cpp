@@ -88,8 +88,8 @@ void check_integrity(Database& db) {
     problems += line;
   }
   if (!problems.empty()) {
-    throw StorageError(ErrorKind::kCorrupt, SQLITE_CORRUPT,
-                       "open " + db.path() + ": integrity check failed: " + problems);
+    throw SqliteError(SQLITE_CORRUPT,
+                      "open " + db.path() + ": integrity check failed: " + problems);
   }
 }
 
@@ -182,14 +182,13 @@ struct SqliteStore::Impl {
       message += "; the database may not grow beyond " + std::to_string(options.max_size_bytes) +
                  " bytes (" + options.max_size_name + ")";
     }
-    throw StorageError(kind, error.sqlite_code(), message);
+    rethrow_with_message(error, message);
   }
 
   void check_writable(std::string_view operation) const {
     if (!writer) {
-      throw StorageError(
-          ErrorKind::kReadOnly, SQLITE_READONLY,
-          std::string(operation) + ": the database " + path + " is read-only (opened read-only)");
+      throw SqliteError(SQLITE_READONLY, std::string(operation) + ": the database " + path +
+                                             " is read-only (opened read-only)");
     }
   }
 
@@ -199,7 +198,7 @@ struct SqliteStore::Impl {
 };
 
 Database SqliteStore::Impl::open_connection(int flags) const {
-  Database db(path, flags | kConnectionFlags);
+  Database db(path, flags | kConnectionFlags, options.statement_cache);
   db.set_busy_timeout(options.busy_timeout);
   return db;
 }
@@ -209,8 +208,8 @@ void SqliteStore::Impl::open_read_write() {
       open_connection(SQLITE_OPEN_READWRITE | (options.create_if_missing ? SQLITE_OPEN_CREATE : 0));
   const std::string where = "open " + path;
   if (db.read_only()) {
-    throw StorageError(ErrorKind::kReadOnly, SQLITE_READONLY,
-                       where + ": the file is not writable; open the store with read_only");
+    throw SqliteError(SQLITE_READONLY,
+                      where + ": the file is not writable; open the store with read_only");
   }
   db.execute("PRAGMA foreign_keys = ON", where + ": enable foreign keys");
 
@@ -220,7 +219,7 @@ void SqliteStore::Impl::open_read_write() {
 
   const std::string mode = db.query_text("PRAGMA journal_mode = WAL", where + ": enable WAL");
   if (mode != "wal" && !(in_memory && mode == "memory")) {
-    throw StorageError(ErrorKind::kIo, 0,
+    throw StorageError(ErrorKind::kIo,
                        where + ": cannot enable WAL (journal mode stays '" + mode + "')");
   }
   // FULL: a commit is on disk when put_* returns, even across power loss (see docs/storage.md).
@@ -240,7 +239,7 @@ void SqliteStore::Impl::open_read_write() {
 void SqliteStore::Impl::open_read_only() {
   const std::string where = "open " + path;
   if (in_memory) {
-    throw StorageError(ErrorKind::kInvalidArgument, 0,
+    throw StorageError(ErrorKind::kInvalidArgument,
                        where + ": an in-memory store cannot be read-only");
   }
   Database db = open_connection(SQLITE_OPEN_READONLY);
@@ -250,11 +249,11 @@ void SqliteStore::Impl::open_read_only() {
   } catch (const StorageError& error) {
     // A read-only reader of a WAL file still needs its -shm file (SQLITE_READONLY_CANTINIT).
     if (error.kind() != ErrorKind::kReadOnly || std::filesystem::exists(path + "-shm")) throw;
-    throw StorageError(error.kind(), error.sqlite_code(),
-                       where + ": cannot read it read-only: " + path +
-                           "-shm does not exist and cannot be created (the directory is not "
-                           "writable); SQLite needs it to read a WAL database (" +
-                           error.what() + ")");
+    rethrow_with_message(error,
+                         where + ": cannot read it read-only: " + path +
+                             "-shm does not exist and cannot be created (the directory is not "
+                             "writable); SQLite needs it to read a WAL database (" +
+                             error.what() + ")");
   }
   schema::check_current_for_read_only(where, versions);
   if (options.check_integrity) check_integrity(db);
@@ -402,7 +401,7 @@ MapRecord SqliteStore::put_map(const NewMap& map) {
     }
     Statement robot(db, "SELECT 1 FROM robots WHERE id = ?", "put map");
     if (!robot.bind(1, map.robot_id).step()) {
-      throw StorageError(ErrorKind::kNotFound, 0,
+      throw StorageError(ErrorKind::kNotFound,
                          "put map: robot " + std::to_string(map.robot_id) + " not found");
     }
     Statement insert_map(db,
@@ -487,7 +486,7 @@ std::vector<Blob> SqliteStore::read_blobs(std::int64_t map_id, std::string_view 
   std::vector<Row> rows = impl_->read("read blobs", [&](Database& db) {
     Statement exists(db, "SELECT 1 FROM maps WHERE id = ?", "read blobs");
     if (!exists.bind(1, map_id).step()) {
-      throw StorageError(ErrorKind::kNotFound, 0,
+      throw StorageError(ErrorKind::kNotFound,
                          "read blobs: map " + std::to_string(map_id) + " not found");
     }
     Statement select(db,
@@ -510,8 +509,7 @@ std::vector<Blob> SqliteStore::read_blobs(std::int64_t map_id, std::string_view 
     const std::string computed = sha256_hex(row.blob.data);
     if (computed != row.sha256) {
       rules::throw_blob_mismatch("read blobs: map " + std::to_string(map_id),
-                                 {row.blob.kind, row.blob.seq, row.sha256}, computed,
-                                 SQLITE_CORRUPT);
+                                 {row.blob.kind, row.blob.seq, row.sha256}, computed);
     }
     blobs.push_back(std::move(row.blob));
   }
@@ -523,9 +521,8 @@ std::vector<RefinedExtremeRow> SqliteStore::read_refined(std::int64_t map_id) co
   return impl_->read(kOperation, [&](Database& db) {
     Statement exists(db, "SELECT 1 FROM maps WHERE id = ?", kOperation);
     if (!exists.bind(1, map_id).step()) {
-      throw StorageError(
-          ErrorKind::kNotFound, 0,
-          std::string(kOperation) + ": map " + std::to_string(map_id) + " not found");
+      throw StorageError(ErrorKind::kNotFound, std::string(kOperation) + ": map " +
+                                                   std::to_string(map_id) + " not found");
     }
     Statement select(db,
                      "SELECT cuboid, direction, figure, sampled, sampled_sample, refined, q, "
@@ -543,7 +540,7 @@ std::vector<RefinedExtremeRow> SqliteStore::read_refined(std::int64_t map_id) co
       row.sampled = column_real(select, 3);
       row.sampled_sample = select.column_int64(4);
       row.refined = column_real(select, 5);
-      row.q = rules::decode_doubles(select.column_blob(6), kOperation, SQLITE_CORRUPT);
+      row.q = rules::decode_doubles(select.column_blob(6), kOperation);
       for (int i = 0; i < 3; ++i) row.reference_point_m[i] = column_real(select, 7 + i);
       row.improved = select.column_int64(10) != 0;
       row.evaluations = select.column_int64(11);
@@ -557,7 +554,7 @@ void SqliteStore::verify_map(std::int64_t map_id) const {
   impl_->read("verify map", [&](Database& db) {
     const std::string where = "verify map: map " + std::to_string(map_id);
     const auto map = first(select_maps(db, "verify map", "WHERE id = ?", map_id));
-    if (!map) throw StorageError(ErrorKind::kNotFound, 0, where + " not found");
+    if (!map) throw StorageError(ErrorKind::kNotFound, where + " not found");
     // One blob in memory at a time.
     Statement select(db, "SELECT kind, seq, sha256, data FROM map_blobs WHERE map_id = ?",
                      "verify map");
@@ -566,11 +563,10 @@ void SqliteStore::verify_map(std::int64_t map_id) const {
     while (select.step()) {
       BlobDigest digest{select.column_text(0), select.column_int64(1), select.column_text(2)};
       const std::string computed = sha256_hex(select.column_blob(3));
-      if (computed != digest.sha256)
-        rules::throw_blob_mismatch(where, digest, computed, SQLITE_CORRUPT);
+      if (computed != digest.sha256) rules::throw_blob_mismatch(where, digest, computed);
       digests.push_back(std::move(digest));
     }
-    rules::check_map_checksum(where, *map, std::move(digests), SQLITE_CORRUPT);
+    rules::check_map_checksum(where, *map, std::move(digests));
   });
 }
 

@@ -11,7 +11,7 @@ namespace safetymap::storage::rules {
 namespace {
 
 [[noreturn]] void throw_invalid(std::string_view operation, const std::string& what) {
-  throw StorageError(ErrorKind::kInvalidArgument, 0, std::string(operation) + ": " + what);
+  throw StorageError(ErrorKind::kInvalidArgument, std::string(operation) + ": " + what);
 }
 
 void validate_refined(const NewMap& map) {
@@ -93,31 +93,29 @@ MapRecord new_map_record(const NewMap& map, const std::vector<BlobDigest>& diges
 
 void throw_name_clash(const NewRobot& robot, const RobotRecord& clash) {
   if (clash.name == robot.name) {
-    throw StorageError(ErrorKind::kAlreadyExists, 0,
+    throw StorageError(ErrorKind::kAlreadyExists,
                        "put robot: robot name '" + robot.name + "' is already used by robot " +
                            std::to_string(clash.id) + " with different content");
   }
-  throw StorageError(ErrorKind::kAlreadyExists, 0,
-                     "put robot: robot name '" + robot.name +
-                         "' differs only in letter case from robot " + std::to_string(clash.id) +
-                         " '" + clash.name + "'; names are unique regardless of case");
+  throw StorageError(ErrorKind::kAlreadyExists, "put robot: robot name '" + robot.name +
+                                                    "' differs only in letter case from robot " +
+                                                    std::to_string(clash.id) + " '" + clash.name +
+                                                    "'; names are unique regardless of case");
 }
 
 void throw_blob_mismatch(const std::string& where, const BlobDigest& stored,
-                         const std::string& computed, int sqlite_code) {
-  throw StorageError(ErrorKind::kCorrupt, sqlite_code,
-                     where + " " + describe_blob(stored.kind, stored.seq) +
-                         " is corrupt: sha256 mismatch (stored " + stored.sha256 + ", computed " +
-                         computed + ")");
+                         const std::string& computed) {
+  throw StorageError(ErrorKind::kCorrupt, where + " " + describe_blob(stored.kind, stored.seq) +
+                                              " is corrupt: sha256 mismatch (stored " +
+                                              stored.sha256 + ", computed " + computed + ")");
 }
 
 void check_map_checksum(const std::string& where, const MapRecord& map,
-                        std::vector<BlobDigest> digests, int sqlite_code) {
+                        std::vector<BlobDigest> digests) {
   const std::string computed = map_checksum(std::move(digests));
   if (computed != map.checksum) {
-    throw StorageError(ErrorKind::kCorrupt, sqlite_code,
-                       where + " is corrupt: map checksum mismatch (stored " + map.checksum +
-                           ", computed " + computed + ")");
+    throw StorageError(ErrorKind::kCorrupt, where + " is corrupt: map checksum mismatch (stored " +
+                                                map.checksum + ", computed " + computed + ")");
   }
 }
 
@@ -131,12 +129,11 @@ std::string encode_doubles(const std::vector<double>& values) {
   return out;
 }
 
-std::vector<double> decode_doubles(const std::string& bytes, std::string_view where,
-                                   int sqlite_code) {
+std::vector<double> decode_doubles(const std::string& bytes, std::string_view where) {
   if (bytes.size() % 8 != 0) {
-    throw StorageError(ErrorKind::kCorrupt, sqlite_code,
-                       std::string(where) + ": q has " + std::to_string(bytes.size()) +
-                           " bytes, not a multiple of 8");
+    throw StorageError(ErrorKind::kCorrupt, std::string(where) + ": q has " +
+                                                std::to_string(bytes.size()) +
+                                                " bytes, not a multiple of 8");
   }
   std::vector<double> out(bytes.size() / 8);
   for (std::size_t i = 0; i < out.size(); ++i) {

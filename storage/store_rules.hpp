@@ -31,15 +31,14 @@ MapRecord new_map_record(const NewMap& map, const std::vector<BlobDigest>& diges
 
 /// The kCorrupt error of a blob whose bytes do not match its stored SHA-256.
 [[noreturn]] void throw_blob_mismatch(const std::string& where, const BlobDigest& stored,
-                                      const std::string& computed, int sqlite_code);
+                                      const std::string& computed);
 
 /// Checks a map's blob digests (computed from the data read) against its stored checksum.
 void check_map_checksum(const std::string& where, const MapRecord& map,
-                        std::vector<BlobDigest> digests, int sqlite_code);
+                        std::vector<BlobDigest> digests);
 
 /// q as little-endian binary64, and back (kCorrupt for a length that is not a multiple of 8).
 std::string encode_doubles(const std::vector<double>& values);
-std::vector<double> decode_doubles(const std::string& bytes, std::string_view where,
-                                   int sqlite_code);
+std::vector<double> decode_doubles(const std::string& bytes, std::string_view where);
 
 }  // namespace safetymap::storage::rules

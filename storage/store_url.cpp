@@ -119,7 +119,7 @@ struct FileCloser {
 
 StoreLocation parse_store_location(std::string_view spec, std::string_view flag) {
   if (spec.empty()) {
-    throw StorageError(ErrorKind::kInvalidArgument, 0,
+    throw StorageError(ErrorKind::kInvalidArgument,
                        std::string(flag) +
                            ": must name a database (FILE, sqlite:FILE, "
                            "postgresql://... or host=... dbname=...)");
@@ -127,7 +127,7 @@ StoreLocation parse_store_location(std::string_view spec, std::string_view flag)
   if (spec.starts_with("sqlite:")) {
     const std::string path(spec.substr(7));
     if (path.empty()) {
-      throw StorageError(ErrorKind::kInvalidArgument, 0,
+      throw StorageError(ErrorKind::kInvalidArgument,
                          std::string(flag) + ": 'sqlite:' must be followed by a file name");
     }
     return {Backend::kSqlite, path, path};
@@ -183,7 +183,7 @@ OpenedStore open_store(std::string_view spec, StoreOptions options) {
   const StoreLocation& location = opened.location;
   if (location.backend == Backend::kSqlite) {
     if (!options.password.empty()) {
-      throw StorageError(ErrorKind::kInvalidArgument, 0,
+      throw StorageError(ErrorKind::kInvalidArgument,
                          "--db-password-file: the database " + location.display +
                              " is an SQLite file, which has no password");
     }
@@ -196,7 +196,7 @@ OpenedStore open_store(std::string_view spec, StoreOptions options) {
     return opened;
   }
   if (options.max_size_bytes > 0) {
-    throw StorageError(ErrorKind::kInvalidArgument, 0,
+    throw StorageError(ErrorKind::kInvalidArgument,
                        options.max_size_name +
                            ": a size limit applies to SQLite files only, not "
                            "to the PostgreSQL database " +

@@ -143,9 +143,9 @@ TEST_F(StorageSqliteFileFailures, FullDatabaseFailsCleanlyAndStaysUsable) {
   try {
     store.put_map(too_big);
     FAIL() << "put_map did not fail";
-  } catch (const StorageError& error) {
+  } catch (const SqliteError& error) {  // the SQLite backend's error keeps its code
     EXPECT_EQ(error.kind(), ErrorKind::kFull);
-    EXPECT_EQ(error.sqlite_code(), SQLITE_FULL);
+    EXPECT_EQ(error.extended_code(), SQLITE_FULL);
     EXPECT_THAT(error.what(), HasSubstr("insert map blob: database or disk is full"));
     EXPECT_THAT(error.what(), HasSubstr("(database " + path_ +
                                         "); the database may not grow "

@@ -54,6 +54,65 @@ TEST(StorageSqlite, BindsByNameAndResetsForReuse) {
                        "add: no SQL parameter named :missing");
 }
 
+TEST(StorageSqlite, StatementsOfTheSameTextArePreparedOncePerConnection) {
+  Database db(":memory:", kReadWrite);
+  db.execute("CREATE TABLE t (k INTEGER PRIMARY KEY, v TEXT)", "create");
+  const std::int64_t after_create = db.statements_prepared();
+  for (int k = 0; k < 100; ++k) {
+    Statement insert(db, "INSERT INTO t VALUES (?, ?)", "insert");
+    insert.bind(1, k).bind(2, "v" + std::to_string(k)).run();
+  }
+  EXPECT_EQ(db.statements_prepared(), after_create + 1);
+  // A reused statement starts reset, with no bindings left from its last use.
+  {
+    Statement select(db, "SELECT v, ?2 IS NULL FROM t WHERE k = ?1", "select");
+    select.bind(1, 42).bind(2, "left over");
+    ASSERT_TRUE(select.step());
+    EXPECT_EQ(select.column_text(0), "v42");
+    EXPECT_EQ(select.column_int64(1), 0);
+  }
+  {
+    Statement select(db, "SELECT v, ?2 IS NULL FROM t WHERE k = ?1", "select");
+    select.bind(1, 7);
+    ASSERT_TRUE(select.step());
+    EXPECT_EQ(select.column_text(0), "v7");
+    EXPECT_EQ(select.column_int64(1), 1);  // ?2 unbound again
+  }
+  EXPECT_EQ(db.statements_prepared(), after_create + 2);
+  // The same text nested: the inner one gets its own statement, and both step independently.
+  {
+    Statement outer(db, "SELECT k FROM t ORDER BY k", "outer");
+    ASSERT_TRUE(outer.step());
+    Statement inner(db, "SELECT k FROM t ORDER BY k", "inner");
+    ASSERT_TRUE(inner.step());
+    ASSERT_TRUE(inner.step());
+    EXPECT_EQ(inner.column_int64(0), 1);
+    EXPECT_EQ(outer.column_int64(0), 0);
+  }
+  EXPECT_EQ(db.statements_prepared(), after_create + 4);
+  {
+    Statement again(db, "SELECT k FROM t ORDER BY k", "again");  // the cached one, reset
+    ASSERT_TRUE(again.step());
+    EXPECT_EQ(again.column_int64(0), 0);
+  }
+  EXPECT_EQ(db.statements_prepared(), after_create + 4);
+}
+
+TEST(StorageSqlite, TheStatementCacheKeepsToItsCap) {
+  Database uncached(":memory:", kReadWrite, 0);
+  for (int k = 0; k < 10; ++k) Statement(uncached, "SELECT 1", "select").step();
+  EXPECT_EQ(uncached.statements_prepared(), 10);
+
+  Database two(":memory:", kReadWrite, 2);
+  for (int round = 0; round < 5; ++round) {
+    for (const char* sql : {"SELECT 1", "SELECT 2", "SELECT 3"}) {
+      Statement select(two, sql, "select");
+      ASSERT_TRUE(select.step());
+    }
+  }
+  EXPECT_EQ(two.statements_prepared(), 2 + 5);  // the first two kept, the third every time
+}
+
 TEST(StorageSqlite, ErrorsNameTheOperationAndCarryExtendedCodes) {
   Database db(":memory:", kReadWrite);
   EXPECT_STORAGE_ERROR(Statement(db, "SELEC 1", "parse query"), ErrorKind::kInternal,
@@ -63,9 +122,9 @@ TEST(StorageSqlite, ErrorsNameTheOperationAndCarryExtendedCodes) {
   try {
     db.execute("INSERT INTO t VALUES ('x')", "insert robot name");
     FAIL() << "expected a constraint error";
-  } catch (const StorageError& error) {
+  } catch (const SqliteError& error) {  // the SQLite backend's error keeps its code
     EXPECT_EQ(error.kind(), ErrorKind::kAlreadyExists);
-    EXPECT_EQ(error.sqlite_code(), SQLITE_CONSTRAINT_UNIQUE);
+    EXPECT_EQ(error.extended_code(), SQLITE_CONSTRAINT_UNIQUE);
     EXPECT_THAT(error.what(), HasSubstr("insert robot name: UNIQUE constraint failed: t.name"));
   }
 }
@@ -123,9 +182,9 @@ TEST(StorageSqlite, ImmediateTransactionTakesTheWriteLockAtBegin) {
   try {
     Transaction blocked(second, Transaction::Mode::kImmediate, "second writer");
     FAIL() << "second writer got the lock";
-  } catch (const StorageError& error) {
+  } catch (const SqliteError& error) {  // the SQLite backend's error keeps its code
     EXPECT_EQ(error.kind(), ErrorKind::kBusy);
-    EXPECT_EQ(error.sqlite_code() & 0xff, SQLITE_BUSY);
+    EXPECT_EQ(error.extended_code() & 0xff, SQLITE_BUSY);
     EXPECT_THAT(error.what(), HasSubstr("second writer: begin transaction: database is locked"));
   }
   EXPECT_EQ(test::query_int(reader, "SELECT count(*) FROM t"), 1);
