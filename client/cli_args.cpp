@@ -4,6 +4,9 @@
 #include <cerrno>
 #include <charconv>
 #include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
 #include <limits>
 #include <sstream>
 
@@ -68,6 +71,30 @@ std::optional<Eigen::VectorXd> Args::numbers(const std::string& name, int count)
   const auto value = get(name);
   if (!value) return std::nullopt;
   return parse_numbers(*value, "--" + name, count);
+}
+
+std::string read_flag_file(const std::string& path, const std::string& flag,
+                           std::size_t max_bytes) {
+  const std::string who = flag + ": cannot read '" + path + "': ";
+  std::error_code error;
+  if (std::filesystem::is_directory(path, error)) throw UsageError(who + "it is a directory");
+  errno = 0;
+  std::ifstream file(path, std::ios::binary);
+  if (!file) throw UsageError(who + (errno ? std::strerror(errno) : "it cannot be opened"));
+  std::string text;
+  char buffer[1 << 16];
+  try {
+    while (file.read(buffer, sizeof(buffer)) || file.gcount() > 0) {
+      text.append(buffer, static_cast<std::size_t>(file.gcount()));
+      if (text.size() > max_bytes) {
+        throw UsageError(who + "it is more than " + std::to_string(max_bytes) + " bytes");
+      }
+    }
+  } catch (const std::ios_base::failure& e) {
+    throw UsageError(who + e.what());
+  }
+  if (file.bad()) throw UsageError(who + "a read failed");
+  return text;
 }
 
 double parse_number(const std::string& text, const std::string& what) {

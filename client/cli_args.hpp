@@ -46,6 +46,12 @@ class UsageError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+/// The text of the file a flag names (e.g. flag "--urdf"), at most max_bytes. Throws UsageError
+/// "<flag>: cannot read '<path>': <reason>" for a missing or unreadable file, a directory, or a
+/// file over max_bytes. Pipes (`--urdf <(xacro robot.xacro)`) are read like files.
+std::string read_flag_file(const std::string& path, const std::string& flag,
+                           std::size_t max_bytes = std::size_t{64} << 20);
+
 /// Strict parse of "1.5,-2,3e-3" (every item a full finite-or-not number).
 Eigen::VectorXd parse_numbers(const std::string& text, const std::string& what, int count = 0);
 double parse_number(const std::string& text, const std::string& what);

@@ -13,11 +13,7 @@ namespace safetymap::client {
 namespace {
 
 std::string read_pem(const std::string& path, const std::string& flag) {
-  std::ifstream file(path);
-  if (!file) throw UsageError(flag + ": cannot read '" + path + "'");
-  std::stringstream text;
-  text << file.rdbuf();
-  return text.str();
+  return read_flag_file(path, flag, std::size_t{1} << 20);
 }
 
 }  // namespace

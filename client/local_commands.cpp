@@ -72,7 +72,8 @@ engine::RobotSpec robot_spec(const Args& args) {
   spec.base_link = args.get("base").value_or("");
   spec.tip_link = args.get("tip").value_or("");
   if (const auto file = args.get("armature-file")) {
-    for (const auto& [joint, value] : engine::read_joint_values_json(*file)) {
+    const std::string text = read_flag_file(*file, "--armature-file");
+    for (const auto& [joint, value] : engine::parse_joint_values_json(text, "'" + *file + "'")) {
       spec.overrides[joint].armature = value;
     }
   }
@@ -93,10 +94,9 @@ engine::RobotSpec robot_spec(const Args& args) {
   }
   const std::string path =
       args.has("urdf") ? args.required("urdf") : engine::shipped_robot_path(args.required("robot"));
-  std::ifstream file(path, std::ios::binary);
-  if (!file) throw InvalidInput("cannot read URDF file '" + path + "'");
-  spec.urdf.assign(std::istreambuf_iterator<char>(file), {});
-  spec.name = args.get("robot").value_or(std::filesystem::path(path).stem().string());
+  spec.urdf = read_flag_file(path, args.has("urdf") ? "--urdf" : "--robot");
+  spec.name = args.get("name").value_or(
+      args.get("robot").value_or(std::filesystem::path(path).stem().string()));
   return spec;
 }
 
@@ -243,6 +243,8 @@ std::vector<FlagSpec> map_build_flags() {
   return concat(
       with(concat(map_param_flags(),
                   {
+                      {"name", true, false,
+                       "the robot's name in --db (default: --robot, else the URDF file's stem)"},
                       {"side", true, false, "alias of --cuboid-side"},
                       {"bounds", true, false,
                        "xmin,ymin,zmin,xmax,ymax,zmax: alias of --bounds-min with --bounds-max"},
@@ -665,6 +667,38 @@ const std::vector<LocalCommand>& local_commands() {
   return list;
 }
 
+// The SQLite files that --db or --to name and that do not exist before the command runs: a
+// command that fails removes them (with their journal files), so it leaves no new database.
+class NewDatabaseFiles {
+ public:
+  explicit NewDatabaseFiles(const Args& args) {
+    for (const char* flag : {"db", "to"}) {
+      const auto spec = args.get(flag);
+      if (!spec || spec->empty()) continue;
+      const storage::StoreLocation location = storage::parse_store_location(*spec);
+      std::error_code error;
+      if (location.backend == storage::Backend::kSqlite && location.target != ":memory:" &&
+          !std::filesystem::exists(std::filesystem::symlink_status(location.target, error))) {
+        paths_.push_back(location.target);
+      }
+    }
+  }
+  NewDatabaseFiles(const NewDatabaseFiles&) = delete;
+  NewDatabaseFiles& operator=(const NewDatabaseFiles&) = delete;
+  ~NewDatabaseFiles() {
+    for (const std::string& path : paths_) {
+      for (const char* suffix : {"", "-wal", "-shm", "-journal"}) {
+        std::error_code error;
+        std::filesystem::remove(path + suffix, error);
+      }
+    }
+  }
+  void keep() { paths_.clear(); }
+
+ private:
+  std::vector<std::string> paths_;
+};
+
 bool asks_for_help(int argc, char** argv, int first) {
   for (int i = first; i < argc; ++i) {
     if (std::string(argv[i]) == "--help") return true;
@@ -693,7 +727,11 @@ int run_local(int argc, char** argv, int first, std::ostream& out, std::ostream&
         out << usage("safetymap local " + command, c.specs);
         return 0;
       }
-      return c.run(Args(c.specs, argc, argv, first + 1), out, err);
+      const Args args(c.specs, argc, argv, first + 1);
+      NewDatabaseFiles new_databases(args);
+      const int status = c.run(args, out, err);
+      if (status == 0) new_databases.keep();
+      return status;
     }
     const bool help = command == "--help" || command == "help";
     (help ? out : err) << "usage: safetymap local <command> [flags]   (safetymap local <command> "

@@ -216,17 +216,14 @@ int register_robot(const Args& args, std::ostream& out, std::ostream& err) {
   const Connection c = connection_from(args, kDefaultDeadlineS);
   pb::RegisterRobotRequest request;
   const std::string path = args.required("urdf");
-  std::ifstream file(path);
-  if (!file) throw UsageError("--urdf: cannot read '" + path + "'");
-  std::stringstream text;
-  text << file.rdbuf();
-  request.set_urdf(text.str());
+  request.set_urdf(read_flag_file(path, "--urdf"));
   request.set_name(args.required("name"));
   request.set_base_link(args.get("base").value_or(""));
   request.set_tip_link(args.get("tip").value_or(""));
   std::map<std::string, pb::JointOverride> overrides;
   if (const auto f = args.get("armature-file")) {
-    for (const auto& [joint, value] : engine::read_joint_values_json(*f))
+    const std::string json = read_flag_file(*f, "--armature-file");
+    for (const auto& [joint, value] : engine::parse_joint_values_json(json, "'" + *f + "'"))
       overrides[joint].set_armature_kgm2(value);
   }
   for (const std::string& item : args.all("armature")) {

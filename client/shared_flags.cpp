@@ -2,6 +2,7 @@
 
 #include <array>
 #include <fstream>
+#include <sstream>
 
 #include "core/common/error.hpp"
 #include "engine/query.hpp"
@@ -149,8 +150,7 @@ std::vector<VecX> configurations_from(const Args& args, int dof) {
     return qs;
   }
   const std::string path = args.required("q-file");
-  std::ifstream file(path);
-  if (!file) throw UsageError("--q-file: cannot read '" + path + "'");
+  std::istringstream file(read_flag_file(path, "--q-file"));
   std::string line;
   int number = 0;
   while (std::getline(file, line)) {

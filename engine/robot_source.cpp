@@ -17,18 +17,23 @@ std::map<std::string, double> read_joint_values_json(const std::string& path) {
   if (!file) throw InvalidInput("cannot read '" + path + "'");
   std::ostringstream buffer;
   buffer << file.rdbuf();
+  return parse_joint_values_json(buffer.str(), "'" + path + "'");
+}
+
+std::map<std::string, double> parse_joint_values_json(const std::string& text,
+                                                      const std::string& where) {
   const std::string expected = " (expected a flat JSON object of joint names to numbers)";
   Json doc;
   try {
-    doc = parse_json(buffer.str(), "'" + path + "'");
+    doc = parse_json(text, where);
   } catch (const InvalidInput& e) {
     throw InvalidInput(e.what() + expected);
   }
-  if (!doc.is_object()) throw InvalidInput("'" + path + "': not an object" + expected);
+  if (!doc.is_object()) throw InvalidInput(where + ": not an object" + expected);
   std::map<std::string, double> values;
   for (const auto& [name, value] : doc.items()) {
     if (!value.is_number()) {
-      throw InvalidInput("'" + path + "': '" + name + "' is " + value.dump() + ", not a number" +
+      throw InvalidInput(where + ": '" + name + "' is " + value.dump() + ", not a number" +
                          expected);
     }
     values[name] = value.get<double>();

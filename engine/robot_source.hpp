@@ -10,6 +10,9 @@ namespace safetymap::engine {
 /// Reads a flat JSON object {"joint": number, ...} (as in robots/puma560.armature.json).
 /// Throws InvalidInput naming the file and the offending text.
 std::map<std::string, double> read_joint_values_json(const std::string& path);
+/// The same for JSON text already read; errors name `where` (e.g. "'robot.json'").
+std::map<std::string, double> parse_joint_values_json(const std::string& text,
+                                                      const std::string& where);
 
 /// The directory holding the shipped robots: $SAFETYMAP_ROBOTS_DIR, else the build-time path.
 std::string shipped_robots_dir();

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <mutex>
 #include <set>
@@ -451,6 +452,15 @@ class ChainBuilder {
         throw InvalidInput(who + ": limit lower = " + format_number(d.lower) +
                            ", upper = " + format_number(d.upper) + " is not a finite interval");
       }
+      if (d.type == JointType::kPrismatic &&
+          std::max(std::abs(d.lower), std::abs(d.upper)) > kMaxLengthM) {
+        throw InvalidInput(
+            who + ": prismatic range [" + format_number(d.lower) + ", " + format_number(d.upper) +
+            "] m goes beyond " + std::to_string(static_cast<long>(kMaxLengthM)) +
+            " m, which no arm moves (a virtual base joint?); to use the chain "
+            "it carries, start there with --base " +
+            joint.child_link_name + " (base_link = '" + joint.child_link_name + "' over the API)");
+      }
     }
     const auto ov = options_.overrides.find(joint.name);
     const JointOverride* over = ov != options_.overrides.end() ? &ov->second : nullptr;
@@ -618,6 +628,20 @@ class ChainBuilder {
                           std::to_string(static_cast<long>(kPlausibleReachM)) +
                           " m: are the URDF's lengths in millimetres?");
     }
+    double travel = 0.0;  // the most the prismatic joints can add to the reach
+    std::vector<std::string> prismatic;
+    for (const Dof& d : dofs) {
+      if (d.type != JointType::kPrismatic) continue;
+      travel += std::max(std::abs(d.lower), std::abs(d.upper));
+      prismatic.push_back(d.joint_name);
+    }
+    if (travel > kPlausibleReachM) {
+      warnings_.push_back("the prismatic joints " + list_names(prismatic) + " move the tip up to " +
+                          format_number(travel) + " m over their ranges, more than " +
+                          std::to_string(static_cast<long>(kPlausibleReachM)) +
+                          " m, which no arm reaches: are their limits in millimetres, or is one "
+                          "a virtual joint (start the chain below it with --base)?");
+    }
     if (mass > kPlausibleMassKg) {
       warnings_.push_back("the links the chain moves weigh " + format_number(mass) +
                           " kg in all, more than " +
@@ -684,6 +708,10 @@ Model load_urdf_string(const std::string& urdf_xml, const UrdfOptions& options) 
 }
 
 Model load_urdf_file(const std::string& path, const UrdfOptions& options) {
+  std::error_code error;
+  if (std::filesystem::is_directory(path, error)) {
+    throw InvalidInput("cannot read URDF file '" + path + "': it is a directory");
+  }
   std::ifstream file(path, std::ios::binary);
   if (!file) throw InvalidInput("cannot read URDF file '" + path + "'");
   std::ostringstream text;

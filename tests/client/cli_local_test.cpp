@@ -17,6 +17,7 @@
 
 namespace {
 
+using ::testing::EndsWith;
 using ::testing::HasSubstr;
 using ::testing::StartsWith;
 
@@ -27,6 +28,11 @@ CliRun run(const std::string& args) {
 }
 
 const std::string kPuma = std::string(SAFETYMAP_SOURCE_DIR) + "/robots/puma560.urdf";
+const std::string kFixtures = std::string(SAFETYMAP_SOURCE_DIR) + "/tests/fixtures/";
+
+bool exists(const std::string& path) {
+  return std::ifstream(path).good();
+}
 
 TEST(CliLocal, InspectPrintsEveryKeyAndMatchesTheLibrary) {
   const CliRun r =
@@ -140,7 +146,10 @@ TEST(CliLocal, ErrorsNameTheInput) {
   EXPECT_THAT(r.err,
               HasSubstr("robot 'nosuchbot' is not shipped; shipped robots: panda, puma560, ur5e"));
   r = run("local inspect --urdf /no/such.urdf --q 0");
-  EXPECT_THAT(r.err, HasSubstr("cannot read URDF file '/no/such.urdf'"));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_EQ(r.err,
+            "safetymap local inspect: --urdf: cannot read '/no/such.urdf': No such file or "
+            "directory\n");
   r = run("local query --robot puma560 --q 0,0,0,0,0,0 --u 0,0,0");
   EXPECT_EQ(r.status, 1);
   EXPECT_THAT(r.err, HasSubstr("u = (0, 0, 0) must be a finite non-zero vector"));
@@ -398,3 +407,86 @@ TEST(CliLocal, FloatingRootSuggestsTheBase) {
 }
 
 }  // namespace
+
+// A directory (or a missing file) given for a file flag is named with the flag, in every
+// command, and a command that fails leaves no new database file behind.
+TEST(CliLocalFiles, EveryFileFlagNamesTheFlagAndAFailureLeavesNoNewDatabase) {
+  const std::string dir = ::testing::TempDir();
+  const std::string db = dir + "cli_files_" + std::to_string(getpid()) + ".db";
+  const std::string q = " --q 0,0,0,0,0,0 --u 1,0,0";
+  for (const std::string& command : std::vector<std::string>{
+           "local inspect --q 0", "local query --q 0 --u 1,0,0",
+           "local minimize-mass --q 0 --u 1,0,0", "local build-map --samples 100 --db " + db}) {
+    const CliRun r = run(command + " --urdf " + dir);
+    EXPECT_EQ(r.status, 2) << command;
+    const std::string name = command.substr(6, command.find(' ', 6) - 6);
+    EXPECT_EQ(r.err, "safetymap local " + name + ": --urdf: cannot read '" + dir +
+                         "': it is a directory\n");
+  }
+  EXPECT_FALSE(exists(db));
+  CliRun r = run("local inspect --robot puma560 --armature-file " + dir + q);
+  EXPECT_EQ(r.err, "safetymap local inspect: --armature-file: cannot read '" + dir +
+                       "': it is a directory\n");
+  r = run("local inspect --robot puma560 --q-file " + dir);
+  EXPECT_THAT(r.err, EndsWith("\nsafetymap local inspect: --q-file: cannot read '" + dir +
+                              "': it is a directory\n"));
+  // A failure after the database was opened: the new file goes, an existing one stays.
+  r = run("local build-map --robot puma560 --samples 100 --tip nosuch --db " + db);
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("tip link 'nosuch' is not in the URDF"));
+  EXPECT_FALSE(exists(db));
+  EXPECT_FALSE(exists(db + "-wal"));
+  r = run("local build-map --robot puma560 --samples 100 --no-progress --db " + db);
+  ASSERT_EQ(r.status, 0) << r.err;
+  r = run("local build-map --robot puma560 --samples 100 --tip nosuch --db " + db);
+  EXPECT_EQ(r.status, 1);
+  EXPECT_TRUE(exists(db));
+  std::remove(db.c_str());
+}
+
+// --name names the robot in --db: one URDF with two tips (or two files of one stem) share it.
+TEST(CliLocalFiles, BuildMapNameNamesTheRobot) {
+  const std::string db = ::testing::TempDir() + "cli_name_" + std::to_string(getpid()) + ".db";
+  const std::string build =
+      "local build-map --robot puma560 --samples 200 --no-progress --db " + db;
+  CliRun r = run(build + " --name cell7");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("of robot 'cell7': 200 samples"));
+  r = run(build + " --name cell7_link3 --tip link3");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("of robot 'cell7_link3': 200 samples"));
+  std::remove(db.c_str());
+}
+
+// Prismatic ranges beyond the 1 km cap are refused (Fetch's virtual base joints), and the chain
+// they carry is reachable with --base.
+TEST(CliLocalModels, VirtualBaseJointIsRefusedNamingTheBaseFlag) {
+  const std::string urdf = kFixtures + "virtual_base.urdf";
+  CliRun r = run("local inspect --urdf " + urdf + " --q 0,0,0,0");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err,
+            "safetymap local inspect: invalid input: joint 'virtual_x': prismatic range [-999999, "
+            "999999] m goes beyond 1000 m, which no arm moves (a virtual base joint?); to use the "
+            "chain it carries, start there with --base virtual_x_link (base_link = "
+            "'virtual_x_link' over the API)\n");
+  r = run("local inspect --urdf " + urdf + " --base base_link --q 0.1,0.2 --json");
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err, "");
+}
+
+// Prismatic travel no arm has (a gantry in millimetres) is warned of, with the joints named.
+TEST(CliLocalModels, PrismaticTravelBeyondAnyArmIsWarned) {
+  const std::string path = ::testing::TempDir() + "long_rail_" + std::to_string(getpid()) + ".urdf";
+  std::ofstream(path)
+      << "<robot name='rail'><link name='b'/><joint name='rail' type='prismatic'><parent "
+         "link='b'/><child link='l1'/><axis xyz='1 0 0'/><limit lower='0' upper='25.5' effort='1' "
+         "velocity='1'/></joint><link name='l1'><inertial><mass value='1'/><inertia ixx='0.01' "
+         "ixy='0' ixz='0' iyy='0.01' iyz='0' izz='0.01'/></inertial></link></robot>";
+  const CliRun r = run("local inspect --urdf " + path + " --q 1 --json");
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err,
+            "warning: the prismatic joints 'rail' move the tip up to 25.5 m over their ranges, more "
+            "than 20 m, which no arm reaches: are their limits in millimetres, or is one a "
+            "virtual joint (start the chain below it with --base)?\n");
+  std::remove(path.c_str());
+}

@@ -479,6 +479,13 @@ TEST(UrdfLoader, MissingFile) {
   } catch (const InvalidInput& e) {
     EXPECT_STREQ(e.what(), "cannot read URDF file '/nonexistent/robot.urdf'");
   }
+  try {
+    load_urdf_file(SAFETYMAP_SOURCE_DIR);
+    FAIL();
+  } catch (const InvalidInput& e) {
+    EXPECT_EQ(e.what(), "cannot read URDF file '" + std::string(SAFETYMAP_SOURCE_DIR) +
+                            "': it is a directory");
+  }
 }
 
 }  // namespace
