@@ -107,6 +107,7 @@ Model load_robot(const Args& args) {
   options.tip_link = spec.tip_link;
   options.overrides = spec.overrides;
   options.strict = args.has("strict");
+  options.source = args.get("urdf").value_or("");
   return load_urdf_string(spec.urdf, options);
 }
 
@@ -133,7 +134,10 @@ int inspect(const Args& args, std::ostream& out, std::ostream& err) {
       out << inspect_json(names, result) << "\n";
     } else {
       out << "tip position (m): " << result.X_WE.p.transpose() << "\n";
-      if (result.reflected) {
+      if (!result.dynamics_not_applicable.empty()) {
+        out << "jacobian:\n" << result.J_WE << "\n";
+        out << "reflected mass: not applicable: " << result.dynamics_not_applicable << "\n";
+      } else if (result.reflected) {
         out << "reflected mass (kg): "
             << (result.reflected->reachable ? std::to_string(result.reflected->mass_kg)
                                             : std::string("unreachable"))

@@ -57,6 +57,11 @@ std::string inspect_json(const std::vector<std::string>& joint_names,
   json.key("tip_rotation").matrix(result.X_WE.R);
   json.key("jacobian").matrix(result.J_WE);
   json.key("mass_matrix").matrix(result.M);
+  if (!result.dynamics_not_applicable.empty()) {
+    json.key("not_applicable").value(result.dynamics_not_applicable);
+    json.end_object();
+    return json.str();
+  }
   json.key("pseudo_kinetic_energy").matrix(result.K_pseudo);
   if (result.reflected) {
     json.key("reflected_mass_kg");

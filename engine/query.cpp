@@ -18,12 +18,20 @@ InspectResult inspect(const Model& model, Workspace& ws, const Eigen::Ref<const 
   std::optional<Vec3> unit;
   if (u) unit = unit_direction(*u, "u");
   model.check_configuration_in_limits(q);
-  compute_dynamics(model, ws, q);
   InspectResult out;
+  forward_kinematics(model, ws, q);
+  tip_jacobian(model, ws);
+  mass_matrix(model, ws);
   out.dof = model.dof();
   out.X_WE = ws.X_WE;
   out.J_WE = ws.J_WE;
   out.M = ws.M;
+  try {
+    pseudo_kinetic_energy(model, ws);
+  } catch (const NotApplicable& e) {
+    out.dynamics_not_applicable = e.what();
+    return out;
+  }
   out.K_pseudo = ws.K_pseudo;
   if (unit) {
     out.reflected =

@@ -19,6 +19,9 @@ struct InspectResult {
   MatX M;
   Mat6 K_pseudo;
   std::optional<ReflectedMass> reflected;  // at the point, when a direction was given
+  /// Why K_pseudo and the reflected mass are missing (a mass matrix that is not positive
+  /// definite); empty when they are computed. Pose, Jacobian and M are always computed.
+  std::string dynamics_not_applicable;
 };
 
 /// Kinematics and dynamics at q; with u, the payload-free reflected mass at p_EP (tip axes).

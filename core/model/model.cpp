@@ -89,6 +89,8 @@ void Model::check_velocity_limits() const {
     missing += std::string(count++ ? ", '" : "'") + d.joint_name +
                (d.missing_velocity_limit == MissingVelocityLimit::kNoLimitElement
                     ? "' (no <limit> element)"
+                : d.missing_velocity_limit == MissingVelocityLimit::kNoVelocityAttribute
+                    ? "' (<limit> without velocity)"
                     : "' (<limit velocity=\"0\">)");
   }
   if (count == 0) return;

@@ -14,7 +14,7 @@ enum class JointType { kRevolute, kPrismatic };
 
 /// Why a joint has no velocity limit (velocity_limit is then 0). Only what uses the limits
 /// (velocities, maps) needs them; kinematics and dynamics do not.
-enum class MissingVelocityLimit { kNone, kNoLimitElement, kZeroInUrdf };
+enum class MissingVelocityLimit { kNone, kNoLimitElement, kZeroInUrdf, kNoVelocityAttribute };
 
 /// One degree of freedom of the chain and the rigid body it moves.
 ///
@@ -46,8 +46,9 @@ inline constexpr double kMaxInertiaKgm2 = 1e9;    // each rotational inertia ent
 inline constexpr double kMaxJointVelocity = 1e6;  // rad/s or m/s
 
 /// Beyond these a model is most likely in the wrong units (millimetres, grams): the loader warns.
-inline constexpr double kPlausibleReachM = 20.0;     // base to tip at the zero configuration
-inline constexpr double kPlausibleMassKg = 10000.0;  // every link the chain moves
+inline constexpr double kPlausibleReachM = 20.0;            // base to tip at the zero configuration
+inline constexpr double kPlausibleMassKg = 10000.0;         // every link the chain moves
+inline constexpr double kPlausibleGyrationRadiusM = 0.005;  // sqrt(sum I_max / sum m), moving links
 
 /// Limits on model construction. Links, joints and XML depth are checked on the text before
 /// it is parsed (the XML parser recurses once per nesting level).

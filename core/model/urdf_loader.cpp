@@ -61,6 +61,7 @@ struct XmlShape {
   int depth = 0;                               // deepest element nesting (the root element is 1)
   int links = 0;                               // <link> children of the root element
   int joints = 0;                              // <joint> children of the root element
+  std::size_t xacro_at = std::string::npos;    // byte of the first <xacro:...> element
 };
 
 XmlShape xml_shape(const std::string& xml) {
@@ -95,6 +96,8 @@ XmlShape xml_shape(const std::string& xml) {
       shape.depth = std::max(shape.depth, ++depth);
       if (depth == 2 && name == "link") ++shape.links;
       if (depth == 2 && name == "joint") ++shape.joints;
+      if (name.starts_with("xacro:") && shape.xacro_at == std::string::npos)
+        shape.xacro_at = name_start - 1;
       char quote = 0;  // attribute values may hold '>'
       for (; i < n; ++i) {
         if (quote) {
@@ -112,6 +115,71 @@ XmlShape xml_shape(const std::string& xml) {
   return shape;
 }
 
+constexpr const char* kRunXacro =
+    "run `xacro FILE > robot.urdf` first and give robot.urdf (xacro expands the macros, "
+    "properties and ${...} expressions into a URDF)";
+
+// A URDF that did not parse but carries xacro's marks: the byte of the first one, else npos.
+std::size_t xacro_mark(const std::string& xml) {
+  const std::size_t at = xml.find("xmlns:xacro");
+  return at != std::string::npos ? at : xml.find("${");
+}
+
+// urdfdom refuses a <limit> without a velocity attribute, so that --velocity-limit could not
+// rescue the joint: such a limit gets velocity="-0", which the loader reports as missing (and
+// which no URDF writes for a real limit). Other text is returned unchanged.
+std::string mark_missing_velocities(const std::string& xml) {
+  std::string out;
+  std::size_t copied = 0;
+  std::size_t i = 0;
+  const std::size_t n = xml.size();
+  while ((i = xml.find('<', i)) != std::string::npos) {
+    ++i;
+    if (xml.compare(i, 3, "!--") == 0) {
+      const std::size_t end = xml.find("-->", i);
+      i = end == std::string::npos ? n : end + 3;
+      continue;
+    }
+    if (xml.compare(i, 8, "![CDATA[") == 0) {
+      const std::size_t end = xml.find("]]>", i);
+      i = end == std::string::npos ? n : end + 3;
+      continue;
+    }
+    if (xml.compare(i, 5, "limit") != 0 || i + 5 >= n ||
+        !(std::isspace(static_cast<unsigned char>(xml[i + 5])) || xml[i + 5] == '/' ||
+          xml[i + 5] == '>')) {
+      continue;
+    }
+    const std::size_t name_end = i + 5;
+    bool has_velocity = false;
+    char quote = 0;
+    std::size_t j = name_end;
+    for (; j < n; ++j) {
+      if (quote) {
+        if (xml[j] == quote) quote = 0;
+      } else if (xml[j] == '"' || xml[j] == '\'') {
+        quote = xml[j];
+      } else if (xml[j] == '>') {
+        break;
+      } else if (xml.compare(j, 8, "velocity") == 0 &&
+                 std::isspace(static_cast<unsigned char>(xml[j - 1]))) {
+        std::size_t k = j + 8;
+        while (k < n && std::isspace(static_cast<unsigned char>(xml[k]))) ++k;
+        if (k < n && xml[k] == '=') has_velocity = true;
+      }
+    }
+    if (!has_velocity) {
+      out.append(xml, copied, name_end - copied);
+      out += " velocity=\"-0\"";
+      copied = name_end;
+    }
+    i = j;
+  }
+  if (copied == 0) return xml;
+  out.append(xml, copied, std::string::npos);
+  return out;
+}
+
 // Refuses text over the limits before it is parsed.
 void check_shape(const std::string& xml, const ModelLimits& limits) {
   const XmlShape shape = xml_shape(xml);
@@ -122,6 +190,10 @@ void check_shape(const std::string& xml, const ModelLimits& limits) {
                        std::to_string(shape.doctype_at) +
                        "), which is refused: a URDF needs none, and its entities are how entity "
                        "expansion and external-entity (XXE) attacks work");
+  }
+  if (shape.xacro_at != std::string::npos) {
+    throw InvalidInput("the URDF is a xacro file (a <xacro:...> element at byte " +
+                       std::to_string(shape.xacro_at) + "): " + kRunXacro);
   }
   auto check = [](int value, int limit, const char* limit_name, const std::string& what) {
     if (value > limit) {
@@ -270,7 +342,7 @@ class ChainBuilder {
     // Validate every link and joint below the base (NaN anywhere is an error).
     validate_subtree(*base);
 
-    std::set<std::string> on_path;
+    std::set<std::string>& on_path = on_path_;
     for (const auto& joint : path) on_path.insert(joint->name);
 
     std::vector<Dof> dofs;
@@ -308,9 +380,15 @@ class ChainBuilder {
                          " movable joints, more than the limit max_dof = " +
                          std::to_string(options_.limits.max_dof));
     }
+    if (!strict_errors_.empty()) {
+      std::string all;
+      for (const std::string& e : strict_errors_) all += (all.empty() ? "" : "; ") + e;
+      throw InvalidInput(all);
+    }
     check_overrides(dofs, on_path);
     warn_held_joints();
     warn_implausible_scale(dofs, X_body_next);
+    warn_joints_moving_no_inertia(dofs);
     return Model(urdf_.getName(), base->name, tip->name, std::move(dofs), X_body_next,
                  std::move(warnings_));
   }
@@ -364,12 +442,30 @@ class ChainBuilder {
       }
       return link;
     }
-    if (leaves.size() != 1) {
-      throw InvalidInput("the URDF has " + std::to_string(leaves.size()) +
-                         " leaf links below base '" + base->name +
-                         "'; choose the tip link among: " + list_names(leaves));
+    // A leaf attached rigidly before the first movable joint (ROS-Industrial's `base` frame)
+    // never moves: it cannot be the tip.
+    std::vector<std::string> moved;
+    for (const std::string& leaf : leaves) {
+      if (moved_by_a_joint(leaf, base->name)) moved.push_back(leaf);
     }
-    return urdf_.getLink(leaves.front());
+    if (moved.empty()) moved = leaves;
+    if (moved.size() != 1) {
+      throw InvalidInput(
+          "the URDF has " + std::to_string(moved.size()) +
+          " leaf links that a joint moves below base '" + base->name +
+          "'; choose the tip with --tip LINK (tip_link over the API) among: " + list_names(moved));
+    }
+    return urdf_.getLink(moved.front());
+  }
+
+  // Whether a movable joint lies between the base and the link.
+  bool moved_by_a_joint(const std::string& link_name, const std::string& base_name) const {
+    urdf::LinkConstSharedPtr link = urdf_.getLink(link_name);
+    while (link && link->name != base_name && link->parent_joint) {
+      if (is_movable(link->parent_joint->type)) return true;
+      link = urdf_.getLink(link->parent_joint->parent_link_name);
+    }
+    return false;
   }
 
   void collect_leaves(const urdf::Link& root, std::vector<std::string>& leaves) const {
@@ -473,7 +569,9 @@ class ChainBuilder {
     } else if (!joint.limits) {
       d.missing_velocity_limit = MissingVelocityLimit::kNoLimitElement;
     } else if (joint.limits->velocity == 0.0) {
-      d.missing_velocity_limit = MissingVelocityLimit::kZeroInUrdf;
+      d.missing_velocity_limit = std::signbit(joint.limits->velocity)
+                                     ? MissingVelocityLimit::kNoVelocityAttribute
+                                     : MissingVelocityLimit::kZeroInUrdf;
     } else {
       const double v = joint.limits->velocity;
       if (!std::isfinite(v) || v < 0.0) {
@@ -521,7 +619,8 @@ class ChainBuilder {
         if (held_by->child_link_name == link->name) held_.push_back(held_by);
         merged_links_.push_back(link->name);
       }
-      body = body + link_inertia(*link, options_.strict, warnings_).transformed(X_body_link);
+      std::vector<std::string>& findings = options_.strict ? strict_errors_ : warnings_;
+      body = body + link_inertia(*link, /*strict=*/false, findings).transformed(X_body_link);
       for (const auto& joint : link->child_joints) {
         if (!on_path.count(joint->name) &&
             (joint->type == urdf::Joint::FLOATING || joint->type == urdf::Joint::PLANAR)) {
@@ -549,7 +648,10 @@ class ChainBuilder {
   // override that is not finite or outside the joint's limits.
   double held_value(const urdf::Joint& joint) const {
     const auto it = options_.overrides.find(joint.name);
-    if (it == options_.overrides.end() || !it->second.held) return 0.0;
+    if (it == options_.overrides.end() || !it->second.held) {
+      const urdf::Joint* leader = held_leader(joint);
+      return leader ? mimic_value(joint, *leader) : 0.0;
+    }
     const double value = *it->second.held;
     const std::string who = "held position of joint '" + joint.name + "'";
     if (!std::isfinite(value))
@@ -563,6 +665,29 @@ class ChainBuilder {
     if (joint.type == urdf::Joint::PRISMATIC && std::abs(value) > kMaxLengthM) {
       throw InvalidInput(who + ": " + format_number(value) + " m is more than " +
                          format_number(kMaxLengthM) + " m");
+    }
+    return value;
+  }
+
+  // The joint off the path that a mimic joint follows (held itself, not a mimic), if any.
+  const urdf::Joint* held_leader(const urdf::Joint& joint) const {
+    if (!joint.mimic) return nullptr;
+    const urdf::JointConstSharedPtr leader = urdf_.getJoint(joint.mimic->joint_name);
+    if (!leader || leader->mimic || !is_movable(leader->type)) return nullptr;
+    if (on_path_.count(leader->name)) return nullptr;
+    return leader.get();
+  }
+
+  // multiplier * leader + offset at the leader's held position.
+  double mimic_value(const urdf::Joint& joint, const urdf::Joint& leader) const {
+    const double value = joint.mimic->multiplier * held_value(leader) + joint.mimic->offset;
+    if (!std::isfinite(value) ||
+        (joint.type == urdf::Joint::PRISMATIC && std::abs(value) > kMaxLengthM)) {
+      throw InvalidInput("joint '" + joint.name + "' mimics joint '" + leader.name +
+                         "': multiplier " + format_number(joint.mimic->multiplier) + " * " +
+                         format_number(held_value(leader)) + " + offset " +
+                         format_number(joint.mimic->offset) + " = " + format_number(value) +
+                         " is not a position it can be held at");
     }
     return value;
   }
@@ -605,11 +730,25 @@ class ChainBuilder {
         "; --hold JOINT=VALUE sets a held position (rad, m if prismatic)");
     for (const urdf::Joint* joint : held_) {
       if (!joint->mimic) continue;
-      warnings_.push_back("joint '" + joint->name + "' mimics joint '" + joint->mimic->joint_name +
-                          "' (multiplier " + format_number(joint->mimic->multiplier) + ", offset " +
-                          format_number(joint->mimic->offset) + "); it is held at " +
-                          format_number(held_value(*joint)) +
-                          " regardless of that joint: holding a linkage is an approximation");
+      const std::string mimics = "joint '" + joint->name + "' mimics joint '" +
+                                 joint->mimic->joint_name + "' (multiplier " +
+                                 format_number(joint->mimic->multiplier) + ", offset " +
+                                 format_number(joint->mimic->offset) + "); it is held at " +
+                                 format_number(held_value(*joint));
+      const auto it = options_.overrides.find(joint->name);
+      const urdf::Joint* leader = held_leader(*joint);
+      if (it != options_.overrides.end() && it->second.held) {
+        warnings_.push_back(mimics + " as --hold gives, not at multiplier * '" +
+                            joint->mimic->joint_name + "' + offset");
+      } else if (leader) {
+        warnings_.push_back(mimics + " = " + format_number(joint->mimic->multiplier) + " * " +
+                            format_number(held_value(*leader)) + " + " +
+                            format_number(joint->mimic->offset) + ", following the held '" +
+                            leader->name + "' (multiplier * leader + offset)");
+      } else {
+        warnings_.push_back(mimics +
+                            " regardless of that joint: holding a linkage is an approximation");
+      }
     }
   }
 
@@ -647,7 +786,49 @@ class ChainBuilder {
                           " kg in all, more than " +
                           std::to_string(static_cast<long>(kPlausibleMassKg)) +
                           " kg: are the URDF's masses in grams?");
+      return;
     }
+    // Masses in grams with inertias in kg m^2 shrink the radius of gyration sqrt(I/m) by
+    // sqrt(1000): a few centimetres become a millimetre or two.
+    double moment = 0.0;
+    double weighed = 0.0;
+    for (const Dof& d : dofs) {
+      const double largest = Eigen::SelfAdjointEigenSolver<Mat3>(d.body.I_Cm_B).eigenvalues()[2];
+      if (d.body.mass_kg <= 0.0 || !(largest > 0.0)) continue;
+      moment += largest;
+      weighed += d.body.mass_kg;
+    }
+    if (weighed > 0.0 && std::sqrt(moment / weighed) < kPlausibleGyrationRadiusM) {
+      warnings_.push_back("the links the chain moves have a radius of gyration sqrt(I/m) of " +
+                          format_number(std::round(10000.0 * std::sqrt(moment / weighed)) / 10.0) +
+                          " mm (their largest principal moments over their masses), less than " +
+                          std::to_string(static_cast<long>(1000.0 * kPlausibleGyrationRadiusM)) +
+                          " mm: are the URDF's masses in grams?");
+    }
+  }
+
+  // A joint whose links (and those beyond) carry no inertia makes the mass matrix singular at
+  // every configuration: said at load time, with the flag that fixes it.
+  void warn_joints_moving_no_inertia(const std::vector<Dof>& dofs) {
+    std::vector<std::string> names;
+    bool inertia_beyond = false;
+    for (auto d = dofs.rbegin(); d != dofs.rend(); ++d) {
+      inertia_beyond =
+          inertia_beyond || d->body.mass_kg > 0.0 || d->body.I_Cm_B.cwiseAbs().maxCoeff() > 0.0;
+      if (!inertia_beyond && d->armature == 0.0) names.insert(names.begin(), d->joint_name);
+    }
+    if (names.empty()) return;
+    const std::string source = options_.source.empty()
+                                   ? "the URDF '" + urdf_.getName() + "'"
+                                   : "'" + options_.source + "' (robot '" + urdf_.getName() + "')";
+    warnings_.push_back(
+        source + ": " + (names.size() == 1 ? "joint " : "joints ") + list_names(names) +
+        (names.size() == 1 ? " moves" : " move") + " no inertia (no link " +
+        (names.size() == 1 ? "it carries" : "they carry") +
+        " has an <inertial>), so the mass matrix is singular "
+        "and reflected masses, velocities and maps cannot be computed; give each a rotor "
+        "inertia with --armature JOINT=VALUE or --armature-file (armature_kgm2 of the API's "
+        "joint overrides), or add the links' <inertial> elements");
   }
 
   void check_overrides(const std::vector<Dof>& dofs, const std::set<std::string>& on_path) const {
@@ -693,8 +874,10 @@ class ChainBuilder {
   const urdf::ModelInterface& urdf_;
   const UrdfOptions& options_;
   std::vector<std::string> warnings_;
-  std::vector<const urdf::Joint*> held_;   // off-path movable joints merged, in walk order
-  std::vector<std::string> merged_links_;  // the links below them
+  std::set<std::string> on_path_;           // the joints from base to tip
+  std::vector<std::string> strict_errors_;  // with options_.strict: every impossible inertia
+  std::vector<const urdf::Joint*> held_;    // off-path movable joints merged, in walk order
+  std::vector<std::string> merged_links_;   // the links below them
 };
 
 }  // namespace
@@ -702,8 +885,16 @@ class ChainBuilder {
 Model load_urdf_string(const std::string& urdf_xml, const UrdfOptions& options) {
   check_shape(urdf_xml, options.limits);
   std::string errors;
-  const urdf::ModelInterfaceSharedPtr urdf = parse_capturing(urdf_xml, errors);
-  if (!urdf) throw InvalidInput("URDF could not be parsed: " + errors);
+  const urdf::ModelInterfaceSharedPtr urdf =
+      parse_capturing(mark_missing_velocities(urdf_xml), errors);
+  if (!urdf) {
+    if (const std::size_t at = xacro_mark(urdf_xml); at != std::string::npos) {
+      throw InvalidInput("the URDF could not be parsed, and it looks like a xacro file ('" +
+                         urdf_xml.substr(at, urdf_xml[at] == '$' ? 2 : 11) + "' at byte " +
+                         std::to_string(at) + "): " + kRunXacro + "; the parser said: " + errors);
+    }
+    throw InvalidInput("URDF could not be parsed: " + errors);
+  }
   return ChainBuilder(*urdf, options).build();
 }
 

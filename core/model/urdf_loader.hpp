@@ -36,6 +36,7 @@ struct UrdfOptions {
   bool strict = false;  // physically impossible inertias (triangle inequality, mass 0 with
                         // a rotational inertia) become errors instead of warnings
   ModelLimits limits;
+  std::string source;  // the file the URDF came from, for warnings (empty: not a file)
 };
 
 /// Parses URDF text. Throws InvalidInput with a message naming the link/joint and bad value,

@@ -19,6 +19,7 @@ namespace {
 
 using ::testing::EndsWith;
 using ::testing::HasSubstr;
+using ::testing::Not;
 using ::testing::StartsWith;
 
 using safetymap::testing::CliRun;
@@ -314,8 +315,9 @@ TEST(CliLocal, GripperIsHeldMergedAndReported) {
                         "'finger_joint2' = 0; links 'finger_left', 'finger_right'; --hold "
                         "JOINT=VALUE sets a held position (rad, m if prismatic)\n"));
   EXPECT_THAT(plain.err, HasSubstr("warning: joint 'finger_joint2' mimics joint 'finger_joint1' "
-                                   "(multiplier 1, offset 0); it is held at 0 regardless of that "
-                                   "joint: holding a linkage is an approximation\n"));
+                                   "(multiplier 1, offset 0); it is held at 0 = 1 * 0 + 0, "
+                                   "following the held 'finger_joint1' (multiplier * leader + "
+                                   "offset)\n"));
 
   CliRun r = run("local inspect --strict" + args);
   EXPECT_EQ(r.status, 1);
@@ -484,9 +486,151 @@ TEST(CliLocalModels, PrismaticTravelBeyondAnyArmIsWarned) {
          "ixy='0' ixz='0' iyy='0.01' iyz='0' izz='0.01'/></inertial></link></robot>";
   const CliRun r = run("local inspect --urdf " + path + " --q 1 --json");
   EXPECT_EQ(r.status, 0) << r.err;
-  EXPECT_EQ(r.err,
-            "warning: the prismatic joints 'rail' move the tip up to 25.5 m over their ranges, more "
-            "than 20 m, which no arm reaches: are their limits in millimetres, or is one a "
-            "virtual joint (start the chain below it with --base)?\n");
+  EXPECT_EQ(
+      r.err,
+      "warning: the prismatic joints 'rail' move the tip up to 25.5 m over their ranges, more "
+      "than 20 m, which no arm reaches: are their limits in millimetres, or is one a "
+      "virtual joint (start the chain below it with --base)?\n");
   std::remove(path.c_str());
+}
+
+std::string fixture_text(const std::string& name) {
+  std::ifstream file(kFixtures + name);
+  return {std::istreambuf_iterator<char>(file), {}};
+}
+
+// ROS-Industrial's fixed `base` frame beside the arm cannot be the tip; a real choice names --tip.
+TEST(CliLocalModels, TipChoiceSkipsStaticLeavesAndNamesTheTipFlag) {
+  CliRun r = run("local inspect --urdf " + kFixtures + "static_base_leaf.urdf --q 0.1,0.2 --json");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err, "");
+  r = run("local inspect --urdf " + kFixtures + "mimic_finger.urdf --q 0.1,0.2,0.02");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err,
+            "safetymap local inspect: invalid input: the URDF has 2 leaf links that a joint moves "
+            "below base 'base_link'; choose the tip with --tip LINK (tip_link over the API) "
+            "among: 'left_finger_link', 'right_finger_link'\n");
+}
+
+TEST(CliLocalModels, XacroIsRecognisedWithTheCommandToRun) {
+  CliRun r = run("local inspect --urdf " + kFixtures + "xacro_arm.urdf.xacro --q 0");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err,
+            "safetymap local inspect: invalid input: the URDF is a xacro file (a <xacro:...> "
+            "element at byte 310): run `xacro FILE > robot.urdf` first and give robot.urdf "
+            "(xacro expands the macros, properties and ${...} expressions into a URDF)\n");
+  // Without a <xacro:> element, a ${...} expression the parser cannot read says the same.
+  const std::string path = ::testing::TempDir() + "expr_" + std::to_string(getpid()) + ".urdf";
+  std::string text = fixture_text("xacro_arm.urdf.xacro");
+  text.erase(text.find("  <xacro:property"),
+             text.find("<link name=\"base_link\"/>") - text.find("  <xacro:property"));
+  std::ofstream(path) << text;
+  r = run("local inspect --urdf " + path + " --q 0");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err,
+            "safetymap local inspect: invalid input: the URDF could not be parsed, and it looks "
+            "like a xacro file ('xmlns:xacro' at byte " +
+                std::to_string(text.find("xmlns:xacro")) +
+                "): run `xacro FILE > robot.urdf` first and give robot.urdf (xacro expands the "
+                "macros, properties and ${...} expressions into a URDF); the parser said: lower "
+                "value (${-j1_lim}) is not a valid float; Could not parse limit element for joint "
+                "[joint_1]; joint xml is not initialized correctly\n");
+  std::remove(path.c_str());
+}
+
+// No inertials: a load-time warning naming the file, the joints and the armature flag; inspect
+// still prints the pose and the Jacobian.
+TEST(CliLocalModels, NoInertialsWarnAtLoadAndInspectStillAnswers) {
+  const std::string urdf = kFixtures + "no_inertials.urdf";
+  const std::string warning =
+      "warning: '" + urdf +
+      "' (robot 'no_inertials'): joints 'J1', 'J2', 'J3' move no inertia (no link they carry "
+      "has an <inertial>), so the mass matrix is singular and reflected masses, velocities and "
+      "maps cannot be computed; give each a rotor inertia with --armature JOINT=VALUE or "
+      "--armature-file (armature_kgm2 of the API's joint overrides), or add the links' "
+      "<inertial> elements\n";
+  CliRun r = run("local inspect --urdf " + urdf + " --q 0.1,0.2,0.3 --u 1,0,0 --json");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err, warning);
+  EXPECT_THAT(r.out, HasSubstr("\"tip_position_m\":["));
+  EXPECT_THAT(r.out, HasSubstr("\"jacobian\":[["));
+  EXPECT_THAT(r.out, HasSubstr("\"not_applicable\":\"the mass matrix of 'no_inertials' is not "
+                               "positive definite at this configuration"));
+  EXPECT_THAT(r.out, Not(HasSubstr("reflected_mass_kg")));
+  r = run("local inspect --urdf " + urdf + " --q 0.1,0.2,0.3 --u 1,0,0");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, StartsWith("tip position (m): "));
+  EXPECT_THAT(r.out, HasSubstr("\njacobian:\n"));
+  EXPECT_THAT(r.out, HasSubstr("\nreflected mass: not applicable: the mass matrix of"));
+  // The armature the warning names fixes it: no warning, a reflected mass.
+  r = run("local inspect --urdf " + urdf +
+          " --armature J1=0.1 --armature J2=0.1 --armature J3=0.1 --q 0.1,0.2,0.3 --u 1,0,0");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err, "");
+  EXPECT_THAT(r.out, HasSubstr("reflected mass (kg): "));
+}
+
+// A <limit> without velocity: the message of velocity="0", and --velocity-limit rescues it.
+TEST(CliLocalModels, LimitWithoutVelocityTakesTheOverride) {
+  const std::string query =
+      "local query --urdf " + kFixtures + "limit_without_velocity.urdf --q 0.1,0.2 --u 0,1,0";
+  CliRun r = run(query);
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err,
+            "safetymap local query: invalid input: velocity limits are needed here, but 1 joint "
+            "has none: 'YAW' (<limit> without velocity); give one per joint with "
+            "--velocity-limit JOINT=V (rad/s, m/s if prismatic; velocity_limit_radps of the "
+            "API's joint overrides)\n");
+  r = run(query + " --velocity-limit YAW=2");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, StartsWith("reflected mass at tip (kg): 0.13"));
+}
+
+// A mimic finger off the path follows multiplier * leader + offset, and the warning says so.
+TEST(CliLocalModels, MimicOffThePathFollowsItsLeader) {
+  const CliRun r = run("local inspect --urdf " + kFixtures +
+                       "mimic_finger.urdf --tip gripper_link --hold left_finger=0.03 --q 0.1,0.2");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err,
+            "warning: bodies off the base-to-tip path are merged rigidly into the chain with "
+            "their joints held: joints 'left_finger' = 0.03, 'right_finger' = -0.03; links "
+            "'left_finger_link', 'right_finger_link'; --hold JOINT=VALUE sets a held position "
+            "(rad, m if prismatic)\n"
+            "warning: joint 'right_finger' mimics joint 'left_finger' (multiplier -1, offset 0); "
+            "it is held at -0.03 = -1 * 0.03 + 0, following the held 'left_finger' (multiplier * "
+            "leader + offset)\n");
+}
+
+// Masses in grams (the WX250s and Mico files x1000) show in the radius of gyration.
+TEST(CliLocalModels, MassesInGramsAreWarnedByTheRadiusOfGyration) {
+  std::string text = fixture_text("mimic_finger.urdf");
+  for (const std::string mass : {"0.48", "0.9"}) {
+    const std::string from = "mass value=\"" + mass + "\"";
+    text.replace(text.find(from), from.size(),
+                 "mass value=\"" + std::to_string(static_cast<int>(std::stod(mass) * 1000)) + "\"");
+  }
+  const std::string path = ::testing::TempDir() + "grams_" + std::to_string(getpid()) + ".urdf";
+  std::ofstream(path) << text;
+  const CliRun r = run("local inspect --urdf " + path + " --tip gripper_link --q 0,0");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, EndsWith("warning: the links the chain moves have a radius of gyration "
+                              "sqrt(I/m) of 2.4 mm (their largest principal moments over their "
+                              "masses), less than 5 mm: are the URDF's masses in grams?\n"));
+  const CliRun kg =
+      run("local inspect --urdf " + kFixtures + "mimic_finger.urdf --tip gripper_link --q 0,0");
+  EXPECT_THAT(kg.err, Not(HasSubstr("radius of gyration")));
+  std::remove(path.c_str());
+}
+
+// --strict names every impossible inertia, not only the first.
+TEST(CliLocalModels, StrictNamesEveryBadLink) {
+  const CliRun r = run("local inspect --robot puma560 --strict --q 0,0,0,0,0,0");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err,
+            "safetymap local inspect: invalid input: link 'link1': principal moments (0, 0, 0.35) "
+            "violate the triangle inequality (physically impossible; typical of lumped models); "
+            "link 'link1': mass 0 with a non-zero rotational inertia (principal moments (0, 0, "
+            "0.35)) is physically impossible; the inertia is kept as given, without mass; link "
+            "'link3': principal moments (0.012499999999999999, 0.066, 0.086) violate the "
+            "triangle inequality (physically impossible; typical of lumped models)\n");
 }

@@ -243,7 +243,8 @@ TEST(UrdfLoader, HeldJointsOffThePathAreReportedAndSettable) {
             "(rad, m if prismatic)");
   EXPECT_EQ(model.warnings()[1],
             "joint 'finger_joint2' mimics joint 'finger_joint1' (multiplier 1, offset 0); it is "
-            "held at 0 regardless of that joint: holding a linkage is an approximation");
+            "held at 0 = 1 * 0 + 0, following the held 'finger_joint1' (multiplier * leader + "
+            "offset)");
   EXPECT_NEAR(model.dof_at(0).body.p_BCm.y(), 0.1 * 0.5 / 2.5, 1e-15);
   EXPECT_EQ(model.dof_at(0).body.p_BCm.z(), 0.0);
 
@@ -253,10 +254,19 @@ TEST(UrdfLoader, HeldJointsOffThePathAreReportedAndSettable) {
   const Model held = load_urdf_string(arm_with_side_bodies(), options);
   EXPECT_NEAR(held.dof_at(0).body.p_BCm.y(), 0.1 * std::cos(0.5) * 0.5 / 2.5, 1e-15);
   EXPECT_NEAR(held.dof_at(0).body.p_BCm.z(), 0.1 * std::sin(0.5) * 0.5 / 2.5, 1e-15);
-  // finger1 0.03 m along +y, finger2 stays: the tip body's centre of mass y is 0.1*0.03/1.2.
-  EXPECT_NEAR(held.dof_at(1).body.p_BCm.y(), 0.1 * 0.03 / 1.2, 1e-15);
+  // finger1 0.03 m along +y, finger2 (its mimic) 0.03 m along -y: the tip body's centre of mass
+  // stays on the axis.
+  EXPECT_NEAR(held.dof_at(1).body.p_BCm.y(), 0.0, 1e-15);
   EXPECT_THAT(held.warnings()[0], HasSubstr("joints 'cam' = 0.5, 'finger_joint1' = 0.03, "
-                                            "'finger_joint2' = 0;"));
+                                            "'finger_joint2' = 0.03;"));
+  // A mimic held explicitly keeps its own position.
+  options.overrides["finger_joint2"].held = 0.0;
+  const Model own = load_urdf_string(arm_with_side_bodies(), options);
+  EXPECT_NEAR(own.dof_at(1).body.p_BCm.y(), 0.1 * 0.03 / 1.2, 1e-15);
+  EXPECT_EQ(own.warnings()[1],
+            "joint 'finger_joint2' mimics joint 'finger_joint1' (multiplier 1, offset 0); it is "
+            "held at 0 as --hold gives, not at multiplier * 'finger_joint1' + offset");
+  options.overrides.erase("finger_joint2");
 
   UrdfOptions bad;
   bad.tip_link = "flange";
@@ -435,8 +445,8 @@ TEST(UrdfLoader, UnknownOrAmbiguousLinksListCandidates) {
       "<link name='sensor'/><joint name='s' type='fixed'><parent link='link1'/><child "
       "link='sensor'/></joint>";
   EXPECT_EQ(load_error(two_leaves.str()),
-            "the URDF has 2 leaf links below base 'base'; choose the tip link among: 'flange', "
-            "'sensor'");
+            "the URDF has 2 leaf links that a joint moves below base 'base'; choose the tip with "
+            "--tip LINK (tip_link over the API) among: 'flange', 'sensor'");
   options = {};
   options.base_link = "link2";
   options.tip_link = "link1";
