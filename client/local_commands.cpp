@@ -29,12 +29,14 @@
 namespace safetymap::client {
 namespace {
 
-const std::vector<FlagSpec>& robot_flags() {
+// The robot: which URDF, which chain, and the per-joint overrides (every local command that
+// loads a model).
+const std::vector<FlagSpec>& model_flags() {
   static const std::vector<FlagSpec> flags = {
       {"urdf", true, false, "URDF file of the robot"},
       {"robot", true, false, "a shipped robot by name (puma560, panda, ur5e) instead of --urdf"},
       {"base", true, false, "base link (default: the URDF root)"},
-      {"tip", true, false, "tip link (default: the single leaf)"},
+      {"tip", true, false, "tip link (default: the single leaf link that a joint moves)"},
       {"strict", false, false,
        "treat physically impossible inertias (triangle inequality, mass 0 with a rotational "
        "inertia) as errors"},
@@ -46,6 +48,13 @@ const std::vector<FlagSpec>& robot_flags() {
        "(rad, m) instead of 0; its links are merged into the chain"},
       {"armature", true, true, "JOINT=VALUE: rotor inertia added to M_ii (kg m^2)"},
       {"armature-file", true, false, "JSON object of joint name to rotor inertia"},
+  };
+  return flags;
+}
+
+// The configurations a command evaluates one by one (inspect, query, minimize-mass).
+const std::vector<FlagSpec>& configuration_flags() {
+  static const std::vector<FlagSpec> flags = {
       {"q", true, false, "one configuration: comma-separated joint positions (rad, m)"},
       {"q-file", true, false, "file with one comma-separated configuration per line"},
       {"json", false, false, "print one JSON object per configuration"},
@@ -53,10 +62,14 @@ const std::vector<FlagSpec>& robot_flags() {
   return flags;
 }
 
+// The model flags, then `extra`.
+std::vector<FlagSpec> with_model(std::vector<FlagSpec> extra) {
+  return concat(model_flags(), std::move(extra));
+}
+
+// The model and configuration flags, then `extra`.
 std::vector<FlagSpec> with(std::vector<FlagSpec> extra) {
-  std::vector<FlagSpec> flags = robot_flags();
-  flags.insert(flags.end(), extra.begin(), extra.end());
-  return flags;
+  return with_model(concat(configuration_flags(), std::move(extra)));
 }
 
 std::pair<std::string, double> joint_value(const std::string& text, const std::string& flag) {
@@ -140,7 +153,7 @@ int inspect(const Args& args, std::ostream& out, std::ostream& err) {
       } else if (result.reflected) {
         out << "reflected mass (kg): "
             << (result.reflected->reachable ? std::to_string(result.reflected->mass_kg)
-                                            : std::string("unreachable"))
+                                            : std::string(kUnreachableWord))
             << "\n";
       }
     }
@@ -244,18 +257,19 @@ const std::vector<FlagSpec>& output_flags() {
 }
 
 std::vector<FlagSpec> map_build_flags() {
-  return concat(
-      with(concat(map_param_flags(),
-                  {
-                      {"name", true, false,
-                       "the robot's name in --db (default: --robot, else the URDF file's stem)"},
-                      {"side", true, false, "alias of --cuboid-side"},
-                      {"bounds", true, false,
-                       "xmin,ymin,zmin,xmax,ymax,zmax: alias of --bounds-min with --bounds-max"},
-                      {"no-progress", false, false,
-                       "no progress bar (one is drawn on stderr only on a terminal)"},
-                  })),
-      output_flags());
+  return concat(with_model(concat(
+                    map_param_flags(),
+                    {
+                        {"name", true, false,
+                         "the robot's name in --db (default: --robot, else the URDF file's stem)"},
+                        {"side", true, false, "alias of --cuboid-side"},
+                        {"bounds", true, false,
+                         "xmin,ymin,zmin,xmax,ymax,zmax: alias of --bounds-min with --bounds-max"},
+                        {"no-progress", false, false,
+                         "no progress bar (one is drawn on stderr only on a terminal)"},
+                        {"json", false, false, "print JSON instead of a table"},
+                    })),
+                output_flags());
 }
 
 std::vector<FlagSpec> payload_map_flags() {
@@ -335,7 +349,10 @@ void emit(std::ostream& out, const Args& args, const exporting::Table& table,
 int build_map_command(const Args& args, std::ostream& out, std::ostream& err) {
   const std::unique_ptr<storage::Store> store = open_db(args);
   engine::Service service(*store);
-  const engine::Robot robot = service.register_robot(robot_spec(args));
+  const engine::RobotSpec spec = robot_spec(args);
+  const engine::Robot robot = service.register_robot(spec);
+  check_registered_name(spec.name, robot.record.id, robot.record.name,
+                        "give --name " + robot.record.name + " to use its maps");
   print_warnings(*robot.model, err);
   MapParams params;
   if (args.has("samples")) params.samples = int_flag(*args.get("samples"), "samples");
@@ -645,8 +662,8 @@ const std::vector<LocalCommand>& local_commands() {
       {"check-trajectory",
        "check a joint trajectory against ISO/TS 15066: per point speed against permitted speed, "
        "the velocity scaling factor and the retimed trajectory",
-       with(concat(trajectory_flags(), {{"json", false, false, "print the reply as JSON"},
-                                        {"csv", false, false, "print the samples as CSV"}})),
+       with_model(concat(trajectory_flags(), {{"json", false, false, "print the reply as JSON"},
+                                              {"csv", false, false, "print the samples as CSV"}})),
        check_trajectory_command},
       {"build-map", "build (or fetch) a Safety Map in a SQLite file and print its cuboids",
        map_build_flags(), build_map_command},
@@ -728,7 +745,9 @@ int run_local(int argc, char** argv, int first, std::ostream& out, std::ostream&
     for (const LocalCommand& c : local_commands()) {
       if (command != c.name) continue;
       if (asks_for_help(argc, argv, first + 1)) {
-        out << usage("safetymap local " + command, c.specs);
+        // `safetymap migrate` is this command without `local`.
+        const bool top_level = first > 0 && std::string(argv[first - 1]) != "local";
+        out << usage(std::string(top_level ? "safetymap " : "safetymap local ") + command, c.specs);
         return 0;
       }
       const Args args(c.specs, argc, argv, first + 1);

@@ -30,6 +30,12 @@ std::vector<std::string> query_header(const std::vector<std::string>& regions) {
   return header;
 }
 
+// A reflected mass for people and CSV: the number, or the one word for a direction the point
+// cannot move in (JSON: null with "direction_reachable": false).
+std::string mass_cell(const ReflectedMass& mass, bool exact) {
+  return mass.reachable ? table_number(mass.mass_kg, exact) : std::string(kUnreachableWord);
+}
+
 // The comparison with each region, for people: "  tip chest: safe velocity 0.3 m/s".
 void print_regions(std::ostream& out, const std::string& point, const engine::PointVelocities& v) {
   for (const engine::RegionVelocity& r : v.regions) {
@@ -48,8 +54,7 @@ void add_rows(TextTable& table, const std::vector<std::string>& regions, std::si
               const engine::QueryRequest& request, const engine::QueryResult& result, bool exact) {
   const auto row = [&](const std::string& point, const ReflectedMass& mass,
                        const engine::PointVelocities& v) {
-    std::vector<std::string> cells = {std::to_string(index), point,
-                                      table_number(mass.mass_kg, exact),
+    std::vector<std::string> cells = {std::to_string(index), point, mass_cell(mass, exact),
                                       table_number(v.modes.omega_zero.velocity_mps, exact),
                                       table_number(v.modes.omega_free.velocity_mps, exact)};
     for (const std::string& region : regions) {
@@ -91,10 +96,20 @@ void QueryOutput::add(std::size_t index, const Eigen::Ref<const VecX>& q,
   } else if (format_.json) {
     out_ << query_json(q, request_, result) << "\n";
   } else {
-    out_ << "reflected mass at tip (kg): " << result.tip_mass.mass_kg
-         << "  max velocity omega_zero / omega_free (m/s): "
+    out_ << "reflected mass at tip (kg): ";
+    if (result.tip_mass.reachable) {
+      out_ << result.tip_mass.mass_kg;
+    } else {
+      out_ << kUnreachableWord;
+    }
+    out_ << "  max velocity omega_zero / omega_free (m/s): "
          << result.tip.modes.omega_zero.velocity_mps << " / "
          << result.tip.modes.omega_free.velocity_mps << "\n";
+    if (q.size() < 6 && result.tip.modes.omega_zero.status == VelocityStatus::kUnreachable) {
+      out_ << "  omega_zero: with " << q.size()
+           << " joints the tip's angular velocity cannot be held at zero while it moves along u "
+              "(that needs 6 joints in general); omega_free lets it turn\n";
+    }
     print_regions(out_, "tip", result.tip);
     for (std::size_t p = 0; p < result.points.size(); ++p) {
       print_regions(out_, request_.points[p].name, result.points[p]);
@@ -103,7 +118,7 @@ void QueryOutput::add(std::size_t index, const Eigen::Ref<const VecX>& q,
       const Vec3& p = result.leading->p_EP;
       out_ << "leading point of the payload (m, tip axes): " << table_number(p.x(), false) << ", "
            << table_number(p.y(), false) << ", " << table_number(p.z(), false)
-           << "  reflected mass (kg): " << table_number(result.leading->mass.mass_kg, false)
+           << "  reflected mass (kg): " << mass_cell(result.leading->mass, false)
            << "  omega_free (m/s): "
            << table_number(result.leading->velocities.modes.omega_free.velocity_mps, false) << "\n";
       print_regions(out_, std::string(kLeadingPointName), result.leading->velocities);

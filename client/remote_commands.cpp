@@ -246,8 +246,10 @@ int register_robot(const Args& args, std::ostream& out, std::ostream& err) {
   const std::string request_id = prepare_call(c, context);
   pb::RegisterRobotResponse response;
   check(stub(c)->RegisterRobot(&context, request, &response), request_id, c);
-  print_warnings(response.robot().warnings(), err);
   const pb::Robot& r = response.robot();
+  check_registered_name(request.name(), r.id(), r.name(),
+                        "use --robot " + r.name() + " (or " + std::to_string(r.id()) + ")");
+  print_warnings(r.warnings(), err);
   if (o.json) {
     out << proto_json(r) << "\n";
   } else {
@@ -799,7 +801,7 @@ const std::vector<Command>& commands() {
        flags({{"urdf", true, false, "URDF file (required)"},
               {"name", true, false, "robot name (required)"},
               {"base", true, false, "base link (default: the URDF root)"},
-              {"tip", true, false, "tip link (default: the single leaf)"},
+              {"tip", true, false, "tip link (default: the single leaf link that a joint moves)"},
               {"velocity-limit", true, true,
                "JOINT=VALUE: override a joint velocity limit (rad/s, m/s)"},
               {"armature", true, true, "JOINT=VALUE: rotor inertia added to M_ii (kg m^2)"},

@@ -1,7 +1,11 @@
 #include "client/result_json.hpp"
 
+#include <google/protobuf/descriptor.h>
 #include <google/protobuf/util/json_util.h>
 
+#include <cctype>
+#include <map>
+#include <set>
 #include <stdexcept>
 
 #include "core/common/json.hpp"
@@ -154,6 +158,68 @@ std::string proto_json(const google::protobuf::Message& message) {
   std::string out;
   if (!google::protobuf::util::MessageToJsonString(message, &out, options).ok()) {
     throw std::runtime_error("cannot print the reply as JSON");
+  }
+  return out;
+}
+
+namespace {
+
+// "BindingLimit" -> "BINDING_LIMIT_".
+std::string enum_prefix(const std::string& camel) {
+  std::string out;
+  for (std::size_t i = 0; i < camel.size(); ++i) {
+    const unsigned char c = static_cast<unsigned char>(camel[i]);
+    if (i > 0 && std::isupper(c)) out += '_';
+    out += static_cast<char>(std::toupper(c));
+  }
+  return out + "_";
+}
+
+// Every enum value reachable from the message type: "\"BINDING_LIMIT_FORCE\"" -> "\"force\"".
+void collect_enum_spellings(const google::protobuf::Descriptor* type,
+                            std::set<const google::protobuf::Descriptor*>& seen,
+                            std::map<std::string, std::string>& spellings) {
+  if (!seen.insert(type).second) return;
+  for (int f = 0; f < type->field_count(); ++f) {
+    const google::protobuf::FieldDescriptor* field = type->field(f);
+    if (const google::protobuf::EnumDescriptor* e = field->enum_type()) {
+      const std::string prefix = enum_prefix(e->name());
+      for (int v = 0; v < e->value_count(); ++v) {
+        std::string name = e->value(v)->name();
+        if (name.starts_with(prefix)) name = name.substr(prefix.size());
+        for (char& c : name) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+        spellings["\"" + e->value(v)->name() + "\""] = "\"" + name + "\"";
+      }
+    }
+    if (const google::protobuf::Descriptor* m = field->message_type()) {
+      collect_enum_spellings(m, seen, spellings);
+    }
+  }
+}
+
+}  // namespace
+
+std::string proto_json_plain_enums(const google::protobuf::Message& message) {
+  std::set<const google::protobuf::Descriptor*> seen;
+  std::map<std::string, std::string> spellings;
+  collect_enum_spellings(message.GetDescriptor(), seen, spellings);
+  const std::string json = proto_json(message);
+  // An enum value is a whole JSON string; inside another string its quotes would be escaped.
+  std::string out;
+  out.reserve(json.size());
+  for (std::size_t i = 0; i < json.size();) {
+    if (json[i] == '"' && (i == 0 || json[i - 1] != '\\')) {
+      const std::size_t end = json.find('"', i + 1);
+      if (end != std::string::npos) {
+        const std::string quoted = json.substr(i, end - i + 1);
+        if (const auto it = spellings.find(quoted); it != spellings.end()) {
+          out += it->second;
+          i = end + 1;
+          continue;
+        }
+      }
+    }
+    out += json[i++];
   }
   return out;
 }

@@ -17,5 +17,9 @@ std::string query_json(const Eigen::Ref<const VecX>& q, const engine::QueryReque
 
 /// The snake_case proto3 JSON of a message, every field printed (the CLI's --json of a reply).
 std::string proto_json(const google::protobuf::Message& message);
+/// proto_json with each enum value spelled as query --json spells it: without the enum's
+/// prefix, in lower case (BINDING_LIMIT_FORCE -> "force", VELOCITY_STATUS_UNREACHABLE ->
+/// "unreachable").
+std::string proto_json_plain_enums(const google::protobuf::Message& message);
 
 }  // namespace safetymap::client

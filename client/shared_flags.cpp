@@ -207,4 +207,14 @@ std::vector<FlagSpec> concat(std::vector<FlagSpec> flags, const std::vector<Flag
   return flags;
 }
 
+void check_registered_name(const std::string& requested, std::int64_t stored_id,
+                           const std::string& stored_name, const std::string& advice) {
+  if (requested == stored_name) return;
+  throw InvalidInput("robot name '" + requested +
+                     "' was not registered: the same URDF, chain and overrides are stored "
+                     "already as robot " +
+                     std::to_string(stored_id) + " '" + stored_name +
+                     "', and one content is one robot (its maps are shared); " + advice);
+}
+
 }  // namespace safetymap::client

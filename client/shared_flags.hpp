@@ -1,7 +1,9 @@
 #pragma once
 // Flags that local and remote commands share, with one spelling, one help text and one parser:
 // the payload and its points of interest, the contact type and the map parameters.
+#include <cstdint>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "client/cli_args.hpp"
@@ -51,5 +53,11 @@ const std::vector<FlagSpec>& map_param_flags();
 
 /// Appends `more` to `flags`.
 std::vector<FlagSpec> concat(std::vector<FlagSpec> flags, const std::vector<FlagSpec>& more);
+
+/// Throws InvalidInput when a registration under `requested` answered a robot stored under
+/// another name (the same content is one robot): the name would not exist. `advice` says how
+/// to name the stored robot instead (e.g. "use --robot puma560").
+void check_registered_name(const std::string& requested, std::int64_t stored_id,
+                           const std::string& stored_name, const std::string& advice);
 
 }  // namespace safetymap::client

@@ -25,4 +25,8 @@ class TextTable {
 /// A number for a table cell: 4 significant digits for people, 17 (exact) for CSV.
 std::string table_number(double value, bool exact);
 
+/// The one word every command prints, and CSV holds, for a direction the point cannot move in
+/// (a reflected mass of infinity); JSON has null and "direction_reachable": false.
+inline constexpr const char* kUnreachableWord = "unreachable";
+
 }  // namespace safetymap::client

@@ -214,7 +214,7 @@ void print_trajectory(const Args& args, const std::string& robot_name,
   if (args.has("plot")) write_plot(args.required("plot"), robot_name, reply);
   const OutputFormat format = output_format_from(args);
   if (format.json) {
-    out << proto_json(reply) << "\n";
+    out << proto_json_plain_enums(reply) << "\n";
     return;
   }
   const bool exact = format.csv;

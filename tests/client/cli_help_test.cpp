@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <map>
 #include <regex>
 #include <sstream>
 
@@ -14,21 +15,31 @@ namespace safetymap::testing {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 using ::testing::StartsWith;
 
 struct Expected {
-  std::string command;             // what follows `safetymap`
-  std::vector<std::string> flags;  // some flags its help must list
+  std::string command;                   // what follows `safetymap`
+  std::vector<std::string> flags;        // some flags its help must list
+  std::vector<std::string> absent = {};  // flags that mean nothing there
 };
 
 const std::vector<Expected>& every_command() {
   static const std::vector<Expected> list = {
       {"local inspect", {"--urdf", "--robot", "--q", "--point", "--u", "--json"}},
       {"local query", {"--urdf", "--u", "--axis", "--method", "--payload-mass", "--poi"}},
-      {"local build-map", {"--db", "--samples", "--seed", "--refine", "--csv", "--threads"}},
+      {"local build-map",
+       {"--db", "--name", "--samples", "--seed", "--refine", "--csv", "--json", "--threads"},
+       {"--q", "--q-file"}},
       {"local payload-map", {"--db", "--map", "--payload-mass", "--velocities", "--json"}},
       {"local plot", {"--db", "--map", "--out", "--grid", "--figure"}},
       {"local minimize-mass", {"--robot", "--u", "--position-tol", "--orientation-tol"}},
+      {"local check-trajectory",
+       {"--urdf", "--trajectory", "--region", "--json", "--csv"},
+       {"--q", "--q-file"}},
+      {"local samples", {"--db", "--map", "--csv", "--json", "--out"}, {"--urdf"}},
+      {"local migrate", {"--from", "--to", "--from-password-file", "--to-password-file"}},
+      {"migrate", {"--from", "--to", "--from-password-file", "--to-password-file"}},
       {"robots", {"--robot", "--json", "--csv", "--server"}},
       {"register", {"--urdf", "--name", "--armature-file", "--server"}},
       {"delete", {"--robot", "--server"}},
@@ -36,6 +47,8 @@ const std::vector<Expected>& every_command() {
       {"map", {"--map", "--robot", "--cuboid", "--region", "--csv", "--server"}},
       {"payload", {"--map", "--payload-mass", "--poi", "--velocities", "--server"}},
       {"query", {"--robot", "--q", "--u", "--region", "--server"}},
+      {"samples", {"--map", "--robot", "--out", "--samples-per-block", "--server"}},
+      {"check-trajectory", {"--robot", "--trajectory", "--json", "--csv", "--server"}, {"--q"}},
       {"health", {"--service", "--server"}},
       {"plot", {"--map", "--cuboid", "--out", "--server"}},
   };
@@ -55,6 +68,16 @@ TEST(CliHelp, EveryCommandPrintsItsFlagsAndExitsZero) {
                             r.out.find("\n  " + flag + "\n") != std::string::npos;
         EXPECT_TRUE(listed) << args << " does not list " << flag << ":\n" << r.out;
       }
+      for (const std::string& flag : e.absent) {
+        EXPECT_THAT(r.out, Not(HasSubstr("\n  " + flag + " "))) << args << " lists " << flag;
+      }
+      // Each flag once.
+      std::istringstream lines(r.out);
+      std::map<std::string, int> times;
+      for (std::string line; std::getline(lines, line);) {
+        if (line.starts_with("  --")) ++times[line.substr(2, line.find(' ', 2) - 2)];
+      }
+      for (const auto& [flag, count] : times) EXPECT_EQ(count, 1) << args << " lists " << flag;
       EXPECT_THAT(r.out, HasSubstr("  --help\n")) << args;
     }
   }

@@ -114,9 +114,28 @@ TEST(CliLocal, UnreachableDirectionIsNull) {
          "velocity='1'/></joint><link name='l2'><inertial><origin xyz='0.3 0 0'/><mass "
          "value='1'/><inertia ixx='0' ixy='0' ixz='0' iyy='0' iyz='0' izz='0.01'/></inertial>"
          "</link></robot>";
-  const CliRun r = run("local inspect --urdf " + path + " --q 0,1 --u 0,0,1 --json");
+  CliRun r = run("local inspect --urdf " + path + " --q 0,1 --u 0,0,1 --json");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_THAT(r.out, HasSubstr("\"reflected_mass_kg\":null,\"direction_reachable\":false"));
+  // One word wherever people (and CSV) read it, one JSON value.
+  r = run("local inspect --urdf " + path + " --q 0,1 --u 0,0,1");
+  EXPECT_THAT(r.out, HasSubstr("\nreflected mass (kg): unreachable\n"));
+  r = run("local query --urdf " + path + " --q 0,1 --u 0,0,1");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, StartsWith("reflected mass at tip (kg): unreachable  max velocity "
+                                "omega_zero / omega_free (m/s): 0 / 0\n"));
+  r = run("local query --urdf " + path + " --q 0,1 --u 0,0,1 --json");
+  EXPECT_THAT(r.out, HasSubstr("\"reflected_mass_kg\":null,\"direction_reachable\":false"));
+  r = run("local query --urdf " + path + " --q 0,1 --u 0,0,1 --csv");
+  EXPECT_THAT(r.out, HasSubstr("\r\n0,tip,unreachable,0,0\r\n"));
+  // Fewer than 6 joints: omega_zero says why it is 0.
+  r = run("local query --urdf " + path + " --q 0,1 --u 1,0,0");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("\n  omega_zero: with 2 joints the tip's angular velocity cannot be "
+                               "held at zero while it moves along u (that needs 6 joints in "
+                               "general); omega_free lets it turn\n"));
+  r = run("local query --robot puma560 --q 0.1,0.5,-0.5,0.2,0.3,0.4 --u 1,0,0");
+  EXPECT_THAT(r.out, Not(HasSubstr("omega_zero: with")));
 }
 
 TEST(CliLocal, QueryPrintsTheDocumentedKeys) {
@@ -457,6 +476,13 @@ TEST(CliLocalFiles, BuildMapNameNamesTheRobot) {
   r = run(build + " --name cell7_link3 --tip link3");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_THAT(r.err, HasSubstr("of robot 'cell7_link3': 200 samples"));
+  // The same content under a third name is the stored robot: refused, naming it.
+  r = run(build + " --name cell8");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err,
+            "safetymap local build-map: invalid input: robot name 'cell8' was not registered: the "
+            "same URDF, chain and overrides are stored already as robot 1 'cell7', and one "
+            "content is one robot (its maps are shared); give --name cell7 to use its maps\n");
   std::remove(db.c_str());
 }
 

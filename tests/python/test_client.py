@@ -88,6 +88,29 @@ def test_query_gives_the_numbers_of_local_query_json(client):
     assert r.method.method == "exact" and r.method.method_mass_kg == cli["reflected_mass_kg"]
 
 
+def test_a_payload_shape_adds_the_leading_point_of_local_query_json(client):
+    payload = safetymap.Payload(mass_kg=2.0, com_m=(0.05, 0.01, 0.015),
+                                inertia_kgm2=(0.2, 0.3, 0.4),
+                                shape=safetymap.BoxShape((0, 0, 0.05), (0.05, 0.04, 0.06)),
+                                leading_contact=safetymap.Contact("sternum", 2.0))
+    result = client.query("puma560", Q, (1.0, 0.0, 0.0), payload=payload, regions=["chest"])
+    cli = json.loads(run_cli(
+        "local", "query", "--robot", "puma560", "--q", ",".join(map(str, Q)), "--u", "1,0,0",
+        "--payload-mass", "2", "--payload-com", "0.05,0.01,0.015", "--payload-inertia",
+        "0.2,0.3,0.4,0,0,0", "--payload-box", "0,0,0.05,0.05,0.04,0.06", "--payload-contact",
+        "sternum:2", "--region", "chest", "--json").stdout)
+    leading = result.results[0].leading
+    assert leading is not None and leading.name == "leading"
+    assert leading.reflected_mass_kg == cli["leading"]["reflected_mass_kg"]
+    (safe,) = leading.safe_velocity
+    (cli_safe,) = [s for s in cli["safe_velocity"] if s["point"] == "leading"]
+    assert (safe.binding, safe.v_max_mps) == (cli_safe["binding"], cli_safe["v_max_mps"])
+    assert safe.pressure_force_n == cli_safe["pressure_force_n"]  # the leading contact applied
+    with pytest.raises(ValueError, match="payload.leading_contact is the contact of the shape's "
+                                         "leading point; give a shape too"):
+        safetymap.Payload(mass_kg=1.0, leading_contact=safetymap.Contact("sternum", 2.0)).to_pb()
+
+
 def test_a_batch_answers_in_order(client):
     batch = np.array([Q, [0.0, 0.5, -0.5, 0.0, 0.7, 0.0]])
     result = client.query("puma560", batch, (0.0, 1.0, 0.0))

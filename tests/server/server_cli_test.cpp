@@ -73,6 +73,24 @@ TEST_F(Cli, RegisterAndDelete) {
   EXPECT_THAT(r.err, HasSubstr("safetymap delete: NOT_FOUND: robot 'planar_cli' does not exist"));
 }
 
+// A URDF stored already under another name is refused naming the stored robot (one content is
+// one robot), and a directory given for --urdf names the flag.
+TEST_F(Cli, RegisterUnderAnotherNameNamesTheStoredRobot) {
+  const std::string puma = std::string(SAFETYMAP_SOURCE_DIR) + "/robots/puma560.urdf";
+  CliRun r = cli("register --urdf " + puma + " --name cell7");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err,
+            "safetymap register: robot name 'cell7' was not registered: the same URDF, chain and "
+            "overrides are stored already as robot 1 'puma560', and one content is one robot (its "
+            "maps are shared); use --robot puma560 (or 1)\n");
+  r = cli("robots --robot cell7");
+  EXPECT_EQ(r.status, 1);
+  r = cli("register --urdf " + std::string(SAFETYMAP_SOURCE_DIR) + " --name cell7");
+  EXPECT_EQ(r.status, 2);
+  EXPECT_EQ(r.err, "safetymap register: --urdf: cannot read '" + std::string(SAFETYMAP_SOURCE_DIR) +
+                       "': it is a directory\n");
+}
+
 // --hold travels to the server, which stores it and returns the loader's warning.
 TEST_F(Cli, RegisterHoldsAJointOffThePath) {
   const std::string path = dir_->file("planar_finger.urdf");

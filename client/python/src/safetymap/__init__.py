@@ -4,7 +4,8 @@ numpy arrays. docs/clients.md; the generated messages and stubs are safetymap.v1
 from importlib.metadata import PackageNotFoundError, version
 
 from safetymap.client import Client, SafetyMapError, Tls, token_from_environment
-from safetymap.types import (BuildProgress, BuildResult, ConfigurationResult, Contact, Health,
+from safetymap.types import (BoxShape, CylinderShape, HullShape, SphereShape,
+                             BuildProgress, BuildResult, ConfigurationResult, Contact, Health,
                              Joint, MapInfo, MethodMass, Payload, PayloadCell, PayloadResult,
                              PointFigures, PointOfInterest, PointResult, QueryResult,
                              RegionFigures, Robot, SafeVelocity, Stats, Velocities, Velocity,
@@ -17,7 +18,8 @@ try:
 except PackageNotFoundError:  # used from the build tree, not installed
     __version__ = None
 
-__all__ = ["Client", "SafetyMapError", "Tls", "token_from_environment", "BuildProgress",
+__all__ = ["Client", "SafetyMapError", "Tls", "token_from_environment", "BoxShape",
+           "CylinderShape", "HullShape", "SphereShape", "BuildProgress",
            "BuildResult", "ConfigurationResult", "Contact", "Health", "Joint", "MapInfo",
            "MethodMass", "Payload", "PayloadCell", "PayloadResult", "PointFigures",
            "PointOfInterest", "PointResult", "QueryResult", "RegionFigures", "Robot",

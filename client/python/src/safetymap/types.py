@@ -67,12 +67,67 @@ class PointOfInterest:
 
 
 @dataclass(frozen=True)
+class BoxShape:
+    """A box (tip axes, from the tip origin); rpy_rad turns its axes as URDF rpy."""
+    centre_m: Sequence[float]
+    half_extents_m: Sequence[float]
+    rpy_rad: Sequence[float] = (0.0, 0.0, 0.0)
+
+    def to_pb(self):
+        return pb.PayloadShape(box=pb.BoxShape(
+            centre_m=vec3_pb(self.centre_m, "payload.shape.box.centre_m"),
+            half_extents_m=vec3_pb(self.half_extents_m, "payload.shape.box.half_extents_m"),
+            rpy_rad=vec3_pb(self.rpy_rad, "payload.shape.box.rpy_rad")))
+
+
+@dataclass(frozen=True)
+class CylinderShape:
+    """A cylinder about `axis` (any non-zero length; None: the tip's z axis)."""
+    centre_m: Sequence[float]
+    radius_m: float
+    half_length_m: float
+    axis: Optional[Sequence[float]] = None
+
+    def to_pb(self):
+        c = pb.CylinderShape(centre_m=vec3_pb(self.centre_m, "payload.shape.cylinder.centre_m"),
+                             radius_m=self.radius_m, half_length_m=self.half_length_m)
+        if self.axis is not None:
+            c.axis.CopyFrom(vec3_pb(self.axis, "payload.shape.cylinder.axis"))
+        return pb.PayloadShape(cylinder=c)
+
+
+@dataclass(frozen=True)
+class SphereShape:
+    centre_m: Sequence[float]
+    radius_m: float
+
+    def to_pb(self):
+        return pb.PayloadShape(sphere=pb.SphereShape(
+            centre_m=vec3_pb(self.centre_m, "payload.shape.sphere.centre_m"),
+            radius_m=self.radius_m))
+
+
+@dataclass(frozen=True)
+class HullShape:
+    """The convex hull of 1 to 1024 points."""
+    points_m: Sequence[Sequence[float]]
+
+    def to_pb(self):
+        return pb.PayloadShape(hull=pb.HullShape(points_m=[
+            vec3_pb(p, f"payload.shape.hull.points_m[{i}]") for i, p in enumerate(self.points_m)]))
+
+
+@dataclass(frozen=True)
 class Payload:
     """A rigid payload on the tip: mass, centre of mass (tip axes) and the rotational inertia
-    about it, as a 3x3 matrix or as (ixx, iyy, izz[, ixy, ixz, iyz])."""
+    about it, as a 3x3 matrix or as (ixx, iyy, izz[, ixy, ixz, iyz]). With a shape (BoxShape,
+    CylinderShape, SphereShape or HullShape) every configuration also evaluates the shape's
+    leading point ("leading" in results), with leading_contact as its contact if given."""
     mass_kg: float
     com_m: Sequence[float] = (0.0, 0.0, 0.0)
     inertia_kgm2: Sequence = (0.0, 0.0, 0.0)
+    shape: Optional[object] = None
+    leading_contact: Optional[Contact] = None
 
     def to_pb(self):
         i = np.asarray(self.inertia_kgm2, dtype=float)
@@ -83,9 +138,18 @@ class Payload:
         elif i.shape != (6,):
             raise ValueError(f"payload.inertia_kgm2: {self.inertia_kgm2!r} must be a 3x3 matrix "
                              "or (ixx, iyy, izz[, ixy, ixz, iyz])")
-        return pb.Payload(mass_kg=self.mass_kg, com_m=vec3_pb(self.com_m, "payload.com_m"),
-                          inertia_kgm2=pb.Inertia(ixx=i[0], iyy=i[1], izz=i[2], ixy=i[3],
-                                                  ixz=i[4], iyz=i[5]))
+        if self.leading_contact is not None and self.shape is None:
+            raise ValueError("payload.leading_contact is the contact of the shape's leading "
+                             "point; give a shape too")
+        out = pb.Payload(mass_kg=self.mass_kg, com_m=vec3_pb(self.com_m, "payload.com_m"),
+                         inertia_kgm2=pb.Inertia(ixx=i[0], iyy=i[1], izz=i[2], ixy=i[3],
+                                                 ixz=i[4], iyz=i[5]))
+        if self.shape is not None:
+            out.shape.CopyFrom(self.shape if isinstance(self.shape, pb.PayloadShape)
+                               else self.shape.to_pb())
+        if self.leading_contact is not None:
+            out.leading_contact.CopyFrom(self.leading_contact.to_pb())
+        return out
 
 
 def payload_pb(payload):
