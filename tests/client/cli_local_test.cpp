@@ -660,3 +660,18 @@ TEST(CliLocalModels, StrictNamesEveryBadLink) {
             "'link3': principal moments (0.012499999999999999, 0.066, 0.086) violate the "
             "triangle inequality (physically impossible; typical of lumped models)\n");
 }
+
+// check-trajectory --json spells a binding limit as query --json does.
+TEST(CliLocal, CheckTrajectoryJsonSpellsEnumsAsQuery) {
+  const std::string points = " --region chest --poi tool=0,0,0.15@palm_dominant:2";
+  const CliRun trajectory =
+      run("local check-trajectory --robot ur5e --trajectory " + std::string(SAFETYMAP_SOURCE_DIR) +
+          "/examples/trajectories/ur5e_sweep.csv --resolution 2 --json" + points);
+  ASSERT_EQ(trajectory.status, 0) << trajectory.err;
+  EXPECT_THAT(trajectory.out, HasSubstr("\"binding\":\"force\""));
+  EXPECT_THAT(trajectory.out, Not(HasSubstr("BINDING_LIMIT_")));
+  const CliRun query =
+      run("local query --robot ur5e --q -0.9,-1.2,1.5,-1,-1.57,0 --u 1,0,0 --json" + points);
+  ASSERT_EQ(query.status, 0) << query.err;
+  EXPECT_THAT(query.out, HasSubstr("\"binding\":\"force\""));
+}
