@@ -29,12 +29,14 @@
 namespace safetymap::client {
 namespace {
 
-const std::vector<FlagSpec>& robot_flags() {
+// The robot: which URDF, which chain, and the per-joint overrides (every local command that
+// loads a model).
+const std::vector<FlagSpec>& model_flags() {
   static const std::vector<FlagSpec> flags = {
       {"urdf", true, false, "URDF file of the robot"},
       {"robot", true, false, "a shipped robot by name (puma560, panda, ur5e) instead of --urdf"},
       {"base", true, false, "base link (default: the URDF root)"},
-      {"tip", true, false, "tip link (default: the single leaf)"},
+      {"tip", true, false, "tip link (default: the single leaf link that a joint moves)"},
       {"strict", false, false,
        "treat physically impossible inertias (triangle inequality, mass 0 with a rotational "
        "inertia) as errors"},
@@ -46,6 +48,13 @@ const std::vector<FlagSpec>& robot_flags() {
        "(rad, m) instead of 0; its links are merged into the chain"},
       {"armature", true, true, "JOINT=VALUE: rotor inertia added to M_ii (kg m^2)"},
       {"armature-file", true, false, "JSON object of joint name to rotor inertia"},
+  };
+  return flags;
+}
+
+// The configurations a command evaluates one by one (inspect, query, minimize-mass).
+const std::vector<FlagSpec>& configuration_flags() {
+  static const std::vector<FlagSpec> flags = {
       {"q", true, false, "one configuration: comma-separated joint positions (rad, m)"},
       {"q-file", true, false, "file with one comma-separated configuration per line"},
       {"json", false, false, "print one JSON object per configuration"},
@@ -53,10 +62,14 @@ const std::vector<FlagSpec>& robot_flags() {
   return flags;
 }
 
+// The model flags, then `extra`.
+std::vector<FlagSpec> with_model(std::vector<FlagSpec> extra) {
+  return concat(model_flags(), std::move(extra));
+}
+
+// The model and configuration flags, then `extra`.
 std::vector<FlagSpec> with(std::vector<FlagSpec> extra) {
-  std::vector<FlagSpec> flags = robot_flags();
-  flags.insert(flags.end(), extra.begin(), extra.end());
-  return flags;
+  return with_model(concat(configuration_flags(), std::move(extra)));
 }
 
 std::pair<std::string, double> joint_value(const std::string& text, const std::string& flag) {
@@ -72,7 +85,8 @@ engine::RobotSpec robot_spec(const Args& args) {
   spec.base_link = args.get("base").value_or("");
   spec.tip_link = args.get("tip").value_or("");
   if (const auto file = args.get("armature-file")) {
-    for (const auto& [joint, value] : engine::read_joint_values_json(*file)) {
+    const std::string text = read_flag_file(*file, "--armature-file");
+    for (const auto& [joint, value] : engine::parse_joint_values_json(text, "'" + *file + "'")) {
       spec.overrides[joint].armature = value;
     }
   }
@@ -93,10 +107,9 @@ engine::RobotSpec robot_spec(const Args& args) {
   }
   const std::string path =
       args.has("urdf") ? args.required("urdf") : engine::shipped_robot_path(args.required("robot"));
-  std::ifstream file(path, std::ios::binary);
-  if (!file) throw InvalidInput("cannot read URDF file '" + path + "'");
-  spec.urdf.assign(std::istreambuf_iterator<char>(file), {});
-  spec.name = args.get("robot").value_or(std::filesystem::path(path).stem().string());
+  spec.urdf = read_flag_file(path, args.has("urdf") ? "--urdf" : "--robot");
+  spec.name = args.get("name").value_or(
+      args.get("robot").value_or(std::filesystem::path(path).stem().string()));
   return spec;
 }
 
@@ -107,6 +120,7 @@ Model load_robot(const Args& args) {
   options.tip_link = spec.tip_link;
   options.overrides = spec.overrides;
   options.strict = args.has("strict");
+  options.source = args.get("urdf").value_or("");
   return load_urdf_string(spec.urdf, options);
 }
 
@@ -133,10 +147,13 @@ int inspect(const Args& args, std::ostream& out, std::ostream& err) {
       out << inspect_json(names, result) << "\n";
     } else {
       out << "tip position (m): " << result.X_WE.p.transpose() << "\n";
-      if (result.reflected) {
+      if (!result.dynamics_not_applicable.empty()) {
+        out << "jacobian:\n" << result.J_WE << "\n";
+        out << "reflected mass: not applicable: " << result.dynamics_not_applicable << "\n";
+      } else if (result.reflected) {
         out << "reflected mass (kg): "
             << (result.reflected->reachable ? std::to_string(result.reflected->mass_kg)
-                                            : std::string("unreachable"))
+                                            : std::string(kUnreachableWord))
             << "\n";
       }
     }
@@ -240,16 +257,19 @@ const std::vector<FlagSpec>& output_flags() {
 }
 
 std::vector<FlagSpec> map_build_flags() {
-  return concat(
-      with(concat(map_param_flags(),
-                  {
-                      {"side", true, false, "alias of --cuboid-side"},
-                      {"bounds", true, false,
-                       "xmin,ymin,zmin,xmax,ymax,zmax: alias of --bounds-min with --bounds-max"},
-                      {"no-progress", false, false,
-                       "no progress bar (one is drawn on stderr only on a terminal)"},
-                  })),
-      output_flags());
+  return concat(with_model(concat(
+                    map_param_flags(),
+                    {
+                        {"name", true, false,
+                         "the robot's name in --db (default: --robot, else the URDF file's stem)"},
+                        {"side", true, false, "alias of --cuboid-side"},
+                        {"bounds", true, false,
+                         "xmin,ymin,zmin,xmax,ymax,zmax: alias of --bounds-min with --bounds-max"},
+                        {"no-progress", false, false,
+                         "no progress bar (one is drawn on stderr only on a terminal)"},
+                        {"json", false, false, "print JSON instead of a table"},
+                    })),
+                output_flags());
 }
 
 std::vector<FlagSpec> payload_map_flags() {
@@ -329,7 +349,10 @@ void emit(std::ostream& out, const Args& args, const exporting::Table& table,
 int build_map_command(const Args& args, std::ostream& out, std::ostream& err) {
   const std::unique_ptr<storage::Store> store = open_db(args);
   engine::Service service(*store);
-  const engine::Robot robot = service.register_robot(robot_spec(args));
+  const engine::RobotSpec spec = robot_spec(args);
+  const engine::Robot robot = service.register_robot(spec);
+  check_registered_name(spec.name, robot.record.id, robot.record.name,
+                        "give --name " + robot.record.name + " to use its maps");
   print_warnings(*robot.model, err);
   MapParams params;
   if (args.has("samples")) params.samples = int_flag(*args.get("samples"), "samples");
@@ -639,8 +662,8 @@ const std::vector<LocalCommand>& local_commands() {
       {"check-trajectory",
        "check a joint trajectory against ISO/TS 15066: per point speed against permitted speed, "
        "the velocity scaling factor and the retimed trajectory",
-       with(concat(trajectory_flags(), {{"json", false, false, "print the reply as JSON"},
-                                        {"csv", false, false, "print the samples as CSV"}})),
+       with_model(concat(trajectory_flags(), {{"json", false, false, "print the reply as JSON"},
+                                              {"csv", false, false, "print the samples as CSV"}})),
        check_trajectory_command},
       {"build-map", "build (or fetch) a Safety Map in a SQLite file and print its cuboids",
        map_build_flags(), build_map_command},
@@ -664,6 +687,38 @@ const std::vector<LocalCommand>& local_commands() {
   };
   return list;
 }
+
+// The SQLite files that --db or --to name and that do not exist before the command runs: a
+// command that fails removes them (with their journal files), so it leaves no new database.
+class NewDatabaseFiles {
+ public:
+  explicit NewDatabaseFiles(const Args& args) {
+    for (const char* flag : {"db", "to"}) {
+      const auto spec = args.get(flag);
+      if (!spec || spec->empty()) continue;
+      const storage::StoreLocation location = storage::parse_store_location(*spec);
+      std::error_code error;
+      if (location.backend == storage::Backend::kSqlite && location.target != ":memory:" &&
+          !std::filesystem::exists(std::filesystem::symlink_status(location.target, error))) {
+        paths_.push_back(location.target);
+      }
+    }
+  }
+  NewDatabaseFiles(const NewDatabaseFiles&) = delete;
+  NewDatabaseFiles& operator=(const NewDatabaseFiles&) = delete;
+  ~NewDatabaseFiles() {
+    for (const std::string& path : paths_) {
+      for (const char* suffix : {"", "-wal", "-shm", "-journal"}) {
+        std::error_code error;
+        std::filesystem::remove(path + suffix, error);
+      }
+    }
+  }
+  void keep() { paths_.clear(); }
+
+ private:
+  std::vector<std::string> paths_;
+};
 
 bool asks_for_help(int argc, char** argv, int first) {
   for (int i = first; i < argc; ++i) {
@@ -690,10 +745,16 @@ int run_local(int argc, char** argv, int first, std::ostream& out, std::ostream&
     for (const LocalCommand& c : local_commands()) {
       if (command != c.name) continue;
       if (asks_for_help(argc, argv, first + 1)) {
-        out << usage("safetymap local " + command, c.specs);
+        // `safetymap migrate` is this command without `local`.
+        const bool top_level = first > 0 && std::string(argv[first - 1]) != "local";
+        out << usage(std::string(top_level ? "safetymap " : "safetymap local ") + command, c.specs);
         return 0;
       }
-      return c.run(Args(c.specs, argc, argv, first + 1), out, err);
+      const Args args(c.specs, argc, argv, first + 1);
+      NewDatabaseFiles new_databases(args);
+      const int status = c.run(args, out, err);
+      if (status == 0) new_databases.keep();
+      return status;
     }
     const bool help = command == "--help" || command == "help";
     (help ? out : err) << "usage: safetymap local <command> [flags]   (safetymap local <command> "

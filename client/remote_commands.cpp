@@ -216,17 +216,14 @@ int register_robot(const Args& args, std::ostream& out, std::ostream& err) {
   const Connection c = connection_from(args, kDefaultDeadlineS);
   pb::RegisterRobotRequest request;
   const std::string path = args.required("urdf");
-  std::ifstream file(path);
-  if (!file) throw UsageError("--urdf: cannot read '" + path + "'");
-  std::stringstream text;
-  text << file.rdbuf();
-  request.set_urdf(text.str());
+  request.set_urdf(read_flag_file(path, "--urdf"));
   request.set_name(args.required("name"));
   request.set_base_link(args.get("base").value_or(""));
   request.set_tip_link(args.get("tip").value_or(""));
   std::map<std::string, pb::JointOverride> overrides;
   if (const auto f = args.get("armature-file")) {
-    for (const auto& [joint, value] : engine::read_joint_values_json(*f))
+    const std::string json = read_flag_file(*f, "--armature-file");
+    for (const auto& [joint, value] : engine::parse_joint_values_json(json, "'" + *f + "'"))
       overrides[joint].set_armature_kgm2(value);
   }
   for (const std::string& item : args.all("armature")) {
@@ -249,8 +246,10 @@ int register_robot(const Args& args, std::ostream& out, std::ostream& err) {
   const std::string request_id = prepare_call(c, context);
   pb::RegisterRobotResponse response;
   check(stub(c)->RegisterRobot(&context, request, &response), request_id, c);
-  print_warnings(response.robot().warnings(), err);
   const pb::Robot& r = response.robot();
+  check_registered_name(request.name(), r.id(), r.name(),
+                        "use --robot " + r.name() + " (or " + std::to_string(r.id()) + ")");
+  print_warnings(r.warnings(), err);
   if (o.json) {
     out << proto_json(r) << "\n";
   } else {
@@ -802,7 +801,7 @@ const std::vector<Command>& commands() {
        flags({{"urdf", true, false, "URDF file (required)"},
               {"name", true, false, "robot name (required)"},
               {"base", true, false, "base link (default: the URDF root)"},
-              {"tip", true, false, "tip link (default: the single leaf)"},
+              {"tip", true, false, "tip link (default: the single leaf link that a joint moves)"},
               {"velocity-limit", true, true,
                "JOINT=VALUE: override a joint velocity limit (rad/s, m/s)"},
               {"armature", true, true, "JOINT=VALUE: rotor inertia added to M_ii (kg m^2)"},

@@ -2,6 +2,7 @@
 
 #include <array>
 #include <fstream>
+#include <sstream>
 
 #include "core/common/error.hpp"
 #include "engine/query.hpp"
@@ -149,8 +150,7 @@ std::vector<VecX> configurations_from(const Args& args, int dof) {
     return qs;
   }
   const std::string path = args.required("q-file");
-  std::ifstream file(path);
-  if (!file) throw UsageError("--q-file: cannot read '" + path + "'");
+  std::istringstream file(read_flag_file(path, "--q-file"));
   std::string line;
   int number = 0;
   while (std::getline(file, line)) {
@@ -205,6 +205,16 @@ const std::vector<FlagSpec>& map_param_flags() {
 std::vector<FlagSpec> concat(std::vector<FlagSpec> flags, const std::vector<FlagSpec>& more) {
   flags.insert(flags.end(), more.begin(), more.end());
   return flags;
+}
+
+void check_registered_name(const std::string& requested, std::int64_t stored_id,
+                           const std::string& stored_name, const std::string& advice) {
+  if (requested == stored_name) return;
+  throw InvalidInput("robot name '" + requested +
+                     "' was not registered: the same URDF, chain and overrides are stored "
+                     "already as robot " +
+                     std::to_string(stored_id) + " '" + stored_name +
+                     "', and one content is one robot (its maps are shared); " + advice);
 }
 
 }  // namespace safetymap::client

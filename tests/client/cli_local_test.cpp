@@ -17,7 +17,9 @@
 
 namespace {
 
+using ::testing::EndsWith;
 using ::testing::HasSubstr;
+using ::testing::Not;
 using ::testing::StartsWith;
 
 using safetymap::testing::CliRun;
@@ -27,6 +29,11 @@ CliRun run(const std::string& args) {
 }
 
 const std::string kPuma = std::string(SAFETYMAP_SOURCE_DIR) + "/robots/puma560.urdf";
+const std::string kFixtures = std::string(SAFETYMAP_SOURCE_DIR) + "/tests/fixtures/";
+
+bool exists(const std::string& path) {
+  return std::ifstream(path).good();
+}
 
 TEST(CliLocal, InspectPrintsEveryKeyAndMatchesTheLibrary) {
   const CliRun r =
@@ -107,9 +114,28 @@ TEST(CliLocal, UnreachableDirectionIsNull) {
          "velocity='1'/></joint><link name='l2'><inertial><origin xyz='0.3 0 0'/><mass "
          "value='1'/><inertia ixx='0' ixy='0' ixz='0' iyy='0' iyz='0' izz='0.01'/></inertial>"
          "</link></robot>";
-  const CliRun r = run("local inspect --urdf " + path + " --q 0,1 --u 0,0,1 --json");
+  CliRun r = run("local inspect --urdf " + path + " --q 0,1 --u 0,0,1 --json");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_THAT(r.out, HasSubstr("\"reflected_mass_kg\":null,\"direction_reachable\":false"));
+  // One word wherever people (and CSV) read it, one JSON value.
+  r = run("local inspect --urdf " + path + " --q 0,1 --u 0,0,1");
+  EXPECT_THAT(r.out, HasSubstr("\nreflected mass (kg): unreachable\n"));
+  r = run("local query --urdf " + path + " --q 0,1 --u 0,0,1");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, StartsWith("reflected mass at tip (kg): unreachable  max velocity "
+                                "omega_zero / omega_free (m/s): 0 / 0\n"));
+  r = run("local query --urdf " + path + " --q 0,1 --u 0,0,1 --json");
+  EXPECT_THAT(r.out, HasSubstr("\"reflected_mass_kg\":null,\"direction_reachable\":false"));
+  r = run("local query --urdf " + path + " --q 0,1 --u 0,0,1 --csv");
+  EXPECT_THAT(r.out, HasSubstr("\r\n0,tip,unreachable,0,0\r\n"));
+  // Fewer than 6 joints: omega_zero says why it is 0.
+  r = run("local query --urdf " + path + " --q 0,1 --u 1,0,0");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("\n  omega_zero: with 2 joints the tip's angular velocity cannot be "
+                               "held at zero while it moves along u (that needs 6 joints in "
+                               "general); omega_free lets it turn\n"));
+  r = run("local query --robot puma560 --q 0.1,0.5,-0.5,0.2,0.3,0.4 --u 1,0,0");
+  EXPECT_THAT(r.out, Not(HasSubstr("omega_zero: with")));
 }
 
 TEST(CliLocal, QueryPrintsTheDocumentedKeys) {
@@ -140,7 +166,10 @@ TEST(CliLocal, ErrorsNameTheInput) {
   EXPECT_THAT(r.err,
               HasSubstr("robot 'nosuchbot' is not shipped; shipped robots: panda, puma560, ur5e"));
   r = run("local inspect --urdf /no/such.urdf --q 0");
-  EXPECT_THAT(r.err, HasSubstr("cannot read URDF file '/no/such.urdf'"));
+  EXPECT_EQ(r.status, 2);
+  EXPECT_EQ(r.err,
+            "safetymap local inspect: --urdf: cannot read '/no/such.urdf': No such file or "
+            "directory\n");
   r = run("local query --robot puma560 --q 0,0,0,0,0,0 --u 0,0,0");
   EXPECT_EQ(r.status, 1);
   EXPECT_THAT(r.err, HasSubstr("u = (0, 0, 0) must be a finite non-zero vector"));
@@ -305,8 +334,9 @@ TEST(CliLocal, GripperIsHeldMergedAndReported) {
                         "'finger_joint2' = 0; links 'finger_left', 'finger_right'; --hold "
                         "JOINT=VALUE sets a held position (rad, m if prismatic)\n"));
   EXPECT_THAT(plain.err, HasSubstr("warning: joint 'finger_joint2' mimics joint 'finger_joint1' "
-                                   "(multiplier 1, offset 0); it is held at 0 regardless of that "
-                                   "joint: holding a linkage is an approximation\n"));
+                                   "(multiplier 1, offset 0); it is held at 0 = 1 * 0 + 0, "
+                                   "following the held 'finger_joint1' (multiplier * leader + "
+                                   "offset)\n"));
 
   CliRun r = run("local inspect --strict" + args);
   EXPECT_EQ(r.status, 1);
@@ -398,3 +428,250 @@ TEST(CliLocal, FloatingRootSuggestsTheBase) {
 }
 
 }  // namespace
+
+// A directory (or a missing file) given for a file flag is named with the flag, in every
+// command, and a command that fails leaves no new database file behind.
+TEST(CliLocalFiles, EveryFileFlagNamesTheFlagAndAFailureLeavesNoNewDatabase) {
+  const std::string dir = ::testing::TempDir();
+  const std::string db = dir + "cli_files_" + std::to_string(getpid()) + ".db";
+  const std::string q = " --q 0,0,0,0,0,0 --u 1,0,0";
+  for (const std::string& command : std::vector<std::string>{
+           "local inspect --q 0", "local query --q 0 --u 1,0,0",
+           "local minimize-mass --q 0 --u 1,0,0", "local build-map --samples 100 --db " + db}) {
+    const CliRun r = run(command + " --urdf " + dir);
+    EXPECT_EQ(r.status, 2) << command;
+    const std::string name = command.substr(6, command.find(' ', 6) - 6);
+    EXPECT_EQ(r.err, "safetymap local " + name + ": --urdf: cannot read '" + dir +
+                         "': it is a directory\n");
+  }
+  EXPECT_FALSE(exists(db));
+  CliRun r = run("local inspect --robot puma560 --armature-file " + dir + q);
+  EXPECT_EQ(r.err, "safetymap local inspect: --armature-file: cannot read '" + dir +
+                       "': it is a directory\n");
+  r = run("local inspect --robot puma560 --q-file " + dir);
+  EXPECT_THAT(r.err, EndsWith("\nsafetymap local inspect: --q-file: cannot read '" + dir +
+                              "': it is a directory\n"));
+  // A failure after the database was opened: the new file goes, an existing one stays.
+  r = run("local build-map --robot puma560 --samples 100 --tip nosuch --db " + db);
+  EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("tip link 'nosuch' is not in the URDF"));
+  EXPECT_FALSE(exists(db));
+  EXPECT_FALSE(exists(db + "-wal"));
+  r = run("local build-map --robot puma560 --samples 100 --no-progress --db " + db);
+  ASSERT_EQ(r.status, 0) << r.err;
+  r = run("local build-map --robot puma560 --samples 100 --tip nosuch --db " + db);
+  EXPECT_EQ(r.status, 1);
+  EXPECT_TRUE(exists(db));
+  std::remove(db.c_str());
+}
+
+// --name names the robot in --db: one URDF with two tips (or two files of one stem) share it.
+TEST(CliLocalFiles, BuildMapNameNamesTheRobot) {
+  const std::string db = ::testing::TempDir() + "cli_name_" + std::to_string(getpid()) + ".db";
+  const std::string build =
+      "local build-map --robot puma560 --samples 200 --no-progress --db " + db;
+  CliRun r = run(build + " --name cell7");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("of robot 'cell7': 200 samples"));
+  r = run(build + " --name cell7_link3 --tip link3");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("of robot 'cell7_link3': 200 samples"));
+  // The same content under a third name is the stored robot: refused, naming it.
+  r = run(build + " --name cell8");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err,
+            "safetymap local build-map: invalid input: robot name 'cell8' was not registered: the "
+            "same URDF, chain and overrides are stored already as robot 1 'cell7', and one "
+            "content is one robot (its maps are shared); give --name cell7 to use its maps\n");
+  std::remove(db.c_str());
+}
+
+// Prismatic ranges beyond the 1 km cap are refused (Fetch's virtual base joints), and the chain
+// they carry is reachable with --base.
+TEST(CliLocalModels, VirtualBaseJointIsRefusedNamingTheBaseFlag) {
+  const std::string urdf = kFixtures + "virtual_base.urdf";
+  CliRun r = run("local inspect --urdf " + urdf + " --q 0,0,0,0");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err,
+            "safetymap local inspect: invalid input: joint 'virtual_x': prismatic range [-999999, "
+            "999999] m goes beyond 1000 m, which no arm moves (a virtual base joint?); to use the "
+            "chain it carries, start there with --base virtual_x_link (base_link = "
+            "'virtual_x_link' over the API)\n");
+  r = run("local inspect --urdf " + urdf + " --base base_link --q 0.1,0.2 --json");
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err, "");
+}
+
+// Prismatic travel no arm has (a gantry in millimetres) is warned of, with the joints named.
+TEST(CliLocalModels, PrismaticTravelBeyondAnyArmIsWarned) {
+  const std::string path = ::testing::TempDir() + "long_rail_" + std::to_string(getpid()) + ".urdf";
+  std::ofstream(path)
+      << "<robot name='rail'><link name='b'/><joint name='rail' type='prismatic'><parent "
+         "link='b'/><child link='l1'/><axis xyz='1 0 0'/><limit lower='0' upper='25.5' effort='1' "
+         "velocity='1'/></joint><link name='l1'><inertial><mass value='1'/><inertia ixx='0.01' "
+         "ixy='0' ixz='0' iyy='0.01' iyz='0' izz='0.01'/></inertial></link></robot>";
+  const CliRun r = run("local inspect --urdf " + path + " --q 1 --json");
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(
+      r.err,
+      "warning: the prismatic joints 'rail' move the tip up to 25.5 m over their ranges, more "
+      "than 20 m, which no arm reaches: are their limits in millimetres, or is one a "
+      "virtual joint (start the chain below it with --base)?\n");
+  std::remove(path.c_str());
+}
+
+std::string fixture_text(const std::string& name) {
+  std::ifstream file(kFixtures + name);
+  return {std::istreambuf_iterator<char>(file), {}};
+}
+
+// ROS-Industrial's fixed `base` frame beside the arm cannot be the tip; a real choice names --tip.
+TEST(CliLocalModels, TipChoiceSkipsStaticLeavesAndNamesTheTipFlag) {
+  CliRun r = run("local inspect --urdf " + kFixtures + "static_base_leaf.urdf --q 0.1,0.2 --json");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err, "");
+  r = run("local inspect --urdf " + kFixtures + "mimic_finger.urdf --q 0.1,0.2,0.02");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err,
+            "safetymap local inspect: invalid input: the URDF has 2 leaf links that a joint moves "
+            "below base 'base_link'; choose the tip with --tip LINK (tip_link over the API) "
+            "among: 'left_finger_link', 'right_finger_link'\n");
+}
+
+TEST(CliLocalModels, XacroIsRecognisedWithTheCommandToRun) {
+  CliRun r = run("local inspect --urdf " + kFixtures + "xacro_arm.urdf.xacro --q 0");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err,
+            "safetymap local inspect: invalid input: the URDF is a xacro file (a <xacro:...> "
+            "element at byte 310): run `xacro FILE > robot.urdf` first and give robot.urdf "
+            "(xacro expands the macros, properties and ${...} expressions into a URDF)\n");
+  // Without a <xacro:> element, a ${...} expression the parser cannot read says the same.
+  const std::string path = ::testing::TempDir() + "expr_" + std::to_string(getpid()) + ".urdf";
+  std::string text = fixture_text("xacro_arm.urdf.xacro");
+  text.erase(text.find("  <xacro:property"),
+             text.find("<link name=\"base_link\"/>") - text.find("  <xacro:property"));
+  std::ofstream(path) << text;
+  r = run("local inspect --urdf " + path + " --q 0");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err,
+            "safetymap local inspect: invalid input: the URDF could not be parsed, and it looks "
+            "like a xacro file ('xmlns:xacro' at byte " +
+                std::to_string(text.find("xmlns:xacro")) +
+                "): run `xacro FILE > robot.urdf` first and give robot.urdf (xacro expands the "
+                "macros, properties and ${...} expressions into a URDF); the parser said: lower "
+                "value (${-j1_lim}) is not a valid float; Could not parse limit element for joint "
+                "[joint_1]; joint xml is not initialized correctly\n");
+  std::remove(path.c_str());
+}
+
+// No inertials: a load-time warning naming the file, the joints and the armature flag; inspect
+// still prints the pose and the Jacobian.
+TEST(CliLocalModels, NoInertialsWarnAtLoadAndInspectStillAnswers) {
+  const std::string urdf = kFixtures + "no_inertials.urdf";
+  const std::string warning =
+      "warning: '" + urdf +
+      "' (robot 'no_inertials'): joints 'J1', 'J2', 'J3' move no inertia (no link they carry "
+      "has an <inertial>), so the mass matrix is singular and reflected masses, velocities and "
+      "maps cannot be computed; give each a rotor inertia with --armature JOINT=VALUE or "
+      "--armature-file (armature_kgm2 of the API's joint overrides), or add the links' "
+      "<inertial> elements\n";
+  CliRun r = run("local inspect --urdf " + urdf + " --q 0.1,0.2,0.3 --u 1,0,0 --json");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err, warning);
+  EXPECT_THAT(r.out, HasSubstr("\"tip_position_m\":["));
+  EXPECT_THAT(r.out, HasSubstr("\"jacobian\":[["));
+  EXPECT_THAT(r.out, HasSubstr("\"not_applicable\":\"the mass matrix of 'no_inertials' is not "
+                               "positive definite at this configuration"));
+  EXPECT_THAT(r.out, Not(HasSubstr("reflected_mass_kg")));
+  r = run("local inspect --urdf " + urdf + " --q 0.1,0.2,0.3 --u 1,0,0");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, StartsWith("tip position (m): "));
+  EXPECT_THAT(r.out, HasSubstr("\njacobian:\n"));
+  EXPECT_THAT(r.out, HasSubstr("\nreflected mass: not applicable: the mass matrix of"));
+  // The armature the warning names fixes it: no warning, a reflected mass.
+  r = run("local inspect --urdf " + urdf +
+          " --armature J1=0.1 --armature J2=0.1 --armature J3=0.1 --q 0.1,0.2,0.3 --u 1,0,0");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err, "");
+  EXPECT_THAT(r.out, HasSubstr("reflected mass (kg): "));
+}
+
+// A <limit> without velocity: the message of velocity="0", and --velocity-limit rescues it.
+TEST(CliLocalModels, LimitWithoutVelocityTakesTheOverride) {
+  const std::string query =
+      "local query --urdf " + kFixtures + "limit_without_velocity.urdf --q 0.1,0.2 --u 0,1,0";
+  CliRun r = run(query);
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err,
+            "safetymap local query: invalid input: velocity limits are needed here, but 1 joint "
+            "has none: 'YAW' (<limit> without velocity); give one per joint with "
+            "--velocity-limit JOINT=V (rad/s, m/s if prismatic; velocity_limit_radps of the "
+            "API's joint overrides)\n");
+  r = run(query + " --velocity-limit YAW=2");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, StartsWith("reflected mass at tip (kg): 0.13"));
+}
+
+// A mimic finger off the path follows multiplier * leader + offset, and the warning says so.
+TEST(CliLocalModels, MimicOffThePathFollowsItsLeader) {
+  const CliRun r = run("local inspect --urdf " + kFixtures +
+                       "mimic_finger.urdf --tip gripper_link --hold left_finger=0.03 --q 0.1,0.2");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err,
+            "warning: bodies off the base-to-tip path are merged rigidly into the chain with "
+            "their joints held: joints 'left_finger' = 0.03, 'right_finger' = -0.03; links "
+            "'left_finger_link', 'right_finger_link'; --hold JOINT=VALUE sets a held position "
+            "(rad, m if prismatic)\n"
+            "warning: joint 'right_finger' mimics joint 'left_finger' (multiplier -1, offset 0); "
+            "it is held at -0.03 = -1 * 0.03 + 0, following the held 'left_finger' (multiplier * "
+            "leader + offset)\n");
+}
+
+// Masses in grams (the WX250s and Mico files x1000) show in the radius of gyration.
+TEST(CliLocalModels, MassesInGramsAreWarnedByTheRadiusOfGyration) {
+  std::string text = fixture_text("mimic_finger.urdf");
+  for (const std::string mass : {"0.48", "0.9"}) {
+    const std::string from = "mass value=\"" + mass + "\"";
+    text.replace(text.find(from), from.size(),
+                 "mass value=\"" + std::to_string(static_cast<int>(std::stod(mass) * 1000)) + "\"");
+  }
+  const std::string path = ::testing::TempDir() + "grams_" + std::to_string(getpid()) + ".urdf";
+  std::ofstream(path) << text;
+  const CliRun r = run("local inspect --urdf " + path + " --tip gripper_link --q 0,0");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, EndsWith("warning: the links the chain moves have a radius of gyration "
+                              "sqrt(I/m) of 2.4 mm (their largest principal moments over their "
+                              "masses), less than 5 mm: are the URDF's masses in grams?\n"));
+  const CliRun kg =
+      run("local inspect --urdf " + kFixtures + "mimic_finger.urdf --tip gripper_link --q 0,0");
+  EXPECT_THAT(kg.err, Not(HasSubstr("radius of gyration")));
+  std::remove(path.c_str());
+}
+
+// --strict names every impossible inertia, not only the first.
+TEST(CliLocalModels, StrictNamesEveryBadLink) {
+  const CliRun r = run("local inspect --robot puma560 --strict --q 0,0,0,0,0,0");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err,
+            "safetymap local inspect: invalid input: link 'link1': principal moments (0, 0, 0.35) "
+            "violate the triangle inequality (physically impossible; typical of lumped models); "
+            "link 'link1': mass 0 with a non-zero rotational inertia (principal moments (0, 0, "
+            "0.35)) is physically impossible; the inertia is kept as given, without mass; link "
+            "'link3': principal moments (0.012499999999999999, 0.066, 0.086) violate the "
+            "triangle inequality (physically impossible; typical of lumped models)\n");
+}
+
+// check-trajectory --json spells a binding limit as query --json does.
+TEST(CliLocal, CheckTrajectoryJsonSpellsEnumsAsQuery) {
+  const std::string points = " --region chest --poi tool=0,0,0.15@palm_dominant:2";
+  const CliRun trajectory =
+      run("local check-trajectory --robot ur5e --trajectory " + std::string(SAFETYMAP_SOURCE_DIR) +
+          "/examples/trajectories/ur5e_sweep.csv --resolution 2 --json" + points);
+  ASSERT_EQ(trajectory.status, 0) << trajectory.err;
+  EXPECT_THAT(trajectory.out, HasSubstr("\"binding\":\"force\""));
+  EXPECT_THAT(trajectory.out, Not(HasSubstr("BINDING_LIMIT_")));
+  const CliRun query =
+      run("local query --robot ur5e --q -0.9,-1.2,1.5,-1,-1.57,0 --u 1,0,0 --json" + points);
+  ASSERT_EQ(query.status, 0) << query.err;
+  EXPECT_THAT(query.out, HasSubstr("\"binding\":\"force\""));
+}
