@@ -26,3 +26,5 @@ if(TARGET store_bench)
   target_compile_definitions(store_bench PRIVATE SAFETYMAP_BINARY_DIR="${PROJECT_BINARY_DIR}")
   add_dependencies(store_bench safetymapd safetymap safetymap-load)
 endif()
+# The time-optimal timing is in the engine.
+target_link_libraries(time_optimal_bench PRIVATE safetymap_engine)

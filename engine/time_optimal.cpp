@@ -199,6 +199,10 @@ struct Solver {
   std::vector<double> hi, x, u;   // controllable sets [0, hi_i], the profile
   std::vector<Row> rows;          // one interval's: 4 n acceleration rows and 2 of K_{i+1}
   std::vector<Ratios> interval_ratios;
+  // The ISO ratio at each re-check sample at s-dot = 1: speeds scale with s-dot, and the
+  // direction, the mass and the permitted speed do not depend on it, so the ratio at any s-dot is
+  // s-dot times this. Filled on the first re-check (the path does not change between solves).
+  std::vector<double> iso_at_unit_speed;
   VecX q, dq_s, ddq_s, qd, qdd;  // scratch at one s
   StateSpeedLimit state;
   std::vector<std::string> joint_names;
@@ -226,6 +230,7 @@ struct Solver {
     u.assign(points - 1, 0.0);
     rows.assign(static_cast<std::size_t>(4 * n + 2), Row{});
     interval_ratios.assign(points - 1, Ratios{});
+    iso_at_unit_speed.assign((points - 1) * kVerificationFactor, -1.0);
     q.resize(n);
     dq_s.resize(n);
     ddq_s.resize(n);
@@ -361,7 +366,8 @@ struct Solver {
   }
 
   // Every limit from scratch at kVerificationFactor sub-intervals per interval, s-dot and s-ddot
-  // as the discretisation has them (x linear in s, s-ddot constant per interval).
+  // as the discretisation has them (x linear in s, s-ddot constant per interval). The ISO ratios
+  // are evaluated on the first call only (iso_at_unit_speed).
   Ratios verify() {
     Ratios worst;
     for (int i = 0; i < N; ++i) {
@@ -376,7 +382,6 @@ struct Solver {
                               : std::max(0.0, x[k] + (x[k + 1] - x[k]) * m / kVerificationFactor);
         const double sdot = std::sqrt(xs);
         spline.evaluate(s, q, dq_s, ddq_s);
-        check_in_limits(s);
         qd = dq_s * sdot;
         qdd = dq_s * u[k] + ddq_s * xs;
         for (int j = 0; j < n; ++j) {
@@ -387,9 +392,14 @@ struct Solver {
         // The end is the next interval's start (the same state), except for the last one,
         // which ends at rest.
         if (m == kVerificationFactor) continue;
-        speed_limit_at(model, ws, request.path, plan, q, qd, state);
-        if (!std::isfinite(state.max_ratio)) no_contact_permitted(*state.limiting, s);
-        interval.iso = std::max(interval.iso, state.max_ratio);
+        double& unit = iso_at_unit_speed[k * kVerificationFactor + static_cast<std::size_t>(m)];
+        if (unit < 0.0) {
+          check_in_limits(s);
+          speed_limit_at(model, ws, request.path, plan, q, dq_s, state);
+          if (!std::isfinite(state.max_ratio)) no_contact_permitted(*state.limiting, s);
+          unit = state.max_ratio;
+        }
+        interval.iso = std::max(interval.iso, unit * sdot);
       }
       interval_ratios[k] = interval;
       worst.iso = std::max(worst.iso, interval.iso);

@@ -1,0 +1,83 @@
+// The time-optimal timing on the shipped PUMA 560 with the paper's payload as a box (its leading
+// point checked), one point of interest and the chest: the whole call at N = 1000 (and 250,
+// 4000) grid intervals, reported per grid point, against the existing linear check
+// (check_trajectory) at about as many samples, measured in the same run.
+#include <benchmark/benchmark.h>
+
+#include "core/model/urdf_loader.hpp"
+#include "engine/time_optimal.hpp"
+
+namespace {
+
+using namespace safetymap;
+using namespace safetymap::engine;
+
+const Model& puma() {
+  static const Model model =
+      load_urdf_file(std::string(SAFETYMAP_SOURCE_DIR) + "/robots/puma560.urdf");
+  return model;
+}
+
+VecX vec(std::initializer_list<double> values) {
+  VecX v(static_cast<Eigen::Index>(values.size()));
+  Eigen::Index i = 0;
+  for (double x : values) v[i++] = x;
+  return v;
+}
+
+TrajectoryRequest path() {
+  TrajectoryRequest r;
+  r.waypoints = {{0.0, vec({0.0, 0.3, -0.5, 0.0, 0.4, 0.0}), std::nullopt},
+                 {0.6, vec({0.3, 0.4, -0.6, 0.2, 0.4, 0.1}), std::nullopt},
+                 {1.2, vec({0.9, 0.6, -0.9, 0.5, 0.2, 0.4}), std::nullopt},
+                 {2.0, vec({1.5, 0.8, -1.2, 0.9, -0.1, 0.8}), std::nullopt}};
+  r.iso.regions = {"chest"};
+  Payload payload;
+  payload.mass_kg = 2.0;
+  payload.p_ECm = Vec3(0.05, 0.01, 0.015);
+  payload.I_Cm_E = Vec3(0.2, 0.3, 0.4).asDiagonal();
+  BoxShape box;
+  box.centre_m = Vec3(0.0, 0.0, 0.1);
+  box.half_extents_m = Vec3(0.2, 0.05, 0.1);
+  payload.shape = PayloadShape{box};
+  r.payload = payload;
+  r.points.push_back({PointOfInterest{"tool", Vec3(0.0, 0.0, 0.15)}, {}});
+  return r;
+}
+
+void BM_TimeOptimal(benchmark::State& state) {
+  TimeOptimalRequest r;
+  r.path = path();
+  r.acceleration_limits = VecX::Constant(6, 4.0);
+  r.grid_points = static_cast<int>(state.range(0));
+  Workspace ws(puma());
+  int passes = 0;
+  for (auto _ : state) {
+    const TimeOptimalTrajectory t = time_optimal_trajectory(puma(), ws, r);
+    passes = t.passes;
+    benchmark::DoNotOptimize(t.duration_s);
+  }
+  state.counters["solves"] = passes;
+  state.counters["per_grid_point"] = benchmark::Counter(
+      static_cast<double>(r.grid_points),
+      benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+}
+BENCHMARK(BM_TimeOptimal)->Arg(250)->Arg(1000)->Arg(4000)->Unit(benchmark::kMillisecond);
+
+// The reference: the linear check of 3 segments at resolution 332 (1002 samples).
+void BM_CheckTrajectoryReference(benchmark::State& state) {
+  TrajectoryRequest r = path();
+  r.resolution = 332;
+  Workspace ws(puma());
+  for (auto _ : state) {
+    const TrajectoryCheck c = check_trajectory(puma(), ws, r);
+    benchmark::DoNotOptimize(c.max_ratio);
+  }
+  state.counters["per_sample"] = benchmark::Counter(
+      1002.0, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+}
+BENCHMARK(BM_CheckTrajectoryReference)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();
