@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <iomanip>
 #include <limits>
 #include <sstream>
 
@@ -365,15 +366,15 @@ TEST(TimeOptimal, ConvergesInNAndHoldsEveryLimitBetweenTheGridPoints) {
     EXPECT_LE(r.verified_joint_velocity_ratio, 1.0 + kVerificationTolerance);
     EXPECT_LE(r.verified_joint_acceleration_ratio, 1.0 + kVerificationTolerance);
     EXPECT_EQ(r.point_names, (std::vector<std::string>{"tip", "tool", "leading"}));
-    std::cout << "grid " << grid << ": duration " << r.duration_s << " s, " << r.passes
-              << " solves, " << r.tightened_intervals << " tightened, ratios "
+    std::cout << std::setprecision(10) << "grid " << grid << ": duration " << r.duration_s << " s, "
+              << r.passes << " solves, " << r.tightened_intervals << " tightened, ratios "
               << r.verified_max_ratio << " " << r.verified_joint_velocity_ratio << " "
               << r.verified_joint_acceleration_ratio << ", " << r.limiting.size() << " stretches\n";
     if (grid != 1000) continue;
     // The samples, independently: every limit at every sample (between the 8x re-check's
     // samples the ratios may exceed theirs by the curvature of the limit over 1/8 of an
-    // interval: 1e-3 here), and qd against central differences of q (a C1 function with
-    // |q''| <= a: error at most a T / 2).
+    // interval: measured below 1e-12 here, tolerance 1e-6), and qd against central differences of q
+    // (a C1 function with |q''| <= a: error at most a T / 2).
     const TimeOptimalRequest request = puma_request(grid);
     const SpeedLimitPlan plan = plan_speed_limit(puma, request.path);
     Workspace ws(puma);
@@ -395,11 +396,11 @@ TEST(TimeOptimal, ConvergesInNAndHoldsEveryLimitBetweenTheGridPoints) {
       EXPECT_LE((difference - r.sample_qd.col(c)).cwiseAbs().maxCoeff(), 4.0 * period / 2 + 1e-9)
           << k;
     }
-    std::cout << "samples: ISO " << worst_iso << ", joint velocity " << worst_velocity
-              << ", joint acceleration " << worst_acceleration << "\n";
-    EXPECT_LE(worst_iso, 1.0 + 1e-3);
-    EXPECT_LE(worst_velocity, 1.0 + 1e-3);
-    EXPECT_LE(worst_acceleration, 1.0 + 1e-3);
+    std::cout << std::setprecision(12) << "samples: ISO " << worst_iso << ", joint velocity "
+              << worst_velocity << ", joint acceleration " << worst_acceleration << "\n";
+    EXPECT_LE(worst_iso, 1.0 + 1e-6);
+    EXPECT_LE(worst_velocity, 1.0 + 1e-6);
+    EXPECT_LE(worst_acceleration, 1.0 + 1e-6);
     EXPECT_EQ(r.sample_t_s.back(), r.grid.back().t_s);
   }
   const double d1 = std::abs(durations[1] - durations[0]),
