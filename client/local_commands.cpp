@@ -202,6 +202,13 @@ int check_trajectory_command(const Args& args, std::ostream& out, std::ostream& 
     for (const std::string& w : validate_payload(*request.payload)) reply.add_warnings(w);
   }
   Workspace ws(model);
+  pb::CheckTrajectoryRequest timing;  // the timing flags as the remote command sends them
+  set_timing_from(args, &timing);
+  if (timing.timing() == pb::TRAJECTORY_TIMING_TIME_OPTIMAL) {
+    time_optimal_reply(model, ws, timing, request, &reply);
+    print_trajectory(args, model.name(), reply, out, err);
+    return 0;
+  }
   const engine::TrajectoryCheck check = engine::check_trajectory(model, ws, request);
   const std::optional<engine::RetimedTrajectory> retimed =
       engine::retime_trajectory(model, ws, request, check);

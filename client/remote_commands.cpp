@@ -756,6 +756,7 @@ int check_trajectory(const Args& args, std::ostream& out, std::ostream& err) {
   const std::string robot = args.required("robot");
   request.set_robot(robot);
   request.set_detail(trajectory_detail_from(args));
+  set_timing_from(args, &request);
   grpc::ClientContext context;
   const std::string request_id = prepare_call(c, context);
   pb::CheckTrajectoryResponse reply;

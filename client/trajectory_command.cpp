@@ -13,9 +13,12 @@
 #include "core/common/error.hpp"
 #include "export/csv_json.hpp"
 #include "export/svg.hpp"
+#include "rpc/convert_trajectory.hpp"
 
 namespace safetymap::client {
 namespace {
+
+constexpr int kDefaultGrid = 1000;  // --grid
 
 std::vector<std::string> split_commas(const std::string& line) {
   std::vector<std::string> out;
@@ -121,7 +124,104 @@ void write_plot(const std::string& path, const std::string& robot_name,
   if (!file.flush()) throw UsageError("--plot: cannot write '" + path + "'");
 }
 
+std::string limit_name(const pb::LimitingStretch& l) {
+  switch (l.limit()) {
+    case pb::TIME_OPTIMAL_LIMIT_JOINT_VELOCITY:
+      return "joint velocity of " + l.joint();
+    case pb::TIME_OPTIMAL_LIMIT_JOINT_ACCELERATION:
+      return "joint acceleration of " + l.joint();
+    default:
+      return l.point() + " on " + l.region();
+  }
+}
+
+void write_timed_csv(const std::string& path, const pb::TimeOptimalTrajectory& timed) {
+  std::ofstream file(path, std::ios::binary);
+  if (!file) throw UsageError("--out: cannot write '" + path + "'");
+  const int n = timed.samples_size() > 0 ? timed.samples(0).joint_positions_rad_size() : 0;
+  file << "t";
+  for (const char* column : {"q", "qd", "qdd"}) {
+    for (int i = 1; i <= n; ++i) file << "," << column << i;
+  }
+  file << "\n";
+  for (const pb::TimedSample& s : timed.samples()) {
+    file << format_number(s.t_s());
+    for (double v : s.joint_positions_rad()) file << "," << format_number(v);
+    for (double v : s.joint_velocities_radps()) file << "," << format_number(v);
+    for (double v : s.joint_accelerations_radps2()) file << "," << format_number(v);
+    file << "\n";
+  }
+  if (!file.flush()) throw UsageError("--out: cannot write '" + path + "'");
+}
+
+void print_time_optimal(const Args& args, const pb::CheckTrajectoryResponse& reply,
+                        std::ostream& out) {
+  const pb::TimeOptimalTrajectory& t = reply.time_optimal();
+  if (args.has("out")) write_timed_csv(args.required("out"), t);
+  const OutputFormat format = output_format_from(args);
+  if (format.json) {
+    out << proto_json(reply) << "\n";
+    return;
+  }
+  const bool exact = format.csv;
+  if (!format.csv) {
+    out << "time-optimal duration " << number(t.duration_s(), false) << " s (" << t.grid_size() - 1
+        << " grid intervals, " << t.passes() << " solves"
+        << (t.converged() ? "" : ", NOT within every limit") << ")\n"
+        << "verified at 8x the grid: ISO/TS 15066 ratio " << number(t.verified_max_ratio(), false)
+        << ", joint velocity ratio " << number(t.verified_joint_velocity_ratio(), false)
+        << ", joint acceleration ratio " << number(t.verified_joint_acceleration_ratio(), false)
+        << "\n"
+        << t.samples_size() << " samples\n\n";
+  }
+  TextTable table({"t_begin_s", "t_end_s", "s_begin", "s_end", "limited_by"});
+  for (const pb::LimitingStretch& l : t.limiting()) {
+    table.row({number(l.t_begin_s(), exact), number(l.t_end_s(), exact), number(l.s_begin(), exact),
+               number(l.s_end(), exact), limit_name(l)});
+  }
+  table.print(out, format.csv);
+}
+
 }  // namespace
+
+void set_timing_from(const Args& args, pb::CheckTrajectoryRequest* request) {
+  if (!args.has("time-optimal")) {
+    for (const char* flag : {"grid", "period", "acceleration-limit", "acceleration-limits"}) {
+      if (args.has(flag)) throw UsageError(std::string("--") + flag + " needs --time-optimal");
+    }
+    return;
+  }
+  if (args.has("plot")) throw UsageError("--plot is not available with --time-optimal");
+  request->set_timing(pb::TRAJECTORY_TIMING_TIME_OPTIMAL);
+  request->set_grid_points(
+      args.integer<int>("grid", 2, engine::kMaxTimeOptimalGrid).value_or(kDefaultGrid));
+  if (const std::optional<double> period = args.number("period")) {
+    request->set_output_period_s(*period);
+  }
+  for (const std::string& entry : args.all("acceleration-limit")) {
+    const auto equals = entry.find('=');
+    if (equals == std::string::npos || equals == 0) {
+      throw UsageError("--acceleration-limit: '" + entry + "' must be JOINT=VALUE");
+    }
+    pb::JointAccelerationLimit* limit = request->add_acceleration_limits();
+    limit->set_joint(entry.substr(0, equals));
+    limit->set_limit(parse_number(entry.substr(equals + 1), "--acceleration-limit " + entry));
+  }
+  if (args.has("acceleration-limits")) {
+    const Eigen::VectorXd limits =
+        parse_numbers(args.required("acceleration-limits"), "--acceleration-limits");
+    request->mutable_joint_acceleration_limits()->Add(limits.data(), limits.data() + limits.size());
+  }
+}
+
+void time_optimal_reply(const Model& model, Workspace& ws, const pb::CheckTrajectoryRequest& timing,
+                        const engine::TrajectoryRequest& trajectory,
+                        pb::CheckTrajectoryResponse* reply) {
+  const std::vector<std::string> joint_names = model.joint_names();
+  const engine::TimeOptimalRequest request =
+      rpc::time_optimal_from_proto(timing, trajectory, joint_names);
+  rpc::to_proto(engine::time_optimal_trajectory(model, ws, request), joint_names, reply);
+}
 
 const std::vector<FlagSpec>& trajectory_flags() {
   static const std::vector<FlagSpec> flags = concat(
@@ -136,6 +236,16 @@ const std::vector<FlagSpec>& trajectory_flags() {
           {"contact", true, false, "transient (default) or quasi_static"},
           {"out", true, false, "write the retimed trajectory to this CSV file (same columns)"},
           {"plot", true, false, "draw speed against permitted speed per point (SVG file)"},
+          {"time-optimal", false, false,
+           "the fastest safe timing of the spline through the waypoints, rest to rest, under "
+           "joint velocity, joint acceleration and ISO/TS 15066 limits; --out writes it sampled "
+           "(t,q1..qn,qd1..qdn,qdd1..qddn)"},
+          {"grid", true, false, "--time-optimal: grid intervals (default 1000)"},
+          {"period", true, false, "--time-optimal: output sample period in s (default 0.001)"},
+          {"acceleration-limit", true, true,
+           "--time-optimal: JOINT=VALUE, the joint's acceleration limit (rad/s^2 or m/s^2)"},
+          {"acceleration-limits", true, false,
+           "--time-optimal: a1,...,an, every joint's acceleration limit in the robot's order"},
       },
       payload_flags());
   return flags;
@@ -203,6 +313,10 @@ void print_trajectory(const Args& args, const std::string& robot_name,
                       const pb::CheckTrajectoryResponse& reply, std::ostream& out,
                       std::ostream& err) {
   for (const std::string& w : reply.warnings()) err << "note: " << w << "\n";
+  if (reply.has_time_optimal()) {
+    print_time_optimal(args, reply, out);
+    return;
+  }
   if (args.has("out")) {
     if (!reply.has_retimed()) {
       throw UsageError(

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "client/cli_args.hpp"
+#include "engine/time_optimal.hpp"
 #include "engine/trajectory.hpp"
 #include "safetymap/v1/safetymap.pb.h"
 
@@ -24,6 +25,18 @@ engine::TrajectoryRequest trajectory_request_from(const Args& args, int dof);
 
 /// Waypoints only, or every sample with --every-sample (or --plot, which draws every sample).
 pb::TrajectoryDetail trajectory_detail_from(const Args& args);
+
+/// --time-optimal and its flags (--grid, --period, --acceleration-limit JOINT=VALUE,
+/// --acceleration-limits a1,...,an) into the request. Throws UsageError naming the flag, or for
+/// one of them without --time-optimal.
+void set_timing_from(const Args& args, pb::CheckTrajectoryRequest* request);
+
+/// `local check-trajectory --time-optimal`: the server's conversion of `timing` (as
+/// set_timing_from fills it) with `trajectory`, the engine's timing and the server's conversion
+/// of its result, appended to `reply`.
+void time_optimal_reply(const Model& model, Workspace& ws, const pb::CheckTrajectoryRequest& timing,
+                        const engine::TrajectoryRequest& trajectory,
+                        pb::CheckTrajectoryResponse* reply);
 
 /// Prints `reply` as the flags ask, and writes --out (the retimed trajectory, CSV) and --plot.
 void print_trajectory(const Args& args, const std::string& robot_name,

@@ -1,5 +1,9 @@
 #include "rpc/convert_trajectory.hpp"
 
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
 #include "core/common/error.hpp"
 #include "rpc/convert.hpp"
 
@@ -210,6 +214,150 @@ void to_proto(const engine::TrajectoryCheck& check,
     r->set_converged(retimed->converged);
   }
   for (const std::string& note : check.notes) out->add_warnings(note);
+}
+
+engine::TimeOptimalRequest time_optimal_from_proto(const pb::CheckTrajectoryRequest& request,
+                                                   engine::TrajectoryRequest path,
+                                                   const std::vector<std::string>& joint_names,
+                                                   const VecX* robot_limits) {
+  engine::TimeOptimalRequest out;
+  out.path = std::move(path);
+  if (request.grid_points() != 0) out.grid_points = request.grid_points();
+  if (request.output_period_s() != 0.0) out.output_period_s = request.output_period_s();
+  const auto n = static_cast<Eigen::Index>(joint_names.size());
+  out.acceleration_limits = VecX::Constant(n, std::numeric_limits<double>::quiet_NaN());
+  std::vector<bool> given(joint_names.size(), false);
+  for (int k = 0; k < request.acceleration_limits_size(); ++k) {
+    const pb::JointAccelerationLimit& limit = request.acceleration_limits(k);
+    const std::string field = "acceleration_limits[" + std::to_string(k) + "]";
+    const auto it = std::find(joint_names.begin(), joint_names.end(), limit.joint());
+    if (it == joint_names.end()) {
+      throw InvalidInput(field + ".joint = '" + limit.joint() + "' is not a joint of the robot");
+    }
+    const auto j = static_cast<std::size_t>(it - joint_names.begin());
+    if (given[j]) throw InvalidInput(field + ".joint = '" + limit.joint() + "' is given twice");
+    if (!(limit.limit() > 0.0) || !std::isfinite(limit.limit())) {
+      throw InvalidInput(field + ".limit = " + format_number(limit.limit()) + " for joint '" +
+                         limit.joint() + "' must be positive and finite");
+    }
+    given[j] = true;
+    out.acceleration_limits[static_cast<Eigen::Index>(j)] = limit.limit();
+  }
+  const int ordered = request.joint_acceleration_limits_size();
+  if (ordered != 0 && ordered != static_cast<int>(n)) {
+    throw InvalidInput("joint_acceleration_limits has " + std::to_string(ordered) +
+                       " values but the robot has " + std::to_string(n) + " joints");
+  }
+  for (int j = 0; j < ordered; ++j) {
+    const double limit = request.joint_acceleration_limits(j);
+    const auto k = static_cast<std::size_t>(j);
+    if (!(limit > 0.0) || !std::isfinite(limit)) {
+      throw InvalidInput("joint_acceleration_limits[" + std::to_string(j) +
+                         "] = " + format_number(limit) + " for joint '" + joint_names[k] +
+                         "' must be positive and finite");
+    }
+    if (given[k]) {
+      throw InvalidInput("joint '" + joint_names[k] +
+                         "' has an acceleration limit in both acceleration_limits and "
+                         "joint_acceleration_limits");
+    }
+    given[k] = true;
+    out.acceleration_limits[j] = limit;
+  }
+  const double all = request.acceleration_limit_all();
+  if (all != 0.0 && (!(all > 0.0) || !std::isfinite(all))) {
+    throw InvalidInput("acceleration_limit_all = " + format_number(all) +
+                       " must be positive and finite (or 0: none)");
+  }
+  std::string missing;
+  for (Eigen::Index j = 0; j < n; ++j) {
+    if (given[static_cast<std::size_t>(j)]) continue;
+    if (all != 0.0) {
+      out.acceleration_limits[j] = all;
+    } else if (robot_limits && j < robot_limits->size() && std::isfinite((*robot_limits)[j])) {
+      out.acceleration_limits[j] = (*robot_limits)[j];
+    } else {
+      missing += (missing.empty() ? "'" : ", '") + joint_names[static_cast<std::size_t>(j)] + "'";
+    }
+  }
+  if (!missing.empty()) {
+    throw InvalidInput(
+        "acceleration_limits: TIME_OPTIMAL needs an acceleration limit for every "
+        "joint; none for " +
+        missing + " (give acceleration_limits or acceleration_limit_all)");
+  }
+  return out;
+}
+
+namespace {
+
+pb::TimeOptimalLimit to_proto(engine::TimeOptimalLimit limit) {
+  switch (limit) {
+    case engine::TimeOptimalLimit::kJointVelocity:
+      return pb::TIME_OPTIMAL_LIMIT_JOINT_VELOCITY;
+    case engine::TimeOptimalLimit::kJointAcceleration:
+      return pb::TIME_OPTIMAL_LIMIT_JOINT_ACCELERATION;
+    case engine::TimeOptimalLimit::kPointSpeed:
+      break;
+  }
+  return pb::TIME_OPTIMAL_LIMIT_POINT_SPEED;
+}
+
+}  // namespace
+
+void to_proto(const engine::TimeOptimalTrajectory& result,
+              const std::vector<std::string>& joint_names, pb::CheckTrajectoryResponse* out) {
+  for (std::size_t p = 0; p < result.point_names.size(); ++p) {
+    pb::CheckedPoint* point = out->add_points();
+    point->set_name(result.point_names[p]);
+    for (const std::string& r : result.regions[p]) point->add_regions(r);
+  }
+  pb::TimeOptimalTrajectory* t = out->mutable_time_optimal();
+  t->set_duration_s(result.duration_s);
+  t->set_converged(result.converged);
+  t->set_passes(result.passes);
+  t->set_verified_max_ratio(result.verified_max_ratio);
+  t->set_verified_joint_velocity_ratio(result.verified_joint_velocity_ratio);
+  t->set_verified_joint_acceleration_ratio(result.verified_joint_acceleration_ratio);
+  t->set_hermite(result.hermite);
+  t->mutable_grid()->Reserve(static_cast<int>(result.grid.size()));
+  for (const engine::TimeOptimalGridPoint& g : result.grid) {
+    pb::TimeOptimalGridPoint* point = t->add_grid();
+    point->set_s(g.s);
+    point->set_t_s(g.t_s);
+    point->set_sdot(g.sdot);
+    point->set_sddot(g.sddot);
+  }
+  const Eigen::Index n = result.sample_q.rows();
+  t->mutable_samples()->Reserve(static_cast<int>(result.sample_t_s.size()));
+  for (std::size_t k = 0; k < result.sample_t_s.size(); ++k) {
+    const auto c = static_cast<Eigen::Index>(k);
+    pb::TimedSample* sample = t->add_samples();
+    sample->set_t_s(result.sample_t_s[k]);
+    const double* q = result.sample_q.col(c).data();
+    const double* qd = result.sample_qd.col(c).data();
+    const double* qdd = result.sample_qdd.col(c).data();
+    sample->mutable_joint_positions_rad()->Add(q, q + n);
+    sample->mutable_joint_velocities_radps()->Add(qd, qd + n);
+    sample->mutable_joint_accelerations_radps2()->Add(qdd, qdd + n);
+  }
+  for (const engine::LimitingStretch& l : result.limiting) {
+    pb::LimitingStretch* stretch = t->add_limiting();
+    stretch->set_s_begin(l.s_begin);
+    stretch->set_s_end(l.s_end);
+    stretch->set_t_begin_s(l.t_begin);
+    stretch->set_t_end_s(l.t_end);
+    stretch->set_limit(to_proto(l.limit));
+    if (l.joint >= 0) stretch->set_joint(joint_names.at(static_cast<std::size_t>(l.joint)));
+    if (l.point >= 0) {
+      const auto p = static_cast<std::size_t>(l.point);
+      stretch->set_point(result.point_names.at(p));
+      if (l.region >= 0) {
+        stretch->set_region(result.regions.at(p).at(static_cast<std::size_t>(l.region)));
+      }
+    }
+  }
+  for (const std::string& w : result.warnings) out->add_warnings(w);
 }
 
 void to_proto(const engine::StateSpeedLimit& state, const engine::SpeedLimitPlan& plan,

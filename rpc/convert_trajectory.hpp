@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "engine/time_optimal.hpp"
 #include "engine/trajectory.hpp"
 #include "safetymap/v1/safetymap.pb.h"
 
@@ -46,6 +47,19 @@ void to_proto(const engine::TrajectoryCheck& check,
 /// or none) for a check of `segments` segments; throws InvalidInput for an unknown detail.
 std::size_t listed_samples(pb::TrajectoryDetail detail, std::size_t segments,
                            std::size_t samples_per_segment);
+
+/// A TIME_OPTIMAL request: `path` (the request's trajectory, as checked by the server), the grid
+/// (0: the default), the period (0: the default) and the acceleration limits for `joint_names`:
+/// each joint's own, else acceleration_limit_all, else `robot_limits[j]` when given and finite.
+/// Throws InvalidInput naming an unknown or repeated joint, and every joint left without one.
+engine::TimeOptimalRequest time_optimal_from_proto(const pb::CheckTrajectoryRequest& request,
+                                                   engine::TrajectoryRequest path,
+                                                   const std::vector<std::string>& joint_names,
+                                                   const VecX* robot_limits = nullptr);
+/// The time-optimal reply: the points, the timing (grid, samples, limiting stretches) and the
+/// warnings.
+void to_proto(const engine::TimeOptimalTrajectory& result,
+              const std::vector<std::string>& joint_names, pb::CheckTrajectoryResponse* out);
 
 /// One state's reply (not its sequence, points or warnings).
 void to_proto(const engine::StateSpeedLimit& state, const engine::SpeedLimitPlan& plan,

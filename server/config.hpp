@@ -64,6 +64,10 @@ struct ServerConfig {
   std::int64_t max_speed_limit_streams_per_caller = 256;     // StreamSpeedLimit streams open
   std::int64_t max_speed_limit_streams_per_connection = 32;  // at once
   double stream_idle_s = 10.0;  // end a stream whose first message has not come by then
+
+  // TIME_OPTIMAL CheckTrajectory: grid intervals and samples of the timed trajectory.
+  std::int64_t max_trajectory_grid = 20'000;
+  std::int64_t max_trajectory_output_samples = 100'000;
 };
 
 class ConfigError : public std::runtime_error {

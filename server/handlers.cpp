@@ -593,6 +593,50 @@ void Handlers::check_trajectory(const pb::CheckTrajectoryRequest& request,
   const Model& model = *robot.model;
   engine::validate_trajectory(model, trajectory);
   const engine::SpeedLimitPlan plan = engine::plan_speed_limit(model, trajectory);
+  if (request.timing() == pb::TRAJECTORY_TIMING_TIME_OPTIMAL) {
+    const std::vector<std::string> joint_names = model.joint_names();
+    engine::TimeOptimalRequest timing =
+        rpc::time_optimal_from_proto(request, trajectory, joint_names);
+    timing.max_output_samples = limits_.max_trajectory_output_samples;
+    engine::validate_time_optimal(model, timing);
+    const auto intervals = static_cast<std::size_t>(timing.grid_points);
+    check_count(intervals, static_cast<std::size_t>(limits_.max_trajectory_grid), "grid_points",
+                "--max-trajectory-grid");
+    std::size_t longest_name = 0;
+    const std::size_t header = plan_text_bytes(plan, longest_name) + 4096;
+    for (const std::string& name : joint_names) longest_name = std::max(longest_name, name.size());
+    for (const std::string& name : plan.point_names) {
+      longest_name = std::max(longest_name, name.size());
+    }
+    // The samples' count is known only once solved: reserve the rest then.
+    const ReplySize before =
+        time_optimal_reply_size(intervals + 1, 0, intervals, longest_name, header, model.dof());
+    const auto what = [&] { return std::to_string(intervals) + " grid intervals"; };
+    if (before.wire > limits_.max_message_bytes) reply_too_large(before.wire, what());
+    const std::size_t joints = static_cast<std::size_t>(model.dof()) * sizeof(double);
+    const std::size_t scratch =
+        (intervals + 1) * (2 * joints + 10 * sizeof(double) + sizeof(engine::LimitingStretch)) +
+        intervals * engine::kVerificationFactor * sizeof(double) +
+        3 * joints * limits_.max_trajectory_output_samples;
+    ticket.reserve(before.held_bytes() + scratch,
+                   [&] { return "CheckTrajectory (TIME_OPTIMAL, " + what() + ")"; });
+    Workspace& ws = engine::Service::thread_workspace(robot.model);
+    const engine::TimeOptimalTrajectory result =
+        engine::time_optimal_trajectory(model, ws, timing, &cancel);
+    check_cancel(cancel);
+    const std::size_t samples = result.sample_t_s.size();
+    const ReplySize full = time_optimal_reply_size(intervals + 1, samples, result.limiting.size(),
+                                                   longest_name, header, model.dof());
+    const auto sampled = [&] {
+      return what() + " and " + std::to_string(samples) + " samples (raise output_period_s)";
+    };
+    if (full.wire > limits_.max_message_bytes) reply_too_large(full.wire, sampled());
+    ticket.reserve(full.held_bytes() - std::min(full.held_bytes(), before.held_bytes()),
+                   [&] { return "CheckTrajectory (TIME_OPTIMAL, " + sampled() + ")"; });
+    to_proto(result, joint_names, &response);
+    check_reply(response);
+    return;
+  }
 
   const std::size_t segments = trajectory.waypoints.size() - 1;
   const std::size_t per_segment = static_cast<std::size_t>(trajectory.resolution) + 2;

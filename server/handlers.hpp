@@ -29,6 +29,10 @@ struct RequestLimits {
   int build_threads = 0;    // threads per map build; 0: every core (--build-threads)
   int payload_threads = 0;  // threads per UpdatePayload; 0: every core
   std::int64_t max_series_limit = 2'000'000;  // largest series_limit a request may ask for
+
+  // TIME_OPTIMAL CheckTrajectory (--max-trajectory-grid, --max-trajectory-output-samples).
+  int max_trajectory_grid = 20'000;
+  std::size_t max_trajectory_output_samples = 100'000;
 };
 
 class Handlers {

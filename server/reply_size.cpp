@@ -75,7 +75,7 @@ void fill(pb::Vec3* v) {
 struct Parts {
   ReplySize region, cell, cuboid, refined_base, refined_per_joint, point_figures, payload_cell;
   ReplySize query_config, point_result_base, safe_velocity, per_joint;
-  ReplySize point_speed, trajectory_sample, waypoint;
+  ReplySize point_speed, trajectory_sample, waypoint, grid_point, timed_sample, stretch;
 
   Parts() {
     pb::RegionFigures r;
@@ -198,6 +198,25 @@ struct Parts {
     pb::TrajectoryWaypoint w;
     w.set_t_s(kSet);
     waypoint = measured(w);  // without joints
+
+    pb::TimeOptimalGridPoint g;
+    g.set_s(kSet);
+    g.set_t_s(kSet);
+    g.set_sdot(kSet);
+    g.set_sddot(kSet);
+    grid_point = measured(g);
+
+    pb::TimedSample sample;
+    sample.set_t_s(kSet);
+    timed_sample = measured(sample);  // without joints
+
+    pb::LimitingStretch l;
+    l.set_s_begin(kSet);
+    l.set_s_end(kSet);
+    l.set_t_begin_s(kSet);
+    l.set_t_end_s(kSet);
+    l.set_limit(pb::TIME_OPTIMAL_LIMIT_POINT_SPEED);
+    stretch = measured(l);  // without names
   }
 };
 
@@ -306,6 +325,22 @@ ReplySize check_trajectory_reply_size(std::size_t listed_samples, std::size_t wa
   ReplySize out = {per_sample.wire * listed_samples, per_sample.memory * listed_samples};
   out += {per_waypoint.wire * waypoints, per_waypoint.memory * waypoints};
   out += doubles_part(waypoints);  // segment factors
+  out += {header_bytes, 2 * header_bytes};
+  return with_memory_slack(out);
+}
+
+ReplySize time_optimal_reply_size(std::size_t grid_points, std::size_t samples,
+                                  std::size_t stretches, std::size_t name_bytes,
+                                  std::size_t header_bytes, int dof) {
+  const Parts& p = parts();
+  const auto joints = static_cast<std::size_t>(dof);
+  ReplySize per_sample = p.timed_sample;
+  for (int k = 0; k < 3; ++k) per_sample += doubles_part(joints);
+  ReplySize per_stretch = p.stretch;
+  for (int k = 0; k < 3; ++k) per_stretch += string_part(name_bytes);
+  ReplySize out = {p.grid_point.wire * grid_points, p.grid_point.memory * grid_points};
+  out += {per_sample.wire * samples, per_sample.memory * samples};
+  out += {per_stretch.wire * stretches, per_stretch.memory * stretches};
   out += {header_bytes, 2 * header_bytes};
   return with_memory_slack(out);
 }

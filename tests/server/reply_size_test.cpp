@@ -154,6 +154,39 @@ TEST(ReplySize, QueryPointBoundsTheRealReply) {
   EXPECT_LE(bound.wire, 3 * wire + 4096);
 }
 
+TEST(ReplySize, TimeOptimalBoundsTheRealReply) {
+  Fixture f;
+  pb::CheckTrajectoryRequest request;
+  request.set_robot("puma560");
+  const double qs[3][6] = {{0.0, 0.3, -0.5, 0.0, 0.4, 0.0},
+                           {0.5, 0.5, -0.8, 0.3, 0.3, 0.2},
+                           {1.2, 0.7, -1.1, 0.8, -0.1, 0.6}};
+  for (int k = 0; k < 3; ++k) {
+    pb::TrajectoryWaypoint* w = request.add_waypoints();
+    w->set_t_s(0.8 * k);
+    w->mutable_joint_positions_rad()->Add(qs[k], qs[k] + 6);
+  }
+  request.add_regions("chest");
+  request.set_timing(pb::TRAJECTORY_TIMING_TIME_OPTIMAL);
+  request.set_grid_points(400);
+  request.set_output_period_s(0.002);
+  request.set_acceleration_limit_all(5.0);
+  pb::CheckTrajectoryResponse reply;
+  f.handlers.check_trajectory(request, reply, f.cancel, f.ticket());
+  ASSERT_TRUE(reply.has_time_optimal());
+  std::size_t header = 4096;
+  for (const std::string& w : reply.warnings()) header += w.size() + 8;
+  for (const pb::CheckedPoint& p : reply.points()) {
+    header += p.name().size() + 16;
+    for (const std::string& r : p.regions()) header += r.size() + 8;
+  }
+  const pb::TimeOptimalTrajectory& t = reply.time_optimal();
+  const ReplySize bound = server::time_optimal_reply_size(
+      static_cast<std::size_t>(t.grid_size()), static_cast<std::size_t>(t.samples_size()),
+      static_cast<std::size_t>(t.limiting_size()), 6, header, 6);
+  expect_bounds(bound, reply, "TIME_OPTIMAL");
+}
+
 TEST(ReplySize, TicketsRefuseWhatDoesNotFitAndGiveBackWhatTheyHeld) {
   server::AdmissionLimits limits;
   limits.call_bytes = 64 << 20;
