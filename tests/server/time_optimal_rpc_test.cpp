@@ -7,7 +7,10 @@
 #include <google/protobuf/util/message_differencer.h>
 
 #include <fstream>
+#include <iostream>
+#include <regex>
 #include <sstream>
+#include <thread>
 
 #include "engine/time_optimal.hpp"
 #include "rpc/convert_trajectory.hpp"
@@ -226,6 +229,40 @@ TEST_F(TimeOptimalRpc, CliRemoteEqualsLocalAndWritesTheSampledTrajectory) {
   EXPECT_NE(missing.status, 0);
   EXPECT_THAT(missing.err, HasSubstr("none for 'joint1', 'joint2', 'joint3', 'joint4', "
                                      "'joint5', 'joint6'"));
+}
+
+// The server's log line of a CheckTrajectory call (written when its handler returns).
+std::string logged_call(const ServerProcess& server, const std::string& request_id) {
+  const std::regex line("[^\\n]*method=CheckTrajectory[^\\n]*request_id=" + request_id + "\\b");
+  for (int attempt = 0; attempt < 3000; ++attempt) {  // up to 60 s
+    const std::string log = server.log();
+    std::smatch m;
+    if (std::regex_search(log, m, line)) return m.str();
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return "";
+}
+
+// The largest grid (200 000 intervals: 1.8 million re-check samples) with a 0.3 s deadline: the
+// client sees DEADLINE_EXCEEDED, the handler returns with it (the solver reads the call's cancel
+// flag at every grid point of every pass), and the server answers the next call.
+TEST(TimeOptimalDeadline, LargeGridStopsAtItsDeadline) {
+  TempDir dir;
+  ServerProcess server(dir, dir.file("deadline.db"), {"--max-trajectory-grid", "200000"});
+  auto stub = server.stub();
+  const pb::CheckTrajectoryRequest request = time_optimal_message(200'000);
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(300));
+  context.AddMetadata("x-request-id", "time-optimal-deadline");
+  pb::CheckTrajectoryResponse reply;
+  EXPECT_EQ(stub->CheckTrajectory(&context, request, &reply).error_code(),
+            grpc::StatusCode::DEADLINE_EXCEEDED);
+  const std::string line = logged_call(server, "time-optimal-deadline");
+  ASSERT_THAT(line, HasSubstr("status=DEADLINE_EXCEEDED")) << server.log();
+  std::cout << line << "\n";
+  pb::CheckTrajectoryResponse small;
+  const grpc::Status next = check(*stub, time_optimal_message(50), small);
+  EXPECT_TRUE(next.ok()) << next.error_message();
 }
 
 }  // namespace
