@@ -13,9 +13,11 @@
 #include <thread>
 
 #include "engine/time_optimal.hpp"
+#include "proc_memory.hpp"
 #include "rpc/convert_trajectory.hpp"
 #include "server_harness.hpp"
 #include "tests/support/cli_run.hpp"
+#include "tests/support/sanitized_build.hpp"
 #include "tests/support/shipped_robots.hpp"
 
 namespace safetymap::testing {
@@ -263,6 +265,62 @@ TEST(TimeOptimalDeadline, LargeGridStopsAtItsDeadline) {
   pb::CheckTrajectoryResponse small;
   const grpc::Status next = check(*stub, time_optimal_message(50), small);
   EXPECT_TRUE(next.ok()) << next.error_message();
+}
+
+double bytes_of(const std::string& figure, const std::string& unit) {
+  const double value = std::stod(figure);
+  for (const auto& [name, scale] : {std::pair{"bytes", 1.0}, std::pair{"KiB", 1024.0},
+                                    std::pair{"MiB", 1048576.0}, std::pair{"GiB", 1073741824.0}}) {
+    if (unit == name) return value * scale;
+  }
+  ADD_FAILURE() << "unit " << unit;
+  return 0;
+}
+
+// A 20 000-interval request grows the server by no more than it reserves before solving (as a
+// server with a small caller budget names it when it refuses the call) plus four times its reply
+// (the samples' share, reserved once they are known: the message and its serialized copy).
+TEST(TimeOptimalMemory, TheReservationBoundsTheGrowth) {
+  const pb::CheckTrajectoryRequest request = time_optimal_message(20'000);
+  TempDir dir;
+  double reserved = 0;
+  {
+    ServerProcess small(
+        dir, dir.file("small.db"),
+        {"--max-memory", std::to_string(512 << 20), "--map-cache-bytes", std::to_string(256 << 20),
+         "--max-caller-memory", std::to_string(8 << 20)});
+    auto stub = small.stub();
+    pb::CheckTrajectoryResponse reply;
+    const grpc::Status refused = check(*stub, request, reply);
+    EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED)
+        << refused.error_message();
+    std::smatch m;
+    const std::string message = refused.error_message();
+    ASSERT_TRUE(std::regex_search(
+        message, m,
+        std::regex("CheckTrajectory \\(TIME_OPTIMAL, 20000 grid intervals\\) needs up to "
+                   "([0-9.]+) (bytes|KiB|MiB|GiB)")))
+        << message;
+    reserved = bytes_of(m[1], m[2]) + 2.0 * static_cast<double>(request.ByteSizeLong());
+  }
+  ServerProcess server(dir, dir.file("large.db"));
+  auto stub = server.stub();
+  {  // the robot's model is loaded by a small call first: it is cached, outside the call's share
+    pb::CheckTrajectoryResponse small_reply;
+    ASSERT_TRUE(check(*stub, time_optimal_message(50), small_reply).ok());
+  }
+  const std::size_t before = proc_bytes(server.pid(), "VmRSS");
+  pb::CheckTrajectoryResponse reply;
+  const grpc::Status status = check(*stub, request, reply);
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  const std::size_t peak = proc_bytes(server.pid(), "VmHWM");
+  const double growth = static_cast<double>(peak) - static_cast<double>(before);
+  const double bound = reserved + 4.0 * static_cast<double>(reply.ByteSizeLong());
+  std::cout << "TIME_OPTIMAL at 20000 grid intervals: reserved " << reserved / 1048576
+            << " MiB before solving, reply " << reply.ByteSizeLong() / 1048576.0 << " MiB, grew "
+            << growth / 1048576 << " MiB\n";
+  // AddressSanitizer adds its redzones to every block and keeps freed ones in quarantine.
+  EXPECT_LE(growth, kAddressSanitizedBuild ? 3 * bound + 512.0 * 1048576 : bound);
 }
 
 }  // namespace
