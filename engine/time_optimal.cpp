@@ -14,6 +14,10 @@ namespace safetymap::engine {
 JointSpline JointSpline::from_slopes(const std::vector<double>& s, const std::vector<VecX>& q,
                                      const MatX& slopes) {
   JointSpline out;
+  if (s.size() < 2 || q.size() != s.size() ||
+      slopes.cols() != static_cast<Eigen::Index>(s.size())) {
+    throw InvalidInput("a spline needs at least 2 knots, with one position and slope each");
+  }
   out.knots_ = s;
   const Eigen::Index n = q.front().size();
   const Eigen::Index segments = static_cast<Eigen::Index>(s.size()) - 1;
@@ -40,6 +44,9 @@ JointSpline JointSpline::from_slopes(const std::vector<double>& s, const std::ve
 
 JointSpline JointSpline::not_a_knot(const std::vector<double>& s, const std::vector<VecX>& q) {
   const std::size_t m = s.size();
+  if (m < 2 || q.size() != m) {
+    throw InvalidInput("a spline needs at least 2 knots, with one position each");
+  }
   const Eigen::Index n = q.front().size();
   MatX slopes(n, static_cast<Eigen::Index>(m));
   std::vector<double> dx(m - 1);
@@ -101,6 +108,9 @@ JointSpline JointSpline::not_a_knot(const std::vector<double>& s, const std::vec
 
 JointSpline JointSpline::hermite(const std::vector<double>& s, const std::vector<VecX>& q,
                                  const std::vector<VecX>& dq) {
+  if (s.size() < 2 || q.size() != s.size() || dq.size() != s.size()) {
+    throw InvalidInput("a spline needs at least 2 knots, with one position and slope each");
+  }
   MatX slopes(q.front().size(), static_cast<Eigen::Index>(s.size()));
   for (std::size_t k = 0; k < s.size(); ++k) slopes.col(static_cast<Eigen::Index>(k)) = dq[k];
   return from_slopes(s, q, slopes);

@@ -37,7 +37,8 @@ class JointSpline {
   /// scipy's CubicSpline(s, q) with its default not-a-knot ends: 2 knots give the straight line,
   /// 3 the parabola through them. Every q_k has the same size; knots strictly increasing.
   static JointSpline not_a_knot(const std::vector<double>& s, const std::vector<VecX>& q);
-  /// The cubic Hermite spline through (s_k, q_k) with slopes dq_k.
+  /// The cubic Hermite spline through (s_k, q_k) with slopes dq_k. Both throw InvalidInput for
+  /// fewer than 2 knots or a count of positions (or slopes) other than the knots'.
   static JointSpline hermite(const std::vector<double>& s, const std::vector<VecX>& q,
                              const std::vector<VecX>& dq);
 

@@ -199,6 +199,15 @@ TEST(JointSpline, HermiteTakesTheGivenVelocities) {
   EXPECT_EQ(ddp, ddp2);
 }
 
+TEST(JointSpline, NeedsTwoKnots) {
+  EXPECT_EQ(error_of([] { JointSpline::not_a_knot({0.0}, columns({{1.0}})); }),
+            "a spline needs at least 2 knots, with one position each");
+  EXPECT_EQ(error_of([] {
+              JointSpline::hermite({0.0, 1.0}, columns({{1.0}, {2.0}}), {});
+            }),
+            "a spline needs at least 2 knots, with one position and slope each");
+}
+
 // ---- The profile ----
 
 TEST(TimeOptimal, OneJointLineIsBangCruiseBangUnderJointLimits) {
