@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "client/cli_args.hpp"
+#include "client/model_warnings.hpp"
 #include "client/progress_bar.hpp"
 #include "client/query_output.hpp"
 #include "client/result_json.hpp"
@@ -130,7 +131,7 @@ Vec3 vec3(const Args& args, const std::string& name, const Vec3& fallback) {
 }
 
 void print_warnings(const Model& model, std::ostream& err) {
-  for (const std::string& w : model.warnings()) err << "warning: " << w << "\n";
+  print_model_warnings(model.warnings(), err);
 }
 
 int inspect(const Args& args, std::ostream& out, std::ostream& err) {

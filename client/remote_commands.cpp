@@ -12,6 +12,7 @@
 #include <google/protobuf/util/json_util.h>
 
 #include "client/grpc_channel.hpp"
+#include "client/model_warnings.hpp"
 #include "client/progress_bar.hpp"
 #include "client/query_output.hpp"
 #include "client/result_json.hpp"
@@ -133,7 +134,7 @@ pb::ContactType contact(const Args& args) {
 
 void print_warnings(const google::protobuf::RepeatedPtrField<std::string>& warnings,
                     std::ostream& err) {
-  for (const std::string& w : warnings) err << "warning: " << w << "\n";
+  print_model_warnings(warnings, err);
 }
 
 std::unique_ptr<pb::SafetyMap::Stub> stub(const Connection& c) {

@@ -205,12 +205,14 @@ void set_timing_from(const Args& args, pb::CheckTrajectoryRequest* request) {
     }
     pb::JointAccelerationLimit* limit = request->add_acceleration_limits();
     limit->set_joint(entry.substr(0, equals));
-    limit->set_limit(parse_number(entry.substr(equals + 1), "--acceleration-limit " + entry));
+    limit->set_limit_radps2(
+        parse_number(entry.substr(equals + 1), "--acceleration-limit " + entry));
   }
   if (args.has("acceleration-limits")) {
     const Eigen::VectorXd limits =
         parse_numbers(args.required("acceleration-limits"), "--acceleration-limits");
-    request->mutable_joint_acceleration_limits()->Add(limits.data(), limits.data() + limits.size());
+    request->mutable_joint_acceleration_limits_radps2()->Add(limits.data(),
+                                                             limits.data() + limits.size());
   }
 }
 

@@ -236,37 +236,37 @@ engine::TimeOptimalRequest time_optimal_from_proto(const pb::CheckTrajectoryRequ
     }
     const auto j = static_cast<std::size_t>(it - joint_names.begin());
     if (given[j]) throw InvalidInput(field + ".joint = '" + limit.joint() + "' is given twice");
-    if (!(limit.limit() > 0.0) || !std::isfinite(limit.limit())) {
-      throw InvalidInput(field + ".limit = " + format_number(limit.limit()) + " for joint '" +
-                         limit.joint() + "' must be positive and finite");
+    if (!(limit.limit_radps2() > 0.0) || !std::isfinite(limit.limit_radps2())) {
+      throw InvalidInput(field + ".limit_radps2 = " + format_number(limit.limit_radps2()) +
+                         " for joint '" + limit.joint() + "' must be positive and finite");
     }
     given[j] = true;
-    out.acceleration_limits[static_cast<Eigen::Index>(j)] = limit.limit();
+    out.acceleration_limits[static_cast<Eigen::Index>(j)] = limit.limit_radps2();
   }
-  const int ordered = request.joint_acceleration_limits_size();
+  const int ordered = request.joint_acceleration_limits_radps2_size();
   if (ordered != 0 && ordered != static_cast<int>(n)) {
-    throw InvalidInput("joint_acceleration_limits has " + std::to_string(ordered) +
+    throw InvalidInput("joint_acceleration_limits_radps2 has " + std::to_string(ordered) +
                        " values but the robot has " + std::to_string(n) + " joints");
   }
   for (int j = 0; j < ordered; ++j) {
-    const double limit = request.joint_acceleration_limits(j);
+    const double limit = request.joint_acceleration_limits_radps2(j);
     const auto k = static_cast<std::size_t>(j);
     if (!(limit > 0.0) || !std::isfinite(limit)) {
-      throw InvalidInput("joint_acceleration_limits[" + std::to_string(j) +
+      throw InvalidInput("joint_acceleration_limits_radps2[" + std::to_string(j) +
                          "] = " + format_number(limit) + " for joint '" + joint_names[k] +
                          "' must be positive and finite");
     }
     if (given[k]) {
       throw InvalidInput("joint '" + joint_names[k] +
                          "' has an acceleration limit in both acceleration_limits and "
-                         "joint_acceleration_limits");
+                         "joint_acceleration_limits_radps2");
     }
     given[k] = true;
     out.acceleration_limits[j] = limit;
   }
-  const double all = request.acceleration_limit_all();
+  const double all = request.acceleration_limit_all_radps2();
   if (all != 0.0 && (!(all > 0.0) || !std::isfinite(all))) {
-    throw InvalidInput("acceleration_limit_all = " + format_number(all) +
+    throw InvalidInput("acceleration_limit_all_radps2 = " + format_number(all) +
                        " must be positive and finite (or 0: none)");
   }
   std::string missing;
@@ -284,7 +284,7 @@ engine::TimeOptimalRequest time_optimal_from_proto(const pb::CheckTrajectoryRequ
     throw InvalidInput(
         "acceleration_limits: TIME_OPTIMAL needs an acceleration limit for every "
         "joint; none for " +
-        missing + " (give acceleration_limits or acceleration_limit_all)");
+        missing + " (give acceleration_limits or acceleration_limit_all_radps2)");
   }
   return out;
 }

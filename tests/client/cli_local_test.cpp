@@ -23,6 +23,7 @@ using ::testing::Not;
 using ::testing::StartsWith;
 
 using safetymap::testing::CliRun;
+using safetymap::testing::occurrences;
 
 CliRun run(const std::string& args) {
   return safetymap::testing::run_cli(args);
@@ -646,6 +647,26 @@ TEST(CliLocalModels, MassesInGramsAreWarnedByTheRadiusOfGyration) {
       run("local inspect --urdf " + kFixtures + "mimic_finger.urdf --tip gripper_link --q 0,0");
   EXPECT_THAT(kg.err, Not(HasSubstr("radius of gyration")));
   std::remove(path.c_str());
+}
+
+// The shipped PUMA 560's three inertia warnings come with one note saying why they are expected
+// (the dashboard shows the same words); a model without such warnings gets no note.
+TEST(CliLocalModels, InertiaWarningsComeWithOneNoteOnWhyTheyAreExpected) {
+  const CliRun puma = run("local inspect --robot puma560 --q 0,0,0,0,0,0");
+  ASSERT_EQ(puma.status, 0) << puma.err;
+  EXPECT_EQ(occurrences(puma.err, "physically impossible"), 3u);
+  EXPECT_EQ(occurrences(puma.err, "note: "), 1u);
+  EXPECT_THAT(puma.err,
+              EndsWith("note: About the inertia warnings: these parameters are kept and used "
+                       "exactly as given. Inertial parameters identified from measured joint "
+                       "torques often break the triangle inequality, and the published PUMA 560 "
+                       "set shipped with the service (Corke and Armstrong-Helouvry, ICRA 1994, "
+                       "through the Robotics Toolbox model mdl_puma560) does so for two links, so "
+                       "these warnings are expected for it. Register with --strict to refuse such "
+                       "a model.\n"));
+  const CliRun ur5e = run("local inspect --robot ur5e --q 0,0,0,0,0,0");
+  ASSERT_EQ(ur5e.status, 0) << ur5e.err;
+  EXPECT_THAT(ur5e.err, Not(HasSubstr("note: ")));
 }
 
 // --strict names every impossible inertia, not only the first.

@@ -471,3 +471,50 @@ def test_speed_limits_errors_name_the_state_and_the_field(client):
                                          regions="hand_fingers"):
             replies.append(limit)
     assert len(replies) == 1
+
+
+def test_time_optimal_timing_gives_the_numbers_of_local_check_trajectory_json(client):
+    t, q = safetymap.read_trajectory_csv(TRAJECTORY_CSV)
+    check = client.check_trajectory("ur5e", t, q, regions=["hand_fingers"], time_optimal=True,
+                                    acceleration_limits=5.0, grid_points=200,
+                                    output_period_s=0.01)
+    timing = check.time_optimal
+    assert timing is not None and check.samples == ()
+    cli = json.loads(run_cli("local", "check-trajectory", "--robot", "ur5e", "--trajectory",
+                             TRAJECTORY_CSV, "--region", "hand_fingers", "--time-optimal",
+                             "--grid", "200", "--period", "0.01", "--acceleration-limits",
+                             "5,5,5,5,5,5", "--json").stdout)["time_optimal"]
+    # Exact equality: the CLI's JSON carries the engine's doubles in round-trip form.
+    assert timing.duration_s == cli["duration_s"]
+    assert timing.verified_max_ratio == cli["verified_max_ratio"]
+    assert timing.verified_joint_acceleration_ratio == cli["verified_joint_acceleration_ratio"]
+    assert timing.converged and timing.verified_max_ratio <= 1 + 1e-9
+    assert timing.verified_joint_velocity_ratio <= 1 + 1e-9
+    assert timing.verified_joint_acceleration_ratio <= 1 + 1e-9
+    # The grid starts and ends at rest; the samples every 0.01 s and at the end.
+    assert timing.grid_s.shape == (201,) and timing.grid_sdot[0] == timing.grid_sdot[-1] == 0
+    k = timing.t_s.shape[0]
+    assert timing.joint_positions_rad.shape == timing.joint_accelerations_radps2.shape == (k, 6)
+    assert timing.t_s[-1] - timing.t_s[0] == pytest.approx(timing.duration_s, rel=1e-12)
+    np.testing.assert_allclose(timing.joint_positions_rad[0], q[0], atol=1e-12)
+    np.testing.assert_allclose(timing.joint_positions_rad[-1], q[-1], atol=1e-12)
+    assert {s.limit for s in timing.limiting} <= {"joint_velocity", "joint_acceleration",
+                                                  "point_speed"}
+    # The same limits by name and in joint order give the same timing, bit for bit.
+    names = [j.name for j in client.robot("ur5e").joints]
+    for limits in ({name: 5.0 for name in names}, [5.0] * 6):
+        again = client.check_trajectory("ur5e", t, q, regions=["hand_fingers"],
+                                        time_optimal=True, acceleration_limits=limits,
+                                        grid_points=200, output_period_s=0.01).time_optimal
+        assert again.duration_s == timing.duration_s
+
+
+def test_time_optimal_errors_name_the_field(client):
+    t, q = safetymap.read_trajectory_csv(TRAJECTORY_CSV)
+    with pytest.raises(safetymap.SafetyMapError) as error:
+        client.check_trajectory("ur5e", t, q, regions=["hand_fingers"], time_optimal=True)
+    assert error.value.code == grpc.StatusCode.INVALID_ARGUMENT
+    assert "TIME_OPTIMAL needs an acceleration limit for every joint" in error.value.message
+    assert "'shoulder_pan_joint'" in error.value.message
+    with pytest.raises(ValueError, match="apply to time_optimal=True only"):
+        client.check_trajectory("ur5e", t, q, regions=["hand_fingers"], acceleration_limits=5.0)

@@ -190,11 +190,11 @@ pb::CheckTrajectoryRequest base_trajectory(ShapeKind shape = ShapeKind::kCylinde
   r.set_resolution(2);
   // The time-optimal timing's doubles (not used by the default timing).
   r.set_output_period_s(0.01);
-  r.set_acceleration_limit_all(4.0);
+  r.set_acceleration_limit_all_radps2(4.0);
   pb::JointAccelerationLimit* limit = r.add_acceleration_limits();
   limit->set_joint("joint1");
-  limit->set_limit(3.0);
-  for (int j = 0; j < 6; ++j) r.add_joint_acceleration_limits(5.0);
+  limit->set_limit_radps2(3.0);
+  for (int j = 0; j < 6; ++j) r.add_joint_acceleration_limits_radps2(5.0);
   return r;
 }
 

@@ -170,7 +170,7 @@ TEST(ReplySize, TimeOptimalBoundsTheRealReply) {
   request.set_timing(pb::TRAJECTORY_TIMING_TIME_OPTIMAL);
   request.set_grid_points(400);
   request.set_output_period_s(0.002);
-  request.set_acceleration_limit_all(5.0);
+  request.set_acceleration_limit_all_radps2(5.0);
   pb::CheckTrajectoryResponse reply;
   f.handlers.check_trajectory(request, reply, f.cancel, f.ticket());
   ASSERT_TRUE(reply.has_time_optimal());

@@ -84,15 +84,6 @@ bool eventually(Done&& done, double seconds = 20) {
   return true;
 }
 
-/// Counts non-overlapping occurrences of `part` in `text` (log lines, messages).
-inline std::size_t occurrences(const std::string& text, const std::string& part) {
-  std::size_t n = 0;
-  for (std::size_t at = text.find(part); at != std::string::npos;
-       at = text.find(part, at + part.size()))
-    ++n;
-  return n;
-}
-
 /// The port of the HTTP endpoint (--http-listen 127.0.0.1:0) from the server's log line.
 inline int http_port(const std::string& log) {
   std::smatch m;

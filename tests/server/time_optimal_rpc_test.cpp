@@ -74,8 +74,8 @@ pb::CheckTrajectoryRequest time_optimal_message(int grid) {
   out.set_output_period_s(0.01);
   pb::JointAccelerationLimit* first = out.add_acceleration_limits();
   first->set_joint("joint1");
-  first->set_limit(3.0);
-  out.set_acceleration_limit_all(4.0);
+  first->set_limit_radps2(3.0);
+  out.set_acceleration_limit_all_radps2(4.0);
   return out;
 }
 
@@ -130,23 +130,24 @@ TEST_F(TimeOptimalRpc, EveryBadInputIsNamed) {
     return check(*stub_, m, reply);
   };
   pb::CheckTrajectoryRequest m = time_optimal_message(100);
-  m.set_acceleration_limit_all(0.0);
+  m.set_acceleration_limit_all_radps2(0.0);
   expect_status(status_of(m), grpc::StatusCode::INVALID_ARGUMENT,
                 "acceleration_limits: TIME_OPTIMAL needs an acceleration limit for every joint; "
                 "none for 'joint2', 'joint3', 'joint4', 'joint5', 'joint6' (give "
-                "acceleration_limits or acceleration_limit_all)");
+                "acceleration_limits or acceleration_limit_all_radps2)");
   m = time_optimal_message(100);
   m.mutable_acceleration_limits(0)->set_joint("elbow");
   expect_status(status_of(m), grpc::StatusCode::INVALID_ARGUMENT,
                 "acceleration_limits[0].joint = 'elbow' is not a joint of the robot");
   m = time_optimal_message(100);
-  m.mutable_acceleration_limits(0)->set_limit(-1.0);
-  expect_status(status_of(m), grpc::StatusCode::INVALID_ARGUMENT,
-                "acceleration_limits[0].limit = -1 for joint 'joint1' must be positive and finite");
+  m.mutable_acceleration_limits(0)->set_limit_radps2(-1.0);
+  expect_status(
+      status_of(m), grpc::StatusCode::INVALID_ARGUMENT,
+      "acceleration_limits[0].limit_radps2 = -1 for joint 'joint1' must be positive and finite");
   m = time_optimal_message(100);
-  m.add_joint_acceleration_limits(1.0);
+  m.add_joint_acceleration_limits_radps2(1.0);
   expect_status(status_of(m), grpc::StatusCode::INVALID_ARGUMENT,
-                "joint_acceleration_limits has 1 values but the robot has 6 joints");
+                "joint_acceleration_limits_radps2 has 1 values but the robot has 6 joints");
   m = time_optimal_message(1);
   expect_status(status_of(m), grpc::StatusCode::INVALID_ARGUMENT,
                 "grid_points = 1 must be between 2 and 200000");

@@ -18,6 +18,15 @@ struct CliRun {
   std::string err;
 };
 
+/// Counts non-overlapping occurrences of `part` in `text` (log lines, messages).
+inline std::size_t occurrences(const std::string& text, const std::string& part) {
+  std::size_t n = 0;
+  for (std::size_t at = text.find(part); at != std::string::npos;
+       at = text.find(part, at + part.size()))
+    ++n;
+  return n;
+}
+
 inline const std::string kCliBinary = std::string(SAFETYMAP_BINARY_DIR) + "/client/safetymap";
 
 /// Runs the safetymap CLI (or `binary`) with `args` (shell words), capturing stdout, stderr and

@@ -10,7 +10,8 @@ from safetymap.types import (BoxShape, CylinderShape, HullShape, SphereShape,
                              PointFigures, PointOfInterest, PointResult, QueryResult,
                              RegionFigures, Robot, SafeVelocity, Stats, Velocities, Velocity,
                              CheckedPoint, JointLimitLocation, PointSpeed, RetimedTrajectory,
-                             SpeedLimit, SpeedLimitLocation, TrajectoryCheck, TrajectoryPoint,
+                             LimitingStretch, SpeedLimit, SpeedLimitLocation,
+                             TimeOptimalTiming, TrajectoryCheck, TrajectoryPoint,
                              TrajectorySample, read_trajectory_csv)
 
 try:
@@ -24,6 +25,5 @@ __all__ = ["Client", "SafetyMapError", "Tls", "token_from_environment", "BoxShap
            "MethodMass", "Payload", "PayloadCell", "PayloadResult", "PointFigures",
            "PointOfInterest", "PointResult", "QueryResult", "RegionFigures", "Robot",
            "SafeVelocity", "Stats", "Velocities", "Velocity", "CheckedPoint",
-           "JointLimitLocation", "PointSpeed", "RetimedTrajectory", "SpeedLimit",
-           "SpeedLimitLocation",
-           "TrajectoryCheck", "TrajectoryPoint", "TrajectorySample", "read_trajectory_csv"]
+           "JointLimitLocation", "PointSpeed", "RetimedTrajectory", "LimitingStretch",
+           "SpeedLimit", "SpeedLimitLocation", "TimeOptimalTiming", "TrajectoryCheck", "TrajectoryPoint", "TrajectorySample", "read_trajectory_csv"]

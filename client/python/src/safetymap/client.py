@@ -207,7 +207,9 @@ class Client:
         return PayloadResult.from_pb(self.call(self.stub.UpdatePayload, request))
 
     def check_trajectory(self, robot, t, q, *, regions, qd=None, payload=None, points=(),
-                         contact="transient", resolution=0, detail="waypoints"):
+                         contact="transient", resolution=0, detail="waypoints",
+                         time_optimal=False, acceleration_limits=None, grid_points=0,
+                         output_period_s=0.0):
         """CheckTrajectory: the joint trajectory through waypoints (t[k], q[k]) checked against
         ISO/TS 15066 (docs/trajectory.md). Returns a TrajectoryCheck: iso_scaling (the velocity
         scaling factor), where the limit binds, the joint-velocity factor, the retimed
@@ -219,6 +221,14 @@ class Client:
         PointOfInterest or TrajectoryPoint (with its own regions); resolution: samples checked
         strictly between two waypoints; detail: which samples the result lists, "waypoints",
         "every_sample" or "summary" (none).
+
+        time_optimal=True asks for the fastest safe timing of the spline path through the
+        waypoints instead (result.time_optimal, a TimeOptimalTiming; docs/trajectory.md) under
+        the joint velocity and acceleration limits and ISO/TS 15066: acceleration_limits is one
+        number for every joint, a sequence in the robot's joint order, or a dict by joint name
+        (rad/s^2, m/s^2 for prismatic joints); the server refuses the request naming the joints
+        without one. grid_points: grid intervals (0: 1000); output_period_s: the period of the
+        sampled trajectory (0: 0.001 s). resolution and detail do not apply then.
         """
         times = np.asarray(t, dtype=float).reshape(-1)
         positions = np.asarray(q, dtype=float)
@@ -243,6 +253,21 @@ class Client:
                 w.joint_velocities_radps.extend(velocities[k])
         if payload is not None:
             request.payload.CopyFrom(payload_pb(payload))
+        if time_optimal:
+            request.timing = pb.TRAJECTORY_TIMING_TIME_OPTIMAL
+            request.grid_points = grid_points
+            request.output_period_s = output_period_s
+            if isinstance(acceleration_limits, dict):
+                for joint, limit in acceleration_limits.items():
+                    request.acceleration_limits.add(joint=str(joint), limit_radps2=float(limit))
+            elif np.ndim(acceleration_limits) == 0 and acceleration_limits is not None:
+                request.acceleration_limit_all_radps2 = float(acceleration_limits)
+            elif acceleration_limits is not None:
+                request.joint_acceleration_limits_radps2.extend(
+                    np.asarray(acceleration_limits, dtype=float).reshape(-1))
+        elif acceleration_limits is not None or grid_points or output_period_s:
+            raise ValueError("acceleration_limits, grid_points and output_period_s apply to "
+                             "time_optimal=True only")
         return TrajectoryCheck.from_pb(self.call(self.stub.CheckTrajectory, request))
 
     def speed_limits(self, robot, states, *, regions, payload=None, points=(),

@@ -601,6 +601,66 @@ class RetimedTrajectory:
 
 
 @dataclass(frozen=True)
+class LimitingStretch:
+    """What holds a time-optimal timing back over a stretch of the path: a joint's velocity or
+    acceleration limit ("joint_velocity", "joint_acceleration"), or a point's ISO/TS 15066
+    speed in a region ("point_speed")."""
+    s_begin: float
+    s_end: float
+    t_begin_s: float
+    t_end_s: float
+    limit: str
+    joint: str
+    point: str
+    region: str
+
+
+@dataclass(frozen=True)
+class TimeOptimalTiming:
+    """The fastest safe timing of the spline path (docs/trajectory.md, "Time-optimal timing"):
+    the grid's s, t, s-dot and s-ddot, the trajectory sampled every output period (t, q, qd, qdd
+    as arrays of shape (k,) and (k, n)), what limits it where, and the limits re-checked at 8x
+    the grid from scratch (converged: every verified ratio at or below 1 + 1e-9)."""
+    duration_s: float
+    converged: bool
+    passes: int
+    hermite: bool  # the path is the Hermite spline through the given velocities
+    verified_max_ratio: float
+    verified_joint_velocity_ratio: float
+    verified_joint_acceleration_ratio: float
+    grid_s: np.ndarray
+    grid_t_s: np.ndarray
+    grid_sdot: np.ndarray
+    grid_sddot: np.ndarray
+    t_s: np.ndarray
+    joint_positions_rad: np.ndarray
+    joint_velocities_radps: np.ndarray
+    joint_accelerations_radps2: np.ndarray
+    limiting: Tuple[LimitingStretch, ...]
+
+    @classmethod
+    def from_pb(cls, r):
+        samples = r.samples
+        return cls(
+            duration_s=r.duration_s, converged=r.converged, passes=r.passes, hermite=r.hermite,
+            verified_max_ratio=r.verified_max_ratio,
+            verified_joint_velocity_ratio=r.verified_joint_velocity_ratio,
+            verified_joint_acceleration_ratio=r.verified_joint_acceleration_ratio,
+            grid_s=np.array([g.s for g in r.grid]), grid_t_s=np.array([g.t_s for g in r.grid]),
+            grid_sdot=np.array([g.sdot for g in r.grid]),
+            grid_sddot=np.array([g.sddot for g in r.grid]),
+            t_s=np.array([x.t_s for x in samples]),
+            joint_positions_rad=np.array([list(x.joint_positions_rad) for x in samples]),
+            joint_velocities_radps=np.array([list(x.joint_velocities_radps) for x in samples]),
+            joint_accelerations_radps2=np.array([list(x.joint_accelerations_radps2)
+                                                 for x in samples]),
+            limiting=tuple(LimitingStretch(
+                l.s_begin, l.s_end, l.t_begin_s, l.t_end_s,
+                _enum_name(pb.TimeOptimalLimit, l.limit, "TIME_OPTIMAL_LIMIT_"), l.joint, l.point,
+                l.region) for l in r.limiting))
+
+
+@dataclass(frozen=True)
 class TrajectoryCheck:
     """A trajectory checked against ISO/TS 15066. iso_scaling is the largest uniform velocity
     scaling keeping every checked point at or below its permitted speed; velocity_scaling also
@@ -617,6 +677,8 @@ class TrajectoryCheck:
     segments_over_joint_limits: Tuple[int, ...]
     retimed: Optional[RetimedTrajectory]  # None when no retiming helps (iso_scaling 0)
     warnings: Tuple[str, ...]
+    time_optimal: Optional[TimeOptimalTiming] = None  # time_optimal=True: set, and only this,
+    # the points and the warnings
 
     @property
     def velocity_scaling(self):
@@ -637,7 +699,9 @@ class TrajectoryCheck:
                    segments_over_joint_limits=tuple(r.segments_over_joint_limits),
                    retimed=RetimedTrajectory.from_pb(r.retimed) if r.HasField("retimed")
                    else None,
-                   warnings=tuple(r.warnings))
+                   warnings=tuple(r.warnings),
+                   time_optimal=TimeOptimalTiming.from_pb(r.time_optimal)
+                   if r.HasField("time_optimal") else None)
 
 
 @dataclass(frozen=True)
