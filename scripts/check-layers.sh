@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The layering rules of docs/architecture.md (section 2), checked on a source tree:
 #   - every #include in a layer folder names a folder that the layer may use;
-#   - every project target a layer's CMakeLists.txt links is defined in such a folder.
+#   - every project target a layer's CMakeLists.txt links is defined in such a folder;
+#   - inside server/, neither transport includes the other, and the transport-neutral files
+#     include neither (section 2, "Inside server/").
 # Generated proto headers ("safetymap/v1/...", "grpc/health/v1/...") count as the layer proto.
 # tests/, bench/ and fuzz/ may use every layer and are not checked.
 # Usage: scripts/check-layers.sh [SOURCE_DIR]   (default: the tree this script is in)
@@ -129,6 +131,52 @@ for layer in "${LAYERS[@]}"; do
       }' "$cmake")
   done < <(find "$ROOT/$layer" -name CMakeLists.txt)
 done
+
+# 3. Inside server/: files by group (docs/architecture.md, section 2, "Inside server/").
+#   grpc        grpc_service.*                     the gRPC reactors
+#   http        http_*                             the HTTP endpoint and the JSON API
+#   operations  config.* logging.* metrics.* metrics_http.* daemon.* main.cpp testing_main.cpp
+#               (start, flags, logs, metrics: may use both transports)
+#   neutral     every other file                   handlers, admission, call gate, state, registry
+# The gRPC transport is grpcpp/ (but for its status and metadata value types,
+# grpcpp/support/status.h and grpcpp/support/string_ref.h), the generated *.grpc.pb.h and
+# server/grpc_service.hpp; the HTTP transport is httplib.h and server/http_*.hpp. Neutral files
+# include neither, and each transport does not include the other.
+server_group() {
+  case ${1##*/} in
+    grpc_service.*) echo grpc ;;
+    http_*) echo http ;;
+    config.* | logging.* | metrics.* | metrics_http.* | daemon.* | main.cpp | testing_main.cpp)
+      echo operations ;;
+    *) echo neutral ;;
+  esac
+}
+transport_of_include() {
+  case $1 in
+    grpcpp/support/status.h | grpcpp/support/string_ref.h) ;;
+    grpcpp/* | *.grpc.pb.h | server/grpc_service.hpp) echo grpc ;;
+    httplib.h | server/http_*.hpp) echo http ;;
+  esac
+  return 0
+}
+if [[ -d $ROOT/server ]]; then
+  while IFS= read -r hit; do
+    file=${hit%%:*}
+    rest=${hit#*:}
+    line=${rest%%:*}
+    path=$(sed -E 's/^[^#]*#[[:space:]]*include[[:space:]]*["<]//; s/[">].*//' <<<"${rest#*:}")
+    group=$(server_group "$file")
+    used=$(transport_of_include "$path")
+    [[ -z $used || $group == operations || $group == "$used" ]] && continue
+    shown=${file#"$ROOT"/}
+    if [[ $group == neutral ]]; then
+      report "$shown:$line: $shown is transport-neutral and includes the $used transport (\"$path\"); neutral server files include neither transport ($RULES, Inside server/)"
+    else
+      report "$shown:$line: $shown is of the $group transport and includes the $used transport (\"$path\"); a transport includes only itself, neutral files and operations ($RULES, Inside server/)"
+    fi
+  done < <(grep -rnE --include='*.cpp' --include='*.hpp' --include='*.h' \
+             '^[[:space:]]*#[[:space:]]*include[[:space:]]*["<]' "$ROOT/server" || true)
+fi
 
 if ((failures > 0)); then
   echo "check-layers: $failures layering rule(s) broken (see $RULES)" >&2

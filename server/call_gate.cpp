@@ -5,10 +5,9 @@
 namespace safetymap::server {
 
 std::optional<std::chrono::steady_clock::time_point> database_deadline(
-    const grpc::ServerContextBase& context) {
-  const auto deadline = context.deadline();
-  if (deadline == std::chrono::system_clock::time_point::max()) return std::nullopt;
-  const auto left = deadline - std::chrono::system_clock::now() - kReplyMargin;
+    std::chrono::system_clock::time_point call_deadline) {
+  if (call_deadline == std::chrono::system_clock::time_point::max()) return std::nullopt;
+  const auto left = call_deadline - std::chrono::system_clock::now() - kReplyMargin;
   return std::chrono::steady_clock::now() +
          std::chrono::duration_cast<std::chrono::steady_clock::duration>(left);
 }

@@ -7,10 +7,9 @@
 #include <optional>
 
 #include <google/protobuf/message.h>
-#include <grpcpp/server_context.h>
 #include <grpcpp/support/status.h>
 
-#include "server/grpc_service.hpp"
+#include "server/server_state.hpp"
 
 namespace safetymap::server {
 
@@ -43,10 +42,11 @@ inline std::size_t request_reservation(const google::protobuf::Message& request)
 
 /// The deadline of a call's database work (storage::DatabaseDeadline): the call's deadline less
 /// kReplyMargin, so that a database that does not answer fails the call (UNAVAILABLE) while its
-/// client still waits for the reply; nullopt for a call without a deadline.
+/// client still waits for the reply; nullopt for a call without a deadline (`call_deadline` is
+/// system_clock's max(), as each transport gives it).
 inline constexpr std::chrono::milliseconds kReplyMargin{100};
 std::optional<std::chrono::steady_clock::time_point> database_deadline(
-    const grpc::ServerContextBase& context);
+    std::chrono::system_clock::time_point call_deadline);
 
 /// Why a pool did not take a call.
 grpc::Status refused_status(const WorkerPool& pool, WorkerPool::Submitted why);

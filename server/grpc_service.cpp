@@ -16,151 +16,6 @@
 
 namespace safetymap::server {
 
-void ServerState::add_build(std::atomic<bool>* cancel) {
-  std::lock_guard lock(builds_mutex_);
-  builds_.insert(cancel);
-  if (shutting_down) *cancel = true;
-}
-
-void ServerState::remove_build(std::atomic<bool>* cancel) {
-  std::lock_guard lock(builds_mutex_);
-  builds_.erase(cancel);
-}
-
-std::size_t ServerState::cancel_builds() {
-  std::lock_guard lock(builds_mutex_);
-  shutting_down = true;
-  for (std::atomic<bool>* cancel : builds_) *cancel = true;
-  return builds_.size();
-}
-
-std::string ServerState::open_stream(TrackedStream& stream, grpc::CallbackServerContext* context,
-                                     const std::string& caller) {
-  std::lock_guard lock(streams_mutex_);
-  std::size_t& of_caller = streams_per_caller_[caller];
-  std::size_t& on_connection = streams_per_connection_[context->peer()];
-  std::string refusal;
-  if (of_caller >= stream_limits.per_caller) {
-    refusal = "this caller has " + std::to_string(of_caller) +
-              " streams open already (--max-speed-limit-streams-per-caller); close one first";
-  } else if (on_connection >= stream_limits.per_connection) {
-    refusal = "this connection has " + std::to_string(on_connection) +
-              " streams open already (--max-speed-limit-streams-per-connection); close one "
-              "first, or open another connection";
-  }
-  if (!refusal.empty()) {
-    if (of_caller == 0) streams_per_caller_.erase(caller);
-    if (on_connection == 0) streams_per_connection_.erase(context->peer());
-    return refusal;
-  }
-  ++of_caller;
-  ++on_connection;
-  stream.context_ = context;
-  stream.caller_ = caller;
-  stream.connection_ = context->peer();
-  stream.opened_ = std::chrono::steady_clock::now();
-  stream.tracked_ = true;
-  stream.awaiting_first_ = true;
-  streams_.insert(&stream);
-  if (shutting_down) context->TryCancel();
-  return {};
-}
-
-bool ServerState::first_message(TrackedStream& stream) {
-  std::lock_guard lock(streams_mutex_);
-  if (!stream.tracked_) return false;
-  stream.awaiting_first_ = false;
-  return true;
-}
-
-void ServerState::uncount(TrackedStream& stream) {
-  const auto drop = [](std::map<std::string, std::size_t>& counts, const std::string& key) {
-    const auto it = counts.find(key);
-    if (--it->second == 0) counts.erase(it);
-  };
-  drop(streams_per_caller_, stream.caller_);
-  drop(streams_per_connection_, stream.connection_);
-  stream.tracked_ = false;
-}
-
-void ServerState::close_stream(TrackedStream& stream) {
-  std::lock_guard lock(streams_mutex_);
-  if (!stream.tracked_) return;
-  streams_.erase(&stream);
-  uncount(stream);
-}
-
-std::size_t ServerState::end_idle_streams() {
-  const auto opened_before = std::chrono::steady_clock::now() -
-                             std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                                 std::chrono::duration<double>(stream_limits.idle_s));
-  // Held while ending them: an OnDone on another thread waits in close_stream, so each stays
-  // valid; each is uncounted before its end_idle, the last use of it here.
-  std::lock_guard lock(streams_mutex_);
-  std::vector<TrackedStream*> idle;
-  for (TrackedStream* stream : streams_) {
-    if (stream->awaiting_first_ && stream->opened_ < opened_before) idle.push_back(stream);
-  }
-  for (TrackedStream* stream : idle) {
-    streams_.erase(stream);
-    uncount(*stream);
-  }
-  for (TrackedStream* stream : idle) stream->end_idle();
-  return idle.size();
-}
-
-std::size_t ServerState::cancel_streams() {
-  // Held while cancelling, so that a stream's OnDone (which removes it first) waits.
-  std::lock_guard lock(streams_mutex_);
-  const std::vector<TrackedStream*> open(streams_.begin(), streams_.end());
-  for (TrackedStream* stream : open) stream->context_->TryCancel();
-  return open.size();
-}
-
-void UnsentReplies::add(Entry& entry, grpc::CallbackServerContext* context) {
-  entry.context = context;
-  entry.since = std::chrono::steady_clock::now();
-  std::lock_guard lock(mutex_);
-  entry.prev = newest_;
-  entry.next = nullptr;
-  (newest_ ? newest_->next : oldest_) = &entry;
-  newest_ = &entry;
-  entry.linked = true;
-  ++size_;
-}
-
-void UnsentReplies::unlink(Entry& entry) {
-  (entry.prev ? entry.prev->next : oldest_) = entry.next;
-  (entry.next ? entry.next->prev : newest_) = entry.prev;
-  entry.linked = false;
-  --size_;
-}
-
-void UnsentReplies::remove(Entry& entry) {
-  std::lock_guard lock(mutex_);
-  if (entry.linked) unlink(entry);
-}
-
-std::size_t UnsentReplies::cancel_older_than(std::chrono::steady_clock::duration age) {
-  const auto before = std::chrono::steady_clock::now() - age;
-  std::size_t cancelled = 0;
-  // Held while cancelling: an OnDone on another thread waits in remove(), so the context stays
-  // valid; each entry is unlinked before its TryCancel, the last use of it here.
-  std::lock_guard lock(mutex_);
-  while (oldest_ && oldest_->since < before) {
-    Entry& entry = *oldest_;
-    unlink(entry);
-    entry.context->TryCancel();
-    ++cancelled;
-  }
-  return cancelled;
-}
-
-std::size_t UnsentReplies::size() const {
-  std::lock_guard lock(mutex_);
-  return size_;
-}
-
 namespace {
 
 using Clock = std::chrono::steady_clock;
@@ -171,6 +26,12 @@ constexpr std::size_t kTrimAfterBytes = 16 << 20;
 
 void release_after(std::size_t reserved_bytes) {
   if (reserved_bytes >= kTrimAfterBytes) malloc_trim(0);
+}
+
+// How ServerState ends a gRPC call early (a stalled reply, shutdown).
+CallCanceller canceller_of(grpc::CallbackServerContext* context) {
+  return {[](void* call) { static_cast<grpc::CallbackServerContext*>(call)->TryCancel(); },
+          context};
 }
 
 // The per-call log line: method, peer, status, latency (and the client's x-request-id), and
@@ -268,7 +129,7 @@ grpc::Status run_guarded(ServerState& state, grpc::CallbackServerContext* contex
                          const std::atomic<bool>& cancel, Admission::Ticket& ticket,
                          const Work& work) {
   try {
-    const storage::DatabaseDeadline database_bound(database_deadline(*context));
+    const storage::DatabaseDeadline database_bound(database_deadline(context->deadline()));
     Handlers* handlers = state.handlers.load();
     if (!handlers) throw Unavailable("safetymapd is starting (opening the database); retry");
     if (cancel) throw Cancelled();
@@ -341,7 +202,7 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
     // Before the log line, so that whoever sees the call ended sees its memory given back.
     if (!status.ok()) ticket_.shrink_to(request_bytes_);
     log_.write(status);
-    state_.unsent.add(unsent_, context_);
+    state_.unsent.add(unsent_, canceller_of(context_));
     Finish(status);
   }
 
@@ -476,7 +337,7 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
     } else if (action == kFinish) {
       if (!status.ok()) ticket_.shrink_to(request_reservation(*request_));
       log_.write(status);
-      state_.unsent.add(unsent_, context_);
+      state_.unsent.add(unsent_, canceller_of(context_));
       Finish(status);  // the last use of this object
     }
   }
@@ -570,7 +431,7 @@ class ExportSamplesCall final : public grpc::ServerWriteReactor<pb::ExportSample
 
  private:
   void write(const pb::ExportSamplesResponse* message) {
-    state_.unsent.add(unsent_, context_);  // until the client takes it (OnWriteDone)
+    state_.unsent.add(unsent_, canceller_of(context_));  // until the client takes it (OnWriteDone)
     StartWrite(message);
   }
   // The last thing the call does.
@@ -578,7 +439,7 @@ class ExportSamplesCall final : public grpc::ServerWriteReactor<pb::ExportSample
     const grpc::Status status = bounded(unbounded);
     if (!status.ok()) ticket_.shrink_to(request_reservation(*request_));
     log_.write(status);
-    state_.unsent.add(unsent_, context_);
+    state_.unsent.add(unsent_, canceller_of(context_));
     Finish(status);
   }
 
@@ -622,7 +483,8 @@ class SpeedLimitCall final
       return;
     }
     ticket_.use_large_share();
-    if (const std::string refusal = state_.open_stream(*this, context_, ticket_.caller());
+    if (const std::string refusal =
+            state_.open_stream(*this, canceller_of(context_), context_->peer(), ticket_.caller());
         !refusal.empty()) {
       finish({grpc::StatusCode::RESOURCE_EXHAUSTED, "StreamSpeedLimit: " + refusal});
       return;
@@ -710,7 +572,7 @@ class SpeedLimitCall final
       finish(status);
       return;
     }
-    state_.unsent.add(unsent_, context_);  // until the client takes it (OnWriteDone)
+    state_.unsent.add(unsent_, canceller_of(context_));  // until the client takes it (OnWriteDone)
     StartWrite(&out_);
   }
   // The last thing the call does; its log line is written in OnDone.

@@ -18,7 +18,6 @@
 #include "rpc/convert.hpp"
 #include "rpc/methods.hpp"
 #include "server/call_gate.hpp"
-#include "server/grpc_service.hpp"
 #include "server/http_body.hpp"
 #include "server/logging.hpp"
 #include "server/speed_limit_session.hpp"

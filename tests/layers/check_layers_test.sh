@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # scripts/check-layers.sh on a copy of the source tree: the copy as it is passes; with an
-# upward include injected into each of several layers, and a client target linking a server
-# target, it fails and names every file:line and the rule broken.
+# upward include injected into each of several layers, a client target linking a server
+# target, and includes between server/'s transports and from its neutral files into them, it
+# fails and names every file:line and the rule broken.
 # Usage: tests/layers/check_layers_test.sh SOURCE_DIR
 set -euo pipefail
 SOURCE=${1:?usage: check_layers_test.sh SOURCE_DIR}
@@ -27,6 +28,10 @@ insert storage/store.hpp 2 '#include <core/model/model.hpp>'
 insert rpc/convert.cpp 2 '  #  include "server/status.hpp"'
 insert server/handlers.cpp 2 '#include "client/text_table.hpp"'
 insert export/csv_json.cpp 2 '#include "safetymap/v1/safetymap.pb.h"'
+insert server/call_gate.hpp 2 '#include <grpcpp/server_context.h>'
+insert server/handlers.hpp 2 '#include "server/http_api.hpp"'
+insert server/http_api.cpp 2 '#include "server/grpc_service.hpp"'
+insert server/grpc_service.cpp 2 '#include <httplib.h>'
 echo 'target_link_libraries(safetymap_cli PUBLIC safetymap_server)' >>"$COPY/client/CMakeLists.txt"
 link_line=$(wc -l <"$COPY/client/CMakeLists.txt")
 
@@ -45,5 +50,9 @@ expect 'rpc/convert.cpp:2: rpc/ includes server/ ("server/status.hpp"); rpc/ may
 expect 'server/handlers.cpp:2: server/ includes client/ ("client/text_table.hpp")'
 expect 'export/csv_json.cpp:2: export/ includes proto ("safetymap/v1/safetymap.pb.h"); export/ may include only core/, export/'
 expect "client/CMakeLists.txt:$link_line: client/ links safetymap_server, a target of server/"
-expect 'check-layers: 7 layering rule(s) broken'
-echo "PASS: the clean copy passes; 7 injected violations are each reported"
+expect 'server/call_gate.hpp:2: server/call_gate.hpp is transport-neutral and includes the grpc transport ("grpcpp/server_context.h"); neutral server files include neither transport'
+expect 'server/handlers.hpp:2: server/handlers.hpp is transport-neutral and includes the http transport ("server/http_api.hpp")'
+expect 'server/http_api.cpp:2: server/http_api.cpp is of the http transport and includes the grpc transport ("server/grpc_service.hpp"); a transport includes only itself'
+expect 'server/grpc_service.cpp:2: server/grpc_service.cpp is of the grpc transport and includes the http transport ("httplib.h")'
+expect 'check-layers: 11 layering rule(s) broken'
+echo "PASS: the clean copy passes; 11 injected violations are each reported"
