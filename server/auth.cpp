@@ -9,6 +9,7 @@
 #include <stdexcept>
 #include <utility>
 
+#include "server/method_registry.hpp"
 #include "storage/sha256.hpp"
 #include "storage/store_url.hpp"
 
@@ -49,56 +50,14 @@ const char* role_name(Role role) {
   return role == Role::kAdmin ? "admin" : "reader";
 }
 
-namespace {
-
-// The role each method of safetymap.v1.SafetyMap needs; check_role_table() holds it to the
-// service descriptor, so a new RPC without a role here stops safetymapd at startup.
-constexpr std::array<std::pair<std::string_view, Role>, 12> kMethodRoles = {{
-    {"RegisterRobot", Role::kAdmin},
-    {"ListRobots", Role::kReader},
-    {"GetRobot", Role::kReader},
-    {"DeleteRobot", Role::kAdmin},
-    {"BuildMap", Role::kAdmin},
-    {"GetMap", Role::kReader},
-    {"ListMaps", Role::kReader},
-    {"ExportSamples", Role::kReader},
-    {"UpdatePayload", Role::kReader},
-    {"QueryPoint", Role::kReader},
-    {"CheckTrajectory", Role::kReader},
-    {"StreamSpeedLimit", Role::kReader},
-}};
-
-}  // namespace
-
 std::optional<Role> table_role(std::string_view method) {
-  for (const auto& [name, role] : kMethodRoles) {
-    if (method == name) return role;
-  }
-  return std::nullopt;
+  const MethodRow* row = find_method_row(method);
+  if (!row) return std::nullopt;
+  return row->role;
 }
 
 Role required_role(std::string_view method) {
   return table_role(method).value_or(Role::kAdmin);
-}
-
-void check_role_table(const google::protobuf::ServiceDescriptor& service) {
-  std::string problems;
-  const auto add = [&problems](const std::string& problem) {
-    problems += (problems.empty() ? "" : "; ") + problem;
-  };
-  for (int i = 0; i < service.method_count(); ++i) {
-    const std::string& name = service.method(i)->name();
-    if (!table_role(name)) {
-      add(service.full_name() + "." + name + " has no role in the role table (server/auth.cpp)");
-    }
-  }
-  for (const auto& [name, role] : kMethodRoles) {
-    if (service.FindMethodByName(std::string(name)) == nullptr) {
-      add("the role table (server/auth.cpp) names " + std::string(name) + ", which " +
-          service.full_name() + " does not have");
-    }
-  }
-  if (!problems.empty()) throw std::logic_error(problems);
 }
 
 void TokenTable::add(Role role, std::string_view token, const std::string& where) {

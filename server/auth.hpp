@@ -23,16 +23,13 @@ enum class Role { kReader, kAdmin };
 
 const char* role_name(Role role);
 
-/// The role a SafetyMap method needs, from the role table: admin for RegisterRobot, DeleteRobot
-/// and BuildMap, reader for the queries; admin for a name not in the table (closed by default).
+/// The role a SafetyMap method needs, from its row of the method registry
+/// (server/method_registry.hpp): admin for RegisterRobot, DeleteRobot and BuildMap, reader for
+/// the queries; admin for a name not in the registry (closed by default).
 Role required_role(std::string_view method);
 
-/// The role table's entry for a method; unset for a name not in it.
+/// The role of a method's row in the method registry; unset for a name not in it.
 std::optional<Role> table_role(std::string_view method);
-
-/// Throws std::logic_error naming every method of `service` without a role in the table and
-/// every table entry that `service` does not have. safetymapd checks its service at startup.
-void check_role_table(const google::protobuf::ServiceDescriptor& service);
 
 /// Environment variables read by TokenTable::load.
 inline constexpr const char* kAdminTokensEnv = "SAFETYMAPD_ADMIN_TOKENS";

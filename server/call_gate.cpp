@@ -12,6 +12,10 @@ std::optional<std::chrono::steady_clock::time_point> database_deadline(
          std::chrono::duration_cast<std::chrono::steady_clock::duration>(left);
 }
 
+WorkerPool& pool_for(ServerState& state, RunOn where) {
+  return where == RunOn::kHeavyPool ? state.heavy_pool : state.pool;
+}
+
 grpc::Status shutting_down_status() {
   return {grpc::StatusCode::UNAVAILABLE, "safetymapd is shutting down; retry elsewhere or later"};
 }

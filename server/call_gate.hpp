@@ -5,10 +5,13 @@
 #include <chrono>
 #include <cstddef>
 #include <optional>
+#include <type_traits>
 
 #include <google/protobuf/message.h>
 #include <grpcpp/support/status.h>
 
+#include "rpc/methods.hpp"
+#include "server/method_registry.hpp"
 #include "server/server_state.hpp"
 
 namespace safetymap::server {
@@ -47,6 +50,29 @@ inline std::size_t request_reservation(const google::protobuf::Message& request)
 inline constexpr std::chrono::milliseconds kReplyMargin{100};
 std::optional<std::chrono::steady_clock::time_point> database_deadline(
     std::chrono::system_clock::time_point call_deadline);
+
+/// The registry's row of the method that takes a `Request` (looked up once).
+template <typename Request>
+const MethodRow& method_row_of() {
+  static const MethodRow& row = method_row(rpc::method_of<Request>().name());
+  return row;
+}
+
+/// Where a call of `request` runs, from its method's row: a QueryPoint batch of at most
+/// kInlineBatch configurations runs inline when its robot is in memory (or the store is not
+/// open yet: the call fails at once), so that nothing on the transport's thread waits.
+template <typename Request>
+RunOn run_on_of(const Request& request, [[maybe_unused]] const Handlers* handlers) {
+  const MethodRow& row = method_row_of<Request>();
+  if constexpr (std::is_same_v<Request, pb::QueryPointRequest>) {
+    return run_on_for(row, static_cast<std::size_t>(request.configurations_size()),
+                      !handlers || handlers->robot_cached(request.robot()));
+  }
+  return row.run_on;
+}
+
+/// The pool of `where` (kPool or kHeavyPool).
+WorkerPool& pool_for(ServerState& state, RunOn where);
 
 /// Why a pool did not take a call.
 grpc::Status refused_status(const WorkerPool& pool, WorkerPool::Submitted why);

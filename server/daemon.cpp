@@ -27,6 +27,7 @@
 #include "server/grpc_service.hpp"
 #include "server/http_server.hpp"
 #include "server/logging.hpp"
+#include "server/method_registry.hpp"
 #include "server/metrics_http.hpp"
 #include "storage/store_url.hpp"
 
@@ -217,7 +218,8 @@ std::unique_ptr<grpc::Server> start_grpc_server(const ServerConfig& config, Serv
                                                 GrpcService& service, int& port) {
   std::unique_ptr<grpc::Server> server;
   try {
-    check_role_table(rpc::service_descriptor());  // a method without a role stops the start
+    // A method without a row (role, pool, streaming kind) stops the start.
+    check_method_registry(rpc::service_descriptor());
     state.tokens = TokenTable::load(config.tokens_file);
     grpc::EnableDefaultHealthCheckService(true);
     if (config.reflection) grpc::reflection::InitProtoReflectionServerBuilderPlugin();

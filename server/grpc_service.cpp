@@ -142,12 +142,6 @@ grpc::Status run_guarded(ServerState& state, grpc::CallbackServerContext* contex
   }
 }
 
-// Where a call's handler runs: inline on gRPC's thread (short calls that never reach the
-// database), on the pool for calls that may wait on the database, or on the heavy pool (map
-// builds, whole-map work and trajectory checks: a lower CPU priority, and a limit of such calls
-// running per caller).
-enum class RunOn { kInline, kPool, kHeavyPool };
-
 // A unary call.
 class UnaryCall final : public grpc::ServerUnaryReactor {
  public:
@@ -159,8 +153,10 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
         context_(context),
         log_(state, method, context) {}
 
-  template <typename Work>
-  void run(RunOn where, const google::protobuf::Message& request, Work work) {
+  // Runs `work` where the method's row says (server/method_registry.hpp).
+  template <typename Request, typename Work>
+  void run(const Request& request, Work work) {
+    const RunOn where = run_on_of(request, state_.handlers.load());
     request_bytes_ = request_reservation(request);
     if (grpc::Status refused = admit(state_, method_, in_flight_, context_, request, log_, ticket_);
         !refused.ok()) {
@@ -171,7 +167,7 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
       finish(run_guarded(state_, context_, cancel_, ticket_, work));
       return;
     }
-    WorkerPool& pool = where == RunOn::kHeavyPool ? state_.heavy_pool : state_.pool;
+    WorkerPool& pool = pool_for(state_, where);
     const WorkerPool::Submitted submitted = pool.submit(ticket_.caller(), [this, work] {
       finish(run_guarded(state_, context_, cancel_, ticket_, work));
     });
@@ -238,10 +234,10 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
       return;
     }
     ticket_.use_large_share();  // a stream
-    const WorkerPool::Submitted submitted =
-        state_.heavy_pool.submit(ticket_.caller(), [this] { build(); });
+    WorkerPool& pool = pool_for(state_, method_row_of<pb::BuildMapRequest>().run_on);
+    const WorkerPool::Submitted submitted = pool.submit(ticket_.caller(), [this] { build(); });
     if (submitted != WorkerPool::Submitted::kQueued) {
-      complete(refused_status(state_.heavy_pool, submitted), std::nullopt);
+      complete(refused_status(pool, submitted), std::nullopt);
     }
   }
 
@@ -389,7 +385,8 @@ class ExportSamplesCall final : public grpc::ServerWriteReactor<pb::ExportSample
       return;
     }
     ticket_.use_large_share();  // a stream
-    const WorkerPool::Submitted submitted = state_.pool.submit(ticket_.caller(), [this] {
+    WorkerPool& pool = pool_for(state_, method_row_of<pb::ExportSamplesRequest>().run_on);
+    const WorkerPool::Submitted submitted = pool.submit(ticket_.caller(), [this] {
       const grpc::Status status = run_guarded(
           state_, context_, cancel_, ticket_,
           [&](Handlers& handlers, const std::atomic<bool>&, Admission::Ticket& ticket) {
@@ -401,7 +398,7 @@ class ExportSamplesCall final : public grpc::ServerWriteReactor<pb::ExportSample
       }
       write(&out_);
     });
-    if (submitted != WorkerPool::Submitted::kQueued) finish(refused_status(state_.pool, submitted));
+    if (submitted != WorkerPool::Submitted::kQueued) finish(refused_status(pool, submitted));
   }
 
   void OnWriteDone(bool ok) override {
@@ -509,9 +506,9 @@ class SpeedLimitCall final
       answer();
       return;
     }
-    const WorkerPool::Submitted submitted =
-        state_.pool.submit(ticket_.caller(), [this] { answer(); });
-    if (submitted != WorkerPool::Submitted::kQueued) finish(refused_status(state_.pool, submitted));
+    WorkerPool& pool = pool_for(state_, method_row_of<pb::SpeedLimitRequest>().run_on);
+    const WorkerPool::Submitted submitted = pool.submit(ticket_.caller(), [this] { answer(); });
+    if (submitted != WorkerPool::Submitted::kQueued) finish(refused_status(pool, submitted));
   }
   void OnWriteDone(bool ok) override {
     state_.unsent.remove(unsent_);
@@ -595,8 +592,6 @@ class SpeedLimitCall final
   grpc::Status finished_;
 };
 
-constexpr int kInlineBatch = 8;  // QueryPoint batches up to this size run inline
-
 }  // namespace
 
 // One call's messages. The request and reply of one configuration (tip and one point, every
@@ -663,10 +658,9 @@ grpc::ServerUnaryReactor* GrpcService::RegisterRobot(grpc::CallbackServerContext
                                                      const pb::RegisterRobotRequest* request,
                                                      pb::RegisterRobotResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::RegisterRobotRequest>(), context);
-  call->run(RunOn::kPool, *request,
-            [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket& t) {
-              h.register_robot(*request, *response, t);
-            });
+  call->run(*request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket& t) {
+    h.register_robot(*request, *response, t);
+  });
   return call;
 }
 
@@ -674,7 +668,7 @@ grpc::ServerUnaryReactor* GrpcService::ListRobots(grpc::CallbackServerContext* c
                                                   const pb::ListRobotsRequest* request,
                                                   pb::ListRobotsResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::ListRobotsRequest>(), context);
-  call->run(RunOn::kPool, *request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
+  call->run(*request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
     h.list_robots(*request, *response);
   });
   return call;
@@ -684,7 +678,7 @@ grpc::ServerUnaryReactor* GrpcService::GetRobot(grpc::CallbackServerContext* con
                                                 const pb::GetRobotRequest* request,
                                                 pb::GetRobotResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::GetRobotRequest>(), context);
-  call->run(RunOn::kPool, *request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
+  call->run(*request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
     h.get_robot(*request, *response);
   });
   return call;
@@ -694,7 +688,7 @@ grpc::ServerUnaryReactor* GrpcService::DeleteRobot(grpc::CallbackServerContext* 
                                                    const pb::DeleteRobotRequest* request,
                                                    pb::DeleteRobotResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::DeleteRobotRequest>(), context);
-  call->run(RunOn::kPool, *request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
+  call->run(*request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
     h.delete_robot(*request, *response);
   });
   return call;
@@ -718,10 +712,9 @@ grpc::ServerUnaryReactor* GrpcService::GetMap(grpc::CallbackServerContext* conte
                                               const pb::GetMapRequest* request,
                                               pb::GetMapResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::GetMapRequest>(), context);
-  call->run(RunOn::kHeavyPool, *request,
-            [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
-              h.get_map(*request, *response, cancel, t);
-            });
+  call->run(*request, [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
+    h.get_map(*request, *response, cancel, t);
+  });
   return call;
 }
 
@@ -729,7 +722,7 @@ grpc::ServerUnaryReactor* GrpcService::ListMaps(grpc::CallbackServerContext* con
                                                 const pb::ListMapsRequest* request,
                                                 pb::ListMapsResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::ListMapsRequest>(), context);
-  call->run(RunOn::kPool, *request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
+  call->run(*request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
     h.list_maps(*request, *response);
   });
   return call;
@@ -739,10 +732,9 @@ grpc::ServerUnaryReactor* GrpcService::UpdatePayload(grpc::CallbackServerContext
                                                      const pb::UpdatePayloadRequest* request,
                                                      pb::UpdatePayloadResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::UpdatePayloadRequest>(), context);
-  call->run(RunOn::kHeavyPool, *request,
-            [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
-              h.update_payload(*request, *response, cancel, t);
-            });
+  call->run(*request, [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
+    h.update_payload(*request, *response, cancel, t);
+  });
   return call;
 }
 
@@ -750,16 +742,9 @@ grpc::ServerUnaryReactor* GrpcService::QueryPoint(grpc::CallbackServerContext* c
                                                   const pb::QueryPointRequest* request,
                                                   pb::QueryPointResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::QueryPointRequest>(), context);
-  // Inline only when nothing can wait: a small batch of a cached robot (else the store is read).
-  const Handlers* handlers = state_.handlers.load();
-  const bool small = request->configurations_size() <= kInlineBatch;
-  const RunOn where = small && (!handlers || handlers->robot_cached(request->robot()))
-                          ? RunOn::kInline
-                          : RunOn::kPool;
-  call->run(where, *request,
-            [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
-              h.query_point(*request, *response, cancel, t);
-            });
+  call->run(*request, [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
+    h.query_point(*request, *response, cancel, t);
+  });
   return call;
 }
 
@@ -767,10 +752,9 @@ grpc::ServerUnaryReactor* GrpcService::CheckTrajectory(grpc::CallbackServerConte
                                                        const pb::CheckTrajectoryRequest* request,
                                                        pb::CheckTrajectoryResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::CheckTrajectoryRequest>(), context);
-  call->run(RunOn::kHeavyPool, *request,
-            [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
-              h.check_trajectory(*request, *response, cancel, t);
-            });
+  call->run(*request, [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
+    h.check_trajectory(*request, *response, cancel, t);
+  });
   return call;
 }
 

@@ -1,5 +1,6 @@
 #include "server/http_api.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <condition_variable>
 #include <functional>
@@ -9,6 +10,7 @@
 #include <mutex>
 #include <optional>
 #include <set>
+#include <span>
 #include <stdexcept>
 
 #include <google/protobuf/util/json_util.h>
@@ -20,6 +22,7 @@
 #include "server/call_gate.hpp"
 #include "server/http_body.hpp"
 #include "server/logging.hpp"
+#include "server/method_registry.hpp"
 #include "server/speed_limit_session.hpp"
 #include "server/status.hpp"
 
@@ -32,11 +35,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 using google::protobuf::Message;
 using google::protobuf::MethodDescriptor;
-
-// Where a call's handler runs, as for gRPC: on the HTTP thread (short calls), on the pool
-// (calls that block on the database) or on the heavy pool (builds and whole-map work).
-enum class RunOn { kInline, kPool, kHeavyPool };
-constexpr int kInlineBatch = 8;  // QueryPoint batches up to this size run inline, as over gRPC
 
 google::protobuf::util::JsonPrintOptions print_options() {
   google::protobuf::util::JsonPrintOptions options;
@@ -153,7 +151,8 @@ class HttpCall {
     return reserve(bytes);
   }
 
-  /// Runs `work` where asked (waiting for it); every exception becomes a status.
+  /// Runs `work` where asked (kInline: on this thread; else on that pool, waiting for it);
+  /// every exception becomes a status.
   template <typename Work>
   grpc::Status run(RunOn where, Work work) {
     const auto guarded = [this, &work] {
@@ -170,7 +169,7 @@ class HttpCall {
       }
     };
     if (where == RunOn::kInline) return guarded();
-    WorkerPool& pool = where == RunOn::kHeavyPool ? state_.heavy_pool : state_.pool;
+    WorkerPool& pool = pool_for(state_, where);
     std::promise<grpc::Status> done;
     std::future<grpc::Status> result = done.get_future();
     running_calls().add(&cancel);
@@ -283,17 +282,18 @@ constexpr std::size_t kJsonTextFactor = 8;
 
 using Serve = std::function<void(ServerState&, const httplib::Request&, httplib::Response&)>;
 
-// A unary method: `where` picks the pool for a request, `work` calls its handler.
+// A unary method: `work` calls its handler, where the method's row says
+// (server/method_registry.hpp).
 template <typename Request, typename Response>
-Serve unary(std::function<RunOn(const Request&)> where,
-            std::function<void(Handlers&, const Request&, Response&, HttpCall&)> work) {
-  return [where, work](ServerState& state, const httplib::Request& req, httplib::Response& res) {
+Serve unary(std::function<void(Handlers&, const Request&, Response&, HttpCall&)> work) {
+  return [work](ServerState& state, const httplib::Request& req, httplib::Response& res) {
     HttpCall call(state, rpc::method_of<Request>(), req);
     Request request;
     Response response;
     grpc::Status status = call.admit(req, request);
     if (status.ok()) {
-      status = call.run(where(request), [&](Handlers& h) { work(h, request, response, call); });
+      status = call.run(run_on_of(request, state.handlers.load()),
+                        [&](Handlers& h) { work(h, request, response, call); });
     }
     std::string body;
     if (status.ok()) {
@@ -314,11 +314,6 @@ Serve unary(std::function<RunOn(const Request&)> where,
     res.set_header("Cache-Control", "no-store");  // answers are data, never kept by a cache
     set_body(req, res, std::move(body), kJsonType);
   };
-}
-
-template <typename Request>
-std::function<RunOn(const Request&)> on(RunOn where) {
-  return [where](const Request&) { return where; };
 }
 
 // The events of one BuildMap call, from the build's thread to the HTTP stream: only the latest
@@ -390,9 +385,10 @@ void serve_build_map(ServerState& state, const httplib::Request& req, httplib::R
     if (events->closed) events->finish_once(*call, call->cancelled_status());
     events->changed.notify_all();
   };
-  const WorkerPool::Submitted submitted = state.heavy_pool.submit(call->ticket.caller(), build);
+  WorkerPool& pool = pool_for(state, method_row_of<pb::BuildMapRequest>().run_on);
+  const WorkerPool::Submitted submitted = pool.submit(call->ticket.caller(), build);
   if (submitted != WorkerPool::Submitted::kQueued) {
-    reply_error(res, call->finish(refused_status(state.heavy_pool, submitted)));
+    reply_error(res, call->finish(refused_status(pool, submitted)));
     return;
   }
   {
@@ -522,7 +518,7 @@ void serve_export_samples(ServerState& state, const httplib::Request& req, httpl
   HttpCall& call = *out->call;
   grpc::Status status = call.admit(req, out->request);
   if (status.ok()) {
-    status = call.run(RunOn::kPool, [&](Handlers& h) {
+    status = call.run(method_row_of<pb::ExportSamplesRequest>().run_on, [&](Handlers& h) {
       out->samples = h.open_sample_export(out->request, *out->header.mutable_header(), call.ticket);
       // The handler reserved a block's arrays and their serialized copy; a block's text is
       // reserved on top of them (json_block_text_bytes).
@@ -581,7 +577,7 @@ void serve_speed_limits(ServerState& state, const httplib::Request& req, httplib
   grpc::Status status = call.admit_lines(req, requests, kMaxSpeedLimitLines);
   std::string body;
   if (status.ok()) {
-    status = call.run(RunOn::kPool, [&](Handlers& h) {
+    status = call.run(method_row_of<pb::SpeedLimitRequest>().run_on, [&](Handlers& h) {
       // Each reply line: a few hundred bytes of JSON, the first after a setup more (its points'
       // names and regions and its notes, bounded by the request's own size); twice, for the
       // text's gzip copy (set_body).
@@ -608,50 +604,39 @@ void serve_speed_limits(ServerState& state, const httplib::Request& req, httplib
   set_body(req, res, std::move(body), "application/x-ndjson");
 }
 
-// Every method of the service and how the JSON API serves it.
+// Every method of the service (a row of server/method_registry.hpp) and how the JSON API
+// serves it.
 const std::map<std::string, Serve>& method_table() {
   static const std::map<std::string, Serve> table = {
       {"RegisterRobot", unary<pb::RegisterRobotRequest, pb::RegisterRobotResponse>(
-                            on<pb::RegisterRobotRequest>(RunOn::kPool),
                             [](Handlers& h, const auto& q, auto& r, HttpCall& c) {
                               h.register_robot(q, r, c.ticket);
                             })},
       {"ListRobots",
        unary<pb::ListRobotsRequest, pb::ListRobotsResponse>(
-           on<pb::ListRobotsRequest>(RunOn::kInline),
            [](Handlers& h, const auto& q, auto& r, HttpCall&) { h.list_robots(q, r); })},
       {"GetRobot", unary<pb::GetRobotRequest, pb::GetRobotResponse>(
-                       on<pb::GetRobotRequest>(RunOn::kInline),
                        [](Handlers& h, const auto& q, auto& r, HttpCall&) { h.get_robot(q, r); })},
       {"DeleteRobot",
        unary<pb::DeleteRobotRequest, pb::DeleteRobotResponse>(
-           on<pb::DeleteRobotRequest>(RunOn::kPool),
            [](Handlers& h, const auto& q, auto& r, HttpCall&) { h.delete_robot(q, r); })},
       {"BuildMap", serve_build_map},
       {"GetMap", unary<pb::GetMapRequest, pb::GetMapResponse>(
-                     on<pb::GetMapRequest>(RunOn::kHeavyPool),
                      [](Handlers& h, const auto& q, auto& r, HttpCall& c) {
                        h.get_map(q, r, c.cancel, c.ticket);
                      })},
       {"ListMaps", unary<pb::ListMapsRequest, pb::ListMapsResponse>(
-                       on<pb::ListMapsRequest>(RunOn::kInline),
                        [](Handlers& h, const auto& q, auto& r, HttpCall&) { h.list_maps(q, r); })},
       {"ExportSamples", serve_export_samples},
       {"UpdatePayload", unary<pb::UpdatePayloadRequest, pb::UpdatePayloadResponse>(
-                            on<pb::UpdatePayloadRequest>(RunOn::kHeavyPool),
                             [](Handlers& h, const auto& q, auto& r, HttpCall& c) {
                               h.update_payload(q, r, c.cancel, c.ticket);
                             })},
       {"QueryPoint", unary<pb::QueryPointRequest, pb::QueryPointResponse>(
-                         [](const pb::QueryPointRequest& q) {
-                           return q.configurations_size() > kInlineBatch ? RunOn::kPool
-                                                                         : RunOn::kInline;
-                         },
                          [](Handlers& h, const auto& q, auto& r, HttpCall& c) {
                            h.query_point(q, r, c.cancel, c.ticket);
                          })},
       {"CheckTrajectory", unary<pb::CheckTrajectoryRequest, pb::CheckTrajectoryResponse>(
-                              on<pb::CheckTrajectoryRequest>(RunOn::kHeavyPool),
                               [](Handlers& h, const auto& q, auto& r, HttpCall& c) {
                                 h.check_trajectory(q, r, c.cancel, c.ticket);
                               })},
@@ -712,20 +697,24 @@ std::vector<std::string> json_api_methods() {
   return names;
 }
 
-void check_json_api_table(const google::protobuf::ServiceDescriptor& service) {
+void check_json_api_table(std::span<const MethodRow> rows) {
   std::string problems;
   const auto add = [&problems](const std::string& problem) {
     problems += (problems.empty() ? "" : "; ") + problem;
   };
-  for (int i = 0; i < service.method_count(); ++i) {
-    if (!method_table().count(service.method(i)->name())) {
-      add(service.method(i)->full_name() + " is not served by the JSON API (server/http_api.cpp)");
+  const auto has_row = [rows](const std::string& name) {
+    return std::any_of(rows.begin(), rows.end(),
+                       [&](const MethodRow& row) { return row.name == name; });
+  };
+  for (const MethodRow& row : rows) {
+    if (!method_table().count(std::string(row.name))) {
+      add(std::string(row.name) + " is not served by the JSON API (server/http_api.cpp)");
     }
   }
   for (const auto& [name, serve] : method_table()) {
-    if (service.FindMethodByName(name) == nullptr) {
-      add("the JSON API (server/http_api.cpp) serves " + name + ", which " + service.full_name() +
-          " does not have");
+    if (!has_row(name)) {
+      add("the JSON API (server/http_api.cpp) serves " + name +
+          ", which has no row in the method registry (server/method_registry.cpp)");
     }
   }
   if (!problems.empty()) throw std::logic_error(problems);

@@ -8,6 +8,7 @@
 // BuildMap streams Server-Sent Events; ExportSamples streams newline-delimited JSON.
 #include <cstddef>
 #include <functional>
+#include <span>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -17,6 +18,7 @@
 #include <grpcpp/support/status.h>
 
 #include "server/admission.hpp"
+#include "server/method_registry.hpp"
 
 namespace httplib {
 struct Request;
@@ -44,9 +46,10 @@ std::string reply_to_json(google::protobuf::Message& message,
 /// The methods the JSON API serves, by name.
 std::vector<std::string> json_api_methods();
 
-/// Throws std::logic_error naming every method of `service` the JSON API does not serve and
-/// every method it serves that `service` lacks. safetymapd checks its service at startup.
-void check_json_api_table(const google::protobuf::ServiceDescriptor& service);
+/// Throws std::logic_error naming every row of `rows` (the method registry's, held to the service
+/// descriptor by check_method_registry) the JSON API does not serve and every method it serves
+/// that has no row. safetymapd checks it when the HTTP endpoint starts.
+void check_json_api_table(std::span<const MethodRow> rows);
 
 /// Cancels every JSON API call running on a worker pool (they end CANCELLED, or UNAVAILABLE
 /// once the shutdown began); the daemon calls it when the shutdown's grace period is over, as

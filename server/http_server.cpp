@@ -29,6 +29,7 @@
 #include "server/config.hpp"
 #include "server/http_api.hpp"
 #include "server/http_body.hpp"
+#include "server/method_registry.hpp"
 #include "server/metrics_http.hpp"
 #include "server/status.hpp"
 
@@ -769,7 +770,7 @@ HttpServer::HttpServer(const ServerConfig& config, ServerState& state)
   const fs::path plotly_dir = fs::path(node_modules_dir()) / kPlotlyPackageDir;
 
   httplib::Server& server = *server_;
-  check_json_api_table(rpc::service_descriptor());
+  check_json_api_table(method_rows());
   const std::size_t threads = static_cast<std::size_t>(config.http_max_connections) + kSpareThreads;
   server.new_task_queue = [threads] { return new ConnectionThreads(threads); };
   // The port is this server's alone (httplib would also set SO_REUSEPORT).

@@ -300,7 +300,8 @@ TEST_F(JsonApi, EveryMethodAnswersAsOverGrpc) {
   const auto deleted = from_json<pb::DeleteRobotResponse>(call("DeleteRobot", remove).body);
   EXPECT_EQ(deleted.robot_id(), registered.robot().id());
 
-  // Every method of the descriptor was called above.
+  // Every method of the descriptor, so every row of the method registry (MethodTable tests hold
+  // them equal), was called above over both transports.
   const google::protobuf::ServiceDescriptor& service = rpc::service_descriptor();
   for (int i = 0; i < service.method_count(); ++i)
     EXPECT_TRUE(called.count(service.method(i)->name())) << service.method(i)->name();

@@ -1,7 +1,8 @@
-// The RPC method table in process: every method of safetymap.v1.SafetyMap's descriptor has a
-// role and a metric series, a service with a method the role table lacks (or without one the
-// table names) fails the startup check with a message naming it, and each request type leads
-// to its method.
+// The RPC method registry in process: every method of safetymap.v1.SafetyMap's descriptor has
+// a row (role, pool, streaming kind, reply bound, handler) and a metric series, a service with
+// a method the registry lacks (or without one it has, or of another streaming kind) fails the
+// startup check with a message naming it, the JSON API serves every row, and each request type
+// leads to its method.
 #include <gmock/gmock.h>
 #include <google/protobuf/descriptor.pb.h>
 #include <google/protobuf/dynamic_message.h>
@@ -10,6 +11,7 @@
 #include "rpc/methods.hpp"
 #include "server/auth.hpp"
 #include "server/http_api.hpp"
+#include "server/method_registry.hpp"
 #include "server/metrics.hpp"
 
 namespace safetymap::server {
@@ -19,10 +21,12 @@ namespace pb = ::safetymap::v1;
 using ::testing::HasSubstr;
 
 // A stand-in service "test.v1.SafetyMap" with the real service's methods less `drop`, plus
-// `extra` (each taking and returning test.v1.Empty), built into `pool`.
+// `extra` (each taking and returning test.v1.Empty, streaming as the real one does but for
+// `unary`, made unary), built into `pool`.
 const google::protobuf::ServiceDescriptor& test_service(google::protobuf::DescriptorPool& pool,
                                                         const std::string& extra,
-                                                        const std::string& drop) {
+                                                        const std::string& drop,
+                                                        const std::string& unary = "") {
   google::protobuf::FileDescriptorProto file;
   file.set_name("test/v1/service.proto");
   file.set_package("test.v1");
@@ -30,25 +34,32 @@ const google::protobuf::ServiceDescriptor& test_service(google::protobuf::Descri
   file.add_message_type()->set_name("Empty");
   google::protobuf::ServiceDescriptorProto* service = file.add_service();
   service->set_name("SafetyMap");
-  const auto add_method = [service](const std::string& name) {
+  const auto add_method = [service](const std::string& name, bool client_streaming,
+                                    bool server_streaming) {
     google::protobuf::MethodDescriptorProto* method = service->add_method();
     method->set_name(name);
     method->set_input_type(".test.v1.Empty");
     method->set_output_type(".test.v1.Empty");
+    method->set_client_streaming(client_streaming);
+    method->set_server_streaming(server_streaming);
   };
   const google::protobuf::ServiceDescriptor& real = rpc::service_descriptor();
   for (int i = 0; i < real.method_count(); ++i) {
-    if (real.method(i)->name() != drop) add_method(real.method(i)->name());
+    const google::protobuf::MethodDescriptor& method = *real.method(i);
+    if (method.name() == drop) continue;
+    const bool streams = method.name() != unary;
+    add_method(method.name(), streams && method.client_streaming(),
+               streams && method.server_streaming());
   }
-  if (!extra.empty()) add_method(extra);
+  if (!extra.empty()) add_method(extra, false, false);
   const google::protobuf::FileDescriptor* built = pool.BuildFile(file);
   EXPECT_NE(built, nullptr);
   return *built->service(0);
 }
 
-std::string role_check_error(const google::protobuf::ServiceDescriptor& service) {
+std::string registry_check_error(const google::protobuf::ServiceDescriptor& service) {
   try {
-    check_role_table(service);
+    check_method_registry(service);
   } catch (const std::logic_error& e) {
     return e.what();
   }
@@ -62,7 +73,7 @@ TEST(MethodTable, EveryMethodOfTheServiceHasARole) {
   for (int i = 0; i < service.method_count(); ++i) {
     EXPECT_TRUE(table_role(service.method(i)->name()).has_value()) << service.method(i)->name();
   }
-  EXPECT_EQ(role_check_error(service), "");
+  EXPECT_EQ(registry_check_error(service), "");
   // The writers (docs/security.md); every other method reads.
   for (const char* admin : {"RegisterRobot", "DeleteRobot", "BuildMap"}) {
     EXPECT_EQ(table_role(admin), Role::kAdmin) << admin;
@@ -72,40 +83,90 @@ TEST(MethodTable, EveryMethodOfTheServiceHasARole) {
   EXPECT_EQ(required_role("NoSuchMethod"), Role::kAdmin);  // closed by default
 }
 
-TEST(MethodTable, AMethodWithoutARoleFailsTheCheckByName) {
+TEST(MethodTable, AMethodWithoutARowFailsTheCheckByName) {
   google::protobuf::DescriptorPool pool;
-  const std::string error = role_check_error(test_service(pool, "Frobnicate", ""));
-  EXPECT_EQ(error, "test.v1.SafetyMap.Frobnicate has no role in the role table (server/auth.cpp)");
-}
-
-TEST(MethodTable, ARoleForAMethodTheServiceLacksFailsTheCheckByName) {
-  google::protobuf::DescriptorPool pool;
-  const std::string error = role_check_error(test_service(pool, "", "QueryPoint"));
+  const std::string error = registry_check_error(test_service(pool, "Frobnicate", ""));
   EXPECT_EQ(error,
-            "the role table (server/auth.cpp) names QueryPoint, which test.v1.SafetyMap does not "
-            "have");
+            "test.v1.SafetyMap.Frobnicate has no row in the method registry "
+            "(server/method_registry.cpp)");
 }
 
-std::string json_api_check_error(const google::protobuf::ServiceDescriptor& service) {
+TEST(MethodTable, ARowForAMethodTheServiceLacksFailsTheCheckByName) {
+  google::protobuf::DescriptorPool pool;
+  const std::string error = registry_check_error(test_service(pool, "", "QueryPoint"));
+  EXPECT_EQ(error,
+            "the method registry (server/method_registry.cpp) has a row for QueryPoint, which "
+            "test.v1.SafetyMap does not have");
+}
+
+TEST(MethodTable, ARowOfAnotherStreamingKindFailsTheCheckByName) {
+  google::protobuf::DescriptorPool pool;
+  const std::string error = registry_check_error(test_service(pool, "", "", "BuildMap"));
+  EXPECT_EQ(error,
+            "the method registry (server/method_registry.cpp) has BuildMap as a server stream, "
+            "but test.v1.SafetyMap.BuildMap is unary");
+}
+
+// One row per method, in the descriptor's order; each row names its handler and reply bound,
+// and the roles and pools come from it.
+TEST(MethodTable, EachRowSaysWhereItsMethodRunsAndWhoMayCallIt) {
+  const google::protobuf::ServiceDescriptor& service = rpc::service_descriptor();
+  ASSERT_EQ(method_rows().size(), static_cast<std::size_t>(service.method_count()));
+  for (int i = 0; i < service.method_count(); ++i) {
+    const MethodRow& row = method_rows()[static_cast<std::size_t>(i)];
+    EXPECT_EQ(row.name, service.method(i)->name());
+    EXPECT_EQ(&method_row(row.name), &row);
+    EXPECT_EQ(table_role(row.name), row.role) << row.name;
+    EXPECT_FALSE(row.handler.empty()) << row.name;
+    EXPECT_FALSE(row.reply_bound.empty()) << row.name;
+    EXPECT_NE(row.run_on, RunOn::kInline) << row.name << ": only a small batch runs inline";
+    // Without an inline batch, no call leaves the row's pool.
+    EXPECT_EQ(run_on_for(row, 0, true), row.inline_batch == 0 ? row.run_on : RunOn::kInline)
+        << row.name;
+  }
+  EXPECT_EQ(find_method_row("NoSuchMethod"), nullptr);
+  EXPECT_THROW(method_row("NoSuchMethod"), std::logic_error);
+  // A QueryPoint batch up to kInlineBatch of a robot in memory runs inline, else on the pool.
+  const MethodRow& query = method_row("QueryPoint");
+  EXPECT_EQ(query.inline_batch, kInlineBatch);
+  EXPECT_EQ(kInlineBatch, 8u);
+  EXPECT_EQ(run_on_for(query, kInlineBatch, true), RunOn::kInline);
+  EXPECT_EQ(run_on_for(query, kInlineBatch + 1, true), RunOn::kPool);
+  EXPECT_EQ(run_on_for(query, 1, false), RunOn::kPool);
+  EXPECT_EQ(query.reply_bound, "query_point_reply_size");
+  // Whole-map work and builds on the heavy pool.
+  for (const char* heavy : {"BuildMap", "GetMap", "UpdatePayload", "CheckTrajectory"})
+    EXPECT_EQ(method_row(heavy).run_on, RunOn::kHeavyPool) << heavy;
+  EXPECT_EQ(method_row("StreamSpeedLimit").streaming, Streaming::kBidi);
+  EXPECT_EQ(method_row("ExportSamples").streaming, Streaming::kServerStream);
+}
+
+std::string json_api_check_error(std::span<const MethodRow> rows) {
   try {
-    check_json_api_table(service);
+    check_json_api_table(rows);
   } catch (const std::logic_error& e) {
     return e.what();
   }
   return "";
 }
 
-TEST(MethodTable, EveryMethodOfTheServiceIsServedByTheJsonApi) {
+// The JSON API's table against the registry's rows (gRPC's reactors are the generated service's
+// overrides; JsonApi.EveryMethodAnswersAsOverGrpc calls every method over both).
+TEST(MethodTable, EveryRowOfTheRegistryIsServedByTheJsonApi) {
   const google::protobuf::ServiceDescriptor& service = rpc::service_descriptor();
-  EXPECT_EQ(json_api_check_error(service), "");
+  EXPECT_EQ(json_api_check_error(method_rows()), "");
   EXPECT_EQ(json_api_methods().size(), static_cast<std::size_t>(service.method_count()));
-  google::protobuf::DescriptorPool pool;
-  EXPECT_EQ(json_api_check_error(test_service(pool, "Frobnicate", "")),
-            "test.v1.SafetyMap.Frobnicate is not served by the JSON API (server/http_api.cpp)");
-  google::protobuf::DescriptorPool other;
-  EXPECT_EQ(json_api_check_error(test_service(other, "", "GetMap")),
-            "the JSON API (server/http_api.cpp) serves GetMap, which test.v1.SafetyMap does not "
-            "have");
+  std::vector<MethodRow> more(method_rows().begin(), method_rows().end());
+  more.push_back(method_row("ListMaps"));
+  more.back().name = "Frobnicate";
+  EXPECT_EQ(json_api_check_error(more),
+            "Frobnicate is not served by the JSON API (server/http_api.cpp)");
+  std::vector<MethodRow> fewer;
+  for (const MethodRow& row : method_rows())
+    if (row.name != "GetMap") fewer.push_back(row);
+  EXPECT_EQ(json_api_check_error(fewer),
+            "the JSON API (server/http_api.cpp) serves GetMap, which has no row in the method "
+            "registry (server/method_registry.cpp)");
 }
 
 // Google's API design guide's table (cloud.google.com/apis/design/errors).
