@@ -560,9 +560,13 @@ std::vector<storage::MapRecord> Service::list_maps(std::optional<std::int64_t> r
 
 PayloadMapResult Service::payload_on_map(std::int64_t map_id, const Payload& payload,
                                          const PayloadMapOptions& options) {
-  const MapHandle handle = get_map(map_id);
-  const Robot r = robot(handle.record.robot_id);
-  return apply_payload(*r.model, *handle.map, payload, options);
+  return payload_on_map(get_map(map_id), payload, options);
+}
+
+PayloadMapResult Service::payload_on_map(const MapHandle& map, const Payload& payload,
+                                         const PayloadMapOptions& options) {
+  const Robot r = robot(map.record.robot_id);
+  return apply_payload(*r.model, *map.map, payload, options);
 }
 
 QueryResult Service::query(std::int64_t robot_id, const Eigen::Ref<const VecX>& q,

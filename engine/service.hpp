@@ -117,6 +117,9 @@ class Service {
 
   PayloadMapResult payload_on_map(std::int64_t map_id, const Payload& payload,
                                   const PayloadMapOptions& options);
+  /// The same on a map already looked up (get_map, require_map): not looked up again.
+  PayloadMapResult payload_on_map(const MapHandle& map, const Payload& payload,
+                                  const PayloadMapOptions& options);
 
   QueryResult query(std::int64_t robot_id, const Eigen::Ref<const VecX>& q,
                     const QueryRequest& request);

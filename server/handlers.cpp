@@ -415,15 +415,12 @@ void Handlers::update_payload(const pb::UpdatePayloadRequest& request,
                                              (1 + request.points_size() + (payload.shape ? 1 : 0)));
   }
   to_proto(handle.record, handle.map.get(), response.mutable_map());
-  std::vector<std::string> names = {"tip"};
+  // The reply's points as the engine evaluates them; the tip has no contact.
+  std::vector<std::string> names;
   std::vector<std::optional<PressureContact>> contacts;
-  for (const PointOfInterest& p : payload.points) {
+  for (const PointOfInterest& p : payload_points(payload)) {
+    if (!names.empty()) contacts.push_back(p.contact);
     names.push_back(p.name.empty() ? "poi00000" : p.name);
-    contacts.push_back(p.contact);
-  }
-  if (payload.shape) {
-    names.emplace_back(kLeadingPointName);
-    contacts.push_back(payload.leading_contact);
   }
   const ComparedRegionsBound bound = compared_regions_bound(options.iso, contacts);
   const std::vector<std::string>& regions = bound.regions;
@@ -444,7 +441,7 @@ void Handlers::update_payload(const pb::UpdatePayloadRequest& request,
       samples * directions.size() * names.size() * figures * sizeof(double) +
       static_cast<std::size_t>(map.size()) * 2 * sizeof(std::int32_t) + size.memory;
   ticket.reserve(size.held_bytes() + scratch, [&] { return "UpdatePayload (" + what() + ")"; });
-  const PayloadMapResult result = service_.payload_on_map(handle.record.id, payload, options);
+  const PayloadMapResult result = service_.payload_on_map(handle, payload, options);
   response.set_mass_matrix_evaluations(result.mass_matrix_evaluations);
   for (const PayloadCell& cell : result.cells) {
     check_cancel(cancel);

@@ -137,12 +137,10 @@ PayloadPlan make_plan(const SafetyMap& map, const Payload& payload,
   PayloadPlan plan;
   plan.cuboids = chosen_cuboids(map, options.cuboids);
   plan.directions = chosen_directions(map, options.directions);
-  plan.points = {{"tip", Vec3::Zero()}};
-  plan.points.insert(plan.points.end(), payload.points.begin(), payload.points.end());
+  plan.points = payload_points(payload);
   if (payload.shape) {
     plan.shape = &*payload.shape;
-    plan.leading = static_cast<int>(plan.points.size());
-    plan.points.push_back({std::string(kLeadingPointName), Vec3::Zero(), payload.leading_contact});
+    plan.leading = static_cast<int>(plan.points.size()) - 1;
   }
   plan.P = static_cast<int>(plan.points.size());
   plan.any_contact = std::any_of(plan.points.begin(), plan.points.end(),
@@ -491,6 +489,15 @@ std::vector<RegionSummary> map_iso_summaries(const SafetyMap& map, int cuboid, i
     velocity.push_back(map.omega_free_mps[static_cast<std::size_t>(k) * D + direction]);
   }
   return iso_summaries(mass, velocity, iso);
+}
+
+std::vector<PointOfInterest> payload_points(const Payload& payload) {
+  std::vector<PointOfInterest> points = {{"tip", Vec3::Zero()}};
+  points.insert(points.end(), payload.points.begin(), payload.points.end());
+  if (payload.shape) {
+    points.push_back({std::string(kLeadingPointName), Vec3::Zero(), payload.leading_contact});
+  }
+  return points;
 }
 
 PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const Payload& payload,

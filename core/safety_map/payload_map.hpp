@@ -90,6 +90,10 @@ struct PayloadMapResult {
   std::uint64_t velocity_linear_programs = 0;  // velocity LPs solved (opposite directions share)
 };
 
+/// The points a payload is evaluated at, in the order of PayloadCell::points: the tip, each
+/// point of interest, then the shape's leading point (kLeadingPointName) when it has a shape.
+std::vector<PointOfInterest> payload_points(const Payload& payload);
+
 /// Throws InvalidInput for a bad payload, cuboid id or direction index.
 PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const Payload& payload,
                                const PayloadMapOptions& options);

@@ -150,6 +150,38 @@ TEST_F(Metrics, MapCacheHitsAndBytes) {
             value(before, "safetymap_map_cache_misses_total"));
 }
 
+// One map lookup per UpdatePayload call: the handler's, for the reply's size and the update
+// alike (each lookup counts one hit or one miss).
+TEST_F(Metrics, AnUpdatePayloadLooksItsMapUpOnce) {
+  auto stub = server_->stub();
+  const BuildRun run = build(*stub, "puma560", small_map(1000, 7));
+  ASSERT_TRUE(run.status.ok()) << run.status.error_message();
+  pb::UpdatePayloadRequest request;
+  request.mutable_map()->set_map_id(run.result.map().map_id());
+  request.mutable_payload()->set_mass_kg(2.5);
+  request.mutable_payload()->mutable_com_m()->set_z(0.05);
+  request.mutable_payload()->mutable_inertia_kgm2()->set_ixx(0.004);
+  request.mutable_payload()->mutable_inertia_kgm2()->set_iyy(0.004);
+  request.mutable_payload()->mutable_inertia_kgm2()->set_izz(0.004);
+  pb::PointOfInterest* point = request.add_points();
+  point->set_name("corner");
+  point->mutable_position_m()->set_x(0.02);
+  const auto before = scrape(port_);
+  const auto lookups = [](const std::map<std::string, double>& samples) {
+    return value(samples, "safetymap_map_cache_hits_total") +
+           value(samples, "safetymap_map_cache_misses_total");
+  };
+  constexpr int kCalls = 3;
+  for (int i = 0; i < kCalls; ++i) {
+    pb::UpdatePayloadResponse reply;
+    const grpc::Status status = stub->UpdatePayload(context().get(), request, &reply);
+    ASSERT_TRUE(status.ok()) << status.error_message();
+    ASSERT_GT(reply.cells_size(), 0);
+    EXPECT_EQ(reply.cells(0).points_size(), 2);  // the tip and the corner
+  }
+  EXPECT_EQ(lookups(scrape(port_)) - lookups(before), kCalls);
+}
+
 TEST_F(Metrics, ARunningBuildAndItsProgress) {
   auto stub = server_->stub();
   pb::BuildMapRequest request;
