@@ -8,6 +8,7 @@
 #include "core/safety_map/safety_map.hpp"
 #include "rpc/convert.hpp"
 #include "rpc/methods.hpp"
+#include "server/build_map_session.hpp"
 #include "server/call_gate.hpp"
 #include "server/logging.hpp"
 #include "server/speed_limit_session.hpp"
@@ -259,33 +260,27 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
 
  private:
   void build() {
-    const auto start = Clock::now();
-    state_.add_build(&cancel_);
-    const std::int64_t tracked = state_.metrics.builds().start(request_->robot());
     pb::BuildResult result;
-    const grpc::Status status = run_guarded(
-        state_, context_, cancel_, ticket_,
-        [&](Handlers& handlers, const std::atomic<bool>& cancel, Admission::Ticket& ticket) {
-          auto progress = [&](BuildPhase phase, double fraction) {
-            std::lock_guard lock(mutex_);
-            if (phase != last_phase_) last_fraction_ = -1.0;  // each phase runs from 0 to 1
-            if (fraction < 1.0 && fraction - last_fraction_ < 0.01) return;  // 1 % steps
-            last_phase_ = phase;
-            last_fraction_ = fraction;
-            state_.metrics.builds().progress(tracked, fraction);  // of the current phase
-            pending_progress_ = Progress{
-                phase, fraction, std::chrono::duration<double>(Clock::now() - start).count()};
-          };
-          handlers.build_map(
-              *request_,
-              [&](BuildPhase phase, double fraction) {
-                progress(phase, fraction);
-                pump();
-              },
-              cancel, result, ticket);
-        });
-    state_.metrics.builds().finish(tracked);
-    state_.remove_build(&cancel_);
+    grpc::Status status;
+    {
+      BuildMapSession session(state_, *request_, cancel_);
+      status = run_guarded(
+          state_, context_, cancel_, ticket_,
+          [&](Handlers& handlers, const std::atomic<bool>& cancel, Admission::Ticket& ticket) {
+            handlers.build_map(
+                *request_,
+                [&](BuildPhase phase, double fraction) {
+                  std::optional<pb::BuildProgress> progress = session.progress(phase, fraction);
+                  if (!progress) return;
+                  {
+                    std::lock_guard lock(mutex_);
+                    pending_progress_ = std::move(progress);
+                  }
+                  pump();
+                },
+                cancel, result, ticket);
+          });
+    }
     complete(status, status.ok() ? std::optional(result) : std::nullopt);
   }
 
@@ -310,9 +305,7 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
       if (writing_ || finished_) return;
       if (!cancel_ && pending_progress_) {
         out_.Clear();
-        out_.mutable_progress()->set_fraction(pending_progress_->fraction);
-        out_.mutable_progress()->set_elapsed_s(pending_progress_->elapsed_s);
-        out_.mutable_progress()->set_phase(rpc::to_proto(pending_progress_->phase));
+        *out_.mutable_progress() = std::move(*pending_progress_);
         pending_progress_.reset();
         action = kWrite;
       } else if (!cancel_ && pending_result_) {
@@ -350,13 +343,7 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
   std::mutex mutex_;
   bool writing_ = false;
   bool finished_ = false;
-  BuildPhase last_phase_ = BuildPhase::kSampling;
-  double last_fraction_ = -1.0;
-  struct Progress {
-    BuildPhase phase;
-    double fraction, elapsed_s;
-  };
-  std::optional<Progress> pending_progress_;
+  std::optional<pb::BuildProgress> pending_progress_;
   std::optional<pb::BuildResult> pending_result_;
   std::optional<grpc::Status> final_status_;
   pb::BuildMapResponse out_;  // the message being written

@@ -19,6 +19,7 @@
 #include "core/safety_map/safety_map.hpp"
 #include "rpc/convert.hpp"
 #include "rpc/methods.hpp"
+#include "server/build_map_session.hpp"
 #include "server/call_gate.hpp"
 #include "server/http_body.hpp"
 #include "server/logging.hpp"
@@ -351,34 +352,23 @@ void serve_build_map(ServerState& state, const httplib::Request& req, httplib::R
     return;
   }
   const auto build = [call, request, events] {
-    ServerState& s = call->state();
-    const auto start = Clock::now();
-    s.add_build(&call->cancel);
-    const std::int64_t tracked = s.metrics.builds().start(request->robot());
-    BuildPhase last_phase = BuildPhase::kSampling;
-    double last_fraction = -1.0;
     pb::BuildResult result;
-    const grpc::Status status = call->run(RunOn::kInline, [&](Handlers& handlers) {
-      handlers.build_map(
-          *request,
-          [&](BuildPhase phase, double fraction) {
-            if (phase != last_phase) last_fraction = -1.0;  // each phase runs from 0 to 1
-            if (fraction < 1.0 && fraction - last_fraction < 0.01) return;  // 1 % steps
-            last_phase = phase;
-            last_fraction = fraction;
-            s.metrics.builds().progress(tracked, fraction);
-            pb::BuildProgress progress;
-            progress.set_fraction(fraction);
-            progress.set_elapsed_s(std::chrono::duration<double>(Clock::now() - start).count());
-            progress.set_phase(rpc::to_proto(phase));
-            std::lock_guard lock(events->mutex);
-            events->progress = progress;
-            events->changed.notify_all();
-          },
-          call->cancel, result, call->ticket);
-    });
-    s.metrics.builds().finish(tracked);
-    s.remove_build(&call->cancel);
+    grpc::Status status;
+    {
+      BuildMapSession session(call->state(), *request, call->cancel);
+      status = call->run(RunOn::kInline, [&](Handlers& handlers) {
+        handlers.build_map(
+            *request,
+            [&](BuildPhase phase, double fraction) {
+              std::optional<pb::BuildProgress> progress = session.progress(phase, fraction);
+              if (!progress) return;
+              std::lock_guard lock(events->mutex);
+              events->progress = std::move(progress);
+              events->changed.notify_all();
+            },
+            call->cancel, result, call->ticket);
+      });
+    }
     std::lock_guard lock(events->mutex);
     if (status.ok()) events->result = std::move(result);
     events->final_status = status;
