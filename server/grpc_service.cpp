@@ -10,6 +10,7 @@
 #include "rpc/methods.hpp"
 #include "server/build_map_session.hpp"
 #include "server/call_gate.hpp"
+#include "server/export_samples_session.hpp"
 #include "server/logging.hpp"
 #include "server/speed_limit_session.hpp"
 #include "server/status.hpp"
@@ -374,11 +375,11 @@ class ExportSamplesCall final : public grpc::ServerWriteReactor<pb::ExportSample
     ticket_.use_large_share();  // a stream
     WorkerPool& pool = pool_for(state_, method_row_of<pb::ExportSamplesRequest>().run_on);
     const WorkerPool::Submitted submitted = pool.submit(ticket_.caller(), [this] {
-      const grpc::Status status = run_guarded(
-          state_, context_, cancel_, ticket_,
-          [&](Handlers& handlers, const std::atomic<bool>&, Admission::Ticket& ticket) {
-            export_ = handlers.open_sample_export(*request_, *out_.mutable_header(), ticket);
-          });
+      const grpc::Status status =
+          run_guarded(state_, context_, cancel_, ticket_,
+                      [&](Handlers& handlers, const std::atomic<bool>&, Admission::Ticket& ticket) {
+                        blocks_.emplace(handlers, *request_, *out_.mutable_header(), ticket);
+                      });
       if (!status.ok()) {
         finish(status);
         return;
@@ -394,15 +395,11 @@ class ExportSamplesCall final : public grpc::ServerWriteReactor<pb::ExportSample
       finish(cancelled_status(state_, context_));
       return;
     }
-    const SafetyMap& map = *export_.handle.map;
-    if (next_sample_ >= map.size()) {
+    if (blocks_->done()) {
       finish(grpc::Status::OK);
       return;
     }
-    const int count = static_cast<int>(
-        std::min<std::int64_t>(export_.samples_per_block, map.size() - next_sample_));
-    rpc::to_proto(map, next_sample_, count, out_.mutable_block());
-    next_sample_ += count;
+    blocks_->next_block(out_.mutable_block());
     write(&out_);
   }
   void OnCancel() override { cancel_ = true; }
@@ -435,9 +432,8 @@ class ExportSamplesCall final : public grpc::ServerWriteReactor<pb::ExportSample
   Admission::Ticket ticket_;
   UnsentReplies::Entry unsent_;
   std::atomic<bool> cancel_{false};
-  Handlers::SampleExport export_;
-  std::int64_t next_sample_ = 0;
-  pb::ExportSamplesResponse out_;  // the message being written
+  std::optional<ExportSamplesSession> blocks_;  // once the map is open
+  pb::ExportSamplesResponse out_;               // the message being written
 };
 
 // StreamSpeedLimit: one reply per message, in order. One read or write is outstanding at a time:

@@ -21,6 +21,7 @@
 #include "rpc/methods.hpp"
 #include "server/build_map_session.hpp"
 #include "server/call_gate.hpp"
+#include "server/export_samples_session.hpp"
 #include "server/http_body.hpp"
 #include "server/logging.hpp"
 #include "server/method_registry.hpp"
@@ -499,9 +500,9 @@ void serve_export_samples(ServerState& state, const httplib::Request& req, httpl
   struct Export {
     std::shared_ptr<HttpCall> call;
     pb::ExportSamplesRequest request;
-    Handlers::SampleExport samples;
+    std::optional<ExportSamplesSession> blocks;  // once the map is open
     pb::ExportSamplesResponse header;
-    std::int64_t next = -1;  // -1: the header is next
+    bool header_sent = false;
   };
   auto out = std::make_shared<Export>();
   out->call = std::make_shared<HttpCall>(state, rpc::method_of<pb::ExportSamplesRequest>(), req);
@@ -509,12 +510,12 @@ void serve_export_samples(ServerState& state, const httplib::Request& req, httpl
   grpc::Status status = call.admit(req, out->request);
   if (status.ok()) {
     status = call.run(method_row_of<pb::ExportSamplesRequest>().run_on, [&](Handlers& h) {
-      out->samples = h.open_sample_export(out->request, *out->header.mutable_header(), call.ticket);
+      out->blocks.emplace(h, out->request, *out->header.mutable_header(), call.ticket);
       // The handler reserved a block's arrays and their serialized copy; a block's text is
       // reserved on top of them (json_block_text_bytes).
-      const SafetyMap& map = *out->samples.handle.map;
+      const SafetyMap& map = out->blocks->map();
       const std::int64_t block_samples = std::min<std::int64_t>(
-          out->samples.samples_per_block, std::max<std::int64_t>(map.size(), 1));
+          out->blocks->samples_per_block(), std::max<std::int64_t>(map.size(), 1));
       const std::size_t text_bytes = json_block_text_bytes(map, block_samples);
       call.ticket.reserve(text_bytes, [&] {
         return "ExportSamples' JSON text (" + std::to_string(block_samples) +
@@ -531,20 +532,16 @@ void serve_export_samples(ServerState& state, const httplib::Request& req, httpl
       "application/x-ndjson",
       [out](std::size_t, httplib::DataSink& sink) {
         std::string line;
-        const SafetyMap& map = *out->samples.handle.map;
-        if (out->next < 0) {
+        if (!out->header_sent) {
           line = to_json(out->header);
-          out->next = 0;
-        } else if (out->next >= map.size()) {
+          out->header_sent = true;
+        } else if (out->blocks->done()) {
           out->call->finish(grpc::Status::OK);
           sink.done();
           return true;
         } else {
-          const int count = static_cast<int>(
-              std::min<std::int64_t>(out->samples.samples_per_block, map.size() - out->next));
           pb::ExportSamplesResponse block;
-          rpc::to_proto(map, out->next, count, block.mutable_block());
-          out->next += count;
+          out->blocks->next_block(block.mutable_block());
           line = block_to_json(block);
         }
         // The newline apart: appending it could copy the whole text once more.
