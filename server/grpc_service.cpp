@@ -8,158 +8,15 @@
 #include "core/safety_map/safety_map.hpp"
 #include "rpc/convert.hpp"
 #include "rpc/methods.hpp"
+#include "server/build_map_session.hpp"
 #include "server/call_gate.hpp"
+#include "server/export_samples_session.hpp"
 #include "server/logging.hpp"
 #include "server/speed_limit_session.hpp"
 #include "server/status.hpp"
 #include "storage/deadline.hpp"
 
 namespace safetymap::server {
-
-void ServerState::add_build(std::atomic<bool>* cancel) {
-  std::lock_guard lock(builds_mutex_);
-  builds_.insert(cancel);
-  if (shutting_down) *cancel = true;
-}
-
-void ServerState::remove_build(std::atomic<bool>* cancel) {
-  std::lock_guard lock(builds_mutex_);
-  builds_.erase(cancel);
-}
-
-std::size_t ServerState::cancel_builds() {
-  std::lock_guard lock(builds_mutex_);
-  shutting_down = true;
-  for (std::atomic<bool>* cancel : builds_) *cancel = true;
-  return builds_.size();
-}
-
-std::string ServerState::open_stream(TrackedStream& stream, grpc::CallbackServerContext* context,
-                                     const std::string& caller) {
-  std::lock_guard lock(streams_mutex_);
-  std::size_t& of_caller = streams_per_caller_[caller];
-  std::size_t& on_connection = streams_per_connection_[context->peer()];
-  std::string refusal;
-  if (of_caller >= stream_limits.per_caller) {
-    refusal = "this caller has " + std::to_string(of_caller) +
-              " streams open already (--max-speed-limit-streams-per-caller); close one first";
-  } else if (on_connection >= stream_limits.per_connection) {
-    refusal = "this connection has " + std::to_string(on_connection) +
-              " streams open already (--max-speed-limit-streams-per-connection); close one "
-              "first, or open another connection";
-  }
-  if (!refusal.empty()) {
-    if (of_caller == 0) streams_per_caller_.erase(caller);
-    if (on_connection == 0) streams_per_connection_.erase(context->peer());
-    return refusal;
-  }
-  ++of_caller;
-  ++on_connection;
-  stream.context_ = context;
-  stream.caller_ = caller;
-  stream.connection_ = context->peer();
-  stream.opened_ = std::chrono::steady_clock::now();
-  stream.tracked_ = true;
-  stream.awaiting_first_ = true;
-  streams_.insert(&stream);
-  if (shutting_down) context->TryCancel();
-  return {};
-}
-
-bool ServerState::first_message(TrackedStream& stream) {
-  std::lock_guard lock(streams_mutex_);
-  if (!stream.tracked_) return false;
-  stream.awaiting_first_ = false;
-  return true;
-}
-
-void ServerState::uncount(TrackedStream& stream) {
-  const auto drop = [](std::map<std::string, std::size_t>& counts, const std::string& key) {
-    const auto it = counts.find(key);
-    if (--it->second == 0) counts.erase(it);
-  };
-  drop(streams_per_caller_, stream.caller_);
-  drop(streams_per_connection_, stream.connection_);
-  stream.tracked_ = false;
-}
-
-void ServerState::close_stream(TrackedStream& stream) {
-  std::lock_guard lock(streams_mutex_);
-  if (!stream.tracked_) return;
-  streams_.erase(&stream);
-  uncount(stream);
-}
-
-std::size_t ServerState::end_idle_streams() {
-  const auto opened_before = std::chrono::steady_clock::now() -
-                             std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                                 std::chrono::duration<double>(stream_limits.idle_s));
-  // Held while ending them: an OnDone on another thread waits in close_stream, so each stays
-  // valid; each is uncounted before its end_idle, the last use of it here.
-  std::lock_guard lock(streams_mutex_);
-  std::vector<TrackedStream*> idle;
-  for (TrackedStream* stream : streams_) {
-    if (stream->awaiting_first_ && stream->opened_ < opened_before) idle.push_back(stream);
-  }
-  for (TrackedStream* stream : idle) {
-    streams_.erase(stream);
-    uncount(*stream);
-  }
-  for (TrackedStream* stream : idle) stream->end_idle();
-  return idle.size();
-}
-
-std::size_t ServerState::cancel_streams() {
-  // Held while cancelling, so that a stream's OnDone (which removes it first) waits.
-  std::lock_guard lock(streams_mutex_);
-  const std::vector<TrackedStream*> open(streams_.begin(), streams_.end());
-  for (TrackedStream* stream : open) stream->context_->TryCancel();
-  return open.size();
-}
-
-void UnsentReplies::add(Entry& entry, grpc::CallbackServerContext* context) {
-  entry.context = context;
-  entry.since = std::chrono::steady_clock::now();
-  std::lock_guard lock(mutex_);
-  entry.prev = newest_;
-  entry.next = nullptr;
-  (newest_ ? newest_->next : oldest_) = &entry;
-  newest_ = &entry;
-  entry.linked = true;
-  ++size_;
-}
-
-void UnsentReplies::unlink(Entry& entry) {
-  (entry.prev ? entry.prev->next : oldest_) = entry.next;
-  (entry.next ? entry.next->prev : newest_) = entry.prev;
-  entry.linked = false;
-  --size_;
-}
-
-void UnsentReplies::remove(Entry& entry) {
-  std::lock_guard lock(mutex_);
-  if (entry.linked) unlink(entry);
-}
-
-std::size_t UnsentReplies::cancel_older_than(std::chrono::steady_clock::duration age) {
-  const auto before = std::chrono::steady_clock::now() - age;
-  std::size_t cancelled = 0;
-  // Held while cancelling: an OnDone on another thread waits in remove(), so the context stays
-  // valid; each entry is unlinked before its TryCancel, the last use of it here.
-  std::lock_guard lock(mutex_);
-  while (oldest_ && oldest_->since < before) {
-    Entry& entry = *oldest_;
-    unlink(entry);
-    entry.context->TryCancel();
-    ++cancelled;
-  }
-  return cancelled;
-}
-
-std::size_t UnsentReplies::size() const {
-  std::lock_guard lock(mutex_);
-  return size_;
-}
 
 namespace {
 
@@ -171,6 +28,12 @@ constexpr std::size_t kTrimAfterBytes = 16 << 20;
 
 void release_after(std::size_t reserved_bytes) {
   if (reserved_bytes >= kTrimAfterBytes) malloc_trim(0);
+}
+
+// How ServerState ends a gRPC call early (a stalled reply, shutdown).
+CallCanceller canceller_of(grpc::CallbackServerContext* context) {
+  return {[](void* call) { static_cast<grpc::CallbackServerContext*>(call)->TryCancel(); },
+          context};
 }
 
 // The per-call log line: method, peer, status, latency (and the client's x-request-id), and
@@ -268,7 +131,7 @@ grpc::Status run_guarded(ServerState& state, grpc::CallbackServerContext* contex
                          const std::atomic<bool>& cancel, Admission::Ticket& ticket,
                          const Work& work) {
   try {
-    const storage::DatabaseDeadline database_bound(database_deadline(*context));
+    const storage::DatabaseDeadline database_bound(database_deadline(context->deadline()));
     Handlers* handlers = state.handlers.load();
     if (!handlers) throw Unavailable("safetymapd is starting (opening the database); retry");
     if (cancel) throw Cancelled();
@@ -281,12 +144,6 @@ grpc::Status run_guarded(ServerState& state, grpc::CallbackServerContext* contex
   }
 }
 
-// Where a call's handler runs: inline on gRPC's thread (short calls that never reach the
-// database), on the pool for calls that may wait on the database, or on the heavy pool (map
-// builds, whole-map work and trajectory checks: a lower CPU priority, and a limit of such calls
-// running per caller).
-enum class RunOn { kInline, kPool, kHeavyPool };
-
 // A unary call.
 class UnaryCall final : public grpc::ServerUnaryReactor {
  public:
@@ -298,8 +155,10 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
         context_(context),
         log_(state, method, context) {}
 
-  template <typename Work>
-  void run(RunOn where, const google::protobuf::Message& request, Work work) {
+  // Runs `work` where the method's row says (server/method_registry.hpp).
+  template <typename Request, typename Work>
+  void run(const Request& request, Work work) {
+    const RunOn where = run_on_of(request, state_.handlers.load());
     request_bytes_ = request_reservation(request);
     if (grpc::Status refused = admit(state_, method_, in_flight_, context_, request, log_, ticket_);
         !refused.ok()) {
@@ -310,7 +169,7 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
       finish(run_guarded(state_, context_, cancel_, ticket_, work));
       return;
     }
-    WorkerPool& pool = where == RunOn::kHeavyPool ? state_.heavy_pool : state_.pool;
+    WorkerPool& pool = pool_for(state_, where);
     const WorkerPool::Submitted submitted = pool.submit(ticket_.caller(), [this, work] {
       finish(run_guarded(state_, context_, cancel_, ticket_, work));
     });
@@ -341,7 +200,7 @@ class UnaryCall final : public grpc::ServerUnaryReactor {
     // Before the log line, so that whoever sees the call ended sees its memory given back.
     if (!status.ok()) ticket_.shrink_to(request_bytes_);
     log_.write(status);
-    state_.unsent.add(unsent_, context_);
+    state_.unsent.add(unsent_, canceller_of(context_));
     Finish(status);
   }
 
@@ -377,10 +236,10 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
       return;
     }
     ticket_.use_large_share();  // a stream
-    const WorkerPool::Submitted submitted =
-        state_.heavy_pool.submit(ticket_.caller(), [this] { build(); });
+    WorkerPool& pool = pool_for(state_, method_row_of<pb::BuildMapRequest>().run_on);
+    const WorkerPool::Submitted submitted = pool.submit(ticket_.caller(), [this] { build(); });
     if (submitted != WorkerPool::Submitted::kQueued) {
-      complete(refused_status(state_.heavy_pool, submitted), std::nullopt);
+      complete(refused_status(pool, submitted), std::nullopt);
     }
   }
 
@@ -402,33 +261,27 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
 
  private:
   void build() {
-    const auto start = Clock::now();
-    state_.add_build(&cancel_);
-    const std::int64_t tracked = state_.metrics.builds().start(request_->robot());
     pb::BuildResult result;
-    const grpc::Status status = run_guarded(
-        state_, context_, cancel_, ticket_,
-        [&](Handlers& handlers, const std::atomic<bool>& cancel, Admission::Ticket& ticket) {
-          auto progress = [&](BuildPhase phase, double fraction) {
-            std::lock_guard lock(mutex_);
-            if (phase != last_phase_) last_fraction_ = -1.0;  // each phase runs from 0 to 1
-            if (fraction < 1.0 && fraction - last_fraction_ < 0.01) return;  // 1 % steps
-            last_phase_ = phase;
-            last_fraction_ = fraction;
-            state_.metrics.builds().progress(tracked, fraction);  // of the current phase
-            pending_progress_ = Progress{
-                phase, fraction, std::chrono::duration<double>(Clock::now() - start).count()};
-          };
-          handlers.build_map(
-              *request_,
-              [&](BuildPhase phase, double fraction) {
-                progress(phase, fraction);
-                pump();
-              },
-              cancel, result, ticket);
-        });
-    state_.metrics.builds().finish(tracked);
-    state_.remove_build(&cancel_);
+    grpc::Status status;
+    {
+      BuildMapSession session(state_, *request_, cancel_);
+      status = run_guarded(
+          state_, context_, cancel_, ticket_,
+          [&](Handlers& handlers, const std::atomic<bool>& cancel, Admission::Ticket& ticket) {
+            handlers.build_map(
+                *request_,
+                [&](BuildPhase phase, double fraction) {
+                  std::optional<pb::BuildProgress> progress = session.progress(phase, fraction);
+                  if (!progress) return;
+                  {
+                    std::lock_guard lock(mutex_);
+                    pending_progress_ = std::move(progress);
+                  }
+                  pump();
+                },
+                cancel, result, ticket);
+          });
+    }
     complete(status, status.ok() ? std::optional(result) : std::nullopt);
   }
 
@@ -453,9 +306,7 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
       if (writing_ || finished_) return;
       if (!cancel_ && pending_progress_) {
         out_.Clear();
-        out_.mutable_progress()->set_fraction(pending_progress_->fraction);
-        out_.mutable_progress()->set_elapsed_s(pending_progress_->elapsed_s);
-        out_.mutable_progress()->set_phase(rpc::to_proto(pending_progress_->phase));
+        *out_.mutable_progress() = std::move(*pending_progress_);
         pending_progress_.reset();
         action = kWrite;
       } else if (!cancel_ && pending_result_) {
@@ -476,7 +327,7 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
     } else if (action == kFinish) {
       if (!status.ok()) ticket_.shrink_to(request_reservation(*request_));
       log_.write(status);
-      state_.unsent.add(unsent_, context_);
+      state_.unsent.add(unsent_, canceller_of(context_));
       Finish(status);  // the last use of this object
     }
   }
@@ -493,13 +344,7 @@ class BuildMapCall final : public grpc::ServerWriteReactor<pb::BuildMapResponse>
   std::mutex mutex_;
   bool writing_ = false;
   bool finished_ = false;
-  BuildPhase last_phase_ = BuildPhase::kSampling;
-  double last_fraction_ = -1.0;
-  struct Progress {
-    BuildPhase phase;
-    double fraction, elapsed_s;
-  };
-  std::optional<Progress> pending_progress_;
+  std::optional<pb::BuildProgress> pending_progress_;
   std::optional<pb::BuildResult> pending_result_;
   std::optional<grpc::Status> final_status_;
   pb::BuildMapResponse out_;  // the message being written
@@ -528,19 +373,20 @@ class ExportSamplesCall final : public grpc::ServerWriteReactor<pb::ExportSample
       return;
     }
     ticket_.use_large_share();  // a stream
-    const WorkerPool::Submitted submitted = state_.pool.submit(ticket_.caller(), [this] {
-      const grpc::Status status = run_guarded(
-          state_, context_, cancel_, ticket_,
-          [&](Handlers& handlers, const std::atomic<bool>&, Admission::Ticket& ticket) {
-            export_ = handlers.open_sample_export(*request_, *out_.mutable_header(), ticket);
-          });
+    WorkerPool& pool = pool_for(state_, method_row_of<pb::ExportSamplesRequest>().run_on);
+    const WorkerPool::Submitted submitted = pool.submit(ticket_.caller(), [this] {
+      const grpc::Status status =
+          run_guarded(state_, context_, cancel_, ticket_,
+                      [&](Handlers& handlers, const std::atomic<bool>&, Admission::Ticket& ticket) {
+                        blocks_.emplace(handlers, *request_, *out_.mutable_header(), ticket);
+                      });
       if (!status.ok()) {
         finish(status);
         return;
       }
       write(&out_);
     });
-    if (submitted != WorkerPool::Submitted::kQueued) finish(refused_status(state_.pool, submitted));
+    if (submitted != WorkerPool::Submitted::kQueued) finish(refused_status(pool, submitted));
   }
 
   void OnWriteDone(bool ok) override {
@@ -549,15 +395,11 @@ class ExportSamplesCall final : public grpc::ServerWriteReactor<pb::ExportSample
       finish(cancelled_status(state_, context_));
       return;
     }
-    const SafetyMap& map = *export_.handle.map;
-    if (next_sample_ >= map.size()) {
+    if (blocks_->done()) {
       finish(grpc::Status::OK);
       return;
     }
-    const int count = static_cast<int>(
-        std::min<std::int64_t>(export_.samples_per_block, map.size() - next_sample_));
-    rpc::to_proto(map, next_sample_, count, out_.mutable_block());
-    next_sample_ += count;
+    blocks_->next_block(out_.mutable_block());
     write(&out_);
   }
   void OnCancel() override { cancel_ = true; }
@@ -570,7 +412,7 @@ class ExportSamplesCall final : public grpc::ServerWriteReactor<pb::ExportSample
 
  private:
   void write(const pb::ExportSamplesResponse* message) {
-    state_.unsent.add(unsent_, context_);  // until the client takes it (OnWriteDone)
+    state_.unsent.add(unsent_, canceller_of(context_));  // until the client takes it (OnWriteDone)
     StartWrite(message);
   }
   // The last thing the call does.
@@ -578,7 +420,7 @@ class ExportSamplesCall final : public grpc::ServerWriteReactor<pb::ExportSample
     const grpc::Status status = bounded(unbounded);
     if (!status.ok()) ticket_.shrink_to(request_reservation(*request_));
     log_.write(status);
-    state_.unsent.add(unsent_, context_);
+    state_.unsent.add(unsent_, canceller_of(context_));
     Finish(status);
   }
 
@@ -590,9 +432,8 @@ class ExportSamplesCall final : public grpc::ServerWriteReactor<pb::ExportSample
   Admission::Ticket ticket_;
   UnsentReplies::Entry unsent_;
   std::atomic<bool> cancel_{false};
-  Handlers::SampleExport export_;
-  std::int64_t next_sample_ = 0;
-  pb::ExportSamplesResponse out_;  // the message being written
+  std::optional<ExportSamplesSession> blocks_;  // once the map is open
+  pb::ExportSamplesResponse out_;               // the message being written
 };
 
 // StreamSpeedLimit: one reply per message, in order. One read or write is outstanding at a time:
@@ -622,7 +463,8 @@ class SpeedLimitCall final
       return;
     }
     ticket_.use_large_share();
-    if (const std::string refusal = state_.open_stream(*this, context_, ticket_.caller());
+    if (const std::string refusal =
+            state_.open_stream(*this, canceller_of(context_), context_->peer(), ticket_.caller());
         !refusal.empty()) {
       finish({grpc::StatusCode::RESOURCE_EXHAUSTED, "StreamSpeedLimit: " + refusal});
       return;
@@ -647,9 +489,9 @@ class SpeedLimitCall final
       answer();
       return;
     }
-    const WorkerPool::Submitted submitted =
-        state_.pool.submit(ticket_.caller(), [this] { answer(); });
-    if (submitted != WorkerPool::Submitted::kQueued) finish(refused_status(state_.pool, submitted));
+    WorkerPool& pool = pool_for(state_, method_row_of<pb::SpeedLimitRequest>().run_on);
+    const WorkerPool::Submitted submitted = pool.submit(ticket_.caller(), [this] { answer(); });
+    if (submitted != WorkerPool::Submitted::kQueued) finish(refused_status(pool, submitted));
   }
   void OnWriteDone(bool ok) override {
     state_.unsent.remove(unsent_);
@@ -710,7 +552,7 @@ class SpeedLimitCall final
       finish(status);
       return;
     }
-    state_.unsent.add(unsent_, context_);  // until the client takes it (OnWriteDone)
+    state_.unsent.add(unsent_, canceller_of(context_));  // until the client takes it (OnWriteDone)
     StartWrite(&out_);
   }
   // The last thing the call does; its log line is written in OnDone.
@@ -732,8 +574,6 @@ class SpeedLimitCall final
   pb::SpeedLimitResponse out_;
   grpc::Status finished_;
 };
-
-constexpr int kInlineBatch = 8;  // QueryPoint batches up to this size run inline
 
 }  // namespace
 
@@ -801,10 +641,9 @@ grpc::ServerUnaryReactor* GrpcService::RegisterRobot(grpc::CallbackServerContext
                                                      const pb::RegisterRobotRequest* request,
                                                      pb::RegisterRobotResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::RegisterRobotRequest>(), context);
-  call->run(RunOn::kPool, *request,
-            [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket& t) {
-              h.register_robot(*request, *response, t);
-            });
+  call->run(*request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket& t) {
+    h.register_robot(*request, *response, t);
+  });
   return call;
 }
 
@@ -812,7 +651,7 @@ grpc::ServerUnaryReactor* GrpcService::ListRobots(grpc::CallbackServerContext* c
                                                   const pb::ListRobotsRequest* request,
                                                   pb::ListRobotsResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::ListRobotsRequest>(), context);
-  call->run(RunOn::kPool, *request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
+  call->run(*request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
     h.list_robots(*request, *response);
   });
   return call;
@@ -822,7 +661,7 @@ grpc::ServerUnaryReactor* GrpcService::GetRobot(grpc::CallbackServerContext* con
                                                 const pb::GetRobotRequest* request,
                                                 pb::GetRobotResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::GetRobotRequest>(), context);
-  call->run(RunOn::kPool, *request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
+  call->run(*request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
     h.get_robot(*request, *response);
   });
   return call;
@@ -832,7 +671,7 @@ grpc::ServerUnaryReactor* GrpcService::DeleteRobot(grpc::CallbackServerContext* 
                                                    const pb::DeleteRobotRequest* request,
                                                    pb::DeleteRobotResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::DeleteRobotRequest>(), context);
-  call->run(RunOn::kPool, *request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
+  call->run(*request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
     h.delete_robot(*request, *response);
   });
   return call;
@@ -856,10 +695,9 @@ grpc::ServerUnaryReactor* GrpcService::GetMap(grpc::CallbackServerContext* conte
                                               const pb::GetMapRequest* request,
                                               pb::GetMapResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::GetMapRequest>(), context);
-  call->run(RunOn::kHeavyPool, *request,
-            [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
-              h.get_map(*request, *response, cancel, t);
-            });
+  call->run(*request, [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
+    h.get_map(*request, *response, cancel, t);
+  });
   return call;
 }
 
@@ -867,7 +705,7 @@ grpc::ServerUnaryReactor* GrpcService::ListMaps(grpc::CallbackServerContext* con
                                                 const pb::ListMapsRequest* request,
                                                 pb::ListMapsResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::ListMapsRequest>(), context);
-  call->run(RunOn::kPool, *request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
+  call->run(*request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
     h.list_maps(*request, *response);
   });
   return call;
@@ -877,10 +715,9 @@ grpc::ServerUnaryReactor* GrpcService::UpdatePayload(grpc::CallbackServerContext
                                                      const pb::UpdatePayloadRequest* request,
                                                      pb::UpdatePayloadResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::UpdatePayloadRequest>(), context);
-  call->run(RunOn::kHeavyPool, *request,
-            [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
-              h.update_payload(*request, *response, cancel, t);
-            });
+  call->run(*request, [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
+    h.update_payload(*request, *response, cancel, t);
+  });
   return call;
 }
 
@@ -888,16 +725,9 @@ grpc::ServerUnaryReactor* GrpcService::QueryPoint(grpc::CallbackServerContext* c
                                                   const pb::QueryPointRequest* request,
                                                   pb::QueryPointResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::QueryPointRequest>(), context);
-  // Inline only when nothing can wait: a small batch of a cached robot (else the store is read).
-  const Handlers* handlers = state_.handlers.load();
-  const bool small = request->configurations_size() <= kInlineBatch;
-  const RunOn where = small && (!handlers || handlers->robot_cached(request->robot()))
-                          ? RunOn::kInline
-                          : RunOn::kPool;
-  call->run(where, *request,
-            [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
-              h.query_point(*request, *response, cancel, t);
-            });
+  call->run(*request, [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
+    h.query_point(*request, *response, cancel, t);
+  });
   return call;
 }
 
@@ -905,10 +735,9 @@ grpc::ServerUnaryReactor* GrpcService::CheckTrajectory(grpc::CallbackServerConte
                                                        const pb::CheckTrajectoryRequest* request,
                                                        pb::CheckTrajectoryResponse* response) {
   auto* call = new UnaryCall(state_, rpc::method_of<pb::CheckTrajectoryRequest>(), context);
-  call->run(RunOn::kHeavyPool, *request,
-            [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
-              h.check_trajectory(*request, *response, cancel, t);
-            });
+  call->run(*request, [=](Handlers& h, const std::atomic<bool>& cancel, Admission::Ticket& t) {
+    h.check_trajectory(*request, *response, cancel, t);
+  });
   return call;
 }
 
