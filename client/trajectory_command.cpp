@@ -354,11 +354,19 @@ void print_trajectory(const Args& args, const std::string& robot_name,
       for (int k : reply.segments_over_joint_limits()) out << " " << k;
       out << "\n";
     }
+    out << "re-checked between samples (" << reply.verified_samples()
+        << " samples): ISO/TS 15066 ratio " << number(reply.verified_max_ratio(), false)
+        << ", joint velocity ratio " << number(reply.verified_joint_velocity_ratio(), false)
+        << "\n";
     if (reply.has_retimed()) {
       const pb::RetimedTrajectory& r = reply.retimed();
       out << "retimed: " << number(r.added_time_s(), false) << " s added, largest ratio "
           << number(r.max_ratio(), false) << (r.converged() ? "" : " (NOT within every limit)")
           << "\n";
+      out << "  re-checked between samples: ISO/TS 15066 ratio "
+          << number(r.verified_max_ratio(), false) << ", joint velocity ratio "
+          << number(r.verified_joint_velocity_ratio(), false)
+          << (r.holds_between_samples() ? "" : " (NOT within every limit between samples)") << "\n";
     } else {
       out << "retimed: none (a point moves against a region that permits no contact)\n";
     }

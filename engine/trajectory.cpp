@@ -7,6 +7,7 @@
 #include "core/common/error.hpp"
 #include "core/kinematics/kinematics.hpp"
 #include "engine/query.hpp"
+#include "engine/time_optimal.hpp"
 
 namespace safetymap::engine {
 namespace {
@@ -224,12 +225,39 @@ void evaluate_sample(const Model& model, Workspace& ws, const TrajectoryRequest&
 
 }  // namespace
 
-TrajectoryCheck check_trajectory(const Model& model, Workspace& ws,
-                                 const TrajectoryRequest& request,
-                                 const std::atomic<bool>* cancel) {
-  validate_trajectory(model, request);
+namespace {
+
+// Sample j of `steps` intervals of segment k, evaluated: the one model of the check and the
+// re-check, so that a re-check sample at a checked sample's place equals it bit for bit. Throws
+// InvalidInput for a speed that is not finite.
+void evaluate_step(const Model& model, Workspace& ws, const TrajectoryRequest& request,
+                   const SpeedLimitPlan& setup, Mat6X& J_WP, std::size_t k, int j, int steps,
+                   TrajectorySample& sample) {
+  const TrajectoryWaypoint& a = request.waypoints[k];
+  const TrajectoryWaypoint& b = request.waypoints[k + 1];
+  const double s = static_cast<double>(j) / steps;
+  sample.segment = static_cast<int>(k);
+  sample.step = j;
+  sample.t_s = j == steps ? b.t_s : a.t_s + s * (b.t_s - a.t_s);
+  if (j == steps) {
+    sample.q = b.q;
+  } else {
+    sample.q = (1.0 - s) * a.q + s * b.q;
+  }
+  sample.qd = sample_velocity(request, k, s);
+  evaluate_sample(model, ws, request, setup, J_WP, sample);
+  for (std::size_t p = 0; p < sample.points.size(); ++p) {
+    if (std::isfinite(sample.points[p].speed_mps)) continue;
+    throw InvalidInput("the speed of point '" + setup.point_names[p] + "' between " +
+                       waypoint_field(k, "qd") + " and " + waypoint_field(k + 1, "qd") +
+                       " is not finite");
+  }
+}
+
+// Every sample, without the re-check between them.
+TrajectoryCheck check_samples(const Model& model, Workspace& ws, const TrajectoryRequest& request,
+                              const SpeedLimitPlan& setup, const std::atomic<bool>* cancel) {
   TrajectoryCheck out;
-  const SpeedLimitPlan setup = plan_points(model, request);
   out.point_names = setup.point_names;
   for (const PlannedPoint& p : setup.points) out.regions.push_back(p.regions);
   const bool given = has_given_velocities(request);
@@ -247,25 +275,11 @@ TrajectoryCheck check_trajectory(const Model& model, Workspace& ws,
   const std::size_t segments = request.waypoints.size() - 1;
   out.samples.reserve(segments * static_cast<std::size_t>(steps + 1));
   for (std::size_t k = 0; k < segments; ++k) {
-    const TrajectoryWaypoint& a = request.waypoints[k];
-    const TrajectoryWaypoint& b = request.waypoints[k + 1];
     bool over_joint_limit = false;
     for (int j = 0; j <= steps; ++j) {
       if (cancel && cancel->load(std::memory_order_relaxed)) throw Cancelled();
-      const double s = static_cast<double>(j) / steps;
       TrajectorySample& sample = out.samples.emplace_back();
-      sample.segment = static_cast<int>(k);
-      sample.step = j;
-      sample.t_s = j == steps ? b.t_s : a.t_s + s * (b.t_s - a.t_s);
-      sample.q = j == steps ? b.q : VecX((1.0 - s) * a.q + s * b.q);
-      sample.qd = sample_velocity(request, k, s);
-      evaluate_sample(model, ws, request, setup, J_WP, sample);
-      for (std::size_t p = 0; p < sample.points.size(); ++p) {
-        if (std::isfinite(sample.points[p].speed_mps)) continue;
-        throw InvalidInput("the speed of point '" + out.point_names[p] + "' between " +
-                           waypoint_field(k, "qd") + " and " + waypoint_field(k + 1, "qd") +
-                           " is not finite");
-      }
+      evaluate_step(model, ws, request, setup, J_WP, k, j, steps, sample);
       const int index = static_cast<int>(out.samples.size() - 1);
       for (std::size_t p = 0; p < sample.points.size(); ++p) {
         const PointSpeed& ps = sample.points[p];
@@ -284,6 +298,57 @@ TrajectoryCheck check_trajectory(const Model& model, Workspace& ws,
   }
   out.iso_scaling = out.max_ratio > 1.0 ? 1.0 / out.max_ratio : 1.0;
   out.joint_scaling = out.joint_velocity_ratio > 1.0 ? 1.0 / out.joint_velocity_ratio : 1.0;
+  return out;
+}
+
+TrajectoryVerification verify_samples(const Model& model, Workspace& ws,
+                                      const TrajectoryRequest& request, const SpeedLimitPlan& setup,
+                                      const std::atomic<bool>* cancel) {
+  TrajectoryVerification out;
+  Mat6X J_WP(6, model.dof());
+  TrajectorySample sample;  // reused: no per-sample output
+  const int steps = (request.resolution + 1) * kVerificationFactor;
+  const std::size_t segments = request.waypoints.size() - 1;
+  for (std::size_t k = 0; k < segments; ++k) {
+    for (int j = 0; j <= steps; ++j) {
+      if (cancel && cancel->load(std::memory_order_relaxed)) throw Cancelled();
+      evaluate_step(model, ws, request, setup, J_WP, k, j, steps, sample);
+      for (const PointSpeed& ps : sample.points) {
+        if (ps.permitted_mps) out.max_ratio = std::max(out.max_ratio, ps.ratio);
+      }
+      out.joint_velocity_ratio = std::max(out.joint_velocity_ratio, sample.joint_velocity_ratio);
+      ++out.samples;
+    }
+  }
+  return out;
+}
+
+std::string verification_note(const TrajectoryRequest& request) {
+  return "re-checked between the samples at " + std::to_string(kVerificationFactor) +
+         " sub-samples per checked interval: " +
+         std::to_string((request.resolution + 1) * kVerificationFactor + 1) +
+         " samples per segment, every point and limit (verified_max_ratio)";
+}
+
+}  // namespace
+
+TrajectoryVerification verify_trajectory(const Model& model, Workspace& ws,
+                                         const TrajectoryRequest& request,
+                                         const std::atomic<bool>* cancel) {
+  return verify_samples(model, ws, request, plan_points(model, request), cancel);
+}
+
+TrajectoryCheck check_trajectory(const Model& model, Workspace& ws,
+                                 const TrajectoryRequest& request,
+                                 const std::atomic<bool>* cancel) {
+  validate_trajectory(model, request);
+  const SpeedLimitPlan setup = plan_points(model, request);
+  TrajectoryCheck out = check_samples(model, ws, request, setup, cancel);
+  const TrajectoryVerification verified = verify_samples(model, ws, request, setup, cancel);
+  out.verified_max_ratio = verified.max_ratio;
+  out.verified_joint_velocity_ratio = verified.joint_velocity_ratio;
+  out.verified_samples = verified.samples;
+  out.notes.insert(out.notes.begin() + 2, verification_note(request));
   return out;
 }
 
@@ -386,14 +451,32 @@ std::optional<RetimedTrajectory> retime_trajectory(const Model& model, Workspace
   const bool given = has_given_velocities(request);
   RetimedTrajectory out;
   TrajectoryRequest retimed = request;
+  const SpeedLimitPlan setup = plan_points(model, request);
   for (out.passes = 1; out.passes <= kMaxRetimePasses; ++out.passes) {
     retimed.waypoints = stretched(input, factors, given);
-    const TrajectoryCheck again = check_trajectory(model, ws, retimed, cancel);
+    validate_trajectory(model, retimed);
+    const TrajectoryCheck again = check_samples(model, ws, retimed, setup, cancel);
     const std::vector<double> ratios = segment_ratios(again, segments);
     out.max_ratio = again.max_ratio;
     out.converged = *std::max_element(ratios.begin(), ratios.end()) <= 1.0;
     if (out.converged || out.passes == kMaxRetimePasses) break;
     stretch(ratios);
+  }
+  const TrajectoryVerification verified = verify_samples(model, ws, retimed, setup, cancel);
+  out.verified_max_ratio = verified.max_ratio;
+  out.verified_joint_velocity_ratio = verified.joint_velocity_ratio;
+  const double largest = std::max(verified.max_ratio, verified.joint_velocity_ratio);
+  out.holds_between_samples = largest <= 1.0 + kVerificationTolerance;
+  if (!out.holds_between_samples) {
+    out.warning =
+        "the retimed trajectory exceeds a limit between its checked samples: re-checked "
+        "at " +
+        std::to_string(kVerificationFactor) +
+        " sub-samples per checked interval, ISO/TS 15066 ratio " +
+        format_number(verified.max_ratio) + ", joint velocity ratio " +
+        format_number(verified.joint_velocity_ratio) + " (" +
+        format_number(100.0 * (largest - 1.0)) +
+        " % over; raise the resolution, or slow it by that factor)";
   }
   out.waypoints = std::move(retimed.waypoints);
   out.segment_factors = std::move(factors);

@@ -9,7 +9,8 @@
 //   segment k;
 // - given at every waypoint: interpolated linearly between the waypoints, like q; they are not
 //   checked against the time stamps.
-// Each segment is checked at resolution + 2 samples, both ends included.
+// Each segment is checked at resolution + 2 samples, both ends included, and re-checked between
+// them at kVerificationFactor (engine/time_optimal.hpp) sub-samples per checked interval.
 #include <atomic>
 #include <cstddef>
 #include <optional>
@@ -100,7 +101,21 @@ struct TrajectoryCheck {
   double joint_scaling = 1.0;
   JointLimitLocation joint_limiting;
   std::vector<int> segments_over_joint_limits;  // where the input exceeds a joint limit
-  std::vector<std::string> notes;               // the modelling assumptions applied
+  // The same model re-checked from scratch at kVerificationFactor sub-intervals per checked
+  // interval, every point and limit: the checked samples are among the re-check samples (bit for
+  // bit), so verified_max_ratio >= max_ratio and verified_joint_velocity_ratio >=
+  // joint_velocity_ratio. No per-sample output is kept.
+  double verified_max_ratio = 0.0;
+  double verified_joint_velocity_ratio = 0.0;
+  std::size_t verified_samples = 0;
+  std::vector<std::string> notes;  // the modelling assumptions applied
+};
+
+/// The largest ratios of a trajectory re-checked between its samples (see TrajectoryCheck).
+struct TrajectoryVerification {
+  double max_ratio = 0.0;
+  double joint_velocity_ratio = 0.0;
+  std::size_t samples = 0;
 };
 
 struct RetimedTrajectory {
@@ -110,6 +125,11 @@ struct RetimedTrajectory {
   double max_ratio = 0.0;  // of the retimed trajectory, checked again from scratch
   int passes = 0;          // checks of the retimed trajectory (the last one gave max_ratio)
   bool converged = false;  // max_ratio <= 1 and every joint velocity within its limit
+  // The retimed trajectory re-checked between its samples, as TrajectoryCheck's verified ratios.
+  double verified_max_ratio = 0.0;
+  double verified_joint_velocity_ratio = 0.0;
+  bool holds_between_samples = false;  // both verified ratios <= 1 + kVerificationTolerance
+  std::string warning;                 // by how much it does not hold; empty when it holds
 };
 
 /// A point as checked: where it is on the tip body, its contact and the regions it is compared
@@ -163,8 +183,16 @@ void speed_limit_at(const Model& model, Workspace& ws, const TrajectoryRequest& 
 /// a bad payload, point or region, no default region, or a robot without velocity limits.
 void validate_trajectory(const Model& model, const TrajectoryRequest& request);
 
-/// Validates and checks every sample (see the file comment). Throws Cancelled once `cancel` is
-/// set (read at every sample).
+/// The trajectory re-checked from scratch at kVerificationFactor sub-intervals per checked
+/// interval: (resolution + 1) * kVerificationFactor + 1 samples per segment, every point and
+/// limit; the checked samples are among them. `request` must be valid. Throws Cancelled once
+/// `cancel` is set (read at every sample).
+TrajectoryVerification verify_trajectory(const Model& model, Workspace& ws,
+                                         const TrajectoryRequest& request,
+                                         const std::atomic<bool>* cancel = nullptr);
+
+/// Validates, checks every sample (see the file comment) and re-checks between them
+/// (verify_trajectory). Throws Cancelled once `cancel` is set (read at every sample).
 TrajectoryCheck check_trajectory(const Model& model, Workspace& ws,
                                  const TrajectoryRequest& request,
                                  const std::atomic<bool>* cancel = nullptr);
@@ -175,12 +203,13 @@ TrajectoryCheck check_trajectory(const Model& model, Workspace& ws,
 /// the new time stamps cannot leave a ratio above 1. The result is checked again from scratch;
 /// a segment still above 1 (given joint velocities, whose direction changes inside a segment when
 /// its ends are scaled differently) is stretched again, up to 8 passes (`converged` says whether
-/// every ratio ended at or below 1). Segments within every limit keep their durations, so an
-/// already slow trajectory comes back unchanged. Given joint velocities are divided by the larger
-/// factor of the waypoint's two segments. Empty where a moving point meets a region that permits
-/// no contact (no retiming helps). `check` must be check_trajectory(model, ws, request).
-/// Accelerations are not bounded: see docs/trajectory.md. Throws Cancelled once `cancel` is set
-/// (read at every sample of every pass).
+/// every ratio ended at or below 1). The result is then re-checked between its samples
+/// (verify_trajectory; `warning` says by how much it exceeds a limit there). Segments within every
+/// limit keep their durations, so an already slow trajectory comes back unchanged. Given joint
+/// velocities are divided by the larger factor of the waypoint's two segments. Empty where a moving
+/// point meets a region that permits no contact (no retiming helps). `check` must be
+/// check_trajectory(model, ws, request). Accelerations are not bounded: see docs/trajectory.md.
+/// Throws Cancelled once `cancel` is set (read at every sample of every pass).
 std::optional<RetimedTrajectory> retime_trajectory(const Model& model, Workspace& ws,
                                                    const TrajectoryRequest& request,
                                                    const TrajectoryCheck& check,

@@ -203,6 +203,9 @@ void to_proto(const engine::TrajectoryCheck& check,
   joint->set_joint(joint_names.at(static_cast<std::size_t>(check.joint_limiting.joint)));
   joint->set_ratio(joint_sample.joint_velocity_ratio);
   for (int k : check.segments_over_joint_limits) out->add_segments_over_joint_limits(k);
+  out->set_verified_max_ratio(check.verified_max_ratio);
+  out->set_verified_joint_velocity_ratio(check.verified_joint_velocity_ratio);
+  out->set_verified_samples(static_cast<int>(check.verified_samples));
   if (retimed) {
     pb::RetimedTrajectory* r = out->mutable_retimed();
     for (const engine::TrajectoryWaypoint& w : retimed->waypoints) to_proto(w, r->add_waypoints());
@@ -212,8 +215,12 @@ void to_proto(const engine::TrajectoryCheck& check,
     r->set_max_ratio(retimed->max_ratio);
     r->set_passes(retimed->passes);
     r->set_converged(retimed->converged);
+    r->set_verified_max_ratio(retimed->verified_max_ratio);
+    r->set_verified_joint_velocity_ratio(retimed->verified_joint_velocity_ratio);
+    r->set_holds_between_samples(retimed->holds_between_samples);
   }
   for (const std::string& note : check.notes) out->add_warnings(note);
+  if (retimed && !retimed->warning.empty()) out->add_warnings(retimed->warning);
 }
 
 engine::TimeOptimalRequest time_optimal_from_proto(const pb::CheckTrajectoryRequest& request,

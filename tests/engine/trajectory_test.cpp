@@ -2,12 +2,15 @@
 // kinematics, a closed-form planar arm, the uniform scaling factor against brute force, the
 // retimed trajectory checked again from scratch, no motion, pressure contacts, the leading point
 // of a box payload and every bad-input message.
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <cmath>
 #include <limits>
 #include <sstream>
 
+#include "core/common/error.hpp"
 #include "core/kinematics/kinematics.hpp"
 #include "core/model/urdf_loader.hpp"
 #include "engine/trajectory.hpp"
@@ -248,6 +251,128 @@ TEST(Trajectory, RetimedTrajectoryIsWithinEveryLimitWhenCheckedAgain) {
   }
   EXPECT_TRUE(some_kept);
   EXPECT_TRUE(some_stretched);
+}
+
+// Brute force: every point and joint at (resolution + 1) * factor + 1 samples per segment,
+// through the one-state speed limit, q interpolated linearly and qd as the check models it.
+TrajectoryVerification recheck_by_brute_force(const Model& model, const TrajectoryRequest& r,
+                                              int factor) {
+  const SpeedLimitPlan plan = plan_speed_limit(model, r);
+  Workspace ws(model);
+  StateSpeedLimit state;
+  TrajectoryVerification out;
+  const int steps = (r.resolution + 1) * factor;
+  for (std::size_t k = 0; k + 1 < r.waypoints.size(); ++k) {
+    const TrajectoryWaypoint& a = r.waypoints[k];
+    const TrajectoryWaypoint& b = r.waypoints[k + 1];
+    for (int j = 0; j <= steps; ++j) {
+      const double s = static_cast<double>(j) / steps;
+      const VecX q = (1.0 - s) * a.q + s * b.q;
+      const VecX qd =
+          a.qd ? VecX((1.0 - s) * *a.qd + s * *b.qd) : VecX((b.q - a.q) / (b.t_s - a.t_s));
+      speed_limit_at(model, ws, r, plan, q, qd, state);
+      out.max_ratio = std::max(out.max_ratio, state.max_ratio);
+      out.joint_velocity_ratio =
+          std::max(out.joint_velocity_ratio, state.sample.joint_velocity_ratio);
+      ++out.samples;
+    }
+  }
+  return out;
+}
+
+void expect_verified_by_brute_force(const Model& model, const TrajectoryRequest& r,
+                                    const TrajectoryCheck& c) {
+  const TrajectoryVerification brute = recheck_by_brute_force(model, r, 8);
+  EXPECT_EQ(c.verified_samples, brute.samples);
+  EXPECT_EQ(c.verified_samples, (r.waypoints.size() - 1) * (8 * (r.resolution + 1) + 1));
+  EXPECT_NEAR(c.verified_max_ratio, brute.max_ratio, 1e-12 * brute.max_ratio);
+  EXPECT_NEAR(c.verified_joint_velocity_ratio, brute.joint_velocity_ratio,
+              1e-12 * brute.joint_velocity_ratio);
+  // The checked samples are among the re-check's, bit for bit.
+  EXPECT_GE(c.verified_max_ratio, c.max_ratio);
+  EXPECT_GE(c.verified_joint_velocity_ratio, c.joint_velocity_ratio);
+}
+
+TEST(Trajectory, VerifiedRatiosEqualABruteForceRecheckAtEightTimesTheSamples) {
+  const Model& puma = shipped_model("puma560");
+  TrajectoryRequest r = puma_trajectory();
+  const TrajectoryCheck c = check(puma, r);
+  expect_verified_by_brute_force(puma, r, c);
+  EXPECT_GT(c.verified_max_ratio, 0.0);
+  // Given joint velocities, interpolated linearly between the waypoints.
+  const std::vector<VecX> qd = {vec({0, 0, 0, 0, 0, 0}), vec({1.2, 0.4, -0.5, 0.6, -0.3, 0.5}),
+                                vec({1.5, 0.5, -0.7, 0.9, -0.5, 0.9}),
+                                vec({0.4, 0.1, -0.1, 0.2, 0.0, 0.2}), vec({0, 0, 0, 0, 0, 0})};
+  for (std::size_t k = 0; k < qd.size(); ++k) r.waypoints[k].qd = qd[k];
+  r.resolution = 1;
+  expect_verified_by_brute_force(puma, r, check(puma, r));
+  Workspace ws(puma);
+  const TrajectoryVerification alone = verify_trajectory(puma, ws, r);
+  EXPECT_EQ(alone.max_ratio, check(puma, r).verified_max_ratio);
+}
+
+// The planar arm's shoulder and elbow together, the elbow passing through straight: the tip is
+// fastest in the middle of the segment, where resolution 0 checks nothing.
+TrajectoryRequest planar_through_straight(double duration_s) {
+  TrajectoryRequest r =
+      request_of({{0.0, vec({0.0, -1.2})}, {duration_s, vec({1.0, 1.2})}}, {"chest"});
+  r.resolution = 0;
+  return r;
+}
+
+TEST(Trajectory, PeakBetweenCheckedSamplesIsFoundByTheRecheck) {
+  const Model arm = planar_arm();
+  const TrajectoryRequest r = planar_through_straight(1.0);
+  const TrajectoryCheck c = check(arm, r);
+  expect_verified_by_brute_force(arm, r, c);
+  EXPECT_GT(c.verified_max_ratio, 1.01 * c.max_ratio);
+  EXPECT_GT(c.verified_joint_velocity_ratio, 0.0);
+  // Constant qd: the joint velocity ratio is the same at every sample.
+  EXPECT_EQ(c.verified_joint_velocity_ratio, c.joint_velocity_ratio);
+  EXPECT_THAT(c.notes, ::testing::Contains(::testing::HasSubstr("9 samples per segment")));
+}
+
+TEST(Trajectory, RetimedTrajectoryIsRecheckedBetweenItsSamples) {
+  const Model arm = planar_arm();
+  // Fast: stretched by its ratio at the segment's ends, it still exceeds the limit in between.
+  const TrajectoryRequest fast = planar_through_straight(0.2);
+  const TrajectoryCheck c = check(arm, fast);
+  ASSERT_GT(c.max_ratio, 1.0);
+  Workspace ws(arm);
+  const auto retimed = retime_trajectory(arm, ws, fast, c);
+  ASSERT_TRUE(retimed.has_value());
+  EXPECT_TRUE(retimed->converged) << "within every limit at the checked samples";
+  TrajectoryRequest again = fast;
+  again.waypoints = retimed->waypoints;
+  const TrajectoryVerification brute = recheck_by_brute_force(arm, again, 8);
+  EXPECT_NEAR(retimed->verified_max_ratio, brute.max_ratio, 1e-12 * brute.max_ratio);
+  EXPECT_NEAR(retimed->verified_joint_velocity_ratio, brute.joint_velocity_ratio,
+              1e-12 * brute.joint_velocity_ratio);
+  EXPECT_GT(retimed->verified_max_ratio, 1.0 + 1e-9);
+  EXPECT_FALSE(retimed->holds_between_samples);
+  EXPECT_THAT(retimed->warning,
+              ::testing::HasSubstr("exceeds a limit between its checked samples"));
+  EXPECT_THAT(retimed->warning, ::testing::HasSubstr(format_number(retimed->verified_max_ratio)));
+  EXPECT_THAT(
+      retimed->warning,
+      ::testing::HasSubstr(format_number(100.0 * (retimed->verified_max_ratio - 1.0)) + " % over"));
+  // Slow: it holds between its samples too, and says nothing.
+  const TrajectoryRequest slow = planar_through_straight(20.0);
+  const TrajectoryCheck slow_check = check(arm, slow);
+  const auto unchanged = retime_trajectory(arm, ws, slow, slow_check);
+  ASSERT_TRUE(unchanged.has_value());
+  EXPECT_LE(unchanged->verified_max_ratio, 1.0);
+  EXPECT_EQ(unchanged->verified_max_ratio, slow_check.verified_max_ratio);
+  EXPECT_TRUE(unchanged->holds_between_samples);
+  EXPECT_EQ(unchanged->warning, "");
+}
+
+TEST(Trajectory, RecheckStopsOnCancel) {
+  const Model& puma = shipped_model("puma560");
+  const TrajectoryRequest r = puma_trajectory();
+  Workspace ws(puma);
+  std::atomic<bool> cancel{true};
+  EXPECT_THROW(verify_trajectory(puma, ws, r, &cancel), Cancelled);
 }
 
 TEST(Trajectory, RetimingSurvivesRoundingOfLateTimeStamps) {
