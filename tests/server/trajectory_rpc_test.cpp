@@ -207,6 +207,74 @@ TEST_F(TrajectoryRpc, ReplyEqualsTheEngineBitForBit) {
   }
 }
 
+// The largest ratios at 8 sub-samples per checked interval, by brute force in-process: the
+// one-state speed limit at q interpolated linearly and qd constant per segment.
+std::pair<double, double> recheck_by_brute_force(const engine::TrajectoryRequest& r) {
+  const Model& puma = shipped_model("puma560");
+  const engine::SpeedLimitPlan plan = engine::plan_speed_limit(puma, r);
+  Workspace ws(puma);
+  engine::StateSpeedLimit state;
+  double iso = 0.0, joint = 0.0;
+  const int steps = 8 * (r.resolution + 1);
+  for (std::size_t k = 0; k + 1 < r.waypoints.size(); ++k) {
+    const engine::TrajectoryWaypoint& a = r.waypoints[k];
+    const engine::TrajectoryWaypoint& b = r.waypoints[k + 1];
+    for (int j = 0; j <= steps; ++j) {
+      const double s = static_cast<double>(j) / steps;
+      engine::speed_limit_at(puma, ws, r, plan, (1.0 - s) * a.q + s * b.q,
+                             (b.q - a.q) / (b.t_s - a.t_s), state);
+      iso = std::max(iso, state.max_ratio);
+      joint = std::max(joint, state.sample.joint_velocity_ratio);
+    }
+  }
+  return {iso, joint};
+}
+
+TEST_F(TrajectoryRpc, VerifiedRatiosBetweenSamplesEqualABruteForceRecheck) {
+  engine::TrajectoryRequest r = puma_request();
+  r.resolution = 0;  // only the waypoints are checked: the peaks fall between them
+  pb::CheckTrajectoryResponse reply;
+  ASSERT_TRUE(check(*stub_, message_of(r, pb::TRAJECTORY_DETAIL_SUMMARY), reply).ok());
+  const auto [iso, joint] = recheck_by_brute_force(r);
+  EXPECT_NEAR(reply.verified_max_ratio(), iso, 1e-12 * iso);
+  EXPECT_NEAR(reply.verified_joint_velocity_ratio(), joint, 1e-12 * joint);
+  EXPECT_EQ(reply.verified_samples(), 4 * 9);
+  EXPECT_GT(reply.verified_max_ratio(), reply.max_ratio()) << "a peak between the waypoints";
+  EXPECT_GE(reply.verified_joint_velocity_ratio(), reply.joint_velocity_ratio());
+
+  // The retimed trajectory, re-checked the same way: it holds only where its ratio says so, and
+  // the warning gives the figure.
+  ASSERT_TRUE(reply.has_retimed());
+  const pb::RetimedTrajectory& retimed = reply.retimed();
+  engine::TrajectoryRequest again = r;
+  for (std::size_t k = 0; k < again.waypoints.size(); ++k) {
+    again.waypoints[k] = rpc::from_proto(retimed.waypoints(static_cast<int>(k)));
+  }
+  const auto [retimed_iso, retimed_joint] = recheck_by_brute_force(again);
+  EXPECT_NEAR(retimed.verified_max_ratio(), retimed_iso, 1e-12 * retimed_iso);
+  EXPECT_NEAR(retimed.verified_joint_velocity_ratio(), retimed_joint, 1e-12 * retimed_joint);
+  EXPECT_TRUE(retimed.converged()) << "within every limit at the checked samples";
+  EXPECT_GT(retimed.verified_max_ratio(), 1.0 + 1e-9) << "but not between them";
+  EXPECT_FALSE(retimed.holds_between_samples());
+  EXPECT_THAT(reply.warnings(),
+              ::testing::Contains(HasSubstr(
+                  "exceeds a limit between its checked samples: re-checked at 8 sub-samples per "
+                  "checked interval, ISO/TS 15066 ratio " +
+                  format_number(retimed.verified_max_ratio()))));
+
+  // At resolution 6 the retimed trajectory holds between its samples too: no warning.
+  pb::CheckTrajectoryResponse fine;
+  ASSERT_TRUE(check(*stub_, message_of(puma_request(), pb::TRAJECTORY_DETAIL_SUMMARY), fine).ok());
+  EXPECT_GE(fine.verified_max_ratio(), fine.max_ratio());
+  EXPECT_EQ(fine.retimed().holds_between_samples(),
+            std::max(fine.retimed().verified_max_ratio(),
+                     fine.retimed().verified_joint_velocity_ratio()) <= 1.0 + 1e-9);
+  EXPECT_EQ(fine.retimed().holds_between_samples(),
+            std::none_of(fine.warnings().begin(), fine.warnings().end(), [](const std::string& w) {
+              return w.find("exceeds a limit between") != std::string::npos;
+            }));
+}
+
 TEST_F(TrajectoryRpc, RetimedSpeedsByFiniteDifferencesAreWithinTheirLimits) {
   const Model& puma = shipped_model("puma560");
   const engine::TrajectoryRequest r = puma_request();
@@ -355,6 +423,10 @@ TEST_F(TrajectoryRpc, CliRemoteEqualsLocalAndWritesTheRetimedTrajectoryAndThePlo
   EXPECT_THAT(table.out, HasSubstr("ISO/TS 15066 velocity scaling"));
   EXPECT_THAT(table.out, HasSubstr("limited by tip on chest"));
   EXPECT_THAT(table.out, HasSubstr("no motion"));  // the last segment stands still
+  EXPECT_THAT(table.out,
+              HasSubstr("re-checked between samples (164 samples): ISO/TS 15066 ratio "));
+  EXPECT_THAT(table.out, HasSubstr("  re-checked between samples: ISO/TS 15066 ratio "));
+  EXPECT_THAT(run_cli(remote_flags + " --json").out, HasSubstr("\"verified_max_ratio\":"));
   EXPECT_THAT(table.err, HasSubstr("note: joint velocities from the time stamps"));
 
   // --out: the retimed trajectory, same columns, the reply's time stamps exactly.
