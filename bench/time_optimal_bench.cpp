@@ -64,7 +64,8 @@ void BM_TimeOptimal(benchmark::State& state) {
 }
 BENCHMARK(BM_TimeOptimal)->Arg(250)->Arg(1000)->Arg(4000)->Unit(benchmark::kMillisecond);
 
-// The reference: the linear check of 3 segments at resolution 332 (1002 samples).
+// The reference: the linear check of 3 segments at resolution 332 (1002 samples), with its
+// re-check between the samples (8017 samples).
 void BM_CheckTrajectoryReference(benchmark::State& state) {
   TrajectoryRequest r = path();
   r.resolution = 332;
@@ -77,6 +78,21 @@ void BM_CheckTrajectoryReference(benchmark::State& state) {
       1002.0, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
 }
 BENCHMARK(BM_CheckTrajectoryReference)->Unit(benchmark::kMillisecond);
+
+// The re-check alone: the part of the check above that samples between the checked samples.
+void BM_CheckTrajectoryRecheck(benchmark::State& state) {
+  TrajectoryRequest r = path();
+  r.resolution = 332;
+  Workspace ws(puma());
+  for (auto _ : state) {
+    const TrajectoryVerification v = verify_trajectory(puma(), ws, r);
+    benchmark::DoNotOptimize(v.max_ratio);
+  }
+  state.counters["per_sample"] =
+      benchmark::Counter(3.0 * (8 * 333 + 1), benchmark::Counter::kIsIterationInvariantRate |
+                                                  benchmark::Counter::kInvert);
+}
+BENCHMARK(BM_CheckTrajectoryRecheck)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 
