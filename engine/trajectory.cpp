@@ -335,6 +335,7 @@ std::string verification_note(const TrajectoryRequest& request) {
 TrajectoryVerification verify_trajectory(const Model& model, Workspace& ws,
                                          const TrajectoryRequest& request,
                                          const std::atomic<bool>* cancel) {
+  validate_trajectory(model, request);
   return verify_samples(model, ws, request, plan_points(model, request), cancel);
 }
 

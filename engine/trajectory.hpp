@@ -185,8 +185,8 @@ void validate_trajectory(const Model& model, const TrajectoryRequest& request);
 
 /// The trajectory re-checked from scratch at kVerificationFactor sub-intervals per checked
 /// interval: (resolution + 1) * kVerificationFactor + 1 samples per segment, every point and
-/// limit; the checked samples are among them. `request` must be valid. Throws Cancelled once
-/// `cancel` is set (read at every sample).
+/// limit; the checked samples are among them. Validates `request` first (validate_trajectory).
+/// Throws Cancelled once `cancel` is set (read at every sample).
 TrajectoryVerification verify_trajectory(const Model& model, Workspace& ws,
                                          const TrajectoryRequest& request,
                                          const std::atomic<bool>* cancel = nullptr);
