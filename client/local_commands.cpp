@@ -358,8 +358,7 @@ int build_map_command(const Args& args, std::ostream& out, std::ostream& err) {
   engine::Service service(*store);
   const engine::RobotSpec spec = robot_spec(args);
   const engine::Robot robot = service.register_robot(spec);
-  check_registered_name(spec.name, robot.record.id, robot.record.name,
-                        "give --name " + robot.record.name + " to use its maps");
+  err << added_name_note(spec.name, robot.record.id, robot.record.name);
   print_warnings(*robot.model, err);
   MapParams params;
   if (args.has("samples")) params.samples = int_flag(*args.get("samples"), "samples");

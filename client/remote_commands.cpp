@@ -143,8 +143,12 @@ std::unique_ptr<pb::SafetyMap::Stub> stub(const Connection& c) {
 // ---- robots, register, delete ------------------------------------------------------------
 
 void robot_row(Table& t, const pb::Robot& r) {
+  std::string other_names;
+  for (const std::string& other : r.other_names()) {
+    other_names += (other_names.empty() ? "" : ", ") + other;
+  }
   t.row({std::to_string(r.id()), r.name(), std::to_string(r.dof()), r.base_link(), r.tip_link(),
-         std::to_string(r.map_count())});
+         std::to_string(r.map_count()), other_names});
 }
 
 int robots(const Args& args, std::ostream& out) {
@@ -166,6 +170,7 @@ int robots(const Args& args, std::ostream& out) {
     if (!o.csv) {
       out << "robot " << r.id() << " '" << r.name() << "': " << r.dof() << " joints, "
           << r.base_link() << " -> " << r.tip_link() << ", " << r.map_count() << " maps\n";
+      for (const std::string& other : r.other_names()) out << "also named '" << other << "'\n";
     }
     Table joints(
         {"joint", "type", "lower_rad", "upper_rad", "velocity_limit_radps", "armature_kgm2"});
@@ -198,7 +203,7 @@ int robots(const Args& args, std::ostream& out) {
     for (const pb::Robot& r : response.robots()) out << proto_json(r) << "\n";
     return 0;
   }
-  Table t({"id", "name", "dof", "base", "tip", "maps"});
+  Table t({"id", "name", "dof", "base", "tip", "maps", "other_names"});
   for (const pb::Robot& r : response.robots()) robot_row(t, r);
   t.print(out, o.csv);
   return 0;
@@ -247,14 +252,13 @@ int register_robot(const Args& args, std::ostream& out, std::ostream& err) {
   pb::RegisterRobotResponse response;
   check(stub(c)->RegisterRobot(&context, request, &response), request_id, c);
   const pb::Robot& r = response.robot();
-  check_registered_name(request.name(), r.id(), r.name(),
-                        "use --robot " + r.name() + " (or " + std::to_string(r.id()) + ")");
   print_warnings(r.warnings(), err);
   if (o.json) {
     out << proto_json(r) << "\n";
   } else {
     out << "robot " << r.id() << " '" << r.name() << "': " << r.dof() << " joints, "
-        << r.base_link() << " -> " << r.tip_link() << "\n";
+        << r.base_link() << " -> " << r.tip_link() << "\n"
+        << added_name_note(request.name(), r.id(), r.name());
   }
   return 0;
 }

@@ -207,14 +207,12 @@ std::vector<FlagSpec> concat(std::vector<FlagSpec> flags, const std::vector<Flag
   return flags;
 }
 
-void check_registered_name(const std::string& requested, std::int64_t stored_id,
-                           const std::string& stored_name, const std::string& advice) {
-  if (requested == stored_name) return;
-  throw InvalidInput("robot name '" + requested +
-                     "' was not registered: the same URDF, chain and overrides are stored "
-                     "already as robot " +
-                     std::to_string(stored_id) + " '" + stored_name +
-                     "', and one content is one robot (its maps are shared); " + advice);
+std::string added_name_note(const std::string& requested, std::int64_t stored_id,
+                            const std::string& stored_name) {
+  if (requested == stored_name) return "";
+  return "robot " + std::to_string(stored_id) + " '" + stored_name + "' now also answers to '" +
+         requested +
+         "': the same URDF, chain and overrides are one robot, and its maps are shared\n";
 }
 
 }  // namespace safetymap::client

@@ -54,10 +54,10 @@ const std::vector<FlagSpec>& map_param_flags();
 /// Appends `more` to `flags`.
 std::vector<FlagSpec> concat(std::vector<FlagSpec> flags, const std::vector<FlagSpec>& more);
 
-/// Throws InvalidInput when a registration under `requested` answered a robot stored under
-/// another name (the same content is one robot): the name would not exist. `advice` says how
-/// to name the stored robot instead (e.g. "use --robot puma560").
-void check_registered_name(const std::string& requested, std::int64_t stored_id,
-                           const std::string& stored_name, const std::string& advice);
+/// After a registration under `requested` answered robot `stored_id` named `stored_name`: empty
+/// when that is its name, else the line saying that the robot (the same content, whose maps
+/// are shared) now also answers to `requested`.
+std::string added_name_note(const std::string& requested, std::int64_t stored_id,
+                            const std::string& stored_name);
 
 }  // namespace safetymap::client

@@ -128,6 +128,10 @@ Robot Service::register_robot(const RobotSpec& spec, const ModelLimits& model_li
   const storage::RobotRecord record = store_.put_robot(row);
   std::lock_guard lock(mutex_);
   models_.emplace(record.id, model);
+  // A new name of stored content changes the robot's other_names: the cached record follows.
+  if (const auto cached = records_.find(record.id); cached != records_.end()) {
+    cached->second = record;
+  }
   return {record, model};
 }
 
@@ -183,9 +187,10 @@ std::shared_ptr<const Model> Service::model_for(const storage::RobotRecord& reco
 
 Robot Service::robot(std::int64_t id) {
   {
-    // Robot rows never change once stored (a new content is a new robot), so a cached record
-    // stays valid until the robot is deleted through this service (another process deleting it
-    // from the same file is seen on the next restart).
+    // Robot rows never change once stored (a new content is a new robot; a new name is added
+    // to the cached record by register_robot), so a cached record stays valid until the robot
+    // is deleted through this service (another process deleting it from the same file is seen
+    // on the next restart).
     std::lock_guard lock(mutex_);
     const auto record = records_.find(id);
     const auto model = models_.find(id);
@@ -220,7 +225,10 @@ Robot Service::robot(const std::string& name_or_id) {
   const auto record = store_.find_robot_by_name(name_or_id);
   if (!record) {
     std::vector<std::string> names;
-    for (const auto& r : store_.list_robots()) names.push_back(r.name);
+    for (const auto& r : store_.list_robots()) {
+      names.push_back(r.name);
+      names.insert(names.end(), r.other_names.begin(), r.other_names.end());
+    }
     std::string message = "robot " + quoted_text(name_or_id) + " does not exist";
     const std::vector<std::string> close = close_names(name_or_id, names, kSuggestedNames);
     if (names.empty()) {
@@ -240,8 +248,8 @@ Robot Service::robot(const std::string& name_or_id) {
   Robot robot{*record, model_for(*record)};
   std::lock_guard lock(mutex_);
   ++stats_.robot_store_reads;
-  records_.emplace(record->id, *record);
-  ids_by_name_.emplace(record->name, record->id);
+  records_.insert_or_assign(record->id, *record);
+  ids_by_name_.emplace(name_or_id, record->id);
   return robot;
 }
 

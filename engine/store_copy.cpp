@@ -17,11 +17,18 @@ StoreCopyReport copy_store(const storage::Store& from, storage::Store& to,
   StoreCopyReport report;
   for (const storage::RobotRecord& robot : from.list_robots()) {
     const bool present = to.find_robot_by_hash(robot.content_hash).has_value();
-    const storage::RobotRecord copied = to.put_robot(
+    storage::RobotRecord copied = to.put_robot(
         {robot.name, robot.urdf, robot.base_link, robot.tip_link, robot.overrides_json});
+    std::string other_names;
+    for (const std::string& other : robot.other_names) {
+      copied = to.put_robot({other, robot.urdf, robot.base_link, robot.tip_link,
+                             robot.overrides_json});  // the same content: adds the name
+      other_names += (other_names.empty() ? "" : ", ") + ("'" + other + "'");
+    }
     (present ? report.robots_present : report.robots_copied) += 1;
     log("robot '" + robot.name + "': " + (present ? "present as '" + copied.name + "'" : "copied") +
-        " (id " + std::to_string(copied.id) + ")");
+        " (id " + std::to_string(copied.id) + ")" +
+        (other_names.empty() ? "" : ", also named " + other_names));
     for (const storage::MapRecord& map : from.list_maps(robot.id)) {
       from.verify_map(map.id);
       const std::string label = map_label(robot, map);

@@ -331,6 +331,7 @@ void to_proto(const engine::Robot& robot, int map_count, pb::Robot* out) {
   const storage::RobotRecord& r = robot.record;
   out->set_id(r.id);
   out->set_name(r.name);
+  for (const std::string& other : r.other_names) out->add_other_names(other);
   out->set_base_link(r.base_link);
   out->set_tip_link(r.tip_link);
   out->set_content_hash(r.content_hash);

@@ -8,6 +8,7 @@
 #include <atomic>
 #include <condition_variable>
 #include <cstdio>
+#include <map>
 #include <mutex>
 #include <optional>
 #include <sstream>
@@ -129,8 +130,24 @@ CREATE TABLE map_refined_extremes (
              "migrate schema to version 3");
 }
 
+// Version 4: a robot's other names, unique regardless of ASCII case (the index folds A-Z as
+// kFoldAscii below does); put_robot checks them against robots.name under the write lock.
+void migrate_to_v4(Connection& db) {
+  db.execute(R"sql(
+CREATE TABLE robot_names (
+  name TEXT NOT NULL,
+  robot_id BIGINT NOT NULL REFERENCES robots(id) ON DELETE CASCADE
+);
+CREATE UNIQUE INDEX robot_names_name ON robot_names
+  (translate(name, 'ABCDEFGHIJKLMNOPQRSTUVWXYZ', 'abcdefghijklmnopqrstuvwxyz'));
+CREATE INDEX robot_names_robot ON robot_names(robot_id);
+)sql",
+             "migrate schema to version 4");
+}
+
 // Entry i brings a database to version i + 1.
-constexpr void (*kMigrations[])(Connection&) = {migrate_to_v1, migrate_to_v2, migrate_to_v3};
+constexpr void (*kMigrations[])(Connection&) = {migrate_to_v1, migrate_to_v2, migrate_to_v3,
+                                                migrate_to_v4};
 static_assert(std::size(kMigrations) == schema::kCurrentVersion);
 
 int read_meta_int(Connection& db, const std::string& where, std::string_view key) {
@@ -209,6 +226,22 @@ std::vector<RobotRecord> select_robots(Connection& db, std::string_view operatio
   for (int r = 0; r < rows.rows(); ++r) {
     robots.push_back({rows.int64(r, 0), rows.bytes(r, 1), rows.bytes(r, 2), rows.bytes(r, 3),
                       rows.bytes(r, 4), rows.bytes(r, 5), rows.bytes(r, 6), rows.int64(r, 7)});
+  }
+  // Their other names: of the one robot, or all of them for several.
+  if (robots.empty()) return robots;
+  const Result names = robots.size() == 1
+                           ? db.query("SELECT robot_id, name FROM robot_names WHERE robot_id = $1",
+                                      Params().add(robots.front().id), operation)
+                           : db.query("SELECT robot_id, name FROM robot_names", operation);
+  std::map<std::int64_t, std::vector<std::string>> by_robot;
+  for (int r = 0; r < names.rows(); ++r) {
+    by_robot[names.int64(r, 0)].push_back(names.bytes(r, 1));
+  }
+  for (RobotRecord& robot : robots) {
+    if (const auto it = by_robot.find(robot.id); it != by_robot.end()) {
+      robot.other_names = std::move(it->second);
+      std::sort(robot.other_names.begin(), robot.other_names.end());
+    }
   }
   return robots;
 }
@@ -799,19 +832,32 @@ bool PostgresStore::created_schema() const {
 RobotRecord PostgresStore::put_robot(const NewRobot& robot) {
   rules::validate(robot);
   const std::string hash = robot_content_hash(robot);
-  // Same content stored already: answered by a read, so it also works on a read-only store.
-  if (auto existing = find_robot_by_hash(hash)) return *existing;
+  // Same content stored already under this name: answered by a read, so it also works on a
+  // read-only store.
+  if (auto existing = find_robot_by_hash(hash); existing && rules::has_name(*existing, robot.name))
+    return *existing;
   return impl_->write("put robot", [&](Connection& db) {
-    if (auto existing =
-            first(select_robots(db, "put robot", "WHERE content_hash = $1", Params().add(hash)))) {
-      return *existing;  // same content: the same robot, whatever name it was given
-    }
+    auto existing =
+        first(select_robots(db, "put robot", "WHERE content_hash = $1", Params().add(hash)));
+    if (existing && rules::has_name(*existing, robot.name)) return *existing;
+    // Names are unique regardless of ASCII letter case, across the robots' names and their
+    // other names.
+    const std::string folded_name = "translate(name, " + std::string(kFoldAscii) + ")";
+    const std::string folded_param = "translate($1, " + std::string(kFoldAscii) + ")";
     if (auto clash = first(select_robots(db, "put robot",
-                                         "WHERE translate(name, " + std::string(kFoldAscii) +
-                                             ") = translate($1, " + std::string(kFoldAscii) +
-                                             ") ORDER BY id",
+                                         "WHERE " + folded_name + " = " + folded_param +
+                                             " OR id IN (SELECT robot_id FROM robot_names WHERE " +
+                                             folded_name + " = " + folded_param + ") ORDER BY id",
                                          Params().add(robot.name)))) {
       rules::throw_name_clash(robot, *clash);
+    }
+    if (existing) {
+      // Same content under a new name: one robot, which now also answers to it.
+      db.query("INSERT INTO robot_names(name, robot_id) VALUES($1, $2)",
+               Params().add(robot.name).add(existing->id), "add robot name");
+      impl_->after_write("add robot name");
+      notify(db, {StoreChange::Kind::kRobotStored, existing->id, 0});
+      return *first(select_robots(db, "put robot", "WHERE id = $1", Params().add(existing->id)));
     }
     RobotRecord record{0,
                        robot.name,
@@ -848,7 +894,10 @@ std::optional<RobotRecord> PostgresStore::get_robot(std::int64_t id) const {
 
 std::optional<RobotRecord> PostgresStore::find_robot_by_name(std::string_view name) const {
   return impl_->read("find robot by name", [&](Connection& db) {
-    return first(select_robots(db, "find robot by name", "WHERE name = $1", Params().add(name)));
+    return first(select_robots(db, "find robot by name",
+                               "WHERE name = $1 OR id IN (SELECT robot_id FROM robot_names WHERE "
+                               "name = $1) ORDER BY id",
+                               Params().add(name)));
   });
 }
 

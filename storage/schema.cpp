@@ -108,8 +108,25 @@ CREATE TABLE map_refined_extremes (
              "migrate schema to version 3");
 }
 
+// Version 4: a robot's other names (one content is one robot, under several names). Names are
+// unique regardless of ASCII case across robots.name and robot_names.name; put_robot checks it
+// across both tables in its write transaction, the index within this one. Older code does not
+// know these names and could give one to another robot, so compatible_version becomes 4.
+void migrate_to_v4(Database& db) {
+  db.execute(R"sql(
+CREATE TABLE robot_names (
+  name TEXT NOT NULL,
+  robot_id INTEGER NOT NULL REFERENCES robots(id) ON DELETE CASCADE
+);
+CREATE UNIQUE INDEX robot_names_name ON robot_names(name COLLATE NOCASE);
+CREATE INDEX robot_names_robot ON robot_names(robot_id);
+)sql",
+             "migrate schema to version 4");
+}
+
 // Entry i brings a database to version i + 1.
-constexpr void (*kMigrations[])(Database&) = {migrate_to_v1, migrate_to_v2, migrate_to_v3};
+constexpr void (*kMigrations[])(Database&) = {migrate_to_v1, migrate_to_v2, migrate_to_v3,
+                                              migrate_to_v4};
 static_assert(std::size(kMigrations) == kCurrentVersion);
 
 int read_meta_int(Database& db, std::string_view key) {

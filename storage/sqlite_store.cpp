@@ -6,6 +6,7 @@
 #include <condition_variable>
 #include <filesystem>
 #include <limits>
+#include <map>
 #include <mutex>
 #include <optional>
 #include <tuple>
@@ -53,6 +54,21 @@ std::vector<RobotRecord> select_robots(Database& db, std::string_view operation,
     robots.push_back({statement.column_int64(0), statement.column_text(1), statement.column_text(2),
                       statement.column_text(3), statement.column_text(4), statement.column_text(5),
                       statement.column_text(6), statement.column_int64(7)});
+  }
+  // Their other names: of the one robot, or all of them for several.
+  if (robots.empty()) return robots;
+  Statement names(db,
+                  robots.size() == 1 ? "SELECT robot_id, name FROM robot_names WHERE robot_id = ?"
+                                     : "SELECT robot_id, name FROM robot_names",
+                  operation);
+  if (robots.size() == 1) names.bind(1, robots.front().id);
+  std::map<std::int64_t, std::vector<std::string>> by_robot;
+  while (names.step()) by_robot[names.column_int64(0)].push_back(names.column_text(1));
+  for (RobotRecord& robot : robots) {
+    if (const auto it = by_robot.find(robot.id); it != by_robot.end()) {
+      robot.other_names = std::move(it->second);
+      std::sort(robot.other_names.begin(), robot.other_names.end());
+    }
   }
   return robots;
 }
@@ -320,16 +336,30 @@ const std::string& SqliteStore::path() const {
 RobotRecord SqliteStore::put_robot(const NewRobot& robot) {
   rules::validate(robot);
   const std::string hash = robot_content_hash(robot);
-  // Same content stored already: answered by a read, so it also works on a read-only store.
-  if (auto existing = find_robot_by_hash(hash)) return *existing;
+  // Same content stored already under this name: answered by a read, so it also works on a
+  // read-only store.
+  if (auto existing = find_robot_by_hash(hash); existing && rules::has_name(*existing, robot.name))
+    return *existing;
   return impl_->write("put robot", [&](Database& db) {
-    if (auto existing = first(select_robots(db, "put robot", "WHERE content_hash = ?", hash))) {
-      return *existing;  // same content: the same robot, whatever name it was given
-    }
-    // Names are unique regardless of ASCII letter case (NOCASE folds A-Z only).
-    if (auto clash = first(select_robots(
-            db, "put robot", "WHERE name = ? COLLATE NOCASE ORDER BY id", robot.name))) {
+    auto existing = first(select_robots(db, "put robot", "WHERE content_hash = ?", hash));
+    if (existing && rules::has_name(*existing, robot.name)) return *existing;
+    // Names are unique regardless of ASCII letter case (NOCASE folds A-Z only), across the
+    // robots' names and their other names.
+    if (auto clash = first(select_robots(db, "put robot",
+                                         "WHERE name = ? COLLATE NOCASE OR id IN (SELECT robot_id "
+                                         "FROM robot_names WHERE name = ? COLLATE NOCASE) "
+                                         "ORDER BY id",
+                                         robot.name, robot.name))) {
       rules::throw_name_clash(robot, *clash);
+    }
+    if (existing) {
+      // Same content under a new name: one robot, which now also answers to it.
+      Statement insert(db, "INSERT INTO robot_names(name, robot_id) VALUES(?, ?)",
+                       "add robot name");
+      bind_all(insert, robot.name, existing->id);
+      insert.run();
+      impl_->after_write("add robot name");
+      return *first(select_robots(db, "put robot", "WHERE id = ?", existing->id));
     }
     RobotRecord record{0,
                        robot.name,
@@ -360,7 +390,10 @@ std::optional<RobotRecord> SqliteStore::get_robot(std::int64_t id) const {
 
 std::optional<RobotRecord> SqliteStore::find_robot_by_name(std::string_view name) const {
   return impl_->read("find robot by name", [&](Database& db) {
-    return first(select_robots(db, "find robot by name", "WHERE name = ?", name));
+    return first(select_robots(
+        db, "find robot by name",
+        "WHERE name = ? OR id IN (SELECT robot_id FROM robot_names WHERE name = ?) ORDER BY id",
+        name, name));
   });
 }
 

@@ -32,7 +32,8 @@ struct RobotRecord {
   std::string base_link;
   std::string tip_link;
   std::string overrides_json;
-  std::int64_t created_unix_ms = 0;  // 0 for rows that predate schema version 2
+  std::int64_t created_unix_ms = 0;           // 0 for rows that predate schema version 2
+  std::vector<std::string> other_names = {};  // every name but `name`, byte-wise sorted (v4)
 
   bool operator==(const RobotRecord&) const = default;
 };
@@ -141,10 +142,13 @@ class Store {
  public:
   virtual ~Store() = default;
 
-  /// Stores a robot, or returns the existing one with the same content hash (whatever its name).
-  /// Throws kAlreadyExists if the name belongs to a robot with different content.
+  /// Stores a robot, or returns the existing one with the same content hash, adding the name to
+  /// its other_names when it is none of its names yet (one content is one robot, whatever it is
+  /// called). Names are unique regardless of ASCII letter case across all robots: throws
+  /// kAlreadyExists naming the robot that has the name (or one differing only in case).
   virtual RobotRecord put_robot(const NewRobot& robot) = 0;
   virtual std::optional<RobotRecord> get_robot(std::int64_t id) const = 0;
+  /// The robot with this name or other name (exact spelling).
   virtual std::optional<RobotRecord> find_robot_by_name(std::string_view name) const = 0;
   virtual std::optional<RobotRecord> find_robot_by_hash(std::string_view content_hash) const = 0;
   /// All robots in id order.

@@ -91,16 +91,42 @@ MapRecord new_map_record(const NewMap& map, const std::vector<BlobDigest>& diges
           map_checksum(digests)};
 }
 
-void throw_name_clash(const NewRobot& robot, const RobotRecord& clash) {
-  if (clash.name == robot.name) {
-    throw StorageError(ErrorKind::kAlreadyExists,
-                       "put robot: robot name '" + robot.name + "' is already used by robot " +
-                           std::to_string(clash.id) + " with different content");
+std::string ascii_folded(std::string_view text) {
+  std::string folded(text);
+  for (char& c : folded) {
+    if (c >= 'A' && c <= 'Z') c = static_cast<char>(c - 'A' + 'a');
   }
+  return folded;
+}
+
+bool has_name(const RobotRecord& robot, std::string_view name) {
+  return robot.name == name || std::find(robot.other_names.begin(), robot.other_names.end(),
+                                         name) != robot.other_names.end();
+}
+
+void throw_name_clash(const NewRobot& robot, const RobotRecord& clash) {
+  // The name of `clash` that is taken: the exact one if any, else the one equal up to case.
+  std::string taken = clash.name;
+  if (has_name(clash, robot.name)) {
+    taken = robot.name;
+  } else if (ascii_folded(clash.name) != ascii_folded(robot.name)) {
+    for (const std::string& other : clash.other_names) {
+      if (ascii_folded(other) == ascii_folded(robot.name)) taken = other;
+    }
+  }
+  const std::string owner = taken == clash.name
+                                ? "robot " + std::to_string(clash.id)
+                                : "robot " + std::to_string(clash.id) + " '" + clash.name + "'";
+  if (taken == robot.name) {
+    throw StorageError(ErrorKind::kAlreadyExists, "put robot: robot name '" + robot.name +
+                                                      "' is already used by " + owner +
+                                                      " with different content");
+  }
+  const std::string which =
+      taken == clash.name ? owner + " '" + clash.name + "'" : "'" + taken + "', a name of " + owner;
   throw StorageError(ErrorKind::kAlreadyExists, "put robot: robot name '" + robot.name +
-                                                    "' differs only in letter case from robot " +
-                                                    std::to_string(clash.id) + " '" + clash.name +
-                                                    "'; names are unique regardless of case");
+                                                    "' differs only in letter case from " + which +
+                                                    "; names are unique regardless of case");
 }
 
 void throw_blob_mismatch(const std::string& where, const BlobDigest& stored,

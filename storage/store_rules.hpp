@@ -26,7 +26,14 @@ std::vector<BlobDigest> digest_blobs(const std::vector<Blob>& blobs);
 /// The record a new map gets (id 0 until inserted): complete, created now, with its checksum.
 MapRecord new_map_record(const NewMap& map, const std::vector<BlobDigest>& digests);
 
-/// The kAlreadyExists error for a name taken by `clash` (exactly, or regardless of ASCII case).
+/// ASCII letters lower-cased (as SQLite's NOCASE compares); other bytes unchanged.
+std::string ascii_folded(std::string_view text);
+
+/// Whether `name` is the robot's name or one of its other names, exactly.
+bool has_name(const RobotRecord& robot, std::string_view name);
+
+/// The kAlreadyExists error for a name taken by `clash` (exactly, or regardless of ASCII case),
+/// as its name or as one of its other names.
 [[noreturn]] void throw_name_clash(const NewRobot& robot, const RobotRecord& clash);
 
 /// The kCorrupt error of a blob whose bytes do not match its stored SHA-256.

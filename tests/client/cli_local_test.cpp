@@ -476,13 +476,17 @@ TEST(CliLocalFiles, BuildMapNameNamesTheRobot) {
   r = run(build + " --name cell7_link3 --tip link3");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_THAT(r.err, HasSubstr("of robot 'cell7_link3': 200 samples"));
-  // The same content under a third name is the stored robot: refused, naming it.
+  // The same content under a third name is the stored robot, which now also answers to it:
+  // the map is its map, found, not built again.
   r = run(build + " --name cell8");
-  EXPECT_EQ(r.status, 1);
-  EXPECT_EQ(r.err,
-            "safetymap local build-map: invalid input: robot name 'cell8' was not registered: the "
-            "same URDF, chain and overrides are stored already as robot 1 'cell7', and one "
-            "content is one robot (its maps are shared); give --name cell7 to use its maps\n");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, StartsWith("robot 1 'cell7' now also answers to 'cell8': the same URDF, "
+                                "chain and overrides are one robot, and its maps are shared\nmap 1 "
+                                "of robot 'cell7': 200 samples"));
+  EXPECT_THAT(r.err, HasSubstr("(already stored)"));
+  r = run(build + " --name cell8");  // a second time: the name is there already
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("map 1 of robot 'cell7': 200 samples"));
   std::remove(db.c_str());
 }
 

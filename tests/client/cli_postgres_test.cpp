@@ -56,6 +56,45 @@ TEST_F(CliPostgres, BuildMapThenSamplesFromTheDatabase) {
   std::remove(password_file.c_str());
 }
 
+// One content under several names on PostgreSQL as on SQLite: `migrate` copies the other
+// names, a name added on either answers with the robot's maps, and names stay unique regardless
+// of case across first and other names.
+TEST_F(CliPostgres, OtherNamesAreCopiedAndAddedAsOnSqlite) {
+  const std::string file = dir_ + "cli_pg_names_" + std::to_string(getpid()) + ".db";
+  const std::string build = "local build-map --robot puma560 --samples 200 --no-progress --db ";
+  const std::string note =
+      "robot 1 'cell7' now also answers to 'cell8': the same URDF, chain and overrides are one "
+      "robot, and its maps are shared\n";
+  CliRun r = run_cli(build + file + " --name cell7");
+  ASSERT_EQ(r.status, 0) << r.err;
+  r = run_cli(build + file + " --name cell8");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr(note + "map 1 of robot 'cell7': 200 samples"));
+
+  const std::string uri = postgres_.uri(database_);
+  r = run_cli("migrate --from " + file + " --to '" + uri + "'");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("robot 'cell7': copied (id 1), also named 'cell8'\n"));
+  EXPECT_EQ(postgres_.query_int(database_, "SELECT count(*) FROM robot_names"), 1);
+  r = run_cli(build + "'" + uri + "' --name cell8");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr(note + "map 1 of robot 'cell7': 200 samples"));
+  EXPECT_THAT(r.err, HasSubstr("(already stored)"));
+  r = run_cli(build + "'" + uri + "' --name cell9");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.err, HasSubstr("robot 1 'cell7' now also answers to 'cell9'"));
+  EXPECT_EQ(postgres_.query_int(database_, "SELECT count(*) FROM robot_names"), 2);
+  EXPECT_EQ(postgres_.query_int(database_, "SELECT count(*) FROM maps"), 1);
+
+  for (const std::string& db : {file, "'" + uri + "'"}) {
+    r = run_cli("local build-map --robot ur5e --samples 200 --no-progress --name CELL8 --db " + db);
+    EXPECT_EQ(r.status, 1);
+    EXPECT_THAT(r.err, HasSubstr("robot name 'CELL8' differs only in letter case from 'cell8', a "
+                                 "name of robot 1 'cell7'; names are unique regardless of case"));
+  }
+  for (const char* suffix : {"", "-wal", "-shm"}) std::remove((file + suffix).c_str());
+}
+
 TEST_F(CliPostgres, UnreachableDatabaseIsNamedWithoutItsPassword) {
   const std::string nowhere = postgres_.socket_dir() + "/nowhere";
   const CliRun r = run_cli("local samples --map 1 --db 'host=" + nowhere +

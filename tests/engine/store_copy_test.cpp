@@ -31,6 +31,25 @@ storage::NewMap map_of(std::int64_t robot_id, const std::string& samples) {
   return m;
 }
 
+// A robot's other names travel with it; a target that has the content under another name keeps
+// its name and gains the source's names.
+TEST(StoreCopy, CopiesOtherNames) {
+  storage::SqliteStore from(":memory:"), to(":memory:");
+  from.put_robot(robot("arm"));
+  from.put_robot(robot("cell7"));
+  from.put_robot(robot("cell8"));
+  to.put_robot(robot("target_arm"));
+  std::vector<std::string> lines;
+  copy_store(from, to, [&](const std::string& line) { lines.push_back(line); });
+  ASSERT_EQ(lines.size(), 1u);
+  EXPECT_EQ(lines[0], "robot 'arm': present as 'target_arm' (id 1), also named 'cell7', 'cell8'");
+  const auto copied = to.find_robot_by_name("cell8");
+  ASSERT_TRUE(copied.has_value());
+  EXPECT_EQ(copied->name, "target_arm");
+  EXPECT_EQ(copied->other_names, (std::vector<std::string>{"arm", "cell7", "cell8"}));
+  EXPECT_EQ(to.list_robots().size(), 1u);
+}
+
 TEST(StoreCopy, CopiesOnceAndComparesChecksums) {
   storage::SqliteStore from(":memory:"), to(":memory:");
   const storage::RobotRecord r = from.put_robot(robot("arm"));

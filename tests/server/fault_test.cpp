@@ -237,9 +237,11 @@ TEST_F(ReadOnly, UnwritableFileIsServedReadOnly) {
   one.mutable_direction()->set_x(1.0);
   pb::QueryPointResponse answer;
   EXPECT_TRUE(stub->QueryPoint(context().get(), one, &answer).ok());
-  EXPECT_TRUE(register_robot(*stub, "puma_again",
-                             read_text(std::string(SAFETYMAP_SOURCE_DIR) + "/robots/puma560.urdf"))
-                  .ok());  // the same content: the stored robot, nothing written
+  const std::string puma = read_text(std::string(SAFETYMAP_SOURCE_DIR) + "/robots/puma560.urdf");
+  EXPECT_TRUE(register_robot(*stub, "puma560", puma).ok());  // stored as is: nothing written
+  // The same content under a new name adds the name: a write, refused.
+  EXPECT_EQ(register_robot(*stub, "puma_again", puma).error_code(),
+            grpc::StatusCode::FAILED_PRECONDITION);
 
   // Writes are refused with the file named.
   const std::string named = "is read-only (opened read-only)";

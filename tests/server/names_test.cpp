@@ -188,11 +188,20 @@ TEST_F(Names, NamesAreUniqueRegardlessOfLetterCase) {
               HasSubstr("robot name 'case_arm' differs only in letter case from robot " +
                         std::to_string(first.robot().id()) +
                         " 'Case_Arm'; names are unique regardless of case"));
-  // The same content under a case variant is the same robot, as for any other name.
+  // The same content under a case variant would be a second name equal up to case: refused too
+  // (a name that register accepted must exist as given).
+  const grpc::Status variant = register_robot(*stub_, "CASE_ARM", planar_urdf("case_a"));
+  EXPECT_EQ(variant.error_code(), grpc::StatusCode::ALREADY_EXISTS);
+  EXPECT_THAT(variant.error_message(),
+              HasSubstr("robot name 'CASE_ARM' differs only in letter case from robot " +
+                        std::to_string(first.robot().id()) + " 'Case_Arm'"));
+  // Under another name it is the same robot, which now also answers to that name.
   pb::RegisterRobotResponse again;
-  ASSERT_TRUE(register_robot(*stub_, "CASE_ARM", planar_urdf("case_a"), &again).ok());
+  ASSERT_TRUE(register_robot(*stub_, "case_cell", planar_urdf("case_a"), &again).ok());
   EXPECT_EQ(again.robot().id(), first.robot().id());
   EXPECT_EQ(again.robot().name(), "Case_Arm");
+  ASSERT_EQ(again.robot().other_names_size(), 1);
+  EXPECT_EQ(again.robot().other_names(0), "case_cell");
 }
 
 TEST_F(Names, NotFoundSuggestsAtMostThreeCloseNamesInABoundedMessage) {

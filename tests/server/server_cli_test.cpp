@@ -47,7 +47,8 @@ TEST_F(Cli, RobotsAsTableJsonAndCsv) {
   EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 3);
   r = cli("robots --csv");
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_THAT(r.out, StartsWith("id,name,dof,base,tip,maps\r\n1,puma560,6,base,flange,"));
+  EXPECT_THAT(r.out,
+              StartsWith("id,name,dof,base,tip,maps,other_names\r\n1,puma560,6,base,flange,"));
   r = cli("robots --robot ur5e");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_THAT(r.out, HasSubstr("robot 3 'ur5e': 6 joints, base -> tool0"));
@@ -73,18 +74,43 @@ TEST_F(Cli, RegisterAndDelete) {
   EXPECT_THAT(r.err, HasSubstr("safetymap delete: NOT_FOUND: robot 'planar_cli' does not exist"));
 }
 
-// A URDF stored already under another name is refused naming the stored robot (one content is
-// one robot), and a directory given for --urdf names the flag.
-TEST_F(Cli, RegisterUnderAnotherNameNamesTheStoredRobot) {
+// A URDF stored already under another name is one robot with two names: the new name answers
+// with the stored robot's numbers, and `robots` lists it; a directory given for --urdf names the
+// flag.
+TEST_F(Cli, RegisterUnderAnotherNameAddsTheName) {
   const std::string puma = std::string(SAFETYMAP_SOURCE_DIR) + "/robots/puma560.urdf";
   CliRun r = cli("register --urdf " + puma + " --name cell7");
-  EXPECT_EQ(r.status, 1);
-  EXPECT_EQ(r.err,
-            "safetymap register: robot name 'cell7' was not registered: the same URDF, chain and "
-            "overrides are stored already as robot 1 'puma560', and one content is one robot (its "
-            "maps are shared); use --robot puma560 (or 1)\n");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out,
+            "robot 1 'puma560': 6 joints, base -> flange\n"
+            "robot 1 'puma560' now also answers to 'cell7': the same URDF, chain and overrides are "
+            "one robot, and its maps are shared\n");
+  r = cli("register --urdf " + puma + " --name cell7");  // again: the same answer
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("now also answers to 'cell7'"));
+  const std::string query = " --q 0.3,0.8,-1.2,0.4,0.9,0.2 --u 1,0,0 --region chest --json";
+  const CliRun by_name = cli("query --robot puma560" + query);
+  ASSERT_EQ(by_name.status, 0) << by_name.err;
+  r = cli("query --robot cell7" + query);
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out, by_name.out);
   r = cli("robots --robot cell7");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, StartsWith("robot 1 'puma560': 6 joints, base -> flange, "));
+  EXPECT_THAT(r.out, HasSubstr(" maps\nalso named 'cell7'\n"));
+  r = cli("robots --csv");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("\r\n1,puma560,6,base,flange,"));
+  EXPECT_THAT(r.out, HasSubstr(",cell7\r\n2,panda,"));
+  r = cli("robots --json");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("\"other_names\":[\"cell7\"]"));
+  EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 3);  // still one robot per content
+  // A name differing only in case from one the robot has is refused, naming it.
+  r = cli("register --urdf " + puma + " --name CELL7");
   EXPECT_EQ(r.status, 1);
+  EXPECT_THAT(r.err, HasSubstr("robot name 'CELL7' differs only in letter case from 'cell7', a "
+                               "name of robot 1 'puma560'; names are unique regardless of case"));
   r = cli("register --urdf " + std::string(SAFETYMAP_SOURCE_DIR) + " --name cell7");
   EXPECT_EQ(r.status, 2);
   EXPECT_EQ(r.err, "safetymap register: --urdf: cannot read '" + std::string(SAFETYMAP_SOURCE_DIR) +

@@ -104,16 +104,17 @@ TEST(StorageSqliteMigration, Version1FixtureMigratesToTheCurrentVersionKeepingEv
     EXPECT_EQ(added.id, 3);
     EXPECT_GT(added.created_unix_ms, 0);
   }
-  EXPECT_EQ(meta(path, "schema_version"), 3);
-  EXPECT_EQ(meta(path, "compatible_version"), 2);
+  EXPECT_EQ(meta(path, "schema_version"), 4);
+  EXPECT_EQ(meta(path, "compatible_version"), 4);
   EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM map_blobs"), 4 + 2);
   EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM map_refined_extremes"), 0);
+  EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM robot_names"), 0);
 
   // Identical schema to a database created by this build.
   const std::string fresh = dir.file("fresh.db");
   { SqliteStore store(fresh); }
   EXPECT_EQ(schema_of(path), schema_of(fresh));
-  EXPECT_EQ(meta(fresh, "schema_version"), 3);
+  EXPECT_EQ(meta(fresh, "schema_version"), 4);
 
   // Opening again does not migrate again.
   const std::vector<std::string> before = schema_of(path);
@@ -135,7 +136,8 @@ TEST(StorageSqliteMigration, Version2GainsTheRefinedExtremesTable) {
   }
   {
     Database db(path, SQLITE_OPEN_READWRITE);
-    db.execute("DROP TABLE map_refined_extremes", "make a version-2 database");
+    db.execute("DROP TABLE map_refined_extremes; DROP TABLE robot_names",
+               "make a version-2 database");
   }
   set_versions(path, 2, 2);
   {
@@ -173,7 +175,7 @@ TEST(StorageSqliteMigration, Version2GainsTheRefinedExtremesTable) {
     EXPECT_STORAGE_ERROR(store.read_refined(stored.id), ErrorKind::kNotFound,
                          "read refined extremes: map " + std::to_string(stored.id) + " not found");
   }
-  EXPECT_EQ(meta(path, "schema_version"), 3);
+  EXPECT_EQ(meta(path, "schema_version"), 4);
   EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM map_refined_extremes"), 0);
 }
 
@@ -192,7 +194,7 @@ TEST(StorageSqliteMigration, NewerSchemaIsRefusedAndTheFileIsUntouched) {
   ASSERT_EQ(entries(), 1);
 
   const std::string message = "open " + path +
-                              ": database schema version 7 is newer than this build supports (3); "
+                              ": database schema version 7 is newer than this build supports (4); "
                               "upgrade safetymapd";
   EXPECT_STORAGE_ERROR(SqliteStore store(path), ErrorKind::kSchemaTooNew, message);
   EXPECT_EQ(test::file_sha256(path), before);
@@ -216,7 +218,7 @@ TEST(StorageSqliteMigration, ReadOnlyStoreDoesNotMigrate) {
   options.read_only = true;
   EXPECT_STORAGE_ERROR(SqliteStore store(path, options), ErrorKind::kIncompatibleSchema,
                        "open " + path +
-                           ": database schema version 1 is older than this build (3) and the "
+                           ": database schema version 1 is older than this build (4) and the "
                            "store is read-only; open it read-write once to migrate");
   EXPECT_EQ(test::file_sha256(path), before);
 }
@@ -277,8 +279,8 @@ TEST_P(StorageSchemaVersions, NewDatabaseStartsEmptyAtTheCurrentVersion) {
   const OpenedStore opened = open_store(db_->spec(), {});
   EXPECT_TRUE(opened.created);
   EXPECT_THAT(opened.store->list_robots(), IsEmpty());
-  EXPECT_EQ(meta("schema_version"), 3);
-  EXPECT_EQ(meta("compatible_version"), 2);
+  EXPECT_EQ(meta("schema_version"), 4);
+  EXPECT_EQ(meta("compatible_version"), 4);
   EXPECT_FALSE(open_store(db_->spec(), {}).created);
 }
 
@@ -286,7 +288,7 @@ TEST_P(StorageSchemaVersions, NewerSchemaIsRefusedAndLeftAlone) {
   db_->open()->put_robot(test::make_robot("arm"));
   set_versions(7, 7);
   const std::string message = "open " + db_->where() +
-                              ": database schema version 7 is newer than this build supports (3); "
+                              ": database schema version 7 is newer than this build supports (4); "
                               "upgrade safetymapd";
   EXPECT_STORAGE_ERROR(db_->open(), ErrorKind::kSchemaTooNew, message);
   EXPECT_STORAGE_ERROR(db_->open(read_only()), ErrorKind::kSchemaTooNew, message);
@@ -296,15 +298,42 @@ TEST_P(StorageSchemaVersions, NewerSchemaIsRefusedAndLeftAlone) {
 
 TEST_P(StorageSchemaVersions, NewerButCompatibleSchemaOpensUnchanged) {
   const RobotRecord robot = db_->open()->put_robot(test::make_robot("arm"));
-  set_versions(4, 2);  // a future additive version that this build may still use
+  set_versions(5, 4);  // a future additive version that this build may still use
   {
     const auto store = db_->open();
     EXPECT_THAT(store->list_robots(), ElementsAre(robot));
     store->put_map(test::make_map(robot.id, "p", 1, 10, 1));
   }
   EXPECT_THAT(db_->open(read_only())->list_robots(), ElementsAre(robot));
-  EXPECT_EQ(meta("schema_version"), 4);  // never downgraded
-  EXPECT_EQ(meta("compatible_version"), 2);
+  EXPECT_EQ(meta("schema_version"), 5);  // never downgraded
+  EXPECT_EQ(meta("compatible_version"), 4);
+}
+
+// Version 4 only adds robot_names: a version-3 database (here made by dropping it) keeps its
+// robots and maps, gains the table and becomes unsafe for version-3 code (compatible 4).
+TEST_P(StorageSchemaVersions, Version3GainsRobotNames) {
+  RobotRecord robot;
+  MapRecord map;
+  {
+    const auto store = db_->open();
+    robot = store->put_robot(test::make_robot("arm"));
+    map = store->put_map(test::make_map(robot.id, "p", 1, 10, 1));
+  }
+  db_->execute("DROP TABLE robot_names");
+  set_versions(3, 2);
+  {
+    const auto store = db_->open();
+    EXPECT_THAT(store->list_robots(), ElementsAre(robot));
+    EXPECT_THAT(store->list_maps(robot.id), ElementsAre(map));
+    const RobotRecord named = store->put_robot(test::make_robot("cell7"));
+    EXPECT_EQ(named.id, robot.id);
+    EXPECT_THAT(named.other_names, ElementsAre("cell7"));
+    EXPECT_EQ(store->find_robot_by_name("cell7"), named);
+    EXPECT_EQ(store->find_map(robot.id, "p"), map);  // the maps are the robot's, by any name
+  }
+  EXPECT_EQ(meta("schema_version"), 4);
+  EXPECT_EQ(meta("compatible_version"), 4);
+  EXPECT_EQ(db_->query_int("SELECT count(*) FROM robot_names"), 1);
 }
 
 TEST_P(StorageSchemaVersions, MissingVersionIsRefused) {
@@ -326,7 +355,7 @@ TEST_P(StorageSchemaVersions, ReadOnlyStoreNeedsAnExistingCurrentSchema) {
   db_->execute("SELECT 1");  // an empty database (SQLite: creates the file)
   EXPECT_STORAGE_ERROR(db_->open(read_only()), ErrorKind::kIncompatibleSchema,
                        "open " + db_->where() +
-                           ": database schema version 0 is older than this build (3) and the "
+                           ": database schema version 0 is older than this build (4) and the "
                            "store is read-only; open it read-write once to migrate");
 }
 

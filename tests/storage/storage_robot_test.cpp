@@ -62,9 +62,58 @@ TEST_P(StorageRobots, SameContentIsTheSameRobot) {
   Store& store = *opened;
   const RobotRecord first = store.put_robot(make_robot("ur5"));
   EXPECT_EQ(store.put_robot(make_robot("ur5")), first);
-  // A different name with the same content returns the robot under its original name.
-  EXPECT_EQ(store.put_robot(make_robot("ur5-copy")), first);
-  EXPECT_EQ(store.list_robots().size(), 1u);
+  // A different name with the same content is added to the robot, which keeps its first name.
+  RobotRecord named = first;
+  named.other_names = {"ur5-copy"};
+  EXPECT_EQ(store.put_robot(make_robot("ur5-copy")), named);
+  EXPECT_EQ(store.put_robot(make_robot("ur5-copy")), named);  // idempotent
+  named.other_names = {"cell 2", "ur5-copy"};                 // byte-wise sorted
+  EXPECT_EQ(store.put_robot(make_robot("cell 2")), named);
+  EXPECT_EQ(store.find_robot_by_name("ur5-copy"), named);
+  EXPECT_EQ(store.find_robot_by_name("cell 2"), named);
+  EXPECT_EQ(store.find_robot_by_name("ur5"), named);
+  EXPECT_EQ(store.find_robot_by_name("UR5-COPY"), std::nullopt);  // names are exact
+  EXPECT_EQ(store.get_robot(first.id), named);
+  EXPECT_EQ(store.find_robot_by_hash(first.content_hash), named);
+  EXPECT_THAT(store.list_robots(), ElementsAre(named));
+  // Deleting the robot frees every name: another content may then take one.
+  EXPECT_TRUE(store.delete_robot(first.id));
+  EXPECT_EQ(store.find_robot_by_name("ur5-copy"), std::nullopt);
+  const RobotRecord other = store.put_robot(make_robot("ur5-copy", 2));
+  EXPECT_EQ(other.name, "ur5-copy");
+  EXPECT_TRUE(other.other_names.empty());
+}
+
+// Names are unique regardless of ASCII case across first and other names: a name another
+// content has, as either, is refused naming that robot; its own name in another case too.
+TEST_P(StorageRobots, OtherNamesClashLikeNames) {
+  const auto opened = db_->open();
+  Store& store = *opened;
+  const RobotRecord arm = store.put_robot(make_robot("arm", 1));
+  store.put_robot(make_robot("cell7", 1));
+  const std::string id = std::to_string(arm.id);
+  EXPECT_STORAGE_ERROR(store.put_robot(make_robot("cell7", 2)), ErrorKind::kAlreadyExists,
+                       "put robot: robot name 'cell7' is already used by robot " + id +
+                           " 'arm' with different content");
+  EXPECT_STORAGE_ERROR(store.put_robot(make_robot("Cell7", 2)), ErrorKind::kAlreadyExists,
+                       "put robot: robot name 'Cell7' differs only in letter case from 'cell7', "
+                       "a name of robot " +
+                           id + " 'arm'; names are unique regardless of case");
+  EXPECT_STORAGE_ERROR(store.put_robot(make_robot("CELL7", 1)), ErrorKind::kAlreadyExists,
+                       "put robot: robot name 'CELL7' differs only in letter case from 'cell7', "
+                       "a name of robot " +
+                           id + " 'arm'; names are unique regardless of case");
+  EXPECT_STORAGE_ERROR(store.put_robot(make_robot("ARM", 1)), ErrorKind::kAlreadyExists,
+                       "put robot: robot name 'ARM' differs only in letter case from robot " + id +
+                           " 'arm'; names are unique regardless of case");
+  // A second content cannot add the first one's name as its other name either.
+  const RobotRecord second = store.put_robot(make_robot("second", 2));
+  EXPECT_STORAGE_ERROR(store.put_robot(make_robot("Arm", 2)), ErrorKind::kAlreadyExists,
+                       "put robot: robot name 'Arm' differs only in letter case from robot " + id +
+                           " 'arm'; names are unique regardless of case");
+  EXPECT_TRUE(store.get_robot(second.id)->other_names.empty());
+  EXPECT_EQ(store.get_robot(arm.id)->other_names, std::vector<std::string>{"cell7"});
+  EXPECT_EQ(store.list_robots().size(), 2u);
 }
 
 TEST_P(StorageRobots, NameClashWithDifferentContentIsRefused) {
