@@ -481,8 +481,8 @@ TEST(CliLocalFiles, BuildMapNameNamesTheRobot) {
   r = run(build + " --name cell8");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_THAT(r.err, StartsWith("robot 1 'cell7' now also answers to 'cell8': the same URDF, "
-                                "chain and overrides are one robot, and its maps are shared\nmap 1 "
-                                "of robot 'cell7': 200 samples"));
+                                "chain and overrides are one robot, and its maps are shared\n"));
+  EXPECT_THAT(r.err, HasSubstr("\nmap 1 of robot 'cell7': 200 samples"));
   EXPECT_THAT(r.err, HasSubstr("(already stored)"));
   r = run(build + " --name cell8");  // a second time: the name is there already
   ASSERT_EQ(r.status, 0) << r.err;

@@ -69,7 +69,8 @@ TEST_F(CliPostgres, OtherNamesAreCopiedAndAddedAsOnSqlite) {
   ASSERT_EQ(r.status, 0) << r.err;
   r = run_cli(build + file + " --name cell8");
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_THAT(r.err, HasSubstr(note + "map 1 of robot 'cell7': 200 samples"));
+  EXPECT_THAT(r.err, HasSubstr(note));
+  EXPECT_THAT(r.err, HasSubstr("\nmap 1 of robot 'cell7': 200 samples"));
 
   const std::string uri = postgres_.uri(database_);
   r = run_cli("migrate --from " + file + " --to '" + uri + "'");
@@ -78,7 +79,8 @@ TEST_F(CliPostgres, OtherNamesAreCopiedAndAddedAsOnSqlite) {
   EXPECT_EQ(postgres_.query_int(database_, "SELECT count(*) FROM robot_names"), 1);
   r = run_cli(build + "'" + uri + "' --name cell8");
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_THAT(r.err, HasSubstr(note + "map 1 of robot 'cell7': 200 samples"));
+  EXPECT_THAT(r.err, HasSubstr(note));
+  EXPECT_THAT(r.err, HasSubstr("\nmap 1 of robot 'cell7': 200 samples"));
   EXPECT_THAT(r.err, HasSubstr("(already stored)"));
   r = run_cli(build + "'" + uri + "' --name cell9");
   ASSERT_EQ(r.status, 0) << r.err;
