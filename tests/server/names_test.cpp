@@ -3,6 +3,7 @@
 // message, the robot name grammar, and ids and vectors reported as given.
 #include <gmock/gmock.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -202,6 +203,24 @@ TEST_F(Names, NamesAreUniqueRegardlessOfLetterCase) {
   EXPECT_EQ(again.robot().name(), "Case_Arm");
   ASSERT_EQ(again.robot().other_names_size(), 1);
   EXPECT_EQ(again.robot().other_names(0), "case_cell");
+  // Every RPC taking `robot` accepts the other name; ListRobots lists the robot once; deleting
+  // it by either name removes both.
+  pb::GetRobotResponse got;
+  ASSERT_TRUE(get_robot(*stub_, "case_cell", &got).ok());
+  EXPECT_EQ(got.robot().id(), first.robot().id());
+  EXPECT_EQ(got.robot().other_names_size(), 1);
+  pb::ListRobotsResponse list;
+  ASSERT_TRUE(stub_->ListRobots(context().get(), pb::ListRobotsRequest(), &list).ok());
+  EXPECT_EQ(std::count_if(list.robots().begin(), list.robots().end(),
+                          [&](const pb::Robot& r) { return r.id() == first.robot().id(); }),
+            1);
+  pb::DeleteRobotRequest remove;
+  remove.set_robot("case_cell");
+  pb::DeleteRobotResponse removed;
+  ASSERT_TRUE(stub_->DeleteRobot(context().get(), remove, &removed).ok());
+  EXPECT_EQ(removed.robot_id(), first.robot().id());
+  EXPECT_EQ(get_robot(*stub_, "Case_Arm").error_code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(get_robot(*stub_, "case_cell").error_code(), grpc::StatusCode::NOT_FOUND);
 }
 
 TEST_F(Names, NotFoundSuggestsAtMostThreeCloseNamesInABoundedMessage) {
