@@ -1,7 +1,7 @@
 #pragma once
 // The warnings a loaded model carries (Robot.warnings over the API), as the CLI prints them:
 // "warning: ..." lines on stderr, local and remote alike, and once after them, where an inertia
-// is flagged as physically impossible, the note that says why that is expected (the dashboard
+// is flagged as physically impossible, the paragraph that says why that is expected (the dashboard
 // shows the same words beside its list: web/js/dom.js, INERTIA_NOTE).
 #include <ostream>
 #include <string>
@@ -24,7 +24,7 @@ void print_model_warnings(const Strings& warnings, std::ostream& err) {
     err << "warning: " << w << "\n";
     inertia = inertia || w.find("physically impossible") != std::string::npos;
   }
-  if (inertia) err << "note: " << kInertiaNote << "\n";
+  if (inertia) err << kInertiaNote << "\n";  // its own line, no "note:" of a reply
 }
 
 }  // namespace safetymap::client

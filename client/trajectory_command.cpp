@@ -256,8 +256,7 @@ const std::vector<FlagSpec>& trajectory_flags() {
 engine::TrajectoryRequest trajectory_request_from(const Args& args, int dof) {
   engine::TrajectoryRequest request;
   const std::string path = args.required("trajectory");
-  std::ifstream file(path);
-  if (!file) throw UsageError("--trajectory: cannot read '" + path + "'");
+  std::istringstream file(read_flag_file(path, "--trajectory"));
   std::string line;
   int number_of_line = 0;
   int n = 0;

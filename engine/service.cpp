@@ -279,6 +279,12 @@ Service::ModelRef Service::robot_model(const std::string& name_or_id) {
   return {robot.record.id, std::move(robot.model)};
 }
 
+void Service::forget_robot_record(std::int64_t robot_id) {
+  std::lock_guard lock(mutex_);
+  records_.erase(robot_id);
+  std::erase_if(ids_by_name_, [&](const auto& entry) { return entry.second == robot_id; });
+}
+
 void Service::forget_robot(std::optional<std::int64_t> robot_id) {
   std::lock_guard lock(mutex_);
   if (robot_id) {

@@ -134,6 +134,9 @@ class Service {
   /// Drops what the caches hold of a robot (its record, model, name and cached maps); of every
   /// robot for nullopt. For writes another replica made on a shared database.
   void forget_robot(std::optional<std::int64_t> robot_id);
+  /// Drops only a robot's cached record and names (its model and maps stay): after another
+  /// replica stored it again, e.g. under a further name, the next call reads the record anew.
+  void forget_robot_record(std::int64_t robot_id);
   /// Keeps what the caches hold of robots and maps that are still stored and drops the rest:
   /// after changes may have gone unseen (a replica reconnecting to a shared database). Rows
   /// never change once stored and ids are never reused, so a row that exists is still valid.

@@ -343,6 +343,8 @@ void on_store_change(const storage::StoreChange& change, engine::Service& engine
   using Kind = storage::StoreChange::Kind;
   if (change.kind == Kind::kRobotDeleted || change.kind == Kind::kMapDeleted) {
     engine.forget_robot(change.robot_id);
+  } else if (change.kind == Kind::kRobotStored) {
+    engine.forget_robot_record(change.robot_id);  // a further name: the record changed
   } else if (change.kind == Kind::kLost) {
     const bool cached = engine.has_cached_answers();
     serving.reachable(false, cached);

@@ -449,6 +449,10 @@ TEST(CliLocalFiles, EveryFileFlagNamesTheFlagAndAFailureLeavesNoNewDatabase) {
   CliRun r = run("local inspect --robot puma560 --armature-file " + dir + q);
   EXPECT_EQ(r.err, "safetymap local inspect: --armature-file: cannot read '" + dir +
                        "': it is a directory\n");
+  r = run("local check-trajectory --robot ur5e --region chest --trajectory " + dir);
+  EXPECT_EQ(r.status, 2);
+  EXPECT_EQ(r.err, "safetymap local check-trajectory: --trajectory: cannot read '" + dir +
+                       "': it is a directory\n");
   r = run("local inspect --robot puma560 --q-file " + dir);
   EXPECT_THAT(r.err, EndsWith("\nsafetymap local inspect: --q-file: cannot read '" + dir +
                               "': it is a directory\n"));
@@ -659,9 +663,10 @@ TEST(CliLocalModels, InertiaWarningsComeWithOneNoteOnWhyTheyAreExpected) {
   const CliRun puma = run("local inspect --robot puma560 --q 0,0,0,0,0,0");
   ASSERT_EQ(puma.status, 0) << puma.err;
   EXPECT_EQ(occurrences(puma.err, "physically impossible"), 3u);
-  EXPECT_EQ(occurrences(puma.err, "note: "), 1u);
+  EXPECT_EQ(occurrences(puma.err, "About the inertia warnings"), 1u);
   EXPECT_THAT(puma.err,
-              EndsWith("note: About the inertia warnings: these parameters are kept and used "
+              EndsWith("physically impossible; typical of lumped models)\nAbout the inertia "
+                       "warnings: these parameters are kept and used "
                        "exactly as given. Inertial parameters identified from measured joint "
                        "torques often break the triangle inequality, and the published PUMA 560 "
                        "set shipped with the service (Corke and Armstrong-Helouvry, ICRA 1994, "
@@ -670,7 +675,7 @@ TEST(CliLocalModels, InertiaWarningsComeWithOneNoteOnWhyTheyAreExpected) {
                        "a model.\n"));
   const CliRun ur5e = run("local inspect --robot ur5e --q 0,0,0,0,0,0");
   ASSERT_EQ(ur5e.status, 0) << ur5e.err;
-  EXPECT_THAT(ur5e.err, Not(HasSubstr("note: ")));
+  EXPECT_THAT(ur5e.err, Not(HasSubstr("About the inertia warnings")));
 }
 
 // --strict names every impossible inertia, not only the first.

@@ -193,7 +193,11 @@ pb::SpeedLimitSetup puma_stream_setup() {
 
 // Smooth PUMA 560 states within its joint limits (joints 2 and 3 in their middle), some faster
 // than its velocity limits, the fourth standing still.
-std::pair<std::vector<double>, std::vector<double>> puma_state(int k) {
+struct PumaState {
+  std::vector<double> q, qd;
+};
+
+PumaState puma_state(int k) {
   std::vector<double> q(6), qd(6);
   for (int i = 0; i < 6; ++i) {
     const double angle = 0.37 * k + 2 * std::numbers::pi * i / 6;
@@ -217,7 +221,9 @@ TEST(ClientLibrary, SpeedLimitStreamRepliesAreTheRawStubs) {
   int limited = 0;
   for (int k = 0; k < 30; ++k) {
     SCOPED_TRACE("state " + std::to_string(k));
-    const auto [q, qd] = puma_state(k);
+    const PumaState state = puma_state(k);
+    const std::vector<double>& q = state.q;
+    const std::vector<double>& qd = state.qd;
     pb::SpeedLimitRequest message;
     message.set_sequence(k + 1);
     message.mutable_joint_positions_rad()->Add(q.begin(), q.end());
@@ -242,7 +248,9 @@ TEST(ClientLibrary, SpeedLimitStreamRepliesAreTheRawStubs) {
   EXPECT_EQ(stream->sent(), 30u);
   stream->close();
   stream->close();  // once is enough; again is nothing
-  const auto [q, qd] = puma_state(0);
+  const PumaState state = puma_state(0);
+  const std::vector<double>& q = state.q;
+  const std::vector<double>& qd = state.qd;
   const ClientError closed = error_of([&] { stream->next(q, qd); });
   EXPECT_EQ(closed.code(), grpc::StatusCode::FAILED_PRECONDITION);
   EXPECT_THAT(closed.message(), HasSubstr("the speed-limit stream is closed"));
@@ -256,7 +264,9 @@ TEST(ClientLibrary, SpeedLimitStreamFailuresCarryTheServersStatus) {
   Client client(server.address(), with_deadline());
   {  // a bad state: the server's message names the message and the field
     const auto stream = client.stream_speed_limit(puma_stream_setup());
-    auto [q, qd] = puma_state(1);
+    PumaState state = puma_state(1);
+    std::vector<double>& q = state.q;
+    std::vector<double>& qd = state.qd;
     EXPECT_LE(stream->next(q, qd).scaling(), 1.0);
     q.pop_back();
     const ClientError bad = error_of([&] { stream->next(q, qd); });
@@ -269,7 +279,9 @@ TEST(ClientLibrary, SpeedLimitStreamFailuresCarryTheServersStatus) {
     pb::SpeedLimitSetup setup = puma_stream_setup();
     setup.set_robot("no_such_robot");
     const auto stream = client.stream_speed_limit(setup);
-    const auto [q, qd] = puma_state(1);
+    const PumaState state = puma_state(1);
+    const std::vector<double>& q = state.q;
+    const std::vector<double>& qd = state.qd;
     const ClientError missing = error_of([&] { stream->next(q, qd); });
     EXPECT_EQ(missing.code(), grpc::StatusCode::NOT_FOUND);
     EXPECT_THAT(missing.message(), HasSubstr("robot 'no_such_robot' does not exist"));
@@ -280,7 +292,9 @@ TEST(ClientLibrary, SpeedLimitStreamFailuresCarryTheServersStatus) {
               StartsWith("setup.robot: empty"));
   {  // a stream dropped while open is cancelled; the server goes on
     const auto stream = client.stream_speed_limit(puma_stream_setup());
-    const auto [q, qd] = puma_state(2);
+    const PumaState state = puma_state(2);
+    const std::vector<double>& q = state.q;
+    const std::vector<double>& qd = state.qd;
     stream->next(q, qd);
   }
   EXPECT_EQ(client.health(), health::HealthCheckResponse::SERVING);

@@ -106,6 +106,24 @@ TEST_F(ServerPostgres, TwoReplicasSeeEachOthersWrites) {
   EXPECT_EQ(found.result.map().map_id(), built.result.map().map_id());
   EXPECT_EQ(found.result.map().checksum(), built.result.map().checksum());
 
+  // The same URDF under a further name on A: B answers to it at once, and its cached record
+  // lists it once the notification arrives (bounded wait).
+  pb::RegisterRobotResponse renamed;
+  ASSERT_TRUE(register_planar(*on_a, "shared_cell", &renamed).ok());
+  ASSERT_EQ(renamed.robot().id(), registered.robot().id());
+  ASSERT_EQ(get_robot(*on_b, "shared_cell").error_code(), grpc::StatusCode::OK);
+  const auto named_until = Clock::now() + std::chrono::seconds(10);
+  bool listed = false;
+  while (!listed && Clock::now() < named_until) {
+    pb::GetRobotRequest request;
+    request.set_robot("shared_arm");
+    pb::GetRobotResponse reply;
+    listed = on_b->GetRobot(context().get(), request, &reply).ok() &&
+             reply.robot().other_names_size() == 1 && reply.robot().other_names(0) == "shared_cell";
+    if (!listed) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_TRUE(listed) << b.log();
+
   pb::DeleteRobotRequest del;
   del.set_robot("shared_arm");
   pb::DeleteRobotResponse deleted;
