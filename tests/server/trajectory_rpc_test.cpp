@@ -496,9 +496,9 @@ double bytes_of(const std::string& figure, const std::string& unit) {
 // small budget names it when it refuses the call, the growth as another server's peak resident
 // memory over its resident memory before the call.
 TEST(TrajectoryMemory, TheReservationBoundsTheGrowth) {
-  // 100 000 samples (20 000 under AddressSanitizer, whose bound below is loose anyway: a tenth of
-  // the time).
-  const int waypoints = kAddressSanitizedBuild ? 2001 : 10001;
+  // 100 000 samples (4 000 under AddressSanitizer, whose bound below is loose anyway; the check
+  // and its re-check at 8x the samples then take about 15 s there).
+  const int waypoints = kAddressSanitizedBuild ? 401 : 10001;
   const int samples = 10 * (waypoints - 1);
   const pb::CheckTrajectoryRequest request =
       message_of(long_request(waypoints, 8, 4), pb::TRAJECTORY_DETAIL_SUMMARY);
@@ -508,7 +508,7 @@ TEST(TrajectoryMemory, TheReservationBoundsTheGrowth) {
     ServerProcess small(
         dir, dir.file("small.db"),
         {"--max-memory", std::to_string(512 << 20), "--map-cache-bytes", std::to_string(256 << 20),
-         "--max-caller-memory", std::to_string(16 << 20)});
+         "--max-caller-memory", std::to_string(kAddressSanitizedBuild ? 2 << 20 : 16 << 20)});
     auto stub = small.stub();
     pb::CheckTrajectoryResponse reply;
     const grpc::Status refused = check(*stub, request, reply);
