@@ -237,6 +237,10 @@ def test_check_trajectory_gives_the_velocity_scaling_factor(client):
                                     detail="every_sample")
     assert [p.name for p in check.points] == ["tip"]
     assert check.checked_samples == len(check.samples) == 10 * (4 + 2)
+    # Re-checked between the samples: every checked sample is among the re-check's.
+    assert check.verified_samples > check.checked_samples
+    assert check.verified_max_ratio >= check.max_ratio
+    assert check.verified_joint_velocity_ratio >= check.joint_velocity_ratio
     # The factor is min(1, 1 / the largest ratio over every sample and point), exactly.
     ratios = [p.ratio for s in check.samples for p in s.points]
     assert max(ratios) == check.max_ratio > 1  # this file is too fast for the hand
@@ -281,6 +285,10 @@ def test_check_trajectory_gives_the_numbers_of_local_check_trajectory_json(clien
     # Exact equality: the CLI's JSON carries the engine's doubles in round-trip form.
     assert check.iso_scaling == cli["iso_scaling"]
     assert check.max_ratio == cli["max_ratio"]
+    assert check.verified_max_ratio == cli["verified_max_ratio"]
+    assert check.retimed.verified_max_ratio == cli["retimed"]["verified_max_ratio"]
+    assert check.retimed.holds_between_samples == cli["retimed"].get("holds_between_samples",
+                                                                     False)
     assert check.joint_scaling == cli["joint_scaling"]
     assert check.checked_samples == cli["checked_samples"]
     assert check.limiting.t_s == cli["limiting"]["t_s"]

@@ -586,7 +586,11 @@ class RetimedTrajectory:
     added_time_s: float
     max_ratio: float
     passes: int
-    converged: bool
+    converged: bool  # within every limit at its samples
+    # Re-checked at 8x its samples (docs/trajectory.md, "Between the samples"):
+    verified_max_ratio: float = 0.0
+    verified_joint_velocity_ratio: float = 0.0
+    holds_between_samples: bool = False  # both verified ratios <= 1 + 1e-9; else a warning
 
     @classmethod
     def from_pb(cls, r):
@@ -597,7 +601,10 @@ class RetimedTrajectory:
                    joint_velocities_radps=np.array([list(w.joint_velocities_radps)
                                                     for w in r.waypoints]) if given else None,
                    segment_factors=np.array(r.segment_factors), added_time_s=r.added_time_s,
-                   max_ratio=r.max_ratio, passes=r.passes, converged=r.converged)
+                   max_ratio=r.max_ratio, passes=r.passes, converged=r.converged,
+                   verified_max_ratio=r.verified_max_ratio,
+                   verified_joint_velocity_ratio=r.verified_joint_velocity_ratio,
+                   holds_between_samples=r.holds_between_samples)
 
 
 @dataclass(frozen=True)
@@ -679,6 +686,10 @@ class TrajectoryCheck:
     warnings: Tuple[str, ...]
     time_optimal: Optional[TimeOptimalTiming] = None  # time_optimal=True: set, and only this,
     # the points and the warnings
+    # The input re-checked at 8x its samples (docs/trajectory.md, "Between the samples"):
+    verified_max_ratio: float = 0.0
+    verified_joint_velocity_ratio: float = 0.0
+    verified_samples: int = 0
 
     @property
     def velocity_scaling(self):
@@ -701,7 +712,10 @@ class TrajectoryCheck:
                    else None,
                    warnings=tuple(r.warnings),
                    time_optimal=TimeOptimalTiming.from_pb(r.time_optimal)
-                   if r.HasField("time_optimal") else None)
+                   if r.HasField("time_optimal") else None,
+                   verified_max_ratio=r.verified_max_ratio,
+                   verified_joint_velocity_ratio=r.verified_joint_velocity_ratio,
+                   verified_samples=r.verified_samples)
 
 
 @dataclass(frozen=True)
