@@ -8,18 +8,8 @@
 #include "core/dynamics/dynamics.hpp"
 #include "core/model/urdf_loader.hpp"
 #include "core/payload/payload_shape.hpp"
+#include "tests/support/allocation_counter.hpp"
 #include "tests/support/random_robot.hpp"
-
-namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_allocations{0};
-}  // namespace
-
-extern "C" void* __libc_malloc(std::size_t size);
-extern "C" void* malloc(std::size_t size) {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1);
-  return __libc_malloc(size);
-}
 
 namespace safetymap {
 namespace {
@@ -37,8 +27,7 @@ TEST(Allocation, ComputeDynamicsAllocatesNothing) {
     VecX q = VecX::Constant(dof, 0.3);
     Mat6X J_WP(6, dof);
     compute_dynamics(model, ws, q);  // warm-up outside the counted region
-    g_allocations = 0;
-    g_counting = true;
+    testing::AllocationWindow window;
     for (int k = 0; k < 100; ++k) {
       q[0] = 0.01 * k;
       compute_dynamics(model, ws, q);
@@ -48,8 +37,8 @@ TEST(Allocation, ComputeDynamicsAllocatesNothing) {
       const ReflectedMass m = reflected_mass(K_pseudo_P, Vec3::UnitX());
       ASSERT_GT(m.mass_kg, 0.0);
     }
-    g_counting = false;
-    EXPECT_EQ(g_allocations.load(), 0) << "dof " << dof;
+    window.close();
+    EXPECT_EQ(window.count(), 0) << "dof " << dof;
   }
 }
 
@@ -62,26 +51,24 @@ TEST(Allocation, LeadingPointAllocatesNothing) {
   };
   const Mat3 R_WE = Eigen::AngleAxisd(0.7, Vec3(1.0, 2.0, 3.0).normalized()).toRotationMatrix();
   double sum = 0.0;
-  g_allocations = 0;
-  g_counting = true;
+  testing::AllocationWindow window;
   for (int k = 0; k < 100; ++k) {
     for (const PayloadShape& shape : shapes) {
       sum += leading_point(shape, R_WE, Vec3(1.0, 0.01 * k - 0.5, 0.3)).sum();
     }
   }
-  g_counting = false;
-  EXPECT_EQ(g_allocations.load(), 0);
+  window.close();
+  EXPECT_EQ(window.count(), 0);
   EXPECT_TRUE(std::isfinite(sum));
 }
 
 TEST(Allocation, CounterSeesAllocations) {
   // The counter itself works: a vector allocation is seen.
-  g_allocations = 0;
-  g_counting = true;
+  testing::AllocationWindow window;
   VecX v(1000);
   v.setZero();
-  g_counting = false;
-  EXPECT_GE(g_allocations.load(), 1);
+  window.close();
+  EXPECT_GE(window.count(), 1);
 }
 
 }  // namespace

@@ -9,58 +9,12 @@
 #include <vector>
 
 #include "core/velocity/velocity.hpp"
-
-extern "C" {
-void* __libc_malloc(std::size_t size);
-void* __libc_calloc(std::size_t count, std::size_t size);
-void* __libc_realloc(void* pointer, std::size_t size);
-void* __libc_memalign(std::size_t alignment, std::size_t size);
-}
-
-namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_allocations{0};
-void count() {
-  if (g_counting.load(std::memory_order_relaxed)) ++g_allocations;
-}
-}  // namespace
-
-extern "C" {
-void* malloc(std::size_t size) noexcept {
-  count();
-  return __libc_malloc(size);
-}
-void* calloc(std::size_t count_, std::size_t size) noexcept {
-  count();
-  return __libc_calloc(count_, size);
-}
-void* realloc(void* pointer, std::size_t size) noexcept {
-  count();
-  return __libc_realloc(pointer, size);
-}
-void* aligned_alloc(std::size_t alignment, std::size_t size) noexcept {
-  count();
-  return __libc_memalign(alignment, size);
-}
-int posix_memalign(void** out, std::size_t alignment, std::size_t size) noexcept {
-  count();
-  *out = __libc_memalign(alignment, size);
-  return *out == nullptr ? 12 /* ENOMEM */ : 0;
-}
-}
+#include "tests/support/allocation_counter.hpp"
 
 namespace safetymap {
 namespace {
 
-class AllocationWindow {
- public:
-  AllocationWindow() {
-    g_allocations = 0;
-    g_counting = true;
-  }
-  ~AllocationWindow() { g_counting = false; }
-  long count() const { return g_allocations.load(); }
-};
+using testing::AllocationWindow;
 
 Mat6X random_jacobian(std::mt19937& rng, int n) {
   std::normal_distribution<double> normal(0.0, 1.0);

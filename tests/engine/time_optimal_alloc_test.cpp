@@ -6,18 +6,8 @@
 #include <cstdlib>
 
 #include "engine/time_optimal.hpp"
+#include "tests/support/allocation_counter.hpp"
 #include "tests/support/shipped_robots.hpp"
-
-namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_allocations{0};
-}  // namespace
-
-extern "C" void* __libc_malloc(std::size_t size);
-extern "C" void* malloc(std::size_t size) {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1);
-  return __libc_malloc(size);
-}
 
 namespace safetymap::engine {
 namespace {
@@ -42,13 +32,12 @@ long allocations(const Model& model, int grid, int& passes) {
   r.grid_points = grid;
   r.output_period_s = 0.01;
   Workspace ws(model);
-  g_allocations = 0;
-  g_counting = true;
+  safetymap::testing::AllocationWindow window;
   const TimeOptimalTrajectory t = time_optimal_trajectory(model, ws, r);
-  g_counting = false;
+  window.close();
   passes = t.passes;
   EXPECT_TRUE(t.converged);
-  return g_allocations.load();
+  return window.count();
 }
 
 TEST(TimeOptimalAllocation, DoesNotGrowWithTheGrid) {
