@@ -74,8 +74,11 @@ void BM_CheckTrajectoryReference(benchmark::State& state) {
     const TrajectoryCheck c = check_trajectory(puma(), ws, r);
     benchmark::DoNotOptimize(c.max_ratio);
   }
+  // Each segment is checked at resolution + 2 samples, both ends included.
+  const double checked =
+      static_cast<double>((r.waypoints.size() - 1) * static_cast<std::size_t>(r.resolution + 2));
   state.counters["per_sample"] = benchmark::Counter(
-      1002.0, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+      checked, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
 }
 BENCHMARK(BM_CheckTrajectoryReference)->Unit(benchmark::kMillisecond);
 
@@ -84,13 +87,15 @@ void BM_CheckTrajectoryRecheck(benchmark::State& state) {
   TrajectoryRequest r = path();
   r.resolution = 332;
   Workspace ws(puma());
+  std::size_t samples = 0;
   for (auto _ : state) {
     const TrajectoryVerification v = verify_trajectory(puma(), ws, r);
     benchmark::DoNotOptimize(v.max_ratio);
+    samples = v.samples;
   }
-  state.counters["per_sample"] =
-      benchmark::Counter(3.0 * (8 * 333 + 1), benchmark::Counter::kIsIterationInvariantRate |
-                                                  benchmark::Counter::kInvert);
+  state.counters["per_sample"] = benchmark::Counter(
+      static_cast<double>(samples),
+      benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
 }
 BENCHMARK(BM_CheckTrajectoryRecheck)->Unit(benchmark::kMillisecond);
 
