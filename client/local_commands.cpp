@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "client/cli_args.hpp"
+#include "client/map_view_output.hpp"
 #include "client/model_warnings.hpp"
 #include "client/progress_bar.hpp"
 #include "client/query_output.hpp"
@@ -24,7 +25,9 @@
 #include "engine/store_copy.hpp"
 #include "export/csv_json.hpp"
 #include "export/svg.hpp"
+#include "rpc/convert.hpp"
 #include "rpc/convert_trajectory.hpp"
+#include "rpc/convert_view.hpp"
 #include "storage/store_url.hpp"
 
 namespace safetymap::client {
@@ -649,6 +652,51 @@ int minimize_mass_command(const Args& args, std::ostream& out, std::ostream& err
   return 0;
 }
 
+// One view of a stored map: the same request, reply and CSV as `safetymap map --view`.
+std::vector<FlagSpec> map_flags() {
+  return concat(
+      {
+          {"db", true, false, kDbHelp},
+          {"db-password-file", true, false, kDbPasswordHelp},
+          {"map", true, false, "map id (see build-map)"},
+          {"direction-index", true, true, "a direction index the view covers (default all)"},
+          {"region", true, true, "ISO/TS 15066 body region, e.g. hand_fingers"},
+          {"contact", true, false, "transient (default) or quasi_static"},
+          {"json", false, false, "print the reply as JSON (as `safetymap map --json` does)"},
+      },
+      view_flags());
+}
+
+int map_command(const Args& args, std::ostream& out, std::ostream& /*err*/) {
+  if (!args.has("view"))
+    throw UsageError("--view: required (local map prints one view; the cuboids: build-map)");
+  namespace pb = ::safetymap::v1;
+  pb::GetMapRequest request;
+  const std::int64_t map_id = map_id_flag(args);
+  request.mutable_map()->set_map_id(map_id);
+  for (const std::string& d : args.all("direction-index")) {
+    request.add_directions(parse_integer<std::int32_t>(d, "--direction-index", 0,
+                                                       std::numeric_limits<std::int32_t>::max()));
+  }
+  for (const std::string& r : args.all("region")) request.add_regions(r);
+  request.set_contact(rpc::to_proto(contact_from(args)));
+  add_view(args, request);
+  const engine::MapViewRequest view = rpc::view_from_proto(request);
+  const std::unique_ptr<storage::Store> store = open_db(args);
+  engine::Service service(*store);
+  const engine::MapHandle handle = service.get_map(map_id);
+  pb::GetMapResponse response;
+  rpc::to_proto(handle.record, handle.map.get(), response.mutable_map());
+  rpc::to_proto(engine::map_view(*handle.map, handle.refinement.get(), view),
+                response.mutable_view());
+  if (args.has("json")) {
+    out << proto_json(response) << "\n";
+  } else {
+    print_view_csv(request, response, out);
+  }
+  return 0;
+}
+
 struct LocalCommand {
   const char* name;
   const char* summary;
@@ -675,6 +723,9 @@ const std::vector<LocalCommand>& local_commands() {
       {"build-map", "build (or fetch) a Safety Map in a SQLite file and print its cuboids",
        map_build_flags(), build_map_command},
       {"payload-map", "apply a payload to a stored map", payload_map_flags(), payload_map_command},
+      {"map",
+       "one view of a stored map as CSV (the same bytes as `safetymap map --view` of the server)",
+       map_flags(), map_command},
       {"samples",
        "every sample of a stored map: q, tip position, and per direction the reflected "
        "mass, omega_zero and omega_free (CSV or JSON, streamed)",

@@ -12,6 +12,7 @@
 #include <google/protobuf/util/json_util.h>
 
 #include "client/grpc_channel.hpp"
+#include "client/map_view_output.hpp"
 #include "client/model_warnings.hpp"
 #include "client/progress_bar.hpp"
 #include "client/query_output.hpp"
@@ -379,12 +380,17 @@ int map(const Args& args, std::ostream& out) {
   const Connection c = connection_from(args, kDefaultDeadlineS);
   pb::GetMapRequest request;
   add_selection(args, request);
+  add_view(args, request);
   grpc::ClientContext context;
   const std::string request_id = prepare_call(c, context);
   pb::GetMapResponse response;
   check(stub(c)->GetMap(&context, request, &response), request_id, c);
   if (o.json) {
     out << proto_json(response) << "\n";
+    return 0;
+  }
+  if (request.has_view()) {
+    print_view_csv(request, response, out);
     return 0;
   }
   const bool full = o.csv;
@@ -829,7 +835,7 @@ const std::vector<Command>& commands() {
              false),
        build_map},
       {"map", "show a stored map: cuboids, directions and ISO/TS 15066 figures",
-       flags(concat(selection_flags(), map_param_flags()), true),
+       flags(concat(concat(selection_flags(), map_param_flags()), view_flags()), true),
        [](const Args& a, std::ostream& o, std::ostream&) { return map(a, o); }},
       {"samples",
        "every sample of a stored map: q, tip position, and per direction the reflected mass, "

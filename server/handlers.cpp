@@ -12,6 +12,7 @@
 #include "export/csv_json.hpp"
 #include "rpc/convert.hpp"
 #include "rpc/convert_trajectory.hpp"
+#include "rpc/convert_view.hpp"
 #include "server/field_check.hpp"
 #include "server/reply_size.hpp"
 #include "server/status.hpp"
@@ -329,6 +330,10 @@ void Handlers::get_map(const pb::GetMapRequest& request, pb::GetMapResponse& res
   const engine::MapHandle handle = select_map(request.map());
   const SafetyMap& map = *handle.map;
   to_proto(handle.record, &map, response.mutable_map());
+  if (request.has_view()) {
+    get_map_view(request, handle, response, cancel, ticket);
+    return;
+  }
   const int D = map.num_directions();
   const std::vector<int> cuboids =
       select_indices(request.cuboids(), static_cast<int>(map.cuboids.size()), "cuboids");
@@ -369,6 +374,29 @@ void Handlers::get_map(const pb::GetMapRequest& request, pb::GetMapResponse& res
       if (request.series_limit() > 0) rpc::add_sample_series(map, cuboid, d, cell);
     }
   }
+  check_reply(response);
+}
+
+void Handlers::get_map_view(const pb::GetMapRequest& request, const engine::MapHandle& handle,
+                            pb::GetMapResponse& response, const std::atomic<bool>& cancel,
+                            Admission::Ticket& ticket) {
+  const SafetyMap& map = *handle.map;
+  const engine::MapViewRequest view = rpc::view_from_proto(request);
+  const engine::ViewGrid grid = engine::view_grid(map, view.axis);
+  const std::vector<int> directions = engine::check_view(view, map, grid);
+  const auto what = [&] {
+    return "a view of " + std::to_string(grid.columns) + " x " + std::to_string(grid.rows) +
+           " cells";
+  };
+  // Each cell takes more than a byte: a grid of more cells than the limit's bytes is refused
+  // before its size is added up.
+  if (grid.cells() > limits_.max_message_bytes) reply_too_large(grid.cells(), what());
+  ReplySize size = map_view_reply_size(grid.cells(), map.cuboids.size(), directions.size());
+  size.wire += response.ByteSizeLong();
+  if (size.wire > limits_.max_message_bytes) reply_too_large(size.wire, what());
+  ticket.reserve(size.held_bytes(), [&] { return "GetMap's reply (" + what() + ")"; });
+  rpc::to_proto(engine::map_view(map, handle.refinement.get(), view, &cancel),
+                response.mutable_view());
   check_reply(response);
 }
 

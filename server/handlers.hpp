@@ -97,6 +97,9 @@ class Handlers {
 
  private:
   engine::MapHandle select_map(const pb::MapSelector& selector);
+  void get_map_view(const pb::GetMapRequest& request, const engine::MapHandle& handle,
+                    pb::GetMapResponse& response, const std::atomic<bool>& cancel,
+                    Admission::Ticket& ticket);
   void check_map_limits(const MapParams& params) const;
   void check_count(std::size_t count, std::size_t limit, const char* what, const char* flag) const;
   void check_series(std::int64_t series_limit, std::int64_t samples) const;

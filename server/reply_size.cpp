@@ -266,6 +266,27 @@ ReplySize get_map_reply_size(const std::vector<std::size_t>& samples_per_cuboid,
   return with_memory_slack(out);
 }
 
+ReplySize map_view_reply_size(std::size_t cells, std::size_t cuboids, std::size_t directions) {
+  pb::MapView grid;
+  fill(grid.mutable_origin_m());
+  grid.set_cuboid_side_m(kSet);
+  grid.set_axis(pb::MAP_AXIS_Z);
+  grid.set_column_axis(pb::MAP_AXIS_Z);
+  grid.set_row_axis(pb::MAP_AXIS_Z);
+  for (auto set :
+       {&pb::MapView::set_first_column, &pb::MapView::set_first_row, &pb::MapView::set_columns,
+        &pb::MapView::set_rows, &pb::MapView::set_first_layer, &pb::MapView::set_layers}) {
+    (grid.*set)(kLongInt32);
+  }
+  ReplySize out = measured(grid);
+  out += doubles_part(cells);
+  // Packed sint32 (zigzag): an id below n takes the bytes of 2 n.
+  out += {field_bytes(varint_bytes(2 * cuboids) * cells), 2 * sizeof(std::int32_t) * cells};
+  if (directions > 1)
+    out += {field_bytes(varint_bytes(2 * directions) * cells), 2 * sizeof(std::int32_t) * cells};
+  return with_memory_slack(out);
+}
+
 ReplySize update_payload_reply_size(const std::vector<std::size_t>& samples_per_cuboid,
                                     std::size_t directions, const std::vector<std::string>& names,
                                     const std::vector<std::string>& regions, bool series,

@@ -29,6 +29,10 @@ ReplySize get_map_reply_size(const std::vector<std::size_t>& samples_per_cuboid,
                              std::size_t directions, const std::vector<std::string>& regions,
                              bool series, int refined_dof);
 
+/// GetMap with a view: `cells` of the grid of a map of `cuboids`; `directions` > 1 when it
+/// reduces over several of them (the reply's map info is added by the caller).
+ReplySize map_view_reply_size(std::size_t cells, std::size_t cuboids, std::size_t directions);
+
 /// UpdatePayload: `names` are the points' labels (the tip's too); `regions` the most any point
 /// is compared with; `region_note_bytes` the longest note of a region (0: none has one).
 ReplySize update_payload_reply_size(const std::vector<std::size_t>& samples_per_cuboid,

@@ -61,9 +61,11 @@ if(TARGET safetymapd)
       target_link_libraries(${in_process} PRIVATE safetymap_server)
     endif()
   endforeach()
-  if(TARGET http_api_test)
-    target_link_libraries(http_api_test PRIVATE PkgConfig::HTTPLIB)  # its HTTP client
-  endif()
+  foreach(http_client IN ITEMS http_api_test map_view_test)
+    if(TARGET ${http_client})
+      target_link_libraries(${http_client} PRIVATE PkgConfig::HTTPLIB)  # its HTTP client
+    endif()
+  endforeach()
   if(TARGET http_bounds_test)
     # Its HTTP client, and the gzip and Brotli bodies it sends.
     pkg_check_modules(BROTLIENC REQUIRED IMPORTED_TARGET libbrotlienc)

@@ -86,6 +86,33 @@ TEST(ReplySize, GetMapBoundsTheRealReply) {
   }
 }
 
+TEST(ReplySize, MapViewBoundsTheRealReply) {
+  Fixture f;
+  for (const pb::MapAxis axis : {pb::MAP_AXIS_X, pb::MAP_AXIS_Z}) {
+    for (const int directions : {1, 6}) {
+      pb::GetMapRequest request;
+      request.mutable_map()->set_map_id(f.map_id);
+      request.mutable_view()->set_figure(pb::VIEW_FIGURE_SAFE_VELOCITY);
+      request.mutable_view()->set_axis(axis);
+      request.add_regions("hand_fingers");
+      if (directions == 1) request.add_directions(2);
+      pb::GetMapResponse reply;
+      f.handlers.get_map(request, reply, f.cancel, f.ticket());
+      ASSERT_GT(reply.view().values_size(), 0);
+      ReplySize bound =
+          server::map_view_reply_size(static_cast<std::size_t>(reply.view().values_size()),
+                                      static_cast<std::size_t>(reply.map().cuboid_count()),
+                                      static_cast<std::size_t>(directions));
+      pb::GetMapResponse header;
+      *header.mutable_map() = reply.map();
+      bound.wire += header.ByteSizeLong();
+      bound.memory += header.SpaceUsedLong();
+      expect_bounds(bound, reply,
+                    "axis " + std::to_string(axis) + ", directions " + std::to_string(directions));
+    }
+  }
+}
+
 TEST(ReplySize, UpdatePayloadBoundsTheRealReply) {
   Fixture f;
   pb::GetMapRequest all;

@@ -1,0 +1,199 @@
+#include "engine/map_view.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include "core/common/error.hpp"
+#include "engine/query.hpp"
+
+namespace safetymap::engine {
+namespace {
+
+constexpr const char* kAxisNames[] = {"x", "y", "z"};
+
+bool iso_figure(ViewFigure figure) {
+  return figure == ViewFigure::kSafeVelocity || figure == ViewFigure::kFractionFaster;
+}
+
+const char* figure_name(ViewFigure figure) {
+  switch (figure) {
+    case ViewFigure::kReflectedMass:
+      return "reflected mass";
+    case ViewFigure::kOmegaZero:
+      return "omega_zero";
+    case ViewFigure::kOmegaFree:
+      return "omega_free";
+    case ViewFigure::kSafeVelocity:
+      return "safe velocity";
+    case ViewFigure::kFractionFaster:
+      return "fraction faster";
+  }
+  return "?";
+}
+
+double statistic_of(const Stats& s, ViewStatistic statistic) {
+  switch (statistic) {
+    case ViewStatistic::kMin:
+      return s.min;
+    case ViewStatistic::kP05:
+      return s.p05;
+    case ViewStatistic::kMedian:
+      return s.median;
+    case ViewStatistic::kP95:
+      return s.p95;
+    case ViewStatistic::kMax:
+      return s.max;
+  }
+  return s.median;
+}
+
+bool takes_largest(const MapViewRequest& request) {
+  if (request.extreme == ViewExtreme::kWorst) return request.figure != ViewFigure::kSafeVelocity;
+  return request.extreme == ViewExtreme::kMax;
+}
+
+std::vector<int> all_indices(int n) {
+  std::vector<int> out(static_cast<std::size_t>(n));
+  for (int i = 0; i < n; ++i) out[static_cast<std::size_t>(i)] = i;
+  return out;
+}
+
+}  // namespace
+
+std::size_t ViewGrid::cells() const {
+  const auto c = static_cast<std::uint64_t>(columns), r = static_cast<std::uint64_t>(rows);
+  if (r > 0 && c > std::numeric_limits<std::size_t>::max() / r)
+    return std::numeric_limits<std::size_t>::max();
+  return static_cast<std::size_t>(c * r);
+}
+
+ViewGrid view_grid(const SafetyMap& map, int axis) {
+  if (axis < 0 || axis > 2)
+    throw InvalidInput("view.axis = " + std::to_string(axis) + " must be x, y or z");
+  ViewGrid grid;
+  grid.origin_m = map.params.bounds ? Vec3(map.params.bounds->min()) : Vec3::Zero();
+  grid.cuboid_side_m = map.params.cuboid_side_m;
+  grid.axis = axis;
+  grid.column_axis = axis == 0 ? 1 : 0;
+  grid.row_axis = axis == 2 ? 1 : 2;
+  if (map.cuboids.empty()) return grid;
+  Eigen::Vector3i low = map.cuboids.front().index, high = low;
+  for (const Cuboid& c : map.cuboids) {
+    low = low.cwiseMin(c.index);
+    high = high.cwiseMax(c.index);
+  }
+  const auto span = [&](int a) {
+    return static_cast<std::int64_t>(high[a]) - static_cast<std::int64_t>(low[a]) + 1;
+  };
+  grid.first_column = low[grid.column_axis];
+  grid.first_row = low[grid.row_axis];
+  grid.first_layer = low[axis];
+  grid.columns = span(grid.column_axis);
+  grid.rows = span(grid.row_axis);
+  grid.layers = span(axis);
+  return grid;
+}
+
+std::vector<int> check_view(const MapViewRequest& request, const SafetyMap& map,
+                            const ViewGrid& grid) {
+  if (request.statistic && request.figure == ViewFigure::kFractionFaster) {
+    throw InvalidInput(
+        "view.statistic: the fraction faster is one share per cuboid and takes no statistic; "
+        "leave it unset");
+  }
+  check_regions(request.iso);
+  const std::size_t regions = request.iso.regions.size();
+  if (iso_figure(request.figure) && regions != 1) {
+    throw InvalidInput("regions: the " + std::string(figure_name(request.figure)) +
+                       " view needs exactly one body region; " + std::to_string(regions) +
+                       " given");
+  }
+  if (!iso_figure(request.figure) && regions != 0) {
+    throw InvalidInput("regions: the " + std::string(figure_name(request.figure)) +
+                       " view takes no body region; " + std::to_string(regions) +
+                       " given (regions[0] = " + request.iso.regions.front() + ")");
+  }
+  if (request.layer) {
+    const std::int64_t layer = *request.layer;
+    if (grid.layers == 0 || layer < grid.first_layer || layer >= grid.first_layer + grid.layers) {
+      throw InvalidInput("view.layer = " + std::to_string(layer) +
+                         " holds no cuboid; the map's cuboid indices along " +
+                         kAxisNames[grid.axis] + " run from " + std::to_string(grid.first_layer) +
+                         " to " + std::to_string(grid.first_layer + grid.layers - 1));
+    }
+  }
+  const int D = map.num_directions();
+  if (request.directions.empty()) return all_indices(D);
+  std::vector<int> first_at(static_cast<std::size_t>(D), -1);
+  for (std::size_t i = 0; i < request.directions.size(); ++i) {
+    const int d = request.directions[i];
+    const std::string field = "directions[" + std::to_string(i) + "] = " + std::to_string(d);
+    if (d < 0 || d >= D) {
+      throw InvalidInput(field + " does not exist; the map has " + std::to_string(D) +
+                         " directions");
+    }
+    int& first = first_at[static_cast<std::size_t>(d)];
+    if (first >= 0) {
+      throw InvalidInput(field + " repeats directions[" + std::to_string(first) +
+                         "]; give each once");
+    }
+    first = static_cast<int>(i);
+  }
+  return request.directions;
+}
+
+MapView map_view(const SafetyMap& map, const MapRefinement* refinement,
+                 const MapViewRequest& request, const std::atomic<bool>* cancel) {
+  MapView view;
+  view.grid = view_grid(map, request.axis);
+  const std::vector<int> directions = check_view(request, map, view.grid);
+  const ViewGrid& g = view.grid;
+  const std::size_t cells = g.cells();
+  view.values.assign(cells, std::numeric_limits<double>::quiet_NaN());
+  view.cuboid_ids.assign(cells, -1);
+  const bool several = directions.size() > 1;
+  if (several) view.directions.assign(cells, -1);
+  const bool largest = takes_largest(request);
+  const ViewStatistic statistic = request.statistic.value_or(ViewStatistic::kMedian);
+  const int D = map.num_directions();
+  for (std::size_t c = 0; c < map.cuboids.size(); ++c) {
+    if (cancel && cancel->load()) throw Cancelled();
+    const Eigen::Vector3i& index = map.cuboids[c].index;
+    if (request.layer && index[g.axis] != *request.layer) continue;
+    const std::size_t at = static_cast<std::size_t>(index[g.row_axis] - g.first_row) *
+                               static_cast<std::size_t>(g.columns) +
+                           static_cast<std::size_t>(index[g.column_axis] - g.first_column);
+    const int cuboid = static_cast<int>(c);
+    for (int d : directions) {
+      double v = 0.0;
+      if (iso_figure(request.figure)) {
+        const CuboidRefinement* refined = refinement ? find_cell(*refinement, cuboid, d) : nullptr;
+        const RegionSummary region =
+            map_iso_summaries(map, cuboid, d, request.iso, refined).front();
+        v = request.figure == ViewFigure::kFractionFaster
+                ? region.fraction_faster
+                : statistic_of(region.safe_velocity_mps, statistic);
+      } else {
+        const DirectionSummary& s =
+            map.summaries[c * static_cast<std::size_t>(D) + static_cast<std::size_t>(d)];
+        const Stats& stats = request.figure == ViewFigure::kReflectedMass ? s.reflected_mass_kg
+                             : request.figure == ViewFigure::kOmegaZero   ? s.omega_zero_mps
+                                                                          : s.omega_free_mps;
+        v = statistic_of(stats, statistic);
+      }
+      if (std::isnan(v)) continue;
+      const double old = view.values[at];
+      // The first cuboid (in id order) and direction (in the request's order) attaining it.
+      if (std::isnan(old) || (largest ? v > old : v < old)) {
+        view.values[at] = v;
+        view.cuboid_ids[at] = cuboid;
+        if (several) view.directions[at] = d;
+      }
+    }
+  }
+  return view;
+}
+
+}  // namespace safetymap::engine
