@@ -78,6 +78,91 @@ async function shot(page, name) {
 
 let mapId = null;  // the 100 000-sample map built through the page
 
+// The heatmap after a change of view, against GetMap's full reply `reference` (every cuboid of
+// the map, one region) reduced here: one z slice ('middle': the middle cuboid's) where each cell
+// is one cuboid, or the extreme over z (the worst case: the lowest permitted speed or velocity
+// minimum, else the highest; the first cuboid in id order on a tie). Logs the view's bytes and
+// times (not asserted).
+async function checkHeatmap(page, reference, figure, stat, pick, direction, slice) {
+  const z = slice === 'middle' ? reference.cuboids[Math.floor(reference.cuboids.length / 2)].indexZ : null;
+  const choice = [direction, figure, stat, z === null ? 'all' : z, 'hand_fingers', 'CONTACT_TYPE_TRANSIENT'].join('/');
+  const start = Date.now();
+  await page.selectOption('#mv-direction', String(direction));
+  await page.selectOption('#mv-figure', figure);
+  await page.selectOption('#mv-stat', stat);
+  await page.selectOption('#mv-slice', z === null ? 'all' : String(z));
+  await page.waitForSelector(`#heatmap[data-choice="${choice}"]`, { timeout: WAIT_MS });
+  const changeMs = Date.now() - start;
+  const shown = await page.evaluate(() => {
+    const gd = document.getElementById('heatmap');
+    return { z: gd.data[0].z, ids: gd.data[0].customdata, bytes: gd.dataset.viewBytes, ms: gd.dataset.viewMs };
+  });
+  const low = figure === 'permitted' || (figure.startsWith('omega') && stat === 'min');
+  const expected = new Map();  // "x,y" -> { id, value }
+  for (const cuboid of reference.cuboids) {
+    if (z !== null && cuboid.indexZ !== z) continue;
+    const cell = cuboid.directions.find((d) => d.direction === direction);
+    const value = Number(pick(cell, stat));
+    if (Number.isNaN(value)) continue;
+    const key = `${cuboid.indexX},${cuboid.indexY}`;
+    const old = expected.get(key);
+    if (!old || (low ? value < old.value : value > old.value)) expected.set(key, { id: cuboid.cuboidId, value });
+  }
+  const byId = new Map(reference.cuboids.map((c) => [c.cuboidId, c]));
+  let compared = 0;
+  for (let j = 0; j < shown.ids.length; ++j) {
+    for (let i = 0; i < shown.ids[j].length; ++i) {
+      const id = shown.ids[j][i];
+      if (id === null) continue;
+      const cuboid = byId.get(id);
+      const want = expected.get(`${cuboid.indexX},${cuboid.indexY}`);
+      assert.ok(want, `cuboid ${id} shown where no cuboid is expected`);
+      assert.equal(id, want.id, `${choice}: the cuboid of cell (${cuboid.indexX}, ${cuboid.indexY})`);
+      assert.equal(shown.z[j][i], Number.isFinite(want.value) ? want.value : null,
+        `${choice}: ${figure} ${stat} of cuboid ${id}, direction ${direction}`);
+      compared++;
+    }
+  }
+  assert.equal(compared, expected.size, `${choice}: cells shown`);
+  assert.ok(compared >= 5, `only ${compared} cells in ${choice}`);
+  console.log(`measured: view ${choice} of map ${reference.map.mapId} (${reference.map.params.cuboidSideM} m): ` +
+    `${shown.bytes} bytes of JSON, ${Number(shown.ms).toFixed(0)} ms to fetch, ${changeMs} ms from the choice ` +
+    `to the drawn heatmap, ${compared} cells`);
+}
+
+// Hovers then clicks a cell of the heatmap at its place on the chart; checks the hover table and
+// the cuboid's chart against GetMap (`byId`: its cuboids by id, direction 0 among them).
+async function hoverAndClick(page, byId) {
+  const target = await page.evaluate(() => {
+    const gd = document.getElementById('heatmap');
+    const trace = gd.data[0];
+    const xa = gd._fullLayout.xaxis;
+    const ya = gd._fullLayout.yaxis;
+    for (let j = 0; j < trace.customdata.length; ++j) {
+      for (let i = 0; i < trace.customdata[j].length; ++i) {
+        if (trace.customdata[j][i] !== null) {
+          const box = gd.querySelector('.nsewdrag').getBoundingClientRect();
+          return { id: trace.customdata[j][i], x: box.left + xa.l2p(trace.x[i]), y: box.top + ya.l2p(trace.y[j]) };
+        }
+      }
+    }
+    return null;
+  });
+  assert.ok(target);
+  await page.mouse.move(target.x, target.y);
+  await page.waitForSelector(`#hover-table[data-cuboid="${target.id}"]`, { timeout: WAIT_MS });
+  const hoverMedian = await page.locator('#hover-table tbody tr').first().locator('td').nth(3).getAttribute('data-value');
+  const cell = byId.get(target.id).directions.find((d) => d.direction === 0);
+  assert.equal(Number(hoverMedian), cell.reflectedMassKg.median);
+  await page.mouse.click(target.x, target.y);
+  await page.waitForFunction((id) => /Safety Map of cuboid (\d+)/.exec(
+    document.querySelector('#cuboid-chart .gtitle')?.textContent ?? '')?.[1] === String(id),
+  target.id, { timeout: WAIT_MS });
+  const samples = await page.evaluate(() => document.getElementById('cuboid-chart').data[0].x.length);
+  assert.equal(samples, Number(byId.get(target.id).sampleCount));
+  return target;
+}
+
 test('the page lists the shipped robots with their joints', async () => {
   const page = await open();
   await go(page, '#/robots');
@@ -175,38 +260,12 @@ test('the heatmap shows GetMap\'s numbers; hover and click show a cuboid', async
   // A person's summary first; the transfer size only in the details.
   assert.match(await page.textContent('#mv-size'),
     /^100000 samples in \d+ cuboids of 0\.25 m, 6 directions of motion$/);
-  assert.match(await page.textContent('#mv-transfer'), /^this view's summary \(one direction\) arrived as \d+ bytes of JSON$/);
+  assert.match(await page.textContent('#mv-transfer'), /^this view arrived as \d+ bytes of JSON \(\d+ x \d+ cells\) in \d+ ms$/);
   assert.equal(await page.isVisible('#mv-transfer'), false);
 
   const reference = await api('GetMap', { map: { mapId }, regions: ['hand_fingers'] });
-
-  const byId = new Map(reference.cuboids.map((c) => [c.cuboidId, c]));
-  const check = async (figure, stat, pick, direction = 0) => {
-    // Another direction's summary is fetched when it is chosen.
-    await page.selectOption('#mv-direction', String(direction));
-    await page.waitForSelector(`#heatmap[data-direction="${direction}"]`, { timeout: WAIT_MS });
-    await page.selectOption('#mv-figure', figure);
-    await page.selectOption('#mv-stat', stat);
-    const zSlice = reference.cuboids[Math.floor(reference.cuboids.length / 2)].indexZ;
-    await page.selectOption('#mv-slice', String(zSlice));
-    const shown = await page.evaluate(() => {
-      const trace = document.getElementById('heatmap').data[0];
-      return { z: trace.z, ids: trace.customdata };
-    });
-    let compared = 0;
-    for (let j = 0; j < shown.ids.length; ++j) {
-      for (let i = 0; i < shown.ids[j].length; ++i) {
-        const id = shown.ids[j][i];
-        if (id === null) continue;
-        const cuboid = byId.get(id);
-        assert.equal(cuboid.indexZ, zSlice);
-        const cell = cuboid.directions.find((d) => d.direction === direction);
-        assert.equal(shown.z[j][i], pick(cell, stat), `${figure} ${stat} of cuboid ${id}, direction ${direction}`);
-        compared++;
-      }
-    }
-    assert.ok(compared >= 5, `only ${compared} cuboids in slice ${zSlice}`);
-  };
+  const check = (figure, stat, pick, direction = 0, slice = 'middle') =>
+    checkHeatmap(page, reference, figure, stat, pick, direction, slice);
   await check('mass', 'median', (c, s) => c.reflectedMassKg[s]);
   await check('omegaFree', 'max', (c, s) => c.omegaFreeMps[s]);
   await check('omegaZero', 'p05', (c, s) => c.omegaZeroMps[s]);
@@ -214,36 +273,16 @@ test('the heatmap shows GetMap\'s numbers; hover and click show a cuboid', async
   await check('faster', 'median', (c) => c.regions[0].fractionFaster);
   await check('mass', 'max', (c, s) => c.reflectedMassKg[s], 3);
   await check('omegaFree', 'median', (c, s) => c.omegaFreeMps[s], 0);
+  // The extreme over z: the worst case of each column of cuboids.
+  await check('mass', 'p95', (c, s) => c.reflectedMassKg[s], 0, 'all');
+  await check('permitted', 'median', (c, s) => c.regions[0].safeVelocityMps[s], 2, 'all');
+  await check('omegaZero', 'min', (c, s) => c.omegaZeroMps[s], 0, 'all');
+  await check('mass', 'median', (c, s) => c.reflectedMassKg[s]);
+  const byId = new Map(reference.cuboids.map((c) => [c.cuboidId, c]));
   await page.selectOption('#mv-figure', 'mass');
 
-  // Hover then click the cuboid with the most samples of the slice, at its place on the chart.
-  const target = await page.evaluate(() => {
-    const gd = document.getElementById('heatmap');
-    const trace = gd.data[0];
-    const xa = gd._fullLayout.xaxis;
-    const ya = gd._fullLayout.yaxis;
-    for (let j = 0; j < trace.customdata.length; ++j) {
-      for (let i = 0; i < trace.customdata[j].length; ++i) {
-        if (trace.customdata[j][i] !== null) {
-          const box = gd.querySelector('.nsewdrag').getBoundingClientRect();
-          return { id: trace.customdata[j][i], x: box.left + xa.l2p(trace.x[i]), y: box.top + ya.l2p(trace.y[j]) };
-        }
-      }
-    }
-    return null;
-  });
-  assert.ok(target);
-  await page.mouse.move(target.x, target.y);
-  await page.waitForSelector(`#hover-table[data-cuboid="${target.id}"]`, { timeout: WAIT_MS });
-  const hoverMedian = await page.locator('#hover-table tbody tr').first().locator('td').nth(3).getAttribute('data-value');
-  const cell = byId.get(target.id).directions.find((d) => d.direction === 0);
-  assert.equal(Number(hoverMedian), cell.reflectedMassKg.median);
-  await page.mouse.click(target.x, target.y);
-  await page.waitForFunction((id) => /Safety Map of cuboid (\d+)/.exec(
-    document.querySelector('#cuboid-chart .gtitle')?.textContent ?? '')?.[1] === String(id),
-  target.id, { timeout: WAIT_MS });
-  const samples = await page.evaluate(() => document.getElementById('cuboid-chart').data[0].x.length);
-  assert.equal(samples, Number(byId.get(target.id).sampleCount));
+  // Hover then click a cuboid of the slice, at its place on the chart.
+  const target = await hoverAndClick(page, byId);
   assert.deepEqual(page.seen.errors, []);
   await shot(page, 'map-view');
   page.target = target;
@@ -304,6 +343,35 @@ test('the heatmap shows GetMap\'s numbers; hover and click show a cuboid', async
     ...['min', 'p05', 'median', 'p95', 'max'].map((s) => String(leading.regions[0].safeVelocityMps[s]))]);
   assert.deepEqual(page.seen.errors, []);
   await shot(page, 'payload-shape');
+  await page.context().close();
+});
+
+// A map at 5 cm (a small sample count keeps the test cheap): the heatmap's numbers against
+// GetMap's, hover and click, the changes of view, and the bytes and times per view (logged).
+test('a 5 cm map: the heatmap shows GetMap\'s numbers; hover and click show a cuboid', async () => {
+  const built = await api('BuildMap', { robot: 'puma560', params: { cuboidSideM: 0.05, samples: '20000', seed: '21' } });
+  const fineId = built.map.mapId;
+  const page = await open();
+  await go(page, `#/map/${fineId}`);
+  await page.waitForSelector('#view[data-interactive-ms]', { timeout: WAIT_MS });
+  await go(page, `#/map/${fineId}`);  // the token in the tab already: no prompt measured
+  await page.waitForSelector('#view[data-interactive-ms]', { timeout: WAIT_MS });
+  console.log(`measured: navigation to interactive map view (20 000 samples, 5 cm): ` +
+    `${Number(await page.getAttribute('#view', 'data-interactive-ms')).toFixed(0)} ms; ` +
+    `${await page.textContent('#mv-size')}; ${await page.textContent('#mv-transfer')}`);
+  assert.match(await page.textContent('#mv-size'),
+    /^20000 samples in \d+ cuboids of 0\.05 m, 6 directions of motion$/);
+  const reference = await api('GetMap', { map: { mapId: fineId }, directions: [0], regions: ['hand_fingers'] });
+  const check = (figure, stat, pick, slice) =>
+    checkHeatmap(page, reference, figure, stat, pick, 0, slice);
+  await check('omegaFree', 'max', (c, s) => c.omegaFreeMps[s], 'middle');
+  await check('permitted', 'min', (c, s) => c.regions[0].safeVelocityMps[s], 'all');
+  await check('faster', 'median', (c) => c.regions[0].fractionFaster, 'all');
+  await check('mass', 'max', (c, s) => c.reflectedMassKg[s], 'all');
+  await check('mass', 'median', (c, s) => c.reflectedMassKg[s], 'middle');
+  await hoverAndClick(page, new Map(reference.cuboids.map((c) => [c.cuboidId, c])));
+  assert.deepEqual(page.seen.errors, []);
+  await shot(page, 'map-view-5cm');
   await page.context().close();
 });
 

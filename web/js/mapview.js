@@ -2,7 +2,8 @@
 // per direction and figure; hovering shows a cuboid's statistics, clicking draws its Safety Map
 // (reflected mass against velocity with the ISO/TS 15066 limit, payload-free and with the
 // payload). The payload what-if sends UpdatePayload and redraws with before and after.
-// Summaries come first (GetMap without series); a cuboid's samples only when it is clicked.
+// The heatmap is the server's view of the choice (GetMap with `view`: one packed column of cells);
+// a cuboid's figures when it is hovered, its samples only when it is clicked.
 import { call, received } from './api.js';
 import { REGIONS, append, clear, count, el, guarded, num, numbers, plotly, table, warningList } from './dom.js';
 import { bindingName, parsePoints, shapeFields } from './payload.js';
@@ -18,21 +19,14 @@ const FIGURES = {
 // The paper's payload (docs/paper_experiment.md): 2 kg, flange axes.
 const PAPER_PAYLOAD = { mass: 2, com: '0.05,0.01,0.015', inertia: '0.2,0.3,0.4,0,0,0', poi: 'poi 0 0 0.1' };
 
-// A cell's value of a figure and statistic: payload-free (DirectionCell) or with the payload
-// (the tip's PointFigures).
-function value(cell, figure, stat, payloadPoint) {
-  if (payloadPoint) {
-    if (figure === 'mass') return payloadPoint.reflectedMassKg[stat];
-    if (figure === 'omegaZero' && payloadPoint.hasVelocities) return payloadPoint.omegaZeroMps[stat];
-    if (figure === 'omegaFree' && payloadPoint.hasVelocities) return payloadPoint.omegaFreeMps[stat];
-    if (figure === 'permitted') return payloadPoint.regions[0]?.safeVelocityMps[stat];
-    if (figure === 'faster') return payloadPoint.regions[0]?.fractionFaster;
-  }
-  if (figure === 'mass') return cell.reflectedMassKg[stat];
-  if (figure === 'omegaZero') return cell.omegaZeroMps[stat];
-  if (figure === 'omegaFree') return cell.omegaFreeMps[stat];
-  if (figure === 'permitted') return cell.regions[0]?.safeVelocityMps[stat];
-  return cell.regions[0]?.fractionFaster;
+// The payload's figure of a cuboid and direction (the tip's PointFigures of UpdatePayload).
+function payloadValue(point, figure, stat) {
+  if (figure === 'mass') return point.reflectedMassKg[stat];
+  if (figure === 'omegaZero' && point.hasVelocities) return point.omegaZeroMps[stat];
+  if (figure === 'omegaFree' && point.hasVelocities) return point.omegaFreeMps[stat];
+  if (figure === 'permitted') return point.regions[0]?.safeVelocityMps[stat];
+  if (figure === 'faster') return point.regions[0]?.fractionFaster;
+  return undefined;
 }
 
 function finite(v) {
@@ -40,30 +34,65 @@ function finite(v) {
   return Number.isFinite(x) ? x : null;
 }
 
+// The server's view (GetMap with `view`, docs/api.md "Views of a map") of the page's choice.
+const VIEW_FIGURES = {
+  mass: 'VIEW_FIGURE_REFLECTED_MASS', omegaZero: 'VIEW_FIGURE_OMEGA_ZERO',
+  omegaFree: 'VIEW_FIGURE_OMEGA_FREE', permitted: 'VIEW_FIGURE_SAFE_VELOCITY',
+  faster: 'VIEW_FIGURE_FRACTION_FASTER',
+};
+const ISO_FIGURES = new Set(['permitted', 'faster']);
+
+// Over the slices: the worst case (the largest mass or share, the lowest speed limit); a
+// velocity's minimum takes the lowest, its other statistics the highest.
+function extremeOf(figure, stat) {
+  if (figure === 'permitted' || (figure.startsWith('omega') && stat === 'min')) return 'VIEW_EXTREME_MIN';
+  return 'VIEW_EXTREME_MAX';
+}
+
+export function viewRequest(mapId, state) {
+  const iso = ISO_FIGURES.has(state.figure);
+  const view = { figure: VIEW_FIGURES[state.figure], extreme: extremeOf(state.figure, state.stat) };
+  if (state.figure !== 'faster') view.statistic = `VIEW_STATISTIC_${state.stat.toUpperCase()}`;
+  if (state.slice !== 'all') view.layer = Number(state.slice);
+  return { map: { mapId }, directions: [state.direction], regions: iso ? [state.region] : [],
+    contact: state.contact, view };
+}
+
 export async function showMap(root, mapId) {
   clear(root);
   const state = { mapId, direction: 0, figure: 'mass', stat: 'median', region: 'hand_fingers',
     contact: 'CONTACT_TYPE_TRANSIENT', slice: 'all', payload: null, payloadCells: null,
     selected: null };
-  const before = received.total;
   const loading = plotly();  // compiled by the browser while the server answers
-  // One direction's summaries at a time (a sixth of the map's), each fetched once.
-  const summaries = new Map();
-  const summaryOf = async (direction) => {
-    const key = `${direction}/${state.region}/${state.contact}`;
-    if (!summaries.has(key)) {
-      summaries.set(key, await call('GetMap', { map: { mapId }, directions: [direction],
-        regions: [state.region], contact: state.contact }));
+  // Each view and each cuboid's figures are fetched once.
+  const views = new Map();
+  const viewOf = async () => {
+    const request = viewRequest(mapId, state);
+    const key = JSON.stringify(request);
+    if (!views.has(key)) {
+      const before = received.total;
+      const start = performance.now();
+      const reply = await call('GetMap', request);
+      views.set(key, { reply, bytes: received.total - before, ms: performance.now() - start });
     }
-    return summaries.get(key);
+    return views.get(key);
   };
-  const summary = await summaryOf(state.direction);
+  const cuboids = new Map();
+  const cuboidOf = async (cuboidId) => {
+    const key = `${cuboidId}/${state.direction}/${state.region}/${state.contact}`;
+    if (!cuboids.has(key)) {
+      cuboids.set(key, call('GetMap', { map: { mapId }, cuboids: [cuboidId], directions: [state.direction],
+        regions: [state.region], contact: state.contact }).then((r) => r.cuboids[0]));
+    }
+    return cuboids.get(key);
+  };
+  let current = await viewOf();
   performance.mark('map-summary');
   await loading;
   performance.mark('map-plotly');
-  state.map = summary;
-  const bytes = received.total - before;
-  const directions = summary.map.params.directions;
+  const info = current.reply.map;
+  const directions = info.params.directions;
+  const side = info.params.cuboidSideM;
 
   const directionSelect = el('select', { id: 'mv-direction' }, directions.map((d, i) =>
     el('option', { value: i }, `${i}: (${d.x}, ${d.y}, ${d.z})`)));
@@ -76,22 +105,23 @@ export async function showMap(root, mapId) {
   const contactSelect = el('select', { id: 'mv-contact' },
     el('option', { value: 'CONTACT_TYPE_TRANSIENT' }, 'transient'),
     el('option', { value: 'CONTACT_TYPE_QUASI_STATIC' }, 'quasi-static'));
-  const zs = [...new Set(summary.cuboids.map((c) => c.indexZ))].sort((a, b) => a - b);
+  const grid = current.reply.view;
+  const zs = Array.from({ length: grid.layers }, (_, k) => grid.firstLayer + k);
   const sliceSelect = el('select', { id: 'mv-slice' }, el('option', { value: 'all' }, 'extreme over z'),
-    zs.map((z) => el('option', { value: z }, `z slice ${z} (${(z * summary.map.params.cuboidSideM).toFixed(2)} m)`)));
+    zs.map((z) => el('option', { value: z },
+      `z slice ${z} (${(grid.originM.z + z * side).toFixed(2)} m)`)));
   const heatmap = el('div', { id: 'heatmap', class: 'chart' });
   const hoverStats = el('div', { id: 'hover-stats', class: 'panel' }, el('p', { class: 'note' }, 'Hover a cuboid.'));
   const cuboidChart = el('div', { id: 'cuboid-chart', class: 'chart' });
   const cuboidInfo = el('div', { id: 'cuboid-info', class: 'panel' }, el('p', { class: 'note' }, 'Click a cuboid.'));
   const payloadPanel = payloadForm(state, () => redraw(), (cuboidId) => showCuboid(cuboidId));
+  const transfer = el('p', { class: 'note', id: 'mv-transfer' });
 
   append(root, el('h2', { id: 'mv-title' }, `Map ${mapId}`),
     el('p', { class: 'note', id: 'mv-size' },
-      `${count(summary.map.sampleCount, 'sample')} in ${count(summary.cuboids.length, 'cuboid')} of ` +
-      `${num(summary.map.params.cuboidSideM).textContent} m, ${count(directions.length, 'direction')} of motion`),
-    el('details', { id: 'mv-details' }, el('summary', {}, 'Transfer details'),
-      el('p', { class: 'note', id: 'mv-transfer' },
-        `this view's summary (one direction) arrived as ${bytes} bytes of JSON`)),
+      `${count(info.sampleCount, 'sample')} in ${count(info.cuboidCount, 'cuboid')} of ` +
+      `${num(side).textContent} m, ${count(directions.length, 'direction')} of motion`),
+    el('details', { id: 'mv-details' }, el('summary', {}, 'Transfer details'), transfer),
     el('div', {}, el('label', {}, 'Direction ', directionSelect), el('label', {}, 'Figure ', figureSelect),
       el('label', {}, 'Statistic ', statSelect), el('label', {}, 'Body region ', regionSelect),
       el('label', {}, 'Contact ', contactSelect), el('label', {}, 'Slice ', sliceSelect)),
@@ -99,53 +129,62 @@ export async function showMap(root, mapId) {
     payloadPanel,
     el('div', { class: 'row' }, cuboidChart, cuboidInfo));
 
-  function cellOf(cuboid) {
-    return cuboid.directions.find((d) => d.direction === state.direction);
-  }
   function payloadPointOf(cuboidId) {
     const cell = state.payloadCells?.get(`${cuboidId}/${state.direction}`);
     return cell ? cell.points[0] : null;
   }
 
+  // Draws the current view: the server's cells, or with a payload the payload's figure of the
+  // cuboid each cell shows.
   function redraw() {
-    const cuboids = state.map.cuboids;
-    const xs = [...new Set(cuboids.map((c) => c.indexX))].sort((a, b) => a - b);
-    const ys = [...new Set(cuboids.map((c) => c.indexY))].sort((a, b) => a - b);
-    const side = state.map.map.params.cuboidSideM;
+    const v = current.reply.view;
+    const xs = Array.from({ length: v.columns }, (_, i) => v.originM.x + (v.firstColumn + i + 0.5) * side);
+    const ys = Array.from({ length: v.rows }, (_, j) => v.originM.y + (v.firstRow + j + 0.5) * side);
     const z = ys.map(() => xs.map(() => null));
     const ids = ys.map(() => xs.map(() => null));
-    const low = state.figure === 'permitted' || (state.figure === 'mass' ? false : state.stat === 'min');
-    for (const cuboid of cuboids) {
-      if (state.slice !== 'all' && cuboid.indexZ !== Number(state.slice)) continue;
-      const cell = cellOf(cuboid);
-      if (!cell) continue;
-      const v = finite(value(cell, state.figure, state.stat, payloadPointOf(cuboid.cuboidId)));
-      if (v === null) continue;
-      const i = xs.indexOf(cuboid.indexX);
-      const j = ys.indexOf(cuboid.indexY);
-      const old = z[j][i];
-      // Over the slices: the worst case (the largest mass or share, the lowest speed limit).
-      if (old === null || (low ? v < old : v > old)) {
-        z[j][i] = v;
-        ids[j][i] = cuboid.cuboidId;
+    for (let j = 0; j < v.rows; ++j) {
+      for (let i = 0; i < v.columns; ++i) {
+        const id = v.cuboidIds[j * v.columns + i];
+        if (id < 0) continue;
+        ids[j][i] = id;
+        const point = state.payload ? payloadPointOf(id) : null;
+        z[j][i] = finite(point ? payloadValue(point, state.figure, state.stat) : v.values[j * v.columns + i]);
       }
     }
     const f = FIGURES[state.figure];
+    const payloadNote = state.payload ? (state.slice === 'all'
+      ? ', with payload (at the payload-free extreme\'s cuboids)' : ', with payload') : '';
     window.Plotly.react(heatmap, [{
-      type: 'heatmap', x: xs.map((i) => (i + 0.5) * side), y: ys.map((j) => (j + 0.5) * side), z,
+      type: 'heatmap', x: xs, y: ys, z,
       customdata: ids, colorscale: state.figure === 'permitted' ? 'RdYlGn' : 'Viridis',
       hovertemplate: 'x %{x:.3f} m, y %{y:.3f} m<br>%{z:.4g} ' + f.unit + '<extra>cuboid %{customdata}</extra>',
       colorbar: { title: { text: f.unit } },
     }], {
-      title: { text: `${f.label}, ${state.stat}${state.payload ? ', with payload' : ''}` },
+      title: { text: `${f.label}, ${state.figure === 'faster' ? 'per cuboid' : state.stat}${payloadNote}` },
       xaxis: { title: { text: 'x (m)' }, scaleanchor: 'y' }, yaxis: { title: { text: 'y (m)' } },
       margin: { t: 40, l: 60, r: 20, b: 50 },
     }, { displaylogo: false, displayModeBar: false });
     heatmap.dataset.direction = String(state.direction);
+    heatmap.dataset.choice = [state.direction, state.figure, state.stat, state.slice, state.region,
+      state.contact].join('/');
+    heatmap.dataset.view = JSON.stringify(viewRequest(mapId, state));
+    heatmap.dataset.viewBytes = String(current.bytes);
+    heatmap.dataset.viewMs = String(current.ms);
+    transfer.textContent = `this view arrived as ${current.bytes} bytes of JSON ` +
+      `(${v.columns} x ${v.rows} cells) in ${current.ms.toFixed(0)} ms`;
+  }
+
+  // The view of the choice; a reply for an older choice is not drawn.
+  async function refresh() {
+    const wanted = JSON.stringify(viewRequest(mapId, state));
+    const reply = await viewOf();
+    if (JSON.stringify(viewRequest(mapId, state)) !== wanted) return;
+    current = reply;
+    redraw();
   }
 
   function statsRows(cuboid) {
-    const cell = cellOf(cuboid);
+    const cell = cuboid.directions[0];
     const rows = [
       ['reflected mass (kg)', ...STATS.map((s) => num(cell.reflectedMassKg[s]))],
       ['omega_zero (m/s)', ...STATS.map((s) => num(cell.omegaZeroMps[s]))],
@@ -155,9 +194,12 @@ export async function showMap(root, mapId) {
     return { cell, rows };
   }
 
-  function hover(cuboidId) {
-    const cuboid = state.map.cuboids.find((c) => c.cuboidId === cuboidId);
-    if (!cuboid) return;
+  let hovered = null;
+  async function hover(cuboidId) {
+    if (cuboidId === null || cuboidId === undefined) return;
+    hovered = cuboidId;
+    const cuboid = await cuboidOf(cuboidId);
+    if (hovered !== cuboidId) return;  // the pointer moved on meanwhile
     const { cell, rows } = statsRows(cuboid);
     clear(hoverStats);
     append(hoverStats, el('h3', {}, `Cuboid ${cuboidId}`),
@@ -168,8 +210,8 @@ export async function showMap(root, mapId) {
   }
 
   async function showCuboid(cuboidId) {
-    const cuboid = state.map.cuboids.find((c) => c.cuboidId === cuboidId);
-    if (!cuboid) return;
+    if (cuboidId === null || cuboidId === undefined) return;
+    const cuboid = await cuboidOf(cuboidId);
     state.selected = cuboidId;
     const request = { map: { mapId }, cuboids: [cuboidId], directions: [state.direction],
       regions: [state.region], contact: state.contact, seriesLimit: String(cuboid.sampleCount) };
@@ -216,19 +258,17 @@ export async function showMap(root, mapId) {
 
   directionSelect.addEventListener('change', () => guarded(async () => {
     state.direction = Number(directionSelect.value);
-    state.map = await summaryOf(state.direction);
     dropPayload();
-    redraw();
+    await refresh();
   }));
-  figureSelect.addEventListener('change', () => { state.figure = figureSelect.value; redraw(); });
-  statSelect.addEventListener('change', () => { state.stat = statSelect.value; redraw(); });
-  sliceSelect.addEventListener('change', () => { state.slice = sliceSelect.value; redraw(); });
+  figureSelect.addEventListener('change', () => guarded(async () => { state.figure = figureSelect.value; await refresh(); }));
+  statSelect.addEventListener('change', () => guarded(async () => { state.stat = statSelect.value; await refresh(); }));
+  sliceSelect.addEventListener('change', () => guarded(async () => { state.slice = sliceSelect.value; await refresh(); }));
   const refetch = () => guarded(async () => {
     state.region = regionSelect.value;
     state.contact = contactSelect.value;
-    state.map = await summaryOf(state.direction);
     dropPayload();
-    redraw();
+    await refresh();
   });
   regionSelect.addEventListener('change', refetch);
   contactSelect.addEventListener('change', refetch);
@@ -243,7 +283,7 @@ export async function showMap(root, mapId) {
   }
 
   redraw();
-  heatmap.on('plotly_hover', (event) => hover(event.points[0].customdata));
+  heatmap.on('plotly_hover', (event) => guarded(() => hover(event.points[0].customdata)));
   heatmap.on('plotly_click', (event) => guarded(() => showCuboid(event.points[0].customdata)));
   performance.mark('map-interactive');
   const at = (name) => performance.getEntriesByName(name).at(-1).startTime;
