@@ -117,7 +117,11 @@ std::vector<int> check_view(const MapViewRequest& request, const SafetyMap& map,
   }
   if (request.layer) {
     const std::int64_t layer = *request.layer;
-    if (grid.layers == 0 || layer < grid.first_layer || layer >= grid.first_layer + grid.layers) {
+    if (grid.layers == 0) {
+      throw InvalidInput("view.layer = " + std::to_string(layer) +
+                         " holds no cuboid; the map has none");
+    }
+    if (layer < grid.first_layer || layer >= grid.first_layer + grid.layers) {
       throw InvalidInput("view.layer = " + std::to_string(layer) +
                          " holds no cuboid; the map's cuboid indices along " +
                          kAxisNames[grid.axis] + " run from " + std::to_string(grid.first_layer) +
@@ -151,6 +155,12 @@ MapView map_view(const SafetyMap& map, const MapRefinement* refinement,
   const std::vector<int> directions = check_view(request, map, view.grid);
   const ViewGrid& g = view.grid;
   const std::size_t cells = g.cells();
+  if (cells > kMaxViewCells) {
+    throw InvalidInput("view: the map's cuboids span " + std::to_string(g.columns) + " x " +
+                       std::to_string(g.rows) + " cells across " + kAxisNames[g.axis] +
+                       ", more than " + std::to_string(kMaxViewCells) +
+                       "; view along another axis");
+  }
   view.values.assign(cells, std::numeric_limits<double>::quiet_NaN());
   view.cuboid_ids.assign(cells, -1);
   const bool several = directions.size() > 1;

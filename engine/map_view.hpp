@@ -56,6 +56,9 @@ struct MapView {
 std::vector<int> check_view(const MapViewRequest& request, const SafetyMap& map,
                             const ViewGrid& grid);
 
+/// The most cells a view has (268 MB of cells); a larger grid is refused naming its size.
+inline constexpr std::size_t kMaxViewCells = std::size_t{1} << 24;
+
 /// The view; `refinement` (null: none) sets the safe velocities of refined cells as GetMap does.
 /// Throws Cancelled when `cancel` becomes true.
 MapView map_view(const SafetyMap& map, const MapRefinement* refinement,

@@ -47,6 +47,14 @@ class MapView : public ::testing::Test {
     run = build(*stub, "puma560", bounded);
     ASSERT_TRUE(run.status.ok()) << run.status.error_message();
     bounded_map_ = run.result.map().map_id();
+    // Refined at three cuboids: their safe velocities' min and max are the refined masses'.
+    pb::MapParameters refined = small_map(1500, 7);
+    refined.mutable_refine()->set_enabled(true);
+    for (int c : {0, 5, 9}) refined.mutable_refine()->add_cuboids(c);
+    refined.mutable_refine()->set_starts(2);
+    run = build(*stub, "puma560", refined);
+    ASSERT_TRUE(run.status.ok()) << run.status.error_message();
+    refined_map_ = run.result.map().map_id();
   }
   static void TearDownTestSuite() {
     delete server_;
@@ -56,13 +64,14 @@ class MapView : public ::testing::Test {
   static TempDir* dir_;
   static ServerProcess* server_;
   static int http_port_;
-  static std::int64_t fine_map_, bounded_map_;
+  static std::int64_t fine_map_, bounded_map_, refined_map_;
 };
 TempDir* MapView::dir_ = nullptr;
 ServerProcess* MapView::server_ = nullptr;
 int MapView::http_port_ = 0;
 std::int64_t MapView::fine_map_ = 0;
 std::int64_t MapView::bounded_map_ = 0;
+std::int64_t MapView::refined_map_ = 0;
 
 // One view as a test names it.
 struct ViewCase {
@@ -306,9 +315,14 @@ TEST_F(MapView, EveryCellEqualsTheReductionOfGetMapBitForBit) {
        {3},
        "hand_fingers"},
   };
-  for (const std::int64_t map_id : {fine_map_, bounded_map_}) {
+  for (const std::int64_t map_id : {fine_map_, bounded_map_, refined_map_}) {
     const pb::GetMapResponse plain = full_reply(*stub_, map_id, "");
     const pb::GetMapResponse iso = full_reply(*stub_, map_id, "hand_fingers");
+    int refined_cells = 0;
+    for (const pb::Cuboid& c : iso.cuboids()) {
+      for (const pb::DirectionCell& d : c.directions()) refined_cells += d.regions(0).refined();
+    }
+    EXPECT_EQ(refined_cells, map_id == refined_map_ ? 3 * 6 : 0);
     std::vector<ViewCase> all = cases;
     // One layer of each axis: the middle one of the map's range.
     for (const pb::MapAxis axis : {pb::MAP_AXIS_X, pb::MAP_AXIS_Y, pb::MAP_AXIS_Z}) {
