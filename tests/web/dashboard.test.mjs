@@ -138,17 +138,20 @@ async function hoverAndClick(page, byId) {
     const trace = gd.data[0];
     const xa = gd._fullLayout.xaxis;
     const ya = gd._fullLayout.yaxis;
+    const box = gd.querySelector('.nsewdrag').getBoundingClientRect();
+    const cells = [];
     for (let j = 0; j < trace.customdata.length; ++j) {
       for (let i = 0; i < trace.customdata[j].length; ++i) {
         if (trace.customdata[j][i] !== null) {
-          const box = gd.querySelector('.nsewdrag').getBoundingClientRect();
-          return { id: trace.customdata[j][i], x: box.left + xa.l2p(trace.x[i]), y: box.top + ya.l2p(trace.y[j]) };
+          cells.push({ id: trace.customdata[j][i], x: box.left + xa.l2p(trace.x[i]), y: box.top + ya.l2p(trace.y[j]) });
         }
       }
     }
-    return null;
+    return cells.length ? { ...cells[0], others: cells.slice(1, 12) } : null;
   });
   assert.ok(target);
+  // The pointer crosses other cells first: the hover panel ends on the cell it rests on.
+  for (const other of target.others) await page.mouse.move(other.x, other.y);
   await page.mouse.move(target.x, target.y);
   await page.waitForSelector(`#hover-table[data-cuboid="${target.id}"]`, { timeout: WAIT_MS });
   const hoverMedian = await page.locator('#hover-table tbody tr').first().locator('td').nth(3).getAttribute('data-value');

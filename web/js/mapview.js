@@ -81,8 +81,10 @@ export async function showMap(root, mapId) {
   const cuboidOf = async (cuboidId) => {
     const key = `${cuboidId}/${state.direction}/${state.region}/${state.contact}`;
     if (!cuboids.has(key)) {
-      cuboids.set(key, call('GetMap', { map: { mapId }, cuboids: [cuboidId], directions: [state.direction],
-        regions: [state.region], contact: state.contact }).then((r) => r.cuboids[0]));
+      const fetched = call('GetMap', { map: { mapId }, cuboids: [cuboidId], directions: [state.direction],
+        regions: [state.region], contact: state.contact }).then((r) => r.cuboids[0]);
+      fetched.catch(() => cuboids.delete(key));  // a failure is asked again next time
+      cuboids.set(key, fetched);
     }
     return cuboids.get(key);
   };
@@ -194,12 +196,30 @@ export async function showMap(root, mapId) {
     return { cell, rows };
   }
 
+  // One hover call in flight at a time: the pointer crossing many cells asks for the cuboid it
+  // rests on last, not for every one it passed.
   let hovered = null;
+  let hovering = false;
   async function hover(cuboidId) {
     if (cuboidId === null || cuboidId === undefined) return;
     hovered = cuboidId;
-    const cuboid = await cuboidOf(cuboidId);
-    if (hovered !== cuboidId) return;  // the pointer moved on meanwhile
+    if (hovering) return;
+    hovering = true;
+    try {
+      for (;;) {
+        const wanted = hovered;
+        const cuboid = await cuboidOf(wanted);
+        if (hovered === wanted) {
+          showHover(wanted, cuboid);
+          return;
+        }
+      }
+    } finally {
+      hovering = false;
+    }
+  }
+
+  function showHover(cuboidId, cuboid) {
     const { cell, rows } = statsRows(cuboid);
     clear(hoverStats);
     append(hoverStats, el('h3', {}, `Cuboid ${cuboidId}`),
