@@ -10,7 +10,7 @@ find_package(ZLIB REQUIRED)  # gzip of large answers (server/http_body.hpp)
 
 add_library(safetymap_server status.cpp auth.cpp field_check.cpp handlers.cpp speed_limit_session.cpp build_map_session.cpp export_samples_session.cpp admission.cpp reply_size.cpp worker_pool.cpp logging.cpp config.cpp
             server_state.cpp method_registry.cpp grpc_service.cpp call_gate.cpp daemon.cpp metrics.cpp metrics_http.cpp http_api.cpp
-            http_body.cpp http_server.cpp)
+            http_body.cpp http_listener.cpp http_server.cpp)
 target_link_libraries(safetymap_server PUBLIC safetymap_rpc safetymap_export spdlog::spdlog gRPC::grpc++
                       gRPC::grpc++_reflection absl::synchronization Threads::Threads
                       PRIVATE PkgConfig::HTTPLIB ZLIB::ZLIB)

@@ -1,5 +1,8 @@
 #include "server/config.hpp"
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
+
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
@@ -12,7 +15,6 @@
 #include <sstream>
 
 #include "core/common/json.hpp"
-#include "server/metrics_http.hpp"
 #include "storage/store_url.hpp"
 
 namespace safetymap::server {
@@ -344,6 +346,17 @@ void apply_file(ServerConfig& config, const std::string& path) {
   }
 }
 
+int parse_port(const std::string& text) {
+  if (text.empty() || text.size() > 5 ||
+      text.find_first_not_of("0123456789") != std::string::npos) {
+    throw std::invalid_argument("port '" + text + "' must be a number from 0 to 65535");
+  }
+  const int port = std::stoi(text);
+  if (port > 65535)
+    throw std::invalid_argument("port '" + text + "' must be a number from 0 to 65535");
+  return port;
+}
+
 // An HTTP endpoint binds loopback unless remote access is asked for with `allow_flag`.
 void check_http_listen(const std::string& flag, const std::string& listen, bool allow_remote,
                        const std::string& allow_flag, const std::string& why) {
@@ -466,6 +479,43 @@ std::string config_usage() {
     out += std::string("  --") + o.name + (o.boolean ? "" : " VALUE") + "\n      " + o.help + "\n";
   }
   return out;
+}
+
+HttpAddress parse_http_address(const std::string& text) {
+  HttpAddress address;
+  if (text.empty()) throw std::invalid_argument("empty address; give PORT or HOST:PORT");
+  if (text[0] == '[') {
+    const auto close = text.find(']');
+    if (close == std::string::npos || close + 1 >= text.size() || text[close + 1] != ':') {
+      throw std::invalid_argument("an IPv6 address must be written [ADDRESS]:PORT");
+    }
+    address.host = text.substr(1, close - 1);
+    address.port = parse_port(text.substr(close + 2));
+    return address;
+  }
+  const auto colon = text.rfind(':');
+  if (colon == std::string::npos) {
+    address.port = parse_port(text);
+    return address;
+  }
+  address.host = text.substr(0, colon);
+  if (address.host.find(':') != std::string::npos) {
+    throw std::invalid_argument("an IPv6 address must be written [ADDRESS]:PORT");
+  }
+  address.port = parse_port(text.substr(colon + 1));
+  return address;
+}
+
+bool is_loopback_host(const std::string& host) {
+  if (host.empty() || host == "localhost") return true;
+  in_addr v4{};
+  if (inet_pton(AF_INET, host.c_str(), &v4) == 1) return (ntohl(v4.s_addr) >> 24) == 127;
+  in6_addr v6{};
+  if (inet_pton(AF_INET6, host.c_str(), &v6) == 1) {
+    if (IN6_IS_ADDR_LOOPBACK(&v6)) return true;
+    return IN6_IS_ADDR_V4MAPPED(&v6) && v6.s6_addr[12] == 127;
+  }
+  return false;  // any other name: it may resolve to a public interface
 }
 
 }  // namespace safetymap::server

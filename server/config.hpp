@@ -82,4 +82,17 @@ ServerConfig parse_config(int argc, char** argv, bool& help);
 /// Flag help text.
 std::string config_usage();
 
+/// The address of an HTTP listener (--http-listen, --metrics-listen).
+struct HttpAddress {
+  std::string host;  // numeric IPv4/IPv6 or a name; empty: 127.0.0.1
+  int port = 0;      // 0: any free port
+};
+
+/// Parses "PORT", ":PORT", "HOST:PORT" or "[IPV6]:PORT". Throws std::invalid_argument saying
+/// what is wrong.
+HttpAddress parse_http_address(const std::string& text);
+
+/// True for an empty host, "localhost", 127.0.0.0/8, ::1 and ::ffff:127.x.y.z.
+bool is_loopback_host(const std::string& host);
+
 }  // namespace safetymap::server

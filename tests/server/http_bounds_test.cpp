@@ -1,8 +1,9 @@
 // The HTTP endpoint (--http-listen) under its bounds, against the real safetymapd: bodies over
 // the request limit (chunked, without a length, gzip and br) refused with 413 as they arrive,
 // headers bounded with 431, a whole-request deadline against slow clients (408), connection caps
-// overall and per peer (503), an exclusive port, the Origin and Host checks (403), and JSON
-// ExportSamples inside the memory budget. Each reads the server's VmHWM against its base.
+// overall and per peer (503), an exclusive port, the Origin and Host checks (403), JSON
+// ExportSamples inside the memory budget, and the same loop's bounds on the Prometheus
+// endpoint. Each reads the server's VmHWM against its base.
 #include <arpa/inet.h>
 #include <brotli/encode.h>
 #include <netinet/in.h>
@@ -21,6 +22,7 @@
 #include <google/protobuf/util/json_util.h>
 
 #include "core/common/json.hpp"
+#include "metrics_scrape.hpp"
 #include "proc_memory.hpp"
 #include "server_harness.hpp"
 #include "test_certificates.hpp"
@@ -636,6 +638,77 @@ TEST(HttpBounds, JsonExportReservesItsText) {
       EXPECT_THAT(reply, StartsWith("HTTP/1.1 429")) << reply.substr(0, 400);
   }
   EXPECT_GT(whole, 0);
+  const std::size_t peak = proc_bytes(server.pid(), "VmHWM");
+  EXPECT_LT(peak, base + kSlack) << "peak " << peak / kMiB << " MiB, base " << base / kMiB;
+}
+
+// The Prometheus endpoint (--metrics-listen) on the same bounded loop: 40 idle connections from
+// one address hold 4 places (the others are refused with 503 at once) while a scrape from
+// another address is answered; each idle one is dropped after 5 s. Heads over 8 KiB or 100
+// lines are refused with 431 as they arrive; the server's memory stays flat.
+TEST(HttpBounds, TheMetricsListenerIsBoundedToo) {
+  TempDir dir;
+  ServerProcess server(dir, dir.file("metrics.db"), {"--metrics-listen", "127.0.0.1:0"});
+  const int port = metrics_port(server.log());
+  const std::size_t base = proc_bytes(server.pid(), "VmHWM");
+  constexpr int kIdle = 40, kPerPeer = 4;
+  std::vector<std::unique_ptr<RawConnection>> idle;
+  for (int i = 0; i < kIdle; ++i) idle.push_back(std::make_unique<RawConnection>(port));
+  {
+    RawConnection other(port, "127.0.0.2");
+    other.send("GET /metrics HTTP/1.1\r\n\r\n");
+    const std::string& reply = other.read_reply();
+    EXPECT_THAT(reply, StartsWith("HTTP/1.1 200 OK\r\n")) << reply.substr(0, 400);
+    EXPECT_THAT(reply, HasSubstr("# TYPE safetymap_calls_total counter"));
+  }
+  int refused = 0, dropped = 0;
+  for (auto& connection : idle) {
+    const std::string& reply = connection->read_reply();
+    EXPECT_TRUE(connection->closed()) << reply;
+    if (reply.empty()) {
+      ++dropped;
+    } else {
+      EXPECT_THAT(reply, StartsWith("HTTP/1.1 503 Service Unavailable\r\n")) << reply;
+      EXPECT_THAT(reply, HasSubstr("too many metrics connections from 127.0.0.1: 4 are open; "
+                                   "retry later"));
+      ++refused;
+    }
+  }
+  EXPECT_EQ(dropped, kPerPeer);
+  EXPECT_EQ(refused, kIdle - kPerPeer);
+
+  const auto expect_431 = [](const std::string& reply, const std::string& what) {
+    EXPECT_THAT(reply, StartsWith("HTTP/1.1 431 Request Header Fields Too Large\r\n"))
+        << what << ":\n"
+        << reply.substr(0, 400);
+    EXPECT_EQ(reply.substr(reply.find("\r\n\r\n") + 4), "request too large\n") << what;
+  };
+  {
+    RawConnection connection(port);
+    bool open = connection.send("GET /metrics HTTP/1.1\r\nX-Long: ");
+    const std::string mib(kMiB, 'l');
+    for (int i = 0; open && i < 16; ++i) open = connection.send(mib);
+    expect_431(connection.read_reply(), "a header line of 16 MiB");
+  }
+  {
+    RawConnection connection(port);
+    bool open = connection.send("GET /metrics HTTP/1.1\r\n");
+    const std::string lines = [] {
+      std::string text;
+      for (int k = 0; k < 64; ++k) text += "X-Padding: " + std::string(1000, 'p') + "\r\n";
+      return text;
+    }();
+    for (int i = 0; open && i < 100'000; i += 64) open = connection.send(lines);
+    expect_431(connection.read_reply(), "100 000 header lines of 1 KB");
+  }
+  {
+    RawConnection connection(port);
+    std::string head = "GET /metrics HTTP/1.1\r\n";
+    for (int i = 0; i < 101; ++i) head += "X-" + std::to_string(i) + ": x\r\n";
+    connection.send(head + "\r\n");
+    expect_431(connection.read_reply(), "101 short header lines");
+  }
+  EXPECT_THAT(get(port, "/metrics"), StartsWith("HTTP/1.1 200 OK\r\n"));
   const std::size_t peak = proc_bytes(server.pid(), "VmHWM");
   EXPECT_LT(peak, base + kSlack) << "peak " << peak / kMiB << " MiB, base " << base / kMiB;
 }
