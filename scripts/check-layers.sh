@@ -3,7 +3,8 @@
 #   - every #include in a layer folder names a folder that the layer may use;
 #   - every project target a layer's CMakeLists.txt links is defined in such a folder;
 #   - inside server/, neither transport includes the other, and the transport-neutral files
-#     include neither (section 2, "Inside server/").
+#     include neither; neither transport's library links the other, and the neutral and
+#     operations libraries link neither (section 2, "Inside server/").
 # Generated proto headers ("safetymap/v1/...", "grpc/health/v1/...") count as the layer proto.
 # tests/, bench/ and fuzz/ may use every layer and are not checked.
 # Usage: scripts/check-layers.sh [SOURCE_DIR]   (default: the tree this script is in)
@@ -176,6 +177,51 @@ if [[ -d $ROOT/server ]]; then
     fi
   done < <(grep -rnE --include='*.cpp' --include='*.hpp' --include='*.h' \
              '^[[:space:]]*#[[:space:]]*include[[:space:]]*["<]' "$ROOT/server" || true)
+fi
+
+# 4. Inside server/: the groups' libraries (docs/architecture.md, section 2, "Inside server/").
+# Neither transport's library links the other transport; the neutral and operations libraries
+# below them link neither; none links the daemon's library, which starts both.
+server_library_group() {
+  case $1 in
+    safetymap_server_ops) echo operations ;;
+    safetymap_server_neutral) echo neutral ;;
+    safetymap_server_grpc) echo grpc ;;
+    safetymap_server_http) echo http ;;
+  esac
+  return 0
+}
+transport_of_target() {
+  case $1 in
+    safetymap_server_grpc | gRPC::*) echo grpc ;;
+    safetymap_server_http | PkgConfig::HTTPLIB) echo http ;;
+    safetymap_server) echo daemon ;;
+  esac
+  return 0
+}
+if [[ -f $ROOT/server/CMakeLists.txt ]]; then
+  while IFS=$'\t' read -r line call; do
+    read -r target words <<<"$call"
+    group=$(server_library_group "$target")
+    [[ -z $group ]] && continue
+    for word in $words; do
+      used=$(transport_of_target "$word")
+      [[ -z $used || $used == "$group" ]] && continue
+      report "server/CMakeLists.txt:$line: $target ($group) links $word ($used); a transport's library links only itself, the neutral and the operations libraries, which link neither transport nor the daemon's ($RULES, Inside server/)"
+    done
+  done < <(awk '
+    { sub(/#.*/, "") }
+    !open && /target_link_libraries[[:space:]]*\(/ { open = 1; start = NR; call = "" }
+    open {
+      call = call " " $0
+      if (index($0, ")")) {
+        sub(/.*target_link_libraries[[:space:]]*\(/, "", call)
+        sub(/\).*/, "", call)
+        gsub(/[()]/, " ", call)
+        print start "\t" call
+        open = 0
+      }
+    }' "$ROOT/server/CMakeLists.txt")
 fi
 
 if ((failures > 0)); then

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # scripts/check-layers.sh on a copy of the source tree: the copy as it is passes; with an
 # upward include injected into each of several layers, a client target linking a server
-# target, and includes between server/'s transports and from its neutral files into them, it
-# fails and names every file:line and the rule broken.
+# target, includes between server/'s transports and from its neutral files into them, and
+# links between its transports' libraries and from its neutral library into one, it fails and
+# names every file:line and the rule broken.
 # Usage: tests/layers/check_layers_test.sh SOURCE_DIR
 set -euo pipefail
 SOURCE=${1:?usage: check_layers_test.sh SOURCE_DIR}
@@ -34,6 +35,10 @@ insert server/http_api.cpp 2 '#include "server/grpc_service.hpp"'
 insert server/grpc_service.cpp 2 '#include <httplib.h>'
 echo 'target_link_libraries(safetymap_cli PUBLIC safetymap_server)' >>"$COPY/client/CMakeLists.txt"
 link_line=$(wc -l <"$COPY/client/CMakeLists.txt")
+echo 'target_link_libraries(safetymap_server_grpc PRIVATE safetymap_server_http)' >>"$COPY/server/CMakeLists.txt"
+grpc_link_line=$(wc -l <"$COPY/server/CMakeLists.txt")
+printf 'target_link_libraries(safetymap_server_neutral\n  PRIVATE PkgConfig::HTTPLIB)\n' >>"$COPY/server/CMakeLists.txt"
+neutral_link_line=$(($(wc -l <"$COPY/server/CMakeLists.txt") - 1))
 
 status=0
 bash "$CHECK" "$COPY" >"$COPY/bad.out" 2>&1 || status=$?
@@ -54,5 +59,7 @@ expect 'server/call_gate.hpp:2: server/call_gate.hpp is transport-neutral and in
 expect 'server/handlers.hpp:2: server/handlers.hpp is transport-neutral and includes the http transport ("server/http_api.hpp")'
 expect 'server/http_api.cpp:2: server/http_api.cpp is of the http transport and includes the grpc transport ("server/grpc_service.hpp"); a transport includes only itself'
 expect 'server/grpc_service.cpp:2: server/grpc_service.cpp is of the grpc transport and includes the http transport ("httplib.h")'
-expect 'check-layers: 11 layering rule(s) broken'
-echo "PASS: the clean copy passes; 11 injected violations are each reported"
+expect "server/CMakeLists.txt:$grpc_link_line: safetymap_server_grpc (grpc) links safetymap_server_http (http); a transport's library links only itself"
+expect "server/CMakeLists.txt:$neutral_link_line: safetymap_server_neutral (neutral) links PkgConfig::HTTPLIB (http)"
+expect 'check-layers: 13 layering rule(s) broken'
+echo "PASS: the clean copy passes; 13 injected violations are each reported"
