@@ -28,15 +28,14 @@
 
 #include "bench/ratio_reporter.hpp"
 #include "client/load/cpu_usage.hpp"
-#include "engine/store_copy.hpp"
 #include "storage/sqlite_store.hpp"
+#include "storage/store_copy.hpp"
 #include "storage/store_url.hpp"
 #include "tests/server/server_harness.hpp"
 #include "tests/support/postgres_server.hpp"
 
 namespace {
 
-namespace engine = safetymap::engine;
 namespace harness = safetymap::testing;
 namespace storage = safetymap::storage;
 using harness::Clock;
@@ -119,7 +118,7 @@ struct Setup {
     big_robot = {robot->name, robot->urdf, robot->base_link, robot->tip_link,
                  robot->overrides_json};
     big_map = {0, record->params_json, record->params_hash, record->sample_count, {}};
-    for (const char* kind : {engine::kParamsBlob, engine::kSamplesBlob}) {
+    for (const char* kind : {storage::kParamsBlob, storage::kSamplesBlob}) {
       for (storage::Blob& blob : opened.store->read_blobs(map_id, kind))
         big_map.blobs.push_back(std::move(blob));
     }
@@ -163,7 +162,7 @@ void load_big_map(benchmark::State& state, bool postgres) {
   const std::int64_t map_id = opened.store->put_map(map).id;
   for (auto _ : state) {
     const auto start = Clock::now();
-    for (const char* kind : {engine::kParamsBlob, engine::kSamplesBlob})
+    for (const char* kind : {storage::kParamsBlob, storage::kSamplesBlob})
       benchmark::DoNotOptimize(opened.store->read_blobs(map_id, kind));
     state.SetIterationTime(seconds_since(start));
   }

@@ -21,10 +21,10 @@
 #include "core/refine/redundancy.hpp"
 #include "engine/robot_source.hpp"
 #include "engine/service.hpp"
-#include "engine/store_copy.hpp"
 #include "export/csv_json.hpp"
 #include "export/svg.hpp"
 #include "rpc/convert_trajectory.hpp"
+#include "storage/store_copy.hpp"
 #include "storage/store_url.hpp"
 
 namespace safetymap::client {
@@ -601,7 +601,7 @@ int migrate_command(const Args& args, std::ostream& out, std::ostream& err) {
   const storage::OpenedStore from = open("from", "from-password-file", true);
   const storage::OpenedStore to = open("to", "to-password-file", false);
   err << "copying " << from.location.display << " into " << to.location.display << "\n";
-  const engine::StoreCopyReport report = engine::copy_store(
+  const storage::StoreCopyReport report = storage::copy_store(
       *from.store, *to.store, [&](const std::string& line) { err << line << "\n"; });
   out << "robots: " << report.robots_copied << " copied, " << report.robots_present
       << " present; maps: " << report.maps_copied << " copied, " << report.maps_present

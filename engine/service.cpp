@@ -16,9 +16,9 @@
 #include "engine/map_params_json.hpp"
 #include "engine/names.hpp"
 #include "engine/robot_source.hpp"
-#include "engine/store_copy.hpp"
 #include "engine/stored_refinement.hpp"
 #include "storage/sha256.hpp"
+#include "storage/store_copy.hpp"
 
 namespace safetymap::engine {
 namespace {
@@ -514,10 +514,10 @@ MapHandle Service::build_map(std::int64_t robot_id, const MapParams& params_in,
   row.params_json = map_params_json(params, refine);
   row.params_hash = hash;
   row.sample_count = map->size();
-  row.blobs.push_back({kParamsBlob, 0, encode_params(params, r.model->dof())});
+  row.blobs.push_back({storage::kParamsBlob, 0, encode_params(params, r.model->dof())});
   std::int64_t seq = 0;
   for (std::string& block : encode_samples(*map))
-    row.blobs.push_back({kSamplesBlob, seq++, std::move(block)});
+    row.blobs.push_back({storage::kSamplesBlob, seq++, std::move(block)});
   if (refinement) row.refined = refinement_rows(*refinement);
   MapHandle handle;
   handle.record = store_.put_map(row);
@@ -539,7 +539,7 @@ MapHandle Service::get_map(std::int64_t map_id) {
   handle.existed = true;
   handle.refine = map_params_from_json(record->params_json).refine;
   const Robot r = robot(record->robot_id);
-  const auto params_blobs = store_.read_blobs(map_id, kParamsBlob);
+  const auto params_blobs = store_.read_blobs(map_id, storage::kParamsBlob);
   if (params_blobs.size() != 1) {
     throw storage::StorageError(storage::ErrorKind::kCorrupt,
                                 "map " + std::to_string(map_id) + " has no parameter blob");
@@ -550,7 +550,7 @@ MapHandle Service::get_map(std::int64_t map_id) {
   map->dof = dof;
   map->drawn = map->params.samples;
   std::vector<std::string> blocks;
-  for (storage::Blob& b : store_.read_blobs(map_id, kSamplesBlob))
+  for (storage::Blob& b : store_.read_blobs(map_id, storage::kSamplesBlob))
     blocks.push_back(std::move(b.data));
   decode_samples(blocks, *map);
   if (map->size() != record->sample_count || dof != r.model->dof()) {

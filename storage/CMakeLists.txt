@@ -11,6 +11,7 @@ add_library(safetymap_storage
   sqlite.cpp
   sqlite_store.cpp
   store.cpp
+  store_copy.cpp
   store_rules.cpp
   store_url.cpp)
 target_include_directories(safetymap_storage PUBLIC ${PROJECT_SOURCE_DIR})

@@ -8,7 +8,7 @@
 
 #include "storage/store.hpp"
 
-namespace safetymap::engine {
+namespace safetymap::storage {
 
 /// The blob kinds of a stored map (engine/service.cpp writes them).
 inline constexpr const char* kParamsBlob = "params";
@@ -25,7 +25,7 @@ struct StoreCopyReport {
 /// source's and that its blobs verify. `log` gets one line per robot and map. Throws
 /// StorageError naming the robot or map: kAlreadyExists for a name that `to` gives to another
 /// robot, kCorrupt for a checksum that differs (a map of the same parameters but other data).
-StoreCopyReport copy_store(const storage::Store& from, storage::Store& to,
+StoreCopyReport copy_store(const Store& from, Store& to,
                            const std::function<void(const std::string&)>& log);
 
-}  // namespace safetymap::engine
+}  // namespace safetymap::storage

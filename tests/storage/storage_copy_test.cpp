@@ -1,30 +1,30 @@
 // copy_store (`safetymap migrate`) between two in-memory stores: robots by content, maps by
 // parameters with every blob and refined extreme, checksums compared; a second copy is a no-op
 // and a target map of the same parameters with other data is refused, naming the map.
-#include "engine/store_copy.hpp"
+#include "storage/store_copy.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include "storage/sqlite_store.hpp"
 
-namespace safetymap::engine {
+namespace safetymap::storage {
 namespace {
 
 using ::testing::HasSubstr;
 
-storage::NewRobot robot(const std::string& name) {
+NewRobot robot(const std::string& name) {
   return {name, "<robot name='r'/>", "base", "tip", "{}"};
 }
 
-storage::NewMap map_of(std::int64_t robot_id, const std::string& samples) {
-  storage::NewMap m;
+NewMap map_of(std::int64_t robot_id, const std::string& samples) {
+  NewMap m;
   m.robot_id = robot_id;
   m.params_json = "{\"samples\": 2}";
   m.params_hash = "p1";
   m.sample_count = 2;
   m.blobs = {{kParamsBlob, 0, "params"}, {kSamplesBlob, 0, samples}, {kSamplesBlob, 1, "more"}};
-  storage::RefinedExtremeRow row;
+  RefinedExtremeRow row;
   row.figure = "mass_max";
   row.q = {0.1, 0.2};
   m.refined = {row};
@@ -34,7 +34,7 @@ storage::NewMap map_of(std::int64_t robot_id, const std::string& samples) {
 // A robot's other names travel with it; a target that has the content under another name keeps
 // its name and gains the source's names.
 TEST(StoreCopy, CopiesOtherNames) {
-  storage::SqliteStore from(":memory:"), to(":memory:");
+  SqliteStore from(":memory:"), to(":memory:");
   from.put_robot(robot("arm"));
   from.put_robot(robot("cell7"));
   from.put_robot(robot("cell8"));
@@ -51,9 +51,9 @@ TEST(StoreCopy, CopiesOtherNames) {
 }
 
 TEST(StoreCopy, CopiesOnceAndComparesChecksums) {
-  storage::SqliteStore from(":memory:"), to(":memory:");
-  const storage::RobotRecord r = from.put_robot(robot("arm"));
-  const storage::MapRecord m = from.put_map(map_of(r.id, std::string("abc\0def", 7)));
+  SqliteStore from(":memory:"), to(":memory:");
+  const RobotRecord r = from.put_robot(robot("arm"));
+  const MapRecord m = from.put_map(map_of(r.id, std::string("abc\0def", 7)));
   std::vector<std::string> lines;
   const auto log = [&](const std::string& line) { lines.push_back(line); };
 
@@ -76,14 +76,14 @@ TEST(StoreCopy, CopiesOnceAndComparesChecksums) {
   EXPECT_EQ(report.maps_copied, 0);
 
   // A target whose map of the same parameters holds other samples: refused, nothing changed.
-  storage::SqliteStore other(":memory:");
-  const storage::RobotRecord o = other.put_robot(robot("arm"));
-  const storage::MapRecord different = other.put_map(map_of(o.id, "xyz"));
+  SqliteStore other(":memory:");
+  const RobotRecord o = other.put_robot(robot("arm"));
+  const MapRecord different = other.put_map(map_of(o.id, "xyz"));
   try {
     copy_store(from, other, log);
     ADD_FAILURE() << "no error";
-  } catch (const storage::StorageError& e) {
-    EXPECT_EQ(e.kind(), storage::ErrorKind::kCorrupt);
+  } catch (const StorageError& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::kCorrupt);
     EXPECT_THAT(e.what(), HasSubstr("map 1 of robot 'arm' (2 samples): the target's map of the "
                                     "same parameters has checksum " +
                                     different.checksum + ", the source's " + m.checksum));
@@ -92,4 +92,4 @@ TEST(StoreCopy, CopiesOnceAndComparesChecksums) {
 }
 
 }  // namespace
-}  // namespace safetymap::engine
+}  // namespace safetymap::storage
