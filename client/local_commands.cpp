@@ -12,6 +12,7 @@
 #include "client/progress_bar.hpp"
 #include "client/query_output.hpp"
 #include "client/result_json.hpp"
+#include "client/robot_output.hpp"
 #include "client/shared_flags.hpp"
 #include "client/table_output.hpp"
 #include "client/text_table.hpp"
@@ -24,6 +25,7 @@
 #include "engine/store_copy.hpp"
 #include "export/csv_json.hpp"
 #include "export/svg.hpp"
+#include "rpc/convert.hpp"
 #include "rpc/convert_trajectory.hpp"
 #include "storage/store_url.hpp"
 
@@ -44,6 +46,9 @@ const std::vector<FlagSpec>& model_flags() {
       {"velocity-limit", true, true,
        "JOINT=VALUE: override a joint velocity limit (rad/s, m/s); needed by query and maps "
        "for joints without one"},
+      {"acceleration-limit", true, true,
+       "JOINT=VALUE: a joint's acceleration limit (rad/s^2, m/s^2), stored with the robot; "
+       "check-trajectory --time-optimal uses it when it gives none for the joint"},
       {"hold", true, true,
        "JOINT=VALUE: hold a joint off the base-to-tip path (finger, head, linkage) at VALUE "
        "(rad, m) instead of 0; its links are merged into the chain"},
@@ -68,6 +73,16 @@ std::vector<FlagSpec> with_model(std::vector<FlagSpec> extra) {
   return concat(model_flags(), std::move(extra));
 }
 
+// check-trajectory's: its --acceleration-limit is the request's (trajectory_flags), not the
+// model's.
+std::vector<FlagSpec> with_trajectory_model(std::vector<FlagSpec> extra) {
+  std::vector<FlagSpec> flags;
+  for (const FlagSpec& f : model_flags()) {
+    if (f.name != "acceleration-limit") flags.push_back(f);
+  }
+  return concat(std::move(flags), std::move(extra));
+}
+
 // The model and configuration flags, then `extra`.
 std::vector<FlagSpec> with(std::vector<FlagSpec> extra) {
   return with_model(concat(configuration_flags(), std::move(extra)));
@@ -81,7 +96,9 @@ std::pair<std::string, double> joint_value(const std::string& text, const std::s
   return {text.substr(0, eq), parse_number(text.substr(eq + 1), "--" + flag)};
 }
 
-engine::RobotSpec robot_spec(const Args& args) {
+// `model_acceleration_limits`: --acceleration-limit is the robot's (false: check-trajectory's
+// request flag).
+engine::RobotSpec robot_spec(const Args& args, bool model_acceleration_limits = true) {
   engine::RobotSpec spec;
   spec.base_link = args.get("base").value_or("");
   spec.tip_link = args.get("tip").value_or("");
@@ -99,6 +116,12 @@ engine::RobotSpec robot_spec(const Args& args) {
     const auto [joint, value] = joint_value(item, "velocity-limit");
     spec.overrides[joint].velocity_limit = value;
   }
+  if (model_acceleration_limits) {
+    for (const std::string& item : args.all("acceleration-limit")) {
+      const auto [joint, value] = joint_value(item, "acceleration-limit");
+      spec.overrides[joint].acceleration_limit = value;
+    }
+  }
   for (const std::string& item : args.all("hold")) {
     const auto [joint, value] = joint_value(item, "hold");
     spec.overrides[joint].held = value;
@@ -114,8 +137,8 @@ engine::RobotSpec robot_spec(const Args& args) {
   return spec;
 }
 
-Model load_robot(const Args& args) {
-  const engine::RobotSpec spec = robot_spec(args);
+Model load_robot(const Args& args, bool model_acceleration_limits = true) {
+  const engine::RobotSpec spec = robot_spec(args, model_acceleration_limits);
   UrdfOptions options;
   options.base_link = spec.base_link;
   options.tip_link = spec.tip_link;
@@ -137,6 +160,15 @@ void print_warnings(const Model& model, std::ostream& err) {
 int inspect(const Args& args, std::ostream& out, std::ostream& err) {
   const Model model = load_robot(args);
   print_warnings(model, err);
+  if (args.has("joints")) {
+    for (const char* flag : {"q", "q-file", "point", "u", "json"}) {
+      if (args.has(flag)) throw UsageError(std::string("--joints takes no --") + flag);
+    }
+    google::protobuf::RepeatedPtrField<pb::Joint> joints;
+    for (const Dof& d : model.dofs()) rpc::to_proto(d, joints.Add());
+    print_joints(joints, out, false);
+    return 0;
+  }
   const Vec3 point = vec3(args, "point", Vec3::Zero());
   std::optional<Vec3> u;
   if (args.has("u")) u = vec3(args, "u", Vec3::UnitX());
@@ -210,7 +242,7 @@ const std::vector<FlagSpec>& query_flags() {
 }
 
 int check_trajectory_command(const Args& args, std::ostream& out, std::ostream& err) {
-  const Model model = load_robot(args);
+  const Model model = load_robot(args, false);
   print_warnings(model, err);
   const engine::TrajectoryRequest request = trajectory_request_from(args, model.dof());
   engine::validate_trajectory(model, request);
@@ -662,6 +694,9 @@ const std::vector<LocalCommand>& local_commands() {
        with({
            {"point", true, false, "x,y,z: point on the tip body for the reflected mass (tip axes)"},
            {"u", true, false, "x,y,z: direction of the reflected mass (base axes)"},
+           {"joints", false, false,
+            "print the chain's joints instead (limits after overrides, as `robots --robot` "
+            "prints them)"},
        }),
        inspect},
       {"query", "reflected mass and maximum velocities, with a payload and points of interest",
@@ -669,8 +704,9 @@ const std::vector<LocalCommand>& local_commands() {
       {"check-trajectory",
        "check a joint trajectory against ISO/TS 15066: per point speed against permitted speed, "
        "the velocity scaling factor and the retimed trajectory",
-       with_model(concat(trajectory_flags(), {{"json", false, false, "print the reply as JSON"},
-                                              {"csv", false, false, "print the samples as CSV"}})),
+       with_trajectory_model(
+           concat(trajectory_flags(), {{"json", false, false, "print the reply as JSON"},
+                                       {"csv", false, false, "print the samples as CSV"}})),
        check_trajectory_command},
       {"build-map", "build (or fetch) a Safety Map in a SQLite file and print its cuboids",
        map_build_flags(), build_map_command},

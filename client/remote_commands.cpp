@@ -16,6 +16,7 @@
 #include "client/progress_bar.hpp"
 #include "client/query_output.hpp"
 #include "client/result_json.hpp"
+#include "client/robot_output.hpp"
 #include "client/shared_flags.hpp"
 #include "client/table_output.hpp"
 #include "client/text_table.hpp"
@@ -173,18 +174,7 @@ int robots(const Args& args, std::ostream& out) {
           << r.base_link() << " -> " << r.tip_link() << ", " << r.map_count() << " maps\n";
       for (const std::string& other : r.other_names()) out << "also named '" << other << "'\n";
     }
-    Table joints(
-        {"joint", "type", "lower_rad", "upper_rad", "velocity_limit_radps", "armature_kgm2"});
-    for (const pb::Joint& j : r.joints()) {
-      joints.row(
-          {j.name(),
-           j.prismatic()    ? "prismatic"
-           : j.continuous() ? "continuous"
-                            : "revolute",
-           table_number(j.lower_limit_rad(), o.csv), table_number(j.upper_limit_rad(), o.csv),
-           table_number(j.velocity_limit_radps(), o.csv), table_number(j.armature_kgm2(), o.csv)});
-    }
-    joints.print(out, o.csv);
+    print_joints(r.joints(), out, o.csv);
     if (o.csv) return 0;
     Table maps({"map", "samples", "drawn", "cuboid_side_m", "seed", "directions"});
     for (const pb::MapInfo& m : response.maps()) {
@@ -239,6 +229,10 @@ int register_robot(const Args& args, std::ostream& out, std::ostream& err) {
   for (const std::string& item : args.all("velocity-limit")) {
     const auto [joint, value] = joint_value(item, "velocity-limit");
     overrides[joint].set_velocity_limit_radps(value);
+  }
+  for (const std::string& item : args.all("acceleration-limit")) {
+    const auto [joint, value] = joint_value(item, "acceleration-limit");
+    overrides[joint].set_acceleration_limit_radps2(value);
   }
   for (const std::string& item : args.all("hold")) {
     const auto [joint, value] = joint_value(item, "hold");
@@ -810,6 +804,9 @@ const std::vector<Command>& commands() {
               {"tip", true, false, "tip link (default: the single leaf link that a joint moves)"},
               {"velocity-limit", true, true,
                "JOINT=VALUE: override a joint velocity limit (rad/s, m/s)"},
+              {"acceleration-limit", true, true,
+               "JOINT=VALUE: a joint's acceleration limit (rad/s^2, m/s^2), used by "
+               "check-trajectory --time-optimal when it gives none for the joint"},
               {"armature", true, true, "JOINT=VALUE: rotor inertia added to M_ii (kg m^2)"},
               {"armature-file", true, false, "JSON object of joint name to rotor inertia"},
               {"hold", true, true,

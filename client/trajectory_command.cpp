@@ -220,8 +220,9 @@ void time_optimal_reply(const Model& model, Workspace& ws, const pb::CheckTrajec
                         const engine::TrajectoryRequest& trajectory,
                         pb::CheckTrajectoryResponse* reply) {
   const std::vector<std::string> joint_names = model.joint_names();
+  const VecX robot_limits = model.acceleration_limits();
   const engine::TimeOptimalRequest request =
-      rpc::time_optimal_from_proto(timing, trajectory, joint_names);
+      rpc::time_optimal_from_proto(timing, trajectory, joint_names, &robot_limits);
   rpc::to_proto(engine::time_optimal_trajectory(model, ws, request), joint_names, reply);
 }
 

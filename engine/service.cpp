@@ -58,8 +58,9 @@ Service::Service(storage::Store& store, ServiceLimits limits) : store_(store), l
 std::string Service::overrides_json(const std::map<std::string, JointOverride>& overrides) {
   Json out = Json::object();
   for (const auto& [joint, o] : overrides) {
-    if (!o.velocity_limit && !o.armature && !o.held) continue;
+    if (!o.velocity_limit && !o.armature && !o.held && !o.acceleration_limit) continue;
     Json& entry = out[joint] = Json::object();
+    if (o.acceleration_limit) entry["acceleration_limit"] = *o.acceleration_limit;
     if (o.armature) entry["armature"] = *o.armature;
     if (o.held) entry["held"] = *o.held;
     if (o.velocity_limit) entry["velocity_limit"] = *o.velocity_limit;
@@ -80,6 +81,8 @@ std::map<std::string, JointOverride> Service::parse_overrides_json(const std::st
         out[joint].armature = v.get<double>();
       } else if (key == "velocity_limit") {
         out[joint].velocity_limit = v.get<double>();
+      } else if (key == "acceleration_limit") {
+        out[joint].acceleration_limit = v.get<double>();
       } else if (key == "held") {
         out[joint].held = v.get<double>();
       } else {

@@ -311,6 +311,7 @@ std::map<std::string, JointOverride> from_proto(
       throw InvalidInput("overrides: joint '" + o.joint() + "' given twice");
     JointOverride& slot = out[o.joint()];
     if (o.has_velocity_limit_radps()) slot.velocity_limit = o.velocity_limit_radps();
+    if (o.has_acceleration_limit_radps2()) slot.acceleration_limit = o.acceleration_limit_radps2();
     if (o.has_armature_kgm2()) slot.armature = o.armature_kgm2();
     if (o.has_held_position_rad()) slot.held = o.held_position_rad();
   }
@@ -327,6 +328,17 @@ engine::RobotSpec from_proto(const pb::RegisterRobotRequest& request) {
   return spec;
 }
 
+void to_proto(const Dof& d, pb::Joint* out) {
+  out->set_name(d.joint_name);
+  out->set_prismatic(d.type == JointType::kPrismatic);
+  out->set_continuous(d.continuous);
+  out->set_lower_limit_rad(d.lower);
+  out->set_upper_limit_rad(d.upper);
+  out->set_velocity_limit_radps(d.velocity_limit);
+  out->set_acceleration_limit_radps2(d.acceleration_limit);
+  out->set_armature_kgm2(d.armature);
+}
+
 void to_proto(const engine::Robot& robot, int map_count, pb::Robot* out) {
   const storage::RobotRecord& r = robot.record;
   out->set_id(r.id);
@@ -339,20 +351,12 @@ void to_proto(const engine::Robot& robot, int map_count, pb::Robot* out) {
   out->set_map_count(map_count);
   const Model& model = *robot.model;
   out->set_dof(model.dof());
-  for (const Dof& d : model.dofs()) {
-    pb::Joint* j = out->add_joints();
-    j->set_name(d.joint_name);
-    j->set_prismatic(d.type == JointType::kPrismatic);
-    j->set_continuous(d.continuous);
-    j->set_lower_limit_rad(d.lower);
-    j->set_upper_limit_rad(d.upper);
-    j->set_velocity_limit_radps(d.velocity_limit);
-    j->set_armature_kgm2(d.armature);
-  }
+  for (const Dof& d : model.dofs()) to_proto(d, out->add_joints());
   for (const auto& [joint, o] : engine::Service::parse_overrides_json(r.overrides_json)) {
     pb::JointOverride* p = out->add_overrides();
     p->set_joint(joint);
     if (o.velocity_limit) p->set_velocity_limit_radps(*o.velocity_limit);
+    if (o.acceleration_limit) p->set_acceleration_limit_radps2(*o.acceleration_limit);
     if (o.armature) p->set_armature_kgm2(*o.armature);
     if (o.held) p->set_held_position_rad(*o.held);
   }

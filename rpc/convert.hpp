@@ -61,6 +61,8 @@ BindingLimit from_proto(pb::BindingLimit binding);
 /// The robot a RegisterRobot request describes (overrides as from_proto below).
 engine::RobotSpec from_proto(const pb::RegisterRobotRequest& request);
 void to_proto(const engine::Robot& robot, int map_count, pb::Robot* out);
+/// One joint of the chain, after overrides.
+void to_proto(const Dof& dof, pb::Joint* out);
 std::map<std::string, JointOverride> from_proto(
     const google::protobuf::RepeatedPtrField<pb::JointOverride>& overrides);
 /// A stored map's identity; `map` may be null (lists), then cuboid_count is 0 and params are

@@ -291,7 +291,10 @@ engine::TimeOptimalRequest time_optimal_from_proto(const pb::CheckTrajectoryRequ
     throw InvalidInput(
         "acceleration_limits: TIME_OPTIMAL needs an acceleration limit for every "
         "joint; none for " +
-        missing + " (give acceleration_limits or acceleration_limit_all_radps2)");
+        missing +
+        " (give acceleration_limits or acceleration_limit_all_radps2 in the request, or register "
+        "the robot with acceleration_limit_radps2 in its joint overrides: register "
+        "--acceleration-limit JOINT=VALUE)");
   }
   return out;
 }

@@ -50,9 +50,9 @@ std::size_t listed_samples(pb::TrajectoryDetail detail, std::size_t segments,
 
 /// A TIME_OPTIMAL request: `path` (the request's trajectory, as checked by the server), the grid
 /// (0: the default), the period (0: the default) and the acceleration limits for `joint_names`:
-/// each joint's own, else acceleration_limit_all_radps2, else `robot_limits[j]` when given and
-/// finite. Throws InvalidInput naming an unknown or repeated joint, and every joint left without
-/// one.
+/// each joint's own, else acceleration_limit_all_radps2, else `robot_limits[j]` (the robot's
+/// stored ones, Model::acceleration_limits) when given and finite. Throws InvalidInput naming an
+/// unknown or repeated joint, and every joint left without one with both ways to give one.
 engine::TimeOptimalRequest time_optimal_from_proto(const pb::CheckTrajectoryRequest& request,
                                                    engine::TrajectoryRequest path,
                                                    const std::vector<std::string>& joint_names,

@@ -592,8 +592,9 @@ void Handlers::check_trajectory(const pb::CheckTrajectoryRequest& request,
   const engine::SpeedLimitPlan plan = engine::plan_speed_limit(model, trajectory);
   if (request.timing() == pb::TRAJECTORY_TIMING_TIME_OPTIMAL) {
     const std::vector<std::string> joint_names = model.joint_names();
+    const VecX robot_limits = model.acceleration_limits();
     engine::TimeOptimalRequest timing =
-        rpc::time_optimal_from_proto(request, trajectory, joint_names);
+        rpc::time_optimal_from_proto(request, trajectory, joint_names, &robot_limits);
     timing.max_output_samples = limits_.max_trajectory_output_samples;
     engine::validate_time_optimal(model, timing);
     const auto intervals = static_cast<std::size_t>(timing.grid_points);

@@ -1,6 +1,7 @@
 #include "core/model/model.hpp"
 
 #include <cmath>
+#include <limits>
 
 #include "core/common/error.hpp"
 
@@ -26,6 +27,10 @@ void check_dof(const Dof& d) {
               : !std::isfinite(d.velocity_limit) || d.velocity_limit <= 0.0) {
     throw InvalidInput(who + ": velocity limit " + format_number(d.velocity_limit) +
                        " must be positive and finite");
+  }
+  if (!std::isfinite(d.acceleration_limit) || d.acceleration_limit < 0.0) {
+    throw InvalidInput(who + ": acceleration limit " + format_number(d.acceleration_limit) +
+                       " must be positive and finite (or 0: none)");
   }
   if (!std::isfinite(d.armature) || d.armature < 0.0) {
     throw InvalidInput(who + ": armature " + format_number(d.armature) +
@@ -79,6 +84,15 @@ VecX Model::velocity_limits() const {
   VecX v(dof());
   for (int i = 0; i < dof(); ++i) v[i] = dof_at(i).velocity_limit;
   return v;
+}
+
+VecX Model::acceleration_limits() const {
+  VecX a(dof());
+  for (int i = 0; i < dof(); ++i) {
+    const double limit = dof_at(i).acceleration_limit;
+    a[i] = limit > 0.0 ? limit : std::numeric_limits<double>::quiet_NaN();
+  }
+  return a;
 }
 
 void Model::check_velocity_limits() const {

@@ -36,6 +36,8 @@ struct Dof {
   MissingVelocityLimit missing_velocity_limit = MissingVelocityLimit::kNone;
   double armature = 0.0;  // rotor inertia reflected to the joint, kg m^2 (or kg)
   RigidInertia body;      // in the body frame
+  /// rad/s^2 or m/s^2, from an override (URDF has none); 0: none given.
+  double acceleration_limit = 0.0;
 };
 
 /// Magnitudes beyond any robot or payload, refused as input so that no product of them can
@@ -44,6 +46,8 @@ inline constexpr double kMaxMassKg = 1e6;
 inline constexpr double kMaxLengthM = 1e3;        // positions, offsets, points
 inline constexpr double kMaxInertiaKgm2 = 1e9;    // each rotational inertia entry
 inline constexpr double kMaxJointVelocity = 1e6;  // rad/s or m/s
+/// rad/s^2 or m/s^2.
+inline constexpr double kMaxJointAcceleration = 1e9;
 
 /// Beyond these a model is most likely in the wrong units (millimetres, grams): the loader warns.
 inline constexpr double kPlausibleReachM = 20.0;            // base to tip at the zero configuration
@@ -84,6 +88,8 @@ class Model {
   /// Throws InvalidInput listing every joint without a velocity limit, each with its reason (no
   /// <limit> element, or velocity="0"), and naming the override that supplies one.
   void check_velocity_limits() const;
+  /// Each joint's acceleration limit from the overrides; NaN where none is given.
+  VecX acceleration_limits() const;
 
   /// Throws InvalidInput unless q has dof() finite entries (named `field` in the message).
   void check_configuration(const Eigen::Ref<const VecX>& q, const char* field = "q") const;

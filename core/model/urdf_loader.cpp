@@ -586,6 +586,18 @@ class ChainBuilder {
       throw InvalidInput(who + ": velocity limit " + format_number(d.velocity_limit) +
                          " is more than " + format_number(kMaxJointVelocity));
     }
+    if (over && over->acceleration_limit) {
+      d.acceleration_limit = *over->acceleration_limit;
+      if (!std::isfinite(d.acceleration_limit) || d.acceleration_limit <= 0.0 ||
+          d.acceleration_limit > kMaxJointAcceleration) {
+        throw InvalidInput(
+            who + ": acceleration limit override " + format_number(d.acceleration_limit) +
+            " must be positive, finite and at most " + format_number(kMaxJointAcceleration) +
+            " (--acceleration-limit " + joint.name +
+            "=VALUE, acceleration_limit_radps2 of the API's joint "
+            "overrides)");
+      }
+    }
     if (over && over->armature) {
       d.armature = *over->armature;
       if (!std::isfinite(d.armature) || d.armature < 0.0) {
@@ -836,10 +848,14 @@ class ChainBuilder {
     for (const Dof& d : dofs) names.push_back(d.joint_name);
     for (const auto& [name, value] : options_.overrides) {
       if (value.held) check_held_joint(name, on_path);
-      if (value.held && !value.velocity_limit && !value.armature) continue;
+      if (value.held && !value.velocity_limit && !value.armature && !value.acceleration_limit)
+        continue;
       if (std::find(names.begin(), names.end(), name) == names.end()) {
-        throw InvalidInput("override for joint '" + name +
-                           "' names no movable joint of the chain; joints: " + list_names(names));
+        const urdf::JointConstSharedPtr joint = urdf_.getJoint(name);
+        const std::string what =
+            joint && joint->type == urdf::Joint::FIXED ? " (it is a fixed joint)" : "";
+        throw InvalidInput("override for joint '" + name + "' names no movable joint of the chain" +
+                           what + "; joints: " + list_names(names));
       }
     }
   }

@@ -27,6 +27,8 @@ struct JointOverride {
   /// Position (rad or m) at which a movable joint off the base-to-tip path is held while its
   /// links are merged into the chain; 0 when not given. Only for such joints.
   std::optional<double> held;
+  /// rad/s^2 or m/s^2 (URDF has none), for time-optimal timings that give none.
+  std::optional<double> acceleration_limit;
 };
 
 struct UrdfOptions {

@@ -6,6 +6,8 @@
 #include <gmock/gmock.h>
 #include <google/protobuf/util/message_differencer.h>
 
+#include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <regex>
@@ -134,7 +136,9 @@ TEST_F(TimeOptimalRpc, EveryBadInputIsNamed) {
   expect_status(status_of(m), grpc::StatusCode::INVALID_ARGUMENT,
                 "acceleration_limits: TIME_OPTIMAL needs an acceleration limit for every joint; "
                 "none for 'joint2', 'joint3', 'joint4', 'joint5', 'joint6' (give "
-                "acceleration_limits or acceleration_limit_all_radps2)");
+                "acceleration_limits or acceleration_limit_all_radps2 in the request, or "
+                "register the robot with acceleration_limit_radps2 in its joint overrides: "
+                "register --acceleration-limit JOINT=VALUE)");
   m = time_optimal_message(100);
   m.mutable_acceleration_limits(0)->set_joint("elbow");
   expect_status(status_of(m), grpc::StatusCode::INVALID_ARGUMENT,
@@ -232,6 +236,223 @@ TEST_F(TimeOptimalRpc, CliRemoteEqualsLocalAndWritesTheSampledTrajectory) {
   EXPECT_NE(missing.status, 0);
   EXPECT_THAT(missing.err, HasSubstr("none for 'joint1', 'joint2', 'joint3', 'joint4', "
                                      "'joint5', 'joint6'"));
+}
+
+const std::string kPumaUrdf = std::string(SAFETYMAP_SOURCE_DIR) + "/robots/puma560.urdf";
+
+// --acceleration-limit JOINT=VALUE for each of `limits`, joint1 first.
+std::string acceleration_flags(const std::vector<double>& limits) {
+  std::string out;
+  for (std::size_t j = 0; j < limits.size(); ++j) {
+    out += " --acceleration-limit joint" + std::to_string(j + 1) + "=" + format_number(limits[j]);
+  }
+  return out;
+}
+
+pb::GetRobotResponse get_robot(pb::SafetyMap::Stub& stub, const std::string& name) {
+  grpc::ClientContext context;
+  pb::GetRobotRequest request;
+  request.set_robot(name);
+  pb::GetRobotResponse response;
+  const grpc::Status status = stub.GetRobot(&context, request, &response);
+  EXPECT_TRUE(status.ok()) << name << ": " << status.error_message();
+  return response;
+}
+
+// Acceleration limits registered with the robot (`register --acceleration-limit`) are stored
+// with it, returned by GetRobot and shown by `robots --robot` as `local inspect --joints` shows
+// them; a TIME_OPTIMAL check that gives none for a joint uses the robot's, bit for bit the reply
+// of the same limits given per request, and limits given per request replace the robot's.
+TEST_F(TimeOptimalRpc, RobotAccelerationLimitsAreUsedWhereTheRequestGivesNone) {
+  const std::vector<double> limits = {3.0, 4.0, 4.0, 4.0, 4.0, 2.5};
+  const CliRun registered = run_cli("register --server " + server_->address() + " --urdf " +
+                                    kPumaUrdf + " --name puma_accel" + acceleration_flags(limits));
+  ASSERT_EQ(registered.status, 0) << registered.err;
+
+  const pb::GetRobotResponse robot = get_robot(*stub_, "puma_accel");
+  ASSERT_EQ(robot.robot().joints_size(), 6);
+  ASSERT_EQ(robot.robot().overrides_size(), 6);
+  for (int j = 0; j < 6; ++j) {
+    EXPECT_EQ(robot.robot().joints(j).acceleration_limit_radps2(), limits[j]);
+    EXPECT_EQ(robot.robot().overrides(j).joint(), "joint" + std::to_string(j + 1));
+    EXPECT_EQ(robot.robot().overrides(j).acceleration_limit_radps2(), limits[j]);
+    EXPECT_FALSE(robot.robot().overrides(j).has_velocity_limit_radps());
+  }
+  // The content hash covers the overrides: another robot than the shipped puma560, and the
+  // same limits registered again are the same robot.
+  const pb::GetRobotResponse shipped = get_robot(*stub_, "puma560");
+  EXPECT_EQ(shipped.robot().joints(0).acceleration_limit_radps2(), 0.0);
+  EXPECT_NE(robot.robot().content_hash(), shipped.robot().content_hash());
+  const CliRun again = run_cli("register --server " + server_->address() + " --urdf " + kPumaUrdf +
+                               " --name puma_accel" + acceleration_flags(limits));
+  ASSERT_EQ(again.status, 0) << again.err;
+  EXPECT_THAT(again.out,
+              HasSubstr("robot " + std::to_string(robot.robot().id()) + " 'puma_accel'"));
+
+  // `robots --robot` and `local inspect --joints` print the same joint table.
+  const CliRun shown = run_cli("robots --server " + server_->address() + " --robot puma_accel");
+  ASSERT_EQ(shown.status, 0) << shown.err;
+  const CliRun local =
+      run_cli("local inspect --urdf " + kPumaUrdf + " --joints" + acceleration_flags(limits));
+  ASSERT_EQ(local.status, 0) << local.err;
+  EXPECT_THAT(local.out, HasSubstr("acceleration_limit_radps2"));
+  EXPECT_EQ(shown.out.substr(shown.out.find('\n') + 1), local.out);
+  const CliRun csv = run_cli("robots --server " + server_->address() + " --robot puma_accel --csv");
+  EXPECT_THAT(csv.out, HasSubstr("acceleration_limit_radps2,armature_kgm2\r\n"));
+  EXPECT_THAT(csv.out, HasSubstr(",2.5,"));
+
+  auto reply_of = [&](const pb::CheckTrajectoryRequest& request) {
+    pb::CheckTrajectoryResponse reply;
+    const grpc::Status status = check(*stub_, request, reply);
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    return reply;
+  };
+  auto equal = [](const pb::CheckTrajectoryResponse& a, const pb::CheckTrajectoryResponse& b) {
+    return google::protobuf::util::MessageDifferencer::Equals(a, b);
+  };
+  pb::CheckTrajectoryRequest by_robot = time_optimal_message(300);
+  by_robot.set_robot("puma_accel");
+  by_robot.clear_acceleration_limits();
+  by_robot.set_acceleration_limit_all_radps2(0.0);
+  pb::CheckTrajectoryRequest per_request = time_optimal_message(300);
+  per_request.clear_acceleration_limits();
+  per_request.set_acceleration_limit_all_radps2(0.0);
+  per_request.mutable_joint_acceleration_limits_radps2()->Add(limits.begin(), limits.end());
+  const pb::CheckTrajectoryResponse robot_reply = reply_of(by_robot);
+  ASSERT_TRUE(robot_reply.has_time_optimal());
+  EXPECT_TRUE(equal(robot_reply, reply_of(per_request)));
+
+  // A joint's own limit in the request replaces the robot's for that joint only...
+  pb::JointAccelerationLimit* own = by_robot.add_acceleration_limits();
+  own->set_joint("joint6");
+  own->set_limit_radps2(1.0);
+  per_request.set_joint_acceleration_limits_radps2(5, 1.0);
+  const pb::CheckTrajectoryResponse slower = reply_of(by_robot);
+  EXPECT_TRUE(equal(slower, reply_of(per_request)));
+  EXPECT_FALSE(equal(slower, robot_reply));
+  // ... and acceleration_limit_all_radps2 every joint without its own.
+  by_robot.clear_acceleration_limits();
+  by_robot.set_acceleration_limit_all_radps2(2.0);
+  per_request.clear_joint_acceleration_limits_radps2();
+  per_request.set_acceleration_limit_all_radps2(2.0);
+  EXPECT_TRUE(equal(reply_of(by_robot), reply_of(per_request)));
+
+  // The CLI: remote without limits prints what local prints with them given per request.
+  const std::string path = dir_->file("accel_path.csv");
+  std::ofstream(path) << "t,q1,q2,q3,q4,q5,q6\n"
+                         "0,0,0.3,-0.5,0,0.4,0\n"
+                         "0.6,0.3,0.4,-0.6,0.2,0.4,0.1\n"
+                         "1.2,0.9,0.6,-0.9,0.5,0.2,0.4\n"
+                         "2,1.5,0.8,-1.2,0.9,-0.1,0.8\n";
+  const std::string flags = " --trajectory " + path +
+                            " --region chest --poi tool=0,0,0.15 --time-optimal --grid 200"
+                            " --period 0.01";
+  for (const std::string format : {" --json", ""}) {
+    SCOPED_TRACE(format);
+    const CliRun remote = run_cli("check-trajectory --server " + server_->address() +
+                                  " --robot puma_accel" + flags + format);
+    const CliRun local_check = run_cli("local check-trajectory --urdf " + kPumaUrdf + flags +
+                                       " --acceleration-limits 3,4,4,4,4,2.5" + format);
+    ASSERT_EQ(remote.status, 0) << remote.err;
+    ASSERT_EQ(local_check.status, 0) << local_check.err;
+    EXPECT_EQ(remote.out, local_check.out);
+  }
+
+  // A robot with limits for some joints: a request without the others names them.
+  const CliRun partial =
+      run_cli("register --server " + server_->address() + " --urdf " + kPumaUrdf +
+              " --name puma_partial" + acceleration_flags({3.0, 4.0, 4.0}));
+  ASSERT_EQ(partial.status, 0) << partial.err;
+  by_robot.set_robot("puma_partial");
+  by_robot.set_acceleration_limit_all_radps2(0.0);
+  pb::CheckTrajectoryResponse refused;
+  expect_status(check(*stub_, by_robot, refused), grpc::StatusCode::INVALID_ARGUMENT,
+                "acceleration_limits: TIME_OPTIMAL needs an acceleration limit for every joint; "
+                "none for 'joint4', 'joint5', 'joint6' (give acceleration_limits or "
+                "acceleration_limit_all_radps2 in the request, or register the robot with "
+                "acceleration_limit_radps2 in its joint overrides: register "
+                "--acceleration-limit JOINT=VALUE)");
+}
+
+// `local build-map --db` stores the robot's acceleration limits with it, as `register` does: a
+// server on that database returns them.
+TEST(RobotAccelerationLimits, LocalRegistrationStoresThem) {
+  TempDir dir;
+  const std::string urdf = dir.file("puma_local.urdf");
+  std::filesystem::copy_file(kPumaUrdf, urdf);
+  const std::string db = dir.file("local.db");
+  const CliRun built =
+      run_cli("local build-map --urdf " + urdf + " --samples 100 --no-progress --db " + db +
+              acceleration_flags({3.0, 4.0, 4.0, 4.0, 4.0, 2.5}));
+  ASSERT_EQ(built.status, 0) << built.err;
+  ServerProcess server(dir, db);
+  auto stub = server.stub();
+  const pb::GetRobotResponse robot = get_robot(*stub, "puma_local");
+  ASSERT_EQ(robot.robot().joints_size(), 6);
+  EXPECT_EQ(robot.robot().joints(0).acceleration_limit_radps2(), 3.0);
+  EXPECT_EQ(robot.robot().joints(5).acceleration_limit_radps2(), 2.5);
+  EXPECT_EQ(robot.robot().overrides(5).acceleration_limit_radps2(), 2.5);
+}
+
+// Bad acceleration limits at registration name the joint, the value and the flag or field,
+// remote, local and over the API.
+TEST_F(TimeOptimalRpc, BadRobotAccelerationLimitsAreNamed) {
+  const std::string remote =
+      "register --server " + server_->address() + " --urdf " + kPumaUrdf + " --name bad_accel";
+  const std::string local = "local inspect --urdf " + kPumaUrdf + " --joints";
+  const std::string bound =
+      " must be positive, finite and at most 1e+09 (--acceleration-limit joint2=VALUE, "
+      "acceleration_limit_radps2 of the API's joint overrides)";
+  for (const std::string value : {"-1", "0", "nan", "inf", "2e9"}) {
+    SCOPED_TRACE(value);
+    const std::string flag = " --acceleration-limit joint2=" + value;
+    const std::string text = format_number(std::stod(value));
+    for (const std::string& command : {remote, local}) {
+      const CliRun r = run_cli(command + flag);
+      EXPECT_NE(r.status, 0);
+      // The server refuses every double that is not finite by its field before anything else.
+      const bool finite = std::isfinite(std::stod(value));
+      EXPECT_THAT(r.err,
+                  HasSubstr(command == remote && !finite
+                                ? "INVALID_ARGUMENT: overrides[0].acceleration_limit_radps2 "
+                                  "= " +
+                                      text + " must be finite"
+                                : "joint 'joint2': acceleration limit override " + text + bound));
+    }
+  }
+  for (const std::string& command : {remote, local}) {
+    CliRun r = run_cli(command + " --acceleration-limit elbow=3");
+    EXPECT_NE(r.status, 0);
+    EXPECT_THAT(r.err, HasSubstr("override for joint 'elbow' names no movable joint of the "
+                                 "chain; joints: 'joint1', "));
+    r = run_cli(command + " --acceleration-limit flange_joint=3");
+    EXPECT_NE(r.status, 0);
+    EXPECT_THAT(r.err, HasSubstr("override for joint 'flange_joint' names no movable joint of "
+                                 "the chain (it is a fixed joint); joints: 'joint1', "));
+    r = run_cli(command + " --acceleration-limit joint2");
+    EXPECT_NE(r.status, 0);
+    EXPECT_THAT(r.err, HasSubstr("--acceleration-limit: 'joint2' must be JOINT=VALUE"));
+    r = run_cli(command + " --acceleration-limit joint2=fast");
+    EXPECT_NE(r.status, 0);
+    EXPECT_THAT(r.err, HasSubstr("--acceleration-limit: 'fast' is not a number"));
+  }
+  pb::RegisterRobotRequest request;
+  request.set_name("bad_accel");
+  std::ifstream file(kPumaUrdf);
+  request.set_urdf(std::string(std::istreambuf_iterator<char>(file), {}));
+  pb::JointOverride* o = request.add_overrides();
+  o->set_joint("joint3");
+  o->set_acceleration_limit_radps2(-2.0);
+  grpc::ClientContext context;
+  pb::RegisterRobotResponse response;
+  expect_status(stub_->RegisterRobot(&context, request, &response),
+                grpc::StatusCode::INVALID_ARGUMENT,
+                "joint 'joint3': acceleration limit override -2 must be positive, finite and at "
+                "most 1e+09 (--acceleration-limit joint3=VALUE, acceleration_limit_radps2 of the "
+                "API's joint overrides)");
+  const CliRun misuse = run_cli(local + " --q 0,0,0,0,0,0");
+  EXPECT_NE(misuse.status, 0);
+  EXPECT_THAT(misuse.err, HasSubstr("--joints takes no --q"));
 }
 
 // The server's log line of a CheckTrajectory call (written when its handler returns).

@@ -174,6 +174,7 @@ class Joint:
     upper_limit_rad: float
     velocity_limit_radps: float  # 0: none given
     armature_kgm2: float
+    acceleration_limit_radps2: float = 0.0  # 0: none given
 
 
 @dataclass(frozen=True)
@@ -204,7 +205,8 @@ class Robot:
     def from_pb(cls, r):
         return cls(id=r.id, name=r.name, base_link=r.base_link, tip_link=r.tip_link, dof=r.dof,
                    joints=tuple(Joint(j.name, j.prismatic, j.continuous, j.lower_limit_rad,
-                                      j.upper_limit_rad, j.velocity_limit_radps, j.armature_kgm2)
+                                      j.upper_limit_rad, j.velocity_limit_radps, j.armature_kgm2,
+                                      j.acceleration_limit_radps2)
                                 for j in r.joints),
                    content_hash=r.content_hash, map_count=r.map_count,
                    warnings=tuple(r.warnings))
