@@ -154,10 +154,55 @@ void write_timed_csv(const std::string& path, const pb::TimeOptimalTrajectory& t
   if (!file.flush()) throw UsageError("--out: cannot write '" + path + "'");
 }
 
-void print_time_optimal(const Args& args, const pb::CheckTrajectoryResponse& reply,
-                        std::ostream& out) {
+// The timing's two panels from the reply's grid (its bounds: the request's grid_bounds).
+void write_time_optimal_plot(const std::string& path, const std::string& robot_name,
+                             const pb::CheckTrajectoryResponse& reply) {
+  const pb::TimeOptimalTrajectory& t = reply.time_optimal();
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  exporting::TimeOptimalPlot plot;
+  plot.title = "Time-optimal timing, " + robot_name;
+  plot.subtitle =
+      "duration " + number(t.duration_s(), false) + " s on " + std::to_string(t.grid_size() - 1) +
+      " grid intervals; verified ISO/TS 15066 ratio " + number(t.verified_max_ratio(), false) +
+      ", joint velocity " + number(t.verified_joint_velocity_ratio(), false) +
+      ", joint acceleration " + number(t.verified_joint_acceleration_ratio(), false);
+  for (int p = 0; p < reply.points_size(); ++p) {
+    exporting::TimingCurve curve;
+    curve.point = reply.points(p).name();
+    for (int r = 0; r < reply.points(p).regions_size(); ++r) {
+      curve.regions += (r ? ", " : "") + reply.points(p).regions(r);
+    }
+    plot.points.push_back(std::move(curve));
+  }
+  for (const pb::TimeOptimalGridPoint& g : t.grid()) {
+    if (g.points_size() != reply.points_size()) {
+      throw InvalidInput("--plot: the reply's grid has no bounds for its points");
+    }
+    plot.s.push_back(g.s());
+    plot.t_s.push_back(g.t_s());
+    plot.sdot.push_back(g.sdot());
+    plot.joint_sdot_bound.push_back(g.has_joint_velocity_sdot_max() ? g.joint_velocity_sdot_max()
+                                                                    : nan);
+    for (int p = 0; p < g.points_size(); ++p) {
+      const pb::GridPointSpeed& speed = g.points(p);
+      exporting::TimingCurve& curve = plot.points[static_cast<std::size_t>(p)];
+      curve.speed_mps.push_back(g.sdot() * speed.speed_per_sdot_mps());
+      curve.permitted_mps.push_back(speed.has_permitted_mps() ? speed.permitted_mps() : nan);
+      curve.sdot_bound.push_back(
+          speed.has_permitted_mps() ? speed.permitted_mps() / speed.speed_per_sdot_mps() : nan);
+    }
+  }
+  std::ofstream file(path, std::ios::binary);
+  if (!file) throw UsageError("--plot: cannot write '" + path + "'");
+  file << exporting::time_optimal_svg(plot);
+  if (!file.flush()) throw UsageError("--plot: cannot write '" + path + "'");
+}
+
+void print_time_optimal(const Args& args, const std::string& robot_name,
+                        const pb::CheckTrajectoryResponse& reply, std::ostream& out) {
   const pb::TimeOptimalTrajectory& t = reply.time_optimal();
   if (args.has("out")) write_timed_csv(args.required("out"), t);
+  if (args.has("plot")) write_time_optimal_plot(args.required("plot"), robot_name, reply);
   const OutputFormat format = output_format_from(args);
   if (format.json) {
     out << proto_json(reply) << "\n";
@@ -191,7 +236,7 @@ void set_timing_from(const Args& args, pb::CheckTrajectoryRequest* request) {
     }
     return;
   }
-  if (args.has("plot")) throw UsageError("--plot is not available with --time-optimal");
+  if (args.has("plot")) request->set_grid_bounds(true);
   request->set_timing(pb::TRAJECTORY_TIMING_TIME_OPTIMAL);
   request->set_grid_points(
       args.integer<int>("grid", 2, engine::kMaxTimeOptimalGrid).value_or(kDefaultGrid));
@@ -223,7 +268,8 @@ void time_optimal_reply(const Model& model, Workspace& ws, const pb::CheckTrajec
   const VecX robot_limits = model.acceleration_limits();
   const engine::TimeOptimalRequest request =
       rpc::time_optimal_from_proto(timing, trajectory, joint_names, &robot_limits);
-  rpc::to_proto(engine::time_optimal_trajectory(model, ws, request), joint_names, reply);
+  rpc::to_proto(engine::time_optimal_trajectory(model, ws, request), joint_names, reply,
+                timing.grid_bounds());
 }
 
 const std::vector<FlagSpec>& trajectory_flags() {
@@ -238,7 +284,9 @@ const std::vector<FlagSpec>& trajectory_flags() {
            "ISO/TS 15066 body region of the tip, the leading point and every point (at least one)"},
           {"contact", true, false, "transient (default) or quasi_static"},
           {"out", true, false, "write the retimed trajectory to this CSV file (same columns)"},
-          {"plot", true, false, "draw speed against permitted speed per point (SVG file)"},
+          {"plot", true, false,
+           "draw speed against permitted speed per point (SVG file); with --time-optimal, "
+           "and s-dot against each of its bounds"},
           {"time-optimal", false, false,
            "the fastest safe timing of the spline through the waypoints, rest to rest, under "
            "joint velocity, joint acceleration and ISO/TS 15066 limits; --out writes it sampled "
@@ -316,7 +364,7 @@ void print_trajectory(const Args& args, const std::string& robot_name,
                       std::ostream& err) {
   for (const std::string& w : reply.warnings()) err << "note: " << w << "\n";
   if (reply.has_time_optimal()) {
-    print_time_optimal(args, reply, out);
+    print_time_optimal(args, robot_name, reply, out);
     return;
   }
   if (args.has("out")) {

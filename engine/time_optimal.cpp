@@ -209,6 +209,10 @@ struct Solver {
   std::vector<double> hi, x, u;   // controllable sets [0, hi_i], the profile
   std::vector<Row> rows;          // one interval's: 4 n acceleration rows and 2 of K_{i+1}
   std::vector<Ratios> interval_ratios;
+  // The grid's bounds for the reply: per point and grid point (points x (N + 1)) |J_P q'(s_i)|
+  // and the permitted speed (NaN: no motion); per grid point min_j v_j / |q_j'(s_i)|.
+  MatX unit_speed, permitted;
+  std::vector<double> joint_sdot_max;
   // The ISO ratio at each re-check sample at s-dot = 1: speeds scale with s-dot, and the
   // direction, the mass and the permitted speed do not depend on it, so the ratio at any s-dot is
   // s-dot times this. Filled on the first re-check (the path does not change between solves).
@@ -232,6 +236,10 @@ struct Solver {
     dq.resize(n, N + 1);
     ddq.resize(n, N + 1);
     xmax.assign(points, kInfinity);
+    const auto checked = static_cast<Eigen::Index>(plan.point_names.size());
+    unit_speed.setZero(checked, N + 1);
+    permitted.setConstant(checked, N + 1, std::numeric_limits<double>::quiet_NaN());
+    joint_sdot_max.assign(points, kInfinity);
     bound.assign(points, GridBound{});
     vel_scale.assign(points - 1, 1.0);
     acc_scale.assign(points - 1, 1.0);
@@ -288,6 +296,7 @@ struct Solver {
       for (int j = 0; j < n; ++j) {
         const double rate = std::abs(dq(j, i));
         if (!(rate > 0.0)) continue;
+        joint_sdot_max[k] = std::min(joint_sdot_max[k], v_max[j] / rate);
         const double limit = (v_max[j] / rate) * (v_max[j] / rate);
         if (limit < xmax[k]) {
           xmax[k] = limit;
@@ -296,7 +305,9 @@ struct Solver {
       }
       for (std::size_t p = 0; p < state.sample.points.size(); ++p) {
         const PointSpeed& ps = state.sample.points[p];
+        unit_speed(static_cast<Eigen::Index>(p), i) = ps.speed_mps;
         if (!ps.permitted_mps) continue;  // no motion
+        permitted(static_cast<Eigen::Index>(p), i) = *ps.permitted_mps;
         if (!(*ps.permitted_mps > 0.0)) no_contact_permitted(static_cast<int>(p), s);
         const double ratio = *ps.permitted_mps / ps.speed_mps;
         if (ratio * ratio < xmax[k]) {
@@ -557,6 +568,10 @@ TimeOptimalTrajectory time_optimal_trajectory(const Model& model, Workspace& ws,
       last.t_end = out.grid[k + 1].t_s;
     }
   }
+
+  out.grid_speed_per_sdot_mps = std::move(solver.unit_speed);
+  out.grid_permitted_mps = std::move(solver.permitted);
+  out.grid_joint_sdot_max = std::move(solver.joint_sdot_max);
 
   // The sampled trajectory: q(s(t)) with s-ddot constant per interval.
   const double period = request.output_period_s;

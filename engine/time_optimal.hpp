@@ -105,6 +105,12 @@ struct TimeOptimalTrajectory {
   MatX sample_q, sample_qd, sample_qdd;
   std::vector<LimitingStretch> limiting;
   std::vector<std::string> warnings;  // the path used, the assumptions applied, non-convergence
+  // Per grid point (column) and checked point (row), before the re-check's tightening: the
+  // point's speed at s-dot = 1, |J_P q'(s_i)|, and its permitted speed (NaN where it does not
+  // move); and min_j v_j / |q_j'(s_i)|, the joint velocities' bound on s-dot (infinity where no
+  // joint moves).
+  MatX grid_speed_per_sdot_mps, grid_permitted_mps;
+  std::vector<double> grid_joint_sdot_max;
 };
 
 /// Throws InvalidInput naming the field: every validate_trajectory error, acceleration limits of

@@ -136,4 +136,29 @@ struct TrajectoryPlot {
 /// that are not increasing, a negative or non-finite speed, or a bad size.
 std::string trajectory_svg(const TrajectoryPlot& plot);
 
+/// One checked point of a time-optimal timing, per grid point.
+struct TimingCurve {
+  std::string point;                  // "tip", a point of interest or "leading"
+  std::string regions;                // the regions it is compared with, for the label
+  std::vector<double> speed_mps;      // s-dot times its speed at s-dot = 1
+  std::vector<double> permitted_mps;  // NaN: no motion there
+  std::vector<double> sdot_bound;     // permitted speed / speed at s-dot = 1; NaN: none
+};
+
+/// A time-optimal timing (check-trajectory --time-optimal --plot): one panel with every point's
+/// speed (solid) against its permitted speed (dashed) along t, one with s-dot (solid) against
+/// each point's bound (dashed) and the joint velocities' bound (dotted) along s. Every polyline
+/// carries its exact numbers in data-values; a series is broken where it is NaN.
+struct TimeOptimalPlot {
+  std::string title, subtitle;
+  std::vector<double> s, t_s, sdot;      // per grid point
+  std::vector<double> joint_sdot_bound;  // NaN: no joint moves
+  std::vector<TimingCurve> points;
+  int width = 800, panel_height = 220;
+};
+
+/// Throws InvalidInput for fewer than 2 grid points, series of other lengths, s or t not finite
+/// or going back, an s-dot negative or not finite, or a bad size.
+std::string time_optimal_svg(const TimeOptimalPlot& plot);
+
 }  // namespace safetymap::exporting

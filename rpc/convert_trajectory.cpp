@@ -316,7 +316,8 @@ pb::TimeOptimalLimit to_proto(engine::TimeOptimalLimit limit) {
 }  // namespace
 
 void to_proto(const engine::TimeOptimalTrajectory& result,
-              const std::vector<std::string>& joint_names, pb::CheckTrajectoryResponse* out) {
+              const std::vector<std::string>& joint_names, pb::CheckTrajectoryResponse* out,
+              bool grid_bounds) {
   for (std::size_t p = 0; p < result.point_names.size(); ++p) {
     pb::CheckedPoint* point = out->add_points();
     point->set_name(result.point_names[p]);
@@ -331,12 +332,24 @@ void to_proto(const engine::TimeOptimalTrajectory& result,
   t->set_verified_joint_acceleration_ratio(result.verified_joint_acceleration_ratio);
   t->set_hermite(result.hermite);
   t->mutable_grid()->Reserve(static_cast<int>(result.grid.size()));
-  for (const engine::TimeOptimalGridPoint& g : result.grid) {
+  for (std::size_t k = 0; k < result.grid.size(); ++k) {
+    const engine::TimeOptimalGridPoint& g = result.grid[k];
     pb::TimeOptimalGridPoint* point = t->add_grid();
     point->set_s(g.s);
     point->set_t_s(g.t_s);
     point->set_sdot(g.sdot);
     point->set_sddot(g.sddot);
+    if (!grid_bounds) continue;
+    const auto c = static_cast<Eigen::Index>(k);
+    if (std::isfinite(result.grid_joint_sdot_max[k])) {
+      point->set_joint_velocity_sdot_max(result.grid_joint_sdot_max[k]);
+    }
+    for (Eigen::Index p = 0; p < result.grid_speed_per_sdot_mps.rows(); ++p) {
+      pb::GridPointSpeed* speed = point->add_points();
+      speed->set_speed_per_sdot_mps(result.grid_speed_per_sdot_mps(p, c));
+      const double permitted = result.grid_permitted_mps(p, c);
+      if (!std::isnan(permitted)) speed->set_permitted_mps(permitted);
+    }
   }
   const Eigen::Index n = result.sample_q.rows();
   t->mutable_samples()->Reserve(static_cast<int>(result.sample_t_s.size()));

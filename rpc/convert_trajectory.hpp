@@ -58,9 +58,10 @@ engine::TimeOptimalRequest time_optimal_from_proto(const pb::CheckTrajectoryRequ
                                                    const std::vector<std::string>& joint_names,
                                                    const VecX* robot_limits = nullptr);
 /// The time-optimal reply: the points, the timing (grid, samples, limiting stretches) and the
-/// warnings.
+/// warnings; with `grid_bounds` (the request's) each grid point's bounds on s-dot too.
 void to_proto(const engine::TimeOptimalTrajectory& result,
-              const std::vector<std::string>& joint_names, pb::CheckTrajectoryResponse* out);
+              const std::vector<std::string>& joint_names, pb::CheckTrajectoryResponse* out,
+              bool grid_bounds = false);
 
 /// One state's reply (not its sequence, points or warnings).
 void to_proto(const engine::StateSpeedLimit& state, const engine::SpeedLimitPlan& plan,

@@ -607,13 +607,15 @@ void Handlers::check_trajectory(const pb::CheckTrajectoryRequest& request,
       longest_name = std::max(longest_name, name.size());
     }
     // The samples' count is known only once solved: reserve the rest then.
-    const ReplySize before =
-        time_optimal_reply_size(intervals + 1, 0, intervals, longest_name, header, model.dof());
+    const std::size_t bounded = request.grid_bounds() ? plan.point_names.size() : 0;
+    const ReplySize before = time_optimal_reply_size(intervals + 1, 0, intervals, longest_name,
+                                                     header, model.dof(), bounded);
     const auto what = [&] { return std::to_string(intervals) + " grid intervals"; };
     if (before.wire > limits_.max_message_bytes) reply_too_large(before.wire, what());
     const std::size_t joints = static_cast<std::size_t>(model.dof()) * sizeof(double);
     const std::size_t scratch =
-        (intervals + 1) * (2 * joints + 10 * sizeof(double) + sizeof(engine::LimitingStretch)) +
+        (intervals + 1) * (2 * joints + 10 * sizeof(double) + sizeof(engine::LimitingStretch) +
+                           (2 * plan.point_names.size() + 1) * sizeof(double)) +
         intervals * engine::kVerificationFactor * sizeof(double) +
         3 * joints * limits_.max_trajectory_output_samples;
     ticket.reserve(before.held_bytes() + scratch,
@@ -624,14 +626,14 @@ void Handlers::check_trajectory(const pb::CheckTrajectoryRequest& request,
     check_cancel(cancel);
     const std::size_t samples = result.sample_t_s.size();
     const ReplySize full = time_optimal_reply_size(intervals + 1, samples, result.limiting.size(),
-                                                   longest_name, header, model.dof());
+                                                   longest_name, header, model.dof(), bounded);
     const auto sampled = [&] {
       return what() + " and " + std::to_string(samples) + " samples (raise output_period_s)";
     };
     if (full.wire > limits_.max_message_bytes) reply_too_large(full.wire, sampled());
     ticket.reserve(full.held_bytes() - std::min(full.held_bytes(), before.held_bytes()),
                    [&] { return "CheckTrajectory (TIME_OPTIMAL, " + sampled() + ")"; });
-    to_proto(result, joint_names, &response);
+    to_proto(result, joint_names, &response, request.grid_bounds());
     check_reply(response);
     return;
   }

@@ -76,6 +76,7 @@ struct Parts {
   ReplySize region, cell, cuboid, refined_base, refined_per_joint, point_figures, payload_cell;
   ReplySize query_config, point_result_base, safe_velocity, per_joint;
   ReplySize point_speed, trajectory_sample, waypoint, grid_point, timed_sample, stretch;
+  ReplySize grid_point_speed;
 
   Parts() {
     pb::RegionFigures r;
@@ -204,7 +205,13 @@ struct Parts {
     g.set_t_s(kSet);
     g.set_sdot(kSet);
     g.set_sddot(kSet);
-    grid_point = measured(g);
+    g.set_joint_velocity_sdot_max(kSet);
+    grid_point = measured(g);  // without its points
+
+    pb::GridPointSpeed gs;
+    gs.set_speed_per_sdot_mps(kSet);
+    gs.set_permitted_mps(kSet);
+    grid_point_speed = measured(gs);
 
     pb::TimedSample sample;
     sample.set_t_s(kSet);
@@ -331,14 +338,16 @@ ReplySize check_trajectory_reply_size(std::size_t listed_samples, std::size_t wa
 
 ReplySize time_optimal_reply_size(std::size_t grid_points, std::size_t samples,
                                   std::size_t stretches, std::size_t name_bytes,
-                                  std::size_t header_bytes, int dof) {
+                                  std::size_t header_bytes, int dof, std::size_t bounded_points) {
   const Parts& p = parts();
   const auto joints = static_cast<std::size_t>(dof);
   ReplySize per_sample = p.timed_sample;
   for (int k = 0; k < 3; ++k) per_sample += doubles_part(joints);
   ReplySize per_stretch = p.stretch;
   for (int k = 0; k < 3; ++k) per_stretch += string_part(name_bytes);
-  ReplySize out = {p.grid_point.wire * grid_points, p.grid_point.memory * grid_points};
+  ReplySize per_grid_point = p.grid_point;
+  for (std::size_t k = 0; k < bounded_points; ++k) per_grid_point += p.grid_point_speed;
+  ReplySize out = {per_grid_point.wire * grid_points, per_grid_point.memory * grid_points};
   out += {per_sample.wire * samples, per_sample.memory * samples};
   out += {per_stretch.wire * stretches, per_stretch.memory * stretches};
   out += {header_bytes, 2 * header_bytes};

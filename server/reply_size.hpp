@@ -50,9 +50,11 @@ ReplySize check_trajectory_reply_size(std::size_t listed_samples, std::size_t wa
                                       std::size_t header_bytes, int dof);
 
 /// CheckTrajectory in TIME_OPTIMAL mode: `grid_points` (N + 1), `samples` of the timed
-/// trajectory, `stretches` limiting stretches (at most N), `header_bytes` as above.
+/// trajectory, `stretches` limiting stretches (at most N), `header_bytes` as above, and
+/// `bounded_points` checked points per grid point (grid_bounds; 0 without).
 ReplySize time_optimal_reply_size(std::size_t grid_points, std::size_t samples,
                                   std::size_t stretches, std::size_t name_bytes,
-                                  std::size_t header_bytes, int dof);
+                                  std::size_t header_bytes, int dof,
+                                  std::size_t bounded_points = 0);
 
 }  // namespace safetymap::server

@@ -436,5 +436,43 @@ TEST(ExportSvg, TrajectorySpeedsMarkEverySampleAboveItsLimit) {
   EXPECT_EQ(error_of([&] { trajectory_svg(bad); }), "trajectory plot: no points to draw");
 }
 
+TEST(ExportSvg, TimeOptimalPanelsBreakWhereThereIsNoBound) {
+  using safetymap::testing::error_of;
+  TimeOptimalPlot plot;
+  plot.title = "Time-optimal timing";
+  plot.s = {0.0, 0.5, 1.0};
+  plot.t_s = {0.0, 0.8, 1.6};
+  plot.sdot = {0.0, 1.25, 0.0};
+  plot.joint_sdot_bound = {kInf, 2.0, 3.0};  // infinite: no joint moves
+  TimingCurve tip{"<script>alert(1)</script>", "chest", {0.0, 0.5, 0.0}, {kNaN, 0.4, 0.3}, {}};
+  tip.sdot_bound = {kNaN, 0.8, 0.9};
+  plot.points = {tip};
+  const std::string svg = time_optimal_svg(plot);
+  EXPECT_TRUE(xmllint_ok(svg));
+  EXPECT_EQ(balanced(svg), "svg");
+  EXPECT_EQ(svg.find("<script"), std::string::npos);
+  EXPECT_EQ(count(svg, "data-point=\"&lt;script&gt;alert(1)&lt;/script&gt;\""), 3u);
+  EXPECT_NE(svg.find("class=\"sdot\" stroke=\"#000000\" fill=\"none\" stroke-width=\"1.5\" "
+                     "data-values=\"0,0 0.5,1.25 1,0\""),
+            std::string::npos);
+  EXPECT_NE(svg.find("data-values=\"0.5,2 1,3\""), std::string::npos);        // joint bound
+  EXPECT_NE(svg.find("data-values=\"0.8,0.4 1.6,0.3\""), std::string::npos);  // permitted
+  EXPECT_NE(svg.find("data-values=\"0.5,0.8 1,0.9\""), std::string::npos);    // point bound
+
+  TimeOptimalPlot bad = plot;
+  bad.sdot.pop_back();
+  EXPECT_EQ(error_of([&] { time_optimal_svg(bad); }),
+            "time-optimal plot: sdot has 2 values for 3 grid points");
+  bad = plot;
+  bad.t_s[2] = 0.1;
+  EXPECT_EQ(error_of([&] { time_optimal_svg(bad); }),
+            "time-optimal plot: grid point 2 has s or t not finite or going back");
+  bad = plot;
+  bad.points[0].sdot_bound.pop_back();
+  EXPECT_EQ(error_of([&] { time_optimal_svg(bad); }),
+            "time-optimal plot: the s-dot bound of point '<script>alert(1)</script>' has 2 values "
+            "for 3 grid points");
+}
+
 }  // namespace
 }  // namespace safetymap::exporting

@@ -10,10 +10,12 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <regex>
 #include <sstream>
 #include <thread>
 
+#include "core/common/json.hpp"
 #include "engine/time_optimal.hpp"
 #include "proc_memory.hpp"
 #include "rpc/convert_trajectory.hpp"
@@ -453,6 +455,98 @@ TEST_F(TimeOptimalRpc, BadRobotAccelerationLimitsAreNamed) {
   const CliRun misuse = run_cli(local + " --q 0,0,0,0,0,0");
   EXPECT_NE(misuse.status, 0);
   EXPECT_THAT(misuse.err, HasSubstr("--joints takes no --q"));
+}
+
+std::string read_file(const std::string& path) {
+  std::stringstream text;
+  text << std::ifstream(path).rdbuf();
+  return text.str();
+}
+
+using Series = std::vector<std::pair<double, double>>;
+
+// Every polyline's data-values by class and data-point ("" without), stretches concatenated.
+std::map<std::pair<std::string, std::string>, Series> plotted(const std::string& svg) {
+  std::map<std::pair<std::string, std::string>, Series> out;
+  const std::regex polyline(
+      "<polyline class=\"([a-z-]+)\"(?: data-point=\"([^\"]*)\")?[^>]*? data-values=\"([^\"]*)\"");
+  for (auto it = std::sregex_iterator(svg.begin(), svg.end(), polyline);
+       it != std::sregex_iterator(); ++it) {
+    Series& series = out[{(*it)[1], (*it)[2]}];
+    std::stringstream values((*it)[3]);
+    std::string pair;
+    while (values >> pair) {
+      const auto comma = pair.find(',');
+      series.emplace_back(std::strtod(pair.substr(0, comma).c_str(), nullptr),
+                          std::strtod(pair.substr(comma + 1).c_str(), nullptr));
+    }
+  }
+  return out;
+}
+
+double field(const Json& object, const char* key) {
+  return object.contains(key) ? object[key].get<double>() : 0.0;  // proto3 JSON omits zeros
+}
+
+// --time-optimal --plot: an SVG that parses, with the speed panel (each point's speed and
+// permitted speed along t) and the s-dot panel (s-dot, the joint velocities' bound and each
+// point's bound along s), every polyline's numbers those of the reply's grid; a point's name
+// is text, never markup; local and remote draw the same file.
+TEST_F(TimeOptimalRpc, PlotDrawsTheReplysGridBounds) {
+  const std::string path = dir_->file("plot_path.csv");
+  std::ofstream(path) << "t,q1,q2,q3,q4,q5,q6\n"
+                         "0,0,0.3,-0.5,0,0.4,0\n"
+                         "0.6,0.3,0.4,-0.6,0.2,0.4,0.1\n"
+                         "1.2,0.9,0.6,-0.9,0.5,0.2,0.4\n"
+                         "2,1.5,0.8,-1.2,0.9,-0.1,0.8\n";
+  const std::string flags =
+      " --trajectory " + path +
+      " --region chest --poi '<script>alert(1)</script>=0,0,0.15' --payload-mass 2"
+      " --payload-com 0.05,0.01,0.015 --payload-inertia 0.02,0.03,0.04,0,0,0"
+      " --payload-box 0,0,0.05,0.05,0.04,0.06 --time-optimal --grid 100 --period 0.01"
+      " --acceleration-limits 3,4,4,4,4,4 --json --plot ";
+  const std::string svg_path = dir_->file("timing.svg"), local_path = dir_->file("local.svg");
+  const CliRun remote = run_cli("check-trajectory --server " + server_->address() +
+                                " --robot puma560" + flags + svg_path);
+  const CliRun local = run_cli("local check-trajectory --urdf " + kPumaUrdf + flags + local_path);
+  ASSERT_EQ(remote.status, 0) << remote.err;
+  ASSERT_EQ(local.status, 0) << local.err;
+  EXPECT_EQ(remote.out, local.out);
+  const std::string svg = read_file(svg_path);
+  EXPECT_EQ(svg, read_file(local_path));
+  EXPECT_EQ(std::system(("xmllint --noout " + svg_path).c_str()), 0);
+  EXPECT_EQ(occurrences(svg, "<g data-panel=\"speed\">"), 1u);
+  EXPECT_EQ(occurrences(svg, "<g data-panel=\"sdot\">"), 1u);
+  EXPECT_EQ(svg.find("<script"), std::string::npos);
+  EXPECT_NE(svg.find("data-point=\"&lt;script&gt;alert(1)&lt;/script&gt;\""), std::string::npos);
+
+  const Json reply = parse_json(remote.out, "the reply");
+  const Json& grid = reply["time_optimal"]["grid"];
+  ASSERT_EQ(grid.size(), 101u);
+  const Json& points = reply["points"];
+  ASSERT_EQ(points.size(), 3u);  // tip, the point of interest, the leading point
+  std::map<std::pair<std::string, std::string>, Series> expected;
+  for (const Json& g : grid) {
+    const double s = field(g, "s"), t = field(g, "t_s"), sdot = field(g, "sdot");
+    expected[{"sdot", ""}].emplace_back(s, sdot);
+    if (g.contains("joint_velocity_sdot_max")) {
+      expected[{"joint-bound", ""}].emplace_back(s, field(g, "joint_velocity_sdot_max"));
+    }
+    ASSERT_EQ(g["points"].size(), points.size());
+    for (std::size_t p = 0; p < points.size(); ++p) {
+      std::string name = points[p]["name"].get<std::string>();
+      if (name == "<script>alert(1)</script>") name = "&lt;script&gt;alert(1)&lt;/script&gt;";
+      const Json& speed = g["points"][p];
+      const double unit = field(speed, "speed_per_sdot_mps");
+      expected[{"speed", name}].emplace_back(t, sdot * unit);
+      if (!speed.contains("permitted_mps")) continue;
+      const double permitted = field(speed, "permitted_mps");
+      expected[{"permitted", name}].emplace_back(t, permitted);
+      expected[{"point-bound", name}].emplace_back(s, permitted / unit);
+    }
+  }
+  EXPECT_EQ(expected.size(), 2u + 3u * points.size());
+  EXPECT_EQ(plotted(svg), expected);
 }
 
 // The server's log line of a CheckTrajectory call (written when its handler returns).
