@@ -9,7 +9,8 @@
 
 namespace safetymap::client {
 
-/// joint, type, limits, velocity limit, acceleration limit (0: none given) and armature.
+/// joint, type, limits, velocity limit, armature and acceleration limit (0: none given; the
+/// last column, so that scripts reading the earlier ones by position still read them).
 void print_joints(const google::protobuf::RepeatedPtrField<::safetymap::v1::Joint>& joints,
                   std::ostream& out, bool csv);
 

@@ -115,6 +115,7 @@ pb::RegisterRobotRequest base_register() {
     o->set_joint(joint);
     o->set_velocity_limit_radps(velocity);
     o->set_armature_kgm2(armature);
+    o->set_acceleration_limit_radps2(2 * velocity);
   }
   pb::JointOverride* held = r.add_overrides();
   held->set_joint("finger_joint");
@@ -690,6 +691,10 @@ TEST_P(Hostile, RegistrationFields) {
   r.set_name("other");
   r.mutable_overrides(1)->set_armature_kgm2(-0.5);
   expect_invalid("override armature", r, "armature override -0.5");
+  r = base_register();
+  r.set_name("other");
+  r.mutable_overrides(1)->set_acceleration_limit_radps2(0);
+  expect_invalid("override acceleration", r, "acceleration limit override 0 must be positive");
   // The same name for other content.
   r = base_register();
   r.set_urdf(chain_urdf(3));

@@ -64,8 +64,8 @@ TEST_F(Cli, RegisterAndDelete) {
   EXPECT_THAT(r.out, HasSubstr("'planar_cli': 2 joints, b -> l2"));
   r = cli("robots --robot planar_cli --csv");
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_THAT(r.out, HasSubstr("j1,revolute,-3,3,0.5,0\r\n"));
-  EXPECT_THAT(r.out, HasSubstr("j2,revolute,-3,3,2,0.01"));
+  EXPECT_THAT(r.out, HasSubstr("j1,revolute,-3,3,0.5,0,0\r\n"));
+  EXPECT_THAT(r.out, HasSubstr("j2,revolute,-3,3,2,0.01,0\r\n"));
   r = cli("delete --robot planar_cli");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_THAT(r.out, HasSubstr("deleted robot"));

@@ -300,8 +300,8 @@ TEST_F(TimeOptimalRpc, RobotAccelerationLimitsAreUsedWhereTheRequestGivesNone) {
   EXPECT_THAT(local.out, HasSubstr("acceleration_limit_radps2"));
   EXPECT_EQ(shown.out.substr(shown.out.find('\n') + 1), local.out);
   const CliRun csv = run_cli("robots --server " + server_->address() + " --robot puma_accel --csv");
-  EXPECT_THAT(csv.out, HasSubstr("acceleration_limit_radps2,armature_kgm2\r\n"));
-  EXPECT_THAT(csv.out, HasSubstr(",2.5,"));
+  EXPECT_THAT(csv.out, HasSubstr("armature_kgm2,acceleration_limit_radps2\r\n"));
+  EXPECT_THAT(csv.out, HasSubstr(",0,2.5\r\n"));  // joint6: armature 0, acceleration limit 2.5
 
   auto reply_of = [&](const pb::CheckTrajectoryRequest& request) {
     pb::CheckTrajectoryResponse reply;
