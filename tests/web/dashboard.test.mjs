@@ -4,13 +4,17 @@
 // page's screenshot goes to $ARTIFACTS.
 import assert from 'node:assert/strict';
 import { execFileSync } from 'node:child_process';
+import { mkdtempSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
+import { tmpdir } from 'node:os';
 import path from 'node:path';
+import { fileURLToPath } from 'node:url';
 import { after, before, test } from 'node:test';
 
 const { DASHBOARD_URL, GRPC_ADDRESS, ADMIN_TOKEN, READER_TOKEN, NODE_MODULES, CLI, ARTIFACTS } =
   process.env;
 const { chromium } = await import(path.join(NODE_MODULES, 'playwright-core', 'index.mjs'));
 
+const REPO = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '..', '..');
 const WAIT_MS = 60_000;  // liveness bound of each wait, not a performance threshold
 let browser;
 
@@ -492,4 +496,118 @@ test('names and messages with markup are shown as text', async () => {
   assert.deepEqual(page.seen.errors, []);
   await shot(page, 'markup');
   await page.context().close();
+});
+
+// The trajectory page: a small PUMA 560 path uploaded as CSV, both timings. Durations and plotted
+// numbers against CheckTrajectory's own replies; the downloaded CSVs byte for byte against the
+// CLI's --out (the retimed one from the remote CLI, the time-optimal one from the local CLI on
+// the shipped URDF); a bad CSV's message; a point's name with markup shown as text.
+test('the trajectory page shows speeds before and after and downloads the CLI\'s CSV', async () => {
+  const dir = mkdtempSync(path.join(tmpdir(), 'trajectory-page-'));
+  const qa = [0, 0.3, -0.5, 0, 0.4, 0];
+  const qb = [0.8, 0.6, -0.9, 0.5, 0.1, 0.4];
+  const waypoints = Array.from({ length: 11 }, (_, k) => {
+    const w = 0.5 - 0.5 * Math.cos(Math.PI * k / 10);
+    return { tS: k / 10, jointPositionsRad: qa.map((a, j) => a + (qb[j] - a) * w) };
+  });
+  const csv = path.join(dir, 'path.csv');
+  writeFileSync(csv, `t,q1,q2,q3,q4,q5,q6\n${waypoints.map((w) => [w.tS, ...w.jointPositionsRad].join(',')).join('\n')}\n`);
+  const base = { robot: 'puma560', regions: ['chest'], contact: 'CONTACT_TYPE_TRANSIENT',
+    points: [{ point: { name: 'tool', positionM: { x: 0, y: 0, z: 0.1 } } }] };
+  const linear = { ...base, resolution: 10, detail: 'TRAJECTORY_DETAIL_EVERY_SAMPLE' };
+  const cliCommon = ['--trajectory', csv, '--region', 'chest', '--poi', 'tool=0,0,0.1'];
+  const remote = ['--server', GRPC_ADDRESS, '--token', ADMIN_TOKEN];
+
+  const page = await open();
+  await go(page, '#/trajectory');
+  const run = async () => {
+    await page.click('#tr-run');
+    await page.waitForSelector('#view[data-state=done], #view[data-state=failed]', { timeout: WAIT_MS });
+    assert.equal(await page.getAttribute('#view', 'data-state'), 'done', await page.textContent('#error'));
+  };
+  const chart = (id) => page.evaluate((sel) => document.getElementById(sel).data.map((t) => ({ name: t.name, x: t.x, y: t.y })), id);
+  const downloaded = async () => {
+    const [file] = await Promise.all([page.waitForEvent('download', { timeout: WAIT_MS }), page.click('#tr-download')]);
+    return readFileSync(await file.path(), 'utf8');
+  };
+  await page.selectOption('#tr-robot', 'puma560');
+  await page.setInputFiles('#tr-file', csv);
+  await page.selectOption('#tr-regions', ['chest']);
+  await page.fill('#tr-points', 'tool 0 0 0.1');
+
+  // Retimed segments: before is the given timing's check, after the retimed waypoints' check.
+  await run();
+  const before = await api('CheckTrajectory', { ...linear, waypoints });
+  const retimed = before.retimed.waypoints;
+  const after = await api('CheckTrajectory', { ...linear, waypoints: retimed });
+  assert.equal(Number(await page.getAttribute('#tr-duration-before', 'data-value')), 1);
+  assert.equal(Number(await page.getAttribute('#tr-duration-after', 'data-value')), retimed[retimed.length - 1].tS - retimed[0].tS);
+  const speeds = (reply, k) => reply.samples.map((s) => s.points[k].speedMps);
+  const permitted = (reply, k) => reply.samples.map((s) => s.points[k].permittedMps ?? null);
+  const shownBefore = await chart('tr-chart-before');
+  assert.deepEqual(shownBefore.map((t) => t.name), ['tip speed', 'tip permitted (chest)', 'tool speed', 'tool permitted (chest)']);
+  assert.deepEqual(shownBefore[0].x, before.samples.map((s) => s.tS));
+  assert.deepEqual(shownBefore[0].y, speeds(before, 0));
+  assert.deepEqual(shownBefore[1].y, permitted(before, 0));
+  assert.deepEqual(shownBefore[3].y, permitted(before, 1));
+  const shownAfter = await chart('tr-chart-after');
+  assert.deepEqual(shownAfter[0].x, after.samples.map((s) => s.tS));
+  assert.deepEqual(shownAfter[2].y, speeds(after, 1));
+  assert.match(await page.textContent('#tr-limiting-before'), /limited by (tip|tool) on chest at t = /);
+  assert.match(await page.textContent('#tr-chart-before'), /t \(s\)/);
+  assert.match(await page.textContent('#tr-chart-before'), /speed \(m\/s\)/);
+  const retimedOut = path.join(dir, 'retimed.csv');
+  execFileSync(CLI, ['check-trajectory', '--robot', 'puma560', ...cliCommon, '--out', retimedOut, ...remote],
+    { stdio: ['ignore', 'ignore', 'ignore'] });
+  assert.equal(await downloaded(), readFileSync(retimedOut, 'utf8'));
+  await shot(page, 'trajectory-retimed');
+
+  // Time-optimal on a small grid, one acceleration limit for every joint.
+  await page.selectOption('#tr-timing', 'optimal');
+  await page.fill('#tr-grid', '100');
+  await page.fill('#tr-period', '0.01');
+  await page.fill('#tr-accel-all', '4');
+  await run();
+  const optimal = await api('CheckTrajectory', { ...base, waypoints, timing: 'TRAJECTORY_TIMING_TIME_OPTIMAL',
+    gridPoints: 100, outputPeriodS: 0.01, accelerationLimitAllRadps2: 4, gridBounds: true });
+  const timed = optimal.timeOptimal;
+  assert.equal(Number(await page.getAttribute('#tr-duration-after', 'data-value')), timed.durationS);
+  const shownOptimal = await chart('tr-chart-after');
+  assert.deepEqual(shownOptimal[0].x, timed.grid.map((g) => g.tS));
+  assert.deepEqual(shownOptimal[2].y, timed.grid.map((g) => g.sdot * g.points[1].speedPerSdotMps));
+  assert.deepEqual(shownOptimal[3].y, timed.grid.map((g) => g.points[1].permittedMps ?? null));
+  assert.equal(await page.locator('#tr-limiting-after tbody tr').count(), timed.limiting.length);
+  const timedOut = path.join(dir, 'timed.csv');
+  execFileSync(CLI, ['local', 'check-trajectory', '--urdf', path.join(REPO, 'robots', 'puma560.urdf'), ...cliCommon,
+    '--time-optimal', '--grid', '100', '--period', '0.01', '--acceleration-limits', '4,4,4,4,4,4', '--out', timedOut],
+  { stdio: ['ignore', 'ignore', 'ignore'] });
+  const timedCsv = await downloaded();
+  assert.equal(timedCsv, readFileSync(timedOut, 'utf8'));
+  assert.equal(timedCsv.split('\n')[0], `t,${['q', 'qd', 'qdd'].flatMap((c) => [1, 2, 3, 4, 5, 6].map((i) => `${c}${i}`)).join(',')}`);
+  assert.deepEqual(page.seen.errors, []);
+  await shot(page, 'trajectory-time-optimal');
+
+  // A bad CSV: the message names the file, the line and the column.
+  const bad = path.join(dir, 'bad.csv');
+  writeFileSync(bad, 't,q1,q2,q3,q4,q5,q6\n0,0,0.3,-0.5,0,0.4,0\n0.5,0,0.3,x1,0,0.4,0\n');
+  await page.setInputFiles('#tr-file', bad);
+  await page.click('#tr-run');
+  await page.waitForSelector('#view[data-state=failed]', { timeout: WAIT_MS });
+  assert.equal(await page.textContent('#error'), "bad.csv line 3, column q3: 'x1' is not a number");
+
+  // A point named with markup: shown as text in the page and in the charts' legends.
+  const markup = '<img/src=x/onerror=window.__xss=3>';
+  await page.evaluate(() => { window.__xss = undefined; });
+  await page.setInputFiles('#tr-file', csv);
+  await page.fill('#tr-points', `${markup} 0 0 0.1`);
+  await run();
+  assert.match(await page.textContent('#tr-points-checked'), new RegExp(`${markup.replace(/[/.]/g, '\\$&')} \\(chest\\)`));
+  const legend = await page.$$eval('#tr-chart-after .legendtext', (nodes) => nodes.map((n) => n.textContent));
+  assert.ok(legend.includes(`${markup} speed`), JSON.stringify(legend));
+  assert.equal(await page.locator('img').count(), 0, 'an element was made from a name');
+  assert.equal(await page.evaluate(() => window.__xss), undefined);
+  assert.deepEqual(page.seen.errors, []);
+  await shot(page, 'trajectory-markup');
+  await page.context().close();
+  rmSync(dir, { recursive: true, force: true });
 });

@@ -1,5 +1,6 @@
 // The dashboard: robots, maps (list, build with live progress, cancel), the map view and the
-// query form, each a view chosen by the URL's fragment (#/robots, #/maps, #/map/ID, #/query).
+// query form, each a view chosen by the URL's fragment (#/robots, #/maps, #/map/ID, #/query,
+// #/trajectory).
 import { buildMap, call } from './api.js';
 import {
   REGIONS, append, clear, clearError, count, el, guarded, num, numbers, plotly, showError, table,
@@ -7,6 +8,7 @@ import {
 } from './dom.js';
 import { bindingName, parsePoints, shapeFields } from './payload.js';
 import { showMap } from './mapview.js';
+import { showTrajectory } from './trajectory.js';
 
 const view = () => document.getElementById('view');
 
@@ -230,6 +232,7 @@ async function route() {
   if (map) await guarded(() => showMap(view(), map[1]));
   else if (hash === '#/maps') await guarded(showMaps);
   else if (hash === '#/query') await guarded(showQuery);
+  else if (hash === '#/trajectory') await guarded(() => showTrajectory(view()));
   else await guarded(showRobots);
   document.body.dataset.ready = 'true';
 }
