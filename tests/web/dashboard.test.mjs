@@ -587,6 +587,26 @@ test('the trajectory page shows speeds before and after and downloads the CLI\'s
   assert.deepEqual(page.seen.errors, []);
   await shot(page, 'trajectory-time-optimal');
 
+  // A robot with stored acceleration limits: the page prefills them and the reply is the one
+  // that uses the robot's limits.
+  const stored = [3, 4, 4, 4, 4, 4];
+  await api('RegisterRobot', { name: 'puma_accel', urdf: readFileSync(path.join(REPO, 'robots', 'puma560.urdf'), 'utf8'),
+    overrides: stored.map((a, j) => ({ joint: `joint${j + 1}`, accelerationLimitRadps2: a })) });
+  await go(page, '#/trajectory');
+  await page.selectOption('#tr-robot', 'puma_accel');
+  for (const [j, a] of stored.entries()) assert.equal(await page.inputValue(`#tr-accel-${j + 1}`), String(a));
+  await page.setInputFiles('#tr-file', csv);
+  await page.selectOption('#tr-regions', ['chest']);
+  await page.fill('#tr-points', 'tool 0 0 0.1');
+  await page.selectOption('#tr-timing', 'optimal');
+  await page.fill('#tr-grid', '100');
+  await page.fill('#tr-period', '0.01');
+  await run();
+  const robotLimits = await api('CheckTrajectory', { ...base, robot: 'puma_accel', waypoints,
+    timing: 'TRAJECTORY_TIMING_TIME_OPTIMAL', gridPoints: 100, outputPeriodS: 0.01 });
+  assert.equal(Number(await page.getAttribute('#tr-duration-after', 'data-value')), robotLimits.timeOptimal.durationS);
+  assert.notEqual(robotLimits.timeOptimal.durationS, timed.durationS);
+
   // A bad CSV: the message names the file, the line and the column.
   const bad = path.join(dir, 'bad.csv');
   writeFileSync(bad, 't,q1,q2,q3,q4,q5,q6\n0,0,0.3,-0.5,0,0.4,0\n0.5,0,0.3,x1,0,0.4,0\n');

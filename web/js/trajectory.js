@@ -162,7 +162,7 @@ async function drawSpeeds(chart, title, series) {
   await Plotly.react(chart, traces, {
     title: { text: plotText(title) },
     xaxis: { title: { text: 't (s)' } }, yaxis: { title: { text: 'speed (m/s)' }, rangemode: 'tozero' },
-    margin: { t: 40, l: 60, r: 20, b: 50 }, legend: { orientation: 'h' },
+    margin: { t: 40, l: 60, r: 20, b: 50 }, legend: { orientation: 'h', y: -0.18 },
   }, { displaylogo: false, displayModeBar: false });
 }
 
