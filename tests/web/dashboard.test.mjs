@@ -601,11 +601,29 @@ test('the trajectory page shows speeds before and after and downloads the CLI\'s
   await page.selectOption('#tr-timing', 'optimal');
   await page.fill('#tr-grid', '100');
   await page.fill('#tr-period', '0.01');
+  // With the paper's payload as a box: its leading point is checked too.
+  await page.fill('#tr-mass', '2');
+  await page.fill('#tr-com', '0.05,0.01,0.015');
+  await page.fill('#tr-inertia', '0.02,0.03,0.04,0,0,0');
+  await page.selectOption('#tr-shape', 'box');
+  await page.fill('#tr-shape-values', '0.02,0,0.08,0.04,0.03,0.06');
   await run();
   const robotLimits = await api('CheckTrajectory', { ...base, robot: 'puma_accel', waypoints,
-    timing: 'TRAJECTORY_TIMING_TIME_OPTIMAL', gridPoints: 100, outputPeriodS: 0.01 });
+    timing: 'TRAJECTORY_TIMING_TIME_OPTIMAL', gridPoints: 100, outputPeriodS: 0.01, gridBounds: true,
+    payload: { massKg: 2, comM: { x: 0.05, y: 0.01, z: 0.015 },
+      inertiaKgm2: { ixx: 0.02, iyy: 0.03, izz: 0.04, ixy: 0, ixz: 0, iyz: 0 },
+      shape: { box: { centreM: { x: 0.02, y: 0, z: 0.08 }, halfExtentsM: { x: 0.04, y: 0.03, z: 0.06 },
+        rpyRad: { x: 0, y: 0, z: 0 } } } } });
+  assert.deepEqual(robotLimits.points.map((p) => p.name), ['tip', 'tool', 'leading']);
   assert.equal(Number(await page.getAttribute('#tr-duration-after', 'data-value')), robotLimits.timeOptimal.durationS);
   assert.notEqual(robotLimits.timeOptimal.durationS, timed.durationS);
+  const shownLeading = (await chart('tr-chart-after'))[4];
+  assert.equal(shownLeading.name, 'leading speed');
+  assert.deepEqual(shownLeading.y, robotLimits.timeOptimal.grid.map((g) => g.sdot * g.points[2].speedPerSdotMps));
+  assert.deepEqual(await page.$$eval('#tr-warnings-after li', (items) => items.map((li) => li.textContent)),
+    robotLimits.warnings);
+  await page.fill('#tr-mass', '');
+  await page.selectOption('#tr-shape', 'none');
 
   // A bad CSV: the message names the file, the line and the column.
   const bad = path.join(dir, 'bad.csv');
@@ -613,7 +631,26 @@ test('the trajectory page shows speeds before and after and downloads the CLI\'s
   await page.setInputFiles('#tr-file', bad);
   await page.click('#tr-run');
   await page.waitForSelector('#view[data-state=failed]', { timeout: WAIT_MS });
+  // The local CLI's message for the same file (run in its directory, so it names 'bad.csv').
+  const cliError = () => {
+    try {
+      execFileSync(CLI, ['local', 'check-trajectory', '--urdf', path.join(REPO, 'robots', 'puma560.urdf'),
+        '--trajectory', 'bad.csv', '--region', 'chest'], { cwd: dir, encoding: 'utf8', stdio: ['ignore', 'ignore', 'pipe'] });
+    } catch (error) {
+      const prefix = 'safetymap local check-trajectory: ';
+      return error.stderr.split('\n').find((l) => l.startsWith(prefix)).slice(prefix.length);
+    }
+    throw new Error('the CLI took bad.csv');
+  };
   assert.equal(await page.textContent('#error'), "bad.csv line 3, column q3: 'x1' is not a number");
+  assert.equal(await page.textContent('#error'), cliError());
+  writeFileSync(bad, '# joint velocities misnamed\nt,q1,q2,q3,q4,q5,q6,qd1,qd3\n');
+  await page.setInputFiles('#tr-file', bad);
+  await page.click('#tr-run');
+  await page.waitForSelector('#view[data-state=failed]', { timeout: WAIT_MS });
+  assert.equal(await page.textContent('#error'),
+    "bad.csv line 2: column 8 is 'qd1'; after t,q1,...,q6 only qd1,...,qd6 may follow");
+  assert.equal(await page.textContent('#error'), cliError());
 
   // A point named with markup: shown as text in the page and in the charts' legends.
   const markup = '<img/src=x/onerror=window.__xss=3>';
