@@ -168,6 +168,9 @@ async function drawSpeeds(chart, title, series) {
 
 // ---- the page ------------------------------------------------------------------------------
 
+// A figure for people: 4 significant digits (the exact ones are in the charts and data-value).
+const fig = (v) => (Number.isFinite(Number(v)) ? String(Number(Number(v).toPrecision(4))) : String(v));
+
 const bindingWord = (b) => (b === 'BINDING_LIMIT_PRESSURE' ? 'pressure' : 'force');
 
 function limitName(stretch) {
@@ -181,11 +184,11 @@ function linearLimits(reply) {
   const l = reply.limiting;
   const j = reply.jointLimiting;
   return el('ul', { id: 'tr-limiting-before' },
-    el('li', {}, l ? `limited by ${l.point} on ${l.region} at t = ${l.tS} s: ${l.speedMps} m/s against ` +
-      `${l.permittedMps} m/s (${bindingWord(l.binding)} limit); ISO/TS 15066 velocity scaling ${reply.isoScaling}`
+    el('li', {}, l ? `limited by ${l.point} on ${l.region} at t = ${fig(l.tS)} s: ${fig(l.speedMps)} m/s against ` +
+      `${fig(l.permittedMps)} m/s (${bindingWord(l.binding)} limit); ISO/TS 15066 velocity scaling ${fig(reply.isoScaling)}`
       : 'nothing moves'),
-    el('li', {}, `joint velocity scaling ${reply.jointScaling} (${j ? j.joint : ''}, ` +
-      `${j ? j.ratio : 0} of its limit)`));
+    el('li', {}, `joint velocity scaling ${fig(reply.jointScaling)} (${j ? j.joint : ''}, ` +
+      `${fig(j ? j.ratio : 0)} of its limit)`));
 }
 
 let downloadUrl = null;  // the last download's object URL, released at the next one
@@ -325,7 +328,7 @@ export async function showTrajectory(root) {
         afterS = retimed.waypoints[retimed.waypoints.length - 1].tS - retimed.waypoints[0].tS;
         csv = { name: 'retimed.csv', text: retimedCsv(retimed) };
         limits = el('div', {},
-          el('p', { id: 'tr-verified' }, `retimed: ${retimed.addedTimeS} s added, largest ratio ${retimed.maxRatio}` +
+          el('p', { id: 'tr-verified' }, `retimed: ${fig(retimed.addedTimeS)} s added, largest ratio ${retimed.maxRatio}` +
             `${retimed.converged ? '' : ' (NOT within every limit)'}; re-checked between samples: ISO/TS 15066 ` +
             `ratio ${retimed.verifiedMaxRatio}, joint velocity ratio ${retimed.verifiedJointVelocityRatio}` +
             `${retimed.holdsBetweenSamples ? '' : ' (NOT within every limit between samples)'}`),
