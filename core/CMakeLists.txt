@@ -9,7 +9,8 @@ target_include_directories(safetymap_common PUBLIC ${PROJECT_SOURCE_DIR}
 target_link_libraries(safetymap_common PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json)
 safetymap_warnings(safetymap_common)
 
-add_library(safetymap_model model/model.cpp model/rigid_inertia.cpp model/urdf_loader.cpp)
+add_library(safetymap_model model/model.cpp model/rigid_inertia.cpp model/urdf_loader.cpp
+  model/link_shapes.cpp)
 target_link_libraries(safetymap_model PUBLIC safetymap_common PRIVATE PkgConfig::URDFDOM)
 safetymap_warnings(safetymap_model)
 

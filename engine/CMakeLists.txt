@@ -1,6 +1,6 @@
 # engine/: the use cases shared by the server and the CLI's local commands (no gRPC, no I/O
 # beyond storage).
-add_library(safetymap_engine query.cpp trajectory.cpp time_optimal.cpp robot_source.cpp map_params_json.cpp
+add_library(safetymap_engine query.cpp trajectory.cpp whole_arm.cpp time_optimal.cpp robot_source.cpp map_params_json.cpp
   names.cpp service.cpp stored_refinement.cpp store_copy.cpp)
 target_link_libraries(safetymap_engine PUBLIC safetymap_core safetymap_storage)
 safetymap_warnings(safetymap_engine)

@@ -40,19 +40,27 @@ void check_dof(const Dof& d) {
 }  // namespace
 
 Model::Model(std::string name, std::string base_link, std::string tip_link, std::vector<Dof> dofs,
-             Pose X_last_tip, std::vector<std::string> warnings)
+             Pose X_last_tip, std::vector<std::string> warnings, LinkGeometry links)
     : name_(std::move(name)),
       base_link_(std::move(base_link)),
       tip_link_(std::move(tip_link)),
       dofs_(std::move(dofs)),
       X_last_tip_(X_last_tip),
-      warnings_(std::move(warnings)) {
+      warnings_(std::move(warnings)),
+      links_(std::move(links)) {
   if (dofs_.empty()) {
     throw InvalidInput("no movable joint between base link '" + base_link_ + "' and tip link '" +
                        tip_link_ + "'");
   }
   for (const Dof& d : dofs_) check_dof(d);
   if (!all_finite(X_last_tip_)) throw InvalidInput("tip transform has a non-finite value");
+  for (const LinkShape& shape : links_.shapes) {
+    if (shape.body < 0 || shape.body >= dof()) {
+      throw InvalidInput("link '" + shape.link + "': shape " + shape.name + " is on body " +
+                         std::to_string(shape.body) + " of a chain of " + std::to_string(dof()) +
+                         " bodies");
+    }
+  }
 }
 
 std::vector<std::string> Model::joint_names() const {

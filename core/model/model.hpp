@@ -2,10 +2,12 @@
 // Immutable kinematic-dynamic model of a serial chain, shared read-only between threads.
 // Per-thread scratch memory lives in Workspace (core/kinematics/kinematics.hpp).
 #include <limits>
+#include <map>
 #include <string>
 #include <vector>
 
 #include "core/common/types.hpp"
+#include "core/model/link_shapes.hpp"
 #include "core/model/rigid_inertia.hpp"
 
 namespace safetymap {
@@ -52,6 +54,13 @@ inline constexpr double kPlausibleGyrationRadiusM = 0.005;  // sqrt(sum I_max / 
 
 /// Limits on model construction. Links, joints and XML depth are checked on the text before
 /// it is parsed (the XML parser recurses once per nesting level).
+/// The links' shapes and body regions (issue #26), resolved by the URDF loader.
+struct LinkGeometry {
+  std::vector<LinkShape> shapes;
+  std::map<std::string, std::vector<std::string>> regions;  // link -> body regions
+  std::vector<std::string> moving_links;  // links the chain moves, base to tip (for messages)
+};
+
 struct ModelLimits {
   int max_links = 1000;    // <link> elements
   int max_joints = 1000;   // <joint> elements (fixed ones included)
@@ -63,7 +72,7 @@ class Model {
  public:
   /// Validates and freezes a chain. Throws InvalidInput naming the joint and value at fault.
   Model(std::string name, std::string base_link, std::string tip_link, std::vector<Dof> dofs,
-        Pose X_last_tip, std::vector<std::string> warnings = {});
+        Pose X_last_tip, std::vector<std::string> warnings = {}, LinkGeometry links = {});
 
   const std::string& name() const { return name_; }
   const std::string& base_link() const { return base_link_; }
@@ -75,6 +84,8 @@ class Model {
   const Pose& X_last_tip() const { return X_last_tip_; }
   /// Non-fatal findings of the loader (e.g. inertias violating the triangle inequality).
   const std::vector<std::string>& warnings() const { return warnings_; }
+  /// Shapes on the moving links and each link's body regions (empty when none are given).
+  const LinkGeometry& links() const { return links_; }
 
   std::vector<std::string> joint_names() const;
   VecX lower_limits() const;
@@ -99,6 +110,7 @@ class Model {
   std::vector<Dof> dofs_;
   Pose X_last_tip_;
   std::vector<std::string> warnings_;
+  LinkGeometry links_;
 };
 
 }  // namespace safetymap

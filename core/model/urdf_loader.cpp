@@ -327,6 +327,12 @@ void check_joint_origin(const urdf::Joint& joint) {
 }
 
 class ChainBuilder {
+  struct MovingLink {
+    const urdf::Link* link;
+    int body;
+    Pose X_body_link;
+  };
+
  public:
   ChainBuilder(const urdf::ModelInterface& urdf, const UrdfOptions& options)
       : urdf_(urdf), options_(options) {}
@@ -354,6 +360,7 @@ class ChainBuilder {
         if (!dofs.empty()) {
           // The child link is rigidly part of the current body.
           const urdf::LinkConstSharedPtr child = urdf_.getLink(joint->child_link_name);
+          current_body_ = static_cast<int>(dofs.size()) - 1;
           add_rigid_subtree(*child, X_body_next, on_path, dofs.back().body);
         }
         continue;
@@ -373,6 +380,7 @@ class ChainBuilder {
       dofs.push_back(make_dof(*joint, X_body_next * X_origin));
       X_body_next = Pose{};
       const urdf::LinkConstSharedPtr child = urdf_.getLink(joint->child_link_name);
+      current_body_ = static_cast<int>(dofs.size()) - 1;
       add_rigid_subtree(*child, Pose{}, on_path, dofs.back().body);
     }
     if (static_cast<int>(dofs.size()) > options_.limits.max_dof) {
@@ -386,11 +394,12 @@ class ChainBuilder {
       throw InvalidInput(all);
     }
     check_overrides(dofs, on_path);
+    LinkGeometry links = link_geometry(*base);
     warn_held_joints();
     warn_implausible_scale(dofs, X_body_next);
     warn_joints_moving_no_inertia(dofs);
     return Model(urdf_.getName(), base->name, tip->name, std::move(dofs), X_body_next,
-                 std::move(warnings_));
+                 std::move(warnings_), std::move(links));
   }
 
  private:
@@ -619,6 +628,7 @@ class ChainBuilder {
         if (held_by->child_link_name == link->name) held_.push_back(held_by);
         merged_links_.push_back(link->name);
       }
+      moving_links_.push_back({link, current_body_, X_body_link});
       std::vector<std::string>& findings = options_.strict ? strict_errors_ : warnings_;
       body = body + link_inertia(*link, /*strict=*/false, findings).transformed(X_body_link);
       for (const auto& joint : link->child_joints) {
@@ -831,6 +841,172 @@ class ChainBuilder {
         "joint overrides), or add the links' <inertial> elements");
   }
 
+  const MovingLink* moving_link(const std::string& name) const {
+    for (const MovingLink& m : moving_links_) {
+      if (m.link->name == name) return &m;
+    }
+    return nullptr;
+  }
+
+  // The link a --link-capsule or --link-region names, which must move with the chain.
+  const MovingLink& named_moving_link(const std::string& name, const std::string& field,
+                                      const urdf::Link& base) const {
+    if (const MovingLink* m = moving_link(name)) return *m;
+    std::vector<std::string> moving;
+    for (const MovingLink& m : moving_links_) moving.push_back(m.link->name);
+    if (!urdf_.getLink(name)) {
+      throw InvalidInput(field + ": link '" + name +
+                         "': the URDF has no such link; links that "
+                         "move: " +
+                         list_names(moving));
+    }
+    throw InvalidInput(field + ": link '" + name + "' does not move (it is fixed to the base '" +
+                       base.name +
+                       "' before the first movable joint, or not below it), so it cannot touch "
+                       "anyone through the arm's motion; links that move: " +
+                       list_names(moving));
+  }
+
+  static void check_length(double value, const std::string& who, bool positive = false) {
+    if (!std::isfinite(value) || value < 0.0 || (positive && value == 0.0) || value > kMaxLengthM) {
+      throw InvalidInput(who + " = " + format_number(value) + " must be finite, " +
+                         (positive ? "positive" : "non-negative") + " and at most " +
+                         format_number(kMaxLengthM) + " m");
+    }
+  }
+
+  // Shapes of the moving links (URDF <collision> primitives, then the capsules given), and the
+  // links' body regions. Throws InvalidInput naming the link and the field.
+  LinkGeometry link_geometry(const urdf::Link& base) {
+    LinkGeometry out;
+    std::map<std::string, std::map<LinkShapeKind, int>> counts;
+    const auto add = [&](LinkShape shape) {
+      if (static_cast<int>(out.shapes.size()) >= kMaxLinkShapes) {
+        throw InvalidInput("link '" + shape.link + "': more than " +
+                           std::to_string(kMaxLinkShapes) +
+                           " shapes on the links of the chain (collision primitives and "
+                           "capsules), the limit kMaxLinkShapes");
+      }
+      shape.name =
+          std::string(to_string(shape.kind)) + std::to_string(counts[shape.link][shape.kind]++);
+      out.shapes.push_back(std::move(shape));
+    };
+    std::vector<std::string> mesh_links;
+    for (const MovingLink& m : moving_links_) {
+      out.moving_links.push_back(m.link->name);
+      for (std::size_t c = 0; c < m.link->collision_array.size(); ++c) {
+        const urdf::Collision& collision = *m.link->collision_array[c];
+        if (!collision.geometry) continue;
+        const std::string who = "link '" + m.link->name + "': collision " + std::to_string(c);
+        LinkShape shape;
+        shape.link = m.link->name;
+        shape.source = LinkShapeSource::kUrdfCollision;
+        shape.body = m.body;
+        shape.X_link_shape = to_pose(collision.origin);
+        if (!shape.X_link_shape.R.allFinite() || !shape.X_link_shape.p.allFinite() ||
+            shape.X_link_shape.p.cwiseAbs().maxCoeff() > kMaxLengthM) {
+          throw InvalidInput(who + ": origin " + vec_text(shape.X_link_shape.p) +
+                             " must be finite and within " + format_number(kMaxLengthM) + " m");
+        }
+        shape.X_body_shape = m.X_body_link * shape.X_link_shape;
+        switch (collision.geometry->type) {
+          case urdf::Geometry::BOX: {
+            const auto& box = static_cast<const urdf::Box&>(*collision.geometry);
+            shape.kind = LinkShapeKind::kBox;
+            shape.box_size = Vec3(box.dim.x, box.dim.y, box.dim.z);
+            for (int k = 0; k < 3; ++k) check_length(shape.box_size[k], who + ": box size");
+            break;
+          }
+          case urdf::Geometry::CYLINDER: {
+            const auto& cylinder = static_cast<const urdf::Cylinder&>(*collision.geometry);
+            shape.kind = LinkShapeKind::kCylinder;
+            shape.radius_m = cylinder.radius;
+            shape.length_m = cylinder.length;
+            check_length(shape.radius_m, who + ": cylinder radius");
+            check_length(shape.length_m, who + ": cylinder length");
+            break;
+          }
+          case urdf::Geometry::SPHERE: {
+            const auto& sphere = static_cast<const urdf::Sphere&>(*collision.geometry);
+            shape.kind = LinkShapeKind::kSphere;
+            shape.radius_m = sphere.radius;
+            check_length(shape.radius_m, who + ": sphere radius");
+            break;
+          }
+          default:
+            if (mesh_links.empty() || mesh_links.back() != m.link->name) {
+              mesh_links.push_back(m.link->name);
+            }
+            continue;
+        }
+        add(std::move(shape));
+      }
+    }
+    if (!mesh_links.empty()) {
+      warnings_.push_back(
+          "the <collision> meshes of " + std::string(mesh_links.size() == 1 ? "link " : "links ") +
+          list_names(mesh_links) +
+          " are not read: those links have no shape from them and the whole-arm check does not "
+          "see them; give each a capsule with --link-capsule LINK=RADIUS[,x1,y1,z1,x2,y2,z2]");
+    }
+    for (std::size_t i = 0; i < options_.links.capsules.size(); ++i) {
+      const LinkCapsuleSpec& spec = options_.links.capsules[i];
+      const std::string field = "link_capsules[" + std::to_string(i) + "]";
+      const MovingLink& m = named_moving_link(spec.link, field, base);
+      const std::string who = field + ": link '" + spec.link + "'";
+      check_length(spec.radius_m, who + ": radius");
+      LinkShape shape;
+      shape.link = spec.link;
+      shape.kind = LinkShapeKind::kCapsule;
+      shape.source = LinkShapeSource::kLinkCapsule;
+      shape.body = m.body;
+      shape.radius_m = spec.radius_m;
+      if (spec.segment) {
+        for (int e = 0; e < 2; ++e) {
+          const Vec3& end = (*spec.segment)[static_cast<std::size_t>(e)];
+          if (!end.allFinite() || end.cwiseAbs().maxCoeff() > kMaxLengthM) {
+            throw InvalidInput(who + ": segment end " + std::to_string(e + 1) + " " +
+                               vec_text(end) + " must be finite and within " +
+                               format_number(kMaxLengthM) + " m");
+          }
+        }
+        shape.segment_link = *spec.segment;
+      } else {
+        const auto& children = m.link->child_joints;
+        if (children.size() != 1) {
+          std::vector<std::string> names;
+          for (const auto& joint : children) names.push_back(joint->name);
+          throw InvalidInput(
+              who + ": the segment is required: the link has " +
+              (children.empty() ? std::string("no child joint")
+                                : std::to_string(children.size()) + " child joints (" +
+                                      list_names(names) + ")") +
+              ", so its default (link origin to its one child joint's origin) does not exist; "
+              "give LINK=RADIUS,x1,y1,z1,x2,y2,z2 in the link's frame");
+        }
+        shape.segment_link = {Vec3::Zero(),
+                              to_pose(children.front()->parent_to_joint_origin_transform).p};
+      }
+      for (int e = 0; e < 2; ++e) {
+        const auto k = static_cast<std::size_t>(e);
+        shape.segment_body[k] = m.X_body_link.apply(shape.segment_link[k]);
+      }
+      add(std::move(shape));
+    }
+    for (const auto& [link, regions] : options_.links.regions) {
+      const std::string field = "link_regions['" + link + "']";
+      named_moving_link(link, field, base);
+      if (regions.empty()) throw InvalidInput(field + ": no region given");
+      if (static_cast<int>(regions.size()) > kMaxLinkRegionsPerLink) {
+        throw InvalidInput(field + ": " + std::to_string(regions.size()) +
+                           " regions, more than the " + std::to_string(kMaxLinkRegionsPerLink) +
+                           " body regions there are");
+      }
+      out.regions[link] = regions;
+    }
+    return out;
+  }
+
   void check_overrides(const std::vector<Dof>& dofs, const std::set<std::string>& on_path) const {
     std::vector<std::string> names;
     for (const Dof& d : dofs) names.push_back(d.joint_name);
@@ -878,6 +1054,8 @@ class ChainBuilder {
   std::vector<std::string> strict_errors_;  // with options_.strict: every impossible inertia
   std::vector<const urdf::Joint*> held_;    // off-path movable joints merged, in walk order
   std::vector<std::string> merged_links_;   // the links below them
+  std::vector<MovingLink> moving_links_;    // every link the chain moves, in walk order
+  int current_body_ = 0;                    // the body add_rigid_subtree adds to
 };
 
 }  // namespace

@@ -33,6 +33,7 @@ struct UrdfOptions {
   std::string base_link;  // empty: the URDF root link
   std::string tip_link;   // empty: the single leaf below the base (error if several)
   std::map<std::string, JointOverride> overrides;  // keyed by joint name
+  LinkOptions links;                               // capsules and body regions per link (issue #26)
   bool strict = false;  // physically impossible inertias (triangle inequality, mass 0 with
                         // a rotational inertia) become errors instead of warnings
   ModelLimits limits;
