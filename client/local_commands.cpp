@@ -1,5 +1,6 @@
 #include "client/local_commands.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -8,6 +9,7 @@
 #include <sstream>
 
 #include "client/cli_args.hpp"
+#include "client/link_shapes_output.hpp"
 #include "client/model_warnings.hpp"
 #include "client/progress_bar.hpp"
 #include "client/query_output.hpp"
@@ -22,6 +24,7 @@
 #include "engine/robot_source.hpp"
 #include "engine/service.hpp"
 #include "engine/store_copy.hpp"
+#include "engine/whole_arm.hpp"
 #include "export/csv_json.hpp"
 #include "export/svg.hpp"
 #include "rpc/convert_trajectory.hpp"
@@ -50,7 +53,8 @@ const std::vector<FlagSpec>& model_flags() {
       {"armature", true, true, "JOINT=VALUE: rotor inertia added to M_ii (kg m^2)"},
       {"armature-file", true, false, "JSON object of joint name to rotor inertia"},
   };
-  return flags;
+  static const std::vector<FlagSpec> with_links = concat(flags, link_flags());
+  return with_links;
 }
 
 // The configurations a command evaluates one by one (inspect, query, minimize-mass).
@@ -103,6 +107,7 @@ engine::RobotSpec robot_spec(const Args& args) {
     const auto [joint, value] = joint_value(item, "hold");
     spec.overrides[joint].held = value;
   }
+  spec.links = link_options_from(args);
   if (args.has("urdf") == args.has("robot")) {
     throw UsageError("give exactly one of --urdf PATH and --robot NAME");
   }
@@ -120,9 +125,12 @@ Model load_robot(const Args& args) {
   options.base_link = spec.base_link;
   options.tip_link = spec.tip_link;
   options.overrides = spec.overrides;
+  options.links = spec.links;
   options.strict = args.has("strict");
   options.source = args.get("urdf").value_or("");
-  return load_urdf_string(spec.urdf, options);
+  Model model = load_urdf_string(spec.urdf, options);
+  engine::check_link_regions(model);
+  return model;
 }
 
 Vec3 vec3(const Args& args, const std::string& name, const Vec3& fallback) {
@@ -142,10 +150,11 @@ int inspect(const Args& args, std::ostream& out, std::ostream& err) {
   if (args.has("u")) u = vec3(args, "u", Vec3::UnitX());
   Workspace ws(model);
   const std::vector<std::string> names = model.joint_names();
+  if (!args.has("json")) print_link_shapes(model.links().shapes, out);
   for (const VecX& q : configurations_from(args, model.dof())) {
     const engine::InspectResult result = engine::inspect(model, ws, q, point, u);
     if (args.has("json")) {
-      out << inspect_json(names, result) << "\n";
+      out << inspect_json(names, result, model.links().shapes) << "\n";
     } else {
       out << "tip position (m): " << result.X_WE.p.transpose() << "\n";
       if (!result.dynamics_not_applicable.empty()) {
@@ -170,6 +179,7 @@ engine::QueryRequest query_request(const Args& args) {
   request.payload = payload_from(args);
   request.points = points_from(args);
   request.iso = IsoOptions{args.all("region"), contact_from(args)};
+  request.qd = joint_velocities_from(args);
   return request;
 }
 
@@ -186,10 +196,18 @@ int query(const Args& args, std::ostream& out, std::ostream& err) {
   VelocitySolver solver;
   const std::vector<VecX> qs = configurations_from(args, model.dof());
   QueryOutput output(out, output_format_from(args), request, qs.size());
+  std::vector<std::string> link_warnings;
   for (std::size_t i = 0; i < qs.size(); ++i) {
-    output.add(i, qs[i], engine::query(model, ws, solver, qs[i], request));
+    const engine::QueryResult result = engine::query(model, ws, solver, qs[i], request);
+    for (const std::string& w : result.link_warnings) {
+      if (std::find(link_warnings.begin(), link_warnings.end(), w) == link_warnings.end()) {
+        link_warnings.push_back(w);
+      }
+    }
+    output.add(i, qs[i], result);
   }
   output.finish();
+  for (const std::string& w : link_warnings) err << "warning: " << w << "\n";
   return 0;
 }
 
@@ -204,6 +222,9 @@ const std::vector<FlagSpec>& query_flags() {
           {"region", true, true,
            "ISO/TS 15066 body region for a safe velocity (adds key safe_velocity)"},
           {"contact", true, false, "transient (default) or quasi_static"},
+          {"qd", true, false,
+           "joint velocities v1,...,vn (rad/s, m/s): also every checked point of the links' "
+           "shapes (adds keys links and limiting)"},
       },
       payload_flags()));
   return flags;

@@ -12,6 +12,7 @@
 #include <google/protobuf/util/json_util.h>
 
 #include "client/grpc_channel.hpp"
+#include "client/link_shapes_output.hpp"
 #include "client/model_warnings.hpp"
 #include "client/progress_bar.hpp"
 #include "client/query_output.hpp"
@@ -186,6 +187,7 @@ int robots(const Args& args, std::ostream& out) {
     }
     joints.print(out, o.csv);
     if (o.csv) return 0;
+    print_link_shapes(r.link_shapes(), out);
     Table maps({"map", "samples", "drawn", "cuboid_side_m", "seed", "directions"});
     for (const pb::MapInfo& m : response.maps()) {
       maps.row({std::to_string(m.map_id()), std::to_string(m.sample_count()),
@@ -248,6 +250,8 @@ int register_robot(const Args& args, std::ostream& out, std::ostream& err) {
     o2.set_joint(joint);
     *request.add_overrides() = o2;
   }
+  rpc::to_proto(link_options_from(args), request.mutable_link_capsules(),
+                request.mutable_link_regions());
   grpc::ClientContext context;
   const std::string request_id = prepare_call(c, context);
   pb::RegisterRobotResponse response;
@@ -705,6 +709,10 @@ int query(const Args& args, std::ostream& out, std::ostream& err) {
   request.set_method(rpc::to_proto(local.method));
   for (const std::string& r : local.iso.regions) request.add_regions(r);
   request.set_contact(contact(args));
+  local.qd = joint_velocities_from(args);
+  if (local.qd) request.mutable_joint_velocities_radps()->Add(local.qd->begin(), local.qd->end());
+  local.link_regions = link_options_from(args).regions;
+  rpc::to_proto(local.link_regions, request.mutable_link_regions());
 
   auto s = stub(c);
   const std::vector<std::vector<double>> qs = configurations(args);
@@ -743,7 +751,13 @@ const std::vector<FlagSpec>& query_flags() {
               {"method", true, false, "exact (default), schur, rotation_locked or point_mass"},
               {"region", true, true,
                "ISO/TS 15066 body region for a safe velocity (adds key safe_velocity)"},
-              {"contact", true, false, "transient (default) or quasi_static"}},
+              {"contact", true, false, "transient (default) or quasi_static"},
+              {"qd", true, false,
+               "joint velocities v1,...,vn (rad/s, m/s): also every checked point of the links' "
+               "shapes (adds keys links and limiting)"},
+              {"link-region", true, true,
+               "LINK=REGION[,REGION]: this query's regions of a link's shapes (replacing the "
+               "robot's)"}},
              payload_flags()),
       true);
   return list;
@@ -804,18 +818,21 @@ const std::vector<Command>& commands() {
        flags({{"robot", true, false, "show this robot (name or id): joints and maps"}}, true),
        [](const Args& a, std::ostream& o, std::ostream&) { return robots(a, o); }},
       {"register", "register a robot from a URDF file",
-       flags({{"urdf", true, false, "URDF file (required)"},
-              {"name", true, false, "robot name (required)"},
-              {"base", true, false, "base link (default: the URDF root)"},
-              {"tip", true, false, "tip link (default: the single leaf link that a joint moves)"},
-              {"velocity-limit", true, true,
-               "JOINT=VALUE: override a joint velocity limit (rad/s, m/s)"},
-              {"armature", true, true, "JOINT=VALUE: rotor inertia added to M_ii (kg m^2)"},
-              {"armature-file", true, false, "JSON object of joint name to rotor inertia"},
-              {"hold", true, true,
-               "JOINT=VALUE: hold a joint off the base-to-tip path (finger, head, linkage) at "
-               "VALUE (rad, m) instead of 0; its links are merged into the chain"}},
-             false),
+       flags(
+           concat(
+               {{"urdf", true, false, "URDF file (required)"},
+                {"name", true, false, "robot name (required)"},
+                {"base", true, false, "base link (default: the URDF root)"},
+                {"tip", true, false, "tip link (default: the single leaf link that a joint moves)"},
+                {"velocity-limit", true, true,
+                 "JOINT=VALUE: override a joint velocity limit (rad/s, m/s)"},
+                {"armature", true, true, "JOINT=VALUE: rotor inertia added to M_ii (kg m^2)"},
+                {"armature-file", true, false, "JSON object of joint name to rotor inertia"},
+                {"hold", true, true,
+                 "JOINT=VALUE: hold a joint off the base-to-tip path (finger, head, linkage) at "
+                 "VALUE (rad, m) instead of 0; its links are merged into the chain"}},
+               link_flags()),
+           false),
        register_robot},
       {"delete", "delete a robot and its maps",
        flags({{"robot", true, false, "robot name or id (required)"}}, false),

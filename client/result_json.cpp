@@ -8,6 +8,7 @@
 #include <set>
 #include <stdexcept>
 
+#include "client/link_shapes_output.hpp"
 #include "core/common/json.hpp"
 
 namespace safetymap::client {
@@ -50,7 +51,8 @@ void velocity_object(JsonWriter& json, const engine::PointVelocities& v) {
 }  // namespace
 
 std::string inspect_json(const std::vector<std::string>& joint_names,
-                         const engine::InspectResult& result) {
+                         const engine::InspectResult& result,
+                         const std::vector<LinkShape>& shapes) {
   JsonWriter json;
   json.begin_object();
   json.key("dof").value(result.dof);
@@ -63,15 +65,15 @@ std::string inspect_json(const std::vector<std::string>& joint_names,
   json.key("mass_matrix").matrix(result.M);
   if (!result.dynamics_not_applicable.empty()) {
     json.key("not_applicable").value(result.dynamics_not_applicable);
-    json.end_object();
-    return json.str();
+  } else {
+    json.key("pseudo_kinetic_energy").matrix(result.K_pseudo);
+    if (result.reflected) {
+      json.key("reflected_mass_kg");
+      mass_value(json, *result.reflected);
+      json.key("direction_reachable").value(result.reflected->reachable);
+    }
   }
-  json.key("pseudo_kinetic_energy").matrix(result.K_pseudo);
-  if (result.reflected) {
-    json.key("reflected_mass_kg");
-    mass_value(json, *result.reflected);
-    json.key("direction_reachable").value(result.reflected->reachable);
-  }
+  if (!shapes.empty()) link_shapes_json(shapes, json.key("link_shapes"));
   json.end_object();
   return json.str();
 }
@@ -146,6 +148,42 @@ std::string query_json(const Eigen::Ref<const VecX>& q, const engine::QueryReque
     }
     if (result.leading) point(std::string(kLeadingPointName), result.leading->velocities);
     json.end_array();
+  }
+  if (request.qd) {
+    json.key("links").begin_array();
+    for (const engine::LinkPointFigures& point : result.links) {
+      const engine::LinkPointSpeed& f = point.figures;
+      json.begin_object();
+      json.key("link").value(point.link);
+      json.key("point").value(point.point);
+      json.key("position_m").vector(f.position_m);
+      json.key("speed_mps").value(f.speed_mps);
+      json.key("direction");
+      f.u ? json.vector(*f.u) : json.null();
+      json.key("reflected_mass_kg");
+      f.mass ? mass_value(json, *f.mass) : void(json.null());
+      json.key("permitted_mps");
+      f.permitted_mps ? json.value(*f.permitted_mps) : json.null();
+      json.key("region").value(point.region);
+      json.key("binding").value(f.permitted_mps ? std::string(to_string(f.binding)) : "");
+      json.key("ratio").value(f.ratio);
+      if (f.centre_still) json.key("centre_still").value(true);
+      json.end_object();
+    }
+    json.end_array();
+    json.key("limiting");
+    if (result.limiting) {
+      const engine::LinkPointFigures& point = result.links[*result.limiting];
+      json.begin_object();
+      json.key("link").value(point.link);
+      json.key("point").value(point.point);
+      json.key("region").value(point.region);
+      json.key("binding").value(std::string(to_string(point.figures.binding)));
+      json.key("ratio").value(point.figures.ratio);
+      json.end_object();
+    } else {
+      json.null();
+    }
   }
   json.end_object();
   return json.str();

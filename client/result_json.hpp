@@ -9,8 +9,10 @@
 
 namespace safetymap::client {
 
+/// With shapes, the key link_shapes (link_shapes_json) after the figures.
 std::string inspect_json(const std::vector<std::string>& joint_names,
-                         const engine::InspectResult& result);
+                         const engine::InspectResult& result,
+                         const std::vector<LinkShape>& shapes = {});
 
 std::string query_json(const Eigen::Ref<const VecX>& q, const engine::QueryRequest& request,
                        const engine::QueryResult& result);

@@ -215,4 +215,58 @@ std::string added_name_note(const std::string& requested, std::int64_t stored_id
          "': the same URDF, chain and overrides are one robot, and its maps are shared\n";
 }
 
+const std::vector<FlagSpec>& link_flags() {
+  static const std::vector<FlagSpec> flags = {
+      {"link-capsule", true, true,
+       "LINK=RADIUS[,x1,y1,z1,x2,y2,z2]: a capsule on a link (m, link frame); default segment: "
+       "the link's origin to its one child joint's origin"},
+      {"link-region", true, true,
+       "LINK=REGION[,REGION]: the ISO/TS 15066 body regions of a link's shapes (default: the "
+       "request's regions)"},
+  };
+  return flags;
+}
+
+LinkOptions link_options_from(const Args& args) {
+  LinkOptions out;
+  for (const std::string& item : args.all("link-capsule")) {
+    const auto eq = item.find('=');
+    if (eq == std::string::npos || eq == 0) {
+      throw UsageError("--link-capsule: '" + item + "' must be LINK=RADIUS[,x1,y1,z1,x2,y2,z2]");
+    }
+    const Eigen::VectorXd v = parse_numbers(item.substr(eq + 1), "--link-capsule");
+    if (v.size() != 1 && v.size() != 7) {
+      throw UsageError("--link-capsule: '" + item + "' has " + std::to_string(v.size()) +
+                       " numbers; give RADIUS or RADIUS,x1,y1,z1,x2,y2,z2");
+    }
+    LinkCapsuleSpec spec{item.substr(0, eq), v[0], std::nullopt};
+    if (v.size() == 7)
+      spec.segment = std::array<Vec3, 2>{Vec3(v.segment<3>(1)), Vec3(v.segment<3>(4))};
+    out.capsules.push_back(std::move(spec));
+  }
+  for (const std::string& item : args.all("link-region")) {
+    const auto eq = item.find('=');
+    if (eq == std::string::npos || eq == 0 || eq + 1 == item.size()) {
+      throw UsageError("--link-region: '" + item + "' must be LINK=REGION[,REGION]");
+    }
+    const std::string link = item.substr(0, eq);
+    if (out.regions.count(link)) {
+      throw UsageError("--link-region: link '" + link + "' is given twice; list its regions once");
+    }
+    std::vector<std::string>& regions = out.regions[link];
+    std::size_t begin = eq + 1;
+    while (begin <= item.size()) {
+      const std::size_t comma = std::min(item.find(',', begin), item.size());
+      regions.push_back(item.substr(begin, comma - begin));
+      begin = comma + 1;
+    }
+  }
+  return out;
+}
+
+std::optional<VecX> joint_velocities_from(const Args& args) {
+  if (const auto qd = args.numbers("qd")) return VecX(*qd);
+  return std::nullopt;
+}
+
 }  // namespace safetymap::client

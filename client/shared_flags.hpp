@@ -8,6 +8,7 @@
 
 #include "client/cli_args.hpp"
 #include "core/biomech/iso_ts_15066.hpp"
+#include "core/model/link_shapes.hpp"
 #include "core/payload/payload.hpp"
 
 namespace safetymap::client {
@@ -50,6 +51,15 @@ UpdateMethod query_method_from(const Args& args);
 /// --samples, --seed, --cuboid-side, --direction, --reference-point, --bounds-min/--bounds-max
 /// and the refinement flags: the parameters that identify a map.
 const std::vector<FlagSpec>& map_param_flags();
+
+/// --link-capsule LINK=RADIUS[,x1,y1,z1,x2,y2,z2] and --link-region LINK=REGION[,REGION] (both
+/// repeatable): the robot's link options (issue #26).
+const std::vector<FlagSpec>& link_flags();
+/// The link options of link_flags(). Throws UsageError naming the flag and the text.
+LinkOptions link_options_from(const Args& args);
+
+/// --qd v1,...,vn: joint velocities for the whole-arm figures of a query (none when not given).
+std::optional<VecX> joint_velocities_from(const Args& args);
 
 /// Appends `more` to `flags`.
 std::vector<FlagSpec> concat(std::vector<FlagSpec> flags, const std::vector<FlagSpec>& more);

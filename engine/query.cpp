@@ -78,6 +78,10 @@ void validate_query(const Model& model, const QueryRequest& request) {
                        std::string(kQueryMethods));
   }
   check_regions(request.iso);
+  if (request.qd) {
+    model.check_configuration(*request.qd, "qd");
+    plan_link_points(model, request.iso.regions, request.link_regions);
+  }
   if ((request.method == UpdateMethod::kSchur || request.method == UpdateMethod::kRotationLocked) &&
       model.dof() < 6) {
     throw NotApplicable(std::string(to_string(request.method)) + " needs n >= 6 joints; '" +
@@ -163,6 +167,31 @@ QueryResult query(const Model& model, Workspace& ws, VelocitySolver& solver,
   compare_with_regions(request.iso, std::nullopt, out.tip_mass, out.tip);
   for (std::size_t p = 0; p < out.points.size(); ++p) {
     compare_with_regions(request.iso, request.points[p].contact, out.point_mass[p], out.points[p]);
+  }
+  if (request.qd) {
+    const LinkPointPlan plan = plan_link_points(model, request.iso.regions, request.link_regions);
+    LinkPointsAtState state;
+    link_points_after_dynamics(model, ws, plan, request.payload, request.iso.contact, *request.qd,
+                               state);
+    out.links.reserve(plan.points.size());
+    for (std::size_t k = 0; k < plan.points.size(); ++k) {
+      const LinkPointSpeed& figures = state.points[k];
+      const std::vector<std::string>& regions =
+          plan.region_sets[static_cast<std::size_t>(plan.region_set[k])];
+      out.links.push_back(
+          {plan.point_links[k], plan.points[k].name,
+           figures.region >= 0 ? regions[static_cast<std::size_t>(figures.region)] : std::string(),
+           figures});
+    }
+    if (state.limiting) out.limiting = static_cast<std::size_t>(*state.limiting);
+    if (plan.points.empty()) {
+      out.link_warnings.push_back(
+          "qd: the robot has no link shapes, so no point of its links is checked; register it "
+          "with --link-capsule LINK=RADIUS or URDF <collision> boxes, cylinders or spheres");
+    }
+    if (state.centres_still > 0) {
+      out.link_warnings.push_back(centre_still_warning(state.centres_still));
+    }
   }
   return out;
 }

@@ -9,6 +9,7 @@
 #include "core/payload/payload.hpp"
 #include "core/safety_map/payload_map.hpp"
 #include "core/velocity/velocity.hpp"
+#include "engine/whole_arm.hpp"
 
 namespace safetymap::engine {
 
@@ -37,6 +38,10 @@ struct QueryRequest {
   Vec3 u = Vec3::UnitX();               // motion direction, W axes (normalised here)
   std::optional<Vec3> axis;             // for omega_axis, W axes
   UpdateMethod method = UpdateMethod::kExact;
+  /// With joint velocities: every checked point of the links' shapes too (QueryResult::links),
+  /// compared with its link's regions (link_regions, else the robot's, else iso.regions).
+  std::optional<VecX> qd;
+  std::map<std::string, std::vector<std::string>> link_regions;
 };
 
 /// Every velocity figure at one point. lever_arm maps the tip's omega_free optimum to the point.
@@ -62,6 +67,14 @@ struct LeadingPointResult {
   PointVelocities velocities;
 };
 
+/// One checked point of a link's shape, named (the whole arm, with joint velocities).
+struct LinkPointFigures {
+  std::string link;
+  std::string point;   // "capsule0.end1"
+  std::string region;  // the binding region; empty when not compared
+  LinkPointSpeed figures;
+};
+
 struct QueryResult {
   ReflectedMass tip_mass;                 // exact, payload included when given
   std::vector<ReflectedMass> point_mass;  // exact, per point of interest
@@ -69,6 +82,9 @@ struct QueryResult {
   PointVelocities tip;
   std::vector<PointVelocities> points;
   std::optional<LeadingPointResult> leading;  // when the payload has a shape
+  std::vector<LinkPointFigures> links;        // with joint velocities: every checked point
+  std::optional<std::size_t> limiting;        // into links: the largest ratio
+  std::vector<std::string> link_warnings;     // e.g. centres that do not move
 };
 
 /// The methods a query accepts, as a user spells them: exact, schur, rotation_locked, point_mass.

@@ -18,6 +18,7 @@
 #include "engine/robot_source.hpp"
 #include "engine/store_copy.hpp"
 #include "engine/stored_refinement.hpp"
+#include "engine/whole_arm.hpp"
 #include "storage/sha256.hpp"
 
 namespace safetymap::engine {
@@ -72,6 +73,7 @@ std::map<std::string, JointOverride> Service::parse_overrides_json(const std::st
   const Json doc = parse_json(json.empty() ? "{}" : json, "overrides");
   if (!doc.is_object()) throw InvalidInput("overrides: expected an object");
   for (const auto& [joint, value] : doc.items()) {
+    if (joint == kLinkOptionsKey) continue;  // parse_link_options_json
     if (!value.is_object()) throw InvalidInput("overrides['" + joint + "']: expected an object");
     for (const auto& [key, v] : value.items()) {
       if (!v.is_number())
@@ -85,6 +87,85 @@ std::map<std::string, JointOverride> Service::parse_overrides_json(const std::st
       } else {
         throw InvalidInput("overrides['" + joint + "']: unknown key '" + key + "'");
       }
+    }
+  }
+  return out;
+}
+
+std::string Service::robot_options_json(const std::map<std::string, JointOverride>& overrides,
+                                        const LinkOptions& links) {
+  std::string text = overrides_json(overrides);
+  if (links.empty()) return text;
+  if (overrides.count(std::string(kLinkOptionsKey))) {
+    throw InvalidInput("joint '" + std::string(kLinkOptionsKey) +
+                       "': the name is reserved for the link options; rename the joint");
+  }
+  Json doc = parse_json(text, "overrides");
+  Json& out = doc[std::string(kLinkOptionsKey)] = Json::object();
+  if (!links.capsules.empty()) {
+    Json& capsules = out["capsules"] = Json::array();
+    for (const LinkCapsuleSpec& c : links.capsules) {
+      Json entry = Json::object();
+      entry["link"] = c.link;
+      entry["radius"] = c.radius_m;
+      if (c.segment) {
+        Json segment = Json::array();
+        for (const Vec3& end : *c.segment) {
+          for (int k = 0; k < 3; ++k) segment.push_back(end[k]);
+        }
+        entry["segment"] = std::move(segment);
+      }
+      capsules.push_back(std::move(entry));
+    }
+  }
+  if (!links.regions.empty()) {
+    Json& regions = out["regions"] = Json::object();
+    for (const auto& [link, names] : links.regions) regions[link] = names;
+  }
+  return json_text(doc);
+}
+
+LinkOptions Service::parse_link_options_json(const std::string& json) {
+  LinkOptions out;
+  const Json doc = parse_json(json.empty() ? "{}" : json, "overrides");
+  if (!doc.is_object() || !doc.contains(kLinkOptionsKey)) return out;
+  const std::string where = "overrides['" + std::string(kLinkOptionsKey) + "']";
+  const Json& links = doc.at(std::string(kLinkOptionsKey));
+  if (!links.is_object()) throw InvalidInput(where + ": expected an object");
+  for (const auto& [key, value] : links.items()) {
+    if (key == "capsules" && value.is_array()) {
+      for (const Json& c : value) {
+        if (!c.is_object() || !c.contains("link") || !c["link"].is_string() ||
+            !c.contains("radius") || !c["radius"].is_number()) {
+          throw InvalidInput(where + ".capsules: expected {\"link\": text, \"radius\": number}");
+        }
+        LinkCapsuleSpec spec{c["link"].get<std::string>(), c["radius"].get<double>(), std::nullopt};
+        if (c.contains("segment")) {
+          const Json& segment = c["segment"];
+          if (!segment.is_array() || segment.size() != 6) {
+            throw InvalidInput(where + ".capsules: segment must have 6 numbers");
+          }
+          std::array<Vec3, 2> ends;
+          for (std::size_t k = 0; k < 6; ++k) {
+            if (!segment[k].is_number()) {
+              throw InvalidInput(where + ".capsules: segment must have 6 numbers");
+            }
+            ends[k / 3][static_cast<Eigen::Index>(k % 3)] = segment[k].get<double>();
+          }
+          spec.segment = ends;
+        }
+        out.capsules.push_back(std::move(spec));
+      }
+    } else if (key == "regions" && value.is_object()) {
+      for (const auto& [link, names] : value.items()) {
+        if (!names.is_array()) throw InvalidInput(where + ".regions: expected arrays of names");
+        for (const Json& name : names) {
+          if (!name.is_string()) throw InvalidInput(where + ".regions: expected names");
+          out.regions[link].push_back(name.get<std::string>());
+        }
+      }
+    } else {
+      throw InvalidInput(where + ": unknown or malformed key '" + key + "'");
     }
   }
   return out;
@@ -117,14 +198,16 @@ Robot Service::register_robot(const RobotSpec& spec, const ModelLimits& model_li
   options.base_link = spec.base_link;
   options.tip_link = spec.tip_link;
   options.overrides = spec.overrides;
+  options.links = spec.links;
   options.limits = model_limits;
   auto model = std::make_shared<const Model>(load_urdf_string(spec.urdf, options));
+  check_link_regions(*model);
   storage::NewRobot row;
   row.name = spec.name;
   row.urdf = spec.urdf;
   row.base_link = model->base_link();  // resolved defaults: same chain -> same content
   row.tip_link = model->tip_link();
-  row.overrides_json = overrides_json(spec.overrides);
+  row.overrides_json = robot_options_json(spec.overrides, spec.links);
   const storage::RobotRecord record = store_.put_robot(row);
   std::lock_guard lock(mutex_);
   models_.emplace(record.id, model);
@@ -179,6 +262,7 @@ std::shared_ptr<const Model> Service::model_for(const storage::RobotRecord& reco
   options.base_link = record.base_link;
   options.tip_link = record.tip_link;
   options.overrides = parse_overrides_json(record.overrides_json);
+  options.links = parse_link_options_json(record.overrides_json);
   options.limits = trusted_limits();
   auto model = std::make_shared<const Model>(load_urdf_string(record.urdf, options));
   std::lock_guard lock(mutex_);

@@ -39,6 +39,7 @@ struct RobotSpec {
   std::string base_link;
   std::string tip_link;
   std::map<std::string, JointOverride> overrides;
+  LinkOptions links;  // capsules and body regions per link (issue #26)
 };
 
 struct Robot {
@@ -152,6 +153,13 @@ class Service {
   /// 17 significant digits: the bytes are part of the robot's content hash).
   static std::string overrides_json(const std::map<std::string, JointOverride>& overrides);
   static std::map<std::string, JointOverride> parse_overrides_json(const std::string& json);
+  /// The stored options: overrides_json's bytes when `links` is empty (so that a robot without
+  /// link options keeps its content hash), else with the key kLinkOptionsKey added last:
+  /// {"capsules":[{"link":..,"radius":..,"segment":[x1,..,z2]}],"regions":{"link":[..]}}.
+  static std::string robot_options_json(const std::map<std::string, JointOverride>& overrides,
+                                        const LinkOptions& links);
+  static LinkOptions parse_link_options_json(const std::string& json);
+  static constexpr std::string_view kLinkOptionsKey = "@links";
 
  private:
   Robot register_robot(const RobotSpec& spec, const ModelLimits& model_limits);

@@ -12,7 +12,7 @@ namespace safetymap::engine {
 namespace {
 
 // check_regions with the field in front of its message.
-void check_link_regions(const std::vector<std::string>& regions, const std::string& field) {
+void check_regions_of(const std::vector<std::string>& regions, const std::string& field) {
   try {
     check_regions(IsoOptions{regions, ContactType::kTransient});
   } catch (const InvalidInput& e) {
@@ -53,6 +53,12 @@ void point_rows(const Model& model, const Workspace& ws, int body, const Vec3& p
 
 }  // namespace
 
+void check_link_regions(const Model& model) {
+  for (const auto& [link, regions] : model.links().regions) {
+    check_regions_of(regions, "link_regions['" + link + "']");
+  }
+}
+
 LinkScratch::LinkScratch(int dof) {
   M_star.setZero(dof, dof);
   CJ.setZero(6, dof);
@@ -71,9 +77,9 @@ LinkPointPlan plan_link_points(
                        " checked points, more than the limit " +
                        std::to_string(kMaxLinkCheckedPoints) + " (kMaxLinkCheckedPoints)");
   }
-  check_link_regions(default_regions, "regions");
+  check_regions_of(default_regions, "regions");
   for (const auto& [link, regions] : links.regions) {
-    check_link_regions(regions, "link_regions['" + link + "'] (the robot's)");
+    check_regions_of(regions, "link_regions['" + link + "'] (the robot's)");
   }
   for (const auto& [link, regions] : link_regions) {
     const std::string field = "link_regions['" + link + "']";
@@ -91,7 +97,7 @@ LinkPointPlan plan_link_points(
           (names.empty() ? std::string(" (the robot has none)") : "; links with shapes: " + names));
     }
     if (regions.empty()) throw InvalidInput(field + ": no region given");
-    check_link_regions(regions, field);
+    check_regions_of(regions, field);
   }
   plan.region_sets.push_back(compared_regions(default_regions, std::nullopt));
   plan.region_set_from_link.push_back(false);

@@ -25,6 +25,10 @@ struct LinkPointPlan {
   std::vector<bool> region_set_from_link;             // a link's regions (not the defaults)
 };
 
+/// Throws InvalidInput naming the link for a robot's link region (--link-region) that is not an
+/// ISO/TS 15066 body region or is repeated.
+void check_link_regions(const Model& model);
+
 /// Plans the points of the model's shapes. A link's regions are the request's `link_regions`
 /// for it, else the robot's (--link-region), else `default_regions`. Throws InvalidInput naming
 /// the link and the field: a region that is not a body region or repeated, a link of

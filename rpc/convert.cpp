@@ -1,6 +1,7 @@
 #include "rpc/convert.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdlib>
 #include <stdexcept>
 
@@ -324,7 +325,87 @@ engine::RobotSpec from_proto(const pb::RegisterRobotRequest& request) {
   spec.base_link = request.base_link();
   spec.tip_link = request.tip_link();
   spec.overrides = from_proto(request.overrides());
+  spec.links = from_proto(request.link_capsules(), request.link_regions());
   return spec;
+}
+
+LinkOptions from_proto(const google::protobuf::RepeatedPtrField<pb::LinkCapsule>& capsules,
+                       const google::protobuf::RepeatedPtrField<pb::LinkRegions>& regions) {
+  LinkOptions out;
+  if (capsules.size() > kMaxLinkShapes) {
+    throw InvalidInput("link_capsules has " + std::to_string(capsules.size()) +
+                       " capsules, more than the limit " + std::to_string(kMaxLinkShapes) +
+                       " shapes of a robot");
+  }
+  for (int i = 0; i < capsules.size(); ++i) {
+    const pb::LinkCapsule& c = capsules[i];
+    LinkCapsuleSpec spec{c.link(), c.radius_m(), std::nullopt};
+    if (c.segment_m_size() == 6) {
+      spec.segment = std::array<Vec3, 2>{Vec3(c.segment_m(0), c.segment_m(1), c.segment_m(2)),
+                                         Vec3(c.segment_m(3), c.segment_m(4), c.segment_m(5))};
+    } else if (c.segment_m_size() != 0) {
+      throw InvalidInput("link_capsules[" + std::to_string(i) + "].segment_m: link '" + c.link() +
+                         "': " + std::to_string(c.segment_m_size()) +
+                         " numbers; give 6 (x1 y1 z1 x2 y2 z2, link frame) or none");
+    }
+    out.capsules.push_back(std::move(spec));
+  }
+  for (int i = 0; i < regions.size(); ++i) {
+    const pb::LinkRegions& r = regions[i];
+    if (out.regions.count(r.link())) {
+      throw InvalidInput("link_regions[" + std::to_string(i) + "]: link '" + r.link() +
+                         "' is given twice; give each link's regions once");
+    }
+    out.regions[r.link()].assign(r.regions().begin(), r.regions().end());
+  }
+  return out;
+}
+
+void to_proto(const LinkOptions& links,
+              google::protobuf::RepeatedPtrField<pb::LinkCapsule>* capsules,
+              google::protobuf::RepeatedPtrField<pb::LinkRegions>* regions) {
+  for (const LinkCapsuleSpec& c : links.capsules) {
+    pb::LinkCapsule* p = capsules->Add();
+    p->set_link(c.link);
+    p->set_radius_m(c.radius_m);
+    if (c.segment) {
+      for (const Vec3& end : *c.segment) {
+        for (int k = 0; k < 3; ++k) p->add_segment_m(end[k]);
+      }
+    }
+  }
+  to_proto(links.regions, regions);
+}
+
+void to_proto(const std::map<std::string, std::vector<std::string>>& link_regions,
+              google::protobuf::RepeatedPtrField<pb::LinkRegions>* out) {
+  for (const auto& [link, names] : link_regions) {
+    pb::LinkRegions* p = out->Add();
+    p->set_link(link);
+    for (const std::string& name : names) p->add_regions(name);
+  }
+}
+
+void to_proto(const LinkShape& shape, pb::LinkShape* out) {
+  out->set_link(shape.link);
+  out->set_name(shape.name);
+  out->set_kind(std::string(to_string(shape.kind)));
+  out->set_source(std::string(to_string(shape.source)));
+  if (shape.kind == LinkShapeKind::kCapsule) {
+    for (const Vec3& end : shape.segment_link) {
+      for (int k = 0; k < 3; ++k) out->add_segment_m(end[k]);
+    }
+  } else {
+    const Mat3& R = shape.X_link_shape.R;
+    to_proto(shape.X_link_shape.p, out->mutable_origin_m());
+    // URDF rpy: R = Rz(yaw) Ry(pitch) Rx(roll).
+    const Vec3 rpy(std::atan2(R(2, 1), R(2, 2)), std::asin(std::clamp(-R(2, 0), -1.0, 1.0)),
+                   std::atan2(R(1, 0), R(0, 0)));
+    to_proto(rpy, out->mutable_origin_rpy_rad());
+  }
+  if (shape.kind == LinkShapeKind::kBox) to_proto(shape.box_size, out->mutable_box_size_m());
+  if (shape.kind != LinkShapeKind::kBox) out->set_radius_m(shape.radius_m);
+  if (shape.kind == LinkShapeKind::kCylinder) out->set_length_m(shape.length_m);
 }
 
 void to_proto(const engine::Robot& robot, int map_count, pb::Robot* out) {
@@ -357,6 +438,9 @@ void to_proto(const engine::Robot& robot, int map_count, pb::Robot* out) {
     if (o.held) p->set_held_position_rad(*o.held);
   }
   for (const std::string& w : model.warnings()) out->add_warnings(w);
+  for (const LinkShape& shape : model.links().shapes) to_proto(shape, out->add_link_shapes());
+  to_proto(engine::Service::parse_link_options_json(r.overrides_json), out->mutable_link_capsules(),
+           out->mutable_link_regions());
 }
 
 void to_proto(const storage::MapRecord& record, const SafetyMap* map, pb::MapInfo* out) {
@@ -450,6 +534,11 @@ engine::QueryRequest from_proto(const pb::QueryPointRequest& request) {
   if (request.has_payload()) out.payload = from_proto(request.payload());
   out.points = from_proto(request.points());
   out.method = from_proto(request.method());
+  if (request.joint_velocities_radps_size() > 0) {
+    const auto& qd = request.joint_velocities_radps();
+    out.qd = Eigen::Map<const VecX>(qd.data(), qd.size());
+  }
+  out.link_regions = from_proto({}, request.link_regions()).regions;
   return out;
 }
 
@@ -582,6 +671,32 @@ void to_proto(const engine::QueryResult& result, const engine::QueryRequest& req
   to_proto(result.method.method_mass, m->mutable_method_mass());
   to_proto(result.method.exact_mass, m->mutable_exact_mass());
   m->set_relative_error(result.method.relative_error);
+  for (const engine::LinkPointFigures& point : result.links) {
+    pb::LinkPointResult* p = out->add_links();
+    const engine::LinkPointSpeed& f = point.figures;
+    p->set_link(point.link);
+    p->set_point(point.point);
+    to_proto(f.position_m, p->mutable_position_m());
+    p->set_speed_mps(f.speed_mps);
+    if (f.u) to_proto(*f.u, p->mutable_direction());
+    if (f.mass) to_proto(*f.mass, p->mutable_reflected_mass());
+    if (f.permitted_mps) p->set_permitted_mps(*f.permitted_mps);
+    p->set_region(point.region);
+    p->set_binding(to_proto(f.binding));
+    p->set_ratio(f.ratio);
+    p->set_centre_still(f.centre_still);
+  }
+  if (result.limiting) {
+    const engine::LinkPointFigures& point = result.links[*result.limiting];
+    pb::LinkLimiting* l = out->mutable_limiting();
+    l->set_link(point.link);
+    l->set_point(point.point);
+    l->set_region(point.region);
+    l->set_binding(to_proto(point.figures.binding));
+    l->set_ratio(point.figures.ratio);
+    l->set_speed_mps(point.figures.speed_mps);
+    l->set_permitted_mps(point.figures.permitted_mps.value_or(0.0));
+  }
 }
 
 engine::QueryResult from_proto(const pb::ConfigurationResult& result) {
@@ -605,6 +720,31 @@ engine::QueryResult from_proto(const pb::ConfigurationResult& result) {
   out.method.method_mass = from_proto(result.method().method_mass());
   out.method.exact_mass = from_proto(result.method().exact_mass());
   out.method.relative_error = result.method().relative_error();
+  for (const pb::LinkPointResult& p : result.links()) {
+    engine::LinkPointFigures& point = out.links.emplace_back();
+    point.link = p.link();
+    point.point = p.point();
+    point.region = p.region();
+    engine::LinkPointSpeed& f = point.figures;
+    f.position_m = from_proto(p.position_m());
+    f.speed_mps = p.speed_mps();
+    if (p.has_direction()) f.u = from_proto(p.direction());
+    if (p.has_reflected_mass()) f.mass = from_proto(p.reflected_mass());
+    if (p.has_permitted_mps()) f.permitted_mps = p.permitted_mps();
+    f.region = p.region().empty() ? -1 : 0;
+    f.binding = from_proto(p.binding());
+    f.ratio = p.ratio();
+    f.centre_still = p.centre_still();
+  }
+  if (result.has_limiting()) {
+    for (std::size_t k = 0; k < out.links.size(); ++k) {
+      if (out.links[k].link == result.limiting().link() &&
+          out.links[k].point == result.limiting().point()) {
+        out.limiting = k;
+        break;
+      }
+    }
+  }
   return out;
 }
 

@@ -61,6 +61,17 @@ BindingLimit from_proto(pb::BindingLimit binding);
 /// The robot a RegisterRobot request describes (overrides as from_proto below).
 engine::RobotSpec from_proto(const pb::RegisterRobotRequest& request);
 void to_proto(const engine::Robot& robot, int map_count, pb::Robot* out);
+/// Capsules and link regions as a request gives them. Throws InvalidInput naming the field: a
+/// segment of neither 0 nor 6 numbers, a link repeated in link_regions, more than
+/// kMaxLinkShapes capsules.
+LinkOptions from_proto(const google::protobuf::RepeatedPtrField<pb::LinkCapsule>& capsules,
+                       const google::protobuf::RepeatedPtrField<pb::LinkRegions>& regions);
+void to_proto(const LinkOptions& links,
+              google::protobuf::RepeatedPtrField<pb::LinkCapsule>* capsules,
+              google::protobuf::RepeatedPtrField<pb::LinkRegions>* regions);
+void to_proto(const std::map<std::string, std::vector<std::string>>& link_regions,
+              google::protobuf::RepeatedPtrField<pb::LinkRegions>* out);
+void to_proto(const LinkShape& shape, pb::LinkShape* out);
 std::map<std::string, JointOverride> from_proto(
     const google::protobuf::RepeatedPtrField<pb::JointOverride>& overrides);
 /// A stored map's identity; `map` may be null (lists), then cuboid_count is 0 and params are

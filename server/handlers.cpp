@@ -450,6 +450,27 @@ void Handlers::update_payload(const pb::UpdatePayloadRequest& request,
   check_reply(response);
 }
 
+namespace {
+
+// QueryPoint's share of the reply for the links' checked points (joint velocities given).
+ReplySize link_points_size(const Model& model, const engine::QueryRequest& query,
+                           int configurations) {
+  const engine::LinkPointPlan plan =
+      engine::plan_link_points(model, query.iso.regions, query.link_regions);
+  std::size_t link = 0, point = 0, region = 0;
+  for (std::size_t k = 0; k < plan.points.size(); ++k) {
+    link = std::max(link, plan.point_links[k].size());
+    point = std::max(point, plan.points[k].name.size());
+  }
+  for (const std::vector<std::string>& set : plan.region_sets) {
+    for (const std::string& r : set) region = std::max(region, r.size());
+  }
+  return link_points_reply_size(static_cast<std::size_t>(configurations), plan.points.size(), link,
+                                point, region);
+}
+
+}  // namespace
+
 void Handlers::query_point(const pb::QueryPointRequest& request, pb::QueryPointResponse& response,
                            const std::atomic<bool>& cancel, Admission::Ticket& ticket) {
   check_count(static_cast<std::size_t>(request.configurations_size()), limits_.max_batch,
@@ -488,15 +509,18 @@ void Handlers::query_point(const pb::QueryPointRequest& request, pb::QueryPointR
   const ComparedRegionsBound bound = compared_regions_bound(iso, contacts);
   const std::size_t regions = bound.regions.size();
   const std::size_t points = query.points.size() + (leading ? 1 : 0);
-  const ReplySize size =
+  const ReplySize query_size =
       query_point_reply_size(static_cast<std::size_t>(request.configurations_size()), points,
                              name_bytes, regions, bound.text_bytes, robot.model->dof());
   const auto what = [&] {
     return std::to_string(request.configurations_size()) + " configurations x " +
            std::to_string(points + 1) + " points x " + std::to_string(regions) + " regions";
   };
+  ReplySize size = query_size;
+  if (query.qd) size += link_points_size(*robot.model, query, request.configurations_size());
   if (size.wire > limits_.max_message_bytes) reply_too_large(size.wire, what());
   ticket.reserve(size.held_bytes(), [&] { return "QueryPoint's reply (" + what() + ")"; });
+  std::vector<std::string> link_warnings;
   for (int i = 0; i < request.configurations_size(); ++i) {
     check_cancel(cancel);
     const auto& positions = request.configurations(i).joint_positions_rad();
@@ -510,7 +534,13 @@ void Handlers::query_point(const pb::QueryPointRequest& request, pb::QueryPointR
     pb::ConfigurationResult* out = response.add_results();
     out->mutable_joint_positions_rad()->CopyFrom(positions);
     to_proto(result, query, out);
+    for (const std::string& w : result.link_warnings) {
+      if (std::find(link_warnings.begin(), link_warnings.end(), w) == link_warnings.end()) {
+        link_warnings.push_back(w);
+      }
+    }
   }
+  for (const std::string& w : link_warnings) response.add_warnings(w);
   check_reply(response);
 }
 

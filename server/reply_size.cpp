@@ -308,6 +308,41 @@ ReplySize query_point_reply_size(std::size_t configurations, std::size_t points,
   return with_memory_slack({per_config.wire * configurations, per_config.memory * configurations});
 }
 
+ReplySize link_points_reply_size(std::size_t configurations, std::size_t points,
+                                 std::size_t link_name_bytes, std::size_t point_name_bytes,
+                                 std::size_t region_name_bytes) {
+  static const ReplySize point = [] {
+    pb::LinkPointResult r;
+    fill(r.mutable_position_m());
+    r.set_speed_mps(kSet);
+    fill(r.mutable_direction());
+    r.mutable_reflected_mass()->set_mass_kg(kSet);
+    r.mutable_reflected_mass()->set_reachable(true);
+    r.set_permitted_mps(kSet);
+    r.set_binding(pb::BINDING_LIMIT_PRESSURE);
+    r.set_ratio(kSet);
+    r.set_centre_still(true);
+    return measured(r);  // without its names
+  }();
+  static const ReplySize limiting = [] {
+    pb::LinkLimiting l;
+    l.set_binding(pb::BINDING_LIMIT_PRESSURE);
+    l.set_ratio(kSet);
+    l.set_speed_mps(kSet);
+    l.set_permitted_mps(kSet);
+    return measured(l);  // without its names
+  }();
+  ReplySize names = string_part(link_name_bytes);
+  names += string_part(point_name_bytes);
+  names += string_part(region_name_bytes);
+  ReplySize per_point = point;
+  per_point += names;
+  ReplySize per_config = {per_point.wire * points, per_point.memory * points};
+  per_config += limiting;
+  per_config += names;
+  return with_memory_slack({per_config.wire * configurations, per_config.memory * configurations});
+}
+
 ReplySize check_trajectory_reply_size(std::size_t listed_samples, std::size_t waypoints,
                                       std::size_t points, std::size_t region_name_bytes,
                                       std::size_t header_bytes, int dof) {

@@ -42,6 +42,12 @@ ReplySize query_point_reply_size(std::size_t configurations, std::size_t points,
                                  std::size_t point_name_bytes, std::size_t regions,
                                  std::size_t region_text_bytes, int dof);
 
+/// QueryPoint's link points (joint velocities given): `points` per configuration, each with a
+/// link name, a point name and a region name of at most the given lengths, and the limiting one.
+ReplySize link_points_reply_size(std::size_t configurations, std::size_t points,
+                                 std::size_t link_name_bytes, std::size_t point_name_bytes,
+                                 std::size_t region_name_bytes);
+
 /// CheckTrajectory: `listed_samples` in the reply, `waypoints` retimed, `points` per sample (the
 /// tip's too); `region_name_bytes` the longest region name; `header_bytes` the points' names and
 /// regions, the limiting locations and the warnings, added up.
