@@ -223,6 +223,45 @@ TEST(WholeArm, EveryCheckedPointAgreesWithTheTruncatedChainOnRandomChains) {
   EXPECT_GT(compared, 300);
 }
 
+TEST(WholeArm, PublicIiwaUrdfShapes) {
+  // tests/fixtures/README.md cites the source: cylinders on links 0 to 5, meshes on 6 and 7.
+  const Model model = load_urdf_file(std::string(SAFETYMAP_SOURCE_DIR) +
+                                     "/tests/fixtures/iiwa14_primitive_collision.urdf");
+  const std::vector<LinkShape>& shapes = model.links().shapes;
+  // Link 0 is fixed to the base: it cannot move, so its cylinder is not a checked shape.
+  ASSERT_EQ(shapes.size(), 5u);
+  const double radius[5] = {0.101, 0.101, 0.092, 0.092, 0.07};
+  const double length[5] = {0.29, 0.29, 0.29, 0.25, 0.29};
+  for (int i = 0; i < 5; ++i) {
+    const LinkShape& s = shapes[static_cast<std::size_t>(i)];
+    EXPECT_EQ(s.link, "iiwa_link_" + std::to_string(i + 1));
+    EXPECT_EQ(s.name, "cylinder0");
+    EXPECT_EQ(s.kind, LinkShapeKind::kCylinder);
+    EXPECT_EQ(s.source, LinkShapeSource::kUrdfCollision);
+    EXPECT_EQ(s.body, i);
+    EXPECT_EQ(s.radius_m, radius[i]);
+    EXPECT_EQ(s.length_m, length[i]);
+  }
+  EXPECT_EQ(shapes[1].X_link_shape.p, Vec3(0.0, 0.056, 0.035));
+  // rpy = (pi/2, 0, 0) turns the cylinder's z axis onto the link's -y axis.
+  EXPECT_NEAR((shapes[1].X_link_shape.R * Vec3::UnitZ() - Vec3(0.0, -1.0, 0.0)).norm(), 0.0, 1e-15);
+  const LinkPointPlan plan = plan_link_points(model, {"chest"});
+  EXPECT_EQ(plan.points.size(), 5u * 2u * kCylinderRimPoints);
+  EXPECT_EQ(plan.points[17].name, "cylinder0.rim1_p1");
+  // A rim point sits at radius r from the axis and half the length along it.
+  const LinkCheckedPoint& rim = plan.points[40];  // link 2, rim0_p8
+  const Vec3 local = shapes[1].X_body_shape.R.transpose() * (rim.p_B - shapes[1].X_body_shape.p);
+  EXPECT_NEAR(local.head<2>().norm(), 0.101, 1e-15);
+  EXPECT_NEAR(local.z(), -0.145, 1e-15);
+  bool warned = false;
+  for (const std::string& w : model.warnings()) {
+    warned = warned || w.find(
+                           "the <collision> meshes of links 'iiwa_link_6', 'iiwa_link_7' are "
+                           "not read") == 0;
+  }
+  EXPECT_TRUE(warned);
+}
+
 TEST(WholeArm, BadInputNamesTheLinkAndTheField) {
   const auto error_with = [](const LinkOptions& links) {
     UrdfOptions options;
