@@ -311,35 +311,32 @@ ReplySize query_point_reply_size(std::size_t configurations, std::size_t points,
 ReplySize link_points_reply_size(std::size_t configurations, std::size_t points,
                                  std::size_t link_name_bytes, std::size_t point_name_bytes,
                                  std::size_t region_name_bytes) {
-  static const ReplySize point = [] {
-    pb::LinkPointResult r;
-    fill(r.mutable_position_m());
-    r.set_speed_mps(kSet);
-    fill(r.mutable_direction());
-    r.mutable_reflected_mass()->set_mass_kg(kSet);
-    r.mutable_reflected_mass()->set_reachable(true);
-    r.set_permitted_mps(kSet);
-    r.set_binding(pb::BINDING_LIMIT_PRESSURE);
-    r.set_ratio(kSet);
-    r.set_centre_still(true);
-    return measured(r);  // without its names
-  }();
-  static const ReplySize limiting = [] {
-    pb::LinkLimiting l;
-    l.set_binding(pb::BINDING_LIMIT_PRESSURE);
-    l.set_ratio(kSet);
-    l.set_speed_mps(kSet);
-    l.set_permitted_mps(kSet);
-    return measured(l);  // without its names
-  }();
-  ReplySize names = string_part(link_name_bytes);
-  names += string_part(point_name_bytes);
-  names += string_part(region_name_bytes);
-  ReplySize per_point = point;
-  per_point += names;
+  // Measured with names of the given lengths (their heap share included).
+  pb::LinkPointResult r;
+  r.set_link(std::string(link_name_bytes, 'x'));
+  r.set_point(std::string(point_name_bytes, 'x'));
+  r.set_region(std::string(region_name_bytes, 'x'));
+  fill(r.mutable_position_m());
+  r.set_speed_mps(kSet);
+  fill(r.mutable_direction());
+  r.mutable_reflected_mass()->set_mass_kg(kSet);
+  r.mutable_reflected_mass()->set_reachable(true);
+  r.set_permitted_mps(kSet);
+  r.set_binding(pb::BINDING_LIMIT_PRESSURE);
+  r.set_ratio(kSet);
+  r.set_centre_still(true);
+  ReplySize per_point = measured(r);
+  per_point.memory += kRepeatedSlot;  // the repeated field's spare capacity, at most as much
+  pb::LinkLimiting l;
+  l.set_link(r.link());
+  l.set_point(r.point());
+  l.set_region(r.region());
+  l.set_binding(pb::BINDING_LIMIT_PRESSURE);
+  l.set_ratio(kSet);
+  l.set_speed_mps(kSet);
+  l.set_permitted_mps(kSet);
   ReplySize per_config = {per_point.wire * points, per_point.memory * points};
-  per_config += limiting;
-  per_config += names;
+  per_config += measured(l);
   return with_memory_slack({per_config.wire * configurations, per_config.memory * configurations});
 }
 

@@ -119,6 +119,10 @@ pb::RegisterRobotRequest base_register() {
   pb::JointOverride* held = r.add_overrides();
   held->set_joint("finger_joint");
   held->set_held_position_rad(0.25);
+  pb::LinkCapsule* capsule = r.add_link_capsules();
+  capsule->set_link("l1");
+  capsule->set_radius_m(0.05);
+  for (const double v : {0.0, 0.0, 0.0, 0.1, 0.0, 0.0}) capsule->add_segment_m(v);
   return r;
 }
 
@@ -167,6 +171,8 @@ pb::QueryPointRequest base_query(ShapeKind shape = ShapeKind::kCylinder) {
   *r.mutable_payload() = base_payload(shape);
   *r.add_points() = base_point();
   r.add_regions("hand_fingers");
+  const std::vector<double> qd = {0.1, 0.2, -0.1, 0.3, 0.1, 0.2};
+  r.mutable_joint_velocities_radps()->Add(qd.begin(), qd.end());
   return r;
 }
 

@@ -6,6 +6,9 @@
 
 #include <gtest/gtest.h>
 
+#include <fstream>
+#include <sstream>
+
 #include "engine/service.hpp"
 #include "server/admission.hpp"
 #include "server/handlers.hpp"
@@ -152,6 +155,39 @@ TEST(ReplySize, QueryPointBoundsTheRealReply) {
   EXPECT_GE(bound.memory, reply.SpaceUsedLong());
   // Six velocity modes each leave room for a failure's message: looser than the map bounds.
   EXPECT_LE(bound.wire, 3 * wire + 4096);
+}
+
+TEST(ReplySize, QueryPointWithLinkPointsBoundsTheRealReply) {
+  Fixture f;
+  std::ifstream file(std::string(SAFETYMAP_SOURCE_DIR) +
+                     "/tests/fixtures/iiwa14_primitive_collision.urdf");
+  std::stringstream text;
+  text << file.rdbuf();
+  engine::RobotSpec spec;
+  spec.name = "iiwa_reply";
+  spec.urdf = text.str();
+  spec.links.capsules.push_back({"iiwa_link_6", 0.06, std::nullopt});
+  spec.links.regions["iiwa_link_2"] = {"upper_arm_elbow"};
+  f.service.register_robot(spec);
+  pb::QueryPointRequest request;
+  request.set_robot("iiwa_reply");
+  request.mutable_direction()->set_x(1);
+  request.add_regions("chest");
+  for (int k = 0; k < 10; ++k) {
+    auto* q = request.add_configurations();
+    for (int j = 0; j < 7; ++j) q->add_joint_positions_rad(0.1 * (j + 1) - 0.05 * k);
+  }
+  for (int j = 0; j < 7; ++j) request.add_joint_velocities_radps(0.3 - 0.1 * j);
+  pb::QueryPointResponse reply;
+  f.handlers.query_point(request, reply, f.cancel, f.ticket());
+  ASSERT_EQ(reply.results(0).links_size(), 5 * 32 + 2);
+  const std::size_t region_text =
+      5 + safe_velocity(1.0, "chest", ContactType::kTransient).note.size();
+  ReplySize bound = server::query_point_reply_size(10, 0, 0, 1, region_text, 7);
+  bound += server::link_points_reply_size(10, 5 * 32 + 2, 11, 17, 15);
+  EXPECT_GE(bound.wire, reply.ByteSizeLong());
+  EXPECT_GE(bound.memory, reply.SpaceUsedLong());
+  EXPECT_LE(bound.wire, 3 * reply.ByteSizeLong() + 4096);
 }
 
 TEST(ReplySize, TimeOptimalBoundsTheRealReply) {
