@@ -163,7 +163,21 @@ SpeedLimitPlan plan_points(const Model& model, const TrajectoryRequest& request)
     add(std::string(kLeadingPointName), Vec3::Zero(), request.payload->leading_contact,
         request.iso.regions);
   }
+  plan.links = plan_link_points(model, request.iso.regions);
+  for (std::size_t k = 0; k < plan.links.points.size(); ++k) {
+    const std::vector<std::string>& regions =
+        plan.links.region_sets[static_cast<std::size_t>(plan.links.region_set[k])];
+    plan.points.push_back({Vec3::Zero(), std::nullopt, regions, static_cast<int>(k)});
+    plan.point_names.push_back(plan.links.point_links[k] + ":" + plan.links.points[k].name);
+  }
   plan.qd_max = model.velocity_limits();
+  if (!plan.links.points.empty()) {
+    plan.notes.push_back(
+        "every checked point of the links' shapes (" + std::to_string(plan.links.points.size()) +
+        ", named LINK:POINT) is compared along its own motion with the whole arm's reflected "
+        "mass (docs/physics.md, section 11); a sphere centre or capsule end that does not move "
+        "is not compared");
+  }
   plan.notes.push_back("a point slower than " + format_number(kNoMotionSpeedMps) +
                        " m/s has no motion direction and is not compared");
   if (plan.leading) {
@@ -176,7 +190,8 @@ SpeedLimitPlan plan_points(const Model& model, const TrajectoryRequest& request)
 }
 
 void evaluate_sample(const Model& model, Workspace& ws, const TrajectoryRequest& request,
-                     const SpeedLimitPlan& setup, Mat6X& J_WP, TrajectorySample& sample) {
+                     const SpeedLimitPlan& setup, Mat6X& J_WP, LinkPointsAtState& links,
+                     TrajectorySample& sample) {
   const VecX& qd_max = setup.qd_max;
   compute_dynamics(model, ws, sample.q);
   const Mat6 K_pseudo_star =
@@ -211,7 +226,22 @@ void evaluate_sample(const Model& model, Workspace& ws, const TrajectoryRequest&
       const Vec3 p_EP = leading_point(*request.payload->shape, ws.X_WE.R, direction);
       point_jacobian(ws, p_EP, J_WP);
       sample.points.push_back(point_speed(J_WP.topRows<3>() * sample.qd, K_pseudo_star,
-                                          ws.X_WE.R * p_EP, setup.points.back(), contact_type));
+                                          ws.X_WE.R * p_EP, setup.points[1 + points_of_interest],
+                                          contact_type));
+    }
+  }
+  if (!setup.links.points.empty()) {
+    link_points_after_dynamics(model, ws, setup.links, request.payload, contact_type, sample.qd,
+                               links);
+    for (const LinkPointSpeed& f : links.points) {
+      PointSpeed& out = sample.points.emplace_back();
+      out.speed_mps = f.speed_mps;
+      out.u = f.u;
+      out.mass = f.mass;
+      out.permitted_mps = f.permitted_mps;
+      out.region = f.region;
+      out.binding = f.binding;
+      out.ratio = f.ratio;
     }
   }
   for (int i = 0; i < model.dof(); ++i) {
@@ -231,8 +261,8 @@ namespace {
 // re-check, so that a re-check sample at a checked sample's place equals it bit for bit. Throws
 // InvalidInput for a speed that is not finite.
 void evaluate_step(const Model& model, Workspace& ws, const TrajectoryRequest& request,
-                   const SpeedLimitPlan& setup, Mat6X& J_WP, std::size_t k, int j, int steps,
-                   TrajectorySample& sample) {
+                   const SpeedLimitPlan& setup, Mat6X& J_WP, LinkPointsAtState& links,
+                   std::size_t k, int j, int steps, TrajectorySample& sample) {
   const TrajectoryWaypoint& a = request.waypoints[k];
   const TrajectoryWaypoint& b = request.waypoints[k + 1];
   const double s = static_cast<double>(j) / steps;
@@ -245,7 +275,7 @@ void evaluate_step(const Model& model, Workspace& ws, const TrajectoryRequest& r
     sample.q = (1.0 - s) * a.q + s * b.q;
   }
   sample.qd = sample_velocity(request, k, s);
-  evaluate_sample(model, ws, request, setup, J_WP, sample);
+  evaluate_sample(model, ws, request, setup, J_WP, links, sample);
   for (std::size_t p = 0; p < sample.points.size(); ++p) {
     if (std::isfinite(sample.points[p].speed_mps)) continue;
     throw InvalidInput("the speed of point '" + setup.point_names[p] + "' between " +
@@ -271,6 +301,7 @@ TrajectoryCheck check_samples(const Model& model, Workspace& ws, const Trajector
   out.notes.insert(out.notes.end(), setup.notes.begin(), setup.notes.end());
 
   Mat6X J_WP(6, model.dof());
+  LinkPointsAtState links;
   const int steps = request.resolution + 1;
   const std::size_t segments = request.waypoints.size() - 1;
   out.samples.reserve(segments * static_cast<std::size_t>(steps + 1));
@@ -279,7 +310,7 @@ TrajectoryCheck check_samples(const Model& model, Workspace& ws, const Trajector
     for (int j = 0; j <= steps; ++j) {
       if (cancel && cancel->load(std::memory_order_relaxed)) throw Cancelled();
       TrajectorySample& sample = out.samples.emplace_back();
-      evaluate_step(model, ws, request, setup, J_WP, k, j, steps, sample);
+      evaluate_step(model, ws, request, setup, J_WP, links, k, j, steps, sample);
       const int index = static_cast<int>(out.samples.size() - 1);
       for (std::size_t p = 0; p < sample.points.size(); ++p) {
         const PointSpeed& ps = sample.points[p];
@@ -306,13 +337,14 @@ TrajectoryVerification verify_samples(const Model& model, Workspace& ws,
                                       const std::atomic<bool>* cancel) {
   TrajectoryVerification out;
   Mat6X J_WP(6, model.dof());
+  LinkPointsAtState links;
   TrajectorySample sample;  // reused: no per-sample output
   const int steps = (request.resolution + 1) * kVerificationFactor;
   const std::size_t segments = request.waypoints.size() - 1;
   for (std::size_t k = 0; k < segments; ++k) {
     for (int j = 0; j <= steps; ++j) {
       if (cancel && cancel->load(std::memory_order_relaxed)) throw Cancelled();
-      evaluate_step(model, ws, request, setup, J_WP, k, j, steps, sample);
+      evaluate_step(model, ws, request, setup, J_WP, links, k, j, steps, sample);
       for (const PointSpeed& ps : sample.points) {
         if (ps.permitted_mps) out.max_ratio = std::max(out.max_ratio, ps.ratio);
       }
@@ -368,7 +400,7 @@ void speed_limit_at(const Model& model, Workspace& ws, const TrajectoryRequest& 
   sample.q = q;
   sample.qd = qd;
   if (out.J_WP.cols() != model.dof()) out.J_WP.resize(6, model.dof());
-  evaluate_sample(model, ws, setup, plan, out.J_WP, sample);
+  evaluate_sample(model, ws, setup, plan, out.J_WP, out.links, sample);
   out.max_ratio = 0.0;
   out.limiting.reset();
   for (std::size_t p = 0; p < sample.points.size(); ++p) {

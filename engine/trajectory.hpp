@@ -20,6 +20,7 @@
 #include "core/biomech/iso_ts_15066.hpp"
 #include "core/payload/payload.hpp"
 #include "core/safety_map/payload_map.hpp"
+#include "engine/whole_arm.hpp"
 
 namespace safetymap::engine {
 
@@ -138,6 +139,7 @@ struct PlannedPoint {
   Vec3 p_EP = Vec3::Zero();
   std::optional<PressureContact> contact;
   std::vector<std::string> regions;
+  int link_point = -1;  // a checked point of a link's shape: its index in SpeedLimitPlan::links
 };
 
 /// The points a request checks (tip, points of interest, leading point) with their names and
@@ -146,9 +148,12 @@ struct PlannedPoint {
 struct SpeedLimitPlan {
   std::vector<PlannedPoint> points;
   std::vector<std::string> point_names;
-  bool leading = false;            // the last point is the payload shape's leading point
+  bool leading = false;            // the payload shape's leading point follows the points
   VecX qd_max;                     // the joint velocity limits
   std::vector<std::string> notes;  // the assumptions applied to every state
+  // The checked points of the robot's link shapes (the whole arm, issue #26), after the tip,
+  // the points of interest and the leading point, named "LINK:POINT".
+  LinkPointPlan links;
 };
 
 /// One state's speed limit (a cell controller's): the request's points at (q, qd).
@@ -159,6 +164,7 @@ struct StateSpeedLimit {
   std::optional<int> limiting;  // the point with the largest ratio; empty: nothing moves
   double joint_scaling = 1.0;   // min(1, 1 / sample.joint_velocity_ratio)
   Mat6X J_WP;                   // scratch
+  LinkPointsAtState links;      // scratch of the links' points
 };
 
 /// Throws InvalidInput naming the field: a bad payload, point or region, no default region, or a

@@ -5,11 +5,15 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <fstream>
 #include <regex>
+#include <sstream>
 
 #include "core/common/error.hpp"
 #include "core/dynamics/dynamics.hpp"
 #include "core/model/urdf_loader.hpp"
+#include "engine/time_optimal.hpp"
+#include "engine/trajectory.hpp"
 #include "tests/support/error_of.hpp"
 #include "tests/support/random_robot.hpp"
 
@@ -260,6 +264,102 @@ TEST(WholeArm, PublicIiwaUrdfShapes) {
                            "not read") == 0;
   }
   EXPECT_TRUE(warned);
+}
+
+Model iiwa_with_capsule(bool shapes) {
+  UrdfOptions options;
+  if (shapes) {
+    options.links.capsules.push_back(
+        {"iiwa_link_6", 0.06, std::array<Vec3, 2>{Vec3::Zero(), Vec3(0.0, 0.081, 0.0)}});
+    options.links.regions["iiwa_link_2"] = {"upper_arm_elbow"};
+  }
+  const std::string path =
+      std::string(SAFETYMAP_SOURCE_DIR) + "/tests/fixtures/iiwa14_primitive_collision.urdf";
+  if (shapes) return load_urdf_file(path, options);
+  // The same arm without shapes: its collision elements removed.
+  std::ifstream file(path);
+  std::stringstream text;
+  text << file.rdbuf();
+  std::string bare = text.str();
+  const std::size_t robot = bare.find("<robot");  // the comment above it names the element
+  for (std::size_t at = bare.find("<collision>", robot); at != std::string::npos;
+       at = bare.find("<collision>", robot)) {
+    const std::string end = "</collision>";
+    bare.erase(at, bare.find(end, at) + end.size() - at);
+  }
+  return load_urdf_string(bare, options);
+}
+
+TrajectoryRequest iiwa_path() {
+  TrajectoryRequest r;
+  const double qs[3][7] = {{0.0, 0.3, 0.0, -0.8, 0.0, 0.5, 0.0},
+                           {0.6, 0.6, 0.3, -1.1, 0.4, 0.2, 0.5},
+                           {1.2, 0.9, 0.5, -1.4, 0.8, -0.2, 1.0}};
+  for (int k = 0; k < 3; ++k) {
+    r.waypoints.push_back({0.5 * k, Eigen::Map<const VecX>(qs[k], 7), std::nullopt});
+  }
+  r.payload = Payload{2.0, Vec3(0, 0, 0.05), Mat3::Zero(), {}, std::nullopt, std::nullopt};
+  r.iso = IsoOptions{{"chest"}, ContactType::kTransient};
+  r.resolution = 3;
+  return r;
+}
+
+TEST(WholeArm, TrajectoryCheckAndSpeedLimitCompareEveryLinkPoint) {
+  const Model model = iiwa_with_capsule(true);
+  const TrajectoryRequest request = iiwa_path();
+  Workspace ws(model);
+  const TrajectoryCheck check = check_trajectory(model, ws, request);
+  const SpeedLimitPlan plan = plan_speed_limit(model, request);
+  ASSERT_EQ(check.point_names.size(), 1u + 5u * 32u + 2u);
+  EXPECT_EQ(check.point_names[1], "iiwa_link_1:cylinder0.rim0_p0");
+  EXPECT_EQ(check.point_names.back(), "iiwa_link_6:capsule0.end1");
+  EXPECT_EQ(check.regions[33], std::vector<std::string>{"upper_arm_elbow"});  // iiwa_link_2
+  const LinkPointPlan links = plan_link_points(model, request.iso.regions);
+  LinkPointsAtState alone;
+  StateSpeedLimit state;
+  double largest_link_ratio = 0.0;
+  for (const TrajectorySample& sample : check.samples) {
+    speed_limit_at(model, ws, request, plan, sample.q, sample.qd, state);
+    link_points_at(model, ws, links, request.payload, ContactType::kTransient, sample.q, sample.qd,
+                   alone);
+    ASSERT_EQ(state.sample.points.size(), sample.points.size());
+    for (std::size_t p = 0; p < sample.points.size(); ++p) {
+      EXPECT_EQ(state.sample.points[p].ratio, sample.points[p].ratio) << check.point_names[p];
+    }
+    for (std::size_t k = 0; k < alone.points.size(); ++k) {
+      const PointSpeed& got = sample.points[1 + k];
+      EXPECT_EQ(got.speed_mps, alone.points[k].speed_mps);
+      EXPECT_EQ(got.ratio, alone.points[k].ratio);
+      largest_link_ratio = std::max(largest_link_ratio, got.ratio);
+    }
+  }
+  EXPECT_GT(largest_link_ratio, 0.0);
+  EXPECT_GE(check.max_ratio, largest_link_ratio);
+  EXPECT_GE(check.verified_max_ratio, check.max_ratio);
+  // A retimed trajectory slows down for the links too: every checked ratio ends at or below 1.
+  const std::optional<RetimedTrajectory> retimed = retime_trajectory(model, ws, request, check);
+  ASSERT_TRUE(retimed.has_value());
+  EXPECT_TRUE(retimed->converged);
+  EXPECT_LE(retimed->max_ratio, 1.0);
+}
+
+TEST(WholeArm, TimeOptimalTimingCoversTheWholeArm) {
+  TimeOptimalRequest request;
+  request.path = iiwa_path();
+  request.acceleration_limits = VecX::Constant(7, 8.0);
+  request.grid_points = 200;
+  double durations[2] = {0.0, 0.0};
+  for (const bool shapes : {false, true}) {
+    const Model model = iiwa_with_capsule(shapes);
+    Workspace ws(model);
+    const TimeOptimalTrajectory t = time_optimal_trajectory(model, ws, request);
+    EXPECT_TRUE(t.converged);
+    EXPECT_LE(t.verified_max_ratio, 1.0 + kVerificationTolerance);
+    EXPECT_EQ(t.point_names.size(), shapes ? 1u + 5u * 32u + 2u : 1u);
+    durations[shapes ? 1 : 0] = t.duration_s;
+  }
+  // The links' points only add bounds: the whole arm is never faster than the tip alone.
+  EXPECT_GE(durations[1], durations[0]);
 }
 
 TEST(WholeArm, BadInputNamesTheLinkAndTheField) {

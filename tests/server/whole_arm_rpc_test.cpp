@@ -209,5 +209,33 @@ TEST_F(WholeArmRpc, QueryWithJointVelocitiesListsEveryLinkPointLocalEqualsRemote
               HasSubstr("joint_velocities_radps has 2 values but the robot has 7 joints"));
 }
 
+TEST_F(WholeArmRpc, CheckTrajectoryComparesEveryLinkPointLocalEqualsRemote) {
+  const std::string options =
+      " --link-capsule iiwa_link_6=0.06,0,0,0,0,0.081,0 --link-region iiwa_link_2=chest";
+  const CliRun registered = run_cli("register --server " + server_->address() + " --urdf " + kIiwa +
+                                    " --name iiwa_path" + options);
+  ASSERT_EQ(registered.status, 0) << registered.err;
+  const std::string csv = dir_->file("iiwa_path.csv");
+  std::ofstream(csv) << "t,q1,q2,q3,q4,q5,q6,q7\n"
+                        "0,0,0.3,0,-0.8,0,0.5,0\n"
+                        "0.5,0.6,0.6,0.3,-1.1,0.4,0.2,0.5\n"
+                        "1,1.2,0.9,0.5,-1.4,0.8,-0.2,1\n";
+  const std::string flags = " --trajectory " + csv + " --region hand_fingers --resolution 2";
+  for (const std::string& timing : {std::string(), std::string(" --time-optimal --grid 100 "
+                                                               "--acceleration-limits "
+                                                               "8,8,8,8,8,8,8")}) {
+    SCOPED_TRACE(timing);
+    const CliRun local =
+        run_cli("local check-trajectory --urdf " + kIiwa + options + flags + timing + " --json");
+    const CliRun remote = run_cli("check-trajectory --server " + server_->address() +
+                                  " --robot iiwa_path" + flags + timing + " --json");
+    ASSERT_EQ(local.status, 0) << local.err;
+    ASSERT_EQ(remote.status, 0) << remote.err;
+    EXPECT_EQ(local.out, remote.out);
+    EXPECT_THAT(remote.out, HasSubstr("\"name\":\"iiwa_link_6:capsule0.end1\""));
+    EXPECT_THAT(remote.out, HasSubstr("\"name\":\"iiwa_link_1:cylinder0.rim0_p0\""));
+  }
+}
+
 }  // namespace
 }  // namespace safetymap::testing
