@@ -12,6 +12,7 @@
 #include "core/common/error.hpp"
 #include "core/dynamics/dynamics.hpp"
 #include "core/model/urdf_loader.hpp"
+#include "engine/service.hpp"
 #include "engine/time_optimal.hpp"
 #include "engine/trajectory.hpp"
 #include "tests/support/error_of.hpp"
@@ -360,6 +361,36 @@ TEST(WholeArm, TimeOptimalTimingCoversTheWholeArm) {
   }
   // The links' points only add bounds: the whole arm is never faster than the tip alone.
   EXPECT_GE(durations[1], durations[0]);
+}
+
+TEST(WholeArm, LinkOptionsAreStoredBesideTheOverridesAndKeepOldContentHashes) {
+  std::map<std::string, JointOverride> overrides;
+  overrides["joint2"].velocity_limit = 1.5;
+  // Without link options the stored bytes are the overrides' own: old robots keep their hash.
+  EXPECT_EQ(Service::robot_options_json(overrides, {}), Service::overrides_json(overrides));
+  EXPECT_EQ(Service::robot_options_json({}, {}), "{}");
+  LinkOptions links;
+  links.capsules.push_back({"link1", 0.05, std::nullopt});
+  links.capsules.push_back(
+      {"link2", 0.1, std::array<Vec3, 2>{Vec3(0.1, 0.2, 0.3), Vec3(-0.4, 0.5, 1.0 / 3.0)}});
+  links.regions["link2"] = {"chest", "abdomen"};
+  const std::string text = Service::robot_options_json(overrides, links);
+  EXPECT_EQ(
+      text.substr(0, text.find("\"@links\"")),
+      Service::overrides_json(overrides).substr(0, Service::overrides_json(overrides).size() - 1) +
+          ",");
+  const LinkOptions back = Service::parse_link_options_json(text);
+  ASSERT_EQ(back.capsules.size(), 2u);
+  EXPECT_EQ(back.capsules[0].link, "link1");
+  EXPECT_FALSE(back.capsules[0].segment.has_value());
+  EXPECT_EQ((*back.capsules[1].segment)[1].z(), 1.0 / 3.0);  // 17 digits: exact
+  EXPECT_EQ(back.regions, links.regions);
+  EXPECT_EQ(Service::parse_overrides_json(text).size(), 1u);
+  EXPECT_EQ(Service::robot_options_json(Service::parse_overrides_json(text), back), text);
+  std::map<std::string, JointOverride> reserved;
+  reserved["@links"].armature = 0.1;
+  EXPECT_EQ(testing::error_of([&] { Service::robot_options_json(reserved, links); }),
+            "joint '@links': the name is reserved for the link options; rename the joint");
 }
 
 TEST(WholeArm, BadInputNamesTheLinkAndTheField) {
