@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
 #include <string>
 
 #include "core/common/error.hpp"
@@ -54,6 +55,21 @@ bool takes_largest(const MapViewRequest& request) {
   return request.extreme == ViewExtreme::kMax;
 }
 
+// v_safe is non-increasing in the mass when no finite mass gives less than +infinity does (the
+// formula's steps are correctly rounded, hence monotone; +infinity takes its own branch).
+bool safe_velocity_falls_with_mass(const IsoOptions& iso) {
+  const std::string& region = iso.regions.front();
+  return safe_velocity(std::numeric_limits<double>::max(), region, iso.contact).v_max_m_per_s >=
+         safe_velocity(std::numeric_limits<double>::infinity(), region, iso.contact).v_max_m_per_s;
+}
+
+bool exact_from_figures(const MapViewRequest& request) {
+  if (request.figure != ViewFigure::kSafeVelocity) return !iso_figure(request.figure);
+  const ViewStatistic statistic = request.statistic.value_or(ViewStatistic::kMedian);
+  return (statistic == ViewStatistic::kMin || statistic == ViewStatistic::kMax) &&
+         request.iso.regions.size() == 1 && safe_velocity_falls_with_mass(request.iso);
+}
+
 std::vector<int> all_indices(int n) {
   std::vector<int> out(static_cast<std::size_t>(n));
   for (int i = 0; i < n; ++i) out[static_cast<std::size_t>(i)] = i;
@@ -61,6 +77,10 @@ std::vector<int> all_indices(int n) {
 }
 
 }  // namespace
+
+bool view_reads_samples(const MapViewRequest& request) {
+  return !exact_from_figures(request);
+}
 
 std::size_t ViewGrid::cells() const {
   const auto c = static_cast<std::uint64_t>(columns), r = static_cast<std::uint64_t>(rows);
@@ -168,6 +188,10 @@ MapView map_view(const SafetyMap& map, const MapRefinement* refinement,
   const bool largest = takes_largest(request);
   const ViewStatistic statistic = request.statistic.value_or(ViewStatistic::kMedian);
   const int D = map.num_directions();
+  const bool from_figures = exact_from_figures(request);
+  if (!from_figures && map.size() == 0 && !map.cuboids.empty()) {
+    throw std::logic_error("map_view: this view reads samples; the map holds figures alone");
+  }
   for (std::size_t c = 0; c < map.cuboids.size(); ++c) {
     if (cancel && cancel->load()) throw Cancelled();
     const Eigen::Vector3i& index = map.cuboids[c].index;
@@ -178,7 +202,21 @@ MapView map_view(const SafetyMap& map, const MapRefinement* refinement,
     const int cuboid = static_cast<int>(c);
     for (int d : directions) {
       double v = 0.0;
-      if (iso_figure(request.figure)) {
+      const DirectionSummary& s =
+          map.summaries[c * static_cast<std::size_t>(D) + static_cast<std::size_t>(d)];
+      if (request.figure == ViewFigure::kSafeVelocity && from_figures) {
+        // As map_iso_summaries sets them (GetMap), from the cuboid's extremes alone.
+        const bool lowest = statistic == ViewStatistic::kMin;
+        const CuboidRefinement* refined = refinement ? find_cell(*refinement, cuboid, d) : nullptr;
+        if (refined) {
+          const RefinedRegion region = refined_iso_summaries(*refined, request.iso).front();
+          v = lowest ? region.safe_velocity_min_mps : region.safe_velocity_max_mps;
+        } else {
+          v = safe_velocity(lowest ? s.reflected_mass_kg.max : s.reflected_mass_kg.min,
+                            request.iso.regions.front(), request.iso.contact)
+                  .v_max_m_per_s;
+        }
+      } else if (iso_figure(request.figure)) {
         const CuboidRefinement* refined = refinement ? find_cell(*refinement, cuboid, d) : nullptr;
         const RegionSummary region =
             map_iso_summaries(map, cuboid, d, request.iso, refined).front();
@@ -186,8 +224,6 @@ MapView map_view(const SafetyMap& map, const MapRefinement* refinement,
                 ? region.fraction_faster
                 : statistic_of(region.safe_velocity_mps, statistic);
       } else {
-        const DirectionSummary& s =
-            map.summaries[c * static_cast<std::size_t>(D) + static_cast<std::size_t>(d)];
         const Stats& stats = request.figure == ViewFigure::kReflectedMass ? s.reflected_mass_kg
                              : request.figure == ViewFigure::kOmegaZero   ? s.omega_zero_mps
                                                                           : s.omega_free_mps;

@@ -59,8 +59,16 @@ std::vector<int> check_view(const MapViewRequest& request, const SafetyMap& map,
 /// The most cells a view has (268 MB of cells); a larger grid is refused naming its size.
 inline constexpr std::size_t kMaxViewCells = std::size_t{1} << 24;
 
+/// Whether the view reads the map's samples: the share faster, and the safe velocity's p05,
+/// median and p95 (no per-cuboid figure gives them exactly). The other views read only the
+/// per-cuboid figures (a map of figures alone, Service::get_map_figures, will do): the safe
+/// velocity's min and max are v_safe of the cuboid's largest and smallest mass (v_safe falls as
+/// the mass grows, in floating point too: checked per region), or the refined ones.
+bool view_reads_samples(const MapViewRequest& request);
+
 /// The view; `refinement` (null: none) sets the safe velocities of refined cells as GetMap does.
-/// Throws Cancelled when `cancel` becomes true.
+/// Throws Cancelled when `cancel` becomes true; std::logic_error when the view reads samples and
+/// the map has none.
 MapView map_view(const SafetyMap& map, const MapRefinement* refinement,
                  const MapViewRequest& request, const std::atomic<bool>* cancel = nullptr);
 

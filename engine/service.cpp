@@ -358,6 +358,12 @@ void Service::delete_robot(std::int64_t id) {
 }
 
 std::optional<Service::Cached> Service::cached(std::int64_t map_id) {
+  return cached_where(
+      [&](const CacheEntry& entry) { return entry.map_id == map_id && !entry.value.figures_only; },
+      true);
+}
+
+std::optional<Service::Cached> Service::cached_figures(std::int64_t map_id) {
   return cached_where([&](const CacheEntry& entry) { return entry.map_id == map_id; }, true);
 }
 
@@ -367,7 +373,7 @@ std::optional<Service::Cached> Service::cached(std::int64_t robot_id,
   return cached_where(
       [&](const CacheEntry& entry) {
         return entry.value.record.robot_id == robot_id &&
-               entry.value.record.params_hash == params_hash;
+               entry.value.record.params_hash == params_hash && !entry.value.figures_only;
       },
       false);
 }
@@ -393,6 +399,7 @@ MapHandle Service::handle_of(const Cached& entry) {
   handle.refine = map_params_from_json(entry.record.params_json).refine;
   handle.map = entry.map;
   handle.refinement = entry.refinement;
+  handle.figures_only = entry.figures_only;
   return handle;
 }
 
@@ -401,7 +408,7 @@ void Service::remember(Cached entry) {
   const std::size_t bytes = map_memory_bytes(*entry.map);
   std::lock_guard lock(mutex_);
   for (const CacheEntry& e : lru_) {
-    if (e.map_id == map_id) return;
+    if (e.map_id == map_id && e.value.figures_only == entry.figures_only) return;
   }
   lru_.push_front({map_id, std::move(entry), bytes});
   stats_.bytes += bytes;
@@ -519,6 +526,7 @@ MapHandle Service::build_map(std::int64_t robot_id, const MapParams& params_in,
   for (std::string& block : encode_samples(*map))
     row.blobs.push_back({kSamplesBlob, seq++, std::move(block)});
   if (refinement) row.refined = refinement_rows(*refinement);
+  row.figures = encode_figures(*map);
   MapHandle handle;
   handle.record = store_.put_map(row);
   handle.map = map;
@@ -553,6 +561,10 @@ MapHandle Service::get_map(std::int64_t map_id) {
   for (storage::Blob& b : store_.read_blobs(map_id, kSamplesBlob))
     blocks.push_back(std::move(b.data));
   decode_samples(blocks, *map);
+  {
+    std::lock_guard lock(mutex_);
+    ++stats_.map_samples_decoded;
+  }
   if (map->size() != record->sample_count || dof != r.model->dof()) {
     throw storage::StorageError(storage::ErrorKind::kCorrupt,
                                 "map " + std::to_string(map_id) + " holds " +
@@ -566,6 +578,82 @@ MapHandle Service::get_map(std::int64_t map_id) {
   }
   remember({*record, map, handle.refinement});
   return handle;
+}
+
+MapHandle Service::get_map_figures(std::int64_t map_id) {
+  if (auto entry = cached_figures(map_id)) return handle_of(*entry);
+  const auto record = store_.get_map(map_id);
+  if (!record) throw NotFound("map " + std::to_string(map_id) + " does not exist");
+  std::optional<std::string> figures = store_.read_figures(map_id);
+  if (!figures) {
+    // Stored before schema version 5: decoded once (and cached whole, as get_map does); its
+    // figures are kept apart from the samples, so they outlive the samples in the cache.
+    MapHandle whole = get_map(map_id);
+    auto skeleton = std::make_shared<SafetyMap>();
+    skeleton->params = whole.map->params;
+    skeleton->dof = whole.map->dof;
+    skeleton->drawn = whole.map->drawn;
+    skeleton->summaries = whole.map->summaries;
+    skeleton->cuboids.reserve(whole.map->cuboids.size());
+    for (const Cuboid& c : whole.map->cuboids) skeleton->cuboids.push_back({c.index, c.bounds, {}});
+    remember({whole.record, skeleton, whole.refinement, true});
+    return whole;
+  }
+  const auto params_blobs = store_.read_blobs(map_id, kParamsBlob);
+  if (params_blobs.size() != 1) {
+    throw storage::StorageError(storage::ErrorKind::kCorrupt,
+                                "map " + std::to_string(map_id) + " has no parameter blob");
+  }
+  auto map = std::make_shared<SafetyMap>();
+  map->params = decode_params(params_blobs[0].data, map->dof);
+  map->drawn = map->params.samples;
+  try {
+    decode_figures(*figures, *map);
+  } catch (const InvalidInput& e) {
+    throw storage::StorageError(storage::ErrorKind::kCorrupt,
+                                "map " + std::to_string(map_id) + ": " + e.what());
+  }
+  std::int64_t samples = 0;
+  const std::size_t D = static_cast<std::size_t>(map->num_directions());
+  for (std::size_t c = 0; D > 0 && c < map->cuboids.size(); ++c)
+    samples += map->summaries[c * D].count;
+  if (D > 0 && samples != record->sample_count) {
+    throw storage::StorageError(storage::ErrorKind::kCorrupt,
+                                "map " + std::to_string(map_id) + ": its figures count " +
+                                    std::to_string(samples) + " samples, its record says " +
+                                    std::to_string(record->sample_count));
+  }
+  MapHandle handle;
+  handle.record = *record;
+  handle.existed = true;
+  handle.figures_only = true;
+  handle.refine = map_params_from_json(record->params_json).refine;
+  handle.map = map;
+  if (handle.refine.enabled) {
+    handle.refinement = std::make_shared<const MapRefinement>(
+        refinement_from_rows(store_.read_refined(map_id), *map, map_id));
+  }
+  {
+    std::lock_guard lock(mutex_);
+    ++stats_.map_figures_reads;
+  }
+  remember({*record, map, handle.refinement, true});
+  return handle;
+}
+
+MapHandle Service::with_samples(const MapHandle& handle) {
+  return handle.figures_only ? get_map(handle.record.id) : handle;
+}
+
+MapHandle Service::require_map_figures(std::int64_t robot_id, const MapParams& params_in,
+                                       const BuildRefinement& refine_in) {
+  const Robot r = robot(robot_id);
+  const MapParams params = validated(params_in, limits_.map);
+  const BuildRefinement refine = validated(refine_in);
+  const std::string hash = params_hash(params, r.model->dof(), refine);
+  if (auto entry = cached(robot_id, hash)) return handle_of(*entry);
+  if (const auto record = store_.find_map(robot_id, hash)) return get_map_figures(record->id);
+  return require_map(robot_id, params, refine);  // refuses it, naming the robot's maps
 }
 
 std::vector<storage::MapRecord> Service::list_maps(std::optional<std::int64_t> robot_id) const {

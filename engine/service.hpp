@@ -52,12 +52,17 @@ struct MapHandle {
   BuildRefinement refine;                           // how the map was built (off: no refinement)
   std::shared_ptr<const MapRefinement> refinement;  // its refined cells; null when off
   bool existed = false;  // true when found in the store rather than built now
+  // True when `map` holds only the per-cuboid figures (get_map_figures): cuboids with their
+  // index and bounds but no sample lists, and no sample arrays.
+  bool figures_only = false;
 };
 
 struct CacheStats {
   std::uint64_t hits = 0, misses = 0;
   std::size_t bytes = 0, entries = 0;
-  std::uint64_t robot_store_reads = 0;  // robots read from the store (not cached before)
+  std::uint64_t robot_store_reads = 0;    // robots read from the store (not cached before)
+  std::uint64_t map_samples_decoded = 0;  // maps whose samples were read and decoded
+  std::uint64_t map_figures_reads = 0;    // maps whose stored figures alone were read
 };
 
 /// What Service::revalidate_cache kept and dropped.
@@ -113,6 +118,16 @@ class Service {
                         const BuildRefinement& refine = {});
   static constexpr std::size_t kListedMaps = 8;
   MapHandle get_map(std::int64_t map_id);
+  /// A map's per-cuboid figures without its samples (figures_only; the whole map instead when it
+  /// is cached): what a view reads. Read from the figures stored with the map; a map stored without
+  /// them (before schema version 5) is decoded once and its figures are kept in the cache apart
+  /// from its samples (stored rows never change, and the store may be read-only).
+  MapHandle get_map_figures(std::int64_t map_id);
+  /// The whole map of a handle that may hold figures alone (get_map for figures_only).
+  MapHandle with_samples(const MapHandle& handle);
+  /// get_map_figures selected as require_map selects (and refuses) a map.
+  MapHandle require_map_figures(std::int64_t robot_id, const MapParams& params,
+                                const BuildRefinement& refine = {});
   std::vector<storage::MapRecord> list_maps(std::optional<std::int64_t> robot_id) const;
 
   PayloadMapResult payload_on_map(std::int64_t map_id, const Payload& payload,
@@ -163,10 +178,13 @@ class Service {
     storage::MapRecord record;
     std::shared_ptr<const SafetyMap> map;
     std::shared_ptr<const MapRefinement> refinement;
+    bool figures_only = false;  // a map of figures alone (get_map_figures)
   };
   // A cached map by id (counting a hit or a miss), or by robot and parameters (a hit only).
   std::optional<Cached> cached(std::int64_t map_id);
   std::optional<Cached> cached(std::int64_t robot_id, std::string_view params_hash);
+  // A cached map of figures alone, or a whole map, by id (counting a hit or a miss).
+  std::optional<Cached> cached_figures(std::int64_t map_id);
   template <typename Match>
   std::optional<Cached> cached_where(const Match& match, bool count_miss);
   static MapHandle handle_of(const Cached& entry);

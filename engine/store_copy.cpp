@@ -46,6 +46,7 @@ StoreCopyReport copy_store(const storage::Store& from, storage::Store& to,
           }
         }
         row.refined = from.read_refined(map.id);
+        row.figures = from.read_figures(map.id).value_or("");
         there = to.put_map(row);
       }
       if (there->checksum != map.checksum) {

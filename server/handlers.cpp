@@ -261,16 +261,18 @@ void Handlers::build_map(const pb::BuildMapRequest& request,
   result.set_build_time_s(seconds_since(start));
 }
 
-engine::MapHandle Handlers::select_map(const pb::MapSelector& selector) {
+engine::MapHandle Handlers::select_map(const pb::MapSelector& selector, bool figures_only) {
   switch (selector.selector_case()) {
     case pb::MapSelector::kMapId:
-      return service_.get_map(selector.map_id());
+      return figures_only ? service_.get_map_figures(selector.map_id())
+                          : service_.get_map(selector.map_id());
     case pb::MapSelector::kLookup: {
       const engine::Robot robot = service_.robot(required_robot(selector.lookup().robot()));
       const MapParams params = from_proto(selector.lookup().params());
       const BuildRefinement refine = rpc::refinement_from_proto(selector.lookup().params());
       check_map_limits(params);
-      return service_.require_map(robot.record.id, params, refine);
+      return figures_only ? service_.require_map_figures(robot.record.id, params, refine)
+                          : service_.require_map(robot.record.id, params, refine);
     }
     case pb::MapSelector::SELECTOR_NOT_SET:
       break;
@@ -327,13 +329,13 @@ void Handlers::get_map(const pb::GetMapRequest& request, pb::GetMapResponse& res
   check_count(static_cast<std::size_t>(request.regions_size()), limits_.max_regions, "regions",
               "--max-regions");
   const IsoOptions iso = iso_options(request.regions(), request.contact());
+  if (request.has_view()) {
+    get_map_view(request, select_map(request.map(), true), response, cancel, ticket);
+    return;
+  }
   const engine::MapHandle handle = select_map(request.map());
   const SafetyMap& map = *handle.map;
   to_proto(handle.record, &map, response.mutable_map());
-  if (request.has_view()) {
-    get_map_view(request, handle, response, cancel, ticket);
-    return;
-  }
   const int D = map.num_directions();
   const std::vector<int> cuboids =
       select_indices(request.cuboids(), static_cast<int>(map.cuboids.size()), "cuboids");
@@ -377,13 +379,16 @@ void Handlers::get_map(const pb::GetMapRequest& request, pb::GetMapResponse& res
   check_reply(response);
 }
 
-void Handlers::get_map_view(const pb::GetMapRequest& request, const engine::MapHandle& handle,
+void Handlers::get_map_view(const pb::GetMapRequest& request, engine::MapHandle handle,
                             pb::GetMapResponse& response, const std::atomic<bool>& cancel,
                             Admission::Ticket& ticket) {
-  const SafetyMap& map = *handle.map;
   const engine::MapViewRequest view = rpc::view_from_proto(request);
-  const engine::ViewGrid grid = engine::view_grid(map, view.axis);
-  const std::vector<int> directions = engine::check_view(view, map, grid);
+  const engine::ViewGrid grid = engine::view_grid(*handle.map, view.axis);
+  const std::vector<int> directions = engine::check_view(view, *handle.map, grid);
+  // Most views read the per-cuboid figures alone; the others decode the samples.
+  if (engine::view_reads_samples(view)) handle = service_.with_samples(handle);
+  const SafetyMap& map = *handle.map;
+  to_proto(handle.record, &map, response.mutable_map());
   const auto what = [&] {
     return "a view of " + std::to_string(grid.columns) + " x " + std::to_string(grid.rows) +
            " cells";

@@ -96,8 +96,9 @@ class Handlers {
   const RequestLimits& limits() const { return limits_; }
 
  private:
-  engine::MapHandle select_map(const pb::MapSelector& selector);
-  void get_map_view(const pb::GetMapRequest& request, const engine::MapHandle& handle,
+  // figures_only: the map's per-cuboid figures without its samples (Service::get_map_figures).
+  engine::MapHandle select_map(const pb::MapSelector& selector, bool figures_only = false);
+  void get_map_view(const pb::GetMapRequest& request, engine::MapHandle handle,
                     pb::GetMapResponse& response, const std::atomic<bool>& cancel,
                     Admission::Ticket& ticket);
   void check_map_limits(const MapParams& params) const;

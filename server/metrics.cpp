@@ -224,6 +224,14 @@ std::string Metrics::render(const ScrapeInputs& in) const {
            "Robots read from the database because they were not cached.");
     sample(out, "safetymap_robot_store_reads_total", "",
            std::to_string(in.cache->robot_store_reads));
+    header(out, "safetymap_map_samples_decoded_total", "counter",
+           "Maps whose samples were read from the database and decoded.");
+    sample(out, "safetymap_map_samples_decoded_total", "",
+           std::to_string(in.cache->map_samples_decoded));
+    header(out, "safetymap_map_figures_reads_total", "counter",
+           "Maps whose per-cuboid figures alone were read from the database (for views).");
+    sample(out, "safetymap_map_figures_reads_total", "",
+           std::to_string(in.cache->map_figures_reads));
   }
 
   const std::vector<BuildTracker::Build> builds = builds_.running();

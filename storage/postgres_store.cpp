@@ -145,9 +145,22 @@ CREATE INDEX robot_names_robot ON robot_names(robot_id);
              "migrate schema to version 4");
 }
 
+// Version 5: a map's per-cuboid figures, one row per map (schema.cpp).
+void migrate_to_v5(Connection& db) {
+  db.execute(R"sql(
+CREATE TABLE map_figures (
+  map_id BIGINT PRIMARY KEY NOT NULL REFERENCES maps(id) ON DELETE CASCADE,
+  sha256 TEXT NOT NULL,
+  data BYTEA NOT NULL
+);
+ALTER TABLE map_figures ALTER COLUMN data SET STORAGE EXTERNAL;
+)sql",
+             "migrate schema to version 5");
+}
+
 // Entry i brings a database to version i + 1.
 constexpr void (*kMigrations[])(Connection&) = {migrate_to_v1, migrate_to_v2, migrate_to_v3,
-                                                migrate_to_v4};
+                                                migrate_to_v4, migrate_to_v5};
 static_assert(std::size(kMigrations) == schema::kCurrentVersion);
 
 int read_meta_int(Connection& db, const std::string& where, std::string_view key) {
@@ -994,6 +1007,11 @@ MapRecord PostgresStore::put_map(const NewMap& map) {
               .add(row.evaluations),
           "insert refined extreme");
     }
+    if (!map.figures.empty()) {
+      db.query("INSERT INTO map_figures(map_id, sha256, data) VALUES($1, $2, $3)",
+               Params().add(record.id).add(sha256_hex(map.figures)).add_bytea(map.figures),
+               "insert map figures");
+    }
     notify(db, {StoreChange::Kind::kMapStored, record.robot_id, record.id});
     return record;  // visible to readers only once the transaction commits
   });
@@ -1092,6 +1110,23 @@ std::vector<RefinedExtremeRow> PostgresStore::read_refined(std::int64_t map_id) 
     }
     return rows;
   });
+}
+
+std::optional<std::string> PostgresStore::read_figures(std::int64_t map_id) const {
+  constexpr std::string_view kOperation = "read map figures";
+  struct Row {
+    std::string sha256, data;
+  };
+  const std::optional<Row> row = impl_->read(kOperation, [&](Connection& db) {
+    require_map(db, kOperation, map_id);
+    const Result found = db.query("SELECT sha256, data FROM map_figures WHERE map_id = $1",
+                                  Params().add(map_id), kOperation);
+    return found.rows() == 0 ? std::nullopt
+                             : std::optional<Row>(Row{found.bytes(0, 0), found.bytes(0, 1)});
+  });
+  if (!row) return std::nullopt;
+  rules::check_figures_digest(map_id, row->sha256, row->data);
+  return row->data;
 }
 
 void PostgresStore::verify_map(std::int64_t map_id) const {

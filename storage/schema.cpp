@@ -124,9 +124,22 @@ CREATE INDEX robot_names_robot ON robot_names(robot_id);
              "migrate schema to version 4");
 }
 
+// Version 5: a map's per-cuboid figures (one opaque row per map, its SHA-256 beside it), written
+// in the map's transaction. Maps stored before have none; compatible_version stays 4.
+void migrate_to_v5(Database& db) {
+  db.execute(R"sql(
+CREATE TABLE map_figures (
+  map_id INTEGER PRIMARY KEY NOT NULL REFERENCES maps(id) ON DELETE CASCADE,
+  sha256 TEXT NOT NULL,
+  data BLOB NOT NULL
+);
+)sql",
+             "migrate schema to version 5");
+}
+
 // Entry i brings a database to version i + 1.
 constexpr void (*kMigrations[])(Database&) = {migrate_to_v1, migrate_to_v2, migrate_to_v3,
-                                              migrate_to_v4};
+                                              migrate_to_v4, migrate_to_v5};
 static_assert(std::size(kMigrations) == kCurrentVersion);
 
 int read_meta_int(Database& db, std::string_view key) {

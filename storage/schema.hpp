@@ -14,9 +14,11 @@ namespace safetymap::storage::schema {
 /// that can still read and write it. Version 2 is not safe for version-1 code to write (it would
 /// store maps without checksums); version-2 code may use a version-3 database (it ignores the
 /// refined extremes, and a map it stores has none). Version 4 (robots' other names) is not safe
-/// for older code to write (it could give a taken name to another robot). Append one entry per
-/// new version, and the migration of every backend with it.
-inline constexpr int kCompatibleVersions[] = {1, 2, 2, 4};
+/// for older code to write (it could give a taken name to another robot). Version-4 code may use
+/// a version-5 database (it ignores the per-cuboid figures, and a map it stores has none: they are
+/// computed from its samples when read). Append one entry per new version, and the migration of
+/// every backend with it.
+inline constexpr int kCompatibleVersions[] = {1, 2, 2, 4, 4};
 
 /// The schema version this build writes.
 inline constexpr int kCurrentVersion = static_cast<int>(std::size(kCompatibleVersions));

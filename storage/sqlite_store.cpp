@@ -476,6 +476,13 @@ MapRecord SqliteStore::put_map(const NewMap& map) {
       insert_refined.bind(12, row.improved ? 1 : 0).bind(13, row.evaluations).run();
       insert_refined.reset();
     }
+    if (!map.figures.empty()) {
+      Statement insert_figures(db, "INSERT INTO map_figures(map_id, sha256, data) VALUES(?, ?, ?)",
+                               "insert map figures");
+      const std::string digest = sha256_hex(map.figures);
+      bind_all(insert_figures, record.id, digest);
+      insert_figures.bind_blob(3, map.figures).run();
+    }
     return record;  // visible to readers only once the transaction commits
   });
 }
@@ -581,6 +588,28 @@ std::vector<RefinedExtremeRow> SqliteStore::read_refined(std::int64_t map_id) co
     }
     return rows;
   });
+}
+
+std::optional<std::string> SqliteStore::read_figures(std::int64_t map_id) const {
+  constexpr std::string_view kOperation = "read map figures";
+  struct Row {
+    std::string sha256, data;
+  };
+  const std::optional<Row> row = impl_->read(kOperation, [&](Database& db) {
+    Statement exists(db, "SELECT 1 FROM maps WHERE id = ?", kOperation);
+    if (!exists.bind(1, map_id).step()) {
+      throw StorageError(ErrorKind::kNotFound, std::string(kOperation) + ": map " +
+                                                   std::to_string(map_id) + " not found");
+    }
+    Statement select(db, "SELECT sha256, data FROM map_figures WHERE map_id = ?", kOperation);
+    select.bind(1, map_id);
+    if (!select.step()) return std::optional<Row>();
+    return std::optional<Row>(Row{select.column_text(0), select.column_blob(1)});
+  });
+  // Verified after the read connection went back to the pool.
+  if (!row) return std::nullopt;
+  rules::check_figures_digest(map_id, row->sha256, row->data);
+  return row->data;
 }
 
 void SqliteStore::verify_map(std::int64_t map_id) const {

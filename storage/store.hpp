@@ -70,6 +70,7 @@ struct NewMap {
   std::int64_t sample_count = 0;
   std::vector<Blob> blobs;
   std::vector<RefinedExtremeRow> refined = {};  // stored in the same transaction as the blobs
+  std::string figures = {};  // the per-cuboid figures, opaque (schema version 5); empty: none
 };
 
 inline constexpr std::string_view kMapStatusComplete = "complete";
@@ -173,6 +174,10 @@ class Store {
   /// The refined extremes of a map, ordered by cuboid, direction, figure (empty for a map built
   /// without refinement). Throws kNotFound for an unknown map.
   virtual std::vector<RefinedExtremeRow> read_refined(std::int64_t map_id) const = 0;
+  /// The per-cuboid figures stored with a map, verified against their stored SHA-256; nullopt for
+  /// a map stored without them (before schema version 5, or by older code). Throws kNotFound for
+  /// an unknown map, kCorrupt on a mismatch.
+  virtual std::optional<std::string> read_figures(std::int64_t map_id) const = 0;
   /// Re-verifies every blob of a map and the map checksum; throws kCorrupt or kNotFound.
   virtual void verify_map(std::int64_t map_id) const = 0;
 

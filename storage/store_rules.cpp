@@ -136,6 +136,16 @@ void throw_blob_mismatch(const std::string& where, const BlobDigest& stored,
                                               stored.sha256 + ", computed " + computed + ")");
 }
 
+void check_figures_digest(std::int64_t map_id, const std::string& stored_sha256,
+                          const std::string& data) {
+  const std::string computed = sha256_hex(data);
+  if (computed != stored_sha256) {
+    throw StorageError(ErrorKind::kCorrupt, "read map figures: map " + std::to_string(map_id) +
+                                                " figures are corrupt: sha256 mismatch (stored " +
+                                                stored_sha256 + ", computed " + computed + ")");
+  }
+}
+
 void check_map_checksum(const std::string& where, const MapRecord& map,
                         std::vector<BlobDigest> digests) {
   const std::string computed = map_checksum(std::move(digests));

@@ -40,6 +40,10 @@ bool has_name(const RobotRecord& robot, std::string_view name);
 [[noreturn]] void throw_blob_mismatch(const std::string& where, const BlobDigest& stored,
                                       const std::string& computed);
 
+/// Throws kCorrupt when a map's stored figures do not match their stored SHA-256.
+void check_figures_digest(std::int64_t map_id, const std::string& stored_sha256,
+                          const std::string& data);
+
 /// Checks a map's blob digests (computed from the data read) against its stored checksum.
 void check_map_checksum(const std::string& where, const MapRecord& map,
                         std::vector<BlobDigest> digests);

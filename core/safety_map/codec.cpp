@@ -1,5 +1,6 @@
 #include "core/safety_map/codec.hpp"
 
+#include <algorithm>
 #include <bit>
 #include <cstring>
 
@@ -219,6 +220,84 @@ void decode_samples(const std::vector<std::string>& blocks, SafetyMap& map) {
     r.finish();
   }
   index_and_summarize(map);
+}
+
+namespace {
+
+constexpr std::size_t kFiguresHeaderBytes = 16;
+constexpr std::size_t kFiguresIndexBytes = 12;
+constexpr std::size_t kFiguresCellBytes = 8 + 15 * 8;
+
+void write_stats(Writer& w, const Stats& s) {
+  for (double v : {s.min, s.p05, s.median, s.p95, s.max}) w.f64(v);
+}
+
+Stats read_stats(Reader& r) {
+  Stats s;
+  for (double* v : {&s.min, &s.p05, &s.median, &s.p95, &s.max}) *v = r.f64();
+  return s;
+}
+
+}  // namespace
+
+std::string encode_figures(const SafetyMap& map) {
+  const std::size_t D = static_cast<std::size_t>(map.num_directions());
+  Writer w;
+  w.reserve(kFiguresHeaderBytes +
+            map.cuboids.size() * (kFiguresIndexBytes + D * kFiguresCellBytes));
+  w.tag("SMF1");
+  w.u32(static_cast<std::uint32_t>(D));
+  w.u64(map.cuboids.size());
+  for (const Cuboid& c : map.cuboids) {
+    for (int i = 0; i < 3; ++i) w.u32(static_cast<std::uint32_t>(c.index[i]));
+  }
+  for (const DirectionSummary& s : map.summaries) {
+    w.i64(s.count);
+    write_stats(w, s.reflected_mass_kg);
+    write_stats(w, s.omega_zero_mps);
+    write_stats(w, s.omega_free_mps);
+  }
+  return w.take();
+}
+
+void decode_figures(const std::string& bytes, SafetyMap& map) {
+  Reader r(bytes, "map figures");
+  r.tag("SMF1");
+  const std::size_t D = static_cast<std::size_t>(map.num_directions());
+  if (r.u32() != D) r.fail("direction count differs from the map's");
+  const std::uint64_t count = r.u64();
+  // Checked against the bytes before anything is allocated.
+  const std::size_t per_cuboid = kFiguresIndexBytes + D * kFiguresCellBytes;
+  if (count > (bytes.size() - kFiguresHeaderBytes) / per_cuboid ||
+      bytes.size() != kFiguresHeaderBytes + count * per_cuboid) {
+    r.fail("size mismatch for " + std::to_string(count) + " cuboids");
+  }
+  const Vec3 origin = map.params.bounds ? Vec3(map.params.bounds->min()) : Vec3::Zero();
+  const double side = map.params.cuboid_side_m;
+  map.cuboids.assign(static_cast<std::size_t>(count), {});
+  for (std::size_t c = 0; c < map.cuboids.size(); ++c) {
+    Cuboid& cuboid = map.cuboids[c];
+    for (int i = 0; i < 3; ++i) cuboid.index[i] = static_cast<std::int32_t>(r.u32());
+    if (c > 0) {
+      const Eigen::Vector3i& before = map.cuboids[c - 1].index;
+      if (!std::lexicographical_compare(before.data(), before.data() + 3, cuboid.index.data(),
+                                        cuboid.index.data() + 3)) {
+        r.fail("cuboid indices out of order");
+      }
+    }
+    // As index_and_summarize sets them, bit for bit.
+    const Vec3 low = origin + side * cuboid.index.cast<double>();
+    cuboid.bounds = Eigen::AlignedBox3d(low, low + Vec3::Constant(side));
+  }
+  map.summaries.assign(map.cuboids.size() * D, {});
+  for (DirectionSummary& s : map.summaries) {
+    s.count = r.i64();
+    if (s.count < 1) r.fail("a cuboid without samples");
+    s.reflected_mass_kg = read_stats(r);
+    s.omega_zero_mps = read_stats(r);
+    s.omega_free_mps = read_stats(r);
+  }
+  r.finish();
 }
 
 }  // namespace safetymap

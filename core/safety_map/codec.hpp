@@ -7,6 +7,8 @@
 // Sample block: "SMS1", u32 dof, u32 D, u32 count, then per sample: q[dof], K_pseudo upper triangle
 //   (21, row by row), R_WE (9, row-major), p_WE (3), then per direction: reflected mass,
 //   omega_zero, omega_free.
+// Figures block: "SMF1", u32 D, u64 cuboids, i32 index[cuboids][3], then per cuboid and direction:
+//   i64 count, then min, p05, median, p95, max of reflected mass, omega_zero and omega_free.
 #include <string>
 #include <vector>
 
@@ -27,5 +29,11 @@ std::vector<std::string> encode_samples(const SafetyMap& map, int samples_per_bl
 /// Rebuilds the sample arrays from blocks (params and dof must already be set), then the
 /// cuboids and summaries. Throws InvalidInput on any inconsistency.
 void decode_samples(const std::vector<std::string>& blocks, SafetyMap& map);
+
+/// A map's per-cuboid figures (the cuboids' indices and summaries): what a view of the map reads.
+std::string encode_figures(const SafetyMap& map);
+/// Sets the cuboids (index and bounds, no sample lists) and summaries of `map` (params and dof
+/// already set; no samples): the map a view reads. Throws InvalidInput on any inconsistency.
+void decode_figures(const std::string& bytes, SafetyMap& map);
 
 }  // namespace safetymap

@@ -212,6 +212,57 @@ TEST(SafetyMap, CodecRoundTripIsBitExact) {
   EXPECT_THROW(decode_params("XXXX", dof), InvalidInput);
 }
 
+// The per-cuboid figures alone: the cuboids' indices and bounds and the summaries, bit for bit,
+// without samples; a damaged block is refused saying what is wrong.
+TEST(SafetyMap, FiguresRoundTripIsBitExact) {
+  MapParams params;
+  params.samples = 1500;
+  params.cuboid_side_m = 0.15;
+  params.bounds = Eigen::AlignedBox3d(Vec3(-0.93, -1, -0.7), Vec3(1, 1, 1.2));
+  const SafetyMap map = build_map(puma(), params);
+  const std::string figures = encode_figures(map);
+  const std::size_t D = 6;
+  EXPECT_EQ(figures.size(), 16 + map.cuboids.size() * (12 + D * 128));
+  SafetyMap back;
+  back.params = map.params;
+  back.dof = map.dof;
+  decode_figures(figures, back);
+  EXPECT_EQ(back.size(), 0);
+  ASSERT_EQ(back.cuboids.size(), map.cuboids.size());
+  for (std::size_t c = 0; c < map.cuboids.size(); ++c) {
+    EXPECT_EQ(back.cuboids[c].index, map.cuboids[c].index);
+    EXPECT_TRUE(same_bytes(std::vector<Vec3>{back.cuboids[c].bounds.min()},
+                           std::vector<Vec3>{map.cuboids[c].bounds.min()}));
+    EXPECT_TRUE(same_bytes(std::vector<Vec3>{back.cuboids[c].bounds.max()},
+                           std::vector<Vec3>{map.cuboids[c].bounds.max()}));
+    EXPECT_TRUE(back.cuboids[c].samples.empty());
+  }
+  EXPECT_TRUE(same_bytes(back.summaries, map.summaries));
+  EXPECT_EQ(encode_figures(back), figures);
+
+  const auto refused = [&](std::string bytes, const std::string& why) {
+    SafetyMap target;
+    target.params = map.params;
+    try {
+      decode_figures(bytes, target);
+      ADD_FAILURE() << "accepted: " << why;
+    } catch (const InvalidInput& e) {
+      EXPECT_THAT(e.what(), HasSubstr(why));
+    }
+  };
+  refused(figures.substr(0, figures.size() - 3), "map figures: size mismatch");
+  refused(figures + "x", "map figures: size mismatch");
+  refused("SMS1" + figures.substr(4), "map figures: bad tag");
+  std::string fewer_directions = figures;
+  fewer_directions[4] = 5;
+  refused(fewer_directions, "direction count differs from the map's");
+  if (map.cuboids.size() > 1) {
+    std::string swapped = figures;
+    std::swap_ranges(swapped.begin() + 16, swapped.begin() + 28, swapped.begin() + 28);
+    refused(swapped, "cuboid indices out of order");
+  }
+}
+
 TEST(SafetyMap, ProgressAndCancellation) {
   MapParams params;
   params.samples = 20000;

@@ -11,7 +11,9 @@
 #include <google/protobuf/util/json_util.h>
 
 #include "../support/cli_run.hpp"
+#include "metrics_scrape.hpp"
 #include "server_harness.hpp"
+#include "storage/sqlite.hpp"
 
 // Last: it includes <resolv.h>, whose _res macro is a parameter name in Eigen's headers.
 #include <httplib.h>
@@ -248,8 +250,10 @@ void expect_view(const pb::GetMapResponse& full, const pb::GetMapResponse& reply
   }
 }
 
-TEST_F(MapView, EveryCellEqualsTheReductionOfGetMapBitForBit) {
-  const std::vector<ViewCase> cases = {
+// Views of every figure, statistic, axis and extreme: the first seven read the per-cuboid figures
+// alone, the last two the samples (engine::view_reads_samples).
+std::vector<ViewCase> base_cases() {
+  return {
       {pb::VIEW_FIGURE_REFLECTED_MASS,
        pb::VIEW_STATISTIC_MEDIAN,
        pb::MAP_AXIS_UNSPECIFIED,
@@ -315,6 +319,10 @@ TEST_F(MapView, EveryCellEqualsTheReductionOfGetMapBitForBit) {
        {3},
        "hand_fingers"},
   };
+}
+
+TEST_F(MapView, EveryCellEqualsTheReductionOfGetMapBitForBit) {
+  const std::vector<ViewCase> cases = base_cases();
   for (const std::int64_t map_id : {fine_map_, bounded_map_, refined_map_}) {
     const pb::GetMapResponse plain = full_reply(*stub_, map_id, "");
     const pb::GetMapResponse iso = full_reply(*stub_, map_id, "hand_fingers");
@@ -353,6 +361,109 @@ TEST_F(MapView, EveryCellEqualsTheReductionOfGetMapBitForBit) {
           stub_->GetMap(context().get(), view_request(map_id, all[i]), &reply);
       ASSERT_TRUE(status.ok()) << status.error_message();
       expect_view(all[i].region.empty() ? plain : iso, reply, all[i]);
+    }
+  }
+}
+
+// A fresh daemon answers views from the figures stored with each map, without decoding a sample
+// (safetymap_map_samples_decoded_total stays 0), and a map stored before schema version 5 (here:
+// the rows and blobs the daemon writes, which version-4 code writes too, without map_figures)
+// from its samples, decoded once; every cell equals GetMap's reduction bit for bit.
+TEST(MapViewFromTheStore, AFreshDaemonViewsStoredFiguresAndAMigratedMapBitForBit) {
+  TempDir dir;
+  const std::string db = dir.file("stored.db");
+  std::int64_t old_map = 0, fine_map = 0, refined_map = 0;
+  {
+    ServerProcess server(dir, db);
+    pb::MapParameters params = small_map(2000, 8);
+    params.set_cuboid_side_m(0.15);
+    const BuildRun run = build(*server.stub(), "puma560", params);
+    ASSERT_TRUE(run.status.ok()) << run.status.error_message();
+    old_map = run.result.map().map_id();
+  }
+  {
+    storage::Database raw(db, SQLITE_OPEN_READWRITE);
+    raw.execute(
+        "DROP TABLE map_figures; UPDATE schema_meta SET value = 4 WHERE key = 'schema_version'",
+        "make a version-4 database");
+  }
+  {
+    ServerProcess server(dir, db);  // migrates to version 5; the old map has no figures
+    auto stub = server.stub();
+    pb::MapParameters fine = small_map(3000, 5);
+    fine.set_cuboid_side_m(0.1);
+    BuildRun run = build(*stub, "puma560", fine);
+    ASSERT_TRUE(run.status.ok()) << run.status.error_message();
+    fine_map = run.result.map().map_id();
+    pb::MapParameters refined = small_map(1500, 7);
+    refined.mutable_refine()->set_enabled(true);
+    for (int c : {0, 5, 9}) refined.mutable_refine()->add_cuboids(c);
+    refined.mutable_refine()->set_starts(2);
+    run = build(*stub, "puma560", refined);
+    ASSERT_TRUE(run.status.ok()) << run.status.error_message();
+    refined_map = run.result.map().map_id();
+  }
+  {
+    storage::Database raw(db, SQLITE_OPEN_READONLY);
+    EXPECT_EQ(
+        raw.query_text(
+            "SELECT group_concat(map_id) FROM (SELECT map_id FROM map_figures ORDER BY map_id)",
+            "figures"),
+        std::to_string(fine_map) + "," + std::to_string(refined_map));
+  }
+
+  ServerProcess server(dir, db, {"--metrics-listen", "127.0.0.1:0"});
+  const int metrics = metrics_port(server.log());
+  auto stub = server.stub();
+  const std::vector<ViewCase> cases = base_cases();
+  constexpr std::size_t kFromFigures = 7;  // base_cases(): the first seven read figures alone
+  std::map<std::int64_t, std::vector<std::pair<ViewCase, pb::GetMapResponse>>> replies;
+  const auto view = [&](std::int64_t map_id, const ViewCase& v) {
+    pb::GetMapResponse reply;
+    const grpc::Status status = stub->GetMap(context().get(), view_request(map_id, v), &reply);
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    replies[map_id].push_back({v, reply});
+    return reply;
+  };
+  const auto counters = [&] {
+    const auto s = scrape(metrics);
+    return std::pair{value(s, "safetymap_map_samples_decoded_total"),
+                     value(s, "safetymap_map_figures_reads_total")};
+  };
+  for (const std::int64_t map_id : {fine_map, refined_map}) {
+    for (std::size_t i = 0; i < kFromFigures; ++i) view(map_id, cases[i]);
+    // One layer per axis, the middle of the range the view's grid reports.
+    for (const pb::MapAxis axis : {pb::MAP_AXIS_X, pb::MAP_AXIS_Y, pb::MAP_AXIS_Z}) {
+      ViewCase v{pb::VIEW_FIGURE_SAFE_VELOCITY,
+                 pb::VIEW_STATISTIC_MAX,
+                 axis,
+                 std::nullopt,
+                 pb::VIEW_EXTREME_MIN,
+                 {},
+                 "hand_fingers"};
+      const pb::MapView grid = view(map_id, v).view();
+      v.layer = grid.first_layer() + grid.layers() / 2;
+      view(map_id, v);
+    }
+  }
+  EXPECT_EQ(counters(), (std::pair{0.0, 2.0})) << "views of stored figures decoded samples";
+  for (std::size_t i = 0; i < kFromFigures; ++i) view(old_map, cases[i]);
+  EXPECT_EQ(counters(), (std::pair{1.0, 2.0})) << "the migrated map is decoded once";
+  for (std::size_t i = kFromFigures; i < cases.size(); ++i) {
+    for (const std::int64_t map_id : {fine_map, refined_map, old_map}) view(map_id, cases[i]);
+  }
+  EXPECT_EQ(counters(), (std::pair{3.0, 2.0})) << "the median and the share faster read samples";
+
+  for (const auto& [map_id, answered] : replies) {
+    const pb::GetMapResponse plain = full_reply(*stub, map_id, "");
+    const pb::GetMapResponse iso = full_reply(*stub, map_id, "hand_fingers");
+    for (std::size_t i = 0; i < answered.size(); ++i) {
+      SCOPED_TRACE("map " + std::to_string(map_id) + ", view " + std::to_string(i));
+      const auto& [v, reply] = answered[i];
+      EXPECT_EQ(reply.map().cuboid_count(), plain.map().cuboid_count());
+      EXPECT_EQ(reply.map().sample_count(), plain.map().sample_count());
+      EXPECT_EQ(reply.map().drawn(), plain.map().drawn());
+      expect_view(v.region.empty() ? plain : iso, reply, v);
     }
   }
 }

@@ -253,6 +253,32 @@ TEST_P(StorageMaps, RefinedExtremesRoundTrip) {
       "read refined extremes: map " + std::to_string(record.id + 1) + " not found");
 }
 
+// The per-cuboid figures (schema version 5): stored with the map, read back byte for byte,
+// verified against their digest, deleted with the map.
+TEST_P(StorageMaps, FiguresRoundTripAndAreVerified) {
+  const auto opened = db_->open();
+  Store& store = *opened;
+  const RobotRecord robot = store.put_robot(make_robot("arm"));
+  const MapRecord without = store.put_map(make_map(robot.id, "plain", 1, 10, 1));
+  EXPECT_EQ(store.read_figures(without.id), std::nullopt);
+  NewMap map = make_map(robot.id, "figures", 1, 10, 2);
+  map.figures = random_bytes(4096, 7);
+  map.figures[5] = '\0';
+  const MapRecord record = store.put_map(map);
+  EXPECT_EQ(store.read_figures(record.id), map.figures);
+  EXPECT_EQ(record.checksum, map_checksum(map.blobs));  // the figures are apart from the blobs
+  db_->execute("UPDATE map_figures SET sha256 = '" + std::string(64, '0') +
+               "' WHERE map_id = " + std::to_string(record.id));
+  EXPECT_STORAGE_ERROR(store.read_figures(record.id), ErrorKind::kCorrupt,
+                       "read map figures: map " + std::to_string(record.id) +
+                           " figures are corrupt: sha256 mismatch (stored " + std::string(64, '0') +
+                           ", computed " + sha256_hex(map.figures) + ")");
+  EXPECT_TRUE(store.delete_map(record.id));
+  EXPECT_STORAGE_ERROR(store.read_figures(record.id), ErrorKind::kNotFound,
+                       "read map figures: map " + std::to_string(record.id) + " not found");
+  EXPECT_EQ(db_->query_int("SELECT count(*) FROM map_figures"), 0);
+}
+
 TEST(StorageSqliteMaps, InMemoryStoresAreIndependent) {
   SqliteStore a(":memory:");
   SqliteStore b(":memory:");

@@ -104,17 +104,18 @@ TEST(StorageSqliteMigration, Version1FixtureMigratesToTheCurrentVersionKeepingEv
     EXPECT_EQ(added.id, 3);
     EXPECT_GT(added.created_unix_ms, 0);
   }
-  EXPECT_EQ(meta(path, "schema_version"), 4);
+  EXPECT_EQ(meta(path, "schema_version"), 5);
   EXPECT_EQ(meta(path, "compatible_version"), 4);
   EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM map_blobs"), 4 + 2);
   EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM map_refined_extremes"), 0);
   EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM robot_names"), 0);
+  EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM map_figures"), 0);
 
   // Identical schema to a database created by this build.
   const std::string fresh = dir.file("fresh.db");
   { SqliteStore store(fresh); }
   EXPECT_EQ(schema_of(path), schema_of(fresh));
-  EXPECT_EQ(meta(fresh, "schema_version"), 4);
+  EXPECT_EQ(meta(fresh, "schema_version"), 5);
 
   // Opening again does not migrate again.
   const std::vector<std::string> before = schema_of(path);
@@ -136,7 +137,7 @@ TEST(StorageSqliteMigration, Version2GainsTheRefinedExtremesTable) {
   }
   {
     Database db(path, SQLITE_OPEN_READWRITE);
-    db.execute("DROP TABLE map_refined_extremes; DROP TABLE robot_names",
+    db.execute("DROP TABLE map_refined_extremes; DROP TABLE robot_names; DROP TABLE map_figures",
                "make a version-2 database");
   }
   set_versions(path, 2, 2);
@@ -175,7 +176,7 @@ TEST(StorageSqliteMigration, Version2GainsTheRefinedExtremesTable) {
     EXPECT_STORAGE_ERROR(store.read_refined(stored.id), ErrorKind::kNotFound,
                          "read refined extremes: map " + std::to_string(stored.id) + " not found");
   }
-  EXPECT_EQ(meta(path, "schema_version"), 4);
+  EXPECT_EQ(meta(path, "schema_version"), 5);
   EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM map_refined_extremes"), 0);
 }
 
@@ -194,7 +195,7 @@ TEST(StorageSqliteMigration, NewerSchemaIsRefusedAndTheFileIsUntouched) {
   ASSERT_EQ(entries(), 1);
 
   const std::string message = "open " + path +
-                              ": database schema version 7 is newer than this build supports (4); "
+                              ": database schema version 7 is newer than this build supports (5); "
                               "upgrade safetymapd";
   EXPECT_STORAGE_ERROR(SqliteStore store(path), ErrorKind::kSchemaTooNew, message);
   EXPECT_EQ(test::file_sha256(path), before);
@@ -218,7 +219,7 @@ TEST(StorageSqliteMigration, ReadOnlyStoreDoesNotMigrate) {
   options.read_only = true;
   EXPECT_STORAGE_ERROR(SqliteStore store(path, options), ErrorKind::kIncompatibleSchema,
                        "open " + path +
-                           ": database schema version 1 is older than this build (4) and the "
+                           ": database schema version 1 is older than this build (5) and the "
                            "store is read-only; open it read-write once to migrate");
   EXPECT_EQ(test::file_sha256(path), before);
 }
@@ -279,7 +280,7 @@ TEST_P(StorageSchemaVersions, NewDatabaseStartsEmptyAtTheCurrentVersion) {
   const OpenedStore opened = open_store(db_->spec(), {});
   EXPECT_TRUE(opened.created);
   EXPECT_THAT(opened.store->list_robots(), IsEmpty());
-  EXPECT_EQ(meta("schema_version"), 4);
+  EXPECT_EQ(meta("schema_version"), 5);
   EXPECT_EQ(meta("compatible_version"), 4);
   EXPECT_FALSE(open_store(db_->spec(), {}).created);
 }
@@ -288,7 +289,7 @@ TEST_P(StorageSchemaVersions, NewerSchemaIsRefusedAndLeftAlone) {
   db_->open()->put_robot(test::make_robot("arm"));
   set_versions(7, 7);
   const std::string message = "open " + db_->where() +
-                              ": database schema version 7 is newer than this build supports (4); "
+                              ": database schema version 7 is newer than this build supports (5); "
                               "upgrade safetymapd";
   EXPECT_STORAGE_ERROR(db_->open(), ErrorKind::kSchemaTooNew, message);
   EXPECT_STORAGE_ERROR(db_->open(read_only()), ErrorKind::kSchemaTooNew, message);
@@ -298,14 +299,14 @@ TEST_P(StorageSchemaVersions, NewerSchemaIsRefusedAndLeftAlone) {
 
 TEST_P(StorageSchemaVersions, NewerButCompatibleSchemaOpensUnchanged) {
   const RobotRecord robot = db_->open()->put_robot(test::make_robot("arm"));
-  set_versions(5, 4);  // a future additive version that this build may still use
+  set_versions(6, 4);  // a future additive version that this build may still use
   {
     const auto store = db_->open();
     EXPECT_THAT(store->list_robots(), ElementsAre(robot));
     store->put_map(test::make_map(robot.id, "p", 1, 10, 1));
   }
   EXPECT_THAT(db_->open(read_only())->list_robots(), ElementsAre(robot));
-  EXPECT_EQ(meta("schema_version"), 5);  // never downgraded
+  EXPECT_EQ(meta("schema_version"), 6);  // never downgraded
   EXPECT_EQ(meta("compatible_version"), 4);
 }
 
@@ -319,6 +320,7 @@ TEST_P(StorageSchemaVersions, Version3GainsRobotNames) {
     robot = store->put_robot(test::make_robot("arm"));
     map = store->put_map(test::make_map(robot.id, "p", 1, 10, 1));
   }
+  db_->execute("DROP TABLE map_figures");
   db_->execute("DROP TABLE robot_names");
   set_versions(3, 2);
   {
@@ -331,9 +333,36 @@ TEST_P(StorageSchemaVersions, Version3GainsRobotNames) {
     EXPECT_EQ(store->find_robot_by_name("cell7"), named);
     EXPECT_EQ(store->find_map(robot.id, "p"), map);  // the maps are the robot's, by any name
   }
-  EXPECT_EQ(meta("schema_version"), 4);
+  EXPECT_EQ(meta("schema_version"), 5);
   EXPECT_EQ(meta("compatible_version"), 4);
   EXPECT_EQ(db_->query_int("SELECT count(*) FROM robot_names"), 1);
+}
+
+// Version 5 only adds map_figures: a version-4 database (here made by dropping it) keeps its maps,
+// which have no figures; a map stored now keeps its own; compatible_version stays 4.
+TEST_P(StorageSchemaVersions, Version4GainsMapFiguresAndStaysCompatible) {
+  RobotRecord robot;
+  MapRecord old_map;
+  {
+    const auto store = db_->open();
+    robot = store->put_robot(test::make_robot("arm"));
+    old_map = store->put_map(test::make_map(robot.id, "p", 1, 10, 1));
+  }
+  db_->execute("DROP TABLE map_figures");
+  set_versions(4, 4);
+  {
+    const auto store = db_->open();
+    EXPECT_THAT(store->list_maps(robot.id), ElementsAre(old_map));
+    EXPECT_EQ(store->read_figures(old_map.id), std::nullopt);
+    NewMap with_figures = test::make_map(robot.id, "q", 1, 10, 1);
+    with_figures.figures = std::string("SMF1\0figures", 12);
+    const MapRecord stored = store->put_map(with_figures);
+    EXPECT_EQ(store->read_figures(stored.id), with_figures.figures);
+    EXPECT_NO_THROW(store->verify_map(stored.id));
+  }
+  EXPECT_EQ(meta("schema_version"), 5);
+  EXPECT_EQ(meta("compatible_version"), 4);
+  EXPECT_EQ(db_->query_int("SELECT count(*) FROM map_figures"), 1);
 }
 
 TEST_P(StorageSchemaVersions, MissingVersionIsRefused) {
@@ -355,7 +384,7 @@ TEST_P(StorageSchemaVersions, ReadOnlyStoreNeedsAnExistingCurrentSchema) {
   db_->execute("SELECT 1");  // an empty database (SQLite: creates the file)
   EXPECT_STORAGE_ERROR(db_->open(read_only()), ErrorKind::kIncompatibleSchema,
                        "open " + db_->where() +
-                           ": database schema version 0 is older than this build (4) and the "
+                           ": database schema version 0 is older than this build (5) and the "
                            "store is read-only; open it read-write once to migrate");
 }
 

@@ -1,0 +1,72 @@
+#!/usr/bin/env bash
+# Times GetMap views of two 1 000 000-sample PUMA 560 maps (25 cm and 5 cm cuboids) over the JSON
+# API: the first view by a fresh safetymapd (read from the store) and the same view again
+# (cached), with the bytes of each answer and the load of the machine. Logs, asserts nothing
+# (docs/api.md, "Views of a map", quotes its figures).
+#   scripts/measure-map-views.sh BUILD_DIR [SAMPLES]
+set -euo pipefail
+build=${1:?usage: measure-map-views.sh BUILD_DIR [SAMPLES]}
+samples=${2:-1000000}
+work=$(mktemp -d)
+db=$work/views.db
+daemon_pid=
+cleanup() {
+  if [[ -n $daemon_pid ]]; then kill "$daemon_pid" 2>/dev/null || true; wait "$daemon_pid" || true; fi
+  rm -rf "$work"
+}
+trap cleanup EXIT
+
+log() { echo "$(date -u +%H:%M:%S) load $(cut -d' ' -f1-3 /proc/loadavg): $*"; }
+
+for side in 0.25 0.05; do
+  log "building a $samples-sample map at $side m"
+  "$build/client/safetymap" local build-map --db "$db" --robot puma560 --samples "$samples" \
+    --cuboid-side "$side" --no-progress --json >"$work/build-$side.json"
+  log "built: $(head -c 300 "$work/build-$side.json")"
+done
+
+start_daemon() {
+  rm -f "$work/port"
+  "$build/server/safetymapd" --db "$db" --listen 127.0.0.1:0 --port-file "$work/port" \
+    --http-listen 127.0.0.1:0 >"$work/daemon.log" 2>&1 &
+  daemon_pid=$!
+  for _ in $(seq 600); do
+    http_port=$(grep -o 'http_listening address=127.0.0.1:[0-9]*' "$work/daemon.log" |
+      head -1 | sed 's/.*://') || true
+    [[ -n ${http_port:-} && -s $work/port ]] && return 0
+    sleep 0.1
+  done
+  echo "safetymapd did not start:" >&2
+  cat "$work/daemon.log" >&2
+  exit 1
+}
+stop_daemon() {
+  kill "$daemon_pid"
+  wait "$daemon_pid" || true
+  daemon_pid=
+}
+
+# One view: seconds, bytes of the JSON answer (uncompressed) and the HTTP status.
+view() {
+  local what=$1 body=$2
+  curl -s -o "$work/answer.json" -w '%{time_total} s, %{size_download} bytes, HTTP %{http_code}' \
+    -H 'Content-Type: application/json' -d "$body" "http://127.0.0.1:$http_port/v1/GetMap" \
+    >"$work/timing"
+  log "$what: $(cat "$work/timing")"
+}
+
+for id in 1 2; do
+  side=$([[ $id == 1 ]] && echo 0.25 || echo 0.05)
+  mass='{"map":{"mapId":"'$id'"},"directions":[0],"view":{"figure":"VIEW_FIGURE_REFLECTED_MASS"}}'
+  safe_min='{"map":{"mapId":"'$id'"},"regions":["hand_fingers"],"view":{"figure":"VIEW_FIGURE_SAFE_VELOCITY","statistic":"VIEW_STATISTIC_MIN"}}'
+  safe_median='{"map":{"mapId":"'$id'"},"regions":["hand_fingers"],"view":{"figure":"VIEW_FIGURE_SAFE_VELOCITY"}}'
+  faster='{"map":{"mapId":"'$id'"},"regions":["hand_fingers"],"view":{"figure":"VIEW_FIGURE_FRACTION_FASTER"}}'
+  start_daemon
+  view "map $id ($side m) mass median, direction 0, first (fresh daemon, from the store)" "$mass"
+  view "map $id ($side m) mass median, direction 0, cached" "$mass"
+  view "map $id ($side m) safe velocity min, all directions, cached figures" "$safe_min"
+  view "map $id ($side m) safe velocity median, all directions, first (decodes the samples)" "$safe_median"
+  view "map $id ($side m) safe velocity median, all directions, cached" "$safe_median"
+  view "map $id ($side m) fraction faster, all directions, cached" "$faster"
+  stop_daemon
+done
