@@ -4,9 +4,13 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <limits>
+#include <stdexcept>
 
 #include "core/common/error.hpp"
+#include "core/model/urdf_loader.hpp"
+#include "core/safety_map/codec.hpp"
 #include "engine/map_view.hpp"
 
 namespace safetymap::engine {
@@ -133,6 +137,99 @@ TEST(MapView, AGridTooLargeIsRefusedBeforeItIsAllocated) {
     EXPECT_THAT(e.what(), HasSubstr("view: the map's cuboids span 1048577 x 1048577 cells across "
                                     "z, more than 16777216; view along another axis"));
   }
+}
+
+// Which views read samples: the share faster and the safe velocity's percentiles.
+TEST(MapView, OnlyTheShareFasterAndTheSafeVelocitysPercentilesReadSamples) {
+  MapViewRequest request;
+  for (const ViewFigure figure :
+       {ViewFigure::kReflectedMass, ViewFigure::kOmegaZero, ViewFigure::kOmegaFree}) {
+    request.figure = figure;
+    EXPECT_FALSE(view_reads_samples(request));
+  }
+  request.figure = ViewFigure::kSafeVelocity;
+  request.iso.regions = {"hand_fingers"};
+  for (const auto& [statistic, reads] :
+       {std::pair{ViewStatistic::kMin, false}, std::pair{ViewStatistic::kMax, false},
+        std::pair{ViewStatistic::kP05, true}, std::pair{ViewStatistic::kMedian, true},
+        std::pair{ViewStatistic::kP95, true}}) {
+    request.statistic = statistic;
+    EXPECT_EQ(view_reads_samples(request), reads);
+  }
+  request.statistic.reset();
+  EXPECT_TRUE(view_reads_samples(request));  // the median
+  request.figure = ViewFigure::kFractionFaster;
+  EXPECT_TRUE(view_reads_samples(request));
+}
+
+bool same_bits(double a, double b) {
+  return std::memcmp(&a, &b, sizeof a) == 0;
+}
+
+// A map of figures alone (encode_figures, decode_figures) gives the views that read no samples:
+// every cell of the safe velocity's min and max, of every body region and contact type, equals
+// map_iso_summaries over the cuboid's samples bit for bit; the mass views equal the whole map's.
+// A view that reads samples is refused on it.
+TEST(MapView, AMapOfFiguresAloneGivesTheSafeVelocitysExtremesBitForBit) {
+  const Model model = load_urdf_file(std::string(SAFETYMAP_SOURCE_DIR) + "/robots/puma560.urdf");
+  MapParams params;
+  params.samples = 1200;
+  params.cuboid_side_m = 0.2;
+  const SafetyMap map = build_map(model, params);
+  SafetyMap figures;
+  figures.params = map.params;
+  figures.dof = map.dof;
+  decode_figures(encode_figures(map), figures);
+  const ViewGrid grid = view_grid(figures, 2);
+  int cells = 0;
+  for (const BodyRegion& region : body_regions()) {
+    for (const ContactType contact : {ContactType::kTransient, ContactType::kQuasiStatic}) {
+      for (const ViewStatistic statistic : {ViewStatistic::kMin, ViewStatistic::kMax}) {
+        MapViewRequest request;
+        request.figure = ViewFigure::kSafeVelocity;
+        request.statistic = statistic;
+        request.iso.regions = {std::string(region.name)};
+        request.iso.contact = contact;
+        for (int d = 0; d < map.num_directions(); ++d) {
+          request.directions = {d};
+          // One layer and one direction: each cell shows one cuboid.
+          for (int layer = grid.first_layer; layer < grid.first_layer + grid.layers; ++layer) {
+            request.layer = layer;
+            const MapView view = map_view(figures, nullptr, request);
+            for (std::size_t i = 0; i < view.values.size(); ++i) {
+              if (view.cuboid_ids[i] < 0) continue;
+              const Stats expected = map_iso_summaries(map, view.cuboid_ids[i], d, request.iso)
+                                         .front()
+                                         .safe_velocity_mps;
+              const double want = statistic == ViewStatistic::kMin ? expected.min : expected.max;
+              ASSERT_TRUE(same_bits(view.values[i], want))
+                  << region.name << ", cuboid " << view.cuboid_ids[i] << ", direction " << d << ": "
+                  << view.values[i] << " != " << want;
+              ++cells;
+            }
+          }
+        }
+      }
+    }
+  }
+  EXPECT_EQ(cells, static_cast<int>(body_regions().size() * 2 * 2 * map.cuboids.size() *
+                                    static_cast<std::size_t>(map.num_directions())));
+
+  MapViewRequest mass;
+  mass.statistic = ViewStatistic::kP95;
+  const MapView from_figures = map_view(figures, nullptr, mass),
+                whole = map_view(map, nullptr, mass);
+  ASSERT_EQ(from_figures.values.size(), whole.values.size());
+  for (std::size_t i = 0; i < whole.values.size(); ++i) {
+    EXPECT_TRUE(same_bits(from_figures.values[i], whole.values[i])) << "cell " << i;
+  }
+  EXPECT_EQ(from_figures.cuboid_ids, whole.cuboid_ids);
+  EXPECT_EQ(from_figures.directions, whole.directions);
+
+  MapViewRequest median;
+  median.figure = ViewFigure::kSafeVelocity;
+  median.iso.regions = {"hand_fingers"};
+  EXPECT_THROW(map_view(figures, nullptr, median), std::logic_error);
 }
 
 }  // namespace
