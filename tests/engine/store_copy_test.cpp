@@ -28,6 +28,7 @@ storage::NewMap map_of(std::int64_t robot_id, const std::string& samples) {
   row.figure = "mass_max";
   row.q = {0.1, 0.2};
   m.refined = {row};
+  m.figures = "figures of " + samples;
   return m;
 }
 
@@ -68,6 +69,8 @@ TEST(StoreCopy, CopiesOnceAndComparesChecksums) {
   EXPECT_EQ(to.read_blobs(there->id, kSamplesBlob), from.read_blobs(m.id, kSamplesBlob));
   ASSERT_EQ(to.read_refined(there->id).size(), 1u);
   EXPECT_EQ(to.read_refined(there->id)[0].q, (std::vector<double>{0.1, 0.2}));
+  EXPECT_EQ(to.read_figures(there->id), from.read_figures(m.id));
+  EXPECT_TRUE(to.read_figures(there->id).has_value());
   EXPECT_THAT(lines.back(), HasSubstr("map 1 of robot 'arm' (2 samples): copied as map 1"));
 
   report = copy_store(from, to, log);
