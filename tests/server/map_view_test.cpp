@@ -373,6 +373,8 @@ TEST(MapViewFromTheStore, AFreshDaemonViewsStoredFiguresAndAMigratedMapBitForBit
   TempDir dir;
   const std::string db = dir.file("stored.db");
   std::int64_t old_map = 0, fine_map = 0, refined_map = 0;
+  pb::MapParameters fine = small_map(3000, 5);
+  fine.set_cuboid_side_m(0.1);
   {
     ServerProcess server(dir, db);
     pb::MapParameters params = small_map(2000, 8);
@@ -390,8 +392,6 @@ TEST(MapViewFromTheStore, AFreshDaemonViewsStoredFiguresAndAMigratedMapBitForBit
   {
     ServerProcess server(dir, db);  // migrates to version 5; the old map has no figures
     auto stub = server.stub();
-    pb::MapParameters fine = small_map(3000, 5);
-    fine.set_cuboid_side_m(0.1);
     BuildRun run = build(*stub, "puma560", fine);
     ASSERT_TRUE(run.status.ok()) << run.status.error_message();
     fine_map = run.result.map().map_id();
@@ -430,6 +430,16 @@ TEST(MapViewFromTheStore, AFreshDaemonViewsStoredFiguresAndAMigratedMapBitForBit
     return std::pair{value(s, "safetymap_map_samples_decoded_total"),
                      value(s, "safetymap_map_figures_reads_total")};
   };
+  // The first view of the fine map selects it by robot and parameters.
+  ViewCase by_lookup = cases[0];
+  pb::GetMapRequest lookup = view_request(fine_map, by_lookup);
+  lookup.mutable_map()->mutable_lookup()->set_robot("puma560");
+  *lookup.mutable_map()->mutable_lookup()->mutable_params() = fine;
+  pb::GetMapResponse looked_up;
+  const grpc::Status status = stub->GetMap(context().get(), lookup, &looked_up);
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  EXPECT_EQ(looked_up.map().map_id(), fine_map);
+  replies[fine_map].push_back({by_lookup, looked_up});
   for (const std::int64_t map_id : {fine_map, refined_map}) {
     for (std::size_t i = 0; i < kFromFigures; ++i) view(map_id, cases[i]);
     // One layer per axis, the middle of the range the view's grid reports.
