@@ -13,6 +13,7 @@
 #include "core/common/error.hpp"
 #include "core/safety_map/codec.hpp"
 #include "engine/service.hpp"
+#include "storage/sqlite.hpp"
 #include "storage/sqlite_store.hpp"
 
 namespace safetymap::engine {
@@ -181,6 +182,72 @@ TEST(Service, BuildsOnceThenServesTheStoredMapBitForBit) {
   service.delete_robot(robot_id);
   EXPECT_THROW(service.get_map(map_id), NotFound);
   EXPECT_TRUE(service.list_maps(std::nullopt).empty());
+}
+
+// get_map_figures: a map's stored figures without its samples; a map without stored figures
+// (stored before schema version 5) decoded once, its figures kept apart from its samples (here the
+// whole map leaves a one-byte cache at once, the figures stay until the next map comes).
+TEST(Service, AMapsFiguresComeFromTheStoreOrOnceFromItsSamples) {
+  const std::string path = temp_db("service_figures");
+  std::int64_t with_figures = 0, without = 0;
+  {
+    storage::SqliteStore store(path);
+    Service service(store);
+    service.register_shipped_robots();
+    const std::int64_t robot_id = service.robot("puma560").record.id;
+    with_figures = service.build_map(robot_id, small_params(1500)).record.id;
+    without = service.build_map(robot_id, small_params(1600)).record.id;
+  }
+  {
+    storage::Database raw(path, SQLITE_OPEN_READWRITE);
+    raw.execute("DELETE FROM map_figures WHERE map_id = " + std::to_string(without), "test");
+  }
+  storage::SqliteStore store(path);
+  ServiceLimits limits;
+  limits.map_cache_bytes = 1;
+  Service service(store, limits);
+  const auto same_figures = [](const SafetyMap& figures, const SafetyMap& whole) {
+    EXPECT_EQ(figures.size(), 0);
+    EXPECT_EQ(encode_figures(figures), encode_figures(whole));
+    ASSERT_EQ(figures.cuboids.size(), whole.cuboids.size());
+    for (std::size_t c = 0; c < whole.cuboids.size(); ++c) {
+      EXPECT_TRUE(figures.cuboids[c].bounds.isApprox(whole.cuboids[c].bounds, 0.0));
+      EXPECT_TRUE(figures.cuboids[c].samples.empty());
+    }
+  };
+
+  const MapHandle first = service.get_map_figures(without);
+  EXPECT_FALSE(first.figures_only);  // decoded for its figures
+  EXPECT_EQ(service.cache_stats().map_samples_decoded, 1u);
+  EXPECT_EQ(service.cache_stats().entries, 1u);  // the figures alone
+  const MapHandle again = service.get_map_figures(without);
+  EXPECT_TRUE(again.figures_only);
+  EXPECT_EQ(service.cache_stats().map_samples_decoded, 1u);
+  same_figures(*again.map, *first.map);
+
+  const MapHandle stored = service.get_map_figures(with_figures);
+  EXPECT_TRUE(stored.figures_only);
+  EXPECT_EQ(stored.record.sample_count, 1500);
+  EXPECT_EQ(service.cache_stats().map_samples_decoded, 1u);
+  EXPECT_EQ(service.cache_stats().map_figures_reads, 1u);
+  const MapHandle whole = service.with_samples(stored);
+  EXPECT_FALSE(whole.figures_only);
+  EXPECT_EQ(whole.map->size(), 1500);
+  EXPECT_EQ(service.cache_stats().map_samples_decoded, 2u);
+  same_figures(*stored.map, *whole.map);
+  EXPECT_EQ(service.with_samples(whole).map, whole.map);  // a whole map is returned as it is
+
+  // Corrupt figures are reported as such, naming the map.
+  {
+    storage::Database raw(path, SQLITE_OPEN_READWRITE);
+    raw.execute(
+        "UPDATE map_figures SET data = X'00' WHERE map_id = " + std::to_string(with_figures),
+        "test");
+  }
+  storage::SqliteStore reopened(path);
+  Service fresh(reopened);
+  EXPECT_THROW(fresh.get_map_figures(with_figures), storage::StorageError);
+  EXPECT_THROW(fresh.get_map_figures(with_figures + without), NotFound);
 }
 
 TEST(Service, CancelledBuildStoresNothing) {
