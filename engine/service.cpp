@@ -317,6 +317,9 @@ CacheCheck Service::revalidate_cache() {
     }
     for (const CacheEntry& entry : lru_) map_ids.push_back(entry.map_id);
   }
+  // A map may be cached whole and as figures alone: counted once.
+  std::sort(map_ids.begin(), map_ids.end());
+  map_ids.erase(std::unique(map_ids.begin(), map_ids.end()), map_ids.end());
   // Read outside the lock; a robot or map cached meanwhile was read after the change listener
   // listened again, so its deletion is reported as a change.
   const std::vector<std::int64_t> robots = store_.existing_robots(robot_ids);

@@ -237,7 +237,17 @@ TEST(Service, AMapsFiguresComeFromTheStoreOrOnceFromItsSamples) {
   same_figures(*stored.map, *whole.map);
   EXPECT_EQ(service.with_samples(whole).map, whole.map);  // a whole map is returned as it is
 
-  // Corrupt figures are reported as such, naming the map.
+  // Cached whole and as figures alone, a map is one map to revalidate.
+  Service roomy(store);
+  roomy.get_map_figures(with_figures);
+  roomy.get_map(with_figures);
+  EXPECT_EQ(roomy.cache_stats().entries, 2u);
+  const CacheCheck check = roomy.revalidate_cache();
+  EXPECT_EQ(check.maps_kept, 1u);
+  EXPECT_EQ(check.maps_dropped, 0u);
+  EXPECT_EQ(roomy.cache_stats().entries, 2u);
+
+  // Corrupt figures are reported as such.
   {
     storage::Database raw(path, SQLITE_OPEN_READWRITE);
     raw.execute(
