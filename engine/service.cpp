@@ -689,7 +689,7 @@ MapHandle Service::get_map_figures(std::int64_t map_id) {
     remember({whole.record, skeleton, whole.refinement, true});
     return whole;
   }
-  const auto params_blobs = store_.read_blobs(map_id, kParamsBlob);
+  const auto params_blobs = store_.read_blobs(map_id, storage::kParamsBlob);
   if (params_blobs.size() != 1) {
     throw storage::StorageError(storage::ErrorKind::kCorrupt,
                                 "map " + std::to_string(map_id) + " has no parameter blob");
