@@ -10,6 +10,7 @@
 #include "client/cli_args.hpp"
 #include "client/map_view_output.hpp"
 #include "client/model_warnings.hpp"
+#include "client/payload_output.hpp"
 #include "client/progress_bar.hpp"
 #include "client/query_output.hpp"
 #include "client/result_json.hpp"
@@ -478,13 +479,18 @@ int payload_map_command(const Args& args, std::ostream& out, std::ostream& err) 
   engine::Service service(*store);
   const std::int64_t map_id = map_id_flag(args);
   const Payload payload = required_payload(args);
-  for (const std::string& w : validate_payload(payload)) err << "warning: " << w << "\n";
+  const std::vector<std::string> warnings = validate_payload(payload);
+  print_model_warnings(warnings, err);
   const engine::MapHandle handle = service.get_map(map_id);
-  const PayloadMapResult result =
-      service.payload_on_map(map_id, payload, payload_map_options(args));
-  emit(out, args, exporting::payload_table(*handle.map, result),
-       {"cuboid_id", "direction_index", "point", "count", "reflected_mass_kg_median",
-        "omega_free_mps_median", "lever_arm_mps_median"});
+  const PayloadMapOptions options = payload_map_options(args);
+  const PayloadMapResult result = service.payload_on_map(handle, payload, options);
+  // The reply the server would give, printed by the same writer as `payload`.
+  pb::UpdatePayloadResponse reply;
+  for (const std::string& w : warnings) reply.add_warnings(w);
+  rpc::to_proto(handle.record, handle.map.get(), reply.mutable_map());
+  reply.set_mass_matrix_evaluations(result.mass_matrix_evaluations);
+  for (const PayloadCell& cell : result.cells) rpc::to_proto(cell, reply.add_cells());
+  print_payload_table(reply, options.velocities, output_format_from(args), out);
   return 0;
 }
 

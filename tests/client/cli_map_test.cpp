@@ -247,7 +247,10 @@ TEST_F(CliMap, BuildOnceThenFromTheStoreAndApplyAPayload) {
   r = run("local payload-map --db " + db_ + " --map 1" + kPayload +
           " --cuboid 0 --direction-index 2 --json");
   ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_THAT(r.out, HasSubstr("\"table\":\"payload_result\""));
+  // The UpdatePayload reply as `payload --json` prints it (one line).
+  EXPECT_THAT(r.out, HasSubstr("\"mass_matrix_evaluations\":\"0\""));
+  EXPECT_THAT(r.out, HasSubstr("\"cuboid_id\":0"));
+  EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1);
 }
 
 TEST_F(CliMap, PlotsWellFormedSvg) {

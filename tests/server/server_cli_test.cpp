@@ -297,6 +297,32 @@ TEST_F(Cli, PlotFromServerDataEqualsLocalPlot) {
   EXPECT_THAT(r.err, HasSubstr("flag --cuboid: give one cuboid to plot"));
 }
 
+// `payload` and `local payload-map` print the same columns and bytes (one table writer): as a
+// table, as CSV and as JSON.
+TEST_F(Cli, PayloadEqualsLocalPayloadMap) {
+  CliRun r = cli("build-map --robot puma560 --samples 1500 --seed 23 --json --no-progress");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const std::string map_id = built_map_id(r.out);
+  ASSERT_FALSE(map_id.empty()) << r.out;
+  const std::string flags = " --map " + map_id + " " + kPaperPayload +
+                            " --poi tool=0,0,0.1 --cuboid 1 --velocities --region chest";
+  for (const std::string format : {"", " --csv", " --json"}) {
+    SCOPED_TRACE(format);
+    const CliRun remote = cli("payload" + flags + format);
+    ASSERT_EQ(remote.status, 0) << remote.err;
+    const CliRun local = run_cli("local payload-map --db " + dir_->file("cli.db") + flags + format);
+    ASSERT_EQ(local.status, 0) << local.err;
+    EXPECT_EQ(local.out, remote.out);
+    EXPECT_EQ(local.err, remote.err);
+  }
+  r = cli("payload" + flags + " --csv");
+  EXPECT_THAT(r.out, StartsWith("cuboid,direction,point,samples,mass_min_kg,mass_median_kg,"
+                                "mass_max_kg,omega_zero_median_mps,omega_free_median_mps,"
+                                "lever_arm_median_mps,chest_safe_median_mps,chest_binding,"
+                                "chest_fraction_faster\r\n"));
+  EXPECT_THAT(r.out, HasSubstr("1,+x,tool,"));
+}
+
 // `samples` streams from the server exactly what `local samples` writes from its database:
 // CSV and JSON byte for byte, in blocks of any size; by id or by robot and parameters.
 TEST_F(Cli, SamplesFromTheServerEqualLocalSamples) {
