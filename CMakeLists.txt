@@ -40,6 +40,7 @@ function(safetymap_warnings target)
   target_compile_options(${target} PRIVATE -Wall -Wextra -Werror)
 endfunction()
 
+add_subdirectory(util)
 add_subdirectory(core)
 add_subdirectory(storage)
 add_subdirectory(engine)

@@ -17,8 +17,8 @@
 #include "engine/names.hpp"
 #include "engine/robot_source.hpp"
 #include "engine/stored_refinement.hpp"
-#include "storage/sha256.hpp"
 #include "storage/store_copy.hpp"
+#include "util/sha256.hpp"
 
 namespace safetymap::engine {
 namespace {
@@ -94,7 +94,7 @@ std::map<std::string, JointOverride> Service::parse_overrides_json(const std::st
 }
 
 std::string Service::params_hash(const MapParams& params, int dof, const BuildRefinement& refine) {
-  return storage::sha256_hex(encode_params(params, dof) + refinement_identity(refine));
+  return sha256_hex(encode_params(params, dof) + refinement_identity(refine));
 }
 
 // Robots already stored or shipped were accepted once: their URDF size limits (links,

@@ -18,15 +18,16 @@ ROOT=${1:-$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)}
 
 # What each layer may include or link, itself included (docs/architecture.md, section 2).
 declare -A MAY_USE=(
+  [util]="util"
   [core]="core"
-  [storage]="storage"
-  [engine]="core storage engine"
+  [storage]="util storage"
+  [engine]="util core storage engine"
   [export]="core export"
   [rpc]="core engine proto rpc"
-  [server]="core storage engine export proto rpc server"
-  [client]="core storage engine export proto rpc client"
+  [server]="util core storage engine export proto rpc server"
+  [client]="util core storage engine export proto rpc client"
 )
-LAYERS=(core storage engine export rpc server client)
+LAYERS=(util core storage engine export rpc server client)
 RULES="docs/architecture.md, section 2"
 
 allowed() {  # allowed LAYER USED

@@ -10,8 +10,8 @@
 #include <utility>
 
 #include "server/method_registry.hpp"
-#include "storage/sha256.hpp"
-#include "storage/store_url.hpp"
+#include "util/private_file.hpp"
+#include "util/sha256.hpp"
 
 namespace safetymap::server {
 namespace {
@@ -80,8 +80,7 @@ void TokenTable::add(Role role, std::string_view token, const std::string& where
 TokenTable TokenTable::load(const std::string& tokens_file) {
   TokenTable table;
   if (!tokens_file.empty()) {
-    std::istringstream lines(
-        storage::read_private_file(tokens_file, "--tokens-file '" + tokens_file + "'"));
+    std::istringstream lines(read_private_file(tokens_file, "--tokens-file '" + tokens_file + "'"));
     std::string line;
     for (int number = 1; std::getline(lines, line); ++number) {
       const std::string_view content = trim(line);
@@ -124,7 +123,7 @@ std::size_t TokenTable::count(Role role) const {
 }
 
 TokenTable::Digest TokenTable::digest_of(std::string_view token) {
-  storage::Sha256 sha;
+  Sha256 sha;
   return sha.update(token).finish();
 }
 
@@ -145,7 +144,7 @@ bool TokenTable::find(const Digest& digest, Role& role) const {
 namespace {
 // "sha256:" and the first 12 hex digits (6 bytes) of the token's digest.
 std::string token_id_of(const std::array<std::uint8_t, 32>& digest) {
-  return "sha256:" + storage::to_hex(std::span(digest).first<6>());
+  return "sha256:" + to_hex(std::span(digest).first<6>());
 }
 }  // namespace
 

@@ -7,7 +7,6 @@ add_library(safetymap_storage
   postgres.cpp
   postgres_store.cpp
   schema.cpp
-  sha256.cpp
   sqlite.cpp
   sqlite_store.cpp
   store.cpp
@@ -16,6 +15,6 @@ add_library(safetymap_storage
   store_url.cpp)
 target_include_directories(safetymap_storage PUBLIC ${PROJECT_SOURCE_DIR})
 # sqlite.hpp includes <sqlite3.h> and postgres.hpp <libpq-fe.h>, so both are public.
-target_link_libraries(safetymap_storage PUBLIC SQLite::SQLite3 PkgConfig::LIBPQ Threads::Threads
-  PRIVATE spdlog::spdlog OpenSSL::Crypto)
+target_link_libraries(safetymap_storage PUBLIC safetymap_util SQLite::SQLite3 PkgConfig::LIBPQ
+  Threads::Threads PRIVATE spdlog::spdlog)
 safetymap_warnings(safetymap_storage)

@@ -19,8 +19,8 @@
 
 #include "storage/postgres.hpp"
 #include "storage/schema.hpp"
-#include "storage/sha256.hpp"
 #include "storage/store_rules.hpp"
+#include "util/sha256.hpp"
 
 namespace safetymap::storage {
 namespace {

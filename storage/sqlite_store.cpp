@@ -15,9 +15,9 @@
 #include <vector>
 
 #include "storage/schema.hpp"
-#include "storage/sha256.hpp"
 #include "storage/sqlite.hpp"
 #include "storage/store_rules.hpp"
+#include "util/sha256.hpp"
 
 namespace safetymap::storage {
 namespace {

@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <utility>
 
-#include "storage/sha256.hpp"
+#include "util/sha256.hpp"
 
 namespace safetymap::storage {
 namespace {

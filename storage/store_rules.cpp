@@ -5,7 +5,7 @@
 #include <chrono>
 #include <tuple>
 
-#include "storage/sha256.hpp"
+#include "util/sha256.hpp"
 
 namespace safetymap::storage::rules {
 namespace {

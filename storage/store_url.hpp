@@ -32,11 +32,6 @@ StoreLocation parse_store_location(std::string_view spec, std::string_view flag 
 /// The DSN (URI or keyword string) with the value of any password replaced by "***".
 std::string redact_dsn(std::string_view dsn);
 
-/// Reads a file that holds a secret (a password, tokens) through one descriptor, refusing one
-/// that group or others may access. Errors (std::runtime_error) start with `what`, e.g.
-/// "--db-password-file 'F'", and never show the content.
-std::string read_private_file(const std::string& path, const std::string& what);
-
 /// The password in a --db-password-file: its first line, without the line end. Refuses an
 /// empty one.
 std::string read_password_file(const std::string& path);

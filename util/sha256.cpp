@@ -1,10 +1,10 @@
-#include "storage/sha256.hpp"
+#include "util/sha256.hpp"
 
 #include <openssl/evp.h>
 
 #include <stdexcept>
 
-namespace safetymap::storage {
+namespace safetymap {
 namespace {
 
 [[noreturn]] void openssl_failed(const char* step) {
@@ -60,4 +60,4 @@ std::string sha256_hex(std::string_view data) {
   return to_hex(Sha256().update(data).finish());
 }
 
-}  // namespace safetymap::storage
+}  // namespace safetymap

@@ -11,7 +11,7 @@
 
 struct evp_md_ctx_st;  // OpenSSL's EVP_MD_CTX
 
-namespace safetymap::storage {
+namespace safetymap {
 
 /// Incremental SHA-256: update() any number of times, then finish().
 class Sha256 {
@@ -40,4 +40,4 @@ std::string to_hex(std::span<const std::uint8_t> bytes);
 /// Lower-case hex SHA-256 of data (64 characters).
 std::string sha256_hex(std::string_view data);
 
-}  // namespace safetymap::storage
+}  // namespace safetymap

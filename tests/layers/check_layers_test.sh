@@ -10,7 +10,7 @@ SOURCE=${1:?usage: check_layers_test.sh SOURCE_DIR}
 CHECK=$SOURCE/scripts/check-layers.sh
 COPY=$(mktemp -d)
 trap 'rm -rf "$COPY"' EXIT
-for folder in core storage engine export rpc server client proto; do
+for folder in util core storage engine export rpc server client proto; do
   cp -r "$SOURCE/$folder" "$COPY/"
 done
 
@@ -26,6 +26,7 @@ insert() { sed -i "$2i $3" "$COPY/$1"; }
 insert client/remote_commands.cpp 2 '#include "server/handlers.hpp"'
 insert core/common/error.hpp 2 '#include "engine/service.hpp"'
 insert storage/store.hpp 2 '#include <core/model/model.hpp>'
+insert util/sha256.hpp 2 '#include "storage/error.hpp"'
 insert rpc/convert.cpp 2 '  #  include "server/status.hpp"'
 insert server/handlers.cpp 2 '#include "client/text_table.hpp"'
 insert export/csv_json.cpp 2 '#include "safetymap/v1/safetymap.pb.h"'
@@ -48,9 +49,10 @@ cat "$COPY/bad.out"
 expect() {
   grep -qF -- "$1" "$COPY/bad.out" || fail "no line: $1"
 }
-expect 'client/remote_commands.cpp:2: client/ includes server/ ("server/handlers.hpp"); client/ may include only core/, storage/, engine/, export/, proto (generated headers), rpc/, client/ (docs/architecture.md, section 2)'
+expect 'client/remote_commands.cpp:2: client/ includes server/ ("server/handlers.hpp"); client/ may include only util/, core/, storage/, engine/, export/, proto (generated headers), rpc/, client/ (docs/architecture.md, section 2)'
 expect 'core/common/error.hpp:2: core/ includes engine/ ("engine/service.hpp"); core/ may include only core/ (docs/architecture.md, section 2)'
-expect 'storage/store.hpp:2: storage/ includes core/ ("core/model/model.hpp"); storage/ may include only storage/'
+expect 'storage/store.hpp:2: storage/ includes core/ ("core/model/model.hpp"); storage/ may include only util/, storage/'
+expect 'util/sha256.hpp:2: util/ includes storage/ ("storage/error.hpp"); util/ may include only util/'
 expect 'rpc/convert.cpp:2: rpc/ includes server/ ("server/status.hpp"); rpc/ may include only core/, engine/, proto (generated headers), rpc/'
 expect 'server/handlers.cpp:2: server/ includes client/ ("client/text_table.hpp")'
 expect 'export/csv_json.cpp:2: export/ includes proto ("safetymap/v1/safetymap.pb.h"); export/ may include only core/, export/'
@@ -61,5 +63,5 @@ expect 'server/http_api.cpp:2: server/http_api.cpp is of the http transport and 
 expect 'server/grpc_service.cpp:2: server/grpc_service.cpp is of the grpc transport and includes the http transport ("httplib.h")'
 expect "server/CMakeLists.txt:$grpc_link_line: safetymap_server_grpc (grpc) links safetymap_server_http (http); a transport's library links only itself"
 expect "server/CMakeLists.txt:$neutral_link_line: safetymap_server_neutral (neutral) links PkgConfig::HTTPLIB (http)"
-expect 'check-layers: 13 layering rule(s) broken'
-echo "PASS: the clean copy passes; 13 injected violations are each reported"
+expect 'check-layers: 14 layering rule(s) broken'
+echo "PASS: the clean copy passes; 14 injected violations are each reported"

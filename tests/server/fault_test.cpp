@@ -5,7 +5,7 @@
 #include <sys/stat.h>
 
 #include "fault_support.hpp"
-#include "storage/sha256.hpp"
+#include "util/sha256.hpp"
 
 namespace safetymap::testing {
 namespace {
@@ -199,7 +199,7 @@ class ReadOnly : public ::testing::Test {
     }
     ASSERT_FALSE(std::filesystem::exists(db_ + "-wal"));  // a clean shutdown removes it
     ASSERT_EQ(chmod(db_.c_str(), 0444), 0);
-    file_before_ = storage::sha256_hex(read_text(db_));
+    file_before_ = sha256_hex(read_text(db_));
   }
 
   void TearDown() override {
@@ -262,7 +262,7 @@ TEST_F(ReadOnly, UnwritableFileIsServedReadOnly) {
   EXPECT_EQ(server.health_status(), health::HealthCheckResponse::SERVING);
   EXPECT_EQ(map_checksums(listed_maps(*stub)), map_checksums(maps_));
   EXPECT_EQ(server.stop(), 0) << server.log();
-  EXPECT_EQ(storage::sha256_hex(read_text(db_)), file_before_);
+  EXPECT_EQ(sha256_hex(read_text(db_)), file_before_);
   EXPECT_EQ(integrity_check(db_), "ok");
 }
 
@@ -275,7 +275,7 @@ TEST_F(ReadOnly, UnreadableWithoutItsSharedMemoryFileRefusesToStart) {
   EXPECT_EQ(server.wait_exit(), 1) << server.log();
   EXPECT_THAT(server.log(), AllOf(HasSubstr("database_failed"), HasSubstr("db=" + db_),
                                   HasSubstr(db_ + "-shm does not exist and cannot be created")));
-  EXPECT_EQ(storage::sha256_hex(read_text(db_)), file_before_);
+  EXPECT_EQ(sha256_hex(read_text(db_)), file_before_);
 }
 
 }  // namespace

@@ -16,9 +16,9 @@
 #include <vector>
 
 #include "storage/error.hpp"
-#include "storage/sha256.hpp"
 #include "storage/sqlite.hpp"
 #include "storage/store.hpp"
+#include "util/sha256.hpp"
 
 namespace safetymap::storage {
 
