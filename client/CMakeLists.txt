@@ -1,7 +1,7 @@
 # client/: the safetymap CLI.
 add_library(safetymap_cli cli_args.cpp shared_flags.cpp result_json.cpp text_table.cpp progress_bar.cpp
   query_output.cpp robot_output.cpp table_output.cpp trajectory_command.cpp map_view_output.cpp
-  local_commands.cpp payload_output.cpp)
+  local_commands.cpp regions_output.cpp payload_output.cpp)
 target_link_libraries(safetymap_cli PUBLIC safetymap_engine safetymap_export safetymap_rpc)
 safetymap_warnings(safetymap_cli)
 

@@ -13,6 +13,7 @@
 #include "client/payload_output.hpp"
 #include "client/progress_bar.hpp"
 #include "client/query_output.hpp"
+#include "client/regions_output.hpp"
 #include "client/result_json.hpp"
 #include "client/robot_output.hpp"
 #include "client/shared_flags.hpp"
@@ -478,19 +479,25 @@ int payload_map_command(const Args& args, std::ostream& out, std::ostream& err) 
   const std::unique_ptr<storage::Store> store = open_db(args);
   engine::Service service(*store);
   const std::int64_t map_id = map_id_flag(args);
-  const Payload payload = required_payload(args);
-  const std::vector<std::string> warnings = validate_payload(payload);
-  print_model_warnings(warnings, err);
+  const ValidatedPayload payload(required_payload(args));
+  print_model_warnings(payload.warnings, err);
   const engine::MapHandle handle = service.get_map(map_id);
   const PayloadMapOptions options = payload_map_options(args);
   const PayloadMapResult result = service.payload_on_map(handle, payload, options);
   // The reply the server would give, printed by the same writer as `payload`.
   pb::UpdatePayloadResponse reply;
-  for (const std::string& w : warnings) reply.add_warnings(w);
+  for (const std::string& w : payload.warnings) reply.add_warnings(w);
   rpc::to_proto(handle.record, handle.map.get(), reply.mutable_map());
   reply.set_mass_matrix_evaluations(result.mass_matrix_evaluations);
   for (const PayloadCell& cell : result.cells) rpc::to_proto(cell, reply.add_cells());
   print_payload_table(reply, options.velocities, output_format_from(args), out);
+  return 0;
+}
+
+int regions_command(const Args& args, std::ostream& out, std::ostream&) {
+  pb::ListBodyRegionsResponse reply;
+  rpc::to_proto(body_regions(), &reply);
+  print_body_regions(reply, output_format_from(args), out);
   return 0;
 }
 
@@ -764,6 +771,11 @@ const std::vector<LocalCommand>& local_commands() {
       {"build-map", "build (or fetch) a Safety Map in a SQLite file and print its cuboids",
        map_build_flags(), build_map_command},
       {"payload-map", "apply a payload to a stored map", payload_map_flags(), payload_map_command},
+      {"regions",
+       "the ISO/TS 15066 body regions with their limits (the same bytes as `safetymap regions`)",
+       {{"json", false, false, "print the reply as JSON"},
+        {"csv", false, false, "print CSV instead of a table"}},
+       regions_command},
       {"map",
        "one view of a stored map as CSV (the same bytes as `safetymap map --view` of the server)",
        map_flags(), map_command},

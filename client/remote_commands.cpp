@@ -17,6 +17,7 @@
 #include "client/payload_output.hpp"
 #include "client/progress_bar.hpp"
 #include "client/query_output.hpp"
+#include "client/regions_output.hpp"
 #include "client/result_json.hpp"
 #include "client/robot_output.hpp"
 #include "client/shared_flags.hpp"
@@ -431,6 +432,17 @@ int payload(const Args& args, std::ostream& out, std::ostream& err) {
   return 0;
 }
 
+int regions(const Args& args, std::ostream& out) {
+  const OutputFormat o = output_format_from(args);
+  const Connection c = connection_from(args, kDefaultDeadlineS);
+  grpc::ClientContext context;
+  const std::string request_id = prepare_call(c, context);
+  pb::ListBodyRegionsResponse response;
+  check(stub(c)->ListBodyRegions(&context, pb::ListBodyRegionsRequest(), &response), request_id, c);
+  print_body_regions(response, o, out);
+  return 0;
+}
+
 // ---- plot --------------------------------------------------------------------------------
 
 // The most samples a plot asks the server for (its cell times the points).
@@ -767,6 +779,11 @@ const std::vector<Command>& commands() {
                                               "also omega_zero, omega_free and lever arm"}})),
              true),
        payload},
+      {"regions",
+       "the ISO/TS 15066 body regions the service takes, with their limits (same output as "
+       "local regions)",
+       flags({}, true),
+       [](const Args& a, std::ostream& o, std::ostream&) { return regions(a, o); }},
       {"query",
        "query configurations (same flags and JSON as local query, with --robot NAME_OR_ID)",
        query_flags(), query},

@@ -582,6 +582,11 @@ PayloadMapResult Service::payload_on_map(std::int64_t map_id, const Payload& pay
 
 PayloadMapResult Service::payload_on_map(const MapHandle& map, const Payload& payload,
                                          const PayloadMapOptions& options) {
+  return payload_on_map(map, ValidatedPayload(payload), options);
+}
+
+PayloadMapResult Service::payload_on_map(const MapHandle& map, const ValidatedPayload& payload,
+                                         const PayloadMapOptions& options) {
   const Robot r = robot(map.record.robot_id);
   return apply_payload(*r.model, *map.map, payload, options);
 }

@@ -120,6 +120,8 @@ class Service {
   /// The same on a map already looked up (get_map, require_map): not looked up again.
   PayloadMapResult payload_on_map(const MapHandle& map, const Payload& payload,
                                   const PayloadMapOptions& options);
+  PayloadMapResult payload_on_map(const MapHandle& map, const ValidatedPayload& payload,
+                                  const PayloadMapOptions& options);
 
   QueryResult query(std::int64_t robot_id, const Eigen::Ref<const VecX>& q,
                     const QueryRequest& request);

@@ -382,6 +382,28 @@ void to_proto(const storage::MapRecord& record, const SafetyMap* map, pb::MapInf
   if (stored.refine.enabled) to_proto(stored.refine, out->mutable_params()->mutable_refine());
 }
 
+void to_proto(const BodyRegion& region, pb::BodyRegionInfo* out) {
+  const double transient = region.transient_permitted ? kTransientFactor : 0.0;
+  out->set_name(std::string(region.name));
+  out->set_title(std::string(region.title));
+  out->set_quasi_static_max_force_n(region.max_force_n);
+  out->set_transient_permitted(region.transient_permitted);
+  out->set_transient_max_force_n(transient * region.max_force_n);
+  out->set_spring_constant_n_per_mm(region.spring_constant_n_per_mm);
+  out->set_effective_mass_kg(region.effective_mass_kg);
+  for (const BodyLocation& location : region.locations) {
+    pb::BodyLocationInfo* l = out->add_locations();
+    l->set_name(std::string(location.name));
+    l->set_title(std::string(location.title));
+    l->set_quasi_static_max_pressure_n_per_cm2(location.max_pressure_n_per_cm2);
+    l->set_transient_max_pressure_n_per_cm2(transient * location.max_pressure_n_per_cm2);
+  }
+}
+
+void to_proto(std::span<const BodyRegion> regions, pb::ListBodyRegionsResponse* out) {
+  for (const BodyRegion& region : regions) to_proto(region, out->add_regions());
+}
+
 void to_proto(const RegionSummary& region, pb::RegionFigures* out) {
   out->set_region(region.region);
   out->set_permitted(region.permitted);

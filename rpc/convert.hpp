@@ -2,6 +2,7 @@
 // Conversions between safetymap.v1 messages and core / engine types, both directions. The
 // server uses proto -> core for requests and core -> proto for replies; the CLI uses the reverse
 // of the query reply so that `safetymap query --json` prints exactly what `local query` prints.
+#include <span>
 #include <string>
 #include <vector>
 
@@ -69,6 +70,11 @@ std::map<std::string, JointOverride> from_proto(
 /// read from the record's params_json (the refinement always is).
 void to_proto(const storage::MapRecord& record, const SafetyMap* map, pb::MapInfo* out);
 void to_proto(const RegionSummary& region, pb::RegionFigures* out);
+
+// ISO/TS 15066 Tables A.2 and A.3: a region with its locations and its transient limits (twice
+// the quasi-static ones, 0 where the region permits no transient contact).
+void to_proto(const BodyRegion& region, pb::BodyRegionInfo* out);
+void to_proto(std::span<const BodyRegion> regions, pb::ListBodyRegionsResponse* out);
 
 // Map cells (GetMap).
 /// A cuboid's id, index, bounds and sample count (not its directions).

@@ -711,6 +711,16 @@ grpc::ServerUnaryReactor* GrpcService::ListMaps(grpc::CallbackServerContext* con
   return call;
 }
 
+grpc::ServerUnaryReactor* GrpcService::ListBodyRegions(grpc::CallbackServerContext* context,
+                                                       const pb::ListBodyRegionsRequest* request,
+                                                       pb::ListBodyRegionsResponse* response) {
+  auto* call = new UnaryCall(state_, rpc::method_of<pb::ListBodyRegionsRequest>(), context);
+  call->run(*request, [=](Handlers& h, const std::atomic<bool>&, Admission::Ticket&) {
+    h.list_body_regions(*request, *response);
+  });
+  return call;
+}
+
 grpc::ServerUnaryReactor* GrpcService::UpdatePayload(grpc::CallbackServerContext* context,
                                                      const pb::UpdatePayloadRequest* request,
                                                      pb::UpdatePayloadResponse* response) {

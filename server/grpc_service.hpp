@@ -75,6 +75,9 @@ class GrpcService final : public ::safetymap::v1::SafetyMap::CallbackService {
                                             pb::CheckTrajectoryResponse* response) override;
   grpc::ServerBidiReactor<pb::SpeedLimitRequest, pb::SpeedLimitResponse>* StreamSpeedLimit(
       grpc::CallbackServerContext* context) override;
+  grpc::ServerUnaryReactor* ListBodyRegions(grpc::CallbackServerContext* context,
+                                            const pb::ListBodyRegionsRequest* request,
+                                            pb::ListBodyRegionsResponse* response) override;
 
  private:
   ServerState& state_;

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <optional>
 #include <thread>
+#include <utility>
 
 #include "core/common/error.hpp"
 #include "core/dynamics/dynamics.hpp"
@@ -409,6 +410,12 @@ void Handlers::list_maps(const pb::ListMapsRequest& request, pb::ListMapsRespons
     to_proto(m, nullptr, response.add_maps());
 }
 
+void Handlers::list_body_regions(const pb::ListBodyRegionsRequest& request,
+                                 pb::ListBodyRegionsResponse& response) {
+  check_request(request);
+  to_proto(body_regions(), &response);
+}
+
 void Handlers::update_payload(const pb::UpdatePayloadRequest& request,
                               pb::UpdatePayloadResponse& response, const std::atomic<bool>& cancel,
                               Admission::Ticket& ticket) {
@@ -418,9 +425,11 @@ void Handlers::update_payload(const pb::UpdatePayloadRequest& request,
   check_count(static_cast<std::size_t>(request.regions_size()), limits_.max_regions, "regions",
               "--max-regions");
   if (!request.has_payload()) throw InvalidInput("payload: required");
-  Payload payload = from_proto(request.payload());
-  payload.points = from_proto(request.points());
-  for (const std::string& w : validate_payload(payload)) response.add_warnings(w);
+  Payload unchecked = from_proto(request.payload());
+  unchecked.points = from_proto(request.points());
+  const ValidatedPayload validated(std::move(unchecked));  // the only validation of the call
+  const Payload& payload = validated.payload;
+  for (const std::string& w : validated.warnings) response.add_warnings(w);
   PayloadMapOptions options;
   options.cuboids = indices(request.cuboids());
   options.directions = indices(request.directions());
@@ -469,7 +478,7 @@ void Handlers::update_payload(const pb::UpdatePayloadRequest& request,
       samples * directions.size() * names.size() * figures * sizeof(double) +
       static_cast<std::size_t>(map.size()) * 2 * sizeof(std::int32_t) + size.memory;
   ticket.reserve(size.held_bytes() + scratch, [&] { return "UpdatePayload (" + what() + ")"; });
-  const PayloadMapResult result = service_.payload_on_map(handle, payload, options);
+  const PayloadMapResult result = service_.payload_on_map(handle, validated, options);
   response.set_mass_matrix_evaluations(result.mass_matrix_evaluations);
   for (const PayloadCell& cell : result.cells) {
     check_cancel(cancel);

@@ -56,6 +56,8 @@ class Handlers {
   void get_map(const pb::GetMapRequest& request, pb::GetMapResponse& response,
                const std::atomic<bool>& cancel, Admission::Ticket& ticket);
   void list_maps(const pb::ListMapsRequest& request, pb::ListMapsResponse& response);
+  void list_body_regions(const pb::ListBodyRegionsRequest& request,
+                         pb::ListBodyRegionsResponse& response);
   void update_payload(const pb::UpdatePayloadRequest& request, pb::UpdatePayloadResponse& response,
                       const std::atomic<bool>& cancel, Admission::Ticket& ticket);
   void check_trajectory(const pb::CheckTrajectoryRequest& request,

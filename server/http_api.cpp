@@ -615,6 +615,9 @@ const std::map<std::string, Serve>& method_table() {
       {"ListMaps", unary<pb::ListMapsRequest, pb::ListMapsResponse>(
                        [](Handlers& h, const auto& q, auto& r, HttpCall&) { h.list_maps(q, r); })},
       {"ExportSamples", serve_export_samples},
+      {"ListBodyRegions",
+       unary<pb::ListBodyRegionsRequest, pb::ListBodyRegionsResponse>(
+           [](Handlers& h, const auto& q, auto& r, HttpCall&) { h.list_body_regions(q, r); })},
       {"UpdatePayload", unary<pb::UpdatePayloadRequest, pb::UpdatePayloadResponse>(
                             [](Handlers& h, const auto& q, auto& r, HttpCall& c) {
                               h.update_payload(q, r, c.cancel, c.ticket);

@@ -34,6 +34,8 @@ constexpr std::array kRows = std::to_array<MethodRow>({
      "Handlers::check_trajectory"},
     {"StreamSpeedLimit", Role::kReader, kPool, 0, kBidi,
      "one reply per message (SpeedLimitSession)", "SpeedLimitSession::answer"},
+    {"ListBodyRegions", Role::kReader, kInline, 0, kUnary, "none: core's table of twelve regions",
+     "Handlers::list_body_regions"},
 });
 
 Streaming streaming_of(const google::protobuf::MethodDescriptor& method) {

@@ -81,8 +81,6 @@ constexpr std::array kRegions{
     BodyRegion{"lower_leg", "Lower legs", 130.0, 60.0, 75.0, true, kLowerLeg},
 };
 
-constexpr double kTransientFactor = 2.0;  // Table A.2 footnote: transient = 2 x quasi-static
-
 template <typename Range>
 std::string quoted_names(const Range& items) {
   std::string out;

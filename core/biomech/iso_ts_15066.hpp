@@ -29,6 +29,10 @@ struct BodyRegion {
 
 enum class ContactType { kQuasiStatic, kTransient };
 
+/// Table A.2's footnote: transient contact limits (force and pressure) are twice the quasi-static
+/// ones, where the region permits transient contact.
+inline constexpr double kTransientFactor = 2.0;
+
 /// The contact for the pressure form F = p A: the body location whose pressure limit applies and
 /// the contact area A.
 struct PressureContact {

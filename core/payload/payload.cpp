@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstring>
 #include <type_traits>
+#include <utility>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
@@ -58,6 +59,9 @@ void validate_point(const PointOfInterest& point, std::string_view field) {
   }
   if (point.contact) validate_contact(*point.contact, std::string(field) + ".contact");
 }
+
+ValidatedPayload::ValidatedPayload(Payload unchecked)
+    : payload(std::move(unchecked)), warnings(validate_payload(payload)) {}
 
 std::vector<std::string> validate_payload(const Payload& payload) {
   if (!std::isfinite(payload.mass_kg) || payload.mass_kg <= 0.0) {
@@ -153,8 +157,7 @@ Mat6 exact_update(const Mat6& K_pseudo, const Mat6& C) {
 
 namespace {
 
-detail::FactoredPayload factored_payload(const Payload& payload) {
-  validate_payload(payload);
+detail::FactoredPayload factored_valid_payload(const Payload& payload) {
   detail::FactoredPayload out;
   out.sqrt_mass = std::sqrt(payload.mass_kg);
   out.p_ECm = payload.p_ECm;
@@ -162,6 +165,11 @@ detail::FactoredPayload factored_payload(const Payload& payload) {
   const Eigen::SelfAdjointEigenSolver<Mat3> eig(payload.I_Cm_E);
   out.L_E = eig.eigenvectors() * eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal();
   return out;
+}
+
+detail::FactoredPayload factored_payload(const Payload& payload) {
+  validate_payload(payload);
+  return factored_valid_payload(payload);
 }
 
 template <int L>
@@ -181,6 +189,11 @@ ExactPayloadUpdate::ExactPayloadUpdate(const Payload& payload)
 
 ExactPayloadUpdatePair::ExactPayloadUpdatePair(const Payload& payload)
     : payload_(factored_payload(payload)) {
+  clear(state_);
+}
+
+ExactPayloadUpdatePair::ExactPayloadUpdatePair(const ValidatedPayload& payload)
+    : payload_(factored_valid_payload(payload.payload)) {
   clear(state_);
 }
 

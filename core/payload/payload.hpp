@@ -51,6 +51,15 @@ void validate_point(const PointOfInterest& point, std::string_view field);
 /// violated) and, with a shape, the note on how the leading point is chosen.
 std::vector<std::string> validate_payload(const Payload& payload);
 
+/// A payload validate_payload has accepted, with its warnings: what the whole-map update takes,
+/// so that a caller reporting the warnings does not validate the payload a second time.
+struct ValidatedPayload {
+  explicit ValidatedPayload(Payload unchecked);  // validate_payload (InvalidInput)
+
+  const Payload payload;
+  const std::vector<std::string> warnings;
+};
+
 /// Spatial inertia C of the payload at the tip origin in W axes, for twists [v; w].
 Mat6 payload_spatial_inertia(const Payload& payload, const Mat3& R_WE);
 
@@ -139,7 +148,8 @@ class ExactPayloadUpdate {
 /// such as whole-map updates. No allocation.
 class ExactPayloadUpdatePair {
  public:
-  explicit ExactPayloadUpdatePair(const Payload& payload);
+  explicit ExactPayloadUpdatePair(const Payload& payload);           // validates it (InvalidInput)
+  explicit ExactPayloadUpdatePair(const ValidatedPayload& payload);  // not validated again
 
   /// Sets both configurations (cached K_pseudo and tip orientation of each).
   void prepare(const Mat6& K_pseudo0, const Mat3& R_WE0, const Mat6& K_pseudo1, const Mat3& R_WE1);

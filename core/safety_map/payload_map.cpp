@@ -502,7 +502,14 @@ std::vector<PointOfInterest> payload_points(const Payload& payload) {
 
 PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const Payload& payload,
                                const PayloadMapOptions& options) {
-  const ExactPayloadUpdatePair pair_prototype(payload);                   // validates the payload
+  return apply_payload(model, map, ValidatedPayload(payload), options);
+}
+
+PayloadMapResult apply_payload(const Model& model, const SafetyMap& map,
+                               const ValidatedPayload& validated,
+                               const PayloadMapOptions& options) {
+  const Payload& payload = validated.payload;
+  const ExactPayloadUpdatePair pair_prototype(validated);
   for (const std::string& name : options.iso.regions) body_region(name);  // validates names
   if (map.dof != model.dof()) {
     throw InvalidInput("the map has " + std::to_string(map.dof) + " joints but the robot has " +

@@ -97,5 +97,8 @@ std::vector<PointOfInterest> payload_points(const Payload& payload);
 /// Throws InvalidInput for a bad payload, cuboid id or direction index.
 PayloadMapResult apply_payload(const Model& model, const SafetyMap& map, const Payload& payload,
                                const PayloadMapOptions& options);
+/// The same for a payload already validated: it is not validated again.
+PayloadMapResult apply_payload(const Model& model, const SafetyMap& map,
+                               const ValidatedPayload& payload, const PayloadMapOptions& options);
 
 }  // namespace safetymap

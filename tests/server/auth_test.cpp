@@ -49,6 +49,7 @@ std::vector<std::pair<std::string, std::unique_ptr<google::protobuf::Message>>> 
   get->set_robot("puma560");
   out.emplace_back("GetRobot", std::move(get));
   out.emplace_back("ListMaps", std::make_unique<pb::ListMapsRequest>());
+  out.emplace_back("ListBodyRegions", std::make_unique<pb::ListBodyRegionsRequest>());
   auto samples = std::make_unique<pb::ExportSamplesRequest>();
   samples->mutable_map()->set_map_id(1);
   out.emplace_back("ExportSamples", std::move(samples));

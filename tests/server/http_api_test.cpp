@@ -182,6 +182,11 @@ TEST_F(JsonApi, EveryMethodAnswersAsOverGrpc) {
   ASSERT_TRUE(stub->ListMaps(context().get(), list_maps, &maps_grpc).ok());
   same(call("ListMaps", list_maps).body, maps_grpc);
 
+  pb::ListBodyRegionsResponse regions_grpc;
+  ASSERT_TRUE(
+      stub->ListBodyRegions(context().get(), pb::ListBodyRegionsRequest(), &regions_grpc).ok());
+  same(call("ListBodyRegions", pb::ListBodyRegionsRequest()).body, regions_grpc);
+
   pb::GetMapRequest get_map;
   get_map.mutable_map()->set_map_id(map_id);
   get_map.add_regions("hand_fingers");

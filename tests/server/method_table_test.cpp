@@ -119,7 +119,13 @@ TEST(MethodTable, EachRowSaysWhereItsMethodRunsAndWhoMayCallIt) {
     EXPECT_EQ(table_role(row.name), row.role) << row.name;
     EXPECT_FALSE(row.handler.empty()) << row.name;
     EXPECT_FALSE(row.reply_bound.empty()) << row.name;
-    EXPECT_NE(row.run_on, RunOn::kInline) << row.name << ": only a small batch runs inline";
+    // ListBodyRegions answers core's constant table and never waits: it runs inline. Every other
+    // method runs on a pool, with at most a small batch inline.
+    if (row.name == "ListBodyRegions") {
+      EXPECT_EQ(row.run_on, RunOn::kInline);
+    } else {
+      EXPECT_NE(row.run_on, RunOn::kInline) << row.name << ": only a small batch runs inline";
+    }
     // Without an inline batch, no call leaves the row's pool.
     EXPECT_EQ(run_on_for(row, 0, true), row.inline_batch == 0 ? row.run_on : RunOn::kInline)
         << row.name;

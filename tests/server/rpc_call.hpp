@@ -33,6 +33,10 @@ inline grpc::Status call(pb::SafetyMap::Stub& stub, const google::protobuf::Mess
     pb::ListMapsResponse out;
     return stub.ListMaps(c.get(), *r, &out);
   }
+  if (const auto* r = dynamic_cast<const pb::ListBodyRegionsRequest*>(&request)) {
+    pb::ListBodyRegionsResponse out;
+    return stub.ListBodyRegions(c.get(), *r, &out);
+  }
   if (const auto* r = dynamic_cast<const pb::GetMapRequest*>(&request)) {
     pb::GetMapResponse out;
     return stub.GetMap(c.get(), *r, &out);

@@ -323,6 +323,28 @@ TEST_F(Cli, PayloadEqualsLocalPayloadMap) {
   EXPECT_THAT(r.out, HasSubstr("1,+x,tool,"));
 }
 
+// `regions` (ListBodyRegions) and `local regions` (core's table) print the same bytes.
+TEST_F(Cli, RegionsEqualLocalRegions) {
+  for (const std::string format : {"", " --csv", " --json"}) {
+    SCOPED_TRACE(format);
+    const CliRun remote = cli("regions" + format);
+    ASSERT_EQ(remote.status, 0) << remote.err;
+    const CliRun local = run_cli("local regions" + format);
+    ASSERT_EQ(local.status, 0) << local.err;
+    EXPECT_EQ(local.out, remote.out);
+  }
+  const CliRun csv = cli("regions --csv");
+  EXPECT_THAT(
+      csv.out,
+      StartsWith(
+          "region,title,quasi_static_max_force_n,transient_max_force_n,"
+          "spring_constant_n_per_mm,effective_mass_kg,locations\r\n"
+          "skull_forehead,Skull and forehead,130,none,150,4.4000000000000004,forehead temple\r\n"));
+  EXPECT_THAT(csv.out,
+              HasSubstr("\r\nhand_fingers,Hands and fingers,140,280,75,0.59999999999999998,"));
+  EXPECT_EQ(std::count(csv.out.begin(), csv.out.end(), '\n'), 13);  // the header, 12 regions
+}
+
 // `samples` streams from the server exactly what `local samples` writes from its database:
 // CSV and JSON byte for byte, in blocks of any size; by id or by robot and parameters.
 TEST_F(Cli, SamplesFromTheServerEqualLocalSamples) {

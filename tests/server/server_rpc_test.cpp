@@ -414,12 +414,14 @@ TEST_F(Rpc, ShapeAndContactsMatchTheEngine) {
   update.set_velocities(true);
   pb::UpdatePayloadResponse updated;
   ASSERT_TRUE(stub_->UpdatePayload(context().get(), update, &updated).ok());
+  // The call validates the payload once, with validate_payload's warnings, each once.
+  Payload with_points = payload;
+  with_points.points = points;
+  EXPECT_THAT(updated.warnings(), ::testing::ElementsAreArray(validate_payload(with_points)));
   MapParams params;
   params.samples = 2000;
   const engine::MapHandle map =
       ref.service.build_map(ref.service.robot("puma560").record.id, params);
-  Payload with_points = payload;
-  with_points.points = points;
   PayloadMapOptions options;
   options.cuboids = {5};
   options.directions = {1};
@@ -451,6 +453,43 @@ TEST_F(Rpc, ShapeAndContactsMatchTheEngine) {
   expect_status(stub_->QueryPoint(context().get(), query, &response),
                 grpc::StatusCode::INVALID_ARGUMENT,
                 "payload.leading_contact is given without payload.shape");
+}
+
+// ListBodyRegions answers core's ISO/TS 15066 table, row for row and field for field, with the
+// transient limits twice the quasi-static ones (none for skull/forehead and face).
+TEST_F(Rpc, ListBodyRegionsIsCoresTable) {
+  pb::ListBodyRegionsResponse reply;
+  ASSERT_TRUE(stub_->ListBodyRegions(context().get(), pb::ListBodyRegionsRequest(), &reply).ok());
+  const std::span<const BodyRegion> table = body_regions();
+  ASSERT_EQ(reply.regions_size(), static_cast<int>(table.size()));
+  ASSERT_EQ(reply.regions_size(), 12);
+  for (int i = 0; i < reply.regions_size(); ++i) {
+    const pb::BodyRegionInfo& got = reply.regions(i);
+    const BodyRegion& want = table[static_cast<std::size_t>(i)];
+    SCOPED_TRACE(want.name);
+    EXPECT_EQ(got.name(), want.name);
+    EXPECT_EQ(got.title(), want.title);
+    EXPECT_EQ(got.quasi_static_max_force_n(), want.max_force_n);
+    EXPECT_EQ(got.transient_permitted(), want.transient_permitted);
+    EXPECT_EQ(got.transient_max_force_n(), want.transient_permitted ? 2 * want.max_force_n : 0.0);
+    EXPECT_EQ(got.spring_constant_n_per_mm(), want.spring_constant_n_per_mm);
+    EXPECT_EQ(got.effective_mass_kg(), want.effective_mass_kg);
+    ASSERT_EQ(got.locations_size(), static_cast<int>(want.locations.size()));
+    for (int k = 0; k < got.locations_size(); ++k) {
+      const BodyLocation& location = want.locations[static_cast<std::size_t>(k)];
+      EXPECT_EQ(got.locations(k).name(), location.name);
+      EXPECT_EQ(got.locations(k).title(), location.title);
+      EXPECT_EQ(got.locations(k).quasi_static_max_pressure_n_per_cm2(),
+                location.max_pressure_n_per_cm2);
+      EXPECT_EQ(got.locations(k).transient_max_pressure_n_per_cm2(),
+                want.transient_permitted ? 2 * location.max_pressure_n_per_cm2 : 0.0);
+    }
+  }
+  EXPECT_EQ(reply.regions(0).name(), "skull_forehead");
+  EXPECT_FALSE(reply.regions(0).transient_permitted());
+  // Every region the reply lists is one a request takes: the names match core's lookup.
+  for (const pb::BodyRegionInfo& r : reply.regions())
+    EXPECT_EQ(body_region(r.name()).name, r.name());
 }
 
 TEST_F(Rpc, QueryPointErrors) {

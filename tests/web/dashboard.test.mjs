@@ -266,6 +266,8 @@ test('the heatmap shows GetMap\'s numbers; hover and click show a cuboid', async
   assert.match(await page.textContent('#mv-transfer'), /^this view arrived as \d+ bytes of JSON \(\d+ x \d+ cells\) in \d+ ms$/);
   assert.equal(await page.isVisible('#mv-transfer'), false);
 
+  const served = (await api('ListBodyRegions', {})).regions.map((r) => r.name);
+  assert.deepEqual(await page.$$eval('#mv-region option', (os) => os.map((o) => o.value)), served);
   const reference = await api('GetMap', { map: { mapId }, regions: ['hand_fingers'] });
   const check = (figure, stat, pick, direction = 0, slice = 'middle') =>
     checkHeatmap(page, reference, figure, stat, pick, direction, slice);
@@ -381,6 +383,10 @@ test('a 5 cm map: the heatmap shows GetMap\'s numbers; hover and click show a cu
 test('a query shows the same numbers as the CLI', async () => {
   const page = await open();
   await go(page, '#/query');
+  // The page's body regions are the service's (ListBodyRegions), in its order.
+  const served = (await api('ListBodyRegions', {})).regions.map((r) => r.name);
+  assert.equal(served.length, 12);
+  assert.deepEqual(await page.$$eval('#q-region option', (os) => os.map((o) => o.value)), served);
   await page.selectOption('#q-robot', 'puma560');
   await page.fill('#q-q', '0.3,0.8,-1.2,0.4,0.9,0.2');
   await page.fill('#q-u', '1,0,0');

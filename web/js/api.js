@@ -76,6 +76,17 @@ export async function call(method, request = {}, { signal } = {}) {
   return JSON.parse(text);
 }
 
+let regionsAsked = null;
+
+/** The ISO/TS 15066 body region names the server takes (ListBodyRegions), asked once a page. */
+export function bodyRegions() {
+  if (!regionsAsked) {
+    regionsAsked = call('ListBodyRegions', {}).then((reply) => reply.regions.map((r) => r.name));
+    regionsAsked.catch(() => { regionsAsked = null; });  // a failure is asked again next time
+  }
+  return regionsAsked;
+}
+
 /**
  * BuildMap over Server-Sent Events: onProgress(progress) per event, resolves with the result.
  * Aborting `signal` closes the stream, which cancels the build on the server.

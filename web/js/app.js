@@ -1,8 +1,8 @@
 // The dashboard: robots, maps (list, build with live progress, cancel), the map view and the
 // query form, each a view chosen by the URL's fragment (#/robots, #/maps, #/map/ID, #/query).
-import { buildMap, call } from './api.js';
+import { bodyRegions, buildMap, call } from './api.js';
 import {
-  REGIONS, append, clear, clearError, count, el, guarded, num, numbers, plotly, showError, table,
+  append, clear, clearError, count, el, guarded, num, numbers, plotly, showError, table,
   warningList,
 } from './dom.js';
 import { bindingName, parsePoints, shapeFields } from './payload.js';
@@ -143,7 +143,7 @@ function buildForm(robots) {
 
 async function showQuery() {
   const root = clear(view());
-  const robots = await call('ListRobots', {});
+  const [robots, regions] = await Promise.all([call('ListRobots', {}), bodyRegions()]);
   const robot = el('select', { id: 'q-robot' }, robots.robots.map((r) => el('option', { value: r.name }, r.name)));
   const q = el('input', { id: 'q-q', size: 40, value: '0.3,0.8,-1.2,0.4,0.9,0.2' });
   const u = el('input', { id: 'q-u', value: '1,0,0' });
@@ -152,7 +152,7 @@ async function showQuery() {
   const inertia = el('input', { id: 'q-inertia', value: '0,0,0,0,0,0', size: 24 });
   const pois = el('textarea', { id: 'q-points', rows: 2, placeholder: 'name x y z [location area_cm2]' });
   const shape = shapeFields('q');
-  const region = el('select', { id: 'q-region' }, REGIONS.map((r) => el('option', { value: r }, r)));
+  const region = el('select', { id: 'q-region' }, regions.map((r) => el('option', { value: r }, r)));
   const contact = el('select', { id: 'q-contact' },
     el('option', { value: 'CONTACT_TYPE_TRANSIENT' }, 'transient'),
     el('option', { value: 'CONTACT_TYPE_QUASI_STATIC' }, 'quasi-static'));

@@ -99,12 +99,6 @@ export function clearError() {
   box.hidden = true;
 }
 
-/** The ISO/TS 15066 body regions, by the names the server takes. */
-export const REGIONS = [
-  'skull_forehead', 'face', 'neck', 'back_shoulders', 'chest', 'abdomen', 'pelvis',
-  'upper_arm_elbow', 'lower_arm_wrist', 'hand_fingers', 'thigh_knee', 'lower_leg',
-];
-
 /** Runs an action, showing any error visibly; returns its value or undefined. */
 export async function guarded(action) {
   try {

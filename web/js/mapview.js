@@ -4,8 +4,8 @@
 // payload). The payload what-if sends UpdatePayload and redraws with before and after.
 // The heatmap is the server's view of the choice (GetMap with `view`: one packed column of cells);
 // a cuboid's figures when it is hovered, its samples only when it is clicked.
-import { call, received } from './api.js';
-import { REGIONS, append, clear, count, el, guarded, num, numbers, plotly, table, warningList } from './dom.js';
+import { bodyRegions, call, received } from './api.js';
+import { append, clear, count, el, guarded, num, numbers, plotly, table, warningList } from './dom.js';
 import { bindingName, parsePoints, shapeFields } from './payload.js';
 
 const STATS = ['min', 'p05', 'median', 'p95', 'max'];
@@ -64,6 +64,7 @@ export async function showMap(root, mapId) {
     contact: 'CONTACT_TYPE_TRANSIENT', slice: 'all', payload: null, payloadCells: null,
     selected: null };
   const loading = plotly();  // compiled by the browser while the server answers
+  const regionsLoading = bodyRegions();
   // Each view and each cuboid's figures are fetched once.
   const views = new Map();
   const viewOf = async () => {
@@ -102,7 +103,7 @@ export async function showMap(root, mapId) {
     Object.entries(FIGURES).map(([k, f]) => el('option', { value: k }, f.label)));
   const statSelect = el('select', { id: 'mv-stat' }, STATS.map((s) => el('option', { value: s }, s)));
   statSelect.value = state.stat;
-  const regionSelect = el('select', { id: 'mv-region' }, REGIONS.map((r) => el('option', { value: r }, r)));
+  const regionSelect = el('select', { id: 'mv-region' }, (await regionsLoading).map((r) => el('option', { value: r }, r)));
   regionSelect.value = state.region;
   const contactSelect = el('select', { id: 'mv-contact' },
     el('option', { value: 'CONTACT_TYPE_TRANSIENT' }, 'transient'),
