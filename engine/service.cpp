@@ -18,8 +18,8 @@
 #include "engine/robot_source.hpp"
 #include "engine/stored_refinement.hpp"
 #include "engine/whole_arm.hpp"
-#include "storage/sha256.hpp"
 #include "storage/store_copy.hpp"
+#include "util/sha256.hpp"
 
 namespace safetymap::engine {
 namespace {
@@ -175,7 +175,7 @@ LinkOptions Service::parse_link_options_json(const std::string& json) {
 }
 
 std::string Service::params_hash(const MapParams& params, int dof, const BuildRefinement& refine) {
-  return storage::sha256_hex(encode_params(params, dof) + refinement_identity(refine));
+  return sha256_hex(encode_params(params, dof) + refinement_identity(refine));
 }
 
 // Robots already stored or shipped were accepted once: their URDF size limits (links,
@@ -756,6 +756,11 @@ PayloadMapResult Service::payload_on_map(std::int64_t map_id, const Payload& pay
 }
 
 PayloadMapResult Service::payload_on_map(const MapHandle& map, const Payload& payload,
+                                         const PayloadMapOptions& options) {
+  return payload_on_map(map, ValidatedPayload(payload), options);
+}
+
+PayloadMapResult Service::payload_on_map(const MapHandle& map, const ValidatedPayload& payload,
                                          const PayloadMapOptions& options) {
   const Robot r = robot(map.record.robot_id);
   return apply_payload(*r.model, *map.map, payload, options);
