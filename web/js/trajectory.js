@@ -2,9 +2,9 @@
 // CheckTrajectory. "Before" is the check of the given timing; "after" the check of its retimed
 // waypoints, or the time-optimal timing's grid with its bounds (grid_bounds). The result downloads
 // as the CSV that `check-trajectory --out` writes, made here from the reply.
-import { call } from './api.js';
+import { bodyRegions, call } from './api.js';
 import {
-  REGIONS, append, clear, clearError, el, guarded, num, numbers, plotly, table, warningList,
+  append, clear, clearError, el, guarded, num, numbers, plotly, table, warningList,
 } from './dom.js';
 import { parsePoints, shapeFields } from './payload.js';
 
@@ -226,12 +226,12 @@ function accelerationFields(robot) {
 export async function showTrajectory(root) {
   clear(root);
   delete root.dataset.state;
-  const robots = (await call('ListRobots', {})).robots;
+  const [{ robots }, regionNames] = await Promise.all([call('ListRobots', {}), bodyRegions()]);
   const robot = el('select', { id: 'tr-robot' }, robots.map((r) => el('option', { value: r.name }, r.name)));
   const file = el('input', { id: 'tr-file', type: 'file', accept: '.csv,text/csv' });
   const resolution = el('input', { id: 'tr-resolution', type: 'number', value: 10, min: 0 });
   const regions = el('select', { id: 'tr-regions', multiple: true, size: 4 },
-    REGIONS.map((r) => el('option', { value: r, selected: r === 'chest' }, r)));
+    regionNames.map((r) => el('option', { value: r, selected: r === 'chest' }, r)));
   const contact = el('select', { id: 'tr-contact' },
     el('option', { value: 'CONTACT_TYPE_TRANSIENT' }, 'transient'),
     el('option', { value: 'CONTACT_TYPE_QUASI_STATIC' }, 'quasi-static'));
