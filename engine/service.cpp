@@ -514,12 +514,16 @@ CacheStats Service::cache_stats() const {
   return stats_;
 }
 
+std::string Service::validated_params_hash(std::int64_t robot_id, const MapParams& params,
+                                           const BuildRefinement& refine) {
+  const Robot r = robot(robot_id);
+  const MapParams checked = validated(params, limits_.map);  // named before the refinement
+  return params_hash(checked, r.model->dof(), validated(refine));
+}
+
 std::optional<MapHandle> Service::find_map(std::int64_t robot_id, const MapParams& params_in,
                                            const BuildRefinement& refine_in) {
-  const Robot r = robot(robot_id);
-  const MapParams params = validated(params_in, limits_.map);
-  const BuildRefinement refine = validated(refine_in);
-  const std::string hash = params_hash(params, r.model->dof(), refine);
+  const std::string hash = validated_params_hash(robot_id, params_in, refine_in);
   if (auto entry = cached(robot_id, hash)) return handle_of(*entry);
   const auto record = store_.find_map(robot_id, hash);
   if (!record) return std::nullopt;
@@ -735,12 +739,9 @@ MapHandle Service::with_samples(const MapHandle& handle) {
   return handle.figures_only ? get_map(handle.record.id) : handle;
 }
 
-MapHandle Service::require_map_figures(std::int64_t robot_id, const MapParams& params_in,
-                                       const BuildRefinement& refine_in) {
-  const Robot r = robot(robot_id);
-  const MapParams params = validated(params_in, limits_.map);
-  const BuildRefinement refine = validated(refine_in);
-  const std::string hash = params_hash(params, r.model->dof(), refine);
+MapHandle Service::require_map_figures(std::int64_t robot_id, const MapParams& params,
+                                       const BuildRefinement& refine) {
+  const std::string hash = validated_params_hash(robot_id, params, refine);
   if (auto entry = cached(robot_id, hash)) return handle_of(*entry);
   if (const auto record = store_.find_map(robot_id, hash)) return get_map_figures(record->id);
   return require_map(robot_id, params, refine);  // refuses it, naming the robot's maps

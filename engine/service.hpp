@@ -193,6 +193,9 @@ class Service {
   // A cached map by id (counting a hit or a miss), or by robot and parameters (a hit only).
   std::optional<Cached> cached(std::int64_t map_id);
   std::optional<Cached> cached(std::int64_t robot_id, std::string_view params_hash);
+  /// params_hash of the validated parameters for this robot (throws as validated() does).
+  std::string validated_params_hash(std::int64_t robot_id, const MapParams& params,
+                                    const BuildRefinement& refine);
   // A cached map of figures alone, or a whole map, by id (counting a hit or a miss).
   std::optional<Cached> cached_figures(std::int64_t map_id);
   template <typename Match>
