@@ -12,8 +12,9 @@ if(SAFETYMAP_SANITIZE)
     list(JOIN allowed ", " allowed_text)
     message(FATAL_ERROR "SAFETYMAP_SANITIZE: '${SAFETYMAP_SANITIZE}' is not one of: ${allowed_text}")
   endif()
+  # Line tables (-g1) are all that a report's stack needs; full debug info only slows the build.
   add_compile_options(-fsanitize=${SAFETYMAP_SANITIZE} -fno-sanitize-recover=all
-                      -fno-omit-frame-pointer)
+                      -fno-omit-frame-pointer $<$<CONFIG:RelWithDebInfo>:-g1>)
   add_link_options(-fsanitize=${SAFETYMAP_SANITIZE} -fno-sanitize-recover=all)
 endif()
 

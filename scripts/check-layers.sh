@@ -144,40 +144,44 @@ done
 # grpcpp/support/status.h and grpcpp/support/string_ref.h), the generated *.grpc.pb.h and
 # server/grpc_service.hpp; the HTTP transport is httplib.h and server/http_*.hpp. Neutral files
 # include neither, and each transport does not include the other.
-server_group() {
-  case ${1##*/} in
-    grpc_service.*) echo grpc ;;
-    http_*) echo http ;;
-    config.* | logging.* | metrics.* | metrics_http.* | daemon.* | main.cpp | testing_main.cpp)
-      echo operations ;;
-    *) echo neutral ;;
-  esac
-}
-transport_of_include() {
-  case $1 in
-    grpcpp/support/status.h | grpcpp/support/string_ref.h) ;;
-    grpcpp/* | *.grpc.pb.h | server/grpc_service.hpp) echo grpc ;;
-    httplib.h | server/http_*.hpp) echo http ;;
-  esac
-  return 0
-}
+# One grep and one awk: the group of each file and the transport of each include it names.
 if [[ -d $ROOT/server ]]; then
-  while IFS= read -r hit; do
-    file=${hit%%:*}
-    rest=${hit#*:}
-    line=${rest%%:*}
-    path=$(sed -E 's/^[^#]*#[[:space:]]*include[[:space:]]*["<]//; s/[">].*//' <<<"${rest#*:}")
-    group=$(server_group "$file")
-    used=$(transport_of_include "$path")
-    [[ -z $used || $group == operations || $group == "$used" ]] && continue
-    shown=${file#"$ROOT"/}
-    if [[ $group == neutral ]]; then
-      report "$shown:$line: $shown is transport-neutral and includes the $used transport (\"$path\"); neutral server files include neither transport ($RULES, Inside server/)"
-    else
-      report "$shown:$line: $shown is of the $group transport and includes the $used transport (\"$path\"); a transport includes only itself, neutral files and operations ($RULES, Inside server/)"
-    fi
+  while IFS= read -r problem; do
+    report "$problem"
   done < <(grep -rnE --include='*.cpp' --include='*.hpp' --include='*.h' \
-             '^[[:space:]]*#[[:space:]]*include[[:space:]]*["<]' "$ROOT/server" || true)
+             '^[[:space:]]*#[[:space:]]*include[[:space:]]*["<]' "$ROOT/server" |
+           awk -v root="$ROOT/" -v rules="$RULES" '
+             function group_of(name) {
+               sub(/.*\//, "", name)
+               if (name ~ /^grpc_service\./) return "grpc"
+               if (name ~ /^http_/) return "http"
+               if (name ~ /^(config|logging|metrics|metrics_http|daemon)\./ ||
+                   name == "main.cpp" || name == "testing_main.cpp") return "operations"
+               return "neutral"
+             }
+             function transport_of(path) {
+               if (path == "grpcpp/support/status.h" || path == "grpcpp/support/string_ref.h") return ""
+               if (path ~ /^grpcpp\// || path ~ /\.grpc\.pb\.h$/ || path == "server/grpc_service.hpp") return "grpc"
+               if (path == "httplib.h" || path ~ /^server\/http_.*\.hpp$/) return "http"
+               return ""
+             }
+             {
+               file = $0; sub(/:.*/, "", file)
+               rest = substr($0, length(file) + 2)
+               line = rest; sub(/:.*/, "", line)
+               path = substr(rest, length(line) + 2)
+               sub(/^[^#]*#[[:space:]]*include[[:space:]]*["<]/, "", path)
+               sub(/[">].*/, "", path)
+               group = group_of(file)
+               used = transport_of(path)
+               if (used == "" || group == "operations" || group == used) next
+               shown = file
+               if (index(shown, root) == 1) shown = substr(shown, length(root) + 1)
+               if (group == "neutral")
+                 printf "%s:%s: %s is transport-neutral and includes the %s transport (\"%s\"); neutral server files include neither transport (%s, Inside server/)\n", shown, line, shown, used, path, rules
+               else
+                 printf "%s:%s: %s is of the %s transport and includes the %s transport (\"%s\"); a transport includes only itself, neutral files and operations (%s, Inside server/)\n", shown, line, shown, group, used, path, rules
+             }')
 fi
 
 # 4. Inside server/: the groups' libraries (docs/architecture.md, section 2, "Inside server/").

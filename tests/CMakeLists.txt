@@ -22,6 +22,9 @@ function(safetymap_test_dir dir)
     add_executable(${name} ${source})
     target_link_libraries(${name} PRIVATE ${ARGN} safetymap_test_support)
     safetymap_warnings(${name})
+    # Line tables only (-g1): failures and sanitizer reports keep their file:line, and a test
+    # object compiles about a third faster than with full debug info (docs/ci.md).
+    target_compile_options(${name} PRIVATE $<$<CONFIG:RelWithDebInfo>:-g1>)
     if(dir STREQUAL "client")
       add_dependencies(${name} safetymap)
     endif()

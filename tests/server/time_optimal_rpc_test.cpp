@@ -595,16 +595,18 @@ double bytes_of(const std::string& figure, const std::string& unit) {
 
 // A 20 000-interval request grows the server by no more than it reserves before solving (as a
 // server with a small caller budget names it when it refuses the call) plus four times its reply
-// (the samples' share, reserved once they are known: the message and its serialized copy).
+// (the samples' share, reserved once they are known: the message and its serialized copy). Under
+// AddressSanitizer, whose bound below is loose anyway, 4 000 intervals (20 000 took 39 s there).
 TEST(TimeOptimalMemory, TheReservationBoundsTheGrowth) {
-  const pb::CheckTrajectoryRequest request = time_optimal_message(20'000);
+  const int intervals = kAddressSanitizedBuild ? 4'000 : 20'000;
+  const pb::CheckTrajectoryRequest request = time_optimal_message(intervals);
   TempDir dir;
   double reserved = 0;
   {
     ServerProcess small(
         dir, dir.file("small.db"),
         {"--max-memory", std::to_string(512 << 20), "--map-cache-bytes", std::to_string(256 << 20),
-         "--max-caller-memory", std::to_string(8 << 20)});
+         "--max-caller-memory", std::to_string((kAddressSanitizedBuild ? 1 : 8) << 20)});
     auto stub = small.stub();
     pb::CheckTrajectoryResponse reply;
     const grpc::Status refused = check(*stub, request, reply);
@@ -614,8 +616,8 @@ TEST(TimeOptimalMemory, TheReservationBoundsTheGrowth) {
     const std::string message = refused.error_message();
     ASSERT_TRUE(std::regex_search(
         message, m,
-        std::regex("CheckTrajectory \\(TIME_OPTIMAL, 20000 grid intervals\\) needs up to "
-                   "([0-9.]+) (bytes|KiB|MiB|GiB)")))
+        std::regex("CheckTrajectory \\(TIME_OPTIMAL, " + std::to_string(intervals) +
+                   " grid intervals\\) needs up to ([0-9.]+) (bytes|KiB|MiB|GiB)")))
         << message;
     reserved = bytes_of(m[1], m[2]) + 2.0 * static_cast<double>(request.ByteSizeLong());
   }
@@ -632,7 +634,7 @@ TEST(TimeOptimalMemory, TheReservationBoundsTheGrowth) {
   const std::size_t peak = proc_bytes(server.pid(), "VmHWM");
   const double growth = static_cast<double>(peak) - static_cast<double>(before);
   const double bound = reserved + 4.0 * static_cast<double>(reply.ByteSizeLong());
-  std::cout << "TIME_OPTIMAL at 20000 grid intervals: reserved " << reserved / 1048576
+  std::cout << "TIME_OPTIMAL at " << intervals << " grid intervals: reserved " << reserved / 1048576
             << " MiB before solving, reply " << reply.ByteSizeLong() / 1048576.0 << " MiB, grew "
             << growth / 1048576 << " MiB\n";
   // AddressSanitizer adds its redzones to every block and keeps freed ones in quarantine.
