@@ -91,7 +91,18 @@ void write_retimed_csv(const std::string& path, const pb::RetimedTrajectory& ret
   if (!file.flush()) throw UsageError("--out: cannot write '" + path + "'");
 }
 
-void write_plot(const std::string& path, const std::string& robot_name,
+// The reply's checked points after the tip, the points of interest and the leading point are
+// the links' (named LINK:POINT): their link, else "".
+std::string link_of_point(const Args& args, const pb::CheckTrajectoryResponse& reply, int p) {
+  const std::optional<Payload> payload = payload_from(args);
+  const int own =
+      1 + static_cast<int>(points_from(args).size()) + (payload && payload->shape ? 1 : 0);
+  if (p < own || p >= reply.points_size()) return {};
+  const std::string& name = reply.points(p).name();
+  return name.substr(0, name.find(':'));
+}
+
+void write_plot(const std::string& path, const Args& args, const std::string& robot_name,
                 const pb::CheckTrajectoryResponse& reply) {
   exporting::TrajectoryPlot plot;
   plot.title = "Trajectory speeds, " + robot_name;
@@ -105,6 +116,7 @@ void write_plot(const std::string& path, const std::string& robot_name,
   for (int p = 0; p < reply.points_size(); ++p) {
     exporting::SpeedCurve curve;
     curve.point = reply.points(p).name();
+    curve.link = link_of_point(args, reply, p);
     for (int r = 0; r < reply.points(p).regions_size(); ++r) {
       curve.regions += (r ? ", " : "") + reply.points(p).regions(r);
     }
@@ -155,7 +167,8 @@ void write_timed_csv(const std::string& path, const pb::TimeOptimalTrajectory& t
 }
 
 // The timing's two panels from the reply's grid (its bounds: the request's grid_bounds).
-void write_time_optimal_plot(const std::string& path, const std::string& robot_name,
+void write_time_optimal_plot(const std::string& path, const Args& args,
+                             const std::string& robot_name,
                              const pb::CheckTrajectoryResponse& reply) {
   const pb::TimeOptimalTrajectory& t = reply.time_optimal();
   const double nan = std::numeric_limits<double>::quiet_NaN();
@@ -169,6 +182,7 @@ void write_time_optimal_plot(const std::string& path, const std::string& robot_n
   for (int p = 0; p < reply.points_size(); ++p) {
     exporting::TimingCurve curve;
     curve.point = reply.points(p).name();
+    curve.link = link_of_point(args, reply, p);
     for (int r = 0; r < reply.points(p).regions_size(); ++r) {
       curve.regions += (r ? ", " : "") + reply.points(p).regions(r);
     }
@@ -202,7 +216,7 @@ void print_time_optimal(const Args& args, const std::string& robot_name,
                         const pb::CheckTrajectoryResponse& reply, std::ostream& out) {
   const pb::TimeOptimalTrajectory& t = reply.time_optimal();
   if (args.has("out")) write_timed_csv(args.required("out"), t);
-  if (args.has("plot")) write_time_optimal_plot(args.required("plot"), robot_name, reply);
+  if (args.has("plot")) write_time_optimal_plot(args.required("plot"), args, robot_name, reply);
   const OutputFormat format = output_format_from(args);
   if (format.json) {
     out << proto_json(reply) << "\n";
@@ -375,7 +389,7 @@ void print_trajectory(const Args& args, const std::string& robot_name,
     }
     write_retimed_csv(args.required("out"), reply.retimed());
   }
-  if (args.has("plot")) write_plot(args.required("plot"), robot_name, reply);
+  if (args.has("plot")) write_plot(args.required("plot"), args, robot_name, reply);
   const OutputFormat format = output_format_from(args);
   if (format.json) {
     out << proto_json_plain_enums(reply) << "\n";

@@ -116,15 +116,19 @@ namespace safetymap::exporting {
 
 /// One point's speed along a trajectory against its permitted speed (CheckTrajectory).
 struct SpeedCurve {
-  std::string point;    // "tip", a point of interest or "leading"
+  std::string point;    // "tip", a point of interest, "leading" or a link's LINK:POINT
   std::string regions;  // the regions it is compared with, for the label
   std::vector<double> t_s, speed_mps;
   std::vector<double> permitted_mps;  // NaN: no motion there (no permitted speed)
+  std::string link = {};  // a link's checked point: its link (grouped per link); else empty
 };
 
 /// Speed against permitted speed along a trajectory: one panel per point, time on the x axis,
 /// the speed as a solid line, the permitted speed dashed (broken where the point does not
 /// move), and each sample above its permitted speed marked (a panel's data-over counts them).
+/// A link's checked points share one panel (data-link), drawn only for a link that limits
+/// somewhere (its point has the largest ratio of all points at a sample): at each sample, its
+/// point with the largest ratio. The links that never limit are named in one line.
 struct TrajectoryPlot {
   std::string title;     // e.g. "Trajectory speeds, puma560"
   std::string subtitle;  // e.g. "ISO/TS 15066 scaling 0.65, limited by tip on chest at 0.4 s"
@@ -138,17 +142,23 @@ std::string trajectory_svg(const TrajectoryPlot& plot);
 
 /// One checked point of a time-optimal timing, per grid point.
 struct TimingCurve {
-  std::string point;                  // "tip", a point of interest or "leading"
-  std::string regions;                // the regions it is compared with, for the label
-  std::vector<double> speed_mps;      // s-dot times its speed at s-dot = 1
+  std::string point;              // "tip", a point of interest, "leading" or a link's LINK:POINT
+  std::string regions;            // the regions it is compared with, for the label
+  std::vector<double> speed_mps;  // s-dot times its speed at s-dot = 1
   std::vector<double> permitted_mps;  // NaN: no motion there
   std::vector<double> sdot_bound;     // permitted speed / speed at s-dot = 1; NaN: none
+  std::string link = {};  // a link's checked point: its link (grouped per link); else empty
 };
 
 /// A time-optimal timing (check-trajectory --time-optimal --plot): one panel with every point's
 /// speed (solid) against its permitted speed (dashed) along t, one with s-dot (solid) against
 /// each point's bound (dashed) and the joint velocities' bound (dotted) along s. Every polyline
-/// carries its exact numbers in data-values; a series is broken where it is NaN.
+/// carries its exact numbers in data-values; a series is broken where it is NaN. A link's
+/// checked points are drawn as one curve (data-point: the link): at each grid point, its point
+/// with the smallest s-dot bound. Each link that limits somewhere (the smallest bound of all
+/// points at a grid point is its own) has its own panel (data-panel="link", data-link) with
+/// that point's speed and permitted speed, and its bound in the s-dot panel; the links that
+/// never limit are named in one line.
 struct TimeOptimalPlot {
   std::string title, subtitle;
   std::vector<double> s, t_s, sdot;      // per grid point

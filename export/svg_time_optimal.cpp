@@ -2,6 +2,7 @@
 // speeds along t, and s-dot against each of its bounds along s.
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "core/common/error.hpp"
 #include "core/common/number_text.hpp"
@@ -88,13 +89,86 @@ void polylines(std::string& out, const std::string& attributes, const std::vecto
   flush();
 }
 
+// The points that are not a link's, one curve per link that limits somewhere (at each grid
+// point, its point with the smallest s-dot bound), and the links that never limit.
+struct GroupedCurves {
+  std::vector<TimingCurve> own, links;
+  std::vector<int> limiting_at;  // per curve of `links`: the grid points where it limits
+  std::vector<std::string> quiet;
+};
+
+GroupedCurves group_links(const TimeOptimalPlot& plot) {
+  const std::size_t n = plot.s.size();
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  GroupedCurves out;
+  std::vector<std::string> names;
+  std::vector<std::vector<std::size_t>> members;
+  for (std::size_t p = 0; p < plot.points.size(); ++p) {
+    const TimingCurve& c = plot.points[p];
+    if (c.link.empty()) {
+      out.own.push_back(c);
+      continue;
+    }
+    const auto it = std::find(names.begin(), names.end(), c.link);
+    if (it == names.end()) {
+      names.push_back(c.link);
+      members.push_back({p});
+    } else {
+      members[static_cast<std::size_t>(it - names.begin())].push_back(p);
+    }
+  }
+  std::vector<int> limiting(names.size(), 0);
+  for (std::size_t k = 0; k < n; ++k) {
+    double smallest = std::numeric_limits<double>::infinity();
+    const std::string* owner = nullptr;
+    for (const TimingCurve& c : plot.points) {
+      if (std::isfinite(c.sdot_bound[k]) && c.sdot_bound[k] < smallest) {
+        smallest = c.sdot_bound[k];
+        owner = &c.link;
+      }
+    }
+    if (owner == nullptr || owner->empty()) continue;
+    ++limiting[static_cast<std::size_t>(std::find(names.begin(), names.end(), *owner) -
+                                        names.begin())];
+  }
+  for (std::size_t l = 0; l < names.size(); ++l) {
+    if (limiting[l] == 0) {
+      out.quiet.push_back(names[l]);
+      continue;
+    }
+    TimingCurve envelope;
+    envelope.point = names[l];
+    envelope.regions = plot.points[members[l].front()].regions;
+    for (std::size_t k = 0; k < n; ++k) {
+      const TimingCurve* best = nullptr;
+      for (std::size_t p : members[l]) {
+        const TimingCurve& c = plot.points[p];
+        if (std::isfinite(c.sdot_bound[k]) &&
+            (best == nullptr || c.sdot_bound[k] < best->sdot_bound[k])) {
+          best = &c;
+        }
+      }
+      envelope.speed_mps.push_back(best ? best->speed_mps[k] : nan);
+      envelope.permitted_mps.push_back(best ? best->permitted_mps[k] : nan);
+      envelope.sdot_bound.push_back(best ? best->sdot_bound[k] : nan);
+    }
+    out.links.push_back(std::move(envelope));
+    out.limiting_at.push_back(limiting[l]);
+  }
+  return out;
+}
+
 }  // namespace
 
 std::string time_optimal_svg(const TimeOptimalPlot& plot) {
   check_plot(plot);
-  const double left = 70, right = 20, top = 56, gap = 60, bottom = 40;
+  const GroupedCurves groups = group_links(plot);
+  const double left = 70, right = 20, top = 56, gap = 60;
+  const double bottom = groups.quiet.empty() ? 40 : 58;
   const double panel = plot.panel_height;
-  const int height = static_cast<int>(top + 2 * panel + gap + bottom);
+  const std::size_t panels = 2 + groups.links.size();
+  const int height =
+      static_cast<int>(top + static_cast<double>(panels) * (panel + gap) - gap + bottom);
   const double inner = plot.width - left - right;
   const std::size_t n = plot.s.size();
 
@@ -122,26 +196,27 @@ std::string time_optimal_svg(const TimeOptimalPlot& plot) {
     out += text(left + inner / 2, y0 + panel + 32, axis, "text-anchor=\"middle\"");
   };
 
-  // Panel 1: speed (solid) and permitted speed (dashed) of every point along t.
-  {
-    const double y0 = top;
-    const double t0 = plot.t_s.front(), t1 = plot.t_s.back();
-    const double span = t1 > t0 ? t1 - t0 : 1.0;
+  // Panel 1: speed (solid) and permitted speed (dashed) of every point that is not a link's
+  // along t; then one panel per limiting link, its binding point's.
+  const double t0 = plot.t_s.front(), t1 = plot.t_s.back();
+  const double t_span = t1 > t0 ? t1 - t0 : 1.0;
+  auto speed_panel = [&](double y0, const std::vector<TimingCurve>& curves, int first_colour,
+                         const std::string& opening) {
     double largest = 0.0;
-    for (const TimingCurve& c : plot.points) {
+    for (const TimingCurve& c : curves) {
       for (std::size_t k = 0; k < n; ++k) {
         if (std::isfinite(c.speed_mps[k])) largest = std::max(largest, c.speed_mps[k]);
         if (std::isfinite(c.permitted_mps[k])) largest = std::max(largest, c.permitted_mps[k]);
       }
     }
     const double v_top = nice_top(largest * 1.05);
-    auto x = [&](double t) { return left + (t - t0) / span * inner; };
+    auto x = [&](double t) { return left + (t - t0) / t_span * inner; };
     auto y = [&](double v) { return y0 + panel - std::min(v, v_top) / v_top * panel; };
-    out += "<g data-panel=\"speed\">\n";
-    frame(y0, "m/s", t0, t0 + span, "time (s)", v_top);
-    for (std::size_t p = 0; p < plot.points.size(); ++p) {
-      const TimingCurve& c = plot.points[p];
-      const std::string colour = detail::curve_colour(static_cast<int>(p));
+    out += opening;
+    frame(y0, "m/s", t0, t0 + t_span, "time (s)", v_top);
+    for (std::size_t p = 0; p < curves.size(); ++p) {
+      const TimingCurve& c = curves[p];
+      const std::string colour = detail::curve_colour(first_colour + static_cast<int>(p));
       const std::string name = escape(c.point);
       out += text(left + 6, y0 + 14 + 14 * static_cast<double>(p),
                   c.point + (c.regions.empty() ? "" : " (" + c.regions + ")"),
@@ -153,6 +228,22 @@ std::string time_optimal_svg(const TimeOptimalPlot& plot) {
                     "\" stroke-dasharray=\"6 3\"",
                 plot.t_s, c.permitted_mps, x, y);
     }
+  };
+  speed_panel(top, groups.own, 0, "<g data-panel=\"speed\">\n");
+  out += "</g>\n";
+  for (std::size_t l = 0; l < groups.links.size(); ++l) {
+    const double y0 = top + static_cast<double>(1 + l) * (panel + gap);
+    const int colour = static_cast<int>(groups.own.size() + l);
+    speed_panel(y0, {groups.links[l]}, colour,
+                "<g data-panel=\"link\" data-link=\"" + escape(groups.links[l].point) +
+                    "\" data-limiting=\"" + std::to_string(groups.limiting_at[l]) + "\">\n");
+    out += text(left + 6, y0 + 28,
+                "link " + groups.links[l].point +
+                    ": its point with the smallest s-dot bound; "
+                    "the smallest of all points at " +
+                    std::to_string(groups.limiting_at[l]) + " of " + std::to_string(n) +
+                    " grid points",
+                "fill=\"#444444\"");
     out += "</g>\n";
   }
 
@@ -160,7 +251,7 @@ std::string time_optimal_svg(const TimeOptimalPlot& plot) {
   // velocities (dotted) along s. Bounds above the axis (a point that barely moves) are drawn at
   // its top.
   {
-    const double y0 = top + panel + gap;
+    const double y0 = top + static_cast<double>(panels - 1) * (panel + gap);
     const double s0 = plot.s.front(), s1 = plot.s.back();
     const double span = s1 > s0 ? s1 - s0 : 1.0;
     double largest = 0.0;
@@ -173,8 +264,10 @@ std::string time_optimal_svg(const TimeOptimalPlot& plot) {
     polylines(out, "class=\"sdot\" stroke=\"#000000\"", plot.s, plot.sdot, x, y);
     polylines(out, "class=\"joint-bound\" stroke=\"#7f7f7f\" stroke-dasharray=\"2 2\"", plot.s,
               plot.joint_sdot_bound, x, y);
-    for (std::size_t p = 0; p < plot.points.size(); ++p) {
-      const TimingCurve& c = plot.points[p];
+    std::vector<TimingCurve> bounded = groups.own;
+    bounded.insert(bounded.end(), groups.links.begin(), groups.links.end());
+    for (std::size_t p = 0; p < bounded.size(); ++p) {
+      const TimingCurve& c = bounded[p];
       const std::string colour = detail::curve_colour(static_cast<int>(p));
       polylines(out,
                 "class=\"point-bound\" data-point=\"" + escape(c.point) + "\" stroke=\"" + colour +
@@ -186,6 +279,12 @@ std::string time_optimal_svg(const TimeOptimalPlot& plot) {
                 "(dashed, its colour)",
                 "fill=\"#444444\"");
     out += "</g>\n";
+  }
+  if (!groups.quiet.empty()) {
+    std::string names;
+    for (const std::string& l : groups.quiet) names += (names.empty() ? "" : ", ") + l;
+    out += text(left, height - 10, "links that never limit (not drawn): " + names,
+                "class=\"quiet-links\" fill=\"#444444\"");
   }
   out += text(plot.width - right, 20, "speed (solid), permitted speed (dashed)",
               "fill=\"#444444\" text-anchor=\"end\"");

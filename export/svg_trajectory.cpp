@@ -1,6 +1,7 @@
 // Speed against permitted speed along a trajectory (export/svg.hpp).
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "core/common/error.hpp"
 #include "export/svg.hpp"
@@ -52,11 +53,90 @@ double nice_top(double value) {
   return 10.0 * decade;
 }
 
+// speed / permitted speed at sample k; 0 where the point does not move (no permitted speed).
+double ratio_at(const SpeedCurve& c, std::size_t k) {
+  if (!std::isfinite(c.permitted_mps[k]) || !(c.speed_mps[k] > 0.0)) return 0.0;
+  return c.permitted_mps[k] > 0.0 ? c.speed_mps[k] / c.permitted_mps[k]
+                                  : std::numeric_limits<double>::infinity();
+}
+
+// The points that are not a link's, then one curve per link that limits somewhere (at each
+// sample, its point with the largest ratio); the links that never limit.
+struct GroupedCurves {
+  std::vector<SpeedCurve> panels;
+  std::vector<std::string> panel_links;  // per panel: its link ("" for a point's own)
+  std::vector<int> limiting_at;          // per panel: the samples where it limits (links)
+  std::vector<std::string> quiet;
+};
+
+GroupedCurves group_links(const TrajectoryPlot& plot) {
+  GroupedCurves out;
+  std::vector<std::string> names;
+  std::vector<std::vector<std::size_t>> members;
+  for (std::size_t p = 0; p < plot.points.size(); ++p) {
+    const SpeedCurve& c = plot.points[p];
+    if (c.link.empty()) {
+      out.panels.push_back(c);
+      out.panel_links.emplace_back();
+      out.limiting_at.push_back(0);
+      continue;
+    }
+    const auto it = std::find(names.begin(), names.end(), c.link);
+    if (it == names.end()) {
+      names.push_back(c.link);
+      members.push_back({p});
+    } else {
+      members[static_cast<std::size_t>(it - names.begin())].push_back(p);
+    }
+  }
+  const std::size_t n = plot.points.front().t_s.size();
+  std::vector<int> limiting(names.size(), 0);
+  for (std::size_t k = 0; k < n; ++k) {
+    double largest = 0.0;
+    const std::string* owner = nullptr;
+    for (const SpeedCurve& c : plot.points) {
+      if (ratio_at(c, k) > largest) {
+        largest = ratio_at(c, k);
+        owner = &c.link;
+      }
+    }
+    if (owner == nullptr || owner->empty()) continue;
+    ++limiting[static_cast<std::size_t>(std::find(names.begin(), names.end(), *owner) -
+                                        names.begin())];
+  }
+  for (std::size_t l = 0; l < names.size(); ++l) {
+    if (limiting[l] == 0) {
+      out.quiet.push_back(names[l]);
+      continue;
+    }
+    SpeedCurve envelope;
+    envelope.point = names[l];
+    envelope.regions = plot.points[members[l].front()].regions;
+    envelope.t_s = plot.points[members[l].front()].t_s;
+    for (std::size_t k = 0; k < n; ++k) {
+      const SpeedCurve* best = &plot.points[members[l].front()];
+      for (std::size_t p : members[l]) {
+        if (ratio_at(plot.points[p], k) > ratio_at(*best, k)) best = &plot.points[p];
+      }
+      envelope.speed_mps.push_back(best->speed_mps[k]);
+      envelope.permitted_mps.push_back(best->permitted_mps[k]);
+    }
+    out.panels.push_back(std::move(envelope));
+    out.panel_links.push_back(names[l]);
+    out.limiting_at.push_back(limiting[l]);
+  }
+  return out;
+}
+
 }  // namespace
 
-std::string trajectory_svg(const TrajectoryPlot& plot) {
-  check_plot(plot);
-  const double left = 70, right = 20, top = 56, gap = 34, bottom = 40;
+std::string trajectory_svg(const TrajectoryPlot& plot_in) {
+  check_plot(plot_in);
+  const GroupedCurves groups = group_links(plot_in);
+  TrajectoryPlot plot = plot_in;
+  plot.points = groups.panels;
+  const double left = 70, right = 20, top = 56, gap = 34;
+  const double bottom = groups.quiet.empty() ? 40 : 58;
   const double panel = plot.panel_height;
   const int height = static_cast<int>(top + plot.points.size() * (panel + gap) - gap + bottom);
   const double t0 = plot.points.front().t_s.front(), t1 = plot.points.front().t_s.back();
@@ -83,8 +163,12 @@ std::string trajectory_svg(const TrajectoryPlot& plot) {
     for (std::size_t k = 0; k < c.t_s.size(); ++k) {
       if (std::isfinite(c.permitted_mps[k]) && c.speed_mps[k] > c.permitted_mps[k]) ++over;
     }
-    out +=
-        "<g data-point=\"" + escape(c.point) + "\" data-over=\"" + std::to_string(over) + "\">\n";
+    const std::string& link = groups.panel_links[p];
+    out += "<g data-point=\"" + escape(c.point) + "\" data-over=\"" + std::to_string(over) + "\"" +
+           (link.empty() ? std::string()
+                         : " data-link=\"" + escape(link) + "\" data-limiting=\"" +
+                               std::to_string(groups.limiting_at[p]) + "\"") +
+           ">\n";
     out += "<rect x=\"" + px(left) + "\" y=\"" + px(y0) + "\" width=\"" +
            px(plot.width - left - right) + "\" height=\"" + px(panel) +
            "\" fill=\"none\" stroke=\"#999999\"/>\n";
@@ -93,9 +177,17 @@ std::string trajectory_svg(const TrajectoryPlot& plot) {
       out += text(left - 6, y(v) + 4, short_number(v), "text-anchor=\"end\"");
     }
     out += text(left + 6, y0 + 14,
-                c.point + (c.regions.empty() ? "" : " (" + c.regions + ")") +
+                (link.empty() ? "" : "link ") + c.point +
+                    (c.regions.empty() ? "" : " (" + c.regions + ")") +
                     (over > 0 ? ": " + std::to_string(over) + " samples above the limit" : ""),
                 "font-weight=\"bold\"");
+    if (!link.empty()) {
+      out += text(left + 6, y0 + 28,
+                  "its point with the largest ratio; the largest of all points at " +
+                      std::to_string(groups.limiting_at[p]) + " of " +
+                      std::to_string(c.t_s.size()) + " samples",
+                  "fill=\"#444444\"");
+    }
     out +=
         text(16, y0 + panel / 2, "m/s", "transform=\"rotate(-90 16 " + px(y0 + panel / 2) + ")\"");
     // The speed, one polyline.
@@ -140,6 +232,12 @@ std::string trajectory_svg(const TrajectoryPlot& plot) {
     out += text(x(t), axis_y + 16, short_number(t), "text-anchor=\"middle\"");
   }
   out += text(plot.width / 2.0, axis_y + 32, "time (s)", "text-anchor=\"middle\"");
+  if (!groups.quiet.empty()) {
+    std::string names;
+    for (const std::string& l : groups.quiet) names += (names.empty() ? "" : ", ") + l;
+    out += text(left, height - 10, "links that never limit (not drawn): " + names,
+                "class=\"quiet-links\" fill=\"#444444\"");
+  }
   out += text(plot.width - right, 20, "speed (solid), permitted speed (dashed)",
               "fill=\"#444444\" text-anchor=\"end\"");
   out += "</svg>\n";

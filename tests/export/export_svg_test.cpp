@@ -474,5 +474,66 @@ TEST(ExportSvg, TimeOptimalPanelsBreakWhereThereIsNoBound) {
             "for 3 grid points");
 }
 
+// A link's checked points share one panel, drawn only where the link limits somewhere: at each
+// grid point its point with the smallest s-dot bound (the figures by hand below).
+TEST(ExportSvg, TimeOptimalHasOnePanelPerLimitingLink) {
+  TimeOptimalPlot plot;
+  plot.title = "Time-optimal timing";
+  plot.s = {0.0, 0.5, 1.0};
+  plot.t_s = {0.0, 0.8, 1.6};
+  plot.sdot = {0.5, 1.0, 0.5};
+  plot.joint_sdot_bound = {4.0, 4.0, 4.0};
+  // Bounds: tip 2, 2, 2; elbow.a 3, 1, 5; elbow.b 1.5, 4, 6; wrist 9, 9, 9. The elbow limits at
+  // grid points 0 (b) and 1 (a), the tip at 2, the wrist nowhere.
+  const TimingCurve tip{"tip", "chest", {0.1, 0.2, 0.1}, {0.2, 0.4, 0.2}, {2.0, 2.0, 2.0}};
+  const TimingCurve a{"elbow:capsule0.end0", "chest",         {0.3, 0.6, 0.3},
+                      {0.9, 0.6, 1.5},       {3.0, 1.0, 5.0}, "elbow"};
+  const TimingCurve b{"elbow:capsule0.end1", "chest",         {0.2, 0.1, 0.05},
+                      {0.3, 0.4, 0.6},       {1.5, 4.0, 6.0}, "elbow"};
+  const TimingCurve wrist{"<b>wrist</b>:sphere0.centre",
+                          "chest",
+                          {0.1, 0.1, 0.1},
+                          {0.9, 0.9, 0.9},
+                          {9.0, 9.0, 9.0},
+                          "<b>wrist</b>"};
+  plot.points = {tip, a, b, wrist};
+  const std::string svg = time_optimal_svg(plot);
+  EXPECT_TRUE(xmllint_ok(svg));
+  EXPECT_EQ(count(svg, "<g data-panel=\"link\""), 1u);
+  EXPECT_NE(svg.find("<g data-panel=\"link\" data-link=\"elbow\" data-limiting=\"2\">"),
+            std::string::npos);
+  // The elbow's curve: b at grid point 0, a at 1 and 2 (a's bound 5 < b's 6).
+  EXPECT_NE(svg.find("class=\"speed\" data-point=\"elbow\""), std::string::npos);
+  EXPECT_NE(svg.find("data-values=\"0,0.2 0.8,0.6 1.6,0.3\""), std::string::npos);  // speed
+  EXPECT_NE(svg.find("data-values=\"0,0.3 0.8,0.6 1.6,1.5\""), std::string::npos);  // permitted
+  EXPECT_NE(svg.find("data-values=\"0,1.5 0.5,1 1,5\""), std::string::npos);        // bound
+  // No curve of a single link point, and the wrist named as text in the quiet line.
+  EXPECT_EQ(svg.find("data-point=\"elbow:capsule0.end0\""), std::string::npos);
+  EXPECT_EQ(svg.find("sphere0.centre"), std::string::npos);
+  EXPECT_NE(svg.find("links that never limit (not drawn): &lt;b&gt;wrist&lt;/b&gt;"),
+            std::string::npos);
+  EXPECT_EQ(svg.find("<b>"), std::string::npos);
+}
+
+TEST(ExportSvg, TrajectoryHasOnePanelPerLimitingLink) {
+  TrajectoryPlot plot;
+  plot.title = "Trajectory speeds";
+  const std::vector<double> t = {0.0, 0.5, 1.0};
+  // Ratios: tip 0.5, 0.5, 0.5; elbow.a 0.2, 0.9, 0.1; elbow.b 0.6, 0.1, 0.0 (still); wrist 0.1.
+  const SpeedCurve tip{"tip", "chest", t, {0.5, 0.5, 0.5}, {1.0, 1.0, 1.0}};
+  const SpeedCurve a{"elbow:box0.v0", "chest", t, {0.2, 0.9, 0.1}, {1.0, 1.0, 1.0}, "elbow"};
+  const SpeedCurve b{"elbow:box0.v1", "chest", t, {0.6, 0.1, 0.0}, {1.0, 1.0, kNaN}, "elbow"};
+  const SpeedCurve wrist{"wrist:box0.v0", "chest", t, {0.1, 0.1, 0.1}, {1.0, 1.0, 1.0}, "wrist"};
+  plot.points = {tip, a, b, wrist};
+  const std::string svg = trajectory_svg(plot);
+  EXPECT_TRUE(xmllint_ok(svg));
+  EXPECT_EQ(count(svg, "<g data-point="), 2u);  // the tip's panel and the elbow's
+  EXPECT_NE(svg.find("<g data-point=\"elbow\" data-over=\"0\" data-link=\"elbow\" "
+                     "data-limiting=\"2\">"),
+            std::string::npos);
+  EXPECT_NE(svg.find("links that never limit (not drawn): wrist"), std::string::npos);
+  EXPECT_EQ(svg.find("box0.v1"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace safetymap::exporting
