@@ -674,3 +674,91 @@ test('the trajectory page shows speeds before and after and downloads the CLI\'s
   await page.context().close();
   rmSync(dir, { recursive: true, force: true });
 });
+
+// The whole arm: the iiwa 14 with its public collision cylinders and a capsule. The query page
+// with joint velocities names the limiting link, point, region, binding and ratio (the CLI's),
+// the trajectory page the limiting link of CheckTrajectory's reply, and its charts draw one
+// curve per link (its point with the largest ratio at each sample).
+test('the query and trajectory pages show which link limits the speed', async () => {
+  const urdfPath = path.join(REPO, 'tests', 'fixtures', 'iiwa14_primitive_collision.urdf');
+  const capsule = { link: 'iiwa_link_6', radiusM: 0.06, segmentM: [0, 0, 0, 0, 0.081, 0] };
+  await api('RegisterRobot', { name: 'iiwa_arm', urdf: readFileSync(urdfPath, 'utf8'), linkCapsules: [capsule],
+    linkRegions: [{ link: 'iiwa_link_2', regions: ['chest'] }] });
+  const page = await open();
+  await go(page, '#/query');
+  await page.selectOption('#q-robot', 'iiwa_arm');
+  const q = '0,0.4,0,-0.8,0,0.5,0';
+  const qd = '0.5,-0.4,0.3,0.6,-0.2,0.4,0.1';
+  await page.fill('#q-q', q);
+  await page.fill('#q-u', '1,0,0');
+  await page.fill('#q-qd', qd);
+  await page.selectOption('#q-region', 'hand_fingers');
+  await page.click('#query button[type=submit]');
+  await page.waitForSelector('#q-limiting', { timeout: WAIT_MS });
+  const cli = JSON.parse(execFileSync(CLI, ['query', '--robot', 'iiwa_arm', '--q', q, '--u', '1,0,0',
+    '--region', 'hand_fingers', '--qd', qd, '--json', '--server', GRPC_ADDRESS, '--token', ADMIN_TOKEN],
+  { encoding: 'utf8' }));
+  const attribute = (name) => page.getAttribute('#q-limiting', `data-${name}`);
+  for (const key of ['link', 'point', 'region', 'binding']) assert.equal(await attribute(key), cli.limiting[key], key);
+  assert.equal(Number(await attribute('ratio')), cli.limiting.ratio);
+  assert.match(await page.textContent('#q-limiting'),
+    new RegExp(`^limited by link ${cli.limiting.link}, point ${cli.limiting.point.replace('.', '\\.')}: `));
+  // One row per link with its largest ratio, the CLI's.
+  const links = [...new Set(cli.links.map((p) => p.link))];
+  assert.equal(await page.locator('#q-link-table tbody tr').count(), links.length);
+  for (const link of links) {
+    const largest = Math.max(...cli.links.filter((p) => p.link === link).map((p) => p.ratio ?? 0));
+    assert.equal(Number(await page.getAttribute(`#q-link-table td[data-link="${link}"]`, 'data-value')), largest, link);
+  }
+  assert.deepEqual(page.seen.errors, []);
+  await shot(page, 'query-links');
+
+  // The trajectory page: the limiting link of the given timing and of the retimed one.
+  const dir = mkdtempSync(path.join(tmpdir(), 'trajectory-links-'));
+  const csv = path.join(dir, 'iiwa.csv');
+  writeFileSync(csv, 't,q1,q2,q3,q4,q5,q6,q7\n0,0,0.3,0,-0.8,0,0.5,0\n0.5,0.6,0.6,0.3,-1.1,0.4,0.2,0.5\n' +
+    '1,1.2,0.9,0.5,-1.4,0.8,-0.2,1\n');
+  await go(page, '#/trajectory');
+  await page.selectOption('#tr-robot', 'iiwa_arm');
+  await page.setInputFiles('#tr-file', csv);
+  await page.fill('#tr-resolution', '4');
+  await page.selectOption('#tr-regions', ['hand_fingers']);
+  await page.click('#tr-run');
+  await page.waitForSelector('#view[data-state=done], #view[data-state=failed]', { timeout: WAIT_MS });
+  assert.equal(await page.getAttribute('#view', 'data-state'), 'done', await page.textContent('#error'));
+  const waypoints = [[0, 0, 0.3, 0, -0.8, 0, 0.5, 0], [0.5, 0.6, 0.6, 0.3, -1.1, 0.4, 0.2, 0.5],
+    [1, 1.2, 0.9, 0.5, -1.4, 0.8, -0.2, 1]].map(([tS, ...jointPositionsRad]) => ({ tS, jointPositionsRad }));
+  const before = await api('CheckTrajectory', { robot: 'iiwa_arm', regions: ['hand_fingers'],
+    contact: 'CONTACT_TYPE_TRANSIENT', points: [], resolution: 4, detail: 'TRAJECTORY_DETAIL_EVERY_SAMPLE', waypoints });
+  const limitingPoint = before.limiting.point;
+  assert.ok(limitingPoint.includes(':'), `a link point limits this path: ${limitingPoint}`);
+  const [link, point] = [limitingPoint.slice(0, limitingPoint.indexOf(':')), limitingPoint.slice(limitingPoint.indexOf(':') + 1)];
+  const shownLink = (name) => page.getAttribute('#tr-link-before', `data-${name}`);
+  assert.equal(await shownLink('link'), link);
+  assert.equal(await shownLink('point'), point);
+  assert.equal(await shownLink('region'), before.limiting.region);
+  assert.equal(Number(await shownLink('ratio')), before.maxRatio);
+  assert.match(await page.textContent('#tr-link-before'), new RegExp(`^limiting link ${link}, point `));
+  assert.ok(await page.isVisible('#tr-link-after'));
+  // The chart: the tip, then one curve per link with shapes; the limiting link's is its points'
+  // largest ratio at each sample.
+  const traces = await page.evaluate(() => document.getElementById('tr-chart-before').data.map((t) => ({ name: t.name, y: t.y })));
+  const shapeLinks = [...new Set(before.points.slice(1).map((p) => p.name.slice(0, p.name.indexOf(':'))))];
+  assert.deepEqual(traces.map((t) => t.name),
+    ['tip speed', 'tip permitted (hand_fingers)', ...shapeLinks.flatMap((l) => {
+      const regions = before.points.find((p) => p.name.startsWith(`${l}:`)).regions.join(', ');
+      return [`link ${l} speed`, `link ${l} permitted (${regions})`];
+    })]);
+  const members = before.points.map((p, k) => (p.name.startsWith(`${link}:`) ? k : -1)).filter((k) => k >= 0);
+  const ratio = (s, k) => (s.points[k].permittedMps === undefined || !(s.points[k].speedMps > 0) ? 0
+    : s.points[k].speedMps / s.points[k].permittedMps);
+  const expected = before.samples.map((s) => {
+    const best = members.reduce((a, k) => (ratio(s, k) > ratio(s, a) ? k : a));
+    return s.points[best].speedMps;
+  });
+  assert.deepEqual(traces.find((t) => t.name === `link ${link} speed`).y, expected);
+  assert.deepEqual(page.seen.errors, []);
+  await shot(page, 'trajectory-links');
+  await page.context().close();
+  rmSync(dir, { recursive: true, force: true });
+});

@@ -149,6 +149,7 @@ async function showQuery() {
   const robot = el('select', { id: 'q-robot' }, robots.robots.map((r) => el('option', { value: r.name }, r.name)));
   const q = el('input', { id: 'q-q', size: 40, value: '0.3,0.8,-1.2,0.4,0.9,0.2' });
   const u = el('input', { id: 'q-u', value: '1,0,0' });
+  const qd = el('input', { id: 'q-qd', size: 40, placeholder: 'none' });
   const mass = el('input', { id: 'q-mass', type: 'number', step: 'any', placeholder: 'none' });
   const com = el('input', { id: 'q-com', value: '0,0,0' });
   const inertia = el('input', { id: 'q-inertia', value: '0,0,0,0,0,0', size: 24 });
@@ -162,6 +163,7 @@ async function showQuery() {
   const out = el('div', { id: 'q-out' });
   const form = el('form', { id: 'query' }, el('h2', {}, 'Query a configuration'),
     el('label', {}, 'Robot ', robot), el('label', {}, 'q (rad) ', q), el('label', {}, 'u ', u),
+    el('label', {}, 'qd (rad/s; optional: every link point along its own motion) ', qd),
     el('fieldset', {}, el('legend', {}, 'Payload (optional)'), el('label', {}, 'mass (kg) ', mass),
       el('label', {}, 'centre of mass (m) ', com),
       el('label', {}, 'inertia ixx,iyy,izz,ixy,ixz,iyz ', inertia), ...shape.elements),
@@ -189,6 +191,7 @@ async function showQuery() {
         };
       }
       request.points = parsePoints(pois.value);
+      if (qd.value.trim() !== '') request.jointVelocitiesRadps = numbers(qd.value, undefined, 'qd');
       const reply = await call('QueryPoint', request);
       append(out, queryResult(reply));
     });
@@ -219,7 +222,37 @@ function queryResult(reply) {
         `${bindingName(s.binding)} (${s.forceLimitN} N)`,
         el('td', { class: 'num', 'data-value': String(s.allowedVelocityMps) }, String(s.allowedVelocityMps)),
         s.robotFaster ? el('td', { class: 'faster' }, 'yes') : 'no'])), { id: 'q-safe' }),
+    result.links && result.links.length ? linkResult(result) : null,
     warningList(reply.warnings));
+}
+
+/**
+ * Which link limits the speed at this state (QueryPoint with joint velocities): the limiting
+ * point's link, point, region, binding limit and ratio, and each link's point with the largest
+ * ratio. Every name goes in as text.
+ */
+function linkResult(result) {
+  const l = result.limiting;
+  const worst = new Map();  // link -> its point with the largest ratio (the first on a tie)
+  for (const p of result.links) {
+    const old = worst.get(p.link);
+    if (!old || Number(p.ratio ?? 0) > Number(old.ratio ?? 0)) worst.set(p.link, p);
+  }
+  const limiting = l && l.link ? el('p', { id: 'q-limiting', 'data-link': l.link, 'data-point': l.point,
+    'data-region': l.region, 'data-binding': bindingName(l.binding), 'data-ratio': String(l.ratio ?? 0) },
+    `limited by link ${l.link}, point ${l.point}: ${num(l.speedMps).textContent} m/s against ` +
+    `${num(l.permittedMps).textContent} m/s on ${l.region} (${bindingName(l.binding)} limit), ratio ` +
+    `${num(l.ratio ?? 0).textContent}`)
+    : el('p', { id: 'q-limiting' }, 'no link point moves');
+  return el('div', { id: 'q-links' }, el('h3', {}, 'The whole arm: each link\'s point with the largest ratio'),
+    limiting,
+    table(['link', 'point', 'speed (m/s)', 'permitted (m/s)', 'region', 'binding limit', 'ratio'],
+      [...worst.values()].map((p) => [p.link, p.point, num(p.speedMps),
+        p.permittedMps === undefined ? 'not moving' : num(p.permittedMps), p.region,
+        p.permittedMps === undefined ? '' : bindingName(p.binding),
+        el('td', { class: l && p.link === l.link ? 'num faster' : 'num', 'data-link': p.link,
+          'data-value': String(p.ratio ?? 0) }, num(p.ratio ?? 0).textContent)]),
+    { id: 'q-link-table' }));
 }
 
 // ---- routing -----------------------------------------------------------------------------

@@ -129,25 +129,54 @@ const plotText = (s) => String(s).replace(/&/g, '&amp;').replace(/</g, '&lt;').r
 
 const finite = (v) => (v === undefined || v === null || !Number.isFinite(Number(v)) ? null : Number(v));
 
+// The checked points after the request's own (the tip, its points of interest and the leading
+// point) are the links' (LINK:POINT): their link, else null.
+const linkOf = (reply, k, own) => (k >= own ? reply.points[k].name.slice(0, reply.points[k].name.indexOf(':')) : null);
+
+// speed / permitted speed (0 where the point does not move).
+function ratioOf(speed, permitted) {
+  if (permitted === null || !(speed > 0)) return 0;
+  return permitted > 0 ? speed / permitted : Infinity;
+}
+
+/**
+ * One series per point of the request's own, then one per link: at each sample its point with
+ * the largest ratio (the first on a tie), so that a whole arm's hundreds of points read as one
+ * curve per link.
+ */
+function grouped(reply, own, t, speedAt, permittedAt) {
+  const series = [];
+  const links = new Map();  // link -> its points' indices
+  reply.points.forEach((p, k) => {
+    const link = linkOf(reply, k, own);
+    if (link === null) {
+      series.push({ name: p.name, regions: p.regions, t, speed: t.map((_, i) => speedAt(i, k)),
+        permitted: t.map((_, i) => permittedAt(i, k)) });
+    } else {
+      if (!links.has(link)) links.set(link, []);
+      links.get(link).push(k);
+    }
+  });
+  for (const [link, members] of links) {
+    const best = t.map((_, i) => members.reduce((a, k) =>
+      (ratioOf(speedAt(i, k), permittedAt(i, k)) > ratioOf(speedAt(i, a), permittedAt(i, a)) ? k : a)));
+    series.push({ name: `link ${link}`, regions: reply.points[members[0]].regions, t,
+      speed: best.map((k, i) => speedAt(i, k)), permitted: best.map((k, i) => permittedAt(i, k)) });
+  }
+  return series;
+}
+
 /** Speeds of the linear check's samples: one speed and one permitted series per point. */
-function sampleSeries(reply) {
-  const t = reply.samples.map((s) => s.tS);
-  return reply.points.map((p, k) => ({
-    name: p.name, regions: p.regions, t,
-    speed: reply.samples.map((s) => s.points[k].speedMps),
-    permitted: reply.samples.map((s) => finite(s.points[k].permittedMps)),
-  }));
+function sampleSeries(reply, own) {
+  return grouped(reply, own, reply.samples.map((s) => s.tS), (i, k) => reply.samples[i].points[k].speedMps,
+    (i, k) => finite(reply.samples[i].points[k].permittedMps));
 }
 
 /** Speeds along the time-optimal grid: s-dot times the speed at s-dot = 1. */
-function gridSeries(reply) {
+function gridSeries(reply, own) {
   const grid = reply.timeOptimal.grid;
-  const t = grid.map((g) => g.tS);
-  return reply.points.map((p, k) => ({
-    name: p.name, regions: p.regions, t,
-    speed: grid.map((g) => g.sdot * g.points[k].speedPerSdotMps),
-    permitted: grid.map((g) => finite(g.points[k].permittedMps)),
-  }));
+  return grouped(reply, own, grid.map((g) => g.tS), (i, k) => grid[i].sdot * grid[i].points[k].speedPerSdotMps,
+    (i, k) => finite(grid[i].points[k].permittedMps));
 }
 
 async function drawSpeeds(chart, title, series) {
@@ -177,6 +206,26 @@ function limitName(stretch) {
   if (stretch.limit === 'TIME_OPTIMAL_LIMIT_JOINT_VELOCITY') return `joint velocity of ${stretch.joint}`;
   if (stretch.limit === 'TIME_OPTIMAL_LIMIT_JOINT_ACCELERATION') return `joint acceleration of ${stretch.joint}`;
   return `${stretch.point} on ${stretch.region}`;
+}
+
+/**
+ * Which link limits the speed (a link point named LINK:POINT, after the request's own points):
+ * the link, the point, the region, the binding limit and the ratio, as text.
+ */
+function limitingLink(reply, own, id) {
+  const l = reply.limiting;
+  const k = l ? reply.points.findIndex((p) => p.name === l.point) : -1;
+  if (reply.points.length <= own) return null;  // the robot has no link shapes
+  if (k < own) {
+    return el('p', { id, 'data-link': '' }, `no link limits the speed: ${l ? l.point : 'nothing moves'}` +
+      `${l ? ` does, on ${l.region}` : ''}; ${reply.points.length - own} link points checked`);
+  }
+  const link = linkOf(reply, k, own);
+  const point = l.point.slice(link.length + 1);
+  return el('p', { id, 'data-link': link, 'data-point': point, 'data-region': l.region,
+    'data-binding': bindingWord(l.binding), 'data-ratio': String(reply.maxRatio) },
+  `limiting link ${link}, point ${point}, region ${l.region}, ${bindingWord(l.binding)} limit, ratio ` +
+    `${fig(reply.maxRatio)} at t = ${fig(l.tS)} s`);
 }
 
 /** What limits the given timing: the ISO/TS 15066 location and the joint velocity one. */
@@ -292,6 +341,7 @@ export async function showTrajectory(root) {
         base.payload = { massKg: Number(mass.value), comM: { x: c[0], y: c[1], z: c[2] },
           inertiaKgm2: { ixx: i[0], iyy: i[1], izz: i[2], ixy: i[3], ixz: i[4], iyz: i[5] }, ...shape.read() };
       }
+      const own = 1 + base.points.length + (base.payload && base.payload.shape ? 1 : 0);
       const linear = { ...base, resolution: Number(resolution.value), detail: 'TRAJECTORY_DETAIL_EVERY_SAMPLE' };
       const before = await call('CheckTrajectory', { ...linear, waypoints });
       const beforeS = waypoints[waypoints.length - 1].tS - waypoints[0].tS;
@@ -306,7 +356,7 @@ export async function showTrajectory(root) {
         if (accelAll.value !== '') request.accelerationLimitAllRadps2 = Number(accelAll.value);
         const reply = await call('CheckTrajectory', request);
         const t = reply.timeOptimal;
-        after = { reply, series: gridSeries(reply), title: 'After: the time-optimal timing (grid points)' };
+        after = { reply, series: gridSeries(reply, own), title: 'After: the time-optimal timing (grid points)' };
         afterS = t.durationS;
         csv = { name: 'time-optimal.csv', text: timedCsv(t) };
         limits = el('div', {},
@@ -324,7 +374,7 @@ export async function showTrajectory(root) {
             'which no retiming helps');
         }
         const reply = await call('CheckTrajectory', { ...linear, waypoints: retimed.waypoints });
-        after = { reply, series: sampleSeries(reply), title: 'After: the retimed waypoints, checked' };
+        after = { reply, series: sampleSeries(reply, own), title: 'After: the retimed waypoints, checked' };
         afterS = retimed.waypoints[retimed.waypoints.length - 1].tS - retimed.waypoints[0].tS;
         csv = { name: 'retimed.csv', text: retimedCsv(retimed) };
         limits = el('div', {},
@@ -332,7 +382,8 @@ export async function showTrajectory(root) {
             `${retimed.converged ? '' : ' (NOT within every limit)'}; re-checked between samples: ISO/TS 15066 ` +
             `ratio ${retimed.verifiedMaxRatio}, joint velocity ratio ${retimed.verifiedJointVelocityRatio}` +
             `${retimed.holdsBetweenSamples ? '' : ' (NOT within every limit between samples)'}`),
-          el('div', { id: 'tr-limiting-after' }, linearLimits(reply)));
+          el('div', { id: 'tr-limiting-after' }, linearLimits(reply)),
+          limitingLink(reply, own, 'tr-link-after'));
       }
       const beforeChart = el('div', { id: 'tr-chart-before', class: 'chart' });
       const afterChart = el('div', { id: 'tr-chart-after', class: 'chart' });
@@ -346,11 +397,12 @@ export async function showTrajectory(root) {
         el('span', { id: 'tr-duration-after', 'data-value': String(afterS) }, `${Number(afterS.toPrecision(6))} s`)),
         el('div', { class: 'row' },
           el('div', { class: 'panel' }, el('h3', {}, 'Before: the given timing'), linearLimits(before),
+            limitingLink(before, own, 'tr-link-before'),
             warningList(before.warnings, { id: 'tr-warnings-before' })),
           el('div', { class: 'panel' }, el('h3', {}, 'After'), limits,
             warningList(after.reply.warnings, { id: 'tr-warnings-after' }))),
         el('div', { class: 'row' }, beforeChart, afterChart), save);
-      await drawSpeeds(beforeChart, 'Before: the given timing (checked samples)', sampleSeries(before));
+      await drawSpeeds(beforeChart, 'Before: the given timing (checked samples)', sampleSeries(before, own));
       await drawSpeeds(afterChart, after.title, after.series);
       root.dataset.state = 'done';
     });
