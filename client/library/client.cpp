@@ -115,6 +115,12 @@ v1::Robot Client::robot(const std::string& name_or_id) {
   return reply.robot();
 }
 
+v1::Robot Client::register_robot(const v1::RegisterRobotRequest& request) {
+  v1::RegisterRobotResponse reply;
+  check_status(stub_->RegisterRobot(new_context().get(), request, &reply));
+  return reply.robot();
+}
+
 v1::QueryPointResponse Client::query(const v1::QueryPointRequest& request) {
   v1::QueryPointResponse reply;
   check_status(stub_->QueryPoint(new_context().get(), request, &reply));

@@ -114,6 +114,9 @@ class Client {
   /// Every registered robot.
   std::vector<v1::Robot> robots();
   v1::Robot robot(const std::string& name_or_id);
+  /// RegisterRobot (admin role): a URDF with its link capsules and link regions; returns the
+  /// stored robot with its link shapes (the URDF's collision primitives and the capsules).
+  v1::Robot register_robot(const v1::RegisterRobotRequest& request);
   /// QueryPoint: reflected masses, velocities and safe velocities per configuration.
   v1::QueryPointResponse query(const v1::QueryPointRequest& request);
   /// UpdatePayload: a payload and points of interest on a stored map.

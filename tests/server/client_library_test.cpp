@@ -2,7 +2,9 @@
 // every method returns the server's reply unchanged (the same bytes as a plain stub call),
 // failures are ClientErrors with the status code and the server's message, build progress
 // reaches the callback, bad options are refused by name, TLS and tokens.
+#include <fstream>
 #include <numbers>
+#include <sstream>
 #include <utility>
 
 #include <gmock/gmock.h>
@@ -117,6 +119,57 @@ TEST(ClientLibrary, EveryMethodReturnsTheServersReply) {
   EXPECT_EQ(got_update.cells_size(), 6);
   EXPECT_EQ(got_update.mass_matrix_evaluations(), 0u);
   EXPECT_EQ(got_update.SerializeAsString(), want_update.SerializeAsString());
+}
+
+// The whole arm's robot data (issue #26): registered with a capsule and a link's regions, read
+// back from GetRobot with the URDF's collision cylinders, the same bytes as a plain stub call;
+// a bad capsule is a ClientError naming the link.
+TEST(ClientLibrary, RegistersAndReadsBackLinkCapsulesRegionsAndShapes) {
+  TempDir dir;
+  ServerProcess server(dir, dir.file("client.db"));
+  Client client(server.address(), with_deadline());
+  std::ifstream file(std::string(SAFETYMAP_SOURCE_DIR) +
+                     "/tests/fixtures/iiwa14_primitive_collision.urdf");
+  std::stringstream urdf;
+  urdf << file.rdbuf();
+  pb::RegisterRobotRequest request;
+  request.set_name("iiwa_client");
+  request.set_urdf(urdf.str());
+  pb::LinkCapsule* capsule = request.add_link_capsules();
+  capsule->set_link("iiwa_link_6");
+  capsule->set_radius_m(0.06);
+  for (const double v : {0.0, 0.0, 0.0, 0.0, 0.081, 0.0}) capsule->add_segment_m(v);
+  pb::LinkRegions* regions = request.add_link_regions();
+  regions->set_link("iiwa_link_2");
+  regions->add_regions("chest");
+  const pb::Robot registered = client.register_robot(request);
+  const pb::Robot read_back = client.robot("iiwa_client");
+  EXPECT_EQ(read_back.SerializeAsString(), registered.SerializeAsString());
+  pb::GetRobotRequest get;
+  get.set_robot("iiwa_client");
+  pb::GetRobotResponse stub_reply;
+  ASSERT_TRUE(server.stub()->GetRobot(context().get(), get, &stub_reply).ok());
+  EXPECT_EQ(read_back.SerializeAsString(), stub_reply.robot().SerializeAsString());
+  ASSERT_EQ(read_back.link_shapes_size(), 6);  // 5 cylinders of the URDF, then the capsule
+  for (int k = 0; k < 5; ++k) {
+    EXPECT_EQ(read_back.link_shapes(k).link(), "iiwa_link_" + std::to_string(k + 1));
+    EXPECT_EQ(read_back.link_shapes(k).kind(), "cylinder");
+    EXPECT_EQ(read_back.link_shapes(k).source(), "urdf_collision");
+  }
+  EXPECT_EQ(read_back.link_shapes(5).kind(), "capsule");
+  EXPECT_EQ(read_back.link_shapes(5).source(), "link_capsule");
+  EXPECT_EQ(read_back.link_shapes(5).radius_m(), 0.06);
+  ASSERT_EQ(read_back.link_capsules_size(), 1);
+  EXPECT_EQ(read_back.link_capsules(0).SerializeAsString(), capsule->SerializeAsString());
+  ASSERT_EQ(read_back.link_regions_size(), 1);
+  EXPECT_EQ(read_back.link_regions(0).SerializeAsString(), regions->SerializeAsString());
+
+  request.set_name("iiwa_bad_capsule");
+  request.mutable_link_capsules(0)->set_radius_m(-0.1);
+  const ClientError bad = error_of([&] { client.register_robot(request); });
+  EXPECT_EQ(bad.code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(bad.message(), HasSubstr("iiwa_link_6"));
+  EXPECT_THAT(bad.message(), HasSubstr("-0.1"));
 }
 
 TEST(ClientLibrary, FailuresAreClientErrorsWithCodeAndMessage) {

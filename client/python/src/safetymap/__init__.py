@@ -6,7 +6,8 @@ from importlib.metadata import PackageNotFoundError, version
 from safetymap.client import Client, SafetyMapError, Tls, token_from_environment
 from safetymap.types import (BoxShape, CylinderShape, HullShape, SphereShape,
                              BuildProgress, BuildResult, ConfigurationResult, Contact, Health,
-                             Joint, MapInfo, MethodMass, Payload, PayloadCell, PayloadResult,
+                             Joint, LinkCapsule, LinkRegions, LinkShape, MapInfo, MethodMass,
+                             Payload, PayloadCell, PayloadResult,
                              PointFigures, PointOfInterest, PointResult, QueryResult,
                              RegionFigures, Robot, SafeVelocity, Stats, Velocities, Velocity,
                              CheckedPoint, JointLimitLocation, PointSpeed, RetimedTrajectory,
@@ -21,7 +22,8 @@ except PackageNotFoundError:  # used from the build tree, not installed
 
 __all__ = ["Client", "SafetyMapError", "Tls", "token_from_environment", "BoxShape",
            "CylinderShape", "HullShape", "SphereShape", "BuildProgress",
-           "BuildResult", "ConfigurationResult", "Contact", "Health", "Joint", "MapInfo",
+           "BuildResult", "ConfigurationResult", "Contact", "Health", "Joint", "LinkCapsule",
+           "LinkRegions", "LinkShape", "MapInfo",
            "MethodMass", "Payload", "PayloadCell", "PayloadResult", "PointFigures",
            "PointOfInterest", "PointResult", "QueryResult", "RegionFigures", "Robot",
            "SafeVelocity", "Stats", "Velocities", "Velocity", "CheckedPoint",

@@ -7,8 +7,8 @@ from typing import Callable, Optional
 import grpc
 import numpy as np
 
-from safetymap.types import (BuildProgress, BuildResult, Health, MapInfo, PayloadResult,
-                             QueryResult, Robot, SpeedLimit, TrajectoryCheck, TrajectoryPoint,
+from safetymap.types import (BuildProgress, BuildResult, Health, LinkCapsule, LinkRegions,
+                             MapInfo, PayloadResult, QueryResult, Robot, SpeedLimit, TrajectoryCheck, TrajectoryPoint,
                              contact_type_pb, payload_pb, point_pb, trajectory_detail_pb,
                              vec3_pb)
 from safetymap.v1 import safetymap_pb2 as pb
@@ -133,6 +133,23 @@ class Client:
         """One robot by name or id."""
         reply = self.call(self.stub.GetRobot, pb.GetRobotRequest(robot=str(robot)))
         return Robot.from_pb(reply.robot)
+
+    def register_robot(self, name, urdf, *, base_link="", tip_link="", link_capsules=(),
+                       link_regions=None):
+        """RegisterRobot (admin role): a URDF's text with capsules on links (LinkCapsule) and each
+        link's body regions (LinkRegions, or a dict {link: [regions]}); returns the stored Robot
+        with its link shapes (the URDF's collision primitives and the capsules). Registering the
+        same content again returns the stored robot."""
+        if isinstance(link_regions, dict):
+            link_regions = [LinkRegions(link, tuple(regions))
+                            for link, regions in link_regions.items()]
+        request = pb.RegisterRobotRequest(
+            name=name, urdf=urdf, base_link=base_link, tip_link=tip_link,
+            link_capsules=[c if isinstance(c, pb.LinkCapsule) else c.to_pb()
+                           for c in link_capsules],
+            link_regions=[g if isinstance(g, pb.LinkRegions) else g.to_pb()
+                          for g in (link_regions or ())])
+        return Robot.from_pb(self.call(self.stub.RegisterRobot, request).robot)
 
     def query(self, robot, q, direction, *, payload=None, points=(), regions=(),
               contact="transient", axis=None, method=None):

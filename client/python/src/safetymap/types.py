@@ -178,6 +178,67 @@ class Joint:
 
 
 @dataclass(frozen=True)
+class LinkCapsule:
+    """A capsule on a link (--link-capsule): radius and, in the link's frame, the segment
+    (x1, y1, z1, x2, y2, z2); None: from the link's origin to its one child joint's."""
+    link: str
+    radius_m: float
+    segment_m: Optional[Tuple[float, ...]] = None
+
+    def to_pb(self):
+        segment = () if self.segment_m is None else tuple(float(v) for v in self.segment_m)
+        if len(segment) not in (0, 6):
+            raise ValueError(f"link capsule of {self.link!r}: segment_m has {len(segment)} "
+                             "values; give 6 (x1, y1, z1, x2, y2, z2) or None")
+        return pb.LinkCapsule(link=self.link, radius_m=float(self.radius_m), segment_m=segment)
+
+    @classmethod
+    def from_pb(cls, c):
+        return cls(c.link, c.radius_m, tuple(c.segment_m) if c.segment_m else None)
+
+
+@dataclass(frozen=True)
+class LinkRegions:
+    """A link's ISO/TS 15066 body regions (--link-region)."""
+    link: str
+    regions: Tuple[str, ...]
+
+    def to_pb(self):
+        return pb.LinkRegions(link=self.link, regions=list(self.regions))
+
+    @classmethod
+    def from_pb(cls, r):
+        return cls(r.link, tuple(r.regions))
+
+
+@dataclass(frozen=True)
+class LinkShape:
+    """One shape on a moving link, with its source ("urdf_collision" or "link_capsule"); the
+    fields of its kind are set (box: box_size_m; cylinder: radius_m, length_m; sphere:
+    radius_m; capsule: radius_m, segment_m), the others are zero or empty."""
+    link: str
+    name: str
+    kind: str
+    source: str
+    origin_m: Tuple[float, float, float]
+    origin_rpy_rad: Tuple[float, float, float]
+    box_size_m: Tuple[float, float, float]
+    radius_m: float
+    length_m: float
+    segment_m: Tuple[float, ...]
+
+    @classmethod
+    def from_pb(cls, s):
+        return cls(s.link, s.name, s.kind, s.source, _vec3_tuple(s.origin_m),
+                   _vec3_tuple(s.origin_rpy_rad), _vec3_tuple(s.box_size_m), s.radius_m,
+                   s.length_m, tuple(s.segment_m))
+
+
+def _vec3_tuple(v):
+    return (v.x, v.y, v.z)
+
+
+@dataclass(frozen=True)
 class Robot:
     id: int
     name: str
@@ -188,6 +249,9 @@ class Robot:
     content_hash: str
     map_count: int
     warnings: Tuple[str, ...]
+    link_shapes: Tuple[LinkShape, ...] = ()    # on the moving links, with their source
+    link_regions: Tuple[LinkRegions, ...] = ()  # as registered
+    link_capsules: Tuple[LinkCapsule, ...] = ()  # as registered
 
     @property
     def lower_limits(self):
@@ -209,7 +273,10 @@ class Robot:
                                       j.acceleration_limit_radps2)
                                 for j in r.joints),
                    content_hash=r.content_hash, map_count=r.map_count,
-                   warnings=tuple(r.warnings))
+                   warnings=tuple(r.warnings),
+                   link_shapes=tuple(LinkShape.from_pb(s) for s in r.link_shapes),
+                   link_regions=tuple(LinkRegions.from_pb(g) for g in r.link_regions),
+                   link_capsules=tuple(LinkCapsule.from_pb(c) for c in r.link_capsules))
 
 
 # ---------------------------------------------------------------------------------------------
