@@ -227,5 +227,65 @@ TEST_F(WholeArmViews, StreamSpeedLimitScalingCoversTheWholeArm) {
   EXPECT_GT(tip_reply.scaling(), reply.scaling());
 }
 
+// The second public URDF: the Kinova JACO2 7-DOF arm's collision spheres (Drake's
+// j2s7s300_arm_sphere_collision.urdf, tests/fixtures/README.md): 46 spheres on the moving
+// links listed by GetRobot with their source, none on the link fixed to the base; a trajectory
+// check compares every sphere's leading point, local and remote alike, and a sphere limits it.
+TEST_F(WholeArmViews, PublicJacoUrdfShapesAndTrajectoryCheck) {
+  const std::string jaco =
+      std::string(SAFETYMAP_SOURCE_DIR) + "/tests/fixtures/jaco2_7dof_sphere_collision.urdf";
+  const CliRun registered =
+      run_cli("register --server " + server_->address() + " --urdf " + jaco + " --name jaco");
+  ASSERT_EQ(registered.status, 0) << registered.err;
+  pb::GetRobotRequest get;
+  get.set_robot("jaco");
+  pb::GetRobotResponse got;
+  ASSERT_TRUE(stub_->GetRobot(context().get(), get, &got).ok());
+  const pb::Robot& robot = got.robot();
+  EXPECT_EQ(robot.dof(), 7);
+  ASSERT_EQ(robot.link_shapes_size(), 46);
+  std::map<std::string, int> per_link;
+  for (const pb::LinkShape& shape : robot.link_shapes()) {
+    EXPECT_EQ(shape.kind(), "sphere");
+    EXPECT_EQ(shape.source(), "urdf_collision");
+    EXPECT_EQ(shape.name(), "sphere" + std::to_string(per_link[shape.link()]++));
+  }
+  const std::map<std::string, int> expected = {{"j2s7s300_link_1", 7},  {"j2s7s300_link_2", 10},
+                                               {"j2s7s300_link_3", 11}, {"j2s7s300_link_4", 12},
+                                               {"j2s7s300_link_5", 3},  {"j2s7s300_link_6", 3}};
+  EXPECT_EQ(per_link, expected);                          // the base link's five do not move
+  const pb::LinkShape& elbow = robot.link_shapes(7 + 9);  // link 2's last sphere
+  EXPECT_EQ(elbow.link(), "j2s7s300_link_2");
+  EXPECT_EQ(elbow.radius_m(), 0.045);
+  EXPECT_EQ(elbow.origin_m().y(), -0.2);
+  EXPECT_EQ(elbow.origin_m().x(), 0.0);
+
+  const std::string csv = dir_->file("jaco.csv");
+  std::ofstream(csv) << "t,q1,q2,q3,q4,q5,q6,q7\n"
+                        "0,0,2.6,0,2.2,0,3.0,0\n"
+                        "0.8,0.5,2.9,0.3,2.6,0.4,3.3,0.4\n"
+                        "1.6,1.0,3.2,0.6,3.0,0.8,3.6,0.8\n";
+  const std::string flags = " --trajectory " + csv + " --region chest --resolution 4 --json";
+  const CliRun local = run_cli("local check-trajectory --urdf " + jaco + flags);
+  const CliRun remote =
+      run_cli("check-trajectory --server " + server_->address() + " --robot jaco" + flags);
+  ASSERT_EQ(local.status, 0) << local.err;
+  ASSERT_EQ(remote.status, 0) << remote.err;
+  EXPECT_EQ(local.out, remote.out);
+  const Json reply = parse_json(remote.out, "the reply");
+  ASSERT_EQ(reply["points"].size(), 47u);  // the tip and every sphere's leading point
+  EXPECT_EQ(reply["points"][1]["name"], "j2s7s300_link_1:sphere0.centre");
+  EXPECT_EQ(reply["points"][46]["name"], "j2s7s300_link_6:sphere2.centre");
+  const std::string limiting = reply["limiting"]["point"].get<std::string>();
+  EXPECT_EQ(limiting.rfind("j2s7s300_link_", 0), 0u) << limiting;
+  EXPECT_GT(field(reply, "max_ratio"), 0.0);
+  // Link 1's sphere on the joint axis: its centre does not move, so it is not compared.
+  ASSERT_EQ(reply["points"][4]["name"], "j2s7s300_link_1:sphere3.centre");
+  for (const Json& sample : reply["samples"]) {
+    EXPECT_FALSE(sample["points"][4].contains("permitted_mps"));
+    EXPECT_TRUE(sample["points"][1].contains("permitted_mps"));
+  }
+}
+
 }  // namespace
 }  // namespace safetymap::testing
