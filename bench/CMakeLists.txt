@@ -28,3 +28,5 @@ if(TARGET store_bench)
 endif()
 # The time-optimal timing is in the engine.
 target_link_libraries(time_optimal_bench PRIVATE safetymap_engine)
+# The whole arm's speed limit per state is in the engine.
+target_link_libraries(whole_arm_bench PRIVATE safetymap_engine)
