@@ -140,6 +140,10 @@ const std::vector<client::FlagSpec>& load_flags() {
           {"velocities", false, false, "payload: also omega_zero, omega_free and the lever arm"},
           {"health-service", true, false,
            "health: the service name checked (default: the whole server)"},
+          {"whole-arm", false, false,
+           "speed-limit: require link shapes on the robot (GetRobot), so that every state checks "
+           "every link point as well as the tip (register it with --link-capsule or a URDF with "
+           "<collision> primitives)"},
           {"rate-hz", true, false,
            "speed-limit: states sent per second on each stream (default: each as soon as the "
            "reply to the one before it has come)"},
@@ -230,6 +234,10 @@ LoadOptions load_options_from(const client::Args& args) {
   if (o.rate_hz && !(std::isfinite(*o.rate_hz) && *o.rate_hz > 0 && *o.rate_hz <= 1e6)) {
     throw UsageError("--rate-hz: '" + *args.get("rate-hz") +
                      "' must be a number of messages per second from above 0 to 1000000");
+  }
+  o.whole_arm = args.has("whole-arm");
+  if (o.whole_arm && !o.streams()) {
+    throw UsageError("--whole-arm is for the speed-limit workload");
   }
   if (o.streams()) {
     for (const char* flag : {"rate", "in-flight", "max-in-flight", "batch", "q", "u", "axis",

@@ -60,6 +60,8 @@ struct LoadOptions {
   // StreamSpeedLimit: messages per second per stream; none: each message as soon as the reply
   // to the one before it has come (saturation)
   std::optional<double> rate_hz;
+  // StreamSpeedLimit: the robot must have link shapes, so every state checks the whole arm
+  bool whole_arm = false;
 
   bool uses(Kind kind) const;
   bool streams() const { return uses(Kind::kSpeedLimit); }

@@ -23,7 +23,8 @@ std::string mode_text(const LoadOptions& o) {
     return std::to_string(o.connections) + " stream" + (o.connections > 1 ? "s" : "") +
            " (one per connection), " +
            (o.rate_hz ? fixed_text(*o.rate_hz, 0) + " messages/s each"
-                      : "each message sent when the reply to the one before it has come");
+                      : "each message sent when the reply to the one before it has come") +
+           (o.whole_arm ? ", the whole arm (every link point)" : "");
   }
   if (o.rate) {
     return "open loop, Poisson arrivals at " + fixed_text(*o.rate, 0) + " calls/s over " +
@@ -76,6 +77,7 @@ std::string report_json(const LoadOptions& o, const RunResult& r) {
     } else {
       json.key("rate_hz_per_stream").null();  // saturation
     }
+    json.key("whole_arm").value(o.whole_arm);
   } else if (o.rate) {
     json.key("target_rate_per_s").value(*o.rate);
     json.key("max_in_flight").value(o.max_in_flight);

@@ -28,8 +28,7 @@ pb::ContactType contact(const std::string& name) {
 }
 
 // The robot's joints (their limits), from GetRobot.
-google::protobuf::RepeatedPtrField<pb::Joint> robot_joints(const std::string& robot,
-                                                           pb::SafetyMap::Stub& stub) {
+pb::Robot robot_of(const std::string& robot, pb::SafetyMap::Stub& stub) {
   pb::GetRobotRequest get;
   get.set_robot(robot);
   pb::GetRobotResponse response;
@@ -41,7 +40,12 @@ google::protobuf::RepeatedPtrField<pb::Joint> robot_joints(const std::string& ro
                              rpc::status_code_name(status.error_code()) + ": " +
                              status.error_message());
   }
-  return response.robot().joints();
+  return response.robot();
+}
+
+google::protobuf::RepeatedPtrField<pb::Joint> robot_joints(const std::string& robot,
+                                                           pb::SafetyMap::Stub& stub) {
+  return robot_of(robot, stub).joints();
 }
 
 }  // namespace
@@ -134,7 +138,14 @@ void Workloads::build_queries(const LoadOptions& o, pb::SafetyMap::Stub& stub) {
 }
 
 void Workloads::build_speed_limit(const LoadOptions& o, pb::SafetyMap::Stub& stub) {
-  trajectory_ = std::make_unique<JointTrajectory>(robot_joints(o.robot, stub));
+  const pb::Robot robot = robot_of(o.robot, stub);
+  if (o.whole_arm && robot.link_shapes_size() == 0) {
+    throw std::runtime_error("--whole-arm: robot '" + o.robot +
+                             "' has no link shapes; register it with --link-capsule "
+                             "LINK=RADIUS[,x1,y1,z1,x2,y2,z2] or a URDF with <collision> boxes, "
+                             "cylinders or spheres");
+  }
+  trajectory_ = std::make_unique<JointTrajectory>(robot.joints());
   rate_hz_ = o.rate_hz;
   engine::TrajectoryRequest setup;
   setup.payload = o.payload;

@@ -13,6 +13,7 @@
 #include "client/load/latency_histogram.hpp"
 #include "core/common/json.hpp"
 #include "server_harness.hpp"
+#include "tests/support/cli_run.hpp"
 
 namespace safetymap::testing {
 namespace {
@@ -283,6 +284,28 @@ TEST_F(Load, ErrorStatusesFailTheRunUnlessAllowed) {
   EXPECT_THAT(r.err, HasSubstr("GetRobot 'nobody' for its joint limits: NOT_FOUND"));
 }
 
+// --whole-arm: the speed-limit streams of a robot with link shapes (the iiwa 14's public
+// collision cylinders and a capsule), every state checking every link point; a robot without
+// shapes is refused, naming the flag and the robot.
+TEST_F(Load, SpeedLimitStreamsOfTheWholeArm) {
+  const CliRun registered = run_cli(
+      "register --server " + server_->address() + " --urdf " + std::string(SAFETYMAP_SOURCE_DIR) +
+      "/tests/fixtures/iiwa14_primitive_collision.urdf" +
+      " --name iiwa_load --link-capsule iiwa_link_6=0.06,0,0,0,0,0.081,0");
+  ASSERT_EQ(registered.status, 0) << registered.err;
+  const std::string base = "--server " + server_->address() + " --metrics " + metrics_ +
+                           " --json --no-progress --workload speed-limit --region chest "
+                           "--warmup 0 --calls 200 --whole-arm --robot ";
+  const Json report = expect_consistent_report(run_load(base + "iiwa_load"));
+  EXPECT_EQ(number(report, "calls"), 200);
+  EXPECT_TRUE(at(report, "whole_arm").get<bool>());
+  EXPECT_THAT(server_->log(), HasSubstr("method=StreamSpeedLimit"));
+  const LoadRun bare = run_load(base + "puma560");
+  EXPECT_EQ(bare.status, 1);
+  EXPECT_THAT(bare.err, HasSubstr("--whole-arm: robot 'puma560' has no link shapes; register it "
+                                  "with --link-capsule"));
+}
+
 // The speed-limit workload: StreamSpeedLimit streams, at saturation over two connections and at a
 // fixed rate on one; a message and its reply count as a call, a failing stream as one failed call.
 TEST_F(Load, SpeedLimitStreams) {
@@ -418,6 +441,7 @@ TEST(LoadFlags, UsageErrorsNameTheFlag) {
       {"--mix query=1,speed-limit=1",
        "(speed-limit is a stream workload: give it with --workload)"},
       {"--rate-hz 100", "--rate-hz is for the speed-limit workload; the others use --rate"},
+      {"--whole-arm", "--whole-arm is for the speed-limit workload"},
       {"--workload speed-limit --region chest --rate-hz 0",
        "--rate-hz: '0' must be a number of messages per second from above 0 to 1000000"},
   };
