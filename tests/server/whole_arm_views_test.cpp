@@ -200,8 +200,8 @@ TEST_F(WholeArmViews, StreamSpeedLimitScalingCoversTheWholeArm) {
   EXPECT_EQ(reply.limiting().permitted_mps(), link.permitted_mps());
   EXPECT_EQ(reply.max_ratio(), link.ratio());
   EXPECT_EQ(reply.scaling(), std::min(1.0, 1.0 / link.ratio()));
-  // The tip alone would permit more: its own ratio (QueryPoint's tip at its own direction is
-  // not the stream's; the stream without link shapes is) is below the link's.
+  // The same stream on the same URDF without its collision elements checks the tip alone, which
+  // permits more.
   pb::RegisterRobotRequest tip_only;
   tip_only.set_name("iiwa_tip_only");
   std::string urdf = file_text(kIiwa);
