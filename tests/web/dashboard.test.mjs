@@ -678,7 +678,8 @@ test('the trajectory page shows speeds before and after and downloads the CLI\'s
 // The whole arm: the iiwa 14 with its public collision cylinders and a capsule. The query page
 // with joint velocities names the limiting link, point, region, binding and ratio (the CLI's),
 // the trajectory page the limiting link of CheckTrajectory's reply, and its charts draw one
-// curve per link (its point with the largest ratio at each sample).
+// curve per link (its point with the largest ratio at each sample); a link named with markup is
+// shown as text.
 test('the query and trajectory pages show which link limits the speed', async () => {
   const urdfPath = path.join(REPO, 'tests', 'fixtures', 'iiwa14_primitive_collision.urdf');
   const capsule = { link: 'iiwa_link_6', radiusM: 0.06, segmentM: [0, 0, 0, 0, 0.081, 0] };
@@ -759,6 +760,28 @@ test('the query and trajectory pages show which link limits the speed', async ()
   assert.deepEqual(traces.find((t) => t.name === `link ${link} speed`).y, expected);
   assert.deepEqual(page.seen.errors, []);
   await shot(page, 'trajectory-links');
+
+  // A link named with markup: its name is shown as text, no element is made from it.
+  const markup = '<img src=x onerror=window.__xss=4>';
+  const escaped = markup.replace(/</g, '&lt;').replace(/>/g, '&gt;');
+  await api('RegisterRobot', { name: 'markup_arm', linkCapsules: [{ link: markup, radiusM: 0.05,
+    segmentM: [0, 0, 0, 0.3, 0, 0] }], urdf: '<robot name="m"><link name="base"/><joint name="j1" ' +
+    `type="revolute"><parent link="base"/><child link="${escaped}"/><axis xyz="0 0 1"/><limit ` +
+    `lower="-1" upper="1" effort="1" velocity="1"/></joint><link name="${escaped}"><inertial>` +
+    '<origin xyz="0.3 0 0"/><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" ' +
+    'izz="0.01"/></inertial></link></robot>' });
+  await page.evaluate(() => { window.__xss = undefined; });
+  await go(page, '#/query');
+  await page.selectOption('#q-robot', 'markup_arm');
+  await page.fill('#q-q', '0.3');
+  await page.fill('#q-qd', '1');
+  await page.click('#query button[type=submit]');
+  await page.waitForSelector('#q-limiting', { timeout: WAIT_MS });
+  assert.equal(await page.getAttribute('#q-limiting', 'data-link'), markup);
+  assert.ok((await page.textContent('#q-limiting')).startsWith(`limited by link ${markup}, point capsule0.end`));
+  assert.equal(await page.locator('img').count(), 0, 'an element was made from a link name');
+  assert.equal(await page.evaluate(() => window.__xss), undefined);
+  assert.deepEqual(page.seen.errors, []);
   await page.context().close();
   rmSync(dir, { recursive: true, force: true });
 });
