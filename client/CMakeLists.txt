@@ -2,7 +2,7 @@
 add_library(safetymap_cli cli_args.cpp shared_flags.cpp result_json.cpp text_table.cpp progress_bar.cpp
   query_output.cpp robot_output.cpp table_output.cpp link_shapes_output.cpp trajectory_command.cpp map_view_output.cpp
   local_commands.cpp regions_output.cpp payload_output.cpp)
-target_link_libraries(safetymap_cli PUBLIC safetymap_engine safetymap_export safetymap_rpc)
+target_link_libraries(safetymap_cli PUBLIC safetymap_engine safetymap_export safetymap_rpc safetymap_mesh)
 safetymap_warnings(safetymap_cli)
 
 # The C++ client library (safetymap::Client over the generated stubs; installed as

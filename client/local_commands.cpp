@@ -62,7 +62,7 @@ const std::vector<FlagSpec>& model_flags() {
       {"armature", true, true, "JOINT=VALUE: rotor inertia added to M_ii (kg m^2)"},
       {"armature-file", true, false, "JSON object of joint name to rotor inertia"},
   };
-  static const std::vector<FlagSpec> with_links = concat(flags, link_flags());
+  static const std::vector<FlagSpec> with_links = concat(concat(flags, link_flags()), mesh_flags());
   return with_links;
 }
 
@@ -141,6 +141,11 @@ engine::RobotSpec robot_spec(const Args& args, bool model_acceleration_limits = 
   const std::string path =
       args.has("urdf") ? args.required("urdf") : engine::shipped_robot_path(args.required("robot"));
   spec.urdf = read_flag_file(path, args.has("urdf") ? "--urdf" : "--robot");
+  UrdfOptions options;
+  options.base_link = spec.base_link;
+  options.tip_link = spec.tip_link;
+  options.overrides = spec.overrides;
+  read_collision_meshes_into(args, spec.urdf, path, options, spec.links);
   spec.name = args.get("name").value_or(
       args.get("robot").value_or(std::filesystem::path(path).stem().string()));
   return spec;
@@ -186,7 +191,10 @@ int inspect(const Args& args, std::ostream& out, std::ostream& err) {
   if (args.has("u")) u = vec3(args, "u", Vec3::UnitX());
   Workspace ws(model);
   const std::vector<std::string> names = model.joint_names();
-  if (!args.has("json")) print_link_shapes(model.links().shapes, out);
+  if (!args.has("json")) {
+    print_link_shapes(model.links().shapes, out);
+    print_unread_meshes(model.links().unread_meshes, out);
+  }
   for (const VecX& q : configurations_from(args, model.dof())) {
     const engine::InspectResult result = engine::inspect(model, ws, q, point, u);
     if (args.has("json")) {

@@ -165,6 +165,7 @@ int robots(const Args& args, std::ostream& out) {
     print_joints(r.joints(), out, o.csv);
     if (o.csv) return 0;
     print_link_shapes(r.link_shapes(), out);
+    print_unread_meshes(r.unread_meshes(), out);
     Table maps({"map", "samples", "drawn", "cuboid_side_m", "seed", "directions"});
     for (const pb::MapInfo& m : response.maps()) {
       maps.row({std::to_string(m.map_id()), std::to_string(m.sample_count()),
@@ -231,8 +232,14 @@ int register_robot(const Args& args, std::ostream& out, std::ostream& err) {
     o2.set_joint(joint);
     *request.add_overrides() = o2;
   }
-  rpc::to_proto(link_options_from(args), request.mutable_link_capsules(),
-                request.mutable_link_regions());
+  LinkOptions links = link_options_from(args);
+  UrdfOptions options;
+  options.base_link = request.base_link();
+  options.tip_link = request.tip_link();
+  options.overrides = rpc::from_proto(request.overrides());
+  read_collision_meshes_into(args, request.urdf(), path, options, links);
+  rpc::to_proto(links, request.mutable_link_capsules(), request.mutable_link_regions());
+  rpc::to_proto(links, request.mutable_link_hulls(), request.mutable_unread_meshes());
   grpc::ClientContext context;
   const std::string request_id = prepare_call(c, context);
   pb::RegisterRobotResponse response;
@@ -762,7 +769,7 @@ const std::vector<Command>& commands() {
                 {"hold", true, true,
                  "JOINT=VALUE: hold a joint off the base-to-tip path (finger, head, linkage) at "
                  "VALUE (rad, m) instead of 0; its links are merged into the chain"}},
-               link_flags()),
+               concat(link_flags(), mesh_flags())),
            false),
        register_robot},
       {"delete", "delete a robot and its maps",

@@ -1,10 +1,13 @@
 #include "client/shared_flags.hpp"
 
 #include <array>
+#include <filesystem>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 #include "core/common/error.hpp"
+#include "core/model/mesh_hull.hpp"
 #include "engine/query.hpp"
 
 namespace safetymap::client {
@@ -262,6 +265,68 @@ LinkOptions link_options_from(const Args& args) {
     }
   }
   return out;
+}
+
+const std::vector<FlagSpec>& mesh_flags() {
+  static const std::vector<FlagSpec> flags = {
+      {"package-path", true, true,
+       "NAME=DIR: where package://NAME/... mesh paths of the URDF point (the ROS convention)"},
+      {"max-hull-vertices", true, false,
+       "vertices kept of each collision mesh's convex hull (default 64, from 4 to 256); the "
+       "kept hull contains the mesh and the warnings say by how much it grows"},
+      {"require-shapes", false, false,
+       "make a collision mesh that cannot be read an error (default: a warning, and whole-arm "
+       "requests are refused until it is read or the link has a capsule)"},
+  };
+  return flags;
+}
+
+void read_collision_meshes_into(const Args& args, const std::string& urdf_text,
+                                const std::string& urdf_path, UrdfOptions options,
+                                LinkOptions& links) {
+  MeshPaths paths;
+  for (const std::string& item : args.all("package-path")) {
+    const auto eq = item.find('=');
+    if (eq == std::string::npos || eq == 0 || eq + 1 == item.size()) {
+      throw UsageError("--package-path: '" + item + "' must be NAME=DIR");
+    }
+    const std::string name = item.substr(0, eq);
+    const std::string dir = item.substr(eq + 1);
+    std::error_code error;
+    if (!std::filesystem::is_directory(dir, error)) {
+      throw UsageError("--package-path: '" + item + "': '" + dir + "' is not a directory");
+    }
+    if (!paths.packages.emplace(name, dir).second) {
+      throw UsageError("--package-path: package '" + name + "' is given twice");
+    }
+  }
+  const int max_vertices =
+      args.integer<int>("max-hull-vertices", kMinHullVertices, kMaxHullVertices)
+          .value_or(kDefaultMaxHullVertices);
+  if (urdf_text.find("<mesh") == std::string::npos) return;
+  paths.urdf_dir = std::filesystem::path(urdf_path).parent_path().string();
+  options.links = links;
+  options.links.hulls.clear();
+  options.links.unread_meshes.clear();
+  options.limits.max_links = options.limits.max_joints = options.limits.max_xml_depth =
+      options.limits.max_dof =
+          std::numeric_limits<int>::max();  // the limits are the server's to check
+  std::vector<MeshCollision> meshes;
+  try {
+    meshes = load_urdf_string(urdf_text, options).links().meshes;
+  } catch (const InvalidInput&) {
+    if (args.has("require-shapes")) throw;
+    return;  // the same error comes where the robot is loaded
+  }
+  MeshReading reading = read_collision_meshes(meshes, paths, max_vertices);
+  if (args.has("require-shapes") && !reading.unread.empty()) {
+    std::string message = "--require-shapes: " + std::to_string(reading.unread.size()) +
+                          (reading.unread.size() == 1 ? " mesh is" : " meshes are") + " not read";
+    for (const UnreadMesh& mesh : reading.unread) message += "\n  " + unread_mesh_message(mesh);
+    throw UsageError(message);
+  }
+  links.hulls = std::move(reading.hulls);
+  links.unread_meshes = std::move(reading.unread);
 }
 
 std::optional<VecX> joint_velocities_from(const Args& args) {

@@ -9,6 +9,7 @@
 #include "client/cli_args.hpp"
 #include "core/biomech/iso_ts_15066.hpp"
 #include "core/model/link_shapes.hpp"
+#include "core/model/urdf_loader.hpp"
 #include "core/payload/payload.hpp"
 
 namespace safetymap::client {
@@ -57,6 +58,19 @@ const std::vector<FlagSpec>& map_param_flags();
 const std::vector<FlagSpec>& link_flags();
 /// The link options of link_flags(). Throws UsageError naming the flag and the text.
 LinkOptions link_options_from(const Args& args);
+
+/// --package-path NAME=DIR (repeatable), --max-hull-vertices N and --require-shapes: how the
+/// URDF's <collision> meshes are read (issue #26).
+const std::vector<FlagSpec>& mesh_flags();
+/// Reads the <collision> meshes of the links that the chain of `urdf_text` with `options`
+/// moves into `links` (a hull for each mesh read, the reason for each other), as mesh_flags
+/// say; `urdf_path` is the URDF's file (relative mesh paths start at its directory). Nothing
+/// to read without a <mesh> element, or when the chain cannot be built here (the server then
+/// names the error). Throws UsageError naming the flag for a malformed one, and with
+/// --require-shapes for any mesh not read (each with its reason).
+void read_collision_meshes_into(const Args& args, const std::string& urdf_text,
+                                const std::string& urdf_path, UrdfOptions options,
+                                LinkOptions& links);
 
 /// --qd v1,...,vn: joint velocities for the whole-arm figures of a query (none when not given).
 std::optional<VecX> joint_velocities_from(const Args& args);

@@ -14,6 +14,14 @@ add_library(safetymap_model model/model.cpp model/rigid_inertia.cpp model/urdf_l
 target_link_libraries(safetymap_model PUBLIC safetymap_common PRIVATE PkgConfig::URDFDOM)
 safetymap_warnings(safetymap_model)
 
+# Collision meshes read and reduced to convex hulls where the files are (the CLI, not the
+# server): assimp reads STL, COLLADA and OBJ, qhull's reentrant C library takes the hulls.
+find_package(assimp REQUIRED)
+find_package(Qhull REQUIRED)
+add_library(safetymap_mesh model/mesh_hull.cpp)
+target_link_libraries(safetymap_mesh PUBLIC safetymap_model PRIVATE assimp::assimp Qhull::qhull_r)
+safetymap_warnings(safetymap_mesh)
+
 add_library(safetymap_kinematics kinematics/kinematics.cpp)
 target_link_libraries(safetymap_kinematics PUBLIC safetymap_model)
 safetymap_warnings(safetymap_kinematics)

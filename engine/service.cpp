@@ -125,6 +125,31 @@ std::string Service::robot_options_json(const std::map<std::string, JointOverrid
     Json& regions = out["regions"] = Json::object();
     for (const auto& [link, names] : links.regions) regions[link] = names;
   }
+  if (!links.hulls.empty()) {
+    Json& hulls = out["hulls"] = Json::array();
+    for (const LinkHullSpec& h : links.hulls) {
+      Json entry = Json::object();
+      entry["link"] = h.link;
+      entry["collision"] = h.collision;
+      entry["path"] = h.path;
+      Json vertices = Json::array();
+      for (const Vec3& v : h.vertices) {
+        for (int k = 0; k < 3; ++k) vertices.push_back(v[k]);
+      }
+      entry["vertices"] = std::move(vertices);
+      entry["mesh_hull_vertices"] = h.mesh_hull_vertices;
+      entry["growth_m"] = h.growth_m;
+      entry["volume_ratio"] = h.volume_ratio;
+      hulls.push_back(std::move(entry));
+    }
+  }
+  if (!links.unread_meshes.empty()) {
+    Json& unread = out["unread_meshes"] = Json::array();
+    for (const UnreadMesh& u : links.unread_meshes) {
+      unread.push_back(Json{
+          {"link", u.link}, {"collision", u.collision}, {"path", u.path}, {"reason", u.reason}});
+    }
+  }
   return json_text(doc);
 }
 
@@ -166,6 +191,51 @@ LinkOptions Service::parse_link_options_json(const std::string& json) {
           if (!name.is_string()) throw InvalidInput(where + ".regions: expected names");
           out.regions[link].push_back(name.get<std::string>());
         }
+      }
+    } else if (key == "hulls" && value.is_array()) {
+      for (const Json& h : value) {
+        const auto number = [&](const char* name) {
+          if (!h.contains(name) || !h[name].is_number()) {
+            throw InvalidInput(where + ".hulls: expected a number '" + name + "'");
+          }
+          return h[name].get<double>();
+        };
+        if (!h.is_object() || !h.contains("link") || !h["link"].is_string() ||
+            !h.contains("path") || !h["path"].is_string() || !h.contains("vertices") ||
+            !h["vertices"].is_array() || h["vertices"].size() % 3 != 0) {
+          throw InvalidInput(where +
+                             ".hulls: expected {\"link\": text, \"path\": text, \"vertices\": "
+                             "x y z numbers, ...}");
+        }
+        LinkHullSpec spec;
+        spec.link = h["link"].get<std::string>();
+        spec.path = h["path"].get<std::string>();
+        spec.collision = static_cast<int>(number("collision"));
+        spec.mesh_hull_vertices = static_cast<int>(number("mesh_hull_vertices"));
+        spec.growth_m = number("growth_m");
+        spec.volume_ratio = number("volume_ratio");
+        const Json& v = h["vertices"];
+        for (std::size_t k = 0; k < v.size(); k += 3) {
+          if (!v[k].is_number() || !v[k + 1].is_number() || !v[k + 2].is_number()) {
+            throw InvalidInput(where + ".hulls: vertices must be numbers");
+          }
+          spec.vertices.emplace_back(v[k].get<double>(), v[k + 1].get<double>(),
+                                     v[k + 2].get<double>());
+        }
+        out.hulls.push_back(std::move(spec));
+      }
+    } else if (key == "unread_meshes" && value.is_array()) {
+      for (const Json& u : value) {
+        if (!u.is_object() || !u.contains("link") || !u["link"].is_string() ||
+            !u.contains("collision") || !u["collision"].is_number_integer() ||
+            !u.contains("path") || !u["path"].is_string() || !u.contains("reason") ||
+            !u["reason"].is_string()) {
+          throw InvalidInput(where +
+                             ".unread_meshes: expected {\"link\": text, \"collision\": integer, "
+                             "\"path\": text, \"reason\": text}");
+        }
+        out.unread_meshes.push_back({u["link"].get<std::string>(), u["collision"].get<int>(),
+                                     u["path"].get<std::string>(), u["reason"].get<std::string>()});
       }
     } else {
       throw InvalidInput(where + ": unknown or malformed key '" + key + "'");

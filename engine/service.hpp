@@ -172,7 +172,9 @@ class Service {
   static std::map<std::string, JointOverride> parse_overrides_json(const std::string& json);
   /// The stored options: overrides_json's bytes when `links` is empty (so that a robot without
   /// link options keeps its content hash), else with the key kLinkOptionsKey added last:
-  /// {"capsules":[{"link":..,"radius":..,"segment":[x1,..,z2]}],"regions":{"link":[..]}}.
+  /// {"capsules":[{"link":..,"radius":..,"segment":[x1,..,z2]}],"regions":{"link":[..]},
+  /// "hulls":[{"link":..,"collision":..,"path":..,"vertices":[x,y,z,..],..}],
+  /// "unread_meshes":[{"link":..,"collision":..,"path":..,"reason":..}]}.
   static std::string robot_options_json(const std::map<std::string, JointOverride>& overrides,
                                         const LinkOptions& links);
   static LinkOptions parse_link_options_json(const std::string& json);

@@ -70,6 +70,13 @@ LinkPointPlan plan_link_points(
     const Model& model, const std::vector<std::string>& default_regions,
     const std::map<std::string, std::vector<std::string>>& link_regions) {
   const LinkGeometry& links = model.links();
+  for (const UnreadMesh& mesh : links.unread_meshes) {
+    bool has_capsule = false;
+    for (const LinkShape& s : links.shapes) {
+      has_capsule = has_capsule || (s.link == mesh.link && s.kind == LinkShapeKind::kCapsule);
+    }
+    if (!has_capsule) throw NotApplicable(unread_mesh_message(mesh));
+  }
   LinkPointPlan plan;
   plan.points = link_checked_points(links.shapes);
   if (plan.points.size() > kMaxLinkCheckedPoints) {

@@ -33,7 +33,8 @@ void check_link_regions(const Model& model);
 /// for it, else the robot's (--link-region), else `default_regions`. Throws InvalidInput naming
 /// the link and the field: a region that is not a body region or repeated, a link of
 /// `link_regions` that has no shape or does not move, a point left without any region, more
-/// than kMaxLinkCheckedPoints points.
+/// than kMaxLinkCheckedPoints points. Throws NotApplicable with unread_mesh_message for a
+/// link whose collision mesh was not read and that has no capsule in its place.
 LinkPointPlan plan_link_points(
     const Model& model, const std::vector<std::string>& default_regions,
     const std::map<std::string, std::vector<std::string>>& link_regions = {});

@@ -327,7 +327,74 @@ engine::RobotSpec from_proto(const pb::RegisterRobotRequest& request) {
   spec.tip_link = request.tip_link();
   spec.overrides = from_proto(request.overrides());
   spec.links = from_proto(request.link_capsules(), request.link_regions());
+  add_meshes(request.link_hulls(), request.unread_meshes(), spec.links);
   return spec;
+}
+
+void add_meshes(const google::protobuf::RepeatedPtrField<pb::LinkHull>& hulls,
+                const google::protobuf::RepeatedPtrField<pb::UnreadMesh>& unread,
+                LinkOptions& out) {
+  if (hulls.size() + unread.size() > kMaxLinkShapes) {
+    throw InvalidInput(
+        "link_hulls and unread_meshes have " + std::to_string(hulls.size() + unread.size()) +
+        " meshes, more than the limit " + std::to_string(kMaxLinkShapes) + " shapes of a robot");
+  }
+  for (int i = 0; i < hulls.size(); ++i) {
+    const pb::LinkHull& h = hulls[i];
+    const std::string field =
+        "link_hulls[" + std::to_string(i) + "].vertices_m: link '" + h.link() + "'";
+    if (h.vertices_m_size() % 3 != 0) {
+      throw InvalidInput(field + ": " + std::to_string(h.vertices_m_size()) +
+                         " numbers, not x y z triples");
+    }
+    if (h.vertices_m_size() > 3 * kMaxHullVertices) {
+      throw InvalidInput(field + ": " + std::to_string(h.vertices_m_size() / 3) +
+                         " vertices, more than the limit " + std::to_string(kMaxHullVertices));
+    }
+    LinkHullSpec spec{h.link(),     h.collision(),   h.path(), {}, h.mesh_hull_vertices(),
+                      h.growth_m(), h.volume_ratio()};
+    for (int k = 0; k < h.vertices_m_size(); k += 3) {
+      spec.vertices.emplace_back(h.vertices_m(k), h.vertices_m(k + 1), h.vertices_m(k + 2));
+    }
+    out.hulls.push_back(std::move(spec));
+  }
+  for (int i = 0; i < unread.size(); ++i) {
+    const pb::UnreadMesh& u = unread[i];
+    if (u.reason().empty() || u.reason().size() > kMaxUnreadReasonBytes) {
+      throw InvalidInput("unread_meshes[" + std::to_string(i) + "].reason: link '" + u.link() +
+                         "': " + std::to_string(u.reason().size()) + " bytes; give from 1 to " +
+                         std::to_string(kMaxUnreadReasonBytes));
+    }
+    out.unread_meshes.push_back({u.link(), u.collision(), u.path(), u.reason()});
+  }
+}
+
+void to_proto(const LinkOptions& links, google::protobuf::RepeatedPtrField<pb::LinkHull>* hulls,
+              google::protobuf::RepeatedPtrField<pb::UnreadMesh>* unread) {
+  for (const LinkHullSpec& h : links.hulls) {
+    pb::LinkHull* p = hulls->Add();
+    p->set_link(h.link);
+    p->set_collision(h.collision);
+    p->set_path(h.path);
+    for (const Vec3& v : h.vertices) {
+      for (int k = 0; k < 3; ++k) p->add_vertices_m(v[k]);
+    }
+    p->set_mesh_hull_vertices(h.mesh_hull_vertices);
+    p->set_growth_m(h.growth_m);
+    p->set_volume_ratio(h.volume_ratio);
+  }
+  to_proto(links.unread_meshes, unread);
+}
+
+void to_proto(const std::vector<UnreadMesh>& meshes,
+              google::protobuf::RepeatedPtrField<pb::UnreadMesh>* out) {
+  for (const UnreadMesh& u : meshes) {
+    pb::UnreadMesh* p = out->Add();
+    p->set_link(u.link);
+    p->set_collision(u.collision);
+    p->set_path(u.path);
+    p->set_reason(u.reason);
+  }
 }
 
 void to_proto(const Dof& d, pb::Joint* out) {
@@ -418,6 +485,16 @@ void to_proto(const LinkShape& shape, pb::LinkShape* out) {
   if (shape.kind == LinkShapeKind::kBox) to_proto(shape.box_size, out->mutable_box_size_m());
   if (shape.kind != LinkShapeKind::kBox) out->set_radius_m(shape.radius_m);
   if (shape.kind == LinkShapeKind::kCylinder) out->set_length_m(shape.length_m);
+  if (shape.kind == LinkShapeKind::kHull) {
+    out->clear_radius_m();
+    out->set_path(shape.mesh_path);
+    for (const Vec3& v : shape.hull_vertices) {
+      for (int k = 0; k < 3; ++k) out->add_vertices_m(v[k]);
+    }
+    out->set_mesh_hull_vertices(shape.mesh_hull_vertices);
+    out->set_growth_m(shape.growth_m);
+    out->set_volume_ratio(shape.volume_ratio);
+  }
 }
 
 void to_proto(const engine::Robot& robot, int map_count, pb::Robot* out) {
@@ -445,6 +522,7 @@ void to_proto(const engine::Robot& robot, int map_count, pb::Robot* out) {
   for (const LinkShape& shape : model.links().shapes) to_proto(shape, out->add_link_shapes());
   to_proto(engine::Service::parse_link_options_json(r.overrides_json), out->mutable_link_capsules(),
            out->mutable_link_regions());
+  to_proto(model.links().unread_meshes, out->mutable_unread_meshes());
 }
 
 void to_proto(const storage::MapRecord& record, const SafetyMap* map, pb::MapInfo* out) {

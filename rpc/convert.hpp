@@ -72,6 +72,16 @@ LinkOptions from_proto(const google::protobuf::RepeatedPtrField<pb::LinkCapsule>
 void to_proto(const LinkOptions& links,
               google::protobuf::RepeatedPtrField<pb::LinkCapsule>* capsules,
               google::protobuf::RepeatedPtrField<pb::LinkRegions>* regions);
+/// Adds a request's mesh hulls and unread meshes to `out`. Throws InvalidInput naming the field:
+/// more than kMaxLinkShapes meshes, vertices not in triples or more than kMaxHullVertices, a
+/// reason empty or longer than kMaxUnreadReasonBytes. The loader checks the rest.
+inline constexpr std::size_t kMaxUnreadReasonBytes = 4096;
+void add_meshes(const google::protobuf::RepeatedPtrField<pb::LinkHull>& hulls,
+                const google::protobuf::RepeatedPtrField<pb::UnreadMesh>& unread, LinkOptions& out);
+void to_proto(const LinkOptions& links, google::protobuf::RepeatedPtrField<pb::LinkHull>* hulls,
+              google::protobuf::RepeatedPtrField<pb::UnreadMesh>* unread);
+void to_proto(const std::vector<UnreadMesh>& meshes,
+              google::protobuf::RepeatedPtrField<pb::UnreadMesh>* out);
 void to_proto(const std::map<std::string, std::vector<std::string>>& link_regions,
               google::protobuf::RepeatedPtrField<pb::LinkRegions>* out);
 void to_proto(const LinkShape& shape, pb::LinkShape* out);

@@ -8,6 +8,8 @@ PACKAGES=(
   build-essential cmake ninja-build pkg-config git ca-certificates
   # core physics
   libeigen3-dev liburdfdom-dev liburdfdom-headers-dev libnlopt-cxx-dev libnlopt-dev
+  # URDF collision meshes read by the CLI (STL, COLLADA, OBJ) and their convex hulls
+  libassimp-dev libqhull-dev
   # service
   libgrpc++-dev libgrpc-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
   libsqlite3-dev sqlite3 libspdlog-dev libfmt-dev

@@ -16,9 +16,11 @@ using google::protobuf::Reflection;
 
 namespace {
 
-// The one string field with limits of its own (--max-urdf-bytes and the URDF limits).
+// The string fields with limits of their own: the URDF (--max-urdf-bytes and the URDF limits)
+// and an unread mesh's reason (rpc::kMaxUnreadReasonBytes, it quotes file paths).
 bool exempt(const FieldDescriptor* field) {
-  return field->full_name() == "safetymap.v1.RegisterRobotRequest.urdf";
+  return field->full_name() == "safetymap.v1.RegisterRobotRequest.urdf" ||
+         field->full_name() == "safetymap.v1.UnreadMesh.reason";
 }
 
 bool checked_scalar(const FieldDescriptor* field) {

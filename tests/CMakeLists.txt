@@ -29,7 +29,7 @@ function(safetymap_test_dir dir)
   endforeach()
 endfunction()
 
-safetymap_test_dir(core safetymap_core)
+safetymap_test_dir(core safetymap_core safetymap_mesh)
 safetymap_test_dir(client safetymap_cli)
 safetymap_test_dir(engine safetymap_engine)
 if(TARGET safetymap_export)

@@ -58,11 +58,21 @@ inline constexpr double kPlausibleGyrationRadiusM = 0.005;  // sqrt(sum I_max / 
 
 /// Limits on model construction. Links, joints and XML depth are checked on the text before
 /// it is parsed (the XML parser recurses once per nesting level).
+/// A URDF <collision><geometry><mesh> of a moving link, as written.
+struct MeshCollision {
+  std::string link;
+  int collision = 0;  // index among the link's <collision> elements
+  std::string filename;
+  Vec3 scale = Vec3::Ones();
+};
+
 /// The links' shapes and body regions (issue #26), resolved by the URDF loader.
 struct LinkGeometry {
   std::vector<LinkShape> shapes;
   std::map<std::string, std::vector<std::string>> regions;  // link -> body regions
   std::vector<std::string> moving_links;  // links the chain moves, base to tip (for messages)
+  std::vector<MeshCollision> meshes;      // the <collision> meshes of the moving links
+  std::vector<UnreadMesh> unread_meshes;  // those without a hull, with the reason
 };
 
 struct ModelLimits {

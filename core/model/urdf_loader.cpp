@@ -887,6 +887,62 @@ class ChainBuilder {
     }
   }
 
+  // A hull shape from the vertices read where the mesh file is: bounded, finite, not flat.
+  void hull_shape(const LinkHullSpec& hull, const std::string& who, const std::string& filename,
+                  LinkShape& shape, int& vertex_total) {
+    const std::string field = "link_hulls: " + who;
+    if (hull.path != filename) {
+      throw InvalidInput(field + ": path '" + hull.path + "' is not the URDF's mesh '" + filename +
+                         "'");
+    }
+    const int count = static_cast<int>(hull.vertices.size());
+    if (count > kMaxHullVertices) {
+      throw InvalidInput(field + ": " + std::to_string(count) + " vertices, more than the limit " +
+                         std::to_string(kMaxHullVertices) + " (--max-hull-vertices at most)");
+    }
+    vertex_total += count;
+    if (vertex_total > kMaxRobotHullVertices) {
+      throw InvalidInput(field + ": the robot's hulls have more than " +
+                         std::to_string(kMaxRobotHullVertices) +
+                         " vertices in all, the limit kMaxRobotHullVertices");
+    }
+    for (int v = 0; v < count; ++v) {
+      const Vec3& p = hull.vertices[static_cast<std::size_t>(v)];
+      if (!p.allFinite() || p.cwiseAbs().maxCoeff() > kMaxLengthM) {
+        throw InvalidInput(field + ": vertex " + std::to_string(v) + " " + vec_text(p) +
+                           " must be finite and within " + format_number(kMaxLengthM) + " m");
+      }
+    }
+    if (const std::string problem = hull_points_problem(hull.vertices); !problem.empty()) {
+      throw InvalidInput(field + ": the hull of mesh '" + filename + "' has " + problem +
+                         "; a hull needs 4 points not in one plane");
+    }
+    if (!std::isfinite(hull.growth_m) || hull.growth_m < 0.0 || !std::isfinite(hull.volume_ratio) ||
+        hull.volume_ratio < 1.0 || hull.mesh_hull_vertices < count) {
+      throw InvalidInput(field + ": growth_m = " + format_number(hull.growth_m) +
+                         ", volume_ratio = " + format_number(hull.volume_ratio) +
+                         ", mesh_hull_vertices = " + std::to_string(hull.mesh_hull_vertices) +
+                         " must be finite, growth_m >= 0, volume_ratio >= 1 and "
+                         "mesh_hull_vertices at least the vertices kept");
+    }
+    shape.kind = LinkShapeKind::kHull;
+    shape.source = LinkShapeSource::kUrdfCollisionMesh;
+    shape.hull_vertices = hull.vertices;
+    shape.mesh_path = filename;
+    shape.mesh_hull_vertices = hull.mesh_hull_vertices;
+    shape.growth_m = hull.growth_m;
+    shape.volume_ratio = hull.volume_ratio;
+    if (hull.mesh_hull_vertices > count) {
+      warnings_.push_back(who + ": the convex hull of mesh '" + filename + "' has " +
+                          std::to_string(hull.mesh_hull_vertices) + " vertices, " +
+                          std::to_string(count) +
+                          " kept (--max-hull-vertices): the kept hull contains the mesh and "
+                          "reaches at most " +
+                          format_number(hull.growth_m) + " m beyond its hull (volume ratio " +
+                          format_number(hull.volume_ratio) + ")");
+    }
+  }
+
   // Shapes of the moving links (URDF <collision> primitives, then the capsules given), and the
   // links' body regions. Throws InvalidInput naming the link and the field.
   LinkGeometry link_geometry(const urdf::Link& base) {
@@ -903,7 +959,9 @@ class ChainBuilder {
           std::string(to_string(shape.kind)) + std::to_string(counts[shape.link][shape.kind]++);
       out.shapes.push_back(std::move(shape));
     };
-    std::vector<std::string> mesh_links;
+    std::vector<bool> used_hulls(options_.links.hulls.size(), false);
+    std::vector<bool> used_unread(options_.links.unread_meshes.size(), false);
+    int hull_vertex_total = 0;
     for (const MovingLink& m : moving_links_) {
       out.moving_links.push_back(m.link->name);
       for (std::size_t c = 0; c < m.link->collision_array.size(); ++c) {
@@ -945,21 +1003,61 @@ class ChainBuilder {
             check_length(shape.radius_m, who + ": sphere radius");
             break;
           }
-          default:
-            if (mesh_links.empty() || mesh_links.back() != m.link->name) {
-              mesh_links.push_back(m.link->name);
+          case urdf::Geometry::MESH: {
+            const auto& mesh = static_cast<const urdf::Mesh&>(*collision.geometry);
+            const int index = static_cast<int>(c);
+            out.meshes.push_back({m.link->name, index, mesh.filename,
+                                  Vec3(mesh.scale.x, mesh.scale.y, mesh.scale.z)});
+            const LinkHullSpec* hull = nullptr;
+            for (std::size_t h = 0; h < options_.links.hulls.size(); ++h) {
+              const LinkHullSpec& spec = options_.links.hulls[h];
+              if (spec.link == m.link->name && spec.collision == index) {
+                hull = &spec;
+                used_hulls[h] = true;
+              }
             }
+            if (!hull) {
+              UnreadMesh unread{m.link->name, index, mesh.filename,
+                                "no hull of it was sent with the robot (the safetymap CLI reads "
+                                "the meshes: register --urdf FILE, with --package-path NAME=DIR "
+                                "for package:// paths)"};
+              for (std::size_t u = 0; u < options_.links.unread_meshes.size(); ++u) {
+                const UnreadMesh& given = options_.links.unread_meshes[u];
+                if (given.link == m.link->name && given.collision == index) {
+                  unread = given;
+                  used_unread[u] = true;
+                }
+              }
+              if (unread.path != mesh.filename) {
+                throw InvalidInput("unread_meshes: " + who + ": path '" + unread.path +
+                                   "' is not the URDF's mesh '" + mesh.filename + "'");
+              }
+              warnings_.push_back(unread_mesh_message(unread));
+              out.unread_meshes.push_back(std::move(unread));
+              continue;
+            }
+            hull_shape(*hull, who, mesh.filename, shape, hull_vertex_total);
+            break;
+          }
+          default:
             continue;
         }
         add(std::move(shape));
       }
     }
-    if (!mesh_links.empty()) {
-      warnings_.push_back(
-          "the <collision> meshes of " + std::string(mesh_links.size() == 1 ? "link " : "links ") +
-          list_names(mesh_links) +
-          " are not read: those links have no shape from them and the whole-arm check does not "
-          "see them; give each a capsule with --link-capsule LINK=RADIUS[,x1,y1,z1,x2,y2,z2]");
+    for (std::size_t h = 0; h < used_hulls.size(); ++h) {
+      if (used_hulls[h]) continue;
+      const LinkHullSpec& spec = options_.links.hulls[h];
+      throw InvalidInput("link_hulls[" + std::to_string(h) + "]: link '" + spec.link +
+                         "' collision " + std::to_string(spec.collision) +
+                         " is not a <collision> mesh of a link that moves");
+    }
+    for (std::size_t u = 0; u < used_unread.size(); ++u) {
+      if (used_unread[u]) continue;
+      const UnreadMesh& given = options_.links.unread_meshes[u];
+      throw InvalidInput("unread_meshes[" + std::to_string(u) + "]: link '" + given.link +
+                         "' collision " + std::to_string(given.collision) +
+                         " is not a <collision> mesh of a link that moves");
     }
     for (std::size_t i = 0; i < options_.links.capsules.size(); ++i) {
       const LinkCapsuleSpec& spec = options_.links.capsules[i];

@@ -250,21 +250,29 @@ TEST(WholeArm, PublicIiwaUrdfShapes) {
   EXPECT_EQ(shapes[1].X_link_shape.p, Vec3(0.0, 0.056, 0.035));
   // rpy = (pi/2, 0, 0) turns the cylinder's z axis onto the link's -y axis.
   EXPECT_NEAR((shapes[1].X_link_shape.R * Vec3::UnitZ() - Vec3(0.0, -1.0, 0.0)).norm(), 0.0, 1e-15);
-  const LinkPointPlan plan = plan_link_points(model, {"chest"});
-  EXPECT_EQ(plan.points.size(), 5u * 2u * kCylinderRimPoints);
-  EXPECT_EQ(plan.points[17].name, "cylinder0.rim1_p1");
+  const std::vector<LinkCheckedPoint> points = link_checked_points(shapes);
+  EXPECT_EQ(points.size(), 5u * 2u * kCylinderRimPoints);
+  EXPECT_EQ(points[17].name, "cylinder0.rim1_p1");
   // A rim point sits at radius r from the axis and half the length along it.
-  const LinkCheckedPoint& rim = plan.points[40];  // link 2, rim0_p8
+  const LinkCheckedPoint& rim = points[40];  // link 2, rim0_p8
   const Vec3 local = shapes[1].X_body_shape.R.transpose() * (rim.p_B - shapes[1].X_body_shape.p);
   EXPECT_NEAR(local.head<2>().norm(), 0.101, 1e-15);
   EXPECT_NEAR(local.z(), -0.145, 1e-15);
+  // The meshes of links 6 and 7 were not read (no hull given): named, and the whole arm refused.
+  const std::string unread =
+      "link 'iiwa_link_6': collision 0 mesh 'meshes/collision/link_6.obj' is not read: no hull "
+      "of it was sent with the robot";
   bool warned = false;
-  for (const std::string& w : model.warnings()) {
-    warned = warned || w.find(
-                           "the <collision> meshes of links 'iiwa_link_6', 'iiwa_link_7' are "
-                           "not read") == 0;
-  }
+  for (const std::string& w : model.warnings()) warned = warned || w.find(unread) == 0;
   EXPECT_TRUE(warned);
+  ASSERT_EQ(model.links().unread_meshes.size(), 2u);
+  EXPECT_EQ(model.links().unread_meshes[1].link, "iiwa_link_7");
+  try {
+    plan_link_points(model, {"chest"});
+    ADD_FAILURE() << "the whole arm was not refused";
+  } catch (const NotApplicable& e) {
+    EXPECT_EQ(std::string(e.what()), unread_mesh_message(model.links().unread_meshes[0]));
+  }
 }
 
 Model iiwa_with_capsule(bool shapes) {
@@ -272,6 +280,7 @@ Model iiwa_with_capsule(bool shapes) {
   if (shapes) {
     options.links.capsules.push_back(
         {"iiwa_link_6", 0.06, std::array<Vec3, 2>{Vec3::Zero(), Vec3(0.0, 0.081, 0.0)}});
+    options.links.capsules.push_back({"iiwa_link_7", 0.05, std::nullopt});  // its mesh unread
     options.links.regions["iiwa_link_2"] = {"upper_arm_elbow"};
   }
   const std::string path =
@@ -311,9 +320,9 @@ TEST(WholeArm, TrajectoryCheckAndSpeedLimitCompareEveryLinkPoint) {
   Workspace ws(model);
   const TrajectoryCheck check = check_trajectory(model, ws, request);
   const SpeedLimitPlan plan = plan_speed_limit(model, request);
-  ASSERT_EQ(check.point_names.size(), 1u + 5u * 32u + 2u);
+  ASSERT_EQ(check.point_names.size(), 1u + 5u * 32u + 4u);
   EXPECT_EQ(check.point_names[1], "iiwa_link_1:cylinder0.rim0_p0");
-  EXPECT_EQ(check.point_names.back(), "iiwa_link_6:capsule0.end1");
+  EXPECT_EQ(check.point_names.back(), "iiwa_link_7:capsule0.end1");
   EXPECT_EQ(check.regions[33], std::vector<std::string>{"upper_arm_elbow"});  // iiwa_link_2
   const LinkPointPlan links = plan_link_points(model, request.iso.regions);
   LinkPointsAtState alone;
@@ -356,7 +365,7 @@ TEST(WholeArm, TimeOptimalTimingCoversTheWholeArm) {
     const TimeOptimalTrajectory t = time_optimal_trajectory(model, ws, request);
     EXPECT_TRUE(t.converged);
     EXPECT_LE(t.verified_max_ratio, 1.0 + kVerificationTolerance);
-    EXPECT_EQ(t.point_names.size(), shapes ? 1u + 5u * 32u + 2u : 1u);
+    EXPECT_EQ(t.point_names.size(), shapes ? 1u + 5u * 32u + 4u : 1u);
     durations[shapes ? 1 : 0] = t.duration_s;
   }
   // The links' points only add bounds: the whole arm is never faster than the tip alone.

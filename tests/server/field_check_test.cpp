@@ -131,8 +131,10 @@ void set_string(Message& m, const FieldDescriptor* f, int index, const std::stri
   index < 0 ? r->SetString(&m, f, v) : r->SetRepeatedString(&m, f, index, v);
 }
 
+// The URDF and an unread mesh's reason have limits of their own.
 bool is_urdf(const FieldDescriptor* f) {
-  return f->full_name() == "safetymap.v1.RegisterRobotRequest.urdf";
+  return f->full_name() == "safetymap.v1.RegisterRobotRequest.urdf" ||
+         f->full_name() == "safetymap.v1.UnreadMesh.reason";
 }
 
 class FieldCheckTest : public ::testing::Test {

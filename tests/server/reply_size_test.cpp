@@ -194,6 +194,7 @@ TEST(ReplySize, QueryPointWithLinkPointsBoundsTheRealReply) {
   spec.name = "iiwa_reply";
   spec.urdf = text.str();
   spec.links.capsules.push_back({"iiwa_link_6", 0.06, std::nullopt});
+  spec.links.capsules.push_back({"iiwa_link_7", 0.05, std::nullopt});  // its mesh is not sent
   spec.links.regions["iiwa_link_2"] = {"upper_arm_elbow"};
   f.service.register_robot(spec);
   pb::QueryPointRequest request;
@@ -207,11 +208,11 @@ TEST(ReplySize, QueryPointWithLinkPointsBoundsTheRealReply) {
   for (int j = 0; j < 7; ++j) request.add_joint_velocities_radps(0.3 - 0.1 * j);
   pb::QueryPointResponse reply;
   f.handlers.query_point(request, reply, f.cancel, f.ticket());
-  ASSERT_EQ(reply.results(0).links_size(), 5 * 32 + 2);
+  ASSERT_EQ(reply.results(0).links_size(), 5 * 32 + 4);
   const std::size_t region_text =
       5 + safe_velocity(1.0, "chest", ContactType::kTransient).note.size();
   ReplySize bound = server::query_point_reply_size(10, 0, 0, 1, region_text, 7);
-  bound += server::link_points_reply_size(10, 5 * 32 + 2, 11, 17, 15);
+  bound += server::link_points_reply_size(10, 5 * 32 + 4, 11, 17, 15);
   EXPECT_GE(bound.wire, reply.ByteSizeLong());
   EXPECT_GE(bound.memory, reply.SpaceUsedLong());
   EXPECT_LE(bound.wire, 3 * reply.ByteSizeLong() + 4096);

@@ -84,8 +84,9 @@ TEST_F(WholeArmRpc, ShapesAreStoredWithTheRobotAndListedWithTheirSource) {
   EXPECT_EQ(robot.link_regions(0).regions(0), "chest");
   ASSERT_EQ(robot.link_capsules_size(), 1);
   EXPECT_THAT(robot.warnings(),
-              ::testing::Contains(HasSubstr("the <collision> meshes of links 'iiwa_link_6', "
-                                            "'iiwa_link_7' are not read")));
+              ::testing::Contains(HasSubstr("link 'iiwa_link_7': collision 0 mesh "
+                                            "'meshes/collision/link_7.obj' is not read")));
+  ASSERT_EQ(robot.unread_meshes_size(), 2);
   // The same content again: the same robot; without the link options: another content.
   ASSERT_TRUE(stub_->RegisterRobot(context().get(), request, &again).ok());
   EXPECT_EQ(again.robot().id(), robot.id());
@@ -167,7 +168,8 @@ TEST_F(WholeArmRpc, BadLinkOptionsNameTheLinkAndTheField) {
 
 TEST_F(WholeArmRpc, QueryWithJointVelocitiesListsEveryLinkPointLocalEqualsRemote) {
   const std::string options =
-      " --link-capsule iiwa_link_6=0.06,0,0,0,0,0.081,0 --link-region iiwa_link_2=chest";
+      " --link-capsule iiwa_link_6=0.06,0,0,0,0,0.081,0 --link-capsule iiwa_link_7=0.05"
+      " --link-region iiwa_link_2=chest";
   const CliRun registered = run_cli("register --server " + server_->address() + " --urdf " + kIiwa +
                                     " --name iiwa_query" + options);
   ASSERT_EQ(registered.status, 0) << registered.err;
@@ -197,9 +199,9 @@ TEST_F(WholeArmRpc, QueryWithJointVelocitiesListsEveryLinkPointLocalEqualsRemote
   EXPECT_THAT(replaced.out, ::testing::Not(HasSubstr("\"region\":\"chest\"")));
   const CliRun unknown = run_cli("query --server " + server_->address() +
                                  " --robot iiwa_query --q 0,0.4,0,-0.8,0,0.5,0" + q +
-                                 " --link-region iiwa_link_7=chest");
+                                 " --link-region iiwa_link_ee=chest");
   EXPECT_NE(unknown.status, 0);
-  EXPECT_THAT(unknown.err, HasSubstr("link_regions['iiwa_link_7']: link 'iiwa_link_7' has no "
+  EXPECT_THAT(unknown.err, HasSubstr("link_regions['iiwa_link_ee']: link 'iiwa_link_ee' has no "
                                      "shape of the robot; links with shapes: 'iiwa_link_1'"));
   const CliRun short_qd = run_cli("query --server " + server_->address() +
                                   " --robot iiwa_query --q 0,0.4,0,-0.8,0,0.5,0 --u 1,0,0"
@@ -211,7 +213,8 @@ TEST_F(WholeArmRpc, QueryWithJointVelocitiesListsEveryLinkPointLocalEqualsRemote
 
 TEST_F(WholeArmRpc, CheckTrajectoryComparesEveryLinkPointLocalEqualsRemote) {
   const std::string options =
-      " --link-capsule iiwa_link_6=0.06,0,0,0,0,0.081,0 --link-region iiwa_link_2=chest";
+      " --link-capsule iiwa_link_6=0.06,0,0,0,0,0.081,0 --link-capsule iiwa_link_7=0.05"
+      " --link-region iiwa_link_2=chest";
   const CliRun registered = run_cli("register --server " + server_->address() + " --urdf " + kIiwa +
                                     " --name iiwa_path" + options);
   ASSERT_EQ(registered.status, 0) << registered.err;
