@@ -20,6 +20,7 @@ RUN apt-get update -q \
       libsqlite3-0 libspdlog1.10 libfmt9 \
       liburdfdom-model3.0 libconsole-bridge1.0 libtinyxml2.6.2v5 libnlopt0 \
       libcpp-httplib0.11 libbrotli1 zlib1g \
+      libassimp5 libdraco7 libminizip1 libqhull-r8.0 \
       libpq5 libgssapi-krb5-2 libkrb5-3 libk5crypto3 libkrb5support0 libcom-err2 libkeyutils1 \
       libldap-2.5-0 libsasl2-2 libgnutls30 libnettle8 libhogweed6 libgmp10 libidn2-0 \
       libunistring2 libp11-kit0 libtasn1-6 libffi8 \
