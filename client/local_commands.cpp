@@ -749,8 +749,7 @@ int map_command(const Args& args, std::ostream& out, std::ostream& /*err*/) {
   const engine::MapViewRequest view = rpc::view_from_proto(request);
   const std::unique_ptr<storage::Store> store = open_db(args);
   engine::Service service(*store);
-  engine::MapHandle handle = service.get_map_figures(map_id);
-  if (engine::view_reads_samples(view)) handle = service.with_samples(handle);
+  const engine::MapHandle handle = service.get_map_figures(map_id, view);
   pb::GetMapResponse response;
   rpc::to_proto(handle.record, handle.map.get(), response.mutable_map());
   rpc::to_proto(engine::map_view(*handle.map, handle.refinement.get(), view),

@@ -82,6 +82,38 @@ bool view_reads_samples(const MapViewRequest& request) {
   return !exact_from_figures(request);
 }
 
+// A view's statistic is the column's of the same name.
+static_assert(static_cast<int>(ViewStatistic::kMin) == static_cast<int>(MapStatistic::kMin) &&
+              static_cast<int>(ViewStatistic::kP05) == static_cast<int>(MapStatistic::kP05) &&
+              static_cast<int>(ViewStatistic::kMedian) == static_cast<int>(MapStatistic::kMedian) &&
+              static_cast<int>(ViewStatistic::kP95) == static_cast<int>(MapStatistic::kP95) &&
+              static_cast<int>(ViewStatistic::kMax) == static_cast<int>(MapStatistic::kMax));
+
+std::vector<FigureColumnId> view_columns(const MapViewRequest& request,
+                                         const std::vector<int>& directions) {
+  const ViewStatistic statistic = request.statistic.value_or(ViewStatistic::kMedian);
+  MapFigure figure = MapFigure::kReflectedMass;
+  auto column_statistic = static_cast<MapStatistic>(static_cast<int>(statistic));
+  switch (request.figure) {
+    case ViewFigure::kOmegaZero:
+      figure = MapFigure::kOmegaZero;
+      break;
+    case ViewFigure::kOmegaFree:
+      figure = MapFigure::kOmegaFree;
+      break;
+    case ViewFigure::kSafeVelocity:
+      // v_safe of the largest mass is the smallest velocity (map_view).
+      column_statistic = statistic == ViewStatistic::kMin ? MapStatistic::kMax : MapStatistic::kMin;
+      break;
+    case ViewFigure::kReflectedMass:
+    case ViewFigure::kFractionFaster:
+      break;
+  }
+  std::vector<FigureColumnId> columns;
+  for (int d : directions) columns.push_back({figure, column_statistic, d});
+  return columns;
+}
+
 std::size_t ViewGrid::cells() const {
   const auto c = static_cast<std::uint64_t>(columns), r = static_cast<std::uint64_t>(rows);
   if (r > 0 && c > std::numeric_limits<std::size_t>::max() / r)

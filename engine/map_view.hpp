@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "core/refine/refine.hpp"
+#include "core/safety_map/codec.hpp"
 #include "core/safety_map/payload_map.hpp"
 
 namespace safetymap::engine {
@@ -65,6 +66,12 @@ inline constexpr std::size_t kMaxViewCells = std::size_t{1} << 24;
 /// velocity's min and max are v_safe of the cuboid's largest and smallest mass (v_safe falls as
 /// the mass grows, in floating point too: checked per region), or the refined ones.
 bool view_reads_samples(const MapViewRequest& request);
+
+/// The figure columns a view that reads no samples reads, per direction of `directions` (the
+/// resolved ones, check_view): its figure and statistic; for the safe velocity's min (max) the
+/// largest (smallest) reflected mass.
+std::vector<FigureColumnId> view_columns(const MapViewRequest& request,
+                                         const std::vector<int>& directions);
 
 /// The view; `refinement` (null: none) sets the safe velocities of refined cells as GetMap does.
 /// Throws Cancelled when `cancel` becomes true; std::logic_error when the view reads samples and

@@ -9,6 +9,8 @@
 #include <limits>
 #include <sstream>
 
+#include <spdlog/spdlog.h>
+
 #include "core/common/error.hpp"
 #include "core/common/json.hpp"
 #include "core/common/number_text.hpp"
@@ -46,6 +48,18 @@ std::size_t map_memory_bytes_per_sample(int dof, int directions) {
   return static_cast<std::size_t>(dof) * sizeof(double) + sizeof(Mat6) + sizeof(Pose) +
          2 * sizeof(std::int32_t) + 3 * static_cast<std::size_t>(directions) * sizeof(double);
 }
+
+namespace {
+
+// A map's figures as the store's columns.
+std::vector<storage::FigureColumn> figure_columns_of(const SafetyMap& map) {
+  std::vector<storage::FigureColumn> columns;
+  for (auto& [name, data] : encode_figure_columns(map))
+    columns.push_back({std::move(name), std::move(data)});
+  return columns;
+}
+
+}  // namespace
 
 std::size_t map_memory_bytes(const SafetyMap& map) {
   return map.q.size() * sizeof(double) + map.K_pseudo.size() * sizeof(Mat6) +
@@ -497,8 +511,13 @@ void Service::remember(Cached entry) {
   const std::int64_t map_id = entry.record.id;
   const std::size_t bytes = map_memory_bytes(*entry.map);
   std::lock_guard lock(mutex_);
-  for (const CacheEntry& e : lru_) {
-    if (e.map_id == map_id && e.value.figures_only == entry.figures_only) return;
+  for (auto it = lru_.begin(); it != lru_.end(); ++it) {
+    if (it->map_id != map_id || it->value.figures_only != entry.figures_only) continue;
+    // A map of figures alone with more columns replaces the one cached.
+    if (!entry.figures_only || it->value.columns_read == entry.columns_read) return;
+    stats_.bytes -= it->bytes;
+    lru_.erase(it);
+    break;
   }
   lru_.push_front({map_id, std::move(entry), bytes});
   stats_.bytes += bytes;
@@ -620,7 +639,7 @@ MapHandle Service::build_map(std::int64_t robot_id, const MapParams& params_in,
   for (std::string& block : encode_samples(*map))
     row.blobs.push_back({storage::kSamplesBlob, seq++, std::move(block)});
   if (refinement) row.refined = refinement_rows(*refinement);
-  row.figures = encode_figures(*map);
+  row.figure_columns = figure_columns_of(*map);
   MapHandle handle;
   handle.record = store_.put_map(row);
   handle.map = map;
@@ -674,76 +693,166 @@ MapHandle Service::get_map(std::int64_t map_id) {
   return handle;
 }
 
-MapHandle Service::get_map_figures(std::int64_t map_id) {
-  if (auto entry = cached_figures(map_id)) return handle_of(*entry);
+MapHandle Service::get_map_figures(std::int64_t map_id, const MapViewRequest& view) {
+  std::optional<Cached> entry = cached_figures(map_id);
+  if (entry && !entry->figures_only) return handle_of(*entry);
+  if (!entry) entry = read_map_cuboids(map_id);
+  const std::vector<int> directions =
+      check_view(view, *entry->map, view_grid(*entry->map, view.axis));
+  if (view_reads_samples(view)) return get_map(map_id);
+  const Cached figures = figures_with(&*entry, map_id, view_columns(view, directions));
+  MapHandle handle = handle_of(figures);
+  handle.existed = true;
+  return handle;
+}
+
+namespace {
+
+std::size_t figure_column_index(const FigureColumnId& column, int directions) {
+  return (static_cast<std::size_t>(column.figure) * 5 +
+          static_cast<std::size_t>(column.statistic)) *
+             static_cast<std::size_t>(directions) +
+         static_cast<std::size_t>(column.direction);
+}
+
+[[noreturn]] void corrupt_figures(std::int64_t map_id, const std::string& why) {
+  throw storage::StorageError(storage::ErrorKind::kCorrupt,
+                              "map " + std::to_string(map_id) + ": " + why);
+}
+
+}  // namespace
+
+Service::Cached Service::figures_with(const Cached* entry, std::int64_t map_id,
+                                      const std::vector<FigureColumnId>& columns) {
+  const int D = entry->map->num_directions();
+  std::vector<FigureColumnId> missing;
+  std::vector<std::string> names;
+  for (const FigureColumnId& column : columns) {
+    const std::size_t at = figure_column_index(column, D);
+    if (!entry->columns_read.empty() && !entry->columns_read[at] &&
+        std::find(missing.begin(), missing.end(), column) == missing.end()) {
+      missing.push_back(column);
+      names.push_back(figure_column_name(column));
+    }
+  }
+  if (missing.empty()) {
+    remember(*entry);  // when just read; a cached entry stays as it is
+    return *entry;
+  }
+  const std::vector<storage::FigureColumn> read = store_.read_figure_columns(map_id, names);
+  Cached more = *entry;
+  auto map = std::make_shared<SafetyMap>(*entry->map);
+  for (std::size_t i = 0; i < missing.size(); ++i) {
+    if (i >= read.size() || read[i].name != names[i])
+      corrupt_figures(map_id, "its figures lack the column " + names[i]);
+    try {
+      decode_figure_column(read[i].data, missing[i], *map);
+    } catch (const InvalidInput& e) {
+      corrupt_figures(map_id, e.what());
+    }
+    more.columns_read[figure_column_index(missing[i], D)] = true;
+  }
+  more.map = map;
+  remember(more);
+  return more;
+}
+
+Service::Cached Service::read_map_cuboids(std::int64_t map_id) {
   const auto record = store_.get_map(map_id);
   if (!record) throw NotFound("map " + std::to_string(map_id) + " does not exist");
-  std::optional<std::string> figures = store_.read_figures(map_id);
-  if (!figures) {
-    // Stored before schema version 5: decoded once (and cached whole, as get_map does); its
-    // figures are kept apart from the samples, so they outlive the samples in the cache.
-    MapHandle whole = get_map(map_id);
-    auto skeleton = std::make_shared<SafetyMap>();
-    skeleton->params = whole.map->params;
-    skeleton->dof = whole.map->dof;
-    skeleton->drawn = whole.map->drawn;
-    skeleton->summaries = whole.map->summaries;
-    skeleton->cuboids.reserve(whole.map->cuboids.size());
-    for (const Cuboid& c : whole.map->cuboids) skeleton->cuboids.push_back({c.index, c.bounds, {}});
-    remember({whole.record, skeleton, whole.refinement, true});
-    return whole;
-  }
+  const std::vector<storage::FigureColumn> cuboids =
+      store_.read_figure_columns(map_id, {std::string(kCuboidsColumn)});
+  if (cuboids.empty()) return figures_of_map_without_columns(*record);
   const auto params_blobs = store_.read_blobs(map_id, storage::kParamsBlob);
-  if (params_blobs.size() != 1) {
-    throw storage::StorageError(storage::ErrorKind::kCorrupt,
-                                "map " + std::to_string(map_id) + " has no parameter blob");
-  }
+  if (params_blobs.size() != 1) corrupt_figures(map_id, "it has no parameter blob");
   auto map = std::make_shared<SafetyMap>();
   map->params = decode_params(params_blobs[0].data, map->dof);
   map->drawn = map->params.samples;
   try {
-    decode_figures(*figures, *map);
+    decode_cuboids_column(cuboids.front().data, *map);
   } catch (const InvalidInput& e) {
-    throw storage::StorageError(storage::ErrorKind::kCorrupt,
-                                "map " + std::to_string(map_id) + ": " + e.what());
+    corrupt_figures(map_id, e.what());
   }
   std::int64_t samples = 0;
   const std::size_t D = static_cast<std::size_t>(map->num_directions());
   for (std::size_t c = 0; D > 0 && c < map->cuboids.size(); ++c)
     samples += map->summaries[c * D].count;
   if (D > 0 && samples != record->sample_count) {
-    throw storage::StorageError(storage::ErrorKind::kCorrupt,
-                                "map " + std::to_string(map_id) + ": its figures count " +
-                                    std::to_string(samples) + " samples, its record says " +
-                                    std::to_string(record->sample_count));
+    corrupt_figures(map_id, "its figures count " + std::to_string(samples) +
+                                " samples, its record says " +
+                                std::to_string(record->sample_count));
   }
-  MapHandle handle;
-  handle.record = *record;
-  handle.existed = true;
-  handle.figures_only = true;
-  handle.refine = map_params_from_json(record->params_json).refine;
-  handle.map = map;
-  if (handle.refine.enabled) {
-    handle.refinement = std::make_shared<const MapRefinement>(
+  Cached entry{*record, map, nullptr, true};
+  entry.columns_read.assign(15 * D, false);
+  if (map_params_from_json(record->params_json).refine.enabled) {
+    entry.refinement = std::make_shared<const MapRefinement>(
         refinement_from_rows(store_.read_refined(map_id), *map, map_id));
   }
   {
     std::lock_guard lock(mutex_);
     ++stats_.map_figures_reads;
   }
-  remember({*record, map, handle.refinement, true});
-  return handle;
+  return entry;
 }
 
-MapHandle Service::with_samples(const MapHandle& handle) {
-  return handle.figures_only ? get_map(handle.record.id) : handle;
+Service::Cached Service::figures_of_map_without_columns(const storage::MapRecord& record) {
+  const std::int64_t map_id = record.id;
+  auto figures = std::make_shared<SafetyMap>();
+  std::shared_ptr<const MapRefinement> refinement;
+  if (std::optional<std::string> stored = store_.read_figures(map_id)) {
+    // Stored by version-5 code: one row of every figure, read whole.
+    const auto params_blobs = store_.read_blobs(map_id, storage::kParamsBlob);
+    if (params_blobs.size() != 1) corrupt_figures(map_id, "it has no parameter blob");
+    figures->params = decode_params(params_blobs[0].data, figures->dof);
+    figures->drawn = figures->params.samples;
+    try {
+      decode_figures(*stored, *figures);
+    } catch (const InvalidInput& e) {
+      corrupt_figures(map_id, e.what());
+    }
+    if (map_params_from_json(record.params_json).refine.enabled) {
+      refinement = std::make_shared<const MapRefinement>(
+          refinement_from_rows(store_.read_refined(map_id), *figures, map_id));
+    }
+    std::lock_guard lock(mutex_);
+    ++stats_.map_figures_reads;
+  } else {
+    // Stored before version 5: decoded once (and cached whole, as get_map does); its figures
+    // are kept apart from the samples, so they outlive the samples in the cache.
+    const MapHandle whole = get_map(map_id);
+    figures->params = whole.map->params;
+    figures->dof = whole.map->dof;
+    figures->drawn = whole.map->drawn;
+    figures->summaries = whole.map->summaries;
+    figures->cuboids.reserve(whole.map->cuboids.size());
+    for (const Cuboid& c : whole.map->cuboids) figures->cuboids.push_back({c.index, c.bounds, {}});
+    refinement = whole.refinement;
+  }
+  // Added once, so that the next daemon reads the columns: they are the figures this map's
+  // samples give, bit for bit, so no cached answer of any replica changes.
+  const std::vector<storage::FigureColumn> columns = figure_columns_of(*figures);
+  try {
+    store_.check_writable("add map figure columns");
+    if (store_.add_figure_columns(map_id, columns)) {
+      spdlog::info("map {}: its figures were added as columns (stored before schema version 6)",
+                   map_id);
+    }
+  } catch (const storage::StorageError& e) {
+    if (e.kind() != storage::ErrorKind::kReadOnly) {
+      spdlog::warn(
+          "map {}: its figure columns were not added (its views read its figures "
+          "whole until they are): {}",
+          map_id, e.what());
+    }
+  }
+  return {record, figures, refinement, true};
 }
 
 MapHandle Service::require_map_figures(std::int64_t robot_id, const MapParams& params,
-                                       const BuildRefinement& refine) {
+                                       const BuildRefinement& refine, const MapViewRequest& view) {
   const std::string hash = validated_params_hash(robot_id, params, refine);
   if (auto entry = cached(robot_id, hash)) return handle_of(*entry);
-  if (const auto record = store_.find_map(robot_id, hash)) return get_map_figures(record->id);
+  if (const auto record = store_.find_map(robot_id, hash)) return get_map_figures(record->id, view);
   return require_map(robot_id, params, refine);  // refuses it, naming the robot's maps
 }
 

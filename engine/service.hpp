@@ -14,6 +14,7 @@
 #include "core/model/urdf_loader.hpp"
 #include "core/refine/refine.hpp"
 #include "core/safety_map/payload_map.hpp"
+#include "engine/map_view.hpp"
 #include "engine/query.hpp"
 #include "storage/store.hpp"
 
@@ -119,16 +120,17 @@ class Service {
                         const BuildRefinement& refine = {});
   static constexpr std::size_t kListedMaps = 8;
   MapHandle get_map(std::int64_t map_id);
-  /// A map's per-cuboid figures without its samples (figures_only; the whole map instead when it
-  /// is cached): what a view reads. Read from the figures stored with the map; a map stored without
-  /// them (before schema version 5) is decoded once and its figures are kept in the cache apart
-  /// from its samples (stored rows never change, and the store may be read-only).
-  MapHandle get_map_figures(std::int64_t map_id);
-  /// The whole map of a handle that may hold figures alone (get_map for figures_only).
-  MapHandle with_samples(const MapHandle& handle);
+  /// The map a view reads, after check_view's checks: the whole map when it is cached whole or
+  /// the view reads samples (view_reads_samples); else its per-cuboid figures without samples
+  /// (figures_only) holding at least the columns the view reads (view_columns), read from the
+  /// figure columns stored with the map and kept in the cache, where later views add theirs. A map
+  /// stored without columns (before schema version 6) is read once from its version-5 figures or,
+  /// older, from its samples, and the daemon caches all its figures; its columns are then added
+  /// to the store when it is writable (a failure to add them is logged, the view answered).
+  MapHandle get_map_figures(std::int64_t map_id, const MapViewRequest& view);
   /// get_map_figures selected as require_map selects (and refuses) a map.
   MapHandle require_map_figures(std::int64_t robot_id, const MapParams& params,
-                                const BuildRefinement& refine = {});
+                                const BuildRefinement& refine, const MapViewRequest& view);
   std::vector<storage::MapRecord> list_maps(std::optional<std::int64_t> robot_id) const;
 
   PayloadMapResult payload_on_map(std::int64_t map_id, const Payload& payload,
@@ -189,7 +191,20 @@ class Service {
     std::shared_ptr<const SafetyMap> map;
     std::shared_ptr<const MapRefinement> refinement;
     bool figures_only = false;  // a map of figures alone (get_map_figures)
+    // Of a map of figures alone, per figure column (figure_column_index) whether it was read;
+    // empty: every column.
+    std::vector<bool> columns_read = {};
   };
+  // A map's figures as a view needs them (get_map_figures): its cuboids, the columns
+  // `columns` added to `entry`'s (null: none cached).
+  Cached figures_with(const Cached* entry, std::int64_t map_id,
+                      const std::vector<FigureColumnId>& columns);
+  // The cuboids of a map (its figures' first column), or all its figures for a map stored
+  // without columns.
+  Cached read_map_cuboids(std::int64_t map_id);
+  // A map stored without columns: its figures from its version-5 row or its samples, then
+  // added to the store as columns (best effort).
+  Cached figures_of_map_without_columns(const storage::MapRecord& record);
   // A cached map by id (counting a hit or a miss), or by robot and parameters (a hit only).
   std::optional<Cached> cached(std::int64_t map_id);
   std::optional<Cached> cached(std::int64_t robot_id, std::string_view params_hash);

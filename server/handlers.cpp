@@ -262,18 +262,19 @@ void Handlers::build_map(const pb::BuildMapRequest& request,
   result.set_build_time_s(seconds_since(start));
 }
 
-engine::MapHandle Handlers::select_map(const pb::MapSelector& selector, bool figures_only) {
+engine::MapHandle Handlers::select_map(const pb::MapSelector& selector,
+                                       const engine::MapViewRequest* view) {
   switch (selector.selector_case()) {
     case pb::MapSelector::kMapId:
-      return figures_only ? service_.get_map_figures(selector.map_id())
-                          : service_.get_map(selector.map_id());
+      return view ? service_.get_map_figures(selector.map_id(), *view)
+                  : service_.get_map(selector.map_id());
     case pb::MapSelector::kLookup: {
       const engine::Robot robot = service_.robot(required_robot(selector.lookup().robot()));
       const MapParams params = from_proto(selector.lookup().params());
       const BuildRefinement refine = rpc::refinement_from_proto(selector.lookup().params());
       check_map_limits(params);
-      return figures_only ? service_.require_map_figures(robot.record.id, params, refine)
-                          : service_.require_map(robot.record.id, params, refine);
+      return view ? service_.require_map_figures(robot.record.id, params, refine, *view)
+                  : service_.require_map(robot.record.id, params, refine);
     }
     case pb::MapSelector::SELECTOR_NOT_SET:
       break;
@@ -331,7 +332,8 @@ void Handlers::get_map(const pb::GetMapRequest& request, pb::GetMapResponse& res
               "--max-regions");
   const IsoOptions iso = iso_options(request.regions(), request.contact());
   if (request.has_view()) {
-    get_map_view(request, select_map(request.map(), true), response, cancel, ticket);
+    const engine::MapViewRequest view = rpc::view_from_proto(request);
+    get_map_view(request, select_map(request.map(), &view), response, cancel, ticket);
     return;
   }
   const engine::MapHandle handle = select_map(request.map());
@@ -385,9 +387,8 @@ void Handlers::get_map_view(const pb::GetMapRequest& request, engine::MapHandle 
                             Admission::Ticket& ticket) {
   const engine::MapViewRequest view = rpc::view_from_proto(request);
   const engine::ViewGrid grid = engine::view_grid(*handle.map, view.axis);
+  // The map holds what the view reads (the columns of its figures, or its samples).
   const std::vector<int> directions = engine::check_view(view, *handle.map, grid);
-  // Most views read the per-cuboid figures alone; the others decode the samples.
-  if (engine::view_reads_samples(view)) handle = service_.with_samples(handle);
   const SafetyMap& map = *handle.map;
   to_proto(handle.record, &map, response.mutable_map());
   const auto what = [&] {

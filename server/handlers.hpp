@@ -98,8 +98,9 @@ class Handlers {
   const RequestLimits& limits() const { return limits_; }
 
  private:
-  // figures_only: the map's per-cuboid figures without its samples (Service::get_map_figures).
-  engine::MapHandle select_map(const pb::MapSelector& selector, bool figures_only = false);
+  // With a view: what the view reads (Service::get_map_figures).
+  engine::MapHandle select_map(const pb::MapSelector& selector,
+                               const engine::MapViewRequest* view = nullptr);
   void get_map_view(const pb::GetMapRequest& request, engine::MapHandle handle,
                     pb::GetMapResponse& response, const std::atomic<bool>& cancel,
                     Admission::Ticket& ticket);

@@ -158,9 +158,24 @@ ALTER TABLE map_figures ALTER COLUMN data SET STORAGE EXTERNAL;
              "migrate schema to version 5");
 }
 
+// Version 6: a map's per-cuboid figures as columns, one row per column (schema.cpp).
+void migrate_to_v6(Connection& db) {
+  db.execute(R"sql(
+CREATE TABLE map_figure_columns (
+  map_id BIGINT NOT NULL REFERENCES maps(id) ON DELETE CASCADE,
+  name TEXT NOT NULL,
+  sha256 TEXT NOT NULL,
+  data BYTEA NOT NULL,
+  PRIMARY KEY (map_id, name)
+);
+ALTER TABLE map_figure_columns ALTER COLUMN data SET STORAGE EXTERNAL;
+)sql",
+             "migrate schema to version 6");
+}
+
 // Entry i brings a database to version i + 1.
 constexpr void (*kMigrations[])(Connection&) = {migrate_to_v1, migrate_to_v2, migrate_to_v3,
-                                                migrate_to_v4, migrate_to_v5};
+                                                migrate_to_v4, migrate_to_v5, migrate_to_v6};
 static_assert(std::size(kMigrations) == schema::kCurrentVersion);
 
 int read_meta_int(Connection& db, const std::string& where, std::string_view key) {
@@ -270,6 +285,16 @@ std::vector<MapRecord> select_maps(Connection& db, std::string_view operation,
                     rows.bytes(r, 4), rows.int64(r, 5), rows.int64(r, 6), rows.bytes(r, 7)});
   }
   return maps;
+}
+
+void insert_figure_columns(Connection& db, std::int64_t map_id,
+                           const std::vector<FigureColumn>& columns) {
+  for (const FigureColumn& column : columns) {
+    db.query(
+        "INSERT INTO map_figure_columns(map_id, name, sha256, data) VALUES($1, $2, $3, $4)",
+        Params().add(map_id).add(column.name).add(sha256_hex(column.data)).add_bytea(column.data),
+        "insert map figure column");
+  }
 }
 
 template <typename T>
@@ -1012,6 +1037,7 @@ MapRecord PostgresStore::put_map(const NewMap& map) {
                Params().add(record.id).add(sha256_hex(map.figures)).add_bytea(map.figures),
                "insert map figures");
     }
+    insert_figure_columns(db, record.id, map.figure_columns);
     notify(db, {StoreChange::Kind::kMapStored, record.robot_id, record.id});
     return record;  // visible to readers only once the transaction commits
   });
@@ -1127,6 +1153,62 @@ std::optional<std::string> PostgresStore::read_figures(std::int64_t map_id) cons
   if (!row) return std::nullopt;
   rules::check_figures_digest(map_id, row->sha256, row->data);
   return row->data;
+}
+
+std::vector<FigureColumn> PostgresStore::read_figure_columns(
+    std::int64_t map_id, const std::vector<std::string>& names) const {
+  constexpr std::string_view kOperation = "read map figures";
+  struct Row {
+    FigureColumn column;
+    std::string sha256;
+  };
+  std::vector<Row> rows = impl_->read(kOperation, [&](Connection& db) {
+    require_map(db, kOperation, map_id);
+    std::vector<Row> found;
+    if (names.empty()) {
+      const Result all = db.query(
+          "SELECT name, sha256, data FROM map_figure_columns WHERE map_id = $1 ORDER BY name "
+          "COLLATE \"C\"",
+          Params().add(map_id), kOperation);
+      for (int r = 0; r < all.rows(); ++r)
+        found.push_back({{all.bytes(r, 0), all.bytes(r, 2)}, all.bytes(r, 1)});
+      return found;
+    }
+    for (const std::string& name : names) {
+      const Result one =
+          db.query("SELECT sha256, data FROM map_figure_columns WHERE map_id = $1 AND name = $2",
+                   Params().add(map_id).add(name), kOperation);
+      if (one.rows() > 0) found.push_back({{name, one.bytes(0, 1)}, one.bytes(0, 0)});
+    }
+    return found;
+  });
+  // Verified after the connection went back to the pool.
+  std::vector<FigureColumn> columns;
+  columns.reserve(rows.size());
+  for (Row& row : rows) {
+    rules::check_figure_column_digest(map_id, row.column.name, row.sha256, row.column.data);
+    columns.push_back(std::move(row.column));
+  }
+  return columns;
+}
+
+bool PostgresStore::add_figure_columns(std::int64_t map_id,
+                                       const std::vector<FigureColumn>& columns) {
+  constexpr std::string_view kOperation = "add map figure columns";
+  rules::validate(kOperation, columns);
+  return impl_->write(kOperation, [&](Connection& db) {
+    // Under the write lock, so two replicas adding the same map's columns add them once.
+    if (db.query("SELECT 1 FROM maps WHERE id = $1", Params().add(map_id), kOperation).rows() == 0)
+      return false;
+    if (db.query("SELECT 1 FROM map_figure_columns WHERE map_id = $1 LIMIT 1", Params().add(map_id),
+                 kOperation)
+            .rows() > 0) {
+      return false;
+    }
+    insert_figure_columns(db, map_id, columns);
+    impl_->after_write(kOperation);
+    return true;
+  });
 }
 
 void PostgresStore::verify_map(std::int64_t map_id) const {

@@ -91,6 +91,9 @@ class PostgresStore final : public Store {
   std::vector<Blob> read_blobs(std::int64_t map_id, std::string_view kind) const override;
   std::vector<RefinedExtremeRow> read_refined(std::int64_t map_id) const override;
   std::optional<std::string> read_figures(std::int64_t map_id) const override;
+  std::vector<FigureColumn> read_figure_columns(
+      std::int64_t map_id, const std::vector<std::string>& names) const override;
+  bool add_figure_columns(std::int64_t map_id, const std::vector<FigureColumn>& columns) override;
   void verify_map(std::int64_t map_id) const override;
   void check_writable(std::string_view operation) const override;
   void watch_changes(std::function<void(const StoreChange&)> on_change) override;

@@ -137,9 +137,26 @@ CREATE TABLE map_figures (
              "migrate schema to version 5");
 }
 
+// Version 6: a map's per-cuboid figures as columns (one row per column, each with its SHA-256), so
+// that a view reads only its own. Written in the map's transaction, or added once to a map stored
+// before (Store::add_figure_columns). map_figures stays for maps stored by older code; version-4
+// and version-5 code may still read and write, so compatible_version stays 4.
+void migrate_to_v6(Database& db) {
+  db.execute(R"sql(
+CREATE TABLE map_figure_columns (
+  map_id INTEGER NOT NULL REFERENCES maps(id) ON DELETE CASCADE,
+  name TEXT NOT NULL,
+  sha256 TEXT NOT NULL,
+  data BLOB NOT NULL,
+  PRIMARY KEY (map_id, name)
+);
+)sql",
+             "migrate schema to version 6");
+}
+
 // Entry i brings a database to version i + 1.
 constexpr void (*kMigrations[])(Database&) = {migrate_to_v1, migrate_to_v2, migrate_to_v3,
-                                              migrate_to_v4, migrate_to_v5};
+                                              migrate_to_v4, migrate_to_v5, migrate_to_v6};
 static_assert(std::size(kMigrations) == kCurrentVersion);
 
 int read_meta_int(Database& db, std::string_view key) {

@@ -16,9 +16,11 @@ namespace safetymap::storage::schema {
 /// refined extremes, and a map it stores has none). Version 4 (robots' other names) is not safe
 /// for older code to write (it could give a taken name to another robot). Version-4 code may use
 /// a version-5 database (it ignores the per-cuboid figures, and a map it stores has none: they are
-/// computed from its samples when read). Append one entry per new version, and the migration of
-/// every backend with it.
-inline constexpr int kCompatibleVersions[] = {1, 2, 2, 4, 4};
+/// computed from its samples when read). Version-4 and version-5 code may use a version-6
+/// database (they ignore the figure columns; a map they store has none, and this build reads its
+/// figures from its version-5 row or its samples, then adds its columns). Append one entry per new
+/// version, and the migration of every backend with it.
+inline constexpr int kCompatibleVersions[] = {1, 2, 2, 4, 4, 4};
 
 /// The schema version this build writes.
 inline constexpr int kCurrentVersion = static_cast<int>(std::size(kCompatibleVersions));

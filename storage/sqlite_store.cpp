@@ -123,6 +123,19 @@ double column_real(const Statement& statement, int column) {
                                           : statement.column_double(column);
 }
 
+void insert_figure_columns(Database& db, std::int64_t map_id,
+                           const std::vector<FigureColumn>& columns) {
+  if (columns.empty()) return;
+  Statement insert(db,
+                   "INSERT INTO map_figure_columns(map_id, name, sha256, data) VALUES(?, ?, ?, ?)",
+                   "insert map figure column");
+  for (const FigureColumn& column : columns) {
+    bind_all(insert, map_id, column.name, sha256_hex(column.data));
+    insert.bind_blob(4, column.data).run();
+    insert.reset();
+  }
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
@@ -483,6 +496,7 @@ MapRecord SqliteStore::put_map(const NewMap& map) {
       bind_all(insert_figures, record.id, digest);
       insert_figures.bind_blob(3, map.figures).run();
     }
+    insert_figure_columns(db, record.id, map.figure_columns);
     return record;  // visible to readers only once the transaction commits
   });
 }
@@ -610,6 +624,64 @@ std::optional<std::string> SqliteStore::read_figures(std::int64_t map_id) const 
   if (!row) return std::nullopt;
   rules::check_figures_digest(map_id, row->sha256, row->data);
   return row->data;
+}
+
+std::vector<FigureColumn> SqliteStore::read_figure_columns(
+    std::int64_t map_id, const std::vector<std::string>& names) const {
+  constexpr std::string_view kOperation = "read map figures";
+  struct Row {
+    FigureColumn column;
+    std::string sha256;
+  };
+  std::vector<Row> rows = impl_->read(kOperation, [&](Database& db) {
+    Statement exists(db, "SELECT 1 FROM maps WHERE id = ?", kOperation);
+    if (!exists.bind(1, map_id).step()) {
+      throw StorageError(ErrorKind::kNotFound, std::string(kOperation) + ": map " +
+                                                   std::to_string(map_id) + " not found");
+    }
+    std::vector<Row> found;
+    if (names.empty()) {
+      Statement all(db,
+                    "SELECT name, sha256, data FROM map_figure_columns WHERE map_id = ? "
+                    "ORDER BY name",
+                    kOperation);
+      all.bind(1, map_id);
+      while (all.step())
+        found.push_back({{all.column_text(0), all.column_blob(2)}, all.column_text(1)});
+      return found;
+    }
+    Statement one(db, "SELECT sha256, data FROM map_figure_columns WHERE map_id = ? AND name = ?",
+                  kOperation);
+    for (const std::string& name : names) {
+      bind_all(one, map_id, name);
+      if (one.step()) found.push_back({{name, one.column_blob(1)}, one.column_text(0)});
+      one.reset();
+    }
+    return found;
+  });
+  // Verified after the read connection went back to the pool.
+  std::vector<FigureColumn> columns;
+  columns.reserve(rows.size());
+  for (Row& row : rows) {
+    rules::check_figure_column_digest(map_id, row.column.name, row.sha256, row.column.data);
+    columns.push_back(std::move(row.column));
+  }
+  return columns;
+}
+
+bool SqliteStore::add_figure_columns(std::int64_t map_id,
+                                     const std::vector<FigureColumn>& columns) {
+  constexpr std::string_view kOperation = "add map figure columns";
+  rules::validate(kOperation, columns);
+  return impl_->write(kOperation, [&](Database& db) {
+    Statement exists(db, "SELECT 1 FROM maps WHERE id = ?", kOperation);
+    if (!exists.bind(1, map_id).step()) return false;
+    Statement has(db, "SELECT 1 FROM map_figure_columns WHERE map_id = ? LIMIT 1", kOperation);
+    if (has.bind(1, map_id).step()) return false;
+    insert_figure_columns(db, map_id, columns);
+    impl_->after_write(kOperation);
+    return true;
+  });
 }
 
 void SqliteStore::verify_map(std::int64_t map_id) const {

@@ -63,6 +63,15 @@ struct RefinedExtremeRow {
   std::int64_t evaluations = 0;
 };
 
+/// One column of a map's per-cuboid figures (schema version 6): opaque bytes under a
+/// caller-chosen name, unique within the map, non-empty and NUL-free.
+struct FigureColumn {
+  std::string name;
+  std::string data;
+
+  bool operator==(const FigureColumn&) const = default;
+};
+
 struct NewMap {
   std::int64_t robot_id = 0;
   std::string params_json;
@@ -70,7 +79,11 @@ struct NewMap {
   std::int64_t sample_count = 0;
   std::vector<Blob> blobs;
   std::vector<RefinedExtremeRow> refined = {};  // stored in the same transaction as the blobs
-  std::string figures = {};  // the per-cuboid figures, opaque (schema version 5); empty: none
+  std::vector<FigureColumn> figure_columns =
+      {};  // its figures (schema version 6), same transaction
+  // The figures as one opaque row (schema version 5; empty: none). Only copies of a map stored so
+  // write it (safetymap migrate); this build writes figure_columns.
+  std::string figures = {};
 };
 
 inline constexpr std::string_view kMapStatusComplete = "complete";
@@ -178,6 +191,18 @@ class Store {
   /// a map stored without them (before schema version 5, or by older code). Throws kNotFound for
   /// an unknown map, kCorrupt on a mismatch.
   virtual std::optional<std::string> read_figures(std::int64_t map_id) const = 0;
+  /// The figure columns of a map with these names that it has, in the order given, each verified
+  /// against its stored SHA-256 (a name it lacks is left out; `names` empty: every column, by
+  /// name). A map stored without columns (before schema version 6, or by older code) has none.
+  /// Throws kNotFound for an unknown map, kCorrupt on a mismatch.
+  virtual std::vector<FigureColumn> read_figure_columns(
+      std::int64_t map_id, const std::vector<std::string>& names) const = 0;
+  /// Adds figure columns to a stored map that has none (one stored before schema version 6, whose
+  /// figures were computed since): all of them in one transaction, or nothing. Returns false,
+  /// writing nothing, when the map is gone or has columns already (another process added them).
+  /// The map's record, blobs and checksum are unchanged. Throws as other writes do (kReadOnly).
+  virtual bool add_figure_columns(std::int64_t map_id,
+                                  const std::vector<FigureColumn>& columns) = 0;
   /// Re-verifies every blob of a map and the map checksum; throws kCorrupt or kNotFound.
   virtual void verify_map(std::int64_t map_id) const = 0;
 

@@ -47,6 +47,7 @@ StoreCopyReport copy_store(const Store& from, Store& to,
         }
         row.refined = from.read_refined(map.id);
         row.figures = from.read_figures(map.id).value_or("");
+        row.figure_columns = from.read_figure_columns(map.id, {});
         there = to.put_map(row);
       }
       if (there->checksum != map.checksum) {

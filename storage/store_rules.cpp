@@ -71,6 +71,7 @@ void validate(const NewMap& map) {
     throw_invalid(kOperation, "duplicate " + describe_blob((*duplicate)->kind, (*duplicate)->seq));
   }
   validate_refined(map);
+  validate(kOperation, map.figure_columns);
 }
 
 std::vector<BlobDigest> digest_blobs(const std::vector<Blob>& blobs) {
@@ -144,6 +145,31 @@ void check_figures_digest(std::int64_t map_id, const std::string& stored_sha256,
                                                 " figures are corrupt: sha256 mismatch (stored " +
                                                 stored_sha256 + ", computed " + computed + ")");
   }
+}
+
+void check_figure_column_digest(std::int64_t map_id, const std::string& name,
+                                const std::string& stored_sha256, const std::string& data) {
+  const std::string computed = sha256_hex(data);
+  if (computed != stored_sha256) {
+    throw StorageError(ErrorKind::kCorrupt, "read map figures: map " + std::to_string(map_id) +
+                                                " figure column '" + name +
+                                                "' is corrupt: sha256 mismatch (stored " +
+                                                stored_sha256 + ", computed " + computed + ")");
+  }
+}
+
+void validate(std::string_view operation, const std::vector<FigureColumn>& columns) {
+  std::vector<std::string_view> names;
+  for (const FigureColumn& column : columns) {
+    if (column.name.empty()) throw_invalid(operation, "figure column name must not be empty");
+    if (column.name.find('\0') != std::string::npos)
+      throw_invalid(operation, "figure column name must not contain NUL bytes");
+    names.push_back(column.name);
+  }
+  std::sort(names.begin(), names.end());
+  const auto repeated = std::adjacent_find(names.begin(), names.end());
+  if (repeated != names.end())
+    throw_invalid(operation, "duplicate figure column '" + std::string(*repeated) + "'");
 }
 
 void check_map_checksum(const std::string& where, const MapRecord& map,

@@ -44,6 +44,13 @@ bool has_name(const RobotRecord& robot, std::string_view name);
 void check_figures_digest(std::int64_t map_id, const std::string& stored_sha256,
                           const std::string& data);
 
+/// Throws kCorrupt when a figure column does not match its stored SHA-256.
+void check_figure_column_digest(std::int64_t map_id, const std::string& name,
+                                const std::string& stored_sha256, const std::string& data);
+
+/// Throws kInvalidArgument for an empty, NUL-holding or repeated column name.
+void validate(std::string_view operation, const std::vector<FigureColumn>& columns);
+
 /// Checks a map's blob digests (computed from the data read) against its stored checksum.
 void check_map_checksum(const std::string& where, const MapRecord& map,
                         std::vector<BlobDigest> digests);

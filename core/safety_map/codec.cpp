@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <bit>
 #include <cstring>
+#include <limits>
 
 #include "core/common/error.hpp"
 
@@ -297,6 +298,145 @@ void decode_figures(const std::string& bytes, SafetyMap& map) {
     s.omega_zero_mps = read_stats(r);
     s.omega_free_mps = read_stats(r);
   }
+  r.finish();
+}
+
+namespace {
+
+constexpr const char* kFigureNames[] = {"reflected_mass", "omega_zero", "omega_free"};
+constexpr const char* kStatisticNames[] = {"min", "p05", "median", "p95", "max"};
+constexpr std::size_t kCuboidsHeaderBytes = 16;
+constexpr std::size_t kCuboidsEntryBytes = 16;
+constexpr std::size_t kValuesHeaderBytes = 12;
+
+Stats& figure_stats(DirectionSummary& s, MapFigure figure) {
+  switch (figure) {
+    case MapFigure::kReflectedMass:
+      return s.reflected_mass_kg;
+    case MapFigure::kOmegaZero:
+      return s.omega_zero_mps;
+    case MapFigure::kOmegaFree:
+      break;
+  }
+  return s.omega_free_mps;
+}
+
+double& stats_value(Stats& s, MapStatistic statistic) {
+  switch (statistic) {
+    case MapStatistic::kMin:
+      return s.min;
+    case MapStatistic::kP05:
+      return s.p05;
+    case MapStatistic::kMedian:
+      return s.median;
+    case MapStatistic::kP95:
+      return s.p95;
+    case MapStatistic::kMax:
+      break;
+  }
+  return s.max;
+}
+
+}  // namespace
+
+std::string figure_column_name(const FigureColumnId& column) {
+  return std::string(kFigureNames[static_cast<int>(column.figure)]) + "." +
+         kStatisticNames[static_cast<int>(column.statistic)] + "." +
+         std::to_string(column.direction);
+}
+
+double& figure_value(DirectionSummary& summary, MapFigure figure, MapStatistic statistic) {
+  return stats_value(figure_stats(summary, figure), statistic);
+}
+
+double figure_value(const DirectionSummary& summary, MapFigure figure, MapStatistic statistic) {
+  return figure_value(const_cast<DirectionSummary&>(summary), figure, statistic);
+}
+
+std::vector<std::pair<std::string, std::string>> encode_figure_columns(const SafetyMap& map) {
+  const std::size_t D = static_cast<std::size_t>(map.num_directions());
+  const std::size_t n = map.cuboids.size();
+  std::vector<std::pair<std::string, std::string>> columns;
+  Writer cuboids;
+  cuboids.reserve(kCuboidsHeaderBytes + n * kCuboidsEntryBytes);
+  cuboids.tag("SMC1");
+  cuboids.u32(static_cast<std::uint32_t>(D));
+  cuboids.u64(n);
+  for (std::size_t c = 0; c < n; ++c) {
+    for (int i = 0; i < 3; ++i) cuboids.u32(static_cast<std::uint32_t>(map.cuboids[c].index[i]));
+    cuboids.u32(D > 0 ? static_cast<std::uint32_t>(map.summaries[c * D].count) : 0u);
+  }
+  columns.emplace_back(std::string(kCuboidsColumn), cuboids.take());
+  for (int f = 0; f < 3; ++f) {
+    for (int s = 0; s < 5; ++s) {
+      for (std::size_t d = 0; d < D; ++d) {
+        const FigureColumnId id{static_cast<MapFigure>(f), static_cast<MapStatistic>(s),
+                                static_cast<int>(d)};
+        Writer w;
+        w.reserve(kValuesHeaderBytes + 8 * n);
+        w.tag("SMV1");
+        w.u64(n);
+        for (std::size_t c = 0; c < n; ++c)
+          w.f64(figure_value(map.summaries[c * D + d], id.figure, id.statistic));
+        columns.emplace_back(figure_column_name(id), w.take());
+      }
+    }
+  }
+  return columns;
+}
+
+void decode_cuboids_column(const std::string& bytes, SafetyMap& map) {
+  Reader r(bytes, "map figure column cuboids");
+  r.tag("SMC1");
+  const std::size_t D = static_cast<std::size_t>(map.num_directions());
+  if (r.u32() != D) r.fail("direction count differs from the map's");
+  const std::uint64_t count = r.u64();
+  // Checked against the bytes before anything is allocated.
+  if (count > (bytes.size() - kCuboidsHeaderBytes) / kCuboidsEntryBytes ||
+      bytes.size() != kCuboidsHeaderBytes + count * kCuboidsEntryBytes) {
+    r.fail("size mismatch for " + std::to_string(count) + " cuboids");
+  }
+  const Vec3 origin = map.params.bounds ? Vec3(map.params.bounds->min()) : Vec3::Zero();
+  const double side = map.params.cuboid_side_m;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const Stats unread{nan, nan, nan, nan, nan};
+  map.cuboids.assign(static_cast<std::size_t>(count), {});
+  map.summaries.assign(map.cuboids.size() * D, {0, unread, unread, unread});
+  for (std::size_t c = 0; c < map.cuboids.size(); ++c) {
+    Cuboid& cuboid = map.cuboids[c];
+    for (int i = 0; i < 3; ++i) cuboid.index[i] = static_cast<std::int32_t>(r.u32());
+    if (c > 0) {
+      const Eigen::Vector3i& before = map.cuboids[c - 1].index;
+      if (!std::lexicographical_compare(before.data(), before.data() + 3, cuboid.index.data(),
+                                        cuboid.index.data() + 3)) {
+        r.fail("cuboid indices out of order");
+      }
+    }
+    // As index_and_summarize sets them, bit for bit.
+    const Vec3 low = origin + side * cuboid.index.cast<double>();
+    cuboid.bounds = Eigen::AlignedBox3d(low, low + Vec3::Constant(side));
+    const std::int64_t samples = r.u32();
+    if (D > 0 && samples < 1) r.fail("a cuboid without samples");
+    for (std::size_t d = 0; d < D; ++d) map.summaries[c * D + d].count = samples;
+  }
+  r.finish();
+}
+
+void decode_figure_column(const std::string& bytes, const FigureColumnId& column, SafetyMap& map) {
+  const std::string name = figure_column_name(column);
+  Reader r(bytes, "map figure column");
+  r.tag("SMV1");
+  const std::size_t D = static_cast<std::size_t>(map.num_directions());
+  if (column.direction < 0 || static_cast<std::size_t>(column.direction) >= D)
+    r.fail("column " + name + ": the map has " + std::to_string(D) + " directions");
+  const std::uint64_t count = r.u64();
+  if (count != map.cuboids.size() || bytes.size() != kValuesHeaderBytes + 8 * count) {
+    r.fail("column " + name + " holds " + std::to_string(count) + " values for " +
+           std::to_string(map.cuboids.size()) + " cuboids");
+  }
+  const auto d = static_cast<std::size_t>(column.direction);
+  for (std::size_t c = 0; c < map.cuboids.size(); ++c)
+    figure_value(map.summaries[c * D + d], column.figure, column.statistic) = r.f64();
   r.finish();
 }
 

@@ -9,7 +9,12 @@
 //   omega_zero, omega_free.
 // Figures block: "SMF1", u32 D, u64 cuboids, i32 index[cuboids][3], then per cuboid and direction:
 //   i64 count, then min, p05, median, p95, max of reflected mass, omega_zero and omega_free.
+// Figure columns (the same figures, one column each): "cuboids": "SMC1", u32 D, u64 cuboids,
+//   then per cuboid i32 index[3], u32 sample count; and per figure, statistic and direction
+//   ("reflected_mass.median.0"): "SMV1", u64 cuboids, f64 value[cuboids].
 #include <string>
+#include <string_view>
+#include <utility>
 #include <vector>
 
 #include "core/safety_map/safety_map.hpp"
@@ -35,5 +40,34 @@ std::string encode_figures(const SafetyMap& map);
 /// Sets the cuboids (index and bounds, no sample lists) and summaries of `map` (params and dof
 /// already set; no samples): the map a view reads. Throws InvalidInput on any inconsistency.
 void decode_figures(const std::string& bytes, SafetyMap& map);
+
+enum class MapFigure { kReflectedMass, kOmegaZero, kOmegaFree };
+enum class MapStatistic { kMin, kP05, kMedian, kP95, kMax };
+
+/// One value column of a map's figures: one statistic of one figure in one direction.
+struct FigureColumnId {
+  MapFigure figure = MapFigure::kReflectedMass;
+  MapStatistic statistic = MapStatistic::kMedian;
+  int direction = 0;
+  bool operator==(const FigureColumnId&) const = default;
+};
+
+/// The column of the cuboids' indices and sample counts, which every read of columns starts with.
+inline constexpr std::string_view kCuboidsColumn = "cuboids";
+/// "reflected_mass.median.0", "omega_zero.p05.3", ...
+std::string figure_column_name(const FigureColumnId& column);
+/// The figure and statistic of a summary the column holds.
+double& figure_value(DirectionSummary& summary, MapFigure figure, MapStatistic statistic);
+double figure_value(const DirectionSummary& summary, MapFigure figure, MapStatistic statistic);
+
+/// Every column of a map's figures as (name, bytes): kCuboidsColumn, then per figure, statistic
+/// and direction. Bit for bit the figures encode_figures holds.
+std::vector<std::pair<std::string, std::string>> encode_figure_columns(const SafetyMap& map);
+/// From the cuboids column: the cuboids (index and bounds, no sample lists) and summaries (their
+/// counts; every statistic NaN until its column is decoded) of `map` (params and dof already set).
+/// Throws InvalidInput on any inconsistency.
+void decode_cuboids_column(const std::string& bytes, SafetyMap& map);
+/// One value column into map.summaries (decode_cuboids_column first). Throws InvalidInput.
+void decode_figure_column(const std::string& bytes, const FigureColumnId& column, SafetyMap& map);
 
 }  // namespace safetymap

@@ -5,16 +5,19 @@
 
 #include <sys/wait.h>
 #include <unistd.h>
+#include <algorithm>
 #include <csignal>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
 
 #include "core/common/error.hpp"
 #include "core/safety_map/codec.hpp"
 #include "engine/service.hpp"
 #include "storage/sqlite.hpp"
 #include "storage/sqlite_store.hpp"
+#include "util/sha256.hpp"
 
 namespace safetymap::engine {
 namespace {
@@ -184,80 +187,176 @@ TEST(Service, BuildsOnceThenServesTheStoredMapBitForBit) {
   EXPECT_TRUE(service.list_maps(std::nullopt).empty());
 }
 
-// get_map_figures: a map's stored figures without its samples; a map without stored figures
-// (stored before schema version 5) decoded once, its figures kept apart from its samples (here the
+// The figures a view reads, bit for bit those of the whole map: of every cuboid and direction
+// the values of these columns (all of them for `columns` empty).
+void expect_figures(const SafetyMap& figures, const SafetyMap& whole,
+                    const std::vector<FigureColumnId>& columns) {
+  EXPECT_EQ(figures.size(), 0);
+  ASSERT_EQ(figures.cuboids.size(), whole.cuboids.size());
+  ASSERT_EQ(figures.summaries.size(), whole.summaries.size());
+  for (std::size_t c = 0; c < whole.cuboids.size(); ++c) {
+    EXPECT_TRUE(figures.cuboids[c].bounds.isApprox(whole.cuboids[c].bounds, 0.0));
+    EXPECT_EQ(figures.cuboids[c].index, whole.cuboids[c].index);
+    EXPECT_TRUE(figures.cuboids[c].samples.empty());
+  }
+  if (columns.empty()) {
+    EXPECT_EQ(encode_figures(figures), encode_figures(whole));
+    return;
+  }
+  const std::size_t D = static_cast<std::size_t>(whole.num_directions());
+  for (const FigureColumnId& column : columns) {
+    for (std::size_t c = 0; c < whole.cuboids.size(); ++c) {
+      const std::size_t at = c * D + static_cast<std::size_t>(column.direction);
+      const double got = figure_value(figures.summaries[at], column.figure, column.statistic);
+      const double want = figure_value(whole.summaries[at], column.figure, column.statistic);
+      EXPECT_EQ(std::memcmp(&got, &want, sizeof got), 0) << figure_column_name(column) << " " << c;
+      EXPECT_EQ(figures.summaries[at].count, whole.summaries[at].count);
+    }
+  }
+}
+
+// get_map_figures: a view reads the map's cuboids and its own columns, never the samples; later
+// views add their columns to the cached figures. A map stored before schema version 6 is read
+// once from its version-5 row (read whole) or, older, from its samples, and its columns are then
+// added to the store, where a fresh service finds them; a read-only store keeps none (here the
 // whole map leaves a one-byte cache at once, the figures stay until the next map comes).
-TEST(Service, AMapsFiguresComeFromTheStoreOrOnceFromItsSamples) {
+TEST(Service, AViewReadsItsColumnsAndOlderMapsGainTheirsOnce) {
   const std::string path = temp_db("service_figures");
-  std::int64_t with_figures = 0, without = 0;
+  std::int64_t columns = 0, version5 = 0, without = 0, read_only_without = 0;
+  std::map<std::int64_t, std::shared_ptr<const SafetyMap>> whole;
   {
     storage::SqliteStore store(path);
     Service service(store);
     service.register_shipped_robots();
     const std::int64_t robot_id = service.robot("puma560").record.id;
-    with_figures = service.build_map(robot_id, small_params(1500)).record.id;
-    without = service.build_map(robot_id, small_params(1600)).record.id;
+    columns = service.build_map(robot_id, small_params(1500)).record.id;
+    version5 = service.build_map(robot_id, small_params(1600)).record.id;
+    without = service.build_map(robot_id, small_params(1700)).record.id;
+    read_only_without = service.build_map(robot_id, small_params(1800)).record.id;
+    for (const std::int64_t id : {columns, version5, without, read_only_without})
+      whole[id] = service.get_map(id).map;
   }
   {
+    // As version-5 code stores a map (one row of figures) and as older code does (none).
     storage::Database raw(path, SQLITE_OPEN_READWRITE);
-    raw.execute("DELETE FROM map_figures WHERE map_id = " + std::to_string(without), "test");
+    raw.execute("DELETE FROM map_figure_columns WHERE map_id <> " + std::to_string(columns),
+                "test");
+    const std::string figures = encode_figures(*whole[version5]);
+    storage::Statement insert(raw, "INSERT INTO map_figures(map_id, sha256, data) VALUES(?, ?, ?)",
+                              "test");
+    insert.bind(1, version5).bind(2, sha256_hex(figures));
+    insert.bind_blob(3, figures).run();
   }
   storage::SqliteStore store(path);
   ServiceLimits limits;
   limits.map_cache_bytes = 1;
   Service service(store, limits);
-  const auto same_figures = [](const SafetyMap& figures, const SafetyMap& whole) {
-    EXPECT_EQ(figures.size(), 0);
-    EXPECT_EQ(encode_figures(figures), encode_figures(whole));
-    ASSERT_EQ(figures.cuboids.size(), whole.cuboids.size());
-    for (std::size_t c = 0; c < whole.cuboids.size(); ++c) {
-      EXPECT_TRUE(figures.cuboids[c].bounds.isApprox(whole.cuboids[c].bounds, 0.0));
-      EXPECT_TRUE(figures.cuboids[c].samples.empty());
-    }
+  MapViewRequest mass;  // reflected mass median, every direction
+  mass.directions = {0};
+  MapViewRequest free_p95;
+  free_p95.figure = ViewFigure::kOmegaFree;
+  free_p95.statistic = ViewStatistic::kP95;
+  MapViewRequest safe_min;
+  safe_min.figure = ViewFigure::kSafeVelocity;
+  safe_min.statistic = ViewStatistic::kMin;
+  safe_min.iso.regions = {"hand_fingers"};
+  MapViewRequest safe_median = safe_min;
+  safe_median.statistic = ViewStatistic::kMedian;
+  const auto all_directions = [](MapFigure figure, MapStatistic statistic) {
+    std::vector<FigureColumnId> out;
+    for (int d = 0; d < 6; ++d) out.push_back({figure, statistic, d});
+    return out;
   };
 
-  const MapHandle first = service.get_map_figures(without);
-  EXPECT_FALSE(first.figures_only);  // decoded for its figures
-  EXPECT_EQ(service.cache_stats().map_samples_decoded, 1u);
-  EXPECT_EQ(service.cache_stats().entries, 1u);  // the figures alone
-  const MapHandle again = service.get_map_figures(without);
-  EXPECT_TRUE(again.figures_only);
-  EXPECT_EQ(service.cache_stats().map_samples_decoded, 1u);
-  same_figures(*again.map, *first.map);
-
-  const MapHandle stored = service.get_map_figures(with_figures);
-  EXPECT_TRUE(stored.figures_only);
-  EXPECT_EQ(stored.record.sample_count, 1500);
-  EXPECT_EQ(service.cache_stats().map_samples_decoded, 1u);
+  const MapHandle first = service.get_map_figures(columns, mass);
+  EXPECT_TRUE(first.figures_only);
+  EXPECT_EQ(first.record.sample_count, 1500);
+  expect_figures(*first.map, *whole[columns],
+                 {{MapFigure::kReflectedMass, MapStatistic::kMedian, 0}});
+  const MapHandle second = service.get_map_figures(columns, free_p95);
+  expect_figures(*second.map, *whole[columns],
+                 all_directions(MapFigure::kOmegaFree, MapStatistic::kP95));
+  expect_figures(*second.map, *whole[columns],
+                 {{MapFigure::kReflectedMass, MapStatistic::kMedian, 0}});
+  const MapHandle third = service.get_map_figures(columns, safe_min);  // the largest masses
+  expect_figures(*third.map, *whole[columns],
+                 all_directions(MapFigure::kReflectedMass, MapStatistic::kMax));
+  EXPECT_EQ(service.get_map_figures(columns, safe_min).map, third.map);  // cached
   EXPECT_EQ(service.cache_stats().map_figures_reads, 1u);
-  const MapHandle whole = service.with_samples(stored);
-  EXPECT_FALSE(whole.figures_only);
-  EXPECT_EQ(whole.map->size(), 1500);
+  EXPECT_EQ(service.cache_stats().map_samples_decoded, 0u);
+  const MapHandle samples = service.get_map_figures(columns, safe_median);
+  EXPECT_FALSE(samples.figures_only);
+  EXPECT_EQ(samples.map->size(), 1500);
+  EXPECT_EQ(service.cache_stats().map_samples_decoded, 1u);
+
+  // Stored by version-5 code: its row read whole, no sample decoded, its columns added.
+  const MapHandle from_row = service.get_map_figures(version5, mass);
+  EXPECT_TRUE(from_row.figures_only);
+  expect_figures(*from_row.map, *whole[version5], {});
+  EXPECT_EQ(service.cache_stats().map_figures_reads, 2u);
+  EXPECT_EQ(service.cache_stats().map_samples_decoded, 1u);
+  // Stored before version 5: decoded once, its figures kept apart from its samples.
+  const MapHandle decoded = service.get_map_figures(without, free_p95);
+  EXPECT_TRUE(decoded.figures_only);
+  expect_figures(*decoded.map, *whole[without], {});
   EXPECT_EQ(service.cache_stats().map_samples_decoded, 2u);
-  same_figures(*stored.map, *whole.map);
-  EXPECT_EQ(service.with_samples(whole).map, whole.map);  // a whole map is returned as it is
+  EXPECT_EQ(service.get_map_figures(without, mass).map, decoded.map);
+  EXPECT_EQ(service.cache_stats().map_samples_decoded, 2u);
+  for (const std::int64_t id : {version5, without}) {
+    std::vector<storage::FigureColumn> want;
+    for (auto& [name, data] : encode_figure_columns(*whole[id])) want.push_back({name, data});
+    std::sort(want.begin(), want.end(),
+              [](const auto& a, const auto& b) { return a.name < b.name; });
+    EXPECT_EQ(store.read_figure_columns(id, {}), want) << "map " << id;
+  }
+  EXPECT_EQ(store.read_figures(version5), encode_figures(*whole[version5]));  // kept
+
+  // A fresh service reads the added columns.
+  Service fresh(store);
+  expect_figures(*fresh.get_map_figures(without, mass).map, *whole[without],
+                 {{MapFigure::kReflectedMass, MapStatistic::kMedian, 0}});
+  EXPECT_EQ(fresh.cache_stats().map_samples_decoded, 0u);
+  EXPECT_EQ(fresh.cache_stats().map_figures_reads, 1u);
+
+  // A read-only store answers the view and keeps no columns.
+  {
+    storage::SqliteStoreOptions options;
+    options.read_only = true;
+    storage::SqliteStore reader(path, options);
+    Service reading(reader);
+    expect_figures(*reading.get_map_figures(read_only_without, mass).map, *whole[read_only_without],
+                   {});
+  }
+  EXPECT_TRUE(store.read_figure_columns(read_only_without, {}).empty());
 
   // Cached whole and as figures alone, a map is one map to revalidate.
   Service roomy(store);
-  roomy.get_map_figures(with_figures);
-  roomy.get_map(with_figures);
+  roomy.get_map_figures(columns, mass);
+  roomy.get_map(columns);
   EXPECT_EQ(roomy.cache_stats().entries, 2u);
   const CacheCheck check = roomy.revalidate_cache();
   EXPECT_EQ(check.maps_kept, 1u);
   EXPECT_EQ(check.maps_dropped, 0u);
   EXPECT_EQ(roomy.cache_stats().entries, 2u);
 
-  // Corrupt figures are reported as such.
+  // A corrupt column is reported as such when a view reads it; bad views are named.
   {
     storage::Database raw(path, SQLITE_OPEN_READWRITE);
     raw.execute(
-        "UPDATE map_figures SET data = X'00' WHERE map_id = " + std::to_string(with_figures),
+        "UPDATE map_figure_columns SET data = X'00' WHERE name = 'omega_zero.min.2' AND "
+        "map_id = " +
+            std::to_string(columns),
         "test");
   }
-  storage::SqliteStore reopened(path);
-  Service fresh(reopened);
-  EXPECT_THROW(fresh.get_map_figures(with_figures), storage::StorageError);
-  EXPECT_THROW(fresh.get_map_figures(with_figures + without), NotFound);
+  Service checking(store);
+  EXPECT_NO_THROW(checking.get_map_figures(columns, mass));
+  MapViewRequest zero_min;
+  zero_min.figure = ViewFigure::kOmegaZero;
+  zero_min.statistic = ViewStatistic::kMin;
+  EXPECT_THROW(checking.get_map_figures(columns, zero_min), storage::StorageError);
+  zero_min.directions = {7};
+  EXPECT_THROW(checking.get_map_figures(columns, zero_min), InvalidInput);
+  EXPECT_THROW(checking.get_map_figures(columns + 100, mass), NotFound);
 }
 
 TEST(Service, CancelledBuildStoresNothing) {

@@ -11,9 +11,14 @@
 #include <google/protobuf/util/json_util.h>
 
 #include "../support/cli_run.hpp"
+#include "core/safety_map/codec.hpp"
+#include "engine/service.hpp"
 #include "metrics_scrape.hpp"
 #include "server_harness.hpp"
 #include "storage/sqlite.hpp"
+#include "storage/store_url.hpp"
+#include "tests/support/postgres_server.hpp"
+#include "util/sha256.hpp"
 
 // Last: it includes <resolv.h>, whose _res macro is a parameter name in Eigen's headers.
 #include <httplib.h>
@@ -365,32 +370,100 @@ TEST_F(MapView, EveryCellEqualsTheReductionOfGetMapBitForBit) {
   }
 }
 
-// A fresh daemon answers views from the figures stored with each map, without decoding a sample
-// (safetymap_map_samples_decoded_total stays 0), and a map stored before schema version 5 (here:
-// the rows and blobs the daemon writes, which version-4 code writes too, without map_figures)
-// from its samples, decoded once; every cell equals GetMap's reduction bit for bit.
-TEST(MapViewFromTheStore, AFreshDaemonViewsStoredFiguresAndAMigratedMapBitForBit) {
-  TempDir dir;
-  const std::string db = dir.file("stored.db");
-  std::int64_t old_map = 0, fine_map = 0, refined_map = 0;
+// The database of a MapViewFromTheStore test as the daemon (--db) and raw SQL reach it.
+class ViewDatabase {
+ public:
+  virtual ~ViewDatabase() = default;
+  virtual std::string spec() const = 0;
+  virtual void execute(const std::string& sql) const = 0;
+  virtual std::int64_t query_int(const std::string& sql) const = 0;
+  virtual std::string blob_literal(const std::string& bytes) const = 0;
+};
+
+std::string hex_of(const std::string& bytes) {
+  static constexpr char kDigits[] = "0123456789abcdef";
+  std::string hex;
+  for (const char c : bytes) {
+    hex.push_back(kDigits[static_cast<unsigned char>(c) >> 4]);
+    hex.push_back(kDigits[static_cast<unsigned char>(c) & 15]);
+  }
+  return hex;
+}
+
+class SqliteViewDatabase final : public ViewDatabase {
+ public:
+  explicit SqliteViewDatabase(std::string path) : path_(std::move(path)) {}
+  std::string spec() const override { return path_; }
+  void execute(const std::string& sql) const override {
+    storage::Database raw(path_, SQLITE_OPEN_READWRITE);
+    raw.execute(sql, "test SQL");
+  }
+  std::int64_t query_int(const std::string& sql) const override {
+    storage::Database raw(path_, SQLITE_OPEN_READONLY);
+    return std::stoll(raw.query_text(sql, "test SQL"));
+  }
+  std::string blob_literal(const std::string& bytes) const override {
+    return "X'" + hex_of(bytes) + "'";
+  }
+
+ private:
+  std::string path_;
+};
+
+class PostgresViewDatabase final : public ViewDatabase {
+ public:
+  std::string spec() const override { return server_.uri(name_); }
+  void execute(const std::string& sql) const override { server_.execute(name_, sql); }
+  std::int64_t query_int(const std::string& sql) const override {
+    return server_.query_int(name_, sql);
+  }
+  std::string blob_literal(const std::string& bytes) const override {
+    return "'\\x" + hex_of(bytes) + "'::bytea";
+  }
+
+ private:
+  test::PostgresServer& server_ = test::shared_postgres();
+  std::string name_ = server_.create_database();
+};
+
+// A fresh daemon answers views from the figure columns stored with each map, without decoding a
+// sample (safetymap_map_samples_decoded_total stays 0), a map stored by version-5 code from its
+// one row of figures, read whole, and a map stored before version 5 (here: the rows and blobs the
+// daemon writes, which older code writes too, without figures) from its samples, decoded once;
+// both then gain their columns, which the next fresh daemon reads. Every cell equals GetMap's
+// reduction bit for bit.
+void views_from_the_store(const TempDir& dir, const ViewDatabase& db) {
+  std::int64_t old_map = 0, version5_map = 0, fine_map = 0, refined_map = 0;
   pb::MapParameters fine = small_map(3000, 5);
   fine.set_cuboid_side_m(0.1);
   {
-    ServerProcess server(dir, db);
+    ServerProcess server(dir, db.spec());
     pb::MapParameters params = small_map(2000, 8);
     params.set_cuboid_side_m(0.15);
-    const BuildRun run = build(*server.stub(), "puma560", params);
+    BuildRun run = build(*server.stub(), "puma560", params);
     ASSERT_TRUE(run.status.ok()) << run.status.error_message();
     old_map = run.result.map().map_id();
+    params.set_seed(9);
+    run = build(*server.stub(), "puma560", params);
+    ASSERT_TRUE(run.status.ok()) << run.status.error_message();
+    version5_map = run.result.map().map_id();
   }
   {
-    storage::Database raw(db, SQLITE_OPEN_READWRITE);
-    raw.execute(
-        "DROP TABLE map_figures; UPDATE schema_meta SET value = 4 WHERE key = 'schema_version'",
-        "make a version-4 database");
+    // A version-5 database: the one row of figures version-5 code writes, from the whole map.
+    std::string figures;
+    {
+      const std::unique_ptr<storage::Store> store = storage::open_store(db.spec(), {}).store;
+      engine::Service service(*store);
+      figures = encode_figures(*service.get_map(version5_map).map);
+    }
+    db.execute("DROP TABLE map_figure_columns");
+    db.execute("INSERT INTO map_figures(map_id, sha256, data) VALUES(" +
+               std::to_string(version5_map) + ", '" + sha256_hex(figures) + "', " +
+               db.blob_literal(figures) + ")");
+    db.execute("UPDATE schema_meta SET value = 5 WHERE key = 'schema_version'");
   }
   {
-    ServerProcess server(dir, db);  // migrates to version 5; the old map has no figures
+    ServerProcess server(dir, db.spec());  // migrates to version 6; the old maps have no columns
     auto stub = server.stub();
     BuildRun run = build(*stub, "puma560", fine);
     ASSERT_TRUE(run.status.ok()) << run.status.error_message();
@@ -403,67 +476,86 @@ TEST(MapViewFromTheStore, AFreshDaemonViewsStoredFiguresAndAMigratedMapBitForBit
     ASSERT_TRUE(run.status.ok()) << run.status.error_message();
     refined_map = run.result.map().map_id();
   }
-  {
-    storage::Database raw(db, SQLITE_OPEN_READONLY);
-    EXPECT_EQ(
-        raw.query_text(
-            "SELECT group_concat(map_id) FROM (SELECT map_id FROM map_figures ORDER BY map_id)",
-            "figures"),
-        std::to_string(fine_map) + "," + std::to_string(refined_map));
-  }
+  const auto columns_of = [&](std::int64_t map_id) {
+    return db.query_int("SELECT count(*) FROM map_figure_columns WHERE map_id = " +
+                        std::to_string(map_id));
+  };
+  constexpr std::int64_t kColumns = 1 + 3 * 5 * 6;  // the cuboids, per figure, statistic, direction
+  EXPECT_EQ(columns_of(fine_map), kColumns);
+  EXPECT_EQ(columns_of(refined_map), kColumns);
+  EXPECT_EQ(columns_of(old_map) + columns_of(version5_map), 0);
+  EXPECT_EQ(db.query_int("SELECT count(*) FROM map_figures"), 1);
 
-  ServerProcess server(dir, db, {"--metrics-listen", "127.0.0.1:0"});
-  const int metrics = metrics_port(server.log());
-  auto stub = server.stub();
   const std::vector<ViewCase> cases = base_cases();
   constexpr std::size_t kFromFigures = 7;  // base_cases(): the first seven read figures alone
   std::map<std::int64_t, std::vector<std::pair<ViewCase, pb::GetMapResponse>>> replies;
-  const auto view = [&](std::int64_t map_id, const ViewCase& v) {
-    pb::GetMapResponse reply;
-    const grpc::Status status = stub->GetMap(context().get(), view_request(map_id, v), &reply);
-    EXPECT_TRUE(status.ok()) << status.error_message();
-    replies[map_id].push_back({v, reply});
-    return reply;
-  };
-  const auto counters = [&] {
-    const auto s = scrape(metrics);
-    return std::pair{value(s, "safetymap_map_samples_decoded_total"),
-                     value(s, "safetymap_map_figures_reads_total")};
-  };
-  // The first view of the fine map selects it by robot and parameters.
-  ViewCase by_lookup = cases[0];
-  pb::GetMapRequest lookup = view_request(fine_map, by_lookup);
-  lookup.mutable_map()->mutable_lookup()->set_robot("puma560");
-  *lookup.mutable_map()->mutable_lookup()->mutable_params() = fine;
-  pb::GetMapResponse looked_up;
-  const grpc::Status status = stub->GetMap(context().get(), lookup, &looked_up);
-  ASSERT_TRUE(status.ok()) << status.error_message();
-  EXPECT_EQ(looked_up.map().map_id(), fine_map);
-  replies[fine_map].push_back({by_lookup, looked_up});
-  for (const std::int64_t map_id : {fine_map, refined_map}) {
-    for (std::size_t i = 0; i < kFromFigures; ++i) view(map_id, cases[i]);
-    // One layer per axis, the middle of the range the view's grid reports.
-    for (const pb::MapAxis axis : {pb::MAP_AXIS_X, pb::MAP_AXIS_Y, pb::MAP_AXIS_Z}) {
-      ViewCase v{pb::VIEW_FIGURE_SAFE_VELOCITY,
-                 pb::VIEW_STATISTIC_MAX,
-                 axis,
-                 std::nullopt,
-                 pb::VIEW_EXTREME_MIN,
-                 {},
-                 "hand_fingers"};
-      const pb::MapView grid = view(map_id, v).view();
-      v.layer = grid.first_layer() + grid.layers() / 2;
-      view(map_id, v);
+  for (int daemon = 0; daemon < 2; ++daemon) {
+    SCOPED_TRACE("daemon " + std::to_string(daemon));
+    ServerProcess server(dir, db.spec(), {"--metrics-listen", "127.0.0.1:0"});
+    const int metrics = metrics_port(server.log());
+    auto stub = server.stub();
+    const auto view = [&](std::int64_t map_id, const ViewCase& v) {
+      pb::GetMapResponse reply;
+      const grpc::Status status = stub->GetMap(context().get(), view_request(map_id, v), &reply);
+      EXPECT_TRUE(status.ok()) << status.error_message();
+      replies[map_id].push_back({v, reply});
+      return reply;
+    };
+    const auto counters = [&] {
+      const auto s = scrape(metrics);
+      return std::pair{value(s, "safetymap_map_samples_decoded_total"),
+                       value(s, "safetymap_map_figures_reads_total")};
+    };
+    if (daemon == 0) {
+      // The first view of the fine map selects it by robot and parameters.
+      pb::GetMapRequest lookup = view_request(fine_map, cases[0]);
+      lookup.mutable_map()->mutable_lookup()->set_robot("puma560");
+      *lookup.mutable_map()->mutable_lookup()->mutable_params() = fine;
+      pb::GetMapResponse looked_up;
+      const grpc::Status status = stub->GetMap(context().get(), lookup, &looked_up);
+      ASSERT_TRUE(status.ok()) << status.error_message();
+      EXPECT_EQ(looked_up.map().map_id(), fine_map);
+      replies[fine_map].push_back({cases[0], looked_up});
     }
+    const std::vector<std::int64_t> with_columns =
+        daemon == 0 ? std::vector{fine_map, refined_map}
+                    : std::vector{fine_map, refined_map, old_map, version5_map};
+    for (const std::int64_t map_id : with_columns) {
+      for (std::size_t i = 0; i < kFromFigures; ++i) view(map_id, cases[i]);
+      // One layer per axis, the middle of the range the view's grid reports.
+      for (const pb::MapAxis axis : {pb::MAP_AXIS_X, pb::MAP_AXIS_Y, pb::MAP_AXIS_Z}) {
+        ViewCase v{pb::VIEW_FIGURE_SAFE_VELOCITY,
+                   pb::VIEW_STATISTIC_MAX,
+                   axis,
+                   std::nullopt,
+                   pb::VIEW_EXTREME_MIN,
+                   {},
+                   "hand_fingers"};
+        const pb::MapView grid = view(map_id, v).view();
+        v.layer = grid.first_layer() + grid.layers() / 2;
+        view(map_id, v);
+      }
+    }
+    const double reads = static_cast<double>(with_columns.size());
+    EXPECT_EQ(counters(), (std::pair{0.0, reads})) << "views of stored figures decoded samples";
+    if (daemon == 1) break;
+    for (std::size_t i = 0; i < kFromFigures; ++i) view(old_map, cases[i]);
+    EXPECT_EQ(counters(), (std::pair{1.0, 2.0})) << "the map without figures is decoded once";
+    for (std::size_t i = 0; i < kFromFigures; ++i) view(version5_map, cases[i]);
+    EXPECT_EQ(counters(), (std::pair{1.0, 3.0})) << "the version-5 map is read from its figures";
+    for (std::size_t i = kFromFigures; i < cases.size(); ++i) {
+      for (const std::int64_t map_id : {fine_map, refined_map, old_map, version5_map})
+        view(map_id, cases[i]);
+    }
+    EXPECT_EQ(counters(), (std::pair{4.0, 3.0})) << "the median and the share faster read samples";
+    // The figures read once were added as columns; the version-5 row stays.
+    EXPECT_EQ(columns_of(old_map), kColumns);
+    EXPECT_EQ(columns_of(version5_map), kColumns);
+    EXPECT_EQ(db.query_int("SELECT count(*) FROM map_figures"), 1);
   }
-  EXPECT_EQ(counters(), (std::pair{0.0, 2.0})) << "views of stored figures decoded samples";
-  for (std::size_t i = 0; i < kFromFigures; ++i) view(old_map, cases[i]);
-  EXPECT_EQ(counters(), (std::pair{1.0, 2.0})) << "the migrated map is decoded once";
-  for (std::size_t i = kFromFigures; i < cases.size(); ++i) {
-    for (const std::int64_t map_id : {fine_map, refined_map, old_map}) view(map_id, cases[i]);
-  }
-  EXPECT_EQ(counters(), (std::pair{3.0, 2.0})) << "the median and the share faster read samples";
 
+  ServerProcess server(dir, db.spec());
+  auto stub = server.stub();
   for (const auto& [map_id, answered] : replies) {
     const pb::GetMapResponse plain = full_reply(*stub, map_id, "");
     const pb::GetMapResponse iso = full_reply(*stub, map_id, "hand_fingers");
@@ -476,6 +568,16 @@ TEST(MapViewFromTheStore, AFreshDaemonViewsStoredFiguresAndAMigratedMapBitForBit
       expect_view(v.region.empty() ? plain : iso, reply, v);
     }
   }
+}
+
+TEST(MapViewFromTheStore, AFreshDaemonViewsStoredAndMigratedMapsBitForBitSqlite) {
+  TempDir dir;
+  views_from_the_store(dir, SqliteViewDatabase(dir.file("stored.db")));
+}
+
+TEST(MapViewFromTheStore, AFreshDaemonViewsStoredAndMigratedMapsBitForBitPostgres) {
+  TempDir dir;
+  views_from_the_store(dir, PostgresViewDatabase());
 }
 
 // The JSON API's view is gRPC's, byte for byte in proto3 JSON (NaN for an empty cell).

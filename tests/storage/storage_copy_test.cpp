@@ -28,7 +28,8 @@ NewMap map_of(std::int64_t robot_id, const std::string& samples) {
   row.figure = "mass_max";
   row.q = {0.1, 0.2};
   m.refined = {row};
-  m.figures = "figures of " + samples;
+  m.figures = "figures of " + samples;  // a version-5 row, and columns
+  m.figure_columns = {{"cuboids", "c"}, {"reflected_mass.min.0", samples}};
   return m;
 }
 
@@ -71,6 +72,8 @@ TEST(StoreCopy, CopiesOnceAndComparesChecksums) {
   EXPECT_EQ(to.read_refined(there->id)[0].q, (std::vector<double>{0.1, 0.2}));
   EXPECT_EQ(to.read_figures(there->id), from.read_figures(m.id));
   EXPECT_TRUE(to.read_figures(there->id).has_value());
+  EXPECT_EQ(to.read_figure_columns(there->id, {}), from.read_figure_columns(m.id, {}));
+  EXPECT_EQ(to.read_figure_columns(there->id, {}).size(), 2u);
   EXPECT_THAT(lines.back(), HasSubstr("map 1 of robot 'arm' (2 samples): copied as map 1"));
 
   report = copy_store(from, to, log);

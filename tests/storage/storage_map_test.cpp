@@ -279,6 +279,61 @@ TEST_P(StorageMaps, FiguresRoundTripAndAreVerified) {
   EXPECT_EQ(db_->query_int("SELECT count(*) FROM map_figures"), 0);
 }
 
+// The figure columns (schema version 6): stored with the map, read back by name in the order
+// asked (a name the map lacks is left out; none asked: all, by name), each verified against its
+// own digest, added once to a map stored without them, deleted with the map.
+TEST_P(StorageMaps, FigureColumnsRoundTripAreVerifiedAndAddedOnce) {
+  const auto opened = db_->open();
+  Store& store = *opened;
+  const RobotRecord robot = store.put_robot(make_robot("arm"));
+  NewMap map = make_map(robot.id, "columns", 1, 10, 3);
+  map.figure_columns = {{"cuboids", random_bytes(300, 1)},
+                        {"b.median.0", std::string("SMV1\0\0", 6)},
+                        {"a.min.1", random_bytes(200, 2)}};
+  const MapRecord record = store.put_map(map);
+  EXPECT_EQ(record.checksum, map_checksum(map.blobs));  // the columns are apart from the blobs
+  EXPECT_THAT(store.read_figure_columns(record.id, {"a.min.1", "missing", "cuboids"}),
+              ElementsAre(map.figure_columns[2], map.figure_columns[0]));
+  EXPECT_THAT(store.read_figure_columns(record.id, {}),
+              ElementsAre(map.figure_columns[2], map.figure_columns[1], map.figure_columns[0]));
+  // A map with columns gets none added; one without gets them once.
+  EXPECT_FALSE(store.add_figure_columns(record.id, {{"cuboids", "other"}}));
+  const MapRecord plain = store.put_map(make_map(robot.id, "plain", 1, 10, 4));
+  EXPECT_THAT(store.read_figure_columns(plain.id, {"cuboids"}), IsEmpty());
+  EXPECT_STORAGE_ERROR(store.add_figure_columns(plain.id, {{"x", "1"}, {"x", "2"}}),
+                       ErrorKind::kInvalidArgument,
+                       "add map figure columns: duplicate figure column 'x'");
+  EXPECT_STORAGE_ERROR(store.add_figure_columns(plain.id, {{"", "1"}}), ErrorKind::kInvalidArgument,
+                       "add map figure columns: figure column name must not be empty");
+  EXPECT_TRUE(store.add_figure_columns(plain.id, {{"cuboids", "c"}, {"v.max.0", "v"}}));
+  EXPECT_FALSE(store.add_figure_columns(plain.id, {{"cuboids", "again"}}));
+  EXPECT_THAT(store.read_figure_columns(plain.id, {}),
+              ElementsAre(FigureColumn{"cuboids", "c"}, FigureColumn{"v.max.0", "v"}));
+  EXPECT_EQ(store.get_map(plain.id), plain);  // record and checksum unchanged
+  EXPECT_NO_THROW(store.verify_map(plain.id));
+  EXPECT_FALSE(store.add_figure_columns(plain.id + 100, {{"cuboids", "c"}}));  // no such map
+  // Each column is checked against its own digest, and only the columns read are.
+  db_->execute("UPDATE map_figure_columns SET sha256 = '" + std::string(64, '0') +
+               "' WHERE name = 'a.min.1' AND map_id = " + std::to_string(record.id));
+  EXPECT_THAT(store.read_figure_columns(record.id, {"cuboids"}),
+              ElementsAre(map.figure_columns[0]));
+  EXPECT_STORAGE_ERROR(
+      store.read_figure_columns(record.id, {"cuboids", "a.min.1"}), ErrorKind::kCorrupt,
+      "read map figures: map " + std::to_string(record.id) +
+          " figure column 'a.min.1' is corrupt: sha256 mismatch (stored " + std::string(64, '0') +
+          ", computed " + sha256_hex(map.figure_columns[2].data) + ")");
+  StoreOptions read_only;
+  read_only.read_only = true;
+  const auto reader = db_->open(read_only);
+  EXPECT_STORAGE_ERROR(reader->add_figure_columns(plain.id, {{"cuboids", "c"}}),
+                       ErrorKind::kReadOnly, "add map figure columns");
+  EXPECT_TRUE(store.delete_map(record.id));
+  EXPECT_STORAGE_ERROR(store.read_figure_columns(record.id, {"cuboids"}), ErrorKind::kNotFound,
+                       "read map figures: map " + std::to_string(record.id) + " not found");
+  EXPECT_TRUE(store.delete_map(plain.id));
+  EXPECT_EQ(db_->query_int("SELECT count(*) FROM map_figure_columns"), 0);
+}
+
 TEST(StorageSqliteMaps, InMemoryStoresAreIndependent) {
   SqliteStore a(":memory:");
   SqliteStore b(":memory:");

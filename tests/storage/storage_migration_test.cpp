@@ -104,7 +104,7 @@ TEST(StorageSqliteMigration, Version1FixtureMigratesToTheCurrentVersionKeepingEv
     EXPECT_EQ(added.id, 3);
     EXPECT_GT(added.created_unix_ms, 0);
   }
-  EXPECT_EQ(meta(path, "schema_version"), 5);
+  EXPECT_EQ(meta(path, "schema_version"), 6);
   EXPECT_EQ(meta(path, "compatible_version"), 4);
   EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM map_blobs"), 4 + 2);
   EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM map_refined_extremes"), 0);
@@ -115,7 +115,7 @@ TEST(StorageSqliteMigration, Version1FixtureMigratesToTheCurrentVersionKeepingEv
   const std::string fresh = dir.file("fresh.db");
   { SqliteStore store(fresh); }
   EXPECT_EQ(schema_of(path), schema_of(fresh));
-  EXPECT_EQ(meta(fresh, "schema_version"), 5);
+  EXPECT_EQ(meta(fresh, "schema_version"), 6);
 
   // Opening again does not migrate again.
   const std::vector<std::string> before = schema_of(path);
@@ -137,8 +137,10 @@ TEST(StorageSqliteMigration, Version2GainsTheRefinedExtremesTable) {
   }
   {
     Database db(path, SQLITE_OPEN_READWRITE);
-    db.execute("DROP TABLE map_refined_extremes; DROP TABLE robot_names; DROP TABLE map_figures",
-               "make a version-2 database");
+    db.execute(
+        "DROP TABLE map_refined_extremes; DROP TABLE robot_names; DROP TABLE map_figures; DROP "
+        "TABLE map_figure_columns",
+        "make a version-2 database");
   }
   set_versions(path, 2, 2);
   {
@@ -176,7 +178,7 @@ TEST(StorageSqliteMigration, Version2GainsTheRefinedExtremesTable) {
     EXPECT_STORAGE_ERROR(store.read_refined(stored.id), ErrorKind::kNotFound,
                          "read refined extremes: map " + std::to_string(stored.id) + " not found");
   }
-  EXPECT_EQ(meta(path, "schema_version"), 5);
+  EXPECT_EQ(meta(path, "schema_version"), 6);
   EXPECT_EQ(test::query_int(path, "SELECT count(*) FROM map_refined_extremes"), 0);
 }
 
@@ -195,7 +197,7 @@ TEST(StorageSqliteMigration, NewerSchemaIsRefusedAndTheFileIsUntouched) {
   ASSERT_EQ(entries(), 1);
 
   const std::string message = "open " + path +
-                              ": database schema version 7 is newer than this build supports (5); "
+                              ": database schema version 7 is newer than this build supports (6); "
                               "upgrade safetymapd";
   EXPECT_STORAGE_ERROR(SqliteStore store(path), ErrorKind::kSchemaTooNew, message);
   EXPECT_EQ(test::file_sha256(path), before);
@@ -219,7 +221,7 @@ TEST(StorageSqliteMigration, ReadOnlyStoreDoesNotMigrate) {
   options.read_only = true;
   EXPECT_STORAGE_ERROR(SqliteStore store(path, options), ErrorKind::kIncompatibleSchema,
                        "open " + path +
-                           ": database schema version 1 is older than this build (5) and the "
+                           ": database schema version 1 is older than this build (6) and the "
                            "store is read-only; open it read-write once to migrate");
   EXPECT_EQ(test::file_sha256(path), before);
 }
@@ -280,7 +282,7 @@ TEST_P(StorageSchemaVersions, NewDatabaseStartsEmptyAtTheCurrentVersion) {
   const OpenedStore opened = open_store(db_->spec(), {});
   EXPECT_TRUE(opened.created);
   EXPECT_THAT(opened.store->list_robots(), IsEmpty());
-  EXPECT_EQ(meta("schema_version"), 5);
+  EXPECT_EQ(meta("schema_version"), 6);
   EXPECT_EQ(meta("compatible_version"), 4);
   EXPECT_FALSE(open_store(db_->spec(), {}).created);
 }
@@ -289,7 +291,7 @@ TEST_P(StorageSchemaVersions, NewerSchemaIsRefusedAndLeftAlone) {
   db_->open()->put_robot(test::make_robot("arm"));
   set_versions(7, 7);
   const std::string message = "open " + db_->where() +
-                              ": database schema version 7 is newer than this build supports (5); "
+                              ": database schema version 7 is newer than this build supports (6); "
                               "upgrade safetymapd";
   EXPECT_STORAGE_ERROR(db_->open(), ErrorKind::kSchemaTooNew, message);
   EXPECT_STORAGE_ERROR(db_->open(read_only()), ErrorKind::kSchemaTooNew, message);
@@ -299,14 +301,14 @@ TEST_P(StorageSchemaVersions, NewerSchemaIsRefusedAndLeftAlone) {
 
 TEST_P(StorageSchemaVersions, NewerButCompatibleSchemaOpensUnchanged) {
   const RobotRecord robot = db_->open()->put_robot(test::make_robot("arm"));
-  set_versions(6, 4);  // a future additive version that this build may still use
+  set_versions(7, 4);  // a future additive version that this build may still use
   {
     const auto store = db_->open();
     EXPECT_THAT(store->list_robots(), ElementsAre(robot));
     store->put_map(test::make_map(robot.id, "p", 1, 10, 1));
   }
   EXPECT_THAT(db_->open(read_only())->list_robots(), ElementsAre(robot));
-  EXPECT_EQ(meta("schema_version"), 6);  // never downgraded
+  EXPECT_EQ(meta("schema_version"), 7);  // never downgraded
   EXPECT_EQ(meta("compatible_version"), 4);
 }
 
@@ -320,6 +322,7 @@ TEST_P(StorageSchemaVersions, Version3GainsRobotNames) {
     robot = store->put_robot(test::make_robot("arm"));
     map = store->put_map(test::make_map(robot.id, "p", 1, 10, 1));
   }
+  db_->execute("DROP TABLE map_figure_columns");
   db_->execute("DROP TABLE map_figures");
   db_->execute("DROP TABLE robot_names");
   set_versions(3, 2);
@@ -333,7 +336,7 @@ TEST_P(StorageSchemaVersions, Version3GainsRobotNames) {
     EXPECT_EQ(store->find_robot_by_name("cell7"), named);
     EXPECT_EQ(store->find_map(robot.id, "p"), map);  // the maps are the robot's, by any name
   }
-  EXPECT_EQ(meta("schema_version"), 5);
+  EXPECT_EQ(meta("schema_version"), 6);
   EXPECT_EQ(meta("compatible_version"), 4);
   EXPECT_EQ(db_->query_int("SELECT count(*) FROM robot_names"), 1);
 }
@@ -348,6 +351,7 @@ TEST_P(StorageSchemaVersions, Version4GainsMapFiguresAndStaysCompatible) {
     robot = store->put_robot(test::make_robot("arm"));
     old_map = store->put_map(test::make_map(robot.id, "p", 1, 10, 1));
   }
+  db_->execute("DROP TABLE map_figure_columns");
   db_->execute("DROP TABLE map_figures");
   set_versions(4, 4);
   {
@@ -360,9 +364,44 @@ TEST_P(StorageSchemaVersions, Version4GainsMapFiguresAndStaysCompatible) {
     EXPECT_EQ(store->read_figures(stored.id), with_figures.figures);
     EXPECT_NO_THROW(store->verify_map(stored.id));
   }
-  EXPECT_EQ(meta("schema_version"), 5);
+  EXPECT_EQ(meta("schema_version"), 6);
   EXPECT_EQ(meta("compatible_version"), 4);
   EXPECT_EQ(db_->query_int("SELECT count(*) FROM map_figures"), 1);
+}
+
+// Version 6 only adds map_figure_columns: a version-5 database (here made by dropping it) keeps
+// its maps and their version-5 figures, which have no columns until they are added; a map stored
+// now keeps its columns; compatible_version stays 4 (older code ignores the table).
+TEST_P(StorageSchemaVersions, Version5GainsFigureColumnsAndStaysCompatible) {
+  RobotRecord robot;
+  MapRecord old_map;
+  NewMap old_row;
+  {
+    const auto store = db_->open();
+    robot = store->put_robot(test::make_robot("arm"));
+    old_row = test::make_map(robot.id, "p", 1, 10, 1);
+    old_row.figures = std::string("SMF1\0figures", 12);
+    old_map = store->put_map(old_row);
+  }
+  db_->execute("DROP TABLE map_figure_columns");
+  set_versions(5, 4);
+  {
+    const auto store = db_->open();
+    EXPECT_THAT(store->list_maps(robot.id), ElementsAre(old_map));
+    EXPECT_EQ(store->read_figures(old_map.id), old_row.figures);
+    EXPECT_THAT(store->read_figure_columns(old_map.id, {}), IsEmpty());
+    EXPECT_TRUE(store->add_figure_columns(old_map.id, {{"cuboids", "c"}}));
+    EXPECT_EQ(store->get_map(old_map.id), old_map);
+    NewMap with_columns = test::make_map(robot.id, "q", 1, 10, 2);
+    with_columns.figure_columns = {{"cuboids", std::string("SMC1\0", 5)}};
+    const MapRecord stored = store->put_map(with_columns);
+    EXPECT_EQ(store->read_figure_columns(stored.id, {"cuboids"}), with_columns.figure_columns);
+    EXPECT_EQ(store->read_figures(stored.id), std::nullopt);
+    EXPECT_NO_THROW(store->verify_map(stored.id));
+  }
+  EXPECT_EQ(meta("schema_version"), 6);
+  EXPECT_EQ(meta("compatible_version"), 4);
+  EXPECT_EQ(db_->query_int("SELECT count(*) FROM map_figure_columns"), 2);
 }
 
 TEST_P(StorageSchemaVersions, MissingVersionIsRefused) {
@@ -384,7 +423,7 @@ TEST_P(StorageSchemaVersions, ReadOnlyStoreNeedsAnExistingCurrentSchema) {
   db_->execute("SELECT 1");  // an empty database (SQLite: creates the file)
   EXPECT_STORAGE_ERROR(db_->open(read_only()), ErrorKind::kIncompatibleSchema,
                        "open " + db_->where() +
-                           ": database schema version 0 is older than this build (5) and the "
+                           ": database schema version 0 is older than this build (6) and the "
                            "store is read-only; open it read-write once to migrate");
 }
 
