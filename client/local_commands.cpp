@@ -752,7 +752,8 @@ int map_command(const Args& args, std::ostream& out, std::ostream& /*err*/) {
   const engine::MapHandle handle = service.get_map_figures(map_id, view);
   pb::GetMapResponse response;
   rpc::to_proto(handle.record, handle.map.get(), response.mutable_map());
-  rpc::to_proto(engine::map_view(*handle.map, handle.refinement.get(), view),
+  rpc::to_proto(engine::map_view(*handle.map, handle.refinement.get(), view, nullptr,
+                                 handle.figure_columns.get()),
                 response.mutable_view());
   if (args.has("json")) {
     out << proto_json(response) << "\n";

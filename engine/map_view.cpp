@@ -201,7 +201,8 @@ std::vector<int> check_view(const MapViewRequest& request, const SafetyMap& map,
 }
 
 MapView map_view(const SafetyMap& map, const MapRefinement* refinement,
-                 const MapViewRequest& request, const std::atomic<bool>* cancel) {
+                 const MapViewRequest& request, const std::atomic<bool>* cancel,
+                 const FigureColumnValues* columns) {
   MapView view;
   view.grid = view_grid(map, request.axis);
   const std::vector<int> directions = check_view(request, map, view.grid);
@@ -224,6 +225,19 @@ MapView map_view(const SafetyMap& map, const MapRefinement* refinement,
   if (!from_figures && map.size() == 0 && !map.cuboids.empty()) {
     throw std::logic_error("map_view: this view reads samples; the map holds figures alone");
   }
+  // Per direction of the request's, its column when the figures come from columns.
+  std::vector<const std::vector<double>*> column_of(directions.size(), nullptr);
+  if (columns) {
+    const std::vector<FigureColumnId> needed = view_columns(request, directions);
+    for (std::size_t i = 0; i < needed.size(); ++i) {
+      const auto it = columns->find(figure_column_name(needed[i]));
+      if (!from_figures || it == columns->end() || it->second->size() != map.cuboids.size())
+        throw std::logic_error("map_view: the view reads a column the map lacks");
+      column_of[i] = it->second.get();
+    }
+  } else if (map.summaries.size() != map.cuboids.size() * static_cast<std::size_t>(D)) {
+    throw std::logic_error("map_view: the map has no summaries");
+  }
   for (std::size_t c = 0; c < map.cuboids.size(); ++c) {
     if (cancel && cancel->load()) throw Cancelled();
     const Eigen::Vector3i& index = map.cuboids[c].index;
@@ -232,10 +246,12 @@ MapView map_view(const SafetyMap& map, const MapRefinement* refinement,
                                static_cast<std::size_t>(g.columns) +
                            static_cast<std::size_t>(index[g.column_axis] - g.first_column);
     const int cuboid = static_cast<int>(c);
-    for (int d : directions) {
+    for (std::size_t i = 0; i < directions.size(); ++i) {
+      const int d = directions[i];
       double v = 0.0;
-      const DirectionSummary& s =
-          map.summaries[c * static_cast<std::size_t>(D) + static_cast<std::size_t>(d)];
+      const auto summary = [&]() -> const DirectionSummary& {
+        return map.summaries[c * static_cast<std::size_t>(D) + static_cast<std::size_t>(d)];
+      };
       if (request.figure == ViewFigure::kSafeVelocity && from_figures) {
         // As map_iso_summaries sets them (GetMap), from the cuboid's extremes alone.
         const bool lowest = statistic == ViewStatistic::kMin;
@@ -244,10 +260,14 @@ MapView map_view(const SafetyMap& map, const MapRefinement* refinement,
           const RefinedRegion region = refined_iso_summaries(*refined, request.iso).front();
           v = lowest ? region.safe_velocity_min_mps : region.safe_velocity_max_mps;
         } else {
-          v = safe_velocity(lowest ? s.reflected_mass_kg.max : s.reflected_mass_kg.min,
-                            request.iso.regions.front(), request.iso.contact)
-                  .v_max_m_per_s;
+          // The column holds the same mass (view_columns).
+          const double mass = columns  ? (*column_of[i])[c]
+                              : lowest ? summary().reflected_mass_kg.max
+                                       : summary().reflected_mass_kg.min;
+          v = safe_velocity(mass, request.iso.regions.front(), request.iso.contact).v_max_m_per_s;
         }
+      } else if (columns) {
+        v = (*column_of[i])[c];
       } else if (iso_figure(request.figure)) {
         const CuboidRefinement* refined = refinement ? find_cell(*refinement, cuboid, d) : nullptr;
         const RegionSummary region =
@@ -256,6 +276,7 @@ MapView map_view(const SafetyMap& map, const MapRefinement* refinement,
                 ? region.fraction_faster
                 : statistic_of(region.safe_velocity_mps, statistic);
       } else {
+        const DirectionSummary& s = summary();
         const Stats& stats = request.figure == ViewFigure::kReflectedMass ? s.reflected_mass_kg
                              : request.figure == ViewFigure::kOmegaZero   ? s.omega_zero_mps
                                                                           : s.omega_free_mps;

@@ -6,7 +6,11 @@
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "core/refine/refine.hpp"
@@ -73,10 +77,17 @@ bool view_reads_samples(const MapViewRequest& request);
 std::vector<FigureColumnId> view_columns(const MapViewRequest& request,
                                          const std::vector<int>& directions);
 
+/// The figure columns read of a map of figures alone (Service::get_map_figures), by
+/// figure_column_name: each cuboid's value. Such a map has no summaries.
+using FigureColumnValues =
+    std::map<std::string, std::shared_ptr<const std::vector<double>>, std::less<>>;
+
 /// The view; `refinement` (null: none) sets the safe velocities of refined cells as GetMap does.
-/// Throws Cancelled when `cancel` becomes true; std::logic_error when the view reads samples and
-/// the map has none.
+/// The figures come from `columns` when given (view_columns must be among them), else from the
+/// map's summaries. Throws Cancelled when `cancel` becomes true; std::logic_error when the view
+/// reads samples or columns the map lacks.
 MapView map_view(const SafetyMap& map, const MapRefinement* refinement,
-                 const MapViewRequest& request, const std::atomic<bool>* cancel = nullptr);
+                 const MapViewRequest& request, const std::atomic<bool>* cancel = nullptr,
+                 const FigureColumnValues* columns = nullptr);
 
 }  // namespace safetymap::engine

@@ -504,17 +504,22 @@ MapHandle Service::handle_of(const Cached& entry) {
   handle.map = entry.map;
   handle.refinement = entry.refinement;
   handle.figures_only = entry.figures_only;
+  handle.figure_columns = entry.columns;
   return handle;
 }
 
 void Service::remember(Cached entry) {
   const std::int64_t map_id = entry.record.id;
-  const std::size_t bytes = map_memory_bytes(*entry.map);
+  std::size_t bytes = map_memory_bytes(*entry.map);
+  if (entry.columns) {
+    for (const auto& [name, values] : *entry.columns) bytes += values->size() * sizeof(double);
+  }
   std::lock_guard lock(mutex_);
   for (auto it = lru_.begin(); it != lru_.end(); ++it) {
     if (it->map_id != map_id || it->value.figures_only != entry.figures_only) continue;
     // A map of figures alone with more columns replaces the one cached.
-    if (!entry.figures_only || it->value.columns_read == entry.columns_read) return;
+    const auto count = [](const Cached& c) { return c.columns ? c.columns->size() : 0; };
+    if (!entry.figures_only || count(it->value) >= count(entry)) return;
     stats_.bytes -= it->bytes;
     lru_.erase(it);
     break;
@@ -708,13 +713,6 @@ MapHandle Service::get_map_figures(std::int64_t map_id, const MapViewRequest& vi
 
 namespace {
 
-std::size_t figure_column_index(const FigureColumnId& column, int directions) {
-  return (static_cast<std::size_t>(column.figure) * 5 +
-          static_cast<std::size_t>(column.statistic)) *
-             static_cast<std::size_t>(directions) +
-         static_cast<std::size_t>(column.direction);
-}
-
 [[noreturn]] void corrupt_figures(std::int64_t map_id, const std::string& why) {
   throw storage::StorageError(storage::ErrorKind::kCorrupt,
                               "map " + std::to_string(map_id) + ": " + why);
@@ -724,35 +722,32 @@ std::size_t figure_column_index(const FigureColumnId& column, int directions) {
 
 Service::Cached Service::figures_with(const Cached* entry, std::int64_t map_id,
                                       const std::vector<FigureColumnId>& columns) {
-  const int D = entry->map->num_directions();
-  std::vector<FigureColumnId> missing;
-  std::vector<std::string> names;
+  std::vector<std::string> missing;
   for (const FigureColumnId& column : columns) {
-    const std::size_t at = figure_column_index(column, D);
-    if (!entry->columns_read.empty() && !entry->columns_read[at] &&
-        std::find(missing.begin(), missing.end(), column) == missing.end()) {
-      missing.push_back(column);
-      names.push_back(figure_column_name(column));
+    std::string name = figure_column_name(column);
+    if (entry->columns && !entry->columns->count(name) &&
+        std::find(missing.begin(), missing.end(), name) == missing.end()) {
+      missing.push_back(std::move(name));
     }
   }
   if (missing.empty()) {
     remember(*entry);  // when just read; a cached entry stays as it is
     return *entry;
   }
-  const std::vector<storage::FigureColumn> read = store_.read_figure_columns(map_id, names);
-  Cached more = *entry;
-  auto map = std::make_shared<SafetyMap>(*entry->map);
+  const std::vector<storage::FigureColumn> read = store_.read_figure_columns(map_id, missing);
+  auto more_columns = std::make_shared<FigureColumnValues>(*entry->columns);
   for (std::size_t i = 0; i < missing.size(); ++i) {
-    if (i >= read.size() || read[i].name != names[i])
-      corrupt_figures(map_id, "its figures lack the column " + names[i]);
+    if (i >= read.size() || read[i].name != missing[i])
+      corrupt_figures(map_id, "its figures lack the column " + missing[i]);
     try {
-      decode_figure_column(read[i].data, missing[i], *map);
+      (*more_columns)[missing[i]] = std::make_shared<const std::vector<double>>(
+          decode_figure_column(read[i].data, entry->map->cuboids.size()));
     } catch (const InvalidInput& e) {
-      corrupt_figures(map_id, e.what());
+      corrupt_figures(map_id, "figure column " + missing[i] + ": " + e.what());
     }
-    more.columns_read[figure_column_index(missing[i], D)] = true;
   }
-  more.map = map;
+  Cached more = *entry;
+  more.columns = std::move(more_columns);
   remember(more);
   return more;
 }
@@ -768,22 +763,20 @@ Service::Cached Service::read_map_cuboids(std::int64_t map_id) {
   auto map = std::make_shared<SafetyMap>();
   map->params = decode_params(params_blobs[0].data, map->dof);
   map->drawn = map->params.samples;
+  std::vector<std::int64_t> counts;
   try {
-    decode_cuboids_column(cuboids.front().data, *map);
+    counts = decode_cuboids_column(cuboids.front().data, *map);
   } catch (const InvalidInput& e) {
     corrupt_figures(map_id, e.what());
   }
   std::int64_t samples = 0;
-  const std::size_t D = static_cast<std::size_t>(map->num_directions());
-  for (std::size_t c = 0; D > 0 && c < map->cuboids.size(); ++c)
-    samples += map->summaries[c * D].count;
-  if (D > 0 && samples != record->sample_count) {
+  for (const std::int64_t n : counts) samples += n;
+  if (map->num_directions() > 0 && samples != record->sample_count) {
     corrupt_figures(map_id, "its figures count " + std::to_string(samples) +
                                 " samples, its record says " +
                                 std::to_string(record->sample_count));
   }
-  Cached entry{*record, map, nullptr, true};
-  entry.columns_read.assign(15 * D, false);
+  Cached entry{*record, map, nullptr, true, std::make_shared<const FigureColumnValues>()};
   if (map_params_from_json(record->params_json).refine.enabled) {
     entry.refinement = std::make_shared<const MapRefinement>(
         refinement_from_rows(store_.read_refined(map_id), *map, map_id));

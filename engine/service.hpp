@@ -57,6 +57,9 @@ struct MapHandle {
   // True when `map` holds only the per-cuboid figures (get_map_figures): cuboids with their
   // index and bounds but no sample lists, and no sample arrays.
   bool figures_only = false;
+  // Of a map of figures alone, the figure columns read (its summaries are then empty); null: the
+  // map's summaries hold every figure.
+  std::shared_ptr<const FigureColumnValues> figure_columns;
 };
 
 struct CacheStats {
@@ -191,9 +194,8 @@ class Service {
     std::shared_ptr<const SafetyMap> map;
     std::shared_ptr<const MapRefinement> refinement;
     bool figures_only = false;  // a map of figures alone (get_map_figures)
-    // Of a map of figures alone, per figure column (figure_column_index) whether it was read;
-    // empty: every column.
-    std::vector<bool> columns_read = {};
+    // Of a map of figures alone, the columns read; null: its summaries hold every figure.
+    std::shared_ptr<const FigureColumnValues> columns = {};
   };
   // A map's figures as a view needs them (get_map_figures): its cuboids, the columns
   // `columns` added to `entry`'s (null: none cached).

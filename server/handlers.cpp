@@ -402,8 +402,9 @@ void Handlers::get_map_view(const pb::GetMapRequest& request, engine::MapHandle 
   size.wire += response.ByteSizeLong();
   if (size.wire > limits_.max_message_bytes) reply_too_large(size.wire, what());
   ticket.reserve(size.held_bytes(), [&] { return "GetMap's reply (" + what() + ")"; });
-  rpc::to_proto(engine::map_view(map, handle.refinement.get(), view, &cancel),
-                response.mutable_view());
+  rpc::to_proto(
+      engine::map_view(map, handle.refinement.get(), view, &cancel, handle.figure_columns.get()),
+      response.mutable_view());
   check_reply(response);
 }
 

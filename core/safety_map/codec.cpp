@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <bit>
 #include <cstring>
-#include <limits>
 
 #include "core/common/error.hpp"
 
@@ -385,7 +384,7 @@ std::vector<std::pair<std::string, std::string>> encode_figure_columns(const Saf
   return columns;
 }
 
-void decode_cuboids_column(const std::string& bytes, SafetyMap& map) {
+std::vector<std::int64_t> decode_cuboids_column(const std::string& bytes, SafetyMap& map) {
   Reader r(bytes, "map figure column cuboids");
   r.tag("SMC1");
   const std::size_t D = static_cast<std::size_t>(map.num_directions());
@@ -398,10 +397,8 @@ void decode_cuboids_column(const std::string& bytes, SafetyMap& map) {
   }
   const Vec3 origin = map.params.bounds ? Vec3(map.params.bounds->min()) : Vec3::Zero();
   const double side = map.params.cuboid_side_m;
-  const double nan = std::numeric_limits<double>::quiet_NaN();
-  const Stats unread{nan, nan, nan, nan, nan};
   map.cuboids.assign(static_cast<std::size_t>(count), {});
-  map.summaries.assign(map.cuboids.size() * D, {0, unread, unread, unread});
+  std::vector<std::int64_t> samples(map.cuboids.size());
   for (std::size_t c = 0; c < map.cuboids.size(); ++c) {
     Cuboid& cuboid = map.cuboids[c];
     for (int i = 0; i < 3; ++i) cuboid.index[i] = static_cast<std::int32_t>(r.u32());
@@ -415,29 +412,25 @@ void decode_cuboids_column(const std::string& bytes, SafetyMap& map) {
     // As index_and_summarize sets them, bit for bit.
     const Vec3 low = origin + side * cuboid.index.cast<double>();
     cuboid.bounds = Eigen::AlignedBox3d(low, low + Vec3::Constant(side));
-    const std::int64_t samples = r.u32();
-    if (D > 0 && samples < 1) r.fail("a cuboid without samples");
-    for (std::size_t d = 0; d < D; ++d) map.summaries[c * D + d].count = samples;
+    samples[c] = r.u32();
+    if (D > 0 && samples[c] < 1) r.fail("a cuboid without samples");
   }
   r.finish();
+  return samples;
 }
 
-void decode_figure_column(const std::string& bytes, const FigureColumnId& column, SafetyMap& map) {
-  const std::string name = figure_column_name(column);
+std::vector<double> decode_figure_column(const std::string& bytes, std::size_t cuboids) {
   Reader r(bytes, "map figure column");
   r.tag("SMV1");
-  const std::size_t D = static_cast<std::size_t>(map.num_directions());
-  if (column.direction < 0 || static_cast<std::size_t>(column.direction) >= D)
-    r.fail("column " + name + ": the map has " + std::to_string(D) + " directions");
   const std::uint64_t count = r.u64();
-  if (count != map.cuboids.size() || bytes.size() != kValuesHeaderBytes + 8 * count) {
-    r.fail("column " + name + " holds " + std::to_string(count) + " values for " +
-           std::to_string(map.cuboids.size()) + " cuboids");
+  if (count != cuboids || bytes.size() != kValuesHeaderBytes + 8 * count) {
+    r.fail("it holds " + std::to_string(count) + " values for " + std::to_string(cuboids) +
+           " cuboids");
   }
-  const auto d = static_cast<std::size_t>(column.direction);
-  for (std::size_t c = 0; c < map.cuboids.size(); ++c)
-    figure_value(map.summaries[c * D + d], column.figure, column.statistic) = r.f64();
+  std::vector<double> values(cuboids);
+  for (double& v : values) v = r.f64();
   r.finish();
+  return values;
 }
 
 }  // namespace safetymap

@@ -63,11 +63,11 @@ double figure_value(const DirectionSummary& summary, MapFigure figure, MapStatis
 /// Every column of a map's figures as (name, bytes): kCuboidsColumn, then per figure, statistic
 /// and direction. Bit for bit the figures encode_figures holds.
 std::vector<std::pair<std::string, std::string>> encode_figure_columns(const SafetyMap& map);
-/// From the cuboids column: the cuboids (index and bounds, no sample lists) and summaries (their
-/// counts; every statistic NaN until its column is decoded) of `map` (params and dof already set).
+/// From the cuboids column: the cuboids (index and bounds, no sample lists) of `map` (params and
+/// dof already set; its summaries are left as they are); returns each cuboid's sample count.
 /// Throws InvalidInput on any inconsistency.
-void decode_cuboids_column(const std::string& bytes, SafetyMap& map);
-/// One value column into map.summaries (decode_cuboids_column first). Throws InvalidInput.
-void decode_figure_column(const std::string& bytes, const FigureColumnId& column, SafetyMap& map);
+std::vector<std::int64_t> decode_cuboids_column(const std::string& bytes, SafetyMap& map);
+/// One value column: each of `cuboids` cuboids' value. Throws InvalidInput.
+std::vector<double> decode_figure_column(const std::string& bytes, std::size_t cuboids);
 
 }  // namespace safetymap

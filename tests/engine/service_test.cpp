@@ -188,29 +188,36 @@ TEST(Service, BuildsOnceThenServesTheStoredMapBitForBit) {
 }
 
 // The figures a view reads, bit for bit those of the whole map: of every cuboid and direction
-// the values of these columns (all of them for `columns` empty).
-void expect_figures(const SafetyMap& figures, const SafetyMap& whole,
+// the values of these columns, or every figure (`columns` empty: a map read whole).
+void expect_figures(const MapHandle& figures, const SafetyMap& whole,
                     const std::vector<FigureColumnId>& columns) {
-  EXPECT_EQ(figures.size(), 0);
-  ASSERT_EQ(figures.cuboids.size(), whole.cuboids.size());
-  ASSERT_EQ(figures.summaries.size(), whole.summaries.size());
+  const SafetyMap& map = *figures.map;
+  EXPECT_TRUE(figures.figures_only);
+  EXPECT_EQ(map.size(), 0);
+  ASSERT_EQ(map.cuboids.size(), whole.cuboids.size());
   for (std::size_t c = 0; c < whole.cuboids.size(); ++c) {
-    EXPECT_TRUE(figures.cuboids[c].bounds.isApprox(whole.cuboids[c].bounds, 0.0));
-    EXPECT_EQ(figures.cuboids[c].index, whole.cuboids[c].index);
-    EXPECT_TRUE(figures.cuboids[c].samples.empty());
+    EXPECT_TRUE(map.cuboids[c].bounds.isApprox(whole.cuboids[c].bounds, 0.0));
+    EXPECT_EQ(map.cuboids[c].index, whole.cuboids[c].index);
+    EXPECT_TRUE(map.cuboids[c].samples.empty());
   }
   if (columns.empty()) {
-    EXPECT_EQ(encode_figures(figures), encode_figures(whole));
+    EXPECT_EQ(figures.figure_columns, nullptr);
+    EXPECT_EQ(encode_figures(map), encode_figures(whole));
     return;
   }
+  ASSERT_NE(figures.figure_columns, nullptr);
+  EXPECT_TRUE(map.summaries.empty());
   const std::size_t D = static_cast<std::size_t>(whole.num_directions());
   for (const FigureColumnId& column : columns) {
+    const auto it = figures.figure_columns->find(figure_column_name(column));
+    ASSERT_NE(it, figures.figure_columns->end()) << figure_column_name(column);
+    const std::vector<double>& values = *it->second;
+    ASSERT_EQ(values.size(), whole.cuboids.size());
     for (std::size_t c = 0; c < whole.cuboids.size(); ++c) {
       const std::size_t at = c * D + static_cast<std::size_t>(column.direction);
-      const double got = figure_value(figures.summaries[at], column.figure, column.statistic);
       const double want = figure_value(whole.summaries[at], column.figure, column.statistic);
-      EXPECT_EQ(std::memcmp(&got, &want, sizeof got), 0) << figure_column_name(column) << " " << c;
-      EXPECT_EQ(figures.summaries[at].count, whole.summaries[at].count);
+      EXPECT_EQ(std::memcmp(&values[c], &want, sizeof want), 0)
+          << figure_column_name(column) << " " << c;
     }
   }
 }
@@ -269,19 +276,17 @@ TEST(Service, AViewReadsItsColumnsAndOlderMapsGainTheirsOnce) {
   };
 
   const MapHandle first = service.get_map_figures(columns, mass);
-  EXPECT_TRUE(first.figures_only);
   EXPECT_EQ(first.record.sample_count, 1500);
-  expect_figures(*first.map, *whole[columns],
-                 {{MapFigure::kReflectedMass, MapStatistic::kMedian, 0}});
+  expect_figures(first, *whole[columns], {{MapFigure::kReflectedMass, MapStatistic::kMedian, 0}});
   const MapHandle second = service.get_map_figures(columns, free_p95);
-  expect_figures(*second.map, *whole[columns],
+  expect_figures(second, *whole[columns],
                  all_directions(MapFigure::kOmegaFree, MapStatistic::kP95));
-  expect_figures(*second.map, *whole[columns],
-                 {{MapFigure::kReflectedMass, MapStatistic::kMedian, 0}});
+  expect_figures(second, *whole[columns], {{MapFigure::kReflectedMass, MapStatistic::kMedian, 0}});
   const MapHandle third = service.get_map_figures(columns, safe_min);  // the largest masses
-  expect_figures(*third.map, *whole[columns],
+  expect_figures(third, *whole[columns],
                  all_directions(MapFigure::kReflectedMass, MapStatistic::kMax));
-  EXPECT_EQ(service.get_map_figures(columns, safe_min).map, third.map);  // cached
+  EXPECT_EQ(service.get_map_figures(columns, safe_min).figure_columns,
+            third.figure_columns);  // cached
   EXPECT_EQ(service.cache_stats().map_figures_reads, 1u);
   EXPECT_EQ(service.cache_stats().map_samples_decoded, 0u);
   const MapHandle samples = service.get_map_figures(columns, safe_median);
@@ -291,14 +296,12 @@ TEST(Service, AViewReadsItsColumnsAndOlderMapsGainTheirsOnce) {
 
   // Stored by version-5 code: its row read whole, no sample decoded, its columns added.
   const MapHandle from_row = service.get_map_figures(version5, mass);
-  EXPECT_TRUE(from_row.figures_only);
-  expect_figures(*from_row.map, *whole[version5], {});
+  expect_figures(from_row, *whole[version5], {});
   EXPECT_EQ(service.cache_stats().map_figures_reads, 2u);
   EXPECT_EQ(service.cache_stats().map_samples_decoded, 1u);
   // Stored before version 5: decoded once, its figures kept apart from its samples.
   const MapHandle decoded = service.get_map_figures(without, free_p95);
-  EXPECT_TRUE(decoded.figures_only);
-  expect_figures(*decoded.map, *whole[without], {});
+  expect_figures(decoded, *whole[without], {});
   EXPECT_EQ(service.cache_stats().map_samples_decoded, 2u);
   EXPECT_EQ(service.get_map_figures(without, mass).map, decoded.map);
   EXPECT_EQ(service.cache_stats().map_samples_decoded, 2u);
@@ -313,7 +316,7 @@ TEST(Service, AViewReadsItsColumnsAndOlderMapsGainTheirsOnce) {
 
   // A fresh service reads the added columns.
   Service fresh(store);
-  expect_figures(*fresh.get_map_figures(without, mass).map, *whole[without],
+  expect_figures(fresh.get_map_figures(without, mass), *whole[without],
                  {{MapFigure::kReflectedMass, MapStatistic::kMedian, 0}});
   EXPECT_EQ(fresh.cache_stats().map_samples_decoded, 0u);
   EXPECT_EQ(fresh.cache_stats().map_figures_reads, 1u);
@@ -324,8 +327,7 @@ TEST(Service, AViewReadsItsColumnsAndOlderMapsGainTheirsOnce) {
     options.read_only = true;
     storage::SqliteStore reader(path, options);
     Service reading(reader);
-    expect_figures(*reading.get_map_figures(read_only_without, mass).map, *whole[read_only_without],
-                   {});
+    expect_figures(reading.get_map_figures(read_only_without, mass), *whole[read_only_without], {});
   }
   EXPECT_TRUE(store.read_figure_columns(read_only_without, {}).empty());
 
