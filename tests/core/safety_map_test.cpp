@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <functional>
 #include <random>
 
 #include "core/common/error.hpp"
@@ -261,6 +262,74 @@ TEST(SafetyMap, FiguresRoundTripIsBitExact) {
     std::swap_ranges(swapped.begin() + 16, swapped.begin() + 28, swapped.begin() + 28);
     refused(swapped, "cuboid indices out of order");
   }
+}
+
+// The same figures as columns: the cuboids (index, bounds, sample count) and, per figure,
+// statistic and direction, every cuboid's value, bit for bit; a damaged column is refused saying
+// what is wrong.
+TEST(SafetyMap, FigureColumnsRoundTripAreBitExact) {
+  MapParams params;
+  params.samples = 1200;
+  params.cuboid_side_m = 0.15;
+  params.bounds = Eigen::AlignedBox3d(Vec3(-0.93, -1, -0.7), Vec3(1, 1, 1.2));
+  const SafetyMap map = build_map(puma(), params);
+  const auto columns = encode_figure_columns(map);
+  const std::size_t D = 6, n = map.cuboids.size();
+  ASSERT_EQ(columns.size(), 1 + 3 * 5 * D);
+  EXPECT_EQ(columns[0].first, "cuboids");
+  EXPECT_EQ(columns[0].second.size(), 16 + 16 * n);
+  SafetyMap back;
+  back.params = map.params;
+  back.dof = map.dof;
+  const std::vector<std::int64_t> counts = decode_cuboids_column(columns[0].second, back);
+  ASSERT_EQ(back.cuboids.size(), n);
+  for (std::size_t c = 0; c < n; ++c) {
+    EXPECT_EQ(back.cuboids[c].index, map.cuboids[c].index);
+    EXPECT_TRUE(same_bytes(std::vector<Vec3>{back.cuboids[c].bounds.min()},
+                           std::vector<Vec3>{map.cuboids[c].bounds.min()}));
+    EXPECT_EQ(counts[c], map.summaries[c * D].count);
+  }
+  std::size_t i = 1;
+  for (const MapFigure figure :
+       {MapFigure::kReflectedMass, MapFigure::kOmegaZero, MapFigure::kOmegaFree}) {
+    for (const MapStatistic statistic :
+         {MapStatistic::kMin, MapStatistic::kP05, MapStatistic::kMedian, MapStatistic::kP95,
+          MapStatistic::kMax}) {
+      for (std::size_t d = 0; d < D; ++d, ++i) {
+        const FigureColumnId id{figure, statistic, static_cast<int>(d)};
+        ASSERT_EQ(columns[i].first, figure_column_name(id));
+        const std::vector<double> values = decode_figure_column(columns[i].second, n);
+        std::vector<double> want;
+        for (std::size_t c = 0; c < n; ++c)
+          want.push_back(figure_value(map.summaries[c * D + d], figure, statistic));
+        EXPECT_TRUE(same_bytes(values, want)) << columns[i].first;
+      }
+    }
+  }
+  EXPECT_EQ(columns[1].first, "reflected_mass.min.0");
+  EXPECT_EQ(columns.back().first, "omega_free.max.5");
+
+  const auto refused = [&](const std::function<void()>& decode, const std::string& why) {
+    try {
+      decode();
+      ADD_FAILURE() << "accepted: " << why;
+    } catch (const InvalidInput& e) {
+      EXPECT_THAT(e.what(), HasSubstr(why));
+    }
+  };
+  const std::string& cuboids = columns[0].second;
+  const std::string& values = columns[1].second;
+  SafetyMap target;
+  target.params = map.params;
+  refused([&] { decode_cuboids_column(cuboids.substr(0, cuboids.size() - 3), target); },
+          "map figure column cuboids: size mismatch");
+  refused([&] { decode_cuboids_column("SMV1" + cuboids.substr(4), target); },
+          "map figure column cuboids: bad tag");
+  refused([&] { decode_figure_column(values, n + 1); }, "map figure column: it holds " +
+                                                            std::to_string(n) + " values for " +
+                                                            std::to_string(n + 1) + " cuboids");
+  refused([&] { decode_figure_column(values + "x", n); }, "map figure column: it holds");
+  refused([&] { decode_figure_column(values.substr(0, 7), n); }, "map figure column: truncated");
 }
 
 TEST(SafetyMap, ProgressAndCancellation) {
