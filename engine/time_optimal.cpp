@@ -293,6 +293,8 @@ struct Solver {
       check_in_limits(s);
       speed_limit_at(model, ws, request.path, plan, q, dq.col(i), state);
       const auto k = static_cast<std::size_t>(i);
+      // The re-check's first sample of interval i is this state (the same s, q and q').
+      if (i < N) iso_at_unit_speed[k * kVerificationFactor] = state.max_ratio;
       for (int j = 0; j < n; ++j) {
         const double rate = std::abs(dq(j, i));
         if (!(rate > 0.0)) continue;
@@ -388,7 +390,8 @@ struct Solver {
 
   // Every limit from scratch at kVerificationFactor sub-intervals per interval, s-dot and s-ddot
   // as the discretisation has them (x linear in s, s-ddot constant per interval). The ISO ratios
-  // are evaluated on the first call only (iso_at_unit_speed).
+  // are evaluated on the first call only (iso_at_unit_speed), those at the grid points by
+  // grid_bounds.
   Ratios verify() {
     Ratios worst;
     for (int i = 0; i < N; ++i) {

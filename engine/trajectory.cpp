@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
 
 #include "core/common/error.hpp"
 #include "core/kinematics/kinematics.hpp"
@@ -38,8 +39,20 @@ PointSpeed no_motion(double speed_mps) {
   return out;
 }
 
-// Speed of the point with velocity v, its exact mass along u from K_pseudo* and its binding limit.
-PointSpeed point_speed(const Vec3& v, const Mat6& K_pseudo_star, const Vec3& r_W,
+// The exact reflected mass of one state along u at the offset r_W from the tip origin: the
+// payload's factored update when it carries one, else K_pseudo shifted to the point.
+struct StateMass {
+  const Mat6& K_pseudo;
+  const ExactPayloadUpdate* payload;  // prepared for this state; nullptr: no payload
+
+  ReflectedMass along(const Vec3& u, const Vec3& r_W) const {
+    if (payload) return payload->mass(u, r_W);
+    return reflected_mass(shift_pseudo_kinetic_energy(K_pseudo, r_W), u);
+  }
+};
+
+// Speed of the point with velocity v, its exact mass along u and its binding limit.
+PointSpeed point_speed(const Vec3& v, const StateMass& state_mass, const Vec3& r_W,
                        const PlannedPoint& point, ContactType contact_type) {
   const double speed = v.norm();
   // Not finite (joint velocities near overflow): check_trajectory refuses the sample.
@@ -47,7 +60,7 @@ PointSpeed point_speed(const Vec3& v, const Mat6& K_pseudo_star, const Vec3& r_W
   PointSpeed out;
   out.speed_mps = speed;
   out.u = v / speed;
-  out.mass = reflected_mass(shift_pseudo_kinetic_energy(K_pseudo_star, r_W), *out.u);
+  out.mass = state_mass.along(*out.u, r_W);
   for (std::size_t r = 0; r < point.regions.size(); ++r) {
     const SafeVelocity limit =
         point_safe_velocity(out.mass->mass_kg, point.regions[r], contact_type, point.contact);
@@ -158,6 +171,7 @@ SpeedLimitPlan plan_points(const Model& model, const TrajectoryRequest& request)
     add(p.point.name, p.point.p_EP, p.point.contact,
         p.regions.empty() ? request.iso.regions : p.regions);
   }
+  if (request.payload) plan.payload_update.emplace(*request.payload);
   if (request.payload && request.payload->shape) {
     plan.leading = true;
     add(std::string(kLeadingPointName), Vec3::Zero(), request.payload->leading_contact,
@@ -194,10 +208,13 @@ void evaluate_sample(const Model& model, Workspace& ws, const TrajectoryRequest&
                      TrajectorySample& sample) {
   const VecX& qd_max = setup.qd_max;
   compute_dynamics(model, ws, sample.q);
-  const Mat6 K_pseudo_star =
-      request.payload
-          ? exact_update(ws.K_pseudo, payload_spatial_inertia(*request.payload, ws.X_WE.R))
-          : ws.K_pseudo;
+  std::optional<ExactPayloadUpdate> payload_update;
+  if (request.payload) {
+    if (!setup.payload_update) throw std::logic_error("a payload's plan without its update");
+    payload_update = *setup.payload_update;
+    payload_update->prepare(ws.K_pseudo, ws.X_WE.R);
+  }
+  const StateMass state_mass{ws.K_pseudo, payload_update ? &*payload_update : nullptr};
   const ContactType contact_type = request.iso.contact;
   const std::size_t points_of_interest = request.points.size();
   sample.points.clear();
@@ -205,11 +222,11 @@ void evaluate_sample(const Model& model, Workspace& ws, const TrajectoryRequest&
   sample.joint = 0;
   const Vec3 v_tip = ws.J_WE.topRows<3>() * sample.qd;
   sample.points.push_back(
-      point_speed(v_tip, K_pseudo_star, Vec3::Zero(), setup.points[0], contact_type));
+      point_speed(v_tip, state_mass, Vec3::Zero(), setup.points[0], contact_type));
   for (std::size_t p = 0; p < points_of_interest; ++p) {
     const PlannedPoint& point = setup.points[p + 1];
     point_jacobian(ws, point.p_EP, J_WP);
-    sample.points.push_back(point_speed(J_WP.topRows<3>() * sample.qd, K_pseudo_star,
+    sample.points.push_back(point_speed(J_WP.topRows<3>() * sample.qd, state_mass,
                                         ws.X_WE.R * point.p_EP, point, contact_type));
   }
   if (setup.leading) {
@@ -225,7 +242,7 @@ void evaluate_sample(const Model& model, Workspace& ws, const TrajectoryRequest&
     } else {
       const Vec3 p_EP = leading_point(*request.payload->shape, ws.X_WE.R, direction);
       point_jacobian(ws, p_EP, J_WP);
-      sample.points.push_back(point_speed(J_WP.topRows<3>() * sample.qd, K_pseudo_star,
+      sample.points.push_back(point_speed(J_WP.topRows<3>() * sample.qd, state_mass,
                                           ws.X_WE.R * p_EP, setup.points[1 + points_of_interest],
                                           contact_type));
     }

@@ -148,7 +148,9 @@ struct PlannedPoint {
 struct SpeedLimitPlan {
   std::vector<PlannedPoint> points;
   std::vector<std::string> point_names;
-  bool leading = false;            // the payload shape's leading point follows the points
+  bool leading = false;  // the payload shape's leading point follows the points
+  // The payload's factored exact update (docs/payload.md): each state prepares a copy.
+  std::optional<ExactPayloadUpdate> payload_update;
   VecX qd_max;                     // the joint velocity limits
   std::vector<std::string> notes;  // the assumptions applied to every state
   // The checked points of the robot's link shapes (the whole arm, issue #26), after the tip,

@@ -418,6 +418,50 @@ TEST(TimeOptimal, ConvergesInNAndHoldsEveryLimitBetweenTheGridPoints) {
   EXPECT_LT(d2 / durations[2], 1e-2);
 }
 
+// The verified ratios against a re-check from scratch of the returned timing: every state at
+// kVerificationFactor sub-intervals per grid interval evaluated again by speed_limit_at at its own
+// joint velocity (the solver evaluates each state once at s-dot = 1, takes those at the grid points
+// from the grid's bounds and scales by s-dot). Equal to rounding: tolerance 1e-12 relative (x =
+// s-dot^2 is rebuilt from the returned s-dot).
+TEST(TimeOptimal, VerifiedRatiosEqualARecheckFromScratch) {
+  const Model& puma = shipped_model("puma560");
+  const TimeOptimalRequest request = puma_request(200);
+  const TimeOptimalTrajectory r = solve(puma, request);
+  ASSERT_TRUE(r.converged);
+  const SpeedLimitPlan plan = plan_speed_limit(puma, request.path);
+  const JointSpline spline = path_spline(request.path.waypoints);
+  Workspace ws(puma);
+  StateSpeedLimit state;
+  VecX q(6), dq(6), ddq(6);
+  const VecX v_max = puma.velocity_limits();
+  double iso = 0.0, velocity = 0.0, acceleration = 0.0;
+  const int N = request.grid_points;
+  for (int i = 0; i < N; ++i) {
+    const auto k = static_cast<std::size_t>(i);
+    const double x0 = r.grid[k].sdot * r.grid[k].sdot, x1 = r.grid[k + 1].sdot * r.grid[k + 1].sdot;
+    const double u = r.grid[k].sddot;
+    for (int m = 0; m <= kVerificationFactor; ++m) {
+      const double s = r.grid[k].s + (r.grid[k + 1].s - r.grid[k].s) * m / kVerificationFactor;
+      const double x = std::max(0.0, x0 + (x1 - x0) * m / kVerificationFactor);
+      spline.evaluate(s, q, dq, ddq);
+      const VecX qd = dq * std::sqrt(x);
+      speed_limit_at(puma, ws, request.path, plan, q, qd, state);
+      iso = std::max(iso, state.max_ratio);
+      for (int j = 0; j < 6; ++j) {
+        velocity = std::max(velocity, std::abs(qd[j]) / v_max[j]);
+        acceleration = std::max(acceleration, std::abs(dq[j] * u + ddq[j] * x) / 4.0);
+      }
+    }
+  }
+  std::cout << std::setprecision(17) << "re-check from scratch: ISO " << iso << " (solver "
+            << r.verified_max_ratio << "), joint velocity " << velocity << " ("
+            << r.verified_joint_velocity_ratio << "), joint acceleration " << acceleration << " ("
+            << r.verified_joint_acceleration_ratio << ")\n";
+  EXPECT_NEAR(iso, r.verified_max_ratio, 1e-12 * iso);
+  EXPECT_NEAR(velocity, r.verified_joint_velocity_ratio, 1e-12 * velocity);
+  EXPECT_NEAR(acceleration, r.verified_joint_acceleration_ratio, 1e-12 * acceleration);
+}
+
 TEST(TimeOptimal, NeverSlowerThanUniformScalingOnTheSameLine) {
   // A straight joint-space line at constant speed through 9 waypoints: the spline is the line the
   // existing check interpolates, and its 8 segments at resolution 999 sample it at 1/8000 of its

@@ -7,6 +7,7 @@
 
 #include <atomic>
 #include <cmath>
+#include <iostream>
 #include <limits>
 #include <sstream>
 
@@ -551,6 +552,45 @@ TEST(Trajectory, BoxPayloadLeadingPointIsChecked) {
     EXPECT_NEAR(leading.speed_mps, v.norm(), 1e-7);
     ASSERT_TRUE(leading.mass.has_value());
   }
+}
+
+// The masses come from the payload's factored update (SpeedLimitPlan::payload_update). They
+// equal the unfactored law, reflected_mass(T K_pseudo* T^T) with K_pseudo* = exact_update(K_pseudo,
+// C) at each point's offset, to rounding: measured 1.7e-12 relative at most (the leading point,
+// 0.2 m from the tip), tolerance 1e-10 as the payload's own tests (tests/core/payload_test.cpp).
+TEST(Trajectory, PayloadMassesEqualTheUnfactoredExactUpdate) {
+  const Model& puma = shipped_model("puma560");
+  TrajectoryRequest r = puma_trajectory();
+  BoxShape box;
+  box.centre_m = Vec3(0.0, 0.0, 0.1);
+  box.half_extents_m = Vec3(0.2, 0.05, 0.1);
+  r.payload->shape = PayloadShape{box};
+  const TrajectoryCheck c = check(puma, r);
+  ASSERT_EQ(c.point_names, (std::vector<std::string>{"tip", "tool", "leading"}));
+  Workspace ws(puma);
+  double worst = 0.0;
+  int compared = 0;
+  for (const TrajectorySample& s : c.samples) {
+    compute_dynamics(puma, ws, s.q);
+    const Mat6 K_pseudo_star =
+        exact_update(ws.K_pseudo, payload_spatial_inertia(*r.payload, ws.X_WE.R));
+    const Vec3 v_tip = ws.J_WE.topRows<3>() * s.qd;
+    const Vec3 offsets[3] = {Vec3::Zero(), ws.X_WE.R * r.points[0].point.p_EP,
+                             ws.X_WE.R * leading_point(*r.payload->shape, ws.X_WE.R, v_tip)};
+    for (std::size_t p = 0; p < 3; ++p) {
+      const PointSpeed& ps = s.points[p];
+      ASSERT_TRUE(ps.mass.has_value() && ps.u.has_value());
+      const ReflectedMass reference =
+          reflected_mass(shift_pseudo_kinetic_energy(K_pseudo_star, offsets[p]), *ps.u);
+      ASSERT_TRUE(reference.reachable && ps.mass->reachable);
+      const double error = std::abs(ps.mass->mass_kg - reference.mass_kg) / reference.mass_kg;
+      EXPECT_LE(error, 1e-10) << c.point_names[p] << " at t = " << s.t_s;
+      worst = std::max(worst, error);
+      ++compared;
+    }
+  }
+  std::cout << compared << " masses, largest relative difference " << worst << "\n";
+  EXPECT_GT(compared, 30);
 }
 
 TEST(Trajectory, LeadingPointFollowsThePayloadWhenTheTipTurnsInPlace) {
