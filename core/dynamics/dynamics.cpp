@@ -76,48 +76,64 @@ void mass_matrix(const Model& model, Workspace& ws) {
   }
 }
 
-// In-place Cholesky M = L L^T of a small dense matrix; false if M is not positive definite.
-// Hand-written so that small dynamic sizes never reach Eigen's blocked (allocating) kernels.
-bool cholesky_lower(const MatX& M, MatX& L) {
-  const Eigen::Index n = M.rows();
+namespace {
+
+// Cholesky M = L L^T, Yt = L^-1 J^T by forward substitution and K_pseudo = Yt^T Yt, for n = kN
+// joints known at compile time (kN > 0: the loops unroll) or at run time (kN = 0); the same
+// operations in the same order either way. Hand-written so that small dynamic sizes never reach
+// Eigen's blocked (allocating) kernels. False if M is not positive definite.
+template <int kN>
+bool project_through_cholesky(Workspace& ws, Eigen::Index n_at_run_time) {
+  const Eigen::Index n = kN > 0 ? kN : n_at_run_time;
+  // Column-major n x n (M, L), n x 6 (Yt) and 6 x n (J_WE), indexed directly: with kN > 0 every
+  // offset is a constant.
+  const double* M = ws.M.data();
+  double* L = ws.L.data();
+  double* Yt = ws.Yt.data();
+  const double* J = ws.J_WE.data();
+  const auto at = [n](Eigen::Index i, Eigen::Index j) { return j * n + i; };
   for (Eigen::Index j = 0; j < n; ++j) {
-    double d = M(j, j);
-    for (Eigen::Index k = 0; k < j; ++k) d -= L(j, k) * L(j, k);
+    double d = M[at(j, j)];
+    for (Eigen::Index k = 0; k < j; ++k) d -= L[at(j, k)] * L[at(j, k)];
     if (!(d > 0.0) || !std::isfinite(d)) return false;
     const double l_jj = std::sqrt(d);
-    L(j, j) = l_jj;
+    L[at(j, j)] = l_jj;
     for (Eigen::Index i = j + 1; i < n; ++i) {
-      double s = M(i, j);
-      for (Eigen::Index k = 0; k < j; ++k) s -= L(i, k) * L(j, k);
-      L(i, j) = s / l_jj;
+      double s = M[at(i, j)];
+      for (Eigen::Index k = 0; k < j; ++k) s -= L[at(i, k)] * L[at(j, k)];
+      L[at(i, j)] = s / l_jj;
     }
   }
-  return true;
-}
-
-void pseudo_kinetic_energy(const Model& model, Workspace& ws) {
-  check_workspace(model, ws);
-  if (!cholesky_lower(ws.M, ws.L)) {
-    throw NotApplicable("the mass matrix of '" + model.name() +
-                        "' is not positive definite at this configuration (a joint moves no "
-                        "inertia; add link inertials or an armature override)");
-  }
-  // Yt = L^-1 J^T by forward substitution, then K_pseudo = Yt^T Yt.
-  const Eigen::Index n = ws.M.rows();
   for (int c = 0; c < 6; ++c) {
     for (Eigen::Index i = 0; i < n; ++i) {
-      double s = ws.J_WE(c, i);
-      for (Eigen::Index k = 0; k < i; ++k) s -= ws.L(i, k) * ws.Yt(k, c);
-      ws.Yt(i, c) = s / ws.L(i, i);
+      double s = J[i * 6 + c];
+      for (Eigen::Index k = 0; k < i; ++k) s -= L[at(i, k)] * Yt[at(k, c)];
+      Yt[at(i, c)] = s / L[at(i, i)];
     }
   }
   for (int a = 0; a < 6; ++a) {
     for (int b = a; b < 6; ++b) {
       double s = 0.0;
-      for (Eigen::Index i = 0; i < n; ++i) s += ws.Yt(i, a) * ws.Yt(i, b);
+      for (Eigen::Index i = 0; i < n; ++i) s += Yt[at(i, a)] * Yt[at(i, b)];
       ws.K_pseudo(a, b) = s;
       ws.K_pseudo(b, a) = s;
     }
+  }
+  return true;
+}
+
+}  // namespace
+
+void pseudo_kinetic_energy(const Model& model, Workspace& ws) {
+  check_workspace(model, ws);
+  const Eigen::Index n = ws.M.rows();
+  const bool positive_definite = n == 6   ? project_through_cholesky<6>(ws, n)
+                                 : n == 7 ? project_through_cholesky<7>(ws, n)
+                                          : project_through_cholesky<0>(ws, n);
+  if (!positive_definite) {
+    throw NotApplicable("the mass matrix of '" + model.name() +
+                        "' is not positive definite at this configuration (a joint moves no "
+                        "inertia; add link inertials or an armature override)");
   }
 }
 
