@@ -11,6 +11,7 @@ safetymap_warnings(safetymap_common)
 
 add_library(safetymap_model model/model.cpp model/rigid_inertia.cpp model/urdf_loader.cpp
   model/link_shapes.cpp)
+target_sources(safetymap_model PRIVATE model/workspace.cpp)
 target_link_libraries(safetymap_model PUBLIC safetymap_common PRIVATE PkgConfig::URDFDOM)
 safetymap_warnings(safetymap_model)
 

@@ -5,7 +5,7 @@
 #include <limits>
 
 #include "core/common/error.hpp"
-#include "core/kinematics/kinematics.hpp"
+#include "core/model/workspace.hpp"
 
 namespace safetymap::engine {
 

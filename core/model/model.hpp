@@ -1,6 +1,6 @@
 #pragma once
 // Immutable kinematic-dynamic model of a serial chain, shared read-only between threads.
-// Per-thread scratch memory lives in Workspace (core/kinematics/kinematics.hpp).
+// Per-thread scratch memory lives in Workspace (core/model/workspace.hpp).
 #include <limits>
 #include <map>
 #include <string>

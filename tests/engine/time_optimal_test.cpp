@@ -9,8 +9,8 @@
 #include <limits>
 #include <sstream>
 
-#include "core/kinematics/kinematics.hpp"
 #include "core/model/urdf_loader.hpp"
+#include "core/model/workspace.hpp"
 #include "engine/query.hpp"
 #include "engine/time_optimal.hpp"
 #include "tests/support/error_of.hpp"
