@@ -345,7 +345,8 @@ TEST_F(TrajectoryRpc, UniformScalingIsTight) {
   EXPECT_NEAR(scaled.max_ratio(), 1.0, 1e-12);
   EXPECT_EQ(scaled.limiting().point(), reply.limiting().point());
   EXPECT_EQ(scaled.limiting().segment(), reply.limiting().segment());
-  EXPECT_EQ(scaled.retimed().added_time_s(), 0.0);
+  // Nothing to retime but rounding (the ratio lands within an ulp or so of 1).
+  EXPECT_NEAR(scaled.retimed().added_time_s(), 0.0, 1e-12);
 }
 
 TEST_F(TrajectoryRpc, BadInputIsNamedByWaypointAndField) {
