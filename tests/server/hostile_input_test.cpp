@@ -127,6 +127,33 @@ pb::RegisterRobotRequest base_register() {
   return r;
 }
 
+// The planar arm with a collision mesh on l2 and the hull that the CLI would send for it (a
+// 10 cm cube, kept as if grown): every number of LinkHull.
+pb::RegisterRobotRequest base_register_with_hull() {
+  pb::RegisterRobotRequest r = base_register();
+  r.set_name("planar_hostile_mesh");
+  std::string urdf = kPlanarFingerUrdf;
+  const std::size_t l2 = urdf.find("<link name='l2'>");
+  const std::size_t close = urdf.find("</link>", l2);
+  urdf.insert(close, "<collision><geometry><mesh filename='l2.stl'/></geometry></collision>");
+  r.set_urdf(urdf);
+  pb::LinkHull* hull = r.add_link_hulls();
+  hull->set_link("l2");
+  hull->set_collision(0);
+  hull->set_path("l2.stl");
+  for (const double x : {0.0, 0.1}) {
+    for (const double y : {-0.05, 0.05}) {
+      for (const double z : {-0.05, 0.05}) {
+        for (const double v : {x, y, z}) hull->add_vertices_m(v);
+      }
+    }
+  }
+  hull->set_mesh_hull_vertices(8);
+  hull->set_growth_m(0.002);
+  hull->set_volume_ratio(1.1);
+  return r;
+}
+
 pb::BuildMapRequest base_build() {
   pb::BuildMapRequest r;
   r.set_robot("puma560");
@@ -404,7 +431,9 @@ TEST_P(HostileRequests, NanAndInfinityInEveryNumericField) {
   // Every double the schema declares is exercised: the base requests of a type set them all
   // (one per branch of the payload shape's oneof).
   std::map<std::string, std::set<std::string>> declared, covered;
-  for (const auto& base : base_requests()) {
+  std::vector<std::unique_ptr<Message>> bases = base_requests();
+  bases.push_back(std::make_unique<pb::RegisterRobotRequest>(base_register_with_hull()));
+  for (const auto& base : bases) {
     std::vector<FieldPath> paths;
     FieldPath prefix;
     present_doubles(*base, prefix, paths);

@@ -291,7 +291,8 @@ TEST_F(Load, SpeedLimitStreamsOfTheWholeArm) {
   const CliRun registered = run_cli(
       "register --server " + server_->address() + " --urdf " + std::string(SAFETYMAP_SOURCE_DIR) +
       "/tests/fixtures/iiwa14_primitive_collision.urdf" +
-      " --name iiwa_load --link-capsule iiwa_link_6=0.06,0,0,0,0,0.081,0");
+      " --name iiwa_load --link-capsule iiwa_link_6=0.06,0,0,0,0,0.081,0"
+      " --link-capsule iiwa_link_7=0.05");
   ASSERT_EQ(registered.status, 0) << registered.err;
   const std::string base = "--server " + server_->address() + " --metrics " + metrics_ +
                            " --json --no-progress --workload speed-limit --region chest "

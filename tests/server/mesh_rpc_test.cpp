@@ -189,7 +189,9 @@ TEST_F(MeshRpc, UnreadMeshesAreWarnedStoredAndRefuseWholeArmRequests) {
   EXPECT_NE(trajectory.status, 0);
   EXPECT_THAT(trajectory.err, HasSubstr(broken));
 
-  // A capsule in place of each link's unread mesh lets them through.
+  // A capsule in place of each link's unread mesh lets them through (the package's directory
+  // exists, its mesh does not).
+  std::filesystem::create_directories(dir_->file("pkg"));
   const CliRun capsules =
       run_cli(register_bad + "_capsules --package-path demo=" + dir_->file("pkg") +
               " --link-capsule a=0.06 --link-capsule b=0.05,0,0,0,0,0,0.2");

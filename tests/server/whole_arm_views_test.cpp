@@ -20,7 +20,8 @@ using ::testing::HasSubstr;
 const std::string kIiwa =
     std::string(SAFETYMAP_SOURCE_DIR) + "/tests/fixtures/iiwa14_primitive_collision.urdf";
 const std::string kIiwaOptions =
-    " --link-capsule iiwa_link_6=0.06,0,0,0,0,0.081,0 --link-region iiwa_link_2=chest";
+    " --link-capsule iiwa_link_6=0.06,0,0,0,0,0.081,0 --link-capsule iiwa_link_7=0.05"
+    " --link-region iiwa_link_2=chest";
 
 std::string file_text(const std::string& path) {
   std::ifstream in(path);
@@ -155,6 +156,14 @@ TEST_F(WholeArmViews, StreamSpeedLimitScalingCoversTheWholeArm) {
   capsule->set_link("iiwa_link_3");
   capsule->set_radius_m(0.08);
   for (const double v : {0.0, 0.0, 0.0, 0.0, 0.0, 0.2}) capsule->add_segment_m(v);
+  // Links 6 and 7 carry collision meshes that this raw request sends no hull of: capsules there.
+  pb::LinkCapsule* wrist = request.add_link_capsules();
+  wrist->set_link("iiwa_link_6");
+  wrist->set_radius_m(0.06);
+  for (const double v : {0.0, 0.0, 0.0, 0.0, 0.081, 0.0}) wrist->add_segment_m(v);
+  pb::LinkCapsule* flange = request.add_link_capsules();
+  flange->set_link("iiwa_link_7");
+  flange->set_radius_m(0.05);
   pb::RegisterRobotResponse registered;
   ASSERT_TRUE(stub_->RegisterRobot(context().get(), request, &registered).ok());
 
@@ -189,10 +198,11 @@ TEST_F(WholeArmViews, StreamSpeedLimitScalingCoversTheWholeArm) {
   const grpc::Status status = stream->Finish();
   ASSERT_TRUE(status.ok()) << status.error_message();
 
-  // The checked points: the tip, then every link point (5 cylinders of 32 and 2 capsule ends).
-  ASSERT_EQ(reply.points_size(), 1 + 5 * 32 + 2);
+  // The checked points: the tip, then every link point in the chain's order (5 cylinders of 32
+  // and the ends of 3 capsules).
+  ASSERT_EQ(reply.points_size(), 1 + 5 * 32 + 6);
   EXPECT_EQ(reply.points(0).name(), "tip");
-  EXPECT_EQ(reply.points(reply.points_size() - 1).name(), "iiwa_link_3:capsule0.end1");
+  EXPECT_EQ(reply.points(reply.points_size() - 1).name(), "iiwa_link_7:capsule0.end1");
   EXPECT_EQ(reply.limiting().point(), link.link() + ":" + link.point());
   EXPECT_NE(reply.limiting().point(), "tip");
   EXPECT_EQ(reply.limiting().region(), link.region());

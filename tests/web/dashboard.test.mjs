@@ -683,7 +683,9 @@ test('the trajectory page shows speeds before and after and downloads the CLI\'s
 test('the query and trajectory pages show which link limits the speed', async () => {
   const urdfPath = path.join(REPO, 'tests', 'fixtures', 'iiwa14_primitive_collision.urdf');
   const capsule = { link: 'iiwa_link_6', radiusM: 0.06, segmentM: [0, 0, 0, 0, 0.081, 0] };
-  await api('RegisterRobot', { name: 'iiwa_arm', urdf: readFileSync(urdfPath, 'utf8'), linkCapsules: [capsule],
+  // Links 6 and 7 carry collision meshes that this request sends no hull of: capsules there.
+  const flange = { link: 'iiwa_link_7', radiusM: 0.05 };
+  await api('RegisterRobot', { name: 'iiwa_arm', urdf: readFileSync(urdfPath, 'utf8'), linkCapsules: [capsule, flange],
     linkRegions: [{ link: 'iiwa_link_2', regions: ['chest'] }] });
   const page = await open();
   await go(page, '#/query');
