@@ -91,7 +91,7 @@ bool project_through_cholesky(Workspace& ws, Eigen::Index n_at_run_time) {
   double* L = ws.L.data();
   double* Yt = ws.Yt.data();
   const double* J = ws.J_WE.data();
-  const auto at = [n](Eigen::Index i, Eigen::Index j) { return j * n + i; };
+  const auto at = [stride = n](Eigen::Index i, Eigen::Index j) { return j * stride + i; };
   for (Eigen::Index j = 0; j < n; ++j) {
     double d = M[at(j, j)];
     for (Eigen::Index k = 0; k < j; ++k) d -= L[at(j, k)] * L[at(j, k)];
