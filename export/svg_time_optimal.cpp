@@ -101,36 +101,25 @@ GroupedCurves group_links(const TimeOptimalPlot& plot) {
   const std::size_t n = plot.s.size();
   const double nan = std::numeric_limits<double>::quiet_NaN();
   GroupedCurves out;
-  std::vector<std::string> names;
-  std::vector<std::vector<std::size_t>> members;
-  for (std::size_t p = 0; p < plot.points.size(); ++p) {
-    const TimingCurve& c = plot.points[p];
-    if (c.link.empty()) {
-      out.own.push_back(c);
-      continue;
-    }
-    const auto it = std::find(names.begin(), names.end(), c.link);
-    if (it == names.end()) {
-      names.push_back(c.link);
-      members.push_back({p});
-    } else {
-      members[static_cast<std::size_t>(it - names.begin())].push_back(p);
-    }
+  for (const TimingCurve& c : plot.points) {
+    if (c.link.empty()) out.own.push_back(c);
   }
-  std::vector<int> limiting(names.size(), 0);
-  for (std::size_t k = 0; k < n; ++k) {
-    double smallest = std::numeric_limits<double>::infinity();
-    const std::string* owner = nullptr;
-    for (const TimingCurve& c : plot.points) {
-      if (std::isfinite(c.sdot_bound[k]) && c.sdot_bound[k] < smallest) {
-        smallest = c.sdot_bound[k];
-        owner = &c.link;
-      }
-    }
-    if (owner == nullptr || owner->empty()) continue;
-    ++limiting[static_cast<std::size_t>(std::find(names.begin(), names.end(), *owner) -
-                                        names.begin())];
-  }
+  // At each grid point, the curve with the smallest s-dot bound limits.
+  const detail::LinkGroups groups =
+      detail::group_by_link(plot.points, n, [&](std::size_t k) -> const std::string* {
+        double smallest = std::numeric_limits<double>::infinity();
+        const std::string* owner = nullptr;
+        for (const TimingCurve& c : plot.points) {
+          if (std::isfinite(c.sdot_bound[k]) && c.sdot_bound[k] < smallest) {
+            smallest = c.sdot_bound[k];
+            owner = &c.link;
+          }
+        }
+        return owner;
+      });
+  const std::vector<std::string>& names = groups.links;
+  const std::vector<std::vector<std::size_t>>& members = groups.members;
+  const std::vector<int>& limiting = groups.limiting_at;
   for (std::size_t l = 0; l < names.size(); ++l) {
     if (limiting[l] == 0) {
       out.quiet.push_back(names[l]);

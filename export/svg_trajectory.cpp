@@ -71,39 +71,29 @@ struct GroupedCurves {
 
 GroupedCurves group_links(const TrajectoryPlot& plot) {
   GroupedCurves out;
-  std::vector<std::string> names;
-  std::vector<std::vector<std::size_t>> members;
-  for (std::size_t p = 0; p < plot.points.size(); ++p) {
-    const SpeedCurve& c = plot.points[p];
-    if (c.link.empty()) {
-      out.panels.push_back(c);
-      out.panel_links.emplace_back();
-      out.limiting_at.push_back(0);
-      continue;
-    }
-    const auto it = std::find(names.begin(), names.end(), c.link);
-    if (it == names.end()) {
-      names.push_back(c.link);
-      members.push_back({p});
-    } else {
-      members[static_cast<std::size_t>(it - names.begin())].push_back(p);
-    }
+  for (const SpeedCurve& c : plot.points) {
+    if (!c.link.empty()) continue;
+    out.panels.push_back(c);
+    out.panel_links.emplace_back();
+    out.limiting_at.push_back(0);
   }
+  // At each sample, the curve with the largest ratio limits.
   const std::size_t n = plot.points.front().t_s.size();
-  std::vector<int> limiting(names.size(), 0);
-  for (std::size_t k = 0; k < n; ++k) {
-    double largest = 0.0;
-    const std::string* owner = nullptr;
-    for (const SpeedCurve& c : plot.points) {
-      if (ratio_at(c, k) > largest) {
-        largest = ratio_at(c, k);
-        owner = &c.link;
-      }
-    }
-    if (owner == nullptr || owner->empty()) continue;
-    ++limiting[static_cast<std::size_t>(std::find(names.begin(), names.end(), *owner) -
-                                        names.begin())];
-  }
+  const detail::LinkGroups groups =
+      detail::group_by_link(plot.points, n, [&](std::size_t k) -> const std::string* {
+        double largest = 0.0;
+        const std::string* owner = nullptr;
+        for (const SpeedCurve& c : plot.points) {
+          if (ratio_at(c, k) > largest) {
+            largest = ratio_at(c, k);
+            owner = &c.link;
+          }
+        }
+        return owner;
+      });
+  const std::vector<std::string>& names = groups.links;
+  const std::vector<std::vector<std::size_t>>& members = groups.members;
+  const std::vector<int>& limiting = groups.limiting_at;
   for (std::size_t l = 0; l < names.size(); ++l) {
     if (limiting[l] == 0) {
       out.quiet.push_back(names[l]);

@@ -1,5 +1,7 @@
 #pragma once
 // Internal helpers of the SVG figures: escaping, number formatting, colours, log axes.
+#include <algorithm>
+#include <cstddef>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -47,5 +49,37 @@ std::string svg_begin(int width, int height, std::string_view title, std::string
 /// A <text> element; `content` is escaped unless `markup` is true.
 std::string text(double x, double y, std::string_view content, std::string_view attributes = {},
                  bool markup = false);
+
+/// The curves that belong to a link (`Curve::link` not empty), grouped by link in the order the
+/// links first appear, and the samples at which each link limits: `owner(k)` is the link of the
+/// curve that limits at sample k (null or empty: none, or a curve of no link).
+struct LinkGroups {
+  std::vector<std::string> links;
+  std::vector<std::vector<std::size_t>> members;  // per link: the indices of its curves
+  std::vector<int> limiting_at;                   // per link: the samples where it limits
+};
+
+template <class Curve, class Owner>
+LinkGroups group_by_link(const std::vector<Curve>& curves, std::size_t samples, Owner owner) {
+  LinkGroups out;
+  for (std::size_t p = 0; p < curves.size(); ++p) {
+    if (curves[p].link.empty()) continue;
+    const auto it = std::find(out.links.begin(), out.links.end(), curves[p].link);
+    if (it == out.links.end()) {
+      out.links.push_back(curves[p].link);
+      out.members.push_back({p});
+    } else {
+      out.members[static_cast<std::size_t>(it - out.links.begin())].push_back(p);
+    }
+  }
+  out.limiting_at.assign(out.links.size(), 0);
+  for (std::size_t k = 0; k < samples; ++k) {
+    const std::string* link = owner(k);
+    if (link == nullptr || link->empty()) continue;
+    ++out.limiting_at[static_cast<std::size_t>(
+        std::find(out.links.begin(), out.links.end(), *link) - out.links.begin())];
+  }
+  return out;
+}
 
 }  // namespace safetymap::exporting::detail
