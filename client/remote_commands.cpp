@@ -27,6 +27,7 @@
 #include "client/trajectory_command.hpp"
 #include "core/common/error.hpp"
 #include "core/common/json.hpp"
+#include "core/model/urdf_loader.hpp"
 #include "engine/robot_source.hpp"
 #include "export/svg.hpp"
 #include "grpc/health/v1/health.grpc.pb.h"
@@ -203,6 +204,7 @@ int register_robot(const Args& args, std::ostream& out, std::ostream& err) {
   pb::RegisterRobotRequest request;
   const std::string path = args.required("urdf");
   request.set_urdf(read_flag_file(path, "--urdf"));
+  check_urdf_text(request.urdf());  // gRPC cannot carry other text
   request.set_name(args.required("name"));
   request.set_base_link(args.get("base").value_or(""));
   request.set_tip_link(args.get("tip").value_or(""));

@@ -1,7 +1,7 @@
 # The physics: one small library per concept, each depending only on those below it.
 
 add_library(safetymap_common common/error.cpp common/cpu.cpp common/demand.cpp common/number_text.cpp
-  common/json.cpp)
+  common/json.cpp common/utf8.cpp)
 # core/common/version.hpp: the version of project(safetymap VERSION ...), for --version.
 configure_file(common/version.hpp.in ${PROJECT_BINARY_DIR}/generated/core/common/version.hpp @ONLY)
 target_include_directories(safetymap_common PUBLIC ${PROJECT_SOURCE_DIR}

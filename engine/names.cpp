@@ -7,40 +7,10 @@
 #include <tuple>
 
 #include "core/common/error.hpp"
+#include "core/common/utf8.hpp"
 
 namespace safetymap::engine {
 namespace {
-
-// One decoded UTF-8 sequence; `bytes` is 0 for an invalid one (its first byte is taken alone).
-struct CodePoint {
-  char32_t value = 0;
-  std::size_t bytes = 0;
-};
-
-// Strict UTF-8 (RFC 3629): no overlong forms, no surrogates, nothing above U+10FFFF.
-CodePoint decode(std::string_view text, std::size_t at) {
-  const auto byte = [&](std::size_t i) { return static_cast<unsigned char>(text[i]); };
-  const unsigned char first = byte(at);
-  if (first < 0x80) return {first, 1};
-  std::size_t length = 0;
-  char32_t value = 0, minimum = 0;
-  if ((first & 0xE0) == 0xC0) {
-    length = 2, value = first & 0x1F, minimum = 0x80;
-  } else if ((first & 0xF0) == 0xE0) {
-    length = 3, value = first & 0x0F, minimum = 0x800;
-  } else if ((first & 0xF8) == 0xF0) {
-    length = 4, value = first & 0x07, minimum = 0x10000;
-  } else {
-    return {};
-  }
-  if (at + length > text.size()) return {};
-  for (std::size_t i = 1; i < length; ++i) {
-    if ((byte(at + i) & 0xC0) != 0x80) return {};
-    value = (value << 6) | (byte(at + i) & 0x3F);
-  }
-  if (value < minimum || value > 0x10FFFF || (value >= 0xD800 && value <= 0xDFFF)) return {};
-  return {value, length};
-}
 
 bool is_control(char32_t c) {
   return c < 0x20 || c == 0x7F || (c >= 0x80 && c <= 0x9F) || c == 0x2028 || c == 0x2029;
@@ -90,7 +60,7 @@ std::string escaped(std::string_view text, bool quotes) {
   std::string out;
   out.reserve(text.size() + 2);
   for (std::size_t at = 0; at < text.size();) {
-    const CodePoint cp = decode(text, at);
+    const Utf8CodePoint cp = decode_utf8(text, at);
     if (cp.bytes == 0) {
       char buffer[8];
       std::snprintf(buffer, sizeof(buffer), "\\x%02X", static_cast<unsigned char>(text[at]));
@@ -180,7 +150,7 @@ std::string robot_name_problem(std::string_view name, std::size_t max_bytes) {
   std::optional<char32_t> first, last;
   bool digits_only = true;
   for (std::size_t at = 0; at < name.size();) {
-    const CodePoint cp = decode(name, at);
+    const Utf8CodePoint cp = decode_utf8(name, at);
     if (cp.bytes == 0) return problem("not valid UTF-8 (byte " + std::to_string(at) + ")");
     if (is_control(cp.value)) {
       return problem("contains the control character " + code_point_name(cp.value) + " (byte " +

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <mutex>
@@ -15,6 +16,7 @@
 #include <Eigen/Eigenvalues>
 
 #include "core/common/error.hpp"
+#include "core/common/utf8.hpp"
 
 namespace safetymap {
 namespace {
@@ -182,6 +184,7 @@ std::string mark_missing_velocities(const std::string& xml) {
 
 // Refuses text over the limits before it is parsed.
 void check_shape(const std::string& xml, const ModelLimits& limits) {
+  check_urdf_text(xml);
   const XmlShape shape = xml_shape(xml);
   // A URDF needs no document type; its entities are how XML bombs (entity expansion) and
   // external entities (XXE) work, and the parser would only misread them.
@@ -1173,6 +1176,22 @@ class ChainBuilder {
 };
 
 }  // namespace
+
+void check_urdf_text(const std::string& xml) {
+  // TinyXML steps over the end of its text after a cut multi-byte sequence, and stops at a NUL
+  // byte as if the document ended there: both are refused before it reads them.
+  if (const std::size_t at = xml.find('\0'); at != std::string::npos) {
+    throw InvalidInput("the URDF has a NUL byte at byte " + std::to_string(at) +
+                       ", which XML text cannot hold: the file is not a text file, or it was "
+                       "cut or written in UTF-16");
+  }
+  if (const std::size_t at = first_invalid_utf8(xml); at != std::string::npos) {
+    char byte[8];
+    std::snprintf(byte, sizeof(byte), "0x%02X", static_cast<unsigned char>(xml[at]));
+    throw InvalidInput("the URDF is not valid UTF-8 at byte " + std::to_string(at) + " (" + byte +
+                       "): a URDF is read as UTF-8, so save it in that encoding");
+  }
+}
 
 Model load_urdf_string(const std::string& urdf_xml, const UrdfOptions& options) {
   check_shape(urdf_xml, options.limits);

@@ -42,6 +42,9 @@ struct UrdfOptions {
   std::string source;  // the file the URDF came from, for warnings (empty: not a file)
 };
 
+/// Throws InvalidInput unless `urdf_xml` is UTF-8 without a NUL byte: the parser reads past the
+/// end of other text. load_urdf_string() checks it first; a client checks it before sending.
+void check_urdf_text(const std::string& urdf_xml);
 /// Parses URDF text. Throws InvalidInput with a message naming the link/joint and bad value,
 /// UrdfLimitExceeded (before parsing) for text over options.limits. Movable joints off the
 /// base-to-tip path (fingers, a head, a linkage's passive joints) are held (at 0 or at their

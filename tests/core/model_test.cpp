@@ -482,6 +482,25 @@ TEST(UrdfLoader, NoMovableJointAndLinkLimit) {
             "the URDF has 4 links, more than the limit max_links = 3");
 }
 
+// TinyXML reads past the end of its text after a multi-byte sequence cut at the end, and
+// stops at a NUL byte as if the document ended: both are refused before parsing.
+TEST(UrdfLoader, TextThatIsNotUtf8OrHoldsANulByteIsRefusedBeforeParsing) {
+  const std::string arm = ArmText{}.str();
+  EXPECT_EQ(load_error("<?xml version='1.0'?>\n<robot name='r'><link name='a'/>x\xE2"),
+            "the URDF is not valid UTF-8 at byte 55 (0xE2): a URDF is read as UTF-8, so save it "
+            "in that encoding");
+  EXPECT_EQ(load_error(arm + "\xC3("), "the URDF is not valid UTF-8 at byte " +
+                                           std::to_string(arm.size()) +
+                                           " (0xC3): a URDF is read as UTF-8, so save it in that "
+                                           "encoding");
+  EXPECT_EQ(load_error(arm + std::string(1, '\0') + "<robot/>"),
+            "the URDF has a NUL byte at byte " + std::to_string(arm.size()) +
+                ", which XML text cannot hold: the file is not a text file, or it was cut or "
+                "written in UTF-16");
+  // Valid multi-byte text, a byte-order mark included, is read as before.
+  EXPECT_NO_THROW(load_urdf_string("\xEF\xBB\xBF" + arm + "<!-- \xC3\xA9 \xF0\x9F\xA4\x96 -->"));
+}
+
 TEST(UrdfLoader, MissingFile) {
   try {
     load_urdf_file("/nonexistent/robot.urdf");

@@ -663,6 +663,8 @@ TEST_P(HostileRequests, BrokenUrdfs) {
           "<joint name='j' type='revolute'><parent link='a'/><child link='b'/><axis xyz='0 0 1'/>"
           "<limit lower='1' upper='-1' effort='1' velocity='1'/></joint></robot>"),
       "joint 'j'");
+  expect_invalid("a NUL byte", robot_with_urdf("<robot name='c'>" + a + std::string(1, '\0')),
+                 "the URDF has a NUL byte at byte");
   expect_invalid("not XML", robot_with_urdf("this is not a robot"), "URDF could not be parsed");
   expect_invalid("empty", robot_with_urdf(""), "URDF could not be parsed");
   expect_invalid("unclosed", robot_with_urdf("<robot name='c'>" + a), "URDF could not be parsed");

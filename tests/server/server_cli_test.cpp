@@ -74,6 +74,21 @@ TEST_F(Cli, RegisterAndDelete) {
   EXPECT_THAT(r.err, HasSubstr("safetymap delete: NOT_FOUND: robot 'planar_cli' does not exist"));
 }
 
+// A URDF that is not UTF-8 is refused by the CLI with the byte, before a request is sent (gRPC
+// cannot carry such text).
+TEST_F(Cli, RegisterRefusesAUrdfThatIsNotUtf8) {
+  const std::string path = dir_->file("latin1.urdf");
+  std::string text = kPlanarUrdf;
+  const std::size_t at = text.find("<link");
+  text.insert(at, "<!-- caf\xE9 -->");
+  std::ofstream(path) << text;
+  const CliRun r = cli("register --urdf " + path + " --name latin1");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err, "safetymap register: the URDF is not valid UTF-8 at byte " +
+                       std::to_string(at + 8) +
+                       " (0xE9): a URDF is read as UTF-8, so save it in that encoding\n");
+}
+
 // A URDF stored already under another name is one robot with two names: the new name answers
 // with the stored robot's numbers, and `robots` lists it; a directory given for --urdf names the
 // flag.
