@@ -53,7 +53,11 @@ option(SAFETYMAP_BUILD_EXPORT "Build the export library (CSV, JSON, SVG)" ON)
 if(SAFETYMAP_BUILD_EXPORT)
   add_subdirectory(export)
 endif()
-add_subdirectory(client)
+add_subdirectory(client)  # the client libraries (C++, Python)
+add_subdirectory(cli)     # the safetymap CLI
+if(TARGET safetymap_proto)
+  add_subdirectory(load)  # safetymap-load, the load generator
+endif()
 include(cmake/install.cmake)  # the installed package: SafetyMap::core, SafetyMap::client
 
 if(SAFETYMAP_BUILD_TESTS)

@@ -27,7 +27,7 @@
 #include <vector>
 
 #include "bench/ratio_reporter.hpp"
-#include "client/load/cpu_usage.hpp"
+#include "load/cpu_usage.hpp"
 #include "storage/sqlite_store.hpp"
 #include "storage/store_copy.hpp"
 #include "storage/store_url.hpp"
@@ -49,7 +49,7 @@ constexpr int kColdStartMaps = 10;
 constexpr std::int64_t kColdStartSamples = 20000;
 constexpr std::int64_t kBigMapSamples = 100000;
 constexpr int kVisibilityTrials = 200;
-const std::string kLoadBinary = std::string(SAFETYMAP_BINARY_DIR) + "/client/safetymap-load";
+const std::string kLoadBinary = std::string(SAFETYMAP_BINARY_DIR) + "/load/safetymap-load";
 
 double seconds_since(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();

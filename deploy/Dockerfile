@@ -10,7 +10,7 @@ COPY . .
 RUN cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release \
       -DSAFETYMAP_BUILD_TESTS=OFF -DSAFETYMAP_BUILD_BENCH=OFF \
  && cmake --build build -j2 --target safetymapd safetymap \
- && strip build/server/safetymapd build/client/safetymap
+ && strip build/server/safetymapd build/cli/safetymap
 
 # ---- runtime: only the shared libraries the two binaries load (ldd), a non-root user ----
 FROM debian:bookworm-slim AS runtime
@@ -30,7 +30,7 @@ RUN apt-get update -q \
       --shell /usr/sbin/nologin safetymap \
  && mkdir /data && chown safetymap:safetymap /data
 COPY --from=build /src/build/server/safetymapd /usr/local/bin/safetymapd
-COPY --from=build /src/build/client/safetymap /usr/local/bin/safetymap
+COPY --from=build /src/build/cli/safetymap /usr/local/bin/safetymap
 COPY robots/ /opt/safetymap/robots/
 COPY web/ /opt/safetymap/web/
 COPY deploy/safetymapd.json /etc/safetymap/safetymapd.json

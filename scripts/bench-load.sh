@@ -13,8 +13,8 @@ set -euo pipefail
 BUILD=${1:-build}
 SECONDS_EACH=${2:-10}
 SERVER=$BUILD/server/safetymapd
-CLI=$BUILD/client/safetymap
-LOAD=$BUILD/client/safetymap-load
+CLI=$BUILD/cli/safetymap
+LOAD=$BUILD/load/safetymap-load
 for binary in "$SERVER" "$CLI" "$LOAD"; do
   [[ -x $binary ]] || { echo "bench-load: $binary not found; build it first" >&2; exit 2; }
 done

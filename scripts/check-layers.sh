@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The layering rules of docs/architecture.md (section 2), checked on a source tree:
-#   - every #include in a layer folder names a folder that the layer may use;
+#   - every #include in a layer folder names a folder that the layer may use (a layer may be a
+#     subfolder of another, as cli/flags/ of cli/: its files are judged as its own);
 #   - every project target a layer's CMakeLists.txt links is defined in such a folder;
 #   - inside server/, neither transport includes the other, and the transport-neutral files
 #     include neither; neither transport's library links the other, and the neutral and
@@ -25,9 +26,12 @@ declare -A MAY_USE=(
   [export]="core export"
   [rpc]="core engine proto rpc"
   [server]="util core storage engine export proto rpc server"
-  [client]="util core storage engine export proto rpc client"
+  [client]="proto rpc client"
+  [cli]="util core storage engine export proto rpc client cli cli/flags"
+  [cli/flags]="core engine cli/flags"
+  [load]="core engine proto rpc cli/flags load"
 )
-LAYERS=(util core storage engine export rpc server client)
+LAYERS=(util core storage engine export rpc server client cli cli/flags load)
 RULES="docs/architecture.md, section 2"
 
 allowed() {  # allowed LAYER USED
@@ -58,6 +62,22 @@ layer_of_include() {
   return 0
 }
 
+# The layers inside LAYER's folder (cli/flags inside cli), whose files are judged as their own.
+nested_layers() {  # nested_layers LAYER
+  local other
+  for other in "${LAYERS[@]}"; do [[ $other == "$1"/* ]] && echo "$other"; done
+  return 0
+}
+
+# The CMakeLists.txt files of LAYER's folder, but for those of its nested layers.
+layer_cmake_files() {  # layer_cmake_files LAYER
+  local prune=() nested
+  while IFS= read -r nested; do
+    [[ -n $nested ]] && prune+=(-path "$ROOT/$nested" -prune -o)
+  done < <(nested_layers "$1")
+  find "$ROOT/$1" "${prune[@]}" -name CMakeLists.txt -print
+}
+
 failures=0
 report() {
   echo "$1"
@@ -72,13 +92,16 @@ for layer in "${LAYERS[@]}"; do
   done < <(grep -rnE --include='*.cpp' --include='*.hpp' --include='*.h' --include='*.cc' \
              '^[[:space:]]*#[[:space:]]*include[[:space:]]*["<]' "$ROOT/$layer" |
            awk -v root="$ROOT/" -v layer="$layer" -v may="${MAY_USE[$layer]}" \
-               -v layers="${LAYERS[*]}" -v listed="$(allowed_list "$layer")" -v rules="$RULES" '
+               -v layers="${LAYERS[*]}" -v listed="$(allowed_list "$layer")" -v rules="$RULES" \
+               -v nested="$(nested_layers "$layer" | tr '\n' ' ')" '
              BEGIN {
                n = split(may, m, " "); for (i = 1; i <= n; ++i) ok[m[i]] = 1
                n = split(layers, l, " "); for (i = 1; i <= n; ++i) known[l[i]] = 1
+               inner = split(nested, inside, " ")
              }
              {
                file = $0; sub(/:.*/, "", file)
+               for (i = 1; i <= inner; ++i) if (index(file, root inside[i] "/") == 1) next
                rest = substr($0, length(file) + 2)
                line = rest; sub(/:.*/, "", line)
                path = rest
@@ -86,7 +109,11 @@ for layer in "${LAYERS[@]}"; do
                sub(/[">].*/, "", path)
                used = ""
                if (path ~ /^safetymap\// || path ~ /^grpc\/health\//) used = "proto"
-               else if (index(path, "/")) { top = path; sub(/\/.*/, "", top); if (top in known) used = top }
+               else if (index(path, "/")) {
+                 top = path; sub(/\/.*/, "", top); if (top in known) used = top
+                 if (match(path, /^[^\/]+\/[^\/]+\//) && substr(path, 1, RLENGTH - 1) in known)
+                   used = substr(path, 1, RLENGTH - 1)
+               }
                if (used == "" || used in ok) next
                shown = used == "proto" ? "proto" : used "/"
                if (index(file, root) == 1) file = substr(file, length(root) + 1)
@@ -101,7 +128,7 @@ for layer in "${LAYERS[@]}" proto; do
   [[ -d $ROOT/$layer ]] || continue
   while IFS= read -r target; do
     TARGET_LAYER[$target]=$layer
-  done < <(find "$ROOT/$layer" -name CMakeLists.txt -exec cat {} + 2>/dev/null |
+  done < <(layer_cmake_files "$layer" | xargs -r cat 2>/dev/null |
              sed -E 's/#.*//' |
              grep -oE 'add_(library|executable|custom_target)\([[:space:]]*[A-Za-z0-9_.+-]+' |
              sed -E 's/.*\([[:space:]]*//' || true)
@@ -131,7 +158,7 @@ for layer in "${LAYERS[@]}"; do
           open = 0
         }
       }' "$cmake")
-  done < <(find "$ROOT/$layer" -name CMakeLists.txt)
+  done < <(layer_cmake_files "$layer")
 done
 
 # 3. Inside server/: files by group (docs/architecture.md, section 2, "Inside server/").

@@ -2,7 +2,7 @@
 # Worked example of the local CLI on the shipped PUMA 560 with the paper's payload.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-BIN=./build/client/safetymap
+BIN=./build/cli/safetymap
 Q=0.3,0.8,-1.2,0.4,0.9,0.2
 echo "== safetymap local inspect --robot puma560 --q $Q --u 1,0,0 --json"
 $BIN local inspect --robot puma560 --q "$Q" --u 1,0,0 --json 2>/dev/null

@@ -22,7 +22,7 @@ log() { echo "$(date -u +%H:%M:%S) load $(cut -d' ' -f1-3 /proc/loadavg): $*"; }
 
 for side in 0.25 0.05; do
   log "building a $samples-sample map at $side m"
-  "$build/client/safetymap" local build-map --db "$db" --robot puma560 --samples "$samples" \
+  "$build/cli/safetymap" local build-map --db "$db" --robot puma560 --samples "$samples" \
     --cuboid-side "$side" --no-progress --json >"$work/build-$side.json"
   log "built: $(head -c 300 "$work/build-$side.json")"
 done

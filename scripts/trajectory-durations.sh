@@ -5,7 +5,7 @@
 #   scripts/trajectory-durations.sh [BUILD_DIR]   (default: build)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-BIN=${1:-build}/client/safetymap
+BIN=${1:-build}/cli/safetymap
 DIR=$(mktemp -d)
 trap 'rm -rf "$DIR"' EXIT
 

@@ -111,7 +111,7 @@ class Checker:
 
     def binary(self, name):
         return {"safetymapd": os.path.join(self.build, "server", "safetymapd"),
-                "safetymap": os.path.join(self.build, "client", "safetymap")}.get(name)
+                "safetymap": os.path.join(self.build, "cli", "safetymap")}.get(name)
 
     def flags_of(self, argv_prefix):
         key = tuple(argv_prefix)
@@ -1173,8 +1173,8 @@ MUTANTS = [
     ("deploy/Dockerfile", "EXPOSE 50051", "EXPOSE 8080", "port 8080 differs"),
     ("deploy/Dockerfile", "-DSAFETYMAP_BUILD_BENCH=OFF", "-DSAFETYMAP_BUILD_BENCHES=OFF",
      "-DSAFETYMAP_BUILD_BENCHES is not an option"),
-    ("deploy/Dockerfile", "build/client/safetymap /usr", "build/client/safetymapx /usr",
-     "the build has no client/safetymapx"),
+    ("deploy/Dockerfile", "build/cli/safetymap /usr", "build/cli/safetymapx /usr",
+     "the build has no cli/safetymapx"),
     ("deploy/Dockerfile.dockerignore", "**/__pycache__/", "robots", "excluded by the .dockerignore"),
     ("deploy/safetymapd.json", '"/data/safetymap.db"', '"/var/safetymap.db"',
      "is not on the volume /data"),

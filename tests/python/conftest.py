@@ -13,7 +13,7 @@ sys.path.insert(0, os.path.join(SOURCE_DIR, "tests", "support"))
 from safetymapd import Safetymapd  # noqa: E402
 
 SAFETYMAPD = os.path.join(BUILD_DIR, "server", "safetymapd")
-CLI = os.path.join(BUILD_DIR, "client", "safetymap")
+CLI = os.path.join(BUILD_DIR, "cli", "safetymap")
 
 
 def run_cli(*args, check=True):

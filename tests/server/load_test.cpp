@@ -9,9 +9,9 @@
 
 #include <gmock/gmock.h>
 
-#include "client/load/cpu_usage.hpp"
-#include "client/load/latency_histogram.hpp"
 #include "core/common/json.hpp"
+#include "load/cpu_usage.hpp"
+#include "load/latency_histogram.hpp"
 #include "server_harness.hpp"
 #include "tests/support/cli_run.hpp"
 
@@ -21,7 +21,7 @@ namespace {
 using load::LatencyHistogram;
 using ::testing::HasSubstr;
 
-const std::string kLoadBinary = std::string(SAFETYMAP_BINARY_DIR) + "/client/safetymap-load";
+const std::string kLoadBinary = std::string(SAFETYMAP_BINARY_DIR) + "/load/safetymap-load";
 
 TEST(LatencyHistogram, BucketsCoverEveryValueOnce) {
   std::mt19937_64 random(3);

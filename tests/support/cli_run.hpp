@@ -27,7 +27,7 @@ inline std::size_t occurrences(const std::string& text, const std::string& part)
   return n;
 }
 
-inline const std::string kCliBinary = std::string(SAFETYMAP_BINARY_DIR) + "/client/safetymap";
+inline const std::string kCliBinary = std::string(SAFETYMAP_BINARY_DIR) + "/cli/safetymap";
 
 /// Runs the safetymap CLI (or `binary`) with `args` (shell words), capturing stdout, stderr and
 /// the exit status.

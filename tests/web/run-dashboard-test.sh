@@ -46,5 +46,5 @@ done
 
 DASHBOARD_URL="http://$HTTP" GRPC_ADDRESS="127.0.0.1:$(cat "$WORK/port")" \
   ADMIN_TOKEN="$ADMIN_TOKEN" READER_TOKEN="$READER_TOKEN" NODE_MODULES="$NODE_MODULES" \
-  CLI="$BUILD_DIR/client/safetymap" ARTIFACTS="$ARTIFACTS" \
+  CLI="$BUILD_DIR/cli/safetymap" ARTIFACTS="$ARTIFACTS" \
   node "$HERE/dashboard.test.mjs"
