@@ -14,6 +14,6 @@ target_link_libraries(safetymap_cli_remote PUBLIC safetymap_cli safetymap_rpc sa
                       gRPC::grpc++)
 safetymap_warnings(safetymap_cli_remote)
 
-add_executable(safetymap main.cpp)
+add_executable(safetymap main.cpp commands.cpp)
 target_link_libraries(safetymap PRIVATE safetymap_cli safetymap_cli_remote)
 safetymap_warnings(safetymap)

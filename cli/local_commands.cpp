@@ -771,62 +771,32 @@ int map_command(const Args& args, std::ostream& out, std::ostream& /*err*/) {
   return 0;
 }
 
-struct LocalCommand {
-  const char* name;
-  const char* summary;
-  std::vector<FlagSpec> specs;
-  int (*run)(const Args&, std::ostream&, std::ostream&);
-};
+std::vector<FlagSpec> inspect_flags() {
+  return with({
+      {"point", true, false, "x,y,z: point on the tip body for the reflected mass (tip axes)"},
+      {"u", true, false, "x,y,z: direction of the reflected mass (base axes)"},
+      {"joints", false, false,
+       "print the chain's joints instead (limits after overrides, as `robots --robot` "
+       "prints them)"},
+  });
+}
 
-const std::vector<LocalCommand>& local_commands() {
-  static const std::vector<LocalCommand> list = {
-      {"inspect", "kinematics, Jacobian, mass matrix and reflected mass of configurations",
-       with({
-           {"point", true, false, "x,y,z: point on the tip body for the reflected mass (tip axes)"},
-           {"u", true, false, "x,y,z: direction of the reflected mass (base axes)"},
-           {"joints", false, false,
-            "print the chain's joints instead (limits after overrides, as `robots --robot` "
-            "prints them)"},
-       }),
-       inspect},
-      {"query", "reflected mass and maximum velocities, with a payload and points of interest",
-       query_flags(), query},
-      {"check-trajectory",
-       "check a joint trajectory against ISO/TS 15066: per point speed against permitted speed, "
-       "the velocity scaling factor and the retimed trajectory",
-       with_trajectory_model(
-           concat(trajectory_flags(), {{"json", false, false, "print the reply as JSON"},
-                                       {"csv", false, false, "print the samples as CSV"}})),
-       check_trajectory_command},
-      {"build-map", "build (or fetch) a Safety Map in a SQLite file and print its cuboids",
-       map_build_flags(), build_map_command},
-      {"payload-map", "apply a payload to a stored map", payload_map_flags(), payload_map_command},
-      {"regions",
-       "the ISO/TS 15066 body regions with their limits (the same bytes as `safetymap regions`)",
-       {{"json", false, false, "print the reply as JSON"},
-        {"csv", false, false, "print CSV instead of a table"}},
-       regions_command},
-      {"map",
-       "one view of a stored map as CSV (the same bytes as `safetymap map --view` of the server)",
-       map_flags(), map_command},
-      {"samples",
-       "every sample of a stored map: q, tip position, and per direction the reflected "
-       "mass, omega_zero and omega_free (CSV or JSON, streamed)",
-       samples_flags(), samples_command},
-      {"plot", "draw a stored map (SVG): one cuboid, or the grid projections", plot_flags(),
-       plot_command},
-      {"minimize-mass", "lowest reflected mass over the self-motion of a redundant arm",
-       minimize_mass_flags(), minimize_mass_command},
-      {"migrate",
-       "copy every robot and map of one database into another, verifying each map's checksum "
-       "(also `safetymap migrate`)",
-       {{"from", true, false, "the source database (opened read-only): " + std::string(kDbHelp)},
-        {"to", true, false, "the target database: " + std::string(kDbHelp)},
-        {"from-password-file", true, false, kDbPasswordHelp},
-        {"to-password-file", true, false, kDbPasswordHelp}},
-       migrate_command},
-  };
-  return list;
+std::vector<FlagSpec> check_trajectory_flags() {
+  return with_trajectory_model(
+      concat(trajectory_flags(), {{"json", false, false, "print the reply as JSON"},
+                                  {"csv", false, false, "print the samples as CSV"}}));
+}
+
+std::vector<FlagSpec> regions_flags() {
+  return {{"json", false, false, "print the reply as JSON"},
+          {"csv", false, false, "print CSV instead of a table"}};
+}
+
+std::vector<FlagSpec> migrate_flags() {
+  return {{"from", true, false, "the source database (opened read-only): " + std::string(kDbHelp)},
+          {"to", true, false, "the target database: " + std::string(kDbHelp)},
+          {"from-password-file", true, false, kDbPasswordHelp},
+          {"to-password-file", true, false, kDbPasswordHelp}};
 }
 
 // The SQLite files that --db or --to name and that do not exist before the command runs: a
@@ -861,48 +831,17 @@ class NewDatabaseFiles {
   std::vector<std::string> paths_;
 };
 
-bool asks_for_help(int argc, char** argv, int first) {
-  for (int i = first; i < argc; ++i) {
-    if (std::string(argv[i]) == "--help") return true;
-  }
-  return false;
-}
-
 }  // namespace
 
-std::string local_usage() {
-  std::string out;
-  for (const LocalCommand& c : local_commands()) {
-    const std::string name = c.name;
-    out +=
-        "  " + name + std::string(name.size() < 15 ? 15 - name.size() : 1, ' ') + c.summary + "\n";
-  }
-  return out;
-}
-
-int run_local(int argc, char** argv, int first, std::ostream& out, std::ostream& err) {
-  const std::string command = first < argc ? argv[first] : "";
+int run_local(const Command& c, int argc, char** argv, int first, std::ostream& out,
+              std::ostream& err) {
+  const std::string command = c.name;
   try {
-    for (const LocalCommand& c : local_commands()) {
-      if (command != c.name) continue;
-      if (asks_for_help(argc, argv, first + 1)) {
-        // `safetymap migrate` is this command without `local`.
-        const bool top_level = first > 0 && std::string(argv[first - 1]) != "local";
-        out << usage(std::string(top_level ? "safetymap " : "safetymap local ") + command, c.specs);
-        return 0;
-      }
-      const Args args(c.specs, argc, argv, first + 1);
-      NewDatabaseFiles new_databases(args);
-      const int status = c.run(args, out, err);
-      if (status == 0) new_databases.keep();
-      return status;
-    }
-    const bool help = command == "--help" || command == "help";
-    (help ? out : err) << "usage: safetymap local <command> [flags]   (safetymap local <command> "
-                          "--help for its flags)\n"
-                       << local_usage();
-    if (!help && !command.empty()) err << "safetymap local: unknown command '" << command << "'\n";
-    return help ? 0 : 2;
+    const Args args(c.body.flags, argc, argv, first);
+    NewDatabaseFiles new_databases(args);
+    const int status = c.body.run(args, out, err);
+    if (status == 0) new_databases.keep();
+    return status;
   } catch (const UsageError& e) {
     err << "safetymap local " << command << ": " << e.what() << "\n";
     return 2;
@@ -920,5 +859,41 @@ int run_local(int argc, char** argv, int first, std::ostream& out, std::ostream&
     return 1;
   }
 }
+
+namespace local {
+CommandBody inspect() {
+  return {inspect_flags(), client::inspect};
+}
+CommandBody query() {
+  return {query_flags(), client::query};
+}
+CommandBody check_trajectory() {
+  return {check_trajectory_flags(), check_trajectory_command};
+}
+CommandBody build_map() {
+  return {map_build_flags(), build_map_command};
+}
+CommandBody payload_map() {
+  return {payload_map_flags(), payload_map_command};
+}
+CommandBody regions() {
+  return {regions_flags(), regions_command};
+}
+CommandBody map() {
+  return {map_flags(), map_command};
+}
+CommandBody samples() {
+  return {samples_flags(), samples_command};
+}
+CommandBody plot() {
+  return {plot_flags(), plot_command};
+}
+CommandBody minimize_mass() {
+  return {minimize_mass_flags(), minimize_mass_command};
+}
+CommandBody migrate() {
+  return {migrate_flags(), migrate_command};
+}
+}  // namespace local
 
 }  // namespace safetymap::client

@@ -740,145 +740,125 @@ int health_check(const Args& args, std::ostream& out) {
   return response.status() == health::HealthCheckResponse::SERVING ? 0 : 1;
 }
 
-// ---- dispatch ----------------------------------------------------------------------------
-
-struct Command {
-  const char* name;
-  const char* summary;
-  std::vector<FlagSpec> specs;
-  std::function<int(const Args&, std::ostream&, std::ostream&)> run;
-};
-
-const std::vector<Command>& commands() {
-  static const std::vector<Command> list = {
-      {"robots", "list robots, or show one with --robot",
-       flags({{"robot", true, false, "show this robot (name or id): joints and maps"}}, true),
-       [](const Args& a, std::ostream& o, std::ostream&) { return robots(a, o); }},
-      {"register", "register a robot from a URDF file",
-       flags(
-           concat(
-               {{"urdf", true, false, "URDF file (required)"},
-                {"name", true, false, "robot name (required)"},
-                {"base", true, false, "base link (default: the URDF root)"},
-                {"tip", true, false, "tip link (default: the single leaf link that a joint moves)"},
-                {"velocity-limit", true, true,
-                 "JOINT=VALUE: override a joint velocity limit (rad/s, m/s)"},
-                {"acceleration-limit", true, true,
-                 "JOINT=VALUE: a joint's acceleration limit (rad/s^2, m/s^2), used by "
-                 "check-trajectory --time-optimal when it gives none for the joint"},
-                {"armature", true, true, "JOINT=VALUE: rotor inertia added to M_ii (kg m^2)"},
-                {"armature-file", true, false, "JSON object of joint name to rotor inertia"},
-                {"hold", true, true,
-                 "JOINT=VALUE: hold a joint off the base-to-tip path (finger, head, linkage) at "
-                 "VALUE (rad, m) instead of 0; its links are merged into the chain"}},
-               concat(link_flags(), mesh_flags())),
-           false),
-       register_robot},
-      {"delete", "delete a robot and its maps",
-       flags({{"robot", true, false, "robot name or id (required)"}}, false),
-       [](const Args& a, std::ostream& o, std::ostream&) { return delete_robot(a, o); }},
-      {"build-map", "build (or fetch) a robot's Safety Map, with a progress bar on stderr",
-       flags(concat({{"robot", true, false, "robot name or id (required)"},
-                     {"threads", true, false, "threads for this build (default: the server's)"},
-                     {"no-progress", false, false,
-                      "no progress bar (one is drawn on stderr only on a terminal)"}},
-                    map_param_flags()),
-             false),
-       build_map},
-      {"map", "show a stored map: cuboids, directions and ISO/TS 15066 figures",
-       flags(concat(concat(selection_flags(), map_param_flags()), view_flags()), true),
-       [](const Args& a, std::ostream& o, std::ostream&) { return map(a, o); }},
-      {"samples",
-       "every sample of a stored map: q, tip position, and per direction the reflected mass, "
-       "omega_zero and omega_free (CSV or JSON, streamed)",
-       flags(concat({{"map", true, false, "map id (or --robot with the map's parameters)"},
-                     {"robot", true, false, "robot name or id, with the map parameter flags"},
-                     {"out", true, false, "file to write (default: stdout)"},
-                     {"samples-per-block", true, false,
-                      "samples per streamed message (default 4096, at most 65536)"}},
-                    map_param_flags()),
-             true),
-       [](const Args& a, std::ostream& o, std::ostream& e) { return samples(a, o, e); }},
-      {"payload", "apply a payload to a stored map",
-       flags(concat(concat(selection_flags(), map_param_flags()),
-                    concat(payload_flags(), {{"velocities", false, false,
-                                              "also omega_zero, omega_free and lever arm"}})),
-             true),
-       payload},
-      {"regions",
-       "the ISO/TS 15066 body regions the service takes, with their limits (same output as "
-       "local regions)",
-       flags({}, true),
-       [](const Args& a, std::ostream& o, std::ostream&) { return regions(a, o); }},
-      {"query",
-       "query configurations (same flags and JSON as local query, with --robot NAME_OR_ID)",
-       query_flags(), query},
-      {"check-trajectory",
-       "check a joint trajectory against ISO/TS 15066 (same flags and output as local "
-       "check-trajectory, with --robot NAME_OR_ID)",
-       flags(concat({{"robot", true, false, "robot name or id (required)"}}, trajectory_flags()),
-             true),
-       check_trajectory},
-      {"health", "check the server's grpc.health.v1 status (exit 0 when SERVING)",
-       flags({{"service", true, false, "service name (default: the whole server)"}}, false),
-       [](const Args& a, std::ostream& o, std::ostream&) { return health_check(a, o); }},
-      {"plot",
-       "draw the Safety Map picture of one cuboid (SVG) from server data, as local plot does",
-       concat(
-           concat(concat(selection_flags(), map_param_flags()),
-                  concat(payload_flags(),
-                         {{"velocities", false, false, "payload series: omega_free at each point"},
-                          {"out", true, false, "SVG file to write (required)"}})),
-           connection_flags()),
-       [](const Args& a, std::ostream&, std::ostream& e) { return plot(a, e); }},
-  };
-  return list;
-}
-
 }  // namespace
 
-bool is_remote_command(const std::string& command) {
-  for (const Command& c : commands()) {
-    if (command == c.name) return true;
-  }
-  return false;
-}
-
-std::string remote_usage() {
-  std::string out;
-  for (const Command& c : commands()) {
-    std::string name = c.name;
-    out +=
-        "  " + name + std::string(name.size() < 11 ? 11 - name.size() : 1, ' ') + c.summary + "\n";
-  }
-  return out;
-}
-
-int run_remote(const std::string& command, int argc, char** argv, int first, std::ostream& out,
+int run_remote(const Command& c, int argc, char** argv, int first, std::ostream& out,
                std::ostream& err) {
-  for (const Command& c : commands()) {
-    if (command != c.name) continue;
-    try {
-      for (int i = first; i < argc; ++i) {
-        if (std::string(argv[i]) == "--help") {
-          out << usage("safetymap " + command, c.specs);
-          return 0;
-        }
-      }
-      return c.run(Args(c.specs, argc, argv, first), out, err);
-    } catch (const UsageError& e) {
-      err << "safetymap " << command << ": " << e.what() << "\n";
-      return 2;
-    } catch (const RpcError& e) {
-      err << "safetymap " << command << ": " << e.what() << "\n";
-      return 1;
-    } catch (const std::exception& e) {
-      err << "safetymap " << command << ": " << e.what() << "\n";
-      return 1;
-    }
+  const std::string command = c.name;
+  try {
+    return c.body.run(Args(c.body.flags, argc, argv, first), out, err);
+  } catch (const UsageError& e) {
+    err << "safetymap " << command << ": " << e.what() << "\n";
+    return 2;
+  } catch (const RpcError& e) {
+    err << "safetymap " << command << ": " << e.what() << "\n";
+    return 1;
+  } catch (const std::exception& e) {
+    err << "safetymap " << command << ": " << e.what() << "\n";
+    return 1;
   }
-  err << "safetymap: unknown command '" << command << "'\n";
-  return 2;
 }
+
+namespace remote {
+
+CommandBody robots() {
+  return {flags({{"robot", true, false, "show this robot (name or id): joints and maps"}}, true),
+          [](const Args& a, std::ostream& o, std::ostream&) { return client::robots(a, o); }};
+}
+
+CommandBody register_robot() {
+  return {
+      flags(concat({{"urdf", true, false, "URDF file (required)"},
+                    {"name", true, false, "robot name (required)"},
+                    {"base", true, false, "base link (default: the URDF root)"},
+                    {"tip", true, false,
+                     "tip link (default: the single leaf link that a joint moves)"},
+                    {"velocity-limit", true, true,
+                     "JOINT=VALUE: override a joint velocity limit (rad/s, m/s)"},
+                    {"acceleration-limit", true, true,
+                     "JOINT=VALUE: a joint's acceleration limit (rad/s^2, m/s^2), used by "
+                     "check-trajectory --time-optimal when it gives none for the joint"},
+                    {"armature", true, true, "JOINT=VALUE: rotor inertia added to M_ii (kg m^2)"},
+                    {"armature-file", true, false, "JSON object of joint name to rotor inertia"},
+                    {"hold", true, true,
+                     "JOINT=VALUE: hold a joint off the base-to-tip path (finger, head, "
+                     "linkage) at VALUE (rad, m) instead of 0; its links are merged into the "
+                     "chain"}},
+                   concat(link_flags(), mesh_flags())),
+            false),
+      client::register_robot};
+}
+
+CommandBody delete_robot() {
+  return {flags({{"robot", true, false, "robot name or id (required)"}}, false),
+          [](const Args& a, std::ostream& o, std::ostream&) { return client::delete_robot(a, o); }};
+}
+
+CommandBody build_map() {
+  return {flags(concat({{"robot", true, false, "robot name or id (required)"},
+                        {"threads", true, false, "threads for this build (default: the server's)"},
+                        {"no-progress", false, false,
+                         "no progress bar (one is drawn on stderr only on a terminal)"}},
+                       map_param_flags()),
+                false),
+          client::build_map};
+}
+
+CommandBody map() {
+  return {flags(concat(concat(selection_flags(), map_param_flags()), view_flags()), true),
+          [](const Args& a, std::ostream& o, std::ostream&) { return client::map(a, o); }};
+}
+
+CommandBody samples() {
+  return {flags(concat({{"map", true, false, "map id (or --robot with the map's parameters)"},
+                        {"robot", true, false, "robot name or id, with the map parameter flags"},
+                        {"out", true, false, "file to write (default: stdout)"},
+                        {"samples-per-block", true, false,
+                         "samples per streamed message (default 4096, at most 65536)"}},
+                       map_param_flags()),
+                true),
+          [](const Args& a, std::ostream& o, std::ostream& e) { return client::samples(a, o, e); }};
+}
+
+CommandBody payload() {
+  return {flags(concat(concat(selection_flags(), map_param_flags()),
+                       concat(payload_flags(), {{"velocities", false, false,
+                                                 "also omega_zero, omega_free and lever arm"}})),
+                true),
+          client::payload};
+}
+
+CommandBody regions() {
+  return {flags({}, true),
+          [](const Args& a, std::ostream& o, std::ostream&) { return client::regions(a, o); }};
+}
+
+CommandBody query() {
+  return {query_flags(), client::query};
+}
+
+CommandBody check_trajectory() {
+  return {flags(concat({{"robot", true, false, "robot name or id (required)"}}, trajectory_flags()),
+                true),
+          client::check_trajectory};
+}
+
+CommandBody health() {
+  return {flags({{"service", true, false, "service name (default: the whole server)"}}, false),
+          [](const Args& a, std::ostream& o, std::ostream&) { return health_check(a, o); }};
+}
+
+CommandBody plot() {
+  return {
+      concat(
+          concat(concat(selection_flags(), map_param_flags()),
+                 concat(payload_flags(),
+                        {{"velocities", false, false, "payload series: omega_free at each point"},
+                         {"out", true, false, "SVG file to write (required)"}})),
+          connection_flags()),
+      [](const Args& a, std::ostream&, std::ostream& e) { return client::plot(a, e); }};
+}
+
+}  // namespace remote
 
 }  // namespace safetymap::client

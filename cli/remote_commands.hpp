@@ -1,19 +1,30 @@
 #pragma once
 // The CLI's remote commands: one per RPC of safetymap.v1.SafetyMap, plus `health`.
 #include <iosfwd>
-#include <string>
+
+#include "cli/commands.hpp"
 
 namespace safetymap::client {
 
-/// True for robots, register, delete, build-map, map, payload, query, health.
-bool is_remote_command(const std::string& command);
-
-/// Runs `safetymap <command> [flags]` against a server; returns the process exit status
-/// (0 ok, 1 the server refused or failed with the server's message, 2 usage).
-int run_remote(const std::string& command, int argc, char** argv, int first, std::ostream& out,
+/// Runs the remote `command` on argv[first...] against a server; returns the process exit
+/// status (0 ok, 1 the server refused or failed with the server's message, 2 usage).
+int run_remote(const Command& command, int argc, char** argv, int first, std::ostream& out,
                std::ostream& err);
 
-/// One line per remote command, for the top-level usage.
-std::string remote_usage();
+/// Each remote command's flags and function, for its row of command_table().
+namespace remote {
+CommandBody robots();
+CommandBody register_robot();
+CommandBody delete_robot();
+CommandBody build_map();
+CommandBody map();
+CommandBody samples();
+CommandBody payload();
+CommandBody regions();
+CommandBody query();
+CommandBody check_trajectory();
+CommandBody health();
+CommandBody plot();
+}  // namespace remote
 
 }  // namespace safetymap::client

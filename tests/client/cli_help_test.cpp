@@ -3,6 +3,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <fstream>
 #include <map>
 #include <regex>
@@ -39,6 +40,7 @@ const std::vector<Expected>& every_command() {
        {"--urdf", "--trajectory", "--region", "--json", "--csv"},
        {"--q", "--q-file"}},
       {"local samples", {"--db", "--map", "--csv", "--json", "--out"}, {"--urdf"}},
+      {"local regions", {"--json", "--csv"}, {"--server"}},
       {"local migrate", {"--from", "--to", "--from-password-file", "--to-password-file"}},
       {"migrate", {"--from", "--to", "--from-password-file", "--to-password-file"}},
       {"robots", {"--robot", "--json", "--csv", "--server"}},
@@ -51,6 +53,7 @@ const std::vector<Expected>& every_command() {
       {"query", {"--robot", "--q", "--u", "--region", "--server"}},
       {"samples", {"--map", "--robot", "--out", "--samples-per-block", "--server"}},
       {"check-trajectory", {"--robot", "--trajectory", "--json", "--csv", "--server"}, {"--q"}},
+      {"regions", {"--json", "--csv", "--server"}},
       {"health", {"--service", "--server"}},
       {"plot", {"--map", "--cuboid", "--out", "--server"}},
   };
@@ -111,6 +114,58 @@ TEST(CliHelp, TopLevelAndLocalHelpListEveryCommandOnStdout) {
   r = run_cli("local frobnicate");
   EXPECT_EQ(r.status, 2);
   EXPECT_THAT(r.err, HasSubstr("safetymap local: unknown command 'frobnicate'"));
+}
+
+// The names of the usage's section that starts after the line `from` and ends at `to`.
+std::vector<std::string> listed_between(const std::string& usage, const std::string& from,
+                                        const std::string& to) {
+  std::vector<std::string> names;
+  std::istringstream lines(usage.substr(usage.find(from) + from.size()));
+  for (std::string line; std::getline(lines, line) && !line.starts_with(to);) {
+    if (line.starts_with("  ")) names.push_back(line.substr(2, line.find(' ', 2) - 2));
+  }
+  return names;
+}
+
+// The usage and the dispatch come from one command table: every command that `safetymap --help`
+// lists runs under its own group (its --help names it so), a local one is no top-level command
+// (but migrate, which needs no server), and the listed commands are those every_command() knows.
+TEST(CliHelp, EveryListedCommandIsDispatchedInItsGroup) {
+  const std::string usage = run_cli("--help").out;
+  const std::vector<std::string> local =
+      listed_between(usage, "no server\n", "remote commands: call a safetymapd server");
+  const std::vector<std::string> remote =
+      listed_between(usage, "call a safetymapd server\n", "  remote commands take");
+  EXPECT_EQ(local.size(), 11u) << usage;
+  EXPECT_EQ(remote.size(), 12u) << usage;
+  std::vector<std::string> listed;
+  for (const std::string& name : local) {
+    listed.push_back("local " + name);
+    const CliRun help = run_cli("local " + name + " --help");
+    EXPECT_EQ(help.status, 0) << name << ": " << help.err;
+    EXPECT_THAT(help.out, StartsWith("usage: safetymap local " + name + " [flags]\n"));
+    if (name == "migrate") {
+      listed.push_back(name);
+      continue;
+    }
+    const bool also_remote = std::find(remote.begin(), remote.end(), name) != remote.end();
+    if (also_remote) continue;
+    const CliRun top = run_cli(name + " --help");
+    EXPECT_EQ(top.status, 2) << name;
+    EXPECT_THAT(top.err, HasSubstr("safetymap: unknown command '" + name + "'"));
+  }
+  for (const std::string& name : remote) {
+    listed.push_back(name);
+    const CliRun help = run_cli(name + " --help");
+    EXPECT_EQ(help.status, 0) << name << ": " << help.err;
+    EXPECT_THAT(help.out, StartsWith("usage: safetymap " + name + " [flags]\n"));
+    EXPECT_THAT(help.out, HasSubstr("\n  --server VALUE\n")) << name;
+  }
+  std::vector<std::string> known;
+  for (const Expected& e : every_command()) known.push_back(e.command);
+  std::sort(listed.begin(), listed.end());
+  std::sort(known.begin(), known.end());
+  EXPECT_EQ(listed, known);
 }
 
 TEST(CliHelp, VersionIsTheProjectVersion) {
