@@ -2,6 +2,10 @@
 // point checked), one point of interest and the chest: the whole call at N = 1000 (and 250,
 // 4000) grid intervals, reported per grid point, against the existing linear check
 // (check_trajectory) at about as many samples, measured in the same run.
+// Measured 2026-12-25 (docs/benchmarks.md, section 7): BM_TimeOptimal/1000 (4 solves) 115.3 M
+// instructions per timing (callgrind), 177.9 M before the second round; CPU 11.6 ms against
+// 16.6 ms for the build before, alternating in one run at load average 11 to 12 (14.8 ms before
+// on a quiet machine). The goal is 5 ms.
 #include <benchmark/benchmark.h>
 
 #include "core/model/urdf_loader.hpp"

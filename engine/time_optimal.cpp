@@ -1,7 +1,9 @@
 #include "engine/time_optimal.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 
 #include "core/common/error.hpp"
@@ -190,6 +192,10 @@ struct Ratios {
   double iso = 0.0, velocity = 0.0, acceleration = 0.0;
 };
 
+bool same_bits(double a, double b) {
+  return std::bit_cast<std::uint64_t>(a) == std::bit_cast<std::uint64_t>(b);
+}
+
 // Every buffer of one solve, sized once.
 struct Solver {
   const Model& model;
@@ -207,8 +213,21 @@ struct Solver {
   std::vector<double> vel_scale;  // per interval: factor on xmax at both its ends
   std::vector<double> acc_scale;  // per interval: factor on the acceleration limits
   std::vector<double> hi, x, u;   // controllable sets [0, hi_i], the profile
-  std::vector<Row> rows;          // one interval's: 4 n acceleration rows and 2 of K_{i+1}
+  // One interval's 4 n acceleration rows and 2 of K_{i+1}, split by the sign of a (each in the
+  // order built): upper_rows bound u from above, lower_rows from below, flat_rows bound x alone.
+  std::vector<Row> upper_rows, lower_rows, flat_rows;
+  std::size_t upper_count = 0, lower_count = 0, flat_count = 0;
   std::vector<Ratios> interval_ratios;
+  // The profile interval_ratios were verified for: an interval whose x at both ends and u are
+  // bit for bit those of the last re-check has the same ratios (the re-check is a function of
+  // them and the path alone), so later re-checks skip it.
+  std::vector<double> verified_x, verified_u;
+  bool verified_once = false;
+  // Likewise for the solves: after the first, an interval is solved again only when its bounds
+  // were tightened (retightened) or what it depends on changed (hi_changed, the x before it), since
+  // each step of both passes is a function of those alone.
+  std::vector<char> retightened, hi_changed;
+  bool solved_once = false;
   // The grid's bounds for the reply: per point and grid point (points x (N + 1)) |J_P q'(s_i)|
   // and the permitted speed (NaN: no motion); per grid point min_j v_j / |q_j'(s_i)|.
   MatX unit_speed, permitted;
@@ -246,7 +265,13 @@ struct Solver {
     hi.assign(points, 0.0);
     x.assign(points, 0.0);
     u.assign(points - 1, 0.0);
-    rows.assign(static_cast<std::size_t>(4 * n + 2), Row{});
+    upper_rows.assign(static_cast<std::size_t>(4 * n + 2), Row{});
+    lower_rows.assign(static_cast<std::size_t>(4 * n + 2), Row{});
+    flat_rows.assign(static_cast<std::size_t>(4 * n + 2), Row{});
+    verified_x.assign(points, 0.0);
+    retightened.assign(points - 1, 0);
+    hi_changed.assign(points, 0);
+    verified_u.assign(points - 1, 0.0);
     interval_ratios.assign(points - 1, Ratios{});
     iso_at_unit_speed.assign((points - 1) * kVerificationFactor, -1.0);
     q.resize(n);
@@ -330,33 +355,42 @@ struct Solver {
   // Interval i's rows in (u_i, x_i): accelerations at s_i and at s_{i+1} (with x_{i+1} =
   // x_i + 2 delta u_i), and x_{i+1} in [0, hi_next].
   void build_rows(int i, double hi_next) {
-    std::size_t r = 0;
+    upper_count = lower_count = flat_count = 0;
+    const auto add = [this](double a, double b, double c) {
+      if (a > 0.0) {
+        upper_rows[upper_count++] = {a, b, c};
+      } else if (a == 0.0) {
+        flat_rows[flat_count++] = {a, b, c};
+      } else {
+        lower_rows[lower_count++] = {a, b, c};
+      }
+    };
     const double scale = acc_scale[static_cast<std::size_t>(i)];
     for (int j = 0; j < n; ++j) {
       const double limit = request.acceleration_limits[j] * scale;
       const double a0 = dq(j, i), b0 = ddq(j, i);
       const double a1 = dq(j, i + 1) + 2.0 * delta * ddq(j, i + 1), b1 = ddq(j, i + 1);
-      rows[r++] = {a0, b0, limit};
-      rows[r++] = {-a0, -b0, limit};
-      rows[r++] = {a1, b1, limit};
-      rows[r++] = {-a1, -b1, limit};
+      add(a0, b0, limit);
+      add(-a0, -b0, limit);
+      add(a1, b1, limit);
+      add(-a1, -b1, limit);
     }
-    rows[r++] = {2.0 * delta, 1.0, hi_next};
-    rows[r++] = {-2.0 * delta, -1.0, 0.0};
+    add(2.0 * delta, 1.0, hi_next);
+    add(-2.0 * delta, -1.0, 0.0);
   }
 
   // The largest x with some u satisfying every row (x = 0, u = 0 always does): Fourier-Motzkin
   // elimination of u, exact for the two-variable LP.
   double largest_controllable(double upper_x) const {
     double best = upper_x;
-    for (const Row& low : rows) {
-      if (low.a == 0.0) {
-        if (low.b > 0.0) best = std::min(best, low.c / low.b);
-        continue;
-      }
-      if (low.a > 0.0) continue;
-      for (const Row& high : rows) {
-        if (!(high.a > 0.0)) continue;
+    for (std::size_t f = 0; f < flat_count; ++f) {
+      const Row& flat = flat_rows[f];
+      if (flat.b > 0.0) best = std::min(best, flat.c / flat.b);
+    }
+    for (std::size_t l = 0; l < lower_count; ++l) {
+      const Row& low = lower_rows[l];
+      for (std::size_t h = 0; h < upper_count; ++h) {
+        const Row& high = upper_rows[h];
         // u >= (c_l - b_l x) / a_l and u <= (c_h - b_h x) / a_h.
         const double alpha = low.b * high.a - high.b * low.a;
         const double beta = low.c * high.a - high.c * low.a;
@@ -368,24 +402,40 @@ struct Solver {
 
   void solve() {
     hi[static_cast<std::size_t>(N)] = 0.0;
+    hi_changed[static_cast<std::size_t>(N)] = 0;
     for (int i = N - 1; i >= 0; --i) {
       check_cancel();
-      build_rows(i, hi[static_cast<std::size_t>(i) + 1]);
-      hi[static_cast<std::size_t>(i)] = largest_controllable(xmax_tightened(i));
+      const auto k = static_cast<std::size_t>(i);
+      // xmax_tightened(i) reads the scales of intervals i - 1 and i, the rows those of i.
+      const bool bounds_changed = retightened[k] != 0 || (i > 0 && retightened[k - 1] != 0);
+      if (solved_once && !bounds_changed && hi_changed[k + 1] == 0) {
+        hi_changed[k] = 0;
+        continue;
+      }
+      build_rows(i, hi[k + 1]);
+      const double value = largest_controllable(xmax_tightened(i));
+      hi_changed[k] = same_bits(value, hi[k]) ? 0 : 1;
+      hi[k] = value;
     }
     x[0] = 0.0;
+    bool x_changed = false;  // x[k] differs from the last solve's
     for (int i = 0; i < N; ++i) {
       check_cancel();
       const auto k = static_cast<std::size_t>(i);
+      if (solved_once && !x_changed && hi_changed[k + 1] == 0 && retightened[k] == 0) continue;
       build_rows(i, hi[k + 1]);
       double u_max = kInfinity;
-      for (const Row& row : rows) {
-        if (row.a > 0.0) u_max = std::min(u_max, (row.c - row.b * x[k]) / row.a);
+      for (std::size_t h = 0; h < upper_count; ++h) {
+        const Row& row = upper_rows[h];
+        u_max = std::min(u_max, (row.c - row.b * x[k]) / row.a);
       }
       const double next = std::clamp(x[k] + 2.0 * delta * u_max, 0.0, hi[k + 1]);
       u[k] = (next - x[k]) / (2.0 * delta);
+      x_changed = !same_bits(next, x[k + 1]);
       x[k + 1] = next;
     }
+    std::fill(retightened.begin(), retightened.end(), 0);
+    solved_once = true;
   }
 
   // Every limit from scratch at kVerificationFactor sub-intervals per interval, s-dot and s-ddot
@@ -397,6 +447,14 @@ struct Solver {
     for (int i = 0; i < N; ++i) {
       check_cancel();
       const auto k = static_cast<std::size_t>(i);
+      if (verified_once && same_bits(x[k], verified_x[k]) &&
+          same_bits(x[k + 1], verified_x[k + 1]) && same_bits(u[k], verified_u[k])) {
+        const Ratios& interval = interval_ratios[k];
+        worst.iso = std::max(worst.iso, interval.iso);
+        worst.velocity = std::max(worst.velocity, interval.velocity);
+        worst.acceleration = std::max(worst.acceleration, interval.acceleration);
+        continue;
+      }
       Ratios interval;
       for (int m = 0; m <= kVerificationFactor; ++m) {
         const double s =
@@ -430,6 +488,9 @@ struct Solver {
       worst.velocity = std::max(worst.velocity, interval.velocity);
       worst.acceleration = std::max(worst.acceleration, interval.acceleration);
     }
+    verified_x = x;
+    verified_u = u;
+    verified_once = true;
     return worst;
   }
 
@@ -449,6 +510,7 @@ struct Solver {
         changed = true;
       }
       tightened += changed ? 1 : 0;
+      if (changed) retightened[k] = 1;
     }
     return tightened;
   }

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "core/common/error.hpp"
+#include "core/common/simd.hpp"
 
 namespace safetymap {
 namespace {
@@ -37,13 +38,20 @@ WorldInertia to_world(const RigidInertia& body, const Pose& X_WB) {
 
 }  // namespace
 
-void mass_matrix(const Model& model, Workspace& ws) {
-  check_workspace(model, ws);
-  const int n = model.dof();
-  ++ws.mass_matrix_evaluations;
+namespace {
+
+// CRBA for n = kN joints known at compile time (kN > 0: the loops unroll) or at run time (kN = 0),
+// the same operations in the same order either way; [[gnu::flatten]] inlines Eigen's fixed-size
+// products (at -O2 many stay calls).
+template <int kN>
+[[gnu::flatten]] void composite_rigid_body(const Model& model, Workspace& ws, int n_at_run_time) {
+  const int n = kN > 0 ? kN : n_at_run_time;
+  double* M = ws.M.data();  // column-major n x n
+  const auto at = [stride = n](int i, int j) { return j * stride + i; };
   // Composite inertias from the tip inwards; F_j = Ic_j S_j with S_j the joint's motion
   // subspace at the world origin.
   WorldInertia composite;
+  SM_UNROLL
   for (int j = n - 1; j >= 0; --j) {
     const WorldInertia body = to_world(model.dof_at(j).body, ws.X_WB[static_cast<std::size_t>(j)]);
     composite.m += body.m;
@@ -58,8 +66,9 @@ void mass_matrix(const Model& model, Workspace& ws) {
     }
     ws.F.col(j) = composite.apply(S);
     // M_ij = S_i^T F_j for i <= j; S_i is rebuilt below from the same kinematics.
-    ws.M(j, j) = S.dot(ws.F.col(j)) + model.dof_at(j).armature;
+    M[at(j, j)] = S.dot(ws.F.col(j)) + model.dof_at(j).armature;
   }
+  SM_UNROLL
   for (int i = 0; i < n; ++i) {
     const Vec3 a = ws.a_WJ.col(i);
     Vec6 S_i;
@@ -68,11 +77,27 @@ void mass_matrix(const Model& model, Workspace& ws) {
     } else {
       S_i << a, Vec3::Zero();
     }
+    SM_UNROLL
     for (int j = i + 1; j < n; ++j) {
       const double value = S_i.dot(ws.F.col(j));
-      ws.M(i, j) = value;
-      ws.M(j, i) = value;
+      M[at(i, j)] = value;
+      M[at(j, i)] = value;
     }
+  }
+}
+
+}  // namespace
+
+void mass_matrix(const Model& model, Workspace& ws) {
+  check_workspace(model, ws);
+  const int n = model.dof();
+  ++ws.mass_matrix_evaluations;
+  if (n == 6) {
+    composite_rigid_body<6>(model, ws, n);
+  } else if (n == 7) {
+    composite_rigid_body<7>(model, ws, n);
+  } else {
+    composite_rigid_body<0>(model, ws, n);
   }
 }
 
@@ -81,9 +106,10 @@ namespace {
 // Cholesky M = L L^T, Yt = L^-1 J^T by forward substitution and K_pseudo = Yt^T Yt, for n = kN
 // joints known at compile time (kN > 0: the loops unroll) or at run time (kN = 0); the same
 // operations in the same order either way. Hand-written so that small dynamic sizes never reach
-// Eigen's blocked (allocating) kernels. False if M is not positive definite.
+// Eigen's blocked (allocating) kernels; every loop unrolled (SM_UNROLL: with kN > 0, straight-line
+// code). False if M is not positive definite.
 template <int kN>
-bool project_through_cholesky(Workspace& ws, Eigen::Index n_at_run_time) {
+[[gnu::flatten]] bool project_through_cholesky(Workspace& ws, Eigen::Index n_at_run_time) {
   const Eigen::Index n = kN > 0 ? kN : n_at_run_time;
   // Column-major n x n (M, L), n x 6 (Yt) and 6 x n (J_WE), indexed directly: with kN > 0 every
   // offset is a constant.
@@ -92,28 +118,38 @@ bool project_through_cholesky(Workspace& ws, Eigen::Index n_at_run_time) {
   double* Yt = ws.Yt.data();
   const double* J = ws.J_WE.data();
   const auto at = [stride = n](Eigen::Index i, Eigen::Index j) { return j * stride + i; };
+  SM_UNROLL
   for (Eigen::Index j = 0; j < n; ++j) {
     double d = M[at(j, j)];
+    SM_UNROLL
     for (Eigen::Index k = 0; k < j; ++k) d -= L[at(j, k)] * L[at(j, k)];
     if (!(d > 0.0) || !std::isfinite(d)) return false;
     const double l_jj = std::sqrt(d);
     L[at(j, j)] = l_jj;
+    SM_UNROLL
     for (Eigen::Index i = j + 1; i < n; ++i) {
       double s = M[at(i, j)];
+      SM_UNROLL
       for (Eigen::Index k = 0; k < j; ++k) s -= L[at(i, k)] * L[at(j, k)];
       L[at(i, j)] = s / l_jj;
     }
   }
+  SM_UNROLL
   for (int c = 0; c < 6; ++c) {
+    SM_UNROLL
     for (Eigen::Index i = 0; i < n; ++i) {
       double s = J[i * 6 + c];
+      SM_UNROLL
       for (Eigen::Index k = 0; k < i; ++k) s -= L[at(i, k)] * Yt[at(k, c)];
       Yt[at(i, c)] = s / L[at(i, i)];
     }
   }
+  SM_UNROLL
   for (int a = 0; a < 6; ++a) {
+    SM_UNROLL
     for (int b = a; b < 6; ++b) {
       double s = 0.0;
+      SM_UNROLL
       for (Eigen::Index i = 0; i < n; ++i) s += Yt[at(i, a)] * Yt[at(i, b)];
       ws.K_pseudo(a, b) = s;
       ws.K_pseudo(b, a) = s;

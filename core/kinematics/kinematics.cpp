@@ -2,7 +2,10 @@
 
 namespace safetymap {
 
-void forward_kinematics(const Model& model, Workspace& ws, const Eigen::Ref<const VecX>& q) {
+// [[gnu::flatten]]: Eigen's fixed-size products are inlined (at -O2 many stay calls); the same
+// operations in the same order.
+[[gnu::flatten]] void forward_kinematics(const Model& model, Workspace& ws,
+                                         const Eigen::Ref<const VecX>& q) {
   model.check_configuration(q);
   check_workspace(model, ws);
   Pose X_WB;  // starts at the base
@@ -43,7 +46,7 @@ Mat6 twist_shift(const Vec3& r_W) {
   return T;
 }
 
-void point_jacobian(const Workspace& ws, const Vec3& p_EP, Mat6X& J_WP) {
+[[gnu::flatten]] void point_jacobian(const Workspace& ws, const Vec3& p_EP, Mat6X& J_WP) {
   // Sized from ws itself: J_WP is resized to ws.J_WE's columns, so no model can mismatch.
   const Vec3 r_W = ws.X_WE.R * p_EP;
   J_WP.resize(6, ws.J_WE.cols());
