@@ -462,6 +462,43 @@ TEST(TimeOptimal, VerifiedRatiosEqualARecheckFromScratch) {
   EXPECT_NEAR(acceleration, r.verified_joint_acceleration_ratio, 1e-12 * acceleration);
 }
 
+// The solves after the first redo only the intervals whose bounds were tightened or whose inputs
+// changed, the re-checks only the intervals whose profile changed. On a path that tightens, the
+// returned profile stays one profile: every interval's s-ddot is (x_{i+1} - x_i) / (2 delta) of
+// the returned s-dots (to the rounding of x = s-dot^2; measured 5e-15 of the largest
+// |s-ddot|), and a second call on the same Workspace returns the same bits.
+TEST(TimeOptimal, ResolvesAfterTighteningKeepOneConsistentProfile) {
+  const Model& puma = shipped_model("puma560");
+  const TimeOptimalRequest request = puma_request(200);
+  Workspace ws(puma);
+  const TimeOptimalTrajectory first = time_optimal_trajectory(puma, ws, request);
+  const TimeOptimalTrajectory again = time_optimal_trajectory(puma, ws, request);
+  ASSERT_TRUE(first.converged);
+  EXPECT_GT(first.passes, 1);
+  EXPECT_GT(first.tightened_intervals, 0);
+  double peak = 0.0;
+  for (const TimeOptimalGridPoint& g : first.grid) peak = std::max(peak, std::abs(g.sddot));
+  ASSERT_GT(peak, 0.0);
+  double worst = 0.0;
+  for (std::size_t k = 0; k + 1 < first.grid.size(); ++k) {
+    const TimeOptimalGridPoint& a = first.grid[k];
+    const TimeOptimalGridPoint& b = first.grid[k + 1];
+    const double from_sdot = (b.sdot * b.sdot - a.sdot * a.sdot) / (2.0 * (b.s - a.s));
+    worst = std::max(worst, std::abs(a.sddot - from_sdot) / peak);
+  }
+  std::cout << first.passes << " solves, " << first.tightened_intervals
+            << " tightened; largest s-ddot mismatch " << worst << " of the largest |s-ddot|\n";
+  EXPECT_LT(worst, 1e-11);
+  ASSERT_EQ(again.grid.size(), first.grid.size());
+  for (std::size_t k = 0; k < first.grid.size(); ++k) {
+    EXPECT_EQ(again.grid[k].sdot, first.grid[k].sdot) << k;
+    EXPECT_EQ(again.grid[k].sddot, first.grid[k].sddot) << k;
+  }
+  EXPECT_EQ(again.duration_s, first.duration_s);
+  EXPECT_EQ(again.passes, first.passes);
+  EXPECT_EQ(again.verified_max_ratio, first.verified_max_ratio);
+}
+
 TEST(TimeOptimal, NeverSlowerThanUniformScalingOnTheSameLine) {
   // A straight joint-space line at constant speed through 9 waypoints: the spline is the line the
   // existing check interpolates, and its 8 segments at resolution 999 sample it at 1/8000 of its
