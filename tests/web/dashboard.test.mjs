@@ -82,6 +82,51 @@ async function shot(page, name) {
 
 let mapId = null;  // the 100 000-sample map built through the page
 
+// What the heatmap's canvas shows (web/js/heatmap.js): the grid as drawn (`drawn`: cell centres,
+// values, cuboid ids) and, for each cell, the colour of the canvas's pixel at the cell's centre
+// with the colour the chart gives its value.
+function readHeatmap(page) {
+  return page.evaluate(() => {
+    const gd = document.getElementById('heatmap');
+    const canvas = gd.querySelector('canvas');
+    const box = canvas.getBoundingClientRect();
+    const scale = canvas.width / box.width;
+    const pixels = canvas.getContext('2d').getImageData(0, 0, canvas.width, canvas.height).data;
+    const pixel = (j, i) => {
+      const c = gd.cellCentre(j, i);
+      const k = 4 * (Math.floor((c.y - box.top) * scale) * canvas.width + Math.floor((c.x - box.left) * scale));
+      return [pixels[k], pixels[k + 1], pixels[k + 2]];
+    };
+    const d = gd.drawn;
+    return { ...d, painted: d.z.map((row, j) => row.map((_, i) => pixel(j, i))),
+      colours: d.z.map((row) => row.map((v) => gd.colourOf(v))),
+      bytes: gd.dataset.viewBytes, ms: gd.dataset.viewMs };
+  });
+}
+
+// The ends of the heatmap's colour scales (Viridis; RdYlGn for permitted speeds) and the colour
+// of the plot where no value is.
+const SCALE_ENDS = { viridis: [[68, 1, 84], [253, 231, 37]], rdylgn: [[165, 0, 38], [0, 104, 55]] };
+const EMPTY_CELL = [238, 238, 238];
+
+// Each cell is painted in its value's colour (the lowest and the highest value in the scale's
+// end colours) and a cell without a value in the background's.
+function checkPainted(shown, what) {
+  const [low, high] = SCALE_ENDS[shown.scale];
+  let ends = 0;
+  for (let j = 0; j < shown.z.length; ++j) {
+    for (let i = 0; i < shown.z[j].length; ++i) {
+      const v = shown.z[j][i];
+      const where = `${what}: the pixel of cell (${i}, ${j}) with value ${v}`;
+      assert.deepEqual(shown.painted[j][i], v === null ? EMPTY_CELL : shown.colours[j][i], where);
+      if (v !== null && v === shown.range.lo && shown.range.hi > v) assert.deepEqual(shown.painted[j][i], low, where);
+      if (v !== null && v === shown.range.hi && shown.range.lo < v) assert.deepEqual(shown.painted[j][i], high, where);
+      if (v !== null && (v === shown.range.lo || v === shown.range.hi)) ends++;
+    }
+  }
+  assert.ok(ends >= 1, `${what}: no cell at the ends of the colour scale`);
+}
+
 // The heatmap after a change of view, against GetMap's full reply `reference` (every cuboid of
 // the map, one region) reduced here: one z slice ('middle': the middle cuboid's) where each cell
 // is one cuboid, or the extreme over z (the worst case: the lowest permitted speed or velocity
@@ -97,10 +142,8 @@ async function checkHeatmap(page, reference, figure, stat, pick, direction, slic
   await page.selectOption('#mv-slice', z === null ? 'all' : String(z));
   await page.waitForSelector(`#heatmap[data-choice="${choice}"]`, { timeout: WAIT_MS });
   const changeMs = Date.now() - start;
-  const shown = await page.evaluate(() => {
-    const gd = document.getElementById('heatmap');
-    return { z: gd.data[0].z, ids: gd.data[0].customdata, bytes: gd.dataset.viewBytes, ms: gd.dataset.viewMs };
-  });
+  const shown = await readHeatmap(page);
+  checkPainted(shown, choice);
   const low = figure === 'permitted' || (figure.startsWith('omega') && stat === 'min');
   const expected = new Map();  // "x,y" -> { id, value }
   for (const cuboid of reference.cuboids) {
@@ -139,25 +182,27 @@ async function checkHeatmap(page, reference, figure, stat, pick, direction, slic
 async function hoverAndClick(page, byId) {
   const target = await page.evaluate(() => {
     const gd = document.getElementById('heatmap');
-    const trace = gd.data[0];
-    const xa = gd._fullLayout.xaxis;
-    const ya = gd._fullLayout.yaxis;
-    const box = gd.querySelector('.nsewdrag').getBoundingClientRect();
+    const { x, y, z, ids } = gd.drawn;
     const cells = [];
-    for (let j = 0; j < trace.customdata.length; ++j) {
-      for (let i = 0; i < trace.customdata[j].length; ++i) {
-        if (trace.customdata[j][i] !== null) {
-          cells.push({ id: trace.customdata[j][i], x: box.left + xa.l2p(trace.x[i]), y: box.top + ya.l2p(trace.y[j]) });
-        }
+    for (let j = 0; j < ids.length; ++j) {
+      for (let i = 0; i < ids[j].length; ++i) {
+        if (ids[j][i] !== null) cells.push({ id: ids[j][i], xM: x[i], yM: y[j], z: z[j][i], ...gd.cellCentre(j, i) });
       }
     }
-    return cells.length ? { ...cells[0], others: cells.slice(1, 12) } : null;
+    // A cell in the middle of the list (not at an edge of the chart) and a few before it.
+    const k = Math.floor(cells.length / 2);
+    return cells.length ? { target: cells[k], others: cells.slice(Math.max(0, k - 11), k) } : null;
   });
   assert.ok(target);
+  const { others } = target;
+  Object.assign(target, target.target);
   // The pointer crosses other cells first: the hover panel ends on the cell it rests on.
-  for (const other of target.others) await page.mouse.move(other.x, other.y);
+  for (const other of others) await page.mouse.move(other.x, other.y);
   await page.mouse.move(target.x, target.y);
   await page.waitForSelector(`#hover-table[data-cuboid="${target.id}"]`, { timeout: WAIT_MS });
+  // The chart's own line: the cell's place, value and cuboid, as text.
+  assert.equal(await page.textContent('#heatmap .heatmap-hover'), `x ${target.xM.toFixed(3)} m, y ${target.yM.toFixed(3)} m: ` +
+    `${target.z === null ? 'no value' : `${Number(target.z.toPrecision(4))} kg`}, cuboid ${target.id}`);
   const hoverMedian = await page.locator('#hover-table tbody tr').first().locator('td').nth(3).getAttribute('data-value');
   const cell = byId.get(target.id).directions.find((d) => d.direction === 0);
   assert.equal(Number(hoverMedian), cell.reflectedMassKg.median);
@@ -261,7 +306,7 @@ test('the heatmap shows GetMap\'s numbers; hover and click show a cuboid', async
   const nav = await page.evaluate(() => performance.getEntriesByType('navigation')[0].toJSON());
   console.log(`measured: navigation to interactive map view (100 000 samples): ${fresh.toFixed(0)} ms ` +
     `(DOMContentLoaded ${nav.domContentLoadedEventEnd.toFixed(0)} ms, summary received ` +
-    `${await phase('summary')} ms, chart library ready ${await phase('plotly')} ms); ` +
+    `${await phase('summary')} ms); ` +
     `${await page.textContent('#mv-size')}; ${await page.textContent('#mv-transfer')}`);
 
   // A person's summary first; the transfer size only in the details.
@@ -319,8 +364,8 @@ test('the heatmap shows GetMap\'s numbers; hover and click show a cuboid', async
   assert.deepEqual(rows, expected);
   assert.match(await page.textContent('#pl-details'), /mass matrix evaluations for this update: 0 /);
   // The heatmap now shows the tip's mass with the payload, cell by cell.
-  const heat = await page.evaluate(() => ({ z: document.getElementById('heatmap').data[0].z,
-    ids: document.getElementById('heatmap').data[0].customdata }));
+  const heat = await readHeatmap(page);
+  checkPainted(heat, 'with the payload');
   const tip = reply.cells[0].points[0];
   const at = heat.ids.flatMap((row, j) => row.map((id, i) => [id, j, i])).find(([id]) => id === target.id);
   assert.equal(heat.z[at[1]][at[2]], tip.reflectedMassKg.median);
@@ -378,7 +423,36 @@ test('a 5 cm map: the heatmap shows GetMap\'s numbers; hover and click show a cu
   await check('faster', 'median', (c) => c.regions[0].fractionFaster, 'all');
   await check('mass', 'max', (c, s) => c.reflectedMassKg[s], 'all');
   await check('mass', 'median', (c, s) => c.reflectedMassKg[s], 'middle');
-  await hoverAndClick(page, new Map(reference.cuboids.map((c) => [c.cuboidId, c])));
+  const fineById = new Map(reference.cuboids.map((c) => [c.cuboidId, c]));
+  await hoverAndClick(page, fineById);
+
+  // The canvas says what it shows, and the keyboard reaches its cells: from the first cell, the
+  // arrow keys move the cursor (its details as text), Enter opens the cuboid.
+  assert.match(await page.getAttribute('#heatmap canvas', 'aria-label'),
+    /^Heatmap of reflected mass \(kg\), median: \d+ by \d+ cells of 0\.05 m, x from -?[\d.]+ m, y from -?[\d.]+ m; values from [\d.e+-]+ to [\d.e+-]+ kg\./);
+  const key = await page.evaluate(() => {
+    const { ids } = document.getElementById('heatmap').drawn;
+    let best = null;
+    for (let j = 0; j < ids.length; ++j) {
+      for (let i = 0; i < ids[j].length; ++i) {
+        if (ids[j][i] !== null && (!best || i + j < best.i + best.j)) best = { j, i, id: ids[j][i] };
+      }
+    }
+    return best;
+  });
+  await page.mouse.move(1, 1);  // off the chart: no cell under the pointer
+  await page.focus('#heatmap canvas');
+  await page.keyboard.press('ArrowRight');  // the cursor appears on the first cell
+  for (let n = 0; n < key.i; ++n) await page.keyboard.press('ArrowRight');
+  for (let n = 0; n < key.j; ++n) await page.keyboard.press('ArrowUp');
+  assert.match(await page.textContent('#heatmap .heatmap-hover'), new RegExp(`, cuboid ${key.id}$`));
+  await page.waitForSelector(`#hover-table[data-cuboid="${key.id}"]`, { timeout: WAIT_MS });
+  await page.keyboard.press('Enter');
+  await page.waitForFunction((id) => /Safety Map of cuboid (\d+)/.exec(
+    document.querySelector('#cuboid-chart .gtitle')?.textContent ?? '')?.[1] === String(id),
+  key.id, { timeout: WAIT_MS });
+  assert.equal(await page.evaluate(() => document.getElementById('cuboid-chart').data[0].x.length),
+    Number(fineById.get(key.id).sampleCount));
   assert.deepEqual(page.seen.errors, []);
   await shot(page, 'map-view-5cm');
   await page.context().close();

@@ -3,7 +3,7 @@
 // #/trajectory).
 import { bodyRegions, buildMap, call } from './api.js';
 import {
-  append, clear, clearError, count, el, guarded, num, numbers, plotly, showError, table,
+  append, clear, clearError, count, el, guarded, num, numbers, showError, table,
   warningList,
 } from './dom.js';
 import { bindingName, parsePoints, shapeFields } from './payload.js';
@@ -272,4 +272,3 @@ async function route() {
 
 window.addEventListener('hashchange', route);
 route();
-plotly().catch(() => {});  // the map view's library, fetched while the first view loads

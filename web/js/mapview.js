@@ -2,10 +2,12 @@
 // per direction and figure; hovering shows a cuboid's statistics, clicking draws its Safety Map
 // (reflected mass against velocity with the ISO/TS 15066 limit, payload-free and with the
 // payload). The payload what-if sends UpdatePayload and redraws with before and after.
-// The heatmap is the server's view of the choice (GetMap with `view`: one packed column of cells);
-// a cuboid's figures when it is hovered, its samples only when it is clicked.
+// The heatmap is the server's view of the choice (GetMap with `view`: one packed column of cells),
+// drawn on a canvas (heatmap.js); a cuboid's figures when it is hovered, its samples only when it
+// is clicked (then drawn by the chart library, which the page loads from the first hover on).
 import { bodyRegions, call, received } from './api.js';
 import { append, clear, count, el, guarded, num, numbers, plotly, table, warningList } from './dom.js';
+import { heatmapChart } from './heatmap.js';
 import { bindingName, parsePoints, shapeFields } from './payload.js';
 
 const STATS = ['min', 'p05', 'median', 'p95', 'max'];
@@ -63,7 +65,6 @@ export async function showMap(root, mapId) {
   const state = { mapId, direction: 0, figure: 'mass', stat: 'median', region: 'hand_fingers',
     contact: 'CONTACT_TYPE_TRANSIENT', slice: 'all', payload: null, payloadCells: null,
     selected: null };
-  const loading = plotly();  // compiled by the browser while the server answers
   const regionsLoading = bodyRegions();
   // Each view and each cuboid's figures are fetched once.
   const views = new Map();
@@ -91,8 +92,6 @@ export async function showMap(root, mapId) {
   };
   let current = await viewOf();
   performance.mark('map-summary');
-  await loading;
-  performance.mark('map-plotly');
   const info = current.reply.map;
   const directions = info.params.directions;
   const side = info.params.cuboidSideM;
@@ -113,7 +112,16 @@ export async function showMap(root, mapId) {
   const sliceSelect = el('select', { id: 'mv-slice' }, el('option', { value: 'all' }, 'extreme over z'),
     zs.map((z) => el('option', { value: z },
       `z slice ${z} (${(grid.originM.z + z * side).toFixed(2)} m)`)));
-  const heatmap = el('div', { id: 'heatmap', class: 'chart' });
+  const heatmap = el('div', { id: 'heatmap', class: 'chart heatmap' });
+  // The chart library draws a clicked cuboid's Safety Map: it is loaded from the first hover on
+  // (before that, it would delay the first heatmap or a change of page).
+  const chart = heatmapChart(heatmap, {
+    onHover: (id) => {
+      plotly().catch(() => {});  // a failure shows at the click
+      guarded(() => hover(id));
+    },
+    onClick: (id) => guarded(() => showCuboid(id)),
+  });
   const hoverStats = el('div', { id: 'hover-stats', class: 'panel' }, el('p', { class: 'note' }, 'Hover a cuboid.'));
   const cuboidChart = el('div', { id: 'cuboid-chart', class: 'chart' });
   const cuboidInfo = el('div', { id: 'cuboid-info', class: 'panel' }, el('p', { class: 'note' }, 'Click a cuboid.'));
@@ -157,16 +165,9 @@ export async function showMap(root, mapId) {
     const f = FIGURES[state.figure];
     const payloadNote = state.payload ? (state.slice === 'all'
       ? ', with payload (at the payload-free extreme\'s cuboids)' : ', with payload') : '';
-    window.Plotly.react(heatmap, [{
-      type: 'heatmap', x: xs, y: ys, z,
-      customdata: ids, colorscale: state.figure === 'permitted' ? 'RdYlGn' : 'Viridis',
-      hovertemplate: 'x %{x:.3f} m, y %{y:.3f} m<br>%{z:.4g} ' + f.unit + '<extra>cuboid %{customdata}</extra>',
-      colorbar: { title: { text: f.unit } },
-    }], {
-      title: { text: `${f.label}, ${state.figure === 'faster' ? 'per cuboid' : state.stat}${payloadNote}` },
-      xaxis: { title: { text: 'x (m)' }, scaleanchor: 'y' }, yaxis: { title: { text: 'y (m)' } },
-      margin: { t: 40, l: 60, r: 20, b: 50 },
-    }, { displaylogo: false, displayModeBar: false });
+    chart.draw({ x: xs, y: ys, side, z, ids, unit: f.unit,
+      scale: state.figure === 'permitted' ? 'rdylgn' : 'viridis',
+      title: `${f.label}, ${state.figure === 'faster' ? 'per cuboid' : state.stat}${payloadNote}` });
     heatmap.dataset.direction = String(state.direction);
     heatmap.dataset.choice = [state.direction, state.figure, state.stat, state.slice, state.region,
       state.contact].join('/');
@@ -232,6 +233,7 @@ export async function showMap(root, mapId) {
 
   async function showCuboid(cuboidId) {
     if (cuboidId === null || cuboidId === undefined) return;
+    const library = plotly();  // loaded while the samples arrive
     const cuboid = await cuboidOf(cuboidId);
     state.selected = cuboidId;
     const request = { map: { mapId }, cuboids: [cuboidId], directions: [state.direction],
@@ -256,7 +258,8 @@ export async function showMap(root, mapId) {
         x: tip.sampleMassKg, y: tip.sampleVelocityMps, marker: { size: 4, color: '#d62728' } });
       traces.push(isoCurve(tip.reflectedMassKg, tip.regions[0], `${state.region} limit, with payload`, '#ff7f0e'));
     }
-    window.Plotly.react(cuboidChart, traces, {
+    const Plotly = await library;
+    await Plotly.react(cuboidChart, traces, {
       title: { text: `Safety Map of cuboid ${cuboidId}, direction ${state.direction}` },
       xaxis: { title: { text: 'reflected mass (kg)' } }, yaxis: { title: { text: 'velocity (m/s)' } },
       margin: { t: 40, l: 60, r: 20, b: 50 }, legend: { orientation: 'h' },
@@ -304,13 +307,11 @@ export async function showMap(root, mapId) {
   }
 
   redraw();
-  heatmap.on('plotly_hover', (event) => guarded(() => hover(event.points[0].customdata)));
-  heatmap.on('plotly_click', (event) => guarded(() => showCuboid(event.points[0].customdata)));
   performance.mark('map-interactive');
   const at = (name) => performance.getEntriesByName(name).at(-1).startTime;
   root.dataset.summaryMs = String(at('map-summary'));
-  root.dataset.plotlyMs = String(at('map-plotly'));
   root.dataset.interactiveMs = String(at('map-interactive'));
+
 }
 
 function payloadTable(cell) {

@@ -275,6 +275,7 @@ function accelerationFields(robot) {
 export async function showTrajectory(root) {
   clear(root);
   delete root.dataset.state;
+  plotly().catch(() => {});  // the charts' library, compiled while the page waits for its data
   const [{ robots }, regionNames] = await Promise.all([call('ListRobots', {}), bodyRegions()]);
   const robot = el('select', { id: 'tr-robot' }, robots.map((r) => el('option', { value: r.name }, r.name)));
   const file = el('input', { id: 'tr-file', type: 'file', accept: '.csv,text/csv' });
