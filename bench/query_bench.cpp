@@ -15,7 +15,7 @@
 #include "engine/service.hpp"
 #include "rpc/convert.hpp"
 #include "server/handlers.hpp"
-#include "storage/sqlite_store.hpp"
+#include "storage/sqlite/sqlite_store.hpp"
 
 namespace {
 

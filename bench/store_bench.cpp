@@ -28,7 +28,7 @@
 
 #include "bench/ratio_reporter.hpp"
 #include "load/cpu_usage.hpp"
-#include "storage/sqlite_store.hpp"
+#include "storage/sqlite/sqlite_store.hpp"
 #include "storage/store_copy.hpp"
 #include "storage/store_url.hpp"
 #include "tests/server/server_harness.hpp"

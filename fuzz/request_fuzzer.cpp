@@ -18,7 +18,7 @@
 #include "server/handlers.hpp"
 #include "server/speed_limit_session.hpp"
 #include "server/status.hpp"
-#include "storage/sqlite_store.hpp"
+#include "storage/sqlite/sqlite_store.hpp"
 
 namespace {
 

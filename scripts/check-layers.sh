@@ -5,7 +5,9 @@
 #   - every project target a layer's CMakeLists.txt links is defined in such a folder;
 #   - inside server/, neither transport includes the other, and the transport-neutral files
 #     include neither; neither transport's library links the other, and the neutral and
-#     operations libraries link neither (section 2, "Inside server/").
+#     operations libraries link neither (section 2, "Inside server/");
+#   - inside storage/, neither backend (sqlite/, postgres/) includes or links the other, and the
+#     neutral files include neither, nor SQLite's or libpq's headers (section 2, "Inside storage/").
 # Generated proto headers ("safetymap/v1/...", "grpc/health/v1/...") count as the layer proto.
 # tests/, bench/ and fuzz/ may use every layer and are not checked.
 # Usage: scripts/check-layers.sh [SOURCE_DIR]   (default: the tree this script is in)
@@ -254,6 +256,92 @@ if [[ -f $ROOT/server/CMakeLists.txt ]]; then
         open = 0
       }
     }' "$ROOT/server/CMakeLists.txt")
+fi
+
+# 5. Inside storage/: files by group (docs/architecture.md, section 2, "Inside storage/").
+#   sqlite    storage/sqlite/      the SQLite backend: connection, statements, store, migrations
+#   postgres  storage/postgres/    the PostgreSQL backend: connection, store, migrations
+#   opener    storage/store_url.*  the --db parser, which opens either backend
+#   neutral   every other file     Store, rules, errors, deadlines, schema versions, the copy
+# A backend is its folder and its C library's header (sqlite3.h, libpq-fe.h). Neutral files
+# include neither backend; each backend does not include the other.
+if [[ -d $ROOT/storage ]]; then
+  while IFS= read -r problem; do
+    report "$problem"
+  done < <(grep -rnE --include='*.cpp' --include='*.hpp' --include='*.h' \
+             '^[[:space:]]*#[[:space:]]*include[[:space:]]*["<]' "$ROOT/storage" |
+           awk -v root="$ROOT/storage/" -v rules="$RULES" '
+             function backend_of(path) {
+               if (path ~ /^storage\/sqlite\// || path == "sqlite3.h") return "sqlite"
+               if (path ~ /^storage\/postgres\// || path == "libpq-fe.h") return "postgres"
+               return ""
+             }
+             {
+               file = $0; sub(/:.*/, "", file)
+               rest = substr($0, length(file) + 2)
+               line = rest; sub(/:.*/, "", line)
+               path = substr(rest, length(line) + 2)
+               sub(/^[^#]*#[[:space:]]*include[[:space:]]*["<]/, "", path)
+               sub(/[">].*/, "", path)
+               relative = index(file, root) == 1 ? substr(file, length(root) + 1) : file
+               group = "neutral"
+               if (relative ~ /^sqlite\//) group = "sqlite"
+               else if (relative ~ /^postgres\//) group = "postgres"
+               else if (relative ~ /^store_url\./) group = "opener"
+               used = backend_of(path)
+               if (used == "" || group == "opener" || group == used) next
+               shown = "storage/" relative
+               if (group == "neutral")
+                 printf "%s:%s: %s is backend-neutral and includes the %s backend (\"%s\"); neutral storage files include neither backend (%s, Inside storage/)\n", shown, line, shown, used, path, rules
+               else
+                 printf "%s:%s: %s is of the %s backend and includes the %s backend (\"%s\"); a backend includes only itself and the neutral files (%s, Inside storage/)\n", shown, line, shown, group, used, path, rules
+             }')
+fi
+
+# 6. Inside storage/: the backends' libraries (docs/architecture.md, section 2, "Inside storage/").
+# Neither backend's library links the other backend or the opener; the neutral library links
+# neither backend.
+storage_library_group() {
+  case $1 in
+    safetymap_storage_neutral) echo neutral ;;
+    safetymap_storage_sqlite) echo sqlite ;;
+    safetymap_storage_postgres) echo postgres ;;
+  esac
+  return 0
+}
+backend_of_target() {
+  case $1 in
+    safetymap_storage_sqlite | SQLite::SQLite3) echo sqlite ;;
+    safetymap_storage_postgres | PkgConfig::LIBPQ) echo postgres ;;
+    safetymap_storage) echo opener ;;
+  esac
+  return 0
+}
+if [[ -d $ROOT/storage ]]; then
+  while IFS= read -r cmake; do
+    while IFS=$'\t' read -r line call; do
+      read -r target words <<<"$call"
+      group=$(storage_library_group "$target")
+      [[ -z $group ]] && continue
+      for word in $words; do
+        used=$(backend_of_target "$word")
+        [[ -z $used || $used == "$group" ]] && continue
+        report "${cmake#"$ROOT"/}:$line: $target ($group) links $word ($used); a backend's library links only itself and the neutral library, which links neither backend nor the opener ($RULES, Inside storage/)"
+      done
+    done < <(awk '
+      { sub(/#.*/, "") }
+      !open && /target_link_libraries[[:space:]]*\(/ { open = 1; start = NR; call = "" }
+      open {
+        call = call " " $0
+        if (index($0, ")")) {
+          sub(/.*target_link_libraries[[:space:]]*\(/, "", call)
+          sub(/\).*/, "", call)
+          gsub(/[()]/, " ", call)
+          print start "\t" call
+          open = 0
+        }
+      }' "$cmake")
+  done < <(find "$ROOT/storage" -name CMakeLists.txt)
 fi
 
 if ((failures > 0)); then

@@ -1,7 +1,7 @@
 #pragma once
 // The storage interface of the Safety Map service: robots and their computed maps.
-// Backends: SqliteStore (storage/sqlite_store.hpp); a shared database server backend can
-// implement the same interface later. Every failure throws StorageError (storage/error.hpp).
+// Backends: SqliteStore (storage/sqlite/sqlite_store.hpp) and PostgresStore
+// (storage/postgres/postgres_store.hpp). Every failure throws StorageError (storage/error.hpp).
 #include <array>
 #include <cstdint>
 #include <functional>

@@ -6,8 +6,8 @@
 #include <stdexcept>
 #include <utility>
 
-#include "storage/postgres_store.hpp"
-#include "storage/sqlite_store.hpp"
+#include "storage/postgres/postgres_store.hpp"
+#include "storage/sqlite/sqlite_store.hpp"
 #include "util/private_file.hpp"
 
 namespace safetymap::storage {

@@ -8,8 +8,8 @@
 
 #include "core/common/error.hpp"
 #include "engine/service.hpp"
-#include "storage/sqlite.hpp"
-#include "storage/sqlite_store.hpp"
+#include "storage/sqlite/database.hpp"
+#include "storage/sqlite/sqlite_store.hpp"
 
 namespace safetymap::engine {
 namespace {

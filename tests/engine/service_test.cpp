@@ -15,8 +15,8 @@
 #include "core/common/error.hpp"
 #include "core/safety_map/codec.hpp"
 #include "engine/service.hpp"
-#include "storage/sqlite.hpp"
-#include "storage/sqlite_store.hpp"
+#include "storage/sqlite/database.hpp"
+#include "storage/sqlite/sqlite_store.hpp"
 #include "util/sha256.hpp"
 
 namespace safetymap::engine {

@@ -2,8 +2,10 @@
 # scripts/check-layers.sh on a copy of the source tree: the copy as it is passes; with an
 # upward include injected into each of several layers, a CLI target linking a server target,
 # the load generator including and linking the CLI's private parts (it may use only cli/flags/),
-# the client library including the CLI, includes between server/'s transports and from its neutral files into them, and
-# links between its transports' libraries and from its neutral library into one, it fails and
+# the client library including the CLI, includes between server/'s transports and from its
+# neutral files into them, links between its transports' libraries and from its neutral library
+# into one, and the same between storage/'s backends and from its neutral files and library into
+# one, it fails and
 # names every file:line and the rule broken.
 # Usage: tests/layers/check_layers_test.sh SOURCE_DIR
 set -euo pipefail
@@ -37,6 +39,9 @@ insert server/call_gate.hpp 2 '#include <grpcpp/server_context.h>'
 insert server/handlers.hpp 2 '#include "server/http_api.hpp"'
 insert server/http_api.cpp 2 '#include "server/grpc_service.hpp"'
 insert server/grpc_service.cpp 2 '#include <httplib.h>'
+insert storage/schema_versions.hpp 2 '#include <sqlite3.h>'
+insert storage/sqlite/database.cpp 2 '#include "storage/postgres/connection.hpp"'
+insert storage/postgres/postgres_store.cpp 2 '#include "storage/sqlite/database.hpp"'
 echo 'target_link_libraries(safetymap_cli PUBLIC safetymap_server)' >>"$COPY/cli/CMakeLists.txt"
 link_line=$(wc -l <"$COPY/cli/CMakeLists.txt")
 echo 'target_link_libraries(safetymap_load PUBLIC safetymap_cli)' >>"$COPY/load/CMakeLists.txt"
@@ -45,6 +50,10 @@ echo 'target_link_libraries(safetymap_server_grpc PRIVATE safetymap_server_http)
 grpc_link_line=$(wc -l <"$COPY/server/CMakeLists.txt")
 printf 'target_link_libraries(safetymap_server_neutral\n  PRIVATE PkgConfig::HTTPLIB)\n' >>"$COPY/server/CMakeLists.txt"
 neutral_link_line=$(($(wc -l <"$COPY/server/CMakeLists.txt") - 1))
+echo 'target_link_libraries(safetymap_storage_sqlite PRIVATE safetymap_storage_postgres)' >>"$COPY/storage/sqlite/CMakeLists.txt"
+sqlite_link_line=$(wc -l <"$COPY/storage/sqlite/CMakeLists.txt")
+echo 'target_link_libraries(safetymap_storage_neutral PRIVATE SQLite::SQLite3)' >>"$COPY/storage/CMakeLists.txt"
+storage_neutral_link_line=$(wc -l <"$COPY/storage/CMakeLists.txt")
 
 status=0
 bash "$CHECK" "$COPY" >"$COPY/bad.out" 2>&1 || status=$?
@@ -71,5 +80,10 @@ expect 'server/http_api.cpp:2: server/http_api.cpp is of the http transport and 
 expect 'server/grpc_service.cpp:2: server/grpc_service.cpp is of the grpc transport and includes the http transport ("httplib.h")'
 expect "server/CMakeLists.txt:$grpc_link_line: safetymap_server_grpc (grpc) links safetymap_server_http (http); a transport's library links only itself"
 expect "server/CMakeLists.txt:$neutral_link_line: safetymap_server_neutral (neutral) links PkgConfig::HTTPLIB (http)"
-expect 'check-layers: 17 layering rule(s) broken'
-echo "PASS: the clean copy passes; 17 injected violations are each reported"
+expect 'storage/schema_versions.hpp:2: storage/schema_versions.hpp is backend-neutral and includes the sqlite backend ("sqlite3.h"); neutral storage files include neither backend'
+expect 'storage/sqlite/database.cpp:2: storage/sqlite/database.cpp is of the sqlite backend and includes the postgres backend ("storage/postgres/connection.hpp"); a backend includes only itself'
+expect 'storage/postgres/postgres_store.cpp:2: storage/postgres/postgres_store.cpp is of the postgres backend and includes the sqlite backend ("storage/sqlite/database.hpp")'
+expect "storage/sqlite/CMakeLists.txt:$sqlite_link_line: safetymap_storage_sqlite (sqlite) links safetymap_storage_postgres (postgres); a backend's library links only itself"
+expect "storage/CMakeLists.txt:$storage_neutral_link_line: safetymap_storage_neutral (neutral) links SQLite::SQLite3 (sqlite)"
+expect 'check-layers: 22 layering rule(s) broken'
+echo "PASS: the clean copy passes; 22 injected violations are each reported"

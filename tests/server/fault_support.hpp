@@ -6,8 +6,8 @@
 #include <string>
 
 #include "server_harness.hpp"
-#include "storage/sqlite.hpp"
-#include "storage/sqlite_store.hpp"
+#include "storage/sqlite/database.hpp"
+#include "storage/sqlite/sqlite_store.hpp"
 #include "storage/store_url.hpp"
 
 namespace safetymap::testing {

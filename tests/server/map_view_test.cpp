@@ -15,7 +15,7 @@
 #include "engine/service.hpp"
 #include "metrics_scrape.hpp"
 #include "server_harness.hpp"
-#include "storage/sqlite.hpp"
+#include "storage/sqlite/database.hpp"
 #include "storage/store_url.hpp"
 #include "tests/support/postgres_server.hpp"
 #include "util/sha256.hpp"

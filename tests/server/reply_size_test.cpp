@@ -13,7 +13,7 @@
 #include "server/admission.hpp"
 #include "server/handlers.hpp"
 #include "server/status.hpp"
-#include "storage/sqlite_store.hpp"
+#include "storage/sqlite/sqlite_store.hpp"
 
 namespace safetymap::testing {
 namespace {

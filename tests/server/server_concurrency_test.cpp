@@ -8,7 +8,7 @@
 #include "engine/service.hpp"
 #include "rpc/convert.hpp"
 #include "server_harness.hpp"
-#include "storage/sqlite_store.hpp"
+#include "storage/sqlite/sqlite_store.hpp"
 #include "tests/storage/backends.hpp"
 
 namespace safetymap::testing {

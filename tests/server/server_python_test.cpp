@@ -6,7 +6,7 @@
 #include "core/common/json.hpp"
 #include "engine/service.hpp"
 #include "server_harness.hpp"
-#include "storage/sqlite_store.hpp"
+#include "storage/sqlite/sqlite_store.hpp"
 
 namespace safetymap::testing {
 namespace {

@@ -6,7 +6,7 @@
 #include "engine/service.hpp"
 #include "rpc/convert.hpp"
 #include "server_harness.hpp"
-#include "storage/sqlite_store.hpp"
+#include "storage/sqlite/sqlite_store.hpp"
 
 namespace safetymap::testing {
 namespace {

@@ -13,7 +13,7 @@
 #include <thread>
 
 #include "backends.hpp"
-#include "storage/sqlite_store.hpp"
+#include "storage/sqlite/sqlite_store.hpp"
 
 namespace safetymap::storage {
 namespace {

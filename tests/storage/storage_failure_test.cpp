@@ -10,7 +10,7 @@
 #include <fstream>
 
 #include "backends.hpp"
-#include "storage/sqlite_store.hpp"
+#include "storage/sqlite/sqlite_store.hpp"
 
 namespace safetymap::storage {
 namespace {

@@ -8,7 +8,7 @@
 #include <gtest/gtest.h>
 
 #include "backends.hpp"
-#include "storage/sqlite_store.hpp"
+#include "storage/sqlite/sqlite_store.hpp"
 
 namespace safetymap::storage {
 namespace {

@@ -12,7 +12,7 @@
 
 #include "backends.hpp"
 #include "storage/deadline.hpp"
-#include "storage/postgres_store.hpp"
+#include "storage/postgres/postgres_store.hpp"
 
 namespace safetymap::storage {
 namespace {

@@ -2,7 +2,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include "storage/sqlite.hpp"
+#include "storage/sqlite/database.hpp"
 #include "test_util.hpp"
 
 namespace safetymap::storage {

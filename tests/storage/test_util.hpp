@@ -16,7 +16,7 @@
 #include <vector>
 
 #include "storage/error.hpp"
-#include "storage/sqlite.hpp"
+#include "storage/sqlite/database.hpp"
 #include "storage/store.hpp"
 #include "util/sha256.hpp"
 

@@ -1,4 +1,4 @@
-#include "storage/sqlite.hpp"
+#include "storage/sqlite/database.hpp"
 
 #include <algorithm>
 #include <limits>

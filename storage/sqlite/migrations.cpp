@@ -1,4 +1,4 @@
-#include "storage/schema.hpp"
+#include "storage/sqlite/migrations.hpp"
 
 #include <spdlog/spdlog.h>
 
@@ -192,27 +192,6 @@ std::optional<Versions> read_versions(Database& db) {
         "open " + db.path() + ": not a safetymap database (it has tables but no schema_meta)");
   }
   return Versions{read_meta_int(db, "schema_version"), read_meta_int(db, "compatible_version")};
-}
-
-void check_supported(std::string_view where, const std::optional<Versions>& versions) {
-  if (versions && versions->compatible_version > kCurrentVersion) {
-    throw StorageError(ErrorKind::kSchemaTooNew, std::string(where) + ": database schema version " +
-                                                     std::to_string(versions->schema_version) +
-                                                     " is newer than this build supports (" +
-                                                     std::to_string(kCurrentVersion) +
-                                                     "); upgrade safetymapd");
-  }
-}
-
-void check_current_for_read_only(std::string_view where, const std::optional<Versions>& versions) {
-  check_supported(where, versions);
-  if (!versions || versions->schema_version < kCurrentVersion) {
-    throw StorageError(ErrorKind::kIncompatibleSchema,
-                       std::string(where) + ": database schema version " +
-                           std::to_string(versions ? versions->schema_version : 0) +
-                           " is older than this build (" + std::to_string(kCurrentVersion) +
-                           ") and the store is read-only; open it read-write once to migrate");
-  }
 }
 
 void check_supported(const Database& db, const std::optional<Versions>& versions) {

@@ -35,8 +35,8 @@ struct SqliteStoreOptions {
   std::string max_size_name = "max_size_bytes";
   /// Run PRAGMA integrity_check at open and refuse a damaged file. Reads the whole file.
   bool check_integrity = true;
-  /// Prepared statements each connection keeps for reuse (storage/sqlite.hpp, Database); 0:
-  /// none, every statement is prepared again (bench/store_bench's reference).
+  /// Prepared statements each connection keeps for reuse (storage/sqlite/database.hpp, Database);
+  /// 0: none, every statement is prepared again (bench/store_bench's reference).
   std::size_t statement_cache = 64;
   /// TEST ONLY. Called inside put_map's transaction after each blob insert, with the number of
   /// blobs inserted so far (1-based). It may throw (the map is rolled back) or kill the process.

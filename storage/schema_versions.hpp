@@ -1,12 +1,11 @@
 #pragma once
-// Internal: the versioned schema shared by every backend (one list of versions and the checks
-// on them), and the SQLite dialect of its migrations. The PostgreSQL dialect of the same versions
-// is in postgres_store.cpp.
+// The versioned schema shared by every backend: the one list of versions and compatible versions
+// that each backend's migrations (storage/sqlite/migrations.hpp, storage/postgres/migrations.hpp)
+// bring a database to, and the checks on a database's recorded versions. Neutral: it includes
+// neither SQLite nor libpq.
 #include <iterator>
 #include <optional>
 #include <string_view>
-
-#include "storage/sqlite.hpp"
 
 namespace safetymap::storage::schema {
 
@@ -38,17 +37,5 @@ void check_supported(std::string_view where, const std::optional<Versions>& vers
 /// Throws kIncompatibleSchema unless a read-only store can use the database as it is (at the
 /// current version or a newer compatible one: a read-only store cannot migrate).
 void check_current_for_read_only(std::string_view where, const std::optional<Versions>& versions);
-
-/// The versions recorded in schema_meta; std::nullopt for an empty database. Throws
-/// kIncompatibleSchema for a database with tables but no (valid) schema_meta.
-std::optional<Versions> read_versions(Database& db);
-
-/// Throws kSchemaTooNew if this build cannot use a database with these versions.
-void check_supported(const Database& db, const std::optional<Versions>& versions);
-
-/// Brings the database to kCurrentVersion in one BEGIN IMMEDIATE transaction (a crash or error
-/// leaves it at its old version). Databases at or above the current version are not touched.
-/// Returns the schema version found.
-int migrate(Database& db);
 
 }  // namespace safetymap::storage::schema

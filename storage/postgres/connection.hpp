@@ -148,6 +148,11 @@ class Connection {
   bool broken_ = false;  // lost (a failure without SQLSTATE) or past a deadline: never reused
 };
 
+/// The modes of the store's transactions: consistent reads, and writes (serialised by the
+/// store's advisory locks).
+inline constexpr std::string_view kReadMode = "ISOLATION LEVEL REPEATABLE READ READ ONLY";
+inline constexpr std::string_view kWriteMode = "ISOLATION LEVEL READ COMMITTED";
+
 /// A transaction: BEGIN with the given mode ("ISOLATION LEVEL REPEATABLE READ READ ONLY" ...)
 /// and a statement_timeout of the time left before the connection's deadline (so that a live but
 /// slow server stops the statement itself), rolled back in the destructor unless committed.

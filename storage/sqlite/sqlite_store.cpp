@@ -1,4 +1,4 @@
-#include "storage/sqlite_store.hpp"
+#include "storage/sqlite/sqlite_store.hpp"
 
 #include <algorithm>
 #include <bit>
@@ -14,8 +14,8 @@
 #include <utility>
 #include <vector>
 
-#include "storage/schema.hpp"
-#include "storage/sqlite.hpp"
+#include "storage/sqlite/database.hpp"
+#include "storage/sqlite/migrations.hpp"
 #include "storage/store_rules.hpp"
 #include "util/sha256.hpp"
 
