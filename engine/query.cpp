@@ -65,11 +65,12 @@ UpdateMethod parse_query_method(std::string_view name) {
                      std::string(kQueryMethods));
 }
 
-void validate_query(const Model& model, const QueryRequest& request) {
+std::vector<std::string> validate_query(const Model& model, const QueryRequest& request) {
   model.check_velocity_limits();
   unit_direction(request.u, "u");
   if (request.axis) unit_direction(*request.axis, "axis");
-  if (request.payload) validate_payload(*request.payload);
+  std::vector<std::string> payload_warnings;
+  if (request.payload) payload_warnings = validate_payload(*request.payload);
   for (std::size_t i = 0; i < request.points.size(); ++i) {
     validate_point(request.points[i], "points[" + std::to_string(i) + "]");
   }
@@ -87,6 +88,7 @@ void validate_query(const Model& model, const QueryRequest& request) {
     throw NotApplicable(std::string(to_string(request.method)) + " needs n >= 6 joints; '" +
                         model.name() + "' has " + std::to_string(model.dof()));
   }
+  return payload_warnings;
 }
 
 namespace {

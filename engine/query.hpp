@@ -98,7 +98,9 @@ void check_regions(const IsoOptions& iso);
 
 /// Throws InvalidInput for a bad direction, axis, payload or configuration, or a robot without
 /// velocity limits; NotApplicable when the method does not apply here (e.g. schur with n < 6).
-void validate_query(const Model& model, const QueryRequest& request);
+/// Returns the payload's warnings (validate_payload's; none without a payload), so that a caller
+/// reports them without validating the payload again.
+std::vector<std::string> validate_query(const Model& model, const QueryRequest& request);
 
 /// Runs one query; `request` must have passed validate_query. Throws InvalidInput for a q of
 /// the wrong size, not finite or outside the joint limits.

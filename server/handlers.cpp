@@ -532,12 +532,10 @@ void Handlers::query_point(const pb::QueryPointRequest& request, pb::QueryPointR
   engine::QueryRequest query = from_proto(request);
   const IsoOptions iso = iso_options(request.regions(), request.contact());
   query.iso = iso;
-  if (query.payload) {
-    for (const std::string& w : validate_payload(*query.payload)) response.add_warnings(w);
-  }
   const engine::Service::ModelRef robot = service_.robot_model(required_robot(request.robot()));
   if (query.qd) robot.model->check_configuration(*query.qd, "joint_velocities_radps");
-  engine::validate_query(*robot.model, query);  // once, so that errors below are about q
+  // Once (the payload too, whose warnings come back), so that errors below are about q.
+  for (const std::string& w : engine::validate_query(*robot.model, query)) response.add_warnings(w);
   // Every point is bounded by the point compared with the most regions and region text (a
   // point's contact may add its region, and a note where the contact lies elsewhere).
   std::vector<std::optional<PressureContact>> contacts = {std::nullopt};  // the tip

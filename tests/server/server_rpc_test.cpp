@@ -365,6 +365,9 @@ TEST_F(Rpc, ShapeAndContactsMatchTheEngine) {
   ASSERT_TRUE(stub_->QueryPoint(context().get(), query, &response).ok());
   EXPECT_THAT(response.warnings(),
               ::testing::Contains(HasSubstr("payload.shape: its leading point")));
+  // The payload is validated once (engine::validate_query returns its warnings): the reply
+  // holds validate_payload's warnings, each once and in order, and nothing else.
+  EXPECT_THAT(response.warnings(), ::testing::ElementsAreArray(validate_payload(payload)));
 
   Reference ref;
   engine::QueryRequest local;
