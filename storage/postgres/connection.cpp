@@ -194,7 +194,8 @@ std::int64_t Result::changed_rows() const {
 // ---------------------------------------------------------------------------------------------
 // Connection
 
-Connection::Connection(const ConnectionTarget& target) : timeout_(target.timeout) {
+Connection::Connection(const ConnectionTarget& target)
+    : timeout_(target.timeout), statement_cache_(target.statement_cache) {
   char* parse_error = nullptr;
   PQconninfoOption* parsed = PQconninfoParse(target.dsn.c_str(), &parse_error);
   std::vector<std::string> secrets = {target.password};
@@ -372,14 +373,41 @@ void Connection::execute(std::string_view sql, std::string_view operation) {
   PQclear(exchange(operation, deadline));
 }
 
+const std::string* Connection::prepared_name(std::string_view sql, const Params& params,
+                                             std::string_view operation,
+                                             Clock::time_point deadline) {
+  // The types are part of the key: a statement is prepared with its parameters' types.
+  std::string key = std::to_string(params.size()) + ":";
+  if (params.size() > 0) {
+    key.append(reinterpret_cast<const char*>(params.types()),
+               static_cast<std::size_t>(params.size()) * sizeof(Oid));
+  }
+  key.append(sql);
+  if (const auto found = prepared_.find(key); found != prepared_.end()) return &found->second;
+  if (prepared_.size() >= statement_cache_) return nullptr;
+  std::string name = "safetymap_" + std::to_string(prepared_.size());
+  if (PQsendPrepare(conn_.get(), name.c_str(), std::string(sql).c_str(), params.size(),
+                    params.types()) == 0) {
+    fail(nullptr, operation);
+  }
+  PQclear(exchange(operation, deadline));
+  ++prepared_count_;
+  return &prepared_.emplace(std::move(key), std::move(name)).first->second;
+}
+
 Result Connection::query(std::string_view sql, const Params& params, std::string_view operation) {
   const Clock::time_point deadline = this->deadline();
   check_sendable(deadline, operation);
   const std::vector<const char*> values = params.pointers();
-  if (PQsendQueryParams(conn_.get(), std::string(sql).c_str(), params.size(), params.types(),
-                        values.data(), params.lengths(), params.formats(), kBinary) == 0) {
-    fail(nullptr, operation);
-  }
+  const std::string* prepared = prepared_name(sql, params, operation, deadline);
+  check_sendable(deadline, operation);  // preparing may have used the time left
+  const int sent =
+      prepared != nullptr
+          ? PQsendQueryPrepared(conn_.get(), prepared->c_str(), params.size(), values.data(),
+                                params.lengths(), params.formats(), kBinary)
+          : PQsendQueryParams(conn_.get(), std::string(sql).c_str(), params.size(), params.types(),
+                              values.data(), params.lengths(), params.formats(), kBinary);
+  if (sent == 0) fail(nullptr, operation);
   return Result(exchange(operation, deadline));
 }
 

@@ -14,6 +14,7 @@
 #include <memory>
 #include <string>
 #include <string_view>
+#include <unordered_map>
 #include <utility>
 #include <vector>
 
@@ -28,6 +29,8 @@ struct ConnectionTarget {
   std::string password;  // empty: libpq's own sources (the DSN, PGPASSWORD, PGPASSFILE)
   /// How long connecting or a statement may wait when the thread has no DatabaseDeadline.
   std::chrono::milliseconds timeout{30000};
+  /// Prepared statements each connection keeps (Connection::query); 0: none.
+  std::size_t statement_cache = 64;
 };
 
 /// Connecting waits at most this long (or the DSN's connect_timeout), whatever the deadline.
@@ -104,7 +107,11 @@ class Result {
 };
 
 /// One connection. Throws kIo (naming target.description, never the password) when the server
-/// cannot be reached or refuses the login, Stalled when it does not answer in time.
+/// cannot be reached or refuses the login, Stalled when it does not answer in time. query()
+/// prepares each statement once, by SQL text and parameter types, and runs the prepared one
+/// after (up to target.statement_cache statements; beyond, a statement is sent unprepared):
+/// prepared statements belong to the session, so they outlive transactions and roll-backs and
+/// end with the connection.
 class Connection {
  public:
   explicit Connection(const ConnectionTarget& target);
@@ -113,7 +120,8 @@ class Connection {
 
   /// Runs a parameterless SQL script (DDL, SET). Several statements may be given.
   void execute(std::string_view sql, std::string_view operation);
-  /// Runs one statement with parameters; results come back in binary format.
+  /// Runs one statement with parameters (prepared on its first use); results come back in
+  /// binary format.
   Result query(std::string_view sql, const Params& params, std::string_view operation);
   Result query(std::string_view sql, std::string_view operation) {
     return query(sql, Params{}, operation);
@@ -130,6 +138,8 @@ class Connection {
   PGconn* handle() const { return conn_.get(); }
   /// "host H port P dbname D" as libpq resolved them (never a password).
   const std::string& description() const { return description_; }
+  /// Statements prepared on this connection so far (the statement cache's misses).
+  std::int64_t statements_prepared() const noexcept { return prepared_count_; }
 
  private:
   [[noreturn]] void fail(PGresult* result, std::string_view operation);
@@ -142,9 +152,20 @@ class Connection {
   void wait_for(short events, std::chrono::steady_clock::time_point deadline,
                 std::chrono::steady_clock::time_point sent, std::string_view operation);
 
+  // The name of the statement prepared for sql and these parameter types, preparing it on first
+  // use; nullptr once the cache is full (the statement is then sent unprepared).
+  const std::string* prepared_name(std::string_view sql, const Params& params,
+                                   std::string_view operation,
+                                   std::chrono::steady_clock::time_point deadline);
+
   std::unique_ptr<PGconn, void (*)(PGconn*)> conn_{nullptr, &PQfinish};
   std::string description_;
   std::chrono::milliseconds timeout_{30000};
+  std::size_t statement_cache_ = 64;
+  // Parameter types and SQL text -> the prepared statement's name. Node-based: a value's address
+  // survives rehashing.
+  std::unordered_map<std::string, std::string> prepared_;
+  std::int64_t prepared_count_ = 0;
   bool broken_ = false;  // lost (a failure without SQLSTATE) or past a deadline: never reused
 };
 

@@ -474,7 +474,7 @@ struct PostgresStore::Impl {
 
 PostgresStore::PostgresStore(const std::string& dsn, PostgresStoreOptions options)
     : impl_(std::make_unique<Impl>()) {
-  impl_->target = {dsn, std::move(options.password), options.timeout};
+  impl_->target = {dsn, std::move(options.password), options.timeout, options.statement_cache};
   options.password.clear();
   impl_->options = std::move(options);
   impl_->options.max_connections = std::max<std::size_t>(1, impl_->options.max_connections);

@@ -46,6 +46,9 @@ struct PostgresStoreOptions {
   std::size_t max_connections = 8;
   /// The bound of each wait of a call without a DatabaseDeadline (the change listener, the CLI).
   std::chrono::milliseconds timeout{30000};
+  /// Prepared statements each connection keeps for reuse (storage/postgres/connection.hpp,
+  /// Connection); 0: none.
+  std::size_t statement_cache = 64;
   /// Told when the database stops answering in time and when it answers again; may be empty.
   /// Called on the thread that noticed, never with a lock of the store held.
   StallObserver on_stall;

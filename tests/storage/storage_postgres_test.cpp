@@ -12,6 +12,7 @@
 
 #include "backends.hpp"
 #include "storage/deadline.hpp"
+#include "storage/postgres/connection.hpp"
 #include "storage/postgres/postgres_store.hpp"
 
 namespace safetymap::storage {
@@ -51,6 +52,64 @@ TEST_F(StoragePostgres, ConcurrentOpensOfAnEmptyDatabaseMigrateOnce) {
   EXPECT_EQ(failed.load(), 0);
   EXPECT_EQ(created.load(), 1);
   EXPECT_EQ(server_.query_int(database_, "SELECT count(*) FROM schema_meta"), 2);
+}
+
+// The prepared statements the server holds for this connection (the counting statement is one).
+std::int64_t server_prepared(pg::Connection& db) {
+  return db.query("SELECT count(*) FROM pg_prepared_statements", "count prepared").int64(0, 0);
+}
+
+// Each statement is prepared once per connection, by SQL text and parameter types, and the
+// server holds exactly those; a failed statement and a roll-back leave them usable.
+TEST_F(StoragePostgres, StatementsArePreparedOncePerConnectionByTextAndTypes) {
+  pg::Connection db({dsn_, "", std::chrono::milliseconds(30000), 64});
+  db.execute("CREATE TABLE t (k BIGINT PRIMARY KEY, v TEXT)", "create");
+  EXPECT_EQ(db.statements_prepared(), 0);  // execute() prepares nothing
+  constexpr std::string_view kInsert = "INSERT INTO t VALUES ($1, $2)";
+  for (int k = 0; k < 100; ++k) {
+    db.query(kInsert, pg::Params().add(k).add("v" + std::to_string(k)), "insert");
+  }
+  EXPECT_EQ(db.statements_prepared(), 1);
+  for (const int k : {42, 7}) {
+    const pg::Result row = db.query("SELECT v FROM t WHERE k = $1", pg::Params().add(k), "select");
+    ASSERT_EQ(row.rows(), 1);
+    EXPECT_EQ(row.bytes(0, 0), "v" + std::to_string(k));
+  }
+  EXPECT_EQ(db.statements_prepared(), 2);
+  // The same text with other parameter types is another statement; a NULL is sent as text.
+  constexpr std::string_view kIsNull = "SELECT $1 IS NULL";
+  EXPECT_FALSE(db.query(kIsNull, pg::Params().add(1), "int8").boolean(0, 0));
+  EXPECT_FALSE(db.query(kIsNull, pg::Params().add("x"), "text").boolean(0, 0));
+  EXPECT_TRUE(db.query(kIsNull, pg::Params().add_null(), "null").boolean(0, 0));
+  EXPECT_EQ(db.statements_prepared(), 4);
+  EXPECT_EQ(server_prepared(db), 5);
+  EXPECT_EQ(db.statements_prepared(), 5);
+
+  {
+    pg::Transaction transaction(db, pg::kWriteMode, "duplicate");
+    EXPECT_STORAGE_ERROR(db.query(kInsert, pg::Params().add(1).add("again"), "insert again"),
+                         ErrorKind::kAlreadyExists, "insert again");
+  }  // rolled back
+  db.query(kInsert, pg::Params().add(100).add("v100"), "insert after");
+  EXPECT_EQ(db.statements_prepared(), 5);
+  EXPECT_EQ(server_prepared(db), 5);
+  EXPECT_EQ(server_.query_int(database_, "SELECT count(*) FROM t"), 101);
+}
+
+TEST_F(StoragePostgres, TheStatementCacheKeepsToItsCap) {
+  pg::Connection uncached({dsn_, "", std::chrono::milliseconds(30000), 0});
+  for (int i = 0; i < 10; ++i) EXPECT_EQ(uncached.query("SELECT 1", "select").int64(0, 0), 1);
+  EXPECT_EQ(uncached.statements_prepared(), 0);
+  EXPECT_EQ(server_prepared(uncached), 0);
+
+  pg::Connection two({dsn_, "", std::chrono::milliseconds(30000), 2});
+  for (int round = 0; round < 5; ++round) {
+    for (const int k : {1, 2, 3}) {
+      EXPECT_EQ(two.query("SELECT " + std::to_string(k), "select").int64(0, 0), k);
+    }
+  }
+  EXPECT_EQ(two.statements_prepared(), 2);  // the first two kept, the third sent unprepared
+  EXPECT_EQ(server_prepared(two), 2);
 }
 
 TEST_F(StoragePostgres, ErrorsNameTheDatabase) {
