@@ -232,9 +232,8 @@ int query(const Args& args, std::ostream& out, std::ostream& err) {
   print_warnings(model, err);
   if (!args.has("u")) throw UsageError("flag --u is required");
   const engine::QueryRequest request = query_request(args);
-  engine::validate_query(model, request);
-  if (request.payload) {
-    for (const std::string& w : validate_payload(*request.payload)) err << "warning: " << w << "\n";
+  for (const std::string& w : engine::validate_query(model, request)) {
+    err << "warning: " << w << "\n";  // the payload's, validated once
   }
   Workspace ws(model);
   VelocitySolver solver;

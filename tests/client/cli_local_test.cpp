@@ -219,6 +219,24 @@ TEST(CliLocal, ShapeAndContactFlagErrorsNameTheFlag) {
   EXPECT_THAT(r.err, HasSubstr("payload.shape.sphere.radius_m = -0.05"));
 }
 
+// `local query` validates its payload once (engine::validate_query returns its warnings): each
+// of the payload's warnings is printed once, in validate_payload's order.
+TEST(CliLocal, QueryPrintsThePayloadsWarningsOnce) {
+  const CliRun r =
+      run("local query --robot puma560 --q 0.3,0.8,-1.2,0.4,0.9,0.2 --u 1,0,0 --payload-mass 2 "
+          "--payload-inertia 0.1,0.1,0.5,0,0,0 --payload-box 0.02,0,0.08,0.04,0.03,0.06");
+  ASSERT_EQ(r.status, 0) << r.err;
+  const std::string triangle = "warning: payload.inertia_kgm2 violates the triangle inequality";
+  const std::string shape = "warning: payload.shape: its leading point";
+  const std::size_t first = r.err.find(triangle);
+  const std::size_t second = r.err.find(shape);
+  ASSERT_NE(first, std::string::npos) << r.err;
+  ASSERT_NE(second, std::string::npos) << r.err;
+  EXPECT_LT(first, second);
+  EXPECT_EQ(r.err.find(triangle, first + 1), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find(shape, second + 1), std::string::npos) << r.err;
+}
+
 TEST(CliLocal, ArmatureFileRaisesTheMassMatrixDiagonal) {
   const CliRun plain = run("local inspect --robot puma560 --q 0,0,0,0,0.3,0 --json");
   const CliRun geared =
