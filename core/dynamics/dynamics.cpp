@@ -108,6 +108,12 @@ namespace {
 // operations in the same order either way. Hand-written so that small dynamic sizes never reach
 // Eigen's blocked (allocating) kernels; every loop unrolled (SM_UNROLL: with kN > 0, straight-line
 // code). False if M is not positive definite.
+// Clang cannot unroll the run-time-sized instance's outer loop (it has an early exit) and says so
+// under -Werror; GCC unrolls what it can without a word.
+#if defined(__clang__)
+#pragma clang diagnostic push
+#pragma clang diagnostic ignored "-Wpass-failed"
+#endif
 template <int kN>
 [[gnu::flatten]] bool project_through_cholesky(Workspace& ws, Eigen::Index n_at_run_time) {
   const Eigen::Index n = kN > 0 ? kN : n_at_run_time;
@@ -157,6 +163,9 @@ template <int kN>
   }
   return true;
 }
+#if defined(__clang__)
+#pragma clang diagnostic pop
+#endif
 
 }  // namespace
 
