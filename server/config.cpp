@@ -130,6 +130,10 @@ const std::vector<Option>& options() {
        [](ServerConfig& c, const std::string& v) {
          c.db_timeout_s = parse_seconds("db-timeout-seconds", v, 86400);
        }},
+      {"db-prepared-statements",
+       "PostgreSQL: statements each connection prepares once and keeps (default 64; 0: none, "
+       "for a pooler in transaction mode that cannot keep them)",
+       false, SM_INT(db_prepared_statements, "db-prepared-statements", 0, 100000)},
       {"port-file", "write the bound port to this file once listening", false,
        SM_STRING(port_file)},
       {"threads", "worker threads for blocking calls (default 0: 2 x cores, at least 4)", false,

@@ -14,10 +14,11 @@ struct ServerConfig {
   std::string db = "safetymap.db";         // SQLite file (":memory:": throwaway) or PostgreSQL DSN
   std::string db_password_file;   // PostgreSQL password, passed to libpq apart from the DSN
   std::int64_t db_max_bytes = 0;  // size limit of the SQLite file; 0: none
-  double db_timeout_s = 30.0;     // PostgreSQL: each wait for the database without a deadline
-  std::string port_file;          // when set: the bound port is written here
-  int threads = 0;                // worker pool for blocking calls; 0: 2 x cores (>= 4)
-  int build_threads = 0;          // threads per map build; 0: every core
+  std::int64_t db_prepared_statements = 64;  // PostgreSQL: kept prepared per connection; 0: none
+  double db_timeout_s = 30.0;  // PostgreSQL: each wait for the database without a deadline
+  std::string port_file;       // when set: the bound port is written here
+  int threads = 0;             // worker pool for blocking calls; 0: 2 x cores (>= 4)
+  int build_threads = 0;       // threads per map build; 0: every core
   std::int64_t max_message_bytes = 64 << 20;
   std::int64_t max_queue = 1024;         // blocking calls waiting for a worker
   std::int64_t max_batch = 1000;         // configurations per QueryPoint

@@ -178,6 +178,7 @@ storage::OpenedStore open_store(const ServerConfig& config, const DaemonHooks& h
   storage::StoreOptions options;
   options.max_size_bytes = config.db_max_bytes;
   options.max_size_name = "--db-max-bytes";
+  options.postgres_prepared_statements = static_cast<std::size_t>(config.db_prepared_statements);
   if (!config.db_password_file.empty()) {
     options.password = storage::read_password_file(config.db_password_file);
   }

@@ -173,6 +173,7 @@ OpenedStore open_store(std::string_view spec, StoreOptions options) {
   }
   PostgresStoreOptions postgres = backend_options<PostgresStoreOptions>(options);
   postgres.max_connections = options.max_connections;
+  postgres.statement_cache = options.postgres_prepared_statements;
   postgres.password = std::move(options.password);
   postgres.timeout = options.timeout;
   postgres.on_stall = std::move(options.on_stall);

@@ -42,6 +42,8 @@ struct StoreOptions {
   std::chrono::milliseconds busy_timeout{5000};
   /// Upper bound on pooled connections: SQLite's readers, PostgreSQL's connections.
   std::size_t max_connections = 8;
+  /// PostgreSQL only: statements each connection keeps prepared (0: none).
+  std::size_t postgres_prepared_statements = 64;
   /// PostgreSQL only: the password (from --db-password-file); empty: libpq's own sources.
   std::string password;
   /// PostgreSQL only: the bound of each wait without a DatabaseDeadline, and who hears of stalls

@@ -598,6 +598,33 @@ TEST_F(ServerPostgres, MixedLoadWhileAReplicaRestartsLosesNothing) {
       ok_on_a.load(), ok_on_b.load(), unavailable_on_b.load(), cancelled_on_b.load(), built.size());
 }
 
+// Behind a pooler that cannot keep prepared statements, --db-prepared-statements 0 sends every
+// statement unprepared: the replica registers, reads and restarts as with the cache. (That
+// nothing is prepared then is checked on the connection itself, in
+// StoragePostgres.TheStatementCacheKeepsToItsCap.) A negative count names the setting.
+TEST_F(ServerPostgres, PreparedStatementsCanBeTurnedOffForAPooler) {
+  std::int64_t robot_id = 0;
+  for (int run = 0; run < 2; ++run) {
+    ServerProcess server(dir_, uri_, {"--no-shipped-robots", "--db-prepared-statements", "0"});
+    auto stub = server.stub();
+    if (run == 0) {
+      pb::RegisterRobotResponse registered;
+      ASSERT_TRUE(register_planar(*stub, "planar_unprepared", &registered).ok());
+      robot_id = registered.robot().id();
+    }
+    pb::GetRobotRequest request;
+    request.set_robot("planar_unprepared");
+    pb::GetRobotResponse response;
+    ASSERT_TRUE(stub->GetRobot(context().get(), request, &response).ok());
+    EXPECT_EQ(response.robot().id(), robot_id);
+  }
+  ServerProcess refused(dir_, uri_, {"--db-prepared-statements", "-1"}, WaitFor::kNothing);
+  EXPECT_EQ(refused.wait(20.0), 2);  // a configuration error
+  EXPECT_THAT(refused.log(),
+              HasSubstr("db-prepared-statements: '-1' is out of range; it must be an integer "
+                        "from 0 to 100000"));
+}
+
 TEST_F(ServerPostgres, SizeLimitIsRefusedForPostgres) {
   ServerProcess server(dir_, uri_, {"--db-max-bytes", "1000000"}, WaitFor::kNothing);
   EXPECT_EQ(server.wait(20.0), 1);
