@@ -8,8 +8,9 @@
 //                     ipv4: target (round robin); per call: wall time, server and client CPU
 //   Visibility/...    a robot registered on replica A found on B; a delete on A reaching B
 //   StoreLookups/...  the small reads of every call (a map by id, its robot by name and id, the
-//                     map by robot and parameters) on the SQLite file of the 10 maps, with each
-//                     connection's prepared statements cached (the default) and without
+//                     map by robot and parameters) over the 10 maps, on SQLite and on
+//                     PostgreSQL, with each connection's prepared statements cached (the
+//                     default) and without
 // The ratios printed at the end are SQLite's time over PostgreSQL's, and one replica's time per
 // call over two replicas'; the load average is printed before and after.
 #include <benchmark/benchmark.h>
@@ -28,6 +29,7 @@
 
 #include "bench/ratio_reporter.hpp"
 #include "load/cpu_usage.hpp"
+#include "storage/postgres/postgres_store.hpp"
 #include "storage/sqlite/sqlite_store.hpp"
 #include "storage/store_copy.hpp"
 #include "storage/store_url.hpp"
@@ -171,11 +173,21 @@ void load_big_map(benchmark::State& state, bool postgres) {
 
 // Every map's record, its robot by name and by id, and the map again by robot and parameters:
 // the reads a call makes before its work, 4 statements per map.
-void lookups(benchmark::State& state, bool cached) {
+std::unique_ptr<storage::Store> lookup_store(bool postgres, bool cached) {
+  if (postgres) {
+    storage::PostgresStoreOptions options;
+    options.statement_cache = cached ? storage::PostgresStoreOptions{}.statement_cache : 0;
+    return std::make_unique<storage::PostgresStore>(setup->postgres_maps, options);
+  }
   storage::SqliteStoreOptions options;
   options.statement_cache = cached ? storage::SqliteStoreOptions{}.statement_cache : 0;
   options.check_integrity = false;
-  const storage::SqliteStore store(setup->sqlite_maps, options);
+  return std::make_unique<storage::SqliteStore>(setup->sqlite_maps, options);
+}
+
+void lookups(benchmark::State& state, bool postgres, bool cached) {
+  const std::unique_ptr<storage::Store> opened = lookup_store(postgres, cached);
+  const storage::Store& store = *opened;
   for (auto _ : state) {
     for (std::int64_t id : setup->map_ids) {
       const auto map = store.get_map(id);
@@ -378,11 +390,14 @@ void register_benchmarks() {
         ->Iterations(1)
         ->Unit(benchmark::kMicrosecond);
   }
-  for (const bool cached : {true, false}) {
-    benchmark::RegisterBenchmark(cached ? "StoreLookups/Cached" : "StoreLookups/Uncached", lookups,
-                                 cached)
-        ->MinTime(1.0)
-        ->Unit(benchmark::kMicrosecond);
+  for (const bool postgres : {false, true}) {
+    for (const bool cached : {true, false}) {
+      const std::string name = std::string("StoreLookups/") + (postgres ? "Postgres" : "Sqlite") +
+                               (cached ? "/Cached" : "/Uncached");
+      benchmark::RegisterBenchmark(name.c_str(), lookups, postgres, cached)
+          ->MinTime(1.0)
+          ->Unit(benchmark::kMicrosecond);
+    }
   }
   benchmark::RegisterBenchmark("Visibility/ReplicaAToB", visibility)
       ->UseManualTime()
