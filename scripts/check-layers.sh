@@ -135,10 +135,27 @@ for layer in "${LAYERS[@]}" proto; do
              grep -oE 'add_(library|executable|custom_target)\([[:space:]]*[A-Za-z0-9_.+-]+' |
              sed -E 's/.*\([[:space:]]*//' || true)
 done
+
+# Each target_link_libraries(...) call of a CMake file on one line: "LINE<TAB>ARGUMENTS".
+link_calls() {
+  awk '
+    { sub(/#.*/, "") }
+    !open && /target_link_libraries[[:space:]]*\(/ { open = 1; start = NR; call = "" }
+    open {
+      call = call " " $0
+      if (index($0, ")")) {
+        sub(/.*target_link_libraries[[:space:]]*\(/, "", call)
+        sub(/\).*/, "", call)
+        gsub(/[()]/, " ", call)
+        print start "\t" call
+        open = 0
+      }
+    }' "$1"
+}
+
 for layer in "${LAYERS[@]}"; do
   [[ -d $ROOT/$layer ]] || continue
   while IFS= read -r cmake; do
-    # Each target_link_libraries(...) call on one line, with the line it starts on.
     while IFS=$'\t' read -r line call; do
       for word in $call; do
         used=${TARGET_LAYER[$word]:-}
@@ -147,19 +164,7 @@ for layer in "${LAYERS[@]}"; do
           report "${cmake#"$ROOT"/}:$line: $layer/ links $word, a target of $used/; $layer/ may link only targets of $(allowed_list "$layer") ($RULES)"
         fi
       done
-    done < <(awk '
-      { sub(/#.*/, "") }
-      !open && /target_link_libraries[[:space:]]*\(/ { open = 1; start = NR; call = "" }
-      open {
-        call = call " " $0
-        if (index($0, ")")) {
-          sub(/.*target_link_libraries[[:space:]]*\(/, "", call)
-          sub(/\).*/, "", call)
-          gsub(/[()]/, " ", call)
-          print start "\t" call
-          open = 0
-        }
-      }' "$cmake")
+    done < <(link_calls "$cmake")
   done < <(layer_cmake_files "$layer")
 done
 
@@ -328,19 +333,7 @@ if [[ -d $ROOT/storage ]]; then
         [[ -z $used || $used == "$group" ]] && continue
         report "${cmake#"$ROOT"/}:$line: $target ($group) links $word ($used); a backend's library links only itself and the neutral library, which links neither backend nor the opener ($RULES, Inside storage/)"
       done
-    done < <(awk '
-      { sub(/#.*/, "") }
-      !open && /target_link_libraries[[:space:]]*\(/ { open = 1; start = NR; call = "" }
-      open {
-        call = call " " $0
-        if (index($0, ")")) {
-          sub(/.*target_link_libraries[[:space:]]*\(/, "", call)
-          sub(/\).*/, "", call)
-          gsub(/[()]/, " ", call)
-          print start "\t" call
-          open = 0
-        }
-      }' "$cmake")
+    done < <(link_calls "$cmake")
   done < <(find "$ROOT/storage" -name CMakeLists.txt)
 fi
 
