@@ -4,7 +4,10 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <exception>
 #include <limits>
+#include <memory>
+#include <thread>
 
 #include "core/common/error.hpp"
 #include "core/model/workspace.hpp"
@@ -171,6 +174,19 @@ void validate_time_optimal(const Model& model, const TimeOptimalRequest& request
     throw InvalidInput("output_period_s = " + format_number(request.output_period_s) +
                        " must be finite and at least " + format_number(kMinOutputPeriodS) + " s");
   }
+  if (request.threads < 0 || request.threads > kMaxTimeOptimalThreads) {
+    throw InvalidInput("threads = " + std::to_string(request.threads) +
+                       " must be between 0 (every core) and " +
+                       std::to_string(kMaxTimeOptimalThreads));
+  }
+}
+
+int state_threads(int requested, std::size_t states) {
+  const unsigned cores = std::thread::hardware_concurrency();
+  const std::size_t wanted =
+      requested > 0 ? static_cast<std::size_t>(requested) : std::max(1u, cores);
+  // A thread is worth starting for kMinStatesPerThread states or more.
+  return static_cast<int>(std::clamp<std::size_t>(states / kMinStatesPerThread, 1, wanted));
 }
 
 namespace {
@@ -236,9 +252,18 @@ struct Solver {
   // direction, the mass and the permitted speed do not depend on it, so the ratio at any s-dot is
   // s-dot times this. Filled on the first re-check (the path does not change between solves).
   std::vector<double> iso_at_unit_speed;
+  Eigen::MatrixXi grid_region;   // per point and grid point: the binding region (-1: no motion)
   VecX q, dq_s, ddq_s, qd, qdd;  // scratch at one s
-  StateSpeedLimit state;
   std::vector<std::string> joint_names;
+
+  // One thread's scratch for evaluating states (evaluate_states): a workspace of its own (the
+  // caller's for the calling thread) and the state's results.
+  struct StateScratch {
+    explicit StateScratch(Workspace& w, int dof) : ws(w), q(dof), dq(dof), ddq(dof) {}
+    Workspace& ws;
+    StateSpeedLimit state;
+    VecX q, dq, ddq;
+  };
 
   Solver(const Model& m, Workspace& w, const TimeOptimalRequest& r, const JointSpline& sp,
          const SpeedLimitPlan& p, const std::atomic<bool>* c)
@@ -274,6 +299,7 @@ struct Solver {
     verified_u.assign(points - 1, 0.0);
     interval_ratios.assign(points - 1, Ratios{});
     iso_at_unit_speed.assign((points - 1) * kVerificationFactor, -1.0);
+    grid_region.setConstant(checked, N + 1, -1);
     q.resize(n);
     dq_s.resize(n);
     ddq_s.resize(n);
@@ -288,18 +314,18 @@ struct Solver {
 
   double grid_s(int i) const { return i == N ? s1 : s0 + i * delta; }
 
-  void check_in_limits(double s) const {
+  void check_in_limits(const VecX& q_s, double s) const {
     for (int j = 0; j < n; ++j) {
-      if (q[j] >= lower[j] && q[j] <= upper[j]) continue;
+      if (q_s[j] >= lower[j] && q_s[j] <= upper[j]) continue;
       throw InvalidInput("the spline through the waypoints leaves the limits of joint '" +
                          joint_names[static_cast<std::size_t>(j)] + "' at s = " + format_number(s) +
-                         " s: q = " + format_number(q[j]) + " is outside [" +
+                         " s: q = " + format_number(q_s[j]) + " is outside [" +
                          format_number(lower[j]) + ", " + format_number(upper[j]) +
                          "] (add waypoints where the path overshoots)");
     }
   }
 
-  [[noreturn]] void no_contact_permitted(int point, double s) const {
+  [[noreturn]] void no_contact_permitted(const StateSpeedLimit& state, int point, double s) const {
     const PointSpeed& ps = state.sample.points[static_cast<std::size_t>(point)];
     const auto& regions = plan.points[static_cast<std::size_t>(point)].regions;
     const std::string region =
@@ -309,17 +335,97 @@ struct Solver {
                        "', which permits no contact of this type: no timing of the path is safe");
   }
 
-  // xmax and its bound at every grid point, from q'(s_i) with the existing per-point rules.
+  // The states: the N + 1 grid points, then each interval's re-check samples after its first
+  // (that one is the grid point), in this order; errors are those of this order.
+  std::size_t state_count() const {
+    return static_cast<std::size_t>(N) + 1 +
+           static_cast<std::size_t>(N) * (kVerificationFactor - 1);
+  }
+
+  // State `index` at s-dot = 1: its point speeds, permitted speeds and ISO ratio. Every state
+  // writes its own entries alone, so states may be evaluated on several threads at once.
+  void evaluate_state(std::size_t index, StateScratch& scratch) {
+    check_cancel();
+    StateSpeedLimit& state = scratch.state;
+    if (index <= static_cast<std::size_t>(N)) {
+      const int i = static_cast<int>(index);
+      const double s = grid_s(i);
+      spline.evaluate(s, scratch.q, dq.col(i), ddq.col(i));
+      check_in_limits(scratch.q, s);
+      speed_limit_at(model, scratch.ws, request.path, plan, scratch.q, dq.col(i), state);
+      // The re-check's first sample of interval i is this state (the same s, q and q').
+      if (i < N) iso_at_unit_speed[index * kVerificationFactor] = state.max_ratio;
+      for (std::size_t p = 0; p < state.sample.points.size(); ++p) {
+        const PointSpeed& ps = state.sample.points[p];
+        const auto row = static_cast<Eigen::Index>(p);
+        unit_speed(row, i) = ps.speed_mps;
+        if (!ps.permitted_mps) continue;  // no motion
+        permitted(row, i) = *ps.permitted_mps;
+        grid_region(row, i) = ps.region;
+        if (!(*ps.permitted_mps > 0.0)) no_contact_permitted(state, static_cast<int>(p), s);
+      }
+      return;
+    }
+    const std::size_t sub = index - static_cast<std::size_t>(N) - 1;
+    const std::size_t k = sub / (kVerificationFactor - 1);
+    const int m = 1 + static_cast<int>(sub % (kVerificationFactor - 1));
+    const double s = grid_s(static_cast<int>(k)) + m * delta / kVerificationFactor;
+    spline.evaluate(s, scratch.q, scratch.dq, scratch.ddq);
+    check_in_limits(scratch.q, s);
+    speed_limit_at(model, scratch.ws, request.path, plan, scratch.q, scratch.dq, state);
+    if (!std::isfinite(state.max_ratio)) no_contact_permitted(state, *state.limiting, s);
+    iso_at_unit_speed[k * kVerificationFactor + static_cast<std::size_t>(m)] = state.max_ratio;
+  }
+
+  // Every state, in contiguous runs on `threads` threads (the calling one included). The results
+  // do not depend on the number of threads: each state is evaluated alone. The error thrown is
+  // the one at the lowest state index, as one thread would have met it first.
+  void evaluate_states(int threads) {
+    const std::size_t total = state_count();
+    const auto T = static_cast<std::size_t>(threads);
+    std::vector<std::unique_ptr<Workspace>> spaces;
+    std::vector<StateScratch> scratch;
+    scratch.reserve(T);
+    scratch.emplace_back(ws, n);
+    for (std::size_t t = 1; t < T; ++t) {
+      spaces.push_back(std::make_unique<Workspace>(model));
+      scratch.emplace_back(*spaces.back(), n);
+    }
+    constexpr std::size_t kNone = std::numeric_limits<std::size_t>::max();
+    std::atomic<std::size_t> lowest_failure{kNone};
+    std::vector<std::exception_ptr> errors(T);
+    std::vector<std::size_t> failed_at(T, kNone);
+    const auto run = [&](std::size_t t) {
+      const std::size_t end = total * (t + 1) / T;
+      for (std::size_t index = total * t / T; index < end; ++index) {
+        if (index > lowest_failure.load(std::memory_order_relaxed)) return;
+        try {
+          evaluate_state(index, scratch[t]);
+        } catch (...) {
+          errors[t] = std::current_exception();
+          failed_at[t] = index;
+          std::size_t seen = lowest_failure.load(std::memory_order_relaxed);
+          while (index < seen && !lowest_failure.compare_exchange_weak(seen, index)) {
+          }
+          return;
+        }
+      }
+    };
+    {
+      std::vector<std::jthread> workers;
+      workers.reserve(T - 1);
+      for (std::size_t t = 1; t < T; ++t) workers.emplace_back(run, t);
+      run(0);
+    }  // joined
+    const auto first = std::min_element(failed_at.begin(), failed_at.end());
+    if (*first != kNone)
+      std::rethrow_exception(errors[static_cast<std::size_t>(first - failed_at.begin())]);
+  }
+
+  // xmax and its bound at every grid point, from q'(s_i) and the grid points' states.
   void grid_bounds() {
     for (int i = 0; i <= N; ++i) {
-      check_cancel();
-      const double s = grid_s(i);
-      spline.evaluate(s, q, dq.col(i), ddq.col(i));
-      check_in_limits(s);
-      speed_limit_at(model, ws, request.path, plan, q, dq.col(i), state);
       const auto k = static_cast<std::size_t>(i);
-      // The re-check's first sample of interval i is this state (the same s, q and q').
-      if (i < N) iso_at_unit_speed[k * kVerificationFactor] = state.max_ratio;
       for (int j = 0; j < n; ++j) {
         const double rate = std::abs(dq(j, i));
         if (!(rate > 0.0)) continue;
@@ -330,16 +436,13 @@ struct Solver {
           bound[k] = GridBound{TimeOptimalLimit::kJointVelocity, j, -1, -1};
         }
       }
-      for (std::size_t p = 0; p < state.sample.points.size(); ++p) {
-        const PointSpeed& ps = state.sample.points[p];
-        unit_speed(static_cast<Eigen::Index>(p), i) = ps.speed_mps;
-        if (!ps.permitted_mps) continue;  // no motion
-        permitted(static_cast<Eigen::Index>(p), i) = *ps.permitted_mps;
-        if (!(*ps.permitted_mps > 0.0)) no_contact_permitted(static_cast<int>(p), s);
-        const double ratio = *ps.permitted_mps / ps.speed_mps;
+      for (Eigen::Index p = 0; p < unit_speed.rows(); ++p) {
+        if (grid_region(p, i) < 0) continue;  // no motion
+        const double ratio = permitted(p, i) / unit_speed(p, i);
         if (ratio * ratio < xmax[k]) {
           xmax[k] = ratio * ratio;
-          bound[k] = GridBound{TimeOptimalLimit::kPointSpeed, -1, static_cast<int>(p), ps.region};
+          bound[k] =
+              GridBound{TimeOptimalLimit::kPointSpeed, -1, static_cast<int>(p), grid_region(p, i)};
         }
       }
     }
@@ -440,8 +543,7 @@ struct Solver {
 
   // Every limit from scratch at kVerificationFactor sub-intervals per interval, s-dot and s-ddot
   // as the discretisation has them (x linear in s, s-ddot constant per interval). The ISO ratios
-  // are evaluated on the first call only (iso_at_unit_speed), those at the grid points by
-  // grid_bounds.
+  // at s-dot = 1 come from the states (iso_at_unit_speed, evaluate_states).
   Ratios verify() {
     Ratios worst;
     for (int i = 0; i < N; ++i) {
@@ -474,13 +576,8 @@ struct Solver {
         // The end is the next interval's start (the same state), except for the last one,
         // which ends at rest.
         if (m == kVerificationFactor) continue;
-        double& unit = iso_at_unit_speed[k * kVerificationFactor + static_cast<std::size_t>(m)];
-        if (unit < 0.0) {
-          check_in_limits(s);
-          speed_limit_at(model, ws, request.path, plan, q, dq_s, state);
-          if (!std::isfinite(state.max_ratio)) no_contact_permitted(*state.limiting, s);
-          unit = state.max_ratio;
-        }
+        const double unit =
+            iso_at_unit_speed[k * kVerificationFactor + static_cast<std::size_t>(m)];
         interval.iso = std::max(interval.iso, unit * sdot);
       }
       interval_ratios[k] = interval;
@@ -571,6 +668,7 @@ TimeOptimalTrajectory time_optimal_trajectory(const Model& model, Workspace& ws,
   out.warnings.insert(out.warnings.end(), plan.notes.begin(), plan.notes.end());
 
   Solver solver(model, ws, request, spline, plan, cancel);
+  solver.evaluate_states(state_threads(request.threads, solver.state_count()));
   solver.grid_bounds();
   Ratios verified;
   for (out.passes = 1;; ++out.passes) {

@@ -29,6 +29,9 @@ inline constexpr int kVerificationFactor = 8;
 /// A verified ratio above 1 + this tightens its interval and solves again.
 inline constexpr double kVerificationTolerance = 1e-9;
 inline constexpr int kMaxTimeOptimalPasses = 8;
+inline constexpr int kMaxTimeOptimalThreads = 256;
+/// The states (grid points and re-check samples) a thread evaluates at least: below, fewer threads.
+inline constexpr std::size_t kMinStatesPerThread = 512;
 
 /// A piecewise cubic joint path q(s) through knots s_0 < ... < s_K, C1 at the knots (C2 for
 /// the not-a-knot spline).
@@ -64,6 +67,9 @@ struct TimeOptimalRequest {
   int grid_points = kDefaultTimeOptimalGrid;  // N: intervals of the grid
   double output_period_s = kDefaultOutputPeriodS;
   std::size_t max_output_samples = kMaxTimeOptimalSamples;
+  // Threads that evaluate the states, the calling one included (0: every core); the result does
+  // not depend on it.
+  int threads = 0;
 };
 
 enum class TimeOptimalLimit { kJointVelocity, kJointAcceleration, kPointSpeed };
@@ -115,8 +121,13 @@ struct TimeOptimalTrajectory {
 
 /// Throws InvalidInput naming the field: every validate_trajectory error, acceleration limits of
 /// the wrong size or not positive and finite, grid_points outside [2, kMaxTimeOptimalGrid], an
-/// output period below kMinOutputPeriodS or not finite.
+/// output period below kMinOutputPeriodS or not finite, threads outside [0,
+/// kMaxTimeOptimalThreads].
 void validate_time_optimal(const Model& model, const TimeOptimalRequest& request);
+
+/// The threads time_optimal_trajectory uses for `states` states: `requested` (0: every core), and
+/// no more than one per kMinStatesPerThread states.
+int state_threads(int requested, std::size_t states);
 
 /// The time-optimal timing (see the file comment). Throws InvalidInput when the spline leaves the
 /// joint limits, when a moving point meets a region that permits no contact (naming the point,

@@ -39,31 +39,19 @@ PointSpeed no_motion(double speed_mps) {
   return out;
 }
 
-// The exact reflected mass of one state along u at the offset r_W from the tip origin: the
-// payload's factored update when it carries one, else K_pseudo shifted to the point.
-struct StateMass {
-  const Mat6& K_pseudo;
-  const ExactPayloadUpdate* payload;  // prepared for this state; nullptr: no payload
-
-  ReflectedMass along(const Vec3& u, const Vec3& r_W) const {
-    if (payload) return payload->mass(u, r_W);
-    return reflected_mass(shift_pseudo_kinetic_energy(K_pseudo, r_W), u);
-  }
-};
-
-// Speed of the point with velocity v, its exact mass along u and its binding limit.
-PointSpeed point_speed(const Vec3& v, const StateMass& state_mass, const Vec3& r_W,
-                       const PlannedPoint& point, ContactType contact_type) {
+// Speed of the point with velocity v, its exact mass along u from the state's K_pseudo (payload
+// included) shifted to the offset r_W from the tip, and its binding limit.
+PointSpeed point_speed(const Vec3& v, const Mat6& K_pseudo, const Vec3& r_W,
+                       const PlannedPoint& point) {
   const double speed = v.norm();
   // Not finite (joint velocities near overflow): check_trajectory refuses the sample.
   if (!(speed > kNoMotionSpeedMps) || !std::isfinite(speed)) return no_motion(speed);
   PointSpeed out;
   out.speed_mps = speed;
   out.u = v / speed;
-  out.mass = state_mass.along(*out.u, r_W);
-  for (std::size_t r = 0; r < point.regions.size(); ++r) {
-    const SafeVelocity limit =
-        point_safe_velocity(out.mass->mass_kg, point.regions[r], contact_type, point.contact);
+  out.mass = reflected_mass_of_block(translational_block_at(K_pseudo, r_W), *out.u);
+  for (std::size_t r = 0; r < point.laws.size(); ++r) {
+    const SpeedAtMass limit = point.laws[r].at(out.mass->mass_kg);
     if (!out.permitted_mps || limit.v_max_m_per_s < *out.permitted_mps) {
       out.permitted_mps = limit.v_max_m_per_s;
       out.region = static_cast<int>(r);
@@ -160,10 +148,21 @@ namespace {
 
 SpeedLimitPlan plan_points(const Model& model, const TrajectoryRequest& request) {
   SpeedLimitPlan plan;
+  const ContactType contact_type = request.iso.contact;
+  const auto laws_of = [contact_type](const std::vector<std::string>& regions,
+                                      const std::optional<PressureContact>& contact) {
+    std::vector<RegionSpeedLaw> laws;
+    for (const std::string& region : regions) {
+      laws.push_back(point_region_speed_law(region, contact_type, contact));
+    }
+    return laws;
+  };
   auto add = [&](const std::string& name, const Vec3& p_EP,
                  const std::optional<PressureContact>& contact,
                  const std::vector<std::string>& regions) {
-    plan.points.push_back({p_EP, contact, compared_regions(regions, contact)});
+    std::vector<std::string> compared = compared_regions(regions, contact);
+    std::vector<RegionSpeedLaw> laws = laws_of(compared, contact);
+    plan.points.push_back({p_EP, contact, std::move(compared), std::move(laws)});
     plan.point_names.push_back(name);
   };
   add(std::string(kTipPointName), Vec3::Zero(), std::nullopt, request.iso.regions);
@@ -171,7 +170,7 @@ SpeedLimitPlan plan_points(const Model& model, const TrajectoryRequest& request)
     add(p.point.name, p.point.p_EP, p.point.contact,
         p.regions.empty() ? request.iso.regions : p.regions);
   }
-  if (request.payload) plan.payload_update.emplace(*request.payload);
+  if (request.payload) plan.payload_model.emplace(attach_payload(model, *request.payload));
   if (request.payload && request.payload->shape) {
     plan.leading = true;
     add(std::string(kLeadingPointName), Vec3::Zero(), request.payload->leading_contact,
@@ -181,7 +180,8 @@ SpeedLimitPlan plan_points(const Model& model, const TrajectoryRequest& request)
   for (std::size_t k = 0; k < plan.links.points.size(); ++k) {
     const std::vector<std::string>& regions =
         plan.links.region_sets[static_cast<std::size_t>(plan.links.region_set[k])];
-    plan.points.push_back({Vec3::Zero(), std::nullopt, regions, static_cast<int>(k)});
+    plan.points.push_back(
+        {Vec3::Zero(), std::nullopt, regions, laws_of(regions, std::nullopt), static_cast<int>(k)});
     plan.point_names.push_back(plan.links.point_links[k] + ":" + plan.links.points[k].name);
   }
   plan.qd_max = model.velocity_limits();
@@ -204,51 +204,47 @@ SpeedLimitPlan plan_points(const Model& model, const TrajectoryRequest& request)
 }
 
 void evaluate_sample(const Model& model, Workspace& ws, const TrajectoryRequest& request,
-                     const SpeedLimitPlan& setup, Mat6X& J_WP, LinkPointsAtState& links,
+                     const SpeedLimitPlan& setup, LinkPointsAtState& links,
                      TrajectorySample& sample) {
   const VecX& qd_max = setup.qd_max;
-  compute_dynamics(model, ws, sample.q);
-  std::optional<ExactPayloadUpdate> payload_update;
-  if (request.payload) {
-    if (!setup.payload_update) throw std::logic_error("a payload's plan without its update");
-    payload_update = *setup.payload_update;
-    payload_update->prepare(ws.K_pseudo, ws.X_WE.R);
+  if (request.payload && !setup.payload_model) {
+    throw std::logic_error("a payload's plan without the robot that carries it");
   }
-  const StateMass state_mass{ws.K_pseudo, payload_update ? &*payload_update : nullptr};
-  const ContactType contact_type = request.iso.contact;
+  // The same kinematics either way: attach_payload changes the tip body's inertia alone.
+  compute_dynamics(setup.payload_model ? *setup.payload_model : model, ws, sample.q);
+  const Mat6& K_pseudo = ws.K_pseudo;
   const std::size_t points_of_interest = request.points.size();
   sample.points.clear();
   sample.joint_velocity_ratio = 0.0;
   sample.joint = 0;
+  // The tip's twist; a point at the offset r_W from the tip moves at v_tip + w x r_W.
   const Vec3 v_tip = ws.J_WE.topRows<3>() * sample.qd;
-  sample.points.push_back(
-      point_speed(v_tip, state_mass, Vec3::Zero(), setup.points[0], contact_type));
+  const Vec3 w_tip = ws.J_WE.bottomRows<3>() * sample.qd;
+  sample.points.push_back(point_speed(v_tip, K_pseudo, Vec3::Zero(), setup.points[0]));
   for (std::size_t p = 0; p < points_of_interest; ++p) {
     const PlannedPoint& point = setup.points[p + 1];
-    point_jacobian(ws, point.p_EP, J_WP);
-    sample.points.push_back(point_speed(J_WP.topRows<3>() * sample.qd, state_mass,
-                                        ws.X_WE.R * point.p_EP, point, contact_type));
+    const Vec3 r_W = ws.X_WE.R * point.p_EP;
+    sample.points.push_back(point_speed(v_tip + w_tip.cross(r_W), K_pseudo, r_W, point));
   }
   if (setup.leading) {
     // The shape's point farthest along the tip's motion (the payload centre of mass's when the
     // tip does not move).
     Vec3 direction = v_tip;
     if (!(direction.norm() > kNoMotionSpeedMps)) {
-      point_jacobian(ws, request.payload->p_ECm, J_WP);
-      direction = J_WP.topRows<3>() * sample.qd;
+      direction = v_tip + w_tip.cross(Vec3(ws.X_WE.R * request.payload->p_ECm));
     }
     if (!(direction.norm() > kNoMotionSpeedMps)) {
       sample.points.push_back(no_motion(0.0));
     } else {
       const Vec3 p_EP = leading_point(*request.payload->shape, ws.X_WE.R, direction);
-      point_jacobian(ws, p_EP, J_WP);
-      sample.points.push_back(point_speed(J_WP.topRows<3>() * sample.qd, state_mass,
-                                          ws.X_WE.R * p_EP, setup.points[1 + points_of_interest],
-                                          contact_type));
+      const Vec3 r_W = ws.X_WE.R * p_EP;
+      sample.points.push_back(point_speed(v_tip + w_tip.cross(r_W), K_pseudo, r_W,
+                                          setup.points[1 + points_of_interest]));
     }
   }
   if (!setup.links.points.empty()) {
-    link_points_after_dynamics(model, ws, setup.links, request.payload, contact_type, sample.qd,
+    // ws.M already holds the payload (payload_model).
+    link_points_after_dynamics(model, ws, setup.links, std::nullopt, request.iso.contact, sample.qd,
                                links);
     for (const LinkPointSpeed& f : links.points) {
       PointSpeed& out = sample.points.emplace_back();
@@ -278,8 +274,8 @@ namespace {
 // re-check, so that a re-check sample at a checked sample's place equals it bit for bit. Throws
 // InvalidInput for a speed that is not finite.
 void evaluate_step(const Model& model, Workspace& ws, const TrajectoryRequest& request,
-                   const SpeedLimitPlan& setup, Mat6X& J_WP, LinkPointsAtState& links,
-                   std::size_t k, int j, int steps, TrajectorySample& sample) {
+                   const SpeedLimitPlan& setup, LinkPointsAtState& links, std::size_t k, int j,
+                   int steps, TrajectorySample& sample) {
   const TrajectoryWaypoint& a = request.waypoints[k];
   const TrajectoryWaypoint& b = request.waypoints[k + 1];
   const double s = static_cast<double>(j) / steps;
@@ -292,7 +288,7 @@ void evaluate_step(const Model& model, Workspace& ws, const TrajectoryRequest& r
     sample.q = (1.0 - s) * a.q + s * b.q;
   }
   sample.qd = sample_velocity(request, k, s);
-  evaluate_sample(model, ws, request, setup, J_WP, links, sample);
+  evaluate_sample(model, ws, request, setup, links, sample);
   for (std::size_t p = 0; p < sample.points.size(); ++p) {
     if (std::isfinite(sample.points[p].speed_mps)) continue;
     throw InvalidInput("the speed of point '" + setup.point_names[p] + "' between " +
@@ -317,7 +313,6 @@ TrajectoryCheck check_samples(const Model& model, Workspace& ws, const Trajector
                       std::to_string(request.resolution + 2) + " samples, both ends included");
   out.notes.insert(out.notes.end(), setup.notes.begin(), setup.notes.end());
 
-  Mat6X J_WP(6, model.dof());
   LinkPointsAtState links;
   const int steps = request.resolution + 1;
   const std::size_t segments = request.waypoints.size() - 1;
@@ -327,7 +322,7 @@ TrajectoryCheck check_samples(const Model& model, Workspace& ws, const Trajector
     for (int j = 0; j <= steps; ++j) {
       if (cancel && cancel->load(std::memory_order_relaxed)) throw Cancelled();
       TrajectorySample& sample = out.samples.emplace_back();
-      evaluate_step(model, ws, request, setup, J_WP, links, k, j, steps, sample);
+      evaluate_step(model, ws, request, setup, links, k, j, steps, sample);
       const int index = static_cast<int>(out.samples.size() - 1);
       for (std::size_t p = 0; p < sample.points.size(); ++p) {
         const PointSpeed& ps = sample.points[p];
@@ -353,7 +348,6 @@ TrajectoryVerification verify_samples(const Model& model, Workspace& ws,
                                       const TrajectoryRequest& request, const SpeedLimitPlan& setup,
                                       const std::atomic<bool>* cancel) {
   TrajectoryVerification out;
-  Mat6X J_WP(6, model.dof());
   LinkPointsAtState links;
   TrajectorySample sample;  // reused: no per-sample output
   const int steps = (request.resolution + 1) * kVerificationFactor;
@@ -361,7 +355,7 @@ TrajectoryVerification verify_samples(const Model& model, Workspace& ws,
   for (std::size_t k = 0; k < segments; ++k) {
     for (int j = 0; j <= steps; ++j) {
       if (cancel && cancel->load(std::memory_order_relaxed)) throw Cancelled();
-      evaluate_step(model, ws, request, setup, J_WP, links, k, j, steps, sample);
+      evaluate_step(model, ws, request, setup, links, k, j, steps, sample);
       for (const PointSpeed& ps : sample.points) {
         if (ps.permitted_mps) out.max_ratio = std::max(out.max_ratio, ps.ratio);
       }
@@ -416,8 +410,7 @@ void speed_limit_at(const Model& model, Workspace& ws, const TrajectoryRequest& 
   TrajectorySample& sample = out.sample;
   sample.q = q;
   sample.qd = qd;
-  if (out.J_WP.cols() != model.dof()) out.J_WP.resize(6, model.dof());
-  evaluate_sample(model, ws, setup, plan, out.J_WP, out.links, sample);
+  evaluate_sample(model, ws, setup, plan, out.links, sample);
   out.max_ratio = 0.0;
   out.limiting.reset();
   for (std::size_t p = 0; p < sample.points.size(); ++p) {

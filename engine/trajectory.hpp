@@ -139,6 +139,7 @@ struct PlannedPoint {
   Vec3 p_EP = Vec3::Zero();
   std::optional<PressureContact> contact;
   std::vector<std::string> regions;
+  std::vector<RegionSpeedLaw> laws;  // per region, for the request's contact type
   int link_point = -1;  // a checked point of a link's shape: its index in SpeedLimitPlan::links
 };
 
@@ -149,8 +150,9 @@ struct SpeedLimitPlan {
   std::vector<PlannedPoint> points;
   std::vector<std::string> point_names;
   bool leading = false;  // the payload shape's leading point follows the points
-  // The payload's factored exact update (docs/payload.md): each state prepares a copy.
-  std::optional<ExactPayloadUpdate> payload_update;
+  // The robot with the payload fixed to its tip body (attach_payload): every state's dynamics,
+  // so that K_pseudo and M already hold the payload (docs/trajectory.md, "Cost per state").
+  std::optional<Model> payload_model;
   VecX qd_max;                     // the joint velocity limits
   std::vector<std::string> notes;  // the assumptions applied to every state
   // The checked points of the robot's link shapes (the whole arm, issue #26), after the tip,
@@ -165,7 +167,6 @@ struct StateSpeedLimit {
   double scaling = 1.0;         // min(1, 1 / max_ratio); 0 where no contact is permitted
   std::optional<int> limiting;  // the point with the largest ratio; empty: nothing moves
   double joint_scaling = 1.0;   // min(1, 1 / sample.joint_velocity_ratio)
-  Mat6X J_WP;                   // scratch
   LinkPointsAtState links;      // scratch of the links' points
 };
 

@@ -15,6 +15,7 @@
 #include <sstream>
 
 #include "core/common/json.hpp"
+#include "engine/time_optimal.hpp"
 #include "storage/store_url.hpp"
 
 namespace safetymap::server {
@@ -143,6 +144,14 @@ const std::vector<Option>& options() {
       {"build-threads", "threads per map build (default 0: every core)", false,
        [](ServerConfig& c, const std::string& v) {
          c.build_threads = static_cast<int>(parse_int("build-threads", v, 0, kMaxThreads));
+       }},
+      {"trajectory-threads",
+       "threads per TIME_OPTIMAL CheckTrajectory (default 0: every core; the result does not "
+       "depend on it)",
+       false,
+       [](ServerConfig& c, const std::string& v) {
+         c.trajectory_threads = static_cast<int>(
+             parse_int("trajectory-threads", v, 0, engine::kMaxTimeOptimalThreads));
        }},
       {"max-message-bytes", "largest reply message (default 64 MiB; requests: --max-request-bytes)",
        false, SM_INT(max_message_bytes, "max-message-bytes", 1024, INT32_MAX)},

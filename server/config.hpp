@@ -19,6 +19,7 @@ struct ServerConfig {
   std::string port_file;       // when set: the bound port is written here
   int threads = 0;             // worker pool for blocking calls; 0: 2 x cores (>= 4)
   int build_threads = 0;       // threads per map build; 0: every core
+  int trajectory_threads = 0;  // threads per TIME_OPTIMAL CheckTrajectory; 0: every core
   std::int64_t max_message_bytes = 64 << 20;
   std::int64_t max_queue = 1024;         // blocking calls waiting for a worker
   std::int64_t max_batch = 1000;         // configurations per QueryPoint

@@ -150,6 +150,7 @@ RequestLimits request_limits(const ServerConfig& config) {
   limits.max_name_bytes = static_cast<std::size_t>(config.max_name_bytes);
   limits.max_message_bytes = static_cast<std::size_t>(config.max_message_bytes);
   limits.build_threads = config.build_threads;
+  limits.trajectory_threads = config.trajectory_threads;
   limits.max_trajectory_grid = static_cast<int>(config.max_trajectory_grid);
   limits.max_trajectory_output_samples =
       static_cast<std::size_t>(config.max_trajectory_output_samples);

@@ -623,6 +623,13 @@ std::size_t plan_text_bytes(const engine::SpeedLimitPlan& plan, std::size_t& lon
   return bytes;
 }
 
+// One thread that evaluates a TIME_OPTIMAL timing's states: its workspace (M, its factor and the
+// Jacobians), one state's points and the part of its stack it touches.
+constexpr std::size_t state_thread_bytes(std::size_t dof, std::size_t points) {
+  return 2 * (dof * dof + 30 * dof) * sizeof(double) + dof * sizeof(Pose) +
+         2 * points * sizeof(engine::PointSpeed) + (64 << 10);
+}
+
 // What glibc takes for a block of `bytes`: its header, rounded up to 16, at least 32.
 constexpr std::size_t heap_block(std::size_t bytes) {
   return std::max<std::size_t>(32, (bytes + sizeof(std::size_t) + 15) / 16 * 16);
@@ -669,6 +676,7 @@ void Handlers::check_trajectory(const pb::CheckTrajectoryRequest& request,
     engine::TimeOptimalRequest timing =
         rpc::time_optimal_from_proto(request, trajectory, joint_names, &robot_limits);
     timing.max_output_samples = limits_.max_trajectory_output_samples;
+    timing.threads = limits_.trajectory_threads;
     engine::validate_time_optimal(model, timing);
     const auto intervals = static_cast<std::size_t>(timing.grid_points);
     check_count(intervals, static_cast<std::size_t>(limits_.max_trajectory_grid), "grid_points",
@@ -690,7 +698,10 @@ void Handlers::check_trajectory(const pb::CheckTrajectoryRequest& request,
         (intervals + 1) * (2 * joints + 10 * sizeof(double) + sizeof(engine::LimitingStretch) +
                            (2 * plan.point_names.size() + 1) * sizeof(double)) +
         intervals * engine::kVerificationFactor * sizeof(double) +
-        3 * joints * limits_.max_trajectory_output_samples;
+        3 * joints * limits_.max_trajectory_output_samples +
+        static_cast<std::size_t>(
+            engine::state_threads(timing.threads, intervals * engine::kVerificationFactor + 1)) *
+            state_thread_bytes(static_cast<std::size_t>(model.dof()), plan.point_names.size());
     ticket.reserve(before.held_bytes() + scratch,
                    [&] { return "CheckTrajectory (TIME_OPTIMAL, " + what() + ")"; });
     Workspace& ws = engine::Service::thread_workspace(robot.model);

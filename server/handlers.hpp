@@ -26,8 +26,9 @@ struct RequestLimits {
   std::size_t max_regions = 64;              // body regions per request (--max-regions)
   std::size_t max_name_bytes = 256;          // every string field but the URDF (--max-name-bytes)
   std::size_t max_message_bytes = 64 << 20;  // a reply (--max-message-bytes)
-  int build_threads = 0;    // threads per map build; 0: every core (--build-threads)
-  int payload_threads = 0;  // threads per UpdatePayload; 0: every core
+  int build_threads = 0;       // threads per map build; 0: every core (--build-threads)
+  int payload_threads = 0;     // threads per UpdatePayload; 0: every core
+  int trajectory_threads = 0;  // threads per TIME_OPTIMAL CheckTrajectory; 0: every core
   std::int64_t max_series_limit = 2'000'000;  // largest series_limit a request may ask for
 
   // TIME_OPTIMAL CheckTrajectory (--max-trajectory-grid, --max-trajectory-output-samples).

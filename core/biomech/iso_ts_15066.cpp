@@ -153,6 +153,64 @@ std::vector<std::string> compared_regions(const std::vector<std::string>& region
   return out;
 }
 
+RegionSpeedLaw region_speed_law(std::string_view region_name, ContactType contact,
+                                const std::optional<PressureContact>& pressure) {
+  RegionSpeedLaw law;
+  law.region = &body_region(region_name);
+  const BodyLocation* location = nullptr;
+  if (pressure) {
+    location = &body_location(*law.region, pressure->location);
+    const double area = pressure->contact_area_cm2;
+    if (!(area > 0.0) || !std::isfinite(area)) {
+      throw InvalidInput("contact_area_cm2 = " + format_number(area) +
+                         " must be positive and finite");
+    }
+  }
+  if (contact == ContactType::kTransient && !law.region->transient_permitted) {
+    law.permitted = false;
+    if (location) law.pressure_force_n = 0.0;
+    return law;
+  }
+  const double factor = contact == ContactType::kTransient ? kTransientFactor : 1.0;
+  law.k_n_per_m = law.region->spring_constant_n_per_mm * 1000.0;
+  law.force_n = factor * law.region->max_force_n;
+  if (location) {
+    law.pressure_force_n = factor * location->max_pressure_n_per_cm2 * pressure->contact_area_cm2;
+  }
+  return law;
+}
+
+RegionSpeedLaw point_region_speed_law(std::string_view region, ContactType contact,
+                                      const std::optional<PressureContact>& point_contact) {
+  if (point_contact && region_of_location(point_contact->location).name == region) {
+    return region_speed_law(region, contact, point_contact);
+  }
+  return region_speed_law(region, contact);
+}
+
+namespace {
+
+void check_robot_mass(double robot_mass_kg) {
+  // +infinity is allowed (unreachable direction); NaN, zero and negative masses are not.
+  if (!(robot_mass_kg > 0.0)) {
+    throw InvalidInput("robot_mass_kg = " + format_number(robot_mass_kg) +
+                       " must be positive (or +inf for a direction the robot cannot move in)");
+  }
+}
+
+}  // namespace
+
+SpeedAtMass RegionSpeedLaw::at(double robot_mass_kg) const {
+  check_robot_mass(robot_mass_kg);
+  if (!permitted) return {};
+  const double sqrt_mu_k = std::sqrt(reduced_mass(robot_mass_kg) * k_n_per_m);
+  // v_max is proportional to the force, so the smaller force is the stricter limit.
+  if (pressure_force_n && *pressure_force_n < force_n) {
+    return {*pressure_force_n / sqrt_mu_k, BindingLimit::kPressure};
+  }
+  return {force_n / sqrt_mu_k, BindingLimit::kForce};
+}
+
 SafeVelocity point_safe_velocity(double robot_mass_kg, std::string_view region, ContactType contact,
                                  const std::optional<PressureContact>& point_contact) {
   if (!point_contact) return safe_velocity(robot_mass_kg, region, contact);
@@ -168,53 +226,31 @@ SafeVelocity point_safe_velocity(double robot_mass_kg, std::string_view region, 
 
 SafeVelocity safe_velocity(double robot_mass_kg, std::string_view region_name, ContactType contact,
                            const std::optional<PressureContact>& pressure) {
-  // +infinity is allowed (unreachable direction); NaN, zero and negative masses are not.
-  if (!(robot_mass_kg > 0.0)) {
-    throw InvalidInput("robot_mass_kg = " + format_number(robot_mass_kg) +
-                       " must be positive (or +inf for a direction the robot cannot move in)");
-  }
-  const BodyRegion& region = body_region(region_name);
-  const BodyLocation* location = nullptr;
-  if (pressure) {
-    location = &body_location(region, pressure->location);
-    const double area = pressure->contact_area_cm2;
-    if (!(area > 0.0) || !std::isfinite(area)) {
-      throw InvalidInput("contact_area_cm2 = " + format_number(area) +
-                         " must be positive and finite");
-    }
-  }
-
+  check_robot_mass(robot_mass_kg);
+  const RegionSpeedLaw law = region_speed_law(region_name, contact, pressure);
   SafeVelocity out;
-  const double m_h = region.effective_mass_kg;
-  out.reduced_mass_kg = std::isinf(robot_mass_kg) ? m_h : 1.0 / (1.0 / m_h + 1.0 / robot_mass_kg);
-
-  if (contact == ContactType::kTransient && !region.transient_permitted) {
+  out.reduced_mass_kg = law.reduced_mass(robot_mass_kg);
+  if (!law.permitted) {
     out.permitted = false;
-    if (location) out.pressure_form_v_max_m_per_s = out.pressure_force_n = 0.0;
+    if (law.pressure_force_n) out.pressure_form_v_max_m_per_s = out.pressure_force_n = 0.0;
     out.note = "ISO/TS 15066 permits no transient contact with region '" +
-               std::string(region.name) + "' (A.3.2); v_max is 0";
+               std::string(law.region->name) + "' (A.3.2); v_max is 0";
     return out;
   }
-  const double factor = contact == ContactType::kTransient ? kTransientFactor : 1.0;
-  const double k_n_per_m = region.spring_constant_n_per_mm * 1000.0;
-  const double sqrt_mu_k = std::sqrt(out.reduced_mass_kg * k_n_per_m);
-  const double force_n = factor * region.max_force_n;
-  out.force_limit_n = force_n;
-  out.force_form_v_max_m_per_s = force_n / sqrt_mu_k;
+  const double sqrt_mu_k = std::sqrt(out.reduced_mass_kg * law.k_n_per_m);
+  out.force_limit_n = law.force_n;
+  out.force_form_v_max_m_per_s = law.force_n / sqrt_mu_k;
   out.v_max_m_per_s = out.force_form_v_max_m_per_s;
-  if (location) {
-    const double pressure_force_n =
-        factor * location->max_pressure_n_per_cm2 * pressure->contact_area_cm2;
-    out.pressure_force_n = pressure_force_n;
-    out.pressure_form_v_max_m_per_s = pressure_force_n / sqrt_mu_k;
-    // v_max is proportional to the force, so the smaller force is the stricter limit.
-    if (pressure_force_n < force_n) {
+  if (law.pressure_force_n) {
+    out.pressure_force_n = *law.pressure_force_n;
+    out.pressure_form_v_max_m_per_s = *law.pressure_force_n / sqrt_mu_k;
+    if (*law.pressure_force_n < law.force_n) {
       out.binding = BindingLimit::kPressure;
-      out.force_limit_n = pressure_force_n;
+      out.force_limit_n = *law.pressure_force_n;
       out.v_max_m_per_s = *out.pressure_form_v_max_m_per_s;
     }
   }
-  out.energy_limit_j = out.force_limit_n * out.force_limit_n / (2.0 * k_n_per_m);
+  out.energy_limit_j = out.force_limit_n * out.force_limit_n / (2.0 * law.k_n_per_m);
   return out;
 }
 

@@ -1,6 +1,7 @@
 #pragma once
 // ISO/TS 15066:2016 Annex A biomechanical limits (power and force limiting) and the
 // biomechanically safe relative speed they imply. See docs/biomech.md.
+#include <cmath>
 #include <optional>
 #include <span>
 #include <string>
@@ -91,6 +92,39 @@ std::vector<std::string> compared_regions(const std::vector<std::string>& region
 /// point's contact lies elsewhere.
 SafeVelocity point_safe_velocity(double robot_mass_kg, std::string_view region, ContactType contact,
                                  const std::optional<PressureContact>& point_contact);
+
+/// v_max and the binding limit of safe_velocity at one robot mass.
+struct SpeedAtMass {
+  double v_max_m_per_s = 0.0;
+  BindingLimit binding = BindingLimit::kForce;
+};
+
+/// safe_velocity's constants for one region, contact type and pressure contact, resolved once,
+/// for many masses (a trajectory's states): no lookup and no allocation per mass. at() is bit for
+/// bit safe_velocity's v_max_m_per_s and binding.
+struct RegionSpeedLaw {
+  const BodyRegion* region = nullptr;
+  bool permitted = true;  // false: no such contact (transient on skull/forehead or face)
+  double force_n = 0.0;   // F, doubled for transient contact
+  double k_n_per_m = 0.0;
+  std::optional<double> pressure_force_n;  // p A, doubled for transient contact
+
+  /// mu = (1/m_H + 1/m_R)^-1, m_H for an infinite robot mass.
+  double reduced_mass(double robot_mass_kg) const {
+    const double m_h = region->effective_mass_kg;
+    return std::isinf(robot_mass_kg) ? m_h : 1.0 / (1.0 / m_h + 1.0 / robot_mass_kg);
+  }
+  /// Throws InvalidInput for a mass that is not positive (NaN included); +infinity is allowed.
+  SpeedAtMass at(double robot_mass_kg) const;
+};
+
+/// The law of safe_velocity(mass, region, contact, pressure); throws what it throws for the
+/// region, location and area.
+RegionSpeedLaw region_speed_law(std::string_view region, ContactType contact,
+                                const std::optional<PressureContact>& pressure = std::nullopt);
+/// The law of point_safe_velocity(mass, region, contact, point_contact).
+RegionSpeedLaw point_region_speed_law(std::string_view region, ContactType contact,
+                                      const std::optional<PressureContact>& point_contact);
 
 /// Maximum permissible relative speed of a robot of reflected mass robot_mass_kg (> 0, or
 /// +infinity for a direction the robot cannot move in, giving mu = m_H) striking `region`.

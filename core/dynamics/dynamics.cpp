@@ -215,9 +215,20 @@ Mat6 shift_pseudo_kinetic_energy(const Mat6& K_pseudo, const Vec3& r_W) {
   return T * K_pseudo * T.transpose();
 }
 
+[[gnu::flatten]] Mat3 translational_block_at(const Mat6& K_pseudo, const Vec3& r_W) {
+  const Mat3 H = hat(r_W);
+  // K_wv = K_vw^T, so H K_wv = -(K_vw H)^T.
+  const Mat3 A = K_pseudo.topRightCorner<3, 3>() * H;
+  const Mat3 B = K_pseudo.bottomRightCorner<3, 3>() * H;
+  return K_pseudo.topLeftCorner<3, 3>() + A + A.transpose() - H * B;
+}
+
 ReflectedMass reflected_mass(const Mat6& K_pseudo_P, const Vec3& u) {
+  return reflected_mass_of_block(K_pseudo_P.topLeftCorner<3, 3>(), u);
+}
+
+ReflectedMass reflected_mass_of_block(const Mat3& K_pseudo_vv, const Vec3& u) {
   assert(std::abs(u.norm() - 1.0) < 1e-9);
-  const Mat3 K_pseudo_vv = K_pseudo_P.topLeftCorner<3, 3>();
   const double denominator = u.dot(K_pseudo_vv * u);
   const double scale = K_pseudo_vv.cwiseAbs().maxCoeff();
   if (!(scale > 0.0) || denominator <= kUnreachableRelTol * scale) {

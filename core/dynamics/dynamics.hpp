@@ -34,8 +34,14 @@ Vec3 unit_direction(const Vec3& u, const char* field = "u");
 /// K_pseudo_P = T(r_W) K_pseudo T(r_W)^T for a point at offset r_W (W axes) from the tip origin.
 Mat6 shift_pseudo_kinetic_energy(const Mat6& K_pseudo, const Vec3& r_W);
 
+/// The translational block of shift_pseudo_kinetic_energy(K_pseudo, r_W) alone, without the 6x6
+/// products: K_vv + K_vw H - H K_wv - H K_ww H with H = hat(r_W) (K_pseudo symmetric).
+Mat3 translational_block_at(const Mat6& K_pseudo, const Vec3& r_W);
+
 /// m_u = 1 / (u^T K_pseudo_vv u) for the translational block of K_pseudo at the point of interest.
 /// u must be a unit vector (see unit_direction).
 ReflectedMass reflected_mass(const Mat6& K_pseudo_P, const Vec3& u);
+/// The same from the translational block K_pseudo_vv alone (translational_block_at).
+ReflectedMass reflected_mass_of_block(const Mat3& K_pseudo_vv, const Vec3& u);
 
 }  // namespace safetymap

@@ -1,9 +1,13 @@
 #include "core/kinematics/kinematics.hpp"
 
+#include <cmath>
+
 namespace safetymap {
 
-// [[gnu::flatten]]: Eigen's fixed-size products are inlined (at -O2 many stay calls); the same
-// operations in the same order.
+// [[gnu::flatten]]: Eigen's fixed-size products are inlined (at -O2 many stay calls). A revolute
+// joint about a coordinate axis (+-x, y or z of its frame, as most URDFs write them) turns two
+// columns of R_WB and keeps the third, and its world axis is that column: the same rotation as
+// the general axis-angle product, without multiplying by its zeros and ones.
 [[gnu::flatten]] void forward_kinematics(const Model& model, Workspace& ws,
                                          const Eigen::Ref<const VecX>& q) {
   model.check_configuration(q);
@@ -12,11 +16,22 @@ namespace safetymap {
   for (int i = 0; i < model.dof(); ++i) {
     const Dof& d = model.dof_at(i);
     X_WB = X_WB * d.X_parent_joint;
-    const Vec3 a_W = X_WB.R * d.axis;
+    const int axis = model.coordinate_axis(i);
+    const int k = axis > 0 ? axis - 1 : -axis - 1;  // -1: not a coordinate axis
+    const double sign = axis < 0 ? -1.0 : 1.0;
+    const Vec3 a_W = k >= 0 ? Vec3(sign * X_WB.R.col(k)) : Vec3(X_WB.R * d.axis);
     ws.p_WJ.col(i) = X_WB.p;
     ws.a_WJ.col(i) = a_W;
     if (d.type == JointType::kRevolute) {
-      X_WB.R = X_WB.R * Eigen::AngleAxisd(q[i], d.axis).toRotationMatrix();
+      if (k >= 0) {
+        const double c = std::cos(q[i]), s = sign * std::sin(q[i]);
+        const int k1 = (k + 1) % 3, k2 = (k + 2) % 3;
+        const Vec3 r1 = X_WB.R.col(k1), r2 = X_WB.R.col(k2);
+        X_WB.R.col(k1) = c * r1 + s * r2;
+        X_WB.R.col(k2) = c * r2 - s * r1;
+      } else {
+        X_WB.R = X_WB.R * Eigen::AngleAxisd(q[i], d.axis).toRotationMatrix();
+      }
     } else {
       X_WB.p += a_W * q[i];
     }

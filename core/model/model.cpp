@@ -58,6 +58,16 @@ Model::Model(std::string name, std::string base_link, std::string tip_link, std:
                        tip_link_ + "'");
   }
   for (const Dof& d : dofs_) check_dof(d);
+  for (const Dof& d : dofs_) {
+    int axis = 0;
+    for (int k = 0; k < 3; ++k) {
+      const double a = d.axis[k];
+      if ((a == 1.0 || a == -1.0) && d.axis[(k + 1) % 3] == 0.0 && d.axis[(k + 2) % 3] == 0.0) {
+        axis = a > 0.0 ? k + 1 : -(k + 1);
+      }
+    }
+    coordinate_axes_.push_back(axis);
+  }
   if (!all_finite(X_last_tip_)) throw InvalidInput("tip transform has a non-finite value");
   for (const LinkShape& shape : links_.shapes) {
     if (shape.body < 0 || shape.body >= dof()) {

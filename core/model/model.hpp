@@ -100,6 +100,9 @@ class Model {
   const std::vector<std::string>& warnings() const { return warnings_; }
   /// Shapes on the moving links and each link's body regions (empty when none are given).
   const LinkGeometry& links() const { return links_; }
+  /// k + 1 for dof i's axis along +e_k of its joint frame, -(k + 1) along -e_k, 0 for any other
+  /// axis: forward kinematics turns two columns for a coordinate axis.
+  int coordinate_axis(int i) const { return coordinate_axes_[static_cast<std::size_t>(i)]; }
 
   std::vector<std::string> joint_names() const;
   VecX lower_limits() const;
@@ -127,6 +130,7 @@ class Model {
   Pose X_last_tip_;
   std::vector<std::string> warnings_;
   LinkGeometry links_;
+  std::vector<int> coordinate_axes_;
 };
 
 }  // namespace safetymap

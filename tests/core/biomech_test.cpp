@@ -1,9 +1,12 @@
 // ISO/TS 15066 safe velocity: v_max = F / sqrt(mu k), mu = (1/m_H + 1/m_R)^-1, k in N/m.
 // Expected values are worked out by hand in the comments.
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <set>
 #include <string>
+#include <vector>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -281,6 +284,43 @@ TEST(Biomech, ContactErrorsNameTheField) {
   EXPECT_EQ(msg, "payload.leading_contact.area_cm2 = 0 must be positive, finite and at most 1e+04");
   msg = error_of([] { validate_contact({"sternum", 2e4}, "c"); });
   EXPECT_THAT(msg, HasSubstr("c.area_cm2 = 2e+04"));
+}
+
+// The prepared law gives point_safe_velocity's v_max and binding bit for bit: every region, both
+// contact types, without a contact, with one on the region and with one elsewhere; masses from
+// 1e-3 kg to 1e4 kg and +infinity.
+TEST(Biomech, RegionSpeedLawEqualsPointSafeVelocityBitForBit) {
+  const std::vector<std::optional<PressureContact>> contacts = {
+      std::nullopt, PressureContact{"sternum", 2.0}, PressureContact{"forehead", 0.5},
+      PressureContact{"deltoid_muscle", 40.0}};
+  const std::vector<double> masses = {1e-3, 0.37, 1.0, 2.5,
+                                      11.7, 80.0, 1e4, std::numeric_limits<double>::infinity()};
+  int compared = 0;
+  for (const BodyRegion& region : body_regions()) {
+    for (ContactType type : {ContactType::kQuasiStatic, ContactType::kTransient}) {
+      for (const auto& contact : contacts) {
+        const RegionSpeedLaw law = point_region_speed_law(region.name, type, contact);
+        for (double mass : masses) {
+          const SafeVelocity full = point_safe_velocity(mass, region.name, type, contact);
+          const SpeedAtMass at = law.at(mass);
+          EXPECT_EQ(std::bit_cast<std::uint64_t>(at.v_max_m_per_s),
+                    std::bit_cast<std::uint64_t>(full.v_max_m_per_s))
+              << region.name << " " << mass;
+          EXPECT_EQ(at.binding, full.binding) << region.name << " " << mass;
+          EXPECT_EQ(law.reduced_mass(mass), full.reduced_mass_kg);
+          ++compared;
+        }
+      }
+    }
+  }
+  EXPECT_EQ(compared, 12 * 2 * 4 * 8);
+  const RegionSpeedLaw chest = region_speed_law("chest", ContactType::kTransient);
+  EXPECT_EQ(
+      error_of([&] { chest.at(0.0); }),
+      "robot_mass_kg = 0 must be positive (or +inf for a direction the robot cannot move in)");
+  EXPECT_EQ(error_of([&] { chest.at(std::nan("")); }),
+            "robot_mass_kg = nan must be positive (or +inf for a direction the robot cannot move "
+            "in)");
 }
 
 }  // namespace

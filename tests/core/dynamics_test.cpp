@@ -138,6 +138,36 @@ TEST(Dynamics, PseudoKineticEnergyEqualsExplicitInverse) {
   }
 }
 
+// The translational block at a point, against the whole 6x6 shift and against the point's own
+// Jacobian (J_P M^-1 J_P^T, a second algorithm); relative tolerance 1e-12.
+TEST(Dynamics, TranslationalBlockAtAPointEqualsTheShiftAndThePointJacobian) {
+  testing::RandomRobotGenerator gen(51);
+  for (int trial = 0; trial < 40; ++trial) {
+    testing::RandomRobotOptions options;
+    options.dof = 2 + trial % 7;
+    const testing::RandomRobot robot = gen.make(options);
+    UrdfOptions load;
+    load.tip_link = robot.tip_link;
+    const Model model = load_urdf_string(robot.urdf, load);
+    Workspace ws(model);
+    compute_dynamics(model, ws, random_configuration(model, gen));
+    const Vec3 r_W(gen.uniform(-0.4, 0.4), gen.uniform(-0.4, 0.4), gen.uniform(-0.4, 0.4));
+    const Mat3 block = translational_block_at(ws.K_pseudo, r_W);
+    const Mat3 shifted = shift_pseudo_kinetic_energy(ws.K_pseudo, r_W).topLeftCorner<3, 3>();
+    Mat6X J_WP;
+    point_jacobian(ws, ws.X_WE.R.transpose() * r_W, J_WP);
+    const Mat3 direct = J_WP.topRows<3>() * ws.M.inverse() * J_WP.topRows<3>().transpose();
+    EXPECT_LT((block - shifted).norm(), 1e-12 * shifted.norm()) << "trial " << trial;
+    EXPECT_LT((block - direct).norm(), 1e-10 * direct.norm()) << "trial " << trial;
+    const Vec3 u = gen.random_unit();
+    const ReflectedMass from_block = reflected_mass_of_block(block, u);
+    const ReflectedMass from_shift =
+        reflected_mass(shift_pseudo_kinetic_energy(ws.K_pseudo, r_W), u);
+    EXPECT_EQ(from_block.reachable, from_shift.reachable);
+    EXPECT_NEAR(from_block.mass_kg, from_shift.mass_kg, 1e-12 * from_shift.mass_kg);
+  }
+}
+
 // One revolute joint about z, point mass m at l on x, rotational inertia Ic about z.
 std::string pendulum_urdf(double m, double l, double Ic, double L) {
   std::ostringstream x;

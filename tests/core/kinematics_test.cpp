@@ -144,5 +144,62 @@ TEST(Kinematics, WorkspaceOfAnotherModelThrows) {
   EXPECT_TRUE(ws_large.K_pseudo.allFinite());
 }
 
+// Forward kinematics turns two columns for an axis along +-x, y or z (Model::coordinate_axis);
+// the reference composes the axis-angle rotation of every joint, as for any other axis. Random
+// chains with coordinate axes only (either sign), revolute and prismatic joints. Tolerance
+// 1e-14: the rotation's third column is exact there, the reference's carries (1 - c) + c.
+TEST(Kinematics, CoordinateAxesGiveTheAxisAngleRotation) {
+  testing::RandomRobotGenerator gen(20261225);
+  int coordinate = 0;
+  for (int trial = 0; trial < 40; ++trial) {
+    testing::RandomRobotOptions options;
+    options.dof = 2 + trial % 6;
+    options.axis_aligned_only = true;
+    const testing::RandomRobot robot = gen.make(options);
+    UrdfOptions load;
+    load.tip_link = robot.tip_link;
+    const Model model = load_urdf_string(robot.urdf, load);
+    Workspace ws(model);
+    const VecX q = random_configuration(model, gen);
+    forward_kinematics(model, ws, q);
+    Pose X_WB;
+    for (int i = 0; i < model.dof(); ++i) {
+      const Dof& d = model.dof_at(i);
+      const int axis = model.coordinate_axis(i);
+      ASSERT_NE(axis, 0) << d.axis.transpose();
+      EXPECT_EQ(d.axis[std::abs(axis) - 1], axis > 0 ? 1.0 : -1.0);
+      ++coordinate;
+      X_WB = X_WB * d.X_parent_joint;
+      const Vec3 a_W = X_WB.R * d.axis;
+      EXPECT_LT((ws.a_WJ.col(i) - a_W).norm(), 1e-14) << "trial " << trial << " joint " << i;
+      if (d.type == JointType::kRevolute) {
+        X_WB.R = X_WB.R * Eigen::AngleAxisd(q[i], d.axis).toRotationMatrix();
+      } else {
+        X_WB.p += a_W * q[i];
+      }
+      const Pose& got = ws.X_WB[static_cast<std::size_t>(i)];
+      EXPECT_LT((got.R - X_WB.R).cwiseAbs().maxCoeff(), 1e-14)
+          << "trial " << trial << " joint " << i;
+      EXPECT_LT((got.p - X_WB.p).norm(), 1e-14) << "trial " << trial << " joint " << i;
+    }
+  }
+  EXPECT_GT(coordinate, 100);
+  // Any other axis is not a coordinate axis.
+  testing::RandomRobotOptions options;
+  options.dof = 3;
+  for (int trial = 0; trial < 10; ++trial) {
+    const testing::RandomRobot robot = gen.make(options);
+    UrdfOptions load;
+    load.tip_link = robot.tip_link;
+    const Model model = load_urdf_string(robot.urdf, load);
+    for (int i = 0; i < model.dof(); ++i) {
+      const Vec3& a = model.dof_at(i).axis;
+      const bool along =
+          (a.cwiseAbs().array() == 1.0).count() == 1 && (a.array() == 0.0).count() == 2;
+      EXPECT_EQ(model.coordinate_axis(i) != 0, along) << a.transpose();
+    }
+  }
+}
+
 }  // namespace
 }  // namespace safetymap

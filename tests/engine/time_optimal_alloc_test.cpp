@@ -19,7 +19,7 @@ VecX vec(std::initializer_list<double> values) {
   return v;
 }
 
-long allocations(const Model& model, int grid, int& passes) {
+long allocations(const Model& model, int grid, int threads, int& passes) {
   TimeOptimalRequest r;
   r.path.waypoints = {{0.0, vec({0.0, 0.3, -0.5, 0.0, 0.4, 0.0}), std::nullopt},
                       {0.6, vec({0.3, 0.4, -0.6, 0.2, 0.4, 0.1}), std::nullopt},
@@ -31,6 +31,7 @@ long allocations(const Model& model, int grid, int& passes) {
   r.acceleration_limits = VecX::Constant(6, 4.0);
   r.grid_points = grid;
   r.output_period_s = 0.01;
+  r.threads = threads;
   Workspace ws(model);
   safetymap::testing::AllocationWindow window;
   const TimeOptimalTrajectory t = time_optimal_trajectory(model, ws, r);
@@ -42,12 +43,18 @@ long allocations(const Model& model, int grid, int& passes) {
 
 TEST(TimeOptimalAllocation, DoesNotGrowWithTheGrid) {
   const Model& puma = safetymap::testing::shipped_model("puma560");
-  int passes_small = 0, passes_large = 0;
-  const long small = allocations(puma, 300, passes_small);
-  const long large = allocations(puma, 3000, passes_large);
-  std::cout << small << " allocations at N = 300 (" << passes_small << " solves), " << large
-            << " at N = 3000 (" << passes_large << " solves)\n";
-  EXPECT_EQ(small, large);
+  int passes = 0;
+  // The first thread a process starts allocates once (the C++ runtime's own state): started
+  // before counting.
+  allocations(puma, 300, 2, passes);
+  for (int threads : {1, 2}) {
+    int passes_small = 0, passes_large = 0;
+    const long small = allocations(puma, 300, threads, passes_small);
+    const long large = allocations(puma, 3000, threads, passes_large);
+    std::cout << threads << " thread(s): " << small << " allocations at N = 300 (" << passes_small
+              << " solves), " << large << " at N = 3000 (" << passes_large << " solves)\n";
+    EXPECT_EQ(small, large) << threads << " thread(s)";
+  }
 }
 
 }  // namespace

@@ -4,10 +4,13 @@
 // every limit between the grid points and every bad-input message.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <iomanip>
 #include <limits>
 #include <sstream>
+#include <thread>
 
 #include "core/model/urdf_loader.hpp"
 #include "core/model/workspace.hpp"
@@ -545,6 +548,86 @@ TEST(TimeOptimal, CancelledStops) {
   EXPECT_THROW(time_optimal_trajectory(puma, ws, puma_request(100), &cancel), Cancelled);
 }
 
+// The states are evaluated on several threads; every output is bit for bit the one thread's.
+TEST(TimeOptimal, ThreadsDoNotChangeTheResult) {
+  const Model& puma = shipped_model("puma560");
+  TimeOptimalRequest r = puma_request(700);
+  r.threads = 1;
+  const TimeOptimalTrajectory one = solve(puma, r);
+  EXPECT_EQ(state_threads(1, 700 * kVerificationFactor + 1), 1);
+  for (int threads : {2, 3, 8}) {
+    r.threads = threads;
+    // 5 601 states: 8 threads get 700 each, above kMinStatesPerThread.
+    ASSERT_EQ(state_threads(threads, 700 * kVerificationFactor + 1), threads);
+    const TimeOptimalTrajectory many = solve(puma, r);
+    EXPECT_EQ(many.duration_s, one.duration_s) << threads;
+    EXPECT_EQ(many.passes, one.passes) << threads;
+    EXPECT_EQ(many.verified_max_ratio, one.verified_max_ratio) << threads;
+    EXPECT_EQ(many.verified_joint_velocity_ratio, one.verified_joint_velocity_ratio) << threads;
+    EXPECT_EQ(many.verified_joint_acceleration_ratio, one.verified_joint_acceleration_ratio)
+        << threads;
+    ASSERT_EQ(many.grid.size(), one.grid.size());
+    for (std::size_t i = 0; i < one.grid.size(); ++i) {
+      EXPECT_EQ(many.grid[i].sdot, one.grid[i].sdot) << threads << " at " << i;
+      EXPECT_EQ(many.grid[i].sddot, one.grid[i].sddot) << threads << " at " << i;
+      EXPECT_EQ(many.grid[i].t_s, one.grid[i].t_s) << threads << " at " << i;
+    }
+    EXPECT_TRUE(many.sample_qdd == one.sample_qdd) << threads;
+    EXPECT_TRUE(many.grid_speed_per_sdot_mps.cwiseEqual(one.grid_speed_per_sdot_mps).all())
+        << threads;
+    // NaN where a point does not move: compared as bits.
+    EXPECT_EQ(0,
+              std::memcmp(many.grid_permitted_mps.data(), one.grid_permitted_mps.data(),
+                          sizeof(double) * static_cast<std::size_t>(one.grid_permitted_mps.size())))
+        << threads;
+    ASSERT_EQ(many.limiting.size(), one.limiting.size()) << threads;
+    for (std::size_t k = 0; k < one.limiting.size(); ++k) {
+      EXPECT_EQ(many.limiting[k].first_interval, one.limiting[k].first_interval);
+      EXPECT_EQ(many.limiting[k].point, one.limiting[k].point);
+      EXPECT_EQ(many.limiting[k].region, one.limiting[k].region);
+      EXPECT_EQ(many.limiting[k].joint, one.limiting[k].joint);
+    }
+    EXPECT_EQ(many.warnings, one.warnings) << threads;
+  }
+  // 0: every core, and never more threads than kMinStatesPerThread states each.
+  EXPECT_EQ(state_threads(0, 100), 1);
+  EXPECT_EQ(state_threads(4, 3 * kMinStatesPerThread), 3);
+  EXPECT_EQ(state_threads(0, 1'000'000),
+            static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
+}
+
+// Every thread meets an error in its own run of states; the one reported is the first in order,
+// as on one thread.
+TEST(TimeOptimal, ThreadsReportTheFirstErrorInOrder) {
+  const Model arm = light_arm();
+  TimeOptimalRequest r =
+      request_of({{0.0, vec({0.0, 0.2})}, {1.0, vec({0.5, 0.5})}}, vec({2.0, 2.0}), 2000);
+  r.path.iso.regions = {"skull_forehead"};
+  const std::string expected =
+      "point 'tip' moves at s = 0 s towards region 'skull_forehead', which permits no contact "
+      "of this type: no timing of the path is safe";
+  for (int threads : {1, 4, 7}) {
+    r.threads = threads;
+    EXPECT_EQ(error_of([&] { solve(arm, r); }), expected) << threads;
+  }
+  // The spline overshoots joint 1's limit over a stretch of s: its lowest s is reported.
+  r = request_of({{0.0, vec({0.0, 0.0})},
+                  {0.1, vec({2.99, 0.0})},
+                  {1.0, vec({2.99, 0.0})},
+                  {1.1, vec({0.0, 0.0})}},
+                 vec({2.0, 2.0}), 2000);
+  r.threads = 1;
+  const std::string overshoot = error_of([&] { solve(arm, r); });
+  ASSERT_EQ(overshoot.rfind(
+                "the spline through the waypoints leaves the limits of joint 'j1' at s = ", 0),
+            0u)
+      << overshoot;
+  for (int threads : {2, 5}) {
+    r.threads = threads;
+    EXPECT_EQ(error_of([&] { solve(arm, r); }), overshoot) << threads;
+  }
+}
+
 TEST(TimeOptimal, BadInputIsNamed) {
   const Model arm = light_arm();
   auto good = [] {
@@ -569,6 +652,10 @@ TEST(TimeOptimal, BadInputIsNamed) {
   r.output_period_s = 0.0;
   EXPECT_EQ(error_of([&] { solve(arm, r); }),
             "output_period_s = 0 must be finite and at least 1e-06 s");
+  r = good();
+  r.threads = -1;
+  EXPECT_EQ(error_of([&] { solve(arm, r); }),
+            "threads = -1 must be between 0 (every core) and 256");
   r = good();
   r.max_output_samples = 10;
   const std::string samples = error_of([&] { solve(arm, r); });

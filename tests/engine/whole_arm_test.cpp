@@ -339,7 +339,9 @@ TEST(WholeArm, TrajectoryCheckAndSpeedLimitCompareEveryLinkPoint) {
     for (std::size_t k = 0; k < alone.points.size(); ++k) {
       const PointSpeed& got = sample.points[1 + k];
       EXPECT_EQ(got.speed_mps, alone.points[k].speed_mps);
-      EXPECT_EQ(got.ratio, alone.points[k].ratio);
+      // The check's dynamics carry the payload in the tip body (attach_payload), link_points_at
+      // adds it as J^T C J: the same masses up to rounding.
+      EXPECT_NEAR(got.ratio, alone.points[k].ratio, 1e-12 * alone.points[k].ratio);
       largest_link_ratio = std::max(largest_link_ratio, got.ratio);
     }
   }

@@ -74,6 +74,8 @@ TEST(NumericFlags, OutOfRangeValuesStopTheServerNamingFlagValueAndRange) {
        "threads: '100000' is out of range; it must be an integer from 0 to 1024"},
       {{"--build-threads", "-1"},
        "build-threads: '-1' is out of range; it must be an integer from 0 to 1024"},
+      {{"--trajectory-threads", "257"},
+       "trajectory-threads: '257' is out of range; it must be an integer from 0 to 256"},
       {{"--max-queue", "99999999999999999999"},
        "max-queue: '99999999999999999999' is out of range; it must be an integer from 1 to "
        "1000000"},

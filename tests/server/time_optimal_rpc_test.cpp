@@ -1,6 +1,7 @@
 // CheckTrajectory in TIME_OPTIMAL mode against the real safetymapd and the CLI's
 // check-trajectory --time-optimal, local and remote: the reply equals the engine's run
-// in-process, bit for bit; the server's limits (--max-trajectory-grid,
+// in-process on one thread, bit for bit (the daemon uses 3); the server's limits
+// (--max-trajectory-grid,
 // --max-trajectory-output-samples) and every missing or bad acceleration limit are named; local
 // and remote print the same bytes, and --out writes the sampled trajectory.
 #include <gmock/gmock.h>
@@ -33,9 +34,9 @@ class TimeOptimalRpc : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = new TempDir();
-    server_ = new ServerProcess(
-        *dir_, dir_->file("time_optimal.db"),
-        {"--max-trajectory-grid", "500", "--max-trajectory-output-samples", "5000"});
+    server_ = new ServerProcess(*dir_, dir_->file("time_optimal.db"),
+                                {"--max-trajectory-grid", "500", "--max-trajectory-output-samples",
+                                 "5000", "--trajectory-threads", "3"});
   }
   static void TearDownTestSuite() {
     delete server_;
@@ -108,8 +109,13 @@ TEST_F(TimeOptimalRpc, ReplyEqualsTheEngineBitForBit) {
   const engine::TimeOptimalRequest timing =
       rpc::time_optimal_from_proto(request, path, puma.joint_names());
   EXPECT_EQ(timing.acceleration_limits, (VecX(6) << 3.0, 4.0, 4.0, 4.0, 4.0, 4.0).finished());
+  // The daemon evaluates the 2 401 states on 3 threads (--trajectory-threads 3), this on one.
+  ASSERT_EQ(engine::state_threads(3, 300 * engine::kVerificationFactor + 1), 3);
+  engine::TimeOptimalRequest one_thread = timing;
+  one_thread.threads = 1;
   Workspace ws(puma);
-  rpc::to_proto(engine::time_optimal_trajectory(puma, ws, timing), puma.joint_names(), &expected);
+  rpc::to_proto(engine::time_optimal_trajectory(puma, ws, one_thread), puma.joint_names(),
+                &expected);
   EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(reply, expected))
       << reply.ShortDebugString().substr(0, 2000);
 
