@@ -49,11 +49,14 @@ TrajectoryRequest path() {
   return r;
 }
 
+// range(0): grid intervals N; range(1): threads that evaluate the states. Real time, and the CPU
+// time of the whole process (every thread).
 void BM_TimeOptimal(benchmark::State& state) {
   TimeOptimalRequest r;
   r.path = path();
   r.acceleration_limits = VecX::Constant(6, 4.0);
   r.grid_points = static_cast<int>(state.range(0));
+  r.threads = static_cast<int>(state.range(1));
   Workspace ws(puma());
   int passes = 0;
   for (auto _ : state) {
@@ -62,11 +65,23 @@ void BM_TimeOptimal(benchmark::State& state) {
     benchmark::DoNotOptimize(t.duration_s);
   }
   state.counters["solves"] = passes;
+  state.counters["threads"] =
+      state_threads(r.threads, static_cast<std::size_t>(r.grid_points) * kVerificationFactor + 1);
   state.counters["per_grid_point"] = benchmark::Counter(
       static_cast<double>(r.grid_points),
       benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
 }
-BENCHMARK(BM_TimeOptimal)->Arg(250)->Arg(1000)->Arg(4000)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_TimeOptimal)
+    ->ArgNames({"N", "threads"})
+    ->Args({250, 1})
+    ->Args({1000, 1})
+    ->Args({4000, 1})
+    ->Args({250, 2})
+    ->Args({1000, 2})
+    ->Args({4000, 2})
+    ->MeasureProcessCPUTime()
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
 
 // The reference: the linear check of 3 segments at resolution 332 (1002 samples), with its
 // re-check between the samples (8017 samples).

@@ -456,6 +456,21 @@ void Service::forget_robot_record(std::int64_t robot_id) {
   std::erase_if(ids_by_name_, [&](const auto& entry) { return entry.second == robot_id; });
 }
 
+void Service::refresh_robot_record(std::int64_t robot_id) {
+  {
+    std::lock_guard lock(mutex_);
+    if (!records_.count(robot_id)) return;
+  }
+  const std::optional<storage::RobotRecord> record = store_.get_robot(robot_id);
+  if (!record) {
+    forget_robot(robot_id);
+    return;
+  }
+  std::lock_guard lock(mutex_);
+  // Replaced only where still cached: a deletion seen meanwhile stays a deletion.
+  if (const auto it = records_.find(robot_id); it != records_.end()) it->second = *record;
+}
+
 void Service::forget_robot(std::optional<std::int64_t> robot_id) {
   std::lock_guard lock(mutex_);
   if (robot_id) {

@@ -160,6 +160,11 @@ class Service {
   /// Drops only a robot's cached record and names (its model and maps stay): after another
   /// replica stored it again, e.g. under a further name, the next call reads the record anew.
   void forget_robot_record(std::int64_t robot_id);
+  /// Reads a cached robot's record anew after it was stored again (a further name), so that its
+  /// names stay answerable from the cache if the store becomes unreachable later; forgets the
+  /// robot when the store no longer has it. Throws what the store throws (the caller then forgets
+  /// the record). A robot not cached is left alone.
+  void refresh_robot_record(std::int64_t robot_id);
   /// Keeps what the caches hold of robots and maps that are still stored and drops the rest:
   /// after changes may have gone unseen (a replica reconnecting to a shared database). Rows
   /// never change once stored and ids are never reused, so a row that exists is still valid.

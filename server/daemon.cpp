@@ -346,7 +346,13 @@ void on_store_change(const storage::StoreChange& change, engine::Service& engine
   if (change.kind == Kind::kRobotDeleted || change.kind == Kind::kMapDeleted) {
     engine.forget_robot(change.robot_id);
   } else if (change.kind == Kind::kRobotStored) {
-    engine.forget_robot_record(change.robot_id);  // a further name: the record changed
+    // A further name: the record changed (or this replica's own write came back). Read anew now,
+    // while the store answers, so that an outage later still finds the robot by name.
+    try {
+      engine.refresh_robot_record(change.robot_id);
+    } catch (const std::exception&) {
+      engine.forget_robot_record(change.robot_id);
+    }
   } else if (change.kind == Kind::kLost) {
     const bool cached = engine.has_cached_answers();
     serving.reachable(false, cached);

@@ -411,6 +411,44 @@ TEST(Service, KilledWhileStoringLeavesNoPartialMap) {
   EXPECT_EQ(service.build_map(robot_id, small_params(9000)).record.sample_count, 9000);
 }
 
+// A robot stored again elsewhere (a further name, or this replica's own write coming back as a
+// notification) is read anew, not forgotten: its names stay answerable from memory, and the
+// record carries the further name. One deleted elsewhere is forgotten; one not cached is left
+// alone.
+TEST(Service, RefreshedRecordStaysCachedWithItsNewName) {
+  const std::string path = temp_db("refresh");
+  storage::SqliteStore store(path);
+  Service service(store);
+  service.register_shipped_robots();
+  const std::int64_t puma = service.robot("puma560").record.id;
+  {
+    storage::SqliteStore other_store(path);  // another writer
+    Service other(other_store);
+    RobotSpec spec;
+    spec.name = "puma_again";
+    std::ifstream file(std::string(SAFETYMAP_SOURCE_DIR) + "/robots/puma560.urdf");
+    spec.urdf.assign(std::istreambuf_iterator<char>(file), {});
+    ASSERT_EQ(other.register_robot(spec).record.id, puma);  // one content, one robot
+  }
+  service.refresh_robot_record(puma);
+  const std::uint64_t reads = service.cache_stats().robot_store_reads;
+  const Robot again = service.robot("puma560");
+  EXPECT_EQ(service.cache_stats().robot_store_reads, reads);  // from memory
+  EXPECT_EQ(again.record.other_names, std::vector<std::string>{"puma_again"});
+  ASSERT_TRUE(service.robot_cached("puma560"));
+
+  const std::int64_t panda = service.robot("panda").record.id;
+  {
+    storage::SqliteStore other(path);
+    ASSERT_TRUE(other.delete_robot(panda));
+  }
+  service.refresh_robot_record(panda);
+  EXPECT_FALSE(service.robot_cached("panda"));
+  EXPECT_THROW(service.robot("panda"), NotFound);
+  service.refresh_robot_record(987654);  // never cached: nothing read, nothing thrown
+  EXPECT_TRUE(service.robot_cached("puma560"));
+}
+
 // After changes it did not see (another process on the same database), the cache keeps the
 // robots and maps still stored and drops the others with their maps; a robot it keeps is then
 // answered without a store read.
