@@ -26,7 +26,7 @@ if(TARGET store_bench)
   target_compile_definitions(store_bench PRIVATE SAFETYMAP_BINARY_DIR="${PROJECT_BINARY_DIR}")
   add_dependencies(store_bench safetymapd safetymap safetymap-load)
 endif()
-# The time-optimal timing is in the engine.
-target_link_libraries(time_optimal_bench PRIVATE safetymap_engine)
+# The time-optimal timing is in the engine; it runs under the daemon's allocator settings.
+target_link_libraries(time_optimal_bench PRIVATE safetymap_engine safetymap_server_ops)
 # The whole arm's speed limit per state is in the engine.
 target_link_libraries(whole_arm_bench PRIVATE safetymap_engine)

@@ -8,8 +8,12 @@
 // on a quiet machine). The goal is 5 ms.
 #include <benchmark/benchmark.h>
 
+#include <string>
+#include <vector>
+
 #include "core/model/urdf_loader.hpp"
 #include "engine/time_optimal.hpp"
+#include "server/malloc_retention.hpp"
 
 namespace {
 
@@ -120,4 +124,25 @@ BENCHMARK(BM_CheckTrajectoryRecheck)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 
-BENCHMARK_MAIN();
+// The engine as safetymapd runs it: with the daemon's allocator settings, under which a timing's
+// buffers (about 0.7 MB at N = 1000) are reused from call to call instead of being given back to
+// the system and faulted in again (docs/benchmarks.md, section 7). --glibc-defaults measures
+// without them.
+int main(int argc, char** argv) {
+  bool glibc_defaults = false;
+  for (int i = 1; i < argc; ++i) {
+    if (std::string(argv[i]) == "--glibc-defaults") glibc_defaults = true;
+  }
+  if (!glibc_defaults) safetymap::server::bound_malloc_retention();
+  std::vector<char*> rest;
+  for (int i = 0; i < argc; ++i) {
+    if (std::string(argv[i]) != "--glibc-defaults") rest.push_back(argv[i]);
+  }
+  int count = static_cast<int>(rest.size());
+  benchmark::Initialize(&count, rest.data());
+  if (benchmark::ReportUnrecognizedArguments(count, rest.data())) return 1;
+  benchmark::AddCustomContext("malloc", glibc_defaults ? "glibc defaults" : "as safetymapd");
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

@@ -7,6 +7,7 @@
 #include <exception>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <thread>
 
 #include "core/common/error.hpp"
@@ -383,31 +384,28 @@ struct Solver {
   void evaluate_states(int threads) {
     const std::size_t total = state_count();
     const auto T = static_cast<std::size_t>(threads);
-    std::vector<std::unique_ptr<Workspace>> spaces;
-    std::vector<StateScratch> scratch;
-    scratch.reserve(T);
-    scratch.emplace_back(ws, n);
-    for (std::size_t t = 1; t < T; ++t) {
-      spaces.push_back(std::make_unique<Workspace>(model));
-      scratch.emplace_back(*spaces.back(), n);
-    }
     constexpr std::size_t kNone = std::numeric_limits<std::size_t>::max();
     std::atomic<std::size_t> lowest_failure{kNone};
     std::vector<std::exception_ptr> errors(T);
     std::vector<std::size_t> failed_at(T, kNone);
     const auto run = [&](std::size_t t) {
       const std::size_t end = total * (t + 1) / T;
-      for (std::size_t index = total * t / T; index < end; ++index) {
-        if (index > lowest_failure.load(std::memory_order_relaxed)) return;
-        try {
-          evaluate_state(index, scratch[t]);
-        } catch (...) {
-          errors[t] = std::current_exception();
-          failed_at[t] = index;
-          std::size_t seen = lowest_failure.load(std::memory_order_relaxed);
-          while (index < seen && !lowest_failure.compare_exchange_weak(seen, index)) {
-          }
-          return;
+      std::size_t index = total * t / T;
+      try {
+        // Each thread allocates its own scratch, so that no two threads write to one cache line
+        // (q, q' and the workspace's arrays are small).
+        std::optional<Workspace> own;
+        if (t > 0) own.emplace(model);
+        StateScratch scratch(t > 0 ? *own : ws, n);
+        for (; index < end; ++index) {
+          if (index > lowest_failure.load(std::memory_order_relaxed)) return;
+          evaluate_state(index, scratch);
+        }
+      } catch (...) {
+        errors[t] = std::current_exception();
+        failed_at[t] = index;
+        std::size_t seen = lowest_failure.load(std::memory_order_relaxed);
+        while (index < seen && !lowest_failure.compare_exchange_weak(seen, index)) {
         }
       }
     };

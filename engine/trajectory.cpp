@@ -218,8 +218,11 @@ void evaluate_sample(const Model& model, Workspace& ws, const TrajectoryRequest&
   sample.joint_velocity_ratio = 0.0;
   sample.joint = 0;
   // The tip's twist; a point at the offset r_W from the tip moves at v_tip + w x r_W.
-  const Vec3 v_tip = ws.J_WE.topRows<3>() * sample.qd;
-  const Vec3 w_tip = ws.J_WE.bottomRows<3>() * sample.qd;
+  Vec3 v_tip = Vec3::Zero(), w_tip = Vec3::Zero();
+  for (Eigen::Index i = 0; i < ws.J_WE.cols(); ++i) {
+    v_tip += ws.J_WE.col(i).head<3>() * sample.qd[i];
+    w_tip += ws.J_WE.col(i).tail<3>() * sample.qd[i];
+  }
   sample.points.push_back(point_speed(v_tip, K_pseudo, Vec3::Zero(), setup.points[0]));
   for (std::size_t p = 0; p < points_of_interest; ++p) {
     const PlannedPoint& point = setup.points[p + 1];

@@ -16,7 +16,7 @@ find_package(ZLIB REQUIRED)  # gzip of large answers (server/http_body.hpp)
 
 # The metrics' method series and the flags' --db check come from rpc/ and storage/ (through
 # safetymap_rpc); logging.hpp's callers see spdlog.
-add_library(safetymap_server_ops config.cpp logging.cpp metrics.cpp)
+add_library(safetymap_server_ops config.cpp logging.cpp metrics.cpp malloc_retention.cpp)
 target_link_libraries(safetymap_server_ops PUBLIC safetymap_rpc spdlog::spdlog Threads::Threads)
 safetymap_warnings(safetymap_server_ops)
 

@@ -1,6 +1,5 @@
 #include "server/daemon.hpp"
 
-#include <malloc.h>
 #include <atomic>
 #include <cmath>
 
@@ -27,6 +26,7 @@
 #include "server/grpc_service.hpp"
 #include "server/http_server.hpp"
 #include "server/logging.hpp"
+#include "server/malloc_retention.hpp"
 #include "server/method_registry.hpp"
 #include "server/metrics_http.hpp"
 #include "storage/store_url.hpp"
@@ -113,17 +113,6 @@ StreamLimits stream_limits(const ServerConfig& config) {
   limits.per_connection = static_cast<std::size_t>(config.max_speed_limit_streams_per_connection);
   limits.idle_s = config.stream_idle_s;
   return limits;
-}
-
-// glibc keeps freed memory of large blocks for reuse, and raises its threshold for giving
-// them back each time one is freed; per thread arena that can keep gigabytes after a call.
-// A fixed threshold returns every block over it to the system when freed, and a bounded
-// number of arenas keeps the rest from multiplying with the threads.
-void bound_malloc_retention() {
-  constexpr int kMmapThreshold = 1 << 20;
-  mallopt(M_MMAP_THRESHOLD, kMmapThreshold);
-  mallopt(M_TRIM_THRESHOLD, 2 * kMmapThreshold);
-  mallopt(M_ARENA_MAX, static_cast<int>(2 * std::max(1u, std::thread::hardware_concurrency())));
 }
 
 engine::ServiceLimits service_limits(const ServerConfig& config) {

@@ -31,8 +31,20 @@ WorldInertia to_world(const RigidInertia& body, const Pose& X_WB) {
   WorldInertia out;
   out.m = body.mass_kg;
   out.h = body.mass_kg * c_W;
-  out.I_O = X_WB.R * body.I_Cm_B * X_WB.R.transpose() +
-            body.mass_kg * (c_W.squaredNorm() * Mat3::Identity() - c_W * c_W.transpose());
+  // I_O = R I R^T + m (|c|^2 1 - c c^T), symmetric: its upper triangle, mirrored.
+  const Mat3 RI = X_WB.R * body.I_Cm_B;
+  const double c2 = c_W.squaredNorm();
+  SM_UNROLL
+  for (int a = 0; a < 3; ++a) {
+    SM_UNROLL
+    for (int b = a; b < 3; ++b) {
+      const double rotated =
+          RI(a, 0) * X_WB.R(b, 0) + RI(a, 1) * X_WB.R(b, 1) + RI(a, 2) * X_WB.R(b, 2);
+      const double shifted = ((a == b ? c2 : 0.0) - c_W[a] * c_W[b]) * body.mass_kg;
+      out.I_O(a, b) = rotated + shifted;
+      out.I_O(b, a) = out.I_O(a, b);
+    }
+  }
   return out;
 }
 
@@ -215,12 +227,31 @@ Mat6 shift_pseudo_kinetic_energy(const Mat6& K_pseudo, const Vec3& r_W) {
   return T * K_pseudo * T.transpose();
 }
 
+namespace {
+
+// X hat(r), column by column: X (r x e_k).
+Mat3 times_hat(const Mat3& X, const Vec3& r) {
+  Mat3 out;
+  out.col(0) = r.z() * X.col(1) - r.y() * X.col(2);
+  out.col(1) = r.x() * X.col(2) - r.z() * X.col(0);
+  out.col(2) = r.y() * X.col(0) - r.x() * X.col(1);
+  return out;
+}
+
+}  // namespace
+
 [[gnu::flatten]] Mat3 translational_block_at(const Mat6& K_pseudo, const Vec3& r_W) {
-  const Mat3 H = hat(r_W);
-  // K_wv = K_vw^T, so H K_wv = -(K_vw H)^T.
-  const Mat3 A = K_pseudo.topRightCorner<3, 3>() * H;
-  const Mat3 B = K_pseudo.bottomRightCorner<3, 3>() * H;
-  return K_pseudo.topLeftCorner<3, 3>() + A + A.transpose() - H * B;
+  const Mat3 K_vv = K_pseudo.topLeftCorner<3, 3>();
+  if (r_W.isZero(0.0)) return K_vv;
+  // With H = hat(r_W), A = K_vw H and B = K_ww H: K_wv = K_vw^T gives H K_wv = -A^T, so the block
+  // is K_vv + A + A^T - H B (H B row by row, from the rows of hat(r_W)).
+  const Mat3 A = times_hat(K_pseudo.topRightCorner<3, 3>(), r_W);
+  const Mat3 B = times_hat(K_pseudo.bottomRightCorner<3, 3>(), r_W);
+  Mat3 HB;
+  HB.row(0) = r_W.y() * B.row(2) - r_W.z() * B.row(1);
+  HB.row(1) = r_W.z() * B.row(0) - r_W.x() * B.row(2);
+  HB.row(2) = r_W.x() * B.row(1) - r_W.y() * B.row(0);
+  return K_vv + A + A.transpose() - HB;
 }
 
 ReflectedMass reflected_mass(const Mat6& K_pseudo_P, const Vec3& u) {
