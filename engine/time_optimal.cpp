@@ -6,8 +6,8 @@
 #include <cstdint>
 #include <exception>
 #include <limits>
-#include <memory>
 #include <optional>
+#include <system_error>
 #include <thread>
 
 #include "core/common/error.hpp"
@@ -412,8 +412,18 @@ struct Solver {
     {
       std::vector<std::jthread> workers;
       workers.reserve(T - 1);
-      for (std::size_t t = 1; t < T; ++t) workers.emplace_back(run, t);
+      std::size_t started = 1;
+      // A thread the system cannot start (a container's task limit): its run is the calling
+      // thread's, after its own; the result is the same.
+      for (; started < T; ++started) {
+        try {
+          workers.emplace_back(run, started);
+        } catch (const std::system_error&) {
+          break;
+        }
+      }
       run(0);
+      for (std::size_t t = started; t < T; ++t) run(t);
     }  // joined
     const auto first = std::min_element(failed_at.begin(), failed_at.end());
     if (*first != kNone)
