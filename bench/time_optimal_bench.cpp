@@ -1,11 +1,11 @@
 // The time-optimal timing on the shipped PUMA 560 with the paper's payload as a box (its leading
-// point checked), one point of interest and the chest: the whole call at N = 1000 (and 250,
-// 4000) grid intervals, reported per grid point, against the existing linear check
-// (check_trajectory) at about as many samples, measured in the same run.
-// Measured 2026-12-25 (docs/benchmarks.md, section 7): BM_TimeOptimal/1000 (4 solves) 115.3 M
-// instructions per timing (callgrind), 177.9 M before the second round; CPU 11.6 ms against
-// 16.6 ms for the build before, alternating in one run at load average 11 to 12 (14.8 ms before
-// on a quiet machine). The goal is 5 ms.
+// point checked), one point of interest and the chest: the whole call at N = 250, 1000 and 4000
+// grid intervals on one and two threads, reported per grid point, against the existing linear
+// check (check_trajectory) at about as many samples, measured in the same run.
+// Measured 2026-12-25 on a quiet machine (docs/benchmarks.md, section 7, third round):
+// BM_TimeOptimal/N:1000 4.42 and 4.51 ms on two threads, 7.14 and 7.32 ms on one (88.9 M
+// instructions per timing, 115.3 M before the round), against 7.03 ms for the linear check. The
+// issue's goal is 5 ms.
 #include <benchmark/benchmark.h>
 
 #include <string>
