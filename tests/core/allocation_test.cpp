@@ -20,9 +20,7 @@ TEST(Allocation, ComputeDynamicsAllocatesNothing) {
     testing::RandomRobotOptions options;
     options.dof = dof;
     const testing::RandomRobot robot = gen.make(options);
-    UrdfOptions load;
-    load.tip_link = robot.tip_link;
-    const Model model = load_urdf_string(robot.urdf, load);
+    const Model model = testing::load_random_robot(robot);
     Workspace ws(model);
     VecX q = VecX::Constant(dof, 0.3);
     Mat6X J_WP(6, dof);

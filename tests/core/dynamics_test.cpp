@@ -57,9 +57,7 @@ TEST(Dynamics, KineticEnergyIdentityWithOffPathBodies) {
     options.dof = 2 + trial % 7;
     const testing::RandomRobot robot = gen.make(options);
     with_off_path += robot.has_off_path;
-    UrdfOptions load;
-    load.tip_link = robot.tip_link;
-    const Model model = load_urdf_string(robot.urdf, load);
+    const Model model = testing::load_random_robot(robot);
     const testing::KdlReference kdl(robot.urdf, "base", robot.tip_link);
     const urdf::ModelInterfaceSharedPtr parsed = urdf::parseURDF(robot.urdf);
     KDL::TreeFkSolverPos_recursive fk(kdl.tree());
@@ -127,9 +125,7 @@ TEST(Dynamics, PseudoKineticEnergyEqualsExplicitInverse) {
     testing::RandomRobotOptions options;
     options.dof = 2 + trial % 7;
     const testing::RandomRobot robot = gen.make(options);
-    UrdfOptions load;
-    load.tip_link = robot.tip_link;
-    const Model model = load_urdf_string(robot.urdf, load);
+    const Model model = testing::load_random_robot(robot);
     Workspace ws(model);
     compute_dynamics(model, ws, random_configuration(model, gen));
     const Mat6 reference = ws.J_WE * ws.M.inverse() * ws.J_WE.transpose();
@@ -146,9 +142,7 @@ TEST(Dynamics, TranslationalBlockAtAPointEqualsTheShiftAndThePointJacobian) {
     testing::RandomRobotOptions options;
     options.dof = 2 + trial % 7;
     const testing::RandomRobot robot = gen.make(options);
-    UrdfOptions load;
-    load.tip_link = robot.tip_link;
-    const Model model = load_urdf_string(robot.urdf, load);
+    const Model model = testing::load_random_robot(robot);
     Workspace ws(model);
     compute_dynamics(model, ws, random_configuration(model, gen));
     const Vec3 r_W(gen.uniform(-0.4, 0.4), gen.uniform(-0.4, 0.4), gen.uniform(-0.4, 0.4));

@@ -31,9 +31,7 @@ TEST(Kinematics, JacobianMatchesFiniteDifferencesOnRandomChains) {
     testing::RandomRobotOptions options;
     options.dof = 2 + trial % 7;
     const testing::RandomRobot robot = gen.make(options);
-    UrdfOptions load;
-    load.tip_link = robot.tip_link;
-    const Model model = load_urdf_string(robot.urdf, load);
+    const Model model = testing::load_random_robot(robot);
     ASSERT_EQ(model.dof(), options.dof);
     Workspace ws(model);
     const VecX q = random_configuration(model, gen);
@@ -65,9 +63,7 @@ TEST(Kinematics, JacobianMatchesFiniteDifferencesOnRandomChains) {
 TEST(Kinematics, TwistShiftMatchesPointJacobian) {
   testing::RandomRobotGenerator gen(7);
   const testing::RandomRobot robot = gen.make({});
-  UrdfOptions load;
-  load.tip_link = robot.tip_link;
-  const Model model = load_urdf_string(robot.urdf, load);
+  const Model model = testing::load_random_robot(robot);
   Workspace ws(model);
   forward_kinematics(model, ws, random_configuration(model, gen));
   tip_jacobian(model, ws);
@@ -156,9 +152,7 @@ TEST(Kinematics, CoordinateAxesGiveTheAxisAngleRotation) {
     options.dof = 2 + trial % 6;
     options.axis_aligned_only = true;
     const testing::RandomRobot robot = gen.make(options);
-    UrdfOptions load;
-    load.tip_link = robot.tip_link;
-    const Model model = load_urdf_string(robot.urdf, load);
+    const Model model = testing::load_random_robot(robot);
     Workspace ws(model);
     const VecX q = random_configuration(model, gen);
     forward_kinematics(model, ws, q);
@@ -189,9 +183,7 @@ TEST(Kinematics, CoordinateAxesGiveTheAxisAngleRotation) {
   options.dof = 3;
   for (int trial = 0; trial < 10; ++trial) {
     const testing::RandomRobot robot = gen.make(options);
-    UrdfOptions load;
-    load.tip_link = robot.tip_link;
-    const Model model = load_urdf_string(robot.urdf, load);
+    const Model model = testing::load_random_robot(robot);
     for (int i = 0; i < model.dof(); ++i) {
       const Vec3& a = model.dof_at(i).axis;
       const bool along =

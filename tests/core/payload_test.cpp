@@ -124,10 +124,7 @@ void check_against_scratch(const Model& model, const VecX& q, const Payload& pay
 Model random_chain_model(testing::RandomRobotGenerator& gen, int dof) {
   testing::RandomRobotOptions options;
   options.dof = dof;
-  const testing::RandomRobot robot = gen.make(options);
-  UrdfOptions load;
-  load.tip_link = robot.tip_link;
-  return load_urdf_string(robot.urdf, load);
+  return testing::load_random_robot(gen.make(options));
 }
 
 TEST(Payload, UpdateLawsMatchRecomputationOnRandomChains) {
@@ -196,9 +193,7 @@ TEST(Payload, PairUpdateIsBitIdenticalToSingleUpdates) {
 TEST(Payload, PointMassLimitIsExactForACentredPointMass) {
   testing::RandomRobotGenerator gen(8);
   const testing::RandomRobot robot = gen.make({});
-  UrdfOptions load;
-  load.tip_link = robot.tip_link;
-  const Model model = load_urdf_string(robot.urdf, load);
+  const Model model = testing::load_random_robot(robot);
   Workspace ws(model);
   compute_dynamics(model, ws, random_configuration(model, gen));
   Payload point;

@@ -8,6 +8,7 @@
 #include <Eigen/Geometry>
 
 #include "core/model/model.hpp"
+#include "core/model/urdf_loader.hpp"
 
 namespace safetymap::testing {
 
@@ -139,6 +140,13 @@ class RandomRobotGenerator {
 
   std::mt19937 rng_;
 };
+
+/// The model of a random robot, from its base to its tip.
+inline Model load_random_robot(const RandomRobot& robot) {
+  UrdfOptions load;
+  load.tip_link = robot.tip_link;
+  return load_urdf_string(robot.urdf, load);
+}
 
 /// A configuration drawn uniformly within the model's joint limits.
 inline VecX random_configuration(const Model& model, RandomRobotGenerator& gen) {
