@@ -248,19 +248,7 @@ if [[ -f $ROOT/server/CMakeLists.txt ]]; then
       [[ -z $used || $used == "$group" ]] && continue
       report "server/CMakeLists.txt:$line: $target ($group) links $word ($used); a transport's library links only itself, the neutral and the operations libraries, which link neither transport nor the daemon's ($RULES, Inside server/)"
     done
-  done < <(awk '
-    { sub(/#.*/, "") }
-    !open && /target_link_libraries[[:space:]]*\(/ { open = 1; start = NR; call = "" }
-    open {
-      call = call " " $0
-      if (index($0, ")")) {
-        sub(/.*target_link_libraries[[:space:]]*\(/, "", call)
-        sub(/\).*/, "", call)
-        gsub(/[()]/, " ", call)
-        print start "\t" call
-        open = 0
-      }
-    }' "$ROOT/server/CMakeLists.txt")
+  done < <(link_calls "$ROOT/server/CMakeLists.txt")
 fi
 
 # 5. Inside storage/: files by group (docs/architecture.md, section 2, "Inside storage/").
