@@ -69,8 +69,7 @@ void BM_TimeOptimal(benchmark::State& state) {
     benchmark::DoNotOptimize(t.duration_s);
   }
   state.counters["solves"] = passes;
-  state.counters["threads"] =
-      state_threads(r.threads, static_cast<std::size_t>(r.grid_points) * kVerificationFactor + 1);
+  state.counters["threads"] = state_threads(r.threads, time_optimal_states(r.grid_points));
   state.counters["per_grid_point"] = benchmark::Counter(
       static_cast<double>(r.grid_points),
       benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);

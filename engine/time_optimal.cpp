@@ -182,6 +182,11 @@ void validate_time_optimal(const Model& model, const TimeOptimalRequest& request
   }
 }
 
+std::size_t time_optimal_states(int grid_points) {
+  const auto N = static_cast<std::size_t>(grid_points);
+  return N + 1 + N * (kVerificationFactor - 1);
+}
+
 int state_threads(int requested, std::size_t states) {
   const unsigned cores = std::thread::hardware_concurrency();
   const std::size_t wanted =
@@ -251,7 +256,7 @@ struct Solver {
   std::vector<double> joint_sdot_max;
   // The ISO ratio at each re-check sample at s-dot = 1: speeds scale with s-dot, and the
   // direction, the mass and the permitted speed do not depend on it, so the ratio at any s-dot is
-  // s-dot times this. Filled on the first re-check (the path does not change between solves).
+  // s-dot times this. Filled once by evaluate_states (the path does not change between solves).
   std::vector<double> iso_at_unit_speed;
   Eigen::MatrixXi grid_region;   // per point and grid point: the binding region (-1: no motion)
   VecX q, dq_s, ddq_s, qd, qdd;  // scratch at one s
@@ -299,7 +304,7 @@ struct Solver {
     hi_changed.assign(points, 0);
     verified_u.assign(points - 1, 0.0);
     interval_ratios.assign(points - 1, Ratios{});
-    iso_at_unit_speed.assign((points - 1) * kVerificationFactor, -1.0);
+    iso_at_unit_speed.assign((points - 1) * kVerificationFactor, 0.0);
     grid_region.setConstant(checked, N + 1, -1);
     q.resize(n);
     dq_s.resize(n);
@@ -338,10 +343,7 @@ struct Solver {
 
   // The states: the N + 1 grid points, then each interval's re-check samples after its first
   // (that one is the grid point), in this order; errors are those of this order.
-  std::size_t state_count() const {
-    return static_cast<std::size_t>(N) + 1 +
-           static_cast<std::size_t>(N) * (kVerificationFactor - 1);
-  }
+  std::size_t state_count() const { return time_optimal_states(N); }
 
   // State `index` at s-dot = 1: its point speeds, permitted speeds and ISO ratio. Every state
   // writes its own entries alone, so states may be evaluated on several threads at once.

@@ -125,6 +125,10 @@ struct TimeOptimalTrajectory {
 /// kMaxTimeOptimalThreads].
 void validate_time_optimal(const Model& model, const TimeOptimalRequest& request);
 
+/// The states a timing on `grid_points` intervals evaluates: the N + 1 grid points and the
+/// kVerificationFactor - 1 re-check samples inside each interval.
+std::size_t time_optimal_states(int grid_points);
+
 /// The threads time_optimal_trajectory uses for `states` states: `requested` (0: every core), and
 /// no more than one per kMinStatesPerThread states.
 int state_threads(int requested, std::size_t states);

@@ -699,8 +699,8 @@ void Handlers::check_trajectory(const pb::CheckTrajectoryRequest& request,
                            (2 * plan.point_names.size() + 1) * sizeof(double)) +
         intervals * engine::kVerificationFactor * sizeof(double) +
         3 * joints * limits_.max_trajectory_output_samples +
-        static_cast<std::size_t>(
-            engine::state_threads(timing.threads, intervals * engine::kVerificationFactor + 1)) *
+        static_cast<std::size_t>(engine::state_threads(
+            timing.threads, engine::time_optimal_states(timing.grid_points))) *
             state_thread_bytes(static_cast<std::size_t>(model.dof()), plan.point_names.size());
     ticket.reserve(before.held_bytes() + scratch,
                    [&] { return "CheckTrajectory (TIME_OPTIMAL, " + what() + ")"; });
